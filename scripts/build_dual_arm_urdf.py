@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Write ``models/dual_arm.urdf`` and ``models/two_link_arm.urdf`` from the paper.
+"""Write the package's ``dual_arm.urdf`` and ``two_link_arm.urdf`` (``src/daejnea/robots/data/``) from the paper.
 
 The URDFs are built with yourdfpy's object model (``yourdfpy.Robot``, ``Link``, ``Joint``, ...) and
 serialised by yourdfpy; this script only adds XML comments that keep the paper's choices visible.
@@ -8,7 +8,7 @@ serialised by yourdfpy; this script only adds XML comments that keep the paper's
   origin is the q = 0 part of the paper's homogeneous transform (e.g. 1T2 at q = 0 is
   rpy (pi/2, 0, 0), xyz (0, 0, h1)). Arm b's joint 1 is mirrored as in eq (1): rotated by pi about
   z, at y = -w_b. End-effector frames ``a_ee``, ``b_ee`` are links on fixed joints, eq (5).
-* Mass properties: Table II, read as documented in :mod:`daejnea.model` (g m^2 -> kg m^2; the
+* Mass properties: Table II, read as documented in :mod:`daejnea.robots.paper` (g m^2 -> kg m^2; the
   third product column is Iyz for the links; the tool's centre of mass is in the link-7 frame; the
   tool is a link ``a_tool``/``b_tool`` on a fixed joint at the link-7 frame).
 * Joint limits: the paper gives none; generous ones are chosen here (+-2 pi, 1e4 N m, 100 rad/s).
@@ -31,11 +31,10 @@ import numpy as np
 import yourdfpy
 from lxml import etree
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # run from a checkout without installing the package
-    sys.path.insert(0, str(ROOT))
+from daejnea.robots.paper import PAPER_KINEMATICS, TABLE_II, TABLE_II_PRINTED
 
-from daejnea.model import PAPER_KINEMATICS, TABLE_II, TABLE_II_PRINTED  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "src" / "daejnea" / "robots" / "data"
 
 PI = np.pi
 K = PAPER_KINEMATICS
@@ -271,7 +270,7 @@ def main(argv=None) -> int:
         "--check", action="store_true", help="exit 1 if a committed URDF differs from what this script writes"
     )
     parser.add_argument(
-        "--out-dir", type=Path, default=ROOT / "models", help="directory of the URDFs (default: models/)"
+        "--out-dir", type=Path, default=DATA, help="directory of the URDFs (default: src/daejnea/robots/data/)"
     )
     args = parser.parse_args(argv)
     stale = []

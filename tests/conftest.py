@@ -2,34 +2,29 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # run from a checkout without installing the package
-    sys.path.insert(0, str(ROOT))
-
 
 @pytest.fixture(scope="session")
 def paper_arm():
-    from daejnea.model import load_paper_dual_arm
+    from daejnea.robots import load_robot
 
-    return load_paper_dual_arm()
+    return load_robot("paper")
 
 
 @pytest.fixture(scope="session")
 def baxter_arm():
     """Baxter without its visual meshes (loading the DAE meshes takes seconds)."""
-    from daejnea.model import load_baxter
+    from daejnea.robots import load_robot
 
-    return load_baxter(visuals=False)
+    return load_robot("baxter", visuals=False)
 
 
 @pytest.fixture(scope="session")
 def paper_urdf_text() -> str:
-    from daejnea.model import PAPER_URDF
+    from daejnea.robots.paper import PAPER_URDF
 
     return PAPER_URDF.read_text()
 

@@ -98,3 +98,52 @@ def random_urdf(seed: int, n: int, tree: bool = False, prismatic_every: int = 3)
             f'<axis xyz="{ax[0]} {ax[1]} {ax[2]}"/>'
             f'<limit lower="-10" upper="10" effort="100" velocity="100"/></joint>')
     return '<robot name="random">' + "".join(links + joints) + "</robot>"
+
+
+def dual_arm_urdf(*, torso: bool = True, head: bool = True, continuous=(1, 3, 5, 7)) -> str:
+    """A URDF of two 7-DoF arms (axes z y z y z y z) on a fixed base, mirrored about the x-z plane.
+
+    Optional: a prismatic torso lift that carries both arms (it moves both hands: it must be locked)
+    and a head pan joint (it moves neither hand). Arm joints numbered in ``continuous`` are URDF
+    ``continuous`` joints. Hand frames: ``left_tool``, ``right_tool`` (links on fixed joints).
+    """
+    links, joints = ['<link name="base"/>'], []
+
+    def link(name, m, com, box):
+        a, b, c = box
+        ixx, iyy, izz = m / 12 * (b * b + c * c), m / 12 * (a * a + c * c), m / 12 * (a * a + b * b)
+        links.append(f'<link name="{name}"><inertial><origin xyz="{com[0]} {com[1]} {com[2]}"/>'
+                     f'<mass value="{m}"/><inertia ixx="{ixx}" ixy="0" ixz="0" iyy="{iyy}" iyz="0" izz="{izz}"/>'
+                     f'</inertial></link>')
+
+    def joint(name, kind, parent, child, xyz, rpy=(0, 0, 0), axis=(0, 0, 1), lim=(-2.9, 2.9)):
+        limit = (f'<limit effort="80" velocity="3"/>' if kind == "continuous" else
+                 f'<limit lower="{lim[0]}" upper="{lim[1]}" effort="80" velocity="3"/>')
+        joints.append(f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+                      f'<origin xyz="{xyz[0]} {xyz[1]} {xyz[2]}" rpy="{rpy[0]} {rpy[1]} {rpy[2]}"/>'
+                      f'<axis xyz="{axis[0]} {axis[1]} {axis[2]}"/>{limit}</joint>')
+
+    root = "base"
+    if torso:
+        link("torso", 8.0, (0, 0, 0.2), (0.3, 0.3, 0.4))
+        joint("torso_lift", "prismatic", "base", "torso", (0, 0, 0.3), lim=(0.0, 0.3))
+        root = "torso"
+    if head:
+        link("head", 1.5, (0, 0, 0.05), (0.15, 0.15, 0.15))
+        joint("head_pan", "revolute", root, "head", (0, 0, 0.5))
+    lengths = (0.12, 0.25, 0.0, 0.22, 0.0, 0.08, 0.06)
+    for side, sy in (("left", 1), ("right", -1)):
+        parent = root
+        for i in range(1, 8):
+            name = f"{side}_l{i}"
+            link(name, 2.5 - 0.25 * i, (0, 0, 0.5 * lengths[i - 1] + 0.01), (0.08, 0.08, lengths[i - 1] + 0.05))
+            axis = (0, 0, 1) if i % 2 else (0, 1, 0)
+            xyz = (0, sy * 0.25, 0.3) if i == 1 else (0, 0, lengths[i - 2])
+            rpy = (-sy * np.pi / 2, 0, 0) if i == 1 else (0, 0, 0)  # shoulders point sideways, outwards
+            kind = "continuous" if i in continuous else "revolute"
+            joint(f"{side}_j{i}", kind, parent, name, xyz, rpy, axis)
+            parent = name
+        link(f"{side}_tool", 0.3, (0, 0, 0.03), (0.06, 0.06, 0.06))
+        joints.append(f'<joint name="{side}_tool_joint" type="fixed"><parent link="{parent}"/>'
+                      f'<child link="{side}_tool"/><origin xyz="0 0 0.1" rpy="0 0 0"/></joint>')
+    return '<robot name="test_dual_arm">' + "".join(links + joints) + "</robot>"

@@ -2,17 +2,12 @@
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
-from pathlib import Path
-
 import numpy as np
 
 from daejnea.cli import main
-from daejnea.model import PAPER_URDF
-
-ROOT = Path(__file__).resolve().parents[1]
+from daejnea.robots.paper import PAPER_URDF
 
 
 def test_info_paper(capsys, paper_arm):
@@ -36,9 +31,23 @@ def test_info_baxter(capsys):
     assert "distance between the end-effectors at q0: 0.3000 m (z_a . z_b = -1.0000)" in out
 
 
-def test_info_urdf_path(capsys):
-    assert main(["info", "--robot", str(PAPER_URDF), "--ee-frames", "a_link7", "b_link7"]) == 0
-    assert "'a_link7'" in capsys.readouterr().out
+def test_info_robot_file(capsys, tmp_path):
+    robot = tmp_path / "robot.toml"
+    robot.write_text(f'''urdf = "{PAPER_URDF}"
+ee_frames = ["a_link7", "b_link7"]
+[q0]
+{chr(10).join(f"{k}_joint{i} = 0.0" for k in "ab" for i in range(1, 8))}
+[elastic.default]
+stiffness = 500.0
+motor_inertia = 0.5
+[payload]
+mass = 1.0
+inertia = {{ ixx = 0.01, ixy = 0.0, ixz = 0.0, iyy = 0.01, iyz = 0.0, izz = 0.01 }}
+size = [0.1, 0.1, 0.1]
+''')
+    assert main(["info", "--robot", str(robot)]) == 0
+    out = capsys.readouterr().out
+    assert "'a_link7'" in out and "500.0" in out and str(robot) in out
 
 
 def _one_error_line(capsys) -> str:
@@ -50,38 +59,30 @@ def _one_error_line(capsys) -> str:
     return lines[0]
 
 
-def test_missing_urdf_is_one_line(capsys, tmp_path):
-    path = tmp_path / "missing.urdf"
-    assert main(["info", "--robot", str(path), "--ee-frames", "a", "b"]) == 2
-    assert _one_error_line(capsys) == f"daejnea: error: URDF {str(path)!r}: file not found"
+def test_missing_robot_file_is_one_line(capsys, tmp_path):
+    path = tmp_path / "missing.toml"
+    assert main(["info", "--robot", str(path)]) == 2
+    assert _one_error_line(capsys) == f"daejnea: error: robot file {str(path)!r}: file not found"
 
 
-def test_unknown_frame_is_one_line(capsys):
-    assert main(["info", "--robot", str(PAPER_URDF), "--ee-frames", "a_ee", "hand"]) == 2
-    assert "frame 'hand' not found; available frames: a_ee" in _one_error_line(capsys)
-
-
-def test_path_without_ee_frames_is_one_line(capsys):
+def test_urdf_instead_of_a_robot_file_is_one_line(capsys):
     assert main(["info", "--robot", str(PAPER_URDF)]) == 2
-    assert "needs ee_frames" in _one_error_line(capsys)
+    line = _one_error_line(capsys)
+    assert "this is a URDF; daejnea needs a robot file" in line and "daejnea robot-template" in line
 
 
 def test_argparse_errors_exit_non_zero(capsys):
-    assert main(["info", "--ee-frames", "only_one"]) == 2
-    assert "expected 2 arguments" in capsys.readouterr().err
+    assert main(["info", "--robot"]) == 2
+    assert "expected one argument" in capsys.readouterr().err
     assert main([]) == 2
     assert main(["bogus"]) == 2
 
 
 def test_subprocess_error_has_no_traceback(tmp_path):
-    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    r = subprocess.run(
-        [sys.executable, "-m", "daejnea.cli",
-         "info", "--robot", str(tmp_path / "x.urdf"), "--ee-frames", "a", "b"],
-        capture_output=True, text=True, cwd=tmp_path, env=env,
-    )
+    r = subprocess.run([sys.executable, "-m", "daejnea.cli", "info", "--robot", str(tmp_path / "x.toml")],
+                       capture_output=True, text=True, cwd=tmp_path)
     assert r.returncode == 2
-    assert r.stderr.splitlines() == [f"daejnea: error: URDF {str(tmp_path / 'x.urdf')!r}: file not found"]
+    assert r.stderr.splitlines() == [f"daejnea: error: robot file {str(tmp_path / 'x.toml')!r}: file not found"]
     assert r.stdout == ""
 
 
@@ -93,30 +94,3 @@ def test_values_with_a_minus_sign_are_values():
                                       "--squeeze", "-1e-3", "--model-error", "-.1", "--no-files"])
     assert tuple(args.ct_poles) == (-2.0, -2.0) and tuple(args.fl_poles) == (-20.0,) * 4
     assert args.squeeze == -1e-3 and args.model_error == -0.1 and args.no_files
-
-
-def test_first_run_compilation_notice(monkeypatch, tmp_path):
-    """On a terminal, a command that compiles kernels says so when numba's cache is empty."""
-    import io
-
-    from daejnea import cli
-
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "empty-cache"))
-    code = "from daejnea.cli import _kernels_cached; print(_kernels_cached())"
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "False"  # a fresh cache
-
-    class Terminal(io.StringIO):
-        def isatty(self):
-            return True
-
-    err = Terminal()
-    monkeypatch.setattr(sys, "stderr", err)
-    monkeypatch.setattr(cli, "_kernels_cached", lambda: False)
-    assert main(["plan", "--duration", "0.002", "--out", str(tmp_path / "p.npz")]) == 0
-    assert err.getvalue().startswith("daejnea: compiling the numba kernels")
-    err.seek(0)
-    err.truncate()
-    monkeypatch.setattr(cli, "_kernels_cached", lambda: True)
-    assert main(["plan", "--duration", "0.002", "--out", str(tmp_path / "p.npz")]) == 0
-    assert "compiling" not in err.getvalue()

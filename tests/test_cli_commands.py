@@ -2,7 +2,7 @@
 
 ``plan``, ``simulate``, ``play`` and ``validate`` are checked against references computed
 another way: Pinocchio (forward kinematics, RNEA, frame Jacobians) on a model built straight
-from ``models/dual_arm.urdf``, the closed form of the paper's object motion, the elastic-joint
+from the package's ``dual_arm.urdf``, the closed form of the paper's object motion, the elastic-joint
 relations (eqs 14, 27, 44, 45) on the file's own arrays, and metrics recomputed from the saved
 runs. Short runs (0.2 s) keep the file fast; ``validate`` (about 5 s) runs once.
 """
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import hashlib
 import io
 import json
 import os
@@ -25,7 +26,7 @@ import pytest
 from browser import needs_chromium, screenshot
 
 from daejnea.cli import main
-from daejnea.model import PAPER_URDF
+from daejnea.robots.paper import PAPER_URDF
 
 DURATION = "0.2"
 DT = 1e-3
@@ -33,7 +34,7 @@ T_SAMPLES = 201  # 0.2 s at 1 ms, both ends included
 NV = 14
 GRAVITY = np.array([0.0, 0.0, -9.8])  # Section V.B
 PLAN_KEYS = {"t", "joint_names", "q", "F", "tau", "tau_e", "theta", "object_pose", "object_V",
-             "stiffness", "motor_inertia"}
+             "stiffness", "motor_inertia", "provenance"}
 METRIC_KEYS = ("object_position_error_max_m", "object_position_error_rms_m",
                "object_velocity_error_max_m_s", "object_orientation_error_max_rad",
                "joint_error_max_rad", "motor_torque_peak_Nm", "internal_force_peak_N")
@@ -93,18 +94,25 @@ def plan(plan_file):
     return _load(plan_file)
 
 
-def test_plan_file_keys_and_shapes(plan):
+def test_plan_file_keys_and_shapes(plan, paper_arm):
     assert set(plan) == PLAN_KEYS
     T = T_SAMPLES
     expected = {"t": (T,), "joint_names": (NV,), "q": (T, 5, NV), "F": (T, 3, 12), "tau": (T, NV),
                 "tau_e": (T, 3, NV), "theta": (T, 3, NV), "object_pose": (T, 4, 4),
-                "object_V": (T, 4, 6), "stiffness": (NV,), "motor_inertia": (NV,)}
+                "object_V": (T, 4, 6), "stiffness": (NV,), "motor_inertia": (NV,), "provenance": ()}
     assert {k: v.shape for k, v in plan.items()} == expected
     np.testing.assert_allclose(plan["t"], DT * np.arange(T), rtol=0, atol=1e-15)
     assert list(plan["joint_names"]) == [f"{arm}_joint{i}" for arm in "ab" for i in range(1, 8)]
     # the paper's elastic joints (Section V.B): K = 1000 N m/rad, B = 3 kg m^2
     np.testing.assert_array_equal(plan["stiffness"], np.full(NV, 1000.0))
     np.testing.assert_array_equal(plan["motor_inertia"], np.full(NV, 3.0))
+    # provenance: the robot file's contents and the URDF's absolute path and hash
+    record = json.loads(str(plan["provenance"]))
+    robot = record["robot"]
+    assert robot["robot_file_text"] == paper_arm.robot_file.read_text()
+    assert robot["urdf"] == str(PAPER_URDF.resolve())
+    assert robot["urdf_sha256"] == hashlib.sha256(PAPER_URDF.read_bytes()).hexdigest()
+    assert record["task"]["duration"] == float(DURATION) and record["task"]["motion"]["type"] == "sinusoid"
 
 
 def _check_elastic_relations(plan):
@@ -232,9 +240,9 @@ def test_plan_bad_input(capsys, tmp_path):
     assert main(["plan", "--duration", "-1", "--out", str(out)]) == 2
     assert "argument --duration: must be a positive number, got -1" in capsys.readouterr().err
     assert main(["plan", "--duration", "0.2", "--dt", "0.5", "--out", str(out)]) == 2
-    assert _one_error_line(capsys.readouterr().err) == "daejnea: error: dt = 0.5 s exceeds duration = 0.2 s"
+    assert _one_error_line(capsys.readouterr().err) == "daejnea: error: dt = 0.5 s exceeds the duration 0.2 s"
     assert main(["plan", "--duration", "0.2", "--squeeze", "nan", "--out", str(out)]) == 2
-    assert "squeeze: must be finite" in _one_error_line(capsys.readouterr().err)
+    assert "squeeze: must be a finite number" in _one_error_line(capsys.readouterr().err)
     assert not out.exists()
 
 
@@ -280,7 +288,8 @@ def test_simulate_writes_its_files(sim_dir, sim_results):
         _check_png(p)
     _check_self_contained_html(sim_dir / "replay.html")
     r = sim_results
-    assert r["scenario"] == "paper-V.B" and r["duration"] == 0.2 and r["dt"] == DT
+    assert r["scenario"]["robot"]["name"] == "paper" and r["duration"] == 0.2 and r["dt"] == DT
+    assert r["scenario"]["robot"]["urdf_sha256"] == hashlib.sha256(PAPER_URDF.read_bytes()).hexdigest()
     assert set(r["controllers"]) == {"fl", "ct"}
     for name in ("fl", "ct"):
         metrics = r["controllers"][name]
@@ -317,10 +326,10 @@ def test_simulate_replay_holds_both_runs_and_the_desired_object(sim_dir):
     visuals = pin.buildGeomFromUrdf(pin.buildModelFromUrdf(str(PAPER_URDF)), str(PAPER_URDF),
                                     pin.GeometryType.VISUAL)
     for run in ("fl", "ct"):
-        assert f"/meshcat/runs/{run}/object" in paths
+        assert f"/meshcat/runs/{run}/object/box" in paths
         robot = {p for p in paths if p and p.startswith(f"/meshcat/runs/{run}/robot/")}
         assert len({p.split("/")[5] for p in robot}) == visuals.ngeoms, run  # one node per visual
-    assert "/meshcat/desired_object" in paths
+    assert "/meshcat/desired_object/box" in paths
     assert any(c.get("type") == "set_animation" for c in cmds)
 
 
@@ -340,7 +349,8 @@ def _hand_positions(q) -> np.ndarray:
 
 def test_simulate_metrics_recomputed_from_runs(sim_dir, sim_results, plan):
     runs = _load(sim_dir / "runs.npz")
-    assert list(runs["controllers"]) == ["fl", "ct"] and str(runs["robot"]) == "paper"
+    assert list(runs["controllers"]) == ["fl", "ct"]
+    assert json.loads(str(runs["provenance"]))["robot"]["name"] == "paper"
     np.testing.assert_allclose(runs["t"], plan["t"], rtol=0, atol=1e-15)
     # the desired motion is the one `daejnea plan` writes for the same duration
     np.testing.assert_allclose(runs["desired_q"], plan["q"][:, 0], rtol=0, atol=1e-12)
@@ -398,7 +408,7 @@ def test_simulate_model_error(tmp_path, sim_results):
     rc, _, err = _run(["simulate", "--duration", DURATION, "--model-error", "0.05", "--out", out])
     assert rc == 0, err
     r = json.loads((out / "results.json").read_text())
-    assert r["parameters"]["model_error"] == 0.05
+    assert r["scenario"]["control"]["model_error"] == 0.05
     for name in ("fl", "ct"):
         m, exact = r["controllers"][name], sim_results["controllers"][name]
         assert m["diverged_at_s"] is None

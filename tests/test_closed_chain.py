@@ -16,7 +16,7 @@ from daejnea.closed_chain import (
     object_jacobian_derivatives,
 )
 from daejnea.errors import ParameterError, ShapeError, SingularConfiguration, UnreachableTrajectory
-from daejnea.model import load_paper_dual_arm
+from daejnea.robots import load_robot
 from daejnea.recursion import frame_motion, jacobian_transpose_derivatives, rnea_derivatives
 from daejnea.trajectory import PaperTrajectory, PolynomialTrajectory, SinusoidalTrajectory
 
@@ -26,7 +26,7 @@ TIMES = np.arange(0.0, 0.2 + DT / 2, DT)
 
 @pytest.fixture(scope="module")
 def dual_arm():
-    return load_paper_dual_arm(visuals=False)
+    return load_robot("paper", visuals=False)
 
 
 @pytest.fixture(scope="module")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -16,10 +18,10 @@ from daejnea.control import (
     perturbed_robot,
 )
 from daejnea.errors import GainError, ParameterError, ShapeError
-from daejnea.experiments import Scenario, run_experiment
-from daejnea.model import load_paper_dual_arm
 from daejnea.plant import ElasticPlant
 from daejnea.planner import DualArmSystem
+from daejnea.robots import Payload, load_robot
+from daejnea.study import ControlSettings, Scenario, Task, run_experiment
 from daejnea.trajectory import PaperTrajectory
 
 
@@ -45,14 +47,18 @@ def test_gains_from_poles_and_hurwitz_checks():
 
 @pytest.fixture(scope="module")
 def paper():
-    robot = load_paper_dual_arm(visuals=False)
+    robot = load_robot("paper", visuals=False)
     system = DualArmSystem(robot)
     return robot, system
 
 
-def test_estimator_recovers_the_plants_acceleration_jerk_and_wrenches(paper):
-    """Eqs (57)-(58) on the closed chain against the plant's own dynamics (another formulation)."""
+@pytest.mark.parametrize("com", [(0.0, 0.0, 0.0), (0.02, -0.03, 0.01)], ids=["com at origin", "offset com"])
+def test_estimator_recovers_the_plants_acceleration_jerk_and_wrenches(paper, com):
+    """Eqs (57)-(58) on the closed chain against the plant's own dynamics (another formulation: the
+    object as a Pinocchio body of hand a, its centre of mass where the payload says)."""
     robot, system = paper
+    robot = dataclasses.replace(robot, payload=Payload(robot.payload.mass, robot.payload.inertia,
+                                                       robot.payload.size, com))
     grasp = system.grasp
     plant = ElasticPlant.from_dual_arm(robot, grasp=grasp)
     chain = ClosedChainModel(robot, grasp, gravity=system.gravity)
@@ -70,8 +76,8 @@ def test_estimator_recovers_the_plants_acceleration_jerk_and_wrenches(paper):
 
 
 @pytest.fixture(scope="module")
-def experiment():
-    return run_experiment(Scenario(duration=1.0), progress=False, log=lambda *a: None)
+def experiment(paper):
+    return run_experiment(Scenario(paper[0], Task(duration=1.0)), progress=False)
 
 
 def _late_error(run, plan, after=0.9):
@@ -92,10 +98,12 @@ def test_feedback_linearization_tracks_and_beats_computed_torque(experiment):
     assert ct.metrics["object_position_error_max_m"] > 20 * fl.metrics["object_position_error_max_m"]
 
 
-def test_zero_order_hold_sets_the_residual_error(experiment):
+def test_zero_order_hold_sets_the_residual_error(experiment, paper):
     """The residual after the transient is the hold: O(T^2) with compensation, O(T) without."""
-    def run(**kw):
-        return run_experiment(Scenario(duration=1.0, controllers=("fl",), **kw), progress=False, log=lambda *a: None)
+    def run(dt=1e-3, hold_compensation=True):
+        return run_experiment(Scenario(paper[0], Task(duration=1.0, dt=dt),
+                                       ControlSettings(("fl",), hold_compensation=hold_compensation)),
+                              progress=False)
 
     e1 = _late_error(experiment.runs["fl"], experiment.plan)
     fine = run(dt=5e-4)
@@ -118,12 +126,12 @@ def test_perturbed_robot_changes_only_dynamics(paper):
 
 
 @pytest.mark.parametrize("argv,message", [
-    (["simulate", "--duration", "-1", "--no-files"], "duration must be a positive number"),
-    (["simulate", "--robot", "nope"], "invalid choice: 'nope'"),
+    (["simulate", "--duration", "-1", "--no-files"], "--duration: must be a positive number"),
+    (["simulate", "--robot", "nope"], "robot file 'nope': not a built-in robot (paper, baxter) and no such robot"),
     (["simulate", "--fl-poles", "1,-2,-3,-4", "--no-files", "--duration", "0.01"], "not in the open left"),
     (["simulate", "--controller", "pid", "--no-files"], "unknown controller"),
     (["simulate", "--amplitude", "20", "--duration", "1", "--no-files"], "may be out of reach"),
-    (["simulate", "--frequency", "0", "--no-files"], "frequency: must be finite and > 0"),
+    (["simulate", "--frequency", "0", "--no-files"], "frequency: must be a finite number > 0 [Hz], got 0.0"),
 ])
 def test_simulate_bad_input_is_one_line_and_nonzero_exit(argv, message, capsys):
     assert main(argv) == 2

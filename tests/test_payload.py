@@ -9,15 +9,15 @@ from oracles import fd_derivatives
 
 from daejnea.closed_chain import Grasp
 from daejnea.errors import ParameterError, ShapeError
-from daejnea.model import Payload
 from daejnea.payload import (
-    PAPER_GRAVITY,
     LoadDistribution,
     grasp_matrix,
     grasp_matrix_derivatives,
     object_wrench,
     squeeze_force,
 )
+from daejnea.robots import Payload
+from daejnea.robots.paper import PAPER_GRAVITY
 from daejnea.trajectory import SinusoidalTrajectory
 
 PAYLOAD = Payload(3.2, 1e-3 * np.array([[8.53, 3.2, 3.2], [3.2, 8.53, -3.2], [3.2, -3.2, 8.53]]),
@@ -63,6 +63,38 @@ def test_wrench_derivatives_against_finite_differences():
     # 13-point stencils; measured relative errors 5e-15, 7e-13
     np.testing.assert_allclose(w[1], d[1], atol=1e-12 * max(1.0, np.abs(w[1]).max()))
     np.testing.assert_allclose(w[2], d[2], atol=1e-11 * max(1.0, np.abs(w[2]).max()))
+
+
+OFFSET = Payload(PAYLOAD.mass, PAYLOAD.inertia, PAYLOAD.size, com=(0.03, -0.05, 0.02))
+
+
+def _pinocchio_wrench(t):
+    """The wrench on a body with the centre of mass off the frame origin, by Pinocchio's spatial algebra:
+    ``f = Y a + v x* Y v - Y g`` in the object frame (body velocity v, spatial acceleration a), moved to
+    base axes at the object frame's origin."""
+    M, Vs = TRAJ.sample(t, 1)
+    R = M[:3, :3]
+    v = pin.Motion(R.T @ Vs[0, :3], R.T @ Vs[0, 3:])  # the frame origin's velocity, object axes
+    # spatial acceleration = classical acceleration - omega x v (both in object axes)
+    a = pin.Motion(R.T @ Vs[1, :3] - np.cross(R.T @ Vs[0, 3:], R.T @ Vs[0, :3]), R.T @ Vs[1, 3:])
+    Y = OFFSET.spatial_inertia
+    f = Y * a + v.cross(Y * v) - Y * pin.Motion(R.T @ PAPER_GRAVITY, np.zeros(3))
+    return np.concatenate((R @ f.linear, R @ f.angular))
+
+
+def test_wrench_with_an_offset_centre_of_mass():
+    """Eq. (48) about the object frame's origin when the centre of mass is elsewhere, and its derivatives."""
+    for t in (0.0, 0.3, 0.77):
+        M, Vs = TRAJ.sample(t, 3)
+        np.testing.assert_allclose(object_wrench(OFFSET, M, Vs, PAPER_GRAVITY, order=0)[0], _pinocchio_wrench(t),
+                                   rtol=0, atol=1e-12)
+    t, h = 0.41, 1e-2
+    d = fd_derivatives(_pinocchio_wrench, t, h, 2, half_width=6)
+    M, Vs = TRAJ.sample(t, 3)
+    w = object_wrench(OFFSET, M, Vs, PAPER_GRAVITY, order=2)
+    np.testing.assert_allclose(w[1], d[1], rtol=0, atol=1e-11 * max(1.0, np.abs(w[1]).max()))
+    np.testing.assert_allclose(w[2], d[2], rtol=0, atol=1e-10 * max(1.0, np.abs(w[2]).max()))
+    assert np.abs(w[0] - object_wrench(PAYLOAD, M, Vs, PAPER_GRAVITY, order=0)[0]).max() > 0.1  # it matters
 
 
 def test_wrench_at_rest_is_weight():
@@ -139,7 +171,7 @@ def test_validation():
     with pytest.raises(ShapeError):
         LoadDistribution(weight=np.eye(6))
     with pytest.raises(ShapeError, match="Vs"):
-        object_wrench(PAYLOAD, M0, np.zeros((3, 6)), order=2)
+        object_wrench(PAYLOAD, M0, np.zeros((3, 6)), PAPER_GRAVITY, order=2)
     r, w, _ = _series(0.1, 2)
     with pytest.raises(ShapeError, match="r_series"):
         LoadDistribution().forces(r[:, :2], w)
@@ -151,5 +183,6 @@ def test_planner_fast_path_equals_composition():
     """The compiled path from the object motion to F equals lever_arms + object_wrench + forces."""
     law = LoadDistribution(15.0, WEIGHT)
     M, Vs = TRAJ.sample(0.44, 3)
-    F = law._forces_from_motion(PAYLOAD.mass, np.array(PAYLOAD.inertia), M, Vs, GRASP._r_obj, PAPER_GRAVITY)
+    F = law._forces_from_motion(PAYLOAD.mass, np.array(PAYLOAD.inertia), np.zeros(3), M, Vs, GRASP._r_obj,
+                                PAPER_GRAVITY)
     np.testing.assert_allclose(F, _series(0.44, 2, law)[2], atol=1e-12)

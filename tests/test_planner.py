@@ -10,9 +10,9 @@ import pytest
 from oracles import lwa_wrench_to_fext
 
 from daejnea.errors import DaejneaError, ParameterError, ShapeError
-from daejnea.model import ElasticJoints, load_baxter, load_paper_dual_arm
+from daejnea.robots import ElasticJoints, load_robot
 from daejnea.payload import squeeze_force
-from daejnea.planner import PLAN_KEYS, DualArmSystem, Plan, plan_command
+from daejnea.planner import PLAN_KEYS, DualArmSystem, Plan
 from daejnea.trajectory import PaperTrajectory, SinusoidalTrajectory
 
 DT = 1e-3
@@ -22,7 +22,7 @@ SQUEEZE = 20.0
 
 @pytest.fixture(scope="module")
 def dual_arm():
-    return load_paper_dual_arm(visuals=False)
+    return load_robot("paper", visuals=False)
 
 
 def _rotating(system):
@@ -154,36 +154,11 @@ def test_plan_validation(plan):
     with pytest.raises(ShapeError):
         dataclasses.replace(plan, q=plan.q[:, :4])
     with pytest.raises(ParameterError, match="ik_method"):
-        DualArmSystem(load_paper_dual_arm(visuals=False), ik_method="newton")
-
-
-def test_plan_command_paper(tmp_path, capsys):
-    out = tmp_path / "p.npz"
-    summary = plan_command("paper", duration=0.02, dt=1e-3, squeeze=5.0, out=out)
-    printed = capsys.readouterr().out
-    assert "peak motor torque" in printed and str(out) in printed
-    assert summary["samples"] == 21
-    assert summary["peak_squeeze_force"] == pytest.approx(5.0, abs=1e-9)
-    assert summary["peak_internal_force"] == pytest.approx(5.0 * np.sqrt(2.0), abs=1e-9)
-    assert summary["worst_closure_residual"] < 1e-10
-    plan = Plan.load(out)
-    assert len(summary["peak_motor_torque"]) == 14
-    np.testing.assert_allclose(list(summary["peak_motor_torque"].values()), np.abs(plan.tau).max(axis=0))
-    # the object moves as the paper says: z' = -0.3 sin(2 pi t)
-    np.testing.assert_allclose(plan.object_V[:, 0, 2], -0.3 * np.sin(2 * np.pi * plan.t), atol=1e-15)
-    with pytest.raises(ParameterError, match="dt"):
-        plan_command("paper", duration=0.01, dt=0.0, out=out)
-    with pytest.raises(ParameterError, match="not a whole number of periods"):
-        plan_command("paper", duration=0.0105, dt=1e-3, out=out)
-    nested = plan_command("paper", duration=0.004, dt=1e-3, out=tmp_path / "new" / "dir" / "p", quiet=True,
-                          amplitude=0.1, frequency=2.0)
-    assert nested["out"] == str(tmp_path / "new" / "dir" / "p.npz")
-    scaled = Plan.load(nested["out"])
-    np.testing.assert_allclose(scaled.object_V[:, 0, 2], -0.1 * np.sin(4 * np.pi * scaled.t), atol=1e-15)
+        DualArmSystem(load_robot("paper", visuals=False), ik_method="newton")
 
 
 def test_baxter_plan(tmp_path):
-    baxter = load_baxter(visuals=False)
+    baxter = load_robot("baxter", visuals=False)
     system = DualArmSystem(baxter, squeeze=10.0)
     times = np.arange(0.0, 0.03 + DT / 2, DT)
     plan = system.plan(PaperTrajectory(system.initial_object_pose()), times)

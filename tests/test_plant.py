@@ -13,7 +13,7 @@ import pinocchio as pin
 import pytest
 
 from daejnea.errors import FrameNotFound, ModelError, ParameterError, UnsupportedJoint
-from daejnea.model import load_paper_dual_arm
+from daejnea.robots import load_robot
 from daejnea.closed_chain import Grasp
 from daejnea.plant import ElasticPlant
 from daejnea.validation import PinocchioConstraintReference
@@ -25,7 +25,7 @@ G = [0.0, 0.0, -9.8]
 
 @pytest.fixture(scope="module")
 def arm():
-    return load_paper_dual_arm(visuals=False)
+    return load_robot("paper", visuals=False)
 
 
 def _open_plant(arm, **kw):

@@ -6,7 +6,7 @@ import io
 
 import numpy as np
 
-from daejnea.model import load_paper_dual_arm
+from daejnea.robots import load_robot
 from daejnea.planner import DualArmSystem
 from daejnea.progress import Progress, progress
 from daejnea.trajectory import PaperTrajectory
@@ -29,7 +29,7 @@ def test_silent_when_the_stream_is_not_a_terminal():
 
 
 def test_planning_draws_its_bar_on_stderr(capsys):
-    robot = load_paper_dual_arm(visuals=False)
+    robot = load_robot("paper", visuals=False)
     system = DualArmSystem(robot)
     system.plan(PaperTrajectory(system.initial_object_pose()), 1e-3 * np.arange(5), progress=True)
     err = capsys.readouterr().err

@@ -11,9 +11,9 @@ from hypothesis import strategies as st
 from daejnea.closed_chain import _log6
 from daejnea.control import check_hurwitz, hurwitz_coefficients
 from daejnea.errors import GainError
-from daejnea.model import load_paper_dual_arm
+from daejnea.robots import load_robot
 from daejnea.recursion import rnea_derivatives
-from daejnea.trajectory import skew_series
+from daejnea.geometry import skew
 
 SETTINGS = settings(max_examples=60, deadline=None, derandomize=True)
 finite = st.floats(-10.0, 10.0, allow_nan=False)
@@ -58,15 +58,14 @@ def test_ik_kernel_log6_equals_pinocchio(axis, angle, p):
 
 
 @SETTINGS
-@given(st.lists(finite, min_size=6, max_size=6), st.lists(finite, min_size=3, max_size=3))
-def test_skew_series_is_the_cross_product(a, b):
-    S = skew_series(np.reshape(a, (2, 3)))
-    for k in range(2):
-        np.testing.assert_allclose(S[k] @ b, np.cross(a[3 * k:3 * k + 3], b), rtol=0, atol=1e-12)
-        np.testing.assert_array_equal(S[k], -S[k].T)
+@given(st.lists(finite, min_size=3, max_size=3), st.lists(finite, min_size=3, max_size=3))
+def test_skew_is_the_cross_product(a, b):
+    S = skew(a)
+    np.testing.assert_allclose(S @ b, np.cross(a, b), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(S, -S.T)
 
 
-ROBOT = load_paper_dual_arm(visuals=False)
+ROBOT = load_robot("paper", visuals=False)
 
 
 @SETTINGS

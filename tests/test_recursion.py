@@ -10,10 +10,11 @@ from scipy.integrate import solve_ivp
 
 from daejnea.elastic import ejnea
 from daejnea.errors import FrameNotFound, ParameterError, ShapeError, UnsupportedJoint
-from daejnea.model import ElasticJoints
+from daejnea.robots import ElasticJoints
+from daejnea.robots.paper import PAPER_URDF
 from daejnea.recursion import frame_motion, jacobian_transpose_derivatives, rnea_derivatives, rnea_derivatives_batch
 
-DUAL_ARM = str(ROOT / "models" / "dual_arm.urdf")
+DUAL_ARM = str(PAPER_URDF)
 
 
 def _lock(model, prefixes):

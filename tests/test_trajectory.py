@@ -9,13 +9,12 @@ import pinocchio as pin
 import pytest
 
 from daejnea.errors import ParameterError, ShapeError
+from daejnea.geometry import skew
 from daejnea.trajectory import (
     PaperTrajectory,
     PolynomialTrajectory,
     SinusoidalTrajectory,
     rotation_derivatives,
-    skew,
-    skew_series,
 )
 from oracles import fd_derivatives
 
@@ -152,12 +151,3 @@ def test_other_validation():
         traj.sample(float("nan"))
     with pytest.raises(ShapeError):
         traj.sample("soon")
-
-
-def test_skew_series_is_skew_per_row():
-    vs = np.random.default_rng(5).normal(size=(2, 4, 3))
-    S = skew_series(vs)
-    assert S.shape == (2, 4, 3, 3)
-    for idx in np.ndindex(2, 4):
-        np.testing.assert_array_equal(S[idx], skew(vs[idx]))
-        np.testing.assert_allclose(S[idx] @ vs[1, 0], np.cross(vs[idx], vs[1, 0]), atol=1e-15)

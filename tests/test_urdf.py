@@ -11,15 +11,15 @@ import pinocchio as pin
 import pytest
 import yourdfpy
 
-from daejnea.model import (
+from daejnea.robots.paper import (
     PAPER_KINEMATICS,
     PAPER_Q0,
     PAPER_URDF,
     TABLE_II,
     TABLE_II_PRINTED,
     TWO_LINK_URDF,
-    validate_inertia,
 )
+from daejnea.robots.parameters import validate_inertia
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "build_dual_arm_urdf.py"

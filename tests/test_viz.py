@@ -189,10 +189,21 @@ def test_shapes_materials_and_intrinsic_transforms(arm):
         # meshcat's cylinder axis y must land on the URDF cylinder axis z
         R = transforms[f"/meshcat/runs/{run}/robot/{cyl}/shape"][:3, :3]
         np.testing.assert_allclose(R @ [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], atol=1e-12)
-    box = objects["/meshcat/runs/a/object"]["geometries"][0]
+    box = objects["/meshcat/runs/a/object/box"]["geometries"][0]
     assert (box["width"], box["height"], box["depth"]) == pytest.approx(tuple(PAYLOAD))
-    des = objects["/meshcat/desired_object"]["materials"][0]
+    np.testing.assert_array_equal(transforms["/meshcat/runs/a/object/box"], np.eye(4))  # com at the origin
+    des = objects["/meshcat/desired_object/box"]["materials"][0]
     assert des["transparent"] and des["opacity"] < 0.5
+
+
+def test_the_payload_box_is_centred_on_its_centre_of_mass(arm):
+    _, model, visual = arm
+    vis = viz.offline_visualizer()
+    viz.build_scene(vis, model, visual, payload_size=PAYLOAD, payload_com=(0.01, -0.02, 0.03), run_names=["a"])
+    transforms = {c["path"]: np.array(c["matrix"]).reshape(4, 4).T for c in map(_decode, vis.window.commands())
+                  if c["type"] == "set_transform"}
+    for path in ("/meshcat/runs/a/object/box", "/meshcat/desired_object/box"):
+        np.testing.assert_allclose(transforms[path][:3, 3], [0.01, -0.02, 0.03], rtol=0, atol=1e-7)
 
 
 def _write_stl(path, vertices, faces):

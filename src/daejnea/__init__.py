@@ -5,12 +5,14 @@ and the command line start fast):
 
 * recursion: :func:`rnea_derivatives` (and :func:`rnea_derivatives_batch`), :func:`frame_motion`,
   :func:`jacobian_transpose_derivatives`; elastic joints: :func:`ejnea`, :class:`EJNEAResult`;
-* models: :class:`ElasticJoints`, :class:`Payload`, :class:`DualArm`,
-  :func:`load_paper_dual_arm`, :func:`load_baxter`, :func:`load_robot`;
+* robots: :class:`ElasticJoints`, :class:`Payload`, :class:`DualArm`, :func:`load_robot` (a built-in
+  robot or a robot file);
 * closed chain and planning: :class:`Grasp`, :class:`ClosedChainIK`,
-  :class:`DualArmSystem`, :class:`Plan`, :class:`LoadDistribution`, trajectories;
+  :class:`DualArmSystem`, :class:`Plan`, :class:`LoadDistribution`, trajectories (the paper's,
+  sinusoids, polynomials, waypoints);
 * simulation and control: :class:`ElasticPlant`, :class:`FeedbackLinearization`,
   :class:`ComputedTorque`, :class:`ClosedChainModel`, :class:`FLGains`, :class:`PDGains`;
+* studies: :class:`Scenario`, :func:`load_scenario`, :func:`run_experiment`;
 * errors: :class:`DaejneaError` and its subclasses in :mod:`daejnea.errors`.
 """
 
@@ -22,16 +24,16 @@ _EXPORTS = {
     "rnea_derivatives": "recursion", "rnea_derivatives_batch": "recursion", "frame_motion": "recursion",
     "jacobian_transpose_derivatives": "recursion",
     "ejnea": "elastic", "EJNEAResult": "elastic",
-    "ElasticJoints": "model", "Payload": "model", "DualArm": "model", "load_paper_dual_arm": "model",
-    "load_baxter": "model", "load_robot": "model",
+    "ElasticJoints": "robots", "Payload": "robots", "DualArm": "robots", "load_robot": "robots",
     "Grasp": "closed_chain", "ClosedChainIK": "closed_chain",
     "DualArmSystem": "planner", "Plan": "planner",
     "LoadDistribution": "payload", "object_wrench": "payload",
-    "ObjectTrajectory": "trajectory", "PaperTrajectory": "trajectory",
+    "ObjectTrajectory": "trajectory", "PaperTrajectory": "trajectory", "WaypointTrajectory": "trajectory",
     "SinusoidalTrajectory": "trajectory", "PolynomialTrajectory": "trajectory",
     "ElasticPlant": "plant",
     "FeedbackLinearization": "control", "ComputedTorque": "control", "ClosedChainModel": "control",
     "FLGains": "control", "PDGains": "control",
+    "Scenario": "study", "load_scenario": "study", "run_experiment": "study",
     "DaejneaError": "errors",
 }
 

@@ -14,7 +14,7 @@ and its derivatives follow from the Leibniz rule,
 
 High-order inverse kinematics (:class:`ClosedChainIK`). Each arm has more
 joints than the 6-D task, so the redundancy resolution must be fixed before
-derivatives mean anything (NOTES.md, "consistent derivatives"). The joint
+derivatives mean anything (docs/paper-notes.md, "consistent derivatives"). The joint
 motion is the solution ``q_d(t)`` of the minimum-norm velocity law (eq. 10)
 
     q' = J^T y,   (J J^T) y = b,   J = [J_a; J_b] (12 x nv, LOCAL_WORLD_ALIGNED),  b = [V_a; V_b],
@@ -63,13 +63,8 @@ from daejnea.errors import (
 )
 from daejnea.payload import _lever_arm_series
 from daejnea.recursion import _arrays, _frame, _joint_transform
-from daejnea.trajectory import (
-    ObjectTrajectory,
-    _rotation_derivatives,
-    as_homogeneous,
-    binomial_table,
-    skew,
-)
+from daejnea.geometry import as_homogeneous, inverse_pose, skew
+from daejnea.trajectory import ObjectTrajectory, _rotation_derivatives, binomial_table
 
 __all__ = [
     "Grasp",
@@ -97,14 +92,6 @@ def _placement(model: pin.Model, data: pin.Data, q: np.ndarray, fid: int) -> np.
     return data.oMf[fid].homogeneous
 
 
-def _inv(M: np.ndarray) -> np.ndarray:
-    R, p = M[:3, :3], M[:3, 3]
-    out = np.eye(4)
-    out[:3, :3] = R.T
-    out[:3, 3] = -R.T @ p
-    return out
-
-
 # --------------------------------------------------------------------------- grasp and J_o
 
 
@@ -124,7 +111,12 @@ class Grasp:
         object.__setattr__(self, "a_M_obj", as_homogeneous("a_M_obj", self.a_M_obj))
         object.__setattr__(self, "b_M_obj", as_homogeneous("b_M_obj", self.b_M_obj))
         # r_k in object axes: hand k origin -> object origin = -(translation of cMk)
-        object.__setattr__(self, "_r_obj", np.array([-_inv(M)[:3, 3] for M in self.placements]))
+        object.__setattr__(self, "_r_obj", np.array([-inverse_pose(M)[:3, 3] for M in self.placements]))
+
+    @classmethod
+    def of(cls, dual_arm) -> Grasp:
+        """The dual arm's own grasp (``dual_arm.a_M_obj``, ``dual_arm.b_M_obj``: its robot file's)."""
+        return cls(dual_arm.a_M_obj, dual_arm.b_M_obj)
 
     @classmethod
     def from_configuration(cls, dual_arm, q=None) -> Grasp:
@@ -142,7 +134,7 @@ class Grasp:
         oMa, oMb = data.oMf[fa].homogeneous, data.oMf[fb].homogeneous
         oMc = np.eye(4)
         oMc[:3, 3] = 0.5 * (oMa[:3, 3] + oMb[:3, 3])
-        return cls(_inv(oMa) @ oMc, _inv(oMb) @ oMc)
+        return cls(inverse_pose(oMa) @ oMc, inverse_pose(oMb) @ oMc)
 
     @property
     def placements(self) -> tuple[np.ndarray, np.ndarray]:
@@ -160,7 +152,7 @@ class Grasp:
     def hand_poses(self, oMc) -> tuple[np.ndarray, np.ndarray]:
         """Desired hand poses ``(oMa, oMb)`` (4, 4) for the object pose ``oMc``."""
         oMc = np.asarray(oMc, float)
-        return oMc @ _inv(self.a_M_obj), oMc @ _inv(self.b_M_obj)
+        return oMc @ inverse_pose(self.a_M_obj), oMc @ inverse_pose(self.b_M_obj)
 
     def lever_arms(self, oMc, omegas) -> np.ndarray:
         """``r_k`` and derivatives: (2, K+1, 3), ``out[k, j] = r_k^(j)`` [m, m/s, ...], base axes.
@@ -694,7 +686,7 @@ class ClosedChainIK:
         Provides ``model`` (pinocchio, 1-DoF joints, nq == nv), ``ee_frames = (a_ee, b_ee)``
         and ``q0``.
     grasp:
-        :class:`Grasp`; default ``Grasp.from_configuration(dual_arm, dual_arm.q0)``.
+        :class:`Grasp`; default the dual arm's own (:meth:`Grasp.of`).
     method:
         ``"exact"`` (default): levels 2..4 are the exact derivatives of the
         minimum-norm velocity law. ``"paper"``: the level-by-level form (10)-(13).
@@ -729,7 +721,7 @@ class ClosedChainIK:
         self.data = model.createData()
         self.frames = tuple(dual_arm.ee_frames)
         self.frame_ids = tuple(_frame_id(model, f) for f in self.frames)
-        self.grasp = Grasp.from_configuration(dual_arm) if grasp is None else grasp
+        self.grasp = Grasp.of(dual_arm) if grasp is None else grasp
         if not isinstance(self.grasp, Grasp):
             raise ParameterError(f"grasp: expected a Grasp, got {type(self.grasp).__name__}")
         self.method = method
@@ -781,7 +773,7 @@ class ClosedChainIK:
             for e, (name, kMc) in enumerate(zip(self.frames, self.grasp.placements)):
                 fr = _frame(arr, name)
                 hands[e, _H_FF:_H_FF + 12] = fr.ff
-                hands[e, _H_CMK:_H_CMK + 16] = _inv(kMc).reshape(-1)
+                hands[e, _H_CMK:_H_CMK + 16] = inverse_pose(kMc).reshape(-1)
                 hands[e, _H_R:_H_R + 3] = self.grasp._r_obj[e]
                 ii[e, 0] = fr.joint
                 ii[e, 1 + fr.chain[1:]] = 1
@@ -929,24 +921,34 @@ class ClosedChainIK:
         q = self.dual_arm.q0 if q_init is None else q_init
         q = check_array("q_init", q, (self.nv,)).copy()
         paper = self.method == "paper"
-        t_prev = None
+        # every time the IK visits (the samples, and the sub-steps of intervals longer than max_step),
+        # sampled from the trajectory in one call
+        subs = np.ones(times.size, int)
+        if times.size > 1:
+            subs[1:] = np.maximum(1, np.ceil(np.diff(times) / self.max_step - 1e-9).astype(int))
+        grid = [float(times[0])]
+        for i in range(1, times.size):
+            h = (float(times[i]) - float(times[i - 1])) / subs[i]
+            grid += [float(times[i - 1]) + s * h for s in range(1, subs[i])] + [float(times[i])]
+        grid = np.array(grid)
+        poses, Vss = trajectory.sample_many(grid, IK_ORDER - 1)
+        g = 0
         qs_prev = None
         for i, t in enumerate(times):
             t = float(t)
             taylor = None
-            if t_prev is not None:  # Taylor steps from the previous sample (sub-steps if long)
-                m = max(1, int(math.ceil((t - t_prev) / self.max_step - 1e-9)))
-                h = (t - t_prev) / m
+            if i > 0:  # Taylor steps from the previous sample (sub-steps if long)
+                h = (t - float(times[i - 1])) / subs[i]
                 taylor = (qs_prev, h)
-                for s in range(1, m):
-                    ts = t_prev + s * h
-                    oMs, Vss = trajectory.sample(ts, IK_ORDER - 1)
-                    q, qs_step, _, _, _ = self._step(q, oMs, Vss, ts, taylor, sigma=False)  # Taylor, Newton, levels
+                for _ in range(1, subs[i]):
+                    g += 1
+                    q, qs_step, _, _, _ = self._step(q, poses[g], Vss[g], float(grid[g]), taylor,
+                                                     sigma=False)  # Taylor, Newton, levels
                     taylor = (qs_step, h)
-            oMc, Vs = trajectory.sample(t, IK_ORDER - 1)
+                g += 1
+            oMc, Vs = poses[g], Vss[g]
             q, qs_prev, qs_paper, sig, res = self._step(q, oMc, Vs, t, taylor, paper=paper, sigma=sigma)
             qs = qs_prev if qs_paper is None else qs_paper
-            t_prev = t
             yield i, t, oMc, Vs, qs, res, sig
 
     def solve(self, trajectory: ObjectTrajectory, times, q_init=None, progress: bool | None = None

@@ -33,37 +33,20 @@ import numpy as np
 from numba import njit
 
 from daejnea.errors import ParameterError, ShapeError, check_array
+from daejnea.geometry import as_homogeneous, skew
 
 __all__ = [
     "ObjectTrajectory",
     "PaperTrajectory",
     "SinusoidalTrajectory",
     "PolynomialTrajectory",
-    "as_homogeneous",
-    "skew",
-    "skew_series",
+    "WaypointTrajectory",
     "rotation_derivatives",
     "binomial_table",
 ]
 
 
 # --------------------------------------------------------------------------- helpers
-
-def skew(v) -> np.ndarray:
-    """S(v): the 3x3 skew-symmetric matrix with S(v) x = v x x."""
-    x, y, z = v
-    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-
-
-def skew_series(vs) -> np.ndarray:
-    """S(v) for every row of ``vs`` (..., 3): (..., 3, 3)."""
-    vs = np.asarray(vs, float)
-    out = np.zeros(vs.shape[:-1] + (3, 3))
-    x, y, z = vs[..., 0], vs[..., 1], vs[..., 2]
-    out[..., 0, 1], out[..., 0, 2], out[..., 1, 2] = -z, y, -x
-    out[..., 1, 0], out[..., 2, 0], out[..., 2, 1] = z, -y, x
-    return out
-
 
 def _rodrigues(axis: np.ndarray, angle: float) -> np.ndarray:
     """Exp(S(axis) angle) for a unit ``axis``."""
@@ -80,28 +63,6 @@ def binomial_table(n: int) -> np.ndarray:
             C[i, j] = math.comb(i, j)
     C.setflags(write=False)
     return C
-
-
-def as_homogeneous(name: str, pose, *, tol: float = 1e-9) -> np.ndarray:
-    """Return ``pose`` (4x4 array or ``pinocchio.SE3``) as a validated 4x4 homogeneous matrix.
-
-    Raises :class:`ShapeError` on a wrong shape or non-finite entry and
-    :class:`ParameterError` if the rotation block is not orthonormal with
-    determinant +1 (within ``tol``) or the last row is not ``[0, 0, 0, 1]``.
-    """
-    if hasattr(pose, "homogeneous"):
-        pose = pose.homogeneous
-    M = check_array(name, pose, (4, 4)).copy()
-    R = M[:3, :3]
-    err = np.max(np.abs(R.T @ R - np.eye(3)))
-    if err > tol or np.linalg.det(R) < 0.0:
-        raise ParameterError(
-            f"{name}: rotation block is not a rotation matrix (|R^T R - I| = {err:.3g}, "
-            f"det = {np.linalg.det(R):.6g}); expected orthonormal with det +1 within {tol:g}")
-    if np.max(np.abs(M[3] - [0.0, 0.0, 0.0, 1.0])) > tol:
-        raise ParameterError(f"{name}: last row must be [0, 0, 0, 1], got {M[3].tolist()}")
-    M[3] = [0.0, 0.0, 0.0, 1.0]
-    return M
 
 
 def rotation_derivatives(R, omegas) -> np.ndarray:
@@ -192,8 +153,7 @@ def _sin_derivatives(amplitude, omega, phase, t, n_max) -> np.ndarray:
 class ObjectTrajectory(abc.ABC):
     """A desired motion of the object frame with exact time derivatives.
 
-    Subclasses are frozen dataclasses that implement the translation
-    ``p_c(t)`` and a rotation ``theta(t)`` about a fixed base-frame axis.
+    Subclasses are frozen dataclasses that implement :meth:`_sample`.
     :meth:`sample` returns ``(oMc, Vs)``: the 4x4 pose of the object frame in
     the base frame and ``Vs`` (order+1, 6), ``Vs[k] = V_c^(k)``,
     ``V_c = [p_c'; omega_c]`` in base axes [m/s, rad/s].
@@ -208,14 +168,9 @@ class ObjectTrajectory(abc.ABC):
     def __post_init__(self):
         object.__setattr__(self, "initial_pose", as_homogeneous("initial_pose", self.initial_pose))
 
-    # subclasses implement these two
     @abc.abstractmethod
-    def _translation(self, t: float, n_max: int) -> np.ndarray:
-        """(n_max+1, 3): p_c(t) - p_c(0) and its derivatives up to n_max."""
-
-    @abc.abstractmethod
-    def _rotation(self, t: float, n_max: int) -> tuple[np.ndarray, np.ndarray]:
-        """(axis (3,) unit, thetas (n_max+1,)): rotation angle about the base axis and derivatives."""
+    def _sample(self, t: float, order: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(oMc (4, 4), Vs (order+1, 6))`` at a checked time ``t`` and order."""
 
     def sample(self, t, order: int = 3) -> tuple[np.ndarray, np.ndarray]:
         """Pose and velocity derivatives at time ``t`` [s].
@@ -224,25 +179,17 @@ class ObjectTrajectory(abc.ABC):
         ``V_c = [p_c'; omega_c]``, base axes. ``order`` defaults to 3
         (``V_c .. V_c'''``, what eqs 10-13 need).
         """
-        t = _check_time(t)
-        order = self._check_order(order)
-        dp = self._translation(t, order + 1)
-        axis, th = self._rotation(t, order + 1)
-        M = self.initial_pose.copy()
-        M[:3, 3] += dp[0]
-        M[:3, :3] = _rodrigues(axis, float(th[0])) @ self.initial_pose[:3, :3]
-        Vs = np.empty((order + 1, 6))
-        Vs[:, :3] = dp[1:]
-        Vs[:, 3:] = th[1:, None] * axis[None, :]  # omega^(k) = a theta^(k+1)
-        return M, Vs
+        return self._sample(_check_time(t), self._check_order(order))
 
     def sample_many(self, times, order: int = 3) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`sample` over a time grid: poses (T, 4, 4), Vs (T, order+1, 6)."""
-        times = check_array("times", times, (None,))
+        return self._sample_many(check_array("times", times, (None,)), self._check_order(order))
+
+    def _sample_many(self, times: np.ndarray, order: int) -> tuple[np.ndarray, np.ndarray]:
         poses = np.empty((times.size, 4, 4))
         Vs = np.empty((times.size, order + 1, 6))
         for i, t in enumerate(times):
-            poses[i], Vs[i] = self.sample(t, order)
+            poses[i], Vs[i] = self._sample(float(t), order)
         return poses, Vs
 
     def pose(self, t) -> np.ndarray:
@@ -259,10 +206,34 @@ class ObjectTrajectory(abc.ABC):
         return int(order)
 
 
+@dataclass(frozen=True, eq=False)
+class _FixedAxisTrajectory(ObjectTrajectory):
+    """Translation by profiles along the base axes, rotation by an angle about a fixed base axis."""
+
+    @abc.abstractmethod
+    def _translation(self, t: float, n_max: int) -> np.ndarray:
+        """(n_max+1, 3): p_c(t) - p_c(0) and its derivatives up to n_max."""
+
+    @abc.abstractmethod
+    def _rotation(self, t: float, n_max: int) -> tuple[np.ndarray, np.ndarray]:
+        """(axis (3,) unit, thetas (n_max+1,)): rotation angle about the base axis and derivatives."""
+
+    def _sample(self, t, order):
+        dp = self._translation(t, order + 1)
+        axis, th = self._rotation(t, order + 1)
+        M = self.initial_pose.copy()
+        M[:3, 3] += dp[0]
+        M[:3, :3] = _rodrigues(axis, float(th[0])) @ self.initial_pose[:3, :3]
+        Vs = np.empty((order + 1, 6))
+        Vs[:, :3] = dp[1:]
+        Vs[:, 3:] = th[1:, None] * axis[None, :]  # omega^(k) = a theta^(k+1)
+        return M, Vs
+
+
 # --------------------------------------------------------------------------- concrete trajectories
 
 @dataclass(frozen=True, eq=False)
-class PaperTrajectory(ObjectTrajectory):
+class PaperTrajectory(_FixedAxisTrajectory):
     """The paper's object motion (Section V.B): ``z_c' = -v sin(2 pi f t)``, orientation fixed.
 
     The velocity along the unit base-frame ``direction`` (default base z) is
@@ -298,7 +269,7 @@ class PaperTrajectory(ObjectTrajectory):
 
 
 @dataclass(frozen=True, eq=False)
-class SinusoidalTrajectory(ObjectTrajectory):
+class SinusoidalTrajectory(_FixedAxisTrajectory):
     """Per-axis sinusoids in position and a sinusoidal rotation about a fixed base axis.
 
     ``p_c,i(t) = p_c,i(0) + amplitude[i] sin(2 pi frequency[i] t)`` [m] and
@@ -347,7 +318,7 @@ _SEPTIC = np.array([-20.0, 70.0, -84.0, 35.0, 0.0, 0.0, 0.0, 0.0])  # np.polyval
 
 
 @dataclass(frozen=True, eq=False)
-class PolynomialTrajectory(ObjectTrajectory):
+class PolynomialTrajectory(_FixedAxisTrajectory):
     """Rest-to-rest septic motion: a straight-line displacement and a fixed-axis rotation.
 
     With ``s(tau) = 35 tau^4 - 84 tau^5 + 70 tau^6 - 20 tau^7``, ``tau = (t -
@@ -398,3 +369,187 @@ class PolynomialTrajectory(ObjectTrajectory):
 
     def _rotation(self, t, n_max):
         return self.rotation_axis, self.rotation_angle * self._profile(t, n_max)
+
+
+# --------------------------------------------------------------------------- waypoints
+
+_REST = [(nu, np.zeros(7)) for nu in (1, 2, 3, 4)]  # velocity .. snap zero at a piece's ends
+
+
+def _quaternion(R: np.ndarray) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method)."""
+    t = np.trace(R)
+    i = int(np.argmax([t, R[0, 0], R[1, 1], R[2, 2]]))
+    if i == 0:
+        w = 0.5 * math.sqrt(1.0 + t)
+        q = (w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w))
+    elif i == 1:
+        x = 0.5 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        q = ((R[2, 1] - R[1, 2]) / (4 * x), x, (R[0, 1] + R[1, 0]) / (4 * x), (R[0, 2] + R[2, 0]) / (4 * x))
+    elif i == 2:
+        y = 0.5 * math.sqrt(1.0 - R[0, 0] + R[1, 1] - R[2, 2])
+        q = ((R[0, 2] - R[2, 0]) / (4 * y), (R[0, 1] + R[1, 0]) / (4 * y), y, (R[1, 2] + R[2, 1]) / (4 * y))
+    else:
+        z = 0.5 * math.sqrt(1.0 - R[0, 0] - R[1, 1] + R[2, 2])
+        q = ((R[1, 0] - R[0, 1]) / (4 * z), (R[0, 2] + R[2, 0]) / (4 * z), (R[1, 2] + R[2, 1]) / (4 * z), z)
+    return np.array(q)
+
+
+def _quat_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton products ``a b`` of quaternions (w, x, y, z) along the last axis (broadcast)."""
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack((aw * bw - ax * bx - ay * by - az * bz,
+                     aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw), axis=-1)
+
+
+def _unit_quaternion_series(P: np.ndarray) -> np.ndarray:
+    """Taylor coefficients (T, n, 4) of ``p / |p|`` from those of ``p`` (T, n, 4) (``P[:, k] = p^(k) / k!``).
+
+    ``g = s^(-1/2)``, ``s = p . p``: ``g_k = (1 / (k s_0)) sum_{j=1..k} (j/2 - k) s_j g_{k-j}``
+    (the power rule for Taylor coefficients), then ``q = p g`` (Cauchy products).
+    """
+    n = P.shape[1]
+    S = np.stack([sum(np.einsum("ti,ti->t", P[:, j], P[:, k - j]) for j in range(k + 1)) for k in range(n)], axis=1)
+    G = np.empty(S.shape)
+    G[:, 0] = S[:, 0] ** -0.5
+    for k in range(1, n):
+        G[:, k] = sum((0.5 * j - k) * S[:, j] * G[:, k - j] for j in range(1, k + 1)) / (k * S[:, 0])
+    return np.stack([sum(P[:, j] * G[:, k - j, None] for j in range(k + 1)) for k in range(n)], axis=1)
+
+
+@dataclass(frozen=True, eq=False)
+class WaypointTrajectory(ObjectTrajectory):
+    """A rest-to-rest motion of the object through waypoints, snap-continuous, with exact derivatives.
+
+    The object starts at ``initial_pose`` at rest at ``t = 0``. Waypoint ``i`` is reached at
+    ``times[i]`` [s] (strictly increasing, > 0) with the displacement ``xyz[i]`` [m] and the rotation
+    ``rpy[i]`` [rad] relative to the initial pose, in base axes:
+    ``p(t_i) = p(0) + xyz_i``, ``R(t_i) = R_rpy(rpy_i) R(0)`` (``R_rpy = Rz Ry Rx``, URDF's order).
+    After the last waypoint the object stays there at rest. A waypoint with ``stops[i]`` is
+    reached at rest too; the others are passed through.
+
+    Between rests, position and orientation follow one interpolating B-spline of degree 9 in the
+    displacement and in the quaternion (unnormalised, sign-aligned from waypoint to waypoint), with
+    velocity, acceleration, jerk and snap zero at both ends: the spline of least integrated squared
+    fifth derivative through the waypoints. The orientation is its normalised quaternion, so it is
+    as smooth as the spline (C8 between rests, C4 at a rest). ``omega`` and its derivatives are
+    exact: ``omega = 2 vec(q' q*)`` on the Taylor coefficients of ``q = p / |p|``.
+    """
+
+    times: np.ndarray = field(default_factory=lambda: np.array([1.0]))
+    """(n,) [s] times of the waypoints."""
+    xyz: np.ndarray = field(default_factory=lambda: np.zeros((1, 3)))
+    """(n, 3) [m] displacements from the initial position, base axes."""
+    rpy: np.ndarray = field(default_factory=lambda: np.zeros((1, 3)))
+    """(n, 3) [rad] rotations from the initial orientation, base axes."""
+    stops: np.ndarray | None = None
+    """(n,) bool: the object comes to rest at this waypoint (the last always does)."""
+
+    max_order: ClassVar[int] = 6
+
+    def __post_init__(self):
+        from scipy.interpolate import make_interp_spline
+
+        from daejnea.geometry import rpy_matrix
+
+        super().__post_init__()
+        times = check_array("times", self.times, (None,))
+        n = times.size
+        if n == 0:
+            raise ParameterError("times: need at least one waypoint")
+        if times[0] <= 0.0:
+            raise ParameterError(f"waypoint 1: time {times[0]:g} s must be > 0 (the object starts at rest at t = 0)")
+        bad = np.flatnonzero(np.diff(times) <= 0.0)
+        if bad.size:
+            i = int(bad[0])
+            raise ParameterError(f"waypoint {i + 2}: time {times[i + 1]:g} s is not after waypoint {i + 1}'s "
+                                 f"{times[i]:g} s; waypoint times must increase")
+        xyz = check_array("xyz", self.xyz, (n, 3))
+        rpy = check_array("rpy", self.rpy, (n, 3))
+        stops = np.zeros(n, bool) if self.stops is None else np.asarray(self.stops, bool).reshape(n).copy()
+        stops[-1] = True
+        for name, value in (("times", times), ("xyz", xyz), ("rpy", rpy), ("stops", stops)):
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
+        # quaternions of the relative rotations, each on the side of the previous one
+        quats = [np.array([1.0, 0.0, 0.0, 0.0])]
+        for i in range(n):
+            qi = _quaternion(rpy_matrix(rpy[i]))
+            quats.append(qi if qi @ quats[-1] >= 0 else -qi)
+        values = np.hstack((np.vstack((np.zeros(3), xyz)), np.array(quats)))  # (n + 1, 7)
+        knots = np.concatenate(([0.0], times))
+        breaks, centres, coefs, start = [0.0], [], [], 0
+        for i in np.flatnonzero(stops) + 1:  # pieces between rests: knots[start .. i]
+            spline = make_interp_spline(knots[start:i + 1], values[start:i + 1], k=9, bc_type=(_REST, _REST))
+            ends = np.unique(spline.t[(spline.t >= knots[start]) & (spline.t <= knots[i])])
+            mids = 0.5 * (ends[:-1] + ends[1:])
+            fact = np.array([math.factorial(k) for k in range(10)], float)
+            # Taylor coefficients of each polynomial piece about its midpoint: (intervals, 10, 7)
+            coefs.append(np.stack([spline(mids, nu) for nu in range(10)], axis=1) / fact[None, :, None])
+            breaks += list(ends[1:])
+            centres += list(mids)
+            norms = np.linalg.norm(spline(np.linspace(knots[start], knots[i], 64 * (i - start) + 1))[:, 3:], axis=1)
+            if norms.min() < 0.5:
+                raise ParameterError(
+                    f"waypoints {start} to {i}: the orientation turns too far between waypoints for the quaternion "
+                    f"spline (its norm falls to {norms.min():.2f}); add waypoints in between")
+            start = i
+        object.__setattr__(self, "_breaks", np.array(breaks))
+        object.__setattr__(self, "_centres", np.array(centres))
+        object.__setattr__(self, "_coefs", np.concatenate(coefs))
+        object.__setattr__(self, "_values", values)
+
+    @property
+    def duration(self) -> float:
+        """Time of the last waypoint [s]: the object is at rest from then on."""
+        return float(self.times[-1])
+
+    def heading_to(self, t: float) -> int:
+        """Index (0-based) of the waypoint the object moves toward at time ``t`` (the last after it)."""
+        return int(min(np.searchsorted(self.times, t, side="left"), self.times.size - 1))
+
+    def _taylor(self, times: np.ndarray, n: int) -> np.ndarray:
+        """Taylor coefficients ``P[:, m] = d^m y / dt^m / m!`` (T, n, 7) of the spline [displacement, quaternion]."""
+        b = self._breaks
+        i = np.clip(np.searchsorted(b, times, side="right") - 1, 0, len(b) - 2)
+        a = self._coefs[i]  # (T, 10, 7): y = sum_k a_k x^k, x = t - (the interval's centre)
+        x = times - self._centres[i]
+        deg = a.shape[1] - 1
+        C = binomial_table(deg)
+        powers = x[:, None] ** np.arange(deg + 1)[None, :]
+        out = np.zeros((times.size, n, 7))
+        for m in range(min(n, deg + 1)):  # P_m = sum_{k >= m} C(k, m) a_k x^(k - m)
+            out[:, m] = np.einsum("tk,tkc->tc", C[m:, m] * powers[:, :deg + 1 - m], a[:, m:])
+        before, after = times <= b[0], times >= b[-1]  # at rest at the start, after the last waypoint
+        out[before | after] = 0.0
+        out[before, 0] = self._values[0]
+        out[after, 0] = self._values[-1]
+        return out
+
+    def _sample(self, t, order):
+        M, Vs = self._sample_many(np.array([t]), order)
+        return M[0], Vs[0]
+
+    def _sample_many(self, times, order):
+        n_d = order + 2  # y .. y^(order+1)
+        P = self._taylor(times, n_d)
+        fact = np.array([math.factorial(k) for k in range(n_d)], float)
+        Q = _unit_quaternion_series(P[:, :, 3:])  # Taylor coefficients of q
+        M = np.repeat(self.initial_pose[None], times.size, axis=0)
+        M[:, :3, 3] += P[:, 0, :3]
+        w, x, y, z = np.moveaxis(Q[:, 0], -1, 0)
+        R = np.stack((np.stack((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)), -1),
+                      np.stack((2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)), -1),
+                      np.stack((2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)), -1)), -2)
+        M[:, :3, :3] = R @ self.initial_pose[:3, :3]
+        Vs = np.empty((times.size, order + 1, 6))
+        Vs[:, :, :3] = P[:, 1:, :3] * fact[None, 1:, None]
+        # omega = 2 vec(q' q*): omega^(k) = k! 2 vec(sum_j (j+1) Q_{j+1} Q*_{k-j}) (Cauchy product)
+        dQ = Q[:, 1:] * np.arange(1, n_d)[None, :, None]
+        conj = Q[:, :-1] * np.array([1.0, -1.0, -1.0, -1.0])
+        for k in range(order + 1):
+            Vs[:, k, 3:] = 2.0 * fact[k] * sum(_quat_product(dQ[:, j], conj[:, k - j])[:, 1:] for j in range(k + 1))
+        return M, Vs

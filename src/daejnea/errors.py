@@ -59,6 +59,34 @@ class UnsupportedJoint(ModelError):
         )
 
 
+class ConfigFileError(DaejneaError):
+    """A robot or scenario file (TOML) cannot be read, has an unknown key, or holds an invalid value.
+
+    ``path`` is the file, ``where`` the table and key (``"[elastic.joints.w2] stiffness"``) or None.
+    """
+
+    kind = "config"
+
+    def __init__(self, path, where: str | None, message: str):
+        self.path = str(path)
+        self.where = where
+        self.reason = message
+        prefix = f"{self.kind} file {self.path!r}"
+        super().__init__(f"{prefix}: {where}: {message}" if where else f"{prefix}: {message}")
+
+
+class RobotFileError(ConfigFileError, ModelError):
+    """A robot file is invalid (see :mod:`daejnea.robots.robot_file`)."""
+
+    kind = "robot"
+
+
+class ScenarioFileError(ConfigFileError):
+    """A scenario file is invalid (see :mod:`daejnea.study.scenario`)."""
+
+    kind = "scenario"
+
+
 class ParameterError(DaejneaError, ValueError):
     """A numeric parameter is out of its valid range (non-positive stiffness, bad inertia, ...)."""
 
@@ -85,6 +113,21 @@ class NumericalError(DaejneaError):
 
 class GainError(ParameterError):
     """Controller gains are invalid (a characteristic polynomial is not Hurwitz, ...)."""
+
+
+class MissingDependency(DaejneaError, ImportError):
+    """An optional package a command needs is not installed; the message names the pip extra."""
+
+
+def optional_import(module: str, extra: str, what: str):
+    """``import module``, or raise :class:`MissingDependency` naming the extra that installs it."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise MissingDependency(f"{what} needs the {module!r} package, which is not installed: "
+                                f"pip install 'daejnea[{extra}]'") from None
 
 
 def check_array(name: str, value, shape: tuple, *, dtype=float):

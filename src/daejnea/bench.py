@@ -44,8 +44,8 @@ def _cold_start() -> float:
 
     code = (
         "import time; t = time.perf_counter();"
-        "import numpy as np; from daejnea.model import load_paper_dual_arm;"
-        "from daejnea.elastic import ejnea; r = load_paper_dual_arm();"
+        "import numpy as np; from daejnea.robots import load_robot;"
+        "from daejnea.elastic import ejnea; r = load_robot('paper');"
         "ejnea(r.model, np.zeros((5, r.model.nv)), r.elastic); print(time.perf_counter() - t)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -82,10 +82,10 @@ def _system_rows(robot, results, repeats) -> list:
 def run_bench(*, quick: bool = False, out=print) -> dict:
     """Time ejnea / rnea_derivatives (single and batch) / frame_motion against pin.rnea; print and return the table."""
     from .elastic import ejnea
-    from .model import PAPER_ELASTIC, load_paper_dual_arm
+    from .robots import ElasticJoints, load_robot
     from .recursion import frame_motion, rnea_derivatives, rnea_derivatives_batch
 
-    robot = load_paper_dual_arm()
+    robot = load_robot("paper")
     dual = robot.model
     lock = [dual.getJointId(n) for n in dual.names[1:] if n.startswith("b_")]
     one = pin.buildReducedModel(dual, lock, pin.neutral(dual))
@@ -96,7 +96,7 @@ def run_bench(*, quick: bool = False, out=print) -> dict:
     for label, model in (("one arm (7 dof)", one), ("dual arm (14 dof)", dual)):
         data = model.createData()
         qs = rng.standard_normal((5, model.nv))
-        elastic = PAPER_ELASTIC.resolve(model.nv)
+        elastic = ElasticJoints(robot.elastic.stiffness[:model.nv], robot.elastic.motor_inertia[:model.nv])
         W = {"a_ee": rng.standard_normal((3, 6))}
         batch = rng.standard_normal((200, 5, model.nv))  # rnea_derivatives_batch over 200 samples
         t_pin = median_time(lambda: pin.rnea(model, data, qs[0], qs[1], qs[2]), repeats=repeats)

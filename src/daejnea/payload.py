@@ -1,15 +1,19 @@
 """Object dynamics and the load distribution between the two hands, with exact derivatives.
 
-Object dynamics (eq. 48), the centre of mass at the object frame origin,
-base axes:
+Object dynamics (eq. 48), about the object frame's origin ``p_o``, base axes, with the
+centre of mass at ``p_c = p_o + rho``, ``rho = R_o c`` (``c`` the payload's ``com`` in the object
+frame; the paper has ``c = 0``):
 
-    w = [m p_c'' - m g;  I_B omega_c' + omega_c x I_B omega_c] = G F,
-    I_B = R_c I_c R_c^T,   G = J_o^T = [J_o,a^T  J_o,b^T]  (6 x 12),
+    f = m (p_c'' - g),   w = [f;  I_B omega' + omega x I_B omega + rho x f] = G F,
+    I_B = R_o I_c R_o^T,   G = J_o^T = [J_o,a^T  J_o,b^T]  (6 x 12),
 
 with ``F = [F_a; F_b]`` the wrenches the hands apply ON the object (each in
 base axes at its hand origin, ``[force; moment]``). The angular part is the
-derivative of the angular momentum ``h = I_B omega_c``, so
-``w^(n) = [m p_c^(n+2) - m g delta_n0;  h^(n+1)]`` exactly (:func:`object_wrench`).
+derivative of the angular momentum ``h = I_B omega`` about the centre of mass plus the moment of
+``f`` about ``p_o``, so exactly (:func:`object_wrench`)
+
+    f^(n) = m (p_o^(n+2) + rho^(n+2)) - m g delta_n0,   rho^(k) = R_o^(k) c,
+    w^(n) = [f^(n);  h^(n+1) + sum_j C(n, j) rho^(j) x f^(n-j)].
 
 Load distribution (eq. 49): ``F = G_W^+ w + F_I`` with the weighted
 pseudo-inverse ``G_W^+ = W^-1 G^T (G W^-1 G^T)^-1`` (Moore-Penrose for
@@ -22,7 +26,7 @@ object (``p_b - p_a = r_a - r_b``), and ``G F_I = s (r_b - r_a) x u = 0``: the
 squeeze lies in ``null(G)`` and does not move the object.
 
 The derivatives ``F', F''`` are the exact time derivatives of this law (not
-the paper's eqs 50-51, see NOTES.md): with ``A = G W^-1 G^T`` and ``A y = w``,
+the paper's eqs 50-51, see docs/paper-notes.md): with ``A = G W^-1 G^T`` and ``A y = w``,
 
     A y^(n) = w^(n) - sum_{j=1..n} C(n, j) A^(j) y^(n-j),
     F^(n)  = W^-1 sum_j C(n, j) G^(j)T y^(n-j) + F_I^(n),
@@ -39,11 +43,10 @@ import numpy as np
 from numba import njit
 
 from daejnea.errors import ParameterError, ShapeError, check_array
-from daejnea.model import PAPER_GRAVITY
-from daejnea.trajectory import _rotation_series, binomial_table, skew
+from daejnea.geometry import skew
+from daejnea.trajectory import _rotation_series, binomial_table
 
 __all__ = [
-    "PAPER_GRAVITY",
     "object_wrench",
     "grasp_matrix",
     "grasp_matrix_derivatives",
@@ -54,15 +57,14 @@ __all__ = [
 
 
 
-def object_wrench(payload, oMc, Vs, gravity=PAPER_GRAVITY, order: int = 2) -> np.ndarray:
+def object_wrench(payload, oMc, Vs, gravity, order: int = 2) -> np.ndarray:
     """The wrench the hands must apply to the object and its derivatives, eq. (48): (order+1, 6).
 
-    ``payload`` has ``mass`` [kg] and ``inertia`` (3, 3) [kg m^2] about the centre
-    of mass in object axes (the object frame origin is the centre of mass);
-    ``oMc`` (4, 4) the object pose; ``Vs`` (>= order+2, 6) ``V_c .. V_c^(order+1)``
-    (base axes); ``gravity`` (3,) [m/s^2]. Row n is ``w^(n)``,
-    ``w = [m p_c'' - m g; I_B omega_c' + omega_c x I_B omega_c]`` (base axes,
-    moment about the object origin).
+    ``payload`` has ``mass`` [kg], ``inertia`` (3, 3) [kg m^2] about the centre of mass in object
+    axes and ``com`` (3,) [m] in the object frame; ``oMc`` (4, 4) the object pose; ``Vs``
+    (>= order+2, 6) ``V_o .. V_o^(order+1)`` (the object frame's origin, base axes); ``gravity``
+    (3,) [m/s^2]. Row n is ``w^(n)`` (base axes, moment about the object frame's origin; see the
+    module docstring).
     """
     if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 0:
         raise ParameterError(f"order: expected an integer >= 0, got {order!r}")
@@ -73,25 +75,25 @@ def object_wrench(payload, oMc, Vs, gravity=PAPER_GRAVITY, order: int = 2) -> np
     oMc = check_array("oMc", oMc, (4, 4))
     g = check_array("gravity", gravity, (3,))
     Ic = check_array("payload.inertia", payload.inertia, (3, 3))
-    return _object_wrench(float(payload.mass), Ic, oMc, Vs, g, order)
-
-
-def _object_wrench(m, Ic, oMc, Vs, g, order) -> np.ndarray:
-    """:func:`object_wrench` without input validation (hot path, compiled)."""
-    return _wrench_kernel(m, np.ascontiguousarray(Ic), np.ascontiguousarray(oMc[:3, :3]),
-                          np.ascontiguousarray(Vs[:order + 2]), np.ascontiguousarray(g), order,
-                          binomial_table(order + 1))
+    com = check_array("payload.com", payload.com, (3,))
+    return _wrench_kernel(float(payload.mass), Ic, com, np.ascontiguousarray(oMc[:3, :3]),
+                          np.ascontiguousarray(Vs[:order + 2]), g, order, binomial_table(order + 1))
 
 
 @njit(cache=True)
-def _wrench_kernel(m, Ic, R, Vs, g, order, C):
-    """Kernel of :func:`object_wrench`: w^(n) = [m p_c^(n+2) - m g delta_n0; h^(n+1)], h = I_B omega_c."""
-    N = order + 1  # need h .. h^(N)
+def _wrench_kernel(m, Ic, com, R, Vs, g, order, C):
+    """Kernel of :func:`object_wrench`: f^(n) = m (p_o^(n+2) + rho^(n+2)) - m g delta_n0,
+    w^(n) = [f^(n); h^(n+1) + sum_j C(n, j) rho^(j) x f^(n-j)], h = I_B omega, rho = R com."""
+    N = order + 1  # need h .. h^(N), rho .. rho^(N+1)
     omegas = np.empty((N + 1, 3))
     for n in range(N + 1):
         for i in range(3):
             omegas[n, i] = Vs[n, 3 + i]
-    Rs = _rotation_series(R, omegas[:N], C)  # R .. R^(N)
+    Rs = _rotation_series(R, omegas, C)  # R .. R^(N+1)
+    rho = np.empty((N + 2, 3))  # rho^(k) = R^(k) com
+    for k in range(N + 2):
+        for a in range(3):
+            rho[k, a] = Rs[k, a, 0] * com[0] + Rs[k, a, 1] * com[1] + Rs[k, a, 2] * com[2]
     X = np.zeros((N + 1, 3, 3))  # X_j = R^(j) I_c
     for j in range(N + 1):
         for a in range(3):
@@ -113,7 +115,7 @@ def _wrench_kernel(m, Ic, R, Vs, g, order, C):
     w = np.empty((order + 1, 6))
     for n in range(order + 1):
         for i in range(3):
-            w[n, i] = m * Vs[n + 1, i]  # m p_c^(n+2)
+            w[n, i] = m * Vs[n + 1, i] + m * rho[n + 2, i]  # m p_c^(n+2)
             h = 0.0  # h^(n+1) = sum_j C(n+1, j) I_B^(j) omega^(n+1-j)
             for j in range(n + 2):
                 cj = C[n + 1, j]
@@ -122,6 +124,14 @@ def _wrench_kernel(m, Ic, R, Vs, g, order, C):
             w[n, 3 + i] = h  # eq. (48): I_B omega' + omega x I_B omega and its derivatives
     for i in range(3):
         w[0, i] -= m * g[i]  # eq. (48): - m g
+    for n in range(order + 1):  # + sum_j C(n, j) rho^(j) x f^(n-j): the moment of f about p_o
+        for j in range(n + 1):
+            c = C[n, j]
+            r0, r1, r2 = rho[j, 0], rho[j, 1], rho[j, 2]
+            f0, f1, f2 = w[n - j, 0], w[n - j, 1], w[n - j, 2]
+            w[n, 3] += c * (r1 * f2 - r2 * f1)
+            w[n, 4] += c * (r2 * f0 - r0 * f2)
+            w[n, 5] += c * (r0 * f1 - r1 * f0)
     return w
 
 
@@ -244,7 +254,7 @@ class LoadDistribution:
         return _forces_kernel(np.ascontiguousarray(r_series), np.ascontiguousarray(w_series), Winv,
                               self._Winv is None, self.squeeze, binomial_table(K))
 
-    def _forces_from_motion(self, mass, Ic, oMc, Vs, r_obj, gravity, order=2) -> np.ndarray:
+    def _forces_from_motion(self, mass, Ic, com, oMc, Vs, r_obj, gravity, order=2) -> np.ndarray:
         """``F .. F^(order)`` straight from the object motion (hot path of the planner, compiled).
 
         Same as ``forces(lever arms, object_wrench(...))`` with ``r_k^(j) = R_c^(j) r_obj[k]``
@@ -254,7 +264,7 @@ class LoadDistribution:
         if math.sqrt(d @ d) < 1e-9:
             _squeeze_direction(r_obj[:, None, :])  # raises the explanatory error
         Winv = _EYE12 if self._Winv is None else self._Winv
-        return _motion_forces_kernel(mass, Ic, oMc, Vs, gravity, r_obj, Winv, self._Winv is None,
+        return _motion_forces_kernel(mass, Ic, com, oMc, Vs, gravity, r_obj, Winv, self._Winv is None,
                                      self.squeeze, order, binomial_table(order + 1))
 
 
@@ -380,7 +390,7 @@ def _forces_kernel(r_series, w_series, Winv, identity, squeeze, C):
 
 
 @njit(cache=True)
-def _motion_forces_kernel(m, Ic, oMc, Vs, g, r_obj, Winv, identity, squeeze, order, C):
+def _motion_forces_kernel(m, Ic, com, oMc, Vs, g, r_obj, Winv, identity, squeeze, order, C):
     """Object motion -> F .. F^(order): lever arms, eq. (48) and eq. (49) in one compiled call."""
     R = np.empty((3, 3))
     for a in range(3):
@@ -391,5 +401,5 @@ def _motion_forces_kernel(m, Ic, oMc, Vs, g, r_obj, Winv, identity, squeeze, ord
         for i in range(3):
             omegas[n, i] = Vs[n, 3 + i]
     r = _lever_arm_series(R, r_obj, omegas, C)  # r_k .. r_k^(order)
-    w = _wrench_kernel(m, Ic, R, Vs, g, order, C)
+    w = _wrench_kernel(m, Ic, com, R, Vs, g, order, C)
     return _forces_kernel(r, w, Winv, identity, squeeze, C)

@@ -27,11 +27,11 @@ from numba import njit
 from daejnea.closed_chain import IK_METHODS, ClosedChainIK, Grasp
 from daejnea.elastic import ejnea
 from daejnea.errors import DaejneaError, ParameterError, ShapeError, check_array
-from daejnea.payload import LoadDistribution, _motion_forces_kernel, _packed_wrenches, squeeze_direction
+from daejnea.payload import LoadDistribution, _motion_forces_kernel, _packed_wrenches
 from daejnea.recursion import _arrays, _frame, _rnea_kernel
-from daejnea.trajectory import ObjectTrajectory, PaperTrajectory, binomial_table
+from daejnea.trajectory import ObjectTrajectory, binomial_table
 
-__all__ = ["Plan", "DualArmSystem", "PLAN_KEYS", "plan_command", "joint_names"]
+__all__ = ["Plan", "DualArmSystem", "PLAN_KEYS", "joint_names"]
 
 PLAN_KEYS = ("t", "joint_names", "q", "F", "tau", "tau_e", "theta", "object_pose", "object_V",
              "stiffness", "motor_inertia")
@@ -42,7 +42,7 @@ _C3 = binomial_table(3)  # C(n, k), n <= 3
 
 
 @njit(cache=True)
-def _sample_kernel(ip, fp, heads, mass, Ic, g, r_obj, Winv, identity, squeeze, KB, oMc, Vs, qs, i,
+def _sample_kernel(ip, fp, heads, mass, Ic, com, g, r_obj, Winv, identity, squeeze, KB, oMc, Vs, qs, i,
                    F_out, tau_out, tau_e_out, theta_out):
     """DA-EJNEA at sample ``i`` (eq. 55) into the plan arrays; False (nothing written) on NaN/inf.
 
@@ -50,7 +50,7 @@ def _sample_kernel(ip, fp, heads, mass, Ic, g, r_obj, Winv, identity, squeeze, K
     loaded by -F_k (eqs 52-54), the RNEA and its two derivatives (eqs 15-43,
     :mod:`daejnea.recursion`) and the motor side (eqs 14, 27, 44, 45). ``KB`` (2, nv): K, B.
     """
-    F = _motion_forces_kernel(mass, Ic, oMc, Vs, g, r_obj, Winv, identity, squeeze, 2,
+    F = _motion_forces_kernel(mass, Ic, com, oMc, Vs, g, r_obj, Winv, identity, squeeze, 2,
                               _C3)  # (3, 12): F, F', F'' (eqs 48-51)
     tau_e = np.empty((3, qs.shape[1]))
     if not _rnea_kernel(ip, fp, qs, _packed_wrenches(heads, F), tau_e):  # tau_e .. tau_e'' (eqs 23, 42, 43)
@@ -88,7 +88,8 @@ class Plan:
     theta (T, 3, nv) motor position, velocity, acceleration; object_pose (T, 4, 4)
     ``oMc``; object_V (T, 4, 6) ``V_c .. V_c'''`` (base axes); stiffness, motor_inertia
     (nv,) K [N m/rad], B [kg m^2]; closure_residual (T,) worst hand pose error
-    [m, rad] (not stored in the file: None after :meth:`load`).
+    [m, rad] (not stored in the file: None after :meth:`load`); provenance: the robot and scenario
+    that made it (:mod:`daejnea.provenance`; stored as JSON in the file), or None.
     """
 
     t: np.ndarray
@@ -103,6 +104,7 @@ class Plan:
     stiffness: np.ndarray
     motor_inertia: np.ndarray
     closure_residual: np.ndarray | None = None
+    provenance: dict | None = None
 
     def __post_init__(self):
         t = check_array("t", self.t, (None,))
@@ -127,24 +129,35 @@ class Plan:
         return int(self.t.size)
 
     def save(self, path) -> Path:
-        """Write the arrays :data:`PLAN_KEYS` to an ``.npz`` file (uncompressed) and return its path."""
+        """Write the arrays :data:`PLAN_KEYS` (and the provenance) to an ``.npz`` file (uncompressed);
+        return its path."""
+        from daejnea.provenance import PROVENANCE_KEY, provenance_array
+
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez(path, **{k: getattr(self, k) for k in PLAN_KEYS})
+        extra = {} if self.provenance is None else {PROVENANCE_KEY: provenance_array(self.provenance)}
+        np.savez(path, **{k: getattr(self, k) for k in PLAN_KEYS}, **extra)
         return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
 
     @classmethod
-    def load(cls, path) -> Plan:
-        """Read a plan written by :meth:`save` (``closure_residual`` is None)."""
+    def load(cls, path, *, allow_changed_urdf: bool = False) -> Plan:
+        """Read a plan written by :meth:`save` (``closure_residual`` is None); raise if the URDF it
+        records changed since (:func:`~daejnea.provenance.check_urdf`)."""
+        from daejnea.provenance import check_urdf, read_provenance
+
         path = Path(path)
+        where = f"plan file {str(path)!r}"
         if not path.is_file():
-            raise DaejneaError(f"plan file {str(path)!r} not found")
+            raise DaejneaError(f"{where} not found")
         with np.load(path, allow_pickle=False) as z:
             missing = [k for k in PLAN_KEYS if k not in z.files]
             if missing:
-                raise DaejneaError(f"plan file {str(path)!r} lacks arrays {missing}; a plan holds "
-                                   f"{', '.join(PLAN_KEYS)}")
-            return cls(**{k: z[k] for k in PLAN_KEYS})
+                raise DaejneaError(f"{where} lacks arrays {missing}; a plan holds {', '.join(PLAN_KEYS)}")
+            provenance = read_provenance(z, where)
+            plan = cls(**{k: z[k] for k in PLAN_KEYS}, provenance=provenance)
+        if provenance is not None:
+            check_urdf(provenance["robot"], where, allow_changed=allow_changed_urdf)
+        return plan
 
 
 class DualArmSystem:
@@ -155,8 +168,7 @@ class DualArmSystem:
     dual_arm:
         :class:`daejnea.model.DualArm` (model, ee_frames, elastic, payload, q0).
     grasp:
-        :class:`~daejnea.closed_chain.Grasp`; default: object frame at the midpoint of
-        the hands at ``q0``, base orientation.
+        :class:`~daejnea.closed_chain.Grasp`; default the dual arm's own (its robot file's).
     squeeze:
         Internal squeeze force s [N] of the load distribution (eq. 49).
     ik_method:
@@ -192,6 +204,7 @@ class DualArmSystem:
         payload = dual_arm.payload
         self._mass = float(payload.mass)
         self._inertia = check_array("payload.inertia", payload.inertia, (3, 3))
+        self._com = np.array(check_array("payload.com", payload.com, (3,)))  # writable: one kernel signature
 
     def initial_object_pose(self) -> np.ndarray:
         """``oMc`` (4, 4) at ``dual_arm.q0`` under the grasp."""
@@ -200,7 +213,7 @@ class DualArmSystem:
     def forces(self, oMc, Vs) -> np.ndarray:
         """``F, F', F''`` (3, 12) at one sample from the object pose and V_c .. V_c^(3) (4, 6)."""
         # eq. (48) (object wrench and 2 derivatives), eqs (49)-(51) (exact derivatives of the law)
-        return self.load._forces_from_motion(self._mass, self._inertia, oMc, Vs, self.grasp._r_obj,
+        return self.load._forces_from_motion(self._mass, self._inertia, self._com, oMc, Vs, self.grasp._r_obj,
                                              self.gravity, 2)
 
     def step(self, qs, oMc, Vs):
@@ -215,7 +228,7 @@ class DualArmSystem:
         arr = _arrays(self.link_model)
         heads = np.array([_frame(arr, f).head for f in self.dual_arm.ee_frames])
         Winv = self.load._Winv
-        return (arr.ip, arr.fp, heads, self._mass, np.ascontiguousarray(self._inertia, dtype=float),
+        return (arr.ip, arr.fp, heads, self._mass, np.ascontiguousarray(self._inertia, dtype=float), self._com,
                 np.ascontiguousarray(self.gravity, dtype=float), self.grasp._r_obj,
                 np.eye(12) if Winv is None else np.ascontiguousarray(Winv, dtype=float), Winv is None,
                 float(self.load.squeeze), np.array([self.stiffness, self.motor_inertia]))
@@ -249,75 +262,3 @@ class DualArmSystem:
                 bar.update(1)
         return Plan(t=times.copy(), joint_names=self.joint_names, stiffness=self.stiffness,
                     motor_inertia=self.motor_inertia, closure_residual=res, **out)
-
-
-def plan_summary(plan: Plan, grasp: Grasp) -> dict:
-    """Peak motor torque per joint [N m], peak internal force [N], worst closure residual [m, rad]."""
-    squeeze = np.empty(plan.n_samples)
-    internal = np.empty(plan.n_samples)
-    from daejnea.payload import grasp_matrix
-
-    for i in range(plan.n_samples):
-        r = grasp.lever_arms(plan.object_pose[i], np.zeros((0, 3)))[:, 0]  # (2, 3)
-        u = squeeze_direction(r[:, None, :])[0]
-        F = plan.F[i, 0]
-        squeeze[i] = 0.5 * (F[:3] - F[6:9]) @ u
-        G = grasp_matrix(r[0], r[1])
-        internal[i] = np.linalg.norm(F - np.linalg.pinv(G) @ (G @ F))  # the part of F in null(G)
-    peak_tau = np.max(np.abs(plan.tau), axis=0)
-    return {
-        "samples": plan.n_samples,
-        "duration": float(plan.t[-1] - plan.t[0]),
-        "peak_motor_torque": {str(n): float(v) for n, v in zip(plan.joint_names, peak_tau)},
-        "peak_squeeze_force": float(np.max(np.abs(squeeze))),
-        "peak_internal_force": float(np.max(internal)),
-        "worst_closure_residual": (float(np.max(plan.closure_residual))
-                                   if plan.closure_residual is not None else float("nan")),
-    }
-
-
-def plan_command(robot: str = "paper", duration: float = 2.0, dt: float = 1e-3, squeeze: float = 0.0,
-                 out="plan.npz", *, ik_method: str = "exact", amplitude: float = 0.3, frequency: float = 1.0,
-                 progress: bool | None = None, quiet: bool = False) -> dict:
-    """``daejnea plan``: the paper's object motion (``z_c' = -0.3 sin(2 pi t)``) for ``robot``.
-
-    ``amplitude`` [m/s] and ``frequency`` [Hz] scale that motion
-    (``z_c' = -amplitude sin(2 pi frequency t)``). Plans ``duration`` [s] at step ``dt`` [s] from the robot's ``q0`` with squeeze ``squeeze``
-    [N], writes the plan to ``out`` (npz, :data:`PLAN_KEYS`), prints a short summary (unless
-    ``quiet``) and returns it as a dict: ``peak_motor_torque`` per joint [N m],
-    ``peak_squeeze_force`` and ``peak_internal_force`` (norm of the part of F in null(G)) [N],
-    ``worst_closure_residual`` [m, rad], ``wall_time`` [s], ``out``.
-    """
-    import time
-
-    from daejnea.model import load_robot
-
-    for name, val in (("duration", duration), ("dt", dt)):
-        if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
-            raise ParameterError(f"{name}: must be a finite number > 0 [s], got {val!r}")
-    if dt > duration:
-        raise ParameterError(f"dt = {dt} s exceeds duration = {duration} s")
-    n = round(duration / dt)
-    if abs(n * dt - duration) > 1e-9 * duration:
-        raise ParameterError(f"duration {duration} s is not a whole number of periods dt = {dt} s")
-    start = time.perf_counter()
-    dual_arm = load_robot(robot, visuals=False)
-    system = DualArmSystem(dual_arm, squeeze=squeeze, ik_method=ik_method)
-    trajectory = PaperTrajectory(system.initial_object_pose(), amplitude=amplitude, frequency=frequency)
-    times = dt * np.arange(n + 1)
-    plan = system.plan(trajectory, times, progress=progress)
-    path = plan.save(out)
-    summary = plan_summary(plan, system.grasp)
-    summary.update(robot=str(robot), dt=float(dt), squeeze=float(squeeze), out=str(path),
-                   wall_time=time.perf_counter() - start)
-    if not quiet:
-        peak = summary["peak_motor_torque"]
-        worst = max(peak, key=peak.get)
-        print(f"plan: robot {robot}, {summary['samples']} samples over {summary['duration']:.3f} s "
-              f"(dt {dt:g} s), squeeze {squeeze:g} N -> {path}")
-        print(f"  peak motor torque {peak[worst]:.3f} N m (joint {worst}); per joint: "
-              + ", ".join(f"{v:.2f}" for v in peak.values()))
-        print(f"  peak squeeze force {summary['peak_squeeze_force']:.3f} N, peak internal force "
-              f"{summary['peak_internal_force']:.3f} N, worst closure residual "
-              f"{summary['worst_closure_residual']:.2e} m/rad, wall time {summary['wall_time']:.2f} s")
-    return summary

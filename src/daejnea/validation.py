@@ -50,7 +50,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 import pinocchio as pin
 
-from .errors import DaejneaError, ModelError, ParameterError, check_array
+from .errors import DaejneaError, ModelError, ParameterError, check_array, optional_import
 from .plant import ElasticPlant
 
 __all__ = [
@@ -83,14 +83,7 @@ WELD_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 
 
 def _mujoco():
-    try:
-        import mujoco
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise DaejneaError(
-            "the MuJoCo twin needs the 'mujoco' package: pip install mujoco (or the test extra: "
-            "pip install daejnea[test])"
-        ) from exc
-    return mujoco
+    return optional_import("mujoco", "validate", "the MuJoCo twin (daejnea validate)")
 
 
 @dataclass(frozen=True)
@@ -487,11 +480,9 @@ class PinocchioConstraintReference:
 
 
 def section_va_plant() -> ElasticPlant:
-    """Section V.A: the 2-link elastic arm (models/two_link_arm.urdf), K = 1000, B = 3, no gravity."""
-    from .model import TWO_LINK_URDF
+    """Section V.A: the 2-link elastic arm (the package's two_link_arm.urdf), K = 1000, B = 3, no gravity."""
+    from .robots.paper import TWO_LINK_URDF
 
-    if not Path(TWO_LINK_URDF).is_file():
-        raise ModelError(f"{TWO_LINK_URDF} not found (regenerate it with scripts/build_dual_arm_urdf.py)")
     model = pin.buildModelFromUrdf(str(TWO_LINK_URDF))
     return ElasticPlant(model, 1000.0, 3.0, gravity=np.zeros(3))
 
@@ -506,9 +497,9 @@ def closed_chain_plant(*, rigid: bool = False) -> tuple[ElasticPlant, np.ndarray
 
     Returns ``(plant, q0)``.
     """
-    from .model import load_paper_dual_arm
+    from .robots import load_robot
 
-    arm = load_paper_dual_arm(visuals=False)
+    arm = load_robot("paper", visuals=False)
     return ElasticPlant.from_dual_arm(arm, rigid=rigid, gravity=[0.0, 0.0, -9.8]), np.array(arm.q0)
 
 

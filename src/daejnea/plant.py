@@ -204,7 +204,7 @@ class ElasticPlant:
         Rigid-joint baseline: ``theta = q``, ``B`` as armature; ``stiffness`` unused.
     ee_frames, a_M_obj, b_M_obj, payload
         Closed chain: names ``(a_ee, b_ee)`` of the two hand frames, the object
-        pose in each hand frame (:meth:`daejnea.closed_chain.Grasp.from_configuration` gives the paper's) and the
+        pose in each hand frame (a :class:`daejnea.closed_chain.Grasp`'s placements) and the
         object's inertia (see :func:`payload_inertia`). Omit all for an open chain.
     gravity
         (3,) [m/s^2] overriding the model's gravity (e.g. zeros, or ``[0, 0, -9.8]``).
@@ -315,20 +315,19 @@ class ElasticPlant:
         return cls(model, elastic.stiffness_vector(nv), elastic.motor_inertia_vector(nv), **kwargs)
 
     @classmethod
-    def from_dual_arm(cls, arm, *, rigid: bool = False, grasp=None, q_grasp=None, gravity=None,
+    def from_dual_arm(cls, arm, *, rigid: bool = False, grasp=None, gravity=None,
                       **kwargs) -> ElasticPlant:
         """The closed chain of a :class:`daejnea.model.DualArm` holding its payload.
 
-        ``grasp``: a :class:`daejnea.closed_chain.Grasp` (the planner's); default
-        :meth:`Grasp.from_configuration` at ``q_grasp`` (default ``arm.q0``): the
-        object frame at the midpoint of the hands, base axes, the paper's choice.
+        ``grasp``: a :class:`daejnea.closed_chain.Grasp` (the planner's); default the arm's own
+        (:meth:`Grasp.of`). ``gravity`` defaults to the arm's.
         """
         from .closed_chain import Grasp
 
         model = arm.model
         a_name, b_name = arm.ee_frames
         if grasp is None:
-            grasp = Grasp.from_configuration(arm, q_grasp)
+            grasp = Grasp.of(arm)
         grasp = (pin.SE3(grasp.a_M_obj), pin.SE3(grasp.b_M_obj))
         return cls(
             model,

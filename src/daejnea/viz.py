@@ -430,6 +430,7 @@ def build_scene(
     visual_model,
     *,
     payload_size=None,
+    payload_com=None,
     show_desired: bool = True,
     run_names: Sequence[str] = ("run",),
 ) -> SceneLayout:
@@ -437,9 +438,10 @@ def build_scene(
 
     vis: a ``meshcat.Visualizer`` (live, or :func:`offline_visualizer`).
     model, visual_model: Pinocchio model and its visual GeometryModel.
-    payload_size: (3,) side lengths [m] of the object box (object frame at its
-        centre); None draws each run's object frame as a triad instead, and no
-        desired object.
+    payload_size: (3,) side lengths [m] of the object box, drawn in the child node
+        ``object/box`` centred at ``payload_com`` (3,) [m] (the centre of mass in
+        the object frame, default its origin), edges along the object axes; None
+        draws each run's object frame as a triad instead, and no desired object.
     show_desired: draw the translucent desired object box (needs payload_size).
     run_names: one robot subtree per name; the first opaque in the URDF colours,
         the others translucent tints.
@@ -460,6 +462,7 @@ def build_scene(
     size = None if payload_size is None else check_array("payload_size", payload_size, (3,))
     if size is not None and np.any(size <= 0):
         raise ParameterError(f"payload_size must be positive side lengths [m], got {size.tolist()}")
+    com = np.zeros(3) if payload_com is None else check_array("payload_com", payload_com, (3,))
     nodes = _node_names(visual_model)
     parts = [_shape_parts(g) for g in visual_model.geometryObjects]
     layout = SceneLayout(names, nodes, show_desired=bool(show_desired and size is not None))
@@ -480,12 +483,14 @@ def build_scene(
             obj.set_object(mg.triad(_TRIAD_LENGTH))
         else:
             rgb = _OBJECT_RGB if k == 0 else _RUN_TINTS[(k - 1) % len(_RUN_TINTS)]
-            obj.set_object(mg.Box(size), _material(rgb, 1.0 if k == 0 else _GHOST_OPACITY))
+            obj["box"].set_object(mg.Box(size), _material(rgb, 1.0 if k == 0 else _GHOST_OPACITY))
+            obj["box"].set_transform(_translation(com))
     vis[SceneLayout.desired_path].delete()
     if layout.show_desired:
         # 2 % larger, so that its faces do not flicker against a coinciding object box
         desired_material = _material(_DESIRED_RGB, _DESIRED_OPACITY)
-        vis[SceneLayout.desired_path].set_object(mg.Box(size * 1.02), desired_material)
+        vis[SceneLayout.desired_path]["box"].set_object(mg.Box(size * 1.02), desired_material)
+        vis[SceneLayout.desired_path]["box"].set_transform(_translation(com))
     return layout
 
 
@@ -658,6 +663,7 @@ def replay_html(
     *,
     desired_object_pose=None,
     payload_size=None,
+    payload_com=None,
     fps: float = 30,
     camera_position=None,
     camera_target=None,
@@ -667,7 +673,8 @@ def replay_html(
 
     path: output file (parents created). runs: :class:`Run` list, one robot each.
     desired_object_pose: (4, 4) fixed, or (T0, 4, 4) on ``runs[0].t``; drawn when
-        ``payload_size`` (3,) [m] is given. fps: replay frame rate [1/s].
+        ``payload_size`` (3,) [m] is given (centred at ``payload_com``, see
+        :func:`build_scene`). fps: replay frame rate [1/s].
     camera_position, camera_target: (3,) world points [m] the camera looks from and
         at (see :func:`aim_camera`); default: framed on the first frame.
     The page opens at the first frame and plays the clip once (meshcat's
@@ -681,6 +688,7 @@ def replay_html(
         model,
         visual_model,
         payload_size=payload_size,
+        payload_com=payload_com,
         show_desired=desired is not None,
         run_names=[r.name for r in runs],
     )
@@ -705,6 +713,7 @@ def play_live(
     *,
     desired_object_pose=None,
     payload_size=None,
+    payload_com=None,
     fps: float = 30,
     realtime: bool = True,
     vis=None,
@@ -732,6 +741,7 @@ def play_live(
         model,
         visual_model,
         payload_size=payload_size,
+        payload_com=payload_com,
         show_desired=desired is not None,
         run_names=[r.name for r in runs],
     )

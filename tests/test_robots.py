@@ -1,4 +1,4 @@
-"""daejnea.model: parameters, validation, DualArm.from_urdf and the loaders."""
+"""daejnea.robots: parameters, validation, DualArm.from_urdf, the built-in robots."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import dataclasses
 import numpy as np
 import pinocchio as pin
 import pytest
+from oracles import dual_arm_urdf
 
-from daejnea import model as model_module
 from daejnea.errors import (
     FrameNotFound,
     InertiaError,
@@ -19,19 +19,24 @@ from daejnea.errors import (
     UnsupportedJoint,
     URDFError,
 )
-from daejnea.model import (
-    PAPER_PAYLOAD,
-    PAPER_Q0_ARM,
-    PAPER_URDF,
-    TABLE_II,
-    TWO_LINK_URDF,
-    DualArm,
-    ElasticJoints,
-    Payload,
-    load_baxter,
-    load_robot,
-    validate_inertia,
-)
+from daejnea.robots import DualArm, ElasticJoints, Payload, load_robot, validate_inertia
+from daejnea.robots.paper import PAPER_PAYLOAD, PAPER_Q0_ARM, PAPER_URDF, TABLE_II, TWO_LINK_URDF
+
+BOX = Payload.uniform_box(1.0, (0.2, 0.2, 0.2))
+ELASTIC = ElasticJoints(1000.0, 3.0)
+
+
+def from_urdf(path, frames, **kwargs):
+    """DualArm.from_urdf with test values for what it needs explicitly (K, B, payload, q0 = zeros)."""
+    kwargs.setdefault("elastic", ELASTIC)
+    kwargs.setdefault("payload", BOX)
+    if "q0" not in kwargs:
+        import pinocchio as pin
+
+        n = pin.buildModelFromUrdf(str(path)).nv - len(kwargs.get("locked_joints", {}))
+        kwargs["q0"] = np.zeros(n)
+    kwargs.setdefault("visuals", False)
+    return DualArm.from_urdf(path, frames, **kwargs)
 
 # ---- ElasticJoints ---------------------------------------------------------------------------------
 
@@ -182,9 +187,9 @@ def test_paper_end_effectors_at_q0(paper_arm):
 def test_missing_urdf(tmp_path):
     path = tmp_path / "nope.urdf"
     with pytest.raises(URDFError, match=r"^URDF '.*nope.urdf': file not found$"):
-        DualArm.from_urdf(path, ("a", "b"))
+        from_urdf(path, ("a", "b"), q0=np.zeros(2))
     with pytest.raises(URDFError, match="not a regular file"):
-        DualArm.from_urdf(tmp_path, ("a", "b"))
+        from_urdf(tmp_path, ("a", "b"), q0=np.zeros(2))
 
 
 @pytest.mark.parametrize(
@@ -196,60 +201,67 @@ def test_missing_urdf(tmp_path):
             "<robot name='x'><link name='base'/><joint name='j' type='revolute'><parent link='base'/>"
             "<child link='missing'/><axis xyz='0 0 1'/><limit lower='-1' upper='1' effort='1' velocity='1'/>"
             "</joint></robot>",
-            r"robot.urdf': not a valid URDF \(",
+            r"robot.urdf': joint 'j' names the child link 'missing', which is not a <link>",
+        ),
+        (
+            "<robot name='x'><link name='base'/><link name='l'/><joint name='j' type='revolute'>"
+            "<parent link='base'/><child link='l'/><axis xyz='0 0 1'/></joint></robot>",
+            r"robot.urdf': joint 'j' \(revolute\) has no <limit>",
+        ),
+        (
+            "<robot name='x'><link name='base'/><link name='l'/><joint name='j' type='hinge'>"
+            "<parent link='base'/><child link='l'/></joint></robot>",
+            r"joint 'j' has type 'hinge'; URDF joint types: revolute, continuous, prismatic",
         ),
     ],
 )
 def test_malformed_urdf(write_urdf, text, message):
     path = write_urdf(text)
     with pytest.raises(URDFError, match=message) as info:
-        DualArm.from_urdf(path, ("a", "b"))
+        from_urdf(path, ("a", "b"), q0=np.zeros(1))
     assert info.value.path == str(path)
 
 
 def test_unknown_frame():
     with pytest.raises(FrameNotFound, match=r"frame 'a_hand' not found; available frames: a_ee, a_e") as info:
-        DualArm.from_urdf(PAPER_URDF, ("a_hand", "b_ee"), visuals=False)
+        from_urdf(PAPER_URDF, ("a_hand", "b_ee"))
     assert "b_ee" in info.value.available
 
 
 def test_same_frame_for_both_arms():
     with pytest.raises(ParameterError, match="both arms use frame 'a_ee'"):
-        DualArm.from_urdf(PAPER_URDF, ("a_ee", "a_ee"), visuals=False)
+        from_urdf(PAPER_URDF, ("a_ee", "a_ee"))
 
 
-def test_overlapping_arms():
-    with pytest.raises(ModelError, match=r"joints \['joint1'\] support both end-effector frames 'link1' and"):
-        DualArm.from_urdf(TWO_LINK_URDF, ("link1", "link2"), visuals=False)
+def test_joints_that_move_both_hands_must_be_locked(write_urdf):
+    path = write_urdf(dual_arm_urdf(head=False, continuous=()))
+    with pytest.raises(ModelError, match=r"joints \['torso_lift'\] support both hands \('left_tool', "
+                                         r"'right_tool'\); .* lock them .* torso_lift = 0.0"):
+        from_urdf(path, ("left_tool", "right_tool"))
+    arm = from_urdf(path, ("left_tool", "right_tool"), locked_joints={"torso_lift": 0.1})
+    assert arm.arm_joints == tuple(tuple(f"{s}_j{i}" for i in range(1, 8)) for s in ("left", "right"))
+    with pytest.raises(ModelError, match=r"hand frame 'link1' is moved by no joint of its own"):
+        from_urdf(TWO_LINK_URDF, ("link1", "link2"))
 
 
 def test_joints_in_neither_arm_and_locking_them():
     message = (
-        r"joints \['a_joint4', 'a_joint5', 'a_joint6', 'a_joint7'\] are in neither arm .* "
-        r"locked_joints=\('a_joint4', 'a_joint5', 'a_joint6', 'a_joint7'\)"
+        r"joints \['a_joint4', 'a_joint5', 'a_joint6', 'a_joint7'\] move neither hand .* "
+        r"e.g. a_joint4 = 0.0, a_joint5 = 0.0, a_joint6 = 0.0, a_joint7 = 0.0"
     )
     with pytest.raises(ModelError, match=message):
-        DualArm.from_urdf(PAPER_URDF, ("a_link3", "b_ee"), visuals=False)
-    locked = ("a_joint4", "a_joint5", "a_joint6", "a_joint7")
-    arm = DualArm.from_urdf(
-        PAPER_URDF, ("a_link3", "b_ee"), locked_joints=locked, reference_q=np.full(14, 0.3)
-    )
+        from_urdf(PAPER_URDF, ("a_link3", "b_ee"), q0=np.zeros(10))
+    locked = {f"a_joint{i}": 0.3 for i in range(4, 8)}
+    arm = from_urdf(PAPER_URDF, ("a_link3", "b_ee"), locked_joints=locked)
     assert arm.nv == 10
     assert arm.arm_joints[0] == ("a_joint1", "a_joint2", "a_joint3")
+    assert dict(arm.locked_joints) == locked
     np.testing.assert_array_equal(arm.arm_v_idx[1], np.arange(3, 10))
     assert arm.elastic.stiffness.shape == (10,)
     with pytest.raises(JointNotFound, match="joint 'a_joint9' not found; available joints: a_joint1"):
-        DualArm.from_urdf(PAPER_URDF, ("a_ee", "b_ee"), locked_joints=("a_joint9",), visuals=False)
-
-
-def test_unsupported_joint(write_urdf, paper_urdf_text):
-    text = paper_urdf_text.replace(
-        '<joint name="a_joint7" type="revolute">', '<joint name="a_joint7" type="continuous">'
-    )
-    assert text != paper_urdf_text
-    message = r"joint 'a_joint7' has unsupported type JointModelRUBZ \(nq = 2, nv = 1\)"
-    with pytest.raises(UnsupportedJoint, match=message):
-        DualArm.from_urdf(write_urdf(text), ("a_ee", "b_ee"), visuals=False)
+        from_urdf(PAPER_URDF, ("a_ee", "b_ee"), locked_joints={"a_joint9": 0.0})
+    with pytest.raises(ModelError, match=r"locked joint 'a_joint2' belongs to arm a \(it moves hand 'a_ee'\)"):
+        from_urdf(PAPER_URDF, ("a_ee", "b_ee"), locked_joints={"a_joint2": 0.0})
 
 
 def test_invalid_inertia_in_urdf(write_urdf, paper_urdf_text):
@@ -258,28 +270,52 @@ def test_invalid_inertia_in_urdf(write_urdf, paper_urdf_text):
     not_pd = paper_urdf_text.replace(good, 'ixx="0.00552" ixy="0.0" ixz="0.0" iyy="0.00505" iyz="-0.01"', 1)
     message = r"body of joint 'a_joint3' \(links a_link3\): inertia .* not positive definite"
     with pytest.raises(InertiaError, match=message):
-        DualArm.from_urdf(write_urdf(not_pd), ("a_ee", "b_ee"), visuals=False)
+        from_urdf(write_urdf(not_pd), ("a_ee", "b_ee"))
     rod = paper_urdf_text.replace(good, 'ixx="0.0001" ixy="0.0" ixz="0.0" iyy="0.00505" iyz="0.0"', 1)
     with pytest.raises(InertiaError, match=r"'a_joint3' .* violates the triangle inequality"):
-        DualArm.from_urdf(write_urdf(rod, "rod.urdf"), ("a_ee", "b_ee"), visuals=False)
+        from_urdf(write_urdf(rod, "rod.urdf"), ("a_ee", "b_ee"))
 
 
-def test_bad_q0_and_elastic_shapes():
+def test_bad_q0_and_elastic():
     with pytest.raises(ShapeError, match=r"q0: expected shape \(14\), got \(7,\)"):
-        DualArm.from_urdf(PAPER_URDF, ("a_ee", "b_ee"), q0=np.zeros(7), visuals=False)
+        from_urdf(PAPER_URDF, ("a_ee", "b_ee"), q0=np.zeros(7))
     with pytest.raises(ShapeError, match="the model has nv = 14"):
-        DualArm.from_urdf(PAPER_URDF, ("a_ee", "b_ee"), elastic=ElasticJoints(np.ones(7), 1.0), visuals=False)
+        from_urdf(PAPER_URDF, ("a_ee", "b_ee"), elastic=ElasticJoints(np.ones(7), 1.0))
+    with pytest.raises(ParameterError, match=r"q0: joint 'a_joint2' = 7 is outside its position limits "
+                                             r"\[-6.28319, 6.28319\]"):
+        from_urdf(PAPER_URDF, ("a_ee", "b_ee"), q0=np.r_[0.0, 7.0, np.zeros(12)])
+    q0 = {f"{k}_joint{i}": 0.1 for k in "ab" for i in range(1, 8)}
+    arm = from_urdf(PAPER_URDF, ("a_ee", "b_ee"), q0=q0)
+    np.testing.assert_array_equal(arm.q0, np.full(14, 0.1))
+    del q0["b_joint3"]
+    with pytest.raises(ParameterError, match=r"q0: no value for arm joint\(s\) \['b_joint3'\]"):
+        from_urdf(PAPER_URDF, ("a_ee", "b_ee"), q0=q0)
+    with pytest.raises(ParameterError, match="elastic must be an ElasticJoints"):
+        from_urdf(PAPER_URDF, ("a_ee", "b_ee"), elastic=None)
+    with pytest.raises(ParameterError, match="payload must be a Payload"):
+        from_urdf(PAPER_URDF, ("a_ee", "b_ee"), payload=None)
 
 
-def test_load_robot():
-    arm = load_robot(str(PAPER_URDF), ee_frames=("b_ee", "a_ee"), visuals=False)
-    assert arm.arm_joints[0][0] == "b_joint1"  # arm a is whichever frame comes first
-    np.testing.assert_array_equal(arm.q0, np.zeros(14))
-    assert load_robot("paper", visuals=False).name == "paper"
-    with pytest.raises(ModelError, match=r"a URDF path needs ee_frames=\(frame_of_arm_a, frame_of_arm_b\)"):
+def test_default_grasp_is_midway_with_hand_a_axes():
+    arm = from_urdf(PAPER_URDF, ("a_ee", "b_ee"), q0=np.tile(PAPER_Q0_ARM, 2))
+    np.testing.assert_array_equal(arm.a_M_obj[:3, :3], np.eye(3))
+    Ma, Mb = arm.ee_placements()
+    oMo = arm.object_pose()
+    np.testing.assert_allclose(oMo[:3, 3], 0.5 * (Ma.translation + Mb.translation), atol=1e-15)
+    np.testing.assert_allclose(oMo[:3, :3], Ma.rotation, atol=1e-15)
+    np.testing.assert_allclose(Mb.homogeneous @ arm.b_M_obj, oMo, atol=1e-15)  # both hands hold it at q0
+
+
+def test_built_in_robots_are_their_robot_files():
+    from daejnea.robots.builtin import builtin_robot_file
+
+    for name in ("paper", "baxter"):
+        path = builtin_robot_file(name)
+        assert path.suffix == ".toml" and path.is_file()
+        arm = load_robot(name, visuals=False)
+        assert arm.robot_file == path and arm.robot_file_text == path.read_text()
+    with pytest.raises(ModelError, match=r"this is a URDF; daejnea needs a robot file"):
         load_robot(str(PAPER_URDF))
-    with pytest.raises(ModelError, match="ee_frames only apply to a URDF path"):
-        load_robot("paper", ee_frames=("a_ee", "b_ee"))
 
 
 # ---- Baxter ----------------------------------------------------------------------------------------
@@ -320,11 +356,13 @@ def test_baxter_hands_face_each_other_at_q0(baxter_arm):
 
 
 def test_baxter_visual_meshes_resolve():
-    arm = load_baxter()
+    arm = load_robot("baxter")
     assert arm.visual_model is not None and arm.visual_model.ngeoms > 20
 
 
 def test_baxter_without_example_robot_data(monkeypatch):
-    monkeypatch.setattr(model_module, "_cmeel_share", lambda: None)
-    with pytest.raises(ModelError, match="needs the example-robot-data package"):
-        load_baxter(visuals=False)
+    from daejnea.robots import urdf
+
+    monkeypatch.setattr(urdf, "_cmeel_share", lambda: None)
+    with pytest.raises(ModelError, match=r"package 'baxter_description' not found .* pip install 'daejnea\[robots\]'"):
+        load_robot("baxter", visuals=False)

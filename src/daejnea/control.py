@@ -217,7 +217,7 @@ def _drifts(ip, fp, chain_a, ff_a, chain_b, ff_b, qs, out):
 
 @njit(cache=True)
 def _estimate_kernel(ip, fp, chain_a, ff_a, chain_b, ff_b, heads, Mu, J, q, dq, theta, dtheta, Kst, oMc, p_a,
-                     r_obj, mass, Ic, g, C, qs, Fs, Vc, tau_e):
+                     r_obj, mass, Ic, com, g, C, qs, Fs, Vc, tau_e):
     """Eqs (57)-(58) on the closed chain into qs (4, nv), Fs (2, 12): F, F'; Vc (3, 6); tau_e (2, nv).
 
     Unknowns per level (0: q'', V_c', F; 1: q^(3), V_c'', F'), one matrix for both levels:
@@ -248,10 +248,15 @@ def _estimate_kernel(ip, fp, chain_a, ff_a, chain_b, ff_b, heads, Mu, J, q, dq, 
     A[nv:nv + 12, nv:nv + 6] = -G.T
     A[nv + 12:, nv + 6:] = -G
     IB = R @ Ic @ R.T
-    for i in range(3):
-        A[nv + 12 + i, nv + i] = mass  # M_o = diag(m I, R I_c R^T)
+    rho = R @ com  # the centre of mass from the object frame's origin, base axes
+    S = np.array(((0.0, -rho[2], rho[1]), (rho[2], 0.0, -rho[0]), (-rho[1], rho[0], 0.0)))
+    SS = S @ S
+    for i in range(3):  # M_o = [[m I, -m S(rho)], [m S(rho), I_B - m S(rho)^2]] (eq. 48 about p_o)
+        A[nv + 12 + i, nv + i] = mass
         for j in range(3):
-            A[nv + 15 + i, nv + 3 + j] = IB[i, j]
+            A[nv + 12 + i, nv + 3 + j] = -mass * S[i, j]
+            A[nv + 15 + i, nv + j] = mass * S[i, j]
+            A[nv + 15 + i, nv + 3 + j] = IB[i, j] - mass * SS[i, j]
     rhs = np.empty(n)
     drift = np.empty(12)
     # level 0 (eq. 57)
@@ -261,7 +266,7 @@ def _estimate_kernel(ip, fp, chain_a, ff_a, chain_b, ff_b, heads, Mu, J, q, dq, 
     if not (_rnea_kernel(ip, fp, q3, np.zeros((0, 2, 6)), h)  # M q'' + h + J^T F = tau_e
             and _drifts(ip, fp, chain_a, ff_a, chain_b, ff_b, q3, drift)):
         return False
-    rest = _wrench_kernel(mass, Ic, R, np.vstack((Vc[:1], np.zeros((1, 6)))), g, 0, C)[0]
+    rest = _wrench_kernel(mass, Ic, com, R, np.vstack((Vc[:1], np.zeros((1, 6)))), g, 0, C)[0]
     rhs[:nv] = tau_e[0] - h[0]
     rhs[nv:nv + 12] = Vc[0] @ Gs[1] - drift  # J q'' - J_o V_c' = J_o' V_c - J' q'
     rhs[nv + 12:] = -rest
@@ -281,7 +286,7 @@ def _estimate_kernel(ip, fp, chain_a, ff_a, chain_b, ff_b, heads, Mu, J, q, dq, 
     r = _lever_arm_series(R, r_obj, Vc[:2, 3:].copy(), C)  # r_k, r_k', r_k''
     Vz = Vc.copy()
     Vz[2] = 0.0
-    rest = _wrench_kernel(mass, Ic, R, Vz, g, 1, C)[1]
+    rest = _wrench_kernel(mass, Ic, com, R, Vz, g, 1, C)[1]
     Gs = _grasp_series(r)  # G, G', G''
     rhs[:nv] = tau_e[1] - t1[1]
     rhs[nv:nv + 12] = 2.0 * (Vc[1] @ Gs[1]) + Vc[0] @ Gs[2] - drift  # 2 J_o' V_c' + J_o'' V_c - drift
@@ -296,8 +301,8 @@ def _estimate_kernel(ip, fp, chain_a, ff_a, chain_b, ff_b, heads, Mu, J, q, dq, 
 
 
 @njit(cache=True)
-def _law_kernel(ip, fp, chain_a, ff_a, chain_b, ff_b, heads, J, qs, Fs, Vc, oMc, r_obj, mass, Ic, g, C, qd, Fd,
-                gains, kforce, Kst, B, tau_e0, tau, d4q, theta_dd):
+def _law_kernel(ip, fp, chain_a, ff_a, chain_b, ff_b, heads, J, qs, Fs, Vc, oMc, r_obj, mass, Ic, com, g, C, qd,
+                Fd, gains, kforce, Kst, B, tau_e0, tau, d4q, theta_dd):
     """Eq. (56) projected on the closed chain, F'' (eq. 48 twice differentiated), eqs (44)-(45).
 
     False if a step meets NaN/inf.
@@ -335,7 +340,7 @@ def _law_kernel(ip, fp, chain_a, ff_a, chain_b, ff_b, heads, J, qs, Fs, Vc, oMc,
     A[nv:nv + 6, nv + 6:] = -G
     sol = np.linalg.solve(A, rhs)
     d4q[:] = sol[:nv]
-    w = _wrench_kernel(mass, Ic, R, np.vstack((Vc, sol[nv:nv + 6].copy().reshape((1, 6)))), g, 2, C)
+    w = _wrench_kernel(mass, Ic, com, R, np.vstack((Vc, sol[nv:nv + 6].copy().reshape((1, 6)))), g, 2, C)
     # F'' = G^+ (w'' - 2 G' F' - G'' F) + (z - G^+ G z), Moore-Penrose
     Gp = G.T @ np.linalg.inv(G @ G.T)
     F, dF = Fs[0], Fs[1]
@@ -379,6 +384,7 @@ class ClosedChainModel:
         self.rigid_model.armature[:] = self.B
         self._mass = float(self.payload.mass)
         self._Ic = np.array(self.payload.inertia, float)
+        self._com = np.array(self.payload.com, float)
         # r_k in object axes: from hand k's origin to the object origin (fixed in the object)
         self._r_obj = np.array([M[:3, :3].T @ M[:3, 3] for M in grasp.placements])
         arr = _arrays(self.model)  # the recursion's packed model, for the compiled steps
@@ -425,7 +431,7 @@ class ClosedChainModel:
         qs, F, Vc, tau_e = np.empty((4, nv)), np.empty((2, 12)), np.empty((3, 6)), np.empty((2, nv))
         try:
             ok = _estimate_kernel(*self._packed, M, J, q, dq, theta, dtheta, self.K, oMc, p_a, self._r_obj,
-                                  self._mass, self._Ic, self.gravity, self._C, qs, F, Vc, tau_e)
+                                  self._mass, self._Ic, self._com, self.gravity, self._C, qs, F, Vc, tau_e)
         except np.linalg.LinAlgError as exc:  # the inputs are finite: a singular matrix
             raise SingularConfiguration(f"the closed-chain estimator's matrix is singular ({exc}): the hands' "
                                         f"Jacobians or the object's inertia are degenerate") from None
@@ -504,8 +510,9 @@ class FeedbackLinearization:
         J = np.vstack([pin.getFrameJacobian(c.model, c.data, f, pin.LOCAL_WORLD_ALIGNED) for f in c.fids])
         tau, d4q, theta_dd = np.empty(nv), np.empty(nv), np.empty(nv)
         try:
-            ok = _law_kernel(*c._packed, J, est.qs, est.F, est.Vc, est.oMc, c._r_obj, c._mass, c._Ic, c.gravity,
-                             c._C, qd, Fd, self._gains, self._kforce, c.K, c.B, est.tau_e[0], tau, d4q, theta_dd)
+            ok = _law_kernel(*c._packed, J, est.qs, est.F, est.Vc, est.oMc, c._r_obj, c._mass, c._Ic, c._com,
+                             c.gravity, c._C, qd, Fd, self._gains, self._kforce, c.K, c.B, est.tau_e[0], tau, d4q,
+                             theta_dd)
         except np.linalg.LinAlgError as exc:  # the inputs are finite: a singular matrix
             raise SingularConfiguration(f"the closed chain's snap projection is singular ({exc}): the hands' "
                                         f"Jacobians are degenerate") from None

@@ -1,0 +1,459 @@
+"""The ``daejnea`` command line.
+
+Each subcommand is one :class:`Command`: a function that adds its arguments to its parser and a
+function that runs it and returns the exit code. Add a subcommand by writing those two functions
+and appending a ``Command`` to :data:`COMMANDS`.
+
+Every :class:`~daejnea.errors.DaejneaError` becomes one line ``daejnea: error: <message>`` on
+stderr and exit code 2, without a traceback; so does a usage error (unknown option or value).
+``plan`` and ``simulate`` print every joint limit the motion crosses; with ``--strict`` a crossed
+limit makes the exit code 1. The library's log messages (``logging``) are shown: INFO on stdout
+with the command's output, warnings on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import re
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from daejnea.errors import DaejneaError
+
+__all__ = ["COMMANDS", "Command", "build_parser", "main"]
+
+
+class Command(NamedTuple):
+    """One subcommand: ``configure(parser)`` adds its arguments; ``run(args) -> exit code``."""
+
+    name: str
+    help: str
+    configure: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+
+
+# ---- shared arguments -------------------------------------------------------------------------
+
+_ROBOT_HELP = "the paper's dual arm (default), Rethink Baxter, or a robot file (TOML)"
+
+
+def _add_robot(parser: argparse.ArgumentParser, default: str | None = "paper") -> None:
+    parser.add_argument("--robot", default=default, metavar="paper|baxter|FILE.toml", help=_ROBOT_HELP)
+
+
+def _fmt_vec(v, digits: int = 4) -> str:
+    return "[" + ", ".join(f"{x: .{digits}f}" for x in np.asarray(v, dtype=float).ravel()) + "]"
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not np.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def _poles(text: str) -> tuple:
+    try:
+        return tuple(complex(p.replace("i", "j")) if ("j" in p or "i" in p) else float(p)
+                     for p in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated poles like -20,-20,-20,-20, got {text!r}") \
+            from None
+
+
+# ---- daejnea info -------------------------------------------------------------------------------
+
+
+def _configure_info(parser: argparse.ArgumentParser) -> None:
+    _add_robot(parser)
+
+
+def _limit_text(lo: float, hi: float) -> str:
+    return "none" if not np.isfinite(lo) and not np.isfinite(hi) else f"[{lo:.4g}, {hi:.4g}]"
+
+
+def _run_info(args: argparse.Namespace) -> int:
+    import pinocchio as pin
+
+    from daejnea.robots import load_robot
+
+    arm = load_robot(args.robot, visuals=False)
+    model = arm.model
+    lim = arm.limits
+    out = []
+    source = f" ({arm.robot_file})" if arm.robot_file else ""
+    out.append(f"robot {arm.name!r}{source}")
+    out.append(f"  URDF {arm.source.path} (sha256 {arm.source.sha256[:16]}...)")
+    fa, fb = arm.ee_frames
+    out.append(f"  nq = {arm.nq}, nv = {arm.nv}; end-effector frames: a = {fa!r}, b = {fb!r}")
+    if arm.locked_joints:
+        out.append("  locked joints: " + ", ".join(f"{k} = {v:g}" for k, v in arm.locked_joints.items()))
+    out.append("")
+    out.append("joints (axis in the joint frame; limits: position [rad or m], velocity, motor effort):")
+    out.append(f"  {'#':>3} {'name':<24} {'type':<10} {'pinocchio':<18} {'axis':<26} arm  "
+               f"{'position':<20} {'velocity':>9} {'effort':>9}")
+    for js in arm.joint_summaries():
+        k = js.v_index
+        out.append(
+            f"  {k:>3} {js.name:<24} {js.kind:<10} {js.pinocchio_type:<18} "
+            f"{_fmt_vec(js.axis, 3):<26} {'ab'[js.arm]:<4} {_limit_text(lim.lower[k], lim.upper[k]):<20} "
+            f"{lim.velocity[k]:>9.4g} {lim.effort[k]:>9.4g}"
+        )
+    out.append("")
+    out.append("bodies (links merged by fixed joints) [kg]:")
+    for j in range(1, model.njoints):
+        links = [f.name for f in model.frames if f.parentJoint == j and f.type == pin.FrameType.BODY]
+        out.append(f"  {model.names[j]:<24} {model.inertias[j].mass:8.4f}  ({', '.join(links)})")
+    fixed_mass = model.inertias[0].mass
+    base = f" (fixed base: {fixed_mass:.4f} kg)" if fixed_mass else ""
+    out.append(f"  total moving mass: {arm.total_mass:.4f} kg{base}")
+    out.append(f"  gravity: {_fmt_vec(arm.gravity, 3)} m/s^2")
+    out.append("")
+    p = arm.payload
+    out.append(f"payload: mass {p.mass:g} kg, box {_fmt_vec(p.size, 3)} m, centre of mass {_fmt_vec(p.com, 3)} m "
+               f"(object frame), inertia about the com [kg m^2]:")
+    out += [f"  {_fmt_vec(row, 6)}" for row in p.inertia]
+    out.append("")
+    out.append("elastic joints:")
+    out.append(f"  stiffness K [N m/rad]:     {_fmt_vec(arm.elastic.stiffness, 1)}")
+    out.append(f"  motor inertia B [kg m^2]:  {_fmt_vec(arm.elastic.motor_inertia, 3)}")
+    out.append("")
+    out.append(f"q0 [rad]: {_fmt_vec(arm.q0, 4)}")
+    poses = arm.ee_placements()
+    for label, frame, M in zip("ab", arm.ee_frames, poses):
+        rpy = pin.rpy.matrixToRpy(M.rotation)
+        out.append(f"end-effector {label} ({frame}) at q0, base frame:")
+        out.append(f"  position [m]:    {_fmt_vec(M.translation, 4)}")
+        out.append(f"  rpy [rad]:       {_fmt_vec(rpy, 4)}")
+        out += [f"  R row {i}:        {_fmt_vec(row, 4)}" for i, row in enumerate(M.rotation)]
+    d = np.linalg.norm(poses[0].translation - poses[1].translation)
+    za, zb = poses[0].rotation[:, 2], poses[1].rotation[:, 2]
+    out.append(f"distance between the end-effectors at q0: {d:.4f} m (z_a . z_b = {float(za @ zb):.4f})")
+    oMo = arm.object_pose()
+    out.append(f"object frame at q0: position {_fmt_vec(oMo[:3, 3], 4)} m, rpy "
+               f"{_fmt_vec(pin.rpy.matrixToRpy(oMo[:3, :3]), 4)} rad (grasp: {_fmt_vec(arm.a_M_obj[:3, 3], 4)} m "
+               f"in hand a)")
+    print("\n".join(out))
+    return 0
+
+
+# ---- scenario arguments of plan and simulate ----------------------------------------------------------
+
+
+def _add_task_arguments(parser: argparse.ArgumentParser) -> None:
+    """The scenario of `plan` and `simulate`: a file, and options that override it."""
+    parser.add_argument("--scenario", default=None, metavar="FILE.toml",
+                        help="a scenario file (robot, task, controllers); the options below override it")
+    _add_robot(parser, default=None)
+    parser.add_argument("--duration", type=_positive_float, default=None, help="[s] (default 2)")
+    parser.add_argument("--dt", type=_positive_float, default=None, help="sampling and control period [s] "
+                                                                         "(default 0.001)")
+    parser.add_argument("--squeeze", type=float, default=None, help="planned internal squeeze force [N] (default 0)")
+    parser.add_argument("--amplitude", type=float, default=None,
+                        help="peak object speed [m/s] of the sinusoid z' = -A sin(2 pi f t) (default 0.3, the paper's)")
+    parser.add_argument("--frequency", type=float, default=None, help="f [Hz] of the sinusoid motion (default 1)")
+    parser.add_argument("--ik", choices=("exact", "paper"), default=None,
+                        help="redundancy resolution: exact derivatives (default) or the paper's eqs (10)-(13)")
+    parser.add_argument("--strict", action="store_true", help="exit with code 1 if a joint limit is crossed")
+
+
+def _scenario_from_args(args: argparse.Namespace, **extra):
+    """The scenario of ``--scenario`` (or the default one) with the command-line overrides."""
+    from daejnea.robots import load_robot
+    from daejnea.study.scenario import Scenario, load_scenario
+
+    robot = None if args.robot is None else load_robot(args.robot, visuals=False)
+    if args.scenario is not None:
+        scenario = load_scenario(args.scenario, robot=robot)
+    else:
+        scenario = Scenario(robot if robot is not None else load_robot("paper", visuals=False))
+    options = {k: getattr(args, k) for k in ("duration", "dt", "squeeze", "amplitude", "frequency", "ik")}
+    options.update(extra)
+    return scenario.with_options(**{k: v for k, v in options.items() if v is not None})
+
+
+def _report_limits(violations, what: str) -> int:
+    """Print the limit report of ``what``; return how many limits were crossed."""
+    from daejnea.robots.limits import format_violations
+
+    print("\n".join(format_violations(violations, what)))
+    return len(violations)
+
+
+# ---- daejnea plan -------------------------------------------------------------------------------
+
+
+def _configure_plan(parser: argparse.ArgumentParser) -> None:
+    _add_task_arguments(parser)
+    parser.add_argument("--out", required=True, help="output .npz file")
+
+
+def _run_plan(args: argparse.Namespace) -> int:
+    from daejnea.study.experiment import plan_scenario, plan_summary
+
+    scenario = _scenario_from_args(args)
+    planned = plan_scenario(scenario)
+    plan = planned.plan
+    path = plan.save(args.out)
+    summary = plan_summary(plan, planned.system.grasp)
+    task = scenario.task
+    peak = summary["peak_motor_torque"]
+    worst = max(peak, key=peak.get)
+    print(f"plan: robot {scenario.robot.name}, {summary['samples']} samples over {summary['duration']:.3f} s "
+          f"(dt {task.dt:g} s), squeeze {task.squeeze:g} N -> {path}")
+    print(f"  peak motor torque {peak[worst]:.3f} N m (joint {worst}); per joint: "
+          + ", ".join(f"{v:.2f}" for v in peak.values()))
+    print(f"  peak squeeze force {summary['peak_squeeze_force']:.3f} N, peak internal force "
+          f"{summary['peak_internal_force']:.3f} N, worst closure residual "
+          f"{summary['worst_closure_residual']:.2e} m/rad, wall time {planned.wall_time:.2f} s")
+    crossed = _report_limits(planned.violations, "plan")
+    return 1 if crossed and args.strict else 0
+
+
+# ---- daejnea validate ---------------------------------------------------------------------------
+
+
+def _configure_validate(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", default="daejnea-out/validate", help="folder for plots and validate.npz")
+    parser.add_argument("--json", default=None, help="write the max errors as JSON to this file")
+
+
+def _run_validate(args: argparse.Namespace) -> int:
+    from daejnea.validation import run_validation
+
+    run_validation(args.out, args.json, progress=True)
+    return 0
+
+
+# ---- daejnea simulate ---------------------------------------------------------------------------
+
+
+def _configure_simulate(parser: argparse.ArgumentParser) -> None:
+    _add_task_arguments(parser)
+    parser.add_argument("--controller", default=None,
+                        help="comma-separated: fl (feedback linearization), ct (computed torque); default fl,ct")
+    parser.add_argument("--fl-poles", type=_poles, default=None,
+                        help="4 poles [1/s] of every joint's error dynamics (default -20,-20,-20,-20)")
+    parser.add_argument("--ct-poles", type=_poles, default=None,
+                        help="2 poles [1/s] of the computed-torque PD (default -20,-20: the same bandwidth)")
+    parser.add_argument("--model-error", type=float, default=None,
+                        help="fractional error of the controllers' masses, inertias, stiffness (default 0)")
+    parser.add_argument("--out", default="daejnea-out", help="output folder (default ./daejnea-out)")
+    parser.add_argument("--json", default=None, help="results JSON (default OUT/results.json)")
+    parser.add_argument("--html", default=None, help="meshcat HTML replay (default OUT/replay.html)")
+    parser.add_argument("--no-files", action="store_true", help="print the table only")
+
+
+def _run_simulate(args: argparse.Namespace) -> int:
+    from daejnea.study.experiment import format_table, run_experiment, write_outputs
+
+    controllers = None if args.controller is None else tuple(
+        c.strip() for c in args.controller.split(",") if c.strip())
+    scenario = _scenario_from_args(args, controllers=controllers, fl_poles=args.fl_poles,
+                                   ct_poles=args.ct_poles, model_error=args.model_error)
+    result = run_experiment(scenario, progress=None)
+    print(format_table(result))
+    crossed = _report_limits(result.planned.violations, "plan")
+    for name, run in result.runs.items():
+        crossed += _report_limits(run.violations, f"{name} run")
+    if not args.no_files:
+        for key, value in write_outputs(result, args.out, json_path=args.json, html_path=args.html).items():
+            print(f"wrote {key}: {value}")
+    return 1 if crossed and args.strict else 0
+
+
+# ---- daejnea play -------------------------------------------------------------------------------
+
+
+def _configure_play(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("file", help="runs.npz written by `daejnea simulate`")
+    _add_robot(parser, default=None)
+    parser.add_argument("--allow-changed-urdf", action="store_true",
+                        help="replay even if the URDF changed since the run was made")
+    parser.add_argument("--no-realtime", action="store_true", help="stream as fast as possible")
+    parser.add_argument("--open", action="store_true", help="open the viewer in a web browser")
+    parser.add_argument("--wait", action="store_true", help="keep the server running until Enter is pressed")
+
+
+def _run_play(args: argparse.Namespace) -> int:
+    from daejnea.provenance import replay_model
+    from daejnea.study.experiment import load_runs
+    from daejnea.viz import close_visualizer, play_live
+
+    saved = load_runs(args.file, allow_changed_urdf=args.allow_changed_urdf or args.robot is not None)
+    if args.robot is not None:
+        from daejnea.robots import load_robot
+
+        robot = load_robot(args.robot, visuals=True)
+        if list(robot.joint_names) != list(saved.provenance["robot"]["joint_names"]):
+            raise DaejneaError(f"--robot {args.robot}: its joints {list(robot.joint_names)} are not those of the "
+                               f"run {saved.provenance['robot']['joint_names']}")
+        model, visuals = robot.model, robot.visual_model
+    else:
+        model, visuals = replay_model(saved.provenance["robot"])
+    vis = play_live(model, visuals, saved.runs, desired_object_pose=saved.desired_object_pose,
+                    payload_size=saved.payload_size, payload_com=saved.payload_com,
+                    realtime=not args.no_realtime, open_browser=args.open)
+    try:
+        if args.wait:
+            input("press Enter to stop the viewer ")
+    except EOFError:  # no terminal to wait on
+        pass
+    finally:
+        close_visualizer(vis)
+    return 0
+
+
+# ---- daejnea robot-template ----------------------------------------------------------------------------
+
+
+def _configure_template(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("urdf", help="the URDF of the dual arm")
+    parser.add_argument("--out", default=None, help="write the robot file here (default: print it)")
+    parser.add_argument("--force", action="store_true", help="overwrite an existing --out file")
+
+
+def _run_template(args: argparse.Namespace) -> int:
+    from daejnea.robots.template import robot_template
+
+    text = robot_template(args.urdf, out=args.out)
+    if args.out is None:
+        print(text)
+        return 0
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise DaejneaError(f"{out} exists; pass --force to overwrite it")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text)
+    print(f"wrote {out}: fill in the values marked FILL IN and check those marked GUESS, then try "
+          f"`daejnea info --robot {out}`")
+    return 0
+
+
+# ---- daejnea bench ------------------------------------------------------------------------------
+
+def _configure_bench(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--quick", action="store_true", help="fewer repetitions, no cold-start measurement")
+
+
+def _run_bench(args: argparse.Namespace) -> int:
+    from daejnea.bench import run_bench
+
+    run_bench(quick=args.quick)
+    return 0
+
+
+# ---- registry and entry point --------------------------------------------------------------------
+
+COMMANDS: list[Command] = [
+    Command("bench", "time the recursion against pinocchio.rnea (ratios measured in the same run)",
+            _configure_bench, _run_bench),
+    Command("info", "print the robot's joints, limits, masses, payload, elastic parameters and poses at q0",
+            _configure_info, _run_info),
+    Command("plan", "plan the object's motion with the DA-EJNEA, check the joint limits, write an npz",
+            _configure_plan, _run_plan),
+    Command("play", "replay a saved run live in meshcat", _configure_play, _run_play),
+    Command("robot-template", "write a commented robot file (TOML) to fill in for a URDF",
+            _configure_template, _run_template),
+    Command("simulate", "the dual-arm experiment: feedback linearization vs computed torque",
+            _configure_simulate, _run_simulate),
+    Command("validate", "validate the simulator against MuJoCo (Section V.A) and the closed chain",
+            _configure_validate, _run_validate),
+]
+
+
+_NEGATIVE_VALUE = re.compile(r"^-\.?\d")  # -2,-2  -1e-3  -.5
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with usage errors as one line, like every other error of the command line.
+
+    A value that starts with a minus sign (``--ct-poles -2,-2``, ``--squeeze -1e-3``) is taken as
+    the option's value, not as another option.
+    """
+
+    def parse_known_args(self, args=None, namespace=None):
+        args = list(sys.argv[1:] if args is None else args)
+        takes_value = {s for a in self._actions if a.nargs is None and a.option_strings for s in a.option_strings}
+        joined, i = [], 0
+        while i < len(args):
+            if args[i] in takes_value and i + 1 < len(args) and _NEGATIVE_VALUE.match(args[i + 1]):
+                joined.append(f"{args[i]}={args[i + 1]}")
+                i += 2
+            else:
+                joined.append(args[i])
+                i += 1
+        return super().parse_known_args(joined, namespace)
+
+    def error(self, message):
+        self.exit(2, f"daejnea: error: {message} (see `{self.prog} --help`)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="daejnea",
+        description="Dynamics and control of dual-arm robots with elastic joints (the DA-EJNEA).",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for cmd in COMMANDS:
+        p = sub.add_parser(cmd.name, help=cmd.help, description=cmd.help)
+        cmd.configure(p)
+        p.set_defaults(run=cmd.run)
+    return parser
+
+
+class _OneLine(logging.Formatter):
+    """INFO as the message (stdout, with the command's output); warnings as ``daejnea: warning: ...``."""
+
+    def format(self, record):
+        text = " ".join(super().format(record).split())
+        return text if record.levelno < logging.WARNING else f"daejnea: {record.levelname.lower()}: {text}"
+
+
+def _log_handlers() -> list[logging.Handler]:
+    """The library's log to the terminal: INFO on stdout, warnings and errors on stderr."""
+    info = logging.StreamHandler(sys.stdout)
+    info.addFilter(lambda record: record.levelno < logging.WARNING)
+    warn = logging.StreamHandler(sys.stderr)
+    warn.setLevel(logging.WARNING)
+    logger = logging.getLogger("daejnea")
+    for h in (info, warn):
+        h.setFormatter(_OneLine("%(message)s"))
+        logger.addHandler(h)
+    logger.setLevel(logging.INFO)
+    return [info, warn]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line with ``argv`` (default ``sys.argv[1:]``); return the exit code."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse: --help (0) or a usage error (2), already printed
+        return exc.code if isinstance(exc.code, int) else 2
+    handlers = _log_handlers()
+    try:
+        return int(args.run(args))
+    except DaejneaError as exc:
+        message = " ".join(str(exc).split())  # one line, whatever the message holds
+        print(f"daejnea: error: {message}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a path that cannot be written or read
+        where = f"{exc.filename!r}: " if exc.filename else ""
+        print(f"daejnea: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
+    finally:
+        for h in handlers:
+            logging.getLogger("daejnea").removeHandler(h)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,29 @@
+"""Robots: the dual arm and its parameters, robot files, the shipped robots.
+
+* :class:`DualArm` (:mod:`.dual_arm`): the Pinocchio model of two arms with their hands, elastic
+  joints, payload, grasp, limits and initial configuration;
+* :class:`ElasticJoints`, :class:`Payload` (:mod:`.parameters`);
+* :func:`load_robot`: a built-in robot (``"paper"``, ``"baxter"``) or a robot file (:mod:`.robot_file`);
+* :func:`robot_template` (:mod:`.template`): a commented robot file for a URDF;
+* the URDF reader (:mod:`.urdf`), the limits (:mod:`.limits`), the paper's numbers (:mod:`.paper`).
+"""
+
+from daejnea.robots.builtin import BUILTIN_ROBOTS
+from daejnea.robots.dual_arm import DualArm, JointSummary
+from daejnea.robots.limits import JointLimits, LimitViolation
+from daejnea.robots.parameters import BodyParameters, ElasticJoints, Payload, validate_inertia
+from daejnea.robots.robot_file import load_robot, load_robot_file
+
+__all__ = [
+    "BUILTIN_ROBOTS",
+    "BodyParameters",
+    "DualArm",
+    "ElasticJoints",
+    "JointLimits",
+    "JointSummary",
+    "LimitViolation",
+    "Payload",
+    "load_robot",
+    "load_robot_file",
+    "validate_inertia",
+]

@@ -1,0 +1,424 @@
+"""The dual arm: two serial arms on a common fixed base, as one Pinocchio model, with everything the
+DA-EJNEA needs to know about the robot (hands, elastic joints, payload, grasp, limits, q0).
+
+Build one from a robot file (:func:`daejnea.robots.load_robot`) or directly with
+:meth:`DualArm.from_urdf`, which takes every physical parameter explicitly: a foreign robot gets no
+silent defaults.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from daejnea.errors import (
+    FrameNotFound,
+    JointNotFound,
+    ModelError,
+    ParameterError,
+    ShapeError,
+    UnsupportedJoint,
+    check_array,
+)
+from daejnea.geometry import as_homogeneous
+from daejnea.robots.limits import JointLimits
+from daejnea.robots.parameters import ElasticJoints, Payload, readonly, validate_inertia
+from daejnea.robots.urdf import URDFSource, read_urdf
+
+__all__ = ["DualArm", "JointSummary", "arm_chains", "reduced_model"]
+
+_ONE_DOF = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
+            "JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned")
+
+
+class JointSummary(NamedTuple):
+    """One movable joint: name, kind ("revolute", "continuous" or "prismatic"), unit axis (3,) in the
+    joint's own frame, Pinocchio joint type, arm (0 = arm a, 1 = arm b) and velocity index."""
+
+    name: str
+    kind: str
+    axis: np.ndarray
+    pinocchio_type: str
+    arm: int
+    v_index: int
+
+
+def _frame_id(model: pin.Model, name: str) -> int:
+    if not isinstance(name, str) or not model.existFrame(name):
+        raise FrameNotFound(str(name), [f.name for f in model.frames])
+    return model.getFrameId(name)
+
+
+def arm_chains(model: pin.Model, ee_frames: tuple[str, str]) -> tuple[list[int], list[int], list[int], list[int]]:
+    """Joint ids ``(arm a only, arm b only, shared, neither)`` of ``model`` for the two hand frames.
+
+    Arm k is the chain of joints that moves hand k; a joint moving both hands (a torso) is shared.
+    """
+    chains = []
+    for f in ee_frames:
+        parent = model.frames[_frame_id(model, f)].parentJoint
+        chains.append({j for j in model.supports[parent] if j != 0})
+    shared = chains[0] & chains[1]
+    neither = set(range(1, model.njoints)) - chains[0] - chains[1]
+    return (sorted(chains[0] - shared), sorted(chains[1] - shared), sorted(shared), sorted(neither))
+
+
+def _joint_kind(model: pin.Model, data: pin.Data, j: int, continuous: frozenset) -> tuple[str, np.ndarray]:
+    """("revolute" | "continuous" | "prismatic", unit axis in the joint frame) of a 1-DoF joint."""
+    S = np.asarray(data.joints[j].S).reshape(6)
+    lin, ang = S[:3], S[3:]
+    if np.linalg.norm(ang) > 1e-12:
+        return ("continuous" if model.names[j] in continuous else "revolute"), ang / np.linalg.norm(ang)
+    return "prismatic", lin / np.linalg.norm(lin)
+
+
+def _pose(M) -> np.ndarray:
+    return readonly(as_homogeneous("grasp", M))
+
+
+@dataclass(frozen=True, eq=False)
+class DualArm:
+    """Two serial arms on a fixed base, as one Pinocchio model.
+
+    Fields:
+
+    * ``model``: every joint 1-DoF (continuous joints as angles), so ``nq == nv`` and joint i's
+      position and velocity share one index; its gravity is the robot's;
+    * ``visual_model`` (or None);
+    * ``ee_frames``: the hand frame of arm a, of arm b;
+    * ``arm_joints``: joint names of each arm, base to tip; ``arm_v_idx``: their velocity indices
+      (int arrays; disjoint, together ``0..nv-1``);
+    * ``elastic``: :class:`ElasticJoints` resolved to (nv,) arrays; ``payload``: :class:`Payload`;
+    * ``q0`` (nq,) [rad or m]: the initial configuration;
+    * ``a_M_obj``, ``b_M_obj`` (4, 4): the object frame in hand a's and hand b's frame (the rigid
+      grasp; they agree at ``q0``: both hands hold the object there);
+    * ``limits``: :class:`~daejnea.robots.limits.JointLimits`;
+    * ``locked_joints``: joint -> value [rad or m] of the joints held fixed (neither arm's);
+    * ``name``; ``source``: :class:`~daejnea.robots.urdf.URDFSource` (URDF path and hash);
+      ``robot_file`` and ``robot_file_text``: the robot file it was loaded from (None if built in code);
+      ``package_dirs``: the extra folders its ``package://`` URIs resolve in.
+
+    Build it with :meth:`from_urdf` (or a robot file), which validates all of this.
+    """
+
+    model: pin.Model
+    visual_model: pin.GeometryModel | None
+    ee_frames: tuple[str, str]
+    arm_joints: tuple[tuple[str, ...], tuple[str, ...]]
+    arm_v_idx: tuple[np.ndarray, np.ndarray]
+    elastic: ElasticJoints
+    payload: Payload
+    q0: np.ndarray
+    a_M_obj: np.ndarray
+    b_M_obj: np.ndarray
+    limits: JointLimits
+    locked_joints: Mapping[str, float]
+    name: str
+    source: URDFSource
+    robot_file: Path | None = None
+    robot_file_text: str | None = None
+    package_dirs: tuple[str, ...] = ()
+
+    @classmethod
+    def from_urdf(
+        cls,
+        path,
+        ee_frames: tuple[str, str],
+        *,
+        elastic: ElasticJoints,
+        payload: Payload,
+        q0,
+        locked_joints: Mapping[str, float] | None = None,
+        grasp=None,
+        limits: Mapping[str, Mapping[str, object]] | None = None,
+        gravity=None,
+        name: str | None = None,
+        visuals: bool = True,
+        package_dirs: Sequence = (),
+        robot_file: Path | None = None,
+        robot_file_text: str | None = None,
+    ) -> DualArm:
+        """Load a URDF as a dual arm.
+
+        ``ee_frames``: the hand frames of arm a and arm b. Arm k is the chain of joints that moves
+        hand k. Every other joint (one that moves neither hand, or both, like a torso) must be held
+        fixed by ``locked_joints`` (joint -> value [rad or m]); locking a joint of one arm is an
+        error. ``elastic``: K and B (scalars, or (nv,) arrays in the velocity order of the reduced
+        model, arm joints in model order); ``payload``: the grasped object; ``q0``: the initial
+        configuration, a mapping joint -> value naming every arm joint, or an (nq,) array of the
+        reduced model. ``grasp``: the object frame in hand a's frame (4, 4); default: midway between
+        the hands at ``q0``, with hand a's axes. ``limits``: per-joint overrides of the URDF's,
+        ``joint -> {"position": (lower, upper), "velocity": v, "effort": e}``. ``gravity`` (3,)
+        [m/s^2], default Pinocchio's ``[0, 0, -9.81]``. ``visuals=False`` skips the visual meshes.
+        ``package_dirs``: extra folders for ``package://`` mesh URIs.
+
+        Raises :class:`~daejnea.errors.URDFError` (missing or malformed file),
+        :class:`~daejnea.errors.JointNotFound`, :class:`~daejnea.errors.FrameNotFound`,
+        :class:`~daejnea.errors.UnsupportedJoint` (a floating or planar joint left free),
+        :class:`~daejnea.errors.ModelError` (arms that share joints, or joints left free in neither
+        arm), :class:`~daejnea.errors.InertiaError` (a body whose inertia is not physical),
+        :class:`~daejnea.errors.ParameterError`, :class:`~daejnea.errors.ShapeError`.
+        """
+        if not isinstance(elastic, ElasticJoints):
+            raise ParameterError(f"elastic must be an ElasticJoints, got {type(elastic).__name__}")
+        if not isinstance(payload, Payload):
+            raise ParameterError(f"payload must be a Payload, got {type(payload).__name__}")
+        if isinstance(ee_frames, str) or len(ee_frames) != 2:
+            raise ParameterError(f"ee_frames must be two frame names (arm a, arm b), got {ee_frames!r}")
+        fa, fb = (str(f) for f in ee_frames)
+        if fa == fb:
+            raise ParameterError(f"ee_frames: both arms use frame {fa!r}; give one frame per arm")
+        if not isinstance(locked_joints or {}, Mapping):
+            raise ParameterError("locked_joints must map joint names to values [rad or m]")
+        locked = dict(locked_joints or {})
+        path = Path(path)
+        model, geom, source = reduced_model(path, (fa, fb), locked, visuals=visuals, package_dirs=package_dirs)
+        if gravity is not None:
+            model.gravity = pin.Motion(np.concatenate((check_array("gravity", gravity, (3,)), np.zeros(3))))
+
+        # Every moving body must have a valid inertia.
+        for j in range(1, model.njoints):
+            links = [fr.name for fr in model.frames if fr.parentJoint == j and fr.type == pin.FrameType.BODY]
+            where = f"body of joint {model.names[j]!r} (links {', '.join(links) or 'none'})"
+            validate_inertia(model.inertias[j].mass, model.inertias[j].inertia, where)
+
+        chains = arm_chains(model, (fa, fb))[:2]
+        arm_joints = tuple(tuple(model.names[j] for j in ch) for ch in chains)
+        arm_v_idx = tuple(np.array([model.joints[j].idx_v for j in ch], dtype=int) for ch in chains)
+        for idx in arm_v_idx:
+            idx.setflags(write=False)
+        vnames = [""] * model.nv
+        for j in range(1, model.njoints):
+            vnames[model.joints[j].idx_v] = model.names[j]
+        joint_limits = _limits(source, vnames, limits or {})
+        q0 = _configuration("q0", q0, vnames, model.nq)
+        low = np.flatnonzero((q0 < joint_limits.lower) | (q0 > joint_limits.upper))
+        if low.size:
+            k = int(low[0])
+            raise ParameterError(f"q0: joint {vnames[k]!r} = {q0[k]:.6g} is outside its position limits "
+                                 f"[{joint_limits.lower[k]:.6g}, {joint_limits.upper[k]:.6g}]")
+        data = model.createData()
+        pin.framesForwardKinematics(model, data, q0)
+        oMa, oMb = (data.oMf[model.getFrameId(f)].homogeneous for f in (fa, fb))
+        if grasp is None:  # midway between the hands, hand a's axes
+            a_M_obj = np.eye(4)
+            a_M_obj[:3, 3] = oMa[:3, :3].T @ (0.5 * (oMb[:3, 3] - oMa[:3, 3]))
+        else:
+            a_M_obj = _pose(grasp)
+        b_M_obj = np.linalg.solve(oMb, oMa @ a_M_obj)
+        b_M_obj[3] = (0.0, 0.0, 0.0, 1.0)
+        return cls(
+            model=model,
+            visual_model=geom,
+            ee_frames=(fa, fb),
+            arm_joints=arm_joints,
+            arm_v_idx=arm_v_idx,
+            elastic=elastic.resolve(model.nv),
+            payload=payload,
+            q0=readonly(q0),
+            a_M_obj=_pose(a_M_obj),
+            b_M_obj=_pose(b_M_obj),
+            limits=joint_limits,
+            locked_joints=MappingProxyType({k: float(v) for k, v in locked.items()}),
+            name=name if name is not None else (model.name or path.stem),
+            source=source,
+            robot_file=robot_file,
+            robot_file_text=robot_file_text,
+            package_dirs=tuple(str(Path(d).resolve()) for d in package_dirs),
+        )
+
+    # ---- convenience --------------------------------------------------------------------
+
+    @property
+    def nv(self) -> int:
+        """Number of velocity degrees of freedom (= nq: every joint is 1-DoF)."""
+        return self.model.nv
+
+    @property
+    def nq(self) -> int:
+        """Number of configuration coordinates (= nv)."""
+        return self.model.nq
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Joint names in velocity order (nv,)."""
+        return self.limits.names
+
+    @property
+    def gravity(self) -> np.ndarray:
+        """The robot's gravity (3,) [m/s^2], base axes."""
+        return np.array(self.model.gravity.linear, float)
+
+    @property
+    def ee_frame_ids(self) -> tuple[int, int]:
+        """Pinocchio frame ids of the two end-effector frames."""
+        return tuple(self.model.getFrameId(f) for f in self.ee_frames)
+
+    @property
+    def total_mass(self) -> float:
+        """Mass of every moving body of both arms (tools included, fixed base excluded) [kg]."""
+        return float(sum(self.model.inertias[j].mass for j in range(1, self.model.njoints)))
+
+    def _arm_index(self, k) -> int:
+        if k in (0, "a"):
+            return 0
+        if k in (1, "b"):
+            return 1
+        raise ParameterError(f"arm {k!r}: valid arms are 0 or 'a', 1 or 'b'")
+
+    def arm_q(self, q, k) -> np.ndarray:
+        """Entries of arm ``k`` (0/'a' or 1/'b') along the last axis of ``q`` (..., nv)."""
+        q = np.asarray(q)
+        if q.shape[-1:] != (self.nv,):
+            raise ShapeError(f"arm_q: last axis of q must have length nv = {self.nv}, got shape {q.shape}")
+        return q[..., self.arm_v_idx[self._arm_index(k)]]
+
+    def ee_placements(self, q=None) -> tuple[pin.SE3, pin.SE3]:
+        """Poses of the two end-effector frames in the base frame (``oMf``) at ``q`` (default q0)."""
+        q = self.q0 if q is None else check_array("q", q, (self.nq,))
+        data = self.model.createData()
+        pin.framesForwardKinematics(self.model, data, q)
+        return tuple(pin.SE3(data.oMf[i]) for i in self.ee_frame_ids)
+
+    def object_pose(self, q=None) -> np.ndarray:
+        """``oMo`` (4, 4): the object frame in the base at ``q`` (default q0), seen from hand a."""
+        return self.ee_placements(q)[0].homogeneous @ self.a_M_obj
+
+    def joint_summaries(self) -> list[JointSummary]:
+        """One :class:`JointSummary` per movable joint, in model order."""
+        data = self.model.createData()
+        pin.forwardKinematics(self.model, data, self.q0)
+        arm_of = {n: k for k, names in enumerate(self.arm_joints) for n in names}
+        out = []
+        for j in range(1, self.model.njoints):
+            kind, axis = _joint_kind(self.model, data, j, self.source.continuous)
+            name = self.model.names[j]
+            out.append(JointSummary(name, kind, axis, self.model.joints[j].shortname(), arm_of[name],
+                                    self.model.joints[j].idx_v))
+        return out
+
+
+def reduced_model(path, ee_frames: tuple[str, str], locked: Mapping[str, float], *, visuals: bool = True,
+                  package_dirs: Sequence = ()) -> tuple[pin.Model, pin.GeometryModel | None, URDFSource]:
+    """The URDF's model with the ``locked`` joints (joint -> value) held fixed: ``(model, visuals, source)``.
+
+    Checks that every joint left free moves exactly one hand (see :meth:`DualArm.from_urdf`).
+    """
+    fa, fb = ee_frames
+    model, geom, source = read_urdf(Path(path), visuals=visuals, extra_package_dirs=package_dirs)
+    for f in (fa, fb):
+        _frame_id(model, f)
+    # The arms, and the joints that must be locked.
+    names = list(model.names)
+    for jn in locked:
+        if not model.existJointName(jn):
+            raise JointNotFound(jn, names[1:])
+    only_a, only_b, shared, neither = arm_chains(model, (fa, fb))
+    for jn in locked:
+        j = model.getJointId(jn)
+        if j in only_a or j in only_b:
+            k = 0 if j in only_a else 1
+            raise ModelError(f"locked joint {jn!r} belongs to arm {'ab'[k]} (it moves hand {(fa, fb)[k]!r}); "
+                             f"lock only joints that move neither hand or both")
+    if not only_a or not only_b:
+        empty = fa if not only_a else fb
+        raise ModelError(f"hand frame {empty!r} is moved by no joint of its own: no arm moves it")
+    for kind, ids in (("support both hands", shared), ("move neither hand", neither)):
+        free = [names[j] for j in ids if names[j] not in locked]
+        if free:
+            raise ModelError(
+                f"joints {free} {kind} ({fa!r}, {fb!r}); every degree of freedom must belong to one "
+                f"arm: lock them (locked_joints / [locked_joints]) at a value, e.g. "
+                + ", ".join(f"{n} = 0.0" for n in free))
+    if locked:
+        ref = pin.neutral(model)
+        ids = []
+        for jn, value in locked.items():
+            j = model.getJointId(jn)
+            jm = model.joints[j]
+            if jm.nq != 1:
+                raise UnsupportedJoint(jn, f"{jm.shortname()} (nq = {jm.nq})",
+                                       ["revolute", "continuous", "prismatic (locked at a value)"])
+            try:
+                ref[jm.idx_q] = float(value)
+            except (TypeError, ValueError):
+                raise ParameterError(f"locked joint {jn!r}: value {value!r} is not a number [rad or m]") from None
+            if not np.isfinite(ref[jm.idx_q]):
+                raise ParameterError(f"locked joint {jn!r}: value {value!r} is not finite")
+            ids.append(j)
+        if geom is None:
+            model = pin.buildReducedModel(model, ids, ref)
+        else:
+            model, geom = pin.buildReducedModel(model, geom, ids, ref)
+    for j in range(1, model.njoints):
+        if model.joints[j].shortname() not in _ONE_DOF:
+            jm = model.joints[j]
+            raise UnsupportedJoint(model.names[j], f"{jm.shortname()} (nq = {jm.nq}, nv = {jm.nv})",
+                                   ["revolute", "continuous", "prismatic"])
+    return model, geom, source
+
+
+def _configuration(what: str, q, names: Sequence[str], nq: int) -> np.ndarray:
+    """An (nq,) configuration from an array, or from a mapping that names every joint exactly once."""
+    if isinstance(q, Mapping):
+        unknown = sorted(set(q) - set(names))
+        if unknown:
+            raise JointNotFound(unknown[0], names)
+        missing = [n for n in names if n not in q]
+        if missing:
+            raise ParameterError(f"{what}: no value for arm joint(s) {missing}; give every arm joint: "
+                                 f"{', '.join(names)}")
+        try:
+            out = np.array([float(q[n]) for n in names])
+        except (TypeError, ValueError):
+            raise ParameterError(f"{what}: every value must be a number [rad or m], got {dict(q)!r}") from None
+        return check_array(what, out, (nq,))
+    return check_array(what, q, (nq,)).copy()
+
+
+_LIMIT_KEYS = ("position", "velocity", "effort")
+
+
+def _limits(source: URDFSource, names: Sequence[str], overrides: Mapping) -> JointLimits:
+    """The URDF's limits per joint in velocity order, with the given overrides applied."""
+    inf = np.inf
+    n = len(names)
+    lo, hi, vel, eff = np.full(n, -inf), np.full(n, inf), np.full(n, inf), np.full(n, inf)
+    origin = {}
+    for k, name in enumerate(names):
+        j = source.joints[name]
+        if j.lower is not None:
+            lo[k], hi[k] = j.lower, j.upper
+        vel[k] = inf if j.velocity is None else j.velocity
+        eff[k] = inf if j.effort is None else j.effort
+        origin[name] = {kind: "urdf" for kind in _LIMIT_KEYS}
+    for name, table in overrides.items():
+        if name not in names:
+            raise JointNotFound(name, names)
+        k = names.index(name)
+        bad = sorted(set(table) - set(_LIMIT_KEYS))
+        if bad:
+            raise ParameterError(f"limits of joint {name!r}: unknown key {bad[0]!r}; valid keys: "
+                                 f"{', '.join(_LIMIT_KEYS)}")
+        if "position" in table:
+            pair = np.asarray(table["position"], float)
+            if pair.shape != (2,) or np.any(np.isnan(pair)) or not pair[0] < pair[1]:
+                raise ParameterError(f"limits of joint {name!r}: position = {table['position']!r}; valid: "
+                                     f"[lower, upper] with lower < upper [rad or m]")
+            lo[k], hi[k] = pair
+        for key, arr in (("velocity", vel), ("effort", eff)):
+            if key in table:
+                v = table[key]
+                if not (isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0):
+                    raise ParameterError(f"limits of joint {name!r}: {key} = {v!r}; valid: a number > 0")
+                arr[k] = float(v)
+        for key in table:
+            origin[name][key] = "robot file"
+    return JointLimits(tuple(names), lo, hi, vel, eff,
+                       MappingProxyType({k: MappingProxyType(v) for k, v in origin.items()}))

@@ -1,0 +1,93 @@
+"""Joint limits of a dual arm, and the check of a motion against them.
+
+Position and velocity limits apply to the link coordinates ``q`` (the joint angles the URDF
+describes); effort limits apply to the motor torque ``tau`` (eq. 45, what the actuator delivers).
+The limits come from the URDF and may be overridden per joint by the robot file.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import MappingProxyType
+
+import numpy as np
+
+from daejnea.errors import ShapeError, check_array
+
+__all__ = ["JointLimits", "LimitViolation", "format_violations"]
+
+
+@dataclass(frozen=True)
+class LimitViolation:
+    """The worst excursion of one joint beyond one limit: ``kind`` is "position", "velocity" or
+    "effort"; ``value`` the worst value reached, ``limit`` the bound it crossed (same sign), ``time``
+    [s] when; ``first_time`` [s] when the limit was first crossed; ``samples`` how many samples exceed it."""
+
+    joint: str
+    kind: str
+    value: float
+    limit: float
+    time: float
+    first_time: float
+    samples: int
+
+    def __str__(self) -> str:
+        unit = {"position": "rad", "velocity": "rad/s", "effort": "N m"}[self.kind]
+        return (f"joint {self.joint}: {self.kind} {self.value:.4g} {unit} beyond its limit {self.limit:.4g} {unit} "
+                f"at t = {self.time:.3f} s (first at {self.first_time:.3f} s, {self.samples} samples)")
+
+
+@dataclass(frozen=True, eq=False)
+class JointLimits:
+    """Limits of every joint, in velocity order (nv,): ``lower``, ``upper`` position [rad or m],
+    ``velocity`` [rad/s or m/s], ``effort`` [N m or N]; ``inf`` where there is none (continuous
+    joints, limits the URDF does not give). ``names`` (nv,); ``origin`` joint -> "urdf" or
+    "robot file" per limit kind (for display)."""
+
+    names: tuple[str, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+    origin: MappingProxyType
+
+    def __post_init__(self):
+        n = len(self.names)
+        for key in ("lower", "upper", "velocity", "effort"):
+            a = np.array(getattr(self, key), float)
+            if a.shape != (n,) or np.any(np.isnan(a)):
+                raise ShapeError(f"JointLimits.{key}: expected {n} numbers, got {a!r}")
+            a.setflags(write=False)
+            object.__setattr__(self, key, a)
+
+    def check(self, t, q=None, dq=None, tau=None) -> list[LimitViolation]:
+        """Every limit crossed by a motion sampled at ``t`` (T,): ``q``, ``dq`` (T, nv) link positions and
+        velocities, ``tau`` (T, nv) motor torques (each optional). One :class:`LimitViolation` per
+        joint and kind, the worst sample."""
+        t = check_array("t", t, (None,))
+        n = len(self.names)
+        out = []
+        for kind, x, lo, hi in (("position", q, self.lower, self.upper),
+                                ("velocity", dq, -self.velocity, self.velocity),
+                                ("effort", tau, -self.effort, self.effort)):
+            if x is None:
+                continue
+            x = np.asarray(x, float)
+            if x.shape != (t.size, n):
+                raise ShapeError(f"limit check: {kind} samples must have shape ({t.size}, {n}), got {x.shape}")
+            over = np.maximum(x - hi, lo - x)  # > 0 beyond a bound
+            for k in np.flatnonzero(np.any(over > 0, axis=0)):
+                col = over[:, k]
+                i = int(np.nanargmax(col))
+                bad = np.flatnonzero(col > 0)
+                limit = hi[k] if x[i, k] > hi[k] else lo[k]
+                out.append(LimitViolation(self.names[k], kind, float(x[i, k]), float(limit), float(t[i]),
+                                          float(t[bad[0]]), int(bad.size)))
+        return out
+
+
+def format_violations(violations, what: str) -> list[str]:
+    """Lines that report ``violations`` of ``what`` (e.g. "plan", "fl run") for the command line."""
+    if not violations:
+        return [f"{what}: within every joint limit"]
+    return [f"{what}: {len(violations)} limit violation(s):"] + [f"  {v}" for v in violations]

@@ -1,0 +1,350 @@
+"""Robot files: one elastic dual arm described in TOML, next to its URDF.
+
+The keys (every table and key is checked; an unknown one is an error that lists the valid ones)::
+
+    name = "my-robot"                         # optional (default: the file's stem)
+    description = "..."                       # optional, free text
+    urdf = "my_robot.urdf"                    # relative to this file, absolute, or package://PKG/path
+    package_dirs = ["../share"]               # optional: more folders for package:// URIs
+    ee_frames = ["left_tool", "right_tool"]   # the hand frames of arm a, arm b
+    gravity = [0.0, 0.0, -9.81]               # optional [m/s^2], base axes (default Pinocchio's)
+
+    [locked_joints]                           # joints in neither arm (or in both, a torso), held here [rad or m]
+    head_pan = 0.0
+
+    [q0]                                      # the initial configuration: every arm joint [rad or m]
+    left_s0 = 0.4
+
+    [elastic.default]                         # optional, for arm joints not listed below
+    stiffness = 1000.0                        # K [N m/rad]
+    motor_inertia = 0.05                      # B [kg m^2], reflected to the joint
+    [elastic.joints.left_w2]                  # per joint (either key; the other from [elastic.default])
+    stiffness = 300.0
+    motor_inertia = 0.01
+
+    [payload]
+    mass = 1.0                                # [kg]
+    com = [0.0, 0.0, 0.0]                     # optional: centre of mass in the object frame [m]
+    inertia = { ixx = 0.01, ixy = 0.0, ixz = 0.0, iyy = 0.01, iyz = 0.0, izz = 0.01 }  # about the com [kg m^2]
+    size = [0.2, 0.3, 0.2]                    # the box drawn in the viewer [m]
+
+    [grasp]                                   # optional: the object frame in hand a's frame (URDF origin)
+    xyz = [0.0, 0.0, 0.15]                    # [m]
+    rpy = [0.0, 0.0, 0.0]                     # [rad]
+
+    [limits.joints.left_w2]                   # optional: override the URDF's limits of a joint
+    position = [-1.5, 1.5]                    # [rad or m]
+    velocity = 2.0                            # [rad/s or m/s]
+    effort = 15.0                             # motor torque [N m or N]
+
+Without ``[grasp]``, the object frame is midway between the hands at q0, with hand a's axes.
+Instead of ``[q0]``, a file may give the object's initial pose and both grasps; q0 then comes from
+inverse kinematics (per arm, within the joint limits, from ``[ik_seed]`` and then from further
+deterministic starts)::
+
+    [initial_object]                          # the object frame in the base [m, rad]
+    xyz = [0.6, 0.0, 0.3]
+    rpy = [0.0, 0.0, 0.0]
+    [grasp]                                   # the object frame in hand a's frame (required here)
+    xyz = [0.0, 0.0, 0.15]
+    [grasp_b]                                 # the object frame in hand b's frame (required here)
+    xyz = [0.0, 0.0, 0.15]
+    rpy = [0.0, 3.141592653589793, 0.0]
+    [ik_seed]                                 # optional: arm joint -> value [rad or m] (default: 0, or
+    left_e1 = 1.2                             #  the middle of the joint's range when 0 is outside it)
+
+Every error is a :class:`~daejnea.errors.RobotFileError` that names the file, the key or joint, the
+value and what is valid.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from daejnea.config_file import Table, read_toml
+from daejnea.errors import DaejneaError, RobotFileError
+from daejnea.geometry import pose_from_xyz_rpy
+from daejnea.robots.builtin import BUILTIN_ROBOTS, builtin_robot_file
+from daejnea.robots.dual_arm import DualArm
+from daejnea.robots.parameters import ElasticJoints, Payload
+from daejnea.robots.urdf import package_dirs, read_urdf, resolve_package_uri
+
+__all__ = ["ROBOT_FILE_KEYS", "load_robot", "load_robot_file", "solve_initial_configuration"]
+
+log = logging.getLogger(__name__)
+
+#: The keys of a robot file's top level.
+ROBOT_FILE_KEYS = ("name", "description", "urdf", "package_dirs", "ee_frames", "gravity", "locked_joints",
+                   "q0", "initial_object", "ik_seed", "elastic", "payload", "grasp", "grasp_b", "limits")
+_ELASTIC_KEYS = ("stiffness", "motor_inertia")
+_INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+_POSE_KEYS = ("xyz", "rpy")
+_LIMIT_KEYS = ("position", "velocity", "effort")
+#: Hand pose accuracy required of the initial-object inverse kinematics [m, rad].
+IK_TOLERANCE = 1e-10
+
+
+def load_robot(spec, *, visuals: bool = True) -> DualArm:
+    """A dual arm from ``spec``: a built-in robot's name (``"paper"``, ``"baxter"``) or a robot file."""
+    spec_s = str(spec)
+    if spec_s in BUILTIN_ROBOTS:
+        return load_robot_file(builtin_robot_file(spec_s), visuals=visuals)
+    path = Path(spec_s)
+    if path.suffix.lower() == ".urdf":
+        raise RobotFileError(path, None, "this is a URDF; daejnea needs a robot file (TOML) that adds the hands, "
+                                         "the elastic joints, the payload and q0 to it. Write one with: "
+                                         f"daejnea robot-template {spec_s} --out {path.with_suffix('.toml').name}")
+    if path.suffix.lower() != ".toml" and not path.exists():
+        raise RobotFileError(path, None, f"not a built-in robot ({', '.join(BUILTIN_ROBOTS)}) and no such robot "
+                                         f"file")
+    return load_robot_file(path, visuals=visuals)
+
+
+def _pose(table: Table | None) -> np.ndarray:
+    if table is None:
+        return np.eye(4)
+    return pose_from_xyz_rpy(table.vector("xyz", 3, default=(0, 0, 0), unit="m"),
+                             table.vector("rpy", 3, default=(0, 0, 0), unit="rad"))
+
+
+def _urdf_path(top: Table, folder: Path, dirs: list[Path]) -> Path:
+    spec = top.string("urdf", required=True, what="the URDF: a path relative to this file, absolute, or "
+                                                   "package://PKG/path")
+    if spec.startswith("package://"):
+        try:
+            return resolve_package_uri(spec, [folder, *dirs])
+        except DaejneaError as exc:
+            raise top.fail("urdf", str(exc)) from None
+    path = Path(spec).expanduser()
+    path = path if path.is_absolute() else folder / path
+    if not path.is_file():
+        raise top.fail("urdf", f"no such file: {path.resolve()}")
+    return path.resolve()
+
+
+def _joint_table(top: Table, key: str, names: list[str], what: str) -> dict[str, float] | None:
+    """A table ``joint = value`` whose joints must be among ``names``."""
+    t = top.table(key, None)
+    if t is None:
+        return None
+    for k in t.keys():
+        if k not in names:
+            raise t.fail(k, f"{k!r} is not {what}; valid joints: {', '.join(names)}")
+    return t.numbers_by_name("rad or m")
+
+
+def _elastic(top: Table, arm_names: list[str]) -> ElasticJoints:
+    el = top.table("elastic", ("default", "joints"), required=True,
+                   what="the elastic joints: [elastic.default] and/or [elastic.joints.NAME] with stiffness "
+                        "[N m/rad] and motor_inertia [kg m^2]")
+    default = el.table("default", _ELASTIC_KEYS)
+    d = {}
+    if default is not None:
+        d["stiffness"] = default.number("stiffness", unit="N m/rad", positive=True)
+        d["motor_inertia"] = default.number("motor_inertia", unit="kg m^2", positive=True)
+    per = {}
+    joints = el.table("joints", None)
+    if joints is not None:
+        for name in joints.keys():
+            if name not in arm_names:
+                raise joints.fail(name, f"{name!r} is not an arm joint; valid joints: {', '.join(arm_names)}")
+            t = joints.table(name, _ELASTIC_KEYS)
+            per[name] = {"stiffness": t.number("stiffness", unit="N m/rad", positive=True),
+                         "motor_inertia": t.number("motor_inertia", unit="kg m^2", positive=True)}
+    K, B = [], []
+    for name in arm_names:
+        for key, out, unit in (("stiffness", K, "N m/rad"), ("motor_inertia", B, "kg m^2")):
+            v = per.get(name, {}).get(key)
+            v = d.get(key) if v is None else v
+            if v is None:
+                raise RobotFileError(top.path, f"[elastic.joints.{name}] {key}",
+                                     f"missing for arm joint {name!r} [{unit}], and [elastic.default] gives no "
+                                     f"{key}; give it for this joint or in [elastic.default]")
+            out.append(v)
+    return ElasticJoints(np.array(K), np.array(B))
+
+
+def _payload(top: Table) -> Payload:
+    p = top.table("payload", ("mass", "com", "inertia", "size"), required=True,
+                  what="the grasped object: mass, com, inertia, size")
+    mass = p.number("mass", required=True, unit="kg", positive=True)
+    com = p.vector("com", 3, default=(0, 0, 0), unit="m")
+    it = p.table("inertia", _INERTIA_KEYS, required=True,
+                 what="{ ixx, ixy, ixz, iyy, iyz, izz } about the centre of mass [kg m^2]")
+    v = {k: it.number(k, required=True, unit="kg m^2") for k in _INERTIA_KEYS}
+    inertia = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
+                        [v["ixz"], v["iyz"], v["izz"]]])
+    size = p.vector("size", 3, required=True, unit="m", what="the box drawn in the viewer, 3 edge lengths")
+    if np.any(size <= 0):
+        raise p.fail("size", "every edge length must be > 0 [m]")
+    try:
+        return Payload(mass, inertia, size, com)
+    except DaejneaError as exc:
+        raise RobotFileError(top.path, "[payload] inertia", str(exc).removeprefix("Payload: ")) from None
+
+
+def _limits(top: Table, arm_names: list[str]) -> dict:
+    lim = top.table("limits", ("joints",))
+    if lim is None:
+        return {}
+    joints = lim.table("joints", None)
+    out = {}
+    for name in ([] if joints is None else joints.keys()):
+        if name not in arm_names:
+            raise joints.fail(name, f"{name!r} is not an arm joint; valid joints: {', '.join(arm_names)}")
+        t = joints.table(name, _LIMIT_KEYS)
+        entry = {}
+        if "position" in t:
+            pair = t.vector("position", 2, unit="rad or m")
+            if not pair[0] < pair[1]:
+                raise t.fail("position", "expected [lower, upper] with lower < upper [rad or m]")
+            entry["position"] = tuple(pair)
+        for key, unit in (("velocity", "rad/s or m/s"), ("effort", "N m or N")):
+            if key in t:
+                entry[key] = t.number(key, unit=unit, positive=True)
+        out[name] = entry
+    return out
+
+
+def load_robot_file(path, *, visuals: bool = True) -> DualArm:
+    """The :class:`~daejnea.robots.dual_arm.DualArm` described by the robot file ``path`` (see the module
+    docstring). Raises :class:`~daejnea.errors.RobotFileError` naming the file and the key."""
+    path = Path(path).expanduser().resolve()
+    data, text = read_toml(path, RobotFileError)
+    top = Table(path, data, "", ROBOT_FILE_KEYS, RobotFileError)
+    folder = path.parent
+    extra = [folder / d for d in (top.strings("package_dirs") or [])]
+    dirs = package_dirs(extra)
+    urdf = _urdf_path(top, folder, dirs)
+    ee_frames = top.strings("ee_frames", 2, required=True, what="the hand frames of arm a and arm b")
+    gravity = top.vector("gravity", 3, unit="m/s^2")
+    try:
+        full, _, source = read_urdf(urdf, visuals=False)
+    except DaejneaError as exc:
+        raise top.fail("urdf", str(exc)) from None
+    movable = [full.names[j] for j in range(1, full.njoints)]
+    locked = _joint_table(top, "locked_joints", movable, "a movable joint of the URDF") or {}
+    arm_names = [n for n in movable if n not in locked]
+    elastic = _elastic(top, arm_names)
+    payload = _payload(top)
+    limits = _limits(top, arm_names)
+    grasp_t = top.table("grasp", _POSE_KEYS)
+    q0 = _joint_table(top, "q0", arm_names, "an arm joint")
+    if q0 is not None and len(q0) < len(arm_names):
+        missing = [n for n in arm_names if n not in q0]
+        raise RobotFileError(path, "[q0]", f"no value for arm joint(s) {', '.join(missing)}; [q0] gives every arm "
+                                           f"joint [rad or m]: {', '.join(arm_names)}")
+    initial = top.table("initial_object", _POSE_KEYS)
+    if (q0 is None) == (initial is None):
+        raise RobotFileError(path, None, "give exactly one of [q0] (every arm joint) and [initial_object] (the "
+                                         "object's initial pose, with [grasp] and [grasp_b])")
+    seed = None
+    if initial is not None:
+        for key in ("grasp", "grasp_b"):
+            if key not in top:
+                raise top.missing(key, f"with [initial_object], the object frame in hand {'ab'[key == 'grasp_b']}'s "
+                                       f"frame: xyz [m], rpy [rad]")
+        seed = _joint_table(top, "ik_seed", arm_names, "an arm joint") or {}
+    else:
+        for key in ("grasp_b", "ik_seed"):
+            if key in top:
+                raise top.fail(key, "only used with [initial_object]; with [q0], hand b's grasp follows from q0")
+    name = top.string("name", default=path.stem)
+    top.string("description")
+    try:
+        arm = DualArm.from_urdf(
+            urdf, tuple(ee_frames), elastic=elastic, payload=payload,
+            q0=q0 if q0 is not None else _seed(source, arm_names, seed, limits),
+            locked_joints=locked, grasp=None if grasp_t is None else _pose(grasp_t), limits=limits, gravity=gravity, name=name,
+            visuals=visuals, package_dirs=extra, robot_file=path, robot_file_text=text)
+        if initial is not None:
+            b_M_obj = _pose(top.table("grasp_b", _POSE_KEYS))
+            q = solve_initial_configuration(arm, _pose(initial), arm.a_M_obj, b_M_obj, arm.q0)
+            arm = replace(arm, q0=q, b_M_obj=b_M_obj)
+            arm.q0.setflags(write=False)
+            arm.b_M_obj.setflags(write=False)
+    except RobotFileError:
+        raise
+    except DaejneaError as exc:
+        raise RobotFileError(path, None, str(exc)) from exc
+    return arm
+
+
+def _seed(source, arm_names, seed: Mapping[str, float] | None, limits) -> dict[str, float]:
+    """The IK seed: the given values, else 0 (or the middle of the range when 0 is outside it)."""
+    out = {}
+    for n in arm_names:
+        if seed and n in seed:
+            out[n] = seed[n]
+            continue
+        j = source.joints[n]
+        lo, hi = limits.get(n, {}).get("position", (j.lower, j.upper))
+        out[n] = 0.0 if lo is None or lo <= 0.0 <= hi else 0.5 * (lo + hi)
+    return out
+
+
+def solve_initial_configuration(arm: DualArm, oMo, a_M_obj, b_M_obj, seed, *, restarts: int = 30) -> np.ndarray:
+    """The configuration that puts both hands on the object at pose ``oMo`` (4, 4), within the joint limits.
+
+    Each arm is solved separately (bounded least squares on ``log6`` of its hand's pose error, Pinocchio
+    Jacobians) from ``seed`` (nq,), then from ``restarts`` further starts drawn uniformly in the joint
+    ranges with a fixed seed. Raises :class:`~daejnea.errors.UnreachableTrajectory` naming the hand that
+    misses and by how much [m, rad].
+    """
+    from scipy.optimize import least_squares
+
+    from daejnea.errors import UnreachableTrajectory
+
+    model = arm.model
+    data = model.createData()
+    q = np.array(seed, float)
+    lo, hi = arm.limits.lower, arm.limits.upper
+    rng = np.random.default_rng(0)
+    for k, (frame, kMo) in enumerate(zip(arm.ee_frames, (a_M_obj, b_M_obj))):
+        fid = model.getFrameId(frame)
+        target = pin.SE3(np.asarray(oMo) @ np.linalg.inv(kMo))  # oMk = oMo kMo^-1
+        idx = arm.arm_v_idx[k]
+        span_lo = np.where(np.isfinite(lo[idx]), lo[idx], -np.pi)
+        span_hi = np.where(np.isfinite(hi[idx]), hi[idx], np.pi)
+
+        def residual(x, idx=idx, fid=fid, target=target):
+            q[idx] = x
+            pin.framesForwardKinematics(model, data, q)
+            return pin.log6(target.actInv(data.oMf[fid])).vector
+
+        def jacobian(x, idx=idx, fid=fid, target=target):
+            q[idx] = x
+            pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)
+            err = target.actInv(data.oMf[fid])
+            return pin.Jlog6(err) @ pin.getFrameJacobian(model, data, fid, pin.LOCAL)[:, idx]
+
+        best = None
+        starts = [np.clip(np.asarray(seed, float)[idx], span_lo, span_hi)]
+        starts += [rng.uniform(span_lo, span_hi) for _ in range(restarts)]
+        for x0 in starts:
+            x0 = np.clip(x0, lo[idx] + 1e-9 * (hi[idx] - lo[idx]), hi[idx] - 1e-9 * (hi[idx] - lo[idx]))
+            x0 = np.where(np.isfinite(x0), x0, 0.0)
+            sol = least_squares(residual, x0, jac=jacobian, bounds=(lo[idx], hi[idx]), xtol=1e-15, ftol=1e-15,
+                                gtol=1e-15, max_nfev=200, method="trf")
+            err = residual(sol.x)
+            miss = (float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:])))
+            if best is None or max(miss) < max(best[1]):
+                best = (sol.x.copy(), miss)
+            if max(miss) <= IK_TOLERANCE:
+                break
+        q[idx] = best[0]
+        if max(best[1]) > IK_TOLERANCE:
+            exc = UnreachableTrajectory(
+                f"[initial_object]: hand {'ab'[k]} ({frame!r}) cannot reach its grasp pose within the joint "
+                f"limits: it misses by {best[1][0]:.3g} m and {best[1][1]:.3g} rad at best (from the seed and "
+                f"{restarts} other starts); move the object, change the grasp or give an [ik_seed]")
+            exc.arm, exc.residual = frame, max(best[1])
+            raise exc
+    log.debug("initial configuration by IK: %s", q)
+    return q

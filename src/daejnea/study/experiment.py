@@ -1,0 +1,334 @@
+"""Planning and closed-loop experiments of a :class:`~daejnea.study.scenario.Scenario`.
+
+* :func:`plan_scenario`: the DA-EJNEA plan of the scenario's object motion (:mod:`daejnea.planner`),
+  with the limits checked.
+* :func:`run_experiment`: the plan, then each controller tracking it in closed loop at ``1/dt`` with a
+  zero-order hold on the elastic closed-chain plant (:mod:`daejnea.plant`):
+
+  - ``fl``: feedback linearization on the DA-EJNEA (:class:`~daejnea.control.FeedbackLinearization`);
+  - ``ct``: computed torque on the rigid model (:class:`~daejnea.control.ComputedTorque`).
+
+  Both start at rest at ``q0`` with the springs holding the robot and the object statically (the
+  paper's plan starts with a non-zero acceleration, so there is a transient). The controllers may
+  use a model whose dynamic parameters are off by ``model_error``
+  (:func:`~daejnea.control.perturbed_robot`).
+* :func:`write_outputs` and :func:`load_runs`: the files of ``daejnea simulate`` (plots, metrics JSON,
+  runs npz, HTML replay), each with the provenance of the robot and the scenario.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+import zipfile
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from daejnea.control import ClosedChainModel, ComputedTorque, FeedbackLinearization, FLGains, PDGains, perturbed_robot
+from daejnea.errors import DaejneaError, SingularConfiguration, UnreachableTrajectory
+from daejnea.provenance import PROVENANCE_KEY, check_urdf, provenance_array, read_provenance
+from daejnea.study.scenario import CONTROLLER_NAMES, Scenario, WaypointMotion
+
+__all__ = ["ControllerRun", "ExperimentResult", "PlanResult", "SavedRuns", "format_table", "load_runs", "plan_scenario",
+           "plan_summary", "run_experiment", "write_outputs"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, eq=False)
+class PlanResult:
+    """The plan of a scenario: ``plan`` (:class:`~daejnea.planner.Plan`), ``system``
+    (:class:`~daejnea.planner.DualArmSystem`), ``violations`` of the joint limits
+    (:class:`~daejnea.robots.LimitViolation`), ``wall_time`` [s]."""
+
+    scenario: Scenario
+    plan: object
+    system: object
+    violations: list
+    wall_time: float
+
+
+@dataclass(frozen=True, eq=False)
+class ControllerRun:
+    """One closed-loop run: the plant's samples, its tracking metrics and the limits it crossed."""
+
+    name: str
+    t: np.ndarray
+    q: np.ndarray              # (T, nv)
+    dq: np.ndarray             # (T, nv)
+    theta: np.ndarray          # (T, nv)
+    tau: np.ndarray            # (T, nv) motor torque applied [N m]
+    F: np.ndarray              # (T, 12) hand wrenches on the object (plant)
+    object_pose: np.ndarray    # (T, 4, 4)
+    object_V: np.ndarray       # (T, 6) V_o of the plant
+    metrics: dict
+    wall_time: float
+    violations: list = field(default_factory=list)
+
+
+@dataclass(frozen=True, eq=False)
+class ExperimentResult:
+    """A plan and the controllers' runs (name -> :class:`ControllerRun`)."""
+
+    planned: PlanResult
+    runs: dict = field(default_factory=dict)
+
+    @property
+    def scenario(self) -> Scenario:
+        return self.planned.scenario
+
+    @property
+    def plan(self):
+        return self.planned.plan
+
+    def to_json(self) -> dict:
+        return {
+            "scenario": self.scenario.describe(),
+            "duration": self.scenario.task.duration,
+            "dt": self.scenario.task.dt,
+            "plan": {"wall_time_s": self.planned.wall_time,
+                     "limit_violations": [_violation(v) for v in self.planned.violations]},
+            "controllers": {name: {**run.metrics, "limit_violations": [_violation(v) for v in run.violations]}
+                            for name, run in self.runs.items()},
+        }
+
+
+def _violation(v) -> dict:
+    return {"joint": v.joint, "kind": v.kind, "value": v.value, "limit": v.limit, "time": v.time,
+            "first_time": v.first_time, "samples": v.samples}
+
+
+def _reword_unreachable(exc: DaejneaError, scenario: Scenario) -> DaejneaError:
+    """Name the waypoint the motion was heading to when the IK lost it."""
+    motion = scenario.task.motion
+    t = getattr(exc, "time", None)
+    if not isinstance(motion, WaypointMotion) or t is None or not np.isfinite(t):
+        return exc
+    k = int(min(np.searchsorted([w.t for w in motion.waypoints], t, side="left"), len(motion.waypoints) - 1))
+    w = motion.waypoints[k]
+    new = type(exc)(f"waypoint {k + 1} (t = {w.t:g} s, xyz {list(w.xyz)} m, rpy {list(w.rpy)} rad) is out of the "
+                    f"robot's reach: on the way to it, {exc}")
+    new.__dict__.update(exc.__dict__)
+    new.waypoint = k
+    return new
+
+
+def plan_scenario(scenario: Scenario, *, progress: bool | None = None) -> PlanResult:
+    """The DA-EJNEA plan of the scenario's task, and the joint limits it crosses."""
+    from daejnea.planner import DualArmSystem
+
+    robot, task = scenario.robot, scenario.task
+    t0 = time.perf_counter()
+    system = DualArmSystem(robot, squeeze=task.squeeze, ik_method=task.ik)
+    trajectory = task.motion.trajectory(system.initial_object_pose())
+    try:
+        plan = system.plan(trajectory, task.times, progress=progress)
+    except (UnreachableTrajectory, SingularConfiguration) as exc:
+        raise _reword_unreachable(exc, scenario) from None
+    plan = replace(plan, provenance=scenario.describe())
+    wall = time.perf_counter() - t0
+    violations = robot.limits.check(plan.t, plan.q[:, 0], plan.q[:, 1], plan.tau)
+    log.info("plan: %d samples in %.2f s (worst closure residual %.1e)", plan.n_samples, wall,
+             np.max(plan.closure_residual))
+    return PlanResult(scenario, plan, system, violations, wall)
+
+
+def plan_summary(plan, grasp) -> dict:
+    """Peak motor torque per joint [N m], peak internal force [N], worst closure residual [m, rad]."""
+    squeeze = np.empty(plan.n_samples)
+    internal = np.empty(plan.n_samples)
+    from daejnea.payload import grasp_matrix, squeeze_direction
+
+    for i in range(plan.n_samples):
+        r = grasp.lever_arms(plan.object_pose[i], np.zeros((0, 3)))[:, 0]  # (2, 3)
+        u = squeeze_direction(r[:, None, :])[0]
+        F = plan.F[i, 0]
+        squeeze[i] = 0.5 * (F[:3] - F[6:9]) @ u
+        G = grasp_matrix(r[0], r[1])
+        internal[i] = np.linalg.norm(F - np.linalg.pinv(G) @ (G @ F))  # the part of F in null(G)
+    peak_tau = np.max(np.abs(plan.tau), axis=0)
+    return {
+        "samples": plan.n_samples,
+        "duration": float(plan.t[-1] - plan.t[0]),
+        "peak_motor_torque": {str(n): float(v) for n, v in zip(plan.joint_names, peak_tau)},
+        "peak_squeeze_force": float(np.max(np.abs(squeeze))),
+        "peak_internal_force": float(np.max(internal)),
+        "worst_closure_residual": (float(np.max(plan.closure_residual))
+                                   if plan.closure_residual is not None else float("nan")),
+    }
+
+
+def _metrics(run_q, run_pose, run_V, run_tau, run_F, plan, n, grasp) -> dict:
+    """Tracking metrics over the first ``n`` samples (all of them unless the loop diverged)."""
+    from daejnea.payload import squeeze_force
+
+    ep = run_pose[:, :3, 3] - plan.object_pose[:n, :3, 3]
+    ev = run_V - plan.object_V[:n, 0]
+    eo = np.array([np.linalg.norm(pin.log3(Rd.T @ R)) for Rd, R in
+                   zip(plan.object_pose[:n, :3, :3], run_pose[:, :3, :3])])
+    rs = [grasp.lever_arms(P, np.zeros((1, 3)))[:, 0] for P in run_pose]
+    sq = np.array([squeeze_force(F, r[0], r[1]) for F, r in zip(run_F, rs)])
+    return {
+        "object_position_error_max_m": float(np.linalg.norm(ep, axis=1).max()),
+        "object_position_error_rms_m": float(np.sqrt(np.mean(np.sum(ep**2, axis=1)))),
+        "object_velocity_error_max_m_s": float(np.linalg.norm(ev[:, :3], axis=1).max()),
+        "object_orientation_error_max_rad": float(eo.max()),
+        "joint_error_max_rad": float(np.abs(run_q - plan.q[:n, 0]).max()),
+        "motor_torque_peak_Nm": float(np.abs(run_tau).max()),
+        "internal_force_peak_N": float(np.abs(sq).max()),
+        "object_position_error_final_m": float(np.linalg.norm(ep[-1])),
+        # the second half of the run: after the transient of starting at rest
+        "object_position_error_late_max_m": float(np.linalg.norm(ep[n // 2:], axis=1).max()),
+    }
+
+
+def run_experiment(scenario: Scenario, *, progress: bool | None = None) -> ExperimentResult:
+    """Plan the scenario's object motion, then run each of its controllers on the elastic closed chain."""
+    from daejnea.plant import ElasticPlant
+
+    planned = plan_scenario(scenario, progress=progress)
+    plan, system = planned.plan, planned.system
+    robot, control = scenario.robot, scenario.control
+    grasp = system.grasp
+    model_robot = perturbed_robot(robot, control.model_error) if control.model_error else robot
+    chain = ClosedChainModel(model_robot, grasp, gravity=system.gravity)
+    truth = ClosedChainModel(robot, grasp, gravity=system.gravity)
+    plant = ElasticPlant.from_dual_arm(robot, grasp=grasp)
+    q0 = robot.q0.copy()
+    _, theta0 = plant.static_torque(q0)  # at rest, the springs holding the chain against gravity
+    nv = robot.nv
+    controllers = {
+        "fl": lambda: FeedbackLinearization(chain, plan, FLGains.from_poles(control.fl_poles, nv),
+                                            hold_compensation=control.hold_compensation),
+        "ct": lambda: ComputedTorque(chain, plan, PDGains.from_poles(control.ct_poles, nv)),
+    }
+    result = ExperimentResult(planned, {})
+    for name in control.controllers:
+        ctrl = controllers[name]()
+        t0 = time.perf_counter()
+        sim = plant.simulate(q0, np.zeros(nv), theta0, np.zeros(nv), duration=scenario.task.duration,
+                             dt=scenario.task.dt, controller=ctrl,
+                             progress=f"simulate {name}" if progress is not False else False,
+                             stop_on_divergence=True)
+        wall = time.perf_counter() - t0
+        V = np.array([truth.object_velocity(q, dq)[1] for q, dq in zip(sim.q, sim.dq)])
+        n = sim.t.size
+        metrics = _metrics(sim.q, sim.object_pose, V, sim.tau, sim.F, plan, n, grasp)
+        metrics["wall_time_s"] = wall
+        metrics["diverged_at_s"] = sim.diverged_at
+        if sim.diverged_at is not None:
+            log.info("%s: the closed loop diverged at t = %.3f s (metrics up to then)", name, sim.diverged_at)
+        violations = robot.limits.check(sim.t, sim.q, sim.dq, sim.tau)
+        result.runs[name] = ControllerRun(name, sim.t, sim.q, sim.dq, sim.theta, sim.tau, sim.F,
+                                          sim.object_pose, V, metrics, wall, violations)
+    return result
+
+
+def format_table(result: ExperimentResult) -> str:
+    """The per-controller metrics as a text table."""
+    keys = [
+        ("object position error max", "object_position_error_max_m", "m"),
+        ("object position error rms", "object_position_error_rms_m", "m"),
+        ("  ... max over the second half", "object_position_error_late_max_m", "m"),
+        ("object velocity error max", "object_velocity_error_max_m_s", "m/s"),
+        ("object orientation error max", "object_orientation_error_max_rad", "rad"),
+        ("joint error max", "joint_error_max_rad", "rad"),
+        ("motor torque peak", "motor_torque_peak_Nm", "N m"),
+        ("internal force peak", "internal_force_peak_N", "N"),
+        ("wall time", "wall_time_s", "s"),
+    ]
+    names = list(result.runs)
+    lines = [f"{'metric':<32}" + "".join(f"{n:>14}" for n in names) + "  unit"]
+    for label, key, unit in keys:
+        lines.append(f"{label:<32}" + "".join(f"{result.runs[n].metrics[key]:14.3e}" for n in names)
+                     + f"  {unit}")
+    if "fl" in result.runs and "ct" in result.runs:
+        ratio = (result.runs["ct"].metrics["object_position_error_max_m"]
+                 / result.runs["fl"].metrics["object_position_error_max_m"])
+        lines.append(f"computed torque / feedback linearization, max object position error: {ratio:.3g}")
+    return "\n".join(lines)
+
+
+def write_outputs(result: ExperimentResult, out_dir, *, json_path=None, html_path=None) -> dict:
+    """PNG plots (figs 8-10), JSON metrics, run npz and the HTML replay; returns the paths."""
+    from daejnea.plots import plot_object_tracking
+    from daejnea.robots.dual_arm import reduced_model
+    from daejnea.viz import Run, replay_html
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    plan = result.plan
+    robot = result.scenario.robot
+    record = result.scenario.describe()
+    paths = {}
+    z_d, dz_d = plan.object_pose[:, 2, 3], plan.object_V[:, 0, 2]
+    runs = {CONTROLLER_NAMES[n]: (r.object_pose[:, 2, 3], r.object_V[:, 2]) for n, r in result.runs.items()}
+    paths["plots"] = [str(p) for p in plot_object_tracking(out / "simulate", plan.t, (z_d, dz_d), runs)]
+    json_path = Path(json_path) if json_path else out / "results.json"
+    json_path.parent.mkdir(parents=True, exist_ok=True)
+    json_path.write_text(json.dumps(result.to_json(), indent=2))
+    paths["json"] = str(json_path)
+    npz = out / "runs.npz"
+    arrays = {"t": plan.t, "desired_q": plan.q[:, 0], "desired_object_pose": plan.object_pose,
+              "desired_object_V": plan.object_V[:, 0], "payload_size": np.asarray(robot.payload.size, float),
+              "controllers": np.array(list(result.runs)), PROVENANCE_KEY: provenance_array(record)}
+    for n, r in result.runs.items():
+        for key in ("q", "dq", "theta", "tau", "F", "object_pose", "object_V"):
+            arrays[f"{n}_{key}"] = getattr(r, key)
+    np.savez(npz, **arrays)
+    paths["npz"] = str(npz)
+    html = Path(html_path) if html_path else out / "replay.html"
+    html.parent.mkdir(parents=True, exist_ok=True)
+    model, visuals = (robot.model, robot.visual_model) if robot.visual_model is not None else reduced_model(
+        robot.source.path, robot.ee_frames, robot.locked_joints, visuals=True, package_dirs=robot.package_dirs)[:2]
+    replay_html(html, model, visuals, [Run(n, r.t, r.q, r.object_pose) for n, r in result.runs.items()],
+                desired_object_pose=plan.object_pose, payload_size=robot.payload.size,
+                payload_com=robot.payload.com)
+    paths["html"] = str(html)
+    for k, v in paths.items():
+        log.info("wrote %s: %s", k, v)
+    return paths
+
+
+@dataclass(frozen=True, eq=False)
+class SavedRuns:
+    """A ``runs.npz`` read back: the ``provenance`` record, the runs (:class:`~daejnea.viz.Run`), the
+    desired object poses, the payload's box size and centre of mass."""
+
+    provenance: dict
+    runs: list
+    desired_object_pose: np.ndarray
+    payload_size: np.ndarray
+    payload_com: np.ndarray
+
+
+def load_runs(path, *, allow_changed_urdf: bool = False) -> SavedRuns:
+    """Read ``runs.npz`` written by :func:`write_outputs`; raise if the URDF changed since (see
+    :func:`~daejnea.provenance.check_urdf`)."""
+    from daejnea.viz import Run
+
+    path = Path(path)
+    where = f"run file {str(path)!r}"
+    if not path.is_file():
+        raise DaejneaError(f"{where} not found (write one with `daejnea simulate`)")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            names = [str(n) for n in z["controllers"]] if "controllers" in z.files else []
+            need = ["t", "controllers", "desired_object_pose", "payload_size", PROVENANCE_KEY]
+            need += [f"{n}_{k}" for n in names for k in ("q", "object_pose")]
+            missing = [k for k in need if k not in z.files]
+            if missing:
+                raise DaejneaError(f"{where} lacks arrays {missing}; is it a `daejnea simulate` runs.npz?")
+            record = read_provenance(z, where)
+            t = z["t"]
+            runs = [Run(n, t[:len(z[f"{n}_q"])], z[f"{n}_q"], z[f"{n}_object_pose"]) for n in names]
+            saved = SavedRuns(record, runs, z["desired_object_pose"], z["payload_size"],
+                              np.array(record["robot"].get("payload_com", (0.0, 0.0, 0.0)), float))
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+        raise DaejneaError(f"{where} is not a `daejnea simulate` runs.npz ({exc})") from None
+    check_urdf(saved.provenance["robot"], where, allow_changed=allow_changed_urdf)
+    return saved

@@ -1,0 +1,350 @@
+"""Scenarios: a robot, a task (the object's motion) and the controllers that track it.
+
+A :class:`Scenario` holds a loaded robot (:class:`~daejnea.robots.DualArm`), a :class:`Task` and
+:class:`ControlSettings`. It is what ``daejnea plan`` and ``daejnea simulate`` run, built from a
+scenario file (TOML, :func:`load_scenario`), from the command line, or in Python::
+
+    robot = "paper"                  # a built-in robot, or a robot file (relative to this file)
+
+    [task]
+    duration = 2.0                   # [s]
+    dt = 0.001                       # sampling and control period [s]
+    squeeze = 0.0                    # planned internal force [N]
+    ik = "exact"                     # "exact" (consistent derivatives) or "paper" (eqs 10-13)
+
+    [task.sinusoid]                  # the paper's motion: p' = -amplitude sin(2 pi frequency t) direction
+    amplitude = 0.3                  # [m/s]
+    frequency = 1.0                  # [Hz]
+    direction = [0.0, 0.0, 1.0]      # base axes
+
+    # ... or waypoints instead of [task.sinusoid]: the object starts at rest at t = 0 and stops at
+    # the last one (see daejnea.trajectory.WaypointTrajectory)
+    [[task.waypoints]]
+    t = 1.0                          # [s], increasing, within the duration
+    xyz = [0.0, 0.05, 0.0]           # [m] from the initial object pose, base axes
+    rpy = [0.0, 0.0, 0.2]            # [rad] from the initial orientation, base axes
+    stop = false                     # optional: come to rest here
+
+    [control]
+    controllers = ["fl", "ct"]       # feedback linearization, computed torque
+    model_error = 0.0                # fraction of error in the controllers' dynamic parameters
+    [control.fl]
+    poles = [-20.0, -20.0, -20.0, -20.0]   # [1/s] of every joint's error quartic (eq. 56)
+    hold_compensation = true               # the law extrapolated to mid-period
+    [control.ct]
+    poles = [-20.0, -20.0]                 # [1/s] of the computed-torque PD
+
+Without a motion table the task is the paper's sinusoid. Every key is optional except where a
+table needs it; an unknown key is an error naming the valid ones.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from daejnea.config_file import Table, read_toml
+from daejnea.errors import DaejneaError, ParameterError, ScenarioFileError
+from daejnea.robots import DualArm, load_robot
+
+__all__ = ["CONTROLLERS", "ControlSettings", "Scenario", "SinusoidMotion", "Task", "Waypoint",
+           "WaypointMotion", "load_scenario"]
+
+CONTROLLERS = ("fl", "ct")
+CONTROLLER_NAMES = {"fl": "feedback linearization (DA-EJNEA)", "ct": "computed torque (rigid model)"}
+IK_METHODS = ("exact", "paper")
+
+
+def _positive(name: str, value, unit: str) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name}: expected a number [{unit}], got {value!r}") from None
+    if not (math.isfinite(x) and x > 0):
+        raise ParameterError(f"{name}: must be a finite number > 0 [{unit}], got {value!r}")
+    return x
+
+
+@dataclass(frozen=True)
+class SinusoidMotion:
+    """The paper's object motion (Section V.B): ``p' = -amplitude sin(2 pi frequency t) direction``,
+    orientation fixed. ``amplitude`` [m/s], ``frequency`` [Hz], ``direction`` base axes (unit)."""
+
+    amplitude: float = 0.3
+    frequency: float = 1.0
+    direction: tuple[float, float, float] = (0.0, 0.0, 1.0)
+
+    def __post_init__(self):
+        if not math.isfinite(float(self.amplitude)):
+            raise ParameterError(f"amplitude: must be a finite number [m/s], got {self.amplitude!r}")
+        object.__setattr__(self, "frequency", _positive("frequency", self.frequency, "Hz"))
+        object.__setattr__(self, "direction", tuple(float(x) for x in self.direction))
+
+    def trajectory(self, initial_pose):
+        from daejnea.trajectory import PaperTrajectory
+
+        return PaperTrajectory(initial_pose, amplitude=self.amplitude, frequency=self.frequency,
+                               direction=np.array(self.direction))
+
+    def describe(self) -> dict:
+        return {"type": "sinusoid", "amplitude": self.amplitude, "frequency": self.frequency,
+                "direction": list(self.direction)}
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """Reach ``xyz`` [m] and ``rpy`` [rad] (from the initial object pose, base axes) at ``t`` [s]."""
+
+    t: float
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    stop: bool = False
+
+
+@dataclass(frozen=True)
+class WaypointMotion:
+    """A rest-to-rest motion through waypoints (:class:`~daejnea.trajectory.WaypointTrajectory`)."""
+
+    waypoints: tuple[Waypoint, ...]
+
+    def trajectory(self, initial_pose):
+        from daejnea.trajectory import WaypointTrajectory
+
+        w = self.waypoints
+        return WaypointTrajectory(initial_pose, times=np.array([p.t for p in w]), xyz=np.array([p.xyz for p in w]),
+                                  rpy=np.array([p.rpy for p in w]), stops=np.array([p.stop for p in w]))
+
+    def describe(self) -> dict:
+        return {"type": "waypoints", "waypoints": [{"t": p.t, "xyz": list(p.xyz), "rpy": list(p.rpy),
+                                                    "stop": p.stop} for p in self.waypoints]}
+
+
+@dataclass(frozen=True)
+class Task:
+    """What the dual arm does: ``duration`` [s], sampling period ``dt`` [s] (a whole number of periods
+    in the duration), planned internal ``squeeze`` force [N], the IK form ``ik`` ("exact" or
+    "paper") and the object's ``motion`` (:class:`SinusoidMotion` or :class:`WaypointMotion`)."""
+
+    duration: float = 2.0
+    dt: float = 1e-3
+    squeeze: float = 0.0
+    ik: str = "exact"
+    motion: SinusoidMotion | WaypointMotion = field(default_factory=SinusoidMotion)
+
+    def __post_init__(self):
+        object.__setattr__(self, "duration", _positive("duration", self.duration, "s"))
+        object.__setattr__(self, "dt", _positive("dt", self.dt, "s"))
+        if self.dt > self.duration:
+            raise ParameterError(f"dt = {self.dt} s exceeds the duration {self.duration} s")
+        n = round(self.duration / self.dt)
+        if abs(n * self.dt - self.duration) > 1e-9 * self.duration:
+            raise ParameterError(f"duration {self.duration} s is not a whole number of periods dt = {self.dt} s")
+        if not math.isfinite(float(self.squeeze)):
+            raise ParameterError(f"squeeze: must be a finite number [N], got {self.squeeze!r}")
+        if self.ik not in IK_METHODS:
+            raise ParameterError(f"ik: {self.ik!r} is not one of {', '.join(IK_METHODS)}")
+        if isinstance(self.motion, WaypointMotion):
+            for i, w in enumerate(self.motion.waypoints):
+                if not 0.0 < w.t <= self.duration:
+                    raise ParameterError(f"waypoint {i + 1}: t = {w.t:g} s lies outside the duration (0, "
+                                         f"{self.duration:g}] s")
+
+    @property
+    def times(self) -> np.ndarray:
+        """The sample times ``k dt``, ``k = 0 .. duration / dt`` [s]."""
+        return self.dt * np.arange(round(self.duration / self.dt) + 1)
+
+    def describe(self) -> dict:
+        return {"duration": self.duration, "dt": self.dt, "squeeze": self.squeeze, "ik": self.ik,
+                "motion": self.motion.describe()}
+
+
+def _poles(value, n: int, what: str) -> tuple:
+    from daejnea.control import hurwitz_coefficients
+
+    if len(value) != n:
+        raise ParameterError(f"{what}: needs {n} poles, got {len(value)}")
+    hurwitz_coefficients(value)  # in the left half-plane, complex ones in pairs (GainError otherwise)
+    return tuple(value)
+
+
+@dataclass(frozen=True)
+class ControlSettings:
+    """The controllers to run and their settings: ``controllers`` (subset of ``("fl", "ct")``),
+    ``fl_poles`` (4 poles [1/s] of every joint's error quartic, eq. 56), ``ct_poles`` (2 poles of the
+    computed-torque PD), ``model_error`` (fraction of error in the controllers' dynamic parameters,
+    :func:`~daejnea.control.perturbed_robot`), ``hold_compensation`` (feedback linearization
+    extrapolated to mid-period)."""
+
+    controllers: tuple[str, ...] = CONTROLLERS
+    fl_poles: tuple = (-20.0, -20.0, -20.0, -20.0)
+    ct_poles: tuple = (-20.0, -20.0)
+    model_error: float = 0.0
+    hold_compensation: bool = True
+
+    def __post_init__(self):
+        controllers = tuple(self.controllers)
+        bad = [c for c in controllers if c not in CONTROLLERS]
+        if bad or not controllers:
+            raise ParameterError(f"unknown controller(s) {bad}; choose from {', '.join(CONTROLLERS)}")
+        object.__setattr__(self, "controllers", controllers)
+        object.__setattr__(self, "fl_poles", _poles(self.fl_poles, 4, "feedback-linearization poles"))
+        object.__setattr__(self, "ct_poles", _poles(self.ct_poles, 2, "computed-torque poles"))
+        f = float(self.model_error)
+        if not (math.isfinite(f) and -0.9 < f < 0.9):
+            raise ParameterError(f"model_error: {self.model_error!r} must be a fraction within (-0.9, 0.9)")
+
+    def describe(self) -> dict:
+        def poles(p):
+            return [str(x) if isinstance(x, complex) else x for x in p]
+
+        return {"controllers": list(self.controllers), "fl_poles": poles(self.fl_poles),
+                "ct_poles": poles(self.ct_poles), "model_error": self.model_error,
+                "hold_compensation": self.hold_compensation}
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A loaded ``robot`` (:class:`~daejnea.robots.DualArm`), its ``task`` and ``control``; ``file`` and
+    ``file_text``: the scenario file it came from (None if built in code)."""
+
+    robot: DualArm
+    task: Task = field(default_factory=Task)
+    control: ControlSettings = field(default_factory=ControlSettings)
+    file: Path | None = None
+    file_text: str | None = None
+
+    def with_options(self, **options) -> Scenario:
+        """A copy with task and control fields replaced (the command line's overrides); ``amplitude`` and
+        ``frequency`` change the sinusoid motion (an error for a waypoint motion)."""
+        task_keys = {"duration", "dt", "squeeze", "ik"}
+        control_keys = {"controllers", "fl_poles", "ct_poles", "model_error", "hold_compensation"}
+        motion_keys = {"amplitude", "frequency"}
+        unknown = set(options) - task_keys - control_keys - motion_keys
+        if unknown:
+            raise ParameterError(f"unknown scenario option(s) {sorted(unknown)}")
+        motion = self.task.motion
+        moving = {k: v for k, v in options.items() if k in motion_keys}
+        if moving:
+            if not isinstance(motion, SinusoidMotion):
+                raise ParameterError(f"{', '.join(sorted(moving))}: the scenario's motion is waypoints; amplitude "
+                                     f"and frequency apply to the sinusoid motion only")
+            motion = replace(motion, **moving)
+        task = replace(self.task, motion=motion, **{k: v for k, v in options.items() if k in task_keys})
+        control = replace(self.control, **{k: v for k, v in options.items() if k in control_keys})
+        return replace(self, task=task, control=control)
+
+    def describe(self) -> dict:
+        """The resolved scenario and where its robot came from (for provenance, JSON-ready)."""
+        from daejnea.provenance import robot_record
+
+        return {"robot": robot_record(self.robot),
+                "scenario_file": None if self.file is None else str(self.file),
+                "scenario_file_text": self.file_text,
+                "task": self.task.describe(), "control": self.control.describe()}
+
+
+_TOP_KEYS = ("robot", "task", "control")
+_TASK_KEYS = ("duration", "dt", "squeeze", "ik", "sinusoid", "waypoints")
+
+
+def _motion(task: Table) -> SinusoidMotion | WaypointMotion:
+    if "sinusoid" in task and "waypoints" in task:
+        raise task.error(task.path, "[task]", "give either [task.sinusoid] or [[task.waypoints]], not both")
+    if "waypoints" in task:
+        raw = task.get("waypoints")
+        if not isinstance(raw, list) or not raw:
+            raise task.fail("waypoints", "expected one or more [[task.waypoints]] tables")
+        out = []
+        for i, item in enumerate(raw):
+            w = Table(task.path, item, f"[[task.waypoints]] #{i + 1}", ("t", "xyz", "rpy", "stop"), ScenarioFileError)
+            t = w.number("t", required=True, unit="s", positive=True, what="the time of the waypoint")
+            if out and t <= out[-1].t:
+                raise w.fail("t", f"waypoint times must increase: waypoint {i} is at {out[-1].t:g} s")
+            out.append(Waypoint(t, tuple(w.vector("xyz", 3, default=(0, 0, 0), unit="m")),
+                                tuple(w.vector("rpy", 3, default=(0, 0, 0), unit="rad")),
+                                bool(w.boolean("stop", default=False))))
+        return WaypointMotion(tuple(out))
+    s = task.table("sinusoid", ("amplitude", "frequency", "direction"))
+    if s is None:
+        return SinusoidMotion()
+    direction = s.vector("direction", 3, default=(0, 0, 1))
+    if np.linalg.norm(direction) < 1e-12:
+        raise s.fail("direction", "must be a non-zero vector")
+    return SinusoidMotion(s.number("amplitude", default=0.3, unit="m/s"),
+                          s.number("frequency", default=1.0, unit="Hz", positive=True), tuple(direction))
+
+
+def _pole_list(t: Table, key: str, n: int, default: tuple) -> tuple:
+    if key not in t:
+        return default
+    v = t.get(key)
+    out = []
+    if isinstance(v, list):
+        for p in v:
+            if isinstance(p, (int, float)) and not isinstance(p, bool):
+                out.append(float(p))
+            elif isinstance(p, str):
+                try:
+                    out.append(complex(p.replace("i", "j")))
+                except ValueError:
+                    out = None
+                    break
+            else:
+                out = None
+                break
+    if not isinstance(v, list) or out is None or len(out) != n:
+        raise t.fail(key, f"expected {n} poles [1/s]: numbers, or strings like \"-20+5j\" for complex pairs")
+    return tuple(out)
+
+
+def load_scenario(path, *, robot=None, visuals: bool = False) -> Scenario:
+    """The :class:`Scenario` of a scenario file (see the module docstring). ``robot`` (a loaded
+    :class:`~daejnea.robots.DualArm`, or a robot spec) replaces the file's robot."""
+    path = Path(path).expanduser().resolve()
+    data, text = read_toml(path, ScenarioFileError)
+    top = Table(path, data, "", _TOP_KEYS, ScenarioFileError)
+    task_t = top.table("task", _TASK_KEYS)
+    control_t = top.table("control", ("controllers", "model_error", "fl", "ct"))
+    try:
+        if robot is None:
+            spec = top.string("robot", default="paper", what="a built-in robot (paper, baxter) or a robot file")
+            if spec.endswith(".toml") and not Path(spec).is_absolute():
+                spec = str(path.parent / spec)
+            robot = load_robot(spec, visuals=visuals)
+        elif not isinstance(robot, DualArm):
+            robot = load_robot(robot, visuals=visuals)
+        task_kw, control_kw = {}, {}
+        if task_t is not None:
+            for key, unit in (("duration", "s"), ("dt", "s")):
+                if key in task_t:
+                    task_kw[key] = task_t.number(key, unit=unit, positive=True)
+            if "squeeze" in task_t:
+                task_kw["squeeze"] = task_t.number("squeeze", unit="N")
+            if "ik" in task_t:
+                task_kw["ik"] = task_t.string("ik", choices=IK_METHODS)
+            task_kw["motion"] = _motion(task_t)
+        if control_t is not None:
+            if "controllers" in control_t:
+                control_kw["controllers"] = tuple(control_t.strings("controllers"))
+                bad = [c for c in control_kw["controllers"] if c not in CONTROLLERS]
+                if bad:
+                    raise control_t.fail("controllers", f"unknown controller {bad[0]!r}; valid: "
+                                                        f"{', '.join(CONTROLLERS)}")
+            if "model_error" in control_t:
+                control_kw["model_error"] = control_t.number("model_error")
+            fl = control_t.table("fl", ("poles", "hold_compensation"))
+            if fl is not None:
+                control_kw["fl_poles"] = _pole_list(fl, "poles", 4, ControlSettings.fl_poles)
+                control_kw["hold_compensation"] = fl.boolean("hold_compensation", default=True)
+            ct = control_t.table("ct", ("poles",))
+            if ct is not None:
+                control_kw["ct_poles"] = _pole_list(ct, "poles", 2, ControlSettings.ct_poles)
+        return Scenario(robot, Task(**task_kw), ControlSettings(**control_kw), path, text)
+    except ScenarioFileError:
+        raise
+    except DaejneaError as exc:
+        raise ScenarioFileError(path, None, str(exc)) from exc
