@@ -14,11 +14,16 @@ from daejnea.trajectory import (
     PaperTrajectory,
     PolynomialTrajectory,
     SinusoidalTrajectory,
+    WaypointTrajectory,
     rotation_derivatives,
 )
 from oracles import fd_derivatives
 
 M0 = pin.SE3(pin.rpy.rpyToMatrix(0.3, -0.2, 0.9), np.array([0.4, -0.1, 0.5])).homogeneous
+# through waypoint 1, at rest at waypoint 2 (stop), at rest after waypoint 3
+WAYPOINTS = WaypointTrajectory(M0, times=[0.9, 1.8, 2.6],
+                               xyz=[[0.05, -0.02, 0.04], [0.1, 0.03, -0.02], [0.0, 0.0, 0.06]],
+                               rpy=[[0.2, -0.1, 0.3], [-0.3, 0.4, 0.8], [0.0, 0.0, -0.5]], stops=[False, True, False])
 
 
 def _trajectories():
@@ -28,6 +33,7 @@ def _trajectories():
                              rotation_axis=[0.2, -1.0, 0.4], rotation_amplitude=0.4, rotation_frequency=0.7),
         PolynomialTrajectory(M0, displacement=[0.1, -0.05, 0.2], rotation_axis=[1.0, 1.0, 0.0],
                              rotation_angle=0.8, duration=1.5, start_time=0.1),
+        WAYPOINTS,
     ]
 
 
@@ -151,3 +157,55 @@ def test_other_validation():
         traj.sample(float("nan"))
     with pytest.raises(ShapeError):
         traj.sample("soon")
+
+
+def test_waypoints_are_reached_exactly():
+    tr = WAYPOINTS
+    for t, xyz, rpy in zip(tr.times, tr.xyz, tr.rpy):
+        M = tr.pose(t)
+        np.testing.assert_allclose(M[:3, 3], M0[:3, 3] + xyz, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(M[:3, :3], pin.rpy.rpyToMatrix(*rpy) @ M0[:3, :3], rtol=0, atol=1e-14)
+    np.testing.assert_allclose(tr.pose(-1.0), M0, atol=0)  # at rest at the start before t = 0
+    np.testing.assert_allclose(tr.pose(5.0), tr.pose(2.6), atol=0)  # and at the last waypoint after it
+
+
+def test_waypoints_start_stop_and_end_at_rest_to_the_snap():
+    """Velocity, acceleration, jerk and snap (V to V^(3)) vanish at t = 0, at a stop and at the end."""
+    tr = WAYPOINTS
+    for t in (0.0, 1.8, 2.6, 3.0):
+        _, Vs = tr.sample(t, 3)
+        np.testing.assert_allclose(Vs, 0.0, rtol=0, atol=1e-9)
+    _, Vs = tr.sample(0.9, 3)  # passed through, not stopped at
+    assert np.abs(Vs[0]).max() > 0.05
+
+
+def test_waypoint_motion_is_snap_continuous():
+    """V to V^(3) on both sides of every knot agree (C4; C8 where the spline passes through)."""
+    tr = WAYPOINTS
+    knots = (0.0, 0.9, 1.8, 2.6)
+    _, at = tr.sample_many(np.array(knots), 3)
+    scale = np.abs(tr.sample_many(np.linspace(0, 2.6, 261), 3)[1]).max(axis=(0, 2))
+    for k, t in enumerate(knots):
+        left, right = tr.sample(t - 1e-9, 3)[1], tr.sample(t + 1e-9, 3)[1]
+        for n in range(4):  # a jump would show as O(1) relative to the derivative's range
+            assert np.abs(left[n] - right[n]).max() < 1e-6 * scale[n], (t, n)
+            assert np.abs(at[k, n] - right[n]).max() < 1e-6 * scale[n], (t, n)
+
+
+def test_waypoint_sampling_in_one_call_equals_one_at_a_time():
+    ts = np.linspace(-0.5, 3.0, 71)
+    P, V = WAYPOINTS.sample_many(ts, 3)
+    for i in (0, 10, 35, 70):
+        M, Vs = WAYPOINTS.sample(ts[i], 3)
+        np.testing.assert_array_equal(P[i], M)
+        np.testing.assert_array_equal(V[i], Vs)
+
+
+def test_waypoint_validation():
+    with pytest.raises(ParameterError, match=r"waypoint 2: time 0.5 s is not after waypoint 1's 1 s; waypoint "
+                                             r"times must increase"):
+        WaypointTrajectory(M0, times=[1.0, 0.5], xyz=np.zeros((2, 3)), rpy=np.zeros((2, 3)))
+    with pytest.raises(ParameterError, match=r"waypoint 1: time 0 s must be > 0"):
+        WaypointTrajectory(M0, times=[0.0], xyz=np.zeros((1, 3)), rpy=np.zeros((1, 3)))
+    with pytest.raises(ShapeError, match=r"xyz: expected shape \(2, 3\)"):
+        WaypointTrajectory(M0, times=[1.0, 2.0], xyz=np.zeros((1, 3)), rpy=np.zeros((2, 3)))

@@ -265,8 +265,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
     for name, run in result.runs.items():
         crossed += _report_limits(run.violations, f"{name} run")
     if not args.no_files:
-        for key, value in write_outputs(result, args.out, json_path=args.json, html_path=args.html).items():
-            print(f"wrote {key}: {value}")
+        write_outputs(result, args.out, json_path=args.json, html_path=args.html)
     return 1 if crossed and args.strict else 0
 
 

@@ -31,7 +31,7 @@ from daejnea.robots.limits import JointLimits
 from daejnea.robots.parameters import ElasticJoints, Payload, readonly, validate_inertia
 from daejnea.robots.urdf import URDFSource, read_urdf
 
-__all__ = ["DualArm", "JointSummary", "arm_chains", "reduced_model"]
+__all__ = ["DualArm", "JointSummary", "arm_chains", "check_locked_joints", "reduced_model"]
 
 _ONE_DOF = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
             "JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned")
@@ -304,17 +304,12 @@ class DualArm:
         return out
 
 
-def reduced_model(path, ee_frames: tuple[str, str], locked: Mapping[str, float], *, visuals: bool = True,
-                  package_dirs: Sequence = ()) -> tuple[pin.Model, pin.GeometryModel | None, URDFSource]:
-    """The URDF's model with the ``locked`` joints (joint -> value) held fixed: ``(model, visuals, source)``.
-
-    Checks that every joint left free moves exactly one hand (see :meth:`DualArm.from_urdf`).
-    """
+def check_locked_joints(model: pin.Model, ee_frames: tuple[str, str], locked) -> tuple[list[int], list[int]]:
+    """Joint ids of arm a and arm b, once ``locked`` (joint names) is checked to hold exactly the joints that
+    move neither hand or both (a torso): raises :class:`~daejnea.errors.ModelError` otherwise."""
     fa, fb = ee_frames
-    model, geom, source = read_urdf(Path(path), visuals=visuals, extra_package_dirs=package_dirs)
     for f in (fa, fb):
         _frame_id(model, f)
-    # The arms, and the joints that must be locked.
     names = list(model.names)
     for jn in locked:
         if not model.existJointName(jn):
@@ -336,6 +331,17 @@ def reduced_model(path, ee_frames: tuple[str, str], locked: Mapping[str, float],
                 f"joints {free} {kind} ({fa!r}, {fb!r}); every degree of freedom must belong to one "
                 f"arm: lock them (locked_joints / [locked_joints]) at a value, e.g. "
                 + ", ".join(f"{n} = 0.0" for n in free))
+    return only_a, only_b
+
+
+def reduced_model(path, ee_frames: tuple[str, str], locked: Mapping[str, float], *, visuals: bool = True,
+                  package_dirs: Sequence = ()) -> tuple[pin.Model, pin.GeometryModel | None, URDFSource]:
+    """The URDF's model with the ``locked`` joints (joint -> value) held fixed: ``(model, visuals, source)``.
+
+    Checks that every joint left free moves exactly one hand (see :meth:`DualArm.from_urdf`).
+    """
+    model, geom, source = read_urdf(Path(path), visuals=visuals, extra_package_dirs=package_dirs)
+    check_locked_joints(model, ee_frames, locked)
     if locked:
         ref = pin.neutral(model)
         ids = []

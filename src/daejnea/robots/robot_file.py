@@ -40,7 +40,7 @@ The keys (every table and key is checked; an unknown one is an error that lists 
 Without ``[grasp]``, the object frame is midway between the hands at q0, with hand a's axes.
 Instead of ``[q0]``, a file may give the object's initial pose and both grasps; q0 then comes from
 inverse kinematics (per arm, within the joint limits, from ``[ik_seed]`` and then from further
-deterministic starts)::
+deterministic starts, :func:`solve_initial_configuration`)::
 
     [initial_object]                          # the object frame in the base [m, rad]
     xyz = [0.6, 0.0, 0.3]
@@ -71,7 +71,7 @@ from daejnea.config_file import Table, read_toml
 from daejnea.errors import DaejneaError, RobotFileError
 from daejnea.geometry import pose_from_xyz_rpy
 from daejnea.robots.builtin import BUILTIN_ROBOTS, builtin_robot_file
-from daejnea.robots.dual_arm import DualArm
+from daejnea.robots.dual_arm import DualArm, check_locked_joints
 from daejnea.robots.parameters import ElasticJoints, Payload
 from daejnea.robots.urdf import package_dirs, read_urdf, resolve_package_uri
 
@@ -230,7 +230,11 @@ def load_robot_file(path, *, visuals: bool = True) -> DualArm:
         raise top.fail("urdf", str(exc)) from None
     movable = [full.names[j] for j in range(1, full.njoints)]
     locked = _joint_table(top, "locked_joints", movable, "a movable joint of the URDF") or {}
-    arm_names = [n for n in movable if n not in locked]
+    try:
+        arm_ids = check_locked_joints(full, tuple(ee_frames), locked)
+    except DaejneaError as exc:
+        raise RobotFileError(path, None, str(exc)) from exc
+    arm_names = [full.names[j] for j in sorted(arm_ids[0] + arm_ids[1])]  # the reduced model's order
     elastic = _elastic(top, arm_names)
     payload = _payload(top)
     limits = _limits(top, arm_names)
@@ -289,16 +293,37 @@ def _seed(source, arm_names, seed: Mapping[str, float] | None, limits) -> dict[s
     return out
 
 
+def _levenberg_marquardt(residual, jacobian, x, lo, hi, *, tol: float, max_iter: int = 200) -> np.ndarray:
+    """Box-constrained Levenberg-Marquardt: ``x <- clip(x - (J^T J + mu I)^-1 J^T r)``, ``mu`` adapted."""
+    r = residual(x)
+    cost, mu = r @ r, 1e-3
+    for _ in range(max_iter):
+        if np.sqrt(cost) <= tol:
+            break
+        J = jacobian(x)
+        g = J.T @ r
+        H = J.T @ J
+        while True:
+            step = np.linalg.solve(H + mu * np.diag(np.diag(H) + 1e-9), -g)
+            trial = np.clip(x + step, lo, hi)
+            rt = residual(trial)
+            if rt @ rt < cost:
+                x, r, cost, mu = trial, rt, rt @ rt, max(mu / 3.0, 1e-12)
+                break
+            mu *= 4.0
+            if mu > 1e12:
+                return x
+    return x
+
+
 def solve_initial_configuration(arm: DualArm, oMo, a_M_obj, b_M_obj, seed, *, restarts: int = 30) -> np.ndarray:
     """The configuration that puts both hands on the object at pose ``oMo`` (4, 4), within the joint limits.
 
-    Each arm is solved separately (bounded least squares on ``log6`` of its hand's pose error, Pinocchio
-    Jacobians) from ``seed`` (nq,), then from ``restarts`` further starts drawn uniformly in the joint
-    ranges with a fixed seed. Raises :class:`~daejnea.errors.UnreachableTrajectory` naming the hand that
-    misses and by how much [m, rad].
+    Each arm is solved separately (box-constrained Levenberg-Marquardt on ``log6`` of its hand's pose
+    error, Pinocchio Jacobians) from ``seed`` (nq,), then from ``restarts`` further starts drawn
+    uniformly in the joint ranges with a fixed seed. Raises
+    :class:`~daejnea.errors.UnreachableTrajectory` naming the hand that misses and by how much [m, rad].
     """
-    from scipy.optimize import least_squares
-
     from daejnea.errors import UnreachableTrajectory
 
     model = arm.model
@@ -310,8 +335,6 @@ def solve_initial_configuration(arm: DualArm, oMo, a_M_obj, b_M_obj, seed, *, re
         fid = model.getFrameId(frame)
         target = pin.SE3(np.asarray(oMo) @ np.linalg.inv(kMo))  # oMk = oMo kMo^-1
         idx = arm.arm_v_idx[k]
-        span_lo = np.where(np.isfinite(lo[idx]), lo[idx], -np.pi)
-        span_hi = np.where(np.isfinite(hi[idx]), hi[idx], np.pi)
 
         def residual(x, idx=idx, fid=fid, target=target):
             q[idx] = x
@@ -320,22 +343,21 @@ def solve_initial_configuration(arm: DualArm, oMo, a_M_obj, b_M_obj, seed, *, re
 
         def jacobian(x, idx=idx, fid=fid, target=target):
             q[idx] = x
-            pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)
-            err = target.actInv(data.oMf[fid])
-            return pin.Jlog6(err) @ pin.getFrameJacobian(model, data, fid, pin.LOCAL)[:, idx]
+            pin.framesForwardKinematics(model, data, q)
+            J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)  # d(oMf) = oMf exp(J dq)
+            return pin.Jlog6(target.actInv(data.oMf[fid])) @ J[:, idx]
 
-        best = None
-        starts = [np.clip(np.asarray(seed, float)[idx], span_lo, span_hi)]
+        span_lo = np.where(np.isfinite(lo[idx]), lo[idx], -np.pi)
+        span_hi = np.where(np.isfinite(hi[idx]), hi[idx], np.pi)
+        starts = [np.clip(np.asarray(seed, float)[idx], lo[idx], hi[idx])]
         starts += [rng.uniform(span_lo, span_hi) for _ in range(restarts)]
+        best = None
         for x0 in starts:
-            x0 = np.clip(x0, lo[idx] + 1e-9 * (hi[idx] - lo[idx]), hi[idx] - 1e-9 * (hi[idx] - lo[idx]))
-            x0 = np.where(np.isfinite(x0), x0, 0.0)
-            sol = least_squares(residual, x0, jac=jacobian, bounds=(lo[idx], hi[idx]), xtol=1e-15, ftol=1e-15,
-                                gtol=1e-15, max_nfev=200, method="trf")
-            err = residual(sol.x)
+            x = _levenberg_marquardt(residual, jacobian, x0, lo[idx], hi[idx], tol=0.1 * IK_TOLERANCE)
+            err = residual(x)
             miss = (float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:])))
             if best is None or max(miss) < max(best[1]):
-                best = (sol.x.copy(), miss)
+                best = (x.copy(), miss)
             if max(miss) <= IK_TOLERANCE:
                 break
         q[idx] = best[0]

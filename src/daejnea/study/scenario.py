@@ -103,6 +103,14 @@ class Waypoint:
     rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
     stop: bool = False
 
+    def __post_init__(self):
+        object.__setattr__(self, "t", float(self.t))
+        for name in ("xyz", "rpy"):
+            v = tuple(float(x) for x in getattr(self, name))
+            if len(v) != 3 or not all(math.isfinite(x) for x in v):
+                raise ParameterError(f"waypoint {name}: expected 3 finite numbers, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, v)
+
 
 @dataclass(frozen=True)
 class WaypointMotion:
@@ -264,8 +272,8 @@ def _motion(task: Table) -> SinusoidMotion | WaypointMotion:
             t = w.number("t", required=True, unit="s", positive=True, what="the time of the waypoint")
             if out and t <= out[-1].t:
                 raise w.fail("t", f"waypoint times must increase: waypoint {i} is at {out[-1].t:g} s")
-            out.append(Waypoint(t, tuple(w.vector("xyz", 3, default=(0, 0, 0), unit="m")),
-                                tuple(w.vector("rpy", 3, default=(0, 0, 0), unit="rad")),
+            out.append(Waypoint(t, tuple(w.vector("xyz", 3, default=(0, 0, 0), unit="m").tolist()),
+                                tuple(w.vector("rpy", 3, default=(0, 0, 0), unit="rad").tolist()),
                                 bool(w.boolean("stop", default=False))))
         return WaypointMotion(tuple(out))
     s = task.table("sinusoid", ("amplitude", "frequency", "direction"))
@@ -275,7 +283,7 @@ def _motion(task: Table) -> SinusoidMotion | WaypointMotion:
     if np.linalg.norm(direction) < 1e-12:
         raise s.fail("direction", "must be a non-zero vector")
     return SinusoidMotion(s.number("amplitude", default=0.3, unit="m/s"),
-                          s.number("frequency", default=1.0, unit="Hz", positive=True), tuple(direction))
+                          s.number("frequency", default=1.0, unit="Hz", positive=True), tuple(direction.tolist()))
 
 
 def _pole_list(t: Table, key: str, n: int, default: tuple) -> tuple:

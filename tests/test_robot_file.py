@@ -1,0 +1,221 @@
+"""Robot files (TOML): what they describe, every bad input's one-line message, q0 by inverse kinematics,
+and the template `daejnea robot-template` writes."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from oracles import dual_arm_urdf
+
+from daejnea.cli import main
+from daejnea.errors import RobotFileError
+from daejnea.robots import load_robot
+from daejnea.robots.template import robot_template
+
+ARM = [f"{s}_j{i}" for s in ("left", "right") for i in range(1, 8)]
+Q0 = {n: v for n, v in zip(ARM, [0.3, 0.4, 0.0, -1.2, 0.0, 0.6, 0.0] * 2)}
+
+
+def _robot_text(**replace) -> str:
+    """A valid robot file for the test dual arm (torso and head locked), with tables replaced or removed."""
+    tables = {
+        "top": 'name = "test-arm"\nurdf = "arm.urdf"\nee_frames = ["left_tool", "right_tool"]\n',
+        "locked_joints": "[locked_joints]\ntorso_lift = 0.1\nhead_pan = 0.0\n",
+        "q0": "[q0]\n" + "".join(f"{n} = {v}\n" for n, v in Q0.items()),
+        "elastic": ("[elastic.default]\nstiffness = 1000.0\nmotor_inertia = 0.05\n"
+                    "[elastic.joints.left_j7]\nstiffness = 300.0\n"),
+        "payload": ("[payload]\nmass = 1.0\ncom = [0.0, 0.01, 0.0]\n"
+                    "inertia = { ixx = 0.01, ixy = 0.0, ixz = 0.0, iyy = 0.01, iyz = 0.0, izz = 0.01 }\n"
+                    "size = [0.2, 0.3, 0.2]\n"),
+    }
+    tables.update(replace)
+    return "\n".join(v for v in tables.values() if v)
+
+
+@pytest.fixture
+def write_robot(tmp_path):
+    (tmp_path / "arm.urdf").write_text(dual_arm_urdf())
+
+    def write(text: str):
+        path = tmp_path / "robot.toml"
+        path.write_text(text)
+        return path
+
+    return write
+
+
+def test_a_robot_file_describes_the_dual_arm(write_robot):
+    path = write_robot(_robot_text())
+    arm = load_robot(path, visuals=False)
+    assert arm.name == "test-arm" and arm.robot_file == path and arm.robot_file_text == path.read_text()
+    assert list(arm.joint_names) == ARM and dict(arm.locked_joints) == {"torso_lift": 0.1, "head_pan": 0.0}
+    np.testing.assert_array_equal(arm.q0, list(Q0.values()))
+    K = np.full(14, 1000.0)
+    K[6] = 300.0  # [elastic.joints.left_j7] stiffness; its motor inertia from the default
+    np.testing.assert_array_equal(arm.elastic.stiffness, K)
+    np.testing.assert_array_equal(arm.elastic.motor_inertia, np.full(14, 0.05))
+    np.testing.assert_array_equal(arm.payload.com, [0.0, 0.01, 0.0])
+    kinds = {s.name: s.kind for s in arm.joint_summaries()}
+    assert kinds["left_j1"] == "continuous" and kinds["left_j2"] == "revolute"
+    # default grasp: the object frame midway between the hands at q0, with hand a's axes
+    Ma, Mb = arm.ee_placements()
+    np.testing.assert_allclose(arm.object_pose()[:3, 3], 0.5 * (Ma.translation + Mb.translation), atol=1e-14)
+    np.testing.assert_allclose(arm.object_pose()[:3, :3], Ma.rotation, atol=1e-14)
+
+
+def test_grasp_gravity_and_limit_overrides(write_robot):
+    top = 'urdf = "arm.urdf"\nee_frames = ["left_tool", "right_tool"]\ngravity = [0.0, 0.0, -9.8]\n'
+    text = _robot_text(top=top) + ("[grasp]\nxyz = [0.0, 0.0, 0.1]\nrpy = [0.0, 0.0, 1.0]\n"
+                                   "[limits.joints.left_j2]\nposition = [-1.0, 1.0]\nvelocity = 2.0\neffort = 15.0\n")
+    arm = load_robot(write_robot(text), visuals=False)
+    np.testing.assert_array_equal(arm.gravity, [0.0, 0.0, -9.8])
+    np.testing.assert_allclose(arm.a_M_obj[:3, 3], [0.0, 0.0, 0.1])
+    np.testing.assert_allclose(arm.a_M_obj[:3, :3], pin.rpy.rpyToMatrix(0.0, 0.0, 1.0), atol=1e-15)
+    Mb = arm.ee_placements()[1].homogeneous
+    np.testing.assert_allclose(Mb @ arm.b_M_obj, arm.object_pose(), atol=1e-14)  # hand b holds it too
+    k = ARM.index("left_j2")
+    assert (arm.limits.lower[k], arm.limits.upper[k], arm.limits.velocity[k], arm.limits.effort[k]) == (
+        -1.0, 1.0, 2.0, 15.0)
+    assert arm.limits.origin["left_j2"]["velocity"] == "robot file"
+    assert arm.limits.origin["left_j3"]["velocity"] == "urdf" and arm.limits.velocity[ARM.index("left_j3")] == 3.0
+
+
+_IK = ("[initial_object]\nxyz = [0.45, 0.0, 0.6]\nrpy = [0.0, 0.0, 0.0]\n"
+       "[grasp]\nxyz = [0.0, 0.0, 0.12]\nrpy = [-1.5707963267948966, 0.0, 0.0]\n"
+       "[grasp_b]\nxyz = [0.0, 0.0, 0.12]\nrpy = [1.5707963267948966, 0.0, 0.0]\n"
+       "[ik_seed]\nleft_j4 = -1.0\nright_j4 = -1.0\n")
+
+
+def test_q0_by_inverse_kinematics_from_the_initial_object_pose(write_robot):
+    arm = load_robot(write_robot(_robot_text(q0=_IK)), visuals=False)
+    oMo = np.eye(4)
+    oMo[:3, 3] = [0.45, 0.0, 0.6]
+    Ma, Mb = (M.homogeneous for M in arm.ee_placements())
+    np.testing.assert_allclose(Ma @ arm.a_M_obj, oMo, atol=1e-10)
+    np.testing.assert_allclose(Mb @ arm.b_M_obj, oMo, atol=1e-10)
+    assert np.all((arm.q0 >= arm.limits.lower) & (arm.q0 <= arm.limits.upper))
+
+
+def test_an_unreachable_initial_object_names_the_hand_and_the_miss(write_robot):
+    far = _IK.replace("xyz = [0.45, 0.0, 0.6]", "xyz = [2.5, 0.0, 0.6]")
+    with pytest.raises(RobotFileError, match=r"\[initial_object\]: hand a \('left_tool'\) cannot reach its grasp "
+                                             r"pose within the joint limits: it misses by [\d.]+ m and [\d.e-]+ rad"):
+        load_robot(write_robot(_robot_text(q0=far)), visuals=False)
+
+
+@pytest.mark.parametrize(("replace", "message"), [
+    ({"top": 'urdf = "arm.urdf"\nee_frames = ["left_tool", "right_tool"]\nstifness = 3\n'},
+     r"unknown key 'stifness' at the top level; valid keys: name, description, urdf, package_dirs, ee_frames"),
+    ({"elastic": "[elastic.default]\nstifness = 1000.0\nmotor_inertia = 0.05\n"},
+     r"unknown key 'stifness' in \[elastic.default\]; valid keys: stiffness, motor_inertia"),
+    ({"elastic": "[elastic.joints.left_j1]\nstiffness = 1000.0\nmotor_inertia = 0.05\n"},
+     r"\[elastic.joints.left_j2\] stiffness: missing for arm joint 'left_j2' \[N m/rad\], and \[elastic.default\] "
+     r"gives no stiffness"),
+    ({"elastic": "[elastic.default]\nstiffness = -5.0\nmotor_inertia = 0.05\n"},
+     r"\[elastic.default\] stiffness = -5.0: must be > 0 \[N m/rad\]"),
+    ({"elastic": "[elastic.default]\nstiffness = 5.0\nmotor_inertia = 0.0\n"},
+     r"\[elastic.default\] motor_inertia = 0.0: must be > 0 \[kg m\^2\]"),
+    ({"elastic": "[elastic.default]\nstiffness = 5.0\nmotor_inertia = 1.0\n[elastic.joints.head_pan]\nstiffness = 1.0\n"},
+     r"\[elastic.joints\] head_pan = .*'head_pan' is not an arm joint; valid joints: left_j1"),
+    ({"payload": "[payload]\nmass = 0.0\ninertia = { ixx = 0.01, ixy = 0.0, ixz = 0.0, iyy = 0.01, iyz = 0.0, "
+                 "izz = 0.01 }\nsize = [0.2, 0.3, 0.2]\n"},
+     r"\[payload\] mass = 0.0: must be > 0 \[kg\]"),
+    ({"payload": "[payload]\nmass = 1.0\ninertia = { ixx = 0.01, ixy = 0.0, ixz = 0.0, iyy = 0.01, iyz = 0.0, "
+                 "izz = 0.05 }\nsize = [0.2, 0.3, 0.2]\n"},
+     r"\[payload\] inertia: inertia .* violates the triangle inequality \(principal moments .* 0.05 > 0.01 \+ 0.01"),
+    ({"payload": "[payload]\nmass = 1.0\ninertia = { ixx = 0.01, iyy = 0.01, izz = 0.01 }\nsize = [0.2, 0.3, 0.2]\n"},
+     r"\[payload.inertia\]: missing key 'ixy'"),
+    ({"locked_joints": "[locked_joints]\ntorso_lift = 0.1\nhead_pan = 0.0\nleft_j2 = 0.0\n"},
+     r"locked joint 'left_j2' belongs to arm a \(it moves hand 'left_tool'\); lock only joints that move neither"),
+    ({"locked_joints": "[locked_joints]\ntorso_lift = 0.1\nhead_tilt = 0.0\n"},
+     r"\[locked_joints\] head_tilt = 0.0: 'head_tilt' is not a movable joint of the URDF; valid joints: "
+     r"torso_lift, head_pan, left_j1"),
+    ({"locked_joints": "[locked_joints]\nhead_pan = 0.0\n"},
+     r"joints \['torso_lift'\] support both hands .* lock them .* torso_lift = 0.0"),
+    ({"q0": "[q0]\n" + "".join(f"{n} = 0.1\n" for n in ARM[:-1])},
+     r"\[q0\]: no value for arm joint\(s\) right_j7; \[q0\] gives every arm joint \[rad or m\]: left_j1, "),
+    ({"q0": "[q0]\n" + "".join(f"{n} = 0.1\n" for n in ARM) + "left_j8 = 0.0\n"},
+     r"\[q0\] left_j8 = 0.0: 'left_j8' is not an arm joint; valid joints: left_j1"),
+    ({"q0": "[q0]\n" + "".join(f"{n} = {3.0 if n == 'left_j2' else 0.1}\n" for n in ARM)},
+     r"q0: joint 'left_j2' = 3 is outside its position limits \[-2.9, 2.9\]"),
+    ({"q0": None}, r"give exactly one of \[q0\] \(every arm joint\) and \[initial_object\]"),
+    ({"top": 'urdf = "missing.urdf"\nee_frames = ["left_tool", "right_tool"]\n'},
+     r"urdf = \"missing.urdf\": no such file: .*missing.urdf"),
+    ({"top": 'urdf = "arm.urdf"\nee_frames = ["left_tool"]\n'},
+     r"ee_frames = \['left_tool'\]: expected a list of 2 strings"),
+    ({"top": 'urdf = "arm.urdf"\nee_frames = ["left_tool", "right_hand"]\n'},
+     r"frame 'right_hand' not found; available frames: "),
+    ({"top": 'urdf = "package://nopkg/arm.urdf"\nee_frames = ["left_tool", "right_tool"]\n'},
+     r"urdf = \"package://nopkg/arm.urdf\": package://nopkg/arm.urdf: package 'nopkg' not found in the package "
+     r"folders"),
+    ({"top": 'urdf = "arm.urdf"\nee_frames = ["left_tool", "right_tool"]\n[grasp_b]\nxyz = [0.0, 0.0, 0.1]\n'},
+     r"grasp_b = .*only used with \[initial_object\]"),
+    ({"top": "urdf = 'arm.urdf'\nee_frames = [\n"}, r"not valid TOML \("),
+])
+def test_bad_robot_files_are_one_clear_error(write_robot, replace, message):
+    path = write_robot(_robot_text(**replace))
+    with pytest.raises(RobotFileError, match=message) as info:
+        load_robot(path, visuals=False)
+    assert str(info.value).startswith(f"robot file {str(path)!r}: ")
+    assert "\n" not in str(info.value)
+
+
+def test_the_command_line_error_is_one_line(write_robot, capsys):
+    path = write_robot(_robot_text(elastic="[elastic.default]\nstiffness = -5.0\nmotor_inertia = 0.05\n"))
+    assert main(["info", "--robot", str(path)]) == 2
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line == (f"daejnea: error: robot file {str(path)!r}: [elastic.default] stiffness = -5.0: must be > 0 "
+                    f"[N m/rad]")
+
+
+def test_the_template_lists_the_urdf_and_invents_no_number(tmp_path):
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(dual_arm_urdf())
+    out = tmp_path / "robots" / "mine.toml"
+    assert main(["robot-template", str(urdf), "--out", str(out)]) == 0
+    text = out.read_text()
+    assert 'urdf = "../arm.urdf"' in text
+    assert 'ee_frames = ["left_tool", "right_tool"]  # GUESS' in text
+    for name in ARM + ["torso_lift", "head_pan"]:  # every joint with its type and limits
+        assert re.search(rf"^#   {name}\s+(revolute|continuous|prismatic)\s+arm [ab-]\s+position ", text, re.M), name
+    assert re.search(r"^#   left_j1\s+continuous\s+arm a\s+position none\s+velocity 3.0\s+effort 80.0", text, re.M)
+    assert re.search(r"^#   torso_lift\s+prismatic\s+arm -\s+position \[0.0, 0.3\]", text, re.M)
+    assert "torso_lift = 0.0" in text.split("[locked_joints]")[1].split("[q0]")[0]
+    # K, B and the payload are left to fill in: no invented physical number
+    assert "# stiffness = FILL IN" in text and "# motor_inertia = FILL IN" in text and "# mass = FILL IN" in text
+    assert re.search(r"^\s*stiffness\s*=\s*\d", text, re.M) is None
+    # until filled in, loading it says what is missing
+    with pytest.raises(RobotFileError, match=r"\[elastic.joints.left_j1\] stiffness: missing for arm joint"):
+        load_robot(out, visuals=False)
+    filled = text.replace("[elastic.default]\n# stiffness = FILL IN\n# motor_inertia = FILL IN",
+                          "[elastic.default]\nstiffness = 500.0\nmotor_inertia = 0.1")
+    filled = filled.replace("# [payload]\n# mass = FILL IN\n# com = [0.0, 0.0, 0.0]\n"
+                            "# inertia = { ixx = FILL IN, ixy = 0.0, ixz = 0.0, iyy = FILL IN, iyz = 0.0, izz = FILL IN }\n"
+                            "# size = [FILL IN, FILL IN, FILL IN]",
+                            "[payload]\nmass = 1.0\ninertia = { ixx = 0.01, ixy = 0.0, ixz = 0.0, iyy = 0.01, "
+                            "iyz = 0.0, izz = 0.01 }\nsize = [0.1, 0.1, 0.1]")
+    out.write_text(filled)
+    arm = load_robot(out, visuals=False)
+    assert list(arm.joint_names) == ARM
+
+def test_the_template_does_not_overwrite_silently(tmp_path, capsys):
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(dual_arm_urdf())
+    out = tmp_path / "mine.toml"
+    out.write_text("mine")
+    assert main(["robot-template", str(urdf), "--out", str(out)]) == 2
+    assert "exists; pass --force to overwrite it" in capsys.readouterr().err
+    assert out.read_text() == "mine"
+    assert main(["robot-template", str(urdf), "--out", str(out), "--force"]) == 0
+    assert out.read_text().startswith("# Robot file for arm.urdf")
+
+
+def test_the_template_prefers_package_uris_for_installed_robots():
+    from oracles import erd_robot
+
+    text = robot_template(erd_robot("pr2_description/urdf/pr2.urdf"))
+    assert 'urdf = "package://pr2_description/urdf/pr2.urdf"' in text
+    assert 'ee_frames = ["l_gripper_tool_frame", "r_gripper_tool_frame"]  # GUESS' in text
