@@ -3,14 +3,15 @@
 Each row is `daejnea simulate` with the options shown; prints a Markdown table.
 """
 
-from daejnea.experiments import Scenario, run_experiment
+from daejnea.robots import load_robot
+from daejnea.study import ControlSettings, Scenario, run_experiment
 
 ROWS = [
-    ("exact model", {}),
-    ("exact model, CT at 2 rad/s (--ct-poles -2,-2)", {"ct_poles": (-2.0, -2.0)}),
-    ("5% model error (--model-error 0.05)", {"model_error": 0.05, "ct_poles": (-2.0, -2.0)}),
-    ("20% model error (--model-error 0.2)", {"model_error": 0.2, "ct_poles": (-2.0, -2.0)}),
-    ("Baxter (--robot baxter)", {"robot": "baxter"}),
+    ("exact model", "paper", {}),
+    ("exact model, CT at 2 rad/s (--ct-poles -2,-2)", "paper", {"ct_poles": (-2.0, -2.0)}),
+    ("5% model error (--model-error 0.05)", "paper", {"model_error": 0.05, "ct_poles": (-2.0, -2.0)}),
+    ("20% model error (--model-error 0.2)", "paper", {"model_error": 0.2, "ct_poles": (-2.0, -2.0)}),
+    ("Baxter (--robot baxter)", "baxter", {}),
 ]
 KEYS = ["object_position_error_max_m", "object_position_error_rms_m", "object_position_error_late_max_m",
         "object_orientation_error_max_rad", "joint_error_max_rad", "motor_torque_peak_Nm",
@@ -21,11 +22,13 @@ def main():
     print("| run | controller | object position max [m] | rms [m] | max over 1-2 s [m] | orientation max [rad] "
           "| joint max [rad] | motor torque peak [N m] | internal force peak [N] |")
     print("|---" * 9 + "|")
-    for label, kw in ROWS:
-        result = run_experiment(Scenario(**kw), progress=False, log=lambda *a: None)
+    robots = {}
+    for label, robot, kw in ROWS:
+        robots.setdefault(robot, load_robot(robot, visuals=False))
+        result = run_experiment(Scenario(robots[robot], control=ControlSettings(**kw)), progress=False)
         for name, run in result.runs.items():
             m = run.metrics
-            poles = result.scenario.fl_poles if name == "fl" else result.scenario.ct_poles
+            poles = result.scenario.control.fl_poles if name == "fl" else result.scenario.control.ct_poles
             ctrl = f"{name} ({-poles[0]:g} rad/s)"
             if m["diverged_at_s"] is not None:
                 print(f"| {label} | {ctrl} | diverges at t = {m['diverged_at_s']:.2f} s |" + " |" * 6)

@@ -94,3 +94,10 @@ def test_values_with_a_minus_sign_are_values():
                                       "--squeeze", "-1e-3", "--model-error", "-.1", "--no-files"])
     assert tuple(args.ct_poles) == (-2.0, -2.0) and tuple(args.fl_poles) == (-20.0,) * 4
     assert args.squeeze == -1e-3 and args.model_error == -0.1 and args.no_files
+
+
+def test_a_missing_optional_package_names_its_extra(capsys, monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, "mujoco", None)  # `import mujoco` now raises ImportError
+    assert main(["validate", "--out", str(tmp_path)]) == 2
+    assert _one_error_line(capsys) == ("daejnea: error: the MuJoCo twin (daejnea validate) needs the 'mujoco' "
+                                       "package, which is not installed: pip install 'daejnea[validate]'")

@@ -133,3 +133,37 @@ def test_scenario_file_errors(tmp_path, text, message):
     with pytest.raises(ScenarioFileError, match=message) as info:
         load_scenario(path)
     assert str(path) in str(info.value)
+
+
+def test_an_unreachable_waypoint_is_named_with_the_time(paper_arm):
+    far = WaypointMotion((Waypoint(0.3, (0.0, 0.0, 0.02)), Waypoint(1.0, (0.0, 0.0, 0.8))))
+    from daejnea.errors import DaejneaError
+
+    with pytest.raises(DaejneaError, match=r"^waypoint 2 \(t = 1 s, xyz \[0.0, 0.0, 0.8\] m, rpy \[0.0, 0.0, 0.0\] "
+                                           r"rad\) is out of the robot's reach: on the way to it, t = 0\.\d+ s: ") as info:
+        plan_scenario(Scenario(paper_arm, Task(duration=1.0, motion=far)))
+    assert info.value.waypoint == 1 and 0.3 < info.value.time < 1.0
+
+
+def test_joint_limits_check_reports_the_worst_sample_per_joint_and_kind():
+    from daejnea.robots.limits import JointLimits, format_violations
+
+    lim = JointLimits(("j1", "j2"), np.array([-1.0, -np.inf]), np.array([1.0, np.inf]), np.array([2.0, 3.0]),
+                      np.array([10.0, np.inf]), {})
+    t = np.array([0.0, 0.1, 0.2, 0.3])
+    q = np.array([[0.0, 5.0], [1.2, -50.0], [1.5, 0.0], [0.9, 100.0]])  # j2 has no position limit
+    dq = np.array([[0.0, 0.0], [-2.5, 3.5], [0.0, 0.0], [0.0, -3.0]])
+    tau = np.array([[0.0, 1e6], [11.0, 0.0], [-12.0, 0.0], [0.0, 0.0]])
+    v = lim.check(t, q, dq, tau)
+    assert [(x.joint, x.kind, x.value, x.limit, x.time, x.first_time, x.samples) for x in v] == [
+        ("j1", "position", 1.5, 1.0, 0.2, 0.1, 2),
+        ("j1", "velocity", -2.5, -2.0, 0.1, 0.1, 1),
+        ("j2", "velocity", 3.5, 3.0, 0.1, 0.1, 1),
+        ("j1", "effort", -12.0, -10.0, 0.2, 0.1, 2),
+    ]
+    lines = format_violations(v, "plan")
+    assert lines[0] == "plan: 4 limit violation(s):"
+    assert lines[1] == ("  joint j1: position 1.5 rad beyond its limit 1 rad at t = 0.200 s (first at 0.100 s, "
+                        "2 samples)")
+    assert format_violations([], "fl run") == ["fl run: within every joint limit"]
+    assert lim.check(t, q=np.zeros((4, 2))) == []

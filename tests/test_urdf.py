@@ -125,7 +125,7 @@ def test_two_link_arm_fk_equals_paper_equations():
 
 
 def test_end_effectors_face_each_other_at_q0():
-    """NOTES.md: at q0 the end-effectors face each other about 0.156 m apart, 0.503 m above the base."""
+    """docs/paper-notes.md: at q0 the end-effectors face each other about 0.156 m apart, 0.503 m above the base."""
     Ma, Mb = paper_chain(PAPER_Q0[:7], "a")[-1], paper_chain(PAPER_Q0[7:], "b")[-1]
     pa, pb = Ma[:3, 3], Mb[:3, 3]
     d = np.linalg.norm(pb - pa)

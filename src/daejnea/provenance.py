@@ -72,8 +72,8 @@ def check_urdf(robot: dict, where: str, *, allow_changed: bool = False) -> None:
         return
     now = file_sha256(path)
     if now != robot["urdf_sha256"]:
-        msg = (f"{where}: the URDF {path} changed since the run was made (sha256 {robot['urdf_sha256'][:12]}... "
-               f"then, {now[:12]}... now); the replay would not show the robot that ran. Use "
+        msg = (f"{where}: the URDF {path} changed since it was made (sha256 {robot['urdf_sha256'][:12]}... "
+               f"then, {now[:12]}... now); its robot is not the one that made it. Use "
                f"--allow-changed-urdf to replay it anyway")
         if not allow_changed:
             raise DaejneaError(msg)

@@ -103,7 +103,9 @@ def resolve_package_uri(uri: str, dirs: Sequence) -> Path:
             if cand is not None and cand.is_file():
                 return cand.resolve()
     shown = ", ".join(str(d) for d in dirs) or "none"
-    hint = "" if _cmeel_share() else " (example-robot-data is not installed: pip install 'daejnea[robots]')"
+    share = _cmeel_share()
+    has_erd = share is not None and (share / "example-robot-data" / "robots").is_dir()
+    hint = "" if has_erd else " (example-robot-data is not installed: pip install 'daejnea[robots]')"
     raise ModelError(f"{uri}: package {name!r} not found in the package folders ({shown}){hint}")
 
 
