@@ -18,7 +18,7 @@ from daejnea.control import (
     perturbed_robot,
 )
 from daejnea.errors import GainError, ParameterError, ShapeError
-from daejnea.plant import ElasticPlant
+from daejnea.sim.plant import ElasticPlant
 from daejnea.planner import DualArmSystem
 from daejnea.robots import Payload, load_robot
 from daejnea.study import ControlSettings, Scenario, Task, run_experiment

@@ -1,4 +1,4 @@
-"""Tests of daejnea.plant: the elastic-joint (closed-chain) simulator.
+"""Tests of daejnea.sim.plant: the elastic-joint (closed-chain) simulator.
 
 References: Pinocchio's ABA with armature (rigid mode), Pinocchio's constrained
 dynamics with a free-floating object (closed chain, rigid and elastic), energy
@@ -15,8 +15,8 @@ import pytest
 from daejnea.errors import FrameNotFound, ModelError, ParameterError, UnsupportedJoint
 from daejnea.robots import load_robot
 from daejnea.closed_chain import Grasp
-from daejnea.plant import ElasticPlant
-from daejnea.validation import PinocchioConstraintReference
+from daejnea.sim.plant import ElasticPlant
+from daejnea.sim.twins import PinocchioConstraintReference
 
 from oracles import random_urdf
 

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from daejnea.closed_chain import _log6
+from daejnea._kernels import log6 as _log6
 from daejnea.control import check_hurwitz, hurwitz_coefficients
 from daejnea.errors import GainError
 from daejnea.robots import load_robot

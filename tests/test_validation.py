@@ -10,14 +10,12 @@ import json
 import numpy as np
 import pytest
 
+from daejnea.sim.twins import MujocoTwin, PinocchioConstraintReference, mujoco_twin_xml
 from daejnea.validation import (
-    MujocoTwin,
-    PinocchioConstraintReference,
     closed_chain_plant,
     closed_chain_torque,
     compare_closed_chain,
     compare_section_va,
-    mujoco_twin_xml,
     run_validation,
     section_va_plant,
     section_va_torque,

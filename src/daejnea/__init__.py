@@ -30,7 +30,7 @@ _EXPORTS = {
     "LoadDistribution": "payload", "object_wrench": "payload",
     "ObjectTrajectory": "trajectory", "PaperTrajectory": "trajectory", "WaypointTrajectory": "trajectory",
     "SinusoidalTrajectory": "trajectory", "PolynomialTrajectory": "trajectory",
-    "ElasticPlant": "plant",
+    "ElasticPlant": "sim.plant",
     "FeedbackLinearization": "control", "ComputedTorque": "control", "ClosedChainModel": "control",
     "FLGains": "control", "PDGains": "control",
     "Scenario": "study", "load_scenario": "study", "run_experiment": "study",

@@ -50,7 +50,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from numba import njit
 
 from daejnea.errors import (
     FrameNotFound,
@@ -61,8 +60,7 @@ from daejnea.errors import (
     UnreachableTrajectory,
     check_array,
 )
-from daejnea.payload import _lever_arm_series
-from daejnea.recursion import _arrays, _frame, _joint_transform
+from daejnea import _kernels as kn
 from daejnea.geometry import as_homogeneous, inverse_pose, skew
 from daejnea.trajectory import ObjectTrajectory, _rotation_derivatives, binomial_table
 
@@ -212,11 +210,10 @@ def _hand_velocity_derivatives(r_series: np.ndarray, Vs: np.ndarray) -> np.ndarr
 
 
 # --------------------------------------------------------------------------- compiled IK step
-# One kernel call per sample: Taylor step, Newton projection onto the closure, hand Jacobians,
-# sigma_min and all IK levels for both arms. It reuses the recursion's packed model arrays
-# (``daejnea.recursion._arrays``: an int row [parent, velocity index, revolute] and a float row per
-# joint). Instead of one forward recursion per level, the time derivatives of the hand Jacobians are
-# built incrementally, level by level, from the spatial joint axes in world coordinates:
+# One kernel call per sample (``daejnea._kernels``, ik.hpp): Taylor step, Newton projection onto the
+# closure, hand Jacobians, sigma_min and all IK levels for both arms, on the recursion's packed model.
+# Instead of one forward recursion per level, the time derivatives of the hand Jacobians are built
+# incrementally, level by level, from the spatial joint axes in world coordinates:
 #
 #     S_i = [o_i x z_i; z_i] (revolute) or [z_i; 0] (prismatic),   fixed in the parent body p, so
 #     S_i^(m+1) = sum_k C(m, k) v_p^(k) x S_i^(m-k),   v_i = v_p + S_i q_i'  (spatial velocities),
@@ -227,431 +224,9 @@ def _hand_velocity_derivatives(r_series: np.ndarray, Vs: np.ndarray) -> np.ndarr
 # drift_n = sum_{j=1..n} C(n, j) J^(j) q^(n+1-j) and tdrift_n = sum_{j=1..n} C(n, j) J^(j)T y^(n-j)
 # are plain matrix products (the same terms frame_motion and the massless RNEA give).
 
-_ST_OK, _ST_UNCONVERGED, _ST_SINGULAR, _ST_FALLBACK = 0, 1, 2, 3
-_REASSOC = {"reassoc", "contract"}  # lets the small matrix products vectorize (no NaN/inf assumptions)
-_C5 = binomial_table(4)  # C(n, k), n <= 4
+_ST_OK, _ST_UNCONVERGED, _ST_SINGULAR, _ST_FALLBACK = 0, 1, 2, 3  # ik.hpp: IkStatus
 _NO_PREV = np.zeros((5, 1))
 _NO_VS = np.zeros((4, 6))
-# per-hand float row: placement in its joint (rotation row-major, translation), cMk (4 x 4 row-major), r_k^c
-_H_FF, _H_CMK, _H_R, _H_N = 0, 12, 28, 31
-
-
-@njit(cache=True)
-def _fk(ip, fp, q, X, oR, op):
-    """World placements oMi of every joint: rotations oR (nj, 9) row-major, origins op (nj, 3)."""
-    for c in range(9):
-        oR[0, c] = 1.0 if c % 4 == 0 else 0.0
-    for c in range(3):
-        op[0, c] = 0.0
-    for i in range(1, ip.shape[0]):
-        _joint_transform(ip, fp, i, q[ip[i, 1]], X)
-        lam = ip[i, 0]
-        for r in range(3):
-            for c in range(3):
-                oR[i, 3 * r + c] = (oR[lam, 3 * r] * X[i, c] + oR[lam, 3 * r + 1] * X[i, 3 + c]
-                                    + oR[lam, 3 * r + 2] * X[i, 6 + c])
-            op[i, r] = op[lam, r] + (oR[lam, 3 * r] * X[i, 9] + oR[lam, 3 * r + 1] * X[i, 10]
-                                     + oR[lam, 3 * r + 2] * X[i, 11])
-
-
-@njit(cache=True)
-def _hand_frames(ii, hands, oR, op, Rf, pf):
-    """Hand placements oMf = oMj jMf: rotations Rf (2, 3, 3), origins pf (2, 3)."""
-    for e in range(2):
-        j = ii[e, 0]
-        for r in range(3):
-            for c in range(3):
-                Rf[e, r, c] = (oR[j, 3 * r] * hands[e, c] + oR[j, 3 * r + 1] * hands[e, 3 + c]
-                               + oR[j, 3 * r + 2] * hands[e, 6 + c])
-            pf[e, r] = op[j, r] + (oR[j, 3 * r] * hands[e, 9] + oR[j, 3 * r + 1] * hands[e, 10]
-                                   + oR[j, 3 * r + 2] * hands[e, 11])
-
-
-@njit(cache=True)
-def _axes(ip, fp, oR, op, S):
-    """S[i, 0] = joint i's spatial axis in world coordinates (moment about the base origin first)."""
-    for i in range(1, ip.shape[0]):
-        z0 = oR[i, 0] * fp[i, 0] + oR[i, 1] * fp[i, 1] + oR[i, 2] * fp[i, 2]
-        z1 = oR[i, 3] * fp[i, 0] + oR[i, 4] * fp[i, 1] + oR[i, 5] * fp[i, 2]
-        z2 = oR[i, 6] * fp[i, 0] + oR[i, 7] * fp[i, 1] + oR[i, 8] * fp[i, 2]
-        if ip[i, 2] != 0:
-            S[i, 0, 0] = op[i, 1] * z2 - op[i, 2] * z1
-            S[i, 0, 1] = op[i, 2] * z0 - op[i, 0] * z2
-            S[i, 0, 2] = op[i, 0] * z1 - op[i, 1] * z0
-            S[i, 0, 3], S[i, 0, 4], S[i, 0, 5] = z0, z1, z2
-        else:
-            S[i, 0, 0], S[i, 0, 1], S[i, 0, 2] = z0, z1, z2
-            S[i, 0, 3], S[i, 0, 4], S[i, 0, 5] = 0.0, 0.0, 0.0
-
-
-@njit(cache=True, fastmath=_REASSOC)
-def _jacobian_level(ip, ii, S, pe, n, Js):
-    """Js[n] (12, nv) = n-th derivative of [J_a; J_b] from S[:, 0..n] and pe[:, 0..n]."""
-    C = _C5
-    for e in range(2):
-        for i in range(1, ip.shape[0]):
-            k = ip[i, 1]
-            if ii[e, 1 + i] == 0:
-                for r in range(6):
-                    Js[n, 6 * e + r, k] = 0.0
-                continue
-            l0, l1, l2 = S[i, n, 0], S[i, n, 1], S[i, n, 2]
-            for m in range(n + 1):  # + sum_m C(n, m) S_ang^(m) x p_e^(n-m)
-                c = C[n, m]
-                a0, a1, a2 = S[i, m, 3], S[i, m, 4], S[i, m, 5]
-                p0, p1, p2 = pe[e, n - m, 0], pe[e, n - m, 1], pe[e, n - m, 2]
-                l0 += c * (a1 * p2 - a2 * p1)
-                l1 += c * (a2 * p0 - a0 * p2)
-                l2 += c * (a0 * p1 - a1 * p0)
-            Js[n, 6 * e, k], Js[n, 6 * e + 1, k], Js[n, 6 * e + 2, k] = l0, l1, l2
-            for r in range(3):
-                Js[n, 6 * e + 3 + r, k] = S[i, n, 3 + r]
-
-
-@njit(cache=True, fastmath=_REASSOC)
-def _advance(ip, ii, qs, n, S, V, pe):
-    """With q .. q^(n) known: spatial velocities V[:, n-1], axes S[:, n], hand origins pe[:, n]."""
-    C = _C5
-    m = n - 1
-    for i in range(1, ip.shape[0]):
-        lam = ip[i, 0]
-        k = ip[i, 1]
-        for c in range(6):  # v_i^(m) = v_p^(m) + sum_j C(m, j) S_i^(j) q_i^(m+1-j)
-            acc = V[lam, m, c] if lam > 0 else 0.0
-            for j in range(m + 1):
-                acc += C[m, j] * S[i, j, c] * qs[m + 1 - j, k]
-            V[i, m, c] = acc
-        for c in range(6):  # S_i^(n) = sum_j C(m, j) v_p^(j) x S_i^(m-j)
-            S[i, n, c] = 0.0
-        if lam > 0:
-            for j in range(m + 1):
-                cj = C[m, j]
-                w0, w1, w2 = V[lam, j, 0], V[lam, j, 1], V[lam, j, 2]
-                w3, w4, w5 = V[lam, j, 3], V[lam, j, 4], V[lam, j, 5]
-                u0, u1, u2 = S[i, m - j, 0], S[i, m - j, 1], S[i, m - j, 2]
-                u3, u4, u5 = S[i, m - j, 3], S[i, m - j, 4], S[i, m - j, 5]
-                S[i, n, 0] += cj * (w4 * u2 - w5 * u1 + w1 * u5 - w2 * u4)
-                S[i, n, 1] += cj * (w5 * u0 - w3 * u2 + w2 * u3 - w0 * u5)
-                S[i, n, 2] += cj * (w3 * u1 - w4 * u0 + w0 * u4 - w1 * u3)
-                S[i, n, 3] += cj * (w4 * u5 - w5 * u4)
-                S[i, n, 4] += cj * (w5 * u3 - w3 * u5)
-                S[i, n, 5] += cj * (w3 * u4 - w4 * u3)
-    for e in range(2):  # p_e^(n) = v_j,lin^(m) + sum_j C(m, j) omega_j^(j) x p_e^(m-j)
-        bj = ii[e, 0]
-        for r in range(3):
-            pe[e, n, r] = V[bj, m, r]
-        for j in range(m + 1):
-            cj = C[m, j]
-            w0, w1, w2 = V[bj, j, 3], V[bj, j, 4], V[bj, j, 5]
-            p0, p1, p2 = pe[e, m - j, 0], pe[e, m - j, 1], pe[e, m - j, 2]
-            pe[e, n, 0] += cj * (w1 * p2 - w2 * p1)
-            pe[e, n, 1] += cj * (w2 * p0 - w0 * p2)
-            pe[e, n, 2] += cj * (w0 * p1 - w1 * p0)
-
-
-@njit(cache=True)
-def _cholesky_solve(L, rhs, out):
-    """out = (L L^T)^-1 rhs."""
-    n = L.shape[0]
-    for r in range(n):
-        acc = rhs[r]
-        for c in range(r):
-            acc -= L[r, c] * out[c]
-        out[r] = acc / L[r, r]
-    for r in range(n - 1, -1, -1):
-        acc = out[r]
-        for c in range(r + 1, n):
-            acc -= L[c, r] * out[c]
-        out[r] = acc / L[r, r]
-
-
-@njit(cache=True)
-def _cholesky(A, L):
-    """L L^T = A (lower); False if A is not positive definite."""
-    n = A.shape[0]
-    for r in range(n):
-        for c in range(r + 1):
-            acc = A[r, c]
-            for k in range(c):
-                acc -= L[r, k] * L[c, k]
-            if r == c:
-                if not acc > 0.0:
-                    return False
-                L[r, r] = math.sqrt(acc)
-            else:
-                L[r, c] = acc / L[c, c]
-        for c in range(r + 1, n):
-            L[r, c] = 0.0
-    return True
-
-
-@njit(cache=True, fastmath=_REASSOC)
-def _series(ip, ii, b, Js, L, S, V, pe, exact, qs, ys, scratch):
-    """Levels 0..3: q^(n+1) from (J J^T) y^(n) = b^(n) - drift_n - J tdrift_n, q^(n+1) = J^T y^(n) + tdrift_n.
-
-    ``exact = False``: the paper's form q^(n+1) = J^+ (b^(n) - drift_n) (no tdrift). On entry
-    Js[0], S[:, 0] and pe[:, 0] hold the configuration's values and qs[0] = q.
-    """
-    C = _C5
-    nv = qs.shape[1]
-    rhs = scratch[0, :12]
-    drift = scratch[1, :12]
-    tdrift = scratch[2, :nv]
-    for n in range(4):
-        if n > 0:
-            _advance(ip, ii, qs, n, S, V, pe)
-            _jacobian_level(ip, ii, S, pe, n, Js)
-        for r in range(12):
-            drift[r] = 0.0
-        for k in range(nv):
-            tdrift[k] = 0.0
-        for j in range(1, n + 1):
-            c = C[n, j]
-            for r in range(12):  # drift_n = d^n(J q')/dt^n - J q^(n+1)
-                acc = 0.0
-                for k in range(nv):
-                    acc += Js[j, r, k] * qs[n + 1 - j, k]
-                drift[r] += c * acc
-            if exact:
-                for k in range(nv):  # tdrift_n = d^n(J^T y)/dt^n - J^T y^(n)
-                    acc = 0.0
-                    for r in range(12):
-                        acc += Js[j, r, k] * ys[n - j, r]
-                    tdrift[k] += c * acc
-        for r in range(12):
-            acc = 0.0
-            for k in range(nv):
-                acc += Js[0, r, k] * tdrift[k]
-            rhs[r] = b[n, r] - drift[r] - acc
-        _cholesky_solve(L, rhs, ys[n])
-        for k in range(nv):
-            acc = 0.0
-            for r in range(12):
-                acc += Js[0, r, k] * ys[n, r]
-            qs[n + 1, k] = acc + tdrift[k]
-
-
-@njit(cache=True)
-def _log6(R, p, out):
-    """log6 of the SE3 (R, p) into out (6,) [linear, angular]; False if the angle is near pi."""
-    s0 = 0.5 * (R[2, 1] - R[1, 2])
-    s1 = 0.5 * (R[0, 2] - R[2, 0])
-    s2 = 0.5 * (R[1, 0] - R[0, 1])
-    sn = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
-    th = math.atan2(sn, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0))
-    if th > 3.0:
-        return False
-    t2 = th * th
-    if th < 1e-2:  # series (the closed forms cancel)
-        f = 1.0 + t2 / 6.0 + 7.0 * t2 * t2 / 360.0 + 31.0 * t2 * t2 * t2 / 15120.0  # theta / sin(theta)
-        alpha = 1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0 + t2 * t2 * t2 / 1209600.0
-    else:  # alpha = (1 - theta sin(theta) / (2 (1 - cos(theta)))) / theta^2 = (1 - x cot(x)) / theta^2, x = theta/2
-        f = th / sn
-        x = 0.5 * th
-        alpha = (1.0 - x * math.cos(x) / math.sin(x)) / t2
-    w0, w1, w2 = f * s0, f * s1, f * s2
-    # v = V^-1 p, V^-1 = I - S(w)/2 + alpha S(w)^2
-    c0, c1, c2 = w1 * p[2] - w2 * p[1], w2 * p[0] - w0 * p[2], w0 * p[1] - w1 * p[0]
-    d0, d1, d2 = w1 * c2 - w2 * c1, w2 * c0 - w0 * c2, w0 * c1 - w1 * c0
-    out[0] = p[0] - 0.5 * c0 + alpha * d0
-    out[1] = p[1] - 0.5 * c1 + alpha * d1
-    out[2] = p[2] - 0.5 * c2 + alpha * d2
-    out[3], out[4], out[5] = w0, w1, w2
-    return True
-
-
-@njit(cache=True)
-def _closure(ii, hands, oR, op, Md, Rf, pf, err, Rt, pt):
-    """Hand pose errors log6(oMk^-1 oMk_des) (2, 6) and the worst norm; -1 if an angle is near pi."""
-    _hand_frames(ii, hands, oR, op, Rf, pf)
-    worst = 0.0
-    for e in range(2):
-        for r in range(3):
-            for c in range(3):
-                Rt[r, c] = Rf[e, 0, r] * Md[e, 0, c] + Rf[e, 1, r] * Md[e, 1, c] + Rf[e, 2, r] * Md[e, 2, c]
-            pt[r] = (Rf[e, 0, r] * (Md[e, 0, 3] - pf[e, 0]) + Rf[e, 1, r] * (Md[e, 1, 3] - pf[e, 1])
-                     + Rf[e, 2, r] * (Md[e, 2, 3] - pf[e, 2]))
-        if not _log6(Rt, pt, err[e]):
-            return -1.0
-        lin = math.sqrt(err[e, 0] ** 2 + err[e, 1] ** 2 + err[e, 2] ** 2)
-        ang = math.sqrt(err[e, 3] ** 2 + err[e, 4] ** 2 + err[e, 5] ** 2)
-        worst = max(worst, lin, ang)
-    return worst
-
-
-@njit(cache=True)
-def _hand_velocities_into(oMc, hands, Vs, b):
-    """b[n] = [V_a^(n); V_b^(n)] (eqs 9-13): V_k^(n) = V_c^(n) + [sum_j C(n, j) r_k^(j) x omega^(n-j); 0]."""
-    C = _C5
-    K = Vs.shape[0] - 1
-    R = np.ascontiguousarray(oMc[:3, :3])
-    r = _lever_arm_series(R, np.ascontiguousarray(hands[:, _H_R:_H_R + 3]), np.ascontiguousarray(Vs[:K, 3:]), C)
-    for e in range(2):
-        for n in range(K + 1):
-            l0, l1, l2 = Vs[n, 0], Vs[n, 1], Vs[n, 2]
-            for j in range(n + 1):  # + sum_j C(n, j) S(r^(j)) omega^(n-j)
-                c = C[n, j]
-                a0, a1, a2 = r[e, j, 0], r[e, j, 1], r[e, j, 2]
-                w0, w1, w2 = Vs[n - j, 3], Vs[n - j, 4], Vs[n - j, 5]
-                l0 += c * (a1 * w2 - a2 * w1)
-                l1 += c * (a2 * w0 - a0 * w2)
-                l2 += c * (a0 * w1 - a1 * w0)
-            b[n, 6 * e], b[n, 6 * e + 1], b[n, 6 * e + 2] = l0, l1, l2
-            b[n, 6 * e + 3], b[n, 6 * e + 4], b[n, 6 * e + 5] = Vs[n, 3], Vs[n, 4], Vs[n, 5]
-
-
-@njit(cache=True, fastmath=_REASSOC)
-def _gram(J, A):
-    """A = J J^T for J (12, nv)."""
-    nv = J.shape[1]
-    for r in range(12):
-        for c in range(r + 1):
-            acc = 0.0
-            for k in range(nv):
-                acc += J[r, k] * J[c, k]
-            A[r, c] = acc
-            A[c, r] = acc
-
-
-@njit(cache=True)
-def _hand_sigmas(A, sig):
-    """sig[k] = sigma_min of hand k's Jacobian: sqrt(lambda_min(J_k J_k^T)), from A = J J^T (12, 12)."""
-    for e in range(2):
-        lam = np.linalg.eigvalsh(np.ascontiguousarray(A[6 * e:6 * e + 6, 6 * e:6 * e + 6]))[0]
-        sig[e] = math.sqrt(max(lam, 0.0))
-
-
-@njit(cache=True)
-def _ik_step_kernel(ip, fp, hands, ii, oMc, Vs, q, qs_prev, prm, qs, qp, out):
-    """One sample of the closed-chain IK (see :meth:`ClosedChainIK.iterate`).
-
-    ``hands`` (2, _H_N): per hand its placement in its joint, cMk and r_k^c; ``ii`` (2, 1 + nj):
-    per hand its joint, then 1 for the joints supporting it. ``prm``: [h, project, levels, target,
-    tol, max_newton, sigma threshold, paper, want sigma]. ``q`` (nv,) is the start; if h > 0 it
-    is replaced by the 4th-order Taylor step from qs_prev (5, nv) over h; with ``project`` it is
-    Newton-projected onto the closure (in place). Writes qs (5, nv) (exact levels), qp (paper
-    levels, if ``paper``) and out = [sigma_min (2), closure error (2 x 6), residual, status, steps].
-    """
-    nj = ip.shape[0]
-    nv = qs.shape[1]
-    h = prm[0]
-    project = prm[1] != 0.0
-    levels = prm[2] != 0.0
-    target, tol = prm[3], prm[4]
-    max_newton = int(prm[5])
-    thr = prm[6]
-    paper = prm[7] != 0.0
-    want_sig = prm[8] != 0.0
-    sig = out[0:2]
-    err = out[2:14].reshape((2, 6))
-    info = out[14:17]
-    X, oR, op = np.empty((nj, 12)), np.empty((nj, 9)), np.empty((nj, 3))  # joint transforms, placements
-    S, V = np.empty((nj, 4, 6)), np.empty((nj, 3, 6))  # joint axes and spatial velocities, with derivatives
-    Rf, pf, Rt, pt = np.empty((2, 3, 3)), np.empty((2, 3)), np.empty((3, 3)), np.empty(3)  # hand poses, errors
-    pe, Js = np.empty((2, 4, 3)), np.empty((4, 12, nv))  # hand origins and Jacobians, with derivatives
-    A, L, A6, L6 = np.empty((12, 12)), np.empty((12, 12)), np.empty((6, 6)), np.empty((6, 6))  # J J^T, factors
-    ys, b = np.empty((4, 12)), np.empty((4, 12))
-    scratch = np.empty((3, max(12, nv)))
-    Md = np.empty((2, 4, 4))
-    if h > 0.0:  # 4th-order Taylor step from the previous sample
-        for k in range(nv):
-            acc = 0.0
-            hk = 1.0
-            for d in range(5):
-                acc += hk * qs_prev[d, k]
-                hk *= h / (d + 1)
-            q[k] = acc
-    for e in range(2):  # desired hand poses oMk = oMc kMc^-1
-        for r in range(3):
-            for c in range(4):
-                Md[e, r, c] = (oMc[r, 0] * hands[e, _H_CMK + c] + oMc[r, 1] * hands[e, _H_CMK + 4 + c]
-                               + oMc[r, 2] * hands[e, _H_CMK + 8 + c] + oMc[r, 3] * hands[e, _H_CMK + 12 + c])
-        Md[e, 3, 0], Md[e, 3, 1], Md[e, 3, 2], Md[e, 3, 3] = 0.0, 0.0, 0.0, 1.0
-    info[0] = 0.0
-    info[2] = 0.0
-    _fk(ip, fp, q, X, oR, op)
-    _axes(ip, fp, oR, op, S)
-    for e in range(2):
-        for r in range(3):
-            pe[e, 0, r] = 0.0
-    if project:
-        it = 0
-        while True:
-            worst = _closure(ii, hands, oR, op, Md, Rf, pf, err, Rt, pt)
-            info[0] = worst
-            if worst < 0.0:
-                info[1] = _ST_FALLBACK
-                return
-            if worst <= target or it == max_newton:
-                break
-            # Newton step with the LOCAL Jacobians (the errors are in the hand frames)
-            for e in range(2):
-                for r in range(3):
-                    pe[e, 0, r] = pf[e, r]
-            _jacobian_level(ip, ii, S, pe, 0, Js)
-            for e in range(2):  # J_local = diag(R^T, R^T) J_lwa, into Js[1]
-                for k in range(nv):
-                    for h3 in range(2):
-                        o = 6 * e + 3 * h3
-                        g0, g1, g2 = Js[0, o, k], Js[0, o + 1, k], Js[0, o + 2, k]
-                        for r in range(3):
-                            Js[1, o + r, k] = Rf[e, 0, r] * g0 + Rf[e, 1, r] * g1 + Rf[e, 2, r] * g2
-            _gram(Js[1], A)
-            if not _cholesky(A, L):
-                info[1] = _ST_FALLBACK
-                return
-            for e in range(2):
-                for r in range(6):
-                    scratch[0, 6 * e + r] = err[e, r]
-            _cholesky_solve(L, scratch[0, :12], ys[0])
-            for k in range(nv):  # q <- integrate(q, J^T (J J^T)^-1 err)
-                acc = 0.0
-                for r in range(12):
-                    acc += Js[1, r, k] * ys[0, r]
-                q[k] += acc
-            it += 1
-            info[2] = it
-            _fk(ip, fp, q, X, oR, op)
-            _axes(ip, fp, oR, op, S)
-        if info[0] > tol:
-            info[1] = _ST_UNCONVERGED
-            return
-    else:
-        _hand_frames(ii, hands, oR, op, Rf, pf)
-    if not levels:
-        info[1] = _ST_OK
-        return
-    for e in range(2):
-        for r in range(3):
-            pe[e, 0, r] = pf[e, r]
-    _jacobian_level(ip, ii, S, pe, 0, Js)
-    _gram(Js[0], A)
-    singular = False
-    if want_sig:
-        _hand_sigmas(A, sig)
-        singular = sig[0] < thr or sig[1] < thr
-    else:  # only the threshold test: J_k J_k^T - thr^2 I positive definite
-        sig[0] = sig[1] = np.nan
-        for e in range(2):
-            for r in range(6):
-                for c in range(6):
-                    A6[r, c] = A[6 * e + r, 6 * e + c] - (thr * thr if r == c else 0.0)
-            if not _cholesky(A6, L6):
-                singular = True
-    if singular or not _cholesky(A, L):
-        if not want_sig:  # the error names them
-            _hand_sigmas(A, sig)
-        info[1] = _ST_SINGULAR
-        return
-    _hand_velocities_into(oMc, hands, Vs, b)  # (4, 12): V_k .. V_k''' (eqs 9-13)
-    for k in range(nv):
-        qs[0, k] = q[k]
-    _series(ip, ii, b, Js, L, S, V, pe, True, qs, ys, scratch)
-    if paper:
-        for k in range(nv):
-            qp[0, k] = q[k]
-        _series(ip, ii, b, Js, L, S, V, pe, False, qp, ys, scratch)
-    info[1] = _ST_OK
 
 
 # --------------------------------------------------------------------------- the high-order IK
@@ -736,11 +311,11 @@ class ClosedChainIK:
     def hand_velocities(self, oMc, Vs) -> np.ndarray:
         """``b^(n) = [V_a^(n); V_b^(n)]``, (K+1, 12), from the object pose and ``Vs`` (K+1, 6), K <= 4."""
         Vs = check_array("Vs", Vs, (None, 6))
-        if not 1 <= Vs.shape[0] <= _C5.shape[0]:
-            raise ShapeError(f"Vs: 1 to {_C5.shape[0]} rows (V_c .. V_c^(4)), got {Vs.shape[0]}")
+        if not 1 <= Vs.shape[0] <= 5:
+            raise ShapeError(f"Vs: 1 to 5 rows (V_c .. V_c^(4)), got {Vs.shape[0]}")
         b = np.empty((Vs.shape[0], 12))
-        _ip, _fp, hands, _ii = self._kernel_model()
-        _hand_velocities_into(check_array("oMc", oMc, (4, 4)), hands, Vs, b)
+        _arr, hands, _ii = self._kernel_model()
+        kn.hand_velocities(check_array("oMc", oMc, (4, 4)), hands, Vs, b)  # ik.hpp
         return b
 
     def closure_error(self, q, oMc) -> tuple[np.ndarray, float]:
@@ -764,20 +339,12 @@ class ClosedChainIK:
         return q, res
 
     def _kernel_model(self):
-        """The recursion's packed model arrays and the hands' rows for :func:`_ik_step_kernel` (cached)."""
+        """The packed model and the hands' rows for the IK kernel (:func:`daejnea._kernels.hand_rows`, cached)."""
         km = self.__dict__.get("_km")
         if km is None:
-            arr = _arrays(self.model)
-            hands = np.zeros((2, _H_N))
-            ii = np.zeros((2, 1 + self.model.njoints), np.int64)
-            for e, (name, kMc) in enumerate(zip(self.frames, self.grasp.placements)):
-                fr = _frame(arr, name)
-                hands[e, _H_FF:_H_FF + 12] = fr.ff
-                hands[e, _H_CMK:_H_CMK + 16] = inverse_pose(kMc).reshape(-1)
-                hands[e, _H_R:_H_R + 3] = self.grasp._r_obj[e]
-                ii[e, 0] = fr.joint
-                ii[e, 1 + fr.chain[1:]] = 1
-            km = self._km = (arr.ip, arr.fp, hands, ii)
+            arr = kn.packed(self.model)
+            hands, ii = kn.hand_rows(arr, self.frames, self.grasp.placements)
+            km = self._km = (arr, hands, ii)
         return km
 
     def _step(self, q, oMc, Vs, t, taylor=None, *, project: bool = True, levels: bool = True,
@@ -789,7 +356,7 @@ class ClosedChainIK:
         derivative levels (else ``qs`` is None); ``sigma = False`` only tests the threshold
         (sigma_min is then NaN unless it raises).
         """
-        ip, fp, hands, ii = self._kernel_model()
+        arr, hands, ii = self._kernel_model()
         nv = self.nv
         q = np.array(q, float)
         if taylor is None:
@@ -803,7 +370,8 @@ class ClosedChainIK:
                         self.sigma_min_threshold, paper, sigma), float)
         Vs = _NO_VS if Vs is None else np.ascontiguousarray(Vs, dtype=float)
         oMc = np.ascontiguousarray(oMc, dtype=float)
-        _ik_step_kernel(ip, fp, hands, ii, oMc, Vs, q, qs_prev, prm, qs, qp, out)
+        kn.ik_step(arr.ip, arr.fp, hands, ii, oMc, Vs, q, np.ascontiguousarray(qs_prev, dtype=float), prm, qs, qp,
+                   out)  # ik.hpp
         sig, err, res, status = out[:2], out[2:14].reshape(2, 6), float(out[14]), int(out[15])
         if status == _ST_FALLBACK:  # a hand error angle near pi, or a singular Newton step: Pinocchio
             if project:
@@ -907,8 +475,11 @@ class ClosedChainIK:
         """
         return self._iterate(trajectory, times, q_init, sigma=True)
 
-    def _iterate(self, trajectory, times, q_init=None, *, sigma: bool = True):
-        """:meth:`iterate`; ``sigma = False`` yields NaN sigma_min (only the threshold is tested)."""
+    def _grid(self, trajectory, times) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(times, subs, grid, poses, Vss)``: the checked sample times; the Taylor sub-steps of the
+        interval ending at each sample (``subs[0]`` unused); every time the IK visits (the samples, and
+        the sub-steps of intervals longer than ``max_step``) and the object's pose and ``V_c .. V_c'''``
+        there, sampled from the trajectory in one call."""
         if not isinstance(trajectory, ObjectTrajectory):
             raise ParameterError(f"trajectory: expected an ObjectTrajectory, got {type(trajectory).__name__}")
         times = check_array("times", times, (None,))
@@ -918,43 +489,48 @@ class ClosedChainIK:
             i = int(np.argmax(np.diff(times) <= 0.0))
             raise ParameterError(f"times: must be strictly increasing; times[{i}] = {times[i]} >= "
                                  f"times[{i + 1}] = {times[i + 1]}")
-        q = self.dual_arm.q0 if q_init is None else q_init
-        q = check_array("q_init", q, (self.nv,)).copy()
-        paper = self.method == "paper"
-        # every time the IK visits (the samples, and the sub-steps of intervals longer than max_step),
-        # sampled from the trajectory in one call
-        subs = np.ones(times.size, int)
+        subs = np.ones(times.size, np.int64)
         if times.size > 1:
-            subs[1:] = np.maximum(1, np.ceil(np.diff(times) / self.max_step - 1e-9).astype(int))
+            subs[1:] = np.maximum(1, np.ceil(np.diff(times) / self.max_step - 1e-9).astype(np.int64))
         grid = [float(times[0])]
         for i in range(1, times.size):
             h = (float(times[i]) - float(times[i - 1])) / subs[i]
             grid += [float(times[i - 1]) + s * h for s in range(1, subs[i])] + [float(times[i])]
         grid = np.array(grid)
         poses, Vss = trajectory.sample_many(grid, IK_ORDER - 1)
-        g = 0
-        qs_prev = None
-        for i, t in enumerate(times):
-            t = float(t)
-            taylor = None
-            if i > 0:  # Taylor steps from the previous sample (sub-steps if long)
-                h = (t - float(times[i - 1])) / subs[i]
-                taylor = (qs_prev, h)
-                for _ in range(1, subs[i]):
-                    g += 1
-                    q, qs_step, _, _, _ = self._step(q, poses[g], Vss[g], float(grid[g]), taylor,
-                                                     sigma=False)  # Taylor, Newton, levels
-                    taylor = (qs_step, h)
+        return times, subs, grid, np.ascontiguousarray(poses), np.ascontiguousarray(Vss)
+
+    def _sample(self, i, q, qs_prev, times, subs, g, grid, poses, Vss, *, sigma: bool = True):
+        """Sample ``i`` from the IK state ``(q, qs_prev)`` with grid index ``g`` of the previous sample:
+        ``(q, exact levels, the method's levels, residual, sigma_min, g)`` (the Taylor sub-steps first)."""
+        taylor = None
+        if i > 0:  # Taylor steps from the previous sample (sub-steps if long)
+            h = (float(times[i]) - float(times[i - 1])) / subs[i]
+            taylor = (qs_prev, h)
+            for _ in range(1, subs[i]):
                 g += 1
-            oMc, Vs = poses[g], Vss[g]
-            q, qs_prev, qs_paper, sig, res = self._step(q, oMc, Vs, t, taylor, paper=paper, sigma=sigma)
-            qs = qs_prev if qs_paper is None else qs_paper
-            yield i, t, oMc, Vs, qs, res, sig
+                q, qs_step, _, _, _ = self._step(q, poses[g], Vss[g], float(grid[g]), taylor,
+                                                 sigma=False)  # Taylor, Newton, levels
+                taylor = (qs_step, h)
+            g += 1
+        q, qs, qs_paper, sig, res = self._step(q, poses[g], Vss[g], float(times[i]), taylor,
+                                               paper=self.method == "paper", sigma=sigma)
+        return q, qs, (qs if qs_paper is None else qs_paper), res, sig, g
+
+    def _iterate(self, trajectory, times, q_init=None, *, sigma: bool = True):
+        """:meth:`iterate`; ``sigma = False`` yields NaN sigma_min (only the threshold is tested)."""
+        times, subs, grid, poses, Vss = self._grid(trajectory, times)
+        q = self.dual_arm.q0 if q_init is None else q_init
+        q = check_array("q_init", q, (self.nv,)).copy()
+        qs_prev, g = None, 0
+        for i, t in enumerate(times):
+            q, qs_prev, qs, res, sig, g = self._sample(i, q, qs_prev, times, subs, g, grid, poses, Vss, sigma=sigma)
+            yield i, float(t), poses[g], Vss[g], qs, res, sig
 
     def solve(self, trajectory: ObjectTrajectory, times, q_init=None, progress: bool | None = None
               ) -> ClosedChainSolution:
         """Run :meth:`iterate` over ``times`` and collect a :class:`ClosedChainSolution`."""
-        from daejnea.progress import Progress
+        from tqdm import tqdm
 
         times = check_array("times", times, (None,))
         T = times.size
@@ -963,7 +539,7 @@ class ClosedChainIK:
         Vs = np.empty((T, IK_ORDER, 6))
         res = np.empty(T)
         sig = np.empty((T, 2))
-        with Progress(T, "closed-chain IK", enabled=progress) as bar:
+        with tqdm(total=T, desc="closed-chain IK", disable=True if progress is False else None, leave=False) as bar:
             for i, _t, oMc, V, q, r, s in self.iterate(trajectory, times, q_init):
                 qs[i], poses[i], Vs[i], res[i], sig[i] = q, oMc, V, r, s
                 bar.update(1)

@@ -39,13 +39,11 @@ from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
-from numba import njit
 
+from . import _kernels as kn
 from .closed_chain import Grasp
 from .errors import GainError, NumericalError, ParameterError, ShapeError, SingularConfiguration, check_array
-from .payload import _grasp_series, _lever_arm_series, _packed_wrenches, _wrench_kernel
-from .recursion import _arrays, _frame, _frame_motion_kernel, _rnea_kernel, frame_motion, rnea_derivatives
-from .trajectory import binomial_table
+from .recursion import frame_motion, rnea_derivatives
 
 __all__ = [
     "hurwitz_coefficients",
@@ -186,176 +184,18 @@ class Estimate(NamedTuple):
     tau_e: np.ndarray
 
 
-# --------------------------------------------------------------------------- compiled estimator and law
-# The two steps of the control law (eqs 56-58) as compiled kernels on the recursion's packed model
-# (``daejnea.recursion._arrays``): Pinocchio gives the hand Jacobians J (12, nv, LOCAL_WORLD_ALIGNED),
-# the object pose and the mass matrix; the kernels do the rest, calling the recursion's kernels for
-# the RNEA terms and the drifts d^n(J q')/dt^n - J q^(n+1).
+# The two steps of the control law (eqs 56-58) are compiled (``daejnea._kernels``, control.hpp): the
+# hand Jacobians and their time derivatives, the mass matrix (CRBA), the RNEA terms and both linear systems
+# run in one call per control step.
+
+_STATUS = {1: "met a non-finite value (the state is far outside the model's range)",
+           2: "met a singular matrix: the hands' Jacobians or the object's inertia are degenerate"}
 
 
-@njit(cache=True)
-def _cross(a, b):
-    return np.array((a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]))
-
-
-@njit(cache=True)
-def _drifts(ip, fp, chain_a, ff_a, chain_b, ff_b, qs, out):
-    """out (12,): [drift_a; drift_b] at level n = qs.shape[0] - 2 (the top row of qs must be zero).
-
-    False if qs holds NaN/inf.
-    """
-    n = qs.shape[0] - 2
-    fm = np.empty((n + 1, 6))
-    if not _frame_motion_kernel(ip, fp, chain_a, ff_a, qs, fm):
-        return False
-    out[:6] = fm[n]
-    if not _frame_motion_kernel(ip, fp, chain_b, ff_b, qs, fm):
-        return False
-    out[6:] = fm[n]
-    return True
-
-
-@njit(cache=True)
-def _estimate_kernel(ip, fp, chain_a, ff_a, chain_b, ff_b, heads, Mu, J, q, dq, theta, dtheta, Kst, oMc, p_a,
-                     r_obj, mass, Ic, com, g, C, qs, Fs, Vc, tau_e):
-    """Eqs (57)-(58) on the closed chain into qs (4, nv), Fs (2, 12): F, F'; Vc (3, 6); tau_e (2, nv).
-
-    Unknowns per level (0: q'', V_c', F; 1: q^(3), V_c'', F'), one matrix for both levels:
-    ``M x_q + J^T x_F = tau_e^(n) - rest``, ``J x_q - J_o x_V = kin``, ``M_o x_V - G x_F = -rest of (48)``.
-    ``Mu``: the mass matrix (its upper triangle is read). False if a step meets NaN/inf.
-    """
-    nv = q.shape[0]
-    R = np.ascontiguousarray(oMc[:3, :3])
-    for k in range(nv):
-        tau_e[0, k] = Kst[k] * (theta[k] - q[k])
-        tau_e[1, k] = Kst[k] * (dtheta[k] - dq[k])
-    Va = J[:6] @ dq  # hand a's velocity, then the object's (rigid grasp)
-    omega = Va[3:].copy()
-    Vc[0, :3] = Va[:3] + _cross(omega, oMc[:3, 3] - p_a)
-    Vc[0, 3:] = omega
-    r = _lever_arm_series(R, r_obj, Vc[:1, 3:].copy(), C)  # r_k, r_k'
-    n = nv + 18
-    A = np.zeros((n, n))
-    for i in range(nv):
-        for j in range(nv):
-            A[i, j] = Mu[min(i, j), max(i, j)]
-    for i in range(12):
-        for j in range(nv):
-            A[j, nv + 6 + i] = J[i, j]
-            A[nv + i, j] = J[i, j]
-    Gs = _grasp_series(r)  # G, G' with G = J_o^T = [J_o,a^T  J_o,b^T] (eq. 8), so J_o^(j) V = V G^(j)
-    G = Gs[0]
-    A[nv:nv + 12, nv:nv + 6] = -G.T
-    A[nv + 12:, nv + 6:] = -G
-    IB = R @ Ic @ R.T
-    rho = R @ com  # the centre of mass from the object frame's origin, base axes
-    S = np.array(((0.0, -rho[2], rho[1]), (rho[2], 0.0, -rho[0]), (-rho[1], rho[0], 0.0)))
-    SS = S @ S
-    for i in range(3):  # M_o = [[m I, -m S(rho)], [m S(rho), I_B - m S(rho)^2]] (eq. 48 about p_o)
-        A[nv + 12 + i, nv + i] = mass
-        for j in range(3):
-            A[nv + 12 + i, nv + 3 + j] = -mass * S[i, j]
-            A[nv + 15 + i, nv + j] = mass * S[i, j]
-            A[nv + 15 + i, nv + 3 + j] = IB[i, j] - mass * SS[i, j]
-    rhs = np.empty(n)
-    drift = np.empty(12)
-    # level 0 (eq. 57)
-    q3 = np.zeros((3, nv))
-    q3[0], q3[1] = q, dq
-    h = np.empty((1, nv))
-    if not (_rnea_kernel(ip, fp, q3, np.zeros((0, 2, 6)), h)  # M q'' + h + J^T F = tau_e
-            and _drifts(ip, fp, chain_a, ff_a, chain_b, ff_b, q3, drift)):
-        return False
-    rest = _wrench_kernel(mass, Ic, com, R, np.vstack((Vc[:1], np.zeros((1, 6)))), g, 0, C)[0]
-    rhs[:nv] = tau_e[0] - h[0]
-    rhs[nv:nv + 12] = Vc[0] @ Gs[1] - drift  # J q'' - J_o V_c' = J_o' V_c - J' q'
-    rhs[nv + 12:] = -rest
-    if not np.all(np.isfinite(rhs)):
-        return False
-    x = np.linalg.solve(A, rhs)
-    qs[0], qs[1], qs[2] = q, dq, x[:nv]
-    Vc[1] = x[nv:nv + 6]
-    Fs[0] = x[nv + 6:]
-    # level 1 (eq. 58)
-    q4 = np.zeros((4, nv))
-    q4[:3] = qs[:3]
-    t1 = np.empty((2, nv))
-    if not (_rnea_kernel(ip, fp, q4, _packed_wrenches(heads, np.vstack((Fs[:1], np.zeros((1, 12))))), t1)
-            and _drifts(ip, fp, chain_a, ff_a, chain_b, ff_b, q4, drift)):
-        return False
-    r = _lever_arm_series(R, r_obj, Vc[:2, 3:].copy(), C)  # r_k, r_k', r_k''
-    Vz = Vc.copy()
-    Vz[2] = 0.0
-    rest = _wrench_kernel(mass, Ic, com, R, Vz, g, 1, C)[1]
-    Gs = _grasp_series(r)  # G, G', G''
-    rhs[:nv] = tau_e[1] - t1[1]
-    rhs[nv:nv + 12] = 2.0 * (Vc[1] @ Gs[1]) + Vc[0] @ Gs[2] - drift  # 2 J_o' V_c' + J_o'' V_c - drift
-    rhs[nv + 12:] = Gs[1] @ Fs[0] - rest  # G' F - rest
-    if not np.all(np.isfinite(rhs)):
-        return False
-    x = np.linalg.solve(A, rhs)
-    qs[3] = x[:nv]
-    Vc[2] = x[nv:nv + 6]
-    Fs[1] = x[nv + 6:]
-    return True
-
-
-@njit(cache=True)
-def _law_kernel(ip, fp, chain_a, ff_a, chain_b, ff_b, heads, J, qs, Fs, Vc, oMc, r_obj, mass, Ic, com, g, C, qd,
-                Fd, gains, kforce, Kst, B, tau_e0, tau, d4q, theta_dd):
-    """Eq. (56) projected on the closed chain, F'' (eq. 48 twice differentiated), eqs (44)-(45).
-
-    False if a step meets NaN/inf.
-    """
-    nv = qs.shape[1]
-    R = np.ascontiguousarray(oMc[:3, :3])
-    v = qd[4].copy()  # eq. (56)
-    for d in range(4):
-        v += gains[d] * (qd[d] - qs[d])
-    r = _lever_arm_series(R, r_obj, Vc[:, 3:].copy(), C)  # r_k .. r_k^(3)
-    q5 = np.zeros((5, nv))
-    q5[:4] = qs
-    c3 = np.empty(12)
-    if not _drifts(ip, fp, chain_a, ff_a, chain_b, ff_b, q5, c3):
-        return False
-    Gs = _grasp_series(r)  # G .. G^(3), G = J_o^T
-    # J q'''' - J_o V_c^(3) = 3 J_o' V_c'' + 3 J_o'' V_c' + J_o^(3) V_c - drift_3 (eq. 13)
-    c3 = 3.0 * (Vc[2] @ Gs[1]) + 3.0 * (Vc[1] @ Gs[2]) + Vc[0] @ Gs[3] - c3
-    # the nearest snap the chain can have: min |x_q - v|^2 s.t. J x_q - J_o x_V = c3 (x_V free)
-    n = nv + 18
-    A = np.zeros((n, n))
-    rhs = np.zeros(n)
-    for k in range(nv):
-        A[k, k] = 1.0
-        rhs[k] = v[k]
-    for i in range(12):
-        for j in range(nv):
-            A[nv + 6 + i, j] = J[i, j]
-            A[j, nv + 6 + i] = J[i, j]
-        rhs[nv + 6 + i] = c3[i]
-    if not np.all(np.isfinite(rhs)):
-        return False
-    G = Gs[0]
-    A[nv + 6:, nv:nv + 6] = -G.T
-    A[nv:nv + 6, nv + 6:] = -G
-    sol = np.linalg.solve(A, rhs)
-    d4q[:] = sol[:nv]
-    w = _wrench_kernel(mass, Ic, com, R, np.vstack((Vc, sol[nv:nv + 6].copy().reshape((1, 6)))), g, 2, C)
-    # F'' = G^+ (w'' - 2 G' F' - G'' F) + (z - G^+ G z), Moore-Penrose
-    Gp = G.T @ np.linalg.inv(G @ G.T)
-    F, dF = Fs[0], Fs[1]
-    zf = Fd[2] + kforce[1] * (Fd[1] - dF) + kforce[0] * (Fd[0] - F)  # internal force: second-order tracking
-    ddF = Gp @ (w[2] - 2.0 * (Gs[1] @ dF) - Gs[2] @ F) + zf - Gp @ (G @ zf)
-    q6 = np.empty((5, nv))  # the DA-EJNEA at the measured state (eqs 44-45, 52-55)
-    q6[:4] = qs
-    q6[4] = d4q
-    te = np.empty((3, nv))
-    if not _rnea_kernel(ip, fp, q6, _packed_wrenches(heads, np.vstack((Fs, ddF.reshape((1, 12))))), te):
-        return False
-    for k in range(nv):
-        theta_dd[k] = qs[2, k] + te[2, k] / Kst[k]  # eq. (44)
-        tau[k] = B[k] * theta_dd[k] + tau_e0[k]  # eq. (45)
-    return True
+def _raise_status(status: int, what: str):
+    if status == 2:
+        raise SingularConfiguration(f"{what} {_STATUS[2]}")
+    raise NumericalError(f"{what} {_STATUS[1]}")
 
 
 class ClosedChainModel:
@@ -387,32 +227,24 @@ class ClosedChainModel:
         self._com = np.array(self.payload.com, float)
         # r_k in object axes: from hand k's origin to the object origin (fixed in the object)
         self._r_obj = np.array([M[:3, :3].T @ M[:3, 3] for M in grasp.placements])
-        arr = _arrays(self.model)  # the recursion's packed model, for the compiled steps
-        fa, fb = (_frame(arr, f) for f in self.frames)
-        self._packed = (arr.ip, arr.fp, fa.chain, fa.ff, fb.chain, fb.ff, np.array([fa.head, fb.head]))
-        self._C = binomial_table(4)
-
-    # -- kinematics of the chain
-    def _jacobians(self, q) -> np.ndarray:
-        pin.computeJointJacobians(self.model, self.data, q)
-        pin.updateFramePlacements(self.model, self.data)
-        return np.vstack([pin.getFrameJacobian(self.model, self.data, f, pin.LOCAL_WORLD_ALIGNED)
-                          for f in self.fids])  # (12, nv)
-
-    def object_pose(self) -> np.ndarray:
-        """Object pose from hand a (after :meth:`_jacobians` updated the placements)."""
-        return self.data.oMf[self.fids[0]].homogeneous @ self.grasp.a_M_obj
+        arr = kn.packed(self.model)  # the recursion's packed model, for the compiled steps
+        hands, ii = kn.hand_rows(arr, self.frames, grasp.placements)
+        heads = np.array([kn.frame(arr, f).head for f in self.frames])
+        self._kernel = kn.Controller(arr.ip, arr.fp, hands, ii, heads, np.ascontiguousarray(grasp.a_M_obj),
+                                     self._mass, self._Ic, self._com, self.gravity, np.array(self.K, float),
+                                     np.array(self.B, float))
 
     def object_velocity(self, q, dq) -> tuple[np.ndarray, np.ndarray]:
-        """``(oMc, V_c)``: the object's pose and velocity ``[p_c'; omega_c]`` (base axes) from hand a.
-
-        Updates ``self.data``'s frame placements at ``q``.
-        """
+        """``(oMc, V_c)``: the object's pose and velocity ``[p_c'; omega_c]`` (base axes) from hand a."""
         Va = frame_motion(self.model, np.array([q, dq]), self.frames[0])[0]
         pin.framesForwardKinematics(self.model, self.data, q)
-        oMc = self.object_pose()
-        p_a = self.data.oMf[self.fids[0]].translation
-        return oMc, np.concatenate((Va[:3] + np.cross(Va[3:], oMc[:3, 3] - p_a), Va[3:]))
+        Ma = self.data.oMf[self.fids[0]]
+        oMc = Ma.homogeneous @ self.grasp.a_M_obj
+        return oMc, np.concatenate((Va[:3] + np.cross(Va[3:], oMc[:3, 3] - Ma.translation), Va[3:]))
+
+    def _estimate_arrays(self):
+        nv = self.nv
+        return np.empty((4, nv)), np.empty((2, 12)), np.empty((3, 6)), np.empty((4, 4)), np.empty((2, nv))
 
     def estimate(self, q, dq, theta, dtheta) -> Estimate:
         """``q''``, ``q'''``, ``F``, ``F'`` and the object's motion from measurements (eqs 57-58).
@@ -420,24 +252,14 @@ class ClosedChainModel:
         Unknowns per level n (n = 0: q'', V_c', F; n = 1: q''', V_c'', F'):
         ``M x_q + J^T x_F = tau_e^(n) - (rest)``  (link side, eq. 26 and its derivative),
         ``J x_q - J_o x_V = (hand kinematics of the rigid grasp)``  (eqs 9, 11),
-        ``M_o x_V - G x_F = -(rest of eq. 48)``. Compiled: :func:`_estimate_kernel`.
+        ``M_o x_V - G x_F = -(rest of eq. 48)``. Compiled (control.hpp).
         """
         q, dq, theta, dtheta = _checked_state(self.nv, q, dq, theta, dtheta)
-        J = self._jacobians(q)
-        oMc = self.object_pose()
-        p_a = self.data.oMf[self.fids[0]].translation
-        M = pin.crba(self.model, self.data, q)
-        nv = self.nv
-        qs, F, Vc, tau_e = np.empty((4, nv)), np.empty((2, 12)), np.empty((3, 6)), np.empty((2, nv))
-        try:
-            ok = _estimate_kernel(*self._packed, M, J, q, dq, theta, dtheta, self.K, oMc, p_a, self._r_obj,
-                                  self._mass, self._Ic, self._com, self.gravity, self._C, qs, F, Vc, tau_e)
-        except np.linalg.LinAlgError as exc:  # the inputs are finite: a singular matrix
-            raise SingularConfiguration(f"the closed-chain estimator's matrix is singular ({exc}): the hands' "
-                                        f"Jacobians or the object's inertia are degenerate") from None
-        if not ok:
-            raise NumericalError("the closed-chain estimator met a non-finite value (the state is far outside "
-                                 "the model's range)")
+        est = self._estimate_arrays()
+        status = self._kernel.estimate(q, dq, theta, dtheta, *est)  # control.hpp
+        if status:
+            _raise_status(status, "the closed-chain estimator")
+        qs, F, Vc, oMc, tau_e = est
         return Estimate(qs, F, Vc, oMc, tau_e)
 
 
@@ -501,24 +323,19 @@ class FeedbackLinearization:
         """The continuous law at one state: ``(tau, estimate, commanded snap, theta'')``.
 
         ``qd`` (5, nv): desired ``q_d .. q_d''''``; ``Fd`` (3, 12): desired ``F .. F''``.
-        Compiled: :func:`_law_kernel`.
+        Compiled (control.hpp), with the estimate in the same call.
         """
         c, nv = self.chain, self.chain.nv
         qd = check_array("qd", qd, (5, nv))
         Fd = check_array("Fd", Fd, (3, 12))
-        est = c.estimate(q, dq, theta, dtheta)
-        J = np.vstack([pin.getFrameJacobian(c.model, c.data, f, pin.LOCAL_WORLD_ALIGNED) for f in c.fids])
+        q, dq, theta, dtheta = _checked_state(nv, q, dq, theta, dtheta)
+        est = c._estimate_arrays()
         tau, d4q, theta_dd = np.empty(nv), np.empty(nv), np.empty(nv)
-        try:
-            ok = _law_kernel(*c._packed, J, est.qs, est.F, est.Vc, est.oMc, c._r_obj, c._mass, c._Ic, c._com,
-                             c.gravity, c._C, qd, Fd, self._gains, self._kforce, c.K, c.B, est.tau_e[0], tau, d4q,
-                             theta_dd)
-        except np.linalg.LinAlgError as exc:  # the inputs are finite: a singular matrix
-            raise SingularConfiguration(f"the closed chain's snap projection is singular ({exc}): the hands' "
-                                        f"Jacobians are degenerate") from None
-        if not ok:
-            raise NumericalError("the feedback-linearization law met a non-finite value")
-        return tau, est, d4q, theta_dd
+        status = c._kernel.law(q, dq, theta, dtheta, *est, qd, Fd, self._gains, self._kforce, tau, d4q,
+                               theta_dd)  # control.hpp
+        if status:
+            _raise_status(status, "the feedback-linearization law")
+        return tau, Estimate(*est), d4q, theta_dd
 
 
 class ComputedTorque:

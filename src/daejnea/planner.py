@@ -16,55 +16,24 @@ motor side ``tau = B theta'' + tau_e`` (eq. 45).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-from numba import njit
 
+from daejnea import _kernels as kn
 from daejnea.closed_chain import IK_METHODS, ClosedChainIK, Grasp
 from daejnea.elastic import ejnea
 from daejnea.errors import DaejneaError, ParameterError, ShapeError, check_array
-from daejnea.payload import LoadDistribution, _motion_forces_kernel, _packed_wrenches
-from daejnea.recursion import _arrays, _frame, _rnea_kernel
-from daejnea.trajectory import ObjectTrajectory, binomial_table
+from daejnea.payload import LoadDistribution
+from daejnea.trajectory import ObjectTrajectory
 
 __all__ = ["Plan", "DualArmSystem", "PLAN_KEYS", "joint_names"]
 
 PLAN_KEYS = ("t", "joint_names", "q", "F", "tau", "tau_e", "theta", "object_pose", "object_V",
              "stiffness", "motor_inertia")
 """The arrays of a plan file (``Plan.save``), exactly."""
-
-
-_C3 = binomial_table(3)  # C(n, k), n <= 3
-
-
-@njit(cache=True)
-def _sample_kernel(ip, fp, heads, mass, Ic, com, g, r_obj, Winv, identity, squeeze, KB, oMc, Vs, qs, i,
-                   F_out, tau_out, tau_e_out, theta_out):
-    """DA-EJNEA at sample ``i`` (eq. 55) into the plan arrays; False (nothing written) on NaN/inf.
-
-    Object dynamics and load distribution (eqs 48-51, :mod:`daejnea.payload`), the arms
-    loaded by -F_k (eqs 52-54), the RNEA and its two derivatives (eqs 15-43,
-    :mod:`daejnea.recursion`) and the motor side (eqs 14, 27, 44, 45). ``KB`` (2, nv): K, B.
-    """
-    F = _motion_forces_kernel(mass, Ic, com, oMc, Vs, g, r_obj, Winv, identity, squeeze, 2,
-                              _C3)  # (3, 12): F, F', F'' (eqs 48-51)
-    tau_e = np.empty((3, qs.shape[1]))
-    if not _rnea_kernel(ip, fp, qs, _packed_wrenches(heads, F), tau_e):  # tau_e .. tau_e'' (eqs 23, 42, 43)
-        return False
-    nv = qs.shape[1]
-    for n in range(3):
-        for c in range(12):
-            F_out[i, n, c] = F[n, c]
-        for k in range(nv):
-            tau_e_out[i, n, k] = tau_e[n, k]
-            theta_out[i, n, k] = qs[n, k] + tau_e[n, k] / KB[0, k]  # eqs (14), (27), (44)
-    for k in range(nv):
-        tau_out[i, k] = KB[1, k] * theta_out[i, 2, k] + tau_e[0, k]  # eq (45)
-    return True
 
 
 def joint_names(model: pin.Model) -> np.ndarray:
@@ -204,7 +173,10 @@ class DualArmSystem:
         payload = dual_arm.payload
         self._mass = float(payload.mass)
         self._inertia = check_array("payload.inertia", payload.inertia, (3, 3))
-        self._com = np.array(check_array("payload.com", payload.com, (3,)))  # writable: one kernel signature
+        self._com = check_array("payload.com", payload.com, (3,))
+        arr = kn.packed(self.link_model)
+        self._kernels = (arr, *kn.hand_rows(arr, dual_arm.ee_frames, self.grasp.placements))
+        self._heads = np.array([kn.frame(arr, f).head for f in dual_arm.ee_frames])
 
     def initial_object_pose(self) -> np.ndarray:
         """``oMc`` (4, 4) at ``dual_arm.q0`` under the grasp."""
@@ -223,42 +195,52 @@ class DualArmSystem:
         wrenches = {fa: -F[:, :6].copy(), fb: -F[:, 6:].copy()}  # the arms feel -F_k, eqs (52)-(54)
         return ejnea(self.link_model, qs, self.dual_arm.elastic, wrenches), F
 
-    def _kernel_constants(self) -> tuple:
-        """The arguments of :func:`_sample_kernel` that stay fixed over a plan."""
-        arr = _arrays(self.link_model)
-        heads = np.array([_frame(arr, f).head for f in self.dual_arm.ee_frames])
-        Winv = self.load._Winv
-        return (arr.ip, arr.fp, heads, self._mass, np.ascontiguousarray(self._inertia, dtype=float), self._com,
-                np.ascontiguousarray(self.gravity, dtype=float), self.grasp._r_obj,
-                np.eye(12) if Winv is None else np.ascontiguousarray(Winv, dtype=float), Winv is None,
-                float(self.load.squeeze), np.array([self.stiffness, self.motor_inertia]))
-
     def plan(self, trajectory: ObjectTrajectory, times, q_init=None, progress: bool | None = None) -> Plan:
         """Plan the motor torques along ``trajectory`` sampled at ``times`` [s] (strictly increasing).
 
-        Raises :class:`~daejnea.errors.SingularConfiguration` or
-        :class:`~daejnea.errors.UnreachableTrajectory` (with the time and the arm) if the
-        closed-chain IK cannot follow the object. ``progress``: draw a bar on stderr
-        (default: when stderr is a terminal).
+        The samples run in compiled chunks (``plan.hpp``: the IK with its Taylor sub-steps and the
+        DA-EJNEA); a sample the kernel cannot finish (a hand error angle near pi, an unconverged or
+        singular IK step, a non-finite value) is redone by the checked Python path, which either
+        recovers (Pinocchio's projection) or raises. Raises
+        :class:`~daejnea.errors.SingularConfiguration` or :class:`~daejnea.errors.UnreachableTrajectory`
+        (with the time and the arm) if the closed-chain IK cannot follow the object. ``progress``: a bar
+        on stderr when it is a terminal (tqdm's rule; False: none).
         """
-        from daejnea.progress import Progress
+        from tqdm import tqdm
 
-        times = check_array("times", times, (None,))
+        ik = self.ik
+        times, subs, grid, poses, Vss = ik._grid(trajectory, times)
         T, nv = times.size, self.link_model.nv
-        out = {"q": np.empty((T, 5, nv)), "F": np.empty((T, 3, 12)), "tau": np.empty((T, nv)),
-               "tau_e": np.empty((T, 3, nv)), "theta": np.empty((T, 3, nv)),
-               "object_pose": np.empty((T, 4, 4)), "object_V": np.empty((T, 4, 6))}
-        res = np.empty(T)
-        fixed = self._kernel_constants()
-        F_out, tau, tau_e, theta = out["F"], out["tau"], out["tau_e"], out["theta"]
-        with Progress(T, "DA-EJNEA plan", enabled=progress) as bar:
-            for i, _t, oMc, Vs, qs, r, _sig in self.ik._iterate(trajectory, times, q_init, sigma=False):
-                oMc, Vs = np.ascontiguousarray(oMc, dtype=float), np.ascontiguousarray(Vs, dtype=float)
-                if i == 0 or not _sample_kernel(*fixed, oMc, Vs, qs, i, F_out, tau, tau_e, theta):
-                    result, F = self.step(qs, oMc, Vs)  # first sample, or non-finite input: the checked path
-                    F_out[i], tau[i], tau_e[i], theta[i] = F, result.tau, result.tau_e, result.theta
-                out["q"][i], out["object_pose"][i], out["object_V"][i] = qs, oMc, Vs
-                res[i] = r
-                bar.update(1)
-        return Plan(t=times.copy(), joint_names=self.joint_names, stiffness=self.stiffness,
-                    motor_inertia=self.motor_inertia, closure_residual=res, **out)
+        q = check_array("q_init", self.dual_arm.q0 if q_init is None else q_init, (nv,)).copy()
+        qs_prev = np.zeros((5, nv))
+        Q, F, tau = np.empty((T, 5, nv)), np.empty((T, 3, 12)), np.empty((T, nv))
+        tau_e, theta, res, sig = np.empty((T, 3, nv)), np.empty((T, 3, nv)), np.empty(T), np.empty((T, 2))
+        arr, hands, ii = self._kernels
+        prm = np.array((0.0, True, True, 0.1 * ik.closure_tol, ik.closure_tol, ik.max_newton, ik.sigma_min_threshold,
+                        False, False), float)
+        ik_out = np.empty(17)
+        g_of = np.concatenate(([0], np.cumsum(subs[1:])))  # grid index of each sample
+        chunk = max(1, T // 50)
+        i = 0
+        with tqdm(total=T, desc="DA-EJNEA plan", disable=True if progress is False else None, leave=False) as bar:
+            while i < T:
+                stop = min(T, i + chunk)
+                reached, status = kn.plan_samples(
+                    arr.ip, arr.fp, hands, ii, self._heads, self._mass, self._inertia, self._com, self.gravity,
+                    self.load._Winv, float(self.load.squeeze), self.stiffness, self.motor_inertia, prm,
+                    ik.method == "paper", times, subs, poses, Vss, i, stop, q, qs_prev, Q, F, tau, tau_e, theta,
+                    res, sig, ik_out)  # plan.hpp
+                bar.update(reached - i)
+                i = reached
+                if status != 0:  # the checked path for this sample: recovers, or raises the error
+                    g_prev = g_of[i - 1] if i > 0 else 0
+                    q, qs_prev, Q[i], res[i], sig[i], _ = ik._sample(i, q, qs_prev, times, subs, g_prev, grid, poses,
+                                                                     Vss, sigma=False)
+                    result, F[i] = self.step(Q[i], poses[g_of[i]], Vss[g_of[i]])
+                    tau[i], tau_e[i], theta[i] = result.tau, result.tau_e, result.theta
+                    bar.update(1)
+                    i += 1
+        return Plan(t=times.copy(), joint_names=self.joint_names, q=Q, F=F, tau=tau, tau_e=tau_e, theta=theta,
+                    object_pose=poses[g_of], object_V=Vss[g_of], stiffness=self.stiffness,
+                    motor_inertia=self.motor_inertia, closure_residual=res)
+

@@ -30,8 +30,7 @@ from dataclasses import dataclass, field
 from typing import ClassVar
 
 import numpy as np
-from numba import njit
-
+from daejnea import _kernels as kn
 from daejnea.errors import ParameterError, ShapeError, check_array
 from daejnea.geometry import as_homogeneous, skew
 
@@ -80,26 +79,9 @@ def rotation_derivatives(R, omegas) -> np.ndarray:
 
 
 def _rotation_derivatives(R: np.ndarray, omegas: np.ndarray) -> np.ndarray:
-    """:func:`rotation_derivatives` without input validation (hot path, compiled)."""
-    return _rotation_series(np.ascontiguousarray(R, dtype=float), np.ascontiguousarray(omegas, dtype=float),
-                            binomial_table(max(omegas.shape[0], 1)))
-
-
-@njit(cache=True)
-def _rotation_series(R, omegas, binom):
-    """Kernel of :func:`rotation_derivatives`: R^(n+1) = sum_j C(n, j) S(omega^(j)) R^(n-j)."""
-    K = omegas.shape[0]
-    Rs = np.zeros((K + 1, 3, 3))
-    Rs[0] = R
-    for n in range(K):
-        for j in range(n + 1):
-            c = binom[n, j]
-            w = omegas[j]
-            P = Rs[n - j]
-            for col in range(3):  # S(w) P[:, col] = w x P[:, col]
-                Rs[n + 1, 0, col] += c * (w[1] * P[2, col] - w[2] * P[1, col])
-                Rs[n + 1, 1, col] += c * (w[2] * P[0, col] - w[0] * P[2, col])
-                Rs[n + 1, 2, col] += c * (w[0] * P[1, col] - w[1] * P[0, col])
+    """:func:`rotation_derivatives` without input validation (hot path, compiled: payload.hpp)."""
+    Rs = np.empty((omegas.shape[0] + 1, 3, 3))
+    kn.rotation_series(np.ascontiguousarray(R, dtype=float), np.ascontiguousarray(omegas, dtype=float), Rs)
     return Rs
 
 

@@ -3,7 +3,7 @@
 * :func:`plan_scenario`: the DA-EJNEA plan of the scenario's object motion (:mod:`daejnea.planner`),
   with the limits checked.
 * :func:`run_experiment`: the plan, then each controller tracking it in closed loop at ``1/dt`` with a
-  zero-order hold on the elastic closed-chain plant (:mod:`daejnea.plant`):
+  zero-order hold on the elastic closed-chain plant (:mod:`daejnea.sim.plant`):
 
   - ``fl``: feedback linearization on the DA-EJNEA (:class:`~daejnea.control.FeedbackLinearization`);
   - ``ct``: computed torque on the rigid model (:class:`~daejnea.control.ComputedTorque`).
@@ -188,7 +188,7 @@ def _metrics(run_q, run_pose, run_V, run_tau, run_F, plan, n, grasp) -> dict:
 
 def run_experiment(scenario: Scenario, *, progress: bool | None = None) -> ExperimentResult:
     """Plan the scenario's object motion, then run each of its controllers on the elastic closed chain."""
-    from daejnea.plant import ElasticPlant
+    from daejnea.sim.plant import ElasticPlant
 
     planned = plan_scenario(scenario, progress=progress)
     plan, system = planned.plan, planned.system

@@ -44,9 +44,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg.lapack import dgesv as _dgesv
 
-from .errors import (
+from daejnea import _kernels as kn
+from daejnea.errors import (
     DaejneaError,
     FrameNotFound,
     ModelError,
@@ -303,8 +303,14 @@ class ElasticPlant:
         self.model = m
         self.data = m.createData()
         self._zero = np.zeros(nv)
-        self._kkt = np.zeros((nv + 6, nv + 6))
-        self._rhs = np.zeros(nv + 6)
+        # the compiled dynamics (plant.hpp) on the packed model with the object (and B as armature, rigid)
+        arr = kn.packed(m)
+        if self.closed:
+            frames, ii = kn.hand_rows(arr, (self.ee_frames[1], "object_b_ee"))
+        else:
+            frames, ii = np.zeros((2, kn.H_N)), np.zeros((2, 1 + arr.nj), np.int64)
+        K = np.zeros(nv) if self.K is None else self.K
+        self._kernel = kn.Plant(arr.ip, arr.fp, frames, ii, self.closed, self.rigid, self.baumgarte_omega, K, self.B)
 
     # ------------------------------------------------------------ constructors
 
@@ -322,7 +328,7 @@ class ElasticPlant:
         ``grasp``: a :class:`daejnea.closed_chain.Grasp` (the planner's); default the arm's own
         (:meth:`Grasp.of`). ``gravity`` defaults to the arm's.
         """
-        from .closed_chain import Grasp
+        from daejnea.closed_chain import Grasp
 
         model = arm.model
         a_name, b_name = arm.ee_frames
@@ -409,7 +415,7 @@ class ElasticPlant:
         """Link acceleration ``q''`` and (closed chain) loop multiplier ``F_b`` (6,).
 
         ``tau_link`` is ``tau_e = K (theta - q)`` in elastic mode, ``tau`` in rigid mode.
-        Open chain: ``q'' = aba(q, q', tau_link)``. Closed chain, the KKT system
+        Open chain: ``M q'' = tau_link - n(q, q')``. Closed chain, the KKT system
 
             [ M    J_c^T ] [ q'' ]   [ tau_link - n(q, q')                  ]
             [ J_c  0     ] [ F_b ] = [ -drift - 2 w J_c q' - w^2 e          ]
@@ -417,28 +423,20 @@ class ElasticPlant:
         (``w`` = ``baumgarte_omega``): the link equation is eq. (24)/(26) with the
         object inside ``M`` and ``n``, and ``F_b`` is the wrench hand b applies on the
         object (base axes, at the target of ``b_ee`` on the object, which coincides
-        with the origin of ``b_ee`` up to the closure error).
+        with the origin of ``b_ee`` up to the closure error). Compiled (plant.hpp).
         """
-        m, d = self.model, self.data
-        if not self.closed:
-            return pin.aba(m, d, q, dq, tau_link), None
         nv = self.nv
-        A, rhs = self._kkt, self._rhs
-        A[:nv, :nv] = pin.crba(m, d, q)  # includes the armature (rigid mode)
-        rhs[:nv] = tau_link - pin.nonLinearEffects(m, d, q, dq)
-        Jc, drift, e, de = self._closure_terms(q, dq)
-        self._last_closure = (e, de)
-        A[:nv, nv:] = Jc.T
-        A[nv:, :nv] = Jc
-        w = self.baumgarte_omega
-        rhs[nv:] = -drift - 2.0 * w * de - (w * w) * e
-        sol, info = _dgesv(A, rhs)[2:]  # LU with partial pivoting (LAPACK, less overhead than np.linalg)
-        if info != 0:
+        ddq, Fb, e, de = np.empty(nv), np.empty(6), np.empty(6), np.empty(6)
+        q, dq, tau_link = (np.ascontiguousarray(a, dtype=float) for a in (q, dq, tau_link))
+        if not self._kernel.link_acceleration(q, dq, tau_link, ddq, Fb, e, de):
+            what = "closed-chain KKT matrix" if self.closed else "mass matrix"
             raise SingularConfiguration(
-                f"closed-chain KKT matrix is singular at q={q} (LAPACK dgesv info={info}): the closure "
-                "Jacobian has lost rank (a hand at a singular configuration?)"
-            )
-        return sol[:nv], sol[nv:]
+                f"the {what} is singular or the dynamics are not finite at q = {q}: the closure Jacobian has lost "
+                "rank (a hand at a singular configuration?) or the state is far outside the model's range")
+        if not self.closed:
+            return ddq, None
+        self._last_closure = (e, de)
+        return ddq, Fb
 
     def tau_link(self, q, theta, tau):
         """Torque reaching the links: ``K (theta - q)`` (eq. 14) elastic, ``tau`` rigid."""
@@ -554,38 +552,20 @@ class ElasticPlant:
 
     # ------------------------------------------------------------ simulation
 
-    def _derivative(self, t, x, tau, tau_of_t):
-        """Time derivative of the state vector ``x = [q, q', theta, theta']`` (rigid: ``[q, q']``)."""
-        nv = self.nv
-        if tau_of_t is not None:
-            tau = tau_of_t(t)
-        q, v = x[:nv], x[nv:2 * nv]
+    def _derivative(self, x, tau):
+        """Time derivative of the state vector ``x = [q, q', theta, theta']`` (rigid: ``[q, q']``), compiled."""
         dx = np.empty_like(x)
-        dx[:nv] = v
-        if self.rigid:
-            dx[nv:] = self.link_acceleration(q, v, tau)[0]
-            return dx
-        th = x[2 * nv:3 * nv]
-        tau_e = self.K * (th - q)  # eq. (14)
-        dx[nv:2 * nv] = self.link_acceleration(q, v, tau_e)[0]  # link side of eq. (26)
-        dx[2 * nv:3 * nv] = x[3 * nv:]
-        dx[3 * nv:] = (tau - tau_e) / self.B  # motor side of eq. (26)
+        if not self._kernel.derivative(np.ascontiguousarray(x), np.ascontiguousarray(tau, dtype=float), dx):
+            raise SingularConfiguration("the plant's dynamics are singular or not finite at this state")
         return dx
 
     def _sample(self, x, tau, with_d3q):
-        """Diagnostics at a sample: ddq, d3q, F, object pose, closure errors, and dx (the state
-        derivative, i.e. the first RK4 stage of the next step)."""
+        """Diagnostics at a sample: ddq, d3q, F, object pose, closure errors."""
         nv = self.nv
         q, v = x[:nv], x[nv:2 * nv]
         tl = tau if self.rigid else self.K * (x[2 * nv:3 * nv] - q)
         ddq, Fb = self.link_acceleration(q, v, tl)
         closure = self._last_closure if self.closed else None  # (e, e') at (q, v)
-        dx = np.empty_like(x)
-        dx[:nv] = v
-        dx[nv:2 * nv] = ddq
-        if not self.rigid:
-            dx[2 * nv:3 * nv] = x[3 * nv:]
-            dx[3 * nv:] = (tau - tl) / self.B  # eq. (26)
         d3q = None
         if with_d3q:
             dth = x[3 * nv:]
@@ -599,7 +579,7 @@ class ElasticPlant:
                 ap = acc(q + eps * v, v + eps * ddq, K * (th + eps * dth - q - eps * v))[0]
                 am = acc(q - eps * v, v - eps * ddq, K * (th - eps * dth - q + eps * v))[0]
                 d3q = (ap - am) / (2.0 * eps)
-        out = {"ddq": ddq, "d3q": d3q, "dx": dx}
+        out = {"ddq": ddq, "d3q": d3q}
         if self.closed:
             out["F"] = self.object_wrenches(q, v, ddq, Fb)
             out["pose"] = self.data.oMf[self._f_obj].homogeneous.copy()  # updated by object_wrenches
@@ -628,22 +608,25 @@ class ElasticPlant:
         """Integrate from ``(q0, dq0, theta0, dtheta0)`` for ``duration`` [s], sampling every ``dt``.
 
         Exactly one of ``controller(t, q, dq, theta, dtheta) -> tau`` (sampled at
-        each ``t[k]``, held over the period) and ``tau_of_t(t) -> tau`` (evaluated at
-        every RK4 stage) gives the motor torque [N m]. Defaults: ``dq0 = 0``,
-        ``theta0 = q0`` (springs unloaded), ``dtheta0 = dq0``; theta is ignored in
+        each ``t[k]``, held over the period: :func:`~daejnea.sim.integrator.zero_order_hold`) and
+        ``tau_of_t(t) -> tau`` (evaluated at every RK4 stage) gives the motor torque [N m]. Defaults:
+        ``dq0 = 0``, ``theta0 = q0`` (springs unloaded), ``dtheta0 = dq0``; theta is ignored in
         rigid mode. ``substeps`` defaults to :meth:`default_substeps` at ``q0``.
         A closed-chain initial state must close the loop within ``closure_tol``
         (use :meth:`project_configuration` / :meth:`project_velocity`).
         ``diagnostics=False`` skips the per-sample ddq, F, pose and closure logs
         (ddq is then NaN, the others None) to save time; ``jerk=True`` adds d3q
-        (elastic mode).
-        Cost of the paper's closed chain, 2 s at 1 kHz, 2 sub-steps (16000 dynamics
-        evaluations, ~40 us each): ~0.9 s of wall time with diagnostics, ~0.6 s without.
-        ``progress``: draw a progress bar on stderr (a string is its label).
+        (elastic mode). With a controller, each period is one compiled call (plant.hpp: RK4 with the
+        torque held). ``progress``: a progress bar on stderr when it is a terminal (a string is its
+        label; False: none).
         ``stop_on_divergence``: instead of raising when the state blows up (non-finite,
         or a component beyond ``divergence_limit``), return the samples before it, with
         ``diverged_at`` set to the time [s] (an unstable controller is a result, not an error).
         """
+        from tqdm import tqdm
+
+        from daejnea.sim.integrator import rk4_step, zero_order_hold
+
         nv, nq = self.nv, self.model.nq
         if (controller is None) == (tau_of_t is None):
             raise ParameterError("give exactly one of controller= and tau_of_t=")
@@ -686,66 +669,47 @@ class ElasticPlant:
         DE = np.empty((T, 6)) if logs_closed else None
 
         x = np.concatenate([q0, dq0]) if self.rigid else np.concatenate([q0, dq0, theta0, dtheta0])
-        f = self._derivative
-        bar = None
-        if progress:
-            from .progress import Progress
 
-            bar = Progress(n_steps, progress if isinstance(progress, str) else "simulate")
-        start = time.perf_counter()
-        tau = None
-        diverged_at = None
-        for k in range(T):
+        def state():
             q, v = x[:nv], x[nv:2 * nv]
-            Q[k], DQ[k] = q, v
-            if self.rigid:
-                TH[k], DTH[k] = q, v
-            else:
-                TH[k], DTH[k] = x[2 * nv:3 * nv], x[3 * nv:]
-            tk = t[k]
-            if tau_of_t is not None:
-                tau = check_array("tau_of_t(t)", tau_of_t(tk), (nv,))
-            elif k < n_steps:
-                tau = controller(tk, Q[k].copy(), DQ[k].copy(), TH[k].copy(), DTH[k].copy())
-                if stop_on_divergence and not np.all(np.isfinite(tau)):
-                    diverged_at, k = float(tk), k - 1  # keep the samples before this one
-                    break
-                tau = check_array("controller output", tau, (nv,))
+            return (q, v, q, v) if self.rigid else (q, v, x[2 * nv:3 * nv], x[3 * nv:])
+
+        def record(k, tk, xs, tau):
+            Q[k], DQ[k], TH[k], DTH[k] = xs
             TAU[k] = tau
-            dx0 = None
             if diagnostics:
                 s = self._sample(x, tau, with_d3q)
-                dx0 = s["dx"]
                 DDQ[k] = s["ddq"]
                 if with_d3q:
                     D3Q[k] = s["d3q"]
                 if logs_closed:
                     F[k], POSE[k], E[k], DE[k] = s["F"], s["pose"], s["e"], s["de"]
-            if k == n_steps:
-                break
-            held = None if tau_of_t is not None else tau
-            for i in range(substeps):  # classical RK4
-                ts = tk + i * h
-                k1 = dx0 if (i == 0 and dx0 is not None) else f(ts, x, held, tau_of_t)
-                k2 = f(ts + 0.5 * h, x + (0.5 * h) * k1, held, tau_of_t)
-                k3 = f(ts + 0.5 * h, x + (0.5 * h) * k2, held, tau_of_t)
-                k4 = f(ts + h, x + h * k3, held, tau_of_t)
-                x = x + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-            if stop_on_divergence and not (np.all(np.isfinite(x)) and np.abs(x).max() < divergence_limit):
-                diverged_at = float(t[k + 1])
-                break
-            if not np.all(np.isfinite(x)):
-                raise DaejneaError(
-                    f"simulation diverged at t = {t[k + 1]:.4f} s (substeps={substeps}, h={h:.3g} s); "
-                    "increase substeps"
-                )
-            if bar is not None:
-                bar.update(1)
+
+        def bounded():
+            return bool(np.all(np.isfinite(x)) and np.abs(x).max() < divergence_limit)
+
+        if tau_of_t is not None:
+            def torque(tk, *_):
+                return check_array("tau_of_t(t)", tau_of_t(tk), (nv,))
+
+            def advance(tau, tk):
+                for i in range(substeps):  # classical RK4, the torque evaluated at every stage
+                    x[:] = rk4_step(lambda ts, y: self._derivative(y, tau_of_t(ts)), tk + i * h, x, h)
+                return bounded()
+        else:
+            torque = controller
+
+            def advance(tau, tk):
+                ok = self._kernel.period(x, np.ascontiguousarray(tau, dtype=float), dt, substeps)  # plant.hpp
+                return ok and bounded()
+
+        label = progress if isinstance(progress, str) else "simulate"
+        start = time.perf_counter()
+        with tqdm(total=n_steps, desc=label, disable=True if progress is False else None, leave=False) as bar:
+            n, diverged_at = zero_order_hold(n_steps, dt, state=state, controller=torque, advance=advance,
+                                             record=record, nv=nv, stop_on_divergence=stop_on_divergence, bar=bar)
         wall = time.perf_counter() - start
-        if bar is not None:
-            bar.close()
         if diverged_at is not None:  # keep the samples before the blow-up
-            n = k + 1
             t, Q, DQ, TH, DTH, TAU, DDQ = (a[:n] for a in (t, Q, DQ, TH, DTH, TAU, DDQ))
             D3Q, F, POSE, E, DE = (None if a is None else a[:n] for a in (D3Q, F, POSE, E, DE))
         return SimulationResult(t=t, q=Q, dq=DQ, theta=TH, dtheta=DTH, tau=TAU, ddq=DDQ, d3q=D3Q, F=F,

@@ -1,0 +1,195 @@
+"""The compiled kernel layer: C++ (``_core``, built when the package is installed) and its packed model.
+
+The C++ sources beside this file hold the spatial algebra once (``spatial.hpp``: cross products, the
+spatial inertia, the joint transform, the packed model; ``linalg.hpp``: Cholesky, LU, small symmetric
+eigenvalues), the recursion (``recursion.hpp``), world kinematics and the CRBA (``kinematics.hpp``), the
+closed-chain IK (``ik.hpp``), the object and the load distribution (``payload.hpp``), planning
+(``plan.hpp``), feedback linearization (``control.hpp``) and the plant (``plant.hpp``).
+
+The Python modules above call the functions re-exported here, on the model packed by :func:`packed`: an
+int row ``[parent, velocity index, revolute]`` and a float row (axis, placement, motion subspaces, mass,
+first and second moments, armature) per joint, row 0 holding ``-gravity``. Packed models are cached, by
+identity, in a bounded least-recently-used table (a cache entry keeps its model alive, so an id is never
+reused while cached); modify a model in place after a call and :func:`clear_cache` forgets it.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from daejnea._kernels._core import (
+    H_N,
+    NF,
+    Controller,
+    Plant,
+    crba,
+    forces,
+    frame_motion,
+    grasp_series,
+    hand_velocities,
+    ik_step,
+    lever_arm_series,
+    log6,
+    motion_forces,
+    plan_samples,
+    rnea,
+    rnea_batch,
+    rotation_series,
+    wrench,
+)
+from daejnea.errors import FrameNotFound, UnsupportedJoint
+
+__all__ = [
+    "CACHE_SIZE", "H_N", "NF", "SUPPORTED_JOINTS", "Controller", "PackedFrame", "PackedModel", "Plant",
+    "clear_cache", "crba", "forces", "frame", "frame_motion", "grasp_series", "hand_rows", "hand_velocities",
+    "ik_step", "lever_arm_series", "log6", "motion_forces", "packed", "plan_samples", "rnea", "rnea_batch",
+    "rotation_series", "wrench",
+]
+
+_REVOLUTE = {"JointModelRX": (1, 0, 0), "JointModelRY": (0, 1, 0), "JointModelRZ": (0, 0, 1)}
+_PRISMATIC = {"JointModelPX": (1, 0, 0), "JointModelPY": (0, 1, 0), "JointModelPZ": (0, 0, 1)}
+#: The Pinocchio joint types the kernels handle (every 1-DoF joint with nq = nv = 1).
+SUPPORTED_JOINTS = (
+    "JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
+    "JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned",
+)
+# float-row layout (spatial.hpp)
+_AX, _R0, _P0, _S, _SP, _M, _MC, _IO, _ARM = 0, 3, 12, 15, 21, 27, 28, 31, 37
+# per-hand row (ik.hpp): placement in its joint (12), cMk row-major (16), r_k^c (3)
+_H_FF, _H_CMK, _H_R = 0, 12, 28
+#: Packed models kept (least recently used dropped first).
+CACHE_SIZE = 64
+
+
+@dataclass(frozen=True, eq=False)
+class PackedFrame:
+    """A frame for the kernels: its parent ``joint``, ``chain`` ([joint, supporting joints base to tip]),
+    ``ff`` (12,) its placement in the joint (rotation row-major, translation), ``head`` (6,) the first row of
+    a packed wrench at it, ``flags`` (nj,) uint8: 1 for the joints that move it."""
+
+    joint: int
+    chain: np.ndarray
+    ff: np.ndarray
+    head: np.ndarray
+    flags: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class PackedModel:
+    """A Pinocchio model flattened for the kernels (row 0 is the universe)."""
+
+    model: pin.Model          # kept alive so that the cache key (its id) is never reused
+    ip: np.ndarray            # (nj, 3) int64
+    fp: np.ndarray            # (nj, NF) float64
+    nv: int
+    frames: dict = field(default_factory=dict)  # frame name -> PackedFrame
+
+    @property
+    def nj(self) -> int:
+        return self.ip.shape[0]
+
+
+_CACHE: OrderedDict[int, PackedModel] = OrderedDict()
+
+
+def clear_cache() -> None:
+    """Forget the packed models (call after modifying a Pinocchio model in place)."""
+    _CACHE.clear()
+
+
+def packed(model: pin.Model) -> PackedModel:
+    """The packed form of ``model`` (cached). Raises :class:`~daejnea.errors.UnsupportedJoint`."""
+    arr = _CACHE.get(id(model))
+    if arr is not None and arr.model is model:
+        _CACHE.move_to_end(id(model))
+        return arr
+    if not isinstance(model, pin.Model):
+        raise TypeError(f"expected a pinocchio.Model, got {type(model).__name__}")
+    nj = model.njoints
+    ip = np.zeros((nj, 3), np.int64)
+    fp = np.zeros((nj, NF))
+    fp[0, 0:6] = -np.asarray(model.gravity.vector, float)  # a0 = -g
+    armature = np.array(model.armature, float)
+    for i in range(1, nj):
+        jm = model.joints[i]
+        kind = jm.shortname()
+        if kind in _REVOLUTE or kind == "JointModelRevoluteUnaligned":
+            revolute = True
+            a = np.array(_REVOLUTE[kind], float) if kind in _REVOLUTE else np.array(jm.extract().axis)
+        elif kind in _PRISMATIC or kind == "JointModelPrismaticUnaligned":
+            revolute = False
+            a = np.array(_PRISMATIC[kind], float) if kind in _PRISMATIC else np.array(jm.extract().axis)
+        else:
+            raise UnsupportedJoint(model.names[i], kind, SUPPORTED_JOINTS)
+        a = a / np.linalg.norm(a)
+        ip[i] = (model.parents[i], jm.idx_v, int(revolute))
+        M = model.jointPlacements[i]
+        fp[i, _AX:_AX + 3] = a
+        fp[i, _R0:_R0 + 9] = np.asarray(M.rotation).reshape(-1)
+        fp[i, _P0:_P0 + 3] = M.translation
+        if revolute:
+            fp[i, _S + 3:_S + 6] = a
+            fp[i, _SP + 3:_SP + 6] = M.rotation @ a
+            fp[i, _SP:_SP + 3] = np.cross(M.translation, M.rotation @ a)
+        else:
+            fp[i, _S:_S + 3] = a
+            fp[i, _SP:_SP + 3] = M.rotation @ a
+        I6 = model.inertias[i].matrix()  # [[m 1, -m [c]x], [m [c]x, I_o]]
+        fp[i, _M] = I6[0, 0]
+        fp[i, _MC:_MC + 3] = (I6[5, 1], I6[3, 2], I6[4, 0])
+        fp[i, _IO:_IO + 6] = (I6[3, 3], I6[3, 4], I6[3, 5], I6[4, 4], I6[4, 5], I6[5, 5])
+        fp[i, _ARM] = armature[jm.idx_v]
+    ip.setflags(write=False)
+    fp.setflags(write=False)
+    arr = PackedModel(model, ip, fp, model.nv)
+    _CACHE[id(model)] = arr
+    while len(_CACHE) > CACHE_SIZE:
+        _CACHE.popitem(last=False)
+    return arr
+
+
+def frame(arr: PackedModel, name: str) -> PackedFrame:
+    """Parent joint, supporting chain and placement of a frame (cached on the packed model)."""
+    hit = arr.frames.get(name) if isinstance(name, str) else None
+    if hit is not None:
+        return hit
+    model = arr.model
+    if not isinstance(name, str) or not model.existFrame(name):
+        raise FrameNotFound(str(name), [f.name for f in model.frames])
+    fr = model.frames[model.getFrameId(name)]
+    j = int(fr.parentJoint)
+    chain = np.array([j] + list(model.supports[j])[1:], np.int64)
+    ff = np.concatenate((np.asarray(fr.placement.rotation).reshape(-1), fr.placement.translation))
+    flags = np.zeros(arr.nj, np.uint8)
+    flags[chain[1:]] = 1
+    hit = PackedFrame(j, chain, ff, np.array([*ff[9:], j, 0.0, 0.0]), flags)
+    arr.frames[name] = hit
+    return hit
+
+
+def hand_rows(arr: PackedModel, frames, placements=None) -> tuple[np.ndarray, np.ndarray]:
+    """``(hands (2, H_N), ii (2, 1 + nj))`` of two frames for the closed-chain kernels.
+
+    hands: per frame its placement in its joint, then (with ``placements = (aMo, bMo)``, the object in
+    each hand's frame) ``cMk = kMo^-1`` and ``r_k`` in object axes (hand origin to object origin); ii: per
+    frame its joint, then 1 for the joints that move it.
+    """
+    hands = np.zeros((2, H_N))
+    ii = np.zeros((2, 1 + arr.nj), np.int64)
+    for e, name in enumerate(frames):
+        fr = frame(arr, name)
+        hands[e, _H_FF:_H_FF + 12] = fr.ff
+        if placements is not None:
+            kMo = np.asarray(placements[e], float)
+            R, p = kMo[:3, :3], kMo[:3, 3]
+            oMk = np.eye(4)
+            oMk[:3, :3], oMk[:3, 3] = R.T, -R.T @ p
+            hands[e, _H_CMK:_H_CMK + 16] = oMk.reshape(-1)
+            hands[e, _H_R:_H_R + 3] = R.T @ p
+        ii[e, 0] = fr.joint
+        ii[e, 1:] = fr.flags
+    return hands, ii

@@ -1,0 +1,226 @@
+// Python bindings of the kernel layer (nanobind): daejnea._kernels._core.
+//
+// Every function takes NumPy arrays of float64 (int64 for the packed model's int rows and index arrays),
+// C-contiguous; outputs are written into arrays the caller allocates (no conversion: a wrong array is a
+// TypeError, never a silent copy). Shapes are checked by the Python layer above, which also turns a
+// `false` or a status into the library's exceptions.
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/pair.h>
+
+#include <stdexcept>
+
+#include "control.hpp"
+#include "ik.hpp"
+#include "kinematics.hpp"
+#include "payload.hpp"
+#include "plan.hpp"
+#include "plant.hpp"
+#include "recursion.hpp"
+
+namespace nb = nanobind;
+using namespace nb::literals;
+
+using In = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
+using Out = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
+using Ints = nb::ndarray<const int64_t, nb::c_contig, nb::device::cpu>;
+
+namespace {
+
+dk::Model model_of(const Ints& ip, const In& fp) {
+  if (ip.ndim() != 2 || ip.shape(1) != 3 || fp.ndim() != 2 || fp.shape(1) != dk::NF || fp.shape(0) != ip.shape(0))
+    throw std::invalid_argument("packed model: ip must be (nj, 3) int64 and fp (nj, 38) float64");
+  dk::Model m;
+  m.nj = static_cast<int>(ip.shape(0));
+  m.ip = ip.data();
+  m.fp = fp.data();
+  int nv = 0;
+  for (int i = 1; i < m.nj; ++i) nv = std::max(nv, m.vidx(i) + 1);
+  m.nv = nv;
+  return m;
+}
+
+dk::PayloadModel payload_of(double mass, const In& Ic, const In& com, const In& g) {
+  return dk::PayloadModel{mass, Ic.data(), com.data(), g.data()};
+}
+
+dk::IkParams ik_params(const In& prm) {
+  const double* p = prm.data();
+  return dk::IkParams{p[0], p[1] != 0.0, p[2] != 0.0, p[3], p[4], static_cast<int>(p[5]), p[6], p[7] != 0.0,
+                      p[8] != 0.0};
+}
+
+const double* optional(const nb::object& a) {
+  if (a.is_none()) return nullptr;
+  return nb::cast<In>(a).data();
+}
+
+// The feedback-linearization controller of one closed chain (model, hands, payload and gains fixed).
+struct Controller {
+  Ints ip, ii;
+  In fp, hands, heads, aMo, Ic, com, g, K, B;
+  double mass;
+  dk::Model mdl;
+  dk::ChainController ctl;
+  std::vector<double> M;
+  Controller(Ints ip_, In fp_, In hands_, Ints ii_, In heads_, In aMo_, double mass_, In Ic_, In com_, In g_, In K_,
+             In B_)
+      : ip(ip_), ii(ii_), fp(fp_), hands(hands_), heads(heads_), aMo(aMo_), Ic(Ic_), com(com_), g(g_), K(K_), B(B_),
+        mass(mass_), mdl(model_of(ip, fp)),
+        ctl(mdl, hands.data(), ii.data(), heads.data(), aMo.data(), payload_of(mass, Ic, com, g), K.data()) {}
+
+  // the estimate (eqs 57-58) into est_*. Returns the status (0 ok, 1 non-finite, 2 singular).
+  int estimate(In q, In dq, In theta, In dtheta, Out est_qs, Out est_F, Out est_Vc, Out est_oMc, Out est_tau_e) {
+    dk::Estimate est{est_qs.data(), est_F.data(), est_Vc.data(), est_oMc.data(), est_tau_e.data()};
+    int status = 0;
+    ctl.estimate(q.data(), dq.data(), theta.data(), dtheta.data(), est, M, status);
+    return status;
+  }
+
+  // the estimate, then the law (eq. 56 with gains (4, nv) and kforce (2)): tau, d4q, theta''. The status.
+  int law(In q, In dq, In theta, In dtheta, Out est_qs, Out est_F, Out est_Vc, Out est_oMc, Out est_tau_e, In qd,
+          In Fd, In gains, In kforce, Out tau, Out d4q, Out theta_dd) {
+    dk::Estimate est{est_qs.data(), est_F.data(), est_Vc.data(), est_oMc.data(), est_tau_e.data()};
+    int status = 0;
+    if (!ctl.estimate(q.data(), dq.data(), theta.data(), dtheta.data(), est, M, status)) return status;
+    ctl.law(est, qd.data(), Fd.data(), gains.data(), kforce.data(), B.data(), tau.data(), d4q.data(),
+            theta_dd.data(), status);
+    return status;
+  }
+};
+
+// The plant's dynamics (model, closure frames and parameters fixed).
+struct Plant {
+  Ints ip, ii;
+  In fp, frames, K, B;
+  dk::Model mdl;
+  dk::PlantModel plant;
+  Plant(Ints ip_, In fp_, In frames_, Ints ii_, bool closed, bool rigid, double omega, In K_, In B_)
+      : ip(ip_), ii(ii_), fp(fp_), frames(frames_), K(K_), B(B_), mdl(model_of(ip, fp)),
+        plant(mdl, frames.data(), ii.data(), closed, rigid, omega, K.data(), B.data()) {}
+  bool link_acceleration(In q, In v, In tau_link, Out ddq, Out Fb, Out e, Out de) {
+    return plant.link_acceleration(q.data(), v.data(), tau_link.data(), ddq.data(), Fb.data(), e.data(), de.data());
+  }
+  bool period(Out x, In tau, double dt, int substeps) { return plant.period(x.data(), tau.data(), dt, substeps); }
+  bool derivative(In x, In tau, Out dx) {
+    std::vector<double> tl;
+    return plant.derivative(x.data(), tau.data(), dx.data(), tl);
+  }
+};
+
+}  // namespace
+
+NB_MODULE(_core, m) {
+  m.doc() = "daejnea's compiled kernels (C++): the recursion, the closed chain, the object, planning, control "
+            "and the plant";
+  m.attr("NF") = static_cast<int>(dk::NF);
+  m.attr("H_N") = static_cast<int>(dk::H_N);
+
+  m.def("rnea", [](Ints ip, In fp, In qs, In wf, Out tau) {
+    const dk::Model mdl = model_of(ip, fp);
+    const int K = static_cast<int>(tau.shape(0)) - 1;
+    return dk::rnea(mdl, qs.data(), static_cast<int>(qs.shape(0)), wf.data(), static_cast<int>(wf.shape(0)), K,
+                    tau.data());
+  }, "ip"_a, "fp"_a, "qs"_a, "wf"_a, "tau"_a.noconvert(),
+     "tau^(0..K) (K+1, nv) of the RNEA along qs (K+3, nv), or of J^T W (massless) for qs (K+1, nv); false on NaN/inf");
+
+  m.def("rnea_batch", [](Ints ip, In fp, In qs, In wf, Out tau) {
+    const dk::Model mdl = model_of(ip, fp);
+    const std::size_t T = qs.shape(0), rows = qs.shape(1), nv = qs.shape(2), nw = wf.shape(1);
+    const int K = static_cast<int>(tau.shape(1)) - 1;
+    for (std::size_t t = 0; t < T; ++t)
+      if (!dk::rnea(mdl, qs.data() + t * rows * nv, static_cast<int>(rows), wf.data() + t * nw * (K + 2) * 6,
+                    static_cast<int>(nw), K, tau.data() + t * (K + 1) * nv))
+        return false;
+    return true;
+  }, "ip"_a, "fp"_a, "qs"_a, "wf"_a, "tau"_a.noconvert());
+
+  m.def("frame_motion", [](Ints ip, In fp, Ints chain, In ff, In qs, Out out) {
+    const dk::Model mdl = model_of(ip, fp);
+    return dk::frame_motion(mdl, chain.data(), static_cast<int>(chain.shape(0)), ff.data(), qs.data(),
+                            static_cast<int>(qs.shape(0)), out.data());
+  }, "ip"_a, "fp"_a, "chain"_a, "ff"_a, "qs"_a, "out"_a.noconvert());
+
+  m.def("crba", [](Ints ip, In fp, In q, Out M) {
+    const dk::Model mdl = model_of(ip, fp);
+    std::vector<double> X(12 * mdl.nj);
+    for (int i = 1; i < mdl.nj; ++i) dk::joint_transform(mdl, i, q.data()[mdl.vidx(i)], X.data());
+    dk::crba(mdl, X.data(), M.data());
+  }, "ip"_a, "fp"_a, "q"_a, "M"_a.noconvert(), "The joint-space inertia matrix (with the armature) at q");
+
+  m.def("rotation_series", [](In R, In omegas, Out Rs) {
+    dk::rotation_series(R.data(), omegas.data(), static_cast<int>(omegas.shape(0)), Rs.data());
+  }, "R"_a, "omegas"_a, "Rs"_a.noconvert());
+
+  m.def("lever_arm_series", [](In R, In r_obj, In omegas, Out r) {
+    dk::lever_arm_series(R.data(), r_obj.data(), omegas.data(), static_cast<int>(omegas.shape(0)), r.data());
+  }, "R"_a, "r_obj"_a, "omegas"_a, "r"_a.noconvert());
+
+  m.def("grasp_series", [](In r, Out G) { dk::grasp_series(r.data(), static_cast<int>(r.shape(1)), G.data()); },
+        "r"_a, "G"_a.noconvert());
+
+  m.def("wrench", [](double mass, In Ic, In com, In g, In R, In Vs, Out w) {
+    dk::wrench(payload_of(mass, Ic, com, g), R.data(), Vs.data(), static_cast<int>(w.shape(0)) - 1, w.data());
+  }, "mass"_a, "Ic"_a, "com"_a, "g"_a, "R"_a, "Vs"_a, "w"_a.noconvert());
+
+  m.def("forces", [](In r, In w, nb::object Winv, double squeeze, Out F) {
+    dk::forces(r.data(), w.data(), static_cast<int>(w.shape(0)) - 1, optional(Winv), squeeze, F.data());
+  }, "r"_a, "w"_a, "Winv"_a.none(), "squeeze"_a, "F"_a.noconvert());
+
+  m.def("motion_forces", [](double mass, In Ic, In com, In g, In oMc, In Vs, In r_obj, nb::object Winv,
+                            double squeeze, Out F) {
+    dk::motion_forces(payload_of(mass, Ic, com, g), oMc.data(), Vs.data(), r_obj.data(), optional(Winv), squeeze,
+                      static_cast<int>(F.shape(0)) - 1, F.data());
+  }, "mass"_a, "Ic"_a, "com"_a, "g"_a, "oMc"_a, "Vs"_a, "r_obj"_a, "Winv"_a.none(), "squeeze"_a, "F"_a.noconvert());
+
+  m.def("log6", [](In R, In p, Out out) { return dk::log6(R.data(), p.data(), out.data()); },
+        "R"_a, "p"_a, "out"_a.noconvert(), "log6 of (R, p) [linear, angular]; false if the angle is near pi");
+
+  m.def("hand_velocities", [](In oMc, In hands, In Vs, Out b) {
+    dk::hand_velocities(oMc.data(), hands.data(), Vs.data(), static_cast<int>(Vs.shape(0)), b.data());
+  }, "oMc"_a, "hands"_a, "Vs"_a, "b"_a.noconvert());
+
+  m.def("ik_step", [](Ints ip, In fp, In hands, Ints ii, In oMc, In Vs, Out q, In qs_prev, In prm, Out qs, Out qp,
+                      Out out) {
+    const dk::Model mdl = model_of(ip, fp);
+    dk::ClosedChain cc(mdl, hands.data(), ii.data());
+    dk::ik_step(cc, oMc.data(), Vs.data(), q.data(), qs_prev.data(), ik_params(prm), qs.data(), qp.data(), out.data());
+  }, "ip"_a, "fp"_a, "hands"_a, "ii"_a, "oMc"_a, "Vs"_a, "q"_a.noconvert(), "qs_prev"_a, "prm"_a,
+     "qs"_a.noconvert(), "qp"_a.noconvert(), "out"_a.noconvert());
+
+  m.def("plan_samples", [](Ints ip, In fp, In hands, Ints ii, In heads, double mass, In Ic, In com, In g,
+                           nb::object Winv, double squeeze, In K, In B, In prm, bool paper, In times, Ints subs,
+                           In poses, In Vss, int start, int stop, Out q, Out qs_prev, Out Q, Out F, Out TAU,
+                           Out TAU_E, Out THETA, Out RES, Out SIG, Out ik_out) {
+    const dk::Model mdl = model_of(ip, fp);
+    dk::ClosedChain cc(mdl, hands.data(), ii.data());
+    int status = 0;
+    const int reached = dk::plan_samples(cc, heads.data(), payload_of(mass, Ic, com, g), optional(Winv), squeeze,
+                                         K.data(), B.data(), ik_params(prm), paper, times.data(), subs.data(),
+                                         poses.data(), Vss.data(), start, stop, q.data(), qs_prev.data(), Q.data(),
+                                         F.data(), TAU.data(), TAU_E.data(), THETA.data(), RES.data(), SIG.data(),
+                                         status, ik_out.data());
+    return std::make_pair(reached, status);
+  }, "ip"_a, "fp"_a, "hands"_a, "ii"_a, "heads"_a, "mass"_a, "Ic"_a, "com"_a, "g"_a, "Winv"_a.none(), "squeeze"_a,
+     "K"_a, "B"_a, "prm"_a, "paper"_a, "times"_a, "subs"_a, "poses"_a, "Vss"_a, "start"_a, "stop"_a,
+     "q"_a.noconvert(), "qs_prev"_a.noconvert(), "Q"_a.noconvert(), "F"_a.noconvert(), "TAU"_a.noconvert(),
+     "TAU_E"_a.noconvert(), "THETA"_a.noconvert(), "RES"_a.noconvert(), "SIG"_a.noconvert(), "ik_out"_a.noconvert());
+
+  nb::class_<Controller>(m, "Controller")
+      .def(nb::init<Ints, In, In, Ints, In, In, double, In, In, In, In, In>(), "ip"_a, "fp"_a, "hands"_a, "ii"_a,
+           "heads"_a, "aMo"_a, "mass"_a, "Ic"_a, "com"_a, "g"_a, "K"_a, "B"_a)
+      .def("estimate", &Controller::estimate, "q"_a, "dq"_a, "theta"_a, "dtheta"_a, "est_qs"_a.noconvert(),
+           "est_F"_a.noconvert(), "est_Vc"_a.noconvert(), "est_oMc"_a.noconvert(), "est_tau_e"_a.noconvert())
+      .def("law", &Controller::law, "q"_a, "dq"_a, "theta"_a, "dtheta"_a, "est_qs"_a.noconvert(),
+           "est_F"_a.noconvert(), "est_Vc"_a.noconvert(), "est_oMc"_a.noconvert(), "est_tau_e"_a.noconvert(),
+           "qd"_a, "Fd"_a, "gains"_a, "kforce"_a, "tau"_a.noconvert(), "d4q"_a.noconvert(),
+           "theta_dd"_a.noconvert());
+
+  nb::class_<Plant>(m, "Plant")
+      .def(nb::init<Ints, In, In, Ints, bool, bool, double, In, In>(), "ip"_a, "fp"_a, "frames"_a, "ii"_a,
+           "closed"_a, "rigid"_a, "omega"_a, "K"_a, "B"_a)
+      .def("link_acceleration", &Plant::link_acceleration, "q"_a, "v"_a, "tau_link"_a, "ddq"_a.noconvert(),
+           "Fb"_a.noconvert(), "e"_a.noconvert(), "de"_a.noconvert())
+      .def("derivative", &Plant::derivative, "x"_a, "tau"_a, "dx"_a.noconvert())
+      .def("period", &Plant::period, "x"_a.noconvert(), "tau"_a, "dt"_a, "substeps"_a);
+}

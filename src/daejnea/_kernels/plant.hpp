@@ -1,0 +1,134 @@
+// The elastic (or rigid) closed-chain plant (eq. 26; see daejnea/sim/plant.py): the link acceleration from the
+// joint-space dynamics and, in closed chain, the loop closure at the acceleration level (a KKT system with
+// Baumgarte stabilisation), and the fixed-step RK4 integration of one control period with the torque held.
+#pragma once
+
+#include <cmath>
+#include <vector>
+
+#include "ik.hpp"
+#include "kinematics.hpp"
+#include "linalg.hpp"
+#include "recursion.hpp"
+
+namespace dk {
+
+struct PlantModel {
+  const Model& mdl;      // the plant's model: the object in hand a's body, the armature B in rigid mode
+  ClosedChain chain;     // "hands": frame b_ee and its target on the object (closed chain only)
+  bool closed, rigid;
+  double omega;          // Baumgarte natural frequency [rad/s]
+  const double* K;       // (nv) stiffness (elastic)
+  const double* B;       // (nv) motor inertia (elastic)
+  int nv;
+  std::vector<double> qs, h, M, kkt, rhs, L;
+  PlantModel(const Model& m, const double* frames, const int64_t* ii, bool closed_, bool rigid_, double w,
+             const double* K_, const double* B_)
+      : mdl(m), chain(m, frames, ii), closed(closed_), rigid(rigid_), omega(w), K(K_), B(B_), nv(m.nv),
+        qs(3 * m.nv), h(m.nv), M(static_cast<std::size_t>(m.nv) * m.nv), kkt((m.nv + 6) * (m.nv + 6)),
+        rhs(m.nv + 6), L(static_cast<std::size_t>(m.nv) * m.nv) {}
+
+  // q'' (nv) under the link torque tau_link; closed chain: also F_b (6), the closure error e (6) and its
+  // rate de (6). False if a matrix is singular or a value is not finite.
+  bool link_acceleration(const double* q, const double* v, const double* tau_link, double* ddq, double* Fb,
+                         double* e, double* de) {
+    for (int k = 0; k < nv; ++k) {
+      qs[k] = q[k];
+      qs[nv + k] = v[k];
+      qs[2 * nv + k] = 0.0;
+    }
+    if (!rnea(mdl, qs.data(), 3, nullptr, 0, 0, h.data())) return false;  // n(q, q') with gravity
+    chain.kinematics(q);
+    crba(mdl, chain.X.data(), M.data());  // with the armature (rigid mode)
+    if (!closed) {
+      if (!cholesky(M.data(), nv, L.data())) return false;
+      for (int k = 0; k < nv; ++k) ddq[k] = tau_link[k] - h[k];
+      cholesky_solve(L.data(), nv, ddq, ddq);
+      return all_finite(ddq, nv);
+    }
+    for (int eh = 0; eh < 2; ++eh)
+      for (int r = 0; r < 3; ++r) chain.p_e(eh, 0)[r] = chain.pf[3 * eh + r];
+    chain.jacobian_level(0);
+    chain.advance(qs.data(), 1);
+    chain.jacobian_level(1);
+    const double* J0 = chain.J(0);
+    const double* J1 = chain.J(1);
+    const int n = nv + 6;
+    double drift[6];
+    for (int r = 0; r < 6; ++r) {  // J_c = J_b - J_target; drift = (J_b' - J_target') q'; de = J_c q'
+      double d = 0.0, c = 0.0;
+      for (int k = 0; k < nv; ++k) {
+        const double jc = J0[nv * r + k] - J0[nv * (6 + r) + k];
+        d += (J1[nv * r + k] - J1[nv * (6 + r) + k]) * v[k];
+        c += jc * v[k];
+        kkt[n * (nv + r) + k] = jc;
+        kkt[n * k + nv + r] = jc;
+      }
+      drift[r] = d;
+      de[r] = c;
+    }
+    // e = [p_b - p_t; R_t log3(R_t^T R_b)]
+    const double* Rb = chain.Rf.data();
+    const double* Rt = chain.Rf.data() + 9;
+    double Rrel[9], zero[3] = {0.0, 0.0, 0.0}, lg[6];
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) Rrel[3 * r + c] = Rt[r] * Rb[c] + Rt[3 + r] * Rb[3 + c] + Rt[6 + r] * Rb[6 + c];
+    if (!log6(Rrel, zero, lg)) return false;
+    for (int r = 0; r < 3; ++r) {
+      e[r] = chain.pf[r] - chain.pf[3 + r];
+      e[3 + r] = Rt[3 * r] * lg[3] + Rt[3 * r + 1] * lg[4] + Rt[3 * r + 2] * lg[5];
+    }
+    for (int r = 0; r < nv; ++r)
+      for (int c = 0; c < nv; ++c) kkt[n * r + c] = M[nv * r + c];
+    for (int r = 0; r < 6; ++r)
+      for (int c = 0; c < 6; ++c) kkt[n * (nv + r) + nv + c] = 0.0;
+    for (int k = 0; k < nv; ++k) rhs[k] = tau_link[k] - h[k];
+    const double w = omega;
+    for (int r = 0; r < 6; ++r) rhs[nv + r] = -drift[r] - 2.0 * w * de[r] - w * w * e[r];
+    if (!lu_solve(kkt.data(), n, rhs.data())) return false;
+    for (int k = 0; k < nv; ++k) ddq[k] = rhs[k];
+    for (int r = 0; r < 6; ++r) Fb[r] = rhs[nv + r];
+    return all_finite(rhs.data(), n);
+  }
+
+  int state_size() const { return rigid ? 2 * nv : 4 * nv; }
+
+  // dx = f(x, tau): x = [q, q', theta, theta'] (rigid: [q, q'])
+  bool derivative(const double* x, const double* tau, double* dx, std::vector<double>& tl) {
+    double Fb[6], e[6], de[6];
+    const double* q = x;
+    const double* v = x + nv;
+    for (int k = 0; k < nv; ++k) dx[k] = v[k];
+    if (rigid) return link_acceleration(q, v, tau, dx + nv, Fb, e, de);
+    tl.resize(nv);
+    const double* th = x + 2 * nv;
+    const double* dth = x + 3 * nv;
+    for (int k = 0; k < nv; ++k) tl[k] = K[k] * (th[k] - q[k]);  // eq. (14)
+    if (!link_acceleration(q, v, tl.data(), dx + nv, Fb, e, de)) return false;  // link side of eq. (26)
+    for (int k = 0; k < nv; ++k) {
+      dx[2 * nv + k] = dth[k];
+      dx[3 * nv + k] = (tau[k] - tl[k]) / B[k];  // motor side of eq. (26)
+    }
+    return true;
+  }
+
+  // One control period: `substeps` classical RK4 steps of h = dt / substeps with tau held; x in place.
+  bool period(double* x, const double* tau, double dt, int substeps) {
+    const int n = state_size();
+    const double h = dt / substeps;
+    std::vector<double> k1(n), k2(n), k3(n), k4(n), y(n), tl;
+    for (int s = 0; s < substeps; ++s) {
+      if (!derivative(x, tau, k1.data(), tl)) return false;
+      for (int c = 0; c < n; ++c) y[c] = x[c] + 0.5 * h * k1[c];
+      if (!derivative(y.data(), tau, k2.data(), tl)) return false;
+      for (int c = 0; c < n; ++c) y[c] = x[c] + 0.5 * h * k2[c];
+      if (!derivative(y.data(), tau, k3.data(), tl)) return false;
+      for (int c = 0; c < n; ++c) y[c] = x[c] + h * k3[c];
+      if (!derivative(y.data(), tau, k4.data(), tl)) return false;
+      for (int c = 0; c < n; ++c) x[c] = x[c] + (h / 6.0) * (k1[c] + 2.0 * (k2[c] + k3[c]) + k4[c]);
+    }
+    return all_finite(x, n);
+  }
+};
+
+}  // namespace dk
