@@ -44,64 +44,88 @@ inline void to_parent_force(const double* X, int i, const double* fi, double* fl
   fl[5] += Xi[6] * h0 + Xi[7] * h1 + Xi[8] * h2 + c[2];
 }
 
-// The workspace of one recursion: v, a, f (nj, nr, 6), X (nj, 12), Rw (nj, 9), T, W (nr, 6), Z (2, nr, nr, 3).
+// The workspace of one recursion: v, a, f (nj, nr, 6), X (nj, 12), Rw (nj, 9), T, W (nr, 6), Z (2, nr, nr, 3),
+// in one per-thread buffer (a recursion never runs inside another on the same thread). Nothing is
+// initialised: every entry is written before it is read.
 struct Recursion {
   const Model& mdl;
   int nr;  // rows of the series: K + 1
-  std::vector<double> v, a, f, X, Rw, T, W, Z;
-  Recursion(const Model& m, int rows)
-      : mdl(m), nr(rows), v(static_cast<std::size_t>(m.nj) * rows * 6), a(v.size()), f(v.size()),
-        X(12 * m.nj), Rw(9 * m.nj), T(6 * rows), W(6 * rows), Z(2 * rows * rows * 3) {}
-  double* V(int i, int n) { return v.data() + (static_cast<std::size_t>(i) * nr + n) * 6; }
-  double* A(int i, int n) { return a.data() + (static_cast<std::size_t>(i) * nr + n) * 6; }
-  double* F(int i, int n) { return f.data() + (static_cast<std::size_t>(i) * nr + n) * 6; }
+  double *v, *a, *f, *X, *Rw, *T, *W, *Z;
+  Recursion(const Model& m, int rows) : mdl(m), nr(rows) {
+    const std::size_t n3 = static_cast<std::size_t>(m.nj) * rows * 6;
+    thread_local std::vector<double> buf;
+    const std::size_t need = 3 * n3 + 21 * static_cast<std::size_t>(m.nj) + 12 * rows + 6 * rows * rows;
+    if (buf.size() < need) buf.resize(need);
+    v = buf.data();
+    a = v + n3;
+    f = a + n3;
+    X = f + n3;
+    Rw = X + 12 * m.nj;
+    T = Rw + 9 * m.nj;
+    W = T + 6 * rows;
+    Z = W + 6 * rows;
+  }
+  double* V(int i, int n) { return v + (static_cast<std::size_t>(i) * nr + n) * 6; }
+  double* A(int i, int n) { return a + (static_cast<std::size_t>(i) * nr + n) * 6; }
+  double* F(int i, int n) { return f + (static_cast<std::size_t>(i) * nr + n) * 6; }
 
   // out[i, n] = X_i (D^n T)(t0), D u = u' - q' Sp x u (eqs 15-18, 28-33); T (>= K+1 rows) is overwritten;
   // qd[j] = q_k^(1+j) (stride nv); out is the series of body i (rows of 6)
-  void transport_in(int i, const double* qd, int nv, int K, double* out) {
+  template <int KC>
+  void transport_in(int i, const double* qd, int nv, int Krt, double* out) {
+    const int K = KC >= 0 ? KC : Krt;
     const double* sp = mdl.row(i) + SPA;
-    double* Tm = T.data();
-    double* Wm = W.data();
-    to_child(X.data(), i, Tm, out);
+    double* Tm = T;
+    double* Wm = W;
+    to_child(X, i, Tm, out);
     for (int n = 1; n <= K; ++n) {
       const int m_max = K - n;
       for (int j = 0; j <= m_max; ++j) mcross(sp, Tm + 6 * j, Wm + 6 * j);
       for (int m = 0; m <= m_max; ++m) {  // ascending m: T[m] is read only by rows >= m, via W
+        double cq[MAXB];
+        for (int j = 0; j <= m; ++j) cq[j] = BINOM(m, j) * qd[j * nv];
         for (int c = 0; c < 6; ++c) {
           double acc = Tm[6 * (m + 1) + c];
-          for (int j = 0; j <= m; ++j) acc -= BINOM(m, j) * qd[j * nv] * Wm[6 * (m - j) + c];
+          for (int j = 0; j <= m; ++j) acc -= cq[j] * Wm[6 * (m - j) + c];
           Tm[6 * m + c] = acc;
         }
       }
-      to_child(X.data(), i, Tm, out + 6 * n);
+      to_child(X, i, Tm, out + 6 * n);
     }
   }
 
   // F(lam, n) += X_i^T (D^n f_i)(t0), D f = f' + q' S x* f (eqs 21-22, 38-41); f_i is overwritten
-  void transport_out(int i, int lam, const double* qd, int nv, int K) {
+  template <int KC>
+  void transport_out(int i, int lam, const double* qd, int nv, int Krt) {
+    const int K = KC >= 0 ? KC : Krt;
     const double* s = mdl.row(i) + SB;
-    double* Wm = W.data();
+    double* Wm = W;
     double* fi = F(i, 0);
-    to_parent_force(X.data(), i, fi, F(lam, 0));
+    to_parent_force(X, i, fi, F(lam, 0));
     for (int n = 1; n <= K; ++n) {
       const int m_max = K - n;
       for (int j = 0; j <= m_max; ++j) fcross(s, fi + 6 * j, Wm + 6 * j);
       for (int m = 0; m <= m_max; ++m) {
+        double cq[MAXB];
+        for (int j = 0; j <= m; ++j) cq[j] = BINOM(m, j) * qd[j * nv];
         for (int c = 0; c < 6; ++c) {
           double acc = fi[6 * (m + 1) + c];
-          for (int j = 0; j <= m; ++j) acc += BINOM(m, j) * qd[j * nv] * Wm[6 * (m - j) + c];
+          for (int j = 0; j <= m; ++j) acc += cq[j] * Wm[6 * (m - j) + c];
           fi[6 * m + c] = acc;
         }
       }
-      to_parent_force(X.data(), i, fi, F(lam, n));
+      to_parent_force(X, i, fi, F(lam, n));
     }
   }
 
   // Forward pass over `joints` (topological order; every joint if joints is null): X, v^(0..K), a^(0..K) if
   // with_acc (a_0 = -g), base rotations Rw if with_rw. qs (rows, nv): q, q', ...
-  void forward(const int64_t* joints, int njoints, const double* qs, int K, bool with_acc, bool with_rw) {
+  template <int KC>
+  void forward(const int64_t* joints, int njoints, const double* qs, int Krt, bool with_acc, bool with_rw) {
+    const int K = KC >= 0 ? KC : Krt;
     const int nv = mdl.nv;
     for (int c = 0; c < 9; ++c) Rw[c] = (c % 4 == 0) ? 1.0 : 0.0;
+    for (int c = 0; c < 12; ++c) X[c] = 0.0;  // the universe's row, never a transform
     for (int m = 0; m <= K; ++m)
       for (int c = 0; c < 6; ++c) {
         V(0, m)[c] = 0.0;
@@ -115,29 +139,29 @@ struct Recursion {
       const int i = every ? idx : static_cast<int>(joints[idx]);
       const int lam = mdl.parent(i);
       const int k = mdl.vidx(i);
-      joint_transform(mdl, i, qs[k], X.data());
+      joint_transform(mdl, i, qs[k], X);
       if (with_rw) {
-        const double* Rl = Rw.data() + 9 * lam;
-        const double* Xi = X.data() + 12 * i;
-        double* Ri = Rw.data() + 9 * i;
+        const double* Rl = Rw + 9 * lam;
+        const double* Xi = X + 12 * i;
+        double* Ri = Rw + 9 * i;
         for (int r = 0; r < 3; ++r)
           for (int c = 0; c < 3; ++c)
             Ri[3 * r + c] = Rl[3 * r] * Xi[c] + Rl[3 * r + 1] * Xi[3 + c] + Rl[3 * r + 2] * Xi[6 + c];
       }
       if (K < 0) continue;
       const double* sp = mdl.row(i) + SPA;
-      double* Tm = T.data();
+      double* Tm = T;
       for (int m = 0; m <= K; ++m) {  // u = v_p + Sp q'  (eq. 15)
         const double dq = qs[(1 + m) * nv + k];
         const double* vp = V(lam, m);
         for (int c = 0; c < 6; ++c) Tm[6 * m + c] = vp[c] + sp[c] * dq;
       }
       if (K == 0)
-        to_child(X.data(), i, Tm, V(i, 0));
+        to_child(X, i, Tm, V(i, 0));
       else
-        transport_in(i, qs + nv + k, nv, K, V(i, 0));
+        transport_in<KC>(i, qs + nv + k, nv, K, V(i, 0));
       if (with_acc) {  // w = a_p + Sp q'' - q' Sp x v_p  (eqs 16-17)
-        double* Wm = W.data();
+        double* Wm = W;
         for (int m = 0; m <= K; ++m) mcross(sp, V(lam, m), Wm + 6 * m);
         for (int m = 0; m <= K; ++m) {
           const double ddq = qs[(m + 2) * nv + k];
@@ -151,31 +175,34 @@ struct Recursion {
           for (int c = 0; c < 6; ++c) Tm[6 * m + c] = u[c];
         }
         if (K == 0)
-          to_child(X.data(), i, Tm, A(i, 0));
+          to_child(X, i, Tm, A(i, 0));
         else
-          transport_in(i, qs + nv + k, nv, K, A(i, 0));
+          transport_in<KC>(i, qs + nv + k, nv, K, A(i, 0));
       }
     }
   }
 };
 
-// tau^(0..K) (K+1, nv) of the RNEA along qs; false (tau untouched) if qs or wf holds NaN/inf.
-// Rigid-body mode: qs (K+3, nv). Massless mode, selected by qs (K+1, nv): J^T W (no inertia, gravity or
-// armature, result negated). wf (nw, K+2, 6): row 0 = [frame origin in its body (3), body index, 0, 0],
-// rows 1.. = the base-axes wrench and its derivatives.
-inline bool rnea(const Model& mdl, const double* qs, int rows, const double* wf, int nw, int K, double* tau) {
+// The RNEA and its derivatives (see rnea below). KC >= 0: K known at compile time (the loops over derivative orders unroll); KC = -1: any K.
+template <int KC>
+inline bool rnea_k(const Model& mdl, const double* qs, int rows, const double* wf, int nw, int Krt, double* tau) {
+  const int K = KC >= 0 ? KC : Krt;
   const int nv = mdl.nv, nj = mdl.nj, nr = K + 1;
   const bool massless = rows == nr;
   if (!all_finite(qs, static_cast<std::size_t>(rows) * nv) ||
       !all_finite(wf, static_cast<std::size_t>(nw) * (K + 2) * 6))
     return false;
-  const int Kv = massless ? K - 1 : K;  // the massless recursion needs omega up to order K-1 only
   Recursion rc(mdl, nr);
-  rc.forward(nullptr, 0, qs, Kv, !massless, nw > 0);
+  if (massless)  // the massless recursion needs omega up to order K-1 only
+    rc.forward<-1>(nullptr, 0, qs, K - 1, false, nw > 0);
+  else
+    rc.forward<KC>(nullptr, 0, qs, K, true, nw > 0);
   if (massless) {
-    std::fill(rc.f.begin(), rc.f.end(), 0.0);
+    std::fill(rc.f, rc.f + static_cast<std::size_t>(nj) * nr * 6, 0.0);
   } else {
-    double* Tm = rc.T.data();
+    for (int m = 0; m < nr; ++m)
+      for (int c = 0; c < 6; ++c) rc.F(0, m)[c] = 0.0;  // the universe collects nothing
+    double* Tm = rc.T;
     for (int i = 1; i < nj; ++i) {  // body forces, eqs (19)-(20) and (34)-(37)
       const double* r = mdl.row(i);
       for (int m = 0; m < nr; ++m) {  // f = I a, T = h = I v
@@ -197,13 +224,13 @@ inline bool rnea(const Model& mdl, const double* qs, int rows, const double* wf,
     // external wrenches: base-axes wrench at a frame origin -> body coordinates.
     // (R^T y)' = R^T y' - omega x (R^T y), omega in body axes: with Z[m, n] = d^n (R^T y^(m)),
     // Z[m, n+1] = Z[m+1, n] - sum_j C(n, j) omega^(j) x Z[m, n-j].
-    double* Z = rc.Z.data();
+    double* Z = rc.Z;
     auto z = [&](int m, int n) { return Z + 3 * (m * nr + n); };
     for (int e = 0; e < nw; ++e) {
       const double* we = wf + static_cast<std::size_t>(e) * (K + 2) * 6;
       const int i = static_cast<int>(we[3]);
       const double p[3] = {we[0], we[1], we[2]};
-      const double* Ri = rc.Rw.data() + 9 * i;
+      const double* Ri = rc.Rw + 9 * i;
       for (int half = 0; half < 2; ++half) {  // force, then moment
         const int o = 3 * half;
         for (int m = 0; m < nr; ++m) {
@@ -252,12 +279,26 @@ inline bool rnea(const Model& mdl, const double* qs, int rows, const double* wf,
     const int lam = mdl.parent(i);
     if (lam > 0) {
       if (K == 0)
-        to_parent_force(rc.X.data(), i, rc.F(i, 0), rc.F(lam, 0));
+        to_parent_force(rc.X, i, rc.F(i, 0), rc.F(lam, 0));
       else
-        rc.transport_out(i, lam, qs + nv + k, nv, K);
+        rc.transport_out<KC>(i, lam, qs + nv + k, nv, K);
     }
   }
   return true;
+}
+
+// tau^(0..K) (K+1, nv) of the RNEA along qs; false (tau untouched) if qs or wf holds NaN/inf.
+// Rigid-body mode: qs (K+3, nv). Massless mode, selected by qs (K+1, nv): J^T W (no inertia, gravity or
+// armature, result negated). wf (nw, K+2, 6): row 0 = [frame origin in its body (3), body index, 0, 0],
+// rows 1.. = the base-axes wrench and its derivatives.
+inline bool rnea(const Model& mdl, const double* qs, int rows, const double* wf, int nw, int K, double* tau) {
+  switch (K) {
+    case 0: return rnea_k<0>(mdl, qs, rows, wf, nw, K, tau);
+    case 1: return rnea_k<1>(mdl, qs, rows, wf, nw, K, tau);
+    case 2: return rnea_k<2>(mdl, qs, rows, wf, nw, K, tau);
+    case 3: return rnea_k<3>(mdl, qs, rows, wf, nw, K, tau);
+    default: return rnea_k<-1>(mdl, qs, rows, wf, nw, K, tau);
+  }
 }
 
 // The (K+1, 6) velocity of a frame and its derivatives, base axes, from qs (K+2, nv); false on NaN/inf.
@@ -269,9 +310,9 @@ inline bool frame_motion(const Model& mdl, const int64_t* chain, int nchain, con
   if (!all_finite(qs, static_cast<std::size_t>(rows) * nv)) return false;
   const int K = rows - 2, nr = K + 1;
   Recursion rc(mdl, nr);
-  rc.forward(chain + 1, nchain - 1, qs, K, false, true);
+  rc.forward<-1>(chain + 1, nchain - 1, qs, K, false, true);
   const int fj = static_cast<int>(chain[0]);
-  double* Z = rc.Z.data();
+  double* Z = rc.Z;
   auto z = [&](int h, int n, int m) { return Z + 3 * ((h * nr + n) * nr + m); };
   // body velocity -> frame velocity in frame axes (constant transform): Z[h, 0, m] = (lin, ang)^(m)
   for (int m = 0; m < nr; ++m) {
@@ -299,7 +340,7 @@ inline bool frame_motion(const Model& mdl, const int64_t* chain, int nchain, con
         for (int r = 0; r < 3; ++r) z(h, n + 1, m)[r] = acc[r];
       }
   double Rf[9];  // oRf = oRi iRf
-  const double* Ri = rc.Rw.data() + 9 * fj;
+  const double* Ri = rc.Rw + 9 * fj;
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 3; ++c) Rf[3 * r + c] = Ri[3 * r] * ff[c] + Ri[3 * r + 1] * ff[3 + c] + Ri[3 * r + 2] * ff[6 + c];
   for (int h = 0; h < 2; ++h)
