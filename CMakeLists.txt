@@ -10,9 +10,22 @@ find_package(Python 3.11 REQUIRED COMPONENTS Interpreter Development.Module)
 find_package(nanobind CONFIG REQUIRED)
 
 set(KERNELS src/daejnea/_kernels)
-nanobind_add_module(_core NB_STATIC
-  ${KERNELS}/core.cpp)
-target_compile_features(_core PRIVATE cxx_std_17)
 # IEEE arithmetic (no -ffast-math): the kernels must agree with Pinocchio to round-off.
-target_compile_options(_core PRIVATE -O2 -Wall -Wextra)
+set(KERNEL_FLAGS -O3 -Wall -Wextra)
+
+nanobind_add_module(_core NB_STATIC ${KERNELS}/core.cpp)
+target_compile_features(_core PRIVATE cxx_std_17)
+target_compile_options(_core PRIVATE ${KERNEL_FLAGS})
 install(TARGETS _core LIBRARY DESTINATION daejnea/_kernels)
+
+# On x86-64 a second build of the same source for CPUs with AVX2 and FMA (x86-64-v3), about 15% faster;
+# daejnea._kernels imports it when the CPU has them (DAEJNEA_KERNELS=baseline forces _core).
+include(CheckCXXCompilerFlag)
+check_cxx_compiler_flag(-march=x86-64-v3 HAVE_X86_64_V3)
+if(HAVE_X86_64_V3 AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|amd64")
+  nanobind_add_module(_core_avx2 NB_STATIC ${KERNELS}/core.cpp)
+  target_compile_features(_core_avx2 PRIVATE cxx_std_17)
+  target_compile_options(_core_avx2 PRIVATE ${KERNEL_FLAGS} -march=x86-64-v3)
+  target_compile_definitions(_core_avx2 PRIVATE DAEJNEA_MODULE=_core_avx2)
+  install(TARGETS _core_avx2 LIBRARY DESTINATION daejnea/_kernels)
+endif()

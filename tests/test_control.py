@@ -177,3 +177,63 @@ def test_estimator_and_law_reject_bad_shapes_before_the_compiled_code(paper):
         fl.law(*x, plan.q[0], plan.F[0, :2])
     tau, est, _, _ = fl.law(*x, plan.q[0], plan.F[0])  # and the valid call works
     assert tau.shape == (14,) and np.all(np.isfinite(tau)) and est.qs.shape == (4, 14)
+
+
+def _perturbed_states(plan, rng, samples=(5, 40, 120)):
+    """Measurements near the plan: each of q, q', theta, theta' off by a little."""
+    for k in samples:
+        x = [plan.q[k, 0], plan.q[k, 1], plan.theta[k, 0], plan.theta[k, 1]]
+        yield k, [a + s * rng.standard_normal(a.size) for a, s in zip(x, (1e-3, 1e-2, 1e-3, 1e-2))]
+
+
+@pytest.fixture(scope="module")
+def short_plan(paper):
+    robot, system = paper
+    return system.plan(PaperTrajectory(system.initial_object_pose()), 1e-3 * np.arange(121), progress=False)
+
+
+def test_estimator_schur_complement_matches_the_full_lu(paper, short_plan):
+    """The estimator's two linear systems by their Schur complement (the fast path) and by LU on the full
+    (nv + 18) matrix (its fallback) agree at states off the plan."""
+    robot, system = paper
+    fast = ClosedChainModel(robot, system.grasp, gravity=system.gravity)
+    full = ClosedChainModel(robot, system.grasp, gravity=system.gravity)
+    full._kernel.force_lu = True
+    assert full._kernel.force_lu and not fast._kernel.force_lu
+    for _, x in _perturbed_states(short_plan, np.random.default_rng(3)):
+        a, b = fast.estimate(*x), full.estimate(*x)
+        for u, v in zip(a, b):
+            assert np.allclose(u, v, rtol=1e-9, atol=1e-9 * np.abs(v).max()), (u, v)
+
+
+def test_law_projects_the_commanded_snap_onto_the_closed_chain(paper, short_plan):
+    """d4q = the least change of the commanded snap v that keeps both hands on one rigid object: a change
+    dv of v (through the feed-forward snap q_d'''') moves d4q by P dv, with P the orthogonal projector on
+    {x : J x in range(G^T)} built here from Pinocchio's hand Jacobians and the grasp's lever arms."""
+    import pinocchio as pin
+
+    robot, system = paper
+    chain = ClosedChainModel(robot, system.grasp, gravity=system.gravity)
+    fl = FeedbackLinearization(chain, short_plan, FLGains.from_poles([-20] * 4, robot.nv))
+    model, data = robot.model, robot.model.createData()
+    rng = np.random.default_rng(4)
+    for k, x in _perturbed_states(short_plan, rng):
+        qd = short_plan.q[k].copy()
+        _, est, d4q_1, _ = fl.law(*x, qd, short_plan.F[k])
+        dv = rng.standard_normal(robot.nv)
+        qd[4] += dv
+        _, _, d4q_2, _ = fl.law(*x, qd, short_plan.F[k])
+        pin.computeJointJacobians(model, data, x[0])
+        pin.framesForwardKinematics(model, data, x[0])
+        J = np.vstack([pin.getFrameJacobian(model, data, model.getFrameId(f), pin.LOCAL_WORLD_ALIGNED)
+                       for f in chain.frames])
+        pc = est.oMc[:3, 3]
+        Gt = np.zeros((12, 6))  # hand twists [p_k'; omega] from the object's [p_c'; omega]
+        for e, kMc in enumerate(system.grasp.placements):  # off the plan the chain is not closed: the
+            pk = (est.oMc @ np.linalg.inv(kMc))[:3, 3]      # rigid grasp puts hand k where the object says
+            Gt[6 * e:6 * e + 3, :3] = np.eye(3)
+            Gt[6 * e:6 * e + 3, 3:] = -pin.skew(pk - pc)
+            Gt[6 * e + 3:6 * e + 6, 3:] = np.eye(3)
+        C = (np.eye(12) - Gt @ np.linalg.pinv(Gt)) @ J
+        P = np.eye(robot.nv) - np.linalg.pinv(C) @ C
+        assert np.allclose(d4q_2 - d4q_1, P @ dv, rtol=0, atol=1e-9 * np.abs(dv).max())

@@ -277,3 +277,21 @@ def test_batch_equals_one_call_per_sample(name, model, frames):
         bad = {frames[0]: np.zeros((T - 1, K + 1, 6))}
         with pytest.raises(ShapeError, match=r"wrenches\["):
             rnea_derivatives_batch(model, qs, bad)
+
+
+@pytest.mark.parametrize("name,model,frames", MODELS, ids=IDS)
+def test_compiled_crba_equals_pinocchio(name, model, frames):
+    """The kernels' mass matrix (world-frame composite inertias, used by the controller and the plant)
+    against pin.crba, armature included, at random configurations."""
+    from daejnea import _kernels as kn
+
+    data = model.createData()
+    arr = kn.packed(model)
+    rng = np.random.default_rng(11)
+    M = np.empty((model.nv, model.nv))
+    for _ in range(3):
+        q = rng.uniform(-3, 3, model.nv)
+        kn.crba(arr.ip, arr.fp, q, M)
+        ref = pin.crba(model, data, q)
+        ref = np.triu(ref) + np.triu(ref, 1).T
+        assert np.allclose(M, ref, rtol=0, atol=1e-12 * np.abs(ref).max()), np.abs(M - ref).max()

@@ -266,12 +266,30 @@ class ClosedChainModel:
 # --------------------------------------------------------------------------- controllers
 
 
-def _plan_index(plan, t: float) -> int:
-    k = int(round((t - plan.t[0]) / (plan.t[1] - plan.t[0])))
-    if not 0 <= k < plan.t.size or abs(plan.t[k] - t) > 1e-9:
-        raise ParameterError(f"controller called at t = {t} s, which is not a sample of the plan "
-                             f"(t = {plan.t[0]} .. {plan.t[-1]} s, step {plan.t[1] - plan.t[0]} s)")
-    return k
+class _PlanSamples:
+    """The sample index of a time on a plan's uniform grid (fast: Python floats, no array indexing)."""
+
+    def __init__(self, plan):
+        t = np.asarray(plan.t, float)
+        self._t0 = float(t[0])
+        self._dt = float(t[1] - t[0]) if t.size > 1 else 1.0
+        self._times = t.tolist()
+        self._describe = f"t = {t[0]} .. {t[-1]} s, step {self._dt} s"
+
+    def index(self, t: float) -> int:
+        k = int(round((t - self._t0) / self._dt))
+        if not 0 <= k < len(self._times) or abs(self._times[k] - t) > 1e-9:
+            raise ParameterError(f"controller called at t = {t} s, which is not a sample of the plan "
+                                 f"({self._describe})")
+        return k
+
+
+_F8 = np.dtype(np.float64)
+
+
+def _is_vector(a, nv: int) -> bool:
+    """True for a C-contiguous float64 ndarray of shape (nv,) (finiteness is the kernels' check)."""
+    return type(a) is np.ndarray and a.dtype is _F8 and a.shape == (nv,) and a.flags.c_contiguous
 
 
 def _checked_state(nv, *arrays) -> list:
@@ -308,14 +326,29 @@ class FeedbackLinearization:
         self.hold_compensation = bool(hold_compensation)
         self.last: Estimate | None = None
         self._previous: tuple[int, np.ndarray] | None = None  # (sample, law output) of the last call
+        self._samples = _PlanSamples(plan)
+        self._qd = np.ascontiguousarray(plan.q, dtype=float)  # (T, 5, nv)
+        self._Fd = np.ascontiguousarray(plan.F, dtype=float)  # (T, 3, 12)
 
     def __call__(self, t, q, dq, theta, dtheta) -> np.ndarray:
-        k = _plan_index(self.plan, t)
-        tau, est, _, _ = self.law(q, dq, theta, dtheta, self.plan.q[k], self.plan.F[k])
+        # The hot path of a control loop: the measurements go to the compiled law as they are when they
+        # already are contiguous float vectors of nv values (the law checks they are finite); any failure
+        # is named by the detailed checks.
+        k = self._samples.index(t)
+        c, nv = self.chain, self.chain.nv
+        if not (_is_vector(q, nv) and _is_vector(dq, nv) and _is_vector(theta, nv) and _is_vector(dtheta, nv)):
+            q, dq, theta, dtheta = _checked_state(nv, q, dq, theta, dtheta)
+        est = Estimate(np.empty((4, nv)), np.empty((2, 12)), np.empty((3, 6)), np.empty((4, 4)), np.empty((2, nv)))
+        tau, d4q, theta_dd, held = np.empty(nv), np.empty(nv), np.empty(nv), np.empty(nv)
+        prev = self._previous
+        # holding 1.5 tau(t_k) - 0.5 tau(t_{k-1}): the law extrapolated to mid-period
+        w = 0.5 if self.hold_compensation and prev is not None and prev[0] == k - 1 else 0.0
+        status = c._kernel.law(q, dq, theta, dtheta, *est, self._qd[k], self._Fd[k], self._gains, self._kforce,
+                               tau, d4q, theta_dd, prev[1] if w else tau, w, held)  # control.hpp
+        if status:
+            _checked_state(nv, q, dq, theta, dtheta)
+            _raise_status(status, "the feedback-linearization law")
         self.last = est
-        held = tau
-        if self.hold_compensation and self._previous is not None and self._previous[0] == k - 1:
-            held = 1.5 * tau - 0.5 * self._previous[1]  # the law extrapolated to mid-period
         self._previous = (k, tau)
         return held
 
@@ -332,7 +365,7 @@ class FeedbackLinearization:
         est = c._estimate_arrays()
         tau, d4q, theta_dd = np.empty(nv), np.empty(nv), np.empty(nv)
         status = c._kernel.law(q, dq, theta, dtheta, *est, qd, Fd, self._gains, self._kforce, tau, d4q,
-                               theta_dd)  # control.hpp
+                               theta_dd, tau, 0.0, tau)  # control.hpp
         if status:
             _raise_status(status, "the feedback-linearization law")
         return tau, Estimate(*est), d4q, theta_dd
@@ -346,11 +379,12 @@ class ComputedTorque:
 
     def __init__(self, chain: ClosedChainModel, plan, gains: PDGains):
         self.chain, self.plan, self.gains = chain, plan, gains
+        self._samples = _PlanSamples(plan)
 
     def __call__(self, t, q, dq, theta, dtheta) -> np.ndarray:
         c, g = self.chain, self.gains
         q, dq, theta, dtheta = _checked_state(c.nv, q, dq, theta, dtheta)
-        k = _plan_index(self.plan, t)
+        k = self._samples.index(t)
         qd = self.plan.q[k]
         a = qd[2] + g.Kd * (qd[1] - dq) + g.Kp * (qd[0] - q)
         Fd = self.plan.F[k, 0]

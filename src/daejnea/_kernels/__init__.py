@@ -1,5 +1,8 @@
 """The compiled kernel layer: C++ (``_core``, built when the package is installed) and its packed model.
 
+Where the compiler can, the same source is also built for x86-64-v3 CPUs (AVX2, FMA) as ``_core_avx2``;
+:data:`VARIANT` says which one this process runs (see ``_load_core``).
+
 The C++ sources beside this file hold the spatial algebra once (``spatial.hpp``: cross products, the
 spatial inertia, the joint transform, the packed model; ``linalg.hpp``: Cholesky, LU, small symmetric
 eigenvalues), the recursion (``recursion.hpp``), world kinematics and the CRBA (``kinematics.hpp``), the
@@ -15,36 +18,60 @@ reused while cached); modify a model in place after a call and :func:`clear_cach
 
 from __future__ import annotations
 
+import importlib
+import os
 from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
 
-from daejnea._kernels._core import (
-    H_N,
-    NF,
-    Controller,
-    Plant,
-    crba,
-    forces,
-    frame_motion,
-    grasp_series,
-    hand_velocities,
-    ik_step,
-    lever_arm_series,
-    log6,
-    motion_forces,
-    plan_samples,
-    rnea,
-    rnea_batch,
-    rotation_series,
-    wrench,
-)
-from daejnea.errors import FrameNotFound, UnsupportedJoint
+from daejnea.errors import FrameNotFound, ParameterError, UnsupportedJoint
+
+#: The x86-64-v3 features the ``_core_avx2`` build uses (Linux ``/proc/cpuinfo`` names).
+_X86_64_V3 = {"avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "movbe", "xsave", "abm"}
+
+
+def _cpu_runs_avx2() -> bool:
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    return _X86_64_V3 <= set(line.split(":", 1)[1].split())
+    except OSError:
+        pass
+    return False
+
+
+def _load_core():
+    """The compiled module: ``_core_avx2`` where it was built and the CPU runs it, else ``_core``.
+
+    ``DAEJNEA_KERNELS`` = ``baseline`` or ``avx2`` forces one (``auto``, the default, chooses).
+    """
+    choice = os.environ.get("DAEJNEA_KERNELS", "auto").strip().lower() or "auto"
+    if choice not in ("auto", "baseline", "avx2"):
+        raise ParameterError(f"environment variable DAEJNEA_KERNELS={choice!r}: expected auto, baseline or avx2")
+    if choice == "avx2" or (choice == "auto" and _cpu_runs_avx2()):
+        try:
+            return importlib.import_module("daejnea._kernels._core_avx2"), "avx2"
+        except ImportError:
+            if choice == "avx2":
+                raise
+    return importlib.import_module("daejnea._kernels._core"), "baseline"
+
+
+_core, VARIANT = _load_core()
+#: Which build of the kernels this process runs: "avx2" or "baseline".
+H_N, NF = _core.H_N, _core.NF
+Controller, Plant = _core.Controller, _core.Plant
+crba, forces, frame_motion, grasp_series = _core.crba, _core.forces, _core.frame_motion, _core.grasp_series
+hand_velocities, ik_step, log6 = _core.hand_velocities, _core.ik_step, _core.log6
+lever_arm_series, motion_forces, plan_samples = _core.lever_arm_series, _core.motion_forces, _core.plan_samples
+rnea, rnea_batch, rotation_series, wrench = _core.rnea, _core.rnea_batch, _core.rotation_series, _core.wrench
+
 
 __all__ = [
-    "CACHE_SIZE", "H_N", "NF", "SUPPORTED_JOINTS", "Controller", "PackedFrame", "PackedModel", "Plant",
+    "CACHE_SIZE", "H_N", "NF", "VARIANT", "SUPPORTED_JOINTS", "Controller", "PackedFrame", "PackedModel", "Plant",
     "clear_cache", "crba", "forces", "frame", "frame_motion", "grasp_series", "hand_rows", "hand_velocities",
     "ik_step", "lever_arm_series", "log6", "motion_forces", "packed", "plan_samples", "rnea", "rnea_batch",
     "rotation_series", "wrench",

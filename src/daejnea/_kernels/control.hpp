@@ -22,15 +22,28 @@ struct Estimate {
   double* tau_e;
 };
 
+// The estimator's factored matrix (ChainController::factor)
+struct Kkt {
+  int nv = 0;
+  bool schur = true;
+  bool force_lu = false;  // always the full LU (the tests compare both)
+  std::vector<double> LM, Y, Lo, Z, LS, A, Afac, u;  // Y holds W = J L^-T by rows
+  double Mo[36], G[72];
+};
+
 struct ChainController {
   ClosedChain cc;        // the hands of the closed chain (their joints, placements, grasp rows)
   const double* heads;   // (2, 6) packed-wrench heads of the hands
   const double* aMo;     // (16) the object frame in hand a's frame
   PayloadModel payload;
   const double* Kst;     // (nv) stiffness
+  Kkt kkt;               // the estimator's factored matrix
+  double G4[72 * 4];     // the grasp series G .. G^(3)
+  std::vector<double> rhs_, t_, v_, q5_, te_;  // workspace
   ChainController(const Model& m, const double* hands, const int64_t* ii, const double* heads_, const double* aMo_,
                   const PayloadModel& p, const double* K)
-      : cc(m, hands, ii), heads(heads_), aMo(aMo_), payload(p), Kst(K) {}
+      : cc(m, hands, ii), heads(heads_), aMo(aMo_), payload(p), Kst(K), rhs_(m.nv + 18), t_(3 * m.nv), v_(m.nv),
+        q5_(5 * m.nv), te_(3 * m.nv) {}
 
   // drift_n = d^n (J q')/dt^n - J q^(n+1) from the levels J^(1..n) and qs (q .. q^(n)); J^(n) built first
   void drift(const double* qs, int n, double* out) {
@@ -48,23 +61,9 @@ struct ChainController {
     }
   }
 
-  // the KKT matrix of the estimator (n = nv + 18): [[M, 0, J^T], [J, -G^T, 0], [0, M_o, -G]]
-  void estimator_matrix(const double* M, const double* G, const double* R, double* A) {
-    const int nv = cc.nv, n = nv + 18;
-    const double* J0 = cc.J(0);
-    for (int c = 0; c < n * n; ++c) A[c] = 0.0;
-    for (int i = 0; i < nv; ++i)
-      for (int j = 0; j < nv; ++j) A[n * i + j] = M[nv * i + j];
-    for (int i = 0; i < 12; ++i)
-      for (int j = 0; j < nv; ++j) {
-        A[n * j + nv + 6 + i] = J0[nv * i + j];
-        A[n * (nv + i) + j] = J0[nv * i + j];
-      }
-    for (int i = 0; i < 12; ++i)
-      for (int j = 0; j < 6; ++j) {
-        A[n * (nv + i) + nv + j] = -G[12 * j + i];
-        A[n * (nv + 12 + j) + nv + 6 + i] = -G[12 * j + i];
-      }
+  // The object's spatial inertia about its origin, base axes (eq. 48): the 6x6
+  // M_o = [[m I, -m S(rho)], [m S(rho), I_B - m S(rho)^2]], rho = R c, I_B = R I_c R^T.
+  void object_inertia(const double* R, double* Mo) const {
     double IB[9], rho[3], tmp[9];
     for (int a = 0; a < 3; ++a)
       for (int b = 0; b < 3; ++b) {
@@ -82,16 +81,108 @@ struct ChainController {
     }
     const double S[9] = {0.0, -rho[2], rho[1], rho[2], 0.0, -rho[0], -rho[1], rho[0], 0.0};
     const double m = payload.mass;
-    for (int i = 0; i < 3; ++i) {  // M_o = [[m I, -m S(rho)], [m S(rho), I_B - m S(rho)^2]] (eq. 48 about p_o)
-      A[n * (nv + 12 + i) + nv + i] = m;
+    for (int i = 0; i < 3; ++i)
       for (int j = 0; j < 3; ++j) {
         double ss = 0.0;
         for (int c = 0; c < 3; ++c) ss += S[3 * i + c] * S[3 * c + j];
-        A[n * (nv + 12 + i) + nv + 3 + j] = -m * S[3 * i + j];
-        A[n * (nv + 15 + i) + nv + j] = m * S[3 * i + j];
-        A[n * (nv + 15 + i) + nv + 3 + j] = IB[3 * i + j] - m * ss;
+        Mo[6 * i + j] = i == j ? m : 0.0;
+        Mo[6 * i + 3 + j] = -m * S[3 * i + j];
+        Mo[6 * (3 + i) + j] = m * S[3 * i + j];
+        Mo[6 * (3 + i) + 3 + j] = IB[3 * i + j] - m * ss;
       }
+  }
+
+  // The estimator's linear system, one matrix for both levels (eqs 57-58), unknowns (x_q, x_V, x_F):
+  //   M x_q + J^T x_F = b1,   J x_q - G^T x_V = b2,   M_o x_V - G x_F = b3.
+  // Factored by its Schur complement on x_F: with M = L L^T, W = J L^-T and Z = M_o^-1 G,
+  //   (W W^T + G^T Z) x_F = J M^-1 b1 - G^T M_o^-1 b3 - b2,
+  //   x_q = M^-1 b1 - L^-T W^T x_F,   x_V = M_o^-1 b3 + Z x_F
+  // (Cholesky factors of sizes nv, 6 and 12 instead of an LU of size nv + 18). Where M, M_o or the
+  // complement is not positive definite (a massless joint, no payload) the full matrix is solved by LU.
+  bool factor(const double* M, const double* G, const double* R, Kkt& k) {
+    const int nv = cc.nv;
+    const double* J0 = cc.J(0);
+    k.nv = nv;
+    k.LM.resize(static_cast<std::size_t>(nv) * nv);
+    k.Y.resize(12 * static_cast<std::size_t>(nv));
+    k.Lo.resize(36);
+    k.Z.resize(72);
+    k.LS.resize(144);
+    k.u.resize(nv + 18);
+    object_inertia(R, k.Mo);
+    std::copy(G, G + 72, k.G);
+    k.schur = !k.force_lu && cholesky(M, nv, k.LM.data()) && cholesky(k.Mo, 6, k.Lo.data());
+    if (k.schur) {
+      double S[144], g[6];
+      double* W = k.Y.data();  // rows W[i] = L^-1 J_i^T
+      for (int i = 0; i < 12; ++i) forward_substitute(k.LM.data(), nv, J0 + nv * i, W + nv * i);
+      for (int i = 0; i < 12; ++i) {
+        for (int c = 0; c < 6; ++c) g[c] = G[12 * c + i];
+        cholesky_solve(k.Lo.data(), 6, g, k.Z.data() + 6 * i);
+      }
+      for (int i = 0; i < 12; ++i)
+        for (int j = 0; j <= i; ++j) {
+          double acc = 0.0;
+          for (int c = 0; c < nv; ++c) acc += W[nv * i + c] * W[nv * j + c];
+          for (int c = 0; c < 6; ++c) acc += G[12 * c + i] * k.Z[6 * j + c];
+          S[12 * i + j] = S[12 * j + i] = acc;
+        }
+      k.schur = cholesky(S, 12, k.LS.data());
     }
+    if (k.schur) return true;
+    const int n = nv + 18;  // the full matrix [[M, 0, J^T], [J, -G^T, 0], [0, M_o, -G]]
+    k.A.assign(static_cast<std::size_t>(n) * n, 0.0);
+    double* A = k.A.data();
+    for (int i = 0; i < nv; ++i)
+      for (int j = 0; j < nv; ++j) A[n * i + j] = M[nv * i + j];
+    for (int i = 0; i < 12; ++i)
+      for (int j = 0; j < nv; ++j) {
+        A[n * j + nv + 6 + i] = J0[nv * i + j];
+        A[n * (nv + i) + j] = J0[nv * i + j];
+      }
+    for (int i = 0; i < 12; ++i)
+      for (int j = 0; j < 6; ++j) {
+        A[n * (nv + i) + nv + j] = -G[12 * j + i];
+        A[n * (nv + 12 + j) + nv + 6 + i] = -G[12 * j + i];
+      }
+    for (int i = 0; i < 6; ++i)
+      for (int j = 0; j < 6; ++j) A[n * (nv + 12 + i) + nv + j] = k.Mo[6 * i + j];
+    return true;
+  }
+
+  // b (nv + 18) = (b1, b2, b3) in, (x_q, x_V, x_F) out; false on a singular matrix
+  bool solve(Kkt& k, double* b) {
+    const int nv = k.nv;
+    if (!k.schur) {
+      k.Afac = k.A;
+      return lu_solve(k.Afac.data(), nv + 18, b);
+    }
+    double* u = k.u.data();
+    double w[6], xF[12];
+    const double* W = k.Y.data();
+    forward_substitute(k.LM.data(), nv, b, u);          // L^-1 b1
+    cholesky_solve(k.Lo.data(), 6, b + nv + 12, w);     // M_o^-1 b3
+    const double* G = k.G;
+    for (int i = 0; i < 12; ++i) {  // J M^-1 b1 = W L^-1 b1
+      double acc = -b[nv + i];
+      for (int c = 0; c < nv; ++c) acc += W[nv * i + c] * u[c];
+      for (int c = 0; c < 6; ++c) acc -= G[12 * c + i] * w[c];
+      xF[i] = acc;
+    }
+    cholesky_solve(k.LS.data(), 12, xF, xF);
+    for (int c = 0; c < nv; ++c) {
+      double acc = u[c];
+      for (int i = 0; i < 12; ++i) acc -= W[nv * i + c] * xF[i];
+      b[c] = acc;
+    }
+    back_substitute_t(k.LM.data(), nv, b, b);  // x_q = L^-T (L^-1 b1 - W^T x_F)
+    for (int c = 0; c < 6; ++c) {
+      double acc = w[c];
+      for (int i = 0; i < 12; ++i) acc += k.Z[6 * i + c] * xF[i];
+      b[nv + c] = acc;
+    }
+    for (int i = 0; i < 12; ++i) b[nv + 6 + i] = xF[i];
+    return true;
   }
 
   // Eqs (57)-(58) from the measurements; false (status set) on a singular matrix or a non-finite value.
@@ -111,7 +202,7 @@ struct ChainController {
       for (int r = 0; r < 3; ++r) cc.p_e(e, 0)[r] = cc.pf[3 * e + r];
     cc.jacobian_level(0);
     M.resize(static_cast<std::size_t>(nv) * nv);
-    crba(mdl, cc.X.data(), M.data());
+    crba(mdl, cc.oR.data(), cc.op.data(), cc.S.data(), 4, M.data());
     // the object's pose from hand a (rigid grasp): oMc = oMa aMo
     const double* Ra = cc.Rf.data();
     const double* pa = cc.pf.data();
@@ -142,11 +233,14 @@ struct ChainController {
     double r_obj[6];
     for (int e = 0; e < 2; ++e)
       for (int c = 0; c < 3; ++c) r_obj[3 * e + c] = cc.hands[H_N * e + H_R + c];
-    std::vector<double> r(18), Gs(72 * 3), A(static_cast<std::size_t>(n) * n), rhs(n), dr(12);
-    lever_arm_series(R, r_obj, Vc + 3, 1, r.data());  // r_k, r_k'
-    grasp_series(r.data(), 2, Gs.data());  // G, G' with G = J_o^T, so J_o^(j) V = V G^(j)
-    estimator_matrix(M.data(), Gs.data(), R, A.data());
-    std::vector<double> Afac(A);
+    double r[24], dr[12];
+    double* Gs = G4;  // G .. G^(3), row-major (6, 12) each
+    double* rhs = rhs_.data();
+    lever_arm_series(R, r_obj, Vc + 3, 1, r);  // r_k, r_k'
+    grasp_series(r, 2, Gs);  // G, G' with G = J_o^T, so J_o^(j) V = V G^(j)
+    status = 2;
+    if (!factor(M.data(), Gs, R, kkt)) return false;
+    status = 1;
     // level 0 (eq. 57): M q'' + h + J^T F = tau_e,  J q'' - J_o V_c' = J_o' V_c - J' q',  M_o V_c' - G F = -rest
     double* qs = est.qs;
     for (int k = 0; k < nv; ++k) {
@@ -155,9 +249,9 @@ struct ChainController {
       qs[2 * nv + k] = 0.0;
       qs[3 * nv + k] = 0.0;
     }
-    std::vector<double> h(nv);
-    if (!rnea(mdl, qs, 3, nullptr, 0, 0, h.data())) return false;
-    drift(qs, 1, dr.data());
+    double* h = t_.data();
+    if (!rnea(mdl, qs, 3, nullptr, 0, 0, h, cc.X.data())) return false;
+    drift(qs, 1, dr);
     double Vz[12] = {Vc[0], Vc[1], Vc[2], Vc[3], Vc[4], Vc[5], 0, 0, 0, 0, 0, 0};
     double rest[12];
     wrench(payload, R, Vz, 0, rest);
@@ -168,26 +262,26 @@ struct ChainController {
       rhs[nv + i] = acc - dr[i];
     }
     for (int i = 0; i < 6; ++i) rhs[nv + 12 + i] = -rest[i];
-    if (!all_finite(rhs.data(), n)) return false;
+    if (!all_finite(rhs, n)) return false;
     status = 2;
-    if (!lu_solve(Afac.data(), n, rhs.data())) return false;
+    if (!solve(kkt, rhs)) return false;
     for (int k = 0; k < nv; ++k) qs[2 * nv + k] = rhs[k];
     for (int c = 0; c < 6; ++c) Vc[6 + c] = rhs[nv + c];
     for (int c = 0; c < 12; ++c) est.F[c] = rhs[nv + 6 + c];
     // level 1 (eq. 58): the time derivative of the three equations, the same matrix
     status = 1;
-    std::vector<double> t1(2 * nv), wf(2 * 3 * 6);
-    double F01[24];
+    double* t1 = t_.data();
+    double F01[24], wf[36];
     for (int c = 0; c < 12; ++c) {
       F01[c] = est.F[c];
       F01[12 + c] = 0.0;
     }
-    packed_wrenches(heads, F01, 2, wf.data());
-    if (!rnea(mdl, qs, 4, wf.data(), 2, 1, t1.data())) return false;
-    drift(qs, 2, dr.data());
+    packed_wrenches(heads, F01, 2, wf);
+    if (!rnea(mdl, qs, 4, wf, 2, 1, t1, cc.X.data())) return false;
+    drift(qs, 2, dr);
     const double om[6] = {Vc[3], Vc[4], Vc[5], Vc[9], Vc[10], Vc[11]};  // omega, omega'
-    lever_arm_series(R, r_obj, om, 2, r.data());  // r_k, r_k', r_k''
-    grasp_series(r.data(), 3, Gs.data());  // G, G', G''
+    lever_arm_series(R, r_obj, om, 2, r);  // r_k, r_k', r_k''
+    grasp_series(r, 3, Gs);  // G, G', G''
     double Vz1[18] = {Vc[0], Vc[1], Vc[2], Vc[3], Vc[4], Vc[5], Vc[6], Vc[7], Vc[8], Vc[9], Vc[10], Vc[11], 0, 0, 0, 0, 0, 0};
     wrench(payload, R, Vz1, 1, rest);
     for (int k = 0; k < nv; ++k) rhs[k] = est.tau_e[nv + k] - t1[nv + k];
@@ -201,10 +295,9 @@ struct ChainController {
       for (int c = 0; c < 12; ++c) acc += Gs[72 + 12 * i + c] * est.F[c];
       rhs[nv + 12 + i] = acc - rest[6 + i];
     }
-    if (!all_finite(rhs.data(), n)) return false;
+    if (!all_finite(rhs, n)) return false;
     status = 2;
-    Afac = A;
-    if (!lu_solve(Afac.data(), n, rhs.data())) return false;
+    if (!solve(kkt, rhs)) return false;
     for (int k = 0; k < nv; ++k) qs[3 * nv + k] = rhs[k];
     for (int c = 0; c < 6; ++c) Vc[12 + c] = rhs[nv + c];
     for (int c = 0; c < 12; ++c) est.F[12 + c] = rhs[nv + 6 + c];
@@ -218,14 +311,14 @@ struct ChainController {
   bool law(const Estimate& est, const double* qd, const double* Fd, const double* gains, const double* kforce,
            const double* B, double* tau, double* d4q, double* theta_dd, int& status) {
     const Model& mdl = cc.mdl;
-    const int nv = cc.nv, n = nv + 18;
+    const int nv = cc.nv;
     status = 1;
     if (!all_finite(qd, 5 * nv) || !all_finite(Fd, 36)) return false;
     const double* qs = est.qs;
     const double* Vc = est.Vc;
     const double* oMc = est.oMc;
     const double R[9] = {oMc[0], oMc[1], oMc[2], oMc[4], oMc[5], oMc[6], oMc[8], oMc[9], oMc[10]};
-    std::vector<double> v(nv);
+    double* v = v_.data();
     for (int k = 0; k < nv; ++k) {  // eq. (56)
       double acc = qd[4 * nv + k];
       for (int d = 0; d < 4; ++d) acc += gains[d * nv + k] * (qd[d * nv + k] - qs[d * nv + k]);
@@ -235,17 +328,15 @@ struct ChainController {
     for (int e = 0; e < 2; ++e)
       for (int c = 0; c < 3; ++c) r_obj[3 * e + c] = cc.hands[H_N * e + H_R + c];
     const double om[9] = {Vc[3], Vc[4], Vc[5], Vc[9], Vc[10], Vc[11], Vc[15], Vc[16], Vc[17]};
-    std::vector<double> r(24), Gs(72 * 4);
-    lever_arm_series(R, r_obj, om, 3, r.data());  // r_k .. r_k^(3)
-    grasp_series(r.data(), 4, Gs.data());          // G .. G^(3)
-    std::vector<double> q5(5 * nv, 0.0);
+    double r[24];
+    double* Gs = G4;
+    lever_arm_series(R, r_obj, om, 3, r);  // r_k .. r_k^(3)
+    grasp_series(r, 4, Gs);                // G .. G^(3)
+    double* q5 = q5_.data();
     for (int c = 0; c < 4 * nv; ++c) q5[c] = qs[c];
-    for (int lv = 1; lv <= 2; ++lv) {  // J', J'' at the estimated q'', q''' (estimate() built J'' before q''')
-      cc.advance(q5.data(), lv);
-      cc.jacobian_level(lv);
-    }
+    for (int c = 4 * nv; c < 5 * nv; ++c) q5[c] = 0.0;
     double c3[12];
-    drift(q5.data(), 3, c3);
+    drift(q5, 3, c3);  // levels 1 and 2 (J', J'') are the estimate's, at the same q .. q''
     // J q'''' - J_o V_c^(3) = 3 J_o' V_c'' + 3 J_o'' V_c' + J_o^(3) V_c - drift_3 (eq. 13)
     for (int i = 0; i < 12; ++i) {
       double acc = 0.0;
@@ -254,34 +345,39 @@ struct ChainController {
                Vc[c] * Gs[216 + 12 * c + i];
       c3[i] = acc - c3[i];
     }
-    // the nearest snap the chain can have: min |x_q - v|^2 s.t. J x_q - J_o x_V = c3 (x_V free)
-    std::vector<double> A(static_cast<std::size_t>(n) * n, 0.0), rhs(n, 0.0);
+    // The nearest snap the chain can have: min |x_q - v|^2 s.t. J x_q - J_o x_V = c3 (x_V free). Its
+    // optimality conditions x_q = v - J^T lam, G lam = 0 leave the (12 + 6) system
+    //   [[J J^T, G^T], [G, 0]] [lam; x_V] = [J v - c3; 0].
     const double* J0 = cc.J(0);
-    const double* G = Gs.data();
-    for (int k = 0; k < nv; ++k) {
-      A[n * k + k] = 1.0;
-      rhs[k] = v[k];
-    }
+    const double* G = Gs;
+    double A[18 * 18], y[18];
     for (int i = 0; i < 12; ++i) {
-      for (int j = 0; j < nv; ++j) {
-        A[n * (nv + 6 + i) + j] = J0[nv * i + j];
-        A[n * j + nv + 6 + i] = J0[nv * i + j];
+      double acc = -c3[i];
+      for (int c = 0; c < nv; ++c) acc += J0[nv * i + c] * v[c];
+      y[i] = acc;
+      for (int j = 0; j <= i; ++j) {
+        double jj = 0.0;
+        for (int c = 0; c < nv; ++c) jj += J0[nv * i + c] * J0[nv * j + c];
+        A[18 * i + j] = A[18 * j + i] = jj;
       }
-      rhs[nv + 6 + i] = c3[i];
+      for (int j = 0; j < 6; ++j) A[18 * i + 12 + j] = A[18 * (12 + j) + i] = G[12 * j + i];
     }
-    if (!all_finite(rhs.data(), n)) return false;
-    for (int i = 0; i < 12; ++i)
-      for (int j = 0; j < 6; ++j) {
-        A[n * (nv + 6 + i) + nv + j] = -G[12 * j + i];
-        A[n * (nv + j) + nv + 6 + i] = -G[12 * j + i];
-      }
+    for (int i = 12; i < 18; ++i) {
+      y[i] = 0.0;
+      for (int j = 12; j < 18; ++j) A[18 * i + j] = 0.0;
+    }
+    if (!all_finite(y, 18)) return false;
     status = 2;
-    if (!lu_solve(A.data(), n, rhs.data())) return false;
+    if (!lu_solve(A, 18, y)) return false;
     status = 1;
-    for (int k = 0; k < nv; ++k) d4q[k] = rhs[k];
+    for (int k = 0; k < nv; ++k) {
+      double acc = v[k];
+      for (int i = 0; i < 12; ++i) acc -= J0[nv * i + k] * y[i];
+      d4q[k] = acc;
+    }
     double V4[24];
     for (int c = 0; c < 18; ++c) V4[c] = Vc[c];
-    for (int c = 0; c < 6; ++c) V4[18 + c] = rhs[nv + c];
+    for (int c = 0; c < 6; ++c) V4[18 + c] = y[12 + c];
     double w[18];
     wrench(payload, R, V4, 2, w);
     // F'' = G^+ (w'' - 2 G' F' - G'' F) + (z - G^+ G z), Moore-Penrose G^+ = G^T (G G^T)^-1
@@ -311,14 +407,15 @@ struct ChainController {
       for (int a = 0; a < 6; ++a) acc += G[12 * a + c] * y6[a];
       ddF[c] = acc;
     }
-    std::vector<double> q6(5 * nv), te(3 * nv), wf(2 * 4 * 6);  // the DA-EJNEA at the measured state (44-45, 52-55)
-    for (int c = 0; c < 4 * nv; ++c) q6[c] = qs[c];
-    for (int k = 0; k < nv; ++k) q6[4 * nv + k] = d4q[k];
+    // the DA-EJNEA at the measured state (44-45, 52-55)
+    for (int k = 0; k < nv; ++k) q5[4 * nv + k] = d4q[k];
+    double* te = te_.data();
+    double wf[48];
     double F3[36];
     for (int c = 0; c < 24; ++c) F3[c] = est.F[c];
     for (int c = 0; c < 12; ++c) F3[24 + c] = ddF[c];
-    packed_wrenches(heads, F3, 3, wf.data());
-    if (!rnea(mdl, q6.data(), 5, wf.data(), 2, 2, te.data())) return false;
+    packed_wrenches(heads, F3, 3, wf);
+    if (!rnea(mdl, q5, 5, wf, 2, 2, te, cc.X.data())) return false;
     for (int k = 0; k < nv; ++k) {
       theta_dd[k] = qs[2 * nv + k] + te[2 * nv + k] / Kst[k];  // eq. (44)
       tau[k] = B[k] * theta_dd[k] + est.tau_e[k];              // eq. (45)

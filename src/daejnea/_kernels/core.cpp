@@ -1,4 +1,4 @@
-// Python bindings of the kernel layer (nanobind): daejnea._kernels._core.
+// Python bindings of the kernel layer (nanobind): daejnea._kernels._core (and _core_avx2).
 //
 // Every function takes NumPy arrays of float64 (int64 for the packed model's int rows and index arrays),
 // C-contiguous; outputs are written into arrays the caller allocates (no conversion: a wrong array is a
@@ -70,7 +70,18 @@ struct Controller {
         ctl(mdl, hands.data(), ii.data(), heads.data(), aMo.data(), payload_of(mass, Ic, com, g), K.data()) {}
 
   // the estimate (eqs 57-58) into est_*. Returns the status (0 ok, 1 non-finite, 2 singular).
+  void check_state(const In& q, const In& dq, const In& theta, const In& dtheta, const Out& est_qs, const Out& est_F,
+                   const Out& est_Vc, const Out& est_oMc, const Out& est_tau_e) const {
+    const std::size_t nv = static_cast<std::size_t>(mdl.nv);
+    for (const auto* a : {&q, &dq, &theta, &dtheta})
+      if (a->size() != nv) throw std::invalid_argument("Controller: a state vector is not of size nv");
+    if (est_qs.size() != 4 * nv || est_F.size() != 24 || est_Vc.size() != 18 || est_oMc.size() != 16 ||
+        est_tau_e.size() != 2 * nv)
+      throw std::invalid_argument("Controller: an estimate array has the wrong size");
+  }
+
   int estimate(In q, In dq, In theta, In dtheta, Out est_qs, Out est_F, Out est_Vc, Out est_oMc, Out est_tau_e) {
+    check_state(q, dq, theta, dtheta, est_qs, est_F, est_Vc, est_oMc, est_tau_e);
     dk::Estimate est{est_qs.data(), est_F.data(), est_Vc.data(), est_oMc.data(), est_tau_e.data()};
     int status = 0;
     ctl.estimate(q.data(), dq.data(), theta.data(), dtheta.data(), est, M, status);
@@ -78,13 +89,24 @@ struct Controller {
   }
 
   // the estimate, then the law (eq. 56 with gains (4, nv) and kforce (2)): tau, d4q, theta''. The status.
+  // held = tau + w (tau - prev): with w = 1/2 the law extrapolated to the middle of the hold period.
   int law(In q, In dq, In theta, In dtheta, Out est_qs, Out est_F, Out est_Vc, Out est_oMc, Out est_tau_e, In qd,
-          In Fd, In gains, In kforce, Out tau, Out d4q, Out theta_dd) {
+          In Fd, In gains, In kforce, Out tau, Out d4q, Out theta_dd, In prev, double w, Out held) {
+    check_state(q, dq, theta, dtheta, est_qs, est_F, est_Vc, est_oMc, est_tau_e);
+    const std::size_t nv = static_cast<std::size_t>(mdl.nv);
+    if (prev.size() != nv || tau.size() != nv || d4q.size() != nv || theta_dd.size() != nv || held.size() != nv ||
+        qd.size() != 5 * nv || Fd.size() != 36 || gains.size() != 4 * nv || kforce.size() != 2)
+      throw std::invalid_argument("Controller.law: an output, plan or gain array has the wrong size");
     dk::Estimate est{est_qs.data(), est_F.data(), est_Vc.data(), est_oMc.data(), est_tau_e.data()};
     int status = 0;
     if (!ctl.estimate(q.data(), dq.data(), theta.data(), dtheta.data(), est, M, status)) return status;
-    ctl.law(est, qd.data(), Fd.data(), gains.data(), kforce.data(), B.data(), tau.data(), d4q.data(),
-            theta_dd.data(), status);
+    if (!ctl.law(est, qd.data(), Fd.data(), gains.data(), kforce.data(), B.data(), tau.data(), d4q.data(),
+                 theta_dd.data(), status))
+      return status;
+    const double* p = prev.data();
+    const double* t = tau.data();
+    double* h = held.data();
+    for (std::size_t k = 0; k < nv; ++k) h[k] = t[k] + w * (t[k] - p[k]);
     return status;
   }
 };
@@ -110,7 +132,14 @@ struct Plant {
 
 }  // namespace
 
-NB_MODULE(_core, m) {
+// One source, two modules where the compiler can: _core (the baseline instruction set) and, on x86-64,
+// _core_avx2 (x86-64-v3: AVX2 and FMA); daejnea/_kernels/__init__.py imports the one the CPU runs.
+#ifndef DAEJNEA_MODULE
+#define DAEJNEA_MODULE _core
+#endif
+#define DAEJNEA_NB_MODULE(name, m) NB_MODULE(name, m)
+
+DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
   m.doc() = "daejnea's compiled kernels (C++): the recursion, the closed chain, the object, planning, control "
             "and the plant";
   m.attr("NF") = static_cast<int>(dk::NF);
@@ -143,9 +172,10 @@ NB_MODULE(_core, m) {
 
   m.def("crba", [](Ints ip, In fp, In q, Out M) {
     const dk::Model mdl = model_of(ip, fp);
-    std::vector<double> X(12 * mdl.nj);
-    for (int i = 1; i < mdl.nj; ++i) dk::joint_transform(mdl, i, q.data()[mdl.vidx(i)], X.data());
-    dk::crba(mdl, X.data(), M.data());
+    std::vector<double> X(12 * mdl.nj), oR(9 * mdl.nj), op(3 * mdl.nj), S(6 * mdl.nj);
+    dk::forward_kinematics(mdl, q.data(), X.data(), oR.data(), op.data());
+    dk::spatial_axes(mdl, oR.data(), op.data(), 1, S.data());
+    dk::crba(mdl, oR.data(), op.data(), S.data(), 1, M.data());
   }, "ip"_a, "fp"_a, "q"_a, "M"_a.noconvert(), "The joint-space inertia matrix (with the armature) at q");
 
   m.def("rotation_series", [](In R, In omegas, Out Rs) {
@@ -214,7 +244,10 @@ NB_MODULE(_core, m) {
       .def("law", &Controller::law, "q"_a, "dq"_a, "theta"_a, "dtheta"_a, "est_qs"_a.noconvert(),
            "est_F"_a.noconvert(), "est_Vc"_a.noconvert(), "est_oMc"_a.noconvert(), "est_tau_e"_a.noconvert(),
            "qd"_a, "Fd"_a, "gains"_a, "kforce"_a, "tau"_a.noconvert(), "d4q"_a.noconvert(),
-           "theta_dd"_a.noconvert());
+           "theta_dd"_a.noconvert(), "prev"_a, "w"_a, "held"_a.noconvert())
+      .def_prop_rw("force_lu", [](Controller& c) { return c.ctl.kkt.force_lu; },
+                   [](Controller& c, bool v) { c.ctl.kkt.force_lu = v; },
+                   "solve the estimator's full matrix by LU instead of its Schur complement (for tests)");
 
   nb::class_<Plant>(m, "Plant")
       .def(nb::init<Ints, In, In, Ints, bool, bool, double, In, In>(), "ip"_a, "fp"_a, "frames"_a, "ii"_a,

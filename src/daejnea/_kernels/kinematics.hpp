@@ -85,91 +85,64 @@ inline void frame_jacobian(const Model& mdl, const double* S, int levels, const 
 }
 
 // The joint-space inertia matrix M (nv x nv, row-major, with the armature) by the composite rigid body
-// algorithm in body coordinates: I^c_i = I_i + sum_children X^T I^c X; M[i, j] = S_i^T X_{j<-i}^T I^c_i S_i ...
-inline void crba(const Model& mdl, const double* X, double* M) {
+// algorithm in world coordinates (RBDA 6.2): the composite inertia I^c_i of the bodies joint i supports,
+// about the world origin in world axes, is the sum of their world inertias, so it needs no transform up
+// the tree; then M[i, j] = S_j^T I^c_i S_i for j = i and every joint supporting it, with S the world
+// joint axes (spatial_axes, level 0 every `levels` rows) from the placements oR, op (forward_kinematics).
+inline void crba(const Model& mdl, const double* oR, const double* op, const double* S, int levels, double* M) {
   const int nj = mdl.nj, nv = mdl.nv;
-  // composite inertias as 6x6 matrices, body coordinates
-  std::vector<double> Ic(36 * static_cast<std::size_t>(nj), 0.0);
+  thread_local std::vector<double> work;
+  work.resize(10 * static_cast<std::size_t>(nj));
+  double* Ic = work.data();  // per joint [m, h (3) first moment, I (6) xx xy xz yy yz zz] about the origin
   for (int i = 1; i < nj; ++i) {
     const double* r = mdl.row(i);
-    double* I = Ic.data() + 36 * i;
+    const double* R = oR + 9 * i;
+    const double* p = op + 3 * i;
     const double m = r[MASS];
     const double* mc = r + MC;
     const double* io = r + IO;
-    // [[m 1, -[mc]x], [[mc]x, I_o]]
-    I[0] = I[7] = I[14] = m;
-    const double S[9] = {0, -mc[2], mc[1], mc[2], 0, -mc[0], -mc[1], mc[0], 0};
-    for (int a = 0; a < 3; ++a)
-      for (int b = 0; b < 3; ++b) {
-        I[6 * a + 3 + b] = -S[3 * a + b];
-        I[6 * (3 + a) + b] = S[3 * a + b];
-      }
+    double* c = Ic + 10 * i;
+    double Rh[3];  // R (m c): the first moment about the joint origin, world axes
+    for (int a = 0; a < 3; ++a) Rh[a] = R[3 * a] * mc[0] + R[3 * a + 1] * mc[1] + R[3 * a + 2] * mc[2];
     const double Io[9] = {io[0], io[1], io[2], io[1], io[3], io[4], io[2], io[4], io[5]};
+    double T[9];  // R I_o
     for (int a = 0; a < 3; ++a)
-      for (int b = 0; b < 3; ++b) I[6 * (3 + a) + 3 + b] = Io[3 * a + b];
-  }
-  // Ic_lam += X_i^T Ic_i X_i with X_i the motion transform parent -> body i
-  auto motion_matrix = [&](int i, double* Xm) {  // 6x6 of u -> X_i u (see to_child)
-    const double* Xi = X + 12 * i;
-    const double Rt[9] = {Xi[0], Xi[3], Xi[6], Xi[1], Xi[4], Xi[7], Xi[2], Xi[5], Xi[8]};  // R^T
-    const double p[3] = {Xi[9], Xi[10], Xi[11]};
-    const double P[9] = {0, -p[2], p[1], p[2], 0, -p[0], -p[1], p[0], 0};
-    for (int c = 0; c < 36; ++c) Xm[c] = 0.0;
-    for (int a = 0; a < 3; ++a)
-      for (int b = 0; b < 3; ++b) {
-        Xm[6 * a + b] = Rt[3 * a + b];
-        Xm[6 * (3 + a) + 3 + b] = Rt[3 * a + b];
-        double acc = 0.0;  // -R^T [p]x
-        for (int c = 0; c < 3; ++c) acc -= Rt[3 * a + c] * P[3 * c + b];
-        Xm[6 * a + 3 + b] = acc;
-      }
-  };
-  std::vector<double> Xm(36 * static_cast<std::size_t>(nj));
-  for (int i = 1; i < nj; ++i) motion_matrix(i, Xm.data() + 36 * i);
-  for (int i = nj - 1; i > 0; --i) {
-    const int lam = mdl.parent(i);
-    if (lam == 0) continue;
-    const double* A = Xm.data() + 36 * i;
-    const double* I = Ic.data() + 36 * i;
-    double T[36];
-    for (int a = 0; a < 6; ++a)
-      for (int b = 0; b < 6; ++b) {
-        double acc = 0.0;
-        for (int c = 0; c < 6; ++c) acc += I[6 * a + c] * A[6 * c + b];
-        T[6 * a + b] = acc;
-      }
-    double* L = Ic.data() + 36 * lam;
-    for (int a = 0; a < 6; ++a)
-      for (int b = 0; b < 6; ++b) {
-        double acc = 0.0;
-        for (int c = 0; c < 6; ++c) acc += A[6 * c + a] * T[6 * c + b];
-        L[6 * a + b] += acc;
-      }
+      for (int b = 0; b < 3; ++b) T[3 * a + b] = R[3 * a] * Io[b] + R[3 * a + 1] * Io[3 + b] + R[3 * a + 2] * Io[6 + b];
+    // I = R I_o R^T - [p]x [R h]x - [R h]x [p]x - m [p]x^2 (parallel axes from the joint origin p)
+    // with [a]x [b]x + [b]x [a]x = a b^T + b a^T - 2 (a . b) 1 and [p]x^2 = p p^T - |p|^2 1
+    const double pRh = p[0] * Rh[0] + p[1] * Rh[1] + p[2] * Rh[2], pp = p[0] * p[0] + p[1] * p[1] + p[2] * p[2];
+    static constexpr int A[6] = {0, 0, 0, 1, 1, 2}, B[6] = {0, 1, 2, 1, 2, 2};
+    for (int e = 0; e < 6; ++e) {
+      const int a = A[e], b = B[e];
+      const double rir = T[3 * a] * R[3 * b] + T[3 * a + 1] * R[3 * b + 1] + T[3 * a + 2] * R[3 * b + 2];
+      const double eye = a == b ? 1.0 : 0.0;
+      c[4 + e] = rir - (p[a] * Rh[b] + Rh[a] * p[b] - 2.0 * pRh * eye) - m * (p[a] * p[b] - pp * eye);
+    }
+    c[0] = m;
+    for (int a = 0; a < 3; ++a) c[1 + a] = Rh[a] + m * p[a];
   }
   for (int c = 0; c < nv * nv; ++c) M[c] = 0.0;
+  for (int i = nj - 1; i > 0; --i) {
+    const int lam = mdl.parent(i);
+    if (lam > 0)
+      for (int e = 0; e < 10; ++e) Ic[10 * lam + e] += Ic[10 * i + e];
+  }
   for (int i = 1; i < nj; ++i) {
-    const double* s = mdl.row(i) + SB;
-    const double* I = Ic.data() + 36 * i;
-    double F[6];  // F = Ic_i S_i, carried up the tree
-    for (int a = 0; a < 6; ++a) {
-      double acc = 0.0;
-      for (int b = 0; b < 6; ++b) acc += I[6 * a + b] * s[b];
-      F[a] = acc;
-    }
+    const double* s = S + static_cast<std::size_t>(i) * levels * 6;
+    const double* c = Ic + 10 * i;
+    double F[6];  // F = I^c_i S_i = [m s_l - h x s_a; h x s_l + I s_a]
+    double hs[3], hl[3];
+    cross3(c + 1, s + 3, hs);
+    cross3(c + 1, s, hl);
+    const double* I = c + 4;
+    for (int a = 0; a < 3; ++a) F[a] = c[0] * s[a] - hs[a];
+    F[3] = hl[0] + I[0] * s[3] + I[1] * s[4] + I[2] * s[5];
+    F[4] = hl[1] + I[1] * s[3] + I[3] * s[4] + I[4] * s[5];
+    F[5] = hl[2] + I[2] * s[3] + I[4] * s[4] + I[5] * s[5];
     const int ki = mdl.vidx(i);
     M[nv * ki + ki] = s[0] * F[0] + s[1] * F[1] + s[2] * F[2] + s[3] * F[3] + s[4] * F[4] + s[5] * F[5] + mdl.row(i)[ARM];
-    int j = i;
-    while (mdl.parent(j) > 0) {
-      const double* A = Xm.data() + 36 * j;  // F <- X_j^T F (to the parent's coordinates)
-      double G[6];
-      for (int a = 0; a < 6; ++a) {
-        double acc = 0.0;
-        for (int b = 0; b < 6; ++b) acc += A[6 * b + a] * F[b];
-        G[a] = acc;
-      }
-      for (int a = 0; a < 6; ++a) F[a] = G[a];
-      j = mdl.parent(j);
-      const double* sj = mdl.row(j) + SB;
+    for (int j = mdl.parent(i); j > 0; j = mdl.parent(j)) {
+      const double* sj = S + static_cast<std::size_t>(j) * levels * 6;
       const int kj = mdl.vidx(j);
       const double mij = sj[0] * F[0] + sj[1] * F[1] + sj[2] * F[2] + sj[3] * F[3] + sj[4] * F[4] + sj[5] * F[5];
       M[nv * ki + kj] = mij;

@@ -26,18 +26,28 @@ inline bool cholesky(const double* A, int n, double* L) {
   return true;
 }
 
-// out = (L L^T)^-1 rhs (out may alias rhs)
-inline void cholesky_solve(const double* L, int n, const double* rhs, double* out) {
+// out = L^-1 rhs (forward substitution; out may alias rhs)
+inline void forward_substitute(const double* L, int n, const double* rhs, double* out) {
   for (int r = 0; r < n; ++r) {
     double acc = rhs[r];
     for (int c = 0; c < r; ++c) acc -= L[n * r + c] * out[c];
     out[r] = acc / L[n * r + r];
   }
+}
+
+// out = L^-T rhs (back substitution with the transpose; out may alias rhs)
+inline void back_substitute_t(const double* L, int n, const double* rhs, double* out) {
   for (int r = n - 1; r >= 0; --r) {
-    double acc = out[r];
+    double acc = rhs[r];
     for (int c = r + 1; c < n; ++c) acc -= L[n * c + r] * out[c];
     out[r] = acc / L[n * r + r];
   }
+}
+
+// out = (L L^T)^-1 rhs (out may alias rhs)
+inline void cholesky_solve(const double* L, int n, const double* rhs, double* out) {
+  forward_substitute(L, n, rhs, out);
+  back_substitute_t(L, n, out, out);
 }
 
 // Solve A x = b by LU with partial pivoting (A and b are overwritten; x returned in b).

@@ -37,9 +37,9 @@ struct PlantModel {
       qs[nv + k] = v[k];
       qs[2 * nv + k] = 0.0;
     }
-    if (!rnea(mdl, qs.data(), 3, nullptr, 0, 0, h.data())) return false;  // n(q, q') with gravity
     chain.kinematics(q);
-    crba(mdl, chain.X.data(), M.data());  // with the armature (rigid mode)
+    if (!rnea(mdl, qs.data(), 3, nullptr, 0, 0, h.data(), chain.X.data())) return false;  // n(q, q'), gravity
+    crba(mdl, chain.oR.data(), chain.op.data(), chain.S.data(), 4, M.data());  // with the armature (rigid mode)
     if (!closed) {
       if (!cholesky(M.data(), nv, L.data())) return false;
       for (int k = 0; k < nv; ++k) ddq[k] = tau_link[k] - h[k];
