@@ -1,6 +1,7 @@
-"""Benchmark of daejnea's recursion against pinocchio.rnea (same as `daejnea bench`)."""
+"""Benchmark of daejnea's kernels against pinocchio.rnea (the same as `daejnea bench`)."""
 
 from daejnea.bench import run_bench
 
 if __name__ == "__main__":
-    run_bench()
+    for line in run_bench().lines():
+        print(line)

@@ -550,25 +550,30 @@ def test_validate_writes_json_and_npz(tmp_path):
 
 
 def test_bench_prints_every_row_with_its_ratio(monkeypatch):
-    """The plumbing of `daejnea bench --quick` (short batches here: no timing is asserted)."""
+    """The plumbing of `daejnea bench --quick` (short batches here: no timing is asserted): every row, its
+    min <= median <= max, the ratio to the pin.rnea of its group, and the machine it ran on."""
     from daejnea import bench
 
-    monkeypatch.setattr(bench, "median_time", functools.partial(bench.median_time, min_time=1e-3))
-    rc, stdout, err = _run(["bench", "--quick"])
-    assert rc == 0, err
-    # columns: model (20), call (28), time [us], ratio
-    rows = [(ln[:20].strip(), ln[21:49].strip(), *map(float, ln[49:].split()))
-            for ln in stdout.splitlines()[1:] if ln.startswith(("one arm", "dual arm"))]
-    calls = {(m, c) for m, c, _, _ in rows}
+    monkeypatch.setattr(bench, "timeit", functools.partial(bench.timeit, min_time=1e-3))
+    report = bench.run_bench(quick=True)
+    calls = {(g, c) for g, c, _, _ in report.rows}
     for model in ("one arm (7 dof)", "dual arm (14 dof)"):
-        for call in ("pin.rnea", "rnea_derivatives K=0", "ejnea", "ejnea + ee wrench", "frame_motion K=3"):
+        for call in ("pin.rnea", "rnea_derivatives K=0", "rnea_derivatives K=2", "ejnea", "ejnea + ee wrench",
+                     "frame_motion K=3", "batch K=2, per sample"):
             assert (model, call) in calls, (model, call, calls)
     assert {("dual arm system", "DA-EJNEA plan step"), ("dual arm system", "FL control step")} <= calls
-    pin_us = {m: us for m, c, us, _ in rows if c == "pin.rnea"}
-    for model, call, us, ratio in rows:
-        assert us > 0 and ratio > 0
-        if model == "dual arm system":  # against its own pin.rnea timing, taken in the same run
-            assert 0.5 < ratio / (us / pin_us["dual arm (14 dof)"]) < 2.0, (model, call)
-        else:
-            assert ratio == pytest.approx(us / pin_us[model], rel=0.05, abs=0.06), (model, call)  # rounded
-    assert "DA-EJNEA plan of 2 s at 1 kHz (2001 samples)" in stdout
+    for group, call, t, ref in report.rows:
+        assert 0 < t.min <= t.median <= t.max, (group, call, t)
+        pin_row = next(r for g, c, r, _ in report.rows if (g, c) == (group, "pin.rnea"))
+        assert ref is pin_row  # the ratio's reference is its group's own pin.rnea, timed in this run
+        assert report.ratio(group, call) == t.median / ref.median
+    assert set(report.machine) == {"cpu", "python", "pinocchio", "numpy", "kernels"}
+    assert "DA-EJNEA plan of 2 s at 1 kHz (2001 samples), median" in report.once
+    monkeypatch.setattr(bench, "run_bench", lambda quick: report)
+    rc, stdout, err = _run(["bench", "--quick"])
+    assert rc == 0, err
+    lines = stdout.splitlines()
+    assert lines[0].startswith("cpu ") and "x pin.rnea" in lines[len(report.machine)]
+    for group, call, t, ref in report.rows:
+        line = next(ln for ln in lines if ln.startswith(f"{group:<20} {call:<28}"))
+        assert float(line.split()[-2]) == pytest.approx(t.median / ref.median, abs=0.051), line

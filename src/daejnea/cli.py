@@ -340,13 +340,15 @@ def _run_template(args: argparse.Namespace) -> int:
 # ---- daejnea bench ------------------------------------------------------------------------------
 
 def _configure_bench(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--quick", action="store_true", help="fewer repetitions, no cold-start measurement")
+    parser.add_argument("--quick", action="store_true",
+                        help="fewer repetitions, no robot-loading and cold-start measurements")
 
 
 def _run_bench(args: argparse.Namespace) -> int:
     from daejnea.bench import run_bench
 
-    run_bench(quick=args.quick)
+    for line in run_bench(quick=args.quick).lines():
+        print(line)
     return 0
 
 

@@ -492,11 +492,14 @@ class ClosedChainIK:
         subs = np.ones(times.size, np.int64)
         if times.size > 1:
             subs[1:] = np.maximum(1, np.ceil(np.diff(times) / self.max_step - 1e-9).astype(np.int64))
-        grid = [float(times[0])]
-        for i in range(1, times.size):
-            h = (float(times[i]) - float(times[i - 1])) / subs[i]
-            grid += [float(times[i - 1]) + s * h for s in range(1, subs[i])] + [float(times[i])]
-        grid = np.array(grid)
+        # the grid: t_0, then per interval t_{i-1} + s h_i for s = 1 .. subs_i - 1, and t_i exactly
+        reps = subs[1:]
+        ends = np.cumsum(reps)
+        s = np.arange(1, ends[-1] + 1 if reps.size else 1) - np.repeat(ends - reps, reps)
+        grid = np.empty(1 + s.size)
+        grid[0] = times[0]
+        grid[1:] = np.repeat(times[:-1], reps) + s * np.repeat(np.diff(times) / reps, reps)
+        grid[ends] = times[1:]
         poses, Vss = trajectory.sample_many(grid, IK_ORDER - 1)
         return times, subs, grid, np.ascontiguousarray(poses), np.ascontiguousarray(Vss)
 

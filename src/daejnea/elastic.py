@@ -8,7 +8,8 @@ dynamics driven by the elastic torque ``tau_e = K (theta - q)`` (eq 14),
 and the motor side ``B theta'' + tau_e = tau`` (eqs 24, 26). Given the link
 trajectory to the snap, the second derivative of the RNEA (eqs 42-43, computed
 by :func:`daejnea.recursion.rnea_derivatives`) gives ``theta'' = tau_e''/K + q''``
-(eq 44) and the motor torque ``tau = B theta'' + tau_e`` (eq 45).
+(eq 44) and the motor torque ``tau = B theta'' + tau_e`` (eq 45). Both run compiled, in one call
+(``_kernels/elastic.hpp`` after the recursion).
 
 The link-side model must not carry the motor inertia as armature: ``B`` acts
 only through the motor side here. (The rigid-joint baseline is the same model
@@ -22,10 +23,10 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from .errors import ShapeError
-from .recursion import rnea_derivatives
+from . import _kernels as kn
+from .errors import NumericalError, ShapeError, check_array
 
-__all__ = ["EJNEAResult", "ejnea", "motor_side"]
+__all__ = ["EJNEAResult", "ejnea"]
 
 
 class EJNEAResult(NamedTuple):
@@ -39,16 +40,6 @@ class EJNEAResult(NamedTuple):
     tau: np.ndarray
     tau_e: np.ndarray
     theta: np.ndarray
-
-
-def motor_side(qs3: np.ndarray, tau_e: np.ndarray, stiffness: np.ndarray, motor_inertia: np.ndarray):
-    """Motor position/velocity/acceleration and motor torque from the link side.
-
-    ``qs3``: ``(3, nv)`` q, q', q''; ``tau_e``: ``(3, nv)``. Returns ``(theta (3, nv), tau (nv,))``.
-    """
-    theta = qs3 + tau_e / stiffness      # eqs (14), (27), (44)
-    tau = motor_inertia * theta[2] + tau_e[0]  # eq (45)
-    return theta, tau
 
 
 def ejnea(model: pin.Model, qs, elastic, wrenches=None) -> EJNEAResult:
@@ -68,12 +59,19 @@ def ejnea(model: pin.Model, qs, elastic, wrenches=None) -> EJNEAResult:
         (base axes, at the frame origin) and its first two derivatives; for an
         arm holding an object this is ``-F_k`` (eqs 52-54).
     """
-    nv = model.nv
+    arr = kn.packed(model)
+    nv = arr.nv
+    K, B = elastic.vectors(nv)
+    tau_e, theta, tau = np.empty((3, nv)), np.empty((3, nv)), np.empty(nv)
+    try:  # the kernel checks the shapes and finiteness (elastic.hpp); a failure is named below
+        if kn.ejnea(arr.ip, arr.fp, qs, kn.wrench_rows(arr, wrenches, 2), K, B, tau_e, theta, tau):
+            return EJNEAResult(tau, tau_e, theta)
+    except (TypeError, ValueError):
+        pass
     if np.shape(qs) != (5, nv):
         raise ShapeError(f"qs: expected shape (5, {nv}) = q .. q'''' for the EJNEA, got {np.shape(qs)}")
-    K = elastic.stiffness_vector(nv)
-    B = elastic.motor_inertia_vector(nv)
-    qs = np.asarray(qs, float)
-    tau_e = rnea_derivatives(model, qs, wrenches)  # eqs (15)-(23), (28)-(43)
-    theta, tau = motor_side(qs[:3], tau_e, K, B)
+    qs = check_array("qs", qs, (5, nv))
+    wf = kn.wrench_rows(arr, wrenches, 2, full_check=True)
+    if not kn.ejnea(arr.ip, arr.fp, qs, wf, K, B, tau_e, theta, tau):
+        raise NumericalError("ejnea: a non-finite motor torque (check the stiffness and motor inertia)")
     return EJNEAResult(tau, tau_e, theta)

@@ -65,20 +65,8 @@ __all__ = [
 #: Highest derivative order of the recursion (binomial coefficients up to C(15, k) in the kernel).
 _MAX_ORDER = 13
 
-_F8 = np.dtype(np.float64)
-
-
-def _fast(qs, nv: int, lo: int, hi: int) -> bool:
-    """True if qs is already a C-contiguous float64 (rows, nv) array, lo <= rows <= hi."""
-    if type(qs) is not np.ndarray or qs.dtype is not _F8 or qs.ndim != 2:
-        return False
-    r, c = qs.shape
-    if c != nv or r < lo or r > hi:
-        return False
-    return qs.flags.c_contiguous
-
-
 def _check_qs(qs, nv: int, extra: int, what: str) -> np.ndarray:
+    """``qs`` as a checked float array of ``(rows, nv)`` with ``extra + 1 <= rows <= extra + 1 + max order``."""
     qs = check_array("qs", qs, (None, nv))
     if qs.shape[0] < extra + 1:
         raise ShapeError(f"qs: {what} needs at least {extra + 1} rows (q .. q^({extra})), got {qs.shape[0]}")
@@ -88,34 +76,13 @@ def _check_qs(qs, nv: int, extra: int, what: str) -> np.ndarray:
     return qs
 
 
-def _pack_wrenches(arr: kn.PackedModel, wrenches, K: int, full_check: bool):
-    """(n, K+2, 6): per wrench [frame origin in its body, body index, 0, 0] then W .. W^(K)."""
-    wf = np.empty((len(wrenches), K + 2, 6))
-    for e, (name, w) in enumerate(wrenches.items()):
-        wf[e, 0] = kn.frame(arr, name).head
-        if full_check or type(w) is not np.ndarray or w.shape != (K + 1, 6):
-            w = check_array(f"wrenches[{name!r}]", w, (K + 1, 6))
-        wf[e, 1:] = w
-    return wf
-
-
-_NO_WF = {}
-
-
-def _no_wf(K: int) -> np.ndarray:
-    out = _NO_WF.get(K)
-    if out is None:
-        out = _NO_WF[K] = np.zeros((0, K + 2, 6))
-    return out
-
-
 def _run_rnea(arr: kn.PackedModel, qs, K, wrenches, extra, what):
-    wf = _pack_wrenches(arr, wrenches, K, False) if wrenches else _no_wf(K)
+    wf = kn.wrench_rows(arr, wrenches, K)
     tau = np.empty((K + 1, arr.nv))
     if not kn.rnea(arr.ip, arr.fp, qs, wf, tau):  # NaN or inf somewhere: let the detailed checks name it
         _check_qs(qs, arr.nv, extra, what)
         if wrenches:
-            _pack_wrenches(arr, wrenches, K, True)
+            kn.wrench_rows(arr, wrenches, K, full_check=True)
         raise ShapeError(f"{what}: non-finite input")  # not reached: the checks above raise
     return tau
 
@@ -143,7 +110,7 @@ def rnea_derivatives(model: pin.Model, qs, wrenches=None) -> np.ndarray:
     with the model's gravity and armature (eqs 15-23 and their derivatives 28-43).
     """
     arr = kn.packed(model)
-    if not _fast(qs, arr.nv, 3, _MAX_ORDER + 3):
+    if not kn.contiguous_rows(qs, arr.nv, 3, _MAX_ORDER + 3):
         qs = _check_qs(qs, arr.nv, 2, "rnea_derivatives")
     return _run_rnea(arr, qs, qs.shape[0] - 3, wrenches, 2, "rnea_derivatives")
 
@@ -180,7 +147,7 @@ def frame_motion(model: pin.Model, qs, frame: str) -> np.ndarray:
     ``d^K/dt^K (J q') - J q^(K+1)`` of the high-order inverse kinematics (eqs 11-13).
     """
     arr = kn.packed(model)
-    if not _fast(qs, arr.nv, 2, _MAX_ORDER + 2):
+    if not kn.contiguous_rows(qs, arr.nv, 2, _MAX_ORDER + 2):
         qs = _check_qs(qs, arr.nv, 1, "frame_motion")
     fr = kn.frame(arr, frame)
     out = np.empty((qs.shape[0] - 1, 6))
@@ -199,6 +166,6 @@ def jacobian_transpose_derivatives(model: pin.Model, qs, frame: str, wrench) -> 
     torque a wrench on the frame produces), used by the exact high-order IK.
     """
     arr = kn.packed(model)
-    if not _fast(qs, arr.nv, 1, _MAX_ORDER + 1):
+    if not kn.contiguous_rows(qs, arr.nv, 1, _MAX_ORDER + 1):
         qs = _check_qs(qs, arr.nv, 0, "jacobian_transpose_derivatives")
     return _run_rnea(arr, qs, qs.shape[0] - 1, {frame: wrench}, 0, "jacobian_transpose_derivatives")

@@ -47,10 +47,11 @@ __all__ = [
 
 # --------------------------------------------------------------------------- helpers
 
-def _rodrigues(axis: np.ndarray, angle: float) -> np.ndarray:
-    """Exp(S(axis) angle) for a unit ``axis``."""
+def _rodrigues(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """Exp(S(axis) angle) (T, 3, 3) for a unit ``axis`` and angles (T,)."""
     K = skew(axis)
-    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
+    s, c = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
+    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
 
 
 @functools.lru_cache(maxsize=None)
@@ -123,10 +124,15 @@ def _positive(name: str, value, unit: str) -> float:
     return x
 
 
-def _sin_derivatives(amplitude, omega, phase, t, n_max) -> np.ndarray:
-    """d^k/dt^k [A sin(omega t + phase)], k = 0..n_max, stacked on axis 0 (broadcast over arrays)."""
-    k = np.arange(n_max + 1).reshape((-1,) + (1,) * np.ndim(amplitude))
-    return amplitude * omega ** k * np.sin(omega * t + phase + k * (np.pi / 2.0))
+def _sin_derivatives(amplitude, omega, phase, times, n_max) -> np.ndarray:
+    """d^k/dt^k [A sin(omega t + phase)] at times (T,), k = 0..n_max: (T, n_max + 1, *shape(A)).
+
+    ``amplitude`` and ``omega`` broadcast together (scalars or per-axis arrays)."""
+    A = np.asarray(amplitude, float)
+    tail = (1,) * max(A.ndim, np.ndim(omega))
+    k = np.arange(n_max + 1).reshape((1, -1) + tail)
+    t = np.asarray(times, float).reshape((-1, 1) + tail)
+    return A * np.asarray(omega, float) ** k * np.sin(omega * t + phase + k * (np.pi / 2.0))
 
 
 # --------------------------------------------------------------------------- protocol
@@ -193,23 +199,28 @@ class _FixedAxisTrajectory(ObjectTrajectory):
     """Translation by profiles along the base axes, rotation by an angle about a fixed base axis."""
 
     @abc.abstractmethod
-    def _translation(self, t: float, n_max: int) -> np.ndarray:
-        """(n_max+1, 3): p_c(t) - p_c(0) and its derivatives up to n_max."""
+    def _translation(self, times: np.ndarray, n_max: int) -> np.ndarray:
+        """(T, n_max+1, 3): p_c(t) - p_c(0) and its derivatives up to n_max at times (T,)."""
 
     @abc.abstractmethod
-    def _rotation(self, t: float, n_max: int) -> tuple[np.ndarray, np.ndarray]:
-        """(axis (3,) unit, thetas (n_max+1,)): rotation angle about the base axis and derivatives."""
+    def _rotation(self, times: np.ndarray, n_max: int) -> tuple[np.ndarray, np.ndarray]:
+        """(axis (3,) unit, thetas (T, n_max+1)): rotation angle about the base axis and derivatives."""
 
     def _sample(self, t, order):
-        dp = self._translation(t, order + 1)
-        axis, th = self._rotation(t, order + 1)
-        M = self.initial_pose.copy()
-        M[:3, 3] += dp[0]
-        M[:3, :3] = _rodrigues(axis, float(th[0])) @ self.initial_pose[:3, :3]
-        Vs = np.empty((order + 1, 6))
-        Vs[:, :3] = dp[1:]
-        Vs[:, 3:] = th[1:, None] * axis[None, :]  # omega^(k) = a theta^(k+1)
-        return M, Vs
+        poses, Vs = self._sample_many(np.array([t], float), order)
+        return poses[0], Vs[0]
+
+    def _sample_many(self, times, order):  # every sample at once (no per-sample Python)
+        dp = self._translation(times, order + 1)
+        axis, th = self._rotation(times, order + 1)
+        M0 = self.initial_pose
+        poses = np.broadcast_to(M0, (times.size, 4, 4)).copy()
+        poses[:, :3, 3] += dp[:, 0]
+        poses[:, :3, :3] = _rodrigues(axis, th[:, 0]) @ M0[:3, :3]
+        Vs = np.empty((times.size, order + 1, 6))
+        Vs[:, :, :3] = dp[:, 1:]
+        Vs[:, :, 3:] = th[:, 1:, None] * axis  # omega^(k) = a theta^(k+1)
+        return poses, Vs
 
 
 # --------------------------------------------------------------------------- concrete trajectories
@@ -239,15 +250,15 @@ class PaperTrajectory(_FixedAxisTrajectory):
         object.__setattr__(self, "frequency", _positive("frequency", self.frequency, "Hz"))
         object.__setattr__(self, "direction", _unit("direction", self.direction))
 
-    def _translation(self, t, n_max):
+    def _translation(self, times, n_max):
         w = 2.0 * np.pi * self.frequency
         # s(t) = A/w (cos(w t) - 1) = A/w sin(w t + pi/2) - A/w
-        s = _sin_derivatives(self.amplitude / w, w, np.pi / 2.0, t, n_max)
-        s[0] -= self.amplitude / w
-        return s[:, None] * self.direction[None, :]
+        s = _sin_derivatives(self.amplitude / w, w, np.pi / 2.0, times, n_max)
+        s[:, 0] -= self.amplitude / w
+        return s[:, :, None] * self.direction
 
-    def _rotation(self, t, n_max):
-        return np.array([0.0, 0.0, 1.0]), np.zeros(n_max + 1)
+    def _rotation(self, times, n_max):
+        return np.array([0.0, 0.0, 1.0]), np.zeros((np.size(times), n_max + 1))
 
 
 @dataclass(frozen=True, eq=False)
@@ -286,13 +297,13 @@ class SinusoidalTrajectory(_FixedAxisTrajectory):
         object.__setattr__(self, "rotation_frequency",
                            _positive("rotation_frequency", self.rotation_frequency, "Hz"))
 
-    def _translation(self, t, n_max):
+    def _translation(self, times, n_max):
         w = 2.0 * np.pi * self.frequency
-        return _sin_derivatives(self.amplitude, w, 0.0, t, n_max)
+        return _sin_derivatives(self.amplitude, w, 0.0, times, n_max)
 
-    def _rotation(self, t, n_max):
+    def _rotation(self, times, n_max):
         w = 2.0 * np.pi * self.rotation_frequency
-        return self.rotation_axis, _sin_derivatives(self.rotation_amplitude, w, 0.0, t, n_max)
+        return self.rotation_axis, _sin_derivatives(self.rotation_amplitude, w, 0.0, times, n_max)
 
 
 # s(tau) = 35 tau^4 - 84 tau^5 + 70 tau^6 - 20 tau^7: s(0) = 0, s(1) = 1, s', s'', s''' = 0 at both ends.
@@ -331,26 +342,24 @@ class PolynomialTrajectory(_FixedAxisTrajectory):
         object.__setattr__(self, "duration", _positive("duration", self.duration, "s"))
         object.__setattr__(self, "start_time", _scalar("start_time", self.start_time, "s"))
 
-    def _profile(self, t, n_max) -> np.ndarray:
+    def _profile(self, times, n_max) -> np.ndarray:
+        """(T, n_max+1): s and its time derivatives (0 before the motion, s = 1 after it)."""
         T = self.duration
-        tau = (t - self.start_time) / T
-        out = np.zeros(n_max + 1)
-        if tau <= 0.0:
-            return out
-        if tau >= 1.0:
-            out[0] = 1.0
-            return out
+        tau = (np.asarray(times, float) - self.start_time) / T
+        inside = (tau > 0.0) & (tau < 1.0)
+        out = np.zeros((tau.size, n_max + 1))
+        out[tau >= 1.0, 0] = 1.0
         c = _SEPTIC
         for k in range(n_max + 1):
-            out[k] = np.polyval(c, tau) / T ** k
+            out[inside, k] = np.polyval(c, tau[inside]) / T ** k
             c = np.polyder(c) if c.size > 1 else np.zeros(1)
         return out
 
-    def _translation(self, t, n_max):
-        return self._profile(t, n_max)[:, None] * self.displacement[None, :]
+    def _translation(self, times, n_max):
+        return self._profile(times, n_max)[:, :, None] * self.displacement
 
-    def _rotation(self, t, n_max):
-        return self.rotation_axis, self.rotation_angle * self._profile(t, n_max)
+    def _rotation(self, times, n_max):
+        return self.rotation_axis, self.rotation_angle * self._profile(times, n_max)
 
 
 # --------------------------------------------------------------------------- waypoints

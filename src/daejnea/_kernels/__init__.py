@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from daejnea.errors import FrameNotFound, ParameterError, UnsupportedJoint
+from daejnea.errors import FrameNotFound, ParameterError, UnsupportedJoint, check_array
 
 #: The x86-64-v3 features the ``_core_avx2`` build uses (Linux ``/proc/cpuinfo`` names).
 _X86_64_V3 = {"avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "movbe", "xsave", "abm"}
@@ -63,18 +63,21 @@ def _load_core():
 _core, VARIANT = _load_core()
 #: Which build of the kernels this process runs: "avx2" or "baseline".
 H_N, NF = _core.H_N, _core.NF
+#: The compiler (and its version) that built the kernels.
+COMPILER = _core.COMPILER
 Controller, Plant = _core.Controller, _core.Plant
 crba, forces, frame_motion, grasp_series = _core.crba, _core.forces, _core.frame_motion, _core.grasp_series
 hand_velocities, ik_step, log6 = _core.hand_velocities, _core.ik_step, _core.log6
 lever_arm_series, motion_forces, plan_samples = _core.lever_arm_series, _core.motion_forces, _core.plan_samples
 rnea, rnea_batch, rotation_series, wrench = _core.rnea, _core.rnea_batch, _core.rotation_series, _core.wrench
+ejnea = _core.ejnea
 
 
 __all__ = [
-    "CACHE_SIZE", "H_N", "NF", "VARIANT", "SUPPORTED_JOINTS", "Controller", "PackedFrame", "PackedModel", "Plant",
-    "clear_cache", "crba", "forces", "frame", "frame_motion", "grasp_series", "hand_rows", "hand_velocities",
+    "CACHE_SIZE", "COMPILER", "H_N", "NF", "VARIANT", "SUPPORTED_JOINTS", "Controller", "PackedFrame", "PackedModel", "Plant",
+    "clear_cache", "contiguous_rows", "crba", "ejnea", "forces", "frame", "frame_motion", "grasp_series", "hand_rows", "hand_velocities",
     "ik_step", "lever_arm_series", "log6", "motion_forces", "packed", "plan_samples", "rnea", "rnea_batch",
-    "rotation_series", "wrench",
+    "rotation_series", "wrench", "wrench_rows",
 ]
 
 _REVOLUTE = {"JointModelRX": (1, 0, 0), "JointModelRY": (0, 1, 0), "JointModelRZ": (0, 0, 1)}
@@ -220,3 +223,36 @@ def hand_rows(arr: PackedModel, frames, placements=None) -> tuple[np.ndarray, np
         ii[e, 0] = fr.joint
         ii[e, 1:] = fr.flags
     return hands, ii
+
+
+_F8 = np.dtype(np.float64)
+
+
+def contiguous_rows(a, nv: int, lo: int, hi: int) -> bool:
+    """True if ``a`` already is a C-contiguous float64 ``(rows, nv)`` array with ``lo <= rows <= hi``: the
+    kernels take it as it is (they check for NaN and infinity themselves)."""
+    if type(a) is not np.ndarray or a.dtype is not _F8 or a.ndim != 2:
+        return False
+    r, c = a.shape
+    return c == nv and lo <= r <= hi and a.flags.c_contiguous
+
+
+_NO_WRENCH: dict[int, np.ndarray] = {}
+
+
+def wrench_rows(arr: PackedModel, wrenches, K: int, full_check: bool = False) -> np.ndarray:
+    """The wrenches for the recursion, ``(n, K+2, 6)``: per frame ``[its origin in its body, body index, 0, 0]``
+    then ``W .. W^(K)``. ``wrenches``: mapping frame name -> ``(K+1, 6)`` (or None / empty);
+    ``full_check``: validate every array (else only those not already float64 of the right shape)."""
+    if not wrenches:
+        out = _NO_WRENCH.get(K)
+        if out is None:
+            out = _NO_WRENCH[K] = np.zeros((0, K + 2, 6))
+        return out
+    wf = np.empty((len(wrenches), K + 2, 6))
+    for e, (name, w) in enumerate(wrenches.items()):
+        wf[e, 0] = frame(arr, name).head
+        if full_check or type(w) is not np.ndarray or w.shape != (K + 1, 6):
+            w = check_array(f"wrenches[{name!r}]", w, (K + 1, 6))
+        wf[e, 1:] = w
+    return wf

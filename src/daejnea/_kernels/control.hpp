@@ -51,14 +51,8 @@ struct ChainController {
     cc.jacobian_level(n);
     for (int r = 0; r < 12; ++r) out[r] = 0.0;
     const int nv = cc.nv;
-    for (int j = 1; j <= n; ++j) {
-      const double* Jj = cc.J(j);
-      for (int r = 0; r < 12; ++r) {
-        double acc = 0.0;
-        for (int k = 0; k < nv; ++k) acc += Jj[nv * r + k] * qs[(n + 1 - j) * nv + k];
-        out[r] += BINOM(n, j) * acc;
-      }
-    }
+    for (int j = 1; j <= n; ++j)
+      for (int r = 0; r < 12; ++r) out[r] += BINOM(n, j) * cc.row_dot(cc.J(j), r, qs + (n + 1 - j) * nv);
   }
 
   // The object's spatial inertia about its origin, base axes (eq. 48): the 6x6
@@ -217,11 +211,7 @@ struct ChainController {
     // hand a's velocity, then the object's (rigid grasp)
     const double* J0 = cc.J(0);
     double Va[6];
-    for (int r = 0; r < 6; ++r) {
-      double acc = 0.0;
-      for (int k = 0; k < nv; ++k) acc += J0[nv * r + k] * dq[k];
-      Va[r] = acc;
-    }
+    for (int r = 0; r < 6; ++r) Va[r] = cc.row_dot(J0, r, dq);
     double* Vc = est.Vc;
     const double d[3] = {oMc[3] - pa[0], oMc[7] - pa[1], oMc[11] - pa[2]};
     double c3[3];
@@ -351,15 +341,10 @@ struct ChainController {
     const double* J0 = cc.J(0);
     const double* G = Gs;
     double A[18 * 18], y[18];
+    cc.gram(0);  // J J^T
     for (int i = 0; i < 12; ++i) {
-      double acc = -c3[i];
-      for (int c = 0; c < nv; ++c) acc += J0[nv * i + c] * v[c];
-      y[i] = acc;
-      for (int j = 0; j <= i; ++j) {
-        double jj = 0.0;
-        for (int c = 0; c < nv; ++c) jj += J0[nv * i + c] * J0[nv * j + c];
-        A[18 * i + j] = A[18 * j + i] = jj;
-      }
+      y[i] = cc.row_dot(J0, i, v) - c3[i];
+      for (int j = 0; j < 12; ++j) A[18 * i + j] = cc.A[12 * i + j];
       for (int j = 0; j < 6; ++j) A[18 * i + 12 + j] = A[18 * (12 + j) + i] = G[12 * j + i];
     }
     for (int i = 12; i < 18; ++i) {
@@ -370,11 +355,8 @@ struct ChainController {
     status = 2;
     if (!lu_solve(A, 18, y)) return false;
     status = 1;
-    for (int k = 0; k < nv; ++k) {
-      double acc = v[k];
-      for (int i = 0; i < 12; ++i) acc -= J0[nv * i + k] * y[i];
-      d4q[k] = acc;
-    }
+    for (int k = 0; k < nv; ++k) d4q[k] = v[k];
+    cc.add_transposed(J0, y, -1.0, d4q);  // x_q = v - J^T lam
     double V4[24];
     for (int c = 0; c < 18; ++c) V4[c] = Vc[c];
     for (int c = 0; c < 6; ++c) V4[18 + c] = y[12 + c];

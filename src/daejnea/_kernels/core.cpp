@@ -11,6 +11,7 @@
 #include <stdexcept>
 
 #include "control.hpp"
+#include "elastic.hpp"
 #include "ik.hpp"
 #include "kinematics.hpp"
 #include "payload.hpp"
@@ -144,6 +145,13 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
             "and the plant";
   m.attr("NF") = static_cast<int>(dk::NF);
   m.attr("H_N") = static_cast<int>(dk::H_N);
+#if defined(__clang__)
+  m.attr("COMPILER") = "clang " __clang_version__;
+#elif defined(__GNUC__)
+  m.attr("COMPILER") = "GCC " __VERSION__;
+#else
+  m.attr("COMPILER") = "unknown compiler";
+#endif
 
   m.def("rnea", [](Ints ip, In fp, In qs, In wf, Out tau) {
     const dk::Model mdl = model_of(ip, fp);
@@ -152,6 +160,20 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
                     tau.data());
   }, "ip"_a, "fp"_a, "qs"_a, "wf"_a, "tau"_a.noconvert(),
      "tau^(0..K) (K+1, nv) of the RNEA along qs (K+3, nv), or of J^T W (massless) for qs (K+1, nv); false on NaN/inf");
+
+  m.def("ejnea", [](Ints ip, In fp, In qs, In wf, In K, In B, Out tau_e, Out theta, Out tau) {
+    const dk::Model mdl = model_of(ip, fp);
+    const std::size_t nv = static_cast<std::size_t>(mdl.nv);
+    if (qs.ndim() != 2 || qs.shape(0) != 5 || qs.shape(1) != nv || K.size() != nv || B.size() != nv ||
+        tau_e.size() != 3 * nv || theta.size() != 3 * nv || tau.size() != nv ||
+        (wf.size() && (wf.ndim() != 3 || wf.shape(1) != 4 || wf.shape(2) != 6)))
+      throw std::invalid_argument("ejnea: expected qs (5, nv), wf (n, 4, 6), K, B, tau (nv), tau_e, theta (3, nv)");
+    if (!dk::rnea(mdl, qs.data(), 5, wf.data(), static_cast<int>(wf.shape(0)), 2, tau_e.data())) return false;
+    dk::motor_side(qs.data(), tau_e.data(), K.data(), B.data(), mdl.nv, theta.data(), tau.data());
+    return dk::all_finite(tau.data(), nv);
+  }, "ip"_a, "fp"_a, "qs"_a, "wf"_a, "K"_a, "B"_a, "tau_e"_a.noconvert(), "theta"_a.noconvert(), "tau"_a.noconvert(),
+     "The EJNEA (eqs 14-47): tau_e .. tau_e'' (3, nv), theta .. theta'' (3, nv) and the motor torque (nv) along "
+     "qs (5, nv) = q .. q''''; false on NaN/inf");
 
   m.def("rnea_batch", [](Ints ip, In fp, In qs, In wf, Out tau) {
     const dk::Model mdl = model_of(ip, fp);

@@ -6,6 +6,7 @@
 // (the paper's form: tdrift = 0).
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -53,12 +54,40 @@ struct ClosedChain {
   int nj, nv;
   std::vector<double> X, oR, op, S, V, pe, Js, A, L, ys, b, drift, tdrift, rhs, Rf, pf;
   std::vector<unsigned char> flags;
+  // The velocity indices [lo[e], hi[e]) span the joints that move hand e: its Jacobian rows are zero
+  // outside (for two arms on a common base, each hand's half), and the products below skip the rest.
+  int lo[2], hi[2];
   ClosedChain(const Model& m, const double* h, const int64_t* ii_)
       : mdl(m), hands(h), ii(ii_), nj(m.nj), nv(m.nv), X(12 * nj), oR(9 * nj), op(3 * nj), S(24 * nj), V(18 * nj),
-        pe(24), Js(4 * 12 * nv), A(144), L(144), ys(48), b(48), drift(12), tdrift(nv), rhs(12), Rf(18), pf(6),
+        pe(24), Js(4 * 12 * nv, 0.0), A(144), L(144), ys(48), b(48), drift(12), tdrift(nv), rhs(12), Rf(18), pf(6),
         flags(2 * nj) {
-    for (int e = 0; e < 2; ++e)
-      for (int i = 0; i < nj; ++i) flags[e * nj + i] = ii[e * (1 + nj) + 1 + i] != 0;
+    for (int e = 0; e < 2; ++e) {
+      lo[e] = nv;
+      hi[e] = 0;
+      for (int i = 0; i < nj; ++i) {
+        flags[e * nj + i] = ii[e * (1 + nj) + 1 + i] != 0;
+        if (i > 0 && flags[e * nj + i]) {
+          lo[e] = std::min(lo[e], mdl.vidx(i));
+          hi[e] = std::max(hi[e], mdl.vidx(i) + 1);
+        }
+      }
+      if (hi[e] == 0) lo[e] = 0;
+    }
+  }
+  // sum_k Jn[r, k] x[k] (row r of a (12, nv) hand-Jacobian level)
+  double row_dot(const double* Jn, int r, const double* x) const {
+    const int e = r / 6;
+    double acc = 0.0;
+    for (int k = lo[e]; k < hi[e]; ++k) acc += Jn[nv * r + k] * x[k];
+    return acc;
+  }
+  // out[k] += w sum_r Jn[r, k] y[r]
+  void add_transposed(const double* Jn, const double* y, double w, double* out) const {
+    for (int r = 0; r < 12; ++r) {
+      const int e = r / 6;
+      const double yr = w * y[r];
+      for (int k = lo[e]; k < hi[e]; ++k) out[k] += Jn[nv * r + k] * yr;
+    }
   }
   int hand_joint(int e) const { return static_cast<int>(ii[e * (1 + nj)]); }
   double* s(int i, int n) { return S.data() + (4 * i + n) * 6; }
@@ -79,10 +108,7 @@ struct ClosedChain {
     for (int e = 0; e < 2; ++e)
       for (int i = 1; i < nj; ++i) {
         const int k = mdl.vidx(i);
-        if (!flags[e * nj + i]) {
-          for (int r = 0; r < 6; ++r) Jn[nv * (6 * e + r) + k] = 0.0;
-          continue;
-        }
+        if (!flags[e * nj + i]) continue;  // zero from the start
         double l[3] = {s(i, n)[0], s(i, n)[1], s(i, n)[2]};
         for (int m = 0; m <= n; ++m) {  // + sum_m C(n, m) S_ang^(m) x p_e^(n-m)
           double c[3];
@@ -132,8 +158,9 @@ struct ClosedChain {
     const double* Jn = J(n);
     for (int r = 0; r < 12; ++r)
       for (int c = 0; c <= r; ++c) {
+        const int k0 = std::max(lo[r / 6], lo[c / 6]), k1 = std::min(hi[r / 6], hi[c / 6]);
         double acc = 0.0;
-        for (int k = 0; k < nv; ++k) acc += Jn[nv * r + k] * Jn[nv * c + k];
+        for (int k = k0; k < k1; ++k) acc += Jn[nv * r + k] * Jn[nv * c + k];
         A[12 * r + c] = acc;
         A[12 * c + r] = acc;
       }
@@ -161,30 +188,16 @@ struct ClosedChain {
       for (int j = 1; j <= n; ++j) {
         const double c = BINOM(n, j);
         const double* Jj = J(j);
-        for (int r = 0; r < 12; ++r) {  // drift_n = d^n(J q')/dt^n - J q^(n+1)
-          double acc = 0.0;
-          for (int k = 0; k < nv; ++k) acc += Jj[nv * r + k] * qs[(n + 1 - j) * nv + k];
-          drift[r] += c * acc;
-        }
-        if (exact)
-          for (int k = 0; k < nv; ++k) {  // tdrift_n = d^n(J^T y)/dt^n - J^T y^(n)
-            double acc = 0.0;
-            for (int r = 0; r < 12; ++r) acc += Jj[nv * r + k] * ys[12 * (n - j) + r];
-            tdrift[k] += c * acc;
-          }
+        for (int r = 0; r < 12; ++r)  // drift_n = d^n(J q')/dt^n - J q^(n+1)
+          drift[r] += c * row_dot(Jj, r, qs + (n + 1 - j) * nv);
+        if (exact) add_transposed(Jj, ys.data() + 12 * (n - j), c, tdrift.data());  // d^n(J^T y) - J^T y^(n)
       }
       const double* J0 = J(0);
-      for (int r = 0; r < 12; ++r) {
-        double acc = 0.0;
-        for (int k = 0; k < nv; ++k) acc += J0[nv * r + k] * tdrift[k];
-        rhs[r] = b[12 * n + r] - drift[r] - acc;
-      }
+      for (int r = 0; r < 12; ++r) rhs[r] = b[12 * n + r] - drift[r] - row_dot(J0, r, tdrift.data());
       cholesky_solve(L.data(), 12, rhs.data(), ys.data() + 12 * n);
-      for (int k = 0; k < nv; ++k) {
-        double acc = 0.0;
-        for (int r = 0; r < 12; ++r) acc += J0[nv * r + k] * ys[12 * n + r];
-        qs[(n + 1) * nv + k] = acc + tdrift[k];
-      }
+      double* next = qs + (n + 1) * nv;
+      for (int k = 0; k < nv; ++k) next[k] = tdrift[k];
+      add_transposed(J0, ys.data() + 12 * n, 1.0, next);
     }
   }
 

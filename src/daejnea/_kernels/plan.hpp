@@ -5,6 +5,7 @@
 
 #include <vector>
 
+#include "elastic.hpp"
 #include "ik.hpp"
 #include "payload.hpp"
 #include "recursion.hpp"
@@ -20,9 +21,7 @@ inline bool da_ejnea(const Model& mdl, const double* heads, const PayloadModel& 
   double wf[2 * 4 * 6];
   packed_wrenches(heads, F, 3, wf);  // the arms feel -F_k (eqs 52-54)
   if (!rnea(mdl, qs, 5, wf, 2, 2, tau_e)) return false;  // tau_e .. tau_e'' (eqs 23, 42, 43)
-  for (int n = 0; n < 3; ++n)
-    for (int k = 0; k < nv; ++k) theta[n * nv + k] = qs[n * nv + k] + tau_e[n * nv + k] / K[k];  // eqs (14), (27), (44)
-  for (int k = 0; k < nv; ++k) tau[k] = B[k] * theta[2 * nv + k] + tau_e[k];  // eq (45)
+  motor_side(qs, tau_e, K, B, nv, theta, tau);  // eqs (14), (27), (44), (45)
   return all_finite(F, 36) && all_finite(tau, nv);
 }
 

@@ -7,7 +7,6 @@ through the same code path as a user's file.
 
 from __future__ import annotations
 
-from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
 
@@ -20,8 +19,9 @@ BUILTIN_ROBOTS: MappingProxyType[str, str] = MappingProxyType({"paper": "paper.t
 
 
 def data_path(name: str) -> Path:
-    """Filesystem path of the package data file ``robots/data/<name>`` (found with importlib.resources)."""
-    path = Path(str(resources.files("daejnea.robots") / "data" / name))
+    """Filesystem path of the package data file ``robots/data/<name>`` (beside this module: the package is
+    always installed as files, never zipped)."""
+    path = Path(__file__).resolve().parent / "data" / name
     if not path.is_file():
         raise ModelError(f"package data file {name!r} is missing from the daejnea installation ({path}); "
                          f"reinstall daejnea")

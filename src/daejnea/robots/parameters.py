@@ -75,6 +75,7 @@ class ElasticJoints:
             "motor_inertia",
             _positive_parameter("ElasticJoints", "motor_inertia", self.motor_inertia, "kg m^2"),
         )
+        object.__setattr__(self, "_vectors", {})  # nv -> (K, B): what the kernels take on every call
 
     def __eq__(self, other):
         if not isinstance(other, ElasticJoints):
@@ -101,6 +102,13 @@ class ElasticJoints:
     def motor_inertia_vector(self, nv: int) -> np.ndarray:
         """B as an (nv,) array [kg m^2] (a scalar is broadcast; :class:`ShapeError` on a length mismatch)."""
         return self._vector("motor_inertia", self.motor_inertia, nv)
+
+    def vectors(self, nv: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(K, B)`` as read-only (nv,) arrays (computed once per nv)."""
+        out = self._vectors.get(nv)
+        if out is None:
+            out = self._vectors[nv] = (self.stiffness_vector(nv), self.motor_inertia_vector(nv))
+        return out
 
     def resolve(self, nv: int) -> ElasticJoints:
         """The same parameters with both fields as (nv,) arrays."""

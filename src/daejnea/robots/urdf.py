@@ -17,11 +17,11 @@ The returned :class:`URDFSource` records the file's absolute path and SHA-256, f
 
 from __future__ import annotations
 
+import functools
 import hashlib
-import importlib.metadata
 import math
 import os
-import sysconfig
+import sys
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -72,13 +72,15 @@ def file_sha256(path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+@functools.lru_cache(maxsize=1)
 def _cmeel_share() -> Path | None:
-    """``<site-packages>/cmeel.prefix/share`` of the installed example-robot-data, if any."""
-    try:
-        share = Path(importlib.metadata.distribution("example-robot-data").locate_file("cmeel.prefix/share"))
-    except importlib.metadata.PackageNotFoundError:
-        share = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share"
-    return share if share.is_dir() else None
+    """``<site-packages>/cmeel.prefix/share`` of the installed example-robot-data, if any (the first on
+    ``sys.path``: where pip puts its files; no importlib.metadata, whose import alone takes 50 ms)."""
+    for entry in sys.path:
+        share = Path(entry or ".") / "cmeel.prefix" / "share"
+        if (share / "example-robot-data").is_dir():
+            return share
+    return None
 
 
 def package_dirs(extra: Sequence = ()) -> list[Path]:
