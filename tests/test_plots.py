@@ -153,3 +153,20 @@ def test_object_tracking_frames_the_desired_motion_when_a_run_diverges(tmp_path,
         assert labels == ["desired", "good", "bad (leaves the axes)"]
     plots.plot_object_tracking(tmp_path / "e", t, (z_d, dz_d), {"good": (z_d, dz_d)})
     assert "leaves" not in " ".join(line.get_label() for line in drawn[3].axes[1].get_lines())
+
+
+@pytest.mark.parametrize("process", [True, False], ids=["own process", "this process"])
+def test_background_plots_write_the_figures_and_pass_errors_back(tmp_path, process):
+    from daejnea.plots import BackgroundPlots, plot_object_tracking
+
+    t = np.linspace(0.0, 1.0, 101)
+    runs = {"fl": (np.sin(t), np.cos(t))}
+    with BackgroundPlots(process=process) as plots:
+        job = plots.submit(plot_object_tracking, tmp_path / "bg", t, (np.sin(t), np.cos(t)), runs)
+        bad = plots.submit(plot_object_tracking, tmp_path / "bad", t, (np.sin(t),), runs)
+        with pytest.raises(ShapeError, match=r"desired: expected a pair \(x_d, dx_d\), got 1 items"):
+            bad.result()  # read before the earlier job's answer
+        paths = job.result()
+    assert [p.name for p in paths] == ["bg_object_z.png", "bg_position_error.png", "bg_velocity_error.png"]
+    for p in paths:
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000

@@ -88,13 +88,22 @@ def _decode(blob):
 
 
 def _animation_clips(window):
+    """path -> track name -> (times, values (n, 3 or 4)), the typed arrays decoded as the viewer does."""
     (anim,) = [_decode(b) for b in window.commands() if _decode(b)["type"] == "set_animation"]
-    return {a["path"]: {tr["name"]: tr["keys"] for tr in a["clip"]["tracks"]} for a in anim["animations"]}
+    clips = {}
+    for a in anim["animations"]:
+        tracks = {}
+        for tr in a["clip"]["tracks"]:
+            assert tr["times"].type == tr["values"].type == 0x17  # Float32Array
+            times = np.frombuffer(tr["times"].data, np.float32)
+            tracks[tr["name"]] = (times, np.frombuffer(tr["values"].data, np.float32).reshape(times.size, -1))
+        clips[a["path"]] = tracks
+    return clips
 
 
 def _pose_from_keys(tracks, k):
-    pos = tracks[".position"][k]["value"]
-    x, y, z, w = tracks[".quaternion"][k]["value"]
+    pos = tracks[".position"][1][k].astype(float)
+    x, y, z, w = tracks[".quaternion"][1][k].astype(float).tolist()
     M = np.eye(4)
     M[:3, :3] = pin.Quaternion(w, x, y, z).matrix()
     M[:3, 3] = pos
@@ -141,7 +150,7 @@ def test_animation_poses_match_yourdfpy_forward_kinematics(arm):
         for link in ("base", "link1", "link2", "link3"):
             node = _node_of_link(model, visual, layout, link)
             tracks = clips[f"/meshcat/runs/{run.name}/robot/{node}"]
-            assert [k["time"] for k in tracks[".position"]] == list(range(times.size))
+            assert tracks[".position"][0].tolist() == list(range(times.size))
             for k in range(times.size):
                 expected = _yourdfpy_visual_pose(robot, link, run.q[nearest[k]])
                 np.testing.assert_allclose(_pose_from_keys(tracks, k), expected, atol=1e-6)
@@ -372,3 +381,45 @@ def test_replay_renders_the_robot_in_headless_chromium(arm, tmp_path):
     # the robot is framed: its red pixels are not pushed against the image border
     rows, cols = np.nonzero(red)
     assert rows.min() > 5 and rows.max() < 595 and cols.min() > 5 and cols.max() < 795
+
+
+def test_quaternions_match_pinocchio_at_every_pivot():
+    """The replay's vectorized rotation -> quaternion against Pinocchio's, up to the sign, on random
+    rotations and on half turns about each axis (where each Shepperd pivot is the largest)."""
+    rng = np.random.default_rng(7)
+    axes = rng.standard_normal((200, 3))
+    angles = rng.uniform(0, np.pi, 200)
+    R = [pin.exp3(a / np.linalg.norm(a) * th) for a, th in zip(axes, angles)]
+    R += [np.eye(3), np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1]), np.diag([-1.0, -1, 1])]
+    q = viz.quaternions_xyzw(np.array(R))
+    for Rk, qk in zip(R, q):
+        ref = pin.Quaternion(Rk).coeffs()  # (x, y, z, w)
+        assert np.isclose(np.linalg.norm(qk), 1.0, atol=1e-14)
+        assert min(np.abs(qk - ref).max(), np.abs(qk + ref).max()) < 1e-14, (Rk, qk, ref)
+
+
+@needs_chromium
+def test_replay_plays_to_its_last_frame_in_headless_chromium(arm, tmp_path):
+    """The animation's typed-array tracks reach the viewer: once the clip has played (the screenshot waits
+    3 s of page time for a 0.4 s clip), the arm stands where the run ends, not where it starts."""
+    _, model, visual = arm
+    t = np.linspace(0.0, 0.4, 9)
+    q = np.stack([2.5 * t / 0.4, 0.0 * t, 0.0 * t], axis=1)  # j1 turns the arm by 2.5 rad about z
+    camera, target = [1.0, 0.5, 0.75], [0.0, 0.0, 0.3]
+
+    def red_mask(runs, name):
+        page = viz.replay_html(tmp_path / f"{name}.html", model, visual, runs, fps=20, camera_position=camera,
+                               camera_target=target)
+        shot = screenshot(page, tmp_path / f"{name}.png", tmp_path / f"profile_{name}")
+        return (shot[..., 0] > 90) & (shot[..., 0] > 2 * shot[..., 1]) & (shot[..., 0] > 2 * shot[..., 2])
+
+    played = red_mask([viz.Run("a", t, q, None)], "played")
+    start = red_mask([viz.Run("a", t[:1], q[:1], None)], "start")
+    end = red_mask([viz.Run("a", t[:1], q[-1:], None)], "end")
+
+    def iou(a, b):
+        return (a & b).sum() / max((a | b).sum(), 1)
+
+    assert played.mean() > 0.01 and iou(start, end) < 0.6  # the two poses look different
+    print(f"IoU played-end {iou(played, end):.3f}, played-start {iou(played, start):.3f}, start-end {iou(start, end):.3f}")
+    assert iou(played, end) > 0.95, (iou(played, end), iou(played, start))

@@ -253,19 +253,26 @@ def _configure_simulate(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_simulate(args: argparse.Namespace) -> int:
+    from daejnea.plots import BackgroundPlots
     from daejnea.study.experiment import format_table, run_experiment, write_outputs
 
     controllers = None if args.controller is None else tuple(
         c.strip() for c in args.controller.split(",") if c.strip())
     scenario = _scenario_from_args(args, controllers=controllers, fl_poles=args.fl_poles,
                                    ct_poles=args.ct_poles, model_error=args.model_error)
-    result = run_experiment(scenario, progress=None)
-    print(format_table(result))
-    crossed = _report_limits(result.planned.violations, "plan")
-    for name, run in result.runs.items():
-        crossed += _report_limits(run.violations, f"{name} run")
-    if not args.no_files:
-        write_outputs(result, args.out, json_path=args.json, html_path=args.html)
+    # the figures' process starts now: matplotlib loads on another core while this one simulates
+    plots = None if args.no_files else BackgroundPlots()
+    try:
+        result = run_experiment(scenario, progress=None)
+        print(format_table(result))
+        crossed = _report_limits(result.planned.violations, "plan")
+        for name, run in result.runs.items():
+            crossed += _report_limits(run.violations, f"{name} run")
+        if not args.no_files:
+            write_outputs(result, args.out, json_path=args.json, html_path=args.html, plots=plots)
+    finally:
+        if plots is not None:
+            plots.close()
     return 1 if crossed and args.strict else 0
 
 

@@ -139,6 +139,11 @@ class Grasp:
         """``(aMc, bMc)``."""
         return self.a_M_obj, self.b_M_obj
 
+    @property
+    def lever_arms_in_object(self) -> np.ndarray:
+        """``r_k^c`` (2, 3) [m]: from hand k's origin to the object origin, object axes (fixed by the grasp)."""
+        return self._r_obj.copy()
+
     def object_pose(self, dual_arm, q=None) -> np.ndarray:
         """``oMc`` (4, 4) seen from hand a at configuration ``q`` (default ``dual_arm.q0``)."""
         model = dual_arm.model

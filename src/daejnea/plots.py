@@ -21,7 +21,7 @@ import numpy as np
 
 from daejnea.errors import ParameterError, ShapeError, check_array
 
-__all__ = ["plot_joint_comparison", "plot_object_tracking", "DPI"]
+__all__ = ["BackgroundPlots", "plot_joint_comparison", "plot_object_tracking", "DPI"]
 
 DPI = 120
 _STYLES = ("-", "--", ":", "-.")
@@ -39,10 +39,20 @@ def _figure(nrows, ncols=1, *, figsize, sharex=True):
     return fig, axes[:, 0] if ncols == 1 else axes
 
 
+# margins [inch] of the single-column figures (fixed: matplotlib's tight_layout measures every text
+# again, which took as long as drawing the figure)
+_LEFT, _RIGHT, _TOP, _BOTTOM, _GAP = 0.95, 0.2, 0.4, 0.55, 0.6
+
+
 def _save(fig, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI, format="png")
+    W, H = fig.get_size_inches()
+    rows = max(1, len(fig.axes))
+    top = _TOP + (0.35 if fig.get_suptitle() else 0.0)
+    axis_height = (H - top - _BOTTOM - (rows - 1) * _GAP) / rows
+    fig.subplots_adjust(left=_LEFT / W, right=1.0 - _RIGHT / W, top=1.0 - top / H, bottom=_BOTTOM / H,
+                        hspace=_GAP / axis_height)
+    fig.savefig(path, dpi=DPI, format="png", pil_kwargs={"compress_level": 1})
     return path
 
 
@@ -259,3 +269,99 @@ def plot_object_tracking(
         axes[-1].set_xlabel("time [s]")
         written.append(_save(fig, _prefix_path(path_prefix, f"{kind}_error")))
     return written
+
+
+def _serve(conn) -> None:
+    """The figures' process: import matplotlib, then run (fn, args, kwargs) requests until None."""
+    from matplotlib.figure import Figure  # noqa: F401  (the import is the point: it takes about a second)
+
+    while (request := conn.recv()) is not None:
+        fn, args, kwargs = request
+        try:
+            conn.send((True, fn(*args, **kwargs)))
+        except Exception as exc:  # raised again by the caller's result()
+            conn.send((False, exc))
+
+
+class _Job:
+    """A request to the figures' process; ``result()`` waits for it (and raises what it raised)."""
+
+    def __init__(self, owner=None, index=None, value=None, error=None):
+        self._owner, self._index, self._value, self._error = owner, index, value, error
+
+    def result(self):
+        if self._owner is not None:
+            ok, out = self._owner._answer(self._index)
+            self._owner = None
+            self._value, self._error = (out, None) if ok else (None, out)
+        if self._error is not None:
+            raise self._error
+        return self._value
+
+
+class BackgroundPlots:
+    """Figures drawn in a separate process, started on construction so that matplotlib's import overlaps
+    the caller's own work (``daejnea simulate`` creates one before it simulates, on a second core).
+
+    ``submit(fn, *args, **kwargs)`` runs a plot function of this module there and returns a job whose
+    ``result()`` waits for it; ``close()`` ends the process (a daemon: it never outlives the caller).
+    Where a process cannot be started, or with ``process=False``, the plots run in the caller's process.
+    The process is started by ``multiprocessing``'s spawn method: a script that creates one needs the
+    usual ``if __name__ == "__main__":`` guard.
+    """
+
+    def __init__(self, process: bool = True):
+        import multiprocessing
+
+        self._conn = self._proc = None
+        self._sent, self._received, self._answers = 0, 0, {}  # requests sent, answered; answers not yet read
+        if not process:
+            return
+        try:
+            ctx = multiprocessing.get_context("spawn")
+            self._conn, child = ctx.Pipe()
+            self._proc = ctx.Process(target=_serve, args=(child,), daemon=True, name="daejnea-plots")
+            self._proc.start()
+        except (OSError, RuntimeError, ImportError) as exc:  # no processes here: draw in this one
+            import logging
+
+            logging.getLogger(__name__).debug("plots in this process (%s)", exc)
+            self._conn = self._proc = None
+
+    def submit(self, fn, *args, **kwargs) -> _Job:
+        if self._conn is not None:
+            self._conn.send((fn, args, kwargs))
+            self._sent += 1
+            return _Job(self, self._sent - 1)
+        try:
+            return _Job(value=fn(*args, **kwargs))
+        except Exception as exc:  # delivered by result(), as from the process
+            return _Job(error=exc)
+
+    def _answer(self, index: int):
+        """The (ok, value) answer to request ``index`` (the process answers in order)."""
+        while index not in self._answers:
+            try:
+                self._answers[self._received] = self._conn.recv()
+                self._received += 1
+            except (EOFError, OSError, AttributeError):  # ended, or closed before it answered
+                from daejnea.errors import DaejneaError
+
+                return False, DaejneaError("the process drawing the figures ended before it answered "
+                                           "(is matplotlib installed?)")
+        return self._answers.pop(index)
+
+    def close(self) -> None:
+        if self._conn is not None:
+            try:
+                self._conn.send(None)
+            except OSError:  # the process already ended
+                pass
+            self._conn.close()
+            self._conn = self._proc = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

@@ -638,21 +638,67 @@ def _drop_missing_objects(vis, layout, runs):
             vis[layout.object_path(r.name)].delete()
 
 
+def quaternions_xyzw(R: np.ndarray) -> np.ndarray:
+    """Unit quaternions ``(x, y, z, w)`` (three.js order) of rotation matrices ``R`` (n, 3, 3), by the
+    largest of the four Shepperd pivots per matrix (stable at any angle)."""
+    R = np.asarray(R, float)
+    tr = R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2]
+    pivots = np.stack([tr, R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]], axis=1)
+    k = pivots.argmax(axis=1)
+    q = np.empty((R.shape[0], 4))
+    s = np.sqrt(np.maximum(1.0 + 2.0 * pivots[np.arange(R.shape[0]), k] - tr, 1e-300)) * 2.0  # 4 |component|
+    d = (R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1])  # 4 w (x, y, z)
+    p = (R[:, 0, 1] + R[:, 1, 0], R[:, 0, 2] + R[:, 2, 0], R[:, 1, 2] + R[:, 2, 1])  # 4 (xy, xz, yz)
+    cases = {
+        0: (d[0], d[1], d[2], s * s / 4.0),
+        1: (s * s / 4.0, p[0], p[1], d[0]),
+        2: (p[0], s * s / 4.0, p[2], d[1]),
+        3: (p[1], p[2], s * s / 4.0, d[2]),
+    }
+    for c, (x, y, z, w) in cases.items():
+        m = k == c
+        q[m] = np.stack([x[m], y[m], z[m], w[m]], axis=1) / s[m, None]
+    return q
+
+
+class TrackAnimation:
+    """A meshcat animation whose clips carry, per scene node, its position and quaternion tracks as
+    typed arrays: three.js's ``KeyframeTrack`` form ``{times, values}``, sent as msgpack Float32Array
+    extensions (the viewer's msgpack decoder makes them typed arrays), instead of meshcat's one map per
+    key frame. ``tracks``: meshcat path -> (4, 4) poses per frame (F, 4, 4); times are frame numbers,
+    the clip's ``fps`` scales them to seconds (as meshcat's own clips)."""
+
+    def __init__(self, fps: float, tracks: Mapping[str, np.ndarray]):
+        self.fps = float(fps)
+        self.tracks = dict(tracks)
+
+    def lower(self) -> list:
+        import umsgpack
+
+        def f32(a):
+            return umsgpack.Ext(0x17, np.ascontiguousarray(a, np.float32).tobytes())
+
+        out = []
+        for path, poses in self.tracks.items():
+            times = f32(np.arange(poses.shape[0]))
+            out.append({"path": path, "clip": {"fps": self.fps, "name": "default", "tracks": [
+                {"name": ".position", "type": "vector3", "times": times, "values": f32(poses[:, :3, 3])},
+                {"name": ".quaternion", "type": "quaternion", "times": times,
+                 "values": f32(quaternions_xyzw(poses[:, :3, :3]))},
+            ]}})
+        return out
+
+
 def replay_animation(vis, layout, model, visual_model, runs, *, desired_object_pose=None, fps=30):
-    """A ``meshcat.animation.Animation`` of the runs at ``fps`` (see the module doc).
+    """A meshcat animation (:class:`TrackAnimation`) of the runs at ``fps`` (see the module doc).
 
     Returns (animation, frames) with frames the list of per-frame placements.
     """
-    meshcat = _meshcat()
     runs, desired = _check_runs(model, runs, desired_object_pose)
     times = frame_times(runs, fps)
     frames = _frame_placements(layout, model, visual_model, runs, desired, times)
-    anim = meshcat.animation.Animation(default_framerate=fps)
-    for k, poses in enumerate(frames):
-        with anim.at_frame(vis, k) as frame:
-            for path, M in poses.items():
-                frame[path].set_transform(M)
-    return anim, frames
+    tracks = {vis[path].path.lower(): np.array([f[path] for f in frames]) for path in frames[0]}
+    return TrackAnimation(fps, tracks), frames
 
 
 def replay_html(

@@ -125,6 +125,35 @@ struct Plant {
     return plant.link_acceleration(q.data(), v.data(), tau_link.data(), ddq.data(), Fb.data(), e.data(), de.data());
   }
   bool period(Out x, In tau, double dt, int substeps) { return plant.period(x.data(), tau.data(), dt, substeps); }
+  // the held object for diagnostics: its frame's chain and placement, hand a's joint and placement, inertia
+  Ints obj_chain;
+  In obj_ff, a_ff, Ic, com, g;
+  void attach_object(Ints chain, In ff, int a_joint, In a_ff_, double mass, In Ic_, In com_, In g_) {
+    obj_chain = chain;
+    obj_ff = ff;
+    a_ff = a_ff_;
+    Ic = Ic_;
+    com = com_;
+    g = g_;
+    plant.obj_chain = obj_chain.data();
+    plant.obj_n = static_cast<int>(obj_chain.shape(0));
+    plant.obj_ff = obj_ff.data();
+    plant.a_joint = a_joint;
+    plant.a_ff = a_ff.data();
+    plant.payload = payload_of(mass, Ic, com, g);
+  }
+  // At a sampled state x (and torque tau): q'' and, closed chain, F_b, the closure errors and (with an
+  // attached object) the hand wrenches F (12), the object's pose (16) and velocity V (6). False if singular or
+  // not finite.
+  bool diagnostics(In x, In tau, Out ddq, Out Fb, Out e, Out de, Out F, Out pose, Out V) {
+    const int nv = mdl.nv;
+    const double* xs = x.data();
+    std::vector<double> tl(nv);
+    for (int k = 0; k < nv; ++k) tl[k] = plant.rigid ? tau.data()[k] : K.data()[k] * (xs[2 * nv + k] - xs[k]);
+    if (!plant.link_acceleration(xs, xs + nv, tl.data(), ddq.data(), Fb.data(), e.data(), de.data())) return false;
+    if (!plant.closed || plant.obj_chain == nullptr) return true;
+    return plant.object_state(xs, xs + nv, ddq.data(), Fb.data(), F.data(), pose.data(), V.data());
+  }
   bool derivative(In x, In tau, Out dx) {
     std::vector<double> tl;
     return plant.derivative(x.data(), tau.data(), dx.data(), tl);
@@ -277,5 +306,9 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
       .def("link_acceleration", &Plant::link_acceleration, "q"_a, "v"_a, "tau_link"_a, "ddq"_a.noconvert(),
            "Fb"_a.noconvert(), "e"_a.noconvert(), "de"_a.noconvert())
       .def("derivative", &Plant::derivative, "x"_a, "tau"_a, "dx"_a.noconvert())
-      .def("period", &Plant::period, "x"_a.noconvert(), "tau"_a, "dt"_a, "substeps"_a);
+      .def("period", &Plant::period, "x"_a.noconvert(), "tau"_a, "dt"_a, "substeps"_a)
+      .def("attach_object", &Plant::attach_object, "chain"_a, "ff"_a, "a_joint"_a, "a_ff"_a, "mass"_a, "Ic"_a,
+           "com"_a, "g"_a)
+      .def("diagnostics", &Plant::diagnostics, "x"_a, "tau"_a, "ddq"_a.noconvert(), "Fb"_a.noconvert(),
+           "e"_a.noconvert(), "de"_a.noconvert(), "F"_a.noconvert(), "pose"_a.noconvert(), "V"_a.noconvert());
 }

@@ -9,6 +9,7 @@
 #include "ik.hpp"
 #include "kinematics.hpp"
 #include "linalg.hpp"
+#include "payload.hpp"
 #include "recursion.hpp"
 
 namespace dk {
@@ -89,6 +90,53 @@ struct PlantModel {
     for (int k = 0; k < nv; ++k) ddq[k] = rhs[k];
     for (int r = 0; r < 6; ++r) Fb[r] = rhs[nv + r];
     return all_finite(rhs.data(), n);
+  }
+
+  // The held object (closed chain): its frame and hand a's frame in their joints, and its inertia.
+  const int64_t* obj_chain = nullptr;  // [joint, supporting joints base to tip]
+  int obj_n = 0;
+  const double* obj_ff = nullptr;      // (12) the object frame in its joint
+  int a_joint = 0;
+  const double* a_ff = nullptr;        // (12) hand a's frame in its joint
+  PayloadModel payload{0.0, nullptr, nullptr, nullptr};
+
+  // The hand wrenches ON the object F = [F_a; F_b] (12, base axes, at each hand's origin) and the object's
+  // pose (16) at (q, q', q''), with F_b from link_acceleration at the same state (which left the chain's
+  // kinematics at q). F_a from the object's Newton-Euler equation (eq. 48) about its origin:
+  // f_a = f - f_b, m_a = n - (m_b + (p_t - p_o) x f_b) + (p_o - p_a) x f_a.
+  // V (6): the object frame's velocity [p_o'; omega] (base axes).
+  bool object_state(const double* q, const double* v, const double* ddq, const double* Fb, double* F, double* pose,
+                    double* V) {
+    std::vector<double> qs3(3 * nv);
+    for (int k = 0; k < nv; ++k) {
+      qs3[k] = q[k];
+      qs3[nv + k] = v[k];
+      qs3[2 * nv + k] = ddq[k];
+    }
+    double Vs[12], w[6], R[9], po[3], Ra[9], pa[3];
+    if (!frame_motion(mdl, obj_chain, obj_n, obj_ff, qs3.data(), 3, Vs)) return false;
+    frame_placement(chain.oR.data(), chain.op.data(), static_cast<int>(obj_chain[0]), obj_ff, R, po);
+    frame_placement(chain.oR.data(), chain.op.data(), a_joint, a_ff, Ra, pa);
+    wrench(payload, R, Vs, 0, w);
+    const double* pt = chain.pf.data() + 3;  // where b_ee must be on the object
+    double d[3] = {pt[0] - po[0], pt[1] - po[1], pt[2] - po[2]}, c[3], fa[3];
+    cross3(d, Fb, c);
+    for (int r = 0; r < 3; ++r) fa[r] = w[r] - Fb[r];
+    const double e[3] = {po[0] - pa[0], po[1] - pa[1], po[2] - pa[2]};
+    double ca[3];
+    cross3(e, fa, ca);
+    for (int r = 0; r < 3; ++r) {
+      F[r] = fa[r];
+      F[3 + r] = w[3 + r] - (Fb[3 + r] + c[r]) + ca[r];
+      F[6 + r] = Fb[r];
+      F[9 + r] = Fb[3 + r];
+      for (int k = 0; k < 3; ++k) pose[4 * r + k] = R[3 * r + k];
+      pose[4 * r + 3] = po[r];
+    }
+    pose[12] = pose[13] = pose[14] = 0.0;
+    pose[15] = 1.0;
+    for (int r = 0; r < 6; ++r) V[r] = Vs[r];
+    return all_finite(F, 12);
   }
 
   int state_size() const { return rigid ? 2 * nv : 4 * nv; }

@@ -156,7 +156,8 @@ class SimulationResult:
     * closed chain only (else None): ``F`` (T, 12) = ``[F_a; F_b]`` the wrenches
       the hands apply ON the object (base axes, at each hand's origin) [N, N m];
       ``object_pose`` (T, 4, 4) the homogeneous pose of the object frame in the
-      base; ``closure_position`` (T, 6) the loop-closure error
+      base; ``object_V`` (T, 6) its velocity ``[p_o'; omega]`` (base axes) [m/s, rad/s];
+      ``closure_position`` (T, 6) the loop-closure error
       ``[p_b - p_b*; log3(R_b*^T R_b) in base axes]`` [m, rad] (``*``: where the grasp
       puts hand b); ``closure_velocity`` (T, 6) its rate ``J_c q'`` [m/s, rad/s].
     * ``substeps`` RK4 steps per period, ``wall_time`` [s] of the integration.
@@ -172,6 +173,7 @@ class SimulationResult:
     d3q: np.ndarray | None
     F: np.ndarray | None
     object_pose: np.ndarray | None
+    object_V: np.ndarray | None
     closure_position: np.ndarray | None
     closure_velocity: np.ndarray | None
     substeps: int
@@ -311,6 +313,12 @@ class ElasticPlant:
             frames, ii = np.zeros((2, kn.H_N)), np.zeros((2, 1 + arr.nj), np.int64)
         K = np.zeros(nv) if self.K is None else self.K
         self._kernel = kn.Plant(arr.ip, arr.fp, frames, ii, self.closed, self.rigid, self.baumgarte_omega, K, self.B)
+        if self.closed:  # the object, for the per-sample wrenches and pose (plant.hpp: object_state)
+            obj, hand_a = kn.frame(arr, "object"), kn.frame(arr, self.ee_frames[0])
+            Y = self.payload
+            self._kernel.attach_object(obj.chain, obj.ff, hand_a.joint, hand_a.ff, float(Y.mass),
+                                       np.array(Y.inertia, float), np.array(Y.lever, float),
+                                       np.array(m.gravity.linear, float))
 
     # ------------------------------------------------------------ constructors
 
@@ -560,16 +568,19 @@ class ElasticPlant:
         return dx
 
     def _sample(self, x, tau, with_d3q):
-        """Diagnostics at a sample: ddq, d3q, F, object pose, closure errors."""
+        """Diagnostics at a sample: ddq, d3q, F, object pose, closure errors (compiled but d3q)."""
         nv = self.nv
         q, v = x[:nv], x[nv:2 * nv]
-        tl = tau if self.rigid else self.K * (x[2 * nv:3 * nv] - q)
-        ddq, Fb = self.link_acceleration(q, v, tl)
-        closure = self._last_closure if self.closed else None  # (e, e') at (q, v)
+        ddq, Fb, e, de, F, V = np.empty(nv), np.empty(6), np.empty(6), np.empty(6), np.empty(12), np.empty(6)
+        pose = np.empty((4, 4))
+        if not self._kernel.diagnostics(np.ascontiguousarray(x), np.ascontiguousarray(tau, dtype=float), ddq, Fb,
+                                        e, de, F, pose, V):
+            raise SingularConfiguration("the plant's dynamics are singular or not finite at a sampled state")
         d3q = None
         if with_d3q:
             dth = x[3 * nv:]
             if not self.closed:
+                tl = tau if self.rigid else self.K * (x[2 * nv:3 * nv] - q)
                 dqq, dqv, minv = pin.computeABADerivatives(self.model, self.data, q, v, tl)
                 d3q = dqq @ v + dqv @ ddq + minv @ (self.K * (dth - v))
             else:
@@ -581,9 +592,7 @@ class ElasticPlant:
                 d3q = (ap - am) / (2.0 * eps)
         out = {"ddq": ddq, "d3q": d3q}
         if self.closed:
-            out["F"] = self.object_wrenches(q, v, ddq, Fb)
-            out["pose"] = self.data.oMf[self._f_obj].homogeneous.copy()  # updated by object_wrenches
-            out["e"], out["de"] = closure
+            out["F"], out["pose"], out["V"], out["e"], out["de"] = F, pose, V, e, de
         return out
 
     def simulate(
@@ -665,6 +674,7 @@ class ElasticPlant:
         logs_closed = self.closed and diagnostics
         F = np.empty((T, 12)) if logs_closed else None
         POSE = np.empty((T, 4, 4)) if logs_closed else None
+        VEL = np.empty((T, 6)) if logs_closed else None
         E = np.empty((T, 6)) if logs_closed else None
         DE = np.empty((T, 6)) if logs_closed else None
 
@@ -683,7 +693,7 @@ class ElasticPlant:
                 if with_d3q:
                     D3Q[k] = s["d3q"]
                 if logs_closed:
-                    F[k], POSE[k], E[k], DE[k] = s["F"], s["pose"], s["e"], s["de"]
+                    F[k], POSE[k], VEL[k], E[k], DE[k] = s["F"], s["pose"], s["V"], s["e"], s["de"]
 
         def bounded():
             return bool(np.all(np.isfinite(x)) and np.abs(x).max() < divergence_limit)
@@ -711,7 +721,7 @@ class ElasticPlant:
         wall = time.perf_counter() - start
         if diverged_at is not None:  # keep the samples before the blow-up
             t, Q, DQ, TH, DTH, TAU, DDQ = (a[:n] for a in (t, Q, DQ, TH, DTH, TAU, DDQ))
-            D3Q, F, POSE, E, DE = (None if a is None else a[:n] for a in (D3Q, F, POSE, E, DE))
+            D3Q, F, POSE, VEL, E, DE = (None if a is None else a[:n] for a in (D3Q, F, POSE, VEL, E, DE))
         return SimulationResult(t=t, q=Q, dq=DQ, theta=TH, dtheta=DTH, tau=TAU, ddq=DDQ, d3q=D3Q, F=F,
-                                object_pose=POSE, closure_position=E, closure_velocity=DE,
+                                object_pose=POSE, object_V=VEL, closure_position=E, closure_velocity=DE,
                                 substeps=substeps, wall_time=wall, diverged_at=diverged_at)

@@ -26,7 +26,6 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 
 from daejnea.control import ClosedChainModel, ComputedTorque, FeedbackLinearization, FLGains, PDGains, perturbed_robot
 from daejnea.errors import DaejneaError, SingularConfiguration, UnreachableTrajectory
@@ -164,14 +163,18 @@ def plan_summary(plan, grasp) -> dict:
 
 def _metrics(run_q, run_pose, run_V, run_tau, run_F, plan, n, grasp) -> dict:
     """Tracking metrics over the first ``n`` samples (all of them unless the loop diverged)."""
-    from daejnea.payload import squeeze_force
-
     ep = run_pose[:, :3, 3] - plan.object_pose[:n, :3, 3]
     ev = run_V - plan.object_V[:n, 0]
-    eo = np.array([np.linalg.norm(pin.log3(Rd.T @ R)) for Rd, R in
-                   zip(plan.object_pose[:n, :3, :3], run_pose[:, :3, :3])])
-    rs = [grasp.lever_arms(P, np.zeros((1, 3)))[:, 0] for P in run_pose]
-    sq = np.array([squeeze_force(F, r[0], r[1]) for F, r in zip(run_F, rs)])
+    # |log3(R_d^T R)| = atan2(sin, cos) of the rotation between them (accurate at small angles)
+    E = np.einsum("tji,tjk->tik", plan.object_pose[:n, :3, :3], run_pose[:, :3, :3])
+    sin = 0.5 * np.linalg.norm(np.stack([E[:, 2, 1] - E[:, 1, 2], E[:, 0, 2] - E[:, 2, 0],
+                                         E[:, 1, 0] - E[:, 0, 1]], axis=1), axis=1)
+    eo = np.arctan2(sin, 0.5 * (np.trace(E, axis1=1, axis2=2) - 1.0))
+    # the squeeze (f_a - f_b) . u / 2, u = (r_a - r_b) / |r_a - r_b|, r_k = R_c r_k^c (payload.squeeze_force)
+    r = np.einsum("tij,kj->tki", run_pose[:, :3, :3], grasp.lever_arms_in_object)
+    u = r[:, 0] - r[:, 1]
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    sq = 0.5 * np.einsum("ti,ti->t", run_F[:, :3] - run_F[:, 6:9], u)
     return {
         "object_position_error_max_m": float(np.linalg.norm(ep, axis=1).max()),
         "object_position_error_rms_m": float(np.sqrt(np.mean(np.sum(ep**2, axis=1)))),
@@ -196,7 +199,6 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None) -> Exper
     grasp = system.grasp
     model_robot = perturbed_robot(robot, control.model_error) if control.model_error else robot
     chain = ClosedChainModel(model_robot, grasp, gravity=system.gravity)
-    truth = ClosedChainModel(robot, grasp, gravity=system.gravity)
     plant = ElasticPlant.from_dual_arm(robot, grasp=grasp)
     q0 = robot.q0.copy()
     _, theta0 = plant.static_torque(q0)  # at rest, the springs holding the chain against gravity
@@ -215,7 +217,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None) -> Exper
                              progress=f"simulate {name}" if progress is not False else False,
                              stop_on_divergence=True)
         wall = time.perf_counter() - t0
-        V = np.array([truth.object_velocity(q, dq)[1] for q, dq in zip(sim.q, sim.dq)])
+        V = sim.object_V
         n = sim.t.size
         metrics = _metrics(sim.q, sim.object_pose, V, sim.tau, sim.F, plan, n, grasp)
         metrics["wall_time_s"] = wall
@@ -253,9 +255,12 @@ def format_table(result: ExperimentResult) -> str:
     return "\n".join(lines)
 
 
-def write_outputs(result: ExperimentResult, out_dir, *, json_path=None, html_path=None) -> dict:
-    """PNG plots (figs 8-10), JSON metrics, run npz and the HTML replay; returns the paths."""
-    from daejnea.plots import plot_object_tracking
+def write_outputs(result: ExperimentResult, out_dir, *, json_path=None, html_path=None, plots=None) -> dict:
+    """PNG plots (figs 8-10), JSON metrics, run npz and the HTML replay; returns the paths.
+
+    ``plots``: a :class:`~daejnea.plots.BackgroundPlots` to draw the figures in while this process writes
+    the rest (default: drawn here first)."""
+    from daejnea.plots import BackgroundPlots, plot_object_tracking
     from daejnea.robots.dual_arm import reduced_model
     from daejnea.viz import Run, replay_html
 
@@ -267,7 +272,8 @@ def write_outputs(result: ExperimentResult, out_dir, *, json_path=None, html_pat
     paths = {}
     z_d, dz_d = plan.object_pose[:, 2, 3], plan.object_V[:, 0, 2]
     runs = {CONTROLLER_NAMES[n]: (r.object_pose[:, 2, 3], r.object_V[:, 2]) for n, r in result.runs.items()}
-    paths["plots"] = [str(p) for p in plot_object_tracking(out / "simulate", plan.t, (z_d, dz_d), runs)]
+    plots = BackgroundPlots(process=False) if plots is None else plots
+    figures = plots.submit(plot_object_tracking, out / "simulate", plan.t, (z_d, dz_d), runs)
     json_path = Path(json_path) if json_path else out / "results.json"
     json_path.parent.mkdir(parents=True, exist_ok=True)
     json_path.write_text(json.dumps(result.to_json(), indent=2))
@@ -289,6 +295,7 @@ def write_outputs(result: ExperimentResult, out_dir, *, json_path=None, html_pat
                 desired_object_pose=plan.object_pose, payload_size=robot.payload.size,
                 payload_com=robot.payload.com)
     paths["html"] = str(html)
+    paths["plots"] = [str(p) for p in figures.result()]
     for k, v in paths.items():
         log.info("wrote %s: %s", k, v)
     return paths
