@@ -291,7 +291,7 @@ def test_compiled_crba_equals_pinocchio(name, model, frames):
     M = np.empty((model.nv, model.nv))
     for _ in range(3):
         q = rng.uniform(-3, 3, model.nv)
-        kn.crba(arr.ip, arr.fp, q, M)
+        kn.crba(arr.core, q, M)
         ref = pin.crba(model, data, q)
         ref = np.triu(ref) + np.triu(ref, 1).T
         assert np.allclose(M, ref, rtol=0, atol=1e-12 * np.abs(ref).max()), np.abs(M - ref).max()

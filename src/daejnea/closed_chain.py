@@ -375,7 +375,7 @@ class ClosedChainIK:
                         self.sigma_min_threshold, paper, sigma), float)
         Vs = _NO_VS if Vs is None else np.ascontiguousarray(Vs, dtype=float)
         oMc = np.ascontiguousarray(oMc, dtype=float)
-        kn.ik_step(arr.ip, arr.fp, hands, ii, oMc, Vs, q, np.ascontiguousarray(qs_prev, dtype=float), prm, qs, qp,
+        kn.ik_step(arr.core, hands, ii, oMc, Vs, q, np.ascontiguousarray(qs_prev, dtype=float), prm, qs, qp,
                    out)  # ik.hpp
         sig, err, res, status = out[:2], out[2:14].reshape(2, 6), float(out[14]), int(out[15])
         if status == _ST_FALLBACK:  # a hand error angle near pi, or a singular Newton step: Pinocchio

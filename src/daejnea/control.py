@@ -230,7 +230,7 @@ class ClosedChainModel:
         arr = kn.packed(self.model)  # the recursion's packed model, for the compiled steps
         hands, ii = kn.hand_rows(arr, self.frames, grasp.placements)
         heads = np.array([kn.frame(arr, f).head for f in self.frames])
-        self._kernel = kn.Controller(arr.ip, arr.fp, hands, ii, heads, np.ascontiguousarray(grasp.a_M_obj),
+        self._kernel = kn.Controller(arr.core, hands, ii, heads, np.ascontiguousarray(grasp.a_M_obj),
                                      self._mass, self._Ic, self._com, self.gravity, np.array(self.K, float),
                                      np.array(self.B, float))
 

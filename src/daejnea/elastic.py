@@ -64,7 +64,7 @@ def ejnea(model: pin.Model, qs, elastic, wrenches=None) -> EJNEAResult:
     K, B = elastic.vectors(nv)
     tau_e, theta, tau = np.empty((3, nv)), np.empty((3, nv)), np.empty(nv)
     try:  # the kernel checks the shapes and finiteness (elastic.hpp); a failure is named below
-        if kn.ejnea(arr.ip, arr.fp, qs, kn.wrench_rows(arr, wrenches, 2), K, B, tau_e, theta, tau):
+        if kn.ejnea(arr.core, qs, kn.wrench_rows(arr, wrenches, 2), K, B, tau_e, theta, tau):
             return EJNEAResult(tau, tau_e, theta)
     except (TypeError, ValueError):
         pass
@@ -72,6 +72,6 @@ def ejnea(model: pin.Model, qs, elastic, wrenches=None) -> EJNEAResult:
         raise ShapeError(f"qs: expected shape (5, {nv}) = q .. q'''' for the EJNEA, got {np.shape(qs)}")
     qs = check_array("qs", qs, (5, nv))
     wf = kn.wrench_rows(arr, wrenches, 2, full_check=True)
-    if not kn.ejnea(arr.ip, arr.fp, qs, wf, K, B, tau_e, theta, tau):
+    if not kn.ejnea(arr.core, qs, wf, K, B, tau_e, theta, tau):
         raise NumericalError("ejnea: a non-finite motor torque (check the stiffness and motor inertia)")
     return EJNEAResult(tau, tau_e, theta)

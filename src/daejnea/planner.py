@@ -226,7 +226,7 @@ class DualArmSystem:
             while i < T:
                 stop = min(T, i + chunk)
                 reached, status = kn.plan_samples(
-                    arr.ip, arr.fp, hands, ii, self._heads, self._mass, self._inertia, self._com, self.gravity,
+                    arr.core, hands, ii, self._heads, self._mass, self._inertia, self._com, self.gravity,
                     self.load._Winv, float(self.load.squeeze), self.stiffness, self.motor_inertia, prm,
                     ik.method == "paper", times, subs, poses, Vss, i, stop, q, qs_prev, Q, F, tau, tau_e, theta,
                     res, sig, ik_out)  # plan.hpp

@@ -79,7 +79,7 @@ def _check_qs(qs, nv: int, extra: int, what: str) -> np.ndarray:
 def _run_rnea(arr: kn.PackedModel, qs, K, wrenches, extra, what):
     wf = kn.wrench_rows(arr, wrenches, K)
     tau = np.empty((K + 1, arr.nv))
-    if not kn.rnea(arr.ip, arr.fp, qs, wf, tau):  # NaN or inf somewhere: let the detailed checks name it
+    if not kn.rnea(arr.core, qs, wf, tau):  # NaN or inf somewhere: let the detailed checks name it
         _check_qs(qs, arr.nv, extra, what)
         if wrenches:
             kn.wrench_rows(arr, wrenches, K, full_check=True)
@@ -131,7 +131,7 @@ def rnea_derivatives_batch(model: pin.Model, qs, wrenches=None) -> np.ndarray:
         wf[:, e, 0] = kn.frame(arr, name).head
         wf[:, e, 1:] = check_array(f"wrenches[{name!r}]", w, (T, K + 1, 6))
     tau = np.empty((T, K + 1, arr.nv))
-    if not kn.rnea_batch(arr.ip, arr.fp, qs, wf, tau):
+    if not kn.rnea_batch(arr.core, qs, wf, tau):
         raise ShapeError("rnea_derivatives_batch: non-finite input")  # check_array rejects NaN/inf first
     return tau
 
@@ -151,7 +151,7 @@ def frame_motion(model: pin.Model, qs, frame: str) -> np.ndarray:
         qs = _check_qs(qs, arr.nv, 1, "frame_motion")
     fr = kn.frame(arr, frame)
     out = np.empty((qs.shape[0] - 1, 6))
-    if not kn.frame_motion(arr.ip, arr.fp, fr.chain, fr.ff, qs, out):
+    if not kn.frame_motion(arr.core, fr.chain, fr.ff, qs, out):
         _check_qs(qs, arr.nv, 1, "frame_motion")
         raise ShapeError("frame_motion: non-finite input")  # not reached
     return out

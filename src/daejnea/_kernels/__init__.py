@@ -116,6 +116,7 @@ class PackedModel:
     ip: np.ndarray            # (nj, 3) int64
     fp: np.ndarray            # (nj, NF) float64
     nv: int
+    core: object              # the compiled view of (ip, fp) that the kernels take
     frames: dict = field(default_factory=dict)  # frame name -> PackedFrame
 
     @property
@@ -175,7 +176,7 @@ def packed(model: pin.Model) -> PackedModel:
         fp[i, _ARM] = armature[jm.idx_v]
     ip.setflags(write=False)
     fp.setflags(write=False)
-    arr = PackedModel(model, ip, fp, model.nv)
+    arr = PackedModel(model, ip, fp, model.nv, _core.Model(ip, fp))
     _CACHE[id(model)] = arr
     while len(_CACHE) > CACHE_SIZE:
         _CACHE.popitem(last=False)

@@ -1,11 +1,10 @@
 // Python bindings of the kernel layer (nanobind): daejnea._kernels._core (and _core_avx2).
 //
 // Every function takes NumPy arrays of float64 (int64 for the packed model's int rows and index arrays),
-// C-contiguous; outputs are written into arrays the caller allocates (no conversion: a wrong array is a
-// TypeError, never a silent copy). Shapes are checked by the Python layer above, which also turns a
+// C-contiguous (pyarray.hpp); outputs are written into arrays the caller allocates (no conversion: a wrong
+// array is a TypeError, never a silent copy). Shapes are checked by the Python layer above, which also turns a
 // `false` or a status into the library's exceptions.
 #include <nanobind/nanobind.h>
-#include <nanobind/ndarray.h>
 #include <nanobind/stl/pair.h>
 
 #include <stdexcept>
@@ -17,14 +16,15 @@
 #include "payload.hpp"
 #include "plan.hpp"
 #include "plant.hpp"
+#include "pyarray.hpp"
 #include "recursion.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
 
-using In = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
-using Out = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
-using Ints = nb::ndarray<const int64_t, nb::c_contig, nb::device::cpu>;
+using In = dk_py::Array<const double, false>;
+using Out = dk_py::Array<double, true>;
+using Ints = dk_py::Array<const int64_t, false>;
 
 namespace {
 
@@ -40,6 +40,15 @@ dk::Model model_of(const Ints& ip, const In& fp) {
   m.nv = nv;
   return m;
 }
+
+// The packed model (daejnea._kernels.packed) as one object: its arrays kept alive and viewed once, so that a
+// call passes one argument instead of two arrays to convert.
+struct PackedCore {
+  Ints ip;
+  In fp;
+  dk::Model mdl;
+  PackedCore(Ints ip_, In fp_) : ip(ip_), fp(fp_), mdl(model_of(ip, fp)) {}
+};
 
 dk::PayloadModel payload_of(double mass, const In& Ic, const In& com, const In& g) {
   return dk::PayloadModel{mass, Ic.data(), com.data(), g.data()};
@@ -64,9 +73,9 @@ struct Controller {
   dk::Model mdl;
   dk::ChainController ctl;
   std::vector<double> M;
-  Controller(Ints ip_, In fp_, In hands_, Ints ii_, In heads_, In aMo_, double mass_, In Ic_, In com_, In g_, In K_,
+  Controller(const PackedCore& pm, In hands_, Ints ii_, In heads_, In aMo_, double mass_, In Ic_, In com_, In g_, In K_,
              In B_)
-      : ip(ip_), ii(ii_), fp(fp_), hands(hands_), heads(heads_), aMo(aMo_), Ic(Ic_), com(com_), g(g_), K(K_), B(B_),
+      : ip(pm.ip), ii(ii_), fp(pm.fp), hands(hands_), heads(heads_), aMo(aMo_), Ic(Ic_), com(com_), g(g_), K(K_), B(B_),
         mass(mass_), mdl(model_of(ip, fp)),
         ctl(mdl, hands.data(), ii.data(), heads.data(), aMo.data(), payload_of(mass, Ic, com, g), K.data()) {}
 
@@ -118,8 +127,8 @@ struct Plant {
   In fp, frames, K, B;
   dk::Model mdl;
   dk::PlantModel plant;
-  Plant(Ints ip_, In fp_, In frames_, Ints ii_, bool closed, bool rigid, double omega, In K_, In B_)
-      : ip(ip_), ii(ii_), fp(fp_), frames(frames_), K(K_), B(B_), mdl(model_of(ip, fp)),
+  Plant(const PackedCore& pm, In frames_, Ints ii_, bool closed, bool rigid, double omega, In K_, In B_)
+      : ip(pm.ip), ii(ii_), fp(pm.fp), frames(frames_), K(K_), B(B_), mdl(model_of(ip, fp)),
         plant(mdl, frames.data(), ii.data(), closed, rigid, omega, K.data(), B.data()) {}
   bool link_acceleration(In q, In v, In tau_link, Out ddq, Out Fb, Out e, Out de) {
     return plant.link_acceleration(q.data(), v.data(), tau_link.data(), ddq.data(), Fb.data(), e.data(), de.data());
@@ -182,16 +191,21 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
   m.attr("COMPILER") = "unknown compiler";
 #endif
 
-  m.def("rnea", [](Ints ip, In fp, In qs, In wf, Out tau) {
-    const dk::Model mdl = model_of(ip, fp);
+  nb::class_<PackedCore>(m, "Model")
+      .def(nb::init<Ints, In>(), "ip"_a, "fp"_a, "A packed model: int rows (nj, 3), float rows (nj, NF)")
+      .def_prop_ro("nv", [](const PackedCore& pm) { return pm.mdl.nv; })
+      .def_prop_ro("nj", [](const PackedCore& pm) { return pm.mdl.nj; });
+
+  m.def("rnea", [](const PackedCore& pm, In qs, In wf, Out tau) {
+    const dk::Model& mdl = pm.mdl;
     const int K = static_cast<int>(tau.shape(0)) - 1;
     return dk::rnea(mdl, qs.data(), static_cast<int>(qs.shape(0)), wf.data(), static_cast<int>(wf.shape(0)), K,
                     tau.data());
-  }, "ip"_a, "fp"_a, "qs"_a, "wf"_a, "tau"_a.noconvert(),
+  }, "model"_a, "qs"_a, "wf"_a, "tau"_a.noconvert(),
      "tau^(0..K) (K+1, nv) of the RNEA along qs (K+3, nv), or of J^T W (massless) for qs (K+1, nv); false on NaN/inf");
 
-  m.def("ejnea", [](Ints ip, In fp, In qs, In wf, In K, In B, Out tau_e, Out theta, Out tau) {
-    const dk::Model mdl = model_of(ip, fp);
+  m.def("ejnea", [](const PackedCore& pm, In qs, In wf, In K, In B, Out tau_e, Out theta, Out tau) {
+    const dk::Model& mdl = pm.mdl;
     const std::size_t nv = static_cast<std::size_t>(mdl.nv);
     if (qs.ndim() != 2 || qs.shape(0) != 5 || qs.shape(1) != nv || K.size() != nv || B.size() != nv ||
         tau_e.size() != 3 * nv || theta.size() != 3 * nv || tau.size() != nv ||
@@ -200,12 +214,12 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
     if (!dk::rnea(mdl, qs.data(), 5, wf.data(), static_cast<int>(wf.shape(0)), 2, tau_e.data())) return false;
     dk::motor_side(qs.data(), tau_e.data(), K.data(), B.data(), mdl.nv, theta.data(), tau.data());
     return dk::all_finite(tau.data(), nv);
-  }, "ip"_a, "fp"_a, "qs"_a, "wf"_a, "K"_a, "B"_a, "tau_e"_a.noconvert(), "theta"_a.noconvert(), "tau"_a.noconvert(),
+  }, "model"_a, "qs"_a, "wf"_a, "K"_a, "B"_a, "tau_e"_a.noconvert(), "theta"_a.noconvert(), "tau"_a.noconvert(),
      "The EJNEA (eqs 14-47): tau_e .. tau_e'' (3, nv), theta .. theta'' (3, nv) and the motor torque (nv) along "
      "qs (5, nv) = q .. q''''; false on NaN/inf");
 
-  m.def("rnea_batch", [](Ints ip, In fp, In qs, In wf, Out tau) {
-    const dk::Model mdl = model_of(ip, fp);
+  m.def("rnea_batch", [](const PackedCore& pm, In qs, In wf, Out tau) {
+    const dk::Model& mdl = pm.mdl;
     const std::size_t T = qs.shape(0), rows = qs.shape(1), nv = qs.shape(2), nw = wf.shape(1);
     const int K = static_cast<int>(tau.shape(1)) - 1;
     for (std::size_t t = 0; t < T; ++t)
@@ -213,21 +227,21 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
                     static_cast<int>(nw), K, tau.data() + t * (K + 1) * nv))
         return false;
     return true;
-  }, "ip"_a, "fp"_a, "qs"_a, "wf"_a, "tau"_a.noconvert());
+  }, "model"_a, "qs"_a, "wf"_a, "tau"_a.noconvert());
 
-  m.def("frame_motion", [](Ints ip, In fp, Ints chain, In ff, In qs, Out out) {
-    const dk::Model mdl = model_of(ip, fp);
+  m.def("frame_motion", [](const PackedCore& pm, Ints chain, In ff, In qs, Out out) {
+    const dk::Model& mdl = pm.mdl;
     return dk::frame_motion(mdl, chain.data(), static_cast<int>(chain.shape(0)), ff.data(), qs.data(),
                             static_cast<int>(qs.shape(0)), out.data());
-  }, "ip"_a, "fp"_a, "chain"_a, "ff"_a, "qs"_a, "out"_a.noconvert());
+  }, "model"_a, "chain"_a, "ff"_a, "qs"_a, "out"_a.noconvert());
 
-  m.def("crba", [](Ints ip, In fp, In q, Out M) {
-    const dk::Model mdl = model_of(ip, fp);
+  m.def("crba", [](const PackedCore& pm, In q, Out M) {
+    const dk::Model& mdl = pm.mdl;
     std::vector<double> X(12 * mdl.nj), oR(9 * mdl.nj), op(3 * mdl.nj), S(6 * mdl.nj);
     dk::forward_kinematics(mdl, q.data(), X.data(), oR.data(), op.data());
     dk::spatial_axes(mdl, oR.data(), op.data(), 1, S.data());
     dk::crba(mdl, oR.data(), op.data(), S.data(), 1, M.data());
-  }, "ip"_a, "fp"_a, "q"_a, "M"_a.noconvert(), "The joint-space inertia matrix (with the armature) at q");
+  }, "model"_a, "q"_a, "M"_a.noconvert(), "The joint-space inertia matrix (with the armature) at q");
 
   m.def("rotation_series", [](In R, In omegas, Out Rs) {
     dk::rotation_series(R.data(), omegas.data(), static_cast<int>(omegas.shape(0)), Rs.data());
@@ -261,19 +275,19 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
     dk::hand_velocities(oMc.data(), hands.data(), Vs.data(), static_cast<int>(Vs.shape(0)), b.data());
   }, "oMc"_a, "hands"_a, "Vs"_a, "b"_a.noconvert());
 
-  m.def("ik_step", [](Ints ip, In fp, In hands, Ints ii, In oMc, In Vs, Out q, In qs_prev, In prm, Out qs, Out qp,
+  m.def("ik_step", [](const PackedCore& pm, In hands, Ints ii, In oMc, In Vs, Out q, In qs_prev, In prm, Out qs, Out qp,
                       Out out) {
-    const dk::Model mdl = model_of(ip, fp);
+    const dk::Model& mdl = pm.mdl;
     dk::ClosedChain cc(mdl, hands.data(), ii.data());
     dk::ik_step(cc, oMc.data(), Vs.data(), q.data(), qs_prev.data(), ik_params(prm), qs.data(), qp.data(), out.data());
-  }, "ip"_a, "fp"_a, "hands"_a, "ii"_a, "oMc"_a, "Vs"_a, "q"_a.noconvert(), "qs_prev"_a, "prm"_a,
+  }, "model"_a, "hands"_a, "ii"_a, "oMc"_a, "Vs"_a, "q"_a.noconvert(), "qs_prev"_a, "prm"_a,
      "qs"_a.noconvert(), "qp"_a.noconvert(), "out"_a.noconvert());
 
-  m.def("plan_samples", [](Ints ip, In fp, In hands, Ints ii, In heads, double mass, In Ic, In com, In g,
+  m.def("plan_samples", [](const PackedCore& pm, In hands, Ints ii, In heads, double mass, In Ic, In com, In g,
                            nb::object Winv, double squeeze, In K, In B, In prm, bool paper, In times, Ints subs,
                            In poses, In Vss, int start, int stop, Out q, Out qs_prev, Out Q, Out F, Out TAU,
                            Out TAU_E, Out THETA, Out RES, Out SIG, Out ik_out) {
-    const dk::Model mdl = model_of(ip, fp);
+    const dk::Model& mdl = pm.mdl;
     dk::ClosedChain cc(mdl, hands.data(), ii.data());
     int status = 0;
     const int reached = dk::plan_samples(cc, heads.data(), payload_of(mass, Ic, com, g), optional(Winv), squeeze,
@@ -282,13 +296,13 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
                                          F.data(), TAU.data(), TAU_E.data(), THETA.data(), RES.data(), SIG.data(),
                                          status, ik_out.data());
     return std::make_pair(reached, status);
-  }, "ip"_a, "fp"_a, "hands"_a, "ii"_a, "heads"_a, "mass"_a, "Ic"_a, "com"_a, "g"_a, "Winv"_a.none(), "squeeze"_a,
+  }, "model"_a, "hands"_a, "ii"_a, "heads"_a, "mass"_a, "Ic"_a, "com"_a, "g"_a, "Winv"_a.none(), "squeeze"_a,
      "K"_a, "B"_a, "prm"_a, "paper"_a, "times"_a, "subs"_a, "poses"_a, "Vss"_a, "start"_a, "stop"_a,
      "q"_a.noconvert(), "qs_prev"_a.noconvert(), "Q"_a.noconvert(), "F"_a.noconvert(), "TAU"_a.noconvert(),
      "TAU_E"_a.noconvert(), "THETA"_a.noconvert(), "RES"_a.noconvert(), "SIG"_a.noconvert(), "ik_out"_a.noconvert());
 
   nb::class_<Controller>(m, "Controller")
-      .def(nb::init<Ints, In, In, Ints, In, In, double, In, In, In, In, In>(), "ip"_a, "fp"_a, "hands"_a, "ii"_a,
+      .def(nb::init<const PackedCore&, In, Ints, In, In, double, In, In, In, In, In>(), "model"_a, "hands"_a, "ii"_a,
            "heads"_a, "aMo"_a, "mass"_a, "Ic"_a, "com"_a, "g"_a, "K"_a, "B"_a)
       .def("estimate", &Controller::estimate, "q"_a, "dq"_a, "theta"_a, "dtheta"_a, "est_qs"_a.noconvert(),
            "est_F"_a.noconvert(), "est_Vc"_a.noconvert(), "est_oMc"_a.noconvert(), "est_tau_e"_a.noconvert())
@@ -301,7 +315,7 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
                    "solve the estimator's full matrix by LU instead of its Schur complement (for tests)");
 
   nb::class_<Plant>(m, "Plant")
-      .def(nb::init<Ints, In, In, Ints, bool, bool, double, In, In>(), "ip"_a, "fp"_a, "frames"_a, "ii"_a,
+      .def(nb::init<const PackedCore&, In, Ints, bool, bool, double, In, In>(), "model"_a, "frames"_a, "ii"_a,
            "closed"_a, "rigid"_a, "omega"_a, "K"_a, "B"_a)
       .def("link_acceleration", &Plant::link_acceleration, "q"_a, "v"_a, "tau_link"_a, "ddq"_a.noconvert(),
            "Fb"_a.noconvert(), "e"_a.noconvert(), "de"_a.noconvert())

@@ -19,9 +19,10 @@ BUILTIN_ROBOTS: MappingProxyType[str, str] = MappingProxyType({"paper": "paper.t
 
 
 def data_path(name: str) -> Path:
-    """Filesystem path of the package data file ``robots/data/<name>`` (beside this module: the package is
-    always installed as files, never zipped)."""
-    path = Path(__file__).resolve().parent / "data" / name
+    """Filesystem path of the package data file ``robots/data/<name>`` (found with importlib.resources)."""
+    from importlib import resources  # here, not at import: it pulls in tempfile, zipfile, ...
+
+    path = Path(str(resources.files("daejnea.robots") / "data" / name))
     if not path.is_file():
         raise ModelError(f"package data file {name!r} is missing from the daejnea installation ({path}); "
                          f"reinstall daejnea")

@@ -312,7 +312,7 @@ class ElasticPlant:
         else:
             frames, ii = np.zeros((2, kn.H_N)), np.zeros((2, 1 + arr.nj), np.int64)
         K = np.zeros(nv) if self.K is None else self.K
-        self._kernel = kn.Plant(arr.ip, arr.fp, frames, ii, self.closed, self.rigid, self.baumgarte_omega, K, self.B)
+        self._kernel = kn.Plant(arr.core, frames, ii, self.closed, self.rigid, self.baumgarte_omega, K, self.B)
         if self.closed:  # the object, for the per-sample wrenches and pose (plant.hpp: object_state)
             obj, hand_a = kn.frame(arr, "object"), kn.frame(arr, self.ee_frames[0])
             Y = self.payload
