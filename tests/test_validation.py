@@ -12,6 +12,7 @@ import pytest
 
 from daejnea.sim.twins import MujocoTwin, PinocchioConstraintReference, mujoco_twin_xml
 from daejnea.validation import (
+    TOLERANCES,
     closed_chain_plant,
     closed_chain_torque,
     compare_closed_chain,
@@ -98,10 +99,14 @@ def test_rigid_closed_chain_matches_mujoco_and_pinocchio():
 def test_run_validation_writes_outputs(tmp_path):
     out = tmp_path / "out"
     js = tmp_path / "v.json"
-    summary = run_validation(out, js, progress=False, closed_duration=0.1)
+    summary = run_validation(out, js, progress=False, closed_duration=0.1, losses_duration=0.1)
     data = json.loads(js.read_text())
     assert data["section_va"]["errors"]["q"] == summary["section_va"]["errors"]["q"] < 2e-8
     assert set(data["closed_chain"]["errors"]) >= {"mujoco", "pinocchio"}
+    # every stated tolerance is checked, and holds; the losses run moved the arm
+    assert [c["name"] for c in data["checks"]] == list(TOLERANCES) and data["passed"]
+    assert all(c["value"] <= c["tolerance"] for c in data["checks"])
+    assert data["losses"]["errors"]["q_range"] > 1e-4 and data["losses"]["dissipation"]["coulomb"] == 2.0
     npz = np.load(out / "validate.npz")
     for eng in ("daejnea", "mujoco"):
         for key in ("q", "dq", "theta"):
@@ -110,3 +115,21 @@ def test_run_validation_writes_outputs(tmp_path):
     pngs = sorted(p.name for p in out.glob("*.png"))
     assert "va_positions.png" in pngs and "va_errors.png" in pngs
     assert all((out / p).stat().st_size > 1000 for p in pngs)
+
+
+def test_validate_exits_1_and_names_the_check_that_exceeds_its_tolerance(monkeypatch, tmp_path, capsys):
+    from daejnea import validation
+    from daejnea.cli import main
+
+    real = validation.run_validation
+
+    def strict(*args, **kwargs):  # the real comparison, with one tolerance below what the engines reach
+        monkeypatch.setitem(validation.TOLERANCES, "V.A q [rad]", 1e-15)
+        return real(*args, progress=False, closed_duration=0.05, losses_duration=0.05)
+
+    monkeypatch.setattr(validation, "run_validation", strict)
+    assert main(["validate", "--out", str(tmp_path)]) == 1
+    out = capsys.readouterr().out
+    assert "V.A q [rad]" in out and "<= 1e-15  EXCEEDED" in out
+    assert "1 check(s) exceed their tolerance: V.A q [rad]" in out
+    assert "closed/pinocchio q [rad]" in out and "<= 1e-09  ok" in out

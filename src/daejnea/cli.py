@@ -227,10 +227,12 @@ def _configure_validate(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_validate(args: argparse.Namespace) -> int:
-    from daejnea.validation import run_validation
+    from daejnea.validation import format_validation, run_validation
 
-    run_validation(args.out, args.json, progress=True)
-    return 0
+    summary = run_validation(args.out, args.json, progress=True)
+    for line in format_validation(summary):
+        print(line)
+    return 0 if summary["passed"] else 1
 
 
 # ---- daejnea simulate ---------------------------------------------------------------------------

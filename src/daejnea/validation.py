@@ -2,8 +2,9 @@
 
 The engines are the twins of :mod:`daejnea.sim.twins` (MuJoCo, and Pinocchio's constrained dynamics).
 :func:`run_validation` runs Section V.A (the 2-link elastic arm, ``-50 cos(2 pi t)`` on both motors,
-2 s) and the paper's dual arm holding the cube, prints a table, and writes plots, a JSON of the errors
-and ``validate.npz``.
+2 s), the paper's dual arm holding the cube, and the same with spring damping and motor friction
+(MuJoCo only); it checks each max error against its stated tolerance (:data:`TOLERANCES`) and writes
+plots, a JSON of the errors and ``validate.npz``.
 """
 
 from __future__ import annotations
@@ -14,11 +15,13 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from daejnea.errors import optional_import
-from daejnea.sim.plant import ElasticPlant
+from daejnea.errors import ParameterError, optional_import
+from daejnea.sim.plant import Dissipation, ElasticPlant
 from daejnea.sim.twins import WELD_SOLIMP, WELD_SOLREF, MujocoTwin, PinocchioConstraintReference
 
 __all__ = [
+    "TOLERANCES",
+    "VALIDATION_DISSIPATION",
     "section_va_plant",
     "section_va_torque",
     "closed_chain_plant",
@@ -26,7 +29,25 @@ __all__ = [
     "compare_section_va",
     "compare_closed_chain",
     "run_validation",
+    "format_validation",
 ]
+
+
+#: The stated tolerance of each check of :func:`run_validation` (max |daejnea - engine| over the run),
+#: about ten times what was measured (the engines' own errors: MuJoCo's soft weld, RK4 steps).
+TOLERANCES = {
+    "V.A q [rad]": 2e-8, "V.A dq [rad/s]": 2e-6, "V.A theta [rad]": 5e-9,
+    "closed/mujoco q [rad]": 3e-7, "closed/mujoco dq [rad/s]": 2e-5,
+    "closed/mujoco object p [m]": 5e-8, "closed/mujoco object R [rad]": 5e-8,
+    "closed/pinocchio q [rad]": 1e-9, "closed/pinocchio dq [rad/s]": 1e-7,
+    "closed/pinocchio object p [m]": 1e-9, "closed/pinocchio object R [rad]": 1e-9,
+    "closed/pinocchio F [N, N m]": 5e-6,
+    "losses/mujoco q [rad]": 3e-7, "losses/mujoco dq [rad/s]": 2e-5, "losses/mujoco theta [rad]": 3e-7,
+    "losses/mujoco object p [m]": 5e-8,
+}
+
+#: The losses of the third check: spring damping, viscous and (smoothed) Coulomb friction on every motor.
+VALIDATION_DISSIPATION = Dissipation(spring_damping=5.0, viscous=0.5, coulomb=2.0, coulomb_velocity=0.05)
 
 
 # --------------------------------------------------------------------------- scenarios
@@ -45,7 +66,8 @@ def section_va_torque(t, *args) -> np.ndarray:
     return np.full(2, -50.0 * np.cos(2.0 * np.pi * t))
 
 
-def closed_chain_plant(*, rigid: bool = False) -> tuple[ElasticPlant, np.ndarray]:
+def closed_chain_plant(*, rigid: bool = False, dissipation: Dissipation | None = None
+                       ) -> tuple[ElasticPlant, np.ndarray]:
     """The paper's dual arm holding the cube (grasp at the midpoint of the hands at q0), g = -9.8 z.
 
     Returns ``(plant, q0)``.
@@ -53,7 +75,8 @@ def closed_chain_plant(*, rigid: bool = False) -> tuple[ElasticPlant, np.ndarray
     from .robots import load_robot
 
     arm = load_robot("paper", visuals=False)
-    return ElasticPlant.from_dual_arm(arm, rigid=rigid, gravity=[0.0, 0.0, -9.8]), np.array(arm.q0)
+    return (ElasticPlant.from_dual_arm(arm, rigid=rigid, gravity=[0.0, 0.0, -9.8], dissipation=dissipation),
+            np.array(arm.q0))
 
 
 def closed_chain_torque(plant: ElasticPlant, q0, amplitude: float = 2.0):
@@ -101,9 +124,12 @@ def _pose_errors(P1, P2) -> tuple[float, float]:
 
 def compare_closed_chain(*, duration: float = 2.0, substeps: int | None = None, amplitude: float = 2.0,
                          engines=("mujoco", "pinocchio"), timestep: float = 1e-4, ref_substeps: int = 4,
-                         progress: bool = False) -> dict:
-    """The paper's dual arm holding the cube under :func:`closed_chain_torque`: plant vs engines."""
-    plant, q0 = closed_chain_plant()
+                         progress: bool = False, dissipation: Dissipation | None = None) -> dict:
+    """The paper's dual arm holding the cube under :func:`closed_chain_torque`: plant vs engines
+    (with ``dissipation``, the plant's losses; the Pinocchio reference models none)."""
+    plant, q0 = closed_chain_plant(dissipation=dissipation)
+    if dissipation is not None and dissipation.active and "pinocchio" in engines:
+        raise ParameterError("the Pinocchio constraint reference models no dissipation: compare with MuJoCo")
     tau, theta0 = closed_chain_torque(plant, q0, amplitude)
     ours = plant.simulate(q0, theta0=theta0, duration=duration, substeps=substeps, controller=tau,
                           progress="closed chain daejnea" if progress else False)
@@ -132,20 +158,23 @@ def compare_closed_chain(*, duration: float = 2.0, substeps: int | None = None, 
     return out
 
 
-def run_validation(out_dir=None, json_path=None, *, progress: bool = True,
-                   closed_duration: float = 2.0) -> dict:
-    """Validate the plant: Section V.A against MuJoCo and the closed chain against MuJoCo and Pinocchio.
+def run_validation(out_dir=None, json_path=None, *, progress: bool = True, closed_duration: float = 2.0,
+                   losses_duration: float = 1.0) -> dict:
+    """Validate the plant: Section V.A against MuJoCo, the closed chain against MuJoCo and Pinocchio, and
+    the closed chain with :data:`VALIDATION_DISSIPATION` against MuJoCo.
 
-    Prints a table; with ``out_dir``, writes the figures (like the paper's figs 6-7)
-    ``va_positions.png``, ``va_errors.png``, ``closed_chain_positions.png``,
-    ``closed_chain_errors.png`` and ``validate.npz`` (keys ``t`` and
-    ``<engine>_q``, ``<engine>_dq``, ``<engine>_theta`` (T, 2) for engine in
-    (daejnea, mujoco), Section V.A); with ``json_path``, a JSON of the max errors.
-    Returns the summary dict (the JSON content).
+    Returns the summary (the JSON content): per scenario its errors, and ``checks``, one row per
+    comparison ``{"name", "value", "tolerance", "ok"}`` against :data:`TOLERANCES`, and ``passed``. With
+    ``out_dir``, writes the figures (like the paper's figs 6-7) ``va_positions.png``, ``va_errors.png``,
+    ``closed_chain_positions.png``, ``closed_chain_errors.png`` and ``validate.npz`` (keys ``t`` and
+    ``<engine>_q``, ``<engine>_dq``, ``<engine>_theta`` (T, 2) for engine in (daejnea, mujoco), Section
+    V.A); with ``json_path``, the summary as JSON.
     """
     optional_import("mujoco", "validate", "the MuJoCo twin (daejnea validate)")  # before any work
     va = compare_section_va(progress=progress)
     cc = compare_closed_chain(duration=closed_duration, progress=progress)
+    lo = compare_closed_chain(duration=losses_duration, progress=progress, engines=("mujoco",),
+                              dissipation=VALIDATION_DISSIPATION)
     summary = {
         "section_va": {"errors": va["errors"], "substeps": va["substeps"], "wall_time": va["wall_time"],
                        "duration": 2.0, "dt": 1e-3, "mujoco_timestep": 1e-4},
@@ -153,23 +182,25 @@ def run_validation(out_dir=None, json_path=None, *, progress: bool = True,
                          "closure": cc["closure"], "duration": closed_duration, "dt": 1e-3,
                          "mujoco_timestep": 1e-4, "mujoco_weld_solref": list(WELD_SOLREF),
                          "mujoco_weld_solimp": list(WELD_SOLIMP)},
+        "losses": {"errors": lo["errors"], "substeps": lo["substeps"], "wall_time": lo["wall_time"],
+                   "closure": lo["closure"], "duration": losses_duration,
+                   "dissipation": VALIDATION_DISSIPATION.describe()},
     }
-    rows = [("V.A q [rad]", va["errors"]["q"]), ("V.A dq [rad/s]", va["errors"]["dq"]),
-            ("V.A theta [rad]", va["errors"]["theta"])]
-    for eng in ("mujoco", "pinocchio"):
-        e = cc["errors"].get(eng)
-        if e:
-            rows += [(f"closed/{eng} q [rad]", e["q"]), (f"closed/{eng} dq [rad/s]", e["dq"]),
-                     (f"closed/{eng} object p [m]", e["object_position"]),
-                     (f"closed/{eng} object R [rad]", e["object_rotation"])]
-            if "F" in e:
-                rows.append((f"closed/{eng} F [N, N m]", e["F"]))
-    print("validation of daejnea.sim.plant (max |daejnea - engine| over the run)")
-    for name, val in rows:
-        print(f"  {name:34s} {val:10.3e}")
-    print("  closure residual max [m|rad]: " + ", ".join(f"{k} {v:.2e}" for k, v in cc["closure"].items()))
-    print("  wall time [s]: V.A " + ", ".join(f"{k} {v:.2f}" for k, v in va["wall_time"].items())
-          + "; closed chain " + ", ".join(f"{k} {v:.2f}" for k, v in cc["wall_time"].items()))
+    values = {"V.A q [rad]": va["errors"]["q"], "V.A dq [rad/s]": va["errors"]["dq"],
+              "V.A theta [rad]": va["errors"]["theta"]}
+    for scenario, result in (("closed", cc), ("losses", lo)):
+        for eng in ("mujoco", "pinocchio"):
+            e = result["errors"].get(eng)
+            if e:
+                values.update({f"{scenario}/{eng} q [rad]": e["q"], f"{scenario}/{eng} dq [rad/s]": e["dq"],
+                               f"{scenario}/{eng} theta [rad]": e["theta"],
+                               f"{scenario}/{eng} object p [m]": e["object_position"],
+                               f"{scenario}/{eng} object R [rad]": e["object_rotation"]})
+                if "F" in e:
+                    values[f"{scenario}/{eng} F [N, N m]"] = e["F"]
+    summary["checks"] = [{"name": name, "value": values[name], "tolerance": tol, "ok": bool(values[name] <= tol)}
+                         for name, tol in TOLERANCES.items() if name in values]
+    summary["passed"] = all(c["ok"] for c in summary["checks"])
 
     if out_dir is not None:
         out = Path(out_dir)
@@ -196,3 +227,23 @@ def run_validation(out_dir=None, json_path=None, *, progress: bool = True,
         Path(json_path).parent.mkdir(parents=True, exist_ok=True)
         Path(json_path).write_text(json.dumps(summary, indent=2))
     return summary
+
+
+def format_validation(summary: dict) -> list[str]:
+    """The lines of the validation table: each check, its tolerance and whether it holds."""
+    lines = ["validation of daejnea.sim.plant (max |daejnea - engine| over the run, against its tolerance)"]
+    for c in summary["checks"]:
+        lines.append(f"  {c['name']:34s} {c['value']:10.3e}  <= {c['tolerance']:.0e}  "
+                     f"{'ok' if c['ok'] else 'EXCEEDED'}")
+    for key, label in (("closed_chain", "closed chain"), ("losses", "with losses")):
+        part = summary[key]
+        lines.append(f"  closure residual max [m|rad], {label}: "
+                     + ", ".join(f"{k} {v:.2e}" for k, v in part["closure"].items()))
+    wall = [("V.A", summary["section_va"]["wall_time"]), ("closed chain", summary["closed_chain"]["wall_time"]),
+            ("with losses", summary["losses"]["wall_time"])]
+    lines.append("  wall time [s]: " + "; ".join(label + " " + ", ".join(f"{k} {v:.2f}" for k, v in w.items())
+                                                 for label, w in wall))
+    failed = [c["name"] for c in summary["checks"] if not c["ok"]]
+    lines.append("every check holds" if not failed else f"{len(failed)} check(s) exceed their tolerance: "
+                 + ", ".join(failed))
+    return lines

@@ -134,6 +134,20 @@ struct Plant {
     return plant.link_acceleration(q.data(), v.data(), tau_link.data(), ddq.data(), Fb.data(), e.data(), de.data());
   }
   bool period(Out x, In tau, double dt, int substeps) { return plant.period(x.data(), tau.data(), dt, substeps); }
+  // spring damping D, viscous bv and Coulomb fc friction (nv each) with the Coulomb smoothing velocity vs
+  In D, bv, fc;
+  void set_dissipation(In D_, In bv_, In fc_, double vs) {
+    const std::size_t nv = static_cast<std::size_t>(mdl.nv);
+    if (D_.size() != nv || bv_.size() != nv || fc_.size() != nv || !(vs > 0.0))
+      throw std::invalid_argument("set_dissipation: D, bv, fc must have nv entries and vs must be > 0");
+    D = D_;
+    bv = bv_;
+    fc = fc_;
+    plant.D = D.data();
+    plant.bv = bv.data();
+    plant.fc = fc.data();
+    plant.vs = vs;
+  }
   // the held object for diagnostics: its frame's chain and placement, hand a's joint and placement, inertia
   Ints obj_chain;
   In obj_ff, a_ff, Ic, com, g;
@@ -158,7 +172,7 @@ struct Plant {
     const int nv = mdl.nv;
     const double* xs = x.data();
     std::vector<double> tl(nv);
-    for (int k = 0; k < nv; ++k) tl[k] = plant.rigid ? tau.data()[k] : K.data()[k] * (xs[2 * nv + k] - xs[k]);
+    plant.link_torque(xs, tau.data(), tl.data());
     if (!plant.link_acceleration(xs, xs + nv, tl.data(), ddq.data(), Fb.data(), e.data(), de.data())) return false;
     if (!plant.closed || plant.obj_chain == nullptr) return true;
     return plant.object_state(xs, xs + nv, ddq.data(), Fb.data(), F.data(), pose.data(), V.data());
@@ -321,6 +335,7 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
            "Fb"_a.noconvert(), "e"_a.noconvert(), "de"_a.noconvert())
       .def("derivative", &Plant::derivative, "x"_a, "tau"_a, "dx"_a.noconvert())
       .def("period", &Plant::period, "x"_a.noconvert(), "tau"_a, "dt"_a, "substeps"_a)
+      .def("set_dissipation", &Plant::set_dissipation, "D"_a, "bv"_a, "fc"_a, "vs"_a)
       .def("attach_object", &Plant::attach_object, "chain"_a, "ff"_a, "a_joint"_a, "a_ff"_a, "mass"_a, "Ic"_a,
            "com"_a, "g"_a)
       .def("diagnostics", &Plant::diagnostics, "x"_a, "tau"_a, "ddq"_a.noconvert(), "Fb"_a.noconvert(),

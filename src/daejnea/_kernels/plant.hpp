@@ -141,21 +141,46 @@ struct PlantModel {
 
   int state_size() const { return rigid ? 2 * nv : 4 * nv; }
 
+  // Dissipation the controllers do not model (all zero by default): spring damping D between motor and
+  // link, viscous friction bv and Coulomb friction fc on the driven coordinate (theta elastic, q rigid),
+  // the Coulomb force smoothed as fc tanh(velocity / vs).
+  const double* D = nullptr;
+  const double* bv = nullptr;
+  const double* fc = nullptr;
+  double vs = 1.0;
+
+  double friction(int k, double w) const {
+    return (bv ? bv[k] * w : 0.0) + (fc ? fc[k] * std::tanh(w / vs) : 0.0);
+  }
+
+  // The torque reaching the links at x under motor torque tau: elastic K (theta - q) + D (theta' - q')
+  // (eq. 14 with spring damping), rigid tau - friction(q').
+  void link_torque(const double* x, const double* tau, double* tl) const {
+    const double* q = x;
+    const double* v = x + nv;
+    if (rigid) {
+      for (int k = 0; k < nv; ++k) tl[k] = tau[k] - friction(k, v[k]);
+      return;
+    }
+    const double* th = x + 2 * nv;
+    const double* dth = x + 3 * nv;
+    for (int k = 0; k < nv; ++k) tl[k] = K[k] * (th[k] - q[k]) + (D ? D[k] * (dth[k] - v[k]) : 0.0);
+  }
+
   // dx = f(x, tau): x = [q, q', theta, theta'] (rigid: [q, q'])
   bool derivative(const double* x, const double* tau, double* dx, std::vector<double>& tl) {
     double Fb[6], e[6], de[6];
     const double* q = x;
     const double* v = x + nv;
     for (int k = 0; k < nv; ++k) dx[k] = v[k];
-    if (rigid) return link_acceleration(q, v, tau, dx + nv, Fb, e, de);
     tl.resize(nv);
-    const double* th = x + 2 * nv;
+    link_torque(x, tau, tl.data());
+    if (rigid) return link_acceleration(q, v, tl.data(), dx + nv, Fb, e, de);
     const double* dth = x + 3 * nv;
-    for (int k = 0; k < nv; ++k) tl[k] = K[k] * (th[k] - q[k]);  // eq. (14)
     if (!link_acceleration(q, v, tl.data(), dx + nv, Fb, e, de)) return false;  // link side of eq. (26)
     for (int k = 0; k < nv; ++k) {
       dx[2 * nv + k] = dth[k];
-      dx[3 * nv + k] = (tau[k] - tl[k]) / B[k];  // motor side of eq. (26)
+      dx[3 * nv + k] = (tau[k] - tl[k] - friction(k, dth[k])) / B[k];  // motor side of eq. (26)
     }
     return true;
   }

@@ -38,6 +38,7 @@ origin of frame ``a_ee`` / ``b_ee``); the arm receives ``-F_k``.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -58,6 +59,7 @@ from daejnea.errors import (
 
 __all__ = [
     "BAUMGARTE_OMEGA",
+    "Dissipation",
     "ElasticPlant",
     "SimulationResult",
     "payload_inertia",
@@ -93,6 +95,49 @@ _ONE_DOF_JOINTS = ("RX", "RY", "RZ", "RevoluteUnaligned", "PX", "PY", "PZ", "Pri
 
 
 # --------------------------------------------------------------------------- helpers
+
+
+@dataclass(frozen=True)
+class Dissipation:
+    """Losses of the plant that the controllers do not model (all zero by default).
+
+    ``spring_damping`` D [N m s/rad]: the elastic torque becomes ``K (theta - q) + D (theta' - q')``;
+    ``viscous`` [N m s/rad] and ``coulomb`` [N m]: friction on the motor (the joint in rigid mode),
+    ``viscous w + coulomb tanh(w / coulomb_velocity)`` against its velocity ``w``. The tanh is a smooth
+    stand-in for ``coulomb sign(w)`` (76% of it at ``w = coulomb_velocity`` [rad/s], 99.9% at 4x): it
+    keeps the dynamics smooth for RK4, and at rest it is zero. Scalars or (nv,) arrays, all >= 0.
+    """
+
+    spring_damping: float | np.ndarray = 0.0
+    viscous: float | np.ndarray = 0.0
+    coulomb: float | np.ndarray = 0.0
+    coulomb_velocity: float = 0.01
+
+    def __post_init__(self):
+        for name in ("spring_damping", "viscous", "coulomb"):
+            v = np.asarray(getattr(self, name), float)
+            if not np.all(np.isfinite(v)) or np.any(v < 0.0):
+                raise ParameterError(f"dissipation {name}: every entry must be finite and >= 0, got {v.tolist()}")
+        vs = float(self.coulomb_velocity)
+        if not (math.isfinite(vs) and vs > 0.0):
+            raise ParameterError(f"dissipation coulomb_velocity: must be > 0 [rad/s], got {self.coulomb_velocity!r}")
+
+    @property
+    def active(self) -> bool:
+        return any(np.any(np.asarray(getattr(self, n)) != 0.0) for n in ("spring_damping", "viscous", "coulomb"))
+
+    def vectors(self, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(D, viscous, coulomb)`` as (nv,) arrays."""
+        return tuple(_vector(f"dissipation {n}", getattr(self, n), nv)
+                     for n in ("spring_damping", "viscous", "coulomb"))
+
+    def describe(self) -> dict:
+        def plain(v):
+            a = np.asarray(v, float)
+            return float(a) if a.ndim == 0 else a.tolist()
+
+        return {"spring_damping": plain(self.spring_damping), "viscous": plain(self.viscous),
+                "coulomb": plain(self.coulomb), "coulomb_velocity": float(self.coulomb_velocity)}
 
 
 def payload_inertia(payload) -> pin.Inertia:
@@ -212,6 +257,8 @@ class ElasticPlant:
         (3,) [m/s^2] overriding the model's gravity (e.g. zeros, or ``[0, 0, -9.8]``).
     baumgarte_omega
         Natural frequency [rad/s] of the critically damped closure stabilisation.
+    dissipation
+        :class:`Dissipation`: spring damping and motor friction (default none).
 
     Attributes: ``model`` (link side, with the object in closed chain), ``K``,
     ``B``, ``nv``, ``rigid``, ``closed``.
@@ -230,6 +277,7 @@ class ElasticPlant:
         payload=None,
         gravity=None,
         baumgarte_omega: float = BAUMGARTE_OMEGA,
+        dissipation: Dissipation | None = None,
     ):
         if not isinstance(model, pin.Model):
             raise ModelError(f"model must be a pinocchio.Model, got {type(model).__name__}")
@@ -313,6 +361,11 @@ class ElasticPlant:
             frames, ii = np.zeros((2, kn.H_N)), np.zeros((2, 1 + arr.nj), np.int64)
         K = np.zeros(nv) if self.K is None else self.K
         self._kernel = kn.Plant(arr.core, frames, ii, self.closed, self.rigid, self.baumgarte_omega, K, self.B)
+        if dissipation is not None and not isinstance(dissipation, Dissipation):
+            raise ParameterError(f"dissipation: expected a Dissipation, got {type(dissipation).__name__}")
+        self.dissipation = Dissipation() if dissipation is None else dissipation
+        if self.dissipation.active:
+            self._kernel.set_dissipation(*self.dissipation.vectors(nv), float(self.dissipation.coulomb_velocity))
         if self.closed:  # the object, for the per-sample wrenches and pose (plant.hpp: object_state)
             obj, hand_a = kn.frame(arr, "object"), kn.frame(arr, self.ee_frames[0])
             Y = self.payload
@@ -446,18 +499,15 @@ class ElasticPlant:
         self._last_closure = (e, de)
         return ddq, Fb
 
-    def tau_link(self, q, theta, tau):
-        """Torque reaching the links: ``K (theta - q)`` (eq. 14) elastic, ``tau`` rigid."""
-        return tau if self.rigid else self.K * (theta - q)
-
     def accelerations(self, q, dq, theta, dtheta, tau):
-        """``(q'', theta'')`` at a state under motor torque ``tau`` (eq. 26); rigid: ``theta'' = q''``."""
+        """``(q'', theta'')`` at a state under motor torque ``tau`` (eq. 26, with the plant's
+        :class:`Dissipation`); rigid: ``theta'' = q''``. Compiled (plant.hpp)."""
+        nv = self.nv
         if self.rigid:
-            ddq = self.link_acceleration(q, dq, tau)[0]
-            return ddq, ddq
-        tau_e = self.K * (theta - q)  # eq. (14)
-        ddq = self.link_acceleration(q, dq, tau_e)[0]  # eqs. (24), (26), link side
-        return ddq, (tau - tau_e) / self.B  # eq. (26), motor side
+            dx = self._derivative(np.concatenate([q, dq]), tau)
+            return dx[nv:], dx[nv:]
+        dx = self._derivative(np.concatenate([q, dq, theta, dtheta]), tau)
+        return dx[nv:2 * nv], dx[3 * nv:]
 
     def object_wrenches(self, q, dq, ddq, F_b) -> np.ndarray:
         """``[F_a; F_b]`` (12,): wrenches the hands apply ON the object, base axes, at each hand's origin.
@@ -556,6 +606,9 @@ class ElasticPlant:
     def default_substeps(self, q, dt: float = 1e-3) -> int:
         """RK4 steps per period so that ``w_max h <= SUBSTEP_OMEGA_H`` (at least 1)."""
         w = max(float(self.natural_frequencies(q).max()), self.baumgarte_omega if self.closed else 0.0)
+        if self.dissipation.active and not self.rigid:  # the fastest decay rate of a loss on a rotor
+            D, bv, fc = self.dissipation.vectors(self.nv)
+            w = max(w, float(np.max((D + bv + fc / self.dissipation.coulomb_velocity) / self.B)))
         return max(1, int(np.ceil(w * dt / SUBSTEP_OMEGA_H - 1e-9)))
 
     # ------------------------------------------------------------ simulation
@@ -577,6 +630,8 @@ class ElasticPlant:
                                         e, de, F, pose, V):
             raise SingularConfiguration("the plant's dynamics are singular or not finite at a sampled state")
         d3q = None
+        if with_d3q and self.dissipation.active:
+            raise ParameterError("jerk=True: the logged jerk assumes a plant without dissipation")
         if with_d3q:
             dth = x[3 * nv:]
             if not self.closed:

@@ -18,7 +18,11 @@
     to hand a by construction), and a ``weld`` equality holds hand b at its grasp
     pose on the object (the only soft part of the twin, see
     :data:`WELD_SOLREF`);
-  - no damping, friction, armature (elastic), joint limits or contacts; RK4,
+  - the plant's :class:`~daejnea.sim.plant.Dissipation`: spring damping as the tendon's damping,
+    viscous friction as the rotor hinge's (the link hinge's in rigid mode) damping, the smoothed
+    Coulomb friction added to the passive forces by a ``mjcb_passive`` callback at every RK4 stage
+    (MuJoCo's own ``frictionloss`` is a non-smooth constraint, not the plant's model);
+  - no other damping, friction, armature (elastic), joint limits or contacts; RK4,
     time step 1e-4 s by default; the motor torque is held over each control
     period exactly as in the plant (the continuous and the held torque differ by
     ~1e-2 rad in Section V.A, so both engines must hold it).
@@ -127,6 +131,7 @@ def mujoco_twin_xml(plant: ElasticPlant, *, timestep: float = 1e-4, weld_solref=
     data = model.createData()
     pin.forwardKinematics(model, data, pin.neutral(model))
     g = model.gravity.linear
+    D, bv, _ = plant.dissipation.vectors(model.nv)  # Coulomb friction: MujocoTwin's passive callback
     children: dict[int, list[int]] = {j: [] for j in range(model.njoints)}
     for j in range(1, model.njoints):
         children[model.parents[j]].append(j)
@@ -143,7 +148,8 @@ def mujoco_twin_xml(plant: ElasticPlant, *, timestep: float = 1e-4, weld_solref=
         out = f'{indent}<body name={quoteattr("link:" + name)} pos="{_fmt(M.translation)}" ' \
               f'quat="{_fmt(_wxyz(M.rotation))}">\n'
         out += _inertial_xml(model.inertias[j], indent + "  ")
-        arm = f' armature="{float(plant.B[model.joints[j].idx_v])!r}"' if plant.rigid else ""
+        iv = model.joints[j].idx_v
+        arm = f' armature="{float(plant.B[iv])!r}" damping="{float(bv[iv])!r}"' if plant.rigid else ""
         out += f'{indent}  <joint name={quoteattr("q:" + name)} type="{kind}" axis="{_fmt(axis)}"{arm}/>\n'
         if j == ja:
             ja_M_obj = model.frames[fa].placement * plant.a_M_obj
@@ -167,19 +173,22 @@ def mujoco_twin_xml(plant: ElasticPlant, *, timestep: float = 1e-4, weld_solref=
     joints = [model.names[j] for j in range(1, model.njoints)]
     if not plant.rigid:
         for i, name in enumerate(joints):
-            B = float(plant.B[model.joints[model.getJointId(name)].idx_v])
+            iv = model.joints[model.getJointId(name)].idx_v
+            B = float(plant.B[iv])
             # world-fixed rotor, centre of mass on its hinge axis: gravity does no work on it
             xml.append(f'    <body name={quoteattr("rotor:" + name)} pos="0 0 {-1.0 - 0.1 * i!r}">\n'
                        f'      <inertial pos="0 0 0" mass="1" diaginertia="{B!r} {B!r} {B!r}"/>\n'
-                       f'      <joint name={quoteattr("theta:" + name)} type="hinge" axis="0 0 1"/>\n'
+                       f'      <joint name={quoteattr("theta:" + name)} type="hinge" axis="0 0 1" '
+                       f'damping="{float(bv[iv])!r}"/>\n'
                        "    </body>\n")
     xml.append("  </worldbody>\n")
     if not plant.rigid:
         xml.append("  <tendon>\n")
         for name in joints:
-            K = float(plant.K[model.joints[model.getJointId(name)].idx_v])
+            iv = model.joints[model.getJointId(name)].idx_v
+            K = float(plant.K[iv])
             xml.append(f'    <fixed name={quoteattr("spring:" + name)} stiffness="{K!r}" '
-                       'springlength="0 0">\n'
+                       f'damping="{float(D[iv])!r}" springlength="0 0">\n'
                        f'      <joint joint={quoteattr("theta:" + name)} coef="1"/>\n'
                        f'      <joint joint={quoteattr("q:" + name)} coef="-1"/>\n'
                        "    </fixed>\n")
@@ -240,6 +249,22 @@ class MujocoTwin:
         self._obj = (mujoco.mj_name2id(self.mj_model, mujoco.mjtObj.mjOBJ_BODY, "object")
                      if plant.closed else None)
 
+    def _coulomb_callback(self):
+        """The plant's smoothed Coulomb friction, ``-fc tanh(w / vs)`` on each driven coordinate's passive
+        force (a MuJoCo passive callback, called at every RK4 stage), or None without Coulomb friction."""
+        diss = self.plant.dissipation
+        fc = diss.vectors(self.plant.nv)[2]
+        if not np.any(fc):
+            return None
+        dof = self._dq_adr if self.plant.rigid else self._dth_adr
+        f, vs, model = fc[self._v], float(diss.coulomb_velocity), self.mj_model
+
+        def passive(m, d):
+            if m is model:
+                d.qfrc_passive[dof] -= f * np.tanh(d.qvel[dof] / vs)
+
+        return passive
+
     def _read(self):
         d, nv = self.mj_data, self.plant.nv
         q, dq = np.empty(nv), np.empty(nv)
@@ -295,9 +320,16 @@ class MujocoTwin:
 
         start = time.perf_counter()
         label = progress if isinstance(progress, str) else "mujoco"
-        with tqdm(total=n_steps, desc=label, disable=True if progress is False else None, leave=False) as bar:
-            n, diverged = zero_order_hold(n_steps, dt, state=self._read, controller=controller, advance=advance,
-                                          record=record, nv=nv, bar=bar)
+        coulomb = self._coulomb_callback()
+        if coulomb is not None:
+            mujoco.set_mjcb_passive(coulomb)
+        try:
+            with tqdm(total=n_steps, desc=label, disable=True if progress is False else None, leave=False) as bar:
+                n, diverged = zero_order_hold(n_steps, dt, state=self._read, controller=controller,
+                                              advance=advance, record=record, nv=nv, bar=bar)
+        finally:
+            if coulomb is not None:
+                mujoco.set_mjcb_passive(None)
         wall = time.perf_counter() - start
         CL = np.array([np.abs(plant.closure_error(q, np.zeros(nv))[0]).max() for q in Q]) if plant.closed else None
         return EngineRun(t=t, q=Q, dq=DQ, theta=TH, dtheta=DTH, object_pose=POSE, closure=CL, F=None,
