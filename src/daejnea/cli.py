@@ -165,6 +165,81 @@ def _add_task_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--strict", action="store_true", help="exit with code 1 if a joint limit is crossed")
 
 
+def _add_loop_arguments(parser: argparse.ArgumentParser) -> None:
+    """The loop as a real robot sees it (simulate; each overrides the scenario file's)."""
+    g = parser.add_argument_group("sensing, actuation and plant losses (all off by default)")
+    g.add_argument("--encoder-counts", type=int, default=None, metavar="N",
+                   help="encoder counts per revolution, link and motor side (e.g. 1048576 = 2^20)")
+    g.add_argument("--noise", type=_floats(2), default=None, metavar="SIGMA_Q,SIGMA_DQ",
+                   help="Gaussian noise on positions [rad] and measured velocities [rad/s], link and motor side")
+    g.add_argument("--velocity", choices=("measured", "difference"), default=None,
+                   help="velocities measured (with the noise) or differenced from the measured positions")
+    g.add_argument("--velocity-filter", type=_positive_float, default=None, metavar="HZ",
+                   help="first-order low-pass on the velocities")
+    g.add_argument("--delay", type=int, default=None, metavar="SAMPLES", help="measurement delay")
+    g.add_argument("--torque-limit", default=None, metavar="effort|N_M",
+                   help="saturate the motor torques at the robot's effort limits or at a value [N m]")
+    g.add_argument("--observer", type=_positive_float, default=None, metavar="RAD_S",
+                   help="a model-based state observer of this bandwidth between the sensors and the controllers")
+    g.add_argument("--model-spread", type=float, default=None, metavar="F",
+                   help="each dynamic parameter of the controllers' model off by its own random fraction in "
+                        "[-F, F]")
+    g.add_argument("--seed", type=int, default=None, help="seed of the noise and of --model-spread (default 0)")
+    g.add_argument("--spring-damping", type=float, default=None, metavar="D",
+                   help="plant spring damping [N m s/rad]: tau_e = K (theta - q) + D (theta' - q')")
+    g.add_argument("--friction", type=_floats(2), default=None, metavar="VISCOUS,COULOMB",
+                   help="plant motor friction [N m s/rad, N m] (Coulomb smoothed by tanh, see daejnea.sim.plant)")
+
+
+def _floats(n: int):
+    def parse(text: str) -> tuple[float, ...]:
+        try:
+            values = tuple(float(x) for x in text.split(","))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {n} comma-separated numbers, got {text!r}") from None
+        if len(values) != n:
+            raise argparse.ArgumentTypeError(f"expected {n} comma-separated numbers, got {text!r}")
+        return values
+
+    return parse
+
+
+def _loop_options(args: argparse.Namespace, scenario) -> dict:
+    """``Scenario.with_options`` keywords for the loop options given on the command line."""
+    from dataclasses import replace
+
+    sensing, diss, out = {}, {}, {}
+    if getattr(args, "encoder_counts", None) is not None:
+        sensing.update(link_counts=args.encoder_counts, motor_counts=args.encoder_counts)
+    if getattr(args, "noise", None) is not None:
+        sq, sdq = args.noise
+        sensing.update(sigma_q=sq, sigma_theta=sq, sigma_dq=sdq, sigma_dtheta=sdq)
+    for key in ("velocity", "velocity_filter", "delay"):
+        if getattr(args, key, None) is not None:
+            sensing[key] = getattr(args, key)
+    limit = getattr(args, "torque_limit", None)
+    if limit is not None:
+        try:
+            sensing["torque_limit"] = limit if limit == "effort" else float(limit)
+        except ValueError:
+            raise DaejneaError(f"--torque-limit {limit!r}: expected \"effort\" or a torque [N m]") from None
+    if getattr(args, "seed", None) is not None:
+        sensing["seed"] = args.seed
+        out["model_seed"] = args.seed
+    if getattr(args, "spring_damping", None) is not None:
+        diss["spring_damping"] = args.spring_damping
+    if getattr(args, "friction", None) is not None:
+        diss["viscous"], diss["coulomb"] = args.friction
+    if sensing:
+        out["sensing"] = replace(scenario.sensing, **sensing)
+    if diss:
+        out["dissipation"] = replace(scenario.dissipation, **diss)
+    for key in ("observer", "model_spread"):
+        if getattr(args, key, None) is not None:
+            out[key] = getattr(args, key)
+    return out
+
+
 def _scenario_from_args(args: argparse.Namespace, **extra):
     """The scenario of ``--scenario`` (or the default one) with the command-line overrides."""
     from daejnea.robots import load_robot
@@ -177,6 +252,7 @@ def _scenario_from_args(args: argparse.Namespace, **extra):
         scenario = Scenario(robot if robot is not None else load_robot("paper", visuals=False))
     options = {k: getattr(args, k) for k in ("duration", "dt", "squeeze", "amplitude", "frequency", "ik")}
     options.update(extra)
+    options.update(_loop_options(args, scenario))
     return scenario.with_options(**{k: v for k, v in options.items() if v is not None})
 
 
@@ -248,6 +324,7 @@ def _configure_simulate(parser: argparse.ArgumentParser) -> None:
                         help="2 poles [1/s] of the computed-torque PD (default -20,-20: the same bandwidth)")
     parser.add_argument("--model-error", type=float, default=None,
                         help="fractional error of the controllers' masses, inertias, stiffness (default 0)")
+    _add_loop_arguments(parser)
     parser.add_argument("--out", default="daejnea-out", help="output folder (default ./daejnea-out)")
     parser.add_argument("--json", default=None, help="results JSON (default OUT/results.json)")
     parser.add_argument("--html", default=None, help="meshcat HTML replay (default OUT/replay.html)")

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from daejnea.control import ClosedChainModel, ComputedTorque, FeedbackLinearization, FLGains, PDGains, perturbed_robot
+from daejnea.control import ClosedChainModel, ComputedTorque, FeedbackLinearization, FLGains, PDGains
 from daejnea.errors import DaejneaError, SingularConfiguration, UnreachableTrajectory
 from daejnea.provenance import PROVENANCE_KEY, check_urdf, provenance_array, read_provenance
 from daejnea.study.scenario import CONTROLLER_NAMES, Scenario, WaypointMotion
@@ -192,14 +192,15 @@ def _metrics(run_q, run_pose, run_V, run_tau, run_F, plan, n, grasp) -> dict:
 def run_experiment(scenario: Scenario, *, progress: bool | None = None) -> ExperimentResult:
     """Plan the scenario's object motion, then run each of its controllers on the elastic closed chain."""
     from daejnea.sim.plant import ElasticPlant
+    from daejnea.sim.sensing import ModelObserver, SensedController
 
     planned = plan_scenario(scenario, progress=progress)
     plan, system = planned.plan, planned.system
-    robot, control = scenario.robot, scenario.control
+    robot, control, sensing = scenario.robot, scenario.control, scenario.sensing
     grasp = system.grasp
-    model_robot = perturbed_robot(robot, control.model_error) if control.model_error else robot
+    model_robot = control.model(robot)
     chain = ClosedChainModel(model_robot, grasp, gravity=system.gravity)
-    plant = ElasticPlant.from_dual_arm(robot, grasp=grasp)
+    plant = ElasticPlant.from_dual_arm(robot, grasp=grasp, dissipation=scenario.dissipation)
     q0 = robot.q0.copy()
     _, theta0 = plant.static_torque(q0)  # at rest, the springs holding the chain against gravity
     nv = robot.nv
@@ -211,6 +212,12 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None) -> Exper
     result = ExperimentResult(planned, {})
     for name in control.controllers:
         ctrl = controllers[name]()
+        if sensing.active or control.observer:  # every controller sees the same noise (the same seed)
+            observer = None if not control.observer else ModelObserver(
+                ElasticPlant.from_dual_arm(model_robot, grasp=grasp), dt=scenario.task.dt,
+                bandwidth=control.observer)
+            ctrl = SensedController(ctrl, sensing, nv=nv, dt=scenario.task.dt, effort=robot.limits.effort,
+                                    observer=observer)
         t0 = time.perf_counter()
         sim = plant.simulate(q0, np.zeros(nv), theta0, np.zeros(nv), duration=scenario.task.duration,
                              dt=scenario.task.dt, controller=ctrl,
@@ -222,6 +229,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None) -> Exper
         metrics = _metrics(sim.q, sim.object_pose, V, sim.tau, sim.F, plan, n, grasp)
         metrics["wall_time_s"] = wall
         metrics["diverged_at_s"] = sim.diverged_at
+        metrics["saturated_fraction"] = (ctrl.saturated / max(1, n * nv)) if isinstance(ctrl, SensedController) else 0.0
         if sim.diverged_at is not None:
             log.info("%s: the closed loop diverged at t = %.3f s (metrics up to then)", name, sim.diverged_at)
         violations = robot.limits.check(sim.t, sim.q, sim.dq, sim.tau)
@@ -245,6 +253,8 @@ def format_table(result: ExperimentResult) -> str:
     ]
     names = list(result.runs)
     lines = [f"{'metric':<32}" + "".join(f"{n:>14}" for n in names) + "  unit"]
+    if any(result.runs[n].metrics.get("saturated_fraction") for n in names):
+        keys.insert(-1, ("torques at the limit (fraction)", "saturated_fraction", ""))
     for label, key, unit in keys:
         lines.append(f"{label:<32}" + "".join(f"{result.runs[n].metrics[key]:14.3e}" for n in names)
                      + f"  {unit}")

@@ -34,7 +34,26 @@ scenario file (TOML, :func:`load_scenario`), from the command line, or in Python
     [control.ct]
     poles = [-20.0, -20.0]                 # [1/s] of the computed-torque PD
 
-Without a motion table the task is the paper's sinusoid. Every key is optional except where a
+    [sensing]                        # what the controllers measure (every key optional, all off)
+    link_counts = 1048576            # encoder counts per revolution, link side (2^20)
+    motor_counts = 1048576           # ... motor side
+    sigma_q = 1e-5                   # [rad] Gaussian noise on q (sigma_theta likewise)
+    sigma_dq = 1e-3                  # [rad/s] on measured q' (sigma_dtheta likewise)
+    velocity = "measured"            # or "difference": backward differences of the measured positions
+    velocity_filter = 200.0          # [Hz] first-order low-pass on the velocities
+    delay = 0                        # [samples]
+    torque_limit = "effort"          # the robot's effort limits, or a value [N m]
+    seed = 0                         # of the noise
+
+    [plant]                          # losses the controllers do not model (all 0 by default)
+    spring_damping = 0.5             # [N m s/rad]: tau_e = K (theta - q) + D (theta' - q')
+    viscous = 0.1                    # [N m s/rad] motor friction
+    coulomb = 0.5                    # [N m] motor friction, coulomb tanh(theta' / coulomb_velocity)
+    coulomb_velocity = 0.01          # [rad/s]
+
+``[control]`` also takes ``model_spread`` (each dynamic parameter of the controllers' model off by its
+own uniform random fraction in [-spread, spread]) and ``model_seed``. Without a motion table the task is
+the paper's sinusoid. Every key is optional except where a
 table needs it; an unknown key is an error naming the valid ones.
 """
 
@@ -49,6 +68,8 @@ import numpy as np
 from daejnea.config_file import Table, read_toml
 from daejnea.errors import DaejneaError, ParameterError, ScenarioFileError
 from daejnea.robots import DualArm, load_robot
+from daejnea.sim.plant import Dissipation
+from daejnea.sim.sensing import VELOCITY_SOURCES, Sensing
 
 __all__ = ["CONTROLLERS", "ControlSettings", "Scenario", "SinusoidMotion", "Task", "Waypoint",
            "WaypointMotion", "load_scenario"]
@@ -185,13 +206,20 @@ class ControlSettings:
     ``fl_poles`` (4 poles [1/s] of every joint's error quartic, eq. 56), ``ct_poles`` (2 poles of the
     computed-torque PD), ``model_error`` (fraction of error in the controllers' dynamic parameters,
     :func:`~daejnea.control.perturbed_robot`), ``hold_compensation`` (feedback linearization
-    extrapolated to mid-period)."""
+    extrapolated to mid-period), ``model_spread`` and ``model_seed`` (each dynamic parameter of the
+    controllers' model off by its own random fraction, :func:`~daejnea.control.randomly_perturbed_robot`,
+    applied after ``model_error``), ``observer`` (the bandwidth [rad/s] of a model-based state observer
+    between the measurements and the controllers, :class:`~daejnea.sim.sensing.ModelObserver`; None:
+    the controllers get the measurements)."""
 
     controllers: tuple[str, ...] = CONTROLLERS
     fl_poles: tuple = (-20.0, -20.0, -20.0, -20.0)
     ct_poles: tuple = (-20.0, -20.0)
     model_error: float = 0.0
     hold_compensation: bool = True
+    model_spread: float = 0.0
+    model_seed: int = 0
+    observer: float | None = None
 
     def __post_init__(self):
         controllers = tuple(self.controllers)
@@ -204,6 +232,17 @@ class ControlSettings:
         f = float(self.model_error)
         if not (math.isfinite(f) and -0.9 < f < 0.9):
             raise ParameterError(f"model_error: {self.model_error!r} must be a fraction within (-0.9, 0.9)")
+        f = float(self.model_spread)
+        if not (math.isfinite(f) and 0.0 <= f < 0.9):
+            raise ParameterError(f"model_spread: {self.model_spread!r} must be a fraction in [0, 0.9)")
+        if isinstance(self.model_seed, bool) or not isinstance(self.model_seed, (int, np.integer)) or self.model_seed < 0:
+            raise ParameterError(f"model_seed: a non-negative integer, got {self.model_seed!r}")
+        object.__setattr__(self, "model_seed", int(self.model_seed))
+        if self.observer is not None:
+            b = float(self.observer)
+            if not (math.isfinite(b) and b > 0):
+                raise ParameterError(f"observer: the bandwidth must be > 0 [rad/s], got {self.observer!r}")
+            object.__setattr__(self, "observer", b)
 
     def describe(self) -> dict:
         def poles(p):
@@ -211,27 +250,44 @@ class ControlSettings:
 
         return {"controllers": list(self.controllers), "fl_poles": poles(self.fl_poles),
                 "ct_poles": poles(self.ct_poles), "model_error": self.model_error,
-                "hold_compensation": self.hold_compensation}
+                "hold_compensation": self.hold_compensation, "model_spread": self.model_spread,
+                "model_seed": self.model_seed, "observer": self.observer}
+
+    def model(self, robot):
+        """The controllers' model of ``robot``: off by ``model_error``, then by ``model_spread``."""
+        from daejnea.control import perturbed_robot, randomly_perturbed_robot
+
+        if self.model_error:
+            robot = perturbed_robot(robot, self.model_error)
+        if self.model_spread:
+            robot = randomly_perturbed_robot(robot, self.model_spread, np.random.default_rng(self.model_seed))
+        return robot
 
 
 @dataclass(frozen=True, eq=False)
 class Scenario:
     """A loaded ``robot`` (:class:`~daejnea.robots.DualArm`), its ``task`` and ``control``; ``file`` and
-    ``file_text``: the scenario file it came from (None if built in code)."""
+    ``file_text``: the scenario file it came from (None if built in code); ``sensing``
+    (:class:`~daejnea.sim.sensing.Sensing`: what the controllers measure, the torque limit) and
+    ``dissipation`` (:class:`~daejnea.sim.plant.Dissipation`: the plant's losses), both off by default."""
 
     robot: DualArm
     task: Task = field(default_factory=Task)
     control: ControlSettings = field(default_factory=ControlSettings)
     file: Path | None = None
     file_text: str | None = None
+    sensing: Sensing = field(default_factory=Sensing)
+    dissipation: Dissipation = field(default_factory=Dissipation)
 
     def with_options(self, **options) -> Scenario:
         """A copy with task and control fields replaced (the command line's overrides); ``amplitude`` and
         ``frequency`` change the sinusoid motion (an error for a waypoint motion)."""
         task_keys = {"duration", "dt", "squeeze", "ik"}
-        control_keys = {"controllers", "fl_poles", "ct_poles", "model_error", "hold_compensation"}
+        control_keys = {"controllers", "fl_poles", "ct_poles", "model_error", "hold_compensation",
+                        "model_spread", "model_seed", "observer"}
         motion_keys = {"amplitude", "frequency"}
-        unknown = set(options) - task_keys - control_keys - motion_keys
+        own_keys = {"sensing", "dissipation"}
+        unknown = set(options) - task_keys - control_keys - motion_keys - own_keys
         if unknown:
             raise ParameterError(f"unknown scenario option(s) {sorted(unknown)}")
         motion = self.task.motion
@@ -243,7 +299,7 @@ class Scenario:
             motion = replace(motion, **moving)
         task = replace(self.task, motion=motion, **{k: v for k, v in options.items() if k in task_keys})
         control = replace(self.control, **{k: v for k, v in options.items() if k in control_keys})
-        return replace(self, task=task, control=control)
+        return replace(self, task=task, control=control, **{k: v for k, v in options.items() if k in own_keys})
 
     def describe(self) -> dict:
         """The resolved scenario and where its robot came from (for provenance, JSON-ready)."""
@@ -252,10 +308,48 @@ class Scenario:
         return {"robot": robot_record(self.robot),
                 "scenario_file": None if self.file is None else str(self.file),
                 "scenario_file_text": self.file_text,
-                "task": self.task.describe(), "control": self.control.describe()}
+                "task": self.task.describe(), "control": self.control.describe(),
+                "sensing": self.sensing.describe(), "dissipation": self.dissipation.describe()}
 
 
-_TOP_KEYS = ("robot", "task", "control")
+_TOP_KEYS = ("robot", "task", "control", "sensing", "plant")
+_SENSING_KEYS = ("link_counts", "motor_counts", "sigma_q", "sigma_theta", "sigma_dq", "sigma_dtheta", "velocity",
+                 "velocity_filter", "delay", "torque_limit", "seed")
+_PLANT_KEYS = ("spring_damping", "viscous", "coulomb", "coulomb_velocity")
+
+
+def _sensing(t: Table | None) -> Sensing:
+    if t is None:
+        return Sensing()
+    kw = {}
+    for key in ("link_counts", "motor_counts", "delay", "seed"):
+        if key in t:
+            kw[key] = t.integer(key, minimum=0)
+    for key, unit in (("sigma_q", "rad"), ("sigma_theta", "rad"), ("sigma_dq", "rad/s"), ("sigma_dtheta", "rad/s")):
+        if key in t:
+            kw[key] = t.number(key, unit=unit, nonnegative=True)
+    if "velocity" in t:
+        kw["velocity"] = t.string("velocity", choices=VELOCITY_SOURCES)
+    if "velocity_filter" in t:
+        kw["velocity_filter"] = t.number("velocity_filter", unit="Hz", positive=True)
+    if "torque_limit" in t:
+        v = t.get("torque_limit")
+        kw["torque_limit"] = (t.string("torque_limit", choices=("effort",)) if isinstance(v, str)
+                              else t.number("torque_limit", unit="N m", positive=True))
+    try:
+        return Sensing(**kw)
+    except ParameterError as exc:
+        raise ScenarioFileError(t.path, "[sensing]", str(exc)) from None
+
+
+def _dissipation(t: Table | None) -> Dissipation:
+    if t is None:
+        return Dissipation()
+    kw = {k: t.number(k, unit=u, nonnegative=True) for k, u in
+          (("spring_damping", "N m s/rad"), ("viscous", "N m s/rad"), ("coulomb", "N m")) if k in t}
+    if "coulomb_velocity" in t:
+        kw["coulomb_velocity"] = t.number("coulomb_velocity", unit="rad/s", positive=True)
+    return Dissipation(**kw)
 _TASK_KEYS = ("duration", "dt", "squeeze", "ik", "sinusoid", "waypoints")
 
 
@@ -316,7 +410,10 @@ def load_scenario(path, *, robot=None, visuals: bool = False) -> Scenario:
     data, text = read_toml(path, ScenarioFileError)
     top = Table(path, data, "", _TOP_KEYS, ScenarioFileError)
     task_t = top.table("task", _TASK_KEYS)
-    control_t = top.table("control", ("controllers", "model_error", "fl", "ct"))
+    control_t = top.table("control", ("controllers", "model_error", "model_spread", "model_seed", "observer", "fl",
+                                       "ct"))
+    sensing = _sensing(top.table("sensing", _SENSING_KEYS))
+    dissipation = _dissipation(top.table("plant", _PLANT_KEYS))
     try:
         if robot is None:
             spec = top.string("robot", default="paper", what="a built-in robot (paper, baxter) or a robot file")
@@ -344,6 +441,12 @@ def load_scenario(path, *, robot=None, visuals: bool = False) -> Scenario:
                                                         f"{', '.join(CONTROLLERS)}")
             if "model_error" in control_t:
                 control_kw["model_error"] = control_t.number("model_error")
+            if "model_spread" in control_t:
+                control_kw["model_spread"] = control_t.number("model_spread", nonnegative=True)
+            if "model_seed" in control_t:
+                control_kw["model_seed"] = control_t.integer("model_seed", minimum=0)
+            if "observer" in control_t:
+                control_kw["observer"] = control_t.number("observer", unit="rad/s", positive=True)
             fl = control_t.table("fl", ("poles", "hold_compensation"))
             if fl is not None:
                 control_kw["fl_poles"] = _pole_list(fl, "poles", 4, ControlSettings.fl_poles)
@@ -351,7 +454,7 @@ def load_scenario(path, *, robot=None, visuals: bool = False) -> Scenario:
             ct = control_t.table("ct", ("poles",))
             if ct is not None:
                 control_kw["ct_poles"] = _pole_list(ct, "poles", 2, ControlSettings.ct_poles)
-        return Scenario(robot, Task(**task_kw), ControlSettings(**control_kw), path, text)
+        return Scenario(robot, Task(**task_kw), ControlSettings(**control_kw), path, text, sensing, dissipation)
     except ScenarioFileError:
         raise
     except DaejneaError as exc:

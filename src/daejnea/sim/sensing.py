@@ -1,0 +1,247 @@
+"""The closed loop as a real robot sees it: what the controller measures, and what the motors can give.
+
+A :class:`Sensing` describes the measurement and actuation chain; :class:`SensedController` puts it
+between a controller and the plant (:func:`daejnea.sim.integrator.zero_order_hold` calls it like any
+controller). At each control instant ``t_k``, from the plant's true state:
+
+1. positions ``q``, ``theta`` [rad] get white Gaussian noise (``sigma_q``, ``sigma_theta``), then the
+   encoder's quantization: ``step round(x / step)`` with ``step = 2 pi / counts`` (``link_counts``,
+   ``motor_counts`` per revolution; a prismatic joint's metre counts as one revolution);
+2. velocities are either measured (the true ``q'``, ``theta'`` plus noise ``sigma_dq``, ``sigma_dtheta``)
+   or the backward differences ``(x_k - x_{k-1}) / dt`` of the measured positions (``velocity =
+   "difference"``; zero at the first sample, where the plant starts at rest);
+3. optionally a first-order low-pass filter on the velocities (``velocity_filter`` [Hz]):
+   ``y_k = y_{k-1} + a (u_k - y_{k-1})``, ``a = 1 - exp(-2 pi f dt)``, started at the first value;
+4. a delay of ``delay`` whole samples: the controller at ``t_k`` gets the measurement of ``t_{k-delay}``
+   (the first one until then);
+5. the controller's torque is saturated per joint at ``torque_limit`` (a value [N m], one per joint, or
+   ``"effort"``: the robot's effort limits).
+
+Every part is off by default (:class:`Sensing` () changes nothing), and the noise is drawn from
+``numpy.random.default_rng(seed)``, four (nv,) normal vectors per sample in the order q, theta, q',
+theta': a run is reproducible from its seed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from daejnea.errors import ParameterError, ShapeError
+
+__all__ = ["VELOCITY_SOURCES", "ModelObserver", "Sensing", "SensedController"]
+
+#: How the controller gets its velocities.
+VELOCITY_SOURCES = ("measured", "difference")
+_MAX_COUNTS = 1 << 40
+
+
+def _counts(name: str, value) -> int | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 2 <= value <= _MAX_COUNTS:
+        raise ParameterError(f"sensing {name}: encoder counts per revolution must be an integer in 2 .. 2^40, "
+                             f"got {value!r}")
+    return int(value)
+
+
+def _sigma(name: str, value, unit: str) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"sensing {name}: expected a number [{unit}], got {value!r}") from None
+    if not (math.isfinite(x) and x >= 0.0):
+        raise ParameterError(f"sensing {name}: a noise level must be finite and >= 0 [{unit}], got {value!r}")
+    return x
+
+
+@dataclass(frozen=True)
+class Sensing:
+    """The measurement and actuation chain (see the module docstring); every part off by default.
+
+    ``link_counts``, ``motor_counts``: encoder counts per revolution (None: exact positions);
+    ``sigma_q``, ``sigma_theta`` [rad], ``sigma_dq``, ``sigma_dtheta`` [rad/s]: noise standard
+    deviations; ``velocity``: ``"measured"`` or ``"difference"``; ``velocity_filter``: low-pass cut-off
+    [Hz] or None; ``delay``: whole samples; ``torque_limit``: None, ``"effort"``, a value or (nv,)
+    values [N m]; ``seed``: of the noise.
+    """
+
+    link_counts: int | None = None
+    motor_counts: int | None = None
+    sigma_q: float = 0.0
+    sigma_theta: float = 0.0
+    sigma_dq: float = 0.0
+    sigma_dtheta: float = 0.0
+    velocity: str = "measured"
+    velocity_filter: float | None = None
+    delay: int = 0
+    torque_limit: object = None
+    seed: int = 0
+
+    def __post_init__(self):
+        object.__setattr__(self, "link_counts", _counts("link_counts", self.link_counts))
+        object.__setattr__(self, "motor_counts", _counts("motor_counts", self.motor_counts))
+        for name, unit in (("sigma_q", "rad"), ("sigma_theta", "rad"), ("sigma_dq", "rad/s"),
+                           ("sigma_dtheta", "rad/s")):
+            object.__setattr__(self, name, _sigma(name, getattr(self, name), unit))
+        if self.velocity not in VELOCITY_SOURCES:
+            raise ParameterError(f"sensing velocity: {self.velocity!r} is not one of {', '.join(VELOCITY_SOURCES)}")
+        if self.velocity_filter is not None:
+            f = _sigma("velocity_filter", self.velocity_filter, "Hz")
+            if f <= 0.0:
+                raise ParameterError(f"sensing velocity_filter: the cut-off must be > 0 Hz, got {f}")
+            object.__setattr__(self, "velocity_filter", f)
+        if isinstance(self.delay, bool) or not isinstance(self.delay, (int, np.integer)) or not 0 <= self.delay <= 10_000:
+            raise ParameterError(f"sensing delay: a whole number of samples in 0 .. 10000, got {self.delay!r}")
+        object.__setattr__(self, "delay", int(self.delay))
+        limit = self.torque_limit
+        if limit is not None and not (isinstance(limit, str) and limit == "effort"):
+            a = np.asarray(limit, float) if not isinstance(limit, str) else np.array(np.nan)
+            if a.ndim > 1 or a.size == 0 or not np.all(np.isfinite(a)) or np.any(a <= 0):
+                raise ParameterError(f"sensing torque_limit: None, \"effort\", or positive torques [N m], got {limit!r}")
+            object.__setattr__(self, "torque_limit", float(a) if a.ndim == 0 else tuple(a.tolist()))
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise ParameterError(f"sensing seed: a non-negative integer, got {self.seed!r}")
+        object.__setattr__(self, "seed", int(self.seed))
+
+    @property
+    def active(self) -> bool:
+        """True if any part differs from perfect sensing and unlimited torque."""
+        return self.with_seed(0) != Sensing()
+
+    def with_seed(self, seed: int) -> Sensing:
+        from dataclasses import replace
+
+        return replace(self, seed=seed)
+
+    def torque_bounds(self, nv: int, effort=None) -> np.ndarray | None:
+        """The (nv,) saturation [N m] (``effort``: the robot's effort limits, inf where none), or None."""
+        if self.torque_limit is None:
+            return None
+        if self.torque_limit == "effort":
+            if effort is None:
+                raise ParameterError("sensing torque_limit = \"effort\" needs the robot's effort limits")
+            bounds = np.asarray(effort, float)
+        else:
+            bounds = np.broadcast_to(np.asarray(self.torque_limit, float), (nv,)).copy() \
+                if np.ndim(self.torque_limit) == 0 else np.asarray(self.torque_limit, float)
+        if bounds.shape != (nv,):
+            raise ShapeError(f"sensing torque_limit: expected 1 or {nv} values, got {bounds.size}")
+        return bounds
+
+    def describe(self) -> dict:
+        limit = self.torque_limit
+        return {"link_counts": self.link_counts, "motor_counts": self.motor_counts, "sigma_q": self.sigma_q,
+                "sigma_theta": self.sigma_theta, "sigma_dq": self.sigma_dq, "sigma_dtheta": self.sigma_dtheta,
+                "velocity": self.velocity, "velocity_filter": self.velocity_filter, "delay": self.delay,
+                "torque_limit": list(limit) if isinstance(limit, tuple) else limit, "seed": self.seed}
+
+
+class SensedController:
+    """``controller`` behind the :class:`Sensing` chain, for a plant sampled every ``dt`` [s] with nv joints;
+    ``effort``: the robot's effort limits (for ``torque_limit = "effort"``). Call it as the controller.
+    ``saturated``: how many (sample, joint) torques the limit has clipped so far."""
+
+    def __init__(self, controller: Callable, sensing: Sensing, *, nv: int, dt: float, effort=None,
+                 observer: ModelObserver | None = None):
+        if not isinstance(sensing, Sensing):
+            raise ParameterError(f"sensing: expected a Sensing, got {type(sensing).__name__}")
+        self.controller, self.sensing, self.nv, self.dt = controller, sensing, int(nv), float(dt)
+        f = sensing.velocity_filter
+        if f is not None and f >= 0.5 / self.dt:
+            raise ParameterError(f"sensing velocity_filter: {f} Hz is not below the Nyquist frequency "
+                                 f"{0.5 / self.dt:g} Hz of the {self.dt:g} s sampling")
+        self._alpha = None if f is None else 1.0 - math.exp(-2.0 * math.pi * f * self.dt)
+        self._bounds = sensing.torque_bounds(self.nv, effort)
+        self._rng = np.random.default_rng(sensing.seed)
+        self._noisy = any(getattr(sensing, s) > 0.0 for s in ("sigma_q", "sigma_theta", "sigma_dq", "sigma_dtheta"))
+        self._previous = None  # measured positions of the last sample (velocity = "difference")
+        self._filtered = None
+        self._queue: deque = deque(maxlen=sensing.delay + 1)
+        self.observer = observer
+        self._held = np.zeros(self.nv)  # the torque the plant got over the last period
+        self.saturated = 0
+
+    @staticmethod
+    def _quantize(x, counts):
+        if counts is None:
+            return x
+        step = 2.0 * math.pi / counts
+        return step * np.round(x / step)
+
+    def measure(self, q, dq, theta, dtheta) -> tuple[np.ndarray, ...]:
+        """The measurement of one sample of the true state (advances the noise, filter and delay)."""
+        s, nv = self.sensing, self.nv
+        q, dq, theta, dtheta = (np.asarray(a, float) for a in (q, dq, theta, dtheta))
+        if self._noisy:
+            n = self._rng.standard_normal((4, nv))
+            q, theta = q + s.sigma_q * n[0], theta + s.sigma_theta * n[1]
+            dq, dtheta = dq + s.sigma_dq * n[2], dtheta + s.sigma_dtheta * n[3]
+        q, theta = self._quantize(q, s.link_counts), self._quantize(theta, s.motor_counts)
+        if s.velocity == "difference":
+            prev = self._previous if self._previous is not None else (q, theta)
+            dq, dtheta = (q - prev[0]) / self.dt, (theta - prev[1]) / self.dt
+            self._previous = (q, theta)
+        if self._alpha is not None:
+            if self._filtered is None:
+                self._filtered = (dq, dtheta)
+            a = self._alpha
+            self._filtered = tuple(y + a * (u - y) for y, u in zip(self._filtered, (dq, dtheta)))
+            dq, dtheta = self._filtered
+        self._queue.append((q, dq, theta, dtheta))
+        return self._queue[0]
+
+    def __call__(self, t, q, dq, theta, dtheta) -> np.ndarray:
+        m = self.measure(q, dq, theta, dtheta)
+        if self.observer is not None:
+            m = self.observer.update(*m, self._held)
+        tau = self.controller(t, *(np.ascontiguousarray(a) for a in m))
+        if self._bounds is not None:
+            clipped = np.clip(tau, -self._bounds, self._bounds)
+            self.saturated += int(np.count_nonzero(clipped != tau))
+            tau = clipped
+        self._held = np.array(tau, float)
+        return tau
+
+
+class ModelObserver:
+    """A state observer for the controller: it predicts the state over each period with a model of the
+    plant (an :class:`~daejnea.sim.plant.ElasticPlant` built from the controllers' model, the same compiled
+    RK4) under the torque held over that period, then corrects the prediction with the measured positions,
+    per coordinate: ``x += alpha e``, ``x' += (beta / dt) e``, ``e = x_measured - x_predicted`` (x = q and
+    theta). ``alpha = 1 - r^2``, ``beta = (1 - r)^2``, ``r = exp(-bandwidth dt)``: the critically damped
+    gains of a position-velocity tracker of ``bandwidth`` [rad/s]. The measured velocities only start it
+    (at the first sample). The estimate is what the controller gets.
+    """
+
+    def __init__(self, model_plant, *, dt: float, bandwidth: float, substeps: int | None = None):
+        if not (math.isfinite(float(bandwidth)) and bandwidth > 0.0):
+            raise ParameterError(f"observer bandwidth: must be > 0 [rad/s], got {bandwidth!r}")
+        self.plant, self.dt, self.bandwidth = model_plant, float(dt), float(bandwidth)
+        r = math.exp(-self.bandwidth * self.dt)
+        self.alpha, self.beta = 1.0 - r * r, (1.0 - r) ** 2
+        self._substeps = substeps
+        self._x = None
+
+    def update(self, q, dq, theta, dtheta, tau_held) -> tuple[np.ndarray, ...]:
+        """The estimate at this sample from its measurement and the torque held since the last one."""
+        nv = self.plant.nv
+        if self._x is None:
+            self._x = np.concatenate([q, dq, theta, dtheta]).astype(float)
+            if self._substeps is None:
+                self._substeps = self.plant.default_substeps(self._x[:nv], self.dt)
+        else:
+            if not self.plant._kernel.period(self._x, np.ascontiguousarray(tau_held, dtype=float), self.dt,
+                                             self._substeps):
+                raise ShapeError("the observer's prediction is not finite (the measurements left the model)")
+            x = self._x
+            for pos, vel, meas in ((slice(0, nv), slice(nv, 2 * nv), q), (slice(2 * nv, 3 * nv), slice(3 * nv, None), theta)):
+                e = np.asarray(meas, float) - x[pos]
+                x[pos] += self.alpha * e
+                x[vel] += (self.beta / self.dt) * e
+        x = self._x
+        return x[:nv].copy(), x[nv:2 * nv].copy(), x[2 * nv:3 * nv].copy(), x[3 * nv:].copy()
