@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import re
 import sys
 from collections.abc import Callable
@@ -185,6 +186,8 @@ def _add_loop_arguments(parser: argparse.ArgumentParser) -> None:
                    help="each dynamic parameter of the controllers' model off by its own random fraction in "
                         "[-F, F]")
     g.add_argument("--seed", type=int, default=None, help="seed of the noise and of --model-spread (default 0)")
+    g.add_argument("--stiffness-scale", type=_positive_float, default=None, metavar="S",
+                   help="the robot's joint stiffness times S (plant, plan and the controllers' model)")
     g.add_argument("--spring-damping", type=float, default=None, metavar="D",
                    help="plant spring damping [N m s/rad]: tau_e = K (theta - q) + D (theta' - q')")
     g.add_argument("--friction", type=_floats(2), default=None, metavar="VISCOUS,COULOMB",
@@ -250,6 +253,12 @@ def _scenario_from_args(args: argparse.Namespace, **extra):
         scenario = load_scenario(args.scenario, robot=robot)
     else:
         scenario = Scenario(robot if robot is not None else load_robot("paper", visuals=False))
+    scale = getattr(args, "stiffness_scale", None)
+    if scale is not None:
+        from dataclasses import replace
+
+        scenario = replace(scenario, robot=replace(scenario.robot,
+                                                   elastic=scenario.robot.elastic.scaled(stiffness_factor=scale)))
     options = {k: getattr(args, k) for k in ("duration", "dt", "squeeze", "amplitude", "frequency", "ik")}
     options.update(extra)
     options.update(_loop_options(args, scenario))
@@ -423,6 +432,47 @@ def _run_template(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---- daejnea sweep ------------------------------------------------------------------------------
+
+
+def _configure_sweep(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("spec", help="a sweep file (TOML: the base scenario, draws, seed and the [grid] of axes)")
+    parser.add_argument("--out", default="daejnea-out/sweep", help="folder of results.csv, sweep.json and plots")
+    parser.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
+                        help="an existing Dask scheduler (default: a local cluster, one worker per core)")
+    parser.add_argument("--workers", type=int, default=None, help="workers of the local cluster (default: cores)")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="print the runs and an estimated time (one short run timed here), run nothing")
+    parser.add_argument("--restart", action="store_true", help="replace the table in --out instead of resuming it")
+
+
+def _run_sweep(args: argparse.Namespace) -> int:
+    from daejnea.study.sweep import estimate_seconds, load_sweep, run_sweep, summarize
+
+    spec = load_sweep(args.spec)
+    if args.workers is not None and args.workers < 1:
+        raise DaejneaError(f"--workers {args.workers}: at least 1")
+    axes = ", ".join(f"{k} ({len(v)})" for k, v in spec.grid.items()) or "none"
+    print(f"sweep {spec.path}: {spec.n_runs} runs = {spec.draws} draws x grid axes {axes}")
+    if args.dry_run:
+        workers = args.workers or (os.cpu_count() or 1)
+        per_run, total = estimate_seconds(spec, workers)
+        where = f"the scheduler at {args.scheduler}" if args.scheduler else f"{workers} local workers"
+        print(f"estimated {per_run:.1f} s per run, {total / 60:.1f} min on {where} (timed here, one core)")
+        return 0
+    import csv
+
+    table = run_sweep(spec, args.out, scheduler=args.scheduler, workers=args.workers, restart=args.restart)
+    with table.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    print(f"{len(rows)} runs in {table}")
+    print(f"{'controller':<12}{'runs':>6}{'diverged':>10}{'median':>12}{'90%':>12}{'max':>12}"
+          "   late max object error [m], converged runs")
+    for c, s in summarize(rows).items():
+        print(f"{c:<12}{s['runs']:>6}{s['diverged']:>10}{s['median']:12.3e}{s['p90']:12.3e}{s['max']:12.3e}")
+    return 0
+
+
 # ---- daejnea bench ------------------------------------------------------------------------------
 
 def _configure_bench(parser: argparse.ArgumentParser) -> None:
@@ -452,8 +502,10 @@ COMMANDS: list[Command] = [
             _configure_template, _run_template),
     Command("simulate", "the dual-arm experiment: feedback linearization vs computed torque",
             _configure_simulate, _run_simulate),
-    Command("validate", "validate the simulator against MuJoCo (Section V.A) and the closed chain",
-            _configure_validate, _run_validate),
+    Command("validate", "validate the simulator against MuJoCo (Section V.A) and the closed chain; exit 1 if a "
+            "comparison exceeds its tolerance", _configure_validate, _run_validate),
+    Command("sweep", "a robustness study: a grid and Monte Carlo sweep of closed-loop runs on Dask",
+            _configure_sweep, _run_sweep),
 ]
 
 

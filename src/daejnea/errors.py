@@ -87,6 +87,12 @@ class ScenarioFileError(ConfigFileError):
     kind = "scenario"
 
 
+class SweepFileError(ConfigFileError):
+    """A sweep file is invalid (see :mod:`daejnea.study.sweep`)."""
+
+    kind = "sweep"
+
+
 class ParameterError(DaejneaError, ValueError):
     """A numeric parameter is out of its valid range (non-positive stiffness, bad inertia, ...)."""
 

@@ -1,0 +1,176 @@
+"""`daejnea sweep`: the spec, the runs, the table on a 2-worker Dask LocalCluster, resuming, a killed
+worker, and the bounded model cache of long sweeps."""
+
+from __future__ import annotations
+
+import csv
+import gc
+import json
+import os
+import signal
+import threading
+import time
+import weakref
+
+import numpy as np
+import pytest
+
+distributed = pytest.importorskip("distributed")
+
+from daejnea.cli import main  # noqa: E402
+from daejnea.errors import DaejneaError, SweepFileError  # noqa: E402
+from daejnea.study import run_experiment  # noqa: E402
+from daejnea.study.sweep import METRICS, load_sweep, run_sweep, scenario_of, sweep_runs  # noqa: E402
+
+SPEC = """draws = 2
+seed = 7
+duration = 0.1
+[grid]
+controller = ["fl", "ct"]
+model_spread = [0.05]
+sigma_q = [1e-5]
+sigma_dq = [1e-3]
+observer = [0.0, 300.0]
+"""
+
+
+@pytest.fixture
+def spec(tmp_path):
+    path = tmp_path / "spec.toml"
+    path.write_text(SPEC)
+    return load_sweep(path)
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                  silence_logs=50) as c:
+        yield c
+
+
+def _rows(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_runs_expand_the_grid_in_a_stable_order_with_common_seeds(spec):
+    runs = sweep_runs(spec)
+    assert spec.n_runs == len(runs) == 8
+    assert [r["run"] for r in runs] == list(range(8))
+    assert [(r["controller"], r["observer"], r["seed"]) for r in runs[:4]] == [
+        ("fl", 0.0, 7), ("fl", 0.0, 8), ("fl", 300.0, 7), ("fl", 300.0, 8)]
+    assert {r["seed"] for r in runs if r["controller"] == "ct"} == {7, 8}  # the same draws as fl
+    assert sweep_runs(spec) == runs
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[grid]\nstiffnes_scale = [1.0]\n", "unknown key 'stiffnes_scale' in [grid]; valid keys: controller"),
+    ("[grid]\nmodel_spread = [-0.1]\n", "model_spread = [-0.1]: grid axis 'model_spread': value -0.1 is not a "
+                                        "fraction in [0, 0.9)"),
+    ("[grid]\ncontroller = []\n", "controller = []: an empty list of values: the grid would have no run"),
+    ("[grid]\ncontroller = [\"lqr\"]\n", "grid axis 'controller': value 'lqr' is not fl or ct"),
+    ("[grid]\nsigma_q = [-1e-3]\n", "grid axis 'sigma_q': value -0.001 is not a noise level >= 0 [rad]"),
+    ("[grid]\nfl_poles = [[-20, -20, 5, -20]]\n", "not in the open left half-plane"),
+    ("draws = 0\n", "draws"),
+    ("runs = 3\n", "unknown key 'runs'"),
+])
+def test_bad_sweep_files_name_the_file_the_key_and_what_is_valid(tmp_path, text, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(SweepFileError) as err:
+        load_sweep(path)
+    assert "sweep file" in str(err.value) and message in str(err.value), str(err.value)
+
+
+def test_sweep_on_two_workers_gives_the_numbers_of_one_run_at_a_time(spec, tmp_path, cluster, capsys):
+    table = run_sweep(spec, tmp_path / "out", scheduler=cluster.scheduler_address, progress=False)
+    rows = _rows(table)
+    assert [int(r["run"]) for r in rows] == list(range(8))  # every run, in run order
+    assert all(r["error"] == "" for r in rows)
+    for r, run in zip(rows, sweep_runs(spec)):
+        assert int(r["seed"]) == run["seed"] and r["controller"] == run["controller"]
+        result = run_experiment(scenario_of(run, duration=spec.duration), progress=False)
+        metrics = result.runs[run["controller"]].metrics
+        for m in METRICS:
+            if m == "wall_time_s":
+                continue
+            expected = metrics[m]
+            assert (r[m] == "" if expected is None else float(r[m]) == expected), (r["run"], m, r[m], expected)
+    assert (tmp_path / "out" / "sweep_observer.png").stat().st_size > 10_000
+    # and one row from the command line: `daejnea simulate` with that run's options and seed
+    out = tmp_path / "sim"
+    assert main(["simulate", "--controller", "ct", "--duration", "0.1", "--model-spread", "0.05",
+                 "--noise", "1e-5,1e-3", "--observer", "300", "--seed", "8", "--out", str(out)]) == 0
+    ct = json.loads((out / "results.json").read_text())["controllers"]["ct"]
+    row = next(r for r in rows if r["controller"] == "ct" and r["observer"] == "300.0" and r["seed"] == "8")
+    for m in ("object_position_error_max_m", "motor_torque_peak_Nm", "internal_force_peak_N"):
+        assert float(row[m]) == ct[m], m
+
+
+def test_an_interrupted_sweep_resumes_and_redoes_no_finished_run(spec, tmp_path, cluster):
+    out = tmp_path / "out"
+    table = run_sweep(spec, out, scheduler=cluster.scheduler_address, progress=False)
+    rows = _rows(table)
+    kept = [r for r in rows if int(r["run"]) not in (2, 5, 6)]  # as if interrupted before these
+    with open(table, "w", newline="") as f:
+        writer = csv.DictWriter(f, list(rows[0]))
+        writer.writeheader()
+        writer.writerows(kept)
+    again = _rows(run_sweep(spec, out, scheduler=cluster.scheduler_address, progress=False))
+    assert [int(r["run"]) for r in again] == list(range(8))
+    for r in kept:  # untouched, their wall times included (a rerun would change them)
+        assert again[int(r["run"])] == r
+    other = tmp_path / "other.toml"
+    other.write_text(SPEC.replace("draws = 2", "draws = 3"))
+    with pytest.raises(DaejneaError, match="holds the results of another sweep"):
+        run_sweep(load_sweep(other), out, scheduler=cluster.scheduler_address, progress=False)
+
+
+def test_a_killed_worker_loses_no_run(tmp_path):
+    """One of two workers is killed (SIGKILL) while the sweep runs: the scheduler runs its tasks again on the
+    restarted worker, and the table holds every run exactly once."""
+    path = tmp_path / "spec.toml"
+    path.write_text(SPEC.replace("draws = 2", "draws = 4"))
+    spec = load_sweep(path)
+    out = tmp_path / "out"
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                  silence_logs=50) as cluster, distributed.Client(cluster) as client:
+        def kill_one():
+            table = out / "results.csv"
+            deadline = time.monotonic() + 120
+            while time.monotonic() < deadline:  # after the first rows, mid-sweep
+                if table.exists() and len(_rows(table)) >= 2:
+                    pids = client.run(os.getpid)  # worker address -> its process
+                    os.kill(pids[sorted(pids)[0]], signal.SIGKILL)
+                    return
+                time.sleep(0.05)
+
+        killer = threading.Thread(target=kill_one)
+        killer.start()
+        table = run_sweep(spec, out, scheduler=cluster.scheduler_address, progress=False)
+        killer.join()
+    rows = _rows(table)
+    assert [int(r["run"]) for r in rows] == list(range(16))
+    assert len({r["worker_pid"] for r in rows}) >= 3  # the killed worker, its replacement, the other one
+
+
+def test_the_model_cache_stays_bounded_over_1000_perturbed_models():
+    """A sweep builds a new perturbed model per run; the kernels' packed-model cache keeps at most
+    CACHE_SIZE of them and lets the others go."""
+    import pinocchio as pin
+
+    from daejnea import _kernels as kn
+    from daejnea.robots import load_robot
+
+    base = load_robot("paper", visuals=False).model
+    first = base.copy()
+    kn.packed(first)
+    gone = weakref.ref(first)
+    del first
+    for k in range(1000):
+        m = base.copy()
+        m.inertias[1] = pin.Inertia(1.0 + k * 1e-3, np.zeros(3), np.eye(3))
+        kn.packed(m)
+    assert len(kn._CACHE) <= kn.CACHE_SIZE
+    gc.collect()
+    assert gone() is None
