@@ -134,14 +134,18 @@ def test_a_killed_worker_loses_no_run(tmp_path):
     spec = load_sweep(path)
     out = tmp_path / "out"
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                                  silence_logs=50) as cluster, distributed.Client(cluster) as client:
+                                  silence_logs=50) as cluster:
+        killed = []
+
         def kill_one():
             table = out / "results.csv"
             deadline = time.monotonic() + 120
             while time.monotonic() < deadline:  # after the first rows, mid-sweep
-                if table.exists() and len(_rows(table)) >= 2:
-                    pids = client.run(os.getpid)  # worker address -> its process
-                    os.kill(pids[sorted(pids)[0]], signal.SIGKILL)
+                rows = _rows(table) if table.exists() else []
+                if len(rows) >= 2:  # a worker that has delivered runs, and so is busy with its next one
+                    pid = int(rows[-1]["worker_pid"])
+                    os.kill(pid, signal.SIGKILL)
+                    killed.append((pid, len(rows)))
                     return
                 time.sleep(0.05)
 
@@ -151,7 +155,10 @@ def test_a_killed_worker_loses_no_run(tmp_path):
         killer.join()
     rows = _rows(table)
     assert [int(r["run"]) for r in rows] == list(range(16))
-    assert len({r["worker_pid"] for r in rows}) >= 3  # the killed worker, its replacement, the other one
+    (pid, before), = killed
+    assert before < 16  # the kill came mid-sweep
+    pids = [int(r["worker_pid"]) for r in rows]
+    assert pid in pids and len(set(pids)) >= 2  # the killed worker's runs, and the rest done by others
 
 
 def test_the_model_cache_stays_bounded_over_1000_perturbed_models():

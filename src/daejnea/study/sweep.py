@@ -299,14 +299,20 @@ def _connect(scheduler: str | None, workers: int | None, timeout: float):
 
 
 def estimate_seconds(spec: SweepSpec, workers: int) -> tuple[float, float]:
-    """``(seconds per run, seconds for the sweep on workers)`` from one short run timed here (the first
-    run's scenario cut to 0.2 s, scaled by the number of samples)."""
+    """``(seconds per run, seconds for the sweep on workers)`` from the first run timed here: once to
+    warm up, then at two short durations, the cost extrapolated linearly to the full one (a diverging
+    run stops early: the estimate is then an upper bound)."""
     first = sweep_runs(spec)[0]
     full = scenario_of(first, spec.scenario, spec.robot, spec.duration).task.duration
-    short = min(full, 0.2)
-    t = time.perf_counter()
-    run_one(first, spec.scenario, spec.robot, short)
-    per_run = (time.perf_counter() - t) * full / short
+    d1, d2 = min(full, 0.05), min(full, 0.2)
+    run_one(first, spec.scenario, spec.robot, d1)  # loads the robot, warms the kernels
+    times = []
+    for d in (d1, d2):
+        t = time.perf_counter()
+        run_one(first, spec.scenario, spec.robot, d)
+        times.append(time.perf_counter() - t)
+    slope = (times[1] - times[0]) / (d2 - d1) if d2 > d1 else times[1] / d2
+    per_run = max(times[1], times[0] + slope * (full - d1))
     return per_run, per_run * spec.n_runs / max(1, workers)
 
 
