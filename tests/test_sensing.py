@@ -163,6 +163,33 @@ def test_observer_with_the_exact_model_reproduces_the_plant_state(paper):
             np.testing.assert_allclose(est, true, rtol=0, atol=1e-10)
 
 
+def test_an_observer_that_blows_up_is_a_divergence_of_the_loop(paper):
+    """A prediction that is no longer finite ends the loop as a diverging plant does: the controller
+    gets no estimate, the loop a non-finite torque, and the run its divergence time. Here the observer's
+    model is a million times stiffer than the plant and stepped once a period: its RK4 is unstable."""
+    from dataclasses import replace
+
+    from daejnea.planner import DualArmSystem
+
+    grasp = DualArmSystem(paper).grasp
+    plant = ElasticPlant.from_dual_arm(paper, grasp=grasp)
+    tau0, theta0 = plant.static_torque(paper.q0)
+    stiff = replace(paper, elastic=paper.elastic.scaled(stiffness_factor=1e6))
+    observer = ModelObserver(ElasticPlant.from_dual_arm(stiff, grasp=grasp), dt=1e-3, bandwidth=300.0, substeps=1)
+    calls = []
+
+    def controller(t, q, dq, th, dth):
+        calls.append(t)
+        return tau0  # holds the true plant at rest
+
+    sensed = SensedController(controller, Sensing(), nv=paper.nv, dt=1e-3, observer=observer)
+    run = plant.simulate(paper.q0, theta0=theta0, duration=0.2, controller=sensed, diagnostics=False,
+                         stop_on_divergence=True)
+    assert run.diverged_at is not None and 0.0 < run.diverged_at < 0.2
+    assert len(calls) == round(run.diverged_at / 1e-3)  # every period until the observer's blew up
+    np.testing.assert_allclose(run.q[-1], paper.q0, atol=1e-9)  # while the plant stayed at rest
+
+
 def _fl(paper, **kw):
     control = ControlSettings(controllers=("fl",), **{k: v for k, v in kw.items() if k in ("observer",)})
     scenario = Scenario(paper, Task(), control, sensing=kw.get("sensing", Sensing()),
@@ -171,13 +198,16 @@ def _fl(paper, **kw):
 
 
 def test_fl_under_encoders_of_2_to_the_20_counts_stays_within_10x_of_the_exact_floor(paper):
-    """The noiseless floor (1.35e-6 m after the transient) and 2^20-count encoders with velocities from
-    their differences: through the model observer (300 rad/s) within 10x of it (measured 3.8e-6 m); fed
-    to the law directly the differenced velocities give 1.4e-4 m."""
+    """The noiseless floor (1.35e-6 m after the transient) and 2^20-count encoders on both sides: with
+    measured velocities within 10x of it (measured 2.8e-6 m); with velocities from the positions'
+    differences through the model observer (300 rad/s) too (measured 3.8e-6 m); fed to the law directly
+    the differenced velocities give 1.4e-4 m."""
     exact = _fl(paper)["object_position_error_late_max_m"]
+    quantized = _fl(paper, sensing=Sensing(link_counts=1 << 20, motor_counts=1 << 20))
     enc = Sensing(link_counts=1 << 20, motor_counts=1 << 20, velocity="difference")
     observed = _fl(paper, sensing=enc, observer=300.0)["object_position_error_late_max_m"]
     assert 1e-6 < exact < 2e-6
+    assert exact < quantized["object_position_error_late_max_m"] < 10 * exact, (quantized, exact)
     assert observed < 10 * exact, (observed, exact)
 
 

@@ -24,6 +24,7 @@ theta': a run is reproducible from its seed.
 
 from __future__ import annotations
 
+import logging
 import math
 from collections import deque
 from collections.abc import Callable
@@ -31,7 +32,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from daejnea.errors import ParameterError, ShapeError
+from daejnea.errors import NumericalError, ParameterError, ShapeError
+
+log = logging.getLogger(__name__)
 
 __all__ = ["VELOCITY_SOURCES", "ModelObserver", "Sensing", "SensedController"]
 
@@ -198,7 +201,11 @@ class SensedController:
     def __call__(self, t, q, dq, theta, dtheta) -> np.ndarray:
         m = self.measure(q, dq, theta, dtheta)
         if self.observer is not None:
-            m = self.observer.update(*m, self._held)
+            try:
+                m = self.observer.update(*m, self._held)
+            except NumericalError as exc:  # the loop has left the model: a divergence, as for the plant
+                log.info("at t = %.4f s %s", t, exc)
+                return np.full(self.nv, np.nan)
         tau = self.controller(t, *(np.ascontiguousarray(a) for a in m))
         if self._bounds is not None:
             clipped = np.clip(tau, -self._bounds, self._bounds)
@@ -237,7 +244,7 @@ class ModelObserver:
         else:
             if not self.plant._kernel.period(self._x, np.ascontiguousarray(tau_held, dtype=float), self.dt,
                                              self._substeps):
-                raise ShapeError("the observer's prediction is not finite (the measurements left the model)")
+                raise NumericalError("the observer's prediction is not finite (the measurements left the model)")
             x = self._x
             for pos, vel, meas in ((slice(0, nv), slice(nv, 2 * nv), q), (slice(2 * nv, 3 * nv), slice(3 * nv, None), theta)):
                 e = np.asarray(meas, float) - x[pos]
