@@ -8,6 +8,7 @@ import gc
 import json
 import os
 import signal
+import statistics
 import threading
 import time
 import weakref
@@ -20,7 +21,7 @@ distributed = pytest.importorskip("distributed")
 from daejnea.cli import main  # noqa: E402
 from daejnea.errors import DaejneaError, SweepFileError  # noqa: E402
 from daejnea.study import run_experiment  # noqa: E402
-from daejnea.study.sweep import METRICS, load_sweep, run_sweep, scenario_of, sweep_runs  # noqa: E402
+from daejnea.study.sweep import METRICS, load_sweep, run_sweep, scenario_of, summarize, sweep_runs  # noqa: E402
 
 SPEC = """draws = 2
 seed = 7
@@ -105,6 +106,25 @@ def test_sweep_on_two_workers_gives_the_numbers_of_one_run_at_a_time(spec, tmp_p
     row = next(r for r in rows if r["controller"] == "ct" and r["observer"] == "300.0" and r["seed"] == "8")
     for m in ("object_position_error_max_m", "motor_torque_peak_Nm", "internal_force_peak_N"):
         assert float(row[m]) == ct[m], m
+
+
+def test_the_command_prints_the_distribution_per_controller_and_swept_axis(spec, tmp_path, cluster, capsys):
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec.path), "--out", str(out), "--scheduler", cluster.scheduler_address]) == 0
+    printed = capsys.readouterr().out
+    rows = _rows(out / "results.csv")
+    summary = summarize(rows, ("controller", "observer"))
+    assert list(summary) == [("fl", "0.0"), ("fl", "300.0"), ("ct", "0.0"), ("ct", "300.0")]
+    for (controller, observer), s in summary.items():
+        mine = [r for r in rows if (r["controller"], r["observer"]) == (controller, observer)]
+        errors = [float(r["object_position_error_late_max_m"]) for r in mine]
+        assert s["runs"] == len(mine) == 2 and s["diverged"] == 0
+        assert s["object_position_error_late_max_m"]["median"] == pytest.approx(statistics.median(errors), rel=1e-12)
+        assert s["object_position_error_late_max_m"]["max"] == max(errors)
+        line = next(ln for ln in printed.splitlines() if ln.split()[:2] == [controller, observer])
+        assert f"{statistics.median(errors):.2e}" in line
+    diverged = [dict(rows[0], diverged_at_s="0.5"), dict(rows[1], error="ShapeError: x")]
+    assert summarize(diverged + rows[2:3])[("fl",)]["diverged"] == 2
 
 
 def test_an_interrupted_sweep_resumes_and_redoes_no_finished_run(spec, tmp_path, cluster):

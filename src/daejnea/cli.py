@@ -461,15 +461,26 @@ def _run_sweep(args: argparse.Namespace) -> int:
         print(f"estimated {per_run:.1f} s per run, {total / 60:.1f} min on {where} (timed here, one core)")
         return 0
     import csv
+    import time
 
+    from daejnea.study.sweep import swept_axes
+
+    start = time.perf_counter()
     table = run_sweep(spec, args.out, scheduler=args.scheduler, workers=args.workers, restart=args.restart)
     with table.open(newline="") as f:
         rows = list(csv.DictReader(f))
-    print(f"{len(rows)} runs in {table}")
-    print(f"{'controller':<12}{'runs':>6}{'diverged':>10}{'median':>12}{'90%':>12}{'max':>12}"
-          "   late max object error [m], converged runs")
-    for c, s in summarize(rows).items():
-        print(f"{c:<12}{s['runs']:>6}{s['diverged']:>10}{s['median']:12.3e}{s['p90']:12.3e}{s['max']:12.3e}")
+    print(f"{len(rows)} runs in {table} ({time.perf_counter() - start:.1f} s)")
+    by = ["controller", *swept_axes(spec)]
+    err, tau = "object_position_error_late_max_m", "motor_torque_peak_Nm"
+    width = max(12, *(len(a) + 2 for a in by))
+    print("".join(f"{a:<{width}}" for a in by) + f"{'runs':>6}{'diverged':>10}"
+          f"{'error median':>14}{'90%':>10}{'max':>10}{'torque median':>15}{'max':>8}")
+    for key, s in summarize(rows, by).items():
+        print("".join(f"{v:<{width}}" for v in key) + f"{s['runs']:>6}{s['diverged']:>10}"
+              f"{s[err]['median']:14.2e}{s[err]['p90']:10.2e}{s[err]['max']:10.2e}"
+              f"{s[tau]['median']:15.0f}{s[tau]['max']:8.0f}")
+    print("error: max object position error over the last half of the run [m]; torque: peak motor torque [N m];"
+          " both over the runs that did not diverge")
     return 0
 
 

@@ -49,6 +49,7 @@ import logging
 import math
 import os
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -58,7 +59,7 @@ from daejnea.config_file import Table, read_toml
 from daejnea.errors import DaejneaError, ParameterError, SweepFileError, optional_import
 
 __all__ = ["AXES", "METRICS", "SweepSpec", "estimate_seconds", "load_sweep", "plot_sweep", "run_one", "run_sweep",
-           "scenario_of", "summarize", "sweep_runs"]
+           "scenario_of", "summarize", "swept_axes", "sweep_runs"]
 
 log = logging.getLogger(__name__)
 
@@ -226,8 +227,6 @@ def scenario_of(run: dict, spec_scenario: str | None = None, spec_robot: str | N
     """The :class:`~daejnea.study.scenario.Scenario` of one run of a sweep."""
     from dataclasses import replace
 
-    from daejnea.sim.plant import Dissipation
-    from daejnea.sim.sensing import Sensing
 
     base = _base(run["scenario"] or spec_scenario, run["robot"] or spec_robot, duration)
     robot = base.robot
@@ -376,17 +375,34 @@ def _number(x) -> float:
         return math.nan
 
 
-def summarize(rows: list[dict], metric: str = "object_position_error_late_max_m") -> dict:
-    """Per controller: runs, diverged, and the median, 90% and max of ``metric`` over the converged runs."""
+def _failed(row: dict) -> bool:
+    """A run that diverged (its ``diverged_at_s`` is a time) or raised (its ``error`` is set)."""
+    return bool(row["error"]) or math.isfinite(_number(row["diverged_at_s"]))
+
+
+def swept_axes(spec: SweepSpec) -> list[str]:
+    """The grid axes other than the controller that take more than one value."""
+    return [a for a, v in spec.grid.items() if len(v) > 1 and a != "controller"]
+
+
+def summarize(rows: list[dict], by: Sequence[str] = ("controller",),
+              metrics: Sequence[str] = ("object_position_error_late_max_m", "motor_torque_peak_Nm")) -> dict:
+    """Per group of rows with the same values of ``by`` (a tuple key, in the rows' order): the number of
+    runs, of diverged (or failed) ones, and per metric the median, 90th percentile and max over the
+    others."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault(tuple(r[a] for a in by), []).append(r)
     out = {}
-    for c in sorted({r["controller"] for r in rows}):
-        mine = [r for r in rows if r["controller"] == c]
-        div = [r for r in mine if _number(r["diverged_at_s"]) == _number(r["diverged_at_s"]) or r["error"]]
-        vals = np.array([_number(r[metric]) for r in mine if r not in div])
-        vals = vals[np.isfinite(vals)]
-        q = np.percentile(vals, [50, 90, 100]) if vals.size else [math.nan] * 3
-        out[c] = {"runs": len(mine), "diverged": len(div), "median": float(q[0]), "p90": float(q[1]),
-                  "max": float(q[2])}
+    for key, mine in groups.items():
+        kept = [r for r in mine if not _failed(r)]
+        entry = {"runs": len(mine), "diverged": len(mine) - len(kept)}
+        for m in metrics:
+            vals = np.array([_number(r[m]) for r in kept])
+            vals = vals[np.isfinite(vals)]
+            q = np.percentile(vals, [50, 90, 100]) if vals.size else [math.nan] * 3
+            entry[m] = {"median": float(q[0]), "p90": float(q[1]), "max": float(q[2])}
+        out[key] = entry
     return out
 
 
@@ -400,7 +416,7 @@ def plot_sweep(rows: list[dict], spec: SweepSpec, out: Path) -> list[Path]:
         from matplotlib.figure import Figure
     except ImportError:  # pragma: no cover - matplotlib is a dependency
         return []
-    axes = [a for a, v in spec.grid.items() if len(v) > 1 and a != "controller"] or [None]
+    axes = swept_axes(spec) or [None]
     controllers = sorted({r["controller"] for r in rows})
     written = []
     for axis in axes:
@@ -413,7 +429,7 @@ def plot_sweep(rows: list[dict], spec: SweepSpec, out: Path) -> list[Path]:
             for i, v in enumerate(values):
                 for j, c in enumerate(controllers):
                     sel = [r for r in rows if r["controller"] == c and (axis is None or r[axis] == v)
-                           and not r["error"] and _number(r["diverged_at_s"]) != _number(r["diverged_at_s"])]
+                           and not _failed(r)]
                     x = np.array([_number(r[metric]) for r in sel])
                     data.append(x[np.isfinite(x) & (x > 0)] if x.size else np.array([np.nan]))
                     positions.append(i * (len(controllers) + 1) + j)
@@ -432,7 +448,7 @@ def plot_sweep(rows: list[dict], spec: SweepSpec, out: Path) -> list[Path]:
         panels[0].legend(fontsize=8)
         summary = summarize(rows)
         panels[0].set_title(f"{len(rows)} runs; diverged: "
-                            + ", ".join(f"{c} {s['diverged']}/{s['runs']}" for c, s in summary.items()))
+                            + ", ".join(f"{c} {s['diverged']}/{s['runs']}" for (c,), s in summary.items()))
         panels[1].set_xlabel(axis or "")
         fig.tight_layout()
         path = out / f"sweep_{axis or 'runs'}.png"
