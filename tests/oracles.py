@@ -117,7 +117,7 @@ def dual_arm_urdf(*, torso: bool = True, head: bool = True, continuous=(1, 3, 5,
                      f'</inertial></link>')
 
     def joint(name, kind, parent, child, xyz, rpy=(0, 0, 0), axis=(0, 0, 1), lim=(-2.9, 2.9)):
-        limit = (f'<limit effort="80" velocity="3"/>' if kind == "continuous" else
+        limit = ('<limit effort="80" velocity="3"/>' if kind == "continuous" else
                  f'<limit lower="{lim[0]}" upper="{lim[1]}" effort="80" velocity="3"/>')
         joints.append(f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
                       f'<origin xyz="{xyz[0]} {xyz[1]} {xyz[2]}" rpy="{rpy[0]} {rpy[1]} {rpy[2]}"/>'

@@ -22,7 +22,6 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
-
 from browser import needs_chromium, screenshot
 
 from daejnea.cli import main

@@ -16,8 +16,8 @@ from daejnea.closed_chain import (
     object_jacobian_derivatives,
 )
 from daejnea.errors import ParameterError, ShapeError, SingularConfiguration, UnreachableTrajectory
-from daejnea.robots import load_robot
 from daejnea.recursion import frame_motion, jacobian_transpose_derivatives, rnea_derivatives
+from daejnea.robots import load_robot
 from daejnea.trajectory import PaperTrajectory, PolynomialTrajectory, SinusoidalTrajectory
 
 DT = 1e-3

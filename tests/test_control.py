@@ -18,9 +18,9 @@ from daejnea.control import (
     perturbed_robot,
 )
 from daejnea.errors import GainError, ParameterError, ShapeError
-from daejnea.sim.plant import ElasticPlant
 from daejnea.planner import DualArmSystem
 from daejnea.robots import Payload, load_robot
+from daejnea.sim.plant import ElasticPlant
 from daejnea.study import ControlSettings, Scenario, Task, run_experiment
 from daejnea.trajectory import PaperTrajectory
 

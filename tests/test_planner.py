@@ -10,9 +10,9 @@ import pytest
 from oracles import lwa_wrench_to_fext
 
 from daejnea.errors import DaejneaError, ParameterError, ShapeError
-from daejnea.robots import ElasticJoints, load_robot
 from daejnea.payload import squeeze_force
 from daejnea.planner import PLAN_KEYS, DualArmSystem, Plan
+from daejnea.robots import ElasticJoints, load_robot
 from daejnea.trajectory import PaperTrajectory, SinusoidalTrajectory
 
 DT = 1e-3

@@ -11,14 +11,13 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from oracles import random_urdf
 
+from daejnea.closed_chain import Grasp
 from daejnea.errors import FrameNotFound, ModelError, ParameterError, UnsupportedJoint
 from daejnea.robots import load_robot
-from daejnea.closed_chain import Grasp
 from daejnea.sim.plant import ElasticPlant
 from daejnea.sim.twins import PinocchioConstraintReference
-
-from oracles import random_urdf
 
 G = [0.0, 0.0, -9.8]
 

@@ -11,9 +11,9 @@ from hypothesis import strategies as st
 from daejnea._kernels import log6 as _log6
 from daejnea.control import check_hurwitz, hurwitz_coefficients
 from daejnea.errors import GainError
-from daejnea.robots import load_robot
-from daejnea.recursion import rnea_derivatives
 from daejnea.geometry import skew
+from daejnea.recursion import rnea_derivatives
+from daejnea.robots import load_robot
 
 SETTINGS = settings(max_examples=60, deadline=None, derandomize=True)
 finite = st.floats(-10.0, 10.0, allow_nan=False)

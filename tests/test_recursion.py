@@ -5,14 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from oracles import ROOT, SineTrajectory, erd_robot, fd_derivatives, lwa_wrench_to_fext, random_urdf
+from oracles import SineTrajectory, erd_robot, fd_derivatives, lwa_wrench_to_fext, random_urdf
 from scipy.integrate import solve_ivp
 
 from daejnea.elastic import ejnea
 from daejnea.errors import FrameNotFound, ParameterError, ShapeError, UnsupportedJoint
+from daejnea.recursion import (
+    frame_motion,
+    jacobian_transpose_derivatives,
+    rnea_derivatives,
+    rnea_derivatives_batch,
+)
 from daejnea.robots import ElasticJoints
 from daejnea.robots.paper import PAPER_URDF
-from daejnea.recursion import frame_motion, jacobian_transpose_derivatives, rnea_derivatives, rnea_derivatives_batch
 
 DUAL_ARM = str(PAPER_URDF)
 

@@ -16,7 +16,6 @@ from daejnea.errors import (
     ModelError,
     ParameterError,
     ShapeError,
-    UnsupportedJoint,
     URDFError,
 )
 from daejnea.robots import DualArm, ElasticJoints, Payload, load_robot, validate_inertia

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+from oracles import fd_derivatives
 
 from daejnea.errors import ParameterError, ShapeError
 from daejnea.geometry import skew
@@ -17,7 +18,6 @@ from daejnea.trajectory import (
     WaypointTrajectory,
     rotation_derivatives,
 )
-from oracles import fd_derivatives
 
 M0 = pin.SE3(pin.rpy.rpyToMatrix(0.3, -0.2, 0.9), np.array([0.4, -0.1, 0.5])).homogeneous
 # through waypoint 1, at rest at waypoint 2 (stop), at rest after waypoint 3

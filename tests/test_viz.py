@@ -18,7 +18,6 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import umsgpack
-
 from browser import needs_chromium, screenshot
 
 from daejnea import viz

@@ -51,6 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from daejnea import _kernels as kn
 from daejnea.errors import (
     FrameNotFound,
     ModelError,
@@ -60,7 +61,6 @@ from daejnea.errors import (
     UnreachableTrajectory,
     check_array,
 )
-from daejnea import _kernels as kn
 from daejnea.geometry import as_homogeneous, inverse_pose, skew
 from daejnea.trajectory import ObjectTrajectory, _rotation_derivatives, binomial_table
 

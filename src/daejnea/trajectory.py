@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from typing import ClassVar
 
 import numpy as np
+
 from daejnea import _kernels as kn
 from daejnea.errors import ParameterError, ShapeError, check_array
 from daejnea.geometry import as_homogeneous, skew
@@ -54,7 +55,7 @@ def _rodrigues(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
     return np.eye(3) + s * K + (1.0 - c) * (K @ K)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def binomial_table(n: int) -> np.ndarray:
     """C[i, j] = binomial(i, j) for 0 <= j <= i <= n (zero above the diagonal); read-only, cached."""
     C = np.zeros((n + 1, n + 1))

@@ -48,7 +48,6 @@ import pinocchio as pin
 
 from daejnea import _kernels as kn
 from daejnea.errors import (
-    DaejneaError,
     FrameNotFound,
     ModelError,
     ParameterError,

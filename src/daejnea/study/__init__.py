@@ -2,7 +2,15 @@
 provenance every written file records."""
 
 from daejnea.study.experiment import ExperimentResult, plan_scenario, run_experiment
-from daejnea.study.scenario import ControlSettings, Scenario, SinusoidMotion, Task, Waypoint, WaypointMotion, load_scenario
+from daejnea.study.scenario import (
+    ControlSettings,
+    Scenario,
+    SinusoidMotion,
+    Task,
+    Waypoint,
+    WaypointMotion,
+    load_scenario,
+)
 
 __all__ = ["ControlSettings", "ExperimentResult", "Scenario", "SinusoidMotion", "Task", "Waypoint", "WaypointMotion",
            "load_scenario", "plan_scenario", "run_experiment"]
