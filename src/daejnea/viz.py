@@ -209,7 +209,6 @@ class OfflineWindow:
 
     def send(self, command):
         import umsgpack
-
         from meshcat.servers.tree import find_node
 
         data = command.lower()
@@ -701,6 +700,15 @@ def replay_animation(vis, layout, model, visual_model, runs, *, desired_object_p
     return TrackAnimation(fps, tracks), frames
 
 
+def _scene_and_clip(vis, model, visual_model, runs, desired_object_pose, payload_size, payload_com, fps):
+    """Build the scene of ``runs`` in ``vis`` and their clip: ``(animation, frames)``."""
+    layout = build_scene(vis, model, visual_model, payload_size=payload_size, payload_com=payload_com,
+                         show_desired=desired_object_pose is not None, run_names=[r.name for r in runs])
+    _drop_missing_objects(vis, layout, runs)
+    return replay_animation(vis, layout, model, visual_model, runs, desired_object_pose=desired_object_pose,
+                            fps=fps)
+
+
 def replay_html(
     path,
     model,
@@ -727,21 +735,9 @@ def replay_html(
     Animations panel replays and scrubs). A run without ``object_pose`` has no
     object drawn. Returns the path written.
     """
-    runs, desired = _check_runs(model, runs, desired_object_pose)
+    runs, _ = _check_runs(model, runs, desired_object_pose)
     vis = offline_visualizer()
-    layout = build_scene(
-        vis,
-        model,
-        visual_model,
-        payload_size=payload_size,
-        payload_com=payload_com,
-        show_desired=desired is not None,
-        run_names=[r.name for r in runs],
-    )
-    _drop_missing_objects(vis, layout, runs)
-    anim, frames = replay_animation(
-        vis, layout, model, visual_model, runs, desired_object_pose=desired_object_pose, fps=fps
-    )
+    anim, frames = _scene_and_clip(vis, model, visual_model, runs, desired_object_pose, payload_size, payload_com, fps)
     for p, M in frames[0].items():  # the pose shown before the clip starts
         vis[p].set_transform(M)
     _aim_camera(vis, frames[0], camera_position, camera_target)
@@ -776,25 +772,13 @@ def play_live(
     the visualizer; stop a server it started with :func:`close_visualizer`.
     """
     meshcat = _meshcat()
-    runs, desired = _check_runs(model, runs, desired_object_pose)
+    runs, _ = _check_runs(model, runs, desired_object_pose)
     if vis is None:
         vis = meshcat.Visualizer()
         print(f"daejnea: meshcat viewer at {vis.url()}", flush=True)
     if open_browser:
         vis.open()
-    layout = build_scene(
-        vis,
-        model,
-        visual_model,
-        payload_size=payload_size,
-        payload_com=payload_com,
-        show_desired=desired is not None,
-        run_names=[r.name for r in runs],
-    )
-    _drop_missing_objects(vis, layout, runs)
-    anim, frames = replay_animation(
-        vis, layout, model, visual_model, runs, desired_object_pose=desired_object_pose, fps=fps
-    )
+    anim, frames = _scene_and_clip(vis, model, visual_model, runs, desired_object_pose, payload_size, payload_com, fps)
     _aim_camera(vis, frames[0], camera_position, camera_target)
     start = time.perf_counter()
     for k, poses in enumerate(frames):
