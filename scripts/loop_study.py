@@ -48,7 +48,7 @@ def cell(result):
 
 
 def main():
-    variants = [("hold extrapolated (default)", {}), ("plain hold (hold_compensation = false)",
+    variants = [("hold extrapolated (default)", {}), ("plain hold (--hold plain)",
                                                       {"hold_compensation": False}),
                 ("velocities low-passed at 200 Hz (--velocity-filter 200)", "lp"),
                 ("model observer, 300 rad/s (--observer 300)", {"observer": 300.0})]

@@ -180,6 +180,9 @@ def _add_loop_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--delay", type=int, default=None, metavar="SAMPLES", help="measurement delay")
     g.add_argument("--torque-limit", default=None, metavar="effort|N_M",
                    help="saturate the motor torques at the robot's effort limits or at a value [N m]")
+    g.add_argument("--hold", choices=("extrapolated", "plain"), default=None,
+                   help="feedback linearization's torque over a period: the law extrapolated to mid-period "
+                        "(default) or held as computed")
     g.add_argument("--observer", type=_positive_float, default=None, metavar="RAD_S",
                    help="a model-based state observer of this bandwidth between the sensors and the controllers")
     g.add_argument("--model-spread", type=float, default=None, metavar="F",
@@ -240,6 +243,8 @@ def _loop_options(args: argparse.Namespace, scenario) -> dict:
     for key in ("observer", "model_spread"):
         if getattr(args, key, None) is not None:
             out[key] = getattr(args, key)
+    if getattr(args, "hold", None) is not None:
+        out["hold_compensation"] = args.hold == "extrapolated"
     return out
 
 
