@@ -304,7 +304,8 @@ def estimate_seconds(spec: SweepSpec, workers: int) -> tuple[float, float]:
     first = sweep_runs(spec)[0]
     full = scenario_of(first, spec.scenario, spec.robot, spec.duration).task.duration
     d1, d2 = min(full, 0.05), min(full, 0.2)
-    run_one(first, spec.scenario, spec.robot, d1)  # loads the robot, warms the kernels
+    for d in (d1, d2):  # loads the scenario at each duration, warms the kernels
+        run_one(first, spec.scenario, spec.robot, d)
     times = []
     for d in (d1, d2):
         t = time.perf_counter()
