@@ -7,6 +7,7 @@ import csv
 import gc
 import json
 import os
+import re
 import signal
 import statistics
 import threading
@@ -201,3 +202,29 @@ def test_the_model_cache_stays_bounded_over_1000_perturbed_models():
     assert len(kn._CACHE) <= kn.CACHE_SIZE
     gc.collect()
     assert gone() is None
+
+
+def test_an_unreachable_scheduler_is_one_line_and_exit_2_within_10_s(spec, tmp_path, capsys):
+    import socket
+
+    with socket.socket() as s:  # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    start = time.monotonic()
+    code = main(["sweep", str(spec.path), "--out", str(tmp_path / "out"), "--scheduler", f"tcp://127.0.0.1:{port}"])
+    elapsed = time.monotonic() - start
+    err = capsys.readouterr().err
+    assert code == 2 and elapsed < 10, (code, elapsed)
+    assert f"cannot reach the Dask scheduler at tcp://127.0.0.1:{port}" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "out" / "results.csv").exists()
+
+
+def test_dry_run_prints_the_plan_and_an_estimate_and_runs_nothing(spec, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec.path), "--out", str(out), "--dry-run", "--workers", "2"]) == 0
+    printed = capsys.readouterr().out
+    assert "8 runs = 2 draws x grid axes controller (2)" in printed
+    per_run, total = (float(x) for x in re.search(r"estimated ([\d.]+) s per run, ([\d.]+) min on 2 local workers",
+                                                 printed).groups())
+    assert 0 < per_run < 30 and total == pytest.approx(round(per_run * 8 / 2 / 60, 1), abs=0.11)
+    assert not out.exists()
