@@ -288,7 +288,7 @@ def _connect(scheduler: str | None, workers: int | None, timeout: float):
     if scheduler is None:
         n = workers or os.cpu_count() or 1
         cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                           dashboard_address=None, silence_logs=logging.ERROR)
+                                           dashboard_address=":0", silence_logs=logging.ERROR)
         return distributed.Client(cluster), cluster
     try:
         return distributed.Client(scheduler, timeout=f"{timeout}s"), None
