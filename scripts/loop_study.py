@@ -25,7 +25,11 @@ SENSING = [("exact", {}, ""), ("noise 1e-5 rad, 1e-3 rad/s", N1, "--noise 1e-5,1
            ("20-bit encoders, exact velocities", encoders(20, "measured"), "--encoder-counts 1048576"),
            ("20-bit encoders, differenced", encoders(20), "--encoder-counts 1048576 --velocity difference"),
            ("16-bit encoders, differenced", encoders(16), "--encoder-counts 65536 --velocity difference"),
-           ("12-bit encoders, differenced", encoders(12), "--encoder-counts 4096 --velocity difference")]
+           ("12-bit encoders, differenced", encoders(12), "--encoder-counts 4096 --velocity difference"),
+           ("delay of 1 sample", {"delay": 1}, "--delay 1"),
+           ("delay of 5 samples", {"delay": 5}, "--delay 5"),
+           ("20-bit encoders, differenced, delay of 2 samples", {**encoders(20), "delay": 2},
+            "--encoder-counts 1048576 --velocity difference --delay 2")]
 LOSSES = [("spring damping 0.5 N m s/rad", Dissipation(spring_damping=0.5), "--spring-damping 0.5"),
           ("spring damping 2", Dissipation(spring_damping=2.0), "--spring-damping 2"),
           ("spring damping 10", Dissipation(spring_damping=10.0), "--spring-damping 10"),

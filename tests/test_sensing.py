@@ -163,6 +163,33 @@ def test_observer_with_the_exact_model_reproduces_the_plant_state(paper):
             np.testing.assert_allclose(est, true, rtol=0, atol=1e-10)
 
 
+def test_behind_a_delay_the_exact_model_observer_gives_the_state_of_now(paper):
+    """Measurements 3 samples late, the plant's own model: the controller gets the true state of its own
+    sample (the measured one predicted through the three torques held since), not the delayed one."""
+    from daejnea.planner import DualArmSystem
+
+    grasp = DualArmSystem(paper).grasp
+    plant = ElasticPlant.from_dual_arm(paper, grasp=grasp)
+    observer = ModelObserver(ElasticPlant.from_dual_arm(paper, grasp=grasp), dt=1e-3, bandwidth=300.0)
+    tau0, theta0 = plant.static_torque(paper.q0)
+    amp = np.random.default_rng(5).uniform(-10, 10, paper.nv)
+    seen = []
+
+    def controller(t, q, dq, th, dth):
+        seen.append((q, dq, th, dth))
+        return tau0 + amp * np.sin(8 * t)
+
+    sensed = SensedController(controller, Sensing(delay=3), nv=paper.nv, dt=1e-3, observer=observer)
+    run = plant.simulate(paper.q0, theta0=theta0, duration=0.1, controller=sensed, diagnostics=False)
+    for k in (1, 2, 3, 4, 50, 99):
+        for est, true in zip(seen[k], (run.q[k], run.dq[k], run.theta[k], run.dtheta[k])):
+            np.testing.assert_allclose(est, true, rtol=0, atol=1e-10)
+    plain = SensedController(controller, Sensing(delay=3), nv=paper.nv, dt=1e-3)
+    delayed = [plain.measure(*x)[0] for x in zip(run.q, run.dq, run.theta, run.dtheta)]
+    np.testing.assert_array_equal(delayed[50], run.q[47])  # what the controller would get without it
+    assert np.abs(delayed[50] - run.q[50]).max() > 1e-6
+
+
 def test_an_observer_that_blows_up_is_a_divergence_of_the_loop(paper):
     """A prediction that is no longer finite ends the loop as a diverging plant does: the controller
     gets no estimate, the loop a non-finite torque, and the run its divergence time. Here the observer's
@@ -209,6 +236,17 @@ def test_fl_under_encoders_of_2_to_the_20_counts_stays_within_10x_of_the_exact_f
     assert 1e-6 < exact < 2e-6
     assert exact < quantized["object_position_error_late_max_m"] < 10 * exact, (quantized, exact)
     assert observed < 10 * exact, (observed, exact)
+
+
+def test_the_observer_compensates_a_measurement_delay(paper):
+    """A delay of 2 samples costs FL about the distance the object moves in 2 ms (measured 8.9e-4 m); the
+    observer, predicting through the torques held since the measured sample, brings it back to the
+    noiseless floor (measured 1.35e-6 m, as without delay)."""
+    exact = _fl(paper)["object_position_error_late_max_m"]
+    delayed = _fl(paper, sensing=Sensing(delay=2))["object_position_error_late_max_m"]
+    observed = _fl(paper, sensing=Sensing(delay=2), observer=300.0)["object_position_error_late_max_m"]
+    assert delayed > 100 * exact
+    assert observed < 2 * exact, (observed, exact)
 
 
 def test_fl_stays_stable_with_spring_damping_it_does_not_model(paper):

@@ -13,7 +13,7 @@ controller). At each control instant ``t_k``, from the plant's true state:
 3. optionally a first-order low-pass filter on the velocities (``velocity_filter`` [Hz]):
    ``y_k = y_{k-1} + a (u_k - y_{k-1})``, ``a = 1 - exp(-2 pi f dt)``, started at the first value;
 4. a delay of ``delay`` whole samples: the controller at ``t_k`` gets the measurement of ``t_{k-delay}``
-   (the first one until then);
+   (the first one until then), or a :class:`ModelObserver`'s estimate predicted from it to ``t_k``;
 5. the controller's torque is saturated per joint at ``torque_limit`` (a value [N m], one per joint, or
    ``"effort"``: the robot's effort limits).
 
@@ -166,7 +166,8 @@ class SensedController:
         self._filtered = None
         self._queue: deque = deque(maxlen=sensing.delay + 1)
         self.observer = observer
-        self._held = np.zeros(self.nv)  # the torque the plant got over the last period
+        self._torques: deque = deque(maxlen=sensing.delay + 1)  # held over the last delay + 1 periods
+        self._k = 0  # the number of samples so far
         self.saturated = 0
 
     @staticmethod
@@ -202,7 +203,7 @@ class SensedController:
         m = self.measure(q, dq, theta, dtheta)
         if self.observer is not None:
             try:
-                m = self.observer.update(*m, self._held)
+                m = self._observe(m)
             except NumericalError as exc:  # the loop has left the model: a divergence, as for the plant
                 log.info("at t = %.4f s %s", t, exc)
                 return np.full(self.nv, np.nan)
@@ -211,8 +212,22 @@ class SensedController:
             clipped = np.clip(tau, -self._bounds, self._bounds)
             self.saturated += int(np.count_nonzero(clipped != tau))
             tau = clipped
-        self._held = np.array(tau, float)
+        self._torques.append(np.array(tau, float))
+        self._k += 1
         return tau
+
+    def _observe(self, m) -> tuple[np.ndarray, ...]:
+        """The observer's estimate now, at sample k, from the measurement of sample ``j = max(0, k -
+        delay)``: a new measurement corrects the observer's state at t_j (predicted over the period
+        before it with the torque then held); the estimate is that state predicted through the torques
+        held since t_j (none without a delay)."""
+        k, d = self._k, self.sensing.delay
+        j = max(0, k - d)
+        held = list(self._torques)  # the torques of periods max(0, k - d - 1) .. k - 1
+        if k == 0 or j > 0:  # the measurement of sample j is new
+            m = self.observer.update(*m, held[0] if j > 0 else None)
+        ahead = held[len(held) - (k - j):] if k > j else []
+        return self.observer.predict(ahead) if ahead else m
 
 
 class ModelObserver:
@@ -222,7 +237,9 @@ class ModelObserver:
     per coordinate: ``x += alpha e``, ``x' += (beta / dt) e``, ``e = x_measured - x_predicted`` (x = q and
     theta). ``alpha = 1 - r^2``, ``beta = (1 - r)^2``, ``r = exp(-bandwidth dt)``: the critically damped
     gains of a position-velocity tracker of ``bandwidth`` [rad/s]. The measured velocities only start it
-    (at the first sample). The estimate is what the controller gets.
+    (at the first sample). The estimate is what the controller gets. Behind a measurement delay of d
+    samples (:class:`SensedController`), the observer's state follows the measured sample and the
+    estimate is that state predicted through the d torques held since: the model compensates the delay.
     """
 
     def __init__(self, model_plant, *, dt: float, bandwidth: float, substeps: int | None = None):
@@ -235,7 +252,8 @@ class ModelObserver:
         self._x = None
 
     def update(self, q, dq, theta, dtheta, tau_held) -> tuple[np.ndarray, ...]:
-        """The estimate at this sample from its measurement and the torque held since the last one."""
+        """The estimate at this sample from its measurement and the torque held since the last one (the
+        first call starts the observer at its measurement, ``tau_held`` unused)."""
         nv = self.plant.nv
         if self._x is None:
             self._x = np.concatenate([q, dq, theta, dtheta]).astype(float)
@@ -250,5 +268,18 @@ class ModelObserver:
                 e = np.asarray(meas, float) - x[pos]
                 x[pos] += self.alpha * e
                 x[vel] += (self.beta / self.dt) * e
-        x = self._x
+        return self._split(self._x)
+
+    def predict(self, torques) -> tuple[np.ndarray, ...]:
+        """The estimate predicted from the last update through one period per torque of ``torques``
+        (the torques held since the last measured sample: a delayed measurement); the observer's state
+        stays at the measured sample."""
+        x = self._x.copy()
+        for tau in torques:
+            if not self.plant._kernel.period(x, np.ascontiguousarray(tau, dtype=float), self.dt, self._substeps):
+                raise NumericalError("the observer's prediction is not finite (the measurements left the model)")
+        return self._split(x)
+
+    def _split(self, x) -> tuple[np.ndarray, ...]:
+        nv = self.plant.nv
         return x[:nv].copy(), x[nv:2 * nv].copy(), x[2 * nv:3 * nv].copy(), x[3 * nv:].copy()
