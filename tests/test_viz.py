@@ -298,13 +298,16 @@ def test_offline_page_carries_the_commands_a_meshcat_server_would(arm):
     assert ours == theirs
 
 
-def test_play_live_streams_the_last_frame_and_closes(arm, capsys):
+def test_play_live_streams_the_last_frame_and_closes(arm, caplog):
+    import logging
+
     import yourdfpy
     path, model, visual = arm
     runs = _runs(model, n=6, duration=0.25)
-    vis = viz.play_live(model, visual, runs, payload_size=PAYLOAD, fps=20, realtime=False)
+    with caplog.at_level(logging.INFO, logger="daejnea.viz"):
+        vis = viz.play_live(model, visual, runs, payload_size=PAYLOAD, fps=20, realtime=False)
     try:
-        assert "http://127.0.0.1:" in capsys.readouterr().out
+        assert f"meshcat viewer at {vis.url()}" in caplog.text and "http://127.0.0.1:" in caplog.text
         scene = vis.static_html()
     finally:
         viz.close_visualizer(vis)

@@ -385,7 +385,7 @@ def _configure_play(parser: argparse.ArgumentParser) -> None:
 def _run_play(args: argparse.Namespace) -> int:
     from daejnea.provenance import replay_model
     from daejnea.study.experiment import load_runs
-    from daejnea.viz import close_visualizer, play_live
+    from daejnea.viz import close_visualizer, play_live, start_visualizer
 
     saved = load_runs(args.file, allow_changed_urdf=args.allow_changed_urdf or args.robot is not None)
     if args.robot is not None:
@@ -398,9 +398,11 @@ def _run_play(args: argparse.Namespace) -> int:
         model, visuals = robot.model, robot.visual_model
     else:
         model, visuals = replay_model(saved.provenance["robot"])
-    vis = play_live(model, visuals, saved.runs, desired_object_pose=saved.desired_object_pose,
-                    payload_size=saved.payload_size, payload_com=saved.payload_com,
-                    realtime=not args.no_realtime, open_browser=args.open)
+    vis = start_visualizer()
+    print(f"daejnea: meshcat viewer at {vis.url()}", flush=True)
+    play_live(model, visuals, saved.runs, desired_object_pose=saved.desired_object_pose,
+              payload_size=saved.payload_size, payload_com=saved.payload_com,
+              realtime=not args.no_realtime, open_browser=args.open, vis=vis)
     try:
         if args.wait:
             input("press Enter to stop the viewer ")

@@ -43,6 +43,7 @@ Poses are homogeneous transforms (4, 4) of the body in the world (robot base) fr
 from __future__ import annotations
 
 import base64
+import logging
 import math
 import numbers
 import os
@@ -55,11 +56,14 @@ import numpy as np
 
 from daejnea.errors import ModelError, ParameterError, ShapeError, check_array
 
+log = logging.getLogger(__name__)
+
 __all__ = [
     "Run",
     "SceneLayout",
     "OfflineWindow",
     "offline_visualizer",
+    "start_visualizer",
     "build_scene",
     "show_state",
     "scene_placements",
@@ -303,6 +307,12 @@ def _viewer_bundle() -> str:
     if "</script" in text.lower():  # pragma: no cover - would end the inline script early
         raise ModelError(f"{path} contains '</script>' and cannot be inlined")
     return text
+
+
+def start_visualizer():
+    """A live ``meshcat.Visualizer``: meshcat's server in a subprocess (loopback ports 7000+ / 6000+);
+    stop it with :func:`close_visualizer`."""
+    return _meshcat().Visualizer()
 
 
 def offline_visualizer():
@@ -766,16 +776,15 @@ def play_live(
     """Play the runs in a live meshcat viewer by streaming transforms.
 
     vis: an existing ``meshcat.Visualizer``; None starts meshcat's server (a
-    subprocess on loopback ports 7000+ / 6000+) and prints its URL. With
+    subprocess on loopback ports 7000+ / 6000+) and logs its URL. With
     ``realtime`` each frame waits for its wall-clock time. At the end the same
     clip is loaded as a (paused) animation so the browser can replay it. Returns
     the visualizer; stop a server it started with :func:`close_visualizer`.
     """
-    meshcat = _meshcat()
     runs, _ = _check_runs(model, runs, desired_object_pose)
     if vis is None:
-        vis = meshcat.Visualizer()
-        print(f"daejnea: meshcat viewer at {vis.url()}", flush=True)
+        vis = start_visualizer()
+        log.info("meshcat viewer at %s", vis.url())
     if open_browser:
         vis.open()
     anim, frames = _scene_and_clip(vis, model, visual_model, runs, desired_object_pose, payload_size, payload_com, fps)
