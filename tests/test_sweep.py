@@ -216,7 +216,7 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_2_within_10_s(spec, tmp_p
     err = capsys.readouterr().err
     assert code == 2 and elapsed < 10, (code, elapsed)
     assert f"cannot reach the Dask scheduler at tcp://127.0.0.1:{port}" in err and len(err.strip().splitlines()) == 1
-    assert not (tmp_path / "out" / "results.csv").exists()
+    assert not (tmp_path / "out").exists()  # nothing written
 
 
 def test_dry_run_prints_the_plan_and_an_estimate_and_runs_nothing(spec, tmp_path, capsys):

@@ -324,7 +324,6 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None, workers
     from tqdm import tqdm
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     table, meta = out / "results.csv", out / "sweep.json"
     done: dict[int, dict] = {}
     if table.exists() and not restart:
@@ -337,6 +336,7 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None, workers
     columns = _columns(spec)
     log.info("sweep: %d runs, %d already in %s", spec.n_runs, len(done), table)
     client, cluster = _connect(scheduler, workers, timeout) if runs else (None, None)
+    out.mkdir(parents=True, exist_ok=True)
     meta.write_text(json.dumps({"digest": spec.digest, "spec_file": str(spec.path), "spec": spec.text,
                                 "runs": spec.n_runs}, indent=2))
     if restart or not table.exists():
