@@ -260,9 +260,7 @@ class ModelObserver:
             if self._substeps is None:
                 self._substeps = self.plant.default_substeps(self._x[:nv], self.dt)
         else:
-            if not self.plant._kernel.period(self._x, np.ascontiguousarray(tau_held, dtype=float), self.dt,
-                                             self._substeps):
-                raise NumericalError("the observer's prediction is not finite (the measurements left the model)")
+            self._period(self._x, tau_held)
             x = self._x
             for pos, vel, meas in ((slice(0, nv), slice(nv, 2 * nv), q), (slice(2 * nv, 3 * nv), slice(3 * nv, None), theta)):
                 e = np.asarray(meas, float) - x[pos]
@@ -276,9 +274,13 @@ class ModelObserver:
         stays at the measured sample."""
         x = self._x.copy()
         for tau in torques:
-            if not self.plant._kernel.period(x, np.ascontiguousarray(tau, dtype=float), self.dt, self._substeps):
-                raise NumericalError("the observer's prediction is not finite (the measurements left the model)")
+            self._period(x, tau)
         return self._split(x)
+
+    def _period(self, x, tau) -> None:
+        """``x`` (the model's state, in place) one period on under ``tau`` held."""
+        if not self.plant._kernel.period(x, np.ascontiguousarray(tau, dtype=float), self.dt, self._substeps):
+            raise NumericalError("the observer's prediction is not finite (the measurements left the model)")
 
     def _split(self, x) -> tuple[np.ndarray, ...]:
         nv = self.plant.nv
