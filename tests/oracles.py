@@ -56,6 +56,16 @@ def fd_derivatives(f, t0: float, h: float, order: int, half_width: int = 4) -> n
         (order + 1,) + np.shape(vals[0]))
 
 
+def level_difference_error(x, h: float, k: int, rounding: float = 1e-12) -> tuple[float, float]:
+    """``(err, tol)`` for samples ``x`` (T, levels, ...) of a signal and its time derivatives, ``h`` apart:
+    ``err`` = max |central difference of level k - level k+1|; ``tol`` = 1.2 x its truncation error
+    h^2/6 x^(k+3) (x^(k+3) from the second difference of level k+1) + ``rounding`` |x^(k)| / h."""
+    fd = (x[2:, k] - x[:-2, k]) / (2 * h)
+    err = np.abs(fd - x[1:-1, k + 1]).max()
+    d3 = np.abs(x[2:, k + 1] - 2 * x[1:-1, k + 1] + x[:-2, k + 1]).max() / h**2
+    return err, 1.2 * h**2 / 6 * d3 + rounding * np.abs(x[:, k]).max() / h
+
+
 def lwa_wrench_to_fext(model, data, q, wrenches: dict) -> list:
     """Pinocchio fext (joint-local forces) from base-axes wrenches at frame origins."""
     pin.forwardKinematics(model, data, q)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from oracles import fd_derivatives
+from oracles import fd_derivatives, level_difference_error
 from scipy.integrate import solve_ivp
 
 from daejnea.closed_chain import (
@@ -177,10 +177,7 @@ def test_levels_are_derivatives_of_each_other(dual_arm, grasp, name):
     q = _solve(dual_arm, grasp, name).q
     h = DT
     for k in range(4):
-        fd = (q[2:, k] - q[:-2, k]) / (2 * h)
-        err = np.abs(fd - q[1:-1, k + 1]).max()
-        d3 = np.abs(q[2:, k + 1] - 2 * q[1:-1, k + 1] + q[:-2, k + 1]).max() / h**2
-        tol = 1.2 * h**2 / 6 * d3 + 1e-12 * np.abs(q[:, k]).max() / h
+        err, tol = level_difference_error(q, h, k)
         assert err <= tol, (k, err, tol)
 
 
@@ -191,10 +188,7 @@ def test_paper_levels_are_not_derivatives(dual_arm, grasp):
     np.testing.assert_array_equal(paper[:, :2], exact[:, :2])  # same q(t), same q' (eq. 10)
     h = DT
     for k in range(1, 4):
-        fd = (paper[2:, k] - paper[:-2, k]) / (2 * h)
-        err = np.abs(fd - paper[1:-1, k + 1]).max()
-        d3 = np.abs(paper[2:, k + 1] - 2 * paper[1:-1, k + 1] + paper[:-2, k + 1]).max() / h**2
-        tol = 1.2 * h**2 / 6 * d3 + 1e-12 * np.abs(paper[:, k]).max() / h
+        err, tol = level_difference_error(paper, h, k)
         assert err > 100 * tol, (k, err, tol)
         # and the disagreement is the missing null-space term: O(1), not O(h^2)
         assert err > 0.05 * np.abs(exact[:, k + 1]).max()

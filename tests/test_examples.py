@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from oracles import level_difference_error
 
 from daejnea.cli import main
 from daejnea.recursion import rnea_derivatives
@@ -83,16 +84,12 @@ def test_waypoint_plan_levels_are_derivatives_of_each_other(planned):
     (h^2/6 q^(k+3), estimated from the samples, plus rounding)."""
     q, h = planned.plan.q, planned.scenario.task.dt
     for k in range(4):
-        fd = (q[2:, k] - q[:-2, k]) / (2 * h)
-        err = np.abs(fd - q[1:-1, k + 1]).max()
-        d3 = np.abs(q[2:, k + 1] - 2 * q[1:-1, k + 1] + q[:-2, k + 1]).max() / h**2
-        tol = 1.2 * h**2 / 6 * d3 + 1e-12 * np.abs(q[:, k]).max() / h
+        err, tol = level_difference_error(q, h, k)
         assert err <= tol, (k, err, tol)
     F = planned.plan.F  # F' and F'' likewise
     for k in range(2):
-        fd = (F[2:, k] - F[:-2, k]) / (2 * h)
-        d3 = np.abs(F[2:, k + 1] - 2 * F[1:-1, k + 1] + F[:-2, k + 1]).max() / h**2
-        assert np.abs(fd - F[1:-1, k + 1]).max() <= 1.2 * h**2 / 6 * d3 + 1e-11 * np.abs(F[:, k]).max() / h
+        err, tol = level_difference_error(F, h, k, rounding=1e-11)
+        assert err <= tol, (k, err, tol)
 
 
 def test_waypoint_plan_forces_balance_the_objects_dynamics(planned, pr2):
