@@ -53,13 +53,13 @@ import pinocchio as pin
 
 from daejnea import _kernels as kn
 from daejnea.errors import (
-    FrameNotFound,
     ModelError,
     ParameterError,
     ShapeError,
     SingularConfiguration,
     UnreachableTrajectory,
     check_array,
+    frame_id,
 )
 from daejnea.geometry import as_homogeneous, inverse_pose, skew
 from daejnea.trajectory import ObjectTrajectory, _rotation_derivatives, binomial_table
@@ -77,12 +77,6 @@ __all__ = [
 IK_METHODS = ("exact", "paper")
 IK_ORDER = 4
 """The IK returns q .. q^(4) (what the DA-EJNEA, eq. 55, needs)."""
-
-
-def _frame_id(model: pin.Model, name: str) -> int:
-    if not isinstance(name, str) or not model.existFrame(name):
-        raise FrameNotFound(str(name), [f.name for f in model.frames])
-    return model.getFrameId(name)
 
 
 def _placement(model: pin.Model, data: pin.Data, q: np.ndarray, fid: int) -> np.ndarray:
@@ -127,7 +121,7 @@ class Grasp:
         q = dual_arm.q0 if q is None else q
         q = check_array("q", q, (model.nq,))
         data = model.createData()
-        fa, fb = (_frame_id(model, f) for f in dual_arm.ee_frames)
+        fa, fb = (frame_id(model, f) for f in dual_arm.ee_frames)
         pin.framesForwardKinematics(model, data, q)
         oMa, oMb = data.oMf[fa].homogeneous, data.oMf[fb].homogeneous
         oMc = np.eye(4)
@@ -149,7 +143,7 @@ class Grasp:
         model = dual_arm.model
         q = dual_arm.q0 if q is None else q
         q = check_array("q", q, (model.nq,))
-        fa = _frame_id(model, dual_arm.ee_frames[0])
+        fa = frame_id(model, dual_arm.ee_frames[0])
         return _placement(model, model.createData(), q, fa) @ self.a_M_obj
 
     def hand_poses(self, oMc) -> tuple[np.ndarray, np.ndarray]:
@@ -300,7 +294,7 @@ class ClosedChainIK:
         self.model = model
         self.data = model.createData()
         self.frames = tuple(dual_arm.ee_frames)
-        self.frame_ids = tuple(_frame_id(model, f) for f in self.frames)
+        self.frame_ids = tuple(frame_id(model, f) for f in self.frames)
         self.grasp = Grasp.of(dual_arm) if grasp is None else grasp
         if not isinstance(self.grasp, Grasp):
             raise ParameterError(f"grasp: expected a Grasp, got {type(self.grasp).__name__}")

@@ -7,6 +7,7 @@ the offending value and, where there is one, the list of valid alternatives.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 
 
@@ -154,3 +155,21 @@ def check_array(name: str, value, shape: tuple, *, dtype=float):
         bad = np.argwhere(~np.isfinite(arr))[0]
         raise ShapeError(f"{name}: non-finite value {arr[tuple(bad)]} at index {tuple(int(i) for i in bad)}")
     return arr
+
+
+def check_positive(name: str, value, unit: str) -> float:
+    """``value`` as a float, finite and > 0 [``unit``], else raise :class:`ParameterError`."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name}: expected a number [{unit}], got {value!r}") from None
+    if not (math.isfinite(x) and x > 0):
+        raise ParameterError(f"{name}: must be a finite number > 0 [{unit}], got {value!r}")
+    return x
+
+
+def frame_id(model, name: str) -> int:
+    """The id of frame ``name`` in the Pinocchio ``model``, else raise :class:`FrameNotFound` listing them."""
+    if not isinstance(name, str) or not model.existFrame(name):
+        raise FrameNotFound(str(name), [f.name for f in model.frames])
+    return model.getFrameId(name)

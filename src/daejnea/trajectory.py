@@ -32,7 +32,7 @@ from typing import ClassVar
 import numpy as np
 
 from daejnea import _kernels as kn
-from daejnea.errors import ParameterError, ShapeError, check_array
+from daejnea.errors import ParameterError, ShapeError, check_array, check_positive
 from daejnea.geometry import as_homogeneous, skew
 
 __all__ = [
@@ -113,16 +113,6 @@ def _unit(name: str, v) -> np.ndarray:
     if n < 1e-12:
         raise ParameterError(f"{name}: must be a non-zero 3-vector, got {v.tolist()}")
     return v / n
-
-
-def _positive(name: str, value, unit: str) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name}: expected a positive number [{unit}], got {value!r}") from None
-    if not (math.isfinite(x) and x > 0.0):
-        raise ParameterError(f"{name}: must be finite and > 0 [{unit}], got {x}")
-    return x
 
 
 def _sin_derivatives(amplitude, omega, phase, times, n_max) -> np.ndarray:
@@ -248,7 +238,7 @@ class PaperTrajectory(_FixedAxisTrajectory):
     def __post_init__(self):
         super().__post_init__()
         object.__setattr__(self, "amplitude", _scalar("amplitude", self.amplitude, "m/s"))
-        object.__setattr__(self, "frequency", _positive("frequency", self.frequency, "Hz"))
+        object.__setattr__(self, "frequency", check_positive("frequency", self.frequency, "Hz"))
         object.__setattr__(self, "direction", _unit("direction", self.direction))
 
     def _translation(self, times, n_max):
@@ -296,7 +286,7 @@ class SinusoidalTrajectory(_FixedAxisTrajectory):
         object.__setattr__(self, "rotation_amplitude",
                            _scalar("rotation_amplitude", self.rotation_amplitude, "rad"))
         object.__setattr__(self, "rotation_frequency",
-                           _positive("rotation_frequency", self.rotation_frequency, "Hz"))
+                           check_positive("rotation_frequency", self.rotation_frequency, "Hz"))
 
     def _translation(self, times, n_max):
         w = 2.0 * np.pi * self.frequency
@@ -340,7 +330,7 @@ class PolynomialTrajectory(_FixedAxisTrajectory):
         object.__setattr__(self, "displacement", check_array("displacement", self.displacement, (3,)))
         object.__setattr__(self, "rotation_axis", _unit("rotation_axis", self.rotation_axis))
         object.__setattr__(self, "rotation_angle", _scalar("rotation_angle", self.rotation_angle, "rad"))
-        object.__setattr__(self, "duration", _positive("duration", self.duration, "s"))
+        object.__setattr__(self, "duration", check_positive("duration", self.duration, "s"))
         object.__setattr__(self, "start_time", _scalar("start_time", self.start_time, "s"))
 
     def _profile(self, times, n_max) -> np.ndarray:

@@ -18,13 +18,13 @@ import numpy as np
 import pinocchio as pin
 
 from daejnea.errors import (
-    FrameNotFound,
     JointNotFound,
     ModelError,
     ParameterError,
     ShapeError,
     UnsupportedJoint,
     check_array,
+    frame_id,
 )
 from daejnea.geometry import as_homogeneous
 from daejnea.robots.limits import JointLimits
@@ -49,12 +49,6 @@ class JointSummary(NamedTuple):
     v_index: int
 
 
-def _frame_id(model: pin.Model, name: str) -> int:
-    if not isinstance(name, str) or not model.existFrame(name):
-        raise FrameNotFound(str(name), [f.name for f in model.frames])
-    return model.getFrameId(name)
-
-
 def arm_chains(model: pin.Model, ee_frames: tuple[str, str]) -> tuple[list[int], list[int], list[int], list[int]]:
     """Joint ids ``(arm a only, arm b only, shared, neither)`` of ``model`` for the two hand frames.
 
@@ -62,7 +56,7 @@ def arm_chains(model: pin.Model, ee_frames: tuple[str, str]) -> tuple[list[int],
     """
     chains = []
     for f in ee_frames:
-        parent = model.frames[_frame_id(model, f)].parentJoint
+        parent = model.frames[frame_id(model, f)].parentJoint
         chains.append({j for j in model.supports[parent] if j != 0})
     shared = chains[0] & chains[1]
     neither = set(range(1, model.njoints)) - chains[0] - chains[1]
@@ -309,7 +303,7 @@ def check_locked_joints(model: pin.Model, ee_frames: tuple[str, str], locked) ->
     move neither hand or both (a torso): raises :class:`~daejnea.errors.ModelError` otherwise."""
     fa, fb = ee_frames
     for f in (fa, fb):
-        _frame_id(model, f)
+        frame_id(model, f)
     names = list(model.names)
     for jn in locked:
         if not model.existJointName(jn):

@@ -48,12 +48,12 @@ import pinocchio as pin
 
 from daejnea import _kernels as kn
 from daejnea.errors import (
-    FrameNotFound,
     ModelError,
     ParameterError,
     SingularConfiguration,
     UnsupportedJoint,
     check_array,
+    frame_id,
 )
 
 __all__ = [
@@ -153,12 +153,6 @@ def payload_inertia(payload) -> pin.Inertia:
         raise ParameterError(
             f"payload must be a daejnea.model.Payload or a pinocchio.Inertia, got {type(payload).__name__}"
         ) from None
-
-
-def _frame_id(model: pin.Model, name: str) -> int:
-    if not model.existFrame(name):
-        raise FrameNotFound(name, [f.name for f in model.frames])
-    return model.getFrameId(name)
 
 
 def _vector(name: str, value, nv: int) -> np.ndarray:
@@ -323,8 +317,8 @@ class ElasticPlant:
             if any(x is None for x in closure_args):
                 raise ParameterError("closed chain needs ee_frames, a_M_obj, b_M_obj and payload together")
             a_name, b_name = ee_frames
-            fa = _frame_id(m, a_name)
-            fb = _frame_id(m, b_name)
+            fa = frame_id(m, a_name)
+            fb = frame_id(m, b_name)
             ja = m.frames[fa].parentJoint
             if ja == m.frames[fb].parentJoint:
                 raise ModelError(f"frames {a_name!r} and {b_name!r} are on the same joint: no closed chain")

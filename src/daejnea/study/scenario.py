@@ -66,7 +66,7 @@ from pathlib import Path
 import numpy as np
 
 from daejnea.config_file import Table, read_toml
-from daejnea.errors import DaejneaError, ParameterError, ScenarioFileError
+from daejnea.errors import DaejneaError, ParameterError, ScenarioFileError, check_positive
 from daejnea.robots import DualArm, load_robot
 from daejnea.sim.plant import Dissipation
 from daejnea.sim.sensing import VELOCITY_SOURCES, Sensing
@@ -77,16 +77,6 @@ __all__ = ["CONTROLLERS", "ControlSettings", "Scenario", "SinusoidMotion", "Task
 CONTROLLERS = ("fl", "ct")
 CONTROLLER_NAMES = {"fl": "feedback linearization (DA-EJNEA)", "ct": "computed torque (rigid model)"}
 IK_METHODS = ("exact", "paper")
-
-
-def _positive(name: str, value, unit: str) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name}: expected a number [{unit}], got {value!r}") from None
-    if not (math.isfinite(x) and x > 0):
-        raise ParameterError(f"{name}: must be a finite number > 0 [{unit}], got {value!r}")
-    return x
 
 
 @dataclass(frozen=True)
@@ -101,7 +91,7 @@ class SinusoidMotion:
     def __post_init__(self):
         if not math.isfinite(float(self.amplitude)):
             raise ParameterError(f"amplitude: must be a finite number [m/s], got {self.amplitude!r}")
-        object.__setattr__(self, "frequency", _positive("frequency", self.frequency, "Hz"))
+        object.__setattr__(self, "frequency", check_positive("frequency", self.frequency, "Hz"))
         object.__setattr__(self, "direction", tuple(float(x) for x in self.direction))
 
     def trajectory(self, initial_pose):
@@ -164,8 +154,8 @@ class Task:
     motion: SinusoidMotion | WaypointMotion = field(default_factory=SinusoidMotion)
 
     def __post_init__(self):
-        object.__setattr__(self, "duration", _positive("duration", self.duration, "s"))
-        object.__setattr__(self, "dt", _positive("dt", self.dt, "s"))
+        object.__setattr__(self, "duration", check_positive("duration", self.duration, "s"))
+        object.__setattr__(self, "dt", check_positive("dt", self.dt, "s"))
         if self.dt > self.duration:
             raise ParameterError(f"dt = {self.dt} s exceeds the duration {self.duration} s")
         n = round(self.duration / self.dt)
