@@ -130,7 +130,7 @@ def test_perturbed_robot_changes_only_dynamics(paper):
     (["simulate", "--robot", "nope"], "robot file 'nope': not a built-in robot (paper, baxter) and no such robot"),
     (["simulate", "--fl-poles", "1,-2,-3,-4", "--no-files", "--duration", "0.01"], "not in the open left"),
     (["simulate", "--controller", "pid", "--no-files"], "unknown controller"),
-    (["simulate", "--amplitude", "20", "--duration", "1", "--no-files"], "may be out of reach"),
+    (["simulate", "--amplitude", "20", "--duration", "1", "--no-files"], "is out of reach"),
     (["simulate", "--frequency", "0", "--no-files"], "frequency: must be a finite number > 0 [Hz], got 0.0"),
 ])
 def test_simulate_bad_input_is_one_line_and_nonzero_exit(argv, message, capsys):
@@ -206,16 +206,35 @@ def test_estimator_schur_complement_matches_the_full_lu(paper, short_plan):
             assert np.allclose(u, v, rtol=1e-9, atol=1e-9 * np.abs(v).max()), (u, v)
 
 
+def _snap_projector(robot, chain, grasp, q, oMc):
+    """The orthogonal projector P on {x : J x in range(G^T)}: the snaps that keep both hands on one rigid
+    object, from Pinocchio's hand Jacobians at ``q`` and the grasp's lever arms about the object pose
+    ``oMc`` (the estimate's)."""
+    import pinocchio as pin
+
+    model, data = robot.model, robot.model.createData()
+    pin.computeJointJacobians(model, data, q)
+    pin.framesForwardKinematics(model, data, q)
+    J = np.vstack([pin.getFrameJacobian(model, data, model.getFrameId(f), pin.LOCAL_WORLD_ALIGNED)
+                   for f in chain.frames])
+    pc = oMc[:3, 3]
+    Gt = np.zeros((12, 6))  # hand twists [p_k'; omega] from the object's [p_c'; omega]
+    for e, kMc in enumerate(grasp.placements):  # off the plan the chain is not closed: the
+        pk = (oMc @ np.linalg.inv(kMc))[:3, 3]   # rigid grasp puts hand k where the object says
+        Gt[6 * e:6 * e + 3, :3] = np.eye(3)
+        Gt[6 * e:6 * e + 3, 3:] = -pin.skew(pk - pc)
+        Gt[6 * e + 3:6 * e + 6, 3:] = np.eye(3)
+    C = (np.eye(12) - Gt @ np.linalg.pinv(Gt)) @ J
+    return np.eye(robot.nv) - np.linalg.pinv(C) @ C
+
+
 def test_law_projects_the_commanded_snap_onto_the_closed_chain(paper, short_plan):
     """d4q = the least change of the commanded snap v that keeps both hands on one rigid object: a change
     dv of v (through the feed-forward snap q_d'''') moves d4q by P dv, with P the orthogonal projector on
     {x : J x in range(G^T)} built here from Pinocchio's hand Jacobians and the grasp's lever arms."""
-    import pinocchio as pin
-
     robot, system = paper
     chain = ClosedChainModel(robot, system.grasp, gravity=system.gravity)
     fl = FeedbackLinearization(chain, short_plan, FLGains.from_poles([-20] * 4, robot.nv))
-    model, data = robot.model, robot.model.createData()
     rng = np.random.default_rng(4)
     for k, x in _perturbed_states(short_plan, rng):
         qd = short_plan.q[k].copy()
@@ -223,17 +242,50 @@ def test_law_projects_the_commanded_snap_onto_the_closed_chain(paper, short_plan
         dv = rng.standard_normal(robot.nv)
         qd[4] += dv
         _, _, d4q_2, _ = fl.law(*x, qd, short_plan.F[k])
-        pin.computeJointJacobians(model, data, x[0])
-        pin.framesForwardKinematics(model, data, x[0])
-        J = np.vstack([pin.getFrameJacobian(model, data, model.getFrameId(f), pin.LOCAL_WORLD_ALIGNED)
-                       for f in chain.frames])
-        pc = est.oMc[:3, 3]
-        Gt = np.zeros((12, 6))  # hand twists [p_k'; omega] from the object's [p_c'; omega]
-        for e, kMc in enumerate(system.grasp.placements):  # off the plan the chain is not closed: the
-            pk = (est.oMc @ np.linalg.inv(kMc))[:3, 3]      # rigid grasp puts hand k where the object says
-            Gt[6 * e:6 * e + 3, :3] = np.eye(3)
-            Gt[6 * e:6 * e + 3, 3:] = -pin.skew(pk - pc)
-            Gt[6 * e + 3:6 * e + 6, 3:] = np.eye(3)
-        C = (np.eye(12) - Gt @ np.linalg.pinv(Gt)) @ J
-        P = np.eye(robot.nv) - np.linalg.pinv(C) @ C
+        P = _snap_projector(robot, chain, system.grasp, x[0], est.oMc)
         assert np.allclose(d4q_2 - d4q_1, P @ dv, rtol=0, atol=1e-9 * np.abs(dv).max())
+
+
+def _distinct_gains(nv):
+    """FLGains with a different Hurwitz quartic per joint (poles -12 - j/2, -15, -18 - j/3, -22 for
+    joint j), so that a gain applied to the wrong level or joint shows."""
+    c = np.array([hurwitz_coefficients([-12 - 0.5 * j, -15, -18 - j / 3, -22]) for j in range(nv)]).T
+    return FLGains(*c, force=(400.0, 40.0))
+
+
+def test_law_applies_each_gain_to_its_error_level(paper, short_plan):
+    """Eq. (56), one gain level at a time: moving the desired q_d^(n) (n = 0 .. 3) by delta moves the
+    commanded snap v by K_n delta (the error e^(n) = q_d^(n) - q^(n) grows by delta; the measured state and
+    the estimate do not change), hence the projected snap d4q by P K_n delta, P the projector of the test
+    above. The same change of v through the feed-forward q_d'''' gives the same d4q.
+
+    Measured over the 3 states and 4 levels: |d4q change - P K_n delta| <= 4.7e-14 of |P K_n delta| (P from
+    Pinocchio's Jacobians), the feed-forward route within 3.2e-14 of it; a gain level off by 1% of itself
+    is off by ~1e-2."""
+    robot, system = paper
+    nv = robot.nv
+    chain = ClosedChainModel(robot, system.grasp, gravity=system.gravity)
+    gains = _distinct_gains(nv)
+    fl = FeedbackLinearization(chain, short_plan, gains)
+    levels = (gains.K0, gains.K1, gains.K2, gains.K3)
+    rng = np.random.default_rng(6)
+    for k, x in _perturbed_states(short_plan, rng):
+        qd = short_plan.q[k].copy()
+        Fd = short_plan.F[k]
+        _, est, d4q, _ = fl.law(*x, qd, Fd)
+        P = _snap_projector(robot, chain, system.grasp, x[0], est.oMc)
+        for n, Kn in enumerate(levels):
+            delta = rng.standard_normal(nv) * 1e-3 * 10.0**n  # [rad, rad/s, rad/s^2, rad/s^3]
+            moved = qd.copy()
+            moved[n] += delta
+            _, est_n, d4q_n, _ = fl.law(*x, moved, Fd)
+            np.testing.assert_array_equal(est_n.qs, est.qs)  # the estimate does not see q_d
+            expected = P @ (Kn * delta)
+            err = np.abs(d4q_n - d4q - expected).max() / np.abs(expected).max()
+            ff = qd.copy()
+            ff[4] += Kn * delta
+            d4q_ff = fl.law(*x, ff, Fd)[2]
+            err_ff = np.abs(d4q_n - d4q_ff).max() / np.abs(expected).max()
+            assert err < 1e-12, f"gain K{n}: relative error {err:.2e}"  # measured <= 4.7e-14
+            # measured <= 3.2e-14
+            assert err_ff < 1e-12, f"gain K{n}: {err_ff:.2e} from the feed-forward route"

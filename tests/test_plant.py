@@ -16,7 +16,7 @@ from oracles import random_urdf
 from daejnea.closed_chain import Grasp
 from daejnea.errors import FrameNotFound, ModelError, ParameterError, UnsupportedJoint
 from daejnea.robots import load_robot
-from daejnea.sim.plant import ElasticPlant
+from daejnea.sim.plant import Dissipation, ElasticPlant
 from daejnea.sim.twins import PinocchioConstraintReference
 
 G = [0.0, 0.0, -9.8]
@@ -225,6 +225,44 @@ def test_energy_balance_with_input():
     work = np.concatenate([[0], np.cumsum(0.5 * (power[1:] + power[:-1]) * 1e-3)])  # trapezoid
     assert np.abs(E - E[0]).max() > 1e-2
     np.testing.assert_allclose(E - E[0], work, atol=1e-5 * np.abs(E - E[0]).max())
+
+
+@pytest.mark.parametrize("friction", [False, True],
+                         ids=["spring damping", "spring damping and motor friction"])
+def test_energy_falls_at_the_rate_of_the_losses(friction):
+    """No input, gravity on, from a moving state with loaded springs: the total energy (links, rotors,
+    springs, gravity) falls at the rate of the losses, dE/dt = -sum D (theta' - q')^2 (the spring damping
+    D (theta' - q') acts between link and rotor), minus theta' . (viscous theta' + coulomb tanh(theta' /
+    coulomb_velocity)) with motor friction. The loss rate at the samples is integrated by Simpson's rule.
+
+    Measured (dt = 5e-4 s, 1 s): energy drop 1.29 J (spring damping alone) and 3.12 J (with friction) of
+    13.4 J; |drop - integrated losses| / drop = 3.1e-8 and 1.4e-8 (Simpson's quadrature error: 4.4e-7
+    and 1.8e-7 at dt = 1e-3 s). D off by 1% moves it by 1e-2 and 3.9e-3."""
+    from scipy.integrate import cumulative_simpson
+
+    model = pin.buildModelFromXML(random_urdf(5, 3))  # revolute and prismatic joints
+    nv = model.nv
+    D = np.linspace(0.5, 1.5, nv)  # [N m s/rad], a different one per joint
+    diss = (Dissipation(spring_damping=D, viscous=0.05, coulomb=0.2, coulomb_velocity=0.05) if friction
+            else Dissipation(spring_damping=D))
+    plant = ElasticPlant(model, 500.0, 0.5, gravity=G, dissipation=diss)
+    rng = np.random.default_rng(5)
+    q0 = pin.neutral(model) + 0.3 * rng.standard_normal(nv)
+    dq0 = rng.standard_normal(nv)
+    theta0 = q0 + 0.05 * rng.standard_normal(nv)
+    dtheta0 = rng.standard_normal(nv)
+    dt = 5e-4
+    r = plant.simulate(q0, dq0, theta0, dtheta0, duration=1.0, dt=dt, controller=lambda *a: np.zeros(nv),
+                       diagnostics=False)
+    E = _energies(plant, r)
+    _, bv, fc = diss.vectors(nv)
+    rate = np.sum(D * (r.dtheta - r.dq) ** 2, axis=1)  # [W]
+    rate += np.sum(r.dtheta * (bv * r.dtheta + fc * np.tanh(r.dtheta / diss.coulomb_velocity)), axis=1)
+    lost = np.concatenate([[0.0], cumulative_simpson(rate, dx=dt)])
+    drop = E[0] - E
+    assert drop[-1] > 0.05 * E[0]  # the losses matter: 1.29 J / 3.12 J of 13.4 J
+    err = np.abs(drop - lost).max() / drop.max()
+    assert err < 1e-6, err  # measured 3.1e-8 / 1.4e-8
 
 
 # ----------------------------------------------------------------------------- diagnostics

@@ -5,7 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from oracles import SineTrajectory, erd_robot, fd_derivatives, lwa_wrench_to_fext, random_urdf
+from oracles import (
+    SineTrajectory,
+    erd_robot,
+    fd_derivatives,
+    level_difference_error,
+    lwa_wrench_to_fext,
+    random_urdf,
+)
 from scipy.integrate import solve_ivp
 
 from daejnea.elastic import ejnea
@@ -119,6 +126,66 @@ def test_orders_up_to_4_equal_finite_differences_in_time(name, model, frames):
         scale = np.abs(tau[k]).max()
         err = np.abs(fd[k] - tau[k]).max() / scale
         assert err <= 1e-7, f"order {k}: relative error {err:.2e}"
+
+
+#: The highest order of the recursion (daejnea.recursion._MAX_ORDER): qs has K + 3 rows at most.
+MAX_ORDER = 13
+#: Sample spacing [s] of the level-difference checks of the high orders: the central difference's
+#: truncation error h^2/6 x^(k+3) is then ~1e-6 .. 4e-5 of x^(k+1) (the trajectory's frequencies are
+#: <= 3 rad/s) and its rounding ~1e-16 |x^(k)| / h stays below 1e-12 of it, at every order up to 13.
+H_LEVELS = 1e-3
+
+
+def _check_levels(x, what, rel_max):
+    """Every level k + 1 of the samples ``x`` (T, levels, ...) is the time derivative of level k: the
+    central difference of level k matches it within 1.2 x its own truncation error (plus rounding,
+    :func:`oracles.level_difference_error`) and within ``rel_max`` of the level's size. A negative
+    control: the same check rejects level k + 1 off by 1e-3 of itself."""
+    for k in range(x.shape[1] - 1):
+        err, tol = level_difference_error(x, H_LEVELS, k)
+        rel = err / np.abs(x[:, k + 1]).max()
+        assert err <= tol and rel <= rel_max, (
+            f"{what}: order {k + 1}: error {err:.3g} (relative {rel:.2e}), tolerance {tol:.3g}")
+        wrong = x.copy()
+        wrong[:, k + 1] *= 1 + 1e-3
+        assert level_difference_error(wrong, H_LEVELS, k)[0] > 10 * tol, f"{what}: order {k + 1} insensitive"
+
+
+@pytest.mark.parametrize("name,model,frames", MODELS, ids=IDS)
+def test_orders_up_to_13_are_derivatives_of_each_other(name, model, frames):
+    """tau^(k + 1) against the central difference in time of the kernel's own tau^(k), k = 0 .. 12, along a
+    sum-of-sines trajectory with time-varying wrenches (every derivative of both exact). Orders <= 4 are
+    anchored to Pinocchio by the tests above; this carries the check up to the kernel's maximum order 13
+    (where a term of the Leibniz expansions missing from order 5 on would otherwise go unnoticed).
+
+    Measured at h = 1e-3 s: error / tolerance = 0.83 at every order of every model (the difference's own
+    truncation error, nothing else); relative errors 9e-7 .. 3.9e-5 (largest at the highest orders)."""
+    traj = SineTrajectory(model.nv, seed=7)
+    wr = {f: Wrench(i) for i, f in enumerate(frames)}
+    ts = 0.37 + H_LEVELS * np.arange(41)
+    qs = np.array([traj(t, MAX_ORDER + 3) for t in ts])
+    W = {f: np.array([w(t, MAX_ORDER + 1) for t in ts]) for f, w in wr.items()}
+    tau = rnea_derivatives_batch(model, qs, W)  # (T, 14, nv): tau .. tau^(13)
+    assert tau.shape == (ts.size, MAX_ORDER + 1, model.nv)
+    with pytest.raises(ShapeError, match=f"derivative order {MAX_ORDER + 1} exceeds the supported maximum"):
+        rnea_derivatives(model, np.vstack([qs[0], qs[0, :1]]))  # 13 is the kernel's highest order
+    _check_levels(tau, "tau", rel_max=4e-4)
+
+
+@pytest.mark.parametrize("name,model,frames", MODELS, ids=IDS)
+def test_frame_motion_and_jacobian_transpose_orders_up_to_13(name, model, frames):
+    """The two halves of the recursion alone, to order 13, by the same level-difference check: a frame's
+    velocity V .. V^(13) and (J^T W) .. (J^T W)^(13). Measured at h = 1e-3 s: error / tolerance 0.83
+    everywhere; relative errors up to 3.4e-5 (frame motion) and 4.4e-5 (J^T W)."""
+    traj = SineTrajectory(model.nv, seed=7)
+    W = Wrench(4)
+    ts = 0.37 + H_LEVELS * np.arange(41)
+    V = np.array([frame_motion(model, traj(t, MAX_ORDER + 2), frames[0]) for t in ts])
+    JtW = np.array([jacobian_transpose_derivatives(model, traj(t, MAX_ORDER + 1), frames[0],
+                                                   W(t, MAX_ORDER + 1)) for t in ts])
+    assert V.shape == (ts.size, MAX_ORDER + 1, 6) and JtW.shape == (ts.size, MAX_ORDER + 1, model.nv)
+    _check_levels(V, "frame motion", rel_max=4e-4)
+    _check_levels(JtW, "J^T W", rel_max=4e-4)
 
 
 @pytest.mark.parametrize("name,model,frames", MODELS, ids=IDS)

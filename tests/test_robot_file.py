@@ -106,6 +106,21 @@ def test_an_unreachable_initial_object_names_the_hand_and_the_miss(write_robot):
         load_robot(write_robot(_robot_text(q0=far)), visuals=False)
 
 
+_ELASTIC_DEFAULT = "[elastic.default]\nstiffness = 1000.0\nmotor_inertia = 0.05\n"
+#: Bad elastic values, per joint or by default, and their message: the same whichever check rejects them,
+#: the file's own or ElasticJoints' (test_bad_elastic_values_name_their_table_whatever_check_rejects_them).
+_BAD_ELASTIC = [
+    ({"elastic": _ELASTIC_DEFAULT + "[elastic.joints.left_j7]\nstiffness = -300.0\n"},
+     r"\[elastic.joints.left_j7\] stiffness = -300.0: must be > 0 \[N m/rad\]"),
+    ({"elastic": _ELASTIC_DEFAULT + "[elastic.joints.right_j2]\nstiffness = 800.0\nmotor_inertia = 0.0\n"},
+     r"\[elastic.joints.right_j2\] motor_inertia = 0.0: must be > 0 \[kg m\^2\]"),
+    ({"elastic": _ELASTIC_DEFAULT + "[elastic.joints.left_j3]\nstiffness = inf\n"},
+     r"\[elastic.joints.left_j3\] stiffness = inf: expected a finite number \[N m/rad\]"),
+    ({"elastic": "[elastic.default]\nstiffness = 1000.0\nmotor_inertia = nan\n"},
+     r"\[elastic.default\] motor_inertia = nan: expected a finite number \[kg m\^2\]"),
+]
+
+
 @pytest.mark.parametrize(("replace", "message"), [
     ({"top": 'urdf = "arm.urdf"\nee_frames = ["left_tool", "right_tool"]\nstifness = 3\n'},
      r"unknown key 'stifness' at the top level; valid keys: name, description, urdf, package_dirs, ee_frames"),
@@ -118,6 +133,7 @@ def test_an_unreachable_initial_object_names_the_hand_and_the_miss(write_robot):
      r"\[elastic.default\] stiffness = -5.0: must be > 0 \[N m/rad\]"),
     ({"elastic": "[elastic.default]\nstiffness = 5.0\nmotor_inertia = 0.0\n"},
      r"\[elastic.default\] motor_inertia = 0.0: must be > 0 \[kg m\^2\]"),
+    *_BAD_ELASTIC,
     ({"elastic": "[elastic.default]\nstiffness = 5.0\nmotor_inertia = 1.0\n[elastic.joints.head_pan]\nstiffness = 1.0\n"},
      r"\[elastic.joints\] head_pan = .*'head_pan' is not an arm joint; valid joints: left_j1"),
     ({"payload": "[payload]\nmass = 0.0\ninertia = { ixx = 0.01, ixy = 0.0, ixz = 0.0, iyy = 0.01, iyz = 0.0, "
@@ -161,6 +177,26 @@ def test_bad_robot_files_are_one_clear_error(write_robot, replace, message):
         load_robot(path, visuals=False)
     assert str(info.value).startswith(f"robot file {str(path)!r}: ")
     assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize(("replace", "message"), _BAD_ELASTIC)
+def test_bad_elastic_values_name_their_table_whatever_check_rejects_them(write_robot, monkeypatch, replace,
+                                                                        message):
+    """With the file's own number checks removed (Table.number takes any number), the value still fails,
+    in ElasticJoints, and the error still names the file, the table, the key and the value."""
+    from daejnea.config_file import Table
+
+    checked = Table.number
+
+    def unchecked(self, key, **kw):
+        return float(self.data[key]) if key in self.data else checked(self, key, **kw)
+
+    monkeypatch.setattr(Table, "number", unchecked)
+    path = write_robot(_robot_text(**replace))
+    with pytest.raises(RobotFileError, match=message) as info:
+        load_robot(path, visuals=False)
+    assert str(info.value).startswith(f"robot file {str(path)!r}: ")
+    assert "ElasticJoints" not in str(info.value)
 
 
 def test_the_command_line_error_is_one_line(write_robot, capsys):

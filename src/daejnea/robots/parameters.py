@@ -30,15 +30,25 @@ def readonly(a) -> np.ndarray:
     return a
 
 
+def _parameter_error(message: str, field_name: str, index: int | None, value: float) -> ParameterError:
+    """A :class:`ParameterError` that also carries the offending entry: ``field`` (the field's name),
+    ``index`` (its index, None for a scalar) and ``value``, for a caller to name where it came from."""
+    exc = ParameterError(message)
+    exc.field, exc.index, exc.value = field_name, index, value
+    return exc
+
+
 def _positive_parameter(owner: str, field_name: str, value, unit: str):
-    """``value`` as a float (scalar) or read-only (n,) array, every entry finite and > 0."""
+    """``value`` as a float (scalar) or read-only (n,) array, every entry finite and > 0 (else a
+    :class:`ParameterError` with the entry's ``field``, ``index`` and ``value``)."""
     if np.ndim(value) == 0:
         try:
             x = float(value)
         except (TypeError, ValueError):
             raise ShapeError(f"{owner}.{field_name}: expected a number or an array, got {value!r}") from None
         if not (math.isfinite(x) and x > 0):
-            raise ParameterError(f"{owner}.{field_name} = {x} {unit}: must be finite and > 0")
+            raise _parameter_error(f"{owner}.{field_name} = {x} {unit}: must be finite and > 0", field_name,
+                                   None, x)
         return x
     if np.ndim(value) != 1:
         raise ShapeError(f"{owner}.{field_name}: expected a scalar or a 1-D array, got shape {np.shape(value)}")
@@ -49,7 +59,8 @@ def _positive_parameter(owner: str, field_name: str, value, unit: str):
     bad = np.flatnonzero(~(np.isfinite(arr) & (arr > 0)))
     if bad.size:
         i = int(bad[0])
-        raise ParameterError(f"{owner}.{field_name}[{i}] = {arr[i]} {unit}: must be finite and > 0")
+        raise _parameter_error(f"{owner}.{field_name}[{i}] = {arr[i]} {unit}: must be finite and > 0",
+                               field_name, i, float(arr[i]))
     return readonly(arr)
 
 

@@ -145,6 +145,7 @@ def _elastic(top: Table, arm_names: list[str]) -> ElasticJoints:
                         "[N m/rad] and motor_inertia [kg m^2]")
     default = el.table("default", _ELASTIC_KEYS)
     d = {}
+    tables = {}  # joint -> its [elastic.joints.NAME] table
     if default is not None:
         d["stiffness"] = default.number("stiffness", unit="N m/rad", positive=True)
         d["motor_inertia"] = default.number("motor_inertia", unit="kg m^2", positive=True)
@@ -154,20 +155,31 @@ def _elastic(top: Table, arm_names: list[str]) -> ElasticJoints:
         for name in joints.keys():
             if name not in arm_names:
                 raise joints.fail(name, f"{name!r} is not an arm joint; valid joints: {', '.join(arm_names)}")
-            t = joints.table(name, _ELASTIC_KEYS)
+            t = tables[name] = joints.table(name, _ELASTIC_KEYS)
             per[name] = {"stiffness": t.number("stiffness", unit="N m/rad", positive=True),
                          "motor_inertia": t.number("motor_inertia", unit="kg m^2", positive=True)}
     K, B = [], []
+    source = {"stiffness": [], "motor_inertia": []}  # per arm joint, the table its value comes from
     for name in arm_names:
         for key, out, unit in (("stiffness", K, "N m/rad"), ("motor_inertia", B, "kg m^2")):
             v = per.get(name, {}).get(key)
+            source[key].append(default if v is None else tables[name])
             v = d.get(key) if v is None else v
             if v is None:
                 raise RobotFileError(top.path, f"[elastic.joints.{name}] {key}",
                                      f"missing for arm joint {name!r} [{unit}], and [elastic.default] gives no "
                                      f"{key}; give it for this joint or in [elastic.default]")
             out.append(v)
-    return ElasticJoints(np.array(K), np.array(B))
+    try:
+        return ElasticJoints(np.array(K), np.array(B))
+    except DaejneaError as exc:  # the checks above come first; whichever rejects a value, name its table
+        key, i = getattr(exc, "field", None), getattr(exc, "index", None)
+        if key not in source or i is None:
+            raise RobotFileError(top.path, "[elastic]", str(exc)) from None
+        unit = "N m/rad" if key == "stiffness" else "kg m^2"
+        value = float(exc.value)
+        raise source[key][i].fail(key, f"must be > 0 [{unit}]" if np.isfinite(value) else
+                                  f"expected a finite number [{unit}]") from None
 
 
 def _payload(top: Table) -> Payload:
