@@ -282,7 +282,8 @@ def test_simulate_writes_its_files(sim_dir, sim_results):
     names = {p.name for p in sim_dir.iterdir()}
     assert {"results.json", "replay.html", "runs.npz"} <= names
     pngs = sorted(sim_dir.glob("*.png"))
-    assert len(pngs) == 3
+    assert [p.name for p in pngs] == ["simulate_object_z.png", "simulate_pose_error.png", "simulate_position_error.png",
+                                      "simulate_velocity_error.png"]
     for p in pngs:
         _check_png(p)
     _check_self_contained_html(sim_dir / "replay.html")
@@ -447,7 +448,7 @@ def test_play_streams_the_runs_and_stops_the_server(sim_dir, monkeypatch, capsys
 
     monkeypatch.setattr(viz, "play_live", spy)
     before = _child_pids() if sys.platform.startswith("linux") else None
-    assert main(["play", str(sim_dir / "runs.npz"), "--no-realtime"]) == 0
+    assert main(["play", str(sim_dir / "runs.npz"), "--no-realtime", "--no-wait"]) == 0
     assert "http://127.0.0.1:" in capsys.readouterr().out
     (args, kwargs, vis) = calls[0]
     assert len(calls) == 1

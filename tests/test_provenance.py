@@ -59,7 +59,7 @@ def test_runs_and_results_record_the_robot_file_and_the_urdf(run_file, own_robot
 
 def test_play_rebuilds_the_robot_that_made_the_run(run_file, monkeypatch, capsys):
     calls = _stub_player(monkeypatch)
-    assert main(["play", str(run_file), "--no-realtime"]) == 0
+    assert main(["play", str(run_file), "--no-realtime", "--no-wait"]) == 0
     (model, visuals, runs, kwargs), = calls
     assert model.nv == 14 and visuals.ngeoms > 14
     assert [r.name for r in runs] == ["fl"]
@@ -75,12 +75,12 @@ def test_play_says_when_the_urdf_changed(run_file, own_robot, monkeypatch, capsy
     assert line.startswith(f"daejnea: error: run file {str(run_file)!r}: the URDF {urdf} changed since it was "
                            f"made (sha256 ")
     assert "--allow-changed-urdf" in line and not calls
-    assert main(["play", str(run_file), "--no-realtime", "--allow-changed-urdf"]) == 0
+    assert main(["play", str(run_file), "--no-realtime", "--no-wait", "--allow-changed-urdf"]) == 0
     assert "daejnea: warning: run file" in capsys.readouterr().err and len(calls) == 1
     urdf.unlink()
     assert main(["play", str(run_file), "--no-realtime"]) == 2
     assert "no longer exists" in capsys.readouterr().err
-    assert main(["play", str(run_file), "--no-realtime", "--robot", "paper"]) == 0  # replay on a given robot
+    assert main(["play", str(run_file), "--no-realtime", "--no-wait", "--robot", "paper"]) == 0  # replay on a given robot
 
 
 def test_a_plan_loaded_after_its_urdf_changed_says_so(own_robot, tmp_path):

@@ -164,7 +164,9 @@ def test_paper_dual_arm(paper_arm):
     for j in range(1, arm.model.njoints):
         e = np.linalg.eigvalsh(arm.model.inertias[j].inertia)
         assert e[0] > 0 and e[2] <= e[0] + e[1]
-    assert arm.visual_model is not None and arm.visual_model.ngeoms > 14
+    assert arm.visual_model is None  # meshes are read when a viewer asks for them
+    model, visuals = arm.viewer_models()
+    assert model.nv == arm.nv and visuals.ngeoms > 14
     summaries = arm.joint_summaries()
     assert [s.name for s in summaries] == list(arm.arm_joints[0] + arm.arm_joints[1])
     assert all(s.kind == "revolute" and np.array_equal(s.axis, [0, 0, 1]) for s in summaries)
@@ -222,9 +224,12 @@ def test_malformed_urdf(write_urdf, text, message):
 
 
 def test_unknown_frame():
-    with pytest.raises(FrameNotFound, match=r"frame 'a_hand' not found; available frames: a_ee, a_e") as info:
+    with pytest.raises(FrameNotFound, match=r"frame 'a_hand' not found; available frames: a_ee, a_link1, ") as info:
         from_urdf(PAPER_URDF, ("a_hand", "b_ee"))
     assert "b_ee" in info.value.available
+    # the bodies and tools first, the joints' frames last
+    names = info.value.available
+    assert names.index("base") < names.index("a_ee_joint") and names[-1] == "universe"
 
 
 def test_same_frame_for_both_arms():
@@ -355,8 +360,9 @@ def test_baxter_hands_face_each_other_at_q0(baxter_arm):
 
 
 def test_baxter_visual_meshes_resolve():
-    arm = load_robot("baxter")
+    arm = load_robot("baxter", visuals=True)
     assert arm.visual_model is not None and arm.visual_model.ngeoms > 20
+    assert load_robot("baxter").viewer_models()[1].ngeoms == arm.visual_model.ngeoms
 
 
 def test_baxter_without_example_robot_data(monkeypatch):

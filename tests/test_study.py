@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -28,8 +29,9 @@ def test_plan_a_scenario(paper_arm, tmp_path):
     plan = planned.plan
     summary = plan_summary(plan, planned.system.grasp)
     assert summary["samples"] == 21
-    assert summary["peak_squeeze_force"] == pytest.approx(5.0, abs=1e-9)
-    assert summary["peak_internal_force"] == pytest.approx(5.0 * np.sqrt(2.0), abs=1e-9)
+    # one definition of the internal force: the squeeze along the hands' line, as the runs' metric
+    assert summary["peak_internal_force"] == pytest.approx(5.0, abs=1e-9)
+    assert "peak_squeeze_force" not in summary
     assert summary["worst_closure_residual"] < 1e-10
     assert planned.violations == []
     np.testing.assert_allclose(list(summary["peak_motor_torque"].values()), np.abs(plan.tau).max(axis=0))
@@ -140,9 +142,15 @@ def test_an_unreachable_waypoint_is_named_with_the_time(paper_arm):
     from daejnea.errors import DaejneaError
 
     with pytest.raises(DaejneaError, match=r"^waypoint 2 \(t = 1 s, xyz \[0.0, 0.0, 0.8\] m, rpy \[0.0, 0.0, 0.0\] "
-                                           r"rad\) is out of the robot's reach: on the way to it, t = 0\.\d+ s: ") as info:
+                                           r"rad\) is out of the robot's reach; there, hand '[ab]_ee' misses its grasp "
+                                           r"by (0\.\d+) m towards \[(.*)\] \(base axes\) and .* rad at best; on the "
+                                           r"way to it, t = 0\.\d+ s: hand '[ab]_ee' cannot reach") as info:
         plan_scenario(Scenario(paper_arm, Task(duration=1.0, motion=far)))
     assert info.value.waypoint == 1 and 0.3 < info.value.time < 1.0
+    # 0.8 m up: the arms (0.79 m to the hands' line at q0, arm reach about 1 m) miss it upwards
+    found = re.search(r"misses its grasp by (0\.\d+) m towards \[(.*?)\]", str(info.value))
+    miss, direction = float(found.group(1)), np.array([float(x) for x in found.group(2).split(",")])
+    assert 0.1 < miss < 0.8 and direction[2] > 0.9, (miss, direction)
 
 
 def test_joint_limits_check_reports_the_worst_sample_per_joint_and_kind():

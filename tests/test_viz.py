@@ -280,6 +280,42 @@ def test_replay_html_is_self_contained(arm, tmp_path):
     assert len(bundle) < size < len(bundle) + 2_000_000, size
 
 
+def test_replay_html_has_a_legend_of_the_runs(arm, tmp_path):
+    _, model, visual = arm
+    runs = _runs(model)
+    html = viz.replay_html(tmp_path / "r.html", model, visual, runs, desired_object_pose=runs[0].object_pose,
+                           payload_size=PAYLOAD).read_text(encoding="utf-8")
+    legend = re.search(r'<div id="daejnea-legend">(.*?)</div>\n', html).group(1)
+    labels = re.findall(r"</span>([^<]+)</div>", legend)
+    assert labels == ["a: robot in its own colours, solid object", "b: translucent robot and object",
+                      "desired object: translucent box"]
+    bare = viz.replay_html(tmp_path / "s.html", model, visual, runs, legend=False).read_text(encoding="utf-8")
+    assert '<div id="daejnea-legend"></div>' in bare
+
+
+def test_a_run_that_stopped_early_is_drawn_up_to_its_end(arm):
+    """A diverged run is shorter than the plan: the desired poses carry their own times, the run stays
+    at its last sample after it stopped."""
+    _, model, visual = arm
+    a, _ = _runs(model, n=12)
+    full = viz.Run("full", a.t, a.q, a.object_pose)
+    short = viz.Run("short", a.t[:5], a.q[:5], a.object_pose[:5])
+    vis = viz.offline_visualizer()
+    layout = viz.build_scene(vis, model, visual, payload_size=PAYLOAD, run_names=["short", "full"])
+    with pytest.raises(ShapeError, match="first run's t"):  # without their times: they must be on runs[0].t
+        viz.replay_animation(vis, layout, model, visual, [short, full], desired_object_pose=full.object_pose)
+    _, frames = viz.replay_animation(vis, layout, model, visual, [short, full], desired_object_pose=full.object_pose,
+                                     desired_t=full.t, fps=30)
+    times = viz.frame_times([short, full], 30)
+    assert len(frames) == times.size and times[-1] == pytest.approx(full.t[-1], abs=1 / 30)
+    obj_short, obj_full = layout.object_path("short"), layout.object_path("full")
+    for k, tk in enumerate(times):
+        i = int(np.argmin(np.abs(full.t - tk)))
+        np.testing.assert_allclose(frames[k][viz.SceneLayout.desired_path], full.object_pose[i], atol=1e-12)
+        np.testing.assert_allclose(frames[k][obj_full], full.object_pose[i], atol=1e-12)
+        np.testing.assert_allclose(frames[k][obj_short], short.object_pose[min(i, 4)], atol=1e-12)
+
+
 def test_offline_page_carries_the_commands_a_meshcat_server_would(arm):
     vis, _, _, _ = _build_offline(arm)
     blobs = vis.window.commands()
@@ -360,7 +396,7 @@ def test_replay_renders_the_robot_in_headless_chromium(arm, tmp_path):
     # [m] world; both pages get the same view so that only the robot differs
     camera, target = [1.0, 0.5, 0.75], [0.0, 0.0, 0.3]
     replay = viz.replay_html(tmp_path / "replay.html", model, visual, runs, fps=20,
-                             camera_position=camera, camera_target=target)
+                             camera_position=camera, camera_target=target, legend=False)
     empty = meshcat.Visualizer()
     try:
         viz.aim_camera(empty, target, camera)

@@ -301,8 +301,7 @@ def _run_plan(args: argparse.Namespace) -> int:
           f"(dt {task.dt:g} s), squeeze {task.squeeze:g} N -> {path}")
     print(f"  peak motor torque {peak[worst]:.3f} N m (joint {worst}); per joint: "
           + ", ".join(f"{v:.2f}" for v in peak.values()))
-    print(f"  peak squeeze force {summary['peak_squeeze_force']:.3f} N, peak internal force "
-          f"{summary['peak_internal_force']:.3f} N, worst closure residual "
+    print(f"  peak internal force (squeeze) {summary['peak_internal_force']:.3f} N, worst closure residual "
           f"{summary['worst_closure_residual']:.2e} m/rad, wall time {planned.wall_time:.2f} s")
     crossed = _report_limits(planned.violations, "plan")
     return 1 if crossed and args.strict else 0
@@ -374,39 +373,49 @@ def _run_simulate(args: argparse.Namespace) -> int:
 
 def _configure_play(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("file", help="runs.npz written by `daejnea simulate`")
-    _add_robot(parser, default=None)
+    parser.add_argument("--robot", default=None, metavar="paper|baxter|FILE.toml",
+                        help="show the runs on this robot (its joints must be the run's) instead of the robot "
+                             "recorded in the run file (the default)")
     parser.add_argument("--allow-changed-urdf", action="store_true",
                         help="replay even if the URDF changed since the run was made")
     parser.add_argument("--no-realtime", action="store_true", help="stream as fast as possible")
     parser.add_argument("--open", action="store_true", help="open the viewer in a web browser")
-    parser.add_argument("--wait", action="store_true", help="keep the server running until Enter is pressed")
+    parser.add_argument("--no-wait", action="store_true",
+                        help="stop the viewer once the runs have streamed (default: serve until Ctrl-C, so that "
+                             "the viewer's Animations panel can replay them)")
 
 
 def _run_play(args: argparse.Namespace) -> int:
     from daejnea.provenance import replay_model
     from daejnea.study.experiment import load_runs
-    from daejnea.viz import close_visualizer, play_live, start_visualizer
+    from daejnea.viz import close_visualizer, play_live, scene_legend, start_visualizer
 
     saved = load_runs(args.file, allow_changed_urdf=args.allow_changed_urdf or args.robot is not None)
     if args.robot is not None:
         from daejnea.robots import load_robot
 
-        robot = load_robot(args.robot, visuals=True)
+        robot = load_robot(args.robot)
         if list(robot.joint_names) != list(saved.provenance["robot"]["joint_names"]):
             raise DaejneaError(f"--robot {args.robot}: its joints {list(robot.joint_names)} are not those of the "
                                f"run {saved.provenance['robot']['joint_names']}")
-        model, visuals = robot.model, robot.visual_model
+        model, visuals = robot.viewer_models()
     else:
         model, visuals = replay_model(saved.provenance["robot"])
+    import time
+
     vis = start_visualizer()
     print(f"daejnea: meshcat viewer at {vis.url()}", flush=True)
-    play_live(model, visuals, saved.runs, desired_object_pose=saved.desired_object_pose,
-              payload_size=saved.payload_size, payload_com=saved.payload_com,
-              realtime=not args.no_realtime, open_browser=args.open, vis=vis)
+    for label, _ in scene_legend([r.name for r in saved.runs]):
+        print(f"  {label}", flush=True)
     try:
-        if args.wait:
-            input("press Enter to stop the viewer ")
-    except EOFError:  # no terminal to wait on
+        play_live(model, visuals, saved.runs, desired_object_pose=saved.desired_object_pose,
+                  desired_t=saved.desired_t, payload_size=saved.payload_size, payload_com=saved.payload_com,
+                  realtime=not args.no_realtime, open_browser=args.open, vis=vis)
+        if not args.no_wait:
+            print(f"streamed; serving at {vis.url()} until Ctrl-C (replay from the Animations panel)", flush=True)
+            while True:
+                time.sleep(3600)
+    except KeyboardInterrupt:
         pass
     finally:
         close_visualizer(vis)
@@ -603,6 +612,9 @@ def main(argv: list[str] | None = None) -> int:
         message = " ".join(str(exc).split())  # one line, whatever the message holds
         print(f"daejnea: error: {message}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the output's reader stopped (`daejnea info | head`): not an error
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - Python flushes stdout again at exit
+        return 0
     except OSError as exc:  # a path that cannot be written or read
         where = f"{exc.filename!r}: " if exc.filename else ""
         print(f"daejnea: error: {where}{exc.strerror or exc}", file=sys.stderr)

@@ -400,11 +400,17 @@ class ClosedChainIK:
     def _raise_unreachable(self, q, err, worst, t):
         k = int(np.argmax([max(np.linalg.norm(e[:3]), np.linalg.norm(e[3:])) for e in err]))
         sig = self._sigmas(q)
+        # err[k] = log6(oMk^-1 oMk_des): its linear part, in the hand's axes, points from the hand to
+        # where the grasp wants it; rotated into the base axes
+        pin.framesForwardKinematics(self.model, self.data, q)
+        gap = self.data.oMf[self.frame_ids[k]].rotation @ err[k][:3]
+        dist, angle = float(np.linalg.norm(gap)), float(np.linalg.norm(err[k][3:]))
+        toward = "" if dist == 0 else " towards [" + ", ".join(f"{x:.2f}" for x in gap / dist) + "] (base axes)"
         exc = UnreachableTrajectory(
-            f"t = {t:.6g} s: closure Newton did not converge for hand {self.frames[k]!r}: residual "
-            f"{worst:.3g} after {self.max_newton} iterations (tolerance {self.closure_tol:g} m/rad); "
-            f"smallest Jacobian singular values {sig[0]:.3g} (a), {sig[1]:.3g} (b); the object pose "
-            f"may be out of reach")
+            f"t = {t:.6g} s: hand {self.frames[k]!r} cannot reach its grasp on the object: it stays {dist:.3g} m "
+            f"short of it{toward} and {angle:.3g} rad off in orientation after {self.max_newton} iterations of "
+            f"the inverse kinematics (tolerance {self.closure_tol:g} m/rad; smallest Jacobian singular values "
+            f"{sig[0]:.3g} (a), {sig[1]:.3g} (b)): the object pose is out of reach")
         exc.time, exc.arm, exc.sigma_min, exc.residual = t, self.frames[k], float(sig[k]), worst
         raise exc
 

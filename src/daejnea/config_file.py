@@ -147,6 +147,10 @@ class Table:
             isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)
         if not ok:
             raise self.fail(key, f"expected a list of {count}{unit_s}")
+        if unit == "rad" and any(abs(x) > 2 * math.pi for x in v):
+            big = max(v, key=abs)
+            raise self.fail(key, f"angles are in radians: {big:g} is beyond 2 pi (if it is {big:g} degrees, write "
+                                 f"{math.radians(big):.6g})")
         return np.array(v, float)
 
     def strings(self, key: str, n: int | None = None, *, required: bool = False, default=None,

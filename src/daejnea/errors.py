@@ -31,12 +31,18 @@ class URDFError(ModelError):
 class FrameNotFound(ModelError):
     """A frame name is not in the model."""
 
-    def __init__(self, name: str, available: Iterable[str]):
+    def __init__(self, name: str, available: Iterable[str], joint_frames: Iterable[str] = ()):
+        import difflib
+
         self.name = name
-        self.available = sorted(available)
+        joints = set(joint_frames)
+        # body and operational frames (the ones a hand can be) first, then the joints'
+        self.available = sorted(available, key=lambda f: (f in joints, f))
+        close = difflib.get_close_matches(str(name), self.available, n=3, cutoff=0.5)
+        hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
         shown = ", ".join(self.available[:40])
-        more = "" if len(self.available) <= 40 else f", ... ({len(self.available)} in all)"
-        super().__init__(f"frame {name!r} not found; available frames: {shown}{more}")
+        more = "" if len(self.available) <= 40 else f", ... ({len(self.available)} in all, joints' frames last)"
+        super().__init__(f"frame {name!r} not found; available frames: {shown}{more}{hint}")
 
 
 class JointNotFound(ModelError):
@@ -171,5 +177,11 @@ def check_positive(name: str, value, unit: str) -> float:
 def frame_id(model, name: str) -> int:
     """The id of frame ``name`` in the Pinocchio ``model``, else raise :class:`FrameNotFound` listing them."""
     if not isinstance(name, str) or not model.existFrame(name):
-        raise FrameNotFound(str(name), [f.name for f in model.frames])
+        raise FrameNotFound(str(name), [f.name for f in model.frames], _joint_frames(model))
     return model.getFrameId(name)
+
+
+def _joint_frames(model) -> list[str]:
+    import pinocchio as pin
+
+    return [f.name for f in model.frames if f.type in (pin.FrameType.JOINT, pin.FrameType.FIXED_JOINT)]

@@ -10,6 +10,8 @@ the caller's process. Every function returns the list of PNG paths it wrote.
   several controllers against the desired one, and each controller's tracking
   errors in its own subplot (errors of controllers can differ by orders of
   magnitude; ``log_errors=True`` plots ``|e|`` on a log axis instead).
+- :func:`plot_pose_errors`: for any motion, each controller's object position error per base axis
+  with its 3-D norm, and its orientation error (rotation vector per base axis and angle).
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import numpy as np
 
 from daejnea.errors import ParameterError, ShapeError, check_array
 
-__all__ = ["BackgroundPlots", "plot_joint_comparison", "plot_object_tracking", "DPI"]
+__all__ = ["BackgroundPlots", "plot_joint_comparison", "plot_object_tracking", "plot_pose_errors", "DPI"]
 
 DPI = 120
 _STYLES = ("-", "--", ":", "-.")
@@ -259,7 +261,7 @@ def plot_object_tracking(
             _plot_error(ax, t[:n], e, log=log_errors, color=colour[s], linewidth=1.1, label=s)
             peak = float(np.max(np.abs(e)))
             ax.set_title(f"({letters[k % 26]}) {kind} tracking error along {axis_label}, {s}"
-                         f" (max |e| = {peak:.3g} {err_unit})", fontsize=9)
+                         f" (max |e_{axis_label}| = {peak:.3g} {err_unit})", fontsize=9)
             sym = f"|e_{axis_label}|" if log_errors else f"e_{axis_label}"
             ax.set_ylabel(f"{sym} [{err_unit}]")
             ax.grid(True, alpha=0.3, which="both")
@@ -269,6 +271,50 @@ def plot_object_tracking(
         axes[-1].set_xlabel("time [s]")
         written.append(_save(fig, _prefix_path(path_prefix, f"{kind}_error")))
     return written
+
+
+def plot_pose_errors(path_prefix, desired_pose, runs: Mapping[str, np.ndarray], t) -> list[Path]:
+    """The object's pose errors of several controllers, for any motion: ``<prefix>_pose_error.png``.
+
+    t: (T,) time [s]; desired_pose: (T, 4, 4) desired object poses (base frame); runs: controller
+    name -> (n, 4, 4) its object poses on ``t[:n]`` (a diverged run stops early). Per controller two
+    panels: the position error ``p - p_d`` along the base x, y, z [m] with its 3-D norm ``|e|`` (the
+    metric ``object_position_error_max_m`` of the results is its maximum), and the orientation error,
+    the rotation vector of ``R R_d^T`` in base axes [rad] with its angle.
+    """
+    from scipy.spatial.transform import Rotation
+
+    t = _check_time(t)
+    desired = check_array("desired_pose", desired_pose, (t.size, 4, 4))
+    if not runs:
+        raise ParameterError("plot_pose_errors: runs is empty; give controller name -> (n, 4, 4) poses")
+    poses = {}
+    for name, pose in runs.items():
+        pose = check_array(f"run {name!r}: object poses", pose, (None, 4, 4))
+        if not 0 < pose.shape[0] <= t.size:
+            raise ShapeError(f"run {name!r}: {pose.shape[0]} poses, expected 1 .. {t.size} (the length of t)")
+        poses[str(name)] = pose
+    fig, axes = _figure(2 * len(poses), figsize=(8.0, 4.6 * len(poses) + 0.6), sharex=True)
+    letters = "abcdefghijklmnopqrstuvwxyz"
+    for k, (name, pose) in enumerate(poses.items()):
+        n = pose.shape[0]
+        ep = pose[:, :3, 3] - desired[:n, :3, 3]
+        rotvec = Rotation.from_matrix(np.einsum("tij,tkj->tik", pose[:, :3, :3], desired[:n, :3, :3])).as_rotvec()
+        for row, (e, unit, what) in enumerate(((ep, "m", "position error p - p_d"),
+                                               (rotvec, "rad", "orientation error log(R R_d^T)"))):
+            ax = axes[2 * k + row]
+            norm = np.linalg.norm(e, axis=1)
+            for c, axis in enumerate("xyz"):
+                ax.plot(t[:n], e[:, c], color=_RUN_COLOURS[c + 1], linewidth=1.0, label=axis)
+            ax.plot(t[:n], norm, "k", linewidth=1.2, label="|e|" if row == 0 else "angle")
+            ax.set_title(f"({letters[(2 * k + row) % 26]}) {name}: {what}, base axes; max "
+                         f"{'|e|' if row == 0 else 'angle'} = {norm.max():.3g} {unit}", fontsize=9)
+            ax.set_ylabel(f"[{unit}]")
+            ax.grid(True, alpha=0.3)
+            ax.legend(fontsize=7, loc="upper right", ncols=4)
+            ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 3))
+    axes[-1].set_xlabel("time [s]")
+    return [_save(fig, _prefix_path(path_prefix, "pose_error"))]
 
 
 def _serve(conn) -> None:

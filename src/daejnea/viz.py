@@ -65,6 +65,7 @@ __all__ = [
     "offline_visualizer",
     "start_visualizer",
     "build_scene",
+    "scene_legend",
     "show_state",
     "scene_placements",
     "frame_times",
@@ -253,11 +254,16 @@ class OfflineWindow:
                 animations.append(node.animation)
         return blobs + animations  # animations last: their target nodes then exist
 
-    def get_scene(self, title: str = "daejnea replay") -> str:
-        """The scene as one HTML page that embeds meshcat's viewer bundle."""
+    def get_scene(self, title: str = "daejnea replay", legend: Sequence[tuple[str, tuple]] = ()) -> str:
+        """The scene as one HTML page that embeds meshcat's viewer bundle; ``legend`` (label, rgb)
+        pairs are drawn as a key in the page's corner (see :func:`scene_legend`)."""
+        import html
+
         bundle = _viewer_bundle()
         data = ",\n".join(f'"{base64.b64encode(b).decode("ascii")}"' for b in self.commands())
-        return _PAGE.format(title=title, bundle=bundle, commands=data)
+        key = "".join(f'<div><span style="background: rgb({", ".join(str(round(255 * c)) for c in rgb)})">'
+                      f'</span>{html.escape(label)}</div>' for label, rgb in legend)
+        return _PAGE.format(title=html.escape(title), bundle=bundle, commands=data, legend=key)
 
     def close(self):
         """Nothing to release (no server, no socket)."""
@@ -274,10 +280,15 @@ _PAGE = """<!DOCTYPE html>
 <style>
 body {{ margin: 0; }}
 #meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
+#daejnea-legend {{ position: absolute; left: 8px; bottom: 8px; padding: 4px 8px; font: 13px sans-serif;
+  background: rgba(255, 255, 255, 0.8); border-radius: 4px; pointer-events: none; }}
+#daejnea-legend span {{ display: inline-block; width: 12px; height: 12px; margin-right: 6px;
+  vertical-align: middle; }}
 </style>
 </head>
 <body>
 <div id="meshcat-pane"></div>
+<div id="daejnea-legend">{legend}</div>
 <script>
 {bundle}
 </script>
@@ -307,6 +318,21 @@ def _viewer_bundle() -> str:
     if "</script" in text.lower():  # pragma: no cover - would end the inline script early
         raise ModelError(f"{path} contains '</script>' and cannot be inlined")
     return text
+
+
+def scene_legend(run_names: Sequence[str], show_desired: bool = True) -> list[tuple[str, tuple]]:
+    """What each run's colours are in a scene of :func:`build_scene`: (label, rgb) per run and for the
+    desired object. The first run is in the URDF's colours with an opaque object; the others in
+    translucent tints."""
+    out = []
+    for k, name in enumerate(run_names):
+        if k == 0:
+            out.append((f"{name}: robot in its own colours, solid object", _OBJECT_RGB))
+        else:
+            out.append((f"{name}: translucent robot and object", _RUN_TINTS[(k - 1) % len(_RUN_TINTS)]))
+    if show_desired:
+        out.append(("desired object: translucent box", _DESIRED_RGB))
+    return out
 
 
 def start_visualizer():
@@ -571,7 +597,7 @@ def _nearest(t, times):
     return np.where(np.abs(times - left) <= np.abs(right - times), i - 1, i)
 
 
-def _check_runs(model, runs, desired_object_pose):
+def _check_runs(model, runs, desired_object_pose, desired_t=None):
     runs = list(runs)
     if not runs:
         raise ParameterError("no runs given; pass at least one daejnea.viz.Run")
@@ -587,21 +613,25 @@ def _check_runs(model, runs, desired_object_pose):
     if desired_object_pose is not None:
         arr = np.asarray(desired_object_pose, dtype=float)
         if arr.shape == (4, 4):
-            desired = _check_poses("desired_object_pose", arr[None], 1)
+            desired = (np.zeros(1), _check_poses("desired_object_pose", arr[None], 1))
+        elif desired_t is None:
+            desired = (runs[0].t, _check_poses("desired_object_pose (on the first run's t)", arr, runs[0].t.size))
         else:
-            desired = _check_poses("desired_object_pose (on the first run's t)", arr, runs[0].t.size)
+            td = check_array("desired_t", desired_t, (None,))
+            desired = (td, _check_poses("desired_object_pose (on desired_t)", arr, td.size))
     return runs, desired
 
 
 def _frame_placements(layout, model, visual_model, runs, desired, times):
-    """Per frame, {path: (4, 4)}; desired is (1 or T0, 4, 4) on runs[0].t."""
+    """Per frame, {path: (4, 4)}; desired is (times (T0,), poses (T0, 4, 4)) or None. A run that ended
+    early (a diverged loop) stays at its last sample."""
     idx = {r.name: _nearest(r.t, times) for r in runs}
-    i0 = _nearest(runs[0].t, times)
+    i0 = None if desired is None else _nearest(desired[0], times)
     frames = []
     for k in range(times.size):
         q = {r.name: r.q[idx[r.name][k]] for r in runs}
         obj = {r.name: r.object_pose[idx[r.name][k]] for r in runs if r.object_pose is not None}
-        des = None if desired is None else desired[0 if desired.shape[0] == 1 else i0[k]]
+        des = None if desired is None else desired[1][i0[k]]
         frames.append(scene_placements(layout, model, visual_model, q, obj, des))
     return frames
 
@@ -698,25 +728,26 @@ class TrackAnimation:
         return out
 
 
-def replay_animation(vis, layout, model, visual_model, runs, *, desired_object_pose=None, fps=30):
+def replay_animation(vis, layout, model, visual_model, runs, *, desired_object_pose=None, desired_t=None, fps=30):
     """A meshcat animation (:class:`TrackAnimation`) of the runs at ``fps`` (see the module doc).
 
-    Returns (animation, frames) with frames the list of per-frame placements.
+    desired_object_pose: (4, 4), or (T0, 4, 4) at the times ``desired_t`` (T0,) (default: the first
+    run's). Returns (animation, frames) with frames the list of per-frame placements.
     """
-    runs, desired = _check_runs(model, runs, desired_object_pose)
+    runs, desired = _check_runs(model, runs, desired_object_pose, desired_t)
     times = frame_times(runs, fps)
     frames = _frame_placements(layout, model, visual_model, runs, desired, times)
     tracks = {vis[path].path.lower(): np.array([f[path] for f in frames]) for path in frames[0]}
     return TrackAnimation(fps, tracks), frames
 
 
-def _scene_and_clip(vis, model, visual_model, runs, desired_object_pose, payload_size, payload_com, fps):
+def _scene_and_clip(vis, model, visual_model, runs, desired_object_pose, desired_t, payload_size, payload_com, fps):
     """Build the scene of ``runs`` in ``vis`` and their clip: ``(animation, frames)``."""
     layout = build_scene(vis, model, visual_model, payload_size=payload_size, payload_com=payload_com,
                          show_desired=desired_object_pose is not None, run_names=[r.name for r in runs])
     _drop_missing_objects(vis, layout, runs)
     return replay_animation(vis, layout, model, visual_model, runs, desired_object_pose=desired_object_pose,
-                            fps=fps)
+                            desired_t=desired_t, fps=fps)
 
 
 def replay_html(
@@ -726,35 +757,41 @@ def replay_html(
     runs: Sequence[Run],
     *,
     desired_object_pose=None,
+    desired_t=None,
     payload_size=None,
     payload_com=None,
     fps: float = 30,
     camera_position=None,
     camera_target=None,
     title: str = "daejnea replay",
+    legend: bool = True,
 ) -> Path:
     """Write a self-contained HTML page that plays ``runs`` (no server, works offline).
 
     path: output file (parents created). runs: :class:`Run` list, one robot each.
-    desired_object_pose: (4, 4) fixed, or (T0, 4, 4) on ``runs[0].t``; drawn when
+    desired_object_pose: (4, 4) fixed, or (T0, 4, 4) at the times ``desired_t`` (T0,) [s]
+        (default: ``runs[0].t``); drawn when
         ``payload_size`` (3,) [m] is given (centred at ``payload_com``, see
         :func:`build_scene`). fps: replay frame rate [1/s].
     camera_position, camera_target: (3,) world points [m] the camera looks from and
         at (see :func:`aim_camera`); default: framed on the first frame.
     The page opens at the first frame and plays the clip once (meshcat's
     Animations panel replays and scrubs). A run without ``object_pose`` has no
-    object drawn. Returns the path written.
+    object drawn. legend: a key of the runs' colours in the page's corner (:func:`scene_legend`).
+    Returns the path written.
     """
-    runs, _ = _check_runs(model, runs, desired_object_pose)
+    runs, _ = _check_runs(model, runs, desired_object_pose, desired_t)
     vis = offline_visualizer()
-    anim, frames = _scene_and_clip(vis, model, visual_model, runs, desired_object_pose, payload_size, payload_com, fps)
+    anim, frames = _scene_and_clip(vis, model, visual_model, runs, desired_object_pose, desired_t, payload_size,
+                                   payload_com, fps)
     for p, M in frames[0].items():  # the pose shown before the clip starts
         vis[p].set_transform(M)
     _aim_camera(vis, frames[0], camera_position, camera_target)
     vis.set_animation(anim, play=True, repetitions=1)
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(vis.window.get_scene(title=title), encoding="utf-8")
+    key = scene_legend([r.name for r in runs], desired_object_pose is not None and payload_size is not None)
+    out.write_text(vis.window.get_scene(title=title, legend=key if legend else ()), encoding="utf-8")
     return out
 
 
@@ -764,6 +801,7 @@ def play_live(
     runs: Sequence[Run],
     *,
     desired_object_pose=None,
+    desired_t=None,
     payload_size=None,
     payload_com=None,
     fps: float = 30,
@@ -781,13 +819,14 @@ def play_live(
     clip is loaded as a (paused) animation so the browser can replay it. Returns
     the visualizer; stop a server it started with :func:`close_visualizer`.
     """
-    runs, _ = _check_runs(model, runs, desired_object_pose)
+    runs, _ = _check_runs(model, runs, desired_object_pose, desired_t)
     if vis is None:
         vis = start_visualizer()
         log.info("meshcat viewer at %s", vis.url())
     if open_browser:
         vis.open()
-    anim, frames = _scene_and_clip(vis, model, visual_model, runs, desired_object_pose, payload_size, payload_com, fps)
+    anim, frames = _scene_and_clip(vis, model, visual_model, runs, desired_object_pose, desired_t, payload_size,
+                                   payload_com, fps)
     _aim_camera(vis, frames[0], camera_position, camera_target)
     start = time.perf_counter()
     for k, poses in enumerate(frames):

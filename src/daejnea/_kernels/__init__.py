@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from daejnea.errors import FrameNotFound, ParameterError, UnsupportedJoint, check_array
+from daejnea.errors import ParameterError, UnsupportedJoint, check_array, frame_id
 
 #: The x86-64-v3 features the ``_core_avx2`` build uses (Linux ``/proc/cpuinfo`` names).
 _X86_64_V3 = {"avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "movbe", "xsave", "abm"}
@@ -189,9 +189,7 @@ def frame(arr: PackedModel, name: str) -> PackedFrame:
     if hit is not None:
         return hit
     model = arr.model
-    if not isinstance(name, str) or not model.existFrame(name):
-        raise FrameNotFound(str(name), [f.name for f in model.frames])
-    fr = model.frames[model.getFrameId(name)]
+    fr = model.frames[frame_id(model, name)]
     j = int(fr.parentJoint)
     chain = np.array([j] + list(model.supports[j])[1:], np.int64)
     ff = np.concatenate((np.asarray(fr.placement.rotation).reshape(-1), fr.placement.translation))

@@ -259,6 +259,16 @@ class DualArm:
         """Mass of every moving body of both arms (tools included, fixed base excluded) [kg]."""
         return float(sum(self.model.inertias[j].mass for j in range(1, self.model.njoints)))
 
+    def viewer_models(self) -> tuple[pin.Model, pin.GeometryModel]:
+        """``(model, visual_model)`` for a viewer: the visual model loaded with the robot, else read now
+        from the URDF and its meshes (robots load without them: ``load_robot(..., visuals=False)``, the
+        default, skips reading the meshes, which takes seconds for a large robot)."""
+        if self.visual_model is not None:
+            return self.model, self.visual_model
+        model, visuals, _ = reduced_model(self.source.path, self.ee_frames, self.locked_joints, visuals=True,
+                                          package_dirs=self.package_dirs)
+        return model, visuals
+
     def _arm_index(self, k) -> int:
         if k in (0, "a"):
             return 0

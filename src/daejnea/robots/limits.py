@@ -86,8 +86,19 @@ class JointLimits:
         return out
 
 
-def format_violations(violations, what: str) -> list[str]:
-    """Lines that report ``violations`` of ``what`` (e.g. "plan", "fl run") for the command line."""
+def format_violations(violations, what: str, *, most: int = 4) -> list[str]:
+    """Lines that report ``violations`` of ``what`` (e.g. "plan", "fl run") for the command line.
+
+    Up to ``most`` violations are listed one a line; more (a diverging run crosses every limit) are
+    summarized: the first one crossed, then how many of each kind on how many joints."""
     if not violations:
         return [f"{what}: within every joint limit"]
-    return [f"{what}: {len(violations)} limit violation(s):"] + [f"  {v}" for v in violations]
+    head = [f"{what}: {len(violations)} limit violation(s):"]
+    if len(violations) <= most:
+        return head + [f"  {v}" for v in violations]
+    first = min(violations, key=lambda v: v.first_time)
+    kinds = {k: sum(v.kind == k for v in violations) for k in ("position", "velocity", "effort")}
+    joints = len({v.joint for v in violations})
+    return head + [f"  the first: {first}",
+                   f"  in all: {', '.join(f'{k} {n}' for k, n in kinds.items() if n)} on {joints} joints "
+                   "(each with its worst value in the results JSON)"]

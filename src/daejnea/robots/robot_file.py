@@ -90,8 +90,11 @@ _LIMIT_KEYS = ("position", "velocity", "effort")
 IK_TOLERANCE = 1e-10
 
 
-def load_robot(spec, *, visuals: bool = True) -> DualArm:
-    """A dual arm from ``spec``: a built-in robot's name (``"paper"``, ``"baxter"``) or a robot file."""
+def load_robot(spec, *, visuals: bool = False) -> DualArm:
+    """A dual arm from ``spec``: a built-in robot's name (``"paper"``, ``"baxter"``) or a robot file.
+
+    visuals: also read the URDF's meshes into ``visual_model`` (seconds for a large robot; a viewer that
+    needs them loads them itself, :meth:`~daejnea.robots.DualArm.viewer_models`)."""
     spec_s = str(spec)
     if spec_s in BUILTIN_ROBOTS:
         return load_robot_file(builtin_robot_file(spec_s), visuals=visuals)
@@ -224,7 +227,7 @@ def _limits(top: Table, arm_names: list[str]) -> dict:
     return out
 
 
-def load_robot_file(path, *, visuals: bool = True) -> DualArm:
+def load_robot_file(path, *, visuals: bool = False) -> DualArm:
     """The :class:`~daejnea.robots.dual_arm.DualArm` described by the robot file ``path`` (see the module
     docstring). Raises :class:`~daejnea.errors.RobotFileError` naming the file and the key."""
     path = Path(path).expanduser().resolve()
@@ -334,7 +337,8 @@ def solve_initial_configuration(arm: DualArm, oMo, a_M_obj, b_M_obj, seed, *, re
     Each arm is solved separately (box-constrained Levenberg-Marquardt on ``log6`` of its hand's pose
     error, Pinocchio Jacobians) from ``seed`` (nq,), then from ``restarts`` further starts drawn
     uniformly in the joint ranges with a fixed seed. Raises
-    :class:`~daejnea.errors.UnreachableTrajectory` naming the hand that misses and by how much [m, rad].
+    :class:`~daejnea.errors.UnreachableTrajectory` naming the hand that misses and by how much [m, rad]
+    (attributes ``arm``, ``miss`` (m, rad) and ``gap`` (3,), from the hand to its grasp pose, base axes).
     """
     from daejnea.errors import UnreachableTrajectory
 
@@ -369,7 +373,7 @@ def solve_initial_configuration(arm: DualArm, oMo, a_M_obj, b_M_obj, seed, *, re
             err = residual(x)
             miss = (float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:])))
             if best is None or max(miss) < max(best[1]):
-                best = (x.copy(), miss)
+                best = (x.copy(), miss, -target.rotation @ err[:3])  # the hand to its grasp, base axes
             if max(miss) <= IK_TOLERANCE:
                 break
         q[idx] = best[0]
@@ -378,7 +382,7 @@ def solve_initial_configuration(arm: DualArm, oMo, a_M_obj, b_M_obj, seed, *, re
                 f"[initial_object]: hand {'ab'[k]} ({frame!r}) cannot reach its grasp pose within the joint "
                 f"limits: it misses by {best[1][0]:.3g} m and {best[1][1]:.3g} rad at best (from the seed and "
                 f"{restarts} other starts); move the object, change the grasp or give an [ik_seed]")
-            exc.arm, exc.residual = frame, max(best[1])
+            exc.arm, exc.residual, exc.miss, exc.gap = frame, max(best[1]), best[1], best[2]
             raise exc
     log.debug("initial configuration by IK: %s", q)
     return q

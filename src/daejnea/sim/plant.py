@@ -551,19 +551,37 @@ class ElasticPlant:
             e += 0.5 * dtheta @ (self.B * dtheta) + 0.5 * (theta - q) @ (self.K * (theta - q))
         return float(e)
 
-    def static_torque(self, q) -> tuple[np.ndarray, np.ndarray]:
+    def static_torque(self, q, hand_wrenches=None) -> tuple[np.ndarray, np.ndarray]:
         """``(tau, theta)`` holding the robot at rest at ``q`` against gravity.
 
-        Closed chain: of all static torques ``g(q) + J_c^T F_b`` the one of minimum
-        norm (no squeezing beyond what minimises the torques). ``theta = q + K^-1 tau``
-        (elastic, eq. 14; rigid: ``theta = q``).
+        Closed chain: the static torques are ``g(q) + J_c^T F_b`` for any wrench ``F_b``
+        of hand b (hand a's follows from the object's balance). Without
+        ``hand_wrenches``, the one of minimum norm (no squeezing beyond what minimises
+        the torques). With ``hand_wrenches`` (12,) ``[F_a; F_b]`` (ON the object, base
+        axes at the hands' origins, e.g. a plan's ``F(0)``), the one whose hand
+        wrenches are the closest (Euclidean) to them that balance the object at rest:
+        their internal part (in the null space of the grasp matrix) is kept exactly,
+        and they are reproduced exactly when they balance the object at rest.
+        ``theta = q + K^-1 tau`` (elastic, eq. 14: the springs deflected to hold the
+        load; rigid: ``theta = q``).
         """
         m, d = self.model, self.data
         q = check_array("q", q, (m.nq,))
         tau = pin.computeGeneralizedGravity(m, d, q).copy()
         if self.closed:
             Jc = self.constraint_jacobian(q)
-            tau = tau - Jc.T @ np.linalg.lstsq(Jc.T, tau, rcond=None)[0]
+            if hand_wrenches is None:
+                Fb = -np.linalg.lstsq(Jc.T, tau, rcond=None)[0]
+            else:
+                wanted = check_array("hand_wrenches", hand_wrenches, (12,))
+                # the balanced hand wrenches at rest are affine in F_b: F(F_b) = F(0) + L F_b
+                zero = np.zeros(self.nv)
+                base = self.object_wrenches(q, zero, zero, np.zeros(6))
+                L = np.stack([self.object_wrenches(q, zero, zero, e) - base for e in np.eye(6)], axis=1)
+                Fb = np.linalg.lstsq(L, wanted - base, rcond=None)[0]
+            tau = tau + Jc.T @ Fb
+        elif hand_wrenches is not None:
+            raise ParameterError("static_torque: hand_wrenches need a closed chain (an open chain holds no object)")
         theta = q.copy() if self.rigid else q + tau / self.K
         return tau, theta
 

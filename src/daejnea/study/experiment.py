@@ -8,8 +8,9 @@
   - ``fl``: feedback linearization on the DA-EJNEA (:class:`~daejnea.control.FeedbackLinearization`);
   - ``ct``: computed torque on the rigid model (:class:`~daejnea.control.ComputedTorque`).
 
-  Both start at rest at ``q0`` with the springs holding the robot and the object statically (the
-  paper's plan starts with a non-zero acceleration, so there is a transient). The controllers may
+  Both start at rest at ``q0`` with the springs holding the robot and the object statically with
+  the plan's hand wrenches ``F(0)``, its squeeze included (the paper's plan starts with a non-zero
+  acceleration, so there is a transient). The controllers may
   use a model whose dynamic parameters are off by ``model_error``
   (:func:`~daejnea.control.perturbed_robot`).
 * :func:`write_outputs` and :func:`load_runs`: the files of ``daejnea simulate`` (plots, metrics JSON,
@@ -101,16 +102,26 @@ def _violation(v) -> dict:
             "first_time": v.first_time, "samples": v.samples}
 
 
-def _reword_unreachable(exc: DaejneaError, scenario: Scenario) -> DaejneaError:
-    """Name the waypoint the motion was heading to when the IK lost it."""
+def _reword_unreachable(exc: DaejneaError, scenario: Scenario, trajectory, system) -> DaejneaError:
+    """Name the waypoint the motion was heading to when the IK lost it, and how far out of reach it is."""
+    from daejnea.robots.robot_file import solve_initial_configuration
+
     motion = scenario.task.motion
     t = getattr(exc, "time", None)
     if not isinstance(motion, WaypointMotion) or t is None or not np.isfinite(t):
         return exc
     k = int(min(np.searchsorted([w.t for w in motion.waypoints], t, side="left"), len(motion.waypoints) - 1))
     w = motion.waypoints[k]
+    far = ""
+    try:  # the hands at the waypoint itself, each arm as close as its joint limits let it
+        solve_initial_configuration(scenario.robot, trajectory.pose(w.t), *system.grasp.placements,
+                                    scenario.robot.q0, restarts=3)
+    except UnreachableTrajectory as at_waypoint:
+        gap = at_waypoint.gap / max(np.linalg.norm(at_waypoint.gap), 1e-300)
+        far = (f"; there, hand {at_waypoint.arm!r} misses its grasp by {at_waypoint.miss[0]:.3g} m towards ["
+               + ", ".join(f"{x:.2f}" for x in gap) + f"] (base axes) and {at_waypoint.miss[1]:.3g} rad at best")
     new = type(exc)(f"waypoint {k + 1} (t = {w.t:g} s, xyz {list(w.xyz)} m, rpy {list(w.rpy)} rad) is out of the "
-                    f"robot's reach: on the way to it, {exc}")
+                    f"robot's reach{far}; on the way to it, {exc}")
     new.__dict__.update(exc.__dict__)
     new.waypoint = k
     return new
@@ -127,7 +138,7 @@ def plan_scenario(scenario: Scenario, *, progress: bool | None = None) -> PlanRe
     try:
         plan = system.plan(trajectory, task.times, progress=progress)
     except (UnreachableTrajectory, SingularConfiguration) as exc:
-        raise _reword_unreachable(exc, scenario) from None
+        raise _reword_unreachable(exc, scenario, trajectory, system) from None
     plan = replace(plan, provenance=scenario.describe())
     wall = time.perf_counter() - t0
     violations = robot.limits.check(plan.t, plan.q[:, 0], plan.q[:, 1], plan.tau)
@@ -136,26 +147,29 @@ def plan_scenario(scenario: Scenario, *, progress: bool | None = None) -> PlanRe
     return PlanResult(scenario, plan, system, violations, wall)
 
 
-def plan_summary(plan, grasp) -> dict:
-    """Peak motor torque per joint [N m], peak internal force [N], worst closure residual [m, rad]."""
-    squeeze = np.empty(plan.n_samples)
-    internal = np.empty(plan.n_samples)
-    from daejnea.payload import grasp_matrix, squeeze_direction
+def internal_forces(object_pose, F, grasp) -> np.ndarray:
+    """The internal force [N] at each sample: the squeeze ``s = (f_a - f_b) . u / 2`` (> 0 presses the
+    hands together), with ``u`` the unit vector from hand a's grasp point to hand b's
+    (:func:`~daejnea.payload.squeeze_force`; eq. (49)'s ``s`` for the Moore-Penrose distribution).
 
-    for i in range(plan.n_samples):
-        r = grasp.lever_arms(plan.object_pose[i], np.zeros((0, 3)))[:, 0]  # (2, 3)
-        u = squeeze_direction(r[:, None, :])[0]
-        F = plan.F[i, 0]
-        squeeze[i] = 0.5 * (F[:3] - F[6:9]) @ u
-        G = grasp_matrix(r[0], r[1])
-        internal[i] = np.linalg.norm(F - np.linalg.pinv(G) @ (G @ F))  # the part of F in null(G)
+    object_pose: (T, 4, 4); F: (T, 12) hand wrenches ON the object (base axes, at the hands). This is
+    the one definition of "internal force" of the plan summary, the runs' metrics and the sweeps.
+    """
+    r = np.einsum("tij,kj->tki", object_pose[:, :3, :3], grasp.lever_arms_in_object)
+    u = r[:, 0] - r[:, 1]
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    return 0.5 * np.einsum("ti,ti->t", F[:, :3] - F[:, 6:9], u)
+
+
+def plan_summary(plan, grasp) -> dict:
+    """Peak motor torque per joint [N m], peak internal force [N] (:func:`internal_forces`), worst
+    closure residual [m, rad]."""
     peak_tau = np.max(np.abs(plan.tau), axis=0)
     return {
         "samples": plan.n_samples,
         "duration": float(plan.t[-1] - plan.t[0]),
         "peak_motor_torque": {str(n): float(v) for n, v in zip(plan.joint_names, peak_tau)},
-        "peak_squeeze_force": float(np.max(np.abs(squeeze))),
-        "peak_internal_force": float(np.max(internal)),
+        "peak_internal_force": float(np.max(np.abs(internal_forces(plan.object_pose, plan.F[:, 0], grasp)))),
         "worst_closure_residual": (float(np.max(plan.closure_residual))
                                    if plan.closure_residual is not None else float("nan")),
     }
@@ -170,11 +184,8 @@ def _metrics(run_q, run_pose, run_V, run_tau, run_F, plan, n, grasp) -> dict:
     sin = 0.5 * np.linalg.norm(np.stack([E[:, 2, 1] - E[:, 1, 2], E[:, 0, 2] - E[:, 2, 0],
                                          E[:, 1, 0] - E[:, 0, 1]], axis=1), axis=1)
     eo = np.arctan2(sin, 0.5 * (np.trace(E, axis1=1, axis2=2) - 1.0))
-    # the squeeze (f_a - f_b) . u / 2, u = (r_a - r_b) / |r_a - r_b|, r_k = R_c r_k^c (payload.squeeze_force)
-    r = np.einsum("tij,kj->tki", run_pose[:, :3, :3], grasp.lever_arms_in_object)
-    u = r[:, 0] - r[:, 1]
-    u /= np.linalg.norm(u, axis=1, keepdims=True)
-    sq = 0.5 * np.einsum("ti,ti->t", run_F[:, :3] - run_F[:, 6:9], u)
+    sq = internal_forces(run_pose, run_F, grasp)
+    planned = internal_forces(plan.object_pose[:1], plan.F[:1, 0], grasp)[0]
     return {
         "object_position_error_max_m": float(np.linalg.norm(ep, axis=1).max()),
         "object_position_error_rms_m": float(np.sqrt(np.mean(np.sum(ep**2, axis=1)))),
@@ -258,6 +269,10 @@ def format_table(result: ExperimentResult) -> str:
     for label, key, unit in keys:
         lines.append(f"{label:<32}" + "".join(f"{result.runs[n].metrics[key]:14.3e}" for n in names)
                      + f"  {unit}")
+    lines.append(f"{'diverged at':<32}" + "".join(
+        f"{'no':>14}" if result.runs[n].metrics["diverged_at_s"] is None
+        else f"{result.runs[n].metrics['diverged_at_s']:>12.3f} s" for n in names)
+        + "  (metrics up to then)" * any(result.runs[n].metrics["diverged_at_s"] is not None for n in names))
     if "fl" in result.runs and "ct" in result.runs:
         ratio = (result.runs["ct"].metrics["object_position_error_max_m"]
                  / result.runs["fl"].metrics["object_position_error_max_m"])
@@ -270,8 +285,7 @@ def write_outputs(result: ExperimentResult, out_dir, *, json_path=None, html_pat
 
     ``plots``: a :class:`~daejnea.plots.BackgroundPlots` to draw the figures in while this process writes
     the rest (default: drawn here first)."""
-    from daejnea.plots import BackgroundPlots, plot_object_tracking
-    from daejnea.robots.dual_arm import reduced_model
+    from daejnea.plots import BackgroundPlots, plot_object_tracking, plot_pose_errors
     from daejnea.viz import Run, replay_html
 
     out = Path(out_dir)
@@ -283,7 +297,9 @@ def write_outputs(result: ExperimentResult, out_dir, *, json_path=None, html_pat
     z_d, dz_d = plan.object_pose[:, 2, 3], plan.object_V[:, 0, 2]
     runs = {CONTROLLER_NAMES[n]: (r.object_pose[:, 2, 3], r.object_V[:, 2]) for n, r in result.runs.items()}
     plots = BackgroundPlots(process=False) if plots is None else plots
-    figures = plots.submit(plot_object_tracking, out / "simulate", plan.t, (z_d, dz_d), runs)
+    figures = [plots.submit(plot_object_tracking, out / "simulate", plan.t, (z_d, dz_d), runs),
+               plots.submit(plot_pose_errors, out / "simulate", plan.object_pose,
+                            {n: r.object_pose for n, r in result.runs.items()}, plan.t)]
     json_path = Path(json_path) if json_path else out / "results.json"
     json_path.parent.mkdir(parents=True, exist_ok=True)
     json_path.write_text(json.dumps(result.to_json(), indent=2))
@@ -299,13 +315,12 @@ def write_outputs(result: ExperimentResult, out_dir, *, json_path=None, html_pat
     paths["npz"] = str(npz)
     html = Path(html_path) if html_path else out / "replay.html"
     html.parent.mkdir(parents=True, exist_ok=True)
-    model, visuals = (robot.model, robot.visual_model) if robot.visual_model is not None else reduced_model(
-        robot.source.path, robot.ee_frames, robot.locked_joints, visuals=True, package_dirs=robot.package_dirs)[:2]
+    model, visuals = robot.viewer_models()
     replay_html(html, model, visuals, [Run(n, r.t, r.q, r.object_pose) for n, r in result.runs.items()],
-                desired_object_pose=plan.object_pose, payload_size=robot.payload.size,
+                desired_object_pose=plan.object_pose, desired_t=plan.t, payload_size=robot.payload.size,
                 payload_com=robot.payload.com)
     paths["html"] = str(html)
-    paths["plots"] = [str(p) for p in figures.result()]
+    paths["plots"] = [str(p) for job in figures for p in job.result()]
     for k, v in paths.items():
         log.info("wrote %s: %s", k, v)
     return paths
@@ -313,12 +328,14 @@ def write_outputs(result: ExperimentResult, out_dir, *, json_path=None, html_pat
 
 @dataclass(frozen=True, eq=False)
 class SavedRuns:
-    """A ``runs.npz`` read back: the ``provenance`` record, the runs (:class:`~daejnea.viz.Run`), the
-    desired object poses, the payload's box size and centre of mass."""
+    """A ``runs.npz`` read back: the ``provenance`` record, the runs (:class:`~daejnea.viz.Run`; a
+    diverged run is shorter than the plan), the desired object poses at the plan's times
+    ``desired_t``, the payload's box size and centre of mass."""
 
     provenance: dict
     runs: list
     desired_object_pose: np.ndarray
+    desired_t: np.ndarray
     payload_size: np.ndarray
     payload_com: np.ndarray
 
@@ -343,7 +360,7 @@ def load_runs(path, *, allow_changed_urdf: bool = False) -> SavedRuns:
             record = read_provenance(z, where)
             t = z["t"]
             runs = [Run(n, t[:len(z[f"{n}_q"])], z[f"{n}_q"], z[f"{n}_object_pose"]) for n in names]
-            saved = SavedRuns(record, runs, z["desired_object_pose"], z["payload_size"],
+            saved = SavedRuns(record, runs, z["desired_object_pose"], t, z["payload_size"],
                               np.array(record["robot"].get("payload_com", (0.0, 0.0, 0.0)), float))
     except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
         raise DaejneaError(f"{where} is not a `daejnea simulate` runs.npz ({exc})") from None

@@ -120,6 +120,9 @@ class Waypoint:
             v = tuple(float(x) for x in getattr(self, name))
             if len(v) != 3 or not all(math.isfinite(x) for x in v):
                 raise ParameterError(f"waypoint {name}: expected 3 finite numbers, got {getattr(self, name)!r}")
+            if name == "rpy" and max(map(abs, v)) > 2 * math.pi:
+                raise ParameterError(f"waypoint rpy {list(v)}: angles are in radians, and {max(v, key=abs):g} is "
+                                     "beyond 2 pi (degrees? math.radians converts them)")
             object.__setattr__(self, name, v)
 
 
@@ -141,6 +144,10 @@ class WaypointMotion:
                                                     "stop": p.stop} for p in self.waypoints]}
 
 
+#: The most samples of one task (its plan holds 5 levels of q and 3 of F per sample in memory).
+MAX_SAMPLES = 1_000_000
+
+
 @dataclass(frozen=True)
 class Task:
     """What the dual arm does: ``duration`` [s], sampling period ``dt`` [s] (a whole number of periods
@@ -158,7 +165,12 @@ class Task:
         object.__setattr__(self, "dt", check_positive("dt", self.dt, "s"))
         if self.dt > self.duration:
             raise ParameterError(f"dt = {self.dt} s exceeds the duration {self.duration} s")
-        n = round(self.duration / self.dt)
+        periods = self.duration / self.dt
+        if not periods <= MAX_SAMPLES:
+            raise ParameterError(f"duration {self.duration:g} s at dt = {self.dt:g} s is {periods:.3g} samples; at most "
+                                 f"{MAX_SAMPLES:,} are planned and simulated in memory (e.g. 1000 s at 1 kHz): "
+                                 "a larger dt or a shorter duration")
+        n = round(periods)
         if abs(n * self.dt - self.duration) > 1e-9 * self.duration:
             raise ParameterError(f"duration {self.duration} s is not a whole number of periods dt = {self.dt} s")
         if not math.isfinite(float(self.squeeze)):
