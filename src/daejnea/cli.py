@@ -330,7 +330,9 @@ def _run_validate(args: argparse.Namespace) -> int:
 def _configure_simulate(parser: argparse.ArgumentParser) -> None:
     _add_task_arguments(parser)
     parser.add_argument("--controller", default=None,
-                        help="comma-separated: fl (feedback linearization), ct (computed torque); default fl,ct")
+                        help="comma-separated: fl (feedback linearization, eqs 56-58), ct (computed torque), robust "
+                             "(DA-EJNEA feedforward with LQR feedback and integral action, daejnea.robust); "
+                             "default fl,ct")
     parser.add_argument("--fl-poles", type=_poles, default=None,
                         help="4 poles [1/s] of every joint's error dynamics (default -20,-20,-20,-20)")
     parser.add_argument("--ct-poles", type=_poles, default=None,

@@ -29,12 +29,13 @@ from pathlib import Path
 import numpy as np
 
 from daejnea.control import ClosedChainModel, ComputedTorque, FeedbackLinearization, FLGains, PDGains
-from daejnea.errors import DaejneaError, SingularConfiguration, UnreachableTrajectory
+from daejnea.errors import DaejneaError, ParameterError, SingularConfiguration, UnreachableTrajectory
 from daejnea.provenance import PROVENANCE_KEY, check_urdf, provenance_array, read_provenance
 from daejnea.study.scenario import CONTROLLER_NAMES, Scenario, WaypointMotion
 
-__all__ = ["ControllerRun", "ExperimentResult", "PlanResult", "SavedRuns", "format_table", "load_runs", "plan_scenario",
-           "plan_summary", "run_experiment", "write_outputs"]
+__all__ = ["LOST_ERROR_M", "LOST_SATURATED", "ControllerRun", "ExperimentResult", "PlanResult", "SavedRuns", "format_table",
+           "internal_forces", "is_lost", "load_runs",
+           "plan_scenario", "plan_summary", "run_experiment", "write_outputs"]
 
 log = logging.getLogger(__name__)
 
@@ -194,31 +195,72 @@ def _metrics(run_q, run_pose, run_V, run_tau, run_F, plan, n, grasp) -> dict:
         "joint_error_max_rad": float(np.abs(run_q - plan.q[:n, 0]).max()),
         "motor_torque_peak_Nm": float(np.abs(run_tau).max()),
         "internal_force_peak_N": float(np.abs(sq).max()),
+        # the plant starts holding the plan's F(0) (see run_experiment): what it misses of its squeeze
+        "internal_force_error_initial_N": float(abs(sq[0] - planned)),
         "object_position_error_final_m": float(np.linalg.norm(ep[-1])),
         # the second half of the run: after the transient of starting at rest
         "object_position_error_late_max_m": float(np.linalg.norm(ep[n // 2:], axis=1).max()),
     }
 
 
-def run_experiment(scenario: Scenario, *, progress: bool | None = None) -> ExperimentResult:
-    """Plan the scenario's object motion, then run each of its controllers on the elastic closed chain."""
+#: A run is lost when its loop diverged, when its object position error over the second half of the run
+#: exceeds this [m], or when more than :data:`LOST_SATURATED` of its torque samples are at the limit.
+LOST_ERROR_M = 0.05
+LOST_SATURATED = 0.05
+
+
+def is_lost(metrics: dict) -> bool:
+    """Whether the run of these metrics is lost (see :data:`LOST_ERROR_M`): diverged, late error above
+    5 cm, or more than 5% of its torques saturated. Missing or non-numeric metrics count as lost."""
+    try:
+        late = float(metrics["object_position_error_late_max_m"])
+        saturated = float(metrics.get("saturated_fraction") or 0.0)
+    except (KeyError, TypeError, ValueError):
+        return True
+    diverged = metrics.get("diverged_at_s")
+    return bool(diverged not in (None, "", "None") or not late <= LOST_ERROR_M or saturated > LOST_SATURATED)
+
+
+def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=None) -> ExperimentResult:
+    """Plan the scenario's object motion, then run each of its controllers on the elastic closed chain.
+
+    model: the controllers' own :class:`~daejnea.robots.DualArm` (e.g. an identified one; the same
+    kinematics as the scenario's robot, which stays the plant); default: the scenario's robot, off by
+    its ``model_error`` and ``model_spread``."""
     from daejnea.sim.plant import ElasticPlant
     from daejnea.sim.sensing import ModelObserver, SensedController
 
     planned = plan_scenario(scenario, progress=progress)
     plan, system = planned.plan, planned.system
+    trajectory = scenario.task.motion.trajectory(system.initial_object_pose())
     robot, control, sensing = scenario.robot, scenario.control, scenario.sensing
     grasp = system.grasp
-    model_robot = control.model(robot)
+    if model is not None and list(model.joint_names) != list(robot.joint_names):
+        raise ParameterError(f"run_experiment: the model's joints {list(model.joint_names)} are not the robot's "
+                             f"{list(robot.joint_names)}")
+    model_robot = control.model(robot) if model is None else model
     chain = ClosedChainModel(model_robot, grasp, gravity=system.gravity)
     plant = ElasticPlant.from_dual_arm(robot, grasp=grasp, dissipation=scenario.dissipation)
     q0 = robot.q0.copy()
-    _, theta0 = plant.static_torque(q0)  # at rest, the springs holding the chain against gravity
+    # at rest, the springs deflected to hold the chain and the object with the plan's hand wrenches F(0)
+    # (its squeeze included; an object accelerating at t = 0 keeps only what balances it at rest)
+    _, theta0 = plant.static_torque(q0, hand_wrenches=plan.F[0, 0])
     nv = robot.nv
+    def robust():
+        from daejnea.planner import DualArmSystem
+        from daejnea.robust import RobustTracking
+
+        # its feedforward: the DA-EJNEA plan of the same motion with the controller's own model
+        own = plan if model_robot is robot else DualArmSystem(
+            model_robot, grasp=grasp, squeeze=scenario.task.squeeze, ik_method=scenario.task.ik).plan(
+            trajectory, scenario.task.times, progress=False)
+        return RobustTracking(model_robot, own, scenario.task.dt, control.robust)
+
     controllers = {
         "fl": lambda: FeedbackLinearization(chain, plan, FLGains.from_poles(control.fl_poles, nv),
                                             hold_compensation=control.hold_compensation),
         "ct": lambda: ComputedTorque(chain, plan, PDGains.from_poles(control.ct_poles, nv)),
+        "robust": robust,
     }
     result = ExperimentResult(planned, {})
     for name in control.controllers:

@@ -26,13 +26,16 @@ scenario file (TOML, :func:`load_scenario`), from the command line, or in Python
     stop = false                     # optional: come to rest here
 
     [control]
-    controllers = ["fl", "ct"]       # feedback linearization, computed torque
+    controllers = ["fl", "ct"]       # feedback linearization, computed torque, robust (see daejnea.robust)
     model_error = 0.0                # fraction of error in the controllers' dynamic parameters
     [control.fl]
     poles = [-20.0, -20.0, -20.0, -20.0]   # [1/s] of every joint's error quartic (eq. 56)
     hold_compensation = true               # the law extrapolated to mid-period
     [control.ct]
     poles = [-20.0, -20.0]                 # [1/s] of the computed-torque PD
+    [control.robust]                       # the LQR's weights (daejnea.robust.RobustGains)
+    bandwidth = 20.0                       # [rad/s] link-side tracking bandwidth
+    integral = 10.0                        # [rad/s] integral action on the link errors
 
     [sensing]                        # what the controllers measure (every key optional, all off)
     link_counts = 1048576            # encoder counts per revolution, link side (2^20)
@@ -68,14 +71,18 @@ import numpy as np
 from daejnea.config_file import Table, read_toml
 from daejnea.errors import DaejneaError, ParameterError, ScenarioFileError, check_positive
 from daejnea.robots import DualArm, load_robot
+from daejnea.robust import RobustGains
 from daejnea.sim.plant import Dissipation
 from daejnea.sim.sensing import VELOCITY_SOURCES, Sensing
 
-__all__ = ["CONTROLLERS", "ControlSettings", "Scenario", "SinusoidMotion", "Task", "Waypoint",
+__all__ = ["CONTROLLERS", "DEFAULT_CONTROLLERS", "ControlSettings", "Scenario", "SinusoidMotion", "Task", "Waypoint",
            "WaypointMotion", "load_scenario"]
 
-CONTROLLERS = ("fl", "ct")
-CONTROLLER_NAMES = {"fl": "feedback linearization (DA-EJNEA)", "ct": "computed torque (rigid model)"}
+CONTROLLERS = ("fl", "ct", "robust")
+CONTROLLER_NAMES = {"fl": "feedback linearization (DA-EJNEA)", "ct": "computed torque (rigid model)",
+                    "robust": "robust (DA-EJNEA feedforward, LQR with integral action)"}
+#: The controllers a scenario runs when it names none.
+DEFAULT_CONTROLLERS = ("fl", "ct")
 IK_METHODS = ("exact", "paper")
 
 
@@ -204,7 +211,8 @@ def _poles(value, n: int, what: str) -> tuple:
 
 @dataclass(frozen=True)
 class ControlSettings:
-    """The controllers to run and their settings: ``controllers`` (subset of ``("fl", "ct")``),
+    """The controllers to run and their settings: ``controllers`` (of ``CONTROLLERS``: ``fl``, ``ct``,
+    ``robust``; default ``fl`` and ``ct``), ``robust`` (:class:`~daejnea.robust.RobustGains`),
     ``fl_poles`` (4 poles [1/s] of every joint's error quartic, eq. 56), ``ct_poles`` (2 poles of the
     computed-torque PD), ``model_error`` (fraction of error in the controllers' dynamic parameters,
     :func:`~daejnea.control.perturbed_robot`), ``hold_compensation`` (feedback linearization
@@ -214,7 +222,7 @@ class ControlSettings:
     between the measurements and the controllers, :class:`~daejnea.sim.sensing.ModelObserver`; None:
     the controllers get the measurements)."""
 
-    controllers: tuple[str, ...] = CONTROLLERS
+    controllers: tuple[str, ...] = DEFAULT_CONTROLLERS
     fl_poles: tuple = (-20.0, -20.0, -20.0, -20.0)
     ct_poles: tuple = (-20.0, -20.0)
     model_error: float = 0.0
@@ -222,6 +230,7 @@ class ControlSettings:
     model_spread: float = 0.0
     model_seed: int = 0
     observer: float | None = None
+    robust: RobustGains = field(default_factory=RobustGains)
 
     def __post_init__(self):
         controllers = tuple(self.controllers)
@@ -253,7 +262,7 @@ class ControlSettings:
         return {"controllers": list(self.controllers), "fl_poles": poles(self.fl_poles),
                 "ct_poles": poles(self.ct_poles), "model_error": self.model_error,
                 "hold_compensation": self.hold_compensation, "model_spread": self.model_spread,
-                "model_seed": self.model_seed, "observer": self.observer}
+                "model_seed": self.model_seed, "observer": self.observer, "robust": self.robust.describe()}
 
     def model(self, robot):
         """The controllers' model of ``robot``: off by ``model_error``, then by ``model_spread``."""
@@ -353,6 +362,7 @@ def _dissipation(t: Table | None) -> Dissipation:
         kw["coulomb_velocity"] = t.number("coulomb_velocity", unit="rad/s", positive=True)
     return Dissipation(**kw)
 _TASK_KEYS = ("duration", "dt", "squeeze", "ik", "sinusoid", "waypoints")
+_ROBUST_KEYS = {"bandwidth": "rad/s", "integral": "rad/s", "motor_weight": "", "velocity_weight": ""}
 
 
 def _motion(task: Table) -> SinusoidMotion | WaypointMotion:
@@ -413,7 +423,7 @@ def load_scenario(path, *, robot=None, visuals: bool = False) -> Scenario:
     top = Table(path, data, "", _TOP_KEYS, ScenarioFileError)
     task_t = top.table("task", _TASK_KEYS)
     control_t = top.table("control", ("controllers", "model_error", "model_spread", "model_seed", "observer", "fl",
-                                       "ct"))
+                                       "ct", "robust"))
     sensing = _sensing(top.table("sensing", _SENSING_KEYS))
     dissipation = _dissipation(top.table("plant", _PLANT_KEYS))
     try:
@@ -456,6 +466,11 @@ def load_scenario(path, *, robot=None, visuals: bool = False) -> Scenario:
             ct = control_t.table("ct", ("poles",))
             if ct is not None:
                 control_kw["ct_poles"] = _pole_list(ct, "poles", 2, ControlSettings.ct_poles)
+            robust = control_t.table("robust", _ROBUST_KEYS)
+            if robust is not None:
+                control_kw["robust"] = RobustGains(**{
+                    key: robust.number(key, unit=unit, positive=True) for key, unit in _ROBUST_KEYS.items()
+                    if key in robust})
         return Scenario(robot, Task(**task_kw), ControlSettings(**control_kw), path, text, sensing, dissipation)
     except ScenarioFileError:
         raise

@@ -1,0 +1,222 @@
+"""A tracking controller for elastic dual arms whose model is not exact (``--controller robust``).
+
+Feedback linearization (:class:`~daejnea.control.FeedbackLinearization`, eqs 56-58) reconstructs
+``q''`` and ``q'''`` from ``K (theta - q)`` through the model, and feeds them back with the large
+gains of a fourth-order loop: a stiffness error times the springs' static deflection becomes an
+acceleration bias, divided by the small inertia of light links (see ``docs/robustness.md``). This
+controller keeps the DA-EJNEA where it is exact, as the feedforward, and closes the loop on what the
+encoders measure:
+
+    tau = tau_d(t_k + T/2) - G x,    x = [N^T e_q, N^T e_q', e_theta, e_theta', integral of N^T e_q]
+
+* ``tau_d``, ``q_d``, ``theta_d``: the DA-EJNEA plan of the task computed with the controller's own
+  model (eqs 52-55), ``tau_d`` taken at mid-period (the average of the held period to O(T^2));
+* ``e_q = q_d - q``, ``e_theta = theta_d - theta`` and their rates: encoders on both sides of each
+  spring (velocities measured or differenced);
+* ``N``: an orthonormal basis of the closure's tangent space (the motions that keep both hands on
+  one rigid object), so that the link errors and their integral live where the chain can move;
+* ``G``: the discrete-time LQR gain (zero-order hold at the control period ``T``) of the closed
+  chain's linearization at the plan's start: link side ``N^T M_o N y'' = N^T K (e_theta - N y)``
+  (``M_o`` the arms' inertia with the object carried by hand a), motor side
+  ``B e_theta'' = -du - K (e_theta - N y)``. Its weights set the link bandwidth ``bandwidth``
+  [rad/s] on the low-frequency inertia ``N^T (M_o + B) N``, the integral action at
+  ``integral`` [rad/s], and a light damping of every motor mode (``motor_weight``), whatever the
+  joint's ``sqrt(K/B)``: no pole is forced where the physics does not put it.
+
+The integral term removes the static bias of a wrong K, B or payload; the LQR keeps its stability
+margins under such errors, where the fourth-order pole placement of feedback linearization does not.
+The controller needs only encoders and its own commands. The gains are constant (the linearization at
+the plan's start), which suits motions of the size of a grasp's workspace.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from daejnea.errors import ParameterError, ShapeError, SingularConfiguration
+
+__all__ = ["RobustGains", "RobustTracking", "closure_jacobian", "lqr_gain"]
+
+
+@dataclass(frozen=True)
+class RobustGains:
+    """Weights of the robust controller's LQR design.
+
+    bandwidth [rad/s]: link-side tracking bandwidth on the closure's low-frequency inertia;
+    integral [rad/s]: rate of the integral action on the link errors; motor_weight: weight of the
+    motor-side errors relative to the springs' energy (damps the motor modes, e.g. the internal-force
+    directions the link errors cannot see); velocity_weight: weight of the link velocity errors.
+    """
+
+    bandwidth: float = 20.0
+    integral: float = 10.0
+    motor_weight: float = 1.0
+    velocity_weight: float = 1.0
+
+    def __post_init__(self):
+        for name in ("bandwidth", "integral", "motor_weight", "velocity_weight"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise ParameterError(f"robust controller: {name} must be a positive number, got {v!r}")
+            object.__setattr__(self, name, float(v))
+
+    def describe(self) -> dict:
+        return {"bandwidth": self.bandwidth, "integral": self.integral, "motor_weight": self.motor_weight,
+                "velocity_weight": self.velocity_weight}
+
+
+def closure_jacobian(model: pin.Model, data: pin.Data, q, frames: tuple[str, str]) -> np.ndarray:
+    """(6, nv) Jacobian of the rigid grasp's closure at ``q``: hand b's velocity (base axes at its
+    origin) minus that of the point of the object it holds, carried rigidly by hand a."""
+    fa, fb = (model.getFrameId(f) for f in frames)
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    Ja, Jb = pin.getFrameJacobian(model, data, fa, lwa), pin.getFrameJacobian(model, data, fb, lwa)
+    d = data.oMf[fb].translation - data.oMf[fa].translation
+    transport = np.eye(6)
+    transport[:3, 3:] = -pin.skew(d)  # v_point = v_a + omega_a x d
+    return Jb - transport @ Ja
+
+
+def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, dt: float) -> np.ndarray:
+    """The discrete-time LQR gain ``G`` (``u_k = -G x_k``) of ``x' = A x + B u`` under a zero-order
+    hold of period ``dt`` [s], for the cost ``sum x^T Q x + u^T R u``."""
+    from scipy.linalg import expm, solve_discrete_are
+
+    nx, nu = B.shape
+    E = expm(np.block([[A, B], [np.zeros((nu, nx + nu))]]) * dt)
+    Ad, Bd = E[:nx, :nx], E[:nx, nx:]
+    try:
+        P = solve_discrete_are(Ad, Bd, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise SingularConfiguration(f"robust controller: the LQR design has no stabilizing solution ({exc})") \
+            from None
+    G = np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
+    radius = float(np.abs(np.linalg.eigvals(Ad - Bd @ G)).max())
+    if not radius < 1.0:
+        raise SingularConfiguration(f"robust controller: the LQR design is not stable (spectral radius {radius:.6g})")
+    return G
+
+
+class RobustTracking:
+    """The robust controller (see the module doc): DA-EJNEA feedforward, LQR feedback on the encoders,
+    integral action in the closure's tangent space.
+
+    robot: the controller's model (:class:`~daejnea.robots.DualArm`, possibly off the plant);
+    plan: the :class:`~daejnea.planner.Plan` of the task computed with that model (its ``q``,
+    ``theta`` and ``tau`` are the feedforward); dt: the control period [s] (the plan's step);
+    gains: :class:`RobustGains`. Call with the measurements at a plan sample time; returns the motor
+    torque (nv,) [N m] to hold until the next sample.
+    """
+
+    def __init__(self, robot, plan, dt: float, gains: RobustGains | None = None):
+        from scipy.linalg import null_space
+
+        self.gains = gains = RobustGains() if gains is None else gains
+        model = robot.model
+        nv = model.nv
+        t = np.asarray(plan.t, float)
+        if t.size < 2 or abs((t[1] - t[0]) - dt) > 1e-9 * max(dt, 1.0):
+            raise ParameterError(f"robust controller: the plan's step {t[1] - t[0] if t.size > 1 else None} s is not "
+                                 f"the control period dt = {dt} s")
+        self._t0, self._dt, self._n = float(t[0]), float(dt), t.size
+        self._qd = np.ascontiguousarray(plan.q[:, :2], float)      # (T, 2, nv): q_d, q_d'
+        self._thd = np.ascontiguousarray(plan.theta[:, :2], float)  # (T, 2, nv): theta_d, theta_d'
+        tau = np.asarray(plan.tau, float)
+        self._ff = np.concatenate([0.5 * (tau[:-1] + tau[1:]), tau[-1:]])  # mid-period feedforward
+        K = np.asarray(robot.elastic.stiffness, float)
+        B = np.asarray(robot.elastic.motor_inertia, float)
+        q0 = self._qd[0, 0]
+        data = model.createData()
+        M = pin.crba(model, data, q0)
+        M = np.triu(M) + np.triu(M, 1).T
+        # the object, carried by hand a: M_o = M + J_o^T Y J_o (object frame, local axes)
+        fa = model.getFrameId(robot.ee_frames[0])
+        pin.computeJointJacobians(model, data, q0)
+        pin.updateFramePlacements(model, data)
+        a_M_obj = pin.SE3(np.asarray(robot.a_M_obj, float))
+        Jo = a_M_obj.inverse().toActionMatrix() @ pin.getFrameJacobian(model, data, fa, pin.ReferenceFrame.LOCAL)
+        p = robot.payload
+        Y = pin.Inertia(float(p.mass), np.asarray(p.com, float), np.asarray(p.inertia, float)).matrix()
+        Mo = M + Jo.T @ Y @ Jo
+        Jc = closure_jacobian(model, data, q0, tuple(robot.ee_frames))
+        N = null_space(Jc)
+        if N.shape[1] == 0:
+            raise SingularConfiguration("robust controller: the closed chain cannot move (the closure's tangent "
+                                        "space is empty at the plan's start)")
+        self._N = N
+        r = N.shape[1]
+        Mr = N.T @ Mo @ N
+        Mlow = Mr + N.T @ (B[:, None] * N)  # the inertia below the spring modes
+        A, Bu = _error_dynamics(Mr, N, K, B)
+        nx = A.shape[0]
+        iy, idy, ith, idth, iz = _blocks(r, nv)
+        Q = np.zeros((nx, nx))
+        w = gains.bandwidth
+        Q[iy, iy] = w**4 * Mlow @ Mlow
+        Q[idy, idy] = gains.velocity_weight * w**2 * Mlow @ Mlow
+        Q[iz, iz] = gains.integral**2 * w**4 * Mlow @ Mlow
+        Q[ith, ith] = gains.motor_weight * np.diag(K**2)
+        Q[idth, idth] = gains.motor_weight * np.diag(K * B)
+        self.G = lqr_gain(A, Bu, Q, np.eye(nv), dt)
+        self._blocks = (iy, idy, ith, idth, iz)
+        self._z = np.zeros(r)
+        self._last = -1
+        self._x = np.empty(nx)
+
+    def _index(self, t: float) -> int:
+        k = int(round((t - self._t0) / self._dt))
+        if not 0 <= k < self._n or abs(self._t0 + k * self._dt - t) > 1e-9:
+            raise ParameterError(f"robust controller called at t = {t} s, which is not a sample of its plan "
+                                 f"(t = {self._t0} .. {self._t0 + (self._n - 1) * self._dt} s, step {self._dt} s)")
+        return k
+
+    def __call__(self, t, q, dq, theta, dtheta) -> np.ndarray:
+        k = self._index(t)
+        qd, thd, N = self._qd[k], self._thd[k], self._N
+        nv = qd.shape[1]
+        state = [np.asarray(a, float) for a in (q, dq, theta, dtheta)]
+        if any(a.shape != (nv,) for a in state) or not all(np.all(np.isfinite(a)) for a in state):
+            raise ShapeError(f"robust controller: the measurements must be {nv} finite values each")
+        q, dq, theta, dtheta = state
+        iy, idy, ith, idth, iz = self._blocks
+        x = self._x
+        x[iy] = N.T @ (qd[0] - q)
+        x[idy] = N.T @ (qd[1] - dq)
+        x[ith] = thd[0] - theta
+        x[idth] = thd[1] - dtheta
+        if k != self._last:  # the integral of the link error, once per sample
+            self._z += self._dt * x[iy]
+            self._last = k
+        x[iz] = self._z
+        return self._ff[k] - self.G @ x
+
+
+def _blocks(r: int, nv: int) -> tuple[slice, ...]:
+    """The state's parts: y (r), y' (r), e_theta (nv), e_theta' (nv), integral of y (r)."""
+    return (slice(0, r), slice(r, 2 * r), slice(2 * r, 2 * r + nv), slice(2 * r + nv, 2 * r + 2 * nv),
+            slice(2 * r + 2 * nv, 3 * r + 2 * nv))
+
+
+def _error_dynamics(Mr, N, K, B) -> tuple[np.ndarray, np.ndarray]:
+    """``x' = A x + B_u du`` of the tracking errors (``du`` the torque added to the feedforward)."""
+    r, nv = N.shape[1], N.shape[0]
+    iy, idy, ith, idth, iz = _blocks(r, nv)
+    nx = 3 * r + 2 * nv
+    A, Bu = np.zeros((nx, nx)), np.zeros((nx, nv))
+    KN = K[:, None] * N
+    Mri_NtK = np.linalg.solve(Mr, N.T * K)  # Mr^-1 N^T K
+    A[iy, idy] = np.eye(r)
+    A[idy, ith] = Mri_NtK
+    A[idy, iy] = -Mri_NtK @ N
+    A[ith, idth] = np.eye(nv)
+    A[idth, ith] = -np.diag(K / B)
+    A[idth, iy] = KN / B[:, None]
+    A[iz, iy] = np.eye(r)
+    Bu[idth] = -np.diag(1.0 / B)  # B e_theta'' = -du - K (e_theta - N y)
+    return A, Bu

@@ -1,0 +1,114 @@
+"""The robust controller (daejnea.robust): its error model against the plant, its exact-model tracking
+against feedback linearization, and its survival of a model spread where feedback linearization is lost."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.linalg import null_space
+
+from daejnea.errors import ParameterError, ScenarioFileError
+from daejnea.robust import RobustGains, RobustTracking, _blocks, _error_dynamics, closure_jacobian
+from daejnea.sim.plant import ElasticPlant
+from daejnea.sim.sensing import Sensing
+from daejnea.study.experiment import run_experiment
+from daejnea.study.scenario import Scenario, load_scenario
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+#: 20-bit encoders on both sides, differenced velocities, noise, torques saturated at the effort limits
+REALISTIC = Sensing(link_counts=2**20, motor_counts=2**20, velocity="difference", sigma_q=1e-5, sigma_theta=1e-5,
+                    sigma_dq=1e-3, sigma_dtheta=1e-3, torque_limit="effort", seed=3)
+
+
+def test_the_error_model_is_the_plants_linearization(paper_arm):
+    """The LQR's model ``x' = A x + B_u du`` against the plant's accelerations at a perturbed state
+    (no gravity: the model leaves out the gravity stiffness, small against K)."""
+    import pinocchio as pin
+
+    model = paper_arm.model.copy()
+    model.gravity = pin.Motion.Zero()
+    robot = replace(paper_arm, model=model)
+    plant = ElasticPlant.from_dual_arm(robot, gravity=np.zeros(3))
+    q0 = robot.q0
+    nv = robot.nv
+    data = robot.model.createData()
+    N = null_space(closure_jacobian(robot.model, data, q0, tuple(robot.ee_frames)))
+    # the plant's closure Jacobian spans the same constraints
+    assert np.abs(plant.constraint_jacobian(q0) @ N).max() < 1e-12
+    M = pin.crba(plant.model, plant.model.createData(), q0)
+    M = np.triu(M) + np.triu(M, 1).T
+    K, B = robot.elastic.stiffness, robot.elastic.motor_inertia
+    A, Bu = _error_dynamics(N.T @ M @ N, N, K, B)
+    iy, idy, ith, idth, iz = _blocks(N.shape[1], nv)
+    rng = np.random.default_rng(0)
+    eps = 1e-6
+    y, e_th, du = rng.normal(size=N.shape[1]), rng.normal(size=nv), K * rng.normal(size=nv)  # du ~ K e_theta
+    x = np.zeros(A.shape[0])
+    x[iy], x[ith] = eps * y, eps * e_th
+    # the error is desired - actual, the desired state at rest: q = q0 - N y, theta = q0 - e_theta
+    q = plant.project_configuration(q0 - eps * N @ y)
+    theta = q0 - eps * e_th
+    ddq, ddth = plant.accelerations(q, np.zeros(nv), theta, np.zeros(nv), eps * du)  # du: the torque added
+    predicted = A @ x + Bu @ (eps * du)
+    # measured: 4e-7 (link side: the second-order terms of the perturbation) and 4e-11 (motor side) relative
+    np.testing.assert_allclose(-N.T @ ddq, predicted[idy], rtol=0, atol=1e-5 * np.abs(predicted[idy]).max())
+    np.testing.assert_allclose(-ddth, predicted[idth], rtol=0, atol=1e-9 * np.abs(predicted[idth]).max())
+
+
+def test_with_the_exact_model_it_tracks_within_twice_feedback_linearization(paper_arm):
+    result = run_experiment(Scenario(paper_arm).with_options(controllers=("robust", "fl")), progress=False)
+    robust, fl = (result.runs[n].metrics for n in ("robust", "fl"))
+    # measured: robust 2.2e-7 m, fl 1.35e-6 m over the second second; peaks 9.4e-4 and 4.5e-3 m
+    assert robust["object_position_error_late_max_m"] < 2 * fl["object_position_error_late_max_m"]
+    assert robust["object_position_error_max_m"] < 2 * fl["object_position_error_max_m"]
+    assert robust["diverged_at_s"] is None
+
+
+@pytest.fixture(scope="module")
+def talos_spread():
+    """The light-wrist example with every dynamic parameter of the controllers' model off by up to 10%,
+    at realistic sensing (seed 3)."""
+    scenario = load_scenario(EXAMPLES / "talos" / "lift_and_turn.toml")
+    scenario = replace(scenario, sensing=REALISTIC).with_options(controllers=("robust", "fl"), model_spread=0.1,
+                                                                  model_seed=3)
+    return run_experiment(scenario, progress=False)
+
+
+def test_it_holds_a_10_percent_model_on_the_light_wrist_example_where_fl_is_lost(talos_spread):
+    robust, fl = (talos_spread.runs[n].metrics for n in ("robust", "fl"))
+    # measured: robust 1.9e-5 m over the second half, no saturated torque; fl 0.60 m, 43% saturated
+    assert robust["diverged_at_s"] is None and robust["saturated_fraction"] == 0.0
+    assert robust["object_position_error_late_max_m"] < 1e-3
+    assert fl["object_position_error_late_max_m"] > 5e-2 or fl["diverged_at_s"] is not None
+
+
+def test_gains_and_scenario_table(tmp_path):
+    with pytest.raises(ParameterError, match="bandwidth must be a positive number, got -1"):
+        RobustGains(bandwidth=-1)
+    (tmp_path / "s.toml").write_text('robot = "paper"\n[task]\nduration = 0.1\n[control]\ncontrollers = ["robust"]\n'
+                                     '[control.robust]\nbandwidth = 15.0\nintegral = 5\n')
+    scenario = load_scenario(tmp_path / "s.toml")
+    assert scenario.control.robust == RobustGains(bandwidth=15.0, integral=5.0)
+    assert scenario.describe()["control"]["robust"]["bandwidth"] == 15.0
+    (tmp_path / "bad.toml").write_text('robot = "paper"\n[control.robust]\nbandwith = 15.0\n')
+    with pytest.raises(ScenarioFileError, match="bandwith"):
+        load_scenario(tmp_path / "bad.toml")
+
+
+def test_called_off_the_plan_grid(paper_arm):
+    from daejnea.planner import DualArmSystem
+    from daejnea.trajectory import PaperTrajectory
+
+    system = DualArmSystem(paper_arm)
+    plan = system.plan(PaperTrajectory(initial_pose=system.initial_object_pose()), np.arange(0, 0.0105, 1e-3))
+    ctrl = RobustTracking(paper_arm, plan, 1e-3)
+    nv = paper_arm.nv
+    tau = ctrl(0.0, paper_arm.q0, np.zeros(nv), plan.theta[0, 0], np.zeros(nv))
+    assert tau.shape == (nv,) and np.all(np.isfinite(tau))
+    with pytest.raises(ParameterError, match="not a sample of its plan"):
+        ctrl(0.0005, paper_arm.q0, np.zeros(nv), plan.theta[0, 0], np.zeros(nv))
+    with pytest.raises(ParameterError, match="is not the control period"):
+        RobustTracking(paper_arm, plan, 2e-3)
