@@ -219,12 +219,68 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_2_within_10_s(spec, tmp_p
     assert not (tmp_path / "out").exists()  # nothing written
 
 
-def test_dry_run_prints_the_plan_and_an_estimate_and_runs_nothing(spec, tmp_path, capsys):
+def _runs_nothing(monkeypatch):
+    """Make running the sweep or starting a cluster fail the test."""
+    import daejnea.study.sweep as sweep
+
+    def fail(*args, **kwargs):
+        raise AssertionError("a dry run ran the sweep")
+
+    monkeypatch.setattr(sweep, "run_sweep", fail)
+    monkeypatch.setattr(sweep, "_connect", fail)
+
+
+def _check_estimate(printed: str, runs: int, workers: int) -> None:
+    """A dry run's estimate: a positive time per run, and the minutes for the sweep that follow from it."""
+    line = next(ln for ln in printed.splitlines() if ln.startswith("estimated"))
+    match = re.fullmatch(r"estimated (\S+) s per run, (\S+) min on (\d+) local workers \(the first run, "
+                         r"timed here on one core\)", line)
+    assert match, line
+    per_run, total = float(match[1]), float(match[2])
+    assert int(match[3]) == workers and per_run > 0
+    assert total == pytest.approx(per_run * runs / workers / 60, rel=0.01)  # both printed to 3 digits
+
+
+def test_dry_run_prints_the_plan_and_an_estimate_and_runs_nothing(spec, tmp_path, capsys, monkeypatch):
+    _runs_nothing(monkeypatch)
     out = tmp_path / "out"
     assert main(["sweep", str(spec.path), "--out", str(out), "--dry-run", "--workers", "2"]) == 0
     printed = capsys.readouterr().out
-    assert "8 runs = 2 draws x grid axes controller (2)" in printed
-    per_run, total = (float(x) for x in re.search(r"estimated ([\d.]+) s per run, ([\d.]+) min on 2 local workers",
-                                                 printed).groups())
-    assert 0 < per_run < 30 and total == pytest.approx(round(per_run * 8 / 2 / 60, 1), abs=0.11)
+    assert printed.splitlines()[0] == (f"sweep {spec.path}: 8 runs = 2 draws x grid axes controller (2), "
+                                       f"model_spread (1), sigma_q (1), sigma_dq (1), observer (2)")
+    _check_estimate(printed, 8, 2)
+    assert not out.exists()
+
+
+WAYPOINTS = """robot = "paper"
+[task]
+duration = 0.1
+[[task.waypoints]]
+t = 0.05
+xyz = [0.0, 0.0, {dz}]
+[[task.waypoints]]
+t = 0.1
+"""
+
+
+def test_dry_run_times_a_full_waypoint_run_and_stops_on_a_run_that_fails(tmp_path, capsys, monkeypatch):
+    """The first run is timed in full (a shorter one would cut off the waypoints); a first run that fails
+    cannot be timed: an error of the sweep (exit 1), not an estimate."""
+    _runs_nothing(monkeypatch)
+    spec = tmp_path / "spec.toml"
+    spec.write_text('scenario = "lift.toml"\n[grid]\ncontroller = ["fl", "ct"]\n')
+    (tmp_path / "lift.toml").write_text(WAYPOINTS.format(dz=0.005))
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out), "--dry-run", "--workers", "1"]) == 0
+    _check_estimate(capsys.readouterr().out, 2, 1)
+    (tmp_path / "lift.toml").write_text(WAYPOINTS.format(dz=5.0))  # 5 m up: out of reach
+    assert main(["sweep", str(spec), "--out", str(out), "--dry-run", "--workers", "1"]) == 1
+    captured = capsys.readouterr()
+    assert "estimated" not in captured.out
+    err = captured.err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("daejnea: error: the first run of the sweep fails, so it cannot be timed: "), err
+    spec.write_text('scenario = "lift.toml"\nduration = 0.05\n')  # ends before the last waypoint
+    assert main(["sweep", str(spec), "--out", str(out), "--dry-run"]) == 2
+    assert "waypoint 2: t = 0.1 s lies outside the duration" in capsys.readouterr().err
     assert not out.exists()

@@ -460,31 +460,37 @@ def _configure_sweep(parser: argparse.ArgumentParser) -> None:
                         help="an existing Dask scheduler (default: a local cluster, one worker per core)")
     parser.add_argument("--workers", type=int, default=None, help="workers of the local cluster (default: cores)")
     parser.add_argument("--dry-run", action="store_true",
-                        help="print the runs and an estimated time (one short run timed here), run nothing")
+                        help="print the runs and an estimated time (the first run, timed here); run nothing else")
     parser.add_argument("--restart", action="store_true", help="replace the table in --out instead of resuming it")
 
 
 def _run_sweep(args: argparse.Namespace) -> int:
-    from daejnea.study.sweep import estimate_seconds, load_sweep, run_sweep, summarize
+    """Exit 1 (one line) on a :class:`~daejnea.study.sweep.SweepError`: a run that cannot start on a worker
+    or be timed, a worker with other versions than this client."""
+    import csv
+    import time
+
+    from daejnea.study.sweep import SweepError, estimate_seconds, load_sweep, run_sweep, summarize, swept_axes
 
     spec = load_sweep(args.spec)
     if args.workers is not None and args.workers < 1:
         raise DaejneaError(f"--workers {args.workers}: at least 1")
     axes = ", ".join(f"{k} ({len(v)})" for k, v in spec.grid.items()) or "none"
     print(f"sweep {spec.path}: {spec.n_runs} runs = {spec.draws} draws x grid axes {axes}")
-    if args.dry_run:
-        workers = args.workers or (os.cpu_count() or 1)
-        per_run, total = estimate_seconds(spec, workers)
-        where = f"the scheduler at {args.scheduler}" if args.scheduler else f"{workers} local workers"
-        print(f"estimated {per_run:.1f} s per run, {total / 60:.1f} min on {where} (timed here, one core)")
-        return 0
-    import csv
-    import time
-
-    from daejnea.study.sweep import swept_axes
-
     start = time.perf_counter()
-    table = run_sweep(spec, args.out, scheduler=args.scheduler, workers=args.workers, restart=args.restart)
+    try:
+        if args.dry_run:
+            workers = args.workers or (os.cpu_count() or 1)
+            per_run, total = estimate_seconds(spec, workers)
+            where = f"the scheduler at {args.scheduler}" if args.scheduler else f"{workers} local workers"
+            print(f"estimated {per_run:.3g} s per run, {total / 60:.3g} min on {where} (the first run, timed "
+                  f"here on one core)")
+            return 0
+        table = run_sweep(spec, args.out, scheduler=args.scheduler, workers=args.workers,
+                          restart=args.restart)
+    except SweepError as exc:
+        print(f"daejnea: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 1
     with table.open(newline="") as f:
         rows = list(csv.DictReader(f))
     print(f"{len(rows)} runs in {table} ({time.perf_counter() - start:.1f} s)")

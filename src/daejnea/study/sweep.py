@@ -32,10 +32,24 @@ errors and the same measurement noise (common random numbers: controllers and ax
 compared on the same draws). ``daejnea simulate`` with the row's options and ``--seed`` reproduces a
 row.
 
-:func:`run_sweep` submits the runs to a ``distributed.Client``: an embedded ``LocalCluster`` (one
-single-threaded worker process per core) or an existing scheduler. Rows are appended to
-``results.csv`` as they arrive, so an interrupted sweep resumes from its table (``sweep.json`` keeps
-the spec it belongs to); a worker that dies loses nothing (the scheduler runs its tasks again).
+:func:`load_sweep` loads every scenario and robot of the sweep once and keeps the contents of the
+files a run reads: the scenario files, the robot files and their URDFs (not their meshes: a run
+loads no visuals). :func:`run_sweep` submits the runs to a ``distributed.Client``: an embedded
+``LocalCluster`` (one single-threaded worker process per core) or an existing scheduler, on any
+machines. The runs carry those contents; each worker process writes them once into a private
+temporary folder and loads from there (a built-in robot, and a URDF named by a ``package://`` URI
+of an installed package such as example-robot-data, resolve on the worker), so the workers need
+daejnea but not the spec's folder. Each worker's daejnea, Pinocchio and numpy must be the client's
+(``sweep.json`` records them), and the URDF it loads must have the client's SHA-256.
+
+A run that cannot start on a worker (another version, a file, an import, a package the worker lacks)
+is no result: the sweep stops with a :class:`SweepError` that says what to fix (``daejnea sweep``
+exits 1), and no row is written for it. A run that fails as a run (an unreachable plan, a singular
+chain) is a row with its error; a diverging run is a row with its divergence time.
+
+Rows are appended to ``results.csv`` as they arrive, so an interrupted sweep resumes from its table
+(``sweep.json`` keeps the spec it belongs to); a worker that dies loses nothing (the scheduler runs
+its tasks again).
 """
 
 from __future__ import annotations
@@ -48,18 +62,30 @@ import json
 import logging
 import math
 import os
+import re
+import socket
+import tempfile
+import threading
 import time
+import tomllib
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from daejnea.config_file import Table, read_toml
-from daejnea.errors import DaejneaError, ParameterError, SweepFileError, optional_import
+from daejnea.errors import (
+    ConfigFileError,
+    DaejneaError,
+    ParameterError,
+    RobotFileError,
+    SweepFileError,
+    optional_import,
+)
 
-__all__ = ["AXES", "METRICS", "SweepSpec", "estimate_seconds", "load_sweep", "plot_sweep", "run_one", "run_sweep",
-           "scenario_of", "summarize", "swept_axes", "sweep_runs"]
+__all__ = ["AXES", "METRICS", "SweepError", "SweepSpec", "estimate_seconds", "load_sweep", "plot_sweep",
+           "run_one", "run_sweep", "scenario_of", "summarize", "swept_axes", "sweep_runs", "versions"]
 
 log = logging.getLogger(__name__)
 
@@ -92,10 +118,20 @@ _DEFAULTS = {"controller": "fl", "model_spread": 0.0, "sigma_q": 0.0, "sigma_dq"
 _TOP_KEYS = ("scenario", "robot", "draws", "seed", "duration", "grid")
 
 
+class SweepError(DaejneaError):
+    """A run could not start or finish for a reason that is not a result of the run (a worker's
+    installation or version, a file, an import): the sweep stops; ``daejnea sweep`` exits 1."""
+
+
 @dataclass(frozen=True)
 class SweepSpec:
     """A parsed sweep: the base ``scenario`` file (or None), ``draws``, ``seed``, ``duration`` (or None),
-    the ``grid`` (axis -> tuple of values, in the spec's order), ``path`` and ``text`` of the file."""
+    the ``grid`` (axis -> tuple of values, in the spec's order), ``path`` and ``text`` of the file.
+
+    What the runs need on a worker (filled by :func:`load_sweep`): ``files``, the contents of every
+    scenario file, robot file and URDF a run reads (path without its root -> bytes), and ``bases``,
+    per ``(scenario, robot)`` of the runs: the scenario file (or None), the robot (a built-in name or
+    its robot file) and the SHA-256 of its URDF."""
 
     grid: dict
     draws: int = 1
@@ -105,6 +141,8 @@ class SweepSpec:
     duration: float | None = None
     path: Path | None = None
     text: str = ""
+    files: dict = field(default_factory=dict, repr=False, compare=False)
+    bases: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def n_runs(self) -> int:
@@ -116,6 +154,12 @@ class SweepSpec:
         doc = {"grid": {k: list(v) for k, v in self.grid.items()}, "draws": self.draws, "seed": self.seed,
                "scenario": self.scenario, "robot": self.robot, "duration": self.duration}
         return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+    @functools.cached_property
+    def files_digest(self) -> str:
+        """What ``files`` hold: their paths and contents."""
+        contents = {k: hashlib.sha256(v).hexdigest() for k, v in sorted(self.files.items())}
+        return hashlib.sha256(json.dumps(contents).encode()).hexdigest()[:16]
 
 
 def _check_value(axis: str, value, folder: Path):
@@ -190,7 +234,25 @@ def load_sweep(path) -> SweepSpec:
     if robot is not None and robot.endswith(".toml") and not Path(robot).is_absolute():
         robot = str((folder / robot).resolve())
     duration = top.number("duration", unit="s", positive=True)
-    return SweepSpec(grid, draws, seed, scenario, robot, duration, path, text)
+    return _with_files(SweepSpec(grid, draws, seed, scenario, robot, duration, path, text))
+
+
+def _with_files(spec: SweepSpec) -> SweepSpec:
+    """``spec`` with the ``files`` and ``bases`` of its runs (if it has none yet): every base scenario
+    loaded here from its files as they are now."""
+    if spec.bases:
+        return spec
+    files, bases = {}, {}
+    for refs in dict.fromkeys(_refs(run, spec.scenario, spec.robot) for run in sweep_runs(spec)):
+        try:
+            base = _base.__wrapped__(*refs, spec.duration)  # not the cache: the files may have changed
+        except ConfigFileError:  # names its file
+            raise
+        except DaejneaError as exc:
+            with_scenario = f"with the scenario {refs[0]}: " if refs[0] else ""
+            raise SweepFileError(spec.path, None, with_scenario + str(exc)) from None
+        bases[refs] = _pack(base, files)
+    return replace(spec, files=files, bases=bases)
 
 
 def sweep_runs(spec: SweepSpec) -> list[dict]:
@@ -207,7 +269,138 @@ def sweep_runs(spec: SweepSpec) -> list[dict]:
     return out
 
 
-# ------------------------------------------------------------------ one run (in a worker)
+# ------------------------------------------------------------------ the files a run reads, shipped
+
+
+def _key(path) -> str:
+    """A file's place in the shipped files (and in a worker's folder): its absolute path without the root,
+    so that the files keep their relative places."""
+    path = Path(path)
+    return path.relative_to(path.anchor).as_posix()
+
+
+def _inside(folder: Path, path: str) -> str:
+    """Where the shipped file ``path`` is in ``folder``."""
+    return str(folder / _key(path))
+
+
+def _with_string(text: str, key: str, value: str, path: Path) -> str:
+    """``text`` (TOML) with its top-level string ``key`` set to ``value``, checked by reading it back."""
+    line = re.compile(rf"""^([ \t]*{re.escape(key)}[ \t]*=[ \t]*)("(?:[^"\\\n]|\\.)*"|'[^'\n]*')""", re.M)
+    new = line.sub(lambda m: m.group(1) + json.dumps(value), text, count=1)
+    if tomllib.loads(new) != {**tomllib.loads(text), key: value}:
+        raise RobotFileError(path, key, f"the sweep ships this file to its workers and cannot rewrite this "
+                                        f"key; give it as {value!r}")
+    return new
+
+
+def _pack(base, files: dict) -> tuple[str | None, str, str]:
+    """Add the files ``base`` (a loaded base scenario) was read from to ``files``; return what a worker
+    loads it from: ``(scenario file or None, built-in robot name or robot file, SHA-256 of the URDF)``.
+
+    A built-in robot is not shipped, nor a URDF named by a ``package://`` URI found in an installed
+    package (example-robot-data, ``$ROS_PACKAGE_PATH``): the worker resolves them. Otherwise the robot
+    file ships with its URDF, its ``urdf`` key rewritten (if need be) to the URDF's path relative to it."""
+    from daejnea.robots.builtin import BUILTIN_ROBOTS, builtin_robot_file
+    from daejnea.robots.urdf import package_dirs
+
+    robot = base.robot
+    if base.file is not None:
+        files[_key(base.file)] = base.file_text.encode()
+    name = next((n for n in BUILTIN_ROBOTS if builtin_robot_file(n).resolve() == robot.robot_file), None)
+    if name is None:
+        text, urdf = robot.robot_file_text, robot.source.path
+        reference = tomllib.loads(text)["urdf"]
+        if not (reference.startswith("package://")
+                and any(urdf.is_relative_to(Path(d).resolve()) for d in package_dirs())):
+            files[_key(urdf)] = urdf.read_bytes()
+            relative = os.path.relpath(urdf, robot.robot_file.parent)
+            if reference != relative:
+                text = _with_string(text, "urdf", relative, robot.robot_file)
+        files[_key(robot.robot_file)] = text.encode()
+    return (None if base.file is None else str(base.file), name or str(robot.robot_file), robot.source.sha256)
+
+
+def versions() -> dict[str, str]:
+    """The versions of daejnea, Pinocchio and numpy here (a sweep's workers must run the client's)."""
+    import pinocchio
+
+    import daejnea
+
+    return {"daejnea": daejnea.__version__, "pinocchio": pinocchio.__version__, "numpy": np.__version__}
+
+
+def _check_versions(found: dict, expected: dict, worker: str) -> None:
+    if found != expected:
+        def shown(v):
+            return ", ".join(f"{k} {v.get(k)}" for k in expected)
+
+        raise SweepError(f"the Dask worker {worker} runs {shown(found)}, this client {shown(expected)}: "
+                         f"install the client's versions on every worker")
+
+
+def _here() -> str:
+    return f"{socket.gethostname()} (pid {os.getpid()})"
+
+
+def _described(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text if isinstance(exc, DaejneaError) else f"{type(exc).__name__}: {text}"
+
+
+_UNPACKED: dict[str, tempfile.TemporaryDirectory] = {}  # files_digest -> this process's folder of the files
+_UNPACK_LOCK = threading.Lock()
+
+
+def _unpacked(spec: SweepSpec, expected_versions: dict) -> Path:
+    """The folder of this process that holds ``spec``'s files, written once per process and set of files
+    (in the Dask worker's local directory, which the worker removes); first, this process's versions
+    are checked against the client's."""
+    _check_versions(versions(), expected_versions, f"on {_here()}")
+    with _UNPACK_LOCK:
+        if spec.files_digest not in _UNPACKED:
+            try:
+                from distributed import get_worker
+
+                parent = get_worker().local_directory
+            except (ImportError, ValueError):  # not in a Dask worker
+                parent = None
+            folder = tempfile.TemporaryDirectory(prefix="daejnea-sweep-", dir=parent)
+            for name, data in spec.files.items():
+                path = Path(folder.name, name)
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.write_bytes(data)
+            _UNPACKED[spec.files_digest] = folder
+        return Path(_UNPACKED[spec.files_digest].name)
+
+
+def _run_task(run: dict, spec: SweepSpec, expected_versions: dict) -> dict:
+    """One run of ``spec`` on a Dask worker, loaded from the shipped files: its row, or a :class:`SweepError`
+    when it cannot start there."""
+    from daejnea.robots.builtin import BUILTIN_ROBOTS
+
+    try:
+        folder = _unpacked(spec, expected_versions)
+        scenario, robot, sha256 = spec.bases[_refs(run, spec.scenario, spec.robot)]
+        base = _base(scenario and _inside(folder, scenario), robot if robot in BUILTIN_ROBOTS else
+                     _inside(folder, robot), spec.duration)
+        if base.robot.source.sha256 != sha256:
+            raise SweepError(f"the URDF {base.robot.source.path} has SHA-256 {base.robot.source.sha256} on "
+                             f"{_here()}, {sha256} on the client: install the client's packages on every "
+                             f"worker")
+    except SweepError:
+        raise
+    except Exception as exc:  # a file, an import, the worker's installation: no result of the run
+        raise SweepError(f"run {run['run']} cannot start on {_here()}: {_described(exc)}") from None
+    return _row(run, base)
+
+
+# ------------------------------------------------------------------ one run
+
+
+def _refs(run: dict, spec_scenario: str | None, spec_robot: str | None) -> tuple[str | None, str | None]:
+    """The ``(scenario, robot)`` a run loads: its grid values, else the spec's."""
+    return run["scenario"] or spec_scenario, run["robot"] or spec_robot
 
 
 @functools.lru_cache(maxsize=8)
@@ -225,10 +418,11 @@ def _base(scenario: str | None, robot: str | None, duration: float | None):
 def scenario_of(run: dict, spec_scenario: str | None = None, spec_robot: str | None = None,
                 duration: float | None = None):
     """The :class:`~daejnea.study.scenario.Scenario` of one run of a sweep."""
-    from dataclasses import replace
+    return _perturbed(_base(*_refs(run, spec_scenario, spec_robot), duration), run)
 
 
-    base = _base(run["scenario"] or spec_scenario, run["robot"] or spec_robot, duration)
+def _perturbed(base, run: dict):
+    """The scenario of ``run`` from its base scenario: the run's axis values and seed applied."""
     robot = base.robot
     if run["stiffness_scale"] != 1.0:  # the robot's own stiffness: plant, plan and controllers' model
         robot = replace(robot, elastic=robot.elastic.scaled(stiffness_factor=run["stiffness_scale"]))
@@ -251,15 +445,20 @@ def scenario_of(run: dict, spec_scenario: str | None = None, spec_robot: str | N
 
 def run_one(run: dict, spec_scenario: str | None = None, spec_robot: str | None = None,
             duration: float | None = None) -> dict:
-    """One run of a sweep -> its row (the run's parameters, then :data:`METRICS`, then ``error``). A
-    :class:`~daejnea.errors.DaejneaError` (an unreachable plan, a singular chain) is a result: its row
-    says so, with NaN metrics."""
+    """One run of a sweep, here -> its row (the run's parameters, then :data:`METRICS`, then ``error``). A
+    :class:`~daejnea.errors.DaejneaError` of the run (an unreachable plan, a singular chain) is a result:
+    its row says so, with NaN metrics. An error loading its scenario or robot is raised."""
+    return _row(run, _base(*_refs(run, spec_scenario, spec_robot), duration))
+
+
+def _row(run: dict, base) -> dict:
+    """The row of ``run`` from its loaded base scenario (``wall_time_s``: the run, without the loading)."""
     from daejnea.study.experiment import run_experiment
 
     row = {k: (json.dumps(list(v)) if isinstance(v, tuple) else v) for k, v in run.items()}
     start = time.perf_counter()
     try:
-        result = run_experiment(scenario_of(run, spec_scenario, spec_robot, duration), progress=False)
+        result = run_experiment(_perturbed(base, run), progress=False)
         metrics = result.runs[run["controller"]].metrics
         row.update({m: metrics.get(m) for m in METRICS})
         row["error"] = ""
@@ -297,30 +496,42 @@ def _connect(scheduler: str | None, workers: int | None, timeout: float):
                            f"start one with `dask scheduler` or leave out --scheduler for a local cluster") from None
 
 
+def _worker_versions(client, expected: dict) -> dict:
+    """The versions of every worker of ``client`` (address -> :func:`versions`), each checked against the
+    client's."""
+    found = client.run(versions, on_error="return")
+    for worker, v in found.items():
+        if isinstance(v, BaseException):
+            raise SweepError(f"the Dask worker {worker} cannot run daejnea ({_described(v)}): install "
+                             f"daejnea {expected['daejnea']} with its dependencies (pip install "
+                             f"'daejnea[sweep]') on every worker")
+        _check_versions(v, expected, worker)
+    return found
+
+
 def estimate_seconds(spec: SweepSpec, workers: int) -> tuple[float, float]:
-    """``(seconds per run, seconds for the sweep on workers)`` from the first run timed here: once to
-    warm up, then at two short durations, the cost extrapolated linearly to the full one (a diverging
-    run stops early: the estimate is then an upper bound)."""
-    first = sweep_runs(spec)[0]
-    full = scenario_of(first, spec.scenario, spec.robot, spec.duration).task.duration
-    d1, d2 = min(full, 0.05), min(full, 0.2)
-    for d in (d1, d2):  # loads the scenario at each duration, warms the kernels
-        run_one(first, spec.scenario, spec.robot, d)
-    times = []
-    for d in (d1, d2):
-        t = time.perf_counter()
-        run_one(first, spec.scenario, spec.robot, d)
-        times.append(time.perf_counter() - t)
-    slope = (times[1] - times[0]) / (d2 - d1) if d2 > d1 else times[1] / d2
-    per_run = max(times[1], times[0] + slope * (full - d1))
+    """``(seconds per run, seconds for the sweep on workers)``: the sweep's first run, run here in full as
+    a worker runs it, twice, the second time timed (the first imports what a run needs, as a worker does
+    once). Raises :class:`SweepError` if that run fails; a run that diverges stops there, and the
+    estimate is then too short."""
+    spec = _with_files(spec)
+    first, expected = sweep_runs(spec)[0], versions()
+    row = _run_task(first, spec, expected)
+    if row["error"]:
+        raise SweepError(f"the first run of the sweep fails, so it cannot be timed: {row['error']}")
+    if math.isfinite(_number(row["diverged_at_s"])):
+        log.warning("the first run of the sweep diverges at %s s and stops there: the estimate is too short",
+                    row["diverged_at_s"])
+    per_run = _run_task(first, spec, expected)["wall_time_s"]
     return per_run, per_run * spec.n_runs / max(1, workers)
 
 
 def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None, workers: int | None = None,
               restart: bool = False, progress: bool | None = None, timeout: float = 5.0) -> Path:
-    """Run the sweep on Dask; write ``results.csv`` (one row a run, sorted by run), ``sweep.json`` and the
-    plots in ``out_dir``; return the table's path. Runs already in the table are not run again (unless
-    ``restart``)."""
+    """Run the sweep on Dask; write ``results.csv`` (one row a run, sorted by run), ``sweep.json`` (the spec,
+    the client's and the workers' versions) and the plots in ``out_dir``; return the table's path. Runs
+    already in the table are not run again (unless ``restart``). Raises :class:`SweepError` (after the
+    rows of the runs done) when a worker has other versions than the client or a run cannot start."""
     from tqdm import tqdm
 
     out = Path(out_dir)
@@ -332,28 +543,42 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None, workers
             raise DaejneaError(f"{table} holds the results of another sweep (its spec changed); give another "
                                f"--out, or --restart to replace it")
         done = _read_table(table)
+    spec = _with_files(spec)
     runs = [r for r in sweep_runs(spec) if r["run"] not in done]
     columns = _columns(spec)
     log.info("sweep: %d runs, %d already in %s", spec.n_runs, len(done), table)
-    client, cluster = _connect(scheduler, workers, timeout) if runs else (None, None)
-    out.mkdir(parents=True, exist_ok=True)
-    meta.write_text(json.dumps({"digest": spec.digest, "spec_file": str(spec.path), "spec": spec.text,
-                                "runs": spec.n_runs}, indent=2))
-    if restart or not table.exists():
-        with table.open("w", newline="") as f:
-            csv.DictWriter(f, columns).writeheader()
     if runs:
+        client, cluster = _connect(scheduler, workers, timeout)
         try:
             from distributed import as_completed
 
-            futures = client.map(run_one, runs, spec_scenario=spec.scenario, spec_robot=spec.robot,
-                                 duration=spec.duration, pure=False, retries=2,
-                                 key=[f"daejnea-run-{spec.digest}-{r['run']}" for r in runs])
+            expected = versions()
+            found = _worker_versions(client, expected)
+            out.mkdir(parents=True, exist_ok=True)
+            meta.write_text(json.dumps({"digest": spec.digest, "spec_file": str(spec.path), "spec": spec.text,
+                                        "runs": spec.n_runs,
+                                        "versions": {"client": expected, "workers": found}}, indent=2))
+            if restart or not table.exists():
+                with table.open("w", newline="") as f:
+                    csv.DictWriter(f, columns).writeheader()
+            # the spec and its files as a dependency of every run: sent once per worker, not with each run
+            shipped = client.submit(_with_files, spec, pure=False,
+                                    key=f"daejnea-spec-{spec.digest}-{spec.files_digest}")
+            futures = client.map(_run_task, runs, spec=shipped, expected_versions=expected, pure=False,
+                                 retries=2, key=[f"daejnea-run-{spec.digest}-{r['run']}" for r in runs])
             with table.open("a", newline="") as f, tqdm(total=spec.n_runs, initial=len(done), desc="sweep",
                                                         disable=True if progress is False else None) as bar:
                 writer = csv.DictWriter(f, columns)
                 for future in as_completed(futures):
-                    writer.writerow(future.result())
+                    try:
+                        row = future.result()
+                    except SweepError:
+                        raise
+                    except Exception as exc:  # e.g. a worker that cannot unpickle the task: not a result
+                        raise SweepError(f"a run failed on Dask for a reason that is not a result of the run "
+                                         f"({_described(exc)}): the scheduler and every worker need daejnea "
+                                         f"{expected['daejnea']} with its dependencies") from None
+                    writer.writerow(row)
                     f.flush()
                     bar.update(1)
         finally:
