@@ -37,6 +37,26 @@ def late(scenario, controller="fl", model=None):
     return f"{m['object_position_error_late_max_m']:.2g} m, joints {m['joint_error_max_rad']:.2g} rad"
 
 
+def self_motion_share(scenario, factor):
+    """Of FL's joint error under K times ``factor``, the share (norm) in each arm's self-motion (the null
+    space of its hand's Jacobian), at the sample of the largest joint error."""
+    robot = scenario.robot
+    result = run_experiment(scenario.with_options(controllers=("fl",)), progress=False,
+                            model=with_stiffness(robot, factor))
+    run = result.runs["fl"]
+    e = run.q - result.plan.q[:len(run.q), 0]
+    k = int(np.argmax(np.abs(e).max(axis=1)))
+    model, data = robot.model, robot.model.createData()
+    pin.computeJointJacobians(model, data, run.q[k])
+    pin.updateFramePlacements(model, data)
+    share = []
+    for frame, idx in zip(robot.ee_frames, robot.arm_v_idx):
+        J = pin.getFrameJacobian(model, data, model.getFrameId(frame), pin.ReferenceFrame.LOCAL)[:, idx]
+        Z = np.linalg.svd(J)[2][J.shape[0]:]  # the self-motion directions of this arm
+        share.append(np.linalg.norm(Z @ e[k, idx]) / max(np.linalg.norm(e[k, idx]), 1e-300))
+    return f"{share[0]:.0%} (arm a), {share[1]:.0%} (arm b) of {np.abs(e[k]).max():.2g} rad"
+
+
 def estimator_bias(scenario, factor):
     """The q'' the estimator reads at rest at q0 (eq. 57) with K times ``factor`` in its model [rad/s^2],
     and the static joint error it implies through the gains, K2/K0 |bias| [rad]."""
@@ -65,6 +85,8 @@ def main():
         b, joint = estimator_bias(s, 1.01)
         bias[k] = f"|q''| up to {np.abs(b).max():.2g} rad/s^2 ({joint}); K2/K0 x that = {gains * np.abs(b).max():.2g} rad"
     rows.append(("estimator at rest, K x1.01: q'' read from K (theta - q) (eq. 57)", bias))
+    rows.append(("K x1.01: the joint error's share in the arms' self-motion",
+                 {k: self_motion_share(s, 1.01) for k, s in base.items()}))
     rows.append(("K x1.05, plain hold (--hold plain)",
                  {k: late(s.with_options(hold_compensation=False), model=with_stiffness(s.robot, 1.05))
                   for k, s in base.items()}))

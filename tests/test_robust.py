@@ -112,3 +112,42 @@ def test_called_off_the_plan_grid(paper_arm):
         ctrl(0.0005, paper_arm.q0, np.zeros(nv), plan.theta[0, 0], np.zeros(nv))
     with pytest.raises(ParameterError, match="is not the control period"):
         RobustTracking(paper_arm, plan, 2e-3)
+
+
+def test_on_the_mujoco_plant_it_tracks_as_on_its_own(paper_arm):
+    """The controllers close the loop on MuJoCo's twin of the plant (soft weld at the grasp)."""
+    scenario = Scenario(paper_arm).with_options(controllers=("robust", "fl"), duration=1.0)
+    own = run_experiment(scenario, progress=False)
+    mujoco = run_experiment(scenario.with_options(engine="mujoco"), progress=False)
+    for name in ("robust", "fl"):
+        a, b = (r.runs[name].metrics for r in (own, mujoco))
+        assert b["diverged_at_s"] is None
+        # measured robust 3.07e-5 / 3.07e-5 m, fl 1.56e-4 / 1.56e-4 m over 0.5-1 s (own / MuJoCo)
+        late = "object_position_error_late_max_m"
+        assert b[late] < max(10 * a[late], 1e-4), (name, a[late], b[late])
+    # the engines differ: MuJoCo's weld is soft
+    assert not np.array_equal(own.runs["robust"].q, mujoco.runs["robust"].q)
+    np.testing.assert_allclose(mujoco.runs["robust"].q, own.runs["robust"].q, atol=1.5e-7)  # measured 1.5e-9 rad
+
+
+def test_the_engine_in_a_scenario_file(tmp_path):
+    (tmp_path / "s.toml").write_text('robot = "paper"\n[plant]\nengine = "mujoco"\n')
+    assert load_scenario(tmp_path / "s.toml").engine == "mujoco"
+    (tmp_path / "bad.toml").write_text('robot = "paper"\n[plant]\nengine = "bullet"\n')
+    with pytest.raises(ScenarioFileError, match="engine"):
+        load_scenario(tmp_path / "bad.toml")
+    with pytest.raises(ParameterError, match="engine: 'bullet' is not one of own, mujoco"):
+        Scenario(load_scenario(tmp_path / "s.toml").robot, engine="bullet")
+
+
+def test_a_sweep_grid_of_controllers_and_plants(tmp_path):
+    from daejnea.study.sweep import load_sweep, scenario_of, sweep_runs
+
+    (tmp_path / "s.toml").write_text('draws = 1\nduration = 0.05\n[grid]\ncontroller = ["robust", "fl"]\n'
+                                     'plant = ["own", "mujoco"]\n')
+    spec = load_sweep(tmp_path / "s.toml")
+    runs = sweep_runs(spec)
+    pairs = [(r["controller"], r["plant"]) for r in runs]
+    assert pairs == [("robust", "own"), ("robust", "mujoco"), ("fl", "own"), ("fl", "mujoco")]
+    scenario = scenario_of(runs[1], spec.scenario, spec.robot, spec.duration)
+    assert scenario.control.controllers == ("robust",) and scenario.engine == "mujoco"

@@ -70,7 +70,8 @@ def test_runs_expand_the_grid_in_a_stable_order_with_common_seeds(spec):
     ("[grid]\nmodel_spread = [-0.1]\n", "model_spread = [-0.1]: grid axis 'model_spread': value -0.1 is not a "
                                         "fraction in [0, 0.9)"),
     ("[grid]\ncontroller = []\n", "controller = []: an empty list of values: the grid would have no run"),
-    ("[grid]\ncontroller = [\"lqr\"]\n", "grid axis 'controller': value 'lqr' is not fl or ct"),
+    ("[grid]\ncontroller = [\"lqr\"]\n", "grid axis 'controller': value 'lqr' is not fl, ct or robust"),
+    ("[grid]\nplant = [\"bullet\"]\n", "grid axis 'plant': value 'bullet' is not own or mujoco"),
     ("[grid]\nsigma_q = [-1e-3]\n", "grid axis 'sigma_q': value -0.001 is not a noise level >= 0 [rad]"),
     ("[grid]\nfl_poles = [[-20, -20, 5, -20]]\n", "not in the open left half-plane"),
     ("draws = 0\n", "draws"),
@@ -126,6 +127,14 @@ def test_the_command_prints_the_distribution_per_controller_and_swept_axis(spec,
         assert f"{statistics.median(errors):.2e}" in line
     diverged = [dict(rows[0], diverged_at_s="0.5"), dict(rows[1], error="ShapeError: x")]
     assert summarize(diverged + rows[2:3])[("fl",)]["diverged"] == 2
+    # lost: diverged or failed, a late error above 5 cm, or more than 5% of the torques saturated
+    far = dict(rows[2], object_position_error_late_max_m="0.06")
+    pinned = dict(rows[3], saturated_fraction="0.2")
+    near = dict(rows[4], object_position_error_late_max_m="0.049", saturated_fraction="0.05")
+    lost = summarize([*diverged, far, pinned, near], ())[()]
+    assert lost["runs"] == 5 and lost["diverged"] == 2 and lost["lost"] == 4
+    assert all(line.split()[3] == "0" for line in printed.splitlines()
+               if line.split()[:2] in ([c, o] for c, o in summary))  # the lost column
 
 
 def test_an_interrupted_sweep_resumes_and_redoes_no_finished_run(spec, tmp_path, cluster):

@@ -193,6 +193,9 @@ def _add_loop_arguments(parser: argparse.ArgumentParser) -> None:
                    help="the robot's joint stiffness times S (plant, plan and the controllers' model)")
     g.add_argument("--spring-damping", type=float, default=None, metavar="D",
                    help="plant spring damping [N m s/rad]: tau_e = K (theta - q) + D (theta' - q')")
+    g.add_argument("--plant", choices=("own", "mujoco"), default=None,
+                   help="the plant the controllers close the loop on: the project's own (default) or its MuJoCo "
+                        "twin (needs daejnea[validate])")
     g.add_argument("--friction", type=_floats(2), default=None, metavar="VISCOUS,COULOMB",
                    help="plant motor friction [N m s/rad, N m] (Coulomb smoothed by tanh, see daejnea.sim.plant)")
 
@@ -245,6 +248,8 @@ def _loop_options(args: argparse.Namespace, scenario) -> dict:
             out[key] = getattr(args, key)
     if getattr(args, "hold", None) is not None:
         out["hold_compensation"] = args.hold == "extrapolated"
+    if getattr(args, "plant", None) is not None:
+        out["engine"] = args.plant
     return out
 
 
@@ -497,14 +502,15 @@ def _run_sweep(args: argparse.Namespace) -> int:
     by = ["controller", *swept_axes(spec)]
     err, tau = "object_position_error_late_max_m", "motor_torque_peak_Nm"
     width = max(12, *(len(a) + 2 for a in by))
-    print("".join(f"{a:<{width}}" for a in by) + f"{'runs':>6}{'diverged':>10}"
+    print("".join(f"{a:<{width}}" for a in by) + f"{'runs':>6}{'lost':>6}{'diverged':>10}"
           f"{'error median':>14}{'90%':>10}{'max':>10}{'torque median':>15}{'max':>8}")
     for key, s in summarize(rows, by).items():
-        print("".join(f"{v:<{width}}" for v in key) + f"{s['runs']:>6}{s['diverged']:>10}"
+        print("".join(f"{v:<{width}}" for v in key) + f"{s['runs']:>6}{s['lost']:>6}{s['diverged']:>10}"
               f"{s[err]['median']:14.2e}{s[err]['p90']:10.2e}{s[err]['max']:10.2e}"
               f"{s[tau]['median']:15.0f}{s[tau]['max']:8.0f}")
     print("error: max object position error over the last half of the run [m]; torque: peak motor torque [N m];"
-          " both over the runs that did not diverge")
+          " both over the runs that did not diverge. lost: diverged, a late error above 5 cm, or more than 5% of"
+          " the torques at the limit")
     return 0
 
 

@@ -631,6 +631,15 @@ class ElasticPlant:
             raise SingularConfiguration("the plant's dynamics are singular or not finite at this state")
         return dx
 
+    def object_state(self, q, dq, theta, dtheta, tau) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(F, object_pose, object_V)`` at a state under the motor torque ``tau``: the hand wrenches
+        ON the object (12,) this plant's dynamics give there, the object's pose (4, 4) and velocity
+        ``[p_o'; omega]`` (6,), base axes (closed chain; e.g. to read another engine's state)."""
+        self._require_closed()
+        x = np.concatenate([q, dq]) if self.rigid else np.concatenate([q, dq, theta, dtheta])
+        s = self._sample(np.asarray(x, float), np.asarray(tau, float), False)
+        return s["F"], s["pose"], s["V"]
+
     def _sample(self, x, tau, with_d3q):
         """Diagnostics at a sample: ddq, d3q, F, object pose, closure errors (compiled but d3q)."""
         nv = self.nv

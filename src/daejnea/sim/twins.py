@@ -93,6 +93,9 @@ class EngineRun:
     closure: np.ndarray | None
     F: np.ndarray | None
     wall_time: float
+    tau: np.ndarray | None = None            # (T, nv) the held motor torque [N m]
+    object_V: np.ndarray | None = None       # (T, 6) the object's velocity [p_o'; omega], base axes
+    diverged_at: float | None = None         # [s], with stop_on_divergence
 
 
 def _fmt(x) -> str:
@@ -278,8 +281,13 @@ class MujocoTwin:
         return q, dq, th, dth
 
     def simulate(self, q0, dq0=None, theta0=None, dtheta0=None, *, duration: float, dt: float = 1e-3,
-                 controller: Callable, progress: bool | str = False) -> EngineRun:
-        """Run the twin; same arguments and defaults as :meth:`ElasticPlant.simulate` (controller only)."""
+                 controller: Callable, progress: bool | str = False, stop_on_divergence: bool = False,
+                 divergence_limit: float = 1e4, object_state: bool = False) -> EngineRun:
+        """Run the twin; same arguments and defaults as :meth:`ElasticPlant.simulate` (controller only).
+
+        ``object_state`` (closed chain): also log the object's velocity and the hand wrenches, the
+        plant's dynamics evaluated at the twin's state (:meth:`ElasticPlant.object_state`; the twin's
+        soft weld makes its own contact forces differ by its compliance)."""
         from tqdm import tqdm
 
         mujoco = _mujoco()
@@ -302,11 +310,12 @@ class MujocoTwin:
         mujoco.mj_forward(m, d)
         T = n_steps + 1
         t = dt * np.arange(T)
-        Q, DQ, TH, DTH = (np.empty((T, nv)) for _ in range(4))
+        Q, DQ, TH, DTH, TAU = (np.empty((T, nv)) for _ in range(5))
         POSE = np.empty((T, 4, 4)) if plant.closed else None
 
         def record(k, tk, x, tau):
             Q[k], DQ[k], TH[k], DTH[k] = x
+            TAU[k] = tau
             if plant.closed:
                 POSE[k] = np.eye(4)
                 POSE[k, :3, :3] = d.xmat[self._obj].reshape(3, 3)
@@ -316,7 +325,8 @@ class MujocoTwin:
             d.ctrl[self._act] = tau[self._v]
             for _ in range(n_sub):
                 mujoco.mj_step(m, d)
-            return bool(np.all(np.isfinite(d.qpos)))
+            return bool(np.all(np.isfinite(d.qpos)) and np.abs(d.qpos).max() < divergence_limit
+                        and np.abs(d.qvel).max() < divergence_limit)
 
         start = time.perf_counter()
         label = progress if isinstance(progress, str) else "mujoco"
@@ -326,14 +336,22 @@ class MujocoTwin:
         try:
             with tqdm(total=n_steps, desc=label, disable=True if progress is False else None, leave=False) as bar:
                 n, diverged = zero_order_hold(n_steps, dt, state=self._read, controller=controller,
-                                              advance=advance, record=record, nv=nv, bar=bar)
+                                              advance=advance, record=record, nv=nv, bar=bar,
+                                              stop_on_divergence=stop_on_divergence)
         finally:
             if coulomb is not None:
                 mujoco.set_mjcb_passive(None)
         wall = time.perf_counter() - start
+        t, Q, DQ, TH, DTH, TAU = (a[:n] for a in (t, Q, DQ, TH, DTH, TAU))
+        POSE = None if POSE is None else POSE[:n]
         CL = np.array([np.abs(plant.closure_error(q, np.zeros(nv))[0]).max() for q in Q]) if plant.closed else None
-        return EngineRun(t=t, q=Q, dq=DQ, theta=TH, dtheta=DTH, object_pose=POSE, closure=CL, F=None,
-                         wall_time=wall)
+        F = V = None
+        if plant.closed and object_state:
+            F, V = np.empty((n, 12)), np.empty((n, 6))
+            for k in range(n):
+                F[k], _, V[k] = plant.object_state(Q[k], DQ[k], TH[k], DTH[k], TAU[k])
+        return EngineRun(t=t, q=Q, dq=DQ, theta=TH, dtheta=DTH, object_pose=POSE, closure=CL, F=F,
+                         wall_time=wall, tau=TAU, object_V=V, diverged_at=diverged)
 
 
 class PinocchioConstraintReference:

@@ -19,6 +19,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import time
@@ -263,6 +264,13 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
         "robust": robust,
     }
     result = ExperimentResult(planned, {})
+
+    @functools.cache
+    def twin():  # the MuJoCo twin of the same plant, built once for every controller
+        from daejnea.sim.twins import MujocoTwin
+
+        return MujocoTwin(plant)
+
     for name in control.controllers:
         ctrl = controllers[name]()
         if sensing.active or control.observer:  # every controller sees the same noise (the same seed)
@@ -272,10 +280,12 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
             ctrl = SensedController(ctrl, sensing, nv=nv, dt=scenario.task.dt, effort=robot.limits.effort,
                                     observer=observer)
         t0 = time.perf_counter()
-        sim = plant.simulate(q0, np.zeros(nv), theta0, np.zeros(nv), duration=scenario.task.duration,
-                             dt=scenario.task.dt, controller=ctrl,
-                             progress=f"simulate {name}" if progress is not False else False,
-                             stop_on_divergence=True)
+        engine = plant if scenario.engine == "own" else twin()
+        options = {"object_state": True} if scenario.engine == "mujoco" else {}
+        sim = engine.simulate(q0, np.zeros(nv), theta0, np.zeros(nv), duration=scenario.task.duration,
+                              dt=scenario.task.dt, controller=ctrl,
+                              progress=f"simulate {name}" if progress is not False else False,
+                              stop_on_divergence=True, **options)
         wall = time.perf_counter() - t0
         V = sim.object_V
         n = sim.t.size

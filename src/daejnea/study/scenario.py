@@ -49,6 +49,7 @@ scenario file (TOML, :func:`load_scenario`), from the command line, or in Python
     seed = 0                         # of the noise
 
     [plant]                          # losses the controllers do not model (all 0 by default)
+    engine = "own"                   # or "mujoco": close the loops on the MuJoCo twin (daejnea[validate])
     spring_damping = 0.5             # [N m s/rad]: tau_e = K (theta - q) + D (theta' - q')
     viscous = 0.1                    # [N m s/rad] motor friction
     coulomb = 0.5                    # [N m] motor friction, coulomb tanh(theta' / coulomb_velocity)
@@ -75,7 +76,7 @@ from daejnea.robust import RobustGains
 from daejnea.sim.plant import Dissipation
 from daejnea.sim.sensing import VELOCITY_SOURCES, Sensing
 
-__all__ = ["CONTROLLERS", "DEFAULT_CONTROLLERS", "ControlSettings", "Scenario", "SinusoidMotion", "Task", "Waypoint",
+__all__ = ["CONTROLLERS", "DEFAULT_CONTROLLERS", "ENGINES", "ControlSettings", "Scenario", "SinusoidMotion", "Task", "Waypoint",
            "WaypointMotion", "load_scenario"]
 
 CONTROLLERS = ("fl", "ct", "robust")
@@ -280,7 +281,10 @@ class Scenario:
     """A loaded ``robot`` (:class:`~daejnea.robots.DualArm`), its ``task`` and ``control``; ``file`` and
     ``file_text``: the scenario file it came from (None if built in code); ``sensing``
     (:class:`~daejnea.sim.sensing.Sensing`: what the controllers measure, the torque limit) and
-    ``dissipation`` (:class:`~daejnea.sim.plant.Dissipation`: the plant's losses), both off by default."""
+    ``dissipation`` (:class:`~daejnea.sim.plant.Dissipation`: the plant's losses), both off by default;
+    ``engine``: the plant the controllers close the loop on, ``"own"`` (:class:`~daejnea.sim.plant.ElasticPlant`)
+    or ``"mujoco"`` (its MuJoCo twin, :class:`~daejnea.sim.twins.MujocoTwin`: an engine nobody here wrote,
+    whose soft weld at the grasp is compliance no controller models)."""
 
     robot: DualArm
     task: Task = field(default_factory=Task)
@@ -289,6 +293,11 @@ class Scenario:
     file_text: str | None = None
     sensing: Sensing = field(default_factory=Sensing)
     dissipation: Dissipation = field(default_factory=Dissipation)
+    engine: str = "own"
+
+    def __post_init__(self):
+        if self.engine not in ENGINES:
+            raise ParameterError(f"engine: {self.engine!r} is not one of {', '.join(ENGINES)}")
 
     def with_options(self, **options) -> Scenario:
         """A copy with task and control fields replaced (the command line's overrides); ``amplitude`` and
@@ -297,7 +306,7 @@ class Scenario:
         control_keys = {"controllers", "fl_poles", "ct_poles", "model_error", "hold_compensation",
                         "model_spread", "model_seed", "observer"}
         motion_keys = {"amplitude", "frequency"}
-        own_keys = {"sensing", "dissipation"}
+        own_keys = {"sensing", "dissipation", "engine"}
         unknown = set(options) - task_keys - control_keys - motion_keys - own_keys
         if unknown:
             raise ParameterError(f"unknown scenario option(s) {sorted(unknown)}")
@@ -320,13 +329,16 @@ class Scenario:
                 "scenario_file": None if self.file is None else str(self.file),
                 "scenario_file_text": self.file_text,
                 "task": self.task.describe(), "control": self.control.describe(),
-                "sensing": self.sensing.describe(), "dissipation": self.dissipation.describe()}
+                "sensing": self.sensing.describe(), "dissipation": self.dissipation.describe(),
+                "engine": self.engine}
 
 
 _TOP_KEYS = ("robot", "task", "control", "sensing", "plant")
 _SENSING_KEYS = ("link_counts", "motor_counts", "sigma_q", "sigma_theta", "sigma_dq", "sigma_dtheta", "velocity",
                  "velocity_filter", "delay", "torque_limit", "seed")
-_PLANT_KEYS = ("spring_damping", "viscous", "coulomb", "coulomb_velocity")
+_PLANT_KEYS = ("engine", "spring_damping", "viscous", "coulomb", "coulomb_velocity")
+#: The plants a scenario can close its loops on.
+ENGINES = ("own", "mujoco")
 
 
 def _sensing(t: Table | None) -> Sensing:
@@ -425,7 +437,9 @@ def load_scenario(path, *, robot=None, visuals: bool = False) -> Scenario:
     control_t = top.table("control", ("controllers", "model_error", "model_spread", "model_seed", "observer", "fl",
                                        "ct", "robust"))
     sensing = _sensing(top.table("sensing", _SENSING_KEYS))
-    dissipation = _dissipation(top.table("plant", _PLANT_KEYS))
+    plant_t = top.table("plant", _PLANT_KEYS)
+    dissipation = _dissipation(plant_t)
+    engine = "own" if plant_t is None or "engine" not in plant_t else plant_t.string("engine", choices=ENGINES)
     try:
         if robot is None:
             spec = top.string("robot", default="paper", what="a built-in robot (paper, baxter) or a robot file")
@@ -471,7 +485,8 @@ def load_scenario(path, *, robot=None, visuals: bool = False) -> Scenario:
                 control_kw["robust"] = RobustGains(**{
                     key: robust.number(key, unit=unit, positive=True) for key, unit in _ROBUST_KEYS.items()
                     if key in robust})
-        return Scenario(robot, Task(**task_kw), ControlSettings(**control_kw), path, text, sensing, dissipation)
+        return Scenario(robot, Task(**task_kw), ControlSettings(**control_kw), path, text, sensing, dissipation,
+                        engine)
     except ScenarioFileError:
         raise
     except DaejneaError as exc:

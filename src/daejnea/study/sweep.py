@@ -75,6 +75,7 @@ from pathlib import Path
 import numpy as np
 
 from daejnea.config_file import Table, read_toml
+from daejnea.study.scenario import CONTROLLERS, ENGINES
 from daejnea.errors import (
     ConfigFileError,
     DaejneaError,
@@ -92,7 +93,8 @@ log = logging.getLogger(__name__)
 
 #: The axes of a sweep grid and what each takes.
 AXES = {
-    "controller": "fl or ct",
+    "controller": "fl, ct or robust",
+    "plant": "own or mujoco (the engine the loop closes on)",
     "model_spread": "a fraction in [0, 0.9)",
     "sigma_q": "a noise level >= 0 [rad]",
     "sigma_dq": "a noise level >= 0 [rad/s]",
@@ -112,7 +114,7 @@ METRICS = ("object_position_error_max_m", "object_position_error_rms_m", "object
            "object_position_error_final_m", "object_velocity_error_max_m_s", "object_orientation_error_max_rad",
            "joint_error_max_rad", "motor_torque_peak_Nm", "internal_force_peak_N", "saturated_fraction",
            "diverged_at_s", "wall_time_s")
-_DEFAULTS = {"controller": "fl", "model_spread": 0.0, "sigma_q": 0.0, "sigma_dq": 0.0, "encoder_counts": 0,
+_DEFAULTS = {"controller": "fl", "plant": "own", "model_spread": 0.0, "sigma_q": 0.0, "sigma_dq": 0.0, "encoder_counts": 0,
              "velocity": "measured", "delay": 0, "observer": 0.0, "stiffness_scale": 1.0, "spring_damping": 0.0,
              "fl_poles": None, "ct_poles": None, "robot": None, "scenario": None}
 _TOP_KEYS = ("scenario", "robot", "draws", "seed", "duration", "grid")
@@ -169,7 +171,11 @@ def _check_value(axis: str, value, folder: Path):
 
     number = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
     if axis == "controller":
-        if value not in ("fl", "ct"):
+        if value not in CONTROLLERS:
+            raise bad()
+        return value
+    if axis == "plant":
+        if value not in ENGINES:
             raise bad()
         return value
     if axis == "velocity":
@@ -435,7 +441,8 @@ def _perturbed(base, run: dict):
     dissipation = base.dissipation if not run["spring_damping"] else replace(
         base.dissipation, spring_damping=run["spring_damping"])
     options = {"controllers": (run["controller"],), "model_spread": run["model_spread"], "model_seed": run["seed"],
-               "observer": run["observer"] or None, "sensing": sensing, "dissipation": dissipation}
+               "observer": run["observer"] or None, "sensing": sensing, "dissipation": dissipation,
+               "engine": run["plant"]}
     if run["fl_poles"] is not None:
         options["fl_poles"] = run["fl_poles"]
     if run["ct_poles"] is not None:
@@ -614,15 +621,19 @@ def swept_axes(spec: SweepSpec) -> list[str]:
 def summarize(rows: list[dict], by: Sequence[str] = ("controller",),
               metrics: Sequence[str] = ("object_position_error_late_max_m", "motor_torque_peak_Nm")) -> dict:
     """Per group of rows with the same values of ``by`` (a tuple key, in the rows' order): the number of
-    runs, of diverged (or failed) ones, and per metric the median, 90th percentile and max over the
-    others."""
+    runs, of diverged (or failed) ones, of lost ones (diverged, failed, or lost by
+    :func:`~daejnea.study.experiment.is_lost`: a late error above 5 cm or more than 5% of the torques
+    saturated), and per metric the median, 90th percentile and max over the runs that did not diverge."""
+    from daejnea.study.experiment import is_lost
+
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         groups.setdefault(tuple(r[a] for a in by), []).append(r)
     out = {}
     for key, mine in groups.items():
         kept = [r for r in mine if not _failed(r)]
-        entry = {"runs": len(mine), "diverged": len(mine) - len(kept)}
+        entry = {"runs": len(mine), "diverged": len(mine) - len(kept),
+                 "lost": sum(_failed(r) or is_lost(r) for r in mine)}
         for m in metrics:
             vals = np.array([_number(r[m]) for r in kept])
             vals = vals[np.isfinite(vals)]
