@@ -13,6 +13,8 @@ and the command line start fast):
 * simulation and control: :class:`ElasticPlant`, :class:`FeedbackLinearization`,
   :class:`ComputedTorque`, :class:`ClosedChainModel`, :class:`FLGains`, :class:`PDGains`;
 * studies: :class:`Scenario`, :func:`load_scenario`, :func:`run_experiment`;
+* control under model error: :class:`RobustTracking`, :class:`RobustGains` (``--controller robust``);
+* identification: :func:`identify` -> :class:`Identification`, :func:`read_log`;
 * errors: :class:`DaejneaError` and its subclasses in :mod:`daejnea.errors`.
 """
 
@@ -34,6 +36,8 @@ _EXPORTS = {
     "FeedbackLinearization": "control", "ComputedTorque": "control", "ClosedChainModel": "control",
     "FLGains": "control", "PDGains": "control",
     "Scenario": "study", "load_scenario": "study", "run_experiment": "study",
+    "identify": "identification", "Identification": "identification", "read_log": "identification",
+    "RobustTracking": "robust", "RobustGains": "robust",
     "DaejneaError": "errors",
 }
 

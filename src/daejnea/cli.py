@@ -514,6 +514,67 @@ def _run_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---- daejnea identify and excite ---------------------------------------------------------------
+
+
+def _configure_identify(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("log", help="the robot's log: npz or CSV (columns t, q_<joint>, theta_<joint>, tau_<joint>), "
+                                    "or a runs.npz of `daejnea simulate`")
+    parser.add_argument("--robot", required=True, metavar="PRIOR.toml",
+                        help="the prior robot file (its joints name the log's columns; kept where the log says "
+                             "nothing)")
+    parser.add_argument("--out", default=None, metavar="IDENTIFIED.toml", help="write the identified robot file here")
+    parser.add_argument("--run", dest="run_name", default=None, help="the run of a runs.npz (default: its only run)")
+    parser.add_argument("--cutoff", type=_positive_float, default=20.0, metavar="HZ",
+                        help="the derivative filter's cutoff (zero-phase Butterworth; default 20 Hz)")
+    parser.add_argument("--no-losses", action="store_true",
+                        help="fit K and B only (no spring damping, no motor friction)")
+    parser.add_argument("--no-payload", action="store_true", help="leave the payload at the prior's")
+
+
+def _run_identify(args: argparse.Namespace) -> int:
+    from daejnea.identification import identify
+    from daejnea.identification.motor import DerivativeFilter
+    from daejnea.robots import load_robot
+
+    prior = load_robot(args.robot)
+    ident = identify(args.log, prior, run=args.run_name, derivatives=DerivativeFilter(cutoff=args.cutoff),
+                     losses=not args.no_losses, payload=not args.no_payload)
+    lg = ident.log
+    print(f"identify: robot {prior.name}, log {lg.source}" + (f" (run {lg.run})" if lg.run else "")
+          + f", {lg.t.size} samples over {lg.duration:.3f} s")
+    print("\n".join(ident.table()))
+    if args.out is not None:
+        path = ident.write(args.out)
+        print(f"wrote {path}: try `daejnea info --robot {path}`")
+    return 0
+
+
+def _configure_excite(parser: argparse.ArgumentParser) -> None:
+    _add_robot(parser)
+    parser.add_argument("--duration", type=_positive_float, default=10.0, help="[s] (default 10)")
+    parser.add_argument("--dt", type=_positive_float, default=1e-3, help="[s] (default 0.001)")
+    parser.add_argument("--squeeze", type=float, default=5.0, help="planned internal force [N] (default 5)")
+    parser.add_argument("--seed", type=int, default=0, help="the waypoints' random draw (default 0)")
+    parser.add_argument("--out", required=True, metavar="EXCITE.toml", help="the scenario file to write")
+
+
+def _run_excite(args: argparse.Namespace) -> int:
+    from daejnea.identification.excite import excitation_scenario, scenario_text
+    from daejnea.robots import load_robot
+
+    robot = load_robot(args.robot)
+    points, _, scale = excitation_scenario(robot, duration=args.duration, dt=args.dt, squeeze=args.squeeze,
+                                           seed=args.seed)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(scenario_text(robot, points, duration=args.duration, dt=args.dt, squeeze=args.squeeze, out=out,
+                                 seed=args.seed, scale=scale))
+    print(f"wrote {out}: {len(points)} waypoints over {args.duration:g} s within the limits of {robot.name} "
+          f"(amplitudes x{scale:.3g}); run it (`daejnea simulate --scenario {out}`), then `daejnea identify` its log")
+    return 0
+
+
 # ---- daejnea bench ------------------------------------------------------------------------------
 
 def _configure_bench(parser: argparse.ArgumentParser) -> None:
@@ -534,6 +595,10 @@ def _run_bench(args: argparse.Namespace) -> int:
 COMMANDS: list[Command] = [
     Command("bench", "time the recursion against pinocchio.rnea (ratios measured in the same run)",
             _configure_bench, _run_bench),
+    Command("excite", "write a scenario whose motion excites every joint's motor side and the payload, within "
+            "the limits", _configure_excite, _run_excite),
+    Command("identify", "identify the elastic joints (K, B, damping, friction) and the payload from a log",
+            _configure_identify, _run_identify),
     Command("info", "print the robot's joints, limits, masses, payload, elastic parameters and poses at q0",
             _configure_info, _run_info),
     Command("plan", "plan the object's motion with the DA-EJNEA, check the joint limits, write an npz",

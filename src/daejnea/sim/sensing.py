@@ -147,7 +147,9 @@ class Sensing:
 class SensedController:
     """``controller`` behind the :class:`Sensing` chain, for a plant sampled every ``dt`` [s] with nv joints;
     ``effort``: the robot's effort limits (for ``torque_limit = "effort"``). Call it as the controller.
-    ``saturated``: how many (sample, joint) torques the limit has clipped so far."""
+    ``saturated``: how many (sample, joint) torques the limit has clipped so far; ``measured``: per call,
+    ``(t, q, dq, theta, dtheta, tau)``, what the encoders gave (quantized, noisy, delayed; before the
+    observer) and the torque commanded (after the limit): what the robot logs."""
 
     def __init__(self, controller: Callable, sensing: Sensing, *, nv: int, dt: float, effort=None,
                  observer: ModelObserver | None = None):
@@ -169,6 +171,7 @@ class SensedController:
         self._torques: deque = deque(maxlen=sensing.delay + 1)  # held over the last delay + 1 periods
         self._k = 0  # the number of samples so far
         self.saturated = 0
+        self.measured: list = []
 
     @staticmethod
     def _quantize(x, counts):
@@ -201,6 +204,7 @@ class SensedController:
 
     def __call__(self, t, q, dq, theta, dtheta) -> np.ndarray:
         m = self.measure(q, dq, theta, dtheta)
+        sensed = m
         if self.observer is not None:
             try:
                 m = self._observe(m)
@@ -214,6 +218,7 @@ class SensedController:
             tau = clipped
         self._torques.append(np.array(tau, float))
         self._k += 1
+        self.measured.append((float(t), *sensed, np.array(tau, float)))
         return tau
 
     def _observe(self, m) -> tuple[np.ndarray, ...]:

@@ -70,6 +70,7 @@ class ControllerRun:
     metrics: dict
     wall_time: float
     violations: list = field(default_factory=list)
+    log: dict = field(default_factory=dict)  # what the robot logs (daejnea.identification.log): measured encoders, commands
 
 
 @dataclass(frozen=True, eq=False)
@@ -297,8 +298,22 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
             log.info("%s: the closed loop diverged at t = %.3f s (metrics up to then)", name, sim.diverged_at)
         violations = robot.limits.check(sim.t, sim.q, sim.dq, sim.tau)
         result.runs[name] = ControllerRun(name, sim.t, sim.q, sim.dq, sim.theta, sim.tau, sim.F,
-                                          sim.object_pose, V, metrics, wall, violations)
+                                          sim.object_pose, V, metrics, wall, violations, _log(ctrl, sim, robot))
     return result
+
+
+def _log(ctrl, sim, robot) -> dict:
+    """The run as its robot logs it: the encoders as measured (the true state without sensing) and the
+    commanded torque, one row per control instant (:mod:`daejnea.identification.log`)."""
+    from daejnea.identification.log import log_columns
+    from daejnea.sim.sensing import SensedController
+
+    if isinstance(ctrl, SensedController) and ctrl.measured:
+        t, q, dq, th, dth, tau = (np.array(c) for c in zip(*ctrl.measured))
+    else:
+        n = max(1, sim.t.size - 1)  # the last sample repeats the previous torque: not a command
+        t, q, dq, th, dth, tau = (a[:n] for a in (sim.t, sim.q, sim.dq, sim.theta, sim.dtheta, sim.tau))
+    return log_columns(t, robot.joint_names, q, th, tau, dq, dth)
 
 
 def format_table(result: ExperimentResult) -> str:
@@ -363,6 +378,7 @@ def write_outputs(result: ExperimentResult, out_dir, *, json_path=None, html_pat
     for n, r in result.runs.items():
         for key in ("q", "dq", "theta", "tau", "F", "object_pose", "object_V"):
             arrays[f"{n}_{key}"] = getattr(r, key)
+        arrays.update({f"{n}_log_{c}": v for c, v in r.log.items()})
     np.savez(npz, **arrays)
     paths["npz"] = str(npz)
     html = Path(html_path) if html_path else out / "replay.html"

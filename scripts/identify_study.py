@@ -1,0 +1,146 @@
+"""The README's identification table: excite, simulate at realistic sensing, identify, on four dual arms.
+
+    python scripts/identify_study.py [--draws 20] [--workers 2] [--out daejnea-out/identify_study]
+
+For each robot (the paper's, Baxter, the PR2 example, the TALOS light-wrist example) and each draw, the
+true robot is its robot file with every joint's K and B and the payload's mass off by their own uniform
+random fraction within +-10%. The excitation motion of ``daejnea excite`` (10 s, computed on the
+robot file) runs on that true plant under the robust controller with the robot file as its model, at
+realistic sensing (20-bit encoders on both sides, differenced velocities, noise 1e-5 rad and 1e-3
+rad/s); ``daejnea identify`` then reads the log. Reported: the error of K and B (median over the
+joints and draws, and the worst joint) and of the payload's mass; then the robot's own task tracked
+by fl and by robust with the identified model and with the true one, at the same sensing: the median
+and max over the draws of the late max object error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import functools
+import multiprocessing
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+ROBOTS = {  # label: (robot, the task's scenario file or None for the paper's motion)
+    "paper": ("paper", None),
+    "baxter": ("baxter", None),
+    "pr2 example": (ROOT / "examples" / "pr2" / "pr2.toml", ROOT / "examples" / "pr2" / "lift_and_turn.toml"),
+    "talos light wrists": (ROOT / "examples" / "talos" / "talos.toml",
+                           ROOT / "examples" / "talos" / "lift_and_turn.toml"),
+}
+
+
+def _sensing(seed):
+    from daejnea.sim.sensing import Sensing
+
+    return Sensing(link_counts=2**20, motor_counts=2**20, velocity="difference", sigma_q=1e-5, sigma_theta=1e-5,
+                   sigma_dq=1e-3, sigma_dtheta=1e-3, seed=seed)
+
+
+@functools.cache
+def _setup(label):
+    from daejnea.identification.excite import excitation_scenario
+    from daejnea.robots import load_robot
+    from daejnea.study.scenario import Scenario, load_scenario
+
+    spec, task = ROBOTS[label]
+    prior = load_robot(spec)
+    _, excite, _ = excitation_scenario(prior, duration=10.0)
+    return prior, excite, Scenario(prior) if task is None else load_scenario(task)
+
+
+def run(job) -> dict:
+    import logging
+
+    from daejnea.identification import identify
+    from daejnea.identification.log import RobotLog
+    from daejnea.study.experiment import run_experiment
+
+    logging.disable(logging.WARNING)
+    label, draw = job
+    prior, excite, task = _setup(label)
+    rng = np.random.default_rng(1000 + draw)
+    nv = prior.nv
+    elastic = prior.elastic.scaled(stiffness_factor=1 + rng.uniform(-0.1, 0.1, nv),
+                                   motor_inertia_factor=1 + rng.uniform(-0.1, 0.1, nv))
+    p = prior.payload
+    payload = type(p)(p.mass * (1 + rng.uniform(-0.1, 0.1)), p.inertia, p.size, p.com)
+    truth = replace(prior, elastic=elastic, payload=payload)
+    logged = run_experiment(replace(excite, robot=truth, sensing=_sensing(draw)), progress=False,
+                            model=prior).runs["robust"].log
+    names = prior.joint_names
+    lg = RobotLog(logged["t"], tuple(names), *(np.stack([logged[f"{k}_{j}"] for j in names], axis=1)
+                                               for k in ("q", "theta", "tau")))
+    ident = identify(lg, prior)
+    k_err = np.abs(ident.robot.elastic.stiffness / truth.elastic.stiffness - 1)
+    b_err = np.abs(ident.robot.elastic.motor_inertia / truth.elastic.motor_inertia - 1)
+    row = {"robot": label, "draw": draw, "k_median": float(np.median(k_err)), "k_max": float(k_err.max()),
+           "b_median": float(np.median(b_err)), "b_max": float(b_err.max()),
+           "mass": float(abs(ident.robot.payload.mass / truth.payload.mass - 1)),
+           "unexcited": sum(not (f.excited["stiffness"] and f.excited["motor_inertia"]) for f in ident.joints)}
+    scenario = replace(task, robot=truth, sensing=_sensing(draw)).with_options(controllers=("fl", "robust"))
+    for which, model in (("identified", ident.robot), ("true", truth)):
+        runs = run_experiment(scenario, progress=False, model=model).runs
+        for c in ("fl", "robust"):
+            m = runs[c].metrics
+            row[f"{c}_{which}"] = (float("inf") if m["diverged_at_s"] is not None
+                                   else m["object_position_error_late_max_m"])
+    return row
+
+
+def table(rows: list[dict]) -> list[str]:
+    out = ["| robot | K error, median | worst joint | B error, median | worst joint | payload mass error, median "
+           "| max | not determined | fl, identified model | fl, true model | robust, identified model | "
+           "robust, true model |", "|---" * 13 + "|"]
+
+    def dist(v):
+        v = np.array(v, float)
+        lost = int(np.sum(~np.isfinite(v)))
+        fin = v[np.isfinite(v)]
+        text = f"{np.median(fin):.2g} / {fin.max():.2g} m" if fin.size else "-"
+        return text + (f" ({lost} diverged)" if lost else "")
+
+    for label in ROBOTS:
+        mine = [r for r in rows if r["robot"] == label]
+        if not mine:
+            continue
+        k_med = np.median([r["k_median"] for r in mine])
+        b_med = np.median([r["b_median"] for r in mine])
+        out.append(f"| {label} | {k_med:.2%} | {max(r['k_max'] for r in mine):.2%} | {b_med:.2%} | "
+                   f"{max(r['b_max'] for r in mine):.2%} | {np.median([r['mass'] for r in mine]):.2%} | "
+                   f"{max(r['mass'] for r in mine):.2%} | {sum(r['unexcited'] for r in mine)} | "
+                   + " | ".join(dist([r[k] for r in mine]) for k in ("fl_identified", "fl_true", "robust_identified",
+                                                                     "robust_true")) + " |")
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--draws", type=int, default=20)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", default="daejnea-out/identify_study")
+    args = parser.parse_args()
+    jobs = [(label, d) for label in ROBOTS for d in range(args.draws)]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    start, rows = time.perf_counter(), []
+    with multiprocessing.get_context("spawn").Pool(args.workers) as pool, (out / "results.csv").open("w", newline="") as f:
+        writer = None
+        for row in pool.imap_unordered(run, jobs):
+            if writer is None:
+                writer = csv.DictWriter(f, fieldnames=list(row))
+                writer.writeheader()
+            writer.writerow(row)
+            f.flush()
+            rows.append(row)
+    print("\n".join(table(rows)))
+    print(f"\n{len(rows)} draws in {time.perf_counter() - start:.0f} s on {args.workers} workers; {out / 'results.csv'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,189 @@
+"""The motor side of each elastic joint from a log: K, B, the spring damping D and the motor friction.
+
+Spong's motor equation (eq. 26, with the plant's losses, :class:`~daejnea.sim.plant.Dissipation`) is
+linear in its parameters, one joint at a time, whatever the rest of the chain does:
+
+    B theta'' + D (theta' - q') + K (theta - q) + f_v theta' + f_c tanh(theta' / w_c) = tau
+
+so each joint is one least-squares regression of the commanded torque on five columns.
+
+Derivatives. Every signal passes through one zero-phase low-pass (a Butterworth filter of ``order``
+and ``cutoff`` run forwards and backwards, :func:`scipy.signal.filtfilt`), and the derivatives are the
+central differences of the filtered positions (never raw differences of quantized positions). A
+linear filter commutes with the differences, so the regression holds for the filtered signals exactly
+where the equation is linear (the spring, the motor's inertia and damping; the Coulomb column is
+filtered after its tanh). The torque held over each period enters as the average of the two periods
+around each sample, the average the second difference of the positions sees.
+
+Noise. Measurement noise on the positions is noise in the regressors, which biases least squares
+towards zero (most for a joint that the motion barely loads). The fit is therefore an instrumental
+variables one: the instruments are the same columns ``lag`` seconds earlier (default ``1 / cutoff``,
+where the filtered noise no longer correlates), which the motion correlates with and the current
+noise does not.
+
+Sampling. The log is cut into segments at its gaps (a step longer than ``gap`` times the median step);
+each segment is resampled onto a uniform grid of its median step by linear interpolation (an even log
+is used as it is); segments shorter than 18 / ``cutoff`` plus the instruments' lag are dropped, and the 3 / ``cutoff`` seconds at
+each end of a segment, where the filter starts up, are not fitted.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from daejnea.identification.log import LogError, RobotLog
+
+__all__ = ["MOTOR_PARAMETERS", "DerivativeFilter", "JointFit", "fit_motor_side", "segments"]
+
+#: The motor side's parameters, in the regression's column order, and their units.
+MOTOR_PARAMETERS = {"motor_inertia": "kg m^2", "spring_damping": "N m s/rad", "stiffness": "N m/rad",
+                    "viscous": "N m s/rad", "coulomb": "N m"}
+
+
+@dataclass(frozen=True)
+class DerivativeFilter:
+    """The derivative filter: a zero-phase Butterworth low-pass of ``order`` at ``cutoff`` [Hz], then central
+    differences; ``gap``: a step longer than this many median steps cuts the log; ``coulomb_velocity``
+    [rad/s]: the ``w_c`` of the Coulomb friction's tanh (the plant's, :class:`~daejnea.sim.plant.Dissipation`);
+    ``lag`` [s]: the instruments' delay (see the module doc)."""
+
+    cutoff: float = 20.0
+    order: int = 4
+    gap: float = 3.0
+    coulomb_velocity: float = 0.01
+    lag: float | None = None
+
+    def instrument_lag(self, step: float) -> int:
+        """The instruments' delay in samples: ``lag`` [s], default ``1 / cutoff`` (0: least squares)."""
+        lag = 1.0 / self.cutoff if self.lag is None else self.lag
+        return int(round(lag / step))
+
+    def edge(self, step: float) -> int:
+        """Samples at each end of a segment left out of the fit (the filter's start-up, ~3 / cutoff)."""
+        return int(math.ceil(3.0 / (self.cutoff * step)))
+
+    def smooth(self, x: np.ndarray, step: float) -> np.ndarray:
+        from scipy.signal import butter, filtfilt
+
+        nyquist = 0.5 / step
+        if not 0 < self.cutoff < nyquist:
+            raise LogError(f"derivative filter: the cutoff {self.cutoff:g} Hz is not below the log's Nyquist "
+                           f"frequency {nyquist:g} Hz")
+        b, a = butter(self.order, self.cutoff / nyquist)
+        return filtfilt(b, a, x, axis=0)
+
+    @staticmethod
+    def derivatives(x: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+        """Central first and second differences of ``x`` (its ends repeat their neighbours')."""
+        d1, d2 = np.empty_like(x), np.empty_like(x)
+        d1[1:-1] = (x[2:] - x[:-2]) / (2.0 * step)
+        d2[1:-1] = (x[2:] - 2.0 * x[1:-1] + x[:-2]) / step**2
+        for d in (d1, d2):
+            d[0], d[-1] = d[1], d[-2]
+        return d1, d2
+
+
+def segments(t: np.ndarray, gap: float = 3.0) -> list[slice]:
+    """The runs of ``t`` between gaps: a step longer than ``gap`` times the median step cuts it."""
+    step = np.diff(t)
+    cut = np.flatnonzero(step > gap * np.median(step)) + 1
+    bounds = [0, *cut.tolist(), t.size]
+    return [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b - a > 1]
+
+
+@dataclass(frozen=True)
+class JointFit:
+    """One joint's regression: ``values`` and ``std_errors`` per parameter (:data:`MOTOR_PARAMETERS`),
+    (the covariance counts one independent sample per half period of the filter's cutoff, since the
+    filter correlates the residuals over it), ``residual_rms`` [N m], ``torque_rms`` [N m] of the fitted torque, ``condition`` (of the regressor
+    with its columns scaled to unit norm), ``samples`` fitted, and ``excited`` per parameter: whether
+    the log determines it (its uncertainty moves the torque by less than ``excitation`` of its RMS, and
+    K and B are positive within 5%)."""
+
+    joint: str
+    values: dict
+    std_errors: dict
+    residual_rms: float
+    torque_rms: float
+    condition: float
+    samples: int
+    excited: dict
+
+
+def _uniform(log: RobotLog, seg: slice, arrays):
+    """The segment's samples on a uniform grid of its median step (linear interpolation if uneven)."""
+    t = log.t[seg]
+    step = float(np.median(np.diff(t)))
+    if np.max(np.abs(np.diff(t) - step)) <= 1e-6 * step:
+        return step, [a[seg] for a in arrays]
+    grid = t[0] + step * np.arange(int(math.floor((t[-1] - t[0]) / step + 1e-9)) + 1)
+    return step, [np.stack([np.interp(grid, t, a[seg][:, k]) for k in range(a.shape[1])], axis=1) for a in arrays]
+
+
+def _columns(log: RobotLog, flt: DerivativeFilter) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
+    """Per segment, the filtered regressors (n, joints, 5), torques (n, joints) and instruments (the
+    regressors ``lag`` earlier)."""
+    A, y, Z = [], [], []
+    for seg in segments(log.t, flt.gap):
+        step, (q, th, tau) = _uniform(log, seg, (log.q, log.theta, log.tau))
+        edge, lag = flt.edge(step), flt.instrument_lag(step)
+        if q.shape[0] < 6 * edge + lag:  # the filter's start-up at both ends, the instruments' delay, 4 edges fitted
+            continue
+        qf, thf = flt.smooth(q, step), flt.smooth(th, step)
+        dq, _ = flt.derivatives(qf, step)
+        dth, ddth = flt.derivatives(thf, step)
+        held = tau.copy()
+        held[1:] = 0.5 * (tau[1:] + tau[:-1])  # the torque held over [t_k-1, t_k+1], as the 2nd difference sees it
+        cols = np.stack([ddth, dth - dq, thf - qf, dth,
+                         flt.smooth(np.tanh(dth / flt.coulomb_velocity), step)], axis=2)
+        keep = slice(edge + lag, q.shape[0] - edge)
+        A.append(cols[keep])
+        y.append(flt.smooth(held, step)[keep])
+        Z.append(cols[edge:q.shape[0] - edge - lag])
+    return A, y, Z
+
+
+def fit_motor_side(log: RobotLog, flt: DerivativeFilter | None = None, *, excitation: float = 0.01,
+                   fit: tuple[str, ...] = tuple(MOTOR_PARAMETERS)) -> list[JointFit]:
+    """The motor side of every joint of ``log`` (see the module doc). ``fit``: the parameters to fit
+    (the others are held at 0, e.g. a robot without friction)."""
+    flt = DerivativeFilter() if flt is None else flt
+    names = list(MOTOR_PARAMETERS)
+    use = [names.index(p) for p in fit]
+    A_segs, y_segs, Z_segs = _columns(log, flt)
+    if not A_segs:
+        lag = 1.0 / flt.cutoff if flt.lag is None else flt.lag
+        raise LogError(f"log {log.source}: no segment between its gaps lasts {18 / flt.cutoff + lag:.3g} s (18 / the "
+                       f"derivative filter's cutoff + the instruments' lag): nothing to fit")
+    A, y, Z = np.concatenate(A_segs)[:, :, use], np.concatenate(y_segs), np.concatenate(Z_segs)[:, :, use]
+    # the filter correlates the residuals: about one independent sample per 1 / (2 cutoff)
+    correlated = max(1.0, 0.5 / (flt.cutoff * float(np.median(np.diff(log.t)))))
+    out = []
+    for k, joint in enumerate(log.joints):
+        Ak, yk, Zk = A[:, k, :], y[:, k], Z[:, k, :]
+        norms = np.linalg.norm(Ak, axis=0)
+        norms[norms == 0] = 1.0
+        As, Zs = Ak / norms, Zk / norms
+        ZA = Zs.T @ As  # instrumental variables: Z^T (A p - y) = 0
+        p_s = np.linalg.lstsq(ZA, Zs.T @ yk, rcond=None)[0]
+        r = yk - As @ p_s
+        dof = max(1, Ak.shape[0] - len(use))
+        sigma2 = float(r @ r) / dof * correlated
+        ZAi = np.linalg.pinv(ZA)
+        cov = sigma2 * ZAi @ (Zs.T @ Zs) @ ZAi.T
+        p, se = p_s / norms, np.sqrt(np.maximum(np.diag(cov), 0.0)) / norms
+        s = np.linalg.svd(As, compute_uv=False)
+        cond = float(s[0] / s[-1]) if s[-1] > 0 else math.inf
+        rms_y = float(np.sqrt(np.mean(yk**2))) or 1.0
+        values, errors, excited = {}, {}, {}
+        for j, name in enumerate(fit):
+            col_rms = float(np.sqrt(np.mean(Ak[:, j] ** 2)))
+            ok = se[j] * col_rms <= excitation * rms_y
+            if name in ("stiffness", "motor_inertia"):
+                ok = ok and p[j] > 0 and se[j] <= 0.05 * p[j]
+            values[name], errors[name], excited[name] = float(p[j]), float(se[j]), bool(ok)
+        out.append(JointFit(joint, values, errors, float(np.sqrt(np.mean(r**2))), rms_y, cond, Ak.shape[0], excited))
+    return out
