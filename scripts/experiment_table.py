@@ -10,7 +10,7 @@ from daejnea.study import ControlSettings, Scenario, run_experiment
 ENCODERS = {"link_counts": 1 << 20, "motor_counts": 1 << 20, "velocity": "difference"}
 ROWS = [  # label, robot, control settings, sensing
     ("exact model", "paper", {}, {}),
-    ("exact model, CT at 2 rad/s (--ct-poles -2,-2)", "paper", {"ct_poles": (-2.0, -2.0)}, {}),
+    ("exact model, CT at 2 rad/s (--ct-poles -2,-2)", "paper", {"ct_poles": (-2.0, -2.0), "controllers": ("ct",)}, {}),
     ("5% model error (--model-error 0.05)", "paper", {"model_error": 0.05, "ct_poles": (-2.0, -2.0)}, {}),
     ("20% model error (--model-error 0.2)", "paper", {"model_error": 0.2, "ct_poles": (-2.0, -2.0)}, {}),
     ("Baxter (--robot baxter)", "baxter", {}, {}),
@@ -37,12 +37,23 @@ def main():
         result = run_experiment(scenario, progress=False)
         for name, run in result.runs.items():
             m = run.metrics
-            poles = result.scenario.control.fl_poles if name == "fl" else result.scenario.control.ct_poles
-            ctrl = f"{name} ({-poles[0]:g} rad/s)"
+            control = result.scenario.control
+            speed = {"fl": -control.fl_poles[0], "ct": -control.ct_poles[0], "robust": control.robust.bandwidth}[name]
+            ctrl = f"{name}, {speed:g} rad/s"
             if m["diverged_at_s"] is not None:
                 print(f"| {label} | {ctrl} | diverges at t = {m['diverged_at_s']:.2f} s |" + " |" * 6)
                 continue
-            print(f"| {label} | {ctrl} | " + " | ".join(f"{m[k]:.2g}" for k in KEYS) + " |")
+            print(f"| {label} | {ctrl} | " + " | ".join(_number(m[k]) for k in KEYS) + " |")
+
+
+def _number(x: float) -> str:
+    """Two digits as the README writes them: 4.5e-3, 0.20, 87, 1100."""
+    if x >= 100:
+        return f"{float(f'{x:.2g}'):.0f}"
+    if x >= 0.1:
+        return f"{x:.0f}" if x >= 10 else f"{x:.1f}" if x >= 1 else f"{x:.2f}"
+    mantissa, exponent = f"{x:.1e}".split("e")
+    return f"{mantissa}e{int(exponent)}"
 
 
 if __name__ == "__main__":

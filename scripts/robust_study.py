@@ -102,12 +102,35 @@ def read_rows(path) -> list[dict]:
     return rows
 
 
+def engines(label: str) -> list[str]:
+    """The exact model with perfect sensing on the project's plant and on MuJoCo's: per controller, the
+    late max object error [m] on each (the MuJoCo twin's soft weld is compliance no controller models)."""
+    from daejnea.study.experiment import is_lost, run_experiment
+
+    base = _base(label).with_options(ct_poles=(-2.0, -2.0), controllers=CONTROLLERS)
+    own, mujoco = (run_experiment(base.with_options(engine=e), progress=False) for e in ("own", "mujoco"))
+    cells = []
+    for c in CONTROLLERS:
+        a, b = (r.runs[c].metrics for r in (own, mujoco))
+        show = [("lost" if is_lost(m) else f"{m['object_position_error_late_max_m']:.2g} m") for m in (a, b)]
+        cells.append(f"| {label} | {c} | {show[0]} | {show[1]} |")
+    return cells
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--draws", type=int, default=20)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="daejnea-out/robust_study")
+    parser.add_argument("--engines", action="store_true",
+                        help="only the table of the exact model on the project's plant and on MuJoCo's")
     args = parser.parse_args()
+    if args.engines:
+        with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
+            tables = pool.map(engines, list(ROBOTS))
+        print("| robot | controller | own plant | MuJoCo plant |\n|---|---|---|---|")
+        print("\n".join(line for t in tables for line in t))
+        return
     jobs = [(label, s, d, c) for label in ROBOTS for s in SPREADS for d in range(args.draws) for c in CONTROLLERS]
     start = time.perf_counter()
     out = Path(args.out)

@@ -290,8 +290,8 @@ def test_simulate_writes_its_files(sim_dir, sim_results):
     r = sim_results
     assert r["scenario"]["robot"]["name"] == "paper" and r["duration"] == 0.2 and r["dt"] == DT
     assert r["scenario"]["robot"]["urdf_sha256"] == hashlib.sha256(PAPER_URDF.read_bytes()).hexdigest()
-    assert set(r["controllers"]) == {"fl", "ct"}
-    for name in ("fl", "ct"):
+    assert set(r["controllers"]) == {"fl", "ct", "robust"}  # the default controllers
+    for name in ("fl", "ct", "robust"):
         metrics = r["controllers"][name]
         assert set(METRIC_KEYS) <= set(metrics)
         assert all(np.isfinite(metrics[k]) and metrics[k] >= 0 for k in METRIC_KEYS)
@@ -325,7 +325,7 @@ def test_simulate_replay_holds_both_runs_and_the_desired_object(sim_dir):
     paths = {c.get("path") for c in cmds}
     visuals = pin.buildGeomFromUrdf(pin.buildModelFromUrdf(str(PAPER_URDF)), str(PAPER_URDF),
                                     pin.GeometryType.VISUAL)
-    for run in ("fl", "ct"):
+    for run in ("fl", "ct", "robust"):
         assert f"/meshcat/runs/{run}/object/box" in paths
         robot = {p for p in paths if p and p.startswith(f"/meshcat/runs/{run}/robot/")}
         assert len({p.split("/")[5] for p in robot}) == visuals.ngeoms, run  # one node per visual
@@ -349,13 +349,13 @@ def _hand_positions(q) -> np.ndarray:
 
 def test_simulate_metrics_recomputed_from_runs(sim_dir, sim_results, plan):
     runs = _load(sim_dir / "runs.npz")
-    assert list(runs["controllers"]) == ["fl", "ct"]
+    assert list(runs["controllers"]) == ["fl", "ct", "robust"]
     assert json.loads(str(runs["provenance"]))["robot"]["name"] == "paper"
     np.testing.assert_allclose(runs["t"], plan["t"], rtol=0, atol=1e-15)
     # the desired motion is the one `daejnea plan` writes for the same duration
     np.testing.assert_allclose(runs["desired_q"], plan["q"][:, 0], rtol=0, atol=1e-12)
     np.testing.assert_allclose(runs["desired_object_pose"], plan["object_pose"], rtol=0, atol=1e-12)
-    for name in ("fl", "ct"):
+    for name in ("fl", "ct", "robust"):
         m = sim_results["controllers"][name]
         q, pose, tau = runs[f"{name}_q"], runs[f"{name}_object_pose"], runs[f"{name}_tau"]
         assert q.shape == (T_SAMPLES, NV) and pose.shape == (T_SAMPLES, 4, 4) and tau.shape == (T_SAMPLES, NV)
@@ -455,7 +455,7 @@ def test_play_streams_the_runs_and_stops_the_server(sim_dir, monkeypatch, capsys
     # the runs handed to the viewer are the file's
     runs = _load(sim_dir / "runs.npz")
     model, played = args[0], args[2]
-    assert model.nv == NV and [r.name for r in played] == ["fl", "ct"]
+    assert model.nv == NV and [r.name for r in played] == ["fl", "ct", "robust"]
     for r in played:
         np.testing.assert_array_equal(r.q, runs[f"{r.name}_q"])
         np.testing.assert_array_equal(r.object_pose, runs[f"{r.name}_object_pose"])

@@ -337,7 +337,7 @@ def _configure_simulate(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--controller", default=None,
                         help="comma-separated: fl (feedback linearization, eqs 56-58), ct (computed torque), robust "
                              "(DA-EJNEA feedforward with LQR feedback and integral action, daejnea.robust); "
-                             "default fl,ct")
+                             "default fl,ct,robust")
     parser.add_argument("--fl-poles", type=_poles, default=None,
                         help="4 poles [1/s] of every joint's error dynamics (default -20,-20,-20,-20)")
     parser.add_argument("--ct-poles", type=_poles, default=None,

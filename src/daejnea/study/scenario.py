@@ -83,7 +83,7 @@ CONTROLLERS = ("fl", "ct", "robust")
 CONTROLLER_NAMES = {"fl": "feedback linearization (DA-EJNEA)", "ct": "computed torque (rigid model)",
                     "robust": "robust (DA-EJNEA feedforward, LQR with integral action)"}
 #: The controllers a scenario runs when it names none.
-DEFAULT_CONTROLLERS = ("fl", "ct")
+DEFAULT_CONTROLLERS = ("fl", "ct", "robust")
 IK_METHODS = ("exact", "paper")
 
 
@@ -213,7 +213,7 @@ def _poles(value, n: int, what: str) -> tuple:
 @dataclass(frozen=True)
 class ControlSettings:
     """The controllers to run and their settings: ``controllers`` (of ``CONTROLLERS``: ``fl``, ``ct``,
-    ``robust``; default ``fl`` and ``ct``), ``robust`` (:class:`~daejnea.robust.RobustGains`),
+    ``robust``; default all three), ``robust`` (:class:`~daejnea.robust.RobustGains`),
     ``fl_poles`` (4 poles [1/s] of every joint's error quartic, eq. 56), ``ct_poles`` (2 poles of the
     computed-torque PD), ``model_error`` (fraction of error in the controllers' dynamic parameters,
     :func:`~daejnea.control.perturbed_robot`), ``hold_compensation`` (feedback linearization
