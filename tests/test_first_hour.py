@@ -17,7 +17,7 @@ import pytest
 
 from daejnea.cli import main
 from daejnea.errors import FrameNotFound, ParameterError, frame_id
-from daejnea.study.experiment import internal_forces, plan_scenario, plan_summary, run_experiment
+from daejnea.study.experiment import internal_forces, plan_summary, run_experiment
 from daejnea.study.scenario import Scenario, Task, Waypoint, WaypointMotion
 
 ROOT = Path(__file__).resolve().parents[1]

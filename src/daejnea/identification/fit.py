@@ -67,7 +67,7 @@ class Identification:
             k = idx[f.joint]
             v, e, x = f.values, f.std_errors, f.excited
 
-            def cell(name, width, fmt):
+            def cell(name, width, fmt, v=v, x=x):
                 if name not in v:
                     return f"{'-':>{width}}"
                 return f"{format(v[name], fmt) + ('' if x[name] else '?'):>{width}}"
@@ -112,9 +112,10 @@ class Identification:
         payload = data.setdefault("payload", {})
         payload["mass"] = float(pl.mass)
         payload["com"] = [float(c) for c in pl.com]
-        I = np.asarray(pl.inertia, float)
-        payload["inertia"] = {"ixx": I[0, 0], "ixy": I[0, 1], "ixz": I[0, 2], "iyy": I[1, 1], "iyz": I[1, 2],
-                              "izz": I[2, 2]}
+        inertia = np.asarray(pl.inertia, float)
+        payload["inertia"] = {key: float(inertia[i, j]) for key, (i, j) in
+                              {"ixx": (0, 0), "ixy": (0, 1), "ixz": (0, 2), "iyy": (1, 1), "iyz": (1, 2),
+                               "izz": (2, 2)}.items()}
         lg = self.log
         header = [f"# identified by daejnea identify from the log {lg.source}" + (f" (run {lg.run})" if lg.run else ""),
                   f"#   sha256 {lg.sha256}, {lg.t.size} samples over {lg.duration:.6g} s",

@@ -93,7 +93,7 @@ def write_log(path, columns: dict[str, np.ndarray]) -> Path:
         with path.open("w", newline="") as f:
             w = csv.writer(f)
             w.writerow(names)
-            for row in zip(*(columns[n] for n in names)):
+            for row in zip(*(columns[n] for n in names), strict=True):
                 w.writerow([repr(float(x)) for x in row])
     else:
         np.savez(path, **columns)

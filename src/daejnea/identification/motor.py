@@ -91,7 +91,7 @@ def segments(t: np.ndarray, gap: float = 3.0) -> list[slice]:
     step = np.diff(t)
     cut = np.flatnonzero(step > gap * np.median(step)) + 1
     bounds = [0, *cut.tolist(), t.size]
-    return [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b - a > 1]
+    return [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b - a > 1]
 
 
 @dataclass(frozen=True)
