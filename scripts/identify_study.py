@@ -16,14 +16,13 @@ and max over the draws of the late max object error.
 from __future__ import annotations
 
 import argparse
-import csv
 import functools
-import multiprocessing
 import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from study_pool import pool_rows
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = {  # label: (robot, the task's scenario file or None for the paper's motion)
@@ -127,17 +126,8 @@ def main() -> None:
     args = parser.parse_args()
     jobs = [(label, d) for label in ROBOTS for d in range(args.draws)]
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    start, rows = time.perf_counter(), []
-    with multiprocessing.get_context("spawn").Pool(args.workers) as pool, (out / "results.csv").open("w", newline="") as f:
-        writer = None
-        for row in pool.imap_unordered(run, jobs):
-            if writer is None:
-                writer = csv.DictWriter(f, fieldnames=list(row))
-                writer.writeheader()
-            writer.writerow(row)
-            f.flush()
-            rows.append(row)
+    start = time.perf_counter()
+    rows = pool_rows(run, jobs, args.workers, out / "results.csv")
     print("\n".join(table(rows)))
     print(f"\n{len(rows)} draws in {time.perf_counter() - start:.0f} s on {args.workers} workers; {out / 'results.csv'}")
 

@@ -26,6 +26,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from study_pool import pool_rows
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = {  # label: (scenario file or robot, torque limit)
@@ -134,18 +135,7 @@ def main() -> None:
     jobs = [(label, s, d, c) for label in ROBOTS for s in SPREADS for d in range(args.draws) for c in CONTROLLERS]
     start = time.perf_counter()
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    rows = []
-    with multiprocessing.get_context("spawn").Pool(args.workers) as pool, \
-            (out / "results.csv").open("w", newline="") as f:
-        writer = None
-        for row in pool.imap_unordered(run, jobs, chunksize=2):  # written as they come
-            if writer is None:
-                writer = csv.DictWriter(f, fieldnames=list(row))
-                writer.writeheader()
-            writer.writerow(row)
-            f.flush()
-            rows.append(row)
+    rows = pool_rows(run, jobs, args.workers, out / "results.csv")
     print("\n".join(table(rows)))
     print(f"\n{len(rows)} runs in {time.perf_counter() - start:.0f} s on {args.workers} workers; {out / 'results.csv'}")
 

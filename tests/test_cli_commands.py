@@ -9,10 +9,8 @@ runs. Short runs (0.2 s) keep the file fast; ``validate`` (about 5 s) runs once.
 
 from __future__ import annotations
 
-import contextlib
 import functools
 import hashlib
-import io
 import json
 import os
 import re
@@ -23,6 +21,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from browser import needs_chromium, screenshot
+from clitools import one_error_line, run_cli
 
 from daejnea.cli import main
 from daejnea.robots.paper import PAPER_URDF
@@ -40,20 +39,8 @@ METRIC_KEYS = ("object_position_error_max_m", "object_position_error_rms_m",
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
-def _run(argv) -> tuple[int, str, str]:
-    """``main(argv)`` with stdout and stderr captured (usable from module-scoped fixtures)."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main([str(a) for a in argv])
-    return rc, out.getvalue(), err.getvalue()
-
-
-def _one_error_line(err: str) -> str:
-    lines = err.splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith("daejnea: error: "), err
-    assert "Traceback" not in err
-    return lines[0]
+_run = run_cli
+_one_error_line = one_error_line
 
 
 def _load(path) -> dict:

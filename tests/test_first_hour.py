@@ -4,8 +4,6 @@ and the README's Python example."""
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import re
 import subprocess
@@ -14,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from clitools import one_error_line, run_cli
 
-from daejnea.cli import main
 from daejnea.errors import FrameNotFound, ParameterError, frame_id
 from daejnea.study.experiment import internal_forces, plan_summary, run_experiment
 from daejnea.study.scenario import Scenario, Task, Waypoint, WaypointMotion
@@ -23,17 +21,8 @@ from daejnea.study.scenario import Scenario, Task, Waypoint, WaypointMotion
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _run(argv) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main([str(a) for a in argv])
-    return rc, out.getvalue(), err.getvalue()
-
-
-def _error_line(err: str) -> str:
-    lines = err.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("daejnea: error: ") and "Traceback" not in err, err
-    return lines[0]
+_run = run_cli
+_error_line = one_error_line
 
 
 # ---- a diverging controller is a result ---------------------------------------------------------
@@ -103,17 +92,11 @@ def test_play_of_a_diverged_run(diverged, monkeypatch):
 
 
 def test_play_help_says_the_robot_defaults_to_the_runs():
-    rc, stdout, _ = _run_help(["play", "--help"])
+    rc, stdout, _ = run_cli(["play", "--help"])
+    assert rc == 0
     text = " ".join(stdout.split())
     assert "instead of the robot recorded in the run file (the default)" in text
     assert "serve until Ctrl-C" in text
-
-
-def _run_help(argv):
-    out = io.StringIO()
-    with contextlib.redirect_stdout(out):
-        rc = main(argv)
-    return rc, out.getvalue(), ""
 
 
 # ---- sample counts --------------------------------------------------------------------------------

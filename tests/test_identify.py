@@ -3,14 +3,12 @@ plant with known parameters, the log's measured values, unexcited and invalid pa
 
 from __future__ import annotations
 
-import contextlib
-import io
 from dataclasses import replace
 
 import numpy as np
 import pytest
+from clitools import run_cli as _cli
 
-from daejnea.cli import main
 from daejnea.identification import LogError, identify, read_log
 from daejnea.identification.excite import excitation_scenario
 from daejnea.identification.log import log_columns, write_log
@@ -134,13 +132,6 @@ def test_a_k_that_is_not_positive_is_never_used(paper_excited):
     ident = identify(flipped, prior, payload=False)
     assert all(not f.excited["stiffness"] and f.values["stiffness"] < 0 for f in ident.joints)
     np.testing.assert_array_equal(ident.robot.elastic.stiffness, prior.elastic.stiffness)
-
-
-def _cli(argv):
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main([str(a) for a in argv])
-    return rc, out.getvalue(), err.getvalue()
 
 
 def _good(n=400, joints=("j1", "j2")):

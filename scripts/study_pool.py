@@ -1,0 +1,25 @@
+"""The studies' common loop: jobs on a process pool, each result a row appended to a CSV as it comes."""
+
+from __future__ import annotations
+
+import csv
+import multiprocessing
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+
+def pool_rows(fn: Callable[[object], dict], jobs: Sequence, workers: int, table: Path) -> list[dict]:
+    """``fn(job)`` for every job on ``workers`` processes; the rows (in the order they finish), written to
+    ``table`` (CSV) as they come, so that an interrupted study keeps what it has."""
+    table.parent.mkdir(parents=True, exist_ok=True)
+    rows = []
+    with multiprocessing.get_context("spawn").Pool(workers) as pool, table.open("w", newline="") as f:
+        writer = None
+        for row in pool.imap_unordered(fn, jobs):
+            if writer is None:
+                writer = csv.DictWriter(f, fieldnames=list(row))
+                writer.writeheader()
+            writer.writerow(row)
+            f.flush()
+            rows.append(row)
+    return rows
