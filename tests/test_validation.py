@@ -38,8 +38,8 @@ def test_section_va_matches_mujoco():
 
 
 def test_held_torque_matters():
-    """Continuous and held torque differ by ~1e-2 rad (TESTING.md): the comparison above is only
-    meaningful because both engines hold it."""
+    """Continuous and held torque differ by ~1e-2 rad (see daejnea.sim.twins): the comparison above is
+    only meaningful because both engines hold it."""
     plant = section_va_plant()
     held = plant.simulate(np.zeros(2), duration=2.0, controller=section_va_torque)
     cont = plant.simulate(np.zeros(2), duration=2.0, tau_of_t=section_va_torque)

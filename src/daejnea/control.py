@@ -230,7 +230,7 @@ def _raise_status(status: int, what: str):
 class ClosedChainModel:
     """What a controller knows: the dual arm (link side, zero armature), joints, object, grasp.
 
-    ``robot``: :class:`daejnea.model.DualArm`; ``grasp``: :class:`Grasp`;
+    ``robot``: :class:`daejnea.robots.DualArm`; ``grasp``: :class:`Grasp`;
     ``gravity`` (3,) [m/s^2] for the object (the arms use the model's).
     """
 

@@ -52,7 +52,7 @@ def ejnea(model: pin.Model, qs, elastic, wrenches=None) -> EJNEAResult:
     qs:
         ``(5, nv)``: ``q, q', q'', q''', q''''`` of the link side.
     elastic:
-        :class:`daejnea.model.ElasticJoints` (stiffness ``K`` [N m/rad] and motor
+        :class:`daejnea.robots.ElasticJoints` (stiffness ``K`` [N m/rad] and motor
         inertia ``B`` [kg m^2]; scalars or ``(nv,)``).
     wrenches:
         Optional ``frame -> (3, 6)``: the wrench on the body carrying the frame

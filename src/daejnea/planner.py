@@ -135,7 +135,7 @@ class DualArmSystem:
     Parameters
     ----------
     dual_arm:
-        :class:`daejnea.model.DualArm` (model, ee_frames, elastic, payload, q0).
+        :class:`daejnea.robots.DualArm` (model, ee_frames, elastic, payload, q0).
     grasp:
         :class:`~daejnea.closed_chain.Grasp`; default the dual arm's own (its robot file's).
     squeeze:

@@ -142,7 +142,7 @@ class Dissipation:
 def payload_inertia(payload) -> pin.Inertia:
     """Spatial inertia of the held object about the object frame origin, object axes.
 
-    ``payload``: a :class:`daejnea.model.Payload` (validated on construction; its
+    ``payload``: a :class:`daejnea.robots.Payload` (validated on construction; its
     centre of mass is the object frame origin) or a :class:`pinocchio.Inertia`.
     """
     if isinstance(payload, pin.Inertia):
@@ -151,7 +151,7 @@ def payload_inertia(payload) -> pin.Inertia:
         return payload.spatial_inertia
     except AttributeError:
         raise ParameterError(
-            f"payload must be a daejnea.model.Payload or a pinocchio.Inertia, got {type(payload).__name__}"
+            f"payload must be a daejnea.robots.Payload or a pinocchio.Inertia, got {type(payload).__name__}"
         ) from None
 
 
@@ -377,7 +377,7 @@ class ElasticPlant:
     @classmethod
     def from_dual_arm(cls, arm, *, rigid: bool = False, grasp=None, gravity=None,
                       **kwargs) -> ElasticPlant:
-        """The closed chain of a :class:`daejnea.model.DualArm` holding its payload.
+        """The closed chain of a :class:`daejnea.robots.DualArm` holding its payload.
 
         ``grasp``: a :class:`daejnea.closed_chain.Grasp` (the planner's); default the arm's own
         (:meth:`Grasp.of`). ``gravity`` defaults to the arm's.
