@@ -16,6 +16,7 @@ and max over the draws of the late max object error.
 from __future__ import annotations
 
 import argparse
+import csv
 import functools
 import time
 from dataclasses import replace
@@ -110,12 +111,22 @@ def table(rows: list[dict]) -> list[str]:
             continue
         k_med = np.median([r["k_median"] for r in mine])
         b_med = np.median([r["b_median"] for r in mine])
-        out.append(f"| {label} | {k_med:.2%} | {max(r['k_max'] for r in mine):.2%} | {b_med:.2%} | "
-                   f"{max(r['b_max'] for r in mine):.2%} | {np.median([r['mass'] for r in mine]):.2%} | "
-                   f"{max(r['mass'] for r in mine):.2%} | {sum(r['unexcited'] for r in mine)} | "
+        out.append(f"| {label} | {_pct(k_med)} | {_pct(max(r['k_max'] for r in mine))} | {_pct(b_med)} | "
+                   f"{_pct(max(r['b_max'] for r in mine))} | {_pct(np.median([r['mass'] for r in mine]))} | "
+                   f"{_pct(max(r['mass'] for r in mine))} | {int(sum(r['unexcited'] for r in mine))} | "
                    + " | ".join(dist([r[k] for r in mine]) for k in ("fl_identified", "fl_true", "robust_identified",
                                                                      "robust_true")) + " |")
     return out
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.2g}%"
+
+
+def read_rows(path) -> list[dict]:
+    """The rows of a ``results.csv`` written by this script, its numbers as floats."""
+    with open(path, newline="") as f:
+        return [{k: (v if k == "robot" else float(v)) for k, v in r.items()} for r in csv.DictReader(f)]
 
 
 def main() -> None:
@@ -123,7 +134,11 @@ def main() -> None:
     parser.add_argument("--draws", type=int, default=20)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="daejnea-out/identify_study")
+    parser.add_argument("--table", default=None, metavar="RESULTS.csv", help="print the table of a finished study")
     args = parser.parse_args()
+    if args.table:
+        print("\n".join(table(read_rows(args.table))))
+        return
     jobs = [(label, d) for label in ROBOTS for d in range(args.draws)]
     out = Path(args.out)
     start = time.perf_counter()
