@@ -8,7 +8,8 @@ random fraction within +-10%. The excitation motion of ``daejnea excite`` (10 s,
 robot file) runs on that true plant under the robust controller with the robot file as its model, at
 realistic sensing (20-bit encoders on both sides, differenced velocities, noise 1e-5 rad and 1e-3
 rad/s); ``daejnea identify`` then reads the log. Reported: the error of K and B (median over the
-joints and draws, and the worst joint) and of the payload's mass; then the robot's own task tracked
+joints and draws, and the worst joint) where identify determined them, how many K and B values it
+left at the prior's (not determined), and the error of the payload's mass; then the robot's own task tracked
 by fl and by robust with the identified model and with the true one, at the same sensing: the median
 and max over the draws of the late max object error.
 """
@@ -77,12 +78,18 @@ def run(job) -> dict:
     lg = RobotLog(logged["t"], tuple(names), *(np.stack([logged[f"{k}_{j}"] for j in names], axis=1)
                                                for k in ("q", "theta", "tau")))
     ident = identify(lg, prior)
-    k_err = np.abs(ident.robot.elastic.stiffness / truth.elastic.stiffness - 1)
-    b_err = np.abs(ident.robot.elastic.motor_inertia / truth.elastic.motor_inertia - 1)
-    row = {"robot": label, "draw": draw, "k_median": float(np.median(k_err)), "k_max": float(k_err.max()),
-           "b_median": float(np.median(b_err)), "b_max": float(b_err.max()),
+    # the errors of the values identify determined; the others keep the prior's and are counted
+    known_k = np.array([f.excited["stiffness"] for f in ident.joints])
+    known_b = np.array([f.excited["motor_inertia"] for f in ident.joints])
+    k_err = np.abs(ident.robot.elastic.stiffness / truth.elastic.stiffness - 1)[known_k]
+    b_err = np.abs(ident.robot.elastic.motor_inertia / truth.elastic.motor_inertia - 1)[known_b]
+    def stats(e):
+        return (float(np.median(e)), float(e.max())) if e.size else (float("nan"), float("nan"))
+
+    (k_med, k_max), (b_med, b_max) = stats(k_err), stats(b_err)
+    row = {"robot": label, "draw": draw, "k_median": k_med, "k_max": k_max, "b_median": b_med, "b_max": b_max,
            "mass": float(abs(ident.robot.payload.mass / truth.payload.mass - 1)),
-           "unexcited": sum(not (f.excited["stiffness"] and f.excited["motor_inertia"]) for f in ident.joints)}
+           "unexcited": int((~known_k).sum() + (~known_b).sum())}
     scenario = replace(task, robot=truth, sensing=_sensing(draw)).with_options(controllers=("fl", "robust"))
     for which, model in (("identified", ident.robot), ("true", truth)):
         runs = run_experiment(scenario, progress=False, model=model).runs
@@ -95,8 +102,8 @@ def run(job) -> dict:
 
 def table(rows: list[dict]) -> list[str]:
     out = ["| robot | K error, median | worst joint | B error, median | worst joint | payload mass error, median "
-           "| max | not determined | fl, identified model | fl, true model | robust, identified model | "
-           "robust, true model |", "|---" * 13 + "|"]
+           "| max | K, B not determined | fl, identified model | fl, true model | robust, identified model | "
+           "robust, true model |", "|---" * 12 + "|"]
 
     def dist(v):
         v = np.array(v, float)
@@ -109,10 +116,10 @@ def table(rows: list[dict]) -> list[str]:
         mine = [r for r in rows if r["robot"] == label]
         if not mine:
             continue
-        k_med = np.median([r["k_median"] for r in mine])
-        b_med = np.median([r["b_median"] for r in mine])
-        out.append(f"| {label} | {_pct(k_med)} | {_pct(max(r['k_max'] for r in mine))} | {_pct(b_med)} | "
-                   f"{_pct(max(r['b_max'] for r in mine))} | {_pct(np.median([r['mass'] for r in mine]))} | "
+        k_med = np.nanmedian([r["k_median"] for r in mine])
+        b_med = np.nanmedian([r["b_median"] for r in mine])
+        out.append(f"| {label} | {_pct(k_med)} | {_pct(np.nanmax([r['k_max'] for r in mine]))} | {_pct(b_med)} | "
+                   f"{_pct(np.nanmax([r['b_max'] for r in mine]))} | {_pct(np.median([r['mass'] for r in mine]))} | "
                    f"{_pct(max(r['mass'] for r in mine))} | {int(sum(r['unexcited'] for r in mine))} | "
                    + " | ".join(dist([r[k] for r in mine]) for k in ("fl_identified", "fl_true", "robust_identified",
                                                                      "robust_true")) + " |")

@@ -169,3 +169,23 @@ def test_short_logs_and_joints_the_robot_lacks(tmp_path, paper_arm):
         identify(path, paper_arm)
     rc, _, err = _cli(["identify", path, "--robot", "paper"])
     assert rc == 2 and err.startswith("daejnea: error: log ") and "are not joints of robot" in err
+
+
+def test_excite_writes_a_scenario_within_the_limits(tmp_path):
+    from daejnea.study.experiment import plan_scenario
+    from daejnea.study.scenario import load_scenario
+
+    out = tmp_path / "excite.toml"
+    rc, stdout, err = _cli(["excite", "--robot", "paper", "--duration", "4", "--seed", "3", "--out", out])
+    assert rc == 0, err
+    scenario = load_scenario(out)
+    assert scenario.robot.name == "paper" and scenario.task.duration == 4.0
+    assert scenario.control.controllers == ("robust",)
+    points = scenario.task.motion.waypoints
+    assert len(points) >= 4 and points[-1].t == 4.0 and points[-1].xyz == (0.0, 0.0, 0.0)
+    # consecutive waypoints reverse the displacement along every axis
+    signs = np.sign([p.xyz for p in points[:-1]])
+    assert np.all(signs[1:] * signs[:-1] <= 0)
+    assert plan_scenario(scenario).violations == []
+    rc, _, err = _cli(["excite", "--robot", "paper", "--duration", "1", "--out", out])
+    assert rc == 2 and "the duration must be at least 2 s" in err

@@ -28,14 +28,12 @@ log = logging.getLogger(__name__)
 
 def _waypoints(duration: float, reach: float, turn: float, rng) -> list[dict]:
     out, t, sign = [], 0.0, 1.0
-    axes = rng.choice([-1.0, 1.0], 6)  # the directions, kept over a pair of reversals, then drawn again
+    axes = rng.choice([-1.0, 1.0], 6)  # each axis's first direction; every waypoint reverses them all
     while True:
         t += float(rng.uniform(0.4, 1.1))
         if t > duration - 0.6:
             break
         sign = -sign
-        if sign > 0 and len(out) % 4 == 0:
-            axes = rng.choice([-1.0, 1.0], 6)
         xyz = sign * reach * rng.uniform(0.3, 1.0, 3) * axes[:3]
         rpy = sign * turn * rng.uniform(0.3, 1.0, 3) * axes[3:]
         out.append({"t": round(t, 3), "xyz": [round(float(x), 5) for x in xyz],
@@ -90,8 +88,12 @@ def excitation_scenario(robot, *, duration: float = 10.0, dt: float = 1e-3, sque
 def scenario_text(robot, points: list[dict], *, duration: float, dt: float, squeeze: float, out: Path,
                   seed: int, scale: float) -> str:
     """The scenario file (TOML) of an excitation motion, its robot named relative to ``out``."""
-    spec = robot.name
-    if robot.robot_file is not None:
+    from daejnea.robots.builtin import BUILTIN_ROBOTS, builtin_robot_file
+
+    builtin = [n for n in BUILTIN_ROBOTS if robot.robot_file is not None
+               and Path(robot.robot_file).resolve() == builtin_robot_file(n).resolve()]
+    spec = builtin[0] if builtin else robot.name
+    if robot.robot_file is not None and not builtin:
         rel = os.path.relpath(robot.robot_file, Path(out).resolve().parent)
         spec = rel if not rel.startswith("..") else str(robot.robot_file)
     lines = [f"# an excitation motion for identification, written by daejnea excite (seed {seed}, amplitudes "

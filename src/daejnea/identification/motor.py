@@ -43,6 +43,10 @@ MOTOR_PARAMETERS = {"motor_inertia": "kg m^2", "spring_damping": "N m s/rad", "s
                     "viscous": "N m s/rad", "coulomb": "N m"}
 
 
+#: The standard error, relative to the value, above which K or B counts as not determined by the log.
+RELATIVE_ERROR = {"stiffness": 0.005, "motor_inertia": 0.01}
+
+
 @dataclass(frozen=True)
 class DerivativeFilter:
     """The derivative filter: a zero-phase Butterworth low-pass of ``order`` at ``cutoff`` [Hz], then central
@@ -101,7 +105,7 @@ class JointFit:
     filter correlates the residuals over it), ``residual_rms`` [N m], ``torque_rms`` [N m] of the fitted torque, ``condition`` (of the regressor
     with its columns scaled to unit norm), ``samples`` fitted, and ``excited`` per parameter: whether
     the log determines it (its uncertainty moves the torque by less than ``excitation`` of its RMS, and
-    K and B are positive within 5%)."""
+    K and B are positive, with a standard error below :data:`RELATIVE_ERROR` of their value)."""
 
     joint: str
     values: dict
@@ -182,8 +186,8 @@ def fit_motor_side(log: RobotLog, flt: DerivativeFilter | None = None, *, excita
         for j, name in enumerate(fit):
             col_rms = float(np.sqrt(np.mean(Ak[:, j] ** 2)))
             ok = se[j] * col_rms <= excitation * rms_y
-            if name in ("stiffness", "motor_inertia"):
-                ok = ok and p[j] > 0 and se[j] <= 0.05 * p[j]
+            if name in RELATIVE_ERROR:  # K and B must be positive, and known to a fraction of themselves
+                ok = ok and p[j] > 0 and se[j] <= RELATIVE_ERROR[name] * p[j]
             values[name], errors[name], excited[name] = float(p[j]), float(se[j]), bool(ok)
         out.append(JointFit(joint, values, errors, float(np.sqrt(np.mean(r**2))), rms_y, cond, Ak.shape[0], excited))
     return out
