@@ -89,7 +89,8 @@ def run(job) -> dict:
     (k_med, k_max), (b_med, b_max) = stats(k_err), stats(b_err)
     row = {"robot": label, "draw": draw, "k_median": k_med, "k_max": k_max, "b_median": b_med, "b_max": b_max,
            "mass": float(abs(ident.robot.payload.mass / truth.payload.mass - 1)),
-           "unexcited": int((~known_k).sum() + (~known_b).sum())}
+           "unexcited": int((~known_k).sum() + (~known_b).sum()),
+           "mass_unknown": int(ident.payload is None or not ident.payload.excited["mass"])}
     scenario = replace(task, robot=truth, sensing=_sensing(draw)).with_options(controllers=("fl", "robust"))
     for which, model in (("identified", ident.robot), ("true", truth)):
         runs = run_experiment(scenario, progress=False, model=model).runs

@@ -138,9 +138,10 @@ def identify(log, robot, *, derivatives: DerivativeFilter | None = None, losses:
 
     Per arm joint the motor side, :func:`~daejnea.identification.motor.fit_motor_side` (K, B, and with
     ``losses`` the spring damping and the motor's viscous and Coulomb friction); then, with ``payload``
-    and every K identified, the payload from the link side (:func:`~daejnea.identification.payload.fit_payload`).
+    the payload from the link side (:func:`~daejnea.identification.payload.fit_payload`).
     A parameter the log does not determine keeps the prior's value, with a warning naming the joint
-    and the parameter; a K or B that is not positive is never used.
+    and the parameter; a K or B that is not positive is never used. The payload's fit uses each joint's
+    K as identified (the prior's where it is not determined: such a joint carries little load).
     """
     flt = DerivativeFilter() if derivatives is None else derivatives
     lg = log if isinstance(log, RobotLog) else read_log(log, run=run)
@@ -170,21 +171,17 @@ def identify(log, robot, *, derivatives: DerivativeFilter | None = None, losses:
     elastic = replace(robot.elastic, stiffness=K, motor_inertia=B)
     found = replace(robot, elastic=elastic)
     pfit = None
-    if payload:
-        if not all(f.excited["stiffness"] for f in joints):
-            warnings.append("payload: not identified, since the stiffness of some joint is not determined")
-            logger.warning(warnings[-1])
-        else:
-            pfit = fit_payload(lg, robot, K, flt)
-            p = robot.payload
-            mass = pfit.mass if pfit.excited["mass"] else p.mass
-            com = pfit.com if pfit.excited["com"] and pfit.excited["mass"] else p.com
-            inertia = pfit.inertia if all(pfit.excited.values()) else p.inertia
-            for key in ("mass", "com", "inertia"):
-                if not pfit.excited[key]:
-                    warnings.append(f"payload: the log does not determine its {key}; kept the prior's")
-                    logger.warning(warnings[-1])
-            found = replace(found, payload=type(p)(float(mass), np.asarray(inertia, float), p.size, np.asarray(com)))
+    if payload:  # with each joint's K as identified, the prior's where the log does not determine it
+        pfit = fit_payload(lg, robot, K, flt)
+        p = robot.payload
+        mass = pfit.mass if pfit.excited["mass"] else p.mass
+        com = pfit.com if pfit.excited["com"] and pfit.excited["mass"] else p.com
+        inertia = pfit.inertia if all(pfit.excited.values()) else p.inertia
+        for key in ("mass", "com", "inertia"):
+            if not pfit.excited[key]:
+                warnings.append(f"payload: the log does not determine its {key}; kept the prior's")
+                logger.warning(warnings[-1])
+        found = replace(found, payload=type(p)(float(mass), np.asarray(inertia, float), p.size, np.asarray(com)))
     return Identification(joints, pfit, robot, found, lg, flt, warnings)
 
 
