@@ -36,7 +36,8 @@ import numpy as np
 
 from daejnea.identification.log import LogError, RobotLog
 
-__all__ = ["MOTOR_PARAMETERS", "DerivativeFilter", "JointFit", "fit_motor_side", "segments"]
+__all__ = ["MOTOR_PARAMETERS", "RELATIVE_ERROR", "DerivativeFilter", "JointFit", "fit_motor_side", "resample_uniform",
+           "segments"]
 
 #: The motor side's parameters, in the regression's column order, and their units.
 MOTOR_PARAMETERS = {"motor_inertia": "kg m^2", "spring_damping": "N m s/rad", "stiffness": "N m/rad",
@@ -117,7 +118,7 @@ class JointFit:
     excited: dict
 
 
-def _uniform(log: RobotLog, seg: slice, arrays):
+def resample_uniform(log: RobotLog, seg: slice, arrays):
     """The segment's samples on a uniform grid of its median step (linear interpolation if uneven)."""
     t = log.t[seg]
     step = float(np.median(np.diff(t)))
@@ -132,7 +133,7 @@ def _columns(log: RobotLog, flt: DerivativeFilter) -> tuple[list[np.ndarray], li
     regressors ``lag`` earlier)."""
     A, y, Z = [], [], []
     for seg in segments(log.t, flt.gap):
-        step, (q, th, tau) = _uniform(log, seg, (log.q, log.theta, log.tau))
+        step, (q, th, tau) = resample_uniform(log, seg, (log.q, log.theta, log.tau))
         edge, lag = flt.edge(step), flt.instrument_lag(step)
         if q.shape[0] < 6 * edge + lag:  # the filter's start-up at both ends, the instruments' delay, 4 edges fitted
             continue

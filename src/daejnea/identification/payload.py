@@ -20,7 +20,7 @@ import numpy as np
 import pinocchio as pin
 
 from daejnea.identification.log import RobotLog
-from daejnea.identification.motor import DerivativeFilter, _uniform, segments
+from daejnea.identification.motor import DerivativeFilter, resample_uniform, segments
 
 __all__ = ["PayloadFit", "fit_payload"]
 
@@ -54,7 +54,7 @@ def fit_payload(log: RobotLog, robot, stiffness, flt: DerivativeFilter | None = 
     rows_A, rows_y = [], []
     lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
     for seg in segments(log.t, flt.gap):
-        step, (q, th) = _uniform(log, seg, (log.q, log.theta))
+        step, (q, th) = resample_uniform(log, seg, (log.q, log.theta))
         edge = flt.edge(step)
         if q.shape[0] < 4 * edge:
             continue
