@@ -62,7 +62,7 @@ from daejnea.errors import (
     frame_id,
 )
 from daejnea.geometry import as_homogeneous, inverse_pose, skew
-from daejnea.trajectory import ObjectTrajectory, _rotation_derivatives, binomial_table
+from daejnea.trajectory import ObjectTrajectory, binomial_table, rotation_derivatives
 
 __all__ = [
     "Grasp",
@@ -162,7 +162,7 @@ class Grasp:
         return self._lever_arms(oMc, check_array("omegas", omegas, (None, 3)))
 
     def _lever_arms(self, oMc, omegas) -> np.ndarray:
-        Rs = _rotation_derivatives(oMc[:3, :3], omegas)  # R_c .. R_c^(K)
+        Rs = rotation_derivatives(oMc[:3, :3], omegas)  # R_c .. R_c^(K)
         return np.einsum("nij,kj->kni", Rs, self._r_obj)  # r_k^(n) = R_c^(n) r_k^c
 
 
