@@ -24,7 +24,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from study_pool import pool_rows
+from study_pool import pool_rows, realistic_sensing
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = {  # label: (robot, the task's scenario file or None for the paper's motion)
@@ -34,13 +34,6 @@ ROBOTS = {  # label: (robot, the task's scenario file or None for the paper's mo
     "talos light wrists": (ROOT / "examples" / "talos" / "talos.toml",
                            ROOT / "examples" / "talos" / "lift_and_turn.toml"),
 }
-
-
-def _sensing(seed):
-    from daejnea.sim.sensing import Sensing
-
-    return Sensing(link_counts=2**20, motor_counts=2**20, velocity="difference", sigma_q=1e-5, sigma_theta=1e-5,
-                   sigma_dq=1e-3, sigma_dtheta=1e-3, seed=seed)
 
 
 @functools.cache
@@ -72,7 +65,7 @@ def run(job) -> dict:
     p = prior.payload
     payload = type(p)(p.mass * (1 + rng.uniform(-0.1, 0.1)), p.inertia, p.size, p.com)
     truth = replace(prior, elastic=elastic, payload=payload)
-    logged = run_experiment(replace(excite, robot=truth, sensing=_sensing(draw)), progress=False,
+    logged = run_experiment(replace(excite, robot=truth, sensing=realistic_sensing(draw)), progress=False,
                             model=prior).runs["robust"].log
     names = prior.joint_names
     lg = RobotLog(logged["t"], tuple(names), *(np.stack([logged[f"{k}_{j}"] for j in names], axis=1)
@@ -91,7 +84,7 @@ def run(job) -> dict:
            "mass": float(abs(ident.robot.payload.mass / truth.payload.mass - 1)),
            "unexcited": int((~known_k).sum() + (~known_b).sum()),
            "mass_unknown": int(ident.payload is None or not ident.payload.excited["mass"])}
-    scenario = replace(task, robot=truth, sensing=_sensing(draw)).with_options(controllers=("fl", "robust"))
+    scenario = replace(task, robot=truth, sensing=realistic_sensing(draw)).with_options(controllers=("fl", "robust"))
     for which, model in (("identified", ident.robot), ("true", truth)):
         runs = run_experiment(scenario, progress=False, model=model).runs
         for c in ("fl", "robust"):

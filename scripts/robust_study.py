@@ -26,7 +26,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from study_pool import pool_rows
+from study_pool import pool_rows, realistic_sensing
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = {  # label: (scenario file or robot, torque limit)
@@ -53,14 +53,11 @@ def _base(label: str):
 
 
 def run(job: tuple) -> dict:
-    from daejnea.sim.sensing import Sensing
     from daejnea.study.experiment import run_experiment
 
     label, spread, draw, controller = job
     _, limit = ROBOTS[label]
-    sensing = Sensing(link_counts=2**20, motor_counts=2**20, velocity="difference", sigma_q=1e-5, sigma_theta=1e-5,
-                      sigma_dq=1e-3, sigma_dtheta=1e-3, torque_limit=limit, seed=draw)
-    scenario = replace(_base(label), sensing=sensing).with_options(
+    scenario = replace(_base(label), sensing=realistic_sensing(draw, limit)).with_options(
         controllers=(controller,), model_spread=spread, model_seed=draw, ct_poles=(-2.0, -2.0))
     m = run_experiment(scenario, progress=False).runs[controller].metrics
     return {"robot": label, "spread": spread, "draw": draw, "controller": controller, **{k: m[k] for k in KEYS}}
@@ -125,7 +122,11 @@ def main() -> None:
     parser.add_argument("--out", default="daejnea-out/robust_study")
     parser.add_argument("--engines", action="store_true",
                         help="only the table of the exact model on the project's plant and on MuJoCo's")
+    parser.add_argument("--table", default=None, metavar="RESULTS.csv", help="print the table of a finished study")
     args = parser.parse_args()
+    if args.table:
+        print("\n".join(table(read_rows(args.table))))
+        return
     if args.engines:
         with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
             tables = pool.map(engines, list(ROBOTS))

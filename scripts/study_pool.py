@@ -1,4 +1,5 @@
-"""The studies' common loop: jobs on a process pool, each result a row appended to a CSV as it comes."""
+"""What the studies share: the realistic sensing they run at, and their loop (jobs on a process pool, each
+result a row appended to a CSV as it comes)."""
 
 from __future__ import annotations
 
@@ -23,3 +24,12 @@ def pool_rows(fn: Callable[[object], dict], jobs: Sequence, workers: int, table:
             f.flush()
             rows.append(row)
     return rows
+
+
+def realistic_sensing(seed: int, torque_limit=None):
+    """20-bit encoders on both sides of each spring, differenced velocities, noise 1e-5 rad and 1e-3 rad/s
+    (``torque_limit``: None, "effort" or a value [N m]), seeded."""
+    from daejnea.sim.sensing import Sensing
+
+    return Sensing(link_counts=2**20, motor_counts=2**20, velocity="difference", sigma_q=1e-5, sigma_theta=1e-5,
+                   sigma_dq=1e-3, sigma_dtheta=1e-3, torque_limit=torque_limit, seed=seed)
