@@ -138,9 +138,11 @@ def _robot_loads(repeats: int) -> dict[str, float]:
 
 
 def _system_rows(robot, repeats: int) -> tuple[list, dict]:
-    """DA-EJNEA planning per sample, and one feedback-linearization control step, on the dual arm."""
+    """DA-EJNEA planning per sample, and one feedback-linearization and one robust control step, on the
+    dual arm."""
     from .control import ClosedChainModel, FeedbackLinearization, FLGains
     from .planner import DualArmSystem
+    from .robust import RobustTracking
     from .trajectory import PaperTrajectory
 
     model = robot.model
@@ -158,9 +160,12 @@ def _system_rows(robot, repeats: int) -> tuple[list, dict]:
     fl = FeedbackLinearization(ClosedChainModel(robot, system.grasp), plan, FLGains.from_poles([-20] * 4, model.nv))
     x = (plan.q[10, 0], plan.q[10, 1], plan.theta[10, 0], plan.theta[10, 1])
     t_fl = timeit(lambda: fl(plan.t[10], *x), repeats=repeats, min_time=0.1)
+    robust = RobustTracking(robot, plan, 1e-3)
+    t_robust = timeit(lambda: robust(plan.t[10], *x), repeats=repeats, min_time=0.1)
     rows = [("dual arm system", "pin.rnea", t_pin, t_pin),
             ("dual arm system", "DA-EJNEA plan step", per_sample, t_pin),
-            ("dual arm system", "FL control step", t_fl, t_pin)]
+            ("dual arm system", "FL control step", t_fl, t_pin),
+            ("dual arm system", "robust control step", t_robust, t_pin)]
     return rows, {"DA-EJNEA plan of 2 s at 1 kHz (2001 samples), median": t_plan.median}
 
 

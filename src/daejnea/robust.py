@@ -125,13 +125,12 @@ class RobustTracking:
             raise ParameterError(f"robust controller: the plan's step {t[1] - t[0] if t.size > 1 else None} s is not "
                                  f"the control period dt = {dt} s")
         self._t0, self._dt, self._n = float(t[0]), float(dt), t.size
-        self._qd = np.ascontiguousarray(plan.q[:, :2], float)      # (T, 2, nv): q_d, q_d'
-        self._thd = np.ascontiguousarray(plan.theta[:, :2], float)  # (T, 2, nv): theta_d, theta_d'
+        q_d, theta_d = np.asarray(plan.q, float), np.asarray(plan.theta, float)  # (T, levels, nv)
         tau = np.asarray(plan.tau, float)
         self._ff = np.concatenate([0.5 * (tau[:-1] + tau[1:]), tau[-1:]])  # mid-period feedforward
         K = np.asarray(robot.elastic.stiffness, float)
         B = np.asarray(robot.elastic.motor_inertia, float)
-        q0 = self._qd[0, 0]
+        q0 = q_d[0, 0]
         data = model.createData()
         M = pin.crba(model, data, q0)
         M = np.triu(M) + np.triu(M, 1).T
@@ -149,7 +148,6 @@ class RobustTracking:
         if N.shape[1] == 0:
             raise SingularConfiguration("robust controller: the closed chain cannot move (the closure's tangent "
                                         "space is empty at the plan's start)")
-        self._N = N
         r = N.shape[1]
         Mr = N.T @ Mo @ N
         Mlow = Mr + N.T @ (B[:, None] * N)  # the inertia below the spring modes
@@ -163,11 +161,14 @@ class RobustTracking:
         Q[iz, iz] = gains.integral**2 * w**4 * Mlow @ Mlow
         Q[ith, ith] = gains.motor_weight * np.diag(K**2)
         Q[idth, idth] = gains.motor_weight * np.diag(K * B)
-        self.G = lqr_gain(A, Bu, Q, np.eye(nv), dt)
-        self._blocks = (iy, idy, ith, idth, iz)
-        self._z = np.zeros(r)
+        self.G = G = lqr_gain(A, Bu, Q, np.eye(nv), dt)
+        # the gain on the joint-space errors: x = [N^T e_q, N^T e_q', e_theta, e_theta', N^T w], w the
+        # integral of e_q, so G x = H [e_q, e_q', e_theta, e_theta'] + H_w w
+        self._H = np.hstack([G[:, iy] @ N.T, G[:, idy] @ N.T, G[:, ith], G[:, idth]])
+        self._Hw = G[:, iz] @ N.T
+        self._desired = np.concatenate([q_d[:, 0], q_d[:, 1], theta_d[:, 0], theta_d[:, 1]], axis=1)
+        self._w = np.zeros(nv)
         self._last = -1
-        self._x = np.empty(nx)
 
     def _index(self, t: float) -> int:
         k = int(round((t - self._t0) / self._dt))
@@ -178,23 +179,15 @@ class RobustTracking:
 
     def __call__(self, t, q, dq, theta, dtheta) -> np.ndarray:
         k = self._index(t)
-        qd, thd, N = self._qd[k], self._thd[k], self._N
-        nv = qd.shape[1]
-        state = [np.asarray(a, float) for a in (q, dq, theta, dtheta)]
-        if any(a.shape != (nv,) for a in state) or not all(np.all(np.isfinite(a)) for a in state):
+        nv = self._w.size
+        measured = np.concatenate((q, dq, theta, dtheta)).astype(float, copy=False)
+        if measured.shape != (4 * nv,) or not np.isfinite(measured).all():
             raise ShapeError(f"robust controller: the measurements must be {nv} finite values each")
-        q, dq, theta, dtheta = state
-        iy, idy, ith, idth, iz = self._blocks
-        x = self._x
-        x[iy] = N.T @ (qd[0] - q)
-        x[idy] = N.T @ (qd[1] - dq)
-        x[ith] = thd[0] - theta
-        x[idth] = thd[1] - dtheta
+        e = self._desired[k] - measured  # e_q, e_q', e_theta, e_theta'
         if k != self._last:  # the integral of the link error, once per sample
-            self._z += self._dt * x[iy]
+            self._w += self._dt * e[:nv]
             self._last = k
-        x[iz] = self._z
-        return self._ff[k] - self.G @ x
+        return self._ff[k] - self._H @ e - self._Hw @ self._w
 
 
 def _blocks(r: int, nv: int) -> tuple[slice, ...]:
