@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 from clitools import one_error_line, run_cli
 
-from daejnea.errors import FrameNotFound, ParameterError, frame_id
+from daejnea.checks import frame_id
+from daejnea.errors import FrameNotFound, ParameterError
 from daejnea.study.experiment import internal_forces, plan_summary, run_experiment
 from daejnea.study.scenario import Scenario, Task, Waypoint, WaypointMotion
 

@@ -52,14 +52,13 @@ import numpy as np
 import pinocchio as pin
 
 from daejnea import _kernels as kn
+from daejnea.checks import check_array, frame_id
 from daejnea.errors import (
     ModelError,
     ParameterError,
     ShapeError,
     SingularConfiguration,
     UnreachableTrajectory,
-    check_array,
-    frame_id,
 )
 from daejnea.geometry import as_homogeneous, inverse_pose, skew
 from daejnea.trajectory import ObjectTrajectory, binomial_table, rotation_derivatives

@@ -41,8 +41,9 @@ import numpy as np
 import pinocchio as pin
 
 from . import _kernels as kn
+from .checks import check_array
 from .closed_chain import Grasp
-from .errors import GainError, NumericalError, ParameterError, ShapeError, SingularConfiguration, check_array
+from .errors import GainError, NumericalError, ParameterError, ShapeError, SingularConfiguration
 from .recursion import frame_motion, rnea_derivatives
 
 __all__ = [

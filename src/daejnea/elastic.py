@@ -24,7 +24,8 @@ import numpy as np
 import pinocchio as pin
 
 from . import _kernels as kn
-from .errors import NumericalError, ShapeError, check_array
+from .checks import check_array
+from .errors import NumericalError, ShapeError
 
 __all__ = ["EJNEAResult", "ejnea"]
 

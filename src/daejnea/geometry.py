@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from daejnea.errors import ParameterError, check_array
+from daejnea.checks import check_array
+from daejnea.errors import ParameterError
 
 __all__ = ["as_homogeneous", "inverse_pose", "pose_from_xyz_rpy", "rpy_matrix", "skew"]
 

@@ -42,7 +42,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from daejnea import _kernels as kn
-from daejnea.errors import ParameterError, ShapeError, check_array
+from daejnea.checks import check_array
+from daejnea.errors import ParameterError, ShapeError
 from daejnea.geometry import skew
 
 __all__ = [

@@ -23,9 +23,10 @@ import numpy as np
 import pinocchio as pin
 
 from daejnea import _kernels as kn
+from daejnea.checks import check_array
 from daejnea.closed_chain import IK_METHODS, ClosedChainIK, Grasp
 from daejnea.elastic import ejnea
-from daejnea.errors import DaejneaError, ParameterError, ShapeError, check_array
+from daejnea.errors import DaejneaError, ParameterError, ShapeError
 from daejnea.payload import LoadDistribution
 from daejnea.trajectory import ObjectTrajectory
 

@@ -21,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from daejnea.errors import ParameterError, ShapeError, check_array
+from daejnea.checks import check_array
+from daejnea.errors import ParameterError, ShapeError
 
 __all__ = ["BackgroundPlots", "plot_joint_comparison", "plot_object_tracking", "plot_pose_errors", "DPI"]
 

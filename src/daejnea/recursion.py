@@ -51,7 +51,8 @@ import pinocchio as pin
 
 from daejnea import _kernels as kn
 from daejnea._kernels import SUPPORTED_JOINTS, clear_cache
-from daejnea.errors import ShapeError, check_array
+from daejnea.checks import check_array
+from daejnea.errors import ShapeError
 
 __all__ = [
     "rnea_derivatives",

@@ -32,7 +32,8 @@ from typing import ClassVar
 import numpy as np
 
 from daejnea import _kernels as kn
-from daejnea.errors import ParameterError, ShapeError, check_array, check_positive
+from daejnea.checks import check_array, check_positive
+from daejnea.errors import ParameterError, ShapeError
 from daejnea.geometry import as_homogeneous, skew
 
 __all__ = [

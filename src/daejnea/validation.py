@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from daejnea.errors import ParameterError, optional_import
+from daejnea.checks import optional_import
+from daejnea.errors import ParameterError
 from daejnea.sim.plant import Dissipation, ElasticPlant
 from daejnea.sim.twins import WELD_SOLIMP, WELD_SOLREF, MujocoTwin, PinocchioConstraintReference
 

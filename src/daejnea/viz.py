@@ -54,7 +54,8 @@ from pathlib import Path
 
 import numpy as np
 
-from daejnea.errors import ModelError, ParameterError, ShapeError, check_array
+from daejnea.checks import check_array
+from daejnea.errors import ModelError, ParameterError, ShapeError
 
 log = logging.getLogger(__name__)
 

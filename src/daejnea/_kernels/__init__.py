@@ -26,7 +26,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from daejnea.errors import ParameterError, UnsupportedJoint, check_array, frame_id
+from daejnea.checks import check_array, frame_id
+from daejnea.errors import ParameterError, UnsupportedJoint
 
 #: The x86-64-v3 features the ``_core_avx2`` build uses (Linux ``/proc/cpuinfo`` names).
 _X86_64_V3 = {"avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "movbe", "xsave", "abm"}

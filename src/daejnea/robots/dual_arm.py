@@ -17,15 +17,8 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from daejnea.errors import (
-    JointNotFound,
-    ModelError,
-    ParameterError,
-    ShapeError,
-    UnsupportedJoint,
-    check_array,
-    frame_id,
-)
+from daejnea.checks import check_array, frame_id
+from daejnea.errors import JointNotFound, ModelError, ParameterError, ShapeError, UnsupportedJoint
 from daejnea.geometry import as_homogeneous
 from daejnea.robots.limits import JointLimits
 from daejnea.robots.parameters import ElasticJoints, Payload, readonly, validate_inertia

@@ -12,7 +12,8 @@ from types import MappingProxyType
 
 import numpy as np
 
-from daejnea.errors import ShapeError, check_array
+from daejnea.checks import check_array
+from daejnea.errors import ShapeError
 
 __all__ = ["JointLimits", "LimitViolation", "format_violations"]
 

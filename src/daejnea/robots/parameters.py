@@ -18,7 +18,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from daejnea.errors import InertiaError, ParameterError, ShapeError, check_array
+from daejnea.checks import check_array
+from daejnea.errors import InertiaError, ParameterError, ShapeError
 
 __all__ = ["BodyParameters", "ElasticJoints", "Payload", "validate_inertia"]
 

@@ -15,7 +15,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from daejnea.errors import DaejneaError, check_array
+from daejnea.checks import check_array
+from daejnea.errors import DaejneaError
 
 __all__ = ["rk4_step", "zero_order_hold"]
 

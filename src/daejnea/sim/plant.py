@@ -47,14 +47,8 @@ import numpy as np
 import pinocchio as pin
 
 from daejnea import _kernels as kn
-from daejnea.errors import (
-    ModelError,
-    ParameterError,
-    SingularConfiguration,
-    UnsupportedJoint,
-    check_array,
-    frame_id,
-)
+from daejnea.checks import check_array, frame_id
+from daejnea.errors import ModelError, ParameterError, SingularConfiguration, UnsupportedJoint
 
 __all__ = [
     "BAUMGARTE_OMEGA",

@@ -48,7 +48,8 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 import pinocchio as pin
 
-from daejnea.errors import ModelError, ParameterError, check_array, optional_import
+from daejnea.checks import check_array, optional_import
+from daejnea.errors import ModelError, ParameterError
 from daejnea.sim.integrator import rk4_step, zero_order_hold
 from daejnea.sim.plant import ElasticPlant
 

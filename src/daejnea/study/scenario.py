@@ -69,8 +69,9 @@ from pathlib import Path
 
 import numpy as np
 
+from daejnea.checks import check_positive
 from daejnea.config_file import Table, read_toml
-from daejnea.errors import DaejneaError, ParameterError, ScenarioFileError, check_positive
+from daejnea.errors import DaejneaError, ParameterError, ScenarioFileError
 from daejnea.robots import DualArm, load_robot
 from daejnea.robust import RobustGains
 from daejnea.sim.plant import Dissipation

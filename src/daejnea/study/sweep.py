@@ -74,16 +74,10 @@ from pathlib import Path
 
 import numpy as np
 
+from daejnea.checks import optional_import
 from daejnea.config_file import Table, read_toml
+from daejnea.errors import ConfigFileError, DaejneaError, ParameterError, RobotFileError, SweepFileError
 from daejnea.study.scenario import CONTROLLERS, ENGINES
-from daejnea.errors import (
-    ConfigFileError,
-    DaejneaError,
-    ParameterError,
-    RobotFileError,
-    SweepFileError,
-    optional_import,
-)
 
 __all__ = ["AXES", "METRICS", "SweepError", "SweepSpec", "estimate_seconds", "load_sweep", "plot_sweep",
            "run_one", "run_sweep", "scenario_of", "summarize", "swept_axes", "sweep_runs", "versions"]
