@@ -157,3 +157,53 @@ def dual_arm_urdf(*, torso: bool = True, head: bool = True, continuous=(1, 3, 5,
         joints.append(f'<joint name="{side}_tool_joint" type="fixed"><parent link="{parent}"/>'
                       f'<child link="{side}_tool"/><origin xyz="0 0 0.1" rpy="0 0 0"/></joint>')
     return '<robot name="test_dual_arm">' + "".join(links + joints) + "</robot>"
+
+
+# --------------------------------------------------------------------------- closed-chain kinematics (eqs 8-13)
+# Python references of what the IK kernel (ik.hpp) computes.
+
+
+def _array(name, value, shape):
+    a = np.asarray(value, float)
+    assert a.ndim == len(shape) and all(s is None or s == n for s, n in zip(shape, a.shape)), (name, a.shape)
+    return a
+
+
+def _skew(v):
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def object_jacobian(r) -> np.ndarray:
+    """``J_o,k = [[I, S(r_k)], [0, I]]`` (6, 6), eq. (8): maps ``V_c`` to ``V_k``."""
+    r = _array("r", r, (3,))
+    Jo = np.eye(6)
+    Jo[:3, 3:] = _skew(r)  # eq. (8)
+    return Jo
+
+
+def object_jacobian_derivatives(r_series) -> np.ndarray:
+    """``J_o,k^(j)``, j = 0..K, (K+1, 6, 6) from ``r_k^(j)`` (K+1, 3)."""
+    r_series = _array("r_series", r_series, (None, 3))
+    out = np.zeros((r_series.shape[0], 6, 6))
+    out[0] = object_jacobian(r_series[0])
+    for j in range(1, r_series.shape[0]):
+        out[j, :3, 3:] = _skew(r_series[j])
+    return out
+
+
+def hand_velocity_derivatives(r_series, Vs) -> np.ndarray:
+    """``V_k^(n) = sum_j C(n, j) J_o,k^(j) V_c^(n-j)`` (eqs 9-13), (K+1, 6), base axes.
+
+    ``r_series`` (>= K+1, 3) holds ``r_k .. r_k^(K)``, ``Vs`` (K+1, 6) ``V_c .. V_c^(K)``.
+    """
+    Vs = _array("Vs", Vs, (None, 6))
+    K = Vs.shape[0] - 1
+    r_series = _array("r_series", r_series, (None, 3))
+    assert r_series.shape[0] >= K + 1, r_series.shape
+    C = np.array([[math.comb(n, j) for j in range(K + 1)] for n in range(K + 1)], float)
+    cross = np.cross(r_series[:K + 1, None, :], Vs[None, :, 3:])  # [j, i] = r^(j) x omega^(i)
+    out = Vs.copy()  # the identity blocks of J_o,k
+    for n in range(K + 1):
+        for j in range(n + 1):
+            out[n, :3] += C[n, j] * cross[j, n - j]  # S(r^(j)) omega^(n-j)
+    return out

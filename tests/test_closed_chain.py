@@ -5,19 +5,23 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from oracles import fd_derivatives, level_difference_error
+from oracles import (
+    fd_derivatives,
+    hand_velocity_derivatives,
+    level_difference_error,
+    object_jacobian,
+    object_jacobian_derivatives,
+)
 from scipy.integrate import solve_ivp
 
 from daejnea.closed_chain import (
     ClosedChainIK,
     Grasp,
-    hand_velocity_derivatives,
-    object_jacobian,
-    object_jacobian_derivatives,
 )
 from daejnea.errors import ParameterError, ShapeError, SingularConfiguration, UnreachableTrajectory
 from daejnea.recursion import frame_motion, jacobian_transpose_derivatives, rnea_derivatives
 from daejnea.robots import load_robot
+from daejnea.system import ClosedChainSystem
 from daejnea.trajectory import PaperTrajectory, PolynomialTrajectory, SinusoidalTrajectory
 
 DT = 1e-3
@@ -35,7 +39,7 @@ def grasp(dual_arm):
 
 
 def _trajectory(name, grasp, dual_arm):
-    M0 = grasp.object_pose(dual_arm)
+    M0 = ClosedChainSystem.of(dual_arm, grasp).object_pose(dual_arm.q0)
     if name == "paper":
         return PaperTrajectory(M0)
     # translation on all axes and a rotation about a tilted base axis
@@ -60,7 +64,7 @@ def _solve(dual_arm, grasp, name, method="exact"):
 
 def test_grasp_from_configuration(dual_arm, grasp):
     oMa, oMb = (M.homogeneous for M in dual_arm.ee_placements())
-    oMc = grasp.object_pose(dual_arm)
+    oMc = ClosedChainSystem.of(dual_arm, grasp).object_pose(dual_arm.q0)
     np.testing.assert_allclose(oMc[:3, 3], 0.5 * (oMa[:3, 3] + oMb[:3, 3]), atol=1e-15)
     np.testing.assert_allclose(oMc[:3, :3], np.eye(3), atol=1e-15)
     ha, hb = grasp.hand_poses(oMc)
@@ -241,7 +245,7 @@ def test_singular_configuration_is_reported(dual_arm):
     q_straight = np.zeros(dual_arm.nv)  # both arms stretched along their first axis
     grasp = Grasp.from_configuration(dual_arm, q_straight)
     ik = ClosedChainIK(dual_arm, grasp)
-    oMc = grasp.object_pose(dual_arm, q_straight)
+    oMc = ClosedChainSystem.of(dual_arm, grasp).object_pose(q_straight)
     with pytest.raises(SingularConfiguration, match="singular value") as info:
         ik.derivatives(q_straight, oMc, np.zeros((4, 6)), t=0.5)
     assert info.value.time == 0.5 and info.value.arm in dual_arm.ee_frames and info.value.sigma_min < 1e-3
@@ -249,7 +253,7 @@ def test_singular_configuration_is_reported(dual_arm):
 
 def test_unreachable_trajectory_raises(dual_arm, grasp):
     """Lifting the object 1.5 m: the arms (0.98 m long) stretch, become singular, then cannot follow."""
-    traj = PolynomialTrajectory(grasp.object_pose(dual_arm), displacement=[0.0, 0.0, 1.5],
+    traj = PolynomialTrajectory(ClosedChainSystem.of(dual_arm, grasp).object_pose(dual_arm.q0), displacement=[0.0, 0.0, 1.5],
                                 rotation_angle=0.0, duration=1.0)
     ik = ClosedChainIK(dual_arm, grasp)
     with pytest.raises((SingularConfiguration, UnreachableTrajectory)) as info:
@@ -275,7 +279,7 @@ def test_validation(dual_arm, grasp):
     with pytest.raises(ParameterError, match="ObjectTrajectory"):
         ik.solve(lambda t: None, [0.0])
     with pytest.raises(ShapeError, match="Vs"):
-        ik.derivatives(dual_arm.q0, grasp.object_pose(dual_arm), np.zeros((3, 6)))
+        ik.derivatives(dual_arm.q0, ClosedChainSystem.of(dual_arm, grasp).object_pose(dual_arm.q0), np.zeros((3, 6)))
 
 
 def test_massless_rnea_is_the_sum_of_jacobian_transpose_derivatives(dual_arm, grasp):

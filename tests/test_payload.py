@@ -183,6 +183,6 @@ def test_planner_fast_path_equals_composition():
     """The compiled path from the object motion to F equals lever_arms + object_wrench + forces."""
     law = LoadDistribution(15.0, WEIGHT)
     M, Vs = TRAJ.sample(0.44, 3)
-    F = law._forces_from_motion(PAYLOAD.mass, np.array(PAYLOAD.inertia), np.zeros(3), M, Vs, GRASP._r_obj,
+    F = law.forces_from_motion(PAYLOAD.mass, np.array(PAYLOAD.inertia), np.zeros(3), M, Vs, GRASP.lever_arms_in_object,
                                 PAPER_GRAVITY)
     np.testing.assert_allclose(F, _series(0.44, 2, law)[2], atol=1e-12)

@@ -11,11 +11,12 @@ import pytest
 from scipy.linalg import null_space
 
 from daejnea.errors import ParameterError, ScenarioFileError
-from daejnea.robust import RobustGains, RobustTracking, _blocks, _error_dynamics, closure_jacobian
+from daejnea.robust import RobustGains, RobustTracking, _blocks, _error_dynamics
 from daejnea.sim.plant import ElasticPlant
 from daejnea.sim.sensing import Sensing
 from daejnea.study.experiment import run_experiment
 from daejnea.study.scenario import Scenario, load_scenario
+from daejnea.system import ClosedChainSystem
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 #: 20-bit encoders on both sides, differenced velocities, noise, torques saturated at the effort limits
@@ -34,8 +35,7 @@ def test_the_error_model_is_the_plants_linearization(paper_arm):
     plant = ElasticPlant.from_dual_arm(robot, gravity=np.zeros(3))
     q0 = robot.q0
     nv = robot.nv
-    data = robot.model.createData()
-    N = null_space(closure_jacobian(robot.model, data, q0, tuple(robot.ee_frames)))
+    N = null_space(ClosedChainSystem.of(robot).closure_jacobian(q0))
     # the plant's closure Jacobian spans the same constraints
     assert np.abs(plant.constraint_jacobian(q0) @ N).max() < 1e-12
     M = pin.crba(plant.model, plant.model.createData(), q0)

@@ -4,7 +4,6 @@ worker, and the bounded model cache of long sweeps."""
 from __future__ import annotations
 
 import csv
-import gc
 import json
 import os
 import re
@@ -12,9 +11,7 @@ import signal
 import statistics
 import threading
 import time
-import weakref
 
-import numpy as np
 import pytest
 
 distributed = pytest.importorskip("distributed")
@@ -189,28 +186,6 @@ def test_a_killed_worker_loses_no_run(tmp_path):
     assert before < 16  # the kill came mid-sweep
     pids = [int(r["worker_pid"]) for r in rows]
     assert pid in pids and len(set(pids)) >= 2  # the killed worker's runs, and the rest done by others
-
-
-def test_the_model_cache_stays_bounded_over_1000_perturbed_models():
-    """A sweep builds a new perturbed model per run; the kernels' packed-model cache keeps at most
-    CACHE_SIZE of them and lets the others go."""
-    import pinocchio as pin
-
-    from daejnea import _kernels as kn
-    from daejnea.robots import load_robot
-
-    base = load_robot("paper", visuals=False).model
-    first = base.copy()
-    kn.packed(first)
-    gone = weakref.ref(first)
-    del first
-    for k in range(1000):
-        m = base.copy()
-        m.inertias[1] = pin.Inertia(1.0 + k * 1e-3, np.zeros(3), np.eye(3))
-        kn.packed(m)
-    assert len(kn._CACHE) <= kn.CACHE_SIZE
-    gc.collect()
-    assert gone() is None
 
 
 def test_an_unreachable_scheduler_is_one_line_and_exit_2_within_10_s(spec, tmp_path, capsys):

@@ -110,7 +110,7 @@ def _cold_start() -> dict[str, float]:
         "from daejnea.planner import DualArmSystem; from daejnea.trajectory import PaperTrajectory;"
         "from daejnea.control import ClosedChainModel, FeedbackLinearization, FLGains;"
         "s = DualArmSystem(r); p = s.plan(PaperTrajectory(s.initial_object_pose()), [0.0, 1e-3], progress=False);"
-        "fl = FeedbackLinearization(ClosedChainModel(r, s.grasp), p, FLGains.from_poles([-20] * 4, r.nv));"
+        "fl = FeedbackLinearization(ClosedChainModel(s.system), p, FLGains.from_poles([-20] * 4, r.nv));"
         "fl(0.0, p.q[0, 0], p.q[0, 1], p.theta[0, 0], p.theta[0, 1]);"
         "print(t1 - t0, time.perf_counter() - t0)"
     )
@@ -157,10 +157,10 @@ def _system_rows(robot, repeats: int) -> tuple[list, dict]:
                     min_time=0.0)
     plan = plans[-1]
     per_sample = Timing(*(v / times.size for v in (t_plan.min, t_plan.median, t_plan.max)))
-    fl = FeedbackLinearization(ClosedChainModel(robot, system.grasp), plan, FLGains.from_poles([-20] * 4, model.nv))
+    fl = FeedbackLinearization(ClosedChainModel(system.system), plan, FLGains.from_poles([-20] * 4, model.nv))
     x = (plan.q[10, 0], plan.q[10, 1], plan.theta[10, 0], plan.theta[10, 1])
     t_fl = timeit(lambda: fl(plan.t[10], *x), repeats=repeats, min_time=0.1)
-    robust = RobustTracking(robot, plan, 1e-3)
+    robust = RobustTracking(system.system, plan, 1e-3)
     t_robust = timeit(lambda: robust(plan.t[10], *x), repeats=repeats, min_time=0.1)
     rows = [("dual arm system", "pin.rnea", t_pin, t_pin),
             ("dual arm system", "DA-EJNEA plan step", per_sample, t_pin),
@@ -173,7 +173,7 @@ def run_bench(*, quick: bool = False) -> BenchReport:
     """Time the recursion (ejnea, rnea_derivatives single and batch, frame_motion), a plan step and a
     control step against pin.rnea; with ``quick`` fewer repeats and no cold start."""
     from .elastic import ejnea
-    from .recursion import frame_motion, rnea_derivatives, rnea_derivatives_batch
+    from .recursion import frame_motion, kernel_model, rnea_derivatives, rnea_derivatives_batch
     from .robots import ElasticJoints, load_robot
 
     robot = load_robot("paper", visuals=False)
@@ -189,18 +189,19 @@ def run_bench(*, quick: bool = False) -> BenchReport:
         elastic = ElasticJoints(robot.elastic.stiffness[:model.nv], robot.elastic.motor_inertia[:model.nv])
         W = {"a_ee": rng.standard_normal((3, 6))}
         batch = rng.standard_normal((200, 5, model.nv))  # rnea_derivatives_batch over 200 samples
-        t_pin = timeit(lambda: pin.rnea(model, data, qs[0], qs[1], qs[2]), repeats=repeats)
+        km = kernel_model(model)  # packed once, as a loop would
+        t_pin = timeit(lambda m=model, d=data, x=qs: pin.rnea(m, d, x[0], x[1], x[2]), repeats=repeats)
         calls = {
-            "pin.rnea": lambda: pin.rnea(model, data, qs[0], qs[1], qs[2]),
-            "rnea_derivatives K=0": lambda: rnea_derivatives(model, qs[:3]),
-            "rnea_derivatives K=2": lambda: rnea_derivatives(model, qs),
-            "ejnea": lambda: ejnea(model, qs, elastic),
-            "ejnea + ee wrench": lambda: ejnea(model, qs, elastic, W),
-            "frame_motion K=3": lambda: frame_motion(model, qs, "a_ee"),
+            "rnea_derivatives K=0": lambda km=km, x=qs: rnea_derivatives(km, x[:3]),
+            "rnea_derivatives K=2": lambda km=km, x=qs: rnea_derivatives(km, x),
+            "ejnea": lambda km=km, x=qs, e=elastic: ejnea(km, x, e),
+            "ejnea + ee wrench": lambda km=km, x=qs, e=elastic, w=W: ejnea(km, x, e, w),
+            "frame_motion K=3": lambda km=km, x=qs: frame_motion(km, x, "a_ee"),
         }
+        report.rows.append((label, "pin.rnea", t_pin, t_pin))
         for name, fn in calls.items():
-            report.rows.append((label, name, t_pin if name == "pin.rnea" else timeit(fn, repeats=repeats), t_pin))
-        t = timeit(lambda: rnea_derivatives_batch(model, batch), repeats=repeats)
+            report.rows.append((label, name, timeit(fn, repeats=repeats), t_pin))
+        t = timeit(lambda km=km, b=batch: rnea_derivatives_batch(km, b), repeats=repeats)
         report.rows.append((label, "batch K=2, per sample",
                             Timing(t.min / 200, t.median / 200, t.max / 200), t_pin))
     rows, once = _system_rows(robot, repeats)

@@ -52,22 +52,18 @@ import numpy as np
 import pinocchio as pin
 
 from daejnea import _kernels as kn
-from daejnea.checks import check_array, frame_id
+from daejnea.checks import check_array
 from daejnea.errors import (
-    ModelError,
     ParameterError,
     ShapeError,
     SingularConfiguration,
     UnreachableTrajectory,
 )
-from daejnea.geometry import as_homogeneous, inverse_pose, skew
-from daejnea.trajectory import ObjectTrajectory, binomial_table, rotation_derivatives
+from daejnea.system import Grasp, as_system
+from daejnea.trajectory import ObjectTrajectory
 
 __all__ = [
     "Grasp",
-    "object_jacobian",
-    "object_jacobian_derivatives",
-    "hand_velocity_derivatives",
     "ClosedChainIK",
     "ClosedChainSolution",
     "IK_METHODS",
@@ -76,135 +72,6 @@ __all__ = [
 IK_METHODS = ("exact", "paper")
 IK_ORDER = 4
 """The IK returns q .. q^(4) (what the DA-EJNEA, eq. 55, needs)."""
-
-
-def _placement(model: pin.Model, data: pin.Data, q: np.ndarray, fid: int) -> np.ndarray:
-    pin.framesForwardKinematics(model, data, q)
-    return data.oMf[fid].homogeneous
-
-
-# --------------------------------------------------------------------------- grasp and J_o
-
-
-@dataclass(frozen=True, eq=False)
-class Grasp:
-    """Fixed placements of the object frame in the two hand frames (rigid grasp, Fig. 2).
-
-    ``a_M_obj`` (4, 4) is the object frame in hand a's frame (``aMc``),
-    ``b_M_obj`` likewise for hand b. The hands' poses follow from the object's:
-    ``oMk = oMc kMc^-1``.
-    """
-
-    a_M_obj: np.ndarray
-    b_M_obj: np.ndarray
-
-    def __post_init__(self):
-        object.__setattr__(self, "a_M_obj", as_homogeneous("a_M_obj", self.a_M_obj))
-        object.__setattr__(self, "b_M_obj", as_homogeneous("b_M_obj", self.b_M_obj))
-        # r_k in object axes: hand k origin -> object origin = -(translation of cMk)
-        object.__setattr__(self, "_r_obj", np.array([-inverse_pose(M)[:3, 3] for M in self.placements]))
-
-    @classmethod
-    def of(cls, dual_arm) -> Grasp:
-        """The dual arm's own grasp (``dual_arm.a_M_obj``, ``dual_arm.b_M_obj``: its robot file's)."""
-        return cls(dual_arm.a_M_obj, dual_arm.b_M_obj)
-
-    @classmethod
-    def from_configuration(cls, dual_arm, q=None) -> Grasp:
-        """The grasp with the object frame at the midpoint of the two hand origins, base orientation.
-
-        ``dual_arm`` provides ``model`` and ``ee_frames = (a_ee, b_ee)``; ``q``
-        (nq,) defaults to ``dual_arm.q0``.
-        """
-        model = dual_arm.model
-        q = dual_arm.q0 if q is None else q
-        q = check_array("q", q, (model.nq,))
-        data = model.createData()
-        fa, fb = (frame_id(model, f) for f in dual_arm.ee_frames)
-        pin.framesForwardKinematics(model, data, q)
-        oMa, oMb = data.oMf[fa].homogeneous, data.oMf[fb].homogeneous
-        oMc = np.eye(4)
-        oMc[:3, 3] = 0.5 * (oMa[:3, 3] + oMb[:3, 3])
-        return cls(inverse_pose(oMa) @ oMc, inverse_pose(oMb) @ oMc)
-
-    @property
-    def placements(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(aMc, bMc)``."""
-        return self.a_M_obj, self.b_M_obj
-
-    @property
-    def lever_arms_in_object(self) -> np.ndarray:
-        """``r_k^c`` (2, 3) [m]: from hand k's origin to the object origin, object axes (fixed by the grasp)."""
-        return self._r_obj.copy()
-
-    def object_pose(self, dual_arm, q=None) -> np.ndarray:
-        """``oMc`` (4, 4) seen from hand a at configuration ``q`` (default ``dual_arm.q0``)."""
-        model = dual_arm.model
-        q = dual_arm.q0 if q is None else q
-        q = check_array("q", q, (model.nq,))
-        fa = frame_id(model, dual_arm.ee_frames[0])
-        return _placement(model, model.createData(), q, fa) @ self.a_M_obj
-
-    def hand_poses(self, oMc) -> tuple[np.ndarray, np.ndarray]:
-        """Desired hand poses ``(oMa, oMb)`` (4, 4) for the object pose ``oMc``."""
-        oMc = np.asarray(oMc, float)
-        return oMc @ inverse_pose(self.a_M_obj), oMc @ inverse_pose(self.b_M_obj)
-
-    def lever_arms(self, oMc, omegas) -> np.ndarray:
-        """``r_k`` and derivatives: (2, K+1, 3), ``out[k, j] = r_k^(j)`` [m, m/s, ...], base axes.
-
-        ``r_k = p_c - p_k`` goes from hand k's origin to the object origin; it is
-        fixed in the object, ``r_k = R_c r_k^c``, so ``r_k^(j) = R_c^(j) r_k^c``.
-        ``omegas`` (K, 3) is ``omega_c .. omega_c^(K-1)``.
-        """
-        oMc = check_array("oMc", oMc, (4, 4))
-        return self._lever_arms(oMc, check_array("omegas", omegas, (None, 3)))
-
-    def _lever_arms(self, oMc, omegas) -> np.ndarray:
-        Rs = rotation_derivatives(oMc[:3, :3], omegas)  # R_c .. R_c^(K)
-        return np.einsum("nij,kj->kni", Rs, self._r_obj)  # r_k^(n) = R_c^(n) r_k^c
-
-
-def object_jacobian(r) -> np.ndarray:
-    """``J_o,k = [[I, S(r_k)], [0, I]]`` (6, 6), eq. (8): maps ``V_c`` to ``V_k``."""
-    r = check_array("r", r, (3,))
-    Jo = np.eye(6)
-    Jo[:3, 3:] = skew(r)  # eq. (8)
-    return Jo
-
-
-def object_jacobian_derivatives(r_series) -> np.ndarray:
-    """``J_o,k^(j)``, j = 0..K, (K+1, 6, 6) from ``r_k^(j)`` (K+1, 3)."""
-    r_series = check_array("r_series", r_series, (None, 3))
-    out = np.zeros((r_series.shape[0], 6, 6))
-    out[0] = object_jacobian(r_series[0])
-    for j in range(1, r_series.shape[0]):
-        out[j, :3, 3:] = skew(r_series[j])
-    return out
-
-
-def hand_velocity_derivatives(r_series, Vs) -> np.ndarray:
-    """``V_k^(n) = sum_j C(n, j) J_o,k^(j) V_c^(n-j)`` (eqs 9-13), (K+1, 6), base axes.
-
-    ``r_series`` (>= K+1, 3) holds ``r_k .. r_k^(K)``, ``Vs`` (K+1, 6) ``V_c .. V_c^(K)``.
-    """
-    Vs = check_array("Vs", Vs, (None, 6))
-    K = Vs.shape[0] - 1
-    r_series = check_array("r_series", r_series, (None, 3))
-    if r_series.shape[0] < K + 1:
-        raise ShapeError(f"r_series: need {K + 1} rows (r .. r^({K})), got {r_series.shape[0]}")
-    return _hand_velocity_derivatives(r_series, Vs)
-
-
-def _hand_velocity_derivatives(r_series: np.ndarray, Vs: np.ndarray) -> np.ndarray:
-    K = Vs.shape[0] - 1
-    C = binomial_table(K)
-    cross = np.cross(r_series[:K + 1, None, :], Vs[None, :, 3:])  # [j, i] = r^(j) x omega^(i)
-    out = Vs.copy()  # the identity blocks of J_o,k
-    for n in range(K + 1):
-        for j in range(n + 1):
-            out[n, :3] += C[n, j] * cross[j, n - j]  # S(r^(j)) omega^(n-j)
-    return out
 
 
 # --------------------------------------------------------------------------- compiled IK step
@@ -255,11 +122,11 @@ class ClosedChainIK:
 
     Parameters
     ----------
-    dual_arm:
-        Provides ``model`` (pinocchio, 1-DoF joints, nq == nv), ``ee_frames = (a_ee, b_ee)``
-        and ``q0``.
+    system:
+        The :class:`~daejnea.system.ClosedChainSystem`, or a :class:`daejnea.robots.DualArm` (its system
+        is built, see :func:`~daejnea.system.as_system`).
     grasp:
-        :class:`Grasp`; default the dual arm's own (:meth:`Grasp.of`).
+        With a dual arm: :class:`Grasp`; default the dual arm's own (:meth:`Grasp.of`).
     method:
         ``"exact"`` (default): levels 2..4 are the exact derivatives of the
         minimum-norm velocity law. ``"paper"``: the level-by-level form (10)-(13).
@@ -274,14 +141,9 @@ class ClosedChainIK:
         Longest Taylor step [s]; longer sample intervals are split in equal sub-steps.
     """
 
-    def __init__(self, dual_arm, grasp: Grasp | None = None, *, method: str = "exact",
+    def __init__(self, system, grasp: Grasp | None = None, *, method: str = "exact",
                  sigma_min_threshold: float = 1e-3, closure_tol: float = 1e-10, max_newton: int = 12,
                  max_step: float = 2.5e-3):
-        self.dual_arm = dual_arm
-        model = dual_arm.model
-        if model.nq != model.nv:
-            raise ModelError(f"closed-chain IK needs nq == nv (1-DoF joints only); model has nq = "
-                             f"{model.nq}, nv = {model.nv}")
         if method not in IK_METHODS:
             raise ParameterError(f"method: {method!r} is not one of {', '.join(IK_METHODS)}")
         for name, val in (("sigma_min_threshold", sigma_min_threshold), ("closure_tol", closure_tol),
@@ -290,19 +152,16 @@ class ClosedChainIK:
                 raise ParameterError(f"{name}: must be a finite number > 0, got {val!r}")
         if not (isinstance(max_newton, int) and max_newton >= 1):
             raise ParameterError(f"max_newton: must be an integer >= 1, got {max_newton!r}")
-        self.model = model
-        self.data = model.createData()
-        self.frames = tuple(dual_arm.ee_frames)
-        self.frame_ids = tuple(frame_id(model, f) for f in self.frames)
-        self.grasp = Grasp.of(dual_arm) if grasp is None else grasp
-        if not isinstance(self.grasp, Grasp):
-            raise ParameterError(f"grasp: expected a Grasp, got {type(self.grasp).__name__}")
+        #: The :class:`~daejnea.system.ClosedChainSystem` it solves for.
+        self.system = as_system(system, grasp)
+        self.model, self.data = self.system.model, self.system.data
+        self.frames, self.frame_ids = self.system.frames, self.system.frame_ids
+        self.grasp, self.nv = self.system.grasp, self.system.nv
         self.method = method
         self.sigma_min_threshold = float(sigma_min_threshold)
         self.closure_tol = float(closure_tol)
         self.max_newton = max_newton
         self.max_step = float(max_step)
-        self.nv = model.nv
 
     # ---------------------------------------------------------------- pieces
 
@@ -312,7 +171,7 @@ class ClosedChainIK:
         if not 1 <= Vs.shape[0] <= 5:
             raise ShapeError(f"Vs: 1 to 5 rows (V_c .. V_c^(4)), got {Vs.shape[0]}")
         b = np.empty((Vs.shape[0], 12))
-        _arr, hands, _ii = self._kernel_model()
+        hands = self.system.hand_rows[0]
         kn.hand_velocities(check_array("oMc", oMc, (4, 4)), hands, Vs, b)  # ik.hpp
         return b
 
@@ -336,15 +195,6 @@ class ClosedChainIK:
         q, _qs, _qp, _sig, res = self._step(q, oMc, None, t, levels=False)
         return q, res
 
-    def _kernel_model(self):
-        """The packed model and the hands' rows for the IK kernel (:func:`daejnea._kernels.hand_rows`, cached)."""
-        km = self.__dict__.get("_km")
-        if km is None:
-            arr = kn.packed(self.model)
-            hands, ii = kn.hand_rows(arr, self.frames, self.grasp.placements)
-            km = self._km = (arr, hands, ii)
-        return km
-
     def _step(self, q, oMc, Vs, t, taylor=None, *, project: bool = True, levels: bool = True,
               paper: bool = False, sigma: bool = True):
         """One compiled IK sample: ``(q, qs (5, nv) exact, qs paper or None, sigma_min (2,), residual)``.
@@ -354,7 +204,7 @@ class ClosedChainIK:
         derivative levels (else ``qs`` is None); ``sigma = False`` only tests the threshold
         (sigma_min is then NaN unless it raises).
         """
-        arr, hands, ii = self._kernel_model()
+        arr, (hands, ii) = self.system.kernel, self.system.hand_rows
         nv = self.nv
         q = np.array(q, float)
         if taylor is None:
@@ -472,14 +322,14 @@ class ClosedChainIK:
     def iterate(self, trajectory: ObjectTrajectory, times, q_init=None):
         """Yield ``(i, t, oMc, Vs, qs, residual, sigma_min)`` for every sample of ``times``.
 
-        ``q_init`` (default ``dual_arm.q0``) is projected onto the closure at the
+        ``q_init`` (default the system's ``q0``) is projected onto the closure at the
         first sample. ``qs`` (5, nv) holds the levels of ``self.method``; ``q``
         always advances with the exact derivatives (4th-order Taylor step, then
         Newton projection), which is the integral of eq. (10) for both methods.
         """
         return self._iterate(trajectory, times, q_init, sigma=True)
 
-    def _grid(self, trajectory, times) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def sample_grid(self, trajectory: ObjectTrajectory, times) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(times, subs, grid, poses, Vss)``: the checked sample times; the Taylor sub-steps of the
         interval ending at each sample (``subs[0]`` unused); every time the IK visits (the samples, and
         the sub-steps of intervals longer than ``max_step``) and the object's pose and ``V_c .. V_c'''``
@@ -507,7 +357,7 @@ class ClosedChainIK:
         poses, Vss = trajectory.sample_many(grid, IK_ORDER - 1)
         return times, subs, grid, np.ascontiguousarray(poses), np.ascontiguousarray(Vss)
 
-    def _sample(self, i, q, qs_prev, times, subs, g, grid, poses, Vss, *, sigma: bool = True):
+    def sample(self, i: int, q, qs_prev, times, subs, g: int, grid, poses, Vss, *, sigma: bool = True):
         """Sample ``i`` from the IK state ``(q, qs_prev)`` with grid index ``g`` of the previous sample:
         ``(q, exact levels, the method's levels, residual, sigma_min, g)`` (the Taylor sub-steps first)."""
         taylor = None
@@ -526,12 +376,12 @@ class ClosedChainIK:
 
     def _iterate(self, trajectory, times, q_init=None, *, sigma: bool = True):
         """:meth:`iterate`; ``sigma = False`` yields NaN sigma_min (only the threshold is tested)."""
-        times, subs, grid, poses, Vss = self._grid(trajectory, times)
-        q = self.dual_arm.q0 if q_init is None else q_init
+        times, subs, grid, poses, Vss = self.sample_grid(trajectory, times)
+        q = self.system.q0 if q_init is None else q_init
         q = check_array("q_init", q, (self.nv,)).copy()
         qs_prev, g = None, 0
         for i, t in enumerate(times):
-            q, qs_prev, qs, res, sig, g = self._sample(i, q, qs_prev, times, subs, g, grid, poses, Vss, sigma=sigma)
+            q, qs_prev, qs, res, sig, g = self.sample(i, q, qs_prev, times, subs, g, grid, poses, Vss, sigma=sigma)
             yield i, float(t), poses[g], Vss[g], qs, res, sig
 
     def solve(self, trajectory: ObjectTrajectory, times, q_init=None, progress: bool | None = None

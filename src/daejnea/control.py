@@ -44,7 +44,9 @@ from . import _kernels as kn
 from .checks import check_array
 from .closed_chain import Grasp
 from .errors import GainError, NumericalError, ParameterError, ShapeError, SingularConfiguration
-from .recursion import frame_motion, rnea_derivatives
+from .planner import PlanSamples
+from .recursion import rnea_derivatives
+from .system import as_system
 
 __all__ = [
     "hurwitz_coefficients",
@@ -229,48 +231,25 @@ def _raise_status(status: int, what: str):
 
 
 class ClosedChainModel:
-    """What a controller knows: the dual arm (link side, zero armature), joints, object, grasp.
+    """What a controller knows: its :class:`~daejnea.system.ClosedChainSystem` (possibly off the plant's),
+    and the closed-chain estimator compiled on it (eqs 57-58).
 
-    ``robot``: :class:`daejnea.robots.DualArm`; ``grasp``: :class:`Grasp`;
-    ``gravity`` (3,) [m/s^2] for the object (the arms use the model's).
+    ``system``: the :class:`~daejnea.system.ClosedChainSystem`, or a :class:`daejnea.robots.DualArm`
+    with ``grasp`` (:class:`Grasp`) and ``gravity`` (3,) [m/s^2] (see :func:`~daejnea.system.as_system`).
     """
 
-    def __init__(self, robot, grasp: Grasp, gravity=None):
-        self.robot = robot
-        self.model = robot.model
-        if np.any(np.asarray(self.model.armature) != 0):
-            raise ParameterError("the link-side model of an elastic robot must have zero armature "
-                                 "(the motor inertia enters through the motor side)")
-        self.data = self.model.createData()
-        self.nv = self.model.nv
-        self.frames = tuple(robot.ee_frames)
-        self.fids = tuple(self.model.getFrameId(f) for f in self.frames)
-        self.K = robot.elastic.stiffness_vector(self.nv)
-        self.B = robot.elastic.motor_inertia_vector(self.nv)
-        self.payload = robot.payload
-        self.grasp = grasp
-        self.gravity = np.array(self.model.gravity.linear if gravity is None else gravity, float)
-        self.rigid_model = self.model.copy()
-        self.rigid_model.armature[:] = self.B
-        self._mass = float(self.payload.mass)
-        self._Ic = np.array(self.payload.inertia, float)
-        self._com = np.array(self.payload.com, float)
-        # r_k in object axes: from hand k's origin to the object origin (fixed in the object)
-        self._r_obj = np.array([M[:3, :3].T @ M[:3, 3] for M in grasp.placements])
-        arr = kn.packed(self.model)  # the recursion's packed model, for the compiled steps
-        hands, ii = kn.hand_rows(arr, self.frames, grasp.placements)
-        heads = np.array([kn.frame(arr, f).head for f in self.frames])
-        self._kernel = kn.Controller(arr.core, hands, ii, heads, np.ascontiguousarray(grasp.a_M_obj),
-                                     self._mass, self._Ic, self._com, self.gravity, np.array(self.K, float),
-                                     np.array(self.B, float))
+    def __init__(self, system, grasp: Grasp | None = None, gravity=None):
+        self.system = s = as_system(system, grasp, gravity=gravity)
+        if s.K is None:
+            raise ParameterError(f"{s.name}: feedback linearization needs the joint stiffness K")
+        self.nv, self.frames, self.grasp = s.nv, s.frames, s.grasp
+        hands, ii = s.hand_rows
+        self._kernel = kn.Controller(s.kernel.core, hands, ii, s.hand_heads, np.ascontiguousarray(s.grasp.a_M_obj),
+                                     s.mass, s.payload_rotational_inertia, s.payload_com, s.gravity, s.K, s.B)
 
     def object_velocity(self, q, dq) -> tuple[np.ndarray, np.ndarray]:
         """``(oMc, V_c)``: the object's pose and velocity ``[p_c'; omega_c]`` (base axes) from hand a."""
-        Va = frame_motion(self.model, np.array([q, dq]), self.frames[0])[0]
-        pin.framesForwardKinematics(self.model, self.data, q)
-        Ma = self.data.oMf[self.fids[0]]
-        oMc = Ma.homogeneous @ self.grasp.a_M_obj
-        return oMc, np.concatenate((Va[:3] + np.cross(Va[3:], oMc[:3, 3] - Ma.translation), Va[3:]))
+        return self.system.object_velocity(q, dq)
 
     def _estimate_arrays(self):
         nv = self.nv
@@ -294,24 +273,6 @@ class ClosedChainModel:
 
 
 # --------------------------------------------------------------------------- controllers
-
-
-class _PlanSamples:
-    """The sample index of a time on a plan's uniform grid (fast: Python floats, no array indexing)."""
-
-    def __init__(self, plan):
-        t = np.asarray(plan.t, float)
-        self._t0 = float(t[0])
-        self._dt = float(t[1] - t[0]) if t.size > 1 else 1.0
-        self._times = t.tolist()
-        self._describe = f"t = {t[0]} .. {t[-1]} s, step {self._dt} s"
-
-    def index(self, t: float) -> int:
-        k = int(round((t - self._t0) / self._dt))
-        if not 0 <= k < len(self._times) or abs(self._times[k] - t) > 1e-9:
-            raise ParameterError(f"controller called at t = {t} s, which is not a sample of the plan "
-                                 f"({self._describe})")
-        return k
 
 
 _F8 = np.dtype(np.float64)
@@ -356,7 +317,7 @@ class FeedbackLinearization:
         self.hold_compensation = bool(hold_compensation)
         self.last: Estimate | None = None
         self._previous: tuple[int, np.ndarray] | None = None  # (sample, law output) of the last call
-        self._samples = _PlanSamples(plan)
+        self._samples = PlanSamples(plan, "controller")
         self._qd = np.ascontiguousarray(plan.q, dtype=float)  # (T, 5, nv)
         self._Fd = np.ascontiguousarray(plan.F, dtype=float)  # (T, 3, 12)
 
@@ -409,7 +370,7 @@ class ComputedTorque:
 
     def __init__(self, chain: ClosedChainModel, plan, gains: PDGains):
         self.chain, self.plan, self.gains = chain, plan, gains
-        self._samples = _PlanSamples(plan)
+        self._samples = PlanSamples(plan, "controller")
 
     def __call__(self, t, q, dq, theta, dtheta) -> np.ndarray:
         c, g = self.chain, self.gains
@@ -419,4 +380,4 @@ class ComputedTorque:
         a = qd[2] + g.Kd * (qd[1] - dq) + g.Kp * (qd[0] - q)
         Fd = self.plan.F[k, 0]
         wr = {c.frames[0]: -Fd[None, :6], c.frames[1]: -Fd[None, 6:]}
-        return rnea_derivatives(c.rigid_model, np.array([q, dq, a]), wr)[0]
+        return rnea_derivatives(c.system.rigid_kernel, np.array([q, dq, a]), wr)[0]

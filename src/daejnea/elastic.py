@@ -26,6 +26,7 @@ import pinocchio as pin
 from . import _kernels as kn
 from .checks import check_array
 from .errors import NumericalError, ShapeError
+from .recursion import PackedModel, kernel_model
 
 __all__ = ["EJNEAResult", "ejnea"]
 
@@ -43,13 +44,14 @@ class EJNEAResult(NamedTuple):
     theta: np.ndarray
 
 
-def ejnea(model: pin.Model, qs, elastic, wrenches=None) -> EJNEAResult:
+def ejnea(model: pin.Model | PackedModel, qs, elastic, wrenches=None) -> EJNEAResult:
     """Motor torque of an elastic-joint robot along a link trajectory (eqs 14-47).
 
     Parameters
     ----------
     model:
-        Link-side Pinocchio model (zero armature; see the module docstring).
+        Link-side Pinocchio model (zero armature; see the module docstring), or its packed form
+        (:func:`daejnea.recursion.kernel_model`).
     qs:
         ``(5, nv)``: ``q, q', q'', q''', q''''`` of the link side.
     elastic:
@@ -60,7 +62,7 @@ def ejnea(model: pin.Model, qs, elastic, wrenches=None) -> EJNEAResult:
         (base axes, at the frame origin) and its first two derivatives; for an
         arm holding an object this is ``-F_k`` (eqs 52-54).
     """
-    arr = kn.packed(model)
+    arr = kernel_model(model)
     nv = arr.nv
     K, B = elastic.vectors(nv)
     tau_e, theta, tau = np.empty((3, nv)), np.empty((3, nv)), np.empty(nv)

@@ -204,11 +204,19 @@ class LoadDistribution:
                   F)  # payload.hpp: forces
         return F
 
-    def _forces_from_motion(self, mass, Ic, com, oMc, Vs, r_obj, gravity, order=2) -> np.ndarray:
-        """``F .. F^(order)`` straight from the object motion (hot path of the planner, compiled).
+    @property
+    def weight_inverse(self) -> np.ndarray | None:
+        """``W^-1`` (12, 12) of the weighted pseudo-inverse, None for the identity weight."""
+        return self._Winv
 
-        Same as ``forces(lever arms, object_wrench(...))`` with ``r_k^(j) = R_c^(j) r_obj[k]``
-        (``r_obj`` (2, 3): hand origin -> object origin in object axes).
+    def forces_from_motion(self, mass: float, Ic, com, oMc, Vs, r_obj, gravity, order: int = 2) -> np.ndarray:
+        """``F .. F^(order)`` (order+1, 12) straight from the object motion (the planner's hot path,
+        compiled; the arrays are taken as they are: float64, C-contiguous).
+
+        Same as ``forces(lever arms, object_wrench(...))`` with ``r_k^(j) = R_c^(j) r_obj[k]``:
+        ``mass`` [kg], ``Ic`` (3, 3) [kg m^2] about the com, ``com`` (3,) [m] object frame, ``oMc`` (4, 4),
+        ``Vs`` V_c .. V_c^(order+1) (order+2, 6), ``r_obj`` (2, 3): hand origin -> object origin in object
+        axes, ``gravity`` (3,) [m/s^2].
         """
         d = r_obj[0] - r_obj[1]
         if math.sqrt(d @ d) < 1e-9:

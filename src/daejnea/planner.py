@@ -28,6 +28,8 @@ from daejnea.closed_chain import IK_METHODS, ClosedChainIK, Grasp
 from daejnea.elastic import ejnea
 from daejnea.errors import DaejneaError, ParameterError, ShapeError
 from daejnea.payload import LoadDistribution
+from daejnea.robots.parameters import ElasticJoints
+from daejnea.system import as_system
 from daejnea.trajectory import ObjectTrajectory
 
 __all__ = ["Plan", "DualArmSystem", "PLAN_KEYS", "joint_names"]
@@ -130,15 +132,37 @@ class Plan:
         return plan
 
 
+class PlanSamples:
+    """The sample index of a time on a plan's uniform grid (a controller's clock; fast: Python floats, no
+    array indexing). ``who`` names the caller in the error of a time off the grid."""
+
+    def __init__(self, plan: Plan, who: str = "controller"):
+        t = np.asarray(plan.t, float)
+        self._t0 = float(t[0])
+        self._dt = float(t[1] - t[0]) if t.size > 1 else 1.0
+        self._times = t.tolist()
+        self._describe = f"t = {t[0]} .. {t[-1]} s, step {self._dt} s"
+        self._who = who
+
+    def index(self, t: float) -> int:
+        """``k`` with ``plan.t[k] = t`` (within 1 ns), else :class:`~daejnea.errors.ParameterError`."""
+        k = int(round((t - self._t0) / self._dt))
+        if not 0 <= k < len(self._times) or abs(self._times[k] - t) > 1e-9:
+            raise ParameterError(f"{self._who} called at t = {t} s, which is not a sample of its plan "
+                                 f"({self._describe})")
+        return k
+
+
 class DualArmSystem:
     """A dual arm holding its payload with a rigid grasp: plans motor torques with the DA-EJNEA.
 
     Parameters
     ----------
     dual_arm:
-        :class:`daejnea.robots.DualArm` (model, ee_frames, elastic, payload, q0).
+        The :class:`~daejnea.system.ClosedChainSystem`, or a :class:`daejnea.robots.DualArm` (model,
+        ee_frames, elastic, payload, q0) whose system is built.
     grasp:
-        :class:`~daejnea.closed_chain.Grasp`; default the dual arm's own (its robot file's).
+        With a dual arm: :class:`~daejnea.closed_chain.Grasp`; default the dual arm's own (its robot file's).
     squeeze:
         Internal squeeze force s [N] of the load distribution (eq. 49).
     ik_method:
@@ -146,8 +170,8 @@ class DualArmSystem:
     weight:
         Optional load-distribution weight (see :class:`~daejnea.payload.LoadDistribution`).
     gravity:
-        (3,) [m/s^2] for the object dynamics; default the model's gravity (the arms' RNEA
-        uses the model's gravity too, so both agree).
+        With a dual arm: (3,) [m/s^2] replacing the model's gravity, for the arms and the object alike
+        (default the model's).
     ik_options:
         Extra keyword arguments for :class:`~daejnea.closed_chain.ClosedChainIK`.
     """
@@ -156,45 +180,37 @@ class DualArmSystem:
                  *, weight=None, gravity=None, **ik_options):
         if ik_method not in IK_METHODS:
             raise ParameterError(f"ik_method: {ik_method!r} is not one of {', '.join(IK_METHODS)}")
-        self.dual_arm = dual_arm
-        self.ik = ClosedChainIK(dual_arm, grasp, method=ik_method, **ik_options)
-        self.grasp = self.ik.grasp
+        #: The :class:`~daejnea.system.ClosedChainSystem` planned for.
+        self.system = system = as_system(dual_arm, grasp, gravity=gravity)
+        if system.K is None:
+            raise ParameterError(f"{system.name}: the DA-EJNEA plans an elastic robot; the system has no stiffness")
+        self.dual_arm = system.dual_arm
+        self.ik = ClosedChainIK(system, method=ik_method, **ik_options)
+        self.grasp = system.grasp
         self.load = LoadDistribution(squeeze, weight)
-        model = dual_arm.model
-        self.gravity = (np.array(model.gravity.linear, float) if gravity is None
-                        else check_array("gravity", gravity, (3,)))
-        # the link side of the elastic model carries no armature: B acts on the motor side (eq. 45)
-        if np.any(np.asarray(model.armature) != 0.0):
-            model = model.copy()
-            model.armature = np.zeros(model.nv)
-        self.link_model = model
-        self.stiffness = np.array(dual_arm.elastic.stiffness_vector(model.nv), float)
-        self.motor_inertia = np.array(dual_arm.elastic.motor_inertia_vector(model.nv), float)
-        self.joint_names = joint_names(model)
-        payload = dual_arm.payload
-        self._mass = float(payload.mass)
-        self._inertia = check_array("payload.inertia", payload.inertia, (3, 3))
-        self._com = check_array("payload.com", payload.com, (3,))
-        arr = kn.packed(self.link_model)
-        self._kernels = (arr, *kn.hand_rows(arr, dual_arm.ee_frames, self.grasp.placements))
-        self._heads = np.array([kn.frame(arr, f).head for f in dual_arm.ee_frames])
+        self.gravity = system.gravity
+        self.link_model = system.model
+        self.stiffness, self.motor_inertia = system.K, system.B
+        self.joint_names = joint_names(system.model)
+        self._elastic = ElasticJoints(system.K, system.B)
 
     def initial_object_pose(self) -> np.ndarray:
-        """``oMc`` (4, 4) at ``dual_arm.q0`` under the grasp."""
-        return self.grasp.object_pose(self.dual_arm)
+        """``oMc`` (4, 4) at the system's ``q0`` under the grasp."""
+        return self.system.object_pose(self.system.q0)
 
     def forces(self, oMc, Vs) -> np.ndarray:
         """``F, F', F''`` (3, 12) at one sample from the object pose and V_c .. V_c^(3) (4, 6)."""
+        s = self.system
         # eq. (48) (object wrench and 2 derivatives), eqs (49)-(51) (exact derivatives of the law)
-        return self.load._forces_from_motion(self._mass, self._inertia, self._com, oMc, Vs, self.grasp._r_obj,
-                                             self.gravity, 2)
+        return self.load.forces_from_motion(s.mass, s.payload_rotational_inertia, s.payload_com, oMc, Vs,
+                                            s.lever_arms, s.gravity, 2)
 
     def step(self, qs, oMc, Vs):
         """DA-EJNEA at one sample (eq. 55): ``(EJNEAResult, F (3, 12))`` from ``qs`` (5, nv)."""
         F = self.forces(oMc, Vs)
-        fa, fb = self.dual_arm.ee_frames
+        fa, fb = self.system.frames
         wrenches = {fa: -F[:, :6].copy(), fb: -F[:, 6:].copy()}  # the arms feel -F_k, eqs (52)-(54)
-        return ejnea(self.link_model, qs, self.dual_arm.elastic, wrenches), F
+        return ejnea(self.system.kernel, qs, self._elastic, wrenches), F
 
     def plan(self, trajectory: ObjectTrajectory, times, q_init=None, progress: bool | None = None) -> Plan:
         """Plan the motor torques along ``trajectory`` sampled at ``times`` [s] (strictly increasing).
@@ -210,13 +226,14 @@ class DualArmSystem:
         from tqdm import tqdm
 
         ik = self.ik
-        times, subs, grid, poses, Vss = ik._grid(trajectory, times)
+        times, subs, grid, poses, Vss = ik.sample_grid(trajectory, times)
         T, nv = times.size, self.link_model.nv
-        q = check_array("q_init", self.dual_arm.q0 if q_init is None else q_init, (nv,)).copy()
+        q = check_array("q_init", self.system.q0 if q_init is None else q_init, (nv,)).copy()
         qs_prev = np.zeros((5, nv))
         Q, F, tau = np.empty((T, 5, nv)), np.empty((T, 3, 12)), np.empty((T, nv))
         tau_e, theta, res, sig = np.empty((T, 3, nv)), np.empty((T, 3, nv)), np.empty(T), np.empty((T, 2))
-        arr, hands, ii = self._kernels
+        s = self.system
+        arr, (hands, ii) = s.kernel, s.hand_rows
         prm = np.array((0.0, True, True, 0.1 * ik.closure_tol, ik.closure_tol, ik.max_newton, ik.sigma_min_threshold,
                         False, False), float)
         ik_out = np.empty(17)
@@ -227,15 +244,15 @@ class DualArmSystem:
             while i < T:
                 stop = min(T, i + chunk)
                 reached, status = kn.plan_samples(
-                    arr.core, hands, ii, self._heads, self._mass, self._inertia, self._com, self.gravity,
-                    self.load._Winv, float(self.load.squeeze), self.stiffness, self.motor_inertia, prm,
+                    arr.core, hands, ii, s.hand_heads, s.mass, s.payload_rotational_inertia, s.payload_com,
+                    s.gravity, self.load.weight_inverse, float(self.load.squeeze), self.stiffness, self.motor_inertia, prm,
                     ik.method == "paper", times, subs, poses, Vss, i, stop, q, qs_prev, Q, F, tau, tau_e, theta,
                     res, sig, ik_out)  # plan.hpp
                 bar.update(reached - i)
                 i = reached
                 if status != 0:  # the checked path for this sample: recovers, or raises the error
                     g_prev = g_of[i - 1] if i > 0 else 0
-                    q, qs_prev, Q[i], res[i], sig[i], _ = ik._sample(i, q, qs_prev, times, subs, g_prev, grid, poses,
+                    q, qs_prev, Q[i], res[i], sig[i], _ = ik.sample(i, q, qs_prev, times, subs, g_prev, grid, poses,
                                                                      Vss, sigma=False)
                     result, F[i] = self.step(Q[i], poses[g_of[i]], Vss[g_of[i]])
                     tau[i], tau_e[i], theta[i] = result.tau, result.tau_e, result.theta

@@ -38,10 +38,11 @@ Products (``v x* I v``, ``q' Sp x v``) expand with the Leibniz rule. The cost
 is ``O(N K^3)`` for ``N`` bodies: linear in the number of bodies.
 
 The recursion is compiled C++ (:mod:`daejnea._kernels`, ``recursion.hpp``). It takes the model packed
-as two flat arrays (an int row and a float row per joint), extracted once per Pinocchio model and cached:
-if you modify a model in place after a call (e.g. change an inertia), call :func:`clear_cache`. The
-kernel checks its inputs for NaN/inf itself; the detailed Python-side validation runs only when that
-check or the fast shape test fails.
+for the kernels (:func:`kernel_model`). Every function here accepts a ``pinocchio.Model`` (packed anew
+at each call, so an edited model is always read as it is) or its packed form (what a loop should pass:
+:func:`kernel_model` once, then the packed model; :class:`daejnea.system.ClosedChainSystem` holds its
+own). The kernel checks its inputs for NaN/inf itself; the detailed Python-side validation runs only
+when that check or the fast shape test fails.
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ import numpy as np
 import pinocchio as pin
 
 from daejnea import _kernels as kn
-from daejnea._kernels import SUPPORTED_JOINTS, clear_cache
+from daejnea._kernels import SUPPORTED_JOINTS, PackedModel
 from daejnea.checks import check_array
 from daejnea.errors import ShapeError
 
@@ -59,12 +60,23 @@ __all__ = [
     "rnea_derivatives_batch",
     "frame_motion",
     "jacobian_transpose_derivatives",
-    "clear_cache",
+    "kernel_model",
+    "PackedModel",
     "SUPPORTED_JOINTS",
 ]
 
 #: Highest derivative order of the recursion (binomial coefficients up to C(15, k) in the kernel).
 _MAX_ORDER = 13
+
+def kernel_model(model: pin.Model | PackedModel) -> PackedModel:
+    """``model`` packed for the compiled kernels (a :class:`~daejnea._kernels.PackedModel` is returned as
+    it is). Raises :class:`~daejnea.errors.UnsupportedJoint` for a joint other than 1-DoF revolute or
+    prismatic (:data:`SUPPORTED_JOINTS`). The packed model is a snapshot: pack again after editing the
+    Pinocchio model."""
+    if isinstance(model, PackedModel):
+        return model
+    return kn.packed(model)
+
 
 def _check_qs(qs, nv: int, extra: int, what: str) -> np.ndarray:
     """``qs`` as a checked float array of ``(rows, nv)`` with ``extra + 1 <= rows <= extra + 1 + max order``."""
@@ -88,14 +100,14 @@ def _run_rnea(arr: kn.PackedModel, qs, K, wrenches, extra, what):
     return tau
 
 
-def rnea_derivatives(model: pin.Model, qs, wrenches=None) -> np.ndarray:
+def rnea_derivatives(model: pin.Model | PackedModel, qs, wrenches=None) -> np.ndarray:
     """Joint torque and its first ``K`` time derivatives by the arbitrary-order recursion.
 
     Parameters
     ----------
     model:
         A fixed-base ``pinocchio.Model`` whose joints are all 1-DoF revolute or
-        prismatic about any axis (:data:`SUPPORTED_JOINTS`).
+        prismatic about any axis (:data:`SUPPORTED_JOINTS`), or its :func:`kernel_model`.
     qs:
         ``(K + 3, nv)``: ``q, q', ..., q^(K+2)`` [rad, rad/s, ...] at one instant.
     wrenches:
@@ -110,19 +122,19 @@ def rnea_derivatives(model: pin.Model, qs, wrenches=None) -> np.ndarray:
     ``pinocchio.rnea(model, data, q, q', q'', fext)`` along the trajectory,
     with the model's gravity and armature (eqs 15-23 and their derivatives 28-43).
     """
-    arr = kn.packed(model)
+    arr = kernel_model(model)
     if not kn.contiguous_rows(qs, arr.nv, 3, _MAX_ORDER + 3):
         qs = _check_qs(qs, arr.nv, 2, "rnea_derivatives")
     return _run_rnea(arr, qs, qs.shape[0] - 3, wrenches, 2, "rnea_derivatives")
 
 
-def rnea_derivatives_batch(model: pin.Model, qs, wrenches=None) -> np.ndarray:
+def rnea_derivatives_batch(model: pin.Model | PackedModel, qs, wrenches=None) -> np.ndarray:
     """:func:`rnea_derivatives` at ``T`` samples in one call (one compiled loop, no per-sample Python).
 
     ``qs``: ``(T, K + 3, nv)``; ``wrenches``: optional mapping frame name -> ``(T, K + 1, 6)``
     (as in :func:`rnea_derivatives`, per sample). Returns ``(T, K + 1, nv)``.
     """
-    arr = kn.packed(model)
+    arr = kernel_model(model)
     qs = check_array("qs", qs, (None, None, arr.nv))
     T, rows = qs.shape[:2]
     _check_qs(qs[0] if T else np.zeros((rows, arr.nv)), arr.nv, 2, "rnea_derivatives_batch")
@@ -137,7 +149,7 @@ def rnea_derivatives_batch(model: pin.Model, qs, wrenches=None) -> np.ndarray:
     return tau
 
 
-def frame_motion(model: pin.Model, qs, frame: str) -> np.ndarray:
+def frame_motion(model: pin.Model | PackedModel, qs, frame: str) -> np.ndarray:
     """Velocity of a frame and its first ``K`` time derivatives.
 
     ``qs``: ``(K + 2, nv)`` = ``q .. q^(K+1)``. Returns ``(K + 1, 6)``: rows are
@@ -147,7 +159,7 @@ def frame_motion(model: pin.Model, qs, frame: str) -> np.ndarray:
     last row of ``qs`` set to zero, row ``K`` is the drift
     ``d^K/dt^K (J q') - J q^(K+1)`` of the high-order inverse kinematics (eqs 11-13).
     """
-    arr = kn.packed(model)
+    arr = kernel_model(model)
     if not kn.contiguous_rows(qs, arr.nv, 2, _MAX_ORDER + 2):
         qs = _check_qs(qs, arr.nv, 1, "frame_motion")
     fr = kn.frame(arr, frame)
@@ -158,7 +170,7 @@ def frame_motion(model: pin.Model, qs, frame: str) -> np.ndarray:
     return out
 
 
-def jacobian_transpose_derivatives(model: pin.Model, qs, frame: str, wrench) -> np.ndarray:
+def jacobian_transpose_derivatives(model: pin.Model | PackedModel, qs, frame: str, wrench) -> np.ndarray:
     """Time derivatives of ``J(q)^T W`` with ``J`` the frame's ``LOCAL_WORLD_ALIGNED`` Jacobian.
 
     ``qs``: ``(K + 1, nv)`` = ``q .. q^(K)``; ``wrench``: ``(K + 1, 6)``, ``W`` and its
@@ -166,7 +178,7 @@ def jacobian_transpose_derivatives(model: pin.Model, qs, frame: str, wrench) -> 
     the backward half of the recursion on a massless copy of the model (the
     torque a wrench on the frame produces), used by the exact high-order IK.
     """
-    arr = kn.packed(model)
+    arr = kernel_model(model)
     if not kn.contiguous_rows(qs, arr.nv, 1, _MAX_ORDER + 1):
         qs = _check_qs(qs, arr.nv, 0, "jacobian_transpose_derivatives")
     return _run_rnea(arr, qs, qs.shape[0] - 1, {frame: wrench}, 0, "jacobian_transpose_derivatives")

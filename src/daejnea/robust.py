@@ -35,11 +35,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
 from daejnea.errors import ParameterError, ShapeError, SingularConfiguration
+from daejnea.planner import PlanSamples
+from daejnea.system import as_system
 
-__all__ = ["RobustGains", "RobustTracking", "closure_jacobian", "lqr_gain"]
+__all__ = ["RobustGains", "RobustTracking", "lqr_gain"]
 
 
 @dataclass(frozen=True)
@@ -69,20 +70,6 @@ class RobustGains:
                 "velocity_weight": self.velocity_weight}
 
 
-def closure_jacobian(model: pin.Model, data: pin.Data, q, frames: tuple[str, str]) -> np.ndarray:
-    """(6, nv) Jacobian of the rigid grasp's closure at ``q``: hand b's velocity (base axes at its
-    origin) minus that of the point of the object it holds, carried rigidly by hand a."""
-    fa, fb = (model.getFrameId(f) for f in frames)
-    pin.computeJointJacobians(model, data, q)
-    pin.updateFramePlacements(model, data)
-    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-    Ja, Jb = pin.getFrameJacobian(model, data, fa, lwa), pin.getFrameJacobian(model, data, fb, lwa)
-    d = data.oMf[fb].translation - data.oMf[fa].translation
-    transport = np.eye(6)
-    transport[:3, 3:] = -pin.skew(d)  # v_point = v_a + omega_a x d
-    return Jb - transport @ Ja
-
-
 def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, dt: float) -> np.ndarray:
     """The discrete-time LQR gain ``G`` (``u_k = -G x_k``) of ``x' = A x + B u`` under a zero-order
     hold of period ``dt`` [s], for the cost ``sum x^T Q x + u^T R u``."""
@@ -107,7 +94,8 @@ class RobustTracking:
     """The robust controller (see the module doc): DA-EJNEA feedforward, LQR feedback on the encoders,
     integral action in the closure's tangent space.
 
-    robot: the controller's model (:class:`~daejnea.robots.DualArm`, possibly off the plant);
+    robot: the controller's model: its :class:`~daejnea.system.ClosedChainSystem` or
+    :class:`~daejnea.robots.DualArm` (possibly off the plant);
     plan: the :class:`~daejnea.planner.Plan` of the task computed with that model (its ``q``,
     ``theta`` and ``tau`` are the feedforward); dt: the control period [s] (the plan's step);
     gains: :class:`RobustGains`. Call with the measurements at a plan sample time; returns the motor
@@ -118,32 +106,24 @@ class RobustTracking:
         from scipy.linalg import null_space
 
         self.gains = gains = RobustGains() if gains is None else gains
-        model = robot.model
-        nv = model.nv
+        #: The controller's :class:`~daejnea.system.ClosedChainSystem`.
+        self.system = system = as_system(robot)
+        if system.K is None:
+            raise ParameterError(f"{system.name}: the robust controller needs the joint stiffness K")
+        nv = system.nv
         t = np.asarray(plan.t, float)
         if t.size < 2 or abs((t[1] - t[0]) - dt) > 1e-9 * max(dt, 1.0):
             raise ParameterError(f"robust controller: the plan's step {t[1] - t[0] if t.size > 1 else None} s is not "
                                  f"the control period dt = {dt} s")
-        self._t0, self._dt, self._n = float(t[0]), float(dt), t.size
+        self._dt = float(dt)
+        self._samples = PlanSamples(plan, "robust controller")
         q_d, theta_d = np.asarray(plan.q, float), np.asarray(plan.theta, float)  # (T, levels, nv)
         tau = np.asarray(plan.tau, float)
         self._ff = np.concatenate([0.5 * (tau[:-1] + tau[1:]), tau[-1:]])  # mid-period feedforward
-        K = np.asarray(robot.elastic.stiffness, float)
-        B = np.asarray(robot.elastic.motor_inertia, float)
+        K, B = system.K, system.B
         q0 = q_d[0, 0]
-        data = model.createData()
-        M = pin.crba(model, data, q0)
-        M = np.triu(M) + np.triu(M, 1).T
-        # the object, carried by hand a: M_o = M + J_o^T Y J_o (object frame, local axes)
-        fa = model.getFrameId(robot.ee_frames[0])
-        pin.computeJointJacobians(model, data, q0)
-        pin.updateFramePlacements(model, data)
-        a_M_obj = pin.SE3(np.asarray(robot.a_M_obj, float))
-        Jo = a_M_obj.inverse().toActionMatrix() @ pin.getFrameJacobian(model, data, fa, pin.ReferenceFrame.LOCAL)
-        p = robot.payload
-        Y = pin.Inertia(float(p.mass), np.asarray(p.com, float), np.asarray(p.inertia, float)).matrix()
-        Mo = M + Jo.T @ Y @ Jo
-        Jc = closure_jacobian(model, data, q0, tuple(robot.ee_frames))
+        Mo = system.carried_inertia(q0)  # M + J_o^T Y J_o: the object carried by hand a
+        Jc = system.closure_jacobian(q0)
         N = null_space(Jc)
         if N.shape[1] == 0:
             raise SingularConfiguration("robust controller: the closed chain cannot move (the closure's tangent "
@@ -170,15 +150,8 @@ class RobustTracking:
         self._w = np.zeros(nv)
         self._last = -1
 
-    def _index(self, t: float) -> int:
-        k = int(round((t - self._t0) / self._dt))
-        if not 0 <= k < self._n or abs(self._t0 + k * self._dt - t) > 1e-9:
-            raise ParameterError(f"robust controller called at t = {t} s, which is not a sample of its plan "
-                                 f"(t = {self._t0} .. {self._t0 + (self._n - 1) * self._dt} s, step {self._dt} s)")
-        return k
-
     def __call__(self, t, q, dq, theta, dtheta) -> np.ndarray:
-        k = self._index(t)
+        k = self._samples.index(t)
         nv = self._w.size
         measured = np.concatenate((q, dq, theta, dtheta)).astype(float, copy=False)
         if measured.shape != (4 * nv,) or not np.isfinite(measured).all():

@@ -11,16 +11,14 @@ closed-chain IK (``ik.hpp``), the object and the load distribution (``payload.hp
 
 The Python modules above call the functions re-exported here, on the model packed by :func:`packed`: an
 int row ``[parent, velocity index, revolute]`` and a float row (axis, placement, motion subspaces, mass,
-first and second moments, armature) per joint, row 0 holding ``-gravity``. Packed models are cached, by
-identity, in a bounded least-recently-used table (a cache entry keeps its model alive, so an id is never
-reused while cached); modify a model in place after a call and :func:`clear_cache` forgets it.
+first and second moments, armature) per joint, row 0 holding ``-gravity``. A packed model is a snapshot
+of the Pinocchio model (no cache: its owner, e.g. :class:`daejnea.system.ClosedChainSystem`, keeps it).
 """
 
 from __future__ import annotations
 
 import importlib
 import os
-from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -75,8 +73,8 @@ ejnea = _core.ejnea
 
 
 __all__ = [
-    "CACHE_SIZE", "COMPILER", "H_N", "NF", "VARIANT", "SUPPORTED_JOINTS", "Controller", "PackedFrame", "PackedModel", "Plant",
-    "clear_cache", "contiguous_rows", "crba", "ejnea", "forces", "frame", "frame_motion", "grasp_series", "hand_rows", "hand_velocities",
+    "COMPILER", "H_N", "NF", "VARIANT", "SUPPORTED_JOINTS", "Controller", "PackedFrame", "PackedModel", "Plant",
+    "contiguous_rows", "crba", "ejnea", "forces", "frame", "frame_motion", "grasp_series", "hand_rows", "hand_velocities",
     "ik_step", "lever_arm_series", "log6", "motion_forces", "packed", "plan_samples", "rnea", "rnea_batch",
     "rotation_series", "wrench", "wrench_rows",
 ]
@@ -92,8 +90,6 @@ SUPPORTED_JOINTS = (
 _AX, _R0, _P0, _S, _SP, _M, _MC, _IO, _ARM = 0, 3, 12, 15, 21, 27, 28, 31, 37
 # per-hand row (ik.hpp): placement in its joint (12), cMk row-major (16), r_k^c (3)
 _H_FF, _H_CMK, _H_R = 0, 12, 28
-#: Packed models kept (least recently used dropped first).
-CACHE_SIZE = 64
 
 
 @dataclass(frozen=True, eq=False)
@@ -113,7 +109,7 @@ class PackedFrame:
 class PackedModel:
     """A Pinocchio model flattened for the kernels (row 0 is the universe)."""
 
-    model: pin.Model          # kept alive so that the cache key (its id) is never reused
+    model: pin.Model          # a copy of the Pinocchio model packed (frames are looked up in it)
     ip: np.ndarray            # (nj, 3) int64
     fp: np.ndarray            # (nj, NF) float64
     nv: int
@@ -125,20 +121,8 @@ class PackedModel:
         return self.ip.shape[0]
 
 
-_CACHE: OrderedDict[int, PackedModel] = OrderedDict()
-
-
-def clear_cache() -> None:
-    """Forget the packed models (call after modifying a Pinocchio model in place)."""
-    _CACHE.clear()
-
-
 def packed(model: pin.Model) -> PackedModel:
-    """The packed form of ``model`` (cached). Raises :class:`~daejnea.errors.UnsupportedJoint`."""
-    arr = _CACHE.get(id(model))
-    if arr is not None and arr.model is model:
-        _CACHE.move_to_end(id(model))
-        return arr
+    """The packed form of ``model`` (a snapshot). Raises :class:`~daejnea.errors.UnsupportedJoint`."""
     if not isinstance(model, pin.Model):
         raise TypeError(f"expected a pinocchio.Model, got {type(model).__name__}")
     nj = model.njoints
@@ -177,11 +161,7 @@ def packed(model: pin.Model) -> PackedModel:
         fp[i, _ARM] = armature[jm.idx_v]
     ip.setflags(write=False)
     fp.setflags(write=False)
-    arr = PackedModel(model, ip, fp, model.nv, _core.Model(ip, fp))
-    _CACHE[id(model)] = arr
-    while len(_CACHE) > CACHE_SIZE:
-        _CACHE.popitem(last=False)
-    return arr
+    return PackedModel(model.copy(), ip, fp, model.nv, _core.Model(ip, fp))
 
 
 def frame(arr: PackedModel, name: str) -> PackedFrame:

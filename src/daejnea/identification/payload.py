@@ -21,6 +21,7 @@ import pinocchio as pin
 
 from daejnea.identification.log import RobotLog
 from daejnea.identification.motor import DerivativeFilter, resample_uniform, segments
+from daejnea.system import as_system
 
 __all__ = ["PayloadFit", "fit_payload"]
 
@@ -43,16 +44,14 @@ class PayloadFit:
 
 def fit_payload(log: RobotLog, robot, stiffness, flt: DerivativeFilter | None = None, *,
                 stride: int = 5) -> PayloadFit:
-    """The payload of ``robot`` (a :class:`~daejnea.robots.DualArm` whose link model is trusted) from
+    """The payload of ``robot`` (a :class:`~daejnea.robots.DualArm` or its
+    :class:`~daejnea.system.ClosedChainSystem`, whose link model is trusted) from
     ``log`` with the joint stiffness ``stiffness`` (nv,) [N m/rad] (every ``stride``-th sample fitted)."""
     flt = DerivativeFilter() if flt is None else flt
-    model = robot.model
-    data = model.createData()
-    fa, fb = (model.getFrameId(f) for f in robot.ee_frames)
-    a_M_obj = pin.SE3(np.asarray(robot.a_M_obj, float))
+    system = as_system(robot)
+    model, data = system.model, system.data
     K = np.asarray(stiffness, float)
     rows_A, rows_y = [], []
-    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
     for seg in segments(log.t, flt.gap):
         step, (q, th) = resample_uniform(log, seg, (log.q, log.theta))
         edge = flt.edge(step)
@@ -63,24 +62,17 @@ def fit_payload(log: RobotLog, robot, stiffness, flt: DerivativeFilter | None = 
         tau_e = K * (flt.smooth(th, step) - qf)
         for k in range(edge, q.shape[0] - edge, stride):
             tau_arms = pin.rnea(model, data, qf[k], dq[k], ddq[k])
-            pin.computeJointJacobians(model, data, qf[k])
-            pin.updateFramePlacements(model, data)
-            J = np.vstack([pin.getFrameJacobian(model, data, f, lwa) for f in (fa, fb)])
+            J = system.hand_jacobians(qf[k])
             # the arms feel -F at their hands: M q'' + h = tau_e - J^T F
             F = np.linalg.lstsq(J.T, tau_e[k] - tau_arms, rcond=None)[0]
-            oMo = data.oMf[fa] * a_M_obj
+            oMo, v, a = system.object_motion(qf[k], dq[k], ddq[k])
             # the total wrench on the object, at its origin, in object axes
             w_obj = np.zeros(6)
-            for i, f in enumerate((fa, fb)):
+            for i, f in enumerate(system.frame_ids):
                 fk, mk = F[6 * i:6 * i + 3], F[6 * i + 3:6 * i + 6]
                 r = data.oMf[f].translation - oMo.translation
                 w_obj[:3] += oMo.rotation.T @ fk
                 w_obj[3:] += oMo.rotation.T @ (mk + np.cross(r, fk))
-            pin.forwardKinematics(model, data, qf[k], dq[k], ddq[k])
-            Va = pin.getFrameVelocity(model, data, fa, pin.ReferenceFrame.LOCAL)
-            Aa = pin.getFrameAcceleration(model, data, fa, pin.ReferenceFrame.LOCAL)
-            v = a_M_obj.actInv(Va)
-            a = a_M_obj.actInv(Aa)
             g = pin.Motion(oMo.rotation.T @ model.gravity.linear, np.zeros(3))
             rows_A.append(pin.bodyRegressor(v, a - g))
             rows_y.append(w_obj)

@@ -47,8 +47,10 @@ import numpy as np
 import pinocchio as pin
 
 from daejnea import _kernels as kn
-from daejnea.checks import check_array, frame_id
+from daejnea.checks import check_array
 from daejnea.errors import ModelError, ParameterError, SingularConfiguration, UnsupportedJoint
+from daejnea.recursion import kernel_model
+from daejnea.system import ClosedChainSystem, Grasp, payload_inertia
 
 __all__ = [
     "BAUMGARTE_OMEGA",
@@ -133,22 +135,6 @@ class Dissipation:
                 "coulomb": plain(self.coulomb), "coulomb_velocity": float(self.coulomb_velocity)}
 
 
-def payload_inertia(payload) -> pin.Inertia:
-    """Spatial inertia of the held object about the object frame origin, object axes.
-
-    ``payload``: a :class:`daejnea.robots.Payload` (validated on construction; its
-    centre of mass is the object frame origin) or a :class:`pinocchio.Inertia`.
-    """
-    if isinstance(payload, pin.Inertia):
-        return pin.Inertia(payload)
-    try:
-        return payload.spatial_inertia
-    except AttributeError:
-        raise ParameterError(
-            f"payload must be a daejnea.robots.Payload or a pinocchio.Inertia, got {type(payload).__name__}"
-        ) from None
-
-
 def _vector(name: str, value, nv: int) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.ndim == 0:
@@ -229,7 +215,8 @@ class ElasticPlant:
     Parameters
     ----------
     model
-        Pinocchio model of the link side, every joint 1-DoF (revolute or
+        A :class:`~daejnea.system.ClosedChainSystem` (it carries K, B, gravity, frames, grasp and
+        payload: pass none of those), or a Pinocchio model of the link side, every joint 1-DoF (revolute or
         prismatic), **zero armature** (the motor inertia is ``motor_inertia``).
         Its gravity is used unless ``gravity`` is given. The model is copied.
     stiffness, motor_inertia
@@ -253,7 +240,7 @@ class ElasticPlant:
 
     def __init__(
         self,
-        model: pin.Model,
+        model: pin.Model | ClosedChainSystem,
         stiffness=None,
         motor_inertia=None,
         *,
@@ -266,14 +253,27 @@ class ElasticPlant:
         baumgarte_omega: float = BAUMGARTE_OMEGA,
         dissipation: Dissipation | None = None,
     ):
-        if not isinstance(model, pin.Model):
+        closure_args = (ee_frames, a_M_obj, b_M_obj, payload)
+        if isinstance(model, ClosedChainSystem):
+            if any(x is not None for x in (stiffness, motor_inertia, gravity, *closure_args)):
+                raise ParameterError("a ClosedChainSystem carries its stiffness, motor inertia, gravity, frames, "
+                                     "grasp and payload: pass none of them")
+            system = model
+            stiffness, motor_inertia = system.K, system.B
+        elif not isinstance(model, pin.Model):
             raise ModelError(f"model must be a pinocchio.Model, got {type(model).__name__}")
-        _check_one_dof(model)
-        if np.any(np.asarray(model.armature) != 0.0):
-            raise ModelError(
-                f"model {model.name!r} carries armature {np.asarray(model.armature)}; the plant adds the "
-                "motor inertia itself (as armature in rigid mode): pass a link-side model with zero armature"
-            )
+        elif ee_frames is not None:
+            if any(x is None for x in closure_args):
+                raise ParameterError("closed chain needs ee_frames, a_M_obj, b_M_obj and payload together")
+        elif any(x is not None for x in closure_args):
+            raise ParameterError("a_M_obj, b_M_obj and payload need ee_frames (closed chain)")
+        if not isinstance(model, ClosedChainSystem):
+            _check_one_dof(model)
+            if np.any(np.asarray(model.armature) != 0.0):
+                raise ModelError(
+                    f"model {model.name!r} carries armature {np.asarray(model.armature)}; the plant adds the "
+                    "motor inertia itself (as armature in rigid mode): pass a link-side model with zero armature"
+                )
         nv = model.nv
         self.nv = nv
         self.rigid = bool(rigid)
@@ -295,57 +295,39 @@ class ElasticPlant:
         self.baumgarte_omega = float(baumgarte_omega)
         if not self.baumgarte_omega >= 0.0:
             raise ParameterError(f"baumgarte_omega must be >= 0 rad/s, got {baumgarte_omega}")
-
-        m = model.copy()
-        if gravity is not None:
-            m.gravity = pin.Motion(np.r_[check_array("gravity", gravity, (3,)), np.zeros(3)])
-        #: the link-side model as given (gravity applied, no armature, no object): what an
-        #: independent engine (:mod:`daejnea.validation`) rebuilds the system from
-        self.base_model = m.copy()
-        if self.rigid:
-            m.armature = self.B.copy()
-
-        closure_args = (ee_frames, a_M_obj, b_M_obj, payload)
-        self.closed = ee_frames is not None
+        if isinstance(model, pin.Model) and ee_frames is not None:
+            system = ClosedChainSystem(model, ee_frames, Grasp(a_M_obj, b_M_obj), payload, self.K, self.B,
+                                       gravity=gravity)
+        elif isinstance(model, pin.Model):
+            system = None
+        #: The :class:`~daejnea.system.ClosedChainSystem` (None for an open chain).
+        self.system = system
+        self.closed = system is not None
         if self.closed:
-            if any(x is None for x in closure_args):
-                raise ParameterError("closed chain needs ee_frames, a_M_obj, b_M_obj and payload together")
-            a_name, b_name = ee_frames
-            fa = frame_id(m, a_name)
-            fb = frame_id(m, b_name)
-            ja = m.frames[fa].parentJoint
-            if ja == m.frames[fb].parentJoint:
-                raise ModelError(f"frames {a_name!r} and {b_name!r} are on the same joint: no closed chain")
-            self.payload = payload_inertia(payload)
-            self.a_M_obj = pin.SE3(a_M_obj)
-            self.b_M_obj = pin.SE3(b_M_obj)
-            ja_M_obj = m.frames[fa].placement * self.a_M_obj
-            # the object becomes part of the body of hand a (pinocchio's appendBodyToJoint)
-            m.appendBodyToJoint(ja, self.payload, ja_M_obj)
-            for name in ("object", "object_b_ee"):
-                if m.existFrame(name):
-                    raise ModelError(f"model already has a frame named {name!r}")
-            self._f_obj = m.addFrame(pin.Frame("object", ja, fa, ja_M_obj, pin.FrameType.OP_FRAME))
-            # where frame b_ee must be: fixed on the object, at the grasp pose b_M_obj
-            self._f_tgt = m.addFrame(
-                pin.Frame("object_b_ee", ja, fa, ja_M_obj * self.b_M_obj.inverse(), pin.FrameType.OP_FRAME)
-            )
-            self._f_a = fa
-            self._f_b = fb
-            self.ee_frames = (a_name, b_name)
+            #: the link-side model as given (gravity applied, no armature, no object): what an
+            #: independent engine (:mod:`daejnea.validation`) rebuilds the system from
+            self.base_model = system.model.copy()
+            om = system.object_model(self.rigid)
+            m, arr, (frames, ii) = om.model, om.kernel, om.closure_rows
+            self.payload = system.payload
+            self.a_M_obj, self.b_M_obj = pin.SE3(system.grasp.a_M_obj), pin.SE3(system.grasp.b_M_obj)
+            self._f_obj, self._f_tgt = om.object_id, om.target_id
+            self._f_a, self._f_b = system.frame_ids
+            self.ee_frames = system.frames
         else:
-            if any(x is not None for x in closure_args):
-                raise ParameterError("a_M_obj, b_M_obj and payload need ee_frames (closed chain)")
+            m = model.copy()
+            if gravity is not None:
+                m.gravity = pin.Motion(np.r_[check_array("gravity", gravity, (3,)), np.zeros(3)])
+            self.base_model = m.copy()
+            if self.rigid:
+                m.armature = self.B.copy()
             self.payload = None
+            arr = kernel_model(m)
+            frames, ii = np.zeros((2, kn.H_N)), np.zeros((2, 1 + arr.nj), np.int64)
         self.model = m
         self.data = m.createData()
         self._zero = np.zeros(nv)
         # the compiled dynamics (plant.hpp) on the packed model with the object (and B as armature, rigid)
-        arr = kn.packed(m)
-        if self.closed:
-            frames, ii = kn.hand_rows(arr, (self.ee_frames[1], "object_b_ee"))
-        else:
-            frames, ii = np.zeros((2, kn.H_N)), np.zeros((2, 1 + arr.nj), np.int64)
         K = np.zeros(nv) if self.K is None else self.K
         self._kernel = kn.Plant(arr.core, frames, ii, self.closed, self.rigid, self.baumgarte_omega, K, self.B)
         if dissipation is not None and not isinstance(dissipation, Dissipation):
@@ -374,27 +356,10 @@ class ElasticPlant:
         """The closed chain of a :class:`daejnea.robots.DualArm` holding its payload.
 
         ``grasp``: a :class:`daejnea.closed_chain.Grasp` (the planner's); default the arm's own
-        (:meth:`Grasp.of`). ``gravity`` defaults to the arm's.
+        (:meth:`Grasp.of`). ``gravity`` defaults to the arm's. Same as
+        ``ElasticPlant(ClosedChainSystem.of(arm, grasp, gravity=gravity), rigid=rigid, ...)``.
         """
-        from daejnea.closed_chain import Grasp
-
-        model = arm.model
-        a_name, b_name = arm.ee_frames
-        if grasp is None:
-            grasp = Grasp.of(arm)
-        grasp = (pin.SE3(grasp.a_M_obj), pin.SE3(grasp.b_M_obj))
-        return cls(
-            model,
-            arm.elastic.stiffness_vector(model.nv),
-            arm.elastic.motor_inertia_vector(model.nv),
-            rigid=rigid,
-            ee_frames=(a_name, b_name),
-            a_M_obj=grasp[0],
-            b_M_obj=grasp[1],
-            payload=arm.payload,
-            gravity=gravity,
-            **kwargs,
-        )
+        return cls(ClosedChainSystem.of(arm, grasp, gravity=gravity), rigid=rigid, **kwargs)
 
     # ------------------------------------------------------------ closure kinematics
 
@@ -523,10 +488,9 @@ class ElasticPlant:
         return np.concatenate([f_a, m_a, F_b])
 
     def object_pose(self, q) -> np.ndarray:
-        """(4, 4) homogeneous pose of the object frame in the base."""
+        """(4, 4) homogeneous pose of the object frame in the base (:meth:`ClosedChainSystem.object_pose`)."""
         self._require_closed()
-        pin.framesForwardKinematics(self.model, self.data, check_array("q", q, (self.model.nq,)))
-        return self.data.oMf[self._f_obj].homogeneous.copy()
+        return self.system.object_pose(q)
 
     def energy(self, q, dq, theta=None, dtheta=None) -> float:
         """Total energy [J]: links (with the object) + rotors + springs + gravity.

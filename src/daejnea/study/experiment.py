@@ -33,6 +33,7 @@ from daejnea.control import ClosedChainModel, ComputedTorque, FeedbackLinearizat
 from daejnea.errors import DaejneaError, ParameterError, SingularConfiguration, UnreachableTrajectory
 from daejnea.provenance import PROVENANCE_KEY, check_urdf, provenance_array, read_provenance
 from daejnea.study.scenario import CONTROLLER_NAMES, Scenario, WaypointMotion
+from daejnea.system import ClosedChainSystem
 
 __all__ = ["LOST_ERROR_M", "LOST_SATURATED", "ControllerRun", "ExperimentResult", "PlanResult", "SavedRuns", "format_table",
            "internal_forces", "is_lost", "load_runs",
@@ -241,8 +242,11 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
         raise ParameterError(f"run_experiment: the model's joints {list(model.joint_names)} are not the robot's "
                              f"{list(robot.joint_names)}")
     model_robot = control.model(robot) if model is None else model
-    chain = ClosedChainModel(model_robot, grasp, gravity=system.gravity)
-    plant = ElasticPlant.from_dual_arm(robot, grasp=grasp, dissipation=scenario.dissipation)
+    # the controllers' closed chain (their model, the plan's grasp and gravity) and the plant's
+    own_chain = system.system if model_robot is robot else ClosedChainSystem.of(model_robot, grasp,
+                                                                                  gravity=system.gravity)
+    chain = ClosedChainModel(own_chain)
+    plant = ElasticPlant(system.system, dissipation=scenario.dissipation)
     q0 = robot.q0.copy()
     # at rest, the springs deflected to hold the chain and the object with the plan's hand wrenches F(0)
     # (its squeeze included; an object accelerating at t = 0 keeps only what balances it at rest)
@@ -254,9 +258,9 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
 
         # its feedforward: the DA-EJNEA plan of the same motion with the controller's own model
         own = plan if model_robot is robot else DualArmSystem(
-            model_robot, grasp=grasp, squeeze=scenario.task.squeeze, ik_method=scenario.task.ik).plan(
+            own_chain, squeeze=scenario.task.squeeze, ik_method=scenario.task.ik).plan(
             trajectory, scenario.task.times, progress=False)
-        return RobustTracking(model_robot, own, scenario.task.dt, control.robust)
+        return RobustTracking(own_chain, own, scenario.task.dt, control.robust)
 
     controllers = {
         "fl": lambda: FeedbackLinearization(chain, plan, FLGains.from_poles(control.fl_poles, nv),
@@ -276,7 +280,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
         ctrl = controllers[name]()
         if sensing.active or control.observer:  # every controller sees the same noise (the same seed)
             observer = None if not control.observer else ModelObserver(
-                ElasticPlant.from_dual_arm(model_robot, grasp=grasp), dt=scenario.task.dt,
+                ElasticPlant(own_chain), dt=scenario.task.dt,
                 bandwidth=control.observer)
             ctrl = SensedController(ctrl, sensing, nv=nv, dt=scenario.task.dt, effort=robot.limits.effort,
                                     observer=observer)

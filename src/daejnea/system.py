@@ -1,0 +1,391 @@
+"""The closed chain of two arms holding one object: one object owns the models and their parameters.
+
+:class:`ClosedChainSystem` is built once from a dual arm (:class:`daejnea.robots.DualArm`), a
+:class:`Grasp` and gravity. It holds
+
+* the link-side model and its data, the rigid model (the motor inertia ``B`` as armature) and, for the
+  simulator, the model with the object appended to hand a's body (:meth:`ClosedChainSystem.object_model`);
+* the joint stiffness ``K`` and motor inertia ``B`` (per velocity index), the payload and its lever arms
+  ``r_k^c`` in the object, the hand frames and their ids;
+* the packed kernel models (:mod:`daejnea._kernels`) and the hands' rows of the closed-chain kernels;
+
+and answers the object's pose and velocity, the hands' poses, the closure error and its Jacobian, and the
+joint-space inertia of the arms carrying the object. The IK (:class:`daejnea.closed_chain.ClosedChainIK`),
+the planner (:class:`daejnea.planner.DualArmSystem`), the controllers (:mod:`daejnea.control`,
+:mod:`daejnea.robust`), the plant (:class:`daejnea.sim.plant.ElasticPlant`) and its twins take it.
+
+Armature policy: the link side carries **no armature**. The motor inertia ``B`` acts on the motor side
+of the elastic joint (eq. 45); it becomes the armature only of the rigid model (``theta = q``). A model
+with a non-zero armature is refused (:class:`~daejnea.errors.ModelError`, naming the joints): its
+armature would count the rotors twice.
+
+Frames: every pose is in the base frame; ``oMc`` is the object frame, ``aMc``/``bMc`` (the grasp) the
+object in hand a's / b's frame; velocities ``[p'; omega]`` in base axes (Pinocchio's
+``LOCAL_WORLD_ALIGNED``) unless stated.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import pinocchio as pin
+
+from daejnea import _kernels as kn
+from daejnea.checks import check_array, frame_id
+from daejnea.errors import ModelError, ParameterError
+from daejnea.geometry import as_homogeneous, inverse_pose
+from daejnea.recursion import frame_motion, kernel_model
+from daejnea.trajectory import rotation_derivatives
+
+__all__ = ["ClosedChainSystem", "Grasp", "ObjectModel", "as_system", "payload_inertia"]
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_LOCAL = pin.ReferenceFrame.LOCAL
+
+
+@dataclass(frozen=True, eq=False)
+class Grasp:
+    """Fixed placements of the object frame in the two hand frames (rigid grasp, Fig. 2).
+
+    ``a_M_obj`` (4, 4) is the object frame in hand a's frame (``aMc``),
+    ``b_M_obj`` likewise for hand b. The hands' poses follow from the object's:
+    ``oMk = oMc kMc^-1``.
+    """
+
+    a_M_obj: np.ndarray
+    b_M_obj: np.ndarray
+
+    def __post_init__(self):
+        object.__setattr__(self, "a_M_obj", as_homogeneous("a_M_obj", self.a_M_obj))
+        object.__setattr__(self, "b_M_obj", as_homogeneous("b_M_obj", self.b_M_obj))
+        object.__setattr__(self, "_r_obj", np.array([-inverse_pose(M)[:3, 3] for M in self.placements]))
+
+    @classmethod
+    def of(cls, dual_arm) -> Grasp:
+        """The dual arm's own grasp (``dual_arm.a_M_obj``, ``dual_arm.b_M_obj``: its robot file's)."""
+        return cls(dual_arm.a_M_obj, dual_arm.b_M_obj)
+
+    @classmethod
+    def from_configuration(cls, dual_arm, q=None) -> Grasp:
+        """The grasp with the object frame at the midpoint of the two hand origins, base orientation.
+
+        ``dual_arm`` provides ``model`` and ``ee_frames = (a_ee, b_ee)``; ``q``
+        (nq,) defaults to ``dual_arm.q0``.
+        """
+        model = dual_arm.model
+        q = check_array("q", dual_arm.q0 if q is None else q, (model.nq,))
+        data = model.createData()
+        fa, fb = (frame_id(model, f) for f in dual_arm.ee_frames)
+        pin.framesForwardKinematics(model, data, q)
+        oMa, oMb = data.oMf[fa].homogeneous, data.oMf[fb].homogeneous
+        oMc = np.eye(4)
+        oMc[:3, 3] = 0.5 * (oMa[:3, 3] + oMb[:3, 3])
+        return cls(inverse_pose(oMa) @ oMc, inverse_pose(oMb) @ oMc)
+
+    @property
+    def placements(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(aMc, bMc)``."""
+        return self.a_M_obj, self.b_M_obj
+
+    @property
+    def lever_arms_in_object(self) -> np.ndarray:
+        """``r_k^c`` (2, 3) [m]: from hand k's origin to the object origin, object axes (fixed by the grasp):
+        minus the translation of ``cMk``."""
+        return self._r_obj.copy()
+
+    def hand_poses(self, oMc) -> tuple[np.ndarray, np.ndarray]:
+        """Desired hand poses ``(oMa, oMb)`` (4, 4) for the object pose ``oMc``."""
+        oMc = np.asarray(oMc, float)
+        return oMc @ inverse_pose(self.a_M_obj), oMc @ inverse_pose(self.b_M_obj)
+
+    def lever_arms(self, oMc, omegas) -> np.ndarray:
+        """``r_k`` and derivatives: (2, K+1, 3), ``out[k, j] = r_k^(j)`` [m, m/s, ...], base axes.
+
+        ``r_k = p_c - p_k`` goes from hand k's origin to the object origin; it is
+        fixed in the object, ``r_k = R_c r_k^c``, so ``r_k^(j) = R_c^(j) r_k^c``.
+        ``omegas`` (K, 3) is ``omega_c .. omega_c^(K-1)``.
+        """
+        oMc = check_array("oMc", oMc, (4, 4))
+        Rs = rotation_derivatives(oMc[:3, :3], check_array("omegas", omegas, (None, 3)))  # R_c .. R_c^(K)
+        return np.einsum("nij,kj->kni", Rs, self._r_obj)  # r_k^(n) = R_c^(n) r_k^c
+
+
+def payload_inertia(payload) -> pin.Inertia:
+    """A :class:`pinocchio.Inertia` (object frame) from a :class:`daejnea.robots.Payload` or an Inertia."""
+    if isinstance(payload, pin.Inertia):
+        return pin.Inertia(payload)
+    try:
+        return payload.spatial_inertia
+    except AttributeError:
+        raise ParameterError(
+            f"payload must be a daejnea.robots.Payload or a pinocchio.Inertia, got {type(payload).__name__}"
+        ) from None
+
+
+def _per_joint(name: str, value, nv: int, unit: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(nv, float(arr))
+    arr = check_array(name, arr, (nv,)).copy()
+    if np.any(arr < 0.0):
+        raise ParameterError(f"{name} must be >= 0 {unit}, got {arr}")
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class ObjectModel:
+    """The link-side model with the object appended to hand a's body (the simulator's model).
+
+    ``model`` carries two added frames: ``"object"`` (the object frame) and ``"object_b_ee"`` (where
+    hand b's frame must be, fixed on the object); ``kernel`` is its packed form; ``closure_rows`` the
+    kernel rows ``(hands (2, H_N), ii)`` of hand b and its target; ``object_id``, ``target_id`` the two
+    frames' ids. The armature is ``B`` for the rigid model, zero otherwise.
+    """
+
+    model: pin.Model
+    kernel: kn.PackedModel
+    closure_rows: tuple[np.ndarray, np.ndarray]
+    object_id: int
+    target_id: int
+
+
+class ClosedChainSystem:
+    """Two arms holding one object with a rigid grasp (see the module doc).
+
+    Parameters
+    ----------
+    model:
+        Link-side Pinocchio model: fixed base, 1-DoF joints (revolute or prismatic), zero armature.
+        Copied; ``gravity`` (3,) [m/s^2], if given, replaces its gravity (the arms' and the object's).
+    ee_frames:
+        ``(a_ee, b_ee)``: the two hand frames, on different joints.
+    grasp:
+        :class:`Grasp` (the object in each hand's frame).
+    payload:
+        :class:`daejnea.robots.Payload` or :class:`pinocchio.Inertia` (object frame).
+    stiffness, motor_inertia:
+        ``K`` [N m/rad] (None: a rigid robot) and ``B`` [kg m^2], per velocity index (nv,) or scalars.
+    q0:
+        (nv,) [rad, m] the configuration a motion starts from by default (zeros if None).
+
+    :meth:`of` builds it from a :class:`daejnea.robots.DualArm`.
+    """
+
+    def __init__(self, model: pin.Model, ee_frames: tuple[str, str], grasp: Grasp, payload, stiffness,
+                 motor_inertia, *, gravity=None, q0=None, name: str | None = None):
+        if not isinstance(model, pin.Model):
+            raise ModelError(f"model must be a pinocchio.Model, got {type(model).__name__}")
+        self.name = name or model.name
+        if model.nq != model.nv:
+            raise ModelError(f"{self.name}: the closed chain needs nq == nv (1-DoF joints only); the model "
+                             f"has nq = {model.nq}, nv = {model.nv}")
+        armed = [model.names[j] for j in range(1, model.njoints)
+                 if model.joints[j].nv and np.any(np.asarray(model.armature)[model.joints[j].idx_v] != 0.0)]
+        if armed:
+            raise ModelError(
+                f"{self.name}: joint(s) {', '.join(armed)} carry armature {np.asarray(model.armature)}; the link "
+                "side carries no armature (the motor inertia B enters on the motor side, and as the rigid "
+                "model's armature): pass a link-side model with zero armature")
+        if not isinstance(grasp, Grasp):
+            raise ParameterError(f"grasp: expected a Grasp, got {type(grasp).__name__}")
+        m = model.copy()
+        if gravity is not None:
+            m.gravity = pin.Motion(np.r_[check_array("gravity", gravity, (3,)), np.zeros(3)])
+        self.model = m
+        self.data = m.createData()
+        self.nv = m.nv
+        self.frames = (str(ee_frames[0]), str(ee_frames[1]))
+        self.frame_ids = tuple(frame_id(m, f) for f in self.frames)
+        if m.frames[self.frame_ids[0]].parentJoint == m.frames[self.frame_ids[1]].parentJoint:
+            raise ModelError(f"frames {self.frames[0]!r} and {self.frames[1]!r} are on the same joint: "
+                             "no closed chain")
+        self.grasp = grasp
+        self.gravity = np.array(m.gravity.linear, float)
+        self.K = None if stiffness is None else _per_joint("stiffness", stiffness, self.nv, "N m/rad")
+        self.B = _per_joint("motor_inertia", motor_inertia, self.nv, "kg m^2")
+        self.payload = payload_inertia(payload)
+        self.q0 = np.zeros(self.nv) if q0 is None else check_array("q0", q0, (self.nv,))
+        #: ``r_k^c`` (2, 3) [m]: hand k's origin to the object origin, object axes.
+        self.lever_arms = grasp.lever_arms_in_object
+        #: The link-side model packed for the kernels (:mod:`daejnea._kernels`).
+        self.kernel = kernel_model(m)
+        #: The hands' rows for the closed-chain kernels: ``(hands (2, H_N), ii (2, 1 + nj))``.
+        self.hand_rows = kn.hand_rows(self.kernel, self.frames, grasp.placements)
+        #: The first row of a packed wrench at each hand (2, 6).
+        self.hand_heads = np.array([kn.frame(self.kernel, f).head for f in self.frames])
+
+    @classmethod
+    def of(cls, dual_arm, grasp: Grasp | None = None, *, gravity=None) -> ClosedChainSystem:
+        """The closed chain of a :class:`daejnea.robots.DualArm` holding its payload; ``grasp`` defaults
+        to the arm's own (:meth:`Grasp.of`), ``gravity`` to its model's."""
+        nv = dual_arm.model.nv
+        system = cls(dual_arm.model, tuple(dual_arm.ee_frames), Grasp.of(dual_arm) if grasp is None else grasp,
+                     dual_arm.payload, dual_arm.elastic.stiffness_vector(nv), dual_arm.elastic.motor_inertia_vector(nv),
+                     gravity=gravity, q0=dual_arm.q0, name=getattr(dual_arm, "name", None))
+        system.dual_arm = dual_arm
+        return system
+
+    dual_arm = None
+    """The :class:`daejnea.robots.DualArm` it was built from (:meth:`of`), else None."""
+
+    # ------------------------------------------------------------ the payload
+
+    @property
+    def mass(self) -> float:
+        """The payload's mass [kg]."""
+        return float(self.payload.mass)
+
+    @cached_property
+    def payload_com(self) -> np.ndarray:
+        """(3,) [m] the payload's centre of mass, object frame."""
+        return np.array(self.payload.lever, float)
+
+    @cached_property
+    def payload_rotational_inertia(self) -> np.ndarray:
+        """(3, 3) [kg m^2] the payload's rotational inertia about its centre of mass, object axes."""
+        return np.array(self.payload.inertia, float)
+
+    # ------------------------------------------------------------ models
+
+    @cached_property
+    def rigid_model(self) -> pin.Model:
+        """The rigid robot (``theta = q``): the link-side model with ``B`` as armature."""
+        m = self.model.copy()
+        m.armature = self.B.copy()
+        return m
+
+    @cached_property
+    def rigid_kernel(self) -> kn.PackedModel:
+        """:attr:`rigid_model` packed for the kernels."""
+        return kernel_model(self.rigid_model)
+
+    def object_model(self, rigid: bool = False) -> ObjectModel:
+        """The model with the object appended to hand a's body (armature ``B`` if ``rigid``), packed."""
+        key = "_object_rigid" if rigid else "_object_elastic"
+        hit = self.__dict__.get(key)
+        if hit is not None:
+            return hit
+        m = (self.rigid_model if rigid else self.model).copy()
+        fa, fb = self.frame_ids
+        ja = m.frames[fa].parentJoint
+        for name in ("object", "object_b_ee"):
+            if m.existFrame(name):
+                raise ModelError(f"model already has a frame named {name!r}")
+        ja_M_obj = m.frames[fa].placement * pin.SE3(self.grasp.a_M_obj)
+        m.appendBodyToJoint(ja, self.payload, ja_M_obj)  # the object becomes part of hand a's body
+        f_obj = m.addFrame(pin.Frame("object", ja, fa, ja_M_obj, pin.FrameType.OP_FRAME))
+        # where frame b_ee must be: fixed on the object, at the grasp pose b_M_obj
+        f_tgt = m.addFrame(pin.Frame("object_b_ee", ja, fa, ja_M_obj * pin.SE3(self.grasp.b_M_obj).inverse(),
+                                     pin.FrameType.OP_FRAME))
+        arr = kernel_model(m)
+        hit = ObjectModel(m, arr, kn.hand_rows(arr, (self.frames[1], "object_b_ee")), f_obj, f_tgt)
+        self.__dict__[key] = hit
+        return hit
+
+    # ------------------------------------------------------------ kinematics
+
+    def _placements(self, q) -> tuple[pin.SE3, pin.SE3]:
+        q = check_array("q", q, (self.nv,))
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return self.data.oMf[self.frame_ids[0]], self.data.oMf[self.frame_ids[1]]
+
+    def object_pose(self, q) -> np.ndarray:
+        """``oMc`` (4, 4): the object's pose carried by hand a at ``q``."""
+        return self._placements(q)[0].homogeneous @ self.grasp.a_M_obj
+
+    def hand_poses(self, oMc) -> tuple[np.ndarray, np.ndarray]:
+        """The hands' poses ``(oMa, oMb)`` (4, 4) holding the object at ``oMc``."""
+        return self.grasp.hand_poses(check_array("oMc", oMc, (4, 4)))
+
+    def object_velocity(self, q, dq) -> tuple[np.ndarray, np.ndarray]:
+        """``(oMc, V_c)``: the object's pose and velocity ``[p_c'; omega_c]`` (base axes) from hand a."""
+        Va = frame_motion(self.kernel, np.array([q, dq]), self.frames[0])[0]
+        oMa = self._placements(q)[0]
+        oMc = oMa.homogeneous @ self.grasp.a_M_obj
+        return oMc, np.concatenate((Va[:3] + np.cross(Va[3:], oMc[:3, 3] - oMa.translation), Va[3:]))
+
+    def object_motion(self, q, dq, ddq) -> tuple[pin.SE3, pin.Motion, pin.Motion]:
+        """``(oMc, v_c, a_c)``: the object's pose and its spatial velocity and acceleration (linear,
+        angular), in the object's own axes (Pinocchio's ``LOCAL``), carried by hand a at ``(q, q', q'')``."""
+        m, d = self.model, self.data
+        pin.forwardKinematics(m, d, q, dq, ddq)
+        fa = self.frame_ids[0]
+        cMa = pin.SE3(self.grasp.a_M_obj)
+        oMc = pin.updateFramePlacement(m, d, fa) * cMa
+        return (oMc, cMa.actInv(pin.getFrameVelocity(m, d, fa, _LOCAL)),
+                cMa.actInv(pin.getFrameAcceleration(m, d, fa, _LOCAL)))
+
+    def hand_jacobians(self, q) -> np.ndarray:
+        """(12, nv) ``[J_a; J_b]``: the hands' Jacobians (base axes at each hand's origin, eq. 10)."""
+        m, d = self.model, self.data
+        pin.computeJointJacobians(m, d, q)
+        pin.updateFramePlacements(m, d)
+        return np.vstack([pin.getFrameJacobian(m, d, f, _LWA) for f in self.frame_ids])
+
+    def closure_error(self, q) -> np.ndarray:
+        """(6,) [m, rad] hand b's pose error against the object carried by hand a, base axes:
+        ``[p_b - p_*; R_* log3(R_*^T R_b)]`` with ``*`` the pose ``oMa aMc bMc^-1`` hand b must have."""
+        oMa, oMb = self._placements(q)
+        target = oMa.homogeneous @ self.grasp.a_M_obj @ inverse_pose(self.grasp.b_M_obj)
+        e = np.empty(6)
+        e[:3] = oMb.translation - target[:3, 3]
+        e[3:] = target[:3, :3] @ pin.log3(target[:3, :3].T @ oMb.rotation)
+        return e
+
+    def closure_jacobian(self, q) -> np.ndarray:
+        """(6, nv) the closure's Jacobian at ``q``: hand b's velocity (base axes at its origin) minus that
+        of the point of the object it holds, carried rigidly by hand a. Its null space is the closed
+        chain's tangent space."""
+        q = check_array("q", q, (self.nv,))
+        m, d = self.model, self.data
+        pin.computeJointJacobians(m, d, q)
+        pin.updateFramePlacements(m, d)
+        fa, fb = self.frame_ids
+        Ja, Jb = pin.getFrameJacobian(m, d, fa, _LWA), pin.getFrameJacobian(m, d, fb, _LWA)
+        transport = np.eye(6)
+        transport[:3, 3:] = -pin.skew(d.oMf[fb].translation - d.oMf[fa].translation)  # v + omega x d
+        return Jb - transport @ Ja
+
+    def carried_inertia(self, q) -> np.ndarray:
+        """(nv, nv) [kg m^2] the arms' joint-space inertia with the object carried by hand a:
+        ``M(q) + J_o^T Y J_o`` (``J_o`` the object frame's Jacobian in its own axes, ``Y`` its spatial
+        inertia); no armature."""
+        q = check_array("q", q, (self.nv,))
+        m, d = self.model, self.data
+        M = pin.crba(m, d, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        pin.computeJointJacobians(m, d, q)
+        pin.updateFramePlacements(m, d)
+        Jo = (pin.SE3(self.grasp.a_M_obj).inverse().toActionMatrix()
+              @ pin.getFrameJacobian(m, d, self.frame_ids[0], _LOCAL))
+        return M + Jo.T @ self.payload.matrix() @ Jo
+
+    def with_payload(self, payload) -> ClosedChainSystem:
+        """The same chain holding another payload (a model's variant: e.g. an identified payload)."""
+        other = ClosedChainSystem(self.model, self.frames, self.grasp, payload, self.K, self.B, q0=self.q0,
+                                  name=self.name)
+        other.dual_arm = self.dual_arm
+        return other
+
+    def __repr__(self) -> str:
+        return (f"ClosedChainSystem({self.name!r}, nv={self.nv}, frames={self.frames}, "
+                f"payload {self.mass:.6g} kg)")
+
+
+def as_system(robot, grasp: Grasp | None = None, *, gravity=None) -> ClosedChainSystem:
+    """``robot`` if it is a :class:`ClosedChainSystem` (then ``grasp`` and ``gravity`` must be None or
+    agree with it), else :meth:`ClosedChainSystem.of` of a :class:`daejnea.robots.DualArm`."""
+    if isinstance(robot, ClosedChainSystem):
+        if grasp is not None and grasp is not robot.grasp and not (
+                np.array_equal(grasp.a_M_obj, robot.grasp.a_M_obj)
+                and np.array_equal(grasp.b_M_obj, robot.grasp.b_M_obj)):
+            raise ParameterError("grasp: the closed-chain system already has its grasp; build another "
+                                 "ClosedChainSystem for a different one")
+        if gravity is not None and not np.array_equal(check_array("gravity", gravity, (3,)), robot.gravity):
+            raise ParameterError(f"gravity: the closed-chain system's is {robot.gravity}; build another "
+                                 "ClosedChainSystem for a different one")
+        return robot
+    return ClosedChainSystem.of(robot, grasp, gravity=gravity)
+

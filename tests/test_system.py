@@ -1,0 +1,148 @@
+"""The closed-chain system object: what it answers against an independent computation (the plant's
+model, where the object is a body of Pinocchio's own, and finite differences), one armature policy,
+and the packed models it owns (no cache)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from daejnea import _kernels as kn
+from daejnea.control import ClosedChainModel
+from daejnea.errors import ModelError, ParameterError
+from daejnea.planner import DualArmSystem
+from daejnea.recursion import frame_motion, kernel_model, rnea_derivatives
+from daejnea.robust import RobustTracking
+from daejnea.sim.plant import ElasticPlant
+from daejnea.system import ClosedChainSystem, Grasp, as_system
+
+LOCAL = pin.ReferenceFrame.LOCAL
+
+
+@pytest.fixture(scope="module", params=["paper", "baxter"])
+def case(request, paper_arm, baxter_arm):
+    arm = paper_arm if request.param == "paper" else baxter_arm
+    system = ClosedChainSystem.of(arm)
+    plant = ElasticPlant(system)  # its model carries the object as a body appended to hand a's
+    rng = np.random.default_rng(3)
+    q = arm.q0 + rng.uniform(-0.05, 0.05, arm.nv)
+    return arm, system, plant, q, rng
+
+
+def test_object_pose_and_closure_match_the_appended_body(case):
+    arm, system, plant, q, _ = case
+    om = system.object_model()
+    data = om.model.createData()
+    pin.framesForwardKinematics(om.model, data, q)
+    np.testing.assert_allclose(system.object_pose(q), data.oMf[om.object_id].homogeneous, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(system.object_pose(arm.q0), arm.object_pose(), rtol=0, atol=1e-14)
+    # the closure error: zero where the robot file's grasp holds, the plant's (object-body) error elsewhere
+    assert np.abs(system.closure_error(arm.q0)).max() < 1e-12
+    e = system.closure_error(q)
+    assert np.abs(e).max() > 1e-4  # the perturbation opens the chain
+    np.testing.assert_allclose(e, plant.closure_error(q, np.zeros(arm.nv))[0], rtol=0, atol=1e-14)
+    oMa, oMb = system.hand_poses(system.object_pose(arm.q0))
+    np.testing.assert_allclose(oMb, arm.ee_placements(arm.q0)[1].homogeneous, rtol=0, atol=1e-12)
+
+
+def test_closure_jacobian_and_carried_inertia_against_the_object_model(case):
+    arm, system, plant, _, _ = case
+    q0 = arm.q0  # the chain is closed here: hand b is at its grasp point
+    np.testing.assert_allclose(system.closure_jacobian(q0), plant.constraint_jacobian(q0), rtol=0, atol=1e-12)
+    om = system.object_model()
+    M = pin.crba(om.model, om.model.createData(), q0)
+    M = np.triu(M) + np.triu(M, 1).T
+    np.testing.assert_allclose(system.carried_inertia(q0), M, rtol=1e-12, atol=1e-12)
+
+
+def test_object_velocity_and_motion_against_pinocchio_and_differences(case):
+    arm, system, _, q, rng = case
+    dq, ddq = rng.normal(0, 0.3, arm.nv), rng.normal(0, 0.5, arm.nv)
+    om = system.object_model()
+    data = om.model.createData()
+    pin.forwardKinematics(om.model, data, q, dq, ddq)
+    oMc, v, a = system.object_motion(q, dq, ddq)
+    np.testing.assert_allclose(oMc.homogeneous, pin.updateFramePlacement(om.model, data, om.object_id).homogeneous,
+                               rtol=0, atol=1e-14)
+    np.testing.assert_allclose(v.vector, pin.getFrameVelocity(om.model, data, om.object_id, LOCAL).vector,
+                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a.vector, pin.getFrameAcceleration(om.model, data, om.object_id, LOCAL).vector,
+                               rtol=0, atol=1e-12)
+    # V_c = [p_c'; omega_c] in base axes, against central differences of the object's pose
+    _, Vc = system.object_velocity(q, dq)
+    h = 1e-6
+    Mp, Mm = system.object_pose(q + h * dq), system.object_pose(q - h * dq)
+    np.testing.assert_allclose(Vc[:3], (Mp[:3, 3] - Mm[:3, 3]) / (2 * h), rtol=0, atol=1e-8)
+    Rdot = (Mp[:3, :3] - Mm[:3, :3]) / (2 * h)
+    W = Rdot @ oMc.rotation.T
+    np.testing.assert_allclose(Vc[3:], [W[2, 1], W[0, 2], W[1, 0]], rtol=0, atol=1e-8)
+    J = system.hand_jacobians(q)
+    for k, f in enumerate(system.frame_ids):
+        pin.computeJointJacobians(om.model, data, q)
+        pin.updateFramePlacements(om.model, data)
+        np.testing.assert_allclose(J[6 * k:6 * k + 6], pin.getFrameJacobian(om.model, data, f,
+                                   pin.ReferenceFrame.LOCAL_WORLD_ALIGNED), rtol=0, atol=1e-14)
+
+
+def test_one_armature_policy_everywhere(paper_arm):
+    """The link side carries no armature: the system, the planner, both controllers and the plant refuse
+    a model with one by the same error, naming the joints."""
+    model = paper_arm.model.copy()
+    model.armature[3] = 0.5
+    armed = replace(paper_arm, model=model)
+    joint = model.names[next(j for j in range(1, model.njoints) if model.joints[j].idx_v == 3)]
+    for build in (lambda: ClosedChainSystem.of(armed), lambda: DualArmSystem(armed),
+                  lambda: ClosedChainModel(armed), lambda: ElasticPlant.from_dual_arm(armed)):
+        with pytest.raises(ModelError, match=f"joint\\(s\\) {joint} carry armature"):
+            build()
+    # the rigid model is the only one with B as armature
+    system = ClosedChainSystem.of(paper_arm)
+    np.testing.assert_array_equal(system.rigid_model.armature, system.B)
+    assert not np.any(system.model.armature) and not np.any(system.object_model().model.armature)
+    np.testing.assert_array_equal(system.object_model(rigid=True).model.armature, system.B)
+
+
+def test_every_consumer_shares_the_one_system(paper_arm):
+    system = ClosedChainSystem.of(paper_arm)
+    planner = DualArmSystem(system)
+    assert planner.system is system and planner.ik.system is system
+    assert ClosedChainModel(system).system is system and ElasticPlant(system).system is system
+    plan = planner.plan(_still(planner), [0.0, 1e-3, 2e-3], progress=False)
+    assert RobustTracking(system, plan, 1e-3).system is system
+    assert as_system(system, system.grasp) is system
+    other = Grasp(paper_arm.a_M_obj, paper_arm.a_M_obj)
+    with pytest.raises(ParameterError, match="already has its grasp"):
+        as_system(system, other)
+    with pytest.raises(ParameterError, match="gravity"):
+        as_system(system, gravity=[0.0, 0.0, 0.0])
+    with pytest.raises(ParameterError, match="carries its stiffness"):
+        ElasticPlant(system, 1000.0)
+
+
+def _still(planner):
+    from daejnea.trajectory import PolynomialTrajectory
+
+    return PolynomialTrajectory(planner.initial_object_pose(), displacement=[0.0, 0.0, 0.01], duration=1.0)
+
+
+def test_packed_models_are_snapshots_without_a_cache(paper_arm):
+    """A packed model is owned by whoever packed it: editing the Pinocchio model afterwards leaves it as
+    it was, a pinocchio.Model passed to the recursion is read as it is now, and nothing is cached."""
+    assert not hasattr(kn, "_CACHE") and not hasattr(kn, "clear_cache")
+    model = paper_arm.model.copy()
+    packed = kernel_model(model)
+    assert kernel_model(packed) is packed
+    rng = np.random.default_rng(0)
+    qs = rng.normal(0, 0.5, (3, model.nv))
+    before = rnea_derivatives(packed, qs)
+    model.inertias[2] = pin.Inertia(7.0, np.array([0.01, 0.02, 0.03]), np.diag([0.1, 0.2, 0.3]))
+    np.testing.assert_array_equal(rnea_derivatives(packed, qs), before)
+    ref = pin.rnea(model, model.createData(), *qs)
+    np.testing.assert_allclose(rnea_derivatives(model, qs)[0], ref, rtol=0, atol=1e-10)
+    assert np.abs(ref - before[0]).max() > 1e-3
+    # frame lookups use the packed snapshot too
+    np.testing.assert_array_equal(frame_motion(packed, qs[:2], paper_arm.ee_frames[0]),
+                                  frame_motion(model, qs[:2], paper_arm.ee_frames[0]))
