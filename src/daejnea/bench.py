@@ -16,6 +16,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 import pinocchio as pin
@@ -128,7 +129,7 @@ def _robot_loads(repeats: int) -> dict[str, float]:
     out = {}
     for name in ("paper", "baxter"):
         try:
-            t = timeit(lambda name=name: load_robot(name, visuals=False), repeats=repeats, min_time=0.2,
+            t = timeit(partial(load_robot, name, visuals=False), repeats=repeats, min_time=0.2,
                        clock=time.perf_counter)
         except DaejneaError as exc:  # baxter needs the robots extra
             out[f"load_robot({name!r}): unavailable ({type(exc).__name__})"] = float("nan")
@@ -186,22 +187,23 @@ def run_bench(*, quick: bool = False) -> BenchReport:
     for label, model in (("one arm (7 dof)", one), ("dual arm (14 dof)", dual)):
         data = model.createData()
         qs = rng.standard_normal((5, model.nv))
-        elastic = ElasticJoints(robot.elastic.stiffness[:model.nv], robot.elastic.motor_inertia[:model.nv])
+        K, B = robot.elastic.vectors(dual.nv)
+        elastic = ElasticJoints(K[:model.nv], B[:model.nv])
         W = {"a_ee": rng.standard_normal((3, 6))}
         batch = rng.standard_normal((200, 5, model.nv))  # rnea_derivatives_batch over 200 samples
         km = kernel_model(model)  # packed once, as a loop would
-        t_pin = timeit(lambda m=model, d=data, x=qs: pin.rnea(m, d, x[0], x[1], x[2]), repeats=repeats)
+        t_pin = timeit(partial(pin.rnea, model, data, qs[0], qs[1], qs[2]), repeats=repeats)
         calls = {
-            "rnea_derivatives K=0": lambda km=km, x=qs: rnea_derivatives(km, x[:3]),
-            "rnea_derivatives K=2": lambda km=km, x=qs: rnea_derivatives(km, x),
-            "ejnea": lambda km=km, x=qs, e=elastic: ejnea(km, x, e),
-            "ejnea + ee wrench": lambda km=km, x=qs, e=elastic, w=W: ejnea(km, x, e, w),
-            "frame_motion K=3": lambda km=km, x=qs: frame_motion(km, x, "a_ee"),
+            "rnea_derivatives K=0": partial(rnea_derivatives, km, qs[:3]),
+            "rnea_derivatives K=2": partial(rnea_derivatives, km, qs),
+            "ejnea": partial(ejnea, km, qs, elastic),
+            "ejnea + ee wrench": partial(ejnea, km, qs, elastic, W),
+            "frame_motion K=3": partial(frame_motion, km, qs, "a_ee"),
         }
         report.rows.append((label, "pin.rnea", t_pin, t_pin))
         for name, fn in calls.items():
             report.rows.append((label, name, timeit(fn, repeats=repeats), t_pin))
-        t = timeit(lambda km=km, b=batch: rnea_derivatives_batch(km, b), repeats=repeats)
+        t = timeit(partial(rnea_derivatives_batch, km, batch), repeats=repeats)
         report.rows.append((label, "batch K=2, per sample",
                             Timing(t.min / 200, t.median / 200, t.max / 200), t_pin))
     rows, once = _system_rows(robot, repeats)

@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NoReturn
 
 import numpy as np
 import pinocchio as pin
@@ -246,7 +247,7 @@ class ClosedChainIK:
             return q, None, None, sig, res
         return q, qs, (qp if paper else None), sig, res
 
-    def _raise_unreachable(self, q, err, worst, t):
+    def _raise_unreachable(self, q, err, worst, t) -> NoReturn:
         k = int(np.argmax([max(np.linalg.norm(e[:3]), np.linalg.norm(e[3:])) for e in err]))
         sig = self._sigmas(q)
         # err[k] = log6(oMk^-1 oMk_des): its linear part, in the hand's axes, points from the hand to

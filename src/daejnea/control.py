@@ -131,7 +131,8 @@ class FLGains:
         f = hurwitz_coefficients(fp)
         if f.size != 2:
             raise GainError(f"the internal-force law needs 2 poles, got {f.size}")
-        return cls(*(np.full(nv, ck) for ck in c), force=(float(f[0]), float(f[1])))
+        K0, K1, K2, K3 = (np.full(nv, ck) for ck in c)
+        return cls(K0, K1, K2, K3, force=(float(f[0]), float(f[1])))
 
 
 @dataclass(frozen=True)
@@ -333,9 +334,10 @@ class FeedbackLinearization:
         tau, d4q, theta_dd, held = np.empty(nv), np.empty(nv), np.empty(nv), np.empty(nv)
         prev = self._previous
         # holding 1.5 tau(t_k) - 0.5 tau(t_{k-1}): the law extrapolated to mid-period
-        w = 0.5 if self.hold_compensation and prev is not None and prev[0] == k - 1 else 0.0
+        extrapolate = self.hold_compensation and prev is not None and prev[0] == k - 1
+        w, before = (0.5, prev[1]) if extrapolate and prev is not None else (0.0, tau)
         status = c._kernel.law(q, dq, theta, dtheta, *est, self._qd[k], self._Fd[k], self._gains, self._kforce,
-                               tau, d4q, theta_dd, prev[1] if w else tau, w, held)  # control.hpp
+                               tau, d4q, theta_dd, before, w, held)  # control.hpp
         if status:
             _checked_state(nv, q, dq, theta, dtheta)
             _raise_status(status, "the feedback-linearization law")

@@ -8,6 +8,7 @@ the offending value and, where there is one, the list of valid alternatives.
 from __future__ import annotations
 
 from collections.abc import Iterable
+from typing import Any
 
 
 class DaejneaError(Exception):
@@ -100,7 +101,15 @@ class SweepFileError(ConfigFileError):
 
 
 class ParameterError(DaejneaError, ValueError):
-    """A numeric parameter is out of its valid range (non-positive stiffness, bad inertia, ...)."""
+    """A numeric parameter is out of its valid range (non-positive stiffness, bad inertia, ...).
+
+    Where one entry of a parameter is at fault: ``field`` (the parameter's name), ``index`` (the entry,
+    None for a scalar) and ``value`` (what it was); None otherwise.
+    """
+
+    field: str | None = None
+    index: int | None = None
+    value: float | None = None
 
 
 class InertiaError(ParameterError):
@@ -112,11 +121,35 @@ class ShapeError(DaejneaError, ValueError):
 
 
 class SingularConfiguration(DaejneaError):
-    """A Jacobian is (nearly) rank deficient where the algorithm must invert it."""
+    """A Jacobian is (nearly) rank deficient where the algorithm must invert it.
+
+    From the closed-chain IK: ``time`` [s], ``arm`` (its hand frame) and ``sigma_min`` (the hand
+    Jacobian's smallest singular value); ``waypoint`` (the index of the scenario's waypoint the motion
+    was heading to); None otherwise.
+    """
+
+    time: float | None = None
+    arm: str | None = None
+    sigma_min: float | None = None
+    waypoint: int | None = None
 
 
 class UnreachableTrajectory(DaejneaError):
-    """The requested motion cannot be realised by the robot (closure fails, IK does not converge)."""
+    """The requested motion cannot be realised by the robot (closure fails, IK does not converge).
+
+    Where known: ``time`` [s], ``arm`` (the hand frame that misses), ``sigma_min``, ``residual`` (the
+    worst hand pose error [m or rad]), ``miss`` (2,) (each hand's position [m] and orientation [rad]
+    error) and ``gap`` (3,) [m] (from the hand to where it must be, base axes); ``waypoint`` (the index
+    of the scenario's waypoint the motion was heading to) when one is at fault; None otherwise.
+    """
+
+    time: float | None = None
+    arm: str | None = None
+    sigma_min: float | None = None
+    residual: float | None = None
+    miss: tuple[float, float] | None = None
+    gap: Any = None
+    waypoint: int | None = None
 
 
 class NumericalError(DaejneaError):

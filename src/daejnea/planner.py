@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -107,8 +108,10 @@ class Plan:
 
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        extra = {} if self.provenance is None else {PROVENANCE_KEY: provenance_array(self.provenance)}
-        np.savez(path, **{k: getattr(self, k) for k in PLAN_KEYS}, **extra)
+        arrays: dict[str, Any] = {k: getattr(self, k) for k in PLAN_KEYS}
+        if self.provenance is not None:
+            arrays[PROVENANCE_KEY] = provenance_array(self.provenance)
+        np.savez(path, **arrays)
         return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
 
     @classmethod

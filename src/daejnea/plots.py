@@ -104,7 +104,7 @@ def plot_joint_comparison(
     if not series:
         raise ParameterError("plot_joint_comparison: series is empty; give name -> (q, dq)")
     data = {}
-    n = None
+    n: int | None = None
     for name, pair in series.items():
         if len(pair) != 2:
             raise ShapeError(f"series {name!r}: expected a pair (q, dq), got {len(pair)} items")
@@ -112,6 +112,7 @@ def plot_joint_comparison(
         n = q.shape[1]
         dq = check_array(f"series {name!r}: dq", pair[1], (t.size, n))
         data[str(name)] = (q, dq)
+    assert n is not None  # series is not empty
     labels = [f"q{i + 1}" for i in range(n)] if joint_labels is None else [str(s) for s in joint_labels]
     if len(labels) != n:
         raise ShapeError(f"joint_labels: {len(labels)} labels for {n} joints")
@@ -361,7 +362,8 @@ class BackgroundPlots:
         import multiprocessing
 
         self._conn = self._proc = None
-        self._sent, self._received, self._answers = 0, 0, {}  # requests sent, answered; answers not yet read
+        self._sent, self._received = 0, 0  # requests sent, answered
+        self._answers: dict[int, tuple] = {}  # answers not yet read
         if not process:
             return
         try:
@@ -389,6 +391,8 @@ class BackgroundPlots:
         """The (ok, value) answer to request ``index`` (the process answers in order)."""
         while index not in self._answers:
             try:
+                if self._conn is None:
+                    raise EOFError
                 self._answers[self._received] = self._conn.recv()
                 self._received += 1
             except (EOFError, OSError, AttributeError):  # ended, or closed before it answered

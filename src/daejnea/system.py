@@ -26,7 +26,7 @@ object in hand a's / b's frame; velocities ``[p'; omega]`` in base axes (Pinocch
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
@@ -56,6 +56,7 @@ class Grasp:
 
     a_M_obj: np.ndarray
     b_M_obj: np.ndarray
+    _r_obj: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         object.__setattr__(self, "a_M_obj", as_homogeneous("a_M_obj", self.a_M_obj))

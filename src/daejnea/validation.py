@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -134,7 +135,7 @@ def compare_closed_chain(*, duration: float = 2.0, substeps: int | None = None, 
     tau, theta0 = closed_chain_torque(plant, q0, amplitude)
     ours = plant.simulate(q0, theta0=theta0, duration=duration, substeps=substeps, controller=tau,
                           progress="closed chain daejnea" if progress else False)
-    out = {"daejnea": ours, "substeps": ours.substeps, "errors": {}, "wall_time": {"daejnea": ours.wall_time},
+    out: dict[str, Any] = {"daejnea": ours, "substeps": ours.substeps, "errors": {}, "wall_time": {"daejnea": ours.wall_time},
            "closure": {"daejnea": ours.max_closure_error[0]}}
     out["errors"]["q_range"] = float(np.abs(ours.q - q0).max())
     runs = {}
@@ -154,7 +155,7 @@ def compare_closed_chain(*, duration: float = 2.0, substeps: int | None = None, 
             e["F"] = _max_err(ours.F, run.F)
         out["errors"][name] = e
         out["wall_time"][name] = run.wall_time
-        out["closure"][name] = float(run.closure.max())
+        out["closure"][name] = float(np.max(run.closure))
         out[name] = run
     return out
 
@@ -176,7 +177,7 @@ def run_validation(out_dir=None, json_path=None, *, progress: bool = True, close
     cc = compare_closed_chain(duration=closed_duration, progress=progress)
     lo = compare_closed_chain(duration=losses_duration, progress=progress, engines=("mujoco",),
                               dissipation=VALIDATION_DISSIPATION)
-    summary = {
+    summary: dict[str, Any] = {
         "section_va": {"errors": va["errors"], "substeps": va["substeps"], "wall_time": va["wall_time"],
                        "duration": 2.0, "dt": 1e-3, "mujoco_timestep": 1e-4},
         "closed_chain": {"errors": cc["errors"], "substeps": cc["substeps"], "wall_time": cc["wall_time"],

@@ -15,6 +15,7 @@ from daejnea.errors import ParameterError
 from daejnea.identification.log import LogError, RobotLog, read_log
 from daejnea.identification.motor import MOTOR_PARAMETERS, DerivativeFilter, JointFit, fit_motor_side
 from daejnea.identification.payload import PayloadFit, fit_payload
+from daejnea.robots import DualArm
 
 __all__ = ["Identification", "identify"]
 
@@ -37,8 +38,8 @@ class Identification:
 
     joints: list[JointFit]
     payload: PayloadFit | None
-    prior: object
-    robot: object
+    prior: DualArm
+    robot: DualArm
     log: RobotLog
     derivatives: DerivativeFilter
     warnings: list[str]
@@ -58,7 +59,7 @@ class Identification:
 
     def table(self) -> list[str]:
         """The fit as text lines: each value, its standard error and the prior's; the condition number."""
-        K, B = self.prior.elastic.stiffness, self.prior.elastic.motor_inertia
+        K, B = self.prior.elastic.vectors(self.prior.nv)
         idx = {n: k for k, n in enumerate(self.prior.joint_names)}
         head = (f"{'joint':<26}{'K [N m/rad]':>14}{'+-':>10}{'prior':>10}{'B [kg m^2]':>13}{'+-':>10}{'prior':>9}"
                 f"{'D':>10}{'f_v':>10}{'f_c':>10}{'cond':>8}{'resid. [N m]':>14}")
@@ -105,9 +106,9 @@ class Identification:
         elastic = data.setdefault("elastic", {})
         tables = elastic.setdefault("joints", {})
         robot = self.robot
+        K, B = robot.elastic.vectors(robot.nv)
         for k, name in enumerate(robot.joint_names):
-            tables[name] = {"stiffness": float(robot.elastic.stiffness[k]),
-                            "motor_inertia": float(robot.elastic.motor_inertia[k])}
+            tables[name] = {"stiffness": float(K[k]), "motor_inertia": float(B[k])}
         pl = robot.payload
         payload = data.setdefault("payload", {})
         payload["mass"] = float(pl.mass)

@@ -20,8 +20,10 @@ from __future__ import annotations
 import csv
 import hashlib
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -84,7 +86,7 @@ def log_columns(t, joints, q, theta, tau, dq=None, dtheta=None) -> dict[str, np.
     return out
 
 
-def write_log(path, columns: dict[str, np.ndarray]) -> Path:
+def write_log(path, columns: Mapping[str, np.ndarray]) -> Path:
     """Write ``columns`` (:func:`log_columns`) as npz, or CSV when ``path`` ends in ``.csv``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -96,7 +98,8 @@ def write_log(path, columns: dict[str, np.ndarray]) -> Path:
             for row in zip(*(columns[n] for n in names), strict=True):
                 w.writerow([repr(float(x)) for x in row])
     else:
-        np.savez(path, **columns)
+        arrays: dict[str, Any] = dict(columns)
+        np.savez(path, **arrays)
     return path
 
 
@@ -150,7 +153,7 @@ def read_log(path, *, run: str | None = None) -> RobotLog:
             if f"{kind}_{j}" not in cols:
                 raise LogError(f"{where}: joint {j!r} has q_{j} but no column {kind}_{j}")
     t = np.asarray(cols["t"], float).ravel()
-    data = {}
+    data: dict[str, np.ndarray | None] = {}
     for kind in ("q", "theta", "tau", "dq", "dtheta"):
         if kind in ("dq", "dtheta") and not all(f"{kind}_{j}" in cols for j in joints):
             data[kind] = None
@@ -161,8 +164,9 @@ def read_log(path, *, run: str | None = None) -> RobotLog:
         data[kind] = a
     _check(where, t, joints, data)
     digest = hashlib.sha256(path.read_bytes()).hexdigest()
-    return RobotLog(t, joints, data["q"], data["theta"], data["tau"], data["dq"], data["dtheta"], str(path), digest,
-                    run)
+    q, theta, tau = data["q"], data["theta"], data["tau"]
+    assert q is not None and theta is not None and tau is not None  # required columns, checked above
+    return RobotLog(t, joints, q, theta, tau, data["dq"], data["dtheta"], str(path), digest, run)
 
 
 def _check(where: str, t, joints, data) -> None:

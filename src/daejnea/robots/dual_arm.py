@@ -175,9 +175,10 @@ class DualArm:
             where = f"body of joint {model.names[j]!r} (links {', '.join(links) or 'none'})"
             validate_inertia(model.inertias[j].mass, model.inertias[j].inertia, where)
 
-        chains = arm_chains(model, (fa, fb))[:2]
-        arm_joints = tuple(tuple(model.names[j] for j in ch) for ch in chains)
-        arm_v_idx = tuple(np.array([model.joints[j].idx_v for j in ch], dtype=int) for ch in chains)
+        ch_a, ch_b = arm_chains(model, (fa, fb))[:2]
+        arm_joints = (tuple(model.names[j] for j in ch_a), tuple(model.names[j] for j in ch_b))
+        arm_v_idx = (np.array([model.joints[j].idx_v for j in ch_a], dtype=int),
+                     np.array([model.joints[j].idx_v for j in ch_b], dtype=int))
         for idx in arm_v_idx:
             idx.setflags(write=False)
         vnames = [""] * model.nv

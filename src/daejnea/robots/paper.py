@@ -121,7 +121,7 @@ def _read_table_ii_row(name: str, row: Sequence[float]) -> BodyParameters:
     # g m^2 -> kg m^2 by shifting the printed decimal point: the double nearest to e.g. 0.00324,
     # not the rounded product 3.24 * 1e-3 (so the URDF shows the table's digits).
     inertia = np.array([[float(f"{v!r}e-3") for v in line] for line in printed])
-    return BodyParameters(m, (sx, sy, sz), inertia)
+    return BodyParameters(m, np.array((sx, sy, sz)), inertia)
 
 
 #: Table II in SI units as read here: ``"link1".."link7", "tool", "object" -> BodyParameters``.
@@ -137,6 +137,6 @@ PAPER_Q0 = readonly(np.concatenate([PAPER_Q0_ARM, PAPER_Q0_ARM]))
 #: Elastic joints of Section V.B: every B_i = 3 kg m^2, every K_i = 1000 N m/rad.
 PAPER_ELASTIC = ElasticJoints(stiffness=1000.0, motor_inertia=3.0)
 #: The object of Table II (a cube of 0.2 m edge for display; its inertia as read, see above).
-PAPER_PAYLOAD = Payload(TABLE_II["object"].mass, TABLE_II["object"].inertia, (0.2, 0.2, 0.2))
+PAPER_PAYLOAD = Payload(TABLE_II["object"].mass, TABLE_II["object"].inertia, np.array((0.2, 0.2, 0.2)))
 #: The paper's gravity [m/s^2], base axes (Section V.B: g = [0, 0, -9.8]); Pinocchio's default is -9.81.
 PAPER_GRAVITY = readonly([0.0, 0.0, -9.8])

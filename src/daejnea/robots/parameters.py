@@ -77,6 +77,8 @@ class ElasticJoints:
 
     stiffness: float | np.ndarray
     motor_inertia: float | np.ndarray
+    _vectors: dict[int, tuple[np.ndarray, np.ndarray]] = field(
+        default_factory=dict, init=False, repr=False, compare=False)  # nv -> (K, B), what the kernels take
 
     def __post_init__(self):
         object.__setattr__(
@@ -87,7 +89,6 @@ class ElasticJoints:
             "motor_inertia",
             _positive_parameter("ElasticJoints", "motor_inertia", self.motor_inertia, "kg m^2"),
         )
-        object.__setattr__(self, "_vectors", {})  # nv -> (K, B): what the kernels take on every call
 
     def __eq__(self, other):
         if not isinstance(other, ElasticJoints):
@@ -97,7 +98,7 @@ class ElasticJoints:
             and np.array_equal(self.motor_inertia, other.motor_inertia)
         )
 
-    __hash__ = None  # arrays are not hashable
+    __hash__ = None  # type: ignore[assignment]  # arrays are not hashable
 
     @staticmethod
     def _vector(name: str, value, nv: int) -> np.ndarray:
@@ -234,14 +235,14 @@ class Payload:
             and np.array_equal(self.com, other.com)
         )
 
-    __hash__ = None
+    __hash__ = None  # type: ignore[assignment]  # arrays are not hashable
 
     @classmethod
     def uniform_box(cls, mass: float, size, com=(0.0, 0.0, 0.0)) -> Payload:
         """A homogeneous box of ``mass`` [kg] and edge lengths ``size`` (3,) [m], centred on ``com``."""
         a, b, c = check_array("Payload.size", size, (3,))
         inertia = mass / 12.0 * np.diag([b * b + c * c, a * a + c * c, a * a + b * b])
-        return cls(mass, inertia, (a, b, c), com)
+        return cls(mass, inertia, np.array((a, b, c)), np.asarray(com, float))
 
     @property
     def spatial_inertia(self) -> pin.Inertia:

@@ -108,7 +108,8 @@ def robot_template(urdf, *, out=None) -> str:
     if hands is None:
         lines += ["# FILL IN: the hand frames of arm a and arm b (no pair of tips with separate chains was found)",
                   '# ee_frames = ["", ""]']
-        only_a = only_b = []
+        only_a: list[int] = []
+        only_b: list[int] = []
         locked = [model.names[j] for j in range(1, model.njoints)]
     else:
         only_a, only_b, shared, neither = arm_chains(model, hands)

@@ -106,7 +106,8 @@ def _violation(v) -> dict:
             "first_time": v.first_time, "samples": v.samples}
 
 
-def _reword_unreachable(exc: DaejneaError, scenario: Scenario, trajectory, system) -> DaejneaError:
+def _reword_unreachable(exc: UnreachableTrajectory | SingularConfiguration, scenario: Scenario, trajectory,
+                        system) -> UnreachableTrajectory | SingularConfiguration:
     """Name the waypoint the motion was heading to when the IK lost it, and how far out of reach it is."""
     from daejnea.robots.robot_file import solve_initial_configuration
 
