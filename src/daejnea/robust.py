@@ -38,6 +38,7 @@ import numpy as np
 import pinocchio as pin
 
 from daejnea.errors import ParameterError, ShapeError, SingularConfiguration
+from daejnea.schema import describe, param
 
 __all__ = ["RobustGains", "RobustTracking", "closure_jacobian", "lqr_gain"]
 
@@ -52,10 +53,13 @@ class RobustGains:
     directions the link errors cannot see); velocity_weight: weight of the link velocity errors.
     """
 
-    bandwidth: float = 20.0
-    integral: float = 10.0
-    motor_weight: float = 1.0
-    velocity_weight: float = 1.0
+    bandwidth: float = param(20.0, kind="number", unit="rad/s", minimum="> 0",
+                             help="link-side tracking bandwidth")
+    integral: float = param(10.0, kind="number", unit="rad/s", minimum="> 0",
+                            help="integral action on the link errors")
+    motor_weight: float = param(1.0, kind="number", minimum="> 0", help="weight of the motor-side errors")
+    velocity_weight: float = param(1.0, kind="number", minimum="> 0",
+                                   help="weight of the link velocity errors")
 
     def __post_init__(self):
         for name in ("bandwidth", "integral", "motor_weight", "velocity_weight"):
@@ -65,8 +69,7 @@ class RobustGains:
             object.__setattr__(self, name, float(v))
 
     def describe(self) -> dict:
-        return {"bandwidth": self.bandwidth, "integral": self.integral, "motor_weight": self.motor_weight,
-                "velocity_weight": self.velocity_weight}
+        return describe(self)
 
 
 def closure_jacobian(model: pin.Model, data: pin.Data, q, frames: tuple[str, str]) -> np.ndarray:

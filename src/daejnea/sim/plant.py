@@ -49,6 +49,7 @@ import pinocchio as pin
 from daejnea import _kernels as kn
 from daejnea.checks import check_array, frame_id
 from daejnea.errors import ModelError, ParameterError, SingularConfiguration, UnsupportedJoint
+from daejnea.schema import describe, floats, param
 
 __all__ = [
     "BAUMGARTE_OMEGA",
@@ -101,10 +102,15 @@ class Dissipation:
     keeps the dynamics smooth for RK4, and at rest it is zero. Scalars or (nv,) arrays, all >= 0.
     """
 
-    spring_damping: float | np.ndarray = 0.0
-    viscous: float | np.ndarray = 0.0
-    coulomb: float | np.ndarray = 0.0
-    coulomb_velocity: float = 0.01
+    spring_damping: float | np.ndarray = param(
+        0.0, kind="number", unit="N m s/rad", minimum=">= 0", plain=floats,
+        help="plant spring damping: tau_e = K (theta - q) + D (theta' - q')")
+    viscous: float | np.ndarray = param(0.0, kind="number", unit="N m s/rad", minimum=">= 0", plain=floats,
+                                        help="plant motor viscous friction")
+    coulomb: float | np.ndarray = param(0.0, kind="number", unit="N m", minimum=">= 0", plain=floats,
+                                        help="plant motor Coulomb friction (smoothed by tanh)")
+    coulomb_velocity: float = param(0.01, kind="number", unit="rad/s", minimum="> 0", plain=floats,
+                                    help="the velocity scale of the Coulomb friction's tanh")
 
     def __post_init__(self):
         for name in ("spring_damping", "viscous", "coulomb"):
@@ -125,12 +131,7 @@ class Dissipation:
                      for n in ("spring_damping", "viscous", "coulomb"))
 
     def describe(self) -> dict:
-        def plain(v):
-            a = np.asarray(v, float)
-            return float(a) if a.ndim == 0 else a.tolist()
-
-        return {"spring_damping": plain(self.spring_damping), "viscous": plain(self.viscous),
-                "coulomb": plain(self.coulomb), "coulomb_velocity": float(self.coulomb_velocity)}
+        return describe(self)
 
 
 def payload_inertia(payload) -> pin.Inertia:

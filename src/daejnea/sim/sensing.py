@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from daejnea.errors import NumericalError, ParameterError, ShapeError
+from daejnea.schema import describe, param
 
 log = logging.getLogger(__name__)
 
@@ -62,6 +63,58 @@ def _sigma(name: str, value, unit: str) -> float:
     return x
 
 
+def _velocity(name: str, value) -> str:
+    if value not in VELOCITY_SOURCES:
+        raise ParameterError(f"sensing velocity: {value!r} is not one of {', '.join(VELOCITY_SOURCES)}")
+    return value
+
+
+def _cutoff(name: str, value) -> float | None:
+    if value is None:
+        return None
+    f = _sigma(name, value, "Hz")
+    if f <= 0.0:
+        raise ParameterError(f"sensing velocity_filter: the cut-off must be > 0 Hz, got {f}")
+    return f
+
+
+def _delay(name: str, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= value <= 10_000:
+        raise ParameterError(f"sensing delay: a whole number of samples in 0 .. 10000, got {value!r}")
+    return int(value)
+
+
+def _torque_limit(name: str, limit):
+    if limit is None or (isinstance(limit, str) and limit == "effort"):
+        return limit
+    a = np.asarray(limit, float) if not isinstance(limit, str) else np.array(np.nan)
+    if a.ndim > 1 or a.size == 0 or not np.all(np.isfinite(a)) or np.any(a <= 0):
+        raise ParameterError(f"sensing torque_limit: None, \"effort\", or positive torques [N m], "
+                             f"got {limit!r}")
+    return float(a) if a.ndim == 0 else tuple(a.tolist())
+
+
+def _seed(name: str, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise ParameterError(f"sensing seed: a non-negative integer, got {value!r}")
+    return int(value)
+
+
+def _read_torque_limit(table, key: str):
+    """A scenario file's torque_limit: "effort" or a torque [N m]."""
+    if isinstance(table.get(key), str):
+        return table.string(key, choices=("effort",))
+    return table.number(key, unit="N m", positive=True)
+
+
+#: Each field's check and conversion, in the order of the fields.
+_CHECKS = {"link_counts": _counts, "motor_counts": _counts,
+           "sigma_q": lambda n, v: _sigma(n, v, "rad"), "sigma_theta": lambda n, v: _sigma(n, v, "rad"),
+           "sigma_dq": lambda n, v: _sigma(n, v, "rad/s"), "sigma_dtheta": lambda n, v: _sigma(n, v, "rad/s"),
+           "velocity": _velocity, "velocity_filter": _cutoff, "delay": _delay, "torque_limit": _torque_limit,
+           "seed": _seed}
+
+
 @dataclass(frozen=True)
 class Sensing:
     """The measurement and actuation chain (see the module docstring); every part off by default.
@@ -73,43 +126,30 @@ class Sensing:
     values [N m]; ``seed``: of the noise.
     """
 
-    link_counts: int | None = None
-    motor_counts: int | None = None
-    sigma_q: float = 0.0
-    sigma_theta: float = 0.0
-    sigma_dq: float = 0.0
-    sigma_dtheta: float = 0.0
-    velocity: str = "measured"
-    velocity_filter: float | None = None
-    delay: int = 0
-    torque_limit: object = None
-    seed: int = 0
+    link_counts: int | None = param(None, kind="integer", minimum=0,
+                                    help="encoder counts per revolution, link side")
+    motor_counts: int | None = param(None, kind="integer", minimum=0,
+                                     help="encoder counts per revolution, motor side")
+    sigma_q: float = param(0.0, kind="number", unit="rad", minimum=">= 0", help="Gaussian noise on q")
+    sigma_theta: float = param(0.0, kind="number", unit="rad", minimum=">= 0", help="Gaussian noise on theta")
+    sigma_dq: float = param(0.0, kind="number", unit="rad/s", minimum=">= 0",
+                            help="Gaussian noise on measured q'")
+    sigma_dtheta: float = param(0.0, kind="number", unit="rad/s", minimum=">= 0",
+                                help="Gaussian noise on measured theta'")
+    velocity: str = param("measured", kind="string", choices=VELOCITY_SOURCES,
+                          help="velocities measured (with the noise) or differenced from the measured "
+                               "positions")
+    velocity_filter: float | None = param(None, kind="number", unit="Hz", minimum="> 0",
+                                          help="first-order low-pass on the velocities")
+    delay: int = param(0, kind="integer", minimum=0, help="measurement delay [samples]")
+    torque_limit: object = param(None, read=_read_torque_limit,
+                                 help="saturate the motor torques at the robot's effort limits or at a value "
+                                      "[N m]")
+    seed: int = param(0, kind="integer", minimum=0, help="seed of the noise")
 
     def __post_init__(self):
-        object.__setattr__(self, "link_counts", _counts("link_counts", self.link_counts))
-        object.__setattr__(self, "motor_counts", _counts("motor_counts", self.motor_counts))
-        for name, unit in (("sigma_q", "rad"), ("sigma_theta", "rad"), ("sigma_dq", "rad/s"),
-                           ("sigma_dtheta", "rad/s")):
-            object.__setattr__(self, name, _sigma(name, getattr(self, name), unit))
-        if self.velocity not in VELOCITY_SOURCES:
-            raise ParameterError(f"sensing velocity: {self.velocity!r} is not one of {', '.join(VELOCITY_SOURCES)}")
-        if self.velocity_filter is not None:
-            f = _sigma("velocity_filter", self.velocity_filter, "Hz")
-            if f <= 0.0:
-                raise ParameterError(f"sensing velocity_filter: the cut-off must be > 0 Hz, got {f}")
-            object.__setattr__(self, "velocity_filter", f)
-        if isinstance(self.delay, bool) or not isinstance(self.delay, (int, np.integer)) or not 0 <= self.delay <= 10_000:
-            raise ParameterError(f"sensing delay: a whole number of samples in 0 .. 10000, got {self.delay!r}")
-        object.__setattr__(self, "delay", int(self.delay))
-        limit = self.torque_limit
-        if limit is not None and not (isinstance(limit, str) and limit == "effort"):
-            a = np.asarray(limit, float) if not isinstance(limit, str) else np.array(np.nan)
-            if a.ndim > 1 or a.size == 0 or not np.all(np.isfinite(a)) or np.any(a <= 0):
-                raise ParameterError(f"sensing torque_limit: None, \"effort\", or positive torques [N m], got {limit!r}")
-            object.__setattr__(self, "torque_limit", float(a) if a.ndim == 0 else tuple(a.tolist()))
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
-            raise ParameterError(f"sensing seed: a non-negative integer, got {self.seed!r}")
-        object.__setattr__(self, "seed", int(self.seed))
+        for name, check in _CHECKS.items():
+            object.__setattr__(self, name, check(name, getattr(self, name)))
 
     @property
     def active(self) -> bool:
@@ -137,11 +177,7 @@ class Sensing:
         return bounds
 
     def describe(self) -> dict:
-        limit = self.torque_limit
-        return {"link_counts": self.link_counts, "motor_counts": self.motor_counts, "sigma_q": self.sigma_q,
-                "sigma_theta": self.sigma_theta, "sigma_dq": self.sigma_dq, "sigma_dtheta": self.sigma_dtheta,
-                "velocity": self.velocity, "velocity_filter": self.velocity_filter, "delay": self.delay,
-                "torque_limit": list(limit) if isinstance(limit, tuple) else limit, "seed": self.seed}
+        return describe(self)
 
 
 class SensedController:
