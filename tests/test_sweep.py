@@ -237,6 +237,7 @@ def _runs_nothing(monkeypatch):
 
     monkeypatch.setattr(sweep, "run_sweep", fail)
     monkeypatch.setattr(sweep, "_connect", fail)
+    monkeypatch.setattr(sweep.engine, "connect", fail)
 
 
 def _check_estimate(printed: str, runs: int, workers: int) -> None:

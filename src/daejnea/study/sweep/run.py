@@ -1,0 +1,105 @@
+"""One run of a sweep: from its row of the spec (its axis values and seed) to the scenario it runs,
+:func:`~daejnea.study.experiment.run_experiment`, and its row of the results table.
+
+Every run is one controller on one scenario: it plans, simulates (a diverging loop is a result: its
+time is in the table) and returns one row: the run number, the draw, the seed, every axis value and
+every metric (:data:`METRICS`). A :class:`~daejnea.errors.DaejneaError` of the run (an unreachable
+plan, a singular chain) is a result too: its row holds the error, with NaN metrics.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import os
+import time
+from dataclasses import replace
+
+from daejnea.errors import DaejneaError
+
+__all__ = ["METRICS", "SweepError", "base_scenario", "run_one", "run_refs", "run_row", "scenario_of"]
+
+
+METRICS = ("object_position_error_max_m", "object_position_error_rms_m", "object_position_error_late_max_m",
+           "object_position_error_final_m", "object_velocity_error_max_m_s", "object_orientation_error_max_rad",
+           "joint_error_max_rad", "motor_torque_peak_Nm", "internal_force_peak_N", "saturated_fraction",
+           "diverged_at_s", "wall_time_s")
+
+
+class SweepError(DaejneaError):
+    """A run could not start or finish for a reason that is not a result of the run (a worker's
+    installation or version, a file, an import): the sweep stops; ``daejnea sweep`` exits 1."""
+
+
+def run_refs(run: dict, spec_scenario: str | None, spec_robot: str | None) -> tuple[str | None, str | None]:
+    """The ``(scenario, robot)`` a run loads: its grid values, else the spec's."""
+    return run["scenario"] or spec_scenario, run["robot"] or spec_robot
+
+
+@functools.lru_cache(maxsize=8)
+def base_scenario(scenario: str | None, robot: str | None, duration: float | None):
+    """The base scenario of a run (cached per worker process: loading a robot parses its URDF)."""
+    from daejnea.robots import load_robot
+    from daejnea.study.scenario import Scenario, load_scenario
+
+    robot_obj = None if robot is None else load_robot(robot, visuals=False)
+    base = load_scenario(scenario, robot=robot_obj) if scenario else Scenario(
+        robot_obj if robot_obj is not None else load_robot("paper", visuals=False))
+    return base if duration is None else base.with_options(duration=duration)
+
+
+def scenario_of(run: dict, spec_scenario: str | None = None, spec_robot: str | None = None,
+                duration: float | None = None):
+    """The :class:`~daejnea.study.scenario.Scenario` of one run of a sweep."""
+    return _perturbed(base_scenario(*run_refs(run, spec_scenario, spec_robot), duration), run)
+
+
+def _perturbed(base, run: dict):
+    """The scenario of ``run`` from its base scenario: the run's axis values and seed applied."""
+    robot = base.robot
+    if run["stiffness_scale"] != 1.0:  # the robot's own stiffness: plant, plan and controllers' model
+        robot = replace(robot, elastic=robot.elastic.scaled(stiffness_factor=run["stiffness_scale"]))
+    counts = run["encoder_counts"] or None
+    sensing = replace(base.sensing, seed=run["seed"], delay=run["delay"], velocity=run["velocity"],
+                      sigma_q=run["sigma_q"], sigma_theta=run["sigma_q"], sigma_dq=run["sigma_dq"],
+                      sigma_dtheta=run["sigma_dq"],
+                      link_counts=counts if counts else base.sensing.link_counts,
+                      motor_counts=counts if counts else base.sensing.motor_counts)
+    dissipation = base.dissipation if not run["spring_damping"] else replace(
+        base.dissipation, spring_damping=run["spring_damping"])
+    options = {"controllers": (run["controller"],), "model_spread": run["model_spread"], "model_seed": run["seed"],
+               "observer": run["observer"] or None, "sensing": sensing, "dissipation": dissipation,
+               "engine": run["plant"]}
+    if run["fl_poles"] is not None:
+        options["fl_poles"] = run["fl_poles"]
+    if run["ct_poles"] is not None:
+        options["ct_poles"] = run["ct_poles"]
+    return replace(base, robot=robot).with_options(**options)
+
+
+def run_one(run: dict, spec_scenario: str | None = None, spec_robot: str | None = None,
+            duration: float | None = None) -> dict:
+    """One run of a sweep, here -> its row (the run's parameters, then :data:`METRICS`, then ``error``). A
+    :class:`~daejnea.errors.DaejneaError` of the run (an unreachable plan, a singular chain) is a result:
+    its row says so, with NaN metrics. An error loading its scenario or robot is raised."""
+    return run_row(run, base_scenario(*run_refs(run, spec_scenario, spec_robot), duration))
+
+
+def run_row(run: dict, base) -> dict:
+    """The row of ``run`` from its loaded base scenario (``wall_time_s``: the run, without the loading)."""
+    from daejnea.study.experiment import run_experiment
+
+    row = {k: (json.dumps(list(v)) if isinstance(v, tuple) else v) for k, v in run.items()}
+    start = time.perf_counter()
+    try:
+        result = run_experiment(_perturbed(base, run), progress=False)
+        metrics = result.runs[run["controller"]].metrics
+        row.update({m: metrics.get(m) for m in METRICS})
+        row["error"] = ""
+    except DaejneaError as exc:
+        row.update({m: math.nan for m in METRICS})
+        row["error"] = " ".join(str(exc).split())
+    row["wall_time_s"] = time.perf_counter() - start
+    row["worker_pid"] = os.getpid()
+    return row
