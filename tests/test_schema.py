@@ -98,3 +98,12 @@ def test_a_field_without_a_declaration_is_read_by_its_owner():
     assert describe(P()) == {"a": 1.0, "b": 2}
     with pytest.raises(ValueError, match="kind"):
         param(0, kind="float")
+
+
+def test_the_scenario_tables_take_the_declared_fields():
+    from daejnea.study.scenario import ControlSettings, Task
+
+    assert keys(Task, readable=True) == ("duration", "dt", "squeeze", "ik")
+    readable = ("controllers", "model_error", "model_spread", "model_seed", "observer")
+    assert keys(ControlSettings, readable=True) == readable
+    assert params(Task)["dt"].unit == "s" and params(ControlSettings)["observer"].minimum == "> 0"

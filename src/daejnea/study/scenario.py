@@ -74,11 +74,12 @@ from daejnea.config_file import Table, read_toml
 from daejnea.errors import DaejneaError, ParameterError, ScenarioFileError
 from daejnea.robots import DualArm, load_robot
 from daejnea.robust import RobustGains
+from daejnea.schema import describe, keys, param, read_table
 from daejnea.sim.plant import Dissipation
-from daejnea.sim.sensing import VELOCITY_SOURCES, Sensing
+from daejnea.sim.sensing import Sensing
 
-__all__ = ["CONTROLLERS", "DEFAULT_CONTROLLERS", "ENGINES", "ControlSettings", "Scenario", "SinusoidMotion", "Task", "Waypoint",
-           "WaypointMotion", "load_scenario"]
+__all__ = ["CONTROLLERS", "DEFAULT_CONTROLLERS", "ENGINES", "ControlSettings", "Scenario", "SinusoidMotion",
+           "Task", "Waypoint", "WaypointMotion", "load_scenario"]
 
 CONTROLLERS = ("fl", "ct", "robust")
 CONTROLLER_NAMES = {"fl": "feedback linearization (DA-EJNEA)", "ct": "computed torque (rigid model)",
@@ -86,6 +87,8 @@ CONTROLLER_NAMES = {"fl": "feedback linearization (DA-EJNEA)", "ct": "computed t
 #: The controllers a scenario runs when it names none.
 DEFAULT_CONTROLLERS = ("fl", "ct", "robust")
 IK_METHODS = ("exact", "paper")
+#: The plants a scenario can close its loops on.
+ENGINES = ("own", "mujoco")
 
 
 @dataclass(frozen=True)
@@ -93,9 +96,10 @@ class SinusoidMotion:
     """The paper's object motion (Section V.B): ``p' = -amplitude sin(2 pi frequency t) direction``,
     orientation fixed. ``amplitude`` [m/s], ``frequency`` [Hz], ``direction`` base axes (unit)."""
 
-    amplitude: float = 0.3
-    frequency: float = 1.0
-    direction: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    amplitude: float = param(0.3, kind="number", unit="m/s",
+                             help="peak object speed of the sinusoid z' = -A sin(2 pi f t)")
+    frequency: float = param(1.0, kind="number", unit="Hz", minimum="> 0", help="f of the sinusoid motion")
+    direction: tuple[float, float, float] = param((0.0, 0.0, 1.0), help="the motion's direction, base axes")
 
     def __post_init__(self):
         if not math.isfinite(float(self.amplitude)):
@@ -110,18 +114,19 @@ class SinusoidMotion:
                                direction=np.array(self.direction))
 
     def describe(self) -> dict:
-        return {"type": "sinusoid", "amplitude": self.amplitude, "frequency": self.frequency,
-                "direction": list(self.direction)}
+        return describe(self, type="sinusoid")
 
 
 @dataclass(frozen=True)
 class Waypoint:
     """Reach ``xyz`` [m] and ``rpy`` [rad] (from the initial object pose, base axes) at ``t`` [s]."""
 
-    t: float
-    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    stop: bool = False
+    t: float = param(unit="s", help="the time of the waypoint")
+    xyz: tuple[float, float, float] = param((0.0, 0.0, 0.0), unit="m",
+                                            help="from the initial object pose, base axes")
+    rpy: tuple[float, float, float] = param((0.0, 0.0, 0.0), unit="rad",
+                                            help="from the initial orientation, base axes")
+    stop: bool = param(False, kind="boolean", help="come to rest here")
 
     def __post_init__(self):
         object.__setattr__(self, "t", float(self.t))
@@ -133,6 +138,9 @@ class Waypoint:
                 raise ParameterError(f"waypoint rpy {list(v)}: angles are in radians, and {max(v, key=abs):g} is "
                                      "beyond 2 pi (degrees? math.radians converts them)")
             object.__setattr__(self, name, v)
+
+    def describe(self) -> dict:
+        return describe(self)
 
 
 @dataclass(frozen=True)
@@ -149,8 +157,7 @@ class WaypointMotion:
                                   rpy=np.array([p.rpy for p in w]), stops=np.array([p.stop for p in w]))
 
     def describe(self) -> dict:
-        return {"type": "waypoints", "waypoints": [{"t": p.t, "xyz": list(p.xyz), "rpy": list(p.rpy),
-                                                    "stop": p.stop} for p in self.waypoints]}
+        return describe(self, type="waypoints")
 
 
 #: The most samples of one task (its plan holds 5 levels of q and 3 of F per sample in memory).
@@ -163,11 +170,13 @@ class Task:
     in the duration), planned internal ``squeeze`` force [N], the IK form ``ik`` ("exact" or
     "paper") and the object's ``motion`` (:class:`SinusoidMotion` or :class:`WaypointMotion`)."""
 
-    duration: float = 2.0
-    dt: float = 1e-3
-    squeeze: float = 0.0
-    ik: str = "exact"
-    motion: SinusoidMotion | WaypointMotion = field(default_factory=SinusoidMotion)
+    duration: float = param(2.0, kind="number", unit="s", minimum="> 0", help="the task's duration")
+    dt: float = param(1e-3, kind="number", unit="s", minimum="> 0", help="sampling and control period")
+    squeeze: float = param(0.0, kind="number", unit="N", help="planned internal squeeze force")
+    ik: str = param("exact", kind="string", choices=IK_METHODS,
+                    help="redundancy resolution: exact derivatives or the paper's eqs (10)-(13)")
+    motion: SinusoidMotion | WaypointMotion = param(default_factory=SinusoidMotion,
+                                                    help="the object's motion")
 
     def __post_init__(self):
         object.__setattr__(self, "duration", check_positive("duration", self.duration, "s"))
@@ -198,8 +207,15 @@ class Task:
         return self.dt * np.arange(round(self.duration / self.dt) + 1)
 
     def describe(self) -> dict:
-        return {"duration": self.duration, "dt": self.dt, "squeeze": self.squeeze, "ik": self.ik,
-                "motion": self.motion.describe()}
+        return describe(self)
+
+
+def _read_controllers(t: Table, key: str) -> tuple[str, ...]:
+    controllers = tuple(t.strings(key))
+    bad = [c for c in controllers if c not in CONTROLLERS]
+    if bad:
+        raise t.fail(key, f"unknown controller {bad[0]!r}; valid: {', '.join(CONTROLLERS)}")
+    return controllers
 
 
 def _poles(value, n: int, what: str) -> tuple:
@@ -224,15 +240,22 @@ class ControlSettings:
     between the measurements and the controllers, :class:`~daejnea.sim.sensing.ModelObserver`; None:
     the controllers get the measurements)."""
 
-    controllers: tuple[str, ...] = DEFAULT_CONTROLLERS
-    fl_poles: tuple = (-20.0, -20.0, -20.0, -20.0)
-    ct_poles: tuple = (-20.0, -20.0)
-    model_error: float = 0.0
-    hold_compensation: bool = True
-    model_spread: float = 0.0
-    model_seed: int = 0
-    observer: float | None = None
-    robust: RobustGains = field(default_factory=RobustGains)
+    controllers: tuple[str, ...] = param(DEFAULT_CONTROLLERS, read=_read_controllers,
+                                         help="fl, ct or robust: the controllers to run")
+    fl_poles: tuple = param((-20.0, -20.0, -20.0, -20.0), unit="1/s",
+                            help="4 poles of every joint's error dynamics (feedback linearization)")
+    ct_poles: tuple = param((-20.0, -20.0), unit="1/s", help="2 poles of the computed-torque PD")
+    model_error: float = param(0.0, kind="number",
+                               help="fractional error of the controllers' masses, inertias, stiffness")
+    hold_compensation: bool = param(True, help="feedback linearization extrapolated to mid-period")
+    model_spread: float = param(0.0, kind="number", minimum=">= 0",
+                                help="each dynamic parameter of the controllers' model off by its own random "
+                                     "fraction in [-F, F]")
+    model_seed: int = param(0, kind="integer", minimum=0, help="seed of the model spread")
+    observer: float | None = param(None, kind="number", unit="rad/s", minimum="> 0",
+                                   help="a model-based state observer of this bandwidth between the sensors "
+                                        "and the controllers")
+    robust: RobustGains = param(default_factory=RobustGains, help="the robust controller's LQR weights")
 
     def __post_init__(self):
         controllers = tuple(self.controllers)
@@ -258,13 +281,7 @@ class ControlSettings:
             object.__setattr__(self, "observer", b)
 
     def describe(self) -> dict:
-        def poles(p):
-            return [str(x) if isinstance(x, complex) else x for x in p]
-
-        return {"controllers": list(self.controllers), "fl_poles": poles(self.fl_poles),
-                "ct_poles": poles(self.ct_poles), "model_error": self.model_error,
-                "hold_compensation": self.hold_compensation, "model_spread": self.model_spread,
-                "model_seed": self.model_seed, "observer": self.observer, "robust": self.robust.describe()}
+        return describe(self)
 
     def model(self, robot):
         """The controllers' model of ``robot``: off by ``model_error``, then by ``model_spread``."""
@@ -294,7 +311,9 @@ class Scenario:
     file_text: str | None = None
     sensing: Sensing = field(default_factory=Sensing)
     dissipation: Dissipation = field(default_factory=Dissipation)
-    engine: str = "own"
+    engine: str = param("own", kind="string", choices=ENGINES,
+                        help="the plant the controllers close the loop on: the project's own or its MuJoCo "
+                             "twin (needs daejnea[validate])")
 
     def __post_init__(self):
         if self.engine not in ENGINES:
@@ -335,31 +354,13 @@ class Scenario:
 
 
 _TOP_KEYS = ("robot", "task", "control", "sensing", "plant")
-_SENSING_KEYS = ("link_counts", "motor_counts", "sigma_q", "sigma_theta", "sigma_dq", "sigma_dtheta", "velocity",
-                 "velocity_filter", "delay", "torque_limit", "seed")
-_PLANT_KEYS = ("engine", "spring_damping", "viscous", "coulomb", "coulomb_velocity")
-#: The plants a scenario can close its loops on.
-ENGINES = ("own", "mujoco")
+_PLANT_KEYS = ("engine", *keys(Dissipation))
 
 
 def _sensing(t: Table | None) -> Sensing:
     if t is None:
         return Sensing()
-    kw = {}
-    for key in ("link_counts", "motor_counts", "delay", "seed"):
-        if key in t:
-            kw[key] = t.integer(key, minimum=0)
-    for key, unit in (("sigma_q", "rad"), ("sigma_theta", "rad"), ("sigma_dq", "rad/s"), ("sigma_dtheta", "rad/s")):
-        if key in t:
-            kw[key] = t.number(key, unit=unit, nonnegative=True)
-    if "velocity" in t:
-        kw["velocity"] = t.string("velocity", choices=VELOCITY_SOURCES)
-    if "velocity_filter" in t:
-        kw["velocity_filter"] = t.number("velocity_filter", unit="Hz", positive=True)
-    if "torque_limit" in t:
-        v = t.get("torque_limit")
-        kw["torque_limit"] = (t.string("torque_limit", choices=("effort",)) if isinstance(v, str)
-                              else t.number("torque_limit", unit="N m", positive=True))
+    kw = read_table(t, Sensing)
     try:
         return Sensing(**kw)
     except ParameterError as exc:
@@ -367,15 +368,11 @@ def _sensing(t: Table | None) -> Sensing:
 
 
 def _dissipation(t: Table | None) -> Dissipation:
-    if t is None:
-        return Dissipation()
-    kw = {k: t.number(k, unit=u, nonnegative=True) for k, u in
-          (("spring_damping", "N m s/rad"), ("viscous", "N m s/rad"), ("coulomb", "N m")) if k in t}
-    if "coulomb_velocity" in t:
-        kw["coulomb_velocity"] = t.number("coulomb_velocity", unit="rad/s", positive=True)
-    return Dissipation(**kw)
-_TASK_KEYS = ("duration", "dt", "squeeze", "ik", "sinusoid", "waypoints")
-_ROBUST_KEYS = {"bandwidth": "rad/s", "integral": "rad/s", "motor_weight": "", "velocity_weight": ""}
+    return Dissipation() if t is None else Dissipation(**read_table(t, Dissipation))
+
+
+_TASK_KEYS = (*keys(Task, readable=True), "sinusoid", "waypoints")
+_CONTROL_KEYS = (*keys(ControlSettings, readable=True), "fl", "ct", "robust")
 
 
 def _motion(task: Table) -> SinusoidMotion | WaypointMotion:
@@ -435,9 +432,8 @@ def load_scenario(path, *, robot=None, visuals: bool = False) -> Scenario:
     data, text = read_toml(path, ScenarioFileError)
     top = Table(path, data, "", _TOP_KEYS, ScenarioFileError)
     task_t = top.table("task", _TASK_KEYS)
-    control_t = top.table("control", ("controllers", "model_error", "model_spread", "model_seed", "observer", "fl",
-                                       "ct", "robust"))
-    sensing = _sensing(top.table("sensing", _SENSING_KEYS))
+    control_t = top.table("control", _CONTROL_KEYS)
+    sensing = _sensing(top.table("sensing", keys(Sensing)))
     plant_t = top.table("plant", _PLANT_KEYS)
     dissipation = _dissipation(plant_t)
     engine = "own" if plant_t is None or "engine" not in plant_t else plant_t.string("engine", choices=ENGINES)
@@ -451,29 +447,10 @@ def load_scenario(path, *, robot=None, visuals: bool = False) -> Scenario:
             robot = load_robot(robot, visuals=visuals)
         task_kw, control_kw = {}, {}
         if task_t is not None:
-            for key, unit in (("duration", "s"), ("dt", "s")):
-                if key in task_t:
-                    task_kw[key] = task_t.number(key, unit=unit, positive=True)
-            if "squeeze" in task_t:
-                task_kw["squeeze"] = task_t.number("squeeze", unit="N")
-            if "ik" in task_t:
-                task_kw["ik"] = task_t.string("ik", choices=IK_METHODS)
+            task_kw = read_table(task_t, Task)
             task_kw["motion"] = _motion(task_t)
         if control_t is not None:
-            if "controllers" in control_t:
-                control_kw["controllers"] = tuple(control_t.strings("controllers"))
-                bad = [c for c in control_kw["controllers"] if c not in CONTROLLERS]
-                if bad:
-                    raise control_t.fail("controllers", f"unknown controller {bad[0]!r}; valid: "
-                                                        f"{', '.join(CONTROLLERS)}")
-            if "model_error" in control_t:
-                control_kw["model_error"] = control_t.number("model_error")
-            if "model_spread" in control_t:
-                control_kw["model_spread"] = control_t.number("model_spread", nonnegative=True)
-            if "model_seed" in control_t:
-                control_kw["model_seed"] = control_t.integer("model_seed", minimum=0)
-            if "observer" in control_t:
-                control_kw["observer"] = control_t.number("observer", unit="rad/s", positive=True)
+            control_kw = read_table(control_t, ControlSettings)
             fl = control_t.table("fl", ("poles", "hold_compensation"))
             if fl is not None:
                 control_kw["fl_poles"] = _pole_list(fl, "poles", 4, ControlSettings.fl_poles)
@@ -481,11 +458,9 @@ def load_scenario(path, *, robot=None, visuals: bool = False) -> Scenario:
             ct = control_t.table("ct", ("poles",))
             if ct is not None:
                 control_kw["ct_poles"] = _pole_list(ct, "poles", 2, ControlSettings.ct_poles)
-            robust = control_t.table("robust", _ROBUST_KEYS)
+            robust = control_t.table("robust", keys(RobustGains))
             if robust is not None:
-                control_kw["robust"] = RobustGains(**{
-                    key: robust.number(key, unit=unit, positive=True) for key, unit in _ROBUST_KEYS.items()
-                    if key in robust})
+                control_kw["robust"] = RobustGains(**read_table(robust, RobustGains))
         return Scenario(robot, Task(**task_kw), ControlSettings(**control_kw), path, text, sensing, dissipation,
                         engine)
     except ScenarioFileError:
