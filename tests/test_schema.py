@@ -1,7 +1,7 @@
 """The declared parameters (daejnea.schema): the tables read from them, the records derived from them,
 and the one table of scenario options (its command-line flags, sweep axes and fields)."""
 
-from dataclasses import fields
+from dataclasses import fields, replace
 
 import numpy as np
 import pytest
@@ -13,7 +13,9 @@ from daejnea.schema import describe, keys, param, params, read_table
 from daejnea.sim.plant import Dissipation
 from daejnea.sim.sensing import Sensing
 from daejnea.study.scenario import (
+    OPTIONS,
     ControlSettings,
+    Scenario,
     SinusoidMotion,
     Task,
     Waypoint,
@@ -101,9 +103,52 @@ def test_a_field_without_a_declaration_is_read_by_its_owner():
 
 
 def test_the_scenario_tables_take_the_declared_fields():
-    from daejnea.study.scenario import ControlSettings, Task
-
     assert keys(Task, readable=True) == ("duration", "dt", "squeeze", "ik")
     readable = ("controllers", "model_error", "model_spread", "model_seed", "observer")
     assert keys(ControlSettings, readable=True) == readable
     assert params(Task)["dt"].unit == "s" and params(ControlSettings)["observer"].minimum == "> 0"
+
+
+def test_every_option_sets_declared_fields_and_with_options_sets_them(paper_arm):
+    for option in OPTIONS.values():
+        assert option.sets and option.param is not None, option.name
+    s = Scenario(paper_arm).with_options(
+        sigma_q=1e-5,
+        sigma_dq=1e-3,
+        encoder_counts=4096,
+        seed=3,
+        viscous=0.1,
+        coulomb=0.2,
+        plant="mujoco",
+        stiffness_scale=2.0,
+        model_spread=0.05,
+        duration=1.0,
+        amplitude=0.2,
+    )
+    assert s.sensing == Sensing(
+        link_counts=4096,
+        motor_counts=4096,
+        sigma_q=1e-5,
+        sigma_theta=1e-5,
+        sigma_dq=1e-3,
+        sigma_dtheta=1e-3,
+        seed=3,
+    )
+    assert s.dissipation == Dissipation(viscous=0.1, coulomb=0.2) and s.engine == "mujoco"
+    assert s.control == ControlSettings(model_spread=0.05, model_seed=3)
+    assert s.task == Task(duration=1.0, motion=SinusoidMotion(amplitude=0.2))
+    np.testing.assert_array_equal(s.robot.elastic.stiffness, 2 * paper_arm.elastic.stiffness)
+    base = Scenario(paper_arm, sensing=Sensing(delay=3))
+    assert base.with_options(sigma_q=1e-4).sensing == replace(base.sensing, sigma_q=1e-4, sigma_theta=1e-4)
+
+
+def test_the_command_line_has_a_flag_for_every_option_that_is_one_and_the_sweep_an_axis():
+    from daejnea.cli import build_parser
+    from daejnea.study.sweep import AXES
+
+    simulate = build_parser()._subparsers._group_actions[0].choices["simulate"]
+    flags = {s for a in simulate._actions for s in a.option_strings}
+    for option in OPTIONS.values():
+        assert (("--" + option.name.replace("_", "-")) in flags) == option.flag, option.name
+    assert [a for a in AXES if a in OPTIONS] == [n for n, o in OPTIONS.items() if o.axis]
+    assert set(AXES) - set(OPTIONS) == {"controller", "robot", "scenario"}

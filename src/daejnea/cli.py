@@ -154,48 +154,54 @@ def _add_task_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default=None, metavar="FILE.toml",
                         help="a scenario file (robot, task, controllers); the options below override it")
     _add_robot(parser, default=None)
-    parser.add_argument("--duration", type=_positive_float, default=None, help="[s] (default 2)")
-    parser.add_argument("--dt", type=_positive_float, default=None, help="sampling and control period [s] "
-                                                                         "(default 0.001)")
-    parser.add_argument("--squeeze", type=float, default=None, help="planned internal squeeze force [N] (default 0)")
-    parser.add_argument("--amplitude", type=float, default=None,
-                        help="peak object speed [m/s] of the sinusoid z' = -A sin(2 pi f t) (default 0.3, the paper's)")
-    parser.add_argument("--frequency", type=float, default=None, help="f [Hz] of the sinusoid motion (default 1)")
-    parser.add_argument("--ik", choices=("exact", "paper"), default=None,
-                        help="redundancy resolution: exact derivatives (default) or the paper's eqs (10)-(13)")
+    for name in _TASK_OPTIONS:
+        _add_option(parser, name)
     parser.add_argument("--strict", action="store_true", help="exit with code 1 if a joint limit is crossed")
+
+
+#: The scenario options (daejnea.study.scenario.OPTIONS) that plan and simulate take as flags, in the order of
+#: their help; then simulate's controller options and its loop options.
+_TASK_OPTIONS = ("duration", "dt", "squeeze", "amplitude", "frequency", "ik")
+_CONTROL_OPTIONS = ("fl_poles", "ct_poles", "model_error")
+_LOOP_OPTIONS = ("encoder_counts", "velocity", "velocity_filter", "delay", "torque_limit", "observer",
+                 "model_spread", "seed", "stiffness_scale", "spring_damping", "plant")
+
+
+def _add_option(parser, name: str) -> None:
+    """The flag ``--name`` of the scenario option ``name``: its parser, choices and help from its field."""
+    from daejnea.study.scenario import OPTIONS
+
+    option = OPTIONS[name]
+    p = option.param
+    kw = {"default": None, "help": option.help_text}
+    if option.metavar is not None:
+        kw["metavar"] = option.metavar
+    if option.type is not None:
+        kw["type"] = option.type
+    elif name in ("fl_poles", "ct_poles"):
+        kw["type"] = _poles
+    elif p.choices is not None:
+        kw["choices"] = p.choices
+    elif p.kind == "number":
+        kw["type"] = _positive_float if p.minimum == "> 0" else float
+    elif p.kind == "integer":
+        kw["type"] = int
+    parser.add_argument("--" + name.replace("_", "-"), **kw)
 
 
 def _add_loop_arguments(parser: argparse.ArgumentParser) -> None:
     """The loop as a real robot sees it (simulate; each overrides the scenario file's)."""
     g = parser.add_argument_group("sensing, actuation and plant losses (all off by default)")
-    g.add_argument("--encoder-counts", type=int, default=None, metavar="N",
-                   help="encoder counts per revolution, link and motor side (e.g. 1048576 = 2^20)")
-    g.add_argument("--noise", type=_floats(2), default=None, metavar="SIGMA_Q,SIGMA_DQ",
-                   help="Gaussian noise on positions [rad] and measured velocities [rad/s], link and motor side")
-    g.add_argument("--velocity", choices=("measured", "difference"), default=None,
-                   help="velocities measured (with the noise) or differenced from the measured positions")
-    g.add_argument("--velocity-filter", type=_positive_float, default=None, metavar="HZ",
-                   help="first-order low-pass on the velocities")
-    g.add_argument("--delay", type=int, default=None, metavar="SAMPLES", help="measurement delay")
-    g.add_argument("--torque-limit", default=None, metavar="effort|N_M",
-                   help="saturate the motor torques at the robot's effort limits or at a value [N m]")
-    g.add_argument("--hold", choices=("extrapolated", "plain"), default=None,
-                   help="feedback linearization's torque over a period: the law extrapolated to mid-period "
-                        "(default) or held as computed")
-    g.add_argument("--observer", type=_positive_float, default=None, metavar="RAD_S",
-                   help="a model-based state observer of this bandwidth between the sensors and the controllers")
-    g.add_argument("--model-spread", type=float, default=None, metavar="F",
-                   help="each dynamic parameter of the controllers' model off by its own random fraction in "
-                        "[-F, F]")
-    g.add_argument("--seed", type=int, default=None, help="seed of the noise and of --model-spread (default 0)")
-    g.add_argument("--stiffness-scale", type=_positive_float, default=None, metavar="S",
-                   help="the robot's joint stiffness times S (plant, plan and the controllers' model)")
-    g.add_argument("--spring-damping", type=float, default=None, metavar="D",
-                   help="plant spring damping [N m s/rad]: tau_e = K (theta - q) + D (theta' - q')")
-    g.add_argument("--plant", choices=("own", "mujoco"), default=None,
-                   help="the plant the controllers close the loop on: the project's own (default) or its MuJoCo "
-                        "twin (needs daejnea[validate])")
+    for name in _LOOP_OPTIONS:
+        _add_option(g, name)
+        if name == "encoder_counts":
+            g.add_argument("--noise", type=_floats(2), default=None, metavar="SIGMA_Q,SIGMA_DQ",
+                           help="Gaussian noise on positions [rad] and measured velocities [rad/s], link and "
+                                "motor side")
+        elif name == "torque_limit":
+            g.add_argument("--hold", choices=("extrapolated", "plain"), default=None,
+                           help="feedback linearization's torque over a period: the law extrapolated to "
+                                "mid-period (default) or held as computed")
     g.add_argument("--friction", type=_floats(2), default=None, metavar="VISCOUS,COULOMB",
                    help="plant motor friction [N m s/rad, N m] (Coulomb smoothed by tanh, see daejnea.sim.plant)")
 
@@ -213,43 +219,25 @@ def _floats(n: int):
     return parse
 
 
-def _loop_options(args: argparse.Namespace, scenario) -> dict:
-    """``Scenario.with_options`` keywords for the loop options given on the command line."""
-    from dataclasses import replace
-
-    sensing, diss, out = {}, {}, {}
-    if getattr(args, "encoder_counts", None) is not None:
-        sensing.update(link_counts=args.encoder_counts, motor_counts=args.encoder_counts)
+def _loop_options(args: argparse.Namespace, scenario=None) -> dict:
+    """``Scenario.with_options`` keywords for the loop options given on the command line (but
+    ``--stiffness-scale``: :func:`_scenario_from_args` applies it, once)."""
+    out = {}
+    for name in _LOOP_OPTIONS:
+        if name != "stiffness_scale" and getattr(args, name, None) is not None:
+            out[name] = getattr(args, name)
     if getattr(args, "noise", None) is not None:
-        sq, sdq = args.noise
-        sensing.update(sigma_q=sq, sigma_theta=sq, sigma_dq=sdq, sigma_dtheta=sdq)
-    for key in ("velocity", "velocity_filter", "delay"):
-        if getattr(args, key, None) is not None:
-            sensing[key] = getattr(args, key)
-    limit = getattr(args, "torque_limit", None)
+        out["sigma_q"], out["sigma_dq"] = args.noise
+    limit = out.get("torque_limit")
     if limit is not None:
         try:
-            sensing["torque_limit"] = limit if limit == "effort" else float(limit)
+            out["torque_limit"] = limit if limit == "effort" else float(limit)
         except ValueError:
             raise DaejneaError(f"--torque-limit {limit!r}: expected \"effort\" or a torque [N m]") from None
-    if getattr(args, "seed", None) is not None:
-        sensing["seed"] = args.seed
-        out["model_seed"] = args.seed
-    if getattr(args, "spring_damping", None) is not None:
-        diss["spring_damping"] = args.spring_damping
     if getattr(args, "friction", None) is not None:
-        diss["viscous"], diss["coulomb"] = args.friction
-    if sensing:
-        out["sensing"] = replace(scenario.sensing, **sensing)
-    if diss:
-        out["dissipation"] = replace(scenario.dissipation, **diss)
-    for key in ("observer", "model_spread"):
-        if getattr(args, key, None) is not None:
-            out[key] = getattr(args, key)
+        out["viscous"], out["coulomb"] = args.friction
     if getattr(args, "hold", None) is not None:
         out["hold_compensation"] = args.hold == "extrapolated"
-    if getattr(args, "plant", None) is not None:
-        out["engine"] = args.plant
     return out
 
 
@@ -263,13 +251,7 @@ def _scenario_from_args(args: argparse.Namespace, **extra):
         scenario = load_scenario(args.scenario, robot=robot)
     else:
         scenario = Scenario(robot if robot is not None else load_robot("paper", visuals=False))
-    scale = getattr(args, "stiffness_scale", None)
-    if scale is not None:
-        from dataclasses import replace
-
-        scenario = replace(scenario, robot=replace(scenario.robot,
-                                                   elastic=scenario.robot.elastic.scaled(stiffness_factor=scale)))
-    options = {k: getattr(args, k) for k in ("duration", "dt", "squeeze", "amplitude", "frequency", "ik")}
+    options = {k: getattr(args, k) for k in (*_TASK_OPTIONS, "stiffness_scale") if hasattr(args, k)}
     options.update(extra)
     options.update(_loop_options(args, scenario))
     return scenario.with_options(**{k: v for k, v in options.items() if v is not None})
@@ -338,12 +320,8 @@ def _configure_simulate(parser: argparse.ArgumentParser) -> None:
                         help="comma-separated: fl (feedback linearization, eqs 56-58), ct (computed torque), robust "
                              "(DA-EJNEA feedforward with LQR feedback and integral action, daejnea.robust); "
                              "default fl,ct,robust")
-    parser.add_argument("--fl-poles", type=_poles, default=None,
-                        help="4 poles [1/s] of every joint's error dynamics (default -20,-20,-20,-20)")
-    parser.add_argument("--ct-poles", type=_poles, default=None,
-                        help="2 poles [1/s] of the computed-torque PD (default -20,-20: the same bandwidth)")
-    parser.add_argument("--model-error", type=float, default=None,
-                        help="fractional error of the controllers' masses, inertias, stiffness (default 0)")
+    for name in _CONTROL_OPTIONS:
+        _add_option(parser, name)
     _add_loop_arguments(parser)
     parser.add_argument("--out", default="daejnea-out", help="output folder (default ./daejnea-out)")
     parser.add_argument("--json", default=None, help="results JSON (default OUT/results.json)")

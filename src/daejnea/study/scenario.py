@@ -74,12 +74,12 @@ from daejnea.config_file import Table, read_toml
 from daejnea.errors import DaejneaError, ParameterError, ScenarioFileError
 from daejnea.robots import DualArm, load_robot
 from daejnea.robust import RobustGains
-from daejnea.schema import describe, keys, param, read_table
+from daejnea.schema import Param, describe, keys, param, params, read_table
 from daejnea.sim.plant import Dissipation
 from daejnea.sim.sensing import Sensing
 
-__all__ = ["CONTROLLERS", "DEFAULT_CONTROLLERS", "ENGINES", "ControlSettings", "Scenario", "SinusoidMotion",
-           "Task", "Waypoint", "WaypointMotion", "load_scenario"]
+__all__ = ["CONTROLLERS", "DEFAULT_CONTROLLERS", "ENGINES", "OPTIONS", "ControlSettings", "Option", "Scenario",
+           "SinusoidMotion", "Task", "Waypoint", "WaypointMotion", "load_scenario"]
 
 CONTROLLERS = ("fl", "ct", "robust")
 CONTROLLER_NAMES = {"fl": "feedback linearization (DA-EJNEA)", "ct": "computed torque (rigid model)",
@@ -320,26 +320,36 @@ class Scenario:
             raise ParameterError(f"engine: {self.engine!r} is not one of {', '.join(ENGINES)}")
 
     def with_options(self, **options) -> Scenario:
-        """A copy with task and control fields replaced (the command line's overrides); ``amplitude`` and
-        ``frequency`` change the sinusoid motion (an error for a waypoint motion)."""
-        task_keys = {"duration", "dt", "squeeze", "ik"}
-        control_keys = {"controllers", "fl_poles", "ct_poles", "model_error", "hold_compensation",
-                        "model_spread", "model_seed", "observer"}
-        motion_keys = {"amplitude", "frequency"}
-        own_keys = {"sensing", "dissipation", "engine"}
-        unknown = set(options) - task_keys - control_keys - motion_keys - own_keys
+        """A copy with the :data:`OPTIONS` given replaced (the command line's overrides, a sweep run's axis
+        values), or whole ``sensing`` and ``dissipation`` objects (the options apply on top of them);
+        ``amplitude`` and ``frequency`` change the sinusoid motion (an error for a waypoint motion)."""
+        unknown = set(options) - set(OPTIONS) - {"sensing", "dissipation"}
         if unknown:
             raise ParameterError(f"unknown scenario option(s) {sorted(unknown)}")
+        parts: dict[str, dict] = {}
+        for name, value in options.items():
+            for target in OPTIONS.get(name, Option(name, ())).sets:
+                part, _, key = target.rpartition(".")
+                parts.setdefault(part, {})[key] = value
+        robot = self.robot
+        if "robot" in parts:  # the robot's own stiffness: plant, plan and controllers' model
+            scale = parts["robot"]["stiffness_scale"]
+            robot = replace(robot, elastic=robot.elastic.scaled(stiffness_factor=scale))
         motion = self.task.motion
-        moving = {k: v for k, v in options.items() if k in motion_keys}
-        if moving:
+        if "motion" in parts:
             if not isinstance(motion, SinusoidMotion):
-                raise ParameterError(f"{', '.join(sorted(moving))}: the scenario's motion is waypoints; amplitude "
-                                     f"and frequency apply to the sinusoid motion only")
-            motion = replace(motion, **moving)
-        task = replace(self.task, motion=motion, **{k: v for k, v in options.items() if k in task_keys})
-        control = replace(self.control, **{k: v for k, v in options.items() if k in control_keys})
-        return replace(self, task=task, control=control, **{k: v for k, v in options.items() if k in own_keys})
+                moving = ", ".join(sorted(parts["motion"]))
+                raise ParameterError(f"{moving}: the scenario's motion is waypoints; amplitude and frequency "
+                                     f"apply to the sinusoid motion only")
+            motion = replace(motion, **parts["motion"])
+        task = replace(self.task, motion=motion, **parts.get("task", {}))
+        control = replace(self.control, **parts.get("control", {}))
+        sensing = options.get("sensing", self.sensing)
+        sensing = replace(sensing, **parts["sensing"]) if "sensing" in parts else sensing
+        dissipation = options.get("dissipation", self.dissipation)
+        dissipation = replace(dissipation, **parts["dissipation"]) if "dissipation" in parts else dissipation
+        return replace(self, robot=robot, task=task, control=control, sensing=sensing,
+                       dissipation=dissipation, **parts.get("", {}))
 
     def describe(self) -> dict:
         """The resolved scenario and where its robot came from (for provenance, JSON-ready)."""
@@ -351,6 +361,93 @@ class Scenario:
                 "task": self.task.describe(), "control": self.control.describe(),
                 "sensing": self.sensing.describe(), "dissipation": self.dissipation.describe(),
                 "engine": self.engine}
+
+
+@dataclass(frozen=True)
+class Option:
+    """One scenario option of the command line and of a sweep: ``name`` (the keyword of
+    :meth:`Scenario.with_options`; the flag ``--name`` with dashes if ``flag``; a sweep axis if
+    ``axis``, which then says what the axis takes), the scenario fields it sets to its value
+    (``sets``: ``"task.duration"``, ``"sensing.sigma_q"``, ``"engine"``, ...: every one to the same
+    value), and for the command line the parser's ``type`` (default: from the first field's
+    declaration), ``metavar`` and ``help`` (default: the first field's, with its unit)."""
+
+    name: str
+    sets: tuple[str, ...]
+    flag: bool = True
+    axis: str | None = None
+    type: object = None
+    metavar: str | None = None
+    help: str | None = None
+
+    @property
+    def param(self) -> Param:
+        """The declaration of the first field the option sets."""
+        part, _, key = self.sets[0].rpartition(".")
+        return _ROBOT_PARAMS[key] if part == "robot" else params(_PARTS[part])[key]
+
+    @property
+    def help_text(self) -> str:
+        """The command line's help: the option's or the field's, with its unit."""
+        p = self.param
+        return self.help if self.help is not None else p.help + p.unit_text
+
+
+#: The robot's options (not fields of a dataclass of the scenario).
+_ROBOT_PARAMS = {"stiffness_scale": Param("number", minimum="> 0",
+                                          help="the robot's joint stiffness times S (plant, plan and the "
+                                               "controllers' model)")}
+_PARTS = {"task": Task, "motion": SinusoidMotion, "control": ControlSettings, "sensing": Sensing,
+          "dissipation": Dissipation, "": Scenario}
+
+#: The scenario options of the command line (``daejnea plan``, ``simulate``) and of the sweeps (the axes),
+#: each with the fields it sets: the one table of both (:meth:`Scenario.with_options` applies them).
+OPTIONS: dict[str, Option] = {o.name: o for o in (
+    Option("duration", ("task.duration",), help="[s] (default 2)"),
+    Option("dt", ("task.dt",), help="sampling and control period [s] (default 0.001)"),
+    Option("squeeze", ("task.squeeze",), help="planned internal squeeze force [N] (default 0)"),
+    Option("amplitude", ("motion.amplitude",),
+           help="peak object speed [m/s] of the sinusoid z' = -A sin(2 pi f t) (default 0.3, the paper's)"),
+    Option("frequency", ("motion.frequency",), type=float, help="f [Hz] of the sinusoid motion (default 1)"),
+    Option("ik", ("task.ik",),
+           help="redundancy resolution: exact derivatives (default) or the paper's eqs (10)-(13)"),
+    Option("plant", ("engine",), axis="own or mujoco (the engine the loop closes on)",
+           help="the plant the controllers close the loop on: the project's own (default) or its MuJoCo twin "
+                "(needs daejnea[validate])"),
+    Option("model_spread", ("control.model_spread",), type=float, metavar="F", axis="a fraction in [0, 0.9)"),
+    Option("sigma_q", ("sensing.sigma_q", "sensing.sigma_theta"), flag=False,
+           axis="a noise level >= 0 [rad]"),
+    Option("sigma_dq", ("sensing.sigma_dq", "sensing.sigma_dtheta"), flag=False,
+           axis="a noise level >= 0 [rad/s]"),
+    Option("encoder_counts", ("sensing.link_counts", "sensing.motor_counts"), metavar="N",
+           axis="counts per revolution (0: exact positions)",
+           help="encoder counts per revolution, link and motor side (e.g. 1048576 = 2^20)"),
+    Option("velocity", ("sensing.velocity",), axis="measured or difference"),
+    Option("delay", ("sensing.delay",), metavar="SAMPLES", axis="whole samples >= 0",
+           help="measurement delay"),
+    Option("observer", ("control.observer",), metavar="RAD_S", axis="an observer bandwidth [rad/s] (0: none)",
+           help="a model-based state observer of this bandwidth between the sensors and the controllers"),
+    Option("stiffness_scale", ("robot.stiffness_scale",), metavar="S", axis="a factor > 0"),
+    Option("spring_damping", ("dissipation.spring_damping",), type=float, metavar="D",
+           axis="[N m s/rad] >= 0",
+           help="plant spring damping [N m s/rad]: tau_e = K (theta - q) + D (theta' - q')"),
+    Option("fl_poles", ("control.fl_poles",), axis="4 poles [1/s]",
+           help="4 poles [1/s] of every joint's error dynamics (default -20,-20,-20,-20)"),
+    Option("ct_poles", ("control.ct_poles",), axis="2 poles [1/s]",
+           help="2 poles [1/s] of the computed-torque PD (default -20,-20: the same bandwidth)"),
+    Option("controllers", ("control.controllers",), flag=False),
+    Option("model_error", ("control.model_error",),
+           help="fractional error of the controllers' masses, inertias, stiffness (default 0)"),
+    Option("hold_compensation", ("control.hold_compensation",), flag=False),
+    Option("model_seed", ("control.model_seed",), flag=False),
+    Option("velocity_filter", ("sensing.velocity_filter",), metavar="HZ"),
+    Option("torque_limit", ("sensing.torque_limit",), type=str, metavar="effort|N_M"),
+    Option("seed", ("sensing.seed", "control.model_seed"),
+           help="seed of the noise and of --model-spread (default 0)"),
+    Option("viscous", ("dissipation.viscous",), flag=False),
+    Option("coulomb", ("dissipation.coulomb",), flag=False),
+    Option("engine", ("engine",), flag=False),
+)}
 
 
 _TOP_KEYS = ("robot", "task", "control", "sensing", "plant")

@@ -14,11 +14,12 @@ import json
 import math
 import os
 import time
-from dataclasses import replace
 
 from daejnea.errors import DaejneaError
+from daejnea.study.scenario import OPTIONS
 
-__all__ = ["METRICS", "SweepError", "base_scenario", "run_one", "run_refs", "run_row", "scenario_of"]
+__all__ = ["AXIS_OPTIONS", "METRICS", "SweepError", "base_scenario", "run_one", "run_refs", "run_row",
+           "scenario_of"]
 
 
 METRICS = ("object_position_error_max_m", "object_position_error_rms_m", "object_position_error_late_max_m",
@@ -55,27 +56,21 @@ def scenario_of(run: dict, spec_scenario: str | None = None, spec_robot: str | N
     return _perturbed(base_scenario(*run_refs(run, spec_scenario, spec_robot), duration), run)
 
 
+#: The axes that are scenario options (:data:`~daejnea.study.scenario.OPTIONS`), and the value of each
+#: that leaves the base scenario's own (0 encoder counts: its encoders; no poles: its poles).
+AXIS_OPTIONS = tuple(name for name, option in OPTIONS.items() if option.axis)
+_KEEP_BASE = {"encoder_counts": 0, "spring_damping": 0.0, "stiffness_scale": 1.0, "fl_poles": None,
+              "ct_poles": None}
+
+
 def _perturbed(base, run: dict):
     """The scenario of ``run`` from its base scenario: the run's axis values and seed applied."""
-    robot = base.robot
-    if run["stiffness_scale"] != 1.0:  # the robot's own stiffness: plant, plan and controllers' model
-        robot = replace(robot, elastic=robot.elastic.scaled(stiffness_factor=run["stiffness_scale"]))
-    counts = run["encoder_counts"] or None
-    sensing = replace(base.sensing, seed=run["seed"], delay=run["delay"], velocity=run["velocity"],
-                      sigma_q=run["sigma_q"], sigma_theta=run["sigma_q"], sigma_dq=run["sigma_dq"],
-                      sigma_dtheta=run["sigma_dq"],
-                      link_counts=counts if counts else base.sensing.link_counts,
-                      motor_counts=counts if counts else base.sensing.motor_counts)
-    dissipation = base.dissipation if not run["spring_damping"] else replace(
-        base.dissipation, spring_damping=run["spring_damping"])
-    options = {"controllers": (run["controller"],), "model_spread": run["model_spread"], "model_seed": run["seed"],
-               "observer": run["observer"] or None, "sensing": sensing, "dissipation": dissipation,
-               "engine": run["plant"]}
-    if run["fl_poles"] is not None:
-        options["fl_poles"] = run["fl_poles"]
-    if run["ct_poles"] is not None:
-        options["ct_poles"] = run["ct_poles"]
-    return replace(base, robot=robot).with_options(**options)
+    options = {"controllers": (run["controller"],), "seed": run["seed"]}
+    for axis in AXIS_OPTIONS:
+        if axis not in _KEEP_BASE or run[axis] != _KEEP_BASE[axis]:
+            options[axis] = run[axis]
+    options["observer"] = options["observer"] or None  # 0: no observer
+    return base.with_options(**options)
 
 
 def run_one(run: dict, spec_scenario: str | None = None, spec_robot: str | None = None,

@@ -21,31 +21,17 @@ from pathlib import Path
 
 from daejnea.config_file import Table, read_toml
 from daejnea.errors import ConfigFileError, DaejneaError, ParameterError, RobotFileError, SweepFileError
-from daejnea.study.scenario import CONTROLLERS, ENGINES
-from daejnea.study.sweep.run import base_scenario, run_refs
+from daejnea.study.scenario import CONTROLLERS, ENGINES, OPTIONS
+from daejnea.study.sweep.run import AXIS_OPTIONS, base_scenario, run_refs
 
 __all__ = ["AXES", "RUN_DEFAULTS", "SweepSpec", "load_sweep", "shipped_path", "sweep_runs", "swept_axes",
            "with_files"]
 
 
-#: The axes of a sweep grid and what each takes.
-AXES = {
-    "controller": "fl, ct or robust",
-    "plant": "own or mujoco (the engine the loop closes on)",
-    "model_spread": "a fraction in [0, 0.9)",
-    "sigma_q": "a noise level >= 0 [rad]",
-    "sigma_dq": "a noise level >= 0 [rad/s]",
-    "encoder_counts": "counts per revolution (0: exact positions)",
-    "velocity": "measured or difference",
-    "delay": "whole samples >= 0",
-    "observer": "an observer bandwidth [rad/s] (0: none)",
-    "stiffness_scale": "a factor > 0",
-    "spring_damping": "[N m s/rad] >= 0",
-    "fl_poles": "4 poles [1/s]",
-    "ct_poles": "2 poles [1/s]",
-    "robot": "a built-in robot or a robot file",
-    "scenario": "a scenario file",
-}
+#: The axes of a sweep grid and what each takes: the controller, the scenario options that are axes
+#: (:data:`~daejnea.study.scenario.OPTIONS`), the robot and the scenario file.
+AXES = {"controller": "fl, ct or robust", **{name: OPTIONS[name].axis for name in AXIS_OPTIONS},
+        "robot": "a built-in robot or a robot file", "scenario": "a scenario file"}
 #: The value of every axis in a run where the grid does not set it (the base scenario's own).
 RUN_DEFAULTS = {"controller": "fl", "plant": "own", "model_spread": 0.0, "sigma_q": 0.0, "sigma_dq": 0.0,
                 "encoder_counts": 0, "velocity": "measured", "delay": 0, "observer": 0.0,
