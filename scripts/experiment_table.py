@@ -1,4 +1,4 @@
-"""Reproduce the README's results table: the Section V.B experiment under several settings.
+"""Reproduce the results table of docs/results.md: the Section V.B experiment under several settings.
 
 Each row is `daejnea simulate` with the options shown; prints a Markdown table.
 """
@@ -47,7 +47,7 @@ def main():
 
 
 def _number(x: float) -> str:
-    """Two digits as the README writes them: 4.5e-3, 0.20, 87, 1100."""
+    """Two digits as docs/results.md writes them: 4.5e-3, 0.20, 87, 1100."""
     if x >= 100:
         return f"{float(f'{x:.2g}'):.0f}"
     if x >= 0.1:

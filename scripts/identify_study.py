@@ -1,4 +1,5 @@
-"""The README's identification table: excite, simulate at realistic sensing, identify, on four dual arms.
+"""The identification table (docs/identification.md): excite, simulate at realistic sensing, identify, on
+four dual arms.
 
     python scripts/identify_study.py [--draws 20] [--workers 2] [--out daejnea-out/identify_study]
 

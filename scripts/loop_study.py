@@ -1,4 +1,4 @@
-"""The feedback-linearization loop under realistic sensing and plant losses: the README's tables.
+"""The feedback-linearization loop under realistic sensing and plant losses: the tables of docs/loop.md.
 
 Each row is `daejnea simulate --controller fl` with the options shown (the paper's experiment, 2 s);
 prints the max object position error over the second second (after the transient) and the peak motor

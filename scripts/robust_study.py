@@ -1,5 +1,5 @@
-"""The README's robustness table of the controllers: fl, robust and ct on four dual arms, at realistic
-sensing, over random model spreads.
+"""The robustness table of the controllers (docs/model-error.md): fl, robust and ct on four dual arms, at
+realistic sensing, over random model spreads.
 
     python scripts/robust_study.py [--draws 20] [--out daejnea-out/robust_study] [--workers 2]
 

@@ -88,7 +88,7 @@ def test_subprocess_error_has_no_traceback(tmp_path):
 
 
 def test_values_with_a_minus_sign_are_values():
-    """``--ct-poles -2,-2`` (as the README writes it) is the option's value, not another option."""
+    """``--ct-poles -2,-2`` (as docs/results.md writes it) is the option's value, not another option."""
     from daejnea.cli import build_parser
 
     args = build_parser().parse_args(["simulate", "--ct-poles", "-2,-2", "--fl-poles", "-20,-20,-20,-20",

@@ -19,7 +19,7 @@ from daejnea.study.experiment import plan_scenario
 from daejnea.study.scenario import load_scenario
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "pr2"
-#: FL's late tracking error on the paper's motion (README: 1.4e-6 m over 1-2 s).
+#: FL's late tracking error on the paper's motion (docs/results.md: 1.4e-6 m over 1-2 s).
 PAPER_LATE_ERROR = 1.4e-6
 
 

@@ -31,7 +31,7 @@ _error_line = one_error_line
 
 @pytest.fixture(scope="module")
 def diverged(tmp_path_factory):
-    """``daejnea simulate --controller ct,fl`` on the paper's robot: ct diverges first (README: about
+    """``daejnea simulate --controller ct,fl`` on the paper's robot: ct diverges first (docs/results.md: about
     0.58 s), fl tracks."""
     out = tmp_path_factory.mktemp("diverged")
     rc, stdout, err = _run(["simulate", "--controller", "ct,fl", "--duration", "1", "--out", out])

@@ -226,6 +226,9 @@ class SimulationResult:
 class ElasticPlant:
     """Simulator of a robot with elastic (or rigid) joints, optionally closing a chain through an object.
 
+    Attributes: ``model`` (link side, with the object in closed chain), ``K``,
+    ``B``, ``nv``, ``rigid``, ``closed``.
+
     Parameters
     ----------
     model
@@ -246,9 +249,6 @@ class ElasticPlant:
         Natural frequency [rad/s] of the critically damped closure stabilisation.
     dissipation
         :class:`Dissipation`: spring damping and motor friction (default none).
-
-    Attributes: ``model`` (link side, with the object in closed chain), ``K``,
-    ``B``, ``nv``, ``rigid``, ``closed``.
     """
 
     def __init__(

@@ -1,0 +1,93 @@
+# The documentation site: `python -m pip install -e ".[docs]" && mkdocs build --strict` (or `mkdocs serve`).
+# Offline: no theme fonts, no inventories; the API reference is read from the sources (griffe, static).
+site_name: daejnea
+site_description: Dynamics and control of dual-arm robots with elastic joints (the DA-EJNEA)
+docs_dir: docs
+site_dir: site
+strict: true
+
+theme:
+  name: material
+  font: false
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+
+nav:
+  - Home: index.md
+  - The command line: command-line.md
+  - Your robot: your-robot.md
+  - Results:
+      - The paper's experiment: results.md
+      - The loop as a real robot sees it: loop.md
+      - Robustness (sweep): sweep.md
+      - Control under model error: model-error.md
+      - Why fl degrades under model error: robustness.md
+      - Identification: identification.md
+  - The paper:
+      - How the equations are made exact: exact.md
+      - Notes on the paper: paper-notes.md
+  - Validation: validation.md
+  - Benchmark: benchmark.md
+  - Development: development.md
+  - API reference:
+      - daejnea: api/daejnea.md
+      - robots: api/robots.md
+      - recursion: api/recursion.md
+      - elastic: api/elastic.md
+      - trajectory: api/trajectory.md
+      - closed_chain: api/closed_chain.md
+      - payload: api/payload.md
+      - planner: api/planner.md
+      - control: api/control.md
+      - robust: api/robust.md
+      - sim: api/sim.md
+      - identification: api/identification.md
+      - study: api/study.md
+      - validation: api/validation.md
+      - errors: api/errors.md
+      - checks: api/checks.md
+      - provenance: api/provenance.md
+      - plots: api/plots.md
+      - viz: api/viz.md
+
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.superfences
+  - pymdownx.snippets:
+      base_path: ["."]
+      check_paths: true
+
+plugins:
+  - search
+  - autorefs:
+      resolve_closest: true
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [src]
+          options:
+            docstring_style: numpy
+            filters: ["!^_"]
+            members_order: source
+            heading_level: 2
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: true
+            show_signature_annotations: true
+            separate_signature: true
+            merge_init_into_class: true
+            show_if_no_docstring: false
+            show_symbol_type_heading: true
