@@ -52,6 +52,9 @@ nav:
       - plots: api/plots.md
       - viz: api/viz.md
 
+exclude_docs: |
+  griffe_roles.py
+
 validation:
   omitted_files: warn
   absolute_links: warn
@@ -80,6 +83,8 @@ plugins:
           paths: [src]
           options:
             docstring_style: numpy
+            extensions:
+              - docs/griffe_roles.py:SphinxRoles
             filters: ["!^_"]
             members_order: source
             heading_level: 2

@@ -6,7 +6,7 @@ motion that excites them (``daejnea excite``).
 * :mod:`daejnea.identification.payload`: the payload from the link side, with K known;
 * :mod:`daejnea.identification.fit`: :func:`identify` -> :class:`Identification` (its table,
   ``.robot`` and ``.write(path)``: the identified robot file);
-* :mod:`daejnea.identification.excite`: :func:`excitation_scenario`.
+* :mod:`daejnea.identification.excite`: :func:`~daejnea.identification.excite.excitation_scenario`.
 
 (The package is ``identification`` so that ``daejnea.identify`` stays the function.)
 """

@@ -4,7 +4,7 @@
   joints, payload, grasp, limits and initial configuration;
 * :class:`ElasticJoints`, :class:`Payload` (:mod:`.parameters`);
 * :func:`load_robot`: a built-in robot (``"paper"``, ``"baxter"``) or a robot file (:mod:`.robot_file`);
-* :func:`robot_template` (:mod:`.template`): a commented robot file for a URDF;
+* :func:`~daejnea.robots.template.robot_template` (:mod:`.template`): a commented robot file for a URDF;
 * the URDF reader (:mod:`.urdf`), the limits (:mod:`.limits`), the paper's numbers (:mod:`.paper`).
 """
 

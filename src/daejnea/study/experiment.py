@@ -208,6 +208,7 @@ def _metrics(run_q, run_pose, run_V, run_tau, run_F, plan, n, grasp) -> dict:
 #: A run is lost when its loop diverged, when its object position error over the second half of the run
 #: exceeds this [m], or when more than :data:`LOST_SATURATED` of its torque samples are at the limit.
 LOST_ERROR_M = 0.05
+#: The fraction of a run's torque samples at the limit above which it is lost (see :data:`LOST_ERROR_M`).
 LOST_SATURATED = 0.05
 
 
