@@ -37,6 +37,7 @@ nav:
       - recursion: api/recursion.md
       - elastic: api/elastic.md
       - trajectory: api/trajectory.md
+      - system: api/system.md
       - closed_chain: api/closed_chain.md
       - payload: api/payload.md
       - planner: api/planner.md

@@ -7,7 +7,9 @@ and the command line start fast):
   :func:`jacobian_transpose_derivatives`; elastic joints: :func:`ejnea`, :class:`EJNEAResult`;
 * robots: :class:`ElasticJoints`, :class:`Payload`, :class:`DualArm`, :func:`load_robot` (a built-in
   robot or a robot file);
-* closed chain and planning: :class:`Grasp`, :class:`ClosedChainIK`,
+* the closed chain: :class:`ClosedChainSystem` (built once from a dual arm, a grasp and gravity; the
+  IK, the planner, the controllers and the plant take it), :class:`Grasp`;
+* planning: :class:`ClosedChainIK`,
   :class:`DualArmSystem`, :class:`Plan`, :class:`LoadDistribution`, trajectories (the paper's,
   sinusoids, polynomials, waypoints);
 * simulation and control: :class:`ElasticPlant`, :class:`FeedbackLinearization`,
@@ -27,7 +29,7 @@ _EXPORTS = {
     "jacobian_transpose_derivatives": "recursion",
     "ejnea": "elastic", "EJNEAResult": "elastic",
     "ElasticJoints": "robots", "Payload": "robots", "DualArm": "robots", "load_robot": "robots",
-    "Grasp": "closed_chain", "ClosedChainIK": "closed_chain",
+    "ClosedChainSystem": "system", "Grasp": "system", "ClosedChainIK": "closed_chain",
     "DualArmSystem": "planner", "Plan": "planner",
     "LoadDistribution": "payload", "object_wrench": "payload",
     "ObjectTrajectory": "trajectory", "PaperTrajectory": "trajectory", "WaypointTrajectory": "trajectory",
