@@ -115,7 +115,7 @@ def test_elastic_closed_chain_accelerations_and_wrenches_equal_reference(arm):
     assert np.abs(F).max() > 10
     np.testing.assert_allclose(F, ref.wrenches(qf, vf, tau_e), atol=1e-8)  # measured 1e-12
     # the compiled per-sample diagnostics (what simulate logs) give the same q'', wrenches and object pose
-    s = plant._sample(np.concatenate([q, dq, theta, dtheta]), tau, False)
+    s = plant.sample(np.concatenate([q, dq, theta, dtheta]), tau, False)
     np.testing.assert_allclose(s["ddq"], ddq, rtol=0, atol=1e-10 * np.abs(ddq).max())
     np.testing.assert_allclose(s["F"], F, rtol=0, atol=1e-10 * np.abs(F).max())
     np.testing.assert_allclose(s["pose"], plant.object_pose(q), rtol=0, atol=1e-14)

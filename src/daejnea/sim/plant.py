@@ -1,4 +1,4 @@
-"""Forward dynamics of the elastic-joint (dual-arm, closed-chain) system and its integrator.
+"""The plant: forward dynamics of the elastic-joint (dual-arm, closed-chain) system.
 
 The plant is the "real robot" the controllers of :mod:`daejnea.control` act on.
 It is Spong's reduced elastic-joint model, the paper's eq. (26), with ``K`` and
@@ -24,8 +24,8 @@ Three modes:
   ``theta = q`` and the motor inertia acts as armature,
   ``(M + B) q'' + n + J^T F = tau``, open or closed chain.
 
-The integrator is a fixed-step classical Runge-Kutta 4 with ``substeps`` steps
-per control period ``dt``. A controller callback
+The simulation (:func:`daejnea.sim.loop.simulate`, :meth:`ElasticPlant.simulate`) is a fixed-step
+classical Runge-Kutta 4 with ``substeps`` steps per control period ``dt``. A controller callback
 ``controller(t, q, dq, theta, dtheta) -> tau`` is sampled at the start of every
 period and its torque is held over the period (zero-order hold, as a digital
 controller does); alternatively ``tau_of_t(t)`` is evaluated at every RK stage
@@ -38,20 +38,15 @@ origin of frame ``a_ee`` / ``b_ee``); the arm receives ``-F_k``.
 
 from __future__ import annotations
 
-import math
-import time
-from collections.abc import Callable
-from dataclasses import dataclass
-
 import numpy as np
 import pinocchio as pin
 
 from daejnea import _kernels as kn
 from daejnea.checks import check_array
-from daejnea.errors import ModelError, ParameterError, SingularConfiguration, UnsupportedJoint
-from daejnea.recursion import kernel_model
-from daejnea.schema import describe, floats, param
-from daejnea.system import ClosedChainSystem, Grasp, payload_inertia
+from daejnea.errors import ParameterError, SingularConfiguration
+from daejnea.sim.assembly import Dissipation, assemble
+from daejnea.sim.loop import SimulationResult, simulate
+from daejnea.system import ClosedChainSystem, payload_inertia
 
 __all__ = [
     "BAUMGARTE_OMEGA",
@@ -87,127 +82,6 @@ SUBSTEP_OMEGA_H = 0.05
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _LOCAL = pin.ReferenceFrame.LOCAL
-_ONE_DOF_JOINTS = ("RX", "RY", "RZ", "RevoluteUnaligned", "PX", "PY", "PZ", "PrismaticUnaligned")
-
-
-# --------------------------------------------------------------------------- helpers
-
-
-@dataclass(frozen=True)
-class Dissipation:
-    """Losses of the plant that the controllers do not model (all zero by default).
-
-    ``spring_damping`` D [N m s/rad]: the elastic torque becomes ``K (theta - q) + D (theta' - q')``;
-    ``viscous`` [N m s/rad] and ``coulomb`` [N m]: friction on the motor (the joint in rigid mode),
-    ``viscous w + coulomb tanh(w / coulomb_velocity)`` against its velocity ``w``. The tanh is a smooth
-    stand-in for ``coulomb sign(w)`` (76% of it at ``w = coulomb_velocity`` [rad/s], 99.9% at 4x): it
-    keeps the dynamics smooth for RK4, and at rest it is zero. Scalars or (nv,) arrays, all >= 0.
-    """
-
-    spring_damping: float | np.ndarray = param(
-        0.0, kind="number", unit="N m s/rad", minimum=">= 0", plain=floats,
-        help="plant spring damping: tau_e = K (theta - q) + D (theta' - q')")
-    viscous: float | np.ndarray = param(0.0, kind="number", unit="N m s/rad", minimum=">= 0", plain=floats,
-                                        help="plant motor viscous friction")
-    coulomb: float | np.ndarray = param(0.0, kind="number", unit="N m", minimum=">= 0", plain=floats,
-                                        help="plant motor Coulomb friction (smoothed by tanh)")
-    coulomb_velocity: float = param(0.01, kind="number", unit="rad/s", minimum="> 0", plain=floats,
-                                    help="the velocity scale of the Coulomb friction's tanh")
-
-    def __post_init__(self):
-        for name in ("spring_damping", "viscous", "coulomb"):
-            v = np.asarray(getattr(self, name), float)
-            if not np.all(np.isfinite(v)) or np.any(v < 0.0):
-                raise ParameterError(f"dissipation {name}: every entry must be finite and >= 0, got {v.tolist()}")
-        vs = float(self.coulomb_velocity)
-        if not (math.isfinite(vs) and vs > 0.0):
-            raise ParameterError(f"dissipation coulomb_velocity: must be > 0 [rad/s], got {self.coulomb_velocity!r}")
-
-    @property
-    def active(self) -> bool:
-        return any(np.any(np.asarray(getattr(self, n)) != 0.0) for n in ("spring_damping", "viscous", "coulomb"))
-
-    def vectors(self, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(D, viscous, coulomb)`` as (nv,) arrays."""
-        return tuple(_vector(f"dissipation {n}", getattr(self, n), nv)
-                     for n in ("spring_damping", "viscous", "coulomb"))
-
-    def describe(self) -> dict:
-        return describe(self)
-
-
-def _vector(name: str, value, nv: int) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim == 0:
-        arr = np.full(nv, float(arr))
-    return check_array(name, arr, (nv,)).copy()
-
-
-def _check_one_dof(model: pin.Model) -> None:
-    for jid in range(1, model.njoints):
-        jm = model.joints[jid]
-        short = jm.shortname().removeprefix("JointModel")
-        if jm.nq != 1 or jm.nv != 1 or short not in _ONE_DOF_JOINTS:
-            supported = ["JointModel" + s for s in _ONE_DOF_JOINTS]
-            raise UnsupportedJoint(model.names[jid], jm.shortname(), supported)
-
-
-# --------------------------------------------------------------------------- result
-
-
-@dataclass(frozen=True)
-class SimulationResult:
-    """Samples of a simulation at the control instants ``t[k] = k dt``, ``k = 0..N``.
-
-    Arrays (``T = N + 1`` rows, ``nv`` joints):
-
-    * ``t`` (T,) [s]; ``q, dq, theta, dtheta`` (T, nv) the state [rad, rad/s];
-      in rigid mode ``theta = q``.
-    * ``tau`` (T, nv) [N m]: the motor torque applied from ``t[k]`` on (held over
-      ``[t[k], t[k+1])`` with a controller; ``tau_of_t(t[k])`` otherwise). The last
-      row repeats the previous one under a controller (no period follows it).
-    * ``ddq`` (T, nv): the exact link acceleration at the sample (the dynamics
-      evaluated at the sampled state and ``tau[k]``).
-    * ``d3q`` (T, nv) or None: link jerk, elastic mode and ``jerk=True`` only. Open chain: exact,
-      ``d/dt aba(q, q', K(theta - q))`` from Pinocchio's ABA derivatives.
-      Closed chain: central difference of the acceleration map along the exact
-      state derivative, step 1e-6 s (relative error ~1e-9).
-    * closed chain only (else None): ``F`` (T, 12) = ``[F_a; F_b]`` the wrenches
-      the hands apply ON the object (base axes, at each hand's origin) [N, N m];
-      ``object_pose`` (T, 4, 4) the homogeneous pose of the object frame in the
-      base; ``object_V`` (T, 6) its velocity ``[p_o'; omega]`` (base axes) [m/s, rad/s];
-      ``closure_position`` (T, 6) the loop-closure error
-      ``[p_b - p_b*; log3(R_b*^T R_b) in base axes]`` [m, rad] (``*``: where the grasp
-      puts hand b); ``closure_velocity`` (T, 6) its rate ``J_c q'`` [m/s, rad/s].
-    * ``substeps`` RK4 steps per period, ``wall_time`` [s] of the integration.
-    """
-
-    t: np.ndarray
-    q: np.ndarray
-    dq: np.ndarray
-    theta: np.ndarray
-    dtheta: np.ndarray
-    tau: np.ndarray
-    ddq: np.ndarray
-    d3q: np.ndarray | None
-    F: np.ndarray | None
-    object_pose: np.ndarray | None
-    object_V: np.ndarray | None
-    closure_position: np.ndarray | None
-    closure_velocity: np.ndarray | None
-    substeps: int
-    wall_time: float
-    diverged_at: float | None = None
-
-    @property
-    def max_closure_error(self) -> tuple[float, float]:
-        """``(max |position error| [m or rad], max |velocity error| [m/s or rad/s])`` over the run."""
-        if self.closure_position is None:
-            return 0.0, 0.0
-        return float(np.abs(self.closure_position).max()), float(np.abs(self.closure_velocity).max())
-
-
-# --------------------------------------------------------------------------- plant
 
 
 class ElasticPlant:
@@ -254,91 +128,39 @@ class ElasticPlant:
         baumgarte_omega: float = BAUMGARTE_OMEGA,
         dissipation: Dissipation | None = None,
     ):
-        closure_args = (ee_frames, a_M_obj, b_M_obj, payload)
-        if isinstance(model, ClosedChainSystem):
-            if any(x is not None for x in (stiffness, motor_inertia, gravity, *closure_args)):
-                raise ParameterError("a ClosedChainSystem carries its stiffness, motor inertia, gravity, frames, "
-                                     "grasp and payload: pass none of them")
-            system = model
-            stiffness, motor_inertia = system.K, system.B
-        elif not isinstance(model, pin.Model):
-            raise ModelError(f"model must be a pinocchio.Model, got {type(model).__name__}")
-        elif ee_frames is not None:
-            if any(x is None for x in closure_args):
-                raise ParameterError("closed chain needs ee_frames, a_M_obj, b_M_obj and payload together")
-        elif any(x is not None for x in closure_args):
-            raise ParameterError("a_M_obj, b_M_obj and payload need ee_frames (closed chain)")
-        if not isinstance(model, ClosedChainSystem):
-            _check_one_dof(model)
-            if np.any(np.asarray(model.armature) != 0.0):
-                raise ModelError(
-                    f"model {model.name!r} carries armature {np.asarray(model.armature)}; the plant adds the "
-                    "motor inertia itself (as armature in rigid mode): pass a link-side model with zero armature"
-                )
-        nv = model.nv
-        self.nv = nv
-        self.rigid = bool(rigid)
-        if motor_inertia is None:
-            raise ParameterError("motor_inertia B is required (use 0 for a rigid model without rotors)")
-        self.B = _vector("motor_inertia", motor_inertia, nv)
-        if self.rigid:
-            self.K = None if stiffness is None else _vector("stiffness", stiffness, nv)
-            if np.any(self.B < 0.0):
-                raise ParameterError(f"motor inertia must be >= 0 kg m^2, got {self.B}")
-        else:
-            if stiffness is None:
-                raise ParameterError("stiffness K is required in elastic mode")
-            self.K = _vector("stiffness", stiffness, nv)
-            if np.any(self.K <= 0.0) or np.any(self.B <= 0.0):
-                raise ParameterError(
-                    f"elastic mode needs K > 0 [N m/rad] and B > 0 [kg m^2]; got K={self.K}, B={self.B}"
-                )
+        a = assemble(model, stiffness, motor_inertia, rigid=rigid, ee_frames=ee_frames, a_M_obj=a_M_obj,
+                     b_M_obj=b_M_obj, payload=payload, gravity=gravity)
         self.baumgarte_omega = float(baumgarte_omega)
         if not self.baumgarte_omega >= 0.0:
             raise ParameterError(f"baumgarte_omega must be >= 0 rad/s, got {baumgarte_omega}")
-        if isinstance(model, pin.Model) and ee_frames is not None:
-            system = ClosedChainSystem(model, ee_frames, Grasp(a_M_obj, b_M_obj), payload, self.K, self.B,
-                                       gravity=gravity)
-        elif isinstance(model, pin.Model):
-            system = None
-        #: The :class:`~daejnea.system.ClosedChainSystem` (None for an open chain).
-        self.system = system
-        self.closed = system is not None
-        if self.closed:
-            #: the link-side model as given (gravity applied, no armature, no object): what an
-            #: independent engine (:mod:`daejnea.validation`) rebuilds the system from
-            self.base_model = system.model.copy()
-            om = system.object_model(self.rigid)
-            m, arr, (frames, ii) = om.model, om.kernel, om.closure_rows
-            self.payload = system.payload
-            self.a_M_obj, self.b_M_obj = pin.SE3(system.grasp.a_M_obj), pin.SE3(system.grasp.b_M_obj)
-            self._f_obj, self._f_tgt = om.object_id, om.target_id
-            self._f_a, self._f_b = system.frame_ids
-            self.ee_frames = system.frames
-        else:
-            m = model.copy()
-            if gravity is not None:
-                m.gravity = pin.Motion(np.r_[check_array("gravity", gravity, (3,)), np.zeros(3)])
-            self.base_model = m.copy()
-            if self.rigid:
-                m.armature = self.B.copy()
-            self.payload = None
-            arr = kernel_model(m)
-            frames, ii = np.zeros((2, kn.H_N)), np.zeros((2, 1 + arr.nj), np.int64)
-        self.model = m
-        self.data = m.createData()
-        self._zero = np.zeros(nv)
-        # the compiled dynamics (plant.hpp) on the packed model with the object (and B as armature, rigid)
-        K = np.zeros(nv) if self.K is None else self.K
-        self._kernel = kn.Plant(arr.core, frames, ii, self.closed, self.rigid, self.baumgarte_omega, K, self.B)
         if dissipation is not None and not isinstance(dissipation, Dissipation):
             raise ParameterError(f"dissipation: expected a Dissipation, got {type(dissipation).__name__}")
+        self.nv, self.rigid, self.K, self.B = a.model.nv, a.rigid, a.K, a.B
+        #: The :class:`~daejnea.system.ClosedChainSystem` (None for an open chain).
+        self.system = system = a.system
+        self.closed = a.closed
+        #: the link-side model as given (gravity applied, no armature, no object): what an
+        #: independent engine (:mod:`daejnea.validation`) rebuilds the system from
+        self.base_model = a.base_model
+        self.model = m = a.model
+        self.data = m.createData()
+        self._zero = np.zeros(self.nv)
+        self.payload = None if system is None else system.payload
+        if system is not None:
+            self.a_M_obj, self.b_M_obj = pin.SE3(system.grasp.a_M_obj), pin.SE3(system.grasp.b_M_obj)
+            self._f_obj, self._f_tgt = a.object_id, a.target_id
+            self._f_a, self._f_b = system.frame_ids
+            self.ee_frames = system.frames
+        # the compiled dynamics (plant.hpp) on the packed model with the object (and B as armature, rigid)
+        K = np.zeros(self.nv) if self.K is None else self.K
+        self._kernel = kn.Plant(a.kernel.core, *a.closure_rows, self.closed, self.rigid, self.baumgarte_omega, K,
+                                self.B)
         self.dissipation = Dissipation() if dissipation is None else dissipation
         if self.dissipation.active:
-            self._kernel.set_dissipation(*self.dissipation.vectors(nv), float(self.dissipation.coulomb_velocity))
-        if self.closed:  # the object, for the per-sample wrenches and pose (plant.hpp: object_state)
-            obj, hand_a = kn.frame(arr, "object"), kn.frame(arr, self.ee_frames[0])
-            Y = self.payload
+            self._kernel.set_dissipation(*self.dissipation.vectors(self.nv), float(self.dissipation.coulomb_velocity))
+        if system is not None:  # the object, for the per-sample wrenches and pose (plant.hpp: object_state)
+            obj, hand_a = kn.frame(a.kernel, "object"), kn.frame(a.kernel, self.ee_frames[0])
+            Y = system.payload
             self._kernel.attach_object(obj.chain, obj.ff, hand_a.joint, hand_a.ff, float(Y.mass),
                                        np.array(Y.inertia, float), np.array(Y.lever, float),
                                        np.array(m.gravity.linear, float))
@@ -457,9 +279,9 @@ class ElasticPlant:
         :class:`Dissipation`); rigid: ``theta'' = q''``. Compiled (plant.hpp)."""
         nv = self.nv
         if self.rigid:
-            dx = self._derivative(np.concatenate([q, dq]), tau)
+            dx = self.derivative(np.concatenate([q, dq]), tau)
             return dx[nv:], dx[nv:]
-        dx = self._derivative(np.concatenate([q, dq, theta, dtheta]), tau)
+        dx = self.derivative(np.concatenate([q, dq, theta, dtheta]), tau)
         return dx[nv:2 * nv], dx[3 * nv:]
 
     def object_wrenches(self, q, dq, ddq, F_b) -> np.ndarray:
@@ -583,12 +405,17 @@ class ElasticPlant:
 
     # ------------------------------------------------------------ simulation
 
-    def _derivative(self, x, tau):
+    def derivative(self, x, tau) -> np.ndarray:
         """Time derivative of the state vector ``x = [q, q', theta, theta']`` (rigid: ``[q, q']``), compiled."""
         dx = np.empty_like(x)
         if not self._kernel.derivative(np.ascontiguousarray(x), np.ascontiguousarray(tau, dtype=float), dx):
             raise SingularConfiguration("the plant's dynamics are singular or not finite at this state")
         return dx
+
+    def advance(self, x, tau, dt: float, substeps: int) -> bool:
+        """Move the state ``x`` (in place) over one control period ``dt`` [s] with ``tau`` held (``substeps``
+        RK4 steps, compiled: plant.hpp). False if the state blew up (non-finite)."""
+        return bool(self._kernel.period(x, np.ascontiguousarray(tau, dtype=float), dt, substeps))
 
     def object_state(self, q, dq, theta, dtheta, tau) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(F, object_pose, object_V)`` at a state under the motor torque ``tau``: the hand wrenches
@@ -596,11 +423,12 @@ class ElasticPlant:
         ``[p_o'; omega]`` (6,), base axes (closed chain; e.g. to read another engine's state)."""
         self._require_closed()
         x = np.concatenate([q, dq]) if self.rigid else np.concatenate([q, dq, theta, dtheta])
-        s = self._sample(np.asarray(x, float), np.asarray(tau, float), False)
+        s = self.sample(np.asarray(x, float), np.asarray(tau, float), False)
         return s["F"], s["pose"], s["V"]
 
-    def _sample(self, x, tau, with_d3q):
-        """Diagnostics at a sample: ddq, d3q, F, object pose, closure errors (compiled but d3q)."""
+    def sample(self, x, tau, with_d3q: bool) -> dict:
+        """What the loop logs at a sample of the state ``x`` under ``tau``: ``ddq``, ``d3q`` (or None) and, closed
+        chain, ``F``, the object's ``pose`` and ``V``, the closure errors ``e``, ``de`` (compiled but d3q)."""
         nv = self.nv
         q, v = x[:nv], x[nv:2 * nv]
         ddq, Fb, e, de, F, V = np.empty(nv), np.empty(6), np.empty(6), np.empty(6), np.empty(12), np.empty(6)
@@ -629,133 +457,7 @@ class ElasticPlant:
             out["F"], out["pose"], out["V"], out["e"], out["de"] = F, pose, V, e, de
         return out
 
-    def simulate(
-        self,
-        q0,
-        dq0=None,
-        theta0=None,
-        dtheta0=None,
-        *,
-        duration: float,
-        dt: float = 1e-3,
-        substeps: int | None = None,
-        controller: Callable | None = None,
-        tau_of_t: Callable | None = None,
-        diagnostics: bool = True,
-        jerk: bool = False,
-        closure_tol: float = 1e-6,
-        progress: bool | str = False,
-        stop_on_divergence: bool = False,
-        divergence_limit: float = 1e4,
-    ) -> SimulationResult:
-        """Integrate from ``(q0, dq0, theta0, dtheta0)`` for ``duration`` [s], sampling every ``dt``.
-
-        Exactly one of ``controller(t, q, dq, theta, dtheta) -> tau`` (sampled at
-        each ``t[k]``, held over the period: :func:`~daejnea.sim.integrator.zero_order_hold`) and
-        ``tau_of_t(t) -> tau`` (evaluated at every RK4 stage) gives the motor torque [N m]. Defaults:
-        ``dq0 = 0``, ``theta0 = q0`` (springs unloaded), ``dtheta0 = dq0``; theta is ignored in
-        rigid mode. ``substeps`` defaults to :meth:`default_substeps` at ``q0``.
-        A closed-chain initial state must close the loop within ``closure_tol``
-        (use :meth:`project_configuration` / :meth:`project_velocity`).
-        ``diagnostics=False`` skips the per-sample ddq, F, pose and closure logs
-        (ddq is then NaN, the others None) to save time; ``jerk=True`` adds d3q
-        (elastic mode). With a controller, each period is one compiled call (plant.hpp: RK4 with the
-        torque held). ``progress``: a progress bar on stderr when it is a terminal (a string is its
-        label; False: none).
-        ``stop_on_divergence``: instead of raising when the state blows up (non-finite,
-        or a component beyond ``divergence_limit``), return the samples before it, with
-        ``diverged_at`` set to the time [s] (an unstable controller is a result, not an error).
-        """
-        from tqdm import tqdm
-
-        from daejnea.sim.integrator import rk4_step, zero_order_hold
-
-        nv, nq = self.nv, self.model.nq
-        if (controller is None) == (tau_of_t is None):
-            raise ParameterError("give exactly one of controller= and tau_of_t=")
-        if not (dt > 0.0 and duration >= 0.0):
-            raise ParameterError(f"need dt > 0 and duration >= 0, got dt={dt}, duration={duration}")
-        n_steps = int(round(duration / dt))
-        if abs(n_steps * dt - duration) > 1e-9 * max(1.0, duration):
-            raise ParameterError(f"duration {duration} s is not a multiple of dt {dt} s")
-        q0 = check_array("q0", q0, (nq,))
-        dq0 = np.zeros(nv) if dq0 is None else check_array("dq0", dq0, (nv,))
-        if self.rigid:
-            theta0, dtheta0 = q0, dq0
-        else:
-            theta0 = q0.copy() if theta0 is None else check_array("theta0", theta0, (nv,))
-            dtheta0 = dq0.copy() if dtheta0 is None else check_array("dtheta0", dtheta0, (nv,))
-        if self.closed:
-            e, de = self.closure_error(q0, dq0)
-            if np.abs(e).max() > closure_tol or np.abs(de).max() > closure_tol:
-                raise ParameterError(
-                    f"initial state violates the loop closure: |e| = {np.abs(e).max():.3g}, |e'| = "
-                    f"{np.abs(de).max():.3g} > {closure_tol}; use project_configuration / project_velocity"
-                )
-        if substeps is None:
-            substeps = self.default_substeps(q0, dt)
-        substeps = int(substeps)
-        if substeps < 1:
-            raise ParameterError(f"substeps must be >= 1, got {substeps}")
-        h = dt / substeps
-        with_d3q = diagnostics and jerk and not self.rigid
-
-        T = n_steps + 1
-        t = dt * np.arange(T)
-        Q, DQ, TH, DTH, TAU = (np.empty((T, nv)) for _ in range(5))
-        DDQ = np.full((T, nv), np.nan)
-        D3Q = np.empty((T, nv)) if with_d3q else None
-        logs_closed = self.closed and diagnostics
-        F = np.empty((T, 12)) if logs_closed else None
-        POSE = np.empty((T, 4, 4)) if logs_closed else None
-        VEL = np.empty((T, 6)) if logs_closed else None
-        E = np.empty((T, 6)) if logs_closed else None
-        DE = np.empty((T, 6)) if logs_closed else None
-
-        x = np.concatenate([q0, dq0]) if self.rigid else np.concatenate([q0, dq0, theta0, dtheta0])
-
-        def state():
-            q, v = x[:nv], x[nv:2 * nv]
-            return (q, v, q, v) if self.rigid else (q, v, x[2 * nv:3 * nv], x[3 * nv:])
-
-        def record(k, tk, xs, tau):
-            Q[k], DQ[k], TH[k], DTH[k] = xs
-            TAU[k] = tau
-            if diagnostics:
-                s = self._sample(x, tau, with_d3q)
-                DDQ[k] = s["ddq"]
-                if with_d3q:
-                    D3Q[k] = s["d3q"]
-                if logs_closed:
-                    F[k], POSE[k], VEL[k], E[k], DE[k] = s["F"], s["pose"], s["V"], s["e"], s["de"]
-
-        def bounded():
-            return bool(np.all(np.isfinite(x)) and np.abs(x).max() < divergence_limit)
-
-        if tau_of_t is not None:
-            def torque(tk, *_):
-                return check_array("tau_of_t(t)", tau_of_t(tk), (nv,))
-
-            def advance(tau, tk):
-                for i in range(substeps):  # classical RK4, the torque evaluated at every stage
-                    x[:] = rk4_step(lambda ts, y: self._derivative(y, tau_of_t(ts)), tk + i * h, x, h)
-                return bounded()
-        else:
-            torque = controller
-
-            def advance(tau, tk):
-                ok = self._kernel.period(x, np.ascontiguousarray(tau, dtype=float), dt, substeps)  # plant.hpp
-                return ok and bounded()
-
-        label = progress if isinstance(progress, str) else "simulate"
-        start = time.perf_counter()
-        with tqdm(total=n_steps, desc=label, disable=True if progress is False else None, leave=False) as bar:
-            n, diverged_at = zero_order_hold(n_steps, dt, state=state, controller=torque, advance=advance,
-                                             record=record, nv=nv, stop_on_divergence=stop_on_divergence, bar=bar)
-        wall = time.perf_counter() - start
-        if diverged_at is not None:  # keep the samples before the blow-up
-            t, Q, DQ, TH, DTH, TAU, DDQ = (a[:n] for a in (t, Q, DQ, TH, DTH, TAU, DDQ))
-            D3Q, F, POSE, VEL, E, DE = (None if a is None else a[:n] for a in (D3Q, F, POSE, VEL, E, DE))
-        return SimulationResult(t=t, q=Q, dq=DQ, theta=TH, dtheta=DTH, tau=TAU, ddq=DDQ, d3q=D3Q, F=F,
-                                object_pose=POSE, object_V=VEL, closure_position=E, closure_velocity=DE,
-                                substeps=substeps, wall_time=wall, diverged_at=diverged_at)
+    def simulate(self, q0, dq0=None, theta0=None, dtheta0=None, **options) -> SimulationResult:
+        """Integrate from ``(q0, dq0, theta0, dtheta0)``: :func:`daejnea.sim.loop.simulate` on this plant
+        (the options and the result are described there)."""
+        return simulate(self, q0, dq0, theta0, dtheta0, **options)

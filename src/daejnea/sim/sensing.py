@@ -1,7 +1,7 @@
 """The closed loop as a real robot sees it: what the controller measures, and what the motors can give.
 
 A :class:`Sensing` describes the measurement and actuation chain; :class:`SensedController` puts it
-between a controller and the plant (:func:`daejnea.sim.integrator.zero_order_hold` calls it like any
+between a controller and the plant (:func:`daejnea.sim.loop.zero_order_hold` calls it like any
 controller). At each control instant ``t_k``, from the plant's true state:
 
 1. positions ``q``, ``theta`` [rad] get white Gaussian noise (``sigma_q``, ``sigma_theta``), then the
@@ -320,7 +320,7 @@ class ModelObserver:
 
     def _period(self, x, tau) -> None:
         """``x`` (the model's state, in place) one period on under ``tau`` held."""
-        if not self.plant._kernel.period(x, np.ascontiguousarray(tau, dtype=float), self.dt, self._substeps):
+        if not self.plant.advance(x, tau, self.dt, self._substeps):
             raise NumericalError("the observer's prediction is not finite (the measurements left the model)")
 
     def _split(self, x) -> tuple[np.ndarray, ...]:

@@ -35,7 +35,7 @@
   attaches the object to hand a and closes one loop with its own KKT system and
   its own multiplier-to-wrench recovery.
 
-Both run through the plant's control loop, :func:`daejnea.sim.integrator.zero_order_hold`.
+Both run through the plant's control loop, :func:`daejnea.sim.loop.zero_order_hold`.
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ import pinocchio as pin
 
 from daejnea.checks import check_array, optional_import
 from daejnea.errors import ModelError, ParameterError
-from daejnea.sim.integrator import rk4_step, zero_order_hold
+from daejnea.sim.loop import rk4_step, zero_order_hold
 from daejnea.sim.plant import ElasticPlant
 
 __all__ = ["WELD_SOLIMP", "WELD_SOLREF", "EngineRun", "MujocoTwin", "PinocchioConstraintReference",

@@ -1,0 +1,283 @@
+"""The loop: the digital control loop and the integration step every engine of daejnea shares, and the
+plant's simulation through them.
+
+* :func:`zero_order_hold`: at each control instant ``t_k = k dt`` read the state, ask the controller for
+  the motor torque and hold it over ``[t_k, t_k+1)`` while the engine advances (a digital controller's
+  zero-order hold). The plant (:mod:`daejnea.sim.plant`), the MuJoCo twin and the Pinocchio reference
+  (:mod:`daejnea.sim.twins`) run their periods through it.
+* :func:`simulate`: the plant (:class:`~daejnea.sim.plant.ElasticPlant`) from an initial state under a
+  controller or an open-loop torque, sampled into a :class:`SimulationResult`.
+* :func:`rk4_step`: one classical Runge-Kutta 4 step, on a vector space or, with ``add``, on a manifold
+  (the Pinocchio reference's free-flyer configuration). The plant's compiled period (``plant.hpp``) is
+  the same scheme.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from daejnea.checks import check_array
+from daejnea.errors import DaejneaError, ParameterError
+
+__all__ = ["Simulated", "SimulationResult", "rk4_step", "simulate", "zero_order_hold"]
+
+
+class Simulated(Protocol):
+    """What :func:`simulate` needs of a plant (:class:`~daejnea.sim.plant.ElasticPlant` is one): its size and
+    modes, its closure error, its RK4 sub-step choice, its state derivative, one compiled control period and
+    the per-sample diagnostics."""
+
+    nv: int
+    model: Any
+    rigid: bool
+    closed: bool
+
+    def closure_error(self, q, dq) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def default_substeps(self, q, dt: float = 1e-3) -> int: ...
+
+    def derivative(self, x, tau) -> np.ndarray: ...
+
+    def advance(self, x, tau, dt: float, substeps: int) -> bool: ...
+
+    def sample(self, x, tau, with_d3q: bool) -> dict: ...
+
+
+def rk4_step(f: Callable, t: float, x, h: float, *, add: Callable | None = None):
+    """``x`` advanced from ``t`` by one classical RK4 step of ``x' = f(t, x)`` over ``h`` [s].
+
+    ``x`` is an array, or any state ``add(x, dx)`` moves along a tangent ``dx`` (then ``f`` returns a
+    tangent and the stages use ``add``); ``add`` defaults to ``x + dx``.
+    """
+    add = (lambda y, d: y + d) if add is None else add
+    k1 = f(t, x)
+    k2 = f(t + 0.5 * h, add(x, 0.5 * h * k1))
+    k3 = f(t + 0.5 * h, add(x, 0.5 * h * k2))
+    k4 = f(t + h, add(x, h * k3))
+    return add(x, (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4))
+
+
+def zero_order_hold(n_steps: int, dt: float, *, state: Callable[[], Sequence[np.ndarray]], controller: Callable,
+                    advance: Callable[[np.ndarray, float], bool], record: Callable, nv: int,
+                    stop_on_divergence: bool = False, bar=None) -> tuple[int, float | None]:
+    """Run ``n_steps`` control periods of ``dt`` [s]; return ``(samples recorded, divergence time or None)``.
+
+    At ``t_k = k dt``: ``x = state()`` (``q, q', theta, theta'``), ``tau = controller(t_k, *copies of x)``
+    (k < n_steps; the last sample repeats the previous torque), ``record(k, t_k, x, tau)``, then
+    ``advance(tau, t_k)`` moves the engine to ``t_k+1`` with ``tau`` held and returns False if its state
+    blew up. A non-finite torque or state ends the loop: with ``stop_on_divergence`` the samples before it
+    are kept and its time returned (an unstable controller is a result), otherwise
+    :class:`~daejnea.errors.DaejneaError` is raised. ``bar``: a tqdm bar updated per period.
+    """
+    tau = None
+    for k in range(n_steps + 1):
+        t = k * dt
+        x = state()
+        if k < n_steps:
+            tau = controller(t, *(np.array(a) for a in x))
+            if not np.all(np.isfinite(tau)):
+                if stop_on_divergence:
+                    return k, t
+                raise DaejneaError(f"the controller returned a non-finite torque at t = {t:.4f} s")
+            tau = check_array("controller output", tau, (nv,))
+        record(k, t, x, tau)
+        if k == n_steps:
+            break
+        if not advance(tau, t):
+            if stop_on_divergence:
+                return k + 1, (k + 1) * dt
+            raise DaejneaError(f"the simulation diverged at t = {(k + 1) * dt:.4f} s (a non-finite state, or one "
+                               f"beyond the divergence limit); a shorter step (more substeps) may help")
+        if bar is not None:
+            bar.update(1)
+    return n_steps + 1, None
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Samples of a simulation at the control instants ``t[k] = k dt``, ``k = 0..N``.
+
+    Arrays (``T = N + 1`` rows, ``nv`` joints):
+
+    * ``t`` (T,) [s]; ``q, dq, theta, dtheta`` (T, nv) the state [rad, rad/s];
+      in rigid mode ``theta = q``.
+    * ``tau`` (T, nv) [N m]: the motor torque applied from ``t[k]`` on (held over
+      ``[t[k], t[k+1])`` with a controller; ``tau_of_t(t[k])`` otherwise). The last
+      row repeats the previous one under a controller (no period follows it).
+    * ``ddq`` (T, nv): the exact link acceleration at the sample (the dynamics
+      evaluated at the sampled state and ``tau[k]``).
+    * ``d3q`` (T, nv) or None: link jerk, elastic mode and ``jerk=True`` only. Open chain: exact,
+      ``d/dt aba(q, q', K(theta - q))`` from Pinocchio's ABA derivatives.
+      Closed chain: central difference of the acceleration map along the exact
+      state derivative, step 1e-6 s (relative error ~1e-9).
+    * closed chain only (else None): ``F`` (T, 12) = ``[F_a; F_b]`` the wrenches
+      the hands apply ON the object (base axes, at each hand's origin) [N, N m];
+      ``object_pose`` (T, 4, 4) the homogeneous pose of the object frame in the
+      base; ``object_V`` (T, 6) its velocity ``[p_o'; omega]`` (base axes) [m/s, rad/s];
+      ``closure_position`` (T, 6) the loop-closure error
+      ``[p_b - p_b*; log3(R_b*^T R_b) in base axes]`` [m, rad] (``*``: where the grasp
+      puts hand b); ``closure_velocity`` (T, 6) its rate ``J_c q'`` [m/s, rad/s].
+    * ``substeps`` RK4 steps per period, ``wall_time`` [s] of the integration.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    theta: np.ndarray
+    dtheta: np.ndarray
+    tau: np.ndarray
+    ddq: np.ndarray
+    d3q: np.ndarray | None
+    F: np.ndarray | None
+    object_pose: np.ndarray | None
+    object_V: np.ndarray | None
+    closure_position: np.ndarray | None
+    closure_velocity: np.ndarray | None
+    substeps: int
+    wall_time: float
+    diverged_at: float | None = None
+
+    @property
+    def max_closure_error(self) -> tuple[float, float]:
+        """``(max |position error| [m or rad], max |velocity error| [m/s or rad/s])`` over the run."""
+        if self.closure_position is None:
+            return 0.0, 0.0
+        return float(np.abs(self.closure_position).max()), float(np.abs(self.closure_velocity).max())
+
+
+def simulate(
+    plant: Simulated,
+    q0,
+    dq0=None,
+    theta0=None,
+    dtheta0=None,
+    *,
+    duration: float,
+    dt: float = 1e-3,
+    substeps: int | None = None,
+    controller: Callable | None = None,
+    tau_of_t: Callable | None = None,
+    diagnostics: bool = True,
+    jerk: bool = False,
+    closure_tol: float = 1e-6,
+    progress: bool | str = False,
+    stop_on_divergence: bool = False,
+    divergence_limit: float = 1e4,
+) -> SimulationResult:
+    """Integrate from ``(q0, dq0, theta0, dtheta0)`` for ``duration`` [s], sampling every ``dt``.
+
+    Exactly one of ``controller(t, q, dq, theta, dtheta) -> tau`` (sampled at
+    each ``t[k]``, held over the period: :func:`zero_order_hold`) and
+    ``tau_of_t(t) -> tau`` (evaluated at every RK4 stage) gives the motor torque [N m]. Defaults:
+    ``dq0 = 0``, ``theta0 = q0`` (springs unloaded), ``dtheta0 = dq0``; theta is ignored in
+    rigid mode. ``substeps`` defaults to the plant's
+    :meth:`~daejnea.sim.plant.ElasticPlant.default_substeps` at ``q0``.
+    A closed-chain initial state must close the loop within ``closure_tol``
+    (use :meth:`~daejnea.sim.plant.ElasticPlant.project_configuration` /
+    :meth:`~daejnea.sim.plant.ElasticPlant.project_velocity`).
+    ``diagnostics=False`` skips the per-sample ddq, F, pose and closure logs
+    (ddq is then NaN, the others None) to save time; ``jerk=True`` adds d3q
+    (elastic mode). With a controller, each period is one compiled call (plant.hpp: RK4 with the
+    torque held). ``progress``: a progress bar on stderr when it is a terminal (a string is its
+    label; False: none).
+    ``stop_on_divergence``: instead of raising when the state blows up (non-finite,
+    or a component beyond ``divergence_limit``), return the samples before it, with
+    ``diverged_at`` set to the time [s] (an unstable controller is a result, not an error).
+    """
+    from tqdm import tqdm
+
+
+    nv, nq = plant.nv, plant.model.nq
+    if (controller is None) == (tau_of_t is None):
+        raise ParameterError("give exactly one of controller= and tau_of_t=")
+    if not (dt > 0.0 and duration >= 0.0):
+        raise ParameterError(f"need dt > 0 and duration >= 0, got dt={dt}, duration={duration}")
+    n_steps = int(round(duration / dt))
+    if abs(n_steps * dt - duration) > 1e-9 * max(1.0, duration):
+        raise ParameterError(f"duration {duration} s is not a multiple of dt {dt} s")
+    q0 = check_array("q0", q0, (nq,))
+    dq0 = np.zeros(nv) if dq0 is None else check_array("dq0", dq0, (nv,))
+    if plant.rigid:
+        theta0, dtheta0 = q0, dq0
+    else:
+        theta0 = q0.copy() if theta0 is None else check_array("theta0", theta0, (nv,))
+        dtheta0 = dq0.copy() if dtheta0 is None else check_array("dtheta0", dtheta0, (nv,))
+    if plant.closed:
+        e, de = plant.closure_error(q0, dq0)
+        if np.abs(e).max() > closure_tol or np.abs(de).max() > closure_tol:
+            raise ParameterError(
+                f"initial state violates the loop closure: |e| = {np.abs(e).max():.3g}, |e'| = "
+                f"{np.abs(de).max():.3g} > {closure_tol}; use project_configuration / project_velocity"
+            )
+    if substeps is None:
+        substeps = plant.default_substeps(q0, dt)
+    substeps = int(substeps)
+    if substeps < 1:
+        raise ParameterError(f"substeps must be >= 1, got {substeps}")
+    h = dt / substeps
+    with_d3q = diagnostics and jerk and not plant.rigid
+
+    T = n_steps + 1
+    t = dt * np.arange(T)
+    Q, DQ, TH, DTH, TAU = (np.empty((T, nv)) for _ in range(5))
+    DDQ = np.full((T, nv), np.nan)
+    D3Q = np.empty((T, nv)) if with_d3q else None
+    logs_closed = plant.closed and diagnostics
+    F = np.empty((T, 12)) if logs_closed else None
+    POSE = np.empty((T, 4, 4)) if logs_closed else None
+    VEL = np.empty((T, 6)) if logs_closed else None
+    E = np.empty((T, 6)) if logs_closed else None
+    DE = np.empty((T, 6)) if logs_closed else None
+
+    x = np.concatenate([q0, dq0]) if plant.rigid else np.concatenate([q0, dq0, theta0, dtheta0])
+
+    def state():
+        q, v = x[:nv], x[nv:2 * nv]
+        return (q, v, q, v) if plant.rigid else (q, v, x[2 * nv:3 * nv], x[3 * nv:])
+
+    def record(k, tk, xs, tau):
+        Q[k], DQ[k], TH[k], DTH[k] = xs
+        TAU[k] = tau
+        if diagnostics:
+            s = plant.sample(x, tau, with_d3q)
+            DDQ[k] = s["ddq"]
+            if with_d3q:
+                D3Q[k] = s["d3q"]
+            if logs_closed:
+                F[k], POSE[k], VEL[k], E[k], DE[k] = s["F"], s["pose"], s["V"], s["e"], s["de"]
+
+    def bounded():
+        return bool(np.all(np.isfinite(x)) and np.abs(x).max() < divergence_limit)
+
+    if tau_of_t is not None:
+        def torque(tk, *_):
+            return check_array("tau_of_t(t)", tau_of_t(tk), (nv,))
+
+        def advance(tau, tk):
+            for i in range(substeps):  # classical RK4, the torque evaluated at every stage
+                x[:] = rk4_step(lambda ts, y: plant.derivative(y, tau_of_t(ts)), tk + i * h, x, h)
+            return bounded()
+    else:
+        torque = controller
+
+        def advance(tau, tk):
+            ok = plant.advance(x, tau, dt, substeps)  # plant.hpp
+            return ok and bounded()
+
+    label = progress if isinstance(progress, str) else "simulate"
+    start = time.perf_counter()
+    with tqdm(total=n_steps, desc=label, disable=True if progress is False else None, leave=False) as bar:
+        n, diverged_at = zero_order_hold(n_steps, dt, state=state, controller=torque, advance=advance,
+                                         record=record, nv=nv, stop_on_divergence=stop_on_divergence, bar=bar)
+    wall = time.perf_counter() - start
+    if diverged_at is not None:  # keep the samples before the blow-up
+        t, Q, DQ, TH, DTH, TAU, DDQ = (a[:n] for a in (t, Q, DQ, TH, DTH, TAU, DDQ))
+        D3Q, F, POSE, VEL, E, DE = (None if a is None else a[:n] for a in (D3Q, F, POSE, VEL, E, DE))
+    return SimulationResult(t=t, q=Q, dq=DQ, theta=TH, dtheta=DTH, tau=TAU, ddq=DDQ, d3q=D3Q, F=F,
+                            object_pose=POSE, object_V=VEL, closure_position=E, closure_velocity=DE,
+                            substeps=substeps, wall_time=wall, diverged_at=diverged_at)
