@@ -17,6 +17,7 @@ from daejnea.trajectory import (
     SinusoidalTrajectory,
     WaypointTrajectory,
     rotation_derivatives,
+    rotation_quaternions,
 )
 
 M0 = pin.SE3(pin.rpy.rpyToMatrix(0.3, -0.2, 0.9), np.array([0.4, -0.1, 0.5])).homogeneous
@@ -103,6 +104,34 @@ def test_rotation_derivatives_against_finite_differences():
     for k, tol in ((0, 1e-14), (1, 1e-12), (2, 1e-10), (3, 1e-8)):
         np.testing.assert_allclose(Rs[k], d[k], atol=tol)
     np.testing.assert_allclose(Rs[1], skew(Vs[0, 3:]) @ M[:3, :3], atol=1e-15)
+
+
+def test_rotation_quaternions_against_the_axis_angle_formula():
+    """q = (cos(theta/2), sin(theta/2) a) of R = Exp(theta a) (Rodrigues' formula, written out), up to one
+    sign per matrix, in both orders; half turns about each axis exercise every Shepperd pivot."""
+    rng = np.random.default_rng(3)
+    axes = rng.standard_normal((300, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    theta = np.concatenate((rng.uniform(0.0, np.pi, 297), [np.pi, np.pi, np.pi]))
+    axes[-3:] = np.eye(3)
+    R = np.array([np.eye(3) + math.sin(th) * skew(a) + (1.0 - math.cos(th)) * skew(a) @ skew(a)
+                  for a, th in zip(axes, theta, strict=True)])
+    ref = np.hstack((np.cos(theta / 2)[:, None], np.sin(theta / 2)[:, None] * axes))  # (w, x, y, z)
+    q = rotation_quaternions(R)
+    sign = np.sign(np.einsum("ti,ti->t", q, ref))
+    np.testing.assert_allclose(q, sign[:, None] * ref, atol=1e-14)
+    trace = np.trace(R, axis1=1, axis2=2)  # the sign: w > 0 where trace(R) > 0, else the largest of x, y, z
+    big = np.abs(q[:, 1:]).argmax(axis=1)
+    assert np.all(np.where(trace > 1e-9, q[:, 0], q[np.arange(300), 1 + big]) > 0.0)
+    np.testing.assert_allclose(rotation_quaternions(R, scalar_first=False), q[:, [1, 2, 3, 0]], atol=0)
+    np.testing.assert_allclose(rotation_quaternions(R[5]), q[5], atol=0)  # one matrix: shape (4,)
+    # along a sampled motion, continuous=True takes one sign for the whole path
+    path = np.array([pin.exp3(th * axes[0]) for th in np.linspace(0.0, 4 * np.pi, 200)])
+    qc = rotation_quaternions(path, continuous=True)
+    assert np.einsum("ti,ti->t", qc[1:], qc[:-1]).min() > 0.99
+    assert np.einsum("ti,ti->t", rotation_quaternions(path)[1:], rotation_quaternions(path)[:-1]).min() < -0.9
+    with pytest.raises(ShapeError, match=r"R: expected shape \(any, 3, 3\)"):
+        rotation_quaternions(np.zeros((2, 4, 4)))
 
 
 def test_sample_many_matches_sample():

@@ -43,6 +43,7 @@ __all__ = [
     "PolynomialTrajectory",
     "WaypointTrajectory",
     "rotation_derivatives",
+    "rotation_quaternions",
     "binomial_table",
 ]
 
@@ -50,10 +51,38 @@ __all__ = [
 # --------------------------------------------------------------------------- helpers
 
 def _rodrigues(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    """Exp(S(axis) angle) (T, 3, 3) for a unit ``axis`` and angles (T,)."""
+    """Exp(S(axis) angle) (T, 3, 3) for a unit ``axis`` and angles (T,).
+
+    Rodrigues' formula about one axis, vectorised: ``pinocchio.exp3`` goes one sample at a time,
+    and scipy's ``Rotation.from_rotvec`` is slower for one sample and would import
+    ``scipy.spatial`` (0.3 to 0.7 s) into the first plan of every fixed-axis trajectory."""
     K = skew(axis)
     s, c = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
     return np.eye(3) + s * K + (1.0 - c) * (K @ K)
+
+
+def rotation_quaternions(R, *, scalar_first: bool = True, continuous: bool = False) -> np.ndarray:
+    """Unit quaternions of rotation matrices: ``R`` (3, 3) -> (4,), or (n, 3, 3) -> (n, 4).
+
+    Order ``(w, x, y, z)`` with ``scalar_first`` (MuJoCo's), else ``(x, y, z, w)`` (Eigen's
+    ``coeffs()``, three.js's). The conversion is Pinocchio's (Eigen's ``Quaternion(R)``, Shepperd's
+    method), with its sign: ``w > 0`` when ``trace(R) > 0``, else the largest of ``x, y, z`` is
+    positive. ``continuous``: along the n matrices, ``q_k`` is replaced by ``-q_k`` wherever it
+    would point away from the (replaced) ``q_(k-1)``, so the quaternions of a smooth motion vary
+    smoothly. (scipy's ``Rotation.from_matrix`` is vectorised but costs ``scipy.spatial``'s import,
+    0.3 to 0.7 s, where the caller has not paid it; Pinocchio's takes 5 us a matrix.)
+    """
+    import pinocchio as pin
+
+    R = check_array("R", R, (3, 3) if np.ndim(R) == 2 else (None, 3, 3))
+    if R.ndim == 2:
+        q = pin.Quaternion(R).coeffs().copy()  # (x, y, z, w)
+    else:
+        q = np.array([pin.Quaternion(Rk).coeffs() for Rk in R]).reshape(-1, 4)
+        if continuous and q.shape[0] > 1:
+            turned = np.einsum("ti,ti->t", q[1:], q[:-1]) < 0.0
+            q[1:] *= np.where(np.cumsum(turned) % 2 == 1, -1.0, 1.0)[:, None]
+    return np.roll(q, 1, axis=-1) if scalar_first else q
 
 
 @functools.cache
@@ -359,27 +388,11 @@ class PolynomialTrajectory(_FixedAxisTrajectory):
 _REST = [(nu, np.zeros(7)) for nu in (1, 2, 3, 4)]  # velocity .. snap zero at a piece's ends
 
 
-def _quaternion(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method)."""
-    t = np.trace(R)
-    i = int(np.argmax([t, R[0, 0], R[1, 1], R[2, 2]]))
-    if i == 0:
-        w = 0.5 * math.sqrt(1.0 + t)
-        q = (w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w))
-    elif i == 1:
-        x = 0.5 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        q = ((R[2, 1] - R[1, 2]) / (4 * x), x, (R[0, 1] + R[1, 0]) / (4 * x), (R[0, 2] + R[2, 0]) / (4 * x))
-    elif i == 2:
-        y = 0.5 * math.sqrt(1.0 - R[0, 0] + R[1, 1] - R[2, 2])
-        q = ((R[0, 2] - R[2, 0]) / (4 * y), (R[0, 1] + R[1, 0]) / (4 * y), y, (R[1, 2] + R[2, 1]) / (4 * y))
-    else:
-        z = 0.5 * math.sqrt(1.0 - R[0, 0] - R[1, 1] + R[2, 2])
-        q = ((R[1, 0] - R[0, 1]) / (4 * z), (R[0, 2] + R[2, 0]) / (4 * z), (R[1, 2] + R[2, 1]) / (4 * z), z)
-    return np.array(q)
-
-
 def _quat_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton products ``a b`` of quaternions (w, x, y, z) along the last axis (broadcast)."""
+    """Hamilton products ``a b`` of quaternions (w, x, y, z) along the last axis (broadcast).
+
+    The factors are Taylor coefficients of a quaternion, not unit quaternions, which scipy's
+    ``Rotation`` (it normalises) and ``pinocchio.Quaternion`` (one at a time) do not multiply."""
     aw, ax, ay, az = np.moveaxis(a, -1, 0)
     bw, bx, by, bz = np.moveaxis(b, -1, 0)
     return np.stack((aw * bw - ax * bx - ay * by - az * bz,
@@ -458,11 +471,8 @@ class WaypointTrajectory(ObjectTrajectory):
             value.setflags(write=False)
             object.__setattr__(self, name, value)
         # quaternions of the relative rotations, each on the side of the previous one
-        quats = [np.array([1.0, 0.0, 0.0, 0.0])]
-        for i in range(n):
-            qi = _quaternion(rpy_matrix(rpy[i]))
-            quats.append(qi if qi @ quats[-1] >= 0 else -qi)
-        values = np.hstack((np.vstack((np.zeros(3), xyz)), np.array(quats)))  # (n + 1, 7)
+        quats = rotation_quaternions(np.array([np.eye(3)] + [rpy_matrix(r) for r in rpy]), continuous=True)
+        values = np.hstack((np.vstack((np.zeros(3), xyz)), quats))  # (n + 1, 7)
         knots = np.concatenate(([0.0], times))
         breaks, centres, coefs, start = [0.0], [], [], 0
         for i in np.flatnonzero(stops) + 1:  # pieces between rests: knots[start .. i]
@@ -517,16 +527,15 @@ class WaypointTrajectory(ObjectTrajectory):
         return M[0], Vs[0]
 
     def _sample_many(self, times, order):
+        from scipy.spatial.transform import Rotation
+
         n_d = order + 2  # y .. y^(order+1)
         P = self._taylor(times, n_d)
         fact = np.array([math.factorial(k) for k in range(n_d)], float)
         Q = _unit_quaternion_series(P[:, :, 3:])  # Taylor coefficients of q
         M = np.repeat(self.initial_pose[None], times.size, axis=0)
         M[:, :3, 3] += P[:, 0, :3]
-        w, x, y, z = np.moveaxis(Q[:, 0], -1, 0)
-        R = np.stack((np.stack((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)), -1),
-                      np.stack((2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)), -1),
-                      np.stack((2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)), -1)), -2)
+        R = Rotation.from_quat(np.roll(Q[:, 0], -1, axis=-1)).as_matrix()  # Q is (w, x, y, z)
         M[:, :3, :3] = R @ self.initial_pose[:3, :3]
         Vs = np.empty((times.size, order + 1, 6))
         Vs[:, :, :3] = P[:, 1:, :3] * fact[None, 1:, None]

@@ -52,6 +52,7 @@ from daejnea.checks import check_array, optional_import
 from daejnea.errors import ModelError, ParameterError
 from daejnea.sim.integrator import rk4_step, zero_order_hold
 from daejnea.sim.plant import ElasticPlant
+from daejnea.trajectory import rotation_quaternions
 
 __all__ = ["WELD_SOLIMP", "WELD_SOLREF", "EngineRun", "MujocoTwin", "PinocchioConstraintReference",
            "mujoco_twin_xml"]
@@ -103,11 +104,6 @@ def _fmt(x) -> str:
     return " ".join(repr(float(v)) for v in np.ravel(x))
 
 
-def _wxyz(R) -> np.ndarray:
-    x, y, z, w = pin.Quaternion(np.asarray(R)).coeffs()
-    return np.array([w, x, y, z])
-
-
 def _inertial_xml(Y: pin.Inertia, indent: str) -> str:
     I = Y.inertia
     full = [I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]
@@ -150,7 +146,7 @@ def mujoco_twin_xml(plant: ElasticPlant, *, timestep: float = 1e-4, weld_solref=
         M = model.jointPlacements[j]
         kind, axis = _joint_axis(model, data, j)
         out = f'{indent}<body name={quoteattr("link:" + name)} pos="{_fmt(M.translation)}" ' \
-              f'quat="{_fmt(_wxyz(M.rotation))}">\n'
+              f'quat="{_fmt(rotation_quaternions(M.rotation))}">\n'
         out += _inertial_xml(model.inertias[j], indent + "  ")
         iv = model.joints[j].idx_v
         arm = f' armature="{float(plant.B[iv])!r}" damping="{float(bv[iv])!r}"' if plant.rigid else ""
@@ -158,7 +154,7 @@ def mujoco_twin_xml(plant: ElasticPlant, *, timestep: float = 1e-4, weld_solref=
         if j == ja:
             ja_M_obj = model.frames[fa].placement * plant.a_M_obj
             out += (f'{indent}  <body name="object" pos="{_fmt(ja_M_obj.translation)}" '
-                    f'quat="{_fmt(_wxyz(ja_M_obj.rotation))}">\n')
+                    f'quat="{_fmt(rotation_quaternions(ja_M_obj.rotation))}">\n')
             out += _inertial_xml(plant.payload, indent + "    ")
             out += f"{indent}  </body>\n"
         for c in children[j]:
@@ -208,7 +204,7 @@ def mujoco_twin_xml(plant: ElasticPlant, *, timestep: float = 1e-4, weld_solref=
         # relpose = pose of body2 (hand b's body) in body1 (the object); anchor 0 = the weld point is
         # the origin of body2 (a full 6-D weld is rigid whatever the anchor; with relpose given, MuJoCo
         # reads a non-zero anchor in a way that does not vanish at the grasp pose, so keep it at 0)
-        relpose = np.r_[obj_M_jb.translation, _wxyz(obj_M_jb.rotation)]
+        relpose = np.r_[obj_M_jb.translation, rotation_quaternions(obj_M_jb.rotation)]
         xml.append("  <equality>\n"
                    f'    <weld name="closure" body1="object" body2={quoteattr("link:" + model.names[jb])} '
                    f'relpose="{_fmt(relpose)}" anchor="0 0 0" '
