@@ -22,6 +22,7 @@ from browser import needs_chromium, screenshot
 
 from daejnea import viz
 from daejnea.errors import ModelError, ParameterError, ShapeError
+from daejnea.viz import scene as viz_scene
 
 # A 3-joint arm: box base, a cylinder, a box and a sphere with offset and rotated
 # visual origins (so the pose pipeline must compose them), all bright red.
@@ -183,7 +184,7 @@ def test_shapes_materials_and_intrinsic_transforms(arm):
         elif cmd["type"] == "set_transform":
             transforms[cmd["path"]] = np.array(cmd["matrix"]).reshape(4, 4).T
     cyl = _node_of_link(model, visual, layout, "link1")
-    for run, opacity in (("a", 1.0), ("b", viz._GHOST_OPACITY)):
+    for run, opacity in (("a", 1.0), ("b", viz_scene._GHOST_OPACITY)):
         obj = objects[f"/meshcat/runs/{run}/robot/{cyl}/shape"]
         (geom,) = obj["geometries"]
         assert geom["type"] == "CylinderGeometry"
@@ -355,7 +356,7 @@ def test_play_live_streams_the_last_frame_and_closes(arm, caplog):
         if cmd["type"] == "set_transform":
             transforms[cmd["path"]] = np.array(cmd["matrix"]).reshape(4, 4).T
     robot = yourdfpy.URDF.load(str(path), load_meshes=False)
-    layout = viz.SceneLayout(("a", "b"), viz._node_names(visual))
+    layout = viz.SceneLayout(("a", "b"), viz_scene._node_names(visual))
     for run in runs:
         node = _node_of_link(model, visual, layout, "link2")
         expected = _yourdfpy_visual_pose(robot, "link2", run.q[-1])
