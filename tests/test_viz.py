@@ -195,14 +195,57 @@ def test_shapes_materials_and_intrinsic_transforms(arm):
         if run == "a":  # first run keeps the URDF colour 0.9 0.1 0.1
             rgb = [(mat["color"] >> shift) & 255 for shift in (16, 8, 0)]
             np.testing.assert_allclose(rgb, [0.9 * 255, 0.1 * 255, 0.1 * 255], atol=0.51)
-        # meshcat's cylinder axis y must land on the URDF cylinder axis z
-        R = transforms[f"/meshcat/runs/{run}/robot/{cyl}/shape"][:3, :3]
-        np.testing.assert_allclose(R @ [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], atol=1e-12)
+        # meshcat's cylinder axis y must land on the URDF cylinder axis z: the node's transform times
+        # the object's own matrix (column-major, as three.js reads it)
+        M = transforms[f"/meshcat/runs/{run}/robot/{cyl}/shape"] @ _object_matrix(obj)
+        np.testing.assert_allclose(np.abs(M[:3, :3] @ [0.0, 1.0, 0.0]), [0.0, 0.0, 1.0], atol=1e-12)
     box = objects["/meshcat/runs/a/object/box"]["geometries"][0]
     assert (box["width"], box["height"], box["depth"]) == pytest.approx(tuple(PAYLOAD))
     np.testing.assert_array_equal(transforms["/meshcat/runs/a/object/box"], np.eye(4))  # com at the origin
     des = objects["/meshcat/desired_object/box"]["materials"][0]
     assert des["transparent"] and des["opacity"] < 0.5
+
+
+def _object_matrix(obj):
+    """The 4x4 matrix of a meshcat object command's three.js object (identity if absent)."""
+    return np.array(obj["object"].get("matrix", np.eye(4).ravel())).reshape(4, 4).T
+
+
+def test_cone_capsule_and_ellipsoid_keep_their_shape_and_axis():
+    """Primitives a URDF cannot state: the cone's apex lies on +z of its frame (coal's convention), the
+    capsule spans +-(half length + radius) along z and its radius across, the ellipsoid its radii."""
+    import coal
+
+    model = pin.Model()
+    visual = pin.GeometryModel()
+    shapes = {"cone": coal.Cone(0.05, 0.3), "capsule": coal.Capsule(0.04, 0.2),
+              "ellipsoid": coal.Ellipsoid(0.1, 0.2, 0.3)}
+    for name, shape in shapes.items():
+        visual.addGeometryObject(pin.GeometryObject(name, 0, pin.SE3.Identity(), shape))
+    vis = viz.offline_visualizer()
+    viz.build_scene(vis, model, visual)
+    objects, transforms = {}, {}
+    for cmd in map(_decode, vis.window.commands()):
+        if cmd["type"] == "set_object":
+            objects[cmd["path"].split("/")[-2]] = cmd["object"]
+        elif cmd["type"] == "set_transform" and cmd["path"].endswith("/shape"):
+            transforms[cmd["path"].split("/")[-2]] = np.array(cmd["matrix"]).reshape(4, 4).T
+    cone = objects["cone"]
+    (geom,) = cone["geometries"]
+    assert geom["type"] == "CylinderGeometry" and geom["height"] == pytest.approx(0.3)
+    assert sorted([geom["radiusTop"], geom["radiusBottom"]]) == pytest.approx([0.0, 0.05])
+    apex_y = 0.15 if geom["radiusTop"] == 0.0 else -0.15  # three.js: radiusTop at +y
+    M = transforms["cone"] @ _object_matrix(cone)
+    np.testing.assert_allclose(M[:3, :3] @ [0.0, apex_y, 0.0], [0.0, 0.0, 0.15], atol=1e-12)
+    (geom,) = objects["capsule"]["geometries"]
+    points = np.frombuffer(geom["data"]["attributes"]["position"]["array"].data, np.float32).reshape(-1, 3)
+    points = points @ (transforms["capsule"] @ _object_matrix(objects["capsule"]))[:3, :3].T
+    np.testing.assert_allclose([points[:, 2].min(), points[:, 2].max()], [-0.14, 0.14], atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(points[:, :2], axis=1).max(), 0.04, atol=1e-6)
+    (geom,) = objects["ellipsoid"]["geometries"]
+    assert geom["type"] == "SphereGeometry"
+    M = transforms["ellipsoid"] @ _object_matrix(objects["ellipsoid"])
+    np.testing.assert_allclose(np.diag(M)[:3] * geom["radius"], [0.1, 0.2, 0.3], atol=1e-12)
 
 
 def test_the_payload_box_is_centred_on_its_centre_of_mass(arm):
@@ -423,8 +466,8 @@ def test_replay_renders_the_robot_in_headless_chromium(arm, tmp_path):
 
 
 def test_quaternions_match_pinocchio_at_every_pivot():
-    """The replay's vectorized rotation -> quaternion against Pinocchio's, up to the sign, on random
-    rotations and on half turns about each axis (where each Shepperd pivot is the largest)."""
+    """The replay's rotation -> quaternion against Pinocchio's, up to the sign, on random rotations and
+    on half turns about each axis (where each Shepperd pivot is the largest)."""
     rng = np.random.default_rng(7)
     axes = rng.standard_normal((200, 3))
     angles = rng.uniform(0, np.pi, 200)
@@ -435,6 +478,18 @@ def test_quaternions_match_pinocchio_at_every_pivot():
         ref = pin.Quaternion(Rk).coeffs()  # (x, y, z, w)
         assert np.isclose(np.linalg.norm(qk), 1.0, atol=1e-14)
         assert min(np.abs(qk - ref).max(), np.abs(qk + ref).max()) < 1e-14, (Rk, qk, ref)
+
+
+def test_a_track_of_quaternions_has_no_sign_jumps():
+    """Three turns about a tilted axis in 1 degree steps: q(theta) = (sin(theta/2) a, cos(theta/2)) up to one
+    sign for the whole track, so consecutive key frames never sit on opposite sides."""
+    axis = np.array([0.3, -0.5, 1.0]) / np.linalg.norm([0.3, -0.5, 1.0])
+    theta = np.radians(np.arange(0.0, 3 * 360.0))
+    q = viz.quaternions_xyzw(np.array([pin.exp3(axis * th) for th in theta]))
+    ref = np.hstack((np.sin(theta / 2)[:, None] * axis, np.cos(theta / 2)[:, None]))
+    sign = np.sign(q[0] @ ref[0])
+    np.testing.assert_allclose(q, sign * ref, atol=1e-12)
+    assert np.einsum("ti,ti->t", q[1:], q[:-1]).min() > 0.99
 
 
 @needs_chromium

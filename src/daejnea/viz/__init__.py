@@ -3,8 +3,8 @@
 By concept:
 
 * :mod:`daejnea.viz.scene` -- what is drawn: one robot per :class:`Run` from its
-  Pinocchio visual model, the carried object, the desired object, and their poses at
-  one instant;
+  Pinocchio visual model (through Pinocchio's MeshcatVisualizer loaders), the carried
+  object, the desired object, and their poses at one instant;
 * :mod:`daejnea.viz.window` -- where it is drawn: meshcat's live server, or the
   :class:`OfflineWindow` that writes the scene as one HTML page (meshcat's viewer
   inlined, nothing loaded from the network or the disk);

@@ -24,6 +24,7 @@ import numpy as np
 
 from daejnea.checks import check_array
 from daejnea.errors import ParameterError, ShapeError
+from daejnea.trajectory import rotation_quaternions
 from daejnea.viz.scene import Run, build_scene, check_poses, scene_legend, scene_placements
 from daejnea.viz.window import offline_visualizer, start_visualizer
 
@@ -136,26 +137,10 @@ def _drop_missing_objects(vis, layout, runs):
 
 
 def quaternions_xyzw(R: np.ndarray) -> np.ndarray:
-    """Unit quaternions ``(x, y, z, w)`` (three.js order) of rotation matrices ``R`` (n, 3, 3), by the
-    largest of the four Shepperd pivots per matrix (stable at any angle)."""
-    R = np.asarray(R, float)
-    tr = R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2]
-    pivots = np.stack([tr, R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]], axis=1)
-    k = pivots.argmax(axis=1)
-    q = np.empty((R.shape[0], 4))
-    s = np.sqrt(np.maximum(1.0 + 2.0 * pivots[np.arange(R.shape[0]), k] - tr, 1e-300)) * 2.0  # 4 |component|
-    d = (R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1])  # 4 w (x, y, z)
-    p = (R[:, 0, 1] + R[:, 1, 0], R[:, 0, 2] + R[:, 2, 0], R[:, 1, 2] + R[:, 2, 1])  # 4 (xy, xz, yz)
-    cases = {
-        0: (d[0], d[1], d[2], s * s / 4.0),
-        1: (s * s / 4.0, p[0], p[1], d[0]),
-        2: (p[0], s * s / 4.0, p[2], d[1]),
-        3: (p[1], p[2], s * s / 4.0, d[2]),
-    }
-    for c, (x, y, z, w) in cases.items():
-        m = k == c
-        q[m] = np.stack([x[m], y[m], z[m], w[m]], axis=1) / s[m, None]
-    return q
+    """Unit quaternions ``(x, y, z, w)`` (three.js order) of rotation matrices ``R`` (n, 3, 3) along a
+    track: :func:`daejnea.trajectory.rotation_quaternions`, each on the side of the one before (so the
+    viewer's interpolation between key frames never takes the long way round)."""
+    return rotation_quaternions(R, scalar_first=False, continuous=True)
 
 
 class TrackAnimation:

@@ -4,10 +4,10 @@ The scene (all paths under meshcat's default root ``/meshcat``)::
 
     /meshcat/runs/<name>/robot/<geometry>        one node per visual GeometryObject,
                                                  posed at oMg (world frame)
-    /meshcat/runs/<name>/robot/<geometry>/shape  the meshcat object; its fixed transform
-                                                 holds the shape's intrinsic part
-                                                 (cylinder axis y -> z); a capsule
-                                                 is shape0..shape2 (cylinder, 2 spheres)
+    /meshcat/runs/<name>/robot/<geometry>/shape  the meshcat object of the shape, as
+                                                 Pinocchio's MeshcatVisualizer loads it
+                                                 (a cylinder's axis y -> z turn is in
+                                                 the object's own matrix)
     /meshcat/runs/<name>/object                  the carried object (a payload box, or a
                                                  triad when no size is given)
     /meshcat/desired_object                      the desired object, translucent green,
@@ -170,61 +170,42 @@ def _material(rgb, opacity):
     return mg.MeshPhongMaterial(color=_rgb_int(rgb), opacity=opacity, transparent=opacity < 1.0)
 
 
-def _rot_x_90():
-    m = np.eye(4)
-    m[1:3, 1:3] = [[0.0, -1.0], [1.0, 0.0]]  # maps meshcat's cylinder axis y onto z
-    return m
-
-
 def _translation(p):
     m = np.eye(4)
     m[:3, 3] = p
     return m
 
 
-def _shape_parts(geometry_object):
-    """[(meshcat geometry, intrinsic 4x4 transform)] drawing one GeometryObject."""
+def _shape(geometry_object):
+    """``(meshcat geometry, 4x4 transform of its node)`` drawing one GeometryObject in its frame.
+
+    Pinocchio's MeshcatVisualizer loaders draw the primitives (a cylinder or cone turned from
+    meshcat's axis y onto the z axis by the object's own matrix, the cone's apex at +z as in
+    coal; a capsule as one triangle mesh) and the meshes Pinocchio loaded (its BVH triangles,
+    URDF scale applied); an ellipsoid, which they do not draw, is meshcat's own; a mesh file
+    Pinocchio did not load is read here, its URDF scale in the node's transform."""
     try:
         import coal  # Pinocchio >= 3.4
     except ImportError:  # pragma: no cover - older Pinocchio
         import hppfcl as coal
+    from pinocchio.visualize import meshcat_visualizer as pin_meshcat
 
     mg = require_meshcat().geometry
     geom = geometry_object.geometry
-    if isinstance(geom, coal.Box):
-        return [(mg.Box(2.0 * np.asarray(geom.halfSide)), np.eye(4))]
-    if isinstance(geom, coal.Sphere):
-        return [(mg.Sphere(geom.radius), np.eye(4))]
     if isinstance(geom, coal.Ellipsoid):
-        return [(mg.Ellipsoid(np.asarray(geom.radii)), np.eye(4))]
-    if isinstance(geom, coal.Cylinder):
-        return [(mg.Cylinder(2.0 * geom.halfLength, geom.radius), _rot_x_90())]
-    if isinstance(geom, coal.Cone):  # apex at +z, like meshcat's radiusTop at +y
-        return [(mg.Cylinder(2.0 * geom.halfLength, radiusTop=0.0, radiusBottom=geom.radius), _rot_x_90())]
-    if isinstance(geom, coal.Capsule):
-        h = geom.halfLength
-        return [
-            (mg.Cylinder(2.0 * h, geom.radius), _rot_x_90()),
-            (mg.Sphere(geom.radius), _translation([0.0, 0.0, h])),
-            (mg.Sphere(geom.radius), _translation([0.0, 0.0, -h])),
-        ]
+        return mg.Ellipsoid(np.asarray(geom.radii)), np.eye(4)
+    if isinstance(geom, (coal.Box, coal.Sphere, coal.Cylinder, coal.Cone, coal.Capsule)):
+        return pin_meshcat.loadPrimitive(geometry_object), np.eye(4)
     if isinstance(geom, coal.BVHModelBase) and geom.num_tris > 0:
-        # Pinocchio loaded the mesh file into this BVH with meshScale applied:
-        # send its triangles (float32 / uint32, far smaller than the file's text).
-        vertices = np.asarray(geom.vertices(), dtype=float)
-        faces = np.empty((geom.num_tris, 3), dtype=np.uint32)
-        for i in range(geom.num_tris):
-            tri = geom.tri_indices(i)
-            faces[i] = (tri[0], tri[1], tri[2])
-        return [(mg.TriangularMeshGeometry(vertices, faces), np.eye(4))]
+        return pin_meshcat.loadMesh(geom), np.eye(4)
     mesh_path = geometry_object.meshPath
     ext = os.path.splitext(mesh_path)[1].lower()
     if ext in _MESH_FORMATS and os.path.isfile(mesh_path):  # a mesh Pinocchio did not load
         scale = np.diag([*np.asarray(geometry_object.meshScale, dtype=float), 1.0])
         if _MESH_FORMATS[ext] == "stl":
-            return [(mg.StlMeshGeometry.from_file(mesh_path), scale)]
+            return mg.StlMeshGeometry.from_file(mesh_path), scale
         with open(mesh_path, encoding="utf-8", errors="replace") as f:
-            return [(mg.MeshGeometry(f.read(), _MESH_FORMATS[ext]), scale)]
+            return mg.MeshGeometry(f.read(), _MESH_FORMATS[ext]), scale
     if ext in _MESH_FORMATS:
         raise ModelError(f"visual geometry {geometry_object.name!r}: mesh file {mesh_path!r} does not exist")
     raise ModelError(
@@ -284,20 +265,19 @@ def build_scene(
         raise ParameterError(f"payload_size must be positive side lengths [m], got {size.tolist()}")
     com = np.zeros(3) if payload_com is None else check_array("payload_com", payload_com, (3,))
     nodes = _node_names(visual_model)
-    parts = [_shape_parts(g) for g in visual_model.geometryObjects]
+    shapes = [_shape(g) for g in visual_model.geometryObjects]
     layout = SceneLayout(names, nodes, show_desired=bool(show_desired and size is not None))
     for k, run in enumerate(names):
         vis[f"runs/{run}"].delete()
-        for g, node, shapes in zip(visual_model.geometryObjects, nodes, parts):
+        for g, node, (shape, transform) in zip(visual_model.geometryObjects, nodes, shapes):
             if k == 0:
                 rgba = np.asarray(g.meshColor, dtype=float)
                 material = _material(rgba[:3], rgba[3])
             else:
                 material = _material(_RUN_TINTS[(k - 1) % len(_RUN_TINTS)], _GHOST_OPACITY)
-            for j, (shape, intrinsic) in enumerate(shapes):
-                leaf = vis[layout.robot_path(run, node)][f"shape{j}" if len(shapes) > 1 else "shape"]
-                leaf.set_object(shape, material)
-                leaf.set_transform(intrinsic)
+            leaf = vis[layout.robot_path(run, node)]["shape"]
+            leaf.set_object(shape, material)
+            leaf.set_transform(transform)
         obj = vis[layout.object_path(run)]
         if size is None:
             obj.set_object(mg.triad(_TRIAD_LENGTH))
