@@ -37,9 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from daejnea.errors import ParameterError, ShapeError, SingularConfiguration
-from daejnea.planner import PlanSamples
 from daejnea.schema import describe, param
-from daejnea.system import as_system
 
 __all__ = ["RobustGains", "RobustTracking", "lqr_gain"]
 
@@ -107,6 +105,9 @@ class RobustTracking:
 
     def __init__(self, robot, plan, dt: float, gains: RobustGains | None = None):
         from scipy.linalg import null_space
+
+        from daejnea.planner import PlanSamples  # here: a scenario reads RobustGains without the dynamics
+        from daejnea.system import as_system
 
         self.gains = gains = RobustGains() if gains is None else gains
         #: The controller's :class:`~daejnea.system.ClosedChainSystem`.
