@@ -13,7 +13,7 @@ itself, which autorefs reports as a missing target: ``mkdocs build --strict`` th
   the site documents the public API only.
 - An attribute documented the Sphinx way, by ``#:`` comment lines just above it, gets them as its
   docstring (griffe reads only a string after the assignment).
-- The lazy exports of ``daejnea`` (its ``_EXPORTS`` table) are added as aliases of the top-level module,
+- The lazy exports of ``daejnea`` and its subpackages (their ``_EXPORTS`` tables) are added as aliases of the package,
   so that ``daejnea.DualArmSystem`` resolves like ``from daejnea import DualArmSystem`` does.
 """
 
@@ -69,9 +69,13 @@ class SphinxRoles(griffe.Extension):
     def on_package(self, *, pkg: griffe.Module, loader: griffe.GriffeLoader, **kwargs: Any) -> None:
         if pkg.name != self.package:
             return
-        for name, module in _lazy_exports(pkg).items():
-            if name not in pkg.members:
-                pkg.set_member(name, griffe.Alias(name, f"{pkg.name}.{module}.{name}", parent=pkg))
+        packages = [pkg]
+        while packages:  # the package and every subpackage with a lazy-export table
+            p = packages.pop()
+            for name, module in _lazy_exports(p).items():
+                if name not in p.members:
+                    p.set_member(name, griffe.Alias(name, f"{p.path}.{module}.{name}", parent=p))
+            packages += [m for m in p.modules.values() if not m.is_alias and m.is_init_module]
         self._collection = loader.modules_collection
         self._walk(pkg)
 
