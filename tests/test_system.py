@@ -39,20 +39,34 @@ def test_object_pose_and_closure_match_the_appended_body(case):
     pin.framesForwardKinematics(om.model, data, q)
     np.testing.assert_allclose(system.object_pose(q), data.oMf[om.object_id].homogeneous, rtol=0, atol=1e-14)
     np.testing.assert_allclose(system.object_pose(arm.q0), arm.object_pose(), rtol=0, atol=1e-14)
-    # the closure error: zero where the robot file's grasp holds, the plant's (object-body) error elsewhere
+    # the closure error: zero where the robot file's grasp holds; elsewhere hand b against its target
+    # frame on the appended object body
     assert np.abs(system.closure_error(arm.q0)).max() < 1e-12
     e = system.closure_error(q)
     assert np.abs(e).max() > 1e-4  # the perturbation opens the chain
-    np.testing.assert_allclose(e, plant.closure_error(q, np.zeros(arm.nv))[0], rtol=0, atol=1e-14)
+    oMb, oMt = data.oMf[system.frame_ids[1]], data.oMf[om.target_id]
+    np.testing.assert_allclose(e[:3], oMb.translation - oMt.translation, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(e[3:], oMt.rotation @ pin.log3(oMt.rotation.T @ oMb.rotation), rtol=0, atol=1e-14)
     oMa, oMb = system.hand_poses(system.object_pose(arm.q0))
     np.testing.assert_allclose(oMb, arm.ee_placements(arm.q0)[1].homogeneous, rtol=0, atol=1e-12)
 
 
 def test_closure_jacobian_and_carried_inertia_against_the_object_model(case):
-    arm, system, plant, _, _ = case
-    q0 = arm.q0  # the chain is closed here: hand b is at its grasp point
-    np.testing.assert_allclose(system.closure_jacobian(q0), plant.constraint_jacobian(q0), rtol=0, atol=1e-12)
+    arm, system, _, q, rng = case
     om = system.object_model()
+    data = om.model.createData()
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    for x in (arm.q0, q):  # closed, and opened by the perturbation
+        pin.computeJointJacobians(om.model, data, x)
+        pin.updateFramePlacements(om.model, data)
+        ref = (pin.getFrameJacobian(om.model, data, system.frame_ids[1], lwa)
+               - pin.getFrameJacobian(om.model, data, om.target_id, lwa))
+        np.testing.assert_allclose(system.closure_jacobian(x), ref, rtol=0, atol=1e-12)
+    # J_c q' is the closure error's rate (central differences along q'), at the closed chain
+    q0, v, h = arm.q0, rng.normal(0, 1.0, arm.nv), 1e-6
+    rate = (system.closure_error(q0 + h * v) - system.closure_error(q0 - h * v)) / (2 * h)
+    np.testing.assert_allclose(system.closure_jacobian(q0) @ v, rate, rtol=0, atol=1e-8)
+    q0 = arm.q0
     M = pin.crba(om.model, om.model.createData(), q0)
     M = np.triu(M) + np.triu(M, 1).T
     np.testing.assert_allclose(system.carried_inertia(q0), M, rtol=1e-12, atol=1e-12)

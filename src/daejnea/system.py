@@ -325,28 +325,34 @@ class ClosedChainSystem:
         pin.updateFramePlacements(m, d)
         return np.vstack([pin.getFrameJacobian(m, d, f, _LWA) for f in self.frame_ids])
 
+    def _target(self, oMa: pin.SE3) -> np.ndarray:
+        """``oMa aMc bMc^-1`` (4, 4): the pose hand b must have, fixed on the object carried by hand a."""
+        return oMa.homogeneous @ self.grasp.a_M_obj @ inverse_pose(self.grasp.b_M_obj)
+
     def closure_error(self, q) -> np.ndarray:
         """(6,) [m, rad] hand b's pose error against the object carried by hand a, base axes:
         ``[p_b - p_*; R_* log3(R_*^T R_b)]`` with ``*`` the pose ``oMa aMc bMc^-1`` hand b must have."""
         oMa, oMb = self._placements(q)
-        target = oMa.homogeneous @ self.grasp.a_M_obj @ inverse_pose(self.grasp.b_M_obj)
+        target = self._target(oMa)
         e = np.empty(6)
         e[:3] = oMb.translation - target[:3, 3]
         e[3:] = target[:3, :3] @ pin.log3(target[:3, :3].T @ oMb.rotation)
         return e
 
     def closure_jacobian(self, q) -> np.ndarray:
-        """(6, nv) the closure's Jacobian at ``q``: hand b's velocity (base axes at its origin) minus that
-        of the point of the object it holds, carried rigidly by hand a. Its null space is the closed
-        chain's tangent space."""
+        """(6, nv) the closure's Jacobian ``J_c = J_b - J_*`` at ``q`` (base axes, rows linear then angular):
+        hand b's velocity at its origin minus that of its target ``*`` (:meth:`closure_error`), the point
+        of the object carried by hand a where hand b must be: ``J_c q'`` is ``[d/dt (p_b - p_*); omega_b -
+        omega_*]``, the closure error's rate where the chain is closed. Its null space is the closed chain's
+        tangent space."""
         q = check_array("q", q, (self.nv,))
         m, d = self.model, self.data
         pin.computeJointJacobians(m, d, q)
         pin.updateFramePlacements(m, d)
         fa, fb = self.frame_ids
         Ja, Jb = pin.getFrameJacobian(m, d, fa, _LWA), pin.getFrameJacobian(m, d, fb, _LWA)
-        transport = np.eye(6)
-        transport[:3, 3:] = -pin.skew(d.oMf[fb].translation - d.oMf[fa].translation)  # v + omega x d
+        transport = np.eye(6)  # the target's velocity: v_a + omega_a x (p_* - p_a), omega_a
+        transport[:3, 3:] = -pin.skew(self._target(d.oMf[fa])[:3, 3] - d.oMf[fa].translation)
         return Jb - transport @ Ja
 
     def carried_inertia(self, q) -> np.ndarray:

@@ -186,41 +186,19 @@ class ElasticPlant:
 
     # ------------------------------------------------------------ closure kinematics
 
-    def _closure_terms(self, q, v):
-        """Constraint Jacobian, drift, position and velocity errors (all base axes) at (q, v).
-
-        ``J_c = J_b - J_*`` with ``J_b``/``J_*`` the LOCAL_WORLD_ALIGNED Jacobians of
-        frame ``b_ee`` and of its target on the object; ``J_c q'`` is exactly
-        ``[d/dt (p_b - p_*); omega_b - omega_*]``, and
-        ``d/dt (J_c q') = J_c q'' + drift`` with ``drift`` the difference of the two
-        frames' classical accelerations at ``q'' = 0``.
-        """
-        m, d = self.model, self.data
-        pin.forwardKinematics(m, d, q, v, self._zero)
-        pin.computeJointJacobians(m, d)
-        Jc = pin.getFrameJacobian(m, d, self._f_b, _LWA) - pin.getFrameJacobian(m, d, self._f_tgt, _LWA)
-        drift = (pin.getFrameClassicalAcceleration(m, d, self._f_b, _LWA).vector
-                 - pin.getFrameClassicalAcceleration(m, d, self._f_tgt, _LWA).vector)
-        oMb = pin.updateFramePlacement(m, d, self._f_b)
-        oMt = pin.updateFramePlacement(m, d, self._f_tgt)
-        e = np.empty(6)
-        e[:3] = oMb.translation - oMt.translation
-        e[3:] = oMt.rotation @ pin.log3(oMt.rotation.T @ oMb.rotation)
-        return Jc, drift, e, Jc @ v
-
     def constraint_jacobian(self, q) -> np.ndarray:
-        """(6, nv) loop-closure Jacobian ``J_c`` (base axes; rows linear then angular)."""
+        """(6, nv) loop-closure Jacobian ``J_c`` (base axes; rows linear then angular):
+        :meth:`ClosedChainSystem.closure_jacobian <daejnea.system.ClosedChainSystem.closure_jacobian>`."""
         self._require_closed()
-        q = check_array("q", q, (self.model.nq,))
-        return self._closure_terms(q, self._zero)[0]
+        return self.system.closure_jacobian(q)
 
     def closure_error(self, q, dq) -> tuple[np.ndarray, np.ndarray]:
-        """``(e, e')``: the loop-closure error (6,) [m, rad] and its rate (6,), base axes."""
+        """``(e, J_c q')``: the loop-closure error (6,) [m, rad]
+        (:meth:`ClosedChainSystem.closure_error <daejnea.system.ClosedChainSystem.closure_error>`) and its
+        rate (6,), base axes."""
         self._require_closed()
-        q = check_array("q", q, (self.model.nq,))
         dq = check_array("dq", dq, (self.nv,))
-        _, _, e, de = self._closure_terms(q, dq)
-        return e, de
+        return self.system.closure_error(q), self.system.closure_jacobian(q) @ dq
 
     def project_velocity(self, q, dq) -> np.ndarray:
         """The velocity closest to ``dq`` (Euclidean) that satisfies ``J_c dq = 0``."""
@@ -234,7 +212,7 @@ class ElasticPlant:
         self._require_closed()
         q = check_array("q", q, (self.model.nq,)).copy()
         for _ in range(max_iter):
-            Jc, _, e, _ = self._closure_terms(q, self._zero)
+            Jc, e = self.system.closure_jacobian(q), self.system.closure_error(q)
             if np.abs(e).max() < tol:
                 return q
             q = pin.integrate(self.model, q, -np.linalg.pinv(Jc) @ e)
