@@ -170,15 +170,20 @@ class ClosedChainSystem:
         ``K`` [N m/rad] (None: a rigid robot) and ``B`` [kg m^2], per velocity index (nv,) or scalars.
     q0:
         (nv,) [rad, m] the configuration a motion starts from by default (zeros if None).
+    name, dual_arm:
+        The robot's name (default the model's) and the :class:`daejnea.robots.DualArm` it describes, if
+        any (:attr:`dual_arm`).
 
     :meth:`of` builds it from a :class:`daejnea.robots.DualArm`.
     """
 
     def __init__(self, model: pin.Model, ee_frames: tuple[str, str], grasp: Grasp, payload, stiffness,
-                 motor_inertia, *, gravity=None, q0=None, name: str | None = None):
+                 motor_inertia, *, gravity=None, q0=None, name: str | None = None, dual_arm=None):
         if not isinstance(model, pin.Model):
             raise ModelError(f"model must be a pinocchio.Model, got {type(model).__name__}")
         self.name = name or model.name
+        #: The :class:`daejnea.robots.DualArm` it was built from (:meth:`of`), else None.
+        self.dual_arm = dual_arm
         if model.nq != model.nv:
             raise ModelError(f"{self.name}: the closed chain needs nq == nv (1-DoF joints only); the model "
                              f"has nq = {model.nq}, nv = {model.nv}")
@@ -222,14 +227,9 @@ class ClosedChainSystem:
         """The closed chain of a :class:`daejnea.robots.DualArm` holding its payload; ``grasp`` defaults
         to the arm's own (:meth:`Grasp.of`), ``gravity`` to its model's."""
         nv = dual_arm.model.nv
-        system = cls(dual_arm.model, tuple(dual_arm.ee_frames), Grasp.of(dual_arm) if grasp is None else grasp,
-                     dual_arm.payload, dual_arm.elastic.stiffness_vector(nv), dual_arm.elastic.motor_inertia_vector(nv),
-                     gravity=gravity, q0=dual_arm.q0, name=getattr(dual_arm, "name", None))
-        system.dual_arm = dual_arm
-        return system
-
-    dual_arm = None
-    """The :class:`daejnea.robots.DualArm` it was built from (:meth:`of`), else None."""
+        return cls(dual_arm.model, tuple(dual_arm.ee_frames), Grasp.of(dual_arm) if grasp is None else grasp,
+                   dual_arm.payload, dual_arm.elastic.stiffness_vector(nv), dual_arm.elastic.motor_inertia_vector(nv),
+                   gravity=gravity, q0=dual_arm.q0, name=dual_arm.name, dual_arm=dual_arm)
 
     # ------------------------------------------------------------ the payload
 
@@ -368,13 +368,6 @@ class ClosedChainSystem:
         Jo = (pin.SE3(self.grasp.a_M_obj).inverse().toActionMatrix()
               @ pin.getFrameJacobian(m, d, self.frame_ids[0], _LOCAL))
         return M + Jo.T @ self.payload.matrix() @ Jo
-
-    def with_payload(self, payload) -> ClosedChainSystem:
-        """The same chain holding another payload (a model's variant: e.g. an identified payload)."""
-        other = ClosedChainSystem(self.model, self.frames, self.grasp, payload, self.K, self.B, q0=self.q0,
-                                  name=self.name)
-        other.dual_arm = self.dual_arm
-        return other
 
     def __repr__(self) -> str:
         return (f"ClosedChainSystem({self.name!r}, nv={self.nv}, frames={self.frames}, "
