@@ -50,7 +50,7 @@ def self_motion_share(scenario, factor):
     pin.computeJointJacobians(model, data, run.q[k])
     pin.updateFramePlacements(model, data)
     share = []
-    for frame, idx in zip(robot.ee_frames, robot.arm_v_idx):
+    for frame, idx in zip(robot.ee_frames, robot.arm_v_idx, strict=True):
         J = pin.getFrameJacobian(model, data, model.getFrameId(frame), pin.ReferenceFrame.LOCAL)[:, idx]
         Z = np.linalg.svd(J)[2][J.shape[0]:]  # the self-motion directions of this arm
         share.append(np.linalg.norm(Z @ e[k, idx]) / max(np.linalg.norm(e[k, idx]), 1e-300))
@@ -83,7 +83,8 @@ def main():
     bias = {}
     for k, s in base.items():
         b, joint = estimator_bias(s, 1.01)
-        bias[k] = f"|q''| up to {np.abs(b).max():.2g} rad/s^2 ({joint}); K2/K0 x that = {gains * np.abs(b).max():.2g} rad"
+        bias[k] = (f"|q''| up to {np.abs(b).max():.2g} rad/s^2 ({joint}); "
+                   f"K2/K0 x that = {gains * np.abs(b).max():.2g} rad")
     rows.append(("estimator at rest, K x1.01: q'' read from K (theta - q) (eq. 57)", bias))
     rows.append(("K x1.01: the joint error's share in the arms' self-motion",
                  {k: self_motion_share(s, 1.01) for k, s in base.items()}))

@@ -146,7 +146,8 @@ def main() -> None:
     start = time.perf_counter()
     rows = pool_rows(run, jobs, args.workers, out / "results.csv")
     print("\n".join(table(rows)))
-    print(f"\n{len(rows)} draws in {time.perf_counter() - start:.0f} s on {args.workers} workers; {out / 'results.csv'}")
+    print(f"\n{len(rows)} draws in {time.perf_counter() - start:.0f} s on {args.workers} workers; "
+          f"{out / 'results.csv'}")
 
 
 if __name__ == "__main__":

@@ -74,7 +74,7 @@ def main():
     print()
     print("| plant losses, not in the controller | FL, max over 1-2 s and peak torque |")
     print("|---|---|")
-    for (label, _, options), r in zip(LOSSES, results[len(SENSING) * len(variants):]):
+    for (label, _, options), r in zip(LOSSES, results[len(SENSING) * len(variants):], strict=True):
         print(f"| {label} (`{options}`) | {cell(r)} |")
 
 

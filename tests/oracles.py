@@ -165,7 +165,8 @@ def dual_arm_urdf(*, torso: bool = True, head: bool = True, continuous=(1, 3, 5,
 
 def _array(name, value, shape):
     a = np.asarray(value, float)
-    assert a.ndim == len(shape) and all(s is None or s == n for s, n in zip(shape, a.shape)), (name, a.shape)
+    assert a.ndim == len(shape) and all(s is None or s == n for s, n in zip(shape, a.shape, strict=True)), (
+        name, a.shape)
     return a
 
 

@@ -10,8 +10,8 @@ PACKAGE = Path(__file__).resolve().parents[1] / "src" / "daejnea"
 
 #: Each module's layer (the longest matching prefix decides); a module imports its own layer or below.
 LAYERS = {
-    "daejnea": 0, "daejnea.errors": 0, "daejnea.checks": 0, "daejnea.geometry": 0, "daejnea.config_file": 0, "daejnea._kernels": 0,
-    "daejnea.schema": 0,
+    "daejnea": 0, "daejnea.errors": 0, "daejnea.checks": 0, "daejnea.geometry": 0, "daejnea.config_file": 0,
+    "daejnea._kernels": 0, "daejnea.schema": 0,
     "daejnea.robots": 1, "daejnea.trajectory": 1, "daejnea.recursion": 1, "daejnea.plots": 1, "daejnea.viz": 1,
     "daejnea.elastic": 2, "daejnea.system": 2, "daejnea.closed_chain": 2, "daejnea.payload": 2, "daejnea.provenance": 2,
     "daejnea.planner": 3, "daejnea.control": 3, "daejnea.robust": 3, "daejnea.sim": 3,

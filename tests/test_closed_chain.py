@@ -143,7 +143,7 @@ def test_closure_at_every_sample(dual_arm, grasp, name):
     worst = 0.0
     for i, t in enumerate(TIMES):
         pin.framesForwardKinematics(model, data, sol.q[i, 0])
-        for fid, Mk in zip(dual_arm.ee_frame_ids, grasp.hand_poses(traj.pose(t))):
+        for fid, Mk in zip(dual_arm.ee_frame_ids, grasp.hand_poses(traj.pose(t)), strict=True):
             err = pin.log6(data.oMf[fid].actInv(pin.SE3(Mk))).vector
             worst = max(worst, np.linalg.norm(err[:3]), np.linalg.norm(err[3:]))
     assert worst < 1e-10
@@ -161,7 +161,7 @@ def test_constraint_levels(dual_arm, grasp, name, method):
         Vs = sol.object_V[i]
         r = grasp.lever_arms(sol.object_pose[i], Vs[:3, 3:])
         pin.forwardKinematics(model, data, qs[0], qs[1], qs[2])
-        for k, (frame, fid) in enumerate(zip(dual_arm.ee_frames, dual_arm.ee_frame_ids)):
+        for k, (frame, fid) in enumerate(zip(dual_arm.ee_frames, dual_arm.ee_frame_ids, strict=True)):
             b = hand_velocity_derivatives(r[k], Vs)
             v = pin.getFrameVelocity(model, data, fid, pin.LOCAL_WORLD_ALIGNED).vector
             a = pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED).vector
@@ -220,7 +220,7 @@ def test_position_is_the_integral_of_the_velocity_law(dual_arm, grasp):
         pin.updateFramePlacements(model, data)
         J = np.vstack([pin.getFrameJacobian(model, data, f, pin.LOCAL_WORLD_ALIGNED) for f in fids])
         b = []
-        for f, _ in zip(fids, placements):
+        for f, _ in zip(fids, placements, strict=True):
             r = oMc[:3, 3] - data.oMf[f].translation
             b.append(np.concatenate([Vs[0, :3] + np.cross(r, Vs[0, 3:]), Vs[0, 3:]]))
         return J.T @ np.linalg.solve(J @ J.T, np.concatenate(b))
@@ -253,8 +253,8 @@ def test_singular_configuration_is_reported(dual_arm):
 
 def test_unreachable_trajectory_raises(dual_arm, grasp):
     """Lifting the object 1.5 m: the arms (0.98 m long) stretch, become singular, then cannot follow."""
-    traj = PolynomialTrajectory(ClosedChainSystem.of(dual_arm, grasp).object_pose(dual_arm.q0), displacement=[0.0, 0.0, 1.5],
-                                rotation_angle=0.0, duration=1.0)
+    traj = PolynomialTrajectory(ClosedChainSystem.of(dual_arm, grasp).object_pose(dual_arm.q0),
+                                displacement=[0.0, 0.0, 1.5], rotation_angle=0.0, duration=1.0)
     ik = ClosedChainIK(dual_arm, grasp)
     with pytest.raises((SingularConfiguration, UnreachableTrajectory)) as info:
         ik.solve(traj, np.arange(0.0, 1.0, 2e-3))

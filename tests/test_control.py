@@ -183,7 +183,7 @@ def _perturbed_states(plan, rng, samples=(5, 40, 120)):
     """Measurements near the plan: each of q, q', theta, theta' off by a little."""
     for k in samples:
         x = [plan.q[k, 0], plan.q[k, 1], plan.theta[k, 0], plan.theta[k, 1]]
-        yield k, [a + s * rng.standard_normal(a.size) for a, s in zip(x, (1e-3, 1e-2, 1e-3, 1e-2))]
+        yield k, [a + s * rng.standard_normal(a.size) for a, s in zip(x, (1e-3, 1e-2, 1e-3, 1e-2), strict=True)]
 
 
 @pytest.fixture(scope="module")
@@ -202,7 +202,7 @@ def test_estimator_schur_complement_matches_the_full_lu(paper, short_plan):
     assert full._kernel.force_lu and not fast._kernel.force_lu
     for _, x in _perturbed_states(short_plan, np.random.default_rng(3)):
         a, b = fast.estimate(*x), full.estimate(*x)
-        for u, v in zip(a, b):
+        for u, v in zip(a, b, strict=True):
             assert np.allclose(u, v, rtol=1e-9, atol=1e-9 * np.abs(v).max()), (u, v)
 
 

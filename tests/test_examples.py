@@ -110,7 +110,7 @@ def test_waypoint_plan_forces_balance_the_objects_dynamics(planned, pr2):
         Fa, Fb = plan.F[i, 0, :6], plan.F[i, 0, 6:]
         hands = pr2.ee_placements(plan.q[i, 0])
         total = np.zeros(6)
-        for Fk, Mk in zip((Fa, Fb), hands):
+        for Fk, Mk in zip((Fa, Fb), hands, strict=True):
             total[:3] += Fk[:3]
             total[3:] += Fk[3:] + np.cross(Mk.translation - p, Fk[:3])
         np.testing.assert_allclose(total, expected, rtol=0, atol=1e-9 * max(1.0, np.abs(expected).max()))

@@ -83,7 +83,7 @@ def test_motor_torque_against_finite_differences(plan, dual_arm):
     data = model.createData()
     tau_e = np.array([pin.rnea(model, data, q[0], q[1], q[2],
                                _fext(model, data, q[0], F[0], dual_arm.ee_frames))
-                      for q, F in zip(plan.q, plan.F)])
+                      for q, F in zip(plan.q, plan.F, strict=True)])
     h = DT
     d1 = (tau_e[2:] - tau_e[:-2]) / (2 * h)
     d2 = (tau_e[2:] - 2 * tau_e[1:-1] + tau_e[:-2]) / h**2

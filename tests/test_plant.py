@@ -32,7 +32,7 @@ def _open_plant(arm, **kw):
 
 
 def _energies(plant, r):
-    return np.array([plant.energy(*x) for x in zip(r.q, r.dq, r.theta, r.dtheta)])
+    return np.array([plant.energy(*x) for x in zip(r.q, r.dq, r.theta, r.dtheta, strict=True)])
 
 
 # ----------------------------------------------------------------------------- rigid mode

@@ -80,7 +80,8 @@ def test_play_says_when_the_urdf_changed(run_file, own_robot, monkeypatch, capsy
     urdf.unlink()
     assert main(["play", str(run_file), "--no-realtime"]) == 2
     assert "no longer exists" in capsys.readouterr().err
-    assert main(["play", str(run_file), "--no-realtime", "--no-wait", "--robot", "paper"]) == 0  # replay on a given robot
+    # replay on a given robot
+    assert main(["play", str(run_file), "--no-realtime", "--no-wait", "--robot", "paper"]) == 0
 
 
 def test_a_plan_loaded_after_its_urdf_changed_says_so(own_robot, tmp_path):

@@ -204,7 +204,7 @@ def test_frame_motion(name, model, frames):
         assert np.allclose(V[0], ref_v, atol=1e-12)
         assert np.allclose(V[1], ref_a, atol=1e-11)
 
-        def acc(t):
+        def acc(t, fid=fid):
             q = traj(t, 3)
             pin.forwardKinematics(model, data, q[0], q[1], q[2])
             return pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED).vector

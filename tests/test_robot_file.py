@@ -16,7 +16,7 @@ from daejnea.robots import load_robot
 from daejnea.robots.template import robot_template
 
 ARM = [f"{s}_j{i}" for s in ("left", "right") for i in range(1, 8)]
-Q0 = {n: v for n, v in zip(ARM, [0.3, 0.4, 0.0, -1.2, 0.0, 0.6, 0.0] * 2)}
+Q0 = {n: v for n, v in zip(ARM, [0.3, 0.4, 0.0, -1.2, 0.0, 0.6, 0.0] * 2, strict=True)}
 
 
 def _robot_text(**replace) -> str:
@@ -134,7 +134,8 @@ _BAD_ELASTIC = [
     ({"elastic": "[elastic.default]\nstiffness = 5.0\nmotor_inertia = 0.0\n"},
      r"\[elastic.default\] motor_inertia = 0.0: must be > 0 \[kg m\^2\]"),
     *_BAD_ELASTIC,
-    ({"elastic": "[elastic.default]\nstiffness = 5.0\nmotor_inertia = 1.0\n[elastic.joints.head_pan]\nstiffness = 1.0\n"},
+    ({"elastic": "[elastic.default]\nstiffness = 5.0\nmotor_inertia = 1.0\n"
+                 "[elastic.joints.head_pan]\nstiffness = 1.0\n"},
      r"\[elastic.joints\] head_pan = .*'head_pan' is not an arm joint; valid joints: left_j1"),
     ({"payload": "[payload]\nmass = 0.0\ninertia = { ixx = 0.01, ixy = 0.0, ixz = 0.0, iyy = 0.01, iyz = 0.0, "
                  "izz = 0.01 }\nsize = [0.2, 0.3, 0.2]\n"},
@@ -229,7 +230,8 @@ def test_the_template_lists_the_urdf_and_invents_no_number(tmp_path):
     filled = text.replace("[elastic.default]\n# stiffness = FILL IN\n# motor_inertia = FILL IN",
                           "[elastic.default]\nstiffness = 500.0\nmotor_inertia = 0.1")
     filled = filled.replace("# [payload]\n# mass = FILL IN\n# com = [0.0, 0.0, 0.0]\n"
-                            "# inertia = { ixx = FILL IN, ixy = 0.0, ixz = 0.0, iyy = FILL IN, iyz = 0.0, izz = FILL IN }\n"
+                            "# inertia = { ixx = FILL IN, ixy = 0.0, ixz = 0.0, iyy = FILL IN, iyz = 0.0, "
+                            "izz = FILL IN }\n"
                             "# size = [FILL IN, FILL IN, FILL IN]",
                             "[payload]\nmass = 1.0\ninertia = { ixx = 0.01, ixy = 0.0, ixz = 0.0, iyy = 0.01, "
                             "iyz = 0.0, izz = 0.01 }\nsize = [0.1, 0.1, 0.1]")

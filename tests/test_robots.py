@@ -354,7 +354,7 @@ def test_baxter_hands_face_each_other_at_q0(baxter_arm):
     margin = np.minimum(q - model.lowerPositionLimit, model.upperPositionLimit - q)
     assert margin.min() > 0.5
     pin.computeJointJacobians(model, data, q)
-    for f, idx in zip(arm.ee_frames, arm.arm_v_idx):
+    for f, idx in zip(arm.ee_frames, arm.arm_v_idx, strict=True):
         J = pin.getFrameJacobian(model, data, model.getFrameId(f), pin.LOCAL_WORLD_ALIGNED)[:, idx]
         assert np.linalg.svd(J, compute_uv=False).min() > 0.1  # far from singular
 

@@ -39,7 +39,7 @@ def test_perfect_sensing_changes_nothing_to_the_bit():
     for k in range(5):
         x = _truth(k)
         tau = loop(k * 1e-3, *x)
-        for a, b in zip(seen[-1], x):
+        for a, b in zip(seen[-1], x, strict=True):
             assert np.array_equal(a, b)
         assert np.array_equal(tau, 100.0 * x[0])
     assert not Sensing().active and Sensing(seed=7).active is False and Sensing(delay=1).active
@@ -66,7 +66,7 @@ def test_noise_is_gaussian_with_the_given_sigma_and_reproducible_from_its_seed()
         x = _truth(0)
         for k in range(4000):
             loop(k * 1e-3, *x)
-        return np.array([[m - t for m, t in zip(s, x)] for s in seen])  # (samples, 4, nv)
+        return np.array([[m - t for m, t in zip(s, x, strict=True)] for s in seen])  # (samples, 4, nv)
 
     e = run(11)
     for i, sigma in enumerate((1e-3, 0.1, 2e-3, 0.2)):  # q, dq, theta, dtheta
@@ -159,7 +159,7 @@ def test_observer_with_the_exact_model_reproduces_the_plant_state(paper):
 
     run = plant.simulate(paper.q0, theta0=theta0, duration=0.2, controller=controller, diagnostics=False)
     for k in (50, 199):
-        for est, true in zip(estimates[k], (run.q[k], run.dq[k], run.theta[k], run.dtheta[k])):
+        for est, true in zip(estimates[k], (run.q[k], run.dq[k], run.theta[k], run.dtheta[k]), strict=True):
             np.testing.assert_allclose(est, true, rtol=0, atol=1e-10)
 
 
@@ -182,10 +182,10 @@ def test_behind_a_delay_the_exact_model_observer_gives_the_state_of_now(paper):
     sensed = SensedController(controller, Sensing(delay=3), nv=paper.nv, dt=1e-3, observer=observer)
     run = plant.simulate(paper.q0, theta0=theta0, duration=0.1, controller=sensed, diagnostics=False)
     for k in (1, 2, 3, 4, 50, 99):
-        for est, true in zip(seen[k], (run.q[k], run.dq[k], run.theta[k], run.dtheta[k])):
+        for est, true in zip(seen[k], (run.q[k], run.dq[k], run.theta[k], run.dtheta[k]), strict=True):
             np.testing.assert_allclose(est, true, rtol=0, atol=1e-10)
     plain = SensedController(controller, Sensing(delay=3), nv=paper.nv, dt=1e-3)
-    delayed = [plain.measure(*x)[0] for x in zip(run.q, run.dq, run.theta, run.dtheta)]
+    delayed = [plain.measure(*x)[0] for x in zip(run.q, run.dq, run.theta, run.dtheta, strict=True)]
     np.testing.assert_array_equal(delayed[50], run.q[47])  # what the controller would get without it
     assert np.abs(delayed[50] - run.q[50]).max() > 1e-6
 

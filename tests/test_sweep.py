@@ -87,7 +87,7 @@ def test_sweep_on_two_workers_gives_the_numbers_of_one_run_at_a_time(spec, tmp_p
     rows = _rows(table)
     assert [int(r["run"]) for r in rows] == list(range(8))  # every run, in run order
     assert all(r["error"] == "" for r in rows)
-    for r, run in zip(rows, sweep_runs(spec)):
+    for r, run in zip(rows, sweep_runs(spec), strict=True):
         assert int(r["seed"]) == run["seed"] and r["controller"] == run["controller"]
         result = run_experiment(scenario_of(run, duration=spec.duration), progress=False)
         metrics = result.runs[run["controller"]].metrics

@@ -190,7 +190,7 @@ def test_other_validation():
 
 def test_waypoints_are_reached_exactly():
     tr = WAYPOINTS
-    for t, xyz, rpy in zip(tr.times, tr.xyz, tr.rpy):
+    for t, xyz, rpy in zip(tr.times, tr.xyz, tr.rpy, strict=True):
         M = tr.pose(t)
         np.testing.assert_allclose(M[:3, 3], M0[:3, 3] + xyz, rtol=0, atol=1e-15)
         np.testing.assert_allclose(M[:3, :3], pin.rpy.rpyToMatrix(*rpy) @ M0[:3, :3], rtol=0, atol=1e-14)

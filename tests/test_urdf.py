@@ -83,7 +83,7 @@ def test_pinocchio_fk_equals_paper_equations(paper_model):
     for q in random_qs():
         pin.framesForwardKinematics(model, data, q)
         for k, qk in (("a", q[:7]), ("b", q[7:])):
-            for name, M in zip(FRAMES[k], paper_chain(qk, k)):
+            for name, M in zip(FRAMES[k], paper_chain(qk, k), strict=True):
                 oMf = data.oMf[model.getFrameId(name)].homogeneous
                 np.testing.assert_allclose(oMf, M, rtol=0, atol=1e-12, err_msg=name)
 
@@ -93,7 +93,7 @@ def test_yourdfpy_fk_equals_pinocchio(paper_model, yourdf):
     names = [model.names[j] for j in range(1, model.njoints)]
     for q in random_qs(seed=1):
         pin.framesForwardKinematics(model, data, q)
-        yourdf.update_cfg(dict(zip(names, q)))
+        yourdf.update_cfg(dict(zip(names, q, strict=True)))
         for name in FRAMES["a"] + FRAMES["b"] + ["a_tool", "b_tool"]:
             oMf = data.oMf[model.getFrameId(name)].homogeneous
             bTl = yourdf.get_transform(name, "base")
@@ -113,7 +113,7 @@ def test_two_link_arm_fk_equals_paper_equations():
         chain = paper_chain(np.r_[q, np.zeros(5)], "a", w_a=0.0)
         pin.framesForwardKinematics(model, data, q)
         u.update_cfg({"joint1": q[0], "joint2": q[1]})
-        for name, M in zip(["link1", "link2"], chain[:2]):
+        for name, M in zip(["link1", "link2"], chain[:2], strict=True):
             np.testing.assert_allclose(data.oMf[model.getFrameId(name)].homogeneous, M, rtol=0, atol=1e-12)
             np.testing.assert_allclose(u.get_transform(name, "base"), M, rtol=0, atol=1e-12)
     for i in (1, 2):

@@ -111,12 +111,12 @@ def _pose_from_keys(tracks, k):
 
 
 def _yourdfpy_visual_pose(robot, link, q):
-    robot.update_cfg(dict(zip(["j1", "j2", "j3"], q)))
+    robot.update_cfg(dict(zip(["j1", "j2", "j3"], q, strict=True)))
     return robot.get_transform(frame_to=link, frame_from="base") @ robot.link_map[link].visuals[0].origin
 
 
 def _node_of_link(model, visual, layout, link):
-    for g, node in zip(visual.geometryObjects, layout.geometry_nodes):
+    for g, node in zip(visual.geometryObjects, layout.geometry_nodes, strict=True):
         if model.frames[g.parentFrame].name == link:
             return node
     raise AssertionError(link)
@@ -471,10 +471,10 @@ def test_quaternions_match_pinocchio_at_every_pivot():
     rng = np.random.default_rng(7)
     axes = rng.standard_normal((200, 3))
     angles = rng.uniform(0, np.pi, 200)
-    R = [pin.exp3(a / np.linalg.norm(a) * th) for a, th in zip(axes, angles)]
+    R = [pin.exp3(a / np.linalg.norm(a) * th) for a, th in zip(axes, angles, strict=True)]
     R += [np.eye(3), np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1]), np.diag([-1.0, -1, 1])]
     q = viz.quaternions_xyzw(np.array(R))
-    for Rk, qk in zip(R, q):
+    for Rk, qk in zip(R, q, strict=True):
         ref = pin.Quaternion(Rk).coeffs()  # (x, y, z, w)
         assert np.isclose(np.linalg.norm(qk), 1.0, atol=1e-14)
         assert min(np.abs(qk - ref).max(), np.abs(qk + ref).max()) < 1e-14, (Rk, qk, ref)
@@ -515,5 +515,6 @@ def test_replay_plays_to_its_last_frame_in_headless_chromium(arm, tmp_path):
         return (a & b).sum() / max((a | b).sum(), 1)
 
     assert played.mean() > 0.01 and iou(start, end) < 0.6  # the two poses look different
-    print(f"IoU played-end {iou(played, end):.3f}, played-start {iou(played, start):.3f}, start-end {iou(start, end):.3f}")
+    print(f"IoU played-end {iou(played, end):.3f}, played-start {iou(played, start):.3f}, "
+          f"start-end {iou(start, end):.3f}")
     assert iou(played, end) > 0.95, (iou(played, end), iou(played, start))

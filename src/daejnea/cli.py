@@ -129,7 +129,7 @@ def _run_info(args: argparse.Namespace) -> int:
     out.append("")
     out.append(f"q0 [rad]: {_fmt_vec(arm.q0, 4)}")
     poses = arm.ee_placements()
-    for label, frame, M in zip("ab", arm.ee_frames, poses):
+    for label, frame, M in zip("ab", arm.ee_frames, poses, strict=True):
         rpy = pin.rpy.matrixToRpy(M.rotation)
         out.append(f"end-effector {label} ({frame}) at q0, base frame:")
         out.append(f"  position [m]:    {_fmt_vec(M.translation, 4)}")

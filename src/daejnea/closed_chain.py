@@ -180,7 +180,7 @@ class ClosedChainIK:
         """Hand pose errors ``log6(oMk(q)^-1 oMk_des)`` (2, 6), local axes, and their worst norm."""
         pin.framesForwardKinematics(self.model, self.data, q)
         err = np.empty((2, 6))
-        for k, (fid, oMk_des) in enumerate(zip(self.frame_ids, self.grasp.hand_poses(oMc))):
+        for k, (fid, oMk_des) in enumerate(zip(self.frame_ids, self.grasp.hand_poses(oMc), strict=True)):
             err[k] = pin.log6(self.data.oMf[fid].actInv(pin.SE3(oMk_des))).vector
         worst = max(max(np.linalg.norm(e[:3]), np.linalg.norm(e[3:])) for e in err)
         return err, float(worst)
@@ -330,7 +330,8 @@ class ClosedChainIK:
         """
         return self._iterate(trajectory, times, q_init, sigma=True)
 
-    def sample_grid(self, trajectory: ObjectTrajectory, times) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def sample_grid(self, trajectory: ObjectTrajectory,
+                    times) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(times, subs, grid, poses, Vss)``: the checked sample times; the Taylor sub-steps of the
         interval ending at each sample (``subs[0]`` unused); every time the IK visits (the samples, and
         the sub-steps of intervals longer than ``max_step``) and the object's pose and ``V_c .. V_c'''``

@@ -287,7 +287,7 @@ def _is_vector(a, nv: int) -> bool:
 def _checked_state(nv, *arrays) -> list:
     """The measurements as contiguous float arrays of nv finite values (else :class:`ShapeError`)."""
     out = []
-    for name, a in zip(("q", "dq", "theta", "dtheta"), arrays):
+    for name, a in zip(("q", "dq", "theta", "dtheta"), arrays, strict=True):
         a = np.ascontiguousarray(a, dtype=float)
         if a.shape != (nv,) or not np.all(np.isfinite(a)):
             raise ShapeError(f"{name}: expected {nv} finite values, got {a!r}")

@@ -248,9 +248,9 @@ class DualArmSystem:
                 stop = min(T, i + chunk)
                 reached, status = kn.plan_samples(
                     arr.core, hands, ii, s.hand_heads, s.mass, s.payload_rotational_inertia, s.payload_com,
-                    s.gravity, self.load.weight_inverse, float(self.load.squeeze), self.stiffness, self.motor_inertia, prm,
-                    ik.method == "paper", times, subs, poses, Vss, i, stop, q, qs_prev, Q, F, tau, tau_e, theta,
-                    res, sig, ik_out)  # plan.hpp
+                    s.gravity, self.load.weight_inverse, float(self.load.squeeze), self.stiffness,
+                    self.motor_inertia, prm, ik.method == "paper", times, subs, poses, Vss, i, stop, q, qs_prev,
+                    Q, F, tau, tau_e, theta, res, sig, ik_out)  # plan.hpp
                 bar.update(reached - i)
                 i = reached
                 if status != 0:  # the checked path for this sample: recovers, or raises the error

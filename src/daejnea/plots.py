@@ -257,7 +257,7 @@ def plot_object_tracking(
         ("velocity", 1, dxd, f"{unit}/s"),
     ):
         fig, axes = _figure(len(names), figsize=(8.0, 2.4 * len(names) + 0.6), sharex=True)
-        for k, (ax, s) in enumerate(zip(axes, names)):
+        for k, (ax, s) in enumerate(zip(axes, names, strict=True)):
             n = data[s][index].size
             e = data[s][index] - desired_values[:n]
             _plot_error(ax, t[:n], e, log=log_errors, color=colour[s], linewidth=1.1, label=s)

@@ -120,7 +120,7 @@ def compare_section_va(*, duration: float = 2.0, substeps: int | None = None, ti
 
 def _pose_errors(P1, P2) -> tuple[float, float]:
     pos = float(np.abs(P1[:, :3, 3] - P2[:, :3, 3]).max())
-    rot = max(float(np.linalg.norm(pin.log3(A[:3, :3].T @ B[:3, :3]))) for A, B in zip(P1, P2))
+    rot = max(float(np.linalg.norm(pin.log3(A[:3, :3].T @ B[:3, :3]))) for A, B in zip(P1, P2, strict=True))
     return pos, rot
 
 
@@ -135,7 +135,8 @@ def compare_closed_chain(*, duration: float = 2.0, substeps: int | None = None, 
     tau, theta0 = closed_chain_torque(plant, q0, amplitude)
     ours = plant.simulate(q0, theta0=theta0, duration=duration, substeps=substeps, controller=tau,
                           progress="closed chain daejnea" if progress else False)
-    out: dict[str, Any] = {"daejnea": ours, "substeps": ours.substeps, "errors": {}, "wall_time": {"daejnea": ours.wall_time},
+    out: dict[str, Any] = {"daejnea": ours, "substeps": ours.substeps, "errors": {},
+                           "wall_time": {"daejnea": ours.wall_time},
            "closure": {"daejnea": ours.max_closure_error[0]}}
     out["errors"]["q_range"] = float(np.abs(ours.q - q0).max())
     runs = {}

@@ -23,8 +23,8 @@ noise does not.
 
 Sampling. The log is cut into segments at its gaps (a step longer than ``gap`` times the median step);
 each segment is resampled onto a uniform grid of its median step by linear interpolation (an even log
-is used as it is); segments shorter than 18 / ``cutoff`` plus the instruments' lag are dropped, and the 3 / ``cutoff`` seconds at
-each end of a segment, where the filter starts up, are not fitted.
+is used as it is); segments shorter than 18 / ``cutoff`` plus the instruments' lag are dropped, and the
+3 / ``cutoff`` seconds at each end of a segment, where the filter starts up, are not fitted.
 """
 
 from __future__ import annotations
@@ -101,12 +101,12 @@ def segments(t: np.ndarray, gap: float = 3.0) -> list[slice]:
 
 @dataclass(frozen=True)
 class JointFit:
-    """One joint's regression: ``values`` and ``std_errors`` per parameter (:data:`MOTOR_PARAMETERS`),
-    (the covariance counts one independent sample per half period of the filter's cutoff, since the
-    filter correlates the residuals over it), ``residual_rms`` [N m], ``torque_rms`` [N m] of the fitted torque, ``condition`` (of the regressor
-    with its columns scaled to unit norm), ``samples`` fitted, and ``excited`` per parameter: whether
-    the log determines it (its uncertainty moves the torque by less than ``excitation`` of its RMS, and
-    K and B are positive, with a standard error below :data:`RELATIVE_ERROR` of their value)."""
+    """One joint's regression: ``values`` and ``std_errors`` per parameter (:data:`MOTOR_PARAMETERS`), (the
+    covariance counts one independent sample per half period of the filter's cutoff, since the filter correlates the
+    residuals over it), ``residual_rms`` [N m], ``torque_rms`` [N m] of the fitted torque, ``condition`` (of the
+    regressor with its columns scaled to unit norm), ``samples`` fitted, and ``excited`` per parameter: whether the
+    log determines it (its uncertainty moves the torque by less than ``excitation`` of its RMS, and K and B are
+    positive, with a standard error below :data:`RELATIVE_ERROR` of their value)."""
 
     joint: str
     values: dict

@@ -280,8 +280,8 @@ def load_robot_file(path, *, visuals: bool = False) -> DualArm:
         arm = DualArm.from_urdf(
             urdf, tuple(ee_frames), elastic=elastic, payload=payload,
             q0=q0 if q0 is not None else _seed(source, arm_names, seed, limits),
-            locked_joints=locked, grasp=None if grasp_t is None else _pose(grasp_t), limits=limits, gravity=gravity, name=name,
-            visuals=visuals, package_dirs=extra, robot_file=path, robot_file_text=text)
+            locked_joints=locked, grasp=None if grasp_t is None else _pose(grasp_t), limits=limits, gravity=gravity,
+            name=name, visuals=visuals, package_dirs=extra, robot_file=path, robot_file_text=text)
         if initial is not None:
             b_M_obj = _pose(top.table("grasp_b", _POSE_KEYS))
             q = solve_initial_configuration(arm, _pose(initial), arm.a_M_obj, b_M_obj, arm.q0)
@@ -347,7 +347,7 @@ def solve_initial_configuration(arm: DualArm, oMo, a_M_obj, b_M_obj, seed, *, re
     q = np.array(seed, float)
     lo, hi = arm.limits.lower, arm.limits.upper
     rng = np.random.default_rng(0)
-    for k, (frame, kMo) in enumerate(zip(arm.ee_frames, (a_M_obj, b_M_obj))):
+    for k, (frame, kMo) in enumerate(zip(arm.ee_frames, (a_M_obj, b_M_obj), strict=True)):
         fid = model.getFrameId(frame)
         target = pin.SE3(np.asarray(oMo) @ np.linalg.inv(kMo))  # oMk = oMo kMo^-1
         idx = arm.arm_v_idx[k]

@@ -156,7 +156,8 @@ def _joints(path: Path, root: ET.Element) -> dict[str, URDFJoint]:
             sub = el.find(tag)
             link = None if sub is None else sub.get("link")
             if link not in links:
-                what = "has no <%s link=...>" % tag if link is None else f"names the {tag} link {link!r}, which is not a <link>"
+                what = (f"has no <{tag} link=...>" if link is None
+                        else f"names the {tag} link {link!r}, which is not a <link>")
                 raise URDFError(path, f"joint {name!r} {what}")
         if kind not in _MOVABLE:
             continue

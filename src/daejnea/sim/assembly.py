@@ -171,4 +171,5 @@ def assemble(model: pin.Model | ClosedChainSystem, stiffness=None, motor_inertia
     if rigid:
         m.armature = B.copy()
     arr = kernel_model(m)
-    return PlantModel(m, arr, base, K, B, bool(rigid), None, (np.zeros((2, kn.H_N)), np.zeros((2, 1 + arr.nj), np.int64)))
+    return PlantModel(m, arr, base, K, B, bool(rigid), None,
+                      (np.zeros((2, kn.H_N)), np.zeros((2, 1 + arr.nj), np.int64)))

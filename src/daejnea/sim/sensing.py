@@ -233,7 +233,7 @@ class SensedController:
             if self._filtered is None:
                 self._filtered = (dq, dtheta)
             a = self._alpha
-            self._filtered = tuple(y + a * (u - y) for y, u in zip(self._filtered, (dq, dtheta)))
+            self._filtered = tuple(y + a * (u - y) for y, u in zip(self._filtered, (dq, dtheta), strict=True))
             dq, dtheta = self._filtered
         self._queue.append((q, dq, theta, dtheta))
         return self._queue[0]
@@ -303,7 +303,8 @@ class ModelObserver:
         else:
             self._period(self._x, tau_held)
             x = self._x
-            for pos, vel, meas in ((slice(0, nv), slice(nv, 2 * nv), q), (slice(2 * nv, 3 * nv), slice(3 * nv, None), theta)):
+            for pos, vel, meas in ((slice(0, nv), slice(nv, 2 * nv), q),
+                                   (slice(2 * nv, 3 * nv), slice(3 * nv, None), theta)):
                 e = np.asarray(meas, float) - x[pos]
                 x[pos] += self.alpha * e
                 x[vel] += (self.beta / self.dt) * e

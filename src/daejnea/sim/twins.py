@@ -382,7 +382,7 @@ class PinocchioConstraintReference:
         self._qo = m.joints[jo].idx_q
         self._nvr = base.nv  # arm joints come first (same indices as in the plant)
         self.constraints = pin.StdVec_RigidConstraintModel()
-        for name, k_M_obj in zip(plant.ee_frames, (plant.a_M_obj, plant.b_M_obj)):
+        for name, k_M_obj in zip(plant.ee_frames, (plant.a_M_obj, plant.b_M_obj), strict=True):
             f = m.frames[m.getFrameId(name)]
             cm = pin.RigidConstraintModel(pin.ContactType.CONTACT_6D, m, jo, k_M_obj.inverse(), f.parentJoint,
                                           f.placement, pin.ReferenceFrame.LOCAL)

@@ -35,8 +35,8 @@ from daejnea.provenance import PROVENANCE_KEY, check_urdf, provenance_array, rea
 from daejnea.study.scenario import CONTROLLER_NAMES, Scenario, WaypointMotion
 from daejnea.system import ClosedChainSystem
 
-__all__ = ["LOST_ERROR_M", "LOST_SATURATED", "ControllerRun", "ExperimentResult", "PlanResult", "SavedRuns", "format_table",
-           "internal_forces", "is_lost", "load_runs",
+__all__ = ["LOST_ERROR_M", "LOST_SATURATED", "ControllerRun", "ExperimentResult", "PlanResult", "SavedRuns",
+           "format_table", "internal_forces", "is_lost", "load_runs",
            "plan_scenario", "plan_summary", "run_experiment", "write_outputs"]
 
 log = logging.getLogger(__name__)
@@ -71,7 +71,8 @@ class ControllerRun:
     metrics: dict
     wall_time: float
     violations: list = field(default_factory=list)
-    log: dict = field(default_factory=dict)  # what the robot logs (daejnea.identification.log): measured encoders, commands
+    # what the robot logs (daejnea.identification.log): measured encoders, commands
+    log: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True, eq=False)
@@ -173,7 +174,7 @@ def plan_summary(plan, grasp) -> dict:
     return {
         "samples": plan.n_samples,
         "duration": float(plan.t[-1] - plan.t[0]),
-        "peak_motor_torque": {str(n): float(v) for n, v in zip(plan.joint_names, peak_tau)},
+        "peak_motor_torque": {str(n): float(v) for n, v in zip(plan.joint_names, peak_tau, strict=True)},
         "peak_internal_force": float(np.max(np.abs(internal_forces(plan.object_pose, plan.F[:, 0], grasp)))),
         "worst_closure_residual": (float(np.max(plan.closure_residual))
                                    if plan.closure_residual is not None else float("nan")),
@@ -315,7 +316,7 @@ def _log(ctrl, sim, robot) -> dict:
     from daejnea.sim.sensing import SensedController
 
     if isinstance(ctrl, SensedController) and ctrl.measured:
-        t, q, dq, th, dth, tau = (np.array(c) for c in zip(*ctrl.measured))
+        t, q, dq, th, dth, tau = (np.array(c) for c in zip(*ctrl.measured, strict=True))
     else:
         n = max(1, sim.t.size - 1)  # the last sample repeats the previous torque: not a command
         t, q, dq, th, dth, tau = (a[:n] for a in (sim.t, sim.q, sim.dq, sim.theta, sim.dtheta, sim.tau))

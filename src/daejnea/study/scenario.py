@@ -185,8 +185,8 @@ class Task:
             raise ParameterError(f"dt = {self.dt} s exceeds the duration {self.duration} s")
         periods = self.duration / self.dt
         if not periods <= MAX_SAMPLES:
-            raise ParameterError(f"duration {self.duration:g} s at dt = {self.dt:g} s is {periods:.3g} samples; at most "
-                                 f"{MAX_SAMPLES:,} are planned and simulated in memory (e.g. 1000 s at 1 kHz): "
+            raise ParameterError(f"duration {self.duration:g} s at dt = {self.dt:g} s is {periods:.3g} samples; "
+                                 f"at most {MAX_SAMPLES:,} are planned and simulated in memory (e.g. 1000 s at 1 kHz): "
                                  "a larger dt or a shorter duration")
         n = round(periods)
         if abs(n * self.dt - self.duration) > 1e-9 * self.duration:
@@ -271,7 +271,8 @@ class ControlSettings:
         f = float(self.model_spread)
         if not (math.isfinite(f) and 0.0 <= f < 0.9):
             raise ParameterError(f"model_spread: {self.model_spread!r} must be a fraction in [0, 0.9)")
-        if isinstance(self.model_seed, bool) or not isinstance(self.model_seed, (int, np.integer)) or self.model_seed < 0:
+        if (isinstance(self.model_seed, bool) or not isinstance(self.model_seed, (int, np.integer))
+                or self.model_seed < 0):
             raise ParameterError(f"model_seed: a non-negative integer, got {self.model_seed!r}")
         object.__setattr__(self, "model_seed", int(self.model_seed))
         if self.observer is not None:

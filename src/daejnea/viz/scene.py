@@ -269,7 +269,7 @@ def build_scene(
     layout = SceneLayout(names, nodes, show_desired=bool(show_desired and size is not None))
     for k, run in enumerate(names):
         vis[f"runs/{run}"].delete()
-        for g, node, (shape, transform) in zip(visual_model.geometryObjects, nodes, shapes):
+        for g, node, (shape, transform) in zip(visual_model.geometryObjects, nodes, shapes, strict=True):
             if k == 0:
                 rgba = np.asarray(g.meshColor, dtype=float)
                 material = _material(rgba[:3], rgba[3])
@@ -322,7 +322,7 @@ def scene_placements(
             continue
         q = check_array(f"q of run {run!r}", q_by_run[run], (model.nq,))
         pin.updateGeometryPlacements(model, data, visual_model, gdata, q)
-        for node, oMg in zip(layout.geometry_nodes, gdata.oMg):
+        for node, oMg in zip(layout.geometry_nodes, gdata.oMg, strict=True):
             out[layout.robot_path(run, node)] = oMg.homogeneous
         if object_pose_by_run and object_pose_by_run.get(run) is not None:
             out[layout.object_path(run)] = check_poses(

@@ -281,7 +281,7 @@ def plot_sweep(rows: list[dict], spec: SweepSpec, out: Path) -> list[Path]:
         fig = Figure(figsize=(8.0, 6.0))
         panels = fig.subplots(2, 1, sharex=True)
         for ax, (metric, label) in zip(panels, (("object_position_error_late_max_m", "late max object error [m]"),
-                                                ("motor_torque_peak_Nm", "peak motor torque [N m]"))):
+                                                ("motor_torque_peak_Nm", "peak motor torque [N m]")), strict=True):
             data, positions, ticks = [], [], []
             for i, v in enumerate(values):
                 for j, c in enumerate(controllers):

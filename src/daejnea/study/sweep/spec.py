@@ -185,7 +185,7 @@ def sweep_runs(spec: SweepSpec) -> list[dict]:
     for values in itertools.product(*(spec.grid[a] for a in axes)):
         for draw in range(spec.draws):
             run = dict(RUN_DEFAULTS)
-            run.update(zip(axes, values))
+            run.update(zip(axes, values, strict=True))
             run.update(run=len(out), draw=draw, seed=spec.seed + draw)
             out.append(run)
     return out
