@@ -193,7 +193,7 @@ def run_bench(*, quick: bool = False) -> BenchReport:
         batch = rng.standard_normal((200, 5, model.nv))  # rnea_derivatives_batch over 200 samples
         km = kernel_model(model)  # packed once, as a loop would
         t_pin = timeit(partial(pin.rnea, model, data, qs[0], qs[1], qs[2]), repeats=repeats)
-        calls = {
+        calls: dict[str, Callable[[], object]] = {
             "rnea_derivatives K=0": partial(rnea_derivatives, km, qs[:3]),
             "rnea_derivatives K=2": partial(rnea_derivatives, km, qs),
             "ejnea": partial(ejnea, km, qs, elastic),

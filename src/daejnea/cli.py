@@ -20,7 +20,7 @@ import re
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -173,7 +173,7 @@ def _add_option(parser, name: str) -> None:
 
     option = OPTIONS[name]
     p = option.param
-    kw = {"default": None, "help": option.help_text}
+    kw: dict[str, Any] = {"default": None, "help": option.help_text}
     if option.metavar is not None:
         kw["metavar"] = option.metavar
     if option.type is not None:

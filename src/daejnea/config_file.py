@@ -12,6 +12,7 @@ import math
 import tomllib
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any, Literal, overload
 
 import numpy as np
 
@@ -78,6 +79,12 @@ class Table:
     def get(self, key: str, default=None):
         return self.data.get(key, default)
 
+    # The overloads tell the checker what the values are: a required key, or one with a default, is never None.
+    @overload
+    def table(self, key: str, keys: Iterable[str] | None, *, required: Literal[True], what: str = ...) -> Table: ...
+    @overload
+    def table(self, key: str, keys: Iterable[str] | None, *, required: bool = ..., what: str = ...
+              ) -> Table | None: ...
     def table(self, key: str, keys: Iterable[str] | None, *, required: bool = False, what: str = "a table"
               ) -> Table | None:
         """The sub-table ``[name.key]`` (None if absent and not required)."""
@@ -88,6 +95,15 @@ class Table:
         sub = f"[{self.name.strip('[]')}.{key}]" if self.name else f"[{key}]"
         return Table(self.path, self.data[key], sub, keys, self.error)
 
+    @overload
+    def string(self, key: str, *, required: Literal[True], default: str | None = ...,
+               choices: Iterable[str] | None = ..., what: str = ...) -> str: ...
+    @overload
+    def string(self, key: str, *, required: bool = ..., default: str,
+               choices: Iterable[str] | None = ..., what: str = ...) -> str: ...
+    @overload
+    def string(self, key: str, *, required: bool = ..., default: None = ...,
+               choices: Iterable[str] | None = ..., what: str = ...) -> str | None: ...
     def string(self, key: str, *, required: bool = False, default: str | None = None,
                choices: Iterable[str] | None = None, what: str = "a string") -> str | None:
         if key not in self.data:
@@ -101,6 +117,15 @@ class Table:
             raise self.fail(key, f"valid values: {', '.join(choices)}")
         return v
 
+    @overload
+    def number(self, key: str, *, required: Literal[True], default: float | None = ..., unit: str = ...,
+               positive: bool = ..., nonnegative: bool = ..., what: str | None = ...) -> float: ...
+    @overload
+    def number(self, key: str, *, required: bool = ..., default: float, unit: str = ...,
+               positive: bool = ..., nonnegative: bool = ..., what: str | None = ...) -> float: ...
+    @overload
+    def number(self, key: str, *, required: bool = ..., default: None = ..., unit: str = ...,
+               positive: bool = ..., nonnegative: bool = ..., what: str | None = ...) -> float | None: ...
     def number(self, key: str, *, required: bool = False, default: float | None = None, unit: str = "",
                positive: bool = False, nonnegative: bool = False, what: str | None = None) -> float | None:
         unit_s = f" [{unit}]" if unit else ""
@@ -117,6 +142,10 @@ class Table:
             raise self.fail(key, f"must be >= 0{unit_s}")
         return float(v)
 
+    @overload
+    def integer(self, key: str, *, default: int, minimum: int | None = ...) -> int: ...
+    @overload
+    def integer(self, key: str, *, default: None = ..., minimum: int | None = ...) -> int | None: ...
     def integer(self, key: str, *, default: int | None = None, minimum: int | None = None) -> int | None:
         if key not in self.data:
             return default
@@ -125,6 +154,10 @@ class Table:
             raise self.fail(key, "expected an integer" + (f" >= {minimum}" if minimum is not None else ""))
         return int(v)
 
+    @overload
+    def boolean(self, key: str, *, default: bool) -> bool: ...
+    @overload
+    def boolean(self, key: str, *, default: None = ...) -> bool | None: ...
     def boolean(self, key: str, *, default: bool | None = None) -> bool | None:
         if key not in self.data:
             return default
@@ -133,6 +166,15 @@ class Table:
             raise self.fail(key, "expected true or false")
         return v
 
+    @overload
+    def vector(self, key: str, n: int | None = ..., *, required: Literal[True], default: Any = ..., unit: str = ...,
+               what: str | None = ...) -> np.ndarray: ...
+    @overload
+    def vector(self, key: str, n: int | None = ..., *, required: bool = ..., default: Any, unit: str = ...,
+               what: str | None = ...) -> np.ndarray: ...
+    @overload
+    def vector(self, key: str, n: int | None = ..., *, required: bool = ..., default: None = ..., unit: str = ...,
+               what: str | None = ...) -> np.ndarray | None: ...
     def vector(self, key: str, n: int | None = 3, *, required: bool = False, default=None, unit: str = "",
                what: str | None = None) -> np.ndarray | None:
         """A list of ``n`` finite numbers (any length >= 1 if ``n`` is None)."""
@@ -153,6 +195,15 @@ class Table:
                                  f"{math.radians(big):.6g})")
         return np.array(v, float)
 
+    @overload
+    def strings(self, key: str, n: int | None = ..., *, required: Literal[True], default: Any = ...,
+                what: str | None = ...) -> list[str]: ...
+    @overload
+    def strings(self, key: str, n: int | None = ..., *, required: bool = ..., default: list[str],
+                what: str | None = ...) -> list[str]: ...
+    @overload
+    def strings(self, key: str, n: int | None = ..., *, required: bool = ..., default: None = ...,
+                what: str | None = ...) -> list[str] | None: ...
     def strings(self, key: str, n: int | None = None, *, required: bool = False, default=None,
                 what: str | None = None) -> list[str] | None:
         count = "strings" if n is None else f"{n} strings"

@@ -37,7 +37,7 @@ the paper's eqs 50-51, see docs/paper-notes.md): with ``A = G W^-1 G^T`` and ``A
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -145,6 +145,7 @@ class LoadDistribution:
 
     squeeze: float = 0.0
     weight: np.ndarray | None = None
+    _Winv: np.ndarray | None = field(init=False, repr=False, compare=False)  # set in __post_init__
 
     def __post_init__(self):
         try:

@@ -443,6 +443,12 @@ class WaypointTrajectory(ObjectTrajectory):
     """(n, 3) [rad] rotations from the initial orientation, base axes."""
     stops: np.ndarray | None = None
     """(n,) bool: the object comes to rest at this waypoint (the last always does)."""
+    # the spline, set in __post_init__: its breaks, the intervals' centres, the coefficients and the
+    # [displacement, quaternion] at each break
+    _breaks: np.ndarray = field(init=False, repr=False, compare=False)
+    _centres: np.ndarray = field(init=False, repr=False, compare=False)
+    _coefs: np.ndarray = field(init=False, repr=False, compare=False)
+    _values: np.ndarray = field(init=False, repr=False, compare=False)
 
     max_order: ClassVar[int] = 6
 
@@ -502,7 +508,7 @@ class WaypointTrajectory(ObjectTrajectory):
 
     def heading_to(self, t: float) -> int:
         """Index (0-based) of the waypoint the object moves toward at time ``t`` (the last after it)."""
-        return int(min(np.searchsorted(self.times, t, side="left"), self.times.size - 1))
+        return min(int(np.searchsorted(self.times, t, side="left")), self.times.size - 1)
 
     def _taylor(self, times: np.ndarray, n: int) -> np.ndarray:
         """Taylor coefficients ``P[:, m] = d^m y / dt^m / m!`` (T, n, 7) of the spline [displacement, quaternion]."""

@@ -137,7 +137,7 @@ def compare_closed_chain(*, duration: float = 2.0, substeps: int | None = None, 
                           progress="closed chain daejnea" if progress else False)
     out: dict[str, Any] = {"daejnea": ours, "substeps": ours.substeps, "errors": {},
                            "wall_time": {"daejnea": ours.wall_time},
-           "closure": {"daejnea": ours.max_closure_error[0]}}
+                           "closure": {"daejnea": ours.max_closure_error[0]}}
     out["errors"]["q_range"] = float(np.abs(ours.q - q0).max())
     runs = {}
     if "mujoco" in engines:
@@ -156,6 +156,7 @@ def compare_closed_chain(*, duration: float = 2.0, substeps: int | None = None, 
             e["F"] = _max_err(ours.F, run.F)
         out["errors"][name] = e
         out["wall_time"][name] = run.wall_time
+        assert run.closure is not None  # an engine logs the closure of a closed chain
         out["closure"][name] = float(np.max(run.closure))
         out[name] = run
     return out

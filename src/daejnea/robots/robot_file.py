@@ -68,7 +68,7 @@ import numpy as np
 import pinocchio as pin
 
 from daejnea.config_file import Table, read_toml
-from daejnea.errors import DaejneaError, RobotFileError
+from daejnea.errors import DaejneaError, ParameterError, RobotFileError
 from daejnea.geometry import pose_from_xyz_rpy
 from daejnea.robots.builtin import BUILTIN_ROBOTS, builtin_robot_file
 from daejnea.robots.dual_arm import DualArm, check_locked_joints
@@ -158,11 +158,13 @@ def _elastic(top: Table, arm_names: list[str]) -> ElasticJoints:
         for name in joints.keys():
             if name not in arm_names:
                 raise joints.fail(name, f"{name!r} is not an arm joint; valid joints: {', '.join(arm_names)}")
-            t = tables[name] = joints.table(name, _ELASTIC_KEYS)
+            t = tables[name] = joints.table(name, _ELASTIC_KEYS, required=True)  # present: a key of joints
             per[name] = {"stiffness": t.number("stiffness", unit="N m/rad", positive=True),
                          "motor_inertia": t.number("motor_inertia", unit="kg m^2", positive=True)}
-    K, B = [], []
-    source = {"stiffness": [], "motor_inertia": []}  # per arm joint, the table its value comes from
+    K: list[float] = []
+    B: list[float] = []
+    # per arm joint, the table its value comes from
+    source: dict[str, list[Table | None]] = {"stiffness": [], "motor_inertia": []}
     for name in arm_names:
         for key, out, unit in (("stiffness", K, "N m/rad"), ("motor_inertia", B, "kg m^2")):
             v = per.get(name, {}).get(key)
@@ -176,13 +178,18 @@ def _elastic(top: Table, arm_names: list[str]) -> ElasticJoints:
     try:
         return ElasticJoints(np.array(K), np.array(B))
     except DaejneaError as exc:  # the checks above come first; whichever rejects a value, name its table
-        key, i = getattr(exc, "field", None), getattr(exc, "index", None)
-        if key not in source or i is None:
+        # (only a ParameterError names a field and an index, and then its value too)
+        field = exc.field if isinstance(exc, ParameterError) else None
+        i = exc.index if isinstance(exc, ParameterError) else None
+        if field not in source or i is None:
             raise RobotFileError(top.path, "[elastic]", str(exc)) from None
-        unit = "N m/rad" if key == "stiffness" else "kg m^2"
+        assert isinstance(exc, ParameterError) and field is not None and exc.value is not None
+        unit = "N m/rad" if field == "stiffness" else "kg m^2"
         value = float(exc.value)
-        raise source[key][i].fail(key, f"must be > 0 [{unit}]" if np.isfinite(value) else
-                                  f"expected a finite number [{unit}]") from None
+        table = source[field][i]
+        assert table is not None  # a value came from this table (else the loop above raised)
+        raise table.fail(field, f"must be > 0 [{unit}]" if np.isfinite(value) else
+                         f"expected a finite number [{unit}]") from None
 
 
 def _payload(top: Table) -> Payload:
@@ -211,18 +218,19 @@ def _limits(top: Table, arm_names: list[str]) -> dict:
     joints = lim.table("joints", None)
     out = {}
     for name in ([] if joints is None else joints.keys()):
+        assert joints is not None  # name is one of its keys
         if name not in arm_names:
             raise joints.fail(name, f"{name!r} is not an arm joint; valid joints: {', '.join(arm_names)}")
-        t = joints.table(name, _LIMIT_KEYS)
-        entry = {}
+        t = joints.table(name, _LIMIT_KEYS, required=True)  # present: a key of joints
+        entry: dict[str, tuple | float] = {}
         if "position" in t:
-            pair = t.vector("position", 2, unit="rad or m")
+            pair = t.vector("position", 2, required=True, unit="rad or m")  # present (checked above)
             if not pair[0] < pair[1]:
                 raise t.fail("position", "expected [lower, upper] with lower < upper [rad or m]")
             entry["position"] = tuple(pair)
         for key, unit in (("velocity", "rad/s or m/s"), ("effort", "N m or N")):
             if key in t:
-                entry[key] = t.number(key, unit=unit, positive=True)
+                entry[key] = t.number(key, required=True, unit=unit, positive=True)  # present (checked above)
         out[name] = entry
     return out
 
@@ -246,7 +254,7 @@ def load_robot_file(path, *, visuals: bool = False) -> DualArm:
     movable = [full.names[j] for j in range(1, full.njoints)]
     locked = _joint_table(top, "locked_joints", movable, "a movable joint of the URDF") or {}
     try:
-        arm_ids = check_locked_joints(full, tuple(ee_frames), locked)
+        arm_ids = check_locked_joints(full, (ee_frames[0], ee_frames[1]), locked)
     except DaejneaError as exc:
         raise RobotFileError(path, None, str(exc)) from exc
     arm_names = [full.names[j] for j in sorted(arm_ids[0] + arm_ids[1])]  # the reduced model's order
@@ -278,7 +286,7 @@ def load_robot_file(path, *, visuals: bool = False) -> DualArm:
     top.string("description")
     try:
         arm = DualArm.from_urdf(
-            urdf, tuple(ee_frames), elastic=elastic, payload=payload,
+            urdf, (ee_frames[0], ee_frames[1]), elastic=elastic, payload=payload,
             q0=q0 if q0 is not None else _seed(source, arm_names, seed, limits),
             locked_joints=locked, grasp=None if grasp_t is None else _pose(grasp_t), limits=limits, gravity=gravity,
             name=name, visuals=visuals, package_dirs=extra, robot_file=path, robot_file_text=text)
@@ -367,7 +375,7 @@ def solve_initial_configuration(arm: DualArm, oMo, a_M_obj, b_M_obj, seed, *, re
         span_hi = np.where(np.isfinite(hi[idx]), hi[idx], np.pi)
         starts = [np.clip(np.asarray(seed, float)[idx], lo[idx], hi[idx])]
         starts += [rng.uniform(span_lo, span_hi) for _ in range(restarts)]
-        best = None
+        best: tuple[np.ndarray, tuple[float, float], np.ndarray] | None = None
         for x0 in starts:
             x = _levenberg_marquardt(residual, jacobian, x0, lo[idx], hi[idx], tol=0.1 * IK_TOLERANCE)
             err = residual(x)
@@ -376,6 +384,7 @@ def solve_initial_configuration(arm: DualArm, oMo, a_M_obj, b_M_obj, seed, *, re
                 best = (x.copy(), miss, -target.rotation @ err[:3])  # the hand to its grasp, base axes
             if max(miss) <= IK_TOLERANCE:
                 break
+        assert best is not None  # starts holds the seed at least
         q[idx] = best[0]
         if max(best[1]) > IK_TOLERANCE:
             exc = UnreachableTrajectory(

@@ -64,8 +64,9 @@ class Dissipation:
 
     def vectors(self, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(D, viscous, coulomb)`` as (nv,) arrays."""
-        return tuple(per_joint(f"dissipation {n}", getattr(self, n), nv)
-                     for n in ("spring_damping", "viscous", "coulomb"))
+        D, viscous, coulomb = (per_joint(f"dissipation {n}", getattr(self, n), nv)
+                               for n in ("spring_damping", "viscous", "coulomb"))
+        return D, viscous, coulomb
 
     def describe(self) -> dict:
         return describe(self)

@@ -88,6 +88,7 @@ def zero_order_hold(n_steps: int, dt: float, *, state: Callable[[], Sequence[np.
         record(k, t, x, tau)
         if k == n_steps:
             break
+        assert tau is not None  # set at k = 0 < n_steps
         if not advance(tau, t):
             if stop_on_divergence:
                 return k + 1, (k + 1) * dt
@@ -147,6 +148,7 @@ class SimulationResult:
         """``(max |position error| [m or rad], max |velocity error| [m/s or rad/s])`` over the run."""
         if self.closure_position is None:
             return 0.0, 0.0
+        assert self.closure_velocity is not None  # logged with closure_position
         return float(np.abs(self.closure_position).max()), float(np.abs(self.closure_velocity).max())
 
 
@@ -223,9 +225,10 @@ def simulate(
     with_d3q = diagnostics and jerk and not plant.rigid
 
     T = n_steps + 1
-    t = dt * np.arange(T)
-    Q, DQ, TH, DTH, TAU = (np.empty((T, nv)) for _ in range(5))
-    DDQ = np.full((T, nv), np.nan)
+    t: np.ndarray = dt * np.arange(T)
+    samples: list[np.ndarray] = [np.empty((T, nv)) for _ in range(5)]  # cut short below on a divergence
+    Q, DQ, TH, DTH, TAU = samples
+    DDQ: np.ndarray = np.full((T, nv), np.nan)
     D3Q = np.empty((T, nv)) if with_d3q else None
     logs_closed = plant.closed and diagnostics
     F = np.empty((T, 12)) if logs_closed else None
@@ -263,6 +266,7 @@ def simulate(
                 x[:] = rk4_step(lambda ts, y: plant.derivative(y, tau_of_t(ts)), tk + i * h, x, h)
             return bounded()
     else:
+        assert controller is not None  # exactly one of controller and tau_of_t (checked above)
         torque = controller
 
         def advance(tau, tk):

@@ -313,6 +313,7 @@ class ElasticPlant:
     def object_pose(self, q) -> np.ndarray:
         """(4, 4) homogeneous pose of the object frame in the base (:meth:`ClosedChainSystem.object_pose`)."""
         self._require_closed()
+        assert self.system is not None  # a closed plant has its closed-chain system
         return self.system.object_pose(q)
 
     def energy(self, q, dq, theta=None, dtheta=None) -> float:
@@ -382,6 +383,7 @@ class ElasticPlant:
             return np.array([self.baumgarte_omega]) if self.closed else np.zeros(1)
         M = pin.crba(self.model, self.data, q)
         N = null_space(self.constraint_jacobian(q)) if self.closed else np.eye(self.nv)
+        assert self.K is not None  # an elastic plant has its stiffness
         K = np.diag(self.K)
         r = N.shape[1]
         mass = np.zeros((r + self.nv, r + self.nv))

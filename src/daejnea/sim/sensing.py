@@ -142,7 +142,7 @@ class Sensing:
     velocity_filter: float | None = param(None, kind="number", unit="Hz", minimum="> 0",
                                           help="first-order low-pass on the velocities")
     delay: int = param(0, kind="integer", minimum=0, help="measurement delay [samples]")
-    torque_limit: object = param(None, read=_read_torque_limit,
+    torque_limit: float | tuple[float, ...] | str | None = param(None, read=_read_torque_limit,
                                  help="saturate the motor torques at the robot's effort limits or at a value "
                                       "[N m]")
     seed: int = param(0, kind="integer", minimum=0, help="seed of the noise")
@@ -200,8 +200,9 @@ class SensedController:
         self._bounds = sensing.torque_bounds(self.nv, effort)
         self._rng = np.random.default_rng(sensing.seed)
         self._noisy = any(getattr(sensing, s) > 0.0 for s in ("sigma_q", "sigma_theta", "sigma_dq", "sigma_dtheta"))
-        self._previous = None  # measured positions of the last sample (velocity = "difference")
-        self._filtered = None
+        # measured positions of the last sample (velocity = "difference")
+        self._previous: tuple[np.ndarray, np.ndarray] | None = None
+        self._filtered: tuple[np.ndarray, ...] | None = None
         self._queue: deque = deque(maxlen=sensing.delay + 1)
         self.observer = observer
         self._torques: deque = deque(maxlen=sensing.delay + 1)  # held over the last delay + 1 periods
@@ -257,18 +258,21 @@ class SensedController:
         self.measured.append((float(t), *sensed, np.array(tau, float)))
         return tau
 
-    def _observe(self, m) -> tuple[np.ndarray, ...]:
+    def _observe(self, m: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
         """The observer's estimate now, at sample k, from the measurement of sample ``j = max(0, k -
         delay)``: a new measurement corrects the observer's state at t_j (predicted over the period
         before it with the torque then held); the estimate is that state predicted through the torques
         held since t_j (none without a delay)."""
+        observer = self.observer
+        assert observer is not None  # called only with an observer
         k, d = self._k, self.sensing.delay
         j = max(0, k - d)
         held = list(self._torques)  # the torques of periods max(0, k - d - 1) .. k - 1
         if k == 0 or j > 0:  # the measurement of sample j is new
-            m = self.observer.update(*m, held[0] if j > 0 else None)
+            q, dq, theta, dtheta = m
+            m = observer.update(q, dq, theta, dtheta, held[0] if j > 0 else None)
         ahead = held[len(held) - (k - j):] if k > j else []
-        return self.observer.predict(ahead) if ahead else m
+        return observer.predict(ahead) if ahead else m
 
 
 class ModelObserver:
@@ -290,7 +294,7 @@ class ModelObserver:
         r = math.exp(-self.bandwidth * self.dt)
         self.alpha, self.beta = 1.0 - r * r, (1.0 - r) ** 2
         self._substeps = substeps
-        self._x = None
+        self._x: np.ndarray | None = None  # the state (q, dq, theta, dtheta), from the first update
 
     def update(self, q, dq, theta, dtheta, tau_held) -> tuple[np.ndarray, ...]:
         """The estimate at this sample from its measurement and the torque held since the last one (the
@@ -314,6 +318,7 @@ class ModelObserver:
         """The estimate predicted from the last update through one period per torque of ``torques``
         (the torques held since the last measured sample: a delayed measurement); the observer's state
         stays at the measured sample."""
+        assert self._x is not None, "ModelObserver.predict follows an update"
         x = self._x.copy()
         for tau in torques:
             self._period(x, tau)

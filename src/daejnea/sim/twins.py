@@ -183,6 +183,7 @@ def mujoco_twin_xml(plant: ElasticPlant, *, timestep: float = 1e-4, weld_solref=
                        "    </body>\n")
     xml.append("  </worldbody>\n")
     if not plant.rigid:
+        assert plant.K is not None  # an elastic plant has its stiffness
         xml.append("  <tendon>\n")
         for name in joints:
             iv = model.joints[model.getJointId(name)].idx_v

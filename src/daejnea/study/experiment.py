@@ -26,6 +26,7 @@ import time
 import zipfile
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -34,6 +35,9 @@ from daejnea.errors import DaejneaError, ParameterError, SingularConfiguration, 
 from daejnea.provenance import PROVENANCE_KEY, check_urdf, provenance_array, read_provenance
 from daejnea.study.scenario import CONTROLLER_NAMES, Scenario, WaypointMotion
 from daejnea.system import ClosedChainSystem
+
+if TYPE_CHECKING:
+    from daejnea.planner import DualArmSystem, Plan
 
 __all__ = ["LOST_ERROR_M", "LOST_SATURATED", "ControllerRun", "ExperimentResult", "PlanResult", "SavedRuns",
            "format_table", "internal_forces", "is_lost", "load_runs",
@@ -49,8 +53,8 @@ class PlanResult:
     (:class:`~daejnea.robots.LimitViolation`), ``wall_time`` [s]."""
 
     scenario: Scenario
-    plan: object
-    system: object
+    plan: Plan
+    system: DualArmSystem
     violations: list
     wall_time: float
 
@@ -120,12 +124,15 @@ def _reword_unreachable(exc: UnreachableTrajectory | SingularConfiguration, scen
     w = motion.waypoints[k]
     far = ""
     try:  # the hands at the waypoint itself, each arm as close as its joint limits let it
-        solve_initial_configuration(scenario.robot, trajectory.pose(w.t), *system.grasp.placements,
+        a_M_obj, b_M_obj = system.grasp.placements
+        solve_initial_configuration(scenario.robot, trajectory.pose(w.t), a_M_obj, b_M_obj,
                                     scenario.robot.q0, restarts=3)
     except UnreachableTrajectory as at_waypoint:
+        miss = at_waypoint.miss
+        assert miss is not None  # solve_initial_configuration says by how much
         gap = at_waypoint.gap / max(np.linalg.norm(at_waypoint.gap), 1e-300)
-        far = (f"; there, hand {at_waypoint.arm!r} misses its grasp by {at_waypoint.miss[0]:.3g} m towards ["
-               + ", ".join(f"{x:.2f}" for x in gap) + f"] (base axes) and {at_waypoint.miss[1]:.3g} rad at best")
+        far = (f"; there, hand {at_waypoint.arm!r} misses its grasp by {miss[0]:.3g} m towards ["
+               + ", ".join(f"{x:.2f}" for x in gap) + f"] (base axes) and {miss[1]:.3g} rad at best")
     new = type(exc)(f"waypoint {k + 1} (t = {w.t:g} s, xyz {list(w.xyz)} m, rpy {list(w.rpy)} rad) is out of the "
                     f"robot's reach{far}; on the way to it, {exc}")
     new.__dict__.update(exc.__dict__)
@@ -148,6 +155,7 @@ def plan_scenario(scenario: Scenario, *, progress: bool | None = None) -> PlanRe
     plan = replace(plan, provenance=scenario.describe())
     wall = time.perf_counter() - t0
     violations = robot.limits.check(plan.t, plan.q[:, 0], plan.q[:, 1], plan.tau)
+    assert plan.closure_residual is not None  # DualArmSystem.plan records it
     log.info("plan: %d samples in %.2f s (worst closure residual %.1e)", plan.n_samples, wall,
              np.max(plan.closure_residual))
     return PlanResult(scenario, plan, system, violations, wall)
@@ -304,6 +312,8 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
         if sim.diverged_at is not None:
             log.info("%s: the closed loop diverged at t = %.3f s (metrics up to then)", name, sim.diverged_at)
         violations = robot.limits.check(sim.t, sim.q, sim.dq, sim.tau)
+        # a closed chain logs the hand wrenches and the object's motion (the twin with object_state)
+        assert sim.F is not None and sim.object_pose is not None and V is not None
         result.runs[name] = ControllerRun(name, sim.t, sim.q, sim.dq, sim.theta, sim.tau, sim.F,
                                           sim.object_pose, V, metrics, wall, violations, _log(ctrl, sim, robot))
     return result
@@ -367,7 +377,7 @@ def write_outputs(result: ExperimentResult, out_dir, *, json_path=None, html_pat
     plan = result.plan
     robot = result.scenario.robot
     record = result.scenario.describe()
-    paths = {}
+    paths: dict[str, str | list[str]] = {}
     z_d, dz_d = plan.object_pose[:, 2, 3], plan.object_V[:, 0, 2]
     runs = {CONTROLLER_NAMES[n]: (r.object_pose[:, 2, 3], r.object_V[:, 2]) for n, r in result.runs.items()}
     plots = BackgroundPlots(process=False) if plots is None else plots
@@ -433,6 +443,7 @@ def load_runs(path, *, allow_changed_urdf: bool = False) -> SavedRuns:
             if missing:
                 raise DaejneaError(f"{where} lacks arrays {missing}; is it a `daejnea simulate` runs.npz?")
             record = read_provenance(z, where)
+            assert record is not None  # PROVENANCE_KEY is among the arrays checked above
             t = z["t"]
             runs = [Run(n, t[:len(z[f"{n}_q"])], z[f"{n}_q"], z[f"{n}_object_pose"]) for n in names]
             saved = SavedRuns(record, runs, z["desired_object_pose"], t, z["payload_size"],

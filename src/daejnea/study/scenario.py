@@ -211,7 +211,7 @@ class Task:
 
 
 def _read_controllers(t: Table, key: str) -> tuple[str, ...]:
-    controllers = tuple(t.strings(key))
+    controllers = tuple(t.strings(key, required=True))  # read_table reads a key the table holds
     bad = [c for c in controllers if c not in CONTROLLERS]
     if bad:
         raise t.fail(key, f"unknown controller {bad[0]!r}; valid: {', '.join(CONTROLLERS)}")
@@ -480,7 +480,7 @@ def _motion(task: Table) -> SinusoidMotion | WaypointMotion:
         raw = task.get("waypoints")
         if not isinstance(raw, list) or not raw:
             raise task.fail("waypoints", "expected one or more [[task.waypoints]] tables")
-        out = []
+        out: list[Waypoint] = []
         for i, item in enumerate(raw):
             w = Table(task.path, item, f"[[task.waypoints]] #{i + 1}", ("t", "xyz", "rpy", "stop"), ScenarioFileError)
             t = w.number("t", required=True, unit="s", positive=True, what="the time of the waypoint")
@@ -504,7 +504,8 @@ def _pole_list(t: Table, key: str, n: int, default: tuple) -> tuple:
     if key not in t:
         return default
     v = t.get(key)
-    out = []
+    out: list[float | complex] = []
+    ok = isinstance(v, list)
     if isinstance(v, list):
         for p in v:
             if isinstance(p, (int, float)) and not isinstance(p, bool):
@@ -513,12 +514,12 @@ def _pole_list(t: Table, key: str, n: int, default: tuple) -> tuple:
                 try:
                     out.append(complex(p.replace("i", "j")))
                 except ValueError:
-                    out = None
+                    ok = False
                     break
             else:
-                out = None
+                ok = False
                 break
-    if not isinstance(v, list) or out is None or len(out) != n:
+    if not ok or len(out) != n:
         raise t.fail(key, f"expected {n} poles [1/s]: numbers, or strings like \"-20+5j\" for complex pairs")
     return tuple(out)
 
@@ -534,7 +535,8 @@ def load_scenario(path, *, robot=None, visuals: bool = False) -> Scenario:
     sensing = _sensing(top.table("sensing", keys(Sensing)))
     plant_t = top.table("plant", _PLANT_KEYS)
     dissipation = _dissipation(plant_t)
-    engine = "own" if plant_t is None or "engine" not in plant_t else plant_t.string("engine", choices=ENGINES)
+    engine = ("own" if plant_t is None or "engine" not in plant_t
+              else plant_t.string("engine", required=True, choices=ENGINES))
     try:
         if robot is None:
             spec = top.string("robot", default="paper", what="a built-in robot (paper, baxter) or a robot file")

@@ -287,6 +287,7 @@ def build_scene(
             obj["box"].set_transform(_translation(com))
     vis[SceneLayout.desired_path].delete()
     if layout.show_desired:
+        assert size is not None  # shown only with the payload's size
         # 2 % larger, so that its faces do not flicker against a coinciding object box
         desired_material = _material(_DESIRED_RGB, _DESIRED_OPACITY)
         vis[SceneLayout.desired_path]["box"].set_object(mg.Box(size * 1.02), desired_material)

@@ -252,7 +252,7 @@ def summarize(rows: list[dict], by: Sequence[str] = ("controller",),
     out = {}
     for key, mine in groups.items():
         kept = [r for r in mine if not _failed(r)]
-        entry = {"runs": len(mine), "diverged": len(mine) - len(kept),
+        entry: dict[str, int | dict[str, float]] = {"runs": len(mine), "diverged": len(mine) - len(kept),
                  "lost": sum(_failed(r) or is_lost(r) for r in mine)}
         for m in metrics:
             vals = np.array([_number(r[m]) for r in kept])
@@ -273,7 +273,7 @@ def plot_sweep(rows: list[dict], spec: SweepSpec, out: Path) -> list[Path]:
         from matplotlib.figure import Figure
     except ImportError:  # pragma: no cover - matplotlib is a dependency
         return []
-    axes = swept_axes(spec) or [None]
+    axes: list[str | None] = [*swept_axes(spec)] or [None]
     controllers = sorted({r["controller"] for r in rows})
     written = []
     for axis in axes:

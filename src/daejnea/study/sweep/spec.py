@@ -135,8 +135,9 @@ def load_sweep(path) -> SweepSpec:
     top = Table(path, data, "", _TOP_KEYS, SweepFileError)
     folder = path.parent
     grid_t = top.table("grid", tuple(AXES), what="a table of axis = [values]")
-    grid = {}
+    grid: dict[str, tuple] = {}
     for axis in (grid_t.keys() if grid_t is not None else []):
+        assert grid_t is not None  # an axis is one of its keys
         values = grid_t.get(axis)
         if not isinstance(values, list):
             values = [values]
@@ -163,7 +164,8 @@ def with_files(spec: SweepSpec) -> SweepSpec:
     loaded here from its files as they are now."""
     if spec.bases:
         return spec
-    files, bases = {}, {}
+    files: dict[str, bytes] = {}
+    bases: dict[tuple, tuple[str | None, str, str]] = {}
     for refs in dict.fromkeys(run_refs(run, spec.scenario, spec.robot) for run in sweep_runs(spec)):
         try:
             # not the cache: the files may have changed
@@ -181,7 +183,7 @@ def sweep_runs(spec: SweepSpec) -> list[dict]:
     """Every run of the sweep, in a stable order (the grid's axes in the spec's order, the draws
     innermost): ``{"run", "draw", "seed", <every axis>}``."""
     axes = list(spec.grid)
-    out = []
+    out: list[dict] = []
     for values in itertools.product(*(spec.grid[a] for a in axes)):
         for draw in range(spec.draws):
             run = dict(RUN_DEFAULTS)
