@@ -20,7 +20,7 @@ import re
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -129,7 +129,7 @@ def _run_info(args: argparse.Namespace) -> int:
     out.append("")
     out.append(f"q0 [rad]: {_fmt_vec(arm.q0, 4)}")
     poses = arm.ee_placements()
-    for label, frame, M in zip("ab", arm.ee_frames, poses):
+    for label, frame, M in zip("ab", arm.ee_frames, poses, strict=True):
         rpy = pin.rpy.matrixToRpy(M.rotation)
         out.append(f"end-effector {label} ({frame}) at q0, base frame:")
         out.append(f"  position [m]:    {_fmt_vec(M.translation, 4)}")
@@ -173,7 +173,7 @@ def _add_option(parser, name: str) -> None:
 
     option = OPTIONS[name]
     p = option.param
-    kw = {"default": None, "help": option.help_text}
+    kw: dict[str, Any] = {"default": None, "help": option.help_text}
     if option.metavar is not None:
         kw["metavar"] = option.metavar
     if option.type is not None:

@@ -64,8 +64,9 @@ class Dissipation:
 
     def vectors(self, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(D, viscous, coulomb)`` as (nv,) arrays."""
-        return tuple(per_joint(f"dissipation {n}", getattr(self, n), nv)
-                     for n in ("spring_damping", "viscous", "coulomb"))
+        D, viscous, coulomb = (per_joint(f"dissipation {n}", getattr(self, n), nv)
+                               for n in ("spring_damping", "viscous", "coulomb"))
+        return D, viscous, coulomb
 
     def describe(self) -> dict:
         return describe(self)
@@ -171,4 +172,5 @@ def assemble(model: pin.Model | ClosedChainSystem, stiffness=None, motor_inertia
     if rigid:
         m.armature = B.copy()
     arr = kernel_model(m)
-    return PlantModel(m, arr, base, K, B, bool(rigid), None, (np.zeros((2, kn.H_N)), np.zeros((2, 1 + arr.nj), np.int64)))
+    return PlantModel(m, arr, base, K, B, bool(rigid), None,
+                      (np.zeros((2, kn.H_N)), np.zeros((2, 1 + arr.nj), np.int64)))

@@ -269,7 +269,7 @@ def build_scene(
     layout = SceneLayout(names, nodes, show_desired=bool(show_desired and size is not None))
     for k, run in enumerate(names):
         vis[f"runs/{run}"].delete()
-        for g, node, (shape, transform) in zip(visual_model.geometryObjects, nodes, shapes):
+        for g, node, (shape, transform) in zip(visual_model.geometryObjects, nodes, shapes, strict=True):
             if k == 0:
                 rgba = np.asarray(g.meshColor, dtype=float)
                 material = _material(rgba[:3], rgba[3])
@@ -287,6 +287,7 @@ def build_scene(
             obj["box"].set_transform(_translation(com))
     vis[SceneLayout.desired_path].delete()
     if layout.show_desired:
+        assert size is not None  # shown only with the payload's size
         # 2 % larger, so that its faces do not flicker against a coinciding object box
         desired_material = _material(_DESIRED_RGB, _DESIRED_OPACITY)
         vis[SceneLayout.desired_path]["box"].set_object(mg.Box(size * 1.02), desired_material)
@@ -322,7 +323,7 @@ def scene_placements(
             continue
         q = check_array(f"q of run {run!r}", q_by_run[run], (model.nq,))
         pin.updateGeometryPlacements(model, data, visual_model, gdata, q)
-        for node, oMg in zip(layout.geometry_nodes, gdata.oMg):
+        for node, oMg in zip(layout.geometry_nodes, gdata.oMg, strict=True):
             out[layout.robot_path(run, node)] = oMg.homogeneous
         if object_pose_by_run and object_pose_by_run.get(run) is not None:
             out[layout.object_path(run)] = check_poses(

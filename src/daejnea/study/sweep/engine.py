@@ -252,7 +252,7 @@ def summarize(rows: list[dict], by: Sequence[str] = ("controller",),
     out = {}
     for key, mine in groups.items():
         kept = [r for r in mine if not _failed(r)]
-        entry = {"runs": len(mine), "diverged": len(mine) - len(kept),
+        entry: dict[str, int | dict[str, float]] = {"runs": len(mine), "diverged": len(mine) - len(kept),
                  "lost": sum(_failed(r) or is_lost(r) for r in mine)}
         for m in metrics:
             vals = np.array([_number(r[m]) for r in kept])
@@ -273,7 +273,7 @@ def plot_sweep(rows: list[dict], spec: SweepSpec, out: Path) -> list[Path]:
         from matplotlib.figure import Figure
     except ImportError:  # pragma: no cover - matplotlib is a dependency
         return []
-    axes = swept_axes(spec) or [None]
+    axes: list[str | None] = [*swept_axes(spec)] or [None]
     controllers = sorted({r["controller"] for r in rows})
     written = []
     for axis in axes:
@@ -281,7 +281,7 @@ def plot_sweep(rows: list[dict], spec: SweepSpec, out: Path) -> list[Path]:
         fig = Figure(figsize=(8.0, 6.0))
         panels = fig.subplots(2, 1, sharex=True)
         for ax, (metric, label) in zip(panels, (("object_position_error_late_max_m", "late max object error [m]"),
-                                                ("motor_torque_peak_Nm", "peak motor torque [N m]"))):
+                                                ("motor_torque_peak_Nm", "peak motor torque [N m]")), strict=True):
             data, positions, ticks = [], [], []
             for i, v in enumerate(values):
                 for j, c in enumerate(controllers):
