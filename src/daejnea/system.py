@@ -153,7 +153,8 @@ class ObjectModel:
 
 
 class ClosedChainSystem:
-    """Two arms holding one object with a rigid grasp (see the module doc).
+    """Two arms holding one object with a rigid grasp (see the module doc); :meth:`of` builds it from a
+    :class:`daejnea.robots.DualArm`.
 
     Parameters
     ----------
@@ -173,8 +174,6 @@ class ClosedChainSystem:
     name, dual_arm:
         The robot's name (default the model's) and the :class:`daejnea.robots.DualArm` it describes, if
         any (:attr:`dual_arm`).
-
-    :meth:`of` builds it from a :class:`daejnea.robots.DualArm`.
     """
 
     def __init__(self, model: pin.Model, ee_frames: tuple[str, str], grasp: Grasp, payload, stiffness,

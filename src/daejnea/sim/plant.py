@@ -189,16 +189,15 @@ class ElasticPlant:
     def constraint_jacobian(self, q) -> np.ndarray:
         """(6, nv) loop-closure Jacobian ``J_c`` (base axes; rows linear then angular):
         :meth:`ClosedChainSystem.closure_jacobian <daejnea.system.ClosedChainSystem.closure_jacobian>`."""
-        self._require_closed()
-        return self.system.closure_jacobian(q)
+        return self._require_closed().closure_jacobian(q)
 
     def closure_error(self, q, dq) -> tuple[np.ndarray, np.ndarray]:
         """``(e, J_c q')``: the loop-closure error (6,) [m, rad]
         (:meth:`ClosedChainSystem.closure_error <daejnea.system.ClosedChainSystem.closure_error>`) and its
         rate (6,), base axes."""
-        self._require_closed()
+        system = self._require_closed()
         dq = check_array("dq", dq, (self.nv,))
-        return self.system.closure_error(q), self.system.closure_jacobian(q) @ dq
+        return system.closure_error(q), system.closure_jacobian(q) @ dq
 
     def project_velocity(self, q, dq) -> np.ndarray:
         """The velocity closest to ``dq`` (Euclidean) that satisfies ``J_c dq = 0``."""
@@ -209,19 +208,21 @@ class ElasticPlant:
 
     def project_configuration(self, q, *, tol: float = 1e-12, max_iter: int = 50) -> np.ndarray:
         """A configuration near ``q`` closing the loop (Gauss-Newton on the closure error)."""
-        self._require_closed()
+        system = self._require_closed()
         q = check_array("q", q, (self.model.nq,)).copy()
         for _ in range(max_iter):
-            Jc, e = self.system.closure_jacobian(q), self.system.closure_error(q)
+            Jc, e = system.closure_jacobian(q), system.closure_error(q)
             if np.abs(e).max() < tol:
                 return q
             q = pin.integrate(self.model, q, -np.linalg.pinv(Jc) @ e)
         raise SingularConfiguration(f"closure projection did not converge: error {np.abs(e).max():.3g} after "
                                     f"{max_iter} iterations")
 
-    def _require_closed(self):
-        if not self.closed:
+    def _require_closed(self) -> ClosedChainSystem:
+        """The closed-chain system, or :class:`~daejnea.errors.ParameterError` for an open chain."""
+        if self.system is None:
             raise ParameterError("this plant is an open chain: no loop closure")
+        return self.system
 
     # ------------------------------------------------------------ dynamics
 
@@ -290,9 +291,7 @@ class ElasticPlant:
 
     def object_pose(self, q) -> np.ndarray:
         """(4, 4) homogeneous pose of the object frame in the base (:meth:`ClosedChainSystem.object_pose`)."""
-        self._require_closed()
-        assert self.system is not None  # a closed plant has its closed-chain system
-        return self.system.object_pose(q)
+        return self._require_closed().object_pose(q)
 
     def energy(self, q, dq, theta=None, dtheta=None) -> float:
         """Total energy [J]: links (with the object) + rotors + springs + gravity.

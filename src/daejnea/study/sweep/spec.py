@@ -58,6 +58,7 @@ class SweepSpec:
     duration: float | None = None
     path: Path | None = None
     text: str = ""
+    #: What the runs need on a worker: file name -> contents (see the class doc).
     files: dict = field(default_factory=dict, repr=False, compare=False)
     bases: dict = field(default_factory=dict, repr=False, compare=False)
 
