@@ -43,7 +43,7 @@ import numpy as np
 
 from daejnea import _kernels as kn
 from daejnea.checks import check_array
-from daejnea.errors import ParameterError, ShapeError
+from daejnea.errors import NumericalError, ParameterError, ShapeError
 from daejnea.geometry import skew
 
 __all__ = [
@@ -55,6 +55,9 @@ __all__ = [
     "LoadDistribution",
 ]
 
+#: The load distribution's failure: the Cholesky factorization of G W^-1 G^T (eq. 49) did not succeed.
+_UNSOLVABLE = ("the load distribution met a matrix G W^-1 G^T that is not positive definite (the weight W is too "
+               "ill-conditioned for its inverse to be computed)")
 
 
 def object_wrench(payload, oMc, Vs, gravity, order: int = 2) -> np.ndarray:
@@ -200,8 +203,9 @@ class LoadDistribution:
         if dist < 1e-9:
             _squeeze_direction(r_series)  # raises the explanatory error
         F = np.empty((K + 1, 12))
-        kn.forces(np.ascontiguousarray(r_series), np.ascontiguousarray(w_series), self._Winv, self.squeeze,
-                  F)  # payload.hpp: forces
+        if not kn.forces(np.ascontiguousarray(r_series), np.ascontiguousarray(w_series), self._Winv,
+                         self.squeeze, F):  # payload.hpp: forces
+            raise NumericalError(_UNSOLVABLE)
         return F
 
     def _forces_from_motion(self, mass, Ic, com, oMc, Vs, r_obj, gravity, order=2) -> np.ndarray:
@@ -214,6 +218,7 @@ class LoadDistribution:
         if math.sqrt(d @ d) < 1e-9:
             _squeeze_direction(r_obj[:, None, :])  # raises the explanatory error
         F = np.empty((order + 1, 12))
-        kn.motion_forces(mass, Ic, com, gravity, oMc, Vs, r_obj, self._Winv, self.squeeze,
-                         F)  # payload.hpp: motion_forces
+        if not kn.motion_forces(mass, Ic, com, gravity, oMc, Vs, r_obj, self._Winv, self.squeeze,
+                                F):  # payload.hpp: motion_forces
+            raise NumericalError(_UNSOLVABLE)
         return F

@@ -273,14 +273,18 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
   }, "mass"_a, "Ic"_a, "com"_a, "g"_a, "R"_a, "Vs"_a, "w"_a.noconvert());
 
   m.def("forces", [](In r, In w, nb::object Winv, double squeeze, Out F) {
-    dk::forces(r.data(), w.data(), static_cast<int>(w.shape(0)) - 1, optional(Winv), squeeze, F.data());
-  }, "r"_a, "w"_a, "Winv"_a.none(), "squeeze"_a, "F"_a.noconvert());
+    return dk::forces(r.data(), w.data(), static_cast<int>(w.shape(0)) - 1, optional(Winv), squeeze, F.data());
+  }, "r"_a, "w"_a, "Winv"_a.none(), "squeeze"_a, "F"_a.noconvert(),
+     "F .. F^(K) (K+1, 12) of eq. (49) from the lever arms r (2, K+1, 3) and w (K+1, 6); false (F not written) "
+     "if G W^-1 G^T is not positive definite");
 
   m.def("motion_forces", [](double mass, In Ic, In com, In g, In oMc, In Vs, In r_obj, nb::object Winv,
                             double squeeze, Out F) {
-    dk::motion_forces(payload_of(mass, Ic, com, g), oMc.data(), Vs.data(), r_obj.data(), optional(Winv), squeeze,
-                      static_cast<int>(F.shape(0)) - 1, F.data());
-  }, "mass"_a, "Ic"_a, "com"_a, "g"_a, "oMc"_a, "Vs"_a, "r_obj"_a, "Winv"_a.none(), "squeeze"_a, "F"_a.noconvert());
+    return dk::motion_forces(payload_of(mass, Ic, com, g), oMc.data(), Vs.data(), r_obj.data(), optional(Winv),
+                             squeeze, static_cast<int>(F.shape(0)) - 1, F.data());
+  }, "mass"_a, "Ic"_a, "com"_a, "g"_a, "oMc"_a, "Vs"_a, "r_obj"_a, "Winv"_a.none(), "squeeze"_a, "F"_a.noconvert(),
+     "F .. F^(order) (order+1, 12) from the object's motion (eqs 48-49); false (F not written) if G W^-1 G^T "
+     "is not positive definite");
 
   m.def("log6", [](In R, In p, Out out) { return dk::log6(R.data(), p.data(), out.data()); },
         "R"_a, "p"_a, "out"_a.noconvert(), "log6 of (R, p) [linear, angular]; false if the angle is near pi");

@@ -130,8 +130,9 @@ inline void wrench(const PayloadModel& p, const double* R, const double* Vs, int
 }
 
 // F^(n), n = 0..K (K+1, 12): the y-series of (G W^-1 G^T) y = w and F = W^-1 G^T y + F_I (Leibniz rule).
-// r (2, K+1, 3) lever arms, w (K+1, 6); Winv (12, 12) or null (identity); squeeze s [N].
-inline void forces(const double* r, const double* w, int K, const double* Winv, double squeeze, double* F) {
+// r (2, K+1, 3) lever arms, w (K+1, 6); Winv (12, 12) or null (identity); squeeze s [N]. False (F not
+// written) if G W^-1 G^T is not positive definite: a weight too ill-conditioned to have inverted well.
+inline bool forces(const double* r, const double* w, int K, const double* Winv, double squeeze, double* F) {
   const int K1 = K + 1;
   std::vector<double> G(72 * K1), WG(72 * K1), A(36 * K1, 0.0), ys(6 * K1, 0.0);
   grasp_series(r, K1, G.data());
@@ -158,7 +159,7 @@ inline void forces(const double* r, const double* w, int K, const double* Winv, 
         }
     }
   double L[36];
-  cholesky(A.data(), 6, L);  // A^(0) is symmetric positive definite: G has full row rank
+  if (!cholesky(A.data(), 6, L)) return false;  // A^(0) = G W^-1 G^T: positive definite if W^-1 is
   for (int c = 0; c < K1 * 12; ++c) F[c] = 0.0;
   const double d0[3] = {r[0] - r[3 * K1], r[1] - r[3 * K1 + 1], r[2] - r[3 * K1 + 2]};
   const double dist = std::sqrt(d0[0] * d0[0] + d0[1] * d0[1] + d0[2] * d0[2]);
@@ -186,11 +187,12 @@ inline void forces(const double* r, const double* w, int K, const double* Winv, 
       F[12 * n + 6 + i] -= squeeze * u;
     }
   }
+  return true;
 }
 
 // The object's motion -> F .. F^(order) (order+1, 12): lever arms, eq. (48) and eq. (49) in one call.
-// oMc (4, 4) row-major, Vs (>= order+2, 6), r_obj (2, 3).
-inline void motion_forces(const PayloadModel& p, const double* oMc, const double* Vs, const double* r_obj,
+// oMc (4, 4) row-major, Vs (>= order+2, 6), r_obj (2, 3). False as forces.
+inline bool motion_forces(const PayloadModel& p, const double* oMc, const double* Vs, const double* r_obj,
                           const double* Winv, double squeeze, int order, double* F) {
   const double R[9] = {oMc[0], oMc[1], oMc[2], oMc[4], oMc[5], oMc[6], oMc[8], oMc[9], oMc[10]};
   std::vector<double> omegas(3 * order), r(6 * (order + 1)), w(6 * (order + 1));
@@ -198,7 +200,7 @@ inline void motion_forces(const PayloadModel& p, const double* oMc, const double
     for (int i = 0; i < 3; ++i) omegas[3 * n + i] = Vs[6 * n + 3 + i];
   lever_arm_series(R, r_obj, omegas.data(), order, r.data());  // r_k .. r_k^(order)
   wrench(p, R, Vs, order, w.data());
-  forces(r.data(), w.data(), order, Winv, squeeze, F);
+  return forces(r.data(), w.data(), order, Winv, squeeze, F);
 }
 
 }  // namespace dk

@@ -13,11 +13,12 @@
 namespace dk {
 
 // DA-EJNEA at one sample from qs (5, nv): F (3, 12), tau (nv), tau_e (3, nv), theta (3, nv); false on NaN/inf
+// or a load distribution that cannot be solved
 inline bool da_ejnea(const Model& mdl, const double* heads, const PayloadModel& p, const double* r_obj,
                      const double* Winv, double squeeze, const double* K, const double* B, const double* oMc,
                      const double* Vs, const double* qs, double* F, double* tau, double* tau_e, double* theta) {
   const int nv = mdl.nv;
-  motion_forces(p, oMc, Vs, r_obj, Winv, squeeze, 2, F);  // F, F', F'' (eqs 48-51)
+  if (!motion_forces(p, oMc, Vs, r_obj, Winv, squeeze, 2, F)) return false;  // F, F', F'' (eqs 48-51)
   double wf[2 * 4 * 6];
   packed_wrenches(heads, F, 3, wf);  // the arms feel -F_k (eqs 52-54)
   if (!rnea(mdl, qs, 5, wf, 2, 2, tau_e)) return false;  // tau_e .. tau_e'' (eqs 23, 42, 43)
