@@ -1,4 +1,5 @@
-"""The compiled kernels' interface: factorizations that fail become the library's errors, never numbers."""
+"""The compiled kernels' interface: factorizations that fail become the library's errors, never numbers; one
+status enum and one function that turns it into an exception."""
 
 from __future__ import annotations
 
@@ -8,7 +9,8 @@ import pytest
 
 from daejnea import _kernels as kn
 from daejnea.closed_chain import Grasp
-from daejnea.errors import NumericalError
+from daejnea.control import ClosedChainModel
+from daejnea.errors import NumericalError, SingularConfiguration, UnreachableTrajectory
 from daejnea.payload import LoadDistribution, object_wrench
 from daejnea.planner import DualArmSystem
 from daejnea.robots import Payload, load_robot
@@ -74,3 +76,56 @@ def test_planner_with_a_failed_load_distribution_raises():
                                 rotation_amplitude=0.3, rotation_frequency=0.8)
     with pytest.raises(NumericalError, match="load distribution"):
         system.plan(traj, np.arange(0.0, 0.005, 1e-3), progress=False)
+
+
+def test_status_is_one_int_enum():
+    S = kn.Status
+    assert [m.name for m in S] == ["OK", "NON_FINITE", "SINGULAR", "UNCONVERGED", "FALLBACK"]
+    assert [int(m) for m in S] == [0, 1, 2, 3, 4]
+    assert S(2) is S.SINGULAR and S.OK == 0 and not S.OK and S.NON_FINITE
+
+
+@pytest.mark.parametrize(("status", "exc", "message"), [
+    (kn.Status.NON_FINITE, NumericalError,
+     "the closed-chain estimator met a non-finite value (the state is far outside the model's range)"),
+    (2, SingularConfiguration,
+     "the closed-chain estimator met a singular matrix: the hands' Jacobians or the object's inertia are "
+     "degenerate"),
+    (kn.Status.UNCONVERGED, UnreachableTrajectory,
+     "the closed-chain estimator did not converge onto the closure"),
+    (kn.Status.FALLBACK, NumericalError, "the closed-chain estimator could not take the step"),
+])
+def test_raise_for_status(status, exc, message):
+    with pytest.raises(exc) as info:
+        kn.raise_for_status(status, "the closed-chain estimator")
+    assert str(info.value).startswith(message)
+    assert type(info.value) is exc
+
+
+def test_raise_for_status_ok_and_unknown():
+    assert kn.raise_for_status(kn.Status.OK, "anything") is None
+    assert kn.raise_for_status(0, "anything") is None
+    with pytest.raises(ValueError):
+        kn.raise_for_status(17, "anything")
+
+
+@pytest.fixture(scope="module")
+def chain():
+    robot = load_robot("paper", visuals=False)
+    system = DualArmSystem(robot)
+    return ClosedChainModel(robot, system.grasp, gravity=system.gravity), robot
+
+
+def test_controller_kernel_returns_the_status(chain):
+    """The compiled estimator returns a Status member: OK at the initial state, NON_FINITE on a NaN."""
+    c, robot = chain
+    q = np.array(robot.q0, float)
+    z = np.zeros(c.nv)
+    status = c._kernel.estimate(q, z, q.copy(), z, *c._estimate_arrays())
+    assert status is kn.Status.OK
+    bad = q.copy()
+    bad[3] = np.nan
+    status = c._kernel.estimate(bad, z, q.copy(), z, *c._estimate_arrays())
+    assert status is kn.Status.NON_FINITE
+    with pytest.raises(NumericalError, match="the closed-chain estimator met a non-finite value"):
+        kn.raise_for_status(status, "the closed-chain estimator")

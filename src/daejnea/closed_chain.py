@@ -222,7 +222,6 @@ def _hand_velocity_derivatives(r_series: np.ndarray, Vs: np.ndarray) -> np.ndarr
 # drift_n = sum_{j=1..n} C(n, j) J^(j) q^(n+1-j) and tdrift_n = sum_{j=1..n} C(n, j) J^(j)T y^(n-j)
 # are plain matrix products (the same terms frame_motion and the massless RNEA give).
 
-_ST_OK, _ST_UNCONVERGED, _ST_SINGULAR, _ST_FALLBACK = 0, 1, 2, 3  # ik.hpp: IkStatus
 _NO_PREV = np.zeros((5, 1))
 _NO_VS = np.zeros((4, 6))
 
@@ -370,16 +369,16 @@ class ClosedChainIK:
         oMc = np.ascontiguousarray(oMc, dtype=float)
         kn.ik_step(arr.core, hands, ii, oMc, Vs, q, np.ascontiguousarray(qs_prev, dtype=float), prm, qs, qp,
                    out)  # ik.hpp
-        sig, err, res, status = out[:2], out[2:14].reshape(2, 6), float(out[14]), int(out[15])
-        if status == _ST_FALLBACK:  # a hand error angle near pi, or a singular Newton step: Pinocchio
+        sig, err, res, status = out[:2], out[2:14].reshape(2, 6), float(out[14]), kn.Status(int(out[15]))
+        if status == kn.Status.FALLBACK:  # a hand error angle near pi, or a singular Newton step: Pinocchio
             if project:
                 q, res = self._project_pin(q, oMc, t)
             if not levels:
                 return q, None, None, sig, res
             return (q, *self._step(q, oMc, Vs, t, project=False, paper=paper, sigma=sigma)[1:4], res)
-        if status == _ST_UNCONVERGED:
+        if status == kn.Status.UNCONVERGED:
             self._raise_unreachable(q, err, res, t)
-        if status == _ST_SINGULAR:
+        if status == kn.Status.SINGULAR:
             k = int(np.argmin(sig))
             if sig[k] < self.sigma_min_threshold:
                 msg = (f"t = {t:.6g} s: hand {self.frames[k]!r} Jacobian is near singular: smallest singular "

@@ -43,7 +43,7 @@ import pinocchio as pin
 from . import _kernels as kn
 from .checks import check_array
 from .closed_chain import Grasp
-from .errors import GainError, NumericalError, ParameterError, ShapeError, SingularConfiguration
+from .errors import GainError, ParameterError, ShapeError
 from .recursion import frame_motion, rnea_derivatives
 
 __all__ = [
@@ -218,15 +218,6 @@ class Estimate(NamedTuple):
 # hand Jacobians and their time derivatives, the mass matrix (CRBA), the RNEA terms and both linear systems
 # run in one call per control step.
 
-_STATUS = {1: "met a non-finite value (the state is far outside the model's range)",
-           2: "met a singular matrix: the hands' Jacobians or the object's inertia are degenerate"}
-
-
-def _raise_status(status: int, what: str):
-    if status == 2:
-        raise SingularConfiguration(f"{what} {_STATUS[2]}")
-    raise NumericalError(f"{what} {_STATUS[1]}")
-
 
 class ClosedChainModel:
     """What a controller knows: the dual arm (link side, zero armature), joints, object, grasp.
@@ -288,7 +279,7 @@ class ClosedChainModel:
         est = self._estimate_arrays()
         status = self._kernel.estimate(q, dq, theta, dtheta, *est)  # control.hpp
         if status:
-            _raise_status(status, "the closed-chain estimator")
+            kn.raise_for_status(status, "the closed-chain estimator")
         qs, F, Vc, oMc, tau_e = est
         return Estimate(qs, F, Vc, oMc, tau_e)
 
@@ -377,7 +368,7 @@ class FeedbackLinearization:
                                tau, d4q, theta_dd, prev[1] if w else tau, w, held)  # control.hpp
         if status:
             _checked_state(nv, q, dq, theta, dtheta)
-            _raise_status(status, "the feedback-linearization law")
+            kn.raise_for_status(status, "the feedback-linearization law")
         self.last = est
         self._previous = (k, tau)
         return held
@@ -397,7 +388,7 @@ class FeedbackLinearization:
         status = c._kernel.law(q, dq, theta, dtheta, *est, qd, Fd, self._gains, self._kforce, tau, d4q,
                                theta_dd, tau, 0.0, tau)  # control.hpp
         if status:
-            _raise_status(status, "the feedback-linearization law")
+            kn.raise_for_status(status, "the feedback-linearization law")
         return tau, Estimate(*est), d4q, theta_dd
 
 

@@ -56,8 +56,8 @@ __all__ = [
 ]
 
 #: The load distribution's failure: the Cholesky factorization of G W^-1 G^T (eq. 49) did not succeed.
-_UNSOLVABLE = ("the load distribution met a matrix G W^-1 G^T that is not positive definite (the weight W is too "
-               "ill-conditioned for its inverse to be computed)")
+_UNSOLVABLE = ("the load distribution met a matrix G W^-1 G^T that is not positive definite (the weight W is "
+               "too ill-conditioned for its inverse to be computed)")
 
 
 def object_wrench(payload, oMc, Vs, gravity, order: int = 2) -> np.ndarray:

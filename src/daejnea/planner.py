@@ -233,7 +233,7 @@ class DualArmSystem:
                     res, sig, ik_out)  # plan.hpp
                 bar.update(reached - i)
                 i = reached
-                if status != 0:  # the checked path for this sample: recovers, or raises the error
+                if status != kn.Status.OK:  # the checked path for this sample: recovers, or raises the error
                     g_prev = g_of[i - 1] if i > 0 else 0
                     q, qs_prev, Q[i], res[i], sig[i], _ = ik._sample(i, q, qs_prev, times, subs, g_prev, grid, poses,
                                                                      Vss, sigma=False)

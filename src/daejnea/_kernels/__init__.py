@@ -27,7 +27,13 @@ import numpy as np
 import pinocchio as pin
 
 from daejnea.checks import check_array, frame_id
-from daejnea.errors import ParameterError, UnsupportedJoint
+from daejnea.errors import (
+    NumericalError,
+    ParameterError,
+    SingularConfiguration,
+    UnreachableTrajectory,
+    UnsupportedJoint,
+)
 
 #: The x86-64-v3 features the ``_core_avx2`` build uses (Linux ``/proc/cpuinfo`` names).
 _X86_64_V3 = {"avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "movbe", "xsave", "abm"}
@@ -72,14 +78,44 @@ hand_velocities, ik_step, log6 = _core.hand_velocities, _core.ik_step, _core.log
 lever_arm_series, motion_forces, plan_samples = _core.lever_arm_series, _core.motion_forces, _core.plan_samples
 rnea, rnea_batch, rotation_series, wrench = _core.rnea, _core.rnea_batch, _core.rotation_series, _core.wrench
 ejnea = _core.ejnea
+#: What a kernel reports (status.hpp), an :class:`enum.IntEnum`: OK (0), NON_FINITE, SINGULAR, UNCONVERGED,
+#: FALLBACK.
+Status = _core.Status
 
 
 __all__ = [
-    "CACHE_SIZE", "COMPILER", "H_N", "NF", "VARIANT", "SUPPORTED_JOINTS", "Controller", "PackedFrame", "PackedModel", "Plant",
-    "clear_cache", "contiguous_rows", "crba", "ejnea", "forces", "frame", "frame_motion", "grasp_series", "hand_rows", "hand_velocities",
-    "ik_step", "lever_arm_series", "log6", "motion_forces", "packed", "plan_samples", "rnea", "rnea_batch",
-    "rotation_series", "wrench", "wrench_rows",
+    "CACHE_SIZE", "COMPILER", "H_N", "NF", "VARIANT", "SUPPORTED_JOINTS", "Controller", "PackedFrame",
+    "PackedModel", "Plant", "Status", "clear_cache", "contiguous_rows", "crba", "ejnea", "forces", "frame",
+    "frame_motion", "grasp_series", "hand_rows", "hand_velocities", "ik_step", "lever_arm_series", "log6",
+    "motion_forces", "packed", "plan_samples", "raise_for_status", "rnea", "rnea_batch", "rotation_series",
+    "wrench", "wrench_rows",
 ]
+
+#: Per status: the exception and the end of its message (after the name of what failed).
+_STATUS_ERRORS = {
+    Status.NON_FINITE: (NumericalError,
+                        "met a non-finite value (the state is far outside the model's range)"),
+    Status.SINGULAR: (SingularConfiguration,
+                      "met a singular matrix: the hands' Jacobians or the object's inertia are degenerate"),
+    Status.UNCONVERGED: (UnreachableTrajectory, "did not converge onto the closure"),
+    Status.FALLBACK: (NumericalError,
+                      "could not take the step (a hand error angle near pi or a singular Newton step)"),
+}
+
+
+def raise_for_status(status: Status | int, what: str) -> None:
+    """Raise the library's exception for a kernel's ``status`` (nothing for ``Status.OK``).
+
+    ``what`` names the computation that failed (the message starts with it): NON_FINITE and FALLBACK raise
+    :class:`~daejnea.errors.NumericalError`, SINGULAR :class:`~daejnea.errors.SingularConfiguration`,
+    UNCONVERGED :class:`~daejnea.errors.UnreachableTrajectory`.
+    """
+    status = Status(int(status))
+    if status == Status.OK:
+        return
+    exc, message = _STATUS_ERRORS[status]
+    raise exc(f"{what} {message}")
+
 
 _REVOLUTE = {"JointModelRX": (1, 0, 0), "JointModelRY": (0, 1, 0), "JointModelRZ": (0, 0, 1)}
 _PRISMATIC = {"JointModelPX": (1, 0, 0), "JointModelPY": (0, 1, 0), "JointModelPZ": (0, 0, 1)}

@@ -10,6 +10,7 @@
 #include "linalg.hpp"
 #include "payload.hpp"
 #include "recursion.hpp"
+#include "status.hpp"
 
 namespace dk {
 
@@ -180,12 +181,12 @@ struct ChainController {
   }
 
   // Eqs (57)-(58) from the measurements; false (status set) on a singular matrix or a non-finite value.
-  // status: 0 ok, 1 non-finite, 2 singular.
+  // status: OK, NON_FINITE or SINGULAR.
   bool estimate(const double* q, const double* dq, const double* theta, const double* dtheta, Estimate& est,
-                std::vector<double>& M, int& status) {
+                std::vector<double>& M, Status& status) {
     const Model& mdl = cc.mdl;
     const int nv = cc.nv, n = nv + 18;
-    status = 1;
+    status = Status::NON_FINITE;
     if (!all_finite(q, nv) || !all_finite(dq, nv) || !all_finite(theta, nv) || !all_finite(dtheta, nv)) return false;
     for (int k = 0; k < nv; ++k) {
       est.tau_e[k] = Kst[k] * (theta[k] - q[k]);
@@ -228,9 +229,9 @@ struct ChainController {
     double* rhs = rhs_.data();
     lever_arm_series(R, r_obj, Vc + 3, 1, r);  // r_k, r_k'
     grasp_series(r, 2, Gs);  // G, G' with G = J_o^T, so J_o^(j) V = V G^(j)
-    status = 2;
+    status = Status::SINGULAR;
     if (!factor(M.data(), Gs, R, kkt)) return false;
-    status = 1;
+    status = Status::NON_FINITE;
     // level 0 (eq. 57): M q'' + h + J^T F = tau_e,  J q'' - J_o V_c' = J_o' V_c - J' q',  M_o V_c' - G F = -rest
     double* qs = est.qs;
     for (int k = 0; k < nv; ++k) {
@@ -253,13 +254,13 @@ struct ChainController {
     }
     for (int i = 0; i < 6; ++i) rhs[nv + 12 + i] = -rest[i];
     if (!all_finite(rhs, n)) return false;
-    status = 2;
+    status = Status::SINGULAR;
     if (!solve(kkt, rhs)) return false;
     for (int k = 0; k < nv; ++k) qs[2 * nv + k] = rhs[k];
     for (int c = 0; c < 6; ++c) Vc[6 + c] = rhs[nv + c];
     for (int c = 0; c < 12; ++c) est.F[c] = rhs[nv + 6 + c];
     // level 1 (eq. 58): the time derivative of the three equations, the same matrix
-    status = 1;
+    status = Status::NON_FINITE;
     double* t1 = t_.data();
     double F01[24], wf[36];
     for (int c = 0; c < 12; ++c) {
@@ -286,12 +287,12 @@ struct ChainController {
       rhs[nv + 12 + i] = acc - rest[6 + i];
     }
     if (!all_finite(rhs, n)) return false;
-    status = 2;
+    status = Status::SINGULAR;
     if (!solve(kkt, rhs)) return false;
     for (int k = 0; k < nv; ++k) qs[3 * nv + k] = rhs[k];
     for (int c = 0; c < 6; ++c) Vc[12 + c] = rhs[nv + c];
     for (int c = 0; c < 12; ++c) est.F[12 + c] = rhs[nv + 6 + c];
-    status = 0;
+    status = Status::OK;
     return true;
   }
 
@@ -299,10 +300,10 @@ struct ChainController {
   // gains (4, nv), kforce (2), B (nv). Call it right after estimate() on the same controller (it reuses
   // the configuration's kinematics). Status as estimate's.
   bool law(const Estimate& est, const double* qd, const double* Fd, const double* gains, const double* kforce,
-           const double* B, double* tau, double* d4q, double* theta_dd, int& status) {
+           const double* B, double* tau, double* d4q, double* theta_dd, Status& status) {
     const Model& mdl = cc.mdl;
     const int nv = cc.nv;
-    status = 1;
+    status = Status::NON_FINITE;
     if (!all_finite(qd, 5 * nv) || !all_finite(Fd, 36)) return false;
     const double* qs = est.qs;
     const double* Vc = est.Vc;
@@ -352,9 +353,9 @@ struct ChainController {
       for (int j = 12; j < 18; ++j) A[18 * i + j] = 0.0;
     }
     if (!all_finite(y, 18)) return false;
-    status = 2;
+    status = Status::SINGULAR;
     if (!lu_solve(A, 18, y)) return false;
-    status = 1;
+    status = Status::NON_FINITE;
     for (int k = 0; k < nv; ++k) d4q[k] = v[k];
     cc.add_transposed(J0, y, -1.0, d4q);  // x_q = v - J^T lam
     double V4[24];
@@ -372,9 +373,9 @@ struct ChainController {
         for (int c = 0; c < 12; ++c) acc += G[12 * a + c] * G[12 * b + c];
         GG[6 * a + b] = acc;
       }
-    status = 2;
+    status = Status::SINGULAR;
     if (!cholesky(GG, 6, LG)) return false;
-    status = 1;
+    status = Status::NON_FINITE;
     double zf[12], x6[6], y6[6], ddF[12];
     for (int c = 0; c < 12; ++c) zf[c] = Fd[24 + c] + kforce[1] * (Fd[12 + c] - dF[c]) + kforce[0] * (Fd[c] - F[c]);
     for (int a = 0; a < 6; ++a) {  // x6 = w'' - 2 G' F' - G'' F - G zf
@@ -403,7 +404,7 @@ struct ChainController {
       tau[k] = B[k] * theta_dd[k] + est.tau_e[k];              // eq. (45)
     }
     if (!all_finite(tau, nv)) return false;
-    status = 0;
+    status = Status::OK;
     return true;
   }
 };

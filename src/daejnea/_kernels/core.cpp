@@ -18,6 +18,7 @@
 #include "plant.hpp"
 #include "pyarray.hpp"
 #include "recursion.hpp"
+#include "status.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -79,7 +80,7 @@ struct Controller {
         mass(mass_), mdl(model_of(ip, fp)),
         ctl(mdl, hands.data(), ii.data(), heads.data(), aMo.data(), payload_of(mass, Ic, com, g), K.data()) {}
 
-  // the estimate (eqs 57-58) into est_*. Returns the status (0 ok, 1 non-finite, 2 singular).
+  // the estimate (eqs 57-58) into est_*. Returns the status (OK, NON_FINITE or SINGULAR).
   void check_state(const In& q, const In& dq, const In& theta, const In& dtheta, const Out& est_qs, const Out& est_F,
                    const Out& est_Vc, const Out& est_oMc, const Out& est_tau_e) const {
     const std::size_t nv = static_cast<std::size_t>(mdl.nv);
@@ -90,17 +91,17 @@ struct Controller {
       throw std::invalid_argument("Controller: an estimate array has the wrong size");
   }
 
-  int estimate(In q, In dq, In theta, In dtheta, Out est_qs, Out est_F, Out est_Vc, Out est_oMc, Out est_tau_e) {
+  dk::Status estimate(In q, In dq, In theta, In dtheta, Out est_qs, Out est_F, Out est_Vc, Out est_oMc, Out est_tau_e) {
     check_state(q, dq, theta, dtheta, est_qs, est_F, est_Vc, est_oMc, est_tau_e);
     dk::Estimate est{est_qs.data(), est_F.data(), est_Vc.data(), est_oMc.data(), est_tau_e.data()};
-    int status = 0;
+    dk::Status status = dk::Status::OK;
     ctl.estimate(q.data(), dq.data(), theta.data(), dtheta.data(), est, M, status);
     return status;
   }
 
   // the estimate, then the law (eq. 56 with gains (4, nv) and kforce (2)): tau, d4q, theta''. The status.
   // held = tau + w (tau - prev): with w = 1/2 the law extrapolated to the middle of the hold period.
-  int law(In q, In dq, In theta, In dtheta, Out est_qs, Out est_F, Out est_Vc, Out est_oMc, Out est_tau_e, In qd,
+  dk::Status law(In q, In dq, In theta, In dtheta, Out est_qs, Out est_F, Out est_Vc, Out est_oMc, Out est_tau_e, In qd,
           In Fd, In gains, In kforce, Out tau, Out d4q, Out theta_dd, In prev, double w, Out held) {
     check_state(q, dq, theta, dtheta, est_qs, est_F, est_Vc, est_oMc, est_tau_e);
     const std::size_t nv = static_cast<std::size_t>(mdl.nv);
@@ -108,7 +109,7 @@ struct Controller {
         qd.size() != 5 * nv || Fd.size() != 36 || gains.size() != 4 * nv || kforce.size() != 2)
       throw std::invalid_argument("Controller.law: an output, plan or gain array has the wrong size");
     dk::Estimate est{est_qs.data(), est_F.data(), est_Vc.data(), est_oMc.data(), est_tau_e.data()};
-    int status = 0;
+    dk::Status status = dk::Status::OK;
     if (!ctl.estimate(q.data(), dq.data(), theta.data(), dtheta.data(), est, M, status)) return status;
     if (!ctl.law(est, qd.data(), Fd.data(), gains.data(), kforce.data(), B.data(), tau.data(), d4q.data(),
                  theta_dd.data(), status))
@@ -195,6 +196,13 @@ struct Plant {
 DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
   m.doc() = "daejnea's compiled kernels (C++): the recursion, the closed chain, the object, planning, control "
             "and the plant";
+  nb::enum_<dk::Status>(m, "Status", nb::is_arithmetic(), "What a kernel reports (status.hpp)")
+      .value("OK", dk::Status::OK, "success")
+      .value("NON_FINITE", dk::Status::NON_FINITE, "a NaN or an infinity in an input, an intermediate or a result")
+      .value("SINGULAR", dk::Status::SINGULAR, "a matrix the kernel must factor is singular (not positive definite)")
+      .value("UNCONVERGED", dk::Status::UNCONVERGED, "the IK's Newton projection stopped above its tolerance")
+      .value("FALLBACK", dk::Status::FALLBACK,
+             "the IK cannot take this sample (a hand error angle near pi, a singular Newton step)");
   m.attr("NF") = static_cast<int>(dk::NF);
   m.attr("H_N") = static_cast<int>(dk::H_N);
 #if defined(__clang__)
@@ -307,7 +315,7 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
                            Out TAU_E, Out THETA, Out RES, Out SIG, Out ik_out) {
     const dk::Model& mdl = pm.mdl;
     dk::ClosedChain cc(mdl, hands.data(), ii.data());
-    int status = 0;
+    dk::Status status = dk::Status::OK;
     const int reached = dk::plan_samples(cc, heads.data(), payload_of(mass, Ic, com, g), optional(Winv), squeeze,
                                          K.data(), B.data(), ik_params(prm), paper, times.data(), subs.data(),
                                          poses.data(), Vss.data(), start, stop, q.data(), qs_prev.data(), Q.data(),

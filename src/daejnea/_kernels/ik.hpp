@@ -13,10 +13,10 @@
 #include "kinematics.hpp"
 #include "linalg.hpp"
 #include "payload.hpp"
+#include "status.hpp"
 
 namespace dk {
 
-enum IkStatus : int { IK_OK = 0, IK_UNCONVERGED = 1, IK_SINGULAR = 2, IK_FALLBACK = 3 };
 // per-hand float row: placement in its joint (12), cMk (16, row-major), r_k^c (3)
 enum : int { H_FF = 0, H_CMK = 12, H_R = 28, H_N = 31 };
 
@@ -261,6 +261,7 @@ struct IkParams {
 };
 
 // One sample: q (nv) in/out; qs, qp (5, nv); out = [sigma_min (2), closure error (2 x 6), residual, status, steps]
+// (status: a Status as a float: OK, UNCONVERGED, SINGULAR or FALLBACK)
 inline void ik_step(ClosedChain& cc, const double* oMc, const double* Vs, double* q, const double* qs_prev,
                     const IkParams& prm, double* qs, double* qp, double* out) {
   const int nv = cc.nv;
@@ -296,7 +297,7 @@ inline void ik_step(ClosedChain& cc, const double* oMc, const double* Vs, double
       const double worst = cc.closure(Md, err);
       info[0] = worst;
       if (worst < 0.0) {
-        info[1] = IK_FALLBACK;
+        info[1] = status_value(Status::FALLBACK);
         return;
       }
       if (worst <= prm.target || it == prm.max_newton) break;
@@ -317,7 +318,7 @@ inline void ik_step(ClosedChain& cc, const double* oMc, const double* Vs, double
       }
       cc.gram(1);
       if (!cholesky(cc.A.data(), 12, cc.L.data())) {
-        info[1] = IK_FALLBACK;
+        info[1] = status_value(Status::FALLBACK);
         return;
       }
       double y[12];
@@ -332,12 +333,12 @@ inline void ik_step(ClosedChain& cc, const double* oMc, const double* Vs, double
       cc.kinematics(q);
     }
     if (info[0] > prm.tol) {
-      info[1] = IK_UNCONVERGED;
+      info[1] = status_value(Status::UNCONVERGED);
       return;
     }
   }
   if (!prm.levels) {
-    info[1] = IK_OK;
+    info[1] = status_value(Status::OK);
     return;
   }
   for (int e = 0; e < 2; ++e)
@@ -360,7 +361,7 @@ inline void ik_step(ClosedChain& cc, const double* oMc, const double* Vs, double
   }
   if (singular || !cholesky(cc.A.data(), 12, cc.L.data())) {
     if (!prm.want_sigma) cc.hand_sigmas(sig);  // the error names them
-    info[1] = IK_SINGULAR;
+    info[1] = status_value(Status::SINGULAR);
     return;
   }
   hand_velocities(oMc, cc.hands, Vs, 4, cc.b.data());  // (4, 12): V_k .. V_k''' (eqs 9-13)
@@ -370,7 +371,7 @@ inline void ik_step(ClosedChain& cc, const double* oMc, const double* Vs, double
     for (int k = 0; k < nv; ++k) qp[k] = q[k];
     cc.series(false, qp);
   }
-  info[1] = IK_OK;
+  info[1] = status_value(Status::OK);
 }
 
 }  // namespace dk

@@ -26,18 +26,17 @@ inline bool da_ejnea(const Model& mdl, const double* heads, const PayloadModel& 
   return all_finite(F, 36) && all_finite(tau, nv);
 }
 
-enum PlanStatus : int { PLAN_OK = 0, PLAN_IK = 1, PLAN_NONFINITE = 2 };
-
 // Samples [start, stop) of a plan. times (T,); subs (T,) Taylor sub-steps of the interval ending at each
 // sample (subs[0] unused); poses (G, 4, 4) and Vs (G, 4, 6) of the object on the grid of every sample and
 // sub-step. q (nv) and qs_prev (5, nv) carry the IK's state from sample to sample (in/out). Writes the
-// plan's rows; returns the first sample not written (stop when all are) and sets status (PlanStatus) and
-// ik_out (the failing IK step's out row). q and qs_prev are left as they were before a failing sample.
+// plan's rows; returns the first sample not written (stop when all are) and sets status: OK, the failing IK
+// step's (its out row in ik_out), or NON_FINITE where the DA-EJNEA of a sample failed. q and qs_prev are
+// left as they were before a failing sample.
 inline int plan_samples(ClosedChain& cc, const double* heads, const PayloadModel& p, const double* Winv,
                         double squeeze, const double* K, const double* B, const IkParams& base, bool paper,
                         const double* times, const int64_t* subs, const double* poses, const double* Vss, int start,
                         int stop, double* q, double* qs_prev, double* Q, double* F, double* TAU, double* TAU_E,
-                        double* THETA, double* RES, double* SIG, int& status, double* ik_out) {
+                        double* THETA, double* RES, double* SIG, Status& status, double* ik_out) {
   const int nv = cc.nv;
   long g = 0;
   for (int i = 1; i < start; ++i) g += subs[i];  // the grid index of sample start - 1
@@ -45,7 +44,7 @@ inline int plan_samples(ClosedChain& cc, const double* heads, const PayloadModel
   double r_obj[6];  // hand k origin -> object origin, object axes
   for (int e = 0; e < 2; ++e)
     for (int c = 0; c < 3; ++c) r_obj[3 * e + c] = cc.hands[H_N * e + H_R + c];
-  status = PLAN_OK;
+  status = Status::OK;
   for (int i = start; i < stop; ++i) {
     std::copy(q, q + nv, q0.begin());
     std::copy(qs_prev, qs_prev + 5 * nv, prev0.begin());
@@ -59,8 +58,8 @@ inline int plan_samples(ClosedChain& cc, const double* heads, const PayloadModel
       for (int s = 1; s < subs[i]; ++s) {
         ++g;
         ik_step(cc, poses + 16 * g, Vss + 24 * g, q, qs_prev, sub, step.data(), step.data(), ik_out);
-        if (static_cast<int>(ik_out[15]) != IK_OK) {
-          status = PLAN_IK;
+        if (status_of(ik_out[15]) != Status::OK) {
+          status = status_of(ik_out[15]);
           std::copy(q0.begin(), q0.end(), q);
           std::copy(prev0.begin(), prev0.end(), qs_prev);
           return i;
@@ -71,8 +70,8 @@ inline int plan_samples(ClosedChain& cc, const double* heads, const PayloadModel
     }
     prm.paper = paper;
     ik_step(cc, poses + 16 * g, Vss + 24 * g, q, qs_prev, prm, qs.data(), qp.data(), ik_out);
-    if (static_cast<int>(ik_out[15]) != IK_OK) {
-      status = PLAN_IK;
+    if (status_of(ik_out[15]) != Status::OK) {
+      status = status_of(ik_out[15]);
       std::copy(q0.begin(), q0.end(), q);
       std::copy(prev0.begin(), prev0.end(), qs_prev);
       return i;
@@ -80,7 +79,7 @@ inline int plan_samples(ClosedChain& cc, const double* heads, const PayloadModel
     const double* levels = paper ? qp.data() : qs.data();
     if (!da_ejnea(cc.mdl, heads, p, r_obj, Winv, squeeze, K, B, poses + 16 * g, Vss + 24 * g, levels, F + 36 * i,
                   TAU + nv * i, TAU_E + 3 * nv * i, THETA + 3 * nv * i)) {
-      status = PLAN_NONFINITE;
+      status = Status::NON_FINITE;
       std::copy(q0.begin(), q0.end(), q);
       std::copy(prev0.begin(), prev0.end(), qs_prev);
       return i;
