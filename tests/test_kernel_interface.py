@@ -1,7 +1,10 @@
 """The compiled kernels' interface: factorizations that fail become the library's errors, never numbers; one
-status enum and one function that turns it into an exception."""
+status enum and one function that turns it into an exception; the sample loops run without the interpreter
+lock, and two threads get the numbers one thread gets."""
 
 from __future__ import annotations
+
+import threading
 
 import numpy as np
 import pinocchio as pin
@@ -14,7 +17,9 @@ from daejnea.errors import NumericalError, SingularConfiguration, UnreachableTra
 from daejnea.payload import LoadDistribution, object_wrench
 from daejnea.planner import DualArmSystem
 from daejnea.robots import Payload, load_robot
+from daejnea.recursion import rnea_derivatives_batch
 from daejnea.robots.paper import PAPER_GRAVITY
+from daejnea.sim.plant import ElasticPlant
 from daejnea.trajectory import SinusoidalTrajectory
 
 PAYLOAD = Payload(3.2, 1e-3 * np.array([[8.53, 3.2, 3.2], [3.2, 8.53, -3.2], [3.2, -3.2, 8.53]]),
@@ -129,3 +134,80 @@ def test_controller_kernel_returns_the_status(chain):
     assert status is kn.Status.NON_FINITE
     with pytest.raises(NumericalError, match="the closed-chain estimator met a non-finite value"):
         kn.raise_for_status(status, "the closed-chain estimator")
+
+
+def _in_threads(*calls):
+    """Run the calls at once, one thread each (started together); their results in order."""
+    out = [None] * len(calls)
+    errors = []
+    start = threading.Barrier(len(calls))
+
+    def run(i, call):
+        try:
+            start.wait()
+            out[i] = call()
+        except BaseException as exc:  # re-raised in the main thread
+            errors.append(exc)
+
+    threads = [threading.Thread(target=run, args=(i, c)) for i, c in enumerate(calls)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    if errors:
+        raise errors[0]
+    return out
+
+
+def test_rnea_batch_in_two_threads_equals_one_thread():
+    model = load_robot("paper", visuals=False).model
+    rng = np.random.default_rng(11)
+    qs = [rng.standard_normal((400, 5, model.nv)) for _ in range(2)]
+    W = {"a_ee": rng.standard_normal((400, 3, 6))}
+    alone = [rnea_derivatives_batch(model, q, W) for q in qs]
+    for _ in range(3):
+        together = _in_threads(*(lambda q=q: rnea_derivatives_batch(model, q, W) for q in qs))
+        for a, b in zip(alone, together, strict=True):
+            np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(alone[0], alone[1])
+
+
+def test_plans_in_two_threads_equal_one_thread():
+    """plan_samples on one packed model from two threads (two planners)."""
+    robot = load_robot("paper", visuals=False)
+    systems = [DualArmSystem(robot, squeeze=s) for s in (5.0, 20.0)]
+    trajs = [SinusoidalTrajectory(s.initial_object_pose(), amplitude=[0.02, 0.03, 0.04], frequency=[0.5, 0.7, 1.0],
+                                  rotation_axis=[0.3, -0.5, 1.0], rotation_amplitude=a, rotation_frequency=0.8)
+             for s, a in zip(systems, (0.3, 0.2), strict=True)]
+    times = np.arange(0.0, 0.2, 1e-3)
+    alone = [s.plan(tr, times, progress=False) for s, tr in zip(systems, trajs, strict=True)]
+    together = _in_threads(*(lambda s=s, tr=tr: s.plan(tr, times, progress=False)
+                             for s, tr in zip(systems, trajs, strict=True)))
+    for a, b in zip(alone, together, strict=True):
+        for key in ("q", "F", "tau", "tau_e", "theta", "closure_residual"):
+            np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
+    assert not np.array_equal(alone[0].tau, alone[1].tau)
+
+
+def test_plant_periods_in_two_threads_equal_one_thread():
+    """Plant.period releases the interpreter lock; one Plant called from two threads at once (its workspace is
+    held by one call at a time) gives each state what one thread gives it."""
+    robot = load_robot("paper", visuals=False)
+    plant = ElasticPlant.from_elastic(robot.model, robot.elastic, gravity=PAPER_GRAVITY)
+    nv = robot.model.nv
+    rng = np.random.default_rng(5)
+    x0 = [np.concatenate([q, 0.1 * rng.standard_normal(nv), q + 1e-3, np.zeros(nv)])
+          for q in (np.array(robot.q0, float) + 0.05 * rng.standard_normal(nv) for _ in range(2))]
+    tau = [0.5 * rng.standard_normal(nv) for _ in range(2)]
+
+    def periods(x, t, n=40):
+        x = x.copy()
+        for _ in range(n):
+            assert plant._kernel.period(x, t, 1e-3, 4)
+        return x
+
+    alone = [periods(x, t) for x, t in zip(x0, tau, strict=True)]
+    together = _in_threads(*(lambda x=x, t=t: periods(x, t) for x, t in zip(x0, tau, strict=True)))
+    for a, b in zip(alone, together, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(alone[0], alone[1])

@@ -7,6 +7,7 @@
 #include <nanobind/nanobind.h>
 #include <nanobind/stl/pair.h>
 
+#include <mutex>
 #include <stdexcept>
 
 #include "control.hpp"
@@ -131,10 +132,21 @@ struct Plant {
   Plant(const PackedCore& pm, In frames_, Ints ii_, bool closed, bool rigid, double omega, In K_, In B_)
       : ip(pm.ip), ii(ii_), fp(pm.fp), frames(frames_), K(K_), B(B_), mdl(model_of(ip, fp)),
         plant(mdl, frames.data(), ii.data(), closed, rigid, omega, K.data(), B.data()) {}
+  // The workspace of `plant` is one per Plant: every call that uses it holds `busy` (period runs without
+  // the interpreter lock, so two threads may call one Plant at once).
+  std::mutex busy;
   bool link_acceleration(In q, In v, In tau_link, Out ddq, Out Fb, Out e, Out de) {
+    std::lock_guard<std::mutex> hold(busy);
     return plant.link_acceleration(q.data(), v.data(), tau_link.data(), ddq.data(), Fb.data(), e.data(), de.data());
   }
-  bool period(Out x, In tau, double dt, int substeps) { return plant.period(x.data(), tau.data(), dt, substeps); }
+  bool period(Out x, In tau, double dt, int substeps) {
+    const std::size_t n = static_cast<std::size_t>(plant.state_size());
+    if (x.size() != n || tau.size() != static_cast<std::size_t>(mdl.nv) || !(substeps > 0))
+      throw std::invalid_argument("Plant.period: x must have the state's size, tau nv entries, substeps > 0");
+    nb::gil_scoped_release unlocked;  // the RK4 steps run without the interpreter lock
+    std::lock_guard<std::mutex> hold(busy);
+    return plant.period(x.data(), tau.data(), dt, substeps);
+  }
   // spring damping D, viscous bv and Coulomb fc friction (nv each) with the Coulomb smoothing velocity vs
   In D, bv, fc;
   void set_dissipation(In D_, In bv_, In fc_, double vs) {
@@ -170,6 +182,7 @@ struct Plant {
   // attached object) the hand wrenches F (12), the object's pose (16) and velocity V (6). False if singular or
   // not finite.
   bool diagnostics(In x, In tau, Out ddq, Out Fb, Out e, Out de, Out F, Out pose, Out V) {
+    std::lock_guard<std::mutex> hold(busy);
     const int nv = mdl.nv;
     const double* xs = x.data();
     std::vector<double> tl(nv);
@@ -179,6 +192,7 @@ struct Plant {
     return plant.object_state(xs, xs + nv, ddq.data(), Fb.data(), F.data(), pose.data(), V.data());
   }
   bool derivative(In x, In tau, Out dx) {
+    std::lock_guard<std::mutex> hold(busy);
     std::vector<double> tl;
     return plant.derivative(x.data(), tau.data(), dx.data(), tl);
   }
@@ -242,14 +256,21 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
 
   m.def("rnea_batch", [](const PackedCore& pm, In qs, In wf, Out tau) {
     const dk::Model& mdl = pm.mdl;
+    if (qs.ndim() != 3 || tau.ndim() != 3 || wf.ndim() != 4 || qs.shape(2) != static_cast<std::size_t>(mdl.nv) ||
+        tau.shape(0) != qs.shape(0) || tau.shape(1) < 1 || tau.shape(2) != qs.shape(2) ||
+        wf.shape(0) != qs.shape(0) || wf.shape(2) != tau.shape(1) + 1 || wf.shape(3) != 6)
+      throw std::invalid_argument("rnea_batch: expected qs (T, rows, nv), wf (T, n, K+2, 6), tau (T, K+1, nv)");
     const std::size_t T = qs.shape(0), rows = qs.shape(1), nv = qs.shape(2), nw = wf.shape(1);
     const int K = static_cast<int>(tau.shape(1)) - 1;
+    nb::gil_scoped_release unlocked;  // the samples run without the interpreter lock
     for (std::size_t t = 0; t < T; ++t)
       if (!dk::rnea(mdl, qs.data() + t * rows * nv, static_cast<int>(rows), wf.data() + t * nw * (K + 2) * 6,
                     static_cast<int>(nw), K, tau.data() + t * (K + 1) * nv))
         return false;
     return true;
-  }, "model"_a, "qs"_a, "wf"_a, "tau"_a.noconvert());
+  }, "model"_a, "qs"_a, "wf"_a, "tau"_a.noconvert(),
+     "rnea at T samples: tau (T, K+1, nv) from qs (T, K+3, nv) and wf (T, n, K+2, 6); false on NaN/inf (the "
+     "interpreter lock released)");
 
   m.def("frame_motion", [](const PackedCore& pm, Ints chain, In ff, In qs, Out out) {
     const dk::Model& mdl = pm.mdl;
@@ -266,14 +287,19 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
   }, "model"_a, "q"_a, "M"_a.noconvert(), "The joint-space inertia matrix (with the armature) at q");
 
   m.def("rotation_series", [](In R, In omegas, Out Rs) {
+    nb::gil_scoped_release unlocked;
     dk::rotation_series(R.data(), omegas.data(), static_cast<int>(omegas.shape(0)), Rs.data());
   }, "R"_a, "omegas"_a, "Rs"_a.noconvert());
 
   m.def("lever_arm_series", [](In R, In r_obj, In omegas, Out r) {
+    nb::gil_scoped_release unlocked;
     dk::lever_arm_series(R.data(), r_obj.data(), omegas.data(), static_cast<int>(omegas.shape(0)), r.data());
   }, "R"_a, "r_obj"_a, "omegas"_a, "r"_a.noconvert());
 
-  m.def("grasp_series", [](In r, Out G) { dk::grasp_series(r.data(), static_cast<int>(r.shape(1)), G.data()); },
+  m.def("grasp_series", [](In r, Out G) {
+    nb::gil_scoped_release unlocked;
+    dk::grasp_series(r.data(), static_cast<int>(r.shape(1)), G.data());
+  },
         "r"_a, "G"_a.noconvert());
 
   m.def("wrench", [](double mass, In Ic, In com, In g, In R, In Vs, Out w) {
@@ -288,8 +314,10 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
 
   m.def("motion_forces", [](double mass, In Ic, In com, In g, In oMc, In Vs, In r_obj, nb::object Winv,
                             double squeeze, Out F) {
-    return dk::motion_forces(payload_of(mass, Ic, com, g), oMc.data(), Vs.data(), r_obj.data(), optional(Winv),
-                             squeeze, static_cast<int>(F.shape(0)) - 1, F.data());
+    const double* W = optional(Winv);
+    nb::gil_scoped_release unlocked;
+    return dk::motion_forces(payload_of(mass, Ic, com, g), oMc.data(), Vs.data(), r_obj.data(), W, squeeze,
+                             static_cast<int>(F.shape(0)) - 1, F.data());
   }, "mass"_a, "Ic"_a, "com"_a, "g"_a, "oMc"_a, "Vs"_a, "r_obj"_a, "Winv"_a.none(), "squeeze"_a, "F"_a.noconvert(),
      "F .. F^(order) (order+1, 12) from the object's motion (eqs 48-49); false (F not written) if G W^-1 G^T "
      "is not positive definite");
@@ -316,8 +344,11 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
     const dk::Model& mdl = pm.mdl;
     dk::ClosedChain cc(mdl, hands.data(), ii.data());
     dk::Status status = dk::Status::OK;
-    const int reached = dk::plan_samples(cc, heads.data(), payload_of(mass, Ic, com, g), optional(Winv), squeeze,
-                                         K.data(), B.data(), ik_params(prm), paper, times.data(), subs.data(),
+    const double* W = optional(Winv);
+    const dk::IkParams base = ik_params(prm);
+    nb::gil_scoped_release unlocked;  // the samples run without the interpreter lock
+    const int reached = dk::plan_samples(cc, heads.data(), payload_of(mass, Ic, com, g), W, squeeze,
+                                         K.data(), B.data(), base, paper, times.data(), subs.data(),
                                          poses.data(), Vss.data(), start, stop, q.data(), qs_prev.data(), Q.data(),
                                          F.data(), TAU.data(), TAU_E.data(), THETA.data(), RES.data(), SIG.data(),
                                          status, ik_out.data());
