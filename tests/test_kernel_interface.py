@@ -16,8 +16,8 @@ from daejnea.control import ClosedChainModel
 from daejnea.errors import NumericalError, SingularConfiguration, UnreachableTrajectory
 from daejnea.payload import LoadDistribution, object_wrench
 from daejnea.planner import DualArmSystem
-from daejnea.robots import Payload, load_robot
 from daejnea.recursion import rnea_derivatives_batch
+from daejnea.robots import Payload, load_robot
 from daejnea.robots.paper import PAPER_GRAVITY
 from daejnea.sim.plant import ElasticPlant
 from daejnea.trajectory import SinusoidalTrajectory
@@ -176,8 +176,9 @@ def test_plans_in_two_threads_equal_one_thread():
     """plan_samples on one packed model from two threads (two planners)."""
     robot = load_robot("paper", visuals=False)
     systems = [DualArmSystem(robot, squeeze=s) for s in (5.0, 20.0)]
-    trajs = [SinusoidalTrajectory(s.initial_object_pose(), amplitude=[0.02, 0.03, 0.04], frequency=[0.5, 0.7, 1.0],
-                                  rotation_axis=[0.3, -0.5, 1.0], rotation_amplitude=a, rotation_frequency=0.8)
+    trajs = [SinusoidalTrajectory(s.initial_object_pose(), amplitude=[0.02, 0.03, 0.04],
+                                  frequency=[0.5, 0.7, 1.0], rotation_axis=[0.3, -0.5, 1.0],
+                                  rotation_amplitude=a, rotation_frequency=0.8)
              for s, a in zip(systems, (0.3, 0.2), strict=True)]
     times = np.arange(0.0, 0.2, 1e-3)
     alone = [s.plan(tr, times, progress=False) for s, tr in zip(systems, trajs, strict=True)]
@@ -211,3 +212,41 @@ def test_plant_periods_in_two_threads_equal_one_thread():
     for a, b in zip(alone, together, strict=True):
         np.testing.assert_array_equal(a, b)
     assert not np.array_equal(alone[0], alone[1])
+
+
+def test_ik_params_are_a_bound_struct_with_named_typed_fields():
+    p = kn.IkParams()
+    assert (p.h, p.project, p.levels, p.target, p.tol, p.max_newton, p.threshold, p.paper, p.want_sigma) == (
+        0.0, True, True, 1e-11, 1e-10, 12, 1e-3, False, True)
+    q = kn.IkParams(h=1e-3, project=False, levels=True, target=2e-11, tol=2e-10, max_newton=5, threshold=0.01,
+                    paper=True, want_sigma=False)
+    assert (q.h, q.project, q.levels, q.target, q.tol, q.max_newton, q.threshold, q.paper, q.want_sigma) == (
+        1e-3, False, True, 2e-11, 2e-10, 5, 0.01, True, False)
+    q.max_newton = 7
+    assert q.max_newton == 7 and isinstance(q.max_newton, int) and isinstance(q.paper, bool)
+    with pytest.raises(TypeError):
+        q.max_newton = "many"
+    with pytest.raises(TypeError):  # every field by name
+        kn.IkParams(1e-3, False, True, 2e-11, 2e-10, 5, 0.01, True, False)
+
+
+def test_ik_step_takes_its_parameters_by_name():
+    """The IK kernel with IkParams: levels off gives the projected q only, and max_newton = 1 from a far
+    start stops unconverged (the status in the out row)."""
+    robot = load_robot("paper", visuals=False)
+    system = DualArmSystem(robot)
+    ik = system.ik
+    arr, hands, ii = ik._kernel_model()
+    oMc = np.ascontiguousarray(system.initial_object_pose())
+    q0 = np.array(robot.q0, float)
+    out = np.empty(17)
+    qs = np.empty((5, robot.model.nv))
+    prm = kn.IkParams(h=0.0, project=True, levels=False, target=1e-11, tol=1e-10, max_newton=12,
+                      threshold=1e-3, paper=False, want_sigma=True)
+    q = q0 + 1e-3
+    kn.ik_step(arr.core, hands, ii, oMc, np.zeros((4, 6)), q, np.zeros((5, 1)), prm, qs, qs, out)
+    assert kn.Status(int(out[15])) is kn.Status.OK and out[14] <= 1e-10
+    prm.max_newton = 1
+    q = q0 + 0.05
+    kn.ik_step(arr.core, hands, ii, oMc, np.zeros((4, 6)), q, np.zeros((5, 1)), prm, qs, qs, out)
+    assert kn.Status(int(out[15])) is kn.Status.UNCONVERGED and out[14] > 1e-10 and out[16] == 1

@@ -363,8 +363,9 @@ class ClosedChainIK:
         qs = np.empty((IK_ORDER + 1, nv))
         qp = np.empty((IK_ORDER + 1, nv)) if paper else qs
         out = np.empty(17)
-        prm = np.array((h, project, levels, 0.1 * self.closure_tol, self.closure_tol, self.max_newton,
-                        self.sigma_min_threshold, paper, sigma), float)
+        prm = kn.IkParams(h=h, project=project, levels=levels, target=0.1 * self.closure_tol,
+                          tol=self.closure_tol, max_newton=self.max_newton,
+                          threshold=self.sigma_min_threshold, paper=paper, want_sigma=sigma)
         Vs = _NO_VS if Vs is None else np.ascontiguousarray(Vs, dtype=float)
         oMc = np.ascontiguousarray(oMc, dtype=float)
         kn.ik_step(arr.core, hands, ii, oMc, Vs, q, np.ascontiguousarray(qs_prev, dtype=float), prm, qs, qp,

@@ -217,8 +217,13 @@ class DualArmSystem:
         Q, F, tau = np.empty((T, 5, nv)), np.empty((T, 3, 12)), np.empty((T, nv))
         tau_e, theta, res, sig = np.empty((T, 3, nv)), np.empty((T, 3, nv)), np.empty(T), np.empty((T, 2))
         arr, hands, ii = self._kernels
-        prm = np.array((0.0, True, True, 0.1 * ik.closure_tol, ik.closure_tol, ik.max_newton, ik.sigma_min_threshold,
-                        False, False), float)
+        problem = kn.PlanProblem(
+            arr.core, hands, ii, self._heads, self._mass, self._inertia, self._com, self.gravity,
+            self.load._Winv, float(self.load.squeeze), self.stiffness, self.motor_inertia,
+            kn.IkParams(h=0.0, project=True, levels=True, target=0.1 * ik.closure_tol,
+                        tol=ik.closure_tol, max_newton=ik.max_newton, threshold=ik.sigma_min_threshold,
+                        paper=False, want_sigma=False),
+            ik.method == "paper")
         ik_out = np.empty(17)
         g_of = np.concatenate(([0], np.cumsum(subs[1:])))  # grid index of each sample
         chunk = max(1, T // 50)
@@ -226,11 +231,8 @@ class DualArmSystem:
         with tqdm(total=T, desc="DA-EJNEA plan", disable=True if progress is False else None, leave=False) as bar:
             while i < T:
                 stop = min(T, i + chunk)
-                reached, status = kn.plan_samples(
-                    arr.core, hands, ii, self._heads, self._mass, self._inertia, self._com, self.gravity,
-                    self.load._Winv, float(self.load.squeeze), self.stiffness, self.motor_inertia, prm,
-                    ik.method == "paper", times, subs, poses, Vss, i, stop, q, qs_prev, Q, F, tau, tau_e, theta,
-                    res, sig, ik_out)  # plan.hpp
+                reached, status = problem.samples(times, subs, poses, Vss, i, stop, q, qs_prev, Q, F, tau,
+                                                  tau_e, theta, res, sig, ik_out)  # plan.hpp
                 bar.update(reached - i)
                 i = reached
                 if status != kn.Status.OK:  # the checked path for this sample: recovers, or raises the error

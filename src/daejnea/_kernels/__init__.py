@@ -75,7 +75,12 @@ COMPILER = _core.COMPILER
 Controller, Plant = _core.Controller, _core.Plant
 crba, forces, frame_motion, grasp_series = _core.crba, _core.forces, _core.frame_motion, _core.grasp_series
 hand_velocities, ik_step, log6 = _core.hand_velocities, _core.ik_step, _core.log6
-lever_arm_series, motion_forces, plan_samples = _core.lever_arm_series, _core.motion_forces, _core.plan_samples
+lever_arm_series, motion_forces = _core.lever_arm_series, _core.motion_forces
+#: The parameters of one closed-chain IK sample (ik.hpp), keyword-constructed: ``IkParams(h=..., project=...,
+#: levels=..., target=..., tol=..., max_newton=..., threshold=..., paper=..., want_sigma=...)``.
+IkParams = _core.IkParams
+#: The fixed part of a DA-EJNEA plan (plan.hpp); its ``samples(...)`` runs a chunk of samples.
+PlanProblem = _core.PlanProblem
 rnea, rnea_batch, rotation_series, wrench = _core.rnea, _core.rnea_batch, _core.rotation_series, _core.wrench
 ejnea = _core.ejnea
 #: What a kernel reports (status.hpp), an :class:`enum.IntEnum`: OK (0), NON_FINITE, SINGULAR, UNCONVERGED,
@@ -84,11 +89,11 @@ Status = _core.Status
 
 
 __all__ = [
-    "CACHE_SIZE", "COMPILER", "H_N", "NF", "VARIANT", "SUPPORTED_JOINTS", "Controller", "PackedFrame",
-    "PackedModel", "Plant", "Status", "clear_cache", "contiguous_rows", "crba", "ejnea", "forces", "frame",
-    "frame_motion", "grasp_series", "hand_rows", "hand_velocities", "ik_step", "lever_arm_series", "log6",
-    "motion_forces", "packed", "plan_samples", "raise_for_status", "rnea", "rnea_batch", "rotation_series",
-    "wrench", "wrench_rows",
+    "CACHE_SIZE", "COMPILER", "H_N", "NF", "VARIANT", "SUPPORTED_JOINTS", "Controller", "IkParams",
+    "PackedFrame", "PackedModel", "Plant", "PlanProblem", "Status", "clear_cache", "contiguous_rows", "crba",
+    "ejnea", "forces", "frame", "frame_motion", "grasp_series", "hand_rows", "hand_velocities", "ik_step",
+    "lever_arm_series", "log6", "motion_forces", "packed", "raise_for_status", "rnea", "rnea_batch",
+    "rotation_series", "wrench", "wrench_rows",
 ]
 
 #: Per status: the exception and the end of its message (after the name of what failed).

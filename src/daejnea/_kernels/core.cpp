@@ -56,12 +56,6 @@ dk::PayloadModel payload_of(double mass, const In& Ic, const In& com, const In& 
   return dk::PayloadModel{mass, Ic.data(), com.data(), g.data()};
 }
 
-dk::IkParams ik_params(const In& prm) {
-  const double* p = prm.data();
-  return dk::IkParams{p[0], p[1] != 0.0, p[2] != 0.0, p[3], p[4], static_cast<int>(p[5]), p[6], p[7] != 0.0,
-                      p[8] != 0.0};
-}
-
 const double* optional(const nb::object& a) {
   if (a.is_none()) return nullptr;
   return nb::cast<In>(a).data();
@@ -198,6 +192,38 @@ struct Plant {
   }
 };
 
+// A plan's fixed part (dk::PlanProblem) with its arrays kept alive and one IK workspace; samples() runs a
+// chunk of samples. One call at a time uses the workspace (the lock is released while it runs).
+struct Plan {
+  Ints ip, ii;
+  In fp, hands, heads, Ic, com, g, K, B;
+  nb::object Winv;
+  dk::Model mdl;
+  dk::ClosedChain cc;
+  dk::PlanProblem problem;
+  std::mutex busy;
+  Plan(const PackedCore& pm, In hands_, Ints ii_, In heads_, double mass, In Ic_, In com_, In g_, nb::object Winv_,
+       double squeeze, In K_, In B_, const dk::IkParams& ik, bool paper)
+      : ip(pm.ip), ii(ii_), fp(pm.fp), hands(hands_), heads(heads_), Ic(Ic_), com(com_), g(g_), K(K_), B(B_),
+        Winv(Winv_), mdl(model_of(ip, fp)), cc(mdl, hands.data(), ii.data()),
+        problem{cc, heads.data(), payload_of(mass, Ic, com, g), optional(Winv), squeeze, K.data(), B.data(), ik,
+                paper} {
+    const std::size_t nv = static_cast<std::size_t>(mdl.nv);
+    if (K.size() != nv || B.size() != nv || heads.size() != 12 || Ic.size() != 9 || com.size() != 3 || g.size() != 3)
+      throw std::invalid_argument("PlanProblem: expected heads (2, 6), Ic (3, 3), com, g (3), K, B (nv)");
+  }
+  std::pair<int, dk::Status> samples(In times, Ints subs, In poses, In Vss, int start, int stop, Out q, Out qs_prev,
+                                     Out Q, Out F, Out TAU, Out TAU_E, Out THETA, Out RES, Out SIG, Out ik_out) {
+    dk::Status status = dk::Status::OK;
+    nb::gil_scoped_release unlocked;  // the samples run without the interpreter lock
+    std::lock_guard<std::mutex> hold(busy);
+    const int reached = dk::plan_samples(problem, times.data(), subs.data(), poses.data(), Vss.data(), start, stop,
+                                         q.data(), qs_prev.data(), Q.data(), F.data(), TAU.data(), TAU_E.data(),
+                                         THETA.data(), RES.data(), SIG.data(), status, ik_out.data());
+    return std::make_pair(reached, status);
+  }
+};
+
 }  // namespace
 
 // One source, two modules where the compiler can: _core (the baseline instruction set) and, on x86-64,
@@ -217,6 +243,25 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
       .value("UNCONVERGED", dk::Status::UNCONVERGED, "the IK's Newton projection stopped above its tolerance")
       .value("FALLBACK", dk::Status::FALLBACK,
              "the IK cannot take this sample (a hand error angle near pi, a singular Newton step)");
+  nb::class_<dk::IkParams>(m, "IkParams", "The parameters of one closed-chain IK sample (ik.hpp)")
+      .def(nb::init<>())
+      .def("__init__",
+           [](dk::IkParams* p, double h, bool project, bool levels, double target, double tol, int max_newton,
+              double threshold, bool paper, bool want_sigma) {
+             new (p) dk::IkParams{h, project, levels, target, tol, max_newton, threshold, paper, want_sigma};
+           },
+           nb::kw_only(), "h"_a, "project"_a, "levels"_a, "target"_a, "tol"_a, "max_newton"_a, "threshold"_a,
+           "paper"_a, "want_sigma"_a)
+      .def_rw("h", &dk::IkParams::h, "Taylor step from the previous sample's levels [s] (0: none)")
+      .def_rw("project", &dk::IkParams::project, "run the Newton projection onto the closure")
+      .def_rw("levels", &dk::IkParams::levels, "compute the derivative levels q' .. q^(4)")
+      .def_rw("target", &dk::IkParams::target, "the Newton projection's target residual [m, rad]")
+      .def_rw("tol", &dk::IkParams::tol, "the residual the projection must reach [m, rad]")
+      .def_rw("max_newton", &dk::IkParams::max_newton, "Newton steps at most")
+      .def_rw("threshold", &dk::IkParams::threshold, "the smallest singular value a hand Jacobian may have")
+      .def_rw("paper", &dk::IkParams::paper, "also the paper's levels (no transposed drift) into qp")
+      .def_rw("want_sigma", &dk::IkParams::want_sigma,
+              "compute both hands' smallest singular values (else only the threshold test)");
   m.attr("NF") = static_cast<int>(dk::NF);
   m.attr("H_N") = static_cast<int>(dk::H_N);
 #if defined(__clang__)
@@ -329,34 +374,27 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
     dk::hand_velocities(oMc.data(), hands.data(), Vs.data(), static_cast<int>(Vs.shape(0)), b.data());
   }, "oMc"_a, "hands"_a, "Vs"_a, "b"_a.noconvert());
 
-  m.def("ik_step", [](const PackedCore& pm, In hands, Ints ii, In oMc, In Vs, Out q, In qs_prev, In prm, Out qs, Out qp,
-                      Out out) {
+  m.def("ik_step", [](const PackedCore& pm, In hands, Ints ii, In oMc, In Vs, Out q, In qs_prev,
+                      const dk::IkParams& prm, Out qs, Out qp, Out out) {
     const dk::Model& mdl = pm.mdl;
     dk::ClosedChain cc(mdl, hands.data(), ii.data());
-    dk::ik_step(cc, oMc.data(), Vs.data(), q.data(), qs_prev.data(), ik_params(prm), qs.data(), qp.data(), out.data());
+    dk::ik_step(cc, oMc.data(), Vs.data(), q.data(), qs_prev.data(), prm, qs.data(), qp.data(), out.data());
   }, "model"_a, "hands"_a, "ii"_a, "oMc"_a, "Vs"_a, "q"_a.noconvert(), "qs_prev"_a, "prm"_a,
      "qs"_a.noconvert(), "qp"_a.noconvert(), "out"_a.noconvert());
 
-  m.def("plan_samples", [](const PackedCore& pm, In hands, Ints ii, In heads, double mass, In Ic, In com, In g,
-                           nb::object Winv, double squeeze, In K, In B, In prm, bool paper, In times, Ints subs,
-                           In poses, In Vss, int start, int stop, Out q, Out qs_prev, Out Q, Out F, Out TAU,
-                           Out TAU_E, Out THETA, Out RES, Out SIG, Out ik_out) {
-    const dk::Model& mdl = pm.mdl;
-    dk::ClosedChain cc(mdl, hands.data(), ii.data());
-    dk::Status status = dk::Status::OK;
-    const double* W = optional(Winv);
-    const dk::IkParams base = ik_params(prm);
-    nb::gil_scoped_release unlocked;  // the samples run without the interpreter lock
-    const int reached = dk::plan_samples(cc, heads.data(), payload_of(mass, Ic, com, g), W, squeeze,
-                                         K.data(), B.data(), base, paper, times.data(), subs.data(),
-                                         poses.data(), Vss.data(), start, stop, q.data(), qs_prev.data(), Q.data(),
-                                         F.data(), TAU.data(), TAU_E.data(), THETA.data(), RES.data(), SIG.data(),
-                                         status, ik_out.data());
-    return std::make_pair(reached, status);
-  }, "model"_a, "hands"_a, "ii"_a, "heads"_a, "mass"_a, "Ic"_a, "com"_a, "g"_a, "Winv"_a.none(), "squeeze"_a,
-     "K"_a, "B"_a, "prm"_a, "paper"_a, "times"_a, "subs"_a, "poses"_a, "Vss"_a, "start"_a, "stop"_a,
-     "q"_a.noconvert(), "qs_prev"_a.noconvert(), "Q"_a.noconvert(), "F"_a.noconvert(), "TAU"_a.noconvert(),
-     "TAU_E"_a.noconvert(), "THETA"_a.noconvert(), "RES"_a.noconvert(), "SIG"_a.noconvert(), "ik_out"_a.noconvert());
+  nb::class_<Plan>(m, "PlanProblem")
+      .def(nb::init<const PackedCore&, In, Ints, In, double, In, In, In, nb::object, double, In, In, dk::IkParams,
+                    bool>(),
+           "model"_a, "hands"_a, "ii"_a, "heads"_a, "mass"_a, "Ic"_a, "com"_a, "g"_a, "Winv"_a.none(), "squeeze"_a,
+           "K"_a, "B"_a, "ik"_a, "paper"_a,
+           "The fixed part of a DA-EJNEA plan (plan.hpp): the closed chain, the object, the load distribution, "
+           "K and B (nv) and the IK's parameters")
+      .def("samples", &Plan::samples, "times"_a, "subs"_a, "poses"_a, "Vss"_a, "start"_a, "stop"_a,
+           "q"_a.noconvert(), "qs_prev"_a.noconvert(), "Q"_a.noconvert(), "F"_a.noconvert(), "TAU"_a.noconvert(),
+           "TAU_E"_a.noconvert(), "THETA"_a.noconvert(), "RES"_a.noconvert(), "SIG"_a.noconvert(),
+           "ik_out"_a.noconvert(),
+           "Samples [start, stop) of the plan into its rows (the interpreter lock released): (the first sample "
+           "not written, Status)");
 
   nb::class_<Controller>(m, "Controller")
       .def(nb::init<const PackedCore&, In, Ints, In, In, double, In, In, In, In, In>(), "model"_a, "hands"_a, "ii"_a,

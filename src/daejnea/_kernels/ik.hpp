@@ -249,15 +249,17 @@ inline void hand_velocities(const double* oMc, const double* hands, const double
     }
 }
 
+// The parameters of one IK sample (bound to Python as daejnea._kernels.IkParams)
 struct IkParams {
-  double h;           // Taylor step from qs_prev [s] (0: none)
-  bool project;       // Newton projection onto the closure
-  bool levels;        // compute the derivative levels
-  double target, tol; // Newton target and required residual [m, rad]
-  int max_newton;
-  double threshold;   // sigma_min threshold
-  bool paper;         // also the paper's levels into qp
-  bool want_sigma;    // compute sigma_min (else only the threshold test)
+  double h = 0.0;             // Taylor step from qs_prev [s] (0: none)
+  bool project = true;        // Newton projection onto the closure
+  bool levels = true;         // compute the derivative levels
+  double target = 1e-11;      // Newton target [m, rad]
+  double tol = 1e-10;         // required residual [m, rad]
+  int max_newton = 12;        // Newton steps at most
+  double threshold = 1e-3;    // sigma_min threshold
+  bool paper = false;         // also the paper's levels into qp
+  bool want_sigma = true;     // compute sigma_min (else only the threshold test)
 };
 
 // One sample: q (nv) in/out; qs, qp (5, nv); out = [sigma_min (2), closure error (2 x 6), residual, status, steps]

@@ -26,17 +26,37 @@ inline bool da_ejnea(const Model& mdl, const double* heads, const PayloadModel& 
   return all_finite(F, 36) && all_finite(tau, nv);
 }
 
+// The fixed part of a plan: the closed chain, the hands' wrench heads (2, 6), the object, the load
+// distribution (Winv (12, 12) or null, squeeze [N]), stiffness K and motor inertia B (nv), the IK's
+// parameters and whether the paper's IK levels drive the DA-EJNEA.
+struct PlanProblem {
+  ClosedChain& cc;
+  const double* heads;
+  PayloadModel payload;
+  const double* Winv;
+  double squeeze;
+  const double* K;
+  const double* B;
+  IkParams ik;
+  bool paper;
+};
+
 // Samples [start, stop) of a plan. times (T,); subs (T,) Taylor sub-steps of the interval ending at each
 // sample (subs[0] unused); poses (G, 4, 4) and Vs (G, 4, 6) of the object on the grid of every sample and
 // sub-step. q (nv) and qs_prev (5, nv) carry the IK's state from sample to sample (in/out). Writes the
 // plan's rows; returns the first sample not written (stop when all are) and sets status: OK, the failing IK
 // step's (its out row in ik_out), or NON_FINITE where the DA-EJNEA of a sample failed. q and qs_prev are
 // left as they were before a failing sample.
-inline int plan_samples(ClosedChain& cc, const double* heads, const PayloadModel& p, const double* Winv,
-                        double squeeze, const double* K, const double* B, const IkParams& base, bool paper,
-                        const double* times, const int64_t* subs, const double* poses, const double* Vss, int start,
-                        int stop, double* q, double* qs_prev, double* Q, double* F, double* TAU, double* TAU_E,
-                        double* THETA, double* RES, double* SIG, Status& status, double* ik_out) {
+inline int plan_samples(const PlanProblem& pb, const double* times, const int64_t* subs, const double* poses,
+                        const double* Vss, int start, int stop, double* q, double* qs_prev, double* Q, double* F,
+                        double* TAU, double* TAU_E, double* THETA, double* RES, double* SIG, Status& status,
+                        double* ik_out) {
+  ClosedChain& cc = pb.cc;
+  const PayloadModel& p = pb.payload;
+  const double *heads = pb.heads, *Winv = pb.Winv, *K = pb.K, *B = pb.B;
+  const double squeeze = pb.squeeze;
+  const IkParams& base = pb.ik;
+  const bool paper = pb.paper;
   const int nv = cc.nv;
   long g = 0;
   for (int i = 1; i < start; ++i) g += subs[i];  // the grid index of sample start - 1
