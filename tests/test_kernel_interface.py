@@ -250,3 +250,40 @@ def test_ik_step_takes_its_parameters_by_name():
     q = q0 + 0.05
     kn.ik_step(arr.core, hands, ii, oMc, np.zeros((4, 6)), q, np.zeros((5, 1)), prm, qs, qs, out)
     assert kn.Status(int(out[15])) is kn.Status.UNCONVERGED and out[14] > 1e-10 and out[16] == 1
+
+
+def test_packed_model_rows_are_laid_out_in_cpp_and_read_only():
+    robot = load_robot("paper", visuals=False)
+    model = robot.model
+    arr = kn.packed(model)
+    assert arr.ip.shape == (model.njoints, 3) and arr.fp.shape == (model.njoints, kn.NF)
+    assert not arr.ip.flags.writeable and not arr.fp.flags.writeable
+    np.testing.assert_array_equal(arr.ip[1:, 0], list(model.parents)[1:])
+    np.testing.assert_array_equal(arr.ip[1:, 1], [model.joints[i].idx_v for i in range(1, model.njoints)])
+    with pytest.raises(ValueError, match="Model: expected parents"):
+        ints = np.zeros(3, np.int64)
+        kn._core.Model(ints, ints, ints, np.zeros((3, 3)), np.zeros((3, 3, 3)), np.zeros((3, 3)), np.zeros(3),
+                       np.zeros((3, 3)), np.zeros((3, 3, 3)), np.zeros(3), np.zeros(3))  # gravity (3): not (6)
+
+
+def test_hand_and_frame_rows():
+    """The hand row holds the frame's placement, cMk = kMo^-1 (its product with kMo is the identity) and the
+    lever arm R^T p; the frame row the placement and the wrench head [p, joint, 0, 0]."""
+    robot = load_robot("paper", visuals=False)
+    system = DualArmSystem(robot)
+    arr = kn.packed(system.link_model)
+    hands, ii = kn.hand_rows(arr, robot.ee_frames, system.grasp.placements)
+    for e, name in enumerate(robot.ee_frames):
+        fr = kn.frame(arr, name)
+        oMf = system.link_model.frames[system.link_model.getFrameId(name)].placement
+        np.testing.assert_array_equal(fr.ff, np.concatenate([oMf.rotation.reshape(-1), oMf.translation]))
+        np.testing.assert_array_equal(fr.head, [*oMf.translation, fr.joint, 0.0, 0.0])
+        kMo = np.asarray(system.grasp.placements[e], float)
+        row = hands[e]
+        np.testing.assert_array_equal(row[:12], fr.ff)
+        np.testing.assert_allclose(row[12:28].reshape(4, 4) @ kMo, np.eye(4), atol=1e-15)
+        np.testing.assert_allclose(row[28:31], kMo[:3, :3].T @ kMo[:3, 3], rtol=0, atol=1e-16)
+        assert ii[e, 0] == fr.joint and ii[e, 1:].sum() == len(fr.chain) - 1
+    bare, _ = kn.hand_rows(arr, robot.ee_frames)
+    np.testing.assert_array_equal(bare[:, 12:], 0.0)
+    np.testing.assert_array_equal(bare[:, :12], hands[:, :12])

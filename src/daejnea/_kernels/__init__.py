@@ -129,10 +129,6 @@ SUPPORTED_JOINTS = (
     "JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
     "JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned",
 )
-# float-row layout (spatial.hpp)
-_AX, _R0, _P0, _S, _SP, _M, _MC, _IO, _ARM = 0, 3, 12, 15, 21, 27, 28, 31, 37
-# per-hand row (ik.hpp): placement in its joint (12), cMk row-major (16), r_k^c (3)
-_H_FF, _H_CMK, _H_R = 0, 12, 28
 #: Packed models kept (least recently used dropped first).
 CACHE_SIZE = 64
 
@@ -183,42 +179,30 @@ def packed(model: pin.Model) -> PackedModel:
     if not isinstance(model, pin.Model):
         raise TypeError(f"expected a pinocchio.Model, got {type(model).__name__}")
     nj = model.njoints
-    ip = np.zeros((nj, 3), np.int64)
-    fp = np.zeros((nj, NF))
-    fp[0, 0:6] = -np.asarray(model.gravity.vector, float)  # a0 = -g
-    armature = np.array(model.armature, float)
+    # per joint its named parts; the rows are laid out in C++ (spatial.hpp: pack_joint)
+    parents, vidx, revolute = np.zeros(nj, np.int64), np.zeros(nj, np.int64), np.zeros(nj, np.int64)
+    axis, R, p = np.zeros((nj, 3)), np.tile(np.eye(3), (nj, 1, 1)), np.zeros((nj, 3))
+    mass, mc, Io, armature = np.zeros(nj), np.zeros((nj, 3)), np.zeros((nj, 3, 3)), np.zeros(nj)
+    model_armature = np.array(model.armature, float)
     for i in range(1, nj):
         jm = model.joints[i]
         kind = jm.shortname()
         if kind in _REVOLUTE or kind == "JointModelRevoluteUnaligned":
-            revolute = True
-            a = np.array(_REVOLUTE[kind], float) if kind in _REVOLUTE else np.array(jm.extract().axis)
+            revolute[i] = 1
+            axis[i] = _REVOLUTE[kind] if kind in _REVOLUTE else np.array(jm.extract().axis)
         elif kind in _PRISMATIC or kind == "JointModelPrismaticUnaligned":
-            revolute = False
-            a = np.array(_PRISMATIC[kind], float) if kind in _PRISMATIC else np.array(jm.extract().axis)
+            axis[i] = _PRISMATIC[kind] if kind in _PRISMATIC else np.array(jm.extract().axis)
         else:
             raise UnsupportedJoint(model.names[i], kind, SUPPORTED_JOINTS)
-        a = a / np.linalg.norm(a)
-        ip[i] = (model.parents[i], jm.idx_v, int(revolute))
+        parents[i], vidx[i] = model.parents[i], jm.idx_v
         M = model.jointPlacements[i]
-        fp[i, _AX:_AX + 3] = a
-        fp[i, _R0:_R0 + 9] = np.asarray(M.rotation).reshape(-1)
-        fp[i, _P0:_P0 + 3] = M.translation
-        if revolute:
-            fp[i, _S + 3:_S + 6] = a
-            fp[i, _SP + 3:_SP + 6] = M.rotation @ a
-            fp[i, _SP:_SP + 3] = np.cross(M.translation, M.rotation @ a)
-        else:
-            fp[i, _S:_S + 3] = a
-            fp[i, _SP:_SP + 3] = M.rotation @ a
+        R[i], p[i] = M.rotation, M.translation
         I6 = model.inertias[i].matrix()  # [[m 1, -m [c]x], [m [c]x, I_o]]
-        fp[i, _M] = I6[0, 0]
-        fp[i, _MC:_MC + 3] = (I6[5, 1], I6[3, 2], I6[4, 0])
-        fp[i, _IO:_IO + 6] = (I6[3, 3], I6[3, 4], I6[3, 5], I6[4, 4], I6[4, 5], I6[5, 5])
-        fp[i, _ARM] = armature[jm.idx_v]
-    ip.setflags(write=False)
-    fp.setflags(write=False)
-    arr = PackedModel(model, ip, fp, model.nv, _core.Model(ip, fp))
+        mass[i], mc[i], Io[i] = I6[0, 0], (I6[5, 1], I6[3, 2], I6[4, 0]), I6[3:, 3:]
+        armature[i] = model_armature[jm.idx_v]
+    core = _core.Model(parents, vidx, revolute, axis, R, p, mass, mc, Io, armature,
+                       np.array(model.gravity.vector, float))
+    arr = PackedModel(model, core.ip, core.fp, model.nv, core)
     _CACHE[id(model)] = arr
     while len(_CACHE) > CACHE_SIZE:
         _CACHE.popitem(last=False)
@@ -234,10 +218,12 @@ def frame(arr: PackedModel, name: str) -> PackedFrame:
     fr = model.frames[frame_id(model, name)]
     j = int(fr.parentJoint)
     chain = np.array([j] + list(model.supports[j])[1:], np.int64)
-    ff = np.concatenate((np.asarray(fr.placement.rotation).reshape(-1), fr.placement.translation))
+    ff, head = np.empty(12), np.empty(6)
+    _core.frame_row(np.ascontiguousarray(fr.placement.rotation, dtype=float),
+                    np.ascontiguousarray(fr.placement.translation, dtype=float), j, ff, head)  # spatial.hpp
     flags = np.zeros(arr.nj, np.uint8)
     flags[chain[1:]] = 1
-    hit = PackedFrame(j, chain, ff, np.array([*ff[9:], j, 0.0, 0.0]), flags)
+    hit = PackedFrame(j, chain, ff, head, flags)
     arr.frames[name] = hit
     return hit
 
@@ -253,14 +239,8 @@ def hand_rows(arr: PackedModel, frames, placements=None) -> tuple[np.ndarray, np
     ii = np.zeros((2, 1 + arr.nj), np.int64)
     for e, name in enumerate(frames):
         fr = frame(arr, name)
-        hands[e, _H_FF:_H_FF + 12] = fr.ff
-        if placements is not None:
-            kMo = np.asarray(placements[e], float)
-            R, p = kMo[:3, :3], kMo[:3, 3]
-            oMk = np.eye(4)
-            oMk[:3, :3], oMk[:3, 3] = R.T, -R.T @ p
-            hands[e, _H_CMK:_H_CMK + 16] = oMk.reshape(-1)
-            hands[e, _H_R:_H_R + 3] = R.T @ p
+        kMo = None if placements is None else np.ascontiguousarray(placements[e], dtype=float)
+        _core.hand_row(fr.ff, kMo, hands[e])  # ik.hpp
         ii[e, 0] = fr.joint
         ii[e, 1:] = fr.flags
     return hands, ii

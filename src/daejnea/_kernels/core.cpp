@@ -5,8 +5,10 @@
 // array is a TypeError, never a silent copy). Shapes are checked by the Python layer above, which also turns a
 // `false` or a status into the library's exceptions.
 #include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
 #include <nanobind/stl/pair.h>
 
+#include <algorithm>
 #include <mutex>
 #include <stdexcept>
 
@@ -30,26 +32,38 @@ using Ints = dk_py::Array<const int64_t, false>;
 
 namespace {
 
-dk::Model model_of(const Ints& ip, const In& fp) {
-  if (ip.ndim() != 2 || ip.shape(1) != 3 || fp.ndim() != 2 || fp.shape(1) != dk::NF || fp.shape(0) != ip.shape(0))
-    throw std::invalid_argument("packed model: ip must be (nj, 3) int64 and fp (nj, 38) float64");
-  dk::Model m;
-  m.nj = static_cast<int>(ip.shape(0));
-  m.ip = ip.data();
-  m.fp = fp.data();
-  int nv = 0;
-  for (int i = 1; i < m.nj; ++i) nv = std::max(nv, m.vidx(i) + 1);
-  m.nv = nv;
-  return m;
-}
-
-// The packed model (daejnea._kernels.packed) as one object: its arrays kept alive and viewed once, so that a
-// call passes one argument instead of two arrays to convert.
+// The packed model (daejnea._kernels.packed) as one object: its rows laid out here from the joints' named
+// parts (spatial.hpp: pack_joint) and owned, viewed once, so that a call passes one argument.
 struct PackedCore {
-  Ints ip;
-  In fp;
+  std::vector<int64_t> ip;
+  std::vector<double> fp;
   dk::Model mdl;
-  PackedCore(Ints ip_, In fp_) : ip(ip_), fp(fp_), mdl(model_of(ip, fp)) {}
+  PackedCore(Ints parents, Ints vidx, Ints revolute, In axis, In R, In p, In mass, In mc, In Io, In armature,
+             In gravity) {
+    const std::size_t nj = parents.size();
+    if (nj < 1 || parents.ndim() != 1 || vidx.size() != nj || revolute.size() != nj || axis.size() != 3 * nj ||
+        R.size() != 9 * nj || p.size() != 3 * nj || mass.size() != nj || mc.size() != 3 * nj ||
+        Io.size() != 9 * nj || armature.size() != nj || gravity.size() != 6)
+      throw std::invalid_argument("Model: expected parents, vidx, revolute, mass, armature (nj), axis, p, mc "
+                                  "(nj, 3), R, Io (nj, 3, 3) and gravity (6)");
+    ip.assign(3 * nj, 0);
+    fp.assign(dk::NF * nj, 0.0);
+    for (int c = 0; c < 6; ++c) fp[c] = -gravity.data()[c];  // row 0: a0 = -g
+    int nv = 0;
+    for (std::size_t i = 1; i < nj; ++i) {
+      const int parent = static_cast<int>(parents.data()[i]), k = static_cast<int>(vidx.data()[i]);
+      if (parent < 0 || static_cast<std::size_t>(parent) >= i || k < 0)
+        throw std::invalid_argument("Model: a joint's parent must come before it and its velocity index be >= 0");
+      dk::pack_joint(parent, k, revolute.data()[i] != 0, axis.data() + 3 * i, R.data() + 9 * i, p.data() + 3 * i,
+                     mass.data()[i], mc.data() + 3 * i, Io.data() + 9 * i, armature.data()[i], ip.data() + 3 * i,
+                     fp.data() + dk::NF * i);
+      nv = std::max(nv, k + 1);
+    }
+    mdl.nj = static_cast<int>(nj);
+    mdl.nv = nv;
+    mdl.ip = ip.data();
+    mdl.fp = fp.data();
+  }
 };
 
 dk::PayloadModel payload_of(double mass, const In& Ic, const In& com, const In& g) {
@@ -63,16 +77,16 @@ const double* optional(const nb::object& a) {
 
 // The feedback-linearization controller of one closed chain (model, hands, payload and gains fixed).
 struct Controller {
-  Ints ip, ii;
-  In fp, hands, heads, aMo, Ic, com, g, K, B;
+  Ints ii;
+  In hands, heads, aMo, Ic, com, g, K, B;
   double mass;
   dk::Model mdl;
   dk::ChainController ctl;
   std::vector<double> M;
   Controller(const PackedCore& pm, In hands_, Ints ii_, In heads_, In aMo_, double mass_, In Ic_, In com_, In g_, In K_,
              In B_)
-      : ip(pm.ip), ii(ii_), fp(pm.fp), hands(hands_), heads(heads_), aMo(aMo_), Ic(Ic_), com(com_), g(g_), K(K_), B(B_),
-        mass(mass_), mdl(model_of(ip, fp)),
+      : ii(ii_), hands(hands_), heads(heads_), aMo(aMo_), Ic(Ic_), com(com_), g(g_), K(K_), B(B_), mass(mass_),
+        mdl(pm.mdl),
         ctl(mdl, hands.data(), ii.data(), heads.data(), aMo.data(), payload_of(mass, Ic, com, g), K.data()) {}
 
   // the estimate (eqs 57-58) into est_*. Returns the status (OK, NON_FINITE or SINGULAR).
@@ -119,12 +133,12 @@ struct Controller {
 
 // The plant's dynamics (model, closure frames and parameters fixed).
 struct Plant {
-  Ints ip, ii;
-  In fp, frames, K, B;
+  Ints ii;
+  In frames, K, B;
   dk::Model mdl;
   dk::PlantModel plant;
   Plant(const PackedCore& pm, In frames_, Ints ii_, bool closed, bool rigid, double omega, In K_, In B_)
-      : ip(pm.ip), ii(ii_), fp(pm.fp), frames(frames_), K(K_), B(B_), mdl(model_of(ip, fp)),
+      : ii(ii_), frames(frames_), K(K_), B(B_), mdl(pm.mdl),
         plant(mdl, frames.data(), ii.data(), closed, rigid, omega, K.data(), B.data()) {}
   // The workspace of `plant` is one per Plant: every call that uses it holds `busy` (period runs without
   // the interpreter lock, so two threads may call one Plant at once).
@@ -195,8 +209,8 @@ struct Plant {
 // A plan's fixed part (dk::PlanProblem) with its arrays kept alive and one IK workspace; samples() runs a
 // chunk of samples. One call at a time uses the workspace (the lock is released while it runs).
 struct Plan {
-  Ints ip, ii;
-  In fp, hands, heads, Ic, com, g, K, B;
+  Ints ii;
+  In hands, heads, Ic, com, g, K, B;
   nb::object Winv;
   dk::Model mdl;
   dk::ClosedChain cc;
@@ -204,8 +218,8 @@ struct Plan {
   std::mutex busy;
   Plan(const PackedCore& pm, In hands_, Ints ii_, In heads_, double mass, In Ic_, In com_, In g_, nb::object Winv_,
        double squeeze, In K_, In B_, const dk::IkParams& ik, bool paper)
-      : ip(pm.ip), ii(ii_), fp(pm.fp), hands(hands_), heads(heads_), Ic(Ic_), com(com_), g(g_), K(K_), B(B_),
-        Winv(Winv_), mdl(model_of(ip, fp)), cc(mdl, hands.data(), ii.data()),
+      : ii(ii_), hands(hands_), heads(heads_), Ic(Ic_), com(com_), g(g_), K(K_), B(B_), Winv(Winv_), mdl(pm.mdl),
+        cc(mdl, hands.data(), ii.data()),
         problem{cc, heads.data(), payload_of(mass, Ic, com, g), optional(Winv), squeeze, K.data(), B.data(), ik,
                 paper} {
     const std::size_t nv = static_cast<std::size_t>(mdl.nv);
@@ -272,10 +286,44 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
   m.attr("COMPILER") = "unknown compiler";
 #endif
 
-  nb::class_<PackedCore>(m, "Model")
-      .def(nb::init<Ints, In>(), "ip"_a, "fp"_a, "A packed model: int rows (nj, 3), float rows (nj, NF)")
+  nb::class_<PackedCore>(m, "Model", "A packed model: its int rows (nj, 3) and float rows (nj, NF), laid out here")
+      .def(nb::init<Ints, Ints, Ints, In, In, In, In, In, In, In, In>(), "parents"_a, "vidx"_a, "revolute"_a,
+           "axis"_a, "R"_a, "p"_a, "mass"_a, "mc"_a, "Io"_a, "armature"_a, "gravity"_a,
+           "From per joint (row 0 the universe): parent, velocity index, revolute (1) or prismatic (0) (nj, "
+           "int64), axis in the joint frame (nj, 3), placement in the parent R (nj, 3, 3) and p (nj, 3), mass "
+           "(nj), first moment m c (nj, 3, body axes), rotational inertia about the joint origin (nj, 3, 3), "
+           "armature (nj); and the gravity (6) [linear, angular]")
       .def_prop_ro("nv", [](const PackedCore& pm) { return pm.mdl.nv; })
-      .def_prop_ro("nj", [](const PackedCore& pm) { return pm.mdl.nj; });
+      .def_prop_ro("nj", [](const PackedCore& pm) { return pm.mdl.nj; })
+      .def_prop_ro("ip", [](nb::handle self) {
+        const PackedCore& pm = nb::cast<const PackedCore&>(self);
+        const std::size_t shape[2] = {static_cast<std::size_t>(pm.mdl.nj), 3};
+        return nb::ndarray<nb::numpy, const int64_t, nb::ndim<2>>(pm.ip.data(), 2, shape, self);
+      }, "the int rows (nj, 3): [parent, velocity index, revolute] (read-only)")
+      .def_prop_ro("fp", [](nb::handle self) {
+        const PackedCore& pm = nb::cast<const PackedCore&>(self);
+        const std::size_t shape[2] = {static_cast<std::size_t>(pm.mdl.nj), static_cast<std::size_t>(dk::NF)};
+        return nb::ndarray<nb::numpy, const double, nb::ndim<2>>(pm.fp.data(), 2, shape, self);
+      }, "the float rows (nj, NF) (spatial.hpp's layout; read-only)");
+
+  m.def("frame_row", [](In R, In p, int joint, Out ff, Out head) {
+    if (R.size() != 9 || p.size() != 3 || ff.size() != 12 || head.size() != 6)
+      throw std::invalid_argument("frame_row: expected R (3, 3), p (3), ff (12), head (6)");
+    dk::frame_row(R.data(), p.data(), joint, ff.data(), head.data());
+  }, "R"_a, "p"_a, "joint"_a, "ff"_a.noconvert(), "head"_a.noconvert(),
+     "A frame's placement row ff (12) and the head (6) of its packed wrench rows, from its placement (R, p) in "
+     "its joint");
+
+  m.def("hand_row", [](In ff, nb::object kMo, Out row) {
+    if (ff.size() != 12 || row.size() != dk::H_N) throw std::invalid_argument("hand_row: expected ff (12), row (H_N)");
+    In M;  // null without kMo
+    if (!kMo.is_none()) {
+      M = nb::cast<In>(kMo);
+      if (M.size() != 16) throw std::invalid_argument("hand_row: expected kMo (4, 4)");
+    }
+    dk::hand_row(ff.data(), M.data(), row.data());
+  }, "ff"_a, "kMo"_a.none(), "row"_a.noconvert(),
+     "A hand's row (H_N, ik.hpp) from its frame's ff (12) and the object's placement kMo (4, 4) in it, or None");
 
   m.def("rnea", [](const PackedCore& pm, In qs, In wf, Out tau) {
     const dk::Model& mdl = pm.mdl;
@@ -384,7 +432,7 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
 
   nb::class_<Plan>(m, "PlanProblem")
       .def(nb::init<const PackedCore&, In, Ints, In, double, In, In, In, nb::object, double, In, In, dk::IkParams,
-                    bool>(),
+                    bool>(), nb::keep_alive<1, 2>(),
            "model"_a, "hands"_a, "ii"_a, "heads"_a, "mass"_a, "Ic"_a, "com"_a, "g"_a, "Winv"_a.none(), "squeeze"_a,
            "K"_a, "B"_a, "ik"_a, "paper"_a,
            "The fixed part of a DA-EJNEA plan (plan.hpp): the closed chain, the object, the load distribution, "
@@ -397,7 +445,8 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
            "not written, Status)");
 
   nb::class_<Controller>(m, "Controller")
-      .def(nb::init<const PackedCore&, In, Ints, In, In, double, In, In, In, In, In>(), "model"_a, "hands"_a, "ii"_a,
+      .def(nb::init<const PackedCore&, In, Ints, In, In, double, In, In, In, In, In>(), nb::keep_alive<1, 2>(),
+           "model"_a, "hands"_a, "ii"_a,
            "heads"_a, "aMo"_a, "mass"_a, "Ic"_a, "com"_a, "g"_a, "K"_a, "B"_a)
       .def("estimate", &Controller::estimate, "q"_a, "dq"_a, "theta"_a, "dtheta"_a, "est_qs"_a.noconvert(),
            "est_F"_a.noconvert(), "est_Vc"_a.noconvert(), "est_oMc"_a.noconvert(), "est_tau_e"_a.noconvert())
@@ -410,7 +459,8 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
                    "solve the estimator's full matrix by LU instead of its Schur complement (for tests)");
 
   nb::class_<Plant>(m, "Plant")
-      .def(nb::init<const PackedCore&, In, Ints, bool, bool, double, In, In>(), "model"_a, "frames"_a, "ii"_a,
+      .def(nb::init<const PackedCore&, In, Ints, bool, bool, double, In, In>(), nb::keep_alive<1, 2>(),
+           "model"_a, "frames"_a, "ii"_a,
            "closed"_a, "rigid"_a, "omega"_a, "K"_a, "B"_a)
       .def("link_acceleration", &Plant::link_acceleration, "q"_a, "v"_a, "tau_link"_a, "ddq"_a.noconvert(),
            "Fb"_a.noconvert(), "e"_a.noconvert(), "de"_a.noconvert())

@@ -20,6 +20,22 @@ namespace dk {
 // per-hand float row: placement in its joint (12), cMk (16, row-major), r_k^c (3)
 enum : int { H_FF = 0, H_CMK = 12, H_R = 28, H_N = 31 };
 
+// A hand's row (H_N) from its frame's placement row ff (12) and, unless null, the object's placement in the
+// hand kMo (4, 4, row-major): cMk = kMo^-1 = [R^T, -R^T p] and r_k = R^T p (object axes; zero without kMo)
+inline void hand_row(const double* ff, const double* kMo, double* row) {
+  for (int c = 0; c < H_N; ++c) row[c] = 0.0;
+  for (int c = 0; c < 12; ++c) row[H_FF + c] = ff[c];
+  if (kMo == nullptr) return;
+  double* C = row + H_CMK;
+  for (int r = 0; r < 3; ++r) {
+    const double t = kMo[r] * kMo[3] + kMo[4 + r] * kMo[7] + kMo[8 + r] * kMo[11];  // (R^T p)_r
+    for (int c = 0; c < 3; ++c) C[4 * r + c] = kMo[4 * c + r];
+    C[4 * r + 3] = -t;
+    row[H_R + r] = t;
+  }
+  C[15] = 1.0;
+}
+
 // log6 of the SE3 (R, p) into out (6) [linear, angular]; false if the angle is near pi
 inline bool log6(const double* R, const double* p, double* out) {
   const double s0 = 0.5 * (R[7] - R[5]), s1 = 0.5 * (R[2] - R[6]), s2 = 0.5 * (R[3] - R[1]);

@@ -86,6 +86,51 @@ struct Model {
   const double* row(int i) const { return fp + NF * i; }
 };
 
+// Joint i's rows of the packed model from its named parts: parent, velocity index, revolute or prismatic,
+// the axis (3, normalized here) in the joint frame, the placement in the parent (R (9, row-major), p (3)),
+// mass, first moment m c (3, body axes), rotational inertia about the joint origin Io (9, row-major) and
+// the armature. The motion subspace in the body is [0; a] (revolute) or [a; 0] (prismatic); in the
+// parent [p x (R a); R a] or [R a; 0].
+inline void pack_joint(int parent, int vidx, bool revolute, const double* axis, const double* R, const double* p,
+                       double mass, const double* mc, const double* Io, double armature, int64_t* irow, double* row) {
+  irow[0] = parent;
+  irow[1] = vidx;
+  irow[2] = revolute ? 1 : 0;
+  for (int c = 0; c < NF; ++c) row[c] = 0.0;
+  const double n = std::sqrt(axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]);
+  const double a[3] = {axis[0] / n, axis[1] / n, axis[2] / n};
+  double Ra[3], pRa[3];
+  for (int r = 0; r < 3; ++r) Ra[r] = R[3 * r] * a[0] + R[3 * r + 1] * a[1] + R[3 * r + 2] * a[2];
+  cross3(p, Ra, pRa);
+  for (int c = 0; c < 3; ++c) {
+    row[AX + c] = a[c];
+    row[P0 + c] = p[c];
+    row[MC + c] = mc[c];
+    if (revolute) {
+      row[SB + 3 + c] = a[c];
+      row[SPA + 3 + c] = Ra[c];
+      row[SPA + c] = pRa[c];
+    } else {
+      row[SB + c] = a[c];
+      row[SPA + c] = Ra[c];
+    }
+  }
+  for (int c = 0; c < 9; ++c) row[R0 + c] = R[c];
+  row[MASS] = mass;
+  const int upper[6] = {0, 1, 2, 4, 5, 8};  // xx, xy, xz, yy, yz, zz
+  for (int c = 0; c < 6; ++c) row[IO + c] = Io[upper[c]];
+  row[ARM] = armature;
+}
+
+// A frame's placement row ff (12) = [R (9, row-major), p (3)] in its joint, and the head (6) of its packed
+// wrench rows [p, joint, 0, 0] (recursion.hpp)
+inline void frame_row(const double* R, const double* p, int joint, double* ff, double* head) {
+  for (int c = 0; c < 9; ++c) ff[c] = R[c];
+  for (int c = 0; c < 3; ++c) ff[9 + c] = head[c] = p[c];
+  head[3] = joint;
+  head[4] = head[5] = 0.0;
+}
+
 // f = I u for the spatial inertia [[m 1, -[mc]x], [[mc]x, I_o]] at the joint origin (row i)
 inline void inertia_times(const double* r, const double* u, double* out) {
   const double m = r[MASS];
