@@ -1,4 +1,5 @@
-# The compiled kernel layer of daejnea (src/daejnea/_kernels): one nanobind module, daejnea._kernels._core.
+# The compiled kernel layer of daejnea (src/daejnea/_kernels): the nanobind module daejnea._kernels._core (and,
+# on x86-64, _core_avx2), with its type stub.
 cmake_minimum_required(VERSION 3.15...3.30)
 project(${SKBUILD_PROJECT_NAME} LANGUAGES CXX)
 
@@ -18,6 +19,11 @@ target_compile_features(_core PRIVATE cxx_std_17)
 target_compile_options(_core PRIVATE ${KERNEL_FLAGS})
 install(TARGETS _core LIBRARY DESTINATION daejnea/_kernels)
 
+# Its type stubs (nanobind's stub generator, run on the built module), installed beside it so that the
+# package's py.typed covers the kernels. The AVX2 build below is the same source: the same stub.
+nanobind_add_stub(_core_stub MODULE _core OUTPUT _core.pyi PYTHON_PATH $<TARGET_FILE_DIR:_core> DEPENDS _core)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/_core.pyi DESTINATION daejnea/_kernels)
+
 # On x86-64 a second build of the same source for CPUs with AVX2 and FMA (x86-64-v3), about 15% faster;
 # daejnea._kernels imports it when the CPU has them (DAEJNEA_KERNELS=baseline forces _core).
 include(CheckCXXCompilerFlag)
@@ -28,4 +34,5 @@ if(HAVE_X86_64_V3 AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|amd64")
   target_compile_options(_core_avx2 PRIVATE ${KERNEL_FLAGS} -march=x86-64-v3)
   target_compile_definitions(_core_avx2 PRIVATE DAEJNEA_MODULE=_core_avx2)
   install(TARGETS _core_avx2 LIBRARY DESTINATION daejnea/_kernels)
+  install(FILES ${CMAKE_CURRENT_BINARY_DIR}/_core.pyi DESTINATION daejnea/_kernels RENAME _core_avx2.pyi)
 endif()

@@ -260,10 +260,10 @@ def test_packed_model_rows_are_laid_out_in_cpp_and_read_only():
     assert not arr.ip.flags.writeable and not arr.fp.flags.writeable
     np.testing.assert_array_equal(arr.ip[1:, 0], list(model.parents)[1:])
     np.testing.assert_array_equal(arr.ip[1:, 1], [model.joints[i].idx_v for i in range(1, model.njoints)])
-    with pytest.raises(ValueError, match="Model: expected parents"):
+    with pytest.raises(ValueError, match="Model: expected parents"):  # the gravity is (3,), not (6,)
         ints = np.zeros(3, np.int64)
         kn._core.Model(ints, ints, ints, np.zeros((3, 3)), np.zeros((3, 3, 3)), np.zeros((3, 3)), np.zeros(3),
-                       np.zeros((3, 3)), np.zeros((3, 3, 3)), np.zeros(3), np.zeros(3))  # gravity (3): not (6)
+                       np.zeros((3, 3)), np.zeros((3, 3, 3)), np.zeros(3), np.zeros(3))
 
 
 def test_hand_and_frame_rows():
@@ -287,3 +287,19 @@ def test_hand_and_frame_rows():
     bare, _ = kn.hand_rows(arr, robot.ee_frames)
     np.testing.assert_array_equal(bare[:, 12:], 0.0)
     np.testing.assert_array_equal(bare[:, :12], hands[:, :12])
+
+
+def test_type_stubs_sit_beside_the_compiled_modules():
+    """The shipped py.typed covers the kernels: a .pyi beside each compiled module, declaring the bindings."""
+    import ast
+    from pathlib import Path
+
+    here = Path(kn._core.__file__).parent
+    for name in ("_core", "_core_avx2") if kn.VARIANT == "avx2" else ("_core",):
+        tree = ast.parse((here / f"{name}.pyi").read_text())
+        declared = {n.name for n in tree.body if isinstance(n, ast.FunctionDef | ast.ClassDef)}
+        assert {"Model", "Status", "IkParams", "PlanProblem", "Controller", "Plant", "rnea", "rnea_batch",
+                "ik_step", "forces", "motion_forces", "frame_row", "hand_row"} <= declared, name
+    import daejnea
+
+    assert (Path(daejnea.__file__).parent / "py.typed").exists()

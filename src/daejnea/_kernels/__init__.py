@@ -1,19 +1,24 @@
 """The compiled kernel layer: C++ (``_core``, built when the package is installed) and its packed model.
 
 Where the compiler can, the same source is also built for x86-64-v3 CPUs (AVX2, FMA) as ``_core_avx2``;
-:data:`VARIANT` says which one this process runs (see ``_load_core``).
+:data:`VARIANT` says which one this process runs (see ``_load_core``). Both ship a type stub (``.pyi``).
 
 The C++ sources beside this file hold the spatial algebra once (``spatial.hpp``: cross products, the
-spatial inertia, the joint transform, the packed model; ``linalg.hpp``: Cholesky, LU, small symmetric
-eigenvalues), the recursion (``recursion.hpp``), world kinematics and the CRBA (``kinematics.hpp``), the
+spatial inertia, the joint transform, the packed model and its layout), the small dense linear algebra
+(``linalg.hpp``: Cholesky, LU, small symmetric eigenvalues), the status the kernels report
+(``status.hpp``), the recursion (``recursion.hpp``), world kinematics and the CRBA (``kinematics.hpp``), the
 closed-chain IK (``ik.hpp``), the object and the load distribution (``payload.hpp``), planning
 (``plan.hpp``), feedback linearization (``control.hpp``) and the plant (``plant.hpp``).
 
-The Python modules above call the functions re-exported here, on the model packed by :func:`packed`: an
-int row ``[parent, velocity index, revolute]`` and a float row (axis, placement, motion subspaces, mass,
-first and second moments, armature) per joint, row 0 holding ``-gravity``. Packed models are cached, by
-identity, in a bounded least-recently-used table (a cache entry keeps its model alive, so an id is never
-reused while cached); modify a model in place after a call and :func:`clear_cache` forgets it.
+The Python modules above call the functions re-exported here, on the model packed by :func:`packed`: it
+gathers each joint's parent, velocity index, type, axis, placement, inertia (mass, first moment, rotational
+inertia at the joint origin) and armature, and the gravity, from the Pinocchio model; the compiled ``Model``
+lays out its int and float rows (the layout is written in C++ only), as ``_core.frame_row`` and
+``_core.hand_row`` lay out the frame and hand rows. The IK's parameters are an :data:`IkParams`, a plan's
+fixed part a :data:`PlanProblem`; a kernel's :data:`Status` becomes the library's exception through
+:func:`raise_for_status`. Packed models are cached, by identity, in a bounded least-recently-used table (a
+cache entry keeps its model alive, so an id is never reused while cached); modify a model in place after
+a call and :func:`clear_cache` forgets it.
 """
 
 from __future__ import annotations

@@ -1,9 +1,14 @@
-// Python bindings of the kernel layer (nanobind): daejnea._kernels._core (and _core_avx2).
+// Python bindings of the kernel layer (nanobind): daejnea._kernels._core (and _core_avx2), with a type stub
+// (_core.pyi, nanobind's stub generator; CMakeLists.txt).
 //
-// Every function takes NumPy arrays of float64 (int64 for the packed model's int rows and index arrays),
-// C-contiguous (pyarray.hpp); outputs are written into arrays the caller allocates (no conversion: a wrong
-// array is a TypeError, never a silent copy). Shapes are checked by the Python layer above, which also turns a
-// `false` or a status into the library's exceptions.
+// Arrays are NumPy arrays of float64 (int64 for index rows), C-contiguous (pyarray.hpp); outputs are written
+// into arrays the caller allocates (no conversion: a wrong array is a TypeError, never a silent copy). The
+// packed model (Model) is laid out here from each joint's named parts (spatial.hpp: pack_joint), as are the
+// frame and hand rows (frame_row, hand_row); the IK's parameters are a struct (IkParams) and a plan's fixed
+// part an object (PlanProblem). The controller, the IK and the plan report a Status (status.hpp), the other
+// kernels `false`; daejnea._kernels.raise_for_status and the Python layer above turn them into the library's
+// exceptions, and check most shapes. The loops over samples (rnea_batch, PlanProblem.samples, Plant.period,
+// the series and motion_forces) run without the interpreter lock, their arguments converted first.
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/pair.h>
@@ -369,7 +374,9 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
     const dk::Model& mdl = pm.mdl;
     return dk::frame_motion(mdl, chain.data(), static_cast<int>(chain.shape(0)), ff.data(), qs.data(),
                             static_cast<int>(qs.shape(0)), out.data());
-  }, "model"_a, "chain"_a, "ff"_a, "qs"_a, "out"_a.noconvert());
+  }, "model"_a, "chain"_a, "ff"_a, "qs"_a, "out"_a.noconvert(),
+     "The frame's spatial velocity and its derivatives out (K+1, 6) [linear, angular] along qs (K+2, nv), from its "
+     "chain and placement ff (12); false on NaN/inf");
 
   m.def("crba", [](const PackedCore& pm, In q, Out M) {
     const dk::Model& mdl = pm.mdl;
@@ -382,22 +389,24 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
   m.def("rotation_series", [](In R, In omegas, Out Rs) {
     nb::gil_scoped_release unlocked;
     dk::rotation_series(R.data(), omegas.data(), static_cast<int>(omegas.shape(0)), Rs.data());
-  }, "R"_a, "omegas"_a, "Rs"_a.noconvert());
+  }, "R"_a, "omegas"_a, "Rs"_a.noconvert(), "R .. R^(K) (K+1, 3, 3) from R (3, 3) and omega .. omega^(K-1) (K, 3)");
 
   m.def("lever_arm_series", [](In R, In r_obj, In omegas, Out r) {
     nb::gil_scoped_release unlocked;
     dk::lever_arm_series(R.data(), r_obj.data(), omegas.data(), static_cast<int>(omegas.shape(0)), r.data());
-  }, "R"_a, "r_obj"_a, "omegas"_a, "r"_a.noconvert());
+  }, "R"_a, "r_obj"_a, "omegas"_a, "r"_a.noconvert(),
+     "The lever arms r_k^(j) = R^(j) r_k (2, m+1, 3) from R, r_obj (2, 3) in object axes and omega .. omega^(m-1)");
 
   m.def("grasp_series", [](In r, Out G) {
     nb::gil_scoped_release unlocked;
     dk::grasp_series(r.data(), static_cast<int>(r.shape(1)), G.data());
   },
-        "r"_a, "G"_a.noconvert());
+        "r"_a, "G"_a.noconvert(), "The grasp matrix and its derivatives G^(j) (K1, 6, 12) from the lever arms (2, K1, 3)");
 
   m.def("wrench", [](double mass, In Ic, In com, In g, In R, In Vs, Out w) {
     dk::wrench(payload_of(mass, Ic, com, g), R.data(), Vs.data(), static_cast<int>(w.shape(0)) - 1, w.data());
-  }, "mass"_a, "Ic"_a, "com"_a, "g"_a, "R"_a, "Vs"_a, "w"_a.noconvert());
+  }, "mass"_a, "Ic"_a, "com"_a, "g"_a, "R"_a, "Vs"_a, "w"_a.noconvert(),
+     "Eq. (48) about the object frame's origin and its derivatives w (order+1, 6) from R (3, 3) and Vs (>= order+2, 6)");
 
   m.def("forces", [](In r, In w, nb::object Winv, double squeeze, Out F) {
     return dk::forces(r.data(), w.data(), static_cast<int>(w.shape(0)) - 1, optional(Winv), squeeze, F.data());
@@ -420,7 +429,8 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
 
   m.def("hand_velocities", [](In oMc, In hands, In Vs, Out b) {
     dk::hand_velocities(oMc.data(), hands.data(), Vs.data(), static_cast<int>(Vs.shape(0)), b.data());
-  }, "oMc"_a, "hands"_a, "Vs"_a, "b"_a.noconvert());
+  }, "oMc"_a, "hands"_a, "Vs"_a, "b"_a.noconvert(),
+     "The hands' velocities and derivatives b (K+1, 12) (eqs 9-13) from the object's pose oMc and Vs (K+1, 6)");
 
   m.def("ik_step", [](const PackedCore& pm, In hands, Ints ii, In oMc, In Vs, Out q, In qs_prev,
                       const dk::IkParams& prm, Out qs, Out qp, Out out) {
@@ -428,7 +438,9 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
     dk::ClosedChain cc(mdl, hands.data(), ii.data());
     dk::ik_step(cc, oMc.data(), Vs.data(), q.data(), qs_prev.data(), prm, qs.data(), qp.data(), out.data());
   }, "model"_a, "hands"_a, "ii"_a, "oMc"_a, "Vs"_a, "q"_a.noconvert(), "qs_prev"_a, "prm"_a,
-     "qs"_a.noconvert(), "qp"_a.noconvert(), "out"_a.noconvert());
+     "qs"_a.noconvert(), "qp"_a.noconvert(), "out"_a.noconvert(),
+     "One closed-chain IK sample (eqs 8-13): q (nv) in/out, levels qs (5, nv), the paper's levels qp (5, nv); out "
+     "(17) = [sigma_min (2), closure errors (12), residual, status (a Status as a float), Newton steps]");
 
   nb::class_<Plan>(m, "PlanProblem")
       .def(nb::init<const PackedCore&, In, Ints, In, double, In, In, In, nb::object, double, In, In, dk::IkParams,
@@ -444,31 +456,42 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
            "Samples [start, stop) of the plan into its rows (the interpreter lock released): (the first sample "
            "not written, Status)");
 
-  nb::class_<Controller>(m, "Controller")
+  nb::class_<Controller>(m, "Controller",
+                         "The feedback-linearization controller of one closed chain (control.hpp): model, hands, "
+                         "payload and gains fixed")
       .def(nb::init<const PackedCore&, In, Ints, In, In, double, In, In, In, In, In>(), nb::keep_alive<1, 2>(),
-           "model"_a, "hands"_a, "ii"_a,
-           "heads"_a, "aMo"_a, "mass"_a, "Ic"_a, "com"_a, "g"_a, "K"_a, "B"_a)
+           "model"_a, "hands"_a, "ii"_a, "heads"_a, "aMo"_a, "mass"_a, "Ic"_a, "com"_a, "g"_a, "K"_a, "B"_a)
       .def("estimate", &Controller::estimate, "q"_a, "dq"_a, "theta"_a, "dtheta"_a, "est_qs"_a.noconvert(),
-           "est_F"_a.noconvert(), "est_Vc"_a.noconvert(), "est_oMc"_a.noconvert(), "est_tau_e"_a.noconvert())
+           "est_F"_a.noconvert(), "est_Vc"_a.noconvert(), "est_oMc"_a.noconvert(), "est_tau_e"_a.noconvert(),
+           "The estimate (eqs 57-58) from the measured state into est_*: the Status")
       .def("law", &Controller::law, "q"_a, "dq"_a, "theta"_a, "dtheta"_a, "est_qs"_a.noconvert(),
            "est_F"_a.noconvert(), "est_Vc"_a.noconvert(), "est_oMc"_a.noconvert(), "est_tau_e"_a.noconvert(),
            "qd"_a, "Fd"_a, "gains"_a, "kforce"_a, "tau"_a.noconvert(), "d4q"_a.noconvert(),
-           "theta_dd"_a.noconvert(), "prev"_a, "w"_a, "held"_a.noconvert())
+           "theta_dd"_a.noconvert(), "prev"_a, "w"_a, "held"_a.noconvert(),
+           "The estimate, then the law (eq. 56): tau, d4q, theta'' and held = tau + w (tau - prev): the Status")
       .def_prop_rw("force_lu", [](Controller& c) { return c.ctl.kkt.force_lu; },
                    [](Controller& c, bool v) { c.ctl.kkt.force_lu = v; },
                    "solve the estimator's full matrix by LU instead of its Schur complement (for tests)");
 
-  nb::class_<Plant>(m, "Plant")
+  nb::class_<Plant>(m, "Plant", "The elastic (or rigid) closed-chain plant's dynamics (plant.hpp)")
       .def(nb::init<const PackedCore&, In, Ints, bool, bool, double, In, In>(), nb::keep_alive<1, 2>(),
-           "model"_a, "frames"_a, "ii"_a,
-           "closed"_a, "rigid"_a, "omega"_a, "K"_a, "B"_a)
+           "model"_a, "frames"_a, "ii"_a, "closed"_a, "rigid"_a, "omega"_a, "K"_a, "B"_a)
       .def("link_acceleration", &Plant::link_acceleration, "q"_a, "v"_a, "tau_link"_a, "ddq"_a.noconvert(),
-           "Fb"_a.noconvert(), "e"_a.noconvert(), "de"_a.noconvert())
-      .def("derivative", &Plant::derivative, "x"_a, "tau"_a, "dx"_a.noconvert())
-      .def("period", &Plant::period, "x"_a.noconvert(), "tau"_a, "dt"_a, "substeps"_a)
-      .def("set_dissipation", &Plant::set_dissipation, "D"_a, "bv"_a, "fc"_a, "vs"_a)
+           "Fb"_a.noconvert(), "e"_a.noconvert(), "de"_a.noconvert(),
+           "q'' under the link torque; closed chain also F_b and the closure error and rate; false if singular "
+           "or not finite")
+      .def("derivative", &Plant::derivative, "x"_a, "tau"_a, "dx"_a.noconvert(),
+           "dx = f(x, tau), x = [q, q', theta, theta'] (rigid [q, q']); false if singular or not finite")
+      .def("period", &Plant::period, "x"_a.noconvert(), "tau"_a, "dt"_a, "substeps"_a,
+           "One control period of `substeps` RK4 steps with tau held, x in place (the interpreter lock "
+           "released); false if singular or not finite")
+      .def("set_dissipation", &Plant::set_dissipation, "D"_a, "bv"_a, "fc"_a, "vs"_a,
+           "Spring damping D, viscous bv and Coulomb fc friction (nv each), Coulomb smoothing velocity vs")
       .def("attach_object", &Plant::attach_object, "chain"_a, "ff"_a, "a_joint"_a, "a_ff"_a, "mass"_a, "Ic"_a,
-           "com"_a, "g"_a)
+           "com"_a, "g"_a, "The held object, for diagnostics: its frame's chain and placement, hand a's joint "
+           "and placement, its inertia")
       .def("diagnostics", &Plant::diagnostics, "x"_a, "tau"_a, "ddq"_a.noconvert(), "Fb"_a.noconvert(),
-           "e"_a.noconvert(), "de"_a.noconvert(), "F"_a.noconvert(), "pose"_a.noconvert(), "V"_a.noconvert());
+           "e"_a.noconvert(), "de"_a.noconvert(), "F"_a.noconvert(), "pose"_a.noconvert(), "V"_a.noconvert(),
+           "At a state: q'', and closed chain F_b, the closure errors, the hand wrenches, the object's pose and "
+           "velocity; false if singular or not finite");
 }

@@ -45,7 +45,9 @@ namespace nanobind::detail {
 template <class T, bool Writable>
 struct type_caster<dk_py::Array<T, Writable>> {
   using ArrayT = dk_py::Array<T, Writable>;
-  NB_TYPE_CASTER(ArrayT, (const_name<Writable>("numpy.ndarray[writable, C-contiguous]", "numpy.ndarray[C-contiguous]")))
+  // (in signatures and stubs: NDArray of the element type; outputs must be writable, every array C-contiguous)
+  NB_TYPE_CASTER(ArrayT, (const_name<std::is_same_v<std::remove_const_t<T>, double>>(
+                             "numpy.typing.NDArray[numpy.float64]", "numpy.typing.NDArray[numpy.int64]")))
 
   bool from_python(handle src, uint8_t, cleanup_list*) noexcept {
     Py_buffer view;
