@@ -9,6 +9,16 @@ endif()
 
 find_package(Python 3.11 REQUIRED COMPONENTS Interpreter Development.Module)
 find_package(nanobind CONFIG REQUIRED)
+# Eigen's headers (linalg.hpp) from cmeel-eigen, a build requirement: its prefix is the cmeel.prefix folder
+# beside the cmeel package of the build environment.
+execute_process(
+  COMMAND "${Python_EXECUTABLE}" -c
+          "import cmeel, os; print(os.path.join(os.path.dirname(os.path.dirname(cmeel.__file__)), 'cmeel.prefix'))"
+  OUTPUT_VARIABLE CMEEL_PREFIX OUTPUT_STRIP_TRAILING_WHITESPACE)
+find_package(Eigen3 3.4 CONFIG REQUIRED HINTS "${CMEEL_PREFIX}")
+# Eigen's vectorized loops start where the data is aligned, which varies from one allocation to the next:
+# scalar loops keep every result bit-identical from run to run and process to process.
+set(KERNEL_DEFINITIONS EIGEN_DONT_VECTORIZE)
 
 set(KERNELS src/daejnea/_kernels)
 # IEEE arithmetic (no -ffast-math): the kernels must agree with Pinocchio to round-off.
@@ -17,6 +27,8 @@ set(KERNEL_FLAGS -O3 -Wall -Wextra)
 nanobind_add_module(_core NB_STATIC ${KERNELS}/core.cpp)
 target_compile_features(_core PRIVATE cxx_std_17)
 target_compile_options(_core PRIVATE ${KERNEL_FLAGS})
+target_link_libraries(_core PRIVATE Eigen3::Eigen)
+target_compile_definitions(_core PRIVATE ${KERNEL_DEFINITIONS})
 install(TARGETS _core LIBRARY DESTINATION daejnea/_kernels)
 
 # Its type stubs (nanobind's stub generator, run on the built module), installed beside it so that the
@@ -32,7 +44,8 @@ if(HAVE_X86_64_V3 AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|amd64")
   nanobind_add_module(_core_avx2 NB_STATIC ${KERNELS}/core.cpp)
   target_compile_features(_core_avx2 PRIVATE cxx_std_17)
   target_compile_options(_core_avx2 PRIVATE ${KERNEL_FLAGS} -march=x86-64-v3)
-  target_compile_definitions(_core_avx2 PRIVATE DAEJNEA_MODULE=_core_avx2)
+  target_link_libraries(_core_avx2 PRIVATE Eigen3::Eigen)
+  target_compile_definitions(_core_avx2 PRIVATE DAEJNEA_MODULE=_core_avx2 ${KERNEL_DEFINITIONS})
   install(TARGETS _core_avx2 LIBRARY DESTINATION daejnea/_kernels)
   install(FILES ${CMAKE_CURRENT_BINARY_DIR}/_core.pyi DESTINATION daejnea/_kernels RENAME _core_avx2.pyi)
 endif()

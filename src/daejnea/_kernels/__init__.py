@@ -5,10 +5,11 @@ Where the compiler can, the same source is also built for x86-64-v3 CPUs (AVX2, 
 
 The C++ sources beside this file hold the spatial algebra once (``spatial.hpp``: cross products, the
 spatial inertia, the joint transform, the packed model and its layout), the small dense linear algebra
-(``linalg.hpp``: Cholesky, LU, small symmetric eigenvalues), the status the kernels report
-(``status.hpp``), the recursion (``recursion.hpp``), world kinematics and the CRBA (``kinematics.hpp``), the
-closed-chain IK (``ik.hpp``), the object and the load distribution (``payload.hpp``), planning
-(``plan.hpp``), feedback linearization (``control.hpp``) and the plant (``plant.hpp``).
+(``linalg.hpp``: Eigen's Cholesky, LU and symmetric eigenvalues on the kernels' buffers), the status the
+kernels report (``status.hpp``), the recursion (``recursion.hpp``), world kinematics and the CRBA
+(``kinematics.hpp``), the closed-chain IK (``ik.hpp``), the object and the load distribution
+(``payload.hpp``), planning (``plan.hpp``), feedback linearization (``control.hpp``) and the plant
+(``plant.hpp``).
 
 The Python modules above call the functions re-exported here, on the model packed by :func:`packed`: it
 gathers each joint's parent, velocity index, type, axis, placement, inertia (mass, first moment, rotational
