@@ -236,9 +236,14 @@ class DualArmSystem:
         Q, F, tau = np.empty((T, 5, nv)), np.empty((T, 3, 12)), np.empty((T, nv))
         tau_e, theta, res, sig = np.empty((T, 3, nv)), np.empty((T, 3, nv)), np.empty(T), np.empty((T, 2))
         s = self.system
-        arr, (hands, ii) = s.kernel, s.hand_rows
-        prm = np.array((0.0, True, True, 0.1 * ik.closure_tol, ik.closure_tol, ik.max_newton, ik.sigma_min_threshold,
-                        False, False), float)
+        hands, ii = s.hand_rows
+        problem = kn.PlanProblem(  # the plan's fixed part, built once (plan.hpp)
+            s.kernel.core, hands, ii, s.hand_heads, s.mass, s.payload_rotational_inertia, s.payload_com,
+            s.gravity, self.load.weight_inverse, float(self.load.squeeze), self.stiffness, self.motor_inertia,
+            kn.IkParams(h=0.0, project=True, levels=True, target=0.1 * ik.closure_tol,
+                        tol=ik.closure_tol, max_newton=ik.max_newton, threshold=ik.sigma_min_threshold,
+                        paper=False, want_sigma=False),
+            ik.method == "paper")
         ik_out = np.empty(17)
         g_of = np.concatenate(([0], np.cumsum(subs[1:])))  # grid index of each sample
         chunk = max(1, T // 50)
@@ -246,14 +251,11 @@ class DualArmSystem:
         with tqdm(total=T, desc="DA-EJNEA plan", disable=True if progress is False else None, leave=False) as bar:
             while i < T:
                 stop = min(T, i + chunk)
-                reached, status = kn.plan_samples(
-                    arr.core, hands, ii, s.hand_heads, s.mass, s.payload_rotational_inertia, s.payload_com,
-                    s.gravity, self.load.weight_inverse, float(self.load.squeeze), self.stiffness,
-                    self.motor_inertia, prm, ik.method == "paper", times, subs, poses, Vss, i, stop, q, qs_prev,
-                    Q, F, tau, tau_e, theta, res, sig, ik_out)  # plan.hpp
+                reached, status = problem.samples(times, subs, poses, Vss, i, stop, q, qs_prev, Q, F, tau,
+                                                  tau_e, theta, res, sig, ik_out)  # plan.hpp
                 bar.update(reached - i)
                 i = reached
-                if status != 0:  # the checked path for this sample: recovers, or raises the error
+                if status != kn.Status.OK:  # the checked path for this sample: recovers, or raises the error
                     g_prev = g_of[i - 1] if i > 0 else 0
                     q, qs_prev, Q[i], res[i], sig[i], _ = ik.sample(i, q, qs_prev, times, subs, g_prev, grid, poses,
                                                                      Vss, sigma=False)

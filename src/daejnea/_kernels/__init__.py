@@ -1,18 +1,24 @@
 """The compiled kernel layer: C++ (``_core``, built when the package is installed) and its packed model.
 
 Where the compiler can, the same source is also built for x86-64-v3 CPUs (AVX2, FMA) as ``_core_avx2``;
-:data:`VARIANT` says which one this process runs (see ``_load_core``).
+:data:`VARIANT` says which one this process runs (see ``_load_core``). Both ship a type stub (``.pyi``).
 
 The C++ sources beside this file hold the spatial algebra once (``spatial.hpp``: cross products, the
-spatial inertia, the joint transform, the packed model; ``linalg.hpp``: Cholesky, LU, small symmetric
-eigenvalues), the recursion (``recursion.hpp``), world kinematics and the CRBA (``kinematics.hpp``), the
-closed-chain IK (``ik.hpp``), the object and the load distribution (``payload.hpp``), planning
-(``plan.hpp``), feedback linearization (``control.hpp``) and the plant (``plant.hpp``).
+spatial inertia, the joint transform, the packed model and its layout), the small dense linear algebra
+(``linalg.hpp``: Eigen's Cholesky, LU and symmetric eigenvalues on the kernels' buffers), the status the
+kernels report (``status.hpp``), the recursion (``recursion.hpp``), world kinematics and the CRBA
+(``kinematics.hpp``), the closed-chain IK (``ik.hpp``), the object and the load distribution
+(``payload.hpp``), planning (``plan.hpp``), feedback linearization (``control.hpp``) and the plant
+(``plant.hpp``).
 
-The Python modules above call the functions re-exported here, on the model packed by :func:`packed`: an
-int row ``[parent, velocity index, revolute]`` and a float row (axis, placement, motion subspaces, mass,
-first and second moments, armature) per joint, row 0 holding ``-gravity``. A packed model is a snapshot
-of the Pinocchio model (no cache: its owner, e.g. :class:`daejnea.system.ClosedChainSystem`, keeps it).
+The Python modules above call the functions re-exported here, on the model packed by :func:`packed`: it
+gathers each joint's parent, velocity index, type, axis, placement, inertia (mass, first moment, rotational
+inertia at the joint origin) and armature, and the gravity, from the Pinocchio model; the compiled ``Model``
+lays out its int and float rows (the layout is written in C++ only), as ``_core.frame_row`` and
+``_core.hand_row`` lay out the frame and hand rows. The IK's parameters are an :data:`IkParams`, a plan's
+fixed part a :data:`PlanProblem`; a kernel's :data:`Status` becomes the library's exception through
+:func:`raise_for_status`. A packed model is a snapshot of the Pinocchio model (no cache: its owner, e.g.
+:class:`daejnea.system.ClosedChainSystem`, keeps it).
 """
 
 from __future__ import annotations
@@ -25,7 +31,13 @@ import numpy as np
 import pinocchio as pin
 
 from daejnea.checks import check_array, frame_id
-from daejnea.errors import ParameterError, UnsupportedJoint
+from daejnea.errors import (
+    NumericalError,
+    ParameterError,
+    SingularConfiguration,
+    UnreachableTrajectory,
+    UnsupportedJoint,
+)
 
 #: The x86-64-v3 features the ``_core_avx2`` build uses (Linux ``/proc/cpuinfo`` names).
 _X86_64_V3 = {"avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "movbe", "xsave", "abm"}
@@ -67,17 +79,52 @@ COMPILER = _core.COMPILER
 Controller, Plant = _core.Controller, _core.Plant
 crba, forces, frame_motion, grasp_series = _core.crba, _core.forces, _core.frame_motion, _core.grasp_series
 hand_velocities, ik_step, log6 = _core.hand_velocities, _core.ik_step, _core.log6
-lever_arm_series, motion_forces, plan_samples = _core.lever_arm_series, _core.motion_forces, _core.plan_samples
+lever_arm_series, motion_forces = _core.lever_arm_series, _core.motion_forces
+#: The parameters of one closed-chain IK sample (ik.hpp), keyword-constructed: ``IkParams(h=..., project=...,
+#: levels=..., target=..., tol=..., max_newton=..., threshold=..., paper=..., want_sigma=...)``.
+IkParams = _core.IkParams
+#: The fixed part of a DA-EJNEA plan (plan.hpp); its ``samples(...)`` runs a chunk of samples.
+PlanProblem = _core.PlanProblem
 rnea, rnea_batch, rotation_series, wrench = _core.rnea, _core.rnea_batch, _core.rotation_series, _core.wrench
 ejnea = _core.ejnea
+#: What a kernel reports (status.hpp), an :class:`enum.IntEnum`: OK (0), NON_FINITE, SINGULAR, UNCONVERGED,
+#: FALLBACK.
+Status = _core.Status
 
 
 __all__ = [
-    "COMPILER", "H_N", "NF", "VARIANT", "SUPPORTED_JOINTS", "Controller", "PackedFrame", "PackedModel", "Plant",
-    "contiguous_rows", "crba", "ejnea", "forces", "frame", "frame_motion", "grasp_series", "hand_rows", "hand_velocities",
-    "ik_step", "lever_arm_series", "log6", "motion_forces", "packed", "plan_samples", "rnea", "rnea_batch",
+    "COMPILER", "H_N", "NF", "VARIANT", "SUPPORTED_JOINTS", "Controller", "IkParams",
+    "PackedFrame", "PackedModel", "Plant", "PlanProblem", "Status", "contiguous_rows", "crba",
+    "ejnea", "forces", "frame", "frame_motion", "grasp_series", "hand_rows", "hand_velocities", "ik_step",
+    "lever_arm_series", "log6", "motion_forces", "packed", "raise_for_status", "rnea", "rnea_batch",
     "rotation_series", "wrench", "wrench_rows",
 ]
+
+#: Per status: the exception and the end of its message (after the name of what failed).
+_STATUS_ERRORS = {
+    Status.NON_FINITE: (NumericalError,
+                        "met a non-finite value (the state is far outside the model's range)"),
+    Status.SINGULAR: (SingularConfiguration,
+                      "met a singular matrix: the hands' Jacobians or the object's inertia are degenerate"),
+    Status.UNCONVERGED: (UnreachableTrajectory, "did not converge onto the closure"),
+    Status.FALLBACK: (NumericalError,
+                      "could not take the step (a hand error angle near pi or a singular Newton step)"),
+}
+
+
+def raise_for_status(status: int, what: str) -> None:
+    """Raise the library's exception for a kernel's ``status`` (a :data:`Status`; nothing for ``Status.OK``).
+
+    ``what`` names the computation that failed (the message starts with it): NON_FINITE and FALLBACK raise
+    :class:`~daejnea.errors.NumericalError`, SINGULAR :class:`~daejnea.errors.SingularConfiguration`,
+    UNCONVERGED :class:`~daejnea.errors.UnreachableTrajectory`.
+    """
+    status = Status(int(status))
+    if status == Status.OK:
+        return
+    exc, message = _STATUS_ERRORS[status]
+    raise exc(f"{what} {message}")
+
 
 _REVOLUTE = {"JointModelRX": (1, 0, 0), "JointModelRY": (0, 1, 0), "JointModelRZ": (0, 0, 1)}
 _PRISMATIC = {"JointModelPX": (1, 0, 0), "JointModelPY": (0, 1, 0), "JointModelPZ": (0, 0, 1)}
@@ -86,10 +133,6 @@ SUPPORTED_JOINTS = (
     "JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
     "JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned",
 )
-# float-row layout (spatial.hpp)
-_AX, _R0, _P0, _S, _SP, _M, _MC, _IO, _ARM = 0, 3, 12, 15, 21, 27, 28, 31, 37
-# per-hand row (ik.hpp): placement in its joint (12), cMk row-major (16), r_k^c (3)
-_H_FF, _H_CMK, _H_R = 0, 12, 28
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,42 +169,30 @@ def packed(model: pin.Model) -> PackedModel:
     if not isinstance(model, pin.Model):
         raise TypeError(f"expected a pinocchio.Model, got {type(model).__name__}")
     nj = model.njoints
-    ip = np.zeros((nj, 3), np.int64)
-    fp = np.zeros((nj, NF))
-    fp[0, 0:6] = -np.asarray(model.gravity.vector, float)  # a0 = -g
-    armature = np.array(model.armature, float)
+    # per joint its named parts; the rows are laid out in C++ (spatial.hpp: pack_joint)
+    parents, vidx, revolute = np.zeros(nj, np.int64), np.zeros(nj, np.int64), np.zeros(nj, np.int64)
+    axis, R, p = np.zeros((nj, 3)), np.tile(np.eye(3), (nj, 1, 1)), np.zeros((nj, 3))
+    mass, mc, Io, armature = np.zeros(nj), np.zeros((nj, 3)), np.zeros((nj, 3, 3)), np.zeros(nj)
+    model_armature = np.array(model.armature, float)
     for i in range(1, nj):
         jm = model.joints[i]
         kind = jm.shortname()
         if kind in _REVOLUTE or kind == "JointModelRevoluteUnaligned":
-            revolute = True
-            a = np.array(_REVOLUTE[kind], float) if kind in _REVOLUTE else np.array(jm.extract().axis)
+            revolute[i] = 1
+            axis[i] = _REVOLUTE[kind] if kind in _REVOLUTE else np.array(jm.extract().axis)
         elif kind in _PRISMATIC or kind == "JointModelPrismaticUnaligned":
-            revolute = False
-            a = np.array(_PRISMATIC[kind], float) if kind in _PRISMATIC else np.array(jm.extract().axis)
+            axis[i] = _PRISMATIC[kind] if kind in _PRISMATIC else np.array(jm.extract().axis)
         else:
             raise UnsupportedJoint(model.names[i], kind, SUPPORTED_JOINTS)
-        a = a / np.linalg.norm(a)
-        ip[i] = (model.parents[i], jm.idx_v, int(revolute))
+        parents[i], vidx[i] = model.parents[i], jm.idx_v
         M = model.jointPlacements[i]
-        fp[i, _AX:_AX + 3] = a
-        fp[i, _R0:_R0 + 9] = np.asarray(M.rotation).reshape(-1)
-        fp[i, _P0:_P0 + 3] = M.translation
-        if revolute:
-            fp[i, _S + 3:_S + 6] = a
-            fp[i, _SP + 3:_SP + 6] = M.rotation @ a
-            fp[i, _SP:_SP + 3] = np.cross(M.translation, M.rotation @ a)
-        else:
-            fp[i, _S:_S + 3] = a
-            fp[i, _SP:_SP + 3] = M.rotation @ a
+        R[i], p[i] = M.rotation, M.translation
         I6 = model.inertias[i].matrix()  # [[m 1, -m [c]x], [m [c]x, I_o]]
-        fp[i, _M] = I6[0, 0]
-        fp[i, _MC:_MC + 3] = (I6[5, 1], I6[3, 2], I6[4, 0])
-        fp[i, _IO:_IO + 6] = (I6[3, 3], I6[3, 4], I6[3, 5], I6[4, 4], I6[4, 5], I6[5, 5])
-        fp[i, _ARM] = armature[jm.idx_v]
-    ip.setflags(write=False)
-    fp.setflags(write=False)
-    return PackedModel(model.copy(), ip, fp, model.nv, _core.Model(ip, fp))
+        mass[i], mc[i], Io[i] = I6[0, 0], (I6[5, 1], I6[3, 2], I6[4, 0]), I6[3:, 3:]
+        armature[i] = model_armature[jm.idx_v]
+    core = _core.Model(parents, vidx, revolute, axis, R, p, mass, mc, Io, armature,
+                       np.array(model.gravity.vector, float))
+    return PackedModel(model.copy(), core.ip, core.fp, model.nv, core)
 
 
 def frame(arr: PackedModel, name: str) -> PackedFrame:
@@ -173,10 +204,12 @@ def frame(arr: PackedModel, name: str) -> PackedFrame:
     fr = model.frames[frame_id(model, name)]
     j = int(fr.parentJoint)
     chain = np.array([j] + list(model.supports[j])[1:], np.int64)
-    ff = np.concatenate((np.asarray(fr.placement.rotation).reshape(-1), fr.placement.translation))
+    ff, head = np.empty(12), np.empty(6)
+    _core.frame_row(np.ascontiguousarray(fr.placement.rotation, dtype=float),
+                    np.ascontiguousarray(fr.placement.translation, dtype=float), j, ff, head)  # spatial.hpp
     flags = np.zeros(arr.nj, np.uint8)
     flags[chain[1:]] = 1
-    hit = PackedFrame(j, chain, ff, np.array([*ff[9:], j, 0.0, 0.0]), flags)
+    hit = PackedFrame(j, chain, ff, head, flags)
     arr.frames[name] = hit
     return hit
 
@@ -192,14 +225,8 @@ def hand_rows(arr: PackedModel, frames, placements=None) -> tuple[np.ndarray, np
     ii = np.zeros((2, 1 + arr.nj), np.int64)
     for e, name in enumerate(frames):
         fr = frame(arr, name)
-        hands[e, _H_FF:_H_FF + 12] = fr.ff
-        if placements is not None:
-            kMo = np.asarray(placements[e], float)
-            R, p = kMo[:3, :3], kMo[:3, 3]
-            oMk = np.eye(4)
-            oMk[:3, :3], oMk[:3, 3] = R.T, -R.T @ p
-            hands[e, _H_CMK:_H_CMK + 16] = oMk.reshape(-1)
-            hands[e, _H_R:_H_R + 3] = R.T @ p
+        kMo = None if placements is None else np.ascontiguousarray(placements[e], dtype=float)
+        _core.hand_row(fr.ff, kMo, hands[e])  # ik.hpp
         ii[e, 0] = fr.joint
         ii[e, 1:] = fr.flags
     return hands, ii

@@ -1,12 +1,20 @@
-// Python bindings of the kernel layer (nanobind): daejnea._kernels._core (and _core_avx2).
+// Python bindings of the kernel layer (nanobind): daejnea._kernels._core (and _core_avx2), with a type stub
+// (_core.pyi, nanobind's stub generator; CMakeLists.txt).
 //
-// Every function takes NumPy arrays of float64 (int64 for the packed model's int rows and index arrays),
-// C-contiguous (pyarray.hpp); outputs are written into arrays the caller allocates (no conversion: a wrong
-// array is a TypeError, never a silent copy). Shapes are checked by the Python layer above, which also turns a
-// `false` or a status into the library's exceptions.
+// Arrays are NumPy arrays of float64 (int64 for index rows), C-contiguous (pyarray.hpp); outputs are written
+// into arrays the caller allocates (no conversion: a wrong array is a TypeError, never a silent copy). The
+// packed model (Model) is laid out here from each joint's named parts (spatial.hpp: pack_joint), as are the
+// frame and hand rows (frame_row, hand_row); the IK's parameters are a struct (IkParams) and a plan's fixed
+// part an object (PlanProblem). The controller, the IK and the plan report a Status (status.hpp), the other
+// kernels `false`; daejnea._kernels.raise_for_status and the Python layer above turn them into the library's
+// exceptions, and check most shapes. The loops over samples (rnea_batch, PlanProblem.samples, Plant.period,
+// the series and motion_forces) run without the interpreter lock, their arguments converted first.
 #include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
 #include <nanobind/stl/pair.h>
 
+#include <algorithm>
+#include <mutex>
 #include <stdexcept>
 
 #include "control.hpp"
@@ -18,6 +26,7 @@
 #include "plant.hpp"
 #include "pyarray.hpp"
 #include "recursion.hpp"
+#include "status.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -28,36 +37,42 @@ using Ints = dk_py::Array<const int64_t, false>;
 
 namespace {
 
-dk::Model model_of(const Ints& ip, const In& fp) {
-  if (ip.ndim() != 2 || ip.shape(1) != 3 || fp.ndim() != 2 || fp.shape(1) != dk::NF || fp.shape(0) != ip.shape(0))
-    throw std::invalid_argument("packed model: ip must be (nj, 3) int64 and fp (nj, 38) float64");
-  dk::Model m;
-  m.nj = static_cast<int>(ip.shape(0));
-  m.ip = ip.data();
-  m.fp = fp.data();
-  int nv = 0;
-  for (int i = 1; i < m.nj; ++i) nv = std::max(nv, m.vidx(i) + 1);
-  m.nv = nv;
-  return m;
-}
-
-// The packed model (daejnea._kernels.packed) as one object: its arrays kept alive and viewed once, so that a
-// call passes one argument instead of two arrays to convert.
+// The packed model (daejnea._kernels.packed) as one object: its rows laid out here from the joints' named
+// parts (spatial.hpp: pack_joint) and owned, viewed once, so that a call passes one argument.
 struct PackedCore {
-  Ints ip;
-  In fp;
+  std::vector<int64_t> ip;
+  std::vector<double> fp;
   dk::Model mdl;
-  PackedCore(Ints ip_, In fp_) : ip(ip_), fp(fp_), mdl(model_of(ip, fp)) {}
+  PackedCore(Ints parents, Ints vidx, Ints revolute, In axis, In R, In p, In mass, In mc, In Io, In armature,
+             In gravity) {
+    const std::size_t nj = parents.size();
+    if (nj < 1 || parents.ndim() != 1 || vidx.size() != nj || revolute.size() != nj || axis.size() != 3 * nj ||
+        R.size() != 9 * nj || p.size() != 3 * nj || mass.size() != nj || mc.size() != 3 * nj ||
+        Io.size() != 9 * nj || armature.size() != nj || gravity.size() != 6)
+      throw std::invalid_argument("Model: expected parents, vidx, revolute, mass, armature (nj), axis, p, mc "
+                                  "(nj, 3), R, Io (nj, 3, 3) and gravity (6)");
+    ip.assign(3 * nj, 0);
+    fp.assign(dk::NF * nj, 0.0);
+    for (int c = 0; c < 6; ++c) fp[c] = -gravity.data()[c];  // row 0: a0 = -g
+    int nv = 0;
+    for (std::size_t i = 1; i < nj; ++i) {
+      const int parent = static_cast<int>(parents.data()[i]), k = static_cast<int>(vidx.data()[i]);
+      if (parent < 0 || static_cast<std::size_t>(parent) >= i || k < 0)
+        throw std::invalid_argument("Model: a joint's parent must come before it and its velocity index be >= 0");
+      dk::pack_joint(parent, k, revolute.data()[i] != 0, axis.data() + 3 * i, R.data() + 9 * i, p.data() + 3 * i,
+                     mass.data()[i], mc.data() + 3 * i, Io.data() + 9 * i, armature.data()[i], ip.data() + 3 * i,
+                     fp.data() + dk::NF * i);
+      nv = std::max(nv, k + 1);
+    }
+    mdl.nj = static_cast<int>(nj);
+    mdl.nv = nv;
+    mdl.ip = ip.data();
+    mdl.fp = fp.data();
+  }
 };
 
 dk::PayloadModel payload_of(double mass, const In& Ic, const In& com, const In& g) {
   return dk::PayloadModel{mass, Ic.data(), com.data(), g.data()};
-}
-
-dk::IkParams ik_params(const In& prm) {
-  const double* p = prm.data();
-  return dk::IkParams{p[0], p[1] != 0.0, p[2] != 0.0, p[3], p[4], static_cast<int>(p[5]), p[6], p[7] != 0.0,
-                      p[8] != 0.0};
 }
 
 const double* optional(const nb::object& a) {
@@ -67,19 +82,19 @@ const double* optional(const nb::object& a) {
 
 // The feedback-linearization controller of one closed chain (model, hands, payload and gains fixed).
 struct Controller {
-  Ints ip, ii;
-  In fp, hands, heads, aMo, Ic, com, g, K, B;
+  Ints ii;
+  In hands, heads, aMo, Ic, com, g, K, B;
   double mass;
   dk::Model mdl;
   dk::ChainController ctl;
   std::vector<double> M;
   Controller(const PackedCore& pm, In hands_, Ints ii_, In heads_, In aMo_, double mass_, In Ic_, In com_, In g_, In K_,
              In B_)
-      : ip(pm.ip), ii(ii_), fp(pm.fp), hands(hands_), heads(heads_), aMo(aMo_), Ic(Ic_), com(com_), g(g_), K(K_), B(B_),
-        mass(mass_), mdl(model_of(ip, fp)),
+      : ii(ii_), hands(hands_), heads(heads_), aMo(aMo_), Ic(Ic_), com(com_), g(g_), K(K_), B(B_), mass(mass_),
+        mdl(pm.mdl),
         ctl(mdl, hands.data(), ii.data(), heads.data(), aMo.data(), payload_of(mass, Ic, com, g), K.data()) {}
 
-  // the estimate (eqs 57-58) into est_*. Returns the status (0 ok, 1 non-finite, 2 singular).
+  // the estimate (eqs 57-58) into est_*. Returns the status (OK, NON_FINITE or SINGULAR).
   void check_state(const In& q, const In& dq, const In& theta, const In& dtheta, const Out& est_qs, const Out& est_F,
                    const Out& est_Vc, const Out& est_oMc, const Out& est_tau_e) const {
     const std::size_t nv = static_cast<std::size_t>(mdl.nv);
@@ -90,17 +105,17 @@ struct Controller {
       throw std::invalid_argument("Controller: an estimate array has the wrong size");
   }
 
-  int estimate(In q, In dq, In theta, In dtheta, Out est_qs, Out est_F, Out est_Vc, Out est_oMc, Out est_tau_e) {
+  dk::Status estimate(In q, In dq, In theta, In dtheta, Out est_qs, Out est_F, Out est_Vc, Out est_oMc, Out est_tau_e) {
     check_state(q, dq, theta, dtheta, est_qs, est_F, est_Vc, est_oMc, est_tau_e);
     dk::Estimate est{est_qs.data(), est_F.data(), est_Vc.data(), est_oMc.data(), est_tau_e.data()};
-    int status = 0;
+    dk::Status status = dk::Status::OK;
     ctl.estimate(q.data(), dq.data(), theta.data(), dtheta.data(), est, M, status);
     return status;
   }
 
   // the estimate, then the law (eq. 56 with gains (4, nv) and kforce (2)): tau, d4q, theta''. The status.
   // held = tau + w (tau - prev): with w = 1/2 the law extrapolated to the middle of the hold period.
-  int law(In q, In dq, In theta, In dtheta, Out est_qs, Out est_F, Out est_Vc, Out est_oMc, Out est_tau_e, In qd,
+  dk::Status law(In q, In dq, In theta, In dtheta, Out est_qs, Out est_F, Out est_Vc, Out est_oMc, Out est_tau_e, In qd,
           In Fd, In gains, In kforce, Out tau, Out d4q, Out theta_dd, In prev, double w, Out held) {
     check_state(q, dq, theta, dtheta, est_qs, est_F, est_Vc, est_oMc, est_tau_e);
     const std::size_t nv = static_cast<std::size_t>(mdl.nv);
@@ -108,7 +123,7 @@ struct Controller {
         qd.size() != 5 * nv || Fd.size() != 36 || gains.size() != 4 * nv || kforce.size() != 2)
       throw std::invalid_argument("Controller.law: an output, plan or gain array has the wrong size");
     dk::Estimate est{est_qs.data(), est_F.data(), est_Vc.data(), est_oMc.data(), est_tau_e.data()};
-    int status = 0;
+    dk::Status status = dk::Status::OK;
     if (!ctl.estimate(q.data(), dq.data(), theta.data(), dtheta.data(), est, M, status)) return status;
     if (!ctl.law(est, qd.data(), Fd.data(), gains.data(), kforce.data(), B.data(), tau.data(), d4q.data(),
                  theta_dd.data(), status))
@@ -123,17 +138,28 @@ struct Controller {
 
 // The plant's dynamics (model, closure frames and parameters fixed).
 struct Plant {
-  Ints ip, ii;
-  In fp, frames, K, B;
+  Ints ii;
+  In frames, K, B;
   dk::Model mdl;
   dk::PlantModel plant;
   Plant(const PackedCore& pm, In frames_, Ints ii_, bool closed, bool rigid, double omega, In K_, In B_)
-      : ip(pm.ip), ii(ii_), fp(pm.fp), frames(frames_), K(K_), B(B_), mdl(model_of(ip, fp)),
+      : ii(ii_), frames(frames_), K(K_), B(B_), mdl(pm.mdl),
         plant(mdl, frames.data(), ii.data(), closed, rigid, omega, K.data(), B.data()) {}
+  // The workspace of `plant` is one per Plant: every call that uses it holds `busy` (period runs without
+  // the interpreter lock, so two threads may call one Plant at once).
+  std::mutex busy;
   bool link_acceleration(In q, In v, In tau_link, Out ddq, Out Fb, Out e, Out de) {
+    std::lock_guard<std::mutex> hold(busy);
     return plant.link_acceleration(q.data(), v.data(), tau_link.data(), ddq.data(), Fb.data(), e.data(), de.data());
   }
-  bool period(Out x, In tau, double dt, int substeps) { return plant.period(x.data(), tau.data(), dt, substeps); }
+  bool period(Out x, In tau, double dt, int substeps) {
+    const std::size_t n = static_cast<std::size_t>(plant.state_size());
+    if (x.size() != n || tau.size() != static_cast<std::size_t>(mdl.nv) || !(substeps > 0))
+      throw std::invalid_argument("Plant.period: x must have the state's size, tau nv entries, substeps > 0");
+    nb::gil_scoped_release unlocked;  // the RK4 steps run without the interpreter lock
+    std::lock_guard<std::mutex> hold(busy);
+    return plant.period(x.data(), tau.data(), dt, substeps);
+  }
   // spring damping D, viscous bv and Coulomb fc friction (nv each) with the Coulomb smoothing velocity vs
   In D, bv, fc;
   void set_dissipation(In D_, In bv_, In fc_, double vs) {
@@ -169,6 +195,7 @@ struct Plant {
   // attached object) the hand wrenches F (12), the object's pose (16) and velocity V (6). False if singular or
   // not finite.
   bool diagnostics(In x, In tau, Out ddq, Out Fb, Out e, Out de, Out F, Out pose, Out V) {
+    std::lock_guard<std::mutex> hold(busy);
     const int nv = mdl.nv;
     const double* xs = x.data();
     std::vector<double> tl(nv);
@@ -178,8 +205,41 @@ struct Plant {
     return plant.object_state(xs, xs + nv, ddq.data(), Fb.data(), F.data(), pose.data(), V.data());
   }
   bool derivative(In x, In tau, Out dx) {
+    std::lock_guard<std::mutex> hold(busy);
     std::vector<double> tl;
     return plant.derivative(x.data(), tau.data(), dx.data(), tl);
+  }
+};
+
+// A plan's fixed part (dk::PlanProblem) with its arrays kept alive and one IK workspace; samples() runs a
+// chunk of samples. One call at a time uses the workspace (the lock is released while it runs).
+struct Plan {
+  Ints ii;
+  In hands, heads, Ic, com, g, K, B;
+  nb::object Winv;
+  dk::Model mdl;
+  dk::ClosedChain cc;
+  dk::PlanProblem problem;
+  std::mutex busy;
+  Plan(const PackedCore& pm, In hands_, Ints ii_, In heads_, double mass, In Ic_, In com_, In g_, nb::object Winv_,
+       double squeeze, In K_, In B_, const dk::IkParams& ik, bool paper)
+      : ii(ii_), hands(hands_), heads(heads_), Ic(Ic_), com(com_), g(g_), K(K_), B(B_), Winv(Winv_), mdl(pm.mdl),
+        cc(mdl, hands.data(), ii.data()),
+        problem{cc, heads.data(), payload_of(mass, Ic, com, g), optional(Winv), squeeze, K.data(), B.data(), ik,
+                paper} {
+    const std::size_t nv = static_cast<std::size_t>(mdl.nv);
+    if (K.size() != nv || B.size() != nv || heads.size() != 12 || Ic.size() != 9 || com.size() != 3 || g.size() != 3)
+      throw std::invalid_argument("PlanProblem: expected heads (2, 6), Ic (3, 3), com, g (3), K, B (nv)");
+  }
+  std::pair<int, dk::Status> samples(In times, Ints subs, In poses, In Vss, int start, int stop, Out q, Out qs_prev,
+                                     Out Q, Out F, Out TAU, Out TAU_E, Out THETA, Out RES, Out SIG, Out ik_out) {
+    dk::Status status = dk::Status::OK;
+    nb::gil_scoped_release unlocked;  // the samples run without the interpreter lock
+    std::lock_guard<std::mutex> hold(busy);
+    const int reached = dk::plan_samples(problem, times.data(), subs.data(), poses.data(), Vss.data(), start, stop,
+                                         q.data(), qs_prev.data(), Q.data(), F.data(), TAU.data(), TAU_E.data(),
+                                         THETA.data(), RES.data(), SIG.data(), status, ik_out.data());
+    return std::make_pair(reached, status);
   }
 };
 
@@ -195,6 +255,32 @@ struct Plant {
 DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
   m.doc() = "daejnea's compiled kernels (C++): the recursion, the closed chain, the object, planning, control "
             "and the plant";
+  nb::enum_<dk::Status>(m, "Status", nb::is_arithmetic(), "What a kernel reports (status.hpp)")
+      .value("OK", dk::Status::OK, "success")
+      .value("NON_FINITE", dk::Status::NON_FINITE, "a NaN or an infinity in an input, an intermediate or a result")
+      .value("SINGULAR", dk::Status::SINGULAR, "a matrix the kernel must factor is singular (not positive definite)")
+      .value("UNCONVERGED", dk::Status::UNCONVERGED, "the IK's Newton projection stopped above its tolerance")
+      .value("FALLBACK", dk::Status::FALLBACK,
+             "the IK cannot take this sample (a hand error angle near pi, a singular Newton step)");
+  nb::class_<dk::IkParams>(m, "IkParams", "The parameters of one closed-chain IK sample (ik.hpp)")
+      .def(nb::init<>())
+      .def("__init__",
+           [](dk::IkParams* p, double h, bool project, bool levels, double target, double tol, int max_newton,
+              double threshold, bool paper, bool want_sigma) {
+             new (p) dk::IkParams{h, project, levels, target, tol, max_newton, threshold, paper, want_sigma};
+           },
+           nb::kw_only(), "h"_a, "project"_a, "levels"_a, "target"_a, "tol"_a, "max_newton"_a, "threshold"_a,
+           "paper"_a, "want_sigma"_a)
+      .def_rw("h", &dk::IkParams::h, "Taylor step from the previous sample's levels [s] (0: none)")
+      .def_rw("project", &dk::IkParams::project, "run the Newton projection onto the closure")
+      .def_rw("levels", &dk::IkParams::levels, "compute the derivative levels q' .. q^(4)")
+      .def_rw("target", &dk::IkParams::target, "the Newton projection's target residual [m, rad]")
+      .def_rw("tol", &dk::IkParams::tol, "the residual the projection must reach [m, rad]")
+      .def_rw("max_newton", &dk::IkParams::max_newton, "Newton steps at most")
+      .def_rw("threshold", &dk::IkParams::threshold, "the smallest singular value a hand Jacobian may have")
+      .def_rw("paper", &dk::IkParams::paper, "also the paper's levels (no transposed drift) into qp")
+      .def_rw("want_sigma", &dk::IkParams::want_sigma,
+              "compute both hands' smallest singular values (else only the threshold test)");
   m.attr("NF") = static_cast<int>(dk::NF);
   m.attr("H_N") = static_cast<int>(dk::H_N);
 #if defined(__clang__)
@@ -205,10 +291,44 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
   m.attr("COMPILER") = "unknown compiler";
 #endif
 
-  nb::class_<PackedCore>(m, "Model")
-      .def(nb::init<Ints, In>(), "ip"_a, "fp"_a, "A packed model: int rows (nj, 3), float rows (nj, NF)")
+  nb::class_<PackedCore>(m, "Model", "A packed model: its int rows (nj, 3) and float rows (nj, NF), laid out here")
+      .def(nb::init<Ints, Ints, Ints, In, In, In, In, In, In, In, In>(), "parents"_a, "vidx"_a, "revolute"_a,
+           "axis"_a, "R"_a, "p"_a, "mass"_a, "mc"_a, "Io"_a, "armature"_a, "gravity"_a,
+           "From per joint (row 0 the universe): parent, velocity index, revolute (1) or prismatic (0) (nj, "
+           "int64), axis in the joint frame (nj, 3), placement in the parent R (nj, 3, 3) and p (nj, 3), mass "
+           "(nj), first moment m c (nj, 3, body axes), rotational inertia about the joint origin (nj, 3, 3), "
+           "armature (nj); and the gravity (6) [linear, angular]")
       .def_prop_ro("nv", [](const PackedCore& pm) { return pm.mdl.nv; })
-      .def_prop_ro("nj", [](const PackedCore& pm) { return pm.mdl.nj; });
+      .def_prop_ro("nj", [](const PackedCore& pm) { return pm.mdl.nj; })
+      .def_prop_ro("ip", [](nb::handle self) {
+        const PackedCore& pm = nb::cast<const PackedCore&>(self);
+        const std::size_t shape[2] = {static_cast<std::size_t>(pm.mdl.nj), 3};
+        return nb::ndarray<nb::numpy, const int64_t, nb::ndim<2>>(pm.ip.data(), 2, shape, self);
+      }, "the int rows (nj, 3): [parent, velocity index, revolute] (read-only)")
+      .def_prop_ro("fp", [](nb::handle self) {
+        const PackedCore& pm = nb::cast<const PackedCore&>(self);
+        const std::size_t shape[2] = {static_cast<std::size_t>(pm.mdl.nj), static_cast<std::size_t>(dk::NF)};
+        return nb::ndarray<nb::numpy, const double, nb::ndim<2>>(pm.fp.data(), 2, shape, self);
+      }, "the float rows (nj, NF) (spatial.hpp's layout; read-only)");
+
+  m.def("frame_row", [](In R, In p, int joint, Out ff, Out head) {
+    if (R.size() != 9 || p.size() != 3 || ff.size() != 12 || head.size() != 6)
+      throw std::invalid_argument("frame_row: expected R (3, 3), p (3), ff (12), head (6)");
+    dk::frame_row(R.data(), p.data(), joint, ff.data(), head.data());
+  }, "R"_a, "p"_a, "joint"_a, "ff"_a.noconvert(), "head"_a.noconvert(),
+     "A frame's placement row ff (12) and the head (6) of its packed wrench rows, from its placement (R, p) in "
+     "its joint");
+
+  m.def("hand_row", [](In ff, nb::object kMo, Out row) {
+    if (ff.size() != 12 || row.size() != dk::H_N) throw std::invalid_argument("hand_row: expected ff (12), row (H_N)");
+    In M;  // null without kMo
+    if (!kMo.is_none()) {
+      M = nb::cast<In>(kMo);
+      if (M.size() != 16) throw std::invalid_argument("hand_row: expected kMo (4, 4)");
+    }
+    dk::hand_row(ff.data(), M.data(), row.data());
+  }, "ff"_a, "kMo"_a.none(), "row"_a.noconvert(),
+     "A hand's row (H_N, ik.hpp) from its frame's ff (12) and the object's placement kMo (4, 4) in it, or None");
 
   m.def("rnea", [](const PackedCore& pm, In qs, In wf, Out tau) {
     const dk::Model& mdl = pm.mdl;
@@ -234,20 +354,29 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
 
   m.def("rnea_batch", [](const PackedCore& pm, In qs, In wf, Out tau) {
     const dk::Model& mdl = pm.mdl;
+    if (qs.ndim() != 3 || tau.ndim() != 3 || wf.ndim() != 4 || qs.shape(2) != static_cast<std::size_t>(mdl.nv) ||
+        tau.shape(0) != qs.shape(0) || tau.shape(1) < 1 || tau.shape(2) != qs.shape(2) ||
+        wf.shape(0) != qs.shape(0) || wf.shape(2) != tau.shape(1) + 1 || wf.shape(3) != 6)
+      throw std::invalid_argument("rnea_batch: expected qs (T, rows, nv), wf (T, n, K+2, 6), tau (T, K+1, nv)");
     const std::size_t T = qs.shape(0), rows = qs.shape(1), nv = qs.shape(2), nw = wf.shape(1);
     const int K = static_cast<int>(tau.shape(1)) - 1;
+    nb::gil_scoped_release unlocked;  // the samples run without the interpreter lock
     for (std::size_t t = 0; t < T; ++t)
       if (!dk::rnea(mdl, qs.data() + t * rows * nv, static_cast<int>(rows), wf.data() + t * nw * (K + 2) * 6,
                     static_cast<int>(nw), K, tau.data() + t * (K + 1) * nv))
         return false;
     return true;
-  }, "model"_a, "qs"_a, "wf"_a, "tau"_a.noconvert());
+  }, "model"_a, "qs"_a, "wf"_a, "tau"_a.noconvert(),
+     "rnea at T samples: tau (T, K+1, nv) from qs (T, K+3, nv) and wf (T, n, K+2, 6); false on NaN/inf (the "
+     "interpreter lock released)");
 
   m.def("frame_motion", [](const PackedCore& pm, Ints chain, In ff, In qs, Out out) {
     const dk::Model& mdl = pm.mdl;
     return dk::frame_motion(mdl, chain.data(), static_cast<int>(chain.shape(0)), ff.data(), qs.data(),
                             static_cast<int>(qs.shape(0)), out.data());
-  }, "model"_a, "chain"_a, "ff"_a, "qs"_a, "out"_a.noconvert());
+  }, "model"_a, "chain"_a, "ff"_a, "qs"_a, "out"_a.noconvert(),
+     "The frame's spatial velocity and its derivatives out (K+1, 6) [linear, angular] along qs (K+2, nv), from its "
+     "chain and placement ff (12); false on NaN/inf");
 
   m.def("crba", [](const PackedCore& pm, In q, Out M) {
     const dk::Model& mdl = pm.mdl;
@@ -258,86 +387,111 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
   }, "model"_a, "q"_a, "M"_a.noconvert(), "The joint-space inertia matrix (with the armature) at q");
 
   m.def("rotation_series", [](In R, In omegas, Out Rs) {
+    nb::gil_scoped_release unlocked;
     dk::rotation_series(R.data(), omegas.data(), static_cast<int>(omegas.shape(0)), Rs.data());
-  }, "R"_a, "omegas"_a, "Rs"_a.noconvert());
+  }, "R"_a, "omegas"_a, "Rs"_a.noconvert(), "R .. R^(K) (K+1, 3, 3) from R (3, 3) and omega .. omega^(K-1) (K, 3)");
 
   m.def("lever_arm_series", [](In R, In r_obj, In omegas, Out r) {
+    nb::gil_scoped_release unlocked;
     dk::lever_arm_series(R.data(), r_obj.data(), omegas.data(), static_cast<int>(omegas.shape(0)), r.data());
-  }, "R"_a, "r_obj"_a, "omegas"_a, "r"_a.noconvert());
+  }, "R"_a, "r_obj"_a, "omegas"_a, "r"_a.noconvert(),
+     "The lever arms r_k^(j) = R^(j) r_k (2, m+1, 3) from R, r_obj (2, 3) in object axes and omega .. omega^(m-1)");
 
-  m.def("grasp_series", [](In r, Out G) { dk::grasp_series(r.data(), static_cast<int>(r.shape(1)), G.data()); },
-        "r"_a, "G"_a.noconvert());
+  m.def("grasp_series", [](In r, Out G) {
+    nb::gil_scoped_release unlocked;
+    dk::grasp_series(r.data(), static_cast<int>(r.shape(1)), G.data());
+  },
+        "r"_a, "G"_a.noconvert(), "The grasp matrix and its derivatives G^(j) (K1, 6, 12) from the lever arms (2, K1, 3)");
 
   m.def("wrench", [](double mass, In Ic, In com, In g, In R, In Vs, Out w) {
     dk::wrench(payload_of(mass, Ic, com, g), R.data(), Vs.data(), static_cast<int>(w.shape(0)) - 1, w.data());
-  }, "mass"_a, "Ic"_a, "com"_a, "g"_a, "R"_a, "Vs"_a, "w"_a.noconvert());
+  }, "mass"_a, "Ic"_a, "com"_a, "g"_a, "R"_a, "Vs"_a, "w"_a.noconvert(),
+     "Eq. (48) about the object frame's origin and its derivatives w (order+1, 6) from R (3, 3) and Vs (>= order+2, 6)");
 
   m.def("forces", [](In r, In w, nb::object Winv, double squeeze, Out F) {
-    dk::forces(r.data(), w.data(), static_cast<int>(w.shape(0)) - 1, optional(Winv), squeeze, F.data());
-  }, "r"_a, "w"_a, "Winv"_a.none(), "squeeze"_a, "F"_a.noconvert());
+    return dk::forces(r.data(), w.data(), static_cast<int>(w.shape(0)) - 1, optional(Winv), squeeze, F.data());
+  }, "r"_a, "w"_a, "Winv"_a.none(), "squeeze"_a, "F"_a.noconvert(),
+     "F .. F^(K) (K+1, 12) of eq. (49) from the lever arms r (2, K+1, 3) and w (K+1, 6); false (F not written) "
+     "if G W^-1 G^T is not positive definite");
 
   m.def("motion_forces", [](double mass, In Ic, In com, In g, In oMc, In Vs, In r_obj, nb::object Winv,
                             double squeeze, Out F) {
-    dk::motion_forces(payload_of(mass, Ic, com, g), oMc.data(), Vs.data(), r_obj.data(), optional(Winv), squeeze,
-                      static_cast<int>(F.shape(0)) - 1, F.data());
-  }, "mass"_a, "Ic"_a, "com"_a, "g"_a, "oMc"_a, "Vs"_a, "r_obj"_a, "Winv"_a.none(), "squeeze"_a, "F"_a.noconvert());
+    const double* W = optional(Winv);
+    nb::gil_scoped_release unlocked;
+    return dk::motion_forces(payload_of(mass, Ic, com, g), oMc.data(), Vs.data(), r_obj.data(), W, squeeze,
+                             static_cast<int>(F.shape(0)) - 1, F.data());
+  }, "mass"_a, "Ic"_a, "com"_a, "g"_a, "oMc"_a, "Vs"_a, "r_obj"_a, "Winv"_a.none(), "squeeze"_a, "F"_a.noconvert(),
+     "F .. F^(order) (order+1, 12) from the object's motion (eqs 48-49); false (F not written) if G W^-1 G^T "
+     "is not positive definite");
 
   m.def("log6", [](In R, In p, Out out) { return dk::log6(R.data(), p.data(), out.data()); },
         "R"_a, "p"_a, "out"_a.noconvert(), "log6 of (R, p) [linear, angular]; false if the angle is near pi");
 
   m.def("hand_velocities", [](In oMc, In hands, In Vs, Out b) {
     dk::hand_velocities(oMc.data(), hands.data(), Vs.data(), static_cast<int>(Vs.shape(0)), b.data());
-  }, "oMc"_a, "hands"_a, "Vs"_a, "b"_a.noconvert());
+  }, "oMc"_a, "hands"_a, "Vs"_a, "b"_a.noconvert(),
+     "The hands' velocities and derivatives b (K+1, 12) (eqs 9-13) from the object's pose oMc and Vs (K+1, 6)");
 
-  m.def("ik_step", [](const PackedCore& pm, In hands, Ints ii, In oMc, In Vs, Out q, In qs_prev, In prm, Out qs, Out qp,
-                      Out out) {
+  m.def("ik_step", [](const PackedCore& pm, In hands, Ints ii, In oMc, In Vs, Out q, In qs_prev,
+                      const dk::IkParams& prm, Out qs, Out qp, Out out) {
     const dk::Model& mdl = pm.mdl;
     dk::ClosedChain cc(mdl, hands.data(), ii.data());
-    dk::ik_step(cc, oMc.data(), Vs.data(), q.data(), qs_prev.data(), ik_params(prm), qs.data(), qp.data(), out.data());
+    dk::ik_step(cc, oMc.data(), Vs.data(), q.data(), qs_prev.data(), prm, qs.data(), qp.data(), out.data());
   }, "model"_a, "hands"_a, "ii"_a, "oMc"_a, "Vs"_a, "q"_a.noconvert(), "qs_prev"_a, "prm"_a,
-     "qs"_a.noconvert(), "qp"_a.noconvert(), "out"_a.noconvert());
+     "qs"_a.noconvert(), "qp"_a.noconvert(), "out"_a.noconvert(),
+     "One closed-chain IK sample (eqs 8-13): q (nv) in/out, levels qs (5, nv), the paper's levels qp (5, nv); out "
+     "(17) = [sigma_min (2), closure errors (12), residual, status (a Status as a float), Newton steps]");
 
-  m.def("plan_samples", [](const PackedCore& pm, In hands, Ints ii, In heads, double mass, In Ic, In com, In g,
-                           nb::object Winv, double squeeze, In K, In B, In prm, bool paper, In times, Ints subs,
-                           In poses, In Vss, int start, int stop, Out q, Out qs_prev, Out Q, Out F, Out TAU,
-                           Out TAU_E, Out THETA, Out RES, Out SIG, Out ik_out) {
-    const dk::Model& mdl = pm.mdl;
-    dk::ClosedChain cc(mdl, hands.data(), ii.data());
-    int status = 0;
-    const int reached = dk::plan_samples(cc, heads.data(), payload_of(mass, Ic, com, g), optional(Winv), squeeze,
-                                         K.data(), B.data(), ik_params(prm), paper, times.data(), subs.data(),
-                                         poses.data(), Vss.data(), start, stop, q.data(), qs_prev.data(), Q.data(),
-                                         F.data(), TAU.data(), TAU_E.data(), THETA.data(), RES.data(), SIG.data(),
-                                         status, ik_out.data());
-    return std::make_pair(reached, status);
-  }, "model"_a, "hands"_a, "ii"_a, "heads"_a, "mass"_a, "Ic"_a, "com"_a, "g"_a, "Winv"_a.none(), "squeeze"_a,
-     "K"_a, "B"_a, "prm"_a, "paper"_a, "times"_a, "subs"_a, "poses"_a, "Vss"_a, "start"_a, "stop"_a,
-     "q"_a.noconvert(), "qs_prev"_a.noconvert(), "Q"_a.noconvert(), "F"_a.noconvert(), "TAU"_a.noconvert(),
-     "TAU_E"_a.noconvert(), "THETA"_a.noconvert(), "RES"_a.noconvert(), "SIG"_a.noconvert(), "ik_out"_a.noconvert());
+  nb::class_<Plan>(m, "PlanProblem")
+      .def(nb::init<const PackedCore&, In, Ints, In, double, In, In, In, nb::object, double, In, In, dk::IkParams,
+                    bool>(), nb::keep_alive<1, 2>(),
+           "model"_a, "hands"_a, "ii"_a, "heads"_a, "mass"_a, "Ic"_a, "com"_a, "g"_a, "Winv"_a.none(), "squeeze"_a,
+           "K"_a, "B"_a, "ik"_a, "paper"_a,
+           "The fixed part of a DA-EJNEA plan (plan.hpp): the closed chain, the object, the load distribution, "
+           "K and B (nv) and the IK's parameters")
+      .def("samples", &Plan::samples, "times"_a, "subs"_a, "poses"_a, "Vss"_a, "start"_a, "stop"_a,
+           "q"_a.noconvert(), "qs_prev"_a.noconvert(), "Q"_a.noconvert(), "F"_a.noconvert(), "TAU"_a.noconvert(),
+           "TAU_E"_a.noconvert(), "THETA"_a.noconvert(), "RES"_a.noconvert(), "SIG"_a.noconvert(),
+           "ik_out"_a.noconvert(),
+           "Samples [start, stop) of the plan into its rows (the interpreter lock released): (the first sample "
+           "not written, Status)");
 
-  nb::class_<Controller>(m, "Controller")
-      .def(nb::init<const PackedCore&, In, Ints, In, In, double, In, In, In, In, In>(), "model"_a, "hands"_a, "ii"_a,
-           "heads"_a, "aMo"_a, "mass"_a, "Ic"_a, "com"_a, "g"_a, "K"_a, "B"_a)
+  nb::class_<Controller>(m, "Controller",
+                         "The feedback-linearization controller of one closed chain (control.hpp): model, hands, "
+                         "payload and gains fixed")
+      .def(nb::init<const PackedCore&, In, Ints, In, In, double, In, In, In, In, In>(), nb::keep_alive<1, 2>(),
+           "model"_a, "hands"_a, "ii"_a, "heads"_a, "aMo"_a, "mass"_a, "Ic"_a, "com"_a, "g"_a, "K"_a, "B"_a)
       .def("estimate", &Controller::estimate, "q"_a, "dq"_a, "theta"_a, "dtheta"_a, "est_qs"_a.noconvert(),
-           "est_F"_a.noconvert(), "est_Vc"_a.noconvert(), "est_oMc"_a.noconvert(), "est_tau_e"_a.noconvert())
+           "est_F"_a.noconvert(), "est_Vc"_a.noconvert(), "est_oMc"_a.noconvert(), "est_tau_e"_a.noconvert(),
+           "The estimate (eqs 57-58) from the measured state into est_*: the Status")
       .def("law", &Controller::law, "q"_a, "dq"_a, "theta"_a, "dtheta"_a, "est_qs"_a.noconvert(),
            "est_F"_a.noconvert(), "est_Vc"_a.noconvert(), "est_oMc"_a.noconvert(), "est_tau_e"_a.noconvert(),
            "qd"_a, "Fd"_a, "gains"_a, "kforce"_a, "tau"_a.noconvert(), "d4q"_a.noconvert(),
-           "theta_dd"_a.noconvert(), "prev"_a, "w"_a, "held"_a.noconvert())
+           "theta_dd"_a.noconvert(), "prev"_a, "w"_a, "held"_a.noconvert(),
+           "The estimate, then the law (eq. 56): tau, d4q, theta'' and held = tau + w (tau - prev): the Status")
       .def_prop_rw("force_lu", [](Controller& c) { return c.ctl.kkt.force_lu; },
                    [](Controller& c, bool v) { c.ctl.kkt.force_lu = v; },
                    "solve the estimator's full matrix by LU instead of its Schur complement (for tests)");
 
-  nb::class_<Plant>(m, "Plant")
-      .def(nb::init<const PackedCore&, In, Ints, bool, bool, double, In, In>(), "model"_a, "frames"_a, "ii"_a,
-           "closed"_a, "rigid"_a, "omega"_a, "K"_a, "B"_a)
+  nb::class_<Plant>(m, "Plant", "The elastic (or rigid) closed-chain plant's dynamics (plant.hpp)")
+      .def(nb::init<const PackedCore&, In, Ints, bool, bool, double, In, In>(), nb::keep_alive<1, 2>(),
+           "model"_a, "frames"_a, "ii"_a, "closed"_a, "rigid"_a, "omega"_a, "K"_a, "B"_a)
       .def("link_acceleration", &Plant::link_acceleration, "q"_a, "v"_a, "tau_link"_a, "ddq"_a.noconvert(),
-           "Fb"_a.noconvert(), "e"_a.noconvert(), "de"_a.noconvert())
-      .def("derivative", &Plant::derivative, "x"_a, "tau"_a, "dx"_a.noconvert())
-      .def("period", &Plant::period, "x"_a.noconvert(), "tau"_a, "dt"_a, "substeps"_a)
-      .def("set_dissipation", &Plant::set_dissipation, "D"_a, "bv"_a, "fc"_a, "vs"_a)
+           "Fb"_a.noconvert(), "e"_a.noconvert(), "de"_a.noconvert(),
+           "q'' under the link torque; closed chain also F_b and the closure error and rate; false if singular "
+           "or not finite")
+      .def("derivative", &Plant::derivative, "x"_a, "tau"_a, "dx"_a.noconvert(),
+           "dx = f(x, tau), x = [q, q', theta, theta'] (rigid [q, q']); false if singular or not finite")
+      .def("period", &Plant::period, "x"_a.noconvert(), "tau"_a, "dt"_a, "substeps"_a,
+           "One control period of `substeps` RK4 steps with tau held, x in place (the interpreter lock "
+           "released); false if singular or not finite")
+      .def("set_dissipation", &Plant::set_dissipation, "D"_a, "bv"_a, "fc"_a, "vs"_a,
+           "Spring damping D, viscous bv and Coulomb fc friction (nv each), Coulomb smoothing velocity vs")
       .def("attach_object", &Plant::attach_object, "chain"_a, "ff"_a, "a_joint"_a, "a_ff"_a, "mass"_a, "Ic"_a,
-           "com"_a, "g"_a)
+           "com"_a, "g"_a, "The held object, for diagnostics: its frame's chain and placement, hand a's joint "
+           "and placement, its inertia")
       .def("diagnostics", &Plant::diagnostics, "x"_a, "tau"_a, "ddq"_a.noconvert(), "Fb"_a.noconvert(),
-           "e"_a.noconvert(), "de"_a.noconvert(), "F"_a.noconvert(), "pose"_a.noconvert(), "V"_a.noconvert());
+           "e"_a.noconvert(), "de"_a.noconvert(), "F"_a.noconvert(), "pose"_a.noconvert(), "V"_a.noconvert(),
+           "At a state: q'', and closed chain F_b, the closure errors, the hand wrenches, the object's pose and "
+           "velocity; false if singular or not finite");
 }

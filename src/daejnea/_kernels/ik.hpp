@@ -13,12 +13,28 @@
 #include "kinematics.hpp"
 #include "linalg.hpp"
 #include "payload.hpp"
+#include "status.hpp"
 
 namespace dk {
 
-enum IkStatus : int { IK_OK = 0, IK_UNCONVERGED = 1, IK_SINGULAR = 2, IK_FALLBACK = 3 };
 // per-hand float row: placement in its joint (12), cMk (16, row-major), r_k^c (3)
 enum : int { H_FF = 0, H_CMK = 12, H_R = 28, H_N = 31 };
+
+// A hand's row (H_N) from its frame's placement row ff (12) and, unless null, the object's placement in the
+// hand kMo (4, 4, row-major): cMk = kMo^-1 = [R^T, -R^T p] and r_k = R^T p (object axes; zero without kMo)
+inline void hand_row(const double* ff, const double* kMo, double* row) {
+  for (int c = 0; c < H_N; ++c) row[c] = 0.0;
+  for (int c = 0; c < 12; ++c) row[H_FF + c] = ff[c];
+  if (kMo == nullptr) return;
+  double* C = row + H_CMK;
+  for (int r = 0; r < 3; ++r) {
+    const double t = kMo[r] * kMo[3] + kMo[4 + r] * kMo[7] + kMo[8 + r] * kMo[11];  // (R^T p)_r
+    for (int c = 0; c < 3; ++c) C[4 * r + c] = kMo[4 * c + r];
+    C[4 * r + 3] = -t;
+    row[H_R + r] = t;
+  }
+  C[15] = 1.0;
+}
 
 // log6 of the SE3 (R, p) into out (6) [linear, angular]; false if the angle is near pi
 inline bool log6(const double* R, const double* p, double* out) {
@@ -249,18 +265,21 @@ inline void hand_velocities(const double* oMc, const double* hands, const double
     }
 }
 
+// The parameters of one IK sample (bound to Python as daejnea._kernels.IkParams)
 struct IkParams {
-  double h;           // Taylor step from qs_prev [s] (0: none)
-  bool project;       // Newton projection onto the closure
-  bool levels;        // compute the derivative levels
-  double target, tol; // Newton target and required residual [m, rad]
-  int max_newton;
-  double threshold;   // sigma_min threshold
-  bool paper;         // also the paper's levels into qp
-  bool want_sigma;    // compute sigma_min (else only the threshold test)
+  double h = 0.0;             // Taylor step from qs_prev [s] (0: none)
+  bool project = true;        // Newton projection onto the closure
+  bool levels = true;         // compute the derivative levels
+  double target = 1e-11;      // Newton target [m, rad]
+  double tol = 1e-10;         // required residual [m, rad]
+  int max_newton = 12;        // Newton steps at most
+  double threshold = 1e-3;    // sigma_min threshold
+  bool paper = false;         // also the paper's levels into qp
+  bool want_sigma = true;     // compute sigma_min (else only the threshold test)
 };
 
 // One sample: q (nv) in/out; qs, qp (5, nv); out = [sigma_min (2), closure error (2 x 6), residual, status, steps]
+// (status: a Status as a float: OK, UNCONVERGED, SINGULAR or FALLBACK)
 inline void ik_step(ClosedChain& cc, const double* oMc, const double* Vs, double* q, const double* qs_prev,
                     const IkParams& prm, double* qs, double* qp, double* out) {
   const int nv = cc.nv;
@@ -296,7 +315,7 @@ inline void ik_step(ClosedChain& cc, const double* oMc, const double* Vs, double
       const double worst = cc.closure(Md, err);
       info[0] = worst;
       if (worst < 0.0) {
-        info[1] = IK_FALLBACK;
+        info[1] = status_value(Status::FALLBACK);
         return;
       }
       if (worst <= prm.target || it == prm.max_newton) break;
@@ -317,7 +336,7 @@ inline void ik_step(ClosedChain& cc, const double* oMc, const double* Vs, double
       }
       cc.gram(1);
       if (!cholesky(cc.A.data(), 12, cc.L.data())) {
-        info[1] = IK_FALLBACK;
+        info[1] = status_value(Status::FALLBACK);
         return;
       }
       double y[12];
@@ -332,12 +351,12 @@ inline void ik_step(ClosedChain& cc, const double* oMc, const double* Vs, double
       cc.kinematics(q);
     }
     if (info[0] > prm.tol) {
-      info[1] = IK_UNCONVERGED;
+      info[1] = status_value(Status::UNCONVERGED);
       return;
     }
   }
   if (!prm.levels) {
-    info[1] = IK_OK;
+    info[1] = status_value(Status::OK);
     return;
   }
   for (int e = 0; e < 2; ++e)
@@ -360,7 +379,7 @@ inline void ik_step(ClosedChain& cc, const double* oMc, const double* Vs, double
   }
   if (singular || !cholesky(cc.A.data(), 12, cc.L.data())) {
     if (!prm.want_sigma) cc.hand_sigmas(sig);  // the error names them
-    info[1] = IK_SINGULAR;
+    info[1] = status_value(Status::SINGULAR);
     return;
   }
   hand_velocities(oMc, cc.hands, Vs, 4, cc.b.data());  // (4, 12): V_k .. V_k''' (eqs 9-13)
@@ -370,7 +389,7 @@ inline void ik_step(ClosedChain& cc, const double* oMc, const double* Vs, double
     for (int k = 0; k < nv; ++k) qp[k] = q[k];
     cc.series(false, qp);
   }
-  info[1] = IK_OK;
+  info[1] = status_value(Status::OK);
 }
 
 }  // namespace dk
