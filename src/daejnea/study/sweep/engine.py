@@ -62,7 +62,7 @@ _UNPACKED: dict[str, tempfile.TemporaryDirectory] = {}  # files_digest -> this p
 _UNPACK_LOCK = threading.Lock()
 
 
-def _unpacked(spec: SweepSpec, expected_versions: dict) -> Path:
+def _worker_files(spec: SweepSpec, expected_versions: dict) -> Path:
     """The folder of this process that holds ``spec``'s files, written once per process and set of files
     (in the Dask worker's local directory, which the worker removes); first, this process's versions
     are checked against the client's."""
@@ -90,7 +90,7 @@ def run_task(run: dict, spec: SweepSpec, expected_versions: dict) -> dict:
     from daejnea.robots.builtin import BUILTIN_ROBOTS
 
     try:
-        folder = _unpacked(spec, expected_versions)
+        folder = _worker_files(spec, expected_versions)
         scenario, robot, sha256 = spec.bases[run_refs(run, spec.scenario, spec.robot)]
         base = base_scenario(scenario and shipped_path(folder, scenario),
                              robot if robot in BUILTIN_ROBOTS else shipped_path(folder, robot), spec.duration)
