@@ -173,7 +173,7 @@ def test_rnea_batch_in_two_threads_equals_one_thread():
 
 
 def test_plans_in_two_threads_equal_one_thread():
-    """plan_samples on one packed model from two threads (two planners)."""
+    """The plan samples of one robot from two threads (two planners, each with its packed model)."""
     robot = load_robot("paper", visuals=False)
     systems = [DualArmSystem(robot, squeeze=s) for s in (5.0, 20.0)]
     trajs = [SinusoidalTrajectory(s.initial_object_pose(), amplitude=[0.02, 0.03, 0.04],

@@ -160,3 +160,23 @@ def test_packed_models_are_snapshots_without_a_cache(paper_arm):
     # frame lookups use the packed snapshot too
     np.testing.assert_array_equal(frame_motion(packed, qs[:2], paper_arm.ee_frames[0]),
                                   frame_motion(model, qs[:2], paper_arm.ee_frames[0]))
+
+
+def test_elastic_parameters_are_checked_and_the_arrays_read_only(paper_arm):
+    """K > 0 and B > 0 at every joint of an elastic chain (else one error naming both); the arrays the
+    compiled controllers and plans keep references to cannot be written."""
+    arm = paper_arm
+    K = arm.elastic.stiffness_vector(arm.nv).copy()
+    K[5] = 0.0
+    for stiffness, inertia in ((K, 3.0), (1000.0, 0.0)):
+        with pytest.raises(ParameterError, match="K > 0 .* and B > 0"):
+            ClosedChainSystem(arm.model, arm.ee_frames, Grasp.of(arm), arm.payload, stiffness, inertia)
+    rigid = ClosedChainSystem(arm.model, arm.ee_frames, Grasp.of(arm), arm.payload, None, 0.0)
+    assert rigid.K is None and not np.any(rigid.B)
+    system = ClosedChainSystem.of(arm)
+    for a in (system.K, system.B, system.gravity, system.q0, system.lever_arms, system.hand_heads,
+              *system.hand_rows, system.payload_com, system.payload_rotational_inertia):
+        with pytest.raises(ValueError, match="read-only"):
+            a[...] = 0.0
+    planner = DualArmSystem(system)
+    assert not planner.plan(_still(planner), [0.0, 1e-3], progress=False).stiffness.flags.writeable

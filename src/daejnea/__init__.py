@@ -4,7 +4,8 @@ The public API, importable from the package (loaded lazily, so ``import daejnea`
 and the command line start fast):
 
 * recursion: :func:`rnea_derivatives` (and :func:`rnea_derivatives_batch`), :func:`frame_motion`,
-  :func:`jacobian_transpose_derivatives`; elastic joints: :func:`ejnea`, :class:`EJNEAResult`;
+  :func:`jacobian_transpose_derivatives`, on a ``pinocchio.Model`` or, in a loop, its
+  :func:`kernel_model` (packed once); elastic joints: :func:`ejnea`, :class:`EJNEAResult`;
 * robots: :class:`ElasticJoints`, :class:`Payload`, :class:`DualArm`, :func:`load_robot` (a built-in
   robot or a robot file);
 * the closed chain: :class:`ClosedChainSystem` (built once from a dual arm, a grasp and gravity; the
@@ -26,7 +27,7 @@ __version__ = "0.1.0"
 
 _EXPORTS = {
     "rnea_derivatives": "recursion", "rnea_derivatives_batch": "recursion", "frame_motion": "recursion",
-    "jacobian_transpose_derivatives": "recursion",
+    "jacobian_transpose_derivatives": "recursion", "kernel_model": "recursion",
     "ejnea": "elastic", "EJNEAResult": "elastic",
     "ElasticJoints": "robots", "Payload": "robots", "DualArm": "robots", "load_robot": "robots",
     "ClosedChainSystem": "system", "Grasp": "system", "ClosedChainIK": "closed_chain",

@@ -9,7 +9,7 @@ import math
 
 from daejnea.errors import FrameNotFound, MissingDependency, ParameterError, ShapeError
 
-__all__ = ["check_array", "check_positive", "frame_id", "optional_import"]
+__all__ = ["check_array", "check_positive", "frame_id", "optional_import", "per_joint"]
 
 
 def optional_import(module: str, extra: str, what: str):
@@ -65,3 +65,13 @@ def _joint_frames(model) -> list[str]:
     import pinocchio as pin
 
     return [f.name for f in model.frames if f.type in (pin.FrameType.JOINT, pin.FrameType.FIXED_JOINT)]
+
+
+def per_joint(name: str, value, nv: int):
+    """``value``, a scalar or (nv,), as a finite (nv,) float array (a copy), else :class:`ShapeError`."""
+    import numpy as np
+
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(nv, float(arr))
+    return check_array(name, arr, (nv,)).copy()

@@ -283,15 +283,10 @@ class ClosedChainIK:
             return q, worst
         self._raise_unreachable(q, err, worst, t)
 
-    def _jacobians(self, q) -> np.ndarray:
-        pin.computeJointJacobians(self.model, self.data, q)
-        return np.vstack([pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
-                          for fid in self.frame_ids])
-
     def _sigmas(self, q, J=None, A=None) -> np.ndarray:
         """Smallest singular value of each hand's Jacobian: sqrt(lambda_min(J_k J_k^T))."""
         if A is None:
-            J = self._jacobians(q) if J is None else J
+            J = self.system.hand_jacobians(q) if J is None else J
             A = J @ J.T
         lam = np.linalg.eigvalsh(np.stack((A[:6, :6], A[6:, 6:])))[:, 0]
         return np.sqrt(np.maximum(lam, 0.0))

@@ -227,7 +227,8 @@ class ClosedChainModel:
     and the closed-chain estimator compiled on it (eqs 57-58).
 
     ``system``: the :class:`~daejnea.system.ClosedChainSystem`, or a :class:`daejnea.robots.DualArm`
-    with ``grasp`` (:class:`Grasp`) and ``gravity`` (3,) [m/s^2] (see :func:`~daejnea.system.as_system`).
+    with ``grasp`` (:class:`Grasp`, default its own) and ``gravity`` (3,) [m/s^2] replacing its model's for
+    the arms and the object alike (see :func:`~daejnea.system.as_system`).
     """
 
     def __init__(self, system, grasp: Grasp | None = None, gravity=None):
@@ -364,6 +365,7 @@ class ComputedTorque:
     def __init__(self, chain: ClosedChainModel, plan, gains: PDGains):
         self.chain, self.plan, self.gains = chain, plan, gains
         self._samples = PlanSamples(plan, "controller")
+        self._rigid = chain.system.rigid_kernel  # packed here, not in the first control step
 
     def __call__(self, t, q, dq, theta, dtheta) -> np.ndarray:
         c, g = self.chain, self.gains
@@ -373,4 +375,4 @@ class ComputedTorque:
         a = qd[2] + g.Kd * (qd[1] - dq) + g.Kp * (qd[0] - q)
         Fd = self.plan.F[k, 0]
         wr = {c.frames[0]: -Fd[None, :6], c.frames[1]: -Fd[None, 6:]}
-        return rnea_derivatives(c.system.rigid_kernel, np.array([q, dq, a]), wr)[0]
+        return rnea_derivatives(self._rigid, np.array([q, dq, a]), wr)[0]

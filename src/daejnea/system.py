@@ -12,7 +12,9 @@
 and answers the object's pose and velocity, the hands' poses, the closure error and its Jacobian, and the
 joint-space inertia of the arms carrying the object. The IK (:class:`daejnea.closed_chain.ClosedChainIK`),
 the planner (:class:`daejnea.planner.DualArmSystem`), the controllers (:mod:`daejnea.control`,
-:mod:`daejnea.robust`), the plant (:class:`daejnea.sim.plant.ElasticPlant`) and its twins take it.
+:mod:`daejnea.robust`) and the plant (:class:`daejnea.sim.plant.ElasticPlant`, and through it its twins)
+take it. Its arrays are read only (the compiled controllers and plans keep references to them), its
+``data`` is a workspace of its methods (one thread at a time).
 
 Armature policy: the link side carries **no armature**. The motor inertia ``B`` acts on the motor side
 of the elastic joint (eq. 45); it becomes the armature only of the rigid model (``theta = q``). A model
@@ -33,7 +35,7 @@ import numpy as np
 import pinocchio as pin
 
 from daejnea import _kernels as kn
-from daejnea.checks import check_array, frame_id
+from daejnea.checks import check_array, frame_id, per_joint
 from daejnea.errors import ModelError, ParameterError
 from daejnea.geometry import as_homogeneous, inverse_pose
 from daejnea.recursion import frame_motion, kernel_model
@@ -125,14 +127,9 @@ def payload_inertia(payload) -> pin.Inertia:
         ) from None
 
 
-def _per_joint(name: str, value, nv: int, unit: str) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim == 0:
-        arr = np.full(nv, float(arr))
-    arr = check_array(name, arr, (nv,)).copy()
-    if np.any(arr < 0.0):
-        raise ParameterError(f"{name} must be >= 0 {unit}, got {arr}")
-    return arr
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
 
 
 @dataclass(frozen=True, eq=False)
@@ -208,18 +205,27 @@ class ClosedChainSystem:
                              "no closed chain")
         self.grasp = grasp
         self.gravity = np.array(m.gravity.linear, float)
-        self.K = None if stiffness is None else _per_joint("stiffness", stiffness, self.nv, "N m/rad")
-        self.B = _per_joint("motor_inertia", motor_inertia, self.nv, "kg m^2")
+        # the arrays are read only: the compiled controllers and plans keep references to them
+        self.gravity = _readonly(self.gravity)
+        K = None if stiffness is None else per_joint("stiffness", stiffness, self.nv)
+        B = per_joint("motor_inertia", motor_inertia, self.nv)
+        if K is not None and not (np.all(K > 0.0) and np.all(B > 0.0)):
+            raise ParameterError(f"{self.name}: elastic joints need K > 0 [N m/rad] and B > 0 [kg m^2] at every "
+                                 f"joint; got K = {K}, B = {B}")
+        if np.any(B < 0.0):
+            raise ParameterError(f"{self.name}: motor inertia must be >= 0 kg m^2, got {B}")
+        self.K = None if K is None else _readonly(K)
+        self.B = _readonly(B)
         self.payload = payload_inertia(payload)
-        self.q0 = np.zeros(self.nv) if q0 is None else check_array("q0", q0, (self.nv,))
+        self.q0 = _readonly(np.zeros(self.nv) if q0 is None else check_array("q0", q0, (self.nv,)).copy())
         #: ``r_k^c`` (2, 3) [m]: hand k's origin to the object origin, object axes.
-        self.lever_arms = grasp.lever_arms_in_object
+        self.lever_arms = _readonly(grasp.lever_arms_in_object)
         #: The link-side model packed for the kernels (:mod:`daejnea._kernels`).
         self.kernel = kernel_model(m)
         #: The hands' rows for the closed-chain kernels: ``(hands (2, H_N), ii (2, 1 + nj))``.
-        self.hand_rows = kn.hand_rows(self.kernel, self.frames, grasp.placements)
+        self.hand_rows = tuple(_readonly(a) for a in kn.hand_rows(self.kernel, self.frames, grasp.placements))
         #: The first row of a packed wrench at each hand (2, 6).
-        self.hand_heads = np.array([kn.frame(self.kernel, f).head for f in self.frames])
+        self.hand_heads = _readonly(np.array([kn.frame(self.kernel, f).head for f in self.frames]))
 
     @classmethod
     def of(cls, dual_arm, grasp: Grasp | None = None, *, gravity=None) -> ClosedChainSystem:
@@ -240,12 +246,12 @@ class ClosedChainSystem:
     @cached_property
     def payload_com(self) -> np.ndarray:
         """(3,) [m] the payload's centre of mass, object frame."""
-        return np.array(self.payload.lever, float)
+        return _readonly(np.array(self.payload.lever, float))
 
     @cached_property
     def payload_rotational_inertia(self) -> np.ndarray:
         """(3, 3) [kg m^2] the payload's rotational inertia about its centre of mass, object axes."""
-        return np.array(self.payload.inertia, float)
+        return _readonly(np.array(self.payload.inertia, float))
 
     # ------------------------------------------------------------ models
 
@@ -253,7 +259,7 @@ class ClosedChainSystem:
     def rigid_model(self) -> pin.Model:
         """The rigid robot (``theta = q``): the link-side model with ``B`` as armature."""
         m = self.model.copy()
-        m.armature = self.B.copy()
+        m.armature = np.array(self.B)
         return m
 
     @cached_property
@@ -312,13 +318,14 @@ class ClosedChainSystem:
         m, d = self.model, self.data
         pin.forwardKinematics(m, d, q, dq, ddq)
         fa = self.frame_ids[0]
-        cMa = pin.SE3(self.grasp.a_M_obj)
-        oMc = pin.updateFramePlacement(m, d, fa) * cMa
-        return (oMc, cMa.actInv(pin.getFrameVelocity(m, d, fa, _LOCAL)),
-                cMa.actInv(pin.getFrameAcceleration(m, d, fa, _LOCAL)))
+        aMc = pin.SE3(self.grasp.a_M_obj)
+        oMc = pin.updateFramePlacement(m, d, fa) * aMc
+        return (oMc, aMc.actInv(pin.getFrameVelocity(m, d, fa, _LOCAL)),
+                aMc.actInv(pin.getFrameAcceleration(m, d, fa, _LOCAL)))
 
     def hand_jacobians(self, q) -> np.ndarray:
-        """(12, nv) ``[J_a; J_b]``: the hands' Jacobians (base axes at each hand's origin, eq. 10)."""
+        """(12, nv) ``[J_a; J_b]``: the hands' Jacobians (base axes at each hand's origin, eq. 10); the data's
+        frame placements are left at ``q``."""
         m, d = self.model, self.data
         pin.computeJointJacobians(m, d, q)
         pin.updateFramePlacements(m, d)
@@ -344,15 +351,11 @@ class ClosedChainSystem:
         of the object carried by hand a where hand b must be: ``J_c q'`` is ``[d/dt (p_b - p_*); omega_b -
         omega_*]``, the closure error's rate where the chain is closed. Its null space is the closed chain's
         tangent space."""
-        q = check_array("q", q, (self.nv,))
-        m, d = self.model, self.data
-        pin.computeJointJacobians(m, d, q)
-        pin.updateFramePlacements(m, d)
-        fa, fb = self.frame_ids
-        Ja, Jb = pin.getFrameJacobian(m, d, fa, _LWA), pin.getFrameJacobian(m, d, fb, _LWA)
+        J = self.hand_jacobians(check_array("q", q, (self.nv,)))
+        oMa = self.data.oMf[self.frame_ids[0]]
         transport = np.eye(6)  # the target's velocity: v_a + omega_a x (p_* - p_a), omega_a
-        transport[:3, 3:] = -pin.skew(self._target(d.oMf[fa])[:3, 3] - d.oMf[fa].translation)
-        return Jb - transport @ Ja
+        transport[:3, 3:] = -pin.skew(self._target(oMa)[:3, 3] - oMa.translation)
+        return J[6:] - transport @ J[:6]
 
     def carried_inertia(self, q) -> np.ndarray:
         """(nv, nv) [kg m^2] the arms' joint-space inertia with the object carried by hand a:

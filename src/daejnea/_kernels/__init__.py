@@ -156,7 +156,7 @@ class PackedModel:
     ip: np.ndarray            # (nj, 3) int64
     fp: np.ndarray            # (nj, NF) float64
     nv: int
-    core: object              # the compiled view of (ip, fp) that the kernels take
+    core: object              # the compiled model the kernels take (ip and fp are views of its rows)
     frames: dict = field(default_factory=dict)  # frame name -> PackedFrame
 
     @property

@@ -63,14 +63,15 @@ def fit_payload(log: RobotLog, robot, stiffness, flt: DerivativeFilter | None = 
         for k in range(edge, q.shape[0] - edge, stride):
             tau_arms = pin.rnea(model, data, qf[k], dq[k], ddq[k])
             J = system.hand_jacobians(qf[k])
+            hands = [data.oMf[f].translation.copy() for f in system.frame_ids]  # at qf[k]
             # the arms feel -F at their hands: M q'' + h = tau_e - J^T F
             F = np.linalg.lstsq(J.T, tau_e[k] - tau_arms, rcond=None)[0]
             oMo, v, a = system.object_motion(qf[k], dq[k], ddq[k])
             # the total wrench on the object, at its origin, in object axes
             w_obj = np.zeros(6)
-            for i, f in enumerate(system.frame_ids):
+            for i, p_hand in enumerate(hands):
                 fk, mk = F[6 * i:6 * i + 3], F[6 * i + 3:6 * i + 6]
-                r = data.oMf[f].translation - oMo.translation
+                r = p_hand - oMo.translation
                 w_obj[:3] += oMo.rotation.T @ fk
                 w_obj[3:] += oMo.rotation.T @ (mk + np.cross(r, fk))
             g = pin.Motion(oMo.rotation.T @ model.gravity.linear, np.zeros(3))

@@ -17,16 +17,13 @@ import numpy as np
 import pinocchio as pin
 
 from daejnea import _kernels as kn
-from daejnea.checks import check_array
+from daejnea.checks import check_array, per_joint
 from daejnea.errors import ModelError, ParameterError, UnsupportedJoint
 from daejnea.recursion import kernel_model
 from daejnea.schema import describe, floats, param
 from daejnea.system import ClosedChainSystem, Grasp
 
-__all__ = ["Dissipation", "PlantModel", "assemble", "per_joint"]
-
-_ONE_DOF_JOINTS = ("RX", "RY", "RZ", "RevoluteUnaligned", "PX", "PY", "PZ", "PrismaticUnaligned")
-
+__all__ = ["Dissipation", "PlantModel", "assemble"]
 
 @dataclass(frozen=True)
 class Dissipation:
@@ -72,21 +69,11 @@ class Dissipation:
         return describe(self)
 
 
-def per_joint(name: str, value, nv: int) -> np.ndarray:
-    """``value`` (a scalar or (nv,)) as a finite (nv,) float array (a copy)."""
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim == 0:
-        arr = np.full(nv, float(arr))
-    return check_array(name, arr, (nv,)).copy()
-
-
 def _check_one_dof(model: pin.Model) -> None:
     for jid in range(1, model.njoints):
         jm = model.joints[jid]
-        short = jm.shortname().removeprefix("JointModel")
-        if jm.nq != 1 or jm.nv != 1 or short not in _ONE_DOF_JOINTS:
-            supported = ["JointModel" + s for s in _ONE_DOF_JOINTS]
-            raise UnsupportedJoint(model.names[jid], jm.shortname(), supported)
+        if jm.nq != 1 or jm.nv != 1 or jm.shortname() not in kn.SUPPORTED_JOINTS:
+            raise UnsupportedJoint(model.names[jid], jm.shortname(), list(kn.SUPPORTED_JOINTS))
 
 
 
@@ -139,6 +126,7 @@ def assemble(model: pin.Model | ClosedChainSystem, stiffness=None, motor_inertia
         raise ParameterError("a_M_obj, b_M_obj and payload need ee_frames (closed chain)")
     if isinstance(model, pin.Model):
         _check_one_dof(model)
+    if isinstance(model, pin.Model) and ee_frames is None:  # (a closed chain's system checks its own)
         if np.any(np.asarray(model.armature) != 0.0):
             raise ModelError(
                 f"model {model.name!r} carries armature {np.asarray(model.armature)}; the plant adds the "

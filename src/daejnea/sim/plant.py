@@ -80,7 +80,6 @@ BAUMGARTE_OMEGA = 50.0
 #: free arms: errors ~1e-9 rad and energy drift < 1e-7 over 2 s.
 SUBSTEP_OMEGA_H = 0.05
 
-_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _LOCAL = pin.ReferenceFrame.LOCAL
 
 
@@ -96,7 +95,8 @@ class ElasticPlant:
         A :class:`~daejnea.system.ClosedChainSystem` (it carries K, B, gravity, frames, grasp and
         payload: pass none of those), or a Pinocchio model of the link side, every joint 1-DoF (revolute or
         prismatic), **zero armature** (the motor inertia is ``motor_inertia``).
-        Its gravity is used unless ``gravity`` is given. The model is copied.
+        Its gravity is used unless ``gravity`` is given. A Pinocchio model is copied; a system's models are
+        its own (shared by the plants built from it, and not to be modified).
     stiffness, motor_inertia
         ``K`` [N m/rad] and ``B`` [kg m^2], per velocity index (nv,) or scalars.
     rigid
@@ -144,12 +144,11 @@ class ElasticPlant:
         self.base_model = a.base_model
         self.model = m = a.model
         self.data = m.createData()
-        self._zero = np.zeros(self.nv)
         self.payload = None if system is None else system.payload
         if system is not None:
             self.a_M_obj, self.b_M_obj = pin.SE3(system.grasp.a_M_obj), pin.SE3(system.grasp.b_M_obj)
             self._f_obj, self._f_tgt = a.object_id, a.target_id
-            self._f_a, self._f_b = system.frame_ids
+            self._f_a = system.frame_ids[0]
             self.ee_frames = system.frames
         # the compiled dynamics (plant.hpp) on the packed model with the object (and B as armature, rigid)
         K = np.zeros(self.nv) if self.K is None else self.K
@@ -250,7 +249,6 @@ class ElasticPlant:
                 "rank (a hand at a singular configuration?) or the state is far outside the model's range")
         if not self.closed:
             return ddq, None
-        self._last_closure = (e, de)
         return ddq, Fb
 
     def accelerations(self, q, dq, theta, dtheta, tau):
