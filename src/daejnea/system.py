@@ -30,9 +30,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from daejnea import _kernels as kn
 from daejnea.checks import check_array, frame_id, per_joint
@@ -40,6 +42,9 @@ from daejnea.errors import ModelError, ParameterError
 from daejnea.geometry import as_homogeneous, inverse_pose
 from daejnea.recursion import frame_motion, kernel_model
 from daejnea.trajectory import rotation_derivatives
+
+if TYPE_CHECKING:
+    from daejnea.robots import DualArm, Payload
 
 __all__ = ["ClosedChainSystem", "Grasp", "ObjectModel", "as_system", "payload_inertia"]
 
@@ -98,24 +103,24 @@ class Grasp:
         minus the translation of ``cMk``."""
         return self._r_obj.copy()
 
-    def hand_poses(self, oMc) -> tuple[np.ndarray, np.ndarray]:
+    def hand_poses(self, oMc: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Desired hand poses ``(oMa, oMb)`` (4, 4) for the object pose ``oMc``."""
         oMc = np.asarray(oMc, float)
         return oMc @ inverse_pose(self.a_M_obj), oMc @ inverse_pose(self.b_M_obj)
 
-    def lever_arms(self, oMc, omegas) -> np.ndarray:
+    def lever_arms(self, oMc: ArrayLike, omegas: ArrayLike) -> np.ndarray:
         """``r_k`` and derivatives: (2, K+1, 3), ``out[k, j] = r_k^(j)`` [m, m/s, ...], base axes.
 
         ``r_k = p_c - p_k`` goes from hand k's origin to the object origin; it is
         fixed in the object, ``r_k = R_c r_k^c``, so ``r_k^(j) = R_c^(j) r_k^c``.
         ``omegas`` (K, 3) is ``omega_c .. omega_c^(K-1)``.
         """
-        oMc = check_array("oMc", oMc, (4, 4))
-        Rs = rotation_derivatives(oMc[:3, :3], check_array("omegas", omegas, (None, 3)))  # R_c .. R_c^(K)
+        M = check_array("oMc", oMc, (4, 4))
+        Rs = rotation_derivatives(M[:3, :3], check_array("omegas", omegas, (None, 3)))  # R_c .. R_c^(K)
         return np.einsum("nij,kj->kni", Rs, self._r_obj)  # r_k^(n) = R_c^(n) r_k^c
 
 
-def payload_inertia(payload) -> pin.Inertia:
+def payload_inertia(payload: Payload | pin.Inertia) -> pin.Inertia:
     """A :class:`pinocchio.Inertia` (object frame) from a :class:`daejnea.robots.Payload` or an Inertia."""
     if isinstance(payload, pin.Inertia):
         return pin.Inertia(payload)
@@ -173,8 +178,9 @@ class ClosedChainSystem:
         any (:attr:`dual_arm`).
     """
 
-    def __init__(self, model: pin.Model, ee_frames: tuple[str, str], grasp: Grasp, payload, stiffness,
-                 motor_inertia, *, gravity=None, q0=None, name: str | None = None, dual_arm=None):
+    def __init__(self, model: pin.Model, ee_frames: tuple[str, str], grasp: Grasp, payload: Payload | pin.Inertia,
+                 stiffness: ArrayLike | None, motor_inertia: ArrayLike, *, gravity: ArrayLike | None = None,
+                 q0: ArrayLike | None = None, name: str | None = None, dual_arm: DualArm | None = None):
         if not isinstance(model, pin.Model):
             raise ModelError(f"model must be a pinocchio.Model, got {type(model).__name__}")
         self.name = name or model.name
@@ -228,11 +234,12 @@ class ClosedChainSystem:
         self.hand_heads = _readonly(np.array([kn.frame(self.kernel, f).head for f in self.frames]))
 
     @classmethod
-    def of(cls, dual_arm, grasp: Grasp | None = None, *, gravity=None) -> ClosedChainSystem:
+    def of(cls, dual_arm: DualArm, grasp: Grasp | None = None, *, gravity: ArrayLike | None = None
+           ) -> ClosedChainSystem:
         """The closed chain of a :class:`daejnea.robots.DualArm` holding its payload; ``grasp`` defaults
         to the arm's own (:meth:`Grasp.of`), ``gravity`` to its model's."""
         nv = dual_arm.model.nv
-        return cls(dual_arm.model, tuple(dual_arm.ee_frames), Grasp.of(dual_arm) if grasp is None else grasp,
+        return cls(dual_arm.model, dual_arm.ee_frames, Grasp.of(dual_arm) if grasp is None else grasp,
                    dual_arm.payload, dual_arm.elastic.stiffness_vector(nv), dual_arm.elastic.motor_inertia_vector(nv),
                    gravity=gravity, q0=dual_arm.q0, name=dual_arm.name, dual_arm=dual_arm)
 
@@ -292,27 +299,27 @@ class ClosedChainSystem:
 
     # ------------------------------------------------------------ kinematics
 
-    def _placements(self, q) -> tuple[pin.SE3, pin.SE3]:
+    def _placements(self, q: ArrayLike) -> tuple[pin.SE3, pin.SE3]:
         q = check_array("q", q, (self.nv,))
         pin.framesForwardKinematics(self.model, self.data, q)
         return self.data.oMf[self.frame_ids[0]], self.data.oMf[self.frame_ids[1]]
 
-    def object_pose(self, q) -> np.ndarray:
+    def object_pose(self, q: ArrayLike) -> np.ndarray:
         """``oMc`` (4, 4): the object's pose carried by hand a at ``q``."""
         return self._placements(q)[0].homogeneous @ self.grasp.a_M_obj
 
-    def hand_poses(self, oMc) -> tuple[np.ndarray, np.ndarray]:
+    def hand_poses(self, oMc: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """The hands' poses ``(oMa, oMb)`` (4, 4) holding the object at ``oMc``."""
         return self.grasp.hand_poses(check_array("oMc", oMc, (4, 4)))
 
-    def object_velocity(self, q, dq) -> tuple[np.ndarray, np.ndarray]:
+    def object_velocity(self, q: ArrayLike, dq: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """``(oMc, V_c)``: the object's pose and velocity ``[p_c'; omega_c]`` (base axes) from hand a."""
         Va = frame_motion(self.kernel, np.array([q, dq]), self.frames[0])[0]
         oMa = self._placements(q)[0]
         oMc = oMa.homogeneous @ self.grasp.a_M_obj
         return oMc, np.concatenate((Va[:3] + np.cross(Va[3:], oMc[:3, 3] - oMa.translation), Va[3:]))
 
-    def object_motion(self, q, dq, ddq) -> tuple[pin.SE3, pin.Motion, pin.Motion]:
+    def object_motion(self, q: ArrayLike, dq: ArrayLike, ddq: ArrayLike) -> tuple[pin.SE3, pin.Motion, pin.Motion]:
         """``(oMc, v_c, a_c)``: the object's pose and its spatial velocity and acceleration (linear,
         angular), in the object's own axes (Pinocchio's ``LOCAL``), carried by hand a at ``(q, q', q'')``."""
         m, d = self.model, self.data
@@ -323,7 +330,7 @@ class ClosedChainSystem:
         return (oMc, aMc.actInv(pin.getFrameVelocity(m, d, fa, _LOCAL)),
                 aMc.actInv(pin.getFrameAcceleration(m, d, fa, _LOCAL)))
 
-    def hand_jacobians(self, q) -> np.ndarray:
+    def hand_jacobians(self, q: ArrayLike) -> np.ndarray:
         """(12, nv) ``[J_a; J_b]``: the hands' Jacobians (base axes at each hand's origin, eq. 10); the data's
         frame placements are left at ``q``."""
         m, d = self.model, self.data
@@ -335,7 +342,7 @@ class ClosedChainSystem:
         """``oMa aMc bMc^-1`` (4, 4): the pose hand b must have, fixed on the object carried by hand a."""
         return oMa.homogeneous @ self.grasp.a_M_obj @ inverse_pose(self.grasp.b_M_obj)
 
-    def closure_error(self, q) -> np.ndarray:
+    def closure_error(self, q: ArrayLike) -> np.ndarray:
         """(6,) [m, rad] hand b's pose error against the object carried by hand a, base axes:
         ``[p_b - p_*; R_* log3(R_*^T R_b)]`` with ``*`` the pose ``oMa aMc bMc^-1`` hand b must have."""
         oMa, oMb = self._placements(q)
@@ -345,7 +352,7 @@ class ClosedChainSystem:
         e[3:] = target[:3, :3] @ pin.log3(target[:3, :3].T @ oMb.rotation)
         return e
 
-    def closure_jacobian(self, q) -> np.ndarray:
+    def closure_jacobian(self, q: ArrayLike) -> np.ndarray:
         """(6, nv) the closure's Jacobian ``J_c = J_b - J_*`` at ``q`` (base axes, rows linear then angular):
         hand b's velocity at its origin minus that of its target ``*`` (:meth:`closure_error`), the point
         of the object carried by hand a where hand b must be: ``J_c q'`` is ``[d/dt (p_b - p_*); omega_b -
@@ -357,7 +364,7 @@ class ClosedChainSystem:
         transport[:3, 3:] = -pin.skew(self._target(oMa)[:3, 3] - oMa.translation)
         return J[6:] - transport @ J[:6]
 
-    def carried_inertia(self, q) -> np.ndarray:
+    def carried_inertia(self, q: ArrayLike) -> np.ndarray:
         """(nv, nv) [kg m^2] the arms' joint-space inertia with the object carried by hand a:
         ``M(q) + J_o^T Y J_o`` (``J_o`` the object frame's Jacobian in its own axes, ``Y`` its spatial
         inertia); no armature."""
@@ -376,7 +383,8 @@ class ClosedChainSystem:
                 f"payload {self.mass:.6g} kg)")
 
 
-def as_system(robot, grasp: Grasp | None = None, *, gravity=None) -> ClosedChainSystem:
+def as_system(robot: ClosedChainSystem | DualArm, grasp: Grasp | None = None, *,
+              gravity: ArrayLike | None = None) -> ClosedChainSystem:
     """``robot`` if it is a :class:`ClosedChainSystem` (then ``grasp`` and ``gravity`` must be None or
     agree with it), else :meth:`ClosedChainSystem.of` of a :class:`daejnea.robots.DualArm`."""
     if isinstance(robot, ClosedChainSystem):
