@@ -159,6 +159,28 @@ def dual_arm_urdf(*, torso: bool = True, head: bool = True, continuous=(1, 3, 5,
     return '<robot name="test_dual_arm">' + "".join(links + joints) + "</robot>"
 
 
+# --------------------------------------------------------------------------- a held object in free motion
+# The object tests' scene (no robot): a payload moved by a sinusoidal trajectory, held by two hands 0.16 m
+# apart along the object's y axis, approach axes facing each other.
+
+
+def free_object_scene():
+    """``(payload, grasp, trajectory)`` of the object tests (eqs 48-51)."""
+    from daejnea.robots import Payload
+    from daejnea.system import Grasp
+    from daejnea.trajectory import SinusoidalTrajectory
+
+    payload = Payload(3.2, 1e-3 * np.array([[8.53, 3.2, 3.2], [3.2, 8.53, -3.2], [3.2, -3.2, 8.53]]),
+                      np.array([0.2, 0.2, 0.2]))
+    M0 = pin.SE3(pin.rpy.rpyToMatrix(0.2, 0.4, -0.3), np.array([0.5, 0.0, 0.5])).homogeneous
+    aMc = pin.SE3(pin.rpy.rpyToMatrix(np.pi / 2, 0, 0), np.array([0.0, 0.0, 0.08])).homogeneous
+    bMc = pin.SE3(pin.rpy.rpyToMatrix(-np.pi / 2, 0, 0), np.array([0.0, 0.0, 0.08])).homogeneous
+    trajectory = SinusoidalTrajectory(M0, amplitude=[0.05, 0.03, 0.08], frequency=[0.7, 1.1, 1.0],
+                                      rotation_axis=[0.4, 1.0, -0.3], rotation_amplitude=0.6,
+                                      rotation_frequency=0.9)
+    return payload, Grasp(aMc, bMc), trajectory
+
+
 # --------------------------------------------------------------------------- closed-chain kinematics (eqs 8-13)
 # Python references of what the IK kernel (ik.hpp) computes.
 

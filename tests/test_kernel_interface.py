@@ -7,29 +7,21 @@ from __future__ import annotations
 import threading
 
 import numpy as np
-import pinocchio as pin
 import pytest
+from oracles import free_object_scene
 
 from daejnea import _kernels as kn
-from daejnea.closed_chain import Grasp
 from daejnea.control import ClosedChainModel
 from daejnea.errors import NumericalError, SingularConfiguration, UnreachableTrajectory
 from daejnea.payload import LoadDistribution, object_wrench
 from daejnea.planner import DualArmSystem
 from daejnea.recursion import rnea_derivatives_batch
-from daejnea.robots import Payload, load_robot
+from daejnea.robots import load_robot
 from daejnea.robots.paper import PAPER_GRAVITY
 from daejnea.sim.plant import ElasticPlant
 from daejnea.trajectory import SinusoidalTrajectory
 
-PAYLOAD = Payload(3.2, 1e-3 * np.array([[8.53, 3.2, 3.2], [3.2, 8.53, -3.2], [3.2, -3.2, 8.53]]),
-                  (0.2, 0.2, 0.2))
-M0 = pin.SE3(pin.rpy.rpyToMatrix(0.2, 0.4, -0.3), np.array([0.5, 0.0, 0.5])).homogeneous
-aMc = pin.SE3(pin.rpy.rpyToMatrix(np.pi / 2, 0, 0), np.array([0.0, 0.0, 0.08])).homogeneous
-bMc = pin.SE3(pin.rpy.rpyToMatrix(-np.pi / 2, 0, 0), np.array([0.0, 0.0, 0.08])).homogeneous
-GRASP = Grasp(aMc, bMc)
-TRAJ = SinusoidalTrajectory(M0, amplitude=[0.05, 0.03, 0.08], frequency=[0.7, 1.1, 1.0],
-                            rotation_axis=[0.4, 1.0, -0.3], rotation_amplitude=0.6, rotation_frequency=0.9)
+PAYLOAD, GRASP, TRAJ = free_object_scene()
 # Positive weights whose inverse overflows (1 / 1e-320 = inf): G W^-1 G^T is then not a positive-definite
 # matrix (inf * 0 = NaN entries) and its Cholesky factorization fails.
 DEGENERATE_WEIGHT = np.full(12, 1e-320)

@@ -5,9 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from oracles import fd_derivatives
+from oracles import fd_derivatives, free_object_scene
 
-from daejnea.closed_chain import Grasp
 from daejnea.errors import ParameterError, ShapeError
 from daejnea.payload import (
     LoadDistribution,
@@ -18,17 +17,9 @@ from daejnea.payload import (
 )
 from daejnea.robots import Payload
 from daejnea.robots.paper import PAPER_GRAVITY
-from daejnea.trajectory import SinusoidalTrajectory
 
-PAYLOAD = Payload(3.2, 1e-3 * np.array([[8.53, 3.2, 3.2], [3.2, 8.53, -3.2], [3.2, -3.2, 8.53]]),
-                  (0.2, 0.2, 0.2))
-M0 = pin.SE3(pin.rpy.rpyToMatrix(0.2, 0.4, -0.3), np.array([0.5, 0.0, 0.5])).homogeneous
-# hands 0.16 m apart along the object's y axis, approach axes facing each other
-aMc = pin.SE3(pin.rpy.rpyToMatrix(np.pi / 2, 0, 0), np.array([0.0, 0.0, 0.08])).homogeneous
-bMc = pin.SE3(pin.rpy.rpyToMatrix(-np.pi / 2, 0, 0), np.array([0.0, 0.0, 0.08])).homogeneous
-GRASP = Grasp(aMc, bMc)
-TRAJ = SinusoidalTrajectory(M0, amplitude=[0.05, 0.03, 0.08], frequency=[0.7, 1.1, 1.0],
-                            rotation_axis=[0.4, 1.0, -0.3], rotation_amplitude=0.6, rotation_frequency=0.9)
+PAYLOAD, GRASP, TRAJ = free_object_scene()
+M0 = TRAJ.initial_pose
 RNG = np.random.default_rng(7)
 A = RNG.normal(size=(12, 12))
 WEIGHT = A @ A.T + 12 * np.eye(12)  # symmetric positive definite
