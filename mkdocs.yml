@@ -33,24 +33,16 @@ nav:
   - Development: development.md
   - API reference:
       - daejnea: api/daejnea.md
+      - core: api/core.md
+      - config: api/config.md
       - robots: api/robots.md
-      - recursion: api/recursion.md
-      - elastic: api/elastic.md
-      - trajectory: api/trajectory.md
       - system: api/system.md
-      - closed_chain: api/closed_chain.md
-      - payload: api/payload.md
-      - planner: api/planner.md
+      - dynamics: api/dynamics.md
+      - planning: api/planning.md
       - control: api/control.md
-      - robust: api/robust.md
       - sim: api/sim.md
       - identification: api/identification.md
       - study: api/study.md
-      - validation: api/validation.md
-      - errors: api/errors.md
-      - checks: api/checks.md
-      - provenance: api/provenance.md
-      - plots: api/plots.md
       - viz: api/viz.md
 
 exclude_docs: |

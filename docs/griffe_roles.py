@@ -14,7 +14,7 @@ itself, which autorefs reports as a missing target: ``mkdocs build --strict`` th
 - An attribute documented the Sphinx way, by ``#:`` comment lines just above it, gets them as its
   docstring (griffe reads only a string after the assignment).
 - The lazy exports of ``daejnea`` and its subpackages (their ``_EXPORTS`` tables) are added as aliases of the package,
-  so that ``daejnea.DualArmSystem`` resolves like ``from daejnea import DualArmSystem`` does.
+  so that ``daejnea.Planner`` resolves like ``from daejnea import Planner`` does.
 """
 
 from __future__ import annotations

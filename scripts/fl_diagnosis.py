@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from daejnea.control import ClosedChainModel
+from daejnea.control.fl import FLEstimator
 from daejnea.sim.plant import ElasticPlant
 from daejnea.study.experiment import plan_scenario, run_experiment
 from daejnea.study.scenario import load_scenario
@@ -66,7 +66,7 @@ def estimator_bias(scenario, factor):
     plant = ElasticPlant.from_dual_arm(robot, grasp=grasp)
     _, theta0 = plant.static_torque(robot.q0, hand_wrenches=planned.plan.F[0, 0])
     zero = np.zeros(robot.nv)
-    est = ClosedChainModel(with_stiffness(robot, factor), grasp).estimate(robot.q0, zero, theta0, zero)
+    est = FLEstimator(with_stiffness(robot, factor), grasp).estimate(robot.q0, zero, theta0, zero)
     bias = est.qs[2]
     k = int(np.argmax(np.abs(bias)))
     return bias, robot.joint_names[k]

@@ -166,9 +166,9 @@ def dual_arm_urdf(*, torso: bool = True, head: bool = True, continuous=(1, 3, 5,
 
 def free_object_scene():
     """``(payload, grasp, trajectory)`` of the object tests (eqs 48-51)."""
+    from daejnea.planning.trajectory import SinusoidalTrajectory
     from daejnea.robots import Payload
     from daejnea.system import Grasp
-    from daejnea.trajectory import SinusoidalTrajectory
 
     payload = Payload(3.2, 1e-3 * np.array([[8.53, 3.2, 3.2], [3.2, 8.53, -3.2], [3.2, -3.2, 8.53]]),
                       np.array([0.2, 0.2, 0.2]))

@@ -8,14 +8,15 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "daejnea"
 
-#: Each module's layer (the longest matching prefix decides); a module imports its own layer or below.
+#: Each module's layer (the longest matching prefix decides); a module imports its own layer or below. The
+#: provenance record reads a robot's, so it sits above the robots though its package (config) is the files'.
 LAYERS = {
-    "daejnea": 0, "daejnea.errors": 0, "daejnea.checks": 0, "daejnea.geometry": 0, "daejnea.config_file": 0,
-    "daejnea._kernels": 0, "daejnea.schema": 0,
-    "daejnea.robots": 1, "daejnea.trajectory": 1, "daejnea.recursion": 1, "daejnea.plots": 1, "daejnea.viz": 1,
-    "daejnea.elastic": 2, "daejnea.system": 2, "daejnea.closed_chain": 2, "daejnea.payload": 2, "daejnea.provenance": 2,
-    "daejnea.planner": 3, "daejnea.control": 3, "daejnea.robust": 3, "daejnea.sim": 3,
-    "daejnea.identification": 4, "daejnea.study": 4, "daejnea.validation": 4,
+    "daejnea": 0, "daejnea.core": 0, "daejnea.config": 0, "daejnea._kernels": 0,
+    "daejnea.robots": 1, "daejnea.dynamics.recursion": 1, "daejnea.planning.trajectory": 1,
+    "daejnea.planning.waypoints": 1, "daejnea.viz": 1,
+    "daejnea.dynamics": 2, "daejnea.system": 2, "daejnea.planning.ik": 2, "daejnea.config.provenance": 2,
+    "daejnea.planning": 3, "daejnea.control": 3, "daejnea.sim": 3,
+    "daejnea.identification": 4, "daejnea.study": 4, "daejnea.sim.validation": 4,
     "daejnea.bench": 5, "daejnea.cli": 5,
 }
 #: Private by name, public by role: the compiled kernels' package is the layer every module reaches them by.

@@ -14,15 +14,15 @@ from oracles import (
 )
 from scipy.integrate import solve_ivp
 
-from daejnea.closed_chain import (
+from daejnea.core.errors import ParameterError, ShapeError, SingularConfiguration, UnreachableTrajectory
+from daejnea.dynamics.recursion import frame_motion, jacobian_transpose_derivatives, rnea_derivatives
+from daejnea.planning.ik import (
     ClosedChainIK,
     Grasp,
 )
-from daejnea.errors import ParameterError, ShapeError, SingularConfiguration, UnreachableTrajectory
-from daejnea.recursion import frame_motion, jacobian_transpose_derivatives, rnea_derivatives
+from daejnea.planning.trajectory import PaperTrajectory, PolynomialTrajectory, SinusoidalTrajectory
 from daejnea.robots import load_robot
 from daejnea.system import ClosedChainSystem
-from daejnea.trajectory import PaperTrajectory, PolynomialTrajectory, SinusoidalTrajectory
 
 DT = 1e-3
 TIMES = np.arange(0.0, 0.2 + DT / 2, DT)

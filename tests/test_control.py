@@ -8,21 +8,15 @@ import numpy as np
 import pytest
 
 from daejnea.cli import main
-from daejnea.control import (
-    ClosedChainModel,
-    FeedbackLinearization,
-    FLGains,
-    PDGains,
-    check_hurwitz,
-    hurwitz_coefficients,
-    perturbed_robot,
-)
-from daejnea.errors import GainError, ParameterError, ShapeError
-from daejnea.planner import DualArmSystem
+from daejnea.control.fl import FeedbackLinearization, FLEstimator
+from daejnea.control.gains import FLGains, PDGains, check_hurwitz, hurwitz_coefficients
+from daejnea.control.model_error import perturbed_robot
+from daejnea.core.errors import GainError, ParameterError, ShapeError
+from daejnea.planning.planner import Planner
+from daejnea.planning.trajectory import PaperTrajectory
 from daejnea.robots import Payload, load_robot
 from daejnea.sim.plant import ElasticPlant
 from daejnea.study import ControlSettings, Scenario, Task, run_experiment
-from daejnea.trajectory import PaperTrajectory
 
 
 def test_gains_from_poles_and_hurwitz_checks():
@@ -48,7 +42,7 @@ def test_gains_from_poles_and_hurwitz_checks():
 @pytest.fixture(scope="module")
 def paper():
     robot = load_robot("paper", visuals=False)
-    system = DualArmSystem(robot)
+    system = Planner(robot)
     return robot, system
 
 
@@ -61,7 +55,7 @@ def test_estimator_recovers_the_plants_acceleration_jerk_and_wrenches(paper, com
                                                        robot.payload.size, com))
     grasp = system.grasp
     plant = ElasticPlant.from_dual_arm(robot, grasp=grasp)
-    chain = ClosedChainModel(robot, grasp, gravity=system.gravity)
+    chain = FLEstimator(robot, grasp, gravity=system.gravity)
     rng = np.random.default_rng(0)
     tau = plant.static_torque(robot.q0)[0] + rng.uniform(-5, 5, 14)
     sim = plant.simulate(robot.q0, duration=0.05, dt=1e-3, tau_of_t=lambda t: tau, jerk=True,
@@ -163,7 +157,7 @@ def test_plan_applied_open_loop_makes_the_plant_follow_q_d(paper):
 
 def test_estimator_and_law_reject_bad_shapes_before_the_compiled_code(paper):
     robot, system = paper
-    chain = ClosedChainModel(robot, system.grasp, gravity=system.gravity)
+    chain = FLEstimator(robot, system.grasp, gravity=system.gravity)
     plan = system.plan(PaperTrajectory(system.initial_object_pose()), 1e-3 * np.arange(3), progress=False)
     fl = FeedbackLinearization(chain, plan, FLGains.from_poles([-20] * 4, robot.nv))
     x = [plan.q[0, 0], plan.q[0, 1], plan.theta[0, 0], plan.theta[0, 1]]
@@ -196,8 +190,8 @@ def test_estimator_schur_complement_matches_the_full_lu(paper, short_plan):
     """The estimator's two linear systems by their Schur complement (the fast path) and by LU on the full
     (nv + 18) matrix (its fallback) agree at states off the plan."""
     robot, system = paper
-    fast = ClosedChainModel(robot, system.grasp, gravity=system.gravity)
-    full = ClosedChainModel(robot, system.grasp, gravity=system.gravity)
+    fast = FLEstimator(robot, system.grasp, gravity=system.gravity)
+    full = FLEstimator(robot, system.grasp, gravity=system.gravity)
     full._kernel.force_lu = True
     assert full._kernel.force_lu and not fast._kernel.force_lu
     for _, x in _perturbed_states(short_plan, np.random.default_rng(3)):
@@ -233,7 +227,7 @@ def test_law_projects_the_commanded_snap_onto_the_closed_chain(paper, short_plan
     dv of v (through the feed-forward snap q_d'''') moves d4q by P dv, with P the orthogonal projector on
     {x : J x in range(G^T)} built here from Pinocchio's hand Jacobians and the grasp's lever arms."""
     robot, system = paper
-    chain = ClosedChainModel(robot, system.grasp, gravity=system.gravity)
+    chain = FLEstimator(robot, system.grasp, gravity=system.gravity)
     fl = FeedbackLinearization(chain, short_plan, FLGains.from_poles([-20] * 4, robot.nv))
     rng = np.random.default_rng(4)
     for k, x in _perturbed_states(short_plan, rng):
@@ -264,7 +258,7 @@ def test_law_applies_each_gain_to_its_error_level(paper, short_plan):
     is off by ~1e-2."""
     robot, system = paper
     nv = robot.nv
-    chain = ClosedChainModel(robot, system.grasp, gravity=system.gravity)
+    chain = FLEstimator(robot, system.grasp, gravity=system.gravity)
     gains = _distinct_gains(nv)
     fl = FeedbackLinearization(chain, short_plan, gains)
     levels = (gains.K0, gains.K1, gains.K2, gains.K3)

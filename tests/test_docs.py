@@ -107,4 +107,4 @@ def test_every_role_in_the_package_names_an_object():
     roles = SphinxRoles()
     daejnea = griffe.load("daejnea", search_paths=[ROOT / "src"], extensions=griffe.load_extensions(roles))
     assert roles.unresolved == []
-    assert "[`rnea_derivatives`][daejnea.recursion.rnea_derivatives]" in daejnea.docstring.value
+    assert "[`rnea_derivatives`][daejnea.dynamics.recursion.rnea_derivatives]" in daejnea.docstring.value

@@ -13,7 +13,7 @@ import pytest
 from oracles import level_difference_error
 
 from daejnea.cli import main
-from daejnea.recursion import rnea_derivatives
+from daejnea.dynamics.recursion import rnea_derivatives
 from daejnea.robots import load_robot
 from daejnea.study.experiment import plan_scenario
 from daejnea.study.scenario import load_scenario

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from clitools import one_error_line, run_cli
 
-from daejnea.checks import frame_id
-from daejnea.errors import FrameNotFound, ParameterError
+from daejnea.core.checks import frame_id
+from daejnea.core.errors import FrameNotFound, ParameterError
 from daejnea.study.experiment import internal_forces, plan_summary, run_experiment
 from daejnea.study.scenario import Scenario, Task, Waypoint, WaypointMotion
 
@@ -171,7 +171,7 @@ def test_one_internal_force_for_the_plan_and_the_runs(squeezed):
     # the run's metric, the same function on the plant's wrenches: the plan's squeeze, held
     assert run.metrics["internal_force_peak_N"] == pytest.approx(5.0, abs=0.1)  # measured 5.0145
     # and an independent reading: (f_a - f_b) . u / 2 with u from the hands' positions
-    from daejnea.payload import squeeze_force
+    from daejnea.dynamics.object import squeeze_force
 
     r = grasp.lever_arms(plan.object_pose[0], np.zeros((0, 3)))[:, 0]
     assert squeeze_force(plan.F[0, 0], r[0], r[1]) == pytest.approx(5.0, abs=1e-9)

@@ -11,15 +11,15 @@ import pytest
 from oracles import free_object_scene
 
 from daejnea import _kernels as kn
-from daejnea.control import ClosedChainModel
-from daejnea.errors import NumericalError, SingularConfiguration, UnreachableTrajectory
-from daejnea.payload import LoadDistribution, object_wrench
-from daejnea.planner import DualArmSystem
-from daejnea.recursion import rnea_derivatives_batch
+from daejnea.control.fl import FLEstimator
+from daejnea.core.errors import NumericalError, SingularConfiguration, UnreachableTrajectory
+from daejnea.dynamics.object import LoadDistribution, object_wrench
+from daejnea.dynamics.recursion import rnea_derivatives_batch
+from daejnea.planning.planner import Planner
+from daejnea.planning.trajectory import SinusoidalTrajectory
 from daejnea.robots import load_robot
 from daejnea.robots.paper import PAPER_GRAVITY
 from daejnea.sim.plant import ElasticPlant
-from daejnea.trajectory import SinusoidalTrajectory
 
 PAYLOAD, GRASP, TRAJ = free_object_scene()
 # Positive weights whose inverse overflows (1 / 1e-320 = inf): G W^-1 G^T is then not a positive-definite
@@ -67,7 +67,7 @@ def test_kernel_leaves_the_forces_unwritten_and_reports_false():
 def test_planner_with_a_failed_load_distribution_raises():
     """Through the public planner: the compiled samples stop, the checked path raises the error."""
     dual_arm = load_robot("paper", visuals=False)
-    system = DualArmSystem(dual_arm, squeeze=5.0, weight=DEGENERATE_WEIGHT)
+    system = Planner(dual_arm, squeeze=5.0, weight=DEGENERATE_WEIGHT)
     traj = SinusoidalTrajectory(system.initial_object_pose(), amplitude=[0.02, 0.03, 0.04],
                                 frequency=[0.5, 0.7, 1.0], rotation_axis=[0.3, -0.5, 1.0],
                                 rotation_amplitude=0.3, rotation_frequency=0.8)
@@ -109,8 +109,8 @@ def test_raise_for_status_ok_and_unknown():
 @pytest.fixture(scope="module")
 def chain():
     robot = load_robot("paper", visuals=False)
-    system = DualArmSystem(robot)
-    return ClosedChainModel(robot, system.grasp, gravity=system.gravity), robot
+    system = Planner(robot)
+    return FLEstimator(robot, system.grasp, gravity=system.gravity), robot
 
 
 def test_controller_kernel_returns_the_status(chain):
@@ -167,7 +167,7 @@ def test_rnea_batch_in_two_threads_equals_one_thread():
 def test_plans_in_two_threads_equal_one_thread():
     """The plan samples of one robot from two threads (two planners, each with its packed model)."""
     robot = load_robot("paper", visuals=False)
-    systems = [DualArmSystem(robot, squeeze=s) for s in (5.0, 20.0)]
+    systems = [Planner(robot, squeeze=s) for s in (5.0, 20.0)]
     trajs = [SinusoidalTrajectory(s.initial_object_pose(), amplitude=[0.02, 0.03, 0.04],
                                   frequency=[0.5, 0.7, 1.0], rotation_axis=[0.3, -0.5, 1.0],
                                   rotation_amplitude=a, rotation_frequency=0.8)
@@ -226,7 +226,7 @@ def test_ik_step_takes_its_parameters_by_name():
     """The IK kernel with IkParams: levels off gives the projected q only, and max_newton = 1 from a far
     start stops unconverged (the status in the out row)."""
     robot = load_robot("paper", visuals=False)
-    system = DualArmSystem(robot)
+    system = Planner(robot)
     ik = system.ik
     arr, (hands, ii) = ik.system.kernel, ik.system.hand_rows
     oMc = np.ascontiguousarray(system.initial_object_pose())
@@ -262,7 +262,7 @@ def test_hand_and_frame_rows():
     """The hand row holds the frame's placement, cMk = kMo^-1 (its product with kMo is the identity) and the
     lever arm R^T p; the frame row the placement and the wrench head [p, joint, 0, 0]."""
     robot = load_robot("paper", visuals=False)
-    system = DualArmSystem(robot)
+    system = Planner(robot)
     arr = kn.packed(system.link_model)
     hands, ii = kn.hand_rows(arr, robot.ee_frames, system.grasp.placements)
     for e, name in enumerate(robot.ee_frames):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from daejnea.errors import ParameterError, ShapeError
+from daejnea.core.errors import ParameterError, ShapeError
 from daejnea.robots.losses import JointLosses
 
 

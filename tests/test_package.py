@@ -36,7 +36,7 @@ def test_both_kernel_builds_agree():
 
     code = (
         "import numpy as np, sys; from daejnea import _kernels as kn; from daejnea.robots import load_robot;"
-        "from daejnea.recursion import rnea_derivatives; r = load_robot('paper', visuals=False);"
+        "from daejnea.dynamics.recursion import rnea_derivatives; r = load_robot('paper', visuals=False);"
         "qs = np.random.default_rng(5).standard_normal((6, r.nv));"
         "tau = rnea_derivatives(r.model, qs);"
         "sys.stdout.write(kn.VARIANT + ' ' + ' '.join(map(repr, tau.ravel().tolist())))"

@@ -7,8 +7,8 @@ import pinocchio as pin
 import pytest
 from oracles import fd_derivatives, free_object_scene
 
-from daejnea.errors import ParameterError, ShapeError
-from daejnea.payload import (
+from daejnea.core.errors import ParameterError, ShapeError
+from daejnea.dynamics.object import (
     LoadDistribution,
     grasp_matrix,
     grasp_matrix_derivatives,

@@ -13,11 +13,11 @@ import pinocchio as pin
 import pytest
 from oracles import random_urdf
 
-from daejnea.closed_chain import Grasp
-from daejnea.errors import FrameNotFound, ModelError, ParameterError, UnsupportedJoint
+from daejnea.core.errors import FrameNotFound, ModelError, ParameterError, UnsupportedJoint
+from daejnea.planning.ik import Grasp
 from daejnea.robots import load_robot
 from daejnea.sim.plant import Dissipation, ElasticPlant
-from daejnea.sim.twins import PinocchioConstraintReference
+from daejnea.sim.twins.pinocchio_reference import PinocchioConstraintReference
 
 G = [0.0, 0.0, -9.8]
 

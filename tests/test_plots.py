@@ -1,4 +1,4 @@
-"""Tests of daejnea.plots: the PNG files of figs 6-10 and the data they draw."""
+"""Tests of daejnea.viz.plots: the PNG files of figs 6-10 and the data they draw."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from daejnea import plots
-from daejnea.errors import ParameterError, ShapeError
+from daejnea.core.errors import ParameterError, ShapeError
+from daejnea.viz import plots
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -157,7 +157,8 @@ def test_object_tracking_frames_the_desired_motion_when_a_run_diverges(tmp_path,
 
 @pytest.mark.parametrize("process", [True, False], ids=["own process", "this process"])
 def test_background_plots_write_the_figures_and_pass_errors_back(tmp_path, process):
-    from daejnea.plots import BackgroundPlots, plot_object_tracking
+    from daejnea.viz.background import BackgroundPlots
+    from daejnea.viz.plots import plot_object_tracking
 
     t = np.linspace(0.0, 1.0, 101)
     runs = {"fl": (np.sin(t), np.cos(t))}

@@ -7,8 +7,8 @@ import sys
 
 import numpy as np
 
-from daejnea.planner import DualArmSystem
-from daejnea.trajectory import PaperTrajectory
+from daejnea.planning.planner import Planner
+from daejnea.planning.trajectory import PaperTrajectory
 
 
 class _Terminal(io.StringIO):
@@ -17,7 +17,7 @@ class _Terminal(io.StringIO):
 
 
 def _plan(robot, progress):
-    system = DualArmSystem(robot)
+    system = Planner(robot)
     system.plan(PaperTrajectory(system.initial_object_pose()), 1e-3 * np.arange(5), progress=progress)
 
 

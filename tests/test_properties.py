@@ -9,10 +9,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from daejnea._kernels import log6 as _log6
-from daejnea.control import check_hurwitz, hurwitz_coefficients
-from daejnea.errors import GainError
-from daejnea.geometry import skew
-from daejnea.recursion import rnea_derivatives
+from daejnea.control.gains import check_hurwitz, hurwitz_coefficients
+from daejnea.core.errors import GainError
+from daejnea.core.geometry import skew
+from daejnea.dynamics.recursion import rnea_derivatives
 from daejnea.robots import load_robot
 
 SETTINGS = settings(max_examples=60, deadline=None, derandomize=True)

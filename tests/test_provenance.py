@@ -11,7 +11,7 @@ import pytest
 
 from daejnea import viz
 from daejnea.cli import main
-from daejnea.planner import Plan
+from daejnea.planning.planner import Plan
 from daejnea.robots.builtin import builtin_robot_file
 from daejnea.robots.paper import PAPER_URDF
 
@@ -90,7 +90,7 @@ def test_a_plan_loaded_after_its_urdf_changed_says_so(own_robot, tmp_path):
     assert Plan.load(path).provenance["robot"]["name"] == "my-copy"
     urdf = own_robot.parent / "dual_arm.urdf"
     urdf.write_text(urdf.read_text() + "\n")
-    from daejnea.errors import DaejneaError
+    from daejnea.core.errors import DaejneaError
 
     with pytest.raises(DaejneaError, match=r"the URDF .*dual_arm.urdf changed since it was made"):
         Plan.load(path)

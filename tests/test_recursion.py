@@ -15,9 +15,9 @@ from oracles import (
 )
 from scipy.integrate import solve_ivp
 
-from daejnea.elastic import ejnea
-from daejnea.errors import FrameNotFound, ParameterError, ShapeError, UnsupportedJoint
-from daejnea.recursion import (
+from daejnea.core.errors import FrameNotFound, ParameterError, ShapeError, UnsupportedJoint
+from daejnea.dynamics.elastic import ejnea
+from daejnea.dynamics.recursion import (
     frame_motion,
     jacobian_transpose_derivatives,
     rnea_derivatives,
@@ -128,7 +128,7 @@ def test_orders_up_to_4_equal_finite_differences_in_time(name, model, frames):
         assert err <= 1e-7, f"order {k}: relative error {err:.2e}"
 
 
-#: The highest order of the recursion (daejnea.recursion._MAX_ORDER): qs has K + 3 rows at most.
+#: The highest order of the recursion (daejnea.dynamics.recursion._MAX_ORDER): qs has K + 3 rows at most.
 MAX_ORDER = 13
 #: Sample spacing [s] of the level-difference checks of the high orders: the central difference's
 #: truncation error h^2/6 x^(k+3) is then ~1e-6 .. 4e-5 of x^(k+1) (the trajectory's frequencies are

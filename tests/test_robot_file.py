@@ -11,7 +11,7 @@ import pytest
 from oracles import dual_arm_urdf
 
 from daejnea.cli import main
-from daejnea.errors import RobotFileError
+from daejnea.core.errors import RobotFileError
 from daejnea.robots import load_robot
 from daejnea.robots.template import robot_template
 
@@ -185,7 +185,7 @@ def test_bad_elastic_values_name_their_table_whatever_check_rejects_them(write_r
                                                                         message):
     """With the file's own number checks removed (Table.number takes any number), the value still fails,
     in ElasticJoints, and the error still names the file, the table, the key and the value."""
-    from daejnea.config_file import Table
+    from daejnea.config.toml import Table
 
     checked = Table.number
 

@@ -9,7 +9,7 @@ import pinocchio as pin
 import pytest
 from oracles import dual_arm_urdf
 
-from daejnea.errors import (
+from daejnea.core.errors import (
     FrameNotFound,
     InertiaError,
     JointNotFound,

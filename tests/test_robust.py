@@ -1,4 +1,4 @@
-"""The robust controller (daejnea.robust): its error model against the plant, its exact-model tracking
+"""The robust controller (daejnea.control.robust): its error model against the plant, its exact-model tracking
 against feedback linearization, and its survival of a model spread where feedback linearization is lost."""
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from scipy.linalg import null_space
 
-from daejnea.errors import ParameterError, ScenarioFileError
-from daejnea.robust import RobustGains, RobustTracking, _blocks, _error_dynamics
+from daejnea.control.robust import RobustGains, RobustTracking, _blocks, _error_dynamics
+from daejnea.core.errors import ParameterError, ScenarioFileError
 from daejnea.sim.plant import ElasticPlant
 from daejnea.sim.sensing import Sensing
 from daejnea.study.experiment import run_experiment
@@ -99,10 +99,10 @@ def test_gains_and_scenario_table(tmp_path):
 
 
 def test_called_off_the_plan_grid(paper_arm):
-    from daejnea.planner import DualArmSystem
-    from daejnea.trajectory import PaperTrajectory
+    from daejnea.planning.planner import Planner
+    from daejnea.planning.trajectory import PaperTrajectory
 
-    system = DualArmSystem(paper_arm)
+    system = Planner(paper_arm)
     plan = system.plan(PaperTrajectory(initial_pose=system.initial_object_pose()), np.arange(0, 0.0105, 1e-3))
     ctrl = RobustTracking(paper_arm, plan, 1e-3)
     nv = paper_arm.nv

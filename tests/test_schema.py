@@ -1,4 +1,4 @@
-"""The declared parameters (daejnea.schema): the tables read from them, the records derived from them,
+"""The declared parameters (daejnea.config.schema): the tables read from them, the records derived from them,
 and the one table of scenario options (its command-line flags, sweep axes and fields)."""
 
 from dataclasses import fields, replace
@@ -6,10 +6,10 @@ from dataclasses import fields, replace
 import numpy as np
 import pytest
 
-from daejnea.config_file import Table
-from daejnea.errors import ScenarioFileError
-from daejnea.robust import RobustGains
-from daejnea.schema import describe, keys, param, params, read_table
+from daejnea.config.schema import describe, keys, param, params, read_table
+from daejnea.config.toml import Table
+from daejnea.control.robust import RobustGains
+from daejnea.core.errors import ScenarioFileError
 from daejnea.sim.plant import Dissipation
 from daejnea.sim.sensing import Sensing
 from daejnea.study.scenario import (

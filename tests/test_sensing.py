@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from daejnea.errors import ParameterError, ScenarioFileError
+from daejnea.core.errors import ParameterError, ScenarioFileError
 from daejnea.robots import load_robot
 from daejnea.sim.plant import Dissipation, ElasticPlant
 from daejnea.sim.sensing import ModelObserver, SensedController, Sensing
@@ -143,9 +143,9 @@ def paper():
 def test_observer_with_the_exact_model_reproduces_the_plant_state(paper):
     """Exact measurements and the plant's own model: the prediction is the plant's period, the innovation
     stays at round-off and the estimate is the true state."""
-    from daejnea.planner import DualArmSystem
+    from daejnea.planning.planner import Planner
 
-    grasp = DualArmSystem(paper).grasp
+    grasp = Planner(paper).grasp
     plant = ElasticPlant.from_dual_arm(paper, grasp=grasp)
     observer = ModelObserver(ElasticPlant.from_dual_arm(paper, grasp=grasp), dt=1e-3, bandwidth=300.0)
     tau0, theta0 = plant.static_torque(paper.q0)
@@ -166,9 +166,9 @@ def test_observer_with_the_exact_model_reproduces_the_plant_state(paper):
 def test_behind_a_delay_the_exact_model_observer_gives_the_state_of_now(paper):
     """Measurements 3 samples late, the plant's own model: the controller gets the true state of its own
     sample (the measured one predicted through the three torques held since), not the delayed one."""
-    from daejnea.planner import DualArmSystem
+    from daejnea.planning.planner import Planner
 
-    grasp = DualArmSystem(paper).grasp
+    grasp = Planner(paper).grasp
     plant = ElasticPlant.from_dual_arm(paper, grasp=grasp)
     observer = ModelObserver(ElasticPlant.from_dual_arm(paper, grasp=grasp), dt=1e-3, bandwidth=300.0)
     tau0, theta0 = plant.static_torque(paper.q0)
@@ -196,9 +196,9 @@ def test_an_observer_that_blows_up_is_a_divergence_of_the_loop(paper):
     model is a million times stiffer than the plant and stepped once a period: its RK4 is unstable."""
     from dataclasses import replace
 
-    from daejnea.planner import DualArmSystem
+    from daejnea.planning.planner import Planner
 
-    grasp = DualArmSystem(paper).grasp
+    grasp = Planner(paper).grasp
     plant = ElasticPlant.from_dual_arm(paper, grasp=grasp)
     tau0, theta0 = plant.static_torque(paper.q0)
     stiff = replace(paper, elastic=paper.elastic.scaled(stiffness_factor=1e6))
@@ -276,7 +276,7 @@ def test_scenario_file_sensing_and_plant_tables(tmp_path, paper):
 
 
 def test_random_model_errors_differ_per_parameter_and_follow_the_seed(paper):
-    from daejnea.control import randomly_perturbed_robot
+    from daejnea.control.model_error import randomly_perturbed_robot
 
     a = randomly_perturbed_robot(paper, 0.2, np.random.default_rng(1))
     b = randomly_perturbed_robot(paper, 0.2, np.random.default_rng(1))

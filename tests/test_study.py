@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from daejnea.errors import ParameterError, ScenarioFileError
-from daejnea.planner import Plan
+from daejnea.core.errors import ParameterError, ScenarioFileError
+from daejnea.planning.planner import Plan
 from daejnea.study.experiment import plan_scenario, plan_summary
 from daejnea.study.scenario import (
     ControlSettings,
@@ -139,7 +139,7 @@ def test_scenario_file_errors(tmp_path, text, message):
 
 def test_an_unreachable_waypoint_is_named_with_the_time(paper_arm):
     far = WaypointMotion((Waypoint(0.3, (0.0, 0.0, 0.02)), Waypoint(1.0, (0.0, 0.0, 0.8))))
-    from daejnea.errors import DaejneaError
+    from daejnea.core.errors import DaejneaError
 
     with pytest.raises(DaejneaError, match=r"^waypoint 2 \(t = 1 s, xyz \[0.0, 0.0, 0.8\] m, rpy \[0.0, 0.0, 0.0\] "
                                            r"rad\) is out of the robot's reach; there, hand '[ab]_ee' misses its grasp "

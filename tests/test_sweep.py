@@ -17,7 +17,7 @@ import pytest
 distributed = pytest.importorskip("distributed")
 
 from daejnea.cli import main  # noqa: E402
-from daejnea.errors import DaejneaError, SweepFileError  # noqa: E402
+from daejnea.core.errors import DaejneaError, SweepFileError  # noqa: E402
 from daejnea.study import run_experiment  # noqa: E402
 from daejnea.study.sweep import METRICS, load_sweep, run_sweep, scenario_of, summarize, sweep_runs  # noqa: E402
 

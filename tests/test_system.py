@@ -11,11 +11,11 @@ import pinocchio as pin
 import pytest
 
 from daejnea import _kernels as kn
-from daejnea.control import ClosedChainModel
-from daejnea.errors import ModelError, ParameterError
-from daejnea.planner import DualArmSystem
-from daejnea.recursion import frame_motion, kernel_model, rnea_derivatives
-from daejnea.robust import RobustTracking
+from daejnea.control.fl import FLEstimator
+from daejnea.control.robust import RobustTracking
+from daejnea.core.errors import ModelError, ParameterError
+from daejnea.dynamics.recursion import frame_motion, kernel_model, rnea_derivatives
+from daejnea.planning.planner import Planner
 from daejnea.sim.plant import ElasticPlant
 from daejnea.system import ClosedChainSystem, Grasp, as_system
 
@@ -108,8 +108,8 @@ def test_one_armature_policy_everywhere(paper_arm):
     model.armature[3] = 0.5
     armed = replace(paper_arm, model=model)
     joint = model.names[next(j for j in range(1, model.njoints) if model.joints[j].idx_v == 3)]
-    for build in (lambda: ClosedChainSystem.of(armed), lambda: DualArmSystem(armed),
-                  lambda: ClosedChainModel(armed), lambda: ElasticPlant.from_dual_arm(armed)):
+    for build in (lambda: ClosedChainSystem.of(armed), lambda: Planner(armed),
+                  lambda: FLEstimator(armed), lambda: ElasticPlant.from_dual_arm(armed)):
         with pytest.raises(ModelError, match=f"joint\\(s\\) {joint} carry armature"):
             build()
     # the rigid model is the only one with B as armature
@@ -121,9 +121,9 @@ def test_one_armature_policy_everywhere(paper_arm):
 
 def test_every_consumer_shares_the_one_system(paper_arm):
     system = ClosedChainSystem.of(paper_arm)
-    planner = DualArmSystem(system)
+    planner = Planner(system)
     assert planner.system is system and planner.ik.system is system
-    assert ClosedChainModel(system).system is system and ElasticPlant(system).system is system
+    assert FLEstimator(system).system is system and ElasticPlant(system).system is system
     plan = planner.plan(_still(planner), [0.0, 1e-3, 2e-3], progress=False)
     assert RobustTracking(system, plan, 1e-3).system is system
     assert as_system(system, system.grasp) is system
@@ -137,7 +137,7 @@ def test_every_consumer_shares_the_one_system(paper_arm):
 
 
 def _still(planner):
-    from daejnea.trajectory import PolynomialTrajectory
+    from daejnea.planning.trajectory import PolynomialTrajectory
 
     return PolynomialTrajectory(planner.initial_object_pose(), displacement=[0.0, 0.0, 0.01], duration=1.0)
 
@@ -178,5 +178,5 @@ def test_elastic_parameters_are_checked_and_the_arrays_read_only(paper_arm):
               *system.hand_rows, system.payload_com, system.payload_rotational_inertia):
         with pytest.raises(ValueError, match="read-only"):
             a[...] = 0.0
-    planner = DualArmSystem(system)
+    planner = Planner(system)
     assert not planner.plan(_still(planner), [0.0, 1e-3], progress=False).stiffness.flags.writeable

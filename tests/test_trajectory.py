@@ -9,16 +9,10 @@ import pinocchio as pin
 import pytest
 from oracles import fd_derivatives
 
-from daejnea.errors import ParameterError, ShapeError
-from daejnea.geometry import skew
-from daejnea.trajectory import (
-    PaperTrajectory,
-    PolynomialTrajectory,
-    SinusoidalTrajectory,
-    WaypointTrajectory,
-    rotation_derivatives,
-    rotation_quaternions,
-)
+from daejnea.core.errors import ParameterError, ShapeError
+from daejnea.core.geometry import rotation_derivatives, rotation_quaternions, skew
+from daejnea.planning.trajectory import PaperTrajectory, PolynomialTrajectory, SinusoidalTrajectory
+from daejnea.planning.waypoints import WaypointTrajectory
 
 M0 = pin.SE3(pin.rpy.rpyToMatrix(0.3, -0.2, 0.9), np.array([0.4, -0.1, 0.5])).homogeneous
 # through waypoint 1, at rest at waypoint 2 (stop), at rest after waypoint 3

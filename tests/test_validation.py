@@ -1,4 +1,4 @@
-"""Tests of daejnea.validation: the plant against MuJoCo (Section V.A, closed chain) and against
+"""Tests of daejnea.sim.validation: the plant against MuJoCo (Section V.A, closed chain) and against
 Pinocchio's constrained dynamics with a free-floating object (closed chain).
 
 Bounds are the measured errors times a margin (measured values in the comments)."""
@@ -10,8 +10,9 @@ import json
 import numpy as np
 import pytest
 
-from daejnea.sim.twins import MujocoTwin, PinocchioConstraintReference, mujoco_twin_xml
-from daejnea.validation import (
+from daejnea.sim.twins.mujoco_twin import MujocoTwin, mujoco_twin_xml
+from daejnea.sim.twins.pinocchio_reference import PinocchioConstraintReference
+from daejnea.sim.validation import (
     TOLERANCES,
     closed_chain_plant,
     closed_chain_torque,
@@ -118,8 +119,8 @@ def test_run_validation_writes_outputs(tmp_path):
 
 
 def test_validate_exits_1_and_names_the_check_that_exceeds_its_tolerance(monkeypatch, tmp_path, capsys):
-    from daejnea import validation
     from daejnea.cli import main
+    from daejnea.sim import validation
 
     real = validation.run_validation
 

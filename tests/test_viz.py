@@ -21,7 +21,7 @@ import umsgpack
 from browser import needs_chromium, screenshot
 
 from daejnea import viz
-from daejnea.errors import ModelError, ParameterError, ShapeError
+from daejnea.core.errors import ModelError, ParameterError, ShapeError
 from daejnea.viz import scene as viz_scene
 
 # A 3-joint arm: box base, a cylinder, a box and a sphere with offset and rotated

@@ -11,14 +11,14 @@ and the command line start fast):
 * the closed chain: :class:`ClosedChainSystem` (built once from a dual arm, a grasp and gravity; the
   IK, the planner, the controllers and the plant take it), :class:`Grasp`;
 * planning: :class:`ClosedChainIK`,
-  :class:`DualArmSystem`, :class:`Plan`, :class:`LoadDistribution`, trajectories (the paper's,
+  :class:`Planner`, :class:`Plan`, :class:`LoadDistribution`, trajectories (the paper's,
   sinusoids, polynomials, waypoints);
 * simulation and control: :class:`ElasticPlant`, :class:`FeedbackLinearization`,
-  :class:`ComputedTorque`, :class:`ClosedChainModel`, :class:`FLGains`, :class:`PDGains`;
+  :class:`ComputedTorque`, :class:`FLEstimator`, :class:`FLGains`, :class:`PDGains`;
 * studies: :class:`Scenario`, :func:`load_scenario`, :func:`run_experiment`;
 * control under model error: :class:`RobustTracking`, :class:`RobustGains` (``--controller robust``);
 * identification: :func:`identify` -> :class:`Identification`, :func:`read_log`;
-* errors: :class:`DaejneaError` and its subclasses in :mod:`daejnea.errors`.
+* errors: :class:`DaejneaError` and its subclasses in :mod:`daejnea.core.errors`.
 """
 
 from importlib import import_module
@@ -26,22 +26,24 @@ from importlib import import_module
 __version__ = "0.1.0"
 
 _EXPORTS = {
-    "rnea_derivatives": "recursion", "rnea_derivatives_batch": "recursion", "frame_motion": "recursion",
-    "jacobian_transpose_derivatives": "recursion", "kernel_model": "recursion",
-    "ejnea": "elastic", "EJNEAResult": "elastic",
+    "rnea_derivatives": "dynamics.recursion", "rnea_derivatives_batch": "dynamics.recursion",
+    "frame_motion": "dynamics.recursion", "jacobian_transpose_derivatives": "dynamics.recursion",
+    "kernel_model": "dynamics.recursion",
+    "ejnea": "dynamics.elastic", "EJNEAResult": "dynamics.elastic",
     "ElasticJoints": "robots", "Payload": "robots", "DualArm": "robots", "load_robot": "robots",
-    "ClosedChainSystem": "system", "Grasp": "system", "ClosedChainIK": "closed_chain",
-    "DualArmSystem": "planner", "Plan": "planner",
-    "LoadDistribution": "payload", "object_wrench": "payload",
-    "ObjectTrajectory": "trajectory", "PaperTrajectory": "trajectory", "WaypointTrajectory": "trajectory",
-    "SinusoidalTrajectory": "trajectory", "PolynomialTrajectory": "trajectory",
+    "ClosedChainSystem": "system", "Grasp": "system", "ClosedChainIK": "planning.ik",
+    "Planner": "planning.planner", "Plan": "planning.planner",
+    "LoadDistribution": "dynamics.object", "object_wrench": "dynamics.object",
+    "ObjectTrajectory": "planning.trajectory", "PaperTrajectory": "planning.trajectory",
+    "WaypointTrajectory": "planning.waypoints", "SinusoidalTrajectory": "planning.trajectory",
+    "PolynomialTrajectory": "planning.trajectory",
     "ElasticPlant": "sim.plant",
-    "FeedbackLinearization": "control", "ComputedTorque": "control", "ClosedChainModel": "control",
-    "FLGains": "control", "PDGains": "control",
+    "FeedbackLinearization": "control.fl", "ComputedTorque": "control.ct", "FLEstimator": "control.fl",
+    "FLGains": "control.gains", "PDGains": "control.gains",
     "Scenario": "study", "load_scenario": "study", "run_experiment": "study",
     "identify": "identification", "Identification": "identification", "read_log": "identification",
-    "RobustTracking": "robust", "RobustGains": "robust",
-    "DaejneaError": "errors",
+    "RobustTracking": "control.robust", "RobustGains": "control.robust",
+    "DaejneaError": "core.errors",
 }
 
 __all__ = sorted(_EXPORTS)

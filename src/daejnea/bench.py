@@ -105,13 +105,13 @@ def _cold_start() -> dict[str, float]:
     feedback-linearization step (kernels compiled at install time: no compilation at run time)."""
     code = (
         "import time; t0 = time.perf_counter();"
-        "import numpy as np; from daejnea.robots import load_robot; from daejnea.elastic import ejnea;"
+        "import numpy as np; from daejnea.robots import load_robot; from daejnea.dynamics.elastic import ejnea;"
         "r = load_robot('paper', visuals=False); ejnea(r.model, np.zeros((5, r.nv)), r.elastic);"
         "t1 = time.perf_counter();"
-        "from daejnea.planner import DualArmSystem; from daejnea.trajectory import PaperTrajectory;"
-        "from daejnea.control import ClosedChainModel, FeedbackLinearization, FLGains;"
-        "s = DualArmSystem(r); p = s.plan(PaperTrajectory(s.initial_object_pose()), [0.0, 1e-3], progress=False);"
-        "fl = FeedbackLinearization(ClosedChainModel(s.system), p, FLGains.from_poles([-20] * 4, r.nv));"
+        "from daejnea.planning.planner import Planner; from daejnea.planning.trajectory import PaperTrajectory;"
+        "from daejnea.control.fl import FLEstimator, FeedbackLinearization; from daejnea.control.gains import FLGains;"
+        "s = Planner(r); p = s.plan(PaperTrajectory(s.initial_object_pose()), [0.0, 1e-3], progress=False);"
+        "fl = FeedbackLinearization(FLEstimator(s.system), p, FLGains.from_poles([-20] * 4, r.nv));"
         "fl(0.0, p.q[0, 0], p.q[0, 1], p.theta[0, 0], p.theta[0, 1]);"
         "print(t1 - t0, time.perf_counter() - t0)"
     )
@@ -123,7 +123,7 @@ def _cold_start() -> dict[str, float]:
 
 def _robot_loads(repeats: int) -> dict[str, float]:
     """Seconds to load the shipped robot files (URDF parse, limits, q0 by IK where the file asks)."""
-    from daejnea.errors import DaejneaError
+    from daejnea.core.errors import DaejneaError
     from daejnea.robots import load_robot
 
     out = {}
@@ -141,16 +141,17 @@ def _robot_loads(repeats: int) -> dict[str, float]:
 def _system_rows(robot, repeats: int) -> tuple[list, dict]:
     """DA-EJNEA planning per sample, and one feedback-linearization and one robust control step, on the
     dual arm."""
-    from .control import ClosedChainModel, FeedbackLinearization, FLGains
-    from .planner import DualArmSystem
-    from .robust import RobustTracking
-    from .trajectory import PaperTrajectory
+    from daejnea.control.fl import FeedbackLinearization, FLEstimator
+    from daejnea.control.gains import FLGains
+    from daejnea.control.robust import RobustTracking
+    from daejnea.planning.planner import Planner
+    from daejnea.planning.trajectory import PaperTrajectory
 
     model = robot.model
     data = model.createData()
     qs = np.random.default_rng(1).standard_normal((3, model.nv))
     t_pin = timeit(lambda: pin.rnea(model, data, qs[0], qs[1], qs[2]), repeats=repeats)
-    system = DualArmSystem(robot)
+    system = Planner(robot)
     traj = PaperTrajectory(initial_pose=system.initial_object_pose())
     times = 1e-3 * np.arange(2001)
     plans = []
@@ -158,7 +159,7 @@ def _system_rows(robot, repeats: int) -> tuple[list, dict]:
                     min_time=0.0)
     plan = plans[-1]
     per_sample = Timing(*(v / times.size for v in (t_plan.min, t_plan.median, t_plan.max)))
-    fl = FeedbackLinearization(ClosedChainModel(system.system), plan, FLGains.from_poles([-20] * 4, model.nv))
+    fl = FeedbackLinearization(FLEstimator(system.system), plan, FLGains.from_poles([-20] * 4, model.nv))
     x = (plan.q[10, 0], plan.q[10, 1], plan.theta[10, 0], plan.theta[10, 1])
     t_fl = timeit(lambda: fl(plan.t[10], *x), repeats=repeats, min_time=0.1)
     robust = RobustTracking(system.system, plan, 1e-3)
@@ -173,9 +174,9 @@ def _system_rows(robot, repeats: int) -> tuple[list, dict]:
 def run_bench(*, quick: bool = False) -> BenchReport:
     """Time the recursion (ejnea, rnea_derivatives single and batch, frame_motion), a plan step and a
     control step against pin.rnea; with ``quick`` fewer repeats and no cold start."""
-    from .elastic import ejnea
-    from .recursion import frame_motion, kernel_model, rnea_derivatives, rnea_derivatives_batch
-    from .robots import ElasticJoints, load_robot
+    from daejnea.dynamics.elastic import ejnea
+    from daejnea.dynamics.recursion import frame_motion, kernel_model, rnea_derivatives, rnea_derivatives_batch
+    from daejnea.robots import ElasticJoints, load_robot
 
     robot = load_robot("paper", visuals=False)
     dual = robot.model

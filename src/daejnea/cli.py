@@ -4,7 +4,7 @@ Each subcommand is one :class:`Command`: a function that adds its arguments to i
 function that runs it and returns the exit code. Add a subcommand by writing those two functions
 and appending a ``Command`` to :data:`COMMANDS`.
 
-Every :class:`~daejnea.errors.DaejneaError` becomes one line ``daejnea: error: <message>`` on
+Every :class:`~daejnea.core.errors.DaejneaError` becomes one line ``daejnea: error: <message>`` on
 stderr and exit code 2, without a traceback; so does a usage error (unknown option or value).
 ``plan`` and ``simulate`` print every joint limit the motion crosses; with ``--strict`` a crossed
 limit makes the exit code 1. The library's log messages (``logging``) are shown: INFO on stdout
@@ -24,7 +24,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from daejnea.errors import DaejneaError
+from daejnea.core.errors import DaejneaError
 
 __all__ = ["COMMANDS", "Command", "build_parser", "main"]
 
@@ -303,7 +303,7 @@ def _configure_validate(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_validate(args: argparse.Namespace) -> int:
-    from daejnea.validation import format_validation, run_validation
+    from daejnea.sim.validation import format_validation, run_validation
 
     summary = run_validation(args.out, args.json, progress=True)
     for line in format_validation(summary):
@@ -318,7 +318,7 @@ def _configure_simulate(parser: argparse.ArgumentParser) -> None:
     _add_task_arguments(parser)
     parser.add_argument("--controller", default=None,
                         help="comma-separated: fl (feedback linearization, eqs 56-58), ct (computed torque), robust "
-                             "(DA-EJNEA feedforward with LQR feedback and integral action, daejnea.robust); "
+                             "(DA-EJNEA feedforward with LQR feedback and integral action, daejnea.control.robust); "
                              "default fl,ct,robust")
     for name in _CONTROL_OPTIONS:
         _add_option(parser, name)
@@ -330,8 +330,8 @@ def _configure_simulate(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_simulate(args: argparse.Namespace) -> int:
-    from daejnea.plots import BackgroundPlots
     from daejnea.study.experiment import format_table, run_experiment, write_outputs
+    from daejnea.viz.background import BackgroundPlots
 
     controllers = None if args.controller is None else tuple(
         c.strip() for c in args.controller.split(",") if c.strip())
@@ -371,7 +371,7 @@ def _configure_play(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_play(args: argparse.Namespace) -> int:
-    from daejnea.provenance import replay_model
+    from daejnea.config.provenance import replay_model
     from daejnea.study.experiment import load_runs
     from daejnea.viz import close_visualizer, play_live, scene_legend, start_visualizer
 

@@ -10,15 +10,15 @@
 * the packed kernel models (:mod:`daejnea._kernels`) and the hands' rows of the closed-chain kernels;
 
 and answers the object's pose and velocity, the hands' poses, the closure error and its Jacobian, and the
-joint-space inertia of the arms carrying the object. The IK (:class:`daejnea.closed_chain.ClosedChainIK`),
-the planner (:class:`daejnea.planner.DualArmSystem`), the controllers (:mod:`daejnea.control`,
-:mod:`daejnea.robust`) and the plant (:class:`daejnea.sim.plant.ElasticPlant`, and through it its twins)
+joint-space inertia of the arms carrying the object. The IK (:class:`daejnea.planning.ik.ClosedChainIK`),
+the planner (:class:`daejnea.planning.planner.Planner`), the controllers (:mod:`daejnea.control`,
+:mod:`daejnea.control.robust`) and the plant (:class:`daejnea.sim.plant.ElasticPlant`, and through it its twins)
 take it. Its arrays are read only (the compiled controllers and plans keep references to them), its
 ``data`` is a workspace of its methods (one thread at a time).
 
 Armature policy: the link side carries **no armature**. The motor inertia ``B`` acts on the motor side
 of the elastic joint (eq. 45); it becomes the armature only of the rigid model (``theta = q``). A model
-with a non-zero armature is refused (:class:`~daejnea.errors.ModelError`, naming the joints): its
+with a non-zero armature is refused (:class:`~daejnea.core.errors.ModelError`, naming the joints): its
 armature would count the rotors twice.
 
 Frames: every pose is in the base frame; ``oMc`` is the object frame, ``aMc``/``bMc`` (the grasp) the
@@ -37,11 +37,10 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from daejnea import _kernels as kn
-from daejnea.checks import check_array, frame_id, per_joint
-from daejnea.errors import ModelError, ParameterError
-from daejnea.geometry import as_homogeneous, inverse_pose
-from daejnea.recursion import frame_motion, kernel_model
-from daejnea.trajectory import rotation_derivatives
+from daejnea.core.checks import check_array, frame_id, per_joint
+from daejnea.core.errors import ModelError, ParameterError
+from daejnea.core.geometry import as_homogeneous, inverse_pose, rotation_derivatives
+from daejnea.dynamics.recursion import frame_motion, kernel_model
 
 if TYPE_CHECKING:
     from daejnea.robots import DualArm, Payload

@@ -30,8 +30,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from daejnea.checks import check_array, frame_id
-from daejnea.errors import (
+from daejnea.core.checks import check_array, frame_id
+from daejnea.core.errors import (
     NumericalError,
     ParameterError,
     SingularConfiguration,
@@ -116,8 +116,8 @@ def raise_for_status(status: int, what: str) -> None:
     """Raise the library's exception for a kernel's ``status`` (a :data:`Status`; nothing for ``Status.OK``).
 
     ``what`` names the computation that failed (the message starts with it): NON_FINITE and FALLBACK raise
-    :class:`~daejnea.errors.NumericalError`, SINGULAR :class:`~daejnea.errors.SingularConfiguration`,
-    UNCONVERGED :class:`~daejnea.errors.UnreachableTrajectory`.
+    :class:`~daejnea.core.errors.NumericalError`, SINGULAR :class:`~daejnea.core.errors.SingularConfiguration`,
+    UNCONVERGED :class:`~daejnea.core.errors.UnreachableTrajectory`.
     """
     status = Status(int(status))
     if status == Status.OK:
@@ -165,7 +165,7 @@ class PackedModel:
 
 
 def packed(model: pin.Model) -> PackedModel:
-    """The packed form of ``model`` (a snapshot). Raises :class:`~daejnea.errors.UnsupportedJoint`."""
+    """The packed form of ``model`` (a snapshot). Raises :class:`~daejnea.core.errors.UnsupportedJoint`."""
     if not isinstance(model, pin.Model):
         raise TypeError(f"expected a pinocchio.Model, got {type(model).__name__}")
     nj = model.njoints

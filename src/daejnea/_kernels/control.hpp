@@ -1,4 +1,4 @@
-// Feedback linearization on the DA-EJNEA (eqs 56-58; see daejnea/control.py): the closed-chain estimator
+// Feedback linearization on the DA-EJNEA (eqs 56-58; see daejnea/control/fl.py): the closed-chain estimator
 // of q'', q''' and the hand wrenches, and the law (the snap of eq. 56 projected on the closed chain,
 // F'' from eq. 48 twice differentiated, the DA-EJNEA at the measured state, eqs 44-45).
 #pragma once

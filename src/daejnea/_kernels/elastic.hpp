@@ -1,4 +1,4 @@
-// The motor side of the elastic-joint model (eqs 14, 27, 44, 45; see daejnea/elastic.py): from the link
+// The motor side of the elastic-joint model (eqs 14, 27, 44, 45; see daejnea/dynamics/elastic.py): from the link
 // trajectory q, q', q'' and the elastic torque tau_e, tau_e', tau_e'' to the motor position, velocity and
 // acceleration theta = q + tau_e / K (and derivatives) and the motor torque tau = B theta'' + tau_e.
 #pragma once

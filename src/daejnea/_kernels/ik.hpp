@@ -1,4 +1,4 @@
-// One sample of the closed-chain high-order inverse kinematics (eqs 8-13; see daejnea/closed_chain.py):
+// One sample of the closed-chain high-order inverse kinematics (eqs 8-13; see daejnea/planning/ik.py):
 // a 4th-order Taylor step, a Newton projection onto the closure, the hand Jacobians and their time
 // derivatives level by level, and the levels
 //   drift_n = sum_{j=1..n} C(n, j) J^(j) q^(n+1-j),   tdrift_n = sum_{j=1..n} C(n, j) J^(j)T y^(n-j),

@@ -1,6 +1,6 @@
 // The grasped object: rotation series, lever arms, grasp matrix series, eq. (48) about the object frame's
 // origin with its derivatives, and the load distribution of eq. (49) with the exact derivatives of the law.
-// See daejnea/payload.py for the formulas.
+// See daejnea/dynamics/object.py for the formulas.
 #pragma once
 
 #include <vector>

@@ -1,4 +1,4 @@
-// The DA-EJNEA over a time grid (eq. 55; see daejnea/planner.py): per sample the closed-chain IK (with its
+// The DA-EJNEA over a time grid (eq. 55; see daejnea/planning/planner.py): per sample the closed-chain IK (with its
 // Taylor sub-steps), the object's wrench and the load distribution (eqs 48-51), the arms' RNEA and its two
 // derivatives under -F (eqs 15-43, 52-54) and the motor side (eqs 14, 27, 44, 45).
 #pragma once

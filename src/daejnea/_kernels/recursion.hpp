@@ -5,7 +5,7 @@
 // from X_i' = -(S_i q_i') x X_i:
 //   (X u)' = X (u' - q' Sp x u)       (parent to child, a motion series)
 //   (X^T f)' = X^T (f' + q' S x* f)   (child to parent, a force series)
-// and the Leibniz rule for the products (v x* I v, q' Sp x v). See daejnea/recursion.py.
+// and the Leibniz rule for the products (v x* I v, q' Sp x v). See daejnea/dynamics/recursion.py.
 #pragma once
 
 #include <vector>

@@ -3,7 +3,7 @@ motion that excites them (``daejnea excite``).
 
 * :mod:`daejnea.identification.log`: the log format (:class:`RobotLog`, :func:`read_log`);
 * :mod:`daejnea.identification.motor`: each joint's motor side, K, B, D and friction, by regression;
-* :mod:`daejnea.identification.payload`: the payload from the link side, with K known;
+* :mod:`daejnea.identification.payload_fit`: the payload from the link side, with K known;
 * :mod:`daejnea.identification.fit`: :func:`identify` -> :class:`Identification` (its table,
   ``.robot`` and ``.write(path)``: the identified robot file);
 * :mod:`daejnea.identification.excite`: :func:`~daejnea.identification.excite.excitation_scenario`.

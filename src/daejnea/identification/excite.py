@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from daejnea.errors import DaejneaError, ParameterError
+from daejnea.core.errors import DaejneaError, ParameterError
 
 __all__ = ["excitation_scenario"]
 

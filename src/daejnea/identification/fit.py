@@ -11,10 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
-from daejnea.errors import ParameterError
+from daejnea.core.errors import ParameterError
 from daejnea.identification.log import LogError, RobotLog, read_log
 from daejnea.identification.motor import MOTOR_PARAMETERS, DerivativeFilter, JointFit, fit_motor_side
-from daejnea.identification.payload import PayloadFit, fit_payload
+from daejnea.identification.payload_fit import PayloadFit, fit_payload
 from daejnea.robots import DualArm
 
 __all__ = ["Identification", "identify"]
@@ -28,7 +28,7 @@ class Identification:
 
     ``joints``: per arm joint a :class:`~daejnea.identification.motor.JointFit` (values, standard errors,
     residual, condition number, which parameters the log excites); ``payload``: a
-    :class:`~daejnea.identification.payload.PayloadFit` or None; ``prior``: the robot it started from;
+    :class:`~daejnea.identification.payload_fit.PayloadFit` or None; ``prior``: the robot it started from;
     ``robot``: the prior with every identified, excited and physically valid value in place (K and B
     per joint; the payload's mass and centre of mass and, when excited, its inertia); ``log``: the
     :class:`~daejnea.identification.log.RobotLog`; ``derivatives``: the
@@ -139,7 +139,7 @@ def identify(log, robot, *, derivatives: DerivativeFilter | None = None, losses:
 
     Per arm joint the motor side, :func:`~daejnea.identification.motor.fit_motor_side` (K, B, and with
     ``losses`` the spring damping and the motor's viscous and Coulomb friction); then, with ``payload``
-    the payload from the link side (:func:`~daejnea.identification.payload.fit_payload`).
+    the payload from the link side (:func:`~daejnea.identification.payload_fit.fit_payload`).
     A parameter the log does not determine keeps the prior's value, with a warning naming the joint
     and the parameter; a K or B that is not positive is never used. The payload's fit uses each joint's
     K as identified (the prior's where it is not determined: such a joint carries little load).

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from daejnea.errors import DaejneaError
+from daejnea.core.errors import DaejneaError
 
 __all__ = ["LogError", "RobotLog", "log_columns", "read_log", "write_log"]
 

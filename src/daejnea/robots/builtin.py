@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 from types import MappingProxyType
 
-from daejnea.errors import ModelError
+from daejnea.core.errors import ModelError
 
 __all__ = ["BUILTIN_ROBOTS", "builtin_robot_file", "data_path"]
 

@@ -17,9 +17,9 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from daejnea.checks import check_array, frame_id
-from daejnea.errors import JointNotFound, ModelError, ParameterError, ShapeError, UnsupportedJoint
-from daejnea.geometry import as_homogeneous
+from daejnea.core.checks import check_array, frame_id
+from daejnea.core.errors import JointNotFound, ModelError, ParameterError, ShapeError, UnsupportedJoint
+from daejnea.core.geometry import as_homogeneous
 from daejnea.robots.limits import JointLimits
 from daejnea.robots.parameters import ElasticJoints, Payload, readonly, validate_inertia
 from daejnea.robots.urdf import URDFSource, read_urdf
@@ -145,12 +145,12 @@ class DualArm:
         [m/s^2], default Pinocchio's ``[0, 0, -9.81]``. ``visuals=False`` skips the visual meshes.
         ``package_dirs``: extra folders for ``package://`` mesh URIs.
 
-        Raises :class:`~daejnea.errors.URDFError` (missing or malformed file),
-        :class:`~daejnea.errors.JointNotFound`, :class:`~daejnea.errors.FrameNotFound`,
-        :class:`~daejnea.errors.UnsupportedJoint` (a floating or planar joint left free),
-        :class:`~daejnea.errors.ModelError` (arms that share joints, or joints left free in neither
-        arm), :class:`~daejnea.errors.InertiaError` (a body whose inertia is not physical),
-        :class:`~daejnea.errors.ParameterError`, :class:`~daejnea.errors.ShapeError`.
+        Raises :class:`~daejnea.core.errors.URDFError` (missing or malformed file),
+        :class:`~daejnea.core.errors.JointNotFound`, :class:`~daejnea.core.errors.FrameNotFound`,
+        :class:`~daejnea.core.errors.UnsupportedJoint` (a floating or planar joint left free),
+        :class:`~daejnea.core.errors.ModelError` (arms that share joints, or joints left free in neither
+        arm), :class:`~daejnea.core.errors.InertiaError` (a body whose inertia is not physical),
+        :class:`~daejnea.core.errors.ParameterError`, :class:`~daejnea.core.errors.ShapeError`.
         """
         if not isinstance(elastic, ElasticJoints):
             raise ParameterError(f"elastic must be an ElasticJoints, got {type(elastic).__name__}")
@@ -304,7 +304,7 @@ class DualArm:
 
 def check_locked_joints(model: pin.Model, ee_frames: tuple[str, str], locked) -> tuple[list[int], list[int]]:
     """Joint ids of arm a and arm b, once ``locked`` (joint names) is checked to hold exactly the joints that
-    move neither hand or both (a torso): raises :class:`~daejnea.errors.ModelError` otherwise."""
+    move neither hand or both (a torso): raises :class:`~daejnea.core.errors.ModelError` otherwise."""
     fa, fb = ee_frames
     for f in (fa, fb):
         frame_id(model, f)

@@ -12,8 +12,8 @@ from types import MappingProxyType
 
 import numpy as np
 
-from daejnea.checks import check_array
-from daejnea.errors import ShapeError
+from daejnea.core.checks import check_array
+from daejnea.core.errors import ShapeError
 
 __all__ = ["JointLimits", "LimitViolation", "format_violations"]
 

@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from daejnea.errors import ParameterError, ShapeError
-from daejnea.schema import describe, floats, param
+from daejnea.config.schema import describe, floats, param
+from daejnea.core.errors import ParameterError, ShapeError
 
 __all__ = ["JointLosses", "LossVectors"]
 

@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from daejnea.checks import check_array
-from daejnea.errors import InertiaError, ParameterError, ShapeError
+from daejnea.core.checks import check_array
+from daejnea.core.errors import InertiaError, ParameterError, ShapeError
 
 __all__ = ["BodyParameters", "ElasticJoints", "Payload", "validate_inertia"]
 

@@ -53,7 +53,7 @@ deterministic starts, :func:`solve_initial_configuration`)::
     [ik_seed]                                 # optional: arm joint -> value [rad or m] (default: 0, or
     left_e1 = 1.2                             #  the middle of the joint's range when 0 is outside it)
 
-Every error is a :class:`~daejnea.errors.RobotFileError` that names the file, the key or joint, the
+Every error is a :class:`~daejnea.core.errors.RobotFileError` that names the file, the key or joint, the
 value and what is valid.
 """
 
@@ -67,9 +67,9 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from daejnea.config_file import Table, read_toml
-from daejnea.errors import DaejneaError, ParameterError, RobotFileError
-from daejnea.geometry import pose_from_xyz_rpy
+from daejnea.config.toml import Table, read_toml
+from daejnea.core.errors import DaejneaError, ParameterError, RobotFileError
+from daejnea.core.geometry import pose_from_xyz_rpy
 from daejnea.robots.builtin import BUILTIN_ROBOTS, builtin_robot_file
 from daejnea.robots.dual_arm import DualArm, check_locked_joints
 from daejnea.robots.parameters import ElasticJoints, Payload
@@ -237,7 +237,7 @@ def _limits(top: Table, arm_names: list[str]) -> dict:
 
 def load_robot_file(path, *, visuals: bool = False) -> DualArm:
     """The :class:`~daejnea.robots.dual_arm.DualArm` described by the robot file ``path`` (see the module
-    docstring). Raises :class:`~daejnea.errors.RobotFileError` naming the file and the key."""
+    docstring). Raises :class:`~daejnea.core.errors.RobotFileError` naming the file and the key."""
     path = Path(path).expanduser().resolve()
     data, text = read_toml(path, RobotFileError)
     top = Table(path, data, "", ROBOT_FILE_KEYS, RobotFileError)
@@ -345,10 +345,10 @@ def solve_initial_configuration(arm: DualArm, oMo, a_M_obj, b_M_obj, seed, *, re
     Each arm is solved separately (box-constrained Levenberg-Marquardt on ``log6`` of its hand's pose
     error, Pinocchio Jacobians) from ``seed`` (nq,), then from ``restarts`` further starts drawn
     uniformly in the joint ranges with a fixed seed. Raises
-    :class:`~daejnea.errors.UnreachableTrajectory` naming the hand that misses and by how much [m, rad]
+    :class:`~daejnea.core.errors.UnreachableTrajectory` naming the hand that misses and by how much [m, rad]
     (attributes ``arm``, ``miss`` (m, rad) and ``gap`` (3,), from the hand to its grasp pose, base axes).
     """
-    from daejnea.errors import UnreachableTrajectory
+    from daejnea.core.errors import UnreachableTrajectory
 
     model = arm.model
     data = model.createData()

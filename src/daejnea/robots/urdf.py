@@ -30,7 +30,7 @@ from types import MappingProxyType
 
 import pinocchio as pin
 
-from daejnea.errors import ModelError, URDFError
+from daejnea.core.errors import ModelError, URDFError
 
 __all__ = ["URDFJoint", "URDFSource", "file_sha256", "package_dirs", "read_urdf", "resolve_package_uri"]
 
@@ -206,7 +206,7 @@ def read_urdf(path, *, visuals: bool = True, extra_package_dirs: Sequence = ()
               ) -> tuple[pin.Model, pin.GeometryModel | None, URDFSource]:
     """``(model, visual geometry or None, source)`` of a URDF file (see the module docstring).
 
-    Raises :class:`~daejnea.errors.URDFError` for a missing, unreadable or malformed file.
+    Raises :class:`~daejnea.core.errors.URDFError` for a missing, unreadable or malformed file.
     """
     path = Path(path)
     root = _parse(path)

@@ -17,10 +17,10 @@ import numpy as np
 import pinocchio as pin
 
 from daejnea import _kernels as kn
-from daejnea.checks import check_array, per_joint
-from daejnea.errors import ModelError, ParameterError, UnsupportedJoint
-from daejnea.recursion import kernel_model
-from daejnea.schema import describe, floats, param
+from daejnea.config.schema import describe, floats, param
+from daejnea.core.checks import check_array, per_joint
+from daejnea.core.errors import ModelError, ParameterError, UnsupportedJoint
+from daejnea.dynamics.recursion import kernel_model
 from daejnea.system import ClosedChainSystem, Grasp
 
 __all__ = ["Dissipation", "PlantModel", "assemble"]

@@ -21,8 +21,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from daejnea.checks import check_array
-from daejnea.errors import DaejneaError, ParameterError
+from daejnea.core.checks import check_array
+from daejnea.core.errors import DaejneaError, ParameterError
 
 __all__ = ["Simulated", "SimulationResult", "rk4_step", "simulate", "zero_order_hold"]
 
@@ -72,7 +72,7 @@ def zero_order_hold(n_steps: int, dt: float, *, state: Callable[[], Sequence[np.
     ``advance(tau, t_k)`` moves the engine to ``t_k+1`` with ``tau`` held and returns False if its state
     blew up. A non-finite torque or state ends the loop: with ``stop_on_divergence`` the samples before it
     are kept and its time returned (an unstable controller is a result), otherwise
-    :class:`~daejnea.errors.DaejneaError` is raised. ``bar``: a tqdm bar updated per period.
+    :class:`~daejnea.core.errors.DaejneaError` is raised. ``bar``: a tqdm bar updated per period.
     """
     tau = None
     for k in range(n_steps + 1):

@@ -42,8 +42,8 @@ import numpy as np
 import pinocchio as pin
 
 from daejnea import _kernels as kn
-from daejnea.checks import check_array
-from daejnea.errors import ParameterError, SingularConfiguration
+from daejnea.core.checks import check_array
+from daejnea.core.errors import ParameterError, SingularConfiguration
 from daejnea.sim.assembly import Dissipation, assemble
 from daejnea.sim.loop import SimulationResult, simulate
 from daejnea.system import ClosedChainSystem, payload_inertia
@@ -103,7 +103,7 @@ class ElasticPlant:
         Rigid-joint baseline: ``theta = q``, ``B`` as armature; ``stiffness`` unused.
     ee_frames, a_M_obj, b_M_obj, payload
         Closed chain: names ``(a_ee, b_ee)`` of the two hand frames, the object
-        pose in each hand frame (a :class:`daejnea.closed_chain.Grasp`'s placements) and the
+        pose in each hand frame (a :class:`daejnea.planning.ik.Grasp`'s placements) and the
         object's inertia (see :func:`payload_inertia`). Omit all for an open chain.
     gravity
         (3,) [m/s^2] overriding the model's gravity (e.g. zeros, or ``[0, 0, -9.8]``).
@@ -140,7 +140,7 @@ class ElasticPlant:
         self.system = system = a.system
         self.closed = a.closed
         #: the link-side model as given (gravity applied, no armature, no object): what an
-        #: independent engine (:mod:`daejnea.validation`) rebuilds the system from
+        #: independent engine (:mod:`daejnea.sim.validation`) rebuilds the system from
         self.base_model = a.base_model
         self.model = m = a.model
         self.data = m.createData()
@@ -177,7 +177,7 @@ class ElasticPlant:
                       **kwargs) -> ElasticPlant:
         """The closed chain of a :class:`daejnea.robots.DualArm` holding its payload.
 
-        ``grasp``: a :class:`daejnea.closed_chain.Grasp` (the planner's); default the arm's own
+        ``grasp``: a :class:`daejnea.planning.ik.Grasp` (the planner's); default the arm's own
         (:meth:`Grasp.of`). ``gravity`` defaults to the arm's. Same as
         ``ElasticPlant(ClosedChainSystem.of(arm, grasp, gravity=gravity), rigid=rigid, ...)``.
         """
@@ -218,7 +218,7 @@ class ElasticPlant:
                                     f"{max_iter} iterations")
 
     def _require_closed(self) -> ClosedChainSystem:
-        """The closed-chain system, or :class:`~daejnea.errors.ParameterError` for an open chain."""
+        """The closed-chain system, or :class:`~daejnea.core.errors.ParameterError` for an open chain."""
         if self.system is None:
             raise ParameterError("this plant is an open chain: no loop closure")
         return self.system

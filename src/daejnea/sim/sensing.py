@@ -32,8 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from daejnea.errors import NumericalError, ParameterError, ShapeError
-from daejnea.schema import describe, param
+from daejnea.config.schema import describe, param
+from daejnea.core.errors import NumericalError, ParameterError, ShapeError
 
 log = logging.getLogger(__name__)
 

@@ -1,18 +1,18 @@
 """Planning and closed-loop experiments of a :class:`~daejnea.study.scenario.Scenario`.
 
-* :func:`plan_scenario`: the DA-EJNEA plan of the scenario's object motion (:mod:`daejnea.planner`),
+* :func:`plan_scenario`: the DA-EJNEA plan of the scenario's object motion (:mod:`daejnea.planning.planner`),
   with the limits checked.
 * :func:`run_experiment`: the plan, then each controller tracking it in closed loop at ``1/dt`` with a
   zero-order hold on the elastic closed-chain plant (:mod:`daejnea.sim.plant`):
 
-  - ``fl``: feedback linearization on the DA-EJNEA (:class:`~daejnea.control.FeedbackLinearization`);
-  - ``ct``: computed torque on the rigid model (:class:`~daejnea.control.ComputedTorque`).
+  - ``fl``: feedback linearization on the DA-EJNEA (:class:`~daejnea.control.fl.FeedbackLinearization`);
+  - ``ct``: computed torque on the rigid model (:class:`~daejnea.control.ct.ComputedTorque`).
 
   Both start at rest at ``q0`` with the springs holding the robot and the object statically with
   the plan's hand wrenches ``F(0)``, its squeeze included (the paper's plan starts with a non-zero
   acceleration, so there is a transient). The controllers may
   use a model whose dynamic parameters are off by ``model_error``
-  (:func:`~daejnea.control.perturbed_robot`).
+  (:func:`~daejnea.control.model_error.perturbed_robot`).
 * :func:`write_outputs` and :func:`load_runs`: the files of ``daejnea simulate`` (plots, metrics JSON,
   runs npz, HTML replay), each with the provenance of the robot and the scenario.
 """
@@ -30,14 +30,16 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from daejnea.control import ClosedChainModel, ComputedTorque, FeedbackLinearization, FLGains, PDGains
-from daejnea.errors import DaejneaError, ParameterError, SingularConfiguration, UnreachableTrajectory
-from daejnea.provenance import PROVENANCE_KEY, check_urdf, provenance_array, read_provenance
+from daejnea.config.provenance import PROVENANCE_KEY, check_urdf, provenance_array, read_provenance
+from daejnea.control.ct import ComputedTorque
+from daejnea.control.fl import FeedbackLinearization, FLEstimator
+from daejnea.control.gains import FLGains, PDGains
+from daejnea.core.errors import DaejneaError, ParameterError, SingularConfiguration, UnreachableTrajectory
 from daejnea.study.scenario import CONTROLLER_NAMES, Scenario, WaypointMotion
 from daejnea.system import ClosedChainSystem
 
 if TYPE_CHECKING:
-    from daejnea.planner import DualArmSystem, Plan
+    from daejnea.planning.planner import Plan, Planner
 
 __all__ = ["LOST_ERROR_M", "LOST_SATURATED", "ControllerRun", "ExperimentResult", "PlanResult", "SavedRuns",
            "format_table", "internal_forces", "is_lost", "load_runs",
@@ -48,13 +50,13 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True, eq=False)
 class PlanResult:
-    """The plan of a scenario: ``plan`` (:class:`~daejnea.planner.Plan`), ``system``
-    (:class:`~daejnea.planner.DualArmSystem`), ``violations`` of the joint limits
+    """The plan of a scenario: ``plan`` (:class:`~daejnea.planning.planner.Plan`), ``system``
+    (:class:`~daejnea.planning.planner.Planner`), ``violations`` of the joint limits
     (:class:`~daejnea.robots.LimitViolation`), ``wall_time`` [s]."""
 
     scenario: Scenario
     plan: Plan
-    system: DualArmSystem
+    system: Planner
     violations: list
     wall_time: float
 
@@ -142,11 +144,11 @@ def _reword_unreachable(exc: UnreachableTrajectory | SingularConfiguration, scen
 
 def plan_scenario(scenario: Scenario, *, progress: bool | None = None) -> PlanResult:
     """The DA-EJNEA plan of the scenario's task, and the joint limits it crosses."""
-    from daejnea.planner import DualArmSystem
+    from daejnea.planning.planner import Planner
 
     robot, task = scenario.robot, scenario.task
     t0 = time.perf_counter()
-    system = DualArmSystem(robot, squeeze=task.squeeze, ik_method=task.ik)
+    system = Planner(robot, squeeze=task.squeeze, ik_method=task.ik)
     trajectory = task.motion.trajectory(system.initial_object_pose())
     try:
         plan = system.plan(trajectory, task.times, progress=progress)
@@ -155,7 +157,7 @@ def plan_scenario(scenario: Scenario, *, progress: bool | None = None) -> PlanRe
     plan = replace(plan, provenance=scenario.describe())
     wall = time.perf_counter() - t0
     violations = robot.limits.check(plan.t, plan.q[:, 0], plan.q[:, 1], plan.tau)
-    assert plan.closure_residual is not None  # DualArmSystem.plan records it
+    assert plan.closure_residual is not None  # Planner.plan records it
     log.info("plan: %d samples in %.2f s (worst closure residual %.1e)", plan.n_samples, wall,
              np.max(plan.closure_residual))
     return PlanResult(scenario, plan, system, violations, wall)
@@ -164,7 +166,7 @@ def plan_scenario(scenario: Scenario, *, progress: bool | None = None) -> PlanRe
 def internal_forces(object_pose, F, grasp) -> np.ndarray:
     """The internal force [N] at each sample: the squeeze ``s = (f_a - f_b) . u / 2`` (> 0 presses the
     hands together), with ``u`` the unit vector from hand a's grasp point to hand b's
-    (:func:`~daejnea.payload.squeeze_force`; eq. (49)'s ``s`` for the Moore-Penrose distribution).
+    (:func:`~daejnea.dynamics.object.squeeze_force`; eq. (49)'s ``s`` for the Moore-Penrose distribution).
 
     object_pose: (T, 4, 4); F: (T, 12) hand wrenches ON the object (base axes, at the hands). This is
     the one definition of "internal force" of the plan summary, the runs' metrics and the sweeps.
@@ -256,7 +258,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
     # the controllers' closed chain (their model, the plan's grasp and gravity) and the plant's
     own_chain = system.system if model_robot is robot else ClosedChainSystem.of(model_robot, grasp,
                                                                                   gravity=system.gravity)
-    chain = ClosedChainModel(own_chain)
+    chain = FLEstimator(own_chain)
     plant = ElasticPlant(system.system, dissipation=scenario.dissipation)
     q0 = robot.q0.copy()
     # at rest, the springs deflected to hold the chain and the object with the plan's hand wrenches F(0)
@@ -264,11 +266,11 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
     _, theta0 = plant.static_torque(q0, hand_wrenches=plan.F[0, 0])
     nv = robot.nv
     def robust():
-        from daejnea.planner import DualArmSystem
-        from daejnea.robust import RobustTracking
+        from daejnea.control.robust import RobustTracking
+        from daejnea.planning.planner import Planner
 
         # its feedforward: the DA-EJNEA plan of the same motion with the controller's own model
-        own = plan if model_robot is robot else DualArmSystem(
+        own = plan if model_robot is robot else Planner(
             own_chain, squeeze=scenario.task.squeeze, ik_method=scenario.task.ik).plan(
             trajectory, scenario.task.times, progress=False)
         return RobustTracking(own_chain, own, scenario.task.dt, control.robust)
@@ -283,7 +285,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
 
     @functools.cache
     def twin():  # the MuJoCo twin of the same plant, built once for every controller
-        from daejnea.sim.twins import MujocoTwin
+        from daejnea.sim.twins.mujoco_twin import MujocoTwin
 
         return MujocoTwin(plant)
 
@@ -367,10 +369,11 @@ def format_table(result: ExperimentResult) -> str:
 def write_outputs(result: ExperimentResult, out_dir, *, json_path=None, html_path=None, plots=None) -> dict:
     """PNG plots (figs 8-10), JSON metrics, run npz and the HTML replay; returns the paths.
 
-    ``plots``: a :class:`~daejnea.plots.BackgroundPlots` to draw the figures in while this process writes
+    ``plots``: a :class:`~daejnea.viz.background.BackgroundPlots` to draw the figures in while this process writes
     the rest (default: drawn here first)."""
-    from daejnea.plots import BackgroundPlots, plot_object_tracking, plot_pose_errors
     from daejnea.viz import Run, replay_html
+    from daejnea.viz.background import BackgroundPlots
+    from daejnea.viz.plots import plot_object_tracking, plot_pose_errors
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -427,7 +430,7 @@ class SavedRuns:
 
 def load_runs(path, *, allow_changed_urdf: bool = False) -> SavedRuns:
     """Read ``runs.npz`` written by :func:`write_outputs`; raise if the URDF changed since (see
-    :func:`~daejnea.provenance.check_urdf`)."""
+    :func:`~daejnea.config.provenance.check_urdf`)."""
     from daejnea.viz import Run
 
     path = Path(path)

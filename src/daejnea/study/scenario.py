@@ -18,7 +18,7 @@ scenario file (TOML, :func:`load_scenario`), from the command line, or in Python
     direction = [0.0, 0.0, 1.0]      # base axes
 
     # ... or waypoints instead of [task.sinusoid]: the object starts at rest at t = 0 and stops at
-    # the last one (see daejnea.trajectory.WaypointTrajectory)
+    # the last one (see daejnea.planning.waypoints.WaypointTrajectory)
     [[task.waypoints]]
     t = 1.0                          # [s], increasing, within the duration
     xyz = [0.0, 0.05, 0.0]           # [m] from the initial object pose, base axes
@@ -26,14 +26,14 @@ scenario file (TOML, :func:`load_scenario`), from the command line, or in Python
     stop = false                     # optional: come to rest here
 
     [control]
-    controllers = ["fl", "ct"]       # feedback linearization, computed torque, robust (see daejnea.robust)
+    controllers = ["fl", "ct"]       # feedback linearization, computed torque, robust (see daejnea.control.robust)
     model_error = 0.0                # fraction of error in the controllers' dynamic parameters
     [control.fl]
     poles = [-20.0, -20.0, -20.0, -20.0]   # [1/s] of every joint's error quartic (eq. 56)
     hold_compensation = true               # the law extrapolated to mid-period
     [control.ct]
     poles = [-20.0, -20.0]                 # [1/s] of the computed-torque PD
-    [control.robust]                       # the LQR's weights (daejnea.robust.RobustGains)
+    [control.robust]                       # the LQR's weights (daejnea.control.robust.RobustGains)
     bandwidth = 20.0                       # [rad/s] link-side tracking bandwidth
     integral = 10.0                        # [rad/s] integral action on the link errors
 
@@ -69,12 +69,13 @@ from pathlib import Path
 
 import numpy as np
 
-from daejnea.checks import check_positive
-from daejnea.config_file import Table, read_toml
-from daejnea.errors import DaejneaError, ParameterError, ScenarioFileError
+from daejnea.config.schema import Param, describe, keys, param, params, read_table
+from daejnea.config.toml import Table, read_toml
+from daejnea.control.robust import RobustGains
+from daejnea.core.checks import check_positive
+from daejnea.core.errors import DaejneaError, ParameterError, ScenarioFileError
+from daejnea.planning.ik import IK_METHODS
 from daejnea.robots import DualArm, load_robot
-from daejnea.robust import RobustGains
-from daejnea.schema import Param, describe, keys, param, params, read_table
 from daejnea.sim.plant import Dissipation
 from daejnea.sim.sensing import Sensing
 
@@ -86,7 +87,6 @@ CONTROLLER_NAMES = {"fl": "feedback linearization (DA-EJNEA)", "ct": "computed t
                     "robust": "robust (DA-EJNEA feedforward, LQR with integral action)"}
 #: The controllers a scenario runs when it names none.
 DEFAULT_CONTROLLERS = ("fl", "ct", "robust")
-IK_METHODS = ("exact", "paper")
 #: The plants a scenario can close its loops on.
 ENGINES = ("own", "mujoco")
 
@@ -108,7 +108,7 @@ class SinusoidMotion:
         object.__setattr__(self, "direction", tuple(float(x) for x in self.direction))
 
     def trajectory(self, initial_pose):
-        from daejnea.trajectory import PaperTrajectory
+        from daejnea.planning.trajectory import PaperTrajectory
 
         return PaperTrajectory(initial_pose, amplitude=self.amplitude, frequency=self.frequency,
                                direction=np.array(self.direction))
@@ -145,12 +145,12 @@ class Waypoint:
 
 @dataclass(frozen=True)
 class WaypointMotion:
-    """A rest-to-rest motion through waypoints (:class:`~daejnea.trajectory.WaypointTrajectory`)."""
+    """A rest-to-rest motion through waypoints (:class:`~daejnea.planning.waypoints.WaypointTrajectory`)."""
 
     waypoints: tuple[Waypoint, ...]
 
     def trajectory(self, initial_pose):
-        from daejnea.trajectory import WaypointTrajectory
+        from daejnea.planning.waypoints import WaypointTrajectory
 
         w = self.waypoints
         return WaypointTrajectory(initial_pose, times=np.array([p.t for p in w]), xyz=np.array([p.xyz for p in w]),
@@ -219,7 +219,7 @@ def _read_controllers(t: Table, key: str) -> tuple[str, ...]:
 
 
 def _poles(value, n: int, what: str) -> tuple:
-    from daejnea.control import hurwitz_coefficients
+    from daejnea.control.gains import hurwitz_coefficients
 
     if len(value) != n:
         raise ParameterError(f"{what}: needs {n} poles, got {len(value)}")
@@ -230,12 +230,12 @@ def _poles(value, n: int, what: str) -> tuple:
 @dataclass(frozen=True)
 class ControlSettings:
     """The controllers to run and their settings: ``controllers`` (of ``CONTROLLERS``: ``fl``, ``ct``,
-    ``robust``; default all three), ``robust`` (:class:`~daejnea.robust.RobustGains`),
+    ``robust``; default all three), ``robust`` (:class:`~daejnea.control.robust.RobustGains`),
     ``fl_poles`` (4 poles [1/s] of every joint's error quartic, eq. 56), ``ct_poles`` (2 poles of the
     computed-torque PD), ``model_error`` (fraction of error in the controllers' dynamic parameters,
-    :func:`~daejnea.control.perturbed_robot`), ``hold_compensation`` (feedback linearization
+    :func:`~daejnea.control.model_error.perturbed_robot`), ``hold_compensation`` (feedback linearization
     extrapolated to mid-period), ``model_spread`` and ``model_seed`` (each dynamic parameter of the
-    controllers' model off by its own random fraction, :func:`~daejnea.control.randomly_perturbed_robot`,
+    controllers' model off by its own random fraction, :func:`~daejnea.control.model_error.randomly_perturbed_robot`,
     applied after ``model_error``), ``observer`` (the bandwidth [rad/s] of a model-based state observer
     between the measurements and the controllers, :class:`~daejnea.sim.sensing.ModelObserver`; None:
     the controllers get the measurements)."""
@@ -286,7 +286,7 @@ class ControlSettings:
 
     def model(self, robot):
         """The controllers' model of ``robot``: off by ``model_error``, then by ``model_spread``."""
-        from daejnea.control import perturbed_robot, randomly_perturbed_robot
+        from daejnea.control.model_error import perturbed_robot, randomly_perturbed_robot
 
         if self.model_error:
             robot = perturbed_robot(robot, self.model_error)
@@ -302,7 +302,7 @@ class Scenario:
     (:class:`~daejnea.sim.sensing.Sensing`: what the controllers measure, the torque limit) and
     ``dissipation`` (:class:`~daejnea.sim.plant.Dissipation`: the plant's losses), both off by default;
     ``engine``: the plant the controllers close the loop on, ``"own"`` (:class:`~daejnea.sim.plant.ElasticPlant`)
-    or ``"mujoco"`` (its MuJoCo twin, :class:`~daejnea.sim.twins.MujocoTwin`: an engine nobody here wrote,
+    or ``"mujoco"`` (its MuJoCo twin, :class:`~daejnea.sim.twins.mujoco_twin.MujocoTwin`: an engine nobody here wrote,
     whose soft weld at the grasp is compliance no controller models)."""
 
     robot: DualArm
@@ -354,7 +354,7 @@ class Scenario:
 
     def describe(self) -> dict:
         """The resolved scenario and where its robot came from (for provenance, JSON-ready)."""
-        from daejnea.provenance import robot_record
+        from daejnea.config.provenance import robot_record
 
         return {"robot": robot_record(self.robot),
                 "scenario_file": None if self.file is None else str(self.file),

@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from daejnea.checks import check_array
-from daejnea.errors import ParameterError, ShapeError
-from daejnea.trajectory import rotation_quaternions
+from daejnea.core.checks import check_array
+from daejnea.core.errors import ParameterError, ShapeError
+from daejnea.core.geometry import rotation_quaternions
 from daejnea.viz.scene import Run, build_scene, check_poses, scene_legend, scene_placements
 from daejnea.viz.window import offline_visualizer, start_visualizer
 
@@ -138,7 +138,7 @@ def _drop_missing_objects(vis, layout, runs):
 
 def quaternions_xyzw(R: np.ndarray) -> np.ndarray:
     """Unit quaternions ``(x, y, z, w)`` (three.js order) of rotation matrices ``R`` (n, 3, 3) along a
-    track: :func:`daejnea.trajectory.rotation_quaternions`, each on the side of the one before (so the
+    track: :func:`daejnea.core.geometry.rotation_quaternions`, each on the side of the one before (so the
     viewer's interpolation between key frames never takes the long way round)."""
     return rotation_quaternions(R, scalar_first=False, continuous=True)
 

@@ -32,8 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from daejnea.checks import check_array
-from daejnea.errors import ModelError, ParameterError, ShapeError
+from daejnea.core.checks import check_array
+from daejnea.core.errors import ModelError, ParameterError, ShapeError
 from daejnea.viz.window import require_meshcat
 
 __all__ = ["Run", "SceneLayout", "build_scene", "check_poses", "scene_legend", "scene_placements",

@@ -15,7 +15,7 @@ import base64
 from collections.abc import Sequence
 from pathlib import Path
 
-from daejnea.errors import ModelError, ParameterError
+from daejnea.core.errors import ModelError, ParameterError
 
 __all__ = ["OfflineWindow", "offline_visualizer", "start_visualizer", "close_visualizer", "require_meshcat"]
 

@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from daejnea.checks import optional_import
-from daejnea.errors import DaejneaError
+from daejnea.core.checks import optional_import
+from daejnea.core.errors import DaejneaError
 from daejnea.study.sweep.run import METRICS, SweepError, base_scenario, run_refs, run_row
 from daejnea.study.sweep.spec import AXES, SweepSpec, shipped_path, sweep_runs, swept_axes, with_files
 
@@ -267,7 +267,7 @@ def plot_sweep(rows: list[dict], spec: SweepSpec, out: Path) -> list[Path]:
     """Per swept axis (more than one value) and metric (the late tracking error, the peak torque): the
     distribution over the runs per controller (box plots, log scale; diverged runs left out and counted
     in the title). Without a swept axis, one panel of every run."""
-    from daejnea.plots import DPI
+    from daejnea.viz.plots import DPI
 
     try:
         from matplotlib.figure import Figure

@@ -3,7 +3,7 @@
 
 Every run is one controller on one scenario: it plans, simulates (a diverging loop is a result: its
 time is in the table) and returns one row: the run number, the draw, the seed, every axis value and
-every metric (:data:`METRICS`). A :class:`~daejnea.errors.DaejneaError` of the run (an unreachable
+every metric (:data:`METRICS`). A :class:`~daejnea.core.errors.DaejneaError` of the run (an unreachable
 plan, a singular chain) is a result too: its row holds the error, with NaN metrics.
 """
 
@@ -15,7 +15,7 @@ import math
 import os
 import time
 
-from daejnea.errors import DaejneaError
+from daejnea.core.errors import DaejneaError
 from daejnea.study.scenario import OPTIONS
 
 __all__ = ["AXIS_OPTIONS", "METRICS", "SweepError", "base_scenario", "run_one", "run_refs", "run_row",
@@ -77,7 +77,7 @@ def _perturbed(base, run: dict):
 def run_one(run: dict, spec_scenario: str | None = None, spec_robot: str | None = None,
             duration: float | None = None) -> dict:
     """One run of a sweep, here -> its row (the run's parameters, then :data:`METRICS`, then ``error``). A
-    :class:`~daejnea.errors.DaejneaError` of the run (an unreachable plan, a singular chain) is a result:
+    :class:`~daejnea.core.errors.DaejneaError` of the run (an unreachable plan, a singular chain) is a result:
     its row says so, with NaN metrics. An error loading its scenario or robot is raised."""
     return run_row(run, base_scenario(*run_refs(run, spec_scenario, spec_robot), duration))
 

@@ -19,8 +19,8 @@ import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from daejnea.config_file import Table, read_toml
-from daejnea.errors import ConfigFileError, DaejneaError, ParameterError, RobotFileError, SweepFileError
+from daejnea.config.toml import Table, read_toml
+from daejnea.core.errors import ConfigFileError, DaejneaError, ParameterError, RobotFileError, SweepFileError
 from daejnea.study.scenario import CONTROLLERS, ENGINES, OPTIONS
 from daejnea.study.sweep.run import AXIS_OPTIONS, base_scenario, run_refs
 
@@ -109,7 +109,7 @@ def _check_value(axis: str, value, folder: Path):
         if not (isinstance(value, list) and len(value) == n and all(
                 isinstance(p, (int, float)) and not isinstance(p, bool) for p in value)):
             raise bad()
-        from daejnea.control import hurwitz_coefficients
+        from daejnea.control.gains import hurwitz_coefficients
 
         hurwitz_coefficients(value)  # GainError for a pole in the right half-plane
         return tuple(float(p) for p in value)

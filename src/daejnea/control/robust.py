@@ -1,0 +1,192 @@
+"""A tracking controller for elastic dual arms whose model is not exact (``--controller robust``).
+
+Feedback linearization (:class:`~daejnea.control.fl.FeedbackLinearization`, eqs 56-58) reconstructs
+``q''`` and ``q'''`` from ``K (theta - q)`` through the model, and feeds them back with the large
+gains of a fourth-order loop: a stiffness error times the springs' static deflection becomes an
+acceleration bias, divided by the small inertia of light links (see ``docs/robustness.md``). This
+controller keeps the DA-EJNEA where it is exact, as the feedforward, and closes the loop on what the
+encoders measure:
+
+    tau = tau_d(t_k + T/2) - G x,    x = [N^T e_q, N^T e_q', e_theta, e_theta', integral of N^T e_q]
+
+* ``tau_d``, ``q_d``, ``theta_d``: the DA-EJNEA plan of the task computed with the controller's own
+  model (eqs 52-55), ``tau_d`` taken at mid-period (the average of the held period to O(T^2));
+* ``e_q = q_d - q``, ``e_theta = theta_d - theta`` and their rates: encoders on both sides of each
+  spring (velocities measured or differenced);
+* ``N``: an orthonormal basis of the closure's tangent space (the motions that keep both hands on
+  one rigid object), so that the link errors and their integral live where the chain can move;
+* ``G``: the discrete-time LQR gain (zero-order hold at the control period ``T``) of the closed
+  chain's linearization at the plan's start: link side ``N^T M_o N y'' = N^T K (e_theta - N y)``
+  (``M_o`` the arms' inertia with the object carried by hand a), motor side
+  ``B e_theta'' = -du - K (e_theta - N y)``. Its weights set the link bandwidth ``bandwidth``
+  [rad/s] on the low-frequency inertia ``N^T (M_o + B) N``, the integral action at
+  ``integral`` [rad/s], and a light damping of every motor mode (``motor_weight``), whatever the
+  joint's ``sqrt(K/B)``: no pole is forced where the physics does not put it.
+
+The integral term removes the static bias of a wrong K, B or payload; the LQR keeps its stability
+margins under such errors, where the fourth-order pole placement of feedback linearization does not.
+The controller needs only encoders and its own commands. The gains are constant (the linearization at
+the plan's start), which suits motions of the size of a grasp's workspace.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from daejnea.config.schema import describe, param
+from daejnea.core.errors import ParameterError, ShapeError, SingularConfiguration
+
+__all__ = ["RobustGains", "RobustTracking", "lqr_gain"]
+
+
+@dataclass(frozen=True)
+class RobustGains:
+    """Weights of the robust controller's LQR design.
+
+    bandwidth [rad/s]: link-side tracking bandwidth on the closure's low-frequency inertia;
+    integral [rad/s]: rate of the integral action on the link errors; motor_weight: weight of the
+    motor-side errors relative to the springs' energy (damps the motor modes, e.g. the internal-force
+    directions the link errors cannot see); velocity_weight: weight of the link velocity errors.
+    """
+
+    bandwidth: float = param(20.0, kind="number", unit="rad/s", minimum="> 0",
+                             help="link-side tracking bandwidth")
+    integral: float = param(10.0, kind="number", unit="rad/s", minimum="> 0",
+                            help="integral action on the link errors")
+    motor_weight: float = param(1.0, kind="number", minimum="> 0", help="weight of the motor-side errors")
+    velocity_weight: float = param(1.0, kind="number", minimum="> 0",
+                                   help="weight of the link velocity errors")
+
+    def __post_init__(self):
+        for name in ("bandwidth", "integral", "motor_weight", "velocity_weight"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise ParameterError(f"robust controller: {name} must be a positive number, got {v!r}")
+            object.__setattr__(self, name, float(v))
+
+    def describe(self) -> dict:
+        return describe(self)
+
+
+def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, dt: float) -> np.ndarray:
+    """The discrete-time LQR gain ``G`` (``u_k = -G x_k``) of ``x' = A x + B u`` under a zero-order
+    hold of period ``dt`` [s], for the cost ``sum x^T Q x + u^T R u``."""
+    from scipy.linalg import expm, solve_discrete_are
+
+    nx, nu = B.shape
+    E = expm(np.block([[A, B], [np.zeros((nu, nx + nu))]]) * dt)
+    Ad, Bd = E[:nx, :nx], E[:nx, nx:]
+    try:
+        P = solve_discrete_are(Ad, Bd, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise SingularConfiguration(f"robust controller: the LQR design has no stabilizing solution ({exc})") \
+            from None
+    G = np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
+    radius = float(np.abs(np.linalg.eigvals(Ad - Bd @ G)).max())
+    if not radius < 1.0:
+        raise SingularConfiguration(f"robust controller: the LQR design is not stable (spectral radius {radius:.6g})")
+    return G
+
+
+class RobustTracking:
+    """The robust controller (see the module doc): DA-EJNEA feedforward, LQR feedback on the encoders,
+    integral action in the closure's tangent space.
+
+    robot: the controller's model: its :class:`~daejnea.system.ClosedChainSystem` or
+    :class:`~daejnea.robots.DualArm` (possibly off the plant);
+    plan: the :class:`~daejnea.planning.planner.Plan` of the task computed with that model (its ``q``,
+    ``theta`` and ``tau`` are the feedforward); dt: the control period [s] (the plan's step);
+    gains: :class:`RobustGains`. Call with the measurements at a plan sample time; returns the motor
+    torque (nv,) [N m] to hold until the next sample.
+    """
+
+    def __init__(self, robot, plan, dt: float, gains: RobustGains | None = None):
+        from scipy.linalg import null_space
+
+        from daejnea.planning.planner import PlanSamples  # here: a scenario reads RobustGains without the dynamics
+        from daejnea.system import as_system
+
+        self.gains = gains = RobustGains() if gains is None else gains
+        #: The controller's :class:`~daejnea.system.ClosedChainSystem`.
+        self.system = system = as_system(robot)
+        if system.K is None:
+            raise ParameterError(f"{system.name}: the robust controller needs the joint stiffness K")
+        nv = system.nv
+        t = np.asarray(plan.t, float)
+        if t.size < 2 or abs((t[1] - t[0]) - dt) > 1e-9 * max(dt, 1.0):
+            raise ParameterError(f"robust controller: the plan's step {t[1] - t[0] if t.size > 1 else None} s is not "
+                                 f"the control period dt = {dt} s")
+        self._dt = float(dt)
+        self._samples = PlanSamples(plan, "robust controller")
+        q_d, theta_d = np.asarray(plan.q, float), np.asarray(plan.theta, float)  # (T, levels, nv)
+        tau = np.asarray(plan.tau, float)
+        self._ff = np.concatenate([0.5 * (tau[:-1] + tau[1:]), tau[-1:]])  # mid-period feedforward
+        K, B = system.K, system.B
+        q0 = q_d[0, 0]
+        Mo = system.carried_inertia(q0)  # M + J_o^T Y J_o: the object carried by hand a
+        Jc = system.closure_jacobian(q0)
+        N = null_space(Jc)
+        if N.shape[1] == 0:
+            raise SingularConfiguration("robust controller: the closed chain cannot move (the closure's tangent "
+                                        "space is empty at the plan's start)")
+        r = N.shape[1]
+        Mr = N.T @ Mo @ N
+        Mlow = Mr + N.T @ (B[:, None] * N)  # the inertia below the spring modes
+        A, Bu = _error_dynamics(Mr, N, K, B)
+        nx = A.shape[0]
+        iy, idy, ith, idth, iz = _blocks(r, nv)
+        Q = np.zeros((nx, nx))
+        w = gains.bandwidth
+        Q[iy, iy] = w**4 * Mlow @ Mlow
+        Q[idy, idy] = gains.velocity_weight * w**2 * Mlow @ Mlow
+        Q[iz, iz] = gains.integral**2 * w**4 * Mlow @ Mlow
+        Q[ith, ith] = gains.motor_weight * np.diag(K**2)
+        Q[idth, idth] = gains.motor_weight * np.diag(K * B)
+        self.G = G = lqr_gain(A, Bu, Q, np.eye(nv), dt)
+        # the gain on the joint-space errors: x = [N^T e_q, N^T e_q', e_theta, e_theta', N^T w], w the
+        # integral of e_q, so G x = H [e_q, e_q', e_theta, e_theta'] + H_w w
+        self._H = np.hstack([G[:, iy] @ N.T, G[:, idy] @ N.T, G[:, ith], G[:, idth]])
+        self._Hw = G[:, iz] @ N.T
+        self._desired = np.concatenate([q_d[:, 0], q_d[:, 1], theta_d[:, 0], theta_d[:, 1]], axis=1)
+        self._w = np.zeros(nv)
+        self._last = -1
+
+    def __call__(self, t, q, dq, theta, dtheta) -> np.ndarray:
+        k = self._samples.index(t)
+        nv = self._w.size
+        measured = np.concatenate((q, dq, theta, dtheta)).astype(float, copy=False)
+        if measured.shape != (4 * nv,) or not np.isfinite(measured).all():
+            raise ShapeError(f"robust controller: the measurements must be {nv} finite values each")
+        e = self._desired[k] - measured  # e_q, e_q', e_theta, e_theta'
+        if k != self._last:  # the integral of the link error, once per sample
+            self._w += self._dt * e[:nv]
+            self._last = k
+        return self._ff[k] - self._H @ e - self._Hw @ self._w
+
+
+def _blocks(r: int, nv: int) -> tuple[slice, ...]:
+    """The state's parts: y (r), y' (r), e_theta (nv), e_theta' (nv), integral of y (r)."""
+    return (slice(0, r), slice(r, 2 * r), slice(2 * r, 2 * r + nv), slice(2 * r + nv, 2 * r + 2 * nv),
+            slice(2 * r + 2 * nv, 3 * r + 2 * nv))
+
+
+def _error_dynamics(Mr, N, K, B) -> tuple[np.ndarray, np.ndarray]:
+    """``x' = A x + B_u du`` of the tracking errors (``du`` the torque added to the feedforward)."""
+    r, nv = N.shape[1], N.shape[0]
+    iy, idy, ith, idth, iz = _blocks(r, nv)
+    nx = 3 * r + 2 * nv
+    A, Bu = np.zeros((nx, nx)), np.zeros((nx, nv))
+    KN = K[:, None] * N
+    Mri_NtK = np.linalg.solve(Mr, N.T * K)  # Mr^-1 N^T K
+    A[iy, idy] = np.eye(r)
+    A[idy, ith] = Mri_NtK
+    A[idy, iy] = -Mri_NtK @ N
+    A[ith, idth] = np.eye(nv)
+    A[idth, ith] = -np.diag(K / B)
+    A[idth, iy] = KN / B[:, None]
+    A[iz, iy] = np.eye(r)
+    Bu[idth] = -np.diag(1.0 / B)  # B e_theta'' = -du - K (e_theta - N y)
+    return A, Bu

@@ -1,0 +1,269 @@
+"""The DA-EJNEA over a time grid: from a desired object motion to the motor torques (eq. 55).
+
+Per sample (Section III.D):
+
+1. high-order closed-chain IK: ``q_d .. q_d''''`` (eqs 8-13, :mod:`daejnea.planning.ik`);
+2. object dynamics and load distribution: ``F, F', F''`` (eqs 48-51, :mod:`daejnea.dynamics.object`);
+3. the arms receive ``-F_k`` at their end-effector frames (eqs 52-54, base axes) and the
+   elastic-joint Newton-Euler algorithm gives ``tau_e, tau_e', tau_e''``, the motor
+   motion ``theta .. theta''`` and the motor torque ``tau`` (eqs 14-47, :func:`daejnea.dynamics.elastic.ejnea`):
+
+       tau_d = DA-EJNEA(q_d, q_d', q_d'', q_d''', q_d'''', F, F', F'')      (eq. 55)
+
+The link-side model carries no armature; the motor inertia ``B`` acts through the
+motor side ``tau = B theta'' + tau_e`` (eq. 45).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from daejnea import _kernels as kn
+from daejnea.core.checks import check_array
+from daejnea.core.errors import DaejneaError, ParameterError, ShapeError
+from daejnea.dynamics.elastic import ejnea
+from daejnea.dynamics.object import LoadDistribution
+from daejnea.planning.ik import IK_METHODS, ClosedChainIK, Grasp
+from daejnea.planning.trajectory import ObjectTrajectory
+from daejnea.robots.parameters import ElasticJoints
+from daejnea.system import as_system
+
+__all__ = ["Plan", "Planner", "PLAN_KEYS", "joint_names"]
+
+PLAN_KEYS = ("t", "joint_names", "q", "F", "tau", "tau_e", "theta", "object_pose", "object_V",
+             "stiffness", "motor_inertia")
+"""The arrays of a plan file (``Plan.save``), exactly."""
+
+
+def joint_names(model: pin.Model) -> np.ndarray:
+    """Joint names in velocity order (nv,) (one entry per 1-DoF joint)."""
+    names = [""] * model.nv
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        for k in range(jm.nv):
+            names[jm.idx_v + k] = model.names[j]
+    return np.array(names)
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """A planned motion of the dual arm and its feedforward torques (T samples, nv joints).
+
+    t (T,) [s]; joint_names (nv,) in velocity order; q (T, 5, nv) ``q_d .. q_d''''``
+    [rad, rad/s, ...]; F (T, 3, 12) ``[F_a; F_b]`` and its first two derivatives
+    (wrenches ON the object, base axes at each hand origin, [N, N m]); tau (T, nv)
+    motor torque [N m] (eq. 45); tau_e (T, 3, nv) elastic torque and two derivatives;
+    theta (T, 3, nv) motor position, velocity, acceleration; object_pose (T, 4, 4)
+    ``oMc``; object_V (T, 4, 6) ``V_c .. V_c'''`` (base axes); stiffness, motor_inertia
+    (nv,) K [N m/rad], B [kg m^2]; closure_residual (T,) worst hand pose error
+    [m, rad] (not stored in the file: None after :meth:`load`); provenance: the robot and scenario
+    that made it (:mod:`daejnea.config.provenance`; stored as JSON in the file), or None.
+    """
+
+    t: np.ndarray
+    joint_names: np.ndarray
+    q: np.ndarray
+    F: np.ndarray
+    tau: np.ndarray
+    tau_e: np.ndarray
+    theta: np.ndarray
+    object_pose: np.ndarray
+    object_V: np.ndarray
+    stiffness: np.ndarray
+    motor_inertia: np.ndarray
+    closure_residual: np.ndarray | None = None
+    provenance: dict | None = None
+
+    def __post_init__(self):
+        t = check_array("t", self.t, (None,))
+        T = t.size
+        names = np.asarray(self.joint_names).astype(str)
+        if names.ndim != 1:
+            raise ShapeError(f"joint_names: expected a 1-D array, got shape {names.shape}")
+        nv = names.size
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "joint_names", names)
+        shapes = {"q": (T, 5, nv), "F": (T, 3, 12), "tau": (T, nv), "tau_e": (T, 3, nv),
+                  "theta": (T, 3, nv), "object_pose": (T, 4, 4), "object_V": (T, 4, 6),
+                  "stiffness": (nv,), "motor_inertia": (nv,)}
+        for name, shape in shapes.items():
+            object.__setattr__(self, name, check_array(name, getattr(self, name), shape))
+        if self.closure_residual is not None:
+            object.__setattr__(self, "closure_residual",
+                               check_array("closure_residual", self.closure_residual, (T,)))
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.t.size)
+
+    def save(self, path) -> Path:
+        """Write the arrays :data:`PLAN_KEYS` (and the provenance) to an ``.npz`` file (uncompressed);
+        return its path."""
+        from daejnea.config.provenance import PROVENANCE_KEY, provenance_array
+
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        arrays: dict[str, Any] = {k: getattr(self, k) for k in PLAN_KEYS}
+        if self.provenance is not None:
+            arrays[PROVENANCE_KEY] = provenance_array(self.provenance)
+        np.savez(path, **arrays)
+        return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
+
+    @classmethod
+    def load(cls, path, *, allow_changed_urdf: bool = False) -> Plan:
+        """Read a plan written by :meth:`save` (``closure_residual`` is None); raise if the URDF it
+        records changed since (:func:`~daejnea.config.provenance.check_urdf`)."""
+        from daejnea.config.provenance import check_urdf, read_provenance
+
+        path = Path(path)
+        where = f"plan file {str(path)!r}"
+        if not path.is_file():
+            raise DaejneaError(f"{where} not found")
+        with np.load(path, allow_pickle=False) as z:
+            missing = [k for k in PLAN_KEYS if k not in z.files]
+            if missing:
+                raise DaejneaError(f"{where} lacks arrays {missing}; a plan holds {', '.join(PLAN_KEYS)}")
+            provenance = read_provenance(z, where)
+            plan = cls(**{k: z[k] for k in PLAN_KEYS}, provenance=provenance)
+        if provenance is not None:
+            check_urdf(provenance["robot"], where, allow_changed=allow_changed_urdf)
+        return plan
+
+
+class PlanSamples:
+    """The sample index of a time on a plan's uniform grid (a controller's clock; fast: Python floats, no
+    array indexing). ``who`` names the caller in the error of a time off the grid."""
+
+    def __init__(self, plan: Plan, who: str = "controller"):
+        t = np.asarray(plan.t, float)
+        self._t0 = float(t[0])
+        self._dt = float(t[1] - t[0]) if t.size > 1 else 1.0
+        self._times = t.tolist()
+        self._describe = f"t = {t[0]} .. {t[-1]} s, step {self._dt} s"
+        self._who = who
+
+    def index(self, t: float) -> int:
+        """``k`` with ``plan.t[k] = t`` (within 1 ns), else :class:`~daejnea.core.errors.ParameterError`."""
+        k = int(round((t - self._t0) / self._dt))
+        if not 0 <= k < len(self._times) or abs(self._times[k] - t) > 1e-9:
+            raise ParameterError(f"{self._who} called at t = {t} s, which is not a sample of its plan "
+                                 f"({self._describe})")
+        return k
+
+
+class Planner:
+    """A dual arm holding its payload with a rigid grasp: plans motor torques with the DA-EJNEA.
+
+    Parameters
+    ----------
+    dual_arm:
+        The :class:`~daejnea.system.ClosedChainSystem`, or a :class:`daejnea.robots.DualArm` (model,
+        ee_frames, elastic, payload, q0) whose system is built.
+    grasp:
+        With a dual arm: :class:`~daejnea.planning.ik.Grasp`; default the dual arm's own (its robot file's).
+    squeeze:
+        Internal squeeze force s [N] of the load distribution (eq. 49).
+    ik_method:
+        ``"exact"`` (consistent derivatives, default) or ``"paper"`` (eqs 10-13 as printed).
+    weight:
+        Optional load-distribution weight (see :class:`~daejnea.dynamics.object.LoadDistribution`).
+    gravity:
+        With a dual arm: (3,) [m/s^2] replacing the model's gravity, for the arms and the object alike
+        (default the model's).
+    ik_options:
+        Extra keyword arguments for :class:`~daejnea.planning.ik.ClosedChainIK`.
+    """
+
+    def __init__(self, dual_arm, grasp: Grasp | None = None, squeeze: float = 0.0, ik_method: str = "exact",
+                 *, weight=None, gravity=None, **ik_options):
+        if ik_method not in IK_METHODS:
+            raise ParameterError(f"ik_method: {ik_method!r} is not one of {', '.join(IK_METHODS)}")
+        #: The :class:`~daejnea.system.ClosedChainSystem` planned for.
+        self.system = system = as_system(dual_arm, grasp, gravity=gravity)
+        if system.K is None:
+            raise ParameterError(f"{system.name}: the DA-EJNEA plans an elastic robot; the system has no stiffness")
+        self.dual_arm = system.dual_arm
+        self.ik = ClosedChainIK(system, method=ik_method, **ik_options)
+        self.grasp = system.grasp
+        self.load = LoadDistribution(squeeze, weight)
+        self.gravity = system.gravity
+        self.link_model = system.model
+        self.stiffness, self.motor_inertia = system.K, system.B
+        self.joint_names = joint_names(system.model)
+        self._elastic = ElasticJoints(system.K, system.B)
+
+    def initial_object_pose(self) -> np.ndarray:
+        """``oMc`` (4, 4) at the system's ``q0`` under the grasp."""
+        return self.system.object_pose(self.system.q0)
+
+    def forces(self, oMc, Vs) -> np.ndarray:
+        """``F, F', F''`` (3, 12) at one sample from the object pose and V_c .. V_c^(3) (4, 6)."""
+        s = self.system
+        # eq. (48) (object wrench and 2 derivatives), eqs (49)-(51) (exact derivatives of the law)
+        return self.load.forces_from_motion(s.mass, s.payload_rotational_inertia, s.payload_com, oMc, Vs,
+                                            s.lever_arms, s.gravity, 2)
+
+    def step(self, qs, oMc, Vs):
+        """DA-EJNEA at one sample (eq. 55): ``(EJNEAResult, F (3, 12))`` from ``qs`` (5, nv)."""
+        F = self.forces(oMc, Vs)
+        fa, fb = self.system.frames
+        wrenches = {fa: -F[:, :6].copy(), fb: -F[:, 6:].copy()}  # the arms feel -F_k, eqs (52)-(54)
+        return ejnea(self.system.kernel, qs, self._elastic, wrenches), F
+
+    def plan(self, trajectory: ObjectTrajectory, times, q_init=None, progress: bool | None = None) -> Plan:
+        """Plan the motor torques along ``trajectory`` sampled at ``times`` [s] (strictly increasing).
+
+        The samples run in compiled chunks (``plan.hpp``: the IK with its Taylor sub-steps and the
+        DA-EJNEA); a sample the kernel cannot finish (a hand error angle near pi, an unconverged or
+        singular IK step, a non-finite value) is redone by the checked Python path, which either
+        recovers (Pinocchio's projection) or raises. Raises
+        :class:`~daejnea.core.errors.SingularConfiguration` or :class:`~daejnea.core.errors.UnreachableTrajectory`
+        (with the time and the arm) if the closed-chain IK cannot follow the object. ``progress``: a bar
+        on stderr when it is a terminal (tqdm's rule; False: none).
+        """
+        from tqdm import tqdm
+
+        ik = self.ik
+        times, subs, grid, poses, Vss = ik.sample_grid(trajectory, times)
+        T, nv = times.size, self.link_model.nv
+        q = check_array("q_init", self.system.q0 if q_init is None else q_init, (nv,)).copy()
+        qs_prev = np.zeros((5, nv))
+        Q, F, tau = np.empty((T, 5, nv)), np.empty((T, 3, 12)), np.empty((T, nv))
+        tau_e, theta, res, sig = np.empty((T, 3, nv)), np.empty((T, 3, nv)), np.empty(T), np.empty((T, 2))
+        s = self.system
+        hands, ii = s.hand_rows
+        problem = kn.PlanProblem(  # the plan's fixed part, built once (plan.hpp)
+            s.kernel.core, hands, ii, s.hand_heads, s.mass, s.payload_rotational_inertia, s.payload_com,
+            s.gravity, self.load.weight_inverse, float(self.load.squeeze), self.stiffness, self.motor_inertia,
+            kn.IkParams(h=0.0, project=True, levels=True, target=0.1 * ik.closure_tol,
+                        tol=ik.closure_tol, max_newton=ik.max_newton, threshold=ik.sigma_min_threshold,
+                        paper=False, want_sigma=False),
+            ik.method == "paper")
+        ik_out = np.empty(17)
+        g_of = np.concatenate(([0], np.cumsum(subs[1:])))  # grid index of each sample
+        chunk = max(1, T // 50)
+        i = 0
+        with tqdm(total=T, desc="DA-EJNEA plan", disable=True if progress is False else None, leave=False) as bar:
+            while i < T:
+                stop = min(T, i + chunk)
+                reached, status = problem.samples(times, subs, poses, Vss, i, stop, q, qs_prev, Q, F, tau,
+                                                  tau_e, theta, res, sig, ik_out)  # plan.hpp
+                bar.update(reached - i)
+                i = reached
+                if status != kn.Status.OK:  # the checked path for this sample: recovers, or raises the error
+                    g_prev = g_of[i - 1] if i > 0 else 0
+                    q, qs_prev, Q[i], res[i], sig[i], _ = ik.sample(i, q, qs_prev, times, subs, g_prev, grid, poses,
+                                                                     Vss, sigma=False)
+                    result, F[i] = self.step(Q[i], poses[g_of[i]], Vss[g_of[i]])
+                    tau[i], tau_e[i], theta[i] = result.tau, result.tau_e, result.theta
+                    bar.update(1)
+                    i += 1
+        return Plan(t=times.copy(), joint_names=self.joint_names, q=Q, F=F, tau=tau, tau_e=tau_e, theta=theta,
+                    object_pose=poses[g_of], object_V=Vss[g_of], stiffness=self.stiffness,
+                    motor_inertia=self.motor_inertia, closure_residual=res)
+
