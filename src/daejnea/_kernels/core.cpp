@@ -160,6 +160,19 @@ struct Plant {
     std::lock_guard<std::mutex> hold(busy);
     return plant.period(x.data(), tau.data(), dt, substeps);
   }
+  // an external wrench on the held object: its generalized force ext (nv) and the wrench W (6), or clear it
+  void set_push(In ext, In W) {
+    if (ext.size() != static_cast<std::size_t>(mdl.nv) || W.size() != 6)
+      throw std::invalid_argument("Plant.set_push: ext must have nv entries and W 6");
+    std::lock_guard<std::mutex> hold(busy);
+    plant.ext.assign(ext.data(), ext.data() + ext.size());
+    for (int r = 0; r < 6; ++r) plant.push[r] = W.data()[r];
+  }
+  void clear_push() {
+    std::lock_guard<std::mutex> hold(busy);
+    plant.ext.clear();
+    for (int r = 0; r < 6; ++r) plant.push[r] = 0.0;
+  }
   // spring damping D, viscous bv and Coulomb fc friction (nv each) with the Coulomb smoothing velocity vs
   In D, bv, fc;
   void set_dissipation(In D_, In bv_, In fc_, double vs) {
@@ -485,6 +498,10 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
       .def("period", &Plant::period, "x"_a.noconvert(), "tau"_a, "dt"_a, "substeps"_a,
            "One control period of `substeps` RK4 steps with tau held, x in place (the interpreter lock "
            "released); false if singular or not finite")
+      .def("set_push", &Plant::set_push, "ext"_a, "W"_a,
+           "An external wrench W (6: force, moment about the object's origin, base axes) on the held object, "
+           "with its generalized force ext = J_obj^T W (nv) on the links, held until changed or cleared")
+      .def("clear_push", &Plant::clear_push, "No external wrench on the object")
       .def("set_dissipation", &Plant::set_dissipation, "D"_a, "bv"_a, "fc"_a, "vs"_a,
            "Spring damping D, viscous bv and Coulomb fc friction (nv each), Coulomb smoothing velocity vs")
       .def("attach_object", &Plant::attach_object, "chain"_a, "ff"_a, "a_joint"_a, "a_ff"_a, "mass"_a, "Ic"_a,

@@ -23,6 +23,11 @@ struct PlantModel {
   const double* B;       // (nv) motor inertia (elastic)
   int nv;
   std::vector<double> qs, h, M, kkt, rhs, L;
+  // An external wrench on the held object (a push), held over a control period: its generalized force on
+  // the links ext = J_obj^T W (nv; empty: none) and W itself (6: force, moment about the object's origin,
+  // base axes) for the hand wrenches of object_state.
+  std::vector<double> ext;
+  double push[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
   PlantModel(const Model& m, const double* frames, const int64_t* ii, bool closed_, bool rigid_, double w,
              const double* K_, const double* B_)
       : mdl(m), chain(m, frames, ii), closed(closed_), rigid(rigid_), omega(w), K(K_), B(B_), nv(m.nv),
@@ -43,7 +48,7 @@ struct PlantModel {
     crba(mdl, chain.oR.data(), chain.op.data(), chain.S.data(), 4, M.data());  // with the armature (rigid mode)
     if (!closed) {
       if (!cholesky(M.data(), nv, L.data())) return false;
-      for (int k = 0; k < nv; ++k) ddq[k] = tau_link[k] - h[k];
+      for (int k = 0; k < nv; ++k) ddq[k] = tau_link[k] - h[k] + (ext.empty() ? 0.0 : ext[k]);
       cholesky_solve(L.data(), nv, ddq, ddq);
       return all_finite(ddq, nv);
     }
@@ -83,7 +88,7 @@ struct PlantModel {
       for (int c = 0; c < nv; ++c) kkt[n * r + c] = M[nv * r + c];
     for (int r = 0; r < 6; ++r)
       for (int c = 0; c < 6; ++c) kkt[n * (nv + r) + nv + c] = 0.0;
-    for (int k = 0; k < nv; ++k) rhs[k] = tau_link[k] - h[k];
+    for (int k = 0; k < nv; ++k) rhs[k] = tau_link[k] - h[k] + (ext.empty() ? 0.0 : ext[k]);
     const double w = omega;
     for (int r = 0; r < 6; ++r) rhs[nv + r] = -drift[r] - 2.0 * w * de[r] - w * w * e[r];
     if (!lu_solve(kkt.data(), n, rhs.data())) return false;
@@ -118,6 +123,7 @@ struct PlantModel {
     frame_placement(chain.oR.data(), chain.op.data(), static_cast<int>(obj_chain[0]), obj_ff, R, po);
     frame_placement(chain.oR.data(), chain.op.data(), a_joint, a_ff, Ra, pa);
     wrench(payload, R, Vs, 0, w);
+    for (int r = 0; r < 6; ++r) w[r] -= push[r];  // the hands apply what the push does not
     const double* pt = chain.pf.data() + 3;  // where b_ee must be on the object
     double d[3] = {pt[0] - po[0], pt[1] - po[1], pt[2] - po[2]}, c[3], fa[3];
     cross3(d, Fb, c);

@@ -6,5 +6,7 @@
   estimator, :class:`~daejnea.control.fl.FLEstimator`;
 * :mod:`~daejnea.control.ct`: computed torque on the rigid model, the baseline;
 * :mod:`~daejnea.control.robust`: the tracking controller for a model that is not exact (``--controller robust``);
+* :mod:`~daejnea.control.passivity`: the passivity-based impedance controller (``--controller passivity``);
+* :mod:`~daejnea.control.internal_force`: the internal wrench measured from the joint deflections;
 * :mod:`~daejnea.control.model_error`: the controllers' model off the plant's.
 """

@@ -7,12 +7,17 @@ acceleration bias, divided by the small inertia of light links (see ``docs/robus
 controller keeps the DA-EJNEA where it is exact, as the feedforward, and closes the loop on what the
 encoders measure:
 
-    tau = tau_d(t_k + T/2) - G x,    x = [N^T e_q, N^T e_q', e_theta, e_theta', integral of N^T e_q]
+    tau = tau_d(t_k + T/2) - G x,    x = [N^T e_q, N^T e_q', e_theta, e_theta', integral of N^T e_q,
+                                         integral of e_f]
 
 * ``tau_d``, ``q_d``, ``theta_d``: the DA-EJNEA plan of the task computed with the controller's own
   model (eqs 52-55), ``tau_d`` taken at mid-period (the average of the held period to O(T^2));
 * ``e_q = q_d - q``, ``e_theta = theta_d - theta`` and their rates: encoders on both sides of each
   spring (velocities measured or differenced);
+* ``e_f = C K (e_theta - e_q)``: the internal wrench's error against the plan (6: coordinates in a basis
+  of the grasp matrix's null space), measured from the joint deflections through the hands' Jacobians and
+  the controller's model (:mod:`~daejnea.control.internal_force`); the LQR weighs it (``force_weight``) and
+  its integral (``force_integral``), so that the hands keep the plan's squeeze while the object tracks;
 * ``N``: an orthonormal basis of the closure's tangent space (the motions that keep both hands on
   one rigid object), so that the link errors and their integral live where the chain can move;
 * ``G``: the discrete-time LQR gain (zero-order hold at the control period ``T``) of the closed
@@ -41,6 +46,11 @@ from daejnea.core.errors import ParameterError, ShapeError, SingularConfiguratio
 
 __all__ = ["RobustGains", "RobustTracking", "lqr_gain"]
 
+#: Defaults of :class:`RobustGains`' internal-force regulation: the weight [1/N^2] of its errors and the rate
+#: [rad/s] of its integral action.
+FORCE_WEIGHT = 30.0
+FORCE_INTEGRAL = 40.0
+
 
 @dataclass(frozen=True)
 class RobustGains:
@@ -49,7 +59,10 @@ class RobustGains:
     bandwidth [rad/s]: link-side tracking bandwidth on the closure's low-frequency inertia;
     integral [rad/s]: rate of the integral action on the link errors; motor_weight: weight of the
     motor-side errors relative to the springs' energy (damps the motor modes, e.g. the internal-force
-    directions the link errors cannot see); velocity_weight: weight of the link velocity errors.
+    directions the link errors cannot see); velocity_weight: weight of the link velocity errors;
+    force_weight [1/N^2]: weight of the internal wrench's errors against the springs' torques (0: the
+    internal force is not regulated, the controller of daejnea 0.x); force_integral [rad/s]: rate of the
+    integral action on them (0: none).
     """
 
     bandwidth: float = param(20.0, kind="number", unit="rad/s", minimum="> 0",
@@ -59,12 +72,19 @@ class RobustGains:
     motor_weight: float = param(1.0, kind="number", minimum="> 0", help="weight of the motor-side errors")
     velocity_weight: float = param(1.0, kind="number", minimum="> 0",
                                    help="weight of the link velocity errors")
+    force_weight: float = param(FORCE_WEIGHT, kind="number", minimum=">= 0",
+                                help="weight of the internal-force errors [1/N^2] (0: not regulated)")
+    force_integral: float = param(FORCE_INTEGRAL, kind="number", unit="rad/s", minimum=">= 0",
+                                  help="integral action on the internal-force errors (0: none)")
 
     def __post_init__(self):
-        for name in ("bandwidth", "integral", "motor_weight", "velocity_weight"):
+        for name in ("bandwidth", "integral", "motor_weight", "velocity_weight", "force_weight", "force_integral"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise ParameterError(f"robust controller: {name} must be a positive number, got {v!r}")
+            positive = name not in ("force_weight", "force_integral")
+            if (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
+                    or (v <= 0 if positive else v < 0)):
+                raise ParameterError(f"robust controller: {name} must be a {'positive' if positive else 'non-negative'}"
+                                     f" number, got {v!r}")
             object.__setattr__(self, name, float(v))
 
     def describe(self) -> dict:
@@ -136,8 +156,16 @@ class RobustTracking:
         Mr = N.T @ Mo @ N
         Mlow = Mr + N.T @ (B[:, None] * N)  # the inertia below the spring modes
         A, Bu = _error_dynamics(Mr, N, K, B)
-        nx = A.shape[0]
         iy, idy, ith, idth, iz = _blocks(r, nv)
+        regulated = gains.force_weight > 0.0
+        if regulated:  # the internal wrench's error e_f = C K (e_theta - N y), and its integral
+            from daejnea.control.internal_force import internal_force_map
+
+            CK = internal_force_map(system, q0).C * K
+            if gains.force_integral > 0.0:
+                A, Bu = _with_force_integral(A, Bu, CK, N, ith, iy)
+        nx = A.shape[0]
+        izf = slice(nx - 6, nx) if regulated and gains.force_integral > 0.0 else slice(nx, nx)
         Q = np.zeros((nx, nx))
         w = gains.bandwidth
         Q[iy, iy] = w**4 * Mlow @ Mlow
@@ -145,11 +173,21 @@ class RobustTracking:
         Q[iz, iz] = gains.integral**2 * w**4 * Mlow @ Mlow
         Q[ith, ith] = gains.motor_weight * np.diag(K**2)
         Q[idth, idth] = gains.motor_weight * np.diag(K * B)
+        if regulated:
+            out = np.zeros((6, nx))  # e_f as a function of the state
+            out[:, ith], out[:, iy] = CK, -CK @ N
+            Q += gains.force_weight * out.T @ out
+            Q[izf, izf] = gains.force_weight * gains.force_integral**2 * np.eye(izf.stop - izf.start)
         self.G = G = lqr_gain(A, Bu, Q, np.eye(nv), dt)
         # the gain on the joint-space errors: x = [N^T e_q, N^T e_q', e_theta, e_theta', N^T w], w the
         # integral of e_q, so G x = H [e_q, e_q', e_theta, e_theta'] + H_w w
         self._H = np.hstack([G[:, iy] @ N.T, G[:, idy] @ N.T, G[:, ith], G[:, idth]])
         self._Hw = G[:, iz] @ N.T
+        #: The internal wrench's error map ``C K`` (6, nv) (None when not regulated) and its gains: on the
+        #: error (through the state, folded into ``_H``) and on its integral.
+        self._CK = CK if izf.stop > izf.start else None
+        self._Hf = G[:, izf]
+        self._zf = np.zeros(izf.stop - izf.start)
         self._desired = np.concatenate([q_d[:, 0], q_d[:, 1], theta_d[:, 0], theta_d[:, 1]], axis=1)
         self._w = np.zeros(nv)
         self._last = -1
@@ -161,10 +199,13 @@ class RobustTracking:
         if measured.shape != (4 * nv,) or not np.isfinite(measured).all():
             raise ShapeError(f"robust controller: the measurements must be {nv} finite values each")
         e = self._desired[k] - measured  # e_q, e_q', e_theta, e_theta'
-        if k != self._last:  # the integral of the link error, once per sample
+        if k != self._last:  # the integrals of the link error and of the internal wrench's, once per sample
             self._w += self._dt * e[:nv]
+            if self._CK is not None:
+                self._zf += self._dt * (self._CK @ (e[2 * nv:3 * nv] - e[:nv]))
             self._last = k
-        return self._ff[k] - self._H @ e - self._Hw @ self._w
+        u = self._ff[k] - self._H @ e - self._Hw @ self._w
+        return u if self._CK is None else u - self._Hf @ self._zf
 
 
 def _blocks(r: int, nv: int) -> tuple[slice, ...]:
@@ -190,3 +231,13 @@ def _error_dynamics(Mr, N, K, B) -> tuple[np.ndarray, np.ndarray]:
     A[iz, iy] = np.eye(r)
     Bu[idth] = -np.diag(1.0 / B)  # B e_theta'' = -du - K (e_theta - N y)
     return A, Bu
+
+
+def _with_force_integral(A, Bu, CK, N, ith, iy) -> tuple[np.ndarray, np.ndarray]:
+    """The error dynamics extended with the integral of the internal wrench's error
+    ``z_f' = C K (e_theta - N y)`` (6 states, last)."""
+    nx = A.shape[0]
+    Ae = np.zeros((nx + 6, nx + 6))
+    Ae[:nx, :nx] = A
+    Ae[nx:, ith], Ae[nx:, iy] = CK, -CK @ N
+    return Ae, np.vstack([Bu, np.zeros((6, Bu.shape[1]))])

@@ -14,6 +14,7 @@ plant's simulation through them.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -24,7 +25,7 @@ import numpy as np
 from daejnea.core.checks import check_array
 from daejnea.core.errors import DaejneaError, ParameterError
 
-__all__ = ["Simulated", "SimulationResult", "rk4_step", "simulate", "zero_order_hold"]
+__all__ = ["Push", "Simulated", "SimulationResult", "rk4_step", "simulate", "zero_order_hold"]
 
 
 class Simulated(Protocol):
@@ -46,6 +47,43 @@ class Simulated(Protocol):
     def advance(self, x, tau, dt: float, substeps: int) -> bool: ...
 
     def sample(self, x, tau, with_d3q: bool) -> dict: ...
+
+
+@dataclass(frozen=True)
+class Push:
+    """An external wrench on the held object over an interval (a push): ``force`` (3,) [N] and ``torque``
+    (3,) [N m] about the object's origin, base axes, from ``t`` [s] for ``duration`` [s]. The loop applies
+    it over every control period that starts within ``[t, t + duration)``, held over the period."""
+
+    t: float
+    duration: float
+    force: tuple[float, float, float]
+    torque: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        for name in ("t", "duration"):
+            v = float(getattr(self, name))
+            if not (math.isfinite(v) and v >= 0.0) or (name == "duration" and v == 0.0):
+                raise ParameterError(f"push {name}: must be a finite number {'> 0' if name == 'duration' else '>= 0'}"
+                                     f" [s], got {getattr(self, name)!r}")
+            object.__setattr__(self, name, v)
+        for name in ("force", "torque"):
+            v = tuple(float(x) for x in getattr(self, name))
+            if len(v) != 3 or not all(math.isfinite(x) for x in v):
+                raise ParameterError(f"push {name}: expected 3 finite numbers, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, v)
+
+    @property
+    def wrench(self) -> np.ndarray:
+        """(6,) ``[force; torque]`` [N, N m], base axes, about the object's origin."""
+        return np.array(self.force + self.torque)
+
+    def active(self, t: float, dt: float) -> bool:
+        """Whether the control period starting at ``t`` [s] (of ``dt``) is pushed."""
+        return self.t - 1e-9 * dt <= t < self.t + self.duration - 1e-9 * dt
+
+    def describe(self) -> dict:
+        return {"t": self.t, "duration": self.duration, "force": list(self.force), "torque": list(self.torque)}
 
 
 def rk4_step(f: Callable, t: float, x, h: float, *, add: Callable | None = None):
@@ -170,6 +208,7 @@ def simulate(
     progress: bool | str = False,
     stop_on_divergence: bool = False,
     divergence_limit: float = 1e4,
+    push: Push | None = None,
 ) -> SimulationResult:
     """Integrate from ``(q0, dq0, theta0, dtheta0)`` for ``duration`` [s], sampling every ``dt``.
 
@@ -190,6 +229,7 @@ def simulate(
     ``stop_on_divergence``: instead of raising when the state blows up (non-finite,
     or a component beyond ``divergence_limit``), return the samples before it, with
     ``diverged_at`` set to the time [s] (an unstable controller is a result, not an error).
+    ``push``: a :class:`Push` on the held object (closed chain, with a controller).
     """
     from tqdm import tqdm
 
@@ -238,12 +278,22 @@ def simulate(
     DE = np.empty((T, 6)) if logs_closed else None
 
     x = np.concatenate([q0, dq0]) if plant.rigid else np.concatenate([q0, dq0, theta0, dtheta0])
+    if push is not None and (not plant.closed or controller is None or not hasattr(plant, "set_push")):
+        raise ParameterError("push: needs the plant's closed chain (own engine) and a controller")
+    pushed = [False]  # whether the plant's push is on
+
+    def apply_push(tk):  # the push over the period starting at tk, set when its sample is recorded
+        on = push is not None and push.active(tk, dt)
+        if on or pushed[0]:
+            plant.set_push(x[:nv], push.wrench if on else None)  # type: ignore[attr-defined, union-attr]
+            pushed[0] = on
 
     def state():
         q, v = x[:nv], x[nv:2 * nv]
         return (q, v, q, v) if plant.rigid else (q, v, x[2 * nv:3 * nv], x[3 * nv:])
 
     def record(k, tk, xs, tau):
+        apply_push(tk)
         Q[k], DQ[k], TH[k], DTH[k] = xs
         TAU[k] = tau
         if diagnostics:
@@ -269,7 +319,7 @@ def simulate(
         assert controller is not None  # exactly one of controller and tau_of_t (checked above)
         torque = controller
 
-        def advance(tau, tk):
+        def advance(tau, tk):  # the push over the period was set when its start was recorded
             ok = plant.advance(x, tau, dt, substeps)  # plant.hpp
             return ok and bounded()
 
@@ -279,6 +329,8 @@ def simulate(
         n, diverged_at = zero_order_hold(n_steps, dt, state=state, controller=torque, advance=advance,
                                          record=record, nv=nv, stop_on_divergence=stop_on_divergence, bar=bar)
     wall = time.perf_counter() - start
+    if pushed[0]:
+        plant.set_push(x[:nv], None)  # type: ignore[attr-defined]
     if diverged_at is not None:  # keep the samples before the blow-up
         t, Q, DQ, TH, DTH, TAU, DDQ = (a[:n] for a in (t, Q, DQ, TH, DTH, TAU, DDQ))
         D3Q, F, POSE, VEL, E, DE = (None if a is None else a[:n] for a in (D3Q, F, POSE, VEL, E, DE))

@@ -394,6 +394,20 @@ class ElasticPlant:
         RK4 steps, compiled: plant.hpp). False if the state blew up (non-finite)."""
         return bool(self._kernel.period(x, np.ascontiguousarray(tau, dtype=float), dt, substeps))
 
+    def set_push(self, q, wrench=None) -> None:
+        """Apply the external wrench ``wrench`` (6,) ``[force; moment about the object's origin]`` (base axes)
+        [N, N m] to the held object from now on (None or zeros: none), its generalized force on the links
+        ``J_obj(q)^T wrench`` taken at ``q`` and held (the loop sets it once per control period,
+        :class:`~daejnea.sim.loop.Push`). The logged hand wrenches ``F`` are then the hands' share only."""
+        self._require_closed()
+        if wrench is None or not np.any(wrench):
+            self._kernel.clear_push()
+            return
+        W = check_array("push wrench", wrench, (6,))
+        q = check_array("q", q, (self.nv,))
+        J = pin.computeFrameJacobian(self.model, self.data, q, self._f_obj, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        self._kernel.set_push(np.ascontiguousarray(J.T @ W), np.ascontiguousarray(W))
+
     def object_state(self, q, dq, theta, dtheta, tau) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(F, object_pose, object_V)`` at a state under the motor torque ``tau``: the hand wrenches
         ON the object (12,) this plant's dynamics give there, the object's pose (4, 4) and velocity

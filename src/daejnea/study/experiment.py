@@ -42,7 +42,7 @@ if TYPE_CHECKING:
     from daejnea.planning.planner import Plan, Planner
 
 __all__ = ["LOST_ERROR_M", "LOST_SATURATED", "ControllerRun", "ExperimentResult", "PlanResult", "SavedRuns",
-           "format_table", "internal_forces", "is_lost", "load_runs",
+           "format_table", "internal_forces", "is_lost", "load_runs", "push_metrics",
            "plan_scenario", "plan_summary", "run_experiment", "write_outputs"]
 
 log = logging.getLogger(__name__)
@@ -191,6 +191,35 @@ def plan_summary(plan, grasp) -> dict:
     }
 
 
+#: The push's recovery: the object's deviation back within this fraction of its peak deflection.
+PUSH_RECOVERED = 0.1
+
+
+def push_metrics(t, object_pose, plan, push) -> dict:
+    """The object's response to a :class:`~daejnea.sim.loop.Push`: its deflection, the change of its
+    position error since the push began (the error at ``push.t`` subtracted), at its peak over the push
+    (``push_deflection_max_m``) and at the push's end (``push_deflection_end_m``) [m], and the recovery
+    time [s] after the push until the deflection stays within :data:`PUSH_RECOVERED` of the peak
+    (``push_recovery_s``; None if it does not within the run)."""
+    n = t.size
+    ep = object_pose[:, :3, 3] - plan.object_pose[:n, :3, 3]
+    k0 = int(np.searchsorted(t, push.t - 1e-9))
+    k1 = int(np.searchsorted(t, push.t + push.duration - 1e-9))
+    if k0 >= n:
+        return {"push_deflection_max_m": None, "push_deflection_end_m": None, "push_recovery_s": None}
+    d = np.linalg.norm(ep - ep[k0], axis=1)
+    peak = float(d[k0:min(k1, n - 1) + 1].max())
+    end = float(d[min(k1, n - 1)])
+    recovery = None
+    if k1 < n:
+        out = np.nonzero(d[k1:] > PUSH_RECOVERED * peak)[0]
+        if out.size == 0:
+            recovery = 0.0
+        elif k1 + out[-1] + 1 < n:
+            recovery = float(t[k1 + out[-1] + 1] - t[k1])
+    return {"push_deflection_max_m": peak, "push_deflection_end_m": end, "push_recovery_s": recovery}
+
+
 def _metrics(run_q, run_pose, run_V, run_tau, run_F, plan, n, grasp) -> dict:
     """Tracking metrics over the first ``n`` samples (all of them unless the loop diverged)."""
     ep = run_pose[:, :3, 3] - plan.object_pose[:n, :3, 3]
@@ -201,7 +230,8 @@ def _metrics(run_q, run_pose, run_V, run_tau, run_F, plan, n, grasp) -> dict:
                                          E[:, 1, 0] - E[:, 0, 1]], axis=1), axis=1)
     eo = np.arctan2(sin, 0.5 * (np.trace(E, axis1=1, axis2=2) - 1.0))
     sq = internal_forces(run_pose, run_F, grasp)
-    planned = internal_forces(plan.object_pose[:1], plan.F[:1, 0], grasp)[0]
+    planned_sq = internal_forces(plan.object_pose[:n], plan.F[:n, 0], grasp)
+    planned = planned_sq[0]
     return {
         "object_position_error_max_m": float(np.linalg.norm(ep, axis=1).max()),
         "object_position_error_rms_m": float(np.sqrt(np.mean(np.sum(ep**2, axis=1)))),
@@ -212,6 +242,9 @@ def _metrics(run_q, run_pose, run_V, run_tau, run_F, plan, n, grasp) -> dict:
         "internal_force_peak_N": float(np.abs(sq).max()),
         # the plant starts holding the plan's F(0) (see run_experiment): what it misses of its squeeze
         "internal_force_error_initial_N": float(abs(sq[0] - planned)),
+        # the squeeze against the plan's, over the run and over its second half
+        "internal_force_error_max_N": float(np.abs(sq - planned_sq).max()),
+        "internal_force_error_late_max_N": float(np.abs(sq - planned_sq)[n // 2:].max()),
         "object_position_error_final_m": float(np.linalg.norm(ep[-1])),
         # the second half of the run: after the transient of starting at rest
         "object_position_error_late_max_m": float(np.linalg.norm(ep[n // 2:], axis=1).max()),
@@ -265,22 +298,34 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
     # (its squeeze included; an object accelerating at t = 0 keeps only what balances it at rest)
     _, theta0 = plant.static_torque(q0, hand_wrenches=plan.F[0, 0])
     nv = robot.nv
-    def robust():
-        from daejnea.control.robust import RobustTracking
+    @functools.cache
+    def own_plan():  # the feedforward of robust and passivity: the DA-EJNEA plan with the controllers' model
         from daejnea.planning.planner import Planner
 
-        # its feedforward: the DA-EJNEA plan of the same motion with the controller's own model
-        own = plan if model_robot is robot else Planner(
+        return plan if model_robot is robot else Planner(
             own_chain, squeeze=scenario.task.squeeze, ik_method=scenario.task.ik).plan(
             trajectory, scenario.task.times, progress=False)
-        return RobustTracking(own_chain, own, scenario.task.dt, control.robust)
+
+    def robust():
+        from daejnea.control.robust import RobustTracking
+
+        return RobustTracking(own_chain, own_plan(), scenario.task.dt, control.robust)
+
+    def passivity():
+        from daejnea.control.passivity import PassivityControl
+
+        return PassivityControl(own_chain, own_plan(), scenario.task.dt, control.passivity)
 
     controllers = {
         "fl": lambda: FeedbackLinearization(chain, plan, FLGains.from_poles(control.fl_poles, nv),
                                             hold_compensation=control.hold_compensation),
         "ct": lambda: ComputedTorque(chain, plan, PDGains.from_poles(control.ct_poles, nv)),
         "robust": robust,
+        "passivity": passivity,
     }
+    push = scenario.task.push
+    if push is not None and scenario.engine != "own":
+        raise ParameterError(f"[task.push] needs the own plant; the {scenario.engine!r} engine takes no push")
     result = ExperimentResult(planned, {})
 
     @functools.cache
@@ -299,7 +344,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
                                     observer=observer)
         t0 = time.perf_counter()
         engine = plant if scenario.engine == "own" else twin()
-        options = {"object_state": True} if scenario.engine == "mujoco" else {}
+        options: dict = {"object_state": True} if scenario.engine == "mujoco" else {"push": push}
         sim = engine.simulate(q0, np.zeros(nv), theta0, np.zeros(nv), duration=scenario.task.duration,
                               dt=scenario.task.dt, controller=ctrl,
                               progress=f"simulate {name}" if progress is not False else False,
@@ -308,6 +353,8 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
         V = sim.object_V
         n = sim.t.size
         metrics = _metrics(sim.q, sim.object_pose, V, sim.tau, sim.F, plan, n, grasp)
+        if push is not None:
+            metrics.update(push_metrics(sim.t, sim.object_pose, plan, push))
         metrics["wall_time_s"] = wall
         metrics["diverged_at_s"] = sim.diverged_at
         metrics["saturated_fraction"] = (ctrl.saturated / max(1, n * nv)) if isinstance(ctrl, SensedController) else 0.0
@@ -346,14 +393,20 @@ def format_table(result: ExperimentResult) -> str:
         ("joint error max", "joint_error_max_rad", "rad"),
         ("motor torque peak", "motor_torque_peak_Nm", "N m"),
         ("internal force peak", "internal_force_peak_N", "N"),
+        ("  ... error against the plan", "internal_force_error_max_N", "N"),
         ("wall time", "wall_time_s", "s"),
     ]
     names = list(result.runs)
+    if result.scenario.task.push is not None:
+        keys[-1:-1] = [("push: deflection max", "push_deflection_max_m", "m"),
+                       ("push: deflection at its end", "push_deflection_end_m", "m"),
+                       ("push: recovery time", "push_recovery_s", "s")]
     lines = [f"{'metric':<32}" + "".join(f"{n:>14}" for n in names) + "  unit"]
     if any(result.runs[n].metrics.get("saturated_fraction") for n in names):
         keys.insert(-1, ("torques at the limit (fraction)", "saturated_fraction", ""))
     for label, key, unit in keys:
-        lines.append(f"{label:<32}" + "".join(f"{result.runs[n].metrics[key]:14.3e}" for n in names)
+        lines.append(f"{label:<32}" + "".join(f"{'-':>14}" if result.runs[n].metrics.get(key) is None
+                                              else f"{result.runs[n].metrics[key]:14.3e}" for n in names)
                      + f"  {unit}")
     lines.append(f"{'diverged at':<32}" + "".join(
         f"{'no':>14}" if result.runs[n].metrics["diverged_at_s"] is None

@@ -25,8 +25,14 @@ scenario file (TOML, :func:`load_scenario`), from the command line, or in Python
     rpy = [0.0, 0.0, 0.2]            # [rad] from the initial orientation, base axes
     stop = false                     # optional: come to rest here
 
+    [task.push]                      # optional: an external wrench on the object (daejnea.sim.loop.Push)
+    t = 1.0                          # [s] its start
+    duration = 0.2                   # [s]
+    force = [10.0, 0.0, 0.0]         # [N] base axes
+    torque = [0.0, 0.0, 0.0]         # [N m] about the object's origin (optional)
+
     [control]
-    controllers = ["fl", "ct"]       # feedback linearization, computed torque, robust (see daejnea.control.robust)
+    controllers = ["fl", "ct"]       # feedback linearization, computed torque, robust, passivity (daejnea.control)
     model_error = 0.0                # fraction of error in the controllers' dynamic parameters
     [control.fl]
     poles = [-20.0, -20.0, -20.0, -20.0]   # [1/s] of every joint's error quartic (eq. 56)
@@ -36,6 +42,13 @@ scenario file (TOML, :func:`load_scenario`), from the command line, or in Python
     [control.robust]                       # the LQR's weights (daejnea.control.robust.RobustGains)
     bandwidth = 20.0                       # [rad/s] link-side tracking bandwidth
     integral = 10.0                        # [rad/s] integral action on the link errors
+    force_weight = 30.0                    # [1/N^2] internal-force errors (0: not regulated)
+    force_integral = 40.0                  # [rad/s] integral action on them
+    [control.passivity]                    # the impedance (daejnea.control.passivity.PassivityGains)
+    stiffness = [1000.0, 1000.0, 1000.0]   # [N/m] the object's, along its axes
+    rotational_stiffness = [100.0, 100.0, 100.0]  # [N m/rad] about its axes
+    damping_ratio = 1.0
+    force_integral = 20.0                  # [rad/s] the internal-force loop
 
     [sensing]                        # what the controllers measure (every key optional, all off)
     link_counts = 1048576            # encoder counts per revolution, link side (2^20)
@@ -71,20 +84,23 @@ import numpy as np
 
 from daejnea.config.schema import Param, describe, keys, param, params, read_table
 from daejnea.config.toml import Table, read_toml
+from daejnea.control.passivity import PassivityGains
 from daejnea.control.robust import RobustGains
 from daejnea.core.checks import check_positive
 from daejnea.core.errors import DaejneaError, ParameterError, ScenarioFileError
 from daejnea.planning.ik import IK_METHODS
 from daejnea.robots import DualArm, load_robot
+from daejnea.sim.loop import Push
 from daejnea.sim.plant import Dissipation
 from daejnea.sim.sensing import Sensing
 
 __all__ = ["CONTROLLERS", "DEFAULT_CONTROLLERS", "ENGINES", "OPTIONS", "ControlSettings", "Option", "Scenario",
            "SinusoidMotion", "Task", "Waypoint", "WaypointMotion", "load_scenario"]
 
-CONTROLLERS = ("fl", "ct", "robust")
+CONTROLLERS = ("fl", "ct", "robust", "passivity")
 CONTROLLER_NAMES = {"fl": "feedback linearization (DA-EJNEA)", "ct": "computed torque (rigid model)",
-                    "robust": "robust (DA-EJNEA feedforward, LQR with integral action)"}
+                    "robust": "robust (DA-EJNEA feedforward, LQR with integral action)",
+                    "passivity": "passivity-based impedance (motor-side, object impedance)"}
 #: The controllers a scenario runs when it names none.
 DEFAULT_CONTROLLERS = ("fl", "ct", "robust")
 #: The plants a scenario can close its loops on.
@@ -177,6 +193,8 @@ class Task:
                     help="redundancy resolution: exact derivatives or the paper's eqs (10)-(13)")
     motion: SinusoidMotion | WaypointMotion = param(default_factory=SinusoidMotion,
                                                     help="the object's motion")
+    push: Push | None = param(None, help="an external wrench on the object over an interval ([task.push])",
+                              plain=lambda p: None if p is None else p.describe())
 
     def __post_init__(self):
         object.__setattr__(self, "duration", check_positive("duration", self.duration, "s"))
@@ -195,6 +213,8 @@ class Task:
             raise ParameterError(f"squeeze: must be a finite number [N], got {self.squeeze!r}")
         if self.ik not in IK_METHODS:
             raise ParameterError(f"ik: {self.ik!r} is not one of {', '.join(IK_METHODS)}")
+        if self.push is not None and not self.push.t < self.duration:
+            raise ParameterError(f"push: t = {self.push.t:g} s lies outside the duration [0, {self.duration:g}) s")
         if isinstance(self.motion, WaypointMotion):
             for i, w in enumerate(self.motion.waypoints):
                 if not 0.0 < w.t <= self.duration:
@@ -256,6 +276,8 @@ class ControlSettings:
                                    help="a model-based state observer of this bandwidth between the sensors "
                                         "and the controllers")
     robust: RobustGains = param(default_factory=RobustGains, help="the robust controller's LQR weights")
+    passivity: PassivityGains = param(default_factory=PassivityGains,
+                                      help="the passivity controller's impedance and loops")
 
     def __post_init__(self):
         controllers = tuple(self.controllers)
@@ -469,8 +491,18 @@ def _dissipation(t: Table | None) -> Dissipation:
     return Dissipation() if t is None else Dissipation(**read_table(t, Dissipation))
 
 
-_TASK_KEYS = (*keys(Task, readable=True), "sinusoid", "waypoints")
-_CONTROL_KEYS = (*keys(ControlSettings, readable=True), "fl", "ct", "robust")
+_TASK_KEYS = (*keys(Task, readable=True), "sinusoid", "waypoints", "push")
+_CONTROL_KEYS = (*keys(ControlSettings, readable=True), "fl", "ct", "robust", "passivity")
+
+
+def _push(task: Table) -> Push | None:
+    p = task.table("push", ("t", "duration", "force", "torque"))
+    if p is None:
+        return None
+    return Push(p.number("t", required=True, unit="s", nonnegative=True, what="the push's start"),
+                p.number("duration", required=True, unit="s", positive=True, what="the push's duration"),
+                tuple(p.vector("force", 3, required=True, unit="N").tolist()),
+                tuple(p.vector("torque", 3, default=(0, 0, 0), unit="N m").tolist()))
 
 
 def _motion(task: Table) -> SinusoidMotion | WaypointMotion:
@@ -549,6 +581,7 @@ def load_scenario(path, *, robot=None, visuals: bool = False) -> Scenario:
         if task_t is not None:
             task_kw = read_table(task_t, Task)
             task_kw["motion"] = _motion(task_t)
+            task_kw["push"] = _push(task_t)
         if control_t is not None:
             control_kw = read_table(control_t, ControlSettings)
             fl = control_t.table("fl", ("poles", "hold_compensation"))
@@ -561,6 +594,9 @@ def load_scenario(path, *, robot=None, visuals: bool = False) -> Scenario:
             robust = control_t.table("robust", keys(RobustGains))
             if robust is not None:
                 control_kw["robust"] = RobustGains(**read_table(robust, RobustGains))
+            passivity = control_t.table("passivity", keys(PassivityGains))
+            if passivity is not None:
+                control_kw["passivity"] = PassivityGains(**read_table(passivity, PassivityGains))
         return Scenario(robot, Task(**task_kw), ControlSettings(**control_kw), path, text, sensing, dissipation,
                         engine)
     except ScenarioFileError:

@@ -25,8 +25,8 @@ __all__ = ["AXIS_OPTIONS", "METRICS", "SweepError", "base_scenario", "run_one", 
 #: The metrics of a run that its row of the results table holds, in column order.
 METRICS = ("object_position_error_max_m", "object_position_error_rms_m", "object_position_error_late_max_m",
            "object_position_error_final_m", "object_velocity_error_max_m_s", "object_orientation_error_max_rad",
-           "joint_error_max_rad", "motor_torque_peak_Nm", "internal_force_peak_N", "saturated_fraction",
-           "diverged_at_s", "wall_time_s")
+           "joint_error_max_rad", "motor_torque_peak_Nm", "internal_force_peak_N", "internal_force_error_max_N",
+           "saturated_fraction", "diverged_at_s", "wall_time_s")
 
 
 class SweepError(DaejneaError):

@@ -1,0 +1,243 @@
+"""A passivity-based impedance controller for elastic dual arms on the closed chain
+(``--controller passivity``), after Ott and Albu-Schaeffer's controllers of flexible-joint arms, with the
+object-level impedance and the internal-force loop of cooperative impedance control.
+
+The feedback acts on the motor side only, on ``theta`` and its rate, where the actuators are collocated
+with their sensors:
+
+    tau = tau_d(t_k + T/2) + tau_c + K_theta (theta_d + K^-1 tau_c - theta) + D_theta (theta_d' - theta')
+
+* ``tau_d``, ``q_d``, ``theta_d``: the DA-EJNEA plan of the task computed with the controller's own model
+  (eqs 52-55): the link-side compensation the elastic model allows (the springs' deflection and the
+  motors' inertia along the plan), ``tau_d`` at mid-period;
+* ``K_theta``: the motor stiffness that gives the commanded impedance of the object at the link side. At
+  rest the motor's virtual spring ``K_theta`` and the joint spring ``K`` act in series, so
+  ``K_theta = (S^-1 - K^-1)^-1`` for the link-side stiffness ``S = N K_y N^T + N_n s_n N_n^T``: in the
+  closure's tangent space (basis ``N``), ``K_y = A^T K_x A + k_0 (I - A^+ A)`` with ``A = J_o N`` the
+  object's twist per tangent velocity and ``K_x`` the object's stiffness (translation and rotation, in
+  the object's frame), ``k_0`` the stiffness of the arms' self-motion; in the closure's normal directions
+  ``N_n`` (where the springs carry the internal wrench) ``s_n`` half the springs' stiffness. ``S`` must
+  be softer than the springs (the link side cannot be stiffer than its joints);
+* ``D_theta``: damping of the object's impedance at the ratio ``damping_ratio`` on the low-frequency
+  inertia ``N^T (M_o + B) N`` (modal damping of ``K_y``), and of the normal modes at the same ratio;
+* ``tau_c``: the slow corrections, both measured without force sensors: an integral of the link-side
+  tracking error in the tangent space (``integral`` [rad/s], through ``K_y``) and the internal-force loop,
+  an integral of the internal wrench's error against the plan measured from ``K (theta - q)``
+  (``force_integral`` [rad/s], :mod:`~daejnea.control.internal_force`), applied as the elastic torques
+  ``J^T U f`` that exert it. The reference shifts by ``K^-1 tau_c`` so that the springs, not the motors'
+  virtual springs, carry them.
+
+Passivity. With the desired motion at rest the integrals hold (they run while the plan moves), so
+``tau_d + tau_c`` is a constant torque and the controller a spring ``K_theta`` and a damper ``D_theta`` on
+the motors: the stored energy
+
+    E = 1/2 q'^T M q' + 1/2 theta'^T B theta' + 1/2 (theta - q)^T K (theta - q) + U_g(q)
+        + 1/2 (theta - theta_r)^T K_theta (theta - theta_r) - (tau_d + tau_c)^T theta
+
+(``theta_r`` the shifted reference) obeys ``E' = -theta'^T D_theta theta' <= 0`` whatever the model's
+error, since nothing in the argument uses the model. Held over a period ``T`` (zero-order hold) the
+spring's torque lags; the energy still falls when ``D_theta - T K_theta / 2`` is positive definite, which
+the design checks.
+
+Limit. Feedback on the motor side alone cannot damp the link modes of a heavy motor: the paper's motors
+(``B = 3 kg m^2``) hardly move at the links' frequencies (80-95 rad/s), which keep a damping ratio of about
+1e-3 under this controller, and ring after any jolt (the paper's plan starts with a step of acceleration).
+Damping them needs the link side (the springs' deflection rate, or torque feedback), which is not passive
+for a wrong ``K``: :class:`~daejnea.control.robust.RobustTracking` does it with its LQR.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from daejnea.config.schema import describe, param
+from daejnea.core.errors import ParameterError, ShapeError, SingularConfiguration
+from daejnea.core.geometry import skew
+
+__all__ = ["PassivityGains", "PassivityControl"]
+
+
+def _read_vector(table, key):
+    return tuple(table.vector(key, 3).tolist())
+
+
+#: The plan's joint speed [rad/s] below which it is at rest (the integrals hold).
+REST_SPEED = 1e-9
+
+
+@dataclass(frozen=True)
+class PassivityGains:
+    """The passivity controller's impedance and loops.
+
+    stiffness (3,) [N/m] and rotational_stiffness (3,) [N m/rad]: the object's commanded stiffness along
+    and about its own axes; damping_ratio: of the object's impedance (and of the normal modes);
+    null_stiffness [N m/rad]: of the arms' self-motion (the tangent directions that do not move the object);
+    integral [rad/s]: rate of the integral action on the link-side tracking error (0: none);
+    force_integral [rad/s]: rate of the internal-force loop (0: none).
+    """
+
+    stiffness: tuple[float, float, float] = param((1000.0, 1000.0, 1000.0), unit="N/m", read=_read_vector,
+                                                  help="the object's stiffness along its axes")
+    rotational_stiffness: tuple[float, float, float] = param((100.0, 100.0, 100.0), unit="N m/rad",
+                                                             read=_read_vector,
+                                                             help="the object's stiffness about its axes")
+    damping_ratio: float = param(1.0, kind="number", minimum="> 0", help="damping ratio of the impedance")
+    null_stiffness: float = param(50.0, kind="number", unit="N m/rad", minimum="> 0",
+                                  help="stiffness of the arms' self-motion")
+    integral: float = param(3.0, kind="number", unit="rad/s", minimum=">= 0",
+                            help="integral action on the link-side tracking error")
+    force_integral: float = param(20.0, kind="number", unit="rad/s", minimum=">= 0",
+                                  help="rate of the internal-force loop")
+
+    def __post_init__(self):
+        for name in ("stiffness", "rotational_stiffness"):
+            v = tuple(float(x) for x in getattr(self, name))
+            if len(v) != 3 or not all(math.isfinite(x) and x > 0 for x in v):
+                raise ParameterError(f"passivity controller: {name} must be 3 positive numbers, got "
+                                     f"{getattr(self, name)!r}")
+            object.__setattr__(self, name, v)
+        for name in ("damping_ratio", "null_stiffness", "integral", "force_integral"):
+            v = getattr(self, name)
+            positive = name in ("damping_ratio", "null_stiffness")
+            if (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
+                    or (v <= 0 if positive else v < 0)):
+                raise ParameterError(f"passivity controller: {name} must be a {'positive' if positive else 'non-negative'}"
+                                     f" number, got {v!r}")
+            object.__setattr__(self, name, float(v))
+
+    def describe(self) -> dict:
+        return describe(self)
+
+
+def _sym_sqrt(A: np.ndarray) -> np.ndarray:
+    w, V = np.linalg.eigh(0.5 * (A + A.T))
+    return (V * np.sqrt(np.clip(w, 0.0, None))) @ V.T
+
+
+def _modal_damping(M: np.ndarray, Kmat: np.ndarray, ratio: float) -> np.ndarray:
+    """``2 ratio M^1/2 (M^-1/2 K M^-1/2)^1/2 M^1/2``: every mode of ``M x'' + D x' + K x`` at ``ratio``."""
+    Ms = _sym_sqrt(M)
+    Msi = np.linalg.inv(Ms)
+    return 2.0 * ratio * Ms @ _sym_sqrt(Msi @ Kmat @ Msi) @ Ms
+
+
+class PassivityControl:
+    """The passivity-based impedance controller (see the module doc).
+
+    robot: the controller's model (:class:`~daejnea.system.ClosedChainSystem` or
+    :class:`~daejnea.robots.DualArm`, possibly off the plant); plan: its
+    :class:`~daejnea.planning.planner.Plan` of the task (the feedforward); dt: the control period [s] (the
+    plan's step); gains: :class:`PassivityGains`. Call with the measurements at a plan sample time; returns
+    the motor torque (nv,) [N m] to hold until the next sample. ``stiffness`` (``K_theta``) and ``damping``
+    (``D_theta``) (nv, nv) are the motor-side gains; ``object_stiffness`` (6, 6) the commanded ``K_x``
+    (base axes at the plan's start).
+    """
+
+    def __init__(self, robot, plan, dt: float, gains: PassivityGains | None = None):
+        from scipy.linalg import null_space, orth
+
+        from daejnea.control.internal_force import internal_force_map
+        from daejnea.planning.planner import PlanSamples
+        from daejnea.system import as_system
+
+        self.gains = gains = PassivityGains() if gains is None else gains
+        self.system = system = as_system(robot)
+        if system.K is None:
+            raise ParameterError(f"{system.name}: the passivity controller needs the joint stiffness K")
+        nv = system.nv
+        t = np.asarray(plan.t, float)
+        if t.size < 2 or abs((t[1] - t[0]) - dt) > 1e-9 * max(dt, 1.0):
+            raise ParameterError(f"passivity controller: the plan's step {t[1] - t[0] if t.size > 1 else None} s "
+                                 f"is not the control period dt = {dt} s")
+        self._dt = float(dt)
+        self._samples = PlanSamples(plan, "passivity controller")
+        q_d, theta_d = np.asarray(plan.q, float), np.asarray(plan.theta, float)
+        tau = np.asarray(plan.tau, float)
+        self._ff = np.concatenate([0.5 * (tau[:-1] + tau[1:]), tau[-1:]])  # mid-period feedforward
+        self._qd, self._thd = q_d[:, :2], theta_d[:, :2]
+        self._moving = np.abs(q_d[:, 1]).max(axis=1) > REST_SPEED
+        K, B = np.asarray(system.K, float), np.asarray(system.B, float)
+        self._Kinv = 1.0 / K
+        q0 = q_d[0, 0]
+        Mo = system.carried_inertia(q0)
+        Jc = system.closure_jacobian(q0)
+        N, Nn = null_space(Jc), orth(Jc.T)
+        if N.shape[1] == 0:
+            raise SingularConfiguration("passivity controller: the closed chain cannot move at the plan's start")
+        # the object's twist per tangent velocity: its origin carried by hand a
+        J = system.hand_jacobians(q0)
+        oMa = system.data.oMf[system.frame_ids[0]]
+        oMc = system.object_pose(q0)
+        Jo = J[:6].copy()
+        Jo[:3] -= skew(oMc[:3, 3] - oMa.translation) @ J[3:6]
+        A = Jo @ N
+        R = oMc[:3, :3]
+        Kx = np.zeros((6, 6))
+        Kx[:3, :3] = R @ np.diag(gains.stiffness) @ R.T
+        Kx[3:, 3:] = R @ np.diag(gains.rotational_stiffness) @ R.T
+        self.object_stiffness = Kx
+        r = N.shape[1]
+        Ky = A.T @ Kx @ A + gains.null_stiffness * (np.eye(r) - np.linalg.pinv(A) @ A)
+        S = N @ Ky @ N.T + Nn @ (0.5 * K.min() * np.eye(Nn.shape[1])) @ Nn.T
+        Ks = 1.0 / np.sqrt(K)
+        ratio = np.linalg.eigvalsh(Ks[:, None] * S * Ks[None, :]).max()
+        if not ratio < 1.0:
+            raise ParameterError(f"passivity controller: the object's stiffness asks the link side for {ratio:.3g} "
+                                 "times the joint springs' stiffness; it can only be softer (lower stiffness "
+                                 "or rotational_stiffness)")
+        Kt = np.linalg.inv(np.linalg.inv(S) - np.diag(1.0 / K))
+        self.stiffness = Kt = 0.5 * (Kt + Kt.T)
+        Mlow = N.T @ Mo @ N + N.T @ (B[:, None] * N)
+        Dy = _modal_damping(Mlow, Ky, gains.damping_ratio)
+        Kn = Nn.T @ Kt @ Nn + Nn.T @ (K[:, None] * Nn)  # the normal modes: motors against both springs
+        Dn = _modal_damping(Nn.T @ (B[:, None] * Nn), Kn, gains.damping_ratio)
+        D = N @ Dy @ N.T + Nn @ Dn @ Nn.T
+        self.damping = D = 0.5 * (D + D.T)
+        margin = np.linalg.eigvalsh(D - 0.5 * dt * Kt).min()
+        if not margin > 0.0:
+            raise ParameterError(f"passivity controller: the damping falls short of the hold's lag (D - T K_theta/2 "
+                                 f"has eigenvalue {margin:.3g}): a shorter period dt, a higher damping_ratio or "
+                                 "a lower stiffness")
+        # the slow corrections: tracking integral (tangent space) and the internal-force loop
+        self._NKy = gains.integral * N @ Ky  # tau_c += N (integral K_y) z, z' = N^T e_q
+        self._Nt = N.T
+        fmap = internal_force_map(system, q0)
+        self._CK = fmap.C * K  # e_f = C K (e_theta - e_q)
+        self._JtU = gains.force_integral * fmap.JtU
+        self._z = np.zeros(r)
+        self._zf = np.zeros(6)
+        self._tau_c = np.zeros(nv)
+        self._last = -1
+        self.nv = nv
+
+    @property
+    def correction(self) -> np.ndarray:
+        """``tau_c`` (nv,) [N m]: the integrals' torque at the last call."""
+        return self._tau_c.copy()
+
+    def reference(self, k: int) -> np.ndarray:
+        """``theta_r = theta_d + K^-1 tau_c`` (nv,) at plan sample ``k`` (with the current ``tau_c``)."""
+        return self._thd[k, 0] + self._Kinv * self._tau_c
+
+    def __call__(self, t, q, dq, theta, dtheta) -> np.ndarray:
+        k = self._samples.index(t)
+        nv = self.nv
+        measured = np.concatenate((q, dq, theta, dtheta)).astype(float, copy=False)
+        if measured.shape != (4 * nv,) or not np.isfinite(measured).all():
+            raise ShapeError(f"passivity controller: the measurements must be {nv} finite values each")
+        q, dq, theta, dtheta = measured[:nv], measured[nv:2 * nv], measured[2 * nv:3 * nv], measured[3 * nv:]
+        qd, thd = self._qd[k], self._thd[k]
+        if k != self._last:  # the integrals, once per sample, while the plan moves
+            if self._moving[k]:
+                e_q = qd[0] - q
+                self._z += self._dt * (self._Nt @ e_q)
+                self._zf += self._dt * (self._CK @ ((thd[0] - theta) - e_q))
+                self._tau_c = self._NKy @ self._z + self._JtU @ self._zf
+            self._last = k
+        tc = self._tau_c
+        return (self._ff[k] + tc + self.stiffness @ (thd[0] + self._Kinv * tc - theta)
+                + self.damping @ (thd[1] - dtheta))
+

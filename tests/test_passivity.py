@@ -1,0 +1,160 @@
+"""The passivity controller (daejnea.control.passivity), the internal-force map it and the robust controller
+share (daejnea.control.internal_force), and a push on the object (daejnea.sim.loop.Push).
+
+References: the plant's own energy (Pinocchio's CRBA and potential energy) for passivity, the plant's logged
+hand wrenches for the internal force, the commanded stiffness ``K_x^-1 f`` for the push."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from daejnea.control.internal_force import internal_force_map
+from daejnea.control.model_error import perturbed_robot, randomly_perturbed_robot
+from daejnea.control.passivity import PassivityControl, PassivityGains
+from daejnea.core.errors import ParameterError, ScenarioFileError
+from daejnea.planning.planner import Planner
+from daejnea.sim.loop import Push
+from daejnea.sim.plant import ElasticPlant
+from daejnea.study.experiment import internal_forces, run_experiment
+from daejnea.study.scenario import Scenario, SinusoidMotion, Task, load_scenario
+from daejnea.system import ClosedChainSystem
+
+
+def _at_rest(robot, duration=0.6, dt=1e-3):
+    """A plan that holds the object still (the sinusoid of amplitude 0) and the controller's own plan."""
+    task = Task(duration=duration, dt=dt, motion=SinusoidMotion(amplitude=0.0))
+    planner = Planner(robot)
+    trajectory = task.motion.trajectory(planner.initial_object_pose())
+    return planner, planner.plan(trajectory, task.times, progress=False)
+
+
+def test_the_internal_force_map_against_the_plant(paper_arm):
+    """``C d tau_e`` against the internal part of the plant's hand wrenches after a change of the elastic
+    torques at rest (finite difference of the plant's KKT solution, no gravity: the map is the linearization
+    at rest)."""
+    system = ClosedChainSystem.of(paper_arm, gravity=np.zeros(3))
+    plant = ElasticPlant(system)
+    q0 = paper_arm.q0
+    fmap = internal_force_map(system, q0)
+    assert np.abs(fmap.C @ fmap.JtU - np.eye(6)).max() < 1e-9
+    rng = np.random.default_rng(1)
+    nv = system.nv
+    theta = q0 + 1e-4 * rng.normal(size=nv)
+    F = plant.object_state(q0, np.zeros(nv), theta, np.zeros(nv), np.zeros(nv))[0]
+    predicted = fmap.C @ (system.K * (theta - q0))
+    np.testing.assert_allclose(fmap.U.T @ F, predicted, rtol=0, atol=1e-6 * np.abs(predicted).max())
+
+
+@pytest.mark.parametrize("error", ["+10%", "-30%", "spread 30%"])
+def test_the_stored_energy_never_rises_at_rest(paper_arm, error):
+    """Desired motion at rest, no friction, the controllers' model off the plant's: from a disturbed state,
+    kinetic + springs + gravity + the controller's virtual springs never rise (sampled at 1 ms)."""
+    own = {"+10%": lambda r: perturbed_robot(r, 0.1), "-30%": lambda r: perturbed_robot(r, -0.3),
+           "spread 30%": lambda r: randomly_perturbed_robot(r, 0.3, np.random.default_rng(5))}[error](paper_arm)
+    _, plan = _at_rest(own)
+    ctrl = PassivityControl(ClosedChainSystem.of(own), plan, 1e-3)
+    plant = ElasticPlant.from_dual_arm(paper_arm)
+    nv = paper_arm.nv
+    rng = np.random.default_rng(2)
+    q0 = paper_arm.q0
+    theta0 = plan.theta[0, 0] + 0.02 * rng.normal(size=nv)
+    dq0 = plant.project_velocity(q0, 0.3 * rng.normal(size=nv))
+    sim = plant.simulate(q0, dq0, theta0, 0.3 * rng.normal(size=nv), duration=0.6, dt=1e-3, controller=ctrl)
+    tau_c = ctrl._ff[0] + ctrl.correction  # the constant torque at rest
+    e = sim.theta - ctrl.reference(0)
+    stored = np.array([plant.energy(sim.q[k], sim.dq[k], sim.theta[k], sim.dtheta[k]) for k in range(sim.t.size)])
+    stored += 0.5 * np.einsum("ti,ij,tj->t", e, ctrl.stiffness, e) - sim.theta @ tau_c
+    rise = np.diff(stored)
+    # measured: the energy falls by 3-6 J over the run; the largest step up is -0.0 (round-off, ~1e-10 J)
+    assert stored[0] - stored[-1] > 0.5
+    assert rise.max() < 1e-7 * (stored[0] - stored[-1])
+
+
+def test_it_tracks_with_the_exact_model_and_holds_the_squeeze(paper_arm):
+    scenario = Scenario(paper_arm, Task(squeeze=4.0)).with_options(controllers=("passivity",))
+    result = run_experiment(scenario, progress=False)
+    m = result.runs["passivity"].metrics
+    # measured: see docs/passivity.md
+    assert m["diverged_at_s"] is None
+    assert m["object_position_error_late_max_m"] < 1e-3
+    assert m["internal_force_error_late_max_N"] < 0.5
+
+
+def test_a_push_deflects_the_object_as_its_commanded_stiffness(paper_arm):
+    """10 N on the object at rest for 1.5 s: the deflection at its end is ``f / k`` of the commanded
+    stiffness k, within 10% (the joints' springs are compensated, gravity's stiffness is not), and the object
+    comes back after the push."""
+    gains = PassivityGains(stiffness=(1000.0, 1000.0, 1000.0))
+    push = Push(0.2, 1.5, (10.0, 0.0, 0.0))
+    task = Task(duration=3.0, motion=SinusoidMotion(amplitude=0.0), push=push)
+    scenario = Scenario(paper_arm, task).with_options(controllers=("passivity",))
+    scenario = replace(scenario, control=replace(scenario.control, passivity=gains))
+    m = run_experiment(scenario, progress=False).runs["passivity"].metrics
+    # measured: see docs/passivity.md
+    assert abs(m["push_deflection_end_m"] / (10.0 / 1000.0) - 1.0) < 0.1
+    assert m["push_recovery_s"] is not None and m["push_recovery_s"] < 1.3
+
+
+def test_the_push_reaches_the_object_and_the_logged_wrenches_are_the_hands(paper_arm):
+    """A push in the plant: the hands' logged wrenches plus the push give the object's Newton-Euler wrench
+    (eq. 48) at the acceleration the plant computes, and the push's generalized force does its virtual work
+    on the object's displacement."""
+    import pinocchio as pin
+
+    system = ClosedChainSystem.of(paper_arm)
+    plant = ElasticPlant(system)
+    nv = paper_arm.nv
+    q0 = paper_arm.q0
+    tau, theta = plant.static_torque(q0)
+    W = np.array([3.0, -2.0, 5.0, 0.1, 0.2, -0.3])
+    plant.set_push(q0, W)
+    F = plant.object_state(q0, np.zeros(nv), theta, np.zeros(nv), tau)[0]
+    ddq = plant.accelerations(q0, np.zeros(nv), theta, np.zeros(nv), tau)[0]
+    plant.set_push(q0, None)
+    assert np.abs(plant.accelerations(q0, np.zeros(nv), theta, np.zeros(nv), tau)[0]).max() < 1e-9
+    assert np.abs(ddq).max() > 1e-3  # the push accelerates the chain
+    oMc, v, a = system.object_motion(q0, np.zeros(nv), ddq)
+    Y = system.payload
+    g_local = pin.Motion(oMc.rotation.T @ system.gravity, np.zeros(3))
+    need = (Y * a - Y * g_local).vector  # eq. (48), object axes, about its origin
+    R, p_o = oMc.rotation, oMc.translation
+    need = np.r_[R @ need[:3], R @ need[3:]]
+    oMa, oMb = system.hand_poses(oMc.homogeneous)
+    total = W.copy()
+    for Fk, oMk in ((F[:6], oMa), (F[6:], oMb)):
+        total[:3] += Fk[:3]
+        total[3:] += Fk[3:] + np.cross(oMk[:3, 3] - p_o, Fk[:3])
+    np.testing.assert_allclose(total, need, rtol=0, atol=1e-6 * np.abs(need).max())
+
+
+def test_gains_push_and_scenario_file(tmp_path):
+    with pytest.raises(ParameterError, match="stiffness must be 3 positive numbers"):
+        PassivityGains(stiffness=(1.0, -1.0, 1.0))
+    with pytest.raises(ParameterError, match="push duration"):
+        Push(1.0, 0.0, (1.0, 0.0, 0.0))
+    (tmp_path / "s.toml").write_text(
+        'robot = "paper"\n[task]\nduration = 0.5\n[task.push]\nt = 0.1\nduration = 0.2\nforce = [10, 0, 0]\n'
+        '[control]\ncontrollers = ["passivity"]\n[control.passivity]\nstiffness = [800, 900, 1000]\n'
+        'damping_ratio = 0.8\n')
+    scenario = load_scenario(tmp_path / "s.toml")
+    assert scenario.task.push == Push(0.1, 0.2, (10.0, 0.0, 0.0))
+    assert scenario.control.passivity.stiffness == (800.0, 900.0, 1000.0)
+    assert scenario.describe()["task"]["push"]["force"] == [10.0, 0.0, 0.0]
+    (tmp_path / "bad.toml").write_text('robot = "paper"\n[task.push]\nt = 0.1\nduration = 0.2\n')
+    with pytest.raises(ScenarioFileError, match="force"):
+        load_scenario(tmp_path / "bad.toml")
+    with pytest.raises(ParameterError, match="softer"):
+        PassivityControl(ClosedChainSystem.of(load_scenario(tmp_path / "s.toml").robot),
+                         _at_rest(scenario.robot, 0.01)[1], 1e-3, PassivityGains(stiffness=(1e6, 1e6, 1e6)))
+
+
+def test_internal_forces_of_the_plan(paper_arm):
+    """The plan's squeeze reads back as planned (the metric's definition)."""
+    planner, plan = _at_rest(paper_arm, 0.01)
+    planner = Planner(paper_arm, squeeze=4.0)
+    plan = planner.plan(SinusoidMotion(amplitude=0.0).trajectory(planner.initial_object_pose()),
+                        np.arange(3) * 1e-3, progress=False)
+    np.testing.assert_allclose(internal_forces(plan.object_pose, plan.F[:, 0], planner.grasp), 4.0, atol=1e-9)
