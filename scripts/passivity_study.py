@@ -12,7 +12,7 @@ both sides, velocities differenced, noise 1e-5 rad and 1e-3 rad/s, torques satur
 limits (the PR2 example at 60 N m). Prints the lost runs, the late error (median, 90th percentile, max over
 the runs not lost) and the internal force's error against the plan (max over the run and over its second
 half, worst of the runs not lost). ``--push``: each robot held at rest (exact model, perfect sensing), 10 N
-along each base axis for 1.5 s: the deflection at the push's end against the commanded ``f / k``.
+along each base axis for 4 s: the deflection at the push's end against the commanded ``f / k``.
 """
 
 from __future__ import annotations
@@ -89,8 +89,8 @@ def push(label: str) -> list[str]:
     for axis in range(3):
         force = [0.0, 0.0, 0.0]
         force[axis] = 10.0
-        task = replace(base.task, duration=3.0, squeeze=SQUEEZE, motion=SinusoidMotion(amplitude=0.0),
-                       push=Push(0.2, 1.5, tuple(force)))
+        task = replace(base.task, duration=8.0, squeeze=SQUEEZE, motion=SinusoidMotion(amplitude=0.0),
+                       push=Push(0.2, 4.0, tuple(force)))
         scenario = replace(base, task=task).with_options(controllers=("passivity", "robust"))
         runs = run_experiment(scenario, progress=False).runs
         p, r = runs["passivity"].metrics, runs["robust"].metrics

@@ -14,12 +14,13 @@ import pytest
 from daejnea.control.internal_force import internal_force_map
 from daejnea.control.model_error import perturbed_robot, randomly_perturbed_robot
 from daejnea.control.passivity import PassivityControl, PassivityGains
+from daejnea.control.robust import RobustGains
 from daejnea.core.errors import ParameterError, ScenarioFileError
 from daejnea.planning.planner import Planner
 from daejnea.sim.loop import Push
 from daejnea.sim.plant import ElasticPlant
 from daejnea.study.experiment import internal_forces, run_experiment
-from daejnea.study.scenario import Scenario, SinusoidMotion, Task, load_scenario
+from daejnea.study.scenario import Scenario, SinusoidMotion, Task, Waypoint, WaypointMotion, load_scenario
 from daejnea.system import ClosedChainSystem
 
 
@@ -48,11 +49,12 @@ def test_the_internal_force_map_against_the_plant(paper_arm):
     np.testing.assert_allclose(fmap.U.T @ F, predicted, rtol=0, atol=1e-6 * np.abs(predicted).max())
 
 
-@pytest.mark.parametrize("error", ["+10%", "-30%", "spread 30%"])
+@pytest.mark.parametrize("error", ["+10%", "-10%", "+30%", "-30%", "spread 30%"])
 def test_the_stored_energy_never_rises_at_rest(paper_arm, error):
     """Desired motion at rest, no friction, the controllers' model off the plant's: from a disturbed state,
     kinetic + springs + gravity + the controller's virtual springs never rise (sampled at 1 ms)."""
-    own = {"+10%": lambda r: perturbed_robot(r, 0.1), "-30%": lambda r: perturbed_robot(r, -0.3),
+    own = {"+10%": lambda r: perturbed_robot(r, 0.1), "-10%": lambda r: perturbed_robot(r, -0.1),
+           "+30%": lambda r: perturbed_robot(r, 0.3), "-30%": lambda r: perturbed_robot(r, -0.3),
            "spread 30%": lambda r: randomly_perturbed_robot(r, 0.3, np.random.default_rng(5))}[error](paper_arm)
     _, plan = _at_rest(own)
     ctrl = PassivityControl(ClosedChainSystem.of(own), plan, 1e-3)
@@ -68,34 +70,63 @@ def test_the_stored_energy_never_rises_at_rest(paper_arm, error):
     stored = np.array([plant.energy(sim.q[k], sim.dq[k], sim.theta[k], sim.dtheta[k]) for k in range(sim.t.size)])
     stored += 0.5 * np.einsum("ti,ij,tj->t", e, ctrl.stiffness, e) - sim.theta @ tau_c
     rise = np.diff(stored)
+    print(f"{error}: energy drop {stored[0] - stored[-1]:.4g} J, largest rise {rise.max():.3g} J")
     # measured: the energy falls by 3-6 J over the run; the largest step up is -0.0 (round-off, ~1e-10 J)
     assert stored[0] - stored[-1] > 0.5
     assert rise.max() < 1e-7 * (stored[0] - stored[-1])
 
 
-def test_it_tracks_with_the_exact_model_and_holds_the_squeeze(paper_arm):
-    scenario = Scenario(paper_arm, Task(squeeze=4.0)).with_options(controllers=("passivity",))
-    result = run_experiment(scenario, progress=False)
-    m = result.runs["passivity"].metrics
-    # measured: see docs/passivity.md
+#: A smooth rest-to-rest motion (no step of acceleration at its start) with a turn.
+SMOOTH = WaypointMotion((Waypoint(1.5, (0.0, 0.03, 0.02), (0.0, 0.0, 0.1)),))
+
+
+def test_with_the_exact_model_it_tracks_and_holds_the_planned_squeeze(paper_arm):
+    """The exact model's plan as feedforward: the loop keeps the plant on it, the squeeze with it (the
+    plant's logged hand wrenches against the plan's)."""
+    scenario = Scenario(paper_arm, Task(duration=2.0, squeeze=4.0, motion=SMOOTH)).with_options(
+        controllers=("passivity",))
+    m = run_experiment(scenario, progress=False).runs["passivity"].metrics
+    # measured: 4.6e-8 m and 9.4e-6 N
     assert m["diverged_at_s"] is None
-    assert m["object_position_error_late_max_m"] < 1e-3
-    assert m["internal_force_error_late_max_N"] < 0.5
+    assert m["object_position_error_max_m"] < 1e-6
+    assert m["internal_force_error_max_N"] < 1e-3
+
+
+def test_robust_holds_the_planned_squeeze(paper_arm):
+    """The internal-force loop of robust against the plan at fixed seeds: the paper's experiment (exact
+    model) within 0.5 N of the plan with its tracking within 1.5 times the loop without it; at +-10% model
+    error on a smooth motion with a 4 N squeeze, closer to the plan than without the loop."""
+    off = RobustGains(force_weight=0.0, force_integral=0.0)
+
+    def metrics(scenario, gains):
+        scenario = replace(scenario, control=replace(scenario.control, robust=gains))
+        return run_experiment(scenario, progress=False).runs["robust"].metrics
+
+    paper = Scenario(paper_arm).with_options(controllers=("robust",))
+    on, before = metrics(paper, RobustGains()), metrics(paper, off)
+    # measured: 0.44 N (8.56 N without the loop); 1.22e-3 m (9.44e-4 m)
+    assert on["internal_force_error_max_N"] < 0.5 < before["internal_force_error_max_N"]
+    assert on["object_position_error_max_m"] < 1.5 * before["object_position_error_max_m"]
+    for error in (0.1, -0.1):
+        smooth = Scenario(paper_arm, Task(duration=2.0, squeeze=4.0, motion=SMOOTH)).with_options(
+            controllers=("robust",), model_error=error)
+        on, before = metrics(smooth, RobustGains()), metrics(smooth, off)
+        # measured: +10% 1.07 N (2.90 N without), -10% 0.81 N (2.60 N)
+        assert on["internal_force_error_max_N"] < 1.2 < before["internal_force_error_max_N"]
 
 
 def test_a_push_deflects_the_object_as_its_commanded_stiffness(paper_arm):
-    """10 N on the object at rest for 1.5 s: the deflection at its end is ``f / k`` of the commanded
-    stiffness k, within 10% (the joints' springs are compensated, gravity's stiffness is not), and the object
-    comes back after the push."""
-    gains = PassivityGains(stiffness=(1000.0, 1000.0, 1000.0))
-    push = Push(0.2, 1.5, (10.0, 0.0, 0.0))
-    task = Task(duration=3.0, motion=SinusoidMotion(amplitude=0.0), push=push)
+    """10 N on the object held at rest for 4 s: the deflection at the push's end is ``f / k`` of the
+    commanded stiffness k within 10% (the joints' springs and gravity's stiffness compensated), and the
+    object comes back after the push."""
+    push = Push(0.2, 4.0, (10.0, 0.0, 0.0))
+    task = Task(duration=8.0, motion=SinusoidMotion(amplitude=0.0), push=push)
     scenario = Scenario(paper_arm, task).with_options(controllers=("passivity",))
-    scenario = replace(scenario, control=replace(scenario.control, passivity=gains))
     m = run_experiment(scenario, progress=False).runs["passivity"].metrics
-    # measured: see docs/passivity.md
-    assert abs(m["push_deflection_end_m"] / (10.0 / 1000.0) - 1.0) < 0.1
-    assert m["push_recovery_s"] is not None and m["push_recovery_s"] < 1.3
+    k = scenario.control.passivity.stiffness[0]  # the object's x axis is the base's here
+    # measured: 9.95e-3 m against 1e-2 m, back within 10% of it 2.3 s after
+    assert abs(m["push_deflection_end_m"] / (10.0 / k) - 1.0) < 0.1
+    assert m["push_recovery_s"] is not None and m["push_recovery_s"] < 3.5
 
 
 def test_the_push_reaches_the_object_and_the_logged_wrenches_are_the_hands(paper_arm):

@@ -181,7 +181,13 @@ class PassivityControl:
         self.object_stiffness = Kx
         r = N.shape[1]
         Ky = A.T @ Kx @ A + gains.null_stiffness * (np.eye(r) - np.linalg.pinv(A) @ A)
-        S = N @ Ky @ N.T + Nn @ (0.5 * K.min() * np.eye(Nn.shape[1])) @ Nn.T
+        # gravity's own stiffness on the closure (the Hessian of the potential energy along the tangent
+        # space) adds to the springs' and the motors': the links are asked for the rest
+        Sy = Ky - gravity_stiffness(system, q0, N, K * (theta_d[0, 0] - q0))
+        if not np.linalg.eigvalsh(0.5 * (Sy + Sy.T)).min() > 0.0:
+            raise ParameterError("passivity controller: gravity's negative stiffness exceeds the commanded one "
+                                 "(higher stiffness, rotational_stiffness or null_stiffness)")
+        S = N @ Sy @ N.T + Nn @ (0.5 * K.min() * np.eye(Nn.shape[1])) @ Nn.T
         Ks = 1.0 / np.sqrt(K)
         ratio = np.linalg.eigvalsh(Ks[:, None] * S * Ks[None, :]).max()
         if not ratio < 1.0:
@@ -241,3 +247,38 @@ class PassivityControl:
         return (self._ff[k] + tc + self.stiffness @ (thd[0] + self._Kinv * tc - theta)
                 + self.damping @ (thd[1] - dtheta))
 
+
+
+def gravity_stiffness(system, q, N, tau_e, h: float = 1e-3) -> np.ndarray:
+    """(r, r) [N m/rad]: the static stiffness that gravity adds along the closure's tangent space (``N``
+    (nv, r), at ``q``) when the springs hold the chain with the elastic torques ``tau_e`` (nv,): the Hessian
+    of ``U_g(q) - tau_e . q`` (the arms' and the object's potential energy, the springs' load held) on the
+    closed chain, by central differences of step ``h`` [rad] (each point brought back onto the closure; the
+    load's term is the closure's curvature under the springs' share of the constraint force)."""
+    import pinocchio as pin
+
+    m, d = system.model, system.data
+    com = system.payload.lever
+    g = system.gravity
+
+    def potential(y):
+        x = q + N @ y
+        for _ in range(20):  # Gauss-Newton back onto the closure
+            e = system.closure_error(x)
+            if np.abs(e).max() < 1e-13:
+                break
+            x = x - np.linalg.pinv(system.closure_jacobian(x)) @ e
+        oMc = system.object_pose(x)
+        return (pin.computePotentialEnergy(m, d, x) - system.mass * g @ (oMc[:3, :3] @ com + oMc[:3, 3])
+                - tau_e @ (x - q))
+
+    r = N.shape[1]
+    H = np.empty((r, r))
+    U0 = potential(np.zeros(r))
+    E = h * np.eye(r)
+    for i in range(r):
+        H[i, i] = (potential(E[i]) - 2.0 * U0 + potential(-E[i])) / h**2
+        for j in range(i):
+            H[i, j] = H[j, i] = (potential(E[i] + E[j]) - potential(E[i] - E[j]) - potential(E[j] - E[i])
+                                 + potential(-E[i] - E[j])) / (4.0 * h**2)
+    return H
