@@ -24,6 +24,7 @@ nav:
       - Robustness (sweep): sweep.md
       - Control under model error: model-error.md
       - Why fl degrades under model error: robustness.md
+      - Holding the object (internal force, passivity, a push): passivity.md
       - Identification: identification.md
   - The paper:
       - How the equations are made exact: exact.md

@@ -318,8 +318,9 @@ def _configure_simulate(parser: argparse.ArgumentParser) -> None:
     _add_task_arguments(parser)
     parser.add_argument("--controller", default=None,
                         help="comma-separated: fl (feedback linearization, eqs 56-58), ct (computed torque), robust "
-                             "(DA-EJNEA feedforward with LQR feedback and integral action, daejnea.control.robust), passivity "
-                             "(passivity-based impedance of the object, daejnea.control.passivity); default fl,ct,robust")
+                             "(DA-EJNEA feedforward with LQR feedback and integral action, daejnea.control.robust), "
+                             "passivity (passivity-based impedance of the object, daejnea.control.passivity); default "
+                             "fl,ct,robust")
     for name in _CONTROL_OPTIONS:
         _add_option(parser, name)
     _add_loop_arguments(parser)

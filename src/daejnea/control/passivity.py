@@ -104,8 +104,8 @@ class PassivityGains:
             positive = name in ("damping_ratio", "null_stiffness")
             if (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
                     or (v <= 0 if positive else v < 0)):
-                raise ParameterError(f"passivity controller: {name} must be a {'positive' if positive else 'non-negative'}"
-                                     f" number, got {v!r}")
+                kind = "positive" if positive else "non-negative"
+                raise ParameterError(f"passivity controller: {name} must be a {kind} number, got {v!r}")
             object.__setattr__(self, name, float(v))
 
     def describe(self) -> dict:

@@ -83,8 +83,8 @@ class RobustGains:
             positive = name not in ("force_weight", "force_integral")
             if (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
                     or (v <= 0 if positive else v < 0)):
-                raise ParameterError(f"robust controller: {name} must be a {'positive' if positive else 'non-negative'}"
-                                     f" number, got {v!r}")
+                kind = "positive" if positive else "non-negative"
+                raise ParameterError(f"robust controller: {name} must be a {kind} number, got {v!r}")
             object.__setattr__(self, name, float(v))
 
     def describe(self) -> dict:

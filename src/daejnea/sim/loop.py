@@ -285,7 +285,7 @@ def simulate(
     def apply_push(tk):  # the push over the period starting at tk, set when its sample is recorded
         on = push is not None and push.active(tk, dt)
         if on or pushed[0]:
-            plant.set_push(x[:nv], push.wrench if on else None)  # type: ignore[attr-defined, union-attr]
+            plant.set_push(x[:nv], push.wrench if on else None)
             pushed[0] = on
 
     def state():
