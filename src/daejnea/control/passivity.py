@@ -48,6 +48,7 @@ for a wrong ``K``: :class:`~daejnea.control.robust.RobustTracking` does it with 
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 
@@ -58,6 +59,8 @@ from daejnea.core.errors import ParameterError, ShapeError, SingularConfiguratio
 from daejnea.core.geometry import skew
 
 __all__ = ["PassivityGains", "PassivityControl"]
+
+log = logging.getLogger(__name__)
 
 
 def _read_vector(table, key):
@@ -184,9 +187,13 @@ class PassivityControl:
         # gravity's own stiffness on the closure (the Hessian of the potential energy along the tangent
         # space) adds to the springs' and the motors': the links are asked for the rest
         Sy = Ky - gravity_stiffness(system, q0, N, K * (theta_d[0, 0] - q0))
-        if not np.linalg.eigvalsh(0.5 * (Sy + Sy.T)).min() > 0.0:
-            raise ParameterError("passivity controller: gravity's negative stiffness exceeds the commanded one "
-                                 "(higher stiffness, rotational_stiffness or null_stiffness)")
+        w, V = np.linalg.eigh(0.5 * (Sy + Sy.T))
+        floor = 0.1 * np.linalg.eigvalsh(Ky).min()
+        if w.min() < floor:  # gravity alone is stiffer than commanded there: the links keep a little of their own
+            log.warning("passivity controller: gravity's own stiffness exceeds the commanded impedance along %d "
+                        "direction(s) of the closure; the object is stiffer than commanded there",
+                        int(np.sum(w < floor)))
+            Sy = (V * np.maximum(w, floor)) @ V.T
         S = N @ Sy @ N.T + Nn @ (0.5 * K.min() * np.eye(Nn.shape[1])) @ Nn.T
         Ks = 1.0 / np.sqrt(K)
         ratio = np.linalg.eigvalsh(Ks[:, None] * S * Ks[None, :]).max()
