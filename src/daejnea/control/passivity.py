@@ -16,8 +16,12 @@ with their sensors:
   closure's tangent space (basis ``N``), ``K_y = A^T K_x A + k_0 (I - A^+ A)`` with ``A = J_o N`` the
   object's twist per tangent velocity and ``K_x`` the object's stiffness (translation and rotation, in
   the object's frame), ``k_0`` the stiffness of the arms' self-motion; in the closure's normal directions
-  ``N_n`` (where the springs carry the internal wrench) ``s_n`` half the springs' stiffness. ``S`` must
-  be softer than the springs (the link side cannot be stiffer than its joints);
+  ``N_n`` (where the springs carry the internal wrench) ``s_n`` half the springs' stiffness. Gravity's
+  own stiffness on the closure (the Hessian of the potential energy along the tangent space, the
+  springs' load held: :func:`gravity_stiffness`) is taken off ``K_y`` so that the object shows the
+  commanded stiffness (where gravity alone is stiffer, a floor of a tenth of ``K_y``'s least stiffness
+  is kept, and logged). ``S`` must be softer than the springs (the link side cannot be stiffer than its
+  joints);
 * ``D_theta``: damping of the object's impedance at the ratio ``damping_ratio`` on the low-frequency
   inertia ``N^T (M_o + B) N`` (modal damping of ``K_y``), and of the normal modes at the same ratio;
 * ``tau_c``: the slow corrections, both measured without force sensors: an integral of the link-side
@@ -58,7 +62,7 @@ from daejnea.config.schema import describe, param
 from daejnea.core.errors import ParameterError, ShapeError, SingularConfiguration
 from daejnea.core.geometry import skew
 
-__all__ = ["PassivityGains", "PassivityControl"]
+__all__ = ["PassivityGains", "PassivityControl", "gravity_stiffness"]
 
 log = logging.getLogger(__name__)
 
