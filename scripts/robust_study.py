@@ -11,7 +11,7 @@ error and the noise, shared by the three controllers), one closed-loop run per c
 saturated at the robot's effort limits (the PR2 example at 60 N m: its URDF has no counterbalance,
 the plan needs 46 N m at the shoulders). Computed torque runs at 2 rad/s (at 20 rad/s it destabilises
 the springs). Writes ``results.csv`` (one row a run) and prints the Markdown table: lost runs
-(:func:`daejnea.study.experiment.is_lost`) and the median, 90th percentile and max of the object
+(:func:`daejnea.study.metrics.is_lost`) and the median, 90th percentile and max of the object
 position error over the second half of each run, over the runs that are not lost.
 """
 
@@ -64,7 +64,7 @@ def run(job: tuple) -> dict:
 
 
 def table(rows: list[dict]) -> list[str]:
-    from daejnea.study.experiment import is_lost
+    from daejnea.study.metrics import is_lost
 
     out = ["| robot | spread | controller | lost | late error median | 90% | max | robust better than ct |",
            "|---|---|---|---|---|---|---|---|"]
@@ -103,7 +103,8 @@ def read_rows(path) -> list[dict]:
 def engines(label: str) -> list[str]:
     """The exact model with perfect sensing on the project's plant and on MuJoCo's: per controller, the
     late max object error [m] on each (the MuJoCo twin's soft weld is compliance no controller models)."""
-    from daejnea.study.experiment import is_lost, run_experiment
+    from daejnea.study.experiment import run_experiment
+    from daejnea.study.metrics import is_lost
 
     base = _base(label).with_options(ct_poles=(-2.0, -2.0), controllers=CONTROLLERS)
     own, mujoco = (run_experiment(base.with_options(engine=e), progress=False) for e in ("own", "mujoco"))

@@ -16,8 +16,10 @@ from clitools import one_error_line, run_cli
 
 from daejnea.checks import frame_id
 from daejnea.errors import FrameNotFound, ParameterError
-from daejnea.study.experiment import internal_forces, plan_summary, run_experiment
-from daejnea.study.scenario import Scenario, Task, Waypoint, WaypointMotion
+from daejnea.study.experiment import run_experiment
+from daejnea.study.metrics import internal_forces, plan_summary
+from daejnea.study.scenario import Scenario
+from daejnea.study.task import Task, Waypoint, WaypointMotion
 
 ROOT = Path(__file__).resolve().parents[1]
 

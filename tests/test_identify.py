@@ -113,7 +113,8 @@ def test_simulate_writes_the_log_and_identify_reads_it(tmp_path):
 
 def test_an_unexcited_parameter_is_flagged_and_keeps_the_prior(paper_arm):
     """Held at rest: nothing accelerates the motors, so B is not determined; it keeps the prior's."""
-    from daejnea.study.scenario import Scenario, Task, Waypoint, WaypointMotion
+    from daejnea.study.scenario import Scenario
+    from daejnea.study.task import Task, Waypoint, WaypointMotion
 
     rest = Scenario(paper_arm, Task(duration=1.0, motion=WaypointMotion((Waypoint(1.0),)))).with_options(
         controllers=("robust",))

@@ -12,15 +12,10 @@ from daejnea.robust import RobustGains
 from daejnea.schema import describe, keys, param, params, read_table
 from daejnea.sim.plant import Dissipation
 from daejnea.sim.sensing import Sensing
-from daejnea.study.scenario import (
-    OPTIONS,
-    ControlSettings,
-    Scenario,
-    SinusoidMotion,
-    Task,
-    Waypoint,
-    WaypointMotion,
-)
+from daejnea.study.control import ControlSettings
+from daejnea.study.options import OPTIONS
+from daejnea.study.scenario import Scenario
+from daejnea.study.task import SinusoidMotion, Task, Waypoint, WaypointMotion
 
 
 def test_describe_gives_the_fields_as_json_takes_them():
@@ -111,7 +106,7 @@ def test_the_scenario_tables_take_the_declared_fields():
 
 def test_every_option_sets_declared_fields_and_with_options_sets_them(paper_arm):
     for option in OPTIONS.values():
-        assert option.sets and option.param is not None, option.name
+        assert option.targets and option.param is not None, option.name
     s = Scenario(paper_arm).with_options(
         sigma_q=1e-5,
         sigma_dq=1e-3,
@@ -149,6 +144,6 @@ def test_the_command_line_has_a_flag_for_every_option_that_is_one_and_the_sweep_
     simulate = build_parser()._subparsers._group_actions[0].choices["simulate"]
     flags = {s for a in simulate._actions for s in a.option_strings}
     for option in OPTIONS.values():
-        assert (("--" + option.name.replace("_", "-")) in flags) == option.flag, option.name
+        assert (option.flag_text in flags) == option.flag, option.name
     assert [a for a in AXES if a in OPTIONS] == [n for n, o in OPTIONS.items() if o.axis]
     assert set(AXES) - set(OPTIONS) == {"controller", "robot", "scenario"}

@@ -294,15 +294,15 @@ def test_random_model_errors_differ_per_parameter_and_follow_the_seed(paper):
 
 def test_the_simulate_options_set_the_loop(paper):
     """`daejnea simulate`'s loop options land in the scenario's sensing, plant losses and control."""
-    from daejnea.cli import _loop_options, _scenario_from_args, build_parser
+    from daejnea.cli import build_parser
+    from daejnea.cli.options import scenario_from_args
 
     args = build_parser().parse_args([
         "simulate", "--encoder-counts", "65536", "--noise", "1e-5,1e-3", "--velocity", "difference",
         "--velocity-filter", "150", "--delay", "2", "--torque-limit", "effort", "--observer", "250",
         "--model-spread", "0.05", "--seed", "4", "--hold", "plain", "--spring-damping", "0.5",
         "--friction", "0.1,0.3", "--stiffness-scale", "2"])
-    s = _scenario_from_args(args)
-    s = s.with_options(**_loop_options(args, s))
+    s = scenario_from_args(args)
     assert s.sensing == Sensing(link_counts=65536, motor_counts=65536, sigma_q=1e-5, sigma_theta=1e-5,
                                 sigma_dq=1e-3, sigma_dtheta=1e-3, velocity="difference", velocity_filter=150.0,
                                 delay=2, torque_limit="effort", seed=4)
@@ -311,5 +311,6 @@ def test_the_simulate_options_set_the_loop(paper):
     assert (c.observer, c.model_spread, c.model_seed, c.hold_compensation) == (250.0, 0.05, 4, False)
     np.testing.assert_array_equal(s.robot.elastic.stiffness, 2 * paper.elastic.stiffness)
     defaults = build_parser().parse_args(["simulate"])
-    plain = _scenario_from_args(defaults)
-    assert _loop_options(defaults, plain) == {} and plain.control.hold_compensation
+    plain = scenario_from_args(defaults)
+    assert (plain.sensing, plain.dissipation, plain.control, plain.engine) == (
+        Sensing(), Dissipation(), ControlSettings(), "own")

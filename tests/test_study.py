@@ -11,16 +11,11 @@ import pytest
 
 from daejnea.errors import ParameterError, ScenarioFileError
 from daejnea.planner import Plan
-from daejnea.study.experiment import plan_scenario, plan_summary
-from daejnea.study.scenario import (
-    ControlSettings,
-    Scenario,
-    SinusoidMotion,
-    Task,
-    Waypoint,
-    WaypointMotion,
-    load_scenario,
-)
+from daejnea.study.control import ControlSettings
+from daejnea.study.experiment import plan_scenario
+from daejnea.study.metrics import plan_summary
+from daejnea.study.scenario import Scenario, load_scenario
+from daejnea.study.task import SinusoidMotion, Task, Waypoint, WaypointMotion
 
 
 def test_plan_a_scenario(paper_arm, tmp_path):

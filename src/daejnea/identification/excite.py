@@ -15,15 +15,28 @@ from __future__ import annotations
 import logging
 import math
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from daejnea.errors import DaejneaError, ParameterError
+from daejnea.schema import param
 
-__all__ = ["excitation_scenario"]
+__all__ = ["Excitation", "excitation_scenario"]
 
 log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Excitation:
+    """The settings of an excitation motion (the flags of ``daejnea excite``, the defaults of
+    :func:`excitation_scenario`): ``duration`` [s] (at least 2), ``dt`` [s], ``squeeze`` [N], ``seed``."""
+
+    duration: float = param(10.0, kind="number", unit="s", minimum="> 0", help="the motion's duration (>= 2 s)")
+    dt: float = param(1e-3, kind="number", unit="s", minimum="> 0", help="sampling and control period")
+    squeeze: float = param(5.0, kind="number", unit="N", help="planned internal squeeze force")
+    seed: int = param(0, kind="integer", minimum=0, help="the waypoints' random draw")
 
 
 def _waypoints(duration: float, reach: float, turn: float, rng) -> list[dict]:
@@ -42,15 +55,18 @@ def _waypoints(duration: float, reach: float, turn: float, rng) -> list[dict]:
     return out
 
 
-def excitation_scenario(robot, *, duration: float = 10.0, dt: float = 1e-3, squeeze: float = 5.0, seed: int = 0,
+def excitation_scenario(robot, *, duration: float = Excitation.duration, dt: float = Excitation.dt,
+                        squeeze: float = Excitation.squeeze, seed: int = Excitation.seed,
                         reach: float = 0.05, turn: float = 0.3, attempts: int = 10):
     """``(waypoints, scenario, scale)``: an exciting waypoint motion of ``robot`` (a
     :class:`~daejnea.robots.DualArm`) for ``duration`` [s] (see the module doc), the
     :class:`~daejnea.study.scenario.Scenario` that runs it (the ``robust`` controller), and the
     factor its amplitudes were scaled by to stay within the limits. ``reach`` [m], ``turn`` [rad]:
     the largest displacement and rotation from the initial pose tried first."""
+    from daejnea.study.control import ControlSettings
     from daejnea.study.experiment import plan_scenario
-    from daejnea.study.scenario import ControlSettings, Scenario, Task, Waypoint, WaypointMotion
+    from daejnea.study.scenario import Scenario
+    from daejnea.study.task import Task, Waypoint, WaypointMotion
 
     if not (math.isfinite(duration) and duration >= 2.0):
         raise ParameterError(f"excite: the duration must be at least 2 s, got {duration!r}")

@@ -13,35 +13,32 @@
   acceleration, so there is a transient). The controllers may
   use a model whose dynamic parameters are off by ``model_error``
   (:func:`~daejnea.control.perturbed_robot`).
-* :func:`write_outputs` and :func:`load_runs`: the files of ``daejnea simulate`` (plots, metrics JSON,
-  runs npz, HTML replay), each with the provenance of the robot and the scenario.
+
+Its metrics are those of :mod:`daejnea.study.metrics`; :mod:`daejnea.study.outputs` prints and writes
+them.
 """
 
 from __future__ import annotations
 
 import functools
-import json
 import logging
 import time
-import zipfile
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from daejnea.control import ClosedChainModel, ComputedTorque, FeedbackLinearization, FLGains, PDGains
-from daejnea.errors import DaejneaError, ParameterError, SingularConfiguration, UnreachableTrajectory
-from daejnea.provenance import PROVENANCE_KEY, check_urdf, provenance_array, read_provenance
-from daejnea.study.scenario import CONTROLLER_NAMES, Scenario, WaypointMotion
+from daejnea.errors import ParameterError, SingularConfiguration, UnreachableTrajectory
+from daejnea.study.metrics import tracking_metrics
+from daejnea.study.scenario import Scenario
+from daejnea.study.task import WaypointMotion
 from daejnea.system import ClosedChainSystem
 
 if TYPE_CHECKING:
     from daejnea.planner import DualArmSystem, Plan
 
-__all__ = ["LOST_ERROR_M", "LOST_SATURATED", "ControllerRun", "ExperimentResult", "PlanResult", "SavedRuns",
-           "format_table", "internal_forces", "is_lost", "load_runs",
-           "plan_scenario", "plan_summary", "run_experiment", "write_outputs"]
+__all__ = ["ControllerRun", "ExperimentResult", "PlanResult", "plan_scenario", "run_experiment"]
 
 log = logging.getLogger(__name__)
 
@@ -161,80 +158,6 @@ def plan_scenario(scenario: Scenario, *, progress: bool | None = None) -> PlanRe
     return PlanResult(scenario, plan, system, violations, wall)
 
 
-def internal_forces(object_pose, F, grasp) -> np.ndarray:
-    """The internal force [N] at each sample: the squeeze ``s = (f_a - f_b) . u / 2`` (> 0 presses the
-    hands together), with ``u`` the unit vector from hand a's grasp point to hand b's
-    (:func:`~daejnea.payload.squeeze_force`; eq. (49)'s ``s`` for the Moore-Penrose distribution).
-
-    object_pose: (T, 4, 4); F: (T, 12) hand wrenches ON the object (base axes, at the hands). This is
-    the one definition of "internal force" of the plan summary, the runs' metrics and the sweeps.
-    """
-    r = np.einsum("tij,kj->tki", object_pose[:, :3, :3], grasp.lever_arms_in_object)
-    u = r[:, 0] - r[:, 1]
-    u /= np.linalg.norm(u, axis=1, keepdims=True)
-    return 0.5 * np.einsum("ti,ti->t", F[:, :3] - F[:, 6:9], u)
-
-
-def plan_summary(plan, grasp) -> dict:
-    """Peak motor torque per joint [N m], peak internal force [N] (:func:`internal_forces`), worst
-    closure residual [m, rad]."""
-    peak_tau = np.max(np.abs(plan.tau), axis=0)
-    return {
-        "samples": plan.n_samples,
-        "duration": float(plan.t[-1] - plan.t[0]),
-        "peak_motor_torque": {str(n): float(v) for n, v in zip(plan.joint_names, peak_tau, strict=True)},
-        "peak_internal_force": float(np.max(np.abs(internal_forces(plan.object_pose, plan.F[:, 0], grasp)))),
-        "worst_closure_residual": (float(np.max(plan.closure_residual))
-                                   if plan.closure_residual is not None else float("nan")),
-    }
-
-
-def _metrics(run_q, run_pose, run_V, run_tau, run_F, plan, n, grasp) -> dict:
-    """Tracking metrics over the first ``n`` samples (all of them unless the loop diverged)."""
-    ep = run_pose[:, :3, 3] - plan.object_pose[:n, :3, 3]
-    ev = run_V - plan.object_V[:n, 0]
-    # |log3(R_d^T R)| = atan2(sin, cos) of the rotation between them (accurate at small angles)
-    E = np.einsum("tji,tjk->tik", plan.object_pose[:n, :3, :3], run_pose[:, :3, :3])
-    sin = 0.5 * np.linalg.norm(np.stack([E[:, 2, 1] - E[:, 1, 2], E[:, 0, 2] - E[:, 2, 0],
-                                         E[:, 1, 0] - E[:, 0, 1]], axis=1), axis=1)
-    eo = np.arctan2(sin, 0.5 * (np.trace(E, axis1=1, axis2=2) - 1.0))
-    sq = internal_forces(run_pose, run_F, grasp)
-    planned = internal_forces(plan.object_pose[:1], plan.F[:1, 0], grasp)[0]
-    return {
-        "object_position_error_max_m": float(np.linalg.norm(ep, axis=1).max()),
-        "object_position_error_rms_m": float(np.sqrt(np.mean(np.sum(ep**2, axis=1)))),
-        "object_velocity_error_max_m_s": float(np.linalg.norm(ev[:, :3], axis=1).max()),
-        "object_orientation_error_max_rad": float(eo.max()),
-        "joint_error_max_rad": float(np.abs(run_q - plan.q[:n, 0]).max()),
-        "motor_torque_peak_Nm": float(np.abs(run_tau).max()),
-        "internal_force_peak_N": float(np.abs(sq).max()),
-        # the plant starts holding the plan's F(0) (see run_experiment): what it misses of its squeeze
-        "internal_force_error_initial_N": float(abs(sq[0] - planned)),
-        "object_position_error_final_m": float(np.linalg.norm(ep[-1])),
-        # the second half of the run: after the transient of starting at rest
-        "object_position_error_late_max_m": float(np.linalg.norm(ep[n // 2:], axis=1).max()),
-    }
-
-
-#: A run is lost when its loop diverged, when its object position error over the second half of the run
-#: exceeds this [m], or when more than :data:`LOST_SATURATED` of its torque samples are at the limit.
-LOST_ERROR_M = 0.05
-#: The fraction of a run's torque samples at the limit above which it is lost (see :data:`LOST_ERROR_M`).
-LOST_SATURATED = 0.05
-
-
-def is_lost(metrics: dict) -> bool:
-    """Whether the run of these metrics is lost (see :data:`LOST_ERROR_M`): diverged, late error above
-    5 cm, or more than 5% of its torques saturated. Missing or non-numeric metrics count as lost."""
-    try:
-        late = float(metrics["object_position_error_late_max_m"])
-        saturated = float(metrics.get("saturated_fraction") or 0.0)
-    except (KeyError, TypeError, ValueError):
-        return True
-    diverged = metrics.get("diverged_at_s")
-    return bool(diverged not in (None, "", "None") or not late <= LOST_ERROR_M or saturated > LOST_SATURATED)
-
-
 def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=None) -> ExperimentResult:
     """Plan the scenario's object motion, then run each of its controllers on the elastic closed chain.
 
@@ -305,7 +228,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
         wall = time.perf_counter() - t0
         V = sim.object_V
         n = sim.t.size
-        metrics = _metrics(sim.q, sim.object_pose, V, sim.tau, sim.F, plan, n, grasp)
+        metrics = tracking_metrics(sim.q, sim.object_pose, V, sim.tau, sim.F, plan, n, grasp)
         metrics["wall_time_s"] = wall
         metrics["diverged_at_s"] = sim.diverged_at
         metrics["saturated_fraction"] = (ctrl.saturated / max(1, n * nv)) if isinstance(ctrl, SensedController) else 0.0
@@ -332,123 +255,3 @@ def _log(ctrl, sim, robot) -> dict:
         t, q, dq, th, dth, tau = (a[:n] for a in (sim.t, sim.q, sim.dq, sim.theta, sim.dtheta, sim.tau))
     return log_columns(t, robot.joint_names, q, th, tau, dq, dth)
 
-
-def format_table(result: ExperimentResult) -> str:
-    """The per-controller metrics as a text table."""
-    keys = [
-        ("object position error max", "object_position_error_max_m", "m"),
-        ("object position error rms", "object_position_error_rms_m", "m"),
-        ("  ... max over the second half", "object_position_error_late_max_m", "m"),
-        ("object velocity error max", "object_velocity_error_max_m_s", "m/s"),
-        ("object orientation error max", "object_orientation_error_max_rad", "rad"),
-        ("joint error max", "joint_error_max_rad", "rad"),
-        ("motor torque peak", "motor_torque_peak_Nm", "N m"),
-        ("internal force peak", "internal_force_peak_N", "N"),
-        ("wall time", "wall_time_s", "s"),
-    ]
-    names = list(result.runs)
-    lines = [f"{'metric':<32}" + "".join(f"{n:>14}" for n in names) + "  unit"]
-    if any(result.runs[n].metrics.get("saturated_fraction") for n in names):
-        keys.insert(-1, ("torques at the limit (fraction)", "saturated_fraction", ""))
-    for label, key, unit in keys:
-        lines.append(f"{label:<32}" + "".join(f"{result.runs[n].metrics[key]:14.3e}" for n in names)
-                     + f"  {unit}")
-    lines.append(f"{'diverged at':<32}" + "".join(
-        f"{'no':>14}" if result.runs[n].metrics["diverged_at_s"] is None
-        else f"{result.runs[n].metrics['diverged_at_s']:>12.3f} s" for n in names)
-        + "  (metrics up to then)" * any(result.runs[n].metrics["diverged_at_s"] is not None for n in names))
-    if "fl" in result.runs and "ct" in result.runs:
-        ratio = (result.runs["ct"].metrics["object_position_error_max_m"]
-                 / result.runs["fl"].metrics["object_position_error_max_m"])
-        lines.append(f"computed torque / feedback linearization, max object position error: {ratio:.3g}")
-    return "\n".join(lines)
-
-
-def write_outputs(result: ExperimentResult, out_dir, *, json_path=None, html_path=None, plots=None) -> dict:
-    """PNG plots (figs 8-10), JSON metrics, run npz and the HTML replay; returns the paths.
-
-    ``plots``: a :class:`~daejnea.plots.BackgroundPlots` to draw the figures in while this process writes
-    the rest (default: drawn here first)."""
-    from daejnea.plots import BackgroundPlots, plot_object_tracking, plot_pose_errors
-    from daejnea.viz import Run, replay_html
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    plan = result.plan
-    robot = result.scenario.robot
-    record = result.scenario.describe()
-    paths: dict[str, str | list[str]] = {}
-    z_d, dz_d = plan.object_pose[:, 2, 3], plan.object_V[:, 0, 2]
-    runs = {CONTROLLER_NAMES[n]: (r.object_pose[:, 2, 3], r.object_V[:, 2]) for n, r in result.runs.items()}
-    plots = BackgroundPlots(process=False) if plots is None else plots
-    figures = [plots.submit(plot_object_tracking, out / "simulate", plan.t, (z_d, dz_d), runs),
-               plots.submit(plot_pose_errors, out / "simulate", plan.object_pose,
-                            {n: r.object_pose for n, r in result.runs.items()}, plan.t)]
-    json_path = Path(json_path) if json_path else out / "results.json"
-    json_path.parent.mkdir(parents=True, exist_ok=True)
-    json_path.write_text(json.dumps(result.to_json(), indent=2))
-    paths["json"] = str(json_path)
-    npz = out / "runs.npz"
-    arrays = {"t": plan.t, "desired_q": plan.q[:, 0], "desired_object_pose": plan.object_pose,
-              "desired_object_V": plan.object_V[:, 0], "payload_size": np.asarray(robot.payload.size, float),
-              "controllers": np.array(list(result.runs)), PROVENANCE_KEY: provenance_array(record)}
-    for n, r in result.runs.items():
-        for key in ("q", "dq", "theta", "tau", "F", "object_pose", "object_V"):
-            arrays[f"{n}_{key}"] = getattr(r, key)
-        arrays.update({f"{n}_log_{c}": v for c, v in r.log.items()})
-    np.savez(npz, **arrays)
-    paths["npz"] = str(npz)
-    html = Path(html_path) if html_path else out / "replay.html"
-    html.parent.mkdir(parents=True, exist_ok=True)
-    model, visuals = robot.viewer_models()
-    replay_html(html, model, visuals, [Run(n, r.t, r.q, r.object_pose) for n, r in result.runs.items()],
-                desired_object_pose=plan.object_pose, desired_t=plan.t, payload_size=robot.payload.size,
-                payload_com=robot.payload.com)
-    paths["html"] = str(html)
-    paths["plots"] = [str(p) for job in figures for p in job.result()]
-    for k, v in paths.items():
-        log.info("wrote %s: %s", k, v)
-    return paths
-
-
-@dataclass(frozen=True, eq=False)
-class SavedRuns:
-    """A ``runs.npz`` read back: the ``provenance`` record, the runs (:class:`~daejnea.viz.Run`; a
-    diverged run is shorter than the plan), the desired object poses at the plan's times
-    ``desired_t``, the payload's box size and centre of mass."""
-
-    provenance: dict
-    runs: list
-    desired_object_pose: np.ndarray
-    desired_t: np.ndarray
-    payload_size: np.ndarray
-    payload_com: np.ndarray
-
-
-def load_runs(path, *, allow_changed_urdf: bool = False) -> SavedRuns:
-    """Read ``runs.npz`` written by :func:`write_outputs`; raise if the URDF changed since (see
-    :func:`~daejnea.provenance.check_urdf`)."""
-    from daejnea.viz import Run
-
-    path = Path(path)
-    where = f"run file {str(path)!r}"
-    if not path.is_file():
-        raise DaejneaError(f"{where} not found (write one with `daejnea simulate`)")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            names = [str(n) for n in z["controllers"]] if "controllers" in z.files else []
-            need = ["t", "controllers", "desired_object_pose", "payload_size", PROVENANCE_KEY]
-            need += [f"{n}_{k}" for n in names for k in ("q", "object_pose")]
-            missing = [k for k in need if k not in z.files]
-            if missing:
-                raise DaejneaError(f"{where} lacks arrays {missing}; is it a `daejnea simulate` runs.npz?")
-            record = read_provenance(z, where)
-            assert record is not None  # PROVENANCE_KEY is among the arrays checked above
-            t = z["t"]
-            runs = [Run(n, t[:len(z[f"{n}_q"])], z[f"{n}_q"], z[f"{n}_object_pose"]) for n in names]
-            saved = SavedRuns(record, runs, z["desired_object_pose"], t, z["payload_size"],
-                              np.array(record["robot"].get("payload_com", (0.0, 0.0, 0.0)), float))
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
-        raise DaejneaError(f"{where} is not a `daejnea simulate` runs.npz ({exc})") from None
-    check_urdf(saved.provenance["robot"], where, allow_changed=allow_changed_urdf)
-    return saved

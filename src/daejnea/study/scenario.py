@@ -63,236 +63,23 @@ table needs it; an unknown key is an error naming the valid ones.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
-from daejnea.checks import check_positive
 from daejnea.config_file import Table, read_toml
 from daejnea.errors import DaejneaError, ParameterError, ScenarioFileError
 from daejnea.robots import DualArm, load_robot
 from daejnea.robust import RobustGains
-from daejnea.schema import Param, describe, keys, param, params, read_table
+from daejnea.schema import keys, read_table
 from daejnea.sim.plant import Dissipation
 from daejnea.sim.sensing import Sensing
+from daejnea.study.control import ControlSettings
+from daejnea.study.options import ENGINES, OPTIONS
+from daejnea.study.task import SinusoidMotion, Task, Waypoint, WaypointMotion
 
-__all__ = ["CONTROLLERS", "DEFAULT_CONTROLLERS", "ENGINES", "OPTIONS", "ControlSettings", "Option", "Scenario",
-           "SinusoidMotion", "Task", "Waypoint", "WaypointMotion", "load_scenario"]
-
-CONTROLLERS = ("fl", "ct", "robust")
-CONTROLLER_NAMES = {"fl": "feedback linearization (DA-EJNEA)", "ct": "computed torque (rigid model)",
-                    "robust": "robust (DA-EJNEA feedforward, LQR with integral action)"}
-#: The controllers a scenario runs when it names none.
-DEFAULT_CONTROLLERS = ("fl", "ct", "robust")
-IK_METHODS = ("exact", "paper")
-#: The plants a scenario can close its loops on.
-ENGINES = ("own", "mujoco")
-
-
-@dataclass(frozen=True)
-class SinusoidMotion:
-    """The paper's object motion (Section V.B): ``p' = -amplitude sin(2 pi frequency t) direction``,
-    orientation fixed. ``amplitude`` [m/s], ``frequency`` [Hz], ``direction`` base axes (unit)."""
-
-    amplitude: float = param(0.3, kind="number", unit="m/s",
-                             help="peak object speed of the sinusoid z' = -A sin(2 pi f t)")
-    frequency: float = param(1.0, kind="number", unit="Hz", minimum="> 0", help="f of the sinusoid motion")
-    direction: tuple[float, float, float] = param((0.0, 0.0, 1.0), help="the motion's direction, base axes")
-
-    def __post_init__(self):
-        if not math.isfinite(float(self.amplitude)):
-            raise ParameterError(f"amplitude: must be a finite number [m/s], got {self.amplitude!r}")
-        object.__setattr__(self, "frequency", check_positive("frequency", self.frequency, "Hz"))
-        object.__setattr__(self, "direction", tuple(float(x) for x in self.direction))
-
-    def trajectory(self, initial_pose):
-        from daejnea.trajectory import PaperTrajectory
-
-        return PaperTrajectory(initial_pose, amplitude=self.amplitude, frequency=self.frequency,
-                               direction=np.array(self.direction))
-
-    def describe(self) -> dict:
-        return describe(self, type="sinusoid")
-
-
-@dataclass(frozen=True)
-class Waypoint:
-    """Reach ``xyz`` [m] and ``rpy`` [rad] (from the initial object pose, base axes) at ``t`` [s]."""
-
-    t: float = param(unit="s", help="the time of the waypoint")
-    xyz: tuple[float, float, float] = param((0.0, 0.0, 0.0), unit="m",
-                                            help="from the initial object pose, base axes")
-    rpy: tuple[float, float, float] = param((0.0, 0.0, 0.0), unit="rad",
-                                            help="from the initial orientation, base axes")
-    stop: bool = param(False, kind="boolean", help="come to rest here")
-
-    def __post_init__(self):
-        object.__setattr__(self, "t", float(self.t))
-        for name in ("xyz", "rpy"):
-            v = tuple(float(x) for x in getattr(self, name))
-            if len(v) != 3 or not all(math.isfinite(x) for x in v):
-                raise ParameterError(f"waypoint {name}: expected 3 finite numbers, got {getattr(self, name)!r}")
-            if name == "rpy" and max(map(abs, v)) > 2 * math.pi:
-                raise ParameterError(f"waypoint rpy {list(v)}: angles are in radians, and {max(v, key=abs):g} is "
-                                     "beyond 2 pi (degrees? math.radians converts them)")
-            object.__setattr__(self, name, v)
-
-    def describe(self) -> dict:
-        return describe(self)
-
-
-@dataclass(frozen=True)
-class WaypointMotion:
-    """A rest-to-rest motion through waypoints (:class:`~daejnea.trajectory.WaypointTrajectory`)."""
-
-    waypoints: tuple[Waypoint, ...]
-
-    def trajectory(self, initial_pose):
-        from daejnea.trajectory import WaypointTrajectory
-
-        w = self.waypoints
-        return WaypointTrajectory(initial_pose, times=np.array([p.t for p in w]), xyz=np.array([p.xyz for p in w]),
-                                  rpy=np.array([p.rpy for p in w]), stops=np.array([p.stop for p in w]))
-
-    def describe(self) -> dict:
-        return describe(self, type="waypoints")
-
-
-#: The most samples of one task (its plan holds 5 levels of q and 3 of F per sample in memory).
-MAX_SAMPLES = 1_000_000
-
-
-@dataclass(frozen=True)
-class Task:
-    """What the dual arm does: ``duration`` [s], sampling period ``dt`` [s] (a whole number of periods
-    in the duration), planned internal ``squeeze`` force [N], the IK form ``ik`` ("exact" or
-    "paper") and the object's ``motion`` (:class:`SinusoidMotion` or :class:`WaypointMotion`)."""
-
-    duration: float = param(2.0, kind="number", unit="s", minimum="> 0", help="the task's duration")
-    dt: float = param(1e-3, kind="number", unit="s", minimum="> 0", help="sampling and control period")
-    squeeze: float = param(0.0, kind="number", unit="N", help="planned internal squeeze force")
-    ik: str = param("exact", kind="string", choices=IK_METHODS,
-                    help="redundancy resolution: exact derivatives or the paper's eqs (10)-(13)")
-    motion: SinusoidMotion | WaypointMotion = param(default_factory=SinusoidMotion,
-                                                    help="the object's motion")
-
-    def __post_init__(self):
-        object.__setattr__(self, "duration", check_positive("duration", self.duration, "s"))
-        object.__setattr__(self, "dt", check_positive("dt", self.dt, "s"))
-        if self.dt > self.duration:
-            raise ParameterError(f"dt = {self.dt} s exceeds the duration {self.duration} s")
-        periods = self.duration / self.dt
-        if not periods <= MAX_SAMPLES:
-            raise ParameterError(f"duration {self.duration:g} s at dt = {self.dt:g} s is {periods:.3g} samples; "
-                                 f"at most {MAX_SAMPLES:,} are planned and simulated in memory (e.g. 1000 s at 1 kHz): "
-                                 "a larger dt or a shorter duration")
-        n = round(periods)
-        if abs(n * self.dt - self.duration) > 1e-9 * self.duration:
-            raise ParameterError(f"duration {self.duration} s is not a whole number of periods dt = {self.dt} s")
-        if not math.isfinite(float(self.squeeze)):
-            raise ParameterError(f"squeeze: must be a finite number [N], got {self.squeeze!r}")
-        if self.ik not in IK_METHODS:
-            raise ParameterError(f"ik: {self.ik!r} is not one of {', '.join(IK_METHODS)}")
-        if isinstance(self.motion, WaypointMotion):
-            for i, w in enumerate(self.motion.waypoints):
-                if not 0.0 < w.t <= self.duration:
-                    raise ParameterError(f"waypoint {i + 1}: t = {w.t:g} s lies outside the duration (0, "
-                                         f"{self.duration:g}] s")
-
-    @property
-    def times(self) -> np.ndarray:
-        """The sample times ``k dt``, ``k = 0 .. duration / dt`` [s]."""
-        return self.dt * np.arange(round(self.duration / self.dt) + 1)
-
-    def describe(self) -> dict:
-        return describe(self)
-
-
-def _read_controllers(t: Table, key: str) -> tuple[str, ...]:
-    controllers = tuple(t.strings(key, required=True))  # read_table reads a key the table holds
-    bad = [c for c in controllers if c not in CONTROLLERS]
-    if bad:
-        raise t.fail(key, f"unknown controller {bad[0]!r}; valid: {', '.join(CONTROLLERS)}")
-    return controllers
-
-
-def _poles(value, n: int, what: str) -> tuple:
-    from daejnea.control import hurwitz_coefficients
-
-    if len(value) != n:
-        raise ParameterError(f"{what}: needs {n} poles, got {len(value)}")
-    hurwitz_coefficients(value)  # in the left half-plane, complex ones in pairs (GainError otherwise)
-    return tuple(value)
-
-
-@dataclass(frozen=True)
-class ControlSettings:
-    """The controllers to run and their settings: ``controllers`` (of ``CONTROLLERS``: ``fl``, ``ct``,
-    ``robust``; default all three), ``robust`` (:class:`~daejnea.robust.RobustGains`),
-    ``fl_poles`` (4 poles [1/s] of every joint's error quartic, eq. 56), ``ct_poles`` (2 poles of the
-    computed-torque PD), ``model_error`` (fraction of error in the controllers' dynamic parameters,
-    :func:`~daejnea.control.perturbed_robot`), ``hold_compensation`` (feedback linearization
-    extrapolated to mid-period), ``model_spread`` and ``model_seed`` (each dynamic parameter of the
-    controllers' model off by its own random fraction, :func:`~daejnea.control.randomly_perturbed_robot`,
-    applied after ``model_error``), ``observer`` (the bandwidth [rad/s] of a model-based state observer
-    between the measurements and the controllers, :class:`~daejnea.sim.sensing.ModelObserver`; None:
-    the controllers get the measurements)."""
-
-    controllers: tuple[str, ...] = param(DEFAULT_CONTROLLERS, read=_read_controllers,
-                                         help="fl, ct or robust: the controllers to run")
-    fl_poles: tuple = param((-20.0, -20.0, -20.0, -20.0), unit="1/s",
-                            help="4 poles of every joint's error dynamics (feedback linearization)")
-    ct_poles: tuple = param((-20.0, -20.0), unit="1/s", help="2 poles of the computed-torque PD")
-    model_error: float = param(0.0, kind="number",
-                               help="fractional error of the controllers' masses, inertias, stiffness")
-    hold_compensation: bool = param(True, help="feedback linearization extrapolated to mid-period")
-    model_spread: float = param(0.0, kind="number", minimum=">= 0",
-                                help="each dynamic parameter of the controllers' model off by its own random "
-                                     "fraction in [-F, F]")
-    model_seed: int = param(0, kind="integer", minimum=0, help="seed of the model spread")
-    observer: float | None = param(None, kind="number", unit="rad/s", minimum="> 0",
-                                   help="a model-based state observer of this bandwidth between the sensors "
-                                        "and the controllers")
-    robust: RobustGains = param(default_factory=RobustGains, help="the robust controller's LQR weights")
-
-    def __post_init__(self):
-        controllers = tuple(self.controllers)
-        bad = [c for c in controllers if c not in CONTROLLERS]
-        if bad or not controllers:
-            raise ParameterError(f"unknown controller(s) {bad}; choose from {', '.join(CONTROLLERS)}")
-        object.__setattr__(self, "controllers", controllers)
-        object.__setattr__(self, "fl_poles", _poles(self.fl_poles, 4, "feedback-linearization poles"))
-        object.__setattr__(self, "ct_poles", _poles(self.ct_poles, 2, "computed-torque poles"))
-        f = float(self.model_error)
-        if not (math.isfinite(f) and -0.9 < f < 0.9):
-            raise ParameterError(f"model_error: {self.model_error!r} must be a fraction within (-0.9, 0.9)")
-        f = float(self.model_spread)
-        if not (math.isfinite(f) and 0.0 <= f < 0.9):
-            raise ParameterError(f"model_spread: {self.model_spread!r} must be a fraction in [0, 0.9)")
-        if (isinstance(self.model_seed, bool) or not isinstance(self.model_seed, (int, np.integer))
-                or self.model_seed < 0):
-            raise ParameterError(f"model_seed: a non-negative integer, got {self.model_seed!r}")
-        object.__setattr__(self, "model_seed", int(self.model_seed))
-        if self.observer is not None:
-            b = float(self.observer)
-            if not (math.isfinite(b) and b > 0):
-                raise ParameterError(f"observer: the bandwidth must be > 0 [rad/s], got {self.observer!r}")
-            object.__setattr__(self, "observer", b)
-
-    def describe(self) -> dict:
-        return describe(self)
-
-    def model(self, robot):
-        """The controllers' model of ``robot``: off by ``model_error``, then by ``model_spread``."""
-        from daejnea.control import perturbed_robot, randomly_perturbed_robot
-
-        if self.model_error:
-            robot = perturbed_robot(robot, self.model_error)
-        if self.model_spread:
-            robot = randomly_perturbed_robot(robot, self.model_spread, np.random.default_rng(self.model_seed))
-        return robot
+__all__ = ["Scenario", "load_scenario"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -312,9 +99,7 @@ class Scenario:
     file_text: str | None = None
     sensing: Sensing = field(default_factory=Sensing)
     dissipation: Dissipation = field(default_factory=Dissipation)
-    engine: str = param("own", kind="string", choices=ENGINES,
-                        help="the plant the controllers close the loop on: the project's own or its MuJoCo "
-                             "twin (needs daejnea[validate])")
+    engine: str = "own"
 
     def __post_init__(self):
         if self.engine not in ENGINES:
@@ -323,15 +108,28 @@ class Scenario:
     def with_options(self, **options) -> Scenario:
         """A copy with the :data:`OPTIONS` given replaced (the command line's overrides, a sweep run's axis
         values), or whole ``sensing`` and ``dissipation`` objects (the options apply on top of them);
-        ``amplitude`` and ``frequency`` change the sinusoid motion (an error for a waypoint motion)."""
+        ``amplitude`` and ``frequency`` change the sinusoid motion (an error for a waypoint motion); a
+        composed option (``noise``, ``friction``) takes one value per part."""
         unknown = set(options) - set(OPTIONS) - {"sensing", "dissipation"}
         if unknown:
             raise ParameterError(f"unknown scenario option(s) {sorted(unknown)}")
         parts: dict[str, dict] = {}
-        for name, value in options.items():
-            for target in OPTIONS.get(name, Option(name, ())).sets:
+
+        def set_option(name: str, value) -> None:
+            option = OPTIONS[name]
+            if option.parts:
+                if len(value) != len(option.parts):
+                    raise ParameterError(f"{name}: expected {len(option.parts)} values "
+                                         f"({', '.join(option.parts)}), got {value!r}")
+                for part_name, v in zip(option.parts, value, strict=True):
+                    set_option(part_name, v)
+            for target in option.sets:
                 part, _, key = target.rpartition(".")
                 parts.setdefault(part, {})[key] = value
+
+        for name, value in options.items():
+            if name in OPTIONS:
+                set_option(name, value)
         robot = self.robot
         if "robot" in parts:  # the robot's own stiffness: plant, plan and controllers' model
             scale = parts["robot"]["stiffness_scale"]
@@ -363,92 +161,6 @@ class Scenario:
                 "sensing": self.sensing.describe(), "dissipation": self.dissipation.describe(),
                 "engine": self.engine}
 
-
-@dataclass(frozen=True)
-class Option:
-    """One scenario option of the command line and of a sweep: ``name`` (the keyword of
-    :meth:`Scenario.with_options`; the flag ``--name`` with dashes if ``flag``; a sweep axis if
-    ``axis``, which then says what the axis takes), the scenario fields it sets to its value
-    (``sets``: ``"task.duration"``, ``"sensing.sigma_q"``, ``"engine"``, ...: every one to the same
-    value), and for the command line the parser's ``type`` (default: from the first field's
-    declaration), ``metavar`` and ``help`` (default: the first field's, with its unit)."""
-
-    name: str
-    sets: tuple[str, ...]
-    flag: bool = True
-    axis: str | None = None
-    type: object = None
-    metavar: str | None = None
-    help: str | None = None
-
-    @property
-    def param(self) -> Param:
-        """The declaration of the first field the option sets."""
-        part, _, key = self.sets[0].rpartition(".")
-        return _ROBOT_PARAMS[key] if part == "robot" else params(_PARTS[part])[key]
-
-    @property
-    def help_text(self) -> str:
-        """The command line's help: the option's or the field's, with its unit."""
-        p = self.param
-        return self.help if self.help is not None else p.help + p.unit_text
-
-
-#: The robot's options (not fields of a dataclass of the scenario).
-_ROBOT_PARAMS = {"stiffness_scale": Param("number", minimum="> 0",
-                                          help="the robot's joint stiffness times S (plant, plan and the "
-                                               "controllers' model)")}
-_PARTS = {"task": Task, "motion": SinusoidMotion, "control": ControlSettings, "sensing": Sensing,
-          "dissipation": Dissipation, "": Scenario}
-
-#: The scenario options of the command line (``daejnea plan``, ``simulate``) and of the sweeps (the axes),
-#: each with the fields it sets: the one table of both (:meth:`Scenario.with_options` applies them).
-OPTIONS: dict[str, Option] = {o.name: o for o in (
-    Option("duration", ("task.duration",), help="[s] (default 2)"),
-    Option("dt", ("task.dt",), help="sampling and control period [s] (default 0.001)"),
-    Option("squeeze", ("task.squeeze",), help="planned internal squeeze force [N] (default 0)"),
-    Option("amplitude", ("motion.amplitude",),
-           help="peak object speed [m/s] of the sinusoid z' = -A sin(2 pi f t) (default 0.3, the paper's)"),
-    Option("frequency", ("motion.frequency",), type=float, help="f [Hz] of the sinusoid motion (default 1)"),
-    Option("ik", ("task.ik",),
-           help="redundancy resolution: exact derivatives (default) or the paper's eqs (10)-(13)"),
-    Option("plant", ("engine",), axis="own or mujoco (the engine the loop closes on)",
-           help="the plant the controllers close the loop on: the project's own (default) or its MuJoCo twin "
-                "(needs daejnea[validate])"),
-    Option("model_spread", ("control.model_spread",), type=float, metavar="F", axis="a fraction in [0, 0.9)"),
-    Option("sigma_q", ("sensing.sigma_q", "sensing.sigma_theta"), flag=False,
-           axis="a noise level >= 0 [rad]"),
-    Option("sigma_dq", ("sensing.sigma_dq", "sensing.sigma_dtheta"), flag=False,
-           axis="a noise level >= 0 [rad/s]"),
-    Option("encoder_counts", ("sensing.link_counts", "sensing.motor_counts"), metavar="N",
-           axis="counts per revolution (0: exact positions)",
-           help="encoder counts per revolution, link and motor side (e.g. 1048576 = 2^20)"),
-    Option("velocity", ("sensing.velocity",), axis="measured or difference"),
-    Option("delay", ("sensing.delay",), metavar="SAMPLES", axis="whole samples >= 0",
-           help="measurement delay"),
-    Option("observer", ("control.observer",), metavar="RAD_S", axis="an observer bandwidth [rad/s] (0: none)",
-           help="a model-based state observer of this bandwidth between the sensors and the controllers"),
-    Option("stiffness_scale", ("robot.stiffness_scale",), metavar="S", axis="a factor > 0"),
-    Option("spring_damping", ("dissipation.spring_damping",), type=float, metavar="D",
-           axis="[N m s/rad] >= 0",
-           help="plant spring damping [N m s/rad]: tau_e = K (theta - q) + D (theta' - q')"),
-    Option("fl_poles", ("control.fl_poles",), axis="4 poles [1/s]",
-           help="4 poles [1/s] of every joint's error dynamics (default -20,-20,-20,-20)"),
-    Option("ct_poles", ("control.ct_poles",), axis="2 poles [1/s]",
-           help="2 poles [1/s] of the computed-torque PD (default -20,-20: the same bandwidth)"),
-    Option("controllers", ("control.controllers",), flag=False),
-    Option("model_error", ("control.model_error",),
-           help="fractional error of the controllers' masses, inertias, stiffness (default 0)"),
-    Option("hold_compensation", ("control.hold_compensation",), flag=False),
-    Option("model_seed", ("control.model_seed",), flag=False),
-    Option("velocity_filter", ("sensing.velocity_filter",), metavar="HZ"),
-    Option("torque_limit", ("sensing.torque_limit",), type=str, metavar="effort|N_M"),
-    Option("seed", ("sensing.seed", "control.model_seed"),
-           help="seed of the noise and of --model-spread (default 0)"),
-    Option("viscous", ("dissipation.viscous",), flag=False),
-    Option("coulomb", ("dissipation.coulomb",), flag=False),
-    Option("engine", ("engine",), flag=False),
-)}
 
 
 _TOP_KEYS = ("robot", "task", "control", "sensing", "plant")

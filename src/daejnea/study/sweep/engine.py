@@ -23,6 +23,7 @@ import numpy as np
 
 from daejnea.checks import optional_import
 from daejnea.errors import DaejneaError
+from daejnea.study.metrics import is_lost
 from daejnea.study.sweep.run import METRICS, SweepError, base_scenario, run_refs, run_row
 from daejnea.study.sweep.spec import AXES, SweepSpec, shipped_path, sweep_runs, swept_axes, with_files
 
@@ -241,19 +242,17 @@ def _failed(row: dict) -> bool:
 def summarize(rows: list[dict], by: Sequence[str] = ("controller",),
               metrics: Sequence[str] = ("object_position_error_late_max_m", "motor_torque_peak_Nm")) -> dict:
     """Per group of rows with the same values of ``by`` (a tuple key, in the rows' order): the number of
-    runs, of diverged (or failed) ones, of lost ones (diverged, failed, or lost by
-    :func:`~daejnea.study.experiment.is_lost`: a late error above 5 cm or more than 5% of the torques
-    saturated), and per metric the median, 90th percentile and max over the runs that did not diverge."""
-    from daejnea.study.experiment import is_lost
-
+    runs, of lost ones (:func:`~daejnea.study.metrics.lost_reason`: failed, diverged, a late error above
+    5 cm or more than 5% of the torques saturated), of diverged (or failed) ones among them, and per
+    metric the median, 90th percentile and max over the runs that are not lost (NaN if all are)."""
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         groups.setdefault(tuple(r[a] for a in by), []).append(r)
     out = {}
     for key, mine in groups.items():
-        kept = [r for r in mine if not _failed(r)]
-        entry: dict[str, int | dict[str, float]] = {"runs": len(mine), "diverged": len(mine) - len(kept),
-                 "lost": sum(_failed(r) or is_lost(r) for r in mine)}
+        kept = [r for r in mine if not is_lost(r)]
+        entry: dict[str, int | dict[str, float]] = {"runs": len(mine), "lost": len(mine) - len(kept),
+                                                    "diverged": sum(_failed(r) for r in mine)}
         for m in metrics:
             vals = np.array([_number(r[m]) for r in kept])
             vals = vals[np.isfinite(vals)]
@@ -265,8 +264,8 @@ def summarize(rows: list[dict], by: Sequence[str] = ("controller",),
 
 def plot_sweep(rows: list[dict], spec: SweepSpec, out: Path) -> list[Path]:
     """Per swept axis (more than one value) and metric (the late tracking error, the peak torque): the
-    distribution over the runs per controller (box plots, log scale; diverged runs left out and counted
-    in the title). Without a swept axis, one panel of every run."""
+    distribution over the runs per controller (box plots, log scale; lost runs left out and counted in
+    the title, see :func:`summarize`). Without a swept axis, one panel of every run."""
     from daejnea.plots import DPI
 
     try:
@@ -286,7 +285,7 @@ def plot_sweep(rows: list[dict], spec: SweepSpec, out: Path) -> list[Path]:
             for i, v in enumerate(values):
                 for j, c in enumerate(controllers):
                     sel = [r for r in rows if r["controller"] == c and (axis is None or r[axis] == v)
-                           and not _failed(r)]
+                           and not is_lost(r)]
                     x = np.array([_number(r[metric]) for r in sel])
                     data.append(x[np.isfinite(x) & (x > 0)] if x.size else np.array([np.nan]))
                     positions.append(i * (len(controllers) + 1) + j)
@@ -304,8 +303,8 @@ def plot_sweep(rows: list[dict], spec: SweepSpec, out: Path) -> list[Path]:
             panels[0].plot([], [], color=colours[j], linewidth=6, label=c)
         panels[0].legend(fontsize=8)
         summary = summarize(rows)
-        panels[0].set_title(f"{len(rows)} runs; diverged: "
-                            + ", ".join(f"{c} {s['diverged']}/{s['runs']}" for (c,), s in summary.items()))
+        panels[0].set_title(f"{len(rows)} runs; lost (left out): "
+                            + ", ".join(f"{c} {s['lost']}/{s['runs']}" for (c,), s in summary.items()))
         panels[1].set_xlabel(axis or "")
         fig.tight_layout()
         path = out / f"sweep_{axis or 'runs'}.png"

@@ -16,7 +16,7 @@ import os
 import time
 
 from daejnea.errors import DaejneaError
-from daejnea.study.scenario import OPTIONS
+from daejnea.study.options import OPTIONS
 
 __all__ = ["AXIS_OPTIONS", "METRICS", "SweepError", "base_scenario", "run_one", "run_refs", "run_row",
            "scenario_of"]
@@ -57,7 +57,7 @@ def scenario_of(run: dict, spec_scenario: str | None = None, spec_robot: str | N
     return _perturbed(base_scenario(*run_refs(run, spec_scenario, spec_robot), duration), run)
 
 
-#: The axes that are scenario options (:data:`~daejnea.study.scenario.OPTIONS`), and the value of each
+#: The axes that are scenario options (:data:`~daejnea.study.options.OPTIONS`), and the value of each
 #: that leaves the base scenario's own (0 encoder counts: its encoders; no poles: its poles).
 AXIS_OPTIONS = tuple(name for name, option in OPTIONS.items() if option.axis)
 _KEEP_BASE = {"encoder_counts": 0, "spring_damping": 0.0, "stiffness_scale": 1.0, "fl_poles": None,

@@ -21,7 +21,8 @@ from pathlib import Path
 
 from daejnea.config_file import Table, read_toml
 from daejnea.errors import ConfigFileError, DaejneaError, ParameterError, RobotFileError, SweepFileError
-from daejnea.study.scenario import CONTROLLERS, ENGINES, OPTIONS
+from daejnea.study.control import CONTROLLERS
+from daejnea.study.options import ENGINES, OPTIONS
 from daejnea.study.sweep.run import AXIS_OPTIONS, base_scenario, run_refs
 
 __all__ = ["AXES", "RUN_DEFAULTS", "SweepSpec", "load_sweep", "shipped_path", "sweep_runs", "swept_axes",
@@ -29,7 +30,7 @@ __all__ = ["AXES", "RUN_DEFAULTS", "SweepSpec", "load_sweep", "shipped_path", "s
 
 
 #: The axes of a sweep grid and what each takes: the controller, the scenario options that are axes
-#: (:data:`~daejnea.study.scenario.OPTIONS`), the robot and the scenario file.
+#: (:data:`~daejnea.study.options.OPTIONS`), the robot and the scenario file.
 AXES = {"controller": "fl, ct or robust", **{name: OPTIONS[name].axis for name in AXIS_OPTIONS},
         "robot": "a built-in robot or a robot file", "scenario": "a scenario file"}
 #: The value of every axis in a run where the grid does not set it (the base scenario's own).

@@ -1,0 +1,38 @@
+"""``daejnea excite``: a scenario whose motion excites every joint and the payload, within the limits."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from daejnea.cli.common import Command, add_robot
+from daejnea.cli.options import add_fields
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    add_robot(parser)
+    from daejnea.identification.excite import Excitation
+
+    add_fields(parser, Excitation)
+    parser.add_argument("--out", required=True, metavar="EXCITE.toml", help="the scenario file to write")
+
+
+def run(args: argparse.Namespace) -> int:
+    from daejnea.identification.excite import excitation_scenario, scenario_text
+    from daejnea.robots import load_robot
+
+    robot = load_robot(args.robot)
+    points, _, scale = excitation_scenario(robot, duration=args.duration, dt=args.dt, squeeze=args.squeeze,
+                                           seed=args.seed)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(scenario_text(robot, points, duration=args.duration, dt=args.dt, squeeze=args.squeeze, out=out,
+                                 seed=args.seed, scale=scale))
+    print(f"wrote {out}: {len(points)} waypoints over {args.duration:g} s within the limits of {robot.name} "
+          f"(amplitudes x{scale:.3g}); run it (`daejnea simulate --scenario {out}`), then `daejnea identify` its log")
+    return 0
+
+
+COMMAND = Command("excite", "write a scenario whose motion excites every joint's motor side and the payload, within "
+                  "the limits",
+                  configure, run)

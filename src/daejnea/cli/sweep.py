@@ -1,0 +1,72 @@
+"""``daejnea sweep``: a grid and Monte Carlo sweep of closed-loop runs on Dask."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from daejnea.cli.common import Command
+from daejnea.errors import DaejneaError
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("spec", help="a sweep file (TOML: the base scenario, draws, seed and the [grid] of axes)")
+    parser.add_argument("--out", default="daejnea-out/sweep",
+                        help="folder of results.csv, sweep.json and plots (default %(default)s)")
+    parser.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
+                        help="an existing Dask scheduler (default: a local cluster, one worker per core)")
+    parser.add_argument("--workers", type=int, default=None, help="workers of the local cluster (default: cores)")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="print the runs and an estimated time (the first run, timed here); run nothing else")
+    parser.add_argument("--restart", action="store_true", help="replace the table in --out instead of resuming it")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Exit 1 (one line) on a :class:`~daejnea.study.sweep.SweepError`: a run that cannot start on a worker
+    or be timed, a worker with other versions than this client."""
+    import csv
+    import time
+
+    from daejnea.study.metrics import LOST_ERROR_M, LOST_SATURATED
+    from daejnea.study.sweep import SweepError, estimate_seconds, load_sweep, run_sweep, summarize, swept_axes
+
+    spec = load_sweep(args.spec)
+    if args.workers is not None and args.workers < 1:
+        raise DaejneaError(f"--workers {args.workers}: at least 1")
+    axes = ", ".join(f"{k} ({len(v)})" for k, v in spec.grid.items()) or "none"
+    print(f"sweep {spec.path}: {spec.n_runs} runs = {spec.draws} draws x grid axes {axes}")
+    start = time.perf_counter()
+    try:
+        if args.dry_run:
+            workers = args.workers or (os.cpu_count() or 1)
+            per_run, total = estimate_seconds(spec, workers)
+            where = f"the scheduler at {args.scheduler}" if args.scheduler else f"{workers} local workers"
+            print(f"estimated {per_run:.3g} s per run, {total / 60:.3g} min on {where} (the first run, timed "
+                  f"here on one core)")
+            return 0
+        table = run_sweep(spec, args.out, scheduler=args.scheduler, workers=args.workers,
+                          restart=args.restart)
+    except SweepError as exc:
+        print(f"daejnea: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 1
+    with table.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    print(f"{len(rows)} runs in {table} ({time.perf_counter() - start:.1f} s)")
+    by = ["controller", *swept_axes(spec)]
+    err, tau = "object_position_error_late_max_m", "motor_torque_peak_Nm"
+    width = max(12, *(len(a) + 2 for a in by))
+    print("".join(f"{a:<{width}}" for a in by) + f"{'runs':>6}{'lost':>6}{'diverged':>10}"
+          f"{'error median':>14}{'90%':>10}{'max':>10}{'torque median':>15}{'max':>8}")
+    for key, s in summarize(rows, by).items():
+        print("".join(f"{v:<{width}}" for v in key) + f"{s['runs']:>6}{s['lost']:>6}{s['diverged']:>10}"
+              f"{s[err]['median']:14.2e}{s[err]['p90']:10.2e}{s[err]['max']:10.2e}"
+              f"{s[tau]['median']:15.0f}{s[tau]['max']:8.0f}")
+    print("error: max object position error over the last half of the run [m]; torque: peak motor torque [N m];"
+          f" both over the runs not lost. lost: failed or diverged (counted under diverged), a late error above "
+          f"{LOST_ERROR_M:g} m, or more than {LOST_SATURATED:.0%} of the torques at the limit")
+    return 0
+
+
+COMMAND = Command("sweep", "a robustness study: a grid and Monte Carlo sweep of closed-loop runs on Dask",
+                  configure, run)

@@ -1,0 +1,109 @@
+"""The metrics of a plan and of a closed-loop run, and when a run is lost.
+
+* :func:`internal_forces`: the squeeze at each sample, the one definition of the plan summary, the
+  runs' metrics and the sweeps;
+* :func:`plan_summary`: a plan's peak torques, peak internal force and worst closure residual;
+* :func:`tracking_metrics`: how well a run tracked its plan (object pose and velocity, joints,
+  torques, internal force);
+* :func:`lost_reason` and :func:`is_lost`: the one definition of a lost run (the ``simulate`` table,
+  every sweep summary, the studies' scripts).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["LOST_ERROR_M", "LOST_SATURATED", "internal_forces", "is_lost", "lost_reason", "plan_summary",
+           "tracking_metrics"]
+
+
+def internal_forces(object_pose, F, grasp) -> np.ndarray:
+    """The internal force [N] at each sample: the squeeze ``s = (f_a - f_b) . u / 2`` (> 0 presses the
+    hands together), with ``u`` the unit vector from hand a's grasp point to hand b's
+    (:func:`~daejnea.payload.squeeze_force`; eq. (49)'s ``s`` for the Moore-Penrose distribution).
+
+    object_pose: (T, 4, 4); F: (T, 12) hand wrenches ON the object (base axes, at the hands). This is
+    the one definition of "internal force" of the plan summary, the runs' metrics and the sweeps.
+    """
+    r = np.einsum("tij,kj->tki", object_pose[:, :3, :3], grasp.lever_arms_in_object)
+    u = r[:, 0] - r[:, 1]
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    return 0.5 * np.einsum("ti,ti->t", F[:, :3] - F[:, 6:9], u)
+
+
+def plan_summary(plan, grasp) -> dict:
+    """Peak motor torque per joint [N m], peak internal force [N] (:func:`internal_forces`), worst
+    closure residual [m, rad]."""
+    peak_tau = np.max(np.abs(plan.tau), axis=0)
+    return {
+        "samples": plan.n_samples,
+        "duration": float(plan.t[-1] - plan.t[0]),
+        "peak_motor_torque": {str(n): float(v) for n, v in zip(plan.joint_names, peak_tau, strict=True)},
+        "peak_internal_force": float(np.max(np.abs(internal_forces(plan.object_pose, plan.F[:, 0], grasp)))),
+        "worst_closure_residual": (float(np.max(plan.closure_residual))
+                                   if plan.closure_residual is not None else float("nan")),
+    }
+
+
+def tracking_metrics(run_q, run_pose, run_V, run_tau, run_F, plan, n, grasp) -> dict:
+    """Tracking metrics over the first ``n`` samples (all of them unless the loop diverged)."""
+    ep = run_pose[:, :3, 3] - plan.object_pose[:n, :3, 3]
+    ev = run_V - plan.object_V[:n, 0]
+    # |log3(R_d^T R)| = atan2(sin, cos) of the rotation between them (accurate at small angles)
+    E = np.einsum("tji,tjk->tik", plan.object_pose[:n, :3, :3], run_pose[:, :3, :3])
+    sin = 0.5 * np.linalg.norm(np.stack([E[:, 2, 1] - E[:, 1, 2], E[:, 0, 2] - E[:, 2, 0],
+                                         E[:, 1, 0] - E[:, 0, 1]], axis=1), axis=1)
+    eo = np.arctan2(sin, 0.5 * (np.trace(E, axis1=1, axis2=2) - 1.0))
+    sq = internal_forces(run_pose, run_F, grasp)
+    planned = internal_forces(plan.object_pose[:1], plan.F[:1, 0], grasp)[0]
+    return {
+        "object_position_error_max_m": float(np.linalg.norm(ep, axis=1).max()),
+        "object_position_error_rms_m": float(np.sqrt(np.mean(np.sum(ep**2, axis=1)))),
+        "object_velocity_error_max_m_s": float(np.linalg.norm(ev[:, :3], axis=1).max()),
+        "object_orientation_error_max_rad": float(eo.max()),
+        "joint_error_max_rad": float(np.abs(run_q - plan.q[:n, 0]).max()),
+        "motor_torque_peak_Nm": float(np.abs(run_tau).max()),
+        "internal_force_peak_N": float(np.abs(sq).max()),
+        # the plant starts holding the plan's F(0) (see run_experiment): what it misses of its squeeze
+        "internal_force_error_initial_N": float(abs(sq[0] - planned)),
+        "object_position_error_final_m": float(np.linalg.norm(ep[-1])),
+        # the second half of the run: after the transient of starting at rest
+        "object_position_error_late_max_m": float(np.linalg.norm(ep[n // 2:], axis=1).max()),
+    }
+
+
+#: A run is lost when its loop diverged, when its object position error over the second half of the run
+#: exceeds this [m], or when more than :data:`LOST_SATURATED` of its torque samples are at the limit.
+LOST_ERROR_M = 0.05
+#: The fraction of a run's torque samples at the limit above which it is lost (see :data:`LOST_ERROR_M`).
+LOST_SATURATED = 0.05
+
+
+def lost_reason(metrics: dict) -> str | None:
+    """Why the run of these metrics (a run's, or a sweep's row) is lost, or None if it is not: its run
+    failed (a row's ``error``), its loop diverged, its object position error over the second half of the
+    run exceeds :data:`LOST_ERROR_M`, or more than :data:`LOST_SATURATED` of its torque samples are at the
+    limit. Missing or non-numeric metrics count as lost."""
+    if metrics.get("error"):
+        return "failed"
+    diverged = metrics.get("diverged_at_s")
+    if diverged not in (None, "", "None"):
+        try:
+            return f"diverged at {float(diverged):.3g} s"
+        except (TypeError, ValueError):
+            return "diverged"
+    try:
+        late = float(metrics["object_position_error_late_max_m"])
+        saturated = float(metrics.get("saturated_fraction") or 0.0)
+    except (KeyError, TypeError, ValueError):
+        return "no metrics"
+    if not late <= LOST_ERROR_M:
+        return f"late error {late:.2g} m > {LOST_ERROR_M:g} m"
+    if saturated > LOST_SATURATED:
+        return f"{saturated:.0%} of torques at the limit > {LOST_SATURATED:.0%}"
+    return None
+
+
+def is_lost(metrics: dict) -> bool:
+    """Whether the run of these metrics is lost (see :func:`lost_reason`, the one definition)."""
+    return lost_reason(metrics) is not None
