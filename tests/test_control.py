@@ -198,8 +198,8 @@ def test_estimator_schur_complement_matches_the_full_lu(paper, short_plan):
     robot, system = paper
     fast = ClosedChainModel(robot, system.grasp, gravity=system.gravity)
     full = ClosedChainModel(robot, system.grasp, gravity=system.gravity)
-    full._kernel.force_lu = True
-    assert full._kernel.force_lu and not fast._kernel.force_lu
+    full.kernel.force_lu = True
+    assert full.kernel.force_lu and not fast.kernel.force_lu
     for _, x in _perturbed_states(short_plan, np.random.default_rng(3)):
         a, b = fast.estimate(*x), full.estimate(*x)
         for u, v in zip(a, b, strict=True):

@@ -118,11 +118,11 @@ def test_controller_kernel_returns_the_status(chain):
     c, robot = chain
     q = np.array(robot.q0, float)
     z = np.zeros(c.nv)
-    status = c._kernel.estimate(q, z, q.copy(), z, *c._estimate_arrays())
+    status = c.kernel.estimate(q, z, q.copy(), z, *c.estimate_outputs())
     assert status is kn.Status.OK
     bad = q.copy()
     bad[3] = np.nan
-    status = c._kernel.estimate(bad, z, q.copy(), z, *c._estimate_arrays())
+    status = c.kernel.estimate(bad, z, q.copy(), z, *c.estimate_outputs())
     assert status is kn.Status.NON_FINITE
     with pytest.raises(NumericalError, match="the closed-chain estimator met a non-finite value"):
         kn.raise_for_status(status, "the closed-chain estimator")
@@ -196,7 +196,7 @@ def test_plant_periods_in_two_threads_equal_one_thread():
     def periods(x, t, n=40):
         x = x.copy()
         for _ in range(n):
-            assert plant._kernel.period(x, t, 1e-3, 4)
+            assert plant.advance(x, t, 1e-3, 4)
         return x
 
     alone = [periods(x, t) for x, t in zip(x0, tau, strict=True)]

@@ -87,7 +87,7 @@ def test_rigid_closed_chain_equals_pinocchio_constraint_dynamics(arm):
         tau = rng.normal(scale=5.0, size=arm.nv)
         ddq, Fb = plant.link_acceleration(q, dq, tau)
         qf, vf = ref.full_state(q, dq)
-        a_ref = ref._accel(qf, vf, tau)
+        a_ref = ref.accelerations(qf, vf, tau)
         np.testing.assert_allclose(ddq, a_ref[:arm.nv], atol=1e-9)  # measured 3e-13
         F = plant.object_wrenches(q, dq, ddq, Fb)
         np.testing.assert_allclose(F, ref.wrenches(qf, vf, tau), atol=1e-8)  # measured 1e-12
@@ -108,7 +108,7 @@ def test_elastic_closed_chain_accelerations_and_wrenches_equal_reference(arm):
     ddq, ddth = plant.accelerations(q, dq, theta, dtheta, tau)
     qf, vf = ref.full_state(q, dq)
     tau_e = arm.elastic.stiffness_vector(arm.nv) * (theta - q)
-    np.testing.assert_allclose(ddq, ref._accel(qf, vf, tau_e)[:arm.nv], atol=1e-9)
+    np.testing.assert_allclose(ddq, ref.accelerations(qf, vf, tau_e)[:arm.nv], atol=1e-9)
     np.testing.assert_allclose(ddth, (tau - tau_e) / arm.elastic.motor_inertia_vector(arm.nv), atol=1e-12)
     _, Fb = plant.link_acceleration(q, dq, tau_e)
     F = plant.object_wrenches(q, dq, ddq, Fb)
@@ -120,7 +120,7 @@ def test_elastic_closed_chain_accelerations_and_wrenches_equal_reference(arm):
     np.testing.assert_allclose(s["F"], F, rtol=0, atol=1e-10 * np.abs(F).max())
     np.testing.assert_allclose(s["pose"], plant.object_pose(q), rtol=0, atol=1e-14)
     pin.forwardKinematics(plant.model, plant.data, q, dq)
-    V = pin.getFrameVelocity(plant.model, plant.data, plant._f_obj, pin.LOCAL_WORLD_ALIGNED).vector
+    V = pin.getFrameVelocity(plant.model, plant.data, plant.model.getFrameId("object"), pin.LOCAL_WORLD_ALIGNED).vector
     np.testing.assert_allclose(s["V"], V, rtol=0, atol=1e-12 * np.abs(V).max())
     e, de = plant.closure_error(q, dq)
     np.testing.assert_allclose(s["e"], e, atol=1e-14)

@@ -11,7 +11,7 @@ import pytest
 from scipy.linalg import null_space
 
 from daejnea.errors import ParameterError, ScenarioFileError
-from daejnea.robust import RobustGains, RobustTracking, _blocks, _error_dynamics
+from daejnea.robust import RobustGains, RobustTracking, error_dynamics, state_blocks
 from daejnea.sim.plant import ElasticPlant
 from daejnea.sim.sensing import Sensing
 from daejnea.study.experiment import run_experiment
@@ -41,8 +41,8 @@ def test_the_error_model_is_the_plants_linearization(paper_arm):
     M = pin.crba(plant.model, plant.model.createData(), q0)
     M = np.triu(M) + np.triu(M, 1).T
     K, B = robot.elastic.stiffness, robot.elastic.motor_inertia
-    A, Bu = _error_dynamics(N.T @ M @ N, N, K, B)
-    iy, idy, ith, idth, iz = _blocks(N.shape[1], nv)
+    A, Bu = error_dynamics(N.T @ M @ N, N, K, B)
+    iy, idy, ith, idth, iz = state_blocks(N.shape[1], nv)
     rng = np.random.default_rng(0)
     eps = 1e-6
     y, e_th, du = rng.normal(size=N.shape[1]), rng.normal(size=nv), K * rng.normal(size=nv)  # du ~ K e_theta

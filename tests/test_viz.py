@@ -184,7 +184,7 @@ def test_shapes_materials_and_intrinsic_transforms(arm):
         elif cmd["type"] == "set_transform":
             transforms[cmd["path"]] = np.array(cmd["matrix"]).reshape(4, 4).T
     cyl = _node_of_link(model, visual, layout, "link1")
-    for run, opacity in (("a", 1.0), ("b", viz_scene._GHOST_OPACITY)):
+    for run, opacity in (("a", 1.0), ("b", viz_scene.GHOST_OPACITY)):
         obj = objects[f"/meshcat/runs/{run}/robot/{cyl}/shape"]
         (geom,) = obj["geometries"]
         assert geom["type"] == "CylinderGeometry"
@@ -399,7 +399,7 @@ def test_play_live_streams_the_last_frame_and_closes(arm, caplog):
         if cmd["type"] == "set_transform":
             transforms[cmd["path"]] = np.array(cmd["matrix"]).reshape(4, 4).T
     robot = yourdfpy.URDF.load(str(path), load_meshes=False)
-    layout = viz.SceneLayout(("a", "b"), viz_scene._node_names(visual))
+    layout = viz.SceneLayout(("a", "b"), viz_scene.node_names(visual))
     for run in runs:
         node = _node_of_link(model, visual, layout, "link2")
         expected = _yourdfpy_visual_pose(robot, "link2", run.q[-1])

@@ -244,7 +244,15 @@ class ClosedChainModel:
         """``(oMc, V_c)``: the object's pose and velocity ``[p_c'; omega_c]`` (base axes) from hand a."""
         return self.system.object_velocity(q, dq)
 
-    def _estimate_arrays(self):
+    @property
+    def kernel(self) -> kn.Controller:
+        """The compiled estimator and control law it calls (``kn.Controller``, control.hpp); its
+        ``force_lu`` selects the LU fallback of the estimator's linear systems."""
+        return self._kernel
+
+    def estimate_outputs(self) -> tuple[np.ndarray, ...]:
+        """Fresh output arrays of ``kernel.estimate``: ``qs`` (4, nv), ``F`` (2, 12), ``V_c`` (3, 6),
+        ``oMc`` (4, 4), ``tau_e`` (2, nv)."""
         nv = self.nv
         return np.empty((4, nv)), np.empty((2, 12)), np.empty((3, 6)), np.empty((4, 4)), np.empty((2, nv))
 
@@ -257,7 +265,7 @@ class ClosedChainModel:
         ``M_o x_V - G x_F = -(rest of eq. 48)``. Compiled (control.hpp).
         """
         q, dq, theta, dtheta = _checked_state(self.nv, q, dq, theta, dtheta)
-        est = self._estimate_arrays()
+        est = self.estimate_outputs()
         status = self._kernel.estimate(q, dq, theta, dtheta, *est)  # control.hpp
         if status:
             kn.raise_for_status(status, "the closed-chain estimator")
@@ -347,7 +355,7 @@ class FeedbackLinearization:
         qd = check_array("qd", qd, (5, nv))
         Fd = check_array("Fd", Fd, (3, 12))
         q, dq, theta, dtheta = _checked_state(nv, q, dq, theta, dtheta)
-        est = c._estimate_arrays()
+        est = c.estimate_outputs()
         tau, d4q, theta_dd = np.empty(nv), np.empty(nv), np.empty(nv)
         status = c._kernel.law(q, dq, theta, dtheta, *est, qd, Fd, self._gains, self._kforce, tau, d4q,
                                theta_dd, tau, 0.0, tau)  # control.hpp

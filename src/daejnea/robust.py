@@ -39,7 +39,7 @@ import numpy as np
 from daejnea.errors import ParameterError, ShapeError, SingularConfiguration
 from daejnea.schema import describe, param
 
-__all__ = ["RobustGains", "RobustTracking", "lqr_gain"]
+__all__ = ["RobustGains", "RobustTracking", "error_dynamics", "lqr_gain", "state_blocks"]
 
 
 @dataclass(frozen=True)
@@ -135,9 +135,9 @@ class RobustTracking:
         r = N.shape[1]
         Mr = N.T @ Mo @ N
         Mlow = Mr + N.T @ (B[:, None] * N)  # the inertia below the spring modes
-        A, Bu = _error_dynamics(Mr, N, K, B)
+        A, Bu = error_dynamics(Mr, N, K, B)
         nx = A.shape[0]
-        iy, idy, ith, idth, iz = _blocks(r, nv)
+        iy, idy, ith, idth, iz = state_blocks(r, nv)
         Q = np.zeros((nx, nx))
         w = gains.bandwidth
         Q[iy, iy] = w**4 * Mlow @ Mlow
@@ -167,16 +167,21 @@ class RobustTracking:
         return self._ff[k] - self._H @ e - self._Hw @ self._w
 
 
-def _blocks(r: int, nv: int) -> tuple[slice, ...]:
-    """The state's parts: y (r), y' (r), e_theta (nv), e_theta' (nv), integral of y (r)."""
+def state_blocks(r: int, nv: int) -> tuple[slice, ...]:
+    """The slices of the tracking-error state ``x`` of :func:`error_dynamics` (``r`` the closed chain's
+    degrees of freedom, ``nv`` the joints): ``y`` (r), ``y'`` (r), ``e_theta`` (nv), ``e_theta'`` (nv)
+    and the integral of ``y`` (r)."""
     return (slice(0, r), slice(r, 2 * r), slice(2 * r, 2 * r + nv), slice(2 * r + nv, 2 * r + 2 * nv),
             slice(2 * r + 2 * nv, 3 * r + 2 * nv))
 
 
-def _error_dynamics(Mr, N, K, B) -> tuple[np.ndarray, np.ndarray]:
-    """``x' = A x + B_u du`` of the tracking errors (``du`` the torque added to the feedforward)."""
+def error_dynamics(Mr, N, K, B) -> tuple[np.ndarray, np.ndarray]:
+    """``(A, B_u)`` of the linearized tracking errors ``x' = A x + B_u du`` (``du`` [N m] the torque added
+    to the feedforward; ``x`` as :func:`state_blocks` lays it out), for the reduced link inertia ``Mr``
+    (r, r), the closure's null-space basis ``N`` (nv, r) and the joints' stiffness ``K`` [N m/rad] and
+    motor inertia ``B`` [kg m^2] (nv,)."""
     r, nv = N.shape[1], N.shape[0]
-    iy, idy, ith, idth, iz = _blocks(r, nv)
+    iy, idy, ith, idth, iz = state_blocks(r, nv)
     nx = 3 * r + 2 * nv
     A, Bu = np.zeros((nx, nx)), np.zeros((nx, nv))
     KN = K[:, None] * N

@@ -409,7 +409,11 @@ class PinocchioConstraintReference:
         vf[self._vo:self._vo + 6] = vo.vector
         return qf, vf
 
-    def _accel(self, q, v, tau_e):
+    def accelerations(self, q, v, tau_link) -> np.ndarray:
+        """The reference's accelerations (its ``model.nv``: the arm joints', then the object's body
+        acceleration) at its state ``(q, v)`` (:meth:`full_state`) under ``tau_link`` (nv,) on the arm
+        joints, by ``pinocchio.constraintDynamics``."""
+        tau_e = tau_link
         tau = np.zeros(self.model.nv)
         tau[:self._nvr] = tau_e
         return pin.constraintDynamics(self.model, self.data, q, v, tau, self.constraints, self.cdatas,
@@ -421,7 +425,7 @@ class PinocchioConstraintReference:
         ``(q, v)`` the reference's state (:meth:`full_state`); ``tau_link`` (nv,) the
         torque on the arm joints (``K (theta - q)`` elastic, ``tau`` rigid).
         """
-        self._accel(q, v, tau_link)
+        self.accelerations(q, v, tau_link)
         out = np.empty(12)
         for k, cd in enumerate(self.cdatas):
             # constraint k: joint1 = object (frame c1 = the grasp frame of hand k, which
@@ -462,9 +466,9 @@ class PinocchioConstraintReference:
             def f(_t, y):
                 q, v, th, dth = y
                 if p.rigid:
-                    return np.concatenate((v, self._accel(q, v, tau), dth, dth))  # theta unused
+                    return np.concatenate((v, self.accelerations(q, v, tau), dth, dth))  # theta unused
                 tau_e = K * (th - q[:nr])  # eq. (14)
-                return np.concatenate((v, self._accel(q, v, tau_e), dth, (tau - tau_e) / B))  # eq. (26)
+                return np.concatenate((v, self.accelerations(q, v, tau_e), dth, (tau - tau_e) / B))  # eq. (26)
             return f
 
         def state():

@@ -36,12 +36,13 @@ from daejnea.checks import check_array
 from daejnea.errors import ModelError, ParameterError, ShapeError
 from daejnea.viz.window import require_meshcat
 
-__all__ = ["Run", "SceneLayout", "build_scene", "check_poses", "scene_legend", "scene_placements",
-           "show_state"]
+__all__ = ["GHOST_OPACITY", "Run", "SceneLayout", "build_scene", "check_poses", "node_names", "scene_legend",
+           "scene_placements", "show_state"]
 
 # Colours [0, 1] RGB of runs after the first, and their opacity.
 _RUN_TINTS = ((1.0, 0.55, 0.1), (0.15, 0.45, 1.0), (0.75, 0.2, 0.85), (0.1, 0.7, 0.6))
-_GHOST_OPACITY = 0.4
+#: The opacity of every run's robot but the first (the first is opaque).
+GHOST_OPACITY = 0.4
 _OBJECT_RGB = (0.85, 0.45, 0.1)
 _DESIRED_RGB = (0.1, 0.8, 0.2)
 _DESIRED_OPACITY = 0.3
@@ -215,7 +216,9 @@ def _shape(geometry_object):
     )
 
 
-def _node_names(visual_model) -> tuple[str, ...]:
+def node_names(visual_model) -> tuple[str, ...]:
+    """The scene's node name of each geometry object of ``visual_model`` (in its order): the geometry's
+    name with ``/`` replaced, or ``geometry<i>``; a repeated name gets ``_<i>`` appended."""
     names, seen = [], set()
     for i, g in enumerate(visual_model.geometryObjects):
         base = (g.name or f"geometry{i}").replace("/", "_")
@@ -264,7 +267,7 @@ def build_scene(
     if size is not None and np.any(size <= 0):
         raise ParameterError(f"payload_size must be positive side lengths [m], got {size.tolist()}")
     com = np.zeros(3) if payload_com is None else check_array("payload_com", payload_com, (3,))
-    nodes = _node_names(visual_model)
+    nodes = node_names(visual_model)
     shapes = [_shape(g) for g in visual_model.geometryObjects]
     layout = SceneLayout(names, nodes, show_desired=bool(show_desired and size is not None))
     for k, run in enumerate(names):
@@ -274,7 +277,7 @@ def build_scene(
                 rgba = np.asarray(g.meshColor, dtype=float)
                 material = _material(rgba[:3], rgba[3])
             else:
-                material = _material(_RUN_TINTS[(k - 1) % len(_RUN_TINTS)], _GHOST_OPACITY)
+                material = _material(_RUN_TINTS[(k - 1) % len(_RUN_TINTS)], GHOST_OPACITY)
             leaf = vis[layout.robot_path(run, node)]["shape"]
             leaf.set_object(shape, material)
             leaf.set_transform(transform)
@@ -283,7 +286,7 @@ def build_scene(
             obj.set_object(mg.triad(_TRIAD_LENGTH))
         else:
             rgb = _OBJECT_RGB if k == 0 else _RUN_TINTS[(k - 1) % len(_RUN_TINTS)]
-            obj["box"].set_object(mg.Box(size), _material(rgb, 1.0 if k == 0 else _GHOST_OPACITY))
+            obj["box"].set_object(mg.Box(size), _material(rgb, 1.0 if k == 0 else GHOST_OPACITY))
             obj["box"].set_transform(_translation(com))
     vis[SceneLayout.desired_path].delete()
     if layout.show_desired:
