@@ -110,12 +110,15 @@ def random_urdf(seed: int, n: int, tree: bool = False, prismatic_every: int = 3)
     return '<robot name="random">' + "".join(links + joints) + "</robot>"
 
 
-def dual_arm_urdf(*, torso: bool = True, head: bool = True, continuous=(1, 3, 5, 7)) -> str:
+def dual_arm_urdf(*, torso: bool = True, head: bool = True, continuous=(1, 3, 5, 7), wheels: bool = False,
+                  camera: bool = False) -> str:
     """A URDF of two 7-DoF arms (axes z y z y z y z) on a fixed base, mirrored about the x-z plane.
 
-    Optional: a prismatic torso lift that carries both arms (it moves both hands: it must be locked)
-    and a head pan joint (it moves neither hand). Arm joints numbered in ``continuous`` are URDF
-    ``continuous`` joints. Hand frames: ``left_tool``, ``right_tool`` (links on fixed joints).
+    Optional: a prismatic torso lift that carries both arms (it moves both hands: it must be locked),
+    a head pan joint (it moves neither hand), two ``continuous`` wheels on the base (``wheels``) and a
+    head tilt joint carrying a camera link and its optical frame (``camera``, with ``head``). Arm
+    joints numbered in ``continuous`` are URDF ``continuous`` joints. Hand frames: ``left_tool``,
+    ``right_tool`` (links on fixed joints).
     """
     links, joints = ['<link name="base"/>'], []
 
@@ -138,9 +141,21 @@ def dual_arm_urdf(*, torso: bool = True, head: bool = True, continuous=(1, 3, 5,
         link("torso", 8.0, (0, 0, 0.2), (0.3, 0.3, 0.4))
         joint("torso_lift", "prismatic", "base", "torso", (0, 0, 0.3), lim=(0.0, 0.3))
         root = "torso"
+    if wheels:
+        for side, sy in (("left", 1), ("right", -1)):
+            link(f"{side}_wheel", 1.0, (0, 0, 0), (0.2, 0.05, 0.2))
+            joint(f"{side}_wheel_joint", "continuous", "base", f"{side}_wheel", (0, sy * 0.2, 0.1), axis=(0, 1, 0))
     if head:
         link("head", 1.5, (0, 0, 0.05), (0.15, 0.15, 0.15))
         joint("head_pan", "revolute", root, "head", (0, 0, 0.5))
+        if camera:
+            link("head_tilt_link", 0.5, (0, 0, 0.02), (0.1, 0.1, 0.05))
+            joint("head_tilt", "revolute", "head", "head_tilt_link", (0, 0, 0.1), axis=(0, 1, 0))
+            for name, parent in (("head_camera_link", "head_tilt_link"), ("head_camera_optical_frame",
+                                                                          "head_camera_link")):
+                link(name, 0.05, (0, 0, 0), (0.02, 0.02, 0.02))
+                joints.append(f'<joint name="{name}_joint" type="fixed"><parent link="{parent}"/>'
+                              f'<child link="{name}"/><origin xyz="0.05 0 0" rpy="0 0 0"/></joint>')
     lengths = (0.12, 0.25, 0.0, 0.22, 0.0, 0.08, 0.06)
     for side, sy in (("left", 1), ("right", -1)):
         parent = root

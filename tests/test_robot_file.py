@@ -66,6 +66,28 @@ def test_a_robot_file_describes_the_dual_arm(write_robot):
     np.testing.assert_allclose(arm.object_pose()[:3, :3], Ma.rotation, atol=1e-14)
 
 
+def test_without_a_grasp_a_warning_gives_the_grasp_that_aligns_the_object_with_the_base(write_robot, caplog):
+    """Hand a's axes are not the base's at q0: loading without [grasp] warns, and the [grasp] the warning
+    prints puts the object frame at the same point with the base's axes (and loads without a warning)."""
+    import logging
+
+    with caplog.at_level(logging.WARNING, logger="daejnea"):
+        arm = load_robot(write_robot(_robot_text()), visuals=False)
+    (record,) = [r for r in caplog.records if "without [grasp]" in r.getMessage()]
+    message = record.getMessage()
+    xyz, rpy = (re.search(rf"{key} = \[([^\]]*)\]", message).group(1) for key in ("xyz", "rpy"))
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="daejnea"):
+        aligned = load_robot(write_robot(_robot_text(grasp=f"[grasp]\nxyz = [{xyz}]\nrpy = [{rpy}]\n")),
+                             visuals=False)
+    assert not [r for r in caplog.records if "without [grasp]" in r.getMessage()]
+    np.testing.assert_allclose(aligned.object_pose()[:3, :3], np.eye(3), atol=1e-5)  # rpy printed to 1e-6 rad
+    np.testing.assert_allclose(aligned.object_pose()[:3, 3], arm.object_pose()[:3, 3], atol=1e-5)
+    # the hand's rotation the warning names is the one Pinocchio computes at q0
+    rpy_a = [float(x) for x in re.search(r"rotated by rpy \[([^\]]*)\]", message).group(1).split(",")]
+    np.testing.assert_allclose(rpy_a, pin.rpy.matrixToRpy(arm.ee_placements()[0].rotation), atol=1e-4)
+
+
 def test_grasp_gravity_and_limit_overrides(write_robot):
     top = 'urdf = "arm.urdf"\nee_frames = ["left_tool", "right_tool"]\ngravity = [0.0, 0.0, -9.8]\n'
     text = _robot_text(top=top) + ("[grasp]\nxyz = [0.0, 0.0, 0.1]\nrpy = [0.0, 0.0, 1.0]\n"
@@ -238,6 +260,26 @@ def test_the_template_lists_the_urdf_and_invents_no_number(tmp_path):
     out.write_text(filled)
     arm = load_robot(out, visuals=False)
     assert list(arm.joint_names) == ARM
+
+def test_the_template_lists_wheels_as_continuous_and_no_wheel_or_camera_as_a_hand(tmp_path):
+    """A wheeled base (two continuous wheels) and a pan-tilt head with a camera: the wheels are listed as
+    the URDF's continuous joints without position limits; the hand candidates are the ends of the arms
+    (by the chain of revolute joints from the base), not the wheels, the head or its camera frames."""
+    from daejnea.robots.template import hand_candidates
+    from daejnea.robots.urdf import read_urdf
+
+    urdf = tmp_path / "wheeled.urdf"
+    urdf.write_text(dual_arm_urdf(wheels=True, camera=True))
+    text = robot_template(urdf)
+    for side in ("left", "right"):
+        assert re.search(rf"^#   {side}_wheel_joint\s+continuous\s+arm -\s+position none\s+velocity 3.0", text, re.M)
+    model, _, _ = read_urdf(urdf, visuals=False)
+    candidates = hand_candidates(model)
+    assert candidates[:2] == ["left_tool", "right_tool"]
+    assert not [c for c in candidates if "wheel" in c or "head" in c], candidates
+    assert 'ee_frames = ["left_tool", "right_tool"]  # GUESS' in text
+    assert "left_wheel_joint = 0.0" in text.split("[locked_joints]")[1].split("[q0]")[0]
+
 
 def test_the_template_does_not_overwrite_silently(tmp_path, capsys):
     urdf = tmp_path / "arm.urdf"

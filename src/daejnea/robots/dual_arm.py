@@ -8,6 +8,7 @@ silent defaults.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,7 +25,7 @@ from daejnea.robots.limits import JointLimits
 from daejnea.robots.parameters import ElasticJoints, Payload, readonly, validate_inertia
 from daejnea.robots.urdf import URDFSource, read_urdf
 
-__all__ = ["DualArm", "JointSummary", "arm_chains", "check_locked_joints", "reduced_model"]
+__all__ = ["DualArm", "JointSummary", "arm_chains", "base_aligned_grasp", "check_locked_joints", "reduced_model"]
 
 _ONE_DOF = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
             "JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned")
@@ -67,6 +68,36 @@ def _joint_kind(model: pin.Model, data: pin.Data, j: int, continuous: frozenset)
 
 def _pose(M) -> np.ndarray:
     return readonly(as_homogeneous("grasp", M))
+
+
+
+log = logging.getLogger(__name__)
+
+
+def base_aligned_grasp(oMa: np.ndarray, a_M_obj: np.ndarray) -> np.ndarray:
+    """The grasp (4, 4, the object frame in hand a's frame) with the origin of ``a_M_obj`` and the base's
+    axes, for hand a at ``oMa`` (4, 4, in the base): its rotation is ``R_a^T``."""
+    out = np.array(a_M_obj, float)
+    out[:3, :3] = np.asarray(oMa, float)[:3, :3].T
+    return out
+
+
+def _warn_hand_axes(robot: str, frame: str, oMa: np.ndarray, a_M_obj: np.ndarray) -> None:
+    """Without a grasp the object frame has hand a's axes: if they are not the base's, say so, with the
+    ``[grasp]`` that keeps the origin and aligns the axes with the base."""
+    R = np.asarray(oMa, float)[:3, :3]
+    angle = float(np.arccos(np.clip(0.5 * (np.trace(R) - 1.0), -1.0, 1.0)))
+    if angle <= 1e-6:
+        return
+    aligned = base_aligned_grasp(oMa, a_M_obj)
+    fmt = ", ".join
+    rpy_a = pin.rpy.matrixToRpy(R)
+    log.warning("robot %r: without [grasp], the object frame takes hand a's (%s) axes, rotated by rpy [%s] rad "
+                "from the base's at q0, and the payload's com, inertia and box are in those axes; for the base's "
+                "axes at the same point, give the robot file [grasp] xyz = [%s], rpy = [%s] (or grasp= in "
+                "DualArm.from_urdf: daejnea.robots.dual_arm.base_aligned_grasp)", robot, frame,
+                fmt(f"{x:.4f}" for x in rpy_a), fmt(f"{x:.6g}" for x in aligned[:3, 3]),
+                fmt(f"{x:.6f}" for x in pin.rpy.matrixToRpy(aligned[:3, :3])))
 
 
 @dataclass(frozen=True, eq=False)
@@ -197,6 +228,7 @@ class DualArm:
         if grasp is None:  # midway between the hands, hand a's axes
             a_M_obj = np.eye(4)
             a_M_obj[:3, 3] = oMa[:3, :3].T @ (0.5 * (oMb[:3, 3] - oMa[:3, 3]))
+            _warn_hand_axes(name or model.name, fa, oMa, a_M_obj)
         else:
             a_M_obj = _pose(grasp)
         b_M_obj = np.linalg.solve(oMb, oMa @ a_M_obj)

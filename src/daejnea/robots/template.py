@@ -1,8 +1,9 @@
 """``daejnea robot-template URDF``: a commented robot file to fill in for a URDF.
 
 The template lists every movable joint with its type and limits, the frames that could serve as
-hands (the frames at the tips of the kinematic tree), and proposes a pair of hands with the joints
-to lock. It invents no physical number: the stiffness ``K``, the motor inertia ``B`` and the payload
+hands (by the kinematic structure: frames at the end of a chain of enough revolute joints from the
+base, which leaves out wheels and the cameras of a pan-tilt head), and proposes a pair of hands
+with the joints to lock. It invents no physical number: the stiffness ``K``, the motor inertia ``B`` and the payload
 are left commented out and marked FILL IN, so the file does not load until they are given; the
 proposed hands, locked joints and q0 are marked as guesses to check.
 """
@@ -10,6 +11,7 @@ proposed hands, locked joints and q0 are marked as guesses to check.
 from __future__ import annotations
 
 import itertools
+import math
 import os
 from pathlib import Path
 
@@ -19,25 +21,46 @@ import pinocchio as pin
 from daejnea.robots.dual_arm import arm_chains
 from daejnea.robots.urdf import package_dirs, read_urdf
 
-__all__ = ["hand_candidates", "robot_template"]
+__all__ = ["MIN_ARM_REVOLUTE", "hand_candidates", "robot_template"]
 
 
 #: Words that name a hand frame, in order of preference.
 _HAND_WORDS = (("tool", "tcp", "ee", "flange"), ("hand", "gripper", "effector"), ("wrist", "tip"))
+#: Words that name a sensor's frame, never a hand (a camera on a wrist is as deep as the hand).
+_SENSOR_WORDS = frozenset(("camera", "optical", "rgb", "depth", "kinect", "laser", "lidar", "imu", "accelerometer",
+                           "range", "sonar", "sensor"))
+#: A hand ends a chain of at least this many revolute joints from the base, and at least half as many as
+#: the longest chain of the tree has.
+MIN_ARM_REVOLUTE = 3
 
 
 def _words(name: str) -> set[str]:
     return set(name.lower().replace("-", "_").split("_"))
 
 
+def _revolute_depth(model: pin.Model) -> list[int]:
+    """Per joint id, the number of revolute joints from the base to it, itself included."""
+    depth = [0] * model.njoints
+    for j in range(1, model.njoints):
+        revolute = model.joints[j].shortname().startswith(("JointModelR", "JointModelRevolute"))
+        depth[j] = depth[model.parents[j]] + int(revolute)
+    return depth
+
+
 def hand_candidates(model: pin.Model) -> list[str]:
-    """Frames that could serve as hands: those named like a hand (tool, tcp, ee, flange, hand, gripper,
-    ...), then the frames at the tips of the tree (on a joint no other joint descends from)."""
+    """Frames that could serve as hands, decided by the kinematic structure: body frames at the end of a
+    chain of at least :data:`MIN_ARM_REVOLUTE` revolute joints from the base, and at least half as many
+    as the longest chain has (so not a wheel, nor a pan-tilt head's camera), that do not name a sensor;
+    those named like a hand first (tool, tcp, ee, flange, hand, gripper, ...), then those at the tips of
+    the tree (on a joint no other joint descends from)."""
+    depth = _revolute_depth(model)
     parents = set(model.parents[1:])
     tips = {j for j in range(1, model.njoints) if j not in parents}
-    named = [f.name for group in _HAND_WORDS for f in model.frames
-             if f.parentJoint > 0 and f.type == pin.FrameType.BODY and _words(f.name) & set(group)]
-    at_tips = [f.name for f in model.frames if f.parentJoint in tips and f.type == pin.FrameType.BODY]
+    enough = max(MIN_ARM_REVOLUTE, math.ceil(max(depth) / 2))
+    frames = [f for f in model.frames if f.parentJoint > 0 and f.type == pin.FrameType.BODY
+              and depth[f.parentJoint] >= enough and not _words(f.name) & _SENSOR_WORDS]
+    named = [f.name for group in _HAND_WORDS for f in frames if _words(f.name) & set(group)]
+    at_tips = [f.name for f in frames if f.parentJoint in tips]
     return list(dict.fromkeys(named + at_tips))
 
 
@@ -103,8 +126,8 @@ def robot_template(urdf, *, out=None) -> str:
         f'name = "{model.name or urdf.stem}"',
         f'urdf = "{rel}"',
     ]
-    lines += [""] + _wrapped("# Frames that could serve as hands (named like one, or at the tips of the tree): ",
-                             candidates)
+    lines += [""] + _wrapped(f"# Frames that could serve as hands (ends of {MIN_ARM_REVOLUTE}+ revolute joints from "
+                             "the base): ", candidates)
     if hands is None:
         lines += ["# FILL IN: the hand frames of arm a and arm b (no pair of tips with separate chains was found)",
                   '# ee_frames = ["", ""]']
