@@ -4,7 +4,7 @@ its own randomly perturbed model (what a Dask worker does). Usage: python script
 import resource
 import sys
 
-from daejnea.study.sweep import _DEFAULTS, run_one
+from daejnea.study.sweep import RUN_DEFAULTS, run_one
 
 
 def rss_mb() -> float:
@@ -18,7 +18,7 @@ def rss_mb() -> float:
 if __name__ == "__main__":
     runs = int(sys.argv[1]) if len(sys.argv) > 1 else 1000
     for k in range(runs):
-        run = dict(_DEFAULTS, run=k, draw=k, seed=k, model_spread=0.1, sigma_q=1e-5, sigma_dq=1e-3)
+        run = dict(RUN_DEFAULTS, run=k, draw=k, seed=k, model_spread=0.1, sigma_q=1e-5, sigma_dq=1e-3)
         row = run_one(run, duration=0.01)
         assert not row["error"], row["error"]
         if k % 100 == 0 or k == runs - 1:

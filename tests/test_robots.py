@@ -368,6 +368,6 @@ def test_baxter_visual_meshes_resolve():
 def test_baxter_without_example_robot_data(monkeypatch):
     from daejnea.robots import urdf
 
-    monkeypatch.setattr(urdf, "_cmeel_share", lambda: None)
+    monkeypatch.setattr(urdf, "cmeel_share", lambda: None)
     with pytest.raises(ModelError, match=r"package 'baxter_description' not found .* pip install 'daejnea\[robots\]'"):
         load_robot("baxter", visuals=False)

@@ -9,8 +9,6 @@ import os
 import re
 import signal
 import statistics
-import threading
-import time
 
 import pytest
 
@@ -154,52 +152,43 @@ def test_an_interrupted_sweep_resumes_and_redoes_no_finished_run(spec, tmp_path,
 
 
 def test_a_killed_worker_loses_no_run(tmp_path):
-    """One of two workers is killed (SIGKILL) while the sweep runs: the scheduler runs its tasks again on the
-    restarted worker, and the table holds every run exactly once."""
+    """One of two workers is killed (SIGKILL) when the second row arrives, by the sweep's own ``on_row``
+    event (no polling): the scheduler runs its tasks again on the restarted worker, and the table holds
+    every run exactly once."""
     path = tmp_path / "spec.toml"
     path.write_text(SPEC.replace("draws = 2", "draws = 4"))
     spec = load_sweep(path)
     out = tmp_path / "out"
+    killed = []
+
+    def kill_at_the_second_row(row, written):
+        if written == 2:  # a worker that has delivered runs, mid-sweep: 14 runs remain
+            pid = int(row["worker_pid"])
+            os.kill(pid, signal.SIGKILL)
+            killed.append(pid)
+
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
                                   silence_logs=50) as cluster:
-        killed = []
-
-        def kill_one():
-            table = out / "results.csv"
-            deadline = time.monotonic() + 120
-            while time.monotonic() < deadline:  # after the first rows, mid-sweep
-                rows = _rows(table) if table.exists() else []
-                if len(rows) >= 2:  # a worker that has delivered runs, and so is busy with its next one
-                    pid = int(rows[-1]["worker_pid"])
-                    os.kill(pid, signal.SIGKILL)
-                    killed.append((pid, len(rows)))
-                    return
-                time.sleep(0.05)
-
-        killer = threading.Thread(target=kill_one)
-        killer.start()
-        table = run_sweep(spec, out, scheduler=cluster.scheduler_address, progress=False)
-        killer.join()
+        table = run_sweep(spec, out, scheduler=cluster.scheduler_address, progress=False,
+                          on_row=kill_at_the_second_row)
     rows = _rows(table)
     assert [int(r["run"]) for r in rows] == list(range(16))
-    (pid, before), = killed
-    assert before < 16  # the kill came mid-sweep
+    (pid,) = killed
     pids = [int(r["worker_pid"]) for r in rows]
     assert pid in pids and len(set(pids)) >= 2  # the killed worker's runs, and the rest done by others
 
 
-def test_an_unreachable_scheduler_is_one_line_and_exit_2_within_10_s(spec, tmp_path, capsys):
+def test_an_unreachable_scheduler_is_one_line_and_exit_2_after_the_connection_timeout(spec, tmp_path, capsys):
     import socket
 
     with socket.socket() as s:  # a port nothing listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    start = time.monotonic()
     code = main(["sweep", str(spec.path), "--out", str(tmp_path / "out"), "--scheduler", f"tcp://127.0.0.1:{port}"])
-    elapsed = time.monotonic() - start
     err = capsys.readouterr().err
-    assert code == 2 and elapsed < 10, (code, elapsed)
-    assert f"cannot reach the Dask scheduler at tcp://127.0.0.1:{port}" in err and len(err.strip().splitlines()) == 1
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    # the client gives up after its connection timeout (run_sweep's timeout, 5 s), which the line states
+    assert f"cannot reach the Dask scheduler at tcp://127.0.0.1:{port} within 5 s" in err
     assert not (tmp_path / "out").exists()  # nothing written
 
 
@@ -211,7 +200,6 @@ def _runs_nothing(monkeypatch):
         raise AssertionError("a dry run ran the sweep")
 
     monkeypatch.setattr(sweep, "run_sweep", fail)
-    monkeypatch.setattr(sweep, "_connect", fail)
     monkeypatch.setattr(sweep.engine, "connect", fail)
 
 

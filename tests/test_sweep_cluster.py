@@ -28,9 +28,9 @@ from daejnea.cli import main  # noqa: E402
 from daejnea.robots.builtin import builtin_robot_file, data_path  # noqa: E402
 from daejnea.study.sweep import (  # noqa: E402
     SweepError,
-    _run_task,
     load_sweep,
     run_sweep,
+    run_task,
     sweep_runs,
     versions,
 )
@@ -155,7 +155,7 @@ def test_a_run_that_cannot_start_on_a_worker_is_an_error_of_the_sweep_exit_1_and
     home = tmp_path / "dask"
     home.mkdir()
     preload = home / "no_example_robot_data.py"
-    preload.write_text("import daejnea.robots.urdf\n\ndaejnea.robots.urdf._cmeel_share = lambda: None\n")
+    preload.write_text("import daejnea.robots.urdf\n\ndaejnea.robots.urdf.cmeel_share = lambda: None\n")
     spec = tmp_path / "spec.toml"
     spec.write_text('robot = "baxter"\nduration = 0.05\ndraws = 2\n')
     out = tmp_path / "out"
@@ -172,4 +172,4 @@ def test_the_worker_checks_the_urdf_it_loads_against_the_clients_sha256(tmp_path
     files = {k: v + b"<!-- changed -->\n" if k.endswith(".urdf") else v for k, v in spec.files.items()}
     with pytest.raises(SweepError, match=r"dual_arm.urdf has SHA-256 [0-9a-f]{64} on .*, [0-9a-f]{64} on the "
                                          r"client: install the client's packages on every worker"):
-        _run_task(sweep_runs(spec)[0], replace(spec, files=files), versions())
+        run_task(sweep_runs(spec)[0], replace(spec, files=files), versions())

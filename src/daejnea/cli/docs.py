@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 from daejnea.cli.app import COMMANDS, build_parser
+from daejnea.study.metrics import LOST_ERROR_M, LOST_SATURATED
 
 __all__ = ["command_line_markdown", "main"]
 
@@ -31,8 +32,8 @@ metrics and every output (plots, `runs.npz`, the replay) cover it up to then, an
 
 **Lost** means one thing everywhere (`simulate`'s table, every sweep summary, the studies' scripts;
 `daejnea.study.metrics.lost_reason`): a run is lost when its loop diverged, when its object position
-error over the second half of the run exceeds 5 cm (`LOST_ERROR_M`), or when more than 5% of its
-motor torque samples are at the torque limit (`LOST_SATURATED`). `simulate`'s table prints the
+error over the second half of the run exceeds {error:g} m (`LOST_ERROR_M`), or when more than {saturated:.0%} of
+its motor torque samples are at the torque limit (`LOST_SATURATED`). `simulate`'s table prints the
 fraction of torques at the limit and, per controller, `lost` and why; a sweep summary counts the lost
 runs, and its error and torque statistics are over the runs that are not lost.
 
@@ -55,7 +56,8 @@ for example-robot-data, `daejnea[sweep]` for Dask).
 
 
 def _cell(text: str) -> str:
-    return " ".join(str(text).split()).replace("|", "\\|")
+    """One table cell: one line, its pipes escaped, ``<`` and ``>`` as text (not HTML)."""
+    return " ".join(str(text).split()).replace("|", "\\|").replace("<", "&lt;").replace(">", "&gt;")
 
 
 def _help(action: argparse.Action) -> str:
@@ -69,25 +71,31 @@ def _help(action: argparse.Action) -> str:
 
 
 def _value(action: argparse.Action) -> str:
-    if action.nargs == 0:
+    if action.nargs == 0 or not action.option_strings:
         return ""
     if action.metavar is not None:
         return str(action.metavar)
     if action.choices is not None:
         return "|".join(map(str, action.choices))
-    return (action.dest if not action.option_strings else action.dest.upper())
+    return action.dest.upper()
 
 
 def _arguments(parser: argparse.ArgumentParser) -> list[str]:
+    """A table of the parser's arguments (positional first, then the options), and one per named group."""
     lines = []
-    for group in parser._action_groups:  # argparse keeps its groups there: the order of --help
-        actions = [a for a in group._group_actions if not isinstance(a, argparse._HelpAction)]
-        if not actions:
-            continue
-        if group.title not in ("positional arguments", "options", "optional arguments"):
+    groups = [g for g in parser._action_groups  # argparse keeps its groups there: the order of --help
+              if g.title not in ("positional arguments", "options", "optional arguments")]
+    grouped = {id(a) for g in groups for a in g._group_actions}
+    for group in (None, *groups):
+        if group is None:  # the positional arguments and the options of no named group, in their order
+            mine = [a for a in parser._actions if not isinstance(a, argparse._HelpAction) and id(a) not in grouped]
+        else:
+            mine = list(group._group_actions)
             lines += ["", f"*{group.title}*"]
+        if not mine:
+            continue
         lines += ["", "| argument | value | |", "|---|---|---|"]
-        for a in actions:
+        for a in mine:
             name = ", ".join(a.option_strings) or a.dest
             value = _value(a)
             required = " (required)" if a.option_strings and a.required else ""
@@ -102,9 +110,9 @@ def command_line_markdown() -> str:
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
     lines = [_HEADER, "| command | does |", "|---|---|"]
     lines += [f"| [`daejnea {c.name}`](#daejnea-{c.name}) | {_cell(c.help)} |" for c in COMMANDS]
-    lines += ["", _NOTES.rstrip()]
+    lines += ["", _NOTES.format(error=LOST_ERROR_M, saturated=LOST_SATURATED).rstrip()]
     for c in COMMANDS:
-        lines += ["", f"## daejnea {c.name}", "", _cell(c.help) + "."]
+        lines += ["", f"## daejnea {c.name}", "", _cell(c.help[0].upper() + c.help[1:]) + "."]
         lines += _arguments(sub.choices[c.name])
     return "\n".join(lines) + "\n"
 

@@ -106,7 +106,7 @@ def add_task_arguments(parser: argparse.ArgumentParser) -> None:
 
 def add_loop_arguments(parser: argparse.ArgumentParser) -> None:
     """The loop as a real robot sees it (simulate; each overrides the scenario file's)."""
-    g = parser.add_argument_group("sensing, actuation and plant losses (all off by default)")
+    g = parser.add_argument_group("the loop as a real robot sees it: sensing, actuation, plant losses")
     for name in LOOP_OPTIONS:
         add_option(g, name)
 

@@ -32,7 +32,7 @@ import pinocchio as pin
 
 from daejnea.errors import ModelError, URDFError
 
-__all__ = ["URDFJoint", "URDFSource", "file_sha256", "package_dirs", "read_urdf", "resolve_package_uri"]
+__all__ = ["URDFJoint", "URDFSource", "cmeel_share", "file_sha256", "package_dirs", "read_urdf", "resolve_package_uri"]
 
 _MOVABLE = ("revolute", "continuous", "prismatic")
 _JOINT_TYPES = _MOVABLE + ("fixed", "floating", "planar")
@@ -73,9 +73,12 @@ def file_sha256(path) -> str:
 
 
 @functools.lru_cache(maxsize=1)
-def _cmeel_share() -> Path | None:
+def cmeel_share() -> Path | None:
     """``<site-packages>/cmeel.prefix/share`` of the installed example-robot-data, if any (the first on
-    ``sys.path``: where pip puts its files; no importlib.metadata, whose import alone takes 50 ms)."""
+    ``sys.path``: where pip puts its files; no importlib.metadata, whose import alone takes 50 ms). The
+    ``example-robot-data`` wheel ships data only (no ``example_robot_data`` module to import): its URDFs
+    are under ``cmeel_share() / "example-robot-data" / "robots"``, and ``package://`` URIs resolve there
+    (:func:`package_dirs`)."""
     for entry in sys.path:
         share = Path(entry or ".") / "cmeel.prefix" / "share"
         if (share / "example-robot-data").is_dir():
@@ -88,7 +91,7 @@ def package_dirs(extra: Sequence = ()) -> list[Path]:
     installed example-robot-data (its ``share`` and ``share/example-robot-data/robots`` folders)."""
     dirs = [Path(d) for d in extra]
     dirs += [Path(d) for d in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if d]
-    share = _cmeel_share()
+    share = cmeel_share()
     if share is not None:
         dirs += [share, share / "example-robot-data" / "robots"]
     return dirs
@@ -105,7 +108,7 @@ def resolve_package_uri(uri: str, dirs: Sequence) -> Path:
             if cand is not None and cand.is_file():
                 return cand.resolve()
     shown = ", ".join(str(d) for d in dirs) or "none"
-    share = _cmeel_share()
+    share = cmeel_share()
     has_erd = share is not None and (share / "example-robot-data" / "robots").is_dir()
     hint = "" if has_erd else " (example-robot-data is not installed: pip install 'daejnea[robots]')"
     raise ModelError(f"{uri}: package {name!r} not found in the package folders ({shown}){hint}")

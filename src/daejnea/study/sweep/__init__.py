@@ -65,10 +65,6 @@ from daejnea.study.sweep.engine import (
 from daejnea.study.sweep.run import METRICS, SweepError, run_one, scenario_of
 from daejnea.study.sweep.spec import AXES, RUN_DEFAULTS, SweepSpec, load_sweep, sweep_runs, swept_axes
 
-__all__ = ["AXES", "METRICS", "SweepError", "SweepSpec", "estimate_seconds", "load_sweep", "plot_sweep",
-           "run_one", "run_sweep", "scenario_of", "summarize", "swept_axes", "sweep_runs", "versions"]
-
-# the names these had when the package was one module (scripts and tests use them)
-_DEFAULTS = RUN_DEFAULTS
-_run_task = run_task
-_connect = connect
+__all__ = ["AXES", "METRICS", "RUN_DEFAULTS", "SweepError", "SweepSpec", "connect", "estimate_seconds", "load_sweep",
+           "plot_sweep", "run_one", "run_sweep", "run_task", "scenario_of", "summarize", "swept_axes", "sweep_runs",
+           "versions"]

@@ -16,7 +16,7 @@ import os
 import socket
 import tempfile
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -160,11 +160,14 @@ def estimate_seconds(spec: SweepSpec, workers: int) -> tuple[float, float]:
 
 
 def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None, workers: int | None = None,
-              restart: bool = False, progress: bool | None = None, timeout: float = 5.0) -> Path:
+              restart: bool = False, progress: bool | None = None, timeout: float = 5.0,
+              on_row: Callable[[dict, int], None] | None = None) -> Path:
     """Run the sweep on Dask; write ``results.csv`` (one row a run, sorted by run), ``sweep.json`` (the spec,
     the client's and the workers' versions) and the plots in ``out_dir``; return the table's path. Runs
-    already in the table are not run again (unless ``restart``). Raises :class:`SweepError` (after the
-    rows of the runs done) when a worker has other versions than the client or a run cannot start."""
+    already in the table are not run again (unless ``restart``). ``on_row(row, n)``: called in this
+    thread after each row is written, with the number of rows written so far in this call. Raises
+    :class:`SweepError` (after the rows of the runs done) when a worker has other versions than the
+    client or a run cannot start."""
     from tqdm import tqdm
 
     out = Path(out_dir)
@@ -202,7 +205,7 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None, workers
             with table.open("a", newline="") as f, tqdm(total=spec.n_runs, initial=len(done), desc="sweep",
                                                         disable=True if progress is False else None) as bar:
                 writer = csv.DictWriter(f, columns)
-                for future in as_completed(futures):
+                for written, future in enumerate(as_completed(futures), start=1):
                     try:
                         row = future.result()
                     except SweepError:
@@ -214,6 +217,8 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None, workers
                     writer.writerow(row)
                     f.flush()
                     bar.update(1)
+                    if on_row is not None:
+                        on_row(row, written)
         finally:
             client.close()
             if cluster is not None:
