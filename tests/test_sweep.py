@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import re
 import signal
@@ -130,6 +131,25 @@ def test_the_command_prints_the_distribution_per_controller_and_swept_axis(spec,
     assert lost["runs"] == 5 and lost["diverged"] == 2 and lost["lost"] == 4
     assert all(line.split()[3] == "0" for line in printed.splitlines()
                if line.split()[:2] in ([c, o] for c, o in summary))  # the lost column
+
+
+def test_the_summary_statistics_leave_out_the_lost_runs():
+    """A run lost by its late error or its saturated torques counts as lost and stays out of the error and
+    torque statistics (like a diverged or failed one); a group of lost runs only has no statistics."""
+    base = {m: "" for m in METRICS} | {"controller": "fl", "error": "", "diverged_at_s": "", "saturated_fraction": "0"}
+    errors = [0.01, 0.02, 0.8, 0.03, 0.04, 0.9]
+    rows = [dict(base, object_position_error_late_max_m=str(e), motor_torque_peak_Nm=str(100 * (k + 1)))
+            for k, e in enumerate(errors)]
+    rows[3]["saturated_fraction"] = "0.77"  # lost: its torques at the limit
+    rows[4]["diverged_at_s"] = "1.5"  # lost: diverged
+    s = summarize(rows)[("fl",)]
+    assert (s["runs"], s["lost"], s["diverged"]) == (6, 4, 1)
+    kept = [0.01, 0.02]  # the runs not lost: 0, 1
+    assert s["object_position_error_late_max_m"]["median"] == statistics.median(kept)
+    assert s["object_position_error_late_max_m"]["max"] == max(kept)
+    assert s["motor_torque_peak_Nm"]["max"] == 200.0
+    lost = summarize([rows[2], rows[5]])[("fl",)]
+    assert lost["lost"] == 2 and all(math.isnan(v) for v in lost["object_position_error_late_max_m"].values())
 
 
 def test_an_interrupted_sweep_resumes_and_redoes_no_finished_run(spec, tmp_path, cluster):
