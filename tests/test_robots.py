@@ -365,6 +365,20 @@ def test_baxter_visual_meshes_resolve():
     assert load_robot("baxter").viewer_models()[1].ngeoms == arm.visual_model.ngeoms
 
 
+def test_example_robot_data_is_data_under_the_cmeel_share_as_the_docs_say():
+    """docs/your-robot.md: the wheel ships no module to import; its URDFs are under cmeel_share(), where a
+    package:// URI of a robot file resolves."""
+    import importlib.util
+
+    from daejnea.robots.urdf import cmeel_share, package_dirs, resolve_package_uri
+
+    assert importlib.util.find_spec("example_robot_data") is None
+    robots = cmeel_share() / "example-robot-data" / "robots"
+    urdf = robots / "pr2_description" / "urdf" / "pr2.urdf"
+    assert urdf.is_file()
+    assert resolve_package_uri("package://pr2_description/urdf/pr2.urdf", package_dirs()) == urdf.resolve()
+
+
 def test_baxter_without_example_robot_data(monkeypatch):
     from daejnea.robots import urdf
 
