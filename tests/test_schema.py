@@ -9,7 +9,7 @@ import pytest
 from daejnea.config_file import Table
 from daejnea.errors import ScenarioFileError
 from daejnea.robust import RobustGains
-from daejnea.schema import describe, keys, param, params, read_table
+from daejnea.schema import describe, field_default, keys, param, params, read_table
 from daejnea.sim.plant import Dissipation
 from daejnea.sim.sensing import Sensing
 from daejnea.study.control import ControlSettings
@@ -95,6 +95,12 @@ def test_a_field_without_a_declaration_is_read_by_its_owner():
     assert describe(P()) == {"a": 1.0, "b": 2}
     with pytest.raises(ValueError, match="kind"):
         param(0, kind="float")
+
+
+def test_field_default_is_the_default_or_a_fresh_factory_value():
+    assert field_default(Task, "duration") == Task().duration == 2.0
+    assert field_default(Task, "motion") == Task().motion == SinusoidMotion()
+    assert field_default(ControlSettings, "robust") == RobustGains()
 
 
 def test_the_scenario_tables_take_the_declared_fields():

@@ -6,7 +6,8 @@ A parameter dataclass declares its fields with :func:`param`; from those declara
   arguments of the dataclass, each value checked by its kind, range and unit with the table's
   one-line errors (which file, which key, which value, what is valid);
 - :func:`describe`: the JSON-ready record of an instance (provenance, ``sweep.json``);
-- :func:`keys`: the field names that a table, or an override, may set.
+- :func:`keys`: the field names that a table, or an override, may set;
+- :func:`field_default`: a field's default (the command line's help shows it).
 
 ``kind`` is what a TOML value must be: ``"number"`` (``minimum`` ``"> 0"`` or ``">= 0"``),
 ``"integer"`` (``>= minimum``), ``"string"`` (one of ``choices``) or ``"boolean"``; ``None``: the
@@ -21,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Param", "describe", "floats", "keys", "param", "params", "plain", "read_table"]
+__all__ = ["Param", "describe", "field_default", "floats", "keys", "param", "params", "plain", "read_table"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,6 +61,14 @@ def param(default: Any = dataclasses.MISSING, *, default_factory: Any = dataclas
 def params(cls) -> dict[str, Param]:
     """Every field of the dataclass ``cls`` (or instance) and its :class:`Param` (empty if undeclared)."""
     return {f.name: f.metadata.get("param", Param()) for f in dataclasses.fields(cls)}
+
+
+def field_default(cls, name: str) -> Any:
+    """The default of the field ``name`` of the dataclass ``cls`` (its ``default_factory()`` if it has one)."""
+    f = next(f for f in dataclasses.fields(cls) if f.name == name)
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return f.default
 
 
 def keys(cls, *, readable: bool = False) -> tuple[str, ...]:

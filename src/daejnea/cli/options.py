@@ -9,13 +9,12 @@ value, or the field's default, holds); :func:`scenario_from_args` applies the fl
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from collections.abc import Callable, Iterable
 from typing import Any
 
 from daejnea.cli.common import add_robot, positive_float
 from daejnea.errors import DaejneaError
-from daejnea.schema import Param, params
+from daejnea.schema import Param, field_default, params
 
 __all__ = ["CONTROL_OPTIONS", "LOOP_OPTIONS", "TASK_OPTIONS", "add_fields", "add_loop_arguments", "add_option",
            "add_task_arguments", "scenario_from_args"]
@@ -86,10 +85,8 @@ def add_fields(parser, cls, names: Iterable[str] | None = None) -> None:
     from daejnea.study.options import default_text
 
     spec = params(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls)}
     for name in names if names is not None else [k for k, p in spec.items() if p.kind is not None]:
-        p, f = spec[name], fields[name]
-        default = f.default_factory() if f.default is dataclasses.MISSING else f.default  # type: ignore[misc]
+        p, default = spec[name], field_default(cls, name)
         parser.add_argument("--" + name.replace("_", "-"), default=default, **_flag_kwargs(p),
                             help=f"{p.help}{p.unit_text} (default {default_text(default)})")
 

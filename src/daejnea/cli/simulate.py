@@ -6,6 +6,7 @@ import argparse
 
 from daejnea.cli.common import Command, report_limits
 from daejnea.cli.options import CONTROL_OPTIONS, add_loop_arguments, add_option, add_task_arguments, scenario_from_args
+from daejnea.study.control import CONTROLLER_NAMES, DEFAULT_CONTROLLERS
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -42,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 COMMAND = Command("simulate", "the closed-loop experiment: plan the scenario's object motion with the DA-EJNEA, "
-                  "then track it on the elastic plant with each of its controllers (--controller; the paper's "
-                  "Section V.B without a scenario); print the "
-                  "metrics table (lost runs marked) and write plots, results.json, runs.npz and a replay",
-                  configure, run)
+                  "then track it on the elastic plant with each of its controllers (--controller, by default "
+                  + "; ".join(f"{c}: {CONTROLLER_NAMES[c]}" for c in DEFAULT_CONTROLLERS)
+                  + "); without a scenario, the paper's Section V.B; print the metrics table (lost runs marked) "
+                  "and write plots, results.json, runs.npz and a replay", configure, run)

@@ -13,13 +13,12 @@ position and the velocity noise); a flag may take words for its values (``--hold
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 from daejnea.errors import ParameterError
-from daejnea.schema import Param, params, plain
+from daejnea.schema import Param, field_default, params, plain
 from daejnea.sim.plant import Dissipation
 from daejnea.sim.sensing import Sensing
 from daejnea.study.control import ControlSettings
@@ -165,8 +164,7 @@ def _default(target: str) -> Any:
     if target in _OWN_PARAMS:
         return _OWN_PARAMS[target][1]
     part, _, key = target.rpartition(".")
-    f = next(f for f in dataclasses.fields(_PARTS[part]) if f.name == key)
-    return f.default_factory() if f.default is dataclasses.MISSING else f.default  # type: ignore[misc]
+    return field_default(_PARTS[part], key)
 
 
 #: The scenario options of the command line (``daejnea plan``, ``simulate``) and of the sweeps (the axes),
