@@ -1,5 +1,6 @@
-"""What the commands share: the :class:`Command` record, the ``--robot`` argument, number parsers and
-the limit report."""
+"""What the commands share: the :class:`Command` record, the ``--robot`` argument, a positive number's
+parser and the limit report (the scenario options' parsers are declared with them,
+:mod:`daejnea.study.options`)."""
 
 from __future__ import annotations
 
@@ -40,28 +41,6 @@ def positive_float(text: str) -> float:
     if not np.isfinite(value) or value <= 0:
         raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
     return value
-
-
-def poles(text: str) -> tuple:
-    try:
-        return tuple(complex(p.replace("i", "j")) if ("j" in p or "i" in p) else float(p)
-                     for p in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated poles like -20,-20,-20,-20, got {text!r}") \
-            from None
-
-
-def floats(n: int):
-    def parse(text: str) -> tuple[float, ...]:
-        try:
-            values = tuple(float(x) for x in text.split(","))
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {n} comma-separated numbers, got {text!r}") from None
-        if len(values) != n:
-            raise argparse.ArgumentTypeError(f"expected {n} comma-separated numbers, got {text!r}")
-        return values
-
-    return parse
 
 
 def report_limits(violations, what: str) -> int:

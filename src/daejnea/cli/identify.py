@@ -8,6 +8,9 @@ from daejnea.cli.common import Command, positive_float
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
+    from daejnea.identification.motor import DerivativeFilter
+    from daejnea.schema import field_default
+
     parser.add_argument("log", help="the robot's log: npz or CSV (columns t, q_<joint>, theta_<joint>, tau_<joint>), "
                                     "or a runs.npz of `daejnea simulate`")
     parser.add_argument("--robot", required=True, metavar="PRIOR.toml",
@@ -15,7 +18,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "nothing)")
     parser.add_argument("--out", default=None, metavar="IDENTIFIED.toml", help="write the identified robot file here")
     parser.add_argument("--run", dest="run_name", default=None, help="the run of a runs.npz (default: its only run)")
-    parser.add_argument("--cutoff", type=positive_float, default=20.0, metavar="HZ",
+    parser.add_argument("--cutoff", type=positive_float, default=field_default(DerivativeFilter, "cutoff"),
+                        metavar="HZ",
                         help="the derivative filter's cutoff (zero-phase Butterworth; default %(default)g Hz)")
     parser.add_argument("--no-losses", action="store_true",
                         help="fit K and B only (no spring damping, no motor friction)")

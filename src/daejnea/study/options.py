@@ -24,7 +24,7 @@ from daejnea.sim.sensing import Sensing
 from daejnea.study.control import ControlSettings
 from daejnea.study.task import SinusoidMotion, Task
 
-__all__ = ["ENGINES", "OPTIONS", "Option", "default_text", "numbers", "poles", "torque_limit"]
+__all__ = ["ENGINES", "OPTIONS", "Option", "default_text", "names", "numbers", "poles", "torque_limit"]
 
 #: The plants a scenario can close its loops on.
 ENGINES = ("own", "mujoco")
