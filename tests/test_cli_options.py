@@ -125,3 +125,12 @@ def test_the_page_lists_every_command_and_flag():
             for flag in action.option_strings:
                 if flag not in ("-h", "--help"):
                     assert f"| `{flag}`" in section, (name, flag)
+
+
+def test_the_page_writer_writes_the_page(tmp_path, capsys):
+    from daejnea.cli.docs import main as write_page
+
+    path = tmp_path / "command-line.md"
+    assert write_page([str(path)]) == 0
+    assert path.read_text(encoding="utf-8") == command_line_markdown()
+    assert capsys.readouterr().out == f"wrote {path}\n"
