@@ -13,8 +13,8 @@ import pytest
 from daejnea.cli import build_parser, main
 from daejnea.cli.docs import command_line_markdown
 from daejnea.cli.options import add_fields, scenario_from_args
+from daejnea.config.schema import param
 from daejnea.identification.excite import Excitation
-from daejnea.schema import param
 from daejnea.study.options import OPTIONS, default_text
 from daejnea.study.scenario import Scenario
 

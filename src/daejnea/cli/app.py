@@ -4,7 +4,7 @@ Each subcommand is a module of this package holding one :class:`~daejnea.cli.com
 function that adds its arguments to its parser and a function that runs it and returns the exit
 code. Add a subcommand by writing such a module and appending its ``COMMAND`` to :data:`COMMANDS`.
 
-Every :class:`~daejnea.errors.DaejneaError` becomes one line ``daejnea: error: <message>`` on
+Every :class:`~daejnea.core.errors.DaejneaError` becomes one line ``daejnea: error: <message>`` on
 stderr and exit code 2, without a traceback; so does a usage error (unknown option or value).
 ``plan`` and ``simulate`` print every joint limit the motion crosses; with ``--strict`` a crossed
 limit makes the exit code 1. The library's log messages (``logging``) are shown: INFO on stdout
@@ -21,7 +21,7 @@ import sys
 
 from daejnea.cli import bench, excite, identify, info, plan, play, simulate, sweep, template, validate
 from daejnea.cli.common import Command
-from daejnea.errors import DaejneaError
+from daejnea.core.errors import DaejneaError
 
 __all__ = ["COMMANDS", "Command", "build_parser", "main"]
 

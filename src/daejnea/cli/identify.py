@@ -8,8 +8,8 @@ from daejnea.cli.common import Command, positive_float
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
+    from daejnea.config.schema import field_default
     from daejnea.identification.motor import DerivativeFilter
-    from daejnea.schema import field_default
 
     parser.add_argument("log", help="the robot's log: npz or CSV (columns t, q_<joint>, theta_<joint>, tau_<joint>), "
                                     "or a runs.npz of `daejnea simulate`")

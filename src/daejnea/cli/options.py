@@ -13,8 +13,8 @@ from collections.abc import Callable, Iterable
 from typing import Any
 
 from daejnea.cli.common import add_robot, positive_float
-from daejnea.errors import DaejneaError
-from daejnea.schema import Param, field_default, params
+from daejnea.config.schema import Param, field_default, params
+from daejnea.core.errors import DaejneaError
 
 __all__ = ["CONTROL_OPTIONS", "LOOP_OPTIONS", "TASK_OPTIONS", "add_fields", "add_loop_arguments", "add_option",
            "add_task_arguments", "scenario_from_args"]

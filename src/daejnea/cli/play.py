@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from daejnea.cli.common import Command
-from daejnea.errors import DaejneaError
+from daejnea.core.errors import DaejneaError
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -23,7 +23,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from daejnea.provenance import replay_model
+    from daejnea.config.provenance import replay_model
     from daejnea.study.outputs import load_runs
     from daejnea.viz import close_visualizer, play_live, scene_legend, start_visualizer
 

@@ -21,9 +21,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from daejnea.plots import BackgroundPlots
     from daejnea.study.experiment import run_experiment
     from daejnea.study.outputs import format_table, write_outputs
+    from daejnea.viz.background import BackgroundPlots
 
     scenario = scenario_from_args(args)
     # the figures' process starts now: matplotlib loads on another core while this one simulates

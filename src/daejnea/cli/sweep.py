@@ -7,7 +7,7 @@ import os
 import sys
 
 from daejnea.cli.common import Command
-from daejnea.errors import DaejneaError
+from daejnea.core.errors import DaejneaError
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from daejnea.cli.common import Command
-from daejnea.errors import DaejneaError
+from daejnea.core.errors import DaejneaError
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

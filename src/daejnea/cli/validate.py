@@ -14,7 +14,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from daejnea.validation import format_validation, run_validation
+    from daejnea.sim.validation import format_validation, run_validation
 
     summary = run_validation(args.out, args.json, progress=True)
     for line in format_validation(summary):

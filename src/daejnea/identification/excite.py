@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from daejnea.errors import DaejneaError, ParameterError
-from daejnea.schema import param
+from daejnea.config.schema import param
+from daejnea.core.errors import DaejneaError, ParameterError
 
 __all__ = ["Excitation", "excitation_scenario"]
 

@@ -7,10 +7,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from daejnea.config_file import Table
-from daejnea.errors import ParameterError
-from daejnea.robust import RobustGains
-from daejnea.schema import describe, param
+from daejnea.config.schema import describe, param
+from daejnea.config.toml import Table
+from daejnea.control.robust import RobustGains
+from daejnea.core.errors import ParameterError
 
 __all__ = ["CONTROLLERS", "CONTROLLER_NAMES", "DEFAULT_CONTROLLERS", "ControlSettings"]
 
@@ -30,7 +30,7 @@ def _read_controllers(t: Table, key: str) -> tuple[str, ...]:
 
 
 def _poles(value, n: int, what: str) -> tuple:
-    from daejnea.control import hurwitz_coefficients
+    from daejnea.control.gains import hurwitz_coefficients
 
     if len(value) != n:
         raise ParameterError(f"{what}: needs {n} poles, got {len(value)}")
@@ -41,12 +41,12 @@ def _poles(value, n: int, what: str) -> tuple:
 @dataclass(frozen=True)
 class ControlSettings:
     """The controllers to run and their settings: ``controllers`` (of ``CONTROLLERS``: ``fl``, ``ct``,
-    ``robust``; default all three), ``robust`` (:class:`~daejnea.robust.RobustGains`),
+    ``robust``; default all three), ``robust`` (:class:`~daejnea.control.robust.RobustGains`),
     ``fl_poles`` (4 poles [1/s] of every joint's error quartic, eq. 56), ``ct_poles`` (2 poles of the
     computed-torque PD), ``model_error`` (fraction of error in the controllers' dynamic parameters,
-    :func:`~daejnea.control.perturbed_robot`), ``hold_compensation`` (feedback linearization
+    :func:`~daejnea.control.model_error.perturbed_robot`), ``hold_compensation`` (feedback linearization
     extrapolated to mid-period), ``model_spread`` and ``model_seed`` (each dynamic parameter of the
-    controllers' model off by its own random fraction, :func:`~daejnea.control.randomly_perturbed_robot`,
+    controllers' model off by its own random fraction, :func:`~daejnea.control.model_error.randomly_perturbed_robot`,
     applied after ``model_error``), ``observer`` (the bandwidth [rad/s] of a model-based state observer
     between the measurements and the controllers, :class:`~daejnea.sim.sensing.ModelObserver`; None:
     the controllers get the measurements)."""
@@ -97,7 +97,7 @@ class ControlSettings:
 
     def model(self, robot):
         """The controllers' model of ``robot``: off by ``model_error``, then by ``model_spread``."""
-        from daejnea.control import perturbed_robot, randomly_perturbed_robot
+        from daejnea.control.model_error import perturbed_robot, randomly_perturbed_robot
 
         if self.model_error:
             robot = perturbed_robot(robot, self.model_error)

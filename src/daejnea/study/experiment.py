@@ -1,18 +1,18 @@
 """Planning and closed-loop experiments of a :class:`~daejnea.study.scenario.Scenario`.
 
-* :func:`plan_scenario`: the DA-EJNEA plan of the scenario's object motion (:mod:`daejnea.planner`),
+* :func:`plan_scenario`: the DA-EJNEA plan of the scenario's object motion (:mod:`daejnea.planning.planner`),
   with the limits checked.
 * :func:`run_experiment`: the plan, then each controller tracking it in closed loop at ``1/dt`` with a
   zero-order hold on the elastic closed-chain plant (:mod:`daejnea.sim.plant`):
 
-  - ``fl``: feedback linearization on the DA-EJNEA (:class:`~daejnea.control.FeedbackLinearization`);
-  - ``ct``: computed torque on the rigid model (:class:`~daejnea.control.ComputedTorque`).
+  - ``fl``: feedback linearization on the DA-EJNEA (:class:`~daejnea.control.fl.FeedbackLinearization`);
+  - ``ct``: computed torque on the rigid model (:class:`~daejnea.control.ct.ComputedTorque`).
 
   Both start at rest at ``q0`` with the springs holding the robot and the object statically with
   the plan's hand wrenches ``F(0)``, its squeeze included (the paper's plan starts with a non-zero
   acceleration, so there is a transient). The controllers may
   use a model whose dynamic parameters are off by ``model_error``
-  (:func:`~daejnea.control.perturbed_robot`).
+  (:func:`~daejnea.control.model_error.perturbed_robot`).
 
 Its metrics are those of :mod:`daejnea.study.metrics`; :mod:`daejnea.study.outputs` prints and writes
 them.
@@ -28,15 +28,17 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from daejnea.control import ClosedChainModel, ComputedTorque, FeedbackLinearization, FLGains, PDGains
-from daejnea.errors import ParameterError, SingularConfiguration, UnreachableTrajectory
+from daejnea.control.ct import ComputedTorque
+from daejnea.control.fl import FeedbackLinearization, FLEstimator
+from daejnea.control.gains import FLGains, PDGains
+from daejnea.core.errors import ParameterError, SingularConfiguration, UnreachableTrajectory
 from daejnea.study.metrics import tracking_metrics
 from daejnea.study.scenario import Scenario
 from daejnea.study.task import WaypointMotion
 from daejnea.system import ClosedChainSystem
 
 if TYPE_CHECKING:
-    from daejnea.planner import DualArmSystem, Plan
+    from daejnea.planning.planner import Plan, Planner
 
 __all__ = ["ControllerRun", "ExperimentResult", "PlanResult", "plan_scenario", "run_experiment"]
 
@@ -45,13 +47,13 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True, eq=False)
 class PlanResult:
-    """The plan of a scenario: ``plan`` (:class:`~daejnea.planner.Plan`), ``system``
-    (:class:`~daejnea.planner.DualArmSystem`), ``violations`` of the joint limits
+    """The plan of a scenario: ``plan`` (:class:`~daejnea.planning.planner.Plan`), ``system``
+    (:class:`~daejnea.planning.planner.Planner`), ``violations`` of the joint limits
     (:class:`~daejnea.robots.LimitViolation`), ``wall_time`` [s]."""
 
     scenario: Scenario
     plan: Plan
-    system: DualArmSystem
+    system: Planner
     violations: list
     wall_time: float
 
@@ -139,11 +141,11 @@ def _reword_unreachable(exc: UnreachableTrajectory | SingularConfiguration, scen
 
 def plan_scenario(scenario: Scenario, *, progress: bool | None = None) -> PlanResult:
     """The DA-EJNEA plan of the scenario's task, and the joint limits it crosses."""
-    from daejnea.planner import DualArmSystem
+    from daejnea.planning.planner import Planner
 
     robot, task = scenario.robot, scenario.task
     t0 = time.perf_counter()
-    system = DualArmSystem(robot, squeeze=task.squeeze, ik_method=task.ik)
+    system = Planner(robot, squeeze=task.squeeze, ik_method=task.ik)
     trajectory = task.motion.trajectory(system.initial_object_pose())
     try:
         plan = system.plan(trajectory, task.times, progress=progress)
@@ -152,7 +154,7 @@ def plan_scenario(scenario: Scenario, *, progress: bool | None = None) -> PlanRe
     plan = replace(plan, provenance=scenario.describe())
     wall = time.perf_counter() - t0
     violations = robot.limits.check(plan.t, plan.q[:, 0], plan.q[:, 1], plan.tau)
-    assert plan.closure_residual is not None  # DualArmSystem.plan records it
+    assert plan.closure_residual is not None  # Planner.plan records it
     log.info("plan: %d samples in %.2f s (worst closure residual %.1e)", plan.n_samples, wall,
              np.max(plan.closure_residual))
     return PlanResult(scenario, plan, system, violations, wall)
@@ -179,7 +181,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
     # the controllers' closed chain (their model, the plan's grasp and gravity) and the plant's
     own_chain = system.system if model_robot is robot else ClosedChainSystem.of(model_robot, grasp,
                                                                                   gravity=system.gravity)
-    chain = ClosedChainModel(own_chain)
+    chain = FLEstimator(own_chain)
     plant = ElasticPlant(system.system, dissipation=scenario.dissipation)
     q0 = robot.q0.copy()
     # at rest, the springs deflected to hold the chain and the object with the plan's hand wrenches F(0)
@@ -187,11 +189,11 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
     _, theta0 = plant.static_torque(q0, hand_wrenches=plan.F[0, 0])
     nv = robot.nv
     def robust():
-        from daejnea.planner import DualArmSystem
-        from daejnea.robust import RobustTracking
+        from daejnea.control.robust import RobustTracking
+        from daejnea.planning.planner import Planner
 
         # its feedforward: the DA-EJNEA plan of the same motion with the controller's own model
-        own = plan if model_robot is robot else DualArmSystem(
+        own = plan if model_robot is robot else Planner(
             own_chain, squeeze=scenario.task.squeeze, ik_method=scenario.task.ik).plan(
             trajectory, scenario.task.times, progress=False)
         return RobustTracking(own_chain, own, scenario.task.dt, control.robust)
@@ -206,7 +208,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
 
     @functools.cache
     def twin():  # the MuJoCo twin of the same plant, built once for every controller
-        from daejnea.sim.twins import MujocoTwin
+        from daejnea.sim.twins.mujoco_twin import MujocoTwin
 
         return MujocoTwin(plant)
 

@@ -1,7 +1,7 @@
 """The scenario options: one declaration of every value the command line and a sweep can set.
 
 Each :class:`Option` names the scenario fields it sets; its kind, range, unit, help and default come
-from those fields' declarations (:func:`~daejnea.schema.param`), so that the command line's help, the
+from those fields' declarations (:func:`~daejnea.config.schema.param`), so that the command line's help, the
 generated ``docs/command-line.md`` and the sweep axes all say what the fields say.
 :meth:`Scenario.with_options <daejnea.study.scenario.Scenario.with_options>` applies them; ``daejnea
 plan`` and ``simulate`` take them as flags (:mod:`daejnea.cli.options`), a sweep as axes.
@@ -17,8 +17,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from daejnea.errors import ParameterError
-from daejnea.schema import Param, field_default, params, plain
+from daejnea.config.schema import Param, field_default, params, plain
+from daejnea.core.errors import ParameterError
 from daejnea.sim.plant import Dissipation
 from daejnea.sim.sensing import Sensing
 from daejnea.study.control import ControlSettings
@@ -202,7 +202,7 @@ OPTIONS: dict[str, Option] = {o.name: o for o in (
     Option("controllers", ("control.controllers",), type=names, flag_name="controller",
            metavar="fl,ct,robust",
            help="comma-separated: fl (feedback linearization, eqs 56-58), ct (computed torque), robust "
-                "(DA-EJNEA feedforward with LQR feedback and integral action, daejnea.robust)"),
+                "(DA-EJNEA feedforward with LQR feedback and integral action, daejnea.control.robust)"),
     Option("model_error", ("control.model_error",)),
     Option("hold_compensation", ("control.hold_compensation",), flag_name="hold",
            words={"extrapolated": True, "plain": False},

@@ -13,8 +13,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from daejnea.errors import DaejneaError
-from daejnea.provenance import PROVENANCE_KEY, check_urdf, provenance_array, read_provenance
+from daejnea.config.provenance import PROVENANCE_KEY, check_urdf, provenance_array, read_provenance
+from daejnea.core.errors import DaejneaError
 from daejnea.study.control import CONTROLLER_NAMES
 from daejnea.study.metrics import lost_reason
 
@@ -65,10 +65,11 @@ def format_table(result: ExperimentResult) -> str:
 def write_outputs(result: ExperimentResult, out_dir, *, json_path=None, html_path=None, plots=None) -> dict:
     """PNG plots (figs 8-10), JSON metrics, run npz and the HTML replay; returns the paths.
 
-    ``plots``: a :class:`~daejnea.plots.BackgroundPlots` to draw the figures in while this process writes
+    ``plots``: a :class:`~daejnea.viz.background.BackgroundPlots` to draw the figures in while this process writes
     the rest (default: drawn here first)."""
-    from daejnea.plots import BackgroundPlots, plot_object_tracking, plot_pose_errors
     from daejnea.viz import Run, replay_html
+    from daejnea.viz.background import BackgroundPlots
+    from daejnea.viz.plots import plot_object_tracking, plot_pose_errors
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -125,7 +126,7 @@ class SavedRuns:
 
 def load_runs(path, *, allow_changed_urdf: bool = False) -> SavedRuns:
     """Read ``runs.npz`` written by :func:`write_outputs`; raise if the URDF changed since (see
-    :func:`~daejnea.provenance.check_urdf`)."""
+    :func:`~daejnea.config.provenance.check_urdf`)."""
     from daejnea.viz import Run
 
     path = Path(path)

@@ -18,7 +18,7 @@ scenario file (TOML, :func:`load_scenario`), from the command line, or in Python
     direction = [0.0, 0.0, 1.0]      # base axes
 
     # ... or waypoints instead of [task.sinusoid]: the object starts at rest at t = 0 and stops at
-    # the last one (see daejnea.trajectory.WaypointTrajectory)
+    # the last one (see daejnea.planning.waypoints.WaypointTrajectory)
     [[task.waypoints]]
     t = 1.0                          # [s], increasing, within the duration
     xyz = [0.0, 0.05, 0.0]           # [m] from the initial object pose, base axes
@@ -26,14 +26,14 @@ scenario file (TOML, :func:`load_scenario`), from the command line, or in Python
     stop = false                     # optional: come to rest here
 
     [control]
-    controllers = ["fl", "ct"]       # feedback linearization, computed torque, robust (see daejnea.robust)
+    controllers = ["fl", "ct"]       # feedback linearization, computed torque, robust (see daejnea.control.robust)
     model_error = 0.0                # fraction of error in the controllers' dynamic parameters
     [control.fl]
     poles = [-20.0, -20.0, -20.0, -20.0]   # [1/s] of every joint's error quartic (eq. 56)
     hold_compensation = true               # the law extrapolated to mid-period
     [control.ct]
     poles = [-20.0, -20.0]                 # [1/s] of the computed-torque PD
-    [control.robust]                       # the LQR's weights (daejnea.robust.RobustGains)
+    [control.robust]                       # the LQR's weights (daejnea.control.robust.RobustGains)
     bandwidth = 20.0                       # [rad/s] link-side tracking bandwidth
     integral = 10.0                        # [rad/s] integral action on the link errors
 
@@ -68,11 +68,11 @@ from pathlib import Path
 
 import numpy as np
 
-from daejnea.config_file import Table, read_toml
-from daejnea.errors import DaejneaError, ParameterError, ScenarioFileError
+from daejnea.config.schema import keys, read_table
+from daejnea.config.toml import Table, read_toml
+from daejnea.control.robust import RobustGains
+from daejnea.core.errors import DaejneaError, ParameterError, ScenarioFileError
 from daejnea.robots import DualArm, load_robot
-from daejnea.robust import RobustGains
-from daejnea.schema import keys, read_table
 from daejnea.sim.plant import Dissipation
 from daejnea.sim.sensing import Sensing
 from daejnea.study.control import ControlSettings
@@ -89,7 +89,7 @@ class Scenario:
     (:class:`~daejnea.sim.sensing.Sensing`: what the controllers measure, the torque limit) and
     ``dissipation`` (:class:`~daejnea.sim.plant.Dissipation`: the plant's losses), both off by default;
     ``engine``: the plant the controllers close the loop on, ``"own"`` (:class:`~daejnea.sim.plant.ElasticPlant`)
-    or ``"mujoco"`` (its MuJoCo twin, :class:`~daejnea.sim.twins.MujocoTwin`: an engine nobody here wrote,
+    or ``"mujoco"`` (its MuJoCo twin, :class:`~daejnea.sim.twins.mujoco_twin.MujocoTwin`: an engine nobody here wrote,
     whose soft weld at the grasp is compliance no controller models)."""
 
     robot: DualArm
@@ -152,7 +152,7 @@ class Scenario:
 
     def describe(self) -> dict:
         """The resolved scenario and where its robot came from (for provenance, JSON-ready)."""
-        from daejnea.provenance import robot_record
+        from daejnea.config.provenance import robot_record
 
         return {"robot": robot_record(self.robot),
                 "scenario_file": None if self.file is None else str(self.file),

@@ -12,10 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from daejnea.checks import check_positive
-from daejnea.closed_chain import IK_METHODS
-from daejnea.errors import ParameterError
-from daejnea.schema import describe, param
+from daejnea.config.schema import describe, param
+from daejnea.core.checks import check_positive
+from daejnea.core.errors import ParameterError
+from daejnea.planning.ik import IK_METHODS
 
 __all__ = ["IK_METHODS", "MAX_SAMPLES", "SinusoidMotion", "Task", "Waypoint", "WaypointMotion"]
 
@@ -36,7 +36,7 @@ class SinusoidMotion:
         object.__setattr__(self, "direction", tuple(float(x) for x in self.direction))
 
     def trajectory(self, initial_pose):
-        from daejnea.trajectory import PaperTrajectory
+        from daejnea.planning.trajectory import PaperTrajectory
 
         return PaperTrajectory(initial_pose, amplitude=self.amplitude, frequency=self.frequency,
                                direction=np.array(self.direction))
@@ -73,12 +73,12 @@ class Waypoint:
 
 @dataclass(frozen=True)
 class WaypointMotion:
-    """A rest-to-rest motion through waypoints (:class:`~daejnea.trajectory.WaypointTrajectory`)."""
+    """A rest-to-rest motion through waypoints (:class:`~daejnea.planning.waypoints.WaypointTrajectory`)."""
 
     waypoints: tuple[Waypoint, ...]
 
     def trajectory(self, initial_pose):
-        from daejnea.trajectory import WaypointTrajectory
+        from daejnea.planning.waypoints import WaypointTrajectory
 
         w = self.waypoints
         return WaypointTrajectory(initial_pose, times=np.array([p.t for p in w]), xyz=np.array([p.xyz for p in w]),
