@@ -62,11 +62,11 @@ def estimator_bias(scenario, factor):
     and the static joint error it implies through the gains, K2/K0 |bias| [rad]."""
     robot = scenario.robot
     planned = plan_scenario(scenario)
-    grasp = planned.system.grasp
-    plant = ElasticPlant.from_dual_arm(robot, grasp=grasp)
+    grasp = planned.system.system.grasp
+    plant = ElasticPlant(robot.closed_chain(grasp))
     _, theta0 = plant.static_torque(robot.q0, hand_wrenches=planned.plan.F[0, 0])
     zero = np.zeros(robot.nv)
-    est = FLEstimator(with_stiffness(robot, factor), grasp).estimate(robot.q0, zero, theta0, zero)
+    est = FLEstimator(with_stiffness(robot, factor).closed_chain(grasp)).estimate(robot.q0, zero, theta0, zero)
     bias = est.qs[2]
     k = int(np.argmax(np.abs(bias)))
     return bias, robot.joint_names[k]

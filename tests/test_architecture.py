@@ -12,9 +12,9 @@ PACKAGE = Path(__file__).resolve().parents[1] / "src" / "daejnea"
 #: provenance record reads a robot's, so it sits above the robots though its package (config) is the files'.
 LAYERS = {
     "daejnea": 0, "daejnea.core": 0, "daejnea.config": 0, "daejnea._kernels": 0,
-    "daejnea.robots": 1, "daejnea.dynamics.recursion": 1, "daejnea.planning.trajectory": 1,
+    "daejnea.system": 1, "daejnea.dynamics.recursion": 1, "daejnea.planning.trajectory": 1,
     "daejnea.planning.waypoints": 1, "daejnea.viz": 1,
-    "daejnea.dynamics": 2, "daejnea.system": 2, "daejnea.planning.ik": 2, "daejnea.config.provenance": 2,
+    "daejnea.robots": 2, "daejnea.dynamics": 2, "daejnea.planning.ik": 2, "daejnea.config.provenance": 2,
     "daejnea.planning": 3, "daejnea.control": 3, "daejnea.sim": 3,
     "daejnea.identification": 4, "daejnea.study": 4, "daejnea.sim.validation": 4,
     "daejnea.bench": 5, "daejnea.cli": 5,

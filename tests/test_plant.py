@@ -14,10 +14,10 @@ import pytest
 from oracles import random_urdf
 
 from daejnea.core.errors import FrameNotFound, ModelError, ParameterError, UnsupportedJoint
-from daejnea.planning.ik import Grasp
 from daejnea.robots import load_robot
 from daejnea.sim.plant import Dissipation, ElasticPlant
 from daejnea.sim.twins.pinocchio_reference import PinocchioConstraintReference
+from daejnea.system import Grasp
 
 G = [0.0, 0.0, -9.8]
 

@@ -109,9 +109,10 @@ def _cold_start() -> dict[str, float]:
         "r = load_robot('paper', visuals=False); ejnea(r.model, np.zeros((5, r.nv)), r.elastic);"
         "t1 = time.perf_counter();"
         "from daejnea.planning.planner import Planner; from daejnea.planning.trajectory import PaperTrajectory;"
-        "from daejnea.control.fl import FLEstimator, FeedbackLinearization; from daejnea.control.gains import FLGains;"
-        "s = Planner(r); p = s.plan(PaperTrajectory(s.initial_object_pose()), [0.0, 1e-3], progress=False);"
-        "fl = FeedbackLinearization(FLEstimator(s.system), p, FLGains.from_poles([-20] * 4, r.nv));"
+        "from daejnea.control.fl import FeedbackLinearization; from daejnea.control.gains import FLGains;"
+        "s = Planner(r.closed_chain());"
+        "p = s.plan(PaperTrajectory(s.initial_object_pose()), [0.0, 1e-3], progress=False);"
+        "fl = FeedbackLinearization(s.system, p, FLGains.from_poles([-20] * 4, r.nv));"
         "fl(0.0, p.q[0, 0], p.q[0, 1], p.theta[0, 0], p.theta[0, 1]);"
         "print(t1 - t0, time.perf_counter() - t0)"
     )
@@ -141,7 +142,7 @@ def _robot_loads(repeats: int) -> dict[str, float]:
 def _system_rows(robot, repeats: int) -> tuple[list, dict]:
     """DA-EJNEA planning per sample, and one feedback-linearization and one robust control step, on the
     dual arm."""
-    from daejnea.control.fl import FeedbackLinearization, FLEstimator
+    from daejnea.control.fl import FeedbackLinearization
     from daejnea.control.gains import FLGains
     from daejnea.control.robust import RobustTracking
     from daejnea.planning.planner import Planner
@@ -151,7 +152,7 @@ def _system_rows(robot, repeats: int) -> tuple[list, dict]:
     data = model.createData()
     qs = np.random.default_rng(1).standard_normal((3, model.nv))
     t_pin = timeit(lambda: pin.rnea(model, data, qs[0], qs[1], qs[2]), repeats=repeats)
-    system = Planner(robot)
+    system = Planner(robot.closed_chain())
     traj = PaperTrajectory(initial_pose=system.initial_object_pose())
     times = 1e-3 * np.arange(2001)
     plans = []
@@ -159,7 +160,7 @@ def _system_rows(robot, repeats: int) -> tuple[list, dict]:
                     min_time=0.0)
     plan = plans[-1]
     per_sample = Timing(*(v / times.size for v in (t_plan.min, t_plan.median, t_plan.max)))
-    fl = FeedbackLinearization(FLEstimator(system.system), plan, FLGains.from_poles([-20] * 4, model.nv))
+    fl = FeedbackLinearization(system.system, plan, FLGains.from_poles([-20] * 4, model.nv))
     x = (plan.q[10, 0], plan.q[10, 1], plan.theta[10, 0], plan.theta[10, 1])
     t_fl = timeit(lambda: fl(plan.t[10], *x), repeats=repeats, min_time=0.1)
     robust = RobustTracking(system.system, plan, 1e-3)

@@ -280,7 +280,7 @@ def _run_plan(args: argparse.Namespace) -> int:
     planned = plan_scenario(scenario)
     plan = planned.plan
     path = plan.save(args.out)
-    summary = plan_summary(plan, planned.system.grasp)
+    summary = plan_summary(plan, planned.system.system.grasp)
     task = scenario.task
     peak = summary["peak_motor_torque"]
     worst = max(peak, key=peak.get)

@@ -1,6 +1,6 @@
 """The closed chain of two arms holding one object: one object owns the models and their parameters.
 
-:class:`ClosedChainSystem` is built once from a dual arm (:class:`daejnea.robots.DualArm`), a
+:class:`ClosedChainSystem` is built once, by :meth:`daejnea.robots.DualArm.closed_chain` or its constructor, with a
 :class:`Grasp` and gravity. It holds
 
 * the link-side model and its data, the rigid model (the motor inertia ``B`` as armature) and, for the
@@ -30,7 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 import pinocchio as pin
@@ -38,14 +38,11 @@ from numpy.typing import ArrayLike
 
 from daejnea import _kernels as kn
 from daejnea.core.checks import check_array, frame_id, per_joint
-from daejnea.core.errors import ModelError, ParameterError
+from daejnea.core.errors import ModelError, NumericalError, ParameterError
 from daejnea.core.geometry import as_homogeneous, inverse_pose, rotation_derivatives
-from daejnea.dynamics.recursion import frame_motion, kernel_model
+from daejnea.dynamics.recursion import kernel_model
 
-if TYPE_CHECKING:
-    from daejnea.robots import DualArm, Payload
-
-__all__ = ["ClosedChainSystem", "Grasp", "ObjectModel", "as_system", "payload_inertia"]
+__all__ = ["ClosedChainSystem", "Grasp", "ObjectModel", "SpatialInertiaSource", "payload_inertia"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _LOCAL = pin.ReferenceFrame.LOCAL
@@ -119,7 +116,15 @@ class Grasp:
         return np.einsum("nij,kj->kni", Rs, self._r_obj)  # r_k^(n) = R_c^(n) r_k^c
 
 
-def payload_inertia(payload: Payload | pin.Inertia) -> pin.Inertia:
+class SpatialInertiaSource(Protocol):
+    """What holds an object's spatial inertia (a :class:`daejnea.robots.Payload`): ``spatial_inertia``, a
+    :class:`pinocchio.Inertia` in the object frame."""
+
+    @property
+    def spatial_inertia(self) -> pin.Inertia: ...
+
+
+def payload_inertia(payload: SpatialInertiaSource | pin.Inertia) -> pin.Inertia:
     """A :class:`pinocchio.Inertia` (object frame) from a :class:`daejnea.robots.Payload` or an Inertia."""
     if isinstance(payload, pin.Inertia):
         return pin.Inertia(payload)
@@ -154,8 +159,8 @@ class ObjectModel:
 
 
 class ClosedChainSystem:
-    """Two arms holding one object with a rigid grasp (see the module doc); :meth:`of` builds it from a
-    :class:`daejnea.robots.DualArm`.
+    """Two arms holding one object with a rigid grasp (see the module doc);
+    :meth:`daejnea.robots.DualArm.closed_chain` builds it from a dual arm.
 
     Parameters
     ----------
@@ -172,19 +177,16 @@ class ClosedChainSystem:
         ``K`` [N m/rad] (None: a rigid robot) and ``B`` [kg m^2], per velocity index (nv,) or scalars.
     q0:
         (nv,) [rad, m] the configuration a motion starts from by default (zeros if None).
-    name, dual_arm:
-        The robot's name (default the model's) and the :class:`daejnea.robots.DualArm` it describes, if
-        any (:attr:`dual_arm`).
+    name:
+        The robot's name (default the model's).
     """
 
-    def __init__(self, model: pin.Model, ee_frames: tuple[str, str], grasp: Grasp, payload: Payload | pin.Inertia,
-                 stiffness: ArrayLike | None, motor_inertia: ArrayLike, *, gravity: ArrayLike | None = None,
-                 q0: ArrayLike | None = None, name: str | None = None, dual_arm: DualArm | None = None):
+    def __init__(self, model: pin.Model, ee_frames: tuple[str, str], grasp: Grasp,
+                 payload: SpatialInertiaSource | pin.Inertia, stiffness: ArrayLike | None, motor_inertia: ArrayLike,
+                 *, gravity: ArrayLike | None = None, q0: ArrayLike | None = None, name: str | None = None):
         if not isinstance(model, pin.Model):
             raise ModelError(f"model must be a pinocchio.Model, got {type(model).__name__}")
         self.name = name or model.name
-        #: The :class:`daejnea.robots.DualArm` it was built from (:meth:`of`), else None.
-        self.dual_arm = dual_arm
         if model.nq != model.nv:
             raise ModelError(f"{self.name}: the closed chain needs nq == nv (1-DoF joints only); the model "
                              f"has nq = {model.nq}, nv = {model.nv}")
@@ -231,16 +233,6 @@ class ClosedChainSystem:
         self.hand_rows = tuple(_readonly(a) for a in kn.hand_rows(self.kernel, self.frames, grasp.placements))
         #: The first row of a packed wrench at each hand (2, 6).
         self.hand_heads = _readonly(np.array([kn.frame(self.kernel, f).head for f in self.frames]))
-
-    @classmethod
-    def of(cls, dual_arm: DualArm, grasp: Grasp | None = None, *, gravity: ArrayLike | None = None
-           ) -> ClosedChainSystem:
-        """The closed chain of a :class:`daejnea.robots.DualArm` holding its payload; ``grasp`` defaults
-        to the arm's own (:meth:`Grasp.of`), ``gravity`` to its model's."""
-        nv = dual_arm.model.nv
-        return cls(dual_arm.model, dual_arm.ee_frames, Grasp.of(dual_arm) if grasp is None else grasp,
-                   dual_arm.payload, dual_arm.elastic.stiffness_vector(nv), dual_arm.elastic.motor_inertia_vector(nv),
-                   gravity=gravity, q0=dual_arm.q0, name=dual_arm.name, dual_arm=dual_arm)
 
     # ------------------------------------------------------------ the payload
 
@@ -311,12 +303,33 @@ class ClosedChainSystem:
         """The hands' poses ``(oMa, oMb)`` (4, 4) holding the object at ``oMc``."""
         return self.grasp.hand_poses(check_array("oMc", oMc, (4, 4)))
 
+    @cached_property
+    def _closure_kernel(self) -> kn.Plant:
+        """The plant kernel on :meth:`object_model` (plant.hpp): the closure and the object's velocity."""
+        om = self.object_model()
+        K = np.zeros(self.nv) if self.K is None else self.K
+        kernel = kn.Plant(om.kernel.core, *om.closure_rows, True, False, 0.0, K, self.B)
+        obj, hand_a = kn.frame(om.kernel, "object"), kn.frame(om.kernel, self.frames[0])
+        kernel.attach_object(obj.chain, obj.ff, hand_a.joint, hand_a.ff, self.mass, self.payload_rotational_inertia,
+                             self.payload_com, self.gravity)
+        return kernel
+
+    def _closure(self, q: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        qa = check_array("q", q, (self.nv,))
+        e, Jc = np.empty(6), np.empty((6, self.nv))
+        if not self._closure_kernel.closure(qa, e, Jc):  # plant.hpp
+            raise NumericalError(f"{self.name}: the closure at q = {qa.tolist()} is not finite")
+        return e, Jc
+
     def object_velocity(self, q: ArrayLike, dq: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-        """``(oMc, V_c)``: the object's pose and velocity ``[p_c'; omega_c]`` (base axes) from hand a."""
-        Va = frame_motion(self.kernel, np.array([q, dq]), self.frames[0])[0]
-        oMa = self._placements(q)[0]
-        oMc = oMa.homogeneous @ self.grasp.a_M_obj
-        return oMc, np.concatenate((Va[:3] + np.cross(Va[3:], oMc[:3, 3] - oMa.translation), Va[3:]))
+        """``(oMc, V_c)``: the object's pose and velocity ``[p_c'; omega_c]`` (base axes) carried by hand a
+        (compiled: plant.hpp)."""
+        qa, dqa = check_array("q", q, (self.nv,)), check_array("dq", dq, (self.nv,))
+        oMc, V = np.empty((4, 4)), np.empty(6)
+        if not self._closure_kernel.object_velocity(qa, dqa, oMc, V):  # plant.hpp
+            raise NumericalError(f"{self.name}: the object's velocity at q = {qa.tolist()}, dq = {dqa.tolist()} "
+                                 "is not finite")
+        return oMc, V
 
     def object_motion(self, q: ArrayLike, dq: ArrayLike, ddq: ArrayLike) -> tuple[pin.SE3, pin.Motion, pin.Motion]:
         """``(oMc, v_c, a_c)``: the object's pose and its spatial velocity and acceleration (linear,
@@ -337,31 +350,19 @@ class ClosedChainSystem:
         pin.updateFramePlacements(m, d)
         return np.vstack([pin.getFrameJacobian(m, d, f, _LWA) for f in self.frame_ids])
 
-    def _target(self, oMa: pin.SE3) -> np.ndarray:
-        """``oMa aMc bMc^-1`` (4, 4): the pose hand b must have, fixed on the object carried by hand a."""
-        return oMa.homogeneous @ self.grasp.a_M_obj @ inverse_pose(self.grasp.b_M_obj)
-
     def closure_error(self, q: ArrayLike) -> np.ndarray:
         """(6,) [m, rad] hand b's pose error against the object carried by hand a, base axes:
-        ``[p_b - p_*; R_* log3(R_*^T R_b)]`` with ``*`` the pose ``oMa aMc bMc^-1`` hand b must have."""
-        oMa, oMb = self._placements(q)
-        target = self._target(oMa)
-        e = np.empty(6)
-        e[:3] = oMb.translation - target[:3, 3]
-        e[3:] = target[:3, :3] @ pin.log3(target[:3, :3].T @ oMb.rotation)
-        return e
+        ``[p_b - p_*; R_* log3(R_*^T R_b)]`` with ``*`` the pose ``oMa aMc bMc^-1`` hand b must have
+        (compiled: plant.hpp)."""
+        return self._closure(q)[0]
 
     def closure_jacobian(self, q: ArrayLike) -> np.ndarray:
         """(6, nv) the closure's Jacobian ``J_c = J_b - J_*`` at ``q`` (base axes, rows linear then angular):
         hand b's velocity at its origin minus that of its target ``*`` (:meth:`closure_error`), the point
         of the object carried by hand a where hand b must be: ``J_c q'`` is ``[d/dt (p_b - p_*); omega_b -
         omega_*]``, the closure error's rate where the chain is closed. Its null space is the closed chain's
-        tangent space."""
-        J = self.hand_jacobians(check_array("q", q, (self.nv,)))
-        oMa = self.data.oMf[self.frame_ids[0]]
-        transport = np.eye(6)  # the target's velocity: v_a + omega_a x (p_* - p_a), omega_a
-        transport[:3, 3:] = -pin.skew(self._target(oMa)[:3, 3] - oMa.translation)
-        return J[6:] - transport @ J[:6]
+        tangent space (compiled: plant.hpp)."""
+        return self._closure(q)[1]
 
     def carried_inertia(self, q: ArrayLike) -> np.ndarray:
         """(nv, nv) [kg m^2] the arms' joint-space inertia with the object carried by hand a:
@@ -380,21 +381,3 @@ class ClosedChainSystem:
     def __repr__(self) -> str:
         return (f"ClosedChainSystem({self.name!r}, nv={self.nv}, frames={self.frames}, "
                 f"payload {self.mass:.6g} kg)")
-
-
-def as_system(robot: ClosedChainSystem | DualArm, grasp: Grasp | None = None, *,
-              gravity: ArrayLike | None = None) -> ClosedChainSystem:
-    """``robot`` if it is a :class:`ClosedChainSystem` (then ``grasp`` and ``gravity`` must be None or
-    agree with it), else :meth:`ClosedChainSystem.of` of a :class:`daejnea.robots.DualArm`."""
-    if isinstance(robot, ClosedChainSystem):
-        if grasp is not None and grasp is not robot.grasp and not (
-                np.array_equal(grasp.a_M_obj, robot.grasp.a_M_obj)
-                and np.array_equal(grasp.b_M_obj, robot.grasp.b_M_obj)):
-            raise ParameterError("grasp: the closed-chain system already has its grasp; build another "
-                                 "ClosedChainSystem for a different one")
-        if gravity is not None and not np.array_equal(check_array("gravity", gravity, (3,)), robot.gravity):
-            raise ParameterError(f"gravity: the closed-chain system's is {robot.gravity}; build another "
-                                 "ClosedChainSystem for a different one")
-        return robot
-    return ClosedChainSystem.of(robot, grasp, gravity=gravity)
-

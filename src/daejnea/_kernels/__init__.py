@@ -79,7 +79,7 @@ COMPILER = _core.COMPILER
 Controller, Plant = _core.Controller, _core.Plant
 crba, forces, frame_motion, grasp_series = _core.crba, _core.forces, _core.frame_motion, _core.grasp_series
 hand_velocities, ik_step, log6 = _core.hand_velocities, _core.ik_step, _core.log6
-lever_arm_series, motion_forces = _core.lever_arm_series, _core.motion_forces
+motion_forces = _core.motion_forces
 #: The parameters of one closed-chain IK sample (ik.hpp), keyword-constructed: ``IkParams(h=..., project=...,
 #: levels=..., target=..., tol=..., max_newton=..., threshold=..., paper=..., want_sigma=...)``.
 IkParams = _core.IkParams
@@ -96,7 +96,7 @@ __all__ = [
     "COMPILER", "H_N", "NF", "VARIANT", "SUPPORTED_JOINTS", "Controller", "IkParams",
     "PackedFrame", "PackedModel", "Plant", "PlanProblem", "Status", "contiguous_rows", "crba",
     "ejnea", "forces", "frame", "frame_motion", "grasp_series", "hand_rows", "hand_velocities", "ik_step",
-    "lever_arm_series", "log6", "motion_forces", "packed", "raise_for_status", "rnea", "rnea_batch",
+    "log6", "motion_forces", "packed", "raise_for_status", "rnea", "rnea_batch",
     "rotation_series", "wrench", "wrench_rows",
 ]
 

@@ -204,6 +204,19 @@ struct Plant {
     if (!plant.closed || plant.obj_chain == nullptr) return true;
     return plant.object_state(xs, xs + nv, ddq.data(), Fb.data(), F.data(), pose.data(), V.data());
   }
+  bool closure(In q, Out e, Out Jc) {
+    if (q.size() != static_cast<std::size_t>(mdl.nv) || e.size() != 6 || Jc.size() != 6 * q.size())
+      throw std::invalid_argument("Plant.closure: q must have nv entries, e 6, Jc (6, nv)");
+    std::lock_guard<std::mutex> hold(busy);
+    return plant.closed && plant.closure(q.data(), e.data(), Jc.data());
+  }
+  bool object_velocity(In q, In v, Out pose, Out V) {
+    const std::size_t nv = static_cast<std::size_t>(mdl.nv);
+    if (q.size() != nv || v.size() != nv || pose.size() != 16 || V.size() != 6)
+      throw std::invalid_argument("Plant.object_velocity: q and v must have nv entries, pose (4, 4), V 6");
+    std::lock_guard<std::mutex> hold(busy);
+    return plant.closed && plant.obj_chain != nullptr && plant.object_velocity(q.data(), v.data(), pose.data(), V.data());
+  }
   bool derivative(In x, In tau, Out dx) {
     std::lock_guard<std::mutex> hold(busy);
     std::vector<double> tl;
@@ -391,12 +404,6 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
     dk::rotation_series(R.data(), omegas.data(), static_cast<int>(omegas.shape(0)), Rs.data());
   }, "R"_a, "omegas"_a, "Rs"_a.noconvert(), "R .. R^(K) (K+1, 3, 3) from R (3, 3) and omega .. omega^(K-1) (K, 3)");
 
-  m.def("lever_arm_series", [](In R, In r_obj, In omegas, Out r) {
-    nb::gil_scoped_release unlocked;
-    dk::lever_arm_series(R.data(), r_obj.data(), omegas.data(), static_cast<int>(omegas.shape(0)), r.data());
-  }, "R"_a, "r_obj"_a, "omegas"_a, "r"_a.noconvert(),
-     "The lever arms r_k^(j) = R^(j) r_k (2, m+1, 3) from R, r_obj (2, 3) in object axes and omega .. omega^(m-1)");
-
   m.def("grasp_series", [](In r, Out G) {
     nb::gil_scoped_release unlocked;
     dk::grasp_series(r.data(), static_cast<int>(r.shape(1)), G.data());
@@ -480,6 +487,12 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
            "Fb"_a.noconvert(), "e"_a.noconvert(), "de"_a.noconvert(),
            "q'' under the link torque; closed chain also F_b and the closure error and rate; false if singular "
            "or not finite")
+      .def("closure", &Plant::closure, "q"_a, "e"_a.noconvert(), "Jc"_a.noconvert(),
+           "Closed chain: the closure error e (6) [p_b - p_t; R_t log3(R_t^T R_b)] and its Jacobian Jc (6, nv) "
+           "J_b - J_t at q (base axes); false if open or not finite")
+      .def("object_velocity", &Plant::object_velocity, "q"_a, "v"_a, "pose"_a.noconvert(), "V"_a.noconvert(),
+           "Closed chain with the object attached: the object frame's pose (4, 4) and velocity V (6) [p_o'; omega] "
+           "(base axes) at (q, q'); false if not finite")
       .def("derivative", &Plant::derivative, "x"_a, "tau"_a, "dx"_a.noconvert(),
            "dx = f(x, tau), x = [q, q', theta, theta'] (rigid [q, q']); false if singular or not finite")
       .def("period", &Plant::period, "x"_a.noconvert(), "tau"_a, "dt"_a, "substeps"_a,

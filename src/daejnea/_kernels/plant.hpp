@@ -68,17 +68,7 @@ struct PlantModel {
       drift[r] = d;
       de[r] = c;
     }
-    // e = [p_b - p_t; R_t log3(R_t^T R_b)]
-    const double* Rb = chain.Rf.data();
-    const double* Rt = chain.Rf.data() + 9;
-    double Rrel[9], zero[3] = {0.0, 0.0, 0.0}, lg[6];
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 3; ++c) Rrel[3 * r + c] = Rt[r] * Rb[c] + Rt[3 + r] * Rb[3 + c] + Rt[6 + r] * Rb[6 + c];
-    if (!log6(Rrel, zero, lg)) return false;
-    for (int r = 0; r < 3; ++r) {
-      e[r] = chain.pf[r] - chain.pf[3 + r];
-      e[3 + r] = Rt[3 * r] * lg[3] + Rt[3 * r + 1] * lg[4] + Rt[3 * r + 2] * lg[5];
-    }
+    if (!closure_error(e)) return false;
     for (int r = 0; r < nv; ++r)
       for (int c = 0; c < nv; ++c) kkt[n * r + c] = M[nv * r + c];
     for (int r = 0; r < 6; ++r)
@@ -90,6 +80,37 @@ struct PlantModel {
     for (int k = 0; k < nv; ++k) ddq[k] = rhs[k];
     for (int r = 0; r < 6; ++r) Fb[r] = rhs[nv + r];
     return all_finite(rhs.data(), n);
+  }
+
+  // The closure error e (6) = [p_b - p_t; R_t log3(R_t^T R_b)] (base axes; t: where hand b must be, fixed on
+  // the object carried by hand a) from the chain's kinematics (chain.kinematics(q) done). False if not finite.
+  bool closure_error(double* e) const {
+    const double* Rb = chain.Rf.data();
+    const double* Rt = chain.Rf.data() + 9;
+    double Rrel[9], zero[3] = {0.0, 0.0, 0.0}, lg[6];
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) Rrel[3 * r + c] = Rt[r] * Rb[c] + Rt[3 + r] * Rb[3 + c] + Rt[6 + r] * Rb[6 + c];
+    if (!log6(Rrel, zero, lg)) return false;
+    for (int r = 0; r < 3; ++r) {
+      e[r] = chain.pf[r] - chain.pf[3 + r];
+      e[3 + r] = Rt[3 * r] * lg[3] + Rt[3 * r + 1] * lg[4] + Rt[3 * r + 2] * lg[5];
+    }
+    return all_finite(e, 6);
+  }
+
+  // The closure at q (closed chain): its error e (6) (closure_error) and its Jacobian Jc (6, nv) row-major,
+  // J_c = J_b - J_t (base axes, each at its frame's origin; the rows of link_acceleration's KKT system).
+  // False if not finite.
+  bool closure(const double* q, double* e, double* Jc) {
+    if (!all_finite(q, nv)) return false;
+    chain.kinematics(q);
+    for (int eh = 0; eh < 2; ++eh)
+      for (int r = 0; r < 3; ++r) chain.p_e(eh, 0)[r] = chain.pf[3 * eh + r];
+    chain.jacobian_level(0);
+    const double* J0 = chain.J(0);
+    for (int r = 0; r < 6; ++r)
+      for (int k = 0; k < nv; ++k) Jc[nv * r + k] = J0[nv * r + k] - J0[nv * (6 + r) + k];
+    return closure_error(e) && all_finite(Jc, static_cast<std::size_t>(6) * nv);
   }
 
   // The held object (closed chain): its frame and hand a's frame in their joints, and its inertia.
@@ -137,6 +158,27 @@ struct PlantModel {
     pose[15] = 1.0;
     for (int r = 0; r < 6; ++r) V[r] = Vs[r];
     return all_finite(F, 12);
+  }
+
+  // The object frame's pose (16, row-major) and velocity V (6) = [p_o'; omega] (base axes) at (q, q'), the
+  // object attached (obj_chain). False if not finite.
+  bool object_velocity(const double* q, const double* v, double* pose, double* V) {
+    std::vector<double> qs2(2 * nv);
+    for (int k = 0; k < nv; ++k) {
+      qs2[k] = q[k];
+      qs2[nv + k] = v[k];
+    }
+    if (!frame_motion(mdl, obj_chain, obj_n, obj_ff, qs2.data(), 2, V)) return false;
+    chain.kinematics(q);
+    double R[9], po[3];
+    frame_placement(chain.oR.data(), chain.op.data(), static_cast<int>(obj_chain[0]), obj_ff, R, po);
+    for (int r = 0; r < 3; ++r) {
+      for (int k = 0; k < 3; ++k) pose[4 * r + k] = R[3 * r + k];
+      pose[4 * r + 3] = po[r];
+    }
+    pose[12] = pose[13] = pose[14] = 0.0;
+    pose[15] = 1.0;
+    return all_finite(V, 6);
   }
 
   int state_size() const { return rigid ? 2 * nv : 4 * nv; }

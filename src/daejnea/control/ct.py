@@ -7,11 +7,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from daejnea.control.fl import FLEstimator
 from daejnea.control.gains import PDGains
 from daejnea.core.checks import check_measurements
+from daejnea.core.errors import ParameterError
 from daejnea.dynamics.recursion import rnea_derivatives
 from daejnea.planning.planner import PlanSamples
+from daejnea.system import ClosedChainSystem
 
 __all__ = ["ComputedTorque"]
 
@@ -22,17 +23,22 @@ class ComputedTorque:
     ``tau = RNEA_B(q, q', q_d'' + Kd (q_d' - q') + Kp (q_d - q), fext = -F_d)``.
     """
 
-    def __init__(self, chain: FLEstimator, plan, gains: PDGains):
-        self.chain, self.plan, self.gains = chain, plan, gains
+    def __init__(self, system: ClosedChainSystem, plan, gains: PDGains):
+        if not isinstance(system, ClosedChainSystem):
+            raise ParameterError(f"system: expected a ClosedChainSystem (DualArm.closed_chain()), got "
+                                 f"{type(system).__name__}")
+        #: The controller's :class:`~daejnea.system.ClosedChainSystem` (its rigid model is the law's).
+        self.system = system
+        self.plan, self.gains = plan, gains
         self._samples = PlanSamples(plan, "controller")
-        self._rigid = chain.system.rigid_kernel  # packed here, not in the first control step
+        self._rigid = system.rigid_kernel  # packed here, not in the first control step
 
     def __call__(self, t, q, dq, theta, dtheta) -> np.ndarray:
-        c, g = self.chain, self.gains
-        q, dq, theta, dtheta = check_measurements(c.nv, q, dq, theta, dtheta)
+        s, g = self.system, self.gains
+        q, dq, theta, dtheta = check_measurements(s.nv, q, dq, theta, dtheta)
         k = self._samples.index(t)
         qd = self.plan.q[k]
         a = qd[2] + g.Kd * (qd[1] - dq) + g.Kp * (qd[0] - q)
         Fd = self.plan.F[k, 0]
-        wr = {c.frames[0]: -Fd[None, :6], c.frames[1]: -Fd[None, 6:]}
+        wr = {s.frames[0]: -Fd[None, :6], s.frames[1]: -Fd[None, 6:]}
         return rnea_derivatives(self._rigid, np.array([q, dq, a]), wr)[0]

@@ -38,9 +38,8 @@ from daejnea import _kernels as kn
 from daejnea.control.gains import FLGains
 from daejnea.core.checks import check_array, check_measurements
 from daejnea.core.errors import ParameterError
-from daejnea.planning.ik import Grasp
 from daejnea.planning.planner import PlanSamples
-from daejnea.system import as_system
+from daejnea.system import ClosedChainSystem
 
 __all__ = ["FLEstimator", "Estimate", "FeedbackLinearization"]
 
@@ -69,16 +68,17 @@ class FLEstimator:
     """What a controller knows: its :class:`~daejnea.system.ClosedChainSystem` (possibly off the plant's),
     and the closed-chain estimator compiled on it (eqs 57-58).
 
-    ``system``: the :class:`~daejnea.system.ClosedChainSystem`, or a :class:`daejnea.robots.DualArm`
-    with ``grasp`` (:class:`Grasp`, default its own) and ``gravity`` (3,) [m/s^2] replacing its model's for
-    the arms and the object alike (see :func:`~daejnea.system.as_system`).
+    ``system``: the controller's :class:`~daejnea.system.ClosedChainSystem`
+    (:meth:`daejnea.robots.DualArm.closed_chain`).
     """
 
-    def __init__(self, system, grasp: Grasp | None = None, gravity=None):
-        self.system = s = as_system(system, grasp, gravity=gravity)
+    def __init__(self, system: ClosedChainSystem):
+        if not isinstance(system, ClosedChainSystem):
+            raise ParameterError(f"system: expected a ClosedChainSystem (DualArm.closed_chain()), got "
+                                 f"{type(system).__name__}")
+        self.system = s = system
         if s.K is None:
             raise ParameterError(f"{s.name}: feedback linearization needs the joint stiffness K")
-        self.nv, self.frames, self.grasp = s.nv, s.frames, s.grasp
         hands, ii = s.hand_rows
         self._kernel = kn.Controller(s.kernel.core, hands, ii, s.hand_heads, np.ascontiguousarray(s.grasp.a_M_obj),
                                      s.mass, s.payload_rotational_inertia, s.payload_com, s.gravity, s.K, s.B)
@@ -88,7 +88,7 @@ class FLEstimator:
         return self.system.object_velocity(q, dq)
 
     def _estimate_arrays(self):
-        nv = self.nv
+        nv = self.system.nv
         return np.empty((4, nv)), np.empty((2, 12)), np.empty((3, 6)), np.empty((4, 4)), np.empty((2, nv))
 
     def estimate(self, q, dq, theta, dtheta) -> Estimate:
@@ -99,7 +99,7 @@ class FLEstimator:
         ``J x_q - J_o x_V = (hand kinematics of the rigid grasp)``  (eqs 9, 11),
         ``M_o x_V - G x_F = -(rest of eq. 48)``. Compiled (control.hpp).
         """
-        q, dq, theta, dtheta = check_measurements(self.nv, q, dq, theta, dtheta)
+        q, dq, theta, dtheta = check_measurements(self.system.nv, q, dq, theta, dtheta)
         est = self._estimate_arrays()
         status = self._kernel.estimate(q, dq, theta, dtheta, *est)  # control.hpp
         if status:
@@ -122,7 +122,8 @@ def _is_vector(a, nv: int) -> bool:
 class FeedbackLinearization:
     """Feedback linearization on the DA-EJNEA (eq. 56) with the closed-chain estimator (57-58).
 
-    ``chain``: the controller's :class:`FLEstimator`; ``plan``: the
+    ``system``: the controller's :class:`~daejnea.system.ClosedChainSystem` (its estimator,
+    :class:`FLEstimator`, is :attr:`estimator`); ``plan``: the
     :class:`daejnea.planning.planner.Plan` to track (``q_d .. q_d''''``, ``F_d .. F_d''``);
     ``gains``: :class:`FLGains`. Call with the measurements at a plan sample time;
     returns the motor torque (nv,) [N m] to hold until the next sample. ``last``
@@ -135,8 +136,10 @@ class FeedbackLinearization:
     period's average to O(T^2) at no extra cost.
     """
 
-    def __init__(self, chain: FLEstimator, plan, gains: FLGains, *, hold_compensation: bool = True):
-        self.chain, self.plan, self.gains = chain, plan, gains
+    def __init__(self, system: ClosedChainSystem, plan, gains: FLGains, *, hold_compensation: bool = True):
+        #: The closed-chain estimator (eqs 57-58) on the controller's system.
+        self.estimator = FLEstimator(system)
+        self.plan, self.gains = plan, gains
         self._gains = np.array([gains.K0, gains.K1, gains.K2, gains.K3], float)  # (4, nv)
         self._kforce = np.array(gains.force, float)
         self.hold_compensation = bool(hold_compensation)
@@ -151,7 +154,7 @@ class FeedbackLinearization:
         # already are contiguous float vectors of nv values (the law checks they are finite); any failure
         # is named by the detailed checks.
         k = self._samples.index(t)
-        c, nv = self.chain, self.chain.nv
+        c, nv = self.estimator, self.estimator.system.nv
         if not (_is_vector(q, nv) and _is_vector(dq, nv) and _is_vector(theta, nv) and _is_vector(dtheta, nv)):
             q, dq, theta, dtheta = check_measurements(nv, q, dq, theta, dtheta)
         est = Estimate(np.empty((4, nv)), np.empty((2, 12)), np.empty((3, 6)), np.empty((4, 4)), np.empty((2, nv)))
@@ -175,7 +178,7 @@ class FeedbackLinearization:
         ``qd`` (5, nv): desired ``q_d .. q_d''''``; ``Fd`` (3, 12): desired ``F .. F''``.
         Compiled (control.hpp), with the estimate in the same call.
         """
-        c, nv = self.chain, self.chain.nv
+        c, nv = self.estimator, self.estimator.system.nv
         qd = check_array("qd", qd, (5, nv))
         Fd = check_array("Fd", Fd, (3, 12))
         q, dq, theta, dtheta = check_measurements(nv, q, dq, theta, dtheta)

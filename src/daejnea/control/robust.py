@@ -33,11 +33,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from daejnea.config.schema import describe, param
 from daejnea.core.errors import ParameterError, ShapeError, SingularConfiguration
+
+if TYPE_CHECKING:
+    from daejnea.system import ClosedChainSystem
 
 __all__ = ["RobustGains", "RobustTracking", "lqr_gain"]
 
@@ -95,23 +99,26 @@ class RobustTracking:
     """The robust controller (see the module doc): DA-EJNEA feedforward, LQR feedback on the encoders,
     integral action in the closure's tangent space.
 
-    robot: the controller's model: its :class:`~daejnea.system.ClosedChainSystem` or
-    :class:`~daejnea.robots.DualArm` (possibly off the plant);
+    system: the controller's model, its :class:`~daejnea.system.ClosedChainSystem`
+    (:meth:`daejnea.robots.DualArm.closed_chain`, possibly off the plant's);
     plan: the :class:`~daejnea.planning.planner.Plan` of the task computed with that model (its ``q``,
     ``theta`` and ``tau`` are the feedforward); dt: the control period [s] (the plan's step);
     gains: :class:`RobustGains`. Call with the measurements at a plan sample time; returns the motor
     torque (nv,) [N m] to hold until the next sample.
     """
 
-    def __init__(self, robot, plan, dt: float, gains: RobustGains | None = None):
+    def __init__(self, system: ClosedChainSystem, plan, dt: float, gains: RobustGains | None = None):
         from scipy.linalg import null_space
 
         from daejnea.planning.planner import PlanSamples  # here: a scenario reads RobustGains without the dynamics
-        from daejnea.system import as_system
+        from daejnea.system import ClosedChainSystem
 
+        if not isinstance(system, ClosedChainSystem):
+            raise ParameterError(f"system: expected a ClosedChainSystem (DualArm.closed_chain()), got "
+                                 f"{type(system).__name__}")
         self.gains = gains = RobustGains() if gains is None else gains
         #: The controller's :class:`~daejnea.system.ClosedChainSystem`.
-        self.system = system = as_system(robot)
+        self.system = system
         if system.K is None:
             raise ParameterError(f"{system.name}: the robust controller needs the joint stiffness K")
         nv = system.nv

@@ -55,8 +55,9 @@ def ejnea(model: pin.Model | PackedModel, qs, elastic, wrenches=None) -> EJNEARe
     qs:
         ``(5, nv)``: ``q, q', q'', q''', q''''`` of the link side.
     elastic:
-        :class:`daejnea.robots.ElasticJoints` (stiffness ``K`` [N m/rad] and motor
-        inertia ``B`` [kg m^2]; scalars or ``(nv,)``).
+        :class:`daejnea.robots.ElasticJoints`, or the pair ``(K, B)`` of (nv,) arrays (a
+        :class:`~daejnea.system.ClosedChainSystem`'s): stiffness ``K`` [N m/rad] and motor inertia ``B``
+        [kg m^2].
     wrenches:
         Optional ``frame -> (3, 6)``: the wrench on the body carrying the frame
         (base axes, at the frame origin) and its first two derivatives; for an
@@ -64,7 +65,7 @@ def ejnea(model: pin.Model | PackedModel, qs, elastic, wrenches=None) -> EJNEARe
     """
     arr = kernel_model(model)
     nv = arr.nv
-    K, B = elastic.vectors(nv)
+    K, B = elastic if isinstance(elastic, tuple) else elastic.vectors(nv)
     tau_e, theta, tau = np.empty((3, nv)), np.empty((3, nv)), np.empty(nv)
     try:  # the kernel checks the shapes and finiteness (elastic.hpp); a failure is named below
         if kn.ejnea(arr.core, qs, kn.wrench_rows(arr, wrenches, 2), K, B, tau_e, theta, tau):

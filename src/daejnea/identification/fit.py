@@ -173,7 +173,7 @@ def identify(log, robot, *, derivatives: DerivativeFilter | None = None, losses:
     found = replace(robot, elastic=elastic)
     pfit = None
     if payload:  # with each joint's K as identified, the prior's where the log does not determine it
-        pfit = fit_payload(lg, robot, K, flt)
+        pfit = fit_payload(lg, robot.closed_chain(), K, flt)
         p = robot.payload
         mass = pfit.mass if pfit.excited["mass"] else p.mass
         com = pfit.com if pfit.excited["com"] and pfit.excited["mass"] else p.com

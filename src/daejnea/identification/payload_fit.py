@@ -19,9 +19,10 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from daejnea.core.errors import ParameterError
 from daejnea.identification.log import RobotLog
 from daejnea.identification.motor import DerivativeFilter, resample_uniform, segments
-from daejnea.system import as_system
+from daejnea.system import ClosedChainSystem
 
 __all__ = ["PayloadFit", "fit_payload"]
 
@@ -42,13 +43,15 @@ class PayloadFit:
     samples: int
 
 
-def fit_payload(log: RobotLog, robot, stiffness, flt: DerivativeFilter | None = None, *,
+def fit_payload(log: RobotLog, system: ClosedChainSystem, stiffness, flt: DerivativeFilter | None = None, *,
                 stride: int = 5) -> PayloadFit:
-    """The payload of ``robot`` (a :class:`~daejnea.robots.DualArm` or its
-    :class:`~daejnea.system.ClosedChainSystem`, whose link model is trusted) from
-    ``log`` with the joint stiffness ``stiffness`` (nv,) [N m/rad] (every ``stride``-th sample fitted)."""
+    """The payload held by ``system`` (a :class:`~daejnea.system.ClosedChainSystem`, whose link model is
+    trusted) from ``log`` with the joint stiffness ``stiffness`` (nv,) [N m/rad] (every ``stride``-th sample
+    fitted)."""
+    if not isinstance(system, ClosedChainSystem):
+        raise ParameterError(f"system: expected a ClosedChainSystem (DualArm.closed_chain()), got "
+                             f"{type(system).__name__}")
     flt = DerivativeFilter() if flt is None else flt
-    system = as_system(robot)
     model, data = system.model, system.data
     K = np.asarray(stiffness, float)
     rows_A, rows_y = [], []

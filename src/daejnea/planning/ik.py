@@ -2,7 +2,7 @@
 
 The object is rigidly grasped by both end-effectors (Fig. 2), so each hand
 frame ``k`` (``a``, ``b``) keeps a fixed placement in the object frame:
-``oMk = oMc * cMk`` with ``cMk = kMc^-1`` (:class:`Grasp`). With ``r_k`` the
+``oMk = oMc * cMk`` with ``cMk = kMc^-1`` (:class:`~daejnea.system.Grasp`). With ``r_k`` the
 vector from the hand origin to the object origin in base axes (it rotates
 with the object), the hand velocity is (eq. 8)
 
@@ -61,10 +61,9 @@ from daejnea.core.errors import (
     UnreachableTrajectory,
 )
 from daejnea.planning.trajectory import ObjectTrajectory
-from daejnea.system import Grasp, as_system
+from daejnea.system import ClosedChainSystem
 
 __all__ = [
-    "Grasp",
     "ClosedChainIK",
     "ClosedChainSolution",
     "IK_METHODS",
@@ -123,10 +122,7 @@ class ClosedChainIK:
     Parameters
     ----------
     system:
-        The :class:`~daejnea.system.ClosedChainSystem`, or a :class:`daejnea.robots.DualArm` (its system
-        is built, see :func:`~daejnea.system.as_system`).
-    grasp:
-        With a dual arm: :class:`Grasp`; default the dual arm's own (:meth:`Grasp.of`).
+        The :class:`~daejnea.system.ClosedChainSystem` (:meth:`daejnea.robots.DualArm.closed_chain`).
     method:
         ``"exact"`` (default): levels 2..4 are the exact derivatives of the
         minimum-norm velocity law. ``"paper"``: the level-by-level form (10)-(13).
@@ -141,7 +137,7 @@ class ClosedChainIK:
         Longest Taylor step [s]; longer sample intervals are split in equal sub-steps.
     """
 
-    def __init__(self, system, grasp: Grasp | None = None, *, method: str = "exact",
+    def __init__(self, system: ClosedChainSystem, *, method: str = "exact",
                  sigma_min_threshold: float = 1e-3, closure_tol: float = 1e-10, max_newton: int = 12,
                  max_step: float = 2.5e-3):
         if method not in IK_METHODS:
@@ -153,10 +149,10 @@ class ClosedChainIK:
         if not (isinstance(max_newton, int) and max_newton >= 1):
             raise ParameterError(f"max_newton: must be an integer >= 1, got {max_newton!r}")
         #: The :class:`~daejnea.system.ClosedChainSystem` it solves for.
-        self.system = as_system(system, grasp)
-        self.model, self.data = self.system.model, self.system.data
-        self.frames, self.frame_ids = self.system.frames, self.system.frame_ids
-        self.grasp, self.nv = self.system.grasp, self.system.nv
+        if not isinstance(system, ClosedChainSystem):
+            raise ParameterError(f"system: expected a ClosedChainSystem (DualArm.closed_chain()), got "
+                                 f"{type(system).__name__}")
+        self.system = system
         self.method = method
         self.sigma_min_threshold = float(sigma_min_threshold)
         self.closure_tol = float(closure_tol)
@@ -175,22 +171,13 @@ class ClosedChainIK:
         kn.hand_velocities(check_array("oMc", oMc, (4, 4)), hands, Vs, b)  # ik.hpp
         return b
 
-    def closure_error(self, q, oMc) -> tuple[np.ndarray, float]:
-        """Hand pose errors ``log6(oMk(q)^-1 oMk_des)`` (2, 6), local axes, and their worst norm."""
-        pin.framesForwardKinematics(self.model, self.data, q)
-        err = np.empty((2, 6))
-        for k, (fid, oMk_des) in enumerate(zip(self.frame_ids, self.grasp.hand_poses(oMc), strict=True)):
-            err[k] = pin.log6(self.data.oMf[fid].actInv(pin.SE3(oMk_des))).vector
-        worst = max(max(np.linalg.norm(e[:3]), np.linalg.norm(e[3:])) for e in err)
-        return err, float(worst)
-
     def project(self, q, oMc, t: float = float("nan")) -> tuple[np.ndarray, float]:
         """Newton projection of ``q`` onto the closure ``oMk(q) = oMc kMc^-1`` (minimum-norm steps).
 
         Returns ``(q, residual)``; raises :class:`UnreachableTrajectory` if the residual
         stays above ``closure_tol`` after ``max_newton`` iterations.
         """
-        q = check_array("q", q, (self.nv,))
+        q = check_array("q", q, (self.system.nv,))
         oMc = check_array("oMc", oMc, (4, 4))
         q, _qs, _qp, _sig, res = self._step(q, oMc, None, t, levels=False)
         return q, res
@@ -205,7 +192,7 @@ class ClosedChainIK:
         (sigma_min is then NaN unless it raises).
         """
         arr, (hands, ii) = self.system.kernel, self.system.hand_rows
-        nv = self.nv
+        nv = self.system.nv
         q = np.array(q, float)
         if taylor is None:
             qs_prev, h = _NO_PREV, 0.0
@@ -222,18 +209,14 @@ class ClosedChainIK:
         kn.ik_step(arr.core, hands, ii, oMc, Vs, q, np.ascontiguousarray(qs_prev, dtype=float), prm, qs, qp,
                    out)  # ik.hpp
         sig, err, res, status = out[:2], out[2:14].reshape(2, 6), float(out[14]), kn.Status(int(out[15]))
-        if status == kn.Status.FALLBACK:  # a hand error angle near pi, or a singular Newton step: Pinocchio
-            if project:
-                q, res = self._project_pin(q, oMc, t)
-            if not levels:
-                return q, None, None, sig, res
-            return (q, *self._step(q, oMc, Vs, t, project=False, paper=paper, sigma=sigma)[1:4], res)
+        if status == kn.Status.FALLBACK:  # the projection met a hand error angle near pi, or a singular step
+            self._raise_fallback(q, t)
         if status == kn.Status.UNCONVERGED:
             self._raise_unreachable(q, err, res, t)
         if status == kn.Status.SINGULAR:
             k = int(np.argmin(sig))
             if sig[k] < self.sigma_min_threshold:
-                msg = (f"t = {t:.6g} s: hand {self.frames[k]!r} Jacobian is near singular: smallest singular "
+                msg = (f"t = {t:.6g} s: hand {self.system.frames[k]!r} Jacobian is near singular: smallest singular "
                        f"value {sig[k]:.3g} < threshold {self.sigma_min_threshold:g}; the object trajectory "
                        f"drives arm {'ab'[k]} to a singular configuration")
             else:
@@ -241,7 +224,7 @@ class ClosedChainIK:
                        f"not (smallest singular values {sig[0]:.3g} (a), {sig[1]:.3g} (b)): the joints the arms "
                        f"share cannot serve both hands")
             exc = SingularConfiguration(msg)
-            exc.time, exc.arm, exc.sigma_min = t, self.frames[k], float(sig[k])
+            exc.time, exc.arm, exc.sigma_min = t, self.system.frames[k], float(sig[k])
             raise exc
         if not levels:
             return q, None, None, sig, res
@@ -252,36 +235,36 @@ class ClosedChainIK:
         sig = self._sigmas(q)
         # err[k] = log6(oMk^-1 oMk_des): its linear part, in the hand's axes, points from the hand to
         # where the grasp wants it; rotated into the base axes
-        pin.framesForwardKinematics(self.model, self.data, q)
-        gap = self.data.oMf[self.frame_ids[k]].rotation @ err[k][:3]
+        s = self.system
+        pin.framesForwardKinematics(s.model, s.data, q)
+        gap = s.data.oMf[s.frame_ids[k]].rotation @ err[k][:3]
         dist, angle = float(np.linalg.norm(gap)), float(np.linalg.norm(err[k][3:]))
         toward = "" if dist == 0 else " towards [" + ", ".join(f"{x:.2f}" for x in gap / dist) + "] (base axes)"
         exc = UnreachableTrajectory(
-            f"t = {t:.6g} s: hand {self.frames[k]!r} cannot reach its grasp on the object: it stays {dist:.3g} m "
+            f"t = {t:.6g} s: hand {s.frames[k]!r} cannot reach its grasp on the object: it stays {dist:.3g} m "
             f"short of it{toward} and {angle:.3g} rad off in orientation after {self.max_newton} iterations of "
             f"the inverse kinematics (tolerance {self.closure_tol:g} m/rad; smallest Jacobian singular values "
             f"{sig[0]:.3g} (a), {sig[1]:.3g} (b)): the object pose is out of reach")
-        exc.time, exc.arm, exc.sigma_min, exc.residual = t, self.frames[k], float(sig[k]), worst
+        exc.time, exc.arm, exc.sigma_min, exc.residual = t, self.system.frames[k], float(sig[k]), worst
         raise exc
 
-    def _project_pin(self, q, oMc, t) -> tuple[np.ndarray, float]:
-        """:meth:`project` with Pinocchio's log6 and Jacobians (fallback for large pose errors)."""
-        q = np.array(q, float)
-        model, data = self.model, self.data
-        target = 0.1 * self.closure_tol
-        for it in range(self.max_newton + 1):
-            err, worst = self.closure_error(q, oMc)
-            if worst <= target:
-                return q, worst
-            if it == self.max_newton:
-                break
-            pin.computeJointJacobians(model, data, q)
-            J = np.vstack([pin.getFrameJacobian(model, data, fid, pin.LOCAL) for fid in self.frame_ids])
-            dq = J.T @ np.linalg.lstsq(J @ J.T, err.reshape(-1), rcond=None)[0]
-            q = pin.integrate(model, q, dq)
-        if worst <= self.closure_tol:
-            return q, worst
-        self._raise_unreachable(q, err, worst, t)
+    def _raise_fallback(self, q, t) -> NoReturn:
+        """The projection cannot go on: a hand's orientation error near pi, or a singular Newton step."""
+        sig = self._sigmas(q)
+        k = int(np.argmin(sig))
+        if sig[k] < self.sigma_min_threshold:
+            exc: SingularConfiguration | UnreachableTrajectory = SingularConfiguration(
+                f"t = {t:.6g} s: hand {self.system.frames[k]!r} Jacobian is near singular while the inverse "
+                f"kinematics projects onto the grasp: smallest singular value {sig[k]:.3g} < threshold "
+                f"{self.sigma_min_threshold:g}")
+        else:
+            exc = UnreachableTrajectory(
+                f"t = {t:.6g} s: the inverse kinematics cannot project onto the grasp: a hand's orientation is "
+                f"about pi rad from it, or the Newton step is singular (smallest Jacobian singular values "
+                f"{sig[0]:.3g} (a), {sig[1]:.3g} (b)); the object trajectory jumps between samples")
+            exc.residual = float("nan")
+        exc.time, exc.arm, exc.sigma_min = t, self.system.frames[k], float(sig[k])
+        raise exc
 
     def _sigmas(self, q, J=None, A=None) -> np.ndarray:
         """Smallest singular value of each hand's Jacobian: sqrt(lambda_min(J_k J_k^T))."""
@@ -302,7 +285,7 @@ class ClosedChainIK:
         method = self.method if method is None else method
         if method not in IK_METHODS:
             raise ParameterError(f"method: {method!r} is not one of {', '.join(IK_METHODS)}")
-        q = check_array("q", q, (self.nv,))
+        q = check_array("q", q, (self.system.nv,))
         oMc = check_array("oMc", oMc, (4, 4))
         Vs = check_array("Vs", Vs, (IK_ORDER, 6))
         qs, qs_paper, sig = self._levels(q, oMc, Vs, t, paper=(method == "paper"))
@@ -375,7 +358,7 @@ class ClosedChainIK:
         """:meth:`iterate`; ``sigma = False`` yields NaN sigma_min (only the threshold is tested)."""
         times, subs, grid, poses, Vss = self.sample_grid(trajectory, times)
         q = self.system.q0 if q_init is None else q_init
-        q = check_array("q_init", q, (self.nv,)).copy()
+        q = check_array("q_init", q, (self.system.nv,)).copy()
         qs_prev, g = None, 0
         for i, t in enumerate(times):
             q, qs_prev, qs, res, sig, g = self.sample(i, q, qs_prev, times, subs, g, grid, poses, Vss, sigma=sigma)
@@ -388,7 +371,7 @@ class ClosedChainIK:
 
         times = check_array("times", times, (None,))
         T = times.size
-        qs = np.empty((T, IK_ORDER + 1, self.nv))
+        qs = np.empty((T, IK_ORDER + 1, self.system.nv))
         poses = np.empty((T, 4, 4))
         Vs = np.empty((T, IK_ORDER, 6))
         res = np.empty(T)

@@ -28,10 +28,9 @@ from daejnea.core.checks import check_array
 from daejnea.core.errors import DaejneaError, ParameterError, ShapeError
 from daejnea.dynamics.elastic import ejnea
 from daejnea.dynamics.object import LoadDistribution
-from daejnea.planning.ik import IK_METHODS, ClosedChainIK, Grasp
+from daejnea.planning.ik import IK_METHODS, ClosedChainIK
 from daejnea.planning.trajectory import ObjectTrajectory
-from daejnea.robots.parameters import ElasticJoints
-from daejnea.system import as_system
+from daejnea.system import ClosedChainSystem
 
 __all__ = ["Plan", "Planner", "PLAN_KEYS", "joint_names"]
 
@@ -161,41 +160,29 @@ class Planner:
 
     Parameters
     ----------
-    dual_arm:
-        The :class:`~daejnea.system.ClosedChainSystem`, or a :class:`daejnea.robots.DualArm` (model,
-        ee_frames, elastic, payload, q0) whose system is built.
-    grasp:
-        With a dual arm: :class:`~daejnea.planning.ik.Grasp`; default the dual arm's own (its robot file's).
+    system:
+        The :class:`~daejnea.system.ClosedChainSystem` (:meth:`daejnea.robots.DualArm.closed_chain`): the
+        robot, its grasp and gravity.
     squeeze:
         Internal squeeze force s [N] of the load distribution (eq. 49).
     ik_method:
         ``"exact"`` (consistent derivatives, default) or ``"paper"`` (eqs 10-13 as printed).
     weight:
         Optional load-distribution weight (see :class:`~daejnea.dynamics.object.LoadDistribution`).
-    gravity:
-        With a dual arm: (3,) [m/s^2] replacing the model's gravity, for the arms and the object alike
-        (default the model's).
     ik_options:
         Extra keyword arguments for :class:`~daejnea.planning.ik.ClosedChainIK`.
     """
 
-    def __init__(self, dual_arm, grasp: Grasp | None = None, squeeze: float = 0.0, ik_method: str = "exact",
-                 *, weight=None, gravity=None, **ik_options):
+    def __init__(self, system: ClosedChainSystem, squeeze: float = 0.0, ik_method: str = "exact", *, weight=None,
+                 **ik_options):
         if ik_method not in IK_METHODS:
             raise ParameterError(f"ik_method: {ik_method!r} is not one of {', '.join(IK_METHODS)}")
         #: The :class:`~daejnea.system.ClosedChainSystem` planned for.
-        self.system = system = as_system(dual_arm, grasp, gravity=gravity)
+        self.system = system
+        self.ik = ClosedChainIK(system, method=ik_method, **ik_options)  # (it checks the system's type)
         if system.K is None:
             raise ParameterError(f"{system.name}: the DA-EJNEA plans an elastic robot; the system has no stiffness")
-        self.dual_arm = system.dual_arm
-        self.ik = ClosedChainIK(system, method=ik_method, **ik_options)
-        self.grasp = system.grasp
         self.load = LoadDistribution(squeeze, weight)
-        self.gravity = system.gravity
-        self.link_model = system.model
-        self.stiffness, self.motor_inertia = system.K, system.B
-        self.joint_names = joint_names(system.model)
-        self._elastic = ElasticJoints(system.K, system.B)
 
     def initial_object_pose(self) -> np.ndarray:
         """``oMc`` (4, 4) at the system's ``q0`` under the grasp."""
@@ -213,7 +200,7 @@ class Planner:
         F = self.forces(oMc, Vs)
         fa, fb = self.system.frames
         wrenches = {fa: -F[:, :6].copy(), fb: -F[:, 6:].copy()}  # the arms feel -F_k, eqs (52)-(54)
-        return ejnea(self.system.kernel, qs, self._elastic, wrenches), F
+        return ejnea(self.system.kernel, qs, (self.system.K, self.system.B), wrenches), F
 
     def plan(self, trajectory: ObjectTrajectory, times, q_init=None, progress: bool | None = None) -> Plan:
         """Plan the motor torques along ``trajectory`` sampled at ``times`` [s] (strictly increasing).
@@ -230,16 +217,17 @@ class Planner:
 
         ik = self.ik
         times, subs, grid, poses, Vss = ik.sample_grid(trajectory, times)
-        T, nv = times.size, self.link_model.nv
-        q = check_array("q_init", self.system.q0 if q_init is None else q_init, (nv,)).copy()
+        s = self.system
+        assert s.K is not None  # an elastic system (checked at construction)
+        T, nv = times.size, s.nv
+        q = check_array("q_init", s.q0 if q_init is None else q_init, (nv,)).copy()
         qs_prev = np.zeros((5, nv))
         Q, F, tau = np.empty((T, 5, nv)), np.empty((T, 3, 12)), np.empty((T, nv))
         tau_e, theta, res, sig = np.empty((T, 3, nv)), np.empty((T, 3, nv)), np.empty(T), np.empty((T, 2))
-        s = self.system
         hands, ii = s.hand_rows
         problem = kn.PlanProblem(  # the plan's fixed part, built once (plan.hpp)
             s.kernel.core, hands, ii, s.hand_heads, s.mass, s.payload_rotational_inertia, s.payload_com,
-            s.gravity, self.load.weight_inverse, float(self.load.squeeze), self.stiffness, self.motor_inertia,
+            s.gravity, self.load.weight_inverse, float(self.load.squeeze), s.K, s.B,
             kn.IkParams(h=0.0, project=True, levels=True, target=0.1 * ik.closure_tol,
                         tol=ik.closure_tol, max_newton=ik.max_newton, threshold=ik.sigma_min_threshold,
                         paper=False, want_sigma=False),
@@ -263,7 +251,7 @@ class Planner:
                     tau[i], tau_e[i], theta[i] = result.tau, result.tau_e, result.theta
                     bar.update(1)
                     i += 1
-        return Plan(t=times.copy(), joint_names=self.joint_names, q=Q, F=F, tau=tau, tau_e=tau_e, theta=theta,
-                    object_pose=poses[g_of], object_V=Vss[g_of], stiffness=self.stiffness,
-                    motor_inertia=self.motor_inertia, closure_residual=res)
+        return Plan(t=times.copy(), joint_names=joint_names(s.model), q=Q, F=F, tau=tau, tau_e=tau_e, theta=theta,
+                    object_pose=poses[g_of], object_V=Vss[g_of], stiffness=s.K, motor_inertia=s.B,
+                    closure_residual=res)
 

@@ -12,7 +12,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -23,6 +23,11 @@ from daejnea.core.geometry import as_homogeneous
 from daejnea.robots.limits import JointLimits
 from daejnea.robots.parameters import ElasticJoints, Payload, readonly, validate_inertia
 from daejnea.robots.urdf import URDFSource, read_urdf
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from daejnea.system import ClosedChainSystem, Grasp
 
 __all__ = ["DualArm", "JointSummary", "arm_chains", "check_locked_joints", "reduced_model"]
 
@@ -287,6 +292,21 @@ class DualArm:
     def object_pose(self, q=None) -> np.ndarray:
         """``oMo`` (4, 4): the object frame in the base at ``q`` (default q0), seen from hand a."""
         return self.ee_placements(q)[0].homogeneous @ self.a_M_obj
+
+    def closed_chain(self, grasp: Grasp | None = None, gravity: ArrayLike | None = None) -> ClosedChainSystem:
+        """The closed chain of this dual arm holding its payload: the
+        :class:`~daejnea.system.ClosedChainSystem` every consumer takes (the IK, the planner, the controllers,
+        the plant and its twins, the payload fit).
+
+        ``grasp``: a :class:`~daejnea.system.Grasp`, default the arm's own (its robot file's, ``a_M_obj``,
+        ``b_M_obj``); ``gravity`` (3,) [m/s^2] replacing the model's, for the arms and the object alike
+        (default the model's)."""
+        from daejnea.system import ClosedChainSystem, Grasp
+
+        nv = self.model.nv
+        return ClosedChainSystem(self.model, self.ee_frames, Grasp.of(self) if grasp is None else grasp, self.payload,
+                                 self.elastic.stiffness_vector(nv), self.elastic.motor_inertia_vector(nv),
+                                 gravity=gravity, q0=self.q0, name=self.name)
 
     def joint_summaries(self) -> list[JointSummary]:
         """One :class:`JointSummary` per movable joint, in model order."""

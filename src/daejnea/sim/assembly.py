@@ -1,8 +1,8 @@
 """Assembly of the simulated robot: the models, parameters and compiled model the plant integrates.
 
-:func:`assemble` turns a plant's description (a :class:`~daejnea.system.ClosedChainSystem`, or a
-link-side Pinocchio model with its stiffness, motor inertia and, for a closed chain, the hand frames,
-the grasp and the payload) into a :class:`PlantModel`: the checked ``K`` and ``B``, the model the
+:func:`assemble` turns a plant's description (a :class:`~daejnea.system.ClosedChainSystem` for a closed
+chain, or an open chain's link-side Pinocchio model with its stiffness and motor inertia) into a
+:class:`PlantModel`: the checked ``K`` and ``B`` (a closed chain's are its system's), the model the
 dynamics run on (the object appended to hand a's body in closed chain, ``B`` as armature in rigid
 mode) and its packed form for the kernels (``plant.hpp``). :class:`Dissipation` holds the plant's
 losses that the controllers do not model.
@@ -21,7 +21,7 @@ from daejnea.config.schema import describe, floats, param
 from daejnea.core.checks import check_array, per_joint
 from daejnea.core.errors import ModelError, ParameterError, UnsupportedJoint
 from daejnea.dynamics.recursion import kernel_model
-from daejnea.system import ClosedChainSystem, Grasp
+from daejnea.system import ClosedChainSystem
 
 __all__ = ["Dissipation", "PlantModel", "assemble"]
 
@@ -106,32 +106,30 @@ class PlantModel:
 
 
 def assemble(model: pin.Model | ClosedChainSystem, stiffness=None, motor_inertia=None, *, rigid: bool = False,
-             ee_frames: tuple[str, str] | None = None, a_M_obj=None, b_M_obj=None, payload=None,
              gravity=None) -> PlantModel:
-    """The :class:`PlantModel` of a plant (the arguments of :class:`~daejnea.sim.plant.ElasticPlant`)."""
-    closure_args = (ee_frames, a_M_obj, b_M_obj, payload)
+    """The :class:`PlantModel` of a plant (the arguments of :class:`~daejnea.sim.plant.ElasticPlant`): a closed
+    chain's :class:`~daejnea.system.ClosedChainSystem` (it carries K, B and gravity), or an open chain's
+    link-side model with ``stiffness``, ``motor_inertia`` and optionally ``gravity``."""
     system: ClosedChainSystem | None = None
     if isinstance(model, ClosedChainSystem):
-        if any(x is not None for x in (stiffness, motor_inertia, gravity, *closure_args)):
-            raise ParameterError("a ClosedChainSystem carries its stiffness, motor inertia, gravity, frames, "
-                                 "grasp and payload: pass none of them")
+        if any(x is not None for x in (stiffness, motor_inertia, gravity)):
+            raise ParameterError("a ClosedChainSystem carries its stiffness, motor inertia and gravity: pass none "
+                                 "of them")
         system = model
-        stiffness, motor_inertia = system.K, system.B
-    elif not isinstance(model, pin.Model):
-        raise ModelError(f"model must be a pinocchio.Model, got {type(model).__name__}")
-    elif ee_frames is not None:
-        if any(x is None for x in closure_args):
-            raise ParameterError("closed chain needs ee_frames, a_M_obj, b_M_obj and payload together")
-    elif any(x is not None for x in closure_args):
-        raise ParameterError("a_M_obj, b_M_obj and payload need ee_frames (closed chain)")
-    if isinstance(model, pin.Model):
-        _check_one_dof(model)
-    if isinstance(model, pin.Model) and ee_frames is None:  # (a closed chain's system checks its own)
-        if np.any(np.asarray(model.armature) != 0.0):
-            raise ModelError(
-                f"model {model.name!r} carries armature {np.asarray(model.armature)}; the plant adds the "
-                "motor inertia itself (as armature in rigid mode): pass a link-side model with zero armature"
-            )
+        K, B = system.K, system.B
+        if not rigid and K is None:
+            raise ParameterError(f"{system.name}: an elastic plant needs the stiffness K; the system has none")
+        om = system.object_model(rigid)
+        return PlantModel(om.model, om.kernel, system.model.copy(), K, B, bool(rigid), system, om.closure_rows,
+                          om.object_id, om.target_id)
+    if not isinstance(model, pin.Model):
+        raise ModelError(f"model must be a pinocchio.Model or a ClosedChainSystem, got {type(model).__name__}")
+    _check_one_dof(model)
+    if np.any(np.asarray(model.armature) != 0.0):
+        raise ModelError(
+            f"model {model.name!r} carries armature {np.asarray(model.armature)}; the plant adds the "
+            "motor inertia itself (as armature in rigid mode): pass a link-side model with zero armature"
+        )
     nv = model.nv
     if motor_inertia is None:
         raise ParameterError("motor_inertia B is required (use 0 for a rigid model without rotors)")
@@ -146,13 +144,6 @@ def assemble(model: pin.Model | ClosedChainSystem, stiffness=None, motor_inertia
         K = per_joint("stiffness", stiffness, nv)
         if np.any(K <= 0.0) or np.any(B <= 0.0):
             raise ParameterError(f"elastic mode needs K > 0 [N m/rad] and B > 0 [kg m^2]; got K={K}, B={B}")
-    if isinstance(model, pin.Model) and ee_frames is not None:
-        system = ClosedChainSystem(model, ee_frames, Grasp(a_M_obj, b_M_obj), payload, K, B, gravity=gravity)
-    if system is not None:
-        om = system.object_model(rigid)
-        return PlantModel(om.model, om.kernel, system.model.copy(), K, B, bool(rigid), system, om.closure_rows,
-                          om.object_id, om.target_id)
-    assert isinstance(model, pin.Model)
     m = model.copy()
     if gravity is not None:
         m.gravity = pin.Motion(np.r_[check_array("gravity", gravity, (3,)), np.zeros(3)])

@@ -87,26 +87,24 @@ class ElasticPlant:
     """Simulator of a robot with elastic (or rigid) joints, optionally closing a chain through an object.
 
     Attributes: ``model`` (link side, with the object in closed chain), ``K``,
-    ``B``, ``nv``, ``rigid``, ``closed``.
+    ``B``, ``nv``, ``rigid``, ``closed``, ``system`` (closed chain: the grasp, the payload and the hand
+    frames are its).
 
     Parameters
     ----------
     model
-        A :class:`~daejnea.system.ClosedChainSystem` (it carries K, B, gravity, frames, grasp and
-        payload: pass none of those), or a Pinocchio model of the link side, every joint 1-DoF (revolute or
-        prismatic), **zero armature** (the motor inertia is ``motor_inertia``).
-        Its gravity is used unless ``gravity`` is given. A Pinocchio model is copied; a system's models are
-        its own (shared by the plants built from it, and not to be modified).
+        A :class:`~daejnea.system.ClosedChainSystem` for a closed chain (:meth:`daejnea.robots.DualArm.closed_chain`;
+        it carries K, B, gravity, frames, grasp and payload, and the plant's ``K`` and ``B`` are its), or, for an
+        open chain, a Pinocchio model of the link side, every joint 1-DoF (revolute or prismatic), **zero
+        armature** (the motor inertia is ``motor_inertia``), its gravity used unless ``gravity`` is given.
+        A Pinocchio model is copied; a system's models are its own (shared by the plants built from it, and
+        not to be modified).
     stiffness, motor_inertia
-        ``K`` [N m/rad] and ``B`` [kg m^2], per velocity index (nv,) or scalars.
+        Open chain: ``K`` [N m/rad] and ``B`` [kg m^2], per velocity index (nv,) or scalars.
     rigid
         Rigid-joint baseline: ``theta = q``, ``B`` as armature; ``stiffness`` unused.
-    ee_frames, a_M_obj, b_M_obj, payload
-        Closed chain: names ``(a_ee, b_ee)`` of the two hand frames, the object
-        pose in each hand frame (a :class:`daejnea.planning.ik.Grasp`'s placements) and the
-        object's inertia (see :func:`payload_inertia`). Omit all for an open chain.
     gravity
-        (3,) [m/s^2] overriding the model's gravity (e.g. zeros, or ``[0, 0, -9.8]``).
+        Open chain: (3,) [m/s^2] overriding the model's gravity (e.g. zeros, or ``[0, 0, -9.8]``).
     baumgarte_omega
         Natural frequency [rad/s] of the critically damped closure stabilisation.
     dissipation
@@ -120,22 +118,18 @@ class ElasticPlant:
         motor_inertia=None,
         *,
         rigid: bool = False,
-        ee_frames: tuple[str, str] | None = None,
-        a_M_obj: pin.SE3 | None = None,
-        b_M_obj: pin.SE3 | None = None,
-        payload=None,
         gravity=None,
         baumgarte_omega: float = BAUMGARTE_OMEGA,
         dissipation: Dissipation | None = None,
     ):
-        a = assemble(model, stiffness, motor_inertia, rigid=rigid, ee_frames=ee_frames, a_M_obj=a_M_obj,
-                     b_M_obj=b_M_obj, payload=payload, gravity=gravity)
+        a = assemble(model, stiffness, motor_inertia, rigid=rigid, gravity=gravity)
         self.baumgarte_omega = float(baumgarte_omega)
         if not self.baumgarte_omega >= 0.0:
             raise ParameterError(f"baumgarte_omega must be >= 0 rad/s, got {baumgarte_omega}")
         if dissipation is not None and not isinstance(dissipation, Dissipation):
             raise ParameterError(f"dissipation: expected a Dissipation, got {type(dissipation).__name__}")
-        self.nv, self.rigid, self.K, self.B = a.model.nv, a.rigid, a.K, a.B
+        self._assembled = a
+        self.nv, self.rigid = a.model.nv, a.rigid
         #: The :class:`~daejnea.system.ClosedChainSystem` (None for an open chain).
         self.system = system = a.system
         self.closed = a.closed
@@ -144,12 +138,6 @@ class ElasticPlant:
         self.base_model = a.base_model
         self.model = m = a.model
         self.data = m.createData()
-        self.payload = None if system is None else system.payload
-        if system is not None:
-            self.a_M_obj, self.b_M_obj = pin.SE3(system.grasp.a_M_obj), pin.SE3(system.grasp.b_M_obj)
-            self._f_obj, self._f_tgt = a.object_id, a.target_id
-            self._f_a = system.frame_ids[0]
-            self.ee_frames = system.frames
         # the compiled dynamics (plant.hpp) on the packed model with the object (and B as armature, rigid)
         K = np.zeros(self.nv) if self.K is None else self.K
         self._kernel = kn.Plant(a.kernel.core, *a.closure_rows, self.closed, self.rigid, self.baumgarte_omega, K,
@@ -158,30 +146,27 @@ class ElasticPlant:
         if self.dissipation.active:
             self._kernel.set_dissipation(*self.dissipation.vectors(self.nv), float(self.dissipation.coulomb_velocity))
         if system is not None:  # the object, for the per-sample wrenches and pose (plant.hpp: object_state)
-            obj, hand_a = kn.frame(a.kernel, "object"), kn.frame(a.kernel, self.ee_frames[0])
-            Y = system.payload
-            self._kernel.attach_object(obj.chain, obj.ff, hand_a.joint, hand_a.ff, float(Y.mass),
-                                       np.array(Y.inertia, float), np.array(Y.lever, float),
-                                       np.array(m.gravity.linear, float))
+            obj, hand_a = kn.frame(a.kernel, "object"), kn.frame(a.kernel, system.frames[0])
+            self._kernel.attach_object(obj.chain, obj.ff, hand_a.joint, hand_a.ff, system.mass,
+                                       system.payload_rotational_inertia, system.payload_com, system.gravity)
+
+    @property
+    def K(self) -> np.ndarray | None:
+        """``K`` (nv,) [N m/rad]: a closed chain's is its system's (None: rigid without stiffness)."""
+        return self._assembled.K
+
+    @property
+    def B(self) -> np.ndarray:
+        """``B`` (nv,) [kg m^2]: a closed chain's is its system's."""
+        return self._assembled.B
 
     # ------------------------------------------------------------ constructors
 
     @classmethod
     def from_elastic(cls, model: pin.Model, elastic, **kwargs) -> ElasticPlant:
-        """Open (or, with the closure keywords, closed) chain from an ``ElasticJoints``-like object."""
+        """An open chain from an ``ElasticJoints``-like object."""
         nv = model.nv
         return cls(model, elastic.stiffness_vector(nv), elastic.motor_inertia_vector(nv), **kwargs)
-
-    @classmethod
-    def from_dual_arm(cls, arm, *, rigid: bool = False, grasp=None, gravity=None,
-                      **kwargs) -> ElasticPlant:
-        """The closed chain of a :class:`daejnea.robots.DualArm` holding its payload.
-
-        ``grasp``: a :class:`daejnea.planning.ik.Grasp` (the planner's); default the arm's own
-        (:meth:`Grasp.of`). ``gravity`` defaults to the arm's. Same as
-        ``ElasticPlant(ClosedChainSystem.of(arm, grasp, gravity=gravity), rigid=rigid, ...)``.
-        """
-        return cls(ClosedChainSystem.of(arm, grasp, gravity=gravity), rigid=rigid, **kwargs)
 
     # ------------------------------------------------------------ closure kinematics
 
@@ -268,15 +253,16 @@ class ElasticPlant:
         object's acceleration implied by ``(q, q', q'')``:
         ``F_a + F_b(at a) = Y a_obj + v_obj x* Y v_obj - (gravity wrench)``.
         """
-        self._require_closed()
+        system = self._require_closed()
         m, d = self.model, self.data
+        f_obj, f_tgt = self._assembled.object_id, self._assembled.target_id
         pin.forwardKinematics(m, d, q, dq, ddq)
-        oMo = pin.updateFramePlacement(m, d, self._f_obj)
-        oMa = pin.updateFramePlacement(m, d, self._f_a)
-        oMt = pin.updateFramePlacement(m, d, self._f_tgt)
-        v = pin.getFrameVelocity(m, d, self._f_obj, _LOCAL)
-        a = pin.getFrameAcceleration(m, d, self._f_obj, _LOCAL)  # spatial acceleration, object axes
-        Y = self.payload
+        oMo = pin.updateFramePlacement(m, d, f_obj)
+        oMa = pin.updateFramePlacement(m, d, system.frame_ids[0])
+        oMt = pin.updateFramePlacement(m, d, f_tgt)
+        v = pin.getFrameVelocity(m, d, f_obj, _LOCAL)
+        a = pin.getFrameAcceleration(m, d, f_obj, _LOCAL)  # spatial acceleration, object axes
+        Y = system.payload
         g_local = pin.Motion(oMo.rotation.T @ m.gravity.linear, np.zeros(3))
         W = (Y * a + v.cross(Y * v) - Y * g_local).vector  # eq. (48): total contact wrench, object frame
         R, po = oMo.rotation, oMo.translation

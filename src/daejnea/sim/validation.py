@@ -78,7 +78,7 @@ def closed_chain_plant(*, rigid: bool = False, dissipation: Dissipation | None =
     from daejnea.robots import load_robot
 
     arm = load_robot("paper", visuals=False)
-    return (ElasticPlant.from_dual_arm(arm, rigid=rigid, gravity=[0.0, 0.0, -9.8], dissipation=dissipation),
+    return (ElasticPlant(arm.closed_chain(gravity=[0.0, 0.0, -9.8]), rigid=rigid, dissipation=dissipation),
             np.array(arm.q0))
 
 

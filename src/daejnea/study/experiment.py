@@ -32,11 +32,10 @@ import numpy as np
 
 from daejnea.config.provenance import PROVENANCE_KEY, check_urdf, provenance_array, read_provenance
 from daejnea.control.ct import ComputedTorque
-from daejnea.control.fl import FeedbackLinearization, FLEstimator
+from daejnea.control.fl import FeedbackLinearization
 from daejnea.control.gains import FLGains, PDGains
 from daejnea.core.errors import DaejneaError, ParameterError, SingularConfiguration, UnreachableTrajectory
 from daejnea.study.scenario import CONTROLLER_NAMES, Scenario, WaypointMotion
-from daejnea.system import ClosedChainSystem
 
 if TYPE_CHECKING:
     from daejnea.planning.planner import Plan, Planner
@@ -126,7 +125,7 @@ def _reword_unreachable(exc: UnreachableTrajectory | SingularConfiguration, scen
     w = motion.waypoints[k]
     far = ""
     try:  # the hands at the waypoint itself, each arm as close as its joint limits let it
-        a_M_obj, b_M_obj = system.grasp.placements
+        a_M_obj, b_M_obj = system.system.grasp.placements
         solve_initial_configuration(scenario.robot, trajectory.pose(w.t), a_M_obj, b_M_obj,
                                     scenario.robot.q0, restarts=3)
     except UnreachableTrajectory as at_waypoint:
@@ -148,7 +147,7 @@ def plan_scenario(scenario: Scenario, *, progress: bool | None = None) -> PlanRe
 
     robot, task = scenario.robot, scenario.task
     t0 = time.perf_counter()
-    system = Planner(robot, squeeze=task.squeeze, ik_method=task.ik)
+    system = Planner(robot.closed_chain(), squeeze=task.squeeze, ik_method=task.ik)
     trajectory = task.motion.trajectory(system.initial_object_pose())
     try:
         plan = system.plan(trajectory, task.times, progress=progress)
@@ -250,15 +249,14 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
     plan, system = planned.plan, planned.system
     trajectory = scenario.task.motion.trajectory(system.initial_object_pose())
     robot, control, sensing = scenario.robot, scenario.control, scenario.sensing
-    grasp = system.grasp
+    grasp = system.system.grasp
     if model is not None and list(model.joint_names) != list(robot.joint_names):
         raise ParameterError(f"run_experiment: the model's joints {list(model.joint_names)} are not the robot's "
                              f"{list(robot.joint_names)}")
     model_robot = control.model(robot) if model is None else model
     # the controllers' closed chain (their model, the plan's grasp and gravity) and the plant's
-    own_chain = system.system if model_robot is robot else ClosedChainSystem.of(model_robot, grasp,
-                                                                                  gravity=system.gravity)
-    chain = FLEstimator(own_chain)
+    own_chain = system.system if model_robot is robot else model_robot.closed_chain(grasp,
+                                                                                      gravity=system.system.gravity)
     plant = ElasticPlant(system.system, dissipation=scenario.dissipation)
     q0 = robot.q0.copy()
     # at rest, the springs deflected to hold the chain and the object with the plan's hand wrenches F(0)
@@ -276,9 +274,9 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
         return RobustTracking(own_chain, own, scenario.task.dt, control.robust)
 
     controllers = {
-        "fl": lambda: FeedbackLinearization(chain, plan, FLGains.from_poles(control.fl_poles, nv),
+        "fl": lambda: FeedbackLinearization(own_chain, plan, FLGains.from_poles(control.fl_poles, nv),
                                             hold_compensation=control.hold_compensation),
-        "ct": lambda: ComputedTorque(chain, plan, PDGains.from_poles(control.ct_poles, nv)),
+        "ct": lambda: ComputedTorque(own_chain, plan, PDGains.from_poles(control.ct_poles, nv)),
         "robust": robust,
     }
     result = ExperimentResult(planned, {})

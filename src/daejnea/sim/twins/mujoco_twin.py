@@ -102,7 +102,9 @@ def mujoco_twin_xml(plant: ElasticPlant, *, timestep: float = 1e-4, weld_solref=
 
     ja = jb = None
     if plant.closed:
-        fa, fb = (model.getFrameId(n) for n in plant.ee_frames)
+        system = plant.system
+        assert system is not None  # closed
+        fa, fb = (model.getFrameId(n) for n in system.frames)
         ja, jb = model.frames[fa].parentJoint, model.frames[fb].parentJoint
 
     def body(j: int, indent: str) -> str:
@@ -116,10 +118,11 @@ def mujoco_twin_xml(plant: ElasticPlant, *, timestep: float = 1e-4, weld_solref=
         arm = f' armature="{float(plant.B[iv])!r}" damping="{float(bv[iv])!r}"' if plant.rigid else ""
         out += f'{indent}  <joint name={quoteattr("q:" + name)} type="{kind}" axis="{_fmt(axis)}"{arm}/>\n'
         if j == ja:
-            ja_M_obj = model.frames[fa].placement * plant.a_M_obj
+            assert system is not None  # closed
+            ja_M_obj = model.frames[fa].placement * pin.SE3(system.grasp.a_M_obj)
             out += (f'{indent}  <body name="object" pos="{_fmt(ja_M_obj.translation)}" '
                     f'quat="{_fmt(rotation_quaternions(ja_M_obj.rotation))}">\n')
-            out += _inertial_xml(plant.payload, indent + "    ")
+            out += _inertial_xml(system.payload, indent + "    ")
             out += f"{indent}  </body>\n"
         for c in children[j]:
             out += body(c, indent + "  ")
@@ -165,7 +168,9 @@ def mujoco_twin_xml(plant: ElasticPlant, *, timestep: float = 1e-4, weld_solref=
     xml.append("  </actuator>\n")
     if plant.closed:
         jb_M_bee = model.frames[fb].placement
-        obj_M_jb = plant.b_M_obj.inverse() * jb_M_bee.inverse()  # grasp pose of hand b's body on the object
+        assert system is not None  # closed
+        # the grasp pose of hand b's body on the object
+        obj_M_jb = pin.SE3(system.grasp.b_M_obj).inverse() * jb_M_bee.inverse()
         # relpose = pose of body2 (hand b's body) in body1 (the object); anchor 0 = the weld point is
         # the origin of body2 (a full 6-D weld is rigid whatever the anchor; with relpose given, MuJoCo
         # reads a non-zero anchor in a way that does not vanish at the grasp pose, so keep it at 0)

@@ -48,7 +48,9 @@ class PinocchioConstraintReference:
         if plant.rigid:
             m.armature = plant.B.copy()
         jo = m.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "object_freeflyer")
-        m.appendBodyToJoint(jo, plant.payload, pin.SE3.Identity())
+        system = plant.system
+        assert system is not None  # closed
+        m.appendBodyToJoint(jo, system.payload, pin.SE3.Identity())
         self.model = m
         self.data = m.createData()
         self.jo = jo
@@ -56,7 +58,7 @@ class PinocchioConstraintReference:
         self._qo = m.joints[jo].idx_q
         self._nvr = base.nv  # arm joints come first (same indices as in the plant)
         self.constraints = pin.StdVec_RigidConstraintModel()
-        for name, k_M_obj in zip(plant.ee_frames, (plant.a_M_obj, plant.b_M_obj), strict=True):
+        for name, k_M_obj in zip(system.frames, map(pin.SE3, system.grasp.placements), strict=True):
             f = m.frames[m.getFrameId(name)]
             cm = pin.RigidConstraintModel(pin.ContactType.CONTACT_6D, m, jo, k_M_obj.inverse(), f.parentJoint,
                                           f.placement, pin.ReferenceFrame.LOCAL)
