@@ -230,3 +230,60 @@ def hand_velocity_derivatives(r_series, Vs) -> np.ndarray:
         for j in range(n + 1):
             out[n, :3] += C[n, j] * cross[j, n - j]  # S(r^(j)) omega^(n-j)
     return out
+
+
+# Python references of what the object and closure kernels (payload.hpp, plant.hpp) compute.
+
+
+def grasp_matrix(r_a, r_b) -> np.ndarray:
+    """``G = J_o^T = [J_o,a^T  J_o,b^T]`` (6, 12): ``G F`` is the wrench on the object at its origin.
+
+    ``J_o,k^T = [[I, 0], [S(r_k)^T, I]]``: force ``f_k`` at the hand origin adds the moment ``-r_k x f_k``
+    about the object origin (eq. (8) transposed).
+    """
+    return np.hstack([object_jacobian(r).T for r in (r_a, r_b)])
+
+
+def squeeze_force(F, r_a, r_b) -> float:
+    """The squeeze carried by ``F`` (12,): ``(f_a - f_b) . u / 2`` [N] (> 0 presses the hands together),
+    ``u = (r_a - r_b) / |r_a - r_b|``. For ``F = G^+ w + F_I`` with the Moore-Penrose inverse this is ``s``."""
+    F = _array("F", F, (12,))
+    d = _array("r_a", r_a, (3,)) - _array("r_b", r_b, (3,))
+    return float(0.5 * (F[:3] - F[6:9]) @ (d / np.linalg.norm(d)))
+
+
+def closure_error(system, q) -> np.ndarray:
+    """(6,) hand b's pose error against its target on the object carried by hand a, base axes:
+    ``[p_b - p_*; R_* log3(R_*^T R_b)]``, ``* = oMa aMc bMc^-1`` (Pinocchio on the link model)."""
+    m, d = system.model, system.data
+    pin.framesForwardKinematics(m, d, np.asarray(q, float))
+    oMa, oMb = d.oMf[system.frame_ids[0]], d.oMf[system.frame_ids[1]]
+    target = oMa.homogeneous @ system.grasp.a_M_obj @ np.linalg.inv(system.grasp.b_M_obj)
+    e = np.empty(6)
+    e[:3] = oMb.translation - target[:3, 3]
+    e[3:] = target[:3, :3] @ pin.log3(target[:3, :3].T @ oMb.rotation)
+    return e
+
+
+def closure_jacobian(system, q) -> np.ndarray:
+    """(6, nv) ``J_c = J_b - J_*`` (base axes): hand b's Jacobian at its origin minus hand a's transported to
+    the target point ``p_*`` (Pinocchio on the link model)."""
+    J = system.hand_jacobians(np.asarray(q, float))
+    oMa = system.data.oMf[system.frame_ids[0]]
+    target = oMa.homogeneous @ system.grasp.a_M_obj @ np.linalg.inv(system.grasp.b_M_obj)
+    transport = np.eye(6)  # the target's velocity: v_a + omega_a x (p_* - p_a), omega_a
+    transport[:3, 3:] = -_skew(target[:3, 3] - oMa.translation)
+    return J[6:] - transport @ J[:6]
+
+
+def object_velocity(system, q, dq) -> tuple[np.ndarray, np.ndarray]:
+    """``(oMc, V_c)``: the object's pose and ``[p_c'; omega_c]`` (base axes), from hand a's frame velocity
+    (Pinocchio on the link model)."""
+    m, d = system.model, system.data
+    q, dq = np.asarray(q, float), np.asarray(dq, float)
+    pin.forwardKinematics(m, d, q, dq)
+    fa = system.frame_ids[0]
+    oMa = pin.updateFramePlacement(m, d, fa)
+    Va = pin.getFrameVelocity(m, d, fa, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED).vector
+    oMc = oMa.homogeneous @ system.grasp.a_M_obj
+    return oMc, np.concatenate((Va[:3] + np.cross(Va[3:], oMc[:3, 3] - oMa.translation), Va[3:]))

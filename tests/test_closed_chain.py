@@ -16,13 +16,10 @@ from scipy.integrate import solve_ivp
 
 from daejnea.core.errors import ParameterError, ShapeError, SingularConfiguration, UnreachableTrajectory
 from daejnea.dynamics.recursion import frame_motion, jacobian_transpose_derivatives, rnea_derivatives
-from daejnea.planning.ik import (
-    ClosedChainIK,
-    Grasp,
-)
+from daejnea.planning.ik import ClosedChainIK
 from daejnea.planning.trajectory import PaperTrajectory, PolynomialTrajectory, SinusoidalTrajectory
 from daejnea.robots import load_robot
-from daejnea.system import ClosedChainSystem
+from daejnea.system import Grasp
 
 DT = 1e-3
 TIMES = np.arange(0.0, 0.2 + DT / 2, DT)
@@ -39,7 +36,7 @@ def grasp(dual_arm):
 
 
 def _trajectory(name, grasp, dual_arm):
-    M0 = ClosedChainSystem.of(dual_arm, grasp).object_pose(dual_arm.q0)
+    M0 = dual_arm.closed_chain(grasp).object_pose(dual_arm.q0)
     if name == "paper":
         return PaperTrajectory(M0)
     # translation on all axes and a rotation about a tilted base axis
@@ -54,7 +51,7 @@ _SOLUTIONS = {}
 def _solve(dual_arm, grasp, name, method="exact"):
     key = (name, method)
     if key not in _SOLUTIONS:
-        ik = ClosedChainIK(dual_arm, grasp, method=method)
+        ik = ClosedChainIK(dual_arm.closed_chain(grasp), method=method)
         _SOLUTIONS[key] = ik.solve(_trajectory(name, grasp, dual_arm), TIMES)
     return _SOLUTIONS[key]
 
@@ -64,7 +61,7 @@ def _solve(dual_arm, grasp, name, method="exact"):
 
 def test_grasp_from_configuration(dual_arm, grasp):
     oMa, oMb = (M.homogeneous for M in dual_arm.ee_placements())
-    oMc = ClosedChainSystem.of(dual_arm, grasp).object_pose(dual_arm.q0)
+    oMc = dual_arm.closed_chain(grasp).object_pose(dual_arm.q0)
     np.testing.assert_allclose(oMc[:3, 3], 0.5 * (oMa[:3, 3] + oMb[:3, 3]), atol=1e-15)
     np.testing.assert_allclose(oMc[:3, :3], np.eye(3), atol=1e-15)
     ha, hb = grasp.hand_poses(oMc)
@@ -119,7 +116,7 @@ def test_hand_velocities_against_finite_differences(dual_arm, grasp):
 
 def test_compiled_hand_velocities_match_the_reference(dual_arm, grasp):
     """The IK kernel's b^(n) = [V_a^(n); V_b^(n)] equals hand_velocity_derivatives per hand."""
-    ik = ClosedChainIK(dual_arm, grasp)
+    ik = ClosedChainIK(dual_arm.closed_chain(grasp))
     traj = _trajectory("rotating", grasp, dual_arm)
     oMc, Vs = traj.sample(0.41, 3)
     r = grasp.lever_arms(oMc, Vs[:3, 3:])
@@ -234,7 +231,7 @@ def test_position_is_the_integral_of_the_velocity_law(dual_arm, grasp):
 def test_substeps_on_a_coarse_grid(dual_arm, grasp):
     """A 10 ms grid is integrated with 2.5 ms sub-steps and still closes and matches the fine grid."""
     traj = _trajectory("rotating", grasp, dual_arm)
-    coarse = ClosedChainIK(dual_arm, grasp).solve(traj, TIMES[::10])
+    coarse = ClosedChainIK(dual_arm.closed_chain(grasp)).solve(traj, TIMES[::10])
     fine = _solve(dual_arm, grasp, "rotating")
     assert np.max(coarse.closure_residual) < 1e-10
     np.testing.assert_allclose(coarse.q[:, 0], fine.q[::10, 0], atol=1e-9)
@@ -244,8 +241,8 @@ def test_substeps_on_a_coarse_grid(dual_arm, grasp):
 def test_singular_configuration_is_reported(dual_arm):
     q_straight = np.zeros(dual_arm.nv)  # both arms stretched along their first axis
     grasp = Grasp.from_configuration(dual_arm, q_straight)
-    ik = ClosedChainIK(dual_arm, grasp)
-    oMc = ClosedChainSystem.of(dual_arm, grasp).object_pose(q_straight)
+    ik = ClosedChainIK(dual_arm.closed_chain(grasp))
+    oMc = dual_arm.closed_chain(grasp).object_pose(q_straight)
     with pytest.raises(SingularConfiguration, match="singular value") as info:
         ik.derivatives(q_straight, oMc, np.zeros((4, 6)), t=0.5)
     assert info.value.time == 0.5 and info.value.arm in dual_arm.ee_frames and info.value.sigma_min < 1e-3
@@ -253,9 +250,9 @@ def test_singular_configuration_is_reported(dual_arm):
 
 def test_unreachable_trajectory_raises(dual_arm, grasp):
     """Lifting the object 1.5 m: the arms (0.98 m long) stretch, become singular, then cannot follow."""
-    traj = PolynomialTrajectory(ClosedChainSystem.of(dual_arm, grasp).object_pose(dual_arm.q0),
+    traj = PolynomialTrajectory(dual_arm.closed_chain(grasp).object_pose(dual_arm.q0),
                                 displacement=[0.0, 0.0, 1.5], rotation_angle=0.0, duration=1.0)
-    ik = ClosedChainIK(dual_arm, grasp)
+    ik = ClosedChainIK(dual_arm.closed_chain(grasp))
     with pytest.raises((SingularConfiguration, UnreachableTrajectory)) as info:
         ik.solve(traj, np.arange(0.0, 1.0, 2e-3))
     err = info.value
@@ -267,10 +264,10 @@ def test_unreachable_trajectory_raises(dual_arm, grasp):
 
 def test_validation(dual_arm, grasp):
     with pytest.raises(ParameterError, match="method"):
-        ClosedChainIK(dual_arm, grasp, method="pinv")
+        ClosedChainIK(dual_arm.closed_chain(grasp), method="pinv")
     with pytest.raises(ParameterError, match="sigma_min_threshold"):
-        ClosedChainIK(dual_arm, grasp, sigma_min_threshold=-1.0)
-    ik = ClosedChainIK(dual_arm, grasp)
+        ClosedChainIK(dual_arm.closed_chain(grasp), sigma_min_threshold=-1.0)
+    ik = ClosedChainIK(dual_arm.closed_chain(grasp))
     traj = _trajectory("paper", grasp, dual_arm)
     with pytest.raises(ParameterError, match="strictly increasing"):
         ik.solve(traj, [0.0, 0.1, 0.1])
@@ -279,7 +276,7 @@ def test_validation(dual_arm, grasp):
     with pytest.raises(ParameterError, match="ObjectTrajectory"):
         ik.solve(lambda t: None, [0.0])
     with pytest.raises(ShapeError, match="Vs"):
-        ik.derivatives(dual_arm.q0, ClosedChainSystem.of(dual_arm, grasp).object_pose(dual_arm.q0), np.zeros((3, 6)))
+        ik.derivatives(dual_arm.q0, dual_arm.closed_chain(grasp).object_pose(dual_arm.q0), np.zeros((3, 6)))
 
 
 def test_massless_rnea_is_the_sum_of_jacobian_transpose_derivatives(dual_arm, grasp):
@@ -302,3 +299,17 @@ def test_massless_rnea_is_the_sum_of_jacobian_transpose_derivatives(dual_arm, gr
     J = [pin.getFrameJacobian(dual_arm.model, data, f, pin.LOCAL_WORLD_ALIGNED)
          for f in dual_arm.ee_frame_ids]
     np.testing.assert_allclose(both[0], J[0].T @ W[0, 0] + J[1].T @ W[1, 0], atol=1e-12)
+
+
+def test_a_pose_the_compiled_projection_cannot_take_raises(dual_arm, grasp):
+    """A target turned by pi about the base z: the kernel's log6 cannot take a hand error angle at pi,
+    and the IK says so (no second, Python projection), naming the hand."""
+    system = dual_arm.closed_chain(grasp)
+    oMc = system.object_pose(dual_arm.q0)
+    turned = oMc.copy()
+    turned[:3, :3] = pin.exp3(np.array([0.0, 0.0, np.pi])) @ oMc[:3, :3]
+    with pytest.raises(UnreachableTrajectory, match="about pi rad") as info:
+        ClosedChainIK(system).project(dual_arm.q0, turned, t=0.25)
+    assert info.value.time == 0.25 and info.value.arm in dual_arm.ee_frames
+    q, res = ClosedChainIK(system).project(dual_arm.q0 + 1e-3, oMc)  # a pose it can take
+    assert res <= 1e-10 and np.abs(system.closure_error(q)).max() < 1e-10

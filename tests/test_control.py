@@ -42,20 +42,20 @@ def test_gains_from_poles_and_hurwitz_checks():
 @pytest.fixture(scope="module")
 def paper():
     robot = load_robot("paper", visuals=False)
-    system = Planner(robot)
-    return robot, system
+    planner = Planner(robot.closed_chain())
+    return robot, planner
 
 
 @pytest.mark.parametrize("com", [(0.0, 0.0, 0.0), (0.02, -0.03, 0.01)], ids=["com at origin", "offset com"])
 def test_estimator_recovers_the_plants_acceleration_jerk_and_wrenches(paper, com):
     """Eqs (57)-(58) on the closed chain against the plant's own dynamics (another formulation: the
     object as a Pinocchio body of hand a, its centre of mass where the payload says)."""
-    robot, system = paper
+    robot, planner = paper
     robot = dataclasses.replace(robot, payload=Payload(robot.payload.mass, robot.payload.inertia,
                                                        robot.payload.size, com))
-    grasp = system.grasp
-    plant = ElasticPlant.from_dual_arm(robot, grasp=grasp)
-    chain = FLEstimator(robot, grasp, gravity=system.gravity)
+    grasp = planner.system.grasp
+    plant = ElasticPlant(robot.closed_chain(grasp))
+    chain = FLEstimator(robot.closed_chain(grasp, gravity=planner.system.gravity))
     rng = np.random.default_rng(0)
     tau = plant.static_torque(robot.q0)[0] + rng.uniform(-5, 5, 14)
     sim = plant.simulate(robot.q0, duration=0.05, dt=1e-3, tau_of_t=lambda t: tau, jerk=True,
@@ -135,13 +135,12 @@ def test_simulate_bad_input_is_one_line_and_nonzero_exit(argv, message, capsys):
 
 def test_plan_applied_open_loop_makes_the_plant_follow_q_d(paper):
     """Issue 5's physics check: the DA-EJNEA torque, continuous in time, drives the plant along q_d."""
-    robot, system = paper
-    grasp = system.grasp
-    plant = ElasticPlant.from_dual_arm(robot, grasp=grasp)
+    robot, planner = paper
+    plant = ElasticPlant(planner.system)
     dt, substeps, duration = 1e-3, 2, 2.0
     h_plan = dt / substeps / 2  # RK4 stages fall on t, t + h/2, t + h
     times = h_plan * np.arange(round(duration / h_plan) + 1)
-    plan = system.plan(PaperTrajectory(system.initial_object_pose()), times, progress=False)
+    plan = planner.plan(PaperTrajectory(planner.initial_object_pose()), times, progress=False)
 
     def tau_of_t(t):
         k = int(round(t / h_plan))
@@ -156,10 +155,10 @@ def test_plan_applied_open_loop_makes_the_plant_follow_q_d(paper):
 
 
 def test_estimator_and_law_reject_bad_shapes_before_the_compiled_code(paper):
-    robot, system = paper
-    chain = FLEstimator(robot, system.grasp, gravity=system.gravity)
-    plan = system.plan(PaperTrajectory(system.initial_object_pose()), 1e-3 * np.arange(3), progress=False)
-    fl = FeedbackLinearization(chain, plan, FLGains.from_poles([-20] * 4, robot.nv))
+    robot, planner = paper
+    chain = FLEstimator(planner.system)
+    plan = planner.plan(PaperTrajectory(planner.initial_object_pose()), 1e-3 * np.arange(3), progress=False)
+    fl = FeedbackLinearization(planner.system, plan, FLGains.from_poles([-20] * 4, robot.nv))
     x = [plan.q[0, 0], plan.q[0, 1], plan.theta[0, 0], plan.theta[0, 1]]
     with pytest.raises(ShapeError, match="theta: expected 14 finite values"):
         chain.estimate(x[0], x[1], x[2][:7], x[3])
@@ -182,16 +181,16 @@ def _perturbed_states(plan, rng, samples=(5, 40, 120)):
 
 @pytest.fixture(scope="module")
 def short_plan(paper):
-    robot, system = paper
-    return system.plan(PaperTrajectory(system.initial_object_pose()), 1e-3 * np.arange(121), progress=False)
+    robot, planner = paper
+    return planner.plan(PaperTrajectory(planner.initial_object_pose()), 1e-3 * np.arange(121), progress=False)
 
 
 def test_estimator_schur_complement_matches_the_full_lu(paper, short_plan):
     """The estimator's two linear systems by their Schur complement (the fast path) and by LU on the full
     (nv + 18) matrix (its fallback) agree at states off the plan."""
-    robot, system = paper
-    fast = FLEstimator(robot, system.grasp, gravity=system.gravity)
-    full = FLEstimator(robot, system.grasp, gravity=system.gravity)
+    robot, planner = paper
+    fast = FLEstimator(planner.system)
+    full = FLEstimator(planner.system)
     full._kernel.force_lu = True
     assert full._kernel.force_lu and not fast._kernel.force_lu
     for _, x in _perturbed_states(short_plan, np.random.default_rng(3)):
@@ -210,7 +209,7 @@ def _snap_projector(robot, chain, grasp, q, oMc):
     pin.computeJointJacobians(model, data, q)
     pin.framesForwardKinematics(model, data, q)
     J = np.vstack([pin.getFrameJacobian(model, data, model.getFrameId(f), pin.LOCAL_WORLD_ALIGNED)
-                   for f in chain.frames])
+                   for f in chain.system.frames])
     pc = oMc[:3, 3]
     Gt = np.zeros((12, 6))  # hand twists [p_k'; omega] from the object's [p_c'; omega]
     for e, kMc in enumerate(grasp.placements):  # off the plan the chain is not closed: the
@@ -226,9 +225,9 @@ def test_law_projects_the_commanded_snap_onto_the_closed_chain(paper, short_plan
     """d4q = the least change of the commanded snap v that keeps both hands on one rigid object: a change
     dv of v (through the feed-forward snap q_d'''') moves d4q by P dv, with P the orthogonal projector on
     {x : J x in range(G^T)} built here from Pinocchio's hand Jacobians and the grasp's lever arms."""
-    robot, system = paper
-    chain = FLEstimator(robot, system.grasp, gravity=system.gravity)
-    fl = FeedbackLinearization(chain, short_plan, FLGains.from_poles([-20] * 4, robot.nv))
+    robot, planner = paper
+    chain = FLEstimator(planner.system)
+    fl = FeedbackLinearization(planner.system, short_plan, FLGains.from_poles([-20] * 4, robot.nv))
     rng = np.random.default_rng(4)
     for k, x in _perturbed_states(short_plan, rng):
         qd = short_plan.q[k].copy()
@@ -236,7 +235,7 @@ def test_law_projects_the_commanded_snap_onto_the_closed_chain(paper, short_plan
         dv = rng.standard_normal(robot.nv)
         qd[4] += dv
         _, _, d4q_2, _ = fl.law(*x, qd, short_plan.F[k])
-        P = _snap_projector(robot, chain, system.grasp, x[0], est.oMc)
+        P = _snap_projector(robot, chain, planner.system.grasp, x[0], est.oMc)
         assert np.allclose(d4q_2 - d4q_1, P @ dv, rtol=0, atol=1e-9 * np.abs(dv).max())
 
 
@@ -256,18 +255,18 @@ def test_law_applies_each_gain_to_its_error_level(paper, short_plan):
     Measured over the 3 states and 4 levels: |d4q change - P K_n delta| <= 4.7e-14 of |P K_n delta| (P from
     Pinocchio's Jacobians), the feed-forward route within 3.2e-14 of it; a gain level off by 1% of itself
     is off by ~1e-2."""
-    robot, system = paper
+    robot, planner = paper
     nv = robot.nv
-    chain = FLEstimator(robot, system.grasp, gravity=system.gravity)
+    chain = FLEstimator(planner.system)
     gains = _distinct_gains(nv)
-    fl = FeedbackLinearization(chain, short_plan, gains)
+    fl = FeedbackLinearization(planner.system, short_plan, gains)
     levels = (gains.K0, gains.K1, gains.K2, gains.K3)
     rng = np.random.default_rng(6)
     for k, x in _perturbed_states(short_plan, rng):
         qd = short_plan.q[k].copy()
         Fd = short_plan.F[k]
         _, est, d4q, _ = fl.law(*x, qd, Fd)
-        P = _snap_projector(robot, chain, system.grasp, x[0], est.oMc)
+        P = _snap_projector(robot, chain, planner.system.grasp, x[0], est.oMc)
         for n, Kn in enumerate(levels):
             delta = rng.standard_normal(nv) * 1e-3 * 10.0**n  # [rad, rad/s, rad/s^2, rad/s^3]
             moved = qd.copy()

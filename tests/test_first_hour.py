@@ -147,8 +147,8 @@ def test_the_minimum_norm_start_would_miss_the_squeeze(squeezed):
 
     scenario, plan = squeezed.scenario, squeezed.plan
     robot = scenario.robot
-    grasp = squeezed.planned.system.grasp
-    plant = ElasticPlant.from_dual_arm(robot, grasp=grasp)
+    grasp = squeezed.planned.system.system.grasp
+    plant = ElasticPlant(robot.closed_chain(grasp))
     q0 = robot.q0
     tau_min, _ = plant.static_torque(q0)
     tau_plan, theta_plan = plant.static_torque(q0, hand_wrenches=plan.F[0, 0])
@@ -165,13 +165,13 @@ def test_the_minimum_norm_start_would_miss_the_squeeze(squeezed):
 
 def test_one_internal_force_for_the_plan_and_the_runs(squeezed):
     plan, run = squeezed.plan, squeezed.runs["fl"]
-    grasp = squeezed.planned.system.grasp
+    grasp = squeezed.planned.system.system.grasp
     summary = plan_summary(plan, grasp)
     assert summary["peak_internal_force"] == pytest.approx(5.0, abs=1e-9)
     # the run's metric, the same function on the plant's wrenches: the plan's squeeze, held
     assert run.metrics["internal_force_peak_N"] == pytest.approx(5.0, abs=0.1)  # measured 5.0145
     # and an independent reading: (f_a - f_b) . u / 2 with u from the hands' positions
-    from daejnea.dynamics.object import squeeze_force
+    from oracles import squeeze_force
 
     r = grasp.lever_arms(plan.object_pose[0], np.zeros((0, 3)))[:, 0]
     assert squeeze_force(plan.F[0, 0], r[0], r[1]) == pytest.approx(5.0, abs=1e-9)

@@ -67,7 +67,7 @@ def test_kernel_leaves_the_forces_unwritten_and_reports_false():
 def test_planner_with_a_failed_load_distribution_raises():
     """Through the public planner: the compiled samples stop, the checked path raises the error."""
     dual_arm = load_robot("paper", visuals=False)
-    system = Planner(dual_arm, squeeze=5.0, weight=DEGENERATE_WEIGHT)
+    system = Planner(dual_arm.closed_chain(), squeeze=5.0, weight=DEGENERATE_WEIGHT)
     traj = SinusoidalTrajectory(system.initial_object_pose(), amplitude=[0.02, 0.03, 0.04],
                                 frequency=[0.5, 0.7, 1.0], rotation_axis=[0.3, -0.5, 1.0],
                                 rotation_amplitude=0.3, rotation_frequency=0.8)
@@ -109,15 +109,14 @@ def test_raise_for_status_ok_and_unknown():
 @pytest.fixture(scope="module")
 def chain():
     robot = load_robot("paper", visuals=False)
-    system = Planner(robot)
-    return FLEstimator(robot, system.grasp, gravity=system.gravity), robot
+    return FLEstimator(robot.closed_chain()), robot
 
 
 def test_controller_kernel_returns_the_status(chain):
     """The compiled estimator returns a Status member: OK at the initial state, NON_FINITE on a NaN."""
     c, robot = chain
     q = np.array(robot.q0, float)
-    z = np.zeros(c.nv)
+    z = np.zeros(c.system.nv)
     status = c._kernel.estimate(q, z, q.copy(), z, *c._estimate_arrays())
     assert status is kn.Status.OK
     bad = q.copy()
@@ -167,7 +166,7 @@ def test_rnea_batch_in_two_threads_equals_one_thread():
 def test_plans_in_two_threads_equal_one_thread():
     """The plan samples of one robot from two threads (two planners, each with its packed model)."""
     robot = load_robot("paper", visuals=False)
-    systems = [Planner(robot, squeeze=s) for s in (5.0, 20.0)]
+    systems = [Planner(robot.closed_chain(), squeeze=s) for s in (5.0, 20.0)]
     trajs = [SinusoidalTrajectory(s.initial_object_pose(), amplitude=[0.02, 0.03, 0.04],
                                   frequency=[0.5, 0.7, 1.0], rotation_axis=[0.3, -0.5, 1.0],
                                   rotation_amplitude=a, rotation_frequency=0.8)
@@ -226,7 +225,7 @@ def test_ik_step_takes_its_parameters_by_name():
     """The IK kernel with IkParams: levels off gives the projected q only, and max_newton = 1 from a far
     start stops unconverged (the status in the out row)."""
     robot = load_robot("paper", visuals=False)
-    system = Planner(robot)
+    system = Planner(robot.closed_chain())
     ik = system.ik
     arr, (hands, ii) = ik.system.kernel, ik.system.hand_rows
     oMc = np.ascontiguousarray(system.initial_object_pose())
@@ -262,12 +261,12 @@ def test_hand_and_frame_rows():
     """The hand row holds the frame's placement, cMk = kMo^-1 (its product with kMo is the identity) and the
     lever arm R^T p; the frame row the placement and the wrench head [p, joint, 0, 0]."""
     robot = load_robot("paper", visuals=False)
-    system = Planner(robot)
-    arr = kn.packed(system.link_model)
+    system = robot.closed_chain()
+    arr = kn.packed(system.model)
     hands, ii = kn.hand_rows(arr, robot.ee_frames, system.grasp.placements)
     for e, name in enumerate(robot.ee_frames):
         fr = kn.frame(arr, name)
-        oMf = system.link_model.frames[system.link_model.getFrameId(name)].placement
+        oMf = system.model.frames[system.model.getFrameId(name)].placement
         np.testing.assert_array_equal(fr.ff, np.concatenate([oMf.rotation.reshape(-1), oMf.translation]))
         np.testing.assert_array_equal(fr.head, [*oMf.translation, fr.joint, 0.0, 0.0])
         kMo = np.asarray(system.grasp.placements[e], float)

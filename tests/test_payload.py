@@ -5,16 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from oracles import fd_derivatives, free_object_scene
+from oracles import fd_derivatives, free_object_scene, grasp_matrix, squeeze_force
 
 from daejnea.core.errors import ParameterError, ShapeError
-from daejnea.dynamics.object import (
-    LoadDistribution,
-    grasp_matrix,
-    grasp_matrix_derivatives,
-    object_wrench,
-    squeeze_force,
-)
+from daejnea.dynamics.object import LoadDistribution, grasp_matrix_derivatives, object_wrench
 from daejnea.robots import Payload
 from daejnea.robots.paper import PAPER_GRAVITY
 

@@ -7,10 +7,9 @@ import dataclasses
 import numpy as np
 import pinocchio as pin
 import pytest
-from oracles import lwa_wrench_to_fext
+from oracles import lwa_wrench_to_fext, squeeze_force
 
 from daejnea.core.errors import DaejneaError, ParameterError, ShapeError
-from daejnea.dynamics.object import squeeze_force
 from daejnea.planning.planner import PLAN_KEYS, Plan, Planner
 from daejnea.planning.trajectory import PaperTrajectory, SinusoidalTrajectory
 from daejnea.robots import ElasticJoints, load_robot
@@ -33,7 +32,7 @@ def _rotating(system):
 
 @pytest.fixture(scope="module")
 def system(dual_arm):
-    return Planner(dual_arm, squeeze=SQUEEZE)
+    return Planner(dual_arm.closed_chain(), squeeze=SQUEEZE)
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +54,7 @@ def test_plan_shapes_and_contents(plan, system, dual_arm):
     np.testing.assert_array_equal(plan.motor_inertia, dual_arm.elastic.motor_inertia_vector(nv))
     assert np.max(plan.closure_residual) < 1e-10
     for i in (0, T // 2, T - 1):
-        r = system.grasp.lever_arms(plan.object_pose[i], np.zeros((0, 3)))[:, 0]
+        r = system.system.grasp.lever_arms(plan.object_pose[i], np.zeros((0, 3)))[:, 0]
         assert squeeze_force(plan.F[i, 0], r[0], r[1]) == pytest.approx(SQUEEZE, abs=1e-9)
 
 
@@ -110,7 +109,7 @@ def test_rigid_limit(dual_arm, plan):
     errors = []
     for K in (1e3, 1e5, 1e7):
         arm = dataclasses.replace(dual_arm, elastic=ElasticJoints(K, B))
-        system = Planner(arm, squeeze=SQUEEZE)
+        system = Planner(arm.closed_chain(), squeeze=SQUEEZE)
         err = 0.0
         for i in samples:
             res, F = system.step(plan.q[i], plan.object_pose[i], plan.object_V[i])
@@ -128,7 +127,7 @@ def test_rigid_limit(dual_arm, plan):
 
 
 def test_ik_method_paper_runs_and_differs(dual_arm, plan):
-    system = Planner(dual_arm, squeeze=SQUEEZE, ik_method="paper")
+    system = Planner(dual_arm.closed_chain(), squeeze=SQUEEZE, ik_method="paper")
     other = system.plan(_rotating(system), TIMES[:30])
     np.testing.assert_array_equal(other.q[:, :2], plan.q[:30, :2])
     assert np.abs(other.q[:, 2:] - plan.q[:30, 2:]).max() > 1e-2
@@ -154,12 +153,12 @@ def test_plan_validation(plan):
     with pytest.raises(ShapeError):
         dataclasses.replace(plan, q=plan.q[:, :4])
     with pytest.raises(ParameterError, match="ik_method"):
-        Planner(load_robot("paper", visuals=False), ik_method="newton")
+        Planner(load_robot("paper", visuals=False).closed_chain(), ik_method="newton")
 
 
 def test_baxter_plan(tmp_path):
     baxter = load_robot("baxter", visuals=False)
-    system = Planner(baxter, squeeze=10.0)
+    system = Planner(baxter.closed_chain(), squeeze=10.0)
     times = np.arange(0.0, 0.03 + DT / 2, DT)
     plan = system.plan(PaperTrajectory(system.initial_object_pose()), times)
     assert np.max(plan.closure_residual) < 1e-10
@@ -174,7 +173,7 @@ def test_baxter_plan(tmp_path):
 @pytest.mark.parametrize("weight", [None, np.linspace(1.0, 2.0, 12)], ids=["MP", "weighted"])
 def test_compiled_samples_equal_the_checked_step(dual_arm, weight):
     """plan() runs a compiled DA-EJNEA per sample; step() the validated Python path: the same numbers."""
-    system = Planner(dual_arm, squeeze=SQUEEZE, weight=weight)
+    system = Planner(dual_arm.closed_chain(), squeeze=SQUEEZE, weight=weight)
     plan = system.plan(_rotating(system), TIMES[:30])
     for i in (1, 13, 29):
         res, F = system.step(plan.q[i], plan.object_pose[i], plan.object_V[i])

@@ -11,13 +11,13 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from oracles import random_urdf
+from oracles import closure_error, random_urdf
 
 from daejnea.core.errors import FrameNotFound, ModelError, ParameterError, UnsupportedJoint
 from daejnea.robots import load_robot
 from daejnea.sim.plant import Dissipation, ElasticPlant
 from daejnea.sim.twins.pinocchio_reference import PinocchioConstraintReference
-from daejnea.system import Grasp
+from daejnea.system import ClosedChainSystem, Grasp
 
 G = [0.0, 0.0, -9.8]
 
@@ -78,7 +78,7 @@ def test_rigid_open_chain_equals_aba_with_armature():
 def test_rigid_closed_chain_equals_pinocchio_constraint_dynamics(arm):
     """Rigid closed chain: KKT accelerations and hand wrenches vs pinocchio.constraintDynamics
     on a model where the object floats freely and both hands hold it (armature = B)."""
-    plant = ElasticPlant.from_dual_arm(arm, rigid=True, gravity=G)
+    plant = ElasticPlant(arm.closed_chain(gravity=G), rigid=True)
     ref = PinocchioConstraintReference(plant)
     rng = np.random.default_rng(7)
     q = arm.q0
@@ -97,7 +97,7 @@ def test_rigid_closed_chain_equals_pinocchio_constraint_dynamics(arm):
 
 
 def test_elastic_closed_chain_accelerations_and_wrenches_equal_reference(arm):
-    plant = ElasticPlant.from_dual_arm(arm, gravity=G)
+    plant = ElasticPlant(arm.closed_chain(gravity=G))
     ref = PinocchioConstraintReference(plant)
     rng = np.random.default_rng(0)
     q = arm.q0
@@ -120,8 +120,9 @@ def test_elastic_closed_chain_accelerations_and_wrenches_equal_reference(arm):
     np.testing.assert_allclose(s["F"], F, rtol=0, atol=1e-10 * np.abs(F).max())
     np.testing.assert_allclose(s["pose"], plant.object_pose(q), rtol=0, atol=1e-14)
     pin.forwardKinematics(plant.model, plant.data, q, dq)
-    V = pin.getFrameVelocity(plant.model, plant.data, plant._f_obj, pin.LOCAL_WORLD_ALIGNED).vector
+    V = pin.getFrameVelocity(plant.model, plant.data, plant.model.getFrameId("object"), pin.LOCAL_WORLD_ALIGNED).vector
     np.testing.assert_allclose(s["V"], V, rtol=0, atol=1e-12 * np.abs(V).max())
+    np.testing.assert_allclose(s["e"], closure_error(plant.system, q), atol=1e-14)  # the Python oracle
     e, de = plant.closure_error(q, dq)
     np.testing.assert_allclose(s["e"], e, atol=1e-14)
     np.testing.assert_allclose(s["de"], de, atol=1e-12)
@@ -129,7 +130,7 @@ def test_elastic_closed_chain_accelerations_and_wrenches_equal_reference(arm):
 
 def test_static_torque_holds_the_object(arm):
     """At the static torque the closed chain stays at rest and the hands carry the object's weight."""
-    plant = ElasticPlant.from_dual_arm(arm, gravity=G)
+    plant = ElasticPlant(arm.closed_chain(gravity=G))
     tau, theta = plant.static_torque(arm.q0)
     zero = np.zeros(arm.nv)
     ddq, ddth = plant.accelerations(arm.q0, zero, theta, zero, tau)
@@ -159,7 +160,7 @@ def test_default_grasp_places_object_between_the_hands(arm):
 
 def test_closure_residual_stays_tiny(arm):
     """Gravity, a moving torque profile, 1 s: the loop closes to round-off level."""
-    plant = ElasticPlant.from_dual_arm(arm, gravity=G)
+    plant = ElasticPlant(arm.closed_chain(gravity=G))
     tau_s, theta0 = plant.static_torque(arm.q0)
     r = plant.simulate(arm.q0, theta0=theta0, duration=1.0,
                        controller=lambda t, *a: tau_s + 3.0 * np.sin(2 * np.pi * t))
@@ -170,12 +171,12 @@ def test_closure_residual_stays_tiny(arm):
     k = len(r.t) // 2
     oMo = pin.SE3(r.object_pose[k])
     oMb = pin.SE3(arm.ee_placements(r.q[k])[1])
-    assert (oMo * plant.b_M_obj.inverse()).isApprox(oMb, 1e-9)
+    assert (oMo * pin.SE3(plant.system.grasp.b_M_obj).inverse()).isApprox(oMb, 1e-9)
 
 
 def test_closed_chain_energy_is_conserved(arm):
     """No gravity, no input, links moving (velocity consistent with the closure), springs loaded."""
-    plant = ElasticPlant.from_dual_arm(arm, gravity=[0, 0, 0])
+    plant = ElasticPlant(arm.closed_chain(gravity=[0, 0, 0]))
     rng = np.random.default_rng(1)
     q0 = arm.q0
     dq0 = plant.project_velocity(q0, rng.normal(size=arm.nv))
@@ -273,7 +274,7 @@ def test_jerk_equals_time_derivative_of_acceleration(arm, closed):
     """d3q (exact ABA derivatives open chain, directional difference closed) vs central
     differences of the logged ddq under a smooth (continuous) torque, dt = 2e-5 s (the
     differences' own error is ~h^2 q^(5) / 6: measured 2e-5 relative at 1e-4 s, 2e-7 at 1e-5 s)."""
-    plant = ElasticPlant.from_dual_arm(arm, gravity=G) if closed else _open_plant(arm, gravity=G)
+    plant = ElasticPlant(arm.closed_chain(gravity=G)) if closed else _open_plant(arm, gravity=G)
     tau_s, theta0 = plant.static_torque(arm.q0)
     rng = np.random.default_rng(2)
     w = rng.uniform(1, 3, arm.nv)
@@ -297,15 +298,15 @@ def test_bad_inputs(arm):
     with pytest.raises(ParameterError):
         ElasticPlant(arm.model, -1.0, 3.0)
     with pytest.raises(FrameNotFound):
-        ElasticPlant(arm.model, 1000.0, 3.0, ee_frames=("a_ee", "nope"), a_M_obj=pin.SE3.Identity(),
-                     b_M_obj=pin.SE3.Identity(), payload=arm.payload)
-    with pytest.raises(ParameterError, match="together"):
-        ElasticPlant(arm.model, 1000.0, 3.0, ee_frames=("a_ee", "b_ee"))
+        ElasticPlant(ClosedChainSystem(arm.model, ("a_ee", "nope"), Grasp(np.eye(4), np.eye(4)), arm.payload, 1000.0,
+                                       3.0))
+    with pytest.raises(ModelError, match="pinocchio.Model or a ClosedChainSystem"):
+        ElasticPlant(arm, 1000.0, 3.0)
     ff = pin.Model()
     ff.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "free")
     with pytest.raises(UnsupportedJoint):
         ElasticPlant(ff, 1.0, 1.0)
-    plant = ElasticPlant.from_dual_arm(arm)
+    plant = ElasticPlant(arm.closed_chain())
     with pytest.raises(ParameterError, match="closure"):
         plant.simulate(arm.q0 + 0.01, duration=0.01, controller=lambda *a: np.zeros(arm.nv))
     with pytest.raises(ParameterError, match="exactly one"):

@@ -17,7 +17,7 @@ class _Terminal(io.StringIO):
 
 
 def _plan(robot, progress):
-    system = Planner(robot)
+    system = Planner(robot.closed_chain())
     system.plan(PaperTrajectory(system.initial_object_pose()), 1e-3 * np.arange(5), progress=progress)
 
 

@@ -16,7 +16,6 @@ from daejnea.sim.plant import ElasticPlant
 from daejnea.sim.sensing import Sensing
 from daejnea.study.experiment import run_experiment
 from daejnea.study.scenario import Scenario, load_scenario
-from daejnea.system import ClosedChainSystem
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 #: 20-bit encoders on both sides, differenced velocities, noise, torques saturated at the effort limits
@@ -32,10 +31,10 @@ def test_the_error_model_is_the_plants_linearization(paper_arm):
     model = paper_arm.model.copy()
     model.gravity = pin.Motion.Zero()
     robot = replace(paper_arm, model=model)
-    plant = ElasticPlant.from_dual_arm(robot, gravity=np.zeros(3))
+    plant = ElasticPlant(robot.closed_chain(gravity=np.zeros(3)))
     q0 = robot.q0
     nv = robot.nv
-    N = null_space(ClosedChainSystem.of(robot).closure_jacobian(q0))
+    N = null_space(robot.closed_chain().closure_jacobian(q0))
     # the plant's closure Jacobian spans the same constraints
     assert np.abs(plant.constraint_jacobian(q0) @ N).max() < 1e-12
     M = pin.crba(plant.model, plant.model.createData(), q0)
@@ -102,16 +101,16 @@ def test_called_off_the_plan_grid(paper_arm):
     from daejnea.planning.planner import Planner
     from daejnea.planning.trajectory import PaperTrajectory
 
-    system = Planner(paper_arm)
+    system = Planner(paper_arm.closed_chain())
     plan = system.plan(PaperTrajectory(initial_pose=system.initial_object_pose()), np.arange(0, 0.0105, 1e-3))
-    ctrl = RobustTracking(paper_arm, plan, 1e-3)
+    ctrl = RobustTracking(system.system, plan, 1e-3)
     nv = paper_arm.nv
     tau = ctrl(0.0, paper_arm.q0, np.zeros(nv), plan.theta[0, 0], np.zeros(nv))
     assert tau.shape == (nv,) and np.all(np.isfinite(tau))
     with pytest.raises(ParameterError, match="not a sample of its plan"):
         ctrl(0.0005, paper_arm.q0, np.zeros(nv), plan.theta[0, 0], np.zeros(nv))
     with pytest.raises(ParameterError, match="is not the control period"):
-        RobustTracking(paper_arm, plan, 2e-3)
+        RobustTracking(system.system, plan, 2e-3)
 
 
 def test_on_the_mujoco_plant_it_tracks_as_on_its_own(paper_arm):

@@ -145,9 +145,9 @@ def test_observer_with_the_exact_model_reproduces_the_plant_state(paper):
     stays at round-off and the estimate is the true state."""
     from daejnea.planning.planner import Planner
 
-    grasp = Planner(paper).grasp
-    plant = ElasticPlant.from_dual_arm(paper, grasp=grasp)
-    observer = ModelObserver(ElasticPlant.from_dual_arm(paper, grasp=grasp), dt=1e-3, bandwidth=300.0)
+    grasp = Planner(paper.closed_chain()).system.grasp
+    plant = ElasticPlant(paper.closed_chain(grasp))
+    observer = ModelObserver(ElasticPlant(paper.closed_chain(grasp)), dt=1e-3, bandwidth=300.0)
     tau0, theta0 = plant.static_torque(paper.q0)
     rng = np.random.default_rng(2)
     amp = rng.uniform(-10, 10, paper.nv)
@@ -168,9 +168,9 @@ def test_behind_a_delay_the_exact_model_observer_gives_the_state_of_now(paper):
     sample (the measured one predicted through the three torques held since), not the delayed one."""
     from daejnea.planning.planner import Planner
 
-    grasp = Planner(paper).grasp
-    plant = ElasticPlant.from_dual_arm(paper, grasp=grasp)
-    observer = ModelObserver(ElasticPlant.from_dual_arm(paper, grasp=grasp), dt=1e-3, bandwidth=300.0)
+    grasp = Planner(paper.closed_chain()).system.grasp
+    plant = ElasticPlant(paper.closed_chain(grasp))
+    observer = ModelObserver(ElasticPlant(paper.closed_chain(grasp)), dt=1e-3, bandwidth=300.0)
     tau0, theta0 = plant.static_torque(paper.q0)
     amp = np.random.default_rng(5).uniform(-10, 10, paper.nv)
     seen = []
@@ -198,11 +198,11 @@ def test_an_observer_that_blows_up_is_a_divergence_of_the_loop(paper):
 
     from daejnea.planning.planner import Planner
 
-    grasp = Planner(paper).grasp
-    plant = ElasticPlant.from_dual_arm(paper, grasp=grasp)
+    grasp = Planner(paper.closed_chain()).system.grasp
+    plant = ElasticPlant(paper.closed_chain(grasp))
     tau0, theta0 = plant.static_torque(paper.q0)
     stiff = replace(paper, elastic=paper.elastic.scaled(stiffness_factor=1e6))
-    observer = ModelObserver(ElasticPlant.from_dual_arm(stiff, grasp=grasp), dt=1e-3, bandwidth=300.0, substeps=1)
+    observer = ModelObserver(ElasticPlant(stiff.closed_chain(grasp)), dt=1e-3, bandwidth=300.0, substeps=1)
     calls = []
 
     def controller(t, q, dq, th, dth):

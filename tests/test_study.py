@@ -27,7 +27,7 @@ def test_plan_a_scenario(paper_arm, tmp_path):
     scenario = Scenario(paper_arm, Task(duration=0.02, squeeze=5.0))
     planned = plan_scenario(scenario)
     plan = planned.plan
-    summary = plan_summary(plan, planned.system.grasp)
+    summary = plan_summary(plan, planned.system.system.grasp)
     assert summary["samples"] == 21
     # one definition of the internal force: the squeeze along the hands' line, as the runs' metric
     assert summary["peak_internal_force"] == pytest.approx(5.0, abs=1e-9)

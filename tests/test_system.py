@@ -9,15 +9,18 @@ from dataclasses import replace
 import numpy as np
 import pinocchio as pin
 import pytest
+from oracles import closure_error, closure_jacobian, object_velocity
 
 from daejnea import _kernels as kn
-from daejnea.control.fl import FLEstimator
+from daejnea.control.ct import ComputedTorque
+from daejnea.control.fl import FeedbackLinearization, FLEstimator
+from daejnea.control.gains import FLGains, PDGains
 from daejnea.control.robust import RobustTracking
-from daejnea.core.errors import ModelError, ParameterError
+from daejnea.core.errors import ModelError, ParameterError, ShapeError
 from daejnea.dynamics.recursion import frame_motion, kernel_model, rnea_derivatives
 from daejnea.planning.planner import Planner
 from daejnea.sim.plant import ElasticPlant
-from daejnea.system import ClosedChainSystem, Grasp, as_system
+from daejnea.system import ClosedChainSystem, Grasp
 
 LOCAL = pin.ReferenceFrame.LOCAL
 
@@ -25,7 +28,7 @@ LOCAL = pin.ReferenceFrame.LOCAL
 @pytest.fixture(scope="module", params=["paper", "baxter"])
 def case(request, paper_arm, baxter_arm):
     arm = paper_arm if request.param == "paper" else baxter_arm
-    system = ClosedChainSystem.of(arm)
+    system = arm.closed_chain()
     plant = ElasticPlant(system)  # its model carries the object as a body appended to hand a's
     rng = np.random.default_rng(3)
     q = arm.q0 + rng.uniform(-0.05, 0.05, arm.nv)
@@ -108,32 +111,60 @@ def test_one_armature_policy_everywhere(paper_arm):
     model.armature[3] = 0.5
     armed = replace(paper_arm, model=model)
     joint = model.names[next(j for j in range(1, model.njoints) if model.joints[j].idx_v == 3)]
-    for build in (lambda: ClosedChainSystem.of(armed), lambda: Planner(armed),
-                  lambda: FLEstimator(armed), lambda: ElasticPlant.from_dual_arm(armed)):
+    for build in (armed.closed_chain, lambda: ClosedChainSystem(model, armed.ee_frames, Grasp.of(armed),
+                                                                armed.payload, 1000.0, 3.0)):
         with pytest.raises(ModelError, match=f"joint\\(s\\) {joint} carry armature"):
             build()
     # the rigid model is the only one with B as armature
-    system = ClosedChainSystem.of(paper_arm)
+    system = paper_arm.closed_chain()
     np.testing.assert_array_equal(system.rigid_model.armature, system.B)
     assert not np.any(system.model.armature) and not np.any(system.object_model().model.armature)
     np.testing.assert_array_equal(system.object_model(rigid=True).model.armature, system.B)
 
 
 def test_every_consumer_shares_the_one_system(paper_arm):
-    system = ClosedChainSystem.of(paper_arm)
+    """One way in: every consumer takes the system and reads it (the plant's K and B are the system's
+    arrays), and refuses anything else by one error naming what it takes."""
+    system = paper_arm.closed_chain()
     planner = Planner(system)
     assert planner.system is system and planner.ik.system is system
-    assert FLEstimator(system).system is system and ElasticPlant(system).system is system
+    plant = ElasticPlant(system)
+    assert FLEstimator(system).system is system and plant.system is system
+    assert plant.K is system.K and plant.B is system.B
     plan = planner.plan(_still(planner), [0.0, 1e-3, 2e-3], progress=False)
     assert RobustTracking(system, plan, 1e-3).system is system
-    assert as_system(system, system.grasp) is system
-    other = Grasp(paper_arm.a_M_obj, paper_arm.a_M_obj)
-    with pytest.raises(ParameterError, match="already has its grasp"):
-        as_system(system, other)
-    with pytest.raises(ParameterError, match="gravity"):
-        as_system(system, gravity=[0.0, 0.0, 0.0])
+    assert FeedbackLinearization(system, plan, FLGains.from_poles([-20] * 4, system.nv)).estimator.system is system
+    assert ComputedTorque(system, plan, PDGains.from_poles([-20] * 2, system.nv)).system is system
+    for build in (lambda: Planner(paper_arm), lambda: FLEstimator(paper_arm),
+                  lambda: RobustTracking(paper_arm, plan, 1e-3),
+                  lambda: ComputedTorque(paper_arm, plan, PDGains.from_poles([-20] * 2, system.nv))):
+        with pytest.raises(ParameterError, match="expected a ClosedChainSystem"):
+            build()
     with pytest.raises(ParameterError, match="carries its stiffness"):
         ElasticPlant(system, 1000.0)
+    # DualArm.closed_chain's grasp and gravity
+    other = Grasp(paper_arm.a_M_obj, paper_arm.b_M_obj @ pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.01])).homogeneous)
+    moved = paper_arm.closed_chain(other, gravity=[0.0, 0.0, -1.0])
+    assert moved.grasp is other
+    np.testing.assert_array_equal(moved.gravity, [0.0, 0.0, -1.0])
+    np.testing.assert_array_equal(system.gravity, paper_arm.gravity)
+
+
+def test_the_compiled_closure_and_object_velocity_match_the_python_oracles(case):
+    """The closure error, its Jacobian and the object's velocity come from the kernel (plant.hpp); the
+    Python versions (Pinocchio on the link model, tests/oracles.py) agree at random states, closed and
+    opened."""
+    arm, system, _, q, rng = case
+    for x in (arm.q0, q, arm.q0 + rng.uniform(-0.3, 0.3, arm.nv)):
+        np.testing.assert_allclose(system.closure_error(x), closure_error(system, x), rtol=0, atol=1e-13)
+        np.testing.assert_allclose(system.closure_jacobian(x), closure_jacobian(system, x), rtol=0, atol=1e-12)
+        dq = rng.normal(0, 0.5, arm.nv)
+        oMc, Vc = system.object_velocity(x, dq)
+        ref_M, ref_V = object_velocity(system, x, dq)
+        np.testing.assert_allclose(oMc, ref_M, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(Vc, ref_V, rtol=0, atol=1e-12)
+    with pytest.raises(ShapeError):
+        system.closure_error(np.full(arm.nv, np.nan))
 
 
 def _still(planner):
@@ -173,7 +204,7 @@ def test_elastic_parameters_are_checked_and_the_arrays_read_only(paper_arm):
             ClosedChainSystem(arm.model, arm.ee_frames, Grasp.of(arm), arm.payload, stiffness, inertia)
     rigid = ClosedChainSystem(arm.model, arm.ee_frames, Grasp.of(arm), arm.payload, None, 0.0)
     assert rigid.K is None and not np.any(rigid.B)
-    system = ClosedChainSystem.of(arm)
+    system = arm.closed_chain()
     for a in (system.K, system.B, system.gravity, system.q0, system.lever_arms, system.hand_heads,
               *system.hand_rows, system.payload_com, system.payload_rotational_inertia):
         with pytest.raises(ValueError, match="read-only"):

@@ -82,7 +82,7 @@ def check_urdf(robot: dict, where: str, *, allow_changed: bool = False) -> None:
 
 def replay_model(robot: dict):
     """``(model, visual_model)`` of the robot a record describes: its URDF with the same joints locked."""
-    from daejnea.robots.dual_arm import reduced_model
+    from daejnea.robots.reduction import reduced_model
 
     model, geom, _ = reduced_model(robot["urdf"], tuple(robot["ee_frames"]), robot["locked_joints"],
                                    visuals=True, package_dirs=robot.get("package_dirs", ()))

@@ -44,14 +44,10 @@ import numpy as np
 from daejnea import _kernels as kn
 from daejnea.core.checks import check_array
 from daejnea.core.errors import NumericalError, ParameterError, ShapeError
-from daejnea.core.geometry import skew
 
 __all__ = [
     "object_wrench",
-    "grasp_matrix",
     "grasp_matrix_derivatives",
-    "squeeze_direction",
-    "squeeze_force",
     "LoadDistribution",
 ]
 
@@ -85,20 +81,6 @@ def object_wrench(payload, oMc, Vs, gravity, order: int = 2) -> np.ndarray:
     return w
 
 
-def grasp_matrix(r_a, r_b) -> np.ndarray:
-    """``G = J_o^T = [J_o,a^T  J_o,b^T]`` (6, 12): ``G F`` is the wrench on the object at its origin.
-
-    ``J_o,k^T = [[I, 0], [S(r_k)^T, I]]``: force ``f_k`` at the hand origin adds the
-    moment ``-r_k x f_k`` about the object origin.
-    """
-    G = np.zeros((6, 12))
-    for k, r in enumerate((r_a, r_b)):
-        r = check_array("r", r, (3,))
-        G[:, 6 * k:6 * k + 6] = np.eye(6)
-        G[3:, 6 * k:6 * k + 3] = skew(r).T  # eq. (8) transposed
-    return G
-
-
 def grasp_matrix_derivatives(r_series) -> np.ndarray:
     """``G^(j)``, (K+1, 6, 12), from the lever-arm series ``r_series`` (2, K+1, 3)."""
     return _grasp_matrix_derivatives(check_array("r_series", r_series, (2, None, 3)))
@@ -110,14 +92,6 @@ def _grasp_matrix_derivatives(r_series) -> np.ndarray:
     return G
 
 
-def squeeze_direction(r_series) -> np.ndarray:
-    """``u`` and derivatives (K+1, 3): the unit vector from hand a to hand b.
-
-    ``u = (r_a - r_b) / |r_a - r_b|`` from the lever-arm series ``r_series`` (2, K+1, 3).
-    """
-    return _squeeze_direction(check_array("r_series", r_series, (2, None, 3)))
-
-
 def _squeeze_direction(r_series) -> np.ndarray:
     d = r_series[0] - r_series[1]
     dist = float(np.linalg.norm(d[0]))
@@ -125,16 +99,6 @@ def _squeeze_direction(r_series) -> np.ndarray:
         raise ParameterError(f"the two hand origins coincide (distance {dist:.3g} m): the squeeze direction "
                              f"is undefined")
     return d / dist  # rigid in the object: |r_a - r_b| is constant
-
-
-def squeeze_force(F, r_a, r_b) -> float:
-    """The squeeze carried by ``F`` (12,): ``(f_a - f_b) . u / 2`` [N] (> 0 presses the hands together).
-
-    For ``F = G^+ w + F_I`` with the Moore-Penrose inverse this is exactly ``s``.
-    """
-    F = check_array("F", F, (12,))
-    u = squeeze_direction(np.array([[r_a], [r_b]], float))[0]
-    return float(0.5 * (F[:3] - F[6:9]) @ u)
 
 
 @dataclass(frozen=True, eq=False)

@@ -207,8 +207,8 @@ class Planner:
 
         The samples run in compiled chunks (``plan.hpp``: the IK with its Taylor sub-steps and the
         DA-EJNEA); a sample the kernel cannot finish (a hand error angle near pi, an unconverged or
-        singular IK step, a non-finite value) is redone by the checked Python path, which either
-        recovers (Pinocchio's projection) or raises. Raises
+        singular IK step, a non-finite value) is redone alone by the checked path, which goes on if the
+        sample passes its checks and else names what failed. Raises
         :class:`~daejnea.core.errors.SingularConfiguration` or :class:`~daejnea.core.errors.UnreachableTrajectory`
         (with the time and the arm) if the closed-chain IK cannot follow the object. ``progress``: a bar
         on stderr when it is a terminal (tqdm's rule; False: none).
@@ -243,7 +243,7 @@ class Planner:
                                                   tau_e, theta, res, sig, ik_out)  # plan.hpp
                 bar.update(reached - i)
                 i = reached
-                if status != kn.Status.OK:  # the checked path for this sample: recovers, or raises the error
+                if status != kn.Status.OK:  # the checked path for this sample: it names the error
                     g_prev = g_of[i - 1] if i > 0 else 0
                     q, qs_prev, Q[i], res[i], sig[i], _ = ik.sample(i, q, qs_prev, times, subs, g_prev, grid, poses,
                                                                      Vss, sigma=False)

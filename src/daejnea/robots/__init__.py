@@ -5,7 +5,8 @@
 * :class:`ElasticJoints`, :class:`Payload` (:mod:`.parameters`);
 * :func:`load_robot`: a built-in robot (``"paper"``, ``"baxter"``) or a robot file (:mod:`.robot_file`);
 * :func:`~daejnea.robots.template.robot_template` (:mod:`.template`): a commented robot file for a URDF;
-* the URDF reader (:mod:`.urdf`), the limits (:mod:`.limits`), the paper's numbers (:mod:`.paper`).
+* the URDF reader (:mod:`.urdf`), the two arms' model reduced from it (:mod:`.reduction`), the limits
+  (:mod:`.limits`), the paper's numbers (:mod:`.paper`).
 """
 
 from daejnea.robots.builtin import BUILTIN_ROBOTS

@@ -71,8 +71,9 @@ from daejnea.config.toml import Table, read_toml
 from daejnea.core.errors import DaejneaError, ParameterError, RobotFileError
 from daejnea.core.geometry import pose_from_xyz_rpy
 from daejnea.robots.builtin import BUILTIN_ROBOTS, builtin_robot_file
-from daejnea.robots.dual_arm import DualArm, check_locked_joints
+from daejnea.robots.dual_arm import DualArm
 from daejnea.robots.parameters import ElasticJoints, Payload
+from daejnea.robots.reduction import check_locked_joints
 from daejnea.robots.urdf import package_dirs, read_urdf, resolve_package_uri
 
 __all__ = ["ROBOT_FILE_KEYS", "load_robot", "load_robot_file", "solve_initial_configuration"]

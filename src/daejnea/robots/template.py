@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from daejnea.robots.dual_arm import arm_chains
+from daejnea.robots.reduction import arm_chains
 from daejnea.robots.urdf import package_dirs, read_urdf
 
 __all__ = ["hand_candidates", "robot_template"]

@@ -164,8 +164,8 @@ def plan_scenario(scenario: Scenario, *, progress: bool | None = None) -> PlanRe
 
 def internal_forces(object_pose, F, grasp) -> np.ndarray:
     """The internal force [N] at each sample: the squeeze ``s = (f_a - f_b) . u / 2`` (> 0 presses the
-    hands together), with ``u`` the unit vector from hand a's grasp point to hand b's
-    (:func:`~daejnea.dynamics.object.squeeze_force`; eq. (49)'s ``s`` for the Moore-Penrose distribution).
+    hands together), with ``u`` the unit vector from hand a's grasp point to hand b's (eq. (49)'s ``s``
+    for the Moore-Penrose distribution).
 
     object_pose: (T, 4, 4); F: (T, 12) hand wrenches ON the object (base axes, at the hands). This is
     the one definition of "internal force" of the plan summary, the runs' metrics and the sweeps.
