@@ -290,14 +290,10 @@ class ClosedChainSystem:
 
     # ------------------------------------------------------------ kinematics
 
-    def _placements(self, q: ArrayLike) -> tuple[pin.SE3, pin.SE3]:
-        q = check_array("q", q, (self.nv,))
-        pin.framesForwardKinematics(self.model, self.data, q)
-        return self.data.oMf[self.frame_ids[0]], self.data.oMf[self.frame_ids[1]]
-
     def object_pose(self, q: ArrayLike) -> np.ndarray:
         """``oMc`` (4, 4): the object's pose carried by hand a at ``q``."""
-        return self._placements(q)[0].homogeneous @ self.grasp.a_M_obj
+        pin.framesForwardKinematics(self.model, self.data, check_array("q", q, (self.nv,)))
+        return self.data.oMf[self.frame_ids[0]].homogeneous @ self.grasp.a_M_obj
 
     def hand_poses(self, oMc: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """The hands' poses ``(oMa, oMb)`` (4, 4) holding the object at ``oMc``."""

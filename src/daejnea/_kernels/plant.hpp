@@ -121,6 +121,16 @@ struct PlantModel {
   const double* a_ff = nullptr;        // (12) hand a's frame in its joint
   PayloadModel payload{0.0, nullptr, nullptr, nullptr};
 
+  // pose (16, row-major) = [R p; 0 1] from R (9, row-major) and p (3)
+  static void homogeneous(const double* R, const double* p, double* pose) {
+    for (int r = 0; r < 3; ++r) {
+      for (int k = 0; k < 3; ++k) pose[4 * r + k] = R[3 * r + k];
+      pose[4 * r + 3] = p[r];
+    }
+    pose[12] = pose[13] = pose[14] = 0.0;
+    pose[15] = 1.0;
+  }
+
   // The hand wrenches ON the object F = [F_a; F_b] (12, base axes, at each hand's origin) and the object's
   // pose (16) at (q, q', q''), with F_b from link_acceleration at the same state (which left the chain's
   // kinematics at q). F_a from the object's Newton-Euler equation (eq. 48) about its origin:
@@ -151,11 +161,8 @@ struct PlantModel {
       F[3 + r] = w[3 + r] - (Fb[3 + r] + c[r]) + ca[r];
       F[6 + r] = Fb[r];
       F[9 + r] = Fb[3 + r];
-      for (int k = 0; k < 3; ++k) pose[4 * r + k] = R[3 * r + k];
-      pose[4 * r + 3] = po[r];
     }
-    pose[12] = pose[13] = pose[14] = 0.0;
-    pose[15] = 1.0;
+    homogeneous(R, po, pose);
     for (int r = 0; r < 6; ++r) V[r] = Vs[r];
     return all_finite(F, 12);
   }
@@ -172,12 +179,7 @@ struct PlantModel {
     chain.kinematics(q);
     double R[9], po[3];
     frame_placement(chain.oR.data(), chain.op.data(), static_cast<int>(obj_chain[0]), obj_ff, R, po);
-    for (int r = 0; r < 3; ++r) {
-      for (int k = 0; k < 3; ++k) pose[4 * r + k] = R[3 * r + k];
-      pose[4 * r + 3] = po[r];
-    }
-    pose[12] = pose[13] = pose[14] = 0.0;
-    pose[15] = 1.0;
+    homogeneous(R, po, pose);
     return all_finite(V, 6);
   }
 

@@ -84,7 +84,8 @@ class PlantModel:
 
     ``model`` the model the dynamics run on (closed chain: the object appended to hand a's body, with the
     frames ``"object"`` and ``"object_b_ee"``; rigid: ``B`` as armature) and ``kernel`` its packed form;
-    ``base_model`` the link side as given (gravity applied, no armature, no object); ``K`` [N m/rad]
+    ``base_model`` the link side as given (gravity applied, no armature, no object; a closed chain's is its
+    system's, not to be modified); ``K`` [N m/rad]
     (None: rigid without stiffness) and ``B`` [kg m^2] (nv,); ``system`` the closed chain (None: open);
     ``closure_rows`` the kernel rows of hand b and its target on the object (zeros when open).
     """
@@ -120,7 +121,7 @@ def assemble(model: pin.Model | ClosedChainSystem, stiffness=None, motor_inertia
         if not rigid and K is None:
             raise ParameterError(f"{system.name}: an elastic plant needs the stiffness K; the system has none")
         om = system.object_model(rigid)
-        return PlantModel(om.model, om.kernel, system.model.copy(), K, B, bool(rigid), system, om.closure_rows,
+        return PlantModel(om.model, om.kernel, system.model, K, B, bool(rigid), system, om.closure_rows,
                           om.object_id, om.target_id)
     if not isinstance(model, pin.Model):
         raise ModelError(f"model must be a pinocchio.Model or a ClosedChainSystem, got {type(model).__name__}")
