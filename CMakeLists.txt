@@ -49,3 +49,25 @@ if(HAVE_X86_64_V3 AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|amd64")
   install(TARGETS _core_avx2 LIBRARY DESTINATION daejnea/_kernels)
   install(FILES ${CMAKE_CURRENT_BINARY_DIR}/_core.pyi DESTINATION daejnea/_kernels RENAME _core_avx2.pyi)
 endif()
+
+# A pinocchio.Model read in place (pinocchio_model.cpp: the validated cache of packed models), from the
+# headers and boost::python of the Pinocchio wheel, a build requirement (under the same cmeel prefix).
+# Built with the baseline instruction set, as that wheel is; without Pinocchio's headers it is skipped and
+# daejnea._kernels falls back on Pinocchio's own Model comparison.
+set(BOOST_PYTHON_NAME boost_python${Python_VERSION_MAJOR}${Python_VERSION_MINOR})
+find_library(BOOST_PYTHON_LIBRARY NAMES ${BOOST_PYTHON_NAME} HINTS "${CMEEL_PREFIX}/lib" NO_DEFAULT_PATH)
+if(EXISTS "${CMEEL_PREFIX}/include/pinocchio/multibody.hpp" AND BOOST_PYTHON_LIBRARY)
+  nanobind_add_module(_pinocchio NB_STATIC ${KERNELS}/pinocchio_model.cpp)
+  target_compile_features(_pinocchio PRIVATE cxx_std_17)
+  target_compile_options(_pinocchio PRIVATE -O2 -Wall)
+  target_include_directories(_pinocchio PRIVATE "${CMEEL_PREFIX}/include")
+  # the definitions Pinocchio's own CMake target exports for its headers
+  target_compile_definitions(_pinocchio PRIVATE BOOST_MPL_LIMIT_LIST_SIZE=30 BOOST_MPL_LIMIT_VECTOR_SIZE=30
+                             BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS BOOST_FUSION_INVOKE_MAX_ARITY=12)
+  target_link_libraries(_pinocchio PRIVATE Eigen3::Eigen ${BOOST_PYTHON_LIBRARY})
+  # boost::python is the one Pinocchio's module loads first (the same soname); installed, beside it
+  set_target_properties(_pinocchio PROPERTIES INSTALL_RPATH "$ORIGIN/../../cmeel.prefix/lib")
+  install(TARGETS _pinocchio LIBRARY DESTINATION daejnea/_kernels)
+else()
+  message(STATUS "Pinocchio's headers or ${BOOST_PYTHON_NAME} not under ${CMEEL_PREFIX}: _pinocchio not built")
+endif()

@@ -76,11 +76,20 @@ def machine() -> dict[str, str]:
 
 @dataclass
 class BenchReport:
-    """The rows ``(group, call, Timing, Timing of the reference pin.rnea)`` and the one-off times [s]."""
+    """The rows ``(group, call, Timing, Timing of the reference pin.rnea)``, the one-off times [s] and the
+    derived figures (a speed-up as a factor, a rate per second)."""
 
     machine: dict[str, str]
     rows: list[tuple[str, str, Timing, Timing]] = field(default_factory=list)
     once: dict[str, float] = field(default_factory=dict)
+    factors: dict[str, float] = field(default_factory=dict)  # derived figures: speed-ups, rates
+
+    def time(self, group: str, call: str) -> Timing:
+        """The Timing of a call."""
+        for g, c, t, _ in self.rows:
+            if (g, c) == (group, call):
+                return t
+        raise KeyError((group, call))
 
     def ratio(self, group: str, call: str) -> float:
         """Median time of a call over the median pin.rnea of its group."""
@@ -97,6 +106,7 @@ class BenchReport:
             out.append(f"{group:<20} {call:<28} {t.min * 1e6:9.2f} {t.median * 1e6:9.2f} {t.max * 1e6:9.2f} "
                        f"{t.median / ref.median:11.1f} {'(' + format(t.min / ref.min, '.1f') + ')':>7}")
         out += [f"{name}: {seconds:.3f} s" for name, seconds in self.once.items()]
+        out += [f"{name}: {value:.2f}" for name, value in self.factors.items()]
         return out
 
 
@@ -139,11 +149,12 @@ def _robot_loads(repeats: int) -> dict[str, float]:
 
 
 def _system_rows(robot, repeats: int) -> tuple[list, dict]:
-    """DA-EJNEA planning per sample, and one feedback-linearization and one robust control step, on the
-    dual arm."""
+    """DA-EJNEA planning per sample, one feedback-linearization and one robust control step, and one plant step
+    (a control period of the elastic closed chain), on the dual arm."""
     from .control import ClosedChainModel, FeedbackLinearization, FLGains
     from .planner import DualArmSystem
     from .robust import RobustTracking
+    from .sim.plant import ElasticPlant
     from .trajectory import PaperTrajectory
 
     model = robot.model
@@ -166,13 +177,101 @@ def _system_rows(robot, repeats: int) -> tuple[list, dict]:
     rows = [("dual arm system", "pin.rnea", t_pin, t_pin),
             ("dual arm system", "DA-EJNEA plan step", per_sample, t_pin),
             ("dual arm system", "FL control step", t_fl, t_pin),
-            ("dual arm system", "robust control step", t_robust, t_pin)]
+            ("dual arm system", "robust control step", t_robust, t_pin),
+            ("dual arm system", "plant step", _plant_step(ElasticPlant(system.system), x, plan.tau[10], repeats),
+             t_pin)]
     return rows, {"DA-EJNEA plan of 2 s at 1 kHz (2001 samples), median": t_plan.median}
 
 
+def _plant_step(plant, state, tau, repeats: int) -> Timing:
+    """One control period (1 ms, the plant's default substeps) of ``plant`` from ``state`` = (q, q', theta,
+    theta') under the motor torque ``tau``, each call from the same state."""
+    x0 = np.concatenate(state)
+    x = x0.copy()
+    tau = np.ascontiguousarray(tau, dtype=float)
+    substeps = plant.default_substeps(state[0])
+
+    def step():
+        x[:] = x0
+        plant.advance(x, tau, 1e-3, substeps)
+
+    return timeit(step, repeats=repeats, min_time=0.1)
+
+
+#: The PR2 example (example-robot-data's PR2 holding a box, examples/pr2), sensed as the robustness studies
+#: sense it: 20-bit encoders on both sides, differenced velocities, noise, the torque saturated at the
+#: robot's effort limits.
+PR2_EXAMPLE = "examples/pr2/lift_and_turn.toml"
+PR2_SENSING = {"encoder_counts": 1 << 20, "velocity": "difference", "sigma_q": 1e-5, "sigma_dq": 1e-3,
+               "torque_limit": "effort"}
+
+
+def _pr2_scenario():
+    """The PR2 example's scenario from the working directory or the source tree, or None (not there, or no
+    example-robot-data)."""
+    from pathlib import Path
+
+    from .errors import DaejneaError
+    from .study.scenario import load_scenario
+
+    for folder in (Path.cwd(), Path(__file__).resolve().parents[2]):
+        if (folder / PR2_EXAMPLE).is_file():
+            try:
+                return load_scenario(folder / PR2_EXAMPLE)
+            except DaejneaError:  # the robots extra is missing
+                return None
+    return None
+
+
+def _pr2_rows(repeats: int) -> tuple[list, dict, dict]:
+    """On the PR2 example: pin.rnea, a plant step, one step of a sensed ``robust`` run (its whole loop: plant,
+    sensing, controller, recording), and a sweep's runs per second per core (sensed, every dynamic parameter
+    of the controller's model off by up to 10%)."""
+    from .study.experiment import run_experiment
+
+    scenario = _pr2_scenario()
+    if scenario is None:
+        return [], {f"PR2 example ({PR2_EXAMPLE}): unavailable (needs the source tree and daejnea[robots])":
+                    float("nan")}, {}
+    sensed = scenario.with_options(controllers=("robust",), **PR2_SENSING)
+    model = sensed.robot.model
+    data = model.createData()
+    qs = np.random.default_rng(2).standard_normal((3, model.nv))
+    t_pin = timeit(lambda: pin.rnea(model, data, qs[0], qs[1], qs[2]), repeats=repeats)
+    result = run_experiment(sensed, progress=False)
+    run = result.runs["robust"]
+    steps = run.t.size - 1
+    per_step = run.wall_time / steps  # the wall time of the loop (perf_counter), over its control periods
+    plan = result.planned.plan
+    rows = [("PR2 example", "pin.rnea", t_pin, t_pin),
+            ("PR2 example", "plant step", _plant_step(_pr2_plant(result), (plan.q[10, 0], plan.q[10, 1],
+                                                                           plan.theta[10, 0], plan.theta[10, 1]),
+                                                      plan.tau[10], repeats), t_pin),
+            ("PR2 example", "sensed robust run, per step", Timing(per_step, per_step, per_step), t_pin)]
+    once = {f"PR2 sensed robust run of {scenario.task.duration:g} s ({steps} steps), wall": run.wall_time}
+    spread = sensed.with_options(model_spread=0.1)
+    walls = []
+    for seed in range(1 if repeats < 5 else 3):  # a sweep's run as a worker runs it: plan, models, loop
+        t0 = time.perf_counter()
+        run_experiment(spread.with_options(model_seed=seed), progress=False)
+        walls.append(time.perf_counter() - t0)
+    per_run = float(np.median(walls))
+    once[f"PR2 sweep run (sensed robust, model spread 10%), median of {len(walls)}, wall"] = per_run
+    return rows, once, {"PR2 sweep: runs per second per core": 1.0 / per_run}
+
+
+def _pr2_plant(result):
+    from .sim.plant import ElasticPlant
+
+    return ElasticPlant(result.planned.system.system, dissipation=result.scenario.dissipation)
+
+
 def run_bench(*, quick: bool = False) -> BenchReport:
-    """Time the recursion (ejnea, rnea_derivatives single and batch, frame_motion), a plan step and a
-    control step against pin.rnea; with ``quick`` fewer repeats and no cold start."""
+    """Time, against pin.rnea on the same model in the same run: the recursion as the docs call it (with the
+    ``pinocchio.Model``) and packed (``kernel_model``), ``rnea_derivatives`` against Pinocchio's own derivative
+    route, a plan step, the control steps and a plant step on the paper's dual arm; on the PR2 example (where
+    the source tree and example-robot-data are there) a plant step, a sensed run and a sweep's runs per second.
+    With ``quick`` fewer repeats and no cold start."""
     from .elastic import ejnea
     from .recursion import frame_motion, kernel_model, rnea_derivatives, rnea_derivatives_batch
     from .robots import ElasticJoints, load_robot
@@ -191,24 +290,39 @@ def run_bench(*, quick: bool = False) -> BenchReport:
         elastic = ElasticJoints(K[:model.nv], B[:model.nv])
         W = {"a_ee": rng.standard_normal((3, 6))}
         batch = rng.standard_normal((200, 5, model.nv))  # rnea_derivatives_batch over 200 samples
-        km = kernel_model(model)  # packed once, as a loop would
+        km = kernel_model(model)
+
+        def pinocchio_route(model=model, data=data, qs=qs):  # tau' as Pinocchio gives it: eq. (28)'s order 1
+            dtau_dq, dtau_dv, dtau_da = pin.computeRNEADerivatives(model, data, qs[0], qs[1], qs[2])
+            return dtau_dq @ qs[1] + dtau_dv @ qs[2] + dtau_da @ qs[3]
+
         t_pin = timeit(partial(pin.rnea, model, data, qs[0], qs[1], qs[2]), repeats=repeats)
+        # as the docs write them: the pinocchio.Model itself (its packed form kept and checked at each call)
         calls: dict[str, Callable[[], object]] = {
-            "rnea_derivatives K=0": partial(rnea_derivatives, km, qs[:3]),
-            "rnea_derivatives K=2": partial(rnea_derivatives, km, qs),
-            "ejnea": partial(ejnea, km, qs, elastic),
-            "ejnea + ee wrench": partial(ejnea, km, qs, elastic, W),
-            "frame_motion K=3": partial(frame_motion, km, qs, "a_ee"),
+            "ejnea": partial(ejnea, model, qs, elastic),
+            "ejnea, kernel_model": partial(ejnea, km, qs, elastic),
+            "ejnea + ee wrench": partial(ejnea, model, qs, elastic, W),
+            "rnea_derivatives K=0": partial(rnea_derivatives, model, qs[:3]),
+            "rnea_derivatives K=1": partial(rnea_derivatives, model, qs[:4]),
+            "Pinocchio's route K=1": pinocchio_route,
+            "rnea_derivatives K=2": partial(rnea_derivatives, model, qs),
+            "frame_motion K=3": partial(frame_motion, model, qs, "a_ee"),
         }
         report.rows.append((label, "pin.rnea", t_pin, t_pin))
         for name, fn in calls.items():
             report.rows.append((label, name, timeit(fn, repeats=repeats), t_pin))
-        t = timeit(partial(rnea_derivatives_batch, km, batch), repeats=repeats)
+        t = timeit(partial(rnea_derivatives_batch, model, batch), repeats=repeats)
         report.rows.append((label, "batch K=2, per sample",
                             Timing(t.min / 200, t.median / 200, t.max / 200), t_pin))
+        report.factors[f"{label}: rnea_derivatives K=1, x faster than Pinocchio's route"] = (
+            report.time(label, "Pinocchio's route K=1").median / report.time(label, "rnea_derivatives K=1").median)
     rows, once = _system_rows(robot, repeats)
     report.rows += rows
     report.once.update(once)
+    rows, once, factors = _pr2_rows(repeats)
+    report.rows += rows
+    report.once.update(once)
+    report.factors.update(factors)
     if not quick:
         report.once.update(_robot_loads(repeats))
         report.once.update(_cold_start())

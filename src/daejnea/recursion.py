@@ -38,11 +38,12 @@ Products (``v x* I v``, ``q' Sp x v``) expand with the Leibniz rule. The cost
 is ``O(N K^3)`` for ``N`` bodies: linear in the number of bodies.
 
 The recursion is compiled C++ (:mod:`daejnea._kernels`, ``recursion.hpp``). It takes the model packed
-for the kernels (:func:`kernel_model`). Every function here accepts a ``pinocchio.Model`` (packed anew
-at each call, so an edited model is always read as it is) or its packed form (what a loop should pass:
-:func:`kernel_model` once, then the packed model; :class:`daejnea.system.ClosedChainSystem` holds its
-own). The kernel checks its inputs for NaN/inf itself; the detailed Python-side validation runs only
-when that check or the fast shape test fails.
+for the kernels (:func:`kernel_model`). Every function here accepts a ``pinocchio.Model`` or its packed
+form, at the same speed: a Pinocchio model's packed form is kept from one call to the next, and each call
+first checks, exactly and in well under a microsecond, that the model is still what was packed
+(:func:`daejnea._kernels.current`), so a model edited in place is read as it is now. The kernel checks
+its inputs for NaN/inf itself; the detailed Python-side validation runs only when that check or the
+fast shape test fails.
 """
 
 from __future__ import annotations
@@ -71,11 +72,12 @@ _MAX_ORDER = 13
 def kernel_model(model: pin.Model | PackedModel) -> PackedModel:
     """``model`` packed for the compiled kernels (a :class:`~daejnea._kernels.PackedModel` is returned as
     it is). Raises :class:`~daejnea.errors.UnsupportedJoint` for a joint other than 1-DoF revolute or
-    prismatic (:data:`SUPPORTED_JOINTS`). The packed model is a snapshot: pack again after editing the
-    Pinocchio model."""
+    prismatic (:data:`SUPPORTED_JOINTS`). The packed model is a snapshot of the model as it is now (the one
+    of an earlier call while the model is exactly unchanged, :func:`daejnea._kernels.current`): after
+    editing the Pinocchio model, call again or pass the model itself."""
     if isinstance(model, PackedModel):
         return model
-    return kn.packed(model)
+    return kn.current(model)
 
 
 def _check_qs(qs, nv: int, extra: int, what: str) -> np.ndarray:

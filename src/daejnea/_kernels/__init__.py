@@ -17,14 +17,17 @@ inertia at the joint origin) and armature, and the gravity, from the Pinocchio m
 lays out its int and float rows (the layout is written in C++ only), as ``_core.frame_row`` and
 ``_core.hand_row`` lay out the frame and hand rows. The IK's parameters are an :data:`IkParams`, a plan's
 fixed part a :data:`PlanProblem`; a kernel's :data:`Status` becomes the library's exception through
-:func:`raise_for_status`. A packed model is a snapshot of the Pinocchio model (no cache: its owner, e.g.
-:class:`daejnea.system.ClosedChainSystem`, keeps it).
+:func:`raise_for_status`. A packed model is a snapshot of the Pinocchio model; :func:`current` gives the packed
+form of a model as it is now (a cache keyed on the model object, each hit checked exactly against the
+snapshot, see :data:`MODEL_CHECK`).
 """
 
 from __future__ import annotations
 
 import importlib
+import logging
 import os
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -72,6 +75,28 @@ def _load_core():
 
 
 _core, VARIANT = _load_core()
+_log = logging.getLogger(__name__)
+
+
+def _load_reader():
+    """The in-place reader of a ``pinocchio.Model`` (``_pinocchio``, pinocchio_model.cpp) if it was built against
+    the Pinocchio this process runs (it reads Pinocchio's memory layout), else None."""
+    try:
+        reader = importlib.import_module("daejnea._kernels._pinocchio")
+    except ImportError as exc:
+        _log.info("daejnea._kernels._pinocchio unavailable (%s): packed models are checked by Model ==", exc)
+        return None
+    if reader.PINOCCHIO_VERSION != pin.__version__:
+        _log.info("daejnea._kernels._pinocchio was built against Pinocchio %s, this is %s: packed models are "
+                  "checked by Model ==", reader.PINOCCHIO_VERSION, pin.__version__)
+        return None
+    return reader
+
+
+_reader = _load_reader()
+#: How :func:`current` checks a Pinocchio model against the snapshot its packed form was made from:
+#: "in place" (the model's C++ object read by ``_pinocchio``) or "Model ==" (Pinocchio's own comparison).
+MODEL_CHECK = "in place" if _reader is not None else "Model =="
 #: Which build of the kernels this process runs: "avx2" or "baseline".
 H_N, NF = _core.H_N, _core.NF
 #: The compiler (and its version) that built the kernels.
@@ -97,6 +122,7 @@ __all__ = [
     "PackedFrame", "PackedModel", "Plant", "PlanProblem", "Status", "contiguous_rows", "crba",
     "ejnea", "forces", "frame", "frame_motion", "grasp_series", "hand_rows", "hand_velocities", "ik_step",
     "lever_arm_series", "log6", "motion_forces", "packed", "raise_for_status", "rnea", "rnea_batch",
+    "current", "MODEL_CHECK",
     "rotation_series", "wrench", "wrench_rows",
 ]
 
@@ -173,8 +199,20 @@ def packed(model: pin.Model) -> PackedModel:
     parents, vidx, revolute = np.zeros(nj, np.int64), np.zeros(nj, np.int64), np.zeros(nj, np.int64)
     axis, R, p = np.zeros((nj, 3)), np.tile(np.eye(3), (nj, 1, 1)), np.zeros((nj, 3))
     mass, mc, Io, armature = np.zeros(nj), np.zeros((nj, 3)), np.zeros((nj, 3, 3)), np.zeros(nj)
+    gravity = np.zeros(6)
+    parts = (parents, vidx, revolute, axis, R, p, mass, mc, Io, armature, gravity)
+    bad = _reader.parts(model, *parts) if _reader is not None else _parts(model, *parts)
+    if bad:
+        raise UnsupportedJoint(model.names[bad], model.joints[bad].shortname(), SUPPORTED_JOINTS)
+    core = _core.Model(*parts)
+    return PackedModel(model.copy(), core.ip, core.fp, model.nv, core)
+
+
+def _parts(model: pin.Model, parents, vidx, revolute, axis, R, p, mass, mc, Io, armature, gravity) -> int:
+    """Each joint's parts for the packed model, read in Python (as ``_pinocchio.parts`` reads them in C++, where
+    it is available): 0, or the index of the first joint that is not 1-DoF revolute or prismatic."""
     model_armature = np.array(model.armature, float)
-    for i in range(1, nj):
+    for i in range(1, model.njoints):
         jm = model.joints[i]
         kind = jm.shortname()
         if kind in _REVOLUTE or kind == "JointModelRevoluteUnaligned":
@@ -183,16 +221,50 @@ def packed(model: pin.Model) -> PackedModel:
         elif kind in _PRISMATIC or kind == "JointModelPrismaticUnaligned":
             axis[i] = _PRISMATIC[kind] if kind in _PRISMATIC else np.array(jm.extract().axis)
         else:
-            raise UnsupportedJoint(model.names[i], kind, SUPPORTED_JOINTS)
+            return i
         parents[i], vidx[i] = model.parents[i], jm.idx_v
         M = model.jointPlacements[i]
         R[i], p[i] = M.rotation, M.translation
         I6 = model.inertias[i].matrix()  # [[m 1, -m [c]x], [m [c]x, I_o]]
         mass[i], mc[i], Io[i] = I6[0, 0], (I6[5, 1], I6[3, 2], I6[4, 0]), I6[3:, 3:]
         armature[i] = model_armature[jm.idx_v]
-    core = _core.Model(parents, vidx, revolute, axis, R, p, mass, mc, Io, armature,
-                       np.array(model.gravity.vector, float))
-    return PackedModel(model.copy(), core.ip, core.fp, model.nv, core)
+    gravity[:] = model.gravity.vector
+    return 0
+
+
+#: Per Pinocchio model object (by id): a weak reference to it and its packed form (see current).
+_CURRENT: dict[int, tuple[weakref.ref, PackedModel]] = {}
+
+
+def _forget(key: int, ref: weakref.ref) -> None:
+    """Drop the entry of a model that no longer exists (its weak reference's callback)."""
+    hit = _CURRENT.get(key)
+    if hit is not None and hit[0] is ref:
+        del _CURRENT[key]
+
+
+def current(model: pin.Model) -> PackedModel:
+    """The packed form of ``model`` as it is now: the one made at an earlier call if the model is still exactly
+    what it was then, else packed anew (and kept for the next call).
+
+    The cache is keyed on the model object (held weakly: an entry goes with its model) and every hit is
+    checked exactly, never by a tolerance: each part of the model the packed form and its frames are read from
+    (joints with their types, axes and velocity indices, parents and supports, placements, inertias, armature,
+    gravity, frames) is compared with the snapshot taken at packing (:data:`MODEL_CHECK`). A model edited in
+    place is therefore packed again at its next use. Raises as :func:`packed`.
+    """
+    key = id(model)
+    hit = _CURRENT.get(key)
+    if hit is not None:
+        ref, arr = hit
+        if ref() is model and (_reader.same(model, arr.model) if _reader is not None else model == arr.model):
+            return arr
+    arr = packed(model)
+    try:
+        _CURRENT[key] = (weakref.ref(model, lambda r, key=key: _forget(key, r)), arr)
+    except TypeError:  # a model type without weak references: packed at each call
+        pass
+    return arr
 
 
 def frame(arr: PackedModel, name: str) -> PackedFrame:
