@@ -36,23 +36,38 @@ class Timing:
 def timeit(fn: Callable[[], object], *, repeats: int = 7, min_time: float = 0.05,
            clock: Callable[[], float] = time.thread_time) -> Timing:
     """Time per call of ``fn()`` [s]: ``repeats`` batches, each of enough calls to last about ``min_time``."""
+    return timeit_rounds({"fn": fn}, repeats=repeats, min_time=min_time, clock=clock)["fn"]
+
+
+def _batch_size(fn: Callable[[], object], min_time: float, clock: Callable[[], float]) -> int:
+    """Calls of ``fn`` in a batch that lasts about ``min_time``."""
     fn()
     n = 1
-    while True:  # batch size so that one batch takes about min_time
+    while True:
         t = clock()
         for _ in range(n):
             fn()
         dt = clock() - t
         if dt >= min_time or n >= 1 << 20:
-            break
+            return n
         n *= 4 if dt < min_time / 8 else 2
-    out = []
+
+
+def timeit_rounds(calls: dict[str, Callable[[], object]], *, repeats: int = 7, min_time: float = 0.05,
+                  clock: Callable[[], float] = time.thread_time) -> dict[str, Timing]:
+    """Time per call of each of ``calls`` [s], their batches interleaved: ``repeats`` rounds of one batch of each
+    in turn, so that a drift of the machine's speed (other tenants, the clock) shifts every call alike and the
+    ratios between them hold."""
+    sizes = {name: _batch_size(fn, min_time, clock) for name, fn in calls.items()}
+    out: dict[str, list[float]] = {name: [] for name in calls}
     for _ in range(repeats):
-        t = clock()
-        for _ in range(n):
-            fn()
-        out.append((clock() - t) / n)
-    return Timing(float(np.min(out)), float(np.median(out)), float(np.max(out)))
+        for name, fn in calls.items():
+            n = sizes[name]
+            t = clock()
+            for _ in range(n):
+                fn()
+            out[name].append((clock() - t) / n)
+    return {name: Timing(float(np.min(v)), float(np.median(v)), float(np.max(v))) for name, v in out.items()}
 
 
 def machine() -> dict[str, str]:
@@ -160,7 +175,6 @@ def _system_rows(robot, repeats: int) -> tuple[list, dict]:
     model = robot.model
     data = model.createData()
     qs = np.random.default_rng(1).standard_normal((3, model.nv))
-    t_pin = timeit(lambda: pin.rnea(model, data, qs[0], qs[1], qs[2]), repeats=repeats)
     system = DualArmSystem(robot)
     traj = PaperTrajectory(initial_pose=system.initial_object_pose())
     times = 1e-3 * np.arange(2001)
@@ -171,19 +185,21 @@ def _system_rows(robot, repeats: int) -> tuple[list, dict]:
     per_sample = Timing(*(v / times.size for v in (t_plan.min, t_plan.median, t_plan.max)))
     fl = FeedbackLinearization(ClosedChainModel(system.system), plan, FLGains.from_poles([-20] * 4, model.nv))
     x = (plan.q[10, 0], plan.q[10, 1], plan.theta[10, 0], plan.theta[10, 1])
-    t_fl = timeit(lambda: fl(plan.t[10], *x), repeats=repeats, min_time=0.1)
     robust = RobustTracking(system.system, plan, 1e-3)
-    t_robust = timeit(lambda: robust(plan.t[10], *x), repeats=repeats, min_time=0.1)
+    t = timeit_rounds({"pin.rnea": lambda: pin.rnea(model, data, qs[0], qs[1], qs[2]),
+                       "FL control step": lambda: fl(plan.t[10], *x),
+                       "robust control step": lambda: robust(plan.t[10], *x),
+                       "plant step": _plant_step(ElasticPlant(system.system), x, plan.tau[10])}, repeats=repeats)
+    t_pin = t["pin.rnea"]
     rows = [("dual arm system", "pin.rnea", t_pin, t_pin),
             ("dual arm system", "DA-EJNEA plan step", per_sample, t_pin),
-            ("dual arm system", "FL control step", t_fl, t_pin),
-            ("dual arm system", "robust control step", t_robust, t_pin),
-            ("dual arm system", "plant step", _plant_step(ElasticPlant(system.system), x, plan.tau[10], repeats),
-             t_pin)]
+            ("dual arm system", "FL control step", t["FL control step"], t_pin),
+            ("dual arm system", "robust control step", t["robust control step"], t_pin),
+            ("dual arm system", "plant step", t["plant step"], t_pin)]
     return rows, {"DA-EJNEA plan of 2 s at 1 kHz (2001 samples), median": t_plan.median}
 
 
-def _plant_step(plant, state, tau, repeats: int) -> Timing:
+def _plant_step(plant, state, tau) -> Callable[[], object]:
     """One control period (1 ms, the plant's default substeps) of ``plant`` from ``state`` = (q, q', theta,
     theta') under the motor torque ``tau``, each call from the same state."""
     x0 = np.concatenate(state)
@@ -195,7 +211,7 @@ def _plant_step(plant, state, tau, repeats: int) -> Timing:
         x[:] = x0
         plant.advance(x, tau, 1e-3, substeps)
 
-    return timeit(step, repeats=repeats, min_time=0.1)
+    return step
 
 
 #: The PR2 example (example-robot-data's PR2 holding a box, examples/pr2), sensed as the robustness studies
@@ -237,16 +253,17 @@ def _pr2_rows(repeats: int) -> tuple[list, dict, dict]:
     model = sensed.robot.model
     data = model.createData()
     qs = np.random.default_rng(2).standard_normal((3, model.nv))
-    t_pin = timeit(lambda: pin.rnea(model, data, qs[0], qs[1], qs[2]), repeats=repeats)
     result = run_experiment(sensed, progress=False)
     run = result.runs["robust"]
     steps = run.t.size - 1
     per_step = run.wall_time / steps  # the wall time of the loop (perf_counter), over its control periods
     plan = result.planned.plan
+    x = (plan.q[10, 0], plan.q[10, 1], plan.theta[10, 0], plan.theta[10, 1])
+    t = timeit_rounds({"pin.rnea": lambda: pin.rnea(model, data, qs[0], qs[1], qs[2]),
+                       "plant step": _plant_step(_pr2_plant(result), x, plan.tau[10])}, repeats=repeats)
+    t_pin = t["pin.rnea"]
     rows = [("PR2 example", "pin.rnea", t_pin, t_pin),
-            ("PR2 example", "plant step", _plant_step(_pr2_plant(result), (plan.q[10, 0], plan.q[10, 1],
-                                                                           plan.theta[10, 0], plan.theta[10, 1]),
-                                                      plan.tau[10], repeats), t_pin),
+            ("PR2 example", "plant step", t["plant step"], t_pin),
             ("PR2 example", "sensed robust run, per step", Timing(per_step, per_step, per_step), t_pin)]
     once = {f"PR2 sensed robust run of {scenario.task.duration:g} s ({steps} steps), wall": run.wall_time}
     spread = sensed.with_options(model_spread=0.1)
@@ -296,9 +313,9 @@ def run_bench(*, quick: bool = False) -> BenchReport:
             dtau_dq, dtau_dv, dtau_da = pin.computeRNEADerivatives(model, data, qs[0], qs[1], qs[2])
             return dtau_dq @ qs[1] + dtau_dv @ qs[2] + dtau_da @ qs[3]
 
-        t_pin = timeit(partial(pin.rnea, model, data, qs[0], qs[1], qs[2]), repeats=repeats)
         # as the docs write them: the pinocchio.Model itself (its packed form kept and checked at each call)
         calls: dict[str, Callable[[], object]] = {
+            "pin.rnea": partial(pin.rnea, model, data, qs[0], qs[1], qs[2]),
             "ejnea": partial(ejnea, model, qs, elastic),
             "ejnea, kernel_model": partial(ejnea, km, qs, elastic),
             "ejnea + ee wrench": partial(ejnea, model, qs, elastic, W),
@@ -307,13 +324,13 @@ def run_bench(*, quick: bool = False) -> BenchReport:
             "Pinocchio's route K=1": pinocchio_route,
             "rnea_derivatives K=2": partial(rnea_derivatives, model, qs),
             "frame_motion K=3": partial(frame_motion, model, qs, "a_ee"),
+            "batch K=2, per sample": partial(rnea_derivatives_batch, model, batch),
         }
-        report.rows.append((label, "pin.rnea", t_pin, t_pin))
-        for name, fn in calls.items():
-            report.rows.append((label, name, timeit(fn, repeats=repeats), t_pin))
-        t = timeit(partial(rnea_derivatives_batch, model, batch), repeats=repeats)
-        report.rows.append((label, "batch K=2, per sample",
-                            Timing(t.min / 200, t.median / 200, t.max / 200), t_pin))
+        timings = timeit_rounds(calls, repeats=repeats)
+        t = timings["batch K=2, per sample"]
+        timings["batch K=2, per sample"] = Timing(t.min / 200, t.median / 200, t.max / 200)
+        t_pin = timings["pin.rnea"]
+        report.rows += [(label, name, timings[name] if name != "pin.rnea" else t_pin, t_pin) for name in calls]
         report.factors[f"{label}: rnea_derivatives K=1, x faster than Pinocchio's route"] = (
             report.time(label, "Pinocchio's route K=1").median / report.time(label, "rnea_derivatives K=1").median)
     rows, once = _system_rows(robot, repeats)

@@ -26,7 +26,7 @@ import pinocchio as pin
 from . import _kernels as kn
 from .checks import check_array
 from .errors import NumericalError, ShapeError
-from .recursion import PackedModel, kernel_model
+from .recursion import PackedModel
 
 __all__ = ["EJNEAResult", "ejnea"]
 
@@ -62,7 +62,7 @@ def ejnea(model: pin.Model | PackedModel, qs, elastic, wrenches=None) -> EJNEARe
         (base axes, at the frame origin) and its first two derivatives; for an
         arm holding an object this is ``-F_k`` (eqs 52-54).
     """
-    arr = kernel_model(model)
+    arr = model if isinstance(model, PackedModel) else kn.current(model, bool(wrenches))
     nv = arr.nv
     K, B = elastic.vectors(nv)
     tau_e, theta, tau = np.empty((3, nv)), np.empty((3, nv)), np.empty(nv)

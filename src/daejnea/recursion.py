@@ -124,9 +124,16 @@ def rnea_derivatives(model: pin.Model | PackedModel, qs, wrenches=None) -> np.nd
     ``pinocchio.rnea(model, data, q, q', q'', fext)`` along the trajectory,
     with the model's gravity and armature (eqs 15-23 and their derivatives 28-43).
     """
-    arr = kernel_model(model)
-    if not kn.contiguous_rows(qs, arr.nv, 3, _MAX_ORDER + 3):
-        qs = _check_qs(qs, arr.nv, 2, "rnea_derivatives")
+    # the hot path: the kernel takes qs as it is when it already is a float64 array of a valid shape (it
+    # checks the shapes and finiteness itself); any failure is named by the detailed checks below
+    arr = model if isinstance(model, PackedModel) else kn.current(model, bool(wrenches))
+    try:
+        tau = np.empty((qs.shape[0] - 2, arr.nv))
+        if kn.rnea(arr.core, qs, kn.wrench_rows(arr, wrenches, tau.shape[0] - 1), tau):
+            return tau
+    except (AttributeError, TypeError, ValueError):
+        pass
+    qs = _check_qs(qs, arr.nv, 2, "rnea_derivatives")
     return _run_rnea(arr, qs, qs.shape[0] - 3, wrenches, 2, "rnea_derivatives")
 
 
@@ -162,13 +169,17 @@ def frame_motion(model: pin.Model | PackedModel, qs, frame: str) -> np.ndarray:
     ``d^K/dt^K (J q') - J q^(K+1)`` of the high-order inverse kinematics (eqs 11-13).
     """
     arr = kernel_model(model)
-    if not kn.contiguous_rows(qs, arr.nv, 2, _MAX_ORDER + 2):
-        qs = _check_qs(qs, arr.nv, 1, "frame_motion")
     fr = kn.frame(arr, frame)
+    try:  # as in rnea_derivatives: the kernel checks the shapes and finiteness
+        out = np.empty((qs.shape[0] - 1, 6))
+        if kn.frame_motion(arr.core, fr.chain, fr.ff, qs, out):
+            return out
+    except (AttributeError, TypeError, ValueError):
+        pass
+    qs = _check_qs(qs, arr.nv, 1, "frame_motion")
     out = np.empty((qs.shape[0] - 1, 6))
     if not kn.frame_motion(arr.core, fr.chain, fr.ff, qs, out):
-        _check_qs(qs, arr.nv, 1, "frame_motion")
-        raise ShapeError("frame_motion: non-finite input")  # not reached
+        raise ShapeError("frame_motion: non-finite input")  # not reached: _check_qs rejects NaN/inf
     return out
 
 

@@ -222,12 +222,12 @@ def _parts(model: pin.Model, parents, vidx, revolute, axis, R, p, mass, mc, Io, 
             axis[i] = _PRISMATIC[kind] if kind in _PRISMATIC else np.array(jm.extract().axis)
         else:
             return i
-        parents[i], vidx[i] = model.parents[i], jm.idx_v
+        parents[i], vidx[i] = model.parents[i], model.idx_vs[i]
         M = model.jointPlacements[i]
         R[i], p[i] = M.rotation, M.translation
         I6 = model.inertias[i].matrix()  # [[m 1, -m [c]x], [m [c]x, I_o]]
         mass[i], mc[i], Io[i] = I6[0, 0], (I6[5, 1], I6[3, 2], I6[4, 0]), I6[3:, 3:]
-        armature[i] = model_armature[jm.idx_v]
+        armature[i] = model_armature[vidx[i]]
     gravity[:] = model.gravity.vector
     return 0
 
@@ -243,21 +243,23 @@ def _forget(key: int, ref: weakref.ref) -> None:
         del _CURRENT[key]
 
 
-def current(model: pin.Model) -> PackedModel:
+def current(model: pin.Model, frames: bool = True) -> PackedModel:
     """The packed form of ``model`` as it is now: the one made at an earlier call if the model is still exactly
     what it was then, else packed anew (and kept for the next call).
 
     The cache is keyed on the model object (held weakly: an entry goes with its model) and every hit is
-    checked exactly, never by a tolerance: each part of the model the packed form and its frames are read from
-    (joints with their types, axes and velocity indices, parents and supports, placements, inertias, armature,
-    gravity, frames) is compared with the snapshot taken at packing (:data:`MODEL_CHECK`). A model edited in
-    place is therefore packed again at its next use. Raises as :func:`packed`.
+    checked exactly, never by a tolerance: each part of the model the packed form is read from (joints with
+    their kinds, axes and velocity indices, parents and supports, placements, inertias, armature, gravity)
+    and, with ``frames`` (for a caller that reads a frame: :func:`frame`, :func:`wrench_rows`), the frames'
+    names, parent joints and placements, is compared with the snapshot taken at packing (:data:`MODEL_CHECK`).
+    A model edited in place is therefore packed again at its next use. Raises as :func:`packed`.
     """
     key = id(model)
     hit = _CURRENT.get(key)
     if hit is not None:
         ref, arr = hit
-        if ref() is model and (_reader.same(model, arr.model) if _reader is not None else model == arr.model):
+        if ref() is model and (_reader.same(model, arr.model, frames) if _reader is not None
+                               else model == arr.model):
             return arr
     arr = packed(model)
     try:

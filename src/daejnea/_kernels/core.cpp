@@ -37,6 +37,9 @@ using Ints = dk_py::Array<const int64_t, false>;
 
 namespace {
 
+// The highest derivative order of the recursion (binomials up to C(15, k): spatial.hpp's MAXB)
+constexpr int MAX_ORDER = 13;
+
 // The packed model (daejnea._kernels.packed) as one object: its rows laid out here from the joints' named
 // parts (spatial.hpp: pack_joint) and owned, viewed once, so that a call passes one argument.
 struct PackedCore {
@@ -332,11 +335,16 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
 
   m.def("rnea", [](const PackedCore& pm, In qs, In wf, Out tau) {
     const dk::Model& mdl = pm.mdl;
-    const int K = static_cast<int>(tau.shape(0)) - 1;
-    return dk::rnea(mdl, qs.data(), static_cast<int>(qs.shape(0)), wf.data(), static_cast<int>(wf.shape(0)), K,
-                    tau.data());
+    const std::size_t nv = static_cast<std::size_t>(mdl.nv);
+    const int K = tau.ndim() == 2 ? static_cast<int>(tau.shape(0)) - 1 : -1;
+    const int rows = qs.ndim() == 2 ? static_cast<int>(qs.shape(0)) : -1;
+    if (K < 0 || K > MAX_ORDER || tau.shape(1) != nv || (rows != K + 3 && rows != K + 1) || qs.shape(1) != nv ||
+        (wf.size() && (wf.ndim() != 3 || wf.shape(1) != static_cast<std::size_t>(K) + 2 || wf.shape(2) != 6)))
+      throw std::invalid_argument("rnea: expected tau (K+1, nv) with K <= 13, qs (K+3 or K+1, nv), wf (n, K+2, 6)");
+    return dk::rnea(mdl, qs.data(), rows, wf.data(), static_cast<int>(wf.shape(0)), K, tau.data());
   }, "model"_a, "qs"_a, "wf"_a, "tau"_a.noconvert(),
-     "tau^(0..K) (K+1, nv) of the RNEA along qs (K+3, nv), or of J^T W (massless) for qs (K+1, nv); false on NaN/inf");
+     "tau^(0..K) (K+1, nv) of the RNEA along qs (K+3, nv), or of J^T W (massless) for qs (K+1, nv); false on "
+     "NaN/inf (ValueError on a shape that does not fit)");
 
   m.def("ejnea", [](const PackedCore& pm, In qs, In wf, In K, In B, Out tau_e, Out theta, Out tau) {
     const dk::Model& mdl = pm.mdl;
@@ -372,6 +380,10 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
 
   m.def("frame_motion", [](const PackedCore& pm, Ints chain, In ff, In qs, Out out) {
     const dk::Model& mdl = pm.mdl;
+    const std::size_t rows = qs.ndim() == 2 ? qs.shape(0) : 0;
+    if (rows < 2 || rows > MAX_ORDER + 2 || qs.shape(1) != static_cast<std::size_t>(mdl.nv) || out.ndim() != 2 ||
+        out.shape(0) != rows - 1 || out.shape(1) != 6 || ff.size() != 12 || chain.ndim() != 1 || chain.size() < 1)
+      throw std::invalid_argument("frame_motion: expected qs (K+2, nv) with K <= 13, out (K+1, 6), ff (12), chain");
     return dk::frame_motion(mdl, chain.data(), static_cast<int>(chain.shape(0)), ff.data(), qs.data(),
                             static_cast<int>(qs.shape(0)), out.data());
   }, "model"_a, "chain"_a, "ff"_a, "qs"_a, "out"_a.noconvert(),

@@ -3,9 +3,10 @@
 // read with Pinocchio's headers. Two uses, both in daejnea/_kernels/__init__.py:
 //   - same(model, snapshot): are the parts of the model that the packed model and its frames are read from
 //     (joints with their kinds, axes and velocity indices, parents and supports, placements, inertias,
-//     armature, gravity, frames) exactly equal to those of the snapshot packed before? No tolerance: bitwise
-//     where the parts are doubles. About half a microsecond on a 14-joint model with 38 frames, where
-//     Model::operator== on the whole model (names, limits, reference configurations, ...) costs several;
+//     armature, gravity and, for a call that reads frames, the frames) exactly equal to those of the snapshot
+//     packed before? No tolerance: bitwise where the parts are doubles. A fraction of a microsecond on a
+//     14-joint model with 38 frames, where Model::operator== on the whole model (names, limits, reference
+//     configurations, ...) costs several;
 //   - parts(model, ...): each joint's named parts for the packed model (spatial.hpp: pack_joint), read in
 //     one call instead of a Python loop over the joints.
 // This module reads Pinocchio's memory layout, so it is used only when the Pinocchio it was compiled
@@ -40,42 +41,48 @@ const Model& model_of(nb::handle o, const char* what) {
   return *static_cast<const Model*>(p);
 }
 
-// The axis of a 1-DoF revolute or prismatic joint and whether it is revolute; false for another joint.
-struct AxisOf {
-  using result_type = bool;
-  double* axis;
-  bool* revolute;
-  AxisOf(double* a, bool* r) : axis(a), revolute(r) {}
-  template <class J>
-  bool operator()(const J&) const { return false; }
-  template <int A>
-  bool set(bool rev) const {
-    axis[0] = A == 0;
-    axis[1] = A == 1;
-    axis[2] = A == 2;
-    *revolute = rev;
-    return true;
-  }
-  bool operator()(const pinocchio::JointModelRX&) const { return set<0>(true); }
-  bool operator()(const pinocchio::JointModelRY&) const { return set<1>(true); }
-  bool operator()(const pinocchio::JointModelRZ&) const { return set<2>(true); }
-  bool operator()(const pinocchio::JointModelPX&) const { return set<0>(false); }
-  bool operator()(const pinocchio::JointModelPY&) const { return set<1>(false); }
-  bool operator()(const pinocchio::JointModelPZ&) const { return set<2>(false); }
-  bool copy(const Eigen::Vector3d& a, bool rev) const {
-    for (int c = 0; c < 3; ++c) axis[c] = a[c];
-    *revolute = rev;
-    return true;
-  }
-  bool operator()(const pinocchio::JointModelRevoluteUnaligned& j) const { return copy(j.axis, true); }
-  bool operator()(const pinocchio::JointModelPrismaticUnaligned& j) const { return copy(j.axis, false); }
-};
+// What the packing reads of a joint: its kind (revolute or prismatic, about x, y, z or an axis of its own)
+// and that axis. The kind comes from the variant's index (which()), mapped once to the supported types: a
+// visit of the variant costs tens of nanoseconds, which() one; only an unaligned joint's axis needs a visit.
+enum Kind : int { RX, RY, RZ, PX, PY, PZ, RU, PU, UNSUPPORTED };
 
-// What the packing reads of a joint: revolute or prismatic, its axis and velocity index (false: another
-// joint type, which the packing refuses).
-bool joint_parts(const pinocchio::JointModel& jm, double* axis, bool& revolute, int& idx_v) {
-  idx_v = jm.idx_v();
-  return boost::apply_visitor(AxisOf(axis, &revolute), jm.toVariant());
+const std::vector<int>& kinds() {  // variant index -> Kind
+  static const std::vector<int> table = [] {
+    std::vector<int> t(64, UNSUPPORTED);
+    auto put = [&t](const pinocchio::JointModel& j, int kind) {
+      const int w = j.toVariant().which();
+      if (w >= static_cast<int>(t.size())) t.resize(w + 1, UNSUPPORTED);
+      t[w] = kind;
+    };
+    put(pinocchio::JointModelRX(), RX);
+    put(pinocchio::JointModelRY(), RY);
+    put(pinocchio::JointModelRZ(), RZ);
+    put(pinocchio::JointModelPX(), PX);
+    put(pinocchio::JointModelPY(), PY);
+    put(pinocchio::JointModelPZ(), PZ);
+    put(pinocchio::JointModelRevoluteUnaligned(), RU);
+    put(pinocchio::JointModelPrismaticUnaligned(), PU);
+    return t;
+  }();
+  return table;
+}
+
+int kind_of(const pinocchio::JointModel& jm) {
+  const int w = jm.toVariant().which();
+  const auto& t = kinds();
+  return w >= 0 && w < static_cast<int>(t.size()) ? t[w] : UNSUPPORTED;
+}
+
+// The joint's axis (3) for its kind (RU, PU: its own).
+void axis_of(const pinocchio::JointModel& jm, int kind, double* axis) {
+  if (kind == RU || kind == PU) {
+    const Eigen::Vector3d& a = kind == RU ? boost::get<pinocchio::JointModelRevoluteUnaligned>(jm.toVariant()).axis
+                                          : boost::get<pinocchio::JointModelPrismaticUnaligned>(jm.toVariant()).axis;
+    for (int c = 0; c < 3; ++c) axis[c] = a[c];
+    return;
+  }
+  const int along = kind % 3;  // RX, RY, RZ, PX, PY, PZ
+  for (int c = 0; c < 3; ++c) axis[c] = c == along ? 1.0 : 0.0;
 }
 
 template <class T, class A>
@@ -85,23 +92,28 @@ bool same_bytes(const std::vector<T, A>& a, const std::vector<T, A>& b) {
 
 // Is every part of `a` the packed model and its frames are read from bitwise equal to `b`'s? Bitwise (memcmp)
 // where the parts are plain doubles (placements, inertias: stricter than ==, a -0.0 is a change), and for
-// each joint what the packing reads of it (its kind, axis and velocity index); the frames by name, parent
-// joint and placement. A false "changed" only costs a packing: it can never keep a stale one.
-bool same(const Model& a, const Model& b) {
+// each joint what the packing reads of it (its kind and axis; the velocity indices idx_vs); the frames by
+// name, parent joint and placement (with_frames: else only their number). A false "changed" only costs a packing: it can
+// never keep a stale one.
+bool same(const Model& a, const Model& b, bool with_frames) {
   if (&a == &b) return true;
   if (a.njoints != b.njoints || a.nv != b.nv || a.nframes != b.nframes || a.parents != b.parents ||
       !(a.gravity == b.gravity) || a.armature.size() != b.armature.size() || !(a.armature == b.armature) ||
       !same_bytes(a.jointPlacements, b.jointPlacements) || !same_bytes(a.inertias, b.inertias) ||
       a.supports != b.supports)
     return false;
+  if (a.idx_vs != b.idx_vs) return false;
   for (std::size_t k = 1; k < a.joints.size(); ++k) {
-    double ax[3], bx[3];
-    bool ar = false, br = false;
-    int av = 0, bv = 0;
-    if (!joint_parts(a.joints[k], ax, ar, av) || !joint_parts(b.joints[k], bx, br, bv) || ar != br || av != bv ||
-        std::memcmp(ax, bx, sizeof ax) != 0)
-      return false;
+    const int kind = kind_of(a.joints[k]);
+    if (kind == UNSUPPORTED || kind != kind_of(b.joints[k])) return false;
+    if (kind == RU || kind == PU) {
+      double ax[3], bx[3];
+      axis_of(a.joints[k], kind, ax);
+      axis_of(b.joints[k], kind, bx);
+      if (std::memcmp(ax, bx, sizeof ax) != 0) return false;
+    }
   }
+  if (!with_frames) return true;
   for (std::size_t k = 0; k < a.frames.size(); ++k) {
     const auto &fa = a.frames[k], &fb = b.frames[k];
     if (fa.parentJoint != fb.parentJoint || std::memcmp(&fa.placement, &fb.placement, sizeof fa.placement) != 0 ||
@@ -112,8 +124,8 @@ bool same(const Model& a, const Model& b) {
 }
 
 // Per joint (row 0 the universe, left as the caller set it) the parts daejnea._kernels.packed lays out, as the
-// Python loop would read them. Returns 0, or the index of the first joint that is not 1-DoF revolute or
-// prismatic (nothing is read beyond it).
+// Python loop would read them (the velocity index from the model's idx_vs). Returns 0, or the index of the
+// first joint that is not 1-DoF revolute or prismatic (nothing is read beyond it).
 int parts(const Model& m, IntsOut parents, IntsOut vidx, IntsOut revolute, Out axis, Out R, Out p, Out mass, Out mc,
           Out Io, Out armature, Out gravity) {
   const std::size_t nj = static_cast<std::size_t>(m.njoints);
@@ -122,11 +134,12 @@ int parts(const Model& m, IntsOut parents, IntsOut vidx, IntsOut revolute, Out a
       armature.size() != nj || gravity.size() != 6)
     throw std::invalid_argument("parts: expected arrays of the model's njoints rows");
   for (std::size_t i = 1; i < nj; ++i) {
-    bool rev = false;
-    int k = 0;
-    if (!joint_parts(m.joints[i], axis.data() + 3 * i, rev, k)) return static_cast<int>(i);
-    revolute.data()[i] = rev ? 1 : 0;
+    const int kind = kind_of(m.joints[i]);
+    if (kind == UNSUPPORTED) return static_cast<int>(i);
+    axis_of(m.joints[i], kind, axis.data() + 3 * i);
+    revolute.data()[i] = kind == RX || kind == RY || kind == RZ || kind == RU ? 1 : 0;
     parents.data()[i] = static_cast<int64_t>(m.parents[i]);
+    const int k = m.idx_vs[i];
     vidx.data()[i] = k;
     const pinocchio::SE3& M = m.jointPlacements[i];
     for (int r = 0; r < 3; ++r) {
@@ -153,11 +166,12 @@ NB_MODULE(_pinocchio, m) {
   m.doc() = "A pinocchio.Model read in place (its C++ object): exact comparison with a snapshot, and its joints' "
             "parts for the packed model";
   m.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
-  m.def("same", [](nb::handle model, nb::handle snapshot) {
-    return same(model_of(model, "same: model"), model_of(snapshot, "same: snapshot"));
-  }, "model"_a, "snapshot"_a,
-     "True if every part of model that a packed model is read from (joints with their types, axes and indices, "
-     "parents, supports, placements, inertias, armature, gravity, frames) equals snapshot's exactly");
+  m.def("same", [](nb::handle model, nb::handle snapshot, bool frames) {
+    return same(model_of(model, "same: model"), model_of(snapshot, "same: snapshot"), frames);
+  }, "model"_a, "snapshot"_a, "frames"_a = true,
+     "True if every part of model that a packed model is read from (joints with their kinds, axes and velocity "
+     "indices, parents, supports, placements, inertias, armature, gravity and, with frames, the frames' names, "
+     "parent joints and placements) equals snapshot's exactly");
   m.def("parts", [](nb::handle model, IntsOut parents, IntsOut vidx, IntsOut revolute, Out axis, Out R, Out p,
                     Out mass, Out mc, Out Io, Out armature, Out gravity) {
     return parts(model_of(model, "parts: model"), parents, vidx, revolute, axis, R, p, mass, mc, Io, armature,
