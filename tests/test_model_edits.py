@@ -17,9 +17,9 @@ import pytest
 from oracles import random_urdf
 
 from daejnea import _kernels as kn
-from daejnea.elastic import ejnea
-from daejnea.errors import FrameNotFound, UnsupportedJoint
-from daejnea.recursion import frame_motion, kernel_model, rnea_derivatives
+from daejnea.core.errors import FrameNotFound, UnsupportedJoint
+from daejnea.dynamics.elastic import ejnea
+from daejnea.dynamics.recursion import frame_motion, kernel_model, rnea_derivatives
 from daejnea.robots import ElasticJoints
 from daejnea.robots.paper import PAPER_URDF
 

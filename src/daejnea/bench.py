@@ -130,13 +130,13 @@ def _cold_start() -> dict[str, float]:
     feedback-linearization step (kernels compiled at install time: no compilation at run time)."""
     code = (
         "import time; t0 = time.perf_counter();"
-        "import numpy as np; from daejnea.robots import load_robot; from daejnea.elastic import ejnea;"
+        "import numpy as np; from daejnea.robots import load_robot; from daejnea.dynamics.elastic import ejnea;"
         "r = load_robot('paper', visuals=False); ejnea(r.model, np.zeros((5, r.nv)), r.elastic);"
         "t1 = time.perf_counter();"
-        "from daejnea.planner import DualArmSystem; from daejnea.trajectory import PaperTrajectory;"
-        "from daejnea.control import ClosedChainModel, FeedbackLinearization, FLGains;"
-        "s = DualArmSystem(r); p = s.plan(PaperTrajectory(s.initial_object_pose()), [0.0, 1e-3], progress=False);"
-        "fl = FeedbackLinearization(ClosedChainModel(s.system), p, FLGains.from_poles([-20] * 4, r.nv));"
+        "from daejnea.planning.planner import Planner; from daejnea.planning.trajectory import PaperTrajectory;"
+        "from daejnea.control.fl import FLEstimator, FeedbackLinearization; from daejnea.control.gains import FLGains;"
+        "s = Planner(r); p = s.plan(PaperTrajectory(s.initial_object_pose()), [0.0, 1e-3], progress=False);"
+        "fl = FeedbackLinearization(FLEstimator(s.system), p, FLGains.from_poles([-20] * 4, r.nv));"
         "fl(0.0, p.q[0, 0], p.q[0, 1], p.theta[0, 0], p.theta[0, 1]);"
         "print(t1 - t0, time.perf_counter() - t0)"
     )
@@ -148,7 +148,7 @@ def _cold_start() -> dict[str, float]:
 
 def _robot_loads(repeats: int) -> dict[str, float]:
     """Seconds to load the shipped robot files (URDF parse, limits, q0 by IK where the file asks)."""
-    from daejnea.errors import DaejneaError
+    from daejnea.core.errors import DaejneaError
     from daejnea.robots import load_robot
 
     out = {}
@@ -166,16 +166,17 @@ def _robot_loads(repeats: int) -> dict[str, float]:
 def _system_rows(robot, repeats: int) -> tuple[list, dict]:
     """DA-EJNEA planning per sample, one feedback-linearization and one robust control step, and one plant step
     (a control period of the elastic closed chain), on the dual arm."""
-    from .control import ClosedChainModel, FeedbackLinearization, FLGains
-    from .planner import DualArmSystem
-    from .robust import RobustTracking
-    from .sim.plant import ElasticPlant
-    from .trajectory import PaperTrajectory
+    from daejnea.control.fl import FeedbackLinearization, FLEstimator
+    from daejnea.control.gains import FLGains
+    from daejnea.control.robust import RobustTracking
+    from daejnea.planning.planner import Planner
+    from daejnea.planning.trajectory import PaperTrajectory
+    from daejnea.sim.plant import ElasticPlant
 
     model = robot.model
     data = model.createData()
     qs = np.random.default_rng(1).standard_normal((3, model.nv))
-    system = DualArmSystem(robot)
+    system = Planner(robot)
     traj = PaperTrajectory(initial_pose=system.initial_object_pose())
     times = 1e-3 * np.arange(2001)
     plans = []
@@ -183,7 +184,7 @@ def _system_rows(robot, repeats: int) -> tuple[list, dict]:
                     min_time=0.0)
     plan = plans[-1]
     per_sample = Timing(*(v / times.size for v in (t_plan.min, t_plan.median, t_plan.max)))
-    fl = FeedbackLinearization(ClosedChainModel(system.system), plan, FLGains.from_poles([-20] * 4, model.nv))
+    fl = FeedbackLinearization(FLEstimator(system.system), plan, FLGains.from_poles([-20] * 4, model.nv))
     x = (plan.q[10, 0], plan.q[10, 1], plan.theta[10, 0], plan.theta[10, 1])
     robust = RobustTracking(system.system, plan, 1e-3)
     t = timeit_rounds({"pin.rnea": lambda: pin.rnea(model, data, qs[0], qs[1], qs[2]),
@@ -227,8 +228,8 @@ def _pr2_scenario():
     example-robot-data)."""
     from pathlib import Path
 
-    from .errors import DaejneaError
-    from .study.scenario import load_scenario
+    from daejnea.core.errors import DaejneaError
+    from daejnea.study.scenario import load_scenario
 
     for folder in (Path.cwd(), Path(__file__).resolve().parents[2]):
         if (folder / PR2_EXAMPLE).is_file():
@@ -243,7 +244,7 @@ def _pr2_rows(repeats: int) -> tuple[list, dict, dict]:
     """On the PR2 example: pin.rnea, a plant step, one step of a sensed ``robust`` run (its whole loop: plant,
     sensing, controller, recording), and a sweep's runs per second per core (sensed, every dynamic parameter
     of the controller's model off by up to 10%)."""
-    from .study.experiment import run_experiment
+    from daejnea.study.experiment import run_experiment
 
     scenario = _pr2_scenario()
     if scenario is None:
@@ -278,7 +279,7 @@ def _pr2_rows(repeats: int) -> tuple[list, dict, dict]:
 
 
 def _pr2_plant(result):
-    from .sim.plant import ElasticPlant
+    from daejnea.sim.plant import ElasticPlant
 
     return ElasticPlant(result.planned.system.system, dissipation=result.scenario.dissipation)
 
@@ -289,9 +290,9 @@ def run_bench(*, quick: bool = False) -> BenchReport:
     route, a plan step, the control steps and a plant step on the paper's dual arm; on the PR2 example (where
     the source tree and example-robot-data are there) a plant step, a sensed run and a sweep's runs per second.
     With ``quick`` fewer repeats and no cold start."""
-    from .elastic import ejnea
-    from .recursion import frame_motion, kernel_model, rnea_derivatives, rnea_derivatives_batch
-    from .robots import ElasticJoints, load_robot
+    from daejnea.dynamics.elastic import ejnea
+    from daejnea.dynamics.recursion import frame_motion, kernel_model, rnea_derivatives, rnea_derivatives_batch
+    from daejnea.robots import ElasticJoints, load_robot
 
     robot = load_robot("paper", visuals=False)
     dual = robot.model
