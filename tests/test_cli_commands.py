@@ -541,7 +541,7 @@ def test_bench_prints_every_row_with_its_ratio(monkeypatch):
     min <= median <= max, the ratio to the pin.rnea of its group, and the machine it ran on."""
     from daejnea import bench
 
-    monkeypatch.setattr(bench, "timeit", functools.partial(bench.timeit, min_time=1e-3))
+    monkeypatch.setattr(bench, "MIN_TIME", 1e-3)
     report = bench.run_bench(quick=True)
     calls = {(g, c) for g, c, _, _ in report.rows}
     for model in ("one arm (7 dof)", "dual arm (14 dof)"):
@@ -549,6 +549,17 @@ def test_bench_prints_every_row_with_its_ratio(monkeypatch):
                      "frame_motion K=3", "batch K=2, per sample"):
             assert (model, call) in calls, (model, call, calls)
     assert {("dual arm system", "DA-EJNEA plan step"), ("dual arm system", "FL control step")} <= calls
+    # the rows of the speed targets: the documented call beside its packed form, Pinocchio's derivative
+    # route, the plant step, and on the PR2 example a plant step, a sensed run's step and a sweep's rate
+    for model in ("one arm (7 dof)", "dual arm (14 dof)"):
+        for call in ("ejnea, kernel_model", "rnea_derivatives K=1", "Pinocchio's route K=1"):
+            assert (model, call) in calls, (model, call)
+        factor = report.factors[f"{model}: rnea_derivatives K=1, x faster than Pinocchio's route"]
+        assert factor == (report.time(model, "Pinocchio's route K=1").median
+                          / report.time(model, "rnea_derivatives K=1").median)
+    assert ("dual arm system", "plant step") in calls
+    assert {("PR2 example", c) for c in ("pin.rnea", "plant step", "sensed robust run, per step")} <= calls
+    assert report.factors["PR2 sweep: runs per second per core"] > 0
     for group, call, t, ref in report.rows:
         assert 0 < t.min <= t.median <= t.max, (group, call, t)
         pin_row = next(r for g, c, r, _ in report.rows if (g, c) == (group, "pin.rnea"))

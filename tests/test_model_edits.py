@@ -208,3 +208,17 @@ def test_the_joint_parts_read_in_cpp_are_those_read_in_python():
             np.testing.assert_array_equal(a, b)
     with pytest.raises(TypeError, match="pinocchio.Model"):
         kn._reader.same(models[0], "not a model")
+
+
+def test_the_cache_keeps_no_model_alive():
+    """A model used once is freed with its last reference (the cache holds it weakly), its entry with it."""
+    import weakref
+
+    m = _model(15)
+    rnea_derivatives(m, _qs(m, 3))
+    key, ref = id(m), weakref.ref(m)
+    assert key in kn._CURRENT
+    del m
+    gc.collect()
+    assert ref() is None
+    assert key not in kn._CURRENT

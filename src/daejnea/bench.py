@@ -3,8 +3,12 @@
 Every figure is the time of one call from Python (call overhead included, as a control loop sees
 it), taken as the CPU time of the calling thread (``time.thread_time``: on a shared or virtual
 machine the wall clock also counts the time other tenants take), over ``repeats`` batches: min,
-median and max per call. The ratio is to one ``pinocchio.rnea`` call on the same model in the same
-run, median over median (min over min in brackets: the least disturbed batches).
+median and max per call; the calls of a group are timed in interleaved rounds (one batch of each in
+turn), so that a drift of the machine's speed moves them alike. The ratio is to one ``pinocchio.rnea``
+call on the same model in the same run, median over median (min over min in brackets: the least
+disturbed batches). A sensed run's step is its loop's CPU time over its control periods (the run's,
+less its plan's); a sweep's runs per second per core, the inverse of one run's CPU time (plan, models
+and loop, as a worker runs it).
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from functools import partial
 import numpy as np
 import pinocchio as pin
 
-__all__ = ["Timing", "BenchReport", "timeit", "run_bench"]
+__all__ = ["MIN_TIME", "Timing", "BenchReport", "timeit", "timeit_rounds", "run_bench"]
 
 
 @dataclass(frozen=True)
@@ -33,9 +37,14 @@ class Timing:
     max: float
 
 
-def timeit(fn: Callable[[], object], *, repeats: int = 7, min_time: float = 0.05,
+#: The least duration of one batch of calls [s] (a test shortens it).
+MIN_TIME = 0.05
+
+
+def timeit(fn: Callable[[], object], *, repeats: int = 7, min_time: float | None = None,
            clock: Callable[[], float] = time.thread_time) -> Timing:
-    """Time per call of ``fn()`` [s]: ``repeats`` batches, each of enough calls to last about ``min_time``."""
+    """Time per call of ``fn()`` [s]: ``repeats`` batches, each of enough calls to last about ``min_time``
+    (default :data:`MIN_TIME`)."""
     return timeit_rounds({"fn": fn}, repeats=repeats, min_time=min_time, clock=clock)["fn"]
 
 
@@ -53,11 +62,12 @@ def _batch_size(fn: Callable[[], object], min_time: float, clock: Callable[[], f
         n *= 4 if dt < min_time / 8 else 2
 
 
-def timeit_rounds(calls: dict[str, Callable[[], object]], *, repeats: int = 7, min_time: float = 0.05,
+def timeit_rounds(calls: dict[str, Callable[[], object]], *, repeats: int = 7, min_time: float | None = None,
                   clock: Callable[[], float] = time.thread_time) -> dict[str, Timing]:
     """Time per call of each of ``calls`` [s], their batches interleaved: ``repeats`` rounds of one batch of each
     in turn, so that a drift of the machine's speed (other tenants, the clock) shifts every call alike and the
-    ratios between them hold."""
+    ratios between them hold. A batch lasts about ``min_time`` (default :data:`MIN_TIME`)."""
+    min_time = MIN_TIME if min_time is None else min_time
     sizes = {name: _batch_size(fn, min_time, clock) for name, fn in calls.items()}
     out: dict[str, list[float]] = {name: [] for name in calls}
     for _ in range(repeats):
@@ -244,7 +254,7 @@ def _pr2_rows(repeats: int) -> tuple[list, dict, dict]:
     """On the PR2 example: pin.rnea, a plant step, one step of a sensed ``robust`` run (its whole loop: plant,
     sensing, controller, recording), and a sweep's runs per second per core (sensed, every dynamic parameter
     of the controller's model off by up to 10%)."""
-    from daejnea.study.experiment import run_experiment
+    from daejnea.study.experiment import plan_scenario, run_experiment
 
     scenario = _pr2_scenario()
     if scenario is None:
@@ -254,10 +264,16 @@ def _pr2_rows(repeats: int) -> tuple[list, dict, dict]:
     model = sensed.robot.model
     data = model.createData()
     qs = np.random.default_rng(2).standard_normal((3, model.nv))
+    # the loop's CPU time over its control periods: the run's, less its plan's (timed again alone)
+    t0 = time.thread_time()
     result = run_experiment(sensed, progress=False)
+    t_run = time.thread_time() - t0
+    t0 = time.thread_time()
+    plan_scenario(sensed, progress=False)
+    t_plan = time.thread_time() - t0
     run = result.runs["robust"]
     steps = run.t.size - 1
-    per_step = run.wall_time / steps  # the wall time of the loop (perf_counter), over its control periods
+    per_step = (t_run - t_plan) / steps
     plan = result.planned.plan
     x = (plan.q[10, 0], plan.q[10, 1], plan.theta[10, 0], plan.theta[10, 1])
     t = timeit_rounds({"pin.rnea": lambda: pin.rnea(model, data, qs[0], qs[1], qs[2]),
@@ -266,15 +282,16 @@ def _pr2_rows(repeats: int) -> tuple[list, dict, dict]:
     rows = [("PR2 example", "pin.rnea", t_pin, t_pin),
             ("PR2 example", "plant step", t["plant step"], t_pin),
             ("PR2 example", "sensed robust run, per step", Timing(per_step, per_step, per_step), t_pin)]
-    once = {f"PR2 sensed robust run of {scenario.task.duration:g} s ({steps} steps), wall": run.wall_time}
+    once = {f"PR2 sensed robust run of {scenario.task.duration:g} s ({steps} steps), CPU": t_run,
+            "... of which its plan": t_plan}
     spread = sensed.with_options(model_spread=0.1)
-    walls = []
+    cpu = []
     for seed in range(1 if repeats < 5 else 3):  # a sweep's run as a worker runs it: plan, models, loop
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         run_experiment(spread.with_options(model_seed=seed), progress=False)
-        walls.append(time.perf_counter() - t0)
-    per_run = float(np.median(walls))
-    once[f"PR2 sweep run (sensed robust, model spread 10%), median of {len(walls)}, wall"] = per_run
+        cpu.append(time.thread_time() - t0)
+    per_run = float(np.median(cpu))
+    once[f"PR2 sweep run (sensed robust, model spread 10%), median of {len(cpu)}, CPU"] = per_run
     return rows, once, {"PR2 sweep: runs per second per core": 1.0 / per_run}
 
 

@@ -29,6 +29,7 @@ import logging
 import os
 import weakref
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 import pinocchio as pin
@@ -249,9 +250,9 @@ def current(model: pin.Model, frames: bool = True) -> PackedModel:
 
     The cache is keyed on the model object (held weakly: an entry goes with its model) and every hit is
     checked exactly, never by a tolerance: each part of the model the packed form is read from (joints with
-    their kinds, axes and velocity indices, parents and supports, placements, inertias, armature, gravity)
-    and, with ``frames`` (for a caller that reads a frame: :func:`frame`, :func:`wrench_rows`), the frames'
-    names, parent joints and placements, is compared with the snapshot taken at packing (:data:`MODEL_CHECK`).
+    their kinds, axes and velocity indices, parents, placements, inertias, armature, gravity) and, with
+    ``frames`` (for a caller that reads a frame: :func:`frame`, :func:`wrench_rows`), the frames' names,
+    parent joints and placements and the joints' supports, is compared with the snapshot taken at packing (:data:`MODEL_CHECK`).
     A model edited in place is therefore packed again at its next use. Raises as :func:`packed`.
     """
     key = id(model)
@@ -263,7 +264,7 @@ def current(model: pin.Model, frames: bool = True) -> PackedModel:
             return arr
     arr = packed(model)
     try:
-        _CURRENT[key] = (weakref.ref(model, lambda r, key=key: _forget(key, r)), arr)
+        _CURRENT[key] = (weakref.ref(model, partial(_forget, key)), arr)
     except TypeError:  # a model type without weak references: packed at each call
         pass
     return arr

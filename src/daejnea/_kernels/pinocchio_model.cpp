@@ -2,8 +2,8 @@
 // object, found through boost::python's converter registry (the registry Pinocchio's own module fills), and
 // read with Pinocchio's headers. Two uses, both in daejnea/_kernels/__init__.py:
 //   - same(model, snapshot): are the parts of the model that the packed model and its frames are read from
-//     (joints with their kinds, axes and velocity indices, parents and supports, placements, inertias,
-//     armature, gravity and, for a call that reads frames, the frames) exactly equal to those of the snapshot
+//     (joints with their kinds, axes and velocity indices, parents, placements, inertias, armature, gravity
+//     and, for a call that reads frames, the frames and the joints' supports) exactly equal to those of the snapshot
 //     packed before? No tolerance: bitwise where the parts are doubles. A fraction of a microsecond on a
 //     14-joint model with 38 frames, where Model::operator== on the whole model (names, limits, reference
 //     configurations, ...) costs several;
@@ -99,8 +99,7 @@ bool same(const Model& a, const Model& b, bool with_frames) {
   if (&a == &b) return true;
   if (a.njoints != b.njoints || a.nv != b.nv || a.nframes != b.nframes || a.parents != b.parents ||
       !(a.gravity == b.gravity) || a.armature.size() != b.armature.size() || !(a.armature == b.armature) ||
-      !same_bytes(a.jointPlacements, b.jointPlacements) || !same_bytes(a.inertias, b.inertias) ||
-      a.supports != b.supports)
+      !same_bytes(a.jointPlacements, b.jointPlacements) || !same_bytes(a.inertias, b.inertias))
     return false;
   if (a.idx_vs != b.idx_vs) return false;
   for (std::size_t k = 1; k < a.joints.size(); ++k) {
@@ -114,6 +113,7 @@ bool same(const Model& a, const Model& b, bool with_frames) {
     }
   }
   if (!with_frames) return true;
+  if (a.supports != b.supports) return false;  // a frame's chain (daejnea._kernels.frame)
   for (std::size_t k = 0; k < a.frames.size(); ++k) {
     const auto &fa = a.frames[k], &fb = b.frames[k];
     if (fa.parentJoint != fb.parentJoint || std::memcmp(&fa.placement, &fb.placement, sizeof fa.placement) != 0 ||
@@ -170,8 +170,8 @@ NB_MODULE(_pinocchio, m) {
     return same(model_of(model, "same: model"), model_of(snapshot, "same: snapshot"), frames);
   }, "model"_a, "snapshot"_a, "frames"_a = true,
      "True if every part of model that a packed model is read from (joints with their kinds, axes and velocity "
-     "indices, parents, supports, placements, inertias, armature, gravity and, with frames, the frames' names, "
-     "parent joints and placements) equals snapshot's exactly");
+     "indices, parents, placements, inertias, armature, gravity and, with frames, the frames' names, parent "
+     "joints and placements and the joints' supports) equals snapshot's exactly");
   m.def("parts", [](nb::handle model, IntsOut parents, IntsOut vidx, IntsOut revolute, Out axis, Out R, Out p,
                     Out mass, Out mc, Out Io, Out armature, Out gravity) {
     return parts(model_of(model, "parts: model"), parents, vidx, revolute, axis, R, p, mass, mc, Io, armature,
