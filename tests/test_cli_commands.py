@@ -9,7 +9,6 @@ runs. Short runs (0.2 s) keep the file fast; ``validate`` (about 5 s) runs once.
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import json
 import os
