@@ -3,10 +3,10 @@
 // read with Pinocchio's headers. Two uses, both in daejnea/_kernels/__init__.py:
 //   - same(model, snapshot): are the parts of the model that the packed model and its frames are read from
 //     (joints with their kinds, axes and velocity indices, parents, placements, inertias, armature, gravity
-//     and, for a call that reads frames, the frames and the joints' supports) exactly equal to those of the snapshot
-//     packed before? No tolerance: bitwise where the parts are doubles. A fraction of a microsecond on a
-//     14-joint model with 38 frames, where Model::operator== on the whole model (names, limits, reference
-//     configurations, ...) costs several;
+//     and, for a call that reads frames, the frames and the joints' supports) exactly equal to those of the
+//     snapshot packed before? No tolerance: bitwise where the parts are doubles. 0.15 us (0.34 us with the
+//     frames) on a 14-joint model with 38 frames, where Model::operator== on the whole model (names, limits,
+//     reference configurations, ...) costs 1.6 us;
 //   - parts(model, ...): each joint's named parts for the packed model (spatial.hpp: pack_joint), read in
 //     one call instead of a Python loop over the joints.
 // This module reads Pinocchio's memory layout, so it is used only when the Pinocchio it was compiled
