@@ -196,10 +196,11 @@ def _system_rows(robot, repeats: int) -> tuple[list, dict]:
     per_sample = Timing(*(v / times.size for v in (t_plan.min, t_plan.median, t_plan.max)))
     fl = FeedbackLinearization(FLEstimator(system.system), plan, FLGains.from_poles([-20] * 4, model.nv))
     x = (plan.q[10, 0], plan.q[10, 1], plan.theta[10, 0], plan.theta[10, 1])
+    t10 = float(plan.t[10])  # as the loop gives it: a Python float
     robust = RobustTracking(system.system, plan, 1e-3)
     t = timeit_rounds({"pin.rnea": lambda: pin.rnea(model, data, qs[0], qs[1], qs[2]),
-                       "FL control step": lambda: fl(plan.t[10], *x),
-                       "robust control step": lambda: robust(plan.t[10], *x),
+                       "FL control step": lambda: fl(t10, *x),
+                       "robust control step": lambda: robust(t10, *x),
                        "plant step": _plant_step(ElasticPlant(system.system), x, plan.tau[10])}, repeats=repeats)
     t_pin = t["pin.rnea"]
     rows = [("dual arm system", "pin.rnea", t_pin, t_pin),
