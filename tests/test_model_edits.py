@@ -222,3 +222,14 @@ def test_the_cache_keeps_no_model_alive():
     gc.collect()
     assert ref() is None
     assert key not in kn._CURRENT
+
+
+def test_a_reader_built_for_another_pinocchio_is_not_used(monkeypatch, caplog):
+    """The reader reads Pinocchio's memory layout: built against another version, it is left aside (and the
+    packed models are checked by Model ==)."""
+    if kn._reader is None:
+        pytest.skip("daejnea._kernels._pinocchio is not built against this Pinocchio")
+    monkeypatch.setattr(pin, "__version__", "0.0.1")
+    with caplog.at_level("INFO", logger="daejnea._kernels"):
+        assert kn._load_reader() is None
+    assert "0.0.1" in caplog.text
