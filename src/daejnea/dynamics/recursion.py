@@ -38,11 +38,12 @@ Products (``v x* I v``, ``q' Sp x v``) expand with the Leibniz rule. The cost
 is ``O(N K^3)`` for ``N`` bodies: linear in the number of bodies.
 
 The recursion is compiled C++ (:mod:`daejnea._kernels`, ``recursion.hpp``). It takes the model packed
-for the kernels (:func:`kernel_model`). Every function here accepts a ``pinocchio.Model`` (packed anew
-at each call, so an edited model is always read as it is) or its packed form (what a loop should pass:
-:func:`kernel_model` once, then the packed model; :class:`daejnea.system.ClosedChainSystem` holds its
-own). The kernel checks its inputs for NaN/inf itself; the detailed Python-side validation runs only
-when that check or the fast shape test fails.
+for the kernels (:func:`kernel_model`). Every function here accepts a ``pinocchio.Model`` or its packed
+form, at the same speed: a Pinocchio model's packed form is kept from one call to the next, and each call
+first checks, exactly and in well under a microsecond, that the model is still what was packed
+(:func:`daejnea._kernels.current`), so a model edited in place is read as it is now. The kernel checks
+its inputs for NaN/inf itself; the detailed Python-side validation runs only when that check or the
+fast shape test fails.
 """
 
 from __future__ import annotations
@@ -71,11 +72,12 @@ _MAX_ORDER = 13
 def kernel_model(model: pin.Model | PackedModel) -> PackedModel:
     """``model`` packed for the compiled kernels (a :class:`~daejnea._kernels.PackedModel` is returned as
     it is). Raises :class:`~daejnea.core.errors.UnsupportedJoint` for a joint other than 1-DoF revolute or
-    prismatic (:data:`SUPPORTED_JOINTS`). The packed model is a snapshot: pack again after editing the
-    Pinocchio model."""
+    prismatic (:data:`SUPPORTED_JOINTS`). The packed model is a snapshot of the model as it is now (the one
+    of an earlier call while the model is exactly unchanged, :func:`daejnea._kernels.current`): after
+    editing the Pinocchio model, call again or pass the model itself."""
     if isinstance(model, PackedModel):
         return model
-    return kn.packed(model)
+    return kn.current(model)
 
 
 def _check_qs(qs, nv: int, extra: int, what: str) -> np.ndarray:
@@ -122,9 +124,16 @@ def rnea_derivatives(model: pin.Model | PackedModel, qs, wrenches=None) -> np.nd
     ``pinocchio.rnea(model, data, q, q', q'', fext)`` along the trajectory,
     with the model's gravity and armature (eqs 15-23 and their derivatives 28-43).
     """
-    arr = kernel_model(model)
-    if not kn.contiguous_rows(qs, arr.nv, 3, _MAX_ORDER + 3):
-        qs = _check_qs(qs, arr.nv, 2, "rnea_derivatives")
+    # the hot path: the kernel takes qs as it is when it already is a float64 array of a valid shape (it
+    # checks the shapes and finiteness itself); any failure is named by the detailed checks below
+    arr = model if isinstance(model, PackedModel) else kn.current(model, bool(wrenches))
+    try:
+        tau = np.empty((qs.shape[0] - 2, arr.nv))
+        if kn.rnea(arr.core, qs, kn.wrench_rows(arr, wrenches, tau.shape[0] - 1), tau):
+            return tau
+    except (AttributeError, TypeError, ValueError):
+        pass
+    qs = _check_qs(qs, arr.nv, 2, "rnea_derivatives")
     return _run_rnea(arr, qs, qs.shape[0] - 3, wrenches, 2, "rnea_derivatives")
 
 
@@ -160,13 +169,17 @@ def frame_motion(model: pin.Model | PackedModel, qs, frame: str) -> np.ndarray:
     ``d^K/dt^K (J q') - J q^(K+1)`` of the high-order inverse kinematics (eqs 11-13).
     """
     arr = kernel_model(model)
-    if not kn.contiguous_rows(qs, arr.nv, 2, _MAX_ORDER + 2):
-        qs = _check_qs(qs, arr.nv, 1, "frame_motion")
     fr = kn.frame(arr, frame)
+    try:  # as in rnea_derivatives: the kernel checks the shapes and finiteness
+        out = np.empty((qs.shape[0] - 1, 6))
+        if kn.frame_motion(arr.core, fr.chain, fr.ff, qs, out):
+            return out
+    except (AttributeError, TypeError, ValueError):
+        pass
+    qs = _check_qs(qs, arr.nv, 1, "frame_motion")
     out = np.empty((qs.shape[0] - 1, 6))
     if not kn.frame_motion(arr.core, fr.chain, fr.ff, qs, out):
-        _check_qs(qs, arr.nv, 1, "frame_motion")
-        raise ShapeError("frame_motion: non-finite input")  # not reached
+        raise ShapeError("frame_motion: non-finite input")  # not reached: _check_qs rejects NaN/inf
     return out
 
 
