@@ -19,8 +19,10 @@ from daejnea.core.errors import ParameterError, ScenarioFileError
 from daejnea.planning.planner import Planner
 from daejnea.sim.loop import Push
 from daejnea.sim.plant import ElasticPlant
-from daejnea.study.experiment import internal_forces, run_experiment
-from daejnea.study.scenario import Scenario, SinusoidMotion, Task, Waypoint, WaypointMotion, load_scenario
+from daejnea.study.experiment import run_experiment
+from daejnea.study.metrics import internal_forces
+from daejnea.study.scenario import Scenario, load_scenario
+from daejnea.study.task import SinusoidMotion, Task, Waypoint, WaypointMotion
 from daejnea.system import ClosedChainSystem
 
 
