@@ -23,13 +23,12 @@ from daejnea.study.experiment import run_experiment
 from daejnea.study.metrics import internal_forces
 from daejnea.study.scenario import Scenario, load_scenario
 from daejnea.study.task import SinusoidMotion, Task, Waypoint, WaypointMotion
-from daejnea.system import ClosedChainSystem
 
 
 def _at_rest(robot, duration=0.6, dt=1e-3):
     """A plan that holds the object still (the sinusoid of amplitude 0) and the controller's own plan."""
     task = Task(duration=duration, dt=dt, motion=SinusoidMotion(amplitude=0.0))
-    planner = Planner(robot)
+    planner = Planner(robot.closed_chain())
     trajectory = task.motion.trajectory(planner.initial_object_pose())
     return planner, planner.plan(trajectory, task.times, progress=False)
 
@@ -38,7 +37,7 @@ def test_the_internal_force_map_against_the_plant(paper_arm):
     """``C d tau_e`` against the internal part of the plant's hand wrenches after a change of the elastic
     torques at rest (finite difference of the plant's KKT solution, no gravity: the map is the linearization
     at rest)."""
-    system = ClosedChainSystem.of(paper_arm, gravity=np.zeros(3))
+    system = paper_arm.closed_chain(gravity=np.zeros(3))
     plant = ElasticPlant(system)
     q0 = paper_arm.q0
     fmap = internal_force_map(system, q0)
@@ -59,8 +58,8 @@ def test_the_stored_energy_never_rises_at_rest(paper_arm, error):
            "+30%": lambda r: perturbed_robot(r, 0.3), "-30%": lambda r: perturbed_robot(r, -0.3),
            "spread 30%": lambda r: randomly_perturbed_robot(r, 0.3, np.random.default_rng(5))}[error](paper_arm)
     _, plan = _at_rest(own)
-    ctrl = PassivityControl(ClosedChainSystem.of(own), plan, 1e-3)
-    plant = ElasticPlant.from_dual_arm(paper_arm)
+    ctrl = PassivityControl(own.closed_chain(), plan, 1e-3)
+    plant = ElasticPlant(paper_arm.closed_chain())
     nv = paper_arm.nv
     rng = np.random.default_rng(2)
     q0 = paper_arm.q0
@@ -137,7 +136,7 @@ def test_the_push_reaches_the_object_and_the_logged_wrenches_are_the_hands(paper
     on the object's displacement."""
     import pinocchio as pin
 
-    system = ClosedChainSystem.of(paper_arm)
+    system = paper_arm.closed_chain()
     plant = ElasticPlant(system)
     nv = paper_arm.nv
     q0 = paper_arm.q0
@@ -180,14 +179,14 @@ def test_gains_push_and_scenario_file(tmp_path):
     with pytest.raises(ScenarioFileError, match="force"):
         load_scenario(tmp_path / "bad.toml")
     with pytest.raises(ParameterError, match="softer"):
-        PassivityControl(ClosedChainSystem.of(load_scenario(tmp_path / "s.toml").robot),
+        PassivityControl(load_scenario(tmp_path / "s.toml").robot.closed_chain(),
                          _at_rest(scenario.robot, 0.01)[1], 1e-3, PassivityGains(stiffness=(1e6, 1e6, 1e6)))
 
 
 def test_internal_forces_of_the_plan(paper_arm):
     """The plan's squeeze reads back as planned (the metric's definition)."""
     planner, plan = _at_rest(paper_arm, 0.01)
-    planner = Planner(paper_arm, squeeze=4.0)
+    planner = Planner(paper_arm.closed_chain(), squeeze=4.0)
     plan = planner.plan(SinusoidMotion(amplitude=0.0).trajectory(planner.initial_object_pose()),
                         np.arange(3) * 1e-3, progress=False)
-    np.testing.assert_allclose(internal_forces(plan.object_pose, plan.F[:, 0], planner.grasp), 4.0, atol=1e-9)
+    np.testing.assert_allclose(internal_forces(plan.object_pose, plan.F[:, 0], planner.system.grasp), 4.0, atol=1e-9)

@@ -134,8 +134,8 @@ def _modal_damping(M: np.ndarray, Kmat: np.ndarray, ratio: float) -> np.ndarray:
 class PassivityControl:
     """The passivity-based impedance controller (see the module doc).
 
-    robot: the controller's model (:class:`~daejnea.system.ClosedChainSystem` or
-    :class:`~daejnea.robots.DualArm`, possibly off the plant); plan: its
+    robot: the controller's model, its :class:`~daejnea.system.ClosedChainSystem`
+    (``DualArm.closed_chain()``, possibly off the plant); plan: its
     :class:`~daejnea.planning.planner.Plan` of the task (the feedforward); dt: the control period [s] (the
     plan's step); gains: :class:`PassivityGains`. Call with the measurements at a plan sample time; returns
     the motor torque (nv,) [N m] to hold until the next sample. ``stiffness`` (``K_theta``) and ``damping``
@@ -148,10 +148,13 @@ class PassivityControl:
 
         from daejnea.control.internal_force import internal_force_map
         from daejnea.planning.planner import PlanSamples
-        from daejnea.system import as_system
+        from daejnea.system import ClosedChainSystem
 
+        if not isinstance(robot, ClosedChainSystem):
+            raise ParameterError(f"system: expected a ClosedChainSystem (DualArm.closed_chain()), got "
+                                 f"{type(robot).__name__}")
         self.gains = gains = PassivityGains() if gains is None else gains
-        self.system = system = as_system(robot)
+        self.system = system = robot
         if system.K is None:
             raise ParameterError(f"{system.name}: the passivity controller needs the joint stiffness K")
         nv = system.nv

@@ -391,7 +391,8 @@ class ElasticPlant:
             return
         W = check_array("push wrench", wrench, (6,))
         q = check_array("q", q, (self.nv,))
-        J = pin.computeFrameJacobian(self.model, self.data, q, self._f_obj, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        J = pin.computeFrameJacobian(self.model, self.data, q, self._assembled.object_id,
+                                    pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
         self._kernel.set_push(np.ascontiguousarray(J.T @ W), np.ascontiguousarray(W))
 
     def object_state(self, q, dq, theta, dtheta, tau) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
