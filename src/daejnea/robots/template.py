@@ -168,7 +168,9 @@ def robot_template(urdf, *, out=None) -> str:
               "# inertia = { ixx = FILL IN, ixy = 0.0, ixz = 0.0, iyy = FILL IN, iyz = 0.0, izz = FILL IN }",
               "# size = [FILL IN, FILL IN, FILL IN]",
               "", "# Optional: the object frame in hand a's frame; without it, the object frame is midway between",
-              "# the hands at q0, with hand a's axes.", "# [grasp]", "# xyz = [0.0, 0.0, 0.0]",
+              "# the hands at q0, with hand a's axes (the payload's com, inertia and size then in those axes;",
+              "# loading warns with the [grasp] that aligns it with the base).", "# [grasp]",
+              "# xyz = [0.0, 0.0, 0.0]",
               "# rpy = [0.0, 0.0, 0.0]",
               "", "# Optional: override a joint's URDF limits, e.g.", "# [limits.joints.NAME]",
               "# position = [-1.0, 1.0]", "# velocity = 2.0", "# effort = 20.0", ""]
