@@ -281,6 +281,32 @@ def test_the_template_lists_wheels_as_continuous_and_no_wheel_or_camera_as_a_han
     assert "left_wheel_joint = 0.0" in text.split("[locked_joints]")[1].split("[q0]")[0]
 
 
+def test_short_arms_still_have_hand_candidates(tmp_path):
+    """Two arms of 2 revolute joints (fewer than MIN_ARM_REVOLUTE): their ends are still the candidates."""
+    from daejnea.robots.template import MIN_ARM_REVOLUTE, hand_candidates
+    from daejnea.robots.urdf import read_urdf
+
+    inertial = ('<inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>'
+                '</inertial>')
+    links, joints = ['<link name="base"/>'], []
+    for side, y in (("left", 0.2), ("right", -0.2)):
+        parent = "base"
+        for i in (1, 2):
+            links.append(f'<link name="{side}_l{i}">{inertial}</link>')
+            joints.append(f'<joint name="{side}_j{i}" type="revolute"><parent link="{parent}"/>'
+                          f'<child link="{side}_l{i}"/><origin xyz="0 {y if i == 1 else 0} 0.3"/><axis xyz="0 1 0"/>'
+                          '<limit lower="-2" upper="2" effort="10" velocity="2"/></joint>')
+            parent = f"{side}_l{i}"
+        links.append(f'<link name="{side}_tool">{inertial}</link>')
+        joints.append(f'<joint name="{side}_tool_joint" type="fixed"><parent link="{parent}"/>'
+                      f'<child link="{side}_tool"/><origin xyz="0 0 0.2"/></joint>')
+    urdf = tmp_path / "short.urdf"
+    urdf.write_text('<robot name="short">' + "".join(links + joints) + "</robot>")
+    model, _, _ = read_urdf(urdf, visuals=False)
+    assert MIN_ARM_REVOLUTE > 2 and hand_candidates(model)[:2] == ["left_tool", "right_tool"]
+    assert 'ee_frames = ["left_tool", "right_tool"]  # GUESS' in robot_template(urdf)
+
+
 def test_the_template_does_not_overwrite_silently(tmp_path, capsys):
     urdf = tmp_path / "arm.urdf"
     urdf.write_text(dual_arm_urdf())

@@ -50,15 +50,19 @@ def _revolute_depth(model: pin.Model) -> list[int]:
 def hand_candidates(model: pin.Model) -> list[str]:
     """Frames that could serve as hands, decided by the kinematic structure: body frames at the end of a
     chain of at least :data:`MIN_ARM_REVOLUTE` revolute joints from the base, and at least half as many
-    as the longest chain has (so not a wheel, nor a pan-tilt head's camera), that do not name a sensor;
-    those named like a hand first (tool, tcp, ee, flange, hand, gripper, ...), then those at the tips of
-    the tree (on a joint no other joint descends from)."""
+    as the longest chain has (so not a wheel, nor a pan-tilt head's camera), that do not name a sensor
+    (on a tree without two such chains, every chain's end); those named like a hand first (tool, tcp,
+    ee, flange, hand, gripper, ...), then those at the tips of the tree (on a joint no other joint
+    descends from)."""
     depth = _revolute_depth(model)
     parents = set(model.parents[1:])
     tips = {j for j in range(1, model.njoints) if j not in parents}
+    bodies = [f for f in model.frames if f.parentJoint > 0 and f.type == pin.FrameType.BODY
+              and not _words(f.name) & _SENSOR_WORDS]
     enough = max(MIN_ARM_REVOLUTE, math.ceil(max(depth) / 2))
-    frames = [f for f in model.frames if f.parentJoint > 0 and f.type == pin.FrameType.BODY
-              and depth[f.parentJoint] >= enough and not _words(f.name) & _SENSOR_WORDS]
+    frames = [f for f in bodies if depth[f.parentJoint] >= enough]
+    if len({f.parentJoint for f in frames}) < 2:  # arms shorter than that: every chain's end is a candidate
+        frames = bodies
     named = [f.name for group in _HAND_WORDS for f in frames if _words(f.name) & set(group)]
     at_tips = [f.name for f in frames if f.parentJoint in tips]
     return list(dict.fromkeys(named + at_tips))
