@@ -102,11 +102,19 @@ def test_composed_and_word_flags_set_their_fields(paper_arm):
     (["--hold", "maybe"], "argument --hold: invalid choice 'maybe' (choose from extrapolated, plain)"),
     (["--torque-limit", "lots"], "argument --torque-limit: expected \"effort\" or a torque [N m], got 'lots'"),
     (["--fl-poles", "x"], "argument --fl-poles: expected comma-separated poles like -20,-20,-20,-20, got 'x'"),
+    (["--delay", "-1"], "argument --delay: must be >= 0, got -1"),
+    (["--seed", "1.5"], "argument --seed: expected an integer, got '1.5'"),
 ])
 def test_a_bad_flag_value_is_one_line(capsys, flags, says):
     assert main(["simulate", *flags]) == 2
     (line,) = capsys.readouterr().err.splitlines()
     assert line.startswith("daejnea: error: ") and says in line, line
+
+
+def test_excite_checks_its_fields_ranges(capsys):
+    assert main(["excite", "--seed", "-3", "--out", "x.toml"]) == 2
+    (line,) = capsys.readouterr().err.splitlines()
+    assert "argument --seed: must be >= 0, got -3" in line
 
 
 def test_the_command_line_page_is_generated_from_the_declarations():

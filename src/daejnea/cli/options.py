@@ -58,8 +58,22 @@ def _flag_kwargs(p: Param, *, type: Callable[[str], Any] | None = None) -> dict[
     if p.kind == "number":
         return {"type": positive_float if p.minimum == "> 0" else float}
     if p.kind == "integer":
-        return {"type": int}
+        return {"type": int if p.minimum is None else _at_least(int(p.minimum))}
     return {}
+
+
+def _at_least(minimum: int) -> Callable[[str], int]:
+    """An integer's parser that rejects one below ``minimum`` (its declared range)."""
+    def integer(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
+        return value
+
+    return integer
 
 
 def add_option(parser, name: str) -> None:
