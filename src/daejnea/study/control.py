@@ -9,14 +9,16 @@ import numpy as np
 
 from daejnea.config.schema import describe, param
 from daejnea.config.toml import Table
+from daejnea.control.passivity import PassivityGains
 from daejnea.control.robust import RobustGains
 from daejnea.core.errors import ParameterError
 
 __all__ = ["CONTROLLERS", "CONTROLLER_NAMES", "DEFAULT_CONTROLLERS", "ControlSettings"]
 
-CONTROLLERS = ("fl", "ct", "robust")
+CONTROLLERS = ("fl", "ct", "robust", "passivity")
 CONTROLLER_NAMES = {"fl": "feedback linearization (DA-EJNEA)", "ct": "computed torque (rigid model)",
-                    "robust": "robust (DA-EJNEA feedforward, LQR with integral action)"}
+                    "robust": "robust (DA-EJNEA feedforward, LQR with integral action)",
+                    "passivity": "passivity-based impedance (motor-side, object impedance)"}
 #: The controllers a scenario runs when it names none.
 DEFAULT_CONTROLLERS = ("fl", "ct", "robust")
 
@@ -67,6 +69,8 @@ class ControlSettings:
                                    help="a model-based state observer of this bandwidth between the sensors "
                                         "and the controllers")
     robust: RobustGains = param(default_factory=RobustGains, help="the robust controller's LQR weights")
+    passivity: PassivityGains = param(default_factory=PassivityGains,
+                                      help="the passivity controller's impedance and loops")
 
     def __post_init__(self):
         controllers = tuple(self.controllers)

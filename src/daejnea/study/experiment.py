@@ -32,7 +32,7 @@ from daejnea.control.ct import ComputedTorque
 from daejnea.control.fl import FeedbackLinearization
 from daejnea.control.gains import FLGains, PDGains
 from daejnea.core.errors import ParameterError, SingularConfiguration, UnreachableTrajectory
-from daejnea.study.metrics import tracking_metrics
+from daejnea.study.metrics import push_metrics, tracking_metrics
 from daejnea.study.scenario import Scenario
 from daejnea.study.task import WaypointMotion
 
@@ -186,22 +186,34 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
     # (its squeeze included; an object accelerating at t = 0 keeps only what balances it at rest)
     _, theta0 = plant.static_torque(q0, hand_wrenches=plan.F[0, 0])
     nv = robot.nv
-    def robust():
-        from daejnea.control.robust import RobustTracking
+    @functools.cache
+    def own_plan():  # the feedforward of robust and passivity: the DA-EJNEA plan with the controllers' model
         from daejnea.planning.planner import Planner
 
-        # its feedforward: the DA-EJNEA plan of the same motion with the controller's own model
-        own = plan if model_robot is robot else Planner(
+        return plan if model_robot is robot else Planner(
             own_chain, squeeze=scenario.task.squeeze, ik_method=scenario.task.ik).plan(
             trajectory, scenario.task.times, progress=False)
-        return RobustTracking(own_chain, own, scenario.task.dt, control.robust)
+
+    def robust():
+        from daejnea.control.robust import RobustTracking
+
+        return RobustTracking(own_chain, own_plan(), scenario.task.dt, control.robust)
+
+    def passivity():
+        from daejnea.control.passivity import PassivityControl
+
+        return PassivityControl(own_chain, own_plan(), scenario.task.dt, control.passivity)
 
     controllers = {
         "fl": lambda: FeedbackLinearization(own_chain, plan, FLGains.from_poles(control.fl_poles, nv),
                                             hold_compensation=control.hold_compensation),
         "ct": lambda: ComputedTorque(own_chain, plan, PDGains.from_poles(control.ct_poles, nv)),
         "robust": robust,
+        "passivity": passivity,
     }
+    push = scenario.task.push
+    if push is not None and scenario.engine != "own":
+        raise ParameterError(f"[task.push] needs the own plant; the {scenario.engine!r} engine takes no push")
     result = ExperimentResult(planned, {})
 
     @functools.cache
@@ -220,7 +232,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
                                     observer=observer)
         t0 = time.perf_counter()
         engine = plant if scenario.engine == "own" else twin()
-        options = {"object_state": True} if scenario.engine == "mujoco" else {}
+        options: dict = {"object_state": True} if scenario.engine == "mujoco" else {"push": push}
         sim = engine.simulate(q0, np.zeros(nv), theta0, np.zeros(nv), duration=scenario.task.duration,
                               dt=scenario.task.dt, controller=ctrl,
                               progress=f"simulate {name}" if progress is not False else False,
@@ -229,6 +241,8 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
         V = sim.object_V
         n = sim.t.size
         metrics = tracking_metrics(sim.q, sim.object_pose, V, sim.tau, sim.F, plan, n, grasp)
+        if push is not None:
+            metrics.update(push_metrics(sim.t, sim.object_pose, plan, push))
         metrics["wall_time_s"] = wall
         metrics["diverged_at_s"] = sim.diverged_at
         metrics["saturated_fraction"] = (ctrl.saturated / max(1, n * nv)) if isinstance(ctrl, SensedController) else 0.0

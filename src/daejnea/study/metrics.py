@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["LOST_ERROR_M", "LOST_SATURATED", "internal_forces", "is_lost", "lost_reason", "plan_summary",
-           "tracking_metrics"]
+           "push_metrics", "tracking_metrics"]
 
 
 def internal_forces(object_pose, F, grasp) -> np.ndarray:
@@ -45,6 +45,35 @@ def plan_summary(plan, grasp) -> dict:
     }
 
 
+#: The push's recovery: the object's deviation back within this fraction of its peak deflection.
+PUSH_RECOVERED = 0.1
+
+
+def push_metrics(t, object_pose, plan, push) -> dict:
+    """The object's response to a :class:`~daejnea.sim.loop.Push`: its deflection, the change of its
+    position error since the push began (the error at ``push.t`` subtracted), at its peak over the push
+    (``push_deflection_max_m``) and at the push's end (``push_deflection_end_m``) [m], and the recovery
+    time [s] after the push until the deflection stays within :data:`PUSH_RECOVERED` of the peak
+    (``push_recovery_s``; None if it does not within the run)."""
+    n = t.size
+    ep = object_pose[:, :3, 3] - plan.object_pose[:n, :3, 3]
+    k0 = int(np.searchsorted(t, push.t - 1e-9))
+    k1 = int(np.searchsorted(t, push.t + push.duration - 1e-9))
+    if k0 >= n:
+        return {"push_deflection_max_m": None, "push_deflection_end_m": None, "push_recovery_s": None}
+    d = np.linalg.norm(ep - ep[k0], axis=1)
+    peak = float(d[k0:min(k1, n - 1) + 1].max())
+    end = float(d[min(k1, n - 1)])
+    recovery = None
+    if k1 < n:
+        out = np.nonzero(d[k1:] > PUSH_RECOVERED * peak)[0]
+        if out.size == 0:
+            recovery = 0.0
+        elif k1 + out[-1] + 1 < n:
+            recovery = float(t[k1 + out[-1] + 1] - t[k1])
+    return {"push_deflection_max_m": peak, "push_deflection_end_m": end, "push_recovery_s": recovery}
+
+
 def tracking_metrics(run_q, run_pose, run_V, run_tau, run_F, plan, n, grasp) -> dict:
     """Tracking metrics over the first ``n`` samples (all of them unless the loop diverged)."""
     ep = run_pose[:, :3, 3] - plan.object_pose[:n, :3, 3]
@@ -55,7 +84,8 @@ def tracking_metrics(run_q, run_pose, run_V, run_tau, run_F, plan, n, grasp) -> 
                                          E[:, 1, 0] - E[:, 0, 1]], axis=1), axis=1)
     eo = np.arctan2(sin, 0.5 * (np.trace(E, axis1=1, axis2=2) - 1.0))
     sq = internal_forces(run_pose, run_F, grasp)
-    planned = internal_forces(plan.object_pose[:1], plan.F[:1, 0], grasp)[0]
+    planned_sq = internal_forces(plan.object_pose[:n], plan.F[:n, 0], grasp)
+    planned = planned_sq[0]
     return {
         "object_position_error_max_m": float(np.linalg.norm(ep, axis=1).max()),
         "object_position_error_rms_m": float(np.sqrt(np.mean(np.sum(ep**2, axis=1)))),
@@ -66,6 +96,9 @@ def tracking_metrics(run_q, run_pose, run_V, run_tau, run_F, plan, n, grasp) -> 
         "internal_force_peak_N": float(np.abs(sq).max()),
         # the plant starts holding the plan's F(0) (see run_experiment): what it misses of its squeeze
         "internal_force_error_initial_N": float(abs(sq[0] - planned)),
+        # the squeeze against the plan's, over the run and over its second half
+        "internal_force_error_max_N": float(np.abs(sq - planned_sq).max()),
+        "internal_force_error_late_max_N": float(np.abs(sq - planned_sq)[n // 2:].max()),
         "object_position_error_final_m": float(np.linalg.norm(ep[-1])),
         # the second half of the run: after the transient of starting at rest
         "object_position_error_late_max_m": float(np.linalg.norm(ep[n // 2:], axis=1).max()),

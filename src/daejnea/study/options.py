@@ -202,7 +202,8 @@ OPTIONS: dict[str, Option] = {o.name: o for o in (
     Option("controllers", ("control.controllers",), type=names, flag_name="controller",
            metavar="fl,ct,robust",
            help="comma-separated: fl (feedback linearization, eqs 56-58), ct (computed torque), robust "
-                "(DA-EJNEA feedforward with LQR feedback and integral action, daejnea.control.robust)"),
+                "(DA-EJNEA feedforward with LQR feedback and integral action, daejnea.control.robust), passivity "
+                "(passivity-based impedance of the object, daejnea.control.passivity)"),
     Option("model_error", ("control.model_error",)),
     Option("hold_compensation", ("control.hold_compensation",), flag_name="hold",
            words={"extrapolated": True, "plain": False},

@@ -38,13 +38,19 @@ def format_table(result: ExperimentResult) -> str:
         ("joint error max", "joint_error_max_rad", "rad"),
         ("motor torque peak", "motor_torque_peak_Nm", "N m"),
         ("internal force peak", "internal_force_peak_N", "N"),
+        ("  ... error against the plan", "internal_force_error_max_N", "N"),
         ("torques at the limit (fraction)", "saturated_fraction", ""),
         ("wall time", "wall_time_s", "s"),
     ]
     names = list(result.runs)
+    if result.scenario.task.push is not None:
+        keys[-1:-1] = [("push: deflection max", "push_deflection_max_m", "m"),
+                       ("push: deflection at its end", "push_deflection_end_m", "m"),
+                       ("push: recovery time", "push_recovery_s", "s")]
     lines = [f"{'metric':<32}" + "".join(f"{n:>14}" for n in names) + "  unit"]
     for label, key, unit in keys:
-        lines.append(f"{label:<32}" + "".join(f"{result.runs[n].metrics[key]:14.3e}" for n in names)
+        lines.append(f"{label:<32}" + "".join(f"{'-':>14}" if result.runs[n].metrics.get(key) is None
+                                              else f"{result.runs[n].metrics[key]:14.3e}" for n in names)
                      + f"  {unit}")
     lines.append(f"{'diverged at':<32}" + "".join(
         f"{'no':>14}" if result.runs[n].metrics["diverged_at_s"] is None

@@ -25,8 +25,14 @@ scenario file (TOML, :func:`load_scenario`), from the command line, or in Python
     rpy = [0.0, 0.0, 0.2]            # [rad] from the initial orientation, base axes
     stop = false                     # optional: come to rest here
 
+    [task.push]                      # optional: an external wrench on the object (daejnea.sim.loop.Push)
+    t = 1.0                          # [s] its start
+    duration = 0.2                   # [s]
+    force = [10.0, 0.0, 0.0]         # [N] base axes
+    torque = [0.0, 0.0, 0.0]         # [N m] about the object's origin (optional)
+
     [control]
-    controllers = ["fl", "ct"]       # feedback linearization, computed torque, robust (see daejnea.control.robust)
+    controllers = ["fl", "ct"]       # feedback linearization, computed torque, robust, passivity (daejnea.control)
     model_error = 0.0                # fraction of error in the controllers' dynamic parameters
     [control.fl]
     poles = [-20.0, -20.0, -20.0, -20.0]   # [1/s] of every joint's error quartic (eq. 56)
@@ -36,6 +42,13 @@ scenario file (TOML, :func:`load_scenario`), from the command line, or in Python
     [control.robust]                       # the LQR's weights (daejnea.control.robust.RobustGains)
     bandwidth = 20.0                       # [rad/s] link-side tracking bandwidth
     integral = 10.0                        # [rad/s] integral action on the link errors
+    force_weight = 30.0                    # [1/N^2] internal-force errors (0: not regulated)
+    force_integral = 40.0                  # [rad/s] integral action on them
+    [control.passivity]                    # the impedance (daejnea.control.passivity.PassivityGains)
+    stiffness = [1000.0, 1000.0, 1000.0]   # [N/m] the object's, along its axes
+    rotational_stiffness = [100.0, 100.0, 100.0]  # [N m/rad] about its axes
+    damping_ratio = 1.0
+    force_integral = 20.0                  # [rad/s] the internal-force loop
 
     [sensing]                        # what the controllers measure (every key optional, all off)
     link_counts = 1048576            # encoder counts per revolution, link side (2^20)
@@ -70,9 +83,11 @@ import numpy as np
 
 from daejnea.config.schema import keys, read_table
 from daejnea.config.toml import Table, read_toml
+from daejnea.control.passivity import PassivityGains
 from daejnea.control.robust import RobustGains
 from daejnea.core.errors import DaejneaError, ParameterError, ScenarioFileError
 from daejnea.robots import DualArm, load_robot
+from daejnea.sim.loop import Push
 from daejnea.sim.plant import Dissipation
 from daejnea.sim.sensing import Sensing
 from daejnea.study.control import ControlSettings
@@ -181,8 +196,18 @@ def _dissipation(t: Table | None) -> Dissipation:
     return Dissipation() if t is None else Dissipation(**read_table(t, Dissipation))
 
 
-_TASK_KEYS = (*keys(Task, readable=True), "sinusoid", "waypoints")
-_CONTROL_KEYS = (*keys(ControlSettings, readable=True), "fl", "ct", "robust")
+_TASK_KEYS = (*keys(Task, readable=True), "sinusoid", "waypoints", "push")
+_CONTROL_KEYS = (*keys(ControlSettings, readable=True), "fl", "ct", "robust", "passivity")
+
+
+def _push(task: Table) -> Push | None:
+    p = task.table("push", ("t", "duration", "force", "torque"))
+    if p is None:
+        return None
+    return Push(p.number("t", required=True, unit="s", nonnegative=True, what="the push's start"),
+                p.number("duration", required=True, unit="s", positive=True, what="the push's duration"),
+                tuple(p.vector("force", 3, required=True, unit="N").tolist()),
+                tuple(p.vector("torque", 3, default=(0, 0, 0), unit="N m").tolist()))
 
 
 def _motion(task: Table) -> SinusoidMotion | WaypointMotion:
@@ -261,6 +286,7 @@ def load_scenario(path, *, robot=None, visuals: bool = False) -> Scenario:
         if task_t is not None:
             task_kw = read_table(task_t, Task)
             task_kw["motion"] = _motion(task_t)
+            task_kw["push"] = _push(task_t)
         if control_t is not None:
             control_kw = read_table(control_t, ControlSettings)
             fl = control_t.table("fl", ("poles", "hold_compensation"))
@@ -273,6 +299,9 @@ def load_scenario(path, *, robot=None, visuals: bool = False) -> Scenario:
             robust = control_t.table("robust", keys(RobustGains))
             if robust is not None:
                 control_kw["robust"] = RobustGains(**read_table(robust, RobustGains))
+            passivity = control_t.table("passivity", keys(PassivityGains))
+            if passivity is not None:
+                control_kw["passivity"] = PassivityGains(**read_table(passivity, PassivityGains))
         return Scenario(robot, Task(**task_kw), ControlSettings(**control_kw), path, text, sensing, dissipation,
                         engine)
     except ScenarioFileError:

@@ -16,6 +16,7 @@ from daejnea.config.schema import describe, param
 from daejnea.core.checks import check_positive
 from daejnea.core.errors import ParameterError
 from daejnea.planning.ik import IK_METHODS
+from daejnea.sim.loop import Push
 
 __all__ = ["IK_METHODS", "MAX_SAMPLES", "SinusoidMotion", "Task", "Waypoint", "WaypointMotion"]
 
@@ -105,6 +106,8 @@ class Task:
                     help="redundancy resolution: exact derivatives or the paper's eqs (10)-(13)")
     motion: SinusoidMotion | WaypointMotion = param(default_factory=SinusoidMotion,
                                                     help="the object's motion")
+    push: Push | None = param(None, help="an external wrench on the object over an interval ([task.push])",
+                              plain=lambda p: None if p is None else p.describe())
 
     def __post_init__(self):
         object.__setattr__(self, "duration", check_positive("duration", self.duration, "s"))
@@ -123,6 +126,8 @@ class Task:
             raise ParameterError(f"squeeze: must be a finite number [N], got {self.squeeze!r}")
         if self.ik not in IK_METHODS:
             raise ParameterError(f"ik: {self.ik!r} is not one of {', '.join(IK_METHODS)}")
+        if self.push is not None and not self.push.t < self.duration:
+            raise ParameterError(f"push: t = {self.push.t:g} s lies outside the duration [0, {self.duration:g}) s")
         if isinstance(self.motion, WaypointMotion):
             for i, w in enumerate(self.motion.waypoints):
                 if not 0.0 < w.t <= self.duration:
