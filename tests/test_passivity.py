@@ -14,7 +14,7 @@ import pytest
 from daejnea.control.internal_force import internal_force_map
 from daejnea.control.model_error import perturbed_robot, randomly_perturbed_robot
 from daejnea.control.passivity import PassivityControl, PassivityGains
-from daejnea.control.robust import RobustGains
+from daejnea.control.robust import FORCE_INTEGRAL, FORCE_WEIGHT, RobustGains
 from daejnea.core.errors import ParameterError, ScenarioFileError
 from daejnea.planning.planner import Planner
 from daejnea.sim.loop import Push
@@ -97,21 +97,21 @@ def test_robust_holds_the_planned_squeeze(paper_arm):
     """The internal-force loop of robust against the plan at fixed seeds: the paper's experiment (exact
     model) within 0.5 N of the plan with its tracking within 1.5 times the loop without it; at +-10% model
     error on a smooth motion with a 4 N squeeze, closer to the plan than without the loop."""
-    off = RobustGains(force_weight=0.0, force_integral=0.0)
+    off, regulated = RobustGains(), RobustGains(force_weight=FORCE_WEIGHT, force_integral=FORCE_INTEGRAL)
 
     def metrics(scenario, gains):
         scenario = replace(scenario, control=replace(scenario.control, robust=gains))
         return run_experiment(scenario, progress=False).runs["robust"].metrics
 
     paper = Scenario(paper_arm).with_options(controllers=("robust",))
-    on, before = metrics(paper, RobustGains()), metrics(paper, off)
+    on, before = metrics(paper, regulated), metrics(paper, off)
     # measured: 0.44 N (8.56 N without the loop); 1.22e-3 m (9.44e-4 m)
     assert on["internal_force_error_max_N"] < 0.5 < before["internal_force_error_max_N"]
     assert on["object_position_error_max_m"] < 1.5 * before["object_position_error_max_m"]
     for error in (0.1, -0.1):
         smooth = Scenario(paper_arm, Task(duration=2.0, squeeze=4.0, motion=SMOOTH)).with_options(
             controllers=("robust",), model_error=error)
-        on, before = metrics(smooth, RobustGains()), metrics(smooth, off)
+        on, before = metrics(smooth, regulated), metrics(smooth, off)
         # measured: +10% 1.07 N (2.90 N without), -10% 0.81 N (2.60 N)
         assert on["internal_force_error_max_N"] < 1.2 < before["internal_force_error_max_N"]
 

@@ -49,8 +49,8 @@ def test_describe_gives_the_fields_as_json_takes_them():
         "integral": 10.0,
         "motor_weight": 1.0,
         "velocity_weight": 1.0,
-        "force_weight": 30.0,
-        "force_integral": 40.0,
+        "force_weight": 0.0,
+        "force_integral": 0.0,
     }
     assert list(record) == [f.name for f in fields(ControlSettings)]
     task = Task(duration=1.0, motion=WaypointMotion((Waypoint(0.5, (0, 0, 0.02), stop=True),)))

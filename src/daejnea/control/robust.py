@@ -50,8 +50,9 @@ if TYPE_CHECKING:
 
 __all__ = ["RobustGains", "RobustTracking", "error_dynamics", "lqr_gain", "state_blocks"]
 
-#: Defaults of :class:`RobustGains`' internal-force regulation: the weight [1/N^2] of its errors and the rate
-#: [rad/s] of its integral action.
+#: The internal-force regulation of :class:`RobustGains` that ``docs/passivity.md`` measures: the weight [1/N^2]
+#: of its errors and the rate [rad/s] of its integral action. It is opt-in (the gains' defaults are 0, the
+#: controller without the loop): under model error its measurement is biased and it costs tracking.
 FORCE_WEIGHT = 30.0
 FORCE_INTEGRAL = 40.0
 
@@ -64,9 +65,9 @@ class RobustGains:
     integral [rad/s]: rate of the integral action on the link errors; motor_weight: weight of the
     motor-side errors relative to the springs' energy (damps the motor modes, e.g. the internal-force
     directions the link errors cannot see); velocity_weight: weight of the link velocity errors;
-    force_weight [1/N^2]: weight of the internal wrench's errors against the springs' torques (0: the
-    internal force is not regulated, the controller of daejnea 0.x); force_integral [rad/s]: rate of the
-    integral action on them (0: none).
+    force_weight [1/N^2]: weight of the internal wrench's errors against the springs' torques (0, the
+    default: the internal force is not regulated; :data:`FORCE_WEIGHT` regulates it); force_integral
+    [rad/s]: rate of the integral action on them (0, the default: none; :data:`FORCE_INTEGRAL`).
     """
 
     bandwidth: float = param(20.0, kind="number", unit="rad/s", minimum="> 0",
@@ -76,9 +77,9 @@ class RobustGains:
     motor_weight: float = param(1.0, kind="number", minimum="> 0", help="weight of the motor-side errors")
     velocity_weight: float = param(1.0, kind="number", minimum="> 0",
                                    help="weight of the link velocity errors")
-    force_weight: float = param(FORCE_WEIGHT, kind="number", minimum=">= 0",
+    force_weight: float = param(0.0, kind="number", minimum=">= 0",
                                 help="weight of the internal-force errors [1/N^2] (0: not regulated)")
-    force_integral: float = param(FORCE_INTEGRAL, kind="number", unit="rad/s", minimum=">= 0",
+    force_integral: float = param(0.0, kind="number", unit="rad/s", minimum=">= 0",
                                   help="integral action on the internal-force errors (0: none)")
 
     def __post_init__(self):
