@@ -6,8 +6,10 @@ and appending a ``Command`` to :data:`COMMANDS`.
 
 Every :class:`~daejnea.errors.DaejneaError` becomes one line ``daejnea: error: <message>`` on
 stderr and exit code 2, without a traceback; so does a usage error (unknown option or value).
-``plan`` and ``simulate`` print every joint limit the motion crosses; with ``--strict`` a crossed
-limit makes the exit code 1. The library's log messages (``logging``) are shown: INFO on stdout
+``plan`` and ``simulate`` refuse a motion that crosses a joint limit (that one line: which joint, which
+limit, where, by how much), after the task's timing stretched it where a drive's limit asked for it; with
+``--allow-limit-violations`` they plan it and print every limit it crosses, and ``--strict`` then makes
+the exit code 1. The library's log messages (``logging``) are shown: INFO on stdout
 with the command's output, warnings on stderr.
 """
 
@@ -157,11 +159,14 @@ def _add_task_arguments(parser: argparse.ArgumentParser) -> None:
     for name in _TASK_OPTIONS:
         _add_option(parser, name)
     parser.add_argument("--strict", action="store_true", help="exit with code 1 if a joint limit is crossed")
+    parser.add_argument("--allow-limit-violations", action="store_true",
+                        help="plan a motion that crosses a joint limit anyway, with warnings (by default it is "
+                             "refused)")
 
 
 #: The scenario options (daejnea.study.scenario.OPTIONS) that plan and simulate take as flags, in the order of
 #: their help; then simulate's controller options and its loop options.
-_TASK_OPTIONS = ("duration", "dt", "squeeze", "amplitude", "frequency", "ik")
+_TASK_OPTIONS = ("duration", "dt", "squeeze", "amplitude", "frequency", "ik", "redundancy", "timing")
 _CONTROL_OPTIONS = ("fl_poles", "ct_poles", "model_error")
 _LOOP_OPTIONS = ("encoder_counts", "velocity", "velocity_filter", "delay", "torque_limit", "observer",
                  "model_spread", "seed", "stiffness_scale", "spring_damping", "plant")
@@ -277,7 +282,8 @@ def _run_plan(args: argparse.Namespace) -> int:
     from daejnea.study.experiment import plan_scenario, plan_summary
 
     scenario = _scenario_from_args(args)
-    planned = plan_scenario(scenario)
+    planned = plan_scenario(scenario, allow_violations=args.allow_limit_violations)
+    scenario = planned.scenario  # retimed if its timing asked for it
     plan = planned.plan
     path = plan.save(args.out)
     summary = plan_summary(plan, planned.system.grasp)
@@ -290,6 +296,9 @@ def _run_plan(args: argparse.Namespace) -> int:
           + ", ".join(f"{v:.2f}" for v in peak.values()))
     print(f"  peak internal force (squeeze) {summary['peak_internal_force']:.3f} N, worst closure residual "
           f"{summary['worst_closure_residual']:.2e} m/rad, wall time {planned.wall_time:.2f} s")
+    if abs(summary["duration"] - planned.given_duration) > 1e-9 * planned.given_duration:
+        print(f"  timing {task.timing}: the task's {planned.given_duration:g} s retimed to {summary['duration']:g} s "
+              f"within the drives' limits ({planned.plans} plans)")
     crossed = _report_limits(planned.violations, "plan")
     return 1 if crossed and args.strict else 0
 
@@ -340,7 +349,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
     # the figures' process starts now: matplotlib loads on another core while this one simulates
     plots = None if args.no_files else BackgroundPlots()
     try:
-        result = run_experiment(scenario, progress=None)
+        result = run_experiment(scenario, progress=None, allow_violations=args.allow_limit_violations)
         print(format_table(result))
         crossed = _report_limits(result.planned.violations, "plan")
         for name, run in result.runs.items():
@@ -542,14 +551,15 @@ def _run_excite(args: argparse.Namespace) -> int:
     from daejnea.robots import load_robot
 
     robot = load_robot(args.robot)
-    points, _, scale = excitation_scenario(robot, duration=args.duration, dt=args.dt, squeeze=args.squeeze,
-                                           seed=args.seed)
+    points, scenario, stretch = excitation_scenario(robot, duration=args.duration, dt=args.dt,
+                                                    squeeze=args.squeeze, seed=args.seed)
+    duration = scenario.task.duration
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(scenario_text(robot, points, duration=args.duration, dt=args.dt, squeeze=args.squeeze, out=out,
-                                 seed=args.seed, scale=scale))
-    print(f"wrote {out}: {len(points)} waypoints over {args.duration:g} s within the limits of {robot.name} "
-          f"(amplitudes x{scale:.3g}); run it (`daejnea simulate --scenario {out}`), then `daejnea identify` its log")
+    out.write_text(scenario_text(robot, points, duration=duration, dt=args.dt, squeeze=args.squeeze, out=out,
+                                 seed=args.seed, stretch=stretch))
+    print(f"wrote {out}: {len(points)} waypoints over {duration:g} s within the limits of {robot.name} "
+          f"(timing x{stretch:.4g}); run it (`daejnea simulate --scenario {out}`), then `daejnea identify` its log")
     return 0
 
 

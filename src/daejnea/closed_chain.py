@@ -33,6 +33,22 @@ by the 4th-order Taylor step built from these derivatives, then a few Newton
 steps (minimum-norm correction on ``log6`` of the hand pose errors) put both
 hands back on ``oMc(t) cMk`` to ``closure_tol`` at every sample.
 
+Redundancy resolution (``redundancy="limits"``): the velocity law gains a null-space term,
+
+    q' = J^T y + z(q),   (J J^T) y = b - J z(q),   i.e.  q' = J^+ b + (I - J^+ J) z,
+
+the gradient projection (Liegeois) of a separable joint-limit potential, ``z = -k grad phi``:
+per joint with both bounds finite, ``h`` its half range, ``x = (q - mid) / h`` and
+``u = (|x| - m)_+ / (1 - m)``, ``z_k = -k h sign(x) u^4`` (flat, zero, in the middle band
+``|x| <= m``; a push of ``k h`` towards the middle at a bound; ``phi`` is C^4, what ``q''''``
+needs). ``z`` depends on ``q`` only, so its time derivatives along ``q(t)`` follow from Faa di
+Bruno's formula, ``z' = f' q'``, ``z'' = f'' q'^2 + f' q''``, ``z''' = f''' q'^3 + 3 f'' q' q'' + f' q'''``,
+and enter level ``n`` as ``tdrift_n`` does: ``(J J^T) y^(n) = b^(n) - drift_n - J (tdrift_n + z^(n))``,
+``q^(n+1) = J^T y^(n) + tdrift_n + z^(n)``; the levels stay the exact derivatives of ``q(t)``.
+``redundancy="min-norm"`` (``z = 0``) is the paper's law (eq. 10). The gain ``k`` [1/s] is per second
+of the task: a motion retimed uniformly by ``c`` (:mod:`daejnea.time_scaling`) takes ``c k``, so that its
+joint path is the same.
+
 ``method="paper"`` reports instead the paper's level-by-level form
 ``q^(n+1) = J^+ (b^(n) - drift_n)``, ``J^+ = J^T (J J^T)^-1`` (eqs 10-13). Its
 first level is the same law, so ``q(t)`` is the same; its higher levels drop the
@@ -68,9 +84,16 @@ __all__ = [
     "ClosedChainIK",
     "ClosedChainSolution",
     "IK_METHODS",
+    "REDUNDANCY",
+    "LIMIT_GAIN",
+    "LIMIT_MARGIN",
 ]
 
 IK_METHODS = ("exact", "paper")
+#: The redundancy resolutions: the minimum-norm law (eq. 10) or the joint-limit null-space term.
+REDUNDANCY = ("min-norm", "limits")
+#: The joint-limit law's default gain [1/s] and flat middle band (a fraction of each joint's half range).
+LIMIT_GAIN, LIMIT_MARGIN = 4.0, 0.5
 IK_ORDER = 4
 """The IK returns q .. q^(4) (what the DA-EJNEA, eq. 55, needs)."""
 
@@ -139,13 +162,28 @@ class ClosedChainIK:
         Newton iterations allowed per sample before :class:`UnreachableTrajectory`.
     max_step:
         Longest Taylor step [s]; longer sample intervals are split in equal sub-steps.
+    redundancy:
+        ``"min-norm"`` (default, eq. 10) or ``"limits"``: the joint-limit null-space term (module
+        docstring), with ``limit_gain`` ``k`` [1/s] and ``limit_margin`` ``m`` (the flat middle band,
+        a fraction of each joint's half range, in [0, 1)). Its bounds are the dual arm's position
+        limits (``dual_arm.limits``), else the model's; a joint without two finite bounds has no term.
     """
 
     def __init__(self, system, grasp: Grasp | None = None, *, method: str = "exact",
                  sigma_min_threshold: float = 1e-3, closure_tol: float = 1e-10, max_newton: int = 12,
-                 max_step: float = 2.5e-3):
+                 max_step: float = 2.5e-3, redundancy: str = "min-norm", limit_gain: float = LIMIT_GAIN,
+                 limit_margin: float = LIMIT_MARGIN):
         if method not in IK_METHODS:
             raise ParameterError(f"method: {method!r} is not one of {', '.join(IK_METHODS)}")
+        if redundancy not in REDUNDANCY:
+            raise ParameterError(f"redundancy: {redundancy!r} is not one of {', '.join(REDUNDANCY)}")
+        if redundancy == "limits" and method == "paper":
+            raise ParameterError("redundancy 'limits' needs method 'exact': the paper's levels (eqs 10-13) are "
+                                 "those of the minimum-norm law")
+        if not (isinstance(limit_gain, (int, float)) and math.isfinite(limit_gain) and limit_gain >= 0):
+            raise ParameterError(f"limit_gain: must be a finite number >= 0 [1/s], got {limit_gain!r}")
+        if not (isinstance(limit_margin, (int, float)) and 0.0 <= limit_margin < 1.0):
+            raise ParameterError(f"limit_margin: must be a number in [0, 1), got {limit_margin!r}")
         for name, val in (("sigma_min_threshold", sigma_min_threshold), ("closure_tol", closure_tol),
                           ("max_step", max_step)):
             if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
@@ -162,6 +200,34 @@ class ClosedChainIK:
         self.closure_tol = float(closure_tol)
         self.max_newton = max_newton
         self.max_step = float(max_step)
+        self.redundancy = redundancy
+        self.limit_gain = float(limit_gain) if redundancy == "limits" else 0.0
+        self.limit_margin = float(limit_margin)
+        #: The joint bounds (2, nv) of the null-space term, lower then upper (inf: none), or None.
+        self.bounds = self._joint_bounds() if redundancy == "limits" else None
+
+    def _joint_bounds(self) -> np.ndarray:
+        arm = self.system.dual_arm
+        if arm is not None:
+            lo, hi = np.array(arm.limits.lower, float), np.array(arm.limits.upper, float)
+        elif self.model.nq == self.nv:
+            lo, hi = np.array(self.model.lowerPositionLimit, float), np.array(self.model.upperPositionLimit, float)
+        else:
+            raise ParameterError(f"{self.system.name}: redundancy 'limits' needs one position per joint "
+                                 f"(nq = {self.model.nq}, nv = {self.nv}) or the dual arm's limits")
+        none = ~(np.isfinite(lo) & np.isfinite(hi) & (np.abs(lo) < 1e10) & (np.abs(hi) < 1e10) & (hi > lo))
+        lo[none], hi[none] = -np.inf, np.inf
+        bounds = np.ascontiguousarray(np.stack([lo, hi]))
+        bounds.setflags(write=False)
+        return bounds
+
+    def ik_params(self, *, h: float = 0.0, project: bool = True, levels: bool = True, paper: bool = False,
+                  sigma: bool = True) -> kn.IkParams:
+        """The kernel's :data:`~daejnea._kernels.IkParams` of this solver (one sample, ik.hpp)."""
+        return kn.IkParams(h=h, project=project, levels=levels, target=0.1 * self.closure_tol,
+                           tol=self.closure_tol, max_newton=self.max_newton, threshold=self.sigma_min_threshold,
+                           paper=paper, want_sigma=sigma, limit_gain=self.limit_gain,
+                           limit_margin=self.limit_margin)
 
     # ---------------------------------------------------------------- pieces
 
@@ -214,13 +280,11 @@ class ClosedChainIK:
         qs = np.empty((IK_ORDER + 1, nv))
         qp = np.empty((IK_ORDER + 1, nv)) if paper else qs
         out = np.empty(17)
-        prm = kn.IkParams(h=h, project=project, levels=levels, target=0.1 * self.closure_tol,
-                          tol=self.closure_tol, max_newton=self.max_newton,
-                          threshold=self.sigma_min_threshold, paper=paper, want_sigma=sigma)
+        prm = self.ik_params(h=h, project=project, levels=levels, paper=paper, sigma=sigma)
         Vs = _NO_VS if Vs is None else np.ascontiguousarray(Vs, dtype=float)
         oMc = np.ascontiguousarray(oMc, dtype=float)
         kn.ik_step(arr.core, hands, ii, oMc, Vs, q, np.ascontiguousarray(qs_prev, dtype=float), prm, qs, qp,
-                   out)  # ik.hpp
+                   out, self.bounds)  # ik.hpp
         sig, err, res, status = out[:2], out[2:14].reshape(2, 6), float(out[14]), kn.Status(int(out[15]))
         if status == kn.Status.FALLBACK:  # a hand error angle near pi, or a singular Newton step: Pinocchio
             if project:

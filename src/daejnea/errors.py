@@ -152,6 +152,16 @@ class UnreachableTrajectory(DaejneaError):
     waypoint: int | None = None
 
 
+class LimitsExceeded(DaejneaError):
+    """A plan crosses a joint limit that no timing of its path avoids (or the timing asked for crosses it).
+
+    ``violation`` (the worst :class:`~daejnea.robots.LimitViolation`) and ``violations`` (all of them).
+    """
+
+    violation: Any = None
+    violations: Any = None
+
+
 class NumericalError(DaejneaError):
     """A computation on valid input produced NaN or infinity (a state far outside the model's range)."""
 

@@ -240,10 +240,7 @@ class DualArmSystem:
         problem = kn.PlanProblem(  # the plan's fixed part, built once (plan.hpp)
             s.kernel.core, hands, ii, s.hand_heads, s.mass, s.payload_rotational_inertia, s.payload_com,
             s.gravity, self.load.weight_inverse, float(self.load.squeeze), self.stiffness, self.motor_inertia,
-            kn.IkParams(h=0.0, project=True, levels=True, target=0.1 * ik.closure_tol,
-                        tol=ik.closure_tol, max_newton=ik.max_newton, threshold=ik.sigma_min_threshold,
-                        paper=False, want_sigma=False),
-            ik.method == "paper")
+            ik.ik_params(sigma=False), ik.method == "paper", ik.bounds)
         ik_out = np.empty(17)
         g_of = np.concatenate(([0], np.cumsum(subs[1:])))  # grid index of each sample
         chunk = max(1, T // 50)

@@ -16,6 +16,7 @@
 #include <algorithm>
 #include <mutex>
 #include <stdexcept>
+#include <string>
 
 #include "control.hpp"
 #include "elastic.hpp"
@@ -78,6 +79,16 @@ dk::PayloadModel payload_of(double mass, const In& Ic, const In& com, const In& 
 const double* optional(const nb::object& a) {
   if (a.is_none()) return nullptr;
   return nb::cast<In>(a).data();
+}
+
+// The joint bounds (2, nv) of the IK's null-space term, or null for None (the array must be float64 and
+// C-contiguous, so that no converted copy is freed under the pointer)
+const double* joint_bounds(const nb::object& a, std::size_t nv, const char* who) {
+  if (a.is_none()) return nullptr;
+  In arr = nb::cast<In>(a, false);
+  if (arr.size() != 2 * nv)
+    throw std::invalid_argument(std::string(who) + ": limits must be (2, nv): the lower, then the upper bounds");
+  return arr.data();
 }
 
 // The feedback-linearization controller of one closed chain (model, hands, payload and gains fixed).
@@ -221,15 +232,18 @@ struct Plan {
   dk::ClosedChain cc;
   dk::PlanProblem problem;
   std::mutex busy;
+  nb::object limits;
   Plan(const PackedCore& pm, In hands_, Ints ii_, In heads_, double mass, In Ic_, In com_, In g_, nb::object Winv_,
-       double squeeze, In K_, In B_, const dk::IkParams& ik, bool paper)
+       double squeeze, In K_, In B_, const dk::IkParams& ik, bool paper, nb::object limits_)
       : ii(ii_), hands(hands_), heads(heads_), Ic(Ic_), com(com_), g(g_), K(K_), B(B_), Winv(Winv_), mdl(pm.mdl),
         cc(mdl, hands.data(), ii.data()),
         problem{cc, heads.data(), payload_of(mass, Ic, com, g), optional(Winv), squeeze, K.data(), B.data(), ik,
-                paper} {
+                paper},
+        limits(limits_) {
     const std::size_t nv = static_cast<std::size_t>(mdl.nv);
     if (K.size() != nv || B.size() != nv || heads.size() != 12 || Ic.size() != 9 || com.size() != 3 || g.size() != 3)
       throw std::invalid_argument("PlanProblem: expected heads (2, 6), Ic (3, 3), com, g (3), K, B (nv)");
+    cc.qlim = joint_bounds(limits, nv, "PlanProblem");
   }
   std::pair<int, dk::Status> samples(In times, Ints subs, In poses, In Vss, int start, int stop, Out q, Out qs_prev,
                                      Out Q, Out F, Out TAU, Out TAU_E, Out THETA, Out RES, Out SIG, Out ik_out) {
@@ -266,11 +280,12 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
       .def(nb::init<>())
       .def("__init__",
            [](dk::IkParams* p, double h, bool project, bool levels, double target, double tol, int max_newton,
-              double threshold, bool paper, bool want_sigma) {
-             new (p) dk::IkParams{h, project, levels, target, tol, max_newton, threshold, paper, want_sigma};
+              double threshold, bool paper, bool want_sigma, double limit_gain, double limit_margin) {
+             new (p) dk::IkParams{h,         project,    levels,     target,     tol,         max_newton,
+                                  threshold, paper,      want_sigma, limit_gain, limit_margin};
            },
            nb::kw_only(), "h"_a, "project"_a, "levels"_a, "target"_a, "tol"_a, "max_newton"_a, "threshold"_a,
-           "paper"_a, "want_sigma"_a)
+           "paper"_a, "want_sigma"_a, "limit_gain"_a = 0.0, "limit_margin"_a = 0.5)
       .def_rw("h", &dk::IkParams::h, "Taylor step from the previous sample's levels [s] (0: none)")
       .def_rw("project", &dk::IkParams::project, "run the Newton projection onto the closure")
       .def_rw("levels", &dk::IkParams::levels, "compute the derivative levels q' .. q^(4)")
@@ -280,7 +295,11 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
       .def_rw("threshold", &dk::IkParams::threshold, "the smallest singular value a hand Jacobian may have")
       .def_rw("paper", &dk::IkParams::paper, "also the paper's levels (no transposed drift) into qp")
       .def_rw("want_sigma", &dk::IkParams::want_sigma,
-              "compute both hands' smallest singular values (else only the threshold test)");
+              "compute both hands' smallest singular values (else only the threshold test)")
+      .def_rw("limit_gain", &dk::IkParams::limit_gain,
+              "gain of the joint-limit null-space term [1/s] (0: the minimum-norm law)")
+      .def_rw("limit_margin", &dk::IkParams::limit_margin,
+              "half-width of the null-space term's flat middle band, a fraction of each joint's half range");
   m.attr("NF") = static_cast<int>(dk::NF);
   m.attr("H_N") = static_cast<int>(dk::H_N);
 #if defined(__clang__)
@@ -433,22 +452,24 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
      "The hands' velocities and derivatives b (K+1, 12) (eqs 9-13) from the object's pose oMc and Vs (K+1, 6)");
 
   m.def("ik_step", [](const PackedCore& pm, In hands, Ints ii, In oMc, In Vs, Out q, In qs_prev,
-                      const dk::IkParams& prm, Out qs, Out qp, Out out) {
+                      const dk::IkParams& prm, Out qs, Out qp, Out out, nb::object limits) {
     const dk::Model& mdl = pm.mdl;
     dk::ClosedChain cc(mdl, hands.data(), ii.data());
+    cc.qlim = joint_bounds(limits, static_cast<std::size_t>(mdl.nv), "ik_step");
     dk::ik_step(cc, oMc.data(), Vs.data(), q.data(), qs_prev.data(), prm, qs.data(), qp.data(), out.data());
   }, "model"_a, "hands"_a, "ii"_a, "oMc"_a, "Vs"_a, "q"_a.noconvert(), "qs_prev"_a, "prm"_a,
-     "qs"_a.noconvert(), "qp"_a.noconvert(), "out"_a.noconvert(),
+     "qs"_a.noconvert(), "qp"_a.noconvert(), "out"_a.noconvert(), "limits"_a.none() = nb::none(),
      "One closed-chain IK sample (eqs 8-13): q (nv) in/out, levels qs (5, nv), the paper's levels qp (5, nv); out "
-     "(17) = [sigma_min (2), closure errors (12), residual, status (a Status as a float), Newton steps]");
+     "(17) = [sigma_min (2), closure errors (12), residual, status (a Status as a float), Newton steps]; limits "
+     "(2, nv) the joint bounds of the null-space term (prm.limit_gain > 0), or None");
 
   nb::class_<Plan>(m, "PlanProblem")
       .def(nb::init<const PackedCore&, In, Ints, In, double, In, In, In, nb::object, double, In, In, dk::IkParams,
-                    bool>(), nb::keep_alive<1, 2>(),
+                    bool, nb::object>(), nb::keep_alive<1, 2>(),
            "model"_a, "hands"_a, "ii"_a, "heads"_a, "mass"_a, "Ic"_a, "com"_a, "g"_a, "Winv"_a.none(), "squeeze"_a,
-           "K"_a, "B"_a, "ik"_a, "paper"_a,
+           "K"_a, "B"_a, "ik"_a, "paper"_a, "limits"_a.none() = nb::none(),
            "The fixed part of a DA-EJNEA plan (plan.hpp): the closed chain, the object, the load distribution, "
-           "K and B (nv) and the IK's parameters")
+           "K and B (nv), the IK's parameters and the joint bounds (2, nv) of its null-space term (or None)")
       .def("samples", &Plan::samples, "times"_a, "subs"_a, "poses"_a, "Vss"_a, "start"_a, "stop"_a,
            "q"_a.noconvert(), "qs_prev"_a.noconvert(), "Q"_a.noconvert(), "F"_a.noconvert(), "TAU"_a.noconvert(),
            "TAU_E"_a.noconvert(), "THETA"_a.noconvert(), "RES"_a.noconvert(), "SIG"_a.noconvert(),

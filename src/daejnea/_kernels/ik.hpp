@@ -2,8 +2,10 @@
 // a 4th-order Taylor step, a Newton projection onto the closure, the hand Jacobians and their time
 // derivatives level by level, and the levels
 //   drift_n = sum_{j=1..n} C(n, j) J^(j) q^(n+1-j),   tdrift_n = sum_{j=1..n} C(n, j) J^(j)T y^(n-j),
-//   (J J^T) y^(n) = b^(n) - drift_n - J tdrift_n,     q^(n+1) = J^T y^(n) + tdrift_n
-// (the paper's form: tdrift = 0).
+//   (J J^T) y^(n) = b^(n) - drift_n - J tdrift_n - J z^(n),     q^(n+1) = J^T y^(n) + tdrift_n + z^(n)
+// (the paper's form: tdrift = 0, z = 0). z(q) is the null-space term of the velocity law q' = J^T y + z
+// (the gradient projection of a joint-limit potential, see nullspace_terms; z = 0 for the minimum norm), and
+// z^(n) its n-th time derivative along q(t) (Faa di Bruno), so that q^(n+1) stays the derivative of q^(n).
 #pragma once
 
 #include <algorithm>
@@ -68,7 +70,9 @@ struct ClosedChain {
   const double* hands;           // (2, H_N)
   const int64_t* ii;             // (2, 1 + nj): the hand's joint, then 1 for the joints supporting it
   int nj, nv;
-  std::vector<double> X, oR, op, S, V, pe, Js, A, L, ys, b, drift, tdrift, rhs, Rf, pf;
+  std::vector<double> X, oR, op, S, V, pe, Js, A, L, ys, b, drift, tdrift, rhs, Rf, pf, fz, zn;
+  // Joint bounds (2, nv), lower then upper (+-inf: none), of the null-space term; null: none
+  const double* qlim = nullptr;
   std::vector<unsigned char> flags;
   // The velocity indices [lo[e], hi[e]) span the joints that move hand e: its Jacobian rows are zero
   // outside (for two arms on a common base, each hand's half), and the products below skip the rest.
@@ -76,7 +80,7 @@ struct ClosedChain {
   ClosedChain(const Model& m, const double* h, const int64_t* ii_)
       : mdl(m), hands(h), ii(ii_), nj(m.nj), nv(m.nv), X(12 * nj), oR(9 * nj), op(3 * nj), S(24 * nj), V(18 * nj),
         pe(24), Js(4 * 12 * nv, 0.0), A(144), L(144), ys(48), b(48), drift(12), tdrift(nv), rhs(12), Rf(18), pf(6),
-        flags(2 * nj) {
+        fz(4 * nv), zn(nv), flags(2 * nj) {
     for (int e = 0; e < 2; ++e) {
       lo[e] = nv;
       hi[e] = 0;
@@ -192,8 +196,46 @@ struct ClosedChain {
     }
   }
 
-  // Levels 0..3 into qs (5, nv) (qs[0] = q on entry; Js[0], S[:, 0], pe[:, 0] set; L = chol(J J^T))
-  void series(bool exact, double* qs) {
+  // The null-space term z_k = f_k(q_k) of the joint-limit law and its derivatives in q_k, fz[j * nv + k] =
+  // d^j f_k / dq_k^j (j = 0..3), at q. With h = (hi - lo) / 2, x = (q - (hi + lo) / 2) / h and
+  // u = (|x| - m)_+ / (1 - m) (zero in the middle band |x| <= m, 1 at a bound):
+  //   f(q) = -gain h sign(x) u^4 = -gain dphi/dq,   phi(q) = h^2 (1 - m) u^5 / 5,
+  // the gradient of a separable potential that is flat in the middle band and grows as u^5 towards each
+  // bound, C^4 in q (what q'''' needs: z''' holds d^3 f / dq^3); a joint without two finite bounds has none.
+  void nullspace_terms(const double* q, double gain, double margin) {
+    std::fill(fz.begin(), fz.end(), 0.0);
+    for (int k = 0; k < nv; ++k) {
+      const double lo = qlim[k], hi = qlim[nv + k];
+      if (!(std::isfinite(lo) && std::isfinite(hi) && hi > lo)) continue;
+      const double h = 0.5 * (hi - lo), x = (q[k] - 0.5 * (hi + lo)) / h, ax = std::abs(x);
+      if (ax <= margin) continue;
+      const double w = 1.0 / (1.0 - margin), u = (ax - margin) * w, sg = x < 0.0 ? -1.0 : 1.0;
+      // d^j/dx^j [sign(x) u^4] = 4!/(4-j)! u^(4-j) sign(x)^(j+1) w^j, and d/dq = (1/h) d/dx
+      const double u2 = u * u;
+      const double d[4] = {sg * u2 * u2, 4.0 * u2 * u * w, sg * 12.0 * u2 * w * w, 24.0 * u * w * w * w};
+      double hj = h;
+      for (int j = 0; j < 4; ++j, hj /= h) fz[j * nv + k] = -gain * hj * d[j];
+    }
+  }
+
+  // z^(n) (nv) along q(t) from fz and qs[1..n] (Faa di Bruno): z' = f1 q', z'' = f2 q'^2 + f1 q'',
+  // z''' = f3 q'^3 + 3 f2 q' q'' + f1 q'''
+  void nullspace_level(int n, const double* qs) {
+    for (int k = 0; k < nv; ++k) {
+      const double f0 = fz[k], f1 = fz[nv + k], f2 = fz[2 * nv + k], f3 = fz[3 * nv + k];
+      const double q1 = qs[nv + k];
+      if (n == 0) zn[k] = f0;
+      else if (n == 1) zn[k] = f1 * q1;
+      else if (n == 2) zn[k] = f2 * q1 * q1 + f1 * qs[2 * nv + k];
+      else zn[k] = f3 * q1 * q1 * q1 + 3.0 * f2 * q1 * qs[2 * nv + k] + f1 * qs[3 * nv + k];
+    }
+  }
+
+  // Levels 0..3 into qs (5, nv) (qs[0] = q on entry; Js[0], S[:, 0], pe[:, 0] set; L = chol(J J^T)); with
+  // gain > 0 and bounds, the exact levels carry the null-space term z (nullspace_terms)
+  void series(bool exact, double* qs, double gain = 0.0, double margin = 0.0) {
+    const bool null_term = exact && gain > 0.0 && qlim != nullptr;
+    if (null_term) nullspace_terms(qs, gain, margin);
     for (int n = 0; n < 4; ++n) {
       if (n > 0) {
         advance(qs, n);
@@ -209,6 +251,10 @@ struct ClosedChain {
         if (exact) add_transposed(Jj, ys.data() + 12 * (n - j), c, tdrift.data());  // d^n(J^T y) - J^T y^(n)
       }
       const double* J0 = J(0);
+      if (null_term) {  // z^(n) joins the transposed drift: J (tdrift + z^(n)) leaves the rhs, both join q^(n+1)
+        nullspace_level(n, qs);
+        for (int k = 0; k < nv; ++k) tdrift[k] += zn[k];
+      }
       for (int r = 0; r < 12; ++r) rhs[r] = b[12 * n + r] - drift[r] - row_dot(J0, r, tdrift.data());
       cholesky_solve(L.data(), 12, rhs.data(), ys.data() + 12 * n);
       double* next = qs + (n + 1) * nv;
@@ -276,6 +322,8 @@ struct IkParams {
   double threshold = 1e-3;    // sigma_min threshold
   bool paper = false;         // also the paper's levels into qp
   bool want_sigma = true;     // compute sigma_min (else only the threshold test)
+  double limit_gain = 0.0;    // gain of the joint-limit null-space term [1/s] (0: the minimum-norm law)
+  double limit_margin = 0.5;  // half-width of its flat middle band, a fraction of each joint's half range
 };
 
 // One sample: q (nv) in/out; qs, qp (5, nv); out = [sigma_min (2), closure error (2 x 6), residual, status, steps]
@@ -384,7 +432,7 @@ inline void ik_step(ClosedChain& cc, const double* oMc, const double* Vs, double
   }
   hand_velocities(oMc, cc.hands, Vs, 4, cc.b.data());  // (4, 12): V_k .. V_k''' (eqs 9-13)
   for (int k = 0; k < nv; ++k) qs[k] = q[k];
-  cc.series(true, qs);
+  cc.series(true, qs, prm.limit_gain, prm.limit_margin);
   if (prm.paper) {
     for (int k = 0; k < nv; ++k) qp[k] = q[k];
     cc.series(false, qp);

@@ -5,9 +5,10 @@ The object moves through waypoints drawn at random (seeded) around its initial p
 along every base axis and rotations about every base axis, each waypoint reversing the previous one's
 direction, at intervals that vary from 0.4 to 1.1 s (so do the speeds and accelerations), some of
 them at rest (a reversal through zero velocity, which the motor friction's Coulomb part needs). The
-motion is planned with the DA-EJNEA and checked against the joint limits (position, velocity and the
-motor torque's effort): while it is out of reach or crosses a limit, every amplitude is scaled by
-0.7 and the motion planned again.
+motion is planned with the DA-EJNEA under the joint limits (:func:`~daejnea.study.experiment.plan_scenario`):
+the arms' self-motion keeps off the position limits, and the time scaling stretches the motion's timing
+until no velocity, effort or torque-rate limit is crossed (:mod:`daejnea.time_scaling`, timing "scaled");
+a motion out of reach, or one whose path crosses a position limit, is refused with its one line.
 """
 
 from __future__ import annotations
@@ -43,11 +44,11 @@ def _waypoints(duration: float, reach: float, turn: float, rng) -> list[dict]:
 
 
 def excitation_scenario(robot, *, duration: float = 10.0, dt: float = 1e-3, squeeze: float = 5.0, seed: int = 0,
-                        reach: float = 0.05, turn: float = 0.3, attempts: int = 10):
-    """``(waypoints, scenario, scale)``: an exciting waypoint motion of ``robot`` (a
+                        reach: float = 0.05, turn: float = 0.3):
+    """``(waypoints, scenario, stretch)``: an exciting waypoint motion of ``robot`` (a
     :class:`~daejnea.robots.DualArm`) for ``duration`` [s] (see the module doc), the
     :class:`~daejnea.study.scenario.Scenario` that runs it (the ``robust`` controller), and the
-    factor its amplitudes were scaled by to stay within the limits. ``reach`` [m], ``turn`` [rad]:
+    factor its duration was stretched by to stay within the limits (1: none). ``reach`` [m], ``turn`` [rad]:
     the largest displacement and rotation from the initial pose tried first."""
     from daejnea.study.experiment import plan_scenario
     from daejnea.study.scenario import ControlSettings, Scenario, Task, Waypoint, WaypointMotion
@@ -60,33 +61,27 @@ def excitation_scenario(robot, *, duration: float = 10.0, dt: float = 1e-3, sque
     # not the motion's doing: it is reported, not scaled away
     rest = Scenario(robot, Task(duration=1.0, dt=dt, squeeze=squeeze,
                                 motion=WaypointMotion((Waypoint(1.0),))), ControlSettings(controllers=("robust",)))
-    at_rest = {(v.joint, v.kind) for v in plan_scenario(rest).violations}
+    at_rest = {(v.joint, v.kind) for v in plan_scenario(rest, allow_violations=True).violations}
     for joint, kind in sorted(at_rest):
         log.warning("excite: joint %s crosses its %s limit at rest already (the check ignores it)", joint, kind)
-    scale, last = 1.0, None
-    for _ in range(attempts):
-        points = [dict(p, xyz=[reach * scale * x for x in p["xyz"]], rpy=[turn * scale * r for r in p["rpy"]])
-                  for p in base]
-        motion = WaypointMotion(tuple(Waypoint(p["t"], tuple(p["xyz"]), tuple(p["rpy"]), p["stop"]) for p in points))
-        scenario = Scenario(robot, Task(duration=duration, dt=dt, squeeze=squeeze, motion=motion),
-                            ControlSettings(controllers=("robust",)))
-        try:
-            planned = plan_scenario(scenario)
-        except DaejneaError as exc:
-            last = str(exc)
-        else:
-            crossed = [v for v in planned.violations if (v.joint, v.kind) not in at_rest]
-            if not crossed:
-                return points, scenario, scale
-            last = str(crossed[0])
-        log.info("excite: %s; amplitudes x0.7", last)
-        scale *= 0.7
-    raise DaejneaError(f"excite: no motion within the limits of robot {robot.name!r} after {attempts} tries (the "
-                       f"last: {last}); check q0's distance to the joint limits")
+    points = [dict(p, xyz=[reach * x for x in p["xyz"]], rpy=[turn * r for r in p["rpy"]]) for p in base]
+    motion = WaypointMotion(tuple(Waypoint(p["t"], tuple(p["xyz"]), tuple(p["rpy"]), p["stop"]) for p in points))
+    scenario = Scenario(robot, Task(duration=duration, dt=dt, squeeze=squeeze, motion=motion, timing="scaled"),
+                        ControlSettings(controllers=("robust",)))
+    try:
+        planned = plan_scenario(scenario, ignore=frozenset(at_rest))
+    except DaejneaError as exc:
+        raise DaejneaError(f"excite: no motion within the limits of robot {robot.name!r}: {exc}; a smaller reach "
+                           f"or turn, or check q0's distance to the joint limits") from None
+    timed = planned.scenario
+    stretch = timed.task.duration / duration
+    assert isinstance(timed.task.motion, WaypointMotion)  # retimed, still the waypoints
+    points = [dict(p, t=w.t) for p, w in zip(points, timed.task.motion.waypoints, strict=True)]
+    return points, timed, stretch
 
 
 def scenario_text(robot, points: list[dict], *, duration: float, dt: float, squeeze: float, out: Path,
-                  seed: int, scale: float) -> str:
+                  seed: int, stretch: float) -> str:
     """The scenario file (TOML) of an excitation motion, its robot named relative to ``out``."""
     from daejnea.robots.builtin import BUILTIN_ROBOTS, builtin_robot_file
 
@@ -96,8 +91,8 @@ def scenario_text(robot, points: list[dict], *, duration: float, dt: float, sque
     if robot.robot_file is not None and not builtin:
         rel = os.path.relpath(robot.robot_file, Path(out).resolve().parent)
         spec = rel if not rel.startswith("..") else str(robot.robot_file)
-    lines = [f"# an excitation motion for identification, written by daejnea excite (seed {seed}, amplitudes "
-             f"scaled by {scale:.3g} to stay within the limits)",
+    lines = [f"# an excitation motion for identification, written by daejnea excite (seed {seed}, its timing "
+             f"stretched by {stretch:.4g} to stay within the limits)",
              "# run it on the robot (or `daejnea simulate --scenario THIS`), then `daejnea identify` its log",
              f'robot = "{spec}"', "", "[task]", f"duration = {duration!r}", f"dt = {dt!r}", f"squeeze = {squeeze!r}"]
     for p in points:

@@ -386,14 +386,14 @@ def _configuration(what: str, q, names: Sequence[str], nq: int) -> np.ndarray:
     return check_array(what, q, (nq,)).copy()
 
 
-_LIMIT_KEYS = ("position", "velocity", "effort")
+_LIMIT_KEYS = ("position", "velocity", "effort", "torque_rate")
 
 
 def _limits(source: URDFSource, names: Sequence[str], overrides: Mapping) -> JointLimits:
     """The URDF's limits per joint in velocity order, with the given overrides applied."""
     inf = np.inf
     n = len(names)
-    lo, hi, vel, eff = np.full(n, -inf), np.full(n, inf), np.full(n, inf), np.full(n, inf)
+    lo, hi, vel, eff, rate = np.full(n, -inf), np.full(n, inf), np.full(n, inf), np.full(n, inf), np.full(n, inf)
     origin = {}
     for k, name in enumerate(names):
         j = source.joints[name]
@@ -401,7 +401,7 @@ def _limits(source: URDFSource, names: Sequence[str], overrides: Mapping) -> Joi
             lo[k], hi[k] = j.lower, j.upper
         vel[k] = inf if j.velocity is None else j.velocity
         eff[k] = inf if j.effort is None else j.effort
-        origin[name] = {kind: "urdf" for kind in _LIMIT_KEYS}
+        origin[name] = {kind: "urdf" for kind in _LIMIT_KEYS[:3]}
     for name, table in overrides.items():
         if name not in names:
             raise JointNotFound(name, names)
@@ -416,7 +416,7 @@ def _limits(source: URDFSource, names: Sequence[str], overrides: Mapping) -> Joi
                 raise ParameterError(f"limits of joint {name!r}: position = {table['position']!r}; valid: "
                                      f"[lower, upper] with lower < upper [rad or m]")
             lo[k], hi[k] = pair
-        for key, arr in (("velocity", vel), ("effort", eff)):
+        for key, arr in (("velocity", vel), ("effort", eff), ("torque_rate", rate)):
             if key in table:
                 v = table[key]
                 if not (isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0):
@@ -425,4 +425,4 @@ def _limits(source: URDFSource, names: Sequence[str], overrides: Mapping) -> Joi
         for key in table:
             origin[name][key] = "robot file"
     return JointLimits(tuple(names), lo, hi, vel, eff,
-                       MappingProxyType({k: MappingProxyType(v) for k, v in origin.items()}))
+                       MappingProxyType({k: MappingProxyType(v) for k, v in origin.items()}), rate)

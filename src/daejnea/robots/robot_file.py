@@ -36,6 +36,9 @@ The keys (every table and key is checked; an unknown one is an error that lists 
     position = [-1.5, 1.5]                    # [rad or m]
     velocity = 2.0                            # [rad/s or m/s]
     effort = 15.0                             # motor torque [N m or N]
+    torque_rate = 2000.0                      # motor torque rate the drive allows [N m/s or N/s]
+    [limits.default]                          # optional: for every arm joint not given one above
+    torque_rate = 5000.0                      # [N m/s or N/s] (none by default)
 
 Without ``[grasp]``, the object frame is midway between the hands at q0, with hand a's axes.
 Instead of ``[q0]``, a file may give the object's initial pose and both grasps; q0 then comes from
@@ -85,7 +88,7 @@ ROBOT_FILE_KEYS = ("name", "description", "urdf", "package_dirs", "ee_frames", "
 _ELASTIC_KEYS = ("stiffness", "motor_inertia")
 _INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 _POSE_KEYS = ("xyz", "rpy")
-_LIMIT_KEYS = ("position", "velocity", "effort")
+_LIMIT_KEYS = ("position", "velocity", "effort", "torque_rate")
 #: Hand pose accuracy required of the initial-object inverse kinematics [m, rad].
 IK_TOLERANCE = 1e-10
 
@@ -212,23 +215,27 @@ def _payload(top: Table) -> Payload:
 
 
 def _limits(top: Table, arm_names: list[str]) -> dict:
-    lim = top.table("limits", ("joints",))
+    lim = top.table("limits", ("joints", "default"))
     if lim is None:
         return {}
     joints = lim.table("joints", None)
     out = {}
+    default = lim.table("default", ("torque_rate",))  # for every arm joint its own table leaves without
+    if default is not None and "torque_rate" in default:
+        rate = default.number("torque_rate", required=True, unit="N m/s or N/s", positive=True)
+        out = {name: {"torque_rate": rate} for name in arm_names}
     for name in ([] if joints is None else joints.keys()):
         assert joints is not None  # name is one of its keys
         if name not in arm_names:
             raise joints.fail(name, f"{name!r} is not an arm joint; valid joints: {', '.join(arm_names)}")
         t = joints.table(name, _LIMIT_KEYS, required=True)  # present: a key of joints
-        entry: dict[str, tuple | float] = {}
+        entry: dict[str, tuple | float] = dict(out.get(name, {}))
         if "position" in t:
             pair = t.vector("position", 2, required=True, unit="rad or m")  # present (checked above)
             if not pair[0] < pair[1]:
                 raise t.fail("position", "expected [lower, upper] with lower < upper [rad or m]")
             entry["position"] = tuple(pair)
-        for key, unit in (("velocity", "rad/s or m/s"), ("effort", "N m or N")):
+        for key, unit in (("velocity", "rad/s or m/s"), ("effort", "N m or N"), ("torque_rate", "N m/s or N/s")):
             if key in t:
                 entry[key] = t.number(key, required=True, unit=unit, positive=True)  # present (checked above)
         out[name] = entry

@@ -48,15 +48,19 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True, eq=False)
 class PlanResult:
-    """The plan of a scenario: ``plan`` (:class:`~daejnea.planner.Plan`), ``system``
-    (:class:`~daejnea.planner.DualArmSystem`), ``violations`` of the joint limits
-    (:class:`~daejnea.robots.LimitViolation`), ``wall_time`` [s]."""
+    """The plan of a scenario: ``scenario`` (with its task retimed if its timing asked for it), ``plan``
+    (:class:`~daejnea.planner.Plan`), ``system`` (:class:`~daejnea.planner.DualArmSystem`), ``violations``
+    of the joint limits (:class:`~daejnea.robots.LimitViolation`; empty unless they were allowed),
+    ``wall_time`` [s], ``given_duration`` [s] the task's duration before its time scaling and ``plans``
+    how many the time scaling ran."""
 
     scenario: Scenario
     plan: Plan
     system: DualArmSystem
     violations: list
     wall_time: float
+    given_duration: float = float("nan")
+    plans: int = 1
 
 
 @dataclass(frozen=True, eq=False)
@@ -140,25 +144,46 @@ def _reword_unreachable(exc: UnreachableTrajectory | SingularConfiguration, scen
     return new
 
 
-def plan_scenario(scenario: Scenario, *, progress: bool | None = None) -> PlanResult:
-    """The DA-EJNEA plan of the scenario's task, and the joint limits it crosses."""
+def plan_scenario(scenario: Scenario, *, progress: bool | None = None, allow_violations: bool = False,
+                  ignore: frozenset = frozenset()) -> PlanResult:
+    """The DA-EJNEA plan of the scenario's task, timed by its ``timing`` (:mod:`daejnea.time_scaling`), within
+    the robot's joint limits: a plan that crosses one (position, velocity, effort, torque rate) is refused,
+    :class:`~daejnea.errors.LimitsExceeded` naming the joint, the limit, where and by how much, unless
+    ``allow_violations`` (then its violations are reported). ``ignore``: ``(joint, kind)`` pairs not checked
+    (e.g. a limit crossed holding the object at rest, which no motion is to blame for)."""
     from daejnea.planner import DualArmSystem
+    from daejnea.time_scaling import refusal, retime
 
     robot, task = scenario.robot, scenario.task
     t0 = time.perf_counter()
-    system = DualArmSystem(robot, squeeze=task.squeeze, ik_method=task.ik)
-    trajectory = task.motion.trajectory(system.initial_object_pose())
-    try:
-        plan = system.plan(trajectory, task.times, progress=progress)
-    except (UnreachableTrajectory, SingularConfiguration) as exc:
-        raise _reword_unreachable(exc, scenario, trajectory, system) from None
-    plan = replace(plan, provenance=scenario.describe())
+    built: dict[int, tuple] = {}
+
+    def plan_of(n: int):
+        t = task if n == task.periods else task.retimed(n)
+        system = DualArmSystem(robot, squeeze=t.squeeze, ik_method=t.ik, **t.ik_options)
+        trajectory = t.motion.trajectory(system.initial_object_pose())
+        try:
+            plan = system.plan(trajectory, t.times, progress=progress)
+        except (UnreachableTrajectory, SingularConfiguration) as exc:
+            raise _reword_unreachable(exc, replace(scenario, task=t), trajectory, system) from None
+        built[n] = (t, system)
+        return plan
+
+    timed = retime(plan_of, robot.limits, task.periods, task.timing, ignore=ignore)
+    new_task, system = built[timed.periods]
+    scenario = replace(scenario, task=new_task)
+    plan = replace(timed.plan, provenance=scenario.describe())
     wall = time.perf_counter() - t0
-    violations = robot.limits.check(plan.t, plan.q[:, 0], plan.q[:, 1], plan.tau)
+    if timed.violations and not allow_violations:
+        raise refusal(timed.violations, new_task.duration, task.duration, task.timing,
+                      "allow_violations=True (--allow-limit-violations) plans it anyway, with warnings")
     assert plan.closure_residual is not None  # DualArmSystem.plan records it
     log.info("plan: %d samples in %.2f s (worst closure residual %.1e)", plan.n_samples, wall,
              np.max(plan.closure_residual))
-    return PlanResult(scenario, plan, system, violations, wall)
+    if new_task.duration != task.duration:
+        log.info("plan: timing %r: duration %.4g s -> %.4g s (%d plans)", task.timing, task.duration,
+                 new_task.duration, timed.tried)
+    return PlanResult(scenario, plan, system, timed.violations, wall, task.duration, timed.tried)
 
 
 def internal_forces(object_pose, F, grasp) -> np.ndarray:
@@ -235,8 +260,10 @@ def is_lost(metrics: dict) -> bool:
     return bool(diverged not in (None, "", "None") or not late <= LOST_ERROR_M or saturated > LOST_SATURATED)
 
 
-def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=None) -> ExperimentResult:
-    """Plan the scenario's object motion, then run each of its controllers on the elastic closed chain.
+def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=None,
+                   allow_violations: bool = False) -> ExperimentResult:
+    """Plan the scenario's object motion (:func:`plan_scenario`, refused if it crosses a joint limit unless
+    ``allow_violations``), then run each of its controllers on the elastic closed chain.
 
     model: the controllers' own :class:`~daejnea.robots.DualArm` (e.g. an identified one; the same
     kinematics as the scenario's robot, which stays the plant); default: the scenario's robot, off by
@@ -244,7 +271,8 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
     from daejnea.sim.plant import ElasticPlant
     from daejnea.sim.sensing import ModelObserver, SensedController
 
-    planned = plan_scenario(scenario, progress=progress)
+    planned = plan_scenario(scenario, progress=progress, allow_violations=allow_violations)
+    scenario = planned.scenario  # its task retimed by the time scaling, if it was
     plan, system = planned.plan, planned.system
     trajectory = scenario.task.motion.trajectory(system.initial_object_pose())
     robot, control, sensing = scenario.robot, scenario.control, scenario.sensing
@@ -269,7 +297,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
 
         # its feedforward: the DA-EJNEA plan of the same motion with the controller's own model
         own = plan if model_robot is robot else DualArmSystem(
-            own_chain, squeeze=scenario.task.squeeze, ik_method=scenario.task.ik).plan(
+            own_chain, squeeze=scenario.task.squeeze, ik_method=scenario.task.ik, **scenario.task.ik_options).plan(
             trajectory, scenario.task.times, progress=False)
         return RobustTracking(own_chain, own, scenario.task.dt, control.robust)
 

@@ -11,6 +11,9 @@ scenario file (TOML, :func:`load_scenario`), from the command line, or in Python
     dt = 0.001                       # sampling and control period [s]
     squeeze = 0.0                    # planned internal force [N]
     ik = "exact"                     # "exact" (consistent derivatives) or "paper" (eqs 10-13)
+    redundancy = "limits"            # the arms' self-motion keeps off the joint limits, or "min-norm" (eq. 10)
+    timing = "scaled"                # the task's timing, stretched if a drive's limit needs it; "as-given",
+                                     # "fastest" (see daejnea.time_scaling)
 
     [task.sinusoid]                  # the paper's motion: p' = -amplitude sin(2 pi frequency t) direction
     amplitude = 0.3                  # [m/s]
@@ -87,6 +90,11 @@ CONTROLLER_NAMES = {"fl": "feedback linearization (DA-EJNEA)", "ct": "computed t
 #: The controllers a scenario runs when it names none.
 DEFAULT_CONTROLLERS = ("fl", "ct", "robust")
 IK_METHODS = ("exact", "paper")
+REDUNDANCY = ("min-norm", "limits")
+TIMINGS = ("as-given", "scaled", "fastest")
+#: The joint-limit law's gain per task: k = LIMIT_GAIN_PER_TASK / duration [1/s] (so a retimed task keeps its
+#: joint path, daejnea.time_scaling).
+LIMIT_GAIN_PER_TASK = 24.0
 #: The plants a scenario can close its loops on.
 ENGINES = ("own", "mujoco")
 
@@ -168,7 +176,11 @@ MAX_SAMPLES = 1_000_000
 class Task:
     """What the dual arm does: ``duration`` [s], sampling period ``dt`` [s] (a whole number of periods
     in the duration), planned internal ``squeeze`` force [N], the IK form ``ik`` ("exact" or
-    "paper") and the object's ``motion`` (:class:`SinusoidMotion` or :class:`WaypointMotion`)."""
+    "paper"), the object's ``motion`` (:class:`SinusoidMotion` or :class:`WaypointMotion`), the arms'
+    ``redundancy`` resolution ("limits": the null-space term that keeps the joints off their limits,
+    :mod:`daejnea.closed_chain`; "min-norm": the paper's eq. (10); None, the default: "limits", or
+    "min-norm" under ``ik = "paper"``, whose levels are the minimum-norm law's) and the ``timing``
+    (:mod:`daejnea.time_scaling`: "as-given", "scaled", "fastest")."""
 
     duration: float = param(2.0, kind="number", unit="s", minimum="> 0", help="the task's duration")
     dt: float = param(1e-3, kind="number", unit="s", minimum="> 0", help="sampling and control period")
@@ -177,6 +189,12 @@ class Task:
                     help="redundancy resolution: exact derivatives or the paper's eqs (10)-(13)")
     motion: SinusoidMotion | WaypointMotion = param(default_factory=SinusoidMotion,
                                                     help="the object's motion")
+    redundancy: str | None = param(None, kind="string", choices=REDUNDANCY,
+                                   help="the arms' self-motion: limits (keeps off the joint limits; the default) "
+                                        "or min-norm (the paper's eq. 10)")
+    timing: str = param("scaled", kind="string", choices=TIMINGS,
+                        help="as-given, scaled (stretched only if a limit needs it; the default) or fastest "
+                             "(the shortest duration within the limits)")
 
     def __post_init__(self):
         object.__setattr__(self, "duration", check_positive("duration", self.duration, "s"))
@@ -195,6 +213,13 @@ class Task:
             raise ParameterError(f"squeeze: must be a finite number [N], got {self.squeeze!r}")
         if self.ik not in IK_METHODS:
             raise ParameterError(f"ik: {self.ik!r} is not one of {', '.join(IK_METHODS)}")
+        if self.redundancy is not None and self.redundancy not in REDUNDANCY:
+            raise ParameterError(f"redundancy: {self.redundancy!r} is not one of {', '.join(REDUNDANCY)}")
+        if self.redundancy == "limits" and self.ik == "paper":
+            raise ParameterError("redundancy = \"limits\" needs ik = \"exact\": the paper's levels (eqs 10-13) are "
+                                 "those of the minimum-norm law")
+        if self.timing not in TIMINGS:
+            raise ParameterError(f"timing: {self.timing!r} is not one of {', '.join(TIMINGS)}")
         if isinstance(self.motion, WaypointMotion):
             for i, w in enumerate(self.motion.waypoints):
                 if not 0.0 < w.t <= self.duration:
@@ -206,8 +231,39 @@ class Task:
         """The sample times ``k dt``, ``k = 0 .. duration / dt`` [s]."""
         return self.dt * np.arange(round(self.duration / self.dt) + 1)
 
+    @property
+    def periods(self) -> int:
+        """The number of sampling periods in the duration."""
+        return round(self.duration / self.dt)
+
+    @property
+    def redundancy_law(self) -> str:
+        """The redundancy resolution in force: ``redundancy``, or its default (module docstring)."""
+        if self.redundancy is not None:
+            return self.redundancy
+        return "min-norm" if self.ik == "paper" else "limits"
+
+    @property
+    def ik_options(self) -> dict:
+        """The planner's IK options of this task: the redundancy law and its gain [1/s] (per task duration)."""
+        return {"redundancy": self.redundancy_law, "limit_gain": LIMIT_GAIN_PER_TASK / self.duration}
+
+    def retimed(self, periods: int) -> Task:
+        """The same path over ``periods`` sampling periods: every time of the motion scaled by
+        ``c = duration / (periods dt)`` (a sinusoid's frequency and speed times c, the waypoints' times over c)."""
+        duration = periods * self.dt
+        c = self.duration / duration
+        motion = self.motion
+        if isinstance(motion, SinusoidMotion):
+            motion = replace(motion, amplitude=motion.amplitude * c, frequency=motion.frequency * c)
+        else:
+            motion = WaypointMotion(tuple(replace(w, t=min(w.t / c, duration)) for w in motion.waypoints))
+        return replace(self, duration=duration, motion=motion)
+
     def describe(self) -> dict:
-        return describe(self)
+        out = describe(self)
+        out["redundancy"] = self.redundancy_law
+        return out
 
 
 def _read_controllers(t: Table, key: str) -> tuple[str, ...]:
@@ -412,6 +468,8 @@ OPTIONS: dict[str, Option] = {o.name: o for o in (
     Option("frequency", ("motion.frequency",), type=float, help="f [Hz] of the sinusoid motion (default 1)"),
     Option("ik", ("task.ik",),
            help="redundancy resolution: exact derivatives (default) or the paper's eqs (10)-(13)"),
+    Option("redundancy", ("task.redundancy",), axis="limits or min-norm"),
+    Option("timing", ("task.timing",), axis="as-given, scaled or fastest"),
     Option("plant", ("engine",), axis="own or mujoco (the engine the loop closes on)",
            help="the plant the controllers close the loop on: the project's own (default) or its MuJoCo twin "
                 "(needs daejnea[validate])"),
