@@ -39,9 +39,9 @@ Redundancy resolution (``redundancy="limits"``): the velocity law gains a null-s
 
 the gradient projection (Liegeois) of a separable joint-limit potential, ``z = -k grad phi``:
 per joint with both bounds finite, ``h`` its half range, ``x = (q - mid) / h`` and
-``u = (|x| - m)_+ / (1 - m)``, ``z_k = -k h sign(x) u^4`` (flat, zero, in the middle band
-``|x| <= m``; a push of ``k h`` towards the middle at a bound; ``phi`` is C^4, what ``q''''``
-needs). ``z`` depends on ``q`` only, so its time derivatives along ``q(t)`` follow from Faa di
+``u = (|x| - m)_+ / (1 - m)``, ``z_k = -k h sign(x) u^5`` (flat, zero, in the middle band
+``|x| <= m``; a push of ``k h`` towards the middle at a bound; ``phi`` is C^5, one more
+than ``q''''`` needs). ``z`` depends on ``q`` only, so its time derivatives along ``q(t)`` follow from Faa di
 Bruno's formula, ``z' = f' q'``, ``z'' = f'' q'^2 + f' q''``, ``z''' = f''' q'^3 + 3 f'' q' q'' + f' q'''``,
 and enter level ``n`` as ``tdrift_n`` does: ``(J J^T) y^(n) = b^(n) - drift_n - J (tdrift_n + z^(n))``,
 ``q^(n+1) = J^T y^(n) + tdrift_n + z^(n)``; the levels stay the exact derivatives of ``q(t)``.

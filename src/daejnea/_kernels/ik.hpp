@@ -199,9 +199,10 @@ struct ClosedChain {
   // The null-space term z_k = f_k(q_k) of the joint-limit law and its derivatives in q_k, fz[j * nv + k] =
   // d^j f_k / dq_k^j (j = 0..3), at q. With h = (hi - lo) / 2, x = (q - (hi + lo) / 2) / h and
   // u = (|x| - m)_+ / (1 - m) (zero in the middle band |x| <= m, 1 at a bound):
-  //   f(q) = -gain h sign(x) u^4 = -gain dphi/dq,   phi(q) = h^2 (1 - m) u^5 / 5,
-  // the gradient of a separable potential that is flat in the middle band and grows as u^5 towards each
-  // bound, C^4 in q (what q'''' needs: z''' holds d^3 f / dq^3); a joint without two finite bounds has none.
+  //   f(q) = -gain h sign(x) u^5 = -gain dphi/dq,   phi(q) = h^2 (1 - m) u^6 / 6,
+  // the gradient of a separable potential that is flat in the middle band and grows as u^6 towards each
+  // bound, C^5 in q (q'''' needs C^4: z''' holds d^3 f / dq^3; one more keeps q'''' smooth where a joint
+  // enters the band); a joint without two finite bounds has none.
   void nullspace_terms(const double* q, double gain, double margin) {
     std::fill(fz.begin(), fz.end(), 0.0);
     for (int k = 0; k < nv; ++k) {
@@ -210,9 +211,9 @@ struct ClosedChain {
       const double h = 0.5 * (hi - lo), x = (q[k] - 0.5 * (hi + lo)) / h, ax = std::abs(x);
       if (ax <= margin) continue;
       const double w = 1.0 / (1.0 - margin), u = (ax - margin) * w, sg = x < 0.0 ? -1.0 : 1.0;
-      // d^j/dx^j [sign(x) u^4] = 4!/(4-j)! u^(4-j) sign(x)^(j+1) w^j, and d/dq = (1/h) d/dx
-      const double u2 = u * u;
-      const double d[4] = {sg * u2 * u2, 4.0 * u2 * u * w, sg * 12.0 * u2 * w * w, 24.0 * u * w * w * w};
+      // d^j/dx^j [sign(x) u^5] = 5!/(5-j)! u^(5-j) sign(x)^(j+1) w^j, and d/dq = (1/h) d/dx
+      const double u2 = u * u, u3 = u2 * u;
+      const double d[4] = {sg * u3 * u2, 5.0 * u2 * u2 * w, sg * 20.0 * u3 * w * w, 60.0 * u2 * w * w * w};
       double hj = h;
       for (int j = 0; j < 4; ++j, hj /= h) fz[j * nv + k] = -gain * hj * d[j];
     }
