@@ -1,0 +1,132 @@
+"""Time scaling under the drives' limits (daejnea.time_scaling): each kind of limit met where it is the active
+one, the retimed joint path the same, an infeasible task refused with its one line."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from daejnea.errors import LimitsExceeded
+from daejnea.robots import load_robot
+from daejnea.study.experiment import plan_scenario
+from daejnea.study.scenario import Scenario, Task, Waypoint, WaypointMotion
+from daejnea.time_scaling import RESOLUTION, limit_ratios, torque_rate
+
+DT = 2e-3
+
+
+@pytest.fixture(scope="module")
+def baxter():
+    return load_robot("baxter", visuals=False)
+
+
+def _task(timing: str, duration: float = 2.0) -> Task:
+    w = WaypointMotion((Waypoint(0.5 * duration, (0.03, 0.0, 0.02), (0.0, 0.0, 0.25)), Waypoint(duration)))
+    return Task(duration=duration, dt=DT, squeeze=2.0, motion=w, timing=timing)
+
+
+@pytest.fixture(scope="module")
+def given(baxter):
+    """The as-given plan with every drive limit lifted: the reference use of each limit."""
+    free = replace(baxter.limits, velocity=np.full(baxter.nv, np.inf), effort=np.full(baxter.nv, np.inf))
+    return plan_scenario(Scenario(replace(baxter, limits=free), _task("as-given")))
+
+
+def _with(robot, **limits):
+    inf = np.full(robot.nv, np.inf)
+    return replace(robot, limits=replace(robot.limits, **{"velocity": inf, "effort": inf, "torque_rate": inf,
+                                                          **limits}))
+
+
+def _peaks(plan):
+    return {"velocity": np.abs(plan.q[:, 1]).max(0), "effort": np.abs(plan.tau).max(0),
+            "torque_rate": np.abs(torque_rate(plan.t, plan.tau)).max(0)}
+
+
+@pytest.mark.parametrize("kind", ["velocity", "effort", "torque_rate"])
+def test_each_limit_is_met_where_it_is_the_active_one(baxter, given, kind):
+    """One kind of limit at 0.6 of the as-given plan's peak of the joint that uses it most (the others lifted;
+    for the effort, at the peak of an 8x slower plan, nearly static, plus 0.6 of the motion's part): 'scaled' stretches the task until the
+    limit holds within RESOLUTION of the duration, no longer; 'as-given' refuses it, naming that joint."""
+    peaks = _peaks(given.plan)[kind]
+    floor = np.zeros(baxter.nv)
+    if kind == "effort":  # the torque holding the object along the path is the floor of any timing
+        task = _task("as-given")
+        slow = plan_scenario(Scenario(given.scenario.robot, task.retimed(8 * task.periods))).plan
+        floor = _peaks(slow)["effort"]
+    k = int(np.argmax(peaks - floor))
+    limit = np.full(baxter.nv, np.inf)
+    limit[k] = floor[k] + 0.6 * (peaks[k] - floor[k])
+    robot = _with(baxter, **{kind: limit})
+    timed = plan_scenario(Scenario(robot, _task("scaled")))
+    assert timed.violations == []
+    use = _peaks(timed.plan)[kind][k]
+    assert use <= limit[k]
+    duration = timed.scenario.task.duration
+    assert duration > 2.0
+    # the shortest within RESOLUTION: the retiming a step shorter crosses the limit
+    shorter = timed.scenario.task.retimed(timed.scenario.task.periods - max(1, int(RESOLUTION * _task("as-given")
+                                                                                    .periods)))
+    again = plan_scenario(Scenario(robot, replace(shorter, timing="as-given")), allow_violations=True)
+    assert any(v.kind == kind and v.joint == baxter.joint_names[k] for v in again.violations)
+    with pytest.raises(LimitsExceeded, match=f"joint {baxter.joint_names[k]}: {kind.replace('_', ' ')} limit"):
+        plan_scenario(Scenario(robot, _task("as-given")))
+
+
+def test_a_retimed_task_has_the_same_joint_path(baxter, given):
+    """Stretched by 3/2, the plan passes through the same joint positions at the matching path points, and its
+    velocities scale by 2/3 (the null-space gain per task duration keeps the path: k-th derivative as c^k)."""
+    task = _task("as-given")
+    slow = task.retimed(task.periods * 3 // 2)
+    free = given.scenario.robot
+    plan = plan_scenario(Scenario(free, slow)).plan
+    ref = given.plan
+    np.testing.assert_allclose(plan.q[::3, 0], ref.q[::2, 0], atol=1e-7)
+    np.testing.assert_allclose(plan.q[::3, 1], ref.q[::2, 1] * 2 / 3, atol=1e-6)
+
+
+def test_fastest_shrinks_a_task_with_room(baxter, given):
+    """With a velocity limit at 1.5 times the as-given peak, 'fastest' shortens the task, to a plan within it,
+    at most a step of the search short of the bound 1/1.5 (velocity scales as c exactly)."""
+    peaks = _peaks(given.plan)["velocity"]
+    robot = _with(baxter, velocity=1.5 * peaks)
+    timed = plan_scenario(Scenario(robot, _task("fastest")))
+    assert timed.violations == []
+    assert timed.scenario.task.duration < 2.0
+    assert limit_ratios(robot.limits, timed.plan)["velocity"] <= 1.0
+    assert timed.scenario.task.duration <= 2.0 / 1.5 * (1 + 2 * RESOLUTION)
+
+
+def test_an_infeasible_task_gets_its_one_line(baxter):
+    """A position limit the path crosses: no timing helps; the one line names the joint, the limit, where on the
+    path (t and the share of the path) and by how much. An effort limit below the torque at rest likewise,
+    after the longest stretch."""
+    plan = plan_scenario(Scenario(baxter, _task("as-given"))).plan
+    k = int(np.argmax(np.ptp(plan.q[:, 0], axis=0)))
+    upper = baxter.limits.upper.copy()
+    upper[k] = 0.5 * (baxter.q0[k] + plan.q[:, 0, k].max())
+    narrow = replace(baxter, limits=replace(baxter.limits, upper=upper))
+    with pytest.raises(LimitsExceeded) as exc:
+        plan_scenario(Scenario(narrow, replace(_task("scaled"), redundancy="min-norm")))
+    line = str(exc.value)
+    assert "\n" not in line
+    assert f"joint {baxter.joint_names[k]}: position limit {upper[k]:.4g} rad exceeded by " in line
+    assert "% of the path" in line and "no timing avoids it" in line and "--allow-limit-violations" in line
+    v = exc.value.violation
+    assert v.kind == "position" and np.isclose(v.value, plan.q[:, 0, k].max(), atol=1e-6)
+    effort = np.full(baxter.nv, np.inf)
+    j = int(np.argmax(np.abs(plan.tau[0])))
+    effort[j] = 0.5 * abs(plan.tau[0, j])
+    with pytest.raises(LimitsExceeded, match=rf"joint {baxter.joint_names[j]}: effort limit .* \(timing 'scaled', "
+                                             r"duration 32 s \(16x the task's\)\)"):
+        plan_scenario(Scenario(_with(baxter, effort=effort), _task("scaled")))
+
+
+def test_allowed_violations_are_reported(baxter):
+    """allow_violations keeps today's behaviour: the plan as timed, its violations listed."""
+    plan = plan_scenario(Scenario(_with(baxter, velocity=np.full(baxter.nv, 0.05)), _task("as-given")),
+                         allow_violations=True)
+    assert plan.violations and {v.kind for v in plan.violations} == {"velocity"}
+    assert plan.scenario.task.duration == 2.0
