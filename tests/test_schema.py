@@ -103,7 +103,7 @@ def test_a_field_without_a_declaration_is_read_by_its_owner():
 
 
 def test_the_scenario_tables_take_the_declared_fields():
-    assert keys(Task, readable=True) == ("duration", "dt", "squeeze", "ik")
+    assert keys(Task, readable=True) == ("duration", "dt", "squeeze", "ik", "redundancy", "timing")
     readable = ("controllers", "model_error", "model_spread", "model_seed", "observer")
     assert keys(ControlSettings, readable=True) == readable
     assert params(Task)["dt"].unit == "s" and params(ControlSettings)["observer"].minimum == "> 0"

@@ -130,3 +130,23 @@ def test_allowed_violations_are_reported(baxter):
                          allow_violations=True)
     assert plan.violations and {v.kind for v in plan.violations} == {"velocity"}
     assert plan.scenario.task.duration == 2.0
+
+
+def test_the_command_line_refuses_and_allows(tmp_path, capsys):
+    """plan refuses (exit 2, its one line on stderr) a timing that crosses a limit; --allow-limit-violations
+    plans it with the report (and --strict exit 1); the default timing stretches it within the limits."""
+    from daejnea.cli import main
+
+    scenario = tmp_path / "task.toml"
+    scenario.write_text('robot = "baxter"\n[task]\nduration = 2.0\ndt = 0.002\n[[task.waypoints]]\nt = 1.0\n'
+                        'xyz = [0.04, 0.0, 0.02]\nrpy = [0.0, 0.0, 0.35]\n[[task.waypoints]]\nt = 2.0\n')
+    out = str(tmp_path / "plan.npz")
+    assert main(["plan", "--scenario", str(scenario), "--timing", "as-given", "--out", out]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and err.startswith("daejnea: error: plan refused: joint ") and "velocity limit" in err
+    assert main(["plan", "--scenario", str(scenario), "--timing", "as-given", "--allow-limit-violations",
+                 "--strict", "--out", out]) == 1
+    assert "limit violation(s)" in capsys.readouterr().out
+    assert main(["plan", "--scenario", str(scenario), "--out", out]) == 0
+    text = capsys.readouterr().out
+    assert "timing scaled: the task's 2 s retimed to " in text and "plan: within every joint limit" in text

@@ -7,8 +7,9 @@ direction, at intervals that vary from 0.4 to 1.1 s (so do the speeds and accele
 them at rest (a reversal through zero velocity, which the motor friction's Coulomb part needs). The
 motion is planned with the DA-EJNEA under the joint limits (:func:`~daejnea.study.experiment.plan_scenario`):
 the arms' self-motion keeps off the position limits, and the time scaling stretches the motion's timing
-until no velocity, effort or torque-rate limit is crossed (:mod:`daejnea.time_scaling`, timing "scaled");
-a motion out of reach, or one whose path crosses a position limit, is refused with its one line.
+until no velocity, effort or torque-rate limit is crossed (:mod:`daejnea.time_scaling`, timing "scaled").
+Only the geometry shrinks the motion: while it is out of reach, or its path crosses a position limit (which
+no timing helps), every amplitude is scaled by 0.7 and the motion planned again.
 """
 
 from __future__ import annotations
@@ -20,7 +21,13 @@ from pathlib import Path
 
 import numpy as np
 
-from daejnea.errors import DaejneaError, ParameterError
+from daejnea.errors import (
+    DaejneaError,
+    LimitsExceeded,
+    ParameterError,
+    SingularConfiguration,
+    UnreachableTrajectory,
+)
 
 __all__ = ["excitation_scenario"]
 
@@ -44,7 +51,7 @@ def _waypoints(duration: float, reach: float, turn: float, rng) -> list[dict]:
 
 
 def excitation_scenario(robot, *, duration: float = 10.0, dt: float = 1e-3, squeeze: float = 5.0, seed: int = 0,
-                        reach: float = 0.05, turn: float = 0.3):
+                        reach: float = 0.05, turn: float = 0.3, attempts: int = 10):
     """``(waypoints, scenario, stretch)``: an exciting waypoint motion of ``robot`` (a
     :class:`~daejnea.robots.DualArm`) for ``duration`` [s] (see the module doc), the
     :class:`~daejnea.study.scenario.Scenario` that runs it (the ``robust`` controller), and the
@@ -64,15 +71,28 @@ def excitation_scenario(robot, *, duration: float = 10.0, dt: float = 1e-3, sque
     at_rest = {(v.joint, v.kind) for v in plan_scenario(rest, allow_violations=True).violations}
     for joint, kind in sorted(at_rest):
         log.warning("excite: joint %s crosses its %s limit at rest already (the check ignores it)", joint, kind)
-    points = [dict(p, xyz=[reach * x for x in p["xyz"]], rpy=[turn * r for r in p["rpy"]]) for p in base]
-    motion = WaypointMotion(tuple(Waypoint(p["t"], tuple(p["xyz"]), tuple(p["rpy"]), p["stop"]) for p in points))
-    scenario = Scenario(robot, Task(duration=duration, dt=dt, squeeze=squeeze, motion=motion, timing="scaled"),
-                        ControlSettings(controllers=("robust",)))
-    try:
-        planned = plan_scenario(scenario, ignore=frozenset(at_rest))
-    except DaejneaError as exc:
-        raise DaejneaError(f"excite: no motion within the limits of robot {robot.name!r}: {exc}; a smaller reach "
-                           f"or turn, or check q0's distance to the joint limits") from None
+    scale, last = 1.0, ""
+    for _ in range(attempts):
+        points = [dict(p, xyz=[reach * scale * x for x in p["xyz"]], rpy=[turn * scale * r for r in p["rpy"]])
+                  for p in base]
+        motion = WaypointMotion(tuple(Waypoint(p["t"], tuple(p["xyz"]), tuple(p["rpy"]), p["stop"]) for p in points))
+        scenario = Scenario(robot, Task(duration=duration, dt=dt, squeeze=squeeze, motion=motion, timing="scaled"),
+                            ControlSettings(controllers=("robust",)))
+        try:
+            planned = plan_scenario(scenario, ignore=frozenset(at_rest))
+            break
+        except LimitsExceeded as exc:
+            if exc.violation is None or exc.violation.kind != "position":
+                raise DaejneaError(f"excite: no timing keeps the motion within the limits of robot {robot.name!r}: "
+                                   f"{exc}") from None
+            last = str(exc)
+        except (UnreachableTrajectory, SingularConfiguration) as exc:
+            last = str(exc)
+        log.info("excite: %s; amplitudes x0.7", last)
+        scale *= 0.7
+    else:
+        raise DaejneaError(f"excite: no motion within the reach and the position limits of robot {robot.name!r} "
+                           f"after {attempts} tries (the last: {last}); check q0's distance to the joint limits")
     timed = planned.scenario
     stretch = timed.task.duration / duration
     assert isinstance(timed.task.motion, WaypointMotion)  # retimed, still the waypoints
