@@ -14,7 +14,7 @@ LAYERS = {
     "daejnea._kernels": 0, "daejnea.schema": 0,
     "daejnea.robots": 1, "daejnea.trajectory": 1, "daejnea.recursion": 1, "daejnea.plots": 1, "daejnea.viz": 1,
     "daejnea.elastic": 2, "daejnea.system": 2, "daejnea.closed_chain": 2, "daejnea.payload": 2, "daejnea.provenance": 2,
-    "daejnea.planner": 3, "daejnea.control": 3, "daejnea.robust": 3, "daejnea.sim": 3,
+    "daejnea.planner": 3, "daejnea.time_scaling": 3, "daejnea.control": 3, "daejnea.robust": 3, "daejnea.sim": 3,
     "daejnea.identification": 4, "daejnea.study": 4, "daejnea.validation": 4,
     "daejnea.bench": 5, "daejnea.cli": 5,
 }
