@@ -12,13 +12,13 @@ import pytest
 from oracles import level_difference_error
 from scipy.integrate import solve_ivp
 
-from daejnea.closed_chain import ClosedChainIK, Grasp
-from daejnea.errors import ParameterError
+from daejnea.core.errors import ParameterError
+from daejnea.planning.ik import ClosedChainIK, Grasp
+from daejnea.planning.trajectory import SinusoidalTrajectory
 from daejnea.robots import load_robot
 from daejnea.study.experiment import plan_scenario
 from daejnea.study.scenario import Scenario, Task, Waypoint, WaypointMotion
 from daejnea.system import ClosedChainSystem
-from daejnea.trajectory import SinusoidalTrajectory
 
 DT = 1e-3
 TIMES = np.arange(0.0, 0.3 + DT / 2, DT)
@@ -137,10 +137,10 @@ def test_min_norm_is_the_papers_law_to_the_bit():
     robot = load_robot("paper", visuals=False)
     plans = {red: plan_scenario(Scenario(robot, Task(redundancy=red, timing="as-given"))).plan
              for red in ("min-norm", None)}
-    from daejnea.planner import DualArmSystem
-    from daejnea.trajectory import PaperTrajectory
+    from daejnea.planning.planner import Planner
+    from daejnea.planning.trajectory import PaperTrajectory
 
-    system = DualArmSystem(robot)  # the library's default: the minimum-norm law
+    system = Planner(robot)  # the library's default: the minimum-norm law
     ref = system.plan(PaperTrajectory(system.initial_object_pose()), Task().times, progress=False)
     for plan in plans.values():
         for key in ("q", "F", "tau", "tau_e", "theta"):

@@ -1,4 +1,4 @@
-"""Time scaling under the drives' limits (daejnea.time_scaling): each kind of limit met where it is the active
+"""Time scaling under the drives' limits (daejnea.planning.time_scaling): each kind of limit met where it is the active
 one, the retimed joint path the same, an infeasible task refused with its one line."""
 
 from __future__ import annotations
@@ -8,11 +8,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from daejnea.errors import LimitsExceeded
+from daejnea.core.errors import LimitsExceeded
+from daejnea.planning.time_scaling import RESOLUTION, limit_ratios, torque_rate
 from daejnea.robots import load_robot
 from daejnea.study.experiment import plan_scenario
 from daejnea.study.scenario import Scenario, Task, Waypoint, WaypointMotion
-from daejnea.time_scaling import RESOLUTION, limit_ratios, torque_rate
 
 DT = 2e-3
 
@@ -48,8 +48,9 @@ def _peaks(plan):
 @pytest.mark.parametrize("kind", ["velocity", "effort", "torque_rate"])
 def test_each_limit_is_met_where_it_is_the_active_one(baxter, given, kind):
     """One kind of limit at 0.6 of the as-given plan's peak of the joint that uses it most (the others lifted;
-    for the effort, at the peak of an 8x slower plan, nearly static, plus 0.6 of the motion's part): 'scaled' stretches the task until the
-    limit holds within RESOLUTION of the duration, no longer; 'as-given' refuses it, naming that joint."""
+    for the effort, at the peak of an 8x slower plan, nearly static, plus 0.6 of the motion's part): 'scaled'
+    stretches the task until the limit holds within RESOLUTION of the duration, no longer; 'as-given' refuses
+    it, naming that joint."""
     peaks = _peaks(given.plan)[kind]
     floor = np.zeros(baxter.nv)
     if kind == "effort":  # the torque holding the object along the path is the floor of any timing

@@ -7,7 +7,7 @@ direction, at intervals that vary from 0.4 to 1.1 s (so do the speeds and accele
 them at rest (a reversal through zero velocity, which the motor friction's Coulomb part needs). The
 motion is planned with the DA-EJNEA under the joint limits (:func:`~daejnea.study.experiment.plan_scenario`):
 the arms' self-motion keeps off the position limits, and the time scaling stretches the motion's timing
-until no velocity, effort or torque-rate limit is crossed (:mod:`daejnea.time_scaling`, timing "scaled").
+until no velocity, effort or torque-rate limit is crossed (:mod:`daejnea.planning.time_scaling`, timing "scaled").
 Only the geometry shrinks the motion: while it is out of reach, or its path crosses a position limit (which
 no timing helps), every amplitude is scaled by 0.7 and the motion planned again.
 """
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from daejnea.errors import (
+from daejnea.core.errors import (
     DaejneaError,
     LimitsExceeded,
     ParameterError,

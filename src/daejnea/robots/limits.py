@@ -13,8 +13,8 @@ from types import MappingProxyType
 
 import numpy as np
 
-from daejnea.checks import check_array
-from daejnea.errors import ShapeError
+from daejnea.core.checks import check_array
+from daejnea.core.errors import ShapeError
 
 __all__ = ["JointLimits", "LimitViolation", "format_violations"]
 
@@ -35,8 +35,9 @@ class LimitViolation:
 
     def __str__(self) -> str:
         unit = {"position": "rad", "velocity": "rad/s", "effort": "N m", "torque_rate": "N m/s"}[self.kind]
-        return (f"joint {self.joint}: {self.kind.replace('_', ' ')} {self.value:.4g} {unit} beyond its limit {self.limit:.4g} {unit} "
-                f"at t = {self.time:.3f} s (first at {self.first_time:.3f} s, {self.samples} samples)")
+        return (f"joint {self.joint}: {self.kind.replace('_', ' ')} {self.value:.4g} {unit} beyond its limit "
+                f"{self.limit:.4g} {unit} at t = {self.time:.3f} s (first at {self.first_time:.3f} s, "
+                f"{self.samples} samples)")
 
 
 @dataclass(frozen=True, eq=False)
