@@ -37,11 +37,15 @@ import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from daejnea.core.errors import LimitsExceeded, ParameterError
 from daejnea.robots.limits import JointLimits, LimitViolation
+
+if TYPE_CHECKING:
+    from daejnea.planning.planner import Plan
 
 __all__ = ["MAX_STRETCH", "RESOLUTION", "TIMINGS", "Retiming", "limit_ratios", "refusal", "retime",
            "torque_rate", "violations"]
@@ -91,12 +95,12 @@ class Retiming:
 
     periods: int
     factor: float
-    plan: object
+    plan: Plan
     violations: list
     tried: int
 
 
-def retime(plan_of: Callable[[int], object], limits: JointLimits, periods: int, timing: str, *,
+def retime(plan_of: Callable[[int], Plan], limits: JointLimits, periods: int, timing: str, *,
            ignore: frozenset = frozenset()) -> Retiming:
     """The timing of a task under ``limits`` (but the ``(joint, kind)`` pairs of ``ignore``). ``plan_of(N)``
     plans the task retimed to ``N`` periods (the given timing is ``periods``); ``timing`` one of
@@ -104,7 +108,7 @@ def retime(plan_of: Callable[[int], object], limits: JointLimits, periods: int, 
     if timing not in TIMINGS:
         raise ParameterError(f"timing: {timing!r} is not one of {', '.join(TIMINGS)}")
     found: dict[int, tuple[list, dict]] = {}  # per N tried: its violations and limit ratios
-    kept: dict[int, object] = {}  # the plans still needed: the latest feasible one and the latest tried
+    kept: dict[int, Plan] = {}  # the plans still needed: the latest feasible one and the latest tried
 
     def attempt(n: int) -> bool:
         if n not in found:
@@ -121,7 +125,7 @@ def retime(plan_of: Callable[[int], object], limits: JointLimits, periods: int, 
         return max(1, math.ceil(n * need * (1.0 + 0.5 * RESOLUTION)))
 
     def done(n: int) -> Retiming:
-        return Retiming(n, periods / n, kept.get(n), found[n][0], len(found))
+        return Retiming(n, periods / n, kept[n], found[n][0], len(found))
 
     feasible = attempt(periods)
     if timing == "as-given" or (timing == "scaled" and feasible):

@@ -219,7 +219,7 @@ def _limits(top: Table, arm_names: list[str]) -> dict:
     if lim is None:
         return {}
     joints = lim.table("joints", None)
-    out = {}
+    out: dict[str, dict[str, tuple | float]] = {}
     default = lim.table("default", ("torque_rate",))  # for every arm joint its own table leaves without
     if default is not None and "torque_rate" in default:
         rate = default.number("torque_rate", required=True, unit="N m/s or N/s", positive=True)
