@@ -22,13 +22,19 @@ from daejnea.system import ClosedChainSystem
 
 DT = 1e-3
 TIMES = np.arange(0.0, 0.3 + DT / 2, DT)
-#: Gain [1/s] and middle band of the derivative tests: every joint with bounds is in the active band
-GAIN, MARGIN = 20.0, 0.0
+#: Gain [1/s], middle band and limits (q0 +- WIDTH [rad]) of the derivative tests: every joint leaves the flat
+#: band (q0 alone, the middle of its limits) as soon as it moves, and meets a strong push
+GAIN, MARGIN, WIDTH = 20.0, 0.0, 0.2
 
 
 @pytest.fixture(scope="module")
 def baxter():
     return load_robot("baxter", visuals=False)
+
+
+@pytest.fixture(scope="module")
+def narrow(baxter):
+    return replace(baxter, limits=replace(baxter.limits, lower=baxter.q0 - WIDTH, upper=baxter.q0 + WIDTH))
 
 
 def _rotating(robot):
@@ -40,11 +46,11 @@ def _rotating(robot):
 
 
 @pytest.fixture(scope="module")
-def solutions(baxter):
-    grasp, traj = _rotating(baxter)
+def solutions(narrow):
+    grasp, traj = _rotating(narrow)
     out = {}
     for red in ("min-norm", "limits"):
-        ik = ClosedChainIK(baxter, grasp, redundancy=red, limit_gain=GAIN, limit_margin=MARGIN)
+        ik = ClosedChainIK(narrow, grasp, redundancy=red, limit_gain=GAIN, limit_margin=MARGIN)
         out[red] = ik.solve(traj, TIMES, progress=False)
     return out
 
@@ -66,19 +72,21 @@ def test_levels_with_the_null_space_term_are_derivatives_of_each_other(solutions
         assert err <= tol, (k, err, tol)
 
 
-def test_the_null_space_term_is_the_gradient_projection(baxter, solutions):
-    """q(t) against an independent integration of q' = J^+ b + (I - J^+ J) z(q), z_k = -k h sign(x) u^5
-    (Pinocchio's Jacobians, scipy's DOP853)."""
-    grasp, traj = _rotating(baxter)
-    model, data = baxter.model, baxter.model.createData()
-    fids = baxter.ee_frame_ids
-    lo, hi = baxter.limits.lower, baxter.limits.upper
+def test_the_null_space_term_is_the_gradient_projection(narrow, solutions):
+    """q(t) against an independent integration of q' = J^+ b + (I - J^+ J) z(q), z_k = -k (g(q_k) - g(q0_k)),
+    g = h sign(x) u^5 (Pinocchio's Jacobians, scipy's DOP853)."""
+    grasp, traj = _rotating(narrow)
+    model, data = narrow.model, narrow.model.createData()
+    fids = narrow.ee_frame_ids
+    lo, hi = narrow.limits.lower, narrow.limits.upper
     h, mid = 0.5 * (hi - lo), 0.5 * (hi + lo)
 
-    def z(q):
+    def g(q):
         x = (q - mid) / h
-        u = np.maximum(np.abs(x) - MARGIN, 0.0) / (1.0 - MARGIN)
-        return -GAIN * h * np.sign(x) * u**5
+        return h * np.sign(x) * (np.maximum(np.abs(x) - MARGIN, 0.0) / (1.0 - MARGIN))**5
+
+    def z(q):
+        return -GAIN * (g(q) - g(narrow.q0))
 
     def rhs(t, q):
         oMc, Vs = traj.sample(t, 0)
@@ -90,7 +98,7 @@ def test_the_null_space_term_is_the_gradient_projection(baxter, solutions):
         Jp = np.linalg.pinv(J)
         return Jp @ b + (np.eye(model.nv) - Jp @ J) @ z(q)
 
-    ref = solve_ivp(rhs, (0.0, TIMES[-1]), np.array(baxter.q0), method="DOP853", rtol=1e-12, atol=1e-13,
+    ref = solve_ivp(rhs, (0.0, TIMES[-1]), np.array(narrow.q0), method="DOP853", rtol=1e-12, atol=1e-13,
                     t_eval=TIMES[::50])
     np.testing.assert_allclose(solutions["limits"].q[::50, 0], ref.y.T, atol=1e-8)
 
@@ -103,7 +111,7 @@ def _task(redundancy: str) -> Task:
 
 
 def test_a_limit_that_min_norm_crosses_is_kept_under_limits(baxter):
-    """The joint whose self-motion share is largest among those the task moves gets a limit halfway along
+    """The joint whose self-motion share is largest among those the task moves gets a limit 0.7 along
     its minimum-norm excursion: min-norm crosses it, limits keeps inside every position limit, with the
     closure at 1e-9 and a plan cost of the same order."""
     free = plan_scenario(Scenario(baxter, _task("min-norm")), allow_violations=True)
@@ -115,9 +123,9 @@ def test_a_limit_that_min_norm_crosses_is_kept_under_limits(baxter):
     k = int(np.argmax(np.where(moved, share, -1.0)))
     lower, upper = baxter.limits.lower.copy(), baxter.limits.upper.copy()
     if up[k] >= down[k]:
-        upper[k] = baxter.q0[k] + 0.5 * up[k]
+        upper[k] = baxter.q0[k] + 0.7 * up[k]
     else:
-        lower[k] = baxter.q0[k] - 0.5 * down[k]
+        lower[k] = baxter.q0[k] - 0.7 * down[k]
     narrowed = replace(baxter, limits=replace(baxter.limits, lower=lower, upper=upper))
     crossed = plan_scenario(Scenario(narrowed, _task("min-norm")), allow_violations=True)
     assert any(v.kind == "position" and v.joint == baxter.joint_names[k] for v in crossed.violations)

@@ -81,13 +81,14 @@ const double* optional(const nb::object& a) {
   return nb::cast<In>(a).data();
 }
 
-// The joint bounds (2, nv) of the IK's null-space term, or null for None (the array must be float64 and
+// The rows (3, nv) of the IK's null-space term (ik.hpp, ClosedChain::qlim), or null for None (the array must be float64 and
 // C-contiguous, so that no converted copy is freed under the pointer)
 const double* joint_bounds(const nb::object& a, std::size_t nv, const char* who) {
   if (a.is_none()) return nullptr;
   In arr = nb::cast<In>(a, false);
-  if (arr.size() != 2 * nv)
-    throw std::invalid_argument(std::string(who) + ": limits must be (2, nv): the lower, then the upper bounds");
+  if (arr.size() != 3 * nv)
+    throw std::invalid_argument(std::string(who) + ": limits must be (3, nv): the lower limits, the upper limits, "
+                                "q0");
   return arr.data();
 }
 
@@ -281,8 +282,8 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
       .def("__init__",
            [](dk::IkParams* p, double h, bool project, bool levels, double target, double tol, int max_newton,
               double threshold, bool paper, bool want_sigma, double limit_gain, double limit_margin) {
-             new (p) dk::IkParams{h,         project,    levels,     target,     tol,         max_newton,
-                                  threshold, paper,      want_sigma, limit_gain, limit_margin};
+             new (p) dk::IkParams{h, project, levels, target, tol, max_newton, threshold, paper, want_sigma,
+                                  limit_gain, limit_margin};
            },
            nb::kw_only(), "h"_a, "project"_a, "levels"_a, "target"_a, "tol"_a, "max_newton"_a, "threshold"_a,
            "paper"_a, "want_sigma"_a, "limit_gain"_a = 0.0, "limit_margin"_a = 0.5)
@@ -461,7 +462,7 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
      "qs"_a.noconvert(), "qp"_a.noconvert(), "out"_a.noconvert(), "limits"_a.none() = nb::none(),
      "One closed-chain IK sample (eqs 8-13): q (nv) in/out, levels qs (5, nv), the paper's levels qp (5, nv); out "
      "(17) = [sigma_min (2), closure errors (12), residual, status (a Status as a float), Newton steps]; limits "
-     "(2, nv) the joint bounds of the null-space term (prm.limit_gain > 0), or None");
+     "(3, nv) the rows of the null-space term (prm.limit_gain > 0: lower limits, upper limits, q0), or None");
 
   nb::class_<Plan>(m, "PlanProblem")
       .def(nb::init<const PackedCore&, In, Ints, In, double, In, In, In, nb::object, double, In, In, dk::IkParams,
@@ -469,7 +470,7 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
            "model"_a, "hands"_a, "ii"_a, "heads"_a, "mass"_a, "Ic"_a, "com"_a, "g"_a, "Winv"_a.none(), "squeeze"_a,
            "K"_a, "B"_a, "ik"_a, "paper"_a, "limits"_a.none() = nb::none(),
            "The fixed part of a DA-EJNEA plan (plan.hpp): the closed chain, the object, the load distribution, "
-           "K and B (nv), the IK's parameters and the joint bounds (2, nv) of its null-space term (or None)")
+           "K and B (nv), the IK's parameters and the rows (3, nv) of its null-space term (or None)")
       .def("samples", &Plan::samples, "times"_a, "subs"_a, "poses"_a, "Vss"_a, "start"_a, "stop"_a,
            "q"_a.noconvert(), "qs_prev"_a.noconvert(), "Q"_a.noconvert(), "F"_a.noconvert(), "TAU"_a.noconvert(),
            "TAU_E"_a.noconvert(), "THETA"_a.noconvert(), "RES"_a.noconvert(), "SIG"_a.noconvert(),

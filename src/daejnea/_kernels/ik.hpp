@@ -71,7 +71,8 @@ struct ClosedChain {
   const int64_t* ii;             // (2, 1 + nj): the hand's joint, then 1 for the joints supporting it
   int nj, nv;
   std::vector<double> X, oR, op, S, V, pe, Js, A, L, ys, b, drift, tdrift, rhs, Rf, pf, fz, zn;
-  // Joint bounds (2, nv), lower then upper (+-inf: none), of the null-space term; null: none
+  // The null-space term's rows (3, nv): the lower limits, the upper limits (a joint whose limits are not both
+  // finite has no term) and the configuration where the term vanishes (q0); null: no term
   const double* qlim = nullptr;
   std::vector<unsigned char> flags;
   // The velocity indices [lo[e], hi[e]) span the joints that move hand e: its Jacobian rows are zero
@@ -196,26 +197,36 @@ struct ClosedChain {
     }
   }
 
-  // The null-space term z_k = f_k(q_k) of the joint-limit law and its derivatives in q_k, fz[j * nv + k] =
-  // d^j f_k / dq_k^j (j = 0..3), at q. With h = (hi - lo) / 2, x = (q - (hi + lo) / 2) / h and
-  // u = (|x| - m)_+ / (1 - m) (zero in the middle band |x| <= m, 1 at a bound):
-  //   f(q) = -gain h sign(x) u^5 = -gain dphi/dq,   phi(q) = h^2 (1 - m) u^6 / 6,
-  // the gradient of a separable potential that is flat in the middle band and grows as u^6 towards each
-  // bound, C^5 in q (q'''' needs C^4: z''' holds d^3 f / dq^3; one more keeps q'''' smooth where a joint
-  // enters the band); a joint without two finite bounds has none.
+  // The potential's gradient g(q) = h sg u^5 of joint k and its derivatives d^j g / dq^j (j = 0..3) into d:
+  // with the limits lo < hi, h = (hi - lo) / 2, x = (q - (hi + lo) / 2) / h, u = (|x| - m)_+ / (1 - m) and
+  // sg = sign(x), zero in the middle band |x| <= m, h at a limit; g = dphi/dq, phi = h^2 (1 - m) u^6 / 6, C^5
+  // in q (q'''' needs C^4: z''' holds d^3 g / dq^3; one more keeps q'''' smooth where a joint leaves the band)
+  static void limit_gradient(double q, double lo, double hi, double margin, double* d) {
+    d[0] = d[1] = d[2] = d[3] = 0.0;
+    const double h = 0.5 * (hi - lo), x = (q - 0.5 * (hi + lo)) / h, ax = std::abs(x);
+    if (ax <= margin) return;
+    const double w = 1.0 / ((1.0 - margin) * h), u = (ax - margin) / (1.0 - margin), sg = x < 0.0 ? -1.0 : 1.0;
+    const double u2 = u * u, u3 = u2 * u;  // d^j/dq^j [sg u^5] = 5!/(5-j)! u^(5-j) sg^(j+1) w^j (du/dq = sg w)
+    d[0] = h * sg * u3 * u2;
+    d[1] = h * 5.0 * u2 * u2 * w;
+    d[2] = h * sg * 20.0 * u3 * w * w;
+    d[3] = h * 60.0 * u2 * w * w * w;
+  }
+
+  // The null-space term z_k = f_k(q_k) = -gain (g_k(q_k) - g_k(q0_k)) and its derivatives in q_k,
+  // fz[j * nv + k] = d^j f_k / dq_k^j (j = 0..3), at q: the gradient of a separable potential that pushes each
+  // joint back from its limits, less its value at q0 (z(q0) = 0: a task that starts at rest starts at rest;
+  // a joint that starts off the middle band is held from moving further out).
   void nullspace_terms(const double* q, double gain, double margin) {
     std::fill(fz.begin(), fz.end(), 0.0);
     for (int k = 0; k < nv; ++k) {
       const double lo = qlim[k], hi = qlim[nv + k];
       if (!(std::isfinite(lo) && std::isfinite(hi) && hi > lo)) continue;
-      const double h = 0.5 * (hi - lo), x = (q[k] - 0.5 * (hi + lo)) / h, ax = std::abs(x);
-      if (ax <= margin) continue;
-      const double w = 1.0 / (1.0 - margin), u = (ax - margin) * w, sg = x < 0.0 ? -1.0 : 1.0;
-      // d^j/dx^j [sign(x) u^5] = 5!/(5-j)! u^(5-j) sign(x)^(j+1) w^j, and d/dq = (1/h) d/dx
-      const double u2 = u * u, u3 = u2 * u;
-      const double d[4] = {sg * u3 * u2, 5.0 * u2 * u2 * w, sg * 20.0 * u3 * w * w, 60.0 * u2 * w * w * w};
-      double hj = h;
-      for (int j = 0; j < 4; ++j, hj /= h) fz[j * nv + k] = -gain * hj * d[j];
+      double d[4], d0[4];
+      limit_gradient(q[k], lo, hi, margin, d);
+      limit_gradient(qlim[2 * nv + k], lo, hi, margin, d0);
+      fz[k] = -gain * (d[0] - d0[0]);
+      for (int j = 1; j < 4; ++j) fz[j * nv + k] = -gain * d[j];
     }
   }
 
@@ -234,7 +245,7 @@ struct ClosedChain {
 
   // Levels 0..3 into qs (5, nv) (qs[0] = q on entry; Js[0], S[:, 0], pe[:, 0] set; L = chol(J J^T)); with
   // gain > 0 and bounds, the exact levels carry the null-space term z (nullspace_terms)
-  void series(bool exact, double* qs, double gain = 0.0, double margin = 0.0) {
+  void series(bool exact, double* qs, double gain = 0.0, double margin = 0.5) {
     const bool null_term = exact && gain > 0.0 && qlim != nullptr;
     if (null_term) nullspace_terms(qs, gain, margin);
     for (int n = 0; n < 4; ++n) {

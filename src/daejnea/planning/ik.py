@@ -38,10 +38,11 @@ Redundancy resolution (``redundancy="limits"``): the velocity law gains a null-s
     q' = J^T y + z(q),   (J J^T) y = b - J z(q),   i.e.  q' = J^+ b + (I - J^+ J) z,
 
 the gradient projection (Liegeois) of a separable joint-limit potential, ``z = -k grad phi``:
-per joint with both bounds finite, ``h`` its half range, ``x = (q - mid) / h`` and
-``u = (|x| - m)_+ / (1 - m)``, ``z_k = -k h sign(x) u^5`` (flat, zero, in the middle band
-``|x| <= m``; a push of ``k h`` towards the middle at a bound; ``phi`` is C^5, one more
-than ``q''''`` needs). ``z`` depends on ``q`` only, so its time derivatives along ``q(t)`` follow from Faa di
+per joint with both limits finite, ``h`` its half range, ``x = (q - mid) / h``,
+``u = (|x| - m)_+ / (1 - m)`` and ``g(q) = h sign(x) u^5`` (zero in the middle band ``|x| <= m``,
+``h`` at a limit; ``phi`` is C^5, one more than ``q''''`` needs), ``z_k = -k (g(q_k) - g(q0_k))``:
+less its value at the initial configuration, so that a task that starts at rest starts at rest
+(a joint that starts off the middle band is held from moving further out). ``z`` depends on ``q`` only, so its time derivatives along ``q(t)`` follow from Faa di
 Bruno's formula, ``z' = f' q'``, ``z'' = f'' q'^2 + f' q''``, ``z''' = f''' q'^3 + 3 f'' q' q'' + f' q'''``,
 and enter level ``n`` as ``tdrift_n`` does: ``(J J^T) y^(n) = b^(n) - drift_n - J (tdrift_n + z^(n))``,
 ``q^(n+1) = J^T y^(n) + tdrift_n + z^(n)``; the levels stay the exact derivatives of ``q(t)``.
@@ -165,8 +166,9 @@ class ClosedChainIK:
     redundancy:
         ``"min-norm"`` (default, eq. 10) or ``"limits"``: the joint-limit null-space term (module
         docstring), with ``limit_gain`` ``k`` [1/s] and ``limit_margin`` ``m`` (the flat middle band,
-        a fraction of each joint's half range, in [0, 1)). Its bounds are the dual arm's position
-        limits (``dual_arm.limits``), else the model's; a joint without two finite bounds has no term.
+        a fraction of each joint's half range, in [0, 1); the term vanishes at the system's ``q0``). Its
+        limits are the dual arm's position limits (``dual_arm.limits``), else the model's; a joint
+        without two finite limits has no term.
     """
 
     def __init__(self, system, grasp: Grasp | None = None, *, method: str = "exact",
@@ -203,7 +205,8 @@ class ClosedChainIK:
         self.redundancy = redundancy
         self.limit_gain = float(limit_gain) if redundancy == "limits" else 0.0
         self.limit_margin = float(limit_margin)
-        #: The joint bounds (2, nv) of the null-space term, lower then upper (inf: none), or None.
+        #: The null-space term's rows (3, nv): the lower limits, the upper limits (inf: none) and ``q0`` (where
+        #: the term vanishes); or None.
         self.bounds = self._joint_bounds() if redundancy == "limits" else None
 
     def _joint_bounds(self) -> np.ndarray:
@@ -217,7 +220,7 @@ class ClosedChainIK:
                                  f"(nq = {self.model.nq}, nv = {self.nv}) or the dual arm's limits")
         none = ~(np.isfinite(lo) & np.isfinite(hi) & (np.abs(lo) < 1e10) & (np.abs(hi) < 1e10) & (hi > lo))
         lo[none], hi[none] = -np.inf, np.inf
-        bounds = np.ascontiguousarray(np.stack([lo, hi]))
+        bounds = np.ascontiguousarray(np.stack([lo, hi, np.array(self.system.q0, float)]))
         bounds.setflags(write=False)
         return bounds
 

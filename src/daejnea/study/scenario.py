@@ -94,7 +94,7 @@ REDUNDANCY = ("min-norm", "limits")
 TIMINGS = ("as-given", "scaled", "fastest")
 #: The joint-limit law's gain per task: k = LIMIT_GAIN_PER_TASK / duration [1/s] (so a retimed task keeps its
 #: joint path, daejnea.planning.time_scaling).
-LIMIT_GAIN_PER_TASK = 24.0
+LIMIT_GAIN_PER_TASK = 48.0
 #: The plants a scenario can close its loops on.
 ENGINES = ("own", "mujoco")
 
@@ -468,8 +468,8 @@ OPTIONS: dict[str, Option] = {o.name: o for o in (
     Option("frequency", ("motion.frequency",), type=float, help="f [Hz] of the sinusoid motion (default 1)"),
     Option("ik", ("task.ik",),
            help="redundancy resolution: exact derivatives (default) or the paper's eqs (10)-(13)"),
-    Option("redundancy", ("task.redundancy",), axis="limits or min-norm"),
-    Option("timing", ("task.timing",), axis="as-given, scaled or fastest"),
+    Option("redundancy", ("task.redundancy",)),
+    Option("timing", ("task.timing",)),
     Option("plant", ("engine",), axis="own or mujoco (the engine the loop closes on)",
            help="the plant the controllers close the loop on: the project's own (default) or its MuJoCo twin "
                 "(needs daejnea[validate])"),
