@@ -42,7 +42,8 @@ per joint with both limits finite, ``h`` its half range, ``x = (q - mid) / h``,
 ``u = (|x| - m)_+ / (1 - m)`` and ``g(q) = h sign(x) u^5`` (zero in the middle band ``|x| <= m``,
 ``h`` at a limit; ``phi`` is C^5, one more than ``q''''`` needs), ``z_k = -k (g(q_k) - g(q0_k))``:
 less its value at the initial configuration, so that a task that starts at rest starts at rest
-(a joint that starts off the middle band is held from moving further out). ``z`` depends on ``q`` only, so its time derivatives along ``q(t)`` follow from Faa di
+(a joint that starts off the middle band is held from moving further out). ``z`` depends on ``q``
+only, so its time derivatives along ``q(t)`` follow from Faa di
 Bruno's formula, ``z' = f' q'``, ``z'' = f'' q'^2 + f' q''``, ``z''' = f''' q'^3 + 3 f'' q' q'' + f' q'''``,
 and enter level ``n`` as ``tdrift_n`` does: ``(J J^T) y^(n) = b^(n) - drift_n - J (tdrift_n + z^(n))``,
 ``q^(n+1) = J^T y^(n) + tdrift_n + z^(n)``; the levels stay the exact derivatives of ``q(t)``.
