@@ -52,6 +52,7 @@ __all__ = ["MAX_STRETCH", "RESOLUTION", "TIMINGS", "Retiming", "limit_ratios", "
 
 log = logging.getLogger(__name__)
 
+#: The timings of a task (``[task] timing``, the module docstring).
 TIMINGS = ("as-given", "scaled", "fastest")
 #: The longest stretch (and the largest speed-up) of a task's duration that the search tries.
 MAX_STRETCH = 16.0
