@@ -26,7 +26,7 @@ ROBOTS = {"baxter": "baxter", "pr2 example": ROOT / "examples" / "pr2" / "pr2.to
 
 
 def task(size: float, redundancy: str, timing: str):
-    from daejnea.study.scenario import Task, Waypoint, WaypointMotion
+    from daejnea.study.task import Task, Waypoint, WaypointMotion
 
     xyz, rpy = (0.04 * size, 0.0, 0.02 * size), (0.0, 0.0, 0.35 * size)
     neg = tuple(-x for x in xyz), tuple(-r for r in rpy)
@@ -46,8 +46,9 @@ def worst_use(robot, plan) -> dict:
 def row(label: str, size: float, redundancy: str) -> list[str]:
     from daejnea.core.errors import DaejneaError
     from daejnea.robots import load_robot
+    from daejnea.study.control import ControlSettings
     from daejnea.study.experiment import plan_scenario, run_experiment
-    from daejnea.study.scenario import ControlSettings, Scenario
+    from daejnea.study.scenario import Scenario
 
     robot = load_robot(ROBOTS[label])
     scenario = Scenario(robot, task(size, redundancy, "as-given"), ControlSettings(controllers=("robust",)))

@@ -13,12 +13,13 @@ from oracles import level_difference_error
 from scipy.integrate import solve_ivp
 
 from daejnea.core.errors import ParameterError
-from daejnea.planning.ik import ClosedChainIK, Grasp
+from daejnea.planning.ik import ClosedChainIK
 from daejnea.planning.trajectory import SinusoidalTrajectory
 from daejnea.robots import load_robot
 from daejnea.study.experiment import plan_scenario
-from daejnea.study.scenario import Scenario, Task, Waypoint, WaypointMotion
-from daejnea.system import ClosedChainSystem
+from daejnea.study.scenario import Scenario
+from daejnea.study.task import Task, Waypoint, WaypointMotion
+from daejnea.system import Grasp
 
 DT = 1e-3
 TIMES = np.arange(0.0, 0.3 + DT / 2, DT)
@@ -39,7 +40,7 @@ def narrow(baxter):
 
 def _rotating(robot):
     grasp = Grasp.of(robot)
-    M0 = ClosedChainSystem.of(robot, grasp).object_pose(robot.q0)
+    M0 = robot.closed_chain(grasp).object_pose(robot.q0)
     return grasp, SinusoidalTrajectory(M0, amplitude=[0.02, 0.03, 0.04], frequency=[0.5, 0.7, 1.0],
                                        rotation_axis=[0.3, -0.5, 1.0], rotation_amplitude=0.3,
                                        rotation_frequency=0.8)
@@ -50,7 +51,8 @@ def solutions(narrow):
     grasp, traj = _rotating(narrow)
     out = {}
     for red in ("min-norm", "limits"):
-        ik = ClosedChainIK(narrow, grasp, redundancy=red, limit_gain=GAIN, limit_margin=MARGIN)
+        ik = ClosedChainIK(narrow.closed_chain(grasp), redundancy=red, limit_gain=GAIN, limit_margin=MARGIN,
+                           joint_limits=narrow.limits)
         out[red] = ik.solve(traj, TIMES, progress=False)
     return out
 
@@ -116,7 +118,7 @@ def test_a_limit_that_min_norm_crosses_is_kept_under_limits(baxter):
     closure at 1e-9 and a plan cost of the same order."""
     free = plan_scenario(Scenario(baxter, _task("min-norm")), allow_violations=True)
     q = free.plan.q[:, 0]
-    J = ClosedChainSystem.of(baxter).hand_jacobians(baxter.q0)
+    J = baxter.closed_chain().hand_jacobians(baxter.q0)
     share = np.sqrt(np.clip(np.diag(np.eye(baxter.nv) - np.linalg.pinv(J) @ J), 0.0, None))
     up, down = q.max(0) - baxter.q0, baxter.q0 - q.min(0)
     moved = np.maximum(up, down) > 0.1
@@ -148,7 +150,7 @@ def test_min_norm_is_the_papers_law_to_the_bit():
     from daejnea.planning.planner import Planner
     from daejnea.planning.trajectory import PaperTrajectory
 
-    system = Planner(robot)  # the library's default: the minimum-norm law
+    system = Planner(robot.closed_chain())  # the library's default: the minimum-norm law
     ref = system.plan(PaperTrajectory(system.initial_object_pose()), Task().times, progress=False)
     for plan in plans.values():
         for key in ("q", "F", "tau", "tau_e", "theta"):
@@ -157,11 +159,11 @@ def test_min_norm_is_the_papers_law_to_the_bit():
 
 def test_redundancy_choices_are_checked(baxter):
     with pytest.raises(ParameterError, match="redundancy"):
-        ClosedChainIK(baxter, redundancy="nullspace")
+        ClosedChainIK(baxter.closed_chain(), redundancy="nullspace")
     with pytest.raises(ParameterError, match="needs method 'exact'"):
-        ClosedChainIK(baxter, redundancy="limits", method="paper")
+        ClosedChainIK(baxter.closed_chain(), redundancy="limits", method="paper")
     with pytest.raises(ParameterError, match="limit_margin"):
-        ClosedChainIK(baxter, redundancy="limits", limit_margin=1.0)
+        ClosedChainIK(baxter.closed_chain(), redundancy="limits", limit_margin=1.0)
     with pytest.raises(ParameterError, match="needs ik"):
         Task(ik="paper", redundancy="limits")
     assert Task(ik="paper").redundancy_law == "min-norm" and Task().redundancy_law == "limits"

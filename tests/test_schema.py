@@ -6,21 +6,16 @@ from dataclasses import fields, replace
 import numpy as np
 import pytest
 
-from daejnea.config.schema import describe, keys, param, params, read_table
+from daejnea.config.schema import describe, field_default, keys, param, params, read_table
 from daejnea.config.toml import Table
 from daejnea.control.robust import RobustGains
 from daejnea.core.errors import ScenarioFileError
 from daejnea.sim.plant import Dissipation
 from daejnea.sim.sensing import Sensing
-from daejnea.study.scenario import (
-    OPTIONS,
-    ControlSettings,
-    Scenario,
-    SinusoidMotion,
-    Task,
-    Waypoint,
-    WaypointMotion,
-)
+from daejnea.study.control import ControlSettings
+from daejnea.study.options import OPTIONS
+from daejnea.study.scenario import Scenario
+from daejnea.study.task import SinusoidMotion, Task, Waypoint, WaypointMotion
 
 
 def test_describe_gives_the_fields_as_json_takes_them():
@@ -102,6 +97,12 @@ def test_a_field_without_a_declaration_is_read_by_its_owner():
         param(0, kind="float")
 
 
+def test_field_default_is_the_default_or_a_fresh_factory_value():
+    assert field_default(Task, "duration") == Task().duration == 2.0
+    assert field_default(Task, "motion") == Task().motion == SinusoidMotion()
+    assert field_default(ControlSettings, "robust") == RobustGains()
+
+
 def test_the_scenario_tables_take_the_declared_fields():
     assert keys(Task, readable=True) == ("duration", "dt", "squeeze", "ik", "redundancy", "timing")
     readable = ("controllers", "model_error", "model_spread", "model_seed", "observer")
@@ -111,7 +112,7 @@ def test_the_scenario_tables_take_the_declared_fields():
 
 def test_every_option_sets_declared_fields_and_with_options_sets_them(paper_arm):
     for option in OPTIONS.values():
-        assert option.sets and option.param is not None, option.name
+        assert option.targets and option.param is not None, option.name
     s = Scenario(paper_arm).with_options(
         sigma_q=1e-5,
         sigma_dq=1e-3,
@@ -149,6 +150,6 @@ def test_the_command_line_has_a_flag_for_every_option_that_is_one_and_the_sweep_
     simulate = build_parser()._subparsers._group_actions[0].choices["simulate"]
     flags = {s for a in simulate._actions for s in a.option_strings}
     for option in OPTIONS.values():
-        assert (("--" + option.name.replace("_", "-")) in flags) == option.flag, option.name
+        assert (option.flag_text in flags) == option.flag, option.name
     assert [a for a in AXES if a in OPTIONS] == [n for n, o in OPTIONS.items() if o.axis]
     assert set(AXES) - set(OPTIONS) == {"controller", "robot", "scenario"}

@@ -12,7 +12,8 @@ from daejnea.core.errors import LimitsExceeded
 from daejnea.planning.time_scaling import RESOLUTION, limit_ratios, torque_rate
 from daejnea.robots import load_robot
 from daejnea.study.experiment import plan_scenario
-from daejnea.study.scenario import Scenario, Task, Waypoint, WaypointMotion
+from daejnea.study.scenario import Scenario
+from daejnea.study.task import Task, Waypoint, WaypointMotion
 
 DT = 2e-3
 

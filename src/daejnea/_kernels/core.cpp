@@ -38,6 +38,9 @@ using Ints = dk_py::Array<const int64_t, false>;
 
 namespace {
 
+// The highest derivative order of the recursion (binomials up to C(15, k): spatial.hpp's MAXB)
+constexpr int MAX_ORDER = 13;
+
 // The packed model (daejnea._kernels.packed) as one object: its rows laid out here from the joints' named
 // parts (spatial.hpp: pack_joint) and owned, viewed once, so that a call passes one argument.
 struct PackedCore {
@@ -216,6 +219,19 @@ struct Plant {
     if (!plant.closed || plant.obj_chain == nullptr) return true;
     return plant.object_state(xs, xs + nv, ddq.data(), Fb.data(), F.data(), pose.data(), V.data());
   }
+  bool closure(In q, Out e, Out Jc) {
+    if (q.size() != static_cast<std::size_t>(mdl.nv) || e.size() != 6 || Jc.size() != 6 * q.size())
+      throw std::invalid_argument("Plant.closure: q must have nv entries, e 6, Jc (6, nv)");
+    std::lock_guard<std::mutex> hold(busy);
+    return plant.closed && plant.closure(q.data(), e.data(), Jc.data());
+  }
+  bool object_velocity(In q, In v, Out pose, Out V) {
+    const std::size_t nv = static_cast<std::size_t>(mdl.nv);
+    if (q.size() != nv || v.size() != nv || pose.size() != 16 || V.size() != 6)
+      throw std::invalid_argument("Plant.object_velocity: q and v must have nv entries, pose (4, 4), V 6");
+    std::lock_guard<std::mutex> hold(busy);
+    return plant.closed && plant.obj_chain != nullptr && plant.object_velocity(q.data(), v.data(), pose.data(), V.data());
+  }
   bool derivative(In x, In tau, Out dx) {
     std::lock_guard<std::mutex> hold(busy);
     std::vector<double> tl;
@@ -352,11 +368,16 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
 
   m.def("rnea", [](const PackedCore& pm, In qs, In wf, Out tau) {
     const dk::Model& mdl = pm.mdl;
-    const int K = static_cast<int>(tau.shape(0)) - 1;
-    return dk::rnea(mdl, qs.data(), static_cast<int>(qs.shape(0)), wf.data(), static_cast<int>(wf.shape(0)), K,
-                    tau.data());
+    const std::size_t nv = static_cast<std::size_t>(mdl.nv);
+    const int K = tau.ndim() == 2 ? static_cast<int>(tau.shape(0)) - 1 : -1;
+    const int rows = qs.ndim() == 2 ? static_cast<int>(qs.shape(0)) : -1;
+    if (K < 0 || K > MAX_ORDER || tau.shape(1) != nv || (rows != K + 3 && rows != K + 1) || qs.shape(1) != nv ||
+        (wf.size() && (wf.ndim() != 3 || wf.shape(1) != static_cast<std::size_t>(K) + 2 || wf.shape(2) != 6)))
+      throw std::invalid_argument("rnea: expected tau (K+1, nv) with K <= 13, qs (K+3 or K+1, nv), wf (n, K+2, 6)");
+    return dk::rnea(mdl, qs.data(), rows, wf.data(), static_cast<int>(wf.shape(0)), K, tau.data());
   }, "model"_a, "qs"_a, "wf"_a, "tau"_a.noconvert(),
-     "tau^(0..K) (K+1, nv) of the RNEA along qs (K+3, nv), or of J^T W (massless) for qs (K+1, nv); false on NaN/inf");
+     "tau^(0..K) (K+1, nv) of the RNEA along qs (K+3, nv), or of J^T W (massless) for qs (K+1, nv); false on "
+     "NaN/inf (ValueError on a shape that does not fit)");
 
   m.def("ejnea", [](const PackedCore& pm, In qs, In wf, In K, In B, Out tau_e, Out theta, Out tau) {
     const dk::Model& mdl = pm.mdl;
@@ -392,6 +413,10 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
 
   m.def("frame_motion", [](const PackedCore& pm, Ints chain, In ff, In qs, Out out) {
     const dk::Model& mdl = pm.mdl;
+    const std::size_t rows = qs.ndim() == 2 ? qs.shape(0) : 0;
+    if (rows < 2 || rows > MAX_ORDER + 2 || qs.shape(1) != static_cast<std::size_t>(mdl.nv) || out.ndim() != 2 ||
+        out.shape(0) != rows - 1 || out.shape(1) != 6 || ff.size() != 12 || chain.ndim() != 1 || chain.size() < 1)
+      throw std::invalid_argument("frame_motion: expected qs (K+2, nv) with K <= 13, out (K+1, 6), ff (12), chain");
     return dk::frame_motion(mdl, chain.data(), static_cast<int>(chain.shape(0)), ff.data(), qs.data(),
                             static_cast<int>(qs.shape(0)), out.data());
   }, "model"_a, "chain"_a, "ff"_a, "qs"_a, "out"_a.noconvert(),
@@ -410,12 +435,6 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
     nb::gil_scoped_release unlocked;
     dk::rotation_series(R.data(), omegas.data(), static_cast<int>(omegas.shape(0)), Rs.data());
   }, "R"_a, "omegas"_a, "Rs"_a.noconvert(), "R .. R^(K) (K+1, 3, 3) from R (3, 3) and omega .. omega^(K-1) (K, 3)");
-
-  m.def("lever_arm_series", [](In R, In r_obj, In omegas, Out r) {
-    nb::gil_scoped_release unlocked;
-    dk::lever_arm_series(R.data(), r_obj.data(), omegas.data(), static_cast<int>(omegas.shape(0)), r.data());
-  }, "R"_a, "r_obj"_a, "omegas"_a, "r"_a.noconvert(),
-     "The lever arms r_k^(j) = R^(j) r_k (2, m+1, 3) from R, r_obj (2, 3) in object axes and omega .. omega^(m-1)");
 
   m.def("grasp_series", [](In r, Out G) {
     nb::gil_scoped_release unlocked;
@@ -502,6 +521,12 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
            "Fb"_a.noconvert(), "e"_a.noconvert(), "de"_a.noconvert(),
            "q'' under the link torque; closed chain also F_b and the closure error and rate; false if singular "
            "or not finite")
+      .def("closure", &Plant::closure, "q"_a, "e"_a.noconvert(), "Jc"_a.noconvert(),
+           "Closed chain: the closure error e (6) [p_b - p_t; R_t log3(R_t^T R_b)] and its Jacobian Jc (6, nv) "
+           "J_b - J_t at q (base axes); false if open or not finite")
+      .def("object_velocity", &Plant::object_velocity, "q"_a, "v"_a, "pose"_a.noconvert(), "V"_a.noconvert(),
+           "Closed chain with the object attached: the object frame's pose (4, 4) and velocity V (6) [p_o'; omega] "
+           "(base axes) at (q, q'); false if not finite")
       .def("derivative", &Plant::derivative, "x"_a, "tau"_a, "dx"_a.noconvert(),
            "dx = f(x, tau), x = [q, q', theta, theta'] (rigid [q, q']); false if singular or not finite")
       .def("period", &Plant::period, "x"_a.noconvert(), "tau"_a, "dt"_a, "substeps"_a,
