@@ -53,7 +53,7 @@ def test_every_flags_help_shows_the_default_scenarios_value(paper_arm):
         assert action.help.endswith(f"(default {default_text(value)})"), (name, action.help)
         assert action.default is None  # not given: the scenario file's value holds
         shown += 1
-    assert shown == sum(o.flag for o in OPTIONS.values()) == 24
+    assert shown == sum(o.flag for o in OPTIONS.values()) == 26
 
 
 def test_no_declared_help_holds_a_default_of_its_own():

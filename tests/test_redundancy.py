@@ -167,3 +167,6 @@ def test_redundancy_choices_are_checked(baxter):
     with pytest.raises(ParameterError, match="needs ik"):
         Task(ik="paper", redundancy="limits")
     assert Task(ik="paper").redundancy_law == "min-norm" and Task().redundancy_law == "limits"
+    # without joint_limits, the model's position limits (Baxter's robot file overrides none) and q0
+    bounds = ClosedChainIK(baxter.closed_chain(), redundancy="limits").bounds
+    np.testing.assert_array_equal(bounds, [baxter.limits.lower, baxter.limits.upper, baxter.q0])

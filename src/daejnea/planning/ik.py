@@ -209,11 +209,11 @@ class ClosedChainIK:
     def _joint_bounds(self, limits) -> np.ndarray:
         if limits is not None:
             lo, hi = np.array(limits.lower, float), np.array(limits.upper, float)
-        elif self.model.nq == self.nv:
-            lo, hi = np.array(self.model.lowerPositionLimit, float), np.array(self.model.upperPositionLimit, float)
+        elif (model := self.system.model).nq == model.nv:
+            lo, hi = np.array(model.lowerPositionLimit, float), np.array(model.upperPositionLimit, float)
         else:
             raise ParameterError(f"{self.system.name}: redundancy 'limits' needs one position per joint "
-                                 f"(nq = {self.model.nq}, nv = {self.nv}) or joint_limits")
+                                 f"(nq = {model.nq}, nv = {model.nv}) or joint_limits")
         none = ~(np.isfinite(lo) & np.isfinite(hi) & (np.abs(lo) < 1e10) & (np.abs(hi) < 1e10) & (hi > lo))
         lo[none], hi[none] = -np.inf, np.inf
         bounds = np.ascontiguousarray(np.stack([lo, hi, np.array(self.system.q0, float)]))
