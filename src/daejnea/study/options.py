@@ -4,7 +4,7 @@ Each :class:`Option` names the scenario fields it sets; its kind, range, unit, h
 from those fields' declarations (:func:`~daejnea.config.schema.param`), so that the command line's help, the
 generated ``docs/command-line.md`` and the sweep axes all say what the fields say.
 :meth:`Scenario.with_options <daejnea.study.scenario.Scenario.with_options>` applies them; ``daejnea
-plan`` and ``simulate`` take them as flags (:mod:`daejnea.cli.options`), a sweep as axes.
+plan`` and ``simulate`` take them as flags (``daejnea.cli.options``), a sweep as axes.
 
 An option sets one value on each of its fields (``seed``: the noise's and the model spread's), or,
 composed of other options (``parts``), one component of its value on each part (``noise``: the
