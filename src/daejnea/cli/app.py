@@ -6,7 +6,9 @@ code. Add a subcommand by writing such a module and appending its ``COMMAND`` to
 
 Every :class:`~daejnea.core.errors.DaejneaError` becomes one line ``daejnea: error: <message>`` on
 stderr and exit code 2, without a traceback; so does a usage error (unknown option or value).
-``plan`` and ``simulate`` print every joint limit the motion crosses; with ``--strict`` a crossed
+``plan`` and ``simulate`` refuse a motion that crosses a joint limit (one line: which joint, which limit,
+where, by how much; ``--allow-limit-violations`` plans it anyway) and print every joint limit the motion
+crosses; with ``--strict`` a crossed
 limit makes the exit code 1. The library's log messages (``logging``) are shown: INFO on stdout
 with the command's output, warnings on stderr.
 """

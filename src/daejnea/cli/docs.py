@@ -23,11 +23,14 @@ _HEADER = """\
 """
 
 _NOTES = """\
-Command-line options override the scenario file. `plan` and `simulate` print every joint limit the
-motion crosses (position and velocity of `q`, effort of the motor torque `tau`): the joint, the worst
-value, its limit and when; more than four (a diverging run crosses them all) are summed up as the
-first one crossed and a count per kind, and every one is in `results.json`. With `--strict` a
-crossed limit makes the exit code 1. A run that diverges is a result: the table says when, its
+Command-line options override the scenario file. `plan` and `simulate` refuse a plan that crosses a
+joint limit (position and velocity of `q`, effort of the motor torque `tau` and its rate), after the
+task's timing stretched it where a drive's limit asked for it (`--timing`, [plans within the
+limits](limits.md)): one line names the joint, the limit, where on the path and by how much.
+`--allow-limit-violations` plans it anyway. They print every joint limit the plan and each run cross:
+the joint, the worst value, its limit and when; more than four (a diverging run crosses them all) are
+summed up as the first one crossed and a count per kind, and every one is in `results.json`. With
+`--strict` a crossed limit makes the exit code 1. A run that diverges is a result: the table says when, its
 metrics and every output (plots, `runs.npz`, the replay) cover it up to then, and the exit code is 0.
 
 **Lost** means one thing everywhere (`simulate`'s table, every sweep summary, the studies' scripts;

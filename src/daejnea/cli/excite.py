@@ -22,14 +22,15 @@ def run(args: argparse.Namespace) -> int:
     from daejnea.robots import load_robot
 
     robot = load_robot(args.robot)
-    points, _, scale = excitation_scenario(robot, duration=args.duration, dt=args.dt, squeeze=args.squeeze,
-                                           seed=args.seed)
+    points, scenario, stretch = excitation_scenario(robot, duration=args.duration, dt=args.dt,
+                                                    squeeze=args.squeeze, seed=args.seed)
+    duration = scenario.task.duration
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(scenario_text(robot, points, duration=args.duration, dt=args.dt, squeeze=args.squeeze, out=out,
-                                 seed=args.seed, scale=scale))
-    print(f"wrote {out}: {len(points)} waypoints over {args.duration:g} s within the limits of {robot.name} "
-          f"(amplitudes x{scale:.3g}); run it (`daejnea simulate --scenario {out}`), then `daejnea identify` its log")
+    out.write_text(scenario_text(robot, points, duration=duration, dt=args.dt, squeeze=args.squeeze, out=out,
+                                 seed=args.seed, stretch=stretch))
+    print(f"wrote {out}: {len(points)} waypoints over {duration:g} s within the limits of {robot.name} "
+          f"(timing x{stretch:.4g}); run it (`daejnea simulate --scenario {out}`), then `daejnea identify` its log")
     return 0
 
 

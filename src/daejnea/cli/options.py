@@ -21,7 +21,7 @@ __all__ = ["CONTROL_OPTIONS", "LOOP_OPTIONS", "TASK_OPTIONS", "add_fields", "add
 
 #: The scenario options that plan and simulate take as flags, in the order of their help; then simulate's
 #: controller options and its loop options.
-TASK_OPTIONS = ("duration", "dt", "squeeze", "amplitude", "frequency", "ik")
+TASK_OPTIONS = ("duration", "dt", "squeeze", "amplitude", "frequency", "ik", "redundancy", "timing")
 CONTROL_OPTIONS = ("controllers", "fl_poles", "ct_poles", "model_error")
 LOOP_OPTIONS = ("encoder_counts", "noise", "velocity", "velocity_filter", "delay", "torque_limit",
                 "hold_compensation", "observer", "model_spread", "seed", "stiffness_scale", "spring_damping", "plant",
@@ -113,6 +113,9 @@ def add_task_arguments(parser: argparse.ArgumentParser) -> None:
     for name in TASK_OPTIONS:
         add_option(parser, name)
     parser.add_argument("--strict", action="store_true", help="exit with code 1 if a joint limit is crossed")
+    parser.add_argument("--allow-limit-violations", action="store_true",
+                        help="plan a motion that crosses a joint limit anyway, with warnings (by default it is "
+                             "refused)")
 
 
 def add_loop_arguments(parser: argparse.ArgumentParser) -> None:

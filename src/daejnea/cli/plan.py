@@ -18,7 +18,8 @@ def run(args: argparse.Namespace) -> int:
     from daejnea.study.metrics import plan_summary
 
     scenario = scenario_from_args(args)
-    planned = plan_scenario(scenario)
+    planned = plan_scenario(scenario, allow_violations=args.allow_limit_violations)
+    scenario = planned.scenario  # retimed if its timing asked for it
     plan = planned.plan
     path = plan.save(args.out)
     summary = plan_summary(plan, planned.system.system.grasp)
@@ -31,6 +32,9 @@ def run(args: argparse.Namespace) -> int:
           + ", ".join(f"{v:.2f}" for v in peak.values()))
     print(f"  peak internal force (squeeze) {summary['peak_internal_force']:.3f} N, worst closure residual "
           f"{summary['worst_closure_residual']:.2e} m/rad, wall time {planned.wall_time:.2f} s")
+    if abs(summary["duration"] - planned.given_duration) > 1e-9 * planned.given_duration:
+        print(f"  timing {task.timing}: the task's {planned.given_duration:g} s retimed to {summary['duration']:g} s "
+              f"within the drives' limits ({planned.plans} plans)")
     crossed = report_limits(planned.violations, "plan")
     return 1 if crossed and args.strict else 0
 

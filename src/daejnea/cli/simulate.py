@@ -29,7 +29,7 @@ def run(args: argparse.Namespace) -> int:
     # the figures' process starts now: matplotlib loads on another core while this one simulates
     plots = None if args.no_files else BackgroundPlots()
     try:
-        result = run_experiment(scenario, progress=None)
+        result = run_experiment(scenario, progress=None, allow_violations=args.allow_limit_violations)
         print(format_table(result))
         crossed = report_limits(result.planned.violations, "plan")
         for name, run in result.runs.items():

@@ -33,6 +33,24 @@ by the 4th-order Taylor step built from these derivatives, then a few Newton
 steps (minimum-norm correction on ``log6`` of the hand pose errors) put both
 hands back on ``oMc(t) cMk`` to ``closure_tol`` at every sample.
 
+Redundancy resolution (``redundancy="limits"``): the velocity law gains a null-space term,
+
+    q' = J^T y + z(q),   (J J^T) y = b - J z(q),   i.e.  q' = J^+ b + (I - J^+ J) z,
+
+the gradient projection (Liegeois) of a separable joint-limit potential, ``z = -k grad phi``:
+per joint with both limits finite, ``h`` its half range, ``x = (q - mid) / h``,
+``u = (|x| - m)_+ / (1 - m)`` and ``g(q) = h sign(x) u^5`` (zero in the middle band ``|x| <= m``,
+``h`` at a limit; ``phi`` is C^5, one more than ``q''''`` needs), ``z_k = -k (g(q_k) - g(q0_k))``:
+less its value at the initial configuration, so that a task that starts at rest starts at rest
+(a joint that starts off the middle band is held from moving further out). ``z`` depends on ``q``
+only, so its time derivatives along ``q(t)`` follow from Faa di
+Bruno's formula, ``z' = f' q'``, ``z'' = f'' q'^2 + f' q''``, ``z''' = f''' q'^3 + 3 f'' q' q'' + f' q'''``,
+and enter level ``n`` as ``tdrift_n`` does: ``(J J^T) y^(n) = b^(n) - drift_n - J (tdrift_n + z^(n))``,
+``q^(n+1) = J^T y^(n) + tdrift_n + z^(n)``; the levels stay the exact derivatives of ``q(t)``.
+``redundancy="min-norm"`` (``z = 0``) is the paper's law (eq. 10). The gain ``k`` [1/s] is per second
+of the task: a motion retimed uniformly by ``c`` (:mod:`daejnea.planning.time_scaling`) takes ``c k``, so that its
+joint path is the same.
+
 ``method="paper"`` reports instead the paper's level-by-level form
 ``q^(n+1) = J^+ (b^(n) - drift_n)``, ``J^+ = J^T (J J^T)^-1`` (eqs 10-13). Its
 first level is the same law, so ``q(t)`` is the same; its higher levels drop the
@@ -67,9 +85,16 @@ __all__ = [
     "ClosedChainIK",
     "ClosedChainSolution",
     "IK_METHODS",
+    "REDUNDANCY",
+    "LIMIT_GAIN",
+    "LIMIT_MARGIN",
 ]
 
 IK_METHODS = ("exact", "paper")
+#: The redundancy resolutions: the minimum-norm law (eq. 10) or the joint-limit null-space term.
+REDUNDANCY = ("min-norm", "limits")
+#: The joint-limit law's default gain [1/s] and flat middle band (a fraction of each joint's half range).
+LIMIT_GAIN, LIMIT_MARGIN = 4.0, 0.5
 IK_ORDER = 4
 """The IK returns q .. q^(4) (what the DA-EJNEA, eq. 55, needs)."""
 
@@ -135,13 +160,29 @@ class ClosedChainIK:
         Newton iterations allowed per sample before :class:`UnreachableTrajectory`.
     max_step:
         Longest Taylor step [s]; longer sample intervals are split in equal sub-steps.
+    redundancy:
+        ``"min-norm"`` (default, eq. 10) or ``"limits"``: the joint-limit null-space term (module
+        docstring), with ``limit_gain`` ``k`` [1/s] and ``limit_margin`` ``m`` (the flat middle band,
+        a fraction of each joint's half range, in [0, 1); the term vanishes at the system's ``q0``). Its
+        limits are ``joint_limits`` (a :class:`~daejnea.robots.JointLimits`, e.g. the dual arm's
+        ``limits``), else the model's position limits; a joint without two finite limits has no term.
     """
 
     def __init__(self, system: ClosedChainSystem, *, method: str = "exact",
                  sigma_min_threshold: float = 1e-3, closure_tol: float = 1e-10, max_newton: int = 12,
-                 max_step: float = 2.5e-3):
+                 max_step: float = 2.5e-3, redundancy: str = "min-norm", limit_gain: float = LIMIT_GAIN,
+                 limit_margin: float = LIMIT_MARGIN, joint_limits=None):
         if method not in IK_METHODS:
             raise ParameterError(f"method: {method!r} is not one of {', '.join(IK_METHODS)}")
+        if redundancy not in REDUNDANCY:
+            raise ParameterError(f"redundancy: {redundancy!r} is not one of {', '.join(REDUNDANCY)}")
+        if redundancy == "limits" and method == "paper":
+            raise ParameterError("redundancy 'limits' needs method 'exact': the paper's levels (eqs 10-13) are "
+                                 "those of the minimum-norm law")
+        if not (isinstance(limit_gain, (int, float)) and math.isfinite(limit_gain) and limit_gain >= 0):
+            raise ParameterError(f"limit_gain: must be a finite number >= 0 [1/s], got {limit_gain!r}")
+        if not (isinstance(limit_margin, (int, float)) and 0.0 <= limit_margin < 1.0):
+            raise ParameterError(f"limit_margin: must be a number in [0, 1), got {limit_margin!r}")
         for name, val in (("sigma_min_threshold", sigma_min_threshold), ("closure_tol", closure_tol),
                           ("max_step", max_step)):
             if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
@@ -158,6 +199,34 @@ class ClosedChainIK:
         self.closure_tol = float(closure_tol)
         self.max_newton = max_newton
         self.max_step = float(max_step)
+        self.redundancy = redundancy
+        self.limit_gain = float(limit_gain) if redundancy == "limits" else 0.0
+        self.limit_margin = float(limit_margin)
+        #: The null-space term's rows (3, nv): the lower limits, the upper limits (inf: none) and ``q0`` (where
+        #: the term vanishes); or None.
+        self.bounds = self._joint_bounds(joint_limits) if redundancy == "limits" else None
+
+    def _joint_bounds(self, limits) -> np.ndarray:
+        if limits is not None:
+            lo, hi = np.array(limits.lower, float), np.array(limits.upper, float)
+        elif (model := self.system.model).nq == model.nv:
+            lo, hi = np.array(model.lowerPositionLimit, float), np.array(model.upperPositionLimit, float)
+        else:
+            raise ParameterError(f"{self.system.name}: redundancy 'limits' needs one position per joint "
+                                 f"(nq = {model.nq}, nv = {model.nv}) or joint_limits")
+        none = ~(np.isfinite(lo) & np.isfinite(hi) & (np.abs(lo) < 1e10) & (np.abs(hi) < 1e10) & (hi > lo))
+        lo[none], hi[none] = -np.inf, np.inf
+        bounds = np.ascontiguousarray(np.stack([lo, hi, np.array(self.system.q0, float)]))
+        bounds.setflags(write=False)
+        return bounds
+
+    def ik_params(self, *, h: float = 0.0, project: bool = True, levels: bool = True, paper: bool = False,
+                  sigma: bool = True) -> kn.IkParams:
+        """The kernel's :data:`~daejnea._kernels.IkParams` of this solver (one sample, ik.hpp)."""
+        return kn.IkParams(h=h, project=project, levels=levels, target=0.1 * self.closure_tol,
+                           tol=self.closure_tol, max_newton=self.max_newton, threshold=self.sigma_min_threshold,
+                           paper=paper, want_sigma=sigma, limit_gain=self.limit_gain,
+                           limit_margin=self.limit_margin)
 
     # ---------------------------------------------------------------- pieces
 
@@ -201,13 +270,11 @@ class ClosedChainIK:
         qs = np.empty((IK_ORDER + 1, nv))
         qp = np.empty((IK_ORDER + 1, nv)) if paper else qs
         out = np.empty(17)
-        prm = kn.IkParams(h=h, project=project, levels=levels, target=0.1 * self.closure_tol,
-                          tol=self.closure_tol, max_newton=self.max_newton,
-                          threshold=self.sigma_min_threshold, paper=paper, want_sigma=sigma)
+        prm = self.ik_params(h=h, project=project, levels=levels, paper=paper, sigma=sigma)
         Vs = _NO_VS if Vs is None else np.ascontiguousarray(Vs, dtype=float)
         oMc = np.ascontiguousarray(oMc, dtype=float)
         kn.ik_step(arr.core, hands, ii, oMc, Vs, q, np.ascontiguousarray(qs_prev, dtype=float), prm, qs, qp,
-                   out)  # ik.hpp
+                   out, self.bounds)  # ik.hpp
         sig, err, res, status = out[:2], out[2:14].reshape(2, 6), float(out[14]), kn.Status(int(out[15]))
         if status == kn.Status.FALLBACK:  # the projection met a hand error angle near pi, or a singular step
             self._raise_fallback(q, t)

@@ -176,6 +176,8 @@ OPTIONS: dict[str, Option] = {o.name: o for o in (
     Option("amplitude", ("motion.amplitude",)),
     Option("frequency", ("motion.frequency",), type=float),
     Option("ik", ("task.ik",)),
+    Option("redundancy", ("task.redundancy",)),
+    Option("timing", ("task.timing",)),
     Option("plant", ("engine",), axis="own or mujoco (the engine the loop closes on)"),
     Option("model_spread", ("control.model_spread",), type=float, metavar="F", axis="a fraction in [0, 0.9)"),
     Option("sigma_q", ("sensing.sigma_q", "sensing.sigma_theta"), flag=False,

@@ -11,6 +11,9 @@ scenario file (TOML, :func:`load_scenario`), from the command line, or in Python
     dt = 0.001                       # sampling and control period [s]
     squeeze = 0.0                    # planned internal force [N]
     ik = "exact"                     # "exact" (consistent derivatives) or "paper" (eqs 10-13)
+    redundancy = "limits"            # the arms' self-motion keeps off the joint limits, or "min-norm" (eq. 10)
+    timing = "scaled"                # the task's timing, stretched if a drive's limit needs it; "as-given",
+                                     # "fastest" (see daejnea.planning.time_scaling)
 
     [task.sinusoid]                  # the paper's motion: p' = -amplitude sin(2 pi frequency t) direction
     amplitude = 0.3                  # [m/s]

@@ -8,7 +8,7 @@ motion: the paper's :class:`SinusoidMotion` or a rest-to-rest :class:`WaypointMo
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -18,7 +18,8 @@ from daejnea.core.errors import ParameterError
 from daejnea.planning.ik import IK_METHODS
 from daejnea.sim.loop import Push
 
-__all__ = ["IK_METHODS", "MAX_SAMPLES", "SinusoidMotion", "Task", "Waypoint", "WaypointMotion"]
+__all__ = ["IK_METHODS", "LIMIT_GAIN_PER_TASK", "MAX_SAMPLES", "REDUNDANCY", "TIMINGS", "SinusoidMotion", "Task",
+           "Waypoint", "WaypointMotion"]
 
 @dataclass(frozen=True)
 class SinusoidMotion:
@@ -89,6 +90,12 @@ class WaypointMotion:
         return describe(self, type="waypoints")
 
 
+REDUNDANCY = ("min-norm", "limits")
+TIMINGS = ("as-given", "scaled", "fastest")
+#: The joint-limit law's gain per task: k = LIMIT_GAIN_PER_TASK / duration [1/s] (so a retimed task keeps its
+#: joint path, daejnea.planning.time_scaling).
+LIMIT_GAIN_PER_TASK = 48.0
+
 #: The most samples of one task (its plan holds 5 levels of q and 3 of F per sample in memory).
 MAX_SAMPLES = 1_000_000
 
@@ -97,7 +104,11 @@ MAX_SAMPLES = 1_000_000
 class Task:
     """What the dual arm does: ``duration`` [s], sampling period ``dt`` [s] (a whole number of periods
     in the duration), planned internal ``squeeze`` force [N], the IK form ``ik`` ("exact" or
-    "paper") and the object's ``motion`` (:class:`SinusoidMotion` or :class:`WaypointMotion`)."""
+    "paper"), the object's ``motion`` (:class:`SinusoidMotion` or :class:`WaypointMotion`), the arms'
+    ``redundancy`` resolution ("limits": the null-space term that keeps the joints off their limits,
+    :mod:`daejnea.planning.ik`; "min-norm": the paper's eq. (10); None, the default: "limits", or
+    "min-norm" under ``ik = "paper"``, whose levels are the minimum-norm law's) and the ``timing``
+    (:mod:`daejnea.planning.time_scaling`: "as-given", "scaled", "fastest")."""
 
     duration: float = param(2.0, kind="number", unit="s", minimum="> 0", help="the task's duration")
     dt: float = param(1e-3, kind="number", unit="s", minimum="> 0", help="sampling and control period")
@@ -108,6 +119,12 @@ class Task:
                                                     help="the object's motion")
     push: Push | None = param(None, help="an external wrench on the object over an interval ([task.push])",
                               plain=lambda p: None if p is None else p.describe())
+    redundancy: str | None = param(None, kind="string", choices=REDUNDANCY,
+                                   help="the arms' self-motion: limits (keeps off the joint limits; the default) "
+                                        "or min-norm (the paper's eq. 10)")
+    timing: str = param("scaled", kind="string", choices=TIMINGS,
+                        help="as-given, scaled (stretched only if a limit needs it; the default) or fastest "
+                             "(the shortest duration within the limits)")
 
     def __post_init__(self):
         object.__setattr__(self, "duration", check_positive("duration", self.duration, "s"))
@@ -128,6 +145,13 @@ class Task:
             raise ParameterError(f"ik: {self.ik!r} is not one of {', '.join(IK_METHODS)}")
         if self.push is not None and not self.push.t < self.duration:
             raise ParameterError(f"push: t = {self.push.t:g} s lies outside the duration [0, {self.duration:g}) s")
+        if self.redundancy is not None and self.redundancy not in REDUNDANCY:
+            raise ParameterError(f"redundancy: {self.redundancy!r} is not one of {', '.join(REDUNDANCY)}")
+        if self.redundancy == "limits" and self.ik == "paper":
+            raise ParameterError("redundancy = \"limits\" needs ik = \"exact\": the paper's levels (eqs 10-13) are "
+                                 "those of the minimum-norm law")
+        if self.timing not in TIMINGS:
+            raise ParameterError(f"timing: {self.timing!r} is not one of {', '.join(TIMINGS)}")
         if isinstance(self.motion, WaypointMotion):
             for i, w in enumerate(self.motion.waypoints):
                 if not 0.0 < w.t <= self.duration:
@@ -139,6 +163,37 @@ class Task:
         """The sample times ``k dt``, ``k = 0 .. duration / dt`` [s]."""
         return self.dt * np.arange(round(self.duration / self.dt) + 1)
 
+    @property
+    def periods(self) -> int:
+        """The number of sampling periods in the duration."""
+        return round(self.duration / self.dt)
+
+    @property
+    def redundancy_law(self) -> str:
+        """The redundancy resolution in force: ``redundancy``, or its default (module docstring)."""
+        if self.redundancy is not None:
+            return self.redundancy
+        return "min-norm" if self.ik == "paper" else "limits"
+
+    @property
+    def ik_options(self) -> dict:
+        """The planner's IK options of this task: the redundancy law and its gain [1/s] (per task duration)."""
+        return {"redundancy": self.redundancy_law, "limit_gain": LIMIT_GAIN_PER_TASK / self.duration}
+
+    def retimed(self, periods: int) -> Task:
+        """The same path over ``periods`` sampling periods: every time of the motion scaled by
+        ``c = duration / (periods dt)`` (a sinusoid's frequency and speed times c, the waypoints' times over c)."""
+        duration = periods * self.dt
+        c = self.duration / duration
+        motion = self.motion
+        if isinstance(motion, SinusoidMotion):
+            motion = replace(motion, amplitude=motion.amplitude * c, frequency=motion.frequency * c)
+        else:
+            motion = WaypointMotion(tuple(replace(w, t=min(w.t / c, duration)) for w in motion.waypoints))
+        return replace(self, duration=duration, motion=motion)
+
     def describe(self) -> dict:
-        return describe(self)
+        out = describe(self)
+        out["redundancy"] = self.redundancy_law
+        return out
 

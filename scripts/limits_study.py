@@ -1,0 +1,95 @@
+"""The study of docs/limits.md: tasks of growing size on Baxter, the PR2 example and the TALOS example, under
+the minimum-norm and the joint-limit redundancy laws.
+
+    python scripts/limits_study.py [--sizes 0.5,1,1.5,2]
+
+The task: the box moved by ``size`` x (4 cm, 0, 2 cm) and turned by ``size`` x 0.35 rad about the base z
+axis, one way, then the other, then back, over 3 s. Per robot, size and law: the worst use of each limit
+by the task as given (position: the largest excursion beyond a bound [rad]; velocity, effort, torque rate:
+the largest |value| / limit), the duration the time scaling needs (timing "scaled"; or the one line of its
+refusal) and the robust controller's closed loop on that plan: its worst object position error and whether
+it crosses any joint limit. Prints the Markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+ROBOTS = {"baxter": "baxter", "pr2 example": ROOT / "examples" / "pr2" / "pr2.toml",
+          "talos light wrists": ROOT / "examples" / "talos" / "talos.toml"}
+
+
+def task(size: float, redundancy: str, timing: str):
+    from daejnea.study.task import Task, Waypoint, WaypointMotion
+
+    xyz, rpy = (0.04 * size, 0.0, 0.02 * size), (0.0, 0.0, 0.35 * size)
+    neg = tuple(-x for x in xyz), tuple(-r for r in rpy)
+    w = WaypointMotion((Waypoint(1.0, xyz, rpy), Waypoint(2.0, *neg), Waypoint(3.0)))
+    return Task(duration=3.0, dt=1e-3, squeeze=2.0, motion=w, redundancy=redundancy, timing=timing)
+
+
+def worst_use(robot, plan) -> dict:
+    """The worst use of each limit: position excursion beyond a bound [rad] (0: inside), else |x| / limit."""
+    from daejnea.planning.time_scaling import limit_ratios
+
+    q = plan.q[:, 0]
+    beyond = np.maximum(q - robot.limits.upper, robot.limits.lower - q).max()
+    return {"position": float(max(beyond, 0.0)), **limit_ratios(robot.limits, plan)}
+
+
+def row(label: str, size: float, redundancy: str) -> list[str]:
+    from daejnea.core.errors import DaejneaError
+    from daejnea.robots import load_robot
+    from daejnea.study.control import ControlSettings
+    from daejnea.study.experiment import plan_scenario, run_experiment
+    from daejnea.study.scenario import Scenario
+
+    robot = load_robot(ROBOTS[label])
+    scenario = Scenario(robot, task(size, redundancy, "as-given"), ControlSettings(controllers=("robust",)))
+    try:
+        given = plan_scenario(scenario, allow_violations=True)
+    except DaejneaError as exc:
+        return [label, f"{size:g}", redundancy, f"out of reach ({str(exc)[:60]}...)", "", "", "", "", ""]
+    use = worst_use(robot, given.plan)
+    cells = [label, f"{size:g}", redundancy, f"{use['position']:.3g}", f"{use['velocity']:.2f}",
+             f"{use['effort']:.2f}", f"{use['torque_rate']:.2f}" if use["torque_rate"] else "-"]
+    timed = replace(scenario, task=replace(scenario.task, timing="scaled"))
+    try:
+        run = run_experiment(timed, progress=False)
+    except DaejneaError as exc:
+        line = str(exc)
+        v = getattr(exc, "violation", None)
+        what = f"refused: {v.joint} {v.kind.replace('_', ' ')}" if v is not None else line[:60]
+        return cells + [what, ""]
+    m = run.runs["robust"]
+    crossed = ", ".join(sorted({v.kind for v in m.violations})) or "none"
+    return cells + [f"{run.scenario.task.duration:.3g} s",
+                    f"{m.metrics['object_position_error_max_m']:.2g} m, limits crossed: {crossed}"]
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", default="0.5,1,1.5,2", help="the task sizes (comma-separated)")
+    args = parser.parse_args(argv)
+    sizes = [float(s) for s in args.sizes.split(",")]
+    t0 = time.perf_counter()
+    head = ["robot", "size", "redundancy", "position beyond [rad]", "velocity use", "effort use",
+            "torque-rate use", "duration (scaled)", "robust: max object error, limits crossed"]
+    print("| " + " | ".join(head) + " |")
+    print("|" + "---|" * len(head))
+    for label in ROBOTS:
+        for size in sizes:
+            for redundancy in ("min-norm", "limits"):
+                print("| " + " | ".join(row(label, size, redundancy)) + " |", flush=True)
+    print(f"\n({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
