@@ -230,3 +230,77 @@ def hand_velocity_derivatives(r_series, Vs) -> np.ndarray:
         for j in range(n + 1):
             out[n, :3] += C[n, j] * cross[j, n - j]  # S(r^(j)) omega^(n-j)
     return out
+
+
+def one_joint_model(mass: float = 1.0, lever: float = 0.2) -> pin.Model:
+    """One revolute joint about z carrying a point-like mass ``mass`` at ``lever`` on x, no gravity."""
+    m = pin.Model()
+    j = m.addJoint(0, pin.JointModelRZ(), pin.SE3.Identity(), "joint")
+    m.appendBodyToJoint(j, pin.Inertia(mass, np.array([lever, 0.0, 0.0]), 1e-4 * np.eye(3)), pin.SE3.Identity())
+    m.gravity = pin.Motion.Zero()
+    return m
+
+
+def stick_slip_reference(I: float, K: float, B: float, losses, tau_of_k, dt: float, n_steps: int,
+                         rtol: float = 1e-11):
+    """An event-driven reference for one elastic joint with stick-slip motor friction, ``(q, theta, stuck)``
+    sampled at ``k dt`` (k = 0..n_steps) from rest, the motor torque ``tau_of_k(k)`` held over each period.
+
+    Link ``I q'' = tau_e``, motor ``B theta'' = tau - tau_e - b theta' - f``, ``tau_e = K (theta - q) +
+    D (theta' - q')`` (scalars). Sliding with sign s: ``f = s L(theta')`` (daejnea.robots.losses' law),
+    integrated by scipy's DOP853 up to the event ``theta' = 0``; there the motor sticks if the torque that
+    holds it, ``tau - tau_e``, is within the breakaway ``s + mu |tau_e|``, else it slides on in the direction
+    of that torque. Sticking: ``theta' = 0``, theta fixed, up to the event ``|tau - tau_e| = breakaway``
+    (and checked at the start of each period, where tau jumps)."""
+    from scipy.integrate import solve_ivp
+
+    v = losses.vectors(1)
+    D, b, c, s, vs, mu = (float(getattr(v, n)[0]) for n in ("spring_damping", "viscous", "coulomb",
+                                                             "static_friction", "stribeck_velocity", "load_friction"))
+
+    def tau_e(x):
+        return K * (x[2] - x[0]) + D * (x[3] - x[1])
+
+    def rhs(sign, tau):
+        def f(_t, x):
+            te = tau_e(x)
+            dry = sign * (c + (s - c) * math.exp(-(x[3] / vs) ** 2) + mu * abs(te)) if sign else 0.0
+            dw = 0.0 if sign == 0 else (tau - te - b * x[3] - dry) / B
+            return [x[1], te / I, 0.0 if sign == 0 else x[3], dw]
+        return f
+
+    def holding(x, tau):
+        te = tau_e(x)
+        return tau - te, s + mu * abs(te)
+
+    x = np.zeros(4)
+    mode = 0  # 0 stuck, +-1 sliding
+    Q, TH, ST = [0.0], [0.0], [True]
+    for k in range(n_steps):
+        tau = float(tau_of_k(k))
+        t, t1 = k * dt, (k + 1) * dt
+        while t < t1 - 1e-15:
+            if mode == 0:
+                h, brk = holding(x, tau)
+                if abs(h) > brk:
+                    mode = int(np.sign(h))
+                    continue
+                ev = lambda _t, y, tau=tau: abs(holding(y, tau)[0]) - holding(y, tau)[1]  # noqa: E731
+                ev.terminal, ev.direction = True, 1
+            else:
+                ev = lambda _t, y: y[3]  # noqa: E731
+                ev.terminal, ev.direction = True, -mode
+            sol = solve_ivp(rhs(mode, tau), (t, t1), x, method="DOP853", rtol=rtol, atol=1e-13, events=ev)
+            x = sol.y[:, -1].copy()
+            t = float(sol.t[-1])
+            if sol.status == 1:  # an event
+                if mode == 0:
+                    mode = int(np.sign(holding(x, tau)[0]))
+                else:
+                    x[3] = 0.0
+                    h, brk = holding(x, tau)
+                    mode = 0 if abs(h) <= brk else int(np.sign(h))
+        Q.append(x[0])
+        TH.append(x[2])
+        ST.append(mode == 0)
+    return np.array(Q), np.array(TH), np.array(ST)

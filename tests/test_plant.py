@@ -243,8 +243,8 @@ def test_energy_falls_at_the_rate_of_the_losses(friction):
     model = pin.buildModelFromXML(random_urdf(5, 3))  # revolute and prismatic joints
     nv = model.nv
     D = np.linspace(0.5, 1.5, nv)  # [N m s/rad], a different one per joint
-    diss = (Dissipation(spring_damping=D, viscous=0.05, coulomb=0.2, coulomb_velocity=0.05) if friction
-            else Dissipation(spring_damping=D))
+    diss = (Dissipation(spring_damping=D, viscous=0.05, coulomb=0.2, coulomb_velocity=0.05, friction_model="tanh")
+            if friction else Dissipation(spring_damping=D))
     plant = ElasticPlant(model, 500.0, 0.5, gravity=G, dissipation=diss)
     rng = np.random.default_rng(5)
     q0 = pin.neutral(model) + 0.3 * rng.standard_normal(nv)
@@ -255,7 +255,8 @@ def test_energy_falls_at_the_rate_of_the_losses(friction):
     r = plant.simulate(q0, dq0, theta0, dtheta0, duration=1.0, dt=dt, controller=lambda *a: np.zeros(nv),
                        diagnostics=False)
     E = _energies(plant, r)
-    _, bv, fc = diss.vectors(nv)
+    v = diss.vectors(nv)
+    bv, fc = v.viscous, v.coulomb
     rate = np.sum(D * (r.dtheta - r.dq) ** 2, axis=1)  # [W]
     rate += np.sum(r.dtheta * (bv * r.dtheta + fc * np.tanh(r.dtheta / diss.coulomb_velocity)), axis=1)
     lost = np.concatenate([[0.0], cumulative_simpson(rate, dx=dt)])

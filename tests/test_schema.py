@@ -43,6 +43,10 @@ def test_describe_gives_the_fields_as_json_takes_them():
         "spring_damping": 1.0,
         "viscous": [0.1, 0.2],
         "coulomb": 0.0,
+        "static_friction": None,
+        "stribeck_velocity": 0.05,
+        "load_friction": 0.0,
+        "friction_model": "stick-slip",
         "coulomb_velocity": 0.01,
     }
     assert type(d.describe()["spring_damping"]) is float

@@ -164,7 +164,8 @@ def _add_task_arguments(parser: argparse.ArgumentParser) -> None:
 _TASK_OPTIONS = ("duration", "dt", "squeeze", "amplitude", "frequency", "ik")
 _CONTROL_OPTIONS = ("fl_poles", "ct_poles", "model_error")
 _LOOP_OPTIONS = ("encoder_counts", "velocity", "velocity_filter", "delay", "torque_limit", "observer",
-                 "model_spread", "seed", "stiffness_scale", "spring_damping", "plant")
+                 "model_spread", "seed", "stiffness_scale", "spring_damping", "static_friction", "stribeck_velocity",
+                 "load_friction", "friction_model", "plant")
 
 
 def _add_option(parser, name: str) -> None:
@@ -203,7 +204,7 @@ def _add_loop_arguments(parser: argparse.ArgumentParser) -> None:
                            help="feedback linearization's torque over a period: the law extrapolated to "
                                 "mid-period (default) or held as computed")
     g.add_argument("--friction", type=_floats(2), default=None, metavar="VISCOUS,COULOMB",
-                   help="plant motor friction [N m s/rad, N m] (Coulomb smoothed by tanh, see daejnea.sim.plant)")
+                   help="plant motor friction: viscous [N m s/rad] and Coulomb [N m] (see daejnea.robots.losses)")
 
 
 def _floats(n: int):

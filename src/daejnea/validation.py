@@ -23,7 +23,9 @@ from daejnea.sim.twins import WELD_SOLIMP, WELD_SOLREF, MujocoTwin, PinocchioCon
 
 __all__ = [
     "TOLERANCES",
+    "STICK_VELOCITY",
     "VALIDATION_DISSIPATION",
+    "VALIDATION_STICK_SLIP",
     "section_va_plant",
     "section_va_torque",
     "closed_chain_plant",
@@ -36,7 +38,10 @@ __all__ = [
 
 
 #: The stated tolerance of each check of :func:`run_validation` (max |daejnea - engine| over the run),
-#: about ten times what was measured (the engines' own errors: MuJoCo's soft weld, RK4 steps).
+#: about ten times what was measured (the engines' own errors: MuJoCo's soft weld, RK4 steps); for the
+#: stick-slip check about five times (1 s measured: q 4.2e-6 rad, q' 2.6e-5 rad/s, theta 4.4e-6 rad, object
+#: 3.2e-7 m; the stick state of 0.05% of the motor-samples differs, 24% stuck in both), and its last row
+#: makes sure that the run has both phases: the larger share of stuck or sliding motor-samples.
 TOLERANCES = {
     "V.A q [rad]": 2e-8, "V.A dq [rad/s]": 2e-6, "V.A theta [rad]": 5e-9,
     "closed/mujoco q [rad]": 3e-7, "closed/mujoco dq [rad/s]": 2e-5,
@@ -46,10 +51,21 @@ TOLERANCES = {
     "closed/pinocchio F [N, N m]": 5e-6,
     "losses/mujoco q [rad]": 3e-7, "losses/mujoco dq [rad/s]": 2e-5, "losses/mujoco theta [rad]": 3e-7,
     "losses/mujoco object p [m]": 5e-8,
+    "stick-slip/mujoco q [rad]": 2e-5, "stick-slip/mujoco dq [rad/s]": 2e-4,
+    "stick-slip/mujoco theta [rad]": 2e-5, "stick-slip/mujoco object p [m]": 2e-6,
+    "stick-slip/mujoco stick mismatch [-]": 0.01, "stick-slip one phase only [-]": 0.9,
 }
 
 #: The losses of the third check: spring damping, viscous and (smoothed) Coulomb friction on every motor.
-VALIDATION_DISSIPATION = Dissipation(spring_damping=5.0, viscous=0.5, coulomb=2.0, coulomb_velocity=0.05)
+VALIDATION_DISSIPATION = Dissipation(spring_damping=5.0, viscous=0.5, coulomb=2.0, coulomb_velocity=0.05,
+                                     friction_model="tanh")
+#: The losses of the fourth check: spring damping, viscous and Coulomb friction on every motor with stiction
+#: (the stick-slip model; MuJoCo's ``frictionloss``). Under the holding torque plus ``2 sin(2 pi t)`` N m
+#: every motor sticks at first, breaks away when the added torque passes the Coulomb level, and sticks
+#: again around each reversal.
+VALIDATION_STICK_SLIP = Dissipation(spring_damping=5.0, viscous=0.5, coulomb=1.0, friction_model="stick-slip")
+#: A motor sticks in a sample when its velocity is at most this [rad/s] (the stick-slip check's count).
+STICK_VELOCITY = 1e-6
 
 
 # --------------------------------------------------------------------------- scenarios
@@ -154,6 +170,11 @@ def compare_closed_chain(*, duration: float = 2.0, substeps: int | None = None, 
              "theta": _max_err(ours.theta, run.theta), "object_position": pos, "object_rotation": rot}
         if run.F is not None:
             e["F"] = _max_err(ours.F, run.F)
+        if dissipation is not None and dissipation.stick_slip:  # the stick phases of each motor
+            ours_stuck, stuck = (np.abs(r.dtheta) <= STICK_VELOCITY for r in (ours, run))
+            e["stick_mismatch"] = float(np.mean(ours_stuck != stuck))
+            e["stuck_fraction"] = float(np.mean(stuck))
+            out["errors"]["stuck_fraction"] = float(np.mean(ours_stuck))
         out["errors"][name] = e
         out["wall_time"][name] = run.wall_time
         assert run.closure is not None  # an engine logs the closure of a closed chain
@@ -163,9 +184,11 @@ def compare_closed_chain(*, duration: float = 2.0, substeps: int | None = None, 
 
 
 def run_validation(out_dir=None, json_path=None, *, progress: bool = True, closed_duration: float = 2.0,
-                   losses_duration: float = 1.0) -> dict:
+                   losses_duration: float = 1.0, stick_slip_duration: float = 1.0) -> dict:
     """Validate the plant: Section V.A against MuJoCo, the closed chain against MuJoCo and Pinocchio, and
-    the closed chain with :data:`VALIDATION_DISSIPATION` against MuJoCo.
+    the closed chain with :data:`VALIDATION_DISSIPATION` (tanh friction) and with
+    :data:`VALIDATION_STICK_SLIP` (stick-slip friction, MuJoCo's ``frictionloss``; ``stick_slip_duration``
+    long, which must hold both phases) against MuJoCo.
 
     Returns the summary (the JSON content): per scenario its errors, and ``checks``, one row per
     comparison ``{"name", "value", "tolerance", "ok"}`` against :data:`TOLERANCES`, and ``passed``. With
@@ -179,6 +202,8 @@ def run_validation(out_dir=None, json_path=None, *, progress: bool = True, close
     cc = compare_closed_chain(duration=closed_duration, progress=progress)
     lo = compare_closed_chain(duration=losses_duration, progress=progress, engines=("mujoco",),
                               dissipation=VALIDATION_DISSIPATION)
+    ss = compare_closed_chain(duration=stick_slip_duration, progress=progress, engines=("mujoco",),
+                              dissipation=VALIDATION_STICK_SLIP)
     summary: dict[str, Any] = {
         "section_va": {"errors": va["errors"], "substeps": va["substeps"], "wall_time": va["wall_time"],
                        "duration": 2.0, "dt": 1e-3, "mujoco_timestep": 1e-4},
@@ -189,10 +214,16 @@ def run_validation(out_dir=None, json_path=None, *, progress: bool = True, close
         "losses": {"errors": lo["errors"], "substeps": lo["substeps"], "wall_time": lo["wall_time"],
                    "closure": lo["closure"], "duration": losses_duration,
                    "dissipation": VALIDATION_DISSIPATION.describe()},
+        "stick_slip": {"errors": ss["errors"], "substeps": ss["substeps"], "wall_time": ss["wall_time"],
+                       "closure": ss["closure"], "duration": stick_slip_duration,
+                       "dissipation": VALIDATION_STICK_SLIP.describe(), "stick_velocity": STICK_VELOCITY},
     }
     values = {"V.A q [rad]": va["errors"]["q"], "V.A dq [rad/s]": va["errors"]["dq"],
               "V.A theta [rad]": va["errors"]["theta"]}
-    for scenario, result in (("closed", cc), ("losses", lo)):
+    values["stick-slip/mujoco stick mismatch [-]"] = ss["errors"]["mujoco"]["stick_mismatch"]
+    stuck = ss["errors"]["stuck_fraction"]
+    values["stick-slip one phase only [-]"] = max(stuck, 1.0 - stuck)
+    for scenario, result in (("closed", cc), ("losses", lo), ("stick-slip", ss)):
         for eng in ("mujoco", "pinocchio"):
             e = result["errors"].get(eng)
             if e:
@@ -239,14 +270,19 @@ def format_validation(summary: dict) -> list[str]:
     for c in summary["checks"]:
         lines.append(f"  {c['name']:34s} {c['value']:10.3e}  <= {c['tolerance']:.0e}  "
                      f"{'ok' if c['ok'] else 'EXCEEDED'}")
-    for key, label in (("closed_chain", "closed chain"), ("losses", "with losses")):
+    for key, label in (("closed_chain", "closed chain"), ("losses", "with losses"),
+                       ("stick_slip", "stick-slip")):
         part = summary[key]
         lines.append(f"  closure residual max [m|rad], {label}: "
                      + ", ".join(f"{k} {v:.2e}" for k, v in part["closure"].items()))
     wall = [("V.A", summary["section_va"]["wall_time"]), ("closed chain", summary["closed_chain"]["wall_time"]),
-            ("with losses", summary["losses"]["wall_time"])]
+            ("with losses", summary["losses"]["wall_time"]), ("stick-slip", summary["stick_slip"]["wall_time"])]
     lines.append("  wall time [s]: " + "; ".join(label + " " + ", ".join(f"{k} {v:.2f}" for k, v in w.items())
                                                  for label, w in wall))
+    ss = summary["stick_slip"]["errors"]
+    lines.append(f"  stick-slip: motor-samples stuck, daejnea {ss['stuck_fraction']:.1%}, MuJoCo "
+                 f"{ss['mujoco']['stuck_fraction']:.1%} (|theta'| <= {summary['stick_slip']['stick_velocity']:g} "
+                 "rad/s)")
     failed = [c["name"] for c in summary["checks"] if not c["ok"]]
     lines.append("every check holds" if not failed else f"{len(failed)} check(s) exceed their tolerance: "
                  + ", ".join(failed))

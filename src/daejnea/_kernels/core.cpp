@@ -160,19 +160,47 @@ struct Plant {
     std::lock_guard<std::mutex> hold(busy);
     return plant.period(x.data(), tau.data(), dt, substeps);
   }
-  // spring damping D, viscous bv and Coulomb fc friction (nv each) with the Coulomb smoothing velocity vs
-  In D, bv, fc;
-  void set_dissipation(In D_, In bv_, In fc_, double vs) {
+  // the losses (nv each): spring damping D, viscous bv, Coulomb fc, static fs, Stribeck velocity vst, load
+  // coefficient mu; the model: stick-slip (resolved per substep) or tanh with the velocity vs
+  In D, bv, fc, fs, vst, mu;
+  void set_losses(In D_, In bv_, In fc_, In fs_, In vst_, In mu_, bool stick_slip, double vs) {
     const std::size_t nv = static_cast<std::size_t>(mdl.nv);
-    if (D_.size() != nv || bv_.size() != nv || fc_.size() != nv || !(vs > 0.0))
-      throw std::invalid_argument("set_dissipation: D, bv, fc must have nv entries and vs must be > 0");
+    for (const In* a : {&D_, &bv_, &fc_, &fs_, &vst_, &mu_})
+      if (a->size() != nv) throw std::invalid_argument("set_losses: D, bv, fc, fs, vst, mu must have nv entries");
+    if (!(vs > 0.0)) throw std::invalid_argument("set_losses: vs must be > 0");
+    std::lock_guard<std::mutex> hold(busy);
     D = D_;
     bv = bv_;
     fc = fc_;
+    fs = fs_;
+    vst = vst_;
+    mu = mu_;
     plant.D = D.data();
     plant.bv = bv.data();
     plant.fc = fc.data();
+    plant.fs = fs.data();
+    plant.vst = vst.data();
+    plant.mu = mu.data();
+    plant.stick_slip = stick_slip;
     plant.vs = vs;
+  }
+  // stick-slip friction: the motors' modes over a substep from x under tau, and the step after it
+  void friction_modes(In x, In tau, Out modes) {
+    check_friction(x.size(), tau.size(), modes.size());
+    std::lock_guard<std::mutex> hold(busy);
+    for (std::size_t k = 0; k < modes.size(); ++k) modes.data()[k] = 1.0;
+    if (plant.resolves_dry_friction()) plant.friction_modes(x.data(), tau.data(), modes.data());
+  }
+  void dry_friction(In x0, Out x, double h, In tau, In modes) {
+    check_friction(x0.size(), tau.size(), modes.size());
+    if (x.size() != x0.size() || !(h > 0.0)) throw std::invalid_argument("Plant.dry_friction: x0 and x differ, h <= 0");
+    std::lock_guard<std::mutex> hold(busy);
+    if (plant.resolves_dry_friction()) plant.dry_friction(x0.data(), x.data(), h, tau.data(), modes.data());
+  }
+  void check_friction(std::size_t nx, std::size_t ntau, std::size_t nmodes) const {
+    const std::size_t nv = static_cast<std::size_t>(mdl.nv);
+    if (nx != static_cast<std::size_t>(plant.state_size()) || ntau != nv || nmodes != nv)
+      throw std::invalid_argument("Plant: x must have the state's size, tau and modes nv entries");
   }
   // the held object for diagnostics: its frame's chain and placement, hand a's joint and placement, inertia
   Ints obj_chain;
@@ -204,10 +232,13 @@ struct Plant {
     if (!plant.closed || plant.obj_chain == nullptr) return true;
     return plant.object_state(xs, xs + nv, ddq.data(), Fb.data(), F.data(), pose.data(), V.data());
   }
-  bool derivative(In x, In tau, Out dx) {
+  bool derivative(In x, In tau, Out dx, const nb::object& modes) {
+    const double* sg = optional(modes);
+    if (sg != nullptr && nb::cast<In>(modes).size() != static_cast<std::size_t>(mdl.nv))
+      throw std::invalid_argument("Plant.derivative: modes must have nv entries");
     std::lock_guard<std::mutex> hold(busy);
     std::vector<double> tl;
-    return plant.derivative(x.data(), tau.data(), dx.data(), tl);
+    return plant.derivative(x.data(), tau.data(), dx.data(), tl, sg);
   }
 };
 
@@ -480,13 +511,21 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
            "Fb"_a.noconvert(), "e"_a.noconvert(), "de"_a.noconvert(),
            "q'' under the link torque; closed chain also F_b and the closure error and rate; false if singular "
            "or not finite")
-      .def("derivative", &Plant::derivative, "x"_a, "tau"_a, "dx"_a.noconvert(),
-           "dx = f(x, tau), x = [q, q', theta, theta'] (rigid [q, q']); false if singular or not finite")
+      .def("derivative", &Plant::derivative, "x"_a, "tau"_a, "dx"_a.noconvert(), "modes"_a.none() = nb::none(),
+           "dx = f(x, tau), x = [q, q', theta, theta'] (rigid [q, q']); stick-slip friction: the motors in the "
+           "modes given (default: sliding with their velocities' signs); false if singular or not finite")
       .def("period", &Plant::period, "x"_a.noconvert(), "tau"_a, "dt"_a, "substeps"_a,
            "One control period of `substeps` RK4 steps with tau held, x in place (the interpreter lock "
            "released); false if singular or not finite")
-      .def("set_dissipation", &Plant::set_dissipation, "D"_a, "bv"_a, "fc"_a, "vs"_a,
-           "Spring damping D, viscous bv and Coulomb fc friction (nv each), Coulomb smoothing velocity vs")
+      .def("set_losses", &Plant::set_losses, "D"_a, "bv"_a, "fc"_a, "fs"_a, "vst"_a, "mu"_a, "stick_slip"_a, "vs"_a,
+           "The losses (nv each): spring damping D, viscous bv, Coulomb fc, static fs, Stribeck velocity vst, "
+           "load coefficient mu; stick-slip (resolved after each substep) or tanh(w / vs)")
+      .def("friction_modes", &Plant::friction_modes, "x"_a, "tau"_a, "modes"_a.noconvert(),
+           "Stick-slip friction: the motors' modes over a substep from x under tau (-1, 1 sliding, 0 free, "
+           "2 held; all 1 without stick-slip friction)")
+      .def("dry_friction", &Plant::dry_friction, "x0"_a, "x"_a.noconvert(), "h"_a, "tau"_a, "modes"_a,
+           "The stick-slip step of the dry friction after a substep of h from x0 to x (in place) in the modes "
+           "given under tau; nothing without stick-slip friction")
       .def("attach_object", &Plant::attach_object, "chain"_a, "ff"_a, "a_joint"_a, "a_ff"_a, "mass"_a, "Ic"_a,
            "com"_a, "g"_a, "The held object, for diagnostics: its frame's chain and placement, hand a's joint "
            "and placement, its inertia")

@@ -3,6 +3,7 @@
 // Baumgarte stabilisation), and the fixed-step RK4 integration of one control period with the torque held.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -141,16 +142,131 @@ struct PlantModel {
 
   int state_size() const { return rigid ? 2 * nv : 4 * nv; }
 
-  // Dissipation the controllers do not model (all zero by default): spring damping D between motor and
-  // link, viscous friction bv and Coulomb friction fc on the driven coordinate (theta elastic, q rigid),
-  // the Coulomb force smoothed as fc tanh(velocity / vs).
+  // The losses (all null by default: none): spring damping D between motor and link and viscous friction bv
+  // on the driven coordinate (theta elastic, q rigid); the dry friction of a drive, Coulomb fc, static
+  // fs >= fc, Stribeck velocity vst > 0 and load coefficient mu (daejnea/robots/losses.py): its level on a
+  // sliding coordinate is L(w) = fc + (fs - fc) exp(-(w / vst)^2) + mu |tau_e|. Two models: "tanh" puts
+  // tanh(w / vs) L(w) into the dynamics (a stiff stand-in for sign(w) L(w)); "stick-slip" (elastic mode)
+  // gives each motor a mode over each substep, from its state at the start (friction_modes): sliding with
+  // the sign of its velocity (sigma L(w) in the dynamics), held (at rest with a holding torque within the
+  // breakaway: theta fixed) or free (at rest, breaking away: no dry friction in the dynamics), and resolves
+  // what the modes cannot, a stop, a reversal, a breakaway, after the substep (dry_friction).
   const double* D = nullptr;
   const double* bv = nullptr;
   const double* fc = nullptr;
+  const double* fs = nullptr;
+  const double* vst = nullptr;
+  const double* mu = nullptr;
+  bool stick_slip = false;
   double vs = 1.0;
+  std::vector<double> modes;  // stick-slip: the motors' modes over the current substep
+  static constexpr double HELD = 2.0;  // the mode of a motor held at rest (the others: -1, 1 sliding, 0 free)
 
-  double friction(int k, double w) const {
-    return (bv ? bv[k] * w : 0.0) + (fc ? fc[k] * std::tanh(w / vs) : 0.0);
+  // The dry friction level L(w) [N m] of coordinate k under the load torque te (terms added only where they
+  // are nonzero, so that the plain Coulomb level is fc exactly).
+  double dry_level(int k, double w, double te) const {
+    double level = fc[k];
+    if (fs[k] != fc[k]) level += (fs[k] - fc[k]) * std::exp(-(w / vst[k]) * (w / vst[k]));
+    if (mu[k] != 0.0) level += mu[k] * std::fabs(te);
+    return level;
+  }
+
+  static double sign(double w) { return w > 0.0 ? 1.0 : (w < 0.0 ? -1.0 : 0.0); }
+
+  // The friction on coordinate k at velocity w under the load te: viscous and the dry friction (tanh, or
+  // stick-slip sliding in the mode md).
+  double friction(int k, double w, double te, double md) const {
+    if (!fc) return bv ? bv[k] * w : 0.0;
+    const double dry = stick_slip ? (md == 1.0 || md == -1.0 ? md * dry_level(k, w, te) : 0.0)
+                                  : std::tanh(w / vs) * dry_level(k, w, te);
+    return (bv ? bv[k] * w : 0.0) + dry;
+  }
+
+  // Whether period() resolves a dry friction after each substep.
+  bool resolves_dry_friction() const { return stick_slip && fc != nullptr && !rigid; }
+
+  // Motor k's elastic torque tau_e at x, and by how much the torque that holds it at rest there under tau
+  // exceeds its breakaway torque: |tau - tau_e| - (fs + mu |tau_e|) (the breakaway, > 0, in brk).
+  double hold_excess(const double* x, const double* tau, int k, double& brk) const {
+    const double te = K[k] * (x[2 * nv + k] - x[k]) + (D ? D[k] * (x[3 * nv + k] - x[nv + k]) : 0.0);
+    brk = fs[k] + mu[k] * std::fabs(te);
+    return std::fabs(tau[k] - te) - brk;
+  }
+
+  // The motors' modes over a substep from x under tau (stick-slip; see above).
+  void friction_modes(const double* x, const double* tau, double* md) const {
+    for (int k = 0; k < nv; ++k) {
+      const double w = x[3 * nv + k];
+      double brk;
+      md[k] = w != 0.0 ? sign(w) : (hold_excess(x, tau, k, brk) <= 0.0 && brk > 0.0 ? HELD : 0.0);
+    }
+  }
+
+  // The stick-slip step of the dry friction on the motors (elastic mode), after one substep of h from x0 to
+  // x (in place) with the modes md (friction_modes at x0) under tau. A motor still sliding the same way keeps
+  // its step, and so does a held motor whose holding torque at x is still within its breakaway. For the
+  // others the end of the step is done again, over r: a free motor, the whole step (r = h); one that
+  // stopped in it, from the instant t* = h w0 / (w0 - w) its velocity crossed zero (linear in the step), with
+  // the dry friction of that part taken back (at the level of x: w_f = w + sigma r L / B); a held motor that
+  // breaks away, from the instant its holding torque crossed the breakaway (linear in the step), starting
+  // from rest with the mean net torque of that part (w_f = sign (r / B) (breakaway + excess / 2)). The
+  // friction torque f over that part is fixed implicitly by the velocity it leaves, w = w_f - r f / B (held
+  // over it, it also moves theta by r (w - w_f) / 2):
+  //  * stick when |B w_f / r| (the torque that stops the motor within r) <= the breakaway torque
+  //    fs + mu |te| (te the elastic torque at x): w = 0; a motor at rest in x0 stays exactly where it was;
+  //  * slide otherwise: w = sign(w_f) u with u = |w_f| - (r / B) L(u) in (0, |w_f|), L at the new velocity
+  //    (implicit), by a safeguarded Newton iteration.
+  void dry_friction(const double* x0, double* x, double h, const double* tau, const double* md) const {
+    for (int k = 0; k < nv; ++k) {
+      double& th = x[2 * nv + k];
+      double& w = x[3 * nv + k];
+      const double w0 = x0[3 * nv + k], sg = md[k];
+      if ((sg == 1.0 || sg == -1.0) && sign(w) == sg) continue;  // sliding on
+      double brk;
+      const double excess = hold_excess(x, tau, k, brk);
+      if (!(brk > 0.0)) continue;  // no dry friction on this motor
+      const double te = K[k] * (th - x[k]) + (D ? D[k] * (w - x[nv + k]) : 0.0);
+      double r = h, wf = w, thf = th;  // what is done again, and the state without its dry friction
+      if (sg == HELD) {
+        if (excess <= 0.0) continue;  // still held
+        double brk0;
+        const double e0 = std::min(hold_excess(x0, tau, k, brk0), 0.0);
+        r = h * excess / (excess - e0);
+        wf = sign(tau[k] - te) * r / B[k] * (brk + 0.5 * excess);
+        thf = th + 0.5 * r * wf;
+      } else if (sg != 0.0) {
+        if (w == 0.0) continue;  // stopped at the end of the step: the next step's mode decides
+        r = h * (1.0 - w0 / (w0 - w));
+        wf = w + r / B[k] * sg * dry_level(k, w, te);
+        thf = th + 0.5 * r * (wf - w);
+      }
+      const double a = r / B[k], W = std::fabs(wf);
+      const double c0 = fc[k] + mu[k] * std::fabs(te);  // the level without the Stribeck term
+      const double ds = fs[k] - fc[k];
+      if (W <= a * brk) {  // stick
+        th = w0 == 0.0 ? x0[2 * nv + k] : thf - 0.5 * r * wf;
+        w = 0.0;
+        continue;
+      }
+      double u = W - a * c0;  // the root without a Stribeck term
+      if (ds > 0.0) {  // g(u) = u + a L(u) - W: g(0) < 0 <= g(W)
+        double lo = 0.0, hi = W;
+        u = std::min(std::max(W - a * (c0 + ds * std::exp(-(W / vst[k]) * (W / vst[k]))), lo), hi);
+        for (int it = 0; it < 60; ++it) {
+          const double z = u / vst[k], e = std::exp(-z * z);
+          const double g = u + a * (c0 + ds * e) - W;
+          if (g > 0.0) hi = u; else lo = u;
+          const double dg = 1.0 - a * ds * 2.0 * z / vst[k] * e;
+          double un = u - g / dg;
+          if (!(dg > 0.0) || !(un > lo && un < hi)) un = 0.5 * (lo + hi);
+          if (std::fabs(un - u) <= 1e-15 * W) { u = un; break; }
+          u = un;
+        }
+      }
+      const double wn = std::copysign(u, wf);
+      th = thf + 0.5 * r * (wn - wf);
+      w = wn;
+    }
   }
 
   // The torque reaching the links at x under motor torque tau: elastic K (theta - q) + D (theta' - q')
@@ -159,7 +275,7 @@ struct PlantModel {
     const double* q = x;
     const double* v = x + nv;
     if (rigid) {
-      for (int k = 0; k < nv; ++k) tl[k] = tau[k] - friction(k, v[k]);
+      for (int k = 0; k < nv; ++k) tl[k] = tau[k] - friction(k, v[k], tau[k], sign(v[k]));  // load: the motor torque
       return;
     }
     const double* th = x + 2 * nv;
@@ -167,8 +283,10 @@ struct PlantModel {
     for (int k = 0; k < nv; ++k) tl[k] = K[k] * (th[k] - q[k]) + (D ? D[k] * (dth[k] - v[k]) : 0.0);
   }
 
-  // dx = f(x, tau): x = [q, q', theta, theta'] (rigid: [q, q'])
-  bool derivative(const double* x, const double* tau, double* dx, std::vector<double>& tl) {
+  // dx = f(x, tau): x = [q, q', theta, theta'] (rigid: [q, q']); stick-slip: the motors in the modes md
+  // (nullptr: sliding with the signs of their velocities in x)
+  bool derivative(const double* x, const double* tau, double* dx, std::vector<double>& tl,
+                  const double* md = nullptr) {
     double Fb[6], e[6], de[6];
     const double* q = x;
     const double* v = x + nv;
@@ -180,25 +298,36 @@ struct PlantModel {
     if (!link_acceleration(q, v, tl.data(), dx + nv, Fb, e, de)) return false;  // link side of eq. (26)
     for (int k = 0; k < nv; ++k) {
       dx[2 * nv + k] = dth[k];
-      dx[3 * nv + k] = (tau[k] - tl[k] - friction(k, dth[k])) / B[k];  // motor side of eq. (26)
+      const double mk = md ? md[k] : sign(dth[k]);
+      dx[3 * nv + k] = mk == HELD ? 0.0 : (tau[k] - tl[k] - friction(k, dth[k], tl[k], mk)) / B[k];  // eq. (26)
     }
     return true;
   }
 
-  // One control period: `substeps` classical RK4 steps of h = dt / substeps with tau held; x in place.
+  // One control period: `substeps` classical RK4 steps of h = dt / substeps with tau held; with stick-slip
+  // friction, each with the motors' modes of its start (a split of the dynamics by mode) and followed by
+  // dry_friction; x in place.
   bool period(double* x, const double* tau, double dt, int substeps) {
     const int n = state_size();
     const double h = dt / substeps;
-    std::vector<double> k1(n), k2(n), k3(n), k4(n), y(n), tl;
+    const bool dry = resolves_dry_friction();
+    std::vector<double> k1(n), k2(n), k3(n), k4(n), y(n), tl, x0(dry ? n : 0);
+    if (dry) modes.resize(nv);
+    const double* sg = dry ? modes.data() : nullptr;
     for (int s = 0; s < substeps; ++s) {
-      if (!derivative(x, tau, k1.data(), tl)) return false;
+      if (dry) {
+        std::copy(x, x + n, x0.begin());
+        friction_modes(x, tau, modes.data());
+      }
+      if (!derivative(x, tau, k1.data(), tl, sg)) return false;
       for (int c = 0; c < n; ++c) y[c] = x[c] + 0.5 * h * k1[c];
-      if (!derivative(y.data(), tau, k2.data(), tl)) return false;
+      if (!derivative(y.data(), tau, k2.data(), tl, sg)) return false;
       for (int c = 0; c < n; ++c) y[c] = x[c] + 0.5 * h * k2[c];
-      if (!derivative(y.data(), tau, k3.data(), tl)) return false;
+      if (!derivative(y.data(), tau, k3.data(), tl, sg)) return false;
       for (int c = 0; c < n; ++c) y[c] = x[c] + h * k3[c];
-      if (!derivative(y.data(), tau, k4.data(), tl)) return false;
+      if (!derivative(y.data(), tau, k4.data(), tl, sg)) return false;
       for (int c = 0; c < n; ++c) x[c] = x[c] + (h / 6.0) * (k1[c] + 2.0 * (k2[c] + k3[c]) + k4[c]);
+      if (dry) dry_friction(x0.data(), x, h, tau, modes.data());
     }
     return all_finite(x, n);
   }

@@ -5,11 +5,12 @@ link-side Pinocchio model with its stiffness, motor inertia and, for a closed ch
 the grasp and the payload) into a :class:`PlantModel`: the checked ``K`` and ``B``, the model the
 dynamics run on (the object appended to hand a's body in closed chain, ``B`` as armature in rigid
 mode) and its packed form for the kernels (``plant.hpp``). :class:`Dissipation` holds the plant's
-losses that the controllers do not model.
+losses (a :class:`~daejnea.robots.losses.JointLosses`) and the model of its dry friction.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -18,52 +19,109 @@ import pinocchio as pin
 
 from daejnea import _kernels as kn
 from daejnea.checks import check_array, per_joint
-from daejnea.errors import ModelError, ParameterError, UnsupportedJoint
+from daejnea.errors import ModelError, ParameterError, ShapeError, UnsupportedJoint
 from daejnea.recursion import kernel_model
+from daejnea.robots.losses import JointLosses, LossVectors
 from daejnea.schema import describe, floats, param
 from daejnea.system import ClosedChainSystem, Grasp
 
-__all__ = ["Dissipation", "PlantModel", "assemble"]
+__all__ = ["FRICTION_MODELS", "Dissipation", "PlantModel", "assemble"]
 
-@dataclass(frozen=True)
+#: The plant's models of the dry friction (:class:`Dissipation`).
+FRICTION_MODELS = ("stick-slip", "tanh")
+
+_LOSS_FIELDS = {f.name: f for f in dataclasses.fields(JointLosses)}
+
+
+def _loss_field(name: str):
+    """:class:`~daejnea.robots.losses.JointLosses`' field ``name``, declared again (default, unit, help)."""
+    f = _LOSS_FIELDS[name]
+    return dataclasses.field(default=f.default, metadata=f.metadata)
+
+
+@dataclass(frozen=True, eq=False)
 class Dissipation:
-    """Losses of the plant that the controllers do not model (all zero by default).
+    """The losses of the plant: per joint a :class:`~daejnea.robots.losses.JointLosses` (its fields, flat:
+    spring damping, viscous, Coulomb, static friction, Stribeck velocity, load friction; that module gives
+    the friction law) and the model the plant integrates its dry friction with. All zero by default.
 
-    ``spring_damping`` D [N m s/rad]: the elastic torque becomes ``K (theta - q) + D (theta' - q')``;
-    ``viscous`` [N m s/rad] and ``coulomb`` [N m]: friction on the motor (the joint in rigid mode),
-    ``viscous w + coulomb tanh(w / coulomb_velocity)`` against its velocity ``w``. The tanh is a smooth
-    stand-in for ``coulomb sign(w)`` (76% of it at ``w = coulomb_velocity`` [rad/s], 99.9% at 4x): it
-    keeps the dynamics smooth for RK4, and at rest it is zero. Scalars or (nv,) arrays, all >= 0.
+    ``friction_model``:
+
+    * ``"stick-slip"`` (default): the dry friction (Coulomb, static with its Stribeck dip, load-dependent) as
+      a drive has it, stiction included, resolved after every RK4 substep by an implicit friction step on
+      the motors (``plant.hpp``: ``dry_friction``; the docs' plant page gives the scheme, its order and its
+      tolerance). Elastic joints only (in rigid mode the joint's friction is coupled through the mass
+      matrix).
+    * ``"tanh"``: ``sign(w)`` replaced by ``tanh(w / coulomb_velocity)`` in the smooth dynamics (76% of the
+      level at ``w = coulomb_velocity`` [rad/s], 99.9% at 4x): no stiction (a joint under a torque below
+      the breakaway creeps), and a slope ``level / coulomb_velocity`` that makes RK4 need short steps. Kept
+      to compare with earlier results.
+
+    The viscous part and the spring damping are in the smooth dynamics in both. :meth:`of` builds one
+    from a :class:`~daejnea.robots.losses.JointLosses`; :attr:`losses` gives it back.
     """
 
-    spring_damping: float | np.ndarray = param(
-        0.0, kind="number", unit="N m s/rad", minimum=">= 0", plain=floats,
-        help="plant spring damping: tau_e = K (theta - q) + D (theta' - q')")
-    viscous: float | np.ndarray = param(0.0, kind="number", unit="N m s/rad", minimum=">= 0", plain=floats,
-                                        help="plant motor viscous friction")
-    coulomb: float | np.ndarray = param(0.0, kind="number", unit="N m", minimum=">= 0", plain=floats,
-                                        help="plant motor Coulomb friction (smoothed by tanh)")
+    spring_damping: float | np.ndarray = _loss_field("spring_damping")
+    viscous: float | np.ndarray = _loss_field("viscous")
+    coulomb: float | np.ndarray = _loss_field("coulomb")
+    static_friction: float | np.ndarray | None = _loss_field("static_friction")
+    stribeck_velocity: float | np.ndarray = _loss_field("stribeck_velocity")
+    load_friction: float | np.ndarray = _loss_field("load_friction")
+    friction_model: str = param("stick-slip", kind="string", choices=FRICTION_MODELS,
+                                help="how the plant integrates the dry friction: stick-slip (stiction, "
+                                     "implicit per substep) or tanh (smoothed, for comparison)")
     coulomb_velocity: float = param(0.01, kind="number", unit="rad/s", minimum="> 0", plain=floats,
-                                    help="the velocity scale of the Coulomb friction's tanh")
+                                    help="the velocity scale of the tanh friction model")
 
     def __post_init__(self):
-        for name in ("spring_damping", "viscous", "coulomb"):
-            v = np.asarray(getattr(self, name), float)
-            if not np.all(np.isfinite(v)) or np.any(v < 0.0):
-                raise ParameterError(f"dissipation {name}: every entry must be finite and >= 0, got {v.tolist()}")
+        try:
+            losses = JointLosses(**{n: getattr(self, n) for n in _LOSS_FIELDS})
+        except (ParameterError, ShapeError) as exc:  # the plant's key, not the record's class
+            raise type(exc)(str(exc).replace("JointLosses.", "plant ")) from None
+        for n in _LOSS_FIELDS:  # as the record holds them: floats or read-only arrays
+            object.__setattr__(self, n, getattr(losses, n))
+        object.__setattr__(self, "_losses", losses)
+        if self.friction_model not in FRICTION_MODELS:
+            raise ParameterError(f"plant friction_model: {self.friction_model!r} is not one of "
+                                 f"{', '.join(FRICTION_MODELS)}")
         vs = float(self.coulomb_velocity)
         if not (math.isfinite(vs) and vs > 0.0):
-            raise ParameterError(f"dissipation coulomb_velocity: must be > 0 [rad/s], got {self.coulomb_velocity!r}")
+            raise ParameterError(f"plant coulomb_velocity: must be > 0 [rad/s], got {self.coulomb_velocity!r}")
+
+    @classmethod
+    def of(cls, losses: JointLosses, *, friction_model: str = "stick-slip",
+           coulomb_velocity: float = 0.01) -> Dissipation:
+        """The plant's losses ``losses`` (e.g. a robot file's), integrated with ``friction_model``."""
+        if not isinstance(losses, JointLosses):
+            raise ParameterError(f"Dissipation.of: expected a JointLosses, got {type(losses).__name__}")
+        return cls(**{n: getattr(losses, n) for n in _LOSS_FIELDS}, friction_model=friction_model,
+                   coulomb_velocity=coulomb_velocity)
+
+    def __eq__(self, other):
+        if not isinstance(other, Dissipation):
+            return NotImplemented
+        return (self.losses == other.losses and self.friction_model == other.friction_model
+                and self.coulomb_velocity == other.coulomb_velocity)
+
+    __hash__ = None  # type: ignore[assignment]  # arrays are not hashable
+
+    @property
+    def losses(self) -> JointLosses:
+        """The losses as a :class:`~daejnea.robots.losses.JointLosses`."""
+        return self._losses  # type: ignore[attr-defined]  # set in __post_init__
 
     @property
     def active(self) -> bool:
-        return any(np.any(np.asarray(getattr(self, n)) != 0.0) for n in ("spring_damping", "viscous", "coulomb"))
+        """Whether any loss is nonzero."""
+        return self.losses.active
 
-    def vectors(self, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(D, viscous, coulomb)`` as (nv,) arrays."""
-        D, viscous, coulomb = (per_joint(f"dissipation {n}", getattr(self, n), nv)
-                               for n in ("spring_damping", "viscous", "coulomb"))
-        return D, viscous, coulomb
+    @property
+    def stick_slip(self) -> bool:
+        return self.friction_model == "stick-slip"
+
+    def vectors(self, nv: int) -> LossVectors:
+        """Every loss as a read-only (nv,) array (:meth:`JointLosses.vectors`)."""
+        return self.losses.vectors(nv)
 
     def describe(self) -> dict:
         return describe(self)

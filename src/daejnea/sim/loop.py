@@ -29,8 +29,8 @@ __all__ = ["Simulated", "SimulationResult", "rk4_step", "simulate", "zero_order_
 
 class Simulated(Protocol):
     """What :func:`simulate` needs of a plant (:class:`~daejnea.sim.plant.ElasticPlant` is one): its size and
-    modes, its closure error, its RK4 sub-step choice, its state derivative, one compiled control period and
-    the per-sample diagnostics."""
+    modes, its closure error, its RK4 sub-step choice, its state derivative, the modes and the step of its
+    stick-slip friction over a substep, one compiled control period and the per-sample diagnostics."""
 
     nv: int
     model: Any
@@ -41,7 +41,11 @@ class Simulated(Protocol):
 
     def default_substeps(self, q, dt: float = 1e-3) -> int: ...
 
-    def derivative(self, x, tau) -> np.ndarray: ...
+    def derivative(self, x, tau, modes=None) -> np.ndarray: ...
+
+    def friction_modes(self, x, tau) -> np.ndarray: ...
+
+    def friction_step(self, x0, x, h: float, tau, modes) -> None: ...
 
     def advance(self, x, tau, dt: float, substeps: int) -> bool: ...
 
@@ -263,7 +267,10 @@ def simulate(
 
         def advance(tau, tk):
             for i in range(substeps):  # classical RK4, the torque evaluated at every stage
-                x[:] = rk4_step(lambda ts, y: plant.derivative(y, tau_of_t(ts)), tk + i * h, x, h)
+                x0, ts = x.copy(), tk + i * h
+                modes = plant.friction_modes(x0, tau_of_t(ts))  # the motors' over the substep (stick-slip)
+                x[:] = rk4_step(lambda ts, y: plant.derivative(y, tau_of_t(ts), modes), ts, x, h)
+                plant.friction_step(x0, x, h, tau_of_t(ts + h), modes)
             return bounded()
     else:
         assert controller is not None  # exactly one of controller and tau_of_t (checked above)

@@ -44,12 +44,14 @@ import pinocchio as pin
 from daejnea import _kernels as kn
 from daejnea.checks import check_array
 from daejnea.errors import ParameterError, SingularConfiguration
-from daejnea.sim.assembly import Dissipation, assemble
+from daejnea.robots.losses import JointLosses
+from daejnea.sim.assembly import FRICTION_MODELS, Dissipation, assemble
 from daejnea.sim.loop import SimulationResult, simulate
 from daejnea.system import ClosedChainSystem, payload_inertia
 
 __all__ = [
     "BAUMGARTE_OMEGA",
+    "FRICTION_MODELS",
     "Dissipation",
     "ElasticPlant",
     "SimulationResult",
@@ -110,7 +112,9 @@ class ElasticPlant:
     baumgarte_omega
         Natural frequency [rad/s] of the critically damped closure stabilisation.
     dissipation
-        :class:`Dissipation`: spring damping and motor friction (default none).
+        The plant's losses: a :class:`Dissipation` (a :class:`~daejnea.robots.losses.JointLosses` and the
+        model of its dry friction), or a :class:`~daejnea.robots.losses.JointLosses` (integrated with the
+        stick-slip model); default none.
     """
 
     def __init__(
@@ -126,15 +130,18 @@ class ElasticPlant:
         payload=None,
         gravity=None,
         baumgarte_omega: float = BAUMGARTE_OMEGA,
-        dissipation: Dissipation | None = None,
+        dissipation: Dissipation | JointLosses | None = None,
     ):
         a = assemble(model, stiffness, motor_inertia, rigid=rigid, ee_frames=ee_frames, a_M_obj=a_M_obj,
                      b_M_obj=b_M_obj, payload=payload, gravity=gravity)
         self.baumgarte_omega = float(baumgarte_omega)
         if not self.baumgarte_omega >= 0.0:
             raise ParameterError(f"baumgarte_omega must be >= 0 rad/s, got {baumgarte_omega}")
+        if isinstance(dissipation, JointLosses):
+            dissipation = Dissipation.of(dissipation)
         if dissipation is not None and not isinstance(dissipation, Dissipation):
-            raise ParameterError(f"dissipation: expected a Dissipation, got {type(dissipation).__name__}")
+            raise ParameterError(f"dissipation: expected a Dissipation or a JointLosses, got "
+                                 f"{type(dissipation).__name__}")
         self.nv, self.rigid, self.K, self.B = a.model.nv, a.rigid, a.K, a.B
         #: The :class:`~daejnea.system.ClosedChainSystem` (None for an open chain).
         self.system = system = a.system
@@ -154,9 +161,17 @@ class ElasticPlant:
         K = np.zeros(self.nv) if self.K is None else self.K
         self._kernel = kn.Plant(a.kernel.core, *a.closure_rows, self.closed, self.rigid, self.baumgarte_omega, K,
                                 self.B)
+        #: the plant's losses (:class:`Dissipation`)
         self.dissipation = Dissipation() if dissipation is None else dissipation
         if self.dissipation.active:
-            self._kernel.set_dissipation(*self.dissipation.vectors(self.nv), float(self.dissipation.coulomb_velocity))
+            v = self.dissipation.vectors(self.nv)
+            if self.rigid and self.dissipation.stick_slip and (np.any(v.static_friction) or np.any(v.load_friction)):
+                raise ParameterError("the stick-slip friction model needs elastic joints (a rigid joint's dry "
+                                     "friction is coupled through the mass matrix): use friction_model = 'tanh' "
+                                     "in rigid mode")
+            self._kernel.set_losses(v.spring_damping, v.viscous, v.coulomb, v.static_friction, v.stribeck_velocity,
+                                    v.load_friction, self.dissipation.stick_slip,
+                                    float(self.dissipation.coulomb_velocity))
         if system is not None:  # the object, for the per-sample wrenches and pose (plant.hpp: object_state)
             obj, hand_a = kn.frame(a.kernel, "object"), kn.frame(a.kernel, self.ee_frames[0])
             Y = system.payload
@@ -253,7 +268,8 @@ class ElasticPlant:
 
     def accelerations(self, q, dq, theta, dtheta, tau):
         """``(q'', theta'')`` at a state under motor torque ``tau`` (eq. 26, with the plant's
-        :class:`Dissipation`); rigid: ``theta'' = q''``. Compiled (plant.hpp)."""
+        :class:`Dissipation`; with the stick-slip model, a motor at rest feels no dry friction here: the
+        integrator resolves it, :meth:`friction_step`); rigid: ``theta'' = q''``. Compiled (plant.hpp)."""
         nv = self.nv
         if self.rigid:
             dx = self.derivative(np.concatenate([q, dq]), tau)
@@ -376,22 +392,45 @@ class ElasticPlant:
         """RK4 steps per period so that ``w_max h <= SUBSTEP_OMEGA_H`` (at least 1)."""
         w = max(float(self.natural_frequencies(q).max()), self.baumgarte_omega if self.closed else 0.0)
         if self.dissipation.active and not self.rigid:  # the fastest decay rate of a loss on a rotor
-            D, bv, fc = self.dissipation.vectors(self.nv)
-            w = max(w, float(np.max((D + bv + fc / self.dissipation.coulomb_velocity) / self.B)))
+            v = self.dissipation.vectors(self.nv)
+            rate = v.spring_damping + v.viscous  # the stick-slip step is implicit: its dry friction adds none
+            if not self.dissipation.stick_slip:  # the tanh's slope at rest
+                rate = rate + v.static_friction / self.dissipation.coulomb_velocity
+            w = max(w, float(np.max(rate / self.B)))
         return max(1, int(np.ceil(w * dt / SUBSTEP_OMEGA_H - 1e-9)))
 
     # ------------------------------------------------------------ simulation
 
-    def derivative(self, x, tau) -> np.ndarray:
-        """Time derivative of the state vector ``x = [q, q', theta, theta']`` (rigid: ``[q, q']``), compiled."""
+    def derivative(self, x, tau, modes=None) -> np.ndarray:
+        """Time derivative of the state vector ``x = [q, q', theta, theta']`` (rigid: ``[q, q']``), compiled. With
+        the stick-slip model each motor is in the mode ``modes`` (nv,) gives it (:meth:`friction_modes`;
+        default: sliding with the sign of its velocity, no dry friction at rest)."""
         dx = np.empty_like(x)
-        if not self._kernel.derivative(np.ascontiguousarray(x), np.ascontiguousarray(tau, dtype=float), dx):
+        m = None if modes is None else np.ascontiguousarray(modes, dtype=float)
+        if not self._kernel.derivative(np.ascontiguousarray(x), np.ascontiguousarray(tau, dtype=float), dx, m):
             raise SingularConfiguration("the plant's dynamics are singular or not finite at this state")
         return dx
 
+    def friction_modes(self, x, tau) -> np.ndarray:
+        """The motors' modes (nv,) over an RK4 substep from ``x`` under ``tau`` with the stick-slip model (``1``,
+        ``-1`` sliding, ``0`` free at rest, ``2`` held at rest by its stiction; plant.hpp ``friction_modes``);
+        all 1 without stick-slip friction."""
+        modes = np.empty(self.nv)
+        self._kernel.friction_modes(np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(tau, dtype=float),
+                                    modes)
+        return modes
+
+    def friction_step(self, x0, x, h: float, tau, modes) -> None:
+        """The stick-slip step of the dry friction (compiled: plant.hpp ``dry_friction``) on the state ``x``
+        (in place) after an RK4 substep of ``h`` [s] from ``x0`` in the ``modes`` of :meth:`friction_modes`,
+        ``tau`` the torque at its end; nothing without stick-slip friction."""
+        self._kernel.dry_friction(np.ascontiguousarray(x0, dtype=float), x, float(h),
+                                  np.ascontiguousarray(tau, dtype=float), np.ascontiguousarray(modes, dtype=float))
+
     def advance(self, x, tau, dt: float, substeps: int) -> bool:
         """Move the state ``x`` (in place) over one control period ``dt`` [s] with ``tau`` held (``substeps``
-        RK4 steps, compiled: plant.hpp). False if the state blew up (non-finite)."""
+        RK4 steps, each followed by :meth:`friction_step`, compiled: plant.hpp). False if the state blew up
+        (non-finite)."""
         return bool(self._kernel.period(x, np.ascontiguousarray(tau, dtype=float), dt, substeps))
 
     def object_state(self, q, dq, theta, dtheta, tau) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

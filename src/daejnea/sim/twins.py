@@ -19,9 +19,12 @@
     pose on the object (the only soft part of the twin, see
     :data:`WELD_SOLREF`);
   - the plant's :class:`~daejnea.sim.plant.Dissipation`: spring damping as the tendon's damping,
-    viscous friction as the rotor hinge's (the link hinge's in rigid mode) damping, the smoothed
-    Coulomb friction added to the passive forces by a ``mjcb_passive`` callback at every RK4 stage
-    (MuJoCo's own ``frictionloss`` is a non-smooth constraint, not the plant's model);
+    viscous friction as the rotor hinge's (the link hinge's in rigid mode) damping; the dry friction
+    of the stick-slip model as the rotor hinge's ``frictionloss`` (MuJoCo's own dry friction, a
+    constraint solved with the others at every step, made as stiff as the weld:
+    :data:`FRICTION_SOLREF`, :data:`FRICTION_SOLIMP`; a Coulomb level only, so static friction above
+    it and load-dependent friction are refused), that of the tanh model added to the passive forces by
+    a ``mjcb_passive`` callback at every RK4 stage;
   - no other damping, friction, armature (elastic), joint limits or contacts; RK4,
     time step 1e-4 s by default; the motor torque is held over each control
     period exactly as in the plant (the continuous and the held torque differ by
@@ -54,7 +57,7 @@ from daejnea.sim.loop import rk4_step, zero_order_hold
 from daejnea.sim.plant import ElasticPlant
 from daejnea.trajectory import rotation_quaternions
 
-__all__ = ["WELD_SOLIMP", "WELD_SOLREF", "EngineRun", "MujocoTwin", "PinocchioConstraintReference",
+__all__ = ["FRICTION_SOLIMP", "FRICTION_SOLREF", "WELD_SOLIMP", "WELD_SOLREF", "EngineRun", "MujocoTwin", "PinocchioConstraintReference",
            "mujoco_twin_xml"]
 
 
@@ -69,6 +72,13 @@ WELD_SOLREF = (2e-4, 1.0)
 #: with a time constant of 1e-3 s (5e-3 s) these become 1.5e-7 m and 7e-7 rad (3.7e-6 m and
 #: 1.7e-5 rad): the disagreement is the weld's compliance, quadratic in the time constant.
 WELD_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
+
+
+#: MuJoCo ``solref`` and ``solimp`` of the rotors' ``frictionloss`` (the stick-slip model's dry friction):
+#: MuJoCo's friction constraint is soft like its other constraints, a sticking rotor creeps at the rate
+#: its ``solref`` spring allows; at the weld's values it does what a hard constraint would to 1e-4.
+FRICTION_SOLREF = WELD_SOLREF
+FRICTION_SOLIMP = WELD_SOLIMP
 
 
 def _mujoco():
@@ -131,7 +141,15 @@ def mujoco_twin_xml(plant: ElasticPlant, *, timestep: float = 1e-4, weld_solref=
     data = model.createData()
     pin.forwardKinematics(model, data, pin.neutral(model))
     g = model.gravity.linear
-    D, bv, _ = plant.dissipation.vectors(model.nv)  # Coulomb friction: MujocoTwin's passive callback
+    diss = plant.dissipation
+    losses = diss.vectors(model.nv)
+    D, bv = losses.spring_damping, losses.viscous
+    dry = diss.stick_slip and not plant.rigid and bool(np.any(losses.static_friction) or np.any(losses.load_friction))
+    if dry and (np.any(losses.static_friction != losses.coulomb) or np.any(losses.load_friction)):
+        raise ParameterError("the MuJoCo twin's dry friction (frictionloss) is a Coulomb level: it needs "
+                             "static_friction = coulomb and load_friction = 0")
+    fl = (' frictionloss="{!r}" solreffriction="' + _fmt(FRICTION_SOLREF) + '" solimpfriction="'
+          + _fmt(FRICTION_SOLIMP) + '"')
     children: dict[int, list[int]] = {j: [] for j in range(model.njoints)}
     for j in range(1, model.njoints):
         children[model.parents[j]].append(j)
@@ -165,7 +183,7 @@ def mujoco_twin_xml(plant: ElasticPlant, *, timestep: float = 1e-4, weld_solref=
            '  <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>\n',
            f'  <option timestep="{float(timestep)!r}" integrator="RK4" gravity="{_fmt(g)}" '
            'solver="Newton" iterations="200" tolerance="1e-14" ls_tolerance="1e-12">\n',
-           '    <flag contact="disable" frictionloss="disable" limit="disable"/>\n',
+           f'    <flag contact="disable" frictionloss="{"enable" if dry else "disable"}" limit="disable"/>\n',
            "  </option>\n",
            "  <worldbody>\n"]
     for c in children[0]:
@@ -179,7 +197,7 @@ def mujoco_twin_xml(plant: ElasticPlant, *, timestep: float = 1e-4, weld_solref=
             xml.append(f'    <body name={quoteattr("rotor:" + name)} pos="0 0 {-1.0 - 0.1 * i!r}">\n'
                        f'      <inertial pos="0 0 0" mass="1" diaginertia="{B!r} {B!r} {B!r}"/>\n'
                        f'      <joint name={quoteattr("theta:" + name)} type="hinge" axis="0 0 1" '
-                       f'damping="{float(bv[iv])!r}"/>\n'
+                       f'damping="{float(bv[iv])!r}"{fl.format(float(losses.coulomb[iv])) if dry else ""}/>\n'
                        "    </body>\n")
     xml.append("  </worldbody>\n")
     if not plant.rigid:
@@ -251,18 +269,33 @@ class MujocoTwin:
                      if plant.closed else None)
 
     def _coulomb_callback(self):
-        """The plant's smoothed Coulomb friction, ``-fc tanh(w / vs)`` on each driven coordinate's passive
-        force (a MuJoCo passive callback, called at every RK4 stage), or None without Coulomb friction."""
-        diss = self.plant.dissipation
-        fc = diss.vectors(self.plant.nv)[2]
-        if not np.any(fc):
+        """The tanh model's dry friction, ``-tanh(w / vs) L(w)`` on each driven coordinate's passive force
+        (``L`` the level of :mod:`daejnea.robots.losses` under the elastic torque, the motor torque in rigid
+        mode; a MuJoCo passive callback, called at every RK4 stage), or None without (the stick-slip model's
+        is the rotors' ``frictionloss``)."""
+        plant = self.plant
+        diss = plant.dissipation
+        v = diss.vectors(plant.nv)
+        if diss.stick_slip or not np.any(v.static_friction):
             return None
-        dof = self._dq_adr if self.plant.rigid else self._dth_adr
-        f, vs, model = fc[self._v], float(diss.coulomb_velocity), self.mj_model
+        rigid, model = plant.rigid, self.mj_model
+        dof = self._dq_adr if rigid else self._dth_adr
+        fc, fs, vst, mu = (a[self._v] for a in (v.coulomb, v.static_friction, v.stribeck_velocity,
+                                                v.load_friction))
+        vs = float(diss.coulomb_velocity)
+        K = None if rigid else np.asarray(plant.K)[self._v]
+        D = v.spring_damping[self._v]
 
         def passive(m, d):
             if m is model:
-                d.qfrc_passive[dof] -= f * np.tanh(d.qvel[dof] / vs)
+                w = d.qvel[dof]
+                if rigid:
+                    te = d.ctrl[self._act]
+                else:
+                    te = (K * (d.qpos[self._th_adr] - d.qpos[self._q_adr])
+                          + D * (d.qvel[self._dth_adr] - d.qvel[self._dq_adr]))
+                level = fc + (fs - fc) * np.exp(-(w / vst) ** 2) + mu * np.abs(te)
+                d.qfrc_passive[dof] -= np.tanh(w / vs) * level
 
         return passive
 

@@ -257,7 +257,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
     own_chain = system.system if model_robot is robot else ClosedChainSystem.of(model_robot, grasp,
                                                                                   gravity=system.gravity)
     chain = ClosedChainModel(own_chain)
-    plant = ElasticPlant(system.system, dissipation=scenario.dissipation)
+    plant = ElasticPlant(system.system, dissipation=scenario.plant_dissipation)
     q0 = robot.q0.copy()
     # at rest, the springs deflected to hold the chain and the object with the plan's hand wrenches F(0)
     # (its squeeze included; an object accelerating at t = 0 keeps only what balances it at rest)

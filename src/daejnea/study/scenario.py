@@ -48,12 +48,16 @@ scenario file (TOML, :func:`load_scenario`), from the command line, or in Python
     torque_limit = "effort"          # the robot's effort limits, or a value [N m]
     seed = 0                         # of the noise
 
-    [plant]                          # losses the controllers do not model (all 0 by default)
+    [plant]                          # the plant's losses (all 0 by default; daejnea.robots.losses)
     engine = "own"                   # or "mujoco": close the loops on the MuJoCo twin (daejnea[validate])
     spring_damping = 0.5             # [N m s/rad]: tau_e = K (theta - q) + D (theta' - q')
     viscous = 0.1                    # [N m s/rad] motor friction
-    coulomb = 0.5                    # [N m] motor friction, coulomb tanh(theta' / coulomb_velocity)
-    coulomb_velocity = 0.01          # [rad/s]
+    coulomb = 0.5                    # [N m] motor friction: the Coulomb level
+    static_friction = 0.65           # [N m] the breakaway level, >= coulomb (default: coulomb)
+    stribeck_velocity = 0.05         # [rad/s] static -> Coulomb as exp(-(w / v_s)^2)
+    load_friction = 0.0              # [-] adds load_friction |tau_e| to both levels
+    friction_model = "stick-slip"    # or "tanh": sign(w) smoothed as tanh(w / coulomb_velocity), no stiction
+    coulomb_velocity = 0.01          # [rad/s] (tanh only)
 
 ``[control]`` also takes ``model_spread`` (each dynamic parameter of the controllers' model off by its
 own uniform random fraction in [-spread, spread]) and ``model_seed``. Without a motion table the task is
@@ -352,6 +356,12 @@ class Scenario:
         return replace(self, robot=robot, task=task, control=control, sensing=sensing,
                        dissipation=dissipation, **parts.get("", {}))
 
+    @property
+    def plant_dissipation(self) -> Dissipation:
+        """The losses the run's plant has (:class:`~daejnea.sim.plant.Dissipation`): the scenario's
+        ``[plant]`` with the options applied (the command line's, a sweep's axes)."""
+        return self.dissipation
+
     def describe(self) -> dict:
         """The resolved scenario and where its robot came from (for provenance, JSON-ready)."""
         from daejnea.provenance import robot_record
@@ -445,8 +455,15 @@ OPTIONS: dict[str, Option] = {o.name: o for o in (
     Option("torque_limit", ("sensing.torque_limit",), type=str, metavar="effort|N_M"),
     Option("seed", ("sensing.seed", "control.model_seed"),
            help="seed of the noise and of --model-spread (default 0)"),
-    Option("viscous", ("dissipation.viscous",), flag=False),
-    Option("coulomb", ("dissipation.coulomb",), flag=False),
+    Option("viscous", ("dissipation.viscous",), flag=False, axis="[N m s/rad] >= 0"),
+    Option("coulomb", ("dissipation.coulomb",), flag=False, axis="[N m] >= 0"),
+    Option("static_friction", ("dissipation.static_friction",), type=float, metavar="S",
+           axis="[N m] >= the Coulomb level", help="plant breakaway (static) friction [N m], >= the Coulomb level"),
+    Option("stribeck_velocity", ("dissipation.stribeck_velocity",), metavar="V_S", axis="[rad/s] > 0"),
+    Option("load_friction", ("dissipation.load_friction",), type=float, metavar="MU", axis="a coefficient >= 0",
+           help="plant load-dependent friction: adds MU |tau_e| to the Coulomb and static levels"),
+    Option("friction_model", ("dissipation.friction_model",), axis="stick-slip or tanh"),
+    Option("coulomb_velocity", ("dissipation.coulomb_velocity",), flag=False, axis="[rad/s] > 0"),
     Option("engine", ("engine",), flag=False),
 )}
 
@@ -466,7 +483,12 @@ def _sensing(t: Table | None) -> Sensing:
 
 
 def _dissipation(t: Table | None) -> Dissipation:
-    return Dissipation() if t is None else Dissipation(**read_table(t, Dissipation))
+    if t is None:
+        return Dissipation()
+    try:
+        return Dissipation(**read_table(t, Dissipation))
+    except ParameterError as exc:
+        raise ScenarioFileError(t.path, "[plant]", str(exc)) from None
 
 
 _TASK_KEYS = (*keys(Task, readable=True), "sinusoid", "waypoints")

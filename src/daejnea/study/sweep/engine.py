@@ -24,7 +24,7 @@ import numpy as np
 from daejnea.checks import optional_import
 from daejnea.errors import DaejneaError
 from daejnea.study.sweep.run import METRICS, SweepError, base_scenario, run_refs, run_row
-from daejnea.study.sweep.spec import AXES, SweepSpec, shipped_path, sweep_runs, swept_axes, with_files
+from daejnea.study.sweep.spec import AXES, SweepSpec, base_texts, shipped_path, sweep_runs, swept_axes, with_files
 
 __all__ = ["connect", "estimate_seconds", "plot_sweep", "run_sweep", "run_task", "summarize", "versions"]
 
@@ -161,7 +161,8 @@ def estimate_seconds(spec: SweepSpec, workers: int) -> tuple[float, float]:
 def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None, workers: int | None = None,
               restart: bool = False, progress: bool | None = None, timeout: float = 5.0) -> Path:
     """Run the sweep on Dask; write ``results.csv`` (one row a run, sorted by run), ``sweep.json`` (the spec,
-    the client's and the workers' versions) and the plots in ``out_dir``; return the table's path. Runs
+    the text of each base scenario file and robot file: :func:`base_texts`, the client's and the workers'
+    versions) and the plots in ``out_dir``; return the table's path. Runs
     already in the table are not run again (unless ``restart``). Raises :class:`SweepError` (after the
     rows of the runs done) when a worker has other versions than the client or a run cannot start."""
     from tqdm import tqdm
@@ -188,7 +189,7 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None, workers
             found = _worker_versions(client, expected)
             out.mkdir(parents=True, exist_ok=True)
             meta.write_text(json.dumps({"digest": spec.digest, "spec_file": str(spec.path), "spec": spec.text,
-                                        "runs": spec.n_runs,
+                                        "runs": spec.n_runs, "bases": base_texts(spec),
                                         "versions": {"client": expected, "workers": found}}, indent=2))
             if restart or not table.exists():
                 with table.open("w", newline="") as f:

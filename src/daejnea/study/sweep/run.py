@@ -2,8 +2,8 @@
 :func:`~daejnea.study.experiment.run_experiment`, and its row of the results table.
 
 Every run is one controller on one scenario: it plans, simulates (a diverging loop is a result: its
-time is in the table) and returns one row: the run number, the draw, the seed, every axis value and
-every metric (:data:`METRICS`). A :class:`~daejnea.errors.DaejneaError` of the run (an unreachable
+time is in the table) and returns one row: the run number, the draw, the seed, every axis value (the
+plant's losses as its plant had them, :data:`LOSS_COLUMNS`) and every metric (:data:`METRICS`). A :class:`~daejnea.errors.DaejneaError` of the run (an unreachable
 plan, a singular chain) is a result too: its row holds the error, with NaN metrics.
 """
 
@@ -15,11 +15,13 @@ import math
 import os
 import time
 
+import numpy as np
+
 from daejnea.errors import DaejneaError
 from daejnea.study.scenario import OPTIONS
 
-__all__ = ["AXIS_OPTIONS", "METRICS", "SweepError", "base_scenario", "run_one", "run_refs", "run_row",
-           "scenario_of"]
+__all__ = ["AXIS_OPTIONS", "LOSS_COLUMNS", "METRICS", "SweepError", "base_scenario", "loss_record", "run_one",
+           "run_refs", "run_row", "scenario_of"]
 
 
 #: The metrics of a run that its row of the results table holds, in column order.
@@ -58,20 +60,39 @@ def scenario_of(run: dict, spec_scenario: str | None = None, spec_robot: str | N
 
 
 #: The axes that are scenario options (:data:`~daejnea.study.scenario.OPTIONS`), and the value of each
-#: that leaves the base scenario's own (0 encoder counts: its encoders; no poles: its poles).
+#: that leaves the base scenario's own (0 encoder counts: its encoders; no poles: its poles; None: the
+#: base's, e.g. a loss the grid does not set).
 AXIS_OPTIONS = tuple(name for name, option in OPTIONS.items() if option.axis)
-_KEEP_BASE = {"encoder_counts": 0, "spring_damping": 0.0, "stiffness_scale": 1.0, "fl_poles": None,
-              "ct_poles": None}
+_KEEP_BASE = {"encoder_counts": 0, "stiffness_scale": 1.0, "fl_poles": None, "ct_poles": None}
+#: The plant's losses, the columns of a row that record them as the run's plant had them (whatever set them:
+#: the scenario, the robot file, a flag, an axis): per joint, one number when every joint has the same,
+#: else a JSON list in the robot's velocity order.
+LOSS_COLUMNS = ("spring_damping", "viscous", "coulomb", "static_friction", "stribeck_velocity", "load_friction",
+                "friction_model", "coulomb_velocity")
 
 
 def _perturbed(base, run: dict):
     """The scenario of ``run`` from its base scenario: the run's axis values and seed applied."""
     options = {"controllers": (run["controller"],), "seed": run["seed"]}
     for axis in AXIS_OPTIONS:
-        if axis not in _KEEP_BASE or run[axis] != _KEEP_BASE[axis]:
+        if run[axis] is not None and (axis not in _KEEP_BASE or run[axis] != _KEEP_BASE[axis]):
             options[axis] = run[axis]
-    options["observer"] = options["observer"] or None  # 0: no observer
+    options["observer"] = options.get("observer") or None  # 0: no observer
     return base.with_options(**options)
+
+
+def loss_record(scenario) -> dict:
+    """The :data:`LOSS_COLUMNS` of a run of ``scenario``: the losses its plant has
+    (:attr:`~daejnea.study.scenario.Scenario.plant_dissipation`), each joint's resolved (the static level
+    where none is given is the Coulomb level)."""
+    d = scenario.plant_dissipation
+    v = d.vectors(scenario.robot.nv)
+    out: dict = {}
+    for name in LOSS_COLUMNS[:6]:
+        a = getattr(v, name)
+        out[name] = float(a[0]) if a.size and np.all(a == a[0]) else json.dumps(a.tolist())
+    out["friction_model"], out["coulomb_velocity"] = d.friction_model, float(d.coulomb_velocity)
+    return out
 
 
 def run_one(run: dict, spec_scenario: str | None = None, spec_robot: str | None = None,
@@ -89,7 +110,9 @@ def run_row(run: dict, base) -> dict:
     row = {k: (json.dumps(list(v)) if isinstance(v, tuple) else v) for k, v in run.items()}
     start = time.perf_counter()
     try:
-        result = run_experiment(_perturbed(base, run), progress=False)
+        scenario = _perturbed(base, run)
+        row.update(loss_record(scenario))
+        result = run_experiment(scenario, progress=False)
         metrics = result.runs[run["controller"]].metrics
         row.update({m: metrics.get(m) for m in METRICS})
         row["error"] = ""

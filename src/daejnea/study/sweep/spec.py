@@ -22,9 +22,9 @@ from pathlib import Path
 from daejnea.config_file import Table, read_toml
 from daejnea.errors import ConfigFileError, DaejneaError, ParameterError, RobotFileError, SweepFileError
 from daejnea.study.scenario import CONTROLLERS, ENGINES, OPTIONS
-from daejnea.study.sweep.run import AXIS_OPTIONS, base_scenario, run_refs
+from daejnea.study.sweep.run import AXIS_OPTIONS, LOSS_COLUMNS, base_scenario, run_refs
 
-__all__ = ["AXES", "RUN_DEFAULTS", "SweepSpec", "load_sweep", "shipped_path", "sweep_runs", "swept_axes",
+__all__ = ["AXES", "RUN_DEFAULTS", "SweepSpec", "base_texts", "load_sweep", "shipped_path", "sweep_runs", "swept_axes",
            "with_files"]
 
 
@@ -35,8 +35,8 @@ AXES = {"controller": "fl, ct or robust", **{name: OPTIONS[name].axis for name i
 #: The value of every axis in a run where the grid does not set it (the base scenario's own).
 RUN_DEFAULTS = {"controller": "fl", "plant": "own", "model_spread": 0.0, "sigma_q": 0.0, "sigma_dq": 0.0,
                 "encoder_counts": 0, "velocity": "measured", "delay": 0, "observer": 0.0,
-                "stiffness_scale": 1.0, "spring_damping": 0.0, "fl_poles": None, "ct_poles": None, "robot": None,
-                "scenario": None}
+                "stiffness_scale": 1.0, "fl_poles": None, "ct_poles": None, "robot": None, "scenario": None,
+                **dict.fromkeys(LOSS_COLUMNS)}
 _TOP_KEYS = ("scenario", "robot", "draws", "seed", "duration", "grid")
 
 
@@ -98,6 +98,12 @@ def _check_value(axis: str, value, folder: Path):
         if value not in ("measured", "difference"):
             raise bad()
         return value
+    if axis == "friction_model":
+        from daejnea.sim.plant import FRICTION_MODELS
+
+        if value not in FRICTION_MODELS:
+            raise bad()
+        return value
     if axis in ("robot", "scenario"):
         if not isinstance(value, str) or not value:
             raise bad()
@@ -121,7 +127,7 @@ def _check_value(axis: str, value, folder: Path):
         return int(value)
     if axis == "model_spread" and not 0.0 <= value < 0.9:
         raise bad()
-    if axis == "stiffness_scale" and not value > 0:
+    if axis in ("stiffness_scale", "stribeck_velocity", "coulomb_velocity") and not value > 0:
         raise bad()
     if value < 0:
         raise bad()
@@ -167,17 +173,41 @@ def with_files(spec: SweepSpec) -> SweepSpec:
         return spec
     files: dict[str, bytes] = {}
     bases: dict[tuple, tuple[str | None, str, str]] = {}
-    for refs in dict.fromkeys(run_refs(run, spec.scenario, spec.robot) for run in sweep_runs(spec)):
+    runs = sweep_runs(spec)
+    for refs in dict.fromkeys(run_refs(run, spec.scenario, spec.robot) for run in runs):
+        with_scenario = f"with the scenario {refs[0]}: " if refs[0] else ""
         try:
             # not the cache: the files may have changed
             base = base_scenario.__wrapped__(*refs, spec.duration)
         except ConfigFileError:  # names its file
             raise
         except DaejneaError as exc:
-            with_scenario = f"with the scenario {refs[0]}: " if refs[0] else ""
             raise SweepFileError(spec.path, None, with_scenario + str(exc)) from None
+        # the plant's losses of every run (a static level below the Coulomb level, ...): an error here
+        for losses in dict.fromkeys(tuple((a, r[a]) for a in LOSS_COLUMNS if r[a] is not None) for r in runs
+                                    if run_refs(r, spec.scenario, spec.robot) == refs):
+            try:
+                base.with_options(**dict(losses))
+            except DaejneaError as exc:
+                raise SweepFileError(spec.path, "[grid]", with_scenario + str(exc)) from None
         bases[refs] = _pack(base, files)
     return replace(spec, files=files, bases=bases)
+
+
+def base_texts(spec: SweepSpec) -> list[dict]:
+    """Per base scenario of the runs (``spec`` with its files): the scenario file and its text (None: the
+    paper's experiment), the robot (a built-in name or its robot file) and the robot file's text, as the
+    runs read them (for ``sweep.json``)."""
+    from daejnea.robots.builtin import BUILTIN_ROBOTS, builtin_robot_file
+
+    out = []
+    for scenario, robot, urdf_sha in with_files(spec).bases.values():
+        robot_text = (builtin_robot_file(robot).read_text() if robot in BUILTIN_ROBOTS
+                      else spec.files[_key(robot)].decode())
+        out.append({"scenario": scenario,
+                    "scenario_text": None if scenario is None else spec.files[_key(scenario)].decode(),
+                    "robot": robot, "robot_text": robot_text, "urdf_sha256": urdf_sha})
+    return out
 
 
 def sweep_runs(spec: SweepSpec) -> list[dict]:
