@@ -33,8 +33,14 @@ SENSING = [("exact", {}, ""), ("noise 1e-5 rad, 1e-3 rad/s", N1, "--noise 1e-5,1
 LOSSES = [("spring damping 0.5 N m s/rad", Dissipation(spring_damping=0.5), "--spring-damping 0.5"),
           ("spring damping 2", Dissipation(spring_damping=2.0), "--spring-damping 2"),
           ("spring damping 10", Dissipation(spring_damping=10.0), "--spring-damping 10"),
-          ("damping 2, friction 0.5 N m s/rad + 1 N m", Dissipation(spring_damping=2.0, viscous=0.5, coulomb=1.0),
-           "--spring-damping 2 --friction 0.5,1")]
+          ("damping 2, friction 0.5 N m s/rad + 1 N m, tanh model",
+           Dissipation(spring_damping=2.0, viscous=0.5, coulomb=1.0, friction_model="tanh"),
+           "--spring-damping 2 --friction 0.5,1 --friction-model tanh"),
+          ("damping 2, friction 0.5 N m s/rad + 1 N m, stick-slip",
+           Dissipation(spring_damping=2.0, viscous=0.5, coulomb=1.0), "--spring-damping 2 --friction 0.5,1"),
+          ("the same with a breakaway of 1.3 N m",
+           Dissipation(spring_damping=2.0, viscous=0.5, coulomb=1.0, static_friction=1.3),
+           "--spring-damping 2 --friction 0.5,1 --static-friction 1.3")]
 
 
 def run(args):

@@ -11,7 +11,7 @@ import pinocchio as pin
 import pytest
 from oracles import one_joint_model, stick_slip_reference
 
-from daejnea.errors import ParameterError, ScenarioFileError
+from daejnea.core.errors import ParameterError, ScenarioFileError
 from daejnea.sim.plant import Dissipation, ElasticPlant
 
 K1, B1, DT = 100.0, 0.2, 1e-3  # the single joint: spring [N m/rad], rotor [kg m^2]; the control period [s]
@@ -48,7 +48,7 @@ def test_a_loaded_closed_chain_holds_still_under_torques_below_the_breakaway(tmp
     gets 0.8 N m more than the static torque, below its Coulomb level 1 N m. The motors stay exactly where
     they are and so do the links (to round-off: measured 9e-17 rad; 2e-15 rad without friction under the
     static torque alone); at 1.2 N m they move."""
-    from daejnea.validation import closed_chain_plant
+    from daejnea.sim.validation import closed_chain_plant
 
     plant, q0 = closed_chain_plant(dissipation=Dissipation(coulomb=1.0, spring_damping=2.0, viscous=0.5))
     tau_s, theta0 = plant.static_torque(q0)
@@ -106,7 +106,7 @@ def test_the_open_loop_path_resolves_the_same_friction():
 def test_without_dry_friction_the_two_models_are_the_same_plant():
     """Spring damping and viscous friction only: the stick-slip and tanh models give bit-identical runs, and
     no losses at all is the plant without a Dissipation."""
-    from daejnea.validation import closed_chain_plant, closed_chain_torque
+    from daejnea.sim.validation import closed_chain_plant, closed_chain_torque
 
     runs = []
     for diss in (Dissipation(spring_damping=2.0, viscous=0.5),
@@ -125,7 +125,7 @@ def test_mujoco_frictionloss_agrees_on_the_stick_and_the_slip():
     against MuJoCo's frictionloss: 24% of the motor-samples stuck in both, the same stick state in all but
     0.05% of them, the tracks within the stated tolerances."""
     pytest.importorskip("mujoco")
-    from daejnea.validation import STICK_VELOCITY, TOLERANCES, VALIDATION_STICK_SLIP, compare_closed_chain
+    from daejnea.sim.validation import STICK_VELOCITY, TOLERANCES, VALIDATION_STICK_SLIP, compare_closed_chain
 
     r = compare_closed_chain(duration=1.0, engines=("mujoco",), dissipation=VALIDATION_STICK_SLIP)
     e = r["errors"]["mujoco"]
@@ -139,7 +139,7 @@ def test_mujoco_frictionloss_agrees_on_the_stick_and_the_slip():
 
 def test_the_mujoco_twin_refuses_a_friction_it_cannot_model():
     pytest.importorskip("mujoco")
-    from daejnea.sim.twins import MujocoTwin
+    from daejnea.sim.twins.mujoco_twin import MujocoTwin
 
     plant, _ = _one_joint(Dissipation(coulomb=1.0, static_friction=1.3))
     with pytest.raises(ParameterError, match="static_friction = coulomb and load_friction = 0"):

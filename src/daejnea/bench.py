@@ -17,6 +17,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -81,6 +82,8 @@ class BenchReport:
     machine: dict[str, str]
     rows: list[tuple[str, str, Timing, Timing]] = field(default_factory=list)
     once: dict[str, float] = field(default_factory=dict)
+    #: ratios between rows (e.g. a plant run with friction over the same without)
+    ratios: dict[str, float] = field(default_factory=dict)
 
     def ratio(self, group: str, call: str) -> float:
         """Median time of a call over the median pin.rnea of its group."""
@@ -97,6 +100,7 @@ class BenchReport:
             out.append(f"{group:<20} {call:<28} {t.min * 1e6:9.2f} {t.median * 1e6:9.2f} {t.max * 1e6:9.2f} "
                        f"{t.median / ref.median:11.1f} {'(' + format(t.min / ref.min, '.1f') + ')':>7}")
         out += [f"{name}: {seconds:.3f} s" for name, seconds in self.once.items()]
+        out += [f"{name}: {value:.2f}" for name, value in self.ratios.items()]
         return out
 
 
@@ -105,13 +109,13 @@ def _cold_start() -> dict[str, float]:
     feedback-linearization step (kernels compiled at install time: no compilation at run time)."""
     code = (
         "import time; t0 = time.perf_counter();"
-        "import numpy as np; from daejnea.robots import load_robot; from daejnea.elastic import ejnea;"
+        "import numpy as np; from daejnea.robots import load_robot; from daejnea.dynamics.elastic import ejnea;"
         "r = load_robot('paper', visuals=False); ejnea(r.model, np.zeros((5, r.nv)), r.elastic);"
         "t1 = time.perf_counter();"
-        "from daejnea.planner import DualArmSystem; from daejnea.trajectory import PaperTrajectory;"
-        "from daejnea.control import ClosedChainModel, FeedbackLinearization, FLGains;"
-        "s = DualArmSystem(r); p = s.plan(PaperTrajectory(s.initial_object_pose()), [0.0, 1e-3], progress=False);"
-        "fl = FeedbackLinearization(ClosedChainModel(s.system), p, FLGains.from_poles([-20] * 4, r.nv));"
+        "from daejnea.planning.planner import Planner; from daejnea.planning.trajectory import PaperTrajectory;"
+        "from daejnea.control.fl import FLEstimator, FeedbackLinearization; from daejnea.control.gains import FLGains;"
+        "s = Planner(r); p = s.plan(PaperTrajectory(s.initial_object_pose()), [0.0, 1e-3], progress=False);"
+        "fl = FeedbackLinearization(FLEstimator(s.system), p, FLGains.from_poles([-20] * 4, r.nv));"
         "fl(0.0, p.q[0, 0], p.q[0, 1], p.theta[0, 0], p.theta[0, 1]);"
         "print(t1 - t0, time.perf_counter() - t0)"
     )
@@ -123,7 +127,7 @@ def _cold_start() -> dict[str, float]:
 
 def _robot_loads(repeats: int) -> dict[str, float]:
     """Seconds to load the shipped robot files (URDF parse, limits, q0 by IK where the file asks)."""
-    from daejnea.errors import DaejneaError
+    from daejnea.core.errors import DaejneaError
     from daejnea.robots import load_robot
 
     out = {}
@@ -141,16 +145,17 @@ def _robot_loads(repeats: int) -> dict[str, float]:
 def _system_rows(robot, repeats: int) -> tuple[list, dict]:
     """DA-EJNEA planning per sample, and one feedback-linearization and one robust control step, on the
     dual arm."""
-    from .control import ClosedChainModel, FeedbackLinearization, FLGains
-    from .planner import DualArmSystem
-    from .robust import RobustTracking
-    from .trajectory import PaperTrajectory
+    from daejnea.control.fl import FeedbackLinearization, FLEstimator
+    from daejnea.control.gains import FLGains
+    from daejnea.control.robust import RobustTracking
+    from daejnea.planning.planner import Planner
+    from daejnea.planning.trajectory import PaperTrajectory
 
     model = robot.model
     data = model.createData()
     qs = np.random.default_rng(1).standard_normal((3, model.nv))
     t_pin = timeit(lambda: pin.rnea(model, data, qs[0], qs[1], qs[2]), repeats=repeats)
-    system = DualArmSystem(robot)
+    system = Planner(robot)
     traj = PaperTrajectory(initial_pose=system.initial_object_pose())
     times = 1e-3 * np.arange(2001)
     plans = []
@@ -158,7 +163,7 @@ def _system_rows(robot, repeats: int) -> tuple[list, dict]:
                     min_time=0.0)
     plan = plans[-1]
     per_sample = Timing(*(v / times.size for v in (t_plan.min, t_plan.median, t_plan.max)))
-    fl = FeedbackLinearization(ClosedChainModel(system.system), plan, FLGains.from_poles([-20] * 4, model.nv))
+    fl = FeedbackLinearization(FLEstimator(system.system), plan, FLGains.from_poles([-20] * 4, model.nv))
     x = (plan.q[10, 0], plan.q[10, 1], plan.theta[10, 0], plan.theta[10, 1])
     t_fl = timeit(lambda: fl(plan.t[10], *x), repeats=repeats, min_time=0.1)
     robust = RobustTracking(system.system, plan, 1e-3)
@@ -170,12 +175,39 @@ def _system_rows(robot, repeats: int) -> tuple[list, dict]:
     return rows, {"DA-EJNEA plan of 2 s at 1 kHz (2001 samples), median": t_plan.median}
 
 
+#: The losses of the plant rows: spring damping 2 N m s/rad, viscous 0.5 N m s/rad, Coulomb 1 N m, breakaway
+#: 1.3 N m on every motor (stick-slip; and the same with the tanh model, w_c = 0.01 rad/s, for comparison).
+BENCH_LOSSES: dict[str, Any] = {"spring_damping": 2.0, "viscous": 0.5, "coulomb": 1.0, "static_friction": 1.3}
+
+
+def _plant_rows(repeats: int) -> tuple[list, dict]:
+    """The closed-chain plant (the paper's dual arm holding the cube) run 0.2 s at 1 kHz under the holding
+    torque plus 2 sin(2 pi t) N m (every motor sticks, breaks away and sticks again), per control period:
+    without losses, with :data:`BENCH_LOSSES` (stick-slip) and with the same as the tanh model, each at its
+    plant's default substeps; and the ratio of the friction run's time to the lossless one's."""
+    from daejnea.sim.plant import Dissipation
+    from daejnea.sim.validation import closed_chain_plant, closed_chain_torque
+
+    rows, medians, periods = [], [], 200
+    for name, diss in (("lossless", None), ("stick-slip friction", Dissipation(**BENCH_LOSSES)),
+                       ("tanh friction", Dissipation(**BENCH_LOSSES, friction_model="tanh"))):
+        plant, q0 = closed_chain_plant(dissipation=diss)
+        tau, theta0 = closed_chain_torque(plant, q0)
+        run = partial(plant.simulate, q0, theta0=theta0, duration=periods * 1e-3, controller=tau, diagnostics=False)
+        t = timeit(run, repeats=repeats, min_time=0.0)
+        rows.append((f"period, {name} ({plant.default_substeps(q0)} substeps)",
+                     Timing(*(v / periods for v in (t.min, t.median, t.max)))))
+        medians.append(t.median)
+    return rows, {"plant run with stick-slip friction / lossless, median": medians[1] / medians[0],
+                  "plant run with tanh friction / lossless, median": medians[2] / medians[0]}
+
+
 def run_bench(*, quick: bool = False) -> BenchReport:
     """Time the recursion (ejnea, rnea_derivatives single and batch, frame_motion), a plan step and a
     control step against pin.rnea; with ``quick`` fewer repeats and no cold start."""
-    from .elastic import ejnea
-    from .recursion import frame_motion, kernel_model, rnea_derivatives, rnea_derivatives_batch
-    from .robots import ElasticJoints, load_robot
+    from daejnea.dynamics.elastic import ejnea
+    from daejnea.dynamics.recursion import frame_motion, kernel_model, rnea_derivatives, rnea_derivatives_batch
+    from daejnea.robots import ElasticJoints, load_robot
 
     robot = load_robot("paper", visuals=False)
     dual = robot.model
@@ -209,6 +241,9 @@ def run_bench(*, quick: bool = False) -> BenchReport:
     rows, once = _system_rows(robot, repeats)
     report.rows += rows
     report.once.update(once)
+    plant_rows, ratio = _plant_rows(repeats)
+    report.rows += [("closed-chain plant", call, t, rows[0][2]) for call, t in plant_rows]
+    report.ratios.update(ratio)
     if not quick:
         report.once.update(_robot_loads(repeats))
         report.once.update(_cold_start())

@@ -18,11 +18,11 @@ import numpy as np
 import pinocchio as pin
 
 from daejnea import _kernels as kn
-from daejnea.checks import check_array, per_joint
-from daejnea.errors import ModelError, ParameterError, ShapeError, UnsupportedJoint
-from daejnea.recursion import kernel_model
+from daejnea.config.schema import describe, floats, param
+from daejnea.core.checks import check_array, per_joint
+from daejnea.core.errors import ModelError, ParameterError, ShapeError, UnsupportedJoint
+from daejnea.dynamics.recursion import kernel_model
 from daejnea.robots.losses import JointLosses, LossVectors
-from daejnea.schema import describe, floats, param
 from daejnea.system import ClosedChainSystem, Grasp
 
 __all__ = ["FRICTION_MODELS", "Dissipation", "PlantModel", "assemble"]

@@ -21,8 +21,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from daejnea.checks import check_array
-from daejnea.errors import DaejneaError, ParameterError
+from daejnea.core.checks import check_array
+from daejnea.core.errors import DaejneaError, ParameterError
 
 __all__ = ["Simulated", "SimulationResult", "rk4_step", "simulate", "zero_order_hold"]
 
@@ -76,7 +76,7 @@ def zero_order_hold(n_steps: int, dt: float, *, state: Callable[[], Sequence[np.
     ``advance(tau, t_k)`` moves the engine to ``t_k+1`` with ``tau`` held and returns False if its state
     blew up. A non-finite torque or state ends the loop: with ``stop_on_divergence`` the samples before it
     are kept and its time returned (an unstable controller is a result), otherwise
-    :class:`~daejnea.errors.DaejneaError` is raised. ``bar``: a tqdm bar updated per period.
+    :class:`~daejnea.core.errors.DaejneaError` is raised. ``bar``: a tqdm bar updated per period.
     """
     tau = None
     for k in range(n_steps + 1):
@@ -267,10 +267,10 @@ def simulate(
 
         def advance(tau, tk):
             for i in range(substeps):  # classical RK4, the torque evaluated at every stage
-                x0, ts = x.copy(), tk + i * h
-                modes = plant.friction_modes(x0, tau_of_t(ts))  # the motors' over the substep (stick-slip)
-                x[:] = rk4_step(lambda ts, y: plant.derivative(y, tau_of_t(ts), modes), ts, x, h)
-                plant.friction_step(x0, x, h, tau_of_t(ts + h), modes)
+                x0, t0 = x.copy(), tk + i * h
+                modes = plant.friction_modes(x0, tau_of_t(t0))  # the motors' over the substep (stick-slip)
+                x[:] = rk4_step(lambda ts, y, m=modes: plant.derivative(y, tau_of_t(ts), m), t0, x, h)
+                plant.friction_step(x0, x, h, tau_of_t(t0 + h), modes)
             return bounded()
     else:
         assert controller is not None  # exactly one of controller and tau_of_t (checked above)
