@@ -181,25 +181,36 @@ BENCH_LOSSES: dict[str, Any] = {"spring_damping": 2.0, "viscous": 0.5, "coulomb"
 
 
 def _plant_rows(repeats: int) -> tuple[list, dict]:
-    """The closed-chain plant (the paper's dual arm holding the cube) run 0.2 s at 1 kHz under the holding
-    torque plus 2 sin(2 pi t) N m (every motor sticks, breaks away and sticks again), per control period:
-    without losses, with :data:`BENCH_LOSSES` (stick-slip) and with the same as the tanh model, each at its
-    plant's default substeps; and the ratio of the friction run's time to the lossless one's."""
-    from daejnea.sim.plant import Dissipation
-    from daejnea.sim.validation import closed_chain_plant, closed_chain_torque
+    """The closed-chain plant of the paper's dual arm and of Baxter (light motors; if example-robot-data is
+    installed) holding its payload, run 0.2 s at 1 kHz under the holding torque plus 2 sin(2 pi t) N m
+    (motors stick, break away and stick again), per control period: without losses, with
+    :data:`BENCH_LOSSES` (stick-slip) and the same as the tanh model, each at its plant's default substeps;
+    and the ratio of each friction run's time to the lossless one's."""
+    from daejnea.core.errors import DaejneaError
+    from daejnea.robots import load_robot
+    from daejnea.sim.plant import Dissipation, ElasticPlant
+    from daejnea.sim.validation import closed_chain_torque
 
-    rows, medians, periods = [], [], 200
-    for name, diss in (("lossless", None), ("stick-slip friction", Dissipation(**BENCH_LOSSES)),
-                       ("tanh friction", Dissipation(**BENCH_LOSSES, friction_model="tanh"))):
-        plant, q0 = closed_chain_plant(dissipation=diss)
-        tau, theta0 = closed_chain_torque(plant, q0)
-        run = partial(plant.simulate, q0, theta0=theta0, duration=periods * 1e-3, controller=tau, diagnostics=False)
-        t = timeit(run, repeats=repeats, min_time=0.0)
-        rows.append((f"period, {name} ({plant.default_substeps(q0)} substeps)",
-                     Timing(*(v / periods for v in (t.min, t.median, t.max)))))
-        medians.append(t.median)
-    return rows, {"plant run with stick-slip friction / lossless, median": medians[1] / medians[0],
-                  "plant run with tanh friction / lossless, median": medians[2] / medians[0]}
+    rows, ratios, periods = [], {}, 200
+    for robot in ("paper", "baxter"):
+        try:
+            arm = load_robot(robot, visuals=False)
+        except DaejneaError:  # baxter needs the robots extra
+            continue
+        q0, medians = np.array(arm.q0), []
+        for name, diss in (("lossless", None), ("stick-slip friction", Dissipation(**BENCH_LOSSES)),
+                           ("tanh friction", Dissipation(**BENCH_LOSSES, friction_model="tanh"))):
+            plant = ElasticPlant.from_dual_arm(arm, dissipation=diss)
+            tau, theta0 = closed_chain_torque(plant, q0)
+            run = partial(plant.simulate, q0, theta0=theta0, duration=periods * 1e-3, controller=tau,
+                          diagnostics=False)
+            t = timeit(run, repeats=repeats, min_time=0.0)
+            rows.append((f"plant ({robot})", f"period, {name} ({plant.default_substeps(q0)} substeps)",
+                         Timing(*(v / periods for v in (t.min, t.median, t.max)))))
+            medians.append(t.median)
+        for name, m in (("stick-slip", medians[1]), ("tanh", medians[2])):
+            ratios[f"plant run ({robot}) with {name} friction / lossless, median"] = m / medians[0]
+    return rows, ratios
 
 
 def run_bench(*, quick: bool = False) -> BenchReport:
@@ -241,9 +252,9 @@ def run_bench(*, quick: bool = False) -> BenchReport:
     rows, once = _system_rows(robot, repeats)
     report.rows += rows
     report.once.update(once)
-    plant_rows, ratio = _plant_rows(repeats)
-    report.rows += [("closed-chain plant", call, t, rows[0][2]) for call, t in plant_rows]
-    report.ratios.update(ratio)
+    plant_rows, ratios = _plant_rows(repeats)
+    report.rows += [(group, call, t, rows[0][2]) for group, call, t in plant_rows]  # x the dual arm's pin.rnea
+    report.ratios.update(ratios)
     if not quick:
         report.once.update(_robot_loads(repeats))
         report.once.update(_cold_start())
