@@ -39,8 +39,9 @@ def paper_excited():
     truth = _true_robot(prior, 1)
     _, scenario, _ = excitation_scenario(prior, duration=4.0, seed=2)
     out = {}
-    for name, losses in (("lossless", Dissipation()),
-                         ("losses", Dissipation(spring_damping=2.0, viscous=0.5, coulomb=1.0))):
+    # the losses as the identification models them (Coulomb friction through a tanh)
+    for name, losses in (("lossless", Dissipation()), ("losses", Dissipation(spring_damping=2.0, viscous=0.5,
+                                                                               coulomb=1.0, friction_model="tanh"))):
         sc = replace(scenario, robot=truth, sensing=REALISTIC, dissipation=losses)
         out[name] = run_experiment(sc, progress=False, model=prior).runs["robust"]
     return prior, truth, out

@@ -129,7 +129,7 @@ def test_bad_sensing_parameters_name_the_value_and_what_is_valid(kw, message):
 def test_bad_loop_parameters():
     with pytest.raises(ParameterError, match="velocity_filter: 600.0 Hz is not below the Nyquist frequency 500 Hz"):
         SensedController(_echo()[0], Sensing(velocity_filter=600.0), nv=NV, dt=1e-3)
-    with pytest.raises(ParameterError, match="spring_damping: every entry must be finite and >= 0"):
+    with pytest.raises(ParameterError, match=r"plant spring_damping = -1.0 N m s/rad: must be finite and >= 0"):
         Dissipation(spring_damping=-1.0)
     with pytest.raises(ParameterError, match="coulomb_velocity: must be > 0"):
         Dissipation(coulomb=1.0, coulomb_velocity=0.0)
