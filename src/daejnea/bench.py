@@ -185,7 +185,8 @@ def _plant_rows(repeats: int) -> tuple[list, dict]:
     installed) holding its payload, run 0.2 s at 1 kHz under the holding torque plus 2 sin(2 pi t) N m
     (motors stick, break away and stick again), per control period: without losses, with
     :data:`BENCH_LOSSES` (stick-slip) and the same as the tanh model, each at its plant's default substeps;
-    and the ratio of each friction run's time to the lossless one's."""
+    and the ratio of each friction run's time to the lossless one's. Each robot's group has its own
+    pin.rnea row (its link model)."""
     from daejnea.core.errors import DaejneaError
     from daejnea.robots import load_robot
     from daejnea.sim.plant import Dissipation, ElasticPlant
@@ -197,7 +198,10 @@ def _plant_rows(repeats: int) -> tuple[list, dict]:
             arm = load_robot(robot, visuals=False)
         except DaejneaError:  # baxter needs the robots extra
             continue
-        q0, medians = np.array(arm.q0), []
+        q0, medians, group = np.array(arm.q0), [], f"plant ({robot})"
+        data, qs = arm.model.createData(), np.random.default_rng(2).standard_normal((3, arm.nv))
+        t_pin = timeit(partial(pin.rnea, arm.model, data, qs[0], qs[1], qs[2]), repeats=repeats)
+        rows.append((group, "pin.rnea", t_pin, t_pin))
         for name, diss in (("lossless", None), ("stick-slip friction", Dissipation(**BENCH_LOSSES)),
                            ("tanh friction", Dissipation(**BENCH_LOSSES, friction_model="tanh"))):
             plant = ElasticPlant.from_dual_arm(arm, dissipation=diss)
@@ -205,8 +209,8 @@ def _plant_rows(repeats: int) -> tuple[list, dict]:
             run = partial(plant.simulate, q0, theta0=theta0, duration=periods * 1e-3, controller=tau,
                           diagnostics=False)
             t = timeit(run, repeats=repeats, min_time=0.0)
-            rows.append((f"plant ({robot})", f"period, {name} ({plant.default_substeps(q0)} substeps)",
-                         Timing(*(v / periods for v in (t.min, t.median, t.max)))))
+            rows.append((group, f"period, {name} ({plant.default_substeps(q0)} substeps)",
+                         Timing(*(v / periods for v in (t.min, t.median, t.max))), t_pin))
             medians.append(t.median)
         for name, m in (("stick-slip", medians[1]), ("tanh", medians[2])):
             ratios[f"plant run ({robot}) with {name} friction / lossless, median"] = m / medians[0]
@@ -253,7 +257,7 @@ def run_bench(*, quick: bool = False) -> BenchReport:
     report.rows += rows
     report.once.update(once)
     plant_rows, ratios = _plant_rows(repeats)
-    report.rows += [(group, call, t, rows[0][2]) for group, call, t in plant_rows]  # x the dual arm's pin.rnea
+    report.rows += plant_rows
     report.ratios.update(ratios)
     if not quick:
         report.once.update(_robot_loads(repeats))

@@ -48,10 +48,11 @@ class Dissipation:
     ``friction_model``:
 
     * ``"stick-slip"`` (default): the dry friction (Coulomb, static with its Stribeck dip, load-dependent) as
-      a drive has it, stiction included, resolved after every RK4 substep by an implicit friction step on
-      the motors (``plant.hpp``: ``dry_friction``; the docs' plant page gives the scheme, its order and its
-      tolerance). Elastic joints only (in rigid mode the joint's friction is coupled through the mass
-      matrix).
+      a drive has it, stiction included: each motor slides, is held by its stiction or is free at rest over
+      each RK4 substep, and an implicit friction step after the substep resolves its stops, reversals and
+      breakaways (``plant.hpp``: ``friction_modes``, ``dry_friction``; the docs' loop page gives the scheme,
+      its order and its accuracy). Elastic joints only (in rigid mode the joint's friction is coupled
+      through the mass matrix).
     * ``"tanh"``: ``sign(w)`` replaced by ``tanh(w / coulomb_velocity)`` in the smooth dynamics (76% of the
       level at ``w = coulomb_velocity`` [rad/s], 99.9% at 4x): no stiction (a joint under a torque below
       the breakaway creeps), and a slope ``level / coulomb_velocity`` that makes RK4 need short steps. Kept

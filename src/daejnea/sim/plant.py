@@ -24,8 +24,14 @@ Three modes:
   ``theta = q`` and the motor inertia acts as armature,
   ``(M + B) q'' + n + J^T F = tau``, open or closed chain.
 
+The plant's losses (:class:`Dissipation`: spring damping, and the motors' viscous and dry friction,
+:mod:`daejnea.robots.losses`) enter the motor side, ``B theta'' + tau_e + f = tau``.
+
 The simulation (:func:`daejnea.sim.loop.simulate`, :meth:`ElasticPlant.simulate`) is a fixed-step
-classical Runge-Kutta 4 with ``substeps`` steps per control period ``dt``. A controller callback
+classical Runge-Kutta 4 with ``substeps`` steps per control period ``dt``; with the stick-slip friction
+model each motor has a mode over a substep (sliding, held by its stiction, free at rest:
+:meth:`ElasticPlant.friction_modes`) and an implicit friction step after it resolves its stick and slip
+events (:meth:`ElasticPlant.friction_step`). A controller callback
 ``controller(t, q, dq, theta, dtheta) -> tau`` is sampled at the start of every
 period and its torque is held over the period (zero-order hold, as a digital
 controller does); alternatively ``tau_of_t(t)`` is evaluated at every RK stage
@@ -165,13 +171,15 @@ class ElasticPlant:
         self.dissipation = Dissipation() if dissipation is None else dissipation
         if self.dissipation.active:
             v = self.dissipation.vectors(self.nv)
-            if self.rigid and self.dissipation.stick_slip and (np.any(v.static_friction) or np.any(v.load_friction)):
+            # without dry friction both models are the same plant: the kernel runs it as the tanh one (whose
+            # dry term is then exactly 0), with no friction step
+            stick_slip = self.dissipation.stick_slip and bool(np.any(v.static_friction) or np.any(v.load_friction))
+            if self.rigid and stick_slip:
                 raise ParameterError("the stick-slip friction model needs elastic joints (a rigid joint's dry "
                                      "friction is coupled through the mass matrix): use friction_model = 'tanh' "
                                      "in rigid mode")
             self._kernel.set_losses(v.spring_damping, v.viscous, v.coulomb, v.static_friction, v.stribeck_velocity,
-                                    v.load_friction, self.dissipation.stick_slip,
-                                    float(self.dissipation.coulomb_velocity))
+                                    v.load_friction, stick_slip, float(self.dissipation.coulomb_velocity))
         if system is not None:  # the object, for the per-sample wrenches and pose (plant.hpp: object_state)
             obj, hand_a = kn.frame(a.kernel, "object"), kn.frame(a.kernel, self.ee_frames[0])
             Y = system.payload

@@ -19,7 +19,9 @@ A sweep spec (TOML) names a base scenario, the number of Monte Carlo ``draws`` p
     delay = [0]                     # [samples]
     observer = [0.0, 300.0]         # [rad/s] model-based state observer (0: none)
     stiffness_scale = [0.5, 1.0]    # the robot's joint stiffness (plant and model) times this
-    spring_damping = [0.0]          # [N m s/rad] in the plant only
+    spring_damping = [0.0]          # [N m s/rad] the plant's losses (each row records those its plant had):
+    coulomb = [0.0, 1.0]            # [N m] and viscous, static_friction, stribeck_velocity, load_friction,
+    friction_model = ["stick-slip"] # friction_model, coulomb_velocity (daejnea.robots.losses)
     fl_poles = [[-20, -20, -20, -20]]
     ct_poles = [[-20, -20]]
     robot = ["paper"]               # built-in robots or robot files (relative to the spec)
