@@ -67,6 +67,7 @@ WELD_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 #: MuJoCo's friction constraint is soft like its other constraints, a sticking rotor creeps at the rate
 #: its ``solref`` spring allows; at the weld's values it does what a hard constraint would to 1e-4.
 FRICTION_SOLREF = WELD_SOLREF
+#: MuJoCo ``solimp`` of the rotors' ``frictionloss`` (the weld's, see :data:`FRICTION_SOLREF`).
 FRICTION_SOLIMP = WELD_SOLIMP
 
 
