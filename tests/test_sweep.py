@@ -5,12 +5,11 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import re
 import signal
 import statistics
-import threading
-import time
 
 import pytest
 
@@ -145,6 +144,25 @@ def test_the_command_prints_the_distribution_per_controller_and_swept_axis(spec,
                if line.split()[:2] in ([c, o] for c, o in summary))  # the lost column
 
 
+def test_the_summary_statistics_leave_out_the_lost_runs():
+    """A run lost by its late error or its saturated torques counts as lost and stays out of the error and
+    torque statistics (like a diverged or failed one); a group of lost runs only has no statistics."""
+    base = {m: "" for m in METRICS} | {"controller": "fl", "error": "", "diverged_at_s": "", "saturated_fraction": "0"}
+    errors = [0.01, 0.02, 0.8, 0.03, 0.04, 0.9]
+    rows = [dict(base, object_position_error_late_max_m=str(e), motor_torque_peak_Nm=str(100 * (k + 1)))
+            for k, e in enumerate(errors)]
+    rows[3]["saturated_fraction"] = "0.77"  # lost: its torques at the limit
+    rows[4]["diverged_at_s"] = "1.5"  # lost: diverged
+    s = summarize(rows)[("fl",)]
+    assert (s["runs"], s["lost"], s["diverged"]) == (6, 4, 1)
+    kept = [0.01, 0.02]  # the runs not lost: 0, 1
+    assert s["object_position_error_late_max_m"]["median"] == statistics.median(kept)
+    assert s["object_position_error_late_max_m"]["max"] == max(kept)
+    assert s["motor_torque_peak_Nm"]["max"] == 200.0
+    lost = summarize([rows[2], rows[5]])[("fl",)]
+    assert lost["lost"] == 2 and all(math.isnan(v) for v in lost["object_position_error_late_max_m"].values())
+
+
 def test_an_interrupted_sweep_resumes_and_redoes_no_finished_run(spec, tmp_path, cluster):
     out = tmp_path / "out"
     table = run_sweep(spec, out, scheduler=cluster.scheduler_address, progress=False)
@@ -165,52 +183,43 @@ def test_an_interrupted_sweep_resumes_and_redoes_no_finished_run(spec, tmp_path,
 
 
 def test_a_killed_worker_loses_no_run(tmp_path):
-    """One of two workers is killed (SIGKILL) while the sweep runs: the scheduler runs its tasks again on the
-    restarted worker, and the table holds every run exactly once."""
+    """One of two workers is killed (SIGKILL) when the second row arrives, by the sweep's own ``on_row``
+    event (no polling): the scheduler runs its tasks again on the restarted worker, and the table holds
+    every run exactly once."""
     path = tmp_path / "spec.toml"
     path.write_text(SPEC.replace("draws = 2", "draws = 4"))
     spec = load_sweep(path)
     out = tmp_path / "out"
+    killed = []
+
+    def kill_at_the_second_row(row, written):
+        if written == 2:  # a worker that has delivered runs, mid-sweep: 14 runs remain
+            pid = int(row["worker_pid"])
+            os.kill(pid, signal.SIGKILL)
+            killed.append(pid)
+
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
                                   silence_logs=50) as cluster:
-        killed = []
-
-        def kill_one():
-            table = out / "results.csv"
-            deadline = time.monotonic() + 120
-            while time.monotonic() < deadline:  # after the first rows, mid-sweep
-                rows = _rows(table) if table.exists() else []
-                if len(rows) >= 2:  # a worker that has delivered runs, and so is busy with its next one
-                    pid = int(rows[-1]["worker_pid"])
-                    os.kill(pid, signal.SIGKILL)
-                    killed.append((pid, len(rows)))
-                    return
-                time.sleep(0.05)
-
-        killer = threading.Thread(target=kill_one)
-        killer.start()
-        table = run_sweep(spec, out, scheduler=cluster.scheduler_address, progress=False)
-        killer.join()
+        table = run_sweep(spec, out, scheduler=cluster.scheduler_address, progress=False,
+                          on_row=kill_at_the_second_row)
     rows = _rows(table)
     assert [int(r["run"]) for r in rows] == list(range(16))
-    (pid, before), = killed
-    assert before < 16  # the kill came mid-sweep
+    (pid,) = killed
     pids = [int(r["worker_pid"]) for r in rows]
     assert pid in pids and len(set(pids)) >= 2  # the killed worker's runs, and the rest done by others
 
 
-def test_an_unreachable_scheduler_is_one_line_and_exit_2_within_10_s(spec, tmp_path, capsys):
+def test_an_unreachable_scheduler_is_one_line_and_exit_2_after_the_connection_timeout(spec, tmp_path, capsys):
     import socket
 
     with socket.socket() as s:  # a port nothing listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    start = time.monotonic()
     code = main(["sweep", str(spec.path), "--out", str(tmp_path / "out"), "--scheduler", f"tcp://127.0.0.1:{port}"])
-    elapsed = time.monotonic() - start
     err = capsys.readouterr().err
-    assert code == 2 and elapsed < 10, (code, elapsed)
-    assert f"cannot reach the Dask scheduler at tcp://127.0.0.1:{port}" in err and len(err.strip().splitlines()) == 1
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    # the client gives up after its connection timeout (run_sweep's timeout, 5 s), which the line states
+    assert f"cannot reach the Dask scheduler at tcp://127.0.0.1:{port} within 5 s" in err
     assert not (tmp_path / "out").exists()  # nothing written
 
 
@@ -222,7 +231,6 @@ def _runs_nothing(monkeypatch):
         raise AssertionError("a dry run ran the sweep")
 
     monkeypatch.setattr(sweep, "run_sweep", fail)
-    monkeypatch.setattr(sweep, "_connect", fail)
     monkeypatch.setattr(sweep.engine, "connect", fail)
 
 

@@ -16,13 +16,14 @@ import os
 import socket
 import tempfile
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from daejnea.core.checks import optional_import
 from daejnea.core.errors import DaejneaError
+from daejnea.study.metrics import is_lost
 from daejnea.study.sweep.run import METRICS, SweepError, base_scenario, run_refs, run_row
 from daejnea.study.sweep.spec import AXES, SweepSpec, base_texts, shipped_path, sweep_runs, swept_axes, with_files
 
@@ -159,12 +160,14 @@ def estimate_seconds(spec: SweepSpec, workers: int) -> tuple[float, float]:
 
 
 def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None, workers: int | None = None,
-              restart: bool = False, progress: bool | None = None, timeout: float = 5.0) -> Path:
+              restart: bool = False, progress: bool | None = None, timeout: float = 5.0,
+              on_row: Callable[[dict, int], None] | None = None) -> Path:
     """Run the sweep on Dask; write ``results.csv`` (one row a run, sorted by run), ``sweep.json`` (the spec,
     the text of each base scenario file and robot file: :func:`base_texts`, the client's and the workers'
-    versions) and the plots in ``out_dir``; return the table's path. Runs
-    already in the table are not run again (unless ``restart``). Raises :class:`SweepError` (after the
-    rows of the runs done) when a worker has other versions than the client or a run cannot start."""
+    versions) and the plots in ``out_dir``; return the table's path. Runs already in the table are not
+    run again (unless ``restart``). ``on_row(row, n)``: called in this thread after each row is written,
+    with the number of rows written so far in this call. Raises :class:`SweepError` (after the rows of
+    the runs done) when a worker has other versions than the client or a run cannot start."""
     from tqdm import tqdm
 
     out = Path(out_dir)
@@ -202,7 +205,7 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None, workers
             with table.open("a", newline="") as f, tqdm(total=spec.n_runs, initial=len(done), desc="sweep",
                                                         disable=True if progress is False else None) as bar:
                 writer = csv.DictWriter(f, columns)
-                for future in as_completed(futures):
+                for written, future in enumerate(as_completed(futures), start=1):
                     try:
                         row = future.result()
                     except SweepError:
@@ -214,6 +217,8 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None, workers
                     writer.writerow(row)
                     f.flush()
                     bar.update(1)
+                    if on_row is not None:
+                        on_row(row, written)
         finally:
             client.close()
             if cluster is not None:
@@ -242,19 +247,17 @@ def _failed(row: dict) -> bool:
 def summarize(rows: list[dict], by: Sequence[str] = ("controller",),
               metrics: Sequence[str] = ("object_position_error_late_max_m", "motor_torque_peak_Nm")) -> dict:
     """Per group of rows with the same values of ``by`` (a tuple key, in the rows' order): the number of
-    runs, of diverged (or failed) ones, of lost ones (diverged, failed, or lost by
-    :func:`~daejnea.study.experiment.is_lost`: a late error above 5 cm or more than 5% of the torques
-    saturated), and per metric the median, 90th percentile and max over the runs that did not diverge."""
-    from daejnea.study.experiment import is_lost
-
+    runs, of lost ones (:func:`~daejnea.study.metrics.lost_reason`: failed, diverged, a late error above
+    5 cm or more than 5% of the torques saturated), of diverged (or failed) ones among them, and per
+    metric the median, 90th percentile and max over the runs that are not lost (NaN if all are)."""
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         groups.setdefault(tuple(r[a] for a in by), []).append(r)
     out = {}
     for key, mine in groups.items():
-        kept = [r for r in mine if not _failed(r)]
-        entry: dict[str, int | dict[str, float]] = {"runs": len(mine), "diverged": len(mine) - len(kept),
-                 "lost": sum(_failed(r) or is_lost(r) for r in mine)}
+        kept = [r for r in mine if not is_lost(r)]
+        entry: dict[str, int | dict[str, float]] = {"runs": len(mine), "lost": len(mine) - len(kept),
+                                                    "diverged": sum(_failed(r) for r in mine)}
         for m in metrics:
             vals = np.array([_number(r[m]) for r in kept])
             vals = vals[np.isfinite(vals)]
@@ -266,8 +269,8 @@ def summarize(rows: list[dict], by: Sequence[str] = ("controller",),
 
 def plot_sweep(rows: list[dict], spec: SweepSpec, out: Path) -> list[Path]:
     """Per swept axis (more than one value) and metric (the late tracking error, the peak torque): the
-    distribution over the runs per controller (box plots, log scale; diverged runs left out and counted
-    in the title). Without a swept axis, one panel of every run."""
+    distribution over the runs per controller (box plots, log scale; lost runs left out and counted in
+    the title, see :func:`summarize`). Without a swept axis, one panel of every run."""
     from daejnea.viz.plots import DPI
 
     try:
@@ -287,7 +290,7 @@ def plot_sweep(rows: list[dict], spec: SweepSpec, out: Path) -> list[Path]:
             for i, v in enumerate(values):
                 for j, c in enumerate(controllers):
                     sel = [r for r in rows if r["controller"] == c and (axis is None or r[axis] == v)
-                           and not _failed(r)]
+                           and not is_lost(r)]
                     x = np.array([_number(r[metric]) for r in sel])
                     data.append(x[np.isfinite(x) & (x > 0)] if x.size else np.array([np.nan]))
                     positions.append(i * (len(controllers) + 1) + j)
@@ -305,8 +308,8 @@ def plot_sweep(rows: list[dict], spec: SweepSpec, out: Path) -> list[Path]:
             panels[0].plot([], [], color=colours[j], linewidth=6, label=c)
         panels[0].legend(fontsize=8)
         summary = summarize(rows)
-        panels[0].set_title(f"{len(rows)} runs; diverged: "
-                            + ", ".join(f"{c} {s['diverged']}/{s['runs']}" for (c,), s in summary.items()))
+        panels[0].set_title(f"{len(rows)} runs; lost (left out): "
+                            + ", ".join(f"{c} {s['lost']}/{s['runs']}" for (c,), s in summary.items()))
         panels[1].set_xlabel(axis or "")
         fig.tight_layout()
         path = out / f"sweep_{axis or 'runs'}.png"

@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from daejnea.core.errors import DaejneaError
-from daejnea.study.scenario import OPTIONS
+from daejnea.study.options import OPTIONS
 
 __all__ = ["AXIS_OPTIONS", "LOSS_COLUMNS", "METRICS", "SweepError", "base_scenario", "loss_record", "run_one",
            "run_refs", "run_row", "scenario_of"]
@@ -60,7 +60,7 @@ def scenario_of(run: dict, spec_scenario: str | None = None, spec_robot: str | N
     return _perturbed(base_scenario(*run_refs(run, spec_scenario, spec_robot), duration), run)
 
 
-#: The axes that are scenario options (:data:`~daejnea.study.scenario.OPTIONS`), and the value of each
+#: The axes that are scenario options (:data:`~daejnea.study.options.OPTIONS`), and the value of each
 #: that leaves the base scenario's own (0 encoder counts: its encoders; no poles: its poles; None: the
 #: base's, e.g. a loss the grid does not set).
 AXIS_OPTIONS = tuple(name for name, option in OPTIONS.items() if option.axis)
