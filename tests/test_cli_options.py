@@ -53,7 +53,8 @@ def test_every_flags_help_shows_the_default_scenarios_value(paper_arm):
         assert action.help.endswith(f"(default {default_text(value)})"), (name, action.help)
         assert action.default is None  # not given: the scenario file's value holds
         shown += 1
-    assert shown == sum(o.flag for o in OPTIONS.values()) == 28  # the 24 flags and the four losses of a drive (static, Stribeck, load, model)
+    # 24 flags and the drive's static friction, Stribeck velocity, load friction and friction model
+    assert shown == sum(o.flag for o in OPTIONS.values()) == 28
 
 
 def test_no_declared_help_holds_a_default_of_its_own():
