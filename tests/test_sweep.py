@@ -18,7 +18,16 @@ distributed = pytest.importorskip("distributed")
 from daejnea.cli import main  # noqa: E402
 from daejnea.core.errors import DaejneaError, SweepFileError  # noqa: E402
 from daejnea.study import run_experiment  # noqa: E402
-from daejnea.study.sweep import METRICS, load_sweep, run_sweep, scenario_of, summarize, sweep_runs  # noqa: E402
+from daejnea.study.sweep import (  # noqa: E402
+    METRICS,
+    load_sweep,
+    run_one,
+    run_sweep,
+    scenario_of,
+    summarize,
+    sweep_runs,
+)
+from daejnea.study.sweep.spec import base_texts  # noqa: E402
 
 SPEC = """draws = 2
 seed = 7
@@ -96,6 +105,8 @@ def test_sweep_on_two_workers_gives_the_numbers_of_one_run_at_a_time(spec, tmp_p
             expected = metrics[m]
             assert (r[m] == "" if expected is None else float(r[m]) == expected), (r["run"], m, r[m], expected)
     assert (tmp_path / "out" / "sweep_observer.png").stat().st_size > 10_000
+    meta = json.loads((tmp_path / "out" / "sweep.json").read_text())
+    assert meta["bases"] == base_texts(spec) and meta["bases"][0]["robot"] == "paper"
     # and one row from the command line: `daejnea simulate` with that run's options and seed
     out = tmp_path / "sim"
     assert main(["simulate", "--controller", "ct", "--duration", "0.1", "--model-spread", "0.05",
@@ -277,3 +288,40 @@ def test_dry_run_times_a_full_waypoint_run_and_stops_on_a_run_that_fails(tmp_pat
     assert main(["sweep", str(spec), "--out", str(out), "--dry-run"]) == 2
     assert "waypoint 2: t = 0.1 s lies outside the duration" in capsys.readouterr().err
     assert not out.exists()
+
+
+LOSSY = "[plant]\nspring_damping = 2.0\nviscous = 0.3\ncoulomb = 0.5\n"
+
+
+def test_rows_record_the_losses_the_plant_ran_with_from_the_scenario_and_the_axes(tmp_path):
+    """A scenario's [plant] losses and the grid's loss axes, each in the row as the plant had them (the
+    static level not given: the Coulomb level); sweep.json's bases keep the scenario's and the robot
+    file's text."""
+    (tmp_path / "lossy.toml").write_text(LOSSY)
+    for grid, expected in (("", {"coulomb": 0.5, "static_friction": 0.5}),
+                           ("coulomb = [0.8]\nstatic_friction = [1.0]\nfriction_model = [\"tanh\"]\n",
+                            {"coulomb": 0.8, "static_friction": 1.0, "friction_model": "tanh"})):
+        path = tmp_path / "spec.toml"
+        path.write_text(f'scenario = "lossy.toml"\nduration = 0.02\n[grid]\ncontroller = ["ct"]\n{grid}')
+        spec = load_sweep(path)
+        (run,) = sweep_runs(spec)
+        row = run_one(run, spec.scenario, spec.robot, spec.duration)
+        assert row["error"] == "", row["error"]
+        want = {"spring_damping": 2.0, "viscous": 0.3, "stribeck_velocity": 0.05, "load_friction": 0.0,
+                "friction_model": "stick-slip", "coulomb_velocity": 0.01, **expected}
+        assert {k: row[k] for k in want} == want
+        (base,) = base_texts(spec)
+        assert base["scenario_text"] == LOSSY and "[elastic" in base["robot_text"]
+
+
+def test_a_grid_whose_losses_are_invalid_is_one_line_naming_the_grid(tmp_path):
+    (tmp_path / "lossy.toml").write_text(LOSSY)
+    path = tmp_path / "spec.toml"
+    path.write_text('scenario = "lossy.toml"\n[grid]\nstatic_friction = [0.2]\n')
+    with pytest.raises(SweepFileError) as err:
+        load_sweep(path)
+    text = str(err.value)
+    assert "[grid]" in text and "static_friction = 0.2 N m is below the Coulomb level 0.5 N m" in text, text
+    path.write_text("[grid]\nfriction_model = [\"coulomb\"]\n")
+    with pytest.raises(SweepFileError, match="grid axis 'friction_model': value 'coulomb' is not stick-slip or tanh"):
+        load_sweep(path)

@@ -21,6 +21,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -300,7 +301,49 @@ def _pr2_rows(repeats: int) -> tuple[list, dict, dict]:
 def _pr2_plant(result):
     from daejnea.sim.plant import ElasticPlant
 
-    return ElasticPlant(result.planned.system.system, dissipation=result.scenario.dissipation)
+    return ElasticPlant(result.planned.system.system, dissipation=result.scenario.plant_dissipation)
+
+
+#: The losses of the plant rows: spring damping 2 N m s/rad, viscous 0.5 N m s/rad, Coulomb 1 N m, breakaway
+#: 1.3 N m on every motor (stick-slip; and the same with the tanh model, w_c = 0.01 rad/s, for comparison).
+BENCH_LOSSES: dict[str, Any] = {"spring_damping": 2.0, "viscous": 0.5, "coulomb": 1.0, "static_friction": 1.3}
+
+
+def _plant_rows(repeats: int) -> tuple[list, dict]:
+    """The closed-chain plant of the paper's dual arm and of Baxter (light motors; if example-robot-data is
+    installed) holding its payload, run 0.2 s at 1 kHz under the holding torque plus 2 sin(2 pi t) N m
+    (motors stick, break away and stick again), per control period: without losses, with
+    :data:`BENCH_LOSSES` (stick-slip) and the same as the tanh model, each at its plant's default substeps;
+    and the ratio of each friction run's time to the lossless one's. Each robot's group has its own
+    pin.rnea row (its link model)."""
+    from daejnea.core.errors import DaejneaError
+    from daejnea.robots import load_robot
+    from daejnea.sim.plant import Dissipation, ElasticPlant
+    from daejnea.sim.validation import closed_chain_torque
+
+    rows, ratios, periods = [], {}, 200
+    for robot in ("paper", "baxter"):
+        try:
+            arm = load_robot(robot, visuals=False)
+        except DaejneaError:  # baxter needs the robots extra
+            continue
+        q0, medians, group = np.array(arm.q0), [], f"plant ({robot})"
+        data, qs = arm.model.createData(), np.random.default_rng(2).standard_normal((3, arm.nv))
+        t_pin = timeit(partial(pin.rnea, arm.model, data, qs[0], qs[1], qs[2]), repeats=repeats)
+        rows.append((group, "pin.rnea", t_pin, t_pin))
+        for name, diss in (("lossless", None), ("stick-slip friction", Dissipation(**BENCH_LOSSES)),
+                           ("tanh friction", Dissipation(**BENCH_LOSSES, friction_model="tanh"))):
+            plant = ElasticPlant(arm.closed_chain(), dissipation=diss)
+            tau, theta0 = closed_chain_torque(plant, q0)
+            run = partial(plant.simulate, q0, theta0=theta0, duration=periods * 1e-3, controller=tau,
+                          diagnostics=False)
+            t = timeit(run, repeats=repeats, min_time=0.0)
+            rows.append((group, f"period, {name} ({plant.default_substeps(q0)} substeps)",
+                         Timing(*(v / periods for v in (t.min, t.median, t.max))), t_pin))
+            medians.append(t.median)
+        for name, m in (("stick-slip", medians[1]), ("tanh", medians[2])):
+            ratios[f"plant run ({robot}) with {name} friction / lossless, median"] = m / medians[0]
+    return rows, ratios
 
 
 def run_bench(*, quick: bool = False) -> BenchReport:
@@ -360,6 +403,9 @@ def run_bench(*, quick: bool = False) -> BenchReport:
     report.rows += rows
     report.once.update(once)
     report.factors.update(factors)
+    plant_rows, ratios = _plant_rows(repeats)
+    report.rows += plant_rows
+    report.factors.update(ratios)
     if not quick:
         report.once.update(_robot_loads(repeats))
         report.once.update(_cold_start())

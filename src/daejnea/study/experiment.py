@@ -209,7 +209,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
     # the controllers' closed chain (their model, the plan's grasp and gravity) and the plant's
     own_chain = system.system if model_robot is robot else model_robot.closed_chain(grasp,
                                                                                       gravity=system.system.gravity)
-    plant = ElasticPlant(system.system, dissipation=scenario.dissipation)
+    plant = ElasticPlant(system.system, dissipation=scenario.plant_dissipation)
     q0 = robot.q0.copy()
     # at rest, the springs deflected to hold the chain and the object with the plan's hand wrenches F(0)
     # (its squeeze included; an object accelerating at t = 0 keeps only what balances it at rest)

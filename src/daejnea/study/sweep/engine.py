@@ -25,7 +25,7 @@ from daejnea.core.checks import optional_import
 from daejnea.core.errors import DaejneaError
 from daejnea.study.metrics import is_lost
 from daejnea.study.sweep.run import METRICS, SweepError, base_scenario, run_refs, run_row
-from daejnea.study.sweep.spec import AXES, SweepSpec, shipped_path, sweep_runs, swept_axes, with_files
+from daejnea.study.sweep.spec import AXES, SweepSpec, base_texts, shipped_path, sweep_runs, swept_axes, with_files
 
 __all__ = ["connect", "estimate_seconds", "plot_sweep", "run_sweep", "run_task", "summarize", "versions"]
 
@@ -163,11 +163,11 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None, workers
               restart: bool = False, progress: bool | None = None, timeout: float = 5.0,
               on_row: Callable[[dict, int], None] | None = None) -> Path:
     """Run the sweep on Dask; write ``results.csv`` (one row a run, sorted by run), ``sweep.json`` (the spec,
-    the client's and the workers' versions) and the plots in ``out_dir``; return the table's path. Runs
-    already in the table are not run again (unless ``restart``). ``on_row(row, n)``: called in this
-    thread after each row is written, with the number of rows written so far in this call. Raises
-    :class:`SweepError` (after the rows of the runs done) when a worker has other versions than the
-    client or a run cannot start."""
+    the text of each base scenario file and robot file: :func:`base_texts`, the client's and the workers'
+    versions) and the plots in ``out_dir``; return the table's path. Runs already in the table are not
+    run again (unless ``restart``). ``on_row(row, n)``: called in this thread after each row is written,
+    with the number of rows written so far in this call. Raises :class:`SweepError` (after the rows of
+    the runs done) when a worker has other versions than the client or a run cannot start."""
     from tqdm import tqdm
 
     out = Path(out_dir)
@@ -192,7 +192,7 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None, workers
             found = _worker_versions(client, expected)
             out.mkdir(parents=True, exist_ok=True)
             meta.write_text(json.dumps({"digest": spec.digest, "spec_file": str(spec.path), "spec": spec.text,
-                                        "runs": spec.n_runs,
+                                        "runs": spec.n_runs, "bases": base_texts(spec),
                                         "versions": {"client": expected, "workers": found}}, indent=2))
             if restart or not table.exists():
                 with table.open("w", newline="") as f:
