@@ -290,6 +290,10 @@ def _run_plan(args: argparse.Namespace) -> int:
           + ", ".join(f"{v:.2f}" for v in peak.values()))
     print(f"  peak internal force (squeeze) {summary['peak_internal_force']:.3f} N, worst closure residual "
           f"{summary['worst_closure_residual']:.2e} m/rad, wall time {planned.wall_time:.2f} s")
+    if "cone_margin_min_N" in summary:  # a grasp held by friction
+        print(f"  grasp held by friction ({scenario.robot.contact.text()}): least cone margin "
+              f"{summary['cone_margin_min_N']:.3f} N (hand {summary['cone_margin_min_hand']}, t = "
+              f"{summary['cone_margin_min_time_s']:.3f} s); the margin over time is the plan's cone_margin")
     crossed = _report_limits(planned.violations, "plan")
     return 1 if crossed and args.strict else 0
 

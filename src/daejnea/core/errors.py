@@ -152,6 +152,18 @@ class UnreachableTrajectory(DaejneaError):
     waypoint: int | None = None
 
 
+class GraspNotHeld(DaejneaError):
+    """A grasp held by friction cannot hold the object: no hand wrenches inside the friction cones carry
+    the load (:mod:`daejnea.dynamics.friction_grasp`). Where known: ``time`` [s], ``hand`` ("hand a",
+    "hand b" or "hands a and b"), ``friction_needed`` (the least coefficient that holds) and
+    ``squeeze_needed`` [N] (the squeeze it holds with)."""
+
+    time: float | None = None
+    hand: str | None = None
+    friction_needed: float | None = None
+    squeeze_needed: float | None = None
+
+
 class NumericalError(DaejneaError):
     """A computation on valid input produced NaN or infinity (a state far outside the model's range)."""
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -27,9 +28,11 @@ from daejnea import _kernels as kn
 from daejnea.core.checks import check_array
 from daejnea.core.errors import DaejneaError, ParameterError, ShapeError
 from daejnea.dynamics.elastic import ejnea
-from daejnea.dynamics.object import LoadDistribution
+from daejnea.core.geometry import rotation_derivatives
+from daejnea.dynamics.object import LoadDistribution, grasp_matrix_derivatives, object_wrench
 from daejnea.planning.ik import IK_METHODS, ClosedChainIK, Grasp
 from daejnea.planning.trajectory import ObjectTrajectory
+from daejnea.robots.contact import GraspContact
 from daejnea.robots.parameters import ElasticJoints
 from daejnea.system import as_system
 
@@ -62,7 +65,9 @@ class Plan:
     ``oMc``; object_V (T, 4, 6) ``V_c .. V_c'''`` (base axes); stiffness, motor_inertia
     (nv,) K [N m/rad], B [kg m^2]; closure_residual (T,) worst hand pose error
     [m, rad] (not stored in the file: None after :meth:`load`); provenance: the robot and scenario
-    that made it (:mod:`daejnea.config.provenance`; stored as JSON in the file), or None.
+    that made it (:mod:`daejnea.config.provenance`; stored as JSON in the file), or None; cone_margin
+    (T, 2) [N]: with a grasp held by friction, each hand's cone margin
+    (:mod:`daejnea.dynamics.friction_grasp`; stored in the file as ``cone_margin``), else None.
     """
 
     t: np.ndarray
@@ -78,6 +83,7 @@ class Plan:
     motor_inertia: np.ndarray
     closure_residual: np.ndarray | None = None
     provenance: dict | None = None
+    cone_margin: np.ndarray | None = None
 
     def __post_init__(self):
         t = check_array("t", self.t, (None,))
@@ -96,14 +102,16 @@ class Plan:
         if self.closure_residual is not None:
             object.__setattr__(self, "closure_residual",
                                check_array("closure_residual", self.closure_residual, (T,)))
+        if self.cone_margin is not None:
+            object.__setattr__(self, "cone_margin", check_array("cone_margin", self.cone_margin, (T, 2)))
 
     @property
     def n_samples(self) -> int:
         return int(self.t.size)
 
     def save(self, path) -> Path:
-        """Write the arrays :data:`PLAN_KEYS` (and the provenance) to an ``.npz`` file (uncompressed);
-        return its path."""
+        """Write the arrays :data:`PLAN_KEYS` (and the provenance, and ``cone_margin`` with a grasp held by
+        friction) to an ``.npz`` file (uncompressed); return its path."""
         from daejnea.config.provenance import PROVENANCE_KEY, provenance_array
 
         path = Path(path)
@@ -111,6 +119,8 @@ class Plan:
         arrays: dict[str, Any] = {k: getattr(self, k) for k in PLAN_KEYS}
         if self.provenance is not None:
             arrays[PROVENANCE_KEY] = provenance_array(self.provenance)
+        if self.cone_margin is not None:  # a grasp held by friction
+            arrays["cone_margin"] = self.cone_margin
         np.savez(path, **arrays)
         return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
 
@@ -129,7 +139,8 @@ class Plan:
             if missing:
                 raise DaejneaError(f"{where} lacks arrays {missing}; a plan holds {', '.join(PLAN_KEYS)}")
             provenance = read_provenance(z, where)
-            plan = cls(**{k: z[k] for k in PLAN_KEYS}, provenance=provenance)
+            plan = cls(**{k: z[k] for k in PLAN_KEYS}, provenance=provenance,
+                       cone_margin=z["cone_margin"] if "cone_margin" in z.files else None)
         if provenance is not None:
             check_urdf(provenance["robot"], where, allow_changed=allow_changed_urdf)
         return plan
@@ -157,7 +168,12 @@ class PlanSamples:
 
 
 class Planner:
-    """A dual arm holding its payload with a rigid grasp: plans motor torques with the DA-EJNEA.
+    """A dual arm holding its payload: plans motor torques with the DA-EJNEA.
+
+    With a welded grasp (the default) the hands' wrenches are the load distribution of eq. (49); with a
+    grasp held by friction (``contact``, by default the robot file's ``[grasp]``), the least squeeze
+    that keeps each wrench inside its friction cone with the grasp's margin
+    (:class:`~daejnea.dynamics.friction_grasp.FrictionLoadDistribution`), and ``squeeze`` is a floor.
 
     Parameters
     ----------
@@ -175,12 +191,14 @@ class Planner:
     gravity:
         With a dual arm: (3,) [m/s^2] replacing the model's gravity, for the arms and the object alike
         (default the model's).
+    contact:
+        :class:`~daejnea.robots.contact.GraspContact`; default the dual arm's (a weld without one).
     ik_options:
         Extra keyword arguments for :class:`~daejnea.planning.ik.ClosedChainIK`.
     """
 
     def __init__(self, dual_arm, grasp: Grasp | None = None, squeeze: float = 0.0, ik_method: str = "exact",
-                 *, weight=None, gravity=None, **ik_options):
+                 *, weight=None, gravity=None, contact: GraspContact | None = None, **ik_options):
         if ik_method not in IK_METHODS:
             raise ParameterError(f"ik_method: {ik_method!r} is not one of {', '.join(IK_METHODS)}")
         #: The :class:`~daejnea.system.ClosedChainSystem` planned for.
@@ -196,6 +214,17 @@ class Planner:
         self.stiffness, self.motor_inertia = system.K, system.B
         self.joint_names = joint_names(system.model)
         self._elastic = ElasticJoints(system.K, system.B)
+        if contact is None:
+            contact = system.dual_arm.contact if system.dual_arm is not None else GraspContact()
+        #: How the hands hold the object (:class:`~daejnea.robots.contact.GraspContact`).
+        self.contact = contact
+        #: The friction grasp's load distribution, or None for a weld.
+        self.held = None
+        if contact.held_by_friction:
+            from daejnea.dynamics.friction_grasp import FrictionLoadDistribution, contact_frames
+
+            self.held = FrictionLoadDistribution(contact, contact_frames(*system.grasp.placements),
+                                                 weight=self.load.weight, squeeze=squeeze)
 
     def initial_object_pose(self) -> np.ndarray:
         """``oMc`` (4, 4) at the system's ``q0`` under the grasp."""
@@ -203,10 +232,27 @@ class Planner:
 
     def forces(self, oMc, Vs) -> np.ndarray:
         """``F, F', F''`` (3, 12) at one sample from the object pose and V_c .. V_c^(3) (4, 6)."""
+        if self.held is not None:
+            return self.held_forces(oMc, Vs).F
         s = self.system
         # eq. (48) (object wrench and 2 derivatives), eqs (49)-(51) (exact derivatives of the law)
         return self.load.forces_from_motion(s.mass, s.payload_rotational_inertia, s.payload_com, oMc, Vs,
                                             s.lever_arms, s.gravity, 2)
+
+    def held_forces(self, oMc, Vs, time: float = float("nan")):
+        """The friction grasp at one sample (:class:`~daejnea.dynamics.friction_grasp.HeldForces`: ``F, F',
+        F''`` (3, 12) and each hand's cone margin [N]) from the object pose and V_c .. V_c^(3) (4, 6); raises
+        :class:`~daejnea.core.errors.GraspNotHeld` (naming ``time`` [s]) if no squeeze holds the object."""
+        if self.held is None:
+            raise ParameterError("held_forces: the grasp is a weld (contact = \"weld\")")
+        s = self.system
+        oMc, Vs = np.asarray(oMc, float), np.asarray(Vs, float)
+        omegas = Vs[:2, 3:]  # omega_c, omega_c'
+        Rs = rotation_derivatives(oMc[:3, :3], omegas)  # R_c .. R_c''
+        r = s.grasp.lever_arms(oMc, omegas)  # r_k .. r_k'' (2, 3, 3)
+        payload = SimpleNamespace(mass=s.mass, inertia=s.payload_rotational_inertia, com=s.payload_com)
+        w = object_wrench(payload, oMc, Vs, s.gravity, 2)  # eq. (48)
+        return self.held.forces(Rs, r, w, grasp_matrix_derivatives(r), time=time)
 
     def step(self, qs, oMc, Vs):
         """DA-EJNEA at one sample (eq. 55): ``(EJNEAResult, F (3, 12))`` from ``qs`` (5, nv)."""
@@ -263,7 +309,16 @@ class Planner:
                     tau[i], tau_e[i], theta[i] = result.tau, result.tau_e, result.theta
                     bar.update(1)
                     i += 1
+        margin = None
+        if self.held is not None:  # the friction grasp's wrenches, and the DA-EJNEA again with them
+            margin = np.empty((T, 2))
+            fa, fb = s.frames
+            for i in range(T):
+                held = self.held_forces(poses[g_of[i]], Vss[g_of[i]], float(times[i]))
+                F[i], margin[i] = held.F, held.margin
+                result = ejnea(s.kernel, Q[i], self._elastic, {fa: -F[i, :, :6].copy(), fb: -F[i, :, 6:].copy()})
+                tau[i], tau_e[i], theta[i] = result.tau, result.tau_e, result.theta
         return Plan(t=times.copy(), joint_names=self.joint_names, q=Q, F=F, tau=tau, tau_e=tau_e, theta=theta,
                     object_pose=poses[g_of], object_V=Vss[g_of], stiffness=self.stiffness,
-                    motor_inertia=self.motor_inertia, closure_residual=res)
+                    motor_inertia=self.motor_inertia, closure_residual=res, cone_margin=margin)
 

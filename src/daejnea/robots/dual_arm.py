@@ -20,6 +20,7 @@ import pinocchio as pin
 from daejnea.core.checks import check_array, frame_id
 from daejnea.core.errors import JointNotFound, ModelError, ParameterError, ShapeError, UnsupportedJoint
 from daejnea.core.geometry import as_homogeneous
+from daejnea.robots.contact import GraspContact
 from daejnea.robots.limits import JointLimits
 from daejnea.robots.parameters import ElasticJoints, Payload, readonly, validate_inertia
 from daejnea.robots.urdf import URDFSource, read_urdf
@@ -89,7 +90,9 @@ class DualArm:
     * ``locked_joints``: joint -> value [rad or m] of the joints held fixed (neither arm's);
     * ``name``; ``source``: :class:`~daejnea.robots.urdf.URDFSource` (URDF path and hash);
       ``robot_file`` and ``robot_file_text``: the robot file it was loaded from (None if built in code);
-      ``package_dirs``: the extra folders its ``package://`` URIs resolve in.
+      ``package_dirs``: the extra folders its ``package://`` URIs resolve in;
+    * ``contact``: :class:`~daejnea.robots.contact.GraspContact`, how the hands hold the object (a weld
+      by default, or contacts held by friction).
 
     Build it with :meth:`from_urdf` (or a robot file), which validates all of this.
     """
@@ -111,6 +114,7 @@ class DualArm:
     robot_file: Path | None = None
     robot_file_text: str | None = None
     package_dirs: tuple[str, ...] = ()
+    contact: GraspContact = GraspContact()
 
     @classmethod
     def from_urdf(
@@ -130,6 +134,7 @@ class DualArm:
         package_dirs: Sequence = (),
         robot_file: Path | None = None,
         robot_file_text: str | None = None,
+        contact: GraspContact | None = None,
     ) -> DualArm:
         """Load a URDF as a dual arm.
 
@@ -219,6 +224,7 @@ class DualArm:
             robot_file=robot_file,
             robot_file_text=robot_file_text,
             package_dirs=tuple(str(Path(d).resolve()) for d in package_dirs),
+            contact=GraspContact() if contact is None else contact,
         )
 
     # ---- convenience --------------------------------------------------------------------

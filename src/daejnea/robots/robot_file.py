@@ -31,6 +31,9 @@ The keys (every table and key is checked; an unknown one is an error that lists 
     [grasp]                                   # optional: the object frame in hand a's frame (URDF origin)
     xyz = [0.0, 0.0, 0.15]                    # [m]
     rpy = [0.0, 0.0, 0.0]                     # [rad]
+    contact = "weld"                          # optional: "weld" (default) or "friction", with friction,
+                                              #  margin, max_squeeze, [grasp.hand_a], [grasp.hand_b]
+                                              #  (daejnea.robots.contact)
 
     [limits.joints.left_w2]                   # optional: override the URDF's limits of a joint
     position = [-1.5, 1.5]                    # [rad or m]
@@ -70,6 +73,7 @@ import pinocchio as pin
 from daejnea.config.toml import Table, read_toml
 from daejnea.core.errors import DaejneaError, ParameterError, RobotFileError
 from daejnea.core.geometry import pose_from_xyz_rpy
+from daejnea.robots.contact import read_grasp_contact
 from daejnea.robots.builtin import BUILTIN_ROBOTS, builtin_robot_file
 from daejnea.robots.dual_arm import DualArm, check_locked_joints
 from daejnea.robots.parameters import ElasticJoints, Payload
@@ -85,6 +89,7 @@ ROBOT_FILE_KEYS = ("name", "description", "urdf", "package_dirs", "ee_frames", "
 _ELASTIC_KEYS = ("stiffness", "motor_inertia")
 _INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 _POSE_KEYS = ("xyz", "rpy")
+_GRASP_KEYS = (*_POSE_KEYS, "contact", "friction", "margin", "max_squeeze", "hand_a", "hand_b")
 _LIMIT_KEYS = ("position", "velocity", "effort")
 #: Hand pose accuracy required of the initial-object inverse kinematics [m, rad].
 IK_TOLERANCE = 1e-10
@@ -261,7 +266,11 @@ def load_robot_file(path, *, visuals: bool = False) -> DualArm:
     elastic = _elastic(top, arm_names)
     payload = _payload(top)
     limits = _limits(top, arm_names)
-    grasp_t = top.table("grasp", _POSE_KEYS)
+    grasp_t = top.table("grasp", _GRASP_KEYS)
+    contact = read_grasp_contact(grasp_t)
+    # a [grasp] table that only declares the contact leaves the object frame at its default
+    grasp_pose = None if grasp_t is None or (not any(k in grasp_t for k in _POSE_KEYS)
+                                              and any(k in grasp_t for k in _GRASP_KEYS[2:])) else _pose(grasp_t)
     q0 = _joint_table(top, "q0", arm_names, "an arm joint")
     if q0 is not None and len(q0) < len(arm_names):
         missing = [n for n in arm_names if n not in q0]
@@ -288,7 +297,7 @@ def load_robot_file(path, *, visuals: bool = False) -> DualArm:
         arm = DualArm.from_urdf(
             urdf, (ee_frames[0], ee_frames[1]), elastic=elastic, payload=payload,
             q0=q0 if q0 is not None else _seed(source, arm_names, seed, limits),
-            locked_joints=locked, grasp=None if grasp_t is None else _pose(grasp_t), limits=limits, gravity=gravity,
+            locked_joints=locked, grasp=grasp_pose, limits=limits, gravity=gravity, contact=contact,
             name=name, visuals=visuals, package_dirs=extra, robot_file=path, robot_file_text=text)
         if initial is not None:
             b_M_obj = _pose(top.table("grasp_b", _POSE_KEYS))

@@ -42,7 +42,7 @@ if TYPE_CHECKING:
     from daejnea.planning.planner import Plan, Planner
 
 __all__ = ["LOST_ERROR_M", "LOST_SATURATED", "ControllerRun", "ExperimentResult", "PlanResult", "SavedRuns",
-           "format_table", "internal_forces", "is_lost", "load_runs",
+           "format_table", "grasp_slip", "internal_forces", "is_lost", "load_runs",
            "plan_scenario", "plan_summary", "run_experiment", "write_outputs"]
 
 log = logging.getLogger(__name__)
@@ -177,11 +177,36 @@ def internal_forces(object_pose, F, grasp) -> np.ndarray:
     return 0.5 * np.einsum("ti,ti->t", F[:, :3] - F[:, 6:9], u)
 
 
+def grasp_slip(system, q, object_pose) -> np.ndarray:
+    """Each hand's displacement on the object since the grasp (T, 2, 3) [m]: its origin in the object frame
+    minus where the grasp puts it, in its contact frame ``[t1, t2, n]``
+    (:func:`~daejnea.dynamics.friction_grasp.contact_frames`): the first two components are the slip, the
+    third the hand's motion along the normal (into the object > 0).
+
+    ``system``: the :class:`~daejnea.system.ClosedChainSystem` (its grasp and hand frames); ``q`` (T, nv);
+    ``object_pose`` (T, 4, 4). With a weld this is the closure's error."""
+    import pinocchio as pin
+
+    from daejnea.dynamics.friction_grasp import contact_frames
+
+    frames = contact_frames(*system.grasp.placements)
+    p0 = -system.grasp.lever_arms_in_object  # the hand origins on the object, object frame (2, 3)
+    model = system.model
+    data = model.createData()
+    out = np.empty((len(q), 2, 3))
+    for i, (qi, oMo) in enumerate(zip(q, object_pose, strict=True)):
+        pin.framesForwardKinematics(model, data, qi)
+        for k, fid in enumerate(system.frame_ids):
+            p = oMo[:3, :3].T @ (data.oMf[fid].translation - oMo[:3, 3])
+            out[i, k] = frames[k].T @ (p - p0[k])
+    return out
+
+
 def plan_summary(plan, grasp) -> dict:
     """Peak motor torque per joint [N m], peak internal force [N] (:func:`internal_forces`), worst
     closure residual [m, rad]."""
     peak_tau = np.max(np.abs(plan.tau), axis=0)
-    return {
+    out = {
         "samples": plan.n_samples,
         "duration": float(plan.t[-1] - plan.t[0]),
         "peak_motor_torque": {str(n): float(v) for n, v in zip(plan.joint_names, peak_tau, strict=True)},
@@ -189,6 +214,11 @@ def plan_summary(plan, grasp) -> dict:
         "worst_closure_residual": (float(np.max(plan.closure_residual))
                                    if plan.closure_residual is not None else float("nan")),
     }
+    if plan.cone_margin is not None:  # a grasp held by friction: the least cone margin, when and where
+        i, k = np.unravel_index(int(np.argmin(plan.cone_margin)), plan.cone_margin.shape)
+        out.update({"cone_margin_min_N": float(plan.cone_margin[i, k]), "cone_margin_min_time_s": float(plan.t[i]),
+                    "cone_margin_min_hand": "ab"[k]})
+    return out
 
 
 def _metrics(run_q, run_pose, run_V, run_tau, run_F, plan, n, grasp) -> dict:
@@ -227,14 +257,16 @@ LOST_SATURATED = 0.05
 
 def is_lost(metrics: dict) -> bool:
     """Whether the run of these metrics is lost (see :data:`LOST_ERROR_M`): diverged, late error above
-    5 cm, or more than 5% of its torques saturated. Missing or non-numeric metrics count as lost."""
+    5 cm, more than 5% of its torques saturated, or the object dropped. Missing or non-numeric metrics
+    count as lost."""
     try:
         late = float(metrics["object_position_error_late_max_m"])
         saturated = float(metrics.get("saturated_fraction") or 0.0)
     except (KeyError, TypeError, ValueError):
         return True
     diverged = metrics.get("diverged_at_s")
-    return bool(diverged not in (None, "", "None") or not late <= LOST_ERROR_M or saturated > LOST_SATURATED)
+    return bool(diverged not in (None, "", "None") or not late <= LOST_ERROR_M or saturated > LOST_SATURATED
+                or metrics.get("grasp_dropped") in (True, 1, "True"))
 
 
 def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=None) -> ExperimentResult:
@@ -311,6 +343,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
         metrics["wall_time_s"] = wall
         metrics["diverged_at_s"] = sim.diverged_at
         metrics["saturated_fraction"] = (ctrl.saturated / max(1, n * nv)) if isinstance(ctrl, SensedController) else 0.0
+        metrics.update(_grasp_metrics(system.system, sim))
         if sim.diverged_at is not None:
             log.info("%s: the closed loop diverged at t = %.3f s (metrics up to then)", name, sim.diverged_at)
         violations = robot.limits.check(sim.t, sim.q, sim.dq, sim.tau)
@@ -319,6 +352,19 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
         result.runs[name] = ControllerRun(name, sim.t, sim.q, sim.dq, sim.theta, sim.tau, sim.F,
                                           sim.object_pose, V, metrics, wall, violations, _log(ctrl, sim, robot))
     return result
+
+
+def _grasp_metrics(system, sim) -> dict:
+    """``grasp_slip_max_m``: the largest slip of a hand on the object over the run (:func:`grasp_slip`,
+    tangential) [m]; ``grasp_dropped``: whether a hand slid off the object (further than
+    :data:`~daejnea.sim.twins.mujoco_twin.FACE_OVERHANG_M`) or ended with no contact with it."""
+    from daejnea.sim.twins.mujoco_twin import FACE_OVERHANG_M
+
+    d = grasp_slip(system, sim.q, sim.object_pose)
+    slip = float(np.linalg.norm(d[:, :, :2], axis=2).max())
+    contacts = getattr(sim, "contacts", None)  # the contact points of each hand (MuJoCo, friction grasp)
+    lost_contact = contacts is not None and bool(np.any(contacts[-1] == 0))
+    return {"grasp_slip_max_m": slip, "grasp_dropped": bool(slip > FACE_OVERHANG_M or lost_contact)}
 
 
 def _log(ctrl, sim, robot) -> dict:

@@ -43,3 +43,4 @@ class EngineRun:
     tau: np.ndarray | None = None            # (T, nv) the held motor torque [N m]
     object_V: np.ndarray | None = None       # (T, 6) the object's velocity [p_o'; omega], base axes
     diverged_at: float | None = None         # [s], with stop_on_divergence
+    contacts: np.ndarray | None = None       # (T, 2) contact points of each hand (a grasp held by friction)

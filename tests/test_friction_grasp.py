@@ -1,0 +1,244 @@
+"""The grasp held by friction: the robot file's [grasp] contact, the cone-constrained load distribution
+(against a brute-force check of the cones: non-negative combinations of the cones' generators), the least
+squeeze of a two-finger pinch in closed form, the exact derivatives F', F'' (against central differences
+of the QP's solutions along a motion), and the one-line refusal of a task that cannot be held."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.optimize import nnls
+
+from daejnea.core.errors import GraspNotHeld, ParameterError, RobotFileError
+from daejnea.core.geometry import pose_from_xyz_rpy, rotation_derivatives
+from daejnea.dynamics.friction_grasp import (FrictionLoadDistribution, cone_faces, cone_generators,
+                                             contact_frames)
+from daejnea.dynamics.object import grasp_matrix_derivatives
+from daejnea.robots import GraspContact, HandContact, load_robot, load_robot_file
+from daejnea.robots.builtin import builtin_robot_file
+
+MODELS = {"point": HandContact(), "soft-finger": HandContact("soft-finger", torsion=0.012),
+          "patch": HandContact("patch", pad=(0.04, 0.06))}
+
+
+def _in_cone(gen: np.ndarray, w: np.ndarray) -> float:
+    """The residual of ``w`` as a non-negative combination of the generators (0: inside the cone)."""
+    return float(nnls(gen, w)[1])
+
+
+@pytest.mark.parametrize("model", list(MODELS))
+def test_cone_faces_are_the_generators_cone(model):
+    """Faces (A w <= 0, E w = 0) and generators (non-negative combinations) describe the same cone: for
+    random wrenches, each away from the boundary, both agree on inside or outside."""
+    hand, mu = MODELS[model], 0.7
+    A, E = cone_faces(hand, mu)
+    gen = cone_generators(hand, mu)
+    rng = np.random.default_rng(3)
+    assert E.size == 0 or np.abs(E @ gen).max() < 1e-12  # the cone's span: E w = 0
+    seen = {True: 0, False: 0}
+    for _ in range(1500):  # combinations of the generators, some with negative weights: in and out
+        w = gen @ rng.uniform(-0.5, 1.0, gen.shape[1])
+        gap = float(np.max(A @ w))
+        if abs(gap) < 1e-3 * np.linalg.norm(w):
+            continue  # too close to the boundary to classify with rounding
+        inside = gap < 0
+        assert (_in_cone(gen, w) < 1e-9 * np.linalg.norm(w)) == inside, (model, w)
+        seen[inside] += 1
+    assert min(seen.values()) > 100  # both sides were tried
+
+
+def _scene(hands, friction=0.6, *, margin=0.5, max_squeeze=math.inf, spin=0.0, seed=0, squeeze=0.0):
+    """Two hands 0.2 m apart along object y, each with its frame rotated by ``spin`` about the normal;
+    returns the distribution and a function of (R_c, omega, omega', w) -> the sample's inputs."""
+    a_M_obj = np.linalg.inv(pose_from_xyz_rpy([0.0, -0.1, 0.0], [-np.pi / 2, spin, 0.0]))
+    b_M_obj = np.linalg.inv(pose_from_xyz_rpy([0.0, 0.1, 0.0], [np.pi / 2, -spin, 0.0]))
+    contact = GraspContact("friction", friction, margin, max_squeeze, hands)
+    frames = contact_frames(a_M_obj, b_M_obj)
+    dist = FrictionLoadDistribution(contact, frames, squeeze=squeeze)
+    r_obj = np.array([-np.linalg.inv(M)[:3, 3] for M in (a_M_obj, b_M_obj)])  # hand -> object origin
+
+    def inputs(R, omegas):
+        Rs = rotation_derivatives(R, omegas)
+        r = np.einsum("nij,kj->kni", Rs, r_obj)
+        return Rs, r, grasp_matrix_derivatives(r)
+
+    return dist, frames, inputs
+
+
+def test_contact_frames_point_into_the_object():
+    _, frames, _ = _scene((HandContact(), HandContact()))
+    assert np.allclose(frames[0][:, 2], [0, 1, 0]) and np.allclose(frames[1][:, 2], [0, -1, 0])
+    for Phi in frames:
+        assert np.allclose(Phi.T @ Phi, np.eye(3), atol=1e-14) and np.linalg.det(Phi) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("pair", [("point", "point"), ("soft-finger", "patch"), ("patch", "patch")])
+def test_load_distribution_inside_the_cones_and_least(pair):
+    """Brute force: G F = w; every hand's wrench minus the margin's normal force is a non-negative
+    combination of its cone's generators; no feasible internal wrench (random, checked by the
+    generators) has a smaller norm."""
+    hands = tuple(MODELS[m] for m in pair)
+    mu, margin = 0.6, 0.5
+    dist, frames, inputs = _scene(hands, mu, margin=margin, spin=0.3)
+    rng = np.random.default_rng(7)
+    R = pose_from_xyz_rpy([0, 0, 0], [0.2, -0.1, 0.4])[:3, :3]
+    omegas = np.zeros((2, 3))
+    Rs, r, G = inputs(R, omegas)
+    w = np.zeros((3, 6))
+    w[0, :3] = [1.0, -2.0, 3.2 * 9.81]  # carrying 3.2 kg, pushed sideways
+    if pair != ("point", "point"):  # a moment (point contacts carry only one about the hands' axis: none)
+        w[0, 3:] = [0.05, -0.08, 0.03]
+    F = dist.forces(Rs, r, w, G).F[0]
+    assert np.abs(G[0] @ F - w[0]).max() < 1e-9
+    gens = []
+    for k in (0, 1):
+        L = np.zeros((6, 6))
+        L[:3, :3] = L[3:, 3:] = R @ frames[k]
+        local = L.T @ F[6 * k:6 * k + 6]
+        gen = cone_generators(hands[k], mu)
+        gens.append((L, gen))
+        assert _in_cone(gen, local - margin * np.eye(6)[2]) < 1e-7, k
+    E = dist._rows(Rs)[2][0]  # the components the contact models cannot carry, base axes
+    C = np.vstack((G[0], E))
+    sv, Vt = np.linalg.svd(C)[1:]
+    N = Vt[int(np.sum(sv > 1e-10 * sv[0])):].T  # the internal wrenches the contacts can carry
+    u = (r[0, 0] - r[1, 0]) / np.linalg.norm(r[0, 0] - r[1, 0])
+    squeeze = np.r_[u, 0, 0, 0, -u, 0, 0, 0]  # an internal wrench every contact model carries
+    tried = 0
+    for _ in range(3000):  # near F, with more or less squeeze
+        Fz = F + rng.uniform(-0.2, 2.0) * squeeze + N @ rng.normal(size=N.shape[1]) * 10 ** rng.uniform(-3, 0)
+        ok = all(_in_cone(gen, L.T @ Fz[6 * k:6 * k + 6] - margin * np.eye(6)[2]) < 1e-9
+                 for k, (L, gen) in enumerate(gens))
+        if ok:
+            tried += 1
+            assert Fz @ Fz >= F @ F - 1e-9
+    assert tried > 20
+
+
+@pytest.mark.parametrize("model", list(MODELS))
+@pytest.mark.parametrize("spin, factor", [(np.pi / 4, 1.0), (0.0, math.sqrt(2.0))])
+def test_two_finger_pinch_least_squeeze_closed_form(model, spin, factor):
+    """A box of mass m pinched by two fingers with horizontal normals, gravity down: each finger carries
+    m g / 2 tangentially, so the least normal force is m g / (2 mu) (the load along an edge of the
+    inscribed pyramid, hand frames turned 45 degrees) or sqrt(2) m g / (2 mu) (along a face's normal),
+    plus the margin; the squeeze is that normal force."""
+    m, g, mu, margin = 3.2, 9.81, 0.5, 0.5
+    hands = (MODELS[model], MODELS[model])
+    dist, frames, inputs = _scene(hands, mu, margin=margin, spin=spin)
+    R = np.eye(3)
+    Rs, r, G = inputs(R, np.zeros((2, 3)))
+    w = np.zeros((3, 6))
+    w[0, 2] = m * g
+    held = dist.forces(Rs, r, w, G)
+    F = held.F[0]
+    fn = factor * m * g / (2 * mu) + margin
+    assert F[1] == pytest.approx(fn, rel=1e-9)  # hand a presses along +y
+    assert -F[7] == pytest.approx(fn, rel=1e-9)
+    assert 0.5 * (F[1] - F[7]) == pytest.approx(fn, rel=1e-9)  # the squeeze s
+    assert F[2] == pytest.approx(m * g / 2, rel=1e-9) and F[8] == pytest.approx(m * g / 2, rel=1e-9)
+    assert np.abs(F[3:6]).max() < 1e-9 and np.abs(F[9:12]).max() < 1e-9
+    assert held.margin == pytest.approx([margin, margin], abs=1e-9)
+
+
+def test_squeeze_floor_and_derivatives_against_central_differences():
+    """Along a motion (the object turning and accelerating), F' and F'' of the KKT system equal central
+    differences of the QP's solutions in time (the active faces do not change over the stencil)."""
+    hands = (MODELS["patch"], MODELS["soft-finger"])
+    dist, frames, inputs = _scene(hands, 0.8, margin=1.0, spin=0.2, squeeze=2.0)
+    w0, w1, w2 = np.array([1.0, 0.5, 31.0, 0.1, -0.05, 0.02]), np.array([0.3, -0.2, 1.0, 0.02, 0.01, -0.03]), \
+        np.array([-0.1, 0.2, 0.5, 0.01, 0.02, 0.01])
+    # a rotation about a fixed axis: R(t) = exp(S(a) phi(t)), omega = a phi', omega' = a phi''
+    axis = np.array([0.2, -0.3, 0.5]) / np.linalg.norm([0.2, -0.3, 0.5])
+
+    def at(t):
+        phi, dphi, ddphi = 0.3 + 0.5 * t + 0.4 * t * t, 0.5 + 0.8 * t, 0.8
+        R = pin.exp3(axis * phi)
+        w = np.array([w0 + w1 * t + 0.5 * w2 * t * t, w1 + w2 * t, w2])
+        Rs, r, G = inputs(R, np.array([axis * dphi, axis * ddphi]))
+        return dist.forces(Rs, r, w, G).F
+
+    h = 1e-4
+    F = at(0.0)
+    Fp, Fm = at(h)[0], at(-h)[0]
+    assert np.abs((Fp - Fm) / (2 * h) - F[1]).max() < 1e-5 * max(1.0, np.abs(F[1]).max())
+    assert np.abs((Fp - 2 * F[0] + Fm) / h**2 - F[2]).max() < 1e-3 * max(1.0, np.abs(F[2]).max())
+    assert 0.5 * (F[0, 1] - F[0, 7]) >= 2.0 - 1e-9  # the squeeze floor holds
+
+
+def test_a_task_that_cannot_be_held_gets_one_line():
+    """Within a squeeze limit too low for the friction: when, which hand, and what squeeze or friction
+    would hold it (both checked by solving again with them)."""
+    m, g, mu, margin = 3.2, 9.81, 0.3, 0.5
+    hands = (MODELS["point"], MODELS["point"])
+    dist, _, inputs = _scene(hands, mu, margin=margin, max_squeeze=30.0, spin=np.pi / 4)
+    Rs, r, G = inputs(np.eye(3), np.zeros((2, 3)))
+    w = np.zeros((3, 6))
+    w[0, 2] = m * g
+    with pytest.raises(GraspNotHeld) as info:
+        dist.forces(Rs, r, w, G, time=0.25)
+    text = str(info.value)
+    assert "\n" not in text and text.startswith("t = 0.25 s: hands a and b cannot hold the object with friction 0.3")
+    exc = info.value
+    assert exc.squeeze_needed == pytest.approx(m * g / (2 * mu) + margin, rel=1e-6)
+    assert exc.friction_needed == pytest.approx(m * g / (2 * (30.0 - margin)), abs=1.1e-3)
+    assert f"friction {exc.friction_needed:g}" in text and "a squeeze of 52.8 N" in text
+    held, _, _ = _scene(hands, exc.friction_needed, margin=margin, max_squeeze=30.0, spin=np.pi / 4)
+    assert held.forces(Rs, r, w, G).F.shape == (3, 12)
+    # point contacts cannot carry a moment about the axis between them, at any friction
+    w[0, 4] = 0.2
+    with pytest.raises(GraspNotHeld, match="cannot carry"):
+        dist.forces(Rs, r, w, G)
+
+
+# ---- the robot file
+
+
+def _robot_file(tmp_path: Path, grasp_lines: str) -> Path:
+    src = builtin_robot_file("paper")
+    text = src.read_text().replace('urdf = "dual_arm.urdf"', f'urdf = "{src.parent / "dual_arm.urdf"}"')
+    path = tmp_path / "robot.toml"
+    assert text.rstrip().endswith("]") and text.rindex("[grasp]") > text.rindex("[payload]")  # [grasp] is last
+    path.write_text(text + grasp_lines)
+    return path
+
+
+def test_robot_file_grasp_contact(tmp_path):
+    path = _robot_file(tmp_path, 'contact = "friction"\nfriction = 0.8\nmax_squeeze = 60.0\n'
+                                 '[grasp.hand_a]\nmodel = "patch"\npad = [0.04, 0.05]\n'
+                                 '[grasp.hand_b]\nmodel = "soft-finger"\ntorsion = 0.01\n')
+    arm = load_robot_file(path)
+    assert arm.contact == GraspContact("friction", 0.8, 0.5, 60.0, (HandContact("patch", pad=(0.04, 0.05)),
+                                                                   HandContact("soft-finger", torsion=0.01)))
+    paper = load_robot("paper")
+    assert paper.contact == GraspContact() and not paper.contact.held_by_friction
+    assert np.array_equal(arm.a_M_obj, paper.a_M_obj)
+
+
+@pytest.mark.parametrize("lines, message", [
+    ('contact = "glue"\n', "[grasp] contact"),
+    ('contact = "friction"\n', "missing key 'friction'"),
+    ('contact = "friction"\nfriction = -0.2\n', "friction = -0.2"),
+    ('friction = 0.5\n', 'only used with contact = "friction"'),
+    ('contact = "friction"\nfriction = 0.5\nhand_a = { model = "patch" }\n', "needs pad"),
+    ('contact = "friction"\nfriction = 0.5\nhand_b = { model = "point", torsion = 0.01 }\n',
+     "torsion is only used with model = soft-finger"),
+    ('contact = "friction"\nfriction = 0.5\nhand_a = { model = "patch", pad = [0.04, 0.0] }\n',
+     "edge lengths must be finite and > 0"),
+])
+def test_robot_file_grasp_contact_errors(tmp_path, lines, message):
+    path = _robot_file(tmp_path, lines)
+    with pytest.raises(RobotFileError) as info:
+        load_robot_file(path)
+    text = str(info.value)
+    assert "\n" not in text and str(path) in text and message in text, text
+
+
+def test_contact_parameters_checked():
+    with pytest.raises(ParameterError, match="needs friction"):
+        GraspContact("friction")
+    with pytest.raises(ParameterError, match="needs torsion"):
+        HandContact("soft-finger")
