@@ -356,15 +356,14 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
 
 def _grasp_metrics(system, sim) -> dict:
     """``grasp_slip_max_m``: the largest slip of a hand on the object over the run (:func:`grasp_slip`,
-    tangential) [m]; ``grasp_dropped``: whether a hand slid off the object (further than
-    :data:`~daejnea.sim.twins.mujoco_twin.FACE_OVERHANG_M`) or ended with no contact with it."""
+    tangential) [m]; ``grasp_dropped``: whether a hand slid off the object or moved away from it (further
+    than :data:`~daejnea.sim.twins.mujoco_twin.FACE_OVERHANG_M`)."""
     from daejnea.sim.twins.mujoco_twin import FACE_OVERHANG_M
 
     d = grasp_slip(system, sim.q, sim.object_pose)
     slip = float(np.linalg.norm(d[:, :, :2], axis=2).max())
-    contacts = getattr(sim, "contacts", None)  # the contact points of each hand (MuJoCo, friction grasp)
-    lost_contact = contacts is not None and bool(np.any(contacts[-1] == 0))
-    return {"grasp_slip_max_m": slip, "grasp_dropped": bool(slip > FACE_OVERHANG_M or lost_contact)}
+    away = float(-d[:, :, 2].min())
+    return {"grasp_slip_max_m": slip, "grasp_dropped": bool(max(slip, away) > FACE_OVERHANG_M)}
 
 
 def _log(ctrl, sim, robot) -> dict:

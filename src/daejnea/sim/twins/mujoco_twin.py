@@ -74,7 +74,9 @@ WELD_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 #: MuJoCo ``solref`` of the hand-object contacts of a grasp held by friction (time constant [s], damping
 #: ratio): as stiff as the default 1e-4 s step allows, critically damped, as the weld's.
 CONTACT_SOLREF = (2e-4, 1.0)
-#: MuJoCo ``solimp`` of those contacts (the weld's: impedance 0.99 at any penetration).
+#: MuJoCo ``solimp`` of those contacts: impedance 0.99 at any penetration (measured in the paper's motion with
+#: friction 100, 0.3 s: the hands creep 1.3e-5 m on the object under its weight, 2.2e-5 m at 0.9999, the
+#: weld's; ``impratio`` 10 or 100 and ``noslip_iterations`` 10 do not change it).
 CONTACT_SOLIMP = (0.99, 0.99, 0.001, 0.5, 2.0)
 #: How far each object face extends beyond its pad on every side [m]: a hand that slips further has
 #: slid off the object (the run's ``grasp_dropped``).
@@ -331,7 +333,7 @@ class MujocoTwin:
         for i in range(d.ncon):
             c = d.contact[i]
             for k, face in enumerate(self._faces):
-                if face not in (c.geom1, c.geom2):
+                if face not in (c.geom1, c.geom2) or c.efc_address < 0:  # not this hand's, or not active
                     continue
                 mujoco.mj_contactForce(m, d, i, f6)
                 frame = c.frame.reshape(3, 3)  # rows: the normal (geom1 -> geom2), the tangents
