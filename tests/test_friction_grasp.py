@@ -242,3 +242,88 @@ def test_contact_parameters_checked():
         GraspContact("friction")
     with pytest.raises(ParameterError, match="needs torsion"):
         HandContact("soft-finger")
+
+
+# ---- the plan
+
+
+@pytest.fixture(scope="module")
+def friction_plans():
+    """The paper's motion (0.3 s) planned with a weld and with patches (hand a) and a soft finger (hand b)
+    at friction 0.8."""
+    import dataclasses
+
+    from daejnea.study.experiment import plan_scenario
+    from daejnea.study.scenario import Scenario
+
+    paper = load_robot("paper")
+    contact = GraspContact("friction", 0.8, 0.5, math.inf, (MODELS["patch"], MODELS["soft-finger"]))
+    held = dataclasses.replace(paper, contact=contact)
+    return [plan_scenario(Scenario(arm).with_options(duration=0.3), progress=False) for arm in (paper, held)]
+
+
+def test_plan_held_by_friction(friction_plans, tmp_path):
+    """Every sample: the same motion and object wrench as the weld's (G F equal), each hand's wrench inside
+    its cone with the margin (brute force: the generators), F' and F'' the central differences of F in
+    time, and the reported cone margin that of F."""
+    weld, held = (p.plan for p in friction_plans)
+    system = friction_plans[1].system
+    contact = system.contact
+    np.testing.assert_array_equal(held.q, weld.q)
+    assert weld.cone_margin is None and held.cone_margin.shape == (held.n_samples, 2)
+    frames = contact_frames(*system.grasp.placements)
+    r_obj = system.grasp.lever_arms_in_object
+    gens = [cone_generators(h, 0.8) for h in contact.hands]
+    for i in range(0, held.n_samples, 10):
+        oMo = held.object_pose[i]
+        r = oMo[:3, :3] @ r_obj.T
+        G = grasp_matrix_derivatives(r.T[:, None, :])[0]
+        np.testing.assert_allclose(G @ held.F[i, 0], G @ weld.F[i, 0], rtol=0, atol=1e-9)
+        margins = []
+        for k in (0, 1):
+            L = np.zeros((6, 6))
+            L[:3, :3] = L[3:, 3:] = oMo[:3, :3] @ frames[k]
+            local = L.T @ held.F[i, 0, 6 * k:6 * k + 6]
+            assert _in_cone(gens[k], local - 0.5 * np.eye(6)[2]) < 1e-7, (i, k)
+            margins.append(np.min(-(cone_faces(contact.hands[k], 0.8)[0] @ local)))
+        np.testing.assert_allclose(held.cone_margin[i], margins, rtol=0, atol=1e-9)
+    assert held.cone_margin.min() == pytest.approx(0.5, abs=1e-9)  # the least squeeze: a cone at its margin
+    dt = held.t[1] - held.t[0]
+    F = held.F[:, 0]
+    d1 = (F[2:] - F[:-2]) / (2 * dt)
+    d2 = (F[2:] - 2 * F[1:-1] + F[:-2]) / dt**2
+    # away from a change of the active faces (there F' jumps), the differences agree to O(dt^2)
+    smooth = np.abs(d2 - held.F[1:-1, 2]).max(axis=1) < 1.0
+    assert smooth.mean() > 0.9
+    scale1, scale2 = np.abs(held.F[:, 1]).max(), np.abs(held.F[:, 2]).max()
+    assert np.abs(d1 - held.F[1:-1, 1])[smooth].max() < 2e-4 * scale1
+    assert np.abs(d2 - held.F[1:-1, 2])[smooth].max() < 2e-2 * scale2
+    # the plan file keeps the margin
+    from daejnea.planning.planner import Plan
+
+    np.testing.assert_array_equal(Plan.load(held.save(tmp_path / "held.npz")).cone_margin, held.cone_margin)
+    assert Plan.load(weld.save(tmp_path / "weld.npz")).cone_margin is None
+
+
+def test_plan_refuses_in_one_line(tmp_path):
+    """`daejnea plan` with a squeeze limit below what friction 0.3 needs: one line, when, which hand, and
+    what squeeze or friction would hold it."""
+    from clitools import one_error_line, run_cli
+
+    path = _robot_file(tmp_path, 'contact = "friction"\nfriction = 0.3\nmax_squeeze = 30.0\n')
+    rc, out, err = run_cli(["plan", "--robot", path, "--duration", "0.05", "--out", tmp_path / "p.npz"])
+    line = one_error_line(err)
+    assert rc != 0 and not (tmp_path / "p.npz").exists()
+    assert line.startswith("daejnea: error: t = 0 s: hands a and b cannot hold the object with friction 0.3 "
+                           "within the squeeze limit 30 N"), line
+    assert "would hold it" in line and "a squeeze of" in line and "or friction" in line
+
+
+def test_plan_reports_the_cone_margin(tmp_path):
+    from clitools import run_cli
+
+    path = _robot_file(tmp_path, 'contact = "friction"\nfriction = 0.8\n')
+    rc, out, err = run_cli(["plan", "--robot", path, "--duration", "0.05", "--out", tmp_path / "p.npz"])
+    assert rc == 0, err
+    assert "grasp held by friction (friction 0.8, margin 0.5 N, hand a point, hand b point): least cone margin " \
+           "0.500 N" in out

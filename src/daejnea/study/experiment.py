@@ -394,6 +394,8 @@ def format_table(result: ExperimentResult) -> str:
         ("wall time", "wall_time_s", "s"),
     ]
     names = list(result.runs)
+    if result.scenario.robot.contact.held_by_friction:
+        keys.insert(-1, ("grasp slip max", "grasp_slip_max_m", "m"))
     lines = [f"{'metric':<32}" + "".join(f"{n:>14}" for n in names) + "  unit"]
     if any(result.runs[n].metrics.get("saturated_fraction") for n in names):
         keys.insert(-1, ("torques at the limit (fraction)", "saturated_fraction", ""))
@@ -404,6 +406,9 @@ def format_table(result: ExperimentResult) -> str:
         f"{'no':>14}" if result.runs[n].metrics["diverged_at_s"] is None
         else f"{result.runs[n].metrics['diverged_at_s']:>12.3f} s" for n in names)
         + "  (metrics up to then)" * any(result.runs[n].metrics["diverged_at_s"] is not None for n in names))
+    if result.scenario.robot.contact.held_by_friction:
+        lines.append(f"{'object dropped':<32}" + "".join(
+            f"{'yes' if result.runs[n].metrics['grasp_dropped'] else 'no':>14}" for n in names))
     if "fl" in result.runs and "ct" in result.runs:
         ratio = (result.runs["ct"].metrics["object_position_error_max_m"]
                  / result.runs["fl"].metrics["object_position_error_max_m"])

@@ -26,7 +26,7 @@ __all__ = ["AXIS_OPTIONS", "METRICS", "SweepError", "base_scenario", "run_one", 
 METRICS = ("object_position_error_max_m", "object_position_error_rms_m", "object_position_error_late_max_m",
            "object_position_error_final_m", "object_velocity_error_max_m_s", "object_orientation_error_max_rad",
            "joint_error_max_rad", "motor_torque_peak_Nm", "internal_force_peak_N", "saturated_fraction",
-           "diverged_at_s", "wall_time_s")
+           "diverged_at_s", "grasp_slip_max_m", "wall_time_s")
 
 
 class SweepError(DaejneaError):
