@@ -18,6 +18,7 @@ nav:
   - Home: index.md
   - The command line: command-line.md
   - Your robot: your-robot.md
+  - A grasp held by friction: friction-grasp.md
   - Results:
       - The paper's experiment: results.md
       - The loop as a real robot sees it: loop.md

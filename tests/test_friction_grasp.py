@@ -15,8 +15,7 @@ from scipy.optimize import nnls
 
 from daejnea.core.errors import GraspNotHeld, ParameterError, RobotFileError
 from daejnea.core.geometry import pose_from_xyz_rpy, rotation_derivatives
-from daejnea.dynamics.friction_grasp import (FrictionLoadDistribution, cone_faces, cone_generators,
-                                             contact_frames)
+from daejnea.dynamics.friction_grasp import FrictionLoadDistribution, cone_faces, cone_generators, contact_frames
 from daejnea.dynamics.object import grasp_matrix_derivatives
 from daejnea.robots import GraspContact, HandContact, load_robot, load_robot_file
 from daejnea.robots.builtin import builtin_robot_file

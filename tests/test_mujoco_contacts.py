@@ -71,7 +71,8 @@ def test_too_little_friction_drops_the_object():
     system = planned.system.system
     plant = ElasticPlant(system)
     _, theta0 = plant.static_torque(arm.q0, hand_wrenches=planned.plan.F[0, 0])
-    ctrl = FeedbackLinearization(FLEstimator(system), planned.plan, FLGains.from_poles(Scenario(arm).control.fl_poles, arm.nv))
+    gains = FLGains.from_poles(Scenario(arm).control.fl_poles, arm.nv)
+    ctrl = FeedbackLinearization(FLEstimator(system), planned.plan, gains)
     twin = MujocoTwin(plant, contact=dataclasses.replace(arm.contact, friction=0.2))
     run = twin.simulate(arm.q0, None, theta0, None, duration=0.2, dt=1e-3, controller=ctrl)
     slip = np.linalg.norm(grasp_slip(system, run.q, run.object_pose)[:, :, :2], axis=2).max()

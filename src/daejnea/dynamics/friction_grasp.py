@@ -29,7 +29,7 @@ square pyramid inscribed in the circular cone of ``mu``):
   against the cone of the pyramid's edges at the pad's corners).
 
 The QP is solved in the free internal wrench only (the equalities eliminated by least squares) by
-DAQP (:mod:`qpsolvers`), a dual active-set solver: exact on these small dense problems (to rounding),
+DAQP (through ``qpsolvers``), a dual active-set solver: exact on these small dense problems (to rounding),
 with the active faces it returns. On those faces the solution is a smooth function of the motion, and
 its derivatives ``F', F''`` (the DA-EJNEA needs them, eqs 50-51) are the exact derivatives of the KKT
 system ``[[W, C^T], [C, 0]] [F; lambda] = [0; d]`` with the rows ``C`` rotating with the object:

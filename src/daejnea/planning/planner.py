@@ -27,8 +27,8 @@ import pinocchio as pin
 from daejnea import _kernels as kn
 from daejnea.core.checks import check_array
 from daejnea.core.errors import DaejneaError, ParameterError, ShapeError
-from daejnea.dynamics.elastic import ejnea
 from daejnea.core.geometry import rotation_derivatives
+from daejnea.dynamics.elastic import ejnea
 from daejnea.dynamics.object import LoadDistribution, grasp_matrix_derivatives, object_wrench
 from daejnea.planning.ik import IK_METHODS, ClosedChainIK, Grasp
 from daejnea.planning.trajectory import ObjectTrajectory

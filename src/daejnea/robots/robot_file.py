@@ -73,8 +73,8 @@ import pinocchio as pin
 from daejnea.config.toml import Table, read_toml
 from daejnea.core.errors import DaejneaError, ParameterError, RobotFileError
 from daejnea.core.geometry import pose_from_xyz_rpy
-from daejnea.robots.contact import read_grasp_contact
 from daejnea.robots.builtin import BUILTIN_ROBOTS, builtin_robot_file
+from daejnea.robots.contact import read_grasp_contact
 from daejnea.robots.dual_arm import DualArm, check_locked_joints
 from daejnea.robots.parameters import ElasticJoints, Payload
 from daejnea.robots.urdf import package_dirs, read_urdf, resolve_package_uri

@@ -220,6 +220,7 @@ def mujoco_twin_xml(plant: ElasticPlant, *, timestep: float = 1e-4, weld_solref=
     for c in children[0]:
         xml.append(body(c, "    "))
     if held:  # the object, free, where hand a holds it at q0
+        assert plant.system is not None  # a closed chain has its system
         pin.framesForwardKinematics(model, data, plant.system.q0)
         oMo = data.oMf[fa] * plant.a_M_obj
         xml.append(f'    <body name="object" pos="{_fmt(oMo.translation)}" '
@@ -402,6 +403,7 @@ class MujocoTwin:
             d.qpos[self._th_adr] = theta0[self._v]
             d.qvel[self._dth_adr] = dtheta0[self._v]
         if self.held:  # the object where hand a holds it at q0
+            assert plant.system is not None  # a closed chain has its system
             oMo = plant.system.object_pose(q0)
             d.qpos[self._free_q:self._free_q + 3] = oMo[:3, 3]
             d.qpos[self._free_q + 3:self._free_q + 7] = rotation_quaternions(oMo[:3, :3])
@@ -450,6 +452,7 @@ class MujocoTwin:
         CL = np.array([np.abs(plant.closure_error(q, np.zeros(nv))[0]).max() for q in Q]) if plant.closed else None
         F = V = None
         if self.held:
+            assert HF is not None and HV is not None  # recorded with a friction grasp
             F, V = HF[:n], HV[:n]
         elif plant.closed and object_state:
             F, V = np.empty((n, 12)), np.empty((n, 6))
