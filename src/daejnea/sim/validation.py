@@ -18,6 +18,7 @@ import pinocchio as pin
 
 from daejnea.core.checks import optional_import
 from daejnea.core.errors import ParameterError
+from daejnea.robots.contact import GraspContact
 from daejnea.sim.plant import Dissipation, ElasticPlant
 from daejnea.sim.twins.mujoco_twin import WELD_SOLIMP, WELD_SOLREF, MujocoTwin
 from daejnea.sim.twins.pinocchio_reference import PinocchioConstraintReference
@@ -142,7 +143,8 @@ def compare_closed_chain(*, duration: float = 2.0, substeps: int | None = None, 
     out["errors"]["q_range"] = float(np.abs(ours.q - q0).max())
     runs = {}
     if "mujoco" in engines:
-        runs["mujoco"] = MujocoTwin(plant, timestep=timestep).simulate(
+        # the twin of the plant's own closed chain: the weld, whatever the robot file's grasp contact
+        runs["mujoco"] = MujocoTwin(plant, timestep=timestep, contact=GraspContact()).simulate(
             q0, theta0=theta0, duration=duration, controller=tau,
             progress="closed chain mujoco" if progress else False)
     if "pinocchio" in engines:
