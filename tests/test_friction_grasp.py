@@ -101,7 +101,11 @@ def test_load_distribution_inside_the_cones_and_least(pair):
         gen = cone_generators(hands[k], mu)
         gens.append((L, gen))
         assert _in_cone(gen, local - margin * np.eye(6)[2]) < 1e-7, k
-    E = dist._rows(Rs)[2][0]  # the components the contact models cannot carry, base axes
+    E = np.zeros((0, 12))  # the components the contact models cannot carry, base axes
+    for k, (L, _) in enumerate(gens):
+        Ek = np.zeros((cone_faces(hands[k], mu)[1].shape[0], 12))
+        Ek[:, 6 * k:6 * k + 6] = cone_faces(hands[k], mu)[1] @ L.T
+        E = np.vstack((E, Ek))
     C = np.vstack((G[0], E))
     sv, Vt = np.linalg.svd(C)[1:]
     N = Vt[int(np.sum(sv > 1e-10 * sv[0])):].T  # the internal wrenches the contacts can carry

@@ -175,22 +175,24 @@ class FrictionLoadDistribution:
 
     # ---- the rows at one sample (base axes)
     def _rows(self, Rs, faces=None):
-        """``(A (m, 12), owner (m,), E (e, 12))`` and their time derivatives ``A^(j)``, ``E^(j)`` from
-        ``Rs`` (K+1, 3, 3) = ``R_c .. R_c^(K)``: the rows rotate with the object, ``Phi_k^(j) = R_c^(j) Phi_k^c``."""
+        """``(A (K+1, m, 12), owner (m,), E (K+1, e, 12))``: the cone rows and the equalities in base axes and
+        their time derivatives, from ``Rs`` (K+1, 3, 3) = ``R_c .. R_c^(K)``: the rows rotate with the object,
+        ``Phi_k^(j) = R_c^(j) Phi_k^c`` (``A^(j)`` acts on ``F`` through ``diag(Phi_k^(j), Phi_k^(j))^T``)."""
         faces = self._faces if faces is None else faces
-        K = Rs.shape[0] - 1
-        A = [np.zeros((0, 12)) for _ in range(K + 1)]
-        E = [np.zeros((0, 12)) for _ in range(K + 1)]
-        owner = []
-        for k, (Ak, Ek) in enumerate(faces):
-            for j in range(K + 1):
-                Lt = _local(Rs[j] @ self.frames[k]).T  # (L_k^(j))^T
-                blockA, blockE = np.zeros((Ak.shape[0], 12)), np.zeros((Ek.shape[0], 12))
-                blockA[:, 6 * k:6 * k + 6] = Ak @ Lt
-                blockE[:, 6 * k:6 * k + 6] = Ek @ Lt
-                A[j], E[j] = np.vstack((A[j], blockA)), np.vstack((E[j], blockE))
-            owner += [k] * Ak.shape[0]
-        return A, np.array(owner), E
+        Phis = np.einsum("jab,kbc->jkac", Rs, self.frames)  # (K+1, 2, 3, 3)
+        out = []
+        for rows in (0, 1):  # the cones, the equalities
+            blocks = [f[rows] for f in faces]
+            M = np.zeros((Rs.shape[0], sum(b.shape[0] for b in blocks), 12))
+            i = 0
+            for k, b in enumerate(blocks):
+                for h in (0, 3):  # forces, moments: b[:, h:h+3] Phi^T
+                    M[:, i:i + b.shape[0], 6 * k + h:6 * k + h + 3] = np.einsum("ra,jca->jrc", b[:, h:h + 3],
+                                                                              Phis[:, k])
+                i += b.shape[0]
+            out.append(M)
+        owner = np.concatenate([np.full(f[0].shape[0], k) for k, f in enumerate(faces)])
+        return out[0], owner, out[1]
 
     def _squeeze_rows(self, r_series) -> list[np.ndarray]:
         """The squeeze row ``s(F) = [u; 0; -u; 0] . F / 2`` and its derivatives (K+1, 12)."""
@@ -215,13 +217,13 @@ class FrictionLoadDistribution:
     def _solve(self, G, A, E, s_row, w, cap: bool = True):
         """The QP at one sample: ``(F, active inequality rows)``, or None if no F holds."""
         C = np.vstack((G, E))
-        d = np.r_[w, np.zeros(E.shape[0])]
-        F0, *_ = np.linalg.lstsq(C, d, rcond=None)
+        d = np.concatenate((w, np.zeros(E.shape[0])))
+        U, sv, Vt = np.linalg.svd(C)
+        rank = int(np.sum(sv > 1e-10 * sv[0]))
+        F0 = Vt[:rank].T @ ((U[:, :rank].T @ d) / sv[:rank])  # the least-squares solution
         scale = max(1.0, float(np.abs(d).max()))
         if np.abs(C @ F0 - d).max() > 1e-9 * scale:
             return None  # the contacts cannot carry this wrench (e.g. point contacts and a moment)
-        _, sv, Vt = np.linalg.svd(C)
-        rank = int(np.sum(sv > 1e-10 * sv[0]))
         N = Vt[rank:].T  # the free internal wrench: F = F0 + N xi
         Aq, h = self._inequalities(A, s_row, cap)
         if N.shape[1] == 0:
@@ -255,19 +257,23 @@ class FrictionLoadDistribution:
         ineq = [self._inequalities(A[j], s_rows[j]) for j in range(K + 1)]
         C = [np.vstack((G_series[j], E[j], ineq[j][0][active])) for j in range(K + 1)]
         ne = E[0].shape[0]
-        d = [np.r_[w_series[j], np.zeros(ne), ineq[0][1][active] if j == 0 else np.zeros(active.size)]
-             for j in range(K + 1)]
         nc = C[0].shape[0]
-        M = [np.block([[self.W if j == 0 else np.zeros((12, 12)), C[j].T], [C[j], np.zeros((nc, nc))]])
-             for j in range(K + 1)]
-        x0 = np.linalg.lstsq(M[0], np.r_[np.zeros(12), d[0]], rcond=None)[0]
+        b = np.zeros((K + 1, 12 + nc))  # b^(j) = [0; w^(j); 0; active right-hand sides at j = 0]
+        b[:, 12:18] = w_series
+        b[0, 18 + ne:] = ineq[0][1][active]
+        M = np.zeros((K + 1, 12 + nc, 12 + nc))
+        M[0, :12, :12] = self.W
+        for j in range(K + 1):
+            M[j, 12:, :12], M[j, :12, 12:] = C[j], C[j].T
+        Minv = np.linalg.pinv(M[0])  # (rank deficient when the active rows are dependent)
+        x0 = Minv @ b[0]
         x0[:12] = F  # the QP's own solution (the same, to rounding)
         xs = [x0]
         for n in range(1, K + 1):  # M x^(n) = b^(n) - sum_{j>=1} C(n, j) M^(j) x^(n-j)
-            rhs = np.r_[np.zeros(12), d[n]]
+            rhs = b[n].copy()
             for j in range(1, n + 1):
                 rhs = rhs - math.comb(n, j) * M[j] @ xs[n - j]
-            xs.append(np.linalg.lstsq(M[0], rhs, rcond=None)[0])
+            xs.append(Minv @ rhs)
         return HeldForces(np.array([x[:12] for x in xs]), margin)
 
     def _attempt(self, R, s_row, w, G, mu: float, cap: bool):
