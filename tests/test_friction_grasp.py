@@ -330,3 +330,18 @@ def test_plan_reports_the_cone_margin(tmp_path):
     assert rc == 0, err
     assert "grasp held by friction (friction 0.8, margin 0.5 N, hand a point, hand b point): least cone margin " \
            "0.500 N" in out
+
+
+def test_provenance_records_a_friction_grasp():
+    import dataclasses
+    import json
+
+    from daejnea.config.provenance import robot_record
+
+    paper = load_robot("paper")
+    assert "grasp_contact" not in robot_record(paper)  # a weld: the record as before
+    contact = GraspContact("friction", 0.8, 0.5, math.inf, (MODELS["patch"], MODELS["point"]))
+    record = json.loads(json.dumps(robot_record(dataclasses.replace(paper, contact=contact)), allow_nan=False))
+    assert record["grasp_contact"] == {"contact": "friction", "friction": 0.8, "margin": 0.5, "max_squeeze": None,
+                                       "hands": [{"model": "patch", "torsion": None, "pad": [0.04, 0.06]},
+                                                 {"model": "point", "torsion": None, "pad": None}]}

@@ -29,7 +29,7 @@ def robot_record(robot) -> dict:
     """The robot's provenance (JSON-ready)."""
     from daejnea import __version__
 
-    return {
+    record = {
         "name": robot.name,
         "robot_file": None if robot.robot_file is None else str(robot.robot_file),
         "robot_file_text": robot.robot_file_text,
@@ -43,6 +43,10 @@ def robot_record(robot) -> dict:
         "payload_com": [float(x) for x in robot.payload.com],
         "daejnea_version": __version__,
     }
+    contact = getattr(robot, "contact", None)
+    if contact is not None and contact.held_by_friction:  # a grasp held by friction (a weld: no entry)
+        record["grasp_contact"] = contact.describe()
+    return record
 
 
 def provenance_array(record: dict) -> np.ndarray:

@@ -108,7 +108,8 @@ class GraspContact:
     margin: float = param(0.5, kind="number", unit="N", minimum=">= 0",
                           help="normal force kept beyond what each friction cone needs")
     max_squeeze: float = param(math.inf, kind="number", unit="N", minimum="> 0",
-                               help="the largest squeeze the hands may apply (the object's or the hands' limit)")
+                               help="the largest squeeze the hands may apply (the object's or the hands' limit)",
+                               plain=lambda v: float(v) if math.isfinite(v) else None)  # JSON has no infinity
     hands: tuple[HandContact, HandContact] = param((HandContact(), HandContact()),
                                                    help="the contact model of hand a, hand b")
 
