@@ -17,7 +17,8 @@ import dataclasses
 import math
 
 from daejnea.robots import GraspContact, HandContact, load_robot
-from daejnea.study.experiment import plan_summary, run_experiment
+from daejnea.study.experiment import run_experiment
+from daejnea.study.metrics import plan_summary
 from daejnea.study.scenario import Scenario
 
 MODELS = {"point": HandContact(), "soft-finger": HandContact("soft-finger", torsion=0.01),
@@ -42,7 +43,7 @@ def main(argv=None) -> None:
             scenario = Scenario(arm).with_options(controllers=tuple(args.controllers), duration=args.duration,
                                                   engine="mujoco")
             result = run_experiment(scenario, progress=False)
-            summary = plan_summary(result.plan, result.planned.system.grasp)
+            summary = plan_summary(result.plan, result.planned.system.system.grasp)
             for ctrl, run in result.runs.items():
                 m = run.metrics
                 print(f"| {mu:g} | {name} | {ctrl} | {summary['peak_internal_force']:.2f} | "

@@ -270,12 +270,13 @@ def test_plan_held_by_friction(friction_plans, tmp_path):
     its cone with the margin (brute force: the generators), F' and F'' the central differences of F in
     time, and the reported cone margin that of F."""
     weld, held = (p.plan for p in friction_plans)
-    system = friction_plans[1].system
-    contact = system.contact
+    planner = friction_plans[1].system
+    contact = planner.contact
+    grasp = planner.system.grasp
     np.testing.assert_array_equal(held.q, weld.q)
     assert weld.cone_margin is None and held.cone_margin.shape == (held.n_samples, 2)
-    frames = contact_frames(*system.grasp.placements)
-    r_obj = system.grasp.lever_arms_in_object
+    frames = contact_frames(*grasp.placements)
+    r_obj = grasp.lever_arms_in_object
     gens = [cone_generators(h, 0.8) for h in contact.hands]
     for i in range(0, held.n_samples, 10):
         oMo = held.object_pose[i]

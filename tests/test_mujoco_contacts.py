@@ -12,14 +12,14 @@ import pytest
 
 pytest.importorskip("mujoco")
 
-from daejnea.control.fl import FeedbackLinearization, FLEstimator  # noqa: E402
+from daejnea.control.fl import FeedbackLinearization  # noqa: E402
 from daejnea.control.gains import FLGains  # noqa: E402
 from daejnea.robots import GraspContact, HandContact, load_robot  # noqa: E402
 from daejnea.sim.plant import ElasticPlant  # noqa: E402
 from daejnea.sim.twins.mujoco_twin import MujocoTwin, mujoco_twin_xml  # noqa: E402
-from daejnea.study.experiment import grasp_slip, is_lost, plan_scenario, run_experiment  # noqa: E402
+from daejnea.study.experiment import plan_scenario, run_experiment  # noqa: E402
+from daejnea.study.metrics import grasp_slip, is_lost  # noqa: E402
 from daejnea.study.scenario import Scenario  # noqa: E402
-from daejnea.system import ClosedChainSystem  # noqa: E402
 
 PATCH = HandContact("patch", pad=(0.04, 0.04))
 POINT = HandContact()
@@ -72,7 +72,7 @@ def test_too_little_friction_drops_the_object():
     plant = ElasticPlant(system)
     _, theta0 = plant.static_torque(arm.q0, hand_wrenches=planned.plan.F[0, 0])
     gains = FLGains.from_poles(Scenario(arm).control.fl_poles, arm.nv)
-    ctrl = FeedbackLinearization(FLEstimator(system), planned.plan, gains)
+    ctrl = FeedbackLinearization(system, planned.plan, gains)
     twin = MujocoTwin(plant, contact=dataclasses.replace(arm.contact, friction=0.2))
     run = twin.simulate(arm.q0, None, theta0, None, duration=0.2, dt=1e-3, controller=ctrl)
     slip = np.linalg.norm(grasp_slip(system, run.q, run.object_pose)[:, :, :2], axis=2).max()
@@ -82,8 +82,8 @@ def test_too_little_friction_drops_the_object():
 def test_the_weld_twin_is_unchanged():
     """A welded grasp builds the twin as before: no geoms, no contacts, the hand-b weld."""
     arm = load_robot("paper")
-    xml = mujoco_twin_xml(ElasticPlant(ClosedChainSystem.of(arm)))
+    xml = mujoco_twin_xml(ElasticPlant(arm.closed_chain()))
     assert "<geom" not in xml and 'contact="disable"' in xml and '<weld name="closure"' in xml
-    held = mujoco_twin_xml(ElasticPlant(ClosedChainSystem.of(_arm(0.8, PATCH))))
+    held = mujoco_twin_xml(ElasticPlant(_arm(0.8, PATCH).closed_chain()))
     assert 'contact="enable"' in held and "<freejoint" in held and "<weld" not in held
     assert held.count('type="box"') == 4  # two pads, two faces

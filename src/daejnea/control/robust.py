@@ -33,13 +33,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from daejnea.config.schema import describe, param
 from daejnea.core.errors import ParameterError, ShapeError, SingularConfiguration
 
-__all__ = ["RobustGains", "RobustTracking", "lqr_gain"]
+if TYPE_CHECKING:
+    from daejnea.system import ClosedChainSystem
+
+__all__ = ["RobustGains", "RobustTracking", "error_dynamics", "lqr_gain", "state_blocks"]
 
 
 @dataclass(frozen=True)
@@ -95,23 +99,26 @@ class RobustTracking:
     """The robust controller (see the module doc): DA-EJNEA feedforward, LQR feedback on the encoders,
     integral action in the closure's tangent space.
 
-    robot: the controller's model: its :class:`~daejnea.system.ClosedChainSystem` or
-    :class:`~daejnea.robots.DualArm` (possibly off the plant);
+    system: the controller's model, its :class:`~daejnea.system.ClosedChainSystem`
+    (:meth:`daejnea.robots.DualArm.closed_chain`, possibly off the plant's);
     plan: the :class:`~daejnea.planning.planner.Plan` of the task computed with that model (its ``q``,
     ``theta`` and ``tau`` are the feedforward); dt: the control period [s] (the plan's step);
     gains: :class:`RobustGains`. Call with the measurements at a plan sample time; returns the motor
     torque (nv,) [N m] to hold until the next sample.
     """
 
-    def __init__(self, robot, plan, dt: float, gains: RobustGains | None = None):
+    def __init__(self, system: ClosedChainSystem, plan, dt: float, gains: RobustGains | None = None):
         from scipy.linalg import null_space
 
         from daejnea.planning.planner import PlanSamples  # here: a scenario reads RobustGains without the dynamics
-        from daejnea.system import as_system
+        from daejnea.system import ClosedChainSystem
 
+        if not isinstance(system, ClosedChainSystem):
+            raise ParameterError(f"system: expected a ClosedChainSystem (DualArm.closed_chain()), got "
+                                 f"{type(system).__name__}")
         self.gains = gains = RobustGains() if gains is None else gains
         #: The controller's :class:`~daejnea.system.ClosedChainSystem`.
-        self.system = system = as_system(robot)
+        self.system = system
         if system.K is None:
             raise ParameterError(f"{system.name}: the robust controller needs the joint stiffness K")
         nv = system.nv
@@ -135,9 +142,9 @@ class RobustTracking:
         r = N.shape[1]
         Mr = N.T @ Mo @ N
         Mlow = Mr + N.T @ (B[:, None] * N)  # the inertia below the spring modes
-        A, Bu = _error_dynamics(Mr, N, K, B)
+        A, Bu = error_dynamics(Mr, N, K, B)
         nx = A.shape[0]
-        iy, idy, ith, idth, iz = _blocks(r, nv)
+        iy, idy, ith, idth, iz = state_blocks(r, nv)
         Q = np.zeros((nx, nx))
         w = gains.bandwidth
         Q[iy, iy] = w**4 * Mlow @ Mlow
@@ -167,16 +174,21 @@ class RobustTracking:
         return self._ff[k] - self._H @ e - self._Hw @ self._w
 
 
-def _blocks(r: int, nv: int) -> tuple[slice, ...]:
-    """The state's parts: y (r), y' (r), e_theta (nv), e_theta' (nv), integral of y (r)."""
+def state_blocks(r: int, nv: int) -> tuple[slice, ...]:
+    """The slices of the tracking-error state ``x`` of :func:`error_dynamics` (``r`` the closed chain's
+    degrees of freedom, ``nv`` the joints): ``y`` (r), ``y'`` (r), ``e_theta`` (nv), ``e_theta'`` (nv)
+    and the integral of ``y`` (r)."""
     return (slice(0, r), slice(r, 2 * r), slice(2 * r, 2 * r + nv), slice(2 * r + nv, 2 * r + 2 * nv),
             slice(2 * r + 2 * nv, 3 * r + 2 * nv))
 
 
-def _error_dynamics(Mr, N, K, B) -> tuple[np.ndarray, np.ndarray]:
-    """``x' = A x + B_u du`` of the tracking errors (``du`` the torque added to the feedforward)."""
+def error_dynamics(Mr, N, K, B) -> tuple[np.ndarray, np.ndarray]:
+    """``(A, B_u)`` of the linearized tracking errors ``x' = A x + B_u du`` (``du`` [N m] the torque added
+    to the feedforward; ``x`` as :func:`state_blocks` lays it out), for the reduced link inertia ``Mr``
+    (r, r), the closure's null-space basis ``N`` (nv, r) and the joints' stiffness ``K`` [N m/rad] and
+    motor inertia ``B`` [kg m^2] (nv,)."""
     r, nv = N.shape[1], N.shape[0]
-    iy, idy, ith, idth, iz = _blocks(r, nv)
+    iy, idy, ith, idth, iz = state_blocks(r, nv)
     nx = 3 * r + 2 * nv
     A, Bu = np.zeros((nx, nx)), np.zeros((nx, nv))
     KN = K[:, None] * N

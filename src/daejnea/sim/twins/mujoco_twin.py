@@ -110,13 +110,12 @@ def _joint_axis(model: pin.Model, data: pin.Data, j: int) -> tuple[str, np.ndarr
 
 
 def _contact_of(plant: ElasticPlant, contact):
-    """The grasp contact of the twin: ``contact``, else the plant's dual arm's (a weld without one)."""
+    """The grasp contact of the twin: ``contact``, else the plant's grasp's (a weld for an open chain)."""
     from daejnea.robots.contact import GraspContact
 
     if contact is not None:
         return contact
-    arm = getattr(plant.system, "dual_arm", None)
-    return arm.contact if arm is not None else GraspContact()
+    return plant.system.grasp.contact if plant.system is not None else GraspContact()
 
 
 def _pad_geoms(contact, plant: ElasticPlant) -> tuple[list[str], list[str]]:
@@ -125,11 +124,13 @@ def _pad_geoms(contact, plant: ElasticPlant) -> tuple[list[str], list[str]]:
     from daejnea.dynamics.friction_grasp import contact_frames
 
     model = plant.base_model
-    frames = contact_frames(plant.a_M_obj.homogeneous, plant.b_M_obj.homogeneous)  # object axes
+    system = plant.system
+    assert system is not None  # a closed chain has its system
+    frames = contact_frames(*system.grasp.placements)  # object axes
     pads, faces = [], []
     mu = float(contact.friction)
-    for k, (hand, kMo, name) in enumerate(zip(contact.hands, (plant.a_M_obj, plant.b_M_obj), plant.ee_frames,
-                                              strict=True)):
+    placements = [pin.SE3(M) for M in system.grasp.placements]
+    for k, (hand, kMo, name) in enumerate(zip(contact.hands, placements, system.frames, strict=True)):
         f = model.frames[model.getFrameId(name)]
         c_Phi = frames[k]
         n = c_Phi[:, 2]  # into the object
@@ -166,7 +167,7 @@ def mujoco_twin_xml(plant: ElasticPlant, *, timestep: float = 1e-4, weld_solref=
     Names: body ``link:<joint>`` with joint ``q:<joint>``; rotor body ``rotor:<joint>``
     with joint ``theta:<joint>``, tendon ``spring:<joint>``, actuator ``tau:<joint>``;
     closed chain: body ``object`` and equality ``closure``; with a grasp held by friction
-    (``contact``, :class:`~daejnea.robots.contact.GraspContact`, default the plant's dual arm's), a free
+    (``contact``, :class:`~daejnea.robots.contact.GraspContact`, default the plant's grasp's), a free
     ``object`` with the geoms ``face:a``, ``face:b`` and the hands' geoms ``pad:a``, ``pad:b``.
     """
     held = plant.closed and _contact_of(plant, contact).held_by_friction
@@ -182,7 +183,9 @@ def mujoco_twin_xml(plant: ElasticPlant, *, timestep: float = 1e-4, weld_solref=
 
     ja = jb = None
     if plant.closed:
-        fa, fb = (model.getFrameId(n) for n in plant.ee_frames)
+        system = plant.system
+        assert system is not None  # closed
+        fa, fb = (model.getFrameId(n) for n in system.frames)
         ja, jb = model.frames[fa].parentJoint, model.frames[fb].parentJoint
 
     def body(j: int, indent: str) -> str:
@@ -199,10 +202,11 @@ def mujoco_twin_xml(plant: ElasticPlant, *, timestep: float = 1e-4, weld_solref=
             if held and j == jk:
                 out += f"{indent}  {pads[k]}\n"
         if j == ja and not held:
-            ja_M_obj = model.frames[fa].placement * plant.a_M_obj
+            assert system is not None  # closed
+            ja_M_obj = model.frames[fa].placement * pin.SE3(system.grasp.a_M_obj)
             out += (f'{indent}  <body name="object" pos="{_fmt(ja_M_obj.translation)}" '
                     f'quat="{_fmt(rotation_quaternions(ja_M_obj.rotation))}">\n')
-            out += _inertial_xml(plant.payload, indent + "    ")
+            out += _inertial_xml(system.payload, indent + "    ")
             out += f"{indent}  </body>\n"
         for c in children[j]:
             out += body(c, indent + "  ")
@@ -220,13 +224,13 @@ def mujoco_twin_xml(plant: ElasticPlant, *, timestep: float = 1e-4, weld_solref=
     for c in children[0]:
         xml.append(body(c, "    "))
     if held:  # the object, free, where hand a holds it at q0
-        assert plant.system is not None  # a closed chain has its system
-        pin.framesForwardKinematics(model, data, plant.system.q0)
-        oMo = data.oMf[fa] * plant.a_M_obj
+        assert system is not None  # a closed chain has its system
+        pin.framesForwardKinematics(model, data, system.q0)
+        oMo = data.oMf[fa] * pin.SE3(system.grasp.a_M_obj)
         xml.append(f'    <body name="object" pos="{_fmt(oMo.translation)}" '
                    f'quat="{_fmt(rotation_quaternions(oMo.rotation))}">\n'
                    '      <freejoint name="object"/>\n')
-        xml.append(_inertial_xml(plant.payload, "      "))
+        xml.append(_inertial_xml(system.payload, "      "))
         xml += [f"      {g}\n" for g in faces]
         xml.append("    </body>\n")
     joints = [model.names[j] for j in range(1, model.njoints)]
@@ -260,7 +264,9 @@ def mujoco_twin_xml(plant: ElasticPlant, *, timestep: float = 1e-4, weld_solref=
     xml.append("  </actuator>\n")
     if plant.closed and not held:
         jb_M_bee = model.frames[fb].placement
-        obj_M_jb = plant.b_M_obj.inverse() * jb_M_bee.inverse()  # grasp pose of hand b's body on the object
+        assert system is not None  # closed
+        # the grasp pose of hand b's body on the object
+        obj_M_jb = pin.SE3(system.grasp.b_M_obj).inverse() * jb_M_bee.inverse()
         # relpose = pose of body2 (hand b's body) in body1 (the object); anchor 0 = the weld point is
         # the origin of body2 (a full 6-D weld is rigid whatever the anchor; with relpose given, MuJoCo
         # reads a non-zero anchor in a way that does not vanish at the grasp pose, so keep it at 0)
@@ -317,7 +323,8 @@ class MujocoTwin:
             self._free_q, self._free_v = int(self.mj_model.jnt_qposadr[free]), int(self.mj_model.jnt_dofadr[free])
             self._faces = [mujoco.mj_name2id(self.mj_model, mujoco.mjtObj.mjOBJ_GEOM, f"face:{h}") for h in "ab"]
             hands = []
-            for name in plant.ee_frames:  # each hand origin on its joint's body: (body id, offset)
+            assert plant.system is not None  # a closed chain has its system
+            for name in plant.system.frames:  # each hand origin on its joint's body: (body id, offset)
                 f = model.frames[model.getFrameId(name)]
                 body = mujoco.mj_name2id(self.mj_model, mujoco.mjtObj.mjOBJ_BODY,
                                          "link:" + model.names[f.parentJoint])

@@ -48,7 +48,9 @@ class PinocchioConstraintReference:
         if plant.rigid:
             m.armature = plant.B.copy()
         jo = m.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "object_freeflyer")
-        m.appendBodyToJoint(jo, plant.payload, pin.SE3.Identity())
+        system = plant.system
+        assert system is not None  # closed
+        m.appendBodyToJoint(jo, system.payload, pin.SE3.Identity())
         self.model = m
         self.data = m.createData()
         self.jo = jo
@@ -56,7 +58,7 @@ class PinocchioConstraintReference:
         self._qo = m.joints[jo].idx_q
         self._nvr = base.nv  # arm joints come first (same indices as in the plant)
         self.constraints = pin.StdVec_RigidConstraintModel()
-        for name, k_M_obj in zip(plant.ee_frames, (plant.a_M_obj, plant.b_M_obj), strict=True):
+        for name, k_M_obj in zip(system.frames, map(pin.SE3, system.grasp.placements), strict=True):
             f = m.frames[m.getFrameId(name)]
             cm = pin.RigidConstraintModel(pin.ContactType.CONTACT_6D, m, jo, k_M_obj.inverse(), f.parentJoint,
                                           f.placement, pin.ReferenceFrame.LOCAL)
@@ -82,7 +84,11 @@ class PinocchioConstraintReference:
         vf[self._vo:self._vo + 6] = vo.vector
         return qf, vf
 
-    def _accel(self, q, v, tau_e):
+    def accelerations(self, q, v, tau_link) -> np.ndarray:
+        """The reference's accelerations (its ``model.nv``: the arm joints', then the object's body
+        acceleration) at its state ``(q, v)`` (:meth:`full_state`) under ``tau_link`` (nv,) on the arm
+        joints, by ``pinocchio.constraintDynamics``."""
+        tau_e = tau_link
         tau = np.zeros(self.model.nv)
         tau[:self._nvr] = tau_e
         return pin.constraintDynamics(self.model, self.data, q, v, tau, self.constraints, self.cdatas,
@@ -94,7 +100,7 @@ class PinocchioConstraintReference:
         ``(q, v)`` the reference's state (:meth:`full_state`); ``tau_link`` (nv,) the
         torque on the arm joints (``K (theta - q)`` elastic, ``tau`` rigid).
         """
-        self._accel(q, v, tau_link)
+        self.accelerations(q, v, tau_link)
         out = np.empty(12)
         for k, cd in enumerate(self.cdatas):
             # constraint k: joint1 = object (frame c1 = the grasp frame of hand k, which
@@ -135,9 +141,9 @@ class PinocchioConstraintReference:
             def f(_t, y):
                 q, v, th, dth = y
                 if p.rigid:
-                    return np.concatenate((v, self._accel(q, v, tau), dth, dth))  # theta unused
+                    return np.concatenate((v, self.accelerations(q, v, tau), dth, dth))  # theta unused
                 tau_e = K * (th - q[:nr])  # eq. (14)
-                return np.concatenate((v, self._accel(q, v, tau_e), dth, (tau - tau_e) / B))  # eq. (26)
+                return np.concatenate((v, self.accelerations(q, v, tau_e), dth, (tau - tau_e) / B))  # eq. (26)
             return f
 
         def state():
