@@ -10,9 +10,11 @@ PACKAGE = Path(__file__).resolve().parents[1] / "src" / "daejnea"
 
 #: Each module's layer (the longest matching prefix decides); a module imports its own layer or below. The
 #: provenance record reads a robot's, so it sits above the robots though its package (config) is the files'.
+#: The grasp's contact parameters (robots.contact: config and core only) travel with the system's Grasp, so
+#: they sit below the system though their package is the robots'.
 LAYERS = {
     "daejnea": 0, "daejnea.core": 0, "daejnea.config": 0, "daejnea._kernels": 0,
-    "daejnea.system": 1, "daejnea.dynamics.recursion": 1, "daejnea.planning.trajectory": 1,
+    "daejnea.system": 1, "daejnea.robots.contact": 1, "daejnea.dynamics.recursion": 1, "daejnea.planning.trajectory": 1,
     "daejnea.planning.waypoints": 1, "daejnea.viz": 1,
     "daejnea.robots": 2, "daejnea.dynamics": 2, "daejnea.planning.ik": 2, "daejnea.config.provenance": 2,
     "daejnea.planning": 3, "daejnea.control": 3, "daejnea.sim": 3,
