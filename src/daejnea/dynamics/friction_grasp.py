@@ -11,7 +11,7 @@ sample, the small QP
                s(F) >= squeeze                  (the task's squeeze as a floor, if > 0)
                s(F) <= max_squeeze              (the grasp's squeeze limit, if finite)
 
-with the squeeze ``s(F) = (f_a - f_b) . u / 2`` (:func:`~daejnea.dynamics.object.squeeze_force`),
+with the squeeze ``s(F) = (f_a - f_b) . u / 2`` (``u`` from hand a's origin to hand b's; eq. (49)'s ``s``),
 ``L_k = diag(Phi_k, Phi_k)``, ``Phi_k = [t1 t2 n]`` (3, 3) the contact frame of hand k (base axes;
 :mod:`daejnea.robots.contact` defines it), so ``L_k^T F_k = [f_t1, f_t2, f_n, m_t1, m_t2, m_n]``.
 Every cone row is scaled so that its ``f_n`` coefficient is -1: ``-(A_k w)_i`` is how much normal force

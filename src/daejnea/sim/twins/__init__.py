@@ -27,7 +27,9 @@ class EngineRun:
     ``q, dq, theta, dtheta`` (T, nv) in the plant's joint order [rad, rad/s];
     ``object_pose`` (T, 4, 4) and ``closure`` (T,) (max-norm of the loop-closure
     position error of the plant's definition, evaluated with Pinocchio on the
-    engine's joint positions [m or rad]) in closed chain, else None; ``F`` (T, 12)
+    engine's joint positions [m or rad]) in closed chain (``closure`` None with a grasp held by
+    friction: the hands hold the object by contact, their slip is
+    :func:`~daejnea.study.metrics.grasp_slip`), else None; ``F`` (T, 12)
     the hands' wrenches on the object if the engine gives them; ``wall_time`` [s].
     """
 

@@ -456,7 +456,9 @@ class MujocoTwin:
         wall = time.perf_counter() - start
         t, Q, DQ, TH, DTH, TAU = (a[:n] for a in (t, Q, DQ, TH, DTH, TAU))
         POSE = None if POSE is None else POSE[:n]
-        CL = np.array([np.abs(plant.closure_error(q, np.zeros(nv))[0]).max() for q in Q]) if plant.closed else None
+        # a grasp held by friction closes no chain: the hands' slip on the object is its measure (grasp_slip)
+        CL = (np.array([np.abs(plant.closure_error(q, np.zeros(nv))[0]).max() for q in Q])
+              if plant.closed and not self.held else None)
         F = V = None
         if self.held:
             assert HF is not None and HV is not None  # recorded with a friction grasp
