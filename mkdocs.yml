@@ -19,6 +19,7 @@ nav:
   - The command line: command-line.md
   - Your robot: your-robot.md
   - Plans within the limits: limits.md
+  - A grasp held by friction: friction-grasp.md
   - Results:
       - The paper's experiment: results.md
       - The loop as a real robot sees it: loop.md

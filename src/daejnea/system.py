@@ -41,6 +41,7 @@ from daejnea.core.checks import check_array, frame_id, per_joint
 from daejnea.core.errors import ModelError, NumericalError, ParameterError
 from daejnea.core.geometry import as_homogeneous, inverse_pose, rotation_derivatives
 from daejnea.dynamics.recursion import kernel_model
+from daejnea.robots.contact import GraspContact
 
 __all__ = ["ClosedChainSystem", "Grasp", "ObjectModel", "SpatialInertiaSource", "payload_inertia"]
 
@@ -54,11 +55,13 @@ class Grasp:
 
     ``a_M_obj`` (4, 4) is the object frame in hand a's frame (``aMc``),
     ``b_M_obj`` likewise for hand b. The hands' poses follow from the object's:
-    ``oMk = oMc kMc^-1``.
+    ``oMk = oMc kMc^-1``. ``contact``: how the hands hold the object
+    (:class:`~daejnea.robots.contact.GraspContact`: a weld, the default, or contacts held by friction).
     """
 
     a_M_obj: np.ndarray
     b_M_obj: np.ndarray
+    contact: GraspContact = GraspContact()
     _r_obj: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -68,8 +71,9 @@ class Grasp:
 
     @classmethod
     def of(cls, dual_arm) -> Grasp:
-        """The dual arm's own grasp (``dual_arm.a_M_obj``, ``dual_arm.b_M_obj``: its robot file's)."""
-        return cls(dual_arm.a_M_obj, dual_arm.b_M_obj)
+        """The dual arm's own grasp (``dual_arm.a_M_obj``, ``dual_arm.b_M_obj``, ``dual_arm.contact``: its robot
+        file's)."""
+        return cls(dual_arm.a_M_obj, dual_arm.b_M_obj, getattr(dual_arm, "contact", GraspContact()))
 
     @classmethod
     def from_configuration(cls, dual_arm, q=None) -> Grasp:

@@ -35,6 +35,10 @@ def run(args: argparse.Namespace) -> int:
     if abs(summary["duration"] - planned.given_duration) > 1e-9 * planned.given_duration:
         print(f"  timing {task.timing}: the task's {planned.given_duration:g} s retimed to {summary['duration']:g} s "
               f"within the drives' limits ({planned.plans} plans)")
+    if "cone_margin_min_N" in summary:  # a grasp held by friction
+        print(f"  grasp held by friction ({scenario.robot.contact.text()}): least cone margin "
+              f"{summary['cone_margin_min_N']:.3f} N (hand {summary['cone_margin_min_hand']}, t = "
+              f"{summary['cone_margin_min_time_s']:.3f} s); the margin over time is the plan's cone_margin")
     crossed = report_limits(planned.violations, "plan")
     return 1 if crossed and args.strict else 0
 

@@ -32,7 +32,7 @@ from daejnea.control.ct import ComputedTorque
 from daejnea.control.fl import FeedbackLinearization
 from daejnea.control.gains import FLGains, PDGains
 from daejnea.core.errors import ParameterError, SingularConfiguration, UnreachableTrajectory
-from daejnea.study.metrics import push_metrics, tracking_metrics
+from daejnea.study.metrics import grasp_metrics, push_metrics, tracking_metrics
 from daejnea.study.scenario import Scenario
 from daejnea.study.task import WaypointMotion
 
@@ -276,6 +276,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
         metrics["wall_time_s"] = wall
         metrics["diverged_at_s"] = sim.diverged_at
         metrics["saturated_fraction"] = (ctrl.saturated / max(1, n * nv)) if isinstance(ctrl, SensedController) else 0.0
+        metrics.update(grasp_metrics(system.system, sim.q, sim.object_pose))  # slip and drop (a friction grasp)
         if sim.diverged_at is not None:
             log.info("%s: the closed loop diverged at t = %.3f s (metrics up to then)", name, sim.diverged_at)
         violations = robot.limits.check(sim.t, sim.q, sim.dq, sim.tau)

@@ -5,6 +5,8 @@
 * :func:`plan_summary`: a plan's peak torques, peak internal force and worst closure residual;
 * :func:`tracking_metrics`: how well a run tracked its plan (object pose and velocity, joints,
   torques, internal force);
+* :func:`grasp_slip`, :func:`grasp_metrics`: the slip of the hands on the object and whether it was
+  dropped (every run; a grasp held by friction on the MuJoCo contact plant can slip);
 * :func:`lost_reason` and :func:`is_lost`: the one definition of a lost run (the ``simulate`` table,
   every sweep summary, the studies' scripts).
 """
@@ -13,8 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["LOST_ERROR_M", "LOST_SATURATED", "internal_forces", "is_lost", "lost_reason", "plan_summary",
-           "push_metrics", "tracking_metrics"]
+__all__ = ["LOST_ERROR_M", "LOST_SATURATED", "grasp_metrics", "grasp_slip", "internal_forces", "is_lost",
+           "lost_reason", "plan_summary", "push_metrics", "tracking_metrics"]
 
 
 def internal_forces(object_pose, F, grasp) -> np.ndarray:
@@ -35,7 +37,7 @@ def plan_summary(plan, grasp) -> dict:
     """Peak motor torque per joint [N m], peak internal force [N] (:func:`internal_forces`), worst
     closure residual [m, rad]."""
     peak_tau = np.max(np.abs(plan.tau), axis=0)
-    return {
+    out = {
         "samples": plan.n_samples,
         "duration": float(plan.t[-1] - plan.t[0]),
         "peak_motor_torque": {str(n): float(v) for n, v in zip(plan.joint_names, peak_tau, strict=True)},
@@ -43,6 +45,48 @@ def plan_summary(plan, grasp) -> dict:
         "worst_closure_residual": (float(np.max(plan.closure_residual))
                                    if plan.closure_residual is not None else float("nan")),
     }
+    if plan.cone_margin is not None:  # a grasp held by friction: the least cone margin, when and where
+        i, k = np.unravel_index(int(np.argmin(plan.cone_margin)), plan.cone_margin.shape)
+        out.update({"cone_margin_min_N": float(plan.cone_margin[i, k]), "cone_margin_min_time_s": float(plan.t[i]),
+                    "cone_margin_min_hand": "ab"[k]})
+    return out
+
+
+def grasp_slip(system, q, object_pose) -> np.ndarray:
+    """Each hand's displacement on the object since the grasp (T, 2, 3) [m]: its origin in the object frame
+    minus where the grasp puts it, in its contact frame ``[t1, t2, n]``
+    (:func:`~daejnea.dynamics.friction_grasp.contact_frames`): the first two components are the slip, the
+    third the hand's motion along the normal (into the object > 0).
+
+    ``system``: the :class:`~daejnea.system.ClosedChainSystem` (its grasp and hand frames); ``q`` (T, nv);
+    ``object_pose`` (T, 4, 4). With a weld this is the closure's error."""
+    import pinocchio as pin
+
+    from daejnea.dynamics.friction_grasp import contact_frames
+
+    frames = contact_frames(*system.grasp.placements)
+    p0 = -system.grasp.lever_arms_in_object  # the hand origins on the object, object frame (2, 3)
+    model = system.model
+    data = model.createData()
+    out = np.empty((len(q), 2, 3))
+    for i, (qi, oMo) in enumerate(zip(q, object_pose, strict=True)):
+        pin.framesForwardKinematics(model, data, qi)
+        for k, fid in enumerate(system.frame_ids):
+            p = oMo[:3, :3].T @ (data.oMf[fid].translation - oMo[:3, 3])
+            out[i, k] = frames[k].T @ (p - p0[k])
+    return out
+
+
+def grasp_metrics(system, q, object_pose) -> dict:
+    """``grasp_slip_max_m``: the largest slip of a hand on the object over the run (:func:`grasp_slip`,
+    tangential) [m]; ``grasp_dropped``: whether a hand slid off the object or moved away from it (further
+    than :data:`~daejnea.sim.twins.mujoco_twin.FACE_OVERHANG_M`)."""
+    from daejnea.sim.twins.mujoco_twin import FACE_OVERHANG_M
+
+    d = grasp_slip(system, q, object_pose)
+    slip = float(np.linalg.norm(d[:, :, :2], axis=2).max())
+    away = float(-d[:, :, 2].min())
+    return {"grasp_slip_max_m": slip, "grasp_dropped": bool(max(slip, away) > FACE_OVERHANG_M)}
 
 
 #: The push's recovery: the object's deviation back within this fraction of its peak deflection.
@@ -115,8 +159,9 @@ LOST_SATURATED = 0.05
 def lost_reason(metrics: dict) -> str | None:
     """Why the run of these metrics (a run's, or a sweep's row) is lost, or None if it is not: its run
     failed (a row's ``error``), its loop diverged, its object position error over the second half of the
-    run exceeds :data:`LOST_ERROR_M`, or more than :data:`LOST_SATURATED` of its torque samples are at the
-    limit. Missing or non-numeric metrics count as lost."""
+    run exceeds :data:`LOST_ERROR_M`, more than :data:`LOST_SATURATED` of its torque samples are at the
+    limit, or it dropped the object (``grasp_dropped``, a grasp held by friction). Missing or non-numeric
+    metrics count as lost."""
     if metrics.get("error"):
         return "failed"
     diverged = metrics.get("diverged_at_s")
@@ -134,6 +179,8 @@ def lost_reason(metrics: dict) -> str | None:
         return f"late error {late:.2g} m > {LOST_ERROR_M:g} m"
     if saturated > LOST_SATURATED:
         return f"{saturated:.0%} of torques at the limit > {LOST_SATURATED:.0%}"
+    if metrics.get("grasp_dropped") in (True, 1, "True"):
+        return "dropped the object"
     return None
 
 

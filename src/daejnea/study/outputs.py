@@ -47,6 +47,9 @@ def format_table(result: ExperimentResult) -> str:
         keys[-1:-1] = [("push: deflection max", "push_deflection_max_m", "m"),
                        ("push: deflection at its end", "push_deflection_end_m", "m"),
                        ("push: recovery time", "push_recovery_s", "s")]
+    held = result.scenario.robot.contact.held_by_friction
+    if held:  # a grasp held by friction: the slip of the hands on the object
+        keys.insert(-1, ("grasp slip max", "grasp_slip_max_m", "m"))
     lines = [f"{'metric':<32}" + "".join(f"{n:>14}" for n in names) + "  unit"]
     for label, key, unit in keys:
         lines.append(f"{label:<32}" + "".join(f"{'-':>14}" if result.runs[n].metrics.get(key) is None
@@ -56,6 +59,9 @@ def format_table(result: ExperimentResult) -> str:
         f"{'no':>14}" if result.runs[n].metrics["diverged_at_s"] is None
         else f"{result.runs[n].metrics['diverged_at_s']:>12.3f} s" for n in names)
         + "  (metrics up to then)" * any(result.runs[n].metrics["diverged_at_s"] is not None for n in names))
+    if held:
+        lines.append(f"{'object dropped':<32}" + "".join(
+            f"{'yes' if result.runs[n].metrics['grasp_dropped'] else 'no':>14}" for n in names))
     reasons = {n: lost_reason(result.runs[n].metrics) for n in names}
     lines.append(f"{'lost':<32}" + "".join(f"{'no' if reasons[n] is None else 'yes':>14}" for n in names))
     lost = [f"{n} ({why})" for n, why in reasons.items() if why is not None]
