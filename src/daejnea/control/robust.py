@@ -66,8 +66,8 @@ class RobustGains:
     motor-side errors relative to the springs' energy (damps the motor modes, e.g. the internal-force
     directions the link errors cannot see); velocity_weight: weight of the link velocity errors;
     force_weight [1/N^2]: weight of the internal wrench's errors against the springs' torques (0, the
-    default: the internal force is not regulated; :data:`FORCE_WEIGHT` regulates it); force_integral
-    [rad/s]: rate of the integral action on them (0, the default: none; :data:`FORCE_INTEGRAL`).
+    default: the internal force is not regulated; ``FORCE_WEIGHT`` regulates it); force_integral
+    [rad/s]: rate of the integral action on them (0, the default: none; ``FORCE_INTEGRAL``).
     """
 
     bandwidth: float = param(20.0, kind="number", unit="rad/s", minimum="> 0",
