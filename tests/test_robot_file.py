@@ -257,3 +257,93 @@ def test_the_template_prefers_package_uris_for_installed_robots():
     text = robot_template(erd_robot("pr2_description/urdf/pr2.urdf"))
     assert 'urdf = "package://pr2_description/urdf/pr2.urdf"' in text
     assert 'ee_frames = ["l_gripper_tool_frame", "r_gripper_tool_frame"]  # GUESS' in text
+
+
+# ---- the drives' losses: [elastic.default] and [elastic.joints.NAME] take JointLosses' keys
+
+_LOSSY = ("[elastic.default]\nstiffness = 1000.0\nmotor_inertia = 0.05\nspring_damping = 2.0\nviscous = 0.5\n"
+          "coulomb = 1.0\nstatic_friction = 1.3\nstribeck_velocity = 0.05\n"
+          "[elastic.joints.left_j7]\nstiffness = 300.0\ncoulomb = 0.4\nstatic_friction = 0.4\nload_friction = 0.01\n"
+          "[elastic.joints.right_j1]\nviscous = 0.25\n")
+
+
+def test_the_losses_per_joint_and_by_default(write_robot):
+    from daejnea.sim.plant import Dissipation
+
+    arm = load_robot(write_robot(_robot_text(elastic=_LOSSY)), visuals=False)
+    v = arm.elastic.losses.vectors(arm.nv)
+    j7, r1 = ARM.index("left_j7"), ARM.index("right_j1")
+    expected = {"spring_damping": np.full(14, 2.0), "viscous": np.full(14, 0.5), "coulomb": np.full(14, 1.0),
+                "static_friction": np.full(14, 1.3), "stribeck_velocity": np.full(14, 0.05),
+                "load_friction": np.zeros(14)}
+    expected["coulomb"][j7] = expected["static_friction"][j7] = 0.4
+    expected["load_friction"][j7] = 0.01
+    expected["viscous"][r1] = 0.25
+    for key, want in expected.items():
+        np.testing.assert_array_equal(getattr(v, key), want, err_msg=key)
+    # the closed chain and a scenario on it carry them: the controllers' model and the plant's default
+    from daejnea.system import ClosedChainSystem
+
+    system = ClosedChainSystem.of(arm)
+    np.testing.assert_array_equal(system.losses.coulomb, expected["coulomb"])
+    from daejnea.study.scenario import Scenario
+
+    plant = Scenario(arm).dissipation
+    np.testing.assert_array_equal(plant.viscous, expected["viscous"])
+    np.testing.assert_array_equal(plant.spring_damping, expected["spring_damping"])
+    # without loss keys the drives are lossless, as before
+    plain = load_robot(write_robot(_robot_text()), visuals=False)
+    assert not plain.elastic.losses.active and Scenario(plain).dissipation == Dissipation()
+    # a static level given nowhere is each joint's Coulomb level
+    one = load_robot(write_robot(_robot_text(elastic="[elastic.default]\nstiffness = 1.0e3\nmotor_inertia = 0.05\n"
+                                                     "[elastic.joints.left_j1]\ncoulomb = 0.7\n")), visuals=False)
+    np.testing.assert_array_equal(one.elastic.losses.vectors(14).static_friction, [0.7] + [0.0] * 13)
+
+
+def test_a_scenario_plant_table_and_a_flag_override_the_robot_files_losses(write_robot, tmp_path):
+    from daejnea.study.scenario import load_scenario
+
+    robot = write_robot(_robot_text(elastic=_LOSSY))
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(f'robot = "{robot}"\n[plant]\ncoulomb = 0.2\n')
+    sc = load_scenario(scenario)
+    assert sc.dissipation.coulomb == 0.2  # the scenario's, every joint
+    np.testing.assert_array_equal(sc.dissipation.viscous, sc.robot.elastic.losses.viscous)  # the robot file's
+    flagged = sc.with_options(viscous=0.1, spring_damping=0.0)
+    assert (flagged.dissipation.viscous, flagged.dissipation.spring_damping, flagged.dissipation.coulomb) == (
+        0.1, 0.0, 0.2)
+
+
+@pytest.mark.parametrize(("elastic", "message"), [
+    (_ELASTIC_DEFAULT + "viscous = -0.5\n", r"\[elastic.default\] viscous = -0.5: must be >= 0 \[N m s/rad\]"),
+    (_ELASTIC_DEFAULT + "[elastic.joints.right_j3]\ncoulomb = -1.0\n",
+     r"\[elastic.joints.right_j3\] coulomb = -1.0: must be >= 0 \[N m\]"),
+    (_ELASTIC_DEFAULT + "coulomb = 1.0\n[elastic.joints.left_j2]\nstatic_friction = 0.8\n",
+     r"\[elastic.joints.left_j2\] static_friction = 0.8: the breakaway torque static_friction = 0.8 N m of joint "
+     r"'left_j2' is below its Coulomb level 1 N m: it must be >= coulomb"),
+    (_ELASTIC_DEFAULT + "stribeck_velocity = 0.0\n",
+     r"\[elastic.default\] stribeck_velocity = 0.0: must be > 0 \[rad/s\]"),
+    (_ELASTIC_DEFAULT + "static = 1.0\n", r"unknown key 'static' in \[elastic.default\]; valid keys: stiffness, "
+                                          r"motor_inertia, spring_damping, viscous, coulomb, static_friction"),
+])
+def test_bad_losses_are_one_clear_error(write_robot, elastic, message):
+    path = write_robot(_robot_text(elastic=elastic))
+    with pytest.raises(RobotFileError, match=message) as info:
+        load_robot(path, visuals=False)
+    assert str(info.value).startswith(f"robot file {str(path)!r}: ") and "\n" not in str(info.value)
+
+
+def test_info_and_the_template_show_the_losses(write_robot, tmp_path, capsys):
+    assert main(["info", "--robot", str(write_robot(_robot_text(elastic=_LOSSY)))]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"^  viscous \[N m s/rad\]:\s+\[ 0.5000, ", out, re.M), out
+    assert re.search(r"^  static_friction \[N m\]:\s+\[ 1.3000,  1.3000,  1.3000,  1.3000,  1.3000,  1.3000,  0.4000, ",
+                     out, re.M), out
+    assert main(["info", "--robot", str(write_robot(_robot_text()))]) == 0
+    assert "  losses: none (lossless drives)" in capsys.readouterr().out
+    urdf = tmp_path / "arm.urdf"
+    out = tmp_path / "t.toml"
+    assert main(["robot-template", str(urdf), "--out", str(out)]) == 0
+    text = out.read_text()
+    for key in ("spring_damping", "viscous", "coulomb", "static_friction", "stribeck_velocity", "load_friction"):
+        assert re.search(rf"^# {key} = [0-9.]+  # ", text, re.M), key

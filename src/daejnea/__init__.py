@@ -6,8 +6,8 @@ and the command line start fast):
 * recursion: :func:`rnea_derivatives` (and :func:`rnea_derivatives_batch`), :func:`frame_motion`,
   :func:`jacobian_transpose_derivatives`, on a ``pinocchio.Model`` or, in a loop, its
   :func:`kernel_model` (packed once); elastic joints: :func:`ejnea`, :class:`EJNEAResult`;
-* robots: :class:`ElasticJoints`, :class:`Payload`, :class:`DualArm`, :func:`load_robot` (a built-in
-  robot or a robot file);
+* robots: :class:`ElasticJoints` (with its :class:`JointLosses`), :class:`Payload`, :class:`DualArm`,
+  :func:`load_robot` (a built-in robot or a robot file);
 * the closed chain: :class:`ClosedChainSystem` (built once from a dual arm, a grasp and gravity; the
   IK, the planner, the controllers and the plant take it), :class:`Grasp`;
 * planning: :class:`ClosedChainIK`,
@@ -29,7 +29,8 @@ _EXPORTS = {
     "rnea_derivatives": "recursion", "rnea_derivatives_batch": "recursion", "frame_motion": "recursion",
     "jacobian_transpose_derivatives": "recursion", "kernel_model": "recursion",
     "ejnea": "elastic", "EJNEAResult": "elastic",
-    "ElasticJoints": "robots", "Payload": "robots", "DualArm": "robots", "load_robot": "robots",
+    "ElasticJoints": "robots", "JointLosses": "robots", "Payload": "robots", "DualArm": "robots",
+    "load_robot": "robots",
     "ClosedChainSystem": "system", "Grasp": "system", "ClosedChainIK": "closed_chain",
     "DualArmSystem": "planner", "Plan": "planner",
     "LoadDistribution": "payload", "object_wrench": "payload",

@@ -126,6 +126,15 @@ def _run_info(args: argparse.Namespace) -> int:
     out.append("elastic joints:")
     out.append(f"  stiffness K [N m/rad]:     {_fmt_vec(arm.elastic.stiffness, 1)}")
     out.append(f"  motor inertia B [kg m^2]:  {_fmt_vec(arm.elastic.motor_inertia, 3)}")
+    losses = arm.elastic.losses
+    if not losses.active:
+        out.append("  losses: none (lossless drives)")
+    else:
+        from daejnea.schema import params
+
+        v = losses.vectors(arm.nv)
+        for key, p in params(losses).items():
+            out.append(f"  {key + p.unit_text + ':':<26} {_fmt_vec(getattr(v, key), 4)}")
     out.append("")
     out.append(f"q0 [rad]: {_fmt_vec(arm.q0, 4)}")
     poses = arm.ee_placements()

@@ -5,7 +5,8 @@
 
 * the link-side model and its data, the rigid model (the motor inertia ``B`` as armature) and, for the
   simulator, the model with the object appended to hand a's body (:meth:`ClosedChainSystem.object_model`);
-* the joint stiffness ``K`` and motor inertia ``B`` (per velocity index), the payload and its lever arms
+* the joint stiffness ``K`` and motor inertia ``B`` (per velocity index), the drives' losses ``losses``
+  (spring damping and friction, :class:`~daejnea.robots.losses.LossVectors`), the payload and its lever arms
   ``r_k^c`` in the object, the hand frames and their ids;
 * the packed kernel models (:mod:`daejnea._kernels`) and the hands' rows of the closed-chain kernels;
 
@@ -44,7 +45,7 @@ from daejnea.recursion import frame_motion, kernel_model
 from daejnea.trajectory import rotation_derivatives
 
 if TYPE_CHECKING:
-    from daejnea.robots import DualArm, Payload
+    from daejnea.robots import DualArm, JointLosses, Payload
 
 __all__ = ["ClosedChainSystem", "Grasp", "ObjectModel", "as_system", "payload_inertia"]
 
@@ -173,6 +174,10 @@ class ClosedChainSystem:
         ``K`` [N m/rad] (None: a rigid robot) and ``B`` [kg m^2], per velocity index (nv,) or scalars.
     q0:
         (nv,) [rad, m] the configuration a motion starts from by default (zeros if None).
+    losses:
+        The drives' spring damping and friction (:class:`daejnea.robots.JointLosses`; None: lossless),
+        kept as :attr:`losses` (:class:`~daejnea.robots.losses.LossVectors`, (nv,) each): what the
+        controllers' model compensates.
     name, dual_arm:
         The robot's name (default the model's) and the :class:`daejnea.robots.DualArm` it describes, if
         any (:attr:`dual_arm`).
@@ -180,7 +185,10 @@ class ClosedChainSystem:
 
     def __init__(self, model: pin.Model, ee_frames: tuple[str, str], grasp: Grasp, payload: Payload | pin.Inertia,
                  stiffness: ArrayLike | None, motor_inertia: ArrayLike, *, gravity: ArrayLike | None = None,
-                 q0: ArrayLike | None = None, name: str | None = None, dual_arm: DualArm | None = None):
+                 q0: ArrayLike | None = None, name: str | None = None, dual_arm: DualArm | None = None,
+                 losses: JointLosses | None = None):
+        from daejnea.robots.losses import JointLosses
+
         if not isinstance(model, pin.Model):
             raise ModelError(f"model must be a pinocchio.Model, got {type(model).__name__}")
         self.name = name or model.name
@@ -222,6 +230,10 @@ class ClosedChainSystem:
             raise ParameterError(f"{self.name}: motor inertia must be >= 0 kg m^2, got {B}")
         self.K = None if K is None else _readonly(K)
         self.B = _readonly(B)
+        if losses is not None and not isinstance(losses, JointLosses):
+            raise ParameterError(f"losses: expected a JointLosses, got {type(losses).__name__}")
+        #: The drives' losses per joint (:class:`~daejnea.robots.losses.LossVectors`, read only).
+        self.losses = (JointLosses() if losses is None else losses).vectors(self.nv)
         self.payload = payload_inertia(payload)
         self.q0 = _readonly(np.zeros(self.nv) if q0 is None else check_array("q0", q0, (self.nv,)).copy())
         #: ``r_k^c`` (2, 3) [m]: hand k's origin to the object origin, object axes.
@@ -241,7 +253,8 @@ class ClosedChainSystem:
         nv = dual_arm.model.nv
         return cls(dual_arm.model, dual_arm.ee_frames, Grasp.of(dual_arm) if grasp is None else grasp,
                    dual_arm.payload, dual_arm.elastic.stiffness_vector(nv), dual_arm.elastic.motor_inertia_vector(nv),
-                   gravity=gravity, q0=dual_arm.q0, name=dual_arm.name, dual_arm=dual_arm)
+                   gravity=gravity, q0=dual_arm.q0, name=dual_arm.name, dual_arm=dual_arm,
+                   losses=dual_arm.elastic.losses)
 
     # ------------------------------------------------------------ the payload
 

@@ -1,13 +1,23 @@
-"""A motion that excites every joint's motor side and the payload, within the robot's limits
+"""A motion that excites every joint's motor side, its friction and the payload, within the robot's limits
 (``daejnea excite``).
 
-The object moves through waypoints drawn at random (seeded) around its initial pose: displacements
-along every base axis and rotations about every base axis, each waypoint reversing the previous one's
-direction, at intervals that vary from 0.4 to 1.1 s (so do the speeds and accelerations), some of
-them at rest (a reversal through zero velocity, which the motor friction's Coulomb part needs). The
-motion is planned with the DA-EJNEA and checked against the joint limits (position, velocity and the
-motor torque's effort): while it is out of reach or crosses a limit, every amplitude is scaled by
-0.7 and the motion planned again.
+The object moves through waypoints around its initial pose, in phases drawn at random (seeded), each
+along its own direction of the object's six coordinates (displacements along and rotations about the base
+axes):
+
+* sweeps: from one end of the range to the other at a constant speed, resting at each end (a velocity
+  reversal through zero), at three speeds (slow ones near the Stribeck velocity, the friction's range of
+  speeds that separates its viscous from its Coulomb part, and the motor inertia from both);
+* shakes: fast reversals 0.22-0.34 s apart, which accelerate the light joints (the motor inertia's
+  regressor).
+
+The motion is planned with the DA-EJNEA and checked against the joint limits (position, velocity and the
+motor torque's effort) and against the arms' singular configurations (:func:`singular_margin`): while it
+is out of reach, crosses a limit or comes near a singularity, every amplitude is scaled by 0.7 and the
+motion planned again. Several draws are planned; the one kept is the draw whose worst joint is best
+determined (:func:`excitation_score`: the standard errors that each joint's regression, the one
+:func:`~daejnea.identification.motor.fit_motor_side` solves, would have on the planned motion, relative to
+the identification's targets).
 """
 
 from __future__ import annotations
@@ -21,41 +31,136 @@ import numpy as np
 
 from daejnea.errors import DaejneaError, ParameterError
 
-__all__ = ["excitation_scenario"]
+__all__ = ["excitation_scenario", "excitation_score", "singular_margin"]
 
 log = logging.getLogger(__name__)
 
+#: Sweep durations [s] from one end of the range to the other (three speeds).
+SWEEP_TIMES = (3.0, 1.6, 0.8)
+#: The relative standard errors the score divides by: the identification's targets (K, B, friction).
+SCORE_TARGETS = {"stiffness": 5e-4, "motor_inertia": 1e-2, "viscous": 5e-2, "coulomb": 5e-2}
+#: The friction levels the score assumes where the prior has none [N m s/rad, N m].
+REFERENCE_FRICTION = {"viscous": 0.5, "coulomb": 1.0}
+#: The least a hand Jacobian's smallest singular value may fall to, relative to the start (:func:`singular_margin`).
+MIN_SINGULAR_MARGIN = 0.5
+#: The encoder noise [rad] the score assumes: the deflection's noise, K times it in torque.
+ENCODER_NOISE = 1e-5
 
-def _waypoints(duration: float, reach: float, turn: float, rng) -> list[dict]:
-    out, t, sign = [], 0.0, 1.0
-    axes = rng.choice([-1.0, 1.0], 6)  # each axis's first direction; every waypoint reverses them all
-    while True:
-        t += float(rng.uniform(0.4, 1.1))
-        if t > duration - 0.6:
-            break
-        sign = -sign
-        xyz = sign * reach * rng.uniform(0.3, 1.0, 3) * axes[:3]
-        rpy = sign * turn * rng.uniform(0.3, 1.0, 3) * axes[3:]
-        out.append({"t": round(t, 3), "xyz": [round(float(x), 5) for x in xyz],
-                    "rpy": [round(float(r), 5) for r in rpy], "stop": bool(rng.uniform() < 0.3)})
+
+def _direction(rng) -> np.ndarray:
+    """A random direction of the object's six coordinates (unit, relative units)."""
+    d = rng.normal(size=6)
+    return d / np.max(np.abs(d))
+
+
+def _waypoints(duration: float, rng) -> list[dict]:
+    """Sweeps and shakes (module doc) in relative units (|xyz|, |rpy| <= 1), until ``duration - 0.6``."""
+    out: list[dict] = []
+    t, here = 0.0, np.zeros(6)
+
+    def add(dt: float, x: np.ndarray, stop: bool) -> bool:
+        nonlocal t, here
+        if t + dt > duration - 0.6:
+            return False
+        t += dt
+        here = x
+        out.append({"t": round(t, 3), "xyz": [round(float(v), 5) for v in x[:3]],
+                    "rpy": [round(float(v), 5) for v in x[3:]], "stop": stop})
+        return True
+
+    phase = 0
+    while t < duration - 0.6:
+        if phase % 4 == 2:  # a shake: fast reversals about the current point
+            d = _direction(rng)
+            n = int(rng.integers(4, 7))
+            for i in range(n):
+                if not add(float(rng.uniform(0.22, 0.34)), 0.6 * (-1) ** i * d * rng.uniform(0.5, 1.0), i == n - 1):
+                    break
+        else:  # a sweep: to one end, then constant speed to the other, a rest at each end
+            d = _direction(rng)
+            period = SWEEP_TIMES[phase % len(SWEEP_TIMES)] * float(rng.uniform(0.85, 1.15))
+            if not add(0.7, -d, True):
+                break
+            steps = max(3, int(round(period / 0.2)))
+            for i in range(1, steps + 1):
+                if not add(period / steps, -d + 2.0 * d * i / steps, i == steps):
+                    break
+        phase += 1
     out.append({"t": duration, "xyz": [0.0, 0.0, 0.0], "rpy": [0.0, 0.0, 0.0], "stop": False})
     return out
 
 
-def excitation_scenario(robot, *, duration: float = 10.0, dt: float = 1e-3, squeeze: float = 5.0, seed: int = 0,
-                        reach: float = 0.05, turn: float = 0.3, attempts: int = 10):
+def excitation_score(plan, robot, *, slide_velocity: float = 0.02, cutoff: float = 20.0) -> np.ndarray:
+    """Per joint, how well a log of the planned motion would determine its motor side: the largest of the
+    standard errors of K, B, the viscous and the Coulomb friction that its regression
+    (:func:`~daejnea.identification.motor.fit_motor_side`'s columns, on the sliding samples) would have under
+    an encoder noise of :data:`ENCODER_NOISE` rad, each relative to its value (the prior's; for friction the
+    prior's, else :data:`REFERENCE_FRICTION`) and to its target (:data:`SCORE_TARGETS`). Below 1: every
+    parameter within its target. ``plan``: a :class:`~daejnea.planner.Plan` of ``robot``."""
+    K, B = robot.elastic.vectors(robot.nv)
+    losses = robot.elastic.losses.vectors(robot.nv)
+    step = float(plan.t[1] - plan.t[0])
+    correlated = max(1.0, 0.5 / (cutoff * step))
+    th, dth, ddth = (plan.theta[:, i] for i in range(3))
+    q, dq = plan.q[:, 0], plan.q[:, 1]
+    out = np.empty(robot.nv)
+    for k in range(robot.nv):
+        rows = np.abs(dth[:, k]) >= slide_velocity
+        w = dth[rows, k]
+        A = np.stack([ddth[rows, k], w - dq[rows, k], th[rows, k] - q[rows, k], w, np.sign(w)], axis=1)
+        if A.shape[0] < 2 * A.shape[1]:
+            out[k] = math.inf
+            continue
+        sigma = K[k] * ENCODER_NOISE
+        try:
+            cov = sigma**2 * correlated * np.linalg.inv(A.T @ A)
+        except np.linalg.LinAlgError:
+            out[k] = math.inf
+            continue
+        se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        values = {"motor_inertia": B[k], "stiffness": K[k],
+                  "viscous": float(losses.viscous[k]) or REFERENCE_FRICTION["viscous"],
+                  "coulomb": float(losses.coulomb[k]) or REFERENCE_FRICTION["coulomb"]}
+        column = {"motor_inertia": 0, "stiffness": 2, "viscous": 3, "coulomb": 4}
+        out[k] = max(se[column[n]] / values[n] / SCORE_TARGETS[n] for n in SCORE_TARGETS)
+    return out
+
+
+def singular_margin(plan, robot, *, every: float = 0.02) -> float:
+    """The smallest, over the planned motion (every ``every`` [s]) and the two hands, of the hand
+    Jacobian's smallest singular value relative to its value at the motion's start: below 1 the motion
+    brings an arm nearer a singular configuration than it starts (where its joints' speeds and
+    accelerations peak, beyond what a log's derivatives follow)."""
+    from daejnea.system import ClosedChainSystem
+
+    system = ClosedChainSystem.of(robot)
+    stride = max(1, int(round(every / float(plan.t[1] - plan.t[0]))))
+
+    def smallest(q):
+        J = system.hand_jacobians(q)
+        return [np.linalg.svd(J[6 * k:6 * k + 6, robot.arm_v_idx[k]], compute_uv=False)[-1] for k in range(2)]
+
+    start = smallest(plan.q[0, 0])
+    worst = min(min(a / b for a, b in zip(smallest(q), start, strict=True)) for q in plan.q[::stride, 0])
+    return float(worst)
+
+
+def excitation_scenario(robot, *, duration: float = 20.0, dt: float = 1e-3, squeeze: float = 5.0, seed: int = 0,
+                        reach: float = 0.05, turn: float = 0.3, attempts: int = 10, draws: int = 3):
     """``(waypoints, scenario, scale)``: an exciting waypoint motion of ``robot`` (a
     :class:`~daejnea.robots.DualArm`) for ``duration`` [s] (see the module doc), the
     :class:`~daejnea.study.scenario.Scenario` that runs it (the ``robust`` controller), and the
     factor its amplitudes were scaled by to stay within the limits. ``reach`` [m], ``turn`` [rad]:
-    the largest displacement and rotation from the initial pose tried first."""
+    the largest displacement and rotation from the initial pose tried first; ``draws``: the number of
+    random motions planned (from ``seed`` on), the one of the best worst-joint :func:`excitation_score`
+    kept."""
     from daejnea.study.experiment import plan_scenario
     from daejnea.study.scenario import ControlSettings, Scenario, Task, Waypoint, WaypointMotion
 
     if not (math.isfinite(duration) and duration >= 2.0):
         raise ParameterError(f"excite: the duration must be at least 2 s, got {duration!r}")
-    rng = np.random.default_rng(seed)
-    base = _waypoints(duration, 1.0, 1.0, rng)
+    if isinstance(draws, bool) or not isinstance(draws, int) or draws < 1:
+        raise ParameterError(f"excite: draws must be a positive integer, got {draws!r}")
     # a limit the robot crosses holding the object at rest (e.g. a URDF without its counterbalance) is
     # not the motion's doing: it is reported, not scaled away
     rest = Scenario(robot, Task(duration=1.0, dt=dt, squeeze=squeeze,
@@ -63,26 +168,43 @@ def excitation_scenario(robot, *, duration: float = 10.0, dt: float = 1e-3, sque
     at_rest = {(v.joint, v.kind) for v in plan_scenario(rest).violations}
     for joint, kind in sorted(at_rest):
         log.warning("excite: joint %s crosses its %s limit at rest already (the check ignores it)", joint, kind)
-    scale, last = 1.0, None
-    for _ in range(attempts):
-        points = [dict(p, xyz=[reach * scale * x for x in p["xyz"]], rpy=[turn * scale * r for r in p["rpy"]])
-                  for p in base]
-        motion = WaypointMotion(tuple(Waypoint(p["t"], tuple(p["xyz"]), tuple(p["rpy"]), p["stop"]) for p in points))
-        scenario = Scenario(robot, Task(duration=duration, dt=dt, squeeze=squeeze, motion=motion),
-                            ControlSettings(controllers=("robust",)))
-        try:
-            planned = plan_scenario(scenario)
-        except DaejneaError as exc:
-            last = str(exc)
-        else:
-            crossed = [v for v in planned.violations if (v.joint, v.kind) not in at_rest]
-            if not crossed:
-                return points, scenario, scale
-            last = str(crossed[0])
-        log.info("excite: %s; amplitudes x0.7", last)
-        scale *= 0.7
-    raise DaejneaError(f"excite: no motion within the limits of robot {robot.name!r} after {attempts} tries (the "
-                       f"last: {last}); check q0's distance to the joint limits")
+    best = None
+    last = None
+    for draw in range(draws):
+        base = _waypoints(duration, np.random.default_rng(seed + draw))
+        scale = 1.0
+        for _ in range(attempts):
+            points = [dict(p, xyz=[reach * scale * x for x in p["xyz"]], rpy=[turn * scale * r for r in p["rpy"]])
+                      for p in base]
+            motion = WaypointMotion(tuple(Waypoint(p["t"], tuple(p["xyz"]), tuple(p["rpy"]), p["stop"])
+                                          for p in points))
+            scenario = Scenario(robot, Task(duration=duration, dt=dt, squeeze=squeeze, motion=motion),
+                                ControlSettings(controllers=("robust",)))
+            try:
+                planned = plan_scenario(scenario)
+            except DaejneaError as exc:
+                last = str(exc)
+            else:
+                crossed = [str(v) for v in planned.violations if (v.joint, v.kind) not in at_rest]
+                margin = singular_margin(planned.plan, robot) if not crossed else 1.0
+                if margin < MIN_SINGULAR_MARGIN:
+                    crossed.append(f"an arm comes near a singular configuration (its hand Jacobian's smallest "
+                                   f"singular value at {margin:.2g} of its start)")
+                if not crossed:
+                    score = excitation_score(planned.plan, robot)
+                    worst = float(np.max(score))
+                    log.info("excite: draw %d (amplitudes x%.3g): worst joint %s, score %.3g", seed + draw, scale,
+                             robot.joint_names[int(np.argmax(score))], worst)
+                    if best is None or worst < best[0]:
+                        best = (worst, points, scenario, scale)
+                    break
+                last = crossed[0]
+            log.info("excite: %s; amplitudes x0.7", last)
+            scale *= 0.7
+    if best is None:
+        raise DaejneaError(f"excite: no motion within the limits of robot {robot.name!r} after {attempts} tries (the "
+                           f"last: {last}); check q0's distance to the joint limits")
+    return best[1], best[2], best[3]
 
 
 def scenario_text(robot, points: list[dict], *, duration: float, dt: float, squeeze: float, out: Path,

@@ -15,7 +15,11 @@ from daejnea.errors import ParameterError
 from daejnea.identification.log import LogError, RobotLog, read_log
 from daejnea.identification.motor import MOTOR_PARAMETERS, DerivativeFilter, JointFit, fit_motor_side
 from daejnea.identification.payload import PayloadFit, fit_payload
-from daejnea.robots import DualArm
+from daejnea.robots import DualArm, JointLosses
+from daejnea.schema import keys
+
+#: The drive-loss keys a robot file's elastic tables take (:class:`~daejnea.robots.JointLosses`).
+LOSS_KEYS = keys(JointLosses, readable=True)
 
 __all__ = ["Identification", "identify"]
 
@@ -29,8 +33,8 @@ class Identification:
     ``joints``: per arm joint a :class:`~daejnea.identification.motor.JointFit` (values, standard errors,
     residual, condition number, which parameters the log excites); ``payload``: a
     :class:`~daejnea.identification.payload.PayloadFit` or None; ``prior``: the robot it started from;
-    ``robot``: the prior with every identified, excited and physically valid value in place (K and B
-    per joint; the payload's mass and centre of mass and, when excited, its inertia); ``log``: the
+    ``robot``: the prior with every identified, excited and physically valid value in place (K, B and
+    the drive's losses per joint; the payload's mass and centre of mass and, when excited, its inertia); ``log``: the
     :class:`~daejnea.identification.log.RobotLog`; ``derivatives``: the
     :class:`~daejnea.identification.motor.DerivativeFilter` used; ``warnings``: one line per parameter the log
     does not determine (that parameter keeps the prior's value).
@@ -62,7 +66,7 @@ class Identification:
         K, B = self.prior.elastic.vectors(self.prior.nv)
         idx = {n: k for k, n in enumerate(self.prior.joint_names)}
         head = (f"{'joint':<26}{'K [N m/rad]':>14}{'+-':>10}{'prior':>10}{'B [kg m^2]':>13}{'+-':>10}{'prior':>9}"
-                f"{'D':>10}{'f_v':>10}{'f_c':>10}{'cond':>8}{'resid. [N m]':>14}")
+                f"{'D':>10}{'f_v':>10}{'f_c':>10}{'f_s - f_c':>10}{'v_s':>7}{'cond':>8}{'resid. [N m]':>14}")
         lines = [head]
         for f in self.joints:
             k = idx[f.joint]
@@ -76,7 +80,9 @@ class Identification:
             lines.append(f"{f.joint:<26}{cell('stiffness', 14, '.6g')}{e.get('stiffness', math.nan):>10.2g}"
                          f"{K[k]:>10.6g}{cell('motor_inertia', 13, '.5g')}{e.get('motor_inertia', math.nan):>10.2g}"
                          f"{B[k]:>9.4g}{cell('spring_damping', 10, '.3g')}{cell('viscous', 10, '.3g')}"
-                         f"{cell('coulomb', 10, '.3g')}{f.condition:>8.3g}{f.residual_rms:>14.3g}")
+                         f"{cell('coulomb', 10, '.3g')}{cell('stribeck', 10, '.3g')}"
+                         f"{format(v['stribeck_velocity'], '.2g') if x.get('stribeck') else '-':>7}"
+                         f"{f.condition:>8.3g}{f.residual_rms:>14.3g}")
         lines.append("'?': not determined by this log (the prior's value is kept)")
         p = self.payload
         if p is not None:
@@ -107,8 +113,12 @@ class Identification:
         tables = elastic.setdefault("joints", {})
         robot = self.robot
         K, B = robot.elastic.vectors(robot.nv)
+        losses = robot.elastic.losses
+        v = losses.vectors(robot.nv) if losses.active else None
         for k, name in enumerate(robot.joint_names):
             tables[name] = {"stiffness": float(K[k]), "motor_inertia": float(B[k])}
+            if v is not None:  # the drive's losses beside K and B (JointLosses' keys)
+                tables[name].update({key: float(getattr(v, key)[k]) for key in LOSS_KEYS})
         pl = robot.payload
         payload = data.setdefault("payload", {})
         payload["mass"] = float(pl.mass)
@@ -125,8 +135,6 @@ class Identification:
                   f"{self.derivatives.cutoff:g} Hz, then central differences"]
         header += [f"#   {line}" for line in self.table()]
         header += [f"#   warning: {w}" for w in self.warnings]
-        header.append("# (spring damping D and the motor friction f_v, f_c are reported above; the controllers do "
-                      "not model them)")
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text("\n".join(header) + "\n" + _toml(data))
         return path
@@ -138,7 +146,8 @@ def identify(log, robot, *, derivatives: DerivativeFilter | None = None, losses:
     :class:`~daejnea.identification.log.RobotLog`; ``run``: the run of a ``runs.npz``).
 
     Per arm joint the motor side, :func:`~daejnea.identification.motor.fit_motor_side` (K, B, and with
-    ``losses`` the spring damping and the motor's viscous and Coulomb friction); then, with ``payload``
+    ``losses`` the drive's :class:`~daejnea.robots.JointLosses`: spring damping, viscous and Coulomb
+    friction and, where the log determines it, the static level and its Stribeck velocity); then, with ``payload``
     the payload from the link side (:func:`~daejnea.identification.payload.fit_payload`).
     A parameter the log does not determine keeps the prior's value, with a warning naming the joint
     and the parameter; a K or B that is not positive is never used. The payload's fit uses each joint's
@@ -156,24 +165,36 @@ def identify(log, robot, *, derivatives: DerivativeFilter | None = None, losses:
     joints = fit_motor_side(lg, flt, fit=fit)
     K = np.array(robot.elastic.stiffness, float)
     B = np.array(robot.elastic.motor_inertia, float)
+    prior_losses = robot.elastic.losses.vectors(robot.nv)
+    found_losses = {key: np.array(getattr(prior_losses, key)) for key in LOSS_KEYS}
     warnings = []
     for k, f in enumerate(joints):
         for name, unit in MOTOR_PARAMETERS.items():
-            if name in f.excited and not f.excited[name]:
-                kept = {"stiffness": f"{K[k]:g}", "motor_inertia": f"{B[k]:g}"}.get(name, "0")
+            if name in f.excited and not f.excited[name] and name != "stribeck":
+                kept = {"stiffness": K[k], "motor_inertia": B[k]}.get(name)
+                kept = float(getattr(prior_losses, name)[k]) if kept is None else kept
                 warnings.append(f"joint {f.joint}: the log does not determine {name} ({f.values[name]:.4g} +- "
-                                f"{f.std_errors[name]:.2g} {unit}); kept the prior's {kept}")
+                                f"{f.std_errors[name]:.2g} {unit}); kept the prior's {kept:g}")
         if f.excited["stiffness"]:
             K[k] = f.values["stiffness"]
         if f.excited["motor_inertia"]:
             B[k] = f.values["motor_inertia"]
+        for name in ("spring_damping", "viscous", "coulomb"):
+            if f.excited.get(name) and f.values[name] >= 0.0:
+                found_losses[name][k] = f.values[name]
+        if f.excited.get("coulomb") and f.values["coulomb"] >= 0.0:  # the static level: Coulomb + the excess
+            excess = f.values["stribeck"] if f.excited.get("stribeck") else 0.0
+            found_losses["static_friction"][k] = f.values["coulomb"] + excess
+            if excess:
+                found_losses["stribeck_velocity"][k] = f.values["stribeck_velocity"]
+        found_losses["static_friction"][k] = max(found_losses["static_friction"][k], found_losses["coulomb"][k])
     for w in warnings:
         logger.warning(w)
-    elastic = replace(robot.elastic, stiffness=K, motor_inertia=B)
+    elastic = replace(robot.elastic, stiffness=K, motor_inertia=B, losses=JointLosses(**found_losses))
     found = replace(robot, elastic=elastic)
     pfit = None
     if payload:  # with each joint's K as identified, the prior's where the log does not determine it
-        pfit = fit_payload(lg, robot, K, flt)
+        pfit = fit_payload(lg, robot, K, flt, damping=found_losses["spring_damping"])
         p = robot.payload
         mass = pfit.mass if pfit.excited["mass"] else p.mass
         com = pfit.com if pfit.excited["com"] and pfit.excited["mass"] else p.com

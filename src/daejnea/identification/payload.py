@@ -43,10 +43,12 @@ class PayloadFit:
 
 
 def fit_payload(log: RobotLog, robot, stiffness, flt: DerivativeFilter | None = None, *,
-                stride: int = 5) -> PayloadFit:
+                stride: int = 5, damping=None) -> PayloadFit:
     """The payload of ``robot`` (a :class:`~daejnea.robots.DualArm` or its
     :class:`~daejnea.system.ClosedChainSystem`, whose link model is trusted) from
-    ``log`` with the joint stiffness ``stiffness`` (nv,) [N m/rad] (every ``stride``-th sample fitted)."""
+    ``log`` with the joint stiffness ``stiffness`` (nv,) [N m/rad] and the spring damping ``damping``
+    (nv,) [N m s/rad] (None: 0): ``tau_e = K (theta - q) + D (theta' - q')`` (every ``stride``-th sample
+    fitted)."""
     flt = DerivativeFilter() if flt is None else flt
     system = as_system(robot)
     model, data = system.model, system.data
@@ -59,7 +61,10 @@ def fit_payload(log: RobotLog, robot, stiffness, flt: DerivativeFilter | None = 
             continue
         qf = flt.smooth(q, step)
         dq, ddq = flt.derivatives(qf, step)
-        tau_e = K * (flt.smooth(th, step) - qf)
+        thf = flt.smooth(th, step)
+        tau_e = K * (thf - qf)
+        if damping is not None:
+            tau_e += np.asarray(damping, float) * (flt.derivatives(thf, step)[0] - dq)
         for k in range(edge, q.shape[0] - edge, stride):
             tau_arms = pin.rnea(model, data, qf[k], dq[k], ddq[k])
             J = system.hand_jacobians(qf[k])

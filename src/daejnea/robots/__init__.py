@@ -2,7 +2,8 @@
 
 * :class:`DualArm` (:mod:`.dual_arm`): the Pinocchio model of two arms with their hands, elastic
   joints, payload, grasp, limits and initial configuration;
-* :class:`ElasticJoints`, :class:`Payload` (:mod:`.parameters`);
+* :class:`ElasticJoints`, :class:`Payload` (:mod:`.parameters`), :class:`JointLosses` (:mod:`.losses`: the
+  drives' spring damping and friction);
 * :func:`load_robot`: a built-in robot (``"paper"``, ``"baxter"``) or a robot file (:mod:`.robot_file`);
 * :func:`~daejnea.robots.template.robot_template` (:mod:`.template`): a commented robot file for a URDF;
 * the URDF reader (:mod:`.urdf`), the limits (:mod:`.limits`), the paper's numbers (:mod:`.paper`).
@@ -11,6 +12,7 @@
 from daejnea.robots.builtin import BUILTIN_ROBOTS
 from daejnea.robots.dual_arm import DualArm, JointSummary
 from daejnea.robots.limits import JointLimits, LimitViolation
+from daejnea.robots.losses import JointLosses
 from daejnea.robots.parameters import BodyParameters, ElasticJoints, Payload, validate_inertia
 from daejnea.robots.robot_file import load_robot, load_robot_file
 
@@ -20,6 +22,7 @@ __all__ = [
     "DualArm",
     "ElasticJoints",
     "JointLimits",
+    "JointLosses",
     "JointSummary",
     "LimitViolation",
     "Payload",

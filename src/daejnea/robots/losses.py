@@ -158,5 +158,32 @@ class JointLosses:
             out[name] = a
         return LossVectors(**out)
 
+    def resolve(self, nv: int) -> JointLosses:
+        """The same losses with every field an (nv,) array (``static_friction`` None stays None)."""
+        v = self.vectors(nv)
+        return JointLosses(**{n: getattr(v, n) for n in _FIELDS
+                              if n != "static_friction" or self.static_friction is not None})
+
+    def scaled(self, **factors) -> JointLosses:
+        """The losses with each named field multiplied by its factor (> 0; a scalar or an (nv,) array),
+        e.g. the model spread of a robustness study. ``static_friction``'s factor scales its excess over
+        the Coulomb level (``s' = c' + f (s - c)``), so that it stays >= ``coulomb``."""
+        unknown = set(factors) - set(_FIELDS)
+        if unknown:
+            raise ParameterError(f"JointLosses.scaled: unknown field(s) {sorted(unknown)}; valid: {', '.join(_FIELDS)}")
+        for name, f in factors.items():
+            f = np.asarray(f, float)
+            if not np.all(np.isfinite(f) & (f > 0)):
+                raise ParameterError(f"JointLosses.scaled: the factor of {name} = {f.tolist()} must be finite and > 0")
+        out = {n: getattr(self, n) for n in _FIELDS}
+        for name, f in factors.items():
+            if name != "static_friction":
+                out[name] = np.asarray(getattr(self, name), float) * np.asarray(f, float)
+        if self.static_friction is not None:
+            excess = np.asarray(self.static_friction, float) - np.asarray(self.coulomb, float)
+            out["static_friction"] = (np.asarray(out["coulomb"], float)
+                                      + excess * np.asarray(factors.get("static_friction", 1.0), float))
+        return JointLosses(**out)
+
     def describe(self) -> dict:
         return describe(self)

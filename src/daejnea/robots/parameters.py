@@ -20,6 +20,7 @@ import pinocchio as pin
 
 from daejnea.checks import check_array
 from daejnea.errors import InertiaError, ParameterError, ShapeError
+from daejnea.robots.losses import JointLosses
 
 __all__ = ["BodyParameters", "ElasticJoints", "Payload", "validate_inertia"]
 
@@ -73,10 +74,13 @@ class ElasticJoints:
     ``stiffness`` K [N m/rad] and ``motor_inertia`` B [kg m^2] (motor inertia reflected to the
     link side) are scalars (the same for every joint) or arrays of shape (nv,), in the model's
     velocity order. Every entry must be finite and > 0 (:class:`ParameterError` otherwise).
+    ``losses``: the drives' spring damping and friction (:class:`~daejnea.robots.losses.JointLosses`,
+    default lossless), what the plant integrates by default and the controllers' model compensates.
     """
 
     stiffness: float | np.ndarray
     motor_inertia: float | np.ndarray
+    losses: JointLosses = field(default_factory=JointLosses)
     _vectors: dict[int, tuple[np.ndarray, np.ndarray]] = field(
         default_factory=dict, init=False, repr=False, compare=False)  # nv -> (K, B), what the kernels take
 
@@ -89,6 +93,8 @@ class ElasticJoints:
             "motor_inertia",
             _positive_parameter("ElasticJoints", "motor_inertia", self.motor_inertia, "kg m^2"),
         )
+        if not isinstance(self.losses, JointLosses):
+            raise ParameterError(f"ElasticJoints.losses: expected a JointLosses, got {type(self.losses).__name__}")
 
     def __eq__(self, other):
         if not isinstance(other, ElasticJoints):
@@ -96,6 +102,7 @@ class ElasticJoints:
         return bool(
             np.array_equal(self.stiffness, other.stiffness)
             and np.array_equal(self.motor_inertia, other.motor_inertia)
+            and self.losses == other.losses
         )
 
     __hash__ = None  # type: ignore[assignment]  # arrays are not hashable
@@ -124,18 +131,19 @@ class ElasticJoints:
         return out
 
     def resolve(self, nv: int) -> ElasticJoints:
-        """The same parameters with both fields as (nv,) arrays."""
-        return ElasticJoints(self.stiffness_vector(nv), self.motor_inertia_vector(nv))
+        """The same parameters with every field (the losses' too) as (nv,) arrays."""
+        return ElasticJoints(self.stiffness_vector(nv), self.motor_inertia_vector(nv), self.losses.resolve(nv))
 
     def scaled(self, stiffness_factor=1.0, motor_inertia_factor=1.0) -> ElasticJoints:
-        """K and B multiplied by the given factors (> 0; scalars or (nv,) arrays), e.g. for robustness studies."""
+        """K and B multiplied by the given factors (> 0; scalars or (nv,) arrays), e.g. for robustness studies
+        (the losses are kept; :meth:`~daejnea.robots.losses.JointLosses.scaled` scales them)."""
         factors = (("stiffness_factor", stiffness_factor), ("motor_inertia_factor", motor_inertia_factor))
         for name, f in factors:
             f = np.asarray(f, float)
             if not np.all(np.isfinite(f) & (f > 0)):
                 raise ParameterError(f"ElasticJoints.scaled: {name} = {f.tolist()} must be finite and > 0")
         return ElasticJoints(self.stiffness * np.asarray(stiffness_factor, float),
-                             self.motor_inertia * np.asarray(motor_inertia_factor, float))
+                             self.motor_inertia * np.asarray(motor_inertia_factor, float), self.losses)
 
 
 def validate_inertia(mass, inertia, where: str) -> None:

@@ -18,9 +18,17 @@ The keys (every table and key is checked; an unknown one is an error that lists 
     [elastic.default]                         # optional, for arm joints not listed below
     stiffness = 1000.0                        # K [N m/rad]
     motor_inertia = 0.05                      # B [kg m^2], reflected to the joint
-    [elastic.joints.left_w2]                  # per joint (either key; the other from [elastic.default])
+    spring_damping = 2.0                      # optional drive losses (default 0: lossless) [N m s/rad]:
+                                              #   tau_e = K (theta - q) + D (theta' - q')
+    viscous = 0.5                             # motor viscous friction [N m s/rad]
+    coulomb = 1.0                             # motor Coulomb friction [N m]
+    static_friction = 1.3                     # breakaway torque [N m], >= coulomb (default: coulomb)
+    stribeck_velocity = 0.05                  # [rad/s]: static decays to Coulomb as exp(-(w / v_s)^2)
+    load_friction = 0.0                       # [-]: adds load_friction |tau_e| to the friction levels
+    [elastic.joints.left_w2]                  # per joint (any key; the others from [elastic.default])
     stiffness = 300.0
     motor_inertia = 0.01
+    coulomb = 0.3
 
     [payload]
     mass = 1.0                                # [kg]
@@ -72,8 +80,10 @@ from daejnea.errors import DaejneaError, ParameterError, RobotFileError
 from daejnea.geometry import pose_from_xyz_rpy
 from daejnea.robots.builtin import BUILTIN_ROBOTS, builtin_robot_file
 from daejnea.robots.dual_arm import DualArm, check_locked_joints
+from daejnea.robots.losses import JointLosses
 from daejnea.robots.parameters import ElasticJoints, Payload
 from daejnea.robots.urdf import package_dirs, read_urdf, resolve_package_uri
+from daejnea.schema import keys, read_table
 
 __all__ = ["ROBOT_FILE_KEYS", "load_robot", "load_robot_file", "solve_initial_configuration"]
 
@@ -82,7 +92,8 @@ log = logging.getLogger(__name__)
 #: The keys of a robot file's top level.
 ROBOT_FILE_KEYS = ("name", "description", "urdf", "package_dirs", "ee_frames", "gravity", "locked_joints",
                    "q0", "initial_object", "ik_seed", "elastic", "payload", "grasp", "grasp_b", "limits")
-_ELASTIC_KEYS = ("stiffness", "motor_inertia")
+_LOSS_KEYS = keys(JointLosses, readable=True)
+_ELASTIC_KEYS = ("stiffness", "motor_inertia", *_LOSS_KEYS)
 _INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 _POSE_KEYS = ("xyz", "rpy")
 _LIMIT_KEYS = ("position", "velocity", "effort")
@@ -175,8 +186,9 @@ def _elastic(top: Table, arm_names: list[str]) -> ElasticJoints:
                                      f"missing for arm joint {name!r} [{unit}], and [elastic.default] gives no "
                                      f"{key}; give it for this joint or in [elastic.default]")
             out.append(v)
+    losses = _losses(default, tables, arm_names)
     try:
-        return ElasticJoints(np.array(K), np.array(B))
+        return ElasticJoints(np.array(K), np.array(B), losses)
     except DaejneaError as exc:  # the checks above come first; whichever rejects a value, name its table
         # (only a ParameterError names a field and an index, and then its value too)
         field = exc.field if isinstance(exc, ParameterError) else None
@@ -190,6 +202,32 @@ def _elastic(top: Table, arm_names: list[str]) -> ElasticJoints:
         assert table is not None  # a value came from this table (else the loop above raised)
         raise table.fail(field, f"must be > 0 [{unit}]" if np.isfinite(value) else
                          f"expected a finite number [{unit}]") from None
+
+
+def _losses(default: Table | None, tables: dict[str, Table], arm_names: list[str]) -> JointLosses:
+    """The drives' losses (:class:`~daejnea.robots.losses.JointLosses`) of ``[elastic.default]`` and the
+    ``[elastic.joints.NAME]`` tables: per arm joint its own table's value, else the default's, else the
+    lossless default (``static_friction``: the joint's Coulomb level). Each key is read as its field
+    declares; a breakaway torque below the Coulomb level names the table that gives it."""
+    given = {name: read_table(t, JointLosses) for name, t in tables.items()}
+    base = {} if default is None else read_table(default, JointLosses)
+    if not base and not any(given.values()):
+        return JointLosses()
+    zero = JointLosses()
+    columns: dict[str, list[float]] = {k: [] for k in _LOSS_KEYS}
+    for name in arm_names:
+        own = given.get(name, {})
+        row = {k: own.get(k, base.get(k, getattr(zero, k))) for k in _LOSS_KEYS}
+        if row["static_friction"] is None:
+            row["static_friction"] = row["coulomb"]
+        elif row["static_friction"] < row["coulomb"]:
+            table = tables[name] if "static_friction" in own else default
+            assert table is not None  # static_friction came from one of the two tables
+            raise table.fail("static_friction", f"the breakaway torque static_friction = {row['static_friction']:g} N m of joint "
+                                  f"{name!r} is below its Coulomb level {row['coulomb']:g} N m: it must be >= coulomb")
+        for k in _LOSS_KEYS:
+            columns[k].append(row[k])
+    return JointLosses(**{k: np.array(v) for k, v in columns.items()})
 
 
 def _payload(top: Table) -> Payload:

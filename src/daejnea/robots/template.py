@@ -137,6 +137,7 @@ def robot_template(urdf, *, out=None) -> str:
     lines += ["", "# FILL IN: the elastic joints. K is the joint stiffness [N m/rad], B the motor inertia reflected",
               "# to the joint [kg m^2]. Give a default for all arm joints, and per joint where they differ.",
               "[elastic.default]", "# stiffness = FILL IN", "# motor_inertia = FILL IN"]
+    lines += _loss_lines()
     for j in only_a + only_b:
         lines += [f"# [elastic.joints.{model.names[j]}]", "# stiffness = FILL IN", "# motor_inertia = FILL IN"]
     lines += ["", "# FILL IN: the grasped object: mass [kg], centre of mass in the object frame [m], inertia about",
@@ -150,6 +151,20 @@ def robot_template(urdf, *, out=None) -> str:
               "", "# Optional: override a joint's URDF limits, e.g.", "# [limits.joints.NAME]",
               "# position = [-1.0, 1.0]", "# velocity = 2.0", "# effort = 20.0", ""]
     return "\n".join(lines)
+
+
+def _loss_lines() -> list[str]:
+    """The optional drive-loss keys of ``[elastic.default]`` (and of a joint's table), from their declaration
+    (:class:`~daejnea.robots.losses.JointLosses`), commented out at their defaults (lossless)."""
+    from daejnea.robots.losses import JointLosses
+    from daejnea.schema import params
+
+    out = ["# Optional, here or per joint: the drive's losses (default: none). What `daejnea identify` fits;",
+           "# the plant simulates them and the controllers compensate the friction."]
+    for key, p in params(JointLosses).items():
+        default = getattr(JointLosses, key, None)  # static_friction's None: the Coulomb level, 0
+        out.append(f"# {key} = {_num(0.0 if default is None else default)}  # {p.help}{p.unit_text}")
+    return out
 
 
 def _rest_value(j) -> float:

@@ -48,7 +48,8 @@ scenario file (TOML, :func:`load_scenario`), from the command line, or in Python
     torque_limit = "effort"          # the robot's effort limits, or a value [N m]
     seed = 0                         # of the noise
 
-    [plant]                          # losses the controllers do not model (all 0 by default)
+    [plant]                          # the plant's losses (default: the robot file's [elastic] ones; a key
+                                     #  here replaces the robot file's for every joint)
     engine = "own"                   # or "mujoco": close the loops on the MuJoCo twin (daejnea[validate])
     spring_damping = 0.5             # [N m s/rad]: tau_e = K (theta - q) + D (theta' - q')
     viscous = 0.1                    # [N m s/rad] motor friction
@@ -79,7 +80,7 @@ from daejnea.sim.plant import Dissipation
 from daejnea.sim.sensing import Sensing
 
 __all__ = ["CONTROLLERS", "DEFAULT_CONTROLLERS", "ENGINES", "OPTIONS", "ControlSettings", "Option", "Scenario",
-           "SinusoidMotion", "Task", "Waypoint", "WaypointMotion", "load_scenario"]
+           "SinusoidMotion", "Task", "Waypoint", "WaypointMotion", "load_scenario", "robot_dissipation"]
 
 CONTROLLERS = ("fl", "ct", "robust")
 CONTROLLER_NAMES = {"fl": "feedback linearization (DA-EJNEA)", "ct": "computed torque (rigid model)",
@@ -300,7 +301,8 @@ class Scenario:
     """A loaded ``robot`` (:class:`~daejnea.robots.DualArm`), its ``task`` and ``control``; ``file`` and
     ``file_text``: the scenario file it came from (None if built in code); ``sensing``
     (:class:`~daejnea.sim.sensing.Sensing`: what the controllers measure, the torque limit) and
-    ``dissipation`` (:class:`~daejnea.sim.plant.Dissipation`: the plant's losses), both off by default;
+    ``dissipation`` (:class:`~daejnea.sim.plant.Dissipation`: the plant's losses; by default the robot
+    file's, :func:`robot_dissipation`), sensing off by default;
     ``engine``: the plant the controllers close the loop on, ``"own"`` (:class:`~daejnea.sim.plant.ElasticPlant`)
     or ``"mujoco"`` (its MuJoCo twin, :class:`~daejnea.sim.twins.MujocoTwin`: an engine nobody here wrote,
     whose soft weld at the grasp is compliance no controller models)."""
@@ -311,12 +313,14 @@ class Scenario:
     file: Path | None = None
     file_text: str | None = None
     sensing: Sensing = field(default_factory=Sensing)
-    dissipation: Dissipation = field(default_factory=Dissipation)
+    dissipation: Dissipation = None  # type: ignore[assignment]  # None: the robot file's losses (__post_init__)
     engine: str = param("own", kind="string", choices=ENGINES,
                         help="the plant the controllers close the loop on: the project's own or its MuJoCo "
                              "twin (needs daejnea[validate])")
 
     def __post_init__(self):
+        if self.dissipation is None:
+            object.__setattr__(self, "dissipation", robot_dissipation(self.robot))
         if self.engine not in ENGINES:
             raise ParameterError(f"engine: {self.engine!r} is not one of {', '.join(ENGINES)}")
 
@@ -465,8 +469,14 @@ def _sensing(t: Table | None) -> Sensing:
         raise ScenarioFileError(t.path, "[sensing]", str(exc)) from None
 
 
-def _dissipation(t: Table | None) -> Dissipation:
-    return Dissipation() if t is None else Dissipation(**read_table(t, Dissipation))
+def robot_dissipation(robot: DualArm, **overrides) -> Dissipation:
+    """The plant's losses of ``robot``: its robot file's drive losses
+    (:attr:`~daejnea.robots.ElasticJoints.losses`), every one the plant's :class:`Dissipation` declares,
+    with ``overrides`` (a scenario's ``[plant]`` keys) in their place."""
+    losses = robot.elastic.losses
+    own = {k: getattr(losses, k) for k in keys(Dissipation) if k in keys(type(losses))
+           and getattr(losses, k) is not None} if losses.active else {}
+    return Dissipation(**{**own, **overrides})
 
 
 _TASK_KEYS = (*keys(Task, readable=True), "sinusoid", "waypoints")
@@ -534,7 +544,7 @@ def load_scenario(path, *, robot=None, visuals: bool = False) -> Scenario:
     control_t = top.table("control", _CONTROL_KEYS)
     sensing = _sensing(top.table("sensing", keys(Sensing)))
     plant_t = top.table("plant", _PLANT_KEYS)
-    dissipation = _dissipation(plant_t)
+    plant_kw = {} if plant_t is None else read_table(plant_t, Dissipation)  # checked before the robot loads
     engine = ("own" if plant_t is None or "engine" not in plant_t
               else plant_t.string("engine", required=True, choices=ENGINES))
     try:
@@ -561,8 +571,8 @@ def load_scenario(path, *, robot=None, visuals: bool = False) -> Scenario:
             robust = control_t.table("robust", keys(RobustGains))
             if robust is not None:
                 control_kw["robust"] = RobustGains(**read_table(robust, RobustGains))
-        return Scenario(robot, Task(**task_kw), ControlSettings(**control_kw), path, text, sensing, dissipation,
-                        engine)
+        return Scenario(robot, Task(**task_kw), ControlSettings(**control_kw), path, text, sensing,
+                        robot_dissipation(robot, **plant_kw), engine)
     except ScenarioFileError:
         raise
     except DaejneaError as exc:
