@@ -47,37 +47,58 @@ MIN_SINGULAR_MARGIN = 0.5
 ENCODER_NOISE = 1e-5
 
 
-def _direction(rng) -> np.ndarray:
-    """A random direction of the object's six coordinates (unit, relative units)."""
-    d = rng.normal(size=6)
-    return d / np.max(np.abs(d))
+def joint_directions(robot, reach: float, turn: float) -> np.ndarray:
+    """(nv, 6): per joint, the direction of the object's six coordinates (relative units: ``reach`` [m],
+    ``turn`` [rad] each; max-abs 1) that moves that joint fastest at q0 (the closed chain's least-norm
+    joint velocities of an object velocity, ``q'_k = J_k^+ V_k`` per arm, ``V_k`` the hand's twist)."""
+    from daejnea.system import ClosedChainSystem
+
+    system = ClosedChainSystem.of(robot)
+    q0 = np.asarray(robot.q0, float)
+    J = system.hand_jacobians(q0)
+    p_obj = system.object_pose(q0)[:3, 3]
+    G = np.zeros((robot.nv, 6))
+    scale = np.r_[np.full(3, reach), np.full(3, turn)]
+    for k, fid in enumerate(system.frame_ids):
+        r = system.data.oMf[fid].translation - p_obj  # the hand from the object's origin
+        # the hand's twist [v + w x r; w] of the object's [v; w]
+        T = np.block([[np.eye(3), -_skew(r)], [np.zeros((3, 3)), np.eye(3)]])
+        idx = robot.arm_v_idx[k]
+        G[idx] = np.linalg.pinv(J[6 * k:6 * k + 6, idx]) @ T
+    G = G * scale
+    norms = np.max(np.abs(G), axis=1, keepdims=True)
+    return G / np.where(norms > 0, norms, 1.0)
 
 
-def _waypoints(duration: float, rng) -> list[dict]:
-    """Sweeps and shakes (module doc) in relative units (|xyz|, |rpy| <= 1), until ``duration - 0.6``."""
+def _skew(r: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+
+
+def _waypoints(duration: float, rng, aims: np.ndarray) -> list[dict]:
+    """Sweeps and shakes (module doc) in relative units (|xyz|, |rpy| <= 1), until ``duration - 0.6``; each
+    phase's direction the next of ``aims`` (directions, (n, 6)) mixed with a random one."""
     out: list[dict] = []
-    t, here = 0.0, np.zeros(6)
+    t = 0.0
 
     def add(dt: float, x: np.ndarray, stop: bool) -> bool:
-        nonlocal t, here
+        nonlocal t
         if t + dt > duration - 0.6:
             return False
         t += dt
-        here = x
         out.append({"t": round(t, 3), "xyz": [round(float(v), 5) for v in x[:3]],
                     "rpy": [round(float(v), 5) for v in x[3:]], "stop": stop})
         return True
 
     phase = 0
     while t < duration - 0.6:
-        if phase % 4 == 2:  # a shake: fast reversals about the current point
-            d = _direction(rng)
+        d = aims[phase % len(aims)] * rng.choice([-1.0, 1.0]) + 0.3 * rng.uniform(-1.0, 1.0, 6)
+        d = d / np.max(np.abs(d))
+        if phase % 4 == 2:  # a shake: fast reversals about the initial pose
             n = int(rng.integers(4, 7))
             for i in range(n):
                 if not add(float(rng.uniform(0.22, 0.34)), 0.6 * (-1) ** i * d * rng.uniform(0.5, 1.0), i == n - 1):
                     break
         else:  # a sweep: to one end, then constant speed to the other, a rest at each end
-            d = _direction(rng)
             period = SWEEP_TIMES[phase % len(SWEEP_TIMES)] * float(rng.uniform(0.85, 1.15))
             if not add(0.7, -d, True):
                 break
@@ -90,13 +111,18 @@ def _waypoints(duration: float, rng) -> list[dict]:
     return out
 
 
-def excitation_score(plan, robot, *, slide_velocity: float = 0.02, cutoff: float = 20.0) -> np.ndarray:
+def excitation_score(plan, robot, derivatives=None) -> np.ndarray:
     """Per joint, how well a log of the planned motion would determine its motor side: the largest of the
     standard errors of K, B, the viscous and the Coulomb friction that its regression
     (:func:`~daejnea.identification.motor.fit_motor_side`'s columns, on the sliding samples) would have under
     an encoder noise of :data:`ENCODER_NOISE` rad, each relative to its value (the prior's; for friction the
     prior's, else :data:`REFERENCE_FRICTION`) and to its target (:data:`SCORE_TARGETS`). Below 1: every
-    parameter within its target. ``plan``: a :class:`~daejnea.planner.Plan` of ``robot``."""
+    parameter within its target. ``plan``: a :class:`~daejnea.planner.Plan` of ``robot``; ``derivatives``: the
+    identification's :class:`~daejnea.identification.motor.DerivativeFilter` (its cutoff and sliding velocity)."""
+    from daejnea.identification.motor import DerivativeFilter
+
+    flt = DerivativeFilter() if derivatives is None else derivatives
+    slide_velocity, cutoff = flt.slide_velocity, flt.cutoff
     K, B = robot.elastic.vectors(robot.nv)
     losses = robot.elastic.losses.vectors(robot.nv)
     step = float(plan.t[1] - plan.t[0])
@@ -170,8 +196,10 @@ def excitation_scenario(robot, *, duration: float = 20.0, dt: float = 1e-3, sque
         log.warning("excite: joint %s crosses its %s limit at rest already (the check ignores it)", joint, kind)
     best = None
     last = None
+    directions = joint_directions(robot, reach, turn)
+    order = np.arange(robot.nv)  # the joints the phases aim at, in turn: first every joint
     for draw in range(draws):
-        base = _waypoints(duration, np.random.default_rng(seed + draw))
+        base = _waypoints(duration, np.random.default_rng(seed + draw), directions[order])
         scale = 1.0
         for _ in range(attempts):
             points = [dict(p, xyz=[reach * scale * x for x in p["xyz"]], rpy=[turn * scale * r for r in p["rpy"]])
@@ -197,6 +225,9 @@ def excitation_scenario(robot, *, duration: float = 20.0, dt: float = 1e-3, sque
                              robot.joint_names[int(np.argmax(score))], worst)
                     if best is None or worst < best[0]:
                         best = (worst, points, scenario, scale)
+                    # the next draw aims twice as often at the joints this one determines worst
+                    weak = np.argsort(-score)[:max(1, robot.nv // 3)]
+                    order = np.r_[np.arange(robot.nv), weak, weak]
                     break
                 last = crossed[0]
             log.info("excite: %s; amplitudes x0.7", last)

@@ -71,7 +71,7 @@ class DerivativeFilter:
     order: int = 4
     gap: float = 3.0
     coulomb_velocity: float | None = None
-    slide_velocity: float = 0.02
+    slide_velocity: float = 0.05
     lag: float | None = None
 
     def slip(self, w: np.ndarray) -> np.ndarray:
@@ -239,7 +239,7 @@ def fit_motor_side(log: RobotLog, flt: DerivativeFilter | None = None, *, excita
         _, A0, y0, _, rows0 = stacks[0]
         sliding = rows0[:, k]
         # friction is fitted on the samples that slide; too few of them (a robot at rest): not at all
-        rows = sliding if friction and sliding.sum() >= max(50, 0.1 * sliding.size) else np.ones_like(sliding)
+        rows = sliding if friction and sliding.sum() >= 50 * len(fit) else np.ones_like(sliding)
         used = [p for p in fit if rows is sliding or p not in ("viscous", "coulomb", "stribeck")]
         best = None
         for vs, A, y, Z, _ in stacks:
