@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from daejnea.errors import DaejneaError, ParameterError
+from daejnea.core.errors import DaejneaError, ParameterError
 
 __all__ = ["excitation_scenario", "excitation_score", "singular_margin"]
 
@@ -117,7 +117,7 @@ def excitation_score(plan, robot, derivatives=None) -> np.ndarray:
     (:func:`~daejnea.identification.motor.fit_motor_side`'s columns, on the sliding samples) would have under
     an encoder noise of :data:`ENCODER_NOISE` rad, each relative to its value (the prior's; for friction the
     prior's, else :data:`REFERENCE_FRICTION`) and to its target (:data:`SCORE_TARGETS`). Below 1: every
-    parameter within its target. ``plan``: a :class:`~daejnea.planner.Plan` of ``robot``; ``derivatives``: the
+    parameter within its target. ``plan``: a :class:`~daejnea.planning.planner.Plan` of ``robot``; ``derivatives``: the
     identification's :class:`~daejnea.identification.motor.DerivativeFilter` (its cutoff and sliding velocity)."""
     from daejnea.identification.motor import DerivativeFilter
 

@@ -11,12 +11,12 @@ from pathlib import Path
 
 import numpy as np
 
-from daejnea.errors import ParameterError
+from daejnea.core.errors import ParameterError
 from daejnea.identification.log import LogError, RobotLog, read_log
 from daejnea.identification.motor import MOTOR_PARAMETERS, DerivativeFilter, JointFit, fit_motor_side
-from daejnea.identification.payload import PayloadFit, fit_payload
+from daejnea.identification.payload_fit import PayloadFit, fit_payload
 from daejnea.robots import DualArm, JointLosses
-from daejnea.schema import keys
+from daejnea.config.schema import keys
 
 #: The drive-loss keys a robot file's elastic tables take (:class:`~daejnea.robots.JointLosses`).
 LOSS_KEYS = keys(JointLosses, readable=True)
@@ -32,7 +32,7 @@ class Identification:
 
     ``joints``: per arm joint a :class:`~daejnea.identification.motor.JointFit` (values, standard errors,
     residual, condition number, which parameters the log excites); ``payload``: a
-    :class:`~daejnea.identification.payload.PayloadFit` or None; ``prior``: the robot it started from;
+    :class:`~daejnea.identification.payload_fit.PayloadFit` or None; ``prior``: the robot it started from;
     ``robot``: the prior with every identified, excited and physically valid value in place (K, B and
     the drive's losses per joint; the payload's mass and centre of mass and, when excited, its inertia); ``log``: the
     :class:`~daejnea.identification.log.RobotLog`; ``derivatives``: the
@@ -148,7 +148,7 @@ def identify(log, robot, *, derivatives: DerivativeFilter | None = None, losses:
     Per arm joint the motor side, :func:`~daejnea.identification.motor.fit_motor_side` (K, B, and with
     ``losses`` the drive's :class:`~daejnea.robots.JointLosses`: spring damping, viscous and Coulomb
     friction and, where the log determines it, the static level and its Stribeck velocity); then, with ``payload``
-    the payload from the link side (:func:`~daejnea.identification.payload.fit_payload`).
+    the payload from the link side (:func:`~daejnea.identification.payload_fit.fit_payload`).
     A parameter the log does not determine keeps the prior's value, with a warning naming the joint
     and the parameter; a K or B that is not positive is never used. The payload's fit uses each joint's
     K as identified (the prior's where it is not determined: such a joint carries little load).
