@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from daejnea.control.fl import FLEstimator
+from daejnea.control.friction import FRICTION_VELOCITY, period_average, planned_friction
 from daejnea.control.gains import PDGains
 from daejnea.core.checks import check_measurements
 from daejnea.dynamics.recursion import rnea_derivatives
@@ -19,11 +20,15 @@ __all__ = ["ComputedTorque"]
 class ComputedTorque:
     """Computed torque on the rigid model (theta = q, motor inertia as armature), the baseline.
 
-    ``tau = RNEA_B(q, q', q_d'' + Kd (q_d' - q') + Kp (q_d - q), fext = -F_d)``.
+    ``tau = RNEA_B(q, q', q_d'' + Kd (q_d' - q') + Kp (q_d - q), fext = -F_d)``, plus the model's drive
+    friction along the plan (``friction_velocity`` [rad/s], :mod:`daejnea.control.friction`; None: none).
     """
 
-    def __init__(self, chain: FLEstimator, plan, gains: PDGains):
+    def __init__(self, chain: FLEstimator, plan, gains: PDGains, *,
+                 friction_velocity: float | None = FRICTION_VELOCITY):
         self.chain, self.plan, self.gains = chain, plan, gains
+        f_hat = None if friction_velocity is None else planned_friction(chain.system.losses, plan, friction_velocity)
+        self._friction = None if f_hat is None else period_average(f_hat)
         self._samples = PlanSamples(plan, "controller")
         self._rigid = chain.system.rigid_kernel  # packed here, not in the first control step
 
@@ -35,4 +40,5 @@ class ComputedTorque:
         a = qd[2] + g.Kd * (qd[1] - dq) + g.Kp * (qd[0] - q)
         Fd = self.plan.F[k, 0]
         wr = {c.frames[0]: -Fd[None, :6], c.frames[1]: -Fd[None, 6:]}
-        return rnea_derivatives(self._rigid, np.array([q, dq, a]), wr)[0]
+        tau = rnea_derivatives(self._rigid, np.array([q, dq, a]), wr)[0]
+        return tau if self._friction is None else tau + self._friction[k]

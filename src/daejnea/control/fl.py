@@ -35,6 +35,7 @@ from typing import NamedTuple
 import numpy as np
 
 from daejnea import _kernels as kn
+from daejnea.control.friction import FRICTION_VELOCITY, period_average, planned_friction
 from daejnea.control.gains import FLGains
 from daejnea.core.checks import check_array, check_measurements
 from daejnea.core.errors import ParameterError
@@ -133,10 +134,17 @@ class FeedbackLinearization:
     linearized dynamics by O(T). Holding ``1.5 tau(t_k) - 0.5 tau(t_{k-1})``,
     the law extrapolated to the middle of the period, makes the held torque the
     period's average to O(T^2) at no extra cost.
+
+    ``friction_velocity`` [rad/s]: the model's drive friction is compensated along the plan, its sign
+    smoothed over this velocity (:mod:`daejnea.control.friction`; None: not compensated).
     """
 
-    def __init__(self, chain: FLEstimator, plan, gains: FLGains, *, hold_compensation: bool = True):
+    def __init__(self, chain: FLEstimator, plan, gains: FLGains, *, hold_compensation: bool = True,
+                 friction_velocity: float | None = FRICTION_VELOCITY):
         self.chain, self.plan, self.gains = chain, plan, gains
+        f_hat = None if friction_velocity is None else planned_friction(chain.system.losses, plan, friction_velocity)
+        #: The model's friction along the plan, averaged over each held period (None: none compensated).
+        self._friction = None if f_hat is None else period_average(f_hat)
         self._gains = np.array([gains.K0, gains.K1, gains.K2, gains.K3], float)  # (4, nv)
         self._kforce = np.array(gains.force, float)
         self.hold_compensation = bool(hold_compensation)
@@ -167,6 +175,8 @@ class FeedbackLinearization:
             kn.raise_for_status(status, "the feedback-linearization law")
         self.last = est
         self._previous = (k, tau)
+        if self._friction is not None:  # the model's friction on the motor side, along the plan
+            return held + self._friction[k]
         return held
 
     def law(self, q, dq, theta, dtheta, qd, Fd):

@@ -9,6 +9,8 @@ encoders measure:
 
     tau = tau_d(t_k + T/2) - G x,    x = [N^T e_q, N^T e_q', e_theta, e_theta', integral of N^T e_q]
 
+* ``f_hat``: the model's drive friction along the plan (:mod:`daejnea.control.friction`), smooth through
+  zero velocity, its average over the held period (``tau`` gains ``+ f_hat``);
 * ``tau_d``, ``q_d``, ``theta_d``: the DA-EJNEA plan of the task computed with the controller's own
   model (eqs 52-55), ``tau_d`` taken at mid-period (the average of the held period to O(T^2));
 * ``e_q = q_d - q``, ``e_theta = theta_d - theta`` and their rates: encoders on both sides of each
@@ -37,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from daejnea.config.schema import describe, param
+from daejnea.control.friction import FRICTION_VELOCITY, period_average, planned_friction
 from daejnea.core.errors import ParameterError, ShapeError, SingularConfiguration
 
 __all__ = ["RobustGains", "RobustTracking", "lqr_gain"]
@@ -99,11 +102,14 @@ class RobustTracking:
     :class:`~daejnea.robots.DualArm` (possibly off the plant);
     plan: the :class:`~daejnea.planning.planner.Plan` of the task computed with that model (its ``q``,
     ``theta`` and ``tau`` are the feedforward); dt: the control period [s] (the plan's step);
-    gains: :class:`RobustGains`. Call with the measurements at a plan sample time; returns the motor
-    torque (nv,) [N m] to hold until the next sample.
+    gains: :class:`RobustGains`; ``friction_velocity`` [rad/s]: the model's drive friction is compensated
+    along the plan, its sign smoothed over this velocity (:mod:`daejnea.control.friction`; None: not
+    compensated). Call with the measurements at a plan sample time; returns the motor torque (nv,) [N m]
+    to hold until the next sample.
     """
 
-    def __init__(self, robot, plan, dt: float, gains: RobustGains | None = None):
+    def __init__(self, robot, plan, dt: float, gains: RobustGains | None = None, *,
+                 friction_velocity: float | None = FRICTION_VELOCITY):
         from scipy.linalg import null_space
 
         from daejnea.planning.planner import PlanSamples  # here: a scenario reads RobustGains without the dynamics
@@ -123,7 +129,10 @@ class RobustTracking:
         self._samples = PlanSamples(plan, "robust controller")
         q_d, theta_d = np.asarray(plan.q, float), np.asarray(plan.theta, float)  # (T, levels, nv)
         tau = np.asarray(plan.tau, float)
-        self._ff = np.concatenate([0.5 * (tau[:-1] + tau[1:]), tau[-1:]])  # mid-period feedforward
+        self._ff = period_average(tau)  # mid-period feedforward
+        f_hat = None if friction_velocity is None else planned_friction(system.losses, plan, friction_velocity)
+        if f_hat is not None:  # the model's friction on the motor side, along the plan
+            self._ff = self._ff + period_average(f_hat)
         K, B = system.K, system.B
         q0 = q_d[0, 0]
         Mo = system.carried_inertia(q0)  # M + J_o^T Y J_o: the object carried by hand a

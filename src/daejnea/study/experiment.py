@@ -273,12 +273,15 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
         own = plan if model_robot is robot else Planner(
             own_chain, squeeze=scenario.task.squeeze, ik_method=scenario.task.ik).plan(
             trajectory, scenario.task.times, progress=False)
-        return RobustTracking(own_chain, own, scenario.task.dt, control.robust)
+        return RobustTracking(own_chain, own, scenario.task.dt, control.robust,
+                              friction_velocity=control.compensation)
 
     controllers = {
         "fl": lambda: FeedbackLinearization(chain, plan, FLGains.from_poles(control.fl_poles, nv),
-                                            hold_compensation=control.hold_compensation),
-        "ct": lambda: ComputedTorque(chain, plan, PDGains.from_poles(control.ct_poles, nv)),
+                                            hold_compensation=control.hold_compensation,
+                                            friction_velocity=control.compensation),
+        "ct": lambda: ComputedTorque(chain, plan, PDGains.from_poles(control.ct_poles, nv),
+                                     friction_velocity=control.compensation),
         "robust": robust,
     }
     result = ExperimentResult(planned, {})

@@ -72,6 +72,7 @@ import numpy as np
 
 from daejnea.config.schema import Param, describe, keys, param, params, read_table
 from daejnea.config.toml import Table, read_toml
+from daejnea.control.friction import FRICTION_VELOCITY
 from daejnea.control.robust import RobustGains
 from daejnea.core.checks import check_positive
 from daejnea.core.errors import DaejneaError, ParameterError, ScenarioFileError
@@ -239,7 +240,9 @@ class ControlSettings:
     controllers' model off by its own random fraction, :func:`~daejnea.control.model_error.randomly_perturbed_robot`,
     applied after ``model_error``), ``observer`` (the bandwidth [rad/s] of a model-based state observer
     between the measurements and the controllers, :class:`~daejnea.sim.sensing.ModelObserver`; None:
-    the controllers get the measurements)."""
+    the controllers get the measurements), ``compensate_friction`` and ``friction_velocity`` (the controllers
+    add their model's drive friction along the plan, its sign smoothed over that velocity [rad/s],
+    :mod:`daejnea.control.friction`)."""
 
     controllers: tuple[str, ...] = param(DEFAULT_CONTROLLERS, read=_read_controllers,
                                          help="fl, ct or robust: the controllers to run")
@@ -253,6 +256,10 @@ class ControlSettings:
                                 help="each dynamic parameter of the controllers' model off by its own random "
                                      "fraction in [-F, F]")
     model_seed: int = param(0, kind="integer", minimum=0, help="seed of the model spread")
+    compensate_friction: bool = param(True, kind="boolean",
+                                      help="the controllers compensate their model's drive friction along the plan")
+    friction_velocity: float = param(FRICTION_VELOCITY, kind="number", unit="rad/s", minimum="> 0",
+                                     help="the velocity over which the friction compensation passes through zero")
     observer: float | None = param(None, kind="number", unit="rad/s", minimum="> 0",
                                    help="a model-based state observer of this bandwidth between the sensors "
                                         "and the controllers")
@@ -276,6 +283,11 @@ class ControlSettings:
                 or self.model_seed < 0):
             raise ParameterError(f"model_seed: a non-negative integer, got {self.model_seed!r}")
         object.__setattr__(self, "model_seed", int(self.model_seed))
+        v = float(self.friction_velocity)
+        if not (math.isfinite(v) and v > 0):
+            raise ParameterError(f"friction_velocity: must be > 0 [rad/s], got {self.friction_velocity!r}")
+        object.__setattr__(self, "friction_velocity", v)
+        object.__setattr__(self, "compensate_friction", bool(self.compensate_friction))
         if self.observer is not None:
             b = float(self.observer)
             if not (math.isfinite(b) and b > 0):
@@ -284,6 +296,11 @@ class ControlSettings:
 
     def describe(self) -> dict:
         return describe(self)
+
+    @property
+    def compensation(self) -> float | None:
+        """The controllers' ``friction_velocity`` argument: None without compensation."""
+        return self.friction_velocity if self.compensate_friction else None
 
     def model(self, robot):
         """The controllers' model of ``robot``: off by ``model_error``, then by ``model_spread``."""
@@ -445,6 +462,8 @@ OPTIONS: dict[str, Option] = {o.name: o for o in (
            help="fractional error of the controllers' masses, inertias, stiffness (default 0)"),
     Option("hold_compensation", ("control.hold_compensation",), flag=False),
     Option("model_seed", ("control.model_seed",), flag=False),
+    Option("compensate_friction", ("control.compensate_friction",), flag=False),
+    Option("friction_velocity", ("control.friction_velocity",), flag=False),
     Option("velocity_filter", ("sensing.velocity_filter",), metavar="HZ"),
     Option("torque_limit", ("sensing.torque_limit",), type=str, metavar="effort|N_M"),
     Option("seed", ("sensing.seed", "control.model_seed"),
