@@ -66,11 +66,17 @@ def test_recovers_the_plants_parameters(paper_excited, case):
     assert np.median(b_err) < 1e-2 and b_err.max() < 3e-2, b_err
     assert all(f.excited["stiffness"] and f.excited["motor_inertia"] for f in ident.joints)
     assert ident.payload is not None and ident.robot.payload.mass == pytest.approx(truth.payload.mass, rel=0.02)
-    if case == "losses":  # the spring damping and the motor friction, every joint
+    if case == "losses":  # the motor friction within 5% on every joint, the spring damping in the median
         values = ident.values
-        for name, true in (("spring_damping", 2.0), ("viscous", 0.5), ("coulomb", 1.0)):
+        for name, true, tol in (("viscous", 0.5, 0.05), ("coulomb", 1.0, 0.05)):
             got = np.array([values[j][name] for j in prior.joint_names])
-            assert np.median(np.abs(got / true - 1)) < 0.2, (name, got)
+            assert np.abs(got / true - 1).max() < tol, (name, got)
+        got = np.array([values[j]["spring_damping"] for j in prior.joint_names])
+        assert np.median(np.abs(got / 2.0 - 1)) < 0.05, got
+        # and the identified robot carries them: the controllers' model, the robot file it writes
+        losses = ident.robot.elastic.losses.vectors(prior.nv)
+        np.testing.assert_allclose(losses.coulomb, 1.0, rtol=0.05)
+        np.testing.assert_array_equal(losses.static_friction, losses.coulomb)  # the tanh plant: no Stribeck excess
 
 
 def test_the_log_holds_the_measurements_with_sensing_and_the_state_without(paper_arm):
@@ -175,17 +181,80 @@ def test_excite_writes_a_scenario_within_the_limits(tmp_path):
     from daejnea.study.experiment import plan_scenario
     from daejnea.study.scenario import load_scenario
 
+    from daejnea.identification.excite import MIN_SINGULAR_MARGIN, excitation_score, singular_margin
+
     out = tmp_path / "excite.toml"
-    rc, stdout, err = _cli(["excite", "--robot", "paper", "--duration", "4", "--seed", "3", "--out", out])
+    rc, stdout, err = _cli(["excite", "--robot", "paper", "--duration", "8", "--seed", "3", "--out", out])
     assert rc == 0, err
     scenario = load_scenario(out)
-    assert scenario.robot.name == "paper" and scenario.task.duration == 4.0
+    assert scenario.robot.name == "paper" and scenario.task.duration == 8.0
     assert scenario.control.controllers == ("robust",)
     points = scenario.task.motion.waypoints
-    assert len(points) >= 4 and points[-1].t == 4.0 and points[-1].xyz == (0.0, 0.0, 0.0)
-    # consecutive waypoints reverse the displacement along every axis
-    signs = np.sign([p.xyz for p in points[:-1]])
-    assert np.all(signs[1:] * signs[:-1] <= 0)
-    assert plan_scenario(scenario).violations == []
+    assert len(points) >= 10 and points[-1].t == 8.0 and points[-1].xyz == (0.0, 0.0, 0.0)
+    planned = plan_scenario(scenario)
+    assert planned.violations == []
+    plan, robot = planned.plan, scenario.robot
+    # a sweep: waypoints 0.2 s or less apart on a straight line, at one speed (equal steps), rest at its ends
+    steps = np.diff([np.r_[p.xyz, p.rpy] for p in points[:-1]], axis=0)
+    equal = np.all(np.isclose(steps[1:], steps[:-1], rtol=1e-3, atol=1e-9), axis=1)
+    assert equal.sum() >= 5
+    # every joint's motor reverses its velocity, at more than one speed; no arm near a singular configuration
+    w = plan.theta[:, 1]
+    reversals = np.sum(np.diff(np.sign(w), axis=0) != 0, axis=0)
+    assert np.all(reversals >= 4), reversals
+    assert singular_margin(plan, robot)[0] >= MIN_SINGULAR_MARGIN
+    assert np.all(np.isfinite(excitation_score(plan, robot)))
     rc, _, err = _cli(["excite", "--robot", "paper", "--duration", "1", "--out", out])
     assert rc == 2 and "the duration must be at least 2 s" in err
+
+
+def test_the_friction_law_with_its_stribeck_dip_from_a_log_of_known_values():
+    """A log written from the motor equation with the drives' friction law (robots.losses) on two joints whose
+    motors sweep through the Stribeck range at several speeds: the fit recovers K, B, the viscous and Coulomb
+    friction, the breakaway excess and its Stribeck velocity (a velocity of the fit's grid)."""
+    from daejnea.identification.motor import fit_motor_side
+    from daejnea.robots import JointLosses
+
+    t = 1e-3 * np.arange(20000)
+    # motors: velocity sweeps 0.1-1.5 rad/s, reversing (amplitude a, frequency f, phase p of each sine);
+    # links: the motors minus a deflection that varies
+    sines = [[(0.8, 0.2, 0.0), (0.7, 0.53, 0.0)], [(0.5, 0.31, 1.0), (0.6, 0.9, 0.0)]]
+    K, B, D = np.array([800.0, 300.0]), np.array([0.05, 0.02]), np.array([2.0, 2.0])
+    losses = JointLosses(viscous=[0.5, 0.3], coulomb=[1.0, 0.6], static_friction=[1.4, 0.9],
+                         stribeck_velocity=0.05).vectors(2)
+
+    def motion(s):
+        """theta, theta', theta'', the deflection and its rate at the times s, exact."""
+        th, w, a = (np.zeros((s.size, 2)) for _ in range(3))
+        for k, terms in enumerate(sines):
+            for amp, f, p in terms:
+                om = 2 * np.pi * f
+                th[:, k] += -amp / om * np.cos(om * s + p)
+                w[:, k] += amp * np.sin(om * s + p)
+                a[:, k] += amp * om * np.cos(om * s + p)
+        om1, om2 = 2 * np.pi * 1.3, 2 * np.pi * 1.7
+        d = np.stack([2e-3 * np.sin(om1 * s), 1e-3 * np.cos(om2 * s)], axis=1)
+        dd = np.stack([2e-3 * om1 * np.cos(om1 * s), -1e-3 * om2 * np.sin(om2 * s)], axis=1)
+        return th, w, a, d, dd
+
+    theta, _, _, deflection, _ = motion(t)
+    q = theta - deflection
+    # the torque held over [t_k, t_k+1]: the law at mid-period (the period's average to O(T^2))
+    _, w, a, d, dd = motion(t + 0.5e-3)
+    tau = B * a + D * dd + K * d + losses.sliding(w, K * d)
+    lg = read_log_columns(t, ("j1", "j2"), q, theta, tau)
+    fits = fit_motor_side(lg)
+    for k, f in enumerate(fits):
+        v = f.values
+        assert all(f.excited.values()), f.excited
+        assert v["stiffness"] == pytest.approx(K[k], rel=1e-3) and v["motor_inertia"] == pytest.approx(B[k], rel=1e-2)
+        assert v["viscous"] == pytest.approx(losses.viscous[k], rel=0.02)
+        assert v["coulomb"] == pytest.approx(losses.coulomb[k], rel=0.02)
+        assert v["stribeck"] == pytest.approx(losses.static_friction[k] - losses.coulomb[k], rel=0.1)
+        assert v["stribeck_velocity"] == 0.05
+
+
+def read_log_columns(t, joints, q, theta, tau):
+    from daejnea.identification.log import RobotLog
+
+    return RobotLog(np.asarray(t), tuple(joints), np.asarray(q), np.asarray(theta), np.asarray(tau))

@@ -539,7 +539,7 @@ def _run_identify(args: argparse.Namespace) -> int:
 
 def _configure_excite(parser: argparse.ArgumentParser) -> None:
     _add_robot(parser)
-    parser.add_argument("--duration", type=_positive_float, default=10.0, help="[s] (default 10)")
+    parser.add_argument("--duration", type=_positive_float, default=20.0, help="[s] (default 20)")
     parser.add_argument("--dt", type=_positive_float, default=1e-3, help="[s] (default 0.001)")
     parser.add_argument("--squeeze", type=float, default=5.0, help="planned internal force [N] (default 5)")
     parser.add_argument("--seed", type=int, default=0, help="the waypoints' random draw (default 0)")
@@ -558,7 +558,7 @@ def _run_excite(args: argparse.Namespace) -> int:
     out.write_text(scenario_text(robot, points, duration=args.duration, dt=args.dt, squeeze=args.squeeze, out=out,
                                  seed=args.seed, scale=scale))
     print(f"wrote {out}: {len(points)} waypoints over {args.duration:g} s within the limits of {robot.name} "
-          f"(amplitudes x{scale:.3g}); run it (`daejnea simulate --scenario {out}`), then `daejnea identify` its log")
+          f"(phase amplitudes x{scale:.3g} or more); run it (`daejnea simulate --scenario {out}`), then `daejnea identify` its log")
     return 0
 
 

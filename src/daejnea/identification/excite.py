@@ -8,14 +8,14 @@ axes):
 * sweeps: from one end of the range to the other at a constant speed, resting at each end (a velocity
   reversal through zero), at three speeds (slow ones near the Stribeck velocity, the friction's range of
   speeds that separates its viscous from its Coulomb part, and the motor inertia from both);
-* shakes: fast reversals 0.22-0.34 s apart, which accelerate the light joints (the motor inertia's
+* shakes: fast reversals 0.16-0.3 s apart, which accelerate the light joints (the motor inertia's
   regressor).
 
 The motion is planned with the DA-EJNEA and checked against the joint limits (position, velocity and the
 motor torque's effort) and against the arms' singular configurations (:func:`singular_margin`): while it
-is out of reach, crosses a limit or comes near a singularity, every amplitude is scaled by 0.7 and the
-motion planned again. Several draws are planned; the one kept is the draw whose worst joint is best
-determined (:func:`excitation_score`: the standard errors that each joint's regression, the one
+is out of reach, crosses a limit or comes near a singularity, the amplitudes of the phases where it does
+are scaled by 0.7 and the motion planned again (each phase keeps the largest amplitude it can). Several
+draws are planned; the one kept is the draw whose worst joint is best determined (:func:`excitation_score`: the standard errors that each joint's regression, the one
 :func:`~daejnea.identification.motor.fit_motor_side` solves, would have on the planned motion, relative to
 the identification's targets).
 """
@@ -86,7 +86,7 @@ def _waypoints(duration: float, rng, aims: np.ndarray) -> list[dict]:
             return False
         t += dt
         out.append({"t": round(t, 3), "xyz": [round(float(v), 5) for v in x[:3]],
-                    "rpy": [round(float(v), 5) for v in x[3:]], "stop": stop})
+                    "rpy": [round(float(v), 5) for v in x[3:]], "stop": stop, "phase": phase})
         return True
 
     phase = 0
@@ -96,7 +96,7 @@ def _waypoints(duration: float, rng, aims: np.ndarray) -> list[dict]:
         if phase % 4 == 2:  # a shake: fast reversals about the initial pose
             n = int(rng.integers(4, 7))
             for i in range(n):
-                if not add(float(rng.uniform(0.22, 0.34)), 0.6 * (-1) ** i * d * rng.uniform(0.5, 1.0), i == n - 1):
+                if not add(float(rng.uniform(0.16, 0.3)), 0.6 * (-1) ** i * d * rng.uniform(0.5, 1.0), i == n - 1):
                     break
         else:  # a sweep: to one end, then constant speed to the other, a rest at each end
             period = SWEEP_TIMES[phase % len(SWEEP_TIMES)] * float(rng.uniform(0.85, 1.15))
@@ -107,7 +107,7 @@ def _waypoints(duration: float, rng, aims: np.ndarray) -> list[dict]:
                 if not add(period / steps, -d + 2.0 * d * i / steps, i == steps):
                     break
         phase += 1
-    out.append({"t": duration, "xyz": [0.0, 0.0, 0.0], "rpy": [0.0, 0.0, 0.0], "stop": False})
+    out.append({"t": duration, "xyz": [0.0, 0.0, 0.0], "rpy": [0.0, 0.0, 0.0], "stop": False, "phase": phase})
     return out
 
 
@@ -152,11 +152,11 @@ def excitation_score(plan, robot, derivatives=None) -> np.ndarray:
     return out
 
 
-def singular_margin(plan, robot, *, every: float = 0.02) -> float:
+def singular_margin(plan, robot, *, every: float = 0.02) -> tuple[float, float]:
     """The smallest, over the planned motion (every ``every`` [s]) and the two hands, of the hand
     Jacobian's smallest singular value relative to its value at the motion's start: below 1 the motion
     brings an arm nearer a singular configuration than it starts (where its joints' speeds and
-    accelerations peak, beyond what a log's derivatives follow)."""
+    accelerations peak, beyond what a log's derivatives follow); and the time [s] of that smallest."""
     from daejnea.system import ClosedChainSystem
 
     system = ClosedChainSystem.of(robot)
@@ -167,16 +167,18 @@ def singular_margin(plan, robot, *, every: float = 0.02) -> float:
         return [np.linalg.svd(J[6 * k:6 * k + 6, robot.arm_v_idx[k]], compute_uv=False)[-1] for k in range(2)]
 
     start = smallest(plan.q[0, 0])
-    worst = min(min(a / b for a, b in zip(smallest(q), start, strict=True)) for q in plan.q[::stride, 0])
-    return float(worst)
+    ratios = [min(a / b for a, b in zip(smallest(q), start, strict=True)) for q in plan.q[::stride, 0]]
+    i = int(np.argmin(ratios))
+    return float(ratios[i]), float(plan.t[i * stride])
 
 
 def excitation_scenario(robot, *, duration: float = 20.0, dt: float = 1e-3, squeeze: float = 5.0, seed: int = 0,
-                        reach: float = 0.05, turn: float = 0.3, attempts: int = 10, draws: int = 3):
+                        reach: float = 0.05, turn: float = 0.3, attempts: int = 16, draws: int = 3):
     """``(waypoints, scenario, scale)``: an exciting waypoint motion of ``robot`` (a
     :class:`~daejnea.robots.DualArm`) for ``duration`` [s] (see the module doc), the
     :class:`~daejnea.study.scenario.Scenario` that runs it (the ``robust`` controller), and the
-    factor its amplitudes were scaled by to stay within the limits. ``reach`` [m], ``turn`` [rad]:
+    smallest factor a phase's amplitudes were scaled by to stay within the limits (each phase is scaled on
+    its own, by 0.7 at a time, where the motion fails). ``reach`` [m], ``turn`` [rad]:
     the largest displacement and rotation from the initial pose tried first; ``draws``: the number of
     random motions planned (from ``seed`` on), the one of the best worst-joint :func:`excitation_score`
     kept."""
@@ -200,38 +202,54 @@ def excitation_scenario(robot, *, duration: float = 20.0, dt: float = 1e-3, sque
     order = np.arange(robot.nv)  # the joints the phases aim at, in turn: first every joint
     for draw in range(draws):
         base = _waypoints(duration, np.random.default_rng(seed + draw), directions[order])
-        scale = 1.0
+        times = np.array([p["t"] for p in base])
+        scales = np.ones(base[-1]["phase"] + 1)  # each phase's amplitude factor
         for _ in range(attempts):
-            points = [dict(p, xyz=[reach * scale * x for x in p["xyz"]], rpy=[turn * scale * r for r in p["rpy"]])
-                      for p in base]
+            points = [{"t": p["t"], "stop": p["stop"],
+                       "xyz": [float(reach * scales[p["phase"]] * x) for x in p["xyz"]],
+                       "rpy": [float(turn * scales[p["phase"]] * r) for r in p["rpy"]]} for p in base]
             motion = WaypointMotion(tuple(Waypoint(p["t"], tuple(p["xyz"]), tuple(p["rpy"]), p["stop"])
                                           for p in points))
             scenario = Scenario(robot, Task(duration=duration, dt=dt, squeeze=squeeze, motion=motion),
                                 ControlSettings(controllers=("robust",)))
+            when: list[float | None] = []  # when the motion fails (None: somewhere)
             try:
                 planned = plan_scenario(scenario)
             except DaejneaError as exc:
                 last = str(exc)
+                when.append(getattr(exc, "time", None))
             else:
-                crossed = [str(v) for v in planned.violations if (v.joint, v.kind) not in at_rest]
-                margin = singular_margin(planned.plan, robot) if not crossed else 1.0
-                if margin < MIN_SINGULAR_MARGIN:
-                    crossed.append(f"an arm comes near a singular configuration (its hand Jacobian's smallest "
-                                   f"singular value at {margin:.2g} of its start)")
+                crossed = [v for v in planned.violations if (v.joint, v.kind) not in at_rest]
+                when += [t for v in crossed for t in (v.first_time, v.time)]
+                last = str(crossed[0]) if crossed else last
                 if not crossed:
+                    margin, at = singular_margin(planned.plan, robot)
+                    if margin < MIN_SINGULAR_MARGIN:
+                        last = (f"an arm comes near a singular configuration at t = {at:.3f} s (its hand Jacobian's "
+                                f"smallest singular value at {margin:.2g} of its start)")
+                        when.append(at)
+                if not when:
                     score = excitation_score(planned.plan, robot)
                     worst = float(np.max(score))
-                    log.info("excite: draw %d (amplitudes x%.3g): worst joint %s, score %.3g", seed + draw, scale,
-                             robot.joint_names[int(np.argmax(score))], worst)
+                    log.info("excite: draw %d (phase amplitudes x%.3g to x%.3g): worst joint %s, score %.3g",
+                             seed + draw, scales.min(), scales.max(), robot.joint_names[int(np.argmax(score))], worst)
                     if best is None or worst < best[0]:
-                        best = (worst, points, scenario, scale)
+                        best = (worst, points, scenario, float(scales.min()))
                     # the next draw aims twice as often at the joints this one determines worst
                     weak = np.argsort(-score)[:max(1, robot.nv // 3)]
                     order = np.r_[np.arange(robot.nv), weak, weak]
                     break
-                last = crossed[0]
-            log.info("excite: %s; amplitudes x0.7", last)
-            scale *= 0.7
+            # the phases around each failure (the one it happens in, the one before: the spline joins
+            # them) are scaled by 0.7; a failure at no known time scales every phase
+            hit = set()
+            for t in when:
+                if t is None:
+                    hit.update(range(scales.size))
+                    continue
+                i = min(int(np.searchsorted(times, t)), len(base) - 1)
+                hit.update({base[i]["phase"], base[max(i - 1, 0)]["phase"]})
+            log.info("excite: %s; the amplitudes of phase(s) %s x0.7", last, sorted(hit))
+            scales[sorted(hit)] *= 0.7
     if best is None:
         raise DaejneaError(f"excite: no motion within the limits of robot {robot.name!r} after {attempts} tries (the "
                            f"last: {last}); check q0's distance to the joint limits")
@@ -250,7 +268,7 @@ def scenario_text(robot, points: list[dict], *, duration: float, dt: float, sque
         rel = os.path.relpath(robot.robot_file, Path(out).resolve().parent)
         spec = rel if not rel.startswith("..") else str(robot.robot_file)
     lines = [f"# an excitation motion for identification, written by daejnea excite (seed {seed}, amplitudes "
-             f"scaled by {scale:.3g} to stay within the limits)",
+             f"scaled phase by phase, by x{scale:.3g} at the least, to stay within the limits)",
              "# run it on the robot (or `daejnea simulate --scenario THIS`), then `daejnea identify` its log",
              f'robot = "{spec}"', "", "[task]", f"duration = {duration!r}", f"dt = {dt!r}", f"squeeze = {squeeze!r}"]
     for p in points:
