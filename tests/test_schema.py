@@ -104,7 +104,8 @@ def test_a_field_without_a_declaration_is_read_by_its_owner():
 
 def test_the_scenario_tables_take_the_declared_fields():
     assert keys(Task, readable=True) == ("duration", "dt", "squeeze", "ik")
-    readable = ("controllers", "model_error", "model_spread", "model_seed", "observer")
+    readable = ("controllers", "model_error", "model_spread", "model_seed", "compensate_friction", "friction_velocity",
+                "observer")
     assert keys(ControlSettings, readable=True) == readable
     assert params(Task)["dt"].unit == "s" and params(ControlSettings)["observer"].minimum == "> 0"
 

@@ -133,8 +133,8 @@ def _run_info(args: argparse.Namespace) -> int:
         from daejnea.config.schema import params
 
         v = losses.vectors(arm.nv)
-        for key, p in params(losses).items():
-            out.append(f"  {key + p.unit_text + ':':<26} {_fmt_vec(getattr(v, key), 4)}")
+        for key, spec in params(losses).items():
+            out.append(f"  {key + spec.unit_text + ':':<26} {_fmt_vec(getattr(v, key), 4)}")
     out.append("")
     out.append(f"q0 [rad]: {_fmt_vec(arm.q0, 4)}")
     poses = arm.ee_placements()
@@ -558,7 +558,8 @@ def _run_excite(args: argparse.Namespace) -> int:
     out.write_text(scenario_text(robot, points, duration=args.duration, dt=args.dt, squeeze=args.squeeze, out=out,
                                  seed=args.seed, scale=scale))
     print(f"wrote {out}: {len(points)} waypoints over {args.duration:g} s within the limits of {robot.name} "
-          f"(phase amplitudes x{scale:.3g} or more); run it (`daejnea simulate --scenario {out}`), then `daejnea identify` its log")
+          f"(phase amplitudes x{scale:.3g} or more); run it (`daejnea simulate --scenario {out}`), then "
+          f"`daejnea identify` its log")
     return 0
 
 

@@ -15,7 +15,8 @@ The motion is planned with the DA-EJNEA and checked against the joint limits (po
 motor torque's effort) and against the arms' singular configurations (:func:`singular_margin`): while it
 is out of reach, crosses a limit or comes near a singularity, the amplitudes of the phases where it does
 are scaled by 0.7 and the motion planned again (each phase keeps the largest amplitude it can). Several
-draws are planned; the one kept is the draw whose worst joint is best determined (:func:`excitation_score`: the standard errors that each joint's regression, the one
+draws are planned; the one kept is the draw whose worst joint is best determined
+(:func:`excitation_score`: the standard errors that each joint's regression, the one
 :func:`~daejnea.identification.motor.fit_motor_side` solves, would have on the planned motion, relative to
 the identification's targets).
 """
@@ -241,7 +242,7 @@ def excitation_scenario(robot, *, duration: float = 20.0, dt: float = 1e-3, sque
                     break
             # the phases around each failure (the one it happens in, the one before: the spline joins
             # them) are scaled by 0.7; a failure at no known time scales every phase
-            hit = set()
+            hit: set[int] = set()
             for t in when:
                 if t is None:
                     hit.update(range(scales.size))

@@ -11,12 +11,12 @@ from pathlib import Path
 
 import numpy as np
 
+from daejnea.config.schema import keys
 from daejnea.core.errors import ParameterError
 from daejnea.identification.log import LogError, RobotLog, read_log
 from daejnea.identification.motor import MOTOR_PARAMETERS, DerivativeFilter, JointFit, fit_motor_side
 from daejnea.identification.payload_fit import PayloadFit, fit_payload
 from daejnea.robots import DualArm, JointLosses
-from daejnea.config.schema import keys
 
 #: The drive-loss keys a robot file's elastic tables take (:class:`~daejnea.robots.JointLosses`).
 LOSS_KEYS = keys(JointLosses, readable=True)

@@ -42,8 +42,8 @@ import numpy as np
 
 from daejnea.identification.log import LogError, RobotLog
 
-__all__ = ["MOTOR_PARAMETERS", "RELATIVE_ERROR", "STRIBECK_VELOCITIES", "DerivativeFilter", "JointFit", "fit_motor_side",
-           "resample_uniform", "segments"]
+__all__ = ["MOTOR_PARAMETERS", "RELATIVE_ERROR", "STRIBECK_VELOCITIES", "DerivativeFilter", "JointFit",
+           "fit_motor_side", "resample_uniform", "segments"]
 
 #: The motor side's parameters, in the regression's column order, and their units.
 MOTOR_PARAMETERS = {"motor_inertia": "kg m^2", "spring_damping": "N m s/rad", "stiffness": "N m/rad",
@@ -252,10 +252,8 @@ def fit_motor_side(log: RobotLog, flt: DerivativeFilter | None = None, *, excita
         vs, p, se, r, cond, Ak, yk, Zk = best
         rms_y = float(np.sqrt(np.mean(yk**2))) or 1.0
 
-        def determined(j, name):
-            return _determined(p[j], se[j], Ak[:, j], rms_y, name, excitation)
-
-        if "stribeck" in used and not determined(used.index("stribeck"), "stribeck"):
+        if "stribeck" in used and not _determined(p[used.index("stribeck")], se[used.index("stribeck")],
+                                                  Ak[:, used.index("stribeck")], rms_y, "stribeck", excitation):
             # the log does not determine the Stribeck excess: the static level is the Coulomb level
             i = used.index("stribeck")
             keep = [j for j in range(len(used)) if j != i]
@@ -267,7 +265,8 @@ def fit_motor_side(log: RobotLog, flt: DerivativeFilter | None = None, *, excita
         for name in fit:
             if name in used:
                 j = used.index(name)
-                values[name], errors[name], excited[name] = float(p[j]), float(se[j]), determined(j, name)
+                values[name], errors[name] = float(p[j]), float(se[j])
+                excited[name] = _determined(p[j], se[j], Ak[:, j], rms_y, name, excitation)
             else:  # friction on a log that hardly slides
                 values[name], errors[name], excited[name] = 0.0, math.inf, False
         if "stribeck" in fit:

@@ -75,6 +75,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from daejnea.config.schema import keys, read_table
 from daejnea.config.toml import Table, read_toml
 from daejnea.core.errors import DaejneaError, ParameterError, RobotFileError
 from daejnea.core.geometry import pose_from_xyz_rpy
@@ -83,7 +84,6 @@ from daejnea.robots.dual_arm import DualArm, check_locked_joints
 from daejnea.robots.losses import JointLosses
 from daejnea.robots.parameters import ElasticJoints, Payload
 from daejnea.robots.urdf import package_dirs, read_urdf, resolve_package_uri
-from daejnea.config.schema import keys, read_table
 
 __all__ = ["ROBOT_FILE_KEYS", "load_robot", "load_robot_file", "solve_initial_configuration"]
 
@@ -223,8 +223,9 @@ def _losses(default: Table | None, tables: dict[str, Table], arm_names: list[str
         elif row["static_friction"] < row["coulomb"]:
             table = tables[name] if "static_friction" in own else default
             assert table is not None  # static_friction came from one of the two tables
-            raise table.fail("static_friction", f"the breakaway torque static_friction = {row['static_friction']:g} N m of joint "
-                                  f"{name!r} is below its Coulomb level {row['coulomb']:g} N m: it must be >= coulomb")
+            raise table.fail("static_friction", f"the breakaway torque static_friction = {row['static_friction']:g} "
+                                                f"N m of joint {name!r} is below its Coulomb level "
+                                                f"{row['coulomb']:g} N m: it must be >= coulomb")
         for k in _LOSS_KEYS:
             columns[k].append(row[k])
     return JointLosses(**{k: np.array(v) for k, v in columns.items()})

@@ -156,8 +156,8 @@ def robot_template(urdf, *, out=None) -> str:
 def _loss_lines() -> list[str]:
     """The optional drive-loss keys of ``[elastic.default]`` (and of a joint's table), from their declaration
     (:class:`~daejnea.robots.losses.JointLosses`), commented out at their defaults (lossless)."""
-    from daejnea.robots.losses import JointLosses
     from daejnea.config.schema import params
+    from daejnea.robots.losses import JointLosses
 
     out = ["# Optional, here or per joint: the drive's losses (default: none). What `daejnea identify` fits;",
            "# the plant simulates them and the controllers compensate the friction."]
