@@ -1,0 +1,72 @@
+"""One identification pass with friction (docs/identification.md, "With friction"): excite, simulate at
+realistic sensing on a plant with the issue's losses, identify; the errors against the plant's values.
+
+    python scripts/identify_friction.py ROBOT [--duration 20] [--draw 0] [--table]
+
+The plant: ROBOT's robot file with every joint's K and B off by its own uniform fraction within +-10%
+(seed 1000 + draw), spring damping 2 N m s/rad, viscous 0.5 N m s/rad, Coulomb 1 N m (the plant's tanh at
+0.01 rad/s); the ``daejnea excite`` motion of the robot file under ``robust`` (the robot file as its
+model), 20-bit encoders on both sides, differenced velocities, noise 1e-5 rad and 1e-3 rad/s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from daejnea.identification import identify
+from daejnea.identification.excite import excitation_scenario
+from daejnea.identification.log import RobotLog
+from daejnea.identification.motor import DerivativeFilter
+from daejnea.robots import load_robot
+from daejnea.sim.plant import Dissipation
+from daejnea.sim.sensing import Sensing
+from daejnea.study.experiment import run_experiment
+
+PLANT = Dissipation(spring_damping=2.0, viscous=0.5, coulomb=1.0, coulomb_velocity=0.01)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("robot")
+    ap.add_argument("--duration", type=float, default=20.0)
+    ap.add_argument("--draw", type=int, default=0)
+    ap.add_argument("--table", action="store_true", help="print identify's table")
+    args = ap.parse_args()
+    logging.basicConfig(level=logging.ERROR)
+    prior = load_robot(args.robot)
+    t0 = time.perf_counter()
+    _, scenario, _ = excitation_scenario(prior, duration=args.duration)
+    print(f"excite: {time.perf_counter() - t0:.1f} s")
+    rng = np.random.default_rng(1000 + args.draw)
+    truth = replace(prior, elastic=prior.elastic.scaled(stiffness_factor=1 + rng.uniform(-0.1, 0.1, prior.nv),
+                                                        motor_inertia_factor=1 + rng.uniform(-0.1, 0.1, prior.nv)))
+    sensing = Sensing(link_counts=2**20, motor_counts=2**20, velocity="difference", sigma_q=1e-5, sigma_theta=1e-5,
+                      sigma_dq=1e-3, sigma_dtheta=1e-3, seed=args.draw)
+    t0 = time.perf_counter()
+    run = run_experiment(replace(scenario, robot=truth, sensing=sensing, dissipation=PLANT), progress=False,
+                         model=prior).runs["robust"]
+    print(f"simulate: {time.perf_counter() - t0:.1f} s")
+    names = prior.joint_names
+    lg = RobotLog(run.log["t"], tuple(names), *(np.stack([run.log[f"{k}_{j}"] for j in names], axis=1)
+                                                for k in ("q", "theta", "tau")))
+    ident = identify(lg, prior, derivatives=DerivativeFilter(coulomb_velocity=PLANT.coulomb_velocity))
+    k_err = np.abs(ident.robot.elastic.stiffness / truth.elastic.stiffness - 1)
+    b_err = np.abs(ident.robot.elastic.motor_inertia / truth.elastic.motor_inertia - 1)
+    v = ident.values
+    fv = np.abs(np.array([v[j]["viscous"] for j in names]) / PLANT.viscous - 1)
+    fc = np.abs(np.array([v[j]["coulomb"] for j in names]) / PLANT.coulomb - 1)
+    left = sum(not f.excited[p] for f in ident.joints for p in ("stiffness", "motor_inertia", "viscous", "coulomb"))
+    print(f"K median {np.median(k_err):.2%} worst {k_err.max():.2%}; B median {np.median(b_err):.2%} worst "
+          f"{b_err.max():.2%}; viscous worst {fv.max():.2%}; Coulomb worst {fc.max():.2%}; "
+          f"{left} values not determined (kept at the prior's)")
+    if args.table:
+        print("\n".join(ident.table()))
+
+
+if __name__ == "__main__":
+    main()
