@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from clitools import run_cli as _cli
 
+from daejnea.core.errors import ParameterError
 from daejnea.identification import LogError, identify, read_log
 from daejnea.identification.excite import excitation_scenario
 from daejnea.identification.log import log_columns, write_log
@@ -118,7 +119,7 @@ def test_simulate_writes_the_log_and_identify_reads_it(tmp_path):
     assert read_log(out / "runs.npz", run="robust").sha256 in text and "1500 samples over 1.499 s" in text
 
 
-def test_an_unexcited_parameter_is_flagged_and_keeps_the_prior(paper_arm):
+def test_an_unexcited_parameter_is_flagged_and_keeps_the_prior(paper_arm, tmp_path):
     """Held at rest: nothing accelerates the motors, so B is not determined; it keeps the prior's."""
     from daejnea.study.scenario import Scenario, Task, Waypoint, WaypointMotion
 
@@ -130,6 +131,17 @@ def test_an_unexcited_parameter_is_flagged_and_keeps_the_prior(paper_arm):
     assert len(flagged) >= 12
     np.testing.assert_array_equal(ident.robot.elastic.motor_inertia, paper_arm.elastic.motor_inertia)
     assert any(w.startswith(f"joint {flagged[0]}: the log does not determine motor_inertia") for w in ident.warnings)
+    # a second pass: excite --focus aims at the joints the identified file's header says it left undetermined
+    from daejnea.identification.excite import undetermined_joints
+
+    path = ident.write(tmp_path / "identified.toml")
+    focus = undetermined_joints(load_robot(path))
+    assert set(flagged) <= set(focus) and focus == [j for j in paper_arm.joint_names if j in focus]
+    rc, stdout, err = _cli(["excite", "--focus", path, "--duration", "3", "--out", tmp_path / "second.toml"])
+    assert rc == 0, err
+    assert f"aimed at {', '.join(focus)}" in stdout
+    with pytest.raises(ParameterError, match="was not written by daejnea identify"):
+        undetermined_joints(paper_arm)
 
 
 def test_a_k_that_is_not_positive_is_never_used(paper_excited):

@@ -543,16 +543,25 @@ def _configure_excite(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dt", type=_positive_float, default=1e-3, help="[s] (default 0.001)")
     parser.add_argument("--squeeze", type=float, default=5.0, help="planned internal force [N] (default 5)")
     parser.add_argument("--seed", type=int, default=0, help="the waypoints' random draw (default 0)")
+    parser.add_argument("--focus", default=None, metavar="IDENTIFIED.toml",
+                        help="a second pass: the robot file `identify` wrote; the motion aims at the joints it "
+                             "left undetermined (instead of --robot)")
     parser.add_argument("--out", required=True, metavar="EXCITE.toml", help="the scenario file to write")
 
 
 def _run_excite(args: argparse.Namespace) -> int:
-    from daejnea.identification.excite import excitation_scenario, scenario_text
+    from daejnea.identification.excite import excitation_scenario, scenario_text, undetermined_joints
     from daejnea.robots import load_robot
 
-    robot = load_robot(args.robot)
+    robot = load_robot(args.robot if args.focus is None else args.focus)
+    focus = None if args.focus is None else undetermined_joints(robot)
+    if focus == []:
+        print(f"excite: {args.focus} leaves no joint undetermined: no second pass needed")
+        return 0
+    if focus:
+        print(f"excite: aimed at {', '.join(focus)}")
     points, _, scale = excitation_scenario(robot, duration=args.duration, dt=args.dt, squeeze=args.squeeze,
-                                           seed=args.seed)
+                                           seed=args.seed, focus=focus)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(scenario_text(robot, points, duration=args.duration, dt=args.dt, squeeze=args.squeeze, out=out,

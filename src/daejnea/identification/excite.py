@@ -32,7 +32,7 @@ import numpy as np
 
 from daejnea.core.errors import DaejneaError, ParameterError
 
-__all__ = ["excitation_scenario", "excitation_score", "singular_margin"]
+__all__ = ["excitation_scenario", "excitation_score", "singular_margin", "undetermined_joints"]
 
 log = logging.getLogger(__name__)
 
@@ -173,8 +173,22 @@ def singular_margin(plan, robot, *, every: float = 0.02) -> tuple[float, float]:
     return float(ratios[i]), float(plan.t[i * stride])
 
 
+def undetermined_joints(robot) -> list[str]:
+    """The joints whose K, B or friction an identified robot file leaves at the prior's: those its header's
+    warnings name (``daejnea identify`` writes one per value the log does not determine), in the robot's
+    order. A :class:`~daejnea.core.errors.ParameterError` if the robot was not written by ``identify``."""
+    text = robot.robot_file_text or ""
+    if "# identified by daejnea identify" not in text:
+        raise ParameterError(f"excite --focus: {robot.robot_file} was not written by daejnea identify (its header "
+                             f"records which joints the log left undetermined)")
+    named = {line.split("warning: joint ", 1)[1].split(":", 1)[0] for line in text.splitlines()
+             if line.startswith("#") and "warning: joint " in line}
+    return [j for j in robot.joint_names if j in named]
+
+
 def excitation_scenario(robot, *, duration: float = 20.0, dt: float = 1e-3, squeeze: float = 5.0, seed: int = 0,
-                        reach: float = 0.05, turn: float = 0.3, attempts: int = 16, draws: int = 3):
+                        reach: float = 0.05, turn: float = 0.3, attempts: int = 16, draws: int = 3,
+                        focus=None):
     """``(waypoints, scenario, scale)``: an exciting waypoint motion of ``robot`` (a
     :class:`~daejnea.robots.DualArm`) for ``duration`` [s] (see the module doc), the
     :class:`~daejnea.study.scenario.Scenario` that runs it (the ``robust`` controller), and the
@@ -182,7 +196,9 @@ def excitation_scenario(robot, *, duration: float = 20.0, dt: float = 1e-3, sque
     its own, by 0.7 at a time, where the motion fails). ``reach`` [m], ``turn`` [rad]:
     the largest displacement and rotation from the initial pose tried first; ``draws``: the number of
     random motions planned (from ``seed`` on), the one of the best worst-joint :func:`excitation_score`
-    kept."""
+    kept; ``focus``: joint names (e.g. :func:`undetermined_joints` of an identified robot file) that every
+    phase aims at, and whose worst score chooses the draw (a second pass, aimed at what the first left
+    undetermined)."""
     from daejnea.study.experiment import plan_scenario
     from daejnea.study.scenario import ControlSettings, Scenario, Task, Waypoint, WaypointMotion
 
@@ -200,7 +216,13 @@ def excitation_scenario(robot, *, duration: float = 20.0, dt: float = 1e-3, sque
     best = None
     last = None
     directions = joint_directions(robot, reach, turn)
-    order = np.arange(robot.nv)  # the joints the phases aim at, in turn: first every joint
+    names = list(robot.joint_names)
+    if focus is not None:
+        unknown = [j for j in focus if j not in names]
+        if unknown or not focus:
+            raise ParameterError(f"excite: focus joints {list(focus)}: expected some of {', '.join(names)}")
+    aimed = np.arange(robot.nv) if focus is None else np.array([names.index(j) for j in focus])
+    order = aimed  # the joints the phases aim at, in turn: first every joint (or every focus joint)
     for draw in range(draws):
         base = _waypoints(duration, np.random.default_rng(seed + draw), directions[order])
         times = np.array([p["t"] for p in base])
@@ -230,15 +252,16 @@ def excitation_scenario(robot, *, duration: float = 20.0, dt: float = 1e-3, sque
                                 f"smallest singular value at {margin:.2g} of its start)")
                         when.append(at)
                 if not when:
-                    score = excitation_score(planned.plan, robot)
+                    score = np.full(robot.nv, -np.inf)
+                    score[aimed] = excitation_score(planned.plan, robot)[aimed]
                     worst = float(np.max(score))
                     log.info("excite: draw %d (phase amplitudes x%.3g to x%.3g): worst joint %s, score %.3g",
                              seed + draw, scales.min(), scales.max(), robot.joint_names[int(np.argmax(score))], worst)
                     if best is None or worst < best[0]:
                         best = (worst, points, scenario, float(scales.min()))
                     # the next draw aims twice as often at the joints this one determines worst
-                    weak = np.argsort(-score)[:max(1, robot.nv // 3)]
-                    order = np.r_[np.arange(robot.nv), weak, weak]
+                    weak = np.argsort(-score)[:max(1, aimed.size // 3)]
+                    order = np.r_[aimed, weak, weak]
                     break
             # the phases around each failure (the one it happens in, the one before: the spline joins
             # them) are scaled by 0.7; a failure at no known time scales every phase
