@@ -28,6 +28,8 @@ scenario file (TOML, :func:`load_scenario`), from the command line, or in Python
     [control]
     controllers = ["fl", "ct"]       # feedback linearization, computed torque, robust (see daejnea.control.robust)
     model_error = 0.0                # fraction of error in the controllers' dynamic parameters
+    compensate_friction = true       # add the model's drive friction along the plan (daejnea.control.friction)
+    friction_velocity = 0.02         # [rad/s] over which the compensation passes through zero (a tanh)
     [control.fl]
     poles = [-20.0, -20.0, -20.0, -20.0]   # [1/s] of every joint's error quartic (eq. 56)
     hold_compensation = true               # the law extrapolated to mid-period
