@@ -18,12 +18,15 @@ nav:
   - Home: index.md
   - The command line: command-line.md
   - Your robot: your-robot.md
+  - Plans within the limits: limits.md
+  - A grasp held by friction: friction-grasp.md
   - Results:
       - The paper's experiment: results.md
       - The loop as a real robot sees it: loop.md
       - Robustness (sweep): sweep.md
       - Control under model error: model-error.md
       - Why fl degrades under model error: robustness.md
+      - Holding the object (internal force, passivity, a push): passivity.md
       - Identification: identification.md
   - The paper:
       - How the equations are made exact: exact.md

@@ -34,7 +34,7 @@ def main() -> None:
     scenario = load_scenario(ROOT / "examples" / "talos" / "lift_and_turn.toml")
     robot = replace(scenario.robot, elastic=replace(scenario.robot.elastic, losses=JointLosses(
         spring_damping=2.0, viscous=0.5, coulomb=1.0)))
-    plant = replace(robot_dissipation(robot), coulomb_velocity=0.05)
+    plant = replace(robot_dissipation(robot), friction_model="tanh", coulomb_velocity=0.05)
     for compensate in (False, True):
         late, peak, lost = [], [], 0
         for draw in range(args.draws):

@@ -27,7 +27,7 @@ from daejnea.sim.plant import Dissipation
 from daejnea.sim.sensing import Sensing
 from daejnea.study.experiment import run_experiment
 
-PLANT = Dissipation(spring_damping=2.0, viscous=0.5, coulomb=1.0, coulomb_velocity=0.01)
+PLANT = Dissipation(spring_damping=2.0, viscous=0.5, coulomb=1.0, friction_model="tanh", coulomb_velocity=0.01)
 
 
 def main() -> None:

@@ -40,8 +40,9 @@ def paper_excited():
     truth = _true_robot(prior, 1)
     _, scenario, _ = excitation_scenario(prior, duration=4.0, seed=2)
     out = {}
-    for name, losses in (("lossless", Dissipation()),
-                         ("losses", Dissipation(spring_damping=2.0, viscous=0.5, coulomb=1.0))):
+    # the losses as the identification models them (Coulomb friction through a tanh)
+    for name, losses in (("lossless", Dissipation()), ("losses", Dissipation(spring_damping=2.0, viscous=0.5,
+                                                                               coulomb=1.0, friction_model="tanh"))):
         sc = replace(scenario, robot=truth, sensing=REALISTIC, dissipation=losses)
         out[name] = run_experiment(sc, progress=False, model=prior).runs["robust"]
     return prior, truth, out
@@ -121,7 +122,8 @@ def test_simulate_writes_the_log_and_identify_reads_it(tmp_path):
 
 def test_an_unexcited_parameter_is_flagged_and_keeps_the_prior(paper_arm, tmp_path):
     """Held at rest: nothing accelerates the motors, so B is not determined; it keeps the prior's."""
-    from daejnea.study.scenario import Scenario, Task, Waypoint, WaypointMotion
+    from daejnea.study.scenario import Scenario
+    from daejnea.study.task import Task, Waypoint, WaypointMotion
 
     rest = Scenario(paper_arm, Task(duration=1.0, motion=WaypointMotion((Waypoint(1.0),)))).with_options(
         controllers=("robust",))

@@ -3,6 +3,7 @@ and the template `daejnea robot-template` writes."""
 
 from __future__ import annotations
 
+import json
 import re
 
 import numpy as np
@@ -64,6 +65,28 @@ def test_a_robot_file_describes_the_dual_arm(write_robot):
     Ma, Mb = arm.ee_placements()
     np.testing.assert_allclose(arm.object_pose()[:3, 3], 0.5 * (Ma.translation + Mb.translation), atol=1e-14)
     np.testing.assert_allclose(arm.object_pose()[:3, :3], Ma.rotation, atol=1e-14)
+
+
+def test_without_a_grasp_a_warning_gives_the_grasp_that_aligns_the_object_with_the_base(write_robot, caplog):
+    """Hand a's axes are not the base's at q0: loading without [grasp] warns, and the [grasp] the warning
+    prints puts the object frame at the same point with the base's axes (and loads without a warning)."""
+    import logging
+
+    with caplog.at_level(logging.WARNING, logger="daejnea"):
+        arm = load_robot(write_robot(_robot_text()), visuals=False)
+    (record,) = [r for r in caplog.records if "without [grasp]" in r.getMessage()]
+    message = record.getMessage()
+    xyz, rpy = (re.search(rf"{key} = \[([^\]]*)\]", message).group(1) for key in ("xyz", "rpy"))
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="daejnea"):
+        aligned = load_robot(write_robot(_robot_text(grasp=f"[grasp]\nxyz = [{xyz}]\nrpy = [{rpy}]\n")),
+                             visuals=False)
+    assert not [r for r in caplog.records if "without [grasp]" in r.getMessage()]
+    np.testing.assert_allclose(aligned.object_pose()[:3, :3], np.eye(3), atol=1e-5)  # rpy printed to 1e-6 rad
+    np.testing.assert_allclose(aligned.object_pose()[:3, 3], arm.object_pose()[:3, 3], atol=1e-5)
+    # the hand's rotation the warning names is the one Pinocchio computes at q0
+    rpy_a = [float(x) for x in re.search(r"rotated by rpy \[([^\]]*)\]", message).group(1).split(",")]
+    np.testing.assert_allclose(rpy_a, pin.rpy.matrixToRpy(arm.ee_placements()[0].rotation), atol=1e-4)
 
 
 def test_grasp_gravity_and_limit_overrides(write_robot):
@@ -239,6 +262,52 @@ def test_the_template_lists_the_urdf_and_invents_no_number(tmp_path):
     arm = load_robot(out, visuals=False)
     assert list(arm.joint_names) == ARM
 
+def test_the_template_lists_wheels_as_continuous_and_no_wheel_or_camera_as_a_hand(tmp_path):
+    """A wheeled base (two continuous wheels) and a pan-tilt head with a camera: the wheels are listed as
+    the URDF's continuous joints without position limits; the hand candidates are the ends of the arms
+    (by the chain of revolute joints from the base), not the wheels, the head or its camera frames."""
+    from daejnea.robots.template import hand_candidates
+    from daejnea.robots.urdf import read_urdf
+
+    urdf = tmp_path / "wheeled.urdf"
+    urdf.write_text(dual_arm_urdf(wheels=True, camera=True))
+    text = robot_template(urdf)
+    for side in ("left", "right"):
+        assert re.search(rf"^#   {side}_wheel_joint\s+continuous\s+arm -\s+position none\s+velocity 3.0", text, re.M)
+    model, _, _ = read_urdf(urdf, visuals=False)
+    candidates = hand_candidates(model)
+    assert candidates[:2] == ["left_tool", "right_tool"]
+    assert not [c for c in candidates if "wheel" in c or "head" in c], candidates
+    assert 'ee_frames = ["left_tool", "right_tool"]  # GUESS' in text
+    assert "left_wheel_joint = 0.0" in text.split("[locked_joints]")[1].split("[q0]")[0]
+
+
+def test_short_arms_still_have_hand_candidates(tmp_path):
+    """Two arms of 2 revolute joints (fewer than MIN_ARM_REVOLUTE): their ends are still the candidates."""
+    from daejnea.robots.template import MIN_ARM_REVOLUTE, hand_candidates
+    from daejnea.robots.urdf import read_urdf
+
+    inertial = ('<inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>'
+                '</inertial>')
+    links, joints = ['<link name="base"/>'], []
+    for side, y in (("left", 0.2), ("right", -0.2)):
+        parent = "base"
+        for i in (1, 2):
+            links.append(f'<link name="{side}_l{i}">{inertial}</link>')
+            joints.append(f'<joint name="{side}_j{i}" type="revolute"><parent link="{parent}"/>'
+                          f'<child link="{side}_l{i}"/><origin xyz="0 {y if i == 1 else 0} 0.3"/><axis xyz="0 1 0"/>'
+                          '<limit lower="-2" upper="2" effort="10" velocity="2"/></joint>')
+            parent = f"{side}_l{i}"
+        links.append(f'<link name="{side}_tool">{inertial}</link>')
+        joints.append(f'<joint name="{side}_tool_joint" type="fixed"><parent link="{parent}"/>'
+                      f'<child link="{side}_tool"/><origin xyz="0 0 0.2"/></joint>')
+    urdf = tmp_path / "short.urdf"
+    urdf.write_text('<robot name="short">' + "".join(links + joints) + "</robot>")
+    model, _, _ = read_urdf(urdf, visuals=False)
+    assert MIN_ARM_REVOLUTE > 2 and hand_candidates(model)[:2] == ["left_tool", "right_tool"]
+    assert 'ee_frames = ["left_tool", "right_tool"]  # GUESS' in robot_template(urdf)
+
+
 def test_the_template_does_not_overwrite_silently(tmp_path, capsys):
     urdf = tmp_path / "arm.urdf"
     urdf.write_text(dual_arm_urdf())
@@ -282,15 +351,21 @@ def test_the_losses_per_joint_and_by_default(write_robot):
     for key, want in expected.items():
         np.testing.assert_array_equal(getattr(v, key), want, err_msg=key)
     # the closed chain and a scenario on it carry them: the controllers' model and the plant's default
-    from daejnea.system import ClosedChainSystem
 
-    system = ClosedChainSystem.of(arm)
+    system = arm.closed_chain()
     np.testing.assert_array_equal(system.losses.coulomb, expected["coulomb"])
     from daejnea.study.scenario import Scenario
 
     plant = Scenario(arm).dissipation
     np.testing.assert_array_equal(plant.viscous, expected["viscous"])
     np.testing.assert_array_equal(plant.spring_damping, expected["spring_damping"])
+    # the sweep's row records them (the plant as run), and an option replaces one for every joint
+    from daejnea.study.sweep.run import loss_record
+
+    row = loss_record(Scenario(arm))
+    assert json.loads(row["viscous"]) == expected["viscous"].tolist() and row["friction_model"] == "stick-slip"
+    row = loss_record(Scenario(arm).with_options(viscous=0.3))
+    assert row["viscous"] == 0.3 and json.loads(row["coulomb"]) == expected["coulomb"].tolist()
     # without loss keys the drives are lossless, as before
     plain = load_robot(write_robot(_robot_text()), visuals=False)
     assert not plain.elastic.losses.active and Scenario(plain).dissipation == Dissipation()

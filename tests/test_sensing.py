@@ -129,7 +129,7 @@ def test_bad_sensing_parameters_name_the_value_and_what_is_valid(kw, message):
 def test_bad_loop_parameters():
     with pytest.raises(ParameterError, match="velocity_filter: 600.0 Hz is not below the Nyquist frequency 500 Hz"):
         SensedController(_echo()[0], Sensing(velocity_filter=600.0), nv=NV, dt=1e-3)
-    with pytest.raises(ParameterError, match="spring_damping: every entry must be finite and >= 0"):
+    with pytest.raises(ParameterError, match=r"plant spring_damping = -1.0 N m s/rad: must be finite and >= 0"):
         Dissipation(spring_damping=-1.0)
     with pytest.raises(ParameterError, match="coulomb_velocity: must be > 0"):
         Dissipation(coulomb=1.0, coulomb_velocity=0.0)
@@ -145,9 +145,9 @@ def test_observer_with_the_exact_model_reproduces_the_plant_state(paper):
     stays at round-off and the estimate is the true state."""
     from daejnea.planning.planner import Planner
 
-    grasp = Planner(paper).grasp
-    plant = ElasticPlant.from_dual_arm(paper, grasp=grasp)
-    observer = ModelObserver(ElasticPlant.from_dual_arm(paper, grasp=grasp), dt=1e-3, bandwidth=300.0)
+    grasp = Planner(paper.closed_chain()).system.grasp
+    plant = ElasticPlant(paper.closed_chain(grasp))
+    observer = ModelObserver(ElasticPlant(paper.closed_chain(grasp)), dt=1e-3, bandwidth=300.0)
     tau0, theta0 = plant.static_torque(paper.q0)
     rng = np.random.default_rng(2)
     amp = rng.uniform(-10, 10, paper.nv)
@@ -168,9 +168,9 @@ def test_behind_a_delay_the_exact_model_observer_gives_the_state_of_now(paper):
     sample (the measured one predicted through the three torques held since), not the delayed one."""
     from daejnea.planning.planner import Planner
 
-    grasp = Planner(paper).grasp
-    plant = ElasticPlant.from_dual_arm(paper, grasp=grasp)
-    observer = ModelObserver(ElasticPlant.from_dual_arm(paper, grasp=grasp), dt=1e-3, bandwidth=300.0)
+    grasp = Planner(paper.closed_chain()).system.grasp
+    plant = ElasticPlant(paper.closed_chain(grasp))
+    observer = ModelObserver(ElasticPlant(paper.closed_chain(grasp)), dt=1e-3, bandwidth=300.0)
     tau0, theta0 = plant.static_torque(paper.q0)
     amp = np.random.default_rng(5).uniform(-10, 10, paper.nv)
     seen = []
@@ -198,11 +198,11 @@ def test_an_observer_that_blows_up_is_a_divergence_of_the_loop(paper):
 
     from daejnea.planning.planner import Planner
 
-    grasp = Planner(paper).grasp
-    plant = ElasticPlant.from_dual_arm(paper, grasp=grasp)
+    grasp = Planner(paper.closed_chain()).system.grasp
+    plant = ElasticPlant(paper.closed_chain(grasp))
     tau0, theta0 = plant.static_torque(paper.q0)
     stiff = replace(paper, elastic=paper.elastic.scaled(stiffness_factor=1e6))
-    observer = ModelObserver(ElasticPlant.from_dual_arm(stiff, grasp=grasp), dt=1e-3, bandwidth=300.0, substeps=1)
+    observer = ModelObserver(ElasticPlant(stiff.closed_chain(grasp)), dt=1e-3, bandwidth=300.0, substeps=1)
     calls = []
 
     def controller(t, q, dq, th, dth):
@@ -294,15 +294,15 @@ def test_random_model_errors_differ_per_parameter_and_follow_the_seed(paper):
 
 def test_the_simulate_options_set_the_loop(paper):
     """`daejnea simulate`'s loop options land in the scenario's sensing, plant losses and control."""
-    from daejnea.cli import _loop_options, _scenario_from_args, build_parser
+    from daejnea.cli import build_parser
+    from daejnea.cli.options import scenario_from_args
 
     args = build_parser().parse_args([
         "simulate", "--encoder-counts", "65536", "--noise", "1e-5,1e-3", "--velocity", "difference",
         "--velocity-filter", "150", "--delay", "2", "--torque-limit", "effort", "--observer", "250",
         "--model-spread", "0.05", "--seed", "4", "--hold", "plain", "--spring-damping", "0.5",
         "--friction", "0.1,0.3", "--stiffness-scale", "2"])
-    s = _scenario_from_args(args)
-    s = s.with_options(**_loop_options(args, s))
+    s = scenario_from_args(args)
     assert s.sensing == Sensing(link_counts=65536, motor_counts=65536, sigma_q=1e-5, sigma_theta=1e-5,
                                 sigma_dq=1e-3, sigma_dtheta=1e-3, velocity="difference", velocity_filter=150.0,
                                 delay=2, torque_limit="effort", seed=4)
@@ -311,5 +311,6 @@ def test_the_simulate_options_set_the_loop(paper):
     assert (c.observer, c.model_spread, c.model_seed, c.hold_compensation) == (250.0, 0.05, 4, False)
     np.testing.assert_array_equal(s.robot.elastic.stiffness, 2 * paper.elastic.stiffness)
     defaults = build_parser().parse_args(["simulate"])
-    plain = _scenario_from_args(defaults)
-    assert _loop_options(defaults, plain) == {} and plain.control.hold_compensation
+    plain = scenario_from_args(defaults)
+    assert (plain.sensing, plain.dissipation, plain.control, plain.engine) == (
+        Sensing(), Dissipation(), ControlSettings(), "own")

@@ -11,23 +11,18 @@ import pytest
 
 from daejnea.core.errors import ParameterError, ScenarioFileError
 from daejnea.planning.planner import Plan
-from daejnea.study.experiment import plan_scenario, plan_summary
-from daejnea.study.scenario import (
-    ControlSettings,
-    Scenario,
-    SinusoidMotion,
-    Task,
-    Waypoint,
-    WaypointMotion,
-    load_scenario,
-)
+from daejnea.study.control import ControlSettings
+from daejnea.study.experiment import plan_scenario
+from daejnea.study.metrics import plan_summary
+from daejnea.study.scenario import Scenario, load_scenario
+from daejnea.study.task import SinusoidMotion, Task, Waypoint, WaypointMotion
 
 
 def test_plan_a_scenario(paper_arm, tmp_path):
     scenario = Scenario(paper_arm, Task(duration=0.02, squeeze=5.0))
     planned = plan_scenario(scenario)
     plan = planned.plan
-    summary = plan_summary(plan, planned.system.grasp)
+    summary = plan_summary(plan, planned.system.system.grasp)
     assert summary["samples"] == 21
     # one definition of the internal force: the squeeze along the hands' line, as the runs' metric
     assert summary["peak_internal_force"] == pytest.approx(5.0, abs=1e-9)
@@ -117,7 +112,7 @@ hold_compensation = false
 @pytest.mark.parametrize(("text", "message"), [
     ("robt = 'paper'", r"unknown key 'robt' at the top level; valid keys: robot, task, control"),
     ("[task]\nduraton = 1.0", r"unknown key 'duraton' in \[task\]; valid keys: duration, dt, squeeze, ik, "
-                              r"sinusoid, waypoints"),
+                              r"redundancy, timing, sinusoid, waypoints"),
     ("[task]\nduration = -1.0", r"\[task\] duration = -1.0: must be > 0 \[s\]"),
     ("[task]\n[[task.waypoints]]\nt = 1.0\n[[task.waypoints]]\nt = 0.5",
      r"\[\[task.waypoints\]\] #2 t = 0.5: waypoint times must increase: waypoint 1 is at 1 s"),

@@ -5,12 +5,11 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import re
 import signal
 import statistics
-import threading
-import time
 
 import pytest
 
@@ -19,7 +18,16 @@ distributed = pytest.importorskip("distributed")
 from daejnea.cli import main  # noqa: E402
 from daejnea.core.errors import DaejneaError, SweepFileError  # noqa: E402
 from daejnea.study import run_experiment  # noqa: E402
-from daejnea.study.sweep import METRICS, load_sweep, run_sweep, scenario_of, summarize, sweep_runs  # noqa: E402
+from daejnea.study.sweep import (  # noqa: E402
+    METRICS,
+    load_sweep,
+    run_one,
+    run_sweep,
+    scenario_of,
+    summarize,
+    sweep_runs,
+)
+from daejnea.study.sweep.spec import base_texts  # noqa: E402
 
 SPEC = """draws = 2
 seed = 7
@@ -97,6 +105,8 @@ def test_sweep_on_two_workers_gives_the_numbers_of_one_run_at_a_time(spec, tmp_p
             expected = metrics[m]
             assert (r[m] == "" if expected is None else float(r[m]) == expected), (r["run"], m, r[m], expected)
     assert (tmp_path / "out" / "sweep_observer.png").stat().st_size > 10_000
+    meta = json.loads((tmp_path / "out" / "sweep.json").read_text())
+    assert meta["bases"] == base_texts(spec) and meta["bases"][0]["robot"] == "paper"
     # and one row from the command line: `daejnea simulate` with that run's options and seed
     out = tmp_path / "sim"
     assert main(["simulate", "--controller", "ct", "--duration", "0.1", "--model-spread", "0.05",
@@ -134,6 +144,25 @@ def test_the_command_prints_the_distribution_per_controller_and_swept_axis(spec,
                if line.split()[:2] in ([c, o] for c, o in summary))  # the lost column
 
 
+def test_the_summary_statistics_leave_out_the_lost_runs():
+    """A run lost by its late error or its saturated torques counts as lost and stays out of the error and
+    torque statistics (like a diverged or failed one); a group of lost runs only has no statistics."""
+    base = {m: "" for m in METRICS} | {"controller": "fl", "error": "", "diverged_at_s": "", "saturated_fraction": "0"}
+    errors = [0.01, 0.02, 0.8, 0.03, 0.04, 0.9]
+    rows = [dict(base, object_position_error_late_max_m=str(e), motor_torque_peak_Nm=str(100 * (k + 1)))
+            for k, e in enumerate(errors)]
+    rows[3]["saturated_fraction"] = "0.77"  # lost: its torques at the limit
+    rows[4]["diverged_at_s"] = "1.5"  # lost: diverged
+    s = summarize(rows)[("fl",)]
+    assert (s["runs"], s["lost"], s["diverged"]) == (6, 4, 1)
+    kept = [0.01, 0.02]  # the runs not lost: 0, 1
+    assert s["object_position_error_late_max_m"]["median"] == statistics.median(kept)
+    assert s["object_position_error_late_max_m"]["max"] == max(kept)
+    assert s["motor_torque_peak_Nm"]["max"] == 200.0
+    lost = summarize([rows[2], rows[5]])[("fl",)]
+    assert lost["lost"] == 2 and all(math.isnan(v) for v in lost["object_position_error_late_max_m"].values())
+
+
 def test_an_interrupted_sweep_resumes_and_redoes_no_finished_run(spec, tmp_path, cluster):
     out = tmp_path / "out"
     table = run_sweep(spec, out, scheduler=cluster.scheduler_address, progress=False)
@@ -154,52 +183,43 @@ def test_an_interrupted_sweep_resumes_and_redoes_no_finished_run(spec, tmp_path,
 
 
 def test_a_killed_worker_loses_no_run(tmp_path):
-    """One of two workers is killed (SIGKILL) while the sweep runs: the scheduler runs its tasks again on the
-    restarted worker, and the table holds every run exactly once."""
+    """One of two workers is killed (SIGKILL) when the second row arrives, by the sweep's own ``on_row``
+    event (no polling): the scheduler runs its tasks again on the restarted worker, and the table holds
+    every run exactly once."""
     path = tmp_path / "spec.toml"
     path.write_text(SPEC.replace("draws = 2", "draws = 4"))
     spec = load_sweep(path)
     out = tmp_path / "out"
+    killed = []
+
+    def kill_at_the_second_row(row, written):
+        if written == 2:  # a worker that has delivered runs, mid-sweep: 14 runs remain
+            pid = int(row["worker_pid"])
+            os.kill(pid, signal.SIGKILL)
+            killed.append(pid)
+
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
                                   silence_logs=50) as cluster:
-        killed = []
-
-        def kill_one():
-            table = out / "results.csv"
-            deadline = time.monotonic() + 120
-            while time.monotonic() < deadline:  # after the first rows, mid-sweep
-                rows = _rows(table) if table.exists() else []
-                if len(rows) >= 2:  # a worker that has delivered runs, and so is busy with its next one
-                    pid = int(rows[-1]["worker_pid"])
-                    os.kill(pid, signal.SIGKILL)
-                    killed.append((pid, len(rows)))
-                    return
-                time.sleep(0.05)
-
-        killer = threading.Thread(target=kill_one)
-        killer.start()
-        table = run_sweep(spec, out, scheduler=cluster.scheduler_address, progress=False)
-        killer.join()
+        table = run_sweep(spec, out, scheduler=cluster.scheduler_address, progress=False,
+                          on_row=kill_at_the_second_row)
     rows = _rows(table)
     assert [int(r["run"]) for r in rows] == list(range(16))
-    (pid, before), = killed
-    assert before < 16  # the kill came mid-sweep
+    (pid,) = killed
     pids = [int(r["worker_pid"]) for r in rows]
     assert pid in pids and len(set(pids)) >= 2  # the killed worker's runs, and the rest done by others
 
 
-def test_an_unreachable_scheduler_is_one_line_and_exit_2_within_10_s(spec, tmp_path, capsys):
+def test_an_unreachable_scheduler_is_one_line_and_exit_2_after_the_connection_timeout(spec, tmp_path, capsys):
     import socket
 
     with socket.socket() as s:  # a port nothing listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    start = time.monotonic()
     code = main(["sweep", str(spec.path), "--out", str(tmp_path / "out"), "--scheduler", f"tcp://127.0.0.1:{port}"])
-    elapsed = time.monotonic() - start
     err = capsys.readouterr().err
-    assert code == 2 and elapsed < 10, (code, elapsed)
-    assert f"cannot reach the Dask scheduler at tcp://127.0.0.1:{port}" in err and len(err.strip().splitlines()) == 1
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    # the client gives up after its connection timeout (run_sweep's timeout, 5 s), which the line states
+    assert f"cannot reach the Dask scheduler at tcp://127.0.0.1:{port} within 5 s" in err
     assert not (tmp_path / "out").exists()  # nothing written
 
 
@@ -211,7 +231,6 @@ def _runs_nothing(monkeypatch):
         raise AssertionError("a dry run ran the sweep")
 
     monkeypatch.setattr(sweep, "run_sweep", fail)
-    monkeypatch.setattr(sweep, "_connect", fail)
     monkeypatch.setattr(sweep.engine, "connect", fail)
 
 
@@ -269,3 +288,40 @@ def test_dry_run_times_a_full_waypoint_run_and_stops_on_a_run_that_fails(tmp_pat
     assert main(["sweep", str(spec), "--out", str(out), "--dry-run"]) == 2
     assert "waypoint 2: t = 0.1 s lies outside the duration" in capsys.readouterr().err
     assert not out.exists()
+
+
+LOSSY = "[plant]\nspring_damping = 2.0\nviscous = 0.3\ncoulomb = 0.5\n"
+
+
+def test_rows_record_the_losses_the_plant_ran_with_from_the_scenario_and_the_axes(tmp_path):
+    """A scenario's [plant] losses and the grid's loss axes, each in the row as the plant had them (the
+    static level not given: the Coulomb level); sweep.json's bases keep the scenario's and the robot
+    file's text."""
+    (tmp_path / "lossy.toml").write_text(LOSSY)
+    for grid, expected in (("", {"coulomb": 0.5, "static_friction": 0.5}),
+                           ("coulomb = [0.8]\nstatic_friction = [1.0]\nfriction_model = [\"tanh\"]\n",
+                            {"coulomb": 0.8, "static_friction": 1.0, "friction_model": "tanh"})):
+        path = tmp_path / "spec.toml"
+        path.write_text(f'scenario = "lossy.toml"\nduration = 0.02\n[grid]\ncontroller = ["ct"]\n{grid}')
+        spec = load_sweep(path)
+        (run,) = sweep_runs(spec)
+        row = run_one(run, spec.scenario, spec.robot, spec.duration)
+        assert row["error"] == "", row["error"]
+        want = {"spring_damping": 2.0, "viscous": 0.3, "stribeck_velocity": 0.05, "load_friction": 0.0,
+                "friction_model": "stick-slip", "coulomb_velocity": 0.01, **expected}
+        assert {k: row[k] for k in want} == want
+        (base,) = base_texts(spec)
+        assert base["scenario_text"] == LOSSY and "[elastic" in base["robot_text"]
+
+
+def test_a_grid_whose_losses_are_invalid_is_one_line_naming_the_grid(tmp_path):
+    (tmp_path / "lossy.toml").write_text(LOSSY)
+    path = tmp_path / "spec.toml"
+    path.write_text('scenario = "lossy.toml"\n[grid]\nstatic_friction = [0.2]\n')
+    with pytest.raises(SweepFileError) as err:
+        load_sweep(path)
+    text = str(err.value)
+    assert "[grid]" in text and "static_friction = 0.2 N m is below the Coulomb level 0.5 N m" in text, text
+    path.write_text("[grid]\nfriction_model = [\"coulomb\"]\n")
+    with pytest.raises(SweepFileError, match="grid axis 'friction_model': value 'coulomb' is not stick-slip or tanh"):
+        load_sweep(path)

@@ -16,6 +16,7 @@
 #include <algorithm>
 #include <mutex>
 #include <stdexcept>
+#include <string>
 
 #include "control.hpp"
 #include "elastic.hpp"
@@ -36,6 +37,9 @@ using Out = dk_py::Array<double, true>;
 using Ints = dk_py::Array<const int64_t, false>;
 
 namespace {
+
+// The highest derivative order of the recursion (binomials up to C(15, k): spatial.hpp's MAXB)
+constexpr int MAX_ORDER = 13;
 
 // The packed model (daejnea._kernels.packed) as one object: its rows laid out here from the joints' named
 // parts (spatial.hpp: pack_joint) and owned, viewed once, so that a call passes one argument.
@@ -78,6 +82,17 @@ dk::PayloadModel payload_of(double mass, const In& Ic, const In& com, const In& 
 const double* optional(const nb::object& a) {
   if (a.is_none()) return nullptr;
   return nb::cast<In>(a).data();
+}
+
+// The rows (3, nv) of the IK's null-space term (ik.hpp, ClosedChain::qlim), or null for None (the array must be float64 and
+// C-contiguous, so that no converted copy is freed under the pointer)
+const double* joint_bounds(const nb::object& a, std::size_t nv, const char* who) {
+  if (a.is_none()) return nullptr;
+  In arr = nb::cast<In>(a, false);
+  if (arr.size() != 3 * nv)
+    throw std::invalid_argument(std::string(who) + ": limits must be (3, nv): the lower limits, the upper limits, "
+                                "q0");
+  return arr.data();
 }
 
 // The feedback-linearization controller of one closed chain (model, hands, payload and gains fixed).
@@ -160,19 +175,60 @@ struct Plant {
     std::lock_guard<std::mutex> hold(busy);
     return plant.period(x.data(), tau.data(), dt, substeps);
   }
-  // spring damping D, viscous bv and Coulomb fc friction (nv each) with the Coulomb smoothing velocity vs
-  In D, bv, fc;
-  void set_dissipation(In D_, In bv_, In fc_, double vs) {
+  // an external wrench on the held object: its generalized force ext (nv) and the wrench W (6), or clear it
+  void set_push(In ext, In W) {
+    if (ext.size() != static_cast<std::size_t>(mdl.nv) || W.size() != 6)
+      throw std::invalid_argument("Plant.set_push: ext must have nv entries and W 6");
+    std::lock_guard<std::mutex> hold(busy);
+    plant.ext.assign(ext.data(), ext.data() + ext.size());
+    for (int r = 0; r < 6; ++r) plant.push[r] = W.data()[r];
+  }
+  void clear_push() {
+    std::lock_guard<std::mutex> hold(busy);
+    plant.ext.clear();
+    for (int r = 0; r < 6; ++r) plant.push[r] = 0.0;
+  }
+  // the losses (nv each): spring damping D, viscous bv, Coulomb fc, static fs, Stribeck velocity vst, load
+  // coefficient mu; the model: stick-slip (resolved per substep) or tanh with the velocity vs
+  In D, bv, fc, fs, vst, mu;
+  void set_losses(In D_, In bv_, In fc_, In fs_, In vst_, In mu_, bool stick_slip, double vs) {
     const std::size_t nv = static_cast<std::size_t>(mdl.nv);
-    if (D_.size() != nv || bv_.size() != nv || fc_.size() != nv || !(vs > 0.0))
-      throw std::invalid_argument("set_dissipation: D, bv, fc must have nv entries and vs must be > 0");
+    for (const In* a : {&D_, &bv_, &fc_, &fs_, &vst_, &mu_})
+      if (a->size() != nv) throw std::invalid_argument("set_losses: D, bv, fc, fs, vst, mu must have nv entries");
+    if (!(vs > 0.0)) throw std::invalid_argument("set_losses: vs must be > 0");
+    std::lock_guard<std::mutex> hold(busy);
     D = D_;
     bv = bv_;
     fc = fc_;
+    fs = fs_;
+    vst = vst_;
+    mu = mu_;
     plant.D = D.data();
     plant.bv = bv.data();
     plant.fc = fc.data();
+    plant.fs = fs.data();
+    plant.vst = vst.data();
+    plant.mu = mu.data();
+    plant.stick_slip = stick_slip;
     plant.vs = vs;
+  }
+  // stick-slip friction: the motors' modes over a substep from x under tau, and the step after it
+  void friction_modes(In x, In tau, Out modes) {
+    check_friction(x.size(), tau.size(), modes.size());
+    std::lock_guard<std::mutex> hold(busy);
+    for (std::size_t k = 0; k < modes.size(); ++k) modes.data()[k] = 1.0;
+    if (plant.resolves_dry_friction()) plant.friction_modes(x.data(), tau.data(), modes.data());
+  }
+  void dry_friction(In x0, Out x, double h, In tau, In modes) {
+    check_friction(x0.size(), tau.size(), modes.size());
+    if (x.size() != x0.size() || !(h > 0.0)) throw std::invalid_argument("Plant.dry_friction: x0 and x differ, h <= 0");
+    std::lock_guard<std::mutex> hold(busy);
+    if (plant.resolves_dry_friction()) plant.dry_friction(x0.data(), x.data(), h, tau.data(), modes.data());
+  }
+  void check_friction(std::size_t nx, std::size_t ntau, std::size_t nmodes) const {
+    const std::size_t nv = static_cast<std::size_t>(mdl.nv);
+    if (nx != static_cast<std::size_t>(plant.state_size()) || ntau != nv || nmodes != nv)
+      throw std::invalid_argument("Plant: x must have the state's size, tau and modes nv entries");
   }
   // the held object for diagnostics: its frame's chain and placement, hand a's joint and placement, inertia
   Ints obj_chain;
@@ -204,10 +260,26 @@ struct Plant {
     if (!plant.closed || plant.obj_chain == nullptr) return true;
     return plant.object_state(xs, xs + nv, ddq.data(), Fb.data(), F.data(), pose.data(), V.data());
   }
-  bool derivative(In x, In tau, Out dx) {
+  bool closure(In q, Out e, Out Jc) {
+    if (q.size() != static_cast<std::size_t>(mdl.nv) || e.size() != 6 || Jc.size() != 6 * q.size())
+      throw std::invalid_argument("Plant.closure: q must have nv entries, e 6, Jc (6, nv)");
+    std::lock_guard<std::mutex> hold(busy);
+    return plant.closed && plant.closure(q.data(), e.data(), Jc.data());
+  }
+  bool object_velocity(In q, In v, Out pose, Out V) {
+    const std::size_t nv = static_cast<std::size_t>(mdl.nv);
+    if (q.size() != nv || v.size() != nv || pose.size() != 16 || V.size() != 6)
+      throw std::invalid_argument("Plant.object_velocity: q and v must have nv entries, pose (4, 4), V 6");
+    std::lock_guard<std::mutex> hold(busy);
+    return plant.closed && plant.obj_chain != nullptr && plant.object_velocity(q.data(), v.data(), pose.data(), V.data());
+  }
+  bool derivative(In x, In tau, Out dx, const nb::object& modes) {
+    const double* sg = optional(modes);
+    if (sg != nullptr && nb::cast<In>(modes).size() != static_cast<std::size_t>(mdl.nv))
+      throw std::invalid_argument("Plant.derivative: modes must have nv entries");
     std::lock_guard<std::mutex> hold(busy);
     std::vector<double> tl;
-    return plant.derivative(x.data(), tau.data(), dx.data(), tl);
+    return plant.derivative(x.data(), tau.data(), dx.data(), tl, sg);
   }
 };
 
@@ -221,15 +293,18 @@ struct Plan {
   dk::ClosedChain cc;
   dk::PlanProblem problem;
   std::mutex busy;
+  nb::object limits;
   Plan(const PackedCore& pm, In hands_, Ints ii_, In heads_, double mass, In Ic_, In com_, In g_, nb::object Winv_,
-       double squeeze, In K_, In B_, const dk::IkParams& ik, bool paper)
+       double squeeze, In K_, In B_, const dk::IkParams& ik, bool paper, nb::object limits_)
       : ii(ii_), hands(hands_), heads(heads_), Ic(Ic_), com(com_), g(g_), K(K_), B(B_), Winv(Winv_), mdl(pm.mdl),
         cc(mdl, hands.data(), ii.data()),
         problem{cc, heads.data(), payload_of(mass, Ic, com, g), optional(Winv), squeeze, K.data(), B.data(), ik,
-                paper} {
+                paper},
+        limits(limits_) {
     const std::size_t nv = static_cast<std::size_t>(mdl.nv);
     if (K.size() != nv || B.size() != nv || heads.size() != 12 || Ic.size() != 9 || com.size() != 3 || g.size() != 3)
       throw std::invalid_argument("PlanProblem: expected heads (2, 6), Ic (3, 3), com, g (3), K, B (nv)");
+    cc.qlim = joint_bounds(limits, nv, "PlanProblem");
   }
   std::pair<int, dk::Status> samples(In times, Ints subs, In poses, In Vss, int start, int stop, Out q, Out qs_prev,
                                      Out Q, Out F, Out TAU, Out TAU_E, Out THETA, Out RES, Out SIG, Out ik_out) {
@@ -266,11 +341,12 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
       .def(nb::init<>())
       .def("__init__",
            [](dk::IkParams* p, double h, bool project, bool levels, double target, double tol, int max_newton,
-              double threshold, bool paper, bool want_sigma) {
-             new (p) dk::IkParams{h, project, levels, target, tol, max_newton, threshold, paper, want_sigma};
+              double threshold, bool paper, bool want_sigma, double limit_gain, double limit_margin) {
+             new (p) dk::IkParams{h, project, levels, target, tol, max_newton, threshold, paper, want_sigma,
+                                  limit_gain, limit_margin};
            },
            nb::kw_only(), "h"_a, "project"_a, "levels"_a, "target"_a, "tol"_a, "max_newton"_a, "threshold"_a,
-           "paper"_a, "want_sigma"_a)
+           "paper"_a, "want_sigma"_a, "limit_gain"_a = 0.0, "limit_margin"_a = 0.5)
       .def_rw("h", &dk::IkParams::h, "Taylor step from the previous sample's levels [s] (0: none)")
       .def_rw("project", &dk::IkParams::project, "run the Newton projection onto the closure")
       .def_rw("levels", &dk::IkParams::levels, "compute the derivative levels q' .. q^(4)")
@@ -280,7 +356,11 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
       .def_rw("threshold", &dk::IkParams::threshold, "the smallest singular value a hand Jacobian may have")
       .def_rw("paper", &dk::IkParams::paper, "also the paper's levels (no transposed drift) into qp")
       .def_rw("want_sigma", &dk::IkParams::want_sigma,
-              "compute both hands' smallest singular values (else only the threshold test)");
+              "compute both hands' smallest singular values (else only the threshold test)")
+      .def_rw("limit_gain", &dk::IkParams::limit_gain,
+              "gain of the joint-limit null-space term [1/s] (0: the minimum-norm law)")
+      .def_rw("limit_margin", &dk::IkParams::limit_margin,
+              "half-width of the null-space term's flat middle band, a fraction of each joint's half range");
   m.attr("NF") = static_cast<int>(dk::NF);
   m.attr("H_N") = static_cast<int>(dk::H_N);
 #if defined(__clang__)
@@ -332,11 +412,16 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
 
   m.def("rnea", [](const PackedCore& pm, In qs, In wf, Out tau) {
     const dk::Model& mdl = pm.mdl;
-    const int K = static_cast<int>(tau.shape(0)) - 1;
-    return dk::rnea(mdl, qs.data(), static_cast<int>(qs.shape(0)), wf.data(), static_cast<int>(wf.shape(0)), K,
-                    tau.data());
+    const std::size_t nv = static_cast<std::size_t>(mdl.nv);
+    const int K = tau.ndim() == 2 ? static_cast<int>(tau.shape(0)) - 1 : -1;
+    const int rows = qs.ndim() == 2 ? static_cast<int>(qs.shape(0)) : -1;
+    if (K < 0 || K > MAX_ORDER || tau.shape(1) != nv || (rows != K + 3 && rows != K + 1) || qs.shape(1) != nv ||
+        (wf.size() && (wf.ndim() != 3 || wf.shape(1) != static_cast<std::size_t>(K) + 2 || wf.shape(2) != 6)))
+      throw std::invalid_argument("rnea: expected tau (K+1, nv) with K <= 13, qs (K+3 or K+1, nv), wf (n, K+2, 6)");
+    return dk::rnea(mdl, qs.data(), rows, wf.data(), static_cast<int>(wf.shape(0)), K, tau.data());
   }, "model"_a, "qs"_a, "wf"_a, "tau"_a.noconvert(),
-     "tau^(0..K) (K+1, nv) of the RNEA along qs (K+3, nv), or of J^T W (massless) for qs (K+1, nv); false on NaN/inf");
+     "tau^(0..K) (K+1, nv) of the RNEA along qs (K+3, nv), or of J^T W (massless) for qs (K+1, nv); false on "
+     "NaN/inf (ValueError on a shape that does not fit)");
 
   m.def("ejnea", [](const PackedCore& pm, In qs, In wf, In K, In B, Out tau_e, Out theta, Out tau) {
     const dk::Model& mdl = pm.mdl;
@@ -372,6 +457,10 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
 
   m.def("frame_motion", [](const PackedCore& pm, Ints chain, In ff, In qs, Out out) {
     const dk::Model& mdl = pm.mdl;
+    const std::size_t rows = qs.ndim() == 2 ? qs.shape(0) : 0;
+    if (rows < 2 || rows > MAX_ORDER + 2 || qs.shape(1) != static_cast<std::size_t>(mdl.nv) || out.ndim() != 2 ||
+        out.shape(0) != rows - 1 || out.shape(1) != 6 || ff.size() != 12 || chain.ndim() != 1 || chain.size() < 1)
+      throw std::invalid_argument("frame_motion: expected qs (K+2, nv) with K <= 13, out (K+1, 6), ff (12), chain");
     return dk::frame_motion(mdl, chain.data(), static_cast<int>(chain.shape(0)), ff.data(), qs.data(),
                             static_cast<int>(qs.shape(0)), out.data());
   }, "model"_a, "chain"_a, "ff"_a, "qs"_a, "out"_a.noconvert(),
@@ -390,12 +479,6 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
     nb::gil_scoped_release unlocked;
     dk::rotation_series(R.data(), omegas.data(), static_cast<int>(omegas.shape(0)), Rs.data());
   }, "R"_a, "omegas"_a, "Rs"_a.noconvert(), "R .. R^(K) (K+1, 3, 3) from R (3, 3) and omega .. omega^(K-1) (K, 3)");
-
-  m.def("lever_arm_series", [](In R, In r_obj, In omegas, Out r) {
-    nb::gil_scoped_release unlocked;
-    dk::lever_arm_series(R.data(), r_obj.data(), omegas.data(), static_cast<int>(omegas.shape(0)), r.data());
-  }, "R"_a, "r_obj"_a, "omegas"_a, "r"_a.noconvert(),
-     "The lever arms r_k^(j) = R^(j) r_k (2, m+1, 3) from R, r_obj (2, 3) in object axes and omega .. omega^(m-1)");
 
   m.def("grasp_series", [](In r, Out G) {
     nb::gil_scoped_release unlocked;
@@ -433,22 +516,24 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
      "The hands' velocities and derivatives b (K+1, 12) (eqs 9-13) from the object's pose oMc and Vs (K+1, 6)");
 
   m.def("ik_step", [](const PackedCore& pm, In hands, Ints ii, In oMc, In Vs, Out q, In qs_prev,
-                      const dk::IkParams& prm, Out qs, Out qp, Out out) {
+                      const dk::IkParams& prm, Out qs, Out qp, Out out, nb::object limits) {
     const dk::Model& mdl = pm.mdl;
     dk::ClosedChain cc(mdl, hands.data(), ii.data());
+    cc.qlim = joint_bounds(limits, static_cast<std::size_t>(mdl.nv), "ik_step");
     dk::ik_step(cc, oMc.data(), Vs.data(), q.data(), qs_prev.data(), prm, qs.data(), qp.data(), out.data());
   }, "model"_a, "hands"_a, "ii"_a, "oMc"_a, "Vs"_a, "q"_a.noconvert(), "qs_prev"_a, "prm"_a,
-     "qs"_a.noconvert(), "qp"_a.noconvert(), "out"_a.noconvert(),
+     "qs"_a.noconvert(), "qp"_a.noconvert(), "out"_a.noconvert(), "limits"_a.none() = nb::none(),
      "One closed-chain IK sample (eqs 8-13): q (nv) in/out, levels qs (5, nv), the paper's levels qp (5, nv); out "
-     "(17) = [sigma_min (2), closure errors (12), residual, status (a Status as a float), Newton steps]");
+     "(17) = [sigma_min (2), closure errors (12), residual, status (a Status as a float), Newton steps]; limits "
+     "(3, nv) the rows of the null-space term (prm.limit_gain > 0: lower limits, upper limits, q0), or None");
 
   nb::class_<Plan>(m, "PlanProblem")
       .def(nb::init<const PackedCore&, In, Ints, In, double, In, In, In, nb::object, double, In, In, dk::IkParams,
-                    bool>(), nb::keep_alive<1, 2>(),
+                    bool, nb::object>(), nb::keep_alive<1, 2>(),
            "model"_a, "hands"_a, "ii"_a, "heads"_a, "mass"_a, "Ic"_a, "com"_a, "g"_a, "Winv"_a.none(), "squeeze"_a,
-           "K"_a, "B"_a, "ik"_a, "paper"_a,
+           "K"_a, "B"_a, "ik"_a, "paper"_a, "limits"_a.none() = nb::none(),
            "The fixed part of a DA-EJNEA plan (plan.hpp): the closed chain, the object, the load distribution, "
-           "K and B (nv) and the IK's parameters")
+           "K and B (nv), the IK's parameters and the rows (3, nv) of its null-space term (or None)")
       .def("samples", &Plan::samples, "times"_a, "subs"_a, "poses"_a, "Vss"_a, "start"_a, "stop"_a,
            "q"_a.noconvert(), "qs_prev"_a.noconvert(), "Q"_a.noconvert(), "F"_a.noconvert(), "TAU"_a.noconvert(),
            "TAU_E"_a.noconvert(), "THETA"_a.noconvert(), "RES"_a.noconvert(), "SIG"_a.noconvert(),
@@ -480,13 +565,31 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
            "Fb"_a.noconvert(), "e"_a.noconvert(), "de"_a.noconvert(),
            "q'' under the link torque; closed chain also F_b and the closure error and rate; false if singular "
            "or not finite")
-      .def("derivative", &Plant::derivative, "x"_a, "tau"_a, "dx"_a.noconvert(),
-           "dx = f(x, tau), x = [q, q', theta, theta'] (rigid [q, q']); false if singular or not finite")
+      .def("closure", &Plant::closure, "q"_a, "e"_a.noconvert(), "Jc"_a.noconvert(),
+           "Closed chain: the closure error e (6) [p_b - p_t; R_t log3(R_t^T R_b)] and its Jacobian Jc (6, nv) "
+           "J_b - J_t at q (base axes); false if open or not finite")
+      .def("object_velocity", &Plant::object_velocity, "q"_a, "v"_a, "pose"_a.noconvert(), "V"_a.noconvert(),
+           "Closed chain with the object attached: the object frame's pose (4, 4) and velocity V (6) [p_o'; omega] "
+           "(base axes) at (q, q'); false if not finite")
+      .def("derivative", &Plant::derivative, "x"_a, "tau"_a, "dx"_a.noconvert(), "modes"_a.none() = nb::none(),
+           "dx = f(x, tau), x = [q, q', theta, theta'] (rigid [q, q']); stick-slip friction: the motors in the "
+           "modes given (default: sliding with their velocities' signs); false if singular or not finite")
       .def("period", &Plant::period, "x"_a.noconvert(), "tau"_a, "dt"_a, "substeps"_a,
            "One control period of `substeps` RK4 steps with tau held, x in place (the interpreter lock "
            "released); false if singular or not finite")
-      .def("set_dissipation", &Plant::set_dissipation, "D"_a, "bv"_a, "fc"_a, "vs"_a,
-           "Spring damping D, viscous bv and Coulomb fc friction (nv each), Coulomb smoothing velocity vs")
+      .def("set_push", &Plant::set_push, "ext"_a, "W"_a,
+           "An external wrench W (6: force, moment about the object's origin, base axes) on the held object, "
+           "with its generalized force ext = J_obj^T W (nv) on the links, held until changed or cleared")
+      .def("clear_push", &Plant::clear_push, "No external wrench on the object")
+      .def("set_losses", &Plant::set_losses, "D"_a, "bv"_a, "fc"_a, "fs"_a, "vst"_a, "mu"_a, "stick_slip"_a, "vs"_a,
+           "The losses (nv each): spring damping D, viscous bv, Coulomb fc, static fs, Stribeck velocity vst, "
+           "load coefficient mu; stick-slip (resolved after each substep) or tanh(w / vs)")
+      .def("friction_modes", &Plant::friction_modes, "x"_a, "tau"_a, "modes"_a.noconvert(),
+           "Stick-slip friction: the motors' modes over a substep from x under tau (-1, 1 sliding, 0 free, "
+           "2 held; all 1 without stick-slip friction)")
+      .def("dry_friction", &Plant::dry_friction, "x0"_a, "x"_a.noconvert(), "h"_a, "tau"_a, "modes"_a,
+           "The stick-slip step of the dry friction after a substep of h from x0 to x (in place) in the modes "
+           "given under tau; nothing without stick-slip friction")
       .def("attach_object", &Plant::attach_object, "chain"_a, "ff"_a, "a_joint"_a, "a_ff"_a, "mass"_a, "Ic"_a,
            "com"_a, "g"_a, "The held object, for diagnostics: its frame's chain and placement, hand a's joint "
            "and placement, its inertia")

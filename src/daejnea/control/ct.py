@@ -7,12 +7,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from daejnea.control.fl import FLEstimator
 from daejnea.control.friction import FRICTION_VELOCITY, period_average, planned_friction
 from daejnea.control.gains import PDGains
 from daejnea.core.checks import check_measurements
+from daejnea.core.errors import ParameterError
 from daejnea.dynamics.recursion import rnea_derivatives
 from daejnea.planning.planner import PlanSamples
+from daejnea.system import ClosedChainSystem
 
 __all__ = ["ComputedTorque"]
 
@@ -24,21 +25,26 @@ class ComputedTorque:
     friction along the plan (``friction_velocity`` [rad/s], :mod:`daejnea.control.friction`; None: none).
     """
 
-    def __init__(self, chain: FLEstimator, plan, gains: PDGains, *,
+    def __init__(self, system: ClosedChainSystem, plan, gains: PDGains, *,
                  friction_velocity: float | None = FRICTION_VELOCITY):
-        self.chain, self.plan, self.gains = chain, plan, gains
-        f_hat = None if friction_velocity is None else planned_friction(chain.system.losses, plan, friction_velocity)
+        if not isinstance(system, ClosedChainSystem):
+            raise ParameterError(f"system: expected a ClosedChainSystem (DualArm.closed_chain()), got "
+                                 f"{type(system).__name__}")
+        #: The controller's :class:`~daejnea.system.ClosedChainSystem` (its rigid model is the law's).
+        self.system = system
+        self.plan, self.gains = plan, gains
+        f_hat = None if friction_velocity is None else planned_friction(system.losses, plan, friction_velocity)
         self._friction = None if f_hat is None else period_average(f_hat)
         self._samples = PlanSamples(plan, "controller")
-        self._rigid = chain.system.rigid_kernel  # packed here, not in the first control step
+        self._rigid = system.rigid_kernel  # packed here, not in the first control step
 
     def __call__(self, t, q, dq, theta, dtheta) -> np.ndarray:
-        c, g = self.chain, self.gains
-        q, dq, theta, dtheta = check_measurements(c.nv, q, dq, theta, dtheta)
+        s, g = self.system, self.gains
+        q, dq, theta, dtheta = check_measurements(s.nv, q, dq, theta, dtheta)
         k = self._samples.index(t)
         qd = self.plan.q[k]
         a = qd[2] + g.Kd * (qd[1] - dq) + g.Kp * (qd[0] - q)
         Fd = self.plan.F[k, 0]
-        wr = {c.frames[0]: -Fd[None, :6], c.frames[1]: -Fd[None, 6:]}
+        wr = {s.frames[0]: -Fd[None, :6], s.frames[1]: -Fd[None, 6:]}
         tau = rnea_derivatives(self._rigid, np.array([q, dq, a]), wr)[0]
         return tau if self._friction is None else tau + self._friction[k]

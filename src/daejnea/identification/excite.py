@@ -14,7 +14,9 @@ axes):
 The motion is planned with the DA-EJNEA and checked against the joint limits (position, velocity and the
 motor torque's effort) and against the arms' singular configurations (:func:`singular_margin`): while it
 is out of reach, crosses a limit or comes near a singularity, the amplitudes of the phases where it does
-are scaled by 0.7 and the motion planned again (each phase keeps the largest amplitude it can). Several
+are scaled by 0.7 and the motion planned again (each phase keeps the largest amplitude it can; its timing
+as given: the pass keeps its duration, the time scaling of :mod:`daejnea.planning.time_scaling` does not
+stretch it). Several
 draws are planned; the one kept is the draw whose worst joint is best determined
 (:func:`excitation_score`: the standard errors that each joint's regression, the one
 :func:`~daejnea.identification.motor.fit_motor_side` solves, would have on the planned motion, relative to
@@ -26,13 +28,15 @@ from __future__ import annotations
 import logging
 import math
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from daejnea.config.schema import param
 from daejnea.core.errors import DaejneaError, ParameterError
 
-__all__ = ["excitation_scenario", "excitation_score", "singular_margin", "undetermined_joints"]
+__all__ = ["Excitation", "excitation_scenario", "excitation_score", "singular_margin", "undetermined_joints"]
 
 log = logging.getLogger(__name__)
 
@@ -48,13 +52,22 @@ MIN_SINGULAR_MARGIN = 0.5
 ENCODER_NOISE = 1e-5
 
 
+@dataclass(frozen=True)
+class Excitation:
+    """The settings of an excitation motion (the flags of ``daejnea excite``, the defaults of
+    :func:`excitation_scenario`): ``duration`` [s] (at least 2), ``dt`` [s], ``squeeze`` [N], ``seed``."""
+
+    duration: float = param(20.0, kind="number", unit="s", minimum="> 0", help="the motion's duration (>= 2 s)")
+    dt: float = param(1e-3, kind="number", unit="s", minimum="> 0", help="sampling and control period")
+    squeeze: float = param(5.0, kind="number", unit="N", help="planned internal squeeze force")
+    seed: int = param(0, kind="integer", minimum=0, help="the waypoints' random draw")
+
+
 def joint_directions(robot, reach: float, turn: float) -> np.ndarray:
     """(nv, 6): per joint, the direction of the object's six coordinates (relative units: ``reach`` [m],
     ``turn`` [rad] each; max-abs 1) that moves that joint fastest at q0 (the closed chain's least-norm
     joint velocities of an object velocity, ``q'_k = J_k^+ V_k`` per arm, ``V_k`` the hand's twist)."""
-    from daejnea.system import ClosedChainSystem
-
-    system = ClosedChainSystem.of(robot)
+    system = robot.closed_chain()
     q0 = np.asarray(robot.q0, float)
     J = system.hand_jacobians(q0)
     p_obj = system.object_pose(q0)[:3, 3]
@@ -158,9 +171,7 @@ def singular_margin(plan, robot, *, every: float = 0.02) -> tuple[float, float]:
     Jacobian's smallest singular value relative to its value at the motion's start: below 1 the motion
     brings an arm nearer a singular configuration than it starts (where its joints' speeds and
     accelerations peak, beyond what a log's derivatives follow); and the time [s] of that smallest."""
-    from daejnea.system import ClosedChainSystem
-
-    system = ClosedChainSystem.of(robot)
+    system = robot.closed_chain()
     stride = max(1, int(round(every / float(plan.t[1] - plan.t[0]))))
 
     def smallest(q):
@@ -186,8 +197,9 @@ def undetermined_joints(robot) -> list[str]:
     return [j for j in robot.joint_names if j in named]
 
 
-def excitation_scenario(robot, *, duration: float = 20.0, dt: float = 1e-3, squeeze: float = 5.0, seed: int = 0,
-                        reach: float = 0.05, turn: float = 0.3, attempts: int = 16, draws: int = 3,
+def excitation_scenario(robot, *, duration: float = Excitation.duration, dt: float = Excitation.dt,
+                        squeeze: float = Excitation.squeeze, seed: int = Excitation.seed, reach: float = 0.05,
+                        turn: float = 0.3, attempts: int = 16, draws: int = 3,
                         focus=None):
     """``(waypoints, scenario, scale)``: an exciting waypoint motion of ``robot`` (a
     :class:`~daejnea.robots.DualArm`) for ``duration`` [s] (see the module doc), the
@@ -199,8 +211,10 @@ def excitation_scenario(robot, *, duration: float = 20.0, dt: float = 1e-3, sque
     kept; ``focus``: joint names (e.g. :func:`undetermined_joints` of an identified robot file) that every
     phase aims at, and whose worst score chooses the draw (a second pass, aimed at what the first left
     undetermined)."""
+    from daejnea.study.control import ControlSettings
     from daejnea.study.experiment import plan_scenario
-    from daejnea.study.scenario import ControlSettings, Scenario, Task, Waypoint, WaypointMotion
+    from daejnea.study.scenario import Scenario
+    from daejnea.study.task import Task, Waypoint, WaypointMotion
 
     if not (math.isfinite(duration) and duration >= 2.0):
         raise ParameterError(f"excite: the duration must be at least 2 s, got {duration!r}")
@@ -210,7 +224,7 @@ def excitation_scenario(robot, *, duration: float = 20.0, dt: float = 1e-3, sque
     # not the motion's doing: it is reported, not scaled away
     rest = Scenario(robot, Task(duration=1.0, dt=dt, squeeze=squeeze,
                                 motion=WaypointMotion((Waypoint(1.0),))), ControlSettings(controllers=("robust",)))
-    at_rest = {(v.joint, v.kind) for v in plan_scenario(rest).violations}
+    at_rest = {(v.joint, v.kind) for v in plan_scenario(rest, allow_violations=True).violations}
     for joint, kind in sorted(at_rest):
         log.warning("excite: joint %s crosses its %s limit at rest already (the check ignores it)", joint, kind)
     best = None
@@ -233,11 +247,12 @@ def excitation_scenario(robot, *, duration: float = 20.0, dt: float = 1e-3, sque
                        "rpy": [float(turn * scales[p["phase"]] * r) for r in p["rpy"]]} for p in base]
             motion = WaypointMotion(tuple(Waypoint(p["t"], tuple(p["xyz"]), tuple(p["rpy"]), p["stop"])
                                           for p in points))
-            scenario = Scenario(robot, Task(duration=duration, dt=dt, squeeze=squeeze, motion=motion),
+            scenario = Scenario(robot, Task(duration=duration, dt=dt, squeeze=squeeze, motion=motion,
+                                            timing="as-given"),
                                 ControlSettings(controllers=("robust",)))
             when: list[float | None] = []  # when the motion fails (None: somewhere)
             try:
-                planned = plan_scenario(scenario)
+                planned = plan_scenario(scenario, allow_violations=True, ignore=frozenset(at_rest))
             except DaejneaError as exc:
                 last = str(exc)
                 when.append(getattr(exc, "time", None))

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -26,12 +27,13 @@ import pinocchio as pin
 from daejnea import _kernels as kn
 from daejnea.core.checks import check_array
 from daejnea.core.errors import DaejneaError, ParameterError, ShapeError
+from daejnea.core.geometry import rotation_derivatives
 from daejnea.dynamics.elastic import ejnea
-from daejnea.dynamics.object import LoadDistribution
-from daejnea.planning.ik import IK_METHODS, ClosedChainIK, Grasp
+from daejnea.dynamics.object import LoadDistribution, grasp_matrix_derivatives, object_wrench
+from daejnea.planning.ik import IK_METHODS, ClosedChainIK
 from daejnea.planning.trajectory import ObjectTrajectory
-from daejnea.robots.parameters import ElasticJoints
-from daejnea.system import as_system
+from daejnea.robots.contact import GraspContact
+from daejnea.system import ClosedChainSystem
 
 __all__ = ["Plan", "Planner", "PLAN_KEYS", "joint_names"]
 
@@ -62,7 +64,9 @@ class Plan:
     ``oMc``; object_V (T, 4, 6) ``V_c .. V_c'''`` (base axes); stiffness, motor_inertia
     (nv,) K [N m/rad], B [kg m^2]; closure_residual (T,) worst hand pose error
     [m, rad] (not stored in the file: None after :meth:`load`); provenance: the robot and scenario
-    that made it (:mod:`daejnea.config.provenance`; stored as JSON in the file), or None.
+    that made it (:mod:`daejnea.config.provenance`; stored as JSON in the file), or None; cone_margin
+    (T, 2) [N]: with a grasp held by friction, each hand's cone margin
+    (:mod:`daejnea.dynamics.friction_grasp`; stored in the file as ``cone_margin``), else None.
     """
 
     t: np.ndarray
@@ -78,6 +82,7 @@ class Plan:
     motor_inertia: np.ndarray
     closure_residual: np.ndarray | None = None
     provenance: dict | None = None
+    cone_margin: np.ndarray | None = None
 
     def __post_init__(self):
         t = check_array("t", self.t, (None,))
@@ -96,14 +101,16 @@ class Plan:
         if self.closure_residual is not None:
             object.__setattr__(self, "closure_residual",
                                check_array("closure_residual", self.closure_residual, (T,)))
+        if self.cone_margin is not None:
+            object.__setattr__(self, "cone_margin", check_array("cone_margin", self.cone_margin, (T, 2)))
 
     @property
     def n_samples(self) -> int:
         return int(self.t.size)
 
     def save(self, path) -> Path:
-        """Write the arrays :data:`PLAN_KEYS` (and the provenance) to an ``.npz`` file (uncompressed);
-        return its path."""
+        """Write the arrays :data:`PLAN_KEYS` (and the provenance, and ``cone_margin`` with a grasp held by
+        friction) to an ``.npz`` file (uncompressed); return its path."""
         from daejnea.config.provenance import PROVENANCE_KEY, provenance_array
 
         path = Path(path)
@@ -111,6 +118,8 @@ class Plan:
         arrays: dict[str, Any] = {k: getattr(self, k) for k in PLAN_KEYS}
         if self.provenance is not None:
             arrays[PROVENANCE_KEY] = provenance_array(self.provenance)
+        if self.cone_margin is not None:  # a grasp held by friction
+            arrays["cone_margin"] = self.cone_margin
         np.savez(path, **arrays)
         return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
 
@@ -129,7 +138,8 @@ class Plan:
             if missing:
                 raise DaejneaError(f"{where} lacks arrays {missing}; a plan holds {', '.join(PLAN_KEYS)}")
             provenance = read_provenance(z, where)
-            plan = cls(**{k: z[k] for k in PLAN_KEYS}, provenance=provenance)
+            plan = cls(**{k: z[k] for k in PLAN_KEYS}, provenance=provenance,
+                       cone_margin=z["cone_margin"] if "cone_margin" in z.files else None)
         if provenance is not None:
             check_urdf(provenance["robot"], where, allow_changed=allow_changed_urdf)
         return plan
@@ -157,45 +167,52 @@ class PlanSamples:
 
 
 class Planner:
-    """A dual arm holding its payload with a rigid grasp: plans motor torques with the DA-EJNEA.
+    """A dual arm holding its payload: plans motor torques with the DA-EJNEA.
+
+    With a welded grasp (the default) the hands' wrenches are the load distribution of eq. (49); with a
+    grasp held by friction (``contact``, by default the system's grasp's: the robot file's ``[grasp]``),
+    the least squeeze that keeps each wrench inside its friction cone with the grasp's margin
+    (:class:`~daejnea.dynamics.friction_grasp.FrictionLoadDistribution`), and ``squeeze`` is a floor.
 
     Parameters
     ----------
-    dual_arm:
-        The :class:`~daejnea.system.ClosedChainSystem`, or a :class:`daejnea.robots.DualArm` (model,
-        ee_frames, elastic, payload, q0) whose system is built.
-    grasp:
-        With a dual arm: :class:`~daejnea.planning.ik.Grasp`; default the dual arm's own (its robot file's).
+    system:
+        The :class:`~daejnea.system.ClosedChainSystem` (:meth:`daejnea.robots.DualArm.closed_chain`): the
+        robot, its grasp and gravity.
     squeeze:
         Internal squeeze force s [N] of the load distribution (eq. 49).
     ik_method:
         ``"exact"`` (consistent derivatives, default) or ``"paper"`` (eqs 10-13 as printed).
     weight:
         Optional load-distribution weight (see :class:`~daejnea.dynamics.object.LoadDistribution`).
-    gravity:
-        With a dual arm: (3,) [m/s^2] replacing the model's gravity, for the arms and the object alike
-        (default the model's).
+    contact:
+        :class:`~daejnea.robots.contact.GraspContact`; default the system's grasp's (``system.grasp.contact``:
+        the robot file's).
     ik_options:
         Extra keyword arguments for :class:`~daejnea.planning.ik.ClosedChainIK`.
     """
 
-    def __init__(self, dual_arm, grasp: Grasp | None = None, squeeze: float = 0.0, ik_method: str = "exact",
-                 *, weight=None, gravity=None, **ik_options):
+    def __init__(self, system: ClosedChainSystem, squeeze: float = 0.0, ik_method: str = "exact", *, weight=None,
+                 contact: GraspContact | None = None, **ik_options):
         if ik_method not in IK_METHODS:
             raise ParameterError(f"ik_method: {ik_method!r} is not one of {', '.join(IK_METHODS)}")
         #: The :class:`~daejnea.system.ClosedChainSystem` planned for.
-        self.system = system = as_system(dual_arm, grasp, gravity=gravity)
+        self.system = system
+        self.ik = ClosedChainIK(system, method=ik_method, **ik_options)  # (it checks the system's type)
         if system.K is None:
             raise ParameterError(f"{system.name}: the DA-EJNEA plans an elastic robot; the system has no stiffness")
-        self.dual_arm = system.dual_arm
-        self.ik = ClosedChainIK(system, method=ik_method, **ik_options)
-        self.grasp = system.grasp
         self.load = LoadDistribution(squeeze, weight)
-        self.gravity = system.gravity
-        self.link_model = system.model
-        self.stiffness, self.motor_inertia = system.K, system.B
-        self.joint_names = joint_names(system.model)
-        self._elastic = ElasticJoints(system.K, system.B)
+        if contact is None:
+            contact = system.grasp.contact
+        #: How the hands hold the object (:class:`~daejnea.robots.contact.GraspContact`).
+        self.contact = contact
+        #: The friction grasp's load distribution, or None for a weld.
+        self.held = None
+        if contact.held_by_friction:
+            from daejnea.dynamics.friction_grasp import FrictionLoadDistribution, contact_frames
+
+            self.held = FrictionLoadDistribution(contact, contact_frames(*system.grasp.placements),
+                                                 weight=self.load.weight, squeeze=squeeze)
 
     def initial_object_pose(self) -> np.ndarray:
         """``oMc`` (4, 4) at the system's ``q0`` under the grasp."""
@@ -203,25 +220,42 @@ class Planner:
 
     def forces(self, oMc, Vs) -> np.ndarray:
         """``F, F', F''`` (3, 12) at one sample from the object pose and V_c .. V_c^(3) (4, 6)."""
+        if self.held is not None:
+            return self.held_forces(oMc, Vs).F
         s = self.system
         # eq. (48) (object wrench and 2 derivatives), eqs (49)-(51) (exact derivatives of the law)
         return self.load.forces_from_motion(s.mass, s.payload_rotational_inertia, s.payload_com, oMc, Vs,
                                             s.lever_arms, s.gravity, 2)
+
+    def held_forces(self, oMc, Vs, time: float = float("nan")):
+        """The friction grasp at one sample (:class:`~daejnea.dynamics.friction_grasp.HeldForces`: ``F, F',
+        F''`` (3, 12) and each hand's cone margin [N]) from the object pose and V_c .. V_c^(3) (4, 6); raises
+        :class:`~daejnea.core.errors.GraspNotHeld` (naming ``time`` [s]) if no squeeze holds the object."""
+        if self.held is None:
+            raise ParameterError("held_forces: the grasp is a weld (contact = \"weld\")")
+        s = self.system
+        oMc, Vs = np.asarray(oMc, float), np.asarray(Vs, float)
+        omegas = Vs[:2, 3:]  # omega_c, omega_c'
+        Rs = rotation_derivatives(oMc[:3, :3], omegas)  # R_c .. R_c''
+        r = s.grasp.lever_arms(oMc, omegas)  # r_k .. r_k'' (2, 3, 3)
+        payload = SimpleNamespace(mass=s.mass, inertia=s.payload_rotational_inertia, com=s.payload_com)
+        w = object_wrench(payload, oMc, Vs, s.gravity, 2)  # eq. (48)
+        return self.held.forces(Rs, r, w, grasp_matrix_derivatives(r), time=time)
 
     def step(self, qs, oMc, Vs):
         """DA-EJNEA at one sample (eq. 55): ``(EJNEAResult, F (3, 12))`` from ``qs`` (5, nv)."""
         F = self.forces(oMc, Vs)
         fa, fb = self.system.frames
         wrenches = {fa: -F[:, :6].copy(), fb: -F[:, 6:].copy()}  # the arms feel -F_k, eqs (52)-(54)
-        return ejnea(self.system.kernel, qs, self._elastic, wrenches), F
+        return ejnea(self.system.kernel, qs, (self.system.K, self.system.B), wrenches), F
 
     def plan(self, trajectory: ObjectTrajectory, times, q_init=None, progress: bool | None = None) -> Plan:
         """Plan the motor torques along ``trajectory`` sampled at ``times`` [s] (strictly increasing).
 
         The samples run in compiled chunks (``plan.hpp``: the IK with its Taylor sub-steps and the
         DA-EJNEA); a sample the kernel cannot finish (a hand error angle near pi, an unconverged or
-        singular IK step, a non-finite value) is redone by the checked Python path, which either
-        recovers (Pinocchio's projection) or raises. Raises
+        singular IK step, a non-finite value) is redone alone by the checked path, which goes on if the
+        sample passes its checks and else names what failed. Raises
         :class:`~daejnea.core.errors.SingularConfiguration` or :class:`~daejnea.core.errors.UnreachableTrajectory`
         (with the time and the arm) if the closed-chain IK cannot follow the object. ``progress``: a bar
         on stderr when it is a terminal (tqdm's rule; False: none).
@@ -230,20 +264,18 @@ class Planner:
 
         ik = self.ik
         times, subs, grid, poses, Vss = ik.sample_grid(trajectory, times)
-        T, nv = times.size, self.link_model.nv
-        q = check_array("q_init", self.system.q0 if q_init is None else q_init, (nv,)).copy()
+        s = self.system
+        assert s.K is not None  # an elastic system (checked at construction)
+        T, nv = times.size, s.nv
+        q = check_array("q_init", s.q0 if q_init is None else q_init, (nv,)).copy()
         qs_prev = np.zeros((5, nv))
         Q, F, tau = np.empty((T, 5, nv)), np.empty((T, 3, 12)), np.empty((T, nv))
         tau_e, theta, res, sig = np.empty((T, 3, nv)), np.empty((T, 3, nv)), np.empty(T), np.empty((T, 2))
-        s = self.system
         hands, ii = s.hand_rows
         problem = kn.PlanProblem(  # the plan's fixed part, built once (plan.hpp)
             s.kernel.core, hands, ii, s.hand_heads, s.mass, s.payload_rotational_inertia, s.payload_com,
-            s.gravity, self.load.weight_inverse, float(self.load.squeeze), self.stiffness, self.motor_inertia,
-            kn.IkParams(h=0.0, project=True, levels=True, target=0.1 * ik.closure_tol,
-                        tol=ik.closure_tol, max_newton=ik.max_newton, threshold=ik.sigma_min_threshold,
-                        paper=False, want_sigma=False),
-            ik.method == "paper")
+            s.gravity, self.load.weight_inverse, float(self.load.squeeze), s.K, s.B,
+            ik.ik_params(sigma=False), ik.method == "paper", ik.bounds)
         ik_out = np.empty(17)
         g_of = np.concatenate(([0], np.cumsum(subs[1:])))  # grid index of each sample
         chunk = max(1, T // 50)
@@ -255,7 +287,7 @@ class Planner:
                                                   tau_e, theta, res, sig, ik_out)  # plan.hpp
                 bar.update(reached - i)
                 i = reached
-                if status != kn.Status.OK:  # the checked path for this sample: recovers, or raises the error
+                if status != kn.Status.OK:  # the checked path for this sample: it names the error
                     g_prev = g_of[i - 1] if i > 0 else 0
                     q, qs_prev, Q[i], res[i], sig[i], _ = ik.sample(i, q, qs_prev, times, subs, g_prev, grid, poses,
                                                                      Vss, sigma=False)
@@ -263,7 +295,16 @@ class Planner:
                     tau[i], tau_e[i], theta[i] = result.tau, result.tau_e, result.theta
                     bar.update(1)
                     i += 1
-        return Plan(t=times.copy(), joint_names=self.joint_names, q=Q, F=F, tau=tau, tau_e=tau_e, theta=theta,
-                    object_pose=poses[g_of], object_V=Vss[g_of], stiffness=self.stiffness,
-                    motor_inertia=self.motor_inertia, closure_residual=res)
+        margin = None
+        if self.held is not None:  # the friction grasp's wrenches, and the DA-EJNEA again with them
+            margin = np.empty((T, 2))
+            fa, fb = s.frames
+            for i in range(T):
+                held = self.held_forces(poses[g_of[i]], Vss[g_of[i]], float(times[i]))
+                F[i], margin[i] = held.F, held.margin
+                result = ejnea(s.kernel, Q[i], (s.K, s.B), {fa: -F[i, :, :6].copy(), fb: -F[i, :, 6:].copy()})
+                tau[i], tau_e[i], theta[i] = result.tau, result.tau_e, result.theta
+        return Plan(t=times.copy(), joint_names=joint_names(s.model), q=Q, F=F, tau=tau, tau_e=tau_e, theta=theta,
+                    object_pose=poses[g_of], object_V=Vss[g_of], stiffness=s.K, motor_inertia=s.B,
+                    closure_residual=res, cone_margin=margin)
 

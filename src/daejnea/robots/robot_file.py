@@ -39,11 +39,17 @@ The keys (every table and key is checked; an unknown one is an error that lists 
     [grasp]                                   # optional: the object frame in hand a's frame (URDF origin)
     xyz = [0.0, 0.0, 0.15]                    # [m]
     rpy = [0.0, 0.0, 0.0]                     # [rad]
+    contact = "weld"                          # optional: "weld" (default) or "friction", with friction,
+                                              #  margin, max_squeeze, [grasp.hand_a], [grasp.hand_b]
+                                              #  (daejnea.robots.contact)
 
     [limits.joints.left_w2]                   # optional: override the URDF's limits of a joint
     position = [-1.5, 1.5]                    # [rad or m]
     velocity = 2.0                            # [rad/s or m/s]
     effort = 15.0                             # motor torque [N m or N]
+    torque_rate = 2000.0                      # motor torque rate the drive allows [N m/s or N/s]
+    [limits.default]                          # optional: for every arm joint not given one above
+    torque_rate = 5000.0                      # [N m/s or N/s] (none by default)
 
 Without ``[grasp]``, the object frame is midway between the hands at q0, with hand a's axes.
 Instead of ``[q0]``, a file may give the object's initial pose and both grasps; q0 then comes from
@@ -80,9 +86,11 @@ from daejnea.config.toml import Table, read_toml
 from daejnea.core.errors import DaejneaError, ParameterError, RobotFileError
 from daejnea.core.geometry import pose_from_xyz_rpy
 from daejnea.robots.builtin import BUILTIN_ROBOTS, builtin_robot_file
-from daejnea.robots.dual_arm import DualArm, check_locked_joints
+from daejnea.robots.contact import read_grasp_contact
+from daejnea.robots.dual_arm import DualArm
 from daejnea.robots.losses import JointLosses
 from daejnea.robots.parameters import ElasticJoints, Payload
+from daejnea.robots.reduction import check_locked_joints
 from daejnea.robots.urdf import package_dirs, read_urdf, resolve_package_uri
 
 __all__ = ["ROBOT_FILE_KEYS", "load_robot", "load_robot_file", "solve_initial_configuration"]
@@ -96,7 +104,8 @@ _LOSS_KEYS = keys(JointLosses, readable=True)
 _ELASTIC_KEYS = ("stiffness", "motor_inertia", *_LOSS_KEYS)
 _INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 _POSE_KEYS = ("xyz", "rpy")
-_LIMIT_KEYS = ("position", "velocity", "effort")
+_GRASP_KEYS = (*_POSE_KEYS, "contact", "friction", "margin", "max_squeeze", "hand_a", "hand_b")
+_LIMIT_KEYS = ("position", "velocity", "effort", "torque_rate")
 #: Hand pose accuracy required of the initial-object inverse kinematics [m, rad].
 IK_TOLERANCE = 1e-10
 
@@ -251,23 +260,27 @@ def _payload(top: Table) -> Payload:
 
 
 def _limits(top: Table, arm_names: list[str]) -> dict:
-    lim = top.table("limits", ("joints",))
+    lim = top.table("limits", ("joints", "default"))
     if lim is None:
         return {}
     joints = lim.table("joints", None)
-    out = {}
+    out: dict[str, dict[str, tuple | float]] = {}
+    default = lim.table("default", ("torque_rate",))  # for every arm joint its own table leaves without
+    if default is not None and "torque_rate" in default:
+        rate = default.number("torque_rate", required=True, unit="N m/s or N/s", positive=True)
+        out = {name: {"torque_rate": rate} for name in arm_names}
     for name in ([] if joints is None else joints.keys()):
         assert joints is not None  # name is one of its keys
         if name not in arm_names:
             raise joints.fail(name, f"{name!r} is not an arm joint; valid joints: {', '.join(arm_names)}")
         t = joints.table(name, _LIMIT_KEYS, required=True)  # present: a key of joints
-        entry: dict[str, tuple | float] = {}
+        entry: dict[str, tuple | float] = dict(out.get(name, {}))
         if "position" in t:
             pair = t.vector("position", 2, required=True, unit="rad or m")  # present (checked above)
             if not pair[0] < pair[1]:
                 raise t.fail("position", "expected [lower, upper] with lower < upper [rad or m]")
             entry["position"] = tuple(pair)
-        for key, unit in (("velocity", "rad/s or m/s"), ("effort", "N m or N")):
+        for key, unit in (("velocity", "rad/s or m/s"), ("effort", "N m or N"), ("torque_rate", "N m/s or N/s")):
             if key in t:
                 entry[key] = t.number(key, required=True, unit=unit, positive=True)  # present (checked above)
         out[name] = entry
@@ -300,7 +313,11 @@ def load_robot_file(path, *, visuals: bool = False) -> DualArm:
     elastic = _elastic(top, arm_names)
     payload = _payload(top)
     limits = _limits(top, arm_names)
-    grasp_t = top.table("grasp", _POSE_KEYS)
+    grasp_t = top.table("grasp", _GRASP_KEYS)
+    contact = read_grasp_contact(grasp_t)
+    # a [grasp] table that only declares the contact leaves the object frame at its default
+    grasp_pose = None if grasp_t is None or (not any(k in grasp_t for k in _POSE_KEYS)
+                                              and any(k in grasp_t for k in _GRASP_KEYS[2:])) else _pose(grasp_t)
     q0 = _joint_table(top, "q0", arm_names, "an arm joint")
     if q0 is not None and len(q0) < len(arm_names):
         missing = [n for n in arm_names if n not in q0]
@@ -327,7 +344,7 @@ def load_robot_file(path, *, visuals: bool = False) -> DualArm:
         arm = DualArm.from_urdf(
             urdf, (ee_frames[0], ee_frames[1]), elastic=elastic, payload=payload,
             q0=q0 if q0 is not None else _seed(source, arm_names, seed, limits),
-            locked_joints=locked, grasp=None if grasp_t is None else _pose(grasp_t), limits=limits, gravity=gravity,
+            locked_joints=locked, grasp=grasp_pose, limits=limits, gravity=gravity, contact=contact,
             name=name, visuals=visuals, package_dirs=extra, robot_file=path, robot_file_text=text)
         if initial is not None:
             b_M_obj = _pose(top.table("grasp_b", _POSE_KEYS))

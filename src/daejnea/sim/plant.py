@@ -24,8 +24,14 @@ Three modes:
   ``theta = q`` and the motor inertia acts as armature,
   ``(M + B) q'' + n + J^T F = tau``, open or closed chain.
 
+The plant's losses (:class:`Dissipation`: spring damping, and the motors' viscous and dry friction,
+:mod:`daejnea.robots.losses`) enter the motor side, ``B theta'' + tau_e + f = tau``.
+
 The simulation (:func:`daejnea.sim.loop.simulate`, :meth:`ElasticPlant.simulate`) is a fixed-step
-classical Runge-Kutta 4 with ``substeps`` steps per control period ``dt``. A controller callback
+classical Runge-Kutta 4 with ``substeps`` steps per control period ``dt``; with the stick-slip friction
+model each motor has a mode over a substep (sliding, held by its stiction, free at rest:
+:meth:`ElasticPlant.friction_modes`) and an implicit friction step after it resolves its stick and slip
+events (:meth:`ElasticPlant.friction_step`). A controller callback
 ``controller(t, q, dq, theta, dtheta) -> tau`` is sampled at the start of every
 period and its torque is held over the period (zero-order hold, as a digital
 controller does); alternatively ``tau_of_t(t)`` is evaluated at every RK stage
@@ -44,12 +50,14 @@ import pinocchio as pin
 from daejnea import _kernels as kn
 from daejnea.core.checks import check_array
 from daejnea.core.errors import ParameterError, SingularConfiguration
-from daejnea.sim.assembly import Dissipation, assemble
+from daejnea.robots.losses import JointLosses
+from daejnea.sim.assembly import FRICTION_MODELS, Dissipation, assemble
 from daejnea.sim.loop import SimulationResult, simulate
 from daejnea.system import ClosedChainSystem, payload_inertia
 
 __all__ = [
     "BAUMGARTE_OMEGA",
+    "FRICTION_MODELS",
     "Dissipation",
     "ElasticPlant",
     "SimulationResult",
@@ -87,30 +95,30 @@ class ElasticPlant:
     """Simulator of a robot with elastic (or rigid) joints, optionally closing a chain through an object.
 
     Attributes: ``model`` (link side, with the object in closed chain), ``K``,
-    ``B``, ``nv``, ``rigid``, ``closed``.
+    ``B``, ``nv``, ``rigid``, ``closed``, ``system`` (closed chain: the grasp, the payload and the hand
+    frames are its).
 
     Parameters
     ----------
     model
-        A :class:`~daejnea.system.ClosedChainSystem` (it carries K, B, gravity, frames, grasp and
-        payload: pass none of those), or a Pinocchio model of the link side, every joint 1-DoF (revolute or
-        prismatic), **zero armature** (the motor inertia is ``motor_inertia``).
-        Its gravity is used unless ``gravity`` is given. A Pinocchio model is copied; a system's models are
-        its own (shared by the plants built from it, and not to be modified).
+        A :class:`~daejnea.system.ClosedChainSystem` for a closed chain (:meth:`daejnea.robots.DualArm.closed_chain`;
+        it carries K, B, gravity, frames, grasp and payload, and the plant's ``K`` and ``B`` are its), or, for an
+        open chain, a Pinocchio model of the link side, every joint 1-DoF (revolute or prismatic), **zero
+        armature** (the motor inertia is ``motor_inertia``), its gravity used unless ``gravity`` is given.
+        A Pinocchio model is copied; a system's models are its own (shared by the plants built from it, and
+        not to be modified).
     stiffness, motor_inertia
-        ``K`` [N m/rad] and ``B`` [kg m^2], per velocity index (nv,) or scalars.
+        Open chain: ``K`` [N m/rad] and ``B`` [kg m^2], per velocity index (nv,) or scalars.
     rigid
         Rigid-joint baseline: ``theta = q``, ``B`` as armature; ``stiffness`` unused.
-    ee_frames, a_M_obj, b_M_obj, payload
-        Closed chain: names ``(a_ee, b_ee)`` of the two hand frames, the object
-        pose in each hand frame (a :class:`daejnea.planning.ik.Grasp`'s placements) and the
-        object's inertia (see :func:`payload_inertia`). Omit all for an open chain.
     gravity
-        (3,) [m/s^2] overriding the model's gravity (e.g. zeros, or ``[0, 0, -9.8]``).
+        Open chain: (3,) [m/s^2] overriding the model's gravity (e.g. zeros, or ``[0, 0, -9.8]``).
     baumgarte_omega
         Natural frequency [rad/s] of the critically damped closure stabilisation.
     dissipation
-        :class:`Dissipation`: spring damping and motor friction (default none).
+        The plant's losses: a :class:`Dissipation` (a :class:`~daejnea.robots.losses.JointLosses` and the
+        model of its dry friction), or a :class:`~daejnea.robots.losses.JointLosses` (integrated with the
+        stick-slip model); default none.
     """
 
     def __init__(
@@ -120,22 +128,21 @@ class ElasticPlant:
         motor_inertia=None,
         *,
         rigid: bool = False,
-        ee_frames: tuple[str, str] | None = None,
-        a_M_obj: pin.SE3 | None = None,
-        b_M_obj: pin.SE3 | None = None,
-        payload=None,
         gravity=None,
         baumgarte_omega: float = BAUMGARTE_OMEGA,
-        dissipation: Dissipation | None = None,
+        dissipation: Dissipation | JointLosses | None = None,
     ):
-        a = assemble(model, stiffness, motor_inertia, rigid=rigid, ee_frames=ee_frames, a_M_obj=a_M_obj,
-                     b_M_obj=b_M_obj, payload=payload, gravity=gravity)
+        a = assemble(model, stiffness, motor_inertia, rigid=rigid, gravity=gravity)
         self.baumgarte_omega = float(baumgarte_omega)
         if not self.baumgarte_omega >= 0.0:
             raise ParameterError(f"baumgarte_omega must be >= 0 rad/s, got {baumgarte_omega}")
+        if isinstance(dissipation, JointLosses):
+            dissipation = Dissipation.of(dissipation)
         if dissipation is not None and not isinstance(dissipation, Dissipation):
-            raise ParameterError(f"dissipation: expected a Dissipation, got {type(dissipation).__name__}")
-        self.nv, self.rigid, self.K, self.B = a.model.nv, a.rigid, a.K, a.B
+            raise ParameterError(f"dissipation: expected a Dissipation or a JointLosses, got "
+                                 f"{type(dissipation).__name__}")
+        self._assembled = a
+        self.nv, self.rigid = a.model.nv, a.rigid
         #: The :class:`~daejnea.system.ClosedChainSystem` (None for an open chain).
         self.system = system = a.system
         self.closed = a.closed
@@ -144,44 +151,45 @@ class ElasticPlant:
         self.base_model = a.base_model
         self.model = m = a.model
         self.data = m.createData()
-        self.payload = None if system is None else system.payload
-        if system is not None:
-            self.a_M_obj, self.b_M_obj = pin.SE3(system.grasp.a_M_obj), pin.SE3(system.grasp.b_M_obj)
-            self._f_obj, self._f_tgt = a.object_id, a.target_id
-            self._f_a = system.frame_ids[0]
-            self.ee_frames = system.frames
         # the compiled dynamics (plant.hpp) on the packed model with the object (and B as armature, rigid)
         K = np.zeros(self.nv) if self.K is None else self.K
         self._kernel = kn.Plant(a.kernel.core, *a.closure_rows, self.closed, self.rigid, self.baumgarte_omega, K,
                                 self.B)
+        #: the plant's losses (:class:`Dissipation`)
         self.dissipation = Dissipation() if dissipation is None else dissipation
         if self.dissipation.active:
-            self._kernel.set_dissipation(*self.dissipation.vectors(self.nv), float(self.dissipation.coulomb_velocity))
+            v = self.dissipation.vectors(self.nv)
+            # without dry friction both models are the same plant: the kernel runs it as the tanh one (whose
+            # dry term is then exactly 0), with no friction step
+            stick_slip = self.dissipation.stick_slip and bool(np.any(v.static_friction) or np.any(v.load_friction))
+            if self.rigid and stick_slip:
+                raise ParameterError("the stick-slip friction model needs elastic joints (a rigid joint's dry "
+                                     "friction is coupled through the mass matrix): use friction_model = 'tanh' "
+                                     "in rigid mode")
+            self._kernel.set_losses(v.spring_damping, v.viscous, v.coulomb, v.static_friction, v.stribeck_velocity,
+                                    v.load_friction, stick_slip, float(self.dissipation.coulomb_velocity))
         if system is not None:  # the object, for the per-sample wrenches and pose (plant.hpp: object_state)
-            obj, hand_a = kn.frame(a.kernel, "object"), kn.frame(a.kernel, self.ee_frames[0])
-            Y = system.payload
-            self._kernel.attach_object(obj.chain, obj.ff, hand_a.joint, hand_a.ff, float(Y.mass),
-                                       np.array(Y.inertia, float), np.array(Y.lever, float),
-                                       np.array(m.gravity.linear, float))
+            obj, hand_a = kn.frame(a.kernel, "object"), kn.frame(a.kernel, system.frames[0])
+            self._kernel.attach_object(obj.chain, obj.ff, hand_a.joint, hand_a.ff, system.mass,
+                                       system.payload_rotational_inertia, system.payload_com, system.gravity)
+
+    @property
+    def K(self) -> np.ndarray | None:
+        """``K`` (nv,) [N m/rad]: a closed chain's is its system's (None: rigid without stiffness)."""
+        return self._assembled.K
+
+    @property
+    def B(self) -> np.ndarray:
+        """``B`` (nv,) [kg m^2]: a closed chain's is its system's."""
+        return self._assembled.B
 
     # ------------------------------------------------------------ constructors
 
     @classmethod
     def from_elastic(cls, model: pin.Model, elastic, **kwargs) -> ElasticPlant:
-        """Open (or, with the closure keywords, closed) chain from an ``ElasticJoints``-like object."""
+        """An open chain from an ``ElasticJoints``-like object."""
         nv = model.nv
         return cls(model, elastic.stiffness_vector(nv), elastic.motor_inertia_vector(nv), **kwargs)
-
-    @classmethod
-    def from_dual_arm(cls, arm, *, rigid: bool = False, grasp=None, gravity=None,
-                      **kwargs) -> ElasticPlant:
-        """The closed chain of a :class:`daejnea.robots.DualArm` holding its payload.
-
-        ``grasp``: a :class:`daejnea.planning.ik.Grasp` (the planner's); default the arm's own
-        (:meth:`Grasp.of`). ``gravity`` defaults to the arm's. Same as
-        ``ElasticPlant(ClosedChainSystem.of(arm, grasp, gravity=gravity), rigid=rigid, ...)``.
-        """
-        return cls(ClosedChainSystem.of(arm, grasp, gravity=gravity), rigid=rigid, **kwargs)
 
     # ------------------------------------------------------------ closure kinematics
 
@@ -253,7 +261,8 @@ class ElasticPlant:
 
     def accelerations(self, q, dq, theta, dtheta, tau):
         """``(q'', theta'')`` at a state under motor torque ``tau`` (eq. 26, with the plant's
-        :class:`Dissipation`); rigid: ``theta'' = q''``. Compiled (plant.hpp)."""
+        :class:`Dissipation`; with the stick-slip model, a motor at rest feels no dry friction here: the
+        integrator resolves it, :meth:`friction_step`); rigid: ``theta'' = q''``. Compiled (plant.hpp)."""
         nv = self.nv
         if self.rigid:
             dx = self.derivative(np.concatenate([q, dq]), tau)
@@ -268,15 +277,16 @@ class ElasticPlant:
         object's acceleration implied by ``(q, q', q'')``:
         ``F_a + F_b(at a) = Y a_obj + v_obj x* Y v_obj - (gravity wrench)``.
         """
-        self._require_closed()
+        system = self._require_closed()
         m, d = self.model, self.data
+        f_obj, f_tgt = self._assembled.object_id, self._assembled.target_id
         pin.forwardKinematics(m, d, q, dq, ddq)
-        oMo = pin.updateFramePlacement(m, d, self._f_obj)
-        oMa = pin.updateFramePlacement(m, d, self._f_a)
-        oMt = pin.updateFramePlacement(m, d, self._f_tgt)
-        v = pin.getFrameVelocity(m, d, self._f_obj, _LOCAL)
-        a = pin.getFrameAcceleration(m, d, self._f_obj, _LOCAL)  # spatial acceleration, object axes
-        Y = self.payload
+        oMo = pin.updateFramePlacement(m, d, f_obj)
+        oMa = pin.updateFramePlacement(m, d, system.frame_ids[0])
+        oMt = pin.updateFramePlacement(m, d, f_tgt)
+        v = pin.getFrameVelocity(m, d, f_obj, _LOCAL)
+        a = pin.getFrameAcceleration(m, d, f_obj, _LOCAL)  # spatial acceleration, object axes
+        Y = system.payload
         g_local = pin.Motion(oMo.rotation.T @ m.gravity.linear, np.zeros(3))
         W = (Y * a + v.cross(Y * v) - Y * g_local).vector  # eq. (48): total contact wrench, object frame
         R, po = oMo.rotation, oMo.translation
@@ -376,23 +386,61 @@ class ElasticPlant:
         """RK4 steps per period so that ``w_max h <= SUBSTEP_OMEGA_H`` (at least 1)."""
         w = max(float(self.natural_frequencies(q).max()), self.baumgarte_omega if self.closed else 0.0)
         if self.dissipation.active and not self.rigid:  # the fastest decay rate of a loss on a rotor
-            D, bv, fc = self.dissipation.vectors(self.nv)
-            w = max(w, float(np.max((D + bv + fc / self.dissipation.coulomb_velocity) / self.B)))
+            v = self.dissipation.vectors(self.nv)
+            rate = v.spring_damping + v.viscous  # the stick-slip step is implicit: its dry friction adds none
+            if not self.dissipation.stick_slip:  # the tanh's slope at rest
+                rate = rate + v.static_friction / self.dissipation.coulomb_velocity
+            w = max(w, float(np.max(rate / self.B)))
         return max(1, int(np.ceil(w * dt / SUBSTEP_OMEGA_H - 1e-9)))
 
     # ------------------------------------------------------------ simulation
 
-    def derivative(self, x, tau) -> np.ndarray:
-        """Time derivative of the state vector ``x = [q, q', theta, theta']`` (rigid: ``[q, q']``), compiled."""
+    def derivative(self, x, tau, modes=None) -> np.ndarray:
+        """Time derivative of the state vector ``x = [q, q', theta, theta']`` (rigid: ``[q, q']``), compiled. With
+        the stick-slip model each motor is in the mode ``modes`` (nv,) gives it (:meth:`friction_modes`;
+        default: sliding with the sign of its velocity, no dry friction at rest)."""
         dx = np.empty_like(x)
-        if not self._kernel.derivative(np.ascontiguousarray(x), np.ascontiguousarray(tau, dtype=float), dx):
+        m = None if modes is None else np.ascontiguousarray(modes, dtype=float)
+        if not self._kernel.derivative(np.ascontiguousarray(x), np.ascontiguousarray(tau, dtype=float), dx, m):
             raise SingularConfiguration("the plant's dynamics are singular or not finite at this state")
         return dx
 
+    def friction_modes(self, x, tau) -> np.ndarray:
+        """The motors' modes (nv,) over an RK4 substep from ``x`` under ``tau`` with the stick-slip model (``1``,
+        ``-1`` sliding, ``0`` free at rest, ``2`` held at rest by its stiction; plant.hpp ``friction_modes``);
+        all 1 without stick-slip friction."""
+        modes = np.empty(self.nv)
+        self._kernel.friction_modes(np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(tau, dtype=float),
+                                    modes)
+        return modes
+
+    def friction_step(self, x0, x, h: float, tau, modes) -> None:
+        """The stick-slip step of the dry friction (compiled: plant.hpp ``dry_friction``) on the state ``x``
+        (in place) after an RK4 substep of ``h`` [s] from ``x0`` in the ``modes`` of :meth:`friction_modes`,
+        ``tau`` the torque at its end; nothing without stick-slip friction."""
+        self._kernel.dry_friction(np.ascontiguousarray(x0, dtype=float), x, float(h),
+                                  np.ascontiguousarray(tau, dtype=float), np.ascontiguousarray(modes, dtype=float))
+
     def advance(self, x, tau, dt: float, substeps: int) -> bool:
         """Move the state ``x`` (in place) over one control period ``dt`` [s] with ``tau`` held (``substeps``
-        RK4 steps, compiled: plant.hpp). False if the state blew up (non-finite)."""
+        RK4 steps, each followed by :meth:`friction_step`, compiled: plant.hpp). False if the state blew up
+        (non-finite)."""
         return bool(self._kernel.period(x, np.ascontiguousarray(tau, dtype=float), dt, substeps))
+
+    def set_push(self, q, wrench=None) -> None:
+        """Apply the external wrench ``wrench`` (6,) ``[force; moment about the object's origin]`` (base axes)
+        [N, N m] to the held object from now on (None or zeros: none), its generalized force on the links
+        ``J_obj(q)^T wrench`` taken at ``q`` and held (the loop sets it once per control period,
+        :class:`~daejnea.sim.loop.Push`). The logged hand wrenches ``F`` are then the hands' share only."""
+        self._require_closed()
+        if wrench is None or not np.any(wrench):
+            self._kernel.clear_push()
+            return
+        W = check_array("push wrench", wrench, (6,))
+        q = check_array("q", q, (self.nv,))
+        J = pin.computeFrameJacobian(self.model, self.data, q, self._assembled.object_id,
+                                    pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        self._kernel.set_push(np.ascontiguousarray(J.T @ W), np.ascontiguousarray(W))
 
     def object_state(self, q, dq, theta, dtheta, tau) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(F, object_pose, object_V)`` at a state under the motor torque ``tau``: the hand wrenches

@@ -27,7 +27,9 @@ class EngineRun:
     ``q, dq, theta, dtheta`` (T, nv) in the plant's joint order [rad, rad/s];
     ``object_pose`` (T, 4, 4) and ``closure`` (T,) (max-norm of the loop-closure
     position error of the plant's definition, evaluated with Pinocchio on the
-    engine's joint positions [m or rad]) in closed chain, else None; ``F`` (T, 12)
+    engine's joint positions [m or rad]) in closed chain (``closure`` None with a grasp held by
+    friction: the hands hold the object by contact, their slip is
+    :func:`~daejnea.study.metrics.grasp_slip`), else None; ``F`` (T, 12)
     the hands' wrenches on the object if the engine gives them; ``wall_time`` [s].
     """
 
@@ -43,3 +45,4 @@ class EngineRun:
     tau: np.ndarray | None = None            # (T, nv) the held motor torque [N m]
     object_V: np.ndarray | None = None       # (T, 6) the object's velocity [p_o'; omega], base axes
     diverged_at: float | None = None         # [s], with stop_on_divergence
+    contacts: np.ndarray | None = None       # (T, 2) contact points of each hand (a grasp held by friction)

@@ -19,7 +19,9 @@ A sweep spec (TOML) names a base scenario, the number of Monte Carlo ``draws`` p
     delay = [0]                     # [samples]
     observer = [0.0, 300.0]         # [rad/s] model-based state observer (0: none)
     stiffness_scale = [0.5, 1.0]    # the robot's joint stiffness (plant and model) times this
-    spring_damping = [0.0]          # [N m s/rad] in the plant only
+    spring_damping = [0.0]          # [N m s/rad] the plant's losses (each row records those its plant had):
+    coulomb = [0.0, 1.0]            # [N m] and viscous, static_friction, stribeck_velocity, load_friction,
+    friction_model = ["stick-slip"] # friction_model, coulomb_velocity (daejnea.robots.losses)
     fl_poles = [[-20, -20, -20, -20]]
     ct_poles = [[-20, -20]]
     robot = ["paper"]               # built-in robots or robot files (relative to the spec)
@@ -65,10 +67,6 @@ from daejnea.study.sweep.engine import (
 from daejnea.study.sweep.run import METRICS, SweepError, run_one, scenario_of
 from daejnea.study.sweep.spec import AXES, RUN_DEFAULTS, SweepSpec, load_sweep, sweep_runs, swept_axes
 
-__all__ = ["AXES", "METRICS", "SweepError", "SweepSpec", "estimate_seconds", "load_sweep", "plot_sweep",
-           "run_one", "run_sweep", "scenario_of", "summarize", "swept_axes", "sweep_runs", "versions"]
-
-# the names these had when the package was one module (scripts and tests use them)
-_DEFAULTS = RUN_DEFAULTS
-_run_task = run_task
-_connect = connect
+__all__ = ["AXES", "METRICS", "RUN_DEFAULTS", "SweepError", "SweepSpec", "connect", "estimate_seconds", "load_sweep",
+           "plot_sweep", "run_one", "run_sweep", "run_task", "scenario_of", "summarize", "swept_axes", "sweep_runs",
+           "versions"]
