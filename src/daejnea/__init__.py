@@ -6,8 +6,8 @@ and the command line start fast):
 * recursion: :func:`rnea_derivatives` (and :func:`rnea_derivatives_batch`), :func:`frame_motion`,
   :func:`jacobian_transpose_derivatives`, on a ``pinocchio.Model`` or, in a loop, its
   :func:`kernel_model` (packed once); elastic joints: :func:`ejnea`, :class:`EJNEAResult`;
-* robots: :class:`ElasticJoints`, :class:`Payload`, :class:`DualArm`, :func:`load_robot` (a built-in
-  robot or a robot file);
+* robots: :class:`ElasticJoints` (with its :class:`JointLosses`), :class:`Payload`, :class:`DualArm`,
+  :func:`load_robot` (a built-in robot or a robot file);
 * the closed chain: :class:`ClosedChainSystem` (built once from a dual arm, a grasp and gravity; the
   IK, the planner, the controllers and the plant take it), :class:`Grasp`;
 * planning: :class:`ClosedChainIK`,
@@ -30,7 +30,8 @@ _EXPORTS = {
     "frame_motion": "dynamics.recursion", "jacobian_transpose_derivatives": "dynamics.recursion",
     "kernel_model": "dynamics.recursion",
     "ejnea": "dynamics.elastic", "EJNEAResult": "dynamics.elastic",
-    "ElasticJoints": "robots", "Payload": "robots", "DualArm": "robots", "load_robot": "robots",
+    "ElasticJoints": "robots", "JointLosses": "robots", "Payload": "robots", "DualArm": "robots",
+    "load_robot": "robots",
     "ClosedChainSystem": "system", "Grasp": "system", "ClosedChainIK": "planning.ik",
     "Planner": "planning.planner", "Plan": "planning.planner",
     "LoadDistribution": "dynamics.object", "object_wrench": "dynamics.object",

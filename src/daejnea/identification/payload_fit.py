@@ -44,10 +44,11 @@ class PayloadFit:
 
 
 def fit_payload(log: RobotLog, system: ClosedChainSystem, stiffness, flt: DerivativeFilter | None = None, *,
-                stride: int = 5) -> PayloadFit:
+                stride: int = 5, damping=None) -> PayloadFit:
     """The payload held by ``system`` (a :class:`~daejnea.system.ClosedChainSystem`, whose link model is
-    trusted) from ``log`` with the joint stiffness ``stiffness`` (nv,) [N m/rad] (every ``stride``-th sample
-    fitted)."""
+    trusted) from ``log`` with the joint stiffness ``stiffness`` (nv,) [N m/rad] and the spring damping
+    ``damping`` (nv,) [N m s/rad] (None: 0): ``tau_e = K (theta - q) + D (theta' - q')`` (every ``stride``-th
+    sample fitted)."""
     if not isinstance(system, ClosedChainSystem):
         raise ParameterError(f"system: expected a ClosedChainSystem (DualArm.closed_chain()), got "
                              f"{type(system).__name__}")
@@ -62,7 +63,10 @@ def fit_payload(log: RobotLog, system: ClosedChainSystem, stiffness, flt: Deriva
             continue
         qf = flt.smooth(q, step)
         dq, ddq = flt.derivatives(qf, step)
-        tau_e = K * (flt.smooth(th, step) - qf)
+        thf = flt.smooth(th, step)
+        tau_e = K * (thf - qf)
+        if damping is not None:
+            tau_e += np.asarray(damping, float) * (flt.derivatives(thf, step)[0] - dq)
         for k in range(edge, q.shape[0] - edge, stride):
             tau_arms = pin.rnea(model, data, qf[k], dq[k], ddq[k])
             J = system.hand_jacobians(qf[k])

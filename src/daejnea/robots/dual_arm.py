@@ -328,7 +328,7 @@ class DualArm:
         nv = self.model.nv
         return ClosedChainSystem(self.model, self.ee_frames, Grasp.of(self) if grasp is None else grasp, self.payload,
                                  self.elastic.stiffness_vector(nv), self.elastic.motor_inertia_vector(nv),
-                                 gravity=gravity, q0=self.q0, name=self.name)
+                                 gravity=gravity, q0=self.q0, name=self.name, losses=self.elastic.losses)
 
     def joint_summaries(self) -> list[JointSummary]:
         """One :class:`JointSummary` per movable joint, in model order."""

@@ -227,7 +227,8 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
     def robust():
         from daejnea.control.robust import RobustTracking
 
-        return RobustTracking(own_chain, own_plan(), scenario.task.dt, control.robust)
+        return RobustTracking(own_chain, own_plan(), scenario.task.dt, control.robust,
+                              friction_velocity=control.compensation)
 
     def passivity():
         from daejnea.control.passivity import PassivityControl
@@ -236,8 +237,10 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
 
     controllers = {
         "fl": lambda: FeedbackLinearization(own_chain, plan, FLGains.from_poles(control.fl_poles, nv),
-                                            hold_compensation=control.hold_compensation),
-        "ct": lambda: ComputedTorque(own_chain, plan, PDGains.from_poles(control.ct_poles, nv)),
+                                            hold_compensation=control.hold_compensation,
+                                            friction_velocity=control.compensation),
+        "ct": lambda: ComputedTorque(own_chain, plan, PDGains.from_poles(control.ct_poles, nv),
+                                     friction_velocity=control.compensation),
         "robust": robust,
         "passivity": passivity,
     }

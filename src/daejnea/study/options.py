@@ -212,6 +212,8 @@ OPTIONS: dict[str, Option] = {o.name: o for o in (
            help="feedback linearization's torque over a period: the law extrapolated to mid-period or held "
                 "as computed"),
     Option("model_seed", ("control.model_seed",), flag=False),
+    Option("compensate_friction", ("control.compensate_friction",), flag=False),
+    Option("friction_velocity", ("control.friction_velocity",), flag=False),
     Option("velocity_filter", ("sensing.velocity_filter",), metavar="HZ"),
     Option("torque_limit", ("sensing.torque_limit",), type=torque_limit, metavar="effort|N_M"),
     Option("seed", ("sensing.seed", "control.model_seed"),

@@ -37,6 +37,8 @@ scenario file (TOML, :func:`load_scenario`), from the command line, or in Python
     [control]
     controllers = ["fl", "ct"]       # feedback linearization, computed torque, robust, passivity (daejnea.control)
     model_error = 0.0                # fraction of error in the controllers' dynamic parameters
+    compensate_friction = true       # add the model's drive friction along the plan (daejnea.control.friction)
+    friction_velocity = 0.02         # [rad/s] over which the compensation passes through zero (a tanh)
     [control.fl]
     poles = [-20.0, -20.0, -20.0, -20.0]   # [1/s] of every joint's error quartic (eq. 56)
     hold_compensation = true               # the law extrapolated to mid-period
@@ -64,7 +66,8 @@ scenario file (TOML, :func:`load_scenario`), from the command line, or in Python
     torque_limit = "effort"          # the robot's effort limits, or a value [N m]
     seed = 0                         # of the noise
 
-    [plant]                          # the plant's losses (all 0 by default; daejnea.robots.losses)
+    [plant]                          # the plant's losses (default: the robot file's [elastic] ones; a key
+                                     #  here replaces the robot file's for every joint)
     engine = "own"                   # or "mujoco": close the loops on the MuJoCo twin (daejnea[validate])
     spring_damping = 0.5             # [N m s/rad]: tau_e = K (theta - q) + D (theta' - q')
     viscous = 0.1                    # [N m s/rad] motor friction
@@ -101,7 +104,7 @@ from daejnea.study.control import ControlSettings
 from daejnea.study.options import ENGINES, OPTIONS
 from daejnea.study.task import SinusoidMotion, Task, Waypoint, WaypointMotion
 
-__all__ = ["Scenario", "load_scenario"]
+__all__ = ["Scenario", "load_scenario", "robot_dissipation"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,7 +112,8 @@ class Scenario:
     """A loaded ``robot`` (:class:`~daejnea.robots.DualArm`), its ``task`` and ``control``; ``file`` and
     ``file_text``: the scenario file it came from (None if built in code); ``sensing``
     (:class:`~daejnea.sim.sensing.Sensing`: what the controllers measure, the torque limit) and
-    ``dissipation`` (:class:`~daejnea.sim.plant.Dissipation`: the plant's losses), both off by default;
+    ``dissipation`` (:class:`~daejnea.sim.plant.Dissipation`: the plant's losses; by default the robot
+    file's, :func:`robot_dissipation`), sensing off by default;
     ``engine``: the plant the controllers close the loop on, ``"own"`` (:class:`~daejnea.sim.plant.ElasticPlant`)
     or ``"mujoco"`` (its MuJoCo twin, :class:`~daejnea.sim.twins.mujoco_twin.MujocoTwin`: an engine nobody here wrote,
     whose soft weld at the grasp is compliance no controller models)."""
@@ -120,10 +124,12 @@ class Scenario:
     file: Path | None = None
     file_text: str | None = None
     sensing: Sensing = field(default_factory=Sensing)
-    dissipation: Dissipation = field(default_factory=Dissipation)
+    dissipation: Dissipation = None  # type: ignore[assignment]  # None: the robot file's losses (__post_init__)
     engine: str = "own"
 
     def __post_init__(self):
+        if self.dissipation is None:
+            object.__setattr__(self, "dissipation", robot_dissipation(self.robot))
         if self.engine not in ENGINES:
             raise ParameterError(f"engine: {self.engine!r} is not one of {', '.join(ENGINES)}")
 
@@ -174,8 +180,9 @@ class Scenario:
 
     @property
     def plant_dissipation(self) -> Dissipation:
-        """The losses the run's plant has (:class:`~daejnea.sim.plant.Dissipation`): the scenario's
-        ``[plant]`` with the options applied (the command line's, a sweep's axes)."""
+        """The losses the run's plant has (:class:`~daejnea.sim.plant.Dissipation`): the robot file's
+        (:func:`robot_dissipation`), with the scenario's ``[plant]`` keys in their place and the options
+        applied on top (the command line's, a sweep's axes)."""
         return self.dissipation
 
     def describe(self) -> dict:
@@ -205,13 +212,27 @@ def _sensing(t: Table | None) -> Sensing:
         raise ScenarioFileError(t.path, "[sensing]", str(exc)) from None
 
 
-def _dissipation(t: Table | None) -> Dissipation:
+def robot_dissipation(robot: DualArm, **overrides) -> Dissipation:
+    """The plant's losses of ``robot``: its robot file's drive losses (the ``losses`` of its
+    :class:`~daejnea.robots.ElasticJoints`, :meth:`Dissipation.of <daejnea.sim.plant.Dissipation.of>`; a
+    lossless robot's: the defaults), with ``overrides`` (a scenario's ``[plant]`` keys: losses,
+    ``friction_model``, ``coulomb_velocity``) in their place."""
+    losses = robot.elastic.losses
+    own = Dissipation.of(losses) if losses.active else Dissipation()
+    if not overrides:
+        return own
+    return Dissipation(**{**{k: getattr(own, k) for k in keys(Dissipation)}, **overrides})
+
+
+def _plant_keys(t: Table | None) -> dict:
     if t is None:
-        return Dissipation()
+        return {}
+    kw = read_table(t, Dissipation)
     try:
-        return Dissipation(**read_table(t, Dissipation))
+        Dissipation(**kw)  # a bad [plant] key is the scenario file's error
     except ParameterError as exc:
         raise ScenarioFileError(t.path, "[plant]", str(exc)) from None
+    return kw
 
 
 _TASK_KEYS = (*keys(Task, readable=True), "sinusoid", "waypoints", "push")
@@ -289,7 +310,7 @@ def load_scenario(path, *, robot=None, visuals: bool = False) -> Scenario:
     control_t = top.table("control", _CONTROL_KEYS)
     sensing = _sensing(top.table("sensing", keys(Sensing)))
     plant_t = top.table("plant", _PLANT_KEYS)
-    dissipation = _dissipation(plant_t)
+    plant_kw = _plant_keys(plant_t)  # checked before the robot loads
     engine = ("own" if plant_t is None or "engine" not in plant_t
               else plant_t.string("engine", required=True, choices=ENGINES))
     try:
@@ -320,8 +341,8 @@ def load_scenario(path, *, robot=None, visuals: bool = False) -> Scenario:
             passivity = control_t.table("passivity", keys(PassivityGains))
             if passivity is not None:
                 control_kw["passivity"] = PassivityGains(**read_table(passivity, PassivityGains))
-        return Scenario(robot, Task(**task_kw), ControlSettings(**control_kw), path, text, sensing, dissipation,
-                        engine)
+        return Scenario(robot, Task(**task_kw), ControlSettings(**control_kw), path, text, sensing,
+                        robot_dissipation(robot, **plant_kw), engine)
     except ScenarioFileError:
         raise
     except DaejneaError as exc:
