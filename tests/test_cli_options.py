@@ -50,7 +50,10 @@ def test_every_flags_help_shows_the_default_scenarios_value(paper_arm):
                  else _value_in(scenario, option.targets[0]))
         if option.words is not None:
             value = next(w for w, v in option.words.items() if v == value)
-        assert action.help.endswith(f"(default {default_text(value)})"), (name, action.help)
+        # a drive loss defaults to the robot file's (the paper's robot has none: the field's default)
+        shown_default = (f"(default: the robot file's [elastic] value, else {default_text(value)})"
+                         if option.from_robot_file else f"(default {default_text(value)})")
+        assert action.help.endswith(shown_default), (name, action.help)
         assert action.default is None  # not given: the scenario file's value holds
         shown += 1
     # the 24 flags, the redundancy law and timing, and the drive's static friction, Stribeck velocity, load

@@ -17,7 +17,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from daejnea.config.schema import Param, field_default, params, plain
+from daejnea.config.schema import Param, field_default, keys, params, plain
 from daejnea.core.errors import ParameterError
 from daejnea.sim.plant import Dissipation
 from daejnea.sim.sensing import Sensing
@@ -131,7 +131,18 @@ class Option:
         default = self.default
         if self.words is not None:
             default = next(w for w, v in self.words.items() if v == default)
+        if self.from_robot_file:
+            return f"{text} (default: the robot file's [elastic] value, else {default_text(default)})"
         return f"{text} (default {default_text(default)})"
+
+    @property
+    def from_robot_file(self) -> bool:
+        """Whether the option sets a drive loss, whose default is the robot file's (``[elastic]``, see
+        :class:`~daejnea.robots.losses.JointLosses`) before the field's."""
+        from daejnea.robots.losses import JointLosses
+
+        losses = set(keys(JointLosses))
+        return all(t.startswith("dissipation.") and t.split(".", 1)[1] in losses for t in self.targets)
 
     @property
     def flag_text(self) -> str:
