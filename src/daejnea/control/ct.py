@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from daejnea.control.checks import closed_chain
 from daejnea.control.friction import FRICTION_VELOCITY, period_average, planned_friction
 from daejnea.control.gains import PDGains
 from daejnea.core.checks import check_measurements
-from daejnea.core.errors import ParameterError
 from daejnea.dynamics.recursion import rnea_derivatives
 from daejnea.planning.planner import PlanSamples
 from daejnea.system import ClosedChainSystem
@@ -27,11 +27,8 @@ class ComputedTorque:
 
     def __init__(self, system: ClosedChainSystem, plan, gains: PDGains, *,
                  friction_velocity: float | None = FRICTION_VELOCITY):
-        if not isinstance(system, ClosedChainSystem):
-            raise ParameterError(f"system: expected a ClosedChainSystem (DualArm.closed_chain()), got "
-                                 f"{type(system).__name__}")
         #: The controller's :class:`~daejnea.system.ClosedChainSystem` (its rigid model is the law's).
-        self.system = system
+        self.system = system = closed_chain(system, "computed torque")
         self.plan, self.gains = plan, gains
         f_hat = None if friction_velocity is None else planned_friction(system.losses, plan, friction_velocity)
         self._friction = None if f_hat is None else period_average(f_hat)

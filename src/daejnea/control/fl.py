@@ -35,10 +35,10 @@ from typing import NamedTuple
 import numpy as np
 
 from daejnea import _kernels as kn
+from daejnea.control.checks import closed_chain
 from daejnea.control.friction import FRICTION_VELOCITY, period_average, planned_friction
 from daejnea.control.gains import FLGains
 from daejnea.core.checks import check_array, check_measurements
-from daejnea.core.errors import ParameterError
 from daejnea.planning.planner import PlanSamples
 from daejnea.system import ClosedChainSystem
 
@@ -74,12 +74,7 @@ class FLEstimator:
     """
 
     def __init__(self, system: ClosedChainSystem):
-        if not isinstance(system, ClosedChainSystem):
-            raise ParameterError(f"system: expected a ClosedChainSystem (DualArm.closed_chain()), got "
-                                 f"{type(system).__name__}")
-        self.system = s = system
-        if s.K is None:
-            raise ParameterError(f"{s.name}: feedback linearization needs the joint stiffness K")
+        self.system = s = closed_chain(system, "feedback linearization", elastic=True)
         hands, ii = s.hand_rows
         self._kernel = kn.Controller(s.kernel.core, hands, ii, s.hand_heads, np.ascontiguousarray(s.grasp.a_M_obj),
                                      s.mass, s.payload_rotational_inertia, s.payload_com, s.gravity, s.K, s.B)

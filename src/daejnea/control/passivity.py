@@ -59,6 +59,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from daejnea.config.schema import describe, param
+from daejnea.control.checks import closed_chain, control_period
+from daejnea.control.friction import period_average
 from daejnea.core.errors import ParameterError, ShapeError, SingularConfiguration
 from daejnea.core.geometry import skew
 
@@ -148,25 +150,15 @@ class PassivityControl:
 
         from daejnea.control.internal_force import internal_force_map
         from daejnea.planning.planner import PlanSamples
-        from daejnea.system import ClosedChainSystem
 
-        if not isinstance(robot, ClosedChainSystem):
-            raise ParameterError(f"system: expected a ClosedChainSystem (DualArm.closed_chain()), got "
-                                 f"{type(robot).__name__}")
         self.gains = gains = PassivityGains() if gains is None else gains
-        self.system = system = robot
-        if system.K is None:
-            raise ParameterError(f"{system.name}: the passivity controller needs the joint stiffness K")
+        self.system = system = closed_chain(robot, "passivity controller", elastic=True)
         nv = system.nv
-        t = np.asarray(plan.t, float)
-        if t.size < 2 or abs((t[1] - t[0]) - dt) > 1e-9 * max(dt, 1.0):
-            raise ParameterError(f"passivity controller: the plan's step {t[1] - t[0] if t.size > 1 else None} s "
-                                 f"is not the control period dt = {dt} s")
-        self._dt = float(dt)
+        self._dt = control_period(plan, dt, "passivity controller")
         self._samples = PlanSamples(plan, "passivity controller")
         q_d, theta_d = np.asarray(plan.q, float), np.asarray(plan.theta, float)
         tau = np.asarray(plan.tau, float)
-        self._ff = np.concatenate([0.5 * (tau[:-1] + tau[1:]), tau[-1:]])  # mid-period feedforward
+        self._ff = period_average(tau)  # mid-period feedforward
         self._qd, self._thd = q_d[:, :2], theta_d[:, :2]
         self._moving = np.abs(q_d[:, 1]).max(axis=1) > REST_SPEED
         K, B = np.asarray(system.K, float), np.asarray(system.B, float)

@@ -45,6 +45,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from daejnea.config.schema import describe, param
+from daejnea.control.checks import closed_chain, control_period
 from daejnea.control.friction import FRICTION_VELOCITY, period_average, planned_friction
 from daejnea.core.errors import ParameterError, ShapeError, SingularConfiguration
 
@@ -138,22 +139,12 @@ class RobustTracking:
         from scipy.linalg import null_space
 
         from daejnea.planning.planner import PlanSamples  # here: a scenario reads RobustGains without the dynamics
-        from daejnea.system import ClosedChainSystem
 
-        if not isinstance(system, ClosedChainSystem):
-            raise ParameterError(f"system: expected a ClosedChainSystem (DualArm.closed_chain()), got "
-                                 f"{type(system).__name__}")
         self.gains = gains = RobustGains() if gains is None else gains
         #: The controller's :class:`~daejnea.system.ClosedChainSystem`.
-        self.system = system
-        if system.K is None:
-            raise ParameterError(f"{system.name}: the robust controller needs the joint stiffness K")
+        self.system = system = closed_chain(system, "robust controller", elastic=True)
         nv = system.nv
-        t = np.asarray(plan.t, float)
-        if t.size < 2 or abs((t[1] - t[0]) - dt) > 1e-9 * max(dt, 1.0):
-            raise ParameterError(f"robust controller: the plan's step {t[1] - t[0] if t.size > 1 else None} s is not "
-                                 f"the control period dt = {dt} s")
-        self._dt = float(dt)
+        self._dt = control_period(plan, dt, "robust controller")
         self._samples = PlanSamples(plan, "robust controller")
         q_d, theta_d = np.asarray(plan.q, float), np.asarray(plan.theta, float)  # (T, levels, nv)
         tau = np.asarray(plan.tau, float)
@@ -162,6 +153,7 @@ class RobustTracking:
         if f_hat is not None:  # the model's friction on the motor side, along the plan
             self._ff = self._ff + period_average(f_hat)
         K, B = system.K, system.B
+        assert K is not None and B is not None  # an elastic chain (closed_chain above): the checker cannot see it
         q0 = q_d[0, 0]
         Mo = system.carried_inertia(q0)  # M + J_o^T Y J_o: the object carried by hand a
         Jc = system.closure_jacobian(q0)
