@@ -36,7 +36,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -48,7 +48,7 @@ if TYPE_CHECKING:
     from daejnea.planning.planner import Plan
 
 __all__ = ["MAX_STRETCH", "RESOLUTION", "TIMINGS", "Retiming", "limit_ratios", "refusal", "retime",
-           "torque_rate", "violations"]
+           "torque_rate", "violations", "within_margin"]
 
 log = logging.getLogger(__name__)
 
@@ -101,37 +101,70 @@ class Retiming:
     tried: int
 
 
+def within_margin(limits: JointLimits, margin: float, rest: np.ndarray | None = None) -> JointLimits:
+    """The limits the time scaling aims at, ``margin`` (``[task] limit_margin``) kept free for the closed loop:
+    every velocity and torque-rate limit times ``1 - margin``; the effort limit less ``margin`` times the part
+    of it that the motor torque at rest ``rest`` (nv,) [N m] leaves (gravity and the squeeze hold the object
+    whatever the timing: ``e - margin (e - |rest|)``, ``(1 - margin) e`` without ``rest``); the position limits
+    as they are (the path's, which no timing changes)."""
+    if not 0.0 <= margin < 1.0:
+        raise ParameterError(f"limit_margin: {margin!r} is not a fraction in [0, 1)")
+    if margin == 0.0:
+        return limits
+    e = limits.effort
+    held = np.zeros(e.size) if rest is None else np.minimum(np.abs(rest), e)
+    return replace(limits, velocity=(1.0 - margin) * limits.velocity,
+                   effort=np.where(np.isfinite(e), e - margin * (np.where(np.isfinite(e), e, 0.0) - held), e),
+                   torque_rate=(1.0 - margin) * limits.torque_rate)
+
+
 def retime(plan_of: Callable[[int], Plan], limits: JointLimits, periods: int, timing: str, *,
-           ignore: frozenset = frozenset()) -> Retiming:
+           ignore: frozenset = frozenset(), margin: float = 0.0) -> Retiming:
     """The timing of a task under ``limits`` (but the ``(joint, kind)`` pairs of ``ignore``). ``plan_of(N)``
     plans the task retimed to ``N`` periods (the given timing is ``periods``); ``timing`` one of
-    :data:`TIMINGS`."""
+    :data:`TIMINGS`. ``"scaled"`` and ``"fastest"`` aim at the drive limits less ``margin``
+    (:func:`within_margin`, the torque at rest that of the task's own plan's first sample); the outcome's ``violations`` are those of the limits themselves (``"as-given"``
+    is checked against them alone)."""
     if timing not in TIMINGS:
         raise ParameterError(f"timing: {timing!r} is not one of {', '.join(TIMINGS)}")
-    found: dict[int, tuple[list, dict]] = {}  # per N tried: its violations and limit ratios
+    target = limits
+    found: dict[int, tuple[list, list, dict]] = {}  # per N tried: its violations, those of target, target ratios
     kept: dict[int, Plan] = {}  # the plans still needed: the latest feasible one and the latest tried
+
+    def check(n: int, plan: Plan) -> None:
+        bad = violations(target, plan, ignore)
+        real = bad if target is limits else violations(limits, plan, ignore)
+        found[n] = (real, bad, limit_ratios(target, plan, ignore))
 
     def attempt(n: int) -> bool:
         if n not in found:
             plan = plan_of(n)
-            bad = violations(limits, plan, ignore)
-            found[n] = (bad, limit_ratios(limits, plan, ignore))
-            for m in [m for m in kept if found[m][0] or not bad]:
+            check(n, plan)
+            for m in [m for m in kept if found[m][1] or not found[n][1]]:
                 del kept[m]
             kept[n] = plan
-        return not found[n][0]
+        return not found[n][1]
 
     def guess(n: int) -> int:  # the closed-form bounds of the plan at n: ratio (T / (n' dt))^k <= ratio (n/n')^k
-        need = max((v ** (1.0 / _ORDER[k]) for k, v in found[n][1].items() if v > 0), default=0.0)
+        need = max((v ** (1.0 / _ORDER[k]) for k, v in found[n][2].items() if v > 0), default=0.0)
         return max(1, math.ceil(n * need * (1.0 + 0.5 * RESOLUTION)))
 
     def done(n: int) -> Retiming:
+        if found[n][1] and not found[n][0]:
+            log.warning("time scaling (%s): %d periods cross the limits less the margin %g but none of the "
+                        "limits themselves", timing, n, margin)
         return Retiming(n, periods / n, kept[n], found[n][0], len(found))
 
     feasible = attempt(periods)
-    if timing == "as-given" or (timing == "scaled" and feasible):
+    if timing == "as-given":
         return done(periods)
-    if any(v.kind == "position" for v in found[periods][0]):  # the path's: no timing helps
+    if margin > 0.0:  # the task's own plan checked again, against the limits less the margin
+        target = within_margin(limits, margin, kept[periods].tau[0])
+        check(periods, kept[periods])
+        feasible = not found[periods][1]
+    if timing == "scaled" and feasible:
+        return done(periods)
+    if any(v.kind == "position" for v in found[periods][1]):  # the path's: no timing helps
         return done(periods)
     longest, shortest = math.ceil(periods * MAX_STRETCH), max(1, math.floor(periods / MAX_STRETCH))
     # the smallest feasible N (the limits grow as N shrinks): a bracket bad < good, bad infeasible

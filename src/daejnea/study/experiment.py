@@ -168,7 +168,8 @@ def plan_scenario(scenario: Scenario, *, progress: bool | None = None, allow_vio
         built[n] = (t, system)
         return plan
 
-    timed = retime(plan_of, robot.limits, task.periods, task.timing, ignore=ignore)
+    timed = retime(plan_of, robot.limits, task.periods, task.timing, ignore=ignore,
+                   margin=task.limit_margin)
     new_task, system = built[timed.periods]
     scenario = replace(scenario, task=new_task)
     plan = replace(timed.plan, provenance=scenario.describe())
@@ -193,6 +194,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
     model: the controllers' own :class:`~daejnea.robots.DualArm` (e.g. an identified one; the same
     kinematics as the scenario's robot, which stays the plant); default: the scenario's robot, off by
     its ``model_error`` and ``model_spread``."""
+    from daejnea.planning.time_scaling import torque_rate
     from daejnea.sim.plant import ElasticPlant
     from daejnea.sim.sensing import ModelObserver, SensedController
 
@@ -282,7 +284,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
         metrics.update(grasp_metrics(system.system, sim.q, sim.object_pose))  # slip and drop (a friction grasp)
         if sim.diverged_at is not None:
             log.info("%s: the closed loop diverged at t = %.3f s (metrics up to then)", name, sim.diverged_at)
-        violations = robot.limits.check(sim.t, sim.q, sim.dq, sim.tau)
+        violations = robot.limits.check(sim.t, sim.q, sim.dq, sim.tau, torque_rate(sim.t, sim.tau))
         # a closed chain logs the hand wrenches and the object's motion (the twin with object_state)
         assert sim.F is not None and sim.object_pose is not None and V is not None
         result.runs[name] = ControllerRun(name, sim.t, sim.q, sim.dq, sim.theta, sim.tau, sim.F,

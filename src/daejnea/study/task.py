@@ -96,6 +96,10 @@ TIMINGS = ("as-given", "scaled", "fastest")
 #: joint path, daejnea.planning.time_scaling).
 LIMIT_GAIN_PER_TASK = 48.0
 
+#: The time scaling's default headroom for the closed loop: a retimed plan keeps each drive limit within
+#: (1 - LIMIT_MARGIN) of it (docs/limits.md, "Headroom for the closed loop").
+LIMIT_MARGIN = 0.1
+
 #: The most samples of one task (its plan holds 5 levels of q and 3 of F per sample in memory).
 MAX_SAMPLES = 1_000_000
 
@@ -108,7 +112,9 @@ class Task:
     ``redundancy`` resolution ("limits": the null-space term that keeps the joints off their limits,
     :mod:`daejnea.planning.ik`; "min-norm": the paper's eq. (10); None, the default: "limits", or
     "min-norm" under ``ik = "paper"``, whose levels are the minimum-norm law's) and the ``timing``
-    (:mod:`daejnea.planning.time_scaling`: "as-given", "scaled", "fastest")."""
+    (:mod:`daejnea.planning.time_scaling`: "as-given", "scaled", "fastest") with its
+    ``limit_margin``, the fraction of each drive limit a scaled or fastest timing keeps free for the closed
+    loop."""
 
     duration: float = param(2.0, kind="number", unit="s", minimum="> 0", help="the task's duration")
     dt: float = param(1e-3, kind="number", unit="s", minimum="> 0", help="sampling and control period")
@@ -125,6 +131,9 @@ class Task:
     timing: str = param("scaled", kind="string", choices=TIMINGS,
                         help="as-given, scaled (stretched only if a limit needs it; the default) or fastest "
                              "(the shortest duration within the limits)")
+    limit_margin: float = param(LIMIT_MARGIN, kind="number", minimum=">= 0",
+                                help="the closed loop's headroom: scaled and fastest timings keep every velocity, "
+                                     "effort and torque-rate limit within (1 - limit_margin) of it")
 
     def __post_init__(self):
         object.__setattr__(self, "duration", check_positive("duration", self.duration, "s"))
@@ -152,6 +161,10 @@ class Task:
                                  "those of the minimum-norm law")
         if self.timing not in TIMINGS:
             raise ParameterError(f"timing: {self.timing!r} is not one of {', '.join(TIMINGS)}")
+        margin = float(self.limit_margin)
+        if not 0.0 <= margin < 1.0:
+            raise ParameterError(f"limit_margin: {self.limit_margin!r} is not a fraction in [0, 1)")
+        object.__setattr__(self, "limit_margin", margin)
         if isinstance(self.motion, WaypointMotion):
             for i, w in enumerate(self.motion.waypoints):
                 if not 0.0 < w.t <= self.duration:
