@@ -23,9 +23,10 @@ def baxter():
     return load_robot("baxter", visuals=False)
 
 
-def _task(timing: str, duration: float = 2.0) -> Task:
+def _task(timing: str, duration: float = 2.0, margin: float = 0.0) -> Task:
+    """The task of these tests, with no headroom unless ``margin`` (the search meets the limits themselves)."""
     w = WaypointMotion((Waypoint(0.5 * duration, (0.03, 0.0, 0.02), (0.0, 0.0, 0.25)), Waypoint(duration)))
-    return Task(duration=duration, dt=DT, squeeze=2.0, motion=w, timing=timing)
+    return Task(duration=duration, dt=DT, squeeze=2.0, motion=w, timing=timing, limit_margin=margin)
 
 
 @pytest.fixture(scope="module")
@@ -152,3 +153,50 @@ def test_the_command_line_refuses_and_allows(tmp_path, capsys):
     assert main(["plan", "--scenario", str(scenario), "--out", out]) == 0
     text = capsys.readouterr().out
     assert "timing scaled: the task's 2 s retimed to " in text and "plan: within every joint limit" in text
+
+
+@pytest.mark.parametrize("kind", ["velocity", "torque_rate"])
+def test_the_margin_is_kept_by_the_plan(baxter, given, kind):
+    """With limit_margin = 0.25, 'scaled' keeps the active limit within 0.75 of it (RESOLUTION of the duration from
+    it: a step shorter uses more than 0.75), longer than without a margin; 'as-given' is checked against the limit
+    itself (a plan at 0.8 of it is accepted)."""
+    margin = 0.25
+    k = int(np.argmax(_peaks(given.plan)[kind]))
+    limit = np.full(baxter.nv, np.inf)
+    limit[k] = 0.6 * _peaks(given.plan)[kind][k]
+    robot = _with(baxter, **{kind: limit})
+    timed = plan_scenario(Scenario(robot, _task("scaled", margin=margin)))
+    use = _peaks(timed.plan)[kind][k] / limit[k]
+    assert use <= 1.0 - margin + 1e-12
+    task = timed.scenario.task
+    shorter = task.retimed(task.periods - max(1, int(RESOLUTION * _task("as-given").periods)))
+    again = plan_scenario(Scenario(robot, replace(shorter, timing="as-given")), allow_violations=True).plan
+    assert _peaks(again)[kind][k] / limit[k] > 1.0 - margin
+    plain = plan_scenario(Scenario(robot, _task("scaled"))).scenario.task.duration
+    assert task.duration > plain
+    # as-given: the margin is no limit of its own
+    limit[k] = _peaks(given.plan)[kind][k] / 0.8
+    ok = plan_scenario(Scenario(_with(baxter, **{kind: limit}), _task("as-given", margin=margin)))
+    assert ok.violations == [] and ok.scenario.task.duration == 2.0
+
+
+def test_a_scaled_task_runs_robust_within_every_limit(baxter):
+    """Baxter's own limits, a task 1.7x too fast for its velocity limits, the default margin, robust on a model
+    off by 20% (seeded): the plan is stretched and the closed loop crosses no limit (position, velocity, effort,
+    torque rate), its worst velocity within (1 - margin / 2) of the limit."""
+    from daejnea.study.control import ControlSettings
+    from daejnea.study.experiment import run_experiment
+    from daejnea.study.task import LIMIT_MARGIN
+
+    xyz, rpy = (0.04, 0.0, 0.02), (0.0, 0.0, 0.35)
+    w = WaypointMotion((Waypoint(1.0, xyz, rpy), Waypoint(2.0, tuple(-x for x in xyz), tuple(-r for r in rpy)),
+                        Waypoint(3.0)))
+    task = Task(duration=3.0, dt=DT, squeeze=2.0, motion=w)
+    assert task.limit_margin == LIMIT_MARGIN
+    run = run_experiment(Scenario(baxter, task, ControlSettings(controllers=("robust",), model_spread=0.2,
+                                                                model_seed=3)), progress=False)
+    assert run.scenario.task.duration > 3.0
+    robust = run.runs["robust"]
+    assert robust.violations == []
+    velocity = np.max(np.abs(robust.dq) / baxter.limits.velocity)
+    assert velocity <= 1.0 - 0.5 * LIMIT_MARGIN

@@ -123,8 +123,8 @@ def retime(plan_of: Callable[[int], Plan], limits: JointLimits, periods: int, ti
     """The timing of a task under ``limits`` (but the ``(joint, kind)`` pairs of ``ignore``). ``plan_of(N)``
     plans the task retimed to ``N`` periods (the given timing is ``periods``); ``timing`` one of
     :data:`TIMINGS`. ``"scaled"`` and ``"fastest"`` aim at the drive limits less ``margin``
-    (:func:`within_margin`, the torque at rest that of the task's own plan's first sample); the outcome's ``violations`` are those of the limits themselves (``"as-given"``
-    is checked against them alone)."""
+    (:func:`within_margin`, the torque at rest that of the task's own plan's first sample); the outcome's
+    ``violations`` are those of the limits themselves (``"as-given"`` is checked against them alone)."""
     if timing not in TIMINGS:
         raise ParameterError(f"timing: {timing!r} is not one of {', '.join(TIMINGS)}")
     target = limits
