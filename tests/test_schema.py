@@ -110,7 +110,7 @@ def test_field_default_is_the_default_or_a_fresh_factory_value():
 
 
 def test_the_scenario_tables_take_the_declared_fields():
-    assert keys(Task, readable=True) == ("duration", "dt", "squeeze", "ik", "redundancy", "timing")
+    assert keys(Task, readable=True) == ("duration", "dt", "squeeze", "ik", "redundancy", "timing", "limit_margin")
     readable = ("controllers", "model_error", "model_spread", "model_seed", "compensate_friction", "friction_velocity",
                 "observer")
     assert keys(ControlSettings, readable=True) == readable

@@ -200,3 +200,11 @@ def test_a_scaled_task_runs_robust_within_every_limit(baxter):
     assert robust.violations == []
     velocity = np.max(np.abs(robust.dq) / baxter.limits.velocity)
     assert velocity <= 1.0 - 0.5 * LIMIT_MARGIN
+
+
+@pytest.mark.parametrize("margin", [-0.1, 1.0, float("nan")])
+def test_a_margin_outside_0_1_is_refused(margin):
+    from daejnea.core.errors import ParameterError
+
+    with pytest.raises(ParameterError, match=r"limit_margin: .* is not a fraction in \[0, 1\)"):
+        _task("scaled", margin=margin)

@@ -21,7 +21,8 @@ __all__ = ["CONTROL_OPTIONS", "LOOP_OPTIONS", "TASK_OPTIONS", "add_fields", "add
 
 #: The scenario options that plan and simulate take as flags, in the order of their help; then simulate's
 #: controller options and its loop options.
-TASK_OPTIONS = ("duration", "dt", "squeeze", "amplitude", "frequency", "ik", "redundancy", "timing")
+TASK_OPTIONS = ("duration", "dt", "squeeze", "amplitude", "frequency", "ik", "redundancy", "timing",
+                "limit_margin")
 CONTROL_OPTIONS = ("controllers", "fl_poles", "ct_poles", "model_error")
 LOOP_OPTIONS = ("encoder_counts", "noise", "velocity", "velocity_filter", "delay", "torque_limit",
                 "hold_compensation", "observer", "model_spread", "seed", "stiffness_scale", "spring_damping", "plant",
