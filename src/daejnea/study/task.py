@@ -132,9 +132,9 @@ class Task:
                         help="as-given, scaled (stretched only if a limit needs it; the default) or fastest "
                              "(the shortest duration within the limits)")
     limit_margin: float = param(LIMIT_MARGIN, kind="number", minimum=">= 0",
-                                help="the closed loop's headroom, a fraction in [0, 1): scaled and fastest timings keep "
-                                     "each velocity and torque-rate limit within (1 - limit_margin) of it, and that "
-                                     "fraction of the effort the torque at rest leaves")
+                                help="the closed loop's headroom, a fraction in [0, 1): scaled and fastest timings "
+                                     "keep each velocity and torque-rate limit within (1 - limit_margin) of it, and "
+                                     "that fraction of the effort the torque at rest leaves")
 
     def __post_init__(self):
         object.__setattr__(self, "duration", check_positive("duration", self.duration, "s"))
