@@ -112,7 +112,7 @@ hold_compensation = false
 @pytest.mark.parametrize(("text", "message"), [
     ("robt = 'paper'", r"unknown key 'robt' at the top level; valid keys: robot, task, control"),
     ("[task]\nduraton = 1.0", r"unknown key 'duraton' in \[task\]; valid keys: duration, dt, squeeze, ik, "
-                              r"redundancy, timing, sinusoid, waypoints"),
+                              r"redundancy, timing, limit_margin, sinusoid, waypoints"),
     ("[task]\nduration = -1.0", r"\[task\] duration = -1.0: must be > 0 \[s\]"),
     ("[task]\n[[task.waypoints]]\nt = 1.0\n[[task.waypoints]]\nt = 0.5",
      r"\[\[task.waypoints\]\] #2 t = 0.5: waypoint times must increase: waypoint 1 is at 1 s"),
