@@ -189,7 +189,7 @@ OPTIONS: dict[str, Option] = {o.name: o for o in (
     Option("ik", ("task.ik",)),
     Option("redundancy", ("task.redundancy",)),
     Option("timing", ("task.timing",)),
-    Option("limit_margin", ("task.limit_margin",), type=float, metavar="F", axis="a fraction in [0, 1)"),
+    Option("limit_margin", ("task.limit_margin",), type=float, metavar="F"),
     Option("plant", ("engine",), axis="own or mujoco (the engine the loop closes on)"),
     Option("model_spread", ("control.model_spread",), type=float, metavar="F", axis="a fraction in [0, 0.9)"),
     Option("sigma_q", ("sensing.sigma_q", "sensing.sigma_theta"), flag=False,
