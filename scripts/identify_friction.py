@@ -4,8 +4,8 @@ realistic sensing on a plant with the issue's losses, identify; the errors again
     python scripts/identify_friction.py ROBOT [--duration 20] [--draw 0] [--table]
 
 The plant: ROBOT's robot file with every joint's K and B off by its own uniform fraction within +-10%
-(seed 1000 + draw), spring damping 2 N m s/rad, viscous 0.5 N m s/rad, Coulomb 1 N m (the plant's tanh at
-0.01 rad/s); the ``daejnea excite`` motion of the robot file under ``robust`` (the robot file as its
+(seed 1000 + draw), spring damping 2 N m s/rad, viscous 0.5 N m s/rad, Coulomb 1 N m, breakaway 1.3 N m (the
+plant's stick-slip model); the ``daejnea excite`` motion of the robot file under ``robust`` (the robot file as its
 model), 20-bit encoders on both sides, differenced velocities, noise 1e-5 rad and 1e-3 rad/s.
 """
 
@@ -27,7 +27,44 @@ from daejnea.sim.plant import Dissipation
 from daejnea.sim.sensing import Sensing
 from daejnea.study.experiment import run_experiment
 
-PLANT = Dissipation(spring_damping=2.0, viscous=0.5, coulomb=1.0, friction_model="tanh", coulomb_velocity=0.01)
+PLANT = Dissipation(spring_damping=2.0, viscous=0.5, coulomb=1.0, static_friction=1.3)
+
+
+def identification_errors(prior, plant: Dissipation, *, duration: float = 20.0, draw: int = 0) -> dict:
+    """One pass on ``prior`` (a :class:`~daejnea.robots.DualArm`) with the plant's losses ``plant``: the
+    relative errors per joint of K, B, viscous and Coulomb (the absolute error [N m s/rad, N m] of a level
+    that is zero), the number of values left undetermined, the excite and simulate wall times [s] and the
+    :class:`~daejnea.identification.Identified` result."""
+    t0 = time.perf_counter()
+    _, scenario, _ = excitation_scenario(prior, duration=duration)
+    t_excite = time.perf_counter() - t0
+    rng = np.random.default_rng(1000 + draw)
+    truth = replace(prior, elastic=prior.elastic.scaled(stiffness_factor=1 + rng.uniform(-0.1, 0.1, prior.nv),
+                                                        motor_inertia_factor=1 + rng.uniform(-0.1, 0.1, prior.nv)))
+    sensing = Sensing(link_counts=2**20, motor_counts=2**20, velocity="difference", sigma_q=1e-5, sigma_theta=1e-5,
+                      sigma_dq=1e-3, sigma_dtheta=1e-3, seed=draw)
+    t0 = time.perf_counter()
+    run = run_experiment(replace(scenario, robot=truth, sensing=sensing, dissipation=plant), progress=False,
+                         model=prior).runs["robust"]
+    t_sim = time.perf_counter() - t0
+    names = prior.joint_names
+    lg = RobotLog(run.log["t"], tuple(names), *(np.stack([run.log[f"{k}_{j}"] for j in names], axis=1)
+                                                for k in ("q", "theta", "tau")))
+    smooth = plant.coulomb_velocity if plant.friction_model == "tanh" else None
+    ident = identify(lg, prior, derivatives=DerivativeFilter(coulomb_velocity=smooth))
+    v = ident.values
+
+    def error(name: str) -> np.ndarray:
+        got = np.array([v[j][name] for j in names])
+        level = np.broadcast_to(getattr(plant, name), got.shape)
+        return np.where(level > 0, np.abs(got / np.where(level > 0, level, 1.0) - 1), np.abs(got - level))
+
+    return {"K": np.abs(ident.robot.elastic.stiffness / truth.elastic.stiffness - 1),
+            "B": np.abs(ident.robot.elastic.motor_inertia / truth.elastic.motor_inertia - 1),
+            "viscous": error("viscous"), "coulomb": error("coulomb"),
+            "left": sum(not f.excited[p] for f in ident.joints
+                        for p in ("stiffness", "motor_inertia", "viscous", "coulomb")),
+            "excite_s": t_excite, "simulate_s": t_sim, "identified": ident}
 
 
 def main() -> None:
@@ -38,34 +75,14 @@ def main() -> None:
     ap.add_argument("--table", action="store_true", help="print identify's table")
     args = ap.parse_args()
     logging.basicConfig(level=logging.ERROR)
-    prior = load_robot(args.robot)
-    t0 = time.perf_counter()
-    _, scenario, _ = excitation_scenario(prior, duration=args.duration)
-    print(f"excite: {time.perf_counter() - t0:.1f} s")
-    rng = np.random.default_rng(1000 + args.draw)
-    truth = replace(prior, elastic=prior.elastic.scaled(stiffness_factor=1 + rng.uniform(-0.1, 0.1, prior.nv),
-                                                        motor_inertia_factor=1 + rng.uniform(-0.1, 0.1, prior.nv)))
-    sensing = Sensing(link_counts=2**20, motor_counts=2**20, velocity="difference", sigma_q=1e-5, sigma_theta=1e-5,
-                      sigma_dq=1e-3, sigma_dtheta=1e-3, seed=args.draw)
-    t0 = time.perf_counter()
-    run = run_experiment(replace(scenario, robot=truth, sensing=sensing, dissipation=PLANT), progress=False,
-                         model=prior).runs["robust"]
-    print(f"simulate: {time.perf_counter() - t0:.1f} s")
-    names = prior.joint_names
-    lg = RobotLog(run.log["t"], tuple(names), *(np.stack([run.log[f"{k}_{j}"] for j in names], axis=1)
-                                                for k in ("q", "theta", "tau")))
-    ident = identify(lg, prior, derivatives=DerivativeFilter(coulomb_velocity=PLANT.coulomb_velocity))
-    k_err = np.abs(ident.robot.elastic.stiffness / truth.elastic.stiffness - 1)
-    b_err = np.abs(ident.robot.elastic.motor_inertia / truth.elastic.motor_inertia - 1)
-    v = ident.values
-    fv = np.abs(np.array([v[j]["viscous"] for j in names]) / PLANT.viscous - 1)
-    fc = np.abs(np.array([v[j]["coulomb"] for j in names]) / PLANT.coulomb - 1)
-    left = sum(not f.excited[p] for f in ident.joints for p in ("stiffness", "motor_inertia", "viscous", "coulomb"))
-    print(f"K median {np.median(k_err):.2%} worst {k_err.max():.2%}; B median {np.median(b_err):.2%} worst "
-          f"{b_err.max():.2%}; viscous worst {fv.max():.2%}; Coulomb worst {fc.max():.2%}; "
-          f"{left} values not determined (kept at the prior's)")
+    e = identification_errors(load_robot(args.robot), PLANT, duration=args.duration, draw=args.draw)
+    print(f"excite: {e['excite_s']:.1f} s")
+    print(f"simulate: {e['simulate_s']:.1f} s")
+    print(f"K median {np.median(e['K']):.2%} worst {e['K'].max():.2%}; B median {np.median(e['B']):.2%} worst "
+          f"{e['B'].max():.2%}; viscous worst {e['viscous'].max():.2%}; Coulomb worst {e['coulomb'].max():.2%}; "
+          f"{e['left']} values not determined (kept at the prior's)")
     if args.table:
-        print("\n".join(ident.table()))
+        print("\n".join(e["identified"].table()))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,107 @@
+"""The friction study (docs/friction.md): identification, control with and without friction compensation,
+and run time, per robot and Coulomb level, on the plant's default stick-slip friction.
+
+    python scripts/friction_study.py [--robots paper baxter examples/pr2/lift_and_turn.toml
+                                      examples/talos/lift_and_turn.toml] [--levels 0 0.5 1 2] [--draws 1]
+                                     [--duration 20]
+
+A robot is a built-in robot's name (its default scenario) or a scenario file. At each Coulomb level ``c``
+[N m] every joint's losses are spring damping 2 N m s/rad, viscous 0.5 N m s/rad, Coulomb ``c`` and
+breakaway ``1.3 c`` (the plant's stick-slip model). Per draw:
+
+* identification (scripts/identify_friction.py): one ``excite`` pass of ``--duration`` s, K and B off by up
+  to 10%, 20-bit differenced encoders, noise 1e-5 rad / 1e-3 rad/s; the relative errors of K, B, viscous
+  and Coulomb (the absolute error [N m] at ``c = 0``);
+* control (scripts/friction_compensation.py): ``robust`` on the scenario whose robot file carries those
+  losses, the model off by up to +-10% (friction too), the same sensing with the torques saturated at the
+  effort limits, with and without friction compensation; the late max object error, the internal force's
+  largest deviation from the plan's squeeze, and the loop's wall time over the same run on a lossless
+  plant (same draw).
+
+Prints one markdown table row per robot and level (errors as median / worst over joints and draws; the
+control columns as the 90th percentile / worst over draws).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from friction_compensation import robust_run  # noqa: E402
+from identify_friction import identification_errors  # noqa: E402
+
+from daejnea.robots import BUILTIN_ROBOTS, JointLosses, load_robot  # noqa: E402
+from daejnea.sim.plant import Dissipation  # noqa: E402
+from daejnea.study.scenario import Scenario, load_scenario  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+ROBOTS = ("paper", "baxter", "examples/pr2/lift_and_turn.toml", "examples/talos/lift_and_turn.toml")
+
+
+def scenario_of(spec: str) -> Scenario:
+    """A built-in robot's default scenario, or the scenario file ``spec`` (relative to the repository)."""
+    if spec in BUILTIN_ROBOTS:
+        return Scenario(robot=load_robot(spec))
+    path = Path(spec)
+    return load_scenario(path if path.is_absolute() or path.exists() else ROOT / path)
+
+
+def losses_at(coulomb: float) -> JointLosses:
+    """The study's drive losses at Coulomb level ``coulomb`` [N m]."""
+    return JointLosses(spring_damping=2.0, viscous=0.5, coulomb=coulomb, static_friction=1.3 * coulomb)
+
+
+def pct(a) -> str:
+    return f"{np.median(a):.2%} / {np.max(a):.2%}"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--robots", nargs="+", default=ROBOTS)
+    ap.add_argument("--levels", nargs="+", type=float, default=(0.0, 0.5, 1.0, 2.0))
+    ap.add_argument("--draws", type=int, default=1)
+    ap.add_argument("--duration", type=float, default=20.0, help="the excite pass [s]")
+    ap.add_argument("--no-identify", action="store_true", help="control and run time only")
+    args = ap.parse_args()
+    logging.basicConfig(level=logging.ERROR)
+    print("| robot | Coulomb [N m] | K err med / worst | B err med / worst | viscous err med / worst "
+          "| Coulomb err med / worst | undetermined | late error p90 / max [m], no comp. | late error, comp. "
+          "| squeeze dev. worst [N], no comp. | squeeze dev., comp. | run time / lossless, no comp. "
+          "| run time, comp. |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for spec in args.robots:
+        scenario = scenario_of(spec)
+        reference = [robust_run(scenario, JointLosses(), draw=d, compensate=False)["wall_time_s"]
+                     for d in range(args.draws)]
+        for c in args.levels:
+            losses = losses_at(c)
+            cells = ["–"] * 5
+            if not args.no_identify:
+                ids = [identification_errors(scenario.robot, Dissipation.of(losses), duration=args.duration, draw=d)
+                       for d in range(args.draws)]
+                cat = {k: np.concatenate([e[k] for e in ids]) for k in ("K", "B", "viscous", "coulomb")}
+                fc = (pct(cat["coulomb"]) if c > 0 else
+                      f"{np.median(cat['coulomb']):.2g} / {np.max(cat['coulomb']):.2g} N m")
+                cells = [pct(cat["K"]), pct(cat["B"]), pct(cat["viscous"]), fc, str(sum(e["left"] for e in ids))]
+            control = []
+            for compensate in (False, True):
+                ms = [robust_run(scenario, losses, draw=d, compensate=compensate) for d in range(args.draws)]
+                late = [m["object_position_error_late_max_m"] for m in ms]
+                lost = sum(m["diverged_at_s"] is not None for m in ms)
+                tail = f" ({lost} lost)" if lost else ""
+                control.append((f"{np.percentile(late, 90):.2e} / {max(late):.2e}{tail}",
+                                f"{max(m['internal_force_error_max_N'] for m in ms):.2f}",
+                                f"{max(m['wall_time_s'] / r for m, r in zip(ms, reference, strict=True)):.2f}x"))
+            row = [Path(spec).parent.name if spec.endswith(".toml") else spec, f"{c:g}", *cells,
+                   *(f"{off} | {on}" for off, on in zip(*control, strict=True))]
+            print("| " + " | ".join(row) + " |", flush=True)
+    print(f"\nlossless reference run times [s]: the last robot's {', '.join(f'{r:.2f}' for r in reference)}")
+
+
+if __name__ == "__main__":
+    main()
