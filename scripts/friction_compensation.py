@@ -2,8 +2,9 @@
 
     python scripts/friction_compensation.py [--draws 8]
 
-The robot file's losses (damping 2 N m s/rad, viscous 0.5 N m s/rad, Coulomb 1 N m, breakaway 1.3 N m on every
-joint) are the plant's (its stick-slip model) and the controllers' model's; the model is off by up to +-10% (every
+The robot file's losses (damping 2 N m s/rad, viscous 0.5 N m s/rad, Coulomb 1 N m on every joint) are the
+plant's (its tanh at 0.05 rad/s; scripts/friction_study.py runs the default stick-slip plant) and the
+controllers' model's; the model is off by up to +-10% (every
 parameter, friction too; seed = draw), realistic sensing (20-bit encoders, differenced velocities, noise
 1e-5 rad and 1e-3 rad/s, torques saturated at the effort limits; seed = draw). Reported: the 90th
 percentile and the max of the late max object error, the worst internal force peak (squeeze 5 N).
@@ -51,11 +52,14 @@ def main() -> None:
     args = ap.parse_args()
     logging.basicConfig(level=logging.ERROR)
     scenario = load_scenario(ROOT / "examples" / "talos" / "lift_and_turn.toml")
-    losses = JointLosses(spring_damping=2.0, viscous=0.5, coulomb=1.0, static_friction=1.3)
+    losses = JointLosses(spring_damping=2.0, viscous=0.5, coulomb=1.0)
+    # the tanh plant: on the default stick-slip plant the results differ (docs/friction.md)
+    robot = replace(scenario.robot, elastic=replace(scenario.robot.elastic, losses=losses))
+    plant = replace(robot_dissipation(robot), friction_model="tanh", coulomb_velocity=0.05)
     for compensate in (False, True):
         late, peak, lost = [], [], 0
         for draw in range(args.draws):
-            m = robust_run(scenario, losses, draw=draw, compensate=compensate)
+            m = robust_run(scenario, losses, draw=draw, compensate=compensate, plant=plant)
             late.append(m["object_position_error_late_max_m"])
             peak.append(m["internal_force_peak_N"])
             lost += m["diverged_at_s"] is not None

@@ -4,9 +4,10 @@ realistic sensing on a plant with the issue's losses, identify; the errors again
     python scripts/identify_friction.py ROBOT [--duration 20] [--draw 0] [--table]
 
 The plant: ROBOT's robot file with every joint's K and B off by its own uniform fraction within +-10%
-(seed 1000 + draw), spring damping 2 N m s/rad, viscous 0.5 N m s/rad, Coulomb 1 N m, breakaway 1.3 N m (the
-plant's stick-slip model); the ``daejnea excite`` motion of the robot file under ``robust`` (the robot file as its
-model), 20-bit encoders on both sides, differenced velocities, noise 1e-5 rad and 1e-3 rad/s.
+(seed 1000 + draw), spring damping 2 N m s/rad, viscous 0.5 N m s/rad, Coulomb 1 N m (the plant's tanh at
+0.01 rad/s; scripts/friction_study.py runs the default stick-slip plant); the ``daejnea excite`` motion of
+the robot file under ``robust`` (the robot file as its model), 20-bit encoders on both sides, differenced
+velocities, noise 1e-5 rad and 1e-3 rad/s.
 """
 
 from __future__ import annotations
@@ -27,7 +28,8 @@ from daejnea.sim.plant import Dissipation
 from daejnea.sim.sensing import Sensing
 from daejnea.study.experiment import run_experiment
 
-PLANT = Dissipation(spring_damping=2.0, viscous=0.5, coulomb=1.0, static_friction=1.3)
+# the tanh plant: on the default stick-slip plant one pass leaves light joints undetermined (docs/friction.md)
+PLANT = Dissipation(spring_damping=2.0, viscous=0.5, coulomb=1.0, friction_model="tanh", coulomb_velocity=0.01)
 
 
 def identification_errors(prior, plant: Dissipation, *, duration: float = 20.0, draw: int = 0) -> dict:
