@@ -28,6 +28,7 @@ nav:
       - Why fl degrades under model error: robustness.md
       - Holding the object (internal force, passivity, a push): passivity.md
       - Identification: identification.md
+      - Friction, a study: friction.md
   - The paper:
       - How the equations are made exact: exact.md
       - Notes on the paper: paper-notes.md
