@@ -80,8 +80,11 @@ def main() -> None:
     e = identification_errors(load_robot(args.robot), PLANT, duration=args.duration, draw=args.draw)
     print(f"excite: {e['excite_s']:.1f} s")
     print(f"simulate: {e['simulate_s']:.1f} s")
-    print(f"K median {np.median(e['K']):.2%} worst {e['K'].max():.2%}; B median {np.median(e['B']):.2%} worst "
-          f"{e['B'].max():.2%}; viscous worst {e['viscous'].max():.2%}; Coulomb worst {e['coulomb'].max():.2%}; "
+    def pc(x) -> str:
+        return f"{100 * x:.2g}%"
+
+    print(f"K median {pc(np.median(e['K']))} worst {pc(e['K'].max())}; B median {pc(np.median(e['B']))} worst "
+          f"{pc(e['B'].max())}; viscous worst {pc(e['viscous'].max())}; Coulomb worst {pc(e['coulomb'].max())}; "
           f"{e['left']} values not determined (kept at the prior's)")
     if args.table:
         print("\n".join(e["identified"].table()))
