@@ -19,13 +19,12 @@ from __future__ import annotations
 
 import argparse
 import functools
-import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 from robust_study import ROBOTS
-from study_pool import pool_rows, realistic_sensing
+from study_pool import realistic_sensing, run_study
 
 SPREADS = (0.1, 0.3)
 CONTROLLERS = ("fl", "robust", "passivity")
@@ -123,11 +122,7 @@ def main() -> None:
         print("\n".join(line for t in tables for line in t))
         return
     jobs = [(label, s, d, c) for label in robots for s in SPREADS for d in range(args.draws) for c in CONTROLLERS]
-    start = time.perf_counter()
-    out = Path(args.out)
-    rows = pool_rows(run, jobs, args.workers, out / "results.csv")
-    print("\n".join(table(rows)))
-    print(f"\n{len(rows)} runs in {time.perf_counter() - start:.0f} s on {args.workers} workers; {out / 'results.csv'}")
+    run_study(run, jobs, args.workers, Path(args.out), table)
 
 
 if __name__ == "__main__":

@@ -21,12 +21,11 @@ import argparse
 import csv
 import functools
 import multiprocessing
-import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from study_pool import pool_rows, realistic_sensing
+from study_pool import realistic_sensing, run_study
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = {  # label: (scenario file or robot, torque limit)
@@ -135,11 +134,7 @@ def main() -> None:
         print("\n".join(line for t in tables for line in t))
         return
     jobs = [(label, s, d, c) for label in ROBOTS for s in SPREADS for d in range(args.draws) for c in CONTROLLERS]
-    start = time.perf_counter()
-    out = Path(args.out)
-    rows = pool_rows(run, jobs, args.workers, out / "results.csv")
-    print("\n".join(table(rows)))
-    print(f"\n{len(rows)} runs in {time.perf_counter() - start:.0f} s on {args.workers} workers; {out / 'results.csv'}")
+    run_study(run, jobs, args.workers, Path(args.out), table)
 
 
 if __name__ == "__main__":

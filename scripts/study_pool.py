@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import multiprocessing
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -24,6 +25,15 @@ def pool_rows(fn: Callable[[object], dict], jobs: Sequence, workers: int, table:
             f.flush()
             rows.append(row)
     return rows
+
+
+def run_study(fn: Callable[[object], dict], jobs: Sequence, workers: int, out: Path,
+              table: Callable[[list[dict]], list[str]]) -> None:
+    """Run the jobs (:func:`pool_rows`, rows in ``out / results.csv``) and print their table and the time taken."""
+    start = time.perf_counter()
+    rows = pool_rows(fn, jobs, workers, out / "results.csv")
+    print("\n".join(table(rows)))
+    print(f"\n{len(rows)} runs in {time.perf_counter() - start:.0f} s on {workers} workers; {out / 'results.csv'}")
 
 
 def realistic_sensing(seed: int, torque_limit=None):
