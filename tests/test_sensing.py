@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from daejnea.core.errors import ParameterError, ScenarioFileError
+from daejnea.core.errors import ParameterError, ScenarioFileError, ShapeError
 from daejnea.robots import load_robot
 from daejnea.sim.plant import Dissipation, ElasticPlant
 from daejnea.sim.sensing import ModelObserver, SensedController, Sensing
@@ -107,6 +107,34 @@ def test_torque_saturation_clips_and_counts():
     effort = SensedController(ctrl, Sensing(torque_limit="effort"), nv=NV, dt=1e-3, effort=[1.0, 1.0, np.inf])
     np.testing.assert_allclose(effort(0.0, np.array([0.3, -0.2, 1.1]), *(np.zeros(NV),) * 3), [1.0, -1.0, 110.0],
                                rtol=1e-15)
+
+
+def test_torque_rate_limits_each_command_from_the_previous_one():
+    """Each command moves at most rate dt from the previous one, after the saturation; the first from the
+    initial torque when one is given, else unlimited; "robot": the robot's torque_rate limits."""
+    def controller(t, q, dq, theta, dtheta):
+        return q.copy()
+
+    rate = Sensing(torque_limit=(5.0, 5.0, 5.0), torque_rate=(1000.0, 2000.0, np.inf))
+    loop = SensedController(controller, rate, nv=NV, dt=1e-3, initial_torque=[0.0, 0.0, 0.0])
+    z = np.zeros(NV)
+    wanted = [np.array([3.0, -3.0, 3.0]), np.array([3.0, -3.0, 9.0]), np.array([-1.0, 1.0, -9.0])]
+    got = [loop(1e-3 * k, w, z, z, z) for k, w in enumerate(wanted)]
+    np.testing.assert_array_equal(got[0], [1.0, -2.0, 3.0])  # from the initial torque, 1 and 2 N m per ms
+    np.testing.assert_array_equal(got[1], [2.0, -3.0, 5.0])  # saturated at 5, then rate limited
+    np.testing.assert_array_equal(got[2], [1.0, -1.0, -5.0])
+    assert loop.saturated == 2 and loop.rate_limited == 5
+    first = SensedController(controller, Sensing(torque_rate=1000.0), nv=NV, dt=1e-3)
+    np.testing.assert_array_equal(first(0.0, wanted[0], z, z, z), wanted[0])  # no initial torque: unlimited
+    np.testing.assert_array_equal(first(1e-3, wanted[1], z, z, z), [3.0, -3.0, 4.0])
+    robot = SensedController(controller, Sensing(torque_rate="robot"), nv=NV, dt=1e-3, torque_rate=[1.0, 2.0, 3.0],
+                             initial_torque=z)
+    np.testing.assert_allclose(robot(0.0, wanted[0], z, z, z), [1e-3, -2e-3, 3e-3], rtol=1e-15)
+    assert Sensing(torque_rate=100.0).active and Sensing().torque_rate is None
+    with pytest.raises(ParameterError, match="torque_rate = \"robot\" needs the robot's torque_rate limits"):
+        SensedController(controller, Sensing(torque_rate="robot"), nv=NV, dt=1e-3)
+    with pytest.raises(ShapeError, match="torque_rate: expected 1 or 3 values, got 2"):
+        SensedController(controller, Sensing(torque_rate=(1.0, 2.0)), nv=NV, dt=1e-3)
 
 
 @pytest.mark.parametrize("kw, message", [

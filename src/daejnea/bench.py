@@ -267,16 +267,31 @@ def _pr2_rows(repeats: int) -> tuple[list, dict, dict]:
     model = sensed.robot.model
     data = model.createData()
     qs = np.random.default_rng(2).standard_normal((3, model.nv))
-    # the loop's CPU time over its control periods: the run's, less its plan's (timed again alone)
+    # the loop's CPU time over its control periods: the run's, less its plan's (timed again alone); the
+    # compiled loop (what a run uses), then the Python loop (its reference) for comparison
+    from daejnea.sim.loop import LOOP_ENV
+
     t0 = time.thread_time()
     result = run_experiment(sensed, progress=False)
     t_run = time.thread_time() - t0
+    before = os.environ.get(LOOP_ENV)
+    os.environ[LOOP_ENV] = "python"
+    try:
+        t0 = time.thread_time()
+        run_experiment(sensed, progress=False)
+        t_python = time.thread_time() - t0
+    finally:
+        if before is None:
+            del os.environ[LOOP_ENV]
+        else:
+            os.environ[LOOP_ENV] = before
     t0 = time.thread_time()
     plan_scenario(sensed, progress=False)
     t_plan = time.thread_time() - t0
     run = result.runs["robust"]
     steps = run.t.size - 1
     per_step = (t_run - t_plan) / steps
+    per_step_python = (t_python - t_plan) / steps
     plan = result.planned.plan
     x = (plan.q[10, 0], plan.q[10, 1], plan.theta[10, 0], plan.theta[10, 1])
     t = timeit_rounds({"pin.rnea": lambda: pin.rnea(model, data, qs[0], qs[1], qs[2]),
@@ -284,8 +299,12 @@ def _pr2_rows(repeats: int) -> tuple[list, dict, dict]:
     t_pin = t["pin.rnea"]
     rows = [("PR2 example", "pin.rnea", t_pin, t_pin),
             ("PR2 example", "plant step", t["plant step"], t_pin),
-            ("PR2 example", "sensed robust run, per step", Timing(per_step, per_step, per_step), t_pin)]
+            ("PR2 example", "sensed robust run, per step", Timing(per_step, per_step, per_step),
+             t_pin),
+            ("PR2 example", "sensed robust run, per step (Python loop)",
+             Timing(per_step_python, per_step_python, per_step_python), t_pin)]
     once = {f"PR2 sensed robust run of {scenario.task.duration:g} s ({steps} steps), CPU": t_run,
+            "... in the Python loop": t_python,
             "... of which its plan": t_plan}
     spread = sensed.with_options(model_spread=0.1)
     cpu = []

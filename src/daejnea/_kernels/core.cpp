@@ -22,6 +22,7 @@
 #include "elastic.hpp"
 #include "ik.hpp"
 #include "kinematics.hpp"
+#include "loop.hpp"
 #include "payload.hpp"
 #include "plan.hpp"
 #include "plant.hpp"
@@ -183,6 +184,16 @@ struct Plant {
     plant.ext.assign(ext.data(), ext.data() + ext.size());
     for (int r = 0; r < 6; ++r) plant.push[r] = W.data()[r];
   }
+  // the push W (6) with its generalized force J_obj(q)^T W at q (loop.hpp: push_force), the object attached
+  bool push_at(In q, In W) {
+    if (q.size() != static_cast<std::size_t>(mdl.nv) || W.size() != 6)
+      throw std::invalid_argument("Plant.push_at: q must have nv entries and W 6");
+    std::lock_guard<std::mutex> hold(busy);
+    if (!plant.closed || plant.obj_chain == nullptr || !dk::all_finite(q.data(), q.size())) return false;
+    dk::push_force(plant, q.data(), W.data(), plant.ext);
+    for (int r = 0; r < 6; ++r) plant.push[r] = W.data()[r];
+    return true;
+  }
   void clear_push() {
     std::lock_guard<std::mutex> hold(busy);
     plant.ext.clear();
@@ -325,6 +336,11 @@ struct Plan {
 #ifndef DAEJNEA_MODULE
 #define DAEJNEA_MODULE _core
 #endif
+// Feedback linearization's law of the compiled loop, on a Controller's estimator (loop.hpp)
+struct FLLawPy : dk::FLLaw {
+  using dk::FLLaw::FLLaw;
+};
+
 #define DAEJNEA_NB_MODULE(name, m) NB_MODULE(name, m)
 
 DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
@@ -580,6 +596,10 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
       .def("set_push", &Plant::set_push, "ext"_a, "W"_a,
            "An external wrench W (6: force, moment about the object's origin, base axes) on the held object, "
            "with its generalized force ext = J_obj^T W (nv) on the links, held until changed or cleared")
+      .def("push_at", &Plant::push_at, "q"_a, "W"_a,
+           "The external wrench W (6) on the held object with its generalized force J_obj(q)^T W on the links at q "
+           "(the object frame's Jacobian, base axes at its origin), held until changed or cleared; false if the "
+           "chain is open, has no object attached or q is not finite")
       .def("clear_push", &Plant::clear_push, "No external wrench on the object")
       .def("set_losses", &Plant::set_losses, "D"_a, "bv"_a, "fc"_a, "fs"_a, "vst"_a, "mu"_a, "stick_slip"_a, "vs"_a,
            "The losses (nv each): spring damping D, viscous bv, Coulomb fc, static fs, Stribeck velocity vst, "
@@ -597,4 +617,122 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
            "e"_a.noconvert(), "de"_a.noconvert(), "F"_a.noconvert(), "pose"_a.noconvert(), "V"_a.noconvert(),
            "At a state: q'', and closed chain F_b, the closure errors, the hand wrenches, the object's pose and "
            "velocity; false if singular or not finite");
+
+  // The compiled closed loop (loop.hpp): its laws, its sensing chain and the run.
+  nb::class_<dk::Law>(m, "Law", "A control law of the compiled closed loop (loop.hpp)")
+      .def_prop_ro("samples", &dk::Law::samples, "the plan samples it can be called at");
+  nb::class_<dk::RobustLaw, dk::Law>(m, "RobustLaw",
+                                     "The robust controller's law (loop.hpp): tau = ff_k - H e - H_w w - H_f z_f")
+      .def("__init__", [](dk::RobustLaw* self, In ff, In desired, In H, In Hw, const nb::object& CK, In Hf, In w,
+                          In zf, int last, double dt) {
+        const std::size_t T = ff.ndim() == 2 ? ff.shape(0) : 0, nv = ff.ndim() == 2 ? ff.shape(1) : 0;
+        const std::size_t nz = zf.size();
+        const double* ck = optional(CK);
+        if (T < 1 || desired.size() != 4 * nv * T || H.size() != 4 * nv * nv || Hw.size() != nv * nv ||
+            Hf.size() != nv * nz || w.size() != nv || (nz != 0 && nz != 6) || (ck == nullptr) != (nz == 0) ||
+            (ck != nullptr && nb::cast<In>(CK).size() != 6 * nv) || !(dt > 0.0))
+          throw std::invalid_argument("RobustLaw: expected ff (T, nv), desired (T, 4 nv), H (nv, 4 nv), Hw (nv, nv), "
+                                      "CK (6, nv) or None, Hf (nv, nz), w (nv), zf (nz: 6 with CK, else 0), dt > 0");
+        new (self) dk::RobustLaw(static_cast<int>(nv), static_cast<int>(T), static_cast<int>(nz), dt, ff.data(),
+                                 desired.data(), H.data(), Hw.data(), ck, Hf.data(), w.data(), zf.data(), last);
+      }, "ff"_a, "desired"_a, "H"_a, "Hw"_a, "CK"_a.none(), "Hf"_a, "w"_a, "zf"_a, "last"_a, "dt"_a,
+         "The law from the controller's arrays (copied): feedforward ff (T, nv), desired (T, 4 nv), gains H, Hw, "
+         "CK (or None), Hf, the integrals w, zf and the last sample integrated");
+  nb::class_<FLLawPy, dk::Law>(m, "FLLaw", "Feedback linearization's law (loop.hpp) on a Controller")
+      .def("__init__", [](FLLawPy* self, Controller& c, In qd, In Fd, In gains, In kforce,
+                          const nb::object& friction, bool hold, int prev_k, In prev) {
+        const std::size_t nv = static_cast<std::size_t>(c.mdl.nv);
+        const std::size_t T = qd.ndim() == 3 ? qd.shape(0) : 0;
+        const double* fr = optional(friction);
+        if (T < 1 || qd.size() != 5 * nv * T || Fd.size() != 36 * T || gains.size() != 4 * nv || kforce.size() != 2 ||
+            prev.size() != nv || (fr != nullptr && nb::cast<In>(friction).size() != nv * T))
+          throw std::invalid_argument("FLLaw: expected qd (T, 5, nv), Fd (T, 3, 12), gains (4, nv), kforce (2), "
+                                      "friction (T, nv) or None, prev (nv)");
+        new (self) FLLawPy(c.ctl, c.M, static_cast<int>(nv), static_cast<int>(T), qd.data(), Fd.data(), gains.data(),
+                           kforce.data(), c.B.data(), fr, hold, prev_k, prev.data());
+      }, nb::keep_alive<1, 2>(), "controller"_a, "qd"_a, "Fd"_a, "gains"_a, "kforce"_a, "friction"_a.none(),
+         "hold"_a, "prev_k"_a, "prev"_a,
+         "The law on the controller's estimator: the plan's qd, Fd, the gains, the friction along the plan (or None), "
+         "the hold extrapolation and its last sample and output");
+  nb::class_<dk::CTLaw, dk::Law>(m, "CTLaw", "Computed torque's law (loop.hpp) on the rigid model")
+      .def("__init__", [](dk::CTLaw* self, const PackedCore& pm, In qd, In Fd, In Kp, In Kd, In heads,
+                          const nb::object& friction) {
+        const std::size_t nv = static_cast<std::size_t>(pm.mdl.nv);
+        const std::size_t T = qd.ndim() == 3 ? qd.shape(0) : 0;
+        const double* fr = optional(friction);
+        if (T < 1 || qd.size() != 3 * nv * T || Fd.size() != 12 * T || Kp.size() != nv || Kd.size() != nv ||
+            heads.size() != 12 || (fr != nullptr && nb::cast<In>(friction).size() != nv * T))
+          throw std::invalid_argument("CTLaw: expected qd (T, 3, nv), Fd (T, 12), Kp, Kd (nv), heads (2, 6), "
+                                      "friction (T, nv) or None");
+        new (self) dk::CTLaw(pm.mdl, static_cast<int>(T), qd.data(), Fd.data(), Kp.data(), Kd.data(), heads.data(), fr);
+      }, nb::keep_alive<1, 2>(), "model"_a, "qd"_a, "Fd"_a, "Kp"_a, "Kd"_a, "heads"_a, "friction"_a.none(),
+         "The law on the rigid model (packed, the armature B): the plan's q_d .. q_d'' (T, 3, nv) and F_d (T, 12), "
+         "the gains, the hands' packed-wrench heads (2, 6) and the friction along the plan (or None)");
+  nb::class_<dk::Sensor>(m, "Sensor", "The compiled loop's sensing chain (loop.hpp)")
+      .def("__init__", [](dk::Sensor* self, int nv, double dt, double link_step, double motor_step,
+                          const nb::object& noise, In sigma, bool difference, double alpha, int delay,
+                          const nb::object& bounds, const nb::object& steps, const nb::object& command) {
+        const double* nz = optional(noise);
+        const std::size_t rows = nz ? nb::cast<In>(noise).shape(0) : 0;
+        const std::size_t n = static_cast<std::size_t>(nv);
+        if (nv < 1 || sigma.size() != 4 || !(dt > 0.0) || delay < 0 || (nz && nb::cast<In>(noise).size() != rows * 4 * n) ||
+            (optional(bounds) && nb::cast<In>(bounds).size() != n) || (optional(steps) && nb::cast<In>(steps).size() != n) ||
+            (optional(command) && nb::cast<In>(command).size() != n))
+          throw std::invalid_argument("Sensor: expected noise (n, 4, nv) or None, sigma (4), bounds, steps, command (nv) "
+                                      "or None, dt > 0, delay >= 0");
+        new (self) dk::Sensor(nv, dt, link_step, motor_step, nz, static_cast<int>(rows), sigma.data(), difference, alpha,
+                              delay, optional(bounds), optional(steps), optional(command));
+      }, "nv"_a, "dt"_a, "link_step"_a, "motor_step"_a, "noise"_a.none(), "sigma"_a, "difference"_a, "alpha"_a,
+         "delay"_a, "bounds"_a.none(), "steps"_a.none(), "command"_a.none(),
+         "The chain (copied): quantization steps [rad] (0: exact), the noise drawn up front (n, 4, nv: q, theta, q', "
+         "theta') and its sigmas (4), differencing, the filter's alpha (< 0: none), the delay [samples], the "
+         "saturation (nv), the rate steps rate dt (nv) and the command before the first (nv), each or None")
+      .def_prop_ro("saturated", [](const dk::Sensor& s) { return s.saturated; }, "(sample, joint) torques saturated")
+      .def_prop_ro("rate_limited", [](const dk::Sensor& s) { return s.rate_limited; },
+                   "(sample, joint) torques the rate limit changed");
+
+  m.def("closed_loop", [](Plant& p, dk::Law& law, const nb::object& sensor, Out x, int n_steps, double dt,
+                          int substeps, double limit, const nb::object& pushed, const nb::object& W, Out X, Out TAU,
+                          const nb::object& DDQ, const nb::object& F, const nb::object& POSE, const nb::object& V,
+                          const nb::object& E, const nb::object& DE, const nb::object& MEAS) {
+    const std::size_t nv = static_cast<std::size_t>(p.mdl.nv), nx = static_cast<std::size_t>(p.plant.state_size());
+    const std::size_t T = static_cast<std::size_t>(n_steps) + 1;
+    dk::Sensor* s = sensor.is_none() ? nullptr : nb::cast<dk::Sensor*>(sensor);
+    auto out = [](const nb::object& a, std::size_t size) -> double* {
+      if (a.is_none()) return nullptr;
+      Out arr = nb::cast<Out>(a, false);
+      if (arr.size() != size) throw std::invalid_argument("closed_loop: a record array has the wrong size");
+      return arr.data();
+    };
+    if (n_steps < 0 || x.size() != nx || X.size() != T * nx || TAU.size() != T * nv || !(substeps > 0) || !(dt > 0.0) ||
+        law.samples() < n_steps || (s && static_cast<std::size_t>(s->nv) != nv) ||
+        (!pushed.is_none() && (nb::cast<In>(pushed).size() != T || W.is_none() || nb::cast<In>(W).size() != 6)) ||
+        (!pushed.is_none() && (!p.plant.closed || p.plant.obj_chain == nullptr)))
+      throw std::invalid_argument("closed_loop: expected x (nx), X (n_steps + 1, nx), TAU (n_steps + 1, nv), "
+                                  "substeps > 0, dt > 0, a law with n_steps samples, a sensor of nv joints, pushed "
+                                  "(n_steps + 1) with W (6) on a closed chain with its object");
+    const bool closed = p.plant.closed && p.plant.obj_chain != nullptr;
+    dk::LoopRecords rec{X.data(), TAU.data(), out(DDQ, T * nv), closed ? out(F, T * 12) : nullptr,
+                        closed ? out(POSE, T * 16) : nullptr, closed ? out(V, T * 6) : nullptr,
+                        closed ? out(E, T * 6) : nullptr, closed ? out(DE, T * 6) : nullptr,
+                        s ? out(MEAS, static_cast<std::size_t>(n_steps) * 4 * nv) : nullptr};
+    if (rec.F && !(rec.POSE && rec.V && rec.E && rec.DE && rec.DDQ))
+      throw std::invalid_argument("closed_loop: F, POSE, V, E, DE and DDQ are recorded together");
+    const double* pu = optional(pushed);
+    const double* w = pu ? optional(W) : nullptr;
+    dk::LoopOutcome o;
+    {
+      nb::gil_scoped_release unlocked;  // the whole run without the interpreter lock
+      std::lock_guard<std::mutex> hold(p.busy);
+      o = dk::run_loop(p.plant, law, s, x.data(), n_steps, dt, substeps, limit, pu, w, rec);
+    }
+    return nb::make_tuple(o.samples, o.diverged, static_cast<int>(o.status), o.where, o.at_step, o.calls);
+  }, "plant"_a, "law"_a, "sensor"_a.none(), "x"_a.noconvert(), "n_steps"_a, "dt"_a, "substeps"_a, "limit"_a,
+     "pushed"_a.none(), "W"_a.none(), "X"_a.noconvert(), "TAU"_a.noconvert(), "DDQ"_a.none(), "F"_a.none(),
+     "POSE"_a.none(), "V"_a.none(), "E"_a.none(), "DE"_a.none(), "MEAS"_a.none(),
+     "A whole closed-loop run (loop.hpp, the interpreter lock released): n_steps periods of dt from x (in place) "
+     "under the law behind the sensor (or None), the push W over the periods with pushed[k] != 0 (or None), "
+     "recorded per sample into X, TAU and the diagnostics (each or None). Returns (samples, diverged, status, "
+     "where (0 none, 1 the law failed, 2 the diagnostics, 3 the noise ran out, 4 a non-finite torque), at_step, "
+     "calls)");
 }

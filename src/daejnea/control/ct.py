@@ -35,6 +35,19 @@ class ComputedTorque:
         self._samples = PlanSamples(plan, "controller")
         self._rigid = system.rigid_kernel  # packed here, not in the first control step
 
+    def compiled(self):
+        """The law as the compiled closed loop runs it (``daejnea._kernels.CTLaw``, loop.hpp, on this
+        controller's packed rigid model; the plan's arrays copied)."""
+        from daejnea import _kernels as kn
+
+        s, g = self.system, self.gains
+        heads = np.array([kn.frame(self._rigid, name).head for name in s.frames[:2]], float)
+        c = np.ascontiguousarray
+        friction = None if self._friction is None else c(self._friction, float)
+        qd, Fd = c(np.asarray(self.plan.q, float)[:, :3]), c(np.asarray(self.plan.F, float)[:, 0])
+        return kn.CTLaw(self._rigid.core, qd, Fd, c(np.broadcast_to(g.Kp, (s.nv,)), float),
+                        c(np.broadcast_to(g.Kd, (s.nv,)), float), heads, friction)
+
     def __call__(self, t, q, dq, theta, dtheta) -> np.ndarray:
         s, g = self.system, self.gains
         q, dq, theta, dtheta = check_measurements(s.nv, q, dq, theta, dtheta)

@@ -185,6 +185,16 @@ class FeedbackLinearization:
             return held + self._friction[k]
         return held
 
+    def compiled(self):
+        """The law as the compiled closed loop runs it (``daejnea._kernels.FLLaw``, loop.hpp, on this
+        controller's compiled estimator; the plan's arrays copied, its hold from where this controller is
+        now)."""
+        c, nv = self.estimator, self.estimator.system.nv
+        k, prev = self._previous if self._previous is not None else (-1, np.zeros(nv))
+        friction = None if self._friction is None else np.ascontiguousarray(self._friction, dtype=float)
+        return kn.FLLaw(c.kernel, self._qd, self._Fd, self._gains, self._kforce, friction, self.hold_compensation,
+                        int(k), np.ascontiguousarray(prev, dtype=float))
+
     def law(self, q, dq, theta, dtheta, qd, Fd):
         """The continuous law at one state: ``(tau, estimate, commanded snap, theta'')``.
 

@@ -216,6 +216,16 @@ class RobustTracking:
         u = self._ff[k] - self._H @ e - self._Hw @ self._w
         return u if self._CK is None else u - self._Hf @ self._zf
 
+    def compiled(self):
+        """The law as the compiled closed loop runs it (``daejnea._kernels.RobustLaw``, loop.hpp; its arrays
+        copied, its integrals from where this controller is now)."""
+        from daejnea import _kernels as kn
+
+        c = np.ascontiguousarray
+        return kn.RobustLaw(c(self._ff, float), c(self._desired, float), c(self._H, float), c(self._Hw, float),
+                            None if self._CK is None else c(self._CK, float), c(self._Hf, float), c(self._w, float),
+                            c(self._zf, float), int(self._last), float(self._dt))
+
 
 def state_blocks(r: int, nv: int) -> tuple[slice, ...]:
     """The slices of the tracking-error state ``x`` of :func:`error_dynamics` (``r`` the closed chain's

@@ -7,6 +7,13 @@ plant's simulation through them.
   (:mod:`daejnea.sim.twins`) run their periods through it.
 * :func:`simulate`: the plant (:class:`~daejnea.sim.plant.ElasticPlant`) from an initial state under a
   controller or an open-loop torque, sampled into a :class:`SimulationResult`.
+* the compiled closed loop: with a controller that exports its law (``controller.compiled()``, a
+  ``daejnea._kernels.Law``), behind a :class:`~daejnea.sim.sensing.SensedController` without an observer or
+  none, on a plant with a compiled kernel (:class:`~daejnea.sim.plant.ElasticPlant`), :func:`simulate` runs
+  the whole run in one C++ call (loop.hpp: sensing, law, limits, recording and plant, the interpreter lock
+  released), with the noise drawn before it in the Python chain's order: the same numbers as the Python loop
+  (to round-off), which stays the reference (``loop="python"``, or the environment variable
+  ``DAEJNEA_LOOP=python``).
 * :func:`rk4_step`: one classical Runge-Kutta 4 step, on a vector space or, with ``add``, on a manifold
   (the Pinocchio reference's free-flyer configuration). The plant's compiled period (``plant.hpp``) is
   the same scheme.
@@ -14,7 +21,9 @@ plant's simulation through them.
 
 from __future__ import annotations
 
+import logging
 import math
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -23,9 +32,19 @@ from typing import Any, Protocol
 import numpy as np
 
 from daejnea.core.checks import check_array
-from daejnea.core.errors import DaejneaError, ParameterError
+from daejnea.core.errors import DaejneaError, ParameterError, SingularConfiguration
 
-__all__ = ["Push", "Simulated", "SimulationResult", "rk4_step", "simulate", "zero_order_hold"]
+__all__ = ["LOOPS", "Push", "Simulated", "SimulationResult", "compiled_parts", "rk4_step", "simulate",
+           "zero_order_hold"]
+
+log = logging.getLogger(__name__)
+
+#: How :func:`simulate` closes a controller's loop: ``"auto"`` (compiled whenever every part of the run is,
+#: unless the environment variable ``DAEJNEA_LOOP`` is ``python``), ``"compiled"`` (an error if a part is not)
+#: or ``"python"`` (the reference loop).
+LOOPS = ("auto", "compiled", "python")
+#: The environment variable that forces the Python loop (``DAEJNEA_LOOP=python``) where ``loop="auto"``.
+LOOP_ENV = "DAEJNEA_LOOP"
 
 
 class Simulated(Protocol):
@@ -213,6 +232,7 @@ def simulate(
     stop_on_divergence: bool = False,
     divergence_limit: float = 1e4,
     push: Push | None = None,
+    loop: str = "auto",
 ) -> SimulationResult:
     """Integrate from ``(q0, dq0, theta0, dtheta0)`` for ``duration`` [s], sampling every ``dt``.
 
@@ -234,6 +254,9 @@ def simulate(
     or a component beyond ``divergence_limit``), return the samples before it, with
     ``diverged_at`` set to the time [s] (an unstable controller is a result, not an error).
     ``push``: a :class:`Push` on the held object (closed chain, with a controller).
+    ``loop``: one of :data:`LOOPS`; the compiled loop runs a controller's whole run in one call
+    (:func:`compiled_parts` says when it can; it shows no progress bar and leaves the controller object where
+    it was, but for a :class:`~daejnea.sim.sensing.SensedController`'s counts and log).
     """
     from tqdm import tqdm
 
@@ -330,6 +353,20 @@ def simulate(
             ok = plant.advance(x, tau, dt, substeps)  # plant.hpp
             return ok and bounded()
 
+    if loop not in LOOPS:
+        raise ParameterError(f"simulate: loop {loop!r} is not one of {', '.join(LOOPS)}")
+    if controller is not None and loop != "python":
+        forced = loop == "auto" and os.environ.get(LOOP_ENV, "").strip().lower() == "python"
+        parts = f"{LOOP_ENV}=python" if forced else ("the jerk is logged" if with_d3q else
+                                                     compiled_parts(plant, controller, n_steps, dt))
+        if not isinstance(parts, str):
+            log.debug("simulate: the compiled loop")
+            return _simulate_compiled(plant, parts, x, n_steps, dt, substeps, t, diagnostics, logs_closed,
+                                      stop_on_divergence, divergence_limit, push)
+        if loop == "compiled":
+            raise ParameterError(f"simulate: loop = \"compiled\" but {parts}")
+        log.debug("simulate: the Python loop (%s)", parts)
+
     label = progress if isinstance(progress, str) else "simulate"
     start = time.perf_counter()
     with tqdm(total=n_steps, desc=label, disable=True if progress is False else None, leave=False) as bar:
@@ -344,3 +381,87 @@ def simulate(
     return SimulationResult(t=t, q=Q, dq=DQ, theta=TH, dtheta=DTH, tau=TAU, ddq=DDQ, d3q=D3Q, F=F,
                             object_pose=POSE, object_V=VEL, closure_position=E, closure_velocity=DE,
                             substeps=substeps, wall_time=wall, diverged_at=diverged_at)
+
+
+def compiled_parts(plant, controller, n_steps: int, dt: float) -> tuple | str:
+    """``(plant kernel, law, sensor or None, sensed controller or None)`` to run ``controller`` on ``plant``
+    for ``n_steps`` periods of ``dt`` [s] in the compiled loop, or why not (a phrase): the plant has no
+    compiled kernel, the controller exports no compiled law (its ``compiled()`` is missing or returns None),
+    its plan is shorter than the run, or its sensing has a part that is not compiled (an observer).
+    Its sensor draws the run's noise (the sensed controller's generator advances as the Python loop's)."""
+    from daejnea import _kernels as kn
+    from daejnea.sim.sensing import SensedController
+
+    kernel = getattr(plant, "kernel", None)
+    if not isinstance(kernel, kn.Plant):
+        return f"the plant ({type(plant).__name__}) has no compiled kernel"
+    sensed = controller if isinstance(controller, SensedController) else None
+    inner = sensed.controller if sensed is not None else controller
+    export = getattr(inner, "compiled", None)
+    if export is None:
+        return f"the controller ({type(inner).__name__}) has no compiled law"
+    if sensed is not None and (sensed.observer is not None or sensed.nv != plant.nv or sensed.dt != dt):
+        return "the sensing's observer is not compiled" if sensed.observer is not None else \
+            "the sensed controller's nv or dt are not the run's"
+    law = export()
+    if law is None:
+        return f"the controller ({type(inner).__name__}) has options its compiled law does not take"
+    if law.samples < n_steps:
+        return "the controller's plan is shorter than the run"
+    sensor = None
+    if sensed is not None:
+        sensor = sensed.compiled(n_steps)
+        if sensor is None:
+            return "the sensing has a part that is not compiled"
+    return kernel, law, sensor, sensed
+
+
+def _simulate_compiled(plant, parts: tuple, x: np.ndarray, n_steps: int, dt: float, substeps: int, t: np.ndarray,
+                       diagnostics: bool, logs_closed: bool, stop_on_divergence: bool, divergence_limit: float,
+                       push: Push | None) -> SimulationResult:
+    """:func:`simulate`'s run in the compiled loop (``parts`` from :func:`compiled_parts`)."""
+    from daejnea import _kernels as kn
+
+    kernel, law, sensor, sensed = parts
+    nv, T = plant.nv, n_steps + 1
+    X = np.empty((T, x.size))
+    TAU = np.empty((T, nv))
+    DDQ = np.full((T, nv), np.nan)
+    closed = [np.empty((T, 12)), np.empty((T, 4, 4)), np.empty((T, 6)), np.empty((T, 6)), np.empty((T, 6))] \
+        if logs_closed else [None] * 5
+    MEAS = np.empty((n_steps, 4 * nv)) if sensor is not None else None
+    pushed = W = None
+    if push is not None:
+        pushed = np.array([float(push.active(k * dt, dt)) for k in range(T)])
+        W = np.ascontiguousarray(push.wrench)
+    start = time.perf_counter()
+    n, diverged, status, where, at, calls = kn.closed_loop(
+        kernel, law, sensor, x, n_steps, dt, substeps, divergence_limit, pushed, W, X, TAU,
+        DDQ if diagnostics else None, *closed, MEAS)
+    wall = time.perf_counter() - start
+    if sensed is not None:  # the sensed controller's counts and log, as the Python loop leaves them
+        assert MEAS is not None and sensor is not None  # a sensed controller has its sensor
+        sensed.saturated += int(sensor.saturated)
+        sensed.rate_limited += int(sensor.rate_limited)
+        sensed.measured.extend((k * dt, *np.split(MEAS[k], 4), TAU[k].copy()) for k in range(calls))
+    if where == 1:
+        kn.raise_for_status(status, f"at t = {at * dt:.4f} s the controller's compiled law")
+    if where == 2:
+        raise SingularConfiguration("the plant's dynamics are singular or not finite at a sampled state")
+    if where == 3:
+        raise DaejneaError("the compiled loop's noise ran out (an internal error)")
+    diverged_at = None
+    if diverged:
+        diverged_at = at * dt
+        if not stop_on_divergence:
+            if where == 4:
+                raise DaejneaError(f"the controller returned a non-finite torque at t = {at * dt:.4f} s")
+            raise DaejneaError(f"the simulation diverged at t = {at * dt:.4f} s (a non-finite state, or one "
+                               f"beyond the divergence limit); a shorter step (more substeps) may help")
+    rigid = plant.rigid
+    Q, DQ = X[:n, :nv], X[:n, nv:2 * nv]
+    TH, DTH = (Q, DQ) if rigid else (X[:n, 2 * nv:3 * nv], X[:n, 3 * nv:])
+    F, POSE, VEL, E, DE = (None if a is None else a[:n] for a in closed)
+    return SimulationResult(t=t[:n], q=Q.copy(), dq=DQ.copy(), theta=TH.copy(), dtheta=DTH.copy(), tau=TAU[:n],
+                            ddq=DDQ[:n], d3q=None, F=F, object_pose=POSE, object_V=VEL, closure_position=E,
+                            closure_velocity=DE, substeps=substeps, wall_time=wall, diverged_at=diverged_at)

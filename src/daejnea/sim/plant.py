@@ -174,6 +174,12 @@ class ElasticPlant:
                                        system.payload_rotational_inertia, system.payload_com, system.gravity)
 
     @property
+    def kernel(self) -> kn.Plant:
+        """The compiled plant (``kn.Plant``, plant.hpp) the compiled closed loop runs
+        (:func:`daejnea.sim.loop.simulate`)."""
+        return self._kernel
+
+    @property
     def K(self) -> np.ndarray | None:
         """``K`` (nv,) [N m/rad]: a closed chain's is its system's (None: rigid without stiffness)."""
         return self._assembled.K
@@ -438,9 +444,9 @@ class ElasticPlant:
             return
         W = check_array("push wrench", wrench, (6,))
         q = check_array("q", q, (self.nv,))
-        J = pin.computeFrameJacobian(self.model, self.data, q, self._assembled.object_id,
-                                    pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-        self._kernel.set_push(np.ascontiguousarray(J.T @ W), np.ascontiguousarray(W))
+        # J_obj(q)^T W (the object frame's Jacobian, base axes at its origin), compiled: the compiled loop's
+        if not self._kernel.push_at(np.ascontiguousarray(q), np.ascontiguousarray(W)):
+            raise SingularConfiguration(f"push: its generalized force is not finite at q = {q}")
 
     def object_state(self, q, dq, theta, dtheta, tau) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(F, object_pose, object_V)`` at a state under the motor torque ``tau``: the hand wrenches

@@ -15,7 +15,13 @@ controller). At each control instant ``t_k``, from the plant's true state:
 4. a delay of ``delay`` whole samples: the controller at ``t_k`` gets the measurement of ``t_{k-delay}``
    (the first one until then), or a :class:`ModelObserver`'s estimate predicted from it to ``t_k``;
 5. the controller's torque is saturated per joint at ``torque_limit`` (a value [N m], one per joint, or
-   ``"effort"``: the robot's effort limits).
+   ``"effort"``: the robot's effort limits);
+6. then its rate is limited (``torque_rate``: a value [N m/s], one per joint, or ``"robot"``: the robot file's
+   ``torque_rate`` limits): each command moves at most ``rate dt`` from the previous one. The first command
+   moves from the plant's initial holding torque when the loop is given one (``initial_torque``, as
+   :func:`~daejnea.study.experiment.run_experiment` does: the torque the springs hold the robot with at
+   ``t = 0``), and is not limited otherwise. The rate limit comes last, so that it holds exactly; a
+   command stays within the saturation whenever the initial torque does.
 
 Every part is off by default (:class:`Sensing` () changes nothing), and the noise is drawn from
 ``numpy.random.default_rng(seed)``, four (nv,) normal vectors per sample in the order q, theta, q',
@@ -94,6 +100,16 @@ def _torque_limit(name: str, limit):
     return float(a) if a.ndim == 0 else tuple(a.tolist())
 
 
+def _torque_rate(name: str, rate):
+    if rate is None or (isinstance(rate, str) and rate == "robot"):
+        return rate
+    a = np.asarray(rate, float) if not isinstance(rate, str) else np.array(np.nan)
+    if a.ndim > 1 or a.size == 0 or np.any(np.isnan(a)) or np.any(a <= 0):
+        raise ParameterError(f"sensing torque_rate: None, \"robot\", or positive torque rates [N m/s] (inf: "
+                             f"unlimited), got {rate!r}")
+    return float(a) if a.ndim == 0 else tuple(a.tolist())
+
+
 def _seed(name: str, value) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
         raise ParameterError(f"sensing seed: a non-negative integer, got {value!r}")
@@ -107,12 +123,19 @@ def _read_torque_limit(table, key: str):
     return table.number(key, unit="N m", positive=True)
 
 
+def _read_torque_rate(table, key: str):
+    """A scenario file's torque_rate: "robot" or a torque rate [N m/s]."""
+    if isinstance(table.get(key), str):
+        return table.string(key, choices=("robot",))
+    return table.number(key, unit="N m/s", positive=True)
+
+
 #: Each field's check and conversion, in the order of the fields.
 _CHECKS = {"link_counts": _counts, "motor_counts": _counts,
            "sigma_q": lambda n, v: _sigma(n, v, "rad"), "sigma_theta": lambda n, v: _sigma(n, v, "rad"),
            "sigma_dq": lambda n, v: _sigma(n, v, "rad/s"), "sigma_dtheta": lambda n, v: _sigma(n, v, "rad/s"),
            "velocity": _velocity, "velocity_filter": _cutoff, "delay": _delay, "torque_limit": _torque_limit,
-           "seed": _seed}
+           "seed": _seed, "torque_rate": _torque_rate}
 
 
 @dataclass(frozen=True)
@@ -123,7 +146,8 @@ class Sensing:
     ``sigma_q``, ``sigma_theta`` [rad], ``sigma_dq``, ``sigma_dtheta`` [rad/s]: noise standard
     deviations; ``velocity``: ``"measured"`` or ``"difference"``; ``velocity_filter``: low-pass cut-off
     [Hz] or None; ``delay``: whole samples; ``torque_limit``: None, ``"effort"``, a value or (nv,)
-    values [N m]; ``seed``: of the noise.
+    values [N m]; ``seed``: of the noise; ``torque_rate``: None, ``"robot"`` (the robot file's
+    ``torque_rate`` limits), a value or (nv,) values [N m/s] (inf: unlimited).
     """
 
     link_counts: int | None = param(None, kind="integer", minimum=0,
@@ -146,6 +170,9 @@ class Sensing:
                                  help="saturate the motor torques at the robot's effort limits or at a value "
                                       "[N m]")
     seed: int = param(0, kind="integer", minimum=0, help="seed of the noise")
+    torque_rate: float | tuple[float, ...] | str | None = param(None, read=_read_torque_rate,
+                                 help="limit the motor torques' rate at the robot file's torque_rate limits or "
+                                      "at a value [N m/s]")
 
     def __post_init__(self):
         for name, check in _CHECKS.items():
@@ -176,6 +203,22 @@ class Sensing:
             raise ShapeError(f"sensing torque_limit: expected 1 or {nv} values, got {bounds.size}")
         return bounds
 
+    def torque_rates(self, nv: int, robot_rate=None) -> np.ndarray | None:
+        """The (nv,) torque-rate limit [N m/s] (``robot_rate``: the robot file's ``torque_rate`` limits, inf
+        where none), or None."""
+        if self.torque_rate is None:
+            return None
+        if self.torque_rate == "robot":
+            if robot_rate is None:
+                raise ParameterError("sensing torque_rate = \"robot\" needs the robot's torque_rate limits")
+            rates = np.asarray(robot_rate, float)
+        else:
+            rates = np.broadcast_to(np.asarray(self.torque_rate, float), (nv,)).copy() \
+                if np.ndim(self.torque_rate) == 0 else np.asarray(self.torque_rate, float)
+        if rates.shape != (nv,):
+            raise ShapeError(f"sensing torque_rate: expected 1 or {nv} values, got {rates.size}")
+        return rates
+
     def describe(self) -> dict:
         return describe(self)
 
@@ -185,10 +228,14 @@ class SensedController:
     ``effort``: the robot's effort limits (for ``torque_limit = "effort"``). Call it as the controller.
     ``saturated``: how many (sample, joint) torques the limit has clipped so far; ``measured``: per call,
     ``(t, q, dq, theta, dtheta, tau)``, what the encoders gave (quantized, noisy, delayed; before the
-    observer) and the torque commanded (after the limit): what the robot logs."""
+    observer) and the torque commanded (after the limits): what the robot logs. ``torque_rate``: the
+    robot's torque-rate limits [N m/s] (for ``Sensing.torque_rate = "robot"``); ``initial_torque`` (nv,)
+    [N m]: the torque held before the first command (the plant's initial holding torque), from which the
+    first command's rate is limited (None: the first command is not limited); ``rate_limited``: how many
+    (sample, joint) torques the rate limit has changed so far."""
 
     def __init__(self, controller: Callable, sensing: Sensing, *, nv: int, dt: float, effort=None,
-                 observer: ModelObserver | None = None):
+                 observer: ModelObserver | None = None, torque_rate=None, initial_torque=None):
         if not isinstance(sensing, Sensing):
             raise ParameterError(f"sensing: expected a Sensing, got {type(sensing).__name__}")
         self.controller, self.sensing, self.nv, self.dt = controller, sensing, int(nv), float(dt)
@@ -198,6 +245,12 @@ class SensedController:
                                  f"{0.5 / self.dt:g} Hz of the {self.dt:g} s sampling")
         self._alpha = None if f is None else 1.0 - math.exp(-2.0 * math.pi * f * self.dt)
         self._bounds = sensing.torque_bounds(self.nv, effort)
+        rates = sensing.torque_rates(self.nv, torque_rate)
+        #: the largest change of a command over one period [N m] (None: no rate limit)
+        self._steps = None if rates is None else rates * self.dt
+        self._command = None if initial_torque is None or rates is None else np.array(
+            initial_torque, float).reshape(self.nv)  # the last command (the rate limit's start)
+        self.rate_limited = 0
         self._rng = np.random.default_rng(sensing.seed)
         self._noisy = any(getattr(sensing, s) > 0.0 for s in ("sigma_q", "sigma_theta", "sigma_dq", "sigma_dtheta"))
         # measured positions of the last sample (velocity = "difference")
@@ -253,10 +306,35 @@ class SensedController:
             clipped = np.clip(tau, -self._bounds, self._bounds)
             self.saturated += int(np.count_nonzero(clipped != tau))
             tau = clipped
+        if self._steps is not None:
+            if self._command is not None:
+                limited = np.clip(tau, self._command - self._steps, self._command + self._steps)
+                self.rate_limited += int(np.count_nonzero(limited != tau))
+                tau = limited
+            self._command = np.array(tau, float)
         self._torques.append(np.array(tau, float))
         self._k += 1
         self.measured.append((float(t), *sensed, np.array(tau, float)))
         return tau
+
+    def compiled(self, n_steps: int):
+        """The chain as the compiled loop runs it (``daejnea._kernels.Sensor``, loop.hpp) for a run of
+        ``n_steps`` samples from this controller's start, or None with an observer (not compiled). Its noise is
+        drawn here, ``n_steps`` (4, nv) normal vectors from this controller's generator, as :meth:`measure`
+        draws them one sample at a time."""
+        from daejnea import _kernels as kn
+
+        if self.observer is not None or self._k != 0:
+            return None
+        s, nv = self.sensing, self.nv
+        noise = self._rng.standard_normal((n_steps, 4, nv)) if self._noisy and n_steps > 0 else None
+        steps = [0.0 if c is None else 2.0 * math.pi / c for c in (s.link_counts, s.motor_counts)]
+        sigma = np.array([s.sigma_q, s.sigma_theta, s.sigma_dq, s.sigma_dtheta])
+        return kn.Sensor(nv, self.dt, steps[0], steps[1], noise, sigma, s.velocity == "difference",
+                         -1.0 if self._alpha is None else self._alpha, s.delay,
+                         None if self._bounds is None else np.ascontiguousarray(self._bounds, float),
+                         None if self._steps is None else np.ascontiguousarray(self._steps, float),
+                         None if self._command is None else np.ascontiguousarray(self._command, float))
 
     def _observe(self, m: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
         """The observer's estimate now, at sample k, from the measurement of sample ``j = max(0, k -

@@ -3,7 +3,9 @@
 * :func:`plan_scenario`: the DA-EJNEA plan of the scenario's object motion (:mod:`daejnea.planning.planner`),
   with the limits checked.
 * :func:`run_experiment`: the plan, then each controller tracking it in closed loop at ``1/dt`` with a
-  zero-order hold on the elastic closed-chain plant (:mod:`daejnea.sim.plant`):
+  zero-order hold on the elastic closed-chain plant (:mod:`daejnea.sim.plant`), each run one compiled call
+  when every part of it is compiled (:func:`daejnea.sim.loop.compiled_parts`; the Python loop otherwise, and
+  with ``DAEJNEA_LOOP=python``):
 
   - ``fl``: feedback linearization on the DA-EJNEA (:class:`~daejnea.control.fl.FeedbackLinearization`);
   - ``ct``: computed torque on the rigid model (:class:`~daejnea.control.ct.ComputedTorque`).
@@ -215,7 +217,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
     q0 = robot.q0.copy()
     # at rest, the springs deflected to hold the chain and the object with the plan's hand wrenches F(0)
     # (its squeeze included; an object accelerating at t = 0 keeps only what balances it at rest)
-    _, theta0 = plant.static_torque(q0, hand_wrenches=plan.F[0, 0])
+    tau0, theta0 = plant.static_torque(q0, hand_wrenches=plan.F[0, 0])
     nv = robot.nv
     @functools.cache
     def own_plan():  # the feedforward of robust and passivity: the DA-EJNEA plan with the controllers' model
@@ -263,8 +265,9 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
             observer = None if not control.observer else ModelObserver(
                 ElasticPlant(own_chain), dt=scenario.task.dt,
                 bandwidth=control.observer)
+            # the torque rate limited from the holding torque the run starts with
             ctrl = SensedController(ctrl, sensing, nv=nv, dt=scenario.task.dt, effort=robot.limits.effort,
-                                    observer=observer)
+                                    observer=observer, torque_rate=robot.limits.torque_rate, initial_torque=tau0)
         t0 = time.perf_counter()
         engine = plant if scenario.engine == "own" else twin()
         options: dict = {"object_state": True} if scenario.engine == "mujoco" else {"push": push}

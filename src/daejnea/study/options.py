@@ -63,6 +63,16 @@ def torque_limit(text: str) -> str | float:
         raise ParameterError(f"expected \"effort\" or a torque [N m], got {text!r}") from None
 
 
+def _robot_or_number(text: str, unit: str) -> str | float:
+    """``"robot"`` (the robot file's limits) or a number [unit]."""
+    if text == "robot":
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise ParameterError(f"expected \"robot\" or a number [{unit}], got {text!r}") from None
+
+
 def names(text: str) -> tuple[str, ...]:
     """Comma-separated names (``"fl,ct"``)."""
     return tuple(c.strip() for c in text.split(",") if c.strip())
@@ -242,4 +252,6 @@ OPTIONS: dict[str, Option] = {o.name: o for o in (
     Option("friction_model", ("dissipation.friction_model",), axis="stick-slip or tanh"),
     Option("coulomb_velocity", ("dissipation.coulomb_velocity",), flag=False, axis="[rad/s] > 0"),
     Option("engine", ("engine",), flag=False),
+    Option("torque_rate", ("sensing.torque_rate",), type=lambda text: _robot_or_number(text, "N m/s"),
+           metavar="robot|N_M_S"),
 )}
