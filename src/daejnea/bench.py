@@ -267,8 +267,9 @@ def _pr2_rows(repeats: int) -> tuple[list, dict, dict]:
     model = sensed.robot.model
     data = model.createData()
     qs = np.random.default_rng(2).standard_normal((3, model.nv))
-    # the loop's CPU time over its control periods: the run's, less its plan's (timed again alone); the
-    # compiled loop (what a run uses), then the Python loop (its reference) for comparison
+    # a step: the closed loop's CPU time over its control periods (ControllerRun.loop_cpu: the call that runs
+    # the loop, with its sensing's set-up and its records), in the compiled loop (what a run uses), then in the
+    # Python loop (its reference) for comparison
     from daejnea.sim.loop import LOOP_ENV
 
     t0 = time.thread_time()
@@ -277,9 +278,7 @@ def _pr2_rows(repeats: int) -> tuple[list, dict, dict]:
     before = os.environ.get(LOOP_ENV)
     os.environ[LOOP_ENV] = "python"
     try:
-        t0 = time.thread_time()
-        run_experiment(sensed, progress=False)
-        t_python = time.thread_time() - t0
+        python = run_experiment(sensed, progress=False).runs["robust"]
     finally:
         if before is None:
             del os.environ[LOOP_ENV]
@@ -290,8 +289,8 @@ def _pr2_rows(repeats: int) -> tuple[list, dict, dict]:
     t_plan = time.thread_time() - t0
     run = result.runs["robust"]
     steps = run.t.size - 1
-    per_step = (t_run - t_plan) / steps
-    per_step_python = (t_python - t_plan) / steps
+    per_step = run.loop_cpu / steps
+    per_step_python = python.loop_cpu / steps
     plan = result.planned.plan
     x = (plan.q[10, 0], plan.q[10, 1], plan.theta[10, 0], plan.theta[10, 1])
     t = timeit_rounds({"pin.rnea": lambda: pin.rnea(model, data, qs[0], qs[1], qs[2]),
@@ -304,8 +303,8 @@ def _pr2_rows(repeats: int) -> tuple[list, dict, dict]:
             ("PR2 example", "sensed robust run, per step (Python loop)",
              Timing(per_step_python, per_step_python, per_step_python), t_pin)]
     once = {f"PR2 sensed robust run of {scenario.task.duration:g} s ({steps} steps), CPU": t_run,
-            "... in the Python loop": t_python,
-            "... of which its plan": t_plan}
+            "... of which its plan": t_plan, "... of which its closed loop": run.loop_cpu,
+            "... its closed loop in the Python loop": python.loop_cpu}
     spread = sensed.with_options(model_spread=0.1)
     cpu = []
     for seed in range(1 if repeats < 5 else 3):  # a sweep's run as a worker runs it: plan, models, loop

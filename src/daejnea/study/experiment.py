@@ -81,6 +81,7 @@ class ControllerRun:
     violations: list = field(default_factory=list)
     # what the robot logs (daejnea.identification.log): measured encoders, commands
     log: dict = field(default_factory=dict)
+    loop_cpu: float = float("nan")  # CPU time [s] of the calling thread in the closed loop (daejnea bench)
 
 
 @dataclass(frozen=True, eq=False)
@@ -268,14 +269,14 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
             # the torque rate limited from the holding torque the run starts with
             ctrl = SensedController(ctrl, sensing, nv=nv, dt=scenario.task.dt, effort=robot.limits.effort,
                                     observer=observer, torque_rate=robot.limits.torque_rate, initial_torque=tau0)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         engine = plant if scenario.engine == "own" else twin()
         options: dict = {"object_state": True} if scenario.engine == "mujoco" else {"push": push}
         sim = engine.simulate(q0, np.zeros(nv), theta0, np.zeros(nv), duration=scenario.task.duration,
                               dt=scenario.task.dt, controller=ctrl,
                               progress=f"simulate {name}" if progress is not False else False,
                               stop_on_divergence=True, **options)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.thread_time() - c0
         V = sim.object_V
         n = sim.t.size
         metrics = tracking_metrics(sim.q, sim.object_pose, V, sim.tau, sim.F, plan, n, grasp)
@@ -291,7 +292,8 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
         # a closed chain logs the hand wrenches and the object's motion (the twin with object_state)
         assert sim.F is not None and sim.object_pose is not None and V is not None
         result.runs[name] = ControllerRun(name, sim.t, sim.q, sim.dq, sim.theta, sim.tau, sim.F,
-                                          sim.object_pose, V, metrics, wall, violations, _log(ctrl, sim, robot))
+                                          sim.object_pose, V, metrics, wall, violations, _log(ctrl, sim, robot),
+                                          cpu)
     return result
 
 
