@@ -143,12 +143,26 @@ def test_the_robots_torque_rate_and_the_first_command_from_the_holding_torque(pa
     assert np.abs(free.tau[0] - tau0).max() > 10 * rates.max() * 1e-3  # the limit acts at the first command
 
 
+@pytest.mark.parametrize("controller, sensing", [
+    ("robust", Sensing(sigma_q=1e-5, sigma_dq=1e-3, seed=6)),
+    ("fl", Sensing(link_counts=1 << 20, motor_counts=1 << 20, velocity="difference", delay=2, sigma_q=1e-6,
+                   torque_rate=4000.0, seed=8)),
+])
+def test_the_model_observer_compiled_equals_python(paper, monkeypatch, caplog, controller, sensing):
+    scenario = Scenario(paper, Task(duration=0.08), ControlSettings(controllers=(controller,), observer=300.0,
+                                                                    model_error=0.05), sensing=sensing)
+    compiled, python, used = _both(scenario, monkeypatch, caplog)
+    assert used == ["simulate: the compiled loop"]
+    _same_runs(compiled, python)
+
+
 def test_the_python_loop_runs_what_is_not_compiled(paper, caplog):
-    """The observer (and passivity control) are left to the Python loop, which says why at debug level."""
-    scenario = Scenario(paper, Task(duration=0.02), ControlSettings(controllers=("robust",), observer=300.0))
+    """Passivity control is left to the Python loop, which says why at debug level."""
+    scenario = Scenario(paper, Task(duration=0.02), ControlSettings(controllers=("passivity",)))
     with caplog.at_level(logging.DEBUG, logger="daejnea.sim.loop"):
         run_experiment(scenario, progress=False)
-    assert any("the Python loop (the sensing's observer is not compiled)" in r.getMessage() for r in caplog.records)
+    assert any("the Python loop (the controller (PassivityControl) has no compiled law)" in r.getMessage()
+               for r in caplog.records)
 
 
 def test_loop_compiled_refuses_what_is_not_compiled(paper):

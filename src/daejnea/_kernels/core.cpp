@@ -691,13 +691,28 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
       .def_prop_ro("rate_limited", [](const dk::Sensor& s) { return s.rate_limited; },
                    "(sample, joint) torques the rate limit changed");
 
-  m.def("closed_loop", [](Plant& p, dk::Law& law, const nb::object& sensor, Out x, int n_steps, double dt,
+  nb::class_<dk::Observer>(m, "Observer", "The compiled loop's model observer (loop.hpp)")
+      .def("__init__", [](dk::Observer* self, Plant& model, double dt, double alpha, double beta_dt, int substeps,
+                          int delay, int n_steps) {
+        if (model.plant.rigid || !(dt > 0.0) || substeps < 1 || delay < 0 || n_steps < 0)
+          throw std::invalid_argument("Observer: expected an elastic model plant, dt > 0, substeps >= 1, delay >= 0, "
+                                      "n_steps >= 0");
+        new (self) dk::Observer(model.plant, dt, alpha, beta_dt, substeps, delay, n_steps);
+      }, nb::keep_alive<1, 2>(), "model"_a, "dt"_a, "alpha"_a, "beta_dt"_a, "substeps"_a, "delay"_a, "n_steps"_a,
+         "The observer on the controllers' model plant: its gains alpha and beta / dt, its RK4 substeps per period, "
+         "the measurement delay [samples] and the run's periods");
+  m.def("closed_loop", [](Plant& p, dk::Law& law, const nb::object& sensor, const nb::object& observer, Out x, int n_steps, double dt,
                           int substeps, double limit, const nb::object& pushed, const nb::object& W, Out X, Out TAU,
                           const nb::object& DDQ, const nb::object& F, const nb::object& POSE, const nb::object& V,
                           const nb::object& E, const nb::object& DE, const nb::object& MEAS) {
     const std::size_t nv = static_cast<std::size_t>(p.mdl.nv), nx = static_cast<std::size_t>(p.plant.state_size());
     const std::size_t T = static_cast<std::size_t>(n_steps) + 1;
     dk::Sensor* s = sensor.is_none() ? nullptr : nb::cast<dk::Sensor*>(sensor);
+    dk::Observer* ob = observer.is_none() ? nullptr : nb::cast<dk::Observer*>(observer);
+    if (ob && (!s || ob->nv != static_cast<int>(nv) || &ob->model == &p.plant ||
+               ob->held.size() < nv * static_cast<std::size_t>(std::max(n_steps, 1))))
+      throw std::invalid_argument("closed_loop: an observer needs a sensor, nv joints, a model plant of its own and "
+                                  "n_steps periods");
     auto out = [](const nb::object& a, std::size_t size) -> double* {
       if (a.is_none()) return nullptr;
       Out arr = nb::cast<Out>(a, false);
@@ -724,14 +739,15 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
     {
       nb::gil_scoped_release unlocked;  // the whole run without the interpreter lock
       std::lock_guard<std::mutex> hold(p.busy);
-      o = dk::run_loop(p.plant, law, s, x.data(), n_steps, dt, substeps, limit, pu, w, rec);
+      o = dk::run_loop(p.plant, law, s, ob, x.data(), n_steps, dt, substeps, limit, pu, w, rec);
     }
     return nb::make_tuple(o.samples, o.diverged, static_cast<int>(o.status), o.where, o.at_step, o.calls);
-  }, "plant"_a, "law"_a, "sensor"_a.none(), "x"_a.noconvert(), "n_steps"_a, "dt"_a, "substeps"_a, "limit"_a,
+  }, "plant"_a, "law"_a, "sensor"_a.none(), "observer"_a.none(), "x"_a.noconvert(), "n_steps"_a, "dt"_a, "substeps"_a, "limit"_a,
      "pushed"_a.none(), "W"_a.none(), "X"_a.noconvert(), "TAU"_a.noconvert(), "DDQ"_a.none(), "F"_a.none(),
      "POSE"_a.none(), "V"_a.none(), "E"_a.none(), "DE"_a.none(), "MEAS"_a.none(),
      "A whole closed-loop run (loop.hpp, the interpreter lock released): n_steps periods of dt from x (in place) "
-     "under the law behind the sensor (or None), the push W over the periods with pushed[k] != 0 (or None), "
+     "under the law behind the sensor and its observer (each or None), the push W over the periods with "
+     "pushed[k] != 0 (or None), "
      "recorded per sample into X, TAU and the diagnostics (each or None). Returns (samples, diverged, status, "
      "where (0 none, 1 the law failed, 2 the diagnostics, 3 the noise ran out, 4 a non-finite torque), at_step, "
      "calls)");

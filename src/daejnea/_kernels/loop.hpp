@@ -290,6 +290,58 @@ struct Sensor {
   }
 };
 
+// The model observer (daejnea/sim/sensing.py, ModelObserver, behind SensedController's delay of d samples): the
+// controllers' model plant predicts its state over each period under the torque held, and the measured
+// positions correct it, x += alpha e, x' += (beta / dt) e (e = x_measured - x_predicted, x = q and theta). At call
+// k the measurement is of sample j = max(0, k - d): it is new when k = 0 or j > 0 (the state then follows it),
+// and the estimate is the state predicted through the torques held over periods j .. k - 1.
+struct Observer {
+  PlantModel& model;
+  int nv, substeps, delay;
+  double dt, alpha, beta_dt;
+  std::vector<double> x, y, held;  // the state at the last measured sample, a prediction, every torque held
+  bool started = false;
+  int calls = 0;
+  Observer(PlantModel& m, double dt_, double alpha_, double beta_dt_, int substeps_, int delay_, int n_steps)
+      : model(m), nv(m.nv), substeps(substeps_), delay(delay_), dt(dt_), alpha(alpha_), beta_dt(beta_dt_),
+        x(4 * m.nv), y(4 * m.nv), held(static_cast<std::size_t>(std::max(n_steps, 1)) * m.nv) {}
+
+  // The estimate (4 nv) at call k from the measurement m (4 nv); false if a prediction is not finite.
+  bool observe(int k, const double* m, double* out) {
+    const int j = std::max(0, k - delay);
+    if (k == 0 || j > 0) {  // the measurement of sample j is new
+      if (!started) {
+        std::copy(m, m + 4 * nv, x.begin());
+        started = true;
+      } else {
+        if (!model.period(x.data(), held.data() + static_cast<std::size_t>(j - 1) * nv, dt, substeps)) return false;
+        for (int b = 0; b < 4; b += 2)  // q (its rate q'), then theta (theta')
+          for (int i = 0; i < nv; ++i) {
+            const double e = m[b * nv + i] - x[b * nv + i];
+            x[b * nv + i] = x[b * nv + i] + product(alpha, e);
+            x[(b + 1) * nv + i] = x[(b + 1) * nv + i] + product(beta_dt, e);
+          }
+      }
+      if (k == j) {
+        std::copy(x.begin(), x.end(), out);
+        return true;
+      }
+    }
+    y = x;  // k > j: predicted from the measured sample to now
+    for (int p = j; p < k; ++p)
+      if (!model.period(y.data(), held.data() + static_cast<std::size_t>(p) * nv, dt, substeps)) return false;
+    std::copy(y.begin(), y.end(), out);
+    return true;
+  }
+
+  // the torque held from this call on
+  void hold(const double* tau) {
+    if (static_cast<std::size_t>(calls + 1) * nv <= held.size())
+      std::copy(tau, tau + nv, held.data() + static_cast<std::size_t>(calls) * nv);
+    ++calls;
+  }
+};
+
 // The records of a run (caller-allocated, rows per sample k = 0..n_steps): the state X (T, nx), the torque
 // TAU (T, nv), the link acceleration DDQ (T, nv), closed chain F (T, 12), POSE (T, 16), V (T, 6), E, DE (T, 6)
 // (null: not recorded), what the controller measured MEAS (n_steps, 4 nv) (null: no sensing).
@@ -331,11 +383,11 @@ inline void push_force(PlantModel& p, const double* q, const double* W, std::vec
 
 // The run: n_steps control periods of dt from the state x (in place), `substeps` RK4 steps each, the push
 // W (6) over the periods k with pushed[k] != 0 (T entries; null: none), the divergence limit on |x|.
-inline LoopOutcome run_loop(PlantModel& plant, Law& law, Sensor* sensor, double* x, int n_steps, double dt,
-                            int substeps, double limit, const double* pushed, const double* W,
+inline LoopOutcome run_loop(PlantModel& plant, Law& law, Sensor* sensor, Observer* observer, double* x, int n_steps,
+                            double dt, int substeps, double limit, const double* pushed, const double* W,
                             const LoopRecords& rec) {
   const int nv = plant.nv, nx = plant.state_size();
-  std::vector<double> tau(nv), m(4 * nv), tl(nv), ddq(nv), Fb(6), e(6), de(6), F(12), pose(16), V(6);
+  std::vector<double> tau(nv), m(4 * nv), mo(4 * nv), tl(nv), ddq(nv), Fb(6), e(6), de(6), F(12), pose(16), V(6);
   LoopOutcome out;
   bool on = false;
   for (int k = 0; k <= n_steps; ++k) {
@@ -356,10 +408,22 @@ inline LoopOutcome run_loop(PlantModel& plant, Law& law, Sensor* sensor, double*
           out.samples = k;
           return out;
         }
-        mq = m.data();
-        mv = m.data() + nv;
-        mt = m.data() + 2 * nv;
-        md = m.data() + 3 * nv;
+        const double* est = m.data();
+        if (observer) {
+          if (!observer->observe(k, m.data(), mo.data())) {  // the loop has left the model: a divergence
+            out.diverged = true;
+            out.where = 4;
+            out.at_step = k;
+            out.samples = k;
+            out.calls = k;
+            return out;
+          }
+          est = mo.data();
+        }
+        mq = est;
+        mv = est + nv;
+        mt = est + 2 * nv;
+        md = est + 3 * nv;
       }
       const Status s = law.command(k, mq, mv, mt, md, tau.data());
       if (s != Status::OK) {
@@ -371,6 +435,7 @@ inline LoopOutcome run_loop(PlantModel& plant, Law& law, Sensor* sensor, double*
       }
       if (sensor) {
         sensor->limit(tau.data());
+        if (observer) observer->hold(tau.data());
         if (rec.MEAS) std::copy(m.begin(), m.end(), rec.MEAS + static_cast<std::size_t>(k) * 4 * nv);
       }
       out.calls = k + 1;

@@ -8,8 +8,8 @@ plant's simulation through them.
 * :func:`simulate`: the plant (:class:`~daejnea.sim.plant.ElasticPlant`) from an initial state under a
   controller or an open-loop torque, sampled into a :class:`SimulationResult`.
 * the compiled closed loop: with a controller that exports its law (``controller.compiled()``, a
-  ``daejnea._kernels.Law``), behind a :class:`~daejnea.sim.sensing.SensedController` without an observer or
-  none, on a plant with a compiled kernel (:class:`~daejnea.sim.plant.ElasticPlant`), :func:`simulate` runs
+  ``daejnea._kernels.Law``), behind a :class:`~daejnea.sim.sensing.SensedController` (its observer
+  included) or none, on a plant with a compiled kernel (:class:`~daejnea.sim.plant.ElasticPlant`), :func:`simulate` runs
   the whole run in one C++ call (loop.hpp: sensing, law, limits, recording and plant, the interpreter lock
   released), with the noise drawn before it in the Python chain's order: the same numbers as the Python loop
   (to round-off), which stays the reference (``loop="python"``, or the environment variable
@@ -358,7 +358,7 @@ def simulate(
     if controller is not None and loop != "python":
         forced = loop == "auto" and os.environ.get(LOOP_ENV, "").strip().lower() == "python"
         parts = f"{LOOP_ENV}=python" if forced else ("the jerk is logged" if with_d3q else
-                                                     compiled_parts(plant, controller, n_steps, dt))
+                                                     compiled_parts(plant, controller, n_steps, dt, q0))
         if not isinstance(parts, str):
             log.debug("simulate: the compiled loop")
             return _simulate_compiled(plant, parts, x, n_steps, dt, substeps, t, diagnostics, logs_closed,
@@ -383,12 +383,13 @@ def simulate(
                             substeps=substeps, wall_time=wall, diverged_at=diverged_at)
 
 
-def compiled_parts(plant, controller, n_steps: int, dt: float) -> tuple | str:
-    """``(plant kernel, law, sensor or None, sensed controller or None)`` to run ``controller`` on ``plant``
-    for ``n_steps`` periods of ``dt`` [s] in the compiled loop, or why not (a phrase): the plant has no
-    compiled kernel, the controller exports no compiled law (its ``compiled()`` is missing or returns None),
-    its plan is shorter than the run, or its sensing has a part that is not compiled (an observer).
-    Its sensor draws the run's noise (the sensed controller's generator advances as the Python loop's)."""
+def compiled_parts(plant, controller, n_steps: int, dt: float, q0=None) -> tuple | str:
+    """``(plant kernel, law, sensor or None, observer or None, sensed controller or None)`` to run
+    ``controller`` on ``plant`` for ``n_steps`` periods of ``dt`` [s] from the link positions ``q0`` in the
+    compiled loop, or why not (a phrase): the plant has no compiled kernel, the controller exports no compiled
+    law (its ``compiled()`` is missing or returns None), its plan is shorter than the run, or its sensing
+    cannot be compiled (it has already run). Its sensor draws the run's noise (the sensed controller's
+    generator advances as the Python loop's)."""
     from daejnea import _kernels as kn
     from daejnea.sim.sensing import SensedController
 
@@ -400,20 +401,23 @@ def compiled_parts(plant, controller, n_steps: int, dt: float) -> tuple | str:
     export = getattr(inner, "compiled", None)
     if export is None:
         return f"the controller ({type(inner).__name__}) has no compiled law"
-    if sensed is not None and (sensed.observer is not None or sensed.nv != plant.nv or sensed.dt != dt):
-        return "the sensing's observer is not compiled" if sensed.observer is not None else \
-            "the sensed controller's nv or dt are not the run's"
+    if sensed is not None and (sensed.nv != plant.nv or sensed.dt != dt):
+        return "the sensed controller's nv or dt are not the run's"
+    if sensed is not None and sensed.observer is not None and not isinstance(getattr(sensed.observer.plant, "kernel",
+                                                                                     None), kn.Plant):
+        return "the observer's model plant has no compiled kernel"
     law = export()
     if law is None:
         return f"the controller ({type(inner).__name__}) has options its compiled law does not take"
     if law.samples < n_steps:
         return "the controller's plan is shorter than the run"
-    sensor = None
+    sensor = observer = None
     if sensed is not None:
-        sensor = sensed.compiled(n_steps)
-        if sensor is None:
-            return "the sensing has a part that is not compiled"
-    return kernel, law, sensor, sensed
+        chain = sensed.compiled(n_steps, q0)
+        if chain is None:
+            return "the sensed controller (or its observer) has already run"
+        sensor, observer = chain
+    return kernel, law, sensor, observer, sensed
 
 
 def _simulate_compiled(plant, parts: tuple, x: np.ndarray, n_steps: int, dt: float, substeps: int, t: np.ndarray,
@@ -422,7 +426,7 @@ def _simulate_compiled(plant, parts: tuple, x: np.ndarray, n_steps: int, dt: flo
     """:func:`simulate`'s run in the compiled loop (``parts`` from :func:`compiled_parts`)."""
     from daejnea import _kernels as kn
 
-    kernel, law, sensor, sensed = parts
+    kernel, law, sensor, observer, sensed = parts
     nv, T = plant.nv, n_steps + 1
     X = np.empty((T, x.size))
     TAU = np.empty((T, nv))
@@ -436,7 +440,7 @@ def _simulate_compiled(plant, parts: tuple, x: np.ndarray, n_steps: int, dt: flo
         W = np.ascontiguousarray(push.wrench)
     start = time.perf_counter()
     n, diverged, status, where, at, calls = kn.closed_loop(
-        kernel, law, sensor, x, n_steps, dt, substeps, divergence_limit, pushed, W, X, TAU,
+        kernel, law, sensor, observer, x, n_steps, dt, substeps, divergence_limit, pushed, W, X, TAU,
         DDQ if diagnostics else None, *closed, MEAS)
     wall = time.perf_counter() - start
     if sensed is not None:  # the sensed controller's counts and log, as the Python loop leaves them

@@ -317,24 +317,37 @@ class SensedController:
         self.measured.append((float(t), *sensed, np.array(tau, float)))
         return tau
 
-    def compiled(self, n_steps: int):
-        """The chain as the compiled loop runs it (``daejnea._kernels.Sensor``, loop.hpp) for a run of
-        ``n_steps`` samples from this controller's start, or None with an observer (not compiled). Its noise is
-        drawn here, ``n_steps`` (4, nv) normal vectors from this controller's generator, as :meth:`measure`
-        draws them one sample at a time."""
+    def compiled(self, n_steps: int, q0=None):
+        """The chain as the compiled loop runs it for a run of ``n_steps`` samples from this controller's start
+        and the plant's link positions ``q0`` [rad]: ``(sensor, observer)`` (``daejnea._kernels.Sensor`` and
+        ``Observer`` or None, loop.hpp), or None if it cannot (the controller has already run, or its observer
+        has, or needs ``q0`` for its substeps). The noise is drawn here, ``n_steps`` (4, nv) normal vectors
+        from this controller's generator, as :meth:`measure` draws them one sample at a time."""
         from daejnea import _kernels as kn
 
-        if self.observer is not None or self._k != 0:
+        observer = self.observer
+        if self._k != 0 or (observer is not None and (observer._x is not None or
+                                                      (observer._substeps is None and q0 is None))):
             return None
         s, nv = self.sensing, self.nv
         noise = self._rng.standard_normal((n_steps, 4, nv)) if self._noisy and n_steps > 0 else None
         steps = [0.0 if c is None else 2.0 * math.pi / c for c in (s.link_counts, s.motor_counts)]
         sigma = np.array([s.sigma_q, s.sigma_theta, s.sigma_dq, s.sigma_dtheta])
+        model = None
+        if observer is not None:  # its substeps from the first measured positions, as its first update takes them
+            substeps = observer._substeps
+            if substeps is None:
+                q = np.asarray(q0, float)
+                if noise is not None:
+                    q = q + s.sigma_q * noise[0, 0]
+                substeps = observer.plant.default_substeps(self._quantize(q, s.link_counts), observer.dt)
+            model = kn.Observer(observer.plant.kernel, observer.dt, observer.alpha, observer.beta / observer.dt,
+                                int(substeps), s.delay, n_steps)
         return kn.Sensor(nv, self.dt, steps[0], steps[1], noise, sigma, s.velocity == "difference",
                          -1.0 if self._alpha is None else self._alpha, s.delay,
                          None if self._bounds is None else np.ascontiguousarray(self._bounds, float),
                          None if self._steps is None else np.ascontiguousarray(self._steps, float),
-                         None if self._command is None else np.ascontiguousarray(self._command, float))
+                         None if self._command is None else np.ascontiguousarray(self._command, float)), model
 
     def _observe(self, m: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
         """The observer's estimate now, at sample k, from the measurement of sample ``j = max(0, k -
