@@ -32,6 +32,7 @@ def test_describe_gives_the_fields_as_json_takes_them():
         "delay": 0,
         "torque_limit": [1.0, 2.5],
         "seed": 3,
+        "torque_rate": None,
     }
     d = Dissipation(spring_damping=1, viscous=np.array([0.1, 0.2]))
     assert d.describe() == {
