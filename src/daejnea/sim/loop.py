@@ -447,7 +447,9 @@ def _simulate_compiled(plant, parts: tuple, x: np.ndarray, n_steps: int, dt: flo
         assert MEAS is not None and sensor is not None  # a sensed controller has its sensor
         sensed.saturated += int(sensor.saturated)
         sensed.rate_limited += int(sensor.rate_limited)
-        sensed.measured.extend((k * dt, *np.split(MEAS[k], 4), TAU[k].copy()) for k in range(calls))
+        M = MEAS[:calls].reshape(calls, 4, nv)
+        sensed.measured.extend(zip((k * dt for k in range(calls)), M[:, 0], M[:, 1], M[:, 2], M[:, 3],
+                                   TAU[:calls].copy(), strict=True))
     if where == 1:
         kn.raise_for_status(status, f"at t = {at * dt:.4f} s the controller's compiled law")
     if where == 2:
