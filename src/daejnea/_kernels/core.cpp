@@ -341,6 +341,13 @@ struct FLLawPy : dk::FLLaw {
   using dk::FLLaw::FLLaw;
 };
 
+// The compiled loop's observer on its model Plant (whose lock a run holds with the plant's)
+struct ObserverPy : dk::Observer {
+  Plant* owner;
+  ObserverPy(Plant& m, double dt, double alpha, double beta_dt, int substeps, int delay, int n_steps)
+      : dk::Observer(m.plant, dt, alpha, beta_dt, substeps, delay, n_steps), owner(&m) {}
+};
+
 #define DAEJNEA_NB_MODULE(name, m) NB_MODULE(name, m)
 
 DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
@@ -691,13 +698,13 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
       .def_prop_ro("rate_limited", [](const dk::Sensor& s) { return s.rate_limited; },
                    "(sample, joint) torques the rate limit changed");
 
-  nb::class_<dk::Observer>(m, "Observer", "The compiled loop's model observer (loop.hpp)")
-      .def("__init__", [](dk::Observer* self, Plant& model, double dt, double alpha, double beta_dt, int substeps,
+  nb::class_<ObserverPy>(m, "Observer", "The compiled loop's model observer (loop.hpp)")
+      .def("__init__", [](ObserverPy* self, Plant& model, double dt, double alpha, double beta_dt, int substeps,
                           int delay, int n_steps) {
         if (model.plant.rigid || !(dt > 0.0) || substeps < 1 || delay < 0 || n_steps < 0)
           throw std::invalid_argument("Observer: expected an elastic model plant, dt > 0, substeps >= 1, delay >= 0, "
                                       "n_steps >= 0");
-        new (self) dk::Observer(model.plant, dt, alpha, beta_dt, substeps, delay, n_steps);
+        new (self) ObserverPy(model, dt, alpha, beta_dt, substeps, delay, n_steps);
       }, nb::keep_alive<1, 2>(), "model"_a, "dt"_a, "alpha"_a, "beta_dt"_a, "substeps"_a, "delay"_a, "n_steps"_a,
          "The observer on the controllers' model plant: its gains alpha and beta / dt, its RK4 substeps per period, "
          "the measurement delay [samples] and the run's periods");
@@ -708,7 +715,7 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
     const std::size_t nv = static_cast<std::size_t>(p.mdl.nv), nx = static_cast<std::size_t>(p.plant.state_size());
     const std::size_t T = static_cast<std::size_t>(n_steps) + 1;
     dk::Sensor* s = sensor.is_none() ? nullptr : nb::cast<dk::Sensor*>(sensor);
-    dk::Observer* ob = observer.is_none() ? nullptr : nb::cast<dk::Observer*>(observer);
+    ObserverPy* ob = observer.is_none() ? nullptr : nb::cast<ObserverPy*>(observer);
     if (ob && (!s || ob->nv != static_cast<int>(nv) || &ob->model == &p.plant ||
                ob->held.size() < nv * static_cast<std::size_t>(std::max(n_steps, 1))))
       throw std::invalid_argument("closed_loop: an observer needs a sensor, nv joints, a model plant of its own and "
@@ -738,7 +745,8 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
     dk::LoopOutcome o;
     {
       nb::gil_scoped_release unlocked;  // the whole run without the interpreter lock
-      std::lock_guard<std::mutex> hold(p.busy);
+      std::unique_lock<std::mutex> hold(p.busy, std::defer_lock), model(ob ? ob->owner->busy : p.busy, std::defer_lock);
+      if (ob) std::lock(hold, model); else hold.lock();  // the plant's and the observer's model plant's
       o = dk::run_loop(p.plant, law, s, ob, x.data(), n_steps, dt, substeps, limit, pu, w, rec);
     }
     return nb::make_tuple(o.samples, o.diverged, static_cast<int>(o.status), o.where, o.at_step, o.calls);
