@@ -208,3 +208,48 @@ def test_a_margin_outside_0_1_is_refused(margin):
 
     with pytest.raises(ParameterError, match=r"limit_margin: .* is not a fraction in \[0, 1\)"):
         _task("scaled", margin=margin)
+
+
+def test_a_runs_torque_rate_is_the_change_of_its_held_command():
+    """A run's command is held over each period: its rate is the step from the previous command, the first one's
+    from the torque held before t = 0 (a single step counted in full, not halved as a central difference does)."""
+    from daejnea.study.metrics import command_rate
+
+    dt = 1e-3
+    t = dt * np.arange(6)
+    held = np.array([1.0, -2.0])
+    tau = np.array([[1.5, -2.0], [1.5, -2.0], [1.5, -1.9], [1.5, -1.8], [1.5, -1.7], [1.5, -1.7]])
+    expected = np.array([[500.0, 0.0], [0.0, 0.0], [0.0, 100.0], [0.0, 100.0], [0.0, 100.0], [0.0, 0.0]])
+    np.testing.assert_allclose(command_rate(t, tau, held), expected, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(command_rate(t, tau)[0], expected[1], atol=1e-12)  # no held torque: the second's
+    central = torque_rate(t, tau)
+    assert abs(central[1, 1] - 50.0) < 1e-9  # a central difference spreads the step at t_2 over two periods
+
+
+def test_a_runs_first_command_is_checked_against_the_holding_torque(baxter):
+    """The run's limit report takes the first command's rate from the plant's holding torque: on the exact model
+    robust starts where the plant holds (no step), on a model 10% off its first command steps away from it, and
+    a torque-rate limit between the two is crossed at t = 0 by the second run alone."""
+    from daejnea.sim.plant import ElasticPlant
+    from daejnea.study.control import ControlSettings
+    from daejnea.study.experiment import run_experiment
+
+    task = replace(_task("as-given"), limit_margin=0.1)
+    runs = {}
+    for error in (0.0, 0.1):
+        scenario = Scenario(baxter, task, ControlSettings(controllers=("robust",), model_error=error))
+        runs[error] = run_experiment(scenario, progress=False)
+    plan = runs[0.0].planned.plan
+    held, _ = ElasticPlant(runs[0.0].planned.system.system).static_torque(baxter.q0, hand_wrenches=plan.F[0, 0])
+    steps = {e: np.abs(r.runs["robust"].tau[0] - held).max() / DT for e, r in runs.items()}
+    peak = np.abs(torque_rate(plan.t, plan.tau)).max()
+    assert steps[0.0] < 0.5 * peak < 10.0 * peak < steps[0.1]
+    limit = np.full(baxter.nv, 2.0 * peak)
+    limited = replace(baxter, limits=replace(baxter.limits, torque_rate=limit))
+    found = {}
+    for error in (0.0, 0.1):
+        scenario = Scenario(limited, task, ControlSettings(controllers=("robust",), model_error=error))
+        found[error] = [v for v in run_experiment(scenario, progress=False, allow_violations=True).runs["robust"]
+                        .violations if v.kind == "torque_rate"]
+    assert found[0.0] == []
+    assert found[0.1] and min(v.first_time for v in found[0.1]) == 0.0

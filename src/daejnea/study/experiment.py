@@ -32,7 +32,7 @@ from daejnea.control.ct import ComputedTorque
 from daejnea.control.fl import FeedbackLinearization
 from daejnea.control.gains import FLGains, PDGains
 from daejnea.core.errors import ParameterError, SingularConfiguration, UnreachableTrajectory
-from daejnea.study.metrics import grasp_metrics, push_metrics, tracking_metrics
+from daejnea.study.metrics import grasp_metrics, push_metrics, run_limit_violations, tracking_metrics
 from daejnea.study.scenario import Scenario
 from daejnea.study.task import WaypointMotion
 
@@ -194,7 +194,6 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
     model: the controllers' own :class:`~daejnea.robots.DualArm` (e.g. an identified one; the same
     kinematics as the scenario's robot, which stays the plant); default: the scenario's robot, off by
     its ``model_error`` and ``model_spread``."""
-    from daejnea.planning.time_scaling import torque_rate
     from daejnea.sim.plant import ElasticPlant
     from daejnea.sim.sensing import ModelObserver, SensedController
 
@@ -215,7 +214,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
     q0 = robot.q0.copy()
     # at rest, the springs deflected to hold the chain and the object with the plan's hand wrenches F(0)
     # (its squeeze included; an object accelerating at t = 0 keeps only what balances it at rest)
-    _, theta0 = plant.static_torque(q0, hand_wrenches=plan.F[0, 0])
+    tau0, theta0 = plant.static_torque(q0, hand_wrenches=plan.F[0, 0])
     nv = robot.nv
     @functools.cache
     def own_plan():  # the feedforward of robust and passivity: the DA-EJNEA plan with the controllers' model
@@ -284,7 +283,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
         metrics.update(grasp_metrics(system.system, sim.q, sim.object_pose))  # slip and drop (a friction grasp)
         if sim.diverged_at is not None:
             log.info("%s: the closed loop diverged at t = %.3f s (metrics up to then)", name, sim.diverged_at)
-        violations = robot.limits.check(sim.t, sim.q, sim.dq, sim.tau, torque_rate(sim.t, sim.tau))
+        violations = run_limit_violations(robot.limits, sim.t, sim.q, sim.dq, sim.tau, held=tau0)
         # a closed chain logs the hand wrenches and the object's motion (the twin with object_state)
         assert sim.F is not None and sim.object_pose is not None and V is not None
         result.runs[name] = ControllerRun(name, sim.t, sim.q, sim.dq, sim.theta, sim.tau, sim.F,

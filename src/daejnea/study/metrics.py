@@ -8,15 +8,17 @@
 * :func:`grasp_slip`, :func:`grasp_metrics`: the slip of the hands on the object and whether it was
   dropped (every run; a grasp held by friction on the MuJoCo contact plant can slip);
 * :func:`lost_reason` and :func:`is_lost`: the one definition of a lost run (the ``simulate`` table,
-  every sweep summary, the studies' scripts).
+  every sweep summary, the studies' scripts);
+* :func:`command_rate` and :func:`run_limit_violations`: the joint limits a run crossed, its motor torque
+  rate the change of the held command from one control period to the next.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["LOST_ERROR_M", "LOST_SATURATED", "grasp_metrics", "grasp_slip", "internal_forces", "is_lost",
-           "lost_reason", "plan_summary", "push_metrics", "tracking_metrics"]
+__all__ = ["LOST_ERROR_M", "LOST_SATURATED", "command_rate", "grasp_metrics", "grasp_slip", "internal_forces",
+           "is_lost", "lost_reason", "plan_summary", "push_metrics", "run_limit_violations", "tracking_metrics"]
 
 
 def internal_forces(object_pose, F, grasp) -> np.ndarray:
@@ -187,3 +189,30 @@ def lost_reason(metrics: dict) -> str | None:
 def is_lost(metrics: dict) -> bool:
     """Whether the run of these metrics is lost (see :func:`lost_reason`, the one definition)."""
     return lost_reason(metrics) is not None
+
+
+def command_rate(t, tau, held=None) -> np.ndarray:
+    """The motor torque rate (T, nv) [N m/s] of a run's commands ``tau`` (T, nv), each held over its control
+    period from ``t`` (T,) [s]: the change from the previous command, ``(tau_k - tau_{k-1}) / (t_k - t_{k-1})``,
+    the slew the drive has to deliver at ``t_k``. The first command's is its change from ``held`` (nv,)
+    [N m], the torque the drive holds the robot with before ``t_0`` (the plant's initial holding torque;
+    None: the first command's rate is taken as the second's).
+
+    A plan's torque is smooth and its rate is its derivative (central differences,
+    :func:`daejnea.planning.time_scaling.torque_rate`); a run's command is a sequence of steps, and a central
+    difference would halve a single step (it spreads the step over two periods), which the drive has to
+    make in one."""
+    t, tau = np.asarray(t, float), np.asarray(tau, float)
+    rate = np.zeros_like(tau)
+    if t.size > 1:
+        rate[1:] = np.diff(tau, axis=0) / np.diff(t)[:, None]
+        step = t[1] - t[0]
+        rate[0] = rate[1] if held is None else (tau[0] - np.asarray(held, float)) / step
+    return rate
+
+
+def run_limit_violations(limits, t, q, dq, tau, held=None) -> list:
+    """The joint limits a run crossed (:meth:`~daejnea.robots.JointLimits.check`): link positions ``q`` and
+    velocities ``dq`` (T, nv), motor torques ``tau`` (T, nv) and their rate (:func:`command_rate`, from the
+    holding torque ``held`` (nv,) [N m] at the first command)."""
+    return limits.check(t, q, dq, tau, command_rate(t, tau, held))
