@@ -253,3 +253,27 @@ def test_a_runs_first_command_is_checked_against_the_holding_torque(baxter):
                         .violations if v.kind == "torque_rate"]
     assert found[0.0] == []
     assert found[0.1] and min(v.first_time for v in found[0.1]) == 0.0
+
+
+def test_the_g1_task_plans_and_runs_within_the_limits():
+    """A robot outside the examples (scripts/limits_robots: Unitree G1, its drives' friction and a torque-rate limit)
+    on its task (the box moved 5 cm and turned 0.35 rad one way, the other and back, at a 2 ms step): the plan is
+    within every limit and its closure exact; robust on the exact model crosses none, and on a model 10% off none of
+    position, velocity and effort (its torque rate: the controller's start, docs/limits.md)."""
+    from pathlib import Path
+
+    from daejnea.study.control import ControlSettings
+    from daejnea.study.experiment import run_experiment
+    from daejnea.study.scenario import load_scenario
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "limits_robots" / "g1_task.toml"
+    scenario = load_scenario(path)
+    scenario = replace(scenario, task=replace(scenario.task, dt=DT))
+    assert np.all(np.isfinite(scenario.robot.limits.torque_rate))
+    for error in (0.0, 0.1):
+        run = run_experiment(replace(scenario, control=ControlSettings(controllers=("robust",), model_error=error)),
+                             progress=False)
+        assert run.planned.violations == [] and run.scenario.task.duration == 3.0
+        assert np.max(run.planned.plan.closure_residual) <= 1e-9
+        crossed = run.runs["robust"].violations
+        assert crossed == [] if error == 0.0 else all(v.kind == "torque_rate" for v in crossed)
