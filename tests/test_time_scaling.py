@@ -277,3 +277,16 @@ def test_the_g1_task_plans_and_runs_within_the_limits():
         assert np.max(run.planned.plan.closure_residual) <= 1e-9
         crossed = run.runs["robust"].violations
         assert crossed == [] if error == 0.0 else all(v.kind == "torque_rate" for v in crossed)
+
+
+def test_a_plans_torque_rate_converges_at_second_order(baxter):
+    """The plan's torque rate (central differences on its grid) against the same task planned at half the step:
+    the difference falls 4x per halving (second order) and is a few 1e-5 of the peak at 1 ms."""
+    rates = {}
+    for dt in (4e-3, 2e-3, 1e-3):
+        plan = plan_scenario(Scenario(baxter, replace(_task("as-given"), dt=dt)), allow_violations=True).plan
+        rates[dt] = torque_rate(plan.t, plan.tau)[::round(4e-3 / dt)]
+    peak = np.abs(rates[1e-3]).max()
+    coarse, fine = (np.abs(rates[2 * dt] - rates[dt]).max() / peak for dt in (2e-3, 1e-3))
+    assert 3.0 < coarse / fine < 5.0
+    assert fine < 1e-4
