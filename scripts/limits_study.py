@@ -1,6 +1,6 @@
-"""The study of docs/limits.md: tasks of growing size on Baxter, the PR2 example, the TALOS example and two robots
-outside the examples (Unitree G1 and PAL TIAGo++, robot files in ``scripts/limits_robots/``), under the
-minimum-norm and the joint-limit redundancy laws.
+"""The study of docs/limits.md: tasks of growing size on Baxter, the PR2 example, the TALOS example and robots
+outside the examples (Unitree G1, PAL TIAGo++ and two Franka Emika Pandas side by side, robot files in
+``scripts/limits_robots/``), under the minimum-norm and the joint-limit redundancy laws.
 
     python scripts/limits_study.py [--sizes 0.5,1,1.5,2] [--robots g1,tiago++]
 
@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 OUTSIDE = Path(__file__).resolve().parent / "limits_robots"
 ROBOTS = {"baxter": "baxter", "pr2 example": ROOT / "examples" / "pr2" / "pr2.toml",
           "talos light wrists": ROOT / "examples" / "talos" / "talos.toml",
-          "g1": OUTSIDE / "g1.toml", "tiago++": OUTSIDE / "tiago_dual.toml"}
+          "g1": OUTSIDE / "g1.toml", "tiago++": OUTSIDE / "tiago_dual.toml", "two pandas": OUTSIDE / "two_pandas.toml"}
 #: The controllers' model errors of the robust runs (the exact model, every parameter 10% too large, too small).
 MODEL_ERRORS = (0.0, 0.1, -0.1)
 
