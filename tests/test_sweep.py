@@ -4,6 +4,7 @@ worker, and the bounded model cache of long sweeps."""
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import os
@@ -20,13 +21,18 @@ from daejnea.core.errors import DaejneaError, SweepFileError  # noqa: E402
 from daejnea.study import run_experiment  # noqa: E402
 from daejnea.study.sweep import (  # noqa: E402
     METRICS,
+    batch_size,
     load_sweep,
+    run_batch,
     run_one,
     run_sweep,
     scenario_of,
     summarize,
     sweep_runs,
+    versions,
 )
+from daejnea.study.sweep import dataset as dataset_module  # noqa: E402
+from daejnea.study.sweep.dataset import COLUMNS, DATASET, read_rows, write_batch, write_csv  # noqa: E402
 from daejnea.study.sweep.spec import base_texts  # noqa: E402
 
 SPEC = """draws = 2
@@ -163,23 +169,159 @@ def test_the_summary_statistics_leave_out_the_lost_runs():
     assert lost["lost"] == 2 and all(math.isnan(v) for v in lost["object_position_error_late_max_m"].values())
 
 
-def test_an_interrupted_sweep_resumes_and_redoes_no_finished_run(spec, tmp_path, cluster):
-    out = tmp_path / "out"
-    table = run_sweep(spec, out, scheduler=cluster.scheduler_address, progress=False)
+def _numbers(rows: list[dict]) -> list[dict]:
+    """The rows without what depends on where and when they ran."""
+    return [{k: v for k, v in r.items() if k not in ("wall_time_s", "worker_pid")} for r in rows]
+
+
+class _Interrupted(Exception):
+    pass
+
+
+def _check_resumed(spec, out, cluster, reference, before: dict) -> None:
+    """Resume the sweep in ``out`` whose dataset held the rows ``before`` (run -> row): the rows run now are
+    exactly the others, once each; the table is the uninterrupted sweep's ``reference``, row by row, and the
+    rows written before are untouched (their wall times and workers included: a rerun would change them)."""
+    ran = []
+    table = run_sweep(spec, out, scheduler=cluster.scheduler_address, progress=False, batch=2,
+                      on_row=lambda row, n: ran.append(row["run"]))
+    assert sorted(ran) == sorted(set(range(spec.n_runs)) - set(before))  # no row lost, none repeated
     rows = _rows(table)
-    kept = [r for r in rows if int(r["run"]) not in (2, 5, 6)]  # as if interrupted before these
-    with open(table, "w", newline="") as f:
-        writer = csv.DictWriter(f, list(rows[0]))
-        writer.writeheader()
-        writer.writerows(kept)
-    again = _rows(run_sweep(spec, out, scheduler=cluster.scheduler_address, progress=False))
-    assert [int(r["run"]) for r in again] == list(range(8))
-    for r in kept:  # untouched, their wall times included (a rerun would change them)
-        assert again[int(r["run"])] == r
+    assert [int(r["run"]) for r in rows] == list(range(spec.n_runs))
+    assert _numbers(rows) == _numbers(reference)
+    dataset = read_rows(out / DATASET)
+    assert sorted(dataset) == list(range(spec.n_runs))
+    assert all(dataset[run] == row for run, row in before.items())
+    assert not list((out / DATASET).glob(".*"))  # no temporary file left
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory, cluster):
+    """The rows of SPEC's sweep, run in one go (one run per task)."""
+    path = tmp_path_factory.mktemp("whole") / "spec.toml"
+    path.write_text(SPEC)
+    return _rows(run_sweep(load_sweep(path), path.parent / "out", scheduler=cluster.scheduler_address,
+                           progress=False, batch=1))
+
+
+def test_a_sweep_interrupted_after_some_batches_resumes_without_losing_or_repeating_a_row(spec, tmp_path, cluster,
+                                                                                          uninterrupted):
+    """Batches of 2 runs; the sweep stops (an exception in this thread, from ``on_row``) while it hands out the
+    rows of its second batch: the dataset holds the two batches written, whole; the resumed sweep runs the
+    four others."""
+    out = tmp_path / "out"
+
+    def stop_at_the_third_row(row, written):
+        if written == 3:
+            raise _Interrupted
+
+    with pytest.raises(_Interrupted):
+        run_sweep(spec, out, scheduler=cluster.scheduler_address, progress=False, batch=2,
+                  on_row=stop_at_the_third_row)
+    before = read_rows(out / DATASET)
+    assert len(before) == 4 and len(list((out / DATASET).glob("part-*.parquet"))) == 2
+    assert sorted(int(r["run"]) for r in _rows(out / "results.csv")) == sorted(before)  # the export so far
+    _check_resumed(spec, out, cluster, uninterrupted, before)
     other = tmp_path / "other.toml"
     other.write_text(SPEC.replace("draws = 2", "draws = 3"))
     with pytest.raises(DaejneaError, match="holds the results of another sweep"):
         run_sweep(load_sweep(other), out, scheduler=cluster.scheduler_address, progress=False)
+
+
+def test_a_sweep_killed_while_writing_a_batch_loses_it_whole_and_resumes(spec, tmp_path, cluster, uninterrupted,
+                                                                         monkeypatch):
+    """The second batch's file is written but not yet renamed when the sweep dies: the dataset holds the first
+    batch only; the resumed sweep removes the temporary file and runs the second batch again."""
+    published = []
+
+    def die_at_the_second(temporary, path):
+        if published:
+            raise _Interrupted
+        published.append(path)
+        os.replace(temporary, path)
+
+    monkeypatch.setattr(dataset_module, "_publish", die_at_the_second)
+    out = tmp_path / "out"
+    with pytest.raises(_Interrupted):
+        run_sweep(spec, out, scheduler=cluster.scheduler_address, progress=False, batch=2)
+    assert len(list((out / DATASET).glob(".part-*.tmp"))) == 1  # the file the kill left
+    monkeypatch.undo()
+    before = read_rows(out / DATASET)
+    assert len(before) == 2
+    _check_resumed(spec, out, cluster, uninterrupted, before)
+
+
+KILLED_CLIENT = """
+import os, signal, sys
+from daejnea.study.sweep import load_sweep, run_sweep
+
+def kill_at_the_fifth_row(row, written):
+    if written == 5:  # the third batch's file is written: SIGKILL, no clean-up of any kind
+        os.kill(os.getpid(), signal.SIGKILL)
+
+run_sweep(load_sweep(sys.argv[1]), sys.argv[2], scheduler=sys.argv[3], progress=False, batch=2,
+          on_row=kill_at_the_fifth_row)
+"""
+
+
+def test_a_sweep_whose_process_is_killed_resumes_without_losing_or_repeating_a_row(spec, tmp_path, cluster,
+                                                                                    uninterrupted):
+    """``daejnea sweep``'s process is killed (SIGKILL) after its third batch: the dataset holds three whole
+    batches; the resumed sweep runs the fourth."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "out"
+    done = subprocess.run([sys.executable, "-c", KILLED_CLIENT, str(spec.path), str(out), cluster.scheduler_address],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == -signal.SIGKILL, done.stderr
+    before = read_rows(out / DATASET)
+    assert len(before) == 6 and not (out / "results.csv").exists()
+    _check_resumed(spec, out, cluster, uninterrupted, before)
+
+
+def test_rows_do_not_depend_on_their_batch_and_the_dataset_keeps_their_text(tmp_path):
+    """One batch of every run of a grid (two controllers, two stiffness scales, observer on and off: runs that
+    share their plan and runs that do not) gives each run's row as ``run_experiment`` gives it alone; the
+    rows through the dataset and its CSV export read as the rows written directly as CSV."""
+    path = tmp_path / "spec.toml"
+    path.write_text(SPEC.replace("draws = 2", "draws = 1") + "stiffness_scale = [1.0, 0.8]\n")
+    spec = load_sweep(path)
+    runs = sweep_runs(spec)
+    rows = run_batch(runs, spec, versions())
+    assert [r["run"] for r in rows] == list(range(8)) and all(r["error"] == "" for r in rows)
+    for r, run in zip(rows, runs, strict=True):
+        result = run_experiment(scenario_of(run, duration=spec.duration), progress=False)
+        metrics = result.runs[run["controller"]].metrics
+        assert {m: r[m] for m in METRICS if m != "wall_time_s"} == {m: metrics[m] for m in METRICS
+                                                                     if m != "wall_time_s"}, run
+    assert [r["stiffness_scale"] for r in rows] == [1.0, 0.8] * 4
+    folder = tmp_path / DATASET
+    write_batch(folder, rows[5:])
+    write_batch(folder, rows[:5])
+    write_csv(list(read_rows(folder).values()), tmp_path / "results.csv")
+    direct = io.StringIO()
+    writer = csv.DictWriter(direct, COLUMNS)
+    writer.writeheader()
+    writer.writerows(rows)
+    assert (tmp_path / "results.csv").read_bytes().decode() == direct.getvalue()
+    write_batch(folder, rows[4:5])  # run 4 again: the dataset is refused, not read twice
+    with pytest.raises(DaejneaError, match=r"run 4 is in both .*part-0000000.parquet and .*part-0000004.parquet"):
+        read_rows(folder)
+
+
+def test_the_batch_size_rule_and_the_spec_key(tmp_path):
+    assert [batch_size(n, w) for n, w in ((8, 2), (100, 1), (800, 2), (10_000, 2), (10_000, 64))] == [1, 5, 20, 50, 8]
+    path = tmp_path / "spec.toml"
+    path.write_text(SPEC)
+    plain = load_sweep(path)
+    path.write_text("batch_size = 3\n" + SPEC)
+    batched = load_sweep(path)
+    assert (plain.batch_size, batched.batch_size) == (None, 3)
+    assert batched.digest == plain.digest  # a row does not depend on its batch: the same table
+    path.write_text("batch_size = 0\n" + SPEC)
+    with pytest.raises(SweepFileError, match="batch_size = 0: expected an integer >= 1"):
+        load_sweep(path)
 
 
 def test_a_killed_worker_loses_no_run(tmp_path):
@@ -234,15 +376,19 @@ def _runs_nothing(monkeypatch):
     monkeypatch.setattr(sweep.engine, "connect", fail)
 
 
-def _check_estimate(printed: str, runs: int, workers: int) -> None:
-    """A dry run's estimate: a positive time per run, and the minutes for the sweep that follow from it."""
-    line = next(ln for ln in printed.splitlines() if ln.startswith("estimated"))
-    match = re.fullmatch(r"estimated (\S+) s per run, (\S+) min on (\d+) local workers \(the first run, "
-                         r"timed here on one core\)", line)
+def _check_estimate(printed: str, runs: int, workers: int, batch: int = 1) -> None:
+    """A dry run's estimate: the batches, a positive time per run, and the minutes for the sweep that follow
+    from them (the busiest worker's rounds of batches)."""
+    lines = printed.splitlines()
+    assert f"{runs} runs in {math.ceil(runs / batch)} batches of {batch} (runs per Dask task)" in lines
+    line = next(ln for ln in lines if ln.startswith("estimated"))
+    match = re.fullmatch(r"estimated (\S+) s per run, (\S+) min on (\d+) local workers \((\d) runs timed "
+                         r"here on one core, as a worker runs them\)", line)
     assert match, line
     per_run, total = float(match[1]), float(match[2])
-    assert int(match[3]) == workers and per_run > 0
-    assert total == pytest.approx(per_run * runs / workers / 60, rel=0.01)  # both printed to 3 digits
+    assert int(match[3]) == workers and per_run > 0 and int(match[4]) == min(3, runs)
+    rounds = math.ceil(math.ceil(runs / batch) / workers)
+    assert total == pytest.approx(per_run * batch * rounds / 60, rel=0.01)  # both printed to 3 digits
 
 
 def test_dry_run_prints_the_plan_and_an_estimate_and_runs_nothing(spec, tmp_path, capsys, monkeypatch):
@@ -253,6 +399,9 @@ def test_dry_run_prints_the_plan_and_an_estimate_and_runs_nothing(spec, tmp_path
     assert printed.splitlines()[0] == (f"sweep {spec.path}: 8 runs = 2 draws x grid axes controller (2), "
                                        f"model_spread (1), sigma_q (1), sigma_dq (1), observer (2)")
     _check_estimate(printed, 8, 2)
+    spec.path.write_text("batch_size = 3\n" + SPEC)  # 3 batches: the busiest of 2 workers runs 2 of them
+    assert main(["sweep", str(spec.path), "--out", str(out), "--dry-run", "--workers", "2"]) == 0
+    _check_estimate(capsys.readouterr().out, 8, 2, batch=3)
     assert not out.exists()
 
 

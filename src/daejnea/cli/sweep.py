@@ -18,7 +18,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="an existing Dask scheduler (default: a local cluster, one worker per core)")
     parser.add_argument("--workers", type=int, default=None, help="workers of the local cluster (default: cores)")
     parser.add_argument("--dry-run", action="store_true",
-                        help="print the runs and an estimated time (the first run, timed here); run nothing else")
+                        help="print the runs, the batches and an estimated wall time on the workers (a few runs, "
+                             "timed here as a worker runs them); run nothing else")
     parser.add_argument("--restart", action="store_true", help="replace the table in --out instead of resuming it")
 
 
@@ -29,7 +30,7 @@ def run(args: argparse.Namespace) -> int:
     import time
 
     from daejnea.study.metrics import LOST_ERROR_M, LOST_SATURATED
-    from daejnea.study.sweep import SweepError, estimate_seconds, load_sweep, run_sweep, summarize, swept_axes
+    from daejnea.study.sweep import SweepError, estimate_sweep, load_sweep, run_sweep, summarize, swept_axes
 
     spec = load_sweep(args.spec)
     if args.workers is not None and args.workers < 1:
@@ -40,10 +41,12 @@ def run(args: argparse.Namespace) -> int:
     try:
         if args.dry_run:
             workers = args.workers or (os.cpu_count() or 1)
-            per_run, total = estimate_seconds(spec, workers)
-            where = f"the scheduler at {args.scheduler}" if args.scheduler else f"{workers} local workers"
-            print(f"estimated {per_run:.3g} s per run, {total / 60:.3g} min on {where} (the first run, timed "
-                  f"here on one core)")
+            e = estimate_sweep(spec, workers)
+            where = (f"{workers} workers of the scheduler at {args.scheduler}" if args.scheduler
+                     else f"{workers} local workers")
+            print(f"{e.runs} runs in {e.batches} batches of {e.batch_size} (runs per Dask task)")
+            print(f"estimated {e.seconds_per_run:.3g} s per run, {e.seconds / 60:.3g} min on {where} ({e.timed} "
+                  f"runs timed here on one core, as a worker runs them)")
             return 0
         table = run_sweep(spec, args.out, scheduler=args.scheduler, workers=args.workers,
                           restart=args.restart)

@@ -7,6 +7,7 @@ A sweep spec (TOML) names a base scenario, the number of Monte Carlo ``draws`` p
     draws = 100                     # runs per grid point, with seeds seed + 0 .. seed + draws - 1
     seed = 0
     duration = 2.0                  # optional: overrides the scenario's task duration [s]
+    batch_size = 20                 # optional: runs per Dask task (default: engine.batch_size's rule)
 
     [grid]                          # every axis optional; one value = fixed for every run
     controller = ["fl", "ct"]
@@ -49,16 +50,22 @@ is no result: the sweep stops with a :class:`SweepError` that says what to fix (
 exits 1), and no row is written for it. A run that fails as a run (an unreachable plan, a singular
 chain) is a row with its error; a diverging run is a row with its divergence time.
 
-Rows are appended to ``results.csv`` as they arrive, so an interrupted sweep resumes from its table
-(``sweep.json`` keeps the spec it belongs to); a worker that dies loses nothing (the scheduler runs
-its tasks again).
+Each Dask task runs a batch of runs (:func:`~daejnea.study.sweep.engine.batch_size`); a row does not
+depend on its batch. Each batch's rows are written, as it arrives, as one file of the Parquet dataset
+``results.parquet`` (:mod:`~daejnea.study.sweep.dataset`: written whole or not at all), so a sweep
+interrupted at any point resumes from the dataset without losing or repeating a row (``sweep.json``
+keeps the spec it belongs to); ``results.csv`` is its export, written at the end. A worker that dies
+loses nothing (the scheduler runs its tasks again).
 """
 from __future__ import annotations
 
 from daejnea.study.sweep.engine import (
+    SweepEstimate,
+    batch_size,
     connect,
-    estimate_seconds,
+    estimate_sweep,
     plot_sweep,
+    run_batch,
     run_sweep,
     run_task,
     summarize,
@@ -67,6 +74,6 @@ from daejnea.study.sweep.engine import (
 from daejnea.study.sweep.run import METRICS, SweepError, run_one, scenario_of
 from daejnea.study.sweep.spec import AXES, RUN_DEFAULTS, SweepSpec, load_sweep, sweep_runs, swept_axes
 
-__all__ = ["AXES", "METRICS", "RUN_DEFAULTS", "SweepError", "SweepSpec", "connect", "estimate_seconds", "load_sweep",
-           "plot_sweep", "run_one", "run_sweep", "run_task", "scenario_of", "summarize", "swept_axes", "sweep_runs",
-           "versions"]
+__all__ = ["AXES", "METRICS", "RUN_DEFAULTS", "SweepError", "SweepEstimate", "SweepSpec", "batch_size", "connect",
+           "estimate_sweep", "load_sweep", "plot_sweep", "run_batch", "run_one", "run_sweep", "run_task", "scenario_of",
+           "summarize", "swept_axes", "sweep_runs", "versions"]

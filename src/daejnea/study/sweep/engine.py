@@ -1,5 +1,6 @@
-"""Running a sweep: its runs on a Dask cluster (an embedded local one or an existing scheduler), the
-results table (CSV) as the rows arrive, and the plots.
+"""Running a sweep: its runs in batches on a Dask cluster (an embedded local one or an existing scheduler),
+the results dataset (Parquet, :mod:`~daejnea.study.sweep.dataset`) as the batches arrive, its CSV export and
+the plots.
 
 The runs carry the contents of the files they read (:attr:`SweepSpec.files`); each worker process
 writes them once into a private temporary folder and loads from there, after checking that its
@@ -16,7 +17,10 @@ import os
 import socket
 import tempfile
 import threading
+import time
+import uuid
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -24,10 +28,19 @@ import numpy as np
 from daejnea.core.checks import optional_import
 from daejnea.core.errors import DaejneaError
 from daejnea.study.metrics import is_lost
-from daejnea.study.sweep.run import METRICS, SweepError, base_scenario, run_refs, run_row
-from daejnea.study.sweep.spec import AXES, SweepSpec, base_texts, shipped_path, sweep_runs, swept_axes, with_files
+from daejnea.study.sweep.dataset import (
+    DATASET,
+    read_rows,
+    remove_dataset,
+    remove_temporary,
+    write_batch,
+    write_csv,
+)
+from daejnea.study.sweep.run import SweepError, base_scenario, run_refs, run_row
+from daejnea.study.sweep.spec import SweepSpec, base_texts, shipped_path, sweep_runs, swept_axes, with_files
 
-__all__ = ["connect", "estimate_seconds", "plot_sweep", "run_sweep", "run_task", "summarize", "versions"]
+__all__ = ["BATCHES_PER_WORKER", "MAX_BATCH", "SweepEstimate", "TIMED_RUNS", "batch_size", "batches", "connect",
+           "estimate_sweep", "plot_sweep", "run_batch", "run_sweep", "run_task", "summarize", "versions"]
 
 log = logging.getLogger(__name__)
 
@@ -106,13 +119,34 @@ def run_task(run: dict, spec: SweepSpec, expected_versions: dict) -> dict:
     return run_row(run, base)
 
 
-def _columns(spec: SweepSpec) -> list[str]:
-    return ["run", "draw", "seed", *AXES, *METRICS, "error", "worker_pid"]
+def run_batch(runs: list[dict], spec: SweepSpec, expected_versions: dict) -> list[dict]:
+    """A batch of runs of ``spec`` on a Dask worker (one task), one after the other: their rows, in order.
+    Each row is the one :func:`run_task` gives alone (a row does not depend on its batch: what the runs
+    share, the worker keeps per process, :func:`~daejnea.study.sweep.run.shared_plan`)."""
+    return [run_task(run, spec, expected_versions) for run in runs]
 
 
-def _read_table(path: Path) -> dict[int, dict]:
-    with path.open(newline="") as f:
-        return {int(r["run"]): r for r in csv.DictReader(f)}
+#: The batch rule (:func:`batch_size`): at least this many batches per worker, ...
+BATCHES_PER_WORKER = 20
+#: ... and at most this many runs in a batch.
+MAX_BATCH = 50
+
+
+def batch_size(runs: int, workers: int) -> int:
+    """The runs per Dask task of a sweep of ``runs`` runs on ``workers`` workers (threads), unless its spec
+    sets ``batch_size``: ``ceil(runs / (BATCHES_PER_WORKER * workers))``, within ``[1, MAX_BATCH]``.
+
+    A task costs the scheduler about a millisecond, and the results dataset holds one file per batch:
+    large batches for large sweeps. At least :data:`BATCHES_PER_WORKER` batches per worker keep the workers
+    busy to the end (the last batches finish unevenly); at most :data:`MAX_BATCH` runs bound what a
+    killed worker or an interrupted sweep has to redo, and the time between two writes of the dataset.
+    A small sweep runs one run per task, as before."""
+    return max(1, min(MAX_BATCH, math.ceil(runs / (BATCHES_PER_WORKER * max(1, workers)))))
+
+
+def batches(runs: list[dict], size: int) -> list[list[dict]]:
+    """``runs`` cut in order into batches of ``size`` (the last one shorter)."""
+    return [runs[i:i + size] for i in range(0, len(runs), size)]
 
 
 def connect(scheduler: str | None, workers: int | None, timeout: float):
@@ -142,47 +176,97 @@ def _worker_versions(client, expected: dict) -> dict:
     return found
 
 
-def estimate_seconds(spec: SweepSpec, workers: int) -> tuple[float, float]:
-    """``(seconds per run, seconds for the sweep on workers)``: the sweep's first run, run here in full as
-    a worker runs it, twice, the second time timed (the first imports what a run needs, as a worker does
-    once). Raises :class:`SweepError` if that run fails; a run that diverges stops there, and the
-    estimate is then too short."""
+@dataclass(frozen=True)
+class SweepEstimate:
+    """What :func:`estimate_sweep` measures and predicts: ``runs``, ``batch_size`` and ``batches`` of the sweep
+    on ``workers`` workers, ``timed`` (the runs timed), ``seconds_per_run`` (their mean) [s] and ``seconds``
+    [s], the sweep's estimated wall time on the workers: the rounds of batches the busiest worker runs,
+    each of ``batch_size`` runs at ``seconds_per_run`` (the cluster's start, the plots and the scheduler's
+    few milliseconds a task not counted)."""
+
+    runs: int
+    batch_size: int
+    batches: int
+    workers: int
+    timed: int
+    seconds_per_run: float
+    seconds: float
+
+
+#: How many runs :func:`estimate_sweep` times, spread over the sweep (after one that loads).
+TIMED_RUNS = 3
+
+
+def estimate_sweep(spec: SweepSpec, workers: int) -> SweepEstimate:
+    """The sweep's wall time on ``workers`` workers, from runs of it run here as a worker runs them
+    (:func:`run_batch`, BLAS on one thread as the workers' nannies set it): its first run once, untimed,
+    as a worker's first run loads the robot and imports what a run needs; then up to :data:`TIMED_RUNS`
+    runs spread evenly over the sweep (its first among them, so a sweep's grid points share the estimate),
+    timed. Raises :class:`SweepError` if the first run fails; a timed run that diverges stops there, and
+    the estimate is then too short (a warning says so)."""
+    threadpoolctl = optional_import("threadpoolctl", "sweep", "daejnea sweep --dry-run")
     spec = with_files(spec)
-    first, expected = sweep_runs(spec)[0], versions()
-    row = run_task(first, spec, expected)
-    if row["error"]:
-        raise SweepError(f"the first run of the sweep fails, so it cannot be timed: {row['error']}")
-    if math.isfinite(_number(row["diverged_at_s"])):
-        log.warning("the first run of the sweep diverges at %s s and stops there: the estimate is too short",
-                    row["diverged_at_s"])
-    per_run = run_task(first, spec, expected)["wall_time_s"]
-    return per_run, per_run * spec.n_runs / max(1, workers)
+    runs, expected = sweep_runs(spec), versions()
+    with threadpoolctl.threadpool_limits(1):
+        (row,) = run_batch(runs[:1], spec, expected)
+        if row["error"]:
+            raise SweepError(f"the first run of the sweep fails, so it cannot be timed: {row['error']}")
+        picked = [runs[int(i)] for i in dict.fromkeys(np.linspace(0, len(runs) - 1, min(TIMED_RUNS, len(runs)))
+                                                       .round().astype(int))]
+        start = time.perf_counter()
+        rows = run_batch(picked, spec, expected)
+        per_run = (time.perf_counter() - start) / len(rows)
+    for r in rows:
+        if math.isfinite(_number(r["diverged_at_s"])) or r["error"]:
+            log.warning("run %s of the sweep %s and stops there: the estimate is too short", r["run"],
+                        f"fails ({r['error']})" if r["error"] else f"diverges at {r['diverged_at_s']} s")
+    size = spec.batch_size or batch_size(spec.n_runs, workers)
+    n_batches = math.ceil(spec.n_runs / size)
+    return SweepEstimate(spec.n_runs, size, n_batches, workers, len(rows), per_run,
+                         per_run * size * math.ceil(n_batches / max(1, workers)))
+
+
+def _threads(client) -> int:
+    """The threads of the cluster's workers (the tasks it runs at once)."""
+    return sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values()) or 1
 
 
 def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None, workers: int | None = None,
               restart: bool = False, progress: bool | None = None, timeout: float = 5.0,
-              on_row: Callable[[dict, int], None] | None = None) -> Path:
-    """Run the sweep on Dask; write ``results.csv`` (one row a run, sorted by run), ``sweep.json`` (the spec,
-    the text of each base scenario file and robot file: :func:`base_texts`, the client's and the workers'
-    versions) and the plots in ``out_dir``; return the table's path. Runs already in the table are not
-    run again (unless ``restart``). ``on_row(row, n)``: called in this thread after each row is written,
-    with the number of rows written so far in this call. Raises :class:`SweepError` (after the rows of
-    the runs done) when a worker has other versions than the client or a run cannot start."""
+              batch: int | None = None, on_row: Callable[[dict, int], None] | None = None) -> Path:
+    """Run the sweep on Dask, in batches of runs (``batch`` runs a task; default the spec's ``batch_size``,
+    else :func:`batch_size`'s rule); write the rows to the Parquet dataset ``results.parquet`` in
+    ``out_dir`` (:mod:`~daejnea.study.sweep.dataset`: one file per batch, written whole as each batch
+    arrives), and at the end ``results.csv`` (its export: one row a run, sorted by run), ``sweep.json``
+    (the spec, the text of each base scenario file and robot file: :func:`base_texts`, the client's and
+    the workers' versions) and the plots; return the CSV's path. Runs already in the dataset are not run
+    again (unless ``restart``): a sweep interrupted at any point resumes without losing or repeating a
+    row. ``on_row(row, n)``: called in this thread after each row is written, with the number of rows
+    written so far in this call. Raises :class:`SweepError` when a worker has other versions than the
+    client or a run cannot start (``results.csv`` then holds the rows of the batches done)."""
     from tqdm import tqdm
 
+    if batch is not None and batch < 1:
+        raise DaejneaError(f"batch: {batch} runs per task; at least 1")
     out = Path(out_dir)
-    table, meta = out / "results.csv", out / "sweep.json"
+    table, meta, dataset = out / "results.csv", out / "sweep.json", out / DATASET
     done: dict[int, dict] = {}
-    if table.exists() and not restart:
+    if restart:
+        remove_dataset(dataset)
+        table.unlink(missing_ok=True)
+    elif table.exists() or dataset.exists():
         owner = json.loads(meta.read_text()).get("digest") if meta.exists() else None
         if owner != spec.digest:
-            raise DaejneaError(f"{table} holds the results of another sweep (its spec changed); give another "
-                               f"--out, or --restart to replace it")
-        done = _read_table(table)
+            raise DaejneaError(f"{out} holds the results of another sweep (its spec changed); give another "
+                               f"--out, or --restart to replace them")
+        if not dataset.exists():
+            raise DaejneaError(f"{table} has no results dataset ({dataset}) beside it to resume from (an "
+                               f"earlier daejnea's sweep?); give another --out, or --restart to run it again")
+        remove_temporary(dataset)
+        done = read_rows(dataset)
     spec = with_files(spec)
     runs = [r for r in sweep_runs(spec) if r["run"] not in done]
-    columns = _columns(spec)
-    log.info("sweep: %d runs, %d already in %s", spec.n_runs, len(done), table)
+    log.info("sweep: %d runs, %d already in %s", spec.n_runs, len(done), dataset)
     if runs:
         client, cluster = connect(scheduler, workers, timeout)
         try:
@@ -190,45 +274,47 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None, workers
 
             expected = versions()
             found = _worker_versions(client, expected)
+            size = batch or spec.batch_size or batch_size(spec.n_runs, _threads(client))
             out.mkdir(parents=True, exist_ok=True)
             meta.write_text(json.dumps({"digest": spec.digest, "spec_file": str(spec.path), "spec": spec.text,
                                         "runs": spec.n_runs, "bases": base_texts(spec),
                                         "versions": {"client": expected, "workers": found}}, indent=2))
-            if restart or not table.exists():
-                with table.open("w", newline="") as f:
-                    csv.DictWriter(f, columns).writeheader()
-            # the spec and its files as a dependency of every run: sent once per worker, not with each run
+            todo = batches(runs, size)
+            log.info("sweep: %d runs to go, in %d batches of %d", len(runs), len(todo), size)
+            # the spec and its files as a dependency of every batch: sent once per worker, not with each one
             shipped = client.submit(with_files, spec, pure=False,
                                     key=f"daejnea-spec-{spec.digest}-{spec.files_digest}")
-            futures = client.map(run_task, runs, spec=shipped, expected_versions=expected, pure=False,
-                                 retries=2, key=[f"daejnea-run-{spec.digest}-{r['run']}" for r in runs])
-            with table.open("a", newline="") as f, tqdm(total=spec.n_runs, initial=len(done), desc="sweep",
-                                                        disable=True if progress is False else None) as bar:
-                writer = csv.DictWriter(f, columns)
-                for written, future in enumerate(as_completed(futures), start=1):
+            call = uuid.uuid4().hex[:8]  # this call's tasks, not an interrupted call's the scheduler still holds
+            futures = client.map(run_batch, todo, spec=shipped, expected_versions=expected, pure=False, retries=2,
+                                 key=[f"daejnea-batch-{spec.digest}-{call}-{b[0]['run']}" for b in todo])
+            written = 0
+            with tqdm(total=spec.n_runs, initial=len(done), desc="sweep",
+                      disable=True if progress is False else None) as bar:
+                for future in as_completed(futures):
                     try:
-                        row = future.result()
+                        rows = future.result()
                     except SweepError:
                         raise
                     except Exception as exc:  # e.g. a worker that cannot unpickle the task: not a result
                         raise SweepError(f"a run failed on Dask for a reason that is not a result of the run "
                                          f"({_described(exc)}): the scheduler and every worker need daejnea "
                                          f"{expected['daejnea']} with its dependencies") from None
-                    writer.writerow(row)
-                    f.flush()
-                    bar.update(1)
-                    if on_row is not None:
-                        on_row(row, written)
+                    write_batch(dataset, rows)
+                    for row in rows:
+                        written += 1
+                        bar.update(1)
+                        if on_row is not None:
+                            on_row(row, written)
         finally:
             client.close()
             if cluster is not None:
                 cluster.close()
-    rows = sorted(_read_table(table).values(), key=lambda r: int(r["run"]))
-    with table.open("w", newline="") as f:  # the finished table, in run order
-        writer = csv.DictWriter(f, columns)
-        writer.writeheader()
-        writer.writerows(rows)
-    plot_sweep(rows, spec, out)
+            if out.is_dir():  # the rows written so far, also when the sweep stops
+                write_csv(list(read_rows(dataset).values()), table)
+    else:
+        write_csv(list(done.values()), table)
+    with table.open(newline="") as f:  # the rows as text, as a reader of the table sees them
+        plot_sweep(list(csv.DictReader(f)), spec, out)
     return table
 
 

@@ -22,7 +22,7 @@ from daejnea.core.errors import DaejneaError
 from daejnea.study.options import OPTIONS
 
 __all__ = ["AXIS_OPTIONS", "LOSS_COLUMNS", "METRICS", "SweepError", "base_scenario", "loss_record", "run_one",
-           "run_refs", "run_row", "scenario_of"]
+           "run_refs", "run_row", "scenario_of", "shared_plan"]
 
 
 #: The metrics of a run that its row of the results table holds, in column order.
@@ -73,13 +73,50 @@ LOSS_COLUMNS = ("spring_damping", "viscous", "coulomb", "static_friction", "stri
 
 
 def _perturbed(base, run: dict):
-    """The scenario of ``run`` from its base scenario: the run's axis values and seed applied."""
+    """The scenario of ``run`` from its base scenario: the run's axis values and seed applied (a stiffness
+    scale first, on the base: :func:`_scaled`)."""
     options = {"controllers": (run["controller"],), "seed": run["seed"]}
     for axis in AXIS_OPTIONS:
         if run[axis] is not None and (axis not in _KEEP_BASE or run[axis] != _KEEP_BASE[axis]):
             options[axis] = run[axis]
     options["observer"] = options.get("observer") or None  # 0: no observer
+    if "stiffness_scale" in options:
+        base = _scaled(base, options.pop("stiffness_scale"))
     return base.with_options(**options)
+
+
+@functools.lru_cache(maxsize=32)
+def _scaled(base, scale: float):
+    """``base`` with its robot's stiffness times ``scale``, made once per worker process and base (a
+    scenario is hashed by identity): the runs of one scale then share one robot object, hence one plan
+    (:func:`shared_plan`). The stiffness scale sets the robot alone, so applying it first and the other
+    options after gives the scenario that applying them all at once gives."""
+    return base.with_options(stiffness_scale=scale)
+
+
+#: Per worker process: the plans of the scenarios of the latest runs, ``(robot, task, PlanResult)``.
+_PLANS: list[tuple] = []
+_MAX_PLANS = 8
+
+
+def shared_plan(scenario):
+    """``plan_scenario(scenario)`` (:func:`~daejnea.study.experiment.plan_scenario`), made once per worker
+    process for the runs whose scenarios have the same robot object and an equal task: the plan reads
+    nothing else of the scenario (its robot's model, grasp, limits and stiffness, its task's motion,
+    timing and IK), so the runs that differ in their controller, its model's errors, the sensing or the
+    plant's losses share it. Returned for ``scenario``: its task retimed as the plan's, the plan's
+    provenance this scenario's. An error of the plan is raised (and not kept)."""
+    from dataclasses import replace
+
+    from daejnea.study.experiment import plan_scenario
+
+    found = next((p for robot, task, p in _PLANS if robot is scenario.robot and task == scenario.task), None)
+    if found is None:
+        found = plan_scenario(scenario, progress=False)
+        _PLANS.insert(0, (scenario.robot, scenario.task, found))  # the robot kept: its identity stays its own
+        del _PLANS[_MAX_PLANS:]
+    mine = replace(scenario, task=found.scenario.task)
+    return replace(found, scenario=mine, plan=replace(found.plan, provenance=mine.describe()))
 
 
 def loss_record(scenario) -> dict:
@@ -113,7 +150,7 @@ def run_row(run: dict, base) -> dict:
     try:
         scenario = _perturbed(base, run)
         row.update(loss_record(scenario))
-        result = run_experiment(scenario, progress=False)
+        result = run_experiment(scenario, progress=False, planned=shared_plan(scenario))
         metrics = result.runs[run["controller"]].metrics
         row.update({m: metrics.get(m) for m in METRICS})
         row["error"] = ""

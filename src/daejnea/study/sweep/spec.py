@@ -38,7 +38,7 @@ RUN_DEFAULTS = {"controller": "fl", "plant": "own", "model_spread": 0.0, "sigma_
                 "encoder_counts": 0, "velocity": "measured", "delay": 0, "observer": 0.0,
                 "stiffness_scale": 1.0, "fl_poles": None, "ct_poles": None, "robot": None, "scenario": None,
                 **dict.fromkeys(LOSS_COLUMNS)}
-_TOP_KEYS = ("scenario", "robot", "draws", "seed", "duration", "grid")
+_TOP_KEYS = ("scenario", "robot", "draws", "seed", "duration", "batch_size", "grid")
 
 
 @dataclass(frozen=True)
@@ -59,6 +59,9 @@ class SweepSpec:
     duration: float | None = None
     path: Path | None = None
     text: str = ""
+    #: Runs per Dask task (None: :func:`~daejnea.study.sweep.engine.batch_size`'s rule); not part of the
+    #: :attr:`digest`: a row does not depend on the batch it ran in.
+    batch_size: int | None = None
     #: What the runs need on a worker: file name -> contents (see the class doc).
     files: dict = field(default_factory=dict, repr=False, compare=False)
     bases: dict = field(default_factory=dict, repr=False, compare=False)
@@ -164,7 +167,8 @@ def load_sweep(path) -> SweepSpec:
     if robot is not None and robot.endswith(".toml") and not Path(robot).is_absolute():
         robot = str((folder / robot).resolve())
     duration = top.number("duration", unit="s", positive=True)
-    return with_files(SweepSpec(grid, draws, seed, scenario, robot, duration, path, text))
+    batch = top.integer("batch_size", default=None, minimum=1)
+    return with_files(SweepSpec(grid, draws, seed, scenario, robot, duration, path, text, batch_size=batch))
 
 
 def with_files(spec: SweepSpec) -> SweepSpec:
