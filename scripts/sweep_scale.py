@@ -5,10 +5,13 @@
 
 ``split`` runs a batch of the sweep's runs here as a Dask worker runs it (run_batch, BLAS on one thread as
 the workers' nannies set it) after one run that loads what a worker loads once, and prints per run the
-time of each part: the scenario's plan, the plan with the controller's perturbed model, the LQR design
-and the controller's set-up, the model's perturbation and its closed chain, the closed loop, the metrics.
-``sweep`` runs the first RUNS runs of the sweep with ``daejnea sweep``'s engine and prints the wall
-time, the runs per second per worker and the time 10,000 runs would take at that rate. Needs
+CPU time of each part: the scenario's plan, the plan with the controller's perturbed model, the LQR design
+and the controller's set-up, the model's perturbation and its closed chains, the closed loop, the
+metrics; first with each run planning its scenario (as before the plan was shared), then as a worker
+runs them now (the runs of one robot and task share its plan).
+``sweep`` runs the first RUNS runs of the sweep with ``daejnea sweep``'s engine on a local cluster and
+prints the wall time and the runs per second per worker, the workers' CPU time (on a busy machine the
+wall time also counts the other processes) and the time 10,000 runs take at that rate on free cores. Needs
 daejnea[robots,sweep] and the source tree (run from its root).
 """
 
@@ -41,7 +44,35 @@ PARTS = {
 }
 
 
+def _profiled(todo, spec, expected):
+    """Profile ``run_batch`` on ``todo``: (CPU time per run without the profiler [s], per run the CPU time of
+    each part under the profiler, and their total)."""
+    from daejnea.study.sweep.engine import run_batch
+
+    t0 = time.thread_time()
+    run_batch(todo, spec, expected)
+    plain = (time.thread_time() - t0) / len(todo)
+    profile = cProfile.Profile(time.thread_time)  # CPU time: what the other processes of a busy machine take is not
+    t0 = time.thread_time()                       # counted
+    profile.enable()
+    rows = run_batch(todo, spec, expected)
+    profile.disable()
+    assert all(not r["error"] for r in rows), [r["error"] for r in rows]
+    stats = pstats.Stats(profile).stats  # type: ignore[attr-defined]
+
+    def cumulative(functions):
+        return sum(ct for (f, _, name), (_, _, _, ct, _) in stats.items()
+                   if any(f.endswith(suffix) and name == fn for suffix, fn in functions)) / len(todo)
+
+    parts = {part: cumulative(functions) for part, functions in PARTS.items()}
+    return plain, parts, cumulative([("study/sweep/run.py", "run_row")])
+
+
 def split(runs: int) -> None:
+    """The time split of ``runs`` runs, each planning its scenario as before (``unshared``), then sharing the
+    plan as a sweep's worker does now."""
+    import daejnea.study.sweep.run as sweep_run
+    from daejnea.study.experiment import plan_scenario
     from daejnea.study.sweep import load_sweep, sweep_runs, versions
     from daejnea.study.sweep.engine import run_batch
 
@@ -51,41 +82,58 @@ def split(runs: int) -> None:
     t0 = time.perf_counter()
     run_batch(todo[:1], spec, expected)  # what a worker does once: imports, the robot, the shared plan
     first = time.perf_counter() - t0
-    profile = cProfile.Profile()
-    t0 = time.perf_counter()
-    profile.enable()
-    rows = run_batch(todo[1:], spec, expected)
-    profile.disable()
-    wall = (time.perf_counter() - t0) / runs
-    assert all(not r["error"] for r in rows), [r["error"] for r in rows]
-    stats = pstats.Stats(profile).stats  # type: ignore[attr-defined]
-    total = sum(ct for (f, _, name), (_, _, _, ct, _) in stats.items() if name == "run_row"
-                and f.endswith("study/sweep/run.py")) / runs
+    shared = sweep_run.shared_plan
+    sweep_run.shared_plan = lambda scenario: plan_scenario(scenario, progress=False)  # type: ignore[assignment]
+    try:
+        before = _profiled(todo[1:], spec, expected)
+    finally:
+        sweep_run.shared_plan = shared
+    after = _profiled(todo[1:], spec, expected)
     print(f"PR2 sweep run (sensed robust, model spread 10%, 3 s at 1 kHz): {runs} runs after a first one of "
-          f"{first:.2f} s; per run {wall:.3f} s wall, under the profiler:")
-    known = 0.0
-    for part, functions in PARTS.items():
-        t = sum(ct for (f, _, name), (_, _, _, ct, _) in stats.items()
-                if any(f.endswith(suffix) and name == fn for suffix, fn in functions)) / runs
-        known += t
-        print(f"  {part:<42}{t:8.3f} s  {t / total:6.1%}")
-    print(f"  {'the rest':<42}{total - known:8.3f} s  {(total - known) / total:6.1%}")
-    print(f"  {'total (run_row)':<42}{total:8.3f} s")
+          f"{first:.2f} s; per run, CPU time under the profiler [s]:")
+    print(f"  {'':<44}{'each run plans':>16}{'shared plan':>16}")
+    both = (before, after)
+    for part in PARTS:
+        print(f"  {part:<44}" + "".join(f"{t[1][part]:9.3f} {t[1][part] / t[2]:5.1%}" for t in both))
+    for t in both:
+        t[1]["the rest"] = t[2] - sum(t[1].values())
+    print(f"  {'the rest':<44}" + "".join(f"{t[1]['the rest']:9.3f} {t[1]['the rest'] / t[2]:5.1%}" for t in both))
+    print(f"  {'total (run_row)':<44}" + "".join(f"{t[2]:9.3f}       " for t in both))
+    print(f"  {'CPU per run without the profiler':<44}" + "".join(f"{t[0]:9.3f}       " for t in both))
+
+
+def _cpu_seconds() -> float:
+    return time.process_time()
 
 
 def sweep(runs: int, workers: int) -> None:
-    from daejnea.study.sweep import load_sweep, run_sweep
+    """The first ``runs`` runs of the sweep on a local cluster of ``workers`` workers: the wall time, and the
+    workers' CPU time (what the other processes of a busy machine take is not in it)."""
+    import distributed
+
+    from daejnea.study.sweep import load_sweep, run_batch, run_sweep, sweep_runs, versions
     from daejnea.study.sweep.engine import batch_size
+    from daejnea.study.sweep.spec import with_files
 
     spec = dataclasses.replace(load_sweep(SPEC), draws=runs)
-    with tempfile.TemporaryDirectory() as out:
+    with (distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                   silence_logs=50) as cluster, distributed.Client(cluster) as client,
+          tempfile.TemporaryDirectory() as out):
+        # each worker's first run (imports, the robot, the scenario's plan), once per worker, not timed
         t0 = time.perf_counter()
-        run_sweep(spec, out, workers=workers, progress=False)
+        client.run(run_batch, sweep_runs(spec)[:1], with_files(spec), versions())
+        first = time.perf_counter() - t0
+        cpu0 = client.run(_cpu_seconds)
+        t0 = time.perf_counter()
+        run_sweep(spec, out, scheduler=cluster.scheduler_address, progress=False)
         wall = time.perf_counter() - t0
-    rate = runs / wall / workers
-    print(f"{runs} runs on {workers} local workers in batches of {batch_size(runs, workers)}: {wall:.1f} s "
-          f"(cluster start and plots included), {rate:.2f} runs per second per worker; 10,000 runs at that rate: "
-          f"{10_000 / (rate * workers) / 60:.1f} min on {workers} workers")
+        cpu = sum(client.run(_cpu_seconds)[w] - c for w, c in cpu0.items())
+    per_core = runs / cpu
+    print(f"each worker's first run (what it loads once): {first:.1f} s")
+    print(f"{runs} runs on {workers} local workers in batches of {batch_size(runs, workers)}: {wall:.1f} s wall "
+          f"({runs / wall / workers:.2f} runs per second per worker); the workers' CPU time {cpu:.1f} s: "
+          f"{per_core:.2f} runs per CPU second, 10,000 runs in {10_000 / per_core / workers / 60:.1f} min on "
+          f"{workers} free cores")
 
 
 if __name__ == "__main__":

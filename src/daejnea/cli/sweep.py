@@ -13,14 +13,16 @@ from daejnea.core.errors import DaejneaError
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("spec", help="a sweep file (TOML: the base scenario, draws, seed and the [grid] of axes)")
     parser.add_argument("--out", default="daejnea-out/sweep",
-                        help="folder of results.csv, sweep.json and plots (default %(default)s)")
+                        help="folder of the results (results.parquet, a Parquet dataset, and its export results.csv), "
+                             "sweep.json and the plots (default %(default)s)")
     parser.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
                         help="an existing Dask scheduler (default: a local cluster, one worker per core)")
     parser.add_argument("--workers", type=int, default=None, help="workers of the local cluster (default: cores)")
     parser.add_argument("--dry-run", action="store_true",
                         help="print the runs, the batches and an estimated wall time on the workers (a few runs, "
                              "timed here as a worker runs them); run nothing else")
-    parser.add_argument("--restart", action="store_true", help="replace the table in --out instead of resuming it")
+    parser.add_argument("--restart", action="store_true",
+                        help="replace the results in --out instead of resuming them")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -47,6 +49,9 @@ def run(args: argparse.Namespace) -> int:
             print(f"{e.runs} runs in {e.batches} batches of {e.batch_size} (runs per Dask task)")
             print(f"estimated {e.seconds_per_run:.3g} s per run, {e.seconds / 60:.3g} min on {where} ({e.timed} "
                   f"runs timed here on one core, as a worker runs them)")
+            if e.cpu_seconds_per_run < 0.8 * e.seconds_per_run:
+                print(f"this machine is busy: a run took {e.cpu_seconds_per_run:.3g} s of CPU time, "
+                      f"{e.seconds / 60 * e.cpu_seconds_per_run / e.seconds_per_run:.3g} min on free cores")
             return 0
         table = run_sweep(spec, args.out, scheduler=args.scheduler, workers=args.workers,
                           restart=args.restart)

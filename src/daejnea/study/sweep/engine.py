@@ -179,10 +179,11 @@ def _worker_versions(client, expected: dict) -> dict:
 @dataclass(frozen=True)
 class SweepEstimate:
     """What :func:`estimate_sweep` measures and predicts: ``runs``, ``batch_size`` and ``batches`` of the sweep
-    on ``workers`` workers, ``timed`` (the runs timed), ``seconds_per_run`` (their mean) [s] and ``seconds``
-    [s], the sweep's estimated wall time on the workers: the rounds of batches the busiest worker runs,
-    each of ``batch_size`` runs at ``seconds_per_run`` (the cluster's start, the plots and the scheduler's
-    few milliseconds a task not counted)."""
+    on ``workers`` workers, ``timed`` (the runs timed), ``seconds_per_run`` (their mean wall time) [s],
+    ``cpu_seconds_per_run`` (their mean CPU time: less than the wall time on a busy machine) [s] and
+    ``seconds`` [s], the sweep's estimated wall time on the workers: the rounds of batches the busiest
+    worker runs, each of ``batch_size`` runs at ``seconds_per_run`` (the cluster's start, the plots and
+    the scheduler's few milliseconds a task not counted)."""
 
     runs: int
     batch_size: int
@@ -190,6 +191,7 @@ class SweepEstimate:
     workers: int
     timed: int
     seconds_per_run: float
+    cpu_seconds_per_run: float
     seconds: float
 
 
@@ -213,16 +215,17 @@ def estimate_sweep(spec: SweepSpec, workers: int) -> SweepEstimate:
             raise SweepError(f"the first run of the sweep fails, so it cannot be timed: {row['error']}")
         picked = [runs[int(i)] for i in dict.fromkeys(np.linspace(0, len(runs) - 1, min(TIMED_RUNS, len(runs)))
                                                        .round().astype(int))]
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.thread_time()
         rows = run_batch(picked, spec, expected)
         per_run = (time.perf_counter() - start) / len(rows)
+        cpu_per_run = (time.thread_time() - cpu) / len(rows)
     for r in rows:
         if math.isfinite(_number(r["diverged_at_s"])) or r["error"]:
             log.warning("run %s of the sweep %s and stops there: the estimate is too short", r["run"],
                         f"fails ({r['error']})" if r["error"] else f"diverges at {r['diverged_at_s']} s")
     size = spec.batch_size or batch_size(spec.n_runs, workers)
     n_batches = math.ceil(spec.n_runs / size)
-    return SweepEstimate(spec.n_runs, size, n_batches, workers, len(rows), per_run,
+    return SweepEstimate(spec.n_runs, size, n_batches, workers, len(rows), per_run, cpu_per_run,
                          per_run * size * math.ceil(n_batches / max(1, workers)))
 
 
