@@ -122,7 +122,7 @@ def run_task(run: dict, spec: SweepSpec, expected_versions: dict) -> dict:
 def run_batch(runs: list[dict], spec: SweepSpec, expected_versions: dict) -> list[dict]:
     """A batch of runs of ``spec`` on a Dask worker (one task), one after the other: their rows, in order.
     Each row is the one :func:`run_task` gives alone (a row does not depend on its batch: what the runs
-    share, the worker keeps per process, :func:`~daejnea.study.sweep.run.shared_plan`)."""
+    share, the worker keeps per process or thread, :func:`~daejnea.study.sweep.run.shared_plan`)."""
     return [run_task(run, spec, expected_versions) for run in runs]
 
 

@@ -14,6 +14,7 @@ import functools
 import json
 import math
 import os
+import threading
 import time
 
 import numpy as np
@@ -94,14 +95,15 @@ def _scaled(base, scale: float):
     return base.with_options(stiffness_scale=scale)
 
 
-#: Per worker process: the plans of the scenarios of the latest runs, ``(robot, task, PlanResult)``.
-_PLANS: list[tuple] = []
+#: Per thread of a worker process: the plans of the scenarios of its latest runs, ``plans``, a list of
+#: ``(robot, task, PlanResult)`` (per thread: a plan's closed chain is not shared by runs at the same time).
+_PLANS = threading.local()
 _MAX_PLANS = 8
 
 
 def shared_plan(scenario):
     """``plan_scenario(scenario)`` (:func:`~daejnea.study.experiment.plan_scenario`), made once per worker
-    process for the runs whose scenarios have the same robot object and an equal task: the plan reads
+    thread for the runs whose scenarios have the same robot object and an equal task: the plan reads
     nothing else of the scenario (its robot's model, grasp, limits and stiffness, its task's motion,
     timing and IK), so the runs that differ in their controller, its model's errors, the sensing or the
     plant's losses share it. Returned for ``scenario``: its task retimed as the plan's, the plan's
@@ -110,11 +112,12 @@ def shared_plan(scenario):
 
     from daejnea.study.experiment import plan_scenario
 
-    found = next((p for robot, task, p in _PLANS if robot is scenario.robot and task == scenario.task), None)
+    plans = _PLANS.__dict__.setdefault("plans", [])
+    found = next((p for robot, task, p in plans if robot is scenario.robot and task == scenario.task), None)
     if found is None:
         found = plan_scenario(scenario, progress=False)
-        _PLANS.insert(0, (scenario.robot, scenario.task, found))  # the robot kept: its identity stays its own
-        del _PLANS[_MAX_PLANS:]
+        plans.insert(0, (scenario.robot, scenario.task, found))  # the robot kept: its identity stays its own
+        del plans[_MAX_PLANS:]
     mine = replace(scenario, task=found.scenario.task)
     return replace(found, scenario=mine, plan=replace(found.plan, provenance=mine.describe()))
 
@@ -142,7 +145,8 @@ def run_one(run: dict, spec_scenario: str | None = None, spec_robot: str | None 
 
 
 def run_row(run: dict, base) -> dict:
-    """The row of ``run`` from its loaded base scenario (``wall_time_s``: the run, without the loading)."""
+    """The row of ``run`` from its loaded base scenario (``wall_time_s``: the run, without the loading, and
+    without the scenario's plan when an earlier run of this thread made it: :func:`shared_plan`)."""
     from daejnea.study.experiment import run_experiment
 
     row = {k: (json.dumps(list(v)) if isinstance(v, tuple) else v) for k, v in run.items()}
