@@ -2,6 +2,7 @@
 
     python scripts/sweep_scale.py split [RUNS]            # where a sweep run's time goes (cProfile), RUNS runs
     python scripts/sweep_scale.py sweep RUNS [WORKERS]    # a RUNS-run sweep on a local cluster: runs per second
+    python scripts/sweep_scale.py batching [RUNS] [WORKERS]  # short runs, one a task against batches
 
 ``split`` runs a batch of the sweep's runs here as a Dask worker runs it (run_batch, BLAS on one thread as
 the workers' nannies set it) after one run that loads what a worker loads once, and prints per run the
@@ -11,7 +12,10 @@ metrics; first with each run planning its scenario (as before the plan was share
 runs them now (the runs of one robot and task share its plan).
 ``sweep`` runs the first RUNS runs of the sweep with ``daejnea sweep``'s engine on a local cluster and
 prints the wall time and the runs per second per worker, the workers' CPU time (on a busy machine the
-wall time also counts the other processes) and the time 10,000 runs take at that rate on free cores. Needs
+wall time also counts the other processes) and the time 10,000 runs take at that rate on free cores.
+``batching`` times a sweep of RUNS runs of 5 simulated ms (the paper's robot, 5 steps) with one run per
+task and in the batches of the rule (:func:`daejnea.study.sweep.batch_size`), twice each: what a task
+costs besides its runs. Needs
 daejnea[robots,sweep] and the source tree (run from its root).
 """
 
@@ -136,11 +140,48 @@ def sweep(runs: int, workers: int) -> None:
           f"{workers} free cores")
 
 
+TINY = """draws = {runs}
+seed = 0
+duration = 0.005
+[grid]
+controller = ["fl"]
+model_spread = [0.05]
+"""
+
+
+def batching(runs: int, workers: int) -> None:
+    """``runs`` runs of 5 simulated ms (the paper's robot, 5 steps of fl) on ``workers`` workers, one run per
+    task, then in the rule's batches, twice each in turn: what a task costs besides its runs."""
+    import distributed
+
+    from daejnea.study.sweep import load_sweep, run_sweep
+    from daejnea.study.sweep.engine import batch_size
+
+    rule = batch_size(runs, workers)
+    with (tempfile.TemporaryDirectory() as folder,
+          distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                   silence_logs=50) as cluster):
+        path = Path(folder, "tiny.toml")
+        path.write_text(TINY.format(runs=runs))
+        spec = load_sweep(path)
+        times: dict[int, list[float]] = {1: [], rule: []}
+        for size in (1, rule, 1, rule):
+            with tempfile.TemporaryDirectory() as out:
+                t0 = time.perf_counter()
+                run_sweep(spec, out, scheduler=cluster.scheduler_address, progress=False, batch=size)
+                times[size].append(time.perf_counter() - t0)
+    for size, t in times.items():
+        print(f"{runs} runs of 5 simulated ms on {workers} workers, {size} run(s) per task: "
+              + ", ".join(f"{x:.1f} s" for x in t))
+
+
 if __name__ == "__main__":
     mode = sys.argv[1] if len(sys.argv) > 1 else "split"
     if mode == "split":
         split(int(sys.argv[2]) if len(sys.argv) > 2 else 5)
     elif mode == "sweep":
         sweep(int(sys.argv[2]) if len(sys.argv) > 2 else 100, int(sys.argv[3]) if len(sys.argv) > 3 else 2)
+    elif mode == "batching":
+        batching(int(sys.argv[2]) if len(sys.argv) > 2 else 400, int(sys.argv[3]) if len(sys.argv) > 3 else 2)
     else:
         sys.exit(__doc__)
