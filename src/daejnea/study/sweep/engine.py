@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from daejnea.core.checks import optional_import
-from daejnea.core.errors import DaejneaError
+from daejnea.core.errors import DaejneaError, ParameterError
 from daejnea.study.metrics import is_lost
 from daejnea.study.sweep.dataset import (
     DATASET,
@@ -238,19 +238,20 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None, workers
               restart: bool = False, progress: bool | None = None, timeout: float = 5.0,
               batch: int | None = None, on_row: Callable[[dict, int], None] | None = None) -> Path:
     """Run the sweep on Dask, in batches of runs (``batch`` runs a task; default the spec's ``batch_size``,
-    else :func:`batch_size`'s rule); write the rows to the Parquet dataset ``results.parquet`` in
-    ``out_dir`` (:mod:`~daejnea.study.sweep.dataset`: one file per batch, written whole as each batch
-    arrives), and at the end ``results.csv`` (its export: one row a run, sorted by run), ``sweep.json``
-    (the spec, the text of each base scenario file and robot file: :func:`base_texts`, the client's and
-    the workers' versions) and the plots; return the CSV's path. Runs already in the dataset are not run
-    again (unless ``restart``): a sweep interrupted at any point resumes without losing or repeating a
-    row. ``on_row(row, n)``: called in this thread after each row is written, with the number of rows
-    written so far in this call. Raises :class:`SweepError` when a worker has other versions than the
-    client or a run cannot start (``results.csv`` then holds the rows of the batches done)."""
+    else :func:`batch_size`'s rule for the runs to go and the cluster's threads); write the rows to the
+    Parquet dataset ``results.parquet`` in ``out_dir`` (:mod:`~daejnea.study.sweep.dataset`: one file per
+    batch, written whole as each batch arrives), and at the end ``results.csv`` (its export: one row a
+    run, sorted by run), ``sweep.json`` (the spec, the text of each base scenario file and robot file:
+    :func:`base_texts`, the client's and the workers' versions) and the plots; return the CSV's path.
+    Runs already in the dataset are not run again (unless ``restart``): a sweep interrupted at any point
+    resumes without losing or repeating a row. ``on_row(row, n)``: called in this thread after each row
+    is written, with the number of rows written so far in this call. Raises :class:`SweepError` when a
+    worker has other versions than the client or a run cannot start (``results.csv`` then holds the rows
+    of the batches done)."""
     from tqdm import tqdm
 
     if batch is not None and batch < 1:
-        raise DaejneaError(f"batch: {batch} runs per task; at least 1")
+        raise ParameterError(f"run_sweep: batch = {batch} runs per task; give at least 1")
     out = Path(out_dir)
     table, meta, dataset = out / "results.csv", out / "sweep.json", out / DATASET
     done: dict[int, dict] = {}
@@ -277,7 +278,7 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None, workers
 
             expected = versions()
             found = _worker_versions(client, expected)
-            size = batch or spec.batch_size or batch_size(spec.n_runs, _threads(client))
+            size = batch or spec.batch_size or batch_size(len(runs), _threads(client))  # the runs to go
             out.mkdir(parents=True, exist_ok=True)
             meta.write_text(json.dumps({"digest": spec.digest, "spec_file": str(spec.path), "spec": spec.text,
                                         "runs": spec.n_runs, "bases": base_texts(spec),
