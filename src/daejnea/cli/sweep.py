@@ -33,6 +33,7 @@ def run(args: argparse.Namespace) -> int:
 
     from daejnea.study.metrics import LOST_ERROR_M, LOST_SATURATED
     from daejnea.study.sweep import SweepError, estimate_sweep, load_sweep, run_sweep, summarize, swept_axes
+    from daejnea.study.sweep.dataset import DATASET
 
     spec = load_sweep(args.spec)
     if args.workers is not None and args.workers < 1:
@@ -60,7 +61,8 @@ def run(args: argparse.Namespace) -> int:
         return 1
     with table.open(newline="") as f:
         rows = list(csv.DictReader(f))
-    print(f"{len(rows)} runs in {table} ({time.perf_counter() - start:.1f} s)")
+    print(f"{len(rows)} runs in {table.parent / DATASET} and its export {table} "
+          f"({time.perf_counter() - start:.1f} s)")
     by = ["controller", *swept_axes(spec)]
     err, tau = "object_position_error_late_max_m", "motor_torque_peak_Nm"
     width = max(12, *(len(a) + 2 for a in by))
