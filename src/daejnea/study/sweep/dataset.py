@@ -18,7 +18,8 @@ from pathlib import Path
 
 from daejnea.core.checks import optional_import
 from daejnea.core.errors import DaejneaError
-from daejnea.study.sweep.run import LOSS_COLUMNS, METRICS
+from daejnea.study.options import OPTIONS
+from daejnea.study.sweep.run import AXIS_OPTIONS, LOSS_COLUMNS, METRICS
 from daejnea.study.sweep.spec import AXES
 
 __all__ = ["COLUMNS", "DATASET", "read_rows", "remove_dataset", "remove_temporary", "schema", "write_batch",
@@ -28,11 +29,12 @@ __all__ = ["COLUMNS", "DATASET", "read_rows", "remove_dataset", "remove_temporar
 DATASET = "results.parquet"
 #: The columns of the results table, in order (the dataset's and ``results.csv``'s).
 COLUMNS = ("run", "draw", "seed", *AXES, *METRICS, "error", "worker_pid")
-#: The integer columns; the float ones; every other column is text (a file name, a word, a JSON list of
+#: The integer columns (the axes whose option is declared an integer); the float ones (the metrics, the axes
+#: declared numbers but the losses); every other column is text (a file name, a word, a JSON list of
 #: poles, a loss: a number's text or a JSON list per joint as :func:`~daejnea.study.sweep.run.loss_record`
 #: gives it). A missing value (no poles, a metric a run has not) is null.
-_INTEGERS = ("run", "draw", "seed", "encoder_counts", "delay", "worker_pid")
-_FLOATS = ("model_spread", "sigma_q", "sigma_dq", "observer", "stiffness_scale", *METRICS)
+_INTEGERS = ("run", "draw", "seed", *(a for a in AXIS_OPTIONS if OPTIONS[a].param.kind == "integer"), "worker_pid")
+_FLOATS = (*(a for a in AXIS_OPTIONS if OPTIONS[a].param.kind == "number" and a not in LOSS_COLUMNS), *METRICS)
 _PREFIX = "part-"
 
 
@@ -47,7 +49,6 @@ def _pq():
 def schema():
     """The Arrow schema of every file of the dataset (:data:`COLUMNS` in order, each nullable)."""
     pa = _pa()
-    assert not set(LOSS_COLUMNS) & set(_INTEGERS + _FLOATS)  # the losses are text: a number or a list per joint
 
     def kind(name):
         return pa.int64() if name in _INTEGERS else pa.float64() if name in _FLOATS else pa.string()
