@@ -325,9 +325,9 @@ def test_the_batch_size_rule_and_the_spec_key(tmp_path):
 
 
 def test_a_killed_worker_loses_no_run(tmp_path):
-    """One of two workers is killed (SIGKILL) when the second row arrives, by the sweep's own ``on_row``
-    event (no polling): the scheduler runs its tasks again on the restarted worker, and the table holds
-    every run exactly once."""
+    """One of two workers is killed (SIGKILL) when its first batch of two runs has arrived, by the sweep's
+    own ``on_row`` event (no polling): the scheduler runs its batch in flight again on the restarted
+    worker, and the dataset and the table hold every run exactly once."""
     path = tmp_path / "spec.toml"
     path.write_text(SPEC.replace("draws = 2", "draws = 4"))
     spec = load_sweep(path)
@@ -335,17 +335,18 @@ def test_a_killed_worker_loses_no_run(tmp_path):
     killed = []
 
     def kill_at_the_second_row(row, written):
-        if written == 2:  # a worker that has delivered runs, mid-sweep: 14 runs remain
+        if written == 2:  # a worker that has delivered a batch, mid-sweep: 14 runs remain
             pid = int(row["worker_pid"])
             os.kill(pid, signal.SIGKILL)
             killed.append(pid)
 
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
                                   silence_logs=50) as cluster:
-        table = run_sweep(spec, out, scheduler=cluster.scheduler_address, progress=False,
+        table = run_sweep(spec, out, scheduler=cluster.scheduler_address, progress=False, batch=2,
                           on_row=kill_at_the_second_row)
     rows = _rows(table)
     assert [int(r["run"]) for r in rows] == list(range(16))
+    assert sorted(read_rows(out / DATASET)) == list(range(16))  # a run written twice would be refused
     (pid,) = killed
     pids = [int(r["worker_pid"]) for r in rows]
     assert pid in pids and len(set(pids)) >= 2  # the killed worker's runs, and the rest done by others
