@@ -189,12 +189,12 @@ def plan_scenario(scenario: Scenario, *, progress: bool | None = None, allow_vio
 def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=None,
                    allow_violations: bool = False, planned: PlanResult | None = None) -> ExperimentResult:
     """Plan the scenario's object motion (:func:`plan_scenario`, refused if it crosses a joint limit unless
-    ``allow_violations``), then run each of its controllers on the elastic closed chain.
+    ``allow_violations``; or ``planned``, that plan if made already: a sweep's runs of one robot and task
+    share it), then run each of its controllers on the elastic closed chain.
 
     model: the controllers' own :class:`~daejnea.robots.DualArm` (e.g. an identified one; the same
     kinematics as the scenario's robot, which stays the plant); default: the scenario's robot, off by
-    its ``model_error`` and ``model_spread``. planned: the scenario's :func:`plan_scenario`, if made already
-    (a sweep's runs of one robot and task share it)."""
+    its ``model_error`` and ``model_spread``."""
     from daejnea.planning.time_scaling import torque_rate
     from daejnea.sim.plant import ElasticPlant
     from daejnea.sim.sensing import ModelObserver, SensedController
