@@ -11,6 +11,7 @@ import os
 import re
 import signal
 import statistics
+from pathlib import Path
 
 import pytest
 
@@ -475,3 +476,14 @@ def test_a_grid_whose_losses_are_invalid_is_one_line_naming_the_grid(tmp_path):
     path.write_text("[grid]\nfriction_model = [\"coulomb\"]\n")
     with pytest.raises(SweepFileError, match="grid axis 'friction_model': value 'coulomb' is not stick-slip or tanh"):
         load_sweep(path)
+
+
+EXAMPLES = sorted(p for p in (Path(__file__).resolve().parents[1] / "examples" / "sweeps").glob("*.toml")
+                  if not p.stem.endswith("_scenario"))
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=[p.stem for p in EXAMPLES])
+def test_the_example_sweeps_load(path):
+    """Each example sweep file is valid: its grid, and every base scenario and robot of its runs."""
+    spec = load_sweep(path)
+    assert spec.bases and len(sweep_runs(spec)) == spec.n_runs
