@@ -13,13 +13,16 @@ from daejnea.core.errors import DaejneaError
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("spec", help="a sweep file (TOML: the base scenario, draws, seed and the [grid] of axes)")
     parser.add_argument("--out", default="daejnea-out/sweep",
-                        help="folder of results.csv, sweep.json and plots (default %(default)s)")
+                        help="folder of the results (results.parquet, a Parquet dataset, and its export results.csv), "
+                             "sweep.json and the plots (default %(default)s)")
     parser.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
                         help="an existing Dask scheduler (default: a local cluster, one worker per core)")
     parser.add_argument("--workers", type=int, default=None, help="workers of the local cluster (default: cores)")
     parser.add_argument("--dry-run", action="store_true",
-                        help="print the runs and an estimated time (the first run, timed here); run nothing else")
-    parser.add_argument("--restart", action="store_true", help="replace the table in --out instead of resuming it")
+                        help="print the runs, the batches and an estimated wall time on the workers (a few runs, "
+                             "timed here as a worker runs them); run nothing else")
+    parser.add_argument("--restart", action="store_true",
+                        help="replace the results in --out instead of resuming them")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -29,7 +32,8 @@ def run(args: argparse.Namespace) -> int:
     import time
 
     from daejnea.study.metrics import LOST_ERROR_M, LOST_SATURATED
-    from daejnea.study.sweep import SweepError, estimate_seconds, load_sweep, run_sweep, summarize, swept_axes
+    from daejnea.study.sweep import SweepError, estimate_sweep, load_sweep, run_sweep, summarize, swept_axes
+    from daejnea.study.sweep.dataset import DATASET
 
     spec = load_sweep(args.spec)
     if args.workers is not None and args.workers < 1:
@@ -40,10 +44,15 @@ def run(args: argparse.Namespace) -> int:
     try:
         if args.dry_run:
             workers = args.workers or (os.cpu_count() or 1)
-            per_run, total = estimate_seconds(spec, workers)
-            where = f"the scheduler at {args.scheduler}" if args.scheduler else f"{workers} local workers"
-            print(f"estimated {per_run:.3g} s per run, {total / 60:.3g} min on {where} (the first run, timed "
-                  f"here on one core)")
+            e = estimate_sweep(spec, workers)
+            where = (f"{workers} workers of the scheduler at {args.scheduler}" if args.scheduler
+                     else f"{workers} local workers")
+            print(f"{e.runs} runs in {e.batches} batches of {e.batch_size} (runs per Dask task)")
+            print(f"estimated {e.seconds_per_run:.3g} s per run, {e.seconds / 60:.3g} min on {where} ({e.timed} "
+                  f"runs timed here on one core, as a worker runs them)")
+            if e.cpu_seconds_per_run < 0.8 * e.seconds_per_run:
+                print(f"this machine is busy: a run took {e.cpu_seconds_per_run:.3g} s of CPU time, "
+                      f"{e.seconds / 60 * e.cpu_seconds_per_run / e.seconds_per_run:.3g} min on free cores")
             return 0
         table = run_sweep(spec, args.out, scheduler=args.scheduler, workers=args.workers,
                           restart=args.restart)
@@ -52,7 +61,8 @@ def run(args: argparse.Namespace) -> int:
         return 1
     with table.open(newline="") as f:
         rows = list(csv.DictReader(f))
-    print(f"{len(rows)} runs in {table} ({time.perf_counter() - start:.1f} s)")
+    print(f"{len(rows)} runs in {table.parent / DATASET} and its export {table} "
+          f"({time.perf_counter() - start:.1f} s)")
     by = ["controller", *swept_axes(spec)]
     err, tau = "object_position_error_late_max_m", "motor_torque_peak_Nm"
     width = max(12, *(len(a) + 2 for a in by))
