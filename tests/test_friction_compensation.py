@@ -105,3 +105,41 @@ def test_compensation_lowers_the_late_error(controller):
         late[compensate] = run.metrics["object_position_error_late_max_m"]
     # measured: 2.6e-4 m without, 9.4e-5 m with (internal force peak 6.6 N and 5.9 N, planned squeeze 5 N)
     assert late[True] < 0.75 * late[False], late
+
+
+def _motor_run(L, dt=1e-3, n=400, d=0.7, B=0.05, K=200.0, D=0.5):
+    """A motor on a spring to a fixed link (``q = 0``), ``B theta'' = tau - K theta - D theta' - d``, under a
+    held torque, integrated by SciPy at tight tolerances (a reference independent of the observer's sums);
+    returns the observer's estimates (n,) of the constant disturbance ``d`` [N m]."""
+    from scipy.integrate import solve_ivp
+
+    from daejnea.control.friction import MotorDisturbanceObserver
+
+    system = SimpleNamespace(B=np.array([B]), K=np.array([K]), losses=SimpleNamespace(spring_damping=np.array([D])))
+    obs = MotorDisturbanceObserver(system, L, dt)
+    x, out, z = np.array([0.0, 0.0]), [], np.zeros(1)
+    for k in range(n):
+        r = obs.update(z, z, x[:1], x[1:])
+        out.append(r[0])
+        tau = 0.5 * np.sin(7.0 * k * dt) + r[0]  # a command that moves the motor, with the estimate added
+        obs.held(np.array([tau]))
+        sol = solve_ivp(lambda t, y, u=tau: [y[1], (u - K * y[0] - D * y[1] - d) / B], (0, dt), x, rtol=1e-12,
+                        atol=1e-14)
+        x = sol.y[:, -1]
+    return np.array(out)
+
+
+def test_the_motor_observer_converges_to_the_missing_torque_at_its_bandwidth():
+    """Its estimate follows ``r_k = d + (1 - L dt)^k (r_0 - d)`` to the trapezoid's O(dt^2) error of the
+    spring's torque over a period."""
+    for L in (50.0, 200.0):
+        r = _motor_run(L)
+        expected = 0.7 * (1.0 - (1.0 - L * 1e-3) ** np.arange(r.size))
+        np.testing.assert_allclose(r, expected, rtol=0, atol=2e-3 * 0.7)  # measured: 6.3e-4 N m at L = 200
+        assert abs(r[-1] - 0.7) < 1e-3
+    from daejnea.control.friction import MotorDisturbanceObserver
+    from daejnea.core.errors import ParameterError
+
+    system = SimpleNamespace(B=np.ones(1), K=np.ones(1), losses=SimpleNamespace(spring_damping=np.zeros(1)))
+    with pytest.raises(ParameterError, match=r"bandwidth must be in \(0, 1/dt\) = \(0, 1000\)"):
+        MotorDisturbanceObserver(system, 1000.0, 1e-3)

@@ -150,3 +150,67 @@ def test_a_sweep_grid_of_controllers_and_plants(tmp_path):
     assert pairs == [("robust", "own"), ("robust", "mujoco"), ("fl", "own"), ("fl", "mujoco")]
     scenario = scenario_of(runs[1], spec.scenario, spec.robot, spec.duration)
     assert scenario.control.controllers == ("robust",) and scenario.engine == "mujoco"
+
+
+def test_the_loop_passes_the_plants_hand_wrenches_to_a_controller_that_asks(paper_arm):
+    """A controller with ``wants_wrenches`` gets, at each sample, the plant's hand wrenches of that sample: those
+    the run logs (``F``), to the last bit; behind the sensing, with the wrist sensors' noise."""
+    plant = ElasticPlant(paper_arm.closed_chain())
+    q0 = paper_arm.q0
+    _, theta0 = plant.static_torque(q0)
+    tau0 = plant.K * (theta0 - q0)
+    seen = []
+
+    class Reader:
+        wants_wrenches = True
+
+        def __call__(self, t, q, dq, theta, dtheta, F=None):
+            seen.append(F.copy())
+            return tau0 + 0.5 * np.sin(20 * t)
+
+    sim = plant.simulate(q0, theta0=theta0, duration=0.02, controller=Reader())
+    np.testing.assert_array_equal(np.array(seen), sim.F[:-1])
+    from daejnea.sim.sensing import SensedController
+
+    seen.clear()
+    noisy = SensedController(Reader(), Sensing(wrist_sensor=0.1, seed=4), nv=plant.nv, dt=1e-3)
+    sim = plant.simulate(q0, theta0=theta0, duration=0.02, controller=noisy)
+    noise = np.array(seen) - sim.F[:-1]
+    np.testing.assert_allclose(noise, 0.1 * np.random.default_rng([4, 1]).standard_normal(noise.shape), atol=1e-9)
+    with pytest.raises(ParameterError, match="wrist_sensor"):
+        SensedController(Reader(), Sensing(), nv=plant.nv, dt=1e-3)
+    with pytest.raises(ParameterError, match="wrist_sensor: a noise level must be finite and >= 0"):
+        Sensing(wrist_sensor=-1.0)
+
+
+def test_the_internal_bases_follow_the_object(paper_arm):
+    from daejnea.control.internal_force import internal_bases, internal_force_map
+    from daejnea.planning.planner import Planner
+
+    system = paper_arm.closed_chain()
+    plan = Planner(system, squeeze=4.0).plan(Scenario(paper_arm).task.motion.trajectory(
+        system.object_pose(paper_arm.q0)), np.arange(0, 0.31, 0.01))
+    U0 = internal_force_map(system, plan.q[0, 0]).U
+    U = internal_bases(system.grasp, plan.object_pose, U0)
+    np.testing.assert_allclose(U[0], U0, atol=1e-12)
+    for k in (0, 10, 30):  # an orthonormal basis of null(G) where the plan holds the object
+        internal = internal_force_map(system, plan.q[k, 0]).U
+        np.testing.assert_allclose(U[k].T @ U[k], np.eye(6), atol=1e-12)
+        np.testing.assert_allclose(internal @ internal.T @ U[k], U[k], atol=1e-10)
+
+
+def test_with_wrist_sensors_the_internal_force_holds_under_model_error(paper_arm):
+    """The paper's robot, a 4 N squeeze, the controllers' model 10% off: the internal-force loop on the
+    deflections is biased by the model's K; on wrist force sensors (noise 0.1 N) it is not."""
+    scenario = Scenario(paper_arm).with_options(controllers=("robust",), squeeze=4.0, model_error=0.1, duration=1.0)
+    gains = RobustGains(force_weight=30.0, force_integral=40.0)
+    scenario = replace(scenario, control=replace(scenario.control, robust=gains))
+    err = {}
+    for sigma in (None, 0.1):
+        run = replace(scenario, sensing=Sensing(wrist_sensor=sigma, seed=2))
+        m = run_experiment(run, progress=False).runs["robust"].metrics
+        assert m["diverged_at_s"] is None
+        err[sigma] = m["internal_force_error_late_max_N"]
+    assert err[0.1] < 0.5 and err[0.1] < 0.5 * err[None], err
+    with pytest.raises(ParameterError, match="force_weight and force_integral"):
+        RobustTracking(paper_arm.closed_chain(), None, 1e-3, wrench_sensor=True)

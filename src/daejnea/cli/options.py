@@ -26,7 +26,8 @@ TASK_OPTIONS = ("duration", "dt", "squeeze", "amplitude", "frequency", "ik", "re
 CONTROL_OPTIONS = ("controllers", "fl_poles", "ct_poles", "model_error")
 LOOP_OPTIONS = ("encoder_counts", "noise", "velocity", "velocity_filter", "delay", "torque_limit",
                 "hold_compensation", "observer", "model_spread", "seed", "stiffness_scale", "spring_damping", "plant",
-                "friction", "static_friction", "stribeck_velocity", "load_friction", "friction_model")
+                "friction", "static_friction", "stribeck_velocity", "load_friction", "friction_model",
+                "wrist_sensor")
 
 
 def _argument_type(parse: Callable[[str], Any]) -> Callable[[str], Any]:

@@ -22,7 +22,7 @@ import numpy as np
 
 from daejnea.core.errors import ParameterError
 
-__all__ = ["FRICTION_VELOCITY", "period_average", "planned_friction"]
+__all__ = ["FRICTION_VELOCITY", "MotorDisturbanceObserver", "period_average", "planned_friction"]
 
 #: The default velocity [rad/s] over which the compensation's sign passes through zero.
 FRICTION_VELOCITY = 0.02
@@ -47,3 +47,59 @@ def planned_friction(losses, plan, velocity: float = FRICTION_VELOCITY) -> np.nd
 def period_average(f: np.ndarray) -> np.ndarray:
     """The average of ``f`` (T, nv) over each held period ``[t_k, t_k+1]`` (the last sample's own value)."""
     return np.concatenate([0.5 * (f[:-1] + f[1:]), f[-1:]])
+
+
+class MotorDisturbanceObserver:
+    """A momentum observer of the torque the motors' model misses (their friction, mostly), after De Luca's
+    residual: from the measured ``theta``, ``theta'``, ``q``, ``q'`` and the torques commanded, no
+    acceleration.
+
+    The motor side of the elastic joint (eq. 26 with the losses) is ``B theta'' = tau - tau_e - f``,
+    ``tau_e = K (theta - q) + D (theta' - q')``. With the model's ``B``, ``K``, ``D`` and the friction it
+    already compensates ``f_ff`` (inside the torque ``tau``), the rest ``d`` (the friction the model misses,
+    the stiction a motor sticks in, the springs' and the inertia's error) obeys
+    ``B theta'' = tau - f_ff - tau_e - d``. The residual
+
+        r_k = L (sum_{j<k} dt (tau_j - f_ff,j - tau_e,j+1/2 - r_j) - (B theta'_k - B theta'_0))
+
+    (``tau_e,j+1/2`` the average of the samples j and j + 1) follows ``r' = L (d - r)``: ``d`` low-passed
+    at the observer's bandwidth ``L`` [rad/s] (``L dt < 1``). Adding ``r`` to the command cancels ``d``
+    below ``L``; a motor stuck by stiction sees ``r`` grow at ``L`` times its net torque until it breaks
+    away (the sticking the feedback alone would leave to its integral).
+
+    system: the controller's :class:`~daejnea.system.ClosedChainSystem` (its ``B``, ``K``, spring
+    damping); bandwidth [rad/s]; dt: the control period [s].
+    """
+
+    def __init__(self, system, bandwidth: float, dt: float):
+        L = float(bandwidth)
+        if not (math.isfinite(L) and 0.0 < L * dt < 1.0):
+            raise ParameterError(f"motor disturbance observer: the bandwidth must be in (0, 1/dt) = (0, {1.0 / dt:g}) "
+                                 f"[rad/s], got {bandwidth!r}")
+        self.bandwidth, self.dt = L, float(dt)
+        self._B, self._K = np.asarray(system.B, float), np.asarray(system.K, float)
+        self._D = np.asarray(system.losses.spring_damping, float)
+        self._p0: np.ndarray | None = None  # B theta'_0
+        self._sum = np.zeros(self._B.size)
+        self._last: tuple[np.ndarray, np.ndarray] | None = None  # (tau_e, tau - f_ff) of the last sample
+        #: The estimate ``r`` [N m] (nv,) of the last sample.
+        self.r = np.zeros(self._B.size)
+
+    def update(self, q, dq, theta, dtheta) -> np.ndarray:
+        """The estimate ``r`` (nv,) [N m] at this sample (the first call starts the observer at 0); then
+        give :meth:`held` the torque held until the next sample."""
+        tau_e = self._K * (theta - q) + self._D * (dtheta - dq)
+        p = self._B * dtheta
+        if self._p0 is None:
+            self._p0 = p
+        elif self._last is not None:
+            tau_e0, u = self._last
+            self._sum += self.dt * (u - 0.5 * (tau_e0 + tau_e) - self.r)
+            self.r = self.bandwidth * (self._sum - (p - self._p0))
+        self._last = (tau_e, np.zeros_like(p))
+        return self.r
+
+    def held(self, u) -> None:
+        """The torque held from the last sample on, less the friction fed forward (``tau - f_ff``) [N m]."""
+        assert self._last is not None, "MotorDisturbanceObserver.held follows an update"
+        self._last = (self._last[0], np.asarray(u, float))

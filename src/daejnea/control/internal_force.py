@@ -83,3 +83,26 @@ def internal_force_map(system, q) -> InternalForceMap:
     dFa = np.linalg.solve(Ta, dw - Tb @ dFb)
     C = U.T @ np.vstack([dFa, dFb])
     return InternalForceMap(C, U, J.T @ U)
+
+
+def internal_bases(grasp, object_poses, U0) -> np.ndarray:
+    """Bases (T, 12, 6) of the internal wrenches ``null(G)`` along the object poses ``object_poses`` (T, 4, 4)
+    held by ``grasp`` (a :class:`~daejnea.system.Grasp`), each the orthonormal basis nearest to ``U0`` (12, 6)
+    (the orthogonal polar factor of ``U0`` projected onto ``null(G_t)``): coordinates that move continuously
+    with the object, equal to ``U0``'s where the grasp matrix is the one ``U0`` spans the null space of."""
+    poses = np.asarray(object_poses, float)
+    r = np.einsum("tij,kj->tki", poses[:, :3, :3], grasp.lever_arms_in_object)  # hand k -> object origin
+    T = poses.shape[0]
+    G = np.zeros((T, 6, 12))
+    for k in range(2):  # eq. (48): each hand's wrench about the object's origin
+        G[:, :3, 6 * k:6 * k + 3] = np.eye(3)
+        G[:, 3:, 6 * k + 3:6 * k + 6] = np.eye(3)
+        x, y, z = (-r[:, k, i] for i in range(3))  # skew(p_k - p_o)
+        S = np.zeros((T, 3, 3))
+        S[:, 0, 1], S[:, 0, 2], S[:, 1, 0], S[:, 1, 2], S[:, 2, 0], S[:, 2, 1] = -z, y, z, -x, -y, x
+        G[:, 3:, 6 * k:6 * k + 3] = S
+    # the projection onto null(G): I - G^T (G G^T)^-1 G
+    P = np.eye(12) - np.einsum("tji,tjk->tik", G, np.linalg.solve(G @ G.transpose(0, 2, 1), G))
+    A = P @ np.asarray(U0, float)
+    u, _, vt = np.linalg.svd(A, full_matrices=False)
+    return u @ vt

@@ -46,7 +46,7 @@ import numpy as np
 
 from daejnea.config.schema import describe, param
 from daejnea.control.checks import closed_chain, control_period
-from daejnea.control.friction import FRICTION_VELOCITY, period_average, planned_friction
+from daejnea.control.friction import FRICTION_VELOCITY, MotorDisturbanceObserver, period_average, planned_friction
 from daejnea.core.errors import ParameterError, ShapeError, SingularConfiguration
 
 if TYPE_CHECKING:
@@ -59,6 +59,9 @@ __all__ = ["RobustGains", "RobustTracking", "error_dynamics", "lqr_gain", "state
 #: controller without the loop): under model error its measurement is biased and it costs tracking.
 FORCE_WEIGHT = 30.0
 FORCE_INTEGRAL = 40.0
+#: The bandwidth [rad/s] of the motor-side disturbance observer that ``docs/friction.md`` measures (opt-in: the
+#: gains' default is 0, no observer).
+DISTURBANCE_OBSERVER = 100.0
 
 
 @dataclass(frozen=True)
@@ -71,7 +74,11 @@ class RobustGains:
     directions the link errors cannot see); velocity_weight: weight of the link velocity errors;
     force_weight [1/N^2]: weight of the internal wrench's errors against the springs' torques (0, the
     default: the internal force is not regulated; ``FORCE_WEIGHT`` regulates it); force_integral
-    [rad/s]: rate of the integral action on them (0, the default: none; ``FORCE_INTEGRAL``).
+    [rad/s]: rate of the integral action on them (0, the default: none; ``FORCE_INTEGRAL``);
+    disturbance_observer [rad/s]: the bandwidth of a motor-side momentum observer whose estimate of the
+    torque the motors' model misses (friction, stiction) is added to the command
+    (:class:`~daejnea.control.friction.MotorDisturbanceObserver`; 0, the default: none;
+    ``DISTURBANCE_OBSERVER``).
     """
 
     bandwidth: float = param(20.0, kind="number", unit="rad/s", minimum="> 0",
@@ -85,11 +92,15 @@ class RobustGains:
                                 help="weight of the internal-force errors [1/N^2] (0: not regulated)")
     force_integral: float = param(0.0, kind="number", unit="rad/s", minimum=">= 0",
                                   help="integral action on the internal-force errors (0: none)")
+    disturbance_observer: float = param(0.0, kind="number", unit="rad/s", minimum=">= 0",
+                                        help="bandwidth of the motor-side disturbance observer that cancels the "
+                                             "friction the model misses (0: none)")
 
     def __post_init__(self):
-        for name in ("bandwidth", "integral", "motor_weight", "velocity_weight", "force_weight", "force_integral"):
+        optional = ("force_weight", "force_integral", "disturbance_observer")
+        for name in ("bandwidth", "integral", "motor_weight", "velocity_weight", *optional):
             v = getattr(self, name)
-            positive = name not in ("force_weight", "force_integral")
+            positive = name not in optional
             if (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
                     or (v <= 0 if positive else v < 0)):
                 kind = "positive" if positive else "non-negative"
@@ -135,12 +146,15 @@ class RobustTracking:
     """
 
     def __init__(self, system: ClosedChainSystem, plan, dt: float, gains: RobustGains | None = None, *,
-                 friction_velocity: float | None = FRICTION_VELOCITY):
+                 friction_velocity: float | None = FRICTION_VELOCITY, wrench_sensor: bool = False):
         from scipy.linalg import null_space
 
         from daejnea.planning.planner import PlanSamples  # here: a scenario reads RobustGains without the dynamics
 
         self.gains = gains = RobustGains() if gains is None else gains
+        if wrench_sensor and not (gains.force_weight > 0.0 and gains.force_integral > 0.0):
+            raise ParameterError("robust controller: the wrist force sensors feed the internal-force loop; set "
+                                 "force_weight and force_integral > 0 (e.g. 30 and 40)")
         #: The controller's :class:`~daejnea.system.ClosedChainSystem`.
         self.system = system = closed_chain(system, "robust controller", elastic=True)
         nv = system.nv
@@ -150,8 +164,13 @@ class RobustTracking:
         tau = np.asarray(plan.tau, float)
         self._ff = period_average(tau)  # mid-period feedforward
         f_hat = None if friction_velocity is None else planned_friction(system.losses, plan, friction_velocity)
-        if f_hat is not None:  # the model's friction on the motor side, along the plan
-            self._ff = self._ff + period_average(f_hat)
+        #: The model's friction fed forward over each held period (T, nv) [N m] (None: not compensated).
+        self._friction = None if f_hat is None else period_average(f_hat)
+        if self._friction is not None:  # the model's friction on the motor side, along the plan
+            self._ff = self._ff + self._friction
+        #: The motor-side disturbance observer (None without one).
+        self.observer = None if gains.disturbance_observer == 0.0 else MotorDisturbanceObserver(
+            system, gains.disturbance_observer, self._dt)
         K, B = system.K, system.B
         assert K is not None and B is not None  # an elastic chain (closed_chain above): the checker cannot see it
         q0 = q_d[0, 0]
@@ -197,24 +216,53 @@ class RobustTracking:
         self._CK = CK if izf.stop > izf.start else None
         self._Hf = G[:, izf]
         self._zf = np.zeros(izf.stop - izf.start)
+        #: Whether the internal wrench's integral reads the hands' wrist force/torque sensors (the loop passes
+        #: their wrenches ``F`` to :meth:`__call__`) instead of the joint deflections through the model.
+        self.wants_wrenches = bool(wrench_sensor) and self._CK is not None
+        if self.wants_wrenches:  # the planned hand wrenches ON the object (T, 12), base axes, and the bases U
+            from daejnea.control.internal_force import internal_bases, internal_force_map
+
+            self._Fd = np.asarray(plan.F, float)[:, 0]
+            # null(G) along the plan, in the coordinates of the start's (those of C): the object turns
+            self._U = internal_bases(system.grasp, plan.object_pose, internal_force_map(system, q0).U)
         self._desired = np.concatenate([q_d[:, 0], q_d[:, 1], theta_d[:, 0], theta_d[:, 1]], axis=1)
         self._w = np.zeros(nv)
         self._last = -1
 
-    def __call__(self, t, q, dq, theta, dtheta) -> np.ndarray:
+    def __call__(self, t, q, dq, theta, dtheta, F=None) -> np.ndarray:
+        """The motor torque (nv,) [N m] from the encoders at the plan sample time ``t`` [s]; ``F`` (12,) the
+        hands' wrenches ON the object (base axes, at each hand's origin) [N, N m] as the wrist sensors
+        measure them, when :attr:`wants_wrenches`."""
         k = self._samples.index(t)
         nv = self._w.size
         measured = np.concatenate((q, dq, theta, dtheta)).astype(float, copy=False)
         if measured.shape != (4 * nv,) or not np.isfinite(measured).all():
             raise ShapeError(f"robust controller: the measurements must be {nv} finite values each")
+        if self.wants_wrenches:
+            F = np.asarray(F if F is not None else np.nan, float)
+            if F.shape != (12,) or not np.isfinite(F).all():
+                raise ShapeError("robust controller: the wrist force sensors must give the hands' 12 finite wrench "
+                                 "components (a loop that passes them: the own plant's Python loop)")
         e = self._desired[k] - measured  # e_q, e_q', e_theta, e_theta'
-        if k != self._last:  # the integrals of the link error and of the internal wrench's, once per sample
+        new = k != self._last
+        if new:  # the integrals of the link error and of the internal wrench's, once per sample
             self._w += self._dt * e[:nv]
             if self._CK is not None:
-                self._zf += self._dt * (self._CK @ (e[2 * nv:3 * nv] - e[:nv]))
+                # e_f: the internal wrench's error against the plan, from the sensors or the deflections
+                e_f = (self._U[k].T @ (self._Fd[k] - F) if self.wants_wrenches
+                       else self._CK @ (e[2 * nv:3 * nv] - e[:nv]))
+                self._zf += self._dt * e_f
             self._last = k
         u = self._ff[k] - self._H @ e - self._Hw @ self._w
-        return u if self._CK is None else u - self._Hf @ self._zf
+        if self._CK is not None:
+            u = u - self._Hf @ self._zf
+        if self.observer is None:
+            return u
+        if new:
+            self.observer.update(q, dq, theta, dtheta)
+        u = u + self.observer.r
+        self.observer.held(u if self._friction is None else u - self._friction[k])
+        return u
 
 
 def state_blocks(r: int, nv: int) -> tuple[slice, ...]:

@@ -325,6 +325,14 @@ def simulate(
     else:
         assert controller is not None  # exactly one of controller and tau_of_t (checked above)
         torque = controller
+        if getattr(controller, "wants_wrenches", False):  # wrist force sensors: the hands' wrenches of the sample
+            if plant.rigid or not plant.closed:
+                raise ParameterError("a controller that reads the hands' wrenches needs the elastic closed chain")
+
+            def torque(tk, q, dq, theta, dtheta):
+                # elastic joints: the links' accelerations, hence F, do not depend on the motor torque
+                F = plant.sample(x, np.zeros(nv), False)["F"]
+                return controller(tk, q, dq, theta, dtheta, F=F)
 
         def advance(tau, tk):  # the push over the period was set when its start was recorded
             ok = plant.advance(x, tau, dt, substeps)  # plant.hpp

@@ -15,7 +15,11 @@ controller). At each control instant ``t_k``, from the plant's true state:
 4. a delay of ``delay`` whole samples: the controller at ``t_k`` gets the measurement of ``t_{k-delay}``
    (the first one until then), or a :class:`ModelObserver`'s estimate predicted from it to ``t_k``;
 5. the controller's torque is saturated per joint at ``torque_limit`` (a value [N m], one per joint, or
-   ``"effort"``: the robot's effort limits).
+   ``"effort"``: the robot's effort limits);
+6. optionally wrist force/torque sensors (``wrist_sensor``: their noise [N, N m], white Gaussian on each of
+   the 12 components, from their own generator ``default_rng([seed, 1])``): the hands' wrenches on the object
+   of the sample, delayed like the encoders, for a controller that asks for them (``wants_wrenches``; the
+   loop then passes the plant's wrenches ``F``).
 
 Every part is off by default (:class:`Sensing` () changes nothing), and the noise is drawn from
 ``numpy.random.default_rng(seed)``, four (nv,) normal vectors per sample in the order q, theta, q',
@@ -112,7 +116,7 @@ _CHECKS = {"link_counts": _counts, "motor_counts": _counts,
            "sigma_q": lambda n, v: _sigma(n, v, "rad"), "sigma_theta": lambda n, v: _sigma(n, v, "rad"),
            "sigma_dq": lambda n, v: _sigma(n, v, "rad/s"), "sigma_dtheta": lambda n, v: _sigma(n, v, "rad/s"),
            "velocity": _velocity, "velocity_filter": _cutoff, "delay": _delay, "torque_limit": _torque_limit,
-           "seed": _seed}
+           "seed": _seed, "wrist_sensor": lambda n, v: None if v is None else _sigma(n, v, "N")}
 
 
 @dataclass(frozen=True)
@@ -123,7 +127,8 @@ class Sensing:
     ``sigma_q``, ``sigma_theta`` [rad], ``sigma_dq``, ``sigma_dtheta`` [rad/s]: noise standard
     deviations; ``velocity``: ``"measured"`` or ``"difference"``; ``velocity_filter``: low-pass cut-off
     [Hz] or None; ``delay``: whole samples; ``torque_limit``: None, ``"effort"``, a value or (nv,)
-    values [N m]; ``seed``: of the noise.
+    values [N m]; ``seed``: of the noise; ``wrist_sensor``: the noise [N, N m] of wrist force/torque sensors
+    (None: none).
     """
 
     link_counts: int | None = param(None, kind="integer", minimum=0,
@@ -146,6 +151,9 @@ class Sensing:
                                  help="saturate the motor torques at the robot's effort limits or at a value "
                                       "[N m]")
     seed: int = param(0, kind="integer", minimum=0, help="seed of the noise")
+    wrist_sensor: float | None = param(None, kind="number", unit="N", minimum=">= 0",
+                                       help="wrist force/torque sensors for the controllers that read them: their "
+                                            "noise on each wrench component (N m for the moments)")
 
     def __post_init__(self):
         for name, check in _CHECKS.items():
@@ -209,6 +217,13 @@ class SensedController:
         self._k = 0  # the number of samples so far
         self.saturated = 0
         self.measured: list = []
+        #: Whether the loop passes the hands' wrenches (the controller asks for them, the wrist sensors exist).
+        self.wants_wrenches = bool(getattr(controller, "wants_wrenches", False))
+        if self.wants_wrenches and sensing.wrist_sensor is None:
+            raise ParameterError("sensing: the controller reads wrist force sensors; set sensing wrist_sensor "
+                                 "(their noise [N], e.g. 0.1)")
+        self._wrench_rng = np.random.default_rng([sensing.seed, 1])
+        self._wrenches: deque = deque(maxlen=sensing.delay + 1)
 
     @staticmethod
     def _quantize(x, counts):
@@ -239,16 +254,24 @@ class SensedController:
         self._queue.append((q, dq, theta, dtheta))
         return self._queue[0]
 
-    def __call__(self, t, q, dq, theta, dtheta) -> np.ndarray:
+    def __call__(self, t, q, dq, theta, dtheta, F=None) -> np.ndarray:
         m = self.measure(q, dq, theta, dtheta)
         sensed = m
+        wrench = {}
+        if self.wants_wrenches:  # the wrist sensors: the hands' wrenches F (12,) with their noise, delayed
+            if F is None:
+                raise ParameterError("sensing: the wrist force sensors need the loop to pass the hands' wrenches "
+                                     "(the own plant)")
+            sigma = self.sensing.wrist_sensor
+            self._wrenches.append(np.asarray(F, float) + sigma * self._wrench_rng.standard_normal(12))
+            wrench = {"F": self._wrenches[0]}
         if self.observer is not None:
             try:
                 m = self._observe(m)
             except NumericalError as exc:  # the loop has left the model: a divergence, as for the plant
                 log.info("at t = %.4f s %s", t, exc)
                 return np.full(self.nv, np.nan)
-        tau = self.controller(t, *(np.ascontiguousarray(a) for a in m))
+        tau = self.controller(t, *(np.ascontiguousarray(a) for a in m), **wrench)
         if self._bounds is not None:
             clipped = np.clip(tau, -self._bounds, self._bounds)
             self.saturated += int(np.count_nonzero(clipped != tau))

@@ -230,7 +230,9 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
         from daejnea.control.robust import RobustTracking
 
         return RobustTracking(own_chain, own_plan(), scenario.task.dt, control.robust,
-                              friction_velocity=control.compensation)
+                              friction_velocity=control.compensation,
+                              wrench_sensor=sensing.wrist_sensor is not None and control.robust.force_weight > 0
+                              and control.robust.force_integral > 0)
 
     def passivity():
         from daejnea.control.passivity import PassivityControl
@@ -249,6 +251,9 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
     push = scenario.task.push
     if push is not None and scenario.engine != "own":
         raise ParameterError(f"[task.push] needs the own plant; the {scenario.engine!r} engine takes no push")
+    if sensing.wrist_sensor is not None and scenario.engine != "own":
+        raise ParameterError(f"sensing wrist_sensor needs the own plant; the {scenario.engine!r} engine passes no "
+                             f"hand wrenches")
     result = ExperimentResult(planned, {})
 
     @functools.cache

@@ -242,4 +242,5 @@ OPTIONS: dict[str, Option] = {o.name: o for o in (
     Option("friction_model", ("dissipation.friction_model",), axis="stick-slip or tanh"),
     Option("coulomb_velocity", ("dissipation.coulomb_velocity",), flag=False, axis="[rad/s] > 0"),
     Option("engine", ("engine",), flag=False),
+    Option("wrist_sensor", ("sensing.wrist_sensor",), type=float, metavar="SIGMA_N"),
 )}
