@@ -143,3 +143,29 @@ def test_the_motor_observer_converges_to_the_missing_torque_at_its_bandwidth():
     system = SimpleNamespace(B=np.ones(1), K=np.ones(1), losses=SimpleNamespace(spring_damping=np.zeros(1)))
     with pytest.raises(ParameterError, match=r"bandwidth must be in \(0, 1/dt\) = \(0, 1000\)"):
         MotorDisturbanceObserver(system, 1000.0, 1e-3)
+
+
+def test_the_motor_observer_removes_what_stiction_leaves_to_the_feedback():
+    """The light-wrist example on the stick-slip plant (damping 2, viscous 0.5, Coulomb 1, breakaway 1.3 N m in
+    the robot file), the controllers' model off by up to 10% (friction too), realistic sensing, seed 0:
+    ``robust`` with the compensation alone, and with the motor-side disturbance observer."""
+    from daejnea.control.robust import DISTURBANCE_OBSERVER, RobustGains
+    from daejnea.study.experiment import run_experiment
+    from daejnea.study.scenario import load_scenario
+
+    scenario = load_scenario(EXAMPLES / "talos" / "lift_and_turn.toml")
+    losses = JointLosses(spring_damping=2.0, viscous=0.5, coulomb=1.0, static_friction=1.3)
+    robot = replace(scenario.robot, elastic=replace(scenario.robot.elastic, losses=losses))
+    scenario = replace(scenario, robot=robot, sensing=replace(REALISTIC, seed=0)).with_options(
+        controllers=("robust",), model_spread=0.1, model_seed=0)
+    metrics = {}
+    for observer in (0.0, DISTURBANCE_OBSERVER):
+        gains = RobustGains(integral=20.0, disturbance_observer=observer)
+        run = replace(scenario, control=replace(scenario.control, robust=gains))
+        metrics[observer] = m = run_experiment(run, progress=False).runs["robust"].metrics
+        assert m["diverged_at_s"] is None
+    late = {k: m["object_position_error_late_max_m"] for k, m in metrics.items()}
+    force = {k: m["internal_force_error_max_N"] for k, m in metrics.items()}
+    # measured: 2.9e-4 m and 3.9e-5 m; the squeeze 1.56 N and 0.66 N off the plan's 5 N
+    assert late[DISTURBANCE_OBSERVER] < 1.5e-4 and late[DISTURBANCE_OBSERVER] < 0.3 * late[0.0], late
+    assert force[DISTURBANCE_OBSERVER] < 1.0, force

@@ -7,8 +7,8 @@ acceleration bias, divided by the small inertia of light links (see ``docs/robus
 controller keeps the DA-EJNEA where it is exact, as the feedforward, and closes the loop on what the
 encoders measure:
 
-    tau = tau_d(t_k + T/2) - G x,    x = [N^T e_q, N^T e_q', e_theta, e_theta', integral of N^T e_q,
-                                         integral of e_f]
+    tau = tau_d(t_k + T/2) + f_hat + r - G x,
+    x = [N^T e_q, N^T e_q', e_theta, e_theta', integral of N^T e_q, integral of e_f]
 
 * ``f_hat``: the model's drive friction along the plan (:mod:`daejnea.control.friction`), smooth through
   zero velocity, its average over the held period (``tau`` gains ``+ f_hat``);
@@ -20,6 +20,14 @@ encoders measure:
   of the grasp matrix's null space), measured from the joint deflections through the hands' Jacobians and
   the controller's model (:mod:`~daejnea.control.internal_force`); the LQR weighs it (``force_weight``) and
   its integral (``force_integral``), so that the hands keep the plan's squeeze while the object tracks;
+* with wrist force/torque sensors (``wrench_sensor``, the run's ``[sensing] wrist_sensor``), the integral's
+  ``e_f = U_k^T (F_d - F)`` instead: the hands' measured wrenches ``F`` against the plan's ``F_d``, in the
+  bases ``U_k`` of the internal wrenches along the plan (:func:`~daejnea.control.internal_force.internal_bases`),
+  free of the model's bias (a wrong ``K`` reads a wrong deflection); the weight on ``e_f`` itself stays the
+  deflections' (through the state);
+* ``r``: optionally (``disturbance_observer`` [rad/s]) a momentum observer's estimate of the torque the motors'
+  model misses, friction and stiction above all (:class:`~daejnea.control.friction.MotorDisturbanceObserver`),
+  added to the command;
 * ``N``: an orthonormal basis of the closure's tangent space (the motions that keep both hands on
   one rigid object), so that the link errors and their integral live where the chain can move;
 * ``G``: the discrete-time LQR gain (zero-order hold at the control period ``T``) of the closed
@@ -61,7 +69,7 @@ FORCE_WEIGHT = 30.0
 FORCE_INTEGRAL = 40.0
 #: The bandwidth [rad/s] of the motor-side disturbance observer that ``docs/friction.md`` measures (opt-in: the
 #: gains' default is 0, no observer).
-DISTURBANCE_OBSERVER = 100.0
+DISTURBANCE_OBSERVER = 200.0
 
 
 @dataclass(frozen=True)
@@ -141,8 +149,10 @@ class RobustTracking:
     ``theta`` and ``tau`` are the feedforward); dt: the control period [s] (the plan's step);
     gains: :class:`RobustGains`; ``friction_velocity`` [rad/s]: the model's drive friction is compensated
     along the plan, its sign smoothed over this velocity (:mod:`daejnea.control.friction`; None: not
-    compensated). Call with the measurements at a plan sample time; returns the motor torque (nv,) [N m]
-    to hold until the next sample.
+    compensated); ``wrench_sensor``: the internal-force loop's integral reads the hands' wrist force/torque
+    sensors (the ``F`` argument of the call; :attr:`wants_wrenches` asks the loop for it) instead of the
+    deflections (needs ``force_weight`` and ``force_integral`` > 0). Call with the measurements at a plan
+    sample time; returns the motor torque (nv,) [N m] to hold until the next sample.
     """
 
     def __init__(self, system: ClosedChainSystem, plan, dt: float, gains: RobustGains | None = None, *,

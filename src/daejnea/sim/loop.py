@@ -329,10 +329,12 @@ def simulate(
             if plant.rigid or not plant.closed:
                 raise ParameterError("a controller that reads the hands' wrenches needs the elastic closed chain")
 
-            def torque(tk, q, dq, theta, dtheta):
+            def with_wrenches(tk, q, dq, theta, dtheta):
                 # elastic joints: the links' accelerations, hence F, do not depend on the motor torque
                 F = plant.sample(x, np.zeros(nv), False)["F"]
                 return controller(tk, q, dq, theta, dtheta, F=F)
+
+            torque = with_wrenches
 
         def advance(tau, tk):  # the push over the period was set when its start was recorded
             ok = plant.advance(x, tau, dt, substeps)  # plant.hpp

@@ -263,6 +263,7 @@ class SensedController:
                 raise ParameterError("sensing: the wrist force sensors need the loop to pass the hands' wrenches "
                                      "(the own plant)")
             sigma = self.sensing.wrist_sensor
+            assert sigma is not None  # checked in __init__
             self._wrenches.append(np.asarray(F, float) + sigma * self._wrench_rng.standard_normal(12))
             wrench = {"F": self._wrenches[0]}
         if self.observer is not None:
