@@ -57,8 +57,8 @@ def test_every_flags_help_shows_the_default_scenarios_value(paper_arm):
         assert action.default is None  # not given: the scenario file's value holds
         shown += 1
     # the 24 flags, the redundancy law and timing, and the drive's static friction, Stribeck velocity, load
-    # friction and friction model
-    assert shown == sum(o.flag for o in OPTIONS.values()) == 31
+    # friction and friction model, the wrist sensor
+    assert shown == sum(o.flag for o in OPTIONS.values()) == 32
 
 
 def test_no_declared_help_holds_a_default_of_its_own():

@@ -32,6 +32,7 @@ def test_describe_gives_the_fields_as_json_takes_them():
         "delay": 0,
         "torque_limit": [1.0, 2.5],
         "seed": 3,
+        "wrist_sensor": None,
     }
     d = Dissipation(spring_damping=1, viscous=np.array([0.1, 0.2]))
     assert d.describe() == {
@@ -55,6 +56,7 @@ def test_describe_gives_the_fields_as_json_takes_them():
         "velocity_weight": 1.0,
         "force_weight": 0.0,
         "force_integral": 0.0,
+        "disturbance_observer": 0.0,
     }
     assert list(record) == [f.name for f in fields(ControlSettings)]
     task = Task(duration=1.0, motion=WaypointMotion((Waypoint(0.5, (0, 0, 0.02), stop=True),)))
