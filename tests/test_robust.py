@@ -215,3 +215,9 @@ def test_with_wrist_sensors_the_internal_force_holds_under_model_error(paper_arm
     assert err[0.1] < 0.5 and err[0.1] < 0.5 * err[None], err
     with pytest.raises(ParameterError, match="force_weight and force_integral"):
         RobustTracking(paper_arm.closed_chain(), None, 1e-3, wrench_sensor=True)
+
+
+def test_a_wrist_sensor_needs_the_own_plant(paper_arm):
+    scenario = Scenario(paper_arm).with_options(controllers=("robust",), duration=0.01, plant="mujoco")
+    with pytest.raises(ParameterError, match="wrist_sensor needs the own plant"):
+        run_experiment(replace(scenario, sensing=Sensing(wrist_sensor=0.1)), progress=False)

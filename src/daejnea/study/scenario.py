@@ -49,6 +49,7 @@ scenario file (TOML, :func:`load_scenario`), from the command line, or in Python
     integral = 10.0                        # [rad/s] integral action on the link errors
     force_weight = 30.0                    # [1/N^2] internal-force errors (0: not regulated)
     force_integral = 40.0                  # [rad/s] integral action on them
+    disturbance_observer = 200.0           # [rad/s] motor-side observer of the missed friction (0: none)
     [control.passivity]                    # the impedance (daejnea.control.passivity.PassivityGains)
     stiffness = [1000.0, 1000.0, 1000.0]   # [N/m] the object's, along its axes
     rotational_stiffness = [100.0, 100.0, 100.0]  # [N m/rad] about its axes
@@ -65,6 +66,7 @@ scenario file (TOML, :func:`load_scenario`), from the command line, or in Python
     delay = 0                        # [samples]
     torque_limit = "effort"          # the robot's effort limits, or a value [N m]
     seed = 0                         # of the noise
+    wrist_sensor = 0.1               # [N] wrist force/torque sensors' noise (robust's force loop reads them)
 
     [plant]                          # the plant's losses (default: the robot file's [elastic] ones; a key
                                      #  here replaces the robot file's for every joint)
