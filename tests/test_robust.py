@@ -221,3 +221,20 @@ def test_a_wrist_sensor_needs_the_own_plant(paper_arm):
     scenario = Scenario(paper_arm).with_options(controllers=("robust",), duration=0.01, plant="mujoco")
     with pytest.raises(ParameterError, match="wrist_sensor needs the own plant"):
         run_experiment(replace(scenario, sensing=Sensing(wrist_sensor=0.1)), progress=False)
+
+
+def test_the_motor_observer_gets_the_torque_the_limit_leaves(paper_arm):
+    """Behind a torque limit the observer integrates the clipped torque, not the command (no wind-up)."""
+    from daejnea.planning.planner import Planner
+    from daejnea.sim.sensing import SensedController
+
+    system = paper_arm.closed_chain()
+    plan = Planner(system).plan(Scenario(paper_arm).task.motion.trajectory(system.object_pose(paper_arm.q0)),
+                                np.arange(0, 0.0101, 1e-3))
+    ctrl = RobustTracking(system, plan, 1e-3, RobustGains(disturbance_observer=200.0))
+    sensed = SensedController(ctrl, Sensing(torque_limit=1.0), nv=system.nv, dt=1e-3)
+    q, th = plan.q[0, 0], plan.theta[0, 0]
+    tau = sensed(0.0, q, np.zeros_like(q), th, np.zeros_like(q))
+    assert np.abs(tau).max() == 1.0  # the paper's gravity torques are far above 1 N m: clipped
+    np.testing.assert_array_equal(ctrl.observer._last[1], tau - ctrl._friction[0] if ctrl._friction is not None
+                                  else tau)

@@ -271,8 +271,15 @@ class RobustTracking:
         if new:
             self.observer.update(q, dq, theta, dtheta)
         u = u + self.observer.r
-        self.observer.held(u if self._friction is None else u - self._friction[k])
+        self.applied(u)
         return u
+
+    def applied(self, tau) -> None:
+        """The torque (nv,) [N m] applied over the period of the last call, when it differs from the one
+        returned (a torque limit clipped it): the disturbance observer's input."""
+        if self.observer is not None:
+            k = self._last
+            self.observer.held(tau if self._friction is None else np.asarray(tau, float) - self._friction[k])
 
 
 def state_blocks(r: int, nv: int) -> tuple[slice, ...]:

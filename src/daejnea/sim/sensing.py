@@ -277,6 +277,8 @@ class SensedController:
             clipped = np.clip(tau, -self._bounds, self._bounds)
             self.saturated += int(np.count_nonzero(clipped != tau))
             tau = clipped
+            if hasattr(self.controller, "applied"):  # a controller whose observer needs the torque applied
+                self.controller.applied(tau)
         self._torques.append(np.array(tau, float))
         self._k += 1
         self.measured.append((float(t), *sensed, np.array(tau, float)))
