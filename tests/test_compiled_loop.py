@@ -9,6 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from daejnea.control.robust import DISTURBANCE_OBSERVER, RobustGains
 from daejnea.core.errors import ParameterError
 from daejnea.robots import load_robot
 from daejnea.sim.loop import LOOP_ENV, Push
@@ -156,13 +157,21 @@ def test_the_model_observer_compiled_equals_python(paper, monkeypatch, caplog, c
     _same_runs(compiled, python)
 
 
-def test_the_python_loop_runs_what_is_not_compiled(paper, caplog):
-    """Passivity control is left to the Python loop, which says why at debug level."""
-    scenario = Scenario(paper, Task(duration=0.02), ControlSettings(controllers=("passivity",)))
+@pytest.mark.parametrize("control, sensing, reason", [
+    (ControlSettings(controllers=("passivity",)), Sensing(), "the controller (PassivityControl) has no compiled law"),
+    (ControlSettings(controllers=("robust",), robust=RobustGains(disturbance_observer=DISTURBANCE_OBSERVER)),
+     Sensing(), "the controller (RobustTracking) has options its compiled law does not take"),
+    (ControlSettings(controllers=("robust",), robust=RobustGains(force_weight=30.0, force_integral=40.0)),
+     Sensing(wrist_sensor=0.1), "the controller reads wrist force sensors"),
+])
+def test_the_python_loop_runs_what_is_not_compiled(paper, caplog, control, sensing, reason):
+    """Passivity control, robust's disturbance observer and its wrist force sensors are left to the Python
+    loop, which says why at debug level."""
+    scenario = Scenario(paper, Task(duration=0.02), control, sensing=sensing)
     with caplog.at_level(logging.DEBUG, logger="daejnea.sim.loop"):
         run_experiment(scenario, progress=False)
-    assert any("the Python loop (the controller (PassivityControl) has no compiled law)" in r.getMessage()
-               for r in caplog.records)
+    assert [r.getMessage() for r in caplog.records if r.name == "daejnea.sim.loop"] == [
+        f"simulate: the Python loop ({reason})"]
 
 
 def test_loop_compiled_refuses_what_is_not_compiled(paper):

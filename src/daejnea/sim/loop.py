@@ -348,6 +348,16 @@ def simulate(
     else:
         assert controller is not None  # exactly one of controller and tau_of_t (checked above)
         torque = controller
+        if getattr(controller, "wants_wrenches", False):  # wrist force sensors: the hands' wrenches of the sample
+            if plant.rigid or not plant.closed:
+                raise ParameterError("a controller that reads the hands' wrenches needs the elastic closed chain")
+
+            def with_wrenches(tk, q, dq, theta, dtheta):
+                # elastic joints: the links' accelerations, hence F, do not depend on the motor torque
+                F = plant.sample(x, np.zeros(nv), False)["F"]
+                return controller(tk, q, dq, theta, dtheta, F=F)
+
+            torque = with_wrenches
 
         def advance(tau, tk):  # the push over the period was set when its start was recorded
             ok = plant.advance(x, tau, dt, substeps)  # plant.hpp
@@ -396,6 +406,8 @@ def compiled_parts(plant, controller, n_steps: int, dt: float, q0=None) -> tuple
     kernel = getattr(plant, "kernel", None)
     if not isinstance(kernel, kn.Plant):
         return f"the plant ({type(plant).__name__}) has no compiled kernel"
+    if getattr(controller, "wants_wrenches", False):
+        return "the controller reads wrist force sensors"
     sensed = controller if isinstance(controller, SensedController) else None
     inner = sensed.controller if sensed is not None else controller
     export = getattr(inner, "compiled", None)
