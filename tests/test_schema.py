@@ -33,6 +33,7 @@ def test_describe_gives_the_fields_as_json_takes_them():
         "torque_limit": [1.0, 2.5],
         "seed": 3,
         "wrist_sensor": None,
+        "torque_rate": None,
     }
     d = Dissipation(spring_damping=1, viscous=np.array([0.1, 0.2]))
     assert d.describe() == {

@@ -267,16 +267,30 @@ def _pr2_rows(repeats: int) -> tuple[list, dict, dict]:
     model = sensed.robot.model
     data = model.createData()
     qs = np.random.default_rng(2).standard_normal((3, model.nv))
-    # the loop's CPU time over its control periods: the run's, less its plan's (timed again alone)
+    # a step: the closed loop's CPU time over its control periods (ControllerRun.loop_cpu: the call that runs
+    # the loop, with its sensing's set-up and its records), in the compiled loop (what a run uses), then in the
+    # Python loop (its reference) for comparison
+    from daejnea.sim.loop import LOOP_ENV
+
     t0 = time.thread_time()
     result = run_experiment(sensed, progress=False)
     t_run = time.thread_time() - t0
+    before = os.environ.get(LOOP_ENV)
+    os.environ[LOOP_ENV] = "python"
+    try:
+        python = run_experiment(sensed, progress=False).runs["robust"]
+    finally:
+        if before is None:
+            del os.environ[LOOP_ENV]
+        else:
+            os.environ[LOOP_ENV] = before
     t0 = time.thread_time()
     plan_scenario(sensed, progress=False)
     t_plan = time.thread_time() - t0
     run = result.runs["robust"]
     steps = run.t.size - 1
-    per_step = (t_run - t_plan) / steps
+    per_step = run.loop_cpu / steps
+    per_step_python = python.loop_cpu / steps
     plan = result.planned.plan
     x = (plan.q[10, 0], plan.q[10, 1], plan.theta[10, 0], plan.theta[10, 1])
     t = timeit_rounds({"pin.rnea": lambda: pin.rnea(model, data, qs[0], qs[1], qs[2]),
@@ -284,9 +298,13 @@ def _pr2_rows(repeats: int) -> tuple[list, dict, dict]:
     t_pin = t["pin.rnea"]
     rows = [("PR2 example", "pin.rnea", t_pin, t_pin),
             ("PR2 example", "plant step", t["plant step"], t_pin),
-            ("PR2 example", "sensed robust run, per step", Timing(per_step, per_step, per_step), t_pin)]
+            ("PR2 example", "sensed robust run, per step", Timing(per_step, per_step, per_step),
+             t_pin),
+            ("PR2 example", "sensed robust run, per step (Python loop)",
+             Timing(per_step_python, per_step_python, per_step_python), t_pin)]
     once = {f"PR2 sensed robust run of {scenario.task.duration:g} s ({steps} steps), CPU": t_run,
-            "... of which its plan": t_plan}
+            "... of which its plan": t_plan, "... of which its closed loop": run.loop_cpu,
+            "... its closed loop in the Python loop": python.loop_cpu}
     spread = sensed.with_options(model_spread=0.1)
     cpu = []
     for seed in range(1 if repeats < 5 else 3):  # a sweep's run as a worker runs it: plan, models, loop

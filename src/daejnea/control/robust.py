@@ -281,6 +281,19 @@ class RobustTracking:
             k = self._last
             self.observer.held(tau if self._friction is None else np.asarray(tau, float) - self._friction[k])
 
+    def compiled(self):
+        """The law as the compiled closed loop runs it (``daejnea._kernels.RobustLaw``, loop.hpp; its arrays
+        copied, its integrals from where this controller is now), or None with a part it does not compile (the
+        disturbance observer, the wrist force sensors)."""
+        from daejnea import _kernels as kn
+
+        if self.observer is not None or self.wants_wrenches:
+            return None
+        c = np.ascontiguousarray
+        return kn.RobustLaw(c(self._ff, float), c(self._desired, float), c(self._H, float), c(self._Hw, float),
+                            None if self._CK is None else c(self._CK, float), c(self._Hf, float), c(self._w, float),
+                            c(self._zf, float), int(self._last), float(self._dt))
+
 
 def state_blocks(r: int, nv: int) -> tuple[slice, ...]:
     """The slices of the tracking-error state ``x`` of :func:`error_dynamics` (``r`` the closed chain's

@@ -3,7 +3,9 @@
 * :func:`plan_scenario`: the DA-EJNEA plan of the scenario's object motion (:mod:`daejnea.planning.planner`),
   with the limits checked.
 * :func:`run_experiment`: the plan, then each controller tracking it in closed loop at ``1/dt`` with a
-  zero-order hold on the elastic closed-chain plant (:mod:`daejnea.sim.plant`):
+  zero-order hold on the elastic closed-chain plant (:mod:`daejnea.sim.plant`), each run one compiled call
+  when every part of it is compiled (:func:`daejnea.sim.loop.compiled_parts`; the Python loop otherwise, and
+  with ``DAEJNEA_LOOP=python``):
 
   - ``fl``: feedback linearization on the DA-EJNEA (:class:`~daejnea.control.fl.FeedbackLinearization`);
   - ``ct``: computed torque on the rigid model (:class:`~daejnea.control.ct.ComputedTorque`).
@@ -79,6 +81,7 @@ class ControllerRun:
     violations: list = field(default_factory=list)
     # what the robot logs (daejnea.identification.log): measured encoders, commands
     log: dict = field(default_factory=dict)
+    loop_cpu: float = float("nan")  # CPU time [s] of the calling thread in the closed loop (daejnea bench)
 
 
 @dataclass(frozen=True, eq=False)
@@ -269,16 +272,17 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
             observer = None if not control.observer else ModelObserver(
                 ElasticPlant(own_chain), dt=scenario.task.dt,
                 bandwidth=control.observer)
+            # the torque rate limited from the holding torque the run starts with
             ctrl = SensedController(ctrl, sensing, nv=nv, dt=scenario.task.dt, effort=robot.limits.effort,
-                                    observer=observer)
-        t0 = time.perf_counter()
+                                    observer=observer, torque_rate=robot.limits.torque_rate, initial_torque=tau0)
+        t0, c0 = time.perf_counter(), time.thread_time()
         engine = plant if scenario.engine == "own" else twin()
         options: dict = {"object_state": True} if scenario.engine == "mujoco" else {"push": push}
         sim = engine.simulate(q0, np.zeros(nv), theta0, np.zeros(nv), duration=scenario.task.duration,
                               dt=scenario.task.dt, controller=ctrl,
                               progress=f"simulate {name}" if progress is not False else False,
                               stop_on_divergence=True, **options)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.thread_time() - c0
         V = sim.object_V
         n = sim.t.size
         metrics = tracking_metrics(sim.q, sim.object_pose, V, sim.tau, sim.F, plan, n, grasp)
@@ -294,7 +298,8 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
         # a closed chain logs the hand wrenches and the object's motion (the twin with object_state)
         assert sim.F is not None and sim.object_pose is not None and V is not None
         result.runs[name] = ControllerRun(name, sim.t, sim.q, sim.dq, sim.theta, sim.tau, sim.F,
-                                          sim.object_pose, V, metrics, wall, violations, _log(ctrl, sim, robot))
+                                          sim.object_pose, V, metrics, wall, violations, _log(ctrl, sim, robot),
+                                          cpu)
     return result
 
 
