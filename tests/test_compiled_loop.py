@@ -140,7 +140,10 @@ def test_the_robots_torque_rate_and_the_first_command_from_the_holding_torque(pa
     plant = ElasticPlant(compiled.planned.system.system)
     tau0 = plant.static_torque(robot.q0, hand_wrenches=compiled.plan.F[0, 0])[0]
     assert np.all(np.abs(run.tau[0] - tau0) <= rates * 1e-3 * (1 + 1e-12))
-    free = run_experiment(replace(scenario, sensing=Sensing()), progress=False).runs["robust"]
+    free = run_experiment(replace(scenario, sensing=Sensing(torque_rate=np.inf)), progress=False).runs["robust"]
+    # the default follows the robot file's limits, as "robot" does
+    default = run_experiment(replace(scenario, sensing=Sensing()), progress=False).runs["robust"]
+    assert np.array_equal(default.tau, run.tau)
     assert np.abs(free.tau[0] - tau0).max() > 10 * rates.max() * 1e-3  # the limit acts at the first command
 
 

@@ -17,7 +17,8 @@ controller). At each control instant ``t_k``, from the plant's true state:
 5. the controller's torque is saturated per joint at ``torque_limit`` (a value [N m], one per joint, or
    ``"effort"``: the robot's effort limits);
 6. then its rate is limited (``torque_rate``: a value [N m/s], one per joint, or ``"robot"``: the robot file's
-   ``torque_rate`` limits): each command moves at most ``rate dt`` from the previous one. The first command
+   ``torque_rate`` limits; None, the default: the robot file's where it declares any, as a drive's current loop
+   limits it, and none otherwise; ``inf``, or ``"none"`` in a scenario file: none): each command moves at most ``rate dt`` from the previous one. The first command
    moves from the plant's initial holding torque when the loop is given one (``initial_torque``, as
    :func:`~daejnea.study.experiment.run_experiment` does: the torque the springs hold the robot with at
    ``t = 0``), and is not limited otherwise. The rate limit comes last, so that it holds exactly; a
@@ -128,9 +129,10 @@ def _read_torque_limit(table, key: str):
 
 
 def _read_torque_rate(table, key: str):
-    """A scenario file's torque_rate: "robot" or a torque rate [N m/s]."""
+    """A scenario file's torque_rate: "robot", "none" (no limit: inf) or a torque rate [N m/s]."""
     if isinstance(table.get(key), str):
-        return table.string(key, choices=("robot",))
+        choice = table.string(key, choices=("robot", "none"))
+        return math.inf if choice == "none" else choice
     return table.number(key, unit="N m/s", positive=True)
 
 
@@ -181,7 +183,8 @@ class Sensing:
                                             "noise on each wrench component (N m for the moments)")
     torque_rate: float | tuple[float, ...] | str | None = param(None, read=_read_torque_rate,
                                  help="limit the motor torques' rate at the robot file's torque_rate limits or "
-                                      "at a value [N m/s]")
+                                      "at a value [N m/s] (default: the robot file's, where it declares any; "
+                                      "inf: none)")
 
     def __post_init__(self):
         for name, check in _CHECKS.items():
@@ -214,9 +217,11 @@ class Sensing:
 
     def torque_rates(self, nv: int, robot_rate=None) -> np.ndarray | None:
         """The (nv,) torque-rate limit [N m/s] (``robot_rate``: the robot file's ``torque_rate`` limits, inf
-        where none), or None."""
-        if self.torque_rate is None:
-            return None
+        where none), or None (no limit). The default (``torque_rate`` None) takes the robot file's limits when it
+        declares one."""
+        if self.torque_rate is None:  # the robot file's limits where it declares any (a drive's own limit)
+            declared = robot_rate is not None and bool(np.isfinite(np.asarray(robot_rate, float)).any())
+            return np.asarray(robot_rate, float).copy() if declared else None
         if self.torque_rate == "robot":
             if robot_rate is None:
                 raise ParameterError("sensing torque_rate = \"robot\" needs the robot's torque_rate limits")

@@ -268,7 +268,8 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
 
     for name in control.controllers:
         ctrl = controllers[name]()
-        if sensing.active or control.observer:  # every controller sees the same noise (the same seed)
+        rate_limited = bool(np.isfinite(robot.limits.torque_rate).any())  # the drives' slew limit, by default
+        if sensing.active or control.observer or rate_limited:  # every controller sees the same noise (seed)
             observer = None if not control.observer else ModelObserver(
                 ElasticPlant(own_chain), dt=scenario.task.dt,
                 bandwidth=control.observer)
