@@ -28,7 +28,9 @@ struct Kkt {
   int nv = 0;
   bool schur = true;
   bool force_lu = false;  // always the full LU (the tests compare both)
-  std::vector<double> LM, Y, Lo, Z, LS, A, Afac, u;  // Y holds W = J L^-T by rows
+  std::vector<double> Y, Lo, Z, LS, A, Afac, u;  // Y holds W = J L^-1 by rows (M = L^T L, fac)
+  TreeFactor fac;
+  explicit Kkt(const Model& m) : fac(m) {}
   double Mo[36], G[72];
 };
 
@@ -43,7 +45,7 @@ struct ChainController {
   std::vector<double> rhs_, t_, v_, q5_, te_;  // workspace
   ChainController(const Model& m, const double* hands, const int64_t* ii, const double* heads_, const double* aMo_,
                   const PayloadModel& p, const double* K)
-      : cc(m, hands, ii), heads(heads_), aMo(aMo_), payload(p), Kst(K), rhs_(m.nv + 18), t_(3 * m.nv), v_(m.nv),
+      : cc(m, hands, ii), heads(heads_), aMo(aMo_), payload(p), Kst(K), kkt(m), rhs_(m.nv + 18), t_(3 * m.nv), v_(m.nv),
         q5_(5 * m.nv), te_(3 * m.nv) {}
 
   // drift_n = d^n (J q')/dt^n - J q^(n+1) from the levels J^(1..n) and qs (q .. q^(n)); J^(n) built first
@@ -89,16 +91,16 @@ struct ChainController {
 
   // The estimator's linear system, one matrix for both levels (eqs 57-58), unknowns (x_q, x_V, x_F):
   //   M x_q + J^T x_F = b1,   J x_q - G^T x_V = b2,   M_o x_V - G x_F = b3.
-  // Factored by its Schur complement on x_F: with M = L L^T, W = J L^-T and Z = M_o^-1 G,
+  // Factored by its Schur complement on x_F: with the tree factor M = L^T L (TreeFactor), W = J L^-1 and
+  // Z = M_o^-1 G,
   //   (W W^T + G^T Z) x_F = J M^-1 b1 - G^T M_o^-1 b3 - b2,
-  //   x_q = M^-1 b1 - L^-T W^T x_F,   x_V = M_o^-1 b3 + Z x_F
-  // (Cholesky factors of sizes nv, 6 and 12 instead of an LU of size nv + 18). Where M, M_o or the
+  //   x_q = M^-1 b1 - L^-1 W^T x_F,   x_V = M_o^-1 b3 + Z x_F
+  // (Cholesky factors of sizes nv (along the tree), 6 and 12 instead of an LU of size nv + 18). Where M, M_o or the
   // complement is not positive definite (a massless joint, no payload) the full matrix is solved by LU.
   bool factor(const double* M, const double* G, const double* R, Kkt& k) {
     const int nv = cc.nv;
     const double* J0 = cc.J(0);
     k.nv = nv;
-    k.LM.resize(static_cast<std::size_t>(nv) * nv);
     k.Y.resize(12 * static_cast<std::size_t>(nv));
     k.Lo.resize(36);
     k.Z.resize(72);
@@ -106,11 +108,14 @@ struct ChainController {
     k.u.resize(nv + 18);
     object_inertia(R, k.Mo);
     std::copy(G, G + 72, k.G);
-    k.schur = !k.force_lu && cholesky(M, nv, k.LM.data()) && cholesky(k.Mo, 6, k.Lo.data());
+    k.schur = !k.force_lu && k.fac.factor(M) && cholesky(k.Mo, 6, k.Lo.data());
     if (k.schur) {
       double S[144], g[6];
-      double* W = k.Y.data();  // rows W[i] = L^-1 J_i^T
-      for (int i = 0; i < 12; ++i) forward_substitute(k.LM.data(), nv, J0 + nv * i, W + nv * i);
+      double* W = k.Y.data();  // rows W[i] = L^-T J_i^T
+      for (int i = 0; i < 12; ++i) {
+        std::copy(J0 + nv * i, J0 + nv * (i + 1), W + nv * i);
+        k.fac.solve_lt(W + nv * i);
+      }
       for (int i = 0; i < 12; ++i) {
         for (int c = 0; c < 6; ++c) g[c] = G[12 * c + i];
         cholesky_solve(k.Lo.data(), 6, g, k.Z.data() + 6 * i);
@@ -155,7 +160,8 @@ struct ChainController {
     double* u = k.u.data();
     double w[6], xF[12];
     const double* W = k.Y.data();
-    forward_substitute(k.LM.data(), nv, b, u);          // L^-1 b1
+    std::copy(b, b + nv, u);
+    k.fac.solve_lt(u);                                  // L^-T b1
     cholesky_solve(k.Lo.data(), 6, b + nv + 12, w);     // M_o^-1 b3
     const double* G = k.G;
     for (int i = 0; i < 12; ++i) {  // J M^-1 b1 = W L^-1 b1
@@ -170,7 +176,7 @@ struct ChainController {
       for (int i = 0; i < 12; ++i) acc -= W[nv * i + c] * xF[i];
       b[c] = acc;
     }
-    back_substitute_t(k.LM.data(), nv, b, b);  // x_q = L^-T (L^-1 b1 - W^T x_F)
+    k.fac.solve_l(b);  // x_q = L^-1 (L^-T b1 - W^T x_F)
     for (int c = 0; c < 6; ++c) {
       double acc = w[c];
       for (int i = 0; i < 12; ++i) acc += k.Z[6 * i + c] * xF[i];

@@ -8,6 +8,7 @@
 //   J_e column i = [S_i,lin + S_i,ang x p_e; S_i,ang]   (LOCAL_WORLD_ALIGNED, eq. 10).
 #pragma once
 
+#include <cmath>
 #include <vector>
 
 #include "spatial.hpp"
@@ -150,5 +151,76 @@ inline void crba(const Model& mdl, const double* oR, const double* op, const dou
     }
   }
 }
+
+}  // namespace dk
+
+namespace dk {
+
+// The joint-space inertia matrix factored along the tree (RBDA 6.5, the LTL factorization): M = L^T L with L
+// lower triangular and nonzero only at (i, j) for j = i or j an ancestor of i, so that the factor has no
+// fill-in: two arms on a common base (a block-diagonal M) cost two small factors, a chain one dense factor.
+// lam[k] is the velocity index of the parent of the joint of velocity index k (-1 at a root); where the
+// velocity indices do not follow the tree (a parent after its child) lam is the chain k - 1 (a dense factor).
+struct TreeFactor {
+  int nv = 0;
+  std::vector<int> lam;
+  std::vector<double> L;  // (nv, nv) row-major; only the tree's entries are read
+  explicit TreeFactor(const Model& m) : nv(m.nv), lam(m.nv, -1), L(static_cast<std::size_t>(m.nv) * m.nv, 0.0) {
+    std::vector<int> seen(nv, 0);
+    bool tree = true;
+    for (int i = 1; i < m.nj; ++i) {
+      const int k = m.vidx(i), p = m.parent(i);
+      if (k < 0 || k >= nv || seen[k]++) { tree = false; break; }
+      lam[k] = p > 0 ? m.vidx(p) : -1;
+      if (lam[k] >= k) tree = false;
+    }
+    if (!tree)
+      for (int k = 0; k < nv; ++k) lam[k] = k - 1;
+  }
+  // L from M (its lower triangle, row-major); false if M is not positive definite (or not finite)
+  bool factor(const double* M) {
+    for (int k = 0; k < nv; ++k) {
+      double* Lk = L.data() + static_cast<std::size_t>(nv) * k;
+      Lk[k] = M[nv * k + k];
+      for (int i = lam[k]; i >= 0; i = lam[i]) Lk[i] = M[nv * k + i];
+    }
+    for (int k = nv - 1; k >= 0; --k) {
+      double* Lk = L.data() + static_cast<std::size_t>(nv) * k;
+      if (!(Lk[k] > 0.0) || !std::isfinite(Lk[k])) return false;
+      const double a = std::sqrt(Lk[k]);
+      Lk[k] = a;
+      for (int i = lam[k]; i >= 0; i = lam[i]) Lk[i] /= a;
+      for (int i = lam[k]; i >= 0; i = lam[i]) {
+        double* Li = L.data() + static_cast<std::size_t>(nv) * i;
+        const double lki = Lk[i];
+        for (int j = i; j >= 0; j = lam[j]) Li[j] -= lki * Lk[j];
+      }
+    }
+    return true;
+  }
+  // x = L^-T x (from the tips to the roots)
+  void solve_lt(double* x) const {
+    for (int k = nv - 1; k >= 0; --k) {
+      const double* Lk = L.data() + static_cast<std::size_t>(nv) * k;
+      const double xk = x[k] / Lk[k];
+      x[k] = xk;
+      for (int i = lam[k]; i >= 0; i = lam[i]) x[i] -= Lk[i] * xk;
+    }
+  }
+  // x = L^-1 x (from the roots to the tips)
+  void solve_l(double* x) const {
+    for (int k = 0; k < nv; ++k) {
+      const double* Lk = L.data() + static_cast<std::size_t>(nv) * k;
+      double acc = x[k];
+      for (int i = lam[k]; i >= 0; i = lam[i]) acc -= Lk[i] * x[i];
+      x[k] = acc / Lk[k];
+    }
+  }
+  // x = M^-1 x = L^-1 L^-T x
+  void solve(double* x) const {
+    solve_lt(x);
+    solve_l(x);
+  }
+};
 
 }  // namespace dk

@@ -23,7 +23,8 @@ struct PlantModel {
   const double* K;       // (nv) stiffness (elastic)
   const double* B;       // (nv) motor inertia (elastic)
   int nv;
-  std::vector<double> qs, h, M, kkt, rhs, L;
+  std::vector<double> qs, h, M, kkt, rhs, L, W;
+  TreeFactor fac;  // M = L^T L along the tree
   // An external wrench on the held object (a push), held over a control period: its generalized force on
   // the links ext = J_obj^T W (nv; empty: none) and W itself (6: force, moment about the object's origin,
   // base axes) for the hand wrenches of object_state.
@@ -33,10 +34,16 @@ struct PlantModel {
              const double* K_, const double* B_)
       : mdl(m), chain(m, frames, ii), closed(closed_), rigid(rigid_), omega(w), K(K_), B(B_), nv(m.nv),
         qs(3 * m.nv), h(m.nv), M(static_cast<std::size_t>(m.nv) * m.nv), kkt((m.nv + 6) * (m.nv + 6)),
-        rhs(m.nv + 6), L(static_cast<std::size_t>(m.nv) * m.nv) {}
+        rhs(m.nv + 6), L(static_cast<std::size_t>(m.nv) * m.nv), W(6 * static_cast<std::size_t>(m.nv)), fac(m) {}
 
   // q'' (nv) under the link torque tau_link; closed chain: also F_b (6), the closure error e (6) and its
   // rate de (6). False if a matrix is singular or a value is not finite.
+  //
+  // Open chain: M q'' = r1 = tau_link - h (+ ext). Closed chain, the KKT system (Baumgarte)
+  //   M q'' + J_c^T F_b = r1,   J_c q'' = r2 = -(J_b' - J_t') q' - 2 w e' - w^2 e,
+  // solved by its Schur complement on F_b: with the tree factor M = L^T L (TreeFactor), W = L^-T J_c^T
+  // (nv, 6) and u = L^-T r1,  (W^T W) F_b = W^T u - r2 (a 6 x 6 Cholesky),  q'' = L^-1 (u - W F_b).
+  // Where M or W^T W is not positive definite the full (nv + 6) matrix is solved by LU.
   bool link_acceleration(const double* q, const double* v, const double* tau_link, double* ddq, double* Fb,
                          double* e, double* de) {
     for (int k = 0; k < nv; ++k) {
@@ -47,10 +54,16 @@ struct PlantModel {
     chain.kinematics(q);
     if (!rnea(mdl, qs.data(), 3, nullptr, 0, 0, h.data(), chain.X.data())) return false;  // n(q, q'), gravity
     crba(mdl, chain.oR.data(), chain.op.data(), chain.S.data(), 4, M.data());  // with the armature (rigid mode)
+    const bool tree = fac.factor(M.data());
+    for (int k = 0; k < nv; ++k) rhs[k] = tau_link[k] - h[k] + (ext.empty() ? 0.0 : ext[k]);
     if (!closed) {
-      if (!cholesky(M.data(), nv, L.data())) return false;
-      for (int k = 0; k < nv; ++k) ddq[k] = tau_link[k] - h[k] + (ext.empty() ? 0.0 : ext[k]);
-      cholesky_solve(L.data(), nv, ddq, ddq);
+      for (int k = 0; k < nv; ++k) ddq[k] = rhs[k];
+      if (tree) {
+        fac.solve(ddq);
+      } else {
+        if (!cholesky(M.data(), nv, L.data())) return false;
+        cholesky_solve(L.data(), nv, ddq, ddq);
+      }
       return all_finite(ddq, nv);
     }
     for (int eh = 0; eh < 2; ++eh)
@@ -60,7 +73,7 @@ struct PlantModel {
     chain.jacobian_level(1);
     const double* J0 = chain.J(0);
     const double* J1 = chain.J(1);
-    const int n = nv + 6;
+    double* Jc = W.data();  // (6, nv) J_c by rows, then W^T in place
     double drift[6];
     for (int r = 0; r < 6; ++r) {  // J_c = J_b - J_target; drift = (J_b' - J_target') q'; de = J_c q'
       double d = 0.0, c = 0.0;
@@ -68,24 +81,60 @@ struct PlantModel {
         const double jc = J0[nv * r + k] - J0[nv * (6 + r) + k];
         d += (J1[nv * r + k] - J1[nv * (6 + r) + k]) * v[k];
         c += jc * v[k];
-        kkt[n * (nv + r) + k] = jc;
-        kkt[n * k + nv + r] = jc;
+        Jc[nv * r + k] = jc;
       }
       drift[r] = d;
       de[r] = c;
     }
     if (!closure_error(e)) return false;
+    const double w = omega;
+    double r2[6];
+    for (int r = 0; r < 6; ++r) r2[r] = -drift[r] - 2.0 * w * de[r] - w * w * e[r];
+    if (tree && schur_solve(r2, ddq, Fb)) return all_finite(ddq, nv) && all_finite(Fb, 6);
+    const int n = nv + 6;  // the full matrix [[M, J_c^T], [J_c, 0]] (schur_solve may have left W and rhs changed)
+    for (int r = 0; r < 6; ++r)
+      for (int k = 0; k < nv; ++k) kkt[n * (nv + r) + k] = kkt[n * k + nv + r] = J0[nv * r + k] - J0[nv * (6 + r) + k];
     for (int r = 0; r < nv; ++r)
       for (int c = 0; c < nv; ++c) kkt[n * r + c] = M[nv * r + c];
     for (int r = 0; r < 6; ++r)
       for (int c = 0; c < 6; ++c) kkt[n * (nv + r) + nv + c] = 0.0;
     for (int k = 0; k < nv; ++k) rhs[k] = tau_link[k] - h[k] + (ext.empty() ? 0.0 : ext[k]);
-    const double w = omega;
-    for (int r = 0; r < 6; ++r) rhs[nv + r] = -drift[r] - 2.0 * w * de[r] - w * w * e[r];
+    for (int r = 0; r < 6; ++r) rhs[nv + r] = r2[r];
     if (!lu_solve(kkt.data(), n, rhs.data())) return false;
     for (int k = 0; k < nv; ++k) ddq[k] = rhs[k];
     for (int r = 0; r < 6; ++r) Fb[r] = rhs[nv + r];
     return all_finite(rhs.data(), n);
+  }
+
+  // The Schur complement solve of link_acceleration: J_c (6, nv) in W by rows, r1 in rhs, fac factored; false
+  // (ddq and Fb not written; W and rhs overwritten) if W^T W is not positive definite.
+  bool schur_solve(const double* r2, double* ddq, double* Fb) {
+    for (int r = 0; r < 6; ++r) fac.solve_lt(W.data() + nv * r);  // rows of W^T = (L^-T J_c^T)^T
+    double* u = rhs.data();
+    fac.solve_lt(u);
+    double S[36], LS[36], y[6];
+    for (int r = 0; r < 6; ++r) {
+      const double* wr = W.data() + nv * r;
+      for (int c = 0; c <= r; ++c) {
+        const double* wc = W.data() + nv * c;
+        double acc = 0.0;
+        for (int k = 0; k < nv; ++k) acc += wr[k] * wc[k];
+        S[6 * r + c] = S[6 * c + r] = acc;
+      }
+      double acc = -r2[r];
+      for (int k = 0; k < nv; ++k) acc += wr[k] * u[k];
+      y[r] = acc;
+    }
+    if (!cholesky(S, 6, LS)) return false;
+    cholesky_solve(LS, 6, y, y);
+    for (int k = 0; k < nv; ++k) {
+      double acc = u[k];
+      for (int r = 0; r < 6; ++r) acc -= W[nv * r + k] * y[r];
+      ddq[k] = acc;
+    }
+    fac.solve_l(ddq);
+    for (int r = 0; r < 6; ++r) Fb[r] = y[r];
+    return true;
   }
 
   // The closure error e (6) = [p_b - p_t; R_t log3(R_t^T R_b)] (base axes; t: where hand b must be, fixed on
@@ -357,11 +406,17 @@ struct PlantModel {
   // One control period: `substeps` classical RK4 steps of h = dt / substeps with tau held; with stick-slip
   // friction, each with the motors' modes of its start (a split of the dynamics by mode) and followed by
   // dry_friction; x in place.
+  std::vector<double> k1, k2, k3, k4, y, tl, x0;  // period's stages (kept: no allocation per period)
   bool period(double* x, const double* tau, double dt, int substeps) {
     const int n = state_size();
     const double h = dt / substeps;
     const bool dry = resolves_dry_friction();
-    std::vector<double> k1(n), k2(n), k3(n), k4(n), y(n), tl, x0(dry ? n : 0);
+    k1.resize(n);
+    k2.resize(n);
+    k3.resize(n);
+    k4.resize(n);
+    y.resize(n);
+    x0.resize(dry ? n : 0);
     if (dry) modes.resize(nv);
     const double* sg = dry ? modes.data() : nullptr;
     for (int s = 0; s < substeps; ++s) {
