@@ -42,7 +42,7 @@ struct ChainController {
   const double* Kst;     // (nv) stiffness
   Kkt kkt;               // the estimator's factored matrix
   double G4[72 * 4];     // the grasp series G .. G^(3)
-  std::vector<double> rhs_, t_, v_, q5_, te_;  // workspace
+  std::vector<double> rhs_, t_, v_, q5_, te_, Iw_, work_;  // workspace
   ChainController(const Model& m, const double* hands, const int64_t* ii, const double* heads_, const double* aMo_,
                   const PayloadModel& p, const double* K)
       : cc(m, hands, ii), heads(heads_), aMo(aMo_), payload(p), Kst(K), kkt(m), rhs_(m.nv + 18), t_(3 * m.nv), v_(m.nv),
@@ -120,10 +120,11 @@ struct ChainController {
         for (int c = 0; c < 6; ++c) g[c] = G[12 * c + i];
         cholesky_solve(k.Lo.data(), 6, g, k.Z.data() + 6 * i);
       }
-      for (int i = 0; i < 12; ++i)
+      for (int i = 0; i < 12; ++i)  // row i of W is zero outside the joints that move its hand (cc.lo, cc.hi)
         for (int j = 0; j <= i; ++j) {
           double acc = 0.0;
-          for (int c = 0; c < nv; ++c) acc += W[nv * i + c] * W[nv * j + c];
+          const int c0 = std::max(cc.lo[i / 6], cc.lo[j / 6]), c1 = std::min(cc.hi[i / 6], cc.hi[j / 6]);
+          for (int c = c0; c < c1; ++c) acc += W[nv * i + c] * W[nv * j + c];
           for (int c = 0; c < 6; ++c) acc += G[12 * c + i] * k.Z[6 * j + c];
           S[12 * i + j] = S[12 * j + i] = acc;
         }
@@ -166,7 +167,7 @@ struct ChainController {
     const double* G = k.G;
     for (int i = 0; i < 12; ++i) {  // J M^-1 b1 = W L^-1 b1
       double acc = -b[nv + i];
-      for (int c = 0; c < nv; ++c) acc += W[nv * i + c] * u[c];
+      for (int c = cc.lo[i / 6]; c < cc.hi[i / 6]; ++c) acc += W[nv * i + c] * u[c];
       for (int c = 0; c < 6; ++c) acc -= G[12 * c + i] * w[c];
       xF[i] = acc;
     }
@@ -202,8 +203,23 @@ struct ChainController {
     for (int e = 0; e < 2; ++e)
       for (int r = 0; r < 3; ++r) cc.p_e(e, 0)[r] = cc.pf[3 * e + r];
     cc.jacobian_level(0);
+    double* qs = est.qs;
+    for (int k = 0; k < nv; ++k) {
+      qs[k] = q[k];
+      qs[nv + k] = dq[k];
+      qs[2 * nv + k] = 0.0;
+      qs[3 * nv + k] = 0.0;
+    }
+    double dr[12];
+    drift(qs, 1, dr);  // J' (and the world velocities, the axes' rates)
+    // h = n(q, q') + g(q) and M from the bodies' world inertias
     M.resize(static_cast<std::size_t>(nv) * nv);
-    crba(mdl, cc.oR.data(), cc.op.data(), cc.S.data(), 4, M.data());
+    Iw_.resize(10 * static_cast<std::size_t>(mdl.nj));
+    work_.resize(12 * static_cast<std::size_t>(mdl.nj));
+    double* h = t_.data();
+    world_inertias(mdl, cc.oR.data(), cc.op.data(), Iw_.data());
+    world_bias(mdl, Iw_.data(), cc.S.data(), 24, cc.V.data(), 18, dq, h, work_.data());
+    crba_world(mdl, Iw_.data(), cc.S.data(), 4, M.data());
     // the object's pose from hand a (rigid grasp): oMc = oMa aMo
     const double* Ra = cc.Rf.data();
     const double* pa = cc.pf.data();
@@ -230,7 +246,7 @@ struct ChainController {
     double r_obj[6];
     for (int e = 0; e < 2; ++e)
       for (int c = 0; c < 3; ++c) r_obj[3 * e + c] = cc.hands[H_N * e + H_R + c];
-    double r[24], dr[12];
+    double r[24];
     double* Gs = G4;  // G .. G^(3), row-major (6, 12) each
     double* rhs = rhs_.data();
     lever_arm_series(R, r_obj, Vc + 3, 1, r);  // r_k, r_k'
@@ -239,16 +255,6 @@ struct ChainController {
     if (!factor(M.data(), Gs, R, kkt)) return false;
     status = Status::NON_FINITE;
     // level 0 (eq. 57): M q'' + h + J^T F = tau_e,  J q'' - J_o V_c' = J_o' V_c - J' q',  M_o V_c' - G F = -rest
-    double* qs = est.qs;
-    for (int k = 0; k < nv; ++k) {
-      qs[k] = q[k];
-      qs[nv + k] = dq[k];
-      qs[2 * nv + k] = 0.0;
-      qs[3 * nv + k] = 0.0;
-    }
-    double* h = t_.data();
-    if (!rnea(mdl, qs, 3, nullptr, 0, 0, h, cc.X.data())) return false;
-    drift(qs, 1, dr);
     double Vz[12] = {Vc[0], Vc[1], Vc[2], Vc[3], Vc[4], Vc[5], 0, 0, 0, 0, 0, 0};
     double rest[12];
     wrench(payload, R, Vz, 0, rest);
@@ -299,6 +305,42 @@ struct ChainController {
     for (int c = 0; c < 6; ++c) Vc[12 + c] = rhs[nv + c];
     for (int c = 0; c < 12; ++c) est.F[12 + c] = rhs[nv + 6 + c];
     status = Status::OK;
+    return true;
+  }
+
+  // The (12 + 6) system of the snap projection (law) by its Schur complement on x_V: with A = J J^T = L L^T
+  // and Z = L^-1 G^T (12, 6),  (Z^T Z) x_V = Z^T L^-1 y1,  lam = L^-T (L^-1 y1 - Z x_V)  (Cholesky factors of
+  // sizes 12 and 6 instead of an LU of size 18). y (18) = [y1; 0] in, [lam; x_V] out; false (y untouched) if
+  // A or Z^T Z is not positive definite (a hand at a singularity: the caller solves the full matrix by LU).
+  static bool snap_projection(const double* A, const double* G, double* y) {
+    double LA[144], Z[72], u[12], S[36], LS[36], x[6];
+    if (!cholesky(A, 12, LA)) return false;
+    for (int j = 0; j < 6; ++j) {  // column j of Z = L^-1 (row j of G)
+      double g[12], z[12];
+      for (int i = 0; i < 12; ++i) g[i] = G[12 * j + i];
+      forward_substitute(LA, 12, g, z);
+      for (int i = 0; i < 12; ++i) Z[6 * i + j] = z[i];
+    }
+    forward_substitute(LA, 12, y, u);
+    for (int a = 0; a < 6; ++a) {
+      for (int b = 0; b <= a; ++b) {
+        double acc = 0.0;
+        for (int i = 0; i < 12; ++i) acc += Z[6 * i + a] * Z[6 * i + b];
+        S[6 * a + b] = S[6 * b + a] = acc;
+      }
+      double acc = 0.0;
+      for (int i = 0; i < 12; ++i) acc += Z[6 * i + a] * u[i];
+      x[a] = acc;
+    }
+    if (!cholesky(S, 6, LS)) return false;
+    cholesky_solve(LS, 6, x, x);
+    for (int i = 0; i < 12; ++i) {
+      double acc = u[i];
+      for (int a = 0; a < 6; ++a) acc -= Z[6 * i + a] * x[a];
+      u[i] = acc;
+    }
+    back_substitute_t(LA, 12, u, y);
+    for (int a = 0; a < 6; ++a) y[12 + a] = x[a];
     return true;
   }
 
@@ -360,7 +402,7 @@ struct ChainController {
     }
     if (!all_finite(y, 18)) return false;
     status = Status::SINGULAR;
-    if (!lu_solve(A, 18, y)) return false;
+    if (!snap_projection(cc.A.data(), G, y) && !lu_solve(A, 18, y)) return false;
     status = Status::NON_FINITE;
     for (int k = 0; k < nv; ++k) d4q[k] = v[k];
     cc.add_transposed(J0, y, -1.0, d4q);  // x_q = v - J^T lam

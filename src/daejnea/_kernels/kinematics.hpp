@@ -85,24 +85,17 @@ inline void frame_jacobian(const Model& mdl, const double* S, int levels, const 
   }
 }
 
-// The joint-space inertia matrix M (nv x nv, row-major, with the armature) by the composite rigid body
-// algorithm in world coordinates (RBDA 6.2): the composite inertia I^c_i of the bodies joint i supports,
-// about the world origin in world axes, is the sum of their world inertias, so it needs no transform up
-// the tree; then M[i, j] = S_j^T I^c_i S_i for j = i and every joint supporting it, with S the world
-// joint axes (spatial_axes, level 0 every `levels` rows) from the placements oR, op (forward_kinematics).
-inline void crba(const Model& mdl, const double* oR, const double* op, const double* S, int levels, double* M) {
-  const int nj = mdl.nj, nv = mdl.nv;
-  thread_local std::vector<double> work;
-  work.resize(10 * static_cast<std::size_t>(nj));
-  double* Ic = work.data();  // per joint [m, h (3) first moment, I (6) xx xy xz yy yz zz] about the origin
-  for (int i = 1; i < nj; ++i) {
+// The world inertia of each body (RBDA 6.2): Iw[10 i ..] = [m, h (3) first moment, I (6) xx xy xz yy yz zz], about
+// the world origin in world axes, from the placements oR, op (forward_kinematics).
+inline void world_inertias(const Model& mdl, const double* oR, const double* op, double* Iw) {
+  for (int i = 1; i < mdl.nj; ++i) {
     const double* r = mdl.row(i);
     const double* R = oR + 9 * i;
     const double* p = op + 3 * i;
     const double m = r[MASS];
     const double* mc = r + MC;
     const double* io = r + IO;
-    double* c = Ic + 10 * i;
+    double* c = Iw + 10 * i;
     double Rh[3];  // R (m c): the first moment about the joint origin, world axes
     for (int a = 0; a < 3; ++a) Rh[a] = R[3 * a] * mc[0] + R[3 * a + 1] * mc[1] + R[3 * a + 2] * mc[2];
     const double Io[9] = {io[0], io[1], io[2], io[1], io[3], io[4], io[2], io[4], io[5]};
@@ -122,6 +115,30 @@ inline void crba(const Model& mdl, const double* oR, const double* op, const dou
     c[0] = m;
     for (int a = 0; a < 3; ++a) c[1 + a] = Rh[a] + m * p[a];
   }
+}
+
+// f = I u for a world inertia c = [m, h, I] (world_inertias): [m u_l - h x u_a; h x u_l + I u_a]
+inline void world_inertia_times(const double* c, const double* u, double* out) {
+  double hs[3], hl[3];
+  cross3(c + 1, u + 3, hs);
+  cross3(c + 1, u, hl);
+  const double* I = c + 4;
+  const double o0 = c[0] * u[0] - hs[0], o1 = c[0] * u[1] - hs[1], o2 = c[0] * u[2] - hs[2];
+  const double o3 = hl[0] + I[0] * u[3] + I[1] * u[4] + I[2] * u[5];
+  const double o4 = hl[1] + I[1] * u[3] + I[3] * u[4] + I[4] * u[5];
+  const double o5 = hl[2] + I[2] * u[3] + I[4] * u[4] + I[5] * u[5];
+  out[0] = o0; out[1] = o1; out[2] = o2; out[3] = o3; out[4] = o4; out[5] = o5;
+}
+
+// The joint-space inertia matrix M (nv x nv, row-major, with the armature) by the composite rigid body
+// algorithm in world coordinates (RBDA 6.2): the composite inertia I^c_i of the bodies joint i supports,
+// about the world origin in world axes, is the sum of their world inertias (world_inertias), so it needs no
+// transform up the tree; then M[i, j] = S_j^T I^c_i S_i for j = i and every joint supporting it, with S the
+// world joint axes (spatial_axes, level 0 every `levels` rows). Iw (nj, 10) is summed into the composite
+// inertias in place.
+inline void crba_world(const Model& mdl, double* Iw, const double* S, int levels, double* M) {
+  const int nj = mdl.nj, nv = mdl.nv;
+  double* Ic = Iw;
   for (int c = 0; c < nv * nv; ++c) M[c] = 0.0;
   for (int i = nj - 1; i > 0; --i) {
     const int lam = mdl.parent(i);
@@ -130,16 +147,8 @@ inline void crba(const Model& mdl, const double* oR, const double* op, const dou
   }
   for (int i = 1; i < nj; ++i) {
     const double* s = S + static_cast<std::size_t>(i) * levels * 6;
-    const double* c = Ic + 10 * i;
     double F[6];  // F = I^c_i S_i = [m s_l - h x s_a; h x s_l + I s_a]
-    double hs[3], hl[3];
-    cross3(c + 1, s + 3, hs);
-    cross3(c + 1, s, hl);
-    const double* I = c + 4;
-    for (int a = 0; a < 3; ++a) F[a] = c[0] * s[a] - hs[a];
-    F[3] = hl[0] + I[0] * s[3] + I[1] * s[4] + I[2] * s[5];
-    F[4] = hl[1] + I[1] * s[3] + I[3] * s[4] + I[4] * s[5];
-    F[5] = hl[2] + I[2] * s[3] + I[4] * s[4] + I[5] * s[5];
+    world_inertia_times(Ic + 10 * i, s, F);
     const int ki = mdl.vidx(i);
     M[nv * ki + ki] = s[0] * F[0] + s[1] * F[1] + s[2] * F[2] + s[3] * F[3] + s[4] * F[4] + s[5] * F[5] + mdl.row(i)[ARM];
     for (int j = mdl.parent(i); j > 0; j = mdl.parent(j)) {
@@ -149,6 +158,48 @@ inline void crba(const Model& mdl, const double* oR, const double* op, const dou
       M[nv * ki + kj] = mij;
       M[nv * kj + ki] = mij;
     }
+  }
+}
+
+// M by crba_world from the placements oR, op and the world axes S (see there)
+inline void crba(const Model& mdl, const double* oR, const double* op, const double* S, int levels, double* M) {
+  thread_local std::vector<double> work;
+  work.resize(10 * static_cast<std::size_t>(mdl.nj));
+  world_inertias(mdl, oR, op, work.data());
+  crba_world(mdl, work.data(), S, levels, M);
+}
+
+// The bias h = n(q, q') + g(q) (nv) of the rigid dynamics, RNEA(q, q', 0), in world coordinates (RBDA 5.3 in
+// the world frame): a_i = a_p + S_i' q_i' (a_0 = -g), f_i = I_i a_i + v_i x* (I_i v_i), summed down the tree,
+// h_i = S_i^T f_i. From the world inertias Iw (world_inertias), the world axes S (level 0 and its rate
+// S_i' = v_p x S_i at level 1, stride s_stride per joint), the world spatial velocities V (level 0, stride
+// v_stride per joint: v_i = v_p + S_i q_i') and q' (nv). work: 12 nj.
+inline void world_bias(const Model& mdl, const double* Iw, const double* S, int s_stride, const double* V, int v_stride,
+                       const double* dq, double* h, double* work) {
+  const int nj = mdl.nj;
+  double* acc = work;       // (nj, 6) a_i
+  double* f = work + 6 * nj;  // (nj, 6) f_i, then the subtree's sum
+  for (int c = 0; c < 6; ++c) acc[c] = mdl.row(0)[c];  // a_0 = -g
+  for (int i = 1; i < nj; ++i) {
+    const int lam = mdl.parent(i);
+    const double* s1 = S + static_cast<std::size_t>(i) * s_stride + 6;
+    const double* v = V + static_cast<std::size_t>(i) * v_stride;
+    const double w = dq[mdl.vidx(i)];
+    double* a = acc + 6 * i;
+    for (int c = 0; c < 6; ++c) a[c] = acc[6 * lam + c] + s1[c] * w;
+    double Ia[6], Iv[6], vf[6];
+    world_inertia_times(Iw + 10 * i, a, Ia);
+    world_inertia_times(Iw + 10 * i, v, Iv);
+    fcross(v, Iv, vf);
+    for (int c = 0; c < 6; ++c) f[6 * i + c] = Ia[c] + vf[c];
+  }
+  for (int i = nj - 1; i > 0; --i) {
+    const double* s = S + static_cast<std::size_t>(i) * s_stride;
+    const double* fi = f + 6 * i;
+    h[mdl.vidx(i)] = s[0] * fi[0] + s[1] * fi[1] + s[2] * fi[2] + s[3] * fi[3] + s[4] * fi[4] + s[5] * fi[5];
+    const int lam = mdl.parent(i);
+    if (lam > 0)
+      for (int c = 0; c < 6; ++c) f[6 * lam + c] += fi[c];
   }
 }
 
@@ -205,6 +256,21 @@ struct TreeFactor {
       const double xk = x[k] / Lk[k];
       x[k] = xk;
       for (int i = lam[k]; i >= 0; i = lam[i]) x[i] -= Lk[i] * xk;
+    }
+  }
+  // X = L^-T X for X (nv, C) row-major: C right-hand sides at once
+  template <int C>
+  void solve_lt(double* X) const {
+    for (int k = nv - 1; k >= 0; --k) {
+      const double* Lk = L.data() + static_cast<std::size_t>(nv) * k;
+      double* xk = X + C * k;
+      const double d = Lk[k];
+      for (int c = 0; c < C; ++c) xk[c] /= d;
+      for (int i = lam[k]; i >= 0; i = lam[i]) {
+        const double l = Lk[i];
+        double* xi = X + C * i;
+        for (int c = 0; c < C; ++c) xi[c] -= l * xk[c];
+      }
     }
   }
   // x = L^-1 x (from the roots to the tips)

@@ -1,14 +1,14 @@
-// Small dense linear algebra of the kernels, on Eigen mapped onto the callers' buffers (row-major, n x n):
-// the Cholesky factor (LLT, in place) and its triangular solves, LU with partial pivoting (PartialPivLU)
-// and the smallest eigenvalue of a small symmetric matrix (SelfAdjointEigenSolver). Fixed sizes where the
-// kernels use them (6, 12, 18): no heap allocation for those.
+// Small dense linear algebra of the kernels on the callers' buffers (row-major, n x n): the Cholesky factor and
+// its triangular solves (plain loops), and, on Eigen mapped onto the buffers, LU with partial pivoting
+// (PartialPivLU) and the smallest eigenvalue of a small symmetric matrix (SelfAdjointEigenSolver). Fixed
+// sizes where the kernels use them (6, 12, 18): no heap allocation for those.
 #pragma once
 
-#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 
 #include <cmath>
+#include <cstddef>
 #include <limits>
 
 namespace dk {
@@ -17,52 +17,46 @@ template <int N>
 using RowMat = Eigen::Matrix<double, N, N, N == 1 ? Eigen::ColMajor : Eigen::RowMajor>;
 using DynMat = RowMat<Eigen::Dynamic>;
 
-namespace detail {
-
-// Eigen's LLT stops at a non-positive pivot but passes a NaN one: both are failures here.
-template <class M>
-bool positive_diagonal(const M& L) {
-  for (Eigen::Index k = 0; k < L.rows(); ++k)
-    if (!(L(k, k) > 0.0) || !std::isfinite(L(k, k))) return false;
-  return true;
-}
-
-template <int N>
-bool cholesky_fixed(const double* A, double* L) {
-  Eigen::Map<RowMat<N>> Lm(L);
-  Lm = Eigen::Map<const RowMat<N>>(A);
-  Eigen::LLT<Eigen::Ref<RowMat<N>>, Eigen::Lower> llt(Lm);  // in place: Lm holds the factor
-  if (llt.info() != Eigen::Success || !positive_diagonal(Lm)) return false;
-  Lm.template triangularView<Eigen::StrictlyUpper>().setZero();
-  return true;
-}
-
-}  // namespace detail
-
-// L L^T = A (lower triangle of L; the upper is zeroed); false if A is not positive definite.
+// L L^T = A (lower triangle of L; the upper is zeroed); false if A is not positive definite (a pivot <= 0 or not
+// finite). Plain loops (Cholesky-Banachiewicz, row by row), as the triangular solves below: at the kernels'
+// sizes (6 to 2 nv) Eigen's blocked routines cost more in their set-up than in their arithmetic.
 inline bool cholesky(const double* A, int n, double* L) {
-  if (n == 6) return detail::cholesky_fixed<6>(A, L);
-  if (n == 12) return detail::cholesky_fixed<12>(A, L);
-  Eigen::Map<DynMat> Lm(L, n, n);
-  Lm = Eigen::Map<const DynMat>(A, n, n);
-  Eigen::LLT<Eigen::Ref<DynMat>, Eigen::Lower> llt(Lm);
-  if (llt.info() != Eigen::Success || !detail::positive_diagonal(Lm)) return false;
-  Lm.triangularView<Eigen::StrictlyUpper>().setZero();
+  for (int i = 0; i < n; ++i) {
+    double* Li = L + static_cast<std::size_t>(n) * i;
+    const double* Ai = A + static_cast<std::size_t>(n) * i;
+    for (int j = 0; j <= i; ++j) {
+      const double* Lj = L + static_cast<std::size_t>(n) * j;
+      double acc = Ai[j];
+      for (int k = 0; k < j; ++k) acc -= Li[k] * Lj[k];
+      if (j < i) {
+        Li[j] = acc / Lj[j];
+      } else {
+        if (!(acc > 0.0) || !std::isfinite(acc)) return false;
+        Li[i] = std::sqrt(acc);
+      }
+    }
+    for (int j = i + 1; j < n; ++j) Li[j] = 0.0;
+  }
   return true;
 }
 
 // out = L^-1 rhs (forward substitution; out may alias rhs)
 inline void forward_substitute(const double* L, int n, const double* rhs, double* out) {
-  Eigen::Map<Eigen::VectorXd> x(out, n);
-  if (out != rhs) x = Eigen::Map<const Eigen::VectorXd>(rhs, n);
-  Eigen::Map<const DynMat>(L, n, n).triangularView<Eigen::Lower>().solveInPlace(x);
+  for (int i = 0; i < n; ++i) {
+    const double* Li = L + static_cast<std::size_t>(n) * i;
+    double acc = rhs[i];
+    for (int j = 0; j < i; ++j) acc -= Li[j] * out[j];
+    out[i] = acc / Li[i];
+  }
 }
 
 // out = L^-T rhs (back substitution with the transpose; out may alias rhs)
 inline void back_substitute_t(const double* L, int n, const double* rhs, double* out) {
-  Eigen::Map<Eigen::VectorXd> x(out, n);
-  if (out != rhs) x = Eigen::Map<const Eigen::VectorXd>(rhs, n);
-  Eigen::Map<const DynMat>(L, n, n).transpose().triangularView<Eigen::Upper>().solveInPlace(x);
+  for (int i = n - 1; i >= 0; --i) {
+    double acc = rhs[i];
+    for (int j = i + 1; j < n; ++j) acc -= L[static_cast<std::size_t>(n) * j + i] * out[j];
+    out[i] = acc / L[static_cast<std::size_t>(n) * i + i];
+  }
 }
 
 // out = (L L^T)^-1 rhs (out may alias rhs)

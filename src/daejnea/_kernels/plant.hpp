@@ -23,7 +23,7 @@ struct PlantModel {
   const double* K;       // (nv) stiffness (elastic)
   const double* B;       // (nv) motor inertia (elastic)
   int nv;
-  std::vector<double> qs, h, M, kkt, rhs, L, W;
+  std::vector<double> qs, h, M, kkt, rhs, L, W, Iw, work;
   TreeFactor fac;  // M = L^T L along the tree
   // An external wrench on the held object (a push), held over a control period: its generalized force on
   // the links ext = J_obj^T W (nv; empty: none) and W itself (6: force, moment about the object's origin,
@@ -34,7 +34,8 @@ struct PlantModel {
              const double* K_, const double* B_)
       : mdl(m), chain(m, frames, ii), closed(closed_), rigid(rigid_), omega(w), K(K_), B(B_), nv(m.nv),
         qs(3 * m.nv), h(m.nv), M(static_cast<std::size_t>(m.nv) * m.nv), kkt((m.nv + 6) * (m.nv + 6)),
-        rhs(m.nv + 6), L(static_cast<std::size_t>(m.nv) * m.nv), W(6 * static_cast<std::size_t>(m.nv)), fac(m) {}
+        rhs(m.nv + 6), L(static_cast<std::size_t>(m.nv) * m.nv), W(7 * static_cast<std::size_t>(m.nv)), Iw(10 * m.nj),
+        work(12 * m.nj), fac(m) {}
 
   // q'' (nv) under the link torque tau_link; closed chain: also F_b (6), the closure error e (6) and its
   // rate de (6). False if a matrix is singular or a value is not finite.
@@ -51,9 +52,14 @@ struct PlantModel {
       qs[nv + k] = v[k];
       qs[2 * nv + k] = 0.0;
     }
+    if (!all_finite(q, nv) || !all_finite(v, nv)) return false;
     chain.kinematics(q);
-    if (!rnea(mdl, qs.data(), 3, nullptr, 0, 0, h.data(), chain.X.data())) return false;  // n(q, q'), gravity
-    crba(mdl, chain.oR.data(), chain.op.data(), chain.S.data(), 4, M.data());  // with the armature (rigid mode)
+    for (int eh = 0; eh < 2; ++eh)
+      for (int r = 0; r < 3; ++r) chain.p_e(eh, 0)[r] = chain.pf[3 * eh + r];
+    chain.advance(qs.data(), 1);  // the world velocities and the axes' rates
+    world_inertias(mdl, chain.oR.data(), chain.op.data(), Iw.data());
+    world_bias(mdl, Iw.data(), chain.S.data(), 24, chain.V.data(), 18, v, h.data(), work.data());  // n(q, q'), gravity
+    crba_world(mdl, Iw.data(), chain.S.data(), 4, M.data());  // with the armature (rigid mode)
     const bool tree = fac.factor(M.data());
     for (int k = 0; k < nv; ++k) rhs[k] = tau_link[k] - h[k] + (ext.empty() ? 0.0 : ext[k]);
     if (!closed) {
@@ -66,14 +72,11 @@ struct PlantModel {
       }
       return all_finite(ddq, nv);
     }
-    for (int eh = 0; eh < 2; ++eh)
-      for (int r = 0; r < 3; ++r) chain.p_e(eh, 0)[r] = chain.pf[3 * eh + r];
     chain.jacobian_level(0);
-    chain.advance(qs.data(), 1);
     chain.jacobian_level(1);
     const double* J0 = chain.J(0);
     const double* J1 = chain.J(1);
-    double* Jc = W.data();  // (6, nv) J_c by rows, then W^T in place
+    double* Jc = W.data();  // (nv, 7): J_c^T in columns 0..5 (schur_solve)
     double drift[6];
     for (int r = 0; r < 6; ++r) {  // J_c = J_b - J_target; drift = (J_b' - J_target') q'; de = J_c q'
       double d = 0.0, c = 0.0;
@@ -81,7 +84,7 @@ struct PlantModel {
         const double jc = J0[nv * r + k] - J0[nv * (6 + r) + k];
         d += (J1[nv * r + k] - J1[nv * (6 + r) + k]) * v[k];
         c += jc * v[k];
-        Jc[nv * r + k] = jc;
+        Jc[7 * k + r] = jc;
       }
       drift[r] = d;
       de[r] = c;
@@ -106,30 +109,28 @@ struct PlantModel {
     return all_finite(rhs.data(), n);
   }
 
-  // The Schur complement solve of link_acceleration: J_c (6, nv) in W by rows, r1 in rhs, fac factored; false
-  // (ddq and Fb not written; W and rhs overwritten) if W^T W is not positive definite.
+  // The Schur complement solve of link_acceleration: fac factored, r1 in rhs, J_c in W (nv, 7) by columns 0..5
+  // (column 6 free). False (ddq and Fb not written; W and rhs changed) if W^T W is not positive definite.
   bool schur_solve(const double* r2, double* ddq, double* Fb) {
-    for (int r = 0; r < 6; ++r) fac.solve_lt(W.data() + nv * r);  // rows of W^T = (L^-T J_c^T)^T
-    double* u = rhs.data();
-    fac.solve_lt(u);
+    for (int k = 0; k < nv; ++k) W[7 * k + 6] = rhs[k];
+    fac.solve_lt<7>(W.data());  // [W, u] = L^-T [J_c^T, r1]
     double S[36], LS[36], y[6];
     for (int r = 0; r < 6; ++r) {
-      const double* wr = W.data() + nv * r;
       for (int c = 0; c <= r; ++c) {
-        const double* wc = W.data() + nv * c;
         double acc = 0.0;
-        for (int k = 0; k < nv; ++k) acc += wr[k] * wc[k];
+        for (int k = 0; k < nv; ++k) acc += W[7 * k + r] * W[7 * k + c];
         S[6 * r + c] = S[6 * c + r] = acc;
       }
       double acc = -r2[r];
-      for (int k = 0; k < nv; ++k) acc += wr[k] * u[k];
+      for (int k = 0; k < nv; ++k) acc += W[7 * k + r] * W[7 * k + 6];
       y[r] = acc;
     }
     if (!cholesky(S, 6, LS)) return false;
     cholesky_solve(LS, 6, y, y);
     for (int k = 0; k < nv; ++k) {
-      double acc = u[k];
-      for (int r = 0; r < 6; ++r) acc -= W[nv * r + k] * y[r];
+      const double* wk = W.data() + 7 * k;
+      double acc = wk[6];
+      for (int r = 0; r < 6; ++r) acc -= wk[r] * y[r];
       ddq[k] = acc;
     }
     fac.solve_l(ddq);
