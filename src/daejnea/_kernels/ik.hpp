@@ -303,16 +303,17 @@ inline void hand_velocities(const double* oMc, const double* hands, const double
   double r_obj[6];
   for (int e = 0; e < 2; ++e)
     for (int c = 0; c < 3; ++c) r_obj[3 * e + c] = hands[H_N * e + H_R + c];
-  std::vector<double> omegas(3 * std::max(K, 1)), r(6 * (K + 1));
+  double* omegas = scratch<14>(3 * std::max(K, 1));
+  double* r = scratch<15>(6 * (K + 1));
   for (int n = 0; n < K; ++n)
     for (int i = 0; i < 3; ++i) omegas[3 * n + i] = Vs[6 * n + 3 + i];
-  lever_arm_series(R, r_obj, omegas.data(), K, r.data());
+  lever_arm_series(R, r_obj, omegas, K, r);
   for (int e = 0; e < 2; ++e)
     for (int n = 0; n <= K; ++n) {
       double l[3] = {Vs[6 * n], Vs[6 * n + 1], Vs[6 * n + 2]};
       for (int j = 0; j <= n; ++j) {  // + sum_j C(n, j) S(r^(j)) omega^(n-j)
         double c[3];
-        cross3(r.data() + (e * (K + 1) + j) * 3, Vs + 6 * (n - j) + 3, c);
+        cross3(r + (e * (K + 1) + j) * 3, Vs + 6 * (n - j) + 3, c);
         for (int k = 0; k < 3; ++k) l[k] += BINOM(n, j) * c[k];
       }
       double* bn = b + 12 * n + 6 * e;

@@ -3,6 +3,7 @@
 // See daejnea/dynamics/object.py for the formulas.
 #pragma once
 
+#include <algorithm>
 #include <vector>
 
 #include "linalg.hpp"
@@ -31,12 +32,12 @@ inline void rotation_series(const double* R, const double* omegas, int K, double
 
 // r_k^(j) = R_c^(j) r_k^c (2, m+1, 3) from omega .. omega^(m-1) (m, 3); r_obj (2, 3) in object axes
 inline void lever_arm_series(const double* R, const double* r_obj, const double* omegas, int m, double* r) {
-  std::vector<double> Rs(9 * (m + 1));
-  rotation_series(R, omegas, m, Rs.data());
+  double* Rs = scratch<1>(9 * (m + 1));
+  rotation_series(R, omegas, m, Rs);
   for (int k = 0; k < 2; ++k)
     for (int j = 0; j <= m; ++j)
       for (int a = 0; a < 3; ++a) {
-        const double* Rj = Rs.data() + 9 * j + 3 * a;
+        const double* Rj = Rs + 9 * j + 3 * a;
         r[(k * (m + 1) + j) * 3 + a] = Rj[0] * r_obj[3 * k] + Rj[1] * r_obj[3 * k + 1] + Rj[2] * r_obj[3 * k + 2];
       }
 }
@@ -83,13 +84,18 @@ struct PayloadModel {
 // w^(n) = [f^(n); h^(n+1) + sum_j C(n, j) rho^(j) x f^(n-j)], h = I_B omega.
 inline void wrench(const PayloadModel& p, const double* R, const double* Vs, int order, double* w) {
   const int N = order + 1;  // need h .. h^(N), rho .. rho^(N+1)
-  std::vector<double> omegas(3 * (N + 1)), Rs(9 * (N + 2)), rho(3 * (N + 2)), X(9 * (N + 1)), IB(9 * (N + 1), 0.0);
+  double* omegas = scratch<2>(3 * (N + 1));
+  double* Rs = scratch<3>(9 * (N + 2));
+  double* rho = scratch<4>(3 * (N + 2));
+  double* X = scratch<5>(9 * (N + 1));
+  double* IB = scratch<6>(9 * (N + 1));
+  std::fill(IB, IB + 9 * (N + 1), 0.0);
   for (int n = 0; n <= N; ++n)
     for (int i = 0; i < 3; ++i) omegas[3 * n + i] = Vs[6 * n + 3 + i];
-  rotation_series(R, omegas.data(), N + 1, Rs.data());  // R .. R^(N+1)
+  rotation_series(R, omegas, N + 1, Rs);  // R .. R^(N+1)
   for (int k = 0; k < N + 2; ++k)
     for (int a = 0; a < 3; ++a) {
-      const double* Rk = Rs.data() + 9 * k + 3 * a;
+      const double* Rk = Rs + 9 * k + 3 * a;
       rho[3 * k + a] = Rk[0] * p.com[0] + Rk[1] * p.com[1] + Rk[2] * p.com[2];
     }
   for (int j = 0; j <= N; ++j)  // X_j = R^(j) I_c
@@ -124,7 +130,7 @@ inline void wrench(const PayloadModel& p, const double* R, const double* Vs, int
     for (int j = 0; j <= n; ++j) {
       const double c = BINOM(n, j);
       double m3[3];
-      cross3(rho.data() + 3 * j, w + 6 * (n - j), m3);
+      cross3(rho + 3 * j, w + 6 * (n - j), m3);
       for (int r = 0; r < 3; ++r) w[6 * n + 3 + r] += c * m3[r];
     }
 }
@@ -134,8 +140,13 @@ inline void wrench(const PayloadModel& p, const double* R, const double* Vs, int
 // written) if G W^-1 G^T is not positive definite: a weight too ill-conditioned to have inverted well.
 inline bool forces(const double* r, const double* w, int K, const double* Winv, double squeeze, double* F) {
   const int K1 = K + 1;
-  std::vector<double> G(72 * K1), WG(72 * K1), A(36 * K1, 0.0), ys(6 * K1, 0.0);
-  grasp_series(r, K1, G.data());
+  double* G = scratch<7>(72 * K1);
+  double* WG = scratch<8>(72 * K1);
+  double* A = scratch<9>(36 * K1);
+  double* ys = scratch<10>(6 * K1);
+  std::fill(A, A + 36 * K1, 0.0);
+  std::fill(ys, ys + 6 * K1, 0.0);
+  grasp_series(r, K1, G);
   for (int j = 0; j < K1; ++j)  // W^-1 G^(j)T (12, 6)
     for (int a = 0; a < 12; ++a)
       for (int b = 0; b < 6; ++b) {
@@ -159,7 +170,7 @@ inline bool forces(const double* r, const double* w, int K, const double* Winv, 
         }
     }
   double L[36];
-  if (!cholesky(A.data(), 6, L)) return false;  // A^(0) = G W^-1 G^T: positive definite if W^-1 is
+  if (!cholesky(A, 6, L)) return false;  // A^(0) = G W^-1 G^T: positive definite if W^-1 is
   for (int c = 0; c < K1 * 12; ++c) F[c] = 0.0;
   const double d0[3] = {r[0] - r[3 * K1], r[1] - r[3 * K1 + 1], r[2] - r[3 * K1 + 2]};
   const double dist = std::sqrt(d0[0] * d0[0] + d0[1] * d0[1] + d0[2] * d0[2]);
@@ -172,7 +183,7 @@ inline bool forces(const double* r, const double* w, int K, const double* Winv, 
         for (int b = 0; b < 6; ++b) acc += A[36 * j + 6 * a + b] * ys[6 * (n - j) + b];
         rhs[a] -= BINOM(n, j) * acc;
       }
-    cholesky_solve(L, 6, rhs, ys.data() + 6 * n);  // A y^(n) = w^(n) - sum_j C(n, j) A^(j) y^(n-j)
+    cholesky_solve(L, 6, rhs, ys + 6 * n);  // A y^(n) = w^(n) - sum_j C(n, j) A^(j) y^(n-j)
     for (int j = 0; j <= n; ++j) {  // eq. (49) and its exact derivatives
       const double cnj = BINOM(n, j);
       for (int a = 0; a < 12; ++a) {
@@ -195,12 +206,14 @@ inline bool forces(const double* r, const double* w, int K, const double* Winv, 
 inline bool motion_forces(const PayloadModel& p, const double* oMc, const double* Vs, const double* r_obj,
                           const double* Winv, double squeeze, int order, double* F) {
   const double R[9] = {oMc[0], oMc[1], oMc[2], oMc[4], oMc[5], oMc[6], oMc[8], oMc[9], oMc[10]};
-  std::vector<double> omegas(3 * order), r(6 * (order + 1)), w(6 * (order + 1));
+  double* omegas = scratch<11>(3 * order);
+  double* r = scratch<12>(6 * (order + 1));
+  double* w = scratch<13>(6 * (order + 1));
   for (int n = 0; n < order; ++n)
     for (int i = 0; i < 3; ++i) omegas[3 * n + i] = Vs[6 * n + 3 + i];
-  lever_arm_series(R, r_obj, omegas.data(), order, r.data());  // r_k .. r_k^(order)
-  wrench(p, R, Vs, order, w.data());
-  return forces(r.data(), w.data(), order, Winv, squeeze, F);
+  lever_arm_series(R, r_obj, omegas, order, r);  // r_k .. r_k^(order)
+  wrench(p, R, Vs, order, w);
+  return forces(r, w, order, Winv, squeeze, F);
 }
 
 }  // namespace dk

@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <vector>
 
 namespace dk {
 
@@ -173,6 +174,16 @@ inline void joint_transform(const Model& mdl, int i, double q, double* X) {
       Xi[9 + k] = r[P0 + k] + q * (a0 * x + a1 * y + a2 * z);
     }
   }
+}
+
+// A per-thread scratch buffer of at least n doubles, one per Slot (each call site its own, so that nested
+// calls never share one): grown, never shrunk, so that a kernel called in a loop allocates nothing once warm.
+// Its content is left from the last use (zero it where needed).
+template <int Slot>
+inline double* scratch(std::size_t n) {
+  thread_local std::vector<double> buf;
+  if (buf.size() < n) buf.resize(n);
+  return buf.data();
 }
 
 inline bool all_finite(const double* x, std::size_t n) {
