@@ -4,9 +4,9 @@ TreeFactor) and the bias in world coordinates (world_bias) against Pinocchio's A
 import numpy as np
 import pinocchio as pin
 import pytest
+from oracles import random_urdf
 
 from daejnea.sim.plant import ElasticPlant
-from oracles import random_urdf
 
 G = [0.0, 0.0, -9.8]
 

@@ -202,15 +202,34 @@ def _system_rows(robot, repeats: int) -> tuple[list, dict]:
     robust = RobustTracking(system.system, plan, 1e-3)
     t = timeit_rounds({"pin.rnea": lambda: pin.rnea(model, data, qs[0], qs[1], qs[2]),
                        "FL control step": lambda: fl(t10, *x),
+                       "FL compiled call": _fl_compiled_call(fl, plan, x, model.nv),
                        "robust control step": lambda: robust(t10, *x),
                        "plant step": _plant_step(ElasticPlant(system.system), x, plan.tau[10])}, repeats=repeats)
     t_pin = t["pin.rnea"]
     rows = [("dual arm system", "pin.rnea", t_pin, t_pin),
             ("dual arm system", "DA-EJNEA plan step", per_sample, t_pin),
             ("dual arm system", "FL control step", t["FL control step"], t_pin),
+            ("dual arm system", "FL control step, its compiled call alone (outputs allocated once)",
+             t["FL compiled call"], t_pin),
             ("dual arm system", "robust control step", t["robust control step"], t_pin),
             ("dual arm system", "plant step", t["plant step"], t_pin)]
     return rows, {"DA-EJNEA plan of 2 s at 1 kHz (2001 samples), median": t_plan.median}
+
+
+def _fl_compiled_call(fl, plan, state, nv: int) -> Callable[[], object]:
+    """The feedback-linearization step's compiled call (control.hpp: the estimator, eqs 57-58, and the law, eq. 56)
+    at sample 10 of ``plan`` from ``state`` = (q, q', theta, theta'), its output arrays allocated once: the
+    controller's step less its Python around the call."""
+    kernel, g = fl.estimator.kernel, fl.gains
+    est = (np.empty((4, nv)), np.empty((2, 12)), np.empty((3, 6)), np.empty((4, 4)), np.empty((2, nv)))
+    tau, d4q, theta_dd, held, prev = (np.zeros(nv) for _ in range(5))
+    qd, Fd = np.ascontiguousarray(plan.q[10]), np.ascontiguousarray(plan.F[10])
+    gains, kforce = np.array([g.K0, g.K1, g.K2, g.K3], float), np.array(g.force, float)
+
+    def step():
+        kernel.law(*state, *est, qd, Fd, gains, kforce, tau, d4q, theta_dd, prev, 0.0, held)
+
+    return step
 
 
 def _plant_step(plant, state, tau) -> Callable[[], object]:
