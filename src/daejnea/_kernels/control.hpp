@@ -28,7 +28,9 @@ struct Kkt {
   int nv = 0;
   bool schur = true;
   bool force_lu = false;  // always the full LU (the tests compare both)
-  std::vector<double> LM, Y, Lo, Z, LS, A, Afac, u;  // Y holds W = J L^-T by rows
+  std::vector<double> Y, Lo, Z, LS, A, Afac, u;  // Y holds W = J L^-1 by rows (M = L^T L, fac)
+  TreeFactor fac;
+  explicit Kkt(const Model& m) : fac(m) {}
   double Mo[36], G[72];
 };
 
@@ -40,10 +42,10 @@ struct ChainController {
   const double* Kst;     // (nv) stiffness
   Kkt kkt;               // the estimator's factored matrix
   double G4[72 * 4];     // the grasp series G .. G^(3)
-  std::vector<double> rhs_, t_, v_, q5_, te_;  // workspace
+  std::vector<double> rhs_, t_, v_, q5_, te_, Iw_, work_;  // workspace
   ChainController(const Model& m, const double* hands, const int64_t* ii, const double* heads_, const double* aMo_,
                   const PayloadModel& p, const double* K)
-      : cc(m, hands, ii), heads(heads_), aMo(aMo_), payload(p), Kst(K), rhs_(m.nv + 18), t_(3 * m.nv), v_(m.nv),
+      : cc(m, hands, ii), heads(heads_), aMo(aMo_), payload(p), Kst(K), kkt(m), rhs_(m.nv + 18), t_(3 * m.nv), v_(m.nv),
         q5_(5 * m.nv), te_(3 * m.nv) {}
 
   // drift_n = d^n (J q')/dt^n - J q^(n+1) from the levels J^(1..n) and qs (q .. q^(n)); J^(n) built first
@@ -89,16 +91,16 @@ struct ChainController {
 
   // The estimator's linear system, one matrix for both levels (eqs 57-58), unknowns (x_q, x_V, x_F):
   //   M x_q + J^T x_F = b1,   J x_q - G^T x_V = b2,   M_o x_V - G x_F = b3.
-  // Factored by its Schur complement on x_F: with M = L L^T, W = J L^-T and Z = M_o^-1 G,
+  // Factored by its Schur complement on x_F: with the tree factor M = L^T L (TreeFactor), W = J L^-1 and
+  // Z = M_o^-1 G,
   //   (W W^T + G^T Z) x_F = J M^-1 b1 - G^T M_o^-1 b3 - b2,
-  //   x_q = M^-1 b1 - L^-T W^T x_F,   x_V = M_o^-1 b3 + Z x_F
-  // (Cholesky factors of sizes nv, 6 and 12 instead of an LU of size nv + 18). Where M, M_o or the
+  //   x_q = M^-1 b1 - L^-1 W^T x_F,   x_V = M_o^-1 b3 + Z x_F
+  // (Cholesky factors of sizes nv (along the tree), 6 and 12 instead of an LU of size nv + 18). Where M, M_o or the
   // complement is not positive definite (a massless joint, no payload) the full matrix is solved by LU.
   bool factor(const double* M, const double* G, const double* R, Kkt& k) {
     const int nv = cc.nv;
     const double* J0 = cc.J(0);
     k.nv = nv;
-    k.LM.resize(static_cast<std::size_t>(nv) * nv);
     k.Y.resize(12 * static_cast<std::size_t>(nv));
     k.Lo.resize(36);
     k.Z.resize(72);
@@ -106,19 +108,23 @@ struct ChainController {
     k.u.resize(nv + 18);
     object_inertia(R, k.Mo);
     std::copy(G, G + 72, k.G);
-    k.schur = !k.force_lu && cholesky(M, nv, k.LM.data()) && cholesky(k.Mo, 6, k.Lo.data());
+    k.schur = !k.force_lu && k.fac.factor(M) && cholesky(k.Mo, 6, k.Lo.data());
     if (k.schur) {
       double S[144], g[6];
-      double* W = k.Y.data();  // rows W[i] = L^-1 J_i^T
-      for (int i = 0; i < 12; ++i) forward_substitute(k.LM.data(), nv, J0 + nv * i, W + nv * i);
+      double* W = k.Y.data();  // rows W[i] = L^-T J_i^T
+      for (int i = 0; i < 12; ++i) {
+        std::copy(J0 + nv * i, J0 + nv * (i + 1), W + nv * i);
+        k.fac.solve_lt(W + nv * i);
+      }
       for (int i = 0; i < 12; ++i) {
         for (int c = 0; c < 6; ++c) g[c] = G[12 * c + i];
         cholesky_solve(k.Lo.data(), 6, g, k.Z.data() + 6 * i);
       }
-      for (int i = 0; i < 12; ++i)
+      for (int i = 0; i < 12; ++i)  // row i of W is zero outside the joints that move its hand (cc.lo, cc.hi)
         for (int j = 0; j <= i; ++j) {
           double acc = 0.0;
-          for (int c = 0; c < nv; ++c) acc += W[nv * i + c] * W[nv * j + c];
+          const int c0 = std::max(cc.lo[i / 6], cc.lo[j / 6]), c1 = std::min(cc.hi[i / 6], cc.hi[j / 6]);
+          for (int c = c0; c < c1; ++c) acc += W[nv * i + c] * W[nv * j + c];
           for (int c = 0; c < 6; ++c) acc += G[12 * c + i] * k.Z[6 * j + c];
           S[12 * i + j] = S[12 * j + i] = acc;
         }
@@ -155,12 +161,13 @@ struct ChainController {
     double* u = k.u.data();
     double w[6], xF[12];
     const double* W = k.Y.data();
-    forward_substitute(k.LM.data(), nv, b, u);          // L^-1 b1
+    std::copy(b, b + nv, u);
+    k.fac.solve_lt(u);                                  // L^-T b1
     cholesky_solve(k.Lo.data(), 6, b + nv + 12, w);     // M_o^-1 b3
     const double* G = k.G;
     for (int i = 0; i < 12; ++i) {  // J M^-1 b1 = W L^-1 b1
       double acc = -b[nv + i];
-      for (int c = 0; c < nv; ++c) acc += W[nv * i + c] * u[c];
+      for (int c = cc.lo[i / 6]; c < cc.hi[i / 6]; ++c) acc += W[nv * i + c] * u[c];
       for (int c = 0; c < 6; ++c) acc -= G[12 * c + i] * w[c];
       xF[i] = acc;
     }
@@ -170,7 +177,7 @@ struct ChainController {
       for (int i = 0; i < 12; ++i) acc -= W[nv * i + c] * xF[i];
       b[c] = acc;
     }
-    back_substitute_t(k.LM.data(), nv, b, b);  // x_q = L^-T (L^-1 b1 - W^T x_F)
+    k.fac.solve_l(b);  // x_q = L^-1 (L^-T b1 - W^T x_F)
     for (int c = 0; c < 6; ++c) {
       double acc = w[c];
       for (int i = 0; i < 12; ++i) acc += k.Z[6 * i + c] * xF[i];
@@ -196,8 +203,23 @@ struct ChainController {
     for (int e = 0; e < 2; ++e)
       for (int r = 0; r < 3; ++r) cc.p_e(e, 0)[r] = cc.pf[3 * e + r];
     cc.jacobian_level(0);
+    double* qs = est.qs;
+    for (int k = 0; k < nv; ++k) {
+      qs[k] = q[k];
+      qs[nv + k] = dq[k];
+      qs[2 * nv + k] = 0.0;
+      qs[3 * nv + k] = 0.0;
+    }
+    double dr[12];
+    drift(qs, 1, dr);  // J' (and the world velocities, the axes' rates)
+    // h = n(q, q') + g(q) and M from the bodies' world inertias
     M.resize(static_cast<std::size_t>(nv) * nv);
-    crba(mdl, cc.oR.data(), cc.op.data(), cc.S.data(), 4, M.data());
+    Iw_.resize(10 * static_cast<std::size_t>(mdl.nj));
+    work_.resize(12 * static_cast<std::size_t>(mdl.nj));
+    double* h = t_.data();
+    world_inertias(mdl, cc.oR.data(), cc.op.data(), Iw_.data());
+    world_bias(mdl, Iw_.data(), cc.S.data(), 24, cc.V.data(), 18, dq, h, work_.data());
+    crba_world(mdl, Iw_.data(), cc.S.data(), 4, M.data());
     // the object's pose from hand a (rigid grasp): oMc = oMa aMo
     const double* Ra = cc.Rf.data();
     const double* pa = cc.pf.data();
@@ -224,7 +246,7 @@ struct ChainController {
     double r_obj[6];
     for (int e = 0; e < 2; ++e)
       for (int c = 0; c < 3; ++c) r_obj[3 * e + c] = cc.hands[H_N * e + H_R + c];
-    double r[24], dr[12];
+    double r[24];
     double* Gs = G4;  // G .. G^(3), row-major (6, 12) each
     double* rhs = rhs_.data();
     lever_arm_series(R, r_obj, Vc + 3, 1, r);  // r_k, r_k'
@@ -233,16 +255,6 @@ struct ChainController {
     if (!factor(M.data(), Gs, R, kkt)) return false;
     status = Status::NON_FINITE;
     // level 0 (eq. 57): M q'' + h + J^T F = tau_e,  J q'' - J_o V_c' = J_o' V_c - J' q',  M_o V_c' - G F = -rest
-    double* qs = est.qs;
-    for (int k = 0; k < nv; ++k) {
-      qs[k] = q[k];
-      qs[nv + k] = dq[k];
-      qs[2 * nv + k] = 0.0;
-      qs[3 * nv + k] = 0.0;
-    }
-    double* h = t_.data();
-    if (!rnea(mdl, qs, 3, nullptr, 0, 0, h, cc.X.data())) return false;
-    drift(qs, 1, dr);
     double Vz[12] = {Vc[0], Vc[1], Vc[2], Vc[3], Vc[4], Vc[5], 0, 0, 0, 0, 0, 0};
     double rest[12];
     wrench(payload, R, Vz, 0, rest);
@@ -293,6 +305,42 @@ struct ChainController {
     for (int c = 0; c < 6; ++c) Vc[12 + c] = rhs[nv + c];
     for (int c = 0; c < 12; ++c) est.F[12 + c] = rhs[nv + 6 + c];
     status = Status::OK;
+    return true;
+  }
+
+  // The (12 + 6) system of the snap projection (law) by its Schur complement on x_V: with A = J J^T = L L^T
+  // and Z = L^-1 G^T (12, 6),  (Z^T Z) x_V = Z^T L^-1 y1,  lam = L^-T (L^-1 y1 - Z x_V)  (Cholesky factors of
+  // sizes 12 and 6 instead of an LU of size 18). y (18) = [y1; 0] in, [lam; x_V] out; false (y untouched) if
+  // A or Z^T Z is not positive definite (a hand at a singularity: the caller solves the full matrix by LU).
+  static bool snap_projection(const double* A, const double* G, double* y) {
+    double LA[144], Z[72], u[12], S[36], LS[36], x[6];
+    if (!cholesky(A, 12, LA)) return false;
+    for (int j = 0; j < 6; ++j) {  // column j of Z = L^-1 (row j of G)
+      double g[12], z[12];
+      for (int i = 0; i < 12; ++i) g[i] = G[12 * j + i];
+      forward_substitute(LA, 12, g, z);
+      for (int i = 0; i < 12; ++i) Z[6 * i + j] = z[i];
+    }
+    forward_substitute(LA, 12, y, u);
+    for (int a = 0; a < 6; ++a) {
+      for (int b = 0; b <= a; ++b) {
+        double acc = 0.0;
+        for (int i = 0; i < 12; ++i) acc += Z[6 * i + a] * Z[6 * i + b];
+        S[6 * a + b] = S[6 * b + a] = acc;
+      }
+      double acc = 0.0;
+      for (int i = 0; i < 12; ++i) acc += Z[6 * i + a] * u[i];
+      x[a] = acc;
+    }
+    if (!cholesky(S, 6, LS)) return false;
+    cholesky_solve(LS, 6, x, x);
+    for (int i = 0; i < 12; ++i) {
+      double acc = u[i];
+      for (int a = 0; a < 6; ++a) acc -= Z[6 * i + a] * x[a];
+      u[i] = acc;
+    }
+    back_substitute_t(LA, 12, u, y);
+    for (int a = 0; a < 6; ++a) y[12 + a] = x[a];
     return true;
   }
 
@@ -354,7 +402,7 @@ struct ChainController {
     }
     if (!all_finite(y, 18)) return false;
     status = Status::SINGULAR;
-    if (!lu_solve(A, 18, y)) return false;
+    if (!snap_projection(cc.A.data(), G, y) && !lu_solve(A, 18, y)) return false;
     status = Status::NON_FINITE;
     for (int k = 0; k < nv; ++k) d4q[k] = v[k];
     cc.add_transposed(J0, y, -1.0, d4q);  // x_q = v - J^T lam
