@@ -40,9 +40,9 @@ def paper_excited():
     truth = _true_robot(prior, 1)
     _, scenario, _ = excitation_scenario(prior, duration=4.0, seed=2)
     out = {}
-    # the losses as the identification models them (Coulomb friction through a tanh)
+    # the drive losses of the plant's default stick-slip model: stiction (breakaway 1.3 N m), a Stribeck dip
     for name, losses in (("lossless", Dissipation()), ("losses", Dissipation(spring_damping=2.0, viscous=0.5,
-                                                                               coulomb=1.0, friction_model="tanh"))):
+                                                                               coulomb=1.0, static_friction=1.3))):
         sc = replace(scenario, robot=truth, sensing=REALISTIC, dissipation=losses)
         out[name] = run_experiment(sc, progress=False, model=prior).runs["robust"]
     return prior, truth, out
@@ -68,18 +68,43 @@ def test_recovers_the_plants_parameters(paper_excited, case):
     assert np.median(b_err) < 1e-2 and b_err.max() < 3e-2, b_err
     assert all(f.excited["stiffness"] and f.excited["motor_inertia"] for f in ident.joints)
     assert ident.payload is not None and ident.robot.payload.mass == pytest.approx(truth.payload.mass, rel=0.02)
-    if case == "losses":  # the motor friction on every joint, the spring damping in the median (this 4 s
-        # motion, measured: viscous within 5.6%, Coulomb 0.2%; the 5% target is a 20 s pass's, identification.md)
-        values = ident.values
-        for name, true, tol in (("viscous", 0.5, 0.1), ("coulomb", 1.0, 0.05)):
+    if case == "losses":  # the motor friction on every joint, within 3 of its standard errors (this 4 s motion,
+        # measured: viscous within 13% (b_joint2, 0.4 standard errors), Coulomb 2%; the 5% target is a 20 s
+        # pass's, identification.md), in the median within 2%
+        values, errors = ident.values, ident.std_errors
+        for name, true in (("viscous", 0.5), ("coulomb", 1.0), ("spring_damping", 2.0)):
             got = np.array([values[j][name] for j in prior.joint_names])
-            assert np.abs(got / true - 1).max() < tol, (name, got)
-        got = np.array([values[j]["spring_damping"] for j in prior.joint_names])
-        assert np.median(np.abs(got / 2.0 - 1)) < 0.05, got
+            se = np.array([errors[j][name] for j in prior.joint_names])
+            assert np.all(np.abs(got - true) <= 3 * se) and np.median(np.abs(got / true - 1)) < 0.02, (name, got, se)
+        assert np.abs(np.array([values[j]["coulomb"] for j in prior.joint_names]) - 1.0).max() < 0.05
         # and the identified robot carries them: the controllers' model, the robot file it writes
         losses = ident.robot.elastic.losses.vectors(prior.nv)
         np.testing.assert_allclose(losses.coulomb, 1.0, rtol=0.05)
-        np.testing.assert_array_equal(losses.static_friction, losses.coulomb)  # the tanh plant: no Stribeck excess
+        assert np.all(losses.static_friction >= losses.coulomb)
+
+
+def test_the_stick_slip_plants_friction_from_its_exact_states(paper_excited):
+    """The fit on the plant's exact states (the log of the stick-slip plant, without sensing): every parameter
+    of every joint, the breakaway and its Stribeck velocity, to the fit's discretisation (~1e-6): the samples
+    that a stick phase reaches are left out, and the others follow the motor equation exactly."""
+    from daejnea.identification.log import RobotLog
+    from daejnea.identification.motor import fit_motor_side
+
+    prior, truth, runs = paper_excited
+    run = runs["losses"]
+    n = run.log["t"].size
+    lg = RobotLog(run.log["t"], tuple(prior.joint_names), run.q[:n], run.theta[:n], run.tau[:n])
+    fits = fit_motor_side(lg)
+    K, B = truth.elastic.stiffness, truth.elastic.motor_inertia
+    stuck = np.sum(np.diff(run.theta[:n], axis=0) == 0.0, axis=0)
+    assert np.count_nonzero(stuck) >= prior.nv // 2  # the motors do stick (a motor at rest stays exactly there)
+    for k, f in enumerate(fits):
+        v = f.values
+        assert all(f.excited.values()), (f.joint, f.excited)
+        assert v["stiffness"] == pytest.approx(K[k], rel=1e-5) and v["motor_inertia"] == pytest.approx(B[k], rel=1e-5)
+        assert v["spring_damping"] == pytest.approx(2.0, rel=1e-3) and v["viscous"] == pytest.approx(0.5, rel=1e-3)
+        assert v["coulomb"] == pytest.approx(1.0, rel=1e-4) and v["stribeck"] == pytest.approx(0.3, rel=0.02)
+        assert v["stribeck_velocity"] == 0.05
 
 
 def test_the_log_holds_the_measurements_with_sensing_and_the_state_without(paper_arm):

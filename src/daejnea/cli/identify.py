@@ -20,7 +20,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--run", dest="run_name", default=None, help="the run of a runs.npz (default: its only run)")
     parser.add_argument("--cutoff", type=positive_float, default=field_default(DerivativeFilter, "cutoff"),
                         metavar="HZ",
-                        help="the derivative filter's cutoff (zero-phase Butterworth; default %(default)g Hz)")
+                        help="the derivative filter's cutoff (a zero-phase windowed sinc of half-width 1 / cutoff; "
+                             "default %(default)g Hz)")
     parser.add_argument("--no-losses", action="store_true",
                         help="fit K and B only (no spring damping, no motor friction)")
     parser.add_argument("--no-payload", action="store_true", help="leave the payload at the prior's")

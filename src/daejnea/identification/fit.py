@@ -131,8 +131,7 @@ class Identification:
         header = [f"# identified by daejnea identify from the log {lg.source}" + (f" (run {lg.run})" if lg.run else ""),
                   f"#   sha256 {lg.sha256}, {lg.t.size} samples over {lg.duration:.6g} s",
                   f"#   prior: {self.prior.robot_file}",
-                  f"#   derivatives: zero-phase Butterworth low-pass, order {self.derivatives.order}, cutoff "
-                  f"{self.derivatives.cutoff:g} Hz, then central differences"]
+                  f"#   derivatives: {self.derivatives.describe()}, then central differences"]
         header += [f"#   {line}" for line in self.table()]
         header += [f"#   warning: {w}" for w in self.warnings]
         path.parent.mkdir(parents=True, exist_ok=True)
