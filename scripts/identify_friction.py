@@ -55,8 +55,10 @@ def identification_errors(prior, plant: Dissipation, *, duration: float = 20.0, 
     sensing = Sensing(link_counts=2**20, motor_counts=2**20, velocity="difference", sigma_q=1e-5, sigma_theta=1e-5,
                       sigma_dq=1e-3, sigma_dtheta=1e-3, seed=draw)
     t0 = time.perf_counter()
+    # the plan of the true robot (B up to 10% off the robot file's) may cross an effort limit by a little where
+    # the robot file's plan stays within it (a 5 N m wrist): the motion is the robot file's all the same
     run = run_experiment(replace(scenario, robot=truth, sensing=sensing, dissipation=plant), progress=False,
-                         model=prior).runs["robust"]
+                         model=prior, allow_violations=True).runs["robust"]
     t_sim = time.perf_counter() - t0
     names = prior.joint_names
     lg = RobotLog(run.log["t"], tuple(names), *(np.stack([run.log[f"{k}_{j}"] for j in names], axis=1)

@@ -199,7 +199,7 @@ def undetermined_joints(robot) -> list[str]:
 
 def excitation_scenario(robot, *, duration: float = Excitation.duration, dt: float = Excitation.dt,
                         squeeze: float = Excitation.squeeze, seed: int = Excitation.seed, reach: float = 0.05,
-                        turn: float = 0.3, attempts: int = 16, draws: int = 3,
+                        turn: float = 0.3, attempts: int = 32, draws: int = 3,
                         focus=None):
     """``(waypoints, scenario, scale)``: an exciting waypoint motion of ``robot`` (a
     :class:`~daejnea.robots.DualArm`) for ``duration`` [s] (see the module doc), the
