@@ -17,9 +17,11 @@ a finite reach for that reason (a windowed sinc, not a recursive filter, whose t
 holding torque into every sample around it; on the stick-slip plant those tails biased B by up to 9% on
 light wrists). Slower than ~2 ``v_s`` the friction changes fastest with the velocity, and a light motor
 there alternates between sticking and sliding within the filter's reach: the faster samples give
-K, B, D, f_v and f_c (with a Stribeck column for the grid's velocities up to ``slide_velocity / 2``); the
-Stribeck excess ``f_s - f_c`` and its velocity then come from the samples above ``stribeck_slide_velocity``
-(0.05 rad/s) with the others held, for each velocity of the grid; the one of the smallest residual is kept,
+K, B, D, f_v and f_c (with a Stribeck column for the grid's velocities from ``stribeck_slide_velocity`` to
+``slide_velocity / 2``); where they do not show the Stribeck excess ``f_s - f_c``, it and its velocity come
+from the samples above ``stribeck_slide_velocity`` (0.05 rad/s) with the others held, for each velocity of the
+grid from 0.05 rad/s up (a smaller one's term has all but vanished there); the one of the smallest residual
+is kept,
 and the excess only where the log shows it (at least 2 standard errors) and determines it (to 25%); else the
 static level is the Coulomb level.
 
@@ -320,10 +322,13 @@ def fit_motor_side(log: RobotLog, flt: DerivativeFilter | None = None, *, excita
     if unknown:
         raise ValueError(f"fit_motor_side: unknown parameter(s) {unknown}; valid: {', '.join(names)}")
     friction = "coulomb" in fit
-    # the main fit's Stribeck velocities: those whose Stribeck term has all but vanished at slide_velocity (a
-    # larger one there is collinear with the viscous and Coulomb columns on a joint that slides slowly); the
-    # whole grid for the Stribeck excess from the slower samples
-    grid = [v for v in STRIBECK_VELOCITIES if v <= 0.5 * flt.slide_velocity] if "stribeck" in fit else []
+    # the main fit's Stribeck velocities: those up to slide_velocity / 2 (a larger one is collinear with the
+    # viscous and Coulomb columns on a joint that slides slowly) and from stribeck_slide_velocity up (a smaller
+    # one's term has all but vanished above slide_velocity: a column of a few spikes that a large excess fits
+    # to what a stick phase leaves); the grid from stribeck_slide_velocity up for the excess from the slower
+    # samples
+    grid = [v for v in STRIBECK_VELOCITIES if flt.stribeck_slide_velocity <= v <= 0.5 * flt.slide_velocity
+            ] if "stribeck" in fit else []
     grid = grid or [min(STRIBECK_VELOCITIES)]
     # the filter correlates the residuals: about one independent sample per 1 / (2 cutoff)
     correlated = max(1.0, 0.5 / (flt.cutoff * float(np.median(np.diff(log.t)))))
@@ -382,20 +387,22 @@ def fit_motor_side(log: RobotLog, flt: DerivativeFilter | None = None, *, excita
                 others = [names.index(q) for q in used if q != "stribeck"]
                 fixed = np.array([values[q] for q in used if q != "stribeck"])
                 second = None
-                for vs2, A, y, Z, _ in stacks:  # the whole grid
+                for vs2, A, y, Z, _ in stacks:
+                    if vs2 < flt.stribeck_slide_velocity:  # (as above)
+                        continue
                     Aw = A[wide][:, k]
                     rw = y[wide][:, k] - Aw[:, others] @ fixed
                     col = Aw[:, [names.index("stribeck")]]
                     p1, se1, r1, _ = _regression(col, rw, Z[wide][:, k][:, [names.index("stribeck")]], correlated)
                     if second is None or r1 @ r1 < second[3] @ second[3]:
                         second = (vs2, p1, se1, r1, col, rw)
-                assert second is not None
-                vs2, p1, se1, r1, col, rw = second
-                rms_w = float(np.sqrt(np.mean(rw**2))) or 1.0
-                if abs(p1[0]) >= SIGNIFICANT * se1[0] and _determined(p1[0], se1[0], col[:, 0], max(rms_w, rms_y),
-                                                                      "stribeck", excitation):
-                    values["stribeck"], errors["stribeck"], excited["stribeck"] = float(p1[0]), float(se1[0]), True
-                    values["stribeck_velocity"] = float(vs2)
+                if second is not None:
+                    vs2, p1, se1, r1, col, rw = second
+                    rms_w = float(np.sqrt(np.mean(rw**2))) or 1.0
+                    if abs(p1[0]) >= SIGNIFICANT * se1[0] and _determined(p1[0], se1[0], col[:, 0],
+                                                                          max(rms_w, rms_y), "stribeck", excitation):
+                        values["stribeck"], errors["stribeck"], excited["stribeck"] = float(p1[0]), float(se1[0]), True
+                        values["stribeck_velocity"] = float(vs2)
             if not excited["stribeck"]:
                 values["stribeck"] = 0.0
         out.append(JointFit(joint, values, errors, float(np.sqrt(np.mean(r**2))), rms_y, cond, Ak.shape[0], excited))
