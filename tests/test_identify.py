@@ -297,3 +297,23 @@ def read_log_columns(t, joints, q, theta, tau):
     from daejnea.identification.log import RobotLog
 
     return RobotLog(np.asarray(t), tuple(joints), np.asarray(q), np.asarray(theta), np.asarray(tau))
+
+
+def test_the_derivative_filters_reach_is_finite_and_its_settings_checked():
+    """The windowed sinc: taps summing to 1 over 2 / cutoff; a step from one sample moves the filtered signal
+    within the filter's reach of it and nowhere else (a stick phase reaches no sample beyond it)."""
+    from daejnea.identification.motor import DerivativeFilter
+
+    flt = DerivativeFilter()
+    step = 1e-3
+    h = flt.taps(step)
+    assert h.size == 2 * flt.half_width(step) + 1 == 101 and h.sum() == pytest.approx(1.0, abs=1e-15)
+    x = np.zeros((400, 1))
+    x[200] = 1.0
+    w, _ = flt.derivatives(flt.smooth(x, step), step)
+    moved = np.flatnonzero(np.abs(w[:, 0]) > 0)
+    assert moved.min() >= 200 - flt.reach(step) and moved.max() <= 200 + flt.reach(step)
+    with pytest.raises(LogError, match="kernel 'iir' is not one of windowed-sinc, butterworth"):
+        DerivativeFilter(kernel="iir")
+    with pytest.raises(LogError, match="the cutoff must be > 0 Hz"):
+        DerivativeFilter(cutoff=0.0)
