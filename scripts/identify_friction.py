@@ -1,13 +1,14 @@
 """One identification pass with friction (docs/identification.md, "With friction"): excite, simulate at
 realistic sensing on a plant with the issue's losses, identify; the errors against the plant's values.
 
-    python scripts/identify_friction.py [ROBOT ...] [--duration 20] [--draw 0] [--tanh] [--table]
+    python scripts/identify_friction.py [ROBOT ...] [--duration 20] [--draw 0] [--coulomb 1] [--tanh] [--table]
 
 ROBOT: a built-in robot's name or a robot file (default: the four robots of the friction study: paper,
 examples/pr2/pr2.toml, baxter, examples/talos/talos.toml). The plant: ROBOT's robot file with every joint's
 K and B off by its own uniform fraction within +-10% (seed 1000 + draw), spring damping 2 N m s/rad,
-viscous 0.5 N m s/rad, Coulomb 1 N m, breakaway (static friction) 1.3 N m at the default Stribeck velocity
-0.05 rad/s, in the plant's default stick-slip model (``--tanh``: a comparison row per robot on the tanh
+viscous 0.5 N m s/rad, Coulomb 1 N m (``--coulomb C``: C; at 0 its error is the absolute one [N m]),
+breakaway (static friction) 1.3 times it at the default Stribeck velocity 0.05 rad/s, in the plant's
+default stick-slip model (``--tanh``: a comparison row per robot on the tanh
 model at 0.01 rad/s, no breakaway); the ``daejnea excite`` motion of the robot file (one pass of
 ``--duration`` s) under ``robust`` (the robot file as its model), 20-bit encoders on both sides,
 differenced velocities, noise 1e-5 rad and 1e-3 rad/s. Prints one markdown table row per robot (and
@@ -88,6 +89,7 @@ def main() -> None:
     ap.add_argument("robots", nargs="*", default=ROBOTS)
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--draw", type=int, default=0)
+    ap.add_argument("--coulomb", type=float, default=1.0, help="the plant's Coulomb level [N m] (breakaway 1.3x)")
     ap.add_argument("--tanh", action="store_true", help="a comparison row per robot on the tanh friction model")
     ap.add_argument("--table", action="store_true", help="print identify's table")
     args = ap.parse_args()
@@ -95,14 +97,17 @@ def main() -> None:
     print("| robot | plant | K median | K worst | B median | B worst | f_v worst | f_c worst | values not determined "
           "| excite [s] | simulate [s] |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
-    plants = [("stick-slip", PLANT)] + ([("tanh", TANH_PLANT)] if args.tanh else [])
+    c = args.coulomb
+    plants = [("stick-slip", PLANT if c == 1.0 else replace(PLANT, coulomb=c, static_friction=1.3 * c))]
+    plants += [("tanh", TANH_PLANT if c == 1.0 else replace(TANH_PLANT, coulomb=c))] if args.tanh else []
     for spec in args.robots:
         prior = load_robot(spec)
         for label, plant in plants:
             e = identification_errors(prior, plant, duration=args.duration, draw=args.draw)
+            fc = pc(e["coulomb"].max()) if c > 0 else f"{e['coulomb'].max():.2g} N m"
             name = spec if "/" not in spec else f"{spec.split('/')[-2]} example"
             print(f"| {name} | {label} | {pc(np.median(e['K']))} | {pc(e['K'].max())} | {pc(np.median(e['B']))} | "
-                  f"{pc(e['B'].max())} | {pc(e['viscous'].max())} | {pc(e['coulomb'].max())} | {e['left']} | "
+                  f"{pc(e['B'].max())} | {pc(e['viscous'].max())} | {fc} | {e['left']} | "
                   f"{e['excite_s']:.0f} | {e['simulate_s']:.0f} |", flush=True)
             if args.table:
                 print("\n".join(e["identified"].table()))
