@@ -55,7 +55,7 @@ def run(job: tuple) -> dict:
 
 
 def table(rows: list[dict]) -> list[str]:
-    from daejnea.study.experiment import is_lost
+    from daejnea.study.metrics import is_lost
 
     out = ["| robot | spread | controller | lost | late error median | 90% | max | internal force error max "
            "| ... second half |", "|---|---|---|---|---|---|---|---|---|"]

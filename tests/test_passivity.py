@@ -77,6 +77,37 @@ def test_the_stored_energy_never_rises_at_rest(paper_arm, error):
     assert rise.max() < 1e-7 * (stored[0] - stored[-1])
 
 
+@pytest.mark.parametrize("error", ["+30%", "-30%", "spread 30%"])
+def test_with_torque_feedback_the_stored_energy_never_rises_at_rest(paper_arm, error):
+    """The torque feedback (``torque_feedback`` K_T = 9) with the joints' K known and every other parameter
+    of the controllers' model off: the motors' kinetic energy is that of their apparent inertia
+    ``B / (1 + K_T)`` and the rest of the storage as without it; it never rises (sampled at 1 ms)."""
+    own = {"+30%": lambda r: perturbed_robot(r, 0.3), "-30%": lambda r: perturbed_robot(r, -0.3),
+           "spread 30%": lambda r: randomly_perturbed_robot(r, 0.3, np.random.default_rng(5))}[error](paper_arm)
+    own = replace(own, elastic=replace(own.elastic, stiffness=paper_arm.elastic.stiffness))
+    kT = 9.0
+    _, plan = _at_rest(own)
+    ctrl = PassivityControl(own.closed_chain(), plan, 1e-3, PassivityGains(torque_feedback=kT))
+    plant = ElasticPlant(paper_arm.closed_chain())
+    nv = paper_arm.nv
+    rng = np.random.default_rng(2)
+    q0 = paper_arm.q0
+    theta0 = plan.theta[0, 0] + 0.02 * rng.normal(size=nv)
+    dq0 = plant.project_velocity(q0, 0.3 * rng.normal(size=nv))
+    sim = plant.simulate(q0, dq0, theta0, 0.3 * rng.normal(size=nv), duration=0.6, dt=1e-3, controller=ctrl)
+    # the constant torque of the shaped motors: (tau_d + K_T tau_e_d) / (1 + K_T) + tau_c
+    tau_0 = (ctrl._ff[0] + kT * ctrl._tau_e[0]) / (1.0 + kT) + ctrl.correction
+    e = sim.theta - ctrl.reference(0)
+    B = np.asarray(plant.system.B, float)
+    stored = np.array([plant.energy(sim.q[k], sim.dq[k], sim.theta[k], sim.dtheta[k]) for k in range(sim.t.size)])
+    stored -= 0.5 * (kT / (1.0 + kT)) * np.einsum("ti,i,ti->t", sim.dtheta, B, sim.dtheta)
+    stored += 0.5 * np.einsum("ti,ij,tj->t", e, ctrl.stiffness, e) - sim.theta @ tau_0
+    rise = np.diff(stored)
+    print(f"{error}: energy drop {stored[0] - stored[-1]:.4g} J, largest rise {rise.max():.3g} J")
+    assert stored[0] - stored[-1] > 0.05
+    assert rise.max() < 1e-7 * (stored[0] - stored[-1])
+
+
 #: A smooth rest-to-rest motion (no step of acceleration at its start) with a turn.
 SMOOTH = WaypointMotion((Waypoint(1.5, (0.0, 0.03, 0.02), (0.0, 0.0, 0.1)),))
 

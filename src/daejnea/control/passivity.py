@@ -43,6 +43,19 @@ error, since nothing in the argument uses the model. Held over a period ``T`` (z
 spring's torque lags; the energy still falls when ``D_theta - T K_theta / 2`` is positive definite, which
 the design checks.
 
+Torque feedback (``torque_feedback`` K_T, default 0: off). After Ott and Albu-Schaeffer, the elastic torques
+measured as ``tau_e = K (theta - q)`` are fed back around the law above, ``u`` its feedback part:
+
+    tau = tau_d + K_T (tau_e_d - tau_e) + (1 + K_T) u
+
+so that the motors obey ``B_theta theta'' + tau_e = u_theta`` with the apparent inertia
+``B_theta = B / (1 + K_T)`` and ``u_theta = (tau_d + K_T tau_e_d) / (1 + K_T) + u`` (same statics). Lighter
+motors follow the links' modes, and the motor-side damping (designed on ``B_theta``) reaches them. The
+storage is the one above with ``1/2 theta'^T B_theta theta'`` for the motors' kinetic energy and the
+constant torque of ``u_theta``; the argument holds when the ``K`` of the measurement is the joints' own
+(joint torque sensors, or an identified ``K``): with ``K`` off, the motors see a spring other than the
+links' and the loop is not passive (measured: K 30% low, the energy rises by 5e-3 J at a step).
+
 Limit. Feedback on the motor side alone cannot damp the link modes of a heavy motor: the paper's motors
 (``B = 3 kg m^2``) hardly move at the links' frequencies (80-95 rad/s), which keep a damping ratio of about
 1e-3 under this controller, and ring after any jolt (the paper's plan starts with a step of acceleration).
@@ -85,7 +98,8 @@ class PassivityGains:
     and about its own axes; damping_ratio: of the object's impedance (and of the normal modes);
     null_stiffness [N m/rad]: of the arms' self-motion (the tangent directions that do not move the object);
     integral [rad/s]: rate of the integral action on the link-side tracking error (0: none);
-    force_integral [rad/s]: rate of the internal-force loop (0: none).
+    force_integral [rad/s]: rate of the internal-force loop (0: none);
+    torque_feedback: the gain K_T of the elastic torques' feedback (0: none; see the module doc).
     """
 
     stiffness: tuple[float, float, float] = param((1000.0, 1000.0, 1000.0), unit="N/m", read=_read_vector,
@@ -100,6 +114,9 @@ class PassivityGains:
                             help="integral action on the link-side tracking error")
     force_integral: float = param(20.0, kind="number", unit="rad/s", minimum=">= 0",
                                   help="rate of the internal-force loop")
+    torque_feedback: float = param(0.0, kind="number", minimum=">= 0",
+                                   help="gain K_T of the elastic torques' feedback (the motors' apparent "
+                                        "inertia B / (1 + K_T))")
 
     def __post_init__(self):
         for name in ("stiffness", "rotational_stiffness"):
@@ -108,7 +125,7 @@ class PassivityGains:
                 raise ParameterError(f"passivity controller: {name} must be 3 positive numbers, got "
                                      f"{getattr(self, name)!r}")
             object.__setattr__(self, name, v)
-        for name in ("damping_ratio", "null_stiffness", "integral", "force_integral"):
+        for name in ("damping_ratio", "null_stiffness", "integral", "force_integral", "torque_feedback"):
             v = getattr(self, name)
             positive = name in ("damping_ratio", "null_stiffness")
             if (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
@@ -163,6 +180,10 @@ class PassivityControl:
         self._moving = np.abs(q_d[:, 1]).max(axis=1) > REST_SPEED
         K, B = np.asarray(system.K, float), np.asarray(system.B, float)
         self._Kinv = 1.0 / K
+        self._K = K
+        self._KT = kT = gains.torque_feedback
+        self._tau_e = period_average(np.asarray(plan.tau_e, float)[:, 0])  # mid-period, like tau_d
+        B = B / (1.0 + kT)  # the motors' apparent inertia under the torque feedback
         q0 = q_d[0, 0]
         Mo = system.carried_inertia(q0)
         Jc = system.closure_jacobian(q0)
@@ -250,8 +271,11 @@ class PassivityControl:
                 self._tau_c = self._NKy @ self._z + self._JtU @ self._zf
             self._last = k
         tc = self._tau_c
-        return (self._ff[k] + tc + self.stiffness @ (thd[0] + self._Kinv * tc - theta)
-                + self.damping @ (thd[1] - dtheta))
+        u = tc + self.stiffness @ (thd[0] + self._Kinv * tc - theta) + self.damping @ (thd[1] - dtheta)
+        if self._KT == 0.0:
+            return self._ff[k] + u
+        # torque feedback: tau = (1 + K_T) u_theta - K_T tau_e with u_theta = B_theta theta_d'' + tau_e_d + u
+        return self._ff[k] + self._KT * (self._tau_e[k] - self._K * (theta - q)) + (1.0 + self._KT) * u
 
 
 
