@@ -27,6 +27,7 @@ nav:
       - Control under model error: model-error.md
       - Why fl degrades under model error: robustness.md
       - Holding the object (internal force, passivity, a push): passivity.md
+      - Holding the object, a study: holding.md
       - Identification: identification.md
       - Friction, a study: friction.md
   - The paper:

@@ -20,7 +20,8 @@ Three parts, one job each run (``scripts/study_pool.run_study``, rows in ``OUT/r
   ``f / k``), and the recovery time after the push.
 
 ``robust`` runs with its internal-force loop (``force_weight = 30``, ``force_integral = 40``, the values
-the scenario template shows); ``passivity`` with its defaults. Few draws per cell (the default 4): the
+the scenario template shows); ``passivity`` with its defaults, and on the paper's robot also with a stiffer
+impedance (``passivity, stiff``: 1e4 N/m, 1e3 N m/rad). Few draws per cell (the default 4): the
 percentiles are those of 4 numbers.
 """
 
@@ -41,6 +42,10 @@ SPREADS = (0.1, 0.3)
 FRICTIONS = (0.5, 0.8)
 CONTACT_SPREAD = 0.1
 CONTROLLERS = ("fl", "robust", "passivity")
+#: The paper's robot also runs passivity with a stiffer impedance (its joints allow it; the other three
+#: robots' springs do not): label -> (robot, PassivityGains fields).
+STIFF = "passivity, stiff"
+VARIANTS = {STIFF: ("paper", {"stiffness": (1e4, 1e4, 1e4), "rotational_stiffness": (1e3, 1e3, 1e3)})}
 SQUEEZE = 4.0
 PUSH_N = 10.0
 PAD_M = (0.04, 0.04)
@@ -75,9 +80,14 @@ def run(job: tuple) -> dict:
     from daejnea.study.experiment import run_experiment
     from daejnea.study.scenario import SinusoidMotion
 
-    part, label, cell, draw, controller = job
+    part, label, cell, draw, name = job
     _, limit = ROBOTS[label]
     base = _base(label)
+    controller = name
+    if name in VARIANTS:
+        controller = "passivity"
+        gains = replace(base.control.passivity, **VARIANTS[name][1])
+        base = replace(base, control=replace(base.control, passivity=gains))
     extra: dict = {}
     if part == "own":
         scenario = replace(base, sensing=realistic_sensing(draw, limit)).with_options(
@@ -89,7 +99,7 @@ def run(job: tuple) -> dict:
         task = replace(base.task, duration=8.0, motion=SinusoidMotion(amplitude=0.0),
                        push=Push(0.2, 4.0, (PUSH_N, 0.0, 0.0)))
         scenario = replace(base, task=task).with_options(controllers=(controller,))
-    head = {"part": part, "robot": label, "cell": cell, "draw": draw, "controller": controller}
+    head = {"part": part, "robot": label, "cell": cell, "draw": draw, "controller": name}
     try:
         result = run_experiment(scenario, progress=False)
     except DaejneaError as exc:  # e.g. a plan that the friction cannot hold: a lost run, with its line
@@ -102,6 +112,10 @@ def run(job: tuple) -> dict:
         extra["commanded_m"] = float(np.linalg.norm(R @ ((R.T @ f) / np.array(base.control.passivity.stiffness))))
     m = r.metrics
     return {**head, **{k: m.get(k) for k in KEYS}, "commanded_m": extra.get("commanded_m"), "error": ""}
+
+
+def _controllers(label: str) -> tuple[str, ...]:
+    return CONTROLLERS + tuple(v for v, (robot, _) in VARIANTS.items() if robot == label)
 
 
 def _g(x, unit="m") -> str:
@@ -120,7 +134,7 @@ def table(rows: list[dict]) -> list[str]:
            "| ... second half |", "|---|---|---|---|---|---|---|---|---|"]
     for label in ROBOTS:
         for spread in SPREADS:
-            for c in CONTROLLERS:
+            for c in _controllers(label):
                 runs = cell_rows("own", label, spread, c)
                 if not runs:
                     continue
@@ -136,7 +150,7 @@ def table(rows: list[dict]) -> list[str]:
             "| late error max |", "|---|---|---|---|---|---|---|---|---|"]
     for label in ROBOTS:
         for mu in FRICTIONS:
-            for c in CONTROLLERS:
+            for c in _controllers(label):
                 runs = cell_rows("contact", label, mu, c)
                 if not runs:
                     continue
@@ -152,12 +166,12 @@ def table(rows: list[dict]) -> list[str]:
             "| robot | controller | commanded f/k | deflection at the push's end | against commanded | peak "
             "| recovery |", "|---|---|---|---|---|---|---|"]
     for label in ROBOTS:
-        for c in ("robust", "passivity"):
+        for c in _controllers(label)[1:]:
             for r in cell_rows("push", label, 0, c):
                 k, d = float(r["commanded_m"]), float(r["push_deflection_end_m"])
                 rec = r["push_recovery_s"]
                 rec = "-" if rec in (None, "", "None") else f"{float(rec):.2f} s"
-                against = f"{d / k - 1:+.1%}" if c == "passivity" else "(no impedance)"
+                against = "(no impedance)" if c == "robust" else f"{d / k - 1:+.1%}"
                 out.append(f"| {label} | {c} | {_g(k)} | {_g(d)} | {against} | "
                            f"{_g(float(r['push_deflection_max_m']))} | {rec} |")
     return out
@@ -180,13 +194,13 @@ def main() -> None:
     parts = {p.strip() for p in args.parts.split(",")}
     jobs: list[tuple] = []
     if "push" in parts:
-        jobs += [("push", label, 0, 0, c) for label in robots for c in ("robust", "passivity")]
+        jobs += [("push", label, 0, 0, c) for label in robots for c in _controllers(label)[1:]]
     if "contact" in parts:
         jobs += [("contact", label, mu, d, c) for label in robots for mu in FRICTIONS for d in range(2)
-                 for c in CONTROLLERS]
+                 for c in _controllers(label)]
     if "own" in parts:
         jobs += [("own", label, s, d, c) for label in robots for s in SPREADS for d in range(args.draws)
-                 for c in CONTROLLERS]
+                 for c in _controllers(label)]
     run_study(run, jobs, args.workers, Path(args.out), table)
 
 
