@@ -20,8 +20,8 @@ Three parts, one job each run (``scripts/study_pool.run_study``, rows in ``OUT/r
   ``f / k``), and the recovery time after the push.
 
 ``robust`` runs with its internal-force loop (``force_weight = 30``, ``force_integral = 40``, the values
-the scenario template shows); ``passivity`` with its defaults, and on the paper's robot also with a stiffer
-impedance (``passivity, stiff``: 1e4 N/m, 1e3 N m/rad). Few draws per cell (the default 4): the
+the scenario template shows); ``passivity`` with its defaults, and on the paper's robot and Baxter also with
+a stiffer impedance (``passivity, stiff``, :data:`VARIANTS`). Few draws per cell (the default 4): the
 percentiles are those of 4 numbers.
 """
 
@@ -42,10 +42,12 @@ SPREADS = (0.1, 0.3)
 FRICTIONS = (0.5, 0.8)
 CONTACT_SPREAD = 0.1
 CONTROLLERS = ("fl", "robust", "passivity")
-#: The paper's robot also runs passivity with a stiffer impedance (its joints allow it; the other three
-#: robots' springs do not): label -> (robot, PassivityGains fields).
+#: The paper's robot and Baxter also run passivity with a stiffer impedance (as stiff as their joints'
+#: springs allow under +-30% model error): label -> {robot: PassivityGains fields}.
 STIFF = "passivity, stiff"
-VARIANTS = {STIFF: ("paper", {"stiffness": (1e4, 1e4, 1e4), "rotational_stiffness": (1e3, 1e3, 1e3)})}
+VARIANTS = {STIFF: {"paper": {"stiffness": (8e3, 8e3, 8e3), "rotational_stiffness": (8e2, 8e2, 8e2),
+                              "damping_ratio": 2.0},
+                    "baxter": {"stiffness": (3e3, 3e3, 3e3), "rotational_stiffness": (3e2, 3e2, 3e2)}}}
 SQUEEZE = 4.0
 PUSH_N = 10.0
 PAD_M = (0.04, 0.04)
@@ -86,7 +88,7 @@ def run(job: tuple) -> dict:
     controller = name
     if name in VARIANTS:
         controller = "passivity"
-        gains = replace(base.control.passivity, **VARIANTS[name][1])
+        gains = replace(base.control.passivity, **VARIANTS[name][label])
         base = replace(base, control=replace(base.control, passivity=gains))
     extra: dict = {}
     if part == "own":
@@ -115,7 +117,7 @@ def run(job: tuple) -> dict:
 
 
 def _controllers(label: str) -> tuple[str, ...]:
-    return CONTROLLERS + tuple(v for v, (robot, _) in VARIANTS.items() if robot == label)
+    return CONTROLLERS + tuple(v for v, robots in VARIANTS.items() if label in robots)
 
 
 def _g(x, unit="m") -> str:
@@ -184,6 +186,7 @@ def main() -> None:
     parser.add_argument("--out", default="daejnea-out/holding_study")
     parser.add_argument("--robots", default=",".join(ROBOTS), help="comma-separated labels of ROBOTS")
     parser.add_argument("--parts", default="own,contact,push", help="comma-separated: own, contact, push")
+    parser.add_argument("--controllers", nargs="+", help="only these (of fl, robust, passivity and the variants)")
     parser.add_argument("--table", metavar="CSV", help="only print the tables of a results.csv of this study")
     args = parser.parse_args()
     if args.table:
@@ -201,6 +204,8 @@ def main() -> None:
     if "own" in parts:
         jobs += [("own", label, s, d, c) for label in robots for s in SPREADS for d in range(args.draws)
                  for c in _controllers(label)]
+    if args.controllers:
+        jobs = [job for job in jobs if job[-1] in args.controllers]
     run_study(run, jobs, args.workers, Path(args.out), table)
 
 
