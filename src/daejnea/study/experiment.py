@@ -32,7 +32,7 @@ from daejnea.control.ct import ComputedTorque
 from daejnea.control.fl import FeedbackLinearization
 from daejnea.control.gains import FLGains, PDGains
 from daejnea.core.errors import ParameterError, SingularConfiguration, UnreachableTrajectory
-from daejnea.study.metrics import grasp_metrics, push_metrics, tracking_metrics
+from daejnea.study.metrics import grasp_metrics, push_metrics, run_limit_violations, tracking_metrics
 from daejnea.study.scenario import Scenario
 from daejnea.study.task import WaypointMotion
 
@@ -187,18 +187,19 @@ def plan_scenario(scenario: Scenario, *, progress: bool | None = None, allow_vio
 
 
 def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=None,
-                   allow_violations: bool = False) -> ExperimentResult:
+                   allow_violations: bool = False, planned: PlanResult | None = None) -> ExperimentResult:
     """Plan the scenario's object motion (:func:`plan_scenario`, refused if it crosses a joint limit unless
-    ``allow_violations``), then run each of its controllers on the elastic closed chain.
+    ``allow_violations``; or ``planned``, that plan if made already: a sweep's runs of one robot and task
+    share it), then run each of its controllers on the elastic closed chain.
 
     model: the controllers' own :class:`~daejnea.robots.DualArm` (e.g. an identified one; the same
     kinematics as the scenario's robot, which stays the plant); default: the scenario's robot, off by
     its ``model_error`` and ``model_spread``."""
-    from daejnea.planning.time_scaling import torque_rate
     from daejnea.sim.plant import ElasticPlant
     from daejnea.sim.sensing import ModelObserver, SensedController
 
-    planned = plan_scenario(scenario, progress=progress, allow_violations=allow_violations)
+    if planned is None:
+        planned = plan_scenario(scenario, progress=progress, allow_violations=allow_violations)
     scenario = planned.scenario  # its task retimed by the time scaling, if it was
     plan, system = planned.plan, planned.system
     trajectory = scenario.task.motion.trajectory(system.initial_object_pose())
@@ -215,7 +216,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
     q0 = robot.q0.copy()
     # at rest, the springs deflected to hold the chain and the object with the plan's hand wrenches F(0)
     # (its squeeze included; an object accelerating at t = 0 keeps only what balances it at rest)
-    _, theta0 = plant.static_torque(q0, hand_wrenches=plan.F[0, 0])
+    tau0, theta0 = plant.static_torque(q0, hand_wrenches=plan.F[0, 0])
     nv = robot.nv
     @functools.cache
     def own_plan():  # the feedforward of robust and passivity: the DA-EJNEA plan with the controllers' model
@@ -230,7 +231,9 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
         from daejnea.control.robust import RobustTracking
 
         return RobustTracking(own_chain, own_plan(), scenario.task.dt, control.robust,
-                              friction_velocity=control.compensation)
+                              friction_velocity=control.compensation,
+                              wrench_sensor=sensing.wrist_sensor is not None and control.robust.force_weight > 0
+                              and control.robust.force_integral > 0)
 
     def passivity():
         from daejnea.control.passivity import PassivityControl
@@ -249,6 +252,9 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
     push = scenario.task.push
     if push is not None and scenario.engine != "own":
         raise ParameterError(f"[task.push] needs the own plant; the {scenario.engine!r} engine takes no push")
+    if sensing.wrist_sensor is not None and scenario.engine != "own":
+        raise ParameterError(f"sensing wrist_sensor needs the own plant; the {scenario.engine!r} engine passes no "
+                             f"hand wrenches")
     result = ExperimentResult(planned, {})
 
     @functools.cache
@@ -284,7 +290,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
         metrics.update(grasp_metrics(system.system, sim.q, sim.object_pose))  # slip and drop (a friction grasp)
         if sim.diverged_at is not None:
             log.info("%s: the closed loop diverged at t = %.3f s (metrics up to then)", name, sim.diverged_at)
-        violations = robot.limits.check(sim.t, sim.q, sim.dq, sim.tau, torque_rate(sim.t, sim.tau))
+        violations = run_limit_violations(robot.limits, sim.t, sim.q, sim.dq, sim.tau, held=tau0)
         # a closed chain logs the hand wrenches and the object's motion (the twin with object_state)
         assert sim.F is not None and sim.object_pose is not None and V is not None
         result.runs[name] = ControllerRun(name, sim.t, sim.q, sim.dq, sim.theta, sim.tau, sim.F,
