@@ -21,8 +21,9 @@ Three parts, one job each run (``scripts/study_pool.run_study``, rows in ``OUT/r
 
 ``robust`` runs with its internal-force loop (``force_weight = 30``, ``force_integral = 40``, the values
 the scenario template shows); ``passivity`` with its defaults, and on the paper's robot and Baxter also with
-a stiffer impedance (``passivity, stiff``, :data:`VARIANTS`). Few draws per cell (the default 4): the
-percentiles are those of 4 numbers.
+a stiffer impedance (``passivity, stiff``, :data:`VARIANTS`); ``robust, wrist sensors``: its internal-force
+loop reads wrist force/torque sensors (noise 0.1 N, 0.1 N m) instead of the deflections (no push). Few
+draws per cell (the default 4): the percentiles are those of 4 numbers.
 """
 
 from __future__ import annotations
@@ -48,6 +49,9 @@ STIFF = "passivity, stiff"
 VARIANTS = {STIFF: {"paper": {"stiffness": (8e3, 8e3, 8e3), "rotational_stiffness": (8e2, 8e2, 8e2),
                               "damping_ratio": 2.0},
                     "baxter": {"stiffness": (3e3, 3e3, 3e3), "rotational_stiffness": (3e2, 3e2, 3e2)}}}
+#: robust whose internal-force loop reads wrist force/torque sensors (their noise [N, N m]), every robot.
+WRIST = "robust, wrist sensors"
+WRIST_NOISE = 0.1
 SQUEEZE = 4.0
 PUSH_N = 10.0
 PAD_M = (0.04, 0.04)
@@ -86,16 +90,20 @@ def run(job: tuple) -> dict:
     _, limit = ROBOTS[label]
     base = _base(label)
     controller = name
+    sensing = realistic_sensing(draw, limit)
+    if name == WRIST:
+        controller = "robust"
+        sensing = replace(sensing, wrist_sensor=WRIST_NOISE)
     if name in VARIANTS:
         controller = "passivity"
         gains = replace(base.control.passivity, **VARIANTS[name][label])
         base = replace(base, control=replace(base.control, passivity=gains))
     extra: dict = {}
     if part == "own":
-        scenario = replace(base, sensing=realistic_sensing(draw, limit)).with_options(
+        scenario = replace(base, sensing=sensing).with_options(
             controllers=(controller,), model_spread=cell, model_seed=draw)
     elif part == "contact":
-        scenario = replace(_with_friction(base, cell), sensing=realistic_sensing(draw, limit)).with_options(
+        scenario = replace(_with_friction(base, cell), sensing=sensing).with_options(
             controllers=(controller,), model_spread=CONTACT_SPREAD, model_seed=draw, engine="mujoco")
     else:  # push
         task = replace(base.task, duration=8.0, motion=SinusoidMotion(amplitude=0.0),
@@ -117,7 +125,7 @@ def run(job: tuple) -> dict:
 
 
 def _controllers(label: str) -> tuple[str, ...]:
-    return CONTROLLERS + tuple(v for v, robots in VARIANTS.items() if label in robots)
+    return CONTROLLERS + (WRIST,) + tuple(v for v, robots in VARIANTS.items() if label in robots)
 
 
 def _g(x, unit="m") -> str:
@@ -169,7 +177,7 @@ def table(rows: list[dict]) -> list[str]:
             "| recovery |", "|---|---|---|---|---|---|---|"]
     for label in ROBOTS:
         for c in _controllers(label)[1:]:
-            for r in cell_rows("push", label, 0, c):
+            for r in cell_rows("push", label, 0, c):  # no push row for the wrist sensors' variant
                 k, d = float(r["commanded_m"]), float(r["push_deflection_end_m"])
                 rec = r["push_recovery_s"]
                 rec = "-" if rec in (None, "", "None") else f"{float(rec):.2f} s"
@@ -197,7 +205,7 @@ def main() -> None:
     parts = {p.strip() for p in args.parts.split(",")}
     jobs: list[tuple] = []
     if "push" in parts:
-        jobs += [("push", label, 0, 0, c) for label in robots for c in _controllers(label)[1:]]
+        jobs += [("push", label, 0, 0, c) for label in robots for c in _controllers(label)[1:] if c != WRIST]
     if "contact" in parts:
         jobs += [("contact", label, mu, d, c) for label in robots for mu in FRICTIONS for d in range(2)
                  for c in _controllers(label)]

@@ -87,3 +87,44 @@ def test_the_weld_twin_is_unchanged():
     held = mujoco_twin_xml(ElasticPlant(_arm(0.8, PATCH).closed_chain()))
     assert 'contact="enable"' in held and "<freejoint" in held and "<weld" not in held
     assert held.count('type="box"') == 4  # two pads, two faces
+
+
+def test_the_wrist_sensors_read_the_contact_forces():
+    """With wrist force sensors (noise 0) the MuJoCo twin passes its contact forces to the controller, the
+    hands' wrenches it logs (the twin's weld: the plant's at the twin's state); the loop runs."""
+    from daejnea.control.robust import RobustGains
+    from daejnea.sim.sensing import Sensing
+
+    seen = []
+
+    def record(ctrl):
+        call = ctrl.__call__
+
+        class Spy:
+            wants_wrenches = True
+
+            def __call__(self, t, q, dq, theta, dtheta, F=None):
+                seen.append(F)
+                return call(t, q, dq, theta, dtheta, F=F)
+        return Spy()
+
+    arm = _arm(0.8, PATCH)
+    scenario = Scenario(arm).with_options(controllers=("robust",), duration=0.02, engine="mujoco")
+    gains = RobustGains(force_weight=30.0, force_integral=40.0)
+    scenario = dataclasses.replace(scenario, control=dataclasses.replace(scenario.control, robust=gains),
+                                   sensing=Sensing(wrist_sensor=0.0))
+    m = run_experiment(scenario, progress=False).runs["robust"].metrics
+    assert m["diverged_at_s"] is None and not m["grasp_dropped"]
+    planned = plan_scenario(Scenario(arm).with_options(duration=0.02), progress=False)
+    system = planned.system.system
+    plant = ElasticPlant(system)
+    _, theta0 = plant.static_torque(arm.q0, hand_wrenches=planned.plan.F[0, 0])
+    from daejnea.control.robust import RobustTracking
+
+    ctrl = record(RobustTracking(system, planned.plan, 1e-3, gains, wrench_sensor=True))
+    run = MujocoTwin(plant).simulate(arm.q0, None, theta0, None, duration=0.02, dt=1e-3, controller=ctrl)
+    F = np.array(seen)
+    assert F.shape == (20, 12)
+    # the wrench passed at sample k is the one the twin logs at k (the contact forces of the last step)
+    np.testing.assert_allclose(F, run.F[:20], rtol=0, atol=1e-9)
+    assert np.abs(F[5:, :3]).max() > 1.0  # the pads press: the squeeze reads through the sensors

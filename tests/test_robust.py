@@ -217,12 +217,6 @@ def test_with_wrist_sensors_the_internal_force_holds_under_model_error(paper_arm
         RobustTracking(paper_arm.closed_chain(), None, 1e-3, wrench_sensor=True)
 
 
-def test_a_wrist_sensor_needs_the_own_plant(paper_arm):
-    scenario = Scenario(paper_arm).with_options(controllers=("robust",), duration=0.01, plant="mujoco")
-    with pytest.raises(ParameterError, match="wrist_sensor needs the own plant"):
-        run_experiment(replace(scenario, sensing=Sensing(wrist_sensor=0.1)), progress=False)
-
-
 def test_the_motor_observer_gets_the_torque_the_limit_leaves(paper_arm):
     """Behind a torque limit the observer integrates the clipped torque, not the command (no wind-up)."""
     from daejnea.planning.planner import Planner

@@ -252,9 +252,6 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
     push = scenario.task.push
     if push is not None and scenario.engine != "own":
         raise ParameterError(f"[task.push] needs the own plant; the {scenario.engine!r} engine takes no push")
-    if sensing.wrist_sensor is not None and scenario.engine != "own":
-        raise ParameterError(f"sensing wrist_sensor needs the own plant; the {scenario.engine!r} engine passes no "
-                             f"hand wrenches")
     result = ExperimentResult(planned, {})
 
     @functools.cache

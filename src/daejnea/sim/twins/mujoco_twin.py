@@ -473,6 +473,19 @@ class MujocoTwin:
             return bool(np.all(np.isfinite(d.qpos)) and np.abs(d.qpos).max() < divergence_limit
                         and np.abs(d.qvel).max() < divergence_limit)
 
+        torque = controller
+        if getattr(controller, "wants_wrenches", False):  # wrist force sensors: the hands' wrenches of the sample
+            if not plant.closed or plant.rigid:
+                raise ParameterError("a controller that reads the hands' wrenches needs the elastic closed chain")
+            zero = np.zeros(nv)
+
+            def torque(tk, q, dq, theta, dtheta):
+                # held by friction: MuJoCo's contact forces of the last step; a weld: the plant's dynamics at
+                # the twin's state (as the logged wrenches; they do not depend on the motor torque)
+                F = (self._contact_wrenches()[0] if self.held
+                     else plant.object_state(q, dq, theta, dtheta, zero)[0])
+                return controller(tk, q, dq, theta, dtheta, F=F)
+
         start = time.perf_counter()
         label = progress if isinstance(progress, str) else "mujoco"
         coulomb = self._coulomb_callback()
@@ -480,7 +493,7 @@ class MujocoTwin:
             mujoco.set_mjcb_passive(coulomb)
         try:
             with tqdm(total=n_steps, desc=label, disable=True if progress is False else None, leave=False) as bar:
-                n, diverged = zero_order_hold(n_steps, dt, state=self._read, controller=controller,
+                n, diverged = zero_order_hold(n_steps, dt, state=self._read, controller=torque,
                                               advance=advance, record=record, nv=nv, bar=bar,
                                               stop_on_divergence=stop_on_divergence)
         finally:
