@@ -196,15 +196,18 @@ def test_the_push_reaches_the_object_and_the_logged_wrenches_are_the_hands(paper
 def test_gains_push_and_scenario_file(tmp_path):
     with pytest.raises(ParameterError, match="stiffness must be 3 positive numbers"):
         PassivityGains(stiffness=(1.0, -1.0, 1.0))
+    with pytest.raises(ParameterError, match="torque_feedback must be a non-negative number"):
+        PassivityGains(torque_feedback=-1.0)
     with pytest.raises(ParameterError, match="push duration"):
         Push(1.0, 0.0, (1.0, 0.0, 0.0))
     (tmp_path / "s.toml").write_text(
         'robot = "paper"\n[task]\nduration = 0.5\n[task.push]\nt = 0.1\nduration = 0.2\nforce = [10, 0, 0]\n'
         '[control]\ncontrollers = ["passivity"]\n[control.passivity]\nstiffness = [800, 900, 1000]\n'
-        'damping_ratio = 0.8\n')
+        'damping_ratio = 0.8\ntorque_feedback = 4\n')
     scenario = load_scenario(tmp_path / "s.toml")
     assert scenario.task.push == Push(0.1, 0.2, (10.0, 0.0, 0.0))
     assert scenario.control.passivity.stiffness == (800.0, 900.0, 1000.0)
+    assert scenario.control.passivity.torque_feedback == 4.0
     assert scenario.describe()["task"]["push"]["force"] == [10.0, 0.0, 0.0]
     (tmp_path / "bad.toml").write_text('robot = "paper"\n[task.push]\nt = 0.1\nduration = 0.2\n')
     with pytest.raises(ScenarioFileError, match="force"):
