@@ -39,13 +39,17 @@ PARTS = {
     "scenario (options applied)": [("study/sweep/run.py", "_perturbed")],
     "plan (the scenario's model)": [("study/experiment.py", "plan_scenario")],
     "plan (the controller's perturbed model)": [("study/experiment.py", "own_plan")],
+    "  of which sampling the trajectory": [("planning/ik.py", "sample_grid")],
     "LQR design, controller set-up": [("control/robust.py", "__init__")],
     "model perturbation": [("study/control.py", "model")],
     "closed chains (model's, plant's)": [("robots/dual_arm.py", "closed_chain"), ("sim/plant.py", "__init__")],
     "closed loop": [("sim/plant.py", "simulate")],
     "metrics": [("study/metrics.py", "tracking_metrics"), ("study/metrics.py", "grasp_metrics"),
                 ("robots/limits.py", "check"), ("study/experiment.py", "_log")],
+    "  of which grasp_slip": [("study/metrics.py", "grasp_slip")],
 }
+#: The parts that are within another (not counted again in "the rest").
+WITHIN = ("  of which",)
 
 
 def _profiled(todo, spec, expected):
@@ -100,7 +104,7 @@ def split(runs: int) -> None:
     for part in PARTS:
         print(f"  {part:<44}" + "".join(f"{t[1][part]:9.3f} {t[1][part] / t[2]:5.1%}" for t in both))
     for t in both:
-        t[1]["the rest"] = t[2] - sum(t[1].values())
+        t[1]["the rest"] = t[2] - sum(v for k, v in t[1].items() if not k.startswith(WITHIN))
     print(f"  {'the rest':<44}" + "".join(f"{t[1]['the rest']:9.3f} {t[1]['the rest'] / t[2]:5.1%}" for t in both))
     print(f"  {'total (run_row)':<44}" + "".join(f"{t[2]:9.3f}       " for t in both))
     print(f"  {'CPU per run without the profiler':<44}" + "".join(f"{t[0]:9.3f}       " for t in both))

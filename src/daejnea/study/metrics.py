@@ -17,8 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["LOST_ERROR_M", "LOST_SATURATED", "command_rate", "grasp_metrics", "grasp_slip", "internal_forces",
-           "is_lost", "lost_reason", "plan_summary", "push_metrics", "run_limit_violations", "tracking_metrics"]
+__all__ = ["LOST_ERROR_M", "LOST_SATURATED", "command_rate", "frame_positions", "grasp_metrics", "grasp_slip",
+           "internal_forces", "is_lost", "lost_reason", "plan_summary", "push_metrics", "run_limit_violations",
+           "tracking_metrics"]
 
 
 def internal_forces(object_pose, F, grasp) -> np.ndarray:
@@ -54,6 +55,76 @@ def plan_summary(plan, grasp) -> dict:
     return out
 
 
+#: The axis (0, 1, 2) of each axis-aligned 1-DoF joint kind of Pinocchio; the unaligned kinds carry their own.
+_REVOLUTE_AXES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2}
+_PRISMATIC_AXES = {"JointModelPX": 0, "JointModelPY": 1, "JointModelPZ": 2}
+
+
+def _times(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A_t B`` at every sample: A (T, 3, 3) or (T, 3), B (3, 3) or (3,), one matrix product of the rows."""
+    return (A.reshape(-1, 3) @ B).reshape(A.shape[:-1] + B.shape[1:])
+
+
+def _rotated(A: np.ndarray, axis: int | np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """``A_t R(axis, q_t)`` (T, 3, 3), with ``c, s = cos q, sin q`` (T,): about a base axis (0, 1, 2) by its
+    two columns that turn, else by Rodrigues' ``R = c I + s [a]x + (1 - c) a a^T``."""
+    if isinstance(axis, int):
+        i, k = (axis + 1) % 3, (axis + 2) % 3  # R e_i = c e_i + s e_k, R e_k = -s e_i + c e_k
+        out = np.empty_like(A)
+        out[:, :, axis] = A[:, :, axis]
+        out[:, :, i] = c[:, None] * A[:, :, i] + s[:, None] * A[:, :, k]
+        out[:, :, k] = c[:, None] * A[:, :, k] - s[:, None] * A[:, :, i]
+        return out
+    a = axis
+    ax = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    Aa = _times(A, a)
+    return (c[:, None, None] * A + s[:, None, None] * _times(A, ax)
+            + (1.0 - c)[:, None, None] * Aa[:, :, None] * a[None, None, :])
+
+
+def frame_positions(model, frame_ids, q) -> np.ndarray | None:
+    """The origins of frames ``frame_ids`` in the base frame at every sample of ``q`` (T, nq), (T, n, 3) [m]:
+    the forward kinematics of the frames' supporting joints, each joint once for all samples
+    (``oMi = oMparent jMi(q_i)``, ``oMf = oMi iMf``; Pinocchio's ``framesForwardKinematics`` at each sample,
+    to round-off). None if a supporting joint is not a 1-DoF revolute or prismatic joint (its axis aligned
+    with its frame's or not)."""
+    q = np.asarray(q, float)
+    T = q.shape[0]
+    joints: set[int] = set()
+    for fid in frame_ids:
+        joints.update(int(j) for j in model.supports[model.frames[fid].parentJoint])
+    oR: dict[int, np.ndarray] = {0: np.broadcast_to(np.eye(3), (T, 3, 3))}
+    op: dict[int, np.ndarray] = {0: np.zeros((T, 3))}
+    for j in sorted(joints - {0}):  # a parent's index is below its children's
+        jm = model.joints[j]
+        kind = jm.shortname()
+        axis: int | np.ndarray
+        if jm.nq != 1 or jm.nv != 1:
+            return None
+        if kind in _REVOLUTE_AXES or kind in _PRISMATIC_AXES:
+            axis = _REVOLUTE_AXES.get(kind, _PRISMATIC_AXES.get(kind, 0))
+        elif kind in ("JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned"):
+            axis = np.array(jm.extract().axis, float)
+        else:
+            return None
+        M = model.jointPlacements[j]
+        parent = model.parents[j]
+        R0 = _times(np.ascontiguousarray(oR[parent]), M.rotation)  # the joint's frame at q_j = 0
+        op[j] = op[parent] + _times(np.ascontiguousarray(oR[parent]), M.translation)
+        qj = q[:, model.idx_qs[j]]
+        if kind.startswith("JointModelR"):
+            oR[j] = _rotated(R0, axis, np.cos(qj), np.sin(qj))
+        else:
+            oR[j] = R0
+            op[j] = op[j] + (R0[:, :, axis] if isinstance(axis, int) else _times(R0, axis)) * qj[:, None]
+    out = np.empty((T, len(frame_ids), 3))
+    for k, fid in enumerate(frame_ids):
+        fr = model.frames[fid]
+        j = int(fr.parentJoint)
+        out[:, k] = op[j] + _times(np.ascontiguousarray(oR[j]), fr.placement.translation)
+    return out
+
+
 def grasp_slip(system, q, object_pose) -> np.ndarray:
     """Each hand's displacement on the object since the grasp (T, 2, 3) [m]: its origin in the object frame
     minus where the grasp puts it, in its contact frame ``[t1, t2, n]``
@@ -61,21 +132,36 @@ def grasp_slip(system, q, object_pose) -> np.ndarray:
     third the hand's motion along the normal (into the object > 0).
 
     ``system``: the :class:`~daejnea.system.ClosedChainSystem` (its grasp and hand frames); ``q`` (T, nv);
-    ``object_pose`` (T, 4, 4). With a weld this is the closure's error."""
-    import pinocchio as pin
-
+    ``object_pose`` (T, 4, 4). With a weld this is the closure's error. The hands' positions come from
+    :func:`frame_positions` (every sample at once), or from Pinocchio per sample for other joint kinds."""
     from daejnea.dynamics.friction_grasp import contact_frames
 
-    frames = contact_frames(*system.grasp.placements)
+    frames = np.array(contact_frames(*system.grasp.placements))  # (2, 3, 3), columns [t1, t2, n]
     p0 = -system.grasp.lever_arms_in_object  # the hand origins on the object, object frame (2, 3)
-    model = system.model
+    object_pose = np.asarray(object_pose, float)
+    hands = frame_positions(system.model, system.frame_ids, q)
+    if hands is None:
+        hands = _frame_positions_per_sample(system.model, system.frame_ids, q)
+    # p = R_o^T (p_hand - p_o), in the object frame; then in the hand's contact frame
+    d = hands - object_pose[:, None, :3, 3]
+    R = object_pose[:, :3, :3]
+    p = R[:, None, 0, :] * d[:, :, 0, None] + R[:, None, 1, :] * d[:, :, 1, None] + R[:, None, 2, :] * d[:, :, 2, None]
+    out = np.empty_like(p)
+    for k in range(2):
+        out[:, k] = (p[:, k] - p0[k]) @ frames[k]
+    return out
+
+
+def _frame_positions_per_sample(model, frame_ids, q) -> np.ndarray:
+    """:func:`frame_positions` by Pinocchio's ``framesForwardKinematics`` at each sample (any joint kind)."""
+    import pinocchio as pin
+
     data = model.createData()
-    out = np.empty((len(q), 2, 3))
-    for i, (qi, oMo) in enumerate(zip(q, object_pose, strict=True)):
+    out = np.empty((len(q), len(frame_ids), 3))
+    for i, qi in enumerate(q):
         pin.framesForwardKinematics(model, data, qi)
-        for k, fid in enumerate(system.frame_ids):
-            p = oMo[:3, :3].T @ (data.oMf[fid].translation - oMo[:3, 3])
-            out[i, k] = frames[k].T @ (p - p0[k])
+        for k, fid in enumerate(frame_ids):
+            out[i, k] = data.oMf[fid].translation
     return out
 
 
