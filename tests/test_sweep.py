@@ -13,6 +13,7 @@ import signal
 import statistics
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 distributed = pytest.importorskip("distributed")
@@ -487,3 +488,55 @@ def test_the_example_sweeps_load(path):
     """Each example sweep file is valid: its grid, and every base scenario and robot of its runs."""
     spec = load_sweep(path)
     assert spec.bases and len(sweep_runs(spec)) == spec.n_runs
+
+
+def test_the_shared_sampled_grid_and_the_vectorized_slip_leave_every_row_as_before(tmp_path, monkeypatch):
+    """A batch of robust runs (each plans again with its perturbed model) and fl runs: the trajectory is sampled
+    once per thread for the scenario's plan and every perturbed model's plan, and every metric of every row is
+    the one that sampling per plan gives, bit for bit; the slip (``grasp_slip``, every sample's forward
+    kinematics at once) is Pinocchio's per-sample forward kinematics' to round-off."""
+    import daejnea.study.metrics as metrics_module
+    import daejnea.study.sweep.run as sweep_run
+    from daejnea.planning import planner
+    from daejnea.planning.ik import ClosedChainIK
+
+    path = tmp_path / "spec.toml"
+    path.write_text(SPEC.replace('["fl", "ct"]', '["robust", "fl"]').replace("observer = [0.0, 300.0]\n", ""))
+    spec = load_sweep(path)
+    runs = sweep_runs(spec)
+    assert [r["controller"] for r in runs].count("robust") == 2
+    sampled = []
+    sample_grid = ClosedChainIK.sample_grid
+    monkeypatch.setattr(ClosedChainIK, "sample_grid", lambda ik, *a: sampled.append(1) or sample_grid(ik, *a))
+
+    def fresh():  # no plan and no sampled grid kept by an earlier test of this thread
+        sweep_run._PLANS.__dict__.clear()
+        planner._GRIDS.__dict__.clear()
+
+    fresh()
+    rows = run_batch(runs, spec, versions())
+    assert len(sampled) == 1  # the scenario's plan samples; the two perturbed models' plans read its samples
+    fresh()
+    sampled.clear()
+    with monkeypatch.context() as m:  # as before: each plan samples, each slip per sample by Pinocchio
+        m.setattr(planner, "sampled_grid", lambda ik, trajectory, times: ik.sample_grid(trajectory, times))
+        m.setattr(metrics_module, "frame_positions", lambda *a: None)
+        before = run_batch(runs, spec, versions())
+    assert len(sampled) == 3
+    for r, b in zip(rows, before, strict=True):
+        assert r["error"] == b["error"] == ""
+        same = [m for m in METRICS if m not in ("wall_time_s", "grasp_slip_max_m")]
+        assert {m: r[m] for m in same} == {m: b[m] for m in same}, r["run"]
+        assert r["grasp_slip_max_m"] == pytest.approx(b["grasp_slip_max_m"], rel=1e-9, abs=1e-15)
+    # a trajectory of the same motion made anew shares the grid, its samples exactly; another time grid does not
+    fresh()
+    sampled.clear()
+    result = run_experiment(scenario_of(runs[0], duration=spec.duration), progress=False)
+    assert len(sampled) == 1
+    system, task = result.planned.system, result.scenario.task
+    shared = planner.sampled_grid(system.ik, task.motion.trajectory(system.initial_object_pose()), task.times)
+    assert len(sampled) == 1
+    own = system.ik.sample_grid(task.motion.trajectory(system.initial_object_pose()), task.times)
+    assert all(np.array_equal(x, y) for x, y in zip(shared, own, strict=True))
+    planner.sampled_grid(system.ik, task.motion.trajectory(system.initial_object_pose()), task.times[:-1])
+    assert len(sampled) == 3

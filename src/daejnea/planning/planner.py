@@ -16,6 +16,8 @@ motor side ``tau = B theta'' + tau_e`` (eq. 45).
 
 from __future__ import annotations
 
+import dataclasses
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
@@ -35,7 +37,7 @@ from daejnea.planning.trajectory import ObjectTrajectory
 from daejnea.robots.contact import GraspContact
 from daejnea.system import ClosedChainSystem
 
-__all__ = ["Plan", "Planner", "PLAN_KEYS", "joint_names"]
+__all__ = ["Plan", "Planner", "PLAN_KEYS", "joint_names", "sampled_grid"]
 
 PLAN_KEYS = ("t", "joint_names", "q", "F", "tau", "tau_e", "theta", "object_pose", "object_V",
              "stiffness", "motor_inertia")
@@ -50,6 +52,58 @@ def joint_names(model: pin.Model) -> np.ndarray:
         for k in range(jm.nv):
             names[jm.idx_v + k] = model.names[j]
     return np.array(names)
+
+
+#: Per thread: the latest sampled grids (:func:`sampled_grid`), ``[(key, grid), ...]``, newest first.
+_GRIDS = threading.local()
+_MAX_GRIDS = 4
+
+
+def _trajectory_key(trajectory) -> tuple | None:
+    """What defines ``trajectory``, compared exactly: its type and the values of its dataclass fields set at
+    construction (arrays by dtype, shape and bytes, scalars by their ``repr``: -0.0 is not 0.0); None if it
+    is not a dataclass or a field is of another type (it is not shared)."""
+    if not dataclasses.is_dataclass(trajectory):
+        return None
+    key: list = [type(trajectory)]
+    for f in dataclasses.fields(trajectory):
+        if not f.init:
+            continue  # derived in __post_init__ from the others
+        v = getattr(trajectory, f.name)
+        if isinstance(v, np.ndarray):
+            key.append((f.name, v.dtype.str, v.shape, v.tobytes()))
+        elif v is None or isinstance(v, (bool, int, float, str, tuple)):
+            if isinstance(v, tuple) and not all(x is None or isinstance(x, (bool, int, float, str)) for x in v):
+                return None
+            key.append((f.name, type(v), repr(v)))
+        else:
+            return None
+    return tuple(key)
+
+
+def sampled_grid(ik: ClosedChainIK, trajectory: ObjectTrajectory, times):
+    """``ik.sample_grid(trajectory, times)`` (:meth:`~daejnea.planning.ik.ClosedChainIK.sample_grid`), sampled
+    once per thread for the plans along one trajectory and one time grid with the same IK step
+    (``max_step``): the plans of one motion with two models of a robot (a sweep run's scenario's and its
+    controller's perturbed model's) read the same samples. The grid depends on nothing else, so a plan's
+    numbers are those it gives sampling its own. Returns copies (a caller may write to them)."""
+    key = _trajectory_key(trajectory)
+    try:
+        t = np.asarray(times, dtype=float)
+    except (TypeError, ValueError):
+        key = None
+    if key is None:
+        return ik.sample_grid(trajectory, times)
+    key = (key, t.dtype.str, t.shape, t.tobytes(), repr(float(ik.max_step)))
+    grids = _GRIDS.__dict__.setdefault("grids", [])
+    found = next((i for i, (k, _) in enumerate(grids) if k == key), None)
+    if found is None:
+        grid = ik.sample_grid(trajectory, times)
+    else:
+        grid = grids.pop(found)[1]
+    grids.insert(0, (key, grid))
+    del grids[_MAX_GRIDS:]
+    return tuple(a.copy() for a in grid)
 
 
 @dataclass(frozen=True, eq=False)
@@ -263,7 +317,7 @@ class Planner:
         from tqdm import tqdm
 
         ik = self.ik
-        times, subs, grid, poses, Vss = ik.sample_grid(trajectory, times)
+        times, subs, grid, poses, Vss = sampled_grid(ik, trajectory, times)
         s = self.system
         assert s.K is not None  # an elastic system (checked at construction)
         T, nv = times.size, s.nv
