@@ -8,8 +8,9 @@
 the workers' nannies set it) after one run that loads what a worker loads once, and prints per run the
 CPU time of each part: the scenario's plan, the plan with the controller's perturbed model (of which the
 trajectory's sampling), the LQR design and the controller's set-up, the model's perturbation and its closed
-chains, the closed loop, the metrics (of which ``grasp_slip``); first with each run planning its scenario (as before the plan was shared), then as a worker
-runs them now (the runs of one robot and task share its plan).
+chains, the closed loop, the metrics (of which ``grasp_slip``); first with each run planning its scenario
+(as before the plan was shared), then as a worker runs them now (the runs of one robot and task share its
+plan).
 ``sweep`` runs the first RUNS runs of the sweep with ``daejnea sweep``'s engine on a local cluster and
 prints the wall time and the runs per second per worker, the workers' CPU time (on a busy machine the
 wall time also counts the other processes) and the time 10,000 runs take at that rate on free cores.
