@@ -10,6 +10,7 @@ plan, a singular chain) is a result too: its row holds the error, with NaN metri
 
 from __future__ import annotations
 
+import copy
 import functools
 import json
 import math
@@ -119,7 +120,9 @@ def shared_plan(scenario):
         plans.insert(0, (scenario.robot, scenario.task, found))  # the robot kept: its identity stays its own
         del plans[_MAX_PLANS:]
     mine = replace(scenario, task=found.scenario.task)
-    return replace(found, scenario=mine, plan=replace(found.plan, provenance=mine.describe()))
+    plan = copy.copy(found.plan)  # its arrays the shared plan's, checked when it was made: not checked again
+    object.__setattr__(plan, "provenance", mine.describe())
+    return replace(found, scenario=mine, plan=plan)
 
 
 def loss_record(scenario) -> dict:
