@@ -21,8 +21,9 @@ controller). At each control instant ``t_k``, from the plant's true state:
    limits it, and none otherwise; ``inf``, or ``"none"`` in a scenario file: none): each command moves at
    most ``rate dt`` from the previous one. The first command moves from the plant's initial holding torque
    when the loop is given one (``initial_torque``, as :func:`~daejnea.study.experiment.run_experiment`
-   does: the torque the springs hold the robot with at ``t = 0``), and is not limited otherwise. The rate limit comes last, so that it holds exactly; a
-   command stays within the saturation whenever the initial torque does.
+   does: the torque the springs hold the robot with at ``t = 0``), and is not limited otherwise.
+   The rate limit comes last, so that it holds exactly; a command stays within the saturation whenever the
+   initial torque does.
 7. optionally wrist force/torque sensors (``wrist_sensor``: their noise [N, N m], white Gaussian on each of
    the 12 components, from their own generator ``default_rng([seed, 1])``): the hands' wrenches on the object
    of the sample, delayed like the encoders, for a controller that asks for them (``wants_wrenches``; the
