@@ -162,14 +162,9 @@ def test_the_model_observer_compiled_equals_python(paper, monkeypatch, caplog, c
 
 @pytest.mark.parametrize("control, sensing, reason", [
     (ControlSettings(controllers=("passivity",)), Sensing(), "the controller (PassivityControl) has no compiled law"),
-    (ControlSettings(controllers=("robust",), robust=RobustGains(disturbance_observer=DISTURBANCE_OBSERVER)),
-     Sensing(), "the controller (RobustTracking) has options its compiled law does not take"),
-    (ControlSettings(controllers=("robust",), robust=RobustGains(force_weight=30.0, force_integral=40.0)),
-     Sensing(wrist_sensor=0.1), "the controller reads wrist force sensors"),
 ])
 def test_the_python_loop_runs_what_is_not_compiled(paper, caplog, control, sensing, reason):
-    """Passivity control, robust's disturbance observer and its wrist force sensors are left to the Python
-    loop, which says why at debug level."""
+    """Passivity control is left to the Python loop, which says why at debug level."""
     scenario = Scenario(paper, Task(duration=0.02), control, sensing=sensing)
     with caplog.at_level(logging.DEBUG, logger="daejnea.sim.loop"):
         run_experiment(scenario, progress=False)
@@ -221,3 +216,56 @@ def test_the_push_force_is_the_object_jacobian_transposed(paper):
     pushed = plant.derivative(x, tau)
     assert np.abs(reference - free).max() > 1e-3
     _close(pushed, reference, "q'' under the push")
+
+
+FORCE = {"force_weight": 30.0, "force_integral": 40.0}
+#: robust's options that the compiled law takes: the motor-side disturbance observer (on a plant with friction the
+#: model misses), the wrist force sensors (noise from their own generator, delayed like the encoders), both, the
+#: observer behind a torque limit (its input the torque applied), the bumpless start
+ROBUST_OPTIONS = {
+    "observer": (RobustGains(disturbance_observer=DISTURBANCE_OBSERVER), Sensing(sigma_q=1e-5, sigma_dq=1e-3, seed=3)),
+    "wrist sensors": (RobustGains(**FORCE), Sensing(wrist_sensor=0.1, delay=1, sigma_q=1e-5, seed=2)),
+    "observer and wrist sensors": (RobustGains(disturbance_observer=DISTURBANCE_OBSERVER, **FORCE),
+                                   Sensing(wrist_sensor=0.2, sigma_theta=1e-5, seed=5)),
+    "observer, torque limit": (RobustGains(disturbance_observer=DISTURBANCE_OBSERVER), Sensing(torque_limit=25.0)),
+    "bumpless": (RobustGains(bumpless=True), Sensing(sigma_q=1e-5, seed=7)),
+    "bumpless, observer, wrist sensors, torque limit": (
+        RobustGains(bumpless=True, disturbance_observer=DISTURBANCE_OBSERVER, **FORCE),
+        Sensing(wrist_sensor=0.1, torque_limit=25.0, delay=2, seed=9)),
+}
+
+
+@pytest.mark.parametrize("name", list(ROBUST_OPTIONS))
+def test_robust_options_compiled_equal_python(paper, monkeypatch, caplog, name):
+    gains, sensing = ROBUST_OPTIONS[name]
+    losses = Dissipation(viscous=0.3, coulomb=0.8, static_friction=1.0)
+    scenario = Scenario(paper, Task(duration=0.08, squeeze=4.0),
+                        ControlSettings(controllers=("robust",), robust=gains, model_error=0.05),
+                        sensing=sensing, dissipation=losses)
+    compiled, python, used = _both(scenario, monkeypatch, caplog)
+    assert used == ["simulate: the compiled loop"]
+    _same_runs(compiled, python)
+    if "limit" in name:  # the limit acts (the paper's gravity torques are above 25 N m)
+        assert compiled.runs["robust"].metrics["saturated_fraction"] > 0.0
+
+
+def test_robust_reading_the_wrenches_without_sensing_compiled_equals_python(paper):
+    """A bare controller (no sensing chain) with the wrist sensors, the observer and the bumpless start: the
+    compiled loop passes it the plant's hand wrenches of each sample, as the Python loop does."""
+    from daejnea.control.robust import RobustTracking
+    from daejnea.planning.planner import Planner
+    from daejnea.sim.plant import ElasticPlant
+
+    system = paper.closed_chain()
+    planner = Planner(system, squeeze=4.0)
+    plan = planner.plan(Scenario(paper).task.motion.trajectory(system.object_pose(paper.q0)),
+                        np.arange(0, 0.0405, 1e-3))
+    plant = ElasticPlant(system)
+    tau0, theta0 = plant.static_torque(paper.q0, hand_wrenches=plan.F[0, 0])
+    gains = RobustGains(bumpless=True, disturbance_observer=DISTURBANCE_OBSERVER, **FORCE)
+    runs = {}
+    for loop in ("compiled", "python"):
+        ctrl = RobustTracking(system, plan, 1e-3, gains, wrench_sensor=True, held_torque=tau0 + 0.3)
+        runs[loop] = plant.simulate(paper.q0, theta0=theta0, duration=0.04, controller=ctrl, loop=loop)
+    for field in ("q", "dq", "theta", "dtheta", "tau", "F"):
+        _close(getattr(runs["compiled"], field), getattr(runs["python"], field), field)

@@ -238,3 +238,57 @@ def test_the_motor_observer_gets_the_torque_the_limit_leaves(paper_arm):
     assert np.abs(tau).max() == 1.0  # the paper's gravity torques are far above 1 N m: clipped
     np.testing.assert_array_equal(ctrl.observer._last[1], tau - ctrl._friction[0] if ctrl._friction is not None
                                   else tau)
+
+
+def test_bumpless_the_first_command_is_the_torque_held_in_the_tangent_space(paper_arm):
+    """``bumpless``: the first command differs from the torque held only by what the integral cannot reach
+    (the least-squares residual, orthogonal to the range of ``H_w``), against numpy's lstsq; the integral then
+    runs as without it. Off (the default), the integral starts at 0."""
+    from daejnea.planning.planner import Planner
+
+    system = paper_arm.closed_chain()
+    plan = Planner(system).plan(Scenario(paper_arm).task.motion.trajectory(system.object_pose(paper_arm.q0)),
+                                np.arange(0, 0.0101, 1e-3))
+    nv = system.nv
+    rng = np.random.default_rng(11)
+    held = ElasticPlant(system).static_torque(paper_arm.q0)[0] + rng.normal(0.0, 2.0, nv)
+    q, th = plan.q[0, 0] + rng.normal(0.0, 1e-4, nv), plan.theta[0, 0] + rng.normal(0.0, 1e-4, nv)
+    dq, dth = rng.normal(0.0, 1e-3, nv), rng.normal(0.0, 1e-3, nv)
+    plain = RobustTracking(system, plan, 1e-3)
+    ctrl = RobustTracking(system, plan, 1e-3, RobustGains(bumpless=True), held_torque=held)
+    u_plain, u = plain(0.0, q, dq, th, dth), ctrl(0.0, q, dq, th, dth)
+    # the reference: the least-squares w of H_w w = (u_plain + H_w w_plain) - held
+    Hw = plain._Hw
+    w_ref = np.linalg.lstsq(Hw, u_plain + Hw @ plain._w - held, rcond=None)[0]
+    np.testing.assert_allclose(u, u_plain + Hw @ plain._w - Hw @ w_ref, rtol=0, atol=1e-9)
+    assert np.abs(Hw.T @ (u - held)).max() < 1e-9 * np.abs(Hw).max() * np.abs(held).max()
+    assert np.linalg.norm(u - held) < np.linalg.norm(u_plain - held)
+    # later samples integrate as usual from the preloaded integral
+    w1 = ctrl._w.copy()
+    ctrl(1e-3, q, dq, th, dth)
+    np.testing.assert_allclose(ctrl._w, w1 + 1e-3 * (plan.q[1, 0] - q), rtol=0, atol=1e-15)
+    assert RobustGains().bumpless is False
+
+
+def test_bumpless_needs_the_torque_held_and_a_boolean(paper_arm):
+    with pytest.raises(ParameterError, match="bumpless must be true or false, got 1"):
+        RobustGains(bumpless=1)
+    with pytest.raises(ParameterError, match="bumpless needs the torque the drives hold"):
+        RobustTracking(paper_arm.closed_chain(), None, 1e-3, RobustGains(bumpless=True))
+
+
+def test_bumpless_in_a_scenario_starts_at_the_holding_torque(tmp_path):
+    """``[control.robust] bumpless = true``: the study passes the plant's holding torque; under a 10% model
+    error the first command's step from it shrinks to the least-squares residual."""
+    text = ('robot = "paper"\n[task]\nduration = 0.05\n[control]\ncontrollers = ["robust"]\nmodel_error = 0.1\n'
+            '[sensing]\ntorque_rate = "none"\n[control.robust]\nbumpless = {}\n')
+    steps = {}
+    for on in ("false", "true"):
+        (tmp_path / "s.toml").write_text(text.format(on))
+        scenario = load_scenario(tmp_path / "s.toml")
+        assert scenario.control.robust.bumpless is (on == "true")
+        result = run_experiment(scenario, progress=False)
+        system = result.planned.system.system
+        tau0 = ElasticPlant(system).static_torque(scenario.robot.q0, hand_wrenches=result.plan.F[0, 0])[0]
+        steps[on] = np.abs(result.runs["robust"].tau[0] - tau0).max()
+    assert steps["true"] < 0.2 * steps["false"], steps

@@ -644,7 +644,36 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
                                  desired.data(), H.data(), Hw.data(), ck, Hf.data(), w.data(), zf.data(), last);
       }, "ff"_a, "desired"_a, "H"_a, "Hw"_a, "CK"_a.none(), "Hf"_a, "w"_a, "zf"_a, "last"_a, "dt"_a,
          "The law from the controller's arrays (copied): feedforward ff (T, nv), desired (T, 4 nv), gains H, Hw, "
-         "CK (or None), Hf, the integrals w, zf and the last sample integrated");
+         "CK (or None), Hf, the integrals w, zf and the last sample integrated")
+      .def("set_observer", [](dk::RobustLaw& self, double L, In B, In K, In D, const nb::object& friction,
+                              const nb::object& p0, In sum, In r, const nb::object& tau_e0, const nb::object& held) {
+        const std::size_t nv = static_cast<std::size_t>(self.nv), T = static_cast<std::size_t>(self.T);
+        const double *fr = optional(friction), *p = optional(p0), *te = optional(tau_e0), *h = optional(held);
+        if (!(L > 0.0) || B.size() != nv || K.size() != nv || D.size() != nv || sum.size() != nv || r.size() != nv ||
+            (fr && nb::cast<In>(friction).size() != T * nv) || (p && nb::cast<In>(p0).size() != nv) ||
+            (te && nb::cast<In>(tau_e0).size() != nv) || (h && nb::cast<In>(held).size() != nv))
+          throw std::invalid_argument("RobustLaw.set_observer: expected L > 0, B, K, D, sum, r (nv), friction (T, nv) "
+                                      "or None, p0, tau_e0, held (nv) or None");
+        self.set_observer(L, B.data(), K.data(), D.data(), fr, p, sum.data(), r.data(), te, h);
+      }, "L"_a, "B"_a, "K"_a, "D"_a, "friction"_a.none(), "p0"_a.none(), "sum"_a, "r"_a, "tau_e0"_a.none(),
+         "held"_a.none(),
+         "The motor-side disturbance observer (friction.py): its bandwidth L [rad/s], the model's B, K, spring "
+         "damping D, the friction fed forward (T, nv) or None, and its state (p0 None: not started)")
+      .def("set_bumpless", [](dk::RobustLaw& self, In pinv, In held) {
+        const std::size_t nv = static_cast<std::size_t>(self.nv);
+        if (pinv.size() != nv * nv || held.size() != nv)
+          throw std::invalid_argument("RobustLaw.set_bumpless: expected pinv(Hw) (nv, nv) and the torque held (nv)");
+        self.set_bumpless(pinv.data(), held.data());
+      }, "Hw_pinv"_a, "held"_a, "The bumpless start: pinv(Hw) and the torque held before the first sample")
+      .def("set_wrenches", [](dk::RobustLaw& self, In Fd, In U) {
+        const std::size_t T = static_cast<std::size_t>(self.T);
+        if (Fd.size() != T * 12 || U.size() != T * 72 || self.nz != 6)
+          throw std::invalid_argument("RobustLaw.set_wrenches: expected Fd (T, 12) and U (T, 12, 6), the law with "
+                                      "the internal-force integral");
+        self.set_wrenches(Fd.data(), U.data());
+      }, "Fd"_a, "U"_a, "The wrist sensors: the plan's hand wrenches Fd (T, 12) and the internal bases U (T, 12, 6)")
+      .def_prop_ro("wants_wrenches", [](const dk::RobustLaw& self) { return self.wants_wrenches(); },
+                   "whether the loop passes the hands' wrenches");
   nb::class_<FLLawPy, dk::Law>(m, "FLLaw", "Feedback linearization's law (loop.hpp) on a Controller")
       .def("__init__", [](FLLawPy* self, Controller& c, In qd, In Fd, In gains, In kforce,
                           const nb::object& friction, bool hold, int prev_k, In prev) {
@@ -694,6 +723,13 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
          "The chain (copied): quantization steps [rad] (0: exact), the noise drawn up front (n, 4, nv: q, theta, q', "
          "theta') and its sigmas (4), differencing, the filter's alpha (< 0: none), the delay [samples], the "
          "saturation (nv), the rate steps rate dt (nv) and the command before the first (nv), each or None")
+      .def("set_wrist", [](dk::Sensor& self, double sigma, const nb::object& noise) {
+        const double* nz = optional(noise);
+        const std::size_t rows = nz ? nb::cast<In>(noise).shape(0) : 0;
+        if (!(sigma >= 0.0) || (nz && nb::cast<In>(noise).size() != rows * 12))
+          throw std::invalid_argument("Sensor.set_wrist: expected sigma >= 0 and the noise (n, 12) or None");
+        self.set_wrist(sigma, nz, static_cast<int>(rows));
+      }, "sigma"_a, "noise"_a.none(), "The wrist force/torque sensors: their sigma [N, N m] and noise drawn up front (n, 12)")
       .def_prop_ro("saturated", [](const dk::Sensor& s) { return s.saturated; }, "(sample, joint) torques saturated")
       .def_prop_ro("rate_limited", [](const dk::Sensor& s) { return s.rate_limited; },
                    "(sample, joint) torques the rate limit changed");

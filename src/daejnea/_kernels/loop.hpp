@@ -34,15 +34,32 @@ struct Law {
                          double* tau) = 0;
   // the number of plan samples the law can be called at (k in [0, samples))
   virtual int samples() const = 0;
+  // the torque applied over the period of sample k when the limits changed the command (default: unused)
+  virtual void applied(int, const double*) {}
+  // whether the law reads the hands' wrenches (wrist sensors); the loop then gives them before each command
+  virtual bool wants_wrenches() const { return false; }
+  virtual void wrenches(const double*) {}
 };
 
-// The robust controller (daejnea/control/robust.py): tau = ff_k - H e - H_w w - H_f z_f with
-// e = desired_k - [q, q', theta, theta'], w += dt e_q and z_f += dt C K (e_theta - e_q) once per sample.
+// The robust controller (daejnea/control/robust.py): tau = ff_k - H e - H_w w - H_f z_f (+ r) with
+// e = desired_k - [q, q', theta, theta'], w += dt e_q and z_f += dt e_f once per sample, e_f = C K (e_theta - e_q)
+// from the deflections or U_k^T (F_d,k - F) from the wrist sensors' wrenches F (set by the loop before the call).
+// Options: the motor-side disturbance observer r (friction.py, MotorDisturbanceObserver: bandwidth L > 0) fed
+// with the torque applied less the friction fed forward; the bumpless start (pinv(H_w) and the torque held: at
+// the first sample w = pinv(H_w) (ff_0 - H e_0 - H_f z_f - tau_held), the first command the torque held).
 struct RobustLaw : Law {
   int nv, T, nz;
   double dt;
   std::vector<double> ff, desired, H, Hw, CK, Hf, w, zf, e, u;
   int last;
+  // the options (empty: off)
+  std::vector<double> friction;                  // (T, nv): fed forward (in ff), taken off the observer's input
+  double L = 0.0;                                // the observer's bandwidth [rad/s] (0: none)
+  std::vector<double> B, K, D;                   // the observer's model (nv each)
+  std::vector<double> p0, sum, r, tau_e, tau_e0, held;  // its state
+  bool obs_started = false, obs_last = false;
+  std::vector<double> Hw_pinv, tau_held, rest;   // the bumpless start
+  std::vector<double> Fd, U, Fm, dF;             // the wrist sensors: F_d (T, 12), U (T, 12, 6), F measured (12)
   RobustLaw(int nv_, int T_, int nz_, double dt_, const double* ff_, const double* desired_, const double* H_,
             const double* Hw_, const double* CK_, const double* Hf_, const double* w0, const double* zf0, int last_)
       : nv(nv_), T(T_), nz(nz_), dt(dt_), ff(ff_, ff_ + static_cast<std::size_t>(T_) * nv_),
@@ -50,6 +67,67 @@ struct RobustLaw : Law {
         Hw(Hw_, Hw_ + nv_ * nv_), CK(CK_ ? CK_ : Hw_, CK_ ? CK_ + 6 * nv_ : Hw_), Hf(Hf_, Hf_ + nv_ * nz_),
         w(w0, w0 + nv_), zf(zf0, zf0 + nz_), e(4 * nv_), u(nv_), last(last_) {}
   int samples() const override { return T; }
+  bool wants_wrenches() const override { return !Fd.empty(); }
+  void wrenches(const double* F) override { std::copy(F, F + 12, Fm.begin()); }
+
+  // the observer (bandwidth L, the model's B, K, spring damping D) from its state (p0, sum, r: nv each, or
+  // null: not started; tau_e0 and the input held: the last sample's, null: none)
+  void set_observer(double L_, const double* B_, const double* K_, const double* D_, const double* friction_,
+                    const double* p0_, const double* sum_, const double* r_, const double* tau_e0_,
+                    const double* held_) {
+    L = L_;
+    B.assign(B_, B_ + nv);
+    K.assign(K_, K_ + nv);
+    D.assign(D_, D_ + nv);
+    if (friction_) friction.assign(friction_, friction_ + static_cast<std::size_t>(T) * nv);
+    p0.assign(nv, 0.0);
+    sum.assign(sum_, sum_ + nv);
+    r.assign(r_, r_ + nv);
+    tau_e.assign(nv, 0.0);
+    tau_e0.assign(nv, 0.0);
+    held.assign(nv, 0.0);
+    obs_started = p0_ != nullptr;
+    if (p0_) std::copy(p0_, p0_ + nv, p0.begin());
+    obs_last = tau_e0_ != nullptr;
+    if (tau_e0_) std::copy(tau_e0_, tau_e0_ + nv, tau_e0.begin());
+    if (held_) std::copy(held_, held_ + nv, held.begin());
+  }
+  void set_bumpless(const double* pinv, const double* tau_held_) {
+    Hw_pinv.assign(pinv, pinv + static_cast<std::size_t>(nv) * nv);
+    tau_held.assign(tau_held_, tau_held_ + nv);
+    rest.assign(nv, 0.0);
+  }
+  void set_wrenches(const double* Fd_, const double* U_) {
+    Fd.assign(Fd_, Fd_ + static_cast<std::size_t>(T) * 12);
+    U.assign(U_, U_ + static_cast<std::size_t>(T) * 72);
+    Fm.assign(12, 0.0);
+    dF.assign(12, 0.0);
+  }
+
+  // the observer's update at a new sample (MotorDisturbanceObserver.update), r in place
+  void observe(const double* q, const double* dq, const double* th, const double* dth) {
+    for (int i = 0; i < nv; ++i) tau_e[i] = product(K[i], th[i] - q[i]) + product(D[i], dth[i] - dq[i]);
+    if (!obs_started) {
+      for (int i = 0; i < nv; ++i) p0[i] = product(B[i], dth[i]);
+      obs_started = true;
+    } else if (obs_last) {
+      for (int i = 0; i < nv; ++i) {
+        const double a = held[i] - product(0.5, tau_e0[i] + tau_e[i]);
+        sum[i] = sum[i] + product(dt, a - r[i]);
+        r[i] = product(L, sum[i] - (product(B[i], dth[i]) - p0[i]));
+      }
+    }
+    tau_e0 = tau_e;
+    std::fill(held.begin(), held.end(), 0.0);
+    obs_last = true;
+  }
+
+  void applied(int k, const double* tau) override {
+    if (L == 0.0) return;
+    const double* f = friction.empty() ? nullptr : friction.data() + static_cast<std::size_t>(k) * nv;
+    for (int i = 0; i < nv; ++i) held[i] = f ? tau[i] - f[i] : tau[i];
+  }
+
   Status command(int k, const double* q, const double* dq, const double* th, const double* dth,
                  double* tau) override {
     const double* d = desired.data() + static_cast<std::size_t>(k) * 4 * nv;
@@ -59,23 +137,55 @@ struct RobustLaw : Law {
         if (!std::isfinite(m[b][i])) return Status::NON_FINITE;
         e[b * nv + i] = d[b * nv + i] - m[b][i];  // e_q, e_q', e_theta, e_theta'
       }
-    if (k != last) {  // the integrals of the link error and of the internal wrench's, once per sample
+    if (wants_wrenches() && !all_finite(Fm.data(), 12)) return Status::NON_FINITE;
+    const bool fresh = k != last, first = last < 0;
+    if (fresh) {  // the integrals of the link error and of the internal wrench's, once per sample
       for (int i = 0; i < nv; ++i) w[i] += product(dt, e[i]);
-      if (!CK.empty() && nz > 0)
-        for (int r = 0; r < nz; ++r) {
-          double s = 0.0;
-          for (int i = 0; i < nv; ++i) s += CK[nv * r + i] * (e[2 * nv + i] - e[i]);
-          zf[r] += product(dt, s);
+      if (!CK.empty() && nz > 0) {
+        if (wants_wrenches()) {  // e_f = U_k^T (F_d,k - F)
+          const double* fd = Fd.data() + static_cast<std::size_t>(k) * 12;
+          const double* Uk = U.data() + static_cast<std::size_t>(k) * 72;  // (12, 6)
+          for (int c = 0; c < 12; ++c) dF[c] = fd[c] - Fm[c];
+          for (int r_ = 0; r_ < nz; ++r_) {
+            double s = 0.0;
+            for (int c = 0; c < 12; ++c) s += Uk[6 * c + r_] * dF[c];
+            zf[r_] += product(dt, s);
+          }
+        } else {
+          for (int r_ = 0; r_ < nz; ++r_) {
+            double s = 0.0;
+            for (int i = 0; i < nv; ++i) s += CK[nv * r_ + i] * (e[2 * nv + i] - e[i]);
+            zf[r_] += product(dt, s);
+          }
         }
+      }
       last = k;
     }
     const double* f = ff.data() + static_cast<std::size_t>(k) * nv;
-    for (int r = 0; r < nv; ++r) {
+    if (fresh && first && !Hw_pinv.empty()) {  // bumpless: H_w w = ff - H e - H_f z_f - tau_held (least squares)
+      for (int r_ = 0; r_ < nv; ++r_) {
+        double he = 0.0, hf = 0.0;
+        for (int c = 0; c < 4 * nv; ++c) he += H[4 * nv * r_ + c] * e[c];
+        for (int c = 0; c < nz; ++c) hf += Hf[nz * r_ + c] * zf[c];
+        rest[r_] = (nz > 0 ? (f[r_] - he) - hf : f[r_] - he) - tau_held[r_];
+      }
+      for (int r_ = 0; r_ < nv; ++r_) {
+        double s = 0.0;
+        for (int c = 0; c < nv; ++c) s += Hw_pinv[nv * r_ + c] * rest[c];
+        w[r_] = s;
+      }
+    }
+    for (int r_ = 0; r_ < nv; ++r_) {
       double he = 0.0, hw = 0.0, hf = 0.0;
-      for (int c = 0; c < 4 * nv; ++c) he += H[4 * nv * r + c] * e[c];
-      for (int c = 0; c < nv; ++c) hw += Hw[nv * r + c] * w[c];
-      for (int c = 0; c < nz; ++c) hf += Hf[nz * r + c] * zf[c];
-      tau[r] = nz > 0 ? (f[r] - he - hw) - hf : f[r] - he - hw;
+      for (int c = 0; c < 4 * nv; ++c) he += H[4 * nv * r_ + c] * e[c];
+      for (int c = 0; c < nv; ++c) hw += Hw[nv * r_ + c] * w[c];
+      for (int c = 0; c < nz; ++c) hf += Hf[nz * r_ + c] * zf[c];
+      tau[r_] = nz > 0 ? (f[r_] - he - hw) - hf : f[r_] - he - hw;
+    }
+    if (L > 0.0) {  // the disturbance observer's estimate, added; its input the torque returned (or applied)
+      if (fresh) observe(q, dq, th, dth);
+      for (int i = 0; i < nv; ++i) tau[i] = tau[i] + r[i];
+      applied(k, tau);
     }
     return Status::OK;
   }
@@ -196,6 +306,37 @@ struct Sensor {
         previous(2 * nv_), filtered(2 * nv_), queue(static_cast<std::size_t>(delay_ + 1) * 4 * nv_), cur(4 * nv_) {
     for (int i = 0; i < 4; ++i) sigma[i] = sigma_[i];
     if (!steps_) command.clear();
+  }
+
+  // The wrist force/torque sensors (set_wrist): their noise drawn up front (n, 12) and sigma [N, N m], delayed
+  // like the encoders.
+  std::vector<double> wnoise, wqueue;
+  double wsigma = 0.0;
+  int n_wnoise = 0, wk = 0;
+  void set_wrist(double sigma_, const double* noise_, int n_) {
+    wsigma = sigma_;
+    n_wnoise = noise_ ? n_ : 0;
+    if (noise_) wnoise.assign(noise_, noise_ + static_cast<std::size_t>(n_) * 12);
+    wqueue.assign(static_cast<std::size_t>(delay + 1) * 12, 0.0);
+  }
+  // The wrenches (12) the controller reads at this sample from the hands' true wrenches F (12); false when the
+  // noise drawn does not reach this sample.
+  bool wrench(const double* F, double* out) {
+    if (wqueue.empty()) wqueue.assign(static_cast<std::size_t>(delay + 1) * 12, 0.0);
+    const int slots = delay + 1;
+    double* c = wqueue.data() + static_cast<std::size_t>(wk % slots) * 12;
+    if (!wnoise.empty()) {
+      if (wk >= n_wnoise) return false;
+      const double* n = wnoise.data() + static_cast<std::size_t>(wk) * 12;
+      for (int i = 0; i < 12; ++i) c[i] = F[i] + product(wsigma, n[i]);
+    } else {
+      std::copy(F, F + 12, c);
+    }
+    const int j = std::max(0, wk - delay);
+    const double* m = wqueue.data() + static_cast<std::size_t>(j % slots) * 12;
+    std::copy(m, m + 12, out);
+    ++wk;
+    return true;
   }
 
   static double quantize(double x, double step) { return step > 0.0 ? product(step, std::nearbyint(x / step)) : x; }
@@ -387,7 +528,8 @@ inline LoopOutcome run_loop(PlantModel& plant, Law& law, Sensor* sensor, Observe
                             double dt, int substeps, double limit, const double* pushed, const double* W,
                             const LoopRecords& rec) {
   const int nv = plant.nv, nx = plant.state_size();
-  std::vector<double> tau(nv), m(4 * nv), mo(4 * nv), tl(nv), ddq(nv), Fb(6), e(6), de(6), F(12), pose(16), V(6);
+  std::vector<double> tau(nv), m(4 * nv), mo(4 * nv), tl(nv), ddq(nv), Fb(6), e(6), de(6), F(12), pose(16), V(6),
+      Fw(12), zero(nv, 0.0);
   LoopOutcome out;
   bool on = false;
   for (int k = 0; k <= n_steps; ++k) {
@@ -425,6 +567,21 @@ inline LoopOutcome run_loop(PlantModel& plant, Law& law, Sensor* sensor, Observe
         mt = est + 2 * nv;
         md = est + 3 * nv;
       }
+      if (law.wants_wrenches()) {  // the hands' wrenches of the sample (elastic joints: independent of the torque)
+        plant.link_torque(x, zero.data(), tl.data());
+        bool ok = plant.link_acceleration(q, v, tl.data(), ddq.data(), Fb.data(), e.data(), de.data());
+        if (ok) ok = plant.object_state(q, v, ddq.data(), Fb.data(), F.data(), pose.data(), V.data());
+        if (ok && sensor) ok = sensor->wrench(F.data(), Fw.data());
+        else if (ok) std::copy(F.begin(), F.end(), Fw.begin());
+        if (!ok) {
+          out.status = Status::SINGULAR;
+          out.where = 2;
+          out.at_step = k;
+          out.samples = k;
+          return out;
+        }
+        law.wrenches(Fw.data());
+      }
       const Status s = law.command(k, mq, mv, mt, md, tau.data());
       if (s != Status::OK) {
         out.status = s;
@@ -435,6 +592,7 @@ inline LoopOutcome run_loop(PlantModel& plant, Law& law, Sensor* sensor, Observe
       }
       if (sensor) {
         sensor->limit(tau.data());
+        law.applied(k, tau.data());
         if (observer) observer->hold(tau.data());
         if (rec.MEAS) std::copy(m.begin(), m.end(), rec.MEAS + static_cast<std::size_t>(k) * 4 * nv);
       }

@@ -86,7 +86,11 @@ class RobustGains:
     disturbance_observer [rad/s]: the bandwidth of a motor-side momentum observer whose estimate of the
     torque the motors' model misses (friction, stiction) is added to the command
     (:class:`~daejnea.control.friction.MotorDisturbanceObserver`; 0, the default: none;
-    ``DISTURBANCE_OBSERVER``).
+    ``DISTURBANCE_OBSERVER``);
+    bumpless: at the first sample, the link-error integral is preloaded so that the first command equals the
+    torque the drives were holding (the controller's ``held_torque``; least squares in the closure's tangent
+    space, ``w = pinv(H_w) (ff_0 - H e_0 - H_f z_f - tau_held)``): a robot holding the object takes over without
+    a step (False, the default: the integral starts at 0).
     """
 
     bandwidth: float = param(20.0, kind="number", unit="rad/s", minimum="> 0",
@@ -103,6 +107,9 @@ class RobustGains:
     disturbance_observer: float = param(0.0, kind="number", unit="rad/s", minimum=">= 0",
                                         help="bandwidth of the motor-side disturbance observer that cancels the "
                                              "friction the model misses (0: none)")
+    bumpless: bool = param(False, kind="boolean",
+                           help="preload the link-error integral at the first sample so that the first command "
+                                "equals the torque the drives were holding")
 
     def __post_init__(self):
         optional = ("force_weight", "force_integral", "disturbance_observer")
@@ -114,6 +121,8 @@ class RobustGains:
                 kind = "positive" if positive else "non-negative"
                 raise ParameterError(f"robust controller: {name} must be a {kind} number, got {v!r}")
             object.__setattr__(self, name, float(v))
+        if not isinstance(self.bumpless, bool):
+            raise ParameterError(f"robust controller: bumpless must be true or false, got {self.bumpless!r}")
 
     def describe(self) -> dict:
         return describe(self)
@@ -151,12 +160,15 @@ class RobustTracking:
     along the plan, its sign smoothed over this velocity (:mod:`daejnea.control.friction`; None: not
     compensated); ``wrench_sensor``: the internal-force loop's integral reads the hands' wrist force/torque
     sensors (the ``F`` argument of the call; :attr:`wants_wrenches` asks the loop for it) instead of the
-    deflections (needs ``force_weight`` and ``force_integral`` > 0). Call with the measurements at a plan
+    deflections (needs ``force_weight`` and ``force_integral`` > 0); ``held_torque`` (nv,) [N m]: the motor
+    torque the drives hold before the first call (the robot's last command), which ``gains.bumpless`` makes
+    the first command (needed with it, else ignored). Call with the measurements at a plan
     sample time; returns the motor torque (nv,) [N m] to hold until the next sample.
     """
 
     def __init__(self, system: ClosedChainSystem, plan, dt: float, gains: RobustGains | None = None, *,
-                 friction_velocity: float | None = FRICTION_VELOCITY, wrench_sensor: bool = False):
+                 friction_velocity: float | None = FRICTION_VELOCITY, wrench_sensor: bool = False,
+                 held_torque=None):
         from scipy.linalg import null_space
 
         from daejnea.planning.planner import PlanSamples  # here: a scenario reads RobustGains without the dynamics
@@ -165,6 +177,9 @@ class RobustTracking:
         if wrench_sensor and not (gains.force_weight > 0.0 and gains.force_integral > 0.0):
             raise ParameterError("robust controller: the wrist force sensors feed the internal-force loop; set "
                                  "force_weight and force_integral > 0 (e.g. 30 and 40)")
+        if gains.bumpless and held_torque is None:
+            raise ParameterError("robust controller: bumpless needs the torque the drives hold at the start "
+                                 "(held_torque, nv values [N m])")
         #: The controller's :class:`~daejnea.system.ClosedChainSystem`.
         self.system = system = closed_chain(system, "robust controller", elastic=True)
         nv = system.nv
@@ -236,6 +251,15 @@ class RobustTracking:
             # null(G) along the plan, in the coordinates of the start's (those of C): the object turns
             self._U = internal_bases(system.grasp, plan.object_pose, internal_force_map(system, q0).U)
         self._desired = np.concatenate([q_d[:, 0], q_d[:, 1], theta_d[:, 0], theta_d[:, 1]], axis=1)
+        #: The bumpless start (``gains.bumpless``): ``pinv(H_w)`` (nv, nv) and the torque held before the first
+        #: call (nv,) [N m] (both None without it).
+        self._Hw_pinv = self._held = None
+        if gains.bumpless:
+            held = np.asarray(held_torque, float)
+            if held.shape != (nv,) or not np.isfinite(held).all():
+                raise ShapeError(f"robust controller: held_torque must be {nv} finite values [N m], got shape "
+                                 f"{held.shape}")
+            self._Hw_pinv, self._held = np.linalg.pinv(self._Hw), held
         self._w = np.zeros(nv)
         self._last = -1
 
@@ -255,6 +279,7 @@ class RobustTracking:
                                  "components (a loop that passes them: the own plant's Python loop)")
         e = self._desired[k] - measured  # e_q, e_q', e_theta, e_theta'
         new = k != self._last
+        first = self._last < 0
         if new:  # the integrals of the link error and of the internal wrench's, once per sample
             self._w += self._dt * e[:nv]
             if self._CK is not None:
@@ -263,6 +288,13 @@ class RobustTracking:
                        else self._CK @ (e[2 * nv:3 * nv] - e[:nv]))
                 self._zf += self._dt * e_f
             self._last = k
+        if new and first and self._Hw_pinv is not None:
+            # bumpless: the integral that makes the first command the torque held, in the least-squares sense
+            # (H_w = G_z N^T has the rank of the closure's tangent space): H_w w = ff - H e - H_f z_f - tau_held
+            rest = self._ff[k] - self._H @ e
+            if self._CK is not None:
+                rest = rest - self._Hf @ self._zf
+            self._w = self._Hw_pinv @ (rest - self._held)
         u = self._ff[k] - self._H @ e - self._Hw @ self._w
         if self._CK is not None:
             u = u - self._Hf @ self._zf
@@ -283,16 +315,26 @@ class RobustTracking:
 
     def compiled(self):
         """The law as the compiled closed loop runs it (``daejnea._kernels.RobustLaw``, loop.hpp; its arrays
-        copied, its integrals from where this controller is now), or None with a part it does not compile (the
-        disturbance observer, the wrist force sensors)."""
+        copied, its integrals, its disturbance observer's state and its bumpless start from where this controller
+        is now; with the wrist sensors, the loop passes it the hands' wrenches)."""
         from daejnea import _kernels as kn
 
-        if self.observer is not None or self.wants_wrenches:
-            return None
         c = np.ascontiguousarray
-        return kn.RobustLaw(c(self._ff, float), c(self._desired, float), c(self._H, float), c(self._Hw, float),
-                            None if self._CK is None else c(self._CK, float), c(self._Hf, float), c(self._w, float),
-                            c(self._zf, float), int(self._last), float(self._dt))
+        law = kn.RobustLaw(c(self._ff, float), c(self._desired, float), c(self._H, float), c(self._Hw, float),
+                           None if self._CK is None else c(self._CK, float), c(self._Hf, float), c(self._w, float),
+                           c(self._zf, float), int(self._last), float(self._dt))
+        obs = self.observer
+        if obs is not None:
+            last = obs._last
+            law.set_observer(obs.bandwidth, c(obs._B, float), c(obs._K, float), c(obs._D, float),
+                             None if self._friction is None else c(self._friction, float),
+                             None if obs._p0 is None else c(obs._p0, float), c(obs._sum, float), c(obs.r, float),
+                             None if last is None else c(last[0], float), None if last is None else c(last[1], float))
+        if self._Hw_pinv is not None and self._held is not None:
+            law.set_bumpless(c(self._Hw_pinv, float), c(self._held, float))
+        if self.wants_wrenches:
+            law.set_wrenches(c(self._Fd, float), c(self._U, float))
+        return law
 
 
 def state_blocks(r: int, nv: int) -> tuple[slice, ...]:

@@ -406,8 +406,6 @@ def compiled_parts(plant, controller, n_steps: int, dt: float, q0=None) -> tuple
     kernel = getattr(plant, "kernel", None)
     if not isinstance(kernel, kn.Plant):
         return f"the plant ({type(plant).__name__}) has no compiled kernel"
-    if getattr(controller, "wants_wrenches", False):
-        return "the controller reads wrist force sensors"
     sensed = controller if isinstance(controller, SensedController) else None
     inner = sensed.controller if sensed is not None else controller
     export = getattr(inner, "compiled", None)

@@ -375,11 +375,16 @@ class SensedController:
                 substeps = observer.plant.default_substeps(self._quantize(q, s.link_counts), observer.dt)
             model = kn.Observer(observer.plant.kernel, observer.dt, observer.alpha, observer.beta / observer.dt,
                                 int(substeps), s.delay, n_steps)
-        return kn.Sensor(nv, self.dt, steps[0], steps[1], noise, sigma, s.velocity == "difference",
-                         -1.0 if self._alpha is None else self._alpha, s.delay,
-                         None if self._bounds is None else np.ascontiguousarray(self._bounds, float),
-                         None if self._steps is None else np.ascontiguousarray(self._steps, float),
-                         None if self._command is None else np.ascontiguousarray(self._command, float)), model
+        sensor = kn.Sensor(nv, self.dt, steps[0], steps[1], noise, sigma, s.velocity == "difference",
+                           -1.0 if self._alpha is None else self._alpha, s.delay,
+                           None if self._bounds is None else np.ascontiguousarray(self._bounds, float),
+                           None if self._steps is None else np.ascontiguousarray(self._steps, float),
+                           None if self._command is None else np.ascontiguousarray(self._command, float))
+        if self.wants_wrenches:  # the wrist sensors' noise, from their own generator, as __call__ draws it
+            assert s.wrist_sensor is not None  # checked in __init__
+            wrench_noise = self._wrench_rng.standard_normal((n_steps, 12)) if n_steps > 0 else None
+            sensor.set_wrist(float(s.wrist_sensor), wrench_noise)
+        return sensor, model
 
     def _observe(self, m: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
         """The observer's estimate now, at sample k, from the measurement of sample ``j = max(0, k -

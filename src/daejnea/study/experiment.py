@@ -233,7 +233,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
     def robust():
         from daejnea.control.robust import RobustTracking
 
-        return RobustTracking(own_chain, own_plan(), scenario.task.dt, control.robust,
+        return RobustTracking(own_chain, own_plan(), scenario.task.dt, control.robust, held_torque=tau0,
                               friction_velocity=control.compensation,
                               wrench_sensor=sensing.wrist_sensor is not None and control.robust.force_weight > 0
                               and control.robust.force_integral > 0)
