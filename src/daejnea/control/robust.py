@@ -28,6 +28,9 @@ encoders measure:
 * ``r``: optionally (``disturbance_observer`` [rad/s]) a momentum observer's estimate of the torque the motors'
   model misses, friction and stiction above all (:class:`~daejnea.control.friction.MotorDisturbanceObserver`),
   added to the command;
+* optionally (``bumpless``) a bumpless start: at the first sample the integral of ``N^T e_q`` is preloaded
+  so that the first command is the torque the drives were holding (``held_torque``), in the least-squares
+  sense of the closure's tangent space (``docs/robustness.md``);
 * ``N``: an orthonormal basis of the closure's tangent space (the motions that keep both hands on
   one rigid object), so that the link errors and their integral live where the chain can move;
 * ``G``: the discrete-time LQR gain (zero-order hold at the control period ``T``) of the closed
@@ -276,7 +279,7 @@ class RobustTracking:
             F = np.asarray(F if F is not None else np.nan, float)
             if F.shape != (12,) or not np.isfinite(F).all():
                 raise ShapeError("robust controller: the wrist force sensors must give the hands' 12 finite wrench "
-                                 "components (a loop that passes them: the own plant's Python loop)")
+                                 "components (a loop that passes them: the own plant's)")
         e = self._desired[k] - measured  # e_q, e_q', e_theta, e_theta'
         new = k != self._last
         first = self._last < 0
