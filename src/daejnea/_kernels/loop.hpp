@@ -528,8 +528,8 @@ inline LoopOutcome run_loop(PlantModel& plant, Law& law, Sensor* sensor, Observe
                             double dt, int substeps, double limit, const double* pushed, const double* W,
                             const LoopRecords& rec) {
   const int nv = plant.nv, nx = plant.state_size();
-  std::vector<double> tau(nv), m(4 * nv), mo(4 * nv), tl(nv), ddq(nv), Fb(6), e(6), de(6), F(12), pose(16), V(6),
-      Fw(12), zero(nv, 0.0);
+  std::vector<double> tau(nv), m(4 * nv), mo(4 * nv), tl(nv), ddq(nv), Fb(6), e(6), de(6), F(12), pose(16), V(6);
+  std::vector<double> Fw(12), zero(nv, 0.0);  // the wrenches a law reads, a zero torque
   LoopOutcome out;
   bool on = false;
   for (int k = 0; k <= n_steps; ++k) {
