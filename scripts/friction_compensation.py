@@ -52,7 +52,10 @@ def robust_run(scenario, losses: JointLosses, *, draw: int, compensate: bool, sp
     ``plant`` if given, and the controllers' model's, off by up to ``spread``; seed ``draw``), with or
     without friction compensation, with the scenario's gains or ``gains``, at :func:`realistic_sensing`."""
     robot = replace(scenario.robot, elastic=replace(scenario.robot.elastic, losses=losses))
-    control = scenario.control if gains is None else replace(scenario.control, robust=gains)
+    if gains is None:  # the scenario's gains, without the observer that a model with friction turns on
+        own = scenario.control.robust
+        gains = own if own.disturbance_observer is not None else replace(own, disturbance_observer=0.0)
+    control = replace(scenario.control, robust=gains)
     run = replace(scenario, robot=robot, sensing=realistic_sensing(draw, wrist_sensor), control=control,
                   dissipation=robot_dissipation(robot) if plant is None else plant).with_options(
         controllers=("robust",), model_spread=spread, model_seed=draw, compensate_friction=compensate)

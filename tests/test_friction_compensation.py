@@ -96,7 +96,9 @@ def test_compensation_lowers_the_late_error(controller):
                                                                              coulomb=1.0)))
     # the robot file's losses in the plant (the tanh's velocity 0.05 rad/s: a faster plant for the test)
     plant = replace(robot_dissipation(robot), coulomb_velocity=0.05)
-    scenario = replace(scenario, robot=robot, sensing=REALISTIC, dissipation=plant).with_options(
+    # the feedforward alone: without the observer that a model with friction turns on by default
+    control = replace(scenario.control, robust=replace(scenario.control.robust, disturbance_observer=0.0))
+    scenario = replace(scenario, robot=robot, sensing=REALISTIC, dissipation=plant, control=control).with_options(
         controllers=(controller,), model_spread=0.1, model_seed=3)
     late = {}
     for compensate in (False, True):
@@ -169,3 +171,24 @@ def test_the_motor_observer_removes_what_stiction_leaves_to_the_feedback():
     # measured: 2.9e-4 m and 3.9e-5 m; the squeeze 1.56 N and 0.66 N off the plan's 5 N
     assert late[DISTURBANCE_OBSERVER] < 1.5e-4 and late[DISTURBANCE_OBSERVER] < 0.3 * late[0.0], late
     assert force[DISTURBANCE_OBSERVER] < 1.0, force
+
+
+def test_the_observer_is_on_by_default_when_the_model_has_drive_friction():
+    """``disturbance_observer`` None (the default): the observer at ``DISTURBANCE_OBSERVER`` when the
+    controller's model has drive friction, none without it; 0 turns it off."""
+    from daejnea.control.robust import DISTURBANCE_OBSERVER, RobustGains, RobustTracking
+    from daejnea.planning.planner import Planner
+    from daejnea.robots import load_robot
+    from daejnea.study.scenario import Scenario
+
+    robot = load_robot("paper")
+    dry = replace(robot, elastic=replace(robot.elastic, losses=JointLosses(viscous=0.5, coulomb=1.0)))
+    for arm, on in ((robot, False), (dry, True)):
+        system = arm.closed_chain()
+        plan = Planner(system).plan(Scenario(arm).task.motion.trajectory(system.object_pose(arm.q0)),
+                                    np.arange(0, 0.0101, 1e-3))
+        default = RobustTracking(system, plan, 1e-3)
+        assert (default.observer is not None) == on
+        if on:
+            assert default.observer.bandwidth == DISTURBANCE_OBSERVER
+        assert RobustTracking(system, plan, 1e-3, RobustGains(disturbance_observer=0.0)).observer is None

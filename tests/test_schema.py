@@ -57,7 +57,7 @@ def test_describe_gives_the_fields_as_json_takes_them():
         "velocity_weight": 1.0,
         "force_weight": 0.0,
         "force_integral": 0.0,
-        "disturbance_observer": 0.0,
+        "disturbance_observer": None,
         "bumpless": False,
     }
     assert list(record) == [f.name for f in fields(ControlSettings)]

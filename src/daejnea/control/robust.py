@@ -88,8 +88,9 @@ class RobustGains:
     [rad/s]: rate of the integral action on them (0, the default: none; ``FORCE_INTEGRAL``);
     disturbance_observer [rad/s]: the bandwidth of a motor-side momentum observer whose estimate of the
     torque the motors' model misses (friction, stiction) is added to the command
-    (:class:`~daejnea.control.friction.MotorDisturbanceObserver`; 0, the default: none;
-    ``DISTURBANCE_OBSERVER``);
+    (:class:`~daejnea.control.friction.MotorDisturbanceObserver`; None, the default: ``DISTURBANCE_OBSERVER``
+    when the controller's model has drive friction (viscous, Coulomb or static; the robot file's), none
+    otherwise; 0: none);
     bumpless: at the first sample, the link-error integral is preloaded so that the first command equals the
     torque the drives were holding (the controller's ``held_torque``; least squares in the closure's tangent
     space, ``w = pinv(H_w) (ff_0 - H e_0 - H_f z_f - tau_held)``): a robot holding the object takes over without
@@ -107,9 +108,10 @@ class RobustGains:
                                 help="weight of the internal-force errors [1/N^2] (0: not regulated)")
     force_integral: float = param(0.0, kind="number", unit="rad/s", minimum=">= 0",
                                   help="integral action on the internal-force errors (0: none)")
-    disturbance_observer: float = param(0.0, kind="number", unit="rad/s", minimum=">= 0",
-                                        help="bandwidth of the motor-side disturbance observer that cancels the "
-                                             "friction the model misses (0: none)")
+    disturbance_observer: float | None = param(None, kind="number", unit="rad/s", minimum=">= 0",
+                                               help="bandwidth of the motor-side disturbance observer that cancels "
+                                                    "the friction the model misses (default: 200 rad/s when the "
+                                                    "model has drive friction, none otherwise; 0: none)")
     bumpless: bool = param(False, kind="boolean",
                            help="preload the link-error integral at the first sample so that the first command "
                                 "equals the torque the drives were holding")
@@ -118,6 +120,8 @@ class RobustGains:
         optional = ("force_weight", "force_integral", "disturbance_observer")
         for name in ("bandwidth", "integral", "motor_weight", "velocity_weight", *optional):
             v = getattr(self, name)
+            if v is None and name == "disturbance_observer":  # chosen from the model's friction
+                continue
             positive = name not in optional
             if (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
                     or (v <= 0 if positive else v < 0)):
@@ -197,8 +201,10 @@ class RobustTracking:
         if self._friction is not None:  # the model's friction on the motor side, along the plan
             self._ff = self._ff + self._friction
         #: The motor-side disturbance observer (None without one).
-        self.observer = None if gains.disturbance_observer == 0.0 else MotorDisturbanceObserver(
-            system, gains.disturbance_observer, self._dt)
+        bandwidth = gains.disturbance_observer
+        if bandwidth is None:  # on against the drive friction of the model, off without it
+            bandwidth = DISTURBANCE_OBSERVER if system.losses.has_friction else 0.0
+        self.observer = None if bandwidth == 0.0 else MotorDisturbanceObserver(system, bandwidth, self._dt)
         K, B = system.K, system.B
         assert K is not None and B is not None  # an elastic chain (closed_chain above): the checker cannot see it
         q0 = q_d[0, 0]

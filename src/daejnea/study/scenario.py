@@ -49,7 +49,8 @@ scenario file (TOML, :func:`load_scenario`), from the command line, or in Python
     integral = 10.0                        # [rad/s] integral action on the link errors
     force_weight = 30.0                    # [1/N^2] internal-force errors (0: not regulated)
     force_integral = 40.0                  # [rad/s] integral action on them
-    disturbance_observer = 200.0           # [rad/s] motor-side observer of the missed friction (0: none)
+    disturbance_observer = 200.0           # [rad/s] motor-side observer of the missed friction (0: none;
+                                           # default: 200 when the model has drive friction, else none)
     bumpless = false                       # start from the torque the drives hold (a task starting at rest)
     [control.passivity]                    # the impedance (daejnea.control.passivity.PassivityGains)
     stiffness = [1000.0, 1000.0, 1000.0]   # [N/m] the object's, along its axes
