@@ -486,7 +486,9 @@ inline LoopOutcome run_loop(PlantModel& plant, Law& law, Sensor* sensor, Observe
       out.samples = n_steps + 1;
       break;
     }
-    bool ok = plant.period(x, tau.data(), dt, substeps);
+    // the period's first stage is the dynamics just recorded (the same state, torque and push): taken from
+    // the record, not evaluated again
+    bool ok = plant.period(x, tau.data(), dt, substeps, rec.DDQ ? ddq.data() : nullptr);
     if (ok)
       for (int c = 0; c < nx; ++c)
         if (!(std::fabs(x[c]) < limit)) {

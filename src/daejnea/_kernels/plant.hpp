@@ -187,6 +187,8 @@ struct PlantModel {
     pose[15] = 1.0;
   }
 
+  std::vector<double> motion;  // object_state's (q, q', q'') (kept: no allocation per sample)
+
   // The hand wrenches ON the object F = [F_a; F_b] (12, base axes, at each hand's origin) and the object's
   // pose (16) at (q, q', q''), with F_b from link_acceleration at the same state (which left the chain's
   // kinematics at q). F_a from the object's Newton-Euler equation (eq. 48) about its origin:
@@ -194,7 +196,8 @@ struct PlantModel {
   // V (6): the object frame's velocity [p_o'; omega] (base axes).
   bool object_state(const double* q, const double* v, const double* ddq, const double* Fb, double* F, double* pose,
                     double* V) {
-    std::vector<double> qs3(3 * nv);
+    std::vector<double>& qs3 = motion;
+    qs3.resize(3 * nv);
     for (int k = 0; k < nv; ++k) {
       qs3[k] = q[k];
       qs3[nv + k] = v[k];
@@ -384,18 +387,23 @@ struct PlantModel {
   }
 
   // dx = f(x, tau): x = [q, q', theta, theta'] (rigid: [q, q']); stick-slip: the motors in the modes md
-  // (nullptr: sliding with the signs of their velocities in x)
+  // (nullptr: sliding with the signs of their velocities in x). ddq: the link acceleration q'' at x under tau
+  // already evaluated (link_acceleration of link_torque(x, tau), the same push; the modes do not enter it),
+  // taken as it is (nullptr: evaluated here).
   bool derivative(const double* x, const double* tau, double* dx, std::vector<double>& tl,
-                  const double* md = nullptr) {
+                  const double* md = nullptr, const double* ddq = nullptr) {
     double Fb[6], e[6], de[6];
     const double* q = x;
     const double* v = x + nv;
     for (int k = 0; k < nv; ++k) dx[k] = v[k];
     tl.resize(nv);
     link_torque(x, tau, tl.data());
-    if (rigid) return link_acceleration(q, v, tl.data(), dx + nv, Fb, e, de);
+    if (ddq != nullptr)
+      std::copy(ddq, ddq + nv, dx + nv);
+    else if (!link_acceleration(q, v, tl.data(), dx + nv, Fb, e, de))  // link side of eq. (26)
+      return false;
+    if (rigid) return true;
     const double* dth = x + 3 * nv;
-    if (!link_acceleration(q, v, tl.data(), dx + nv, Fb, e, de)) return false;  // link side of eq. (26)
     for (int k = 0; k < nv; ++k) {
       dx[2 * nv + k] = dth[k];
       const double mk = md ? md[k] : sign(dth[k]);
@@ -406,9 +414,12 @@ struct PlantModel {
 
   // One control period: `substeps` classical RK4 steps of h = dt / substeps with tau held; with stick-slip
   // friction, each with the motors' modes of its start (a split of the dynamics by mode) and followed by
-  // dry_friction; x in place.
+  // dry_friction; x in place. ddq0: the link acceleration at x under tau already evaluated (link_acceleration
+  // of link_torque(x, tau) with the same push, as a loop records it at the sample): the first stage takes it
+  // instead of evaluating the same dynamics again, and the period's numbers are the same to the bit
+  // (nullptr: evaluated).
   std::vector<double> k1, k2, k3, k4, y, tl, x0;  // period's stages (kept: no allocation per period)
-  bool period(double* x, const double* tau, double dt, int substeps) {
+  bool period(double* x, const double* tau, double dt, int substeps, const double* ddq0 = nullptr) {
     const int n = state_size();
     const double h = dt / substeps;
     const bool dry = resolves_dry_friction();
@@ -425,7 +436,7 @@ struct PlantModel {
         std::copy(x, x + n, x0.begin());
         friction_modes(x, tau, modes.data());
       }
-      if (!derivative(x, tau, k1.data(), tl, sg)) return false;
+      if (!derivative(x, tau, k1.data(), tl, sg, s == 0 ? ddq0 : nullptr)) return false;
       for (int c = 0; c < n; ++c) y[c] = x[c] + 0.5 * h * k1[c];
       if (!derivative(y.data(), tau, k2.data(), tl, sg)) return false;
       for (int c = 0; c < n; ++c) y[c] = x[c] + 0.5 * h * k2[c];
