@@ -23,19 +23,21 @@ def paper():
     return load_robot("paper", visuals=False)
 
 
-def _simulations(scenario, monkeypatch, *, unrecorded: list | None = None) -> list:
-    """The plant's simulations of the scenario's runs; with ``unrecorded`` (the simulations of a first
-    experiment), each run without the per-sample diagnostics (handing the experiment the first one's records
-    in their place)."""
+def _simulations(scenario, monkeypatch, *, unrecorded: list | None = None, log: list | None = None) -> list:
+    """The plant's simulations of the scenario's runs (their controllers appended to ``log``); with
+    ``unrecorded`` (the simulations of a first experiment), each run without the per-sample diagnostics
+    (handing the experiment the first one's records in their place)."""
     from dataclasses import replace
 
     original = ElasticPlant.simulate
     sims: list = []
+    controllers: list = []
 
     def simulate(self, *args, **options):
         if unrecorded is None:
             sim = original(self, *args, **options)
             sims.append(sim)
+            controllers.append(options["controller"])
             return sim
         sim = original(self, *args, **dict(options, diagnostics=False))
         sims.append(sim)
@@ -45,6 +47,8 @@ def _simulations(scenario, monkeypatch, *, unrecorded: list | None = None) -> li
     monkeypatch.setattr(ElasticPlant, "simulate", simulate)
     run_experiment(scenario, progress=False)
     monkeypatch.setattr(ElasticPlant, "simulate", original)
+    if log is not None:
+        log.extend(controllers)
     return sims
 
 
@@ -74,15 +78,27 @@ SCENARIOS = {
 def test_the_compiled_records_equal_the_python_loops(paper, monkeypatch, name):
     task, control, sensing, losses = SCENARIOS[name]
     scenario = Scenario(paper, task, control, sensing=sensing, dissipation=losses)
-    compiled = _simulations(scenario, monkeypatch)
+    ours: list = []
+    theirs: list = []
+    compiled = _simulations(scenario, monkeypatch, log=ours)
     monkeypatch.setenv(LOOP_ENV, "python")
-    python = _simulations(scenario, monkeypatch)
+    python = _simulations(scenario, monkeypatch, log=theirs)
     monkeypatch.delenv(LOOP_ENV)
     assert len(compiled) == len(python) == len(control.controllers)
     for c, p in zip(compiled, python, strict=True):
         assert c.t.size == p.t.size == round(task.duration / task.dt) + 1
         for field in STATES + RECORDS:
             _close(getattr(c, field), getattr(p, field), f"{name}: {field}")
+    for c, p in zip(ours, theirs, strict=True):  # the sensed controllers' logs: as arrays, and call by call
+        a, b = c.measured_arrays(), p.measured_arrays()
+        assert a is not None and b is not None and len(a) == len(b) == 6
+        for x, y in zip(a, b, strict=True):
+            _close(x, y, f"{name}: measured")
+        assert len(c.measured) == len(p.measured) == a[0].size
+        for row, other in zip(c.measured, p.measured, strict=True):
+            assert isinstance(row[0], float) and row[0] == other[0]
+            for x, y in zip(row[1:], other[1:], strict=True):
+                _close(x, y, f"{name}: measured row")
 
 
 @pytest.mark.parametrize("name", list(SCENARIOS))

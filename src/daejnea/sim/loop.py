@@ -460,8 +460,7 @@ def _simulate_compiled(plant, parts: tuple, x: np.ndarray, n_steps: int, dt: flo
         sensed.saturated += int(sensor.saturated)
         sensed.rate_limited += int(sensor.rate_limited)
         M = MEAS[:calls].reshape(calls, 4, nv)
-        sensed.measured.extend(zip((k * dt for k in range(calls)), M[:, 0], M[:, 1], M[:, 2], M[:, 3],
-                                   TAU[:calls].copy(), strict=True))
+        sensed.record(np.arange(calls) * dt, M[:, 0], M[:, 1], M[:, 2], M[:, 3], TAU[:calls])
     if where == 1:
         kn.raise_for_status(status, f"at t = {at * dt:.4f} s the controller's compiled law")
     if where == 2:

@@ -275,7 +275,8 @@ class SensedController:
         self._torques: deque = deque(maxlen=sensing.delay + 1)  # held over the last delay + 1 periods
         self._k = 0  # the number of samples so far
         self.saturated = 0
-        self.measured: list = []
+        self._measured: list = []
+        self._recorded: tuple[np.ndarray, ...] | None = None  # a compiled loop's calls, as arrays (record)
         #: Whether the loop passes the hands' wrenches (the controller asks for them, the wrist sensors exist).
         self.wants_wrenches = bool(getattr(controller, "wants_wrenches", False))
         if self.wants_wrenches and sensing.wrist_sensor is None:
@@ -348,6 +349,32 @@ class SensedController:
         self._k += 1
         self.measured.append((float(t), *sensed, np.array(tau, float)))
         return tau
+
+    @property
+    def measured(self) -> list:
+        """Per call, ``(t, q, dq, theta, dtheta, tau)``: what the encoders gave and the torque commanded."""
+        if self._recorded is not None:  # the compiled loop's calls, row by row (in the order they came)
+            self._measured.extend(zip(*(a.tolist() if a.ndim == 1 else a for a in self._recorded), strict=True))
+            self._recorded = None
+        return self._measured
+
+    def record(self, t, q, dq, theta, dtheta, tau) -> None:
+        """Log calls made outside this object (the compiled loop): ``t`` (n,) [s], the measured ``q``, ``dq``,
+        ``theta``, ``dtheta`` and the commanded ``tau`` (n, nv) each, after the calls logged so far."""
+        arrays = (np.array(t, float), *(np.array(a, float) for a in (q, dq, theta, dtheta, tau)))
+        if self._measured or self._recorded is not None:
+            self.measured.extend(zip(arrays[0].tolist(), *arrays[1:], strict=True))
+        else:
+            self._recorded = arrays
+
+    def measured_arrays(self) -> tuple[np.ndarray, ...] | None:
+        """:attr:`measured` as arrays: ``t`` (n,) and ``q``, ``dq``, ``theta``, ``dtheta``, ``tau`` (n, nv);
+        None before the first call."""
+        if self._recorded is not None and not self._measured:
+            return tuple(a.copy() for a in self._recorded)
+        if not self.measured:
+            return None
+        return tuple(np.array(c) for c in zip(*self.measured, strict=True))
 
     def compiled(self, n_steps: int, q0=None):
         """The chain as the compiled loop runs it for a run of ``n_steps`` samples from this controller's start

@@ -310,8 +310,9 @@ def _log(ctrl, sim, robot) -> dict:
     from daejnea.identification.log import log_columns
     from daejnea.sim.sensing import SensedController
 
-    if isinstance(ctrl, SensedController) and ctrl.measured:
-        t, q, dq, th, dth, tau = (np.array(c) for c in zip(*ctrl.measured, strict=True))
+    measured = ctrl.measured_arrays() if isinstance(ctrl, SensedController) else None
+    if measured is not None:
+        t, q, dq, th, dth, tau = measured
     else:
         n = max(1, sim.t.size - 1)  # the last sample repeats the previous torque: not a command
         t, q, dq, th, dth, tau = (a[:n] for a in (sim.t, sim.q, sim.dq, sim.theta, sim.dtheta, sim.tau))
