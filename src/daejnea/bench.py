@@ -7,8 +7,8 @@ median and max per call; the calls of a group are timed in interleaved rounds (o
 turn), so that a drift of the machine's speed moves them alike. The ratio is to one ``pinocchio.rnea``
 call on the same model in the same run, median over median (min over min in brackets: the least
 disturbed batches). A sensed run's step is its loop's CPU time over its control periods (the run's,
-less its plan's); a sweep's runs per second per core, the inverse of one run's CPU time (plan, models
-and loop, as a worker runs it).
+less its plan's; min / median / max over three runs of it, one with ``quick``); a sweep's runs per
+second per core, the inverse of one run's CPU time (plan, models and loop, as a worker runs it).
 """
 
 from __future__ import annotations
@@ -294,6 +294,9 @@ def _pr2_rows(repeats: int) -> tuple[list, dict, dict]:
     t0 = time.thread_time()
     result = run_experiment(sensed, progress=False)
     t_run = time.thread_time() - t0
+    loops = [result.runs["robust"].loop_cpu]  # the same run again (min / median / max over the runs)
+    for _ in range(2 if repeats >= 5 else 0):
+        loops.append(run_experiment(sensed, progress=False).runs["robust"].loop_cpu)
     before = os.environ.get(LOOP_ENV)
     os.environ[LOOP_ENV] = "python"
     try:
@@ -308,7 +311,7 @@ def _pr2_rows(repeats: int) -> tuple[list, dict, dict]:
     t_plan = time.thread_time() - t0
     run = result.runs["robust"]
     steps = run.t.size - 1
-    per_step = run.loop_cpu / steps
+    per_step = Timing(*(float(f(loops)) / steps for f in (np.min, np.median, np.max)))
     per_step_python = python.loop_cpu / steps
     plan = result.planned.plan
     x = (plan.q[10, 0], plan.q[10, 1], plan.theta[10, 0], plan.theta[10, 1])
@@ -317,12 +320,11 @@ def _pr2_rows(repeats: int) -> tuple[list, dict, dict]:
     t_pin = t["pin.rnea"]
     rows = [("PR2 example", "pin.rnea", t_pin, t_pin),
             ("PR2 example", "plant step", t["plant step"], t_pin),
-            ("PR2 example", "sensed robust run, per step", Timing(per_step, per_step, per_step),
-             t_pin),
+            ("PR2 example", "sensed robust run, per step", per_step, t_pin),
             ("PR2 example", "sensed robust run, per step (Python loop)",
              Timing(per_step_python, per_step_python, per_step_python), t_pin)]
     once = {f"PR2 sensed robust run of {scenario.task.duration:g} s ({steps} steps), CPU": t_run,
-            "... of which its plan": t_plan, "... of which its closed loop": run.loop_cpu,
+            "... of which its plan": t_plan, "... of which its closed loop": loops[0],
             "... its closed loop in the Python loop": python.loop_cpu}
     spread = sensed.with_options(model_spread=0.1)
     cpu = []
