@@ -18,11 +18,12 @@ controller). At each control instant ``t_k``, from the plant's true state:
    ``"effort"``: the robot's effort limits);
 6. then its rate is limited (``torque_rate``: a value [N m/s], one per joint, or ``"robot"``: the robot file's
    ``torque_rate`` limits; None, the default: the robot file's where it declares any, as a drive's current loop
-   limits it, and none otherwise; ``inf``, or ``"none"`` in a scenario file: none): each command moves at most ``rate dt`` from the previous one. The first command
-   moves from the plant's initial holding torque when the loop is given one (``initial_torque``, as
-   :func:`~daejnea.study.experiment.run_experiment` does: the torque the springs hold the robot with at
-   ``t = 0``), and is not limited otherwise. The rate limit comes last, so that it holds exactly; a
-   command stays within the saturation whenever the initial torque does.
+   limits it, and none otherwise; ``inf``, or ``"none"`` in a scenario file: none): each command moves at
+   most ``rate dt`` from the previous one. The first command moves from the plant's initial holding torque
+   when the loop is given one (``initial_torque``, as :func:`~daejnea.study.experiment.run_experiment`
+   does: the torque the springs hold the robot with at ``t = 0``), and is not limited otherwise.
+   The rate limit comes last, so that it holds exactly; a command stays within the saturation whenever the
+   initial torque does.
 7. optionally wrist force/torque sensors (``wrist_sensor``: their noise [N, N m], white Gaussian on each of
    the 12 components, from their own generator ``default_rng([seed, 1])``): the hands' wrenches on the object
    of the sample, delayed like the encoders, for a controller that asks for them (``wants_wrenches``; the
@@ -402,11 +403,16 @@ class SensedController:
                 substeps = observer.plant.default_substeps(self._quantize(q, s.link_counts), observer.dt)
             model = kn.Observer(observer.plant.kernel, observer.dt, observer.alpha, observer.beta / observer.dt,
                                 int(substeps), s.delay, n_steps)
-        return kn.Sensor(nv, self.dt, steps[0], steps[1], noise, sigma, s.velocity == "difference",
-                         -1.0 if self._alpha is None else self._alpha, s.delay,
-                         None if self._bounds is None else np.ascontiguousarray(self._bounds, float),
-                         None if self._steps is None else np.ascontiguousarray(self._steps, float),
-                         None if self._command is None else np.ascontiguousarray(self._command, float)), model
+        sensor = kn.Sensor(nv, self.dt, steps[0], steps[1], noise, sigma, s.velocity == "difference",
+                           -1.0 if self._alpha is None else self._alpha, s.delay,
+                           None if self._bounds is None else np.ascontiguousarray(self._bounds, float),
+                           None if self._steps is None else np.ascontiguousarray(self._steps, float),
+                           None if self._command is None else np.ascontiguousarray(self._command, float))
+        if self.wants_wrenches:  # the wrist sensors' noise, from their own generator, as __call__ draws it
+            assert s.wrist_sensor is not None  # checked in __init__
+            wrench_noise = self._wrench_rng.standard_normal((n_steps, 12)) if n_steps > 0 else None
+            sensor.set_wrist(float(s.wrist_sensor), wrench_noise)
+        return sensor, model
 
     def _observe(self, m: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
         """The observer's estimate now, at sample k, from the measurement of sample ``j = max(0, k -
