@@ -4,9 +4,12 @@ the record: the same states to the bit as a period that evaluates it (the paper'
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 import pytest
 
+from daejnea.control.robust import RobustGains
 from daejnea.robots import load_robot
 from daejnea.sim.loop import LOOP_ENV, Push
 from daejnea.sim.plant import Dissipation, ElasticPlant
@@ -71,16 +74,23 @@ SCENARIOS = {
                                        Sensing(torque_limit=60.0),
                                        Dissipation(spring_damping=1.0, viscous=0.2, coulomb=0.5,
                                                    static_friction=0.7)),
+    "robust on wrist sensors": (Task(duration=0.05),
+                                ControlSettings(controllers=("robust",),
+                                                robust=RobustGains(force_weight=30.0, force_integral=40.0)),
+                                Sensing(wrist_sensor=0.1, sigma_q=1e-5, seed=2), None),
 }
 
 
 @pytest.mark.parametrize("name", list(SCENARIOS))
-def test_the_compiled_records_equal_the_python_loops(paper, monkeypatch, name):
+def test_the_compiled_records_equal_the_python_loops(paper, monkeypatch, caplog, name):
     task, control, sensing, losses = SCENARIOS[name]
     scenario = Scenario(paper, task, control, sensing=sensing, dissipation=losses)
     ours: list = []
     theirs: list = []
-    compiled = _simulations(scenario, monkeypatch, log=ours)
+    with caplog.at_level(logging.DEBUG, logger="daejnea.sim.loop"):
+        compiled = _simulations(scenario, monkeypatch, log=ours)
+    assert [r.getMessage() for r in caplog.records if r.name == "daejnea.sim.loop"] == [
+        "simulate: the compiled loop"] * len(control.controllers)
     monkeypatch.setenv(LOOP_ENV, "python")
     python = _simulations(scenario, monkeypatch, log=theirs)
     monkeypatch.delenv(LOOP_ENV)
