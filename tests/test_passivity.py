@@ -59,13 +59,7 @@ def test_the_stored_energy_never_rises_at_rest(paper_arm, error):
            "spread 30%": lambda r: randomly_perturbed_robot(r, 0.3, np.random.default_rng(5))}[error](paper_arm)
     _, plan = _at_rest(own)
     ctrl = PassivityControl(own.closed_chain(), plan, 1e-3)
-    plant = ElasticPlant(paper_arm.closed_chain())
-    nv = paper_arm.nv
-    rng = np.random.default_rng(2)
-    q0 = paper_arm.q0
-    theta0 = plan.theta[0, 0] + 0.02 * rng.normal(size=nv)
-    dq0 = plant.project_velocity(q0, 0.3 * rng.normal(size=nv))
-    sim = plant.simulate(q0, dq0, theta0, 0.3 * rng.normal(size=nv), duration=0.6, dt=1e-3, controller=ctrl)
+    plant, sim = _disturbed_run(paper_arm, plan, ctrl)
     tau_c = ctrl._ff[0] + ctrl.correction  # the constant torque at rest
     e = sim.theta - ctrl.reference(0)
     stored = np.array([plant.energy(sim.q[k], sim.dq[k], sim.theta[k], sim.dtheta[k]) for k in range(sim.t.size)])
@@ -75,6 +69,18 @@ def test_the_stored_energy_never_rises_at_rest(paper_arm, error):
     # measured: the energy falls by 3-6 J over the run; the largest step up is -0.0 (round-off, ~1e-10 J)
     assert stored[0] - stored[-1] > 0.5
     assert rise.max() < 1e-7 * (stored[0] - stored[-1])
+
+
+def _disturbed_run(paper_arm, plan, ctrl):
+    """``(plant, 0.6 s of the plant under ctrl)`` from the plan's rest disturbed at random (seed 2)."""
+    plant = ElasticPlant(paper_arm.closed_chain())
+    nv = paper_arm.nv
+    rng = np.random.default_rng(2)
+    q0 = paper_arm.q0
+    theta0 = plan.theta[0, 0] + 0.02 * rng.normal(size=nv)
+    dq0 = plant.project_velocity(q0, 0.3 * rng.normal(size=nv))
+    return plant, plant.simulate(q0, dq0, theta0, 0.3 * rng.normal(size=nv), duration=0.6, dt=1e-3,
+                                 controller=ctrl)
 
 
 @pytest.mark.parametrize("error", ["+30%", "-30%", "spread 30%"])
@@ -88,13 +94,7 @@ def test_with_torque_feedback_the_stored_energy_never_rises_at_rest(paper_arm, e
     kT = 9.0
     _, plan = _at_rest(own)
     ctrl = PassivityControl(own.closed_chain(), plan, 1e-3, PassivityGains(torque_feedback=kT))
-    plant = ElasticPlant(paper_arm.closed_chain())
-    nv = paper_arm.nv
-    rng = np.random.default_rng(2)
-    q0 = paper_arm.q0
-    theta0 = plan.theta[0, 0] + 0.02 * rng.normal(size=nv)
-    dq0 = plant.project_velocity(q0, 0.3 * rng.normal(size=nv))
-    sim = plant.simulate(q0, dq0, theta0, 0.3 * rng.normal(size=nv), duration=0.6, dt=1e-3, controller=ctrl)
+    plant, sim = _disturbed_run(paper_arm, plan, ctrl)
     # the constant torque of the shaped motors: (tau_d + K_T tau_e_d) / (1 + K_T) + tau_c
     tau_0 = (ctrl._ff[0] + kT * ctrl._tau_e[0]) / (1.0 + kT) + ctrl.correction
     e = sim.theta - ctrl.reference(0)
