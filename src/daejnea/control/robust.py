@@ -251,7 +251,7 @@ class RobustTracking:
         self._Hf = G[:, izf]
         self._zf = np.zeros(izf.stop - izf.start)
         #: Whether the internal wrench's integral reads the hands' wrist force/torque sensors (the loop passes
-        #: their wrenches ``F`` to :meth:`__call__`) instead of the joint deflections through the model.
+        #: their wrenches ``F`` to the call) instead of the joint deflections through the model.
         self.wants_wrenches = bool(wrench_sensor) and self._CK is not None
         if self.wants_wrenches:  # the planned hand wrenches ON the object (T, 12), base axes, and the bases U
             from daejnea.control.internal_force import internal_bases, internal_force_map
