@@ -137,6 +137,23 @@ def _read_torque_rate(table, key: str):
     return table.number(key, unit="N m/s", positive=True)
 
 
+def _per_joint(name: str, value, robot_key: str, what: str, nv: int, robot_values) -> np.ndarray | None:
+    """A per-joint limit of the chain as (nv,) values: None stays None, ``robot_key`` takes the robot's
+    ``robot_values`` (its ``what`` limits), one value applies to every joint."""
+    if value is None:
+        return None
+    if isinstance(value, str) and value == robot_key:
+        if robot_values is None:
+            raise ParameterError(f"sensing {name} = \"{robot_key}\" needs the robot's {what} limits")
+        out = np.asarray(robot_values, float)
+    else:
+        out = np.broadcast_to(np.asarray(value, float), (nv,)).copy() if np.ndim(value) == 0 \
+            else np.asarray(value, float)
+    if out.shape != (nv,):
+        raise ShapeError(f"sensing {name}: expected 1 or {nv} values, got {out.size}")
+    return out
+
+
 #: Each field's check and conversion, in the order of the fields.
 _CHECKS = {"link_counts": _counts, "motor_counts": _counts,
            "sigma_q": lambda n, v: _sigma(n, v, "rad"), "sigma_theta": lambda n, v: _sigma(n, v, "rad"),
@@ -203,18 +220,7 @@ class Sensing:
 
     def torque_bounds(self, nv: int, effort=None) -> np.ndarray | None:
         """The (nv,) saturation [N m] (``effort``: the robot's effort limits, inf where none), or None."""
-        if self.torque_limit is None:
-            return None
-        if self.torque_limit == "effort":
-            if effort is None:
-                raise ParameterError("sensing torque_limit = \"effort\" needs the robot's effort limits")
-            bounds = np.asarray(effort, float)
-        else:
-            bounds = np.broadcast_to(np.asarray(self.torque_limit, float), (nv,)).copy() \
-                if np.ndim(self.torque_limit) == 0 else np.asarray(self.torque_limit, float)
-        if bounds.shape != (nv,):
-            raise ShapeError(f"sensing torque_limit: expected 1 or {nv} values, got {bounds.size}")
-        return bounds
+        return _per_joint("torque_limit", self.torque_limit, "effort", "effort", nv, effort)
 
     def torque_rates(self, nv: int, robot_rate=None) -> np.ndarray | None:
         """The (nv,) torque-rate limit [N m/s] (``robot_rate``: the robot file's ``torque_rate`` limits, inf
@@ -223,16 +229,7 @@ class Sensing:
         if self.torque_rate is None:  # the robot file's limits where it declares any (a drive's own limit)
             declared = robot_rate is not None and bool(np.isfinite(np.asarray(robot_rate, float)).any())
             return np.asarray(robot_rate, float).copy() if declared else None
-        if self.torque_rate == "robot":
-            if robot_rate is None:
-                raise ParameterError("sensing torque_rate = \"robot\" needs the robot's torque_rate limits")
-            rates = np.asarray(robot_rate, float)
-        else:
-            rates = np.broadcast_to(np.asarray(self.torque_rate, float), (nv,)).copy() \
-                if np.ndim(self.torque_rate) == 0 else np.asarray(self.torque_rate, float)
-        if rates.shape != (nv,):
-            raise ShapeError(f"sensing torque_rate: expected 1 or {nv} values, got {rates.size}")
-        return rates
+        return _per_joint("torque_rate", self.torque_rate, "robot", "torque_rate", nv, robot_rate)
 
     def describe(self) -> dict:
         return describe(self)
