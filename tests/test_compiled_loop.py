@@ -160,14 +160,17 @@ def test_the_model_observer_compiled_equals_python(paper, monkeypatch, caplog, c
     _same_runs(compiled, python)
 
 
-@pytest.mark.parametrize("control, sensing, reason", [
-    (ControlSettings(controllers=("passivity",)), Sensing(), "the controller (PassivityControl) has no compiled law"),
+@pytest.mark.parametrize("options, reason", [
+    ({}, "the controller (function) has no compiled law"),
+    ({"jerk": True}, "the jerk is logged"),
 ])
-def test_the_python_loop_runs_what_is_not_compiled(paper, caplog, control, sensing, reason):
-    """Passivity control is left to the Python loop, which says why at debug level."""
-    scenario = Scenario(paper, Task(duration=0.02), control, sensing=sensing)
+def test_the_python_loop_runs_what_is_not_compiled(paper, caplog, options, reason):
+    """What the compiled loop does not take is left to the Python loop, which says why at debug level."""
+    from daejnea.sim.plant import ElasticPlant
+
+    plant = ElasticPlant(paper.closed_chain())
     with caplog.at_level(logging.DEBUG, logger="daejnea.sim.loop"):
-        run_experiment(scenario, progress=False)
+        plant.simulate(paper.q0, duration=0.005, controller=lambda t, *x: np.zeros(paper.nv), **options)
     assert [r.getMessage() for r in caplog.records if r.name == "daejnea.sim.loop"] == [
         f"simulate: the Python loop ({reason})"]
 

@@ -114,8 +114,9 @@ PlanProblem = _core.PlanProblem
 rnea, rnea_batch, rotation_series, wrench = _core.rnea, _core.rnea_batch, _core.rotation_series, _core.wrench
 ejnea = _core.ejnea
 #: The compiled closed loop (loop.hpp): a run (``closed_loop``), its control laws (``Law``: ``RobustLaw``,
-#: ``FLLaw``, ``CTLaw``), its sensing chain (``Sensor``) and model observer (``Observer``).
+#: ``FLLaw``, ``CTLaw``, ``PassivityLaw``), its sensing chain (``Sensor``) and model observer (``Observer``).
 closed_loop, Law, RobustLaw, FLLaw, CTLaw = _core.closed_loop, _core.Law, _core.RobustLaw, _core.FLLaw, _core.CTLaw
+PassivityLaw = _core.PassivityLaw
 Sensor, Observer = _core.Sensor, _core.Observer
 #: What a kernel reports (status.hpp), an :class:`enum.IntEnum`: OK (0), NON_FINITE, SINGULAR, UNCONVERGED,
 #: FALLBACK.
@@ -127,7 +128,8 @@ __all__ = [
     "PackedFrame", "PackedModel", "Plant", "PlanProblem", "Status", "contiguous_rows", "crba",
     "ejnea", "forces", "frame", "frame_motion", "grasp_series", "hand_rows", "hand_velocities", "ik_step",
     "log6", "motion_forces", "packed", "raise_for_status", "rnea", "rnea_batch",
-    "current", "MODEL_CHECK", "closed_loop", "Law", "RobustLaw", "FLLaw", "CTLaw", "Sensor", "Observer",
+    "current", "MODEL_CHECK", "closed_loop", "Law", "RobustLaw", "FLLaw", "CTLaw", "PassivityLaw", "Sensor",
+    "Observer",
     "rotation_series", "wrench", "wrench_rows",
 ]
 

@@ -704,6 +704,29 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
       }, nb::keep_alive<1, 2>(), "model"_a, "qd"_a, "Fd"_a, "Kp"_a, "Kd"_a, "heads"_a, "friction"_a.none(),
          "The law on the rigid model (packed, the armature B): the plan's q_d .. q_d'' (T, 3, nv) and F_d (T, 12), "
          "the gains, the hands' packed-wrench heads (2, 6) and the friction along the plan (or None)");
+  nb::class_<dk::PassivityLaw, dk::Law>(m, "PassivityLaw",
+                                        "The passivity controller's law (loop.hpp): motor-side impedance and the "
+                                        "integrals' corrections tau_c")
+      .def("__init__", [](dk::PassivityLaw* self, In ff, In qd, In thd, In moving, In tau_ed, In K, In Kinv, In Kt,
+                          In D, In NKy, In Nt, In CK, In JtU, In z, In zf, In tc, int last, double dt, double KT) {
+        const std::size_t T = ff.ndim() == 2 ? ff.shape(0) : 0, nv = ff.ndim() == 2 ? ff.shape(1) : 0;
+        const std::size_t r = z.size();
+        if (T < 1 || r < 1 || qd.size() != 2 * nv * T || thd.size() != 2 * nv * T || moving.size() != T ||
+            tau_ed.size() != nv * T || K.size() != nv || Kinv.size() != nv || Kt.size() != nv * nv ||
+            D.size() != nv * nv || NKy.size() != nv * r || Nt.size() != r * nv || CK.size() != 6 * nv ||
+            JtU.size() != 6 * nv || zf.size() != 6 || tc.size() != nv || !(dt > 0.0) || !(KT >= 0.0))
+          throw std::invalid_argument("PassivityLaw: expected ff (T, nv), qd, thd (T, 2, nv), moving (T), tau_ed (T, nv), "
+                                      "K, Kinv (nv), Kt, D (nv, nv), NKy (nv, r), Nt (r, nv), CK (6, nv), JtU (nv, 6), "
+                                      "z (r), zf (6), tc (nv), dt > 0, KT >= 0");
+        new (self) dk::PassivityLaw(static_cast<int>(nv), static_cast<int>(T), static_cast<int>(r), dt, KT, ff.data(),
+                                    qd.data(), thd.data(), moving.data(), tau_ed.data(), K.data(), Kinv.data(),
+                                    Kt.data(), D.data(), NKy.data(), Nt.data(), CK.data(), JtU.data(), z.data(),
+                                    zf.data(), tc.data(), last);
+      }, "ff"_a, "qd"_a, "thd"_a, "moving"_a, "tau_ed"_a, "K"_a, "Kinv"_a, "Kt"_a, "D"_a, "NKy"_a, "Nt"_a, "CK"_a,
+         "JtU"_a, "z"_a, "zf"_a, "tc"_a, "last"_a, "dt"_a, "KT"_a,
+         "The law from the controller's arrays (copied): feedforward ff, the plan's q_d, q_d' and theta_d, theta_d', "
+         "where it moves, the elastic torques tau_e_d, the joints' K and K^-1, the gains K_theta, D_theta, the "
+         "integrals' maps, their state z, z_f, tau_c and the last sample integrated, the torque feedback K_T");
   nb::class_<dk::Sensor>(m, "Sensor", "The compiled loop's sensing chain (loop.hpp)")
       .def("__init__", [](dk::Sensor* self, int nv, double dt, double link_step, double motor_step,
                           const nb::object& noise, In sigma, bool difference, double alpha, int delay,

@@ -277,6 +277,79 @@ struct CTLaw : Law {
   }
 };
 
+// The passivity-based impedance controller (daejnea/control/passivity.py) on the motor side, with the plan's
+// tau_d,k (mid-period), theta_d,k, theta_d,k' and the corrections tau_c:
+//   u = tau_c + K_theta (theta_d + K^-1 tau_c - theta) + D_theta (theta_d' - theta'),
+//   tau = tau_d,k + u, or with the torque feedback K_T > 0: tau = tau_d,k + K_T (tau_e_d,k - K (theta - q)) + (1 + K_T) u;
+// tau_c = (integral N K_y) z + (force_integral J^T U) z_f with z += dt N^T e_q and z_f += dt C K (e_theta - e_q),
+// once per sample while the plan moves (moving_k != 0), e = desired - measured.
+struct PassivityLaw : Law {
+  int nv, T, r;  // joints, plan samples, the closure's tangent dimension
+  double dt, KT;
+  std::vector<double> ff, qd, thd, moving, tau_ed, K, Kinv, Kt, D, NKy, Nt, CK, JtU, z, zf, tc, eq, ef, a, b;
+  int last;  // the last sample integrated (-1: none)
+  PassivityLaw(int nv_, int T_, int r_, double dt_, double KT_, const double* ff_, const double* qd_,
+               const double* thd_, const double* moving_, const double* tau_ed_, const double* K_,
+               const double* Kinv_, const double* Kt_, const double* D_, const double* NKy_, const double* Nt_,
+               const double* CK_, const double* JtU_, const double* z0, const double* zf0, const double* tc0,
+               int last_)
+      : nv(nv_), T(T_), r(r_), dt(dt_), KT(KT_), ff(ff_, ff_ + static_cast<std::size_t>(T_) * nv_),
+        qd(qd_, qd_ + static_cast<std::size_t>(T_) * 2 * nv_), thd(thd_, thd_ + static_cast<std::size_t>(T_) * 2 * nv_),
+        moving(moving_, moving_ + T_), tau_ed(tau_ed_, tau_ed_ + static_cast<std::size_t>(T_) * nv_), K(K_, K_ + nv_),
+        Kinv(Kinv_, Kinv_ + nv_), Kt(Kt_, Kt_ + nv_ * nv_), D(D_, D_ + nv_ * nv_), NKy(NKy_, NKy_ + nv_ * r_),
+        Nt(Nt_, Nt_ + r_ * nv_), CK(CK_, CK_ + 6 * nv_), JtU(JtU_, JtU_ + nv_ * 6), z(z0, z0 + r_), zf(zf0, zf0 + 6),
+        tc(tc0, tc0 + nv_), eq(nv_), ef(nv_), a(nv_), b(nv_), last(last_) {}
+  int samples() const override { return T; }
+  Status command(int k, const double* q, const double* dq, const double* th, const double* dth,
+                 double* tau) override {
+    const double* m[4] = {q, dq, th, dth};
+    for (int c = 0; c < 4; ++c)
+      if (!all_finite(m[c], nv)) return Status::NON_FINITE;
+    const double* qk = qd.data() + static_cast<std::size_t>(k) * 2 * nv;   // q_d, q_d'
+    const double* tk = thd.data() + static_cast<std::size_t>(k) * 2 * nv;  // theta_d, theta_d'
+    if (k != last) {  // the integrals, once per sample, while the plan moves
+      if (moving[k] != 0.0) {
+        for (int i = 0; i < nv; ++i) {
+          eq[i] = qk[i] - q[i];
+          ef[i] = (tk[i] - th[i]) - eq[i];
+        }
+        for (int c = 0; c < r; ++c) {
+          double s = 0.0;
+          for (int i = 0; i < nv; ++i) s += Nt[nv * c + i] * eq[i];
+          z[c] += product(dt, s);
+        }
+        for (int c = 0; c < 6; ++c) {
+          double s = 0.0;
+          for (int i = 0; i < nv; ++i) s += CK[nv * c + i] * ef[i];
+          zf[c] += product(dt, s);
+        }
+        for (int i = 0; i < nv; ++i) {
+          double s = 0.0, f = 0.0;
+          for (int c = 0; c < r; ++c) s += NKy[r * i + c] * z[c];
+          for (int c = 0; c < 6; ++c) f += JtU[6 * i + c] * zf[c];
+          tc[i] = s + f;
+        }
+      }
+      last = k;
+    }
+    for (int i = 0; i < nv; ++i) {
+      a[i] = (tk[i] + product(Kinv[i], tc[i])) - th[i];  // theta_r - theta
+      b[i] = tk[nv + i] - dth[i];
+    }
+    const double* f = ff.data() + static_cast<std::size_t>(k) * nv;
+    const double* te = tau_ed.data() + static_cast<std::size_t>(k) * nv;
+    for (int i = 0; i < nv; ++i) {
+      double ka = 0.0, db = 0.0;
+      for (int c = 0; c < nv; ++c) ka += Kt[nv * i + c] * a[c];
+      for (int c = 0; c < nv; ++c) db += D[nv * i + c] * b[c];
+      const double u = (tc[i] + ka) + db;
+      tau[i] = KT == 0.0 ? f[i] + u
+                         : (f[i] + product(KT, te[i] - product(K[i], th[i] - q[i]))) + product(1.0 + KT, u);
+    }
+    return Status::OK;
+  }
+};
+
 // The measurement and actuation chain (daejnea/sim/sensing.py, SensedController without an observer):
 // noise (drawn up front, (n, 4, nv): q, theta, q', theta'), encoders, differencing, low-pass filter, delay;
 // then the torque saturated and rate limited.

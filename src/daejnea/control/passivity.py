@@ -277,6 +277,20 @@ class PassivityControl:
         # torque feedback: tau = (1 + K_T) u_theta - K_T tau_e with u_theta = B_theta theta_d'' + tau_e_d + u
         return self._ff[k] + self._KT * (self._tau_e[k] - self._K * (theta - q)) + (1.0 + self._KT) * u
 
+    def compiled(self):
+        """The law as the compiled closed loop runs it (``daejnea._kernels.PassivityLaw``, loop.hpp): the design
+        as this controller holds it (its gains and maps, the plan's arrays copied) and its integrals from where
+        this controller is now."""
+        from daejnea import _kernels as kn
+
+        def c(a):
+            return np.ascontiguousarray(a, dtype=float)
+
+        return kn.PassivityLaw(c(self._ff), c(self._qd), c(self._thd), c(self._moving), c(self._tau_e), c(self._K),
+                               c(self._Kinv), c(self.stiffness), c(self.damping), c(self._NKy), c(self._Nt),
+                               c(self._CK), c(self._JtU), c(self._z), c(self._zf), c(self._tau_c), int(self._last),
+                               float(self._dt), float(self._KT))
+
 
 
 def gravity_stiffness(system, q, N, tau_e, h: float = 1e-3) -> np.ndarray:
