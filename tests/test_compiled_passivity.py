@@ -149,3 +149,18 @@ def test_a_bad_design_array_is_refused_in_one_line(paper):
         kn.PassivityLaw(z((T, nv)), z((T, 2, nv)), z((T, 2, nv)), z(T), z((T, nv)), z(nv), z(nv), z((nv, nv)),
                         z((nv, nv)), z((nv, 4)), z((4, nv)), z((6, nv)), z((nv, 6)), z(4), z(5), z(nv), -1, 1e-3, 0.0)
 
+
+
+def test_a_plan_that_does_not_start_at_zero_is_refused_as_the_python_loop_refuses_it(paper):
+    from dataclasses import replace
+
+    from daejnea.core.errors import ParameterError
+    from daejnea.planning.planner import Planner
+
+    system = paper.closed_chain()
+    trajectory = Scenario(paper).task.motion.trajectory(system.object_pose(paper.q0))
+    plan = Planner(system).plan(trajectory, np.arange(0, 0.0105, 1e-3), progress=False)
+    late = replace(plan, t=plan.t + 0.5)
+    plant = ElasticPlant(system)
+    with pytest.raises(ParameterError, match=r"called at t = 0.0 s, which is not a sample of its plan \(t = 0.5"):
+        plant.simulate(paper.q0, duration=0.005, controller=PassivityControl(system, late, 1e-3))

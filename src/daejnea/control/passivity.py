@@ -280,8 +280,14 @@ class PassivityControl:
     def compiled(self):
         """The law as the compiled closed loop runs it (``daejnea._kernels.PassivityLaw``, loop.hpp): the design
         as this controller holds it (its gains and maps, the plan's arrays copied) and its integrals from where
-        this controller is now."""
+        this controller is now; None for a plan that does not start at t = 0, whose sample k the loop's t_k = k dt
+        is not: the Python loop says so)."""
         from daejnea import _kernels as kn
+
+        try:
+            self._samples.index(0.0)
+        except ParameterError:
+            return None
 
         def c(a):
             return np.ascontiguousarray(a, dtype=float)
