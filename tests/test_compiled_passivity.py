@@ -164,3 +164,6 @@ def test_a_plan_that_does_not_start_at_zero_is_refused_as_the_python_loop_refuse
     plant = ElasticPlant(system)
     with pytest.raises(ParameterError, match=r"called at t = 0.0 s, which is not a sample of its plan \(t = 0.5"):
         plant.simulate(paper.q0, duration=0.005, controller=PassivityControl(system, late, 1e-3))
+    with pytest.raises(ParameterError, match=r"loop = \"compiled\" but the controller \(PassivityControl\) has "
+                                             r"options or a plan its compiled law does not take"):
+        plant.simulate(paper.q0, duration=0.005, controller=PassivityControl(system, late, 1e-3), loop="compiled")

@@ -418,7 +418,7 @@ def compiled_parts(plant, controller, n_steps: int, dt: float, q0=None) -> tuple
         return "the observer's model plant has no compiled kernel"
     law = export()
     if law is None:
-        return f"the controller ({type(inner).__name__}) has options its compiled law does not take"
+        return f"the controller ({type(inner).__name__}) has options or a plan its compiled law does not take"
     if law.samples < n_steps:
         return "the controller's plan is shorter than the run"
     sensor = observer = None
