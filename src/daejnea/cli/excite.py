@@ -37,8 +37,10 @@ def run(args: argparse.Namespace) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(scenario_text(robot, points, duration=args.duration, dt=args.dt, squeeze=args.squeeze, out=out,
                                  seed=args.seed, scale=scale))
+    stretch = max(float(p.get("stretch", 1.0)) for p in points)
     print(f"wrote {out}: {len(points)} waypoints over {args.duration:g} s within the limits of {robot.name} "
-          f"(phase amplitudes x{scale:.3g} or more); run it (`daejnea simulate --scenario {out}`), then "
+          f"(phase timings stretched x{stretch:.3g} at most, amplitudes x{scale:.3g} or more); run it "
+          f"(`daejnea simulate --scenario {out}`), then "
           f"`daejnea identify` its log")
     return 0
 

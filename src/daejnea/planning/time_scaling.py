@@ -119,14 +119,18 @@ def within_margin(limits: JointLimits, margin: float, rest: np.ndarray | None = 
 
 
 def retime(plan_of: Callable[[int], Plan], limits: JointLimits, periods: int, timing: str, *,
-           ignore: frozenset = frozenset(), margin: float = 0.0) -> Retiming:
+           ignore: frozenset = frozenset(), margin: float = 0.0, max_stretch: float = MAX_STRETCH) -> Retiming:
     """The timing of a task under ``limits`` (but the ``(joint, kind)`` pairs of ``ignore``). ``plan_of(N)``
     plans the task retimed to ``N`` periods (the given timing is ``periods``); ``timing`` one of
     :data:`TIMINGS`. ``"scaled"`` and ``"fastest"`` aim at the drive limits less ``margin``
     (:func:`within_margin`, the torque at rest that of the task's own plan's first sample); the outcome's
-    ``violations`` are those of the limits themselves (``"as-given"`` is checked against them alone)."""
+    ``violations`` are those of the limits themselves (``"as-given"`` is checked against them alone).
+    ``max_stretch`` (> 1): the longest stretch and the largest speed-up tried; a task that needs more is
+    returned at that stretch, with its violations."""
     if timing not in TIMINGS:
         raise ParameterError(f"timing: {timing!r} is not one of {', '.join(TIMINGS)}")
+    if not (math.isfinite(max_stretch) and max_stretch > 1.0):
+        raise ParameterError(f"max_stretch: {max_stretch!r} is not a finite number > 1")
     target = limits
     found: dict[int, tuple[list, list, dict]] = {}  # per N tried: its violations, those of target, target ratios
     kept: dict[int, Plan] = {}  # the plans still needed: the latest feasible one and the latest tried
@@ -166,7 +170,7 @@ def retime(plan_of: Callable[[int], Plan], limits: JointLimits, periods: int, ti
         return done(periods)
     if any(v.kind == "position" for v in found[periods][1]):  # the path's: no timing helps
         return done(periods)
-    longest, shortest = math.ceil(periods * MAX_STRETCH), max(1, math.floor(periods / MAX_STRETCH))
+    longest, shortest = math.ceil(periods * max_stretch), max(1, math.floor(periods / max_stretch))
     # the smallest feasible N (the limits grow as N shrinks): a bracket bad < good, bad infeasible
     good: int | None = periods if feasible else None
     bad: int | None = None if feasible else periods
