@@ -1,18 +1,18 @@
 """The identification table (docs/identification.md): excite, simulate at realistic sensing, identify, on
 four dual arms.
 
-    python scripts/identify_study.py [--draws 20] [--workers 2] [--out daejnea-out/identify_study]
+    python scripts/identify_study.py [--draws 20] [--workers 2] [--duration 20] [--out daejnea-out/identify_study]
 
-For each robot (the paper's, Baxter, the PR2 example, the TALOS light-wrist example) and each draw, the
-true robot is its robot file with every joint's K and B and the payload's mass off by their own uniform
-random fraction within +-10%. The excitation motion of ``daejnea excite`` (10 s, computed on the
-robot file) runs on that true plant under the robust controller with the robot file as its model, at
-realistic sensing (20-bit encoders on both sides, differenced velocities, noise 1e-5 rad and 1e-3
-rad/s); ``daejnea identify`` then reads the log. Reported: the error of K and B (median over the
-joints and draws, and the worst joint) where identify determined them, how many K and B values it
-left at the prior's (not determined), and the error of the payload's mass; then the robot's own task tracked
-by fl and by robust with the identified model and with the true one, at the same sensing: the median
-and max over the draws of the late max object error.
+For each robot (the paper's, Baxter, the PR2 example, the TALOS light-wrist example) and each draw, the true
+robot is its robot file with every joint's K and B and the payload's mass off by their own uniform random
+fraction within +-10%. The excitation motion of ``daejnea excite`` (one pass of ``--duration`` s, its
+default 20 s, computed on the robot file) runs on that true plant under the robust controller with the robot
+file as its model, at realistic sensing (20-bit encoders on both sides, differenced velocities, noise 1e-5
+rad and 1e-3 rad/s); ``daejnea identify`` then reads the log. Reported: the error of K and B (median over
+the joints and draws, and the worst joint) where identify determined them, how many K and B values it left
+at the prior's (not determined), and the error of the payload's mass; then the robot's own task tracked by
+fl and by robust with the identified model and with the true one, at the same sensing: the median and max
+over the draws of the late max object error.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import csv
 import functools
+import os
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -37,6 +38,10 @@ ROBOTS = {  # label: (robot, the task's scenario file or None for the paper's mo
 }
 
 
+#: The excitation pass [s] (``--duration``; the workers read it from the environment).
+DURATION_ENV = "DAEJNEA_IDENTIFY_STUDY_DURATION"
+
+
 @functools.cache
 def _setup(label):
     from daejnea.identification.excite import excitation_scenario
@@ -45,7 +50,7 @@ def _setup(label):
 
     spec, task = ROBOTS[label]
     prior = load_robot(spec)
-    _, excite, _ = excitation_scenario(prior, duration=10.0)
+    _, excite, _ = excitation_scenario(prior, duration=float(os.environ.get(DURATION_ENV, "20")))
     return prior, excite, Scenario(prior) if task is None else load_scenario(task)
 
 
@@ -135,12 +140,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--draws", type=int, default=20)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--duration", type=float, default=20.0, help="the excite pass [s]")
     parser.add_argument("--out", default="daejnea-out/identify_study")
     parser.add_argument("--table", default=None, metavar="RESULTS.csv", help="print the table of a finished study")
     args = parser.parse_args()
     if args.table:
         print("\n".join(table(read_rows(args.table))))
         return
+    os.environ[DURATION_ENV] = repr(args.duration)
     jobs = [(label, d) for label in ROBOTS for d in range(args.draws)]
     out = Path(args.out)
     start = time.perf_counter()

@@ -23,9 +23,11 @@ import pinocchio as pin
 OUTSIDE = Path(__file__).resolve().parent / "limits_robots"
 
 
-def self_motion(robot, q: np.ndarray, arm: int, *, step: float = 2e-3, most: int = 20000) -> list[np.ndarray]:
+def self_motion(robot, q: np.ndarray, arm: int, *, step: float = 2e-3,
+                most: int = 20000) -> tuple[list[np.ndarray], list[str], list[int]]:
     """The configurations along arm ``arm``'s self-motion from ``q`` (its hand held where it is), both ways,
-    each way until one of the arm's joints reaches a limit, or the curve returns to ``q``."""
+    each way until one of the arm's joints reaches a limit, or the curve returns to ``q``; why each way
+    ended, and the index of each way's last configuration."""
     system = robot.closed_chain()
     m, d = system.model, system.model.createData()
     fid, idx = system.frame_ids[arm], robot.arm_v_idx[arm]
@@ -36,7 +38,7 @@ def self_motion(robot, q: np.ndarray, arm: int, *, step: float = 2e-3, most: int
     def jac(x):
         return pin.computeFrameJacobian(m, d, x, fid, pin.LOCAL)[:, idx]
 
-    out = []
+    out, ends, last = [], [], []
     for sign in (1.0, -1.0):
         x, prev = q.copy(), None
         for i in range(most):
@@ -57,18 +59,24 @@ def self_motion(robot, q: np.ndarray, arm: int, *, step: float = 2e-3, most: int
             inside = (x[idx] >= lo - 1e-9) & (x[idx] <= hi + 1e-9)
             out.append(x.copy())
             if i > 10 and np.linalg.norm(x[idx] - q[idx]) < 2 * step:
-                return out  # the curve closed
-            if not np.all(inside | ((q[idx] < lo) | (q[idx] > hi))):
-                break  # another joint at its limit
-    return out
+                return out, ends + ["the curve closed"], last + [len(out) - 1]
+            stop = ~inside & ~((q[idx] < lo) | (q[idx] > hi))
+            if np.any(stop):  # another joint at its limit
+                ends.append(f"{robot.joint_names[idx[int(np.argmax(stop))]]} at its limit after {i * step:.3g} rad")
+                break
+        else:
+            ends.append(f"{most} steps")
+        last.append(len(out) - 1)
+    return out, ends, last
 
 
 def main() -> None:
+    from limits_study import task
+
     from daejnea.robots import load_robot
     from daejnea.study.control import ControlSettings
     from daejnea.study.experiment import plan_scenario
     from daejnea.study.scenario import Scenario
-    from limits_study import task
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("robot", nargs="?", default=str(OUTSIDE / "tiago_dual.toml"))
@@ -86,7 +94,9 @@ def main() -> None:
     arm = 0 if j in robot.arm_v_idx[0] else 1
     print(f"{robot.joint_names[j]}: {beyond[i, j]:.4g} rad beyond its limit at t = {planned.plan.t[i]:.3f} s "
           f"(limits [{lo[j]:.4g}, {hi[j]:.4g}] rad, plan {q[i, j]:.4g} rad)")
-    curve = np.array(self_motion(robot, q[i].copy(), arm))
+    points, ends, last = self_motion(robot, q[i].copy(), arm)
+    curve = np.array(points)
+    print("each way along the self-motion ends with " + "; ".join(ends))
     k = list(robot.arm_v_idx[arm]).index(j)
     values = curve[:, robot.arm_v_idx[arm]][:, k]
     others = np.delete(curve[:, robot.arm_v_idx[arm]], k, axis=1)
@@ -95,6 +105,10 @@ def main() -> None:
     print(f"self-motion of arm {arm} at that sample: {len(curve)} points, the joint between {values.min():.4g} and "
           f"{values.max():.4g} rad; with the arm's other joints inside their limits: "
           f"{values[ok].min():.4g} .. {values[ok].max():.4g} rad" if ok.any() else "none inside")
+    gap = np.abs(values - np.clip(values, lo[j], hi[j]))
+    m = int(np.argmin(np.where(ok, gap, np.inf)))
+    print(f"the joint nearest its range at point {m} of {len(curve)} ({'an end' if m in last else 'inside'} of the "
+          f"curve): {gap[m]:.3g} rad beyond its limit (the plan: {beyond[i, j]:.3g} rad)")
     inside = ok & (values >= lo[j]) & (values <= hi[j])
     print("a configuration within every limit of the arm holds the hand there" if inside.any() else
           "no configuration on that self-motion has the joint inside while the others are: the refusal is right")
