@@ -271,8 +271,8 @@ def _build_pass(robot, planner, at_rest: frozenset, rng, aims: np.ndarray, *, du
             points: list[dict] = []
             n0, q = built.ends[-1], built.q_end[-1]
             failed = None
-            sections = [(back, given)] if given is not None else [(s, None) for s in _sections(segments)]
-            sections += [] if given is not None else [(back, reserve)]  # checked, not kept: the pass's end
+            sections: list[tuple[list, int | None]] = [(back, given)] if given is not None else [
+                (s, None) for s in _sections(segments)] + [(back, reserve)]  # the way back: checked, not kept
             for k, (section, fixed) in enumerate(sections):
                 def plan_of(n: int, a: float = amplitude, start: int = n0, q_init=q, sec=section,
                             before=built.points + points):
