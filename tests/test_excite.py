@@ -61,3 +61,11 @@ def test_a_drive_limit_is_met_by_stretching_the_phase(paper_pass, kind):
                      closure_residual=None)
     use = limit_ratios(limits, window)[kind]
     assert 1.0 - LIMIT_MARGIN - 0.03 <= use <= 1.0 - LIMIT_MARGIN + 1e-9, use
+
+
+@pytest.mark.parametrize("bad", [{"max_stretch": 0.5}, {"max_stretch": float("nan")}, {"attempts": 0}])
+def test_bad_settings_get_one_line(bad):
+    from daejnea.core.errors import ParameterError
+
+    with pytest.raises(ParameterError, match=f"excite: {next(iter(bad))} must be"):
+        excitation_scenario(load_robot("paper"), **bad)

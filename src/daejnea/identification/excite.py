@@ -213,10 +213,9 @@ def _sections(segments) -> list[list]:
 
 def _section_points(section, t0: float, seconds: float, amplitude: float, reach: float, turn: float,
                     phase: int) -> list[dict]:
-    """A section's waypoints (dicts: ``t`` [s], ``xyz`` [m], ``rpy`` [rad], ``stop``, ``phase``, ``amplitude``
-    and ``stretch`` 1)
-    from ``t0`` [s], its own timing (``section``, segments of :func:`_phase_segments`) stretched uniformly to
-    ``seconds``."""
+    """A section's waypoints from ``t0`` [s], its own timing (``section``, segments of :func:`_phase_segments`)
+    stretched uniformly to ``seconds``: dicts ``t`` [s], ``xyz`` [m], ``rpy`` [rad], ``stop``, ``phase``,
+    ``amplitude`` and ``stretch`` (1 here; the caller sets it)."""
     own = float(sum(d for d, _, _ in section))
     out, t = [], 0.0
     for d, x, stop in section:
@@ -386,6 +385,8 @@ def excitation_scenario(robot, *, duration: float = Excitation.duration, dt: flo
         raise ParameterError(f"excite: draws must be a positive integer, got {draws!r}")
     if isinstance(attempts, bool) or not isinstance(attempts, int) or attempts < 1:
         raise ParameterError(f"excite: attempts must be a positive integer, got {attempts!r}")
+    if not (math.isfinite(max_stretch) and max_stretch >= 1.0):
+        raise ParameterError(f"excite: max_stretch must be a finite number >= 1 (1: no stretch), got {max_stretch!r}")
     # a limit the robot crosses holding the object at rest (e.g. a URDF without its counterbalance) is
     # not the motion's doing: it is reported, not scaled away
     rest = Scenario(robot, Task(duration=1.0, dt=dt, squeeze=squeeze,
