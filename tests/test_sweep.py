@@ -520,6 +520,7 @@ def test_the_shared_sampled_grid_and_the_vectorized_slip_leave_every_row_as_befo
     sampled.clear()
     with monkeypatch.context() as m:  # as before: each plan samples, each slip per sample by Pinocchio
         m.setattr(planner, "sampled_grid", lambda ik, trajectory, times: ik.sample_grid(trajectory, times))
+        m.setattr(planner.Planner, "same_kinematics", lambda self, other: other is self)  # each model's full plan
         m.setattr(metrics_module, "frame_positions", lambda *a: None)
         before = run_batch(runs, spec, versions())
     assert len(sampled) == 3

@@ -327,6 +327,30 @@ struct Plan {
                                          THETA.data(), RES.data(), SIG.data(), status, ik_out.data());
     return std::make_pair(reached, status);
   }
+  // The DA-EJNEA (da_ejnea, plan.hpp) at samples [start, stop) on given IK levels Q (T, 5, nv), the object's
+  // pose and motion at each sample (T, 4, 4), (T, 4, 6): the rows F, TAU, TAU_E, THETA; the first sample not
+  // written (stop when all are, else one whose DA-EJNEA failed)
+  int dynamics(In Q, In poses, In Vs, int start, int stop, Out F, Out TAU, Out TAU_E, Out THETA) {
+    const std::size_t nv = static_cast<std::size_t>(mdl.nv);
+    const std::size_t T = Q.ndim() == 3 ? Q.shape(0) : 0;
+    if (T == 0 || Q.shape(1) != 5 || Q.shape(2) != nv || poses.size() != 16 * T || Vs.size() != 24 * T ||
+        F.size() != 36 * T || TAU.size() != nv * T || TAU_E.size() != 3 * nv * T || THETA.size() != 3 * nv * T ||
+        start < 0 || stop < start || static_cast<std::size_t>(stop) > T)
+      throw std::invalid_argument("PlanProblem.dynamics: expected Q (T, 5, nv), poses (T, 4, 4), Vs (T, 4, 6), "
+                                  "F (T, 3, 12), TAU (T, nv), TAU_E, THETA (T, 3, nv), 0 <= start <= stop <= T");
+    nb::gil_scoped_release unlocked;
+    std::lock_guard<std::mutex> hold(busy);
+    const dk::PlanProblem& pb = problem;
+    double r_obj[6];  // hand k origin -> object origin, object axes (as plan_samples reads it)
+    for (int e = 0; e < 2; ++e)
+      for (int c = 0; c < 3; ++c) r_obj[3 * e + c] = pb.cc.hands[dk::H_N * e + dk::H_R + c];
+    for (int i = start; i < stop; ++i)
+      if (!dk::da_ejnea(pb.cc.mdl, pb.heads, pb.payload, r_obj, pb.Winv, pb.squeeze, pb.K, pb.B, poses.data() + 16 * i,
+                        Vs.data() + 24 * i, Q.data() + 5 * nv * i, F.data() + 36 * i, TAU.data() + nv * i,
+                        TAU_E.data() + 3 * nv * i, THETA.data() + 3 * nv * i))
+        return i;
+    return stop;
+  }
 };
 
 }  // namespace
@@ -562,7 +586,12 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
            "TAU_E"_a.noconvert(), "THETA"_a.noconvert(), "RES"_a.noconvert(), "SIG"_a.noconvert(),
            "ik_out"_a.noconvert(),
            "Samples [start, stop) of the plan into its rows (the interpreter lock released): (the first sample "
-           "not written, Status)");
+           "not written, Status)")
+      .def("dynamics", &Plan::dynamics, "Q"_a, "poses"_a, "Vs"_a, "start"_a, "stop"_a, "F"_a.noconvert(),
+           "TAU"_a.noconvert(), "TAU_E"_a.noconvert(), "THETA"_a.noconvert(),
+           "The DA-EJNEA alone at samples [start, stop) on given IK levels Q (T, 5, nv) and the object's poses "
+           "(T, 4, 4) and motion (T, 4, 6) at the samples: F, TAU, TAU_E, THETA (the interpreter lock released); "
+           "the first sample not written (stop, or one whose DA-EJNEA failed)");
 
   nb::class_<Controller>(m, "Controller",
                          "The feedback-linearization controller of one closed chain (control.hpp): model, hands, "

@@ -325,11 +325,7 @@ class Planner:
         qs_prev = np.zeros((5, nv))
         Q, F, tau = np.empty((T, 5, nv)), np.empty((T, 3, 12)), np.empty((T, nv))
         tau_e, theta, res, sig = np.empty((T, 3, nv)), np.empty((T, 3, nv)), np.empty(T), np.empty((T, 2))
-        hands, ii = s.hand_rows
-        problem = kn.PlanProblem(  # the plan's fixed part, built once (plan.hpp)
-            s.kernel.core, hands, ii, s.hand_heads, s.mass, s.payload_rotational_inertia, s.payload_com,
-            s.gravity, self.load.weight_inverse, float(self.load.squeeze), s.K, s.B,
-            ik.ik_params(sigma=False), ik.method == "paper", ik.bounds)
+        problem = self._problem()  # the plan's fixed part, built once (plan.hpp)
         ik_out = np.empty(17)
         g_of = np.concatenate(([0], np.cumsum(subs[1:])))  # grid index of each sample
         chunk = max(1, T // 50)
@@ -351,14 +347,98 @@ class Planner:
                     i += 1
         margin = None
         if self.held is not None:  # the friction grasp's wrenches, and the DA-EJNEA again with them
-            margin = np.empty((T, 2))
-            fa, fb = s.frames
-            for i in range(T):
-                held = self.held_forces(poses[g_of[i]], Vss[g_of[i]], float(times[i]))
-                F[i], margin[i] = held.F, held.margin
-                result = ejnea(s.kernel, Q[i], (s.K, s.B), {fa: -F[i, :, :6].copy(), fb: -F[i, :, 6:].copy()})
-                tau[i], tau_e[i], theta[i] = result.tau, result.tau_e, result.theta
+            margin = self._held_dynamics(times, Q, poses[g_of], Vss[g_of], F, tau, tau_e, theta)
         return Plan(t=times.copy(), joint_names=joint_names(s.model), q=Q, F=F, tau=tau, tau_e=tau_e, theta=theta,
                     object_pose=poses[g_of], object_V=Vss[g_of], stiffness=s.K, motor_inertia=s.B,
                     closure_residual=res, cone_margin=margin)
 
+    def _problem(self):
+        """The plan's fixed part for the kernel (``plan.hpp``: the closed chain, the object, the load distribution,
+        K and B, the IK's parameters)."""
+        s, ik = self.system, self.ik
+        hands, ii = s.hand_rows
+        return kn.PlanProblem(s.kernel.core, hands, ii, s.hand_heads, s.mass, s.payload_rotational_inertia,
+                              s.payload_com, s.gravity, self.load.weight_inverse, float(self.load.squeeze), s.K, s.B,
+                              ik.ik_params(sigma=False), ik.method == "paper", ik.bounds)
+
+    def _held_dynamics(self, times, Q, poses, Vs, F, tau, tau_e, theta) -> np.ndarray:
+        """The friction grasp's wrenches at each sample (``poses`` (T, 4, 4), ``Vs`` (T, 4, 6) the object's
+        at the samples) and the DA-EJNEA with them on the levels ``Q``: ``F, tau, tau_e, theta`` written; returns
+        the hands' cone margins (T, 2) [N]."""
+        s = self.system
+        margin = np.empty((times.size, 2))
+        fa, fb = s.frames
+        for i in range(times.size):
+            held = self.held_forces(poses[i], Vs[i], float(times[i]))
+            F[i], margin[i] = held.F, held.margin
+            result = ejnea(s.kernel, Q[i], (s.K, s.B), {fa: -F[i, :, :6].copy(), fb: -F[i, :, 6:].copy()})
+            tau[i], tau_e[i], theta[i] = result.tau, result.tau_e, result.theta
+        return margin
+
+    def same_kinematics(self, other: Planner) -> bool:
+        """True if ``other`` solves the same IK as this planner, so that both plan the same joint motion
+        ``q_d .. q_d''''`` along any object motion: the same IK settings (method, tolerances, Taylor step,
+        null-space term and its rows), the same kinematic tree (each joint's parent, kind, axis, velocity index
+        and placement), the same hands (their joints and placements, the object's placement in them) and the
+        same ``q0``, all compared exactly. The dynamic parameters (link and payload inertias, K, B, the drives'
+        losses, gravity, the squeeze) may differ: a model error (:mod:`daejnea.control.model_error`) changes
+        only those; a robot with other link lengths or frames is not the same."""
+        if other is self:
+            return True
+        return _ik_key(self.ik) == _ik_key(other.ik)
+
+    def replan(self, plan: Plan, planner: Planner) -> Plan:
+        """The plan this planner makes along the object motion and the times of ``plan``, a plan of ``planner``
+        (:meth:`plan`), when both solve the same IK (:meth:`same_kinematics`, e.g. the same robot with other
+        dynamic parameters): the IK's levels ``q_d .. q_d''''``, the object's motion and the closure residuals
+        are ``plan``'s, and only the dynamics is computed with this planner's model: the object's wrench, the
+        load distribution (or the friction grasp's) and the DA-EJNEA (eqs 48-55, the kernel's per-sample
+        DA-EJNEA of ``plan.hpp`` on the same levels: the plan that :meth:`plan` gives, to the bit). A sample
+        the kernel cannot finish goes through the checked path (:meth:`step`), which names what failed.
+        Raises :class:`~daejnea.core.errors.ParameterError` if the two planners' kinematics differ."""
+        if not self.same_kinematics(planner):
+            raise ParameterError(f"replan: {self.system.name} and {planner.system.name} do not solve the same IK "
+                                 "(their kinematics or IK settings differ): plan the motion anew")
+        s = self.system
+        assert s.K is not None  # an elastic system (checked at construction)
+        T, nv = plan.n_samples, s.nv
+        if plan.q.shape != (T, 5, nv):
+            raise ShapeError(f"replan: the plan's q has shape {plan.q.shape}, expected ({T}, 5, {nv})")
+        c = np.ascontiguousarray
+        Q, poses, Vs = c(plan.q, float).copy(), c(plan.object_pose, float), c(plan.object_V, float)
+        F, tau = np.empty((T, 3, 12)), np.empty((T, nv))
+        tau_e, theta = np.empty((T, 3, nv)), np.empty((T, 3, nv))
+        margin = None
+        if self.held is not None:  # the friction grasp: its wrenches per sample, as plan() computes them
+            margin = self._held_dynamics(plan.t, Q, poses, Vs, F, tau, tau_e, theta)
+        else:
+            problem, i = self._problem(), 0
+            while i < T:
+                i = problem.dynamics(Q, poses, Vs, i, T, F, tau, tau_e, theta)  # plan.hpp: da_ejnea per sample
+                if i < T:  # the checked path for this sample: it names the error
+                    result, F[i] = self.step(Q[i], poses[i], Vs[i])
+                    tau[i], tau_e[i], theta[i] = result.tau, result.tau_e, result.theta
+                    i += 1
+        residual = None if plan.closure_residual is None else plan.closure_residual.copy()
+        return Plan(t=plan.t.copy(), joint_names=joint_names(s.model), q=Q, F=F, tau=tau, tau_e=tau_e, theta=theta,
+                    object_pose=poses.copy(), object_V=Vs.copy(), stiffness=s.K, motor_inertia=s.B,
+                    closure_residual=residual, cone_margin=margin)
+
+
+def _ik_key(ik: ClosedChainIK) -> tuple:
+    """What the closed-chain IK of ``ik`` reads, for an exact comparison (:meth:`Planner.same_kinematics`): its
+    settings and null-space rows, the packed model's kinematic tree (its integer rows: parents, velocity indices,
+    kinds; each joint's Pinocchio kind, axis and placement), the hands' rows and ``q0`` (arrays as bytes)."""
+    s = ik.system
+    m = s.kernel.model  # the model the kernel packed (its snapshot)
+    joints = []
+    for j in range(1, m.njoints):
+        jm = m.joints[j]
+        kind = jm.shortname()
+        axis = tuple(np.asarray(jm.extract().axis, float).tolist()) if kind.endswith("Unaligned") else None
+        joints.append((kind, axis, m.jointPlacements[j].homogeneous.tobytes()))
+    hands, ii = s.hand_rows
+    bounds = None if ik.bounds is None else ik.bounds.tobytes()
+    return (ik.method, ik.sigma_min_threshold, ik.closure_tol, ik.max_newton, ik.max_step, ik.redundancy,
+            ik.limit_gain, ik.limit_margin, bounds, s.kernel.ip.tobytes(), tuple(joints), hands.tobytes(),
+            ii.tobytes(), np.asarray(s.q0, float).tobytes())

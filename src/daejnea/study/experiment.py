@@ -225,10 +225,13 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
     def own_plan():  # the feedforward of robust and passivity: the DA-EJNEA plan with the controllers' model
         from daejnea.planning.planner import Planner
 
-        return plan if model_robot is robot else Planner(
-            own_chain, squeeze=scenario.task.squeeze, ik_method=scenario.task.ik, joint_limits=robot.limits,
-            **scenario.task.ik_options).plan(
-            trajectory, scenario.task.times, progress=False)
+        if model_robot is robot:
+            return plan
+        own = Planner(own_chain, squeeze=scenario.task.squeeze, ik_method=scenario.task.ik, joint_limits=robot.limits,
+                      **scenario.task.ik_options)
+        if own.same_kinematics(system):  # a model error changes the dynamics only: the plan's IK levels reused
+            return own.replan(plan, system)
+        return own.plan(trajectory, scenario.task.times, progress=False)
 
     def robust():
         from daejnea.control.robust import RobustTracking
