@@ -7,8 +7,9 @@
 ``split`` runs a batch of the sweep's runs here as a Dask worker runs it (run_batch, BLAS on one thread as
 the workers' nannies set it) after one run that loads what a worker loads once, and prints per run the
 CPU time of each part: the scenario's plan, the plan with the controller's perturbed model (of which the
-trajectory's sampling), the LQR design and the controller's set-up, the model's perturbation and its closed
-chains, the closed loop, the metrics (of which ``grasp_slip``); first with each run planning its scenario
+trajectory's sampling, and the dynamics on the scenario's IK levels when the model's kinematics are the
+scenario's: ``Planner.replan``), the LQR design and the controller's set-up (of which the Riccati equation), the
+model's perturbation and its closed chains, the closed loop, the metrics (of which ``grasp_slip``); first with each run planning its scenario
 (as before the plan was shared), then as a worker runs them now (the runs of one robot and task share its
 plan).
 ``sweep`` runs the first RUNS runs of the sweep with ``daejnea sweep``'s engine on a local cluster and
@@ -41,7 +42,9 @@ PARTS = {
     "plan (the scenario's model)": [("study/experiment.py", "plan_scenario")],
     "plan (the controller's perturbed model)": [("study/experiment.py", "own_plan")],
     "  of which sampling the trajectory": [("planning/ik.py", "sample_grid")],
+    "  of which the dynamics on the shared IK levels": [("planning/planner.py", "replan")],
     "LQR design, controller set-up": [("control/robust.py", "__init__")],
+    "  of which the Riccati equation": [("control/riccati.py", "solve_dare")],
     "model perturbation": [("study/control.py", "model")],
     "closed chains (model's, plant's)": [("robots/dual_arm.py", "closed_chain"), ("sim/plant.py", "__init__")],
     "closed loop": [("sim/plant.py", "simulate")],

@@ -205,7 +205,6 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
         planned = plan_scenario(scenario, progress=progress, allow_violations=allow_violations)
     scenario = planned.scenario  # its task retimed by the time scaling, if it was
     plan, system = planned.plan, planned.system
-    trajectory = scenario.task.motion.trajectory(system.initial_object_pose())
     robot, control, sensing = scenario.robot, scenario.control, scenario.sensing
     grasp = system.system.grasp
     if model is not None and list(model.joint_names) != list(robot.joint_names):
@@ -231,6 +230,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
                       **scenario.task.ik_options)
         if own.same_kinematics(system):  # a model error changes the dynamics only: the plan's IK levels reused
             return own.replan(plan, system)
+        trajectory = scenario.task.motion.trajectory(system.initial_object_pose())
         return own.plan(trajectory, scenario.task.times, progress=False)
 
     def robust():
