@@ -121,16 +121,13 @@ def _cpu_seconds() -> float:
 def sweep(runs: int, workers: int) -> None:
     """The first ``runs`` runs of the sweep on a local cluster of ``workers`` workers: the wall time, and the
     workers' CPU time (what the other processes of a busy machine take is not in it)."""
-    import distributed
-
     from daejnea.study.sweep import load_sweep, run_batch, run_sweep, sweep_runs, versions
-    from daejnea.study.sweep.engine import batch_size
+    from daejnea.study.sweep.engine import batch_size, connect
     from daejnea.study.sweep.spec import with_files
 
     spec = dataclasses.replace(load_sweep(SPEC), draws=runs)
-    with (distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
-                                   silence_logs=50) as cluster, distributed.Client(cluster) as client,
-          tempfile.TemporaryDirectory() as out):
+    client, cluster = connect(None, workers, 5.0)  # the local cluster of `daejnea sweep`
+    with cluster, client, tempfile.TemporaryDirectory() as out:
         # each worker's first run (imports, the robot, the scenario's plan), once per worker, not timed
         t0 = time.perf_counter()
         client.run(run_batch, sweep_runs(spec)[:1], with_files(spec), versions())

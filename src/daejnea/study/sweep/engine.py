@@ -152,9 +152,14 @@ def batches(runs: list[dict], size: int) -> list[list[dict]]:
 def connect(scheduler: str | None, workers: int | None, timeout: float):
     distributed = optional_import("distributed", "sweep", "daejnea sweep (Dask)")
     if scheduler is None:
+        import dask
+
         n = workers or os.cpu_count() or 1
-        cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                           dashboard_address=":0", silence_logs=logging.ERROR)
+        # without the workers' statistical profiler (a stack sample every 10 ms, for the dashboard's profile
+        # page): on a core a worker shares, it takes about 2% of the wall time from the runs
+        with dask.config.set({"distributed.worker.profile.enabled": False}):
+            cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                               dashboard_address=":0", silence_logs=logging.ERROR)
         return distributed.Client(cluster), cluster
     try:
         return distributed.Client(scheduler, timeout=f"{timeout}s"), None
