@@ -3,22 +3,25 @@
     python scripts/sweep_scale.py split [RUNS]            # where a sweep run's time goes (cProfile), RUNS runs
     python scripts/sweep_scale.py sweep RUNS [WORKERS]    # a RUNS-run sweep on a local cluster: runs per second
     python scripts/sweep_scale.py batching [RUNS] [WORKERS]  # short runs, one a task against batches
+    python scripts/sweep_scale.py before [RUNS]           # CPU per run now and as before the shared IK levels
 
 ``split`` runs a batch of the sweep's runs here as a Dask worker runs it (run_batch, BLAS on one thread as
 the workers' nannies set it) after one run that loads what a worker loads once, and prints per run the
 CPU time of each part: the scenario's plan, the plan with the controller's perturbed model (of which the
-trajectory's sampling, and the dynamics on the scenario's IK levels when the model's kinematics are the
-scenario's: ``Planner.replan``), the LQR design and the controller's set-up (of which the Riccati equation), the
-model's perturbation and its closed chains, the closed loop, the metrics (of which ``grasp_slip``); first with each run planning its scenario
-(as before the plan was shared), then as a worker runs them now (the runs of one robot and task share its
-plan).
-``sweep`` runs the first RUNS runs of the sweep with ``daejnea sweep``'s engine on a local cluster and
+trajectory's sampling, and the DA-EJNEA on the scenario's IK levels when the model's kinematics are the
+scenario's: ``Planner.replan``), the LQR design and the controller's set-up (of which the Riccati
+equation), the model's perturbation and its closed chains, the closed loop, the metrics (of which
+``grasp_slip``); first with each run planning its scenario (as before the plan was shared), then as a
+worker runs them now (the runs of one robot and task share its plan).
+``sweep`` runs the first RUNS runs of the sweep with ``daejnea sweep``'s engine on its local cluster and
 prints the wall time and the runs per second per worker, the workers' CPU time (on a busy machine the
 wall time also counts the other processes) and the time 10,000 runs take at that rate on free cores.
 ``batching`` times a sweep of RUNS runs of 5 simulated ms (the paper's robot, 5 steps) with one run per
 task and in the batches of the rule (:func:`daejnea.study.sweep.batch_size`), twice each: what a task
-costs besides its runs. Needs
-daejnea[robots,sweep] and the source tree (run from its root).
+costs besides its runs.
+``before`` times the same batch as it runs now and as it ran before the perturbed model's plan reused the
+scenario's IK levels and the LQR solved its Riccati equation by doubling, in turn (:func:`before`).
+Needs daejnea[robots,sweep] and the source tree (run from its root).
 """
 
 import os
@@ -42,7 +45,7 @@ PARTS = {
     "plan (the scenario's model)": [("study/experiment.py", "plan_scenario")],
     "plan (the controller's perturbed model)": [("study/experiment.py", "own_plan")],
     "  of which sampling the trajectory": [("planning/ik.py", "sample_grid")],
-    "  of which the dynamics on the shared IK levels": [("planning/planner.py", "replan")],
+    "  of which its DA-EJNEA (shared IK levels)": [("planning/planner.py", "replan")],
     "LQR design, controller set-up": [("control/robust.py", "__init__")],
     "  of which the Riccati equation": [("control/riccati.py", "solve_dare")],
     "model perturbation": [("study/control.py", "model")],
@@ -112,6 +115,50 @@ def split(runs: int) -> None:
     print(f"  {'the rest':<44}" + "".join(f"{t[1]['the rest']:9.3f} {t[1]['the rest'] / t[2]:5.1%}" for t in both))
     print(f"  {'total (run_row)':<44}" + "".join(f"{t[2]:9.3f}       " for t in both))
     print(f"  {'CPU per run without the profiler':<44}" + "".join(f"{t[0]:9.3f}       " for t in both))
+
+
+def before(runs: int) -> None:
+    """CPU time per run of the sweep's runs as a worker runs them (after a first one), as they are and as they
+    were before the perturbed model's plan reused the scenario's IK levels and the LQR solved its Riccati
+    equation by doubling (the full plan, scipy's QZ solver), one batch of each in turn, three times: the
+    ratio on the same machine at the same load."""
+    import scipy.linalg
+
+    import daejnea.control.riccati as riccati
+    from daejnea.planning.planner import Planner
+    from daejnea.study.sweep import load_sweep, sweep_runs, versions
+    from daejnea.study.sweep.engine import run_batch
+
+    spec = load_sweep(SPEC)
+    todo = sweep_runs(dataclasses.replace(spec, draws=runs + 1))
+    expected = versions()
+    run_batch(todo[:1], spec, expected)
+    same_kinematics, solve_dare = Planner.same_kinematics, riccati.solve_dare
+    times: dict[str, list[float]] = {"now": [], "before": []}
+    rows: dict[str, list[dict]] = {"now": [], "before": []}
+    for _ in range(3):
+        for mode in ("before", "now"):
+            if mode == "before":
+                Planner.same_kinematics = lambda self, other: other is self  # type: ignore[method-assign]
+                riccati.solve_dare = scipy.linalg.solve_discrete_are  # type: ignore[assignment]
+            t0 = time.thread_time()
+            try:
+                rows[mode] = run_batch(todo[1:], spec, expected)
+            finally:
+                Planner.same_kinematics, riccati.solve_dare = same_kinematics, solve_dare  # type: ignore[method-assign]
+            times[mode].append((time.thread_time() - t0) / runs)
+    from daejnea.study.sweep import METRICS
+
+    worst = 0.0  # the largest relative difference of a metric between the two ways
+    for a, b in zip(rows["now"], rows["before"], strict=True):
+        for m in METRICS:
+            x, y = a[m], b[m]
+            if m != "wall_time_s" and x is not None and y is not None and x != y:
+                worst = max(worst, abs(x - y) / max(abs(y), 1e-300))
+    print(f"PR2 sweep run, CPU per run over {runs} runs (3 batches each, in turn): before "
+          + ", ".join(f"{t:.3f}" for t in times["before"]) + " s; now " + ", ".join(f"{t:.3f}" for t in times["now"])
+          + f" s; ratio of the medians {sorted(times['before'])[1] / sorted(times['now'])[1]:.2f}; "
+          f"the rows' metrics differ by at most {worst:.1e} (relative)")
 
 
 def _cpu_seconds() -> float:
@@ -186,6 +233,8 @@ if __name__ == "__main__":
         split(int(sys.argv[2]) if len(sys.argv) > 2 else 5)
     elif mode == "sweep":
         sweep(int(sys.argv[2]) if len(sys.argv) > 2 else 100, int(sys.argv[3]) if len(sys.argv) > 3 else 2)
+    elif mode == "before":
+        before(int(sys.argv[2]) if len(sys.argv) > 2 else 8)
     elif mode == "batching":
         batching(int(sys.argv[2]) if len(sys.argv) > 2 else 400, int(sys.argv[3]) if len(sys.argv) > 3 else 2)
     else:
