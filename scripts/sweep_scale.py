@@ -165,9 +165,36 @@ def _cpu_seconds() -> float:
     return time.process_time()
 
 
+def _time_the_runs() -> None:
+    """In a worker: sum each run's CPU time (its thread's, from its scenario to its row) into
+    ``engine.runs_cpu`` (the rows unchanged)."""
+    import daejnea.study.sweep.engine as engine
+
+    inner = engine.run_row
+    engine.runs_cpu = [0.0]  # type: ignore[attr-defined]
+
+    def timed(run, base):
+        t0 = time.thread_time()
+        try:
+            return inner(run, base)
+        finally:
+            engine.runs_cpu[0] += time.thread_time() - t0  # type: ignore[attr-defined]
+
+    engine.run_row = timed
+
+
+def _runs_cpu() -> float:
+    import daejnea.study.sweep.engine as engine
+
+    return engine.runs_cpu[0]  # type: ignore[attr-defined]
+
+
 def sweep(runs: int, workers: int) -> None:
-    """The first ``runs`` runs of the sweep on a local cluster of ``workers`` workers: the wall time, and the
-    workers' CPU time (what the other processes of a busy machine take is not in it)."""
+    """The first ``runs`` runs of the sweep on a local cluster of ``workers`` workers: the wall time, the
+    workers' CPU time (what the other processes of a busy machine take is not in it), of which the runs' own
+    (each run's thread, from its scenario to its row) and the workers' background (Dask's event loop,
+    heartbeats, its tasks, the client's calls: the rest, which grows with the wall time); the 10,000 runs on free
+    cores at the runs' own rate, with the background's share of a core measured idle before the sweep."""
     from daejnea.study.sweep import load_sweep, run_batch, run_sweep, sweep_runs, versions
     from daejnea.study.sweep.engine import batch_size, connect
     from daejnea.study.sweep.spec import with_files
@@ -179,17 +206,26 @@ def sweep(runs: int, workers: int) -> None:
         t0 = time.perf_counter()
         client.run(run_batch, sweep_runs(spec)[:1], with_files(spec), versions())
         first = time.perf_counter() - t0
+        client.run(_time_the_runs)
+        cpu0, t0 = client.run(_cpu_seconds), time.perf_counter()
+        time.sleep(10.0)  # the workers idle: their background's share of a core
+        idle = sum(client.run(_cpu_seconds)[w] - c for w, c in cpu0.items()) / (time.perf_counter() - t0) / workers
         cpu0 = client.run(_cpu_seconds)
         t0 = time.perf_counter()
         run_sweep(spec, out, scheduler=cluster.scheduler_address, progress=False)
         wall = time.perf_counter() - t0
         cpu = sum(client.run(_cpu_seconds)[w] - c for w, c in cpu0.items())
+        own = sum(client.run(_runs_cpu).values())
     per_core = runs / cpu
+    free = 10_000 * own / runs / workers / (1.0 - idle) / 60  # each core gives its runs all but the background
     print(f"each worker's first run (what it loads once): {first:.1f} s")
     print(f"{runs} runs on {workers} local workers in batches of {batch_size(runs, workers)}: {wall:.1f} s wall "
           f"({runs / wall / workers:.2f} runs per second per worker); the workers' CPU time {cpu:.1f} s: "
           f"{per_core:.2f} runs per CPU second, 10,000 runs in {10_000 / per_core / workers / 60:.1f} min on "
-          f"{workers} free cores")
+          f"{workers} free cores at that rate")
+    print(f"of it the runs' own {own:.1f} s ({own / runs:.3f} s a run, {runs / own:.2f} runs per CPU second), the "
+          f"workers' background {cpu - own:.1f} s (idle, before the sweep: {idle:.1%} of a core per worker): "
+          f"10,000 runs in {free:.1f} min on {workers} free cores at the runs' own rate")
 
 
 TINY = """draws = {runs}
