@@ -149,16 +149,17 @@ def before(runs: int) -> None:
             times[mode].append((time.thread_time() - t0) / runs)
     from daejnea.study.sweep import METRICS
 
-    worst = 0.0  # the largest relative difference of a metric between the two ways
+    worst: dict[str, float] = {}  # per metric, the largest relative difference between the two ways
     for a, b in zip(rows["now"], rows["before"], strict=True):
         for m in METRICS:
             x, y = a[m], b[m]
             if m != "wall_time_s" and x is not None and y is not None and x != y:
-                worst = max(worst, abs(x - y) / max(abs(y), 1e-300))
+                worst[m] = max(worst.get(m, 0.0), abs(x - y) / max(abs(y), 1e-300))
     print(f"PR2 sweep run, CPU per run over {runs} runs (3 batches each, in turn): before "
           + ", ".join(f"{t:.3f}" for t in times["before"]) + " s; now " + ", ".join(f"{t:.3f}" for t in times["now"])
-          + f" s; ratio of the medians {sorted(times['before'])[1] / sorted(times['now'])[1]:.2f}; "
-          f"the rows' metrics differ by at most {worst:.1e} (relative)")
+          + f" s; ratio of the medians {sorted(times['before'])[1] / sorted(times['now'])[1]:.2f}")
+    print("the rows' metrics that differ, by at most (relative): "
+          + (", ".join(f"{m} {v:.1e}" for m, v in worst.items()) or "none"))
 
 
 def _cpu_seconds() -> float:
