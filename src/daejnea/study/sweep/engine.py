@@ -155,9 +155,14 @@ def connect(scheduler: str | None, workers: int | None, timeout: float):
         import dask
 
         n = workers or os.cpu_count() or 1
-        # without the workers' statistical profiler (a stack sample every 10 ms, for the dashboard's profile
-        # page): on a core a worker shares, it takes about 2% of the wall time from the runs
-        with dask.config.set({"distributed.worker.profile.enabled": False}):
+        # the workers' background, which takes its share of the cores from the runs, down from 4% of a core per
+        # worker to 0.5% (idle): no statistical profiler (a stack sample every 10 ms, for the dashboard's profile
+        # page), the memory checked every second (not 100 ms), the system monitor every 2 s (not 0.5 s) and the
+        # event loop's responsiveness every 200 ms (not 20 ms)
+        with dask.config.set({"distributed.worker.profile.enabled": False,
+                              "distributed.worker.memory.monitor-interval": "1s",
+                              "distributed.admin.system-monitor.interval": "2s",
+                              "distributed.admin.tick.interval": "200ms"}):
             cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                                dashboard_address=":0", silence_logs=logging.ERROR)
         return distributed.Client(cluster), cluster
