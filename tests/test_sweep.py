@@ -541,3 +541,27 @@ def test_the_shared_sampled_grid_and_the_vectorized_slip_leave_every_row_as_befo
     assert all(np.array_equal(x, y) for x, y in zip(shared, own, strict=True))
     planner.sampled_grid(system.ik, task.motion.trajectory(system.initial_object_pose()), task.times[:-1])
     assert len(sampled) == 3
+
+
+def _background_config() -> dict:
+    import dask
+
+    return {key: dask.config.get(key) for key in ("distributed.worker.profile.enabled",
+                                                   "distributed.worker.memory.monitor-interval",
+                                                   "distributed.admin.system-monitor.interval",
+                                                   "distributed.admin.tick.interval")}
+
+
+def test_the_embedded_clusters_workers_keep_a_light_background():
+    """The local cluster of ``daejnea sweep`` starts its workers without Dask's statistical profiler and with
+    slower monitors (what they take of the cores is taken from the runs); this process's configuration is left
+    as it was."""
+    from daejnea.study.sweep.engine import connect
+
+    here = _background_config()
+    client, cluster = connect(None, 1, 5.0)
+    with cluster, client:
+        (found,) = client.run(_background_config).values()
+    assert found == {"distributed.worker.profile.enabled": False, "distributed.worker.memory.monitor-interval": "1s",
+                     "distributed.admin.system-monitor.interval": "2s", "distributed.admin.tick.interval": "200ms"}
+    assert _background_config() == here
