@@ -3,21 +3,25 @@
     python scripts/sweep_scale.py split [RUNS]            # where a sweep run's time goes (cProfile), RUNS runs
     python scripts/sweep_scale.py sweep RUNS [WORKERS]    # a RUNS-run sweep on a local cluster: runs per second
     python scripts/sweep_scale.py batching [RUNS] [WORKERS]  # short runs, one a task against batches
+    python scripts/sweep_scale.py before [RUNS]           # CPU per run now and as before the shared IK levels
 
 ``split`` runs a batch of the sweep's runs here as a Dask worker runs it (run_batch, BLAS on one thread as
 the workers' nannies set it) after one run that loads what a worker loads once, and prints per run the
 CPU time of each part: the scenario's plan, the plan with the controller's perturbed model (of which the
-trajectory's sampling), the LQR design and the controller's set-up, the model's perturbation and its closed
-chains, the closed loop, the metrics (of which ``grasp_slip``); first with each run planning its scenario
-(as before the plan was shared), then as a worker runs them now (the runs of one robot and task share its
-plan).
-``sweep`` runs the first RUNS runs of the sweep with ``daejnea sweep``'s engine on a local cluster and
+trajectory's sampling, and the DA-EJNEA on the scenario's IK levels when the model's kinematics are the
+scenario's: ``Planner.replan``), the LQR design and the controller's set-up (of which the Riccati
+equation), the model's perturbation and its closed chains, the closed loop, the metrics (of which
+``grasp_slip``); first with each run planning its scenario (as before the plan was shared), then as a
+worker runs them now (the runs of one robot and task share its plan).
+``sweep`` runs the first RUNS runs of the sweep with ``daejnea sweep``'s engine on its local cluster and
 prints the wall time and the runs per second per worker, the workers' CPU time (on a busy machine the
 wall time also counts the other processes) and the time 10,000 runs take at that rate on free cores.
 ``batching`` times a sweep of RUNS runs of 5 simulated ms (the paper's robot, 5 steps) with one run per
 task and in the batches of the rule (:func:`daejnea.study.sweep.batch_size`), twice each: what a task
-costs besides its runs. Needs
-daejnea[robots,sweep] and the source tree (run from its root).
+costs besides its runs.
+``before`` times the same batch as it runs now and as it ran before the perturbed model's plan reused the
+scenario's IK levels and the LQR solved its Riccati equation by doubling, in turn (:func:`before`).
+Needs daejnea[robots,sweep] and the source tree (run from its root).
 """
 
 import os
@@ -41,7 +45,9 @@ PARTS = {
     "plan (the scenario's model)": [("study/experiment.py", "plan_scenario")],
     "plan (the controller's perturbed model)": [("study/experiment.py", "own_plan")],
     "  of which sampling the trajectory": [("planning/ik.py", "sample_grid")],
+    "  of which its DA-EJNEA (shared IK levels)": [("planning/planner.py", "replan")],
     "LQR design, controller set-up": [("control/robust.py", "__init__")],
+    "  of which the Riccati equation": [("control/riccati.py", "solve_dare")],
     "model perturbation": [("study/control.py", "model")],
     "closed chains (model's, plant's)": [("robots/dual_arm.py", "closed_chain"), ("sim/plant.py", "__init__")],
     "closed loop": [("sim/plant.py", "simulate")],
@@ -111,38 +117,116 @@ def split(runs: int) -> None:
     print(f"  {'CPU per run without the profiler':<44}" + "".join(f"{t[0]:9.3f}       " for t in both))
 
 
+def before(runs: int) -> None:
+    """CPU time per run of the sweep's runs as a worker runs them (after a first one), as they are and as they
+    were before the perturbed model's plan reused the scenario's IK levels and the LQR solved its Riccati
+    equation by doubling (the full plan, scipy's QZ solver), one batch of each in turn, three times: the
+    ratio on the same machine at the same load."""
+    import scipy.linalg
+
+    import daejnea.control.riccati as riccati
+    from daejnea.planning.planner import Planner
+    from daejnea.study.sweep import load_sweep, sweep_runs, versions
+    from daejnea.study.sweep.engine import run_batch
+
+    spec = load_sweep(SPEC)
+    todo = sweep_runs(dataclasses.replace(spec, draws=runs + 1))
+    expected = versions()
+    run_batch(todo[:1], spec, expected)
+    same_kinematics, solve_dare = Planner.same_kinematics, riccati.solve_dare
+    times: dict[str, list[float]] = {"now": [], "before": []}
+    rows: dict[str, list[dict]] = {"now": [], "before": []}
+    for _ in range(3):
+        for mode in ("before", "now"):
+            if mode == "before":
+                Planner.same_kinematics = lambda self, other: other is self  # type: ignore[method-assign]
+                riccati.solve_dare = scipy.linalg.solve_discrete_are  # type: ignore[assignment]
+            t0 = time.thread_time()
+            try:
+                rows[mode] = run_batch(todo[1:], spec, expected)
+            finally:
+                Planner.same_kinematics, riccati.solve_dare = same_kinematics, solve_dare  # type: ignore[method-assign]
+            times[mode].append((time.thread_time() - t0) / runs)
+    from daejnea.study.sweep import METRICS
+
+    worst: dict[str, float] = {}  # per metric, the largest relative difference between the two ways
+    for a, b in zip(rows["now"], rows["before"], strict=True):
+        for m in METRICS:
+            x, y = a[m], b[m]
+            if m != "wall_time_s" and x is not None and y is not None and x != y:
+                worst[m] = max(worst.get(m, 0.0), abs(x - y) / max(abs(y), 1e-300))
+    print(f"PR2 sweep run, CPU per run over {runs} runs (3 batches each, in turn): before "
+          + ", ".join(f"{t:.3f}" for t in times["before"]) + " s; now " + ", ".join(f"{t:.3f}" for t in times["now"])
+          + f" s; ratio of the medians {sorted(times['before'])[1] / sorted(times['now'])[1]:.2f}")
+    print("the rows' metrics that differ, by at most (relative): "
+          + (", ".join(f"{m} {v:.1e}" for m, v in worst.items()) or "none"))
+
+
 def _cpu_seconds() -> float:
     return time.process_time()
 
 
-def sweep(runs: int, workers: int) -> None:
-    """The first ``runs`` runs of the sweep on a local cluster of ``workers`` workers: the wall time, and the
-    workers' CPU time (what the other processes of a busy machine take is not in it)."""
-    import distributed
+def _time_the_runs() -> None:
+    """In a worker: sum each run's CPU time (its thread's, from its scenario to its row) into
+    ``engine.runs_cpu`` (the rows unchanged)."""
+    import daejnea.study.sweep.engine as engine
 
+    inner = engine.run_row
+    engine.runs_cpu = [0.0]  # type: ignore[attr-defined]
+
+    def timed(run, base):
+        t0 = time.thread_time()
+        try:
+            return inner(run, base)
+        finally:
+            engine.runs_cpu[0] += time.thread_time() - t0  # type: ignore[attr-defined]
+
+    engine.run_row = timed
+
+
+def _runs_cpu() -> float:
+    import daejnea.study.sweep.engine as engine
+
+    return engine.runs_cpu[0]  # type: ignore[attr-defined]
+
+
+def sweep(runs: int, workers: int) -> None:
+    """The first ``runs`` runs of the sweep on a local cluster of ``workers`` workers: the wall time, the
+    workers' CPU time (what the other processes of a busy machine take is not in it), of which the runs' own
+    (each run's thread, from its scenario to its row) and the workers' background (Dask's event loop,
+    heartbeats, its tasks, the client's calls: the rest, which grows with the wall time); the 10,000 runs on free
+    cores at the runs' own rate, with the background's share of a core measured idle before the sweep."""
     from daejnea.study.sweep import load_sweep, run_batch, run_sweep, sweep_runs, versions
-    from daejnea.study.sweep.engine import batch_size
+    from daejnea.study.sweep.engine import batch_size, connect
     from daejnea.study.sweep.spec import with_files
 
     spec = dataclasses.replace(load_sweep(SPEC), draws=runs)
-    with (distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
-                                   silence_logs=50) as cluster, distributed.Client(cluster) as client,
-          tempfile.TemporaryDirectory() as out):
+    client, cluster = connect(None, workers, 5.0)  # the local cluster of `daejnea sweep`
+    with cluster, client, tempfile.TemporaryDirectory() as out:
         # each worker's first run (imports, the robot, the scenario's plan), once per worker, not timed
         t0 = time.perf_counter()
         client.run(run_batch, sweep_runs(spec)[:1], with_files(spec), versions())
         first = time.perf_counter() - t0
+        client.run(_time_the_runs)
+        cpu0, t0 = client.run(_cpu_seconds), time.perf_counter()
+        time.sleep(10.0)  # the workers idle: their background's share of a core
+        idle = sum(client.run(_cpu_seconds)[w] - c for w, c in cpu0.items()) / (time.perf_counter() - t0) / workers
         cpu0 = client.run(_cpu_seconds)
         t0 = time.perf_counter()
         run_sweep(spec, out, scheduler=cluster.scheduler_address, progress=False)
         wall = time.perf_counter() - t0
         cpu = sum(client.run(_cpu_seconds)[w] - c for w, c in cpu0.items())
+        own = sum(client.run(_runs_cpu).values())
     per_core = runs / cpu
+    free = 10_000 * own / runs / workers / (1.0 - idle) / 60  # each core gives its runs all but the background
     print(f"each worker's first run (what it loads once): {first:.1f} s")
     print(f"{runs} runs on {workers} local workers in batches of {batch_size(runs, workers)}: {wall:.1f} s wall "
           f"({runs / wall / workers:.2f} runs per second per worker); the workers' CPU time {cpu:.1f} s: "
           f"{per_core:.2f} runs per CPU second, 10,000 runs in {10_000 / per_core / workers / 60:.1f} min on "
-          f"{workers} free cores")
+          f"{workers} free cores at that rate")
+    print(f"of it the runs' own {own:.1f} s ({own / runs:.3f} s a run, {runs / own:.2f} runs per CPU second), the "
+          f"workers' background {cpu - own:.1f} s (idle, before the sweep: {idle:.1%} of a core per worker): "
+          f"10,000 runs in {free:.1f} min on {workers} free cores at the runs' own rate")
 
 
 TINY = """draws = {runs}
@@ -186,6 +270,8 @@ if __name__ == "__main__":
         split(int(sys.argv[2]) if len(sys.argv) > 2 else 5)
     elif mode == "sweep":
         sweep(int(sys.argv[2]) if len(sys.argv) > 2 else 100, int(sys.argv[3]) if len(sys.argv) > 3 else 2)
+    elif mode == "before":
+        before(int(sys.argv[2]) if len(sys.argv) > 2 else 8)
     elif mode == "batching":
         batching(int(sys.argv[2]) if len(sys.argv) > 2 else 400, int(sys.argv[3]) if len(sys.argv) > 3 else 2)
     else:
