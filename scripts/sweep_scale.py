@@ -10,7 +10,7 @@ the workers' nannies set it) after one run that loads what a worker loads once, 
 CPU time of each part: the scenario's plan, the plan with the controller's perturbed model (of which the
 trajectory's sampling, and the DA-EJNEA on the scenario's IK levels when the model's kinematics are the
 scenario's: ``Planner.replan``), the LQR design and the controller's set-up (of which the Riccati
-equation), the model's perturbation and its closed chains, the closed loop, the metrics (of which
+equation, scipy's ``solve_discrete_are``), the model's perturbation and its closed chains, the closed loop, the metrics (of which
 ``grasp_slip``); first with each run planning its scenario (as before the plan was shared), then as a
 worker runs them now (the runs of one robot and task share its plan).
 ``sweep`` runs the first RUNS runs of the sweep with ``daejnea sweep``'s engine on its local cluster and
@@ -20,7 +20,7 @@ wall time also counts the other processes) and the time 10,000 runs take at that
 task and in the batches of the rule (:func:`daejnea.study.sweep.batch_size`), twice each: what a task
 costs besides its runs.
 ``before`` times the same batch as it runs now and as it ran before the perturbed model's plan reused the
-scenario's IK levels and the LQR solved its Riccati equation by doubling, in turn (:func:`before`).
+scenario's IK levels, in turn (:func:`before`).
 Needs daejnea[robots,sweep] and the source tree (run from its root).
 """
 
@@ -47,7 +47,7 @@ PARTS = {
     "  of which sampling the trajectory": [("planning/ik.py", "sample_grid")],
     "  of which its DA-EJNEA (shared IK levels)": [("planning/planner.py", "replan")],
     "LQR design, controller set-up": [("control/robust.py", "__init__")],
-    "  of which the Riccati equation": [("control/riccati.py", "solve_dare")],
+    "  of which the Riccati equation": [("scipy/linalg/_solvers.py", "solve_discrete_are")],
     "model perturbation": [("study/control.py", "model")],
     "closed chains (model's, plant's)": [("robots/dual_arm.py", "closed_chain"), ("sim/plant.py", "__init__")],
     "closed loop": [("sim/plant.py", "simulate")],
@@ -119,12 +119,8 @@ def split(runs: int) -> None:
 
 def before(runs: int) -> None:
     """CPU time per run of the sweep's runs as a worker runs them (after a first one), as they are and as they
-    were before the perturbed model's plan reused the scenario's IK levels and the LQR solved its Riccati
-    equation by doubling (the full plan, scipy's QZ solver), one batch of each in turn, three times: the
-    ratio on the same machine at the same load."""
-    import scipy.linalg
-
-    import daejnea.control.riccati as riccati
+    were before the perturbed model's plan reused the scenario's IK levels (the full plan), one batch of each
+    in turn, three times: the ratio on the same machine at the same load."""
     from daejnea.planning.planner import Planner
     from daejnea.study.sweep import load_sweep, sweep_runs, versions
     from daejnea.study.sweep.engine import run_batch
@@ -133,19 +129,18 @@ def before(runs: int) -> None:
     todo = sweep_runs(dataclasses.replace(spec, draws=runs + 1))
     expected = versions()
     run_batch(todo[:1], spec, expected)
-    same_kinematics, solve_dare = Planner.same_kinematics, riccati.solve_dare
+    same_kinematics = Planner.same_kinematics
     times: dict[str, list[float]] = {"now": [], "before": []}
     rows: dict[str, list[dict]] = {"now": [], "before": []}
     for _ in range(3):
         for mode in ("before", "now"):
             if mode == "before":
                 Planner.same_kinematics = lambda self, other: other is self  # type: ignore[method-assign]
-                riccati.solve_dare = scipy.linalg.solve_discrete_are  # type: ignore[assignment]
             t0 = time.thread_time()
             try:
                 rows[mode] = run_batch(todo[1:], spec, expected)
             finally:
-                Planner.same_kinematics, riccati.solve_dare = same_kinematics, solve_dare  # type: ignore[method-assign]
+                Planner.same_kinematics = same_kinematics  # type: ignore[method-assign]
             times[mode].append((time.thread_time() - t0) / runs)
     from daejnea.study.sweep import METRICS
 

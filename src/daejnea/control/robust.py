@@ -138,15 +138,13 @@ class RobustGains:
 def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, dt: float) -> np.ndarray:
     """The discrete-time LQR gain ``G`` (``u_k = -G x_k``) of ``x' = A x + B u`` under a zero-order
     hold of period ``dt`` [s], for the cost ``sum x^T Q x + u^T R u``."""
-    from scipy.linalg import expm
-
-    from daejnea.control.riccati import solve_dare
+    from scipy.linalg import expm, solve_discrete_are
 
     nx, nu = B.shape
     E = expm(np.block([[A, B], [np.zeros((nu, nx + nu))]]) * dt)
     Ad, Bd = E[:nx, :nx], E[:nx, nx:]
     try:
-        P = solve_dare(Ad, Bd, Q, R)  # by doubling, scipy's QZ solver where it does not converge
+        P = solve_discrete_are(Ad, Bd, Q, R)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise SingularConfiguration(f"robust controller: the LQR design has no stabilizing solution ({exc})") \
             from None
