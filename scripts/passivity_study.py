@@ -78,12 +78,12 @@ def table(rows: list[dict]) -> list[str]:
 def push(label: str) -> list[str]:
     """10 N along each base axis on the object held at rest (exact model): the deflection at the push's end
     against the commanded ``f / k``, and the recovery time."""
+    from daejnea.control.passivity import PassivityControl
     from daejnea.sim.loop import Push
-    from daejnea.study.experiment import run_experiment
+    from daejnea.study.experiment import plan_scenario, run_experiment
     from daejnea.study.scenario import SinusoidMotion
 
     base = _base(label)
-    k = base.control.passivity.stiffness
     cells = []
     for axis in range(3):
         force = [0.0, 0.0, 0.0]
@@ -91,7 +91,11 @@ def push(label: str) -> list[str]:
         task = replace(base.task, duration=8.0, squeeze=SQUEEZE, motion=SinusoidMotion(amplitude=0.0),
                        push=Push(0.2, 4.0, tuple(force)))
         scenario = replace(base, task=task).with_options(controllers=("passivity", "robust"))
-        runs = run_experiment(scenario, progress=False).runs
+        planned = plan_scenario(scenario, progress=False)
+        runs = run_experiment(scenario, progress=False, planned=planned).runs
+        # the commanded impedance (the default one is the springs' share, computed by the controller)
+        k = PassivityControl(planned.system.system, planned.plan, planned.scenario.task.dt,
+                             planned.scenario.control.passivity).gains.stiffness
         p, r = runs["passivity"].metrics, runs["robust"].metrics
         # the commanded stiffness is along the object's axes: f / k along the base axis at the plan's start
         R = runs["passivity"].object_pose[0, :3, :3]

@@ -67,7 +67,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -88,6 +88,10 @@ def _read_vector(table, key):
 
 #: The plan's joint speed [rad/s] below which it is at rest (the integrals hold).
 REST_SPEED = 1e-9
+#: The default impedance: the share of the joint springs' stiffness it asks of the link side in the closure's
+#: tangent space, and its rotational stiffness per translational one [m^2] (100 N m/rad per 1000 N/m).
+SPRING_SHARE = 0.75
+ROTATION_PER_TRANSLATION = 0.1
 
 
 @dataclass(frozen=True)
@@ -102,11 +106,15 @@ class PassivityGains:
     torque_feedback: the gain K_T of the elastic torques' feedback (0: none; see the module doc).
     """
 
-    stiffness: tuple[float, float, float] = param((1000.0, 1000.0, 1000.0), unit="N/m", read=_read_vector,
-                                                  help="the object's stiffness along its axes")
-    rotational_stiffness: tuple[float, float, float] = param((100.0, 100.0, 100.0), unit="N m/rad",
-                                                             read=_read_vector,
-                                                             help="the object's stiffness about its axes")
+    stiffness: tuple[float, float, float] | None = param(None, unit="N/m", read=_read_vector,
+                                                         help="the object's stiffness along its axes (default: "
+                                                              "the springs' share spring_share)")
+    rotational_stiffness: tuple[float, float, float] | None = param(None, unit="N m/rad", read=_read_vector,
+                                                                    help="the object's stiffness about its axes "
+                                                                         "(default: with stiffness)")
+    spring_share: float = param(SPRING_SHARE, kind="number", minimum="> 0",
+                                help="the share of the joint springs' stiffness that the default impedance asks "
+                                     "of the link side (below 1)")
     damping_ratio: float = param(1.0, kind="number", minimum="> 0", help="damping ratio of the impedance")
     null_stiffness: float = param(50.0, kind="number", unit="N m/rad", minimum="> 0",
                                   help="stiffness of the arms' self-motion")
@@ -119,20 +127,29 @@ class PassivityGains:
                                         "inertia B / (1 + K_T))")
 
     def __post_init__(self):
+        if (self.stiffness is None) != (self.rotational_stiffness is None):
+            raise ParameterError("passivity controller: give both stiffness and rotational_stiffness, or neither "
+                                 "(the default impedance, the springs' share spring_share)")
         for name in ("stiffness", "rotational_stiffness"):
+            if getattr(self, name) is None:
+                continue
             v = tuple(float(x) for x in getattr(self, name))
             if len(v) != 3 or not all(math.isfinite(x) and x > 0 for x in v):
                 raise ParameterError(f"passivity controller: {name} must be 3 positive numbers, got "
                                      f"{getattr(self, name)!r}")
             object.__setattr__(self, name, v)
-        for name in ("damping_ratio", "null_stiffness", "integral", "force_integral", "torque_feedback"):
+        for name in ("damping_ratio", "null_stiffness", "integral", "force_integral", "torque_feedback",
+                     "spring_share"):
             v = getattr(self, name)
-            positive = name in ("damping_ratio", "null_stiffness")
+            positive = name in ("damping_ratio", "null_stiffness", "spring_share")
             if (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
                     or (v <= 0 if positive else v < 0)):
                 kind = "positive" if positive else "non-negative"
                 raise ParameterError(f"passivity controller: {name} must be a {kind} number, got {v!r}")
             object.__setattr__(self, name, float(v))
+        if not self.spring_share < 1.0:
+            raise ParameterError(f"passivity controller: spring_share must be below 1 (the link side cannot be "
+                                 f"stiffer than its joints), got {self.spring_share!r}")
 
     def describe(self) -> dict:
         return describe(self)
@@ -198,24 +215,58 @@ class PassivityControl:
         Jo[:3] -= skew(oMc[:3, 3] - oMa.translation) @ J[3:6]
         A = Jo @ N
         R = oMc[:3, :3]
-        Kx = np.zeros((6, 6))
-        Kx[:3, :3] = R @ np.diag(gains.stiffness) @ R.T
-        Kx[3:, 3:] = R @ np.diag(gains.rotational_stiffness) @ R.T
-        self.object_stiffness = Kx
         r = N.shape[1]
-        Ky = A.T @ Kx @ A + gains.null_stiffness * (np.eye(r) - np.linalg.pinv(A) @ A)
+        P_null = gains.null_stiffness * (np.eye(r) - np.linalg.pinv(A) @ A)
         # gravity's own stiffness on the closure (the Hessian of the potential energy along the tangent
         # space) adds to the springs' and the motors': the links are asked for the rest
-        Sy = Ky - gravity_stiffness(system, q0, N, K * (theta_d[0, 0] - q0))
-        w, V = np.linalg.eigh(0.5 * (Sy + Sy.T))
-        floor = 0.1 * np.linalg.eigvalsh(Ky).min()
-        if w.min() < floor:  # gravity alone is stiffer than commanded there: the links keep a little of their own
-            log.warning("passivity controller: gravity's own stiffness exceeds the commanded impedance along %d "
-                        "direction(s) of the closure; the object is stiffer than commanded there",
-                        int(np.sum(w < floor)))
-            Sy = (V * np.maximum(w, floor)) @ V.T
-        S = N @ Sy @ N.T + Nn @ (0.5 * K.min() * np.eye(Nn.shape[1])) @ Nn.T
+        G = gravity_stiffness(system, q0, N, K * (theta_d[0, 0] - q0))
         Ks = 1.0 / np.sqrt(K)
+
+        def object_stiffness(translation, rotation):
+            Kx = np.zeros((6, 6))
+            Kx[:3, :3] = R @ np.diag(translation) @ R.T
+            Kx[3:, 3:] = R @ np.diag(rotation) @ R.T
+            return Kx
+
+        def link_side(translation, rotation):
+            """(K_y, S_y, the gravity floor's directions): the tangent-space stiffness asked of the object
+            and of the links."""
+            Ky = A.T @ object_stiffness(translation, rotation) @ A + P_null
+            w, V = np.linalg.eigh(0.5 * (Ky - G + (Ky - G).T))
+            floor = 0.1 * np.linalg.eigvalsh(Ky).min()
+            return Ky, (V * np.maximum(w, floor)) @ V.T, int(np.sum(w < floor))
+
+        if gains.stiffness is None:
+            # the default impedance: as stiff as the springs' share spring_share allows in the tangent space,
+            # the largest eigenvalue of K^-1/2 N S_y N^T K^-1/2 (bisection on a common scale of the axes)
+            def share(k):
+                Sy = link_side((k,) * 3, (ROTATION_PER_TRANSLATION * k,) * 3)[1]
+                NS = Ks[:, None] * N
+                return np.linalg.eigvalsh(NS @ Sy @ NS.T).max()
+
+            lo, hi = 1.0, 1e4  # [N/m]
+            if share(lo) >= gains.spring_share:
+                raise ParameterError(f"passivity controller: the springs cannot carry the default impedance at "
+                                     f"1 N/m within spring_share = {gains.spring_share:g}: give the stiffness")
+            for _ in range(8):  # the tangent space's share grows with the scale
+                if share(hi) >= gains.spring_share:
+                    break
+                hi *= 10.0
+            for _ in range(60):
+                mid = math.sqrt(lo * hi)
+                lo, hi = (mid, hi) if share(mid) < gains.spring_share else (lo, mid)
+            k = float(f"{lo:.3g}")  # the rule's stiffness, rounded down to 3 digits
+            gains = replace(gains, stiffness=(k,) * 3, rotational_stiffness=(ROTATION_PER_TRANSLATION * k,) * 3)
+            self.gains = gains
+            log.info("passivity controller: the default impedance %.3g N/m, %.3g N m/rad (the springs' share %g)",
+                     k, ROTATION_PER_TRANSLATION * k, gains.spring_share)
+        Kx = object_stiffness(gains.stiffness, gains.rotational_stiffness)
+        self.object_stiffness = Kx
+        Ky, Sy, floored = link_side(gains.stiffness, gains.rotational_stiffness)
+        if floored:  # gravity alone is stiffer than commanded there: the links keep a little of their own
+            log.warning("passivity controller: gravity's own stiffness exceeds the commanded impedance along %d "
+                        "direction(s) of the closure; the object is stiffer than commanded there", floored)
+        S = N @ Sy @ N.T + Nn @ (0.5 * K.min() * np.eye(Nn.shape[1])) @ Nn.T
         ratio = np.linalg.eigvalsh(Ks[:, None] * S * Ks[None, :]).max()
         if not ratio < 1.0:
             raise ParameterError(f"passivity controller: the object's stiffness asks the link side for {ratio:.3g} "
