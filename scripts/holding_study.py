@@ -119,7 +119,13 @@ def run(job: tuple) -> dict:
         # passivity's commanded stiffness is along the object's axes: f / k along base x at the plan's start
         R = r.object_pose[0, :3, :3]
         f = np.array([PUSH_N, 0.0, 0.0])
-        extra["commanded_m"] = float(np.linalg.norm(R @ ((R.T @ f) / np.array(base.control.passivity.stiffness))))
+        k = base.control.passivity.stiffness
+        if k is None:  # the default impedance: the controller computes it from the springs
+            from daejnea.control.passivity import PassivityControl
+
+            k = PassivityControl(result.planned.system.system, result.plan, result.scenario.task.dt,
+                                 base.control.passivity).gains.stiffness
+        extra["commanded_m"] = float(np.linalg.norm(R @ ((R.T @ f) / np.array(k))))
     m = r.metrics
     return {**head, **{k: m.get(k) for k in KEYS}, "commanded_m": extra.get("commanded_m"), "error": ""}
 

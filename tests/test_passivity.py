@@ -154,8 +154,10 @@ def test_a_push_deflects_the_object_as_its_commanded_stiffness(paper_arm):
     push = Push(0.2, 4.0, (10.0, 0.0, 0.0))
     task = Task(duration=8.0, motion=SinusoidMotion(amplitude=0.0), push=push)
     scenario = Scenario(paper_arm, task).with_options(controllers=("passivity",))
-    m = run_experiment(scenario, progress=False).runs["passivity"].metrics
-    k = scenario.control.passivity.stiffness[0]  # the object's x axis is the base's here
+    result = run_experiment(scenario, progress=False)
+    m = result.runs["passivity"].metrics
+    # the default impedance, as the controller computes it; the object's x axis is the base's here
+    k = PassivityControl(result.planned.system.system, result.plan, task.dt).gains.stiffness[0]
     # measured: 9.95e-3 m against 1e-2 m, back within 10% of it 2.3 s after
     assert abs(m["push_deflection_end_m"] / (10.0 / k) - 1.0) < 0.1
     assert m["push_recovery_s"] is not None and m["push_recovery_s"] < 3.5

@@ -237,17 +237,24 @@ class PassivityControl:
             return Ky, (V * np.maximum(w, floor)) @ V.T, int(np.sum(w < floor))
 
         if gains.stiffness is None:
-            # the default impedance: as stiff as the springs' share spring_share allows in the tangent space,
-            # the largest eigenvalue of K^-1/2 N S_y N^T K^-1/2 (bisection on a common scale of the axes)
-            def share(k):
-                Sy = link_side((k,) * 3, (ROTATION_PER_TRANSLATION * k,) * 3)[1]
+            # the default impedance: the springs' own stiffness at the object along each of its axes (the
+            # motors held), ``1 / diag(R^T A (N^T K N)^-1 A^T R)``, scaled by a common factor as far as the
+            # springs' share spring_share allows in the tangent space (the largest eigenvalue of
+            # K^-1/2 N S_y N^T K^-1/2; bisection)
+            Co = A @ np.linalg.solve(N.T @ (K[:, None] * N), A.T)
+            shape_t = 1.0 / np.diag(R.T @ Co[:3, :3] @ R)
+            shape_r = 1.0 / np.diag(R.T @ Co[3:, 3:] @ R)
+
+            def share(c):
+                Sy = link_side(c * shape_t, c * shape_r)[1]
                 NS = Ks[:, None] * N
                 return np.linalg.eigvalsh(NS @ Sy @ NS.T).max()
 
-            lo, hi = 1.0, 1e4  # [N/m]
+            lo, hi = 1e-6, 1.0
             if share(lo) >= gains.spring_share:
-                raise ParameterError(f"passivity controller: the springs cannot carry the default impedance at "
-                                     f"1 N/m within spring_share = {gains.spring_share:g}: give the stiffness")
+                raise ParameterError("passivity controller: gravity's stiffness leaves the springs no share "
+                                     f"spring_share = {gains.spring_share:g} for the default impedance: give "
+                                     "the stiffness")
             for _ in range(8):  # the tangent space's share grows with the scale
                 if share(hi) >= gains.spring_share:
                     break
@@ -255,11 +262,11 @@ class PassivityControl:
             for _ in range(60):
                 mid = math.sqrt(lo * hi)
                 lo, hi = (mid, hi) if share(mid) < gains.spring_share else (lo, mid)
-            k = float(f"{lo:.3g}")  # the rule's stiffness, rounded down to 3 digits
-            gains = replace(gains, stiffness=(k,) * 3, rotational_stiffness=(ROTATION_PER_TRANSLATION * k,) * 3)
+            gains = replace(gains, stiffness=tuple(float(f"{x:.3g}") for x in lo * shape_t),  # 3 digits
+                            rotational_stiffness=tuple(float(f"{x:.3g}") for x in lo * shape_r))
             self.gains = gains
-            log.info("passivity controller: the default impedance %.3g N/m, %.3g N m/rad (the springs' share %g)",
-                     k, ROTATION_PER_TRANSLATION * k, gains.spring_share)
+            log.info("passivity controller: the default impedance %s N/m, %s N m/rad (the springs' share %g)",
+                     gains.stiffness, gains.rotational_stiffness, gains.spring_share)
         Kx = object_stiffness(gains.stiffness, gains.rotational_stiffness)
         self.object_stiffness = Kx
         Ky, Sy, floored = link_side(gains.stiffness, gains.rotational_stiffness)
