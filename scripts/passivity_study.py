@@ -115,9 +115,14 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="daejnea-out/passivity_study")
     parser.add_argument("--robots", default=",".join(ROBOTS), help="comma-separated labels of ROBOTS")
+    parser.add_argument("--controllers", default=",".join(CONTROLLERS), help="comma-separated, of " +
+                        ", ".join(CONTROLLERS))
     parser.add_argument("--push", action="store_true", help="only the push table")
     args = parser.parse_args()
     robots = [r.strip() for r in args.robots.split(",")]
+    controllers = [c.strip() for c in args.controllers.split(",")]
+    if not set(controllers) <= set(CONTROLLERS):
+        parser.error(f"--controllers: of {', '.join(CONTROLLERS)}, got {args.controllers!r}")
     if args.push:
         with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
             tables = pool.map(push, robots)
@@ -125,7 +130,7 @@ def main() -> None:
               "|---|---|---|---|---|---|")
         print("\n".join(line for t in tables for line in t))
         return
-    jobs = [(label, s, d, c) for label in robots for s in SPREADS for d in range(args.draws) for c in CONTROLLERS]
+    jobs = [(label, s, d, c) for label in robots for s in SPREADS for d in range(args.draws) for c in controllers]
     run_study(run, jobs, args.workers, Path(args.out), table)
 
 

@@ -22,6 +22,15 @@ with their sensors:
   commanded stiffness (where gravity alone is stiffer, a floor of a tenth of ``K_y``'s least stiffness
   is kept, and logged). ``S`` must be softer than the springs (the link side cannot be stiffer than its
   joints);
+* the default ``K_x`` (``stiffness`` and ``rotational_stiffness`` not given): the springs' own stiffness
+  at the object along each of its axes, the motors held, ``1 / diag(R^T A (N^T K N)^-1 A^T R)`` (``R`` the
+  object's orientation), scaled by the one factor that makes the largest eigenvalue of
+  ``K^-1/2 N S_y N^T K^-1/2`` (the tangent space's link-side stiffness against the springs) equal to
+  ``spring_share`` (0.75). The object is then about as stiff as the springs let it be along every axis,
+  not only along the one where they are softest: the motors' virtual springs ``K_theta`` stay a few times
+  ``K`` and hold the motors against the feedforward's errors (its model's motor inertia and gravity), and
+  the share left keeps ``S`` softer than the springs under a model error of ``K``. The values are those
+  of the controller's model (its ``K``, at the plan's start) and logged;
 * ``D_theta``: damping of the object's impedance at the ratio ``damping_ratio`` on the low-frequency
   inertia ``N^T (M_o + B) N`` (modal damping of ``K_y``), and of the normal modes at the same ratio;
 * ``tau_c``: the slow corrections, both measured without force sensors: an integral of the link-side
@@ -41,7 +50,9 @@ the motors: the stored energy
 (``theta_r`` the shifted reference) obeys ``E' = -theta'^T D_theta theta' <= 0`` whatever the model's
 error, since nothing in the argument uses the model. Held over a period ``T`` (zero-order hold) the
 spring's torque lags; the energy still falls when ``D_theta - T K_theta / 2`` is positive definite, which
-the design checks.
+the design checks. The argument uses only that ``K_theta`` and ``D_theta`` are constant, symmetric and
+positive definite, not their values: the default impedance (the springs' share, above), computed from the
+model, leaves it as it was.
 
 Torque feedback (``torque_feedback`` K_T, default 0: off). After Ott and Albu-Schaeffer, the elastic torques
 measured as ``tau_e = K (theta - q)`` are fed back around the law above, ``u`` its feedback part:
@@ -54,7 +65,11 @@ motors follow the links' modes, and the motor-side damping (designed on ``B_thet
 storage is the one above with ``1/2 theta'^T B_theta theta'`` for the motors' kinetic energy and the
 constant torque of ``u_theta``; the argument holds when the ``K`` of the measurement is the joints' own
 (joint torque sensors, or an identified ``K``): with ``K`` off, the motors see a spring other than the
-links' and the loop is not passive (measured: K 30% low, the energy rises by 5e-3 J at a step).
+links' and the loop is not passive (measured: K 30% low, the energy rises by 5e-3 J at a step). With the
+measurement's ``K_m`` and the joints' ``K`` the motors' equations divided by ``s = (1 + K_T) K / (K + K_T K_m)``
+(per joint) give the storage back only if ``s K_theta`` is symmetric: for every error of ``K`` only with a
+diagonal ``K_theta``, which cannot give the object an impedance in its own frame. So it stays off by
+default.
 
 Limit. Feedback on the motor side alone cannot damp the link modes of a heavy motor: the paper's motors
 (``B = 3 kg m^2``) hardly move at the links' frequencies (80-95 rad/s), which keep a damping ratio of about
@@ -89,9 +104,10 @@ def _read_vector(table, key):
 #: The plan's joint speed [rad/s] below which it is at rest (the integrals hold).
 REST_SPEED = 1e-9
 #: The default impedance: the share of the joint springs' stiffness it asks of the link side in the closure's
-#: tangent space, and its rotational stiffness per translational one [m^2] (100 N m/rad per 1000 N/m).
+#: tangent space.
 SPRING_SHARE = 0.75
-ROTATION_PER_TRANSLATION = 0.1
+#: The stiffness [N/m] and rotational stiffness [N m/rad] per axis when only the other one is given.
+ONE_GIVEN = ((1000.0, 1000.0, 1000.0), (100.0, 100.0, 100.0))
 
 
 @dataclass(frozen=True)
@@ -99,22 +115,24 @@ class PassivityGains:
     """The passivity controller's impedance and loops.
 
     stiffness (3,) [N/m] and rotational_stiffness (3,) [N m/rad]: the object's commanded stiffness along
-    and about its own axes; damping_ratio: of the object's impedance (and of the normal modes);
+    and about its own axes; both None (the default): the springs' own stiffness at the object along each
+    axis, scaled to their share ``spring_share`` (see the module doc; the controller's ``gains`` hold the
+    values); only one given: the other 1000 N/m or 100 N m/rad per axis; damping_ratio: of the object's
+    impedance (and of the normal modes);
     null_stiffness [N m/rad]: of the arms' self-motion (the tangent directions that do not move the object);
     integral [rad/s]: rate of the integral action on the link-side tracking error (0: none);
     force_integral [rad/s]: rate of the internal-force loop (0: none);
-    torque_feedback: the gain K_T of the elastic torques' feedback (0: none; see the module doc).
+    torque_feedback: the gain K_T of the elastic torques' feedback (0: none; see the module doc);
+    spring_share (below 1): the share of the joint springs' stiffness that the default impedance asks of
+    the link side.
     """
 
     stiffness: tuple[float, float, float] | None = param(None, unit="N/m", read=_read_vector,
                                                          help="the object's stiffness along its axes (default: "
-                                                              "the springs' share spring_share)")
+                                                              "the springs' own, their share spring_share)")
     rotational_stiffness: tuple[float, float, float] | None = param(None, unit="N m/rad", read=_read_vector,
                                                                     help="the object's stiffness about its axes "
-                                                                         "(default: with stiffness)")
-    spring_share: float = param(SPRING_SHARE, kind="number", minimum="> 0",
-                                help="the share of the joint springs' stiffness that the default impedance asks "
-                                     "of the link side (below 1)")
+                                                                         "(default: as stiffness)")
     damping_ratio: float = param(1.0, kind="number", minimum="> 0", help="damping ratio of the impedance")
     null_stiffness: float = param(50.0, kind="number", unit="N m/rad", minimum="> 0",
                                   help="stiffness of the arms' self-motion")
@@ -125,11 +143,16 @@ class PassivityGains:
     torque_feedback: float = param(0.0, kind="number", minimum=">= 0",
                                    help="gain K_T of the elastic torques' feedback (the motors' apparent "
                                         "inertia B / (1 + K_T))")
+    spring_share: float = param(SPRING_SHARE, kind="number", minimum="> 0",
+                                help="the share of the joint springs' stiffness that the default impedance asks "
+                                     "of the link side (below 1)")
 
     def __post_init__(self):
-        if (self.stiffness is None) != (self.rotational_stiffness is None):
-            raise ParameterError("passivity controller: give both stiffness and rotational_stiffness, or neither "
-                                 "(the default impedance, the springs' share spring_share)")
+        if (self.stiffness is None) != (self.rotational_stiffness is None):  # one given: the other's former default
+            if self.stiffness is None:
+                object.__setattr__(self, "stiffness", ONE_GIVEN[0])
+            else:
+                object.__setattr__(self, "rotational_stiffness", ONE_GIVEN[1])
         for name in ("stiffness", "rotational_stiffness"):
             if getattr(self, name) is None:
                 continue
