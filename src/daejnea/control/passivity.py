@@ -178,6 +178,11 @@ class PassivityGains:
         return describe(self)
 
 
+def _three_digits(v: np.ndarray) -> tuple[float, float, float]:
+    x, y, z = (float(f"{a:.3g}") for a in v)
+    return x, y, z
+
+
 def _sym_sqrt(A: np.ndarray) -> np.ndarray:
     w, V = np.linalg.eigh(0.5 * (A + A.T))
     return (V * np.sqrt(np.clip(w, 0.0, None))) @ V.T
@@ -285,8 +290,7 @@ class PassivityControl:
             for _ in range(60):
                 mid = math.sqrt(lo * hi)
                 lo, hi = (mid, hi) if share(mid) < gains.spring_share else (lo, mid)
-            gains = replace(gains, stiffness=tuple(float(f"{x:.3g}") for x in lo * shape_t),  # 3 digits
-                            rotational_stiffness=tuple(float(f"{x:.3g}") for x in lo * shape_r))
+            gains = replace(gains, stiffness=_three_digits(lo * shape_t), rotational_stiffness=_three_digits(lo * shape_r))
             self.gains = gains
             log.info("passivity controller: the default impedance %s N/m, %s N m/rad (the springs' share %g)",
                      gains.stiffness, gains.rotational_stiffness, gains.spring_share)
