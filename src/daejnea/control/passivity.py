@@ -290,7 +290,8 @@ class PassivityControl:
             for _ in range(60):
                 mid = math.sqrt(lo * hi)
                 lo, hi = (mid, hi) if share(mid) < gains.spring_share else (lo, mid)
-            gains = replace(gains, stiffness=_three_digits(lo * shape_t), rotational_stiffness=_three_digits(lo * shape_r))
+            gains = replace(gains, stiffness=_three_digits(lo * shape_t),
+                            rotational_stiffness=_three_digits(lo * shape_r))
             self.gains = gains
             log.info("passivity controller: the default impedance %s N/m, %s N m/rad (the springs' share %g)",
                      gains.stiffness, gains.rotational_stiffness, gains.spring_share)
