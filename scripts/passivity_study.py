@@ -26,6 +26,9 @@ import numpy as np
 from robust_study import ROBOTS
 from study_pool import realistic_sensing, run_study
 
+#: Robots outside the examples (``--robots``): the G1 humanoid's arms and its task of docs/limits.md.
+OUTSIDE = {"g1": (Path(__file__).resolve().parent / "limits_robots" / "g1_task.toml", "effort")}
+ALL_ROBOTS = {**ROBOTS, **OUTSIDE}
 SPREADS = (0.1, 0.3)
 CONTROLLERS = ("fl", "robust", "passivity")
 SQUEEZE = 4.0
@@ -38,7 +41,7 @@ def _base(label: str):
     from daejnea.robots import load_robot
     from daejnea.study.scenario import Scenario, load_scenario
 
-    path, _ = ROBOTS[label]
+    path, _ = ALL_ROBOTS[label]
     scenario = Scenario(load_robot(label)) if path is None else load_scenario(path)
     return replace(scenario, task=replace(scenario.task, squeeze=SQUEEZE))
 
@@ -47,7 +50,7 @@ def run(job: tuple) -> dict:
     from daejnea.study.experiment import run_experiment
 
     label, spread, draw, controller = job
-    _, limit = ROBOTS[label]
+    _, limit = ALL_ROBOTS[label]
     scenario = replace(_base(label), sensing=realistic_sensing(draw, limit)).with_options(
         controllers=(controller,), model_spread=spread, model_seed=draw)
     m = run_experiment(scenario, progress=False).runs[controller].metrics
@@ -59,7 +62,7 @@ def table(rows: list[dict]) -> list[str]:
 
     out = ["| robot | spread | controller | lost | late error median | 90% | max | internal force error max "
            "| ... second half |", "|---|---|---|---|---|---|---|---|---|"]
-    for label in ROBOTS:
+    for label in ALL_ROBOTS:
         for spread in SPREADS:
             for c in CONTROLLERS:
                 runs = [r for r in rows if r["robot"] == label and r["spread"] == spread and r["controller"] == c]
@@ -114,7 +117,8 @@ def main() -> None:
     parser.add_argument("--draws", type=int, default=10)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="daejnea-out/passivity_study")
-    parser.add_argument("--robots", default=",".join(ROBOTS), help="comma-separated labels of ROBOTS")
+    parser.add_argument("--robots", default=",".join(ROBOTS), help="comma-separated labels of ROBOTS, or "
+                        + ", ".join(OUTSIDE))
     parser.add_argument("--controllers", default=",".join(CONTROLLERS), help="comma-separated, of " +
                         ", ".join(CONTROLLERS))
     parser.add_argument("--push", action="store_true", help="only the push table")
