@@ -26,7 +26,8 @@ import numpy as np
 from robust_study import ROBOTS
 from study_pool import realistic_sensing, run_study
 
-#: Robots outside the examples (``--robots``): the G1 humanoid's arms and its task of docs/limits.md.
+#: Robots outside the examples (``--robots``): the G1 humanoid's arms and its task of docs/limits.md, its
+#: plant without the drive losses of its robot file (like the four's: the controllers compensate no friction).
 OUTSIDE = {"g1": (Path(__file__).resolve().parent / "limits_robots" / "g1_task.toml", "effort")}
 ALL_ROBOTS = {**ROBOTS, **OUTSIDE}
 SPREADS = (0.1, 0.3)
@@ -43,6 +44,10 @@ def _base(label: str):
 
     path, _ = ALL_ROBOTS[label]
     scenario = Scenario(load_robot(label)) if path is None else load_scenario(path)
+    if label in OUTSIDE:
+        from daejnea.sim.plant import Dissipation
+
+        scenario = replace(scenario, dissipation=Dissipation())
     return replace(scenario, task=replace(scenario.task, squeeze=SQUEEZE))
 
 

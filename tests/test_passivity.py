@@ -219,6 +219,36 @@ def test_gains_push_and_scenario_file(tmp_path):
                          _at_rest(scenario.robot, 0.01)[1], 1e-3, PassivityGains(stiffness=(1e6, 1e6, 1e6)))
 
 
+def test_the_default_impedance_takes_the_springs_share(paper_arm):
+    """The default impedance (no stiffness given): the link-side stiffness it asks, ``S = (K_theta^-1 + K^-1)^-1``
+    from the motor stiffness, takes ``spring_share`` of the joint springs in the closure's tangent space (the
+    largest eigenvalue of ``K^-1/2 N N^T S N N^T K^-1/2``), for two shares; its stiffness per axis is in the
+    proportions of the springs' own at the object (motors held); one value given keeps the other's former
+    default."""
+    from scipy.linalg import null_space
+
+    system = paper_arm.closed_chain()
+    _, plan = _at_rest(paper_arm, 0.01)
+    K = np.asarray(system.K, float)
+    N = null_space(system.closure_jacobian(plan.q[0, 0]))
+    P = N @ N.T
+    Ks = 1.0 / np.sqrt(K)
+    stiffer = {}
+    for share in (0.5, 0.75):
+        ctrl = PassivityControl(system, plan, 1e-3, PassivityGains(spring_share=share))
+        S = np.linalg.inv(np.linalg.inv(ctrl.stiffness) + np.diag(1.0 / K))
+        got = np.linalg.eigvalsh(Ks[:, None] * (P @ S @ P) * Ks[None, :]).max()
+        # measured: 0.5 and 0.75 to 3 digits (the stiffness is rounded to 3 digits)
+        assert abs(got - share) < 5e-3 * share
+        stiffer[share] = np.r_[ctrl.gains.stiffness, ctrl.gains.rotational_stiffness]
+    np.testing.assert_allclose(stiffer[0.75] / stiffer[0.5], (stiffer[0.75] / stiffer[0.5])[0], rtol=1e-2)
+    assert (stiffer[0.75] > stiffer[0.5]).all()
+    assert PassivityGains(stiffness=(800.0, 900.0, 1000.0)).rotational_stiffness == (100.0, 100.0, 100.0)
+    assert PassivityGains(rotational_stiffness=(50.0, 50.0, 50.0)).stiffness == (1000.0, 1000.0, 1000.0)
+    with pytest.raises(ParameterError, match="spring_share must be below 1"):
+        PassivityGains(spring_share=1.0)
+
+
 def test_internal_forces_of_the_plan(paper_arm):
     """The plan's squeeze reads back as planned (the metric's definition)."""
     planner, plan = _at_rest(paper_arm, 0.01)
