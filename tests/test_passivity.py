@@ -66,7 +66,7 @@ def test_the_stored_energy_never_rises_at_rest(paper_arm, error):
     stored += 0.5 * np.einsum("ti,ij,tj->t", e, ctrl.stiffness, e) - sim.theta @ tau_c
     rise = np.diff(stored)
     print(f"{error}: energy drop {stored[0] - stored[-1]:.4g} J, largest rise {rise.max():.3g} J")
-    # measured: the energy falls by 3-6 J over the run; the largest step up is -0.0 (round-off, ~1e-10 J)
+    # measured: the energy falls by 6.2-8.0 J over the run and at every sample (largest step -3e-4 J)
     assert stored[0] - stored[-1] > 0.5
     assert rise.max() < 1e-7 * (stored[0] - stored[-1])
 
@@ -118,7 +118,7 @@ def test_with_the_exact_model_it_tracks_and_holds_the_planned_squeeze(paper_arm)
     scenario = Scenario(paper_arm, Task(duration=2.0, squeeze=4.0, motion=SMOOTH)).with_options(
         controllers=("passivity",))
     m = run_experiment(scenario, progress=False).runs["passivity"].metrics
-    # measured: 4.6e-8 m and 9.4e-6 N
+    # measured: 1.3e-8 m and 1.9e-5 N
     assert m["diverged_at_s"] is None
     assert m["object_position_error_max_m"] < 1e-6
     assert m["internal_force_error_max_N"] < 1e-3
@@ -158,7 +158,7 @@ def test_a_push_deflects_the_object_as_its_commanded_stiffness(paper_arm):
     m = result.runs["passivity"].metrics
     # the default impedance, as the controller computes it; the object's x axis is the base's here
     k = PassivityControl(result.planned.system.system, result.plan, task.dt).gains.stiffness[0]
-    # measured: 9.95e-3 m against 1e-2 m, back within 10% of it 2.3 s after
+    # measured: 3.18e-4 m against 3.18e-4 m (-0.1%), back within 10% of it 0.52 s after
     assert abs(m["push_deflection_end_m"] / (10.0 / k) - 1.0) < 0.1
     assert m["push_recovery_s"] is not None and m["push_recovery_s"] < 3.5
 
