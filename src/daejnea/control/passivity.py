@@ -75,7 +75,10 @@ Limit. Feedback on the motor side alone cannot damp the link modes of a heavy mo
 (``B = 3 kg m^2``) hardly move at the links' frequencies (80-95 rad/s), which keep a damping ratio of about
 1e-3 under this controller, and ring after any jolt (the paper's plan starts with a step of acceleration).
 Damping them needs the link side (the springs' deflection rate, or torque feedback), which is not passive
-for a wrong ``K``: :class:`~daejnea.control.robust.RobustTracking` does it with its LQR.
+for a wrong ``K``: :class:`~daejnea.control.robust.RobustTracking` does it with its LQR. The default
+impedance, as stiff as the springs allow along every axis, keeps what rings and what the feedforward's
+model error lets through small (docs/passivity.md: the late error's 90th percentile 0.04-0.57 mm at +-10%
+model spreads on four robots, 9.1 mm on the paper's robot with an isotropic 1000 N/m).
 """
 
 from __future__ import annotations
