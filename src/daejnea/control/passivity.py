@@ -27,8 +27,9 @@ with their sensors:
   object's orientation), scaled by the one factor that makes the largest eigenvalue of
   ``K^-1/2 N S_y N^T K^-1/2`` (the tangent space's link-side stiffness against the springs) equal to
   ``spring_share`` (0.75). The object is then about as stiff as the springs let it be along every axis,
-  not only along the one where they are softest: the motors' virtual springs ``K_theta`` stay a few times
-  ``K`` and hold the motors against the feedforward's errors (its model's motor inertia and gravity), and
+  not only along the one where they are softest: the motors' virtual springs ``K_theta`` reach about
+  ``spring_share / (1 - spring_share)`` times ``K`` and hold the motors against the feedforward's errors
+  (its model's motor inertia and gravity), and
   the share left keeps ``S`` softer than the springs under a model error of ``K``. The values are those
   of the controller's model (its ``K``, at the plan's start) and logged;
 * ``D_theta``: damping of the object's impedance at the ratio ``damping_ratio`` on the low-frequency
