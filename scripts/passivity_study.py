@@ -26,6 +26,10 @@ import numpy as np
 from robust_study import ROBOTS
 from study_pool import realistic_sensing, run_study
 
+#: Robots outside the examples (``--robots``): the G1 humanoid's arms and its task of docs/limits.md, its
+#: plant without the drive losses of its robot file (like the four's: the controllers compensate no friction).
+OUTSIDE = {"g1": (Path(__file__).resolve().parent / "limits_robots" / "g1_task.toml", "effort")}
+ALL_ROBOTS = {**ROBOTS, **OUTSIDE}
 SPREADS = (0.1, 0.3)
 CONTROLLERS = ("fl", "robust", "passivity")
 SQUEEZE = 4.0
@@ -38,8 +42,12 @@ def _base(label: str):
     from daejnea.robots import load_robot
     from daejnea.study.scenario import Scenario, load_scenario
 
-    path, _ = ROBOTS[label]
+    path, _ = ALL_ROBOTS[label]
     scenario = Scenario(load_robot(label)) if path is None else load_scenario(path)
+    if label in OUTSIDE:
+        from daejnea.sim.plant import Dissipation
+
+        scenario = replace(scenario, dissipation=Dissipation())
     return replace(scenario, task=replace(scenario.task, squeeze=SQUEEZE))
 
 
@@ -47,7 +55,7 @@ def run(job: tuple) -> dict:
     from daejnea.study.experiment import run_experiment
 
     label, spread, draw, controller = job
-    _, limit = ROBOTS[label]
+    _, limit = ALL_ROBOTS[label]
     scenario = replace(_base(label), sensing=realistic_sensing(draw, limit)).with_options(
         controllers=(controller,), model_spread=spread, model_seed=draw)
     m = run_experiment(scenario, progress=False).runs[controller].metrics
@@ -59,7 +67,7 @@ def table(rows: list[dict]) -> list[str]:
 
     out = ["| robot | spread | controller | lost | late error median | 90% | max | internal force error max "
            "| ... second half |", "|---|---|---|---|---|---|---|---|---|"]
-    for label in ROBOTS:
+    for label in ALL_ROBOTS:
         for spread in SPREADS:
             for c in CONTROLLERS:
                 runs = [r for r in rows if r["robot"] == label and r["spread"] == spread and r["controller"] == c]
@@ -78,12 +86,12 @@ def table(rows: list[dict]) -> list[str]:
 def push(label: str) -> list[str]:
     """10 N along each base axis on the object held at rest (exact model): the deflection at the push's end
     against the commanded ``f / k``, and the recovery time."""
+    from daejnea.control.passivity import PassivityControl
     from daejnea.sim.loop import Push
-    from daejnea.study.experiment import run_experiment
+    from daejnea.study.experiment import plan_scenario, run_experiment
     from daejnea.study.scenario import SinusoidMotion
 
     base = _base(label)
-    k = base.control.passivity.stiffness
     cells = []
     for axis in range(3):
         force = [0.0, 0.0, 0.0]
@@ -91,7 +99,11 @@ def push(label: str) -> list[str]:
         task = replace(base.task, duration=8.0, squeeze=SQUEEZE, motion=SinusoidMotion(amplitude=0.0),
                        push=Push(0.2, 4.0, tuple(force)))
         scenario = replace(base, task=task).with_options(controllers=("passivity", "robust"))
-        runs = run_experiment(scenario, progress=False).runs
+        planned = plan_scenario(scenario, progress=False)
+        runs = run_experiment(scenario, progress=False, planned=planned).runs
+        # the commanded impedance (the default one is the springs' share, computed by the controller)
+        k = PassivityControl(planned.system.system, planned.plan, planned.scenario.task.dt,
+                             planned.scenario.control.passivity).gains.stiffness
         p, r = runs["passivity"].metrics, runs["robust"].metrics
         # the commanded stiffness is along the object's axes: f / k along the base axis at the plan's start
         R = runs["passivity"].object_pose[0, :3, :3]
@@ -110,10 +122,16 @@ def main() -> None:
     parser.add_argument("--draws", type=int, default=10)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="daejnea-out/passivity_study")
-    parser.add_argument("--robots", default=",".join(ROBOTS), help="comma-separated labels of ROBOTS")
+    parser.add_argument("--robots", default=",".join(ROBOTS), help="comma-separated labels of ROBOTS, or "
+                        + ", ".join(OUTSIDE))
+    parser.add_argument("--controllers", default=",".join(CONTROLLERS), help="comma-separated, of " +
+                        ", ".join(CONTROLLERS))
     parser.add_argument("--push", action="store_true", help="only the push table")
     args = parser.parse_args()
     robots = [r.strip() for r in args.robots.split(",")]
+    controllers = [c.strip() for c in args.controllers.split(",")]
+    if not set(controllers) <= set(CONTROLLERS):
+        parser.error(f"--controllers: of {', '.join(CONTROLLERS)}, got {args.controllers!r}")
     if args.push:
         with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
             tables = pool.map(push, robots)
@@ -121,7 +139,7 @@ def main() -> None:
               "|---|---|---|---|---|---|")
         print("\n".join(line for t in tables for line in t))
         return
-    jobs = [(label, s, d, c) for label in robots for s in SPREADS for d in range(args.draws) for c in CONTROLLERS]
+    jobs = [(label, s, d, c) for label in robots for s in SPREADS for d in range(args.draws) for c in controllers]
     run_study(run, jobs, args.workers, Path(args.out), table)
 
 

@@ -66,7 +66,7 @@ def test_the_stored_energy_never_rises_at_rest(paper_arm, error):
     stored += 0.5 * np.einsum("ti,ij,tj->t", e, ctrl.stiffness, e) - sim.theta @ tau_c
     rise = np.diff(stored)
     print(f"{error}: energy drop {stored[0] - stored[-1]:.4g} J, largest rise {rise.max():.3g} J")
-    # measured: the energy falls by 3-6 J over the run; the largest step up is -0.0 (round-off, ~1e-10 J)
+    # measured: the energy falls by 6.2-8.0 J over the run and at every sample (largest step -3e-4 J)
     assert stored[0] - stored[-1] > 0.5
     assert rise.max() < 1e-7 * (stored[0] - stored[-1])
 
@@ -118,7 +118,7 @@ def test_with_the_exact_model_it_tracks_and_holds_the_planned_squeeze(paper_arm)
     scenario = Scenario(paper_arm, Task(duration=2.0, squeeze=4.0, motion=SMOOTH)).with_options(
         controllers=("passivity",))
     m = run_experiment(scenario, progress=False).runs["passivity"].metrics
-    # measured: 4.6e-8 m and 9.4e-6 N
+    # measured: 1.3e-8 m and 1.9e-5 N
     assert m["diverged_at_s"] is None
     assert m["object_position_error_max_m"] < 1e-6
     assert m["internal_force_error_max_N"] < 1e-3
@@ -154,9 +154,11 @@ def test_a_push_deflects_the_object_as_its_commanded_stiffness(paper_arm):
     push = Push(0.2, 4.0, (10.0, 0.0, 0.0))
     task = Task(duration=8.0, motion=SinusoidMotion(amplitude=0.0), push=push)
     scenario = Scenario(paper_arm, task).with_options(controllers=("passivity",))
-    m = run_experiment(scenario, progress=False).runs["passivity"].metrics
-    k = scenario.control.passivity.stiffness[0]  # the object's x axis is the base's here
-    # measured: 9.95e-3 m against 1e-2 m, back within 10% of it 2.3 s after
+    result = run_experiment(scenario, progress=False)
+    m = result.runs["passivity"].metrics
+    # the default impedance, as the controller computes it; the object's x axis is the base's here
+    k = PassivityControl(result.planned.system.system, result.plan, task.dt).gains.stiffness[0]
+    # measured: 3.18e-4 m against 3.18e-4 m (-0.1%), back within 10% of it 0.52 s after
     assert abs(m["push_deflection_end_m"] / (10.0 / k) - 1.0) < 0.1
     assert m["push_recovery_s"] is not None and m["push_recovery_s"] < 3.5
 
@@ -215,6 +217,36 @@ def test_gains_push_and_scenario_file(tmp_path):
     with pytest.raises(ParameterError, match="softer"):
         PassivityControl(load_scenario(tmp_path / "s.toml").robot.closed_chain(),
                          _at_rest(scenario.robot, 0.01)[1], 1e-3, PassivityGains(stiffness=(1e6, 1e6, 1e6)))
+
+
+def test_the_default_impedance_takes_the_springs_share(paper_arm):
+    """The default impedance (no stiffness given): the link-side stiffness it asks, ``S = (K_theta^-1 + K^-1)^-1``
+    from the motor stiffness, takes ``spring_share`` of the joint springs in the closure's tangent space (the
+    largest eigenvalue of ``K^-1/2 N N^T S N N^T K^-1/2``), for two shares; its stiffness per axis is in the
+    proportions of the springs' own at the object (motors held); one value given keeps the other's former
+    default."""
+    from scipy.linalg import null_space
+
+    system = paper_arm.closed_chain()
+    _, plan = _at_rest(paper_arm, 0.01)
+    K = np.asarray(system.K, float)
+    N = null_space(system.closure_jacobian(plan.q[0, 0]))
+    P = N @ N.T
+    Ks = 1.0 / np.sqrt(K)
+    stiffer = {}
+    for share in (0.5, 0.75):
+        ctrl = PassivityControl(system, plan, 1e-3, PassivityGains(spring_share=share))
+        S = np.linalg.inv(np.linalg.inv(ctrl.stiffness) + np.diag(1.0 / K))
+        got = np.linalg.eigvalsh(Ks[:, None] * (P @ S @ P) * Ks[None, :]).max()
+        # measured: 0.5 and 0.75 to 3 digits (the stiffness is rounded to 3 digits)
+        assert abs(got - share) < 5e-3 * share
+        stiffer[share] = np.r_[ctrl.gains.stiffness, ctrl.gains.rotational_stiffness]
+    np.testing.assert_allclose(stiffer[0.75] / stiffer[0.5], (stiffer[0.75] / stiffer[0.5])[0], rtol=1e-2)
+    assert (stiffer[0.75] > stiffer[0.5]).all()
+    assert PassivityGains(stiffness=(800.0, 900.0, 1000.0)).rotational_stiffness == (100.0, 100.0, 100.0)
+    assert PassivityGains(rotational_stiffness=(50.0, 50.0, 50.0)).stiffness == (1000.0, 1000.0, 1000.0)
+    with pytest.raises(ParameterError, match="spring_share must be below 1"):
+        PassivityGains(spring_share=1.0)
 
 
 def test_internal_forces_of_the_plan(paper_arm):

@@ -22,6 +22,16 @@ with their sensors:
   commanded stiffness (where gravity alone is stiffer, a floor of a tenth of ``K_y``'s least stiffness
   is kept, and logged). ``S`` must be softer than the springs (the link side cannot be stiffer than its
   joints);
+* the default ``K_x`` (``stiffness`` and ``rotational_stiffness`` not given): the springs' own stiffness
+  at the object along each of its axes, the motors held, ``1 / diag(R^T A (N^T K N)^-1 A^T R)`` (``R`` the
+  object's orientation), scaled by the one factor that makes the largest eigenvalue of
+  ``K^-1/2 N S_y N^T K^-1/2`` (the tangent space's link-side stiffness against the springs) equal to
+  ``spring_share`` (0.75). The object is then about as stiff as the springs let it be along every axis,
+  not only along the one where they are softest: the motors' virtual springs ``K_theta`` reach about
+  ``spring_share / (1 - spring_share)`` times ``K`` and hold the motors against the feedforward's errors
+  (its model's motor inertia and gravity), and
+  the share left keeps ``S`` softer than the springs under a model error of ``K``. The values are those
+  of the controller's model (its ``K``, at the plan's start) and logged;
 * ``D_theta``: damping of the object's impedance at the ratio ``damping_ratio`` on the low-frequency
   inertia ``N^T (M_o + B) N`` (modal damping of ``K_y``), and of the normal modes at the same ratio;
 * ``tau_c``: the slow corrections, both measured without force sensors: an integral of the link-side
@@ -41,7 +51,9 @@ the motors: the stored energy
 (``theta_r`` the shifted reference) obeys ``E' = -theta'^T D_theta theta' <= 0`` whatever the model's
 error, since nothing in the argument uses the model. Held over a period ``T`` (zero-order hold) the
 spring's torque lags; the energy still falls when ``D_theta - T K_theta / 2`` is positive definite, which
-the design checks.
+the design checks. The argument uses only that ``K_theta`` and ``D_theta`` are constant, symmetric and
+positive definite, not their values: the default impedance (the springs' share, above), computed from the
+model, leaves it as it was.
 
 Torque feedback (``torque_feedback`` K_T, default 0: off). After Ott and Albu-Schaeffer, the elastic torques
 measured as ``tau_e = K (theta - q)`` are fed back around the law above, ``u`` its feedback part:
@@ -54,20 +66,27 @@ motors follow the links' modes, and the motor-side damping (designed on ``B_thet
 storage is the one above with ``1/2 theta'^T B_theta theta'`` for the motors' kinetic energy and the
 constant torque of ``u_theta``; the argument holds when the ``K`` of the measurement is the joints' own
 (joint torque sensors, or an identified ``K``): with ``K`` off, the motors see a spring other than the
-links' and the loop is not passive (measured: K 30% low, the energy rises by 5e-3 J at a step).
+links' and the loop is not passive (measured: K 30% low, the energy rises by 5e-3 J at a step). With the
+measurement's ``K_m`` and the joints' ``K`` the motors' equations divided by ``s = (1 + K_T) K / (K + K_T K_m)``
+(per joint) give the storage back only if ``s K_theta`` is symmetric: for every error of ``K`` only with a
+diagonal ``K_theta``, which cannot give the object an impedance in its own frame. So it stays off by
+default.
 
 Limit. Feedback on the motor side alone cannot damp the link modes of a heavy motor: the paper's motors
 (``B = 3 kg m^2``) hardly move at the links' frequencies (80-95 rad/s), which keep a damping ratio of about
 1e-3 under this controller, and ring after any jolt (the paper's plan starts with a step of acceleration).
 Damping them needs the link side (the springs' deflection rate, or torque feedback), which is not passive
-for a wrong ``K``: :class:`~daejnea.control.robust.RobustTracking` does it with its LQR.
+for a wrong ``K``: :class:`~daejnea.control.robust.RobustTracking` does it with its LQR. The default
+impedance, as stiff as the springs allow along every axis, keeps what rings and what the feedforward's
+model error lets through small (docs/passivity.md: the late error's 90th percentile 0.04-0.57 mm at +-10%
+model spreads on four robots, 9.1 mm on the paper's robot with an isotropic 1000 N/m).
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -88,6 +107,11 @@ def _read_vector(table, key):
 
 #: The plan's joint speed [rad/s] below which it is at rest (the integrals hold).
 REST_SPEED = 1e-9
+#: The default impedance: the share of the joint springs' stiffness it asks of the link side in the closure's
+#: tangent space.
+SPRING_SHARE = 0.75
+#: The stiffness [N/m] and rotational stiffness [N m/rad] per axis when only the other one is given.
+ONE_GIVEN = ((1000.0, 1000.0, 1000.0), (100.0, 100.0, 100.0))
 
 
 @dataclass(frozen=True)
@@ -95,18 +119,24 @@ class PassivityGains:
     """The passivity controller's impedance and loops.
 
     stiffness (3,) [N/m] and rotational_stiffness (3,) [N m/rad]: the object's commanded stiffness along
-    and about its own axes; damping_ratio: of the object's impedance (and of the normal modes);
+    and about its own axes; both None (the default): the springs' own stiffness at the object along each
+    axis, scaled to their share ``spring_share`` (see the module doc; the controller's ``gains`` hold the
+    values); only one given: the other 1000 N/m or 100 N m/rad per axis; damping_ratio: of the object's
+    impedance (and of the normal modes);
     null_stiffness [N m/rad]: of the arms' self-motion (the tangent directions that do not move the object);
     integral [rad/s]: rate of the integral action on the link-side tracking error (0: none);
     force_integral [rad/s]: rate of the internal-force loop (0: none);
-    torque_feedback: the gain K_T of the elastic torques' feedback (0: none; see the module doc).
+    torque_feedback: the gain K_T of the elastic torques' feedback (0: none; see the module doc);
+    spring_share (below 1): the share of the joint springs' stiffness that the default impedance asks of
+    the link side.
     """
 
-    stiffness: tuple[float, float, float] = param((1000.0, 1000.0, 1000.0), unit="N/m", read=_read_vector,
-                                                  help="the object's stiffness along its axes")
-    rotational_stiffness: tuple[float, float, float] = param((100.0, 100.0, 100.0), unit="N m/rad",
-                                                             read=_read_vector,
-                                                             help="the object's stiffness about its axes")
+    stiffness: tuple[float, float, float] | None = param(None, unit="N/m", read=_read_vector,
+                                                         help="the object's stiffness along its axes (default: "
+                                                              "the springs' own, their share spring_share)")
+    rotational_stiffness: tuple[float, float, float] | None = param(None, unit="N m/rad", read=_read_vector,
+                                                                    help="the object's stiffness about its axes "
+                                                                         "(default: as stiffness)")
     damping_ratio: float = param(1.0, kind="number", minimum="> 0", help="damping ratio of the impedance")
     null_stiffness: float = param(50.0, kind="number", unit="N m/rad", minimum="> 0",
                                   help="stiffness of the arms' self-motion")
@@ -117,25 +147,44 @@ class PassivityGains:
     torque_feedback: float = param(0.0, kind="number", minimum=">= 0",
                                    help="gain K_T of the elastic torques' feedback (the motors' apparent "
                                         "inertia B / (1 + K_T))")
+    spring_share: float = param(SPRING_SHARE, kind="number", minimum="> 0",
+                                help="the share of the joint springs' stiffness that the default impedance asks "
+                                     "of the link side (below 1)")
 
     def __post_init__(self):
+        if (self.stiffness is None) != (self.rotational_stiffness is None):  # one given: the other's former default
+            if self.stiffness is None:
+                object.__setattr__(self, "stiffness", ONE_GIVEN[0])
+            else:
+                object.__setattr__(self, "rotational_stiffness", ONE_GIVEN[1])
         for name in ("stiffness", "rotational_stiffness"):
+            if getattr(self, name) is None:
+                continue
             v = tuple(float(x) for x in getattr(self, name))
             if len(v) != 3 or not all(math.isfinite(x) and x > 0 for x in v):
                 raise ParameterError(f"passivity controller: {name} must be 3 positive numbers, got "
                                      f"{getattr(self, name)!r}")
             object.__setattr__(self, name, v)
-        for name in ("damping_ratio", "null_stiffness", "integral", "force_integral", "torque_feedback"):
+        for name in ("damping_ratio", "null_stiffness", "integral", "force_integral", "torque_feedback",
+                     "spring_share"):
             v = getattr(self, name)
-            positive = name in ("damping_ratio", "null_stiffness")
+            positive = name in ("damping_ratio", "null_stiffness", "spring_share")
             if (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
                     or (v <= 0 if positive else v < 0)):
                 kind = "positive" if positive else "non-negative"
                 raise ParameterError(f"passivity controller: {name} must be a {kind} number, got {v!r}")
             object.__setattr__(self, name, float(v))
+        if not self.spring_share < 1.0:
+            raise ParameterError(f"passivity controller: spring_share must be below 1 (the link side cannot be "
+                                 f"stiffer than its joints), got {self.spring_share!r}")
 
     def describe(self) -> dict:
         return describe(self)
+
+
+def _three_digits(v: np.ndarray) -> tuple[float, float, float]:
+    x, y, z = (float(f"{a:.3g}") for a in v)
+    return x, y, z
 
 
 def _sym_sqrt(A: np.ndarray) -> np.ndarray:
@@ -198,24 +247,65 @@ class PassivityControl:
         Jo[:3] -= skew(oMc[:3, 3] - oMa.translation) @ J[3:6]
         A = Jo @ N
         R = oMc[:3, :3]
-        Kx = np.zeros((6, 6))
-        Kx[:3, :3] = R @ np.diag(gains.stiffness) @ R.T
-        Kx[3:, 3:] = R @ np.diag(gains.rotational_stiffness) @ R.T
-        self.object_stiffness = Kx
         r = N.shape[1]
-        Ky = A.T @ Kx @ A + gains.null_stiffness * (np.eye(r) - np.linalg.pinv(A) @ A)
+        P_null = gains.null_stiffness * (np.eye(r) - np.linalg.pinv(A) @ A)
         # gravity's own stiffness on the closure (the Hessian of the potential energy along the tangent
         # space) adds to the springs' and the motors': the links are asked for the rest
-        Sy = Ky - gravity_stiffness(system, q0, N, K * (theta_d[0, 0] - q0))
-        w, V = np.linalg.eigh(0.5 * (Sy + Sy.T))
-        floor = 0.1 * np.linalg.eigvalsh(Ky).min()
-        if w.min() < floor:  # gravity alone is stiffer than commanded there: the links keep a little of their own
-            log.warning("passivity controller: gravity's own stiffness exceeds the commanded impedance along %d "
-                        "direction(s) of the closure; the object is stiffer than commanded there",
-                        int(np.sum(w < floor)))
-            Sy = (V * np.maximum(w, floor)) @ V.T
-        S = N @ Sy @ N.T + Nn @ (0.5 * K.min() * np.eye(Nn.shape[1])) @ Nn.T
+        G = gravity_stiffness(system, q0, N, K * (theta_d[0, 0] - q0))
         Ks = 1.0 / np.sqrt(K)
+
+        def object_stiffness(translation, rotation):
+            Kx = np.zeros((6, 6))
+            Kx[:3, :3] = R @ np.diag(translation) @ R.T
+            Kx[3:, 3:] = R @ np.diag(rotation) @ R.T
+            return Kx
+
+        def link_side(translation, rotation):
+            """(K_y, S_y, the gravity floor's directions): the tangent-space stiffness asked of the object
+            and of the links."""
+            Ky = A.T @ object_stiffness(translation, rotation) @ A + P_null
+            w, V = np.linalg.eigh(0.5 * (Ky - G + (Ky - G).T))
+            floor = 0.1 * np.linalg.eigvalsh(Ky).min()
+            return Ky, (V * np.maximum(w, floor)) @ V.T, int(np.sum(w < floor))
+
+        if gains.stiffness is None:
+            # the default impedance: the springs' own stiffness at the object along each of its axes (the
+            # motors held), ``1 / diag(R^T A (N^T K N)^-1 A^T R)``, scaled by a common factor as far as the
+            # springs' share spring_share allows in the tangent space (the largest eigenvalue of
+            # K^-1/2 N S_y N^T K^-1/2; bisection)
+            Co = A @ np.linalg.solve(N.T @ (K[:, None] * N), A.T)
+            shape_t = 1.0 / np.diag(R.T @ Co[:3, :3] @ R)
+            shape_r = 1.0 / np.diag(R.T @ Co[3:, 3:] @ R)
+
+            def share(c):
+                Sy = link_side(c * shape_t, c * shape_r)[1]
+                NS = Ks[:, None] * N
+                return np.linalg.eigvalsh(NS @ Sy @ NS.T).max()
+
+            lo, hi = 1e-6, 1.0
+            if share(lo) >= gains.spring_share:
+                raise ParameterError("passivity controller: gravity's stiffness leaves the springs no share "
+                                     f"spring_share = {gains.spring_share:g} for the default impedance: give "
+                                     "the stiffness")
+            for _ in range(8):  # the tangent space's share grows with the scale
+                if share(hi) >= gains.spring_share:
+                    break
+                hi *= 10.0
+            for _ in range(60):
+                mid = math.sqrt(lo * hi)
+                lo, hi = (mid, hi) if share(mid) < gains.spring_share else (lo, mid)
+            gains = replace(gains, stiffness=_three_digits(lo * shape_t),
+                            rotational_stiffness=_three_digits(lo * shape_r))
+            self.gains = gains
+            log.info("passivity controller: the default impedance %s N/m, %s N m/rad (the springs' share %g)",
+                     gains.stiffness, gains.rotational_stiffness, gains.spring_share)
+        Kx = object_stiffness(gains.stiffness, gains.rotational_stiffness)
+        self.object_stiffness = Kx
+        Ky, Sy, floored = link_side(gains.stiffness, gains.rotational_stiffness)
+        if floored:  # gravity alone is stiffer than commanded there: the links keep a little of their own
+            log.warning("passivity controller: gravity's own stiffness exceeds the commanded impedance along %d "
+                        "direction(s) of the closure; the object is stiffer than commanded there", floored)
+        S = N @ Sy @ N.T + Nn @ (0.5 * K.min() * np.eye(Nn.shape[1])) @ Nn.T
         ratio = np.linalg.eigvalsh(Ks[:, None] * S * Ks[None, :]).max()
         if not ratio < 1.0:
             raise ParameterError(f"passivity controller: the object's stiffness asks the link side for {ratio:.3g} "
