@@ -72,15 +72,18 @@ def _dask_cluster(home: Path, workers: int, preload: Path | None = None):
         start("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file",
               str(file))
         deadline = time.monotonic() + 60
-        while not file.exists():
-            assert procs[0].poll() is None and time.monotonic() < deadline, \
-                (home / "process-0.log").read_text()
-            time.sleep(0.05)
+        address = None
+        while address is None:  # the scheduler writes its file in steps: read it once it parses
+            try:
+                address = json.loads(file.read_text())["address"]
+            except (FileNotFoundError, json.JSONDecodeError, KeyError):
+                assert procs[0].poll() is None and time.monotonic() < deadline, \
+                    (home / "process-0.log").read_text()
+                time.sleep(0.05)
         for _ in range(workers):
             start("worker", "--scheduler-file", str(file), "--host", "127.0.0.1", "--nthreads", "1",
                   "--no-nanny", "--no-dashboard", "--local-directory", str(home / "scratch"),
                   *(["--preload", str(preload)] if preload else []))
-        address = json.loads(file.read_text())["address"]
         with distributed.Client(address, timeout="30s") as client:
             client.wait_for_workers(workers, timeout=60)
         yield address
