@@ -16,8 +16,10 @@ breakaway ``1.3 c`` (the plant's stick-slip model). Per draw:
   losses, the model off by up to +-10% (friction too), the same sensing with the torques saturated at the
   effort limits, in the settings of ``friction_compensation.SETTINGS`` (without and with friction
   compensation, with the motor-side disturbance observer, and with the internal-force loop on wrist force
-  sensors); the late max object error, the internal force's largest deviation from the plan's squeeze, and
-  the loop's wall time over the same run (same setting and draw) on a lossless plant.
+  sensors), and in those of ``RULE`` (the observer's with the link bandwidth 40 rad/s, and
+  ``daejnea.control.robust.WRIST_SENSED`` on wrist sensors); the late max object error, the internal force's
+  largest deviation from the plan's squeeze, and the loop's wall time over the same run (same setting and
+  draw) on a lossless plant. ``--settings 4 5`` runs only those of the settings (0-based, in that order).
 
 Prints two markdown tables: identification, one row per robot and level (errors as median / worst over
 joints and draws); control, one row per robot, level and setting (90th percentile / worst over draws).
@@ -28,20 +30,27 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from friction_compensation import SETTINGS, robust_run  # noqa: E402
+from friction_compensation import OBSERVED, SETTINGS, WRIST_SIGMA, robust_run  # noqa: E402
 from identify_friction import identification_errors  # noqa: E402
 
+from daejnea.control.robust import DISTURBANCE_OBSERVER, WRIST_SENSED  # noqa: E402
 from daejnea.robots import BUILTIN_ROBOTS, JointLosses, load_robot  # noqa: E402
 from daejnea.sim.plant import Dissipation  # noqa: E402
 from daejnea.study.scenario import Scenario, load_scenario  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ("paper", "baxter", "examples/pr2/lift_and_turn.toml", "examples/talos/lift_and_turn.toml")
+#: The settings of one rule for every robot (docs/friction.md): the link bandwidth 40 rad/s with the observer, and
+#: ``WRIST_SENSED`` (the same bandwidth, the internal-force loop on the sensors' wrench) with it on wrist sensors.
+RULE = (("compensation + observer, bandwidth 40", True, replace(OBSERVED, bandwidth=40.0), None),
+        ("compensation + observer + WRIST_SENSED on wrist sensors", True,
+         replace(WRIST_SENSED, disturbance_observer=DISTURBANCE_OBSERVER), WRIST_SIGMA))
 
 
 def scenario_of(spec: str) -> Scenario:
@@ -84,6 +93,8 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=20.0, help="the excite pass [s]")
     ap.add_argument("--no-identify", action="store_true", help="control and run time only")
     ap.add_argument("--no-control", action="store_true", help="identification only")
+    ap.add_argument("--settings", nargs="+", type=int, default=None,
+                    help="the control settings to run (0-based indices into SETTINGS + RULE; default: all)")
     args = ap.parse_args()
     logging.basicConfig(level=logging.ERROR)
     scenarios = {spec: scenario_of(spec) for spec in args.robots}
@@ -97,6 +108,9 @@ def main() -> None:
         print()
     if args.no_control:
         return
+    settings = SETTINGS + RULE
+    if args.settings is not None:
+        settings = tuple(settings[i] for i in args.settings)
     print("| robot | Coulomb [N m] | robust | late error p90 / max [m] | squeeze dev. worst [N] "
           "| run time / lossless, worst | lost |")
     print("|---|---|---|---|---|---|---|")
@@ -104,9 +118,9 @@ def main() -> None:
         # the same run (scenario, model draw, sensing, gains) on a lossless plant
         reference = {label: [robust_run(scenario, JointLosses(), draw=d, compensate=False, gains=gains,
                                         wrist_sensor=wrist)["wall_time_s"] for d in range(args.draws)]
-                     for label, _, gains, wrist in SETTINGS}
+                     for label, _, gains, wrist in settings}
         for c in args.levels:
-            for label, compensate, gains, wrist in SETTINGS:
+            for label, compensate, gains, wrist in settings:
                 ms = [robust_run(scenario, losses_at(c), draw=d, compensate=compensate, gains=gains,
                                  wrist_sensor=wrist) for d in range(args.draws)]
                 late = [m["object_position_error_late_max_m"] for m in ms]

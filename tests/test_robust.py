@@ -201,20 +201,57 @@ def test_the_internal_bases_follow_the_object(paper_arm):
 
 def test_with_wrist_sensors_the_internal_force_holds_under_model_error(paper_arm):
     """The paper's robot, a 4 N squeeze, the controllers' model 10% off: the internal-force loop on the
-    deflections is biased by the model's K; on wrist force sensors (noise 0.1 N) it is not."""
+    deflections is biased by the model's K; on wrist force sensors (noise 0.1 N) it is not (``WRIST_SENSED``)."""
+    from daejnea.control.robust import WRIST_SENSED
+
     scenario = Scenario(paper_arm).with_options(controllers=("robust",), squeeze=4.0, model_error=0.1, duration=1.0)
-    gains = RobustGains(force_weight=30.0, force_integral=40.0)
-    scenario = replace(scenario, control=replace(scenario.control, robust=gains))
+    scenario = replace(scenario, control=replace(scenario.control, robust=WRIST_SENSED))
     err = {}
     for sigma in (None, 0.1):
         run = replace(scenario, sensing=Sensing(wrist_sensor=sigma, seed=2))
         m = run_experiment(run, progress=False).runs["robust"].metrics
         assert m["diverged_at_s"] is None
         err[sigma] = m["internal_force_error_late_max_N"]
-    # measured: over the second half 3.12 N on the deflections, 0.24 N on the sensors (0.74 N over the run)
-    assert err[0.1] < 0.5 and err[0.1] < 0.5 * err[None], err
+    # measured: over the second half 2.76 N on the deflections, 0.12 N on the sensors (0.48 N over the run)
+    assert err[0.1] < 0.3 and err[0.1] < 0.1 * err[None], err
     with pytest.raises(ParameterError, match="force_weight and force_integral"):
         RobustTracking(paper_arm.closed_chain(), None, 1e-3, wrench_sensor=True)
+
+
+def test_the_sensed_correction_moves_the_internal_wrench_alone(paper_arm, baxter_arm):
+    """The motor errors ``K^-1 J^T U`` that the wrist sensors' correction moves along shift the deflections'
+    internal wrench by exactly the correction (``C K K^-1 J^T U = C J^T U = I``) and do no work on the closure's
+    motions (``N^T J^T U = 0``: the link side of the LQR's model does not see them), on two robots."""
+    from daejnea.control.internal_force import internal_force_map
+
+    for robot in (paper_arm, baxter_arm):
+        system = robot.closed_chain()
+        m = internal_force_map(system, robot.q0)
+        N = null_space(system.closure_jacobian(robot.q0))
+        np.testing.assert_allclose(m.C @ m.JtU, np.eye(6), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(N.T @ m.JtU, 0.0, rtol=0, atol=1e-12)
+
+
+def test_wrist_sensed_holds_the_squeeze_and_the_tracking(paper_arm):
+    """``WRIST_SENSED`` on the paper's experiment with a 4 N squeeze, sensing as a robot has it (20-bit
+    differenced encoders, noise 1e-5 rad / 1e-3 rad/s, wrist sensors of noise 0.1 N): the internal force
+    within 0.5 N of the plan on the exact model and within 1 N with the model 10% off either way, the tracking
+    (late and largest object error) within 1.5x of ``robust`` without the loop."""
+    from daejnea.control.robust import WRIST_SENSED
+
+    base = Scenario(paper_arm).with_options(controllers=("robust",), squeeze=4.0)
+    for error, bound in ((0.0, 0.5), (0.1, 1.0), (-0.1, 1.0)):
+        m = {}
+        for gains, wrist in ((RobustGains(), None), (WRIST_SENSED, 0.1)):
+            sensing = Sensing(link_counts=2**20, motor_counts=2**20, velocity="difference", sigma_q=1e-5,
+                              sigma_theta=1e-5, sigma_dq=1e-3, sigma_dtheta=1e-3, seed=0, wrist_sensor=wrist)
+            run = replace(base, sensing=sensing, control=replace(base.control, robust=gains)).with_options(
+                model_error=error)
+            m[wrist] = run_experiment(run, progress=False).runs["robust"].metrics
+        # measured: 0.32 / 0.52 / 0.45 N (8.6-10 N without the loop); the errors 0.50-0.84x / 0.73-1.13x
+        assert m[0.1]["internal_force_error_max_N"] < bound, (error, m[0.1]["internal_force_error_max_N"])
+        for key in ("object_position_error_late_max_m", "object_position_error_max_m"):
+            assert m[0.1][key] < 1.5 * m[None][key], (error, key, m[0.1][key], m[None][key])
 
 
 def test_the_motor_observer_gets_the_torque_the_limit_leaves(paper_arm):

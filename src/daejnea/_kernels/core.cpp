@@ -665,13 +665,15 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
           throw std::invalid_argument("RobustLaw.set_bumpless: expected pinv(Hw) (nv, nv) and the torque held (nv)");
         self.set_bumpless(pinv.data(), held.data());
       }, "Hw_pinv"_a, "held"_a, "The bumpless start: pinv(Hw) and the torque held before the first sample")
-      .def("set_wrenches", [](dk::RobustLaw& self, In Fd, In U) {
-        const std::size_t T = static_cast<std::size_t>(self.T);
-        if (Fd.size() != T * 12 || U.size() != T * 72 || self.nz != 6)
-          throw std::invalid_argument("RobustLaw.set_wrenches: expected Fd (T, 12) and U (T, 12, 6), the law with "
-                                      "the internal-force integral");
-        self.set_wrenches(Fd.data(), U.data());
-      }, "Fd"_a, "U"_a, "The wrist sensors: the plan's hand wrenches Fd (T, 12) and the internal bases U (T, 12, 6)")
+      .def("set_wrenches", [](dk::RobustLaw& self, In Fd, In U, In KiJtU) {
+        const std::size_t T = static_cast<std::size_t>(self.T), nv = static_cast<std::size_t>(self.nv);
+        if (Fd.size() != T * 12 || U.size() != T * 72 || KiJtU.size() != nv * 6 || self.nz != 6)
+          throw std::invalid_argument("RobustLaw.set_wrenches: expected Fd (T, 12), U (T, 12, 6) and K^-1 J^T U "
+                                      "(nv, 6), the law with the internal-force integral");
+        self.set_wrenches(Fd.data(), U.data(), KiJtU.data());
+      }, "Fd"_a, "U"_a, "KiJtU"_a,
+         "The wrist sensors: the plan's hand wrenches Fd (T, 12), the internal bases U (T, 12, 6) and the motor errors "
+         "that shift the internal wrench alone, K^-1 J^T U (nv, 6)")
       .def_prop_ro("wants_wrenches", [](const dk::RobustLaw& self) { return self.wants_wrenches(); },
                    "whether the loop passes the hands' wrenches");
   nb::class_<FLLawPy, dk::Law>(m, "FLLaw", "Feedback linearization's law (loop.hpp) on a Controller")

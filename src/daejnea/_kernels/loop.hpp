@@ -43,7 +43,8 @@ struct Law {
 
 // The robust controller (daejnea/control/robust.py): tau = ff_k - H e - H_w w - H_f z_f (+ r) with
 // e = desired_k - [q, q', theta, theta'], w += dt e_q and z_f += dt e_f once per sample, e_f = C K (e_theta - e_q)
-// from the deflections or U_k^T (F_d,k - F) from the wrist sensors' wrenches F (set by the loop before the call).
+// from the deflections or U_k^T (F_d,k - F) from the wrist sensors' wrenches F (set by the loop before the call);
+// with the sensors, e_theta += K^-1 J^T U (e_f - C K (e_theta - e_q)) first: the state's internal wrench the sensors'.
 // Options: the motor-side disturbance observer r (friction.py, MotorDisturbanceObserver: bandwidth L > 0) fed
 // with the torque applied less the friction fed forward; the bumpless start (pinv(H_w) and the torque held: at
 // the first sample w = pinv(H_w) (ff_0 - H e_0 - H_f z_f - tau_held), the first command the torque held).
@@ -60,6 +61,7 @@ struct RobustLaw : Law {
   bool obs_started = false, obs_last = false;
   std::vector<double> Hw_pinv, tau_held, rest;   // the bumpless start
   std::vector<double> Fd, U, Fm, dF;             // the wrist sensors: F_d (T, 12), U (T, 12, 6), F measured (12)
+  std::vector<double> KiJtU, ef, efd;            // K^-1 J^T U (nv, 6), e_f from the sensors and the deflections (6)
   RobustLaw(int nv_, int T_, int nz_, double dt_, const double* ff_, const double* desired_, const double* H_,
             const double* Hw_, const double* CK_, const double* Hf_, const double* w0, const double* zf0, int last_)
       : nv(nv_), T(T_), nz(nz_), dt(dt_), ff(ff_, ff_ + static_cast<std::size_t>(T_) * nv_),
@@ -97,9 +99,12 @@ struct RobustLaw : Law {
     tau_held.assign(tau_held_, tau_held_ + nv);
     rest.assign(nv, 0.0);
   }
-  void set_wrenches(const double* Fd_, const double* U_) {
+  void set_wrenches(const double* Fd_, const double* U_, const double* KiJtU_) {
     Fd.assign(Fd_, Fd_ + static_cast<std::size_t>(T) * 12);
     U.assign(U_, U_ + static_cast<std::size_t>(T) * 72);
+    KiJtU.assign(KiJtU_, KiJtU_ + static_cast<std::size_t>(nv) * 6);
+    ef.assign(6, 0.0);
+    efd.assign(6, 0.0);
     Fm.assign(12, 0.0);
     dF.assign(12, 0.0);
   }
@@ -137,20 +142,31 @@ struct RobustLaw : Law {
         if (!std::isfinite(m[b][i])) return Status::NON_FINITE;
         e[b * nv + i] = d[b * nv + i] - m[b][i];  // e_q, e_q', e_theta, e_theta'
       }
-    if (wants_wrenches() && !all_finite(Fm.data(), 12)) return Status::NON_FINITE;
+    if (wants_wrenches()) {
+      if (!all_finite(Fm.data(), 12)) return Status::NON_FINITE;
+      // e_f = U_k^T (F_d,k - F); the motor error corrected along K^-1 J^T U so that C K (e_theta - e_q) reads it
+      const double* fd = Fd.data() + static_cast<std::size_t>(k) * 12;
+      const double* Uk = U.data() + static_cast<std::size_t>(k) * 72;  // (12, 6)
+      for (int c = 0; c < 12; ++c) dF[c] = fd[c] - Fm[c];
+      for (int r_ = 0; r_ < 6; ++r_) {
+        double s = 0.0, sd = 0.0;
+        for (int c = 0; c < 12; ++c) s += Uk[6 * c + r_] * dF[c];
+        for (int i = 0; i < nv; ++i) sd += CK[nv * r_ + i] * (e[2 * nv + i] - e[i]);
+        ef[r_] = s;
+        efd[r_] = s - sd;
+      }
+      for (int i = 0; i < nv; ++i) {
+        double s = 0.0;
+        for (int r_ = 0; r_ < 6; ++r_) s += KiJtU[6 * i + r_] * efd[r_];
+        e[2 * nv + i] += s;
+      }
+    }
     const bool fresh = k != last, first = last < 0;
     if (fresh) {  // the integrals of the link error and of the internal wrench's, once per sample
       for (int i = 0; i < nv; ++i) w[i] += product(dt, e[i]);
       if (!CK.empty() && nz > 0) {
         if (wants_wrenches()) {  // e_f = U_k^T (F_d,k - F)
-          const double* fd = Fd.data() + static_cast<std::size_t>(k) * 12;
-          const double* Uk = U.data() + static_cast<std::size_t>(k) * 72;  // (12, 6)
-          for (int c = 0; c < 12; ++c) dF[c] = fd[c] - Fm[c];
-          for (int r_ = 0; r_ < nz; ++r_) {
-            double s = 0.0;
-            for (int c = 0; c < 12; ++c) s += Uk[6 * c + r_] * dF[c];
-            zf[r_] += product(dt, s);
-          }
+          for (int r_ = 0; r_ < nz; ++r_) zf[r_] += product(dt, ef[r_]);
         } else {
           for (int r_ = 0; r_ < nz; ++r_) {
             double s = 0.0;

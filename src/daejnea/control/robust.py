@@ -20,11 +20,14 @@ encoders measure:
   of the grasp matrix's null space), measured from the joint deflections through the hands' Jacobians and
   the controller's model (:mod:`~daejnea.control.internal_force`); the LQR weighs it (``force_weight``) and
   its integral (``force_integral``), so that the hands keep the plan's squeeze while the object tracks;
-* with wrist force/torque sensors (``wrench_sensor``, the run's ``[sensing] wrist_sensor``), the integral's
+* with wrist force/torque sensors (``wrench_sensor``, the run's ``[sensing] wrist_sensor``),
   ``e_f = U_k^T (F_d - F)`` instead: the hands' measured wrenches ``F`` against the plan's ``F_d``, in the
   bases ``U_k`` of the internal wrenches along the plan (:func:`~daejnea.control.internal_force.internal_bases`),
-  free of the model's bias (a wrong ``K`` reads a wrong deflection); the weight on ``e_f`` itself stays the
-  deflections' (through the state);
+  free of the model's bias (a wrong ``K`` reads a wrong deflection). It feeds the integral, and the state:
+  the motor error is corrected along the motor errors that shift the internal wrench alone,
+  ``e_theta <- e_theta + K^-1 J^T U (e_f - C K (e_theta - e_q))`` (``C K K^-1 J^T U = I``, and
+  ``N^T J^T U = 0``: an internal wrench does no work on the closure's motions), so that the state's internal
+  wrench is the sensors' and the rest of it the encoders' (``WRIST_SENSED``: the setting for it);
 * ``r``: optionally (``disturbance_observer`` [rad/s]) a momentum observer's estimate of the torque the motors'
   model misses, friction and stiction above all (:class:`~daejnea.control.friction.MotorDisturbanceObserver`),
   added to the command;
@@ -63,7 +66,7 @@ from daejnea.core.errors import ParameterError, ShapeError, SingularConfiguratio
 if TYPE_CHECKING:
     from daejnea.system import ClosedChainSystem
 
-__all__ = ["RobustGains", "RobustTracking", "error_dynamics", "lqr_gain", "state_blocks"]
+__all__ = ["WRIST_SENSED", "RobustGains", "RobustTracking", "error_dynamics", "lqr_gain", "state_blocks"]
 
 #: The internal-force regulation of :class:`RobustGains` that ``docs/passivity.md`` measures: the weight [1/N^2]
 #: of its errors and the rate [rad/s] of its integral action. It is opt-in (the gains' defaults are 0, the
@@ -133,6 +136,14 @@ class RobustGains:
 
     def describe(self) -> dict:
         return describe(self)
+
+
+#: ``robust`` on wrist force/torque sensors (``[sensing] wrist_sensor``), the setting ``docs/passivity.md`` measures on
+#: every robot of its study (one rule, not per robot): the link bandwidth 40 rad/s and its integral 20 rad/s (under
+#: model error the feedforward's error is what the feedback leaves, about ``(omega / bandwidth)^2`` of it at a task's
+#: frequency ``omega``), the weight 30 [1/N^2] on the internal wrench's error and its integral at 120 rad/s (the
+#: sensors' wrench, free of the model's bias, in the state and in the integral).
+WRIST_SENSED = RobustGains(bandwidth=40.0, integral=20.0, force_weight=30.0, force_integral=120.0)
 
 
 def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, dt: float) -> np.ndarray:
@@ -257,8 +268,12 @@ class RobustTracking:
             from daejnea.control.internal_force import internal_bases, internal_force_map
 
             self._Fd = np.asarray(plan.F, float)[:, 0]
+            fmap = internal_force_map(system, q0)
             # null(G) along the plan, in the coordinates of the start's (those of C): the object turns
-            self._U = internal_bases(system.grasp, plan.object_pose, internal_force_map(system, q0).U)
+            self._U = internal_bases(system.grasp, plan.object_pose, fmap.U)
+            #: The motor errors that shift the internal wrench alone, ``K^-1 J^T U`` (nv, 6) (``C K K^-1 J^T U = I``):
+            #: along them the state's motor error is corrected so that it reads the sensors' internal wrench.
+            self._KiJtU = fmap.JtU / K[:, None]
         self._desired = np.concatenate([q_d[:, 0], q_d[:, 1], theta_d[:, 0], theta_d[:, 1]], axis=1)
         #: The bumpless start (``gains.bumpless``): ``pinv(H_w)`` (nv, nv) and the torque held before the first
         #: call (nv,) [N m] (both None without it).
@@ -287,14 +302,22 @@ class RobustTracking:
                 raise ShapeError("robust controller: the wrist force sensors must give the hands' 12 finite wrench "
                                  "components (a loop that passes them: the own plant's)")
         e = self._desired[k] - measured  # e_q, e_q', e_theta, e_theta'
+        e_f = None
+        if self.wants_wrenches:
+            # e_f from the sensors, U_k^T (F_d - F); the motor error corrected along K^-1 J^T U so that the
+            # deflections' C K (e_theta - e_q) reads it too: the state's internal wrench is the sensors', free
+            # of the model's bias, and the rest of the state the encoders'
+            e_f = self._U[k].T @ (self._Fd[k] - F)
+            assert self._CK is not None
+            e[2 * nv:3 * nv] += self._KiJtU @ (e_f - self._CK @ (e[2 * nv:3 * nv] - e[:nv]))
         new = k != self._last
         first = self._last < 0
         if new:  # the integrals of the link error and of the internal wrench's, once per sample
             self._w += self._dt * e[:nv]
             if self._CK is not None:
                 # e_f: the internal wrench's error against the plan, from the sensors or the deflections
-                e_f = (self._U[k].T @ (self._Fd[k] - F) if self.wants_wrenches
-                       else self._CK @ (e[2 * nv:3 * nv] - e[:nv]))
+                if e_f is None:
+                    e_f = self._CK @ (e[2 * nv:3 * nv] - e[:nv])
                 self._zf += self._dt * e_f
             self._last = k
         if new and first and self._Hw_pinv is not None:
@@ -342,7 +365,7 @@ class RobustTracking:
         if self._Hw_pinv is not None and self._held is not None:
             law.set_bumpless(c(self._Hw_pinv, float), c(self._held, float))
         if self.wants_wrenches:
-            law.set_wrenches(c(self._Fd, float), c(self._U, float))
+            law.set_wrenches(c(self._Fd, float), c(self._U, float), c(self._KiJtU, float))
         return law
 
 
