@@ -44,7 +44,8 @@ struct Law {
 // The robust controller (daejnea/control/robust.py): tau = ff_k - H e - H_w w - H_f z_f (+ r) with
 // e = desired_k - [q, q', theta, theta'], w += dt e_q and z_f += dt e_f once per sample, e_f = C K (e_theta - e_q)
 // from the deflections or U_k^T (F_d,k - F) from the wrist sensors' wrenches F (set by the loop before the call);
-// with the sensors, e_theta += K^-1 J^T U (e_f - C K (e_theta - e_q)) first: the state's internal wrench the sensors'.
+// with the sensors, e_theta += K^-1 J^T U b first, b = e_f - C K (e_theta - e_q) low-passed (gain a per sample, from
+// its first sample's value): the state's internal wrench the sensors'.
 // Options: the motor-side disturbance observer r (friction.py, MotorDisturbanceObserver: bandwidth L > 0) fed
 // with the torque applied less the friction fed forward; the bumpless start (pinv(H_w) and the torque held: at
 // the first sample w = pinv(H_w) (ff_0 - H e_0 - H_f z_f - tau_held), the first command the torque held).
@@ -61,7 +62,9 @@ struct RobustLaw : Law {
   bool obs_started = false, obs_last = false;
   std::vector<double> Hw_pinv, tau_held, rest;   // the bumpless start
   std::vector<double> Fd, U, Fm, dF;             // the wrist sensors: F_d (T, 12), U (T, 12, 6), F measured (12)
-  std::vector<double> KiJtU, ef, efd;            // K^-1 J^T U (nv, 6), e_f from the sensors and the deflections (6)
+  std::vector<double> KiJtU, ef, efd, bias;      // K^-1 J^T U (nv, 6), e_f, e_f less the deflections', b (6)
+  double bias_gain = 0.0;                        // the low-pass's gain per sample
+  bool bias_started = false;
   RobustLaw(int nv_, int T_, int nz_, double dt_, const double* ff_, const double* desired_, const double* H_,
             const double* Hw_, const double* CK_, const double* Hf_, const double* w0, const double* zf0, int last_)
       : nv(nv_), T(T_), nz(nz_), dt(dt_), ff(ff_, ff_ + static_cast<std::size_t>(T_) * nv_),
@@ -99,12 +102,17 @@ struct RobustLaw : Law {
     tau_held.assign(tau_held_, tau_held_ + nv);
     rest.assign(nv, 0.0);
   }
-  void set_wrenches(const double* Fd_, const double* U_, const double* KiJtU_) {
+  void set_wrenches(const double* Fd_, const double* U_, const double* KiJtU_, double bias_gain_,
+                    const double* bias_) {
     Fd.assign(Fd_, Fd_ + static_cast<std::size_t>(T) * 12);
     U.assign(U_, U_ + static_cast<std::size_t>(T) * 72);
     KiJtU.assign(KiJtU_, KiJtU_ + static_cast<std::size_t>(nv) * 6);
     ef.assign(6, 0.0);
     efd.assign(6, 0.0);
+    bias_gain = bias_gain_;
+    bias_started = bias_ != nullptr;
+    bias.assign(6, 0.0);
+    if (bias_) std::copy(bias_, bias_ + 6, bias.begin());
     Fm.assign(12, 0.0);
     dF.assign(12, 0.0);
   }
@@ -155,9 +163,14 @@ struct RobustLaw : Law {
         ef[r_] = s;
         efd[r_] = s - sd;
       }
+      if (k != last) {  // the bias's low-pass, once per sample
+        for (int r_ = 0; r_ < 6; ++r_)
+          bias[r_] = bias_started ? bias[r_] + product(bias_gain, efd[r_] - bias[r_]) : efd[r_];
+        bias_started = true;
+      }
       for (int i = 0; i < nv; ++i) {
         double s = 0.0;
-        for (int r_ = 0; r_ < 6; ++r_) s += KiJtU[6 * i + r_] * efd[r_];
+        for (int r_ = 0; r_ < 6; ++r_) s += KiJtU[6 * i + r_] * bias[r_];
         e[2 * nv + i] += s;
       }
     }

@@ -25,9 +25,10 @@ encoders measure:
   bases ``U_k`` of the internal wrenches along the plan (:func:`~daejnea.control.internal_force.internal_bases`),
   free of the model's bias (a wrong ``K`` reads a wrong deflection). It feeds the integral, and the state:
   the motor error is corrected along the motor errors that shift the internal wrench alone,
-  ``e_theta <- e_theta + K^-1 J^T U (e_f - C K (e_theta - e_q))`` (``C K K^-1 J^T U = I``, and
-  ``N^T J^T U = 0``: an internal wrench does no work on the closure's motions), so that the state's internal
-  wrench is the sensors' and the rest of it the encoders' (``WRIST_SENSED``: the setting for it);
+  ``e_theta <- e_theta + K^-1 J^T U b``, ``b`` the sensors' ``e_f`` less the deflections' ``C K (e_theta - e_q)``
+  (the model's bias) low-passed at ``SENSED_BIAS_RATE`` from its first sample's value (``C K K^-1 J^T U = I``,
+  and ``N^T J^T U = 0``: an internal wrench does no work on the closure's motions), so that the state's
+  internal wrench is the sensors' and the rest of it the encoders' (``WRIST_SENSED``: the setting for it);
 * ``r``: optionally (``disturbance_observer`` [rad/s]) a momentum observer's estimate of the torque the motors'
   model misses, friction and stiction above all (:class:`~daejnea.control.friction.MotorDisturbanceObserver`),
   added to the command;
@@ -136,6 +137,13 @@ class RobustGains:
 
     def describe(self) -> dict:
         return describe(self)
+
+
+#: The rate [rad/s] of the low-pass on the sensors' internal wrench less the deflections' (the model's bias) that
+#: corrects the state's motor error on wrist sensors: it passes the bias (a wrong K or load, slow, and at the first
+#: sample whole) and stops the sample-rate oscillation that the sensors' instantaneous wrench feeds back through the
+#: light links' fast modes (a G1's wrists diverge without it and at 2000 rad/s, at a 1 ms period).
+SENSED_BIAS_RATE = 300.0
 
 
 #: ``robust`` on wrist force/torque sensors (``[sensing] wrist_sensor``), the setting ``docs/passivity.md`` measures on
@@ -274,6 +282,11 @@ class RobustTracking:
             #: The motor errors that shift the internal wrench alone, ``K^-1 J^T U`` (nv, 6) (``C K K^-1 J^T U = I``):
             #: along them the state's motor error is corrected so that it reads the sensors' internal wrench.
             self._KiJtU = fmap.JtU / K[:, None]
+        #: The sensors' internal wrench less the deflections' (6,), low-passed at SENSED_BIAS_RATE from its first
+        #: sample's value (None before the first sample): the model's bias that the state's motor error is
+        #: corrected by.
+        self._bias: np.ndarray | None = None
+        self._bias_gain = 1.0 - math.exp(-SENSED_BIAS_RATE * self._dt)
         self._desired = np.concatenate([q_d[:, 0], q_d[:, 1], theta_d[:, 0], theta_d[:, 1]], axis=1)
         #: The bumpless start (``gains.bumpless``): ``pinv(H_w)`` (nv, nv) and the torque held before the first
         #: call (nv,) [N m] (both None without it).
@@ -309,7 +322,11 @@ class RobustTracking:
             # of the model's bias, and the rest of the state the encoders'
             e_f = self._U[k].T @ (self._Fd[k] - F)
             assert self._CK is not None
-            e[2 * nv:3 * nv] += self._KiJtU @ (e_f - self._CK @ (e[2 * nv:3 * nv] - e[:nv]))
+            if k != self._last:
+                d = e_f - self._CK @ (e[2 * nv:3 * nv] - e[:nv])
+                self._bias = d if self._bias is None else self._bias + self._bias_gain * (d - self._bias)
+            assert self._bias is not None
+            e[2 * nv:3 * nv] += self._KiJtU @ self._bias
         new = k != self._last
         first = self._last < 0
         if new:  # the integrals of the link error and of the internal wrench's, once per sample
@@ -365,7 +382,8 @@ class RobustTracking:
         if self._Hw_pinv is not None and self._held is not None:
             law.set_bumpless(c(self._Hw_pinv, float), c(self._held, float))
         if self.wants_wrenches:
-            law.set_wrenches(c(self._Fd, float), c(self._U, float), c(self._KiJtU, float))
+            law.set_wrenches(c(self._Fd, float), c(self._U, float), c(self._KiJtU, float), float(self._bias_gain),
+                              None if self._bias is None else c(self._bias, float))
         return law
 
 
