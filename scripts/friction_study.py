@@ -17,7 +17,7 @@ breakaway ``1.3 c`` (the plant's stick-slip model). Per draw:
   effort limits, in the settings of ``friction_compensation.SETTINGS`` (without and with friction
   compensation, with the motor-side disturbance observer, and with the internal-force loop on wrist force
   sensors), and in those of ``RULE`` (the observer's with the link bandwidth 40 rad/s, and
-  ``daejnea.control.robust.WRIST_SENSED`` on wrist sensors); the late max object error, the internal force's
+  ``daejnea.control.robust.WRIST_SENSED_FRICTION`` on wrist sensors); the late max object error, the internal force's
   largest deviation from the plan's squeeze, and the loop's wall time over the same run (same setting and
   draw) on a lossless plant. ``--settings 4 5`` runs only those of the settings (0-based, in that order).
 
@@ -39,7 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from friction_compensation import OBSERVED, SETTINGS, WRIST_SIGMA, robust_run  # noqa: E402
 from identify_friction import identification_errors  # noqa: E402
 
-from daejnea.control.robust import DISTURBANCE_OBSERVER, WRIST_SENSED  # noqa: E402
+from daejnea.control.robust import DISTURBANCE_OBSERVER, WRIST_SENSED_FRICTION  # noqa: E402
 from daejnea.robots import BUILTIN_ROBOTS, JointLosses, load_robot  # noqa: E402
 from daejnea.sim.plant import Dissipation  # noqa: E402
 from daejnea.study.scenario import Scenario, load_scenario  # noqa: E402
@@ -47,10 +47,11 @@ from daejnea.study.scenario import Scenario, load_scenario  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ("paper", "baxter", "examples/pr2/lift_and_turn.toml", "examples/talos/lift_and_turn.toml")
 #: The settings of one rule for every robot (docs/friction.md): the link bandwidth 40 rad/s with the observer, and
-#: ``WRIST_SENSED`` (the same bandwidth, the internal-force loop on the sensors' wrench) with it on wrist sensors.
+#: ``WRIST_SENSED_FRICTION`` (the same bandwidth, the internal-force loop on the sensors' wrench) with it on wrist
+#: sensors.
 RULE = (("compensation + observer, bandwidth 40", True, replace(OBSERVED, bandwidth=40.0), None),
-        ("compensation + observer + WRIST_SENSED on wrist sensors", True,
-         replace(WRIST_SENSED, disturbance_observer=DISTURBANCE_OBSERVER), WRIST_SIGMA))
+        ("compensation + observer + WRIST_SENSED_FRICTION on wrist sensors", True,
+         replace(WRIST_SENSED_FRICTION, disturbance_observer=DISTURBANCE_OBSERVER), WRIST_SIGMA))
 
 
 def scenario_of(spec: str) -> Scenario:

@@ -67,7 +67,8 @@ from daejnea.core.errors import ParameterError, ShapeError, SingularConfiguratio
 if TYPE_CHECKING:
     from daejnea.system import ClosedChainSystem
 
-__all__ = ["WRIST_SENSED", "RobustGains", "RobustTracking", "error_dynamics", "lqr_gain", "state_blocks"]
+__all__ = ["WRIST_SENSED", "WRIST_SENSED_FRICTION", "RobustGains", "RobustTracking", "error_dynamics", "lqr_gain",
+           "state_blocks"]
 
 #: The internal-force regulation of :class:`RobustGains` that ``docs/passivity.md`` measures: the weight [1/N^2]
 #: of its errors and the rate [rad/s] of its integral action. It is opt-in (the gains' defaults are 0, the
@@ -152,6 +153,10 @@ SENSED_BIAS_RATE = 300.0
 #: frequency ``omega``), the weight 30 [1/N^2] on the internal wrench's error and its integral at 120 rad/s (the
 #: sensors' wrench, free of the model's bias, in the state and in the integral).
 WRIST_SENSED = RobustGains(bandwidth=40.0, integral=20.0, force_weight=30.0, force_integral=120.0)
+#: ``WRIST_SENSED`` for a model with drive friction (whose motor-side observer is on by default): the weight on the
+#: internal wrench's error itself 1 [1/N^2], the integral alone holding the squeeze (``docs/friction.md``: the
+#: sensors' wrench jolts as the motors stick and slip at their reversals, and a large weight feeds it back).
+WRIST_SENSED_FRICTION = RobustGains(bandwidth=40.0, integral=20.0, force_weight=1.0, force_integral=120.0)
 
 
 def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, dt: float) -> np.ndarray:
