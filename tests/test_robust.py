@@ -254,6 +254,25 @@ def test_wrist_sensed_holds_the_squeeze_and_the_tracking(paper_arm):
             assert m[0.1][key] < 1.5 * m[None][key], (error, key, m[0.1][key], m[None][key])
 
 
+def test_on_wrist_sensors_the_default_gains_are_wrist_sensed(paper_arm):
+    """``robust`` at its default gains on wrist sensors runs ``WRIST_SENSED`` (the same run to the bit as with it
+    given), ``WRIST_SENSED_FRICTION`` for a model with drive friction; gains given stay as given."""
+    from daejnea.control.robust import WRIST_SENSED, WRIST_SENSED_FRICTION, sensed_gains
+    from daejnea.robots import JointLosses
+
+    system = paper_arm.closed_chain()
+    assert sensed_gains(RobustGains(), system) == WRIST_SENSED
+    mine = RobustGains(integral=20.0)
+    assert sensed_gains(mine, system) is mine
+    rubbing = replace(paper_arm, elastic=replace(paper_arm.elastic, losses=JointLosses(viscous=0.5, coulomb=1.0)))
+    assert sensed_gains(RobustGains(), rubbing.closed_chain()) == WRIST_SENSED_FRICTION
+    base = Scenario(paper_arm).with_options(controllers=("robust",), squeeze=4.0, duration=0.3)
+    base = replace(base, sensing=Sensing(wrist_sensor=0.1, seed=1))
+    runs = [run_experiment(replace(base, control=replace(base.control, robust=g)), progress=False).runs["robust"]
+            for g in (RobustGains(), WRIST_SENSED)]
+    np.testing.assert_array_equal(runs[0].tau, runs[1].tau)
+
+
 def test_the_motor_observer_gets_the_torque_the_limit_leaves(paper_arm):
     """Behind a torque limit the observer integrates the clipped torque, not the command (no wind-up)."""
     from daejnea.planning.planner import Planner

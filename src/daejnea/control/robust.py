@@ -68,7 +68,7 @@ if TYPE_CHECKING:
     from daejnea.system import ClosedChainSystem
 
 __all__ = ["WRIST_SENSED", "WRIST_SENSED_FRICTION", "RobustGains", "RobustTracking", "error_dynamics", "lqr_gain",
-           "state_blocks"]
+           "sensed_gains", "state_blocks"]
 
 #: The internal-force regulation of :class:`RobustGains` that ``docs/passivity.md`` measures: the weight [1/N^2]
 #: of its errors and the rate [rad/s] of its integral action. It is opt-in (the gains' defaults are 0, the
@@ -157,6 +157,16 @@ WRIST_SENSED = RobustGains(bandwidth=40.0, integral=20.0, force_weight=30.0, for
 #: internal wrench's error itself 1 [1/N^2], the integral alone holding the squeeze (``docs/friction.md``: the
 #: sensors' wrench jolts as the motors stick and slip at their reversals, and a large weight feeds it back).
 WRIST_SENSED_FRICTION = RobustGains(bandwidth=40.0, integral=20.0, force_weight=1.0, force_integral=120.0)
+
+
+def sensed_gains(gains: RobustGains, system: ClosedChainSystem) -> RobustGains:
+    """The gains ``robust`` runs with on wrist force/torque sensors: ``gains`` as given, unless they are the
+    defaults (``RobustGains()``, which do not regulate the internal force and would leave the sensors unread):
+    then ``WRIST_SENSED``, or ``WRIST_SENSED_FRICTION`` when the controller's model ``system`` has drive
+    friction."""
+    if gains != RobustGains():
+        return gains
+    return WRIST_SENSED_FRICTION if system.losses.has_friction else WRIST_SENSED
 
 
 def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, dt: float) -> np.ndarray:

@@ -231,12 +231,15 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
             trajectory, scenario.task.times, progress=False)
 
     def robust():
-        from daejnea.control.robust import RobustTracking
+        from daejnea.control.robust import RobustTracking, sensed_gains
 
-        return RobustTracking(own_chain, own_plan(), scenario.task.dt, control.robust, held_torque=tau0,
+        gains = control.robust  # on wrist sensors, its defaults are WRIST_SENSED's
+        if sensing.wrist_sensor is not None:
+            gains = sensed_gains(gains, own_chain)
+        return RobustTracking(own_chain, own_plan(), scenario.task.dt, gains, held_torque=tau0,
                               friction_velocity=control.compensation,
-                              wrench_sensor=sensing.wrist_sensor is not None and control.robust.force_weight > 0
-                              and control.robust.force_integral > 0)
+                              wrench_sensor=sensing.wrist_sensor is not None and gains.force_weight > 0
+                              and gains.force_integral > 0)
 
     def passivity():
         from daejnea.control.passivity import PassivityControl
