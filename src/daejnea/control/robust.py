@@ -73,7 +73,7 @@ __all__ = ["WRIST_SENSED", "WRIST_SENSED_FRICTION", "RobustGains", "RobustTracki
 #: The internal-force regulation of :class:`RobustGains` that ``docs/passivity.md`` measures: the weight [1/N^2]
 #: of its errors and the rate [rad/s] of its integral action. It is opt-in on the deflections (the gains' defaults
 #: are 0, the controller without the loop): under model error their measurement is biased and it costs tracking.
-#: On wrist sensors the defaults are ``WRIST_SENSED``'s (:func:`sensed_gains`).
+#: On wrist sensors the defaults are ``WRIST_SENSED``'s (:func:`~daejnea.control.robust.sensed_gains`).
 FORCE_WEIGHT = 30.0
 FORCE_INTEGRAL = 40.0
 #: The bandwidth [rad/s] of the motor-side disturbance observer that ``docs/friction.md`` measures (opt-in: the
