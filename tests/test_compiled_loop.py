@@ -232,6 +232,11 @@ ROBUST_OPTIONS = {
     "bumpless, observer, wrist sensors, torque limit": (
         RobustGains(bumpless=True, disturbance_observer=DISTURBANCE_OBSERVER, **FORCE),
         Sensing(wrist_sensor=0.1, torque_limit=25.0, delay=2, seed=9)),
+    "wrist sensors, sensed state": (RobustGains(sensed_state=True, **FORCE),
+                                    Sensing(wrist_sensor=0.1, delay=1, sigma_q=1e-5, seed=4)),
+    "observer, wrist sensors, sensed state": (
+        RobustGains(sensed_state=True, disturbance_observer=DISTURBANCE_OBSERVER, **FORCE),
+        Sensing(wrist_sensor=0.2, sigma_theta=1e-5, seed=6)),
 }
 
 

@@ -212,7 +212,7 @@ def test_with_wrist_sensors_the_internal_force_holds_under_model_error(paper_arm
         m = run_experiment(run, progress=False).runs["robust"].metrics
         assert m["diverged_at_s"] is None
         err[sigma] = m["internal_force_error_late_max_N"]
-    # measured: over the second half 2.76 N on the deflections, 0.12 N on the sensors (0.48 N over the run)
+    # measured: over the second half 2.76 N on the deflections, 0.10 N on the sensors (0.65 N over the run)
     assert err[0.1] < 0.3 and err[0.1] < 0.1 * err[None], err
     with pytest.raises(ParameterError, match="force_weight and force_integral"):
         RobustTracking(paper_arm.closed_chain(), None, 1e-3, wrench_sensor=True)
@@ -252,6 +252,23 @@ def test_wrist_sensed_holds_the_squeeze_and_the_tracking(paper_arm):
         assert m[0.1]["internal_force_error_max_N"] < bound, (error, m[0.1]["internal_force_error_max_N"])
         for key in ("object_position_error_late_max_m", "object_position_error_max_m"):
             assert m[0.1][key] < 1.5 * m[None][key], (error, key, m[0.1][key], m[None][key])
+
+
+def test_the_sensed_state_removes_the_models_bias_at_the_start(paper_arm):
+    """``sensed_state``: with the state's internal wrench read from the wrist sensors, a random +-10% model of the
+    paper's robot (seed 0) keeps the squeeze far closer to the plan than the sensors' integral alone."""
+    from daejnea.control.robust import WRIST_SENSED
+
+    base = Scenario(paper_arm).with_options(controllers=("robust",), squeeze=4.0, model_spread=0.1, model_seed=0,
+                                            duration=1.0)
+    base = replace(base, sensing=Sensing(wrist_sensor=0.1, seed=0))
+    err = {}
+    for on in (False, True):
+        gains = replace(WRIST_SENSED, sensed_state=on)
+        m = run_experiment(replace(base, control=replace(base.control, robust=gains)), progress=False)
+        err[on] = m.runs["robust"].metrics["internal_force_error_max_N"]
+    # measured: 2.8 N with the integral alone, 0.5 N with the sensed state
+    assert err[True] < 0.3 * err[False] and err[True] < 1.0, err
 
 
 def test_on_wrist_sensors_the_default_gains_are_wrist_sensed(paper_arm):

@@ -59,6 +59,7 @@ def test_describe_gives_the_fields_as_json_takes_them():
         "force_integral": 0.0,
         "disturbance_observer": None,
         "bumpless": False,
+        "sensed_state": False,
     }
     assert list(record) == [f.name for f in fields(ControlSettings)]
     task = Task(duration=1.0, motion=WaypointMotion((Waypoint(0.5, (0, 0, 0.02), stop=True),)))

@@ -665,18 +665,19 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
           throw std::invalid_argument("RobustLaw.set_bumpless: expected pinv(Hw) (nv, nv) and the torque held (nv)");
         self.set_bumpless(pinv.data(), held.data());
       }, "Hw_pinv"_a, "held"_a, "The bumpless start: pinv(Hw) and the torque held before the first sample")
-      .def("set_wrenches", [](dk::RobustLaw& self, In Fd, In U, In KiJtU, double bias_gain, const nb::object& bias) {
+      .def("set_wrenches", [](dk::RobustLaw& self, In Fd, In U, const nb::object& KiJtU, double bias_gain,
+                              const nb::object& bias) {
         const std::size_t T = static_cast<std::size_t>(self.T), nv = static_cast<std::size_t>(self.nv);
-        const double* b = optional(bias);
-        if (Fd.size() != T * 12 || U.size() != T * 72 || KiJtU.size() != nv * 6 || self.nz != 6 ||
-            !(bias_gain > 0.0 && bias_gain <= 1.0) || (b && nb::cast<In>(bias).size() != 6))
+        const double *b = optional(bias), *kj = optional(KiJtU);
+        if (Fd.size() != T * 12 || U.size() != T * 72 || (kj && nb::cast<In>(KiJtU).size() != nv * 6) ||
+            self.nz != 6 || !(bias_gain > 0.0 && bias_gain <= 1.0) || (b && nb::cast<In>(bias).size() != 6))
           throw std::invalid_argument("RobustLaw.set_wrenches: expected Fd (T, 12), U (T, 12, 6), K^-1 J^T U "
-                                      "(nv, 6), a gain in (0, 1] and the bias (6) or None, the law with the "
+                                      "(nv, 6) or None, a gain in (0, 1] and the bias (6) or None, the law with the "
                                       "internal-force integral");
-        self.set_wrenches(Fd.data(), U.data(), KiJtU.data(), bias_gain, b);
-      }, "Fd"_a, "U"_a, "KiJtU"_a, "bias_gain"_a, "bias"_a.none(),
+        self.set_wrenches(Fd.data(), U.data(), kj, bias_gain, b);
+      }, "Fd"_a, "U"_a, "KiJtU"_a.none(), "bias_gain"_a, "bias"_a.none(),
          "The wrist sensors: the plan's hand wrenches Fd (T, 12), the internal bases U (T, 12, 6), the motor errors "
-         "that shift the internal wrench alone, K^-1 J^T U (nv, 6), and the low-pass of the sensors' internal wrench "
+         "that shift the internal wrench alone, K^-1 J^T U (nv, 6; None: the state not corrected), and the low-pass of the sensors' internal wrench "
          "less the deflections' (its gain per sample, its state: None before the first sample)")
       .def_prop_ro("wants_wrenches", [](const dk::RobustLaw& self) { return self.wants_wrenches(); },
                    "whether the loop passes the hands' wrenches");

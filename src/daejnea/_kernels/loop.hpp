@@ -44,8 +44,8 @@ struct Law {
 // The robust controller (daejnea/control/robust.py): tau = ff_k - H e - H_w w - H_f z_f (+ r) with
 // e = desired_k - [q, q', theta, theta'], w += dt e_q and z_f += dt e_f once per sample, e_f = C K (e_theta - e_q)
 // from the deflections or U_k^T (F_d,k - F) from the wrist sensors' wrenches F (set by the loop before the call);
-// with the sensors, e_theta += K^-1 J^T U b first, b = e_f - C K (e_theta - e_q) low-passed (gain a per sample, from
-// its first sample's value): the state's internal wrench the sensors'.
+// with the sensors and K^-1 J^T U given (sensed_state), e_theta += K^-1 J^T U b first, b = e_f - C K (e_theta - e_q)
+// low-passed (gain a per sample, from its first sample's value): the state's internal wrench the sensors'.
 // Options: the motor-side disturbance observer r (friction.py, MotorDisturbanceObserver: bandwidth L > 0) fed
 // with the torque applied less the friction fed forward; the bumpless start (pinv(H_w) and the torque held: at
 // the first sample w = pinv(H_w) (ff_0 - H e_0 - H_f z_f - tau_held), the first command the torque held).
@@ -106,7 +106,7 @@ struct RobustLaw : Law {
                     const double* bias_) {
     Fd.assign(Fd_, Fd_ + static_cast<std::size_t>(T) * 12);
     U.assign(U_, U_ + static_cast<std::size_t>(T) * 72);
-    KiJtU.assign(KiJtU_, KiJtU_ + static_cast<std::size_t>(nv) * 6);
+    if (KiJtU_) KiJtU.assign(KiJtU_, KiJtU_ + static_cast<std::size_t>(nv) * 6);
     ef.assign(6, 0.0);
     efd.assign(6, 0.0);
     bias_gain = bias_gain_;
@@ -152,17 +152,20 @@ struct RobustLaw : Law {
       }
     if (wants_wrenches()) {
       if (!all_finite(Fm.data(), 12)) return Status::NON_FINITE;
-      // e_f = U_k^T (F_d,k - F); the motor error corrected along K^-1 J^T U so that C K (e_theta - e_q) reads it
+      // e_f = U_k^T (F_d,k - F), and (sensed_state) less the deflections' C K (e_theta - e_q)
       const double* fd = Fd.data() + static_cast<std::size_t>(k) * 12;
       const double* Uk = U.data() + static_cast<std::size_t>(k) * 72;  // (12, 6)
       for (int c = 0; c < 12; ++c) dF[c] = fd[c] - Fm[c];
       for (int r_ = 0; r_ < 6; ++r_) {
         double s = 0.0, sd = 0.0;
         for (int c = 0; c < 12; ++c) s += Uk[6 * c + r_] * dF[c];
-        for (int i = 0; i < nv; ++i) sd += CK[nv * r_ + i] * (e[2 * nv + i] - e[i]);
         ef[r_] = s;
+        if (KiJtU.empty()) continue;
+        for (int i = 0; i < nv; ++i) sd += CK[nv * r_ + i] * (e[2 * nv + i] - e[i]);
         efd[r_] = s - sd;
       }
+    }
+    if (wants_wrenches() && !KiJtU.empty()) {
       if (k != last) {  // the bias's low-pass, once per sample
         for (int r_ = 0; r_ < 6; ++r_)
           bias[r_] = bias_started ? bias[r_] + product(bias_gain, efd[r_] - bias[r_]) : efd[r_];

@@ -23,8 +23,9 @@ encoders measure:
 * with wrist force/torque sensors (``wrench_sensor``, the run's ``[sensing] wrist_sensor``),
   ``e_f = U_k^T (F_d - F)`` instead: the hands' measured wrenches ``F`` against the plan's ``F_d``, in the
   bases ``U_k`` of the internal wrenches along the plan (:func:`~daejnea.control.internal_force.internal_bases`),
-  free of the model's bias (a wrong ``K`` reads a wrong deflection). It feeds the integral, and the state:
-  the motor error is corrected along the motor errors that shift the internal wrench alone,
+  free of the model's bias (a wrong ``K`` reads a wrong deflection). It feeds the integral, and with
+  ``sensed_state`` the state too: the motor error is corrected along the motor errors that shift the internal
+  wrench alone,
   ``e_theta <- e_theta + K^-1 J^T U b``, ``b`` the sensors' ``e_f`` less the deflections' ``C K (e_theta - e_q)``
   (the model's bias) low-passed at ``SENSED_BIAS_RATE`` from its first sample's value (``C K K^-1 J^T U = I``,
   and ``N^T J^T U = 0``: an internal wrench does no work on the closure's motions), so that the state's
@@ -100,7 +101,10 @@ class RobustGains:
     bumpless: at the first sample, the link-error integral is preloaded so that the first command equals the
     torque the drives were holding (the controller's ``held_torque``; least squares in the closure's tangent
     space, ``w = pinv(H_w) (ff_0 - H e_0 - H_f z_f - tau_held)``): a robot holding the object takes over without
-    a step (False, the default: the integral starts at 0).
+    a step (False, the default: the integral starts at 0);
+    sensed_state: on wrist sensors (``wrench_sensor``), the state's motor error is corrected along ``K^-1 J^T U`` so
+    that its internal wrench is the sensors' (see the module doc; False, the default: the sensors feed the
+    internal-force integral alone).
     """
 
     bandwidth: float = param(20.0, kind="number", unit="rad/s", minimum="> 0",
@@ -121,6 +125,9 @@ class RobustGains:
     bumpless: bool = param(False, kind="boolean",
                            help="preload the link-error integral at the first sample so that the first command "
                                 "equals the torque the drives were holding")
+    sensed_state: bool = param(False, kind="boolean",
+                               help="on wrist sensors, correct the state's motor error so that its internal wrench "
+                                    "is the sensors' (not only the integral's)")
 
     def __post_init__(self):
         optional = ("force_weight", "force_integral", "disturbance_observer")
@@ -134,17 +141,19 @@ class RobustGains:
                 kind = "positive" if positive else "non-negative"
                 raise ParameterError(f"robust controller: {name} must be a {kind} number, got {v!r}")
             object.__setattr__(self, name, float(v))
-        if not isinstance(self.bumpless, bool):
-            raise ParameterError(f"robust controller: bumpless must be true or false, got {self.bumpless!r}")
+        for name in ("bumpless", "sensed_state"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParameterError(f"robust controller: {name} must be true or false, got {getattr(self, name)!r}")
 
     def describe(self) -> dict:
         return describe(self)
 
 
 #: The rate [rad/s] of the low-pass on the sensors' internal wrench less the deflections' (the model's bias) that
-#: corrects the state's motor error on wrist sensors: it passes the bias (a wrong K or load, slow, and at the first
-#: sample whole) and stops the sample-rate oscillation that the sensors' instantaneous wrench feeds back through the
-#: light links' fast modes (a G1's wrists diverge without it and at 2000 rad/s, at a 1 ms period).
+#: corrects the state's motor error on wrist sensors (``RobustGains.sensed_state``): it passes the bias (a wrong K
+#: or load, slow, and at the first sample whole) and stops the sample-rate oscillation that the sensors'
+#: instantaneous wrench feeds back through the light links' fast modes (a G1's wrists diverge without it and at
+#: 2000 rad/s, at a 1 ms period).
 SENSED_BIAS_RATE = 300.0
 
 
@@ -152,7 +161,8 @@ SENSED_BIAS_RATE = 300.0
 #: every robot of its study (one rule, not per robot): the link bandwidth 40 rad/s and its integral 20 rad/s (under
 #: model error the feedforward's error is what the feedback leaves, about ``(omega / bandwidth)^2`` of it at a task's
 #: frequency ``omega``), the weight 30 [1/N^2] on the internal wrench's error and its integral at 120 rad/s (the
-#: sensors' wrench, free of the model's bias, in the state and in the integral).
+#: sensors' wrench, free of the model's bias, in the integral; ``sensed_state`` off: on the MuJoCo contact plant the
+#: state's correction by the contact forces drops the PR2's and TALOS's objects).
 WRIST_SENSED = RobustGains(bandwidth=40.0, integral=20.0, force_weight=30.0, force_integral=120.0)
 #: ``WRIST_SENSED`` for a model with drive friction (whose motor-side observer is on by default): the weight on the
 #: internal wrench's error itself 1 [1/N^2], the integral alone holding the squeeze (``docs/friction.md``: the
@@ -288,6 +298,7 @@ class RobustTracking:
         #: Whether the internal wrench's integral reads the hands' wrist force/torque sensors (the loop passes
         #: their wrenches ``F`` to the call) instead of the joint deflections through the model.
         self.wants_wrenches = bool(wrench_sensor) and self._CK is not None
+        self._KiJtU: np.ndarray | None = None
         if self.wants_wrenches:  # the planned hand wrenches ON the object (T, 12), base axes, and the bases U
             from daejnea.control.internal_force import internal_bases, internal_force_map
 
@@ -296,8 +307,9 @@ class RobustTracking:
             # null(G) along the plan, in the coordinates of the start's (those of C): the object turns
             self._U = internal_bases(system.grasp, plan.object_pose, fmap.U)
             #: The motor errors that shift the internal wrench alone, ``K^-1 J^T U`` (nv, 6) (``C K K^-1 J^T U = I``):
-            #: along them the state's motor error is corrected so that it reads the sensors' internal wrench.
-            self._KiJtU = fmap.JtU / K[:, None]
+            #: along them the state's motor error is corrected so that it reads the sensors' internal wrench (None:
+            #: not corrected, ``gains.sensed_state`` off).
+            self._KiJtU = fmap.JtU / K[:, None] if gains.sensed_state else None
         #: The sensors' internal wrench less the deflections' (6,), low-passed at SENSED_BIAS_RATE from its first
         #: sample's value (None before the first sample): the model's bias that the state's motor error is
         #: corrected by.
@@ -332,11 +344,11 @@ class RobustTracking:
                                  "components (a loop that passes them: the own plant's)")
         e = self._desired[k] - measured  # e_q, e_q', e_theta, e_theta'
         e_f = None
-        if self.wants_wrenches:
-            # e_f from the sensors, U_k^T (F_d - F); the motor error corrected along K^-1 J^T U so that the
-            # deflections' C K (e_theta - e_q) reads it too: the state's internal wrench is the sensors', free
-            # of the model's bias, and the rest of the state the encoders'
+        if self.wants_wrenches:  # e_f from the sensors, U_k^T (F_d - F)
             e_f = self._U[k].T @ (self._Fd[k] - F)
+        if e_f is not None and self._KiJtU is not None:
+            # sensed_state: the motor error corrected along K^-1 J^T U so that the deflections' C K (e_theta - e_q)
+            # reads it too: the state's internal wrench is the sensors', free of the model's bias
             assert self._CK is not None
             if k != self._last:
                 d = e_f - self._CK @ (e[2 * nv:3 * nv] - e[:nv])
@@ -398,7 +410,8 @@ class RobustTracking:
         if self._Hw_pinv is not None and self._held is not None:
             law.set_bumpless(c(self._Hw_pinv, float), c(self._held, float))
         if self.wants_wrenches:
-            law.set_wrenches(c(self._Fd, float), c(self._U, float), c(self._KiJtU, float), float(self._bias_gain),
+            law.set_wrenches(c(self._Fd, float), c(self._U, float),
+                             None if self._KiJtU is None else c(self._KiJtU, float), float(self._bias_gain),
                               None if self._bias is None else c(self._bias, float))
         return law
 
