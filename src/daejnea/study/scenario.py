@@ -52,6 +52,7 @@ scenario file (TOML, :func:`load_scenario`), from the command line, or in Python
     disturbance_observer = 200.0           # [rad/s] motor-side observer of the missed friction (0: none;
                                            # default: 200 when the model has drive friction, else none)
     bumpless = false                       # start from the torque the drives hold (a task starting at rest)
+    sensed_state = false                   # on wrist sensors: the state's internal wrench the sensors' too
     [control.passivity]                    # the impedance (daejnea.control.passivity.PassivityGains)
     stiffness = [1000.0, 1000.0, 1000.0]   # [N/m] the object's, along its axes
     rotational_stiffness = [100.0, 100.0, 100.0]  # [N m/rad] about its axes
