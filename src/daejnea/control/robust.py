@@ -20,11 +20,16 @@ encoders measure:
   of the grasp matrix's null space), measured from the joint deflections through the hands' Jacobians and
   the controller's model (:mod:`~daejnea.control.internal_force`); the LQR weighs it (``force_weight``) and
   its integral (``force_integral``), so that the hands keep the plan's squeeze while the object tracks;
-* with wrist force/torque sensors (``wrench_sensor``, the run's ``[sensing] wrist_sensor``), the integral's
+* with wrist force/torque sensors (``wrench_sensor``, the run's ``[sensing] wrist_sensor``),
   ``e_f = U_k^T (F_d - F)`` instead: the hands' measured wrenches ``F`` against the plan's ``F_d``, in the
   bases ``U_k`` of the internal wrenches along the plan (:func:`~daejnea.control.internal_force.internal_bases`),
-  free of the model's bias (a wrong ``K`` reads a wrong deflection); the weight on ``e_f`` itself stays the
-  deflections' (through the state);
+  free of the model's bias (a wrong ``K`` reads a wrong deflection). It feeds the integral, and with
+  ``sensed_state`` the state too: the motor error is corrected along the motor errors that shift the internal
+  wrench alone,
+  ``e_theta <- e_theta + K^-1 J^T U b``, ``b`` the sensors' ``e_f`` less the deflections' ``C K (e_theta - e_q)``
+  (the model's bias) low-passed at ``SENSED_BIAS_RATE`` from its first sample's value (``C K K^-1 J^T U = I``,
+  and ``N^T J^T U = 0``: an internal wrench does no work on the closure's motions), so that the state's
+  internal wrench is the sensors' and the rest of it the encoders' (``WRIST_SENSED``: the setting for it);
 * ``r``: optionally (``disturbance_observer`` [rad/s]) a momentum observer's estimate of the torque the motors'
   model misses, friction and stiction above all (:class:`~daejnea.control.friction.MotorDisturbanceObserver`),
   added to the command;
@@ -63,11 +68,13 @@ from daejnea.core.errors import ParameterError, ShapeError, SingularConfiguratio
 if TYPE_CHECKING:
     from daejnea.system import ClosedChainSystem
 
-__all__ = ["RobustGains", "RobustTracking", "error_dynamics", "lqr_gain", "state_blocks"]
+__all__ = ["WRIST_SENSED", "WRIST_SENSED_FRICTION", "RobustGains", "RobustTracking", "error_dynamics", "lqr_gain",
+           "sensed_gains", "state_blocks"]
 
 #: The internal-force regulation of :class:`RobustGains` that ``docs/passivity.md`` measures: the weight [1/N^2]
-#: of its errors and the rate [rad/s] of its integral action. It is opt-in (the gains' defaults are 0, the
-#: controller without the loop): under model error its measurement is biased and it costs tracking.
+#: of its errors and the rate [rad/s] of its integral action. It is opt-in on the deflections (the gains' defaults
+#: are 0, the controller without the loop): under model error their measurement is biased and it costs tracking.
+#: On wrist sensors the defaults are ``WRIST_SENSED``'s (:func:`~daejnea.control.robust.sensed_gains`).
 FORCE_WEIGHT = 30.0
 FORCE_INTEGRAL = 40.0
 #: The bandwidth [rad/s] of the motor-side disturbance observer that ``docs/friction.md`` measures (opt-in: the
@@ -94,7 +101,10 @@ class RobustGains:
     bumpless: at the first sample, the link-error integral is preloaded so that the first command equals the
     torque the drives were holding (the controller's ``held_torque``; least squares in the closure's tangent
     space, ``w = pinv(H_w) (ff_0 - H e_0 - H_f z_f - tau_held)``): a robot holding the object takes over without
-    a step (False, the default: the integral starts at 0).
+    a step (False, the default: the integral starts at 0);
+    sensed_state: on wrist sensors (``wrench_sensor``), the state's motor error is corrected along ``K^-1 J^T U`` so
+    that its internal wrench is the sensors' (see the module doc; False, the default: the sensors feed the
+    internal-force integral alone).
     """
 
     bandwidth: float = param(20.0, kind="number", unit="rad/s", minimum="> 0",
@@ -115,6 +125,9 @@ class RobustGains:
     bumpless: bool = param(False, kind="boolean",
                            help="preload the link-error integral at the first sample so that the first command "
                                 "equals the torque the drives were holding")
+    sensed_state: bool = param(False, kind="boolean",
+                               help="on wrist sensors, correct the state's motor error so that its internal wrench "
+                                    "is the sensors' (not only the integral's)")
 
     def __post_init__(self):
         optional = ("force_weight", "force_integral", "disturbance_observer")
@@ -128,11 +141,43 @@ class RobustGains:
                 kind = "positive" if positive else "non-negative"
                 raise ParameterError(f"robust controller: {name} must be a {kind} number, got {v!r}")
             object.__setattr__(self, name, float(v))
-        if not isinstance(self.bumpless, bool):
-            raise ParameterError(f"robust controller: bumpless must be true or false, got {self.bumpless!r}")
+        for name in ("bumpless", "sensed_state"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParameterError(f"robust controller: {name} must be true or false, got {getattr(self, name)!r}")
 
     def describe(self) -> dict:
         return describe(self)
+
+
+#: The rate [rad/s] of the low-pass on the sensors' internal wrench less the deflections' (the model's bias) that
+#: corrects the state's motor error on wrist sensors (``RobustGains.sensed_state``): it passes the bias (a wrong K
+#: or load, slow, and at the first sample whole) and stops the sample-rate oscillation that the sensors'
+#: instantaneous wrench feeds back through the light links' fast modes (a G1's wrists diverge without it and at
+#: 2000 rad/s, at a 1 ms period).
+SENSED_BIAS_RATE = 300.0
+
+
+#: ``robust`` on wrist force/torque sensors (``[sensing] wrist_sensor``), the setting ``docs/passivity.md`` measures on
+#: every robot of its study (one rule, not per robot): the link bandwidth 40 rad/s and its integral 20 rad/s (under
+#: model error the feedforward's error is what the feedback leaves, about ``(omega / bandwidth)^2`` of it at a task's
+#: frequency ``omega``), the weight 30 [1/N^2] on the internal wrench's error and its integral at 120 rad/s (the
+#: sensors' wrench, free of the model's bias, in the integral; ``sensed_state`` off: on the MuJoCo contact plant the
+#: state's correction by the contact forces drops the PR2's and TALOS's objects).
+WRIST_SENSED = RobustGains(bandwidth=40.0, integral=20.0, force_weight=30.0, force_integral=120.0)
+#: ``WRIST_SENSED`` for a model with drive friction (whose motor-side observer is on by default): the weight on the
+#: internal wrench's error itself 1 [1/N^2], the integral alone holding the squeeze (``docs/friction.md``: the
+#: sensors' wrench jolts as the motors stick and slip at their reversals, and a large weight feeds it back).
+WRIST_SENSED_FRICTION = RobustGains(bandwidth=40.0, integral=20.0, force_weight=1.0, force_integral=120.0)
+
+
+def sensed_gains(gains: RobustGains, system: ClosedChainSystem) -> RobustGains:
+    """The gains ``robust`` runs with on wrist force/torque sensors: ``gains`` as given, unless they are the
+    defaults (``RobustGains()``, which do not regulate the internal force and would leave the sensors unread):
+    then ``WRIST_SENSED``, or ``WRIST_SENSED_FRICTION`` when the controller's model ``system`` has drive
+    friction."""
+    if gains != RobustGains():
+        return gains
+    return WRIST_SENSED_FRICTION if system.losses.has_friction else WRIST_SENSED
 
 
 def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, dt: float) -> np.ndarray:
@@ -253,12 +298,23 @@ class RobustTracking:
         #: Whether the internal wrench's integral reads the hands' wrist force/torque sensors (the loop passes
         #: their wrenches ``F`` to the call) instead of the joint deflections through the model.
         self.wants_wrenches = bool(wrench_sensor) and self._CK is not None
+        self._KiJtU: np.ndarray | None = None
         if self.wants_wrenches:  # the planned hand wrenches ON the object (T, 12), base axes, and the bases U
             from daejnea.control.internal_force import internal_bases, internal_force_map
 
             self._Fd = np.asarray(plan.F, float)[:, 0]
+            fmap = internal_force_map(system, q0)
             # null(G) along the plan, in the coordinates of the start's (those of C): the object turns
-            self._U = internal_bases(system.grasp, plan.object_pose, internal_force_map(system, q0).U)
+            self._U = internal_bases(system.grasp, plan.object_pose, fmap.U)
+            #: The motor errors that shift the internal wrench alone, ``K^-1 J^T U`` (nv, 6) (``C K K^-1 J^T U = I``):
+            #: along them the state's motor error is corrected so that it reads the sensors' internal wrench (None:
+            #: not corrected, ``gains.sensed_state`` off).
+            self._KiJtU = fmap.JtU / K[:, None] if gains.sensed_state else None
+        #: The sensors' internal wrench less the deflections' (6,), low-passed at SENSED_BIAS_RATE from its first
+        #: sample's value (None before the first sample): the model's bias that the state's motor error is
+        #: corrected by.
+        self._bias: np.ndarray | None = None
+        self._bias_gain = 1.0 - math.exp(-SENSED_BIAS_RATE * self._dt)
         self._desired = np.concatenate([q_d[:, 0], q_d[:, 1], theta_d[:, 0], theta_d[:, 1]], axis=1)
         #: The bumpless start (``gains.bumpless``): ``pinv(H_w)`` (nv, nv) and the torque held before the first
         #: call (nv,) [N m] (both None without it).
@@ -287,14 +343,26 @@ class RobustTracking:
                 raise ShapeError("robust controller: the wrist force sensors must give the hands' 12 finite wrench "
                                  "components (a loop that passes them: the own plant's)")
         e = self._desired[k] - measured  # e_q, e_q', e_theta, e_theta'
+        e_f = None
+        if self.wants_wrenches:  # e_f from the sensors, U_k^T (F_d - F)
+            e_f = self._U[k].T @ (self._Fd[k] - F)
+        if e_f is not None and self._KiJtU is not None:
+            # sensed_state: the motor error corrected along K^-1 J^T U so that the deflections' C K (e_theta - e_q)
+            # reads it too: the state's internal wrench is the sensors', free of the model's bias
+            assert self._CK is not None
+            if k != self._last:
+                d = e_f - self._CK @ (e[2 * nv:3 * nv] - e[:nv])
+                self._bias = d if self._bias is None else self._bias + self._bias_gain * (d - self._bias)
+            assert self._bias is not None
+            e[2 * nv:3 * nv] += self._KiJtU @ self._bias
         new = k != self._last
         first = self._last < 0
         if new:  # the integrals of the link error and of the internal wrench's, once per sample
             self._w += self._dt * e[:nv]
             if self._CK is not None:
                 # e_f: the internal wrench's error against the plan, from the sensors or the deflections
-                e_f = (self._U[k].T @ (self._Fd[k] - F) if self.wants_wrenches
-                       else self._CK @ (e[2 * nv:3 * nv] - e[:nv]))
+                if e_f is None:
+                    e_f = self._CK @ (e[2 * nv:3 * nv] - e[:nv])
                 self._zf += self._dt * e_f
             self._last = k
         if new and first and self._Hw_pinv is not None:
@@ -342,7 +410,9 @@ class RobustTracking:
         if self._Hw_pinv is not None and self._held is not None:
             law.set_bumpless(c(self._Hw_pinv, float), c(self._held, float))
         if self.wants_wrenches:
-            law.set_wrenches(c(self._Fd, float), c(self._U, float))
+            law.set_wrenches(c(self._Fd, float), c(self._U, float),
+                             None if self._KiJtU is None else c(self._KiJtU, float), float(self._bias_gain),
+                              None if self._bias is None else c(self._bias, float))
         return law
 
 
