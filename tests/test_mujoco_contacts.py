@@ -36,8 +36,8 @@ def _normal_forces(F, grasp_u):
 
 def test_weld_limit_no_slip():
     """Friction 1000 with a 20 N squeeze: the hands do not slip, beyond MuJoCo's creep of its soft friction
-    (measured 1.37e-5 m over the 0.3 s), and the contact forces are the plan's (normal force within 1 N
-    of the plan: like a weld's, the internal force of the real chain drifts from the plan's)."""
+    (measured 9.1e-6 m over the 0.3 s, from the plan's start), and the contact forces are the plan's (normal
+    force within 1 N of the plan: like a weld's, the internal force of the real chain drifts from the plan's)."""
     scenario = Scenario(_arm(1000.0, POINT)).with_options(controllers=("fl",), duration=0.3, squeeze=20.0,
                                                           engine="mujoco")
     result = run_experiment(scenario, progress=False)
@@ -50,7 +50,7 @@ def test_weld_limit_no_slip():
     r = result.planned.system.system.grasp.lever_arms_in_object
     u = oMo[:3, :3] @ (r[0] - r[1]) / np.linalg.norm(r[0] - r[1])
     gaps = [np.abs(_normal_forces(run.F[k], u) - _normal_forces(planned[k], u)).max() for k in (50, 150, 300)]
-    assert max(gaps) < 1.0, gaps  # the internal force is the chain's: measured 2e-4, 0.045, 0.51 N
+    assert max(gaps) < 1.0, gaps  # the internal force is the chain's: measured 0.006, 0.042, 0.54 N
     # the own plant (a weld) runs the same plan: its slip is its closure's error
     own = run_experiment(scenario.with_options(engine="own"), progress=False).runs["fl"].metrics
     assert own["grasp_slip_max_m"] < 1e-9 and not own["grasp_dropped"]
@@ -58,7 +58,7 @@ def test_weld_limit_no_slip():
 
 def test_patch_at_friction_0_8_holds_with_the_least_squeeze():
     """Patches at friction 0.8 with the least squeeze the plan finds: held, slip below 0.1 mm (measured
-    2.7e-5 m over the 0.3 s)."""
+    3.0e-5 m over the 0.3 s)."""
     scenario = Scenario(_arm(0.8, PATCH)).with_options(controllers=("fl",), duration=0.3, engine="mujoco")
     m = run_experiment(scenario, progress=False).runs["fl"].metrics
     assert m["grasp_slip_max_m"] < 1e-4 and not m["grasp_dropped"]
@@ -128,3 +128,39 @@ def test_the_wrist_sensors_read_the_contact_forces():
     # the wrench passed at sample k is the one the twin logs at k (the contact forces of the last step)
     np.testing.assert_allclose(F, run.F[:20], rtol=0, atol=1e-9)
     assert np.abs(F[5:, :3]).max() > 1.0  # the pads press: the squeeze reads through the sensors
+
+
+def test_the_contact_plant_starts_in_the_plans_state():
+    """On the contact plant the run starts in the plan's state (the motors at theta_d(0), the springs carrying
+    the plan's tau_e(0)); the weld plant keeps the static start (the springs holding the chain at rest)."""
+    from daejnea.sim.twins.mujoco_twin import plan_start
+
+    scenario = Scenario(_arm(0.8, PATCH)).with_options(controllers=("fl",), duration=0.005, engine="mujoco")
+    result = run_experiment(scenario, progress=False)
+    plan = result.plan
+    tau_held, theta0, dtheta0 = plan_start(plan)
+    np.testing.assert_array_equal(result.runs["fl"].theta[0], plan.theta[0, 0])
+    q0 = result.runs["fl"].q[0]
+    own = run_experiment(dataclasses.replace(scenario, robot=load_robot("paper")).with_options(engine="own"),
+                         progress=False).runs["fl"]
+    plant = ElasticPlant(result.planned.system.system)
+    _, static = plant.static_torque(q0, hand_wrenches=plan.F[0, 0])
+    assert np.abs(theta0 - static).max() > 1e-3  # the paper's plan starts accelerating: the two starts differ
+    np.testing.assert_allclose(plant.K * (theta0 - q0), tau_held, rtol=0, atol=1e-9)  # eq. 14
+    np.testing.assert_allclose(dtheta0, plan.theta[0, 1], rtol=0, atol=0)
+    weld = plan_scenario(Scenario(load_robot("paper")).with_options(duration=0.005), progress=False)
+    _, weld_static = ElasticPlant(weld.system.system).static_torque(q0, hand_wrenches=weld.plan.F[0, 0])
+    np.testing.assert_array_equal(own.theta[0], weld_static)
+
+
+def test_robust_holds_the_object_from_the_plans_start():
+    """Patches at friction 0.8, the least squeeze, `robust` with its internal-force loop, exact model: from the
+    plan's start the pads stay closed (slip measured 2.8e-5 m over 0.3 s; from the static start the
+    first 50 ms of feedback press and open the pads, slip 6e-3 m and internal force errors above 1 kN)."""
+    from daejnea.control.robust import RobustGains
+
+    scenario = Scenario(_arm(0.8, PATCH)).with_options(controllers=("robust",), duration=0.3, engine="mujoco")
+    gains = RobustGains(force_weight=30.0, force_integral=40.0)
+    scenario = dataclasses.replace(scenario, control=dataclasses.replace(scenario.control, robust=gains))
+    m = run_experiment(scenario, progress=False).runs["robust"].metrics
+    assert m["grasp_slip_max_m"] < 1e-4 and not m["grasp_dropped"] and not is_lost(m)

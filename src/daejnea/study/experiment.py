@@ -12,7 +12,8 @@
 
   Both start at rest at ``q0`` with the springs holding the robot and the object statically with
   the plan's hand wrenches ``F(0)``, its squeeze included (the paper's plan starts with a non-zero
-  acceleration, so there is a transient). The controllers may
+  acceleration, so there is a transient); on the MuJoCo contact plant (a grasp held by friction) they
+  start in the plan's state instead (:func:`~daejnea.sim.twins.mujoco_twin.plan_start`). The controllers may
   use a model whose dynamic parameters are off by ``model_error``
   (:func:`~daejnea.control.model_error.perturbed_robot`).
 
@@ -221,6 +222,11 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
     # (its squeeze included; an object accelerating at t = 0 keeps only what balances it at rest)
     tau0, theta0 = plant.static_torque(q0, hand_wrenches=plan.F[0, 0])
     nv = robot.nv
+    dtheta0 = np.zeros(nv)
+    if scenario.engine == "mujoco" and grasp.contact.held_by_friction:  # the contact plant: the plan's start
+        from daejnea.sim.twins.mujoco_twin import plan_start
+
+        tau0, theta0, dtheta0 = plan_start(plan)
     @functools.cache
     def own_plan():  # the feedforward of robust and passivity: the DA-EJNEA plan with the controllers' model
         from daejnea.planning.planner import Planner
@@ -276,7 +282,7 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
         t0, c0 = time.perf_counter(), time.thread_time()
         engine = plant if scenario.engine == "own" else twin()
         options: dict = {"object_state": True} if scenario.engine == "mujoco" else {"push": push}
-        sim = engine.simulate(q0, np.zeros(nv), theta0, np.zeros(nv), duration=scenario.task.duration,
+        sim = engine.simulate(q0, np.zeros(nv), theta0, dtheta0, duration=scenario.task.duration,
                               dt=scenario.task.dt, controller=ctrl,
                               progress=f"simulate {name}" if progress is not False else False,
                               stop_on_divergence=True, **options)

@@ -58,7 +58,7 @@ from daejnea.sim.plant import ElasticPlant
 from daejnea.sim.twins import EngineRun
 
 __all__ = ["CONTACT_SOLIMP", "CONTACT_SOLREF", "FACE_OVERHANG_M", "FRICTION_SOLIMP", "FRICTION_SOLREF", "WELD_SOLIMP",
-           "WELD_SOLREF", "MujocoTwin", "mujoco_twin_xml"]
+           "WELD_SOLREF", "MujocoTwin", "mujoco_twin_xml", "plan_start"]
 
 
 #: MuJoCo ``solref`` (time constant [s], damping ratio) of the hand-b weld: as stiff
@@ -93,6 +93,25 @@ FACE_OVERHANG_M = 0.02
 #: The radius of a point or soft-finger pad [m] and the thickness of a patch pad and of a face [m].
 _PAD_RADIUS_M = 0.005
 _THICKNESS_M = 0.005
+
+
+def plan_start(plan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(tau_held, theta0, dtheta0)`` (nv,) each: the start of a run on the contact plant, in the plan's state
+    at ``t = 0``.
+
+    The links at rest at the plan's ``q(0)``, the motors at the plan's ``theta_d(0)`` with its rate
+    ``dtheta_d(0)`` [rad, rad/s]: the springs carry the plan's elastic torques ``tau_e(0)`` (eq. 14), those of
+    its first acceleration, so that the links and the object accelerate as the plan does from the first
+    instant, and the contacts take the plan's wrenches ``F(0)`` in the first steps (the pads touch at
+    ``q0`` without overlap). Physically: the links held
+    by their brakes while the drives wind the springs to ``theta_d(0)`` (holding ``tau_held = tau_e(0)``
+    [N m]), released at ``t = 0``. The static start (the springs holding the chain at rest,
+    :meth:`~daejnea.sim.plant.ElasticPlant.static_torque`) leaves the difference of the two elastic torques
+    to the controllers' first instants; a weld absorbs it, contacts that only push may open. A weld
+    plant keeps the static start.
+    """
+    tau_e, theta = np.asarray(plan.tau_e), np.asarray(plan.theta)
+    return tau_e[0, 0].copy(), theta[0, 0].copy(), theta[0, 1].copy()
 
 
 def _mujoco():
