@@ -2,7 +2,7 @@
 arms, at realistic sensing, over random model spreads; the grasp held by friction on the MuJoCo contact
 plant; the response to a push.
 
-    python scripts/holding_study.py [--draws 4] [--out daejnea-out/holding_study] [--workers 2]
+    python scripts/holding_study.py [--draws 4] [--out daejnea-out/holding_study] [--workers 2] [--margin 0.5]
 
 Three parts, one job each run (``scripts/study_pool.run_study``, rows in ``OUT/results.csv``):
 
@@ -12,9 +12,10 @@ Three parts, one job each run (``scripts/study_pool.run_study``, rows in ``OUT/r
   sets the model error and the noise); a planned squeeze of 4 N; 20-bit differenced encoders, noise
   1e-5 rad and 1e-3 rad/s, torques saturated at the robot's effort limits (the PR2 example at 60 N m).
 - ``contact``: the MuJoCo plant with contact pads (``[grasp] contact = "friction"``, a 4 x 4 cm patch on
-  both hands (the PR2 and TALOS motions turn the object: point contacts cannot hold them), margin 0.5 N,
-  the least squeeze that holds), friction 0.5 and 0.8, +-10% spread, two draws, the same sensing: the
-  slip of the hands on the object (``grasp_slip_max_m``) and whether it was dropped.
+  both hands (the PR2 and TALOS motions turn the object: point contacts cannot hold them), margin 0.5 N
+  (``--margin``), the least squeeze that holds), friction 0.5 and 0.8, +-10% spread, two draws, the same
+  sensing: the slip of the hands on the object (``grasp_slip_max_m``) and whether it was dropped. The runs
+  start in the plan's state (:func:`daejnea.sim.twins.mujoco_twin.plan_start`).
 - ``push``: each robot held at rest (exact model, perfect sensing, 4 N squeeze), 10 N along the base x axis
   from 0.2 s for 4 s: the deflection at the push's end against what the commanded impedance gives (passivity's
   ``f / k``), and the recovery time after the push.
@@ -55,6 +56,8 @@ WRIST_NOISE = 0.1
 SQUEEZE = 4.0
 PUSH_N = 10.0
 PAD_M = (0.04, 0.04)
+#: The cone margin of the contact part [N] (``--margin``).
+MARGIN_N = 0.5
 KEYS = ("object_position_error_late_max_m", "object_position_error_max_m", "internal_force_error_max_N",
         "internal_force_error_late_max_N", "saturated_fraction", "diverged_at_s", "grasp_slip_max_m",
         "grasp_dropped", "push_deflection_max_m", "push_deflection_end_m", "push_recovery_s")
@@ -72,11 +75,11 @@ def _base(label: str):
     return replace(scenario, task=replace(scenario.task, squeeze=SQUEEZE), control=replace(control, robust=robust))
 
 
-def _with_friction(scenario, friction: float):
+def _with_friction(scenario, friction: float, margin: float = MARGIN_N):
     from daejnea.robots import GraspContact, HandContact
 
     hand = HandContact("patch", pad=PAD_M)
-    arm = replace(scenario.robot, contact=GraspContact("friction", friction, 0.5, math.inf, (hand, hand)))
+    arm = replace(scenario.robot, contact=GraspContact("friction", friction, margin, math.inf, (hand, hand)))
     return replace(scenario, robot=arm, task=replace(scenario.task, squeeze=0.0))
 
 
@@ -86,7 +89,7 @@ def run(job: tuple) -> dict:
     from daejnea.study.experiment import run_experiment
     from daejnea.study.scenario import SinusoidMotion
 
-    part, label, cell, draw, name = job
+    part, label, cell, draw, name, margin = job
     _, limit = ROBOTS[label]
     base = _base(label)
     controller = name
@@ -103,13 +106,14 @@ def run(job: tuple) -> dict:
         scenario = replace(base, sensing=sensing).with_options(
             controllers=(controller,), model_spread=cell, model_seed=draw)
     elif part == "contact":
-        scenario = replace(_with_friction(base, cell), sensing=sensing).with_options(
+        scenario = replace(_with_friction(base, cell, margin), sensing=sensing).with_options(
             controllers=(controller,), model_spread=CONTACT_SPREAD, model_seed=draw, engine="mujoco")
     else:  # push
         task = replace(base.task, duration=8.0, motion=SinusoidMotion(amplitude=0.0),
                        push=Push(0.2, 4.0, (PUSH_N, 0.0, 0.0)))
         scenario = replace(base, task=task).with_options(controllers=(controller,))
-    head = {"part": part, "robot": label, "cell": cell, "draw": draw, "controller": name}
+    head = {"part": part, "robot": label, "cell": cell, "draw": draw, "controller": name,
+            "margin": margin if part == "contact" else ""}
     try:
         result = run_experiment(scenario, progress=False)
     except DaejneaError as exc:  # e.g. a plan that the friction cannot hold: a lost run, with its line
@@ -155,7 +159,10 @@ def table(rows: list[dict]) -> list[str]:
                          f"{_g(max(float(r['internal_force_error_late_max_N']) for r in kept), 'N')}"
                          if kept else "| | | |")
                 out.append(f"| {label} | +-{spread:.0%} | {c} | {len(runs) - len(kept)} of {len(runs)} | {stats} |")
-    out += ["", f"### The MuJoCo contact plant (4 x 4 cm patches, +-{CONTACT_SPREAD:.0%} model error)", "",
+    margins = sorted({float(r["margin"]) for r in rows if r["part"] == "contact" and r.get("margin") not in (None, "")})
+    margin = ", ".join(f"{v:g}" for v in margins) or f"{MARGIN_N:g}"
+    out += ["", f"### The MuJoCo contact plant (4 x 4 cm patches, margin {margin} N, +-{CONTACT_SPREAD:.0%} "
+            "model error)", "",
             "| robot | friction | controller | lost | plan refused | dropped | slip max, median | slip max, max "
             "| late error max |", "|---|---|---|---|---|---|---|---|---|"]
     for label in ROBOTS:
@@ -195,6 +202,9 @@ def main() -> None:
     parser.add_argument("--robots", default=",".join(ROBOTS), help="comma-separated labels of ROBOTS")
     parser.add_argument("--parts", default="own,contact,push", help="comma-separated: own, contact, push")
     parser.add_argument("--controllers", nargs="+", help="only these (of fl, robust, passivity and the variants)")
+    parser.add_argument("--margin", type=float, default=MARGIN_N, help="the contact part's cone margin [N]")
+    parser.add_argument("--frictions", default=",".join(f"{mu:g}" for mu in FRICTIONS),
+                        help="comma-separated: the contact part's friction coefficients")
     parser.add_argument("--table", metavar="CSV", help="only print the tables of a results.csv of this study")
     args = parser.parse_args()
     if args.table:
@@ -205,15 +215,16 @@ def main() -> None:
     parts = {p.strip() for p in args.parts.split(",")}
     jobs: list[tuple] = []
     if "push" in parts:
-        jobs += [("push", label, 0, 0, c) for label in robots for c in _controllers(label)[1:] if c != WRIST]
+        jobs += [("push", label, 0, 0, c, None) for label in robots for c in _controllers(label)[1:] if c != WRIST]
     if "contact" in parts:
-        jobs += [("contact", label, mu, d, c) for label in robots for mu in FRICTIONS for d in range(2)
+        frictions = [float(mu) for mu in args.frictions.split(",")]
+        jobs += [("contact", label, mu, d, c, args.margin) for label in robots for mu in frictions for d in range(2)
                  for c in _controllers(label)]
     if "own" in parts:
-        jobs += [("own", label, s, d, c) for label in robots for s in SPREADS for d in range(args.draws)
+        jobs += [("own", label, s, d, c, None) for label in robots for s in SPREADS for d in range(args.draws)
                  for c in _controllers(label)]
     if args.controllers:
-        jobs = [job for job in jobs if job[-1] in args.controllers]
+        jobs = [job for job in jobs if job[4] in args.controllers]
     run_study(run, jobs, args.workers, Path(args.out), table)
 
 
