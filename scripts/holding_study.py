@@ -2,7 +2,8 @@
 arms, at realistic sensing, over random model spreads; the grasp held by friction on the MuJoCo contact
 plant; the response to a push.
 
-    python scripts/holding_study.py [--draws 4] [--out daejnea-out/holding_study] [--workers 2] [--margin 0.5]
+    python scripts/holding_study.py [--draws 4] [--out daejnea-out/holding_study] [--workers 2]
+                                    [--margin 0.5] [--pad 0.04]
 
 Three parts, one job each run (``scripts/study_pool.run_study``, rows in ``OUT/results.csv``):
 
@@ -12,8 +13,8 @@ Three parts, one job each run (``scripts/study_pool.run_study``, rows in ``OUT/r
   sets the model error and the noise); a planned squeeze of 4 N; 20-bit differenced encoders, noise
   1e-5 rad and 1e-3 rad/s, torques saturated at the robot's effort limits (the PR2 example at 60 N m).
 - ``contact``: the MuJoCo plant with contact pads (``[grasp] contact = "friction"``, a 4 x 4 cm patch on
-  both hands (the PR2 and TALOS motions turn the object: point contacts cannot hold them), margin 0.5 N
-  (``--margin``), the least squeeze that holds), friction 0.5 and 0.8, +-10% spread, two draws, the same
+  both hands (``--pad``; the PR2 and TALOS motions turn the object: point contacts cannot hold them), margin
+  0.5 N (``--margin``), the least squeeze that holds), friction 0.5 and 0.8, +-10% spread, two draws, the same
   sensing: the slip of the hands on the object (``grasp_slip_max_m``) and whether it was dropped. The runs
   start in the plan's state (:func:`daejnea.sim.twins.mujoco_twin.plan_start`).
 - ``push``: each robot held at rest (exact model, perfect sensing, 4 N squeeze), 10 N along the base x axis
@@ -75,10 +76,10 @@ def _base(label: str):
     return replace(scenario, task=replace(scenario.task, squeeze=SQUEEZE), control=replace(control, robust=robust))
 
 
-def _with_friction(scenario, friction: float, margin: float = MARGIN_N):
+def _with_friction(scenario, friction: float, margin: float = MARGIN_N, pad: float = PAD_M[0]):
     from daejnea.robots import GraspContact, HandContact
 
-    hand = HandContact("patch", pad=PAD_M)
+    hand = HandContact("patch", pad=(pad, pad))
     arm = replace(scenario.robot, contact=GraspContact("friction", friction, margin, math.inf, (hand, hand)))
     return replace(scenario, robot=arm, task=replace(scenario.task, squeeze=0.0))
 
@@ -89,7 +90,7 @@ def run(job: tuple) -> dict:
     from daejnea.study.experiment import run_experiment
     from daejnea.study.scenario import SinusoidMotion
 
-    part, label, cell, draw, name, margin = job
+    part, label, cell, draw, name, margin, pad = job
     _, limit = ROBOTS[label]
     base = _base(label)
     controller = name
@@ -106,14 +107,14 @@ def run(job: tuple) -> dict:
         scenario = replace(base, sensing=sensing).with_options(
             controllers=(controller,), model_spread=cell, model_seed=draw)
     elif part == "contact":
-        scenario = replace(_with_friction(base, cell, margin), sensing=sensing).with_options(
+        scenario = replace(_with_friction(base, cell, margin, pad), sensing=sensing).with_options(
             controllers=(controller,), model_spread=CONTACT_SPREAD, model_seed=draw, engine="mujoco")
     else:  # push
         task = replace(base.task, duration=8.0, motion=SinusoidMotion(amplitude=0.0),
                        push=Push(0.2, 4.0, (PUSH_N, 0.0, 0.0)))
         scenario = replace(base, task=task).with_options(controllers=(controller,))
     head = {"part": part, "robot": label, "cell": cell, "draw": draw, "controller": name,
-            "margin": margin if part == "contact" else ""}
+            "margin": margin if part == "contact" else "", "pad": pad if part == "contact" else ""}
     try:
         result = run_experiment(scenario, progress=False)
     except DaejneaError as exc:  # e.g. a plan that the friction cannot hold: a lost run, with its line
@@ -161,7 +162,9 @@ def table(rows: list[dict]) -> list[str]:
                 out.append(f"| {label} | +-{spread:.0%} | {c} | {len(runs) - len(kept)} of {len(runs)} | {stats} |")
     margins = sorted({float(r["margin"]) for r in rows if r["part"] == "contact" and r.get("margin") not in (None, "")})
     margin = ", ".join(f"{v:g}" for v in margins) or f"{MARGIN_N:g}"
-    out += ["", f"### The MuJoCo contact plant (4 x 4 cm patches, margin {margin} N, +-{CONTACT_SPREAD:.0%} "
+    pads = sorted({float(r["pad"]) for r in rows if r["part"] == "contact" and r.get("pad") not in (None, "")})
+    pad = ", ".join(f"{100 * v:g} x {100 * v:g}" for v in pads) or f"{100 * PAD_M[0]:g} x {100 * PAD_M[1]:g}"
+    out += ["", f"### The MuJoCo contact plant ({pad} cm patches, margin {margin} N, +-{CONTACT_SPREAD:.0%} "
             "model error)", "",
             "| robot | friction | controller | lost | plan refused | dropped | slip max, median | slip max, max "
             "| late error max |", "|---|---|---|---|---|---|---|---|---|"]
@@ -203,6 +206,7 @@ def main() -> None:
     parser.add_argument("--parts", default="own,contact,push", help="comma-separated: own, contact, push")
     parser.add_argument("--controllers", nargs="+", help="only these (of fl, robust, passivity and the variants)")
     parser.add_argument("--margin", type=float, default=MARGIN_N, help="the contact part's cone margin [N]")
+    parser.add_argument("--pad", type=float, default=PAD_M[0], help="the contact part's square pads' edge [m]")
     parser.add_argument("--frictions", default=",".join(f"{mu:g}" for mu in FRICTIONS),
                         help="comma-separated: the contact part's friction coefficients")
     parser.add_argument("--table", metavar="CSV", help="only print the tables of a results.csv of this study")
@@ -215,13 +219,14 @@ def main() -> None:
     parts = {p.strip() for p in args.parts.split(",")}
     jobs: list[tuple] = []
     if "push" in parts:
-        jobs += [("push", label, 0, 0, c, None) for label in robots for c in _controllers(label)[1:] if c != WRIST]
+        jobs += [("push", label, 0, 0, c, None, None) for label in robots for c in _controllers(label)[1:]
+                 if c != WRIST]
     if "contact" in parts:
         frictions = [float(mu) for mu in args.frictions.split(",")]
-        jobs += [("contact", label, mu, d, c, args.margin) for label in robots for mu in frictions for d in range(2)
-                 for c in _controllers(label)]
+        jobs += [("contact", label, mu, d, c, args.margin, args.pad) for label in robots for mu in frictions
+                 for d in range(2) for c in _controllers(label)]
     if "own" in parts:
-        jobs += [("own", label, s, d, c, None) for label in robots for s in SPREADS for d in range(args.draws)
+        jobs += [("own", label, s, d, c, None, None) for label in robots for s in SPREADS for d in range(args.draws)
                  for c in _controllers(label)]
     if args.controllers:
         jobs = [job for job in jobs if job[4] in args.controllers]
