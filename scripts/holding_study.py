@@ -166,8 +166,8 @@ def table(rows: list[dict]) -> list[str]:
     pad = ", ".join(f"{100 * v:g} x {100 * v:g}" for v in pads) or f"{100 * PAD_M[0]:g} x {100 * PAD_M[1]:g}"
     out += ["", f"### The MuJoCo contact plant ({pad} cm patches, margin {margin} N, +-{CONTACT_SPREAD:.0%} "
             "model error)", "",
-            "| robot | friction | controller | lost | plan refused | dropped | slip max, median | slip max, max "
-            "| late error max |", "|---|---|---|---|---|---|---|---|---|"]
+            "| robot | friction | margin | controller | lost | plan refused | dropped | slip max, median "
+            "| slip max, max | late error max |", "|---|---|---|---|---|---|---|---|---|---|"]
     for label in ROBOTS:
         for mu in FRICTIONS:
             for c in _controllers(label):
@@ -180,8 +180,9 @@ def table(rows: list[dict]) -> list[str]:
                 slip = [float(r["grasp_slip_max_m"]) for r in runs if not r["error"]]
                 kept = [float(r["object_position_error_late_max_m"]) for r in runs if not is_lost(r)]
                 slips = f"{_g(np.median(slip))} | {_g(max(slip))}" if slip else "|"
-                out.append(f"| {label} | {mu:g} | {c} | {lost} of {len(runs)} | {refused} | {dropped} of {len(runs)} | "
-                           f"{slips} | {_g(max(kept)) if kept else ''} |")
+                at = ", ".join(sorted({f"{float(r['margin']):g} N" for r in runs if r.get("margin") not in (None, "")}))
+                out.append(f"| {label} | {mu:g} | {at} | {c} | {lost} of {len(runs)} | {refused} | "
+                           f"{dropped} of {len(runs)} | {slips} | {_g(max(kept)) if kept else ''} |")
     out += ["", f"### A {PUSH_N:g} N push along base x (exact model, held at rest)", "",
             "| robot | controller | commanded f/k | deflection at the push's end | against commanded | peak "
             "| recovery |", "|---|---|---|---|---|---|---|"]
