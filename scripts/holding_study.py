@@ -84,6 +84,24 @@ def _with_friction(scenario, friction: float, margin: float = MARGIN_N, pad: flo
     return replace(scenario, robot=arm, task=replace(scenario.task, squeeze=0.0))
 
 
+def _calibrated_margin(scenario, controller: str, draw: int) -> float:
+    """The contact part's margin [N] calibrated for one controller and draw: the same motion with the object
+    held by a weld (the project's plant, the controllers' model as off), the loss of cone margin its hands'
+    wrenches show against the plan's (:func:`daejnea.dynamics.friction_grasp.cone_margin_loss`, both hands),
+    plus :data:`MARGIN_N`."""
+    from daejnea.dynamics.friction_grasp import cone_margin_loss, contact_frames
+    from daejnea.study.experiment import run_experiment
+
+    weld = scenario.with_options(controllers=(controller,), model_spread=CONTACT_SPREAD, model_seed=draw)
+    result = run_experiment(weld, progress=False)
+    r = result.runs[controller]
+    grasp = result.planned.system.system.grasp
+    n = r.F.shape[0]
+    loss = cone_margin_loss(grasp.contact, contact_frames(*grasp.placements), r.object_pose, r.F,
+                            result.plan.F[:n, 0])
+    return MARGIN_N + max(0.0, float(loss.max()))
+
+
 def run(job: tuple) -> dict:
     from daejnea.core.errors import DaejneaError
     from daejnea.sim.loop import Push
@@ -107,6 +125,14 @@ def run(job: tuple) -> dict:
         scenario = replace(base, sensing=sensing).with_options(
             controllers=(controller,), model_spread=cell, model_seed=draw)
     elif part == "contact":
+        if margin is None:  # calibrated on the weld: the loss of cone margin that its hands' wrenches show
+            try:
+                margin = _calibrated_margin(replace(_with_friction(base, cell, MARGIN_N, pad), sensing=sensing),
+                                            controller, draw)
+            except DaejneaError as exc:
+                head = {"part": part, "robot": label, "cell": cell, "draw": draw, "controller": name, "margin": "",
+                        "pad": pad}
+                return {**head, **dict.fromkeys(KEYS), "commanded_m": None, "error": str(exc)}
         scenario = replace(_with_friction(base, cell, margin, pad), sensing=sensing).with_options(
             controllers=(controller,), model_spread=CONTACT_SPREAD, model_seed=draw, engine="mujoco")
     else:  # push
@@ -206,7 +232,8 @@ def main() -> None:
     parser.add_argument("--robots", default=",".join(ROBOTS), help="comma-separated labels of ROBOTS")
     parser.add_argument("--parts", default="own,contact,push", help="comma-separated: own, contact, push")
     parser.add_argument("--controllers", nargs="+", help="only these (of fl, robust, passivity and the variants)")
-    parser.add_argument("--margin", type=float, default=MARGIN_N, help="the contact part's cone margin [N]")
+    parser.add_argument("--margin", type=float, default=MARGIN_N,
+                        help="the contact part's cone margin [N]; 0: calibrated per run on the weld")
     parser.add_argument("--pad", type=float, default=PAD_M[0], help="the contact part's square pads' edge [m]")
     parser.add_argument("--frictions", default=",".join(f"{mu:g}" for mu in FRICTIONS),
                         help="comma-separated: the contact part's friction coefficients")
@@ -224,7 +251,7 @@ def main() -> None:
                  if c != WRIST]
     if "contact" in parts:
         frictions = [float(mu) for mu in args.frictions.split(",")]
-        jobs += [("contact", label, mu, d, c, args.margin, args.pad) for label in robots for mu in frictions
+        jobs += [("contact", label, mu, d, c, args.margin or None, args.pad) for label in robots for mu in frictions
                  for d in range(2) for c in _controllers(label)]
     if "own" in parts:
         jobs += [("own", label, s, d, c, None, None) for label in robots for s in SPREADS for d in range(args.draws)

@@ -47,7 +47,8 @@ from daejnea.core.checks import optional_import
 from daejnea.core.errors import GraspNotHeld, ParameterError
 from daejnea.robots.contact import GraspContact, HandContact
 
-__all__ = ["FrictionLoadDistribution", "HeldForces", "contact_frames", "cone_faces", "cone_generators"]
+__all__ = ["FrictionLoadDistribution", "HeldForces", "cone_faces", "cone_generators", "cone_margin_loss",
+           "contact_frames"]
 
 #: The solver of the QP (qpsolvers' name).
 QP_SOLVER = "daqp"
@@ -113,6 +114,32 @@ def cone_faces(hand: HandContact, friction: float) -> tuple[np.ndarray, np.ndarr
                 a[1], a[4] = s2 * X, -sz * s2 * mu
                 rows.append(a / scale)
     return np.array(rows), np.zeros((0, 6))
+
+
+def cone_margin_loss(contact: GraspContact, frames, object_poses, F_run, F_plan) -> np.ndarray:
+    """``(2,)`` [N]: the largest loss of cone margin that the hands' wrenches of a run cause against the plan's,
+    per hand: ``max_t max_i A_i (L^T F_run - L^T F_plan)`` over the faces ``A_i`` of the hand's linearized cone
+    (:func:`cone_faces`, each scaled to an ``f_n`` coefficient of -1: a loss in newtons of normal force), the
+    wrenches in its contact frame (``L = diag(Phi, Phi)``, ``Phi = R_o(t) Phi^c``). ``frames`` (2, 3, 3) the
+    contact frames in object axes (:func:`contact_frames`), ``object_poses`` (T, 4, 4) the object's poses of
+    the run, ``F_run``, ``F_plan`` (T, 12) the hands' wrenches ON the object (base axes, at the hand origins),
+    of the run and of the plan. With ``margin`` the plan's, a run whose errors stayed the same would keep
+    ``margin - loss`` (a calibration of the margin: the same motion with the object held by a weld, the wrist
+    sensors reading ``F_run``, and the margin the loss plus what the contacts should keep)."""
+    poses, Fr, Fp = (np.asarray(a, float) for a in (object_poses, F_run, F_plan))
+    T = poses.shape[0]
+    if Fr.shape != (T, 12) or Fp.shape != (T, 12) or poses.shape != (T, 4, 4):
+        raise ParameterError(f"cone_margin_loss: expected object poses (T, 4, 4) and wrenches (T, 12), got "
+                             f"{poses.shape}, {Fr.shape}, {Fp.shape}")
+    loss = np.empty(2)
+    for k, hand in enumerate(contact.hands):
+        A, _ = cone_faces(hand, float(contact.friction))
+        Phi = poses[:, :3, :3] @ np.asarray(frames[k], float)  # (T, 3, 3) contact frames, base axes
+        dF = Fr[:, 6 * k:6 * k + 6] - Fp[:, 6 * k:6 * k + 6]
+        local = np.concatenate([np.einsum("tji,tj->ti", Phi, dF[:, :3]), np.einsum("tji,tj->ti", Phi, dF[:, 3:])],
+                               axis=1)
+        loss[k] = float((local @ A.T).max())
+    return loss
 
 
 def cone_generators(hand: HandContact, friction: float) -> np.ndarray:
