@@ -206,7 +206,9 @@ def table(rows: list[dict]) -> list[str]:
                 slip = [float(r["grasp_slip_max_m"]) for r in runs if not r["error"]]
                 kept = [float(r["object_position_error_late_max_m"]) for r in runs if not is_lost(r)]
                 slips = f"{_g(np.median(slip))} | {_g(max(slip))}" if slip else "|"
-                at = ", ".join(sorted({f"{float(r['margin']):g} N" for r in runs if r.get("margin") not in (None, "")}))
+                by_draw = sorted(runs, key=lambda r: int(r["draw"]))  # the margins draw by draw, once if equal
+                at = ", ".join(dict.fromkeys(f"{float(r['margin']):.3g} N" for r in by_draw
+                                             if r.get("margin") not in (None, "")))
                 out.append(f"| {label} | {mu:g} | {at} | {c} | {lost} of {len(runs)} | {refused} | "
                            f"{dropped} of {len(runs)} | {slips} | {_g(max(kept)) if kept else ''} |")
     out += ["", f"### A {PUSH_N:g} N push along base x (exact model, held at rest)", "",
