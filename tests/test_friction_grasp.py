@@ -346,3 +346,44 @@ def test_provenance_records_a_friction_grasp():
     assert record["grasp_contact"] == {"contact": "friction", "friction": 0.8, "margin": 0.5, "max_squeeze": None,
                                        "hands": [{"model": "patch", "torsion": None, "pad": [0.04, 0.06]},
                                                  {"model": "point", "torsion": None, "pad": None}]}
+
+
+def test_cone_margin_loss_of_a_patch_in_closed_form():
+    """The loss of cone margin of a run's wrenches against the plan's, on 4 x 6 cm patches, in the object's
+    rotated contact frames: none for the plan's own wrenches; a normal push of d N on hand a throughout
+    gains d on every face (a loss of -d); a moment m about hand b's t1 moves its centre of pressure by m / f_n, a loss
+    of m / Y (Y the half-edge along t2) on its tipping face; a tangential force t along t1 a loss of
+    t sqrt(2) / mu on its friction face."""
+    from daejnea.dynamics.friction_grasp import cone_margin_loss
+
+    hand = HandContact("patch", pad=(0.04, 0.06))
+    contact = GraspContact("friction", 0.8, 0.5, math.inf, (hand, hand))
+    a_M_obj = pose_from_xyz_rpy([0.0, 0.2, 0.0], [0.3, 0.0, 0.1])
+    b_M_obj = pose_from_xyz_rpy([0.0, -0.2, 0.0], [-0.2, 0.1, 0.0])
+    frames = contact_frames(a_M_obj, b_M_obj)
+    rng = np.random.default_rng(7)
+    T = 5
+    poses = np.repeat(np.eye(4)[None], T, axis=0)
+    for k in range(T):
+        poses[k, :3, :3] = pin.exp3(rng.normal(size=3))
+    F_plan = rng.normal(size=(T, 12))
+    assert np.allclose(cone_margin_loss(contact, frames, poses, F_plan, F_plan), 0.0, atol=1e-12)
+
+    def lifted(k, h, local):  # a local wrench of hand h at sample k, in base axes
+        Phi = poses[k, :3, :3] @ frames[h]
+        F = np.zeros((T, 12))
+        F[k, 6 * h:6 * h + 3], F[k, 6 * h + 3:6 * h + 6] = Phi @ local[:3], Phi @ local[3:]
+        return F
+
+    d, m, t = 2.0, 0.03, 0.4
+    push = sum(lifted(k, 0, np.array([0, 0, d, 0, 0, 0.0])) for k in range(T))  # at every sample (max over t)
+    loss = cone_margin_loss(contact, frames, poses, F_plan + push, F_plan)
+    np.testing.assert_allclose(loss, [-d, 0.0], rtol=0, atol=1e-12)  # hand b unchanged: its loss is 0
+    tip = lifted(3, 1, np.array([0, 0, 0, m, 0, 0.0]))
+    np.testing.assert_allclose(cone_margin_loss(contact, frames, poses, F_plan + tip, F_plan), [0.0, m / 0.03],
+                               rtol=1e-12, atol=1e-12)
+    slide = lifted(2, 0, np.array([t, 0, 0, 0, 0, 0.0]))
+    np.testing.assert_allclose(cone_margin_loss(contact, frames, poses, F_plan + slide, F_plan)[0],
+                               t * math.sqrt(2.0) / 0.8, rtol=1e-12)
+    with pytest.raises(ParameterError, match="cone_margin_loss"):
+        cone_margin_loss(contact, frames, poses, F_plan[:, :6], F_plan)
