@@ -131,6 +131,8 @@ def cone_margin_loss(contact: GraspContact, frames, object_poses, F_run, F_plan)
     if Fr.shape != (T, 12) or Fp.shape != (T, 12) or poses.shape != (T, 4, 4):
         raise ParameterError(f"cone_margin_loss: expected object poses (T, 4, 4) and wrenches (T, 12), got "
                              f"{poses.shape}, {Fr.shape}, {Fp.shape}")
+    if contact.friction is None:
+        raise ParameterError("cone_margin_loss: the grasp is a weld (no friction cone)")
     loss = np.empty(2)
     for k, hand in enumerate(contact.hands):
         A, _ = cone_faces(hand, float(contact.friction))
