@@ -237,6 +237,7 @@ def main() -> None:
     parser.add_argument("--margin", type=float, default=MARGIN_N,
                         help="the contact part's cone margin [N]; 0: calibrated per run on the weld")
     parser.add_argument("--pad", type=float, default=PAD_M[0], help="the contact part's square pads' edge [m]")
+    parser.add_argument("--contact-draws", default="0,1", help="comma-separated: the contact part's draws")
     parser.add_argument("--frictions", default=",".join(f"{mu:g}" for mu in FRICTIONS),
                         help="comma-separated: the contact part's friction coefficients")
     parser.add_argument("--table", metavar="CSV", help="only print the tables of a results.csv of this study")
@@ -253,8 +254,9 @@ def main() -> None:
                  if c != WRIST]
     if "contact" in parts:
         frictions = [float(mu) for mu in args.frictions.split(",")]
+        draws = [int(d) for d in args.contact_draws.split(",")]
         jobs += [("contact", label, mu, d, c, args.margin or None, args.pad) for label in robots for mu in frictions
-                 for d in range(2) for c in _controllers(label)]
+                 for d in draws for c in _controllers(label)]
     if "own" in parts:
         jobs += [("own", label, s, d, c, None, None) for label in robots for s in SPREADS for d in range(args.draws)
                  for c in _controllers(label)]
