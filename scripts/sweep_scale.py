@@ -11,8 +11,8 @@ CPU time of each part: the scenario's plan, the plan with the controller's pertu
 trajectory's sampling, and the DA-EJNEA on the scenario's IK levels when the model's kinematics are the
 scenario's: ``Planner.replan``), the LQR design and the controller's set-up (of which the Riccati
 equation, scipy's ``solve_discrete_are``), the model's perturbation and its closed chains, the closed loop,
-the metrics (of which ``grasp_slip``); first with each run planning its scenario (as before the plan was shared), then as a
-worker runs them now (the runs of one robot and task share its plan).
+the metrics (of which ``grasp_slip``); first with each run planning its scenario (as before the plan was
+shared), then as a worker runs them now (the runs of one robot and task share its plan).
 ``sweep`` runs the first RUNS runs of the sweep with ``daejnea sweep``'s engine on its local cluster and
 prints the wall time and the runs per second per worker, the workers' CPU time (on a busy machine the
 wall time also counts the other processes) and the time 10,000 runs take at that rate on free cores.
