@@ -209,7 +209,7 @@ def _system_rows(robot, repeats: int) -> tuple[list, dict]:
     rows = [("dual arm system", "pin.rnea", t_pin, t_pin),
             ("dual arm system", "DA-EJNEA plan step", per_sample, t_pin),
             ("dual arm system", "FL control step", t["FL control step"], t_pin),
-            ("dual arm system", "FL control step, its compiled call alone (outputs allocated once)",
+            ("dual arm system", "FL control step, its compiled call alone (output allocated once)",
              t["FL compiled call"], t_pin),
             ("dual arm system", "robust control step", t["robust control step"], t_pin),
             ("dual arm system", "plant step", t["plant step"], t_pin)]
@@ -217,17 +217,15 @@ def _system_rows(robot, repeats: int) -> tuple[list, dict]:
 
 
 def _fl_compiled_call(fl, plan, state, nv: int) -> Callable[[], object]:
-    """The feedback-linearization step's compiled call (control.hpp: the estimator, eqs 57-58, and the law, eq. 56)
-    at sample 10 of ``plan`` from ``state`` = (q, q', theta, theta'), its output arrays allocated once: the
-    controller's step less its Python around the call."""
-    kernel, g = fl.estimator.kernel, fl.gains
-    est = (np.empty((4, nv)), np.empty((2, 12)), np.empty((3, 6)), np.empty((4, 4)), np.empty((2, nv)))
-    tau, d4q, theta_dd, held, prev = (np.zeros(nv) for _ in range(5))
-    qd, Fd = np.ascontiguousarray(plan.q[10]), np.ascontiguousarray(plan.F[10])
-    gains, kforce = np.array([g.K0, g.K1, g.K2, g.K3], float), np.array(g.force, float)
+    """The feedback-linearization step's compiled call at sample 10 of ``plan`` from ``state`` = (q, q', theta,
+    theta'), its output array allocated once: the call the controller's step makes (loop.hpp's
+    ``FLLaw.command``: the estimator, eqs 57-58, the law, eq. 56, the hold and the friction along the plan), on
+    a law of its own (the same plan and gains), less the step's Python around it."""
+    law = fl.compiled()
+    held = np.empty(nv)
 
     def step():
-        kernel.law(*state, *est, qd, Fd, gains, kforce, tau, d4q, theta_dd, prev, 0.0, held)
+        law.command(10, *state, held)
 
     return step
 

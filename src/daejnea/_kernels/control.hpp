@@ -48,14 +48,11 @@ struct ChainController {
       : cc(m, hands, ii), heads(heads_), aMo(aMo_), payload(p), Kst(K), kkt(m), rhs_(m.nv + 18), t_(3 * m.nv), v_(m.nv),
         q5_(5 * m.nv), te_(3 * m.nv) {}
 
-  // drift_n = d^n (J q')/dt^n - J q^(n+1) from the levels J^(1..n) and qs (q .. q^(n)); J^(n) built first
+  // drift_n = d^n (J q')/dt^n - J q^(n+1) from qs (q .. q^(n)) and the levels below n (ClosedChain::velocity_drift,
+  // after the world velocities' level n - 1, the axes' and the hand origins' level n)
   void drift(const double* qs, int n, double* out) {
     cc.advance(qs, n);
-    cc.jacobian_level(n);
-    for (int r = 0; r < 12; ++r) out[r] = 0.0;
-    const int nv = cc.nv;
-    for (int j = 1; j <= n; ++j)
-      for (int r = 0; r < 12; ++r) out[r] += BINOM(n, j) * cc.row_dot(cc.J(j), r, qs + (n + 1 - j) * nv);
+    cc.velocity_drift(qs, n, out);
   }
 
   // The object's spatial inertia about its origin, base axes (eq. 48): the 6x6
@@ -112,9 +109,9 @@ struct ChainController {
     if (k.schur) {
       double S[144], g[6];
       double* W = k.Y.data();  // rows W[i] = L^-T J_i^T
-      for (int i = 0; i < 12; ++i) {
+      for (int i = 0; i < 12; ++i) {  // row i of J is zero outside the joints that move its hand (cc.lo, cc.hi)
         std::copy(J0 + nv * i, J0 + nv * (i + 1), W + nv * i);
-        k.fac.solve_lt(W + nv * i);
+        k.fac.solve_lt(W + nv * i, cc.lo[i / 6], cc.hi[i / 6]);
       }
       for (int i = 0; i < 12; ++i) {
         for (int c = 0; c < 6; ++c) g[c] = G[12 * c + i];

@@ -689,7 +689,36 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
       }, nb::keep_alive<1, 2>(), "controller"_a, "qd"_a, "Fd"_a, "gains"_a, "kforce"_a, "friction"_a.none(),
          "hold"_a, "prev_k"_a, "prev"_a,
          "The law on the controller's estimator: the plan's qd, Fd, the gains, the friction along the plan (or None), "
-         "the hold extrapolation and its last sample and output");
+         "the hold extrapolation and its last sample and output")
+      .def("command", [](FLLawPy& self, int k, In q, In dq, In theta, In dtheta, Out held) {
+        const std::size_t nv = static_cast<std::size_t>(self.nv);
+        if (k < 0 || k >= self.T || q.size() != nv || dq.size() != nv || theta.size() != nv || dtheta.size() != nv ||
+            held.size() != nv)
+          throw std::invalid_argument("FLLaw.command: expected a sample k in [0, samples) and q, dq, theta, dtheta, "
+                                      "held (nv each)");
+        return self.command(k, q.data(), dq.data(), theta.data(), dtheta.data(), held.data());
+      }, "k"_a, "q"_a, "dq"_a, "theta"_a, "dtheta"_a, "held"_a.noconvert(),
+         "One control step at plan sample k from the measurements: the torque to hold into held (nv); the status. "
+         "The estimate, the law's output and the hold state are kept (last_estimate, prev_k, prev)")
+      .def("last_estimate", [](const FLLawPy& self, Out qs, Out F, Out Vc, Out oMc, Out tau_e) {
+        const std::size_t nv = static_cast<std::size_t>(self.nv);
+        if (qs.size() != 4 * nv || F.size() != 24 || Vc.size() != 18 || oMc.size() != 16 || tau_e.size() != 2 * nv)
+          throw std::invalid_argument("FLLaw.last_estimate: expected qs (4, nv), F (2, 12), Vc (3, 6), oMc (4, 4), "
+                                      "tau_e (2, nv)");
+        std::copy(self.qs.begin(), self.qs.end(), qs.data());
+        std::copy(self.F.begin(), self.F.end(), F.data());
+        std::copy(self.Vc.begin(), self.Vc.end(), Vc.data());
+        std::copy(self.oMc.begin(), self.oMc.end(), oMc.data());
+        std::copy(self.te.begin(), self.te.end(), tau_e.data());
+      }, "qs"_a.noconvert(), "F"_a.noconvert(), "Vc"_a.noconvert(), "oMc"_a.noconvert(), "tau_e"_a.noconvert(),
+         "The estimate of the latest command (copied): qs (4, nv), F (2, 12), Vc (3, 6), oMc (4, 4), tau_e (2, nv)")
+      .def("hold_state", [](const FLLawPy& self, Out prev) {
+        if (prev.size() != static_cast<std::size_t>(self.nv))
+          throw std::invalid_argument("FLLaw.hold_state: expected prev (nv)");
+        std::copy(self.prev.begin(), self.prev.end(), prev.data());
+        return self.prev_k;
+      }, "prev"_a.noconvert(), "The hold's state: its last sample (-1: none), and the law's output there into prev")
+      .def_rw("hold", &FLLawPy::hold, "the law extrapolated to the middle of the hold period");
   nb::class_<dk::CTLaw, dk::Law>(m, "CTLaw", "Computed torque's law (loop.hpp) on the rigid model")
       .def("__init__", [](dk::CTLaw* self, const PackedCore& pm, In qd, In Fd, In Kp, In Kd, In heads,
                           const nb::object& friction) {

@@ -71,6 +71,8 @@ struct ClosedChain {
   const int64_t* ii;             // (2, 1 + nj): the hand's joint, then 1 for the joints supporting it
   int nj, nv;
   std::vector<double> X, oR, op, S, V, pe, Js, A, L, ys, b, drift, tdrift, rhs, Rf, pf, fz, zn;
+  std::vector<double> PV;  // (nj, 6) u_i^(n): the world velocity's n-th derivative less its S q^(n+1) terms
+  double Ys[2 * 4 * 6];    // per hand the series Y^(m) (m = 0..3) of [f; tau + p_e x f], y^(m) = [f; tau]
   // The null-space term's rows (3, nv): the lower limits, the upper limits (a joint whose limits are not both
   // finite has no term) and the configuration where the term vanishes (q0); null: no term
   const double* qlim = nullptr;
@@ -81,7 +83,7 @@ struct ClosedChain {
   ClosedChain(const Model& m, const double* h, const int64_t* ii_)
       : mdl(m), hands(h), ii(ii_), nj(m.nj), nv(m.nv), X(12 * nj), oR(9 * nj), op(3 * nj), S(24 * nj), V(18 * nj),
         pe(24), Js(4 * 12 * nv, 0.0), A(144), L(144), ys(48), b(48), drift(12), tdrift(nv), rhs(12), Rf(18), pf(6),
-        fz(4 * nv), zn(nv), flags(2 * nj) {
+        fz(4 * nv), zn(nv), PV(6 * nj, 0.0), flags(2 * nj) {
     for (int e = 0; e < 2; ++e) {
       lo[e] = nv;
       hi[e] = 0;
@@ -174,6 +176,89 @@ struct ClosedChain {
     }
   }
 
+  // drift_n (12) = d^n (J q')/dt^n - J q^(n+1) (eq. 13's drift), n >= 1, after advance(qs, n), from the world
+  // velocities rather than the Jacobian's derivatives: hand e, fixed in body j at p_e, has J_e q' = [v_l + v_a x
+  // p_e; v_a] with v = v_j, so with u = v^(n) - sum_k S_k q_k^(n+1) (the only terms of order n + 1)
+  //   drift_e = [u_l + u_a x p_e + sum_{i=1..n} C(n, i) v_a^(n-i) x p_e^(i); u_a],
+  //   u_i = u_p + sum_{j=1..n} C(n, j) S_i^(j) q_i^(n+1-j)   (down the tree, as v_i^(n)).
+  void velocity_drift(const double* qs, int n, double* out) {
+    for (int i = 1; i < nj; ++i) {
+      const int lam = mdl.parent(i), k = mdl.vidx(i);
+      double* u = PV.data() + 6 * i;
+      const double* up = PV.data() + 6 * lam;  // row 0 (the universe) stays zero
+      double w[4];
+      for (int j = 1; j <= n; ++j) w[j] = BINOM(n, j) * qs[(n + 1 - j) * nv + k];
+      for (int c = 0; c < 6; ++c) {
+        double acc = up[c];
+        for (int j = 1; j <= n; ++j) acc += w[j] * s(i, j)[c];
+        u[c] = acc;
+      }
+    }
+    for (int e = 0; e < 2; ++e) {
+      const int bj = hand_joint(e);
+      const double* u = PV.data() + 6 * bj;
+      double l[3];
+      cross3(u + 3, p_e(e, 0), l);
+      for (int r = 0; r < 3; ++r) l[r] += u[r];
+      for (int i = 1; i <= n; ++i) {
+        double c[3];
+        cross3(vel(bj, n - i) + 3, p_e(e, i), c);
+        for (int r = 0; r < 3; ++r) l[r] += BINOM(n, i) * c[r];
+      }
+      for (int r = 0; r < 3; ++r) {
+        out[6 * e + r] = l[r];
+        out[6 * e + 3 + r] = u[3 + r];
+      }
+    }
+  }
+
+  // The world-origin wrench Y_e^(n) = [f^(n); tau^(n) + sum_{i=0..n} C(n, i) p_e^(i) x f^(n-i)] of each hand from
+  // y^(n) = [f^(n); tau^(n)] (ys row n, both hands; J_e^T y = S^T Y), after advance(qs, n)
+  void wrench_level(int n) {
+    for (int e = 0; e < 2; ++e) {
+      const double* y = ys.data() + 12 * n + 6 * e;
+      double* Y = Ys + 6 * (4 * e + n);
+      double m[3] = {y[3], y[4], y[5]};
+      for (int i = 0; i <= n; ++i) {
+        double c[3];
+        cross3(p_e(e, i), ys.data() + 12 * (n - i) + 6 * e, c);
+        for (int r = 0; r < 3; ++r) m[r] += BINOM(n, i) * c[r];
+      }
+      for (int r = 0; r < 3; ++r) {
+        Y[r] = y[r];
+        Y[3 + r] = m[r];
+      }
+    }
+  }
+
+  // tdrift_n += sum_{j=1..n} C(n, j) J^(j)T y^(n-j) = d^n (J^T y) - J^T y^(n), n >= 1, from the world axes: with
+  // J_e^T y = S^T Y (wrench_level, levels 0..n-1 done),
+  //   = sum_{j=1..n} C(n, j) S^(j)T Y^(n-j) + S^T [0; sum_{i=1..n} C(n, i) p_e^(i) x f^(n-i)]   (joints moving e).
+  void wrench_drift(int n, double* out) {
+    for (int e = 0; e < 2; ++e) {
+      double Y0[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+      for (int i = 1; i <= n; ++i) {
+        double c[3];
+        cross3(p_e(e, i), ys.data() + 12 * (n - i) + 6 * e, c);
+        for (int r = 0; r < 3; ++r) Y0[3 + r] += BINOM(n, i) * c[r];
+      }
+      double Yj[4][6];
+      for (int c = 0; c < 6; ++c) Yj[0][c] = Y0[c];
+      for (int j = 1; j <= n; ++j)
+        for (int c = 0; c < 6; ++c) Yj[j][c] = BINOM(n, j) * Ys[6 * (4 * e + n - j) + c];
+      for (int i = 1; i < nj; ++i) {
+        if (!flags[e * nj + i]) continue;
+        double acc = 0.0;
+        for (int j = 0; j <= n; ++j) {
+          const double* sj = s(i, j);
+          acc += sj[0] * Yj[j][0] + sj[1] * Yj[j][1] + sj[2] * Yj[j][2] + sj[3] * Yj[j][3] + sj[4] * Yj[j][4] +
+                 sj[5] * Yj[j][5];
+        }
+        out[mdl.vidx(i)] += acc;
+      }
+    }
+  }
+
   // A = J J^T for J = Js[n] (12, nv)
   void gram(int n) {
     const double* Jn = J(n);
@@ -249,18 +334,12 @@ struct ClosedChain {
     const bool null_term = exact && gain > 0.0 && qlim != nullptr;
     if (null_term) nullspace_terms(qs, gain, margin);
     for (int n = 0; n < 4; ++n) {
-      if (n > 0) {
-        advance(qs, n);
-        jacobian_level(n);
-      }
       std::fill(drift.begin(), drift.end(), 0.0);
       std::fill(tdrift.begin(), tdrift.end(), 0.0);
-      for (int j = 1; j <= n; ++j) {
-        const double c = BINOM(n, j);
-        const double* Jj = J(j);
-        for (int r = 0; r < 12; ++r)  // drift_n = d^n(J q')/dt^n - J q^(n+1)
-          drift[r] += c * row_dot(Jj, r, qs + (n + 1 - j) * nv);
-        if (exact) add_transposed(Jj, ys.data() + 12 * (n - j), c, tdrift.data());  // d^n(J^T y) - J^T y^(n)
+      if (n > 0) {
+        advance(qs, n);
+        velocity_drift(qs, n, drift.data());        // drift_n = d^n(J q')/dt^n - J q^(n+1)
+        if (exact) wrench_drift(n, tdrift.data());  // d^n(J^T y) - J^T y^(n)
       }
       const double* J0 = J(0);
       if (null_term) {  // z^(n) joins the transposed drift: J (tdrift + z^(n)) leaves the rhs, both join q^(n+1)
@@ -269,6 +348,7 @@ struct ClosedChain {
       }
       for (int r = 0; r < 12; ++r) rhs[r] = b[12 * n + r] - drift[r] - row_dot(J0, r, tdrift.data());
       cholesky_solve(L.data(), 12, rhs.data(), ys.data() + 12 * n);
+      if (exact && n < 3) wrench_level(n);
       double* next = qs + (n + 1) * nv;
       for (int k = 0; k < nv; ++k) next[k] = tdrift[k];
       add_transposed(J0, ys.data() + 12 * n, 1.0, next);

@@ -227,7 +227,9 @@ struct TreeFactor {
     }
     if (!tree)
       for (int k = 0; k < nv; ++k) lam[k] = k - 1;
+    follows_tree = tree;
   }
+  bool follows_tree = true;  // lam is the tree's (else the chain k - 1)
   // L from M (its lower triangle, row-major); false if M is not positive definite (or not finite)
   bool factor(const double* M) {
     for (int k = 0; k < nv; ++k) {
@@ -252,6 +254,21 @@ struct TreeFactor {
   // x = L^-T x (from the tips to the roots)
   void solve_lt(double* x) const {
     for (int k = nv - 1; k >= 0; --k) {
+      const double* Lk = L.data() + static_cast<std::size_t>(nv) * k;
+      const double xk = x[k] / Lk[k];
+      x[k] = xk;
+      for (int i = lam[k]; i >= 0; i = lam[i]) x[i] -= Lk[i] * xk;
+    }
+  }
+  // x = L^-T x for an x that is zero outside the velocity indices [lo, hi), which hold every ancestor of its
+  // nonzero entries in the tree (the joints moving one hand): the entries outside stay zero and are skipped
+  // (all of them are solved where lam is the chain)
+  void solve_lt(double* x, int lo, int hi) const {
+    if (!follows_tree) {
+      solve_lt(x);
+      return;
+    }
+    for (int k = hi - 1; k >= lo; --k) {
       const double* Lk = L.data() + static_cast<std::size_t>(nv) * k;
       const double xk = x[k] / Lk[k];
       x[k] = xk;

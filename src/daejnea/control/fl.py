@@ -115,14 +115,6 @@ class FLEstimator:
 # --------------------------------------------------------------------------- the controller
 
 
-_F8 = np.dtype(np.float64)
-
-
-def _is_vector(a, nv: int) -> bool:
-    """True for a C-contiguous float64 ndarray of shape (nv,) (finiteness is the kernels' check)."""
-    return type(a) is np.ndarray and a.dtype is _F8 and a.shape == (nv,) and a.flags.c_contiguous
-
-
 class FeedbackLinearization:
     """Feedback linearization on the DA-EJNEA (eq. 56) with the closed-chain estimator (57-58).
 
@@ -130,8 +122,8 @@ class FeedbackLinearization:
     :class:`FLEstimator`, is :attr:`estimator`); ``plan``: the
     :class:`daejnea.planning.planner.Plan` to track (``q_d .. q_d''''``, ``F_d .. F_d''``);
     ``gains``: :class:`FLGains`. Call with the measurements at a plan sample time;
-    returns the motor torque (nv,) [N m] to hold until the next sample. ``last``
-    keeps the latest estimate.
+    returns the motor torque (nv,) [N m] to hold until the next sample. :attr:`last`
+    is the latest estimate.
 
     ``hold_compensation`` (default on): the law is continuous in time but its
     torque is held over the period ``T``; holding ``tau(t_k)`` perturbs the
@@ -141,6 +133,9 @@ class FeedbackLinearization:
 
     ``friction_velocity`` [rad/s]: the model's drive friction is compensated along the plan, its sign
     smoothed over this velocity (:mod:`daejnea.control.friction`; None: not compensated).
+
+    A call is one compiled call (``daejnea._kernels.FLLaw.command``, loop.hpp: the estimate, the law, the
+    hold and the friction along the plan): the very law the compiled closed loop runs (:meth:`compiled`).
     """
 
     def __init__(self, system: ClosedChainSystem, plan, gains: FLGains, *, hold_compensation: bool = True,
@@ -150,50 +145,64 @@ class FeedbackLinearization:
         self.plan, self.gains = plan, gains
         f_hat = None if friction_velocity is None else planned_friction(system.losses, plan, friction_velocity)
         #: The model's friction along the plan, averaged over each held period (None: none compensated).
-        self._friction = None if f_hat is None else period_average(f_hat)
+        self._friction = None if f_hat is None else np.ascontiguousarray(period_average(f_hat), dtype=float)
         self._gains = np.array([gains.K0, gains.K1, gains.K2, gains.K3], float)  # (4, nv)
         self._kforce = np.array(gains.force, float)
-        self.hold_compensation = bool(hold_compensation)
-        self.last: Estimate | None = None
-        self._previous: tuple[int, np.ndarray] | None = None  # (sample, law output) of the last call
         self._samples = PlanSamples(plan, "controller")
         self._qd = np.ascontiguousarray(plan.q, dtype=float)  # (T, 5, nv)
         self._Fd = np.ascontiguousarray(plan.F, dtype=float)  # (T, 3, 12)
+        self._nv = nv = self.estimator.system.nv
+        # the step's compiled law (loop.hpp) with the plan, the gains and the friction copied once; no sample held
+        self._law = kn.FLLaw(self.estimator.kernel, self._qd, self._Fd, self._gains, self._kforce, self._friction,
+                             bool(hold_compensation), -1, np.zeros(nv))
+        self._has_last = False  # whether the law holds the estimate of a successful call
+
+    @property
+    def hold_compensation(self) -> bool:
+        """Whether the torque held is the law extrapolated to mid-period."""
+        return bool(self._law.hold)
+
+    @hold_compensation.setter
+    def hold_compensation(self, value: bool) -> None:
+        self._law.hold = bool(value)
+
+    @property
+    def last(self) -> Estimate | None:
+        """The estimate of the latest call (copies; None before the first call and after a call that failed)."""
+        if not self._has_last:
+            return None
+        est = self.estimator.estimate_outputs()
+        self._law.last_estimate(*est)
+        return Estimate(*est)
 
     def __call__(self, t, q, dq, theta, dtheta) -> np.ndarray:
-        # The hot path of a control loop: the measurements go to the compiled law as they are when they
-        # already are contiguous float vectors of nv values (the law checks they are finite); any failure
-        # is named by the detailed checks.
+        # The hot path of a control loop: one compiled call (loop.hpp's FLLaw: the estimate, the law, the hold
+        # and the friction along the plan). The measurements go as they are when they are contiguous float
+        # vectors of nv values (the law checks they are finite); anything else is checked and converted, and
+        # any failure is named by the detailed checks.
         k = self._samples.index(t)
-        c, nv = self.estimator, self.estimator.system.nv
-        if not (_is_vector(q, nv) and _is_vector(dq, nv) and _is_vector(theta, nv) and _is_vector(dtheta, nv)):
-            q, dq, theta, dtheta = check_measurements(nv, q, dq, theta, dtheta)
-        est = Estimate(np.empty((4, nv)), np.empty((2, 12)), np.empty((3, 6)), np.empty((4, 4)), np.empty((2, nv)))
-        tau, d4q, theta_dd, held = np.empty(nv), np.empty(nv), np.empty(nv), np.empty(nv)
-        prev = self._previous
-        # holding 1.5 tau(t_k) - 0.5 tau(t_{k-1}): the law extrapolated to mid-period
-        extrapolate = self.hold_compensation and prev is not None and prev[0] == k - 1
-        w, before = (0.5, prev[1]) if extrapolate and prev is not None else (0.0, tau)
-        status = c._kernel.law(q, dq, theta, dtheta, *est, self._qd[k], self._Fd[k], self._gains, self._kforce,
-                               tau, d4q, theta_dd, before, w, held)  # control.hpp
+        held = np.empty(self._nv)
+        law = self._law
+        try:
+            status = law.command(k, q, dq, theta, dtheta, held)  # loop.hpp
+        except (TypeError, ValueError):
+            q, dq, theta, dtheta = check_measurements(self._nv, q, dq, theta, dtheta)
+            status = law.command(k, q, dq, theta, dtheta, held)
         if status:
-            check_measurements(nv, q, dq, theta, dtheta)
+            self._has_last = False
+            check_measurements(self._nv, q, dq, theta, dtheta)
             kn.raise_for_status(status, "the feedback-linearization law")
-        self.last = est
-        self._previous = (k, tau)
-        if self._friction is not None:  # the model's friction on the motor side, along the plan
-            return held + self._friction[k]
+        self._has_last = True
         return held
 
     def compiled(self):
         """The law as the compiled closed loop runs it (``daejnea._kernels.FLLaw``, loop.hpp, on this
         controller's compiled estimator; the plan's arrays copied, its hold from where this controller is
         now)."""
-        c, nv = self.estimator, self.estimator.system.nv
-        k, prev = self._previous if self._previous is not None else (-1, np.zeros(nv))
-        friction = None if self._friction is None else np.ascontiguousarray(self._friction, dtype=float)
-        return kn.FLLaw(c.kernel, self._qd, self._Fd, self._gains, self._kforce, friction, self.hold_compensation,
-                        int(k), np.ascontiguousarray(prev, dtype=float))
+        prev = np.empty(self._nv)
+        k = self._law.hold_state(prev)
+        return kn.FLLaw(self.estimator.kernel, self._qd, self._Fd, self._gains, self._kforce, self._friction,
+                        self.hold_compensation, int(k), prev)
 
     def law(self, q, dq, theta, dtheta, qd, Fd):
         """The continuous law at one state: ``(tau, estimate, commanded snap, theta'')``.
