@@ -277,7 +277,7 @@ struct ChainController {
       F01[12 + c] = 0.0;
     }
     packed_wrenches(heads, F01, 2, wf);
-    if (!rnea(mdl, qs, 4, wf, 2, 1, t1, cc.X.data())) return false;
+    if (!rnea(mdl, qs, 4, wf, 2, 1, t1, cc.X.data(), cc.oR.data())) return false;
     drift(qs, 2, dr);
     const double om[6] = {Vc[3], Vc[4], Vc[5], Vc[9], Vc[10], Vc[11]};  // omega, omega'
     lever_arm_series(R, r_obj, om, 2, r);  // r_k, r_k', r_k''
@@ -443,7 +443,7 @@ struct ChainController {
     for (int c = 0; c < 24; ++c) F3[c] = est.F[c];
     for (int c = 0; c < 12; ++c) F3[24 + c] = ddF[c];
     packed_wrenches(heads, F3, 3, wf);
-    if (!rnea(mdl, q5, 5, wf, 2, 2, te, cc.X.data())) return false;
+    if (!rnea(mdl, q5, 5, wf, 2, 2, te, cc.X.data(), cc.oR.data())) return false;
     for (int k = 0; k < nv; ++k) {
       theta_dd[k] = qs[2 * nv + k] + te[2 * nv + k] / Kst[k];  // eq. (44)
       tau[k] = B[k] * theta_dd[k] + est.tau_e[k];              // eq. (45)

@@ -13,16 +13,17 @@
 namespace dk {
 
 // DA-EJNEA at one sample from qs (5, nv): F (3, 12), tau (nv), tau_e (3, nv), theta (3, nv); false on NaN/inf
-// or a load distribution that cannot be solved. Xq: the joint transforms at qs[0] (forward_kinematics), or null.
+// or a load distribution that cannot be solved. Xq, Rq: the joint transforms and world rotations at qs[0]
+// (forward_kinematics), or null.
 inline bool da_ejnea(const Model& mdl, const double* heads, const PayloadModel& p, const double* r_obj,
                      const double* Winv, double squeeze, const double* K, const double* B, const double* oMc,
                      const double* Vs, const double* qs, double* F, double* tau, double* tau_e, double* theta,
-                     const double* Xq = nullptr) {
+                     const double* Xq = nullptr, const double* Rq = nullptr) {
   const int nv = mdl.nv;
   if (!motion_forces(p, oMc, Vs, r_obj, Winv, squeeze, 2, F)) return false;  // F, F', F'' (eqs 48-51)
   double wf[2 * 4 * 6];
   packed_wrenches(heads, F, 3, wf);  // the arms feel -F_k (eqs 52-54)
-  if (!rnea(mdl, qs, 5, wf, 2, 2, tau_e, Xq)) return false;  // tau_e .. tau_e'' (eqs 23, 42, 43)
+  if (!rnea(mdl, qs, 5, wf, 2, 2, tau_e, Xq, Rq)) return false;  // tau_e .. tau_e'' (eqs 23, 42, 43)
   motor_side(qs, tau_e, K, B, nv, theta, tau);  // eqs (14), (27), (44), (45)
   return all_finite(F, 36) && all_finite(tau, nv);
 }
@@ -98,9 +99,9 @@ inline int plan_samples(const PlanProblem& pb, const double* times, const int64_
       return i;
     }
     const double* levels = paper ? qp.data() : qs.data();
-    // the joint transforms at the sample's q from the IK's last kinematics (both levels start from that q)
+    // the joint transforms and rotations at the sample's q from the IK's last kinematics (both levels start there)
     if (!da_ejnea(cc.mdl, heads, p, r_obj, Winv, squeeze, K, B, poses + 16 * g, Vss + 24 * g, levels, F + 36 * i,
-                  TAU + nv * i, TAU_E + 3 * nv * i, THETA + 3 * nv * i, cc.X.data())) {
+                  TAU + nv * i, TAU_E + 3 * nv * i, THETA + 3 * nv * i, cc.X.data(), cc.oR.data())) {
       status = Status::NON_FINITE;
       std::copy(q0.begin(), q0.end(), q);
       std::copy(prev0.begin(), prev0.end(), qs_prev);

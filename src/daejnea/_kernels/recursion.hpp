@@ -120,10 +120,11 @@ struct Recursion {
 
   // Forward pass over `joints` (topological order; every joint if joints is null): X, v^(0..K), a^(0..K) if
   // with_acc (a_0 = -g), base rotations Rw if with_rw. qs (rows, nv): q, q', ... Xq: the joint transforms at
-  // q[0] if the caller has them (forward_kinematics), else null.
+  // q[0] if the caller has them (forward_kinematics), else null. Rq: the joints' world
+  // rotations at q[0] (forward_kinematics' oR, the same products), else null.
   template <int KC>
   void forward(const int64_t* joints, int njoints, const double* qs, int Krt, bool with_acc, bool with_rw,
-               const double* Xq = nullptr) {
+               const double* Xq = nullptr, const double* Rq = nullptr) {
     const int K = KC >= 0 ? KC : Krt;
     const int nv = mdl.nv;
     for (int c = 0; c < 9; ++c) Rw[c] = (c % 4 == 0) ? 1.0 : 0.0;
@@ -145,7 +146,9 @@ struct Recursion {
         std::copy(Xq + 12 * i, Xq + 12 * i + 12, X + 12 * i);
       else
         joint_transform(mdl, i, qs[k], X);
-      if (with_rw) {
+      if (with_rw && Rq) {
+        std::copy(Rq + 9 * i, Rq + 9 * i + 9, Rw + 9 * i);
+      } else if (with_rw) {
         const double* Rl = Rw + 9 * lam;
         const double* Xi = X + 12 * i;
         double* Ri = Rw + 9 * i;
@@ -191,7 +194,7 @@ struct Recursion {
 // The RNEA and its derivatives (see rnea below). KC >= 0: K known at compile time (the loops over derivative orders unroll); KC = -1: any K.
 template <int KC>
 inline bool rnea_k(const Model& mdl, const double* qs, int rows, const double* wf, int nw, int Krt, double* tau,
-                   const double* Xq) {
+                   const double* Xq, const double* Rq) {
   const int K = KC >= 0 ? KC : Krt;
   const int nv = mdl.nv, nj = mdl.nj, nr = K + 1;
   const bool massless = rows == nr;
@@ -200,9 +203,9 @@ inline bool rnea_k(const Model& mdl, const double* qs, int rows, const double* w
     return false;
   Recursion rc(mdl, nr);
   if (massless)  // the massless recursion needs omega up to order K-1 only
-    rc.forward<-1>(nullptr, 0, qs, K - 1, false, nw > 0, Xq);
+    rc.forward<-1>(nullptr, 0, qs, K - 1, false, nw > 0, Xq, Rq);
   else
-    rc.forward<KC>(nullptr, 0, qs, K, true, nw > 0, Xq);
+    rc.forward<KC>(nullptr, 0, qs, K, true, nw > 0, Xq, Rq);
   if (massless) {
     std::fill(rc.f, rc.f + static_cast<std::size_t>(nj) * nr * 6, 0.0);
   } else {
@@ -299,13 +302,13 @@ inline bool rnea_k(const Model& mdl, const double* qs, int rows, const double* w
 // rows 1.. = the base-axes wrench and its derivatives. Xq: optional joint transforms at q (nj, 12), as
 // forward_kinematics leaves them, to skip their recomputation.
 inline bool rnea(const Model& mdl, const double* qs, int rows, const double* wf, int nw, int K, double* tau,
-                 const double* Xq = nullptr) {
+                 const double* Xq = nullptr, const double* Rq = nullptr) {
   switch (K) {
-    case 0: return rnea_k<0>(mdl, qs, rows, wf, nw, K, tau, Xq);
-    case 1: return rnea_k<1>(mdl, qs, rows, wf, nw, K, tau, Xq);
-    case 2: return rnea_k<2>(mdl, qs, rows, wf, nw, K, tau, Xq);
-    case 3: return rnea_k<3>(mdl, qs, rows, wf, nw, K, tau, Xq);
-    default: return rnea_k<-1>(mdl, qs, rows, wf, nw, K, tau, Xq);
+    case 0: return rnea_k<0>(mdl, qs, rows, wf, nw, K, tau, Xq, Rq);
+    case 1: return rnea_k<1>(mdl, qs, rows, wf, nw, K, tau, Xq, Rq);
+    case 2: return rnea_k<2>(mdl, qs, rows, wf, nw, K, tau, Xq, Rq);
+    case 3: return rnea_k<3>(mdl, qs, rows, wf, nw, K, tau, Xq, Rq);
+    default: return rnea_k<-1>(mdl, qs, rows, wf, nw, K, tau, Xq, Rq);
   }
 }
 
