@@ -42,7 +42,7 @@ struct ChainController {
   const double* Kst;     // (nv) stiffness
   Kkt kkt;               // the estimator's factored matrix
   double G4[72 * 4];     // the grasp series G .. G^(3)
-  std::vector<double> rhs_, t_, v_, q5_, te_, Iw_, work_;  // workspace
+  std::vector<double> rhs_, t_, v_, q5_, te_, Iw_, work_, Ib_, rate_;  // workspace
   ChainController(const Model& m, const double* hands, const int64_t* ii, const double* heads_, const double* aMo_,
                   const PayloadModel& p, const double* K)
       : cc(m, hands, ii), heads(heads_), aMo(aMo_), payload(p), Kst(K), kkt(m), rhs_(m.nv + 18), t_(3 * m.nv), v_(m.nv),
@@ -53,6 +53,88 @@ struct ChainController {
   void drift(const double* qs, int n, double* out) {
     cc.advance(qs, n);
     cc.velocity_drift(qs, n, out);
+  }
+
+  // t1 (nv) = d/dt [M q'' + h + J^T F] at q''' = 0, F' = 0 (the rest of eq. 58's link side), in world coordinates
+  // (RBDA 5.3 in the world frame, differentiated once), from the bodies' world inertias Ib, the world axes' levels
+  // 0..2 (after advance(qs, 2)), the world velocities (level 0) and the hands' origins and their rates. With
+  // a_i = a_p + S_i' q_i' + S_i q_i'' (a_0 = -g), abar_i = a_i - a_0 = v_i', adot_i = adot_p + S_i'' q_i' + 2 S_i' q_i''
+  // and the world inertia's rate I' u = v x* (I u) - I (v x u):
+  //   f_i = I a + v x* (I v),   f_i' = v x* (I a) - I (v x a) + I adot + abar x* (I v) + v x* (v x* (I v) + I abar),
+  //   t1_i = S_i' . F_i + S_i . F_i' (F, F' summed over the subtree), and each hand's (J^T F)' at F' = 0 is
+  //   S'^T Y + S^T [0; p_e' x f] with Y = [f; tau + p_e x f] (J_e^T y = S^T Y) on the joints that move it.
+  void bias_rate(const double* qs, const double* Fh, const double* Ib, double* t1) {
+    const Model& mdl = cc.mdl;
+    const int nj = mdl.nj, nv = cc.nv;
+    rate_.resize(24 * static_cast<std::size_t>(nj));
+    double* A = rate_.data();  // (nj, 6) a_i
+    double* Ad = A + 6 * nj;   // adot_i
+    double* f = Ad + 6 * nj;   // f_i, then summed over the subtree
+    double* fd = f + 6 * nj;   // f_i', then summed
+    const double* a0 = mdl.row(0);
+    for (int c = 0; c < 6; ++c) {
+      A[c] = a0[c];
+      Ad[c] = 0.0;
+    }
+    for (int i = 1; i < nj; ++i) {
+      const int lam = mdl.parent(i), k = mdl.vidx(i);
+      const double *s0 = cc.s(i, 0), *s1 = cc.s(i, 1), *s2 = cc.s(i, 2), *v = cc.vel(i, 0);
+      const double w1 = qs[nv + k], w2 = qs[2 * nv + k];
+      double *a = A + 6 * i, *ad = Ad + 6 * i;
+      double abar[6];
+      for (int c = 0; c < 6; ++c) {
+        a[c] = A[6 * lam + c] + s1[c] * w1 + s0[c] * w2;
+        ad[c] = Ad[6 * lam + c] + s2[c] * w1 + 2.0 * s1[c] * w2;
+        abar[c] = a[c] - a0[c];
+      }
+      const double* I = Ib + 10 * i;
+      double h[6], Ia[6], Iab[6], Iad[6], u[6], Iu[6], vh[6], x[6], y[6], z[6];
+      world_inertia_times(I, v, h);
+      world_inertia_times(I, a, Ia);
+      world_inertia_times(I, abar, Iab);
+      world_inertia_times(I, ad, Iad);
+      mcross(v, a, u);
+      world_inertia_times(I, u, Iu);
+      fcross(v, h, vh);
+      fcross(v, Ia, x);
+      fcross(abar, h, y);
+      double wz[6];
+      for (int c = 0; c < 6; ++c) wz[c] = vh[c] + Iab[c];
+      fcross(v, wz, z);
+      for (int c = 0; c < 6; ++c) {
+        f[6 * i + c] = Ia[c] + vh[c];
+        fd[6 * i + c] = x[c] - Iu[c] + Iad[c] + y[c] + z[c];
+      }
+    }
+    for (int i = nj - 1; i > 0; --i) {
+      const double *s0 = cc.s(i, 0), *s1 = cc.s(i, 1), *Fi = f + 6 * i, *Fdi = fd + 6 * i;
+      double acc = 0.0;
+      for (int c = 0; c < 6; ++c) acc += s1[c] * Fi[c] + s0[c] * Fdi[c];
+      t1[mdl.vidx(i)] = acc;
+      const int lam = mdl.parent(i);
+      if (lam > 0)
+        for (int c = 0; c < 6; ++c) {
+          f[6 * lam + c] += Fi[c];
+          fd[6 * lam + c] += Fdi[c];
+        }
+    }
+    for (int e = 0; e < 2; ++e) {  // + (J^T F)' at F' = 0
+      const double* fe = Fh + 6 * e;
+      double Y[6], Yd[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+      cross3(cc.p_e(e, 0), fe, Y + 3);
+      cross3(cc.p_e(e, 1), fe, Yd + 3);
+      for (int r = 0; r < 3; ++r) {
+        Y[r] = fe[r];
+        Y[3 + r] += fe[3 + r];
+      }
+      for (int i = 1; i < nj; ++i) {
+        if (!cc.flags[e * nj + i]) continue;
+        const double *s0 = cc.s(i, 0), *s1 = cc.s(i, 1);
+        double acc = 0.0;
+        for (int c = 0; c < 6; ++c) acc += s1[c] * Y[c] + s0[c] * Yd[c];
+        t1[mdl.vidx(i)] += acc;
+      }
+    }
   }
 
   // The object's spatial inertia about its origin, base axes (eq. 48): the 6x6
@@ -216,6 +298,7 @@ struct ChainController {
     double* h = t_.data();
     world_inertias(mdl, cc.oR.data(), cc.op.data(), Iw_.data());
     world_bias(mdl, Iw_.data(), cc.S.data(), 24, cc.V.data(), 18, dq, h, work_.data());
+    Ib_.assign(Iw_.begin(), Iw_.end());  // the bodies' own (the CRBA sums them in place), for level 1
     crba_world(mdl, Iw_.data(), cc.S.data(), 4, M.data());
     // the object's pose from hand a (rigid grasp): oMc = oMa aMo
     const double* Ra = cc.Rf.data();
@@ -271,20 +354,14 @@ struct ChainController {
     // level 1 (eq. 58): the time derivative of the three equations, the same matrix
     status = Status::NON_FINITE;
     double* t1 = t_.data();
-    double F01[24], wf[36];
-    for (int c = 0; c < 12; ++c) {
-      F01[c] = est.F[c];
-      F01[12 + c] = 0.0;
-    }
-    packed_wrenches(heads, F01, 2, wf);
-    if (!rnea(mdl, qs, 4, wf, 2, 1, t1, cc.X.data(), cc.oR.data())) return false;
-    drift(qs, 2, dr);
+    drift(qs, 2, dr);  // (the axes' second rates for the bias rate)
+    bias_rate(qs, est.F, Ib_.data(), t1);  // d/dt [M q'' + h + J^T F] at q''' = 0, F' = 0
     const double om[6] = {Vc[3], Vc[4], Vc[5], Vc[9], Vc[10], Vc[11]};  // omega, omega'
     lever_arm_series(R, r_obj, om, 2, r);  // r_k, r_k', r_k''
     grasp_series(r, 3, Gs);  // G, G', G''
     double Vz1[18] = {Vc[0], Vc[1], Vc[2], Vc[3], Vc[4], Vc[5], Vc[6], Vc[7], Vc[8], Vc[9], Vc[10], Vc[11], 0, 0, 0, 0, 0, 0};
     wrench(payload, R, Vz1, 1, rest);
-    for (int k = 0; k < nv; ++k) rhs[k] = est.tau_e[nv + k] - t1[nv + k];
+    for (int k = 0; k < nv; ++k) rhs[k] = est.tau_e[nv + k] - t1[k];
     for (int i = 0; i < 12; ++i) {
       double acc = 0.0;  // 2 V_c' G' + V_c G'' - drift
       for (int c = 0; c < 6; ++c) acc += 2.0 * Vc[6 + c] * Gs[72 + 12 * c + i] + Vc[c] * Gs[144 + 12 * c + i];
