@@ -112,7 +112,7 @@ IkParams = _core.IkParams
 #: The fixed part of a DA-EJNEA plan (plan.hpp); its ``samples(...)`` runs a chunk of samples.
 PlanProblem = _core.PlanProblem
 rnea, rnea_batch, rotation_series, wrench = _core.rnea, _core.rnea_batch, _core.rotation_series, _core.wrench
-ejnea = _core.ejnea
+ejnea, ejnea_result = _core.ejnea, _core.ejnea_result
 #: The compiled closed loop (loop.hpp): a run (``closed_loop``), its control laws (``Law``: ``RobustLaw``,
 #: ``FLLaw``, ``CTLaw``, ``PassivityLaw``), its sensing chain (``Sensor``) and model observer (``Observer``).
 closed_loop, Law, RobustLaw, FLLaw, CTLaw = _core.closed_loop, _core.Law, _core.RobustLaw, _core.FLLaw, _core.CTLaw
@@ -126,7 +126,7 @@ Status = _core.Status
 __all__ = [
     "COMPILER", "H_N", "NF", "VARIANT", "SUPPORTED_JOINTS", "Controller", "IkParams",
     "PackedFrame", "PackedModel", "Plant", "PlanProblem", "Status", "contiguous_rows", "crba",
-    "ejnea", "forces", "frame", "frame_motion", "grasp_series", "hand_rows", "hand_velocities", "ik_step",
+    "ejnea", "ejnea_result", "forces", "frame", "frame_motion", "grasp_series", "hand_rows", "hand_velocities", "ik_step",
     "log6", "motion_forces", "packed", "raise_for_status", "rnea", "rnea_batch",
     "current", "MODEL_CHECK", "closed_loop", "Law", "RobustLaw", "FLLaw", "CTLaw", "PassivityLaw", "Sensor",
     "Observer",

@@ -484,6 +484,44 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
      "The EJNEA (eqs 14-47): tau_e .. tau_e'' (3, nv), theta .. theta'' (3, nv) and the motor torque (nv) along "
      "qs (5, nv) = q .. q''''; false on NaN/inf");
 
+  // The same EJNEA, its three outputs allocated here (numpy.empty, C-contiguous float64) and returned as an
+  // instance of `result` (a tuple type: daejnea.dynamics.elastic.EJNEAResult) holding (tau, tau_e, theta); None
+  // on NaN/inf. One call from Python instead of three allocations, a call and a tuple built there.
+  m.def("ejnea_result", [](const PackedCore& pm, In qs, In wf, In K, In B, nb::handle result) -> nb::object {
+    const dk::Model& mdl = pm.mdl;
+    const std::size_t nv = static_cast<std::size_t>(mdl.nv);
+    if (qs.ndim() != 2 || qs.shape(0) != 5 || qs.shape(1) != nv || K.size() != nv || B.size() != nv ||
+        (wf.size() && (wf.ndim() != 3 || wf.shape(1) != 4 || wf.shape(2) != 6)))
+      throw std::invalid_argument("ejnea: expected qs (5, nv), wf (n, 4, 6), K, B (nv)");
+    if (!PyType_Check(result.ptr()) || !PyType_IsSubtype(reinterpret_cast<PyTypeObject*>(result.ptr()), &PyTuple_Type))
+      throw nb::type_error("ejnea_result: result must be a tuple type");
+    static PyObject* empty = nb::object(nb::module_::import_("numpy").attr("empty")).release().ptr();  // kept for the process
+    nb::object rows3 = nb::make_tuple(3, nv), rows1 = nb::make_tuple(nv);
+    nb::object a[3];
+    double* d[3];
+    for (int i = 0; i < 3; ++i) {  // tau (nv), tau_e (3, nv), theta (3, nv)
+      PyObject* args[] = {nullptr, (i == 0 ? rows1 : rows3).ptr()};
+      a[i] = nb::steal(PyObject_Vectorcall(empty, args + 1, 1 | PY_VECTORCALL_ARGUMENTS_OFFSET, nullptr));
+      if (!a[i].is_valid()) throw nb::python_error();
+      Py_buffer view;
+      if (PyObject_GetBuffer(a[i].ptr(), &view, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE) != 0) throw nb::python_error();
+      d[i] = static_cast<double*>(view.buf);
+      PyBuffer_Release(&view);  // the array (held in a[i]) owns the memory
+    }
+    if (!dk::rnea(mdl, qs.data(), 5, wf.data(), static_cast<int>(wf.shape(0)), 2, d[1])) return nb::none();
+    dk::motor_side(qs.data(), d[1], K.data(), B.data(), mdl.nv, d[2], d[0]);
+    if (!dk::all_finite(d[0], nv)) return nb::none();
+    nb::object items = nb::make_tuple(a[0], a[1], a[2]);
+    PyTypeObject* type = reinterpret_cast<PyTypeObject*>(result.ptr());
+    if (type == &PyTuple_Type) return items;
+    nb::object args = nb::make_tuple(items);
+    PyObject* out = PyTuple_Type.tp_new(type, args.ptr(), nullptr);  // as tuple.__new__(result, items)
+    if (!out) throw nb::python_error();
+    return nb::steal(out);
+  }, "model"_a, "qs"_a, "wf"_a, "K"_a, "B"_a, "result"_a,
+     "The EJNEA as `ejnea`, its outputs allocated: result(tau (nv), tau_e (3, nv), theta (3, nv)), or None on "
+     "NaN/inf (ValueError on a shape that does not fit)");
+
   m.def("rnea_batch", [](const PackedCore& pm, In qs, In wf, Out tau) {
     const dk::Model& mdl = pm.mdl;
     if (qs.ndim() != 3 || tau.ndim() != 3 || wf.ndim() != 4 || qs.shape(2) != static_cast<std::size_t>(mdl.nv) ||

@@ -30,6 +30,9 @@ from daejnea.dynamics.recursion import PackedModel
 
 __all__ = ["EJNEAResult", "ejnea"]
 
+_NO_WRENCH = np.zeros((0, 4, 6))  # the wrench rows without a wrench
+_NO_WRENCH.setflags(write=False)
+
 
 class EJNEAResult(NamedTuple):
     """Output of :func:`ejnea` at one instant.
@@ -66,16 +69,18 @@ def ejnea(model: pin.Model | PackedModel, qs, elastic, wrenches=None) -> EJNEARe
     arr = model if isinstance(model, PackedModel) else kn.current(model, bool(wrenches))
     nv = arr.nv
     K, B = elastic if isinstance(elastic, tuple) else elastic.vectors(nv)
-    tau_e, theta, tau = np.empty((3, nv)), np.empty((3, nv)), np.empty(nv)
-    try:  # the kernel checks the shapes and finiteness (elastic.hpp); a failure is named below
-        if kn.ejnea(arr.core, qs, kn.wrench_rows(arr, wrenches, 2), K, B, tau_e, theta, tau):
-            return EJNEAResult(tau, tau_e, theta)
+    wf = kn.wrench_rows(arr, wrenches, 2) if wrenches else _NO_WRENCH
+    try:  # the kernel checks the shapes and finiteness (core.cpp, elastic.hpp); a failure is named below
+        out = kn.ejnea_result(arr.core, qs, wf, K, B, EJNEAResult)  # one call, the outputs allocated in it
+        if out is not None:
+            return out
     except (TypeError, ValueError):
         pass
     if np.shape(qs) != (5, nv):
         raise ShapeError(f"qs: expected shape (5, {nv}) = q .. q'''' for the EJNEA, got {np.shape(qs)}")
     qs = check_array("qs", qs, (5, nv))
     wf = kn.wrench_rows(arr, wrenches, 2, full_check=True)
+    tau_e, theta, tau = np.empty((3, nv)), np.empty((3, nv)), np.empty(nv)
     if not kn.ejnea(arr.core, qs, wf, K, B, tau_e, theta, tau):
         raise NumericalError("ejnea: a non-finite motor torque (check the stiffness and motor inertia)")
     return EJNEAResult(tau, tau_e, theta)
