@@ -294,3 +294,33 @@ def test_type_stubs_sit_beside_the_compiled_modules():
     import daejnea
 
     assert (Path(daejnea.__file__).parent / "py.typed").exists()
+
+
+def test_ejnea_result_allocates_what_the_out_argument_kernel_fills():
+    """``ejnea_result`` (outputs allocated in C++, an EJNEAResult built there) gives the numbers of ``ejnea`` (the
+    caller's arrays) bit for bit, with a wrench and without, fresh owned arrays each call, None on NaN."""
+    from daejnea.dynamics.elastic import EJNEAResult
+
+    robot = load_robot("paper", visuals=False)
+    arr = kn.current(robot.model)
+    K, B = robot.elastic.vectors(robot.nv)
+    rng = np.random.default_rng(3)
+    qs = rng.standard_normal((5, robot.nv))
+    for wrenches in (None, {"a_ee": rng.standard_normal((3, 6))}):
+        wf = kn.wrench_rows(arr, wrenches, 2)
+        tau_e, theta, tau = np.empty((3, robot.nv)), np.empty((3, robot.nv)), np.empty(robot.nv)
+        assert kn.ejnea(arr.core, qs, wf, K, B, tau_e, theta, tau)
+        out = kn.ejnea_result(arr.core, qs, wf, K, B, EJNEAResult)
+        again = kn.ejnea_result(arr.core, qs, wf, K, B, EJNEAResult)
+        assert type(out) is EJNEAResult
+        for got, want in zip(out, (tau, tau_e, theta), strict=True):
+            assert got.shape == want.shape and got.flags.c_contiguous and got.flags.writeable
+            np.testing.assert_array_equal(got, want)
+        assert all(a.base is None and not np.shares_memory(a, b) for a, b in zip(out, again, strict=True))
+    bad = qs.copy()
+    bad[2, 0] = np.nan
+    assert kn.ejnea_result(arr.core, bad, wf, K, B, EJNEAResult) is None
+    with pytest.raises(ValueError):
+        kn.ejnea_result(arr.core, qs[:4], wf, K, B, EJNEAResult)
+    with pytest.raises(TypeError):
+        kn.ejnea_result(arr.core, qs, wf, K, B, list)

@@ -48,6 +48,7 @@ struct PackedCore {
   std::vector<int64_t> ip;
   std::vector<double> fp;
   dk::Model mdl;
+  mutable nb::object shape_nv, shape_3nv;  // the tuples (nv,) and (3, nv), made at the first ejnea_result
   PackedCore(Ints parents, Ints vidx, Ints revolute, In axis, In R, In p, In mass, In mc, In Io, In armature,
              In gravity) {
     const std::size_t nj = parents.size();
@@ -493,31 +494,31 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
     if (qs.ndim() != 2 || qs.shape(0) != 5 || qs.shape(1) != nv || K.size() != nv || B.size() != nv ||
         (wf.size() && (wf.ndim() != 3 || wf.shape(1) != 4 || wf.shape(2) != 6)))
       throw std::invalid_argument("ejnea: expected qs (5, nv), wf (n, 4, 6), K, B (nv)");
-    if (!PyType_Check(result.ptr()) || !PyType_IsSubtype(reinterpret_cast<PyTypeObject*>(result.ptr()), &PyTuple_Type))
+    PyTypeObject* type = reinterpret_cast<PyTypeObject*>(result.ptr());
+    if (!PyType_Check(result.ptr()) || !PyType_IsSubtype(type, &PyTuple_Type))
       throw nb::type_error("ejnea_result: result must be a tuple type");
-    static PyObject* empty = nb::object(nb::module_::import_("numpy").attr("empty")).release().ptr();  // kept for the process
-    nb::object rows3 = nb::make_tuple(3, nv), rows1 = nb::make_tuple(nv);
-    nb::object a[3];
+    static PyObject* empty = nb::object(nb::module_::import_("numpy").attr("empty")).release().ptr();  // kept
+    if (!pm.shape_nv.is_valid()) {
+      pm.shape_nv = nb::make_tuple(nv);
+      pm.shape_3nv = nb::make_tuple(3, nv);
+    }
+    nb::object out = nb::steal(type->tp_alloc(type, 3));  // as tuple.__new__(result, (tau, tau_e, theta))
+    if (!out.is_valid()) throw nb::python_error();
     double* d[3];
     for (int i = 0; i < 3; ++i) {  // tau (nv), tau_e (3, nv), theta (3, nv)
-      PyObject* args[] = {nullptr, (i == 0 ? rows1 : rows3).ptr()};
-      a[i] = nb::steal(PyObject_Vectorcall(empty, args + 1, 1 | PY_VECTORCALL_ARGUMENTS_OFFSET, nullptr));
-      if (!a[i].is_valid()) throw nb::python_error();
+      PyObject* args[] = {nullptr, (i == 0 ? pm.shape_nv : pm.shape_3nv).ptr()};
+      PyObject* a = PyObject_Vectorcall(empty, args + 1, 1 | PY_VECTORCALL_ARGUMENTS_OFFSET, nullptr);
+      if (!a) throw nb::python_error();
+      PyTuple_SET_ITEM(out.ptr(), i, a);  // the tuple owns the array
       Py_buffer view;
-      if (PyObject_GetBuffer(a[i].ptr(), &view, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE) != 0) throw nb::python_error();
+      if (PyObject_GetBuffer(a, &view, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE) != 0) throw nb::python_error();
       d[i] = static_cast<double*>(view.buf);
-      PyBuffer_Release(&view);  // the array (held in a[i]) owns the memory
+      PyBuffer_Release(&view);  // the array owns the memory
     }
     if (!dk::rnea(mdl, qs.data(), 5, wf.data(), static_cast<int>(wf.shape(0)), 2, d[1])) return nb::none();
     dk::motor_side(qs.data(), d[1], K.data(), B.data(), mdl.nv, d[2], d[0]);
     if (!dk::all_finite(d[0], nv)) return nb::none();
-    nb::object items = nb::make_tuple(a[0], a[1], a[2]);
-    PyTypeObject* type = reinterpret_cast<PyTypeObject*>(result.ptr());
-    if (type == &PyTuple_Type) return items;
-    nb::object args = nb::make_tuple(items);
-    PyObject* out = PyTuple_Type.tp_new(type, args.ptr(), nullptr);  // as tuple.__new__(result, items)
-    if (!out) throw nb::python_error();
-    return nb::steal(out);
+    return out;
   }, "model"_a, "qs"_a, "wf"_a, "K"_a, "B"_a, "result"_a,
      "The EJNEA as `ejnea`, its outputs allocated: result(tau (nv), tau_e (3, nv), theta (3, nv)), or None on "
      "NaN/inf (ValueError on a shape that does not fit)");
