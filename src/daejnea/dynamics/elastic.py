@@ -32,6 +32,7 @@ __all__ = ["EJNEAResult", "ejnea"]
 
 _NO_WRENCH = np.zeros((0, 4, 6))  # the wrench rows without a wrench
 _NO_WRENCH.setflags(write=False)
+_current, _ejnea_result = kn.current, kn.ejnea_result  # bound once: the call's path is ~2 us
 
 
 class EJNEAResult(NamedTuple):
@@ -66,12 +67,16 @@ def ejnea(model: pin.Model | PackedModel, qs, elastic, wrenches=None) -> EJNEARe
         (base axes, at the frame origin) and its first two derivatives; for an
         arm holding an object this is ``-F_k`` (eqs 52-54).
     """
-    arr = model if isinstance(model, PackedModel) else kn.current(model, bool(wrenches))
+    if wrenches:
+        arr = model if isinstance(model, PackedModel) else _current(model, True)
+        wf = kn.wrench_rows(arr, wrenches, 2)
+    else:
+        arr = model if isinstance(model, PackedModel) else _current(model, False)
+        wf = _NO_WRENCH
     nv = arr.nv
     K, B = elastic if isinstance(elastic, tuple) else elastic.vectors(nv)
-    wf = kn.wrench_rows(arr, wrenches, 2) if wrenches else _NO_WRENCH
     try:  # the kernel checks the shapes and finiteness (core.cpp, elastic.hpp); a failure is named below
-        out = kn.ejnea_result(arr.core, qs, wf, K, B, EJNEAResult)  # one call, the outputs allocated in it
+        out = _ejnea_result(arr.core, qs, wf, K, B, EJNEAResult)  # one call, the outputs allocated in it
         if out is not None:
             return out
     except (TypeError, ValueError):
