@@ -48,6 +48,7 @@ struct PackedCore {
   std::vector<int64_t> ip;
   std::vector<double> fp;
   dk::Model mdl;
+  mutable nb::object shape_nv, shape_3nv;  // the tuples (nv,) and (3, nv), made at the first ejnea_result
   PackedCore(Ints parents, Ints vidx, Ints revolute, In axis, In R, In p, In mass, In mc, In Io, In armature,
              In gravity) {
     const std::size_t nj = parents.size();
@@ -483,6 +484,44 @@ DAEJNEA_NB_MODULE(DAEJNEA_MODULE, m) {
   }, "model"_a, "qs"_a, "wf"_a, "K"_a, "B"_a, "tau_e"_a.noconvert(), "theta"_a.noconvert(), "tau"_a.noconvert(),
      "The EJNEA (eqs 14-47): tau_e .. tau_e'' (3, nv), theta .. theta'' (3, nv) and the motor torque (nv) along "
      "qs (5, nv) = q .. q''''; false on NaN/inf");
+
+  // The same EJNEA, its three outputs allocated here (numpy.empty, C-contiguous float64) and returned as an
+  // instance of `result` (a tuple type: daejnea.dynamics.elastic.EJNEAResult) holding (tau, tau_e, theta); None
+  // on NaN/inf. One call from Python instead of three allocations, a call and a tuple built there.
+  m.def("ejnea_result", [](const PackedCore& pm, In qs, In wf, In K, In B, nb::handle result) -> nb::object {
+    const dk::Model& mdl = pm.mdl;
+    const std::size_t nv = static_cast<std::size_t>(mdl.nv);
+    if (qs.ndim() != 2 || qs.shape(0) != 5 || qs.shape(1) != nv || K.size() != nv || B.size() != nv ||
+        (wf.size() && (wf.ndim() != 3 || wf.shape(1) != 4 || wf.shape(2) != 6)))
+      throw std::invalid_argument("ejnea: expected qs (5, nv), wf (n, 4, 6), K, B (nv)");
+    PyTypeObject* type = reinterpret_cast<PyTypeObject*>(result.ptr());
+    if (!PyType_Check(result.ptr()) || !PyType_IsSubtype(type, &PyTuple_Type))
+      throw nb::type_error("ejnea_result: result must be a tuple type");
+    static PyObject* empty = nb::object(nb::module_::import_("numpy").attr("empty")).release().ptr();  // kept
+    if (!pm.shape_nv.is_valid()) {
+      pm.shape_nv = nb::make_tuple(nv);
+      pm.shape_3nv = nb::make_tuple(3, nv);
+    }
+    nb::object out = nb::steal(type->tp_alloc(type, 3));  // as tuple.__new__(result, (tau, tau_e, theta))
+    if (!out.is_valid()) throw nb::python_error();
+    double* d[3];
+    for (int i = 0; i < 3; ++i) {  // tau (nv), tau_e (3, nv), theta (3, nv)
+      PyObject* args[] = {nullptr, (i == 0 ? pm.shape_nv : pm.shape_3nv).ptr()};
+      PyObject* a = PyObject_Vectorcall(empty, args + 1, 1 | PY_VECTORCALL_ARGUMENTS_OFFSET, nullptr);
+      if (!a) throw nb::python_error();
+      PyTuple_SET_ITEM(out.ptr(), i, a);  // the tuple owns the array
+      Py_buffer view;
+      if (PyObject_GetBuffer(a, &view, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE) != 0) throw nb::python_error();
+      d[i] = static_cast<double*>(view.buf);
+      PyBuffer_Release(&view);  // the array owns the memory
+    }
+    if (!dk::rnea(mdl, qs.data(), 5, wf.data(), static_cast<int>(wf.shape(0)), 2, d[1])) return nb::none();
+    dk::motor_side(qs.data(), d[1], K.data(), B.data(), mdl.nv, d[2], d[0]);
+    if (!dk::all_finite(d[0], nv)) return nb::none();
+    return out;
+  }, "model"_a, "qs"_a, "wf"_a, "K"_a, "B"_a, "result"_a,
+     "The EJNEA as `ejnea`, its outputs allocated: result(tau (nv), tau_e (3, nv), theta (3, nv)), or None on "
+     "NaN/inf (ValueError on a shape that does not fit)");
 
   m.def("rnea_batch", [](const PackedCore& pm, In qs, In wf, Out tau) {
     const dk::Model& mdl = pm.mdl;
