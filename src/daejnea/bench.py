@@ -22,6 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
 from typing import Any
+from unittest import mock
 
 import numpy as np
 import pinocchio as pin
@@ -295,15 +296,8 @@ def _pr2_rows(repeats: int) -> tuple[list, dict, dict]:
     loops = [result.runs["robust"].loop_cpu]  # the same run again (min / median / max over the runs)
     for _ in range(2 if repeats >= 5 else 0):
         loops.append(run_experiment(sensed, progress=False).runs["robust"].loop_cpu)
-    before = os.environ.get(LOOP_ENV)
-    os.environ[LOOP_ENV] = "python"
-    try:
+    with mock.patch.dict(os.environ, {LOOP_ENV: "python"}):
         python = run_experiment(sensed, progress=False).runs["robust"]
-    finally:
-        if before is None:
-            del os.environ[LOOP_ENV]
-        else:
-            os.environ[LOOP_ENV] = before
     t0 = time.thread_time()
     plan_scenario(sensed, progress=False)
     t_plan = time.thread_time() - t0

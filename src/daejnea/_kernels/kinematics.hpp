@@ -252,22 +252,12 @@ struct TreeFactor {
     return true;
   }
   // x = L^-T x (from the tips to the roots)
-  void solve_lt(double* x) const {
-    for (int k = nv - 1; k >= 0; --k) {
-      const double* Lk = L.data() + static_cast<std::size_t>(nv) * k;
-      const double xk = x[k] / Lk[k];
-      x[k] = xk;
-      for (int i = lam[k]; i >= 0; i = lam[i]) x[i] -= Lk[i] * xk;
-    }
-  }
+  void solve_lt(double* x) const { solve_lt(x, 0, nv); }
   // x = L^-T x for an x that is zero outside the velocity indices [lo, hi), which hold every ancestor of its
   // nonzero entries in the tree (the joints moving one hand): the entries outside stay zero and are skipped
   // (all of them are solved where lam is the chain)
   void solve_lt(double* x, int lo, int hi) const {
-    if (!follows_tree) {
-      solve_lt(x);
-      return;
-    }
+    if (!follows_tree) lo = 0, hi = nv;
     for (int k = hi - 1; k >= lo; --k) {
       const double* Lk = L.data() + static_cast<std::size_t>(nv) * k;
       const double xk = x[k] / Lk[k];

@@ -94,14 +94,13 @@ struct PlantModel {
     double r2[6];
     for (int r = 0; r < 6; ++r) r2[r] = -drift[r] - 2.0 * w * de[r] - w * w * e[r];
     if (tree && schur_solve(r2, ddq, Fb)) return all_finite(ddq, nv) && all_finite(Fb, 6);
-    const int n = nv + 6;  // the full matrix [[M, J_c^T], [J_c, 0]] (schur_solve may have left W and rhs changed)
+    const int n = nv + 6;  // the full matrix [[M, J_c^T], [J_c, 0]] (schur_solve reads rhs and may have left W changed)
     for (int r = 0; r < 6; ++r)
       for (int k = 0; k < nv; ++k) kkt[n * (nv + r) + k] = kkt[n * k + nv + r] = J0[nv * r + k] - J0[nv * (6 + r) + k];
     for (int r = 0; r < nv; ++r)
       for (int c = 0; c < nv; ++c) kkt[n * r + c] = M[nv * r + c];
     for (int r = 0; r < 6; ++r)
       for (int c = 0; c < 6; ++c) kkt[n * (nv + r) + nv + c] = 0.0;
-    for (int k = 0; k < nv; ++k) rhs[k] = tau_link[k] - h[k] + (ext.empty() ? 0.0 : ext[k]);
     for (int r = 0; r < 6; ++r) rhs[nv + r] = r2[r];
     if (!lu_solve(kkt.data(), n, rhs.data())) return false;
     for (int k = 0; k < nv; ++k) ddq[k] = rhs[k];

@@ -275,9 +275,9 @@ def run_experiment(scenario: Scenario, *, progress: bool | None = None, model=No
 
         return MujocoTwin(plant)
 
+    rate_limited = bool(np.isfinite(robot.limits.torque_rate).any())  # the drives' slew limit, by default
     for name in control.controllers:
         ctrl = controllers[name]()
-        rate_limited = bool(np.isfinite(robot.limits.torque_rate).any())  # the drives' slew limit, by default
         if sensing.active or control.observer or rate_limited:  # every controller sees the same noise (seed)
             observer = None if not control.observer else ModelObserver(
                 ElasticPlant(own_chain), dt=scenario.task.dt,
