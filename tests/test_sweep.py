@@ -83,7 +83,7 @@ def test_runs_expand_the_grid_in_a_stable_order_with_common_seeds(spec):
     ("[grid]\nmodel_spread = [-0.1]\n", "model_spread = [-0.1]: grid axis 'model_spread': value -0.1 is not a "
                                         "fraction in [0, 0.9)"),
     ("[grid]\ncontroller = []\n", "controller = []: an empty list of values: the grid would have no run"),
-    ("[grid]\ncontroller = [\"lqr\"]\n", "grid axis 'controller': value 'lqr' is not fl, ct or robust"),
+    ("[grid]\ncontroller = [\"lqr\"]\n", "grid axis 'controller': value 'lqr' is not fl, ct, robust, passivity"),
     ("[grid]\nplant = [\"bullet\"]\n", "grid axis 'plant': value 'bullet' is not own or mujoco"),
     ("[grid]\nsigma_q = [-1e-3]\n", "grid axis 'sigma_q': value -0.001 is not a noise level >= 0 [rad]"),
     ("[grid]\nfl_poles = [[-20, -20, 5, -20]]\n", "not in the open left half-plane"),
@@ -464,6 +464,18 @@ def test_rows_record_the_losses_the_plant_ran_with_from_the_scenario_and_the_axe
         assert {k: row[k] for k in want} == want
         (base,) = base_texts(spec)
         assert base["scenario_text"] == LOSSY and "[elastic" in base["robot_text"]
+
+
+def test_a_scenario_naming_controllers_without_a_controller_axis_is_refused_not_run_as_fl(tmp_path):
+    (tmp_path / "robust.toml").write_text('[control]\ncontrollers = ["robust"]\n')
+    path = tmp_path / "spec.toml"
+    path.write_text('scenario = "robust.toml"\nduration = 0.02\n[grid]\nmodel_spread = [0.1]\n')
+    with pytest.raises(SweepFileError, match=r"sets \[control\] controllers = \['robust'\], but a sweep runs the "
+                                             r"grid's controller axis \(fl without one\): add controller = "
+                                             r"\['robust'\] to \[grid\]"):
+        load_sweep(path)
+    path.write_text('scenario = "robust.toml"\nduration = 0.02\n[grid]\ncontroller = ["robust"]\n')
+    assert [r["controller"] for r in sweep_runs(load_sweep(path))] == ["robust"]
 
 
 def test_a_grid_whose_losses_are_invalid_is_one_line_naming_the_grid(tmp_path):

@@ -31,7 +31,7 @@ __all__ = ["AXES", "RUN_DEFAULTS", "SweepSpec", "base_texts", "load_sweep", "shi
 
 #: The axes of a sweep grid and what each takes: the controller, the scenario options that are axes
 #: (:data:`~daejnea.study.options.OPTIONS`), the robot and the scenario file.
-AXES = {"controller": "fl, ct or robust", **{name: OPTIONS[name].axis for name in AXIS_OPTIONS},
+AXES = {"controller": ", ".join(CONTROLLERS), **{name: OPTIONS[name].axis for name in AXIS_OPTIONS},
         "robot": "a built-in robot or a robot file", "scenario": "a scenario file"}
 #: The value of every axis in a run where the grid does not set it (the base scenario's own).
 RUN_DEFAULTS = {"controller": "fl", "plant": "own", "model_spread": 0.0, "sigma_q": 0.0, "sigma_dq": 0.0,
@@ -188,6 +188,8 @@ def with_files(spec: SweepSpec) -> SweepSpec:
             raise
         except DaejneaError as exc:
             raise SweepFileError(spec.path, None, with_scenario + str(exc)) from None
+        if "controller" not in spec.grid and refs[0] is not None:
+            _check_controllers(spec, refs[0])
         # the plant's losses of every run (a static level below the Coulomb level, ...): an error here
         for losses in dict.fromkeys(tuple((a, r[a]) for a in LOSS_COLUMNS if r[a] is not None) for r in runs
                                     if run_refs(r, spec.scenario, spec.robot) == refs):
@@ -197,6 +199,19 @@ def with_files(spec: SweepSpec) -> SweepSpec:
                 raise SweepFileError(spec.path, "[grid]", with_scenario + str(exc)) from None
         bases[refs] = _pack(base, files)
     return replace(spec, files=files, bases=bases)
+
+
+def _check_controllers(spec: SweepSpec, scenario: str) -> None:
+    """A sweep runs its grid's ``controller`` axis (``RUN_DEFAULTS``' fl where the grid has none), never a
+    scenario's ``[control] controllers``: refuse a scenario that names others rather than run fl in their
+    place."""
+    with open(scenario, "rb") as f:
+        named = tomllib.load(f).get("control", {}).get("controllers")
+    if named is not None and list(named) != [RUN_DEFAULTS["controller"]]:
+        default = RUN_DEFAULTS["controller"]
+        raise SweepFileError(spec.path, "[grid]", f"the scenario {scenario} sets [control] controllers = "
+                             f"{list(named)}, but a sweep runs the grid's controller axis ({default} without "
+                             f"one): add controller = {list(named)} to [grid]")
 
 
 def base_texts(spec: SweepSpec) -> list[dict]:
