@@ -186,6 +186,21 @@ def test_the_command_line_surfaces_a_bad_breakaway_in_one_line(capsys):
     assert err.count("\n") == 0 and "static_friction = 0.5 N m is below the Coulomb level 1.0 N m" in err, err
 
 
+def test_a_coulomb_level_over_a_kept_static_level_names_what_to_give(tmp_path):
+    """A scenario's static level 0.7 kept, the Coulomb level 1.0 given over it (as --friction gives it): one line
+    that says the static level was kept and how to give it; given too, it runs."""
+    from daejnea.study.scenario import load_scenario
+
+    path = tmp_path / "s.toml"
+    path.write_text("[plant]\ncoulomb = 0.5\nstatic_friction = 0.7\n")
+    scenario = load_scenario(path)
+    with pytest.raises(ParameterError, match=r"static_friction = 0.7 N m is below the Coulomb level 1.0 N m: .* "
+                                             r"\(the static level kept from the robot file or the scenario, .*"
+                                             r"--static-friction or \[plant\] static_friction\)"):
+        scenario.with_options(coulomb=1.0)
+    assert scenario.with_options(coulomb=1.0, static_friction=1.2).plant_dissipation.static_friction == 1.2
+
+
 def test_a_scenarios_losses_reach_the_plant(tmp_path):
     from daejnea.study.scenario import load_scenario
 

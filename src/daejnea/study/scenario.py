@@ -179,7 +179,7 @@ class Scenario:
         sensing = options.get("sensing", self.sensing)
         sensing = replace(sensing, **parts["sensing"]) if "sensing" in parts else sensing
         dissipation = options.get("dissipation", self.dissipation)
-        dissipation = replace(dissipation, **parts["dissipation"]) if "dissipation" in parts else dissipation
+        dissipation = overridden(dissipation, parts["dissipation"]) if "dissipation" in parts else dissipation
         return replace(self, robot=robot, task=task, control=control, sensing=sensing,
                        dissipation=dissipation, **parts.get("", {}))
 
@@ -226,7 +226,21 @@ def robot_dissipation(robot: DualArm, **overrides) -> Dissipation:
     own = Dissipation.of(losses) if losses.active else Dissipation()
     if not overrides:
         return own
-    return Dissipation(**{**{k: getattr(own, k) for k in keys(Dissipation)}, **overrides})
+    return overridden(own, overrides)
+
+
+def overridden(dissipation: Dissipation, overrides: dict) -> Dissipation:
+    """``dissipation`` with ``overrides`` in place of its keys; a Coulomb level given over a static level
+    kept from before (the robot file's or the scenario's) that it exceeds is refused in one line that says
+    so."""
+    try:
+        return replace(dissipation, **overrides)
+    except ParameterError as exc:
+        if "static_friction" in overrides or dissipation.static_friction is None or "static_friction" not in str(exc):
+            raise
+        raise ParameterError(f"{exc} (the static level kept from the robot file or the scenario, the Coulomb "
+                             "level given over it: give the static level too, --static-friction or [plant] "
+                             "static_friction)") from None
 
 
 def _plant_keys(t: Table | None) -> dict:
